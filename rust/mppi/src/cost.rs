@@ -1,0 +1,67 @@
+//! The task cost seen by MPPI, evaluated over a whole batch of predicted states.
+
+use crate::error::BoxError;
+
+/// A batch of predicted observations and the controls that led to them.
+///
+/// Element `(j, i)` (rollout `j`, step `i`) of `obs` starts at
+/// `(j * horizon + i) * obs_dim`; `actions` uses the same layout with
+/// `action_dim`.
+#[derive(Debug, Clone, Copy)]
+pub struct CostBatch<'a> {
+    /// `rollouts × horizon × obs_dim` observations.
+    pub obs: &'a [f64],
+    /// `rollouts × horizon × action_dim` controls (already clamped).
+    pub actions: &'a [f64],
+    /// Number of rollouts M.
+    pub rollouts: usize,
+    /// Horizon T.
+    pub horizon: usize,
+    /// Observation length.
+    pub obs_dim: usize,
+    /// Action length.
+    pub action_dim: usize,
+}
+
+/// Running and terminal cost of a task: C = φ(s_T) + Σ c(s_t) (paper eq. 1).
+///
+/// Costs take batches so that a script-backed cost crosses into its
+/// interpreter once per control step, not M × T times. A cost is used from
+/// one thread at a time, so it need not be `Sync`.
+pub trait Cost {
+    /// Running cost c(s_t, a_t, t) of every element of the batch, written to
+    /// `out` (`rollouts × horizon`, row-major).
+    fn running(&self, batch: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError>;
+
+    /// Terminal cost φ(s_T) of each rollout's last observation.
+    ///
+    /// `last_obs` is `rollouts × obs_dim`. Defaults to zero.
+    fn terminal(&self, last_obs: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<(), BoxError> {
+        let _ = (last_obs, obs_dim);
+        out.iter_mut().for_each(|c| *c = 0.0);
+        Ok(())
+    }
+}
+
+/// A cost from a plain Rust closure `c(obs, action, t)` with zero terminal cost.
+pub struct FnCost<F>(pub F);
+
+impl<F> Cost for FnCost<F>
+where
+    F: Fn(&[f64], &[f64], usize) -> f64 + Sync,
+{
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        use rayon::prelude::*;
+        out.par_chunks_mut(b.horizon)
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, c) in row.iter_mut().enumerate() {
+                    let k = j * b.horizon + i;
+                    let s = &b.obs[k * b.obs_dim..(k + 1) * b.obs_dim];
+                    let a = &b.actions[k * b.action_dim..(k + 1) * b.action_dim];
+                    *c = (self.0)(s, a, i);
+                }
+            });
+        Ok(())
+    }
+}

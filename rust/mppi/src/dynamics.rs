@@ -1,0 +1,35 @@
+//! The rollout model seen by MPPI: a batch of control sequences in, predicted
+//! observations out.
+
+use crate::error::BoxError;
+
+/// A model MPPI can roll out on: built-in Rust models, a remote simulator's
+/// physics over Zenoh, or anything else that predicts the future.
+///
+/// One required method, [`Dynamics::rollout`], takes the whole batch at once so
+/// that a remote simulator answers one request per control step.
+pub trait Dynamics: Send + Sync {
+    /// Length of the full state a rollout starts from.
+    fn state_dim(&self) -> usize;
+    /// Length of one predicted observation (what the cost sees).
+    /// Defaults to the state length.
+    fn obs_dim(&self) -> usize {
+        self.state_dim()
+    }
+    /// Number of action dimensions.
+    fn action_dim(&self) -> usize;
+    /// Duration of one control step in seconds.
+    fn dt(&self) -> f64;
+    /// Roll out `m` control sequences of `horizon` steps from `state`.
+    ///
+    /// `controls` is `m × horizon × action_dim`, row-major; `out` has room for
+    /// `m × horizon × obs_dim` and receives the observation after each control.
+    fn rollout(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        m: usize,
+        horizon: usize,
+        out: &mut [f64],
+    ) -> Result<(), BoxError>;
+}

@@ -1,0 +1,34 @@
+//! # hetbo-mppi
+//!
+//! Model predictive path integral control as in §III-B of the paper
+//! (Williams et al.'s information-theoretic MPPI):
+//!
+//! * M rollouts over a horizon T of v = a* + ε, ε ~ N(0, σ_ε²) per action
+//!   dimension, clamped to the action bounds; the clamped noise is the one
+//!   used below.
+//! * Cost of a rollout C = φ(s_T) + Σ_t c(s_t, a_t, t) (eq. 1), with the
+//!   running cost summed over the T predicted states.
+//! * Weights (eq. 2) w ∝ exp(−(C + (λ/σ_ε²) Σ a*·v)/λ), computed after
+//!   subtracting the minimum so that the exponent never overflows.
+//! * Update a* ← a* + Σ_j w_j ε_j, apply a*₀, shift and append zero (or the
+//!   last action).
+//!
+//! The crate is pure numerics: [`Dynamics`] and [`Cost`] are the seams
+//! through which Lua costs and remote simulators come in. The built-in
+//! models in [`models`] are the single definition of each model.
+
+#![warn(missing_docs)]
+
+pub mod cost;
+pub mod dynamics;
+pub mod error;
+pub mod model;
+pub mod models;
+mod mppi;
+
+pub use cost::{Cost, CostBatch, FnCost};
+pub use dynamics::Dynamics;
+pub use error::{BoxError, MppiError, Result};
+pub use model::{check_rollout_dims, Model, ModelDynamics};
+pub use models::{Acrobot, Builtin, CartPole, Pendulum, Unicycle, BUILTIN_NAMES};
+pub use mppi::{Mppi, MppiParams, Tail, ValidParams};

@@ -1,0 +1,106 @@
+//! Built-in step models and the adapter that rolls them out in parallel.
+
+use crate::dynamics::Dynamics;
+use crate::error::{BoxError, MppiError, Result};
+use rayon::prelude::*;
+
+/// A deterministic discrete-time model s' = f(s, a) with one step of `dt`.
+///
+/// This is the single definition of each built-in model: the in-process
+/// controller, `hetbo sim` and the FMU export all call it.
+pub trait Model: Send + Sync {
+    /// Short lower-case name (`pendulum`, `cartpole`, …).
+    fn name(&self) -> &'static str;
+    /// State length.
+    fn state_dim(&self) -> usize;
+    /// Action length.
+    fn action_dim(&self) -> usize;
+    /// Step length in seconds.
+    fn dt(&self) -> f64;
+    /// Names of the state entries, in order.
+    fn state_names(&self) -> &'static [&'static str];
+    /// Names of the action entries, in order.
+    fn action_names(&self) -> &'static [&'static str];
+    /// Lower and upper action bounds.
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>);
+    /// The nominal initial state (before any randomisation).
+    fn initial_state(&self) -> Vec<f64>;
+    /// Half-width of the uniform initial-state randomisation per entry, as
+    /// the Gymnasium environment does it.
+    fn init_spread(&self) -> Vec<f64>;
+    /// One step: writes f(state, action) into `next`. The action is clamped
+    /// to the bounds inside.
+    fn step(&self, state: &[f64], action: &[f64], next: &mut [f64]);
+}
+
+/// Rolls out a [`Model`] for MPPI, one rollout per rayon task.
+///
+/// Each rollout is independent, so the result does not depend on the thread
+/// count.
+pub struct ModelDynamics<M>(pub M);
+
+impl<M: Model> Dynamics for ModelDynamics<M> {
+    fn state_dim(&self) -> usize {
+        self.0.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.0.action_dim()
+    }
+    fn dt(&self) -> f64 {
+        self.0.dt()
+    }
+    fn rollout(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        m: usize,
+        horizon: usize,
+        out: &mut [f64],
+    ) -> Result<(), BoxError> {
+        let (nx, nu) = (self.0.state_dim(), self.0.action_dim());
+        check_rollout_dims(state, controls, out, m, horizon, nx, nu, nx)?;
+        // Small batches are faster on one thread than through rayon's queue.
+        let chunk = if m * horizon < 2048 { m } else { 8.max(m / 64) };
+        out.par_chunks_mut(chunk * horizon * nx)
+            .zip(controls.par_chunks(chunk * horizon * nu))
+            .for_each(|(o, u)| {
+                let rows = o.len() / (horizon * nx);
+                let mut cur = vec![0.0; nx];
+                for j in 0..rows {
+                    cur.copy_from_slice(state);
+                    for i in 0..horizon {
+                        let k = j * horizon + i;
+                        let next = &mut o[k * nx..(k + 1) * nx];
+                        self.0.step(&cur, &u[k * nu..(k + 1) * nu], next);
+                        cur.copy_from_slice(next);
+                    }
+                }
+            });
+        Ok(())
+    }
+}
+
+/// Shared length checks for rollout implementations.
+#[allow(clippy::too_many_arguments)]
+pub fn check_rollout_dims(
+    state: &[f64],
+    controls: &[f64],
+    out: &[f64],
+    m: usize,
+    horizon: usize,
+    nx: usize,
+    nu: usize,
+    no: usize,
+) -> Result<()> {
+    let want = [
+        ("rollout start state", nx, state.len()),
+        ("rollout controls", m * horizon * nu, controls.len()),
+        ("rollout output", m * horizon * no, out.len()),
+    ];
+    for (what, expected, got) in want {
+        if expected != got {
+            return Err(MppiError::Dim { what, expected, got });
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,416 @@
+//! The built-in models. Each is defined once, here; `hetbo sim` serves these
+//! same structs over Zenoh and `rust/fmu` exports them as FMUs.
+
+use crate::error::{MppiError, Result};
+use crate::model::Model;
+use std::f64::consts::PI;
+
+#[inline]
+fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
+    // NaN actions become the lower bound's sign-neutral zero, never NaN state.
+    if x.is_nan() {
+        0.0
+    } else {
+        x.clamp(lo, hi)
+    }
+}
+
+/// Wraps an angle into [-π, π).
+#[inline]
+pub fn wrap_angle(x: f64) -> f64 {
+    (x + PI).rem_euclid(2.0 * PI) - PI
+}
+
+/// Gymnasium `Pendulum-v1` with its constants.
+///
+/// State `[θ, θ̇]`, θ = 0 upright, counter-clockwise positive; action `[u]`,
+/// torque in [-2, 2] N·m. Semi-implicit Euler with dt = 0.05 s, as Gymnasium:
+///
+/// θ̇' = clip(θ̇ + (3g/(2l)·sin θ + 3/(m l²)·u)·dt, ±8), θ' = θ + θ̇'·dt,
+/// with g = 10, m = 1, l = 1. θ is not wrapped (the cost uses cos θ).
+#[derive(Debug, Clone, Copy)]
+pub struct Pendulum {
+    /// Gravity (m/s²).
+    pub g: f64,
+    /// Mass (kg).
+    pub m: f64,
+    /// Length (m).
+    pub l: f64,
+    /// Step (s).
+    pub dt: f64,
+    /// Speed limit (rad/s).
+    pub max_speed: f64,
+    /// Torque limit (N·m).
+    pub max_torque: f64,
+}
+
+impl Default for Pendulum {
+    fn default() -> Self {
+        Self { g: 10.0, m: 1.0, l: 1.0, dt: 0.05, max_speed: 8.0, max_torque: 2.0 }
+    }
+}
+
+impl Model for Pendulum {
+    fn name(&self) -> &'static str {
+        "pendulum"
+    }
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        &["theta", "theta_dot"]
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        &["torque"]
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![-self.max_torque], vec![self.max_torque])
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        vec![PI, 0.0]
+    }
+    fn init_spread(&self) -> Vec<f64> {
+        vec![PI, 1.0]
+    }
+    #[inline]
+    fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        let u = clamp(a[0], -self.max_torque, self.max_torque);
+        let (th, thdot) = (s[0], s[1]);
+        let acc = 3.0 * self.g / (2.0 * self.l) * th.sin() + 3.0 / (self.m * self.l * self.l) * u;
+        let w = (thdot + acc * self.dt).clamp(-self.max_speed, self.max_speed);
+        next[0] = th + w * self.dt;
+        next[1] = w;
+    }
+}
+
+/// Gymnasium `CartPole-v1` physics with a continuous force.
+///
+/// State `[x, ẋ, θ, θ̇]`, θ = 0 upright; action `[F]` in [-10, 10] N
+/// (Gymnasium's `force_mag`). Constants g = 9.8, m_c = 1.0, m_p = 0.1,
+/// half-length l = 0.5, τ = 0.02 s, explicit Euler as Gymnasium's default:
+///
+/// tmp = (F + m_p l θ̇² sin θ)/(m_c + m_p),
+/// θ̈ = (g sin θ − cos θ · tmp) / (l (4/3 − m_p cos²θ/(m_c + m_p))),
+/// ẍ = tmp − m_p l θ̈ cos θ/(m_c + m_p).
+#[derive(Debug, Clone, Copy)]
+pub struct CartPole {
+    /// Gravity (m/s²).
+    pub g: f64,
+    /// Cart mass (kg).
+    pub m_cart: f64,
+    /// Pole mass (kg).
+    pub m_pole: f64,
+    /// Half pole length (m).
+    pub half_length: f64,
+    /// Force limit (N).
+    pub force_mag: f64,
+    /// Step (s).
+    pub tau: f64,
+}
+
+impl Default for CartPole {
+    fn default() -> Self {
+        Self { g: 9.8, m_cart: 1.0, m_pole: 0.1, half_length: 0.5, force_mag: 10.0, tau: 0.02 }
+    }
+}
+
+impl Model for CartPole {
+    fn name(&self) -> &'static str {
+        "cartpole"
+    }
+    fn state_dim(&self) -> usize {
+        4
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn dt(&self) -> f64 {
+        self.tau
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        &["x", "x_dot", "theta", "theta_dot"]
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        &["force"]
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![-self.force_mag], vec![self.force_mag])
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        vec![0.0; 4]
+    }
+    fn init_spread(&self) -> Vec<f64> {
+        vec![0.05; 4]
+    }
+    #[inline]
+    fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        let f = clamp(a[0], -self.force_mag, self.force_mag);
+        let (x, xd, th, thd) = (s[0], s[1], s[2], s[3]);
+        let total = self.m_cart + self.m_pole;
+        let pml = self.m_pole * self.half_length;
+        let (sin, cos) = th.sin_cos();
+        let tmp = (f + pml * thd * thd * sin) / total;
+        let thacc = (self.g * sin - cos * tmp)
+            / (self.half_length * (4.0 / 3.0 - self.m_pole * cos * cos / total));
+        let xacc = tmp - pml * thacc * cos / total;
+        next[0] = x + self.tau * xd;
+        next[1] = xd + self.tau * xacc;
+        next[2] = th + self.tau * thd;
+        next[3] = thd + self.tau * thacc;
+    }
+}
+
+/// Gymnasium `Acrobot-v1` ("book" dynamics) with a continuous elbow torque.
+///
+/// State `[θ₁, θ₂, θ̇₁, θ̇₂]`, θ₁ = 0 hanging down, θ₂ relative to link 1;
+/// action `[τ]` in [-1, 1] N·m on the elbow. Constants l₁ = l₂ = 1, m₁ = m₂ = 1,
+/// l_c1 = l_c2 = 0.5, I₁ = I₂ = 1, g = 9.8, dt = 0.2 s, one RK4 step per dt as
+/// Gymnasium; afterwards the angles are wrapped into [-π, π) and the speeds
+/// clipped to ±4π and ±9π.
+#[derive(Debug, Clone, Copy)]
+pub struct Acrobot {
+    /// Step (s).
+    pub dt: f64,
+    /// Torque limit (N·m).
+    pub max_torque: f64,
+}
+
+impl Default for Acrobot {
+    fn default() -> Self {
+        Self { dt: 0.2, max_torque: 1.0 }
+    }
+}
+
+impl Acrobot {
+    const L1: f64 = 1.0;
+    const M1: f64 = 1.0;
+    const M2: f64 = 1.0;
+    const LC1: f64 = 0.5;
+    const LC2: f64 = 0.5;
+    const I1: f64 = 1.0;
+    const I2: f64 = 1.0;
+    const G: f64 = 9.8;
+    const MAX_VEL_1: f64 = 4.0 * PI;
+    const MAX_VEL_2: f64 = 9.0 * PI;
+
+    /// Time derivative of `[θ₁, θ₂, θ̇₁, θ̇₂]` under torque `tau`.
+    #[inline]
+    pub fn derivs(s: [f64; 4], tau: f64) -> [f64; 4] {
+        let (m1, m2, l1, lc1, lc2, i1, i2, g) =
+            (Self::M1, Self::M2, Self::L1, Self::LC1, Self::LC2, Self::I1, Self::I2, Self::G);
+        let [t1, t2, dt1, dt2] = s;
+        let d1 = m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * t2.cos()) + i1 + i2;
+        let d2 = m2 * (lc2 * lc2 + l1 * lc2 * t2.cos()) + i2;
+        let phi2 = m2 * lc2 * g * (t1 + t2 - PI / 2.0).cos();
+        let phi1 = -m2 * l1 * lc2 * dt2 * dt2 * t2.sin()
+            - 2.0 * m2 * l1 * lc2 * dt2 * dt1 * t2.sin()
+            + (m1 * lc1 + m2 * l1) * g * (t1 - PI / 2.0).cos()
+            + phi2;
+        let ddt2 = (tau + d2 / d1 * phi1 - m2 * l1 * lc2 * dt1 * dt1 * t2.sin() - phi2)
+            / (m2 * lc2 * lc2 + i2 - d2 * d2 / d1);
+        let ddt1 = -(d2 * ddt2 + phi1) / d1;
+        [dt1, dt2, ddt1, ddt2]
+    }
+}
+
+impl Model for Acrobot {
+    fn name(&self) -> &'static str {
+        "acrobot"
+    }
+    fn state_dim(&self) -> usize {
+        4
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        &["theta1", "theta2", "theta1_dot", "theta2_dot"]
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        &["elbow_torque"]
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![-self.max_torque], vec![self.max_torque])
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        vec![0.0; 4]
+    }
+    fn init_spread(&self) -> Vec<f64> {
+        vec![0.1; 4]
+    }
+    #[inline]
+    fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        let tau = clamp(a[0], -self.max_torque, self.max_torque);
+        let y0 = [s[0], s[1], s[2], s[3]];
+        let h = self.dt;
+        let add = |y: [f64; 4], k: [f64; 4], c: f64| {
+            [y[0] + c * k[0], y[1] + c * k[1], y[2] + c * k[2], y[3] + c * k[3]]
+        };
+        let k1 = Self::derivs(y0, tau);
+        let k2 = Self::derivs(add(y0, k1, h / 2.0), tau);
+        let k3 = Self::derivs(add(y0, k2, h / 2.0), tau);
+        let k4 = Self::derivs(add(y0, k3, h), tau);
+        for i in 0..4 {
+            next[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        next[0] = wrap_angle(next[0]);
+        next[1] = wrap_angle(next[1]);
+        next[2] = next[2].clamp(-Self::MAX_VEL_1, Self::MAX_VEL_1);
+        next[3] = next[3].clamp(-Self::MAX_VEL_2, Self::MAX_VEL_2);
+    }
+}
+
+/// Kinematic unicycle, the model MPPI rolls out for a skid-steer robot.
+///
+/// State `[x, y, ψ, v, ω]` (position in m, heading in rad, and the speeds
+/// being applied); action `[v, ω]`, forward speed in [-1, 1] m/s and yaw rate
+/// in [-2, 2] rad/s. Exact integration of a constant (v, ω) over dt = 0.02 s:
+/// x' = x + v·dt·cos(ψ + ω dt/2)·sinc(ω dt/2), likewise y with sin, ψ' = ψ + ω dt.
+/// It ignores wheel slip: the point of the robot experiment is that the plant
+/// is not this model.
+#[derive(Debug, Clone, Copy)]
+pub struct Unicycle {
+    /// Step (s).
+    pub dt: f64,
+    /// Speed limit (m/s).
+    pub max_v: f64,
+    /// Yaw-rate limit (rad/s).
+    pub max_omega: f64,
+}
+
+impl Default for Unicycle {
+    fn default() -> Self {
+        Self { dt: 0.02, max_v: 1.0, max_omega: 2.0 }
+    }
+}
+
+impl Model for Unicycle {
+    fn name(&self) -> &'static str {
+        "unicycle"
+    }
+    fn state_dim(&self) -> usize {
+        5
+    }
+    fn action_dim(&self) -> usize {
+        2
+    }
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        &["x", "y", "yaw", "v", "omega"]
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        &["v", "omega"]
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![-self.max_v, -self.max_omega], vec![self.max_v, self.max_omega])
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        vec![0.0; 5]
+    }
+    fn init_spread(&self) -> Vec<f64> {
+        vec![0.0; 5]
+    }
+    #[inline]
+    fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        let v = clamp(a[0], -self.max_v, self.max_v);
+        let w = clamp(a[1], -self.max_omega, self.max_omega);
+        let half = 0.5 * w * self.dt;
+        let sinc = if half.abs() < 1e-9 { 1.0 } else { half.sin() / half };
+        let dist = v * self.dt * sinc;
+        let mid = s[2] + half;
+        next[0] = s[0] + dist * mid.cos();
+        next[1] = s[1] + dist * mid.sin();
+        next[2] = s[2] + w * self.dt;
+        next[3] = v;
+        next[4] = w;
+    }
+}
+
+/// Any built-in model, chosen by name at run time.
+#[derive(Debug, Clone, Copy)]
+pub enum Builtin {
+    /// [`Pendulum`].
+    Pendulum(Pendulum),
+    /// [`CartPole`].
+    CartPole(CartPole),
+    /// [`Acrobot`].
+    Acrobot(Acrobot),
+    /// [`Unicycle`].
+    Unicycle(Unicycle),
+}
+
+/// Names accepted by [`Builtin::from_name`].
+pub const BUILTIN_NAMES: [&str; 4] = ["pendulum", "cartpole", "acrobot", "unicycle"];
+
+impl Builtin {
+    /// The model called `name`, with its default constants.
+    pub fn from_name(name: &str) -> Result<Self> {
+        Ok(match name {
+            "pendulum" => Self::Pendulum(Pendulum::default()),
+            "cartpole" => Self::CartPole(CartPole::default()),
+            "acrobot" => Self::Acrobot(Acrobot::default()),
+            "unicycle" => Self::Unicycle(Unicycle::default()),
+            other => return Err(MppiError::UnknownModel(other.to_string())),
+        })
+    }
+
+    fn inner(&self) -> &dyn Model {
+        match self {
+            Self::Pendulum(m) => m,
+            Self::CartPole(m) => m,
+            Self::Acrobot(m) => m,
+            Self::Unicycle(m) => m,
+        }
+    }
+}
+
+impl Model for Builtin {
+    fn name(&self) -> &'static str {
+        self.inner().name()
+    }
+    fn state_dim(&self) -> usize {
+        self.inner().state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.inner().action_dim()
+    }
+    fn dt(&self) -> f64 {
+        self.inner().dt()
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        self.inner().state_names()
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        self.inner().action_names()
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.inner().action_bounds()
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        self.inner().initial_state()
+    }
+    fn init_spread(&self) -> Vec<f64> {
+        self.inner().init_spread()
+    }
+    #[inline]
+    fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        // Match once per call; the arms inline the concrete step.
+        match self {
+            Self::Pendulum(m) => m.step(s, a, next),
+            Self::CartPole(m) => m.step(s, a, next),
+            Self::Acrobot(m) => m.step(s, a, next),
+            Self::Unicycle(m) => m.step(s, a, next),
+        }
+    }
+}
