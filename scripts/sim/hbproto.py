@@ -1,0 +1,544 @@
+"""hetbo wire protocol, version 1 (docs/protocol.md), for Python simulators.
+
+This module is the Python half of the contract whose Rust half is
+`rust/link`: the frame codec, request validation, the Zenoh session and key
+configuration (pubsub.toml), a queryable server that dispatches the four
+operations to a simulator object, and a small client used by tests and
+benchmarks.
+
+Frame: ``b"HB"``, u16 LE version, u32 LE header length H, H bytes of UTF-8
+JSON header, then the arrays named in ``header["arrays"]`` as packed f64 LE.
+Bulk arrays are decoded with ``numpy.frombuffer`` and encoded with
+``ndarray.tobytes`` — never a per-element loop.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import secrets
+import signal
+import struct
+import sys
+import threading
+import time
+import tomllib
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+MAGIC = b"HB"
+VERSION = 1
+_PREFIX = struct.Struct("<2sHI")
+
+#: Error codes of docs/protocol.md §error.
+ERROR_CODES = ("bad_frame", "version", "bad_request", "unsupported", "not_reset", "internal")
+
+#: Default key expressions of docs/protocol.md §Key expressions.
+DEFAULT_KEYS = {
+    "describe": "hetbo/sim/{name}/{instance}/describe",
+    "reset": "hetbo/sim/{name}/{instance}/reset",
+    "step": "hetbo/sim/{name}/{instance}/step",
+    "rollout": "hetbo/sim/{name}/{instance}/rollout",
+    "liveliness": "hetbo/alive/{name}/{instance}",
+}
+
+
+class ProtocolError(Exception):
+    """A request or reply that breaks the protocol; becomes an ``error`` reply."""
+
+    def __init__(self, code: str, message: str):
+        assert code in ERROR_CODES, code
+        super().__init__(f"{code}: {message}")
+        self.code = code
+        self.message = message
+
+
+class RemoteError(Exception):
+    """An ``error`` reply received by :class:`Client`."""
+
+    def __init__(self, op: str, code: str, message: str):
+        super().__init__(f"{op}: remote error {code}: {message}")
+        self.op = op
+        self.code = code
+        self.message = message
+
+
+# --------------------------------------------------------------------------
+# Frame codec
+
+
+@dataclass
+class Frame:
+    """A decoded frame: the JSON header (without ``arrays``) and the arrays."""
+
+    op: str
+    fields: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+    order: list[str] = field(default_factory=list)
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"non-finite number {name} in header (JSON has no NaN/Infinity)")
+
+
+def encode(op: str, fields: dict[str, Any] | None = None,
+           arrays: list[tuple[str, np.ndarray]] | None = None) -> bytes:
+    """Encodes one frame. ``arrays`` are written in order as f64 LE."""
+    arrays = arrays or []
+    blobs = []
+    specs = []
+    for name, a in arrays:
+        a = np.ascontiguousarray(a, dtype="<f8")
+        specs.append([name, list(a.shape)])
+        blobs.append(a.tobytes())
+    header = {"op": op, "arrays": specs}
+    if fields:
+        for k in fields:
+            if k in ("op", "arrays"):
+                raise ValueError(f"header field {k!r} is reserved")
+        header.update(fields)
+    hbytes = json.dumps(header, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    return b"".join([_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, *blobs])
+
+
+def encode_error(code: str, message: str) -> bytes:
+    """An ``error`` frame."""
+    return encode("error", {"code": code, "message": message})
+
+
+def decode(buf: bytes | bytearray | memoryview) -> Frame:
+    """Decodes one frame, checking magic, version, header and payload length.
+
+    Raises :class:`ProtocolError` with code ``bad_frame`` or ``version``.
+    """
+    mv = memoryview(buf)
+    if mv.nbytes < _PREFIX.size:
+        raise ProtocolError("bad_frame", f"frame is {mv.nbytes} bytes, shorter than the 8-byte prefix")
+    magic, version, hlen = _PREFIX.unpack_from(mv, 0)
+    if magic != MAGIC:
+        raise ProtocolError("bad_frame", f"frame starts with {bytes(magic)!r}, expected magic b'HB'")
+    if version != VERSION:
+        raise ProtocolError("version", f"frame has protocol version {version}, this simulator speaks version {VERSION}")
+    if _PREFIX.size + hlen > mv.nbytes:
+        raise ProtocolError("bad_frame", f"header length {hlen} runs past the end of the {mv.nbytes}-byte frame")
+    try:
+        header = json.loads(bytes(mv[8:8 + hlen]).decode("utf-8"), parse_constant=_reject_constant)
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ProtocolError("bad_frame", f"header is not valid UTF-8 JSON: {e}") from None
+    if not isinstance(header, dict):
+        raise ProtocolError("bad_frame", f"header is a JSON {type(header).__name__}, expected an object")
+    op = header.pop("op", None)
+    if not isinstance(op, str):
+        raise ProtocolError("bad_frame", "header has no string field 'op'")
+    specs = header.pop("arrays", None)
+    if not isinstance(specs, list):
+        raise ProtocolError("bad_frame", f"{op}: header has no list field 'arrays'")
+    arrays: dict[str, np.ndarray] = {}
+    order: list[str] = []
+    offset = 8 + hlen
+    shapes = []
+    total = 0
+    for i, spec in enumerate(specs):
+        if (not isinstance(spec, list) or len(spec) != 2 or not isinstance(spec[0], str)
+                or not isinstance(spec[1], list)
+                or not all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in spec[1])):
+            raise ProtocolError("bad_frame", f"{op}: arrays[{i}] is {json.dumps(spec)}, expected [name, [non-negative ints]]")
+        name, shape = spec
+        if name in arrays or name in order:
+            raise ProtocolError("bad_frame", f"{op}: array {name!r} is declared twice")
+        n = math.prod(shape)
+        shapes.append((name, tuple(shape), n))
+        order.append(name)
+        total += n
+    if mv.nbytes - offset != 8 * total:
+        raise ProtocolError(
+            "bad_frame",
+            f"{op}: payload is {mv.nbytes - offset} bytes but the arrays declare {8 * total} bytes")
+    for name, shape, n in shapes:
+        arrays[name] = np.frombuffer(mv, dtype="<f8", count=n, offset=offset).reshape(shape)
+        offset += 8 * n
+    return Frame(op=op, fields=header, arrays=arrays, order=order)
+
+
+# --------------------------------------------------------------------------
+# Request validation (simulator side)
+
+
+def check_fields(frame: Frame, allowed: set[str], required: set[str]) -> None:
+    """Rejects unknown and missing header fields for ``frame.op``."""
+    unknown = sorted(set(frame.fields) - allowed)
+    if unknown:
+        raise ProtocolError("bad_request", f"{frame.op}: unknown header field(s) {', '.join(map(repr, unknown))}"
+                            f" (allowed: {', '.join(sorted(allowed | {'op', 'arrays'}))})")
+    missing = sorted(required - set(frame.fields))
+    if missing:
+        raise ProtocolError("bad_request", f"{frame.op}: missing header field(s) {', '.join(map(repr, missing))}")
+
+
+def check_arrays(frame: Frame, expected: list[tuple[str, tuple[int | None, ...]]]) -> None:
+    """Checks array names, order and shapes; ``None`` in a shape matches any size.
+
+    Also rejects non-finite numbers (action, state and controls arrays must be finite).
+    """
+    names = [n for n, _ in expected]
+    if frame.order != names:
+        raise ProtocolError("bad_request", f"{frame.op}: arrays are {frame.order}, expected {names}")
+    for name, shape in expected:
+        got = frame.arrays[name].shape
+        if len(got) != len(shape) or any(s is not None and s != g for s, g in zip(shape, got)):
+            want = [("*" if s is None else s) for s in shape]
+            raise ProtocolError("bad_request", f"{frame.op}: {name} has shape {list(got)}, expected {want}")
+        a = frame.arrays[name]
+        if a.size and not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a))[0].tolist()
+            raise ProtocolError("bad_request", f"{frame.op}: {name} has a non-finite number at index {bad}"
+                                f" ({float(a[tuple(bad)])})")
+
+
+def parse_seed(frame: Frame) -> int | None:
+    """The ``seed`` of a reset request: an unsigned 64-bit integer or null."""
+    seed = frame.fields["seed"]
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+        raise ProtocolError("bad_request", f"reset: seed is {json.dumps(seed)}, expected an unsigned 64-bit integer or null")
+    return seed
+
+
+# --------------------------------------------------------------------------
+# Configuration: pubsub.toml and command-line flags
+
+
+def repo_root() -> Path:
+    return Path(__file__).resolve().parents[2]
+
+
+@dataclass
+class LinkConfig:
+    """Zenoh session settings and key templates."""
+
+    mode: str = "peer"
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    multicast: bool = False
+    keys: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_KEYS))
+    raw: dict[str, Any] = field(default_factory=dict)
+
+    def key(self, channel: str, name: str, instance: str) -> str:
+        return self.keys[channel].format(name=name, instance=instance)
+
+
+def _dig(d: dict, *path: str) -> Any:
+    for p in path:
+        if not isinstance(d, dict) or p not in d:
+            return None
+        d = d[p]
+    return d
+
+
+def load_config(path: str | os.PathLike | None) -> LinkConfig:
+    """Reads session settings and key templates from pubsub.toml.
+
+    Missing file → the defaults of docs/protocol.md. Only the sections the
+    bridges need are read (``[session]``, ``[keys]``); others are left to
+    their owners. A present but malformed file is an error, never ignored.
+    """
+    cfg = LinkConfig()
+    if path is None:
+        default = repo_root() / "pubsub.toml"
+        if not default.exists():
+            return cfg
+        path = default
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SystemExit(f"config: {path} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise SystemExit(f"config: {path} is not valid TOML: {e}") from None
+    cfg.raw = raw
+    sess = raw.get("session", {})
+    if not isinstance(sess, dict):
+        raise SystemExit(f"config: {path}: [session] must be a table")
+    for key, attr in (("connect", "connect"), ("listen", "listen")):
+        v = sess.get(key)
+        if v is not None:
+            if not isinstance(v, list) or not all(isinstance(e, str) for e in v):
+                raise SystemExit(f"config: {path}: session.{key} must be a list of endpoint strings")
+            setattr(cfg, attr, list(v))
+    if isinstance(sess.get("mode"), str):
+        cfg.mode = sess["mode"]
+    if isinstance(sess.get("multicast_scouting"), bool):
+        cfg.multicast = sess["multicast_scouting"]
+    keys = raw.get("keys", {})
+    if isinstance(keys, dict):
+        for ch in DEFAULT_KEYS:
+            v = keys.get(ch)
+            if v is None:
+                v = _dig(keys, "sim", ch)
+            if isinstance(v, str):
+                cfg.keys[ch] = v
+    return cfg
+
+
+def add_link_args(p: argparse.ArgumentParser) -> None:
+    """Flags shared by every bridge."""
+    p.add_argument("--config", help="pubsub.toml to read (default: <repo>/pubsub.toml if it exists)")
+    p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)")
+    p.add_argument("--name", help="plant/model name used in the key expressions")
+    p.add_argument("--instance", help="instance id in the key expressions (default: random 8 hex digits)")
+
+
+def link_config_from_args(args: argparse.Namespace) -> LinkConfig:
+    cfg = load_config(args.config)
+    if args.connect is not None:
+        cfg.connect = args.connect
+    if args.listen is not None:
+        cfg.listen = args.listen
+    return cfg
+
+
+def open_session(cfg: LinkConfig):
+    """One Zenoh peer session on explicit endpoints, multicast scouting off."""
+    import zenoh
+
+    zc = zenoh.Config()
+    zc.insert_json5("mode", json.dumps(cfg.mode))
+    zc.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast))
+    zc.insert_json5("connect/endpoints", json.dumps(cfg.connect))
+    zc.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    return zenoh.open(zc)
+
+
+# --------------------------------------------------------------------------
+# Server
+
+
+class Simulator:
+    """What a bridge implements. All arrays are float64 numpy arrays.
+
+    ``describe()`` returns the describe fields (without op/arrays). ``reset``
+    returns ``(obs, state, t)``; ``step`` returns ``(obs, state, t, reward,
+    terminated, truncated)``; ``rollout`` returns obs of shape (M, T, obs_dim).
+    Raise :class:`ProtocolError` for a request the simulator refuses.
+    """
+
+    def describe(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def reset(self, seed: int | None):
+        raise NotImplementedError
+
+    def step(self, action: np.ndarray):
+        raise NotImplementedError
+
+    def rollout(self, state: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        raise ProtocolError("unsupported", "rollout: this simulator does not serve rollouts")
+
+    def close(self) -> None:
+        pass
+
+
+class Server:
+    """Serves a :class:`Simulator` on the four queryables + a liveliness token.
+
+    Every request is answered: a valid one with its reply, anything else with
+    an ``error`` frame; the server keeps serving after errors. Requests are
+    handled one at a time (a lock), so a step never races a reset.
+    """
+
+    def __init__(self, sim: Simulator, session, cfg: LinkConfig, name: str, instance: str | None = None,
+                 log: Callable[[str], None] | None = None):
+        self.sim = sim
+        self.session = session
+        self.cfg = cfg
+        self.name = name
+        self.instance = instance or secrets.token_hex(4)
+        self.log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+        self.lock = threading.Lock()
+        self.is_reset = False
+        self.desc = dict(sim.describe())
+        self.desc["name"] = name
+        self.desc["instance"] = self.instance
+        self._queryables = []
+        self._token = None
+
+    def keys(self) -> dict[str, str]:
+        return {ch: self.cfg.key(ch, self.name, self.instance) for ch in DEFAULT_KEYS}
+
+    def start(self) -> None:
+        keys = self.keys()
+        for op in ("describe", "reset", "step", "rollout"):
+            self._queryables.append(self.session.declare_queryable(keys[op], self._make_handler(op)))
+        self._token = self.session.liveliness().declare_token(keys["liveliness"])
+
+    def stop(self) -> None:
+        for q in self._queryables:
+            q.undeclare()
+        self._queryables.clear()
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+
+    def _make_handler(self, channel: str):
+        def handler(query):
+            try:
+                payload = query.payload
+                data = payload.to_bytes() if payload is not None else b""
+                reply = self.handle(channel, data)
+            except Exception as e:  # never let a request kill the callback thread
+                reply = encode_error("internal", f"{channel}: {type(e).__name__}: {e}")
+            try:
+                query.reply(query.key_expr, reply)
+            except Exception as e:
+                self.log(f"{channel}: could not send reply: {e}")
+        return handler
+
+    def handle(self, channel: str, data: bytes) -> bytes:
+        """Decodes, validates and dispatches one request; returns the reply frame."""
+        try:
+            frame = decode(data)
+            if frame.op != channel:
+                raise ProtocolError("bad_request", f"request with op {frame.op!r} sent to the {channel} key")
+            with self.lock:
+                return self._dispatch(frame)
+        except ProtocolError as e:
+            return encode_error(e.code, e.message)
+        except Exception as e:
+            self.log(f"{channel}: internal error\n{traceback.format_exc()}")
+            return encode_error("internal", f"{channel}: {type(e).__name__}: {e}")
+
+    def _dispatch(self, frame: Frame) -> bytes:
+        d = self.desc
+        if frame.op == "describe":
+            check_fields(frame, set(), set())
+            check_arrays(frame, [])
+            return encode("describe", {k: v for k, v in d.items()})
+        if frame.op == "reset":
+            check_fields(frame, {"seed"}, {"seed"})
+            check_arrays(frame, [])
+            seed = parse_seed(frame)
+            obs, state, t = self.sim.reset(seed)
+            self.is_reset = True
+            return encode("reset", {"t": float(t)}, [("obs", obs), ("state", state)])
+        if frame.op == "step":
+            check_fields(frame, set(), set())
+            check_arrays(frame, [("action", (d["action_dim"],))])
+            if not self.is_reset:
+                raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
+            obs, state, t, reward, term, trunc = self.sim.step(frame.arrays["action"])
+            return encode("step", {"t": float(t), "reward": None if reward is None else float(reward),
+                                   "terminated": bool(term), "truncated": bool(trunc)},
+                          [("obs", obs), ("state", state)])
+        if frame.op == "rollout":
+            check_fields(frame, set(), set())
+            if not d.get("rollout", False):
+                # Explain the reason the simulator gave at describe time when it has one.
+                raise ProtocolError("unsupported", self.sim.rollout_unsupported_reason()
+                                    if hasattr(self.sim, "rollout_unsupported_reason")
+                                    else "rollout: this simulator does not serve rollouts")
+            check_arrays(frame, [("state", (d["state_dim"],)), ("controls", (None, None, d["action_dim"]))])
+            obs = self.sim.rollout(frame.arrays["state"], frame.arrays["controls"])
+            return encode("rollout", None, [("obs", obs)])
+        raise ProtocolError("bad_request", f"unknown op {frame.op!r}")
+
+
+def serve_forever(server: Server, ready_extra: dict[str, Any] | None = None) -> None:
+    """Starts the server, prints one ``ready`` JSON line on stdout, waits for SIGINT/SIGTERM."""
+    stop = threading.Event()
+
+    def on_signal(signum, _frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    server.start()
+    info = {"ready": True, "name": server.name, "instance": server.instance, "keys": server.keys(),
+            "pid": os.getpid()}
+    if ready_extra:
+        info.update(ready_extra)
+    print(json.dumps(info), flush=True)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        server.stop()
+        server.sim.close()
+        server.session.close()
+
+
+# --------------------------------------------------------------------------
+# Client (tests, benchmarks)
+
+
+class Client:
+    """Lockstep client of one simulator instance."""
+
+    def __init__(self, session, cfg: LinkConfig, name: str, instance: str, timeout: float = 10.0):
+        self.session = session
+        self.timeout = timeout
+        self.keys = {ch: cfg.key(ch, name, instance) for ch in DEFAULT_KEYS}
+
+    def request_raw(self, channel: str, payload: bytes, timeout: float | None = None) -> bytes:
+        replies = self.session.get(self.keys[channel], payload=payload,
+                                   timeout=self.timeout if timeout is None else timeout)
+        for reply in replies:
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+            raise RemoteError(channel, "zenoh", reply.err.payload.to_string())
+        raise TimeoutError(f"{channel}: no reply from {self.keys[channel]} within {self.timeout} s")
+
+    def request(self, channel: str, fields=None, arrays=None) -> Frame:
+        f = decode(self.request_raw(channel, encode(channel, fields, arrays)))
+        if f.op == "error":
+            raise RemoteError(channel, f.fields.get("code", "?"), f.fields.get("message", ""))
+        if f.op != channel:
+            raise ProtocolError("bad_frame", f"{channel}: reply has op {f.op!r}")
+        return f
+
+    def describe(self) -> dict[str, Any]:
+        return self.request("describe").fields
+
+    def reset(self, seed: int | None = None) -> Frame:
+        return self.request("reset", {"seed": seed})
+
+    def step(self, action) -> Frame:
+        return self.request("step", None, [("action", np.asarray(action, dtype=float).reshape(-1))])
+
+    def rollout(self, state, controls) -> np.ndarray:
+        f = self.request("rollout", None, [("state", np.asarray(state, dtype=float)),
+                                           ("controls", np.asarray(controls, dtype=float))])
+        return f.arrays["obs"]
+
+
+def find_instances(session, name: str, timeout: float = 2.0) -> list[str]:
+    """Instance ids of live simulators called ``name`` (liveliness query)."""
+    out = []
+    for reply in session.liveliness().get(f"hetbo/alive/{name}/*", timeout=timeout):
+        if reply.ok is not None:
+            out.append(str(reply.ok.key_expr).rsplit("/", 1)[-1])
+    return out
+
+
+_NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+
+def check_name(name: str) -> str:
+    """A name usable as one key-expression chunk."""
+    if not _NAME_RE.match(name):
+        raise SystemExit(f"--name {name!r}: use letters, digits, '_' and '-' only (it becomes a key chunk)")
+    return name
+
+
+def now() -> float:
+    return time.perf_counter()
