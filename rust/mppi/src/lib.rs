@@ -20,6 +20,7 @@
 #![warn(missing_docs)]
 
 pub mod cost;
+pub mod costs;
 pub mod dynamics;
 pub mod error;
 pub mod model;

@@ -99,7 +99,11 @@ pub fn check_rollout_dims(
     ];
     for (what, expected, got) in want {
         if expected != got {
-            return Err(MppiError::Dim { what, expected, got });
+            return Err(MppiError::Dim {
+                what,
+                expected,
+                got,
+            });
         }
     }
     Ok(())

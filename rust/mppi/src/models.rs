@@ -7,7 +7,7 @@ use std::f64::consts::PI;
 
 #[inline]
 fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
-    // NaN actions become the lower bound's sign-neutral zero, never NaN state.
+    // A NaN action is applied as zero so that the state never becomes NaN.
     if x.is_nan() {
         0.0
     } else {
@@ -46,7 +46,14 @@ pub struct Pendulum {
 
 impl Default for Pendulum {
     fn default() -> Self {
-        Self { g: 10.0, m: 1.0, l: 1.0, dt: 0.05, max_speed: 8.0, max_torque: 2.0 }
+        Self {
+            g: 10.0,
+            m: 1.0,
+            l: 1.0,
+            dt: 0.05,
+            max_speed: 8.0,
+            max_torque: 2.0,
+        }
     }
 }
 
@@ -116,7 +123,14 @@ pub struct CartPole {
 
 impl Default for CartPole {
     fn default() -> Self {
-        Self { g: 9.8, m_cart: 1.0, m_pole: 0.1, half_length: 0.5, force_mag: 10.0, tau: 0.02 }
+        Self {
+            g: 9.8,
+            m_cart: 1.0,
+            m_pole: 0.1,
+            half_length: 0.5,
+            force_mag: 10.0,
+            tau: 0.02,
+        }
     }
 }
 
@@ -183,7 +197,10 @@ pub struct Acrobot {
 
 impl Default for Acrobot {
     fn default() -> Self {
-        Self { dt: 0.2, max_torque: 1.0 }
+        Self {
+            dt: 0.2,
+            max_torque: 1.0,
+        }
     }
 }
 
@@ -202,8 +219,16 @@ impl Acrobot {
     /// Time derivative of `[θ₁, θ₂, θ̇₁, θ̇₂]` under torque `tau`.
     #[inline]
     pub fn derivs(s: [f64; 4], tau: f64) -> [f64; 4] {
-        let (m1, m2, l1, lc1, lc2, i1, i2, g) =
-            (Self::M1, Self::M2, Self::L1, Self::LC1, Self::LC2, Self::I1, Self::I2, Self::G);
+        let (m1, m2, l1, lc1, lc2, i1, i2, g) = (
+            Self::M1,
+            Self::M2,
+            Self::L1,
+            Self::LC1,
+            Self::LC2,
+            Self::I1,
+            Self::I2,
+            Self::G,
+        );
         let [t1, t2, dt1, dt2] = s;
         let d1 = m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * t2.cos()) + i1 + i2;
         let d2 = m2 * (lc2 * lc2 + l1 * lc2 * t2.cos()) + i2;
@@ -253,7 +278,12 @@ impl Model for Acrobot {
         let y0 = [s[0], s[1], s[2], s[3]];
         let h = self.dt;
         let add = |y: [f64; 4], k: [f64; 4], c: f64| {
-            [y[0] + c * k[0], y[1] + c * k[1], y[2] + c * k[2], y[3] + c * k[3]]
+            [
+                y[0] + c * k[0],
+                y[1] + c * k[1],
+                y[2] + c * k[2],
+                y[3] + c * k[3],
+            ]
         };
         let k1 = Self::derivs(y0, tau);
         let k2 = Self::derivs(add(y0, k1, h / 2.0), tau);
@@ -289,7 +319,11 @@ pub struct Unicycle {
 
 impl Default for Unicycle {
     fn default() -> Self {
-        Self { dt: 0.02, max_v: 1.0, max_omega: 2.0 }
+        Self {
+            dt: 0.02,
+            max_v: 1.0,
+            max_omega: 2.0,
+        }
     }
 }
 
@@ -313,7 +347,10 @@ impl Model for Unicycle {
         &["v", "omega"]
     }
     fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
-        (vec![-self.max_v, -self.max_omega], vec![self.max_v, self.max_omega])
+        (
+            vec![-self.max_v, -self.max_omega],
+            vec![self.max_v, self.max_omega],
+        )
     }
     fn initial_state(&self) -> Vec<f64> {
         vec![0.0; 5]
@@ -326,7 +363,11 @@ impl Model for Unicycle {
         let v = clamp(a[0], -self.max_v, self.max_v);
         let w = clamp(a[1], -self.max_omega, self.max_omega);
         let half = 0.5 * w * self.dt;
-        let sinc = if half.abs() < 1e-9 { 1.0 } else { half.sin() / half };
+        let sinc = if half.abs() < 1e-9 {
+            1.0
+        } else {
+            half.sin() / half
+        };
         let dist = v * self.dt * sinc;
         let mid = s[2] + half;
         next[0] = s[0] + dist * mid.cos();

@@ -91,7 +91,11 @@ fn check_sigma(sigma: &[f64], nu: usize) -> Result<Vec<f64>> {
         1 => vec![sigma[0]; nu],
         n if n == nu => sigma.to_vec(),
         n => {
-            return Err(MppiError::Dim { what: "sigma (one per action dimension, or one)", expected: nu, got: n })
+            return Err(MppiError::Dim {
+                what: "sigma (one per action dimension, or one)",
+                expected: nu,
+                got: n,
+            })
         }
     };
     for &s in &sigma {
@@ -103,7 +107,15 @@ fn check_sigma(sigma: &[f64], nu: usize) -> Result<Vec<f64>> {
 impl MppiParams {
     /// Parameters with the bounds and tail left empty.
     pub fn new(lambda: f64, sigma: Vec<f64>, horizon: usize, rollouts: usize) -> Self {
-        Self { lambda, sigma, horizon, rollouts, action_lo: None, action_hi: None, tail: Tail::Zero }
+        Self {
+            lambda,
+            sigma,
+            horizon,
+            rollouts,
+            action_lo: None,
+            action_hi: None,
+            tail: Tail::Zero,
+        }
     }
 
     /// Sets the action bounds.
@@ -116,20 +128,33 @@ impl MppiParams {
     /// Checks every field for an action dimension `nu`.
     pub fn validate(&self, nu: usize) -> Result<ValidParams> {
         if nu == 0 {
-            return Err(MppiError::InvalidParam { name: "action_dim", reason: "must be ≥ 1".into() });
+            return Err(MppiError::InvalidParam {
+                name: "action_dim",
+                reason: "must be ≥ 1".into(),
+            });
         }
         check_positive("lambda", self.lambda)?;
         let sigma = check_sigma(&self.sigma, nu)?;
         if self.horizon == 0 {
-            return Err(MppiError::InvalidParam { name: "horizon", reason: "must be ≥ 1".into() });
+            return Err(MppiError::InvalidParam {
+                name: "horizon",
+                reason: "must be ≥ 1".into(),
+            });
         }
         if self.rollouts == 0 {
-            return Err(MppiError::InvalidParam { name: "rollouts", reason: "must be ≥ 1".into() });
+            return Err(MppiError::InvalidParam {
+                name: "rollouts",
+                reason: "must be ≥ 1".into(),
+            });
         }
         let bound = |b: &Option<Vec<f64>>, fill: f64, what: &'static str| -> Result<Vec<f64>> {
             match b {
                 None => Ok(vec![fill; nu]),
-                Some(v) if v.len() != nu => Err(MppiError::Dim { what, expected: nu, got: v.len() }),
+                Some(v) if v.len() != nu => Err(MppiError::Dim {
+                    what,
+                    expected: nu,
+                    got: v.len(),
+                }),
                 Some(v) if v.iter().any(|x| x.is_nan()) => Err(MppiError::InvalidParam {
                     name: what,
                     reason: "contains NaN".into(),
@@ -142,7 +167,10 @@ impl MppiParams {
         if let Some(d) = (0..nu).find(|&d| lo[d] >= hi[d]) {
             return Err(MppiError::InvalidParam {
                 name: "action bounds",
-                reason: format!("dimension {d}: lower {} is not below upper {}", lo[d], hi[d]),
+                reason: format!(
+                    "dimension {d}: lower {} is not below upper {}",
+                    lo[d], hi[d]
+                ),
             });
         }
         Ok(ValidParams {
@@ -248,7 +276,11 @@ impl Mppi {
     /// horizon overlaps it.
     pub fn set_params(&mut self, p: ValidParams) -> Result<()> {
         if p.action_dim() != self.p.action_dim() {
-            return Err(MppiError::Dim { what: "action dimension", expected: self.p.action_dim(), got: p.action_dim() });
+            return Err(MppiError::Dim {
+                what: "action dimension",
+                expected: self.p.action_dim(),
+                got: p.action_dim(),
+            });
         }
         self.p = p;
         self.resize();
@@ -262,6 +294,11 @@ impl Mppi {
     /// The (clamped) noise of the last step, `rollouts × horizon × action_dim`.
     pub fn last_noise(&self) -> &[f64] {
         &self.eps
+    }
+    /// The clamped perturbed controls v of the last step,
+    /// `rollouts × horizon × action_dim`.
+    pub fn last_controls(&self) -> &[f64] {
+        &self.controls
     }
     /// The normalised weights of the last step.
     pub fn weights(&self) -> &[f64] {
@@ -278,16 +315,32 @@ impl Mppi {
 
     /// One control step from `state`: sample, roll out, weigh, update, shift.
     /// Returns the action to apply.
-    pub fn step(&mut self, state: &[f64], dynamics: &dyn Dynamics, cost: &dyn Cost) -> Result<&[f64]> {
+    pub fn step(
+        &mut self,
+        state: &[f64],
+        dynamics: &dyn Dynamics,
+        cost: &dyn Cost,
+    ) -> Result<&[f64]> {
         let (m, t, nu) = (self.p.rollouts, self.p.horizon, self.p.action_dim());
         if dynamics.action_dim() != nu {
-            return Err(MppiError::Dim { what: "model action dimension", expected: nu, got: dynamics.action_dim() });
+            return Err(MppiError::Dim {
+                what: "model action dimension",
+                expected: nu,
+                got: dynamics.action_dim(),
+            });
         }
         if state.len() != dynamics.state_dim() {
-            return Err(MppiError::Dim { what: "state", expected: dynamics.state_dim(), got: state.len() });
+            return Err(MppiError::Dim {
+                what: "state",
+                expected: dynamics.state_dim(),
+                got: state.len(),
+            });
         }
         if let Some(i) = state.iter().position(|x| !x.is_finite()) {
-            return Err(MppiError::InvalidParam { name: "state", reason: format!("entry {i} is {}", state[i]) });
+            return Err(MppiError::InvalidParam {
+                name: "state",
+                reason: format!("entry {i} is {}", state[i]),
+            });
         }
         let no = dynamics.obs_dim();
         self.obs.resize(m * t * no, 0.0);
@@ -296,13 +349,22 @@ impl Mppi {
         dynamics
             .rollout(state, &self.controls, m, t, &mut self.obs)
             .map_err(MppiError::Dynamics)?;
-        let batch = CostBatch { obs: &self.obs, actions: &self.controls, rollouts: m, horizon: t, obs_dim: no, action_dim: nu };
-        cost.running(&batch, &mut self.running).map_err(MppiError::Cost)?;
+        let batch = CostBatch {
+            obs: &self.obs,
+            actions: &self.controls,
+            rollouts: m,
+            horizon: t,
+            obs_dim: no,
+            action_dim: nu,
+        };
+        cost.running(&batch, &mut self.running)
+            .map_err(MppiError::Cost)?;
         for j in 0..m {
             let k = (j * t + t - 1) * no;
             self.last[j * no..(j + 1) * no].copy_from_slice(&self.obs[k..k + no]);
         }
-        cost.terminal(&self.last, no, &mut self.terminal).map_err(MppiError::Cost)?;
+        cost.terminal(&self.last, no, &mut self.terminal)
+            .map_err(MppiError::Cost)?;
         self.weigh()?;
         self.update();
         self.step_count += 1;
@@ -320,7 +382,9 @@ impl Mppi {
             .zip(self.controls.par_chunks_mut(row))
             .enumerate()
             .for_each(|(j, (e, v))| {
-                let mut rng = ChaCha8Rng::seed_from_u64(mix(base ^ (j as u64).wrapping_mul(0xA24B_AED4_963E_E407)));
+                let mut rng = ChaCha8Rng::seed_from_u64(mix(
+                    base ^ (j as u64).wrapping_mul(0xA24B_AED4_963E_E407)
+                ));
                 for k in 0..row {
                     let d = k % nu;
                     let n: f64 = StandardNormal.sample(&mut rng);
@@ -346,7 +410,10 @@ impl Mppi {
             }
             let s = c + ctrl;
             if !s.is_finite() {
-                return Err(MppiError::NonFiniteCost { rollout: j, value: s });
+                return Err(MppiError::NonFiniteCost {
+                    rollout: j,
+                    value: s,
+                });
             }
             self.total[j] = s;
         }

@@ -1,0 +1,77 @@
+//! Rust-native task costs of the paper's Table I for the built-in models
+//! (cost = −reward, constant offsets dropped since they do not change the
+//! MPPI weights). They back `hetbo episode` and serve as the reference the
+//! Lua costs are benchmarked against.
+
+use crate::cost::{Cost, CostBatch};
+use crate::error::BoxError;
+use rayon::prelude::*;
+
+/// Running cost of one state for a named task.
+pub type StateCost = fn(&[f64], &[f64]) -> f64;
+
+/// Pendulum (Table I): r = −(50 (cos θ − 1)² + θ̇²) + 4000; θ = 0 upright.
+pub fn pendulum(s: &[f64], _a: &[f64]) -> f64 {
+    let c = s[0].cos() - 1.0;
+    50.0 * c * c + s[1] * s[1]
+}
+
+/// Cartpole (Table I): r = −(x² + 500 sin²θ + ẋ² + θ̇²) on `[x, ẋ, θ, θ̇]`.
+pub fn cartpole(s: &[f64], _a: &[f64]) -> f64 {
+    let st = s[2].sin();
+    s[0] * s[0] + 500.0 * st * st + s[1] * s[1] + s[3] * s[3]
+}
+
+/// Acrobot: the tip height −cos θ₁ − cos(θ₁ + θ₂) (θ₁ = 0 hanging down) as
+/// reward, so the cost is cos θ₁ + cos(θ₁ + θ₂), lowest with both links up.
+pub fn acrobot(s: &[f64], _a: &[f64]) -> f64 {
+    s[0].cos() + (s[0] + s[1]).cos()
+}
+
+/// Unicycle circle following (§V-E): √(d² + (v_r − v)²), d the distance to
+/// a circle of radius 1 m about the origin, v_r = 0.2 m/s.
+pub fn unicycle_circle(s: &[f64], _a: &[f64]) -> f64 {
+    let d = (s[0] * s[0] + s[1] * s[1]).sqrt() - 1.0;
+    let dv = 0.2 - s[3];
+    (d * d + dv * dv).sqrt()
+}
+
+/// The Rust-native cost for a built-in model name.
+pub fn for_model(name: &str) -> Option<StateCost> {
+    Some(match name {
+        "pendulum" => pendulum,
+        "cartpole" => cartpole,
+        "acrobot" => acrobot,
+        "unicycle" => unicycle_circle,
+        _ => return None,
+    })
+}
+
+/// A [`Cost`] from a per-state function, evaluated in parallel over rollouts.
+#[derive(Clone, Copy)]
+pub struct StateFnCost(pub StateCost);
+
+impl Cost for StateFnCost {
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        let f = self.0;
+        let (no, nu, t) = (b.obs_dim, b.action_dim, b.horizon);
+        let chunk = if b.rollouts * t < 4096 {
+            b.rollouts.max(1)
+        } else {
+            16
+        };
+        out.par_chunks_mut(chunk * t)
+            .enumerate()
+            .for_each(|(c, rows)| {
+                let k0 = c * chunk * t;
+                for (i, o) in rows.iter_mut().enumerate() {
+                    let k = k0 + i;
+                    *o = f(
+                        &b.obs[k * no..(k + 1) * no],
+                        &b.actions[k * nu..(k + 1) * nu],
+                    );
+                }
+            });
+        Ok(())
+    }
+}
