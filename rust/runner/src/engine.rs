@@ -1,0 +1,841 @@
+//! Algorithm 2 of the paper over a pool of workers.
+//!
+//! For every (method, seed) the loop is: ask the tuner for x (or q points
+//! with `--batch q`), run n_r episodes of n_e steps with MPPI(x) on the
+//! plant, y = mean of the returns g_j, tell (x, y). Every method first
+//! evaluates the experiment's start point, as the paper does.
+//!
+//! Episodes of all (method, seed) pairs share one queue, so N workers stay
+//! busy even when n_r < N; each episode's seed depends only on its place in
+//! the run ([`crate::seeds::episode_seed`]) and tells happen in a fixed
+//! order, so results do not depend on worker scheduling. A resumed run
+//! replays the journal: the same asks come out of the rebuilt tuners, and
+//! episodes already in the journal are reused instead of rerun.
+
+use crate::error::{Result, RunnerError};
+use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec};
+use crate::seeds::{episode_seed, tuner_seed};
+use std::collections::{HashMap, VecDeque};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::mpsc;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Instant;
+
+/// An ask/tell optimiser as the runner sees it (implemented over
+/// `hetbo-opt`'s tuners, and by simple test tuners).
+pub trait Proposer {
+    /// Proposes `q` points in the search space's own units.
+    fn ask(&mut self, q: usize) -> std::result::Result<Vec<Vec<f64>>, String>;
+    /// Reports the observed y (mean episode return) of each point.
+    fn tell(&mut self, xs: &[Vec<f64>], ys: &[f64]) -> std::result::Result<(), String>;
+}
+
+/// Builds the tuner of one (method, seed). Called on the coordinating
+/// thread, so it may hold a Lua state.
+pub trait TunerFactory {
+    /// A fresh, seeded tuner.
+    fn make(&self, method: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, String>;
+}
+
+/// Result of one episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeOutcome {
+    /// Cumulative reward.
+    pub ret: f64,
+    /// Steps taken.
+    pub steps: usize,
+}
+
+/// Why an episode did not finish.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpisodeError {
+    /// The plant or its link died: rerun the episode on another worker.
+    Lost(String),
+    /// An error rerunning cannot fix (script error, bad dimensions): stop.
+    Fatal(String),
+}
+
+/// One worker: a controller bound to one plant instance. Lives on its own
+/// thread and need not be `Send` (it may own a Lua state).
+pub trait EpisodeWorker {
+    /// Which plant instance this worker drives (`pendulum/a1b2c3d4`).
+    fn plant(&self) -> String;
+    /// Runs one episode of MPPI(x) from the plant's reset(seed).
+    fn episode(
+        &mut self,
+        x: &[f64],
+        seed: u64,
+    ) -> std::result::Result<EpisodeOutcome, EpisodeError>;
+}
+
+/// Builds worker `index` on the worker's own thread.
+pub trait WorkerFactory: Sync {
+    /// A ready worker, or why it cannot start.
+    fn make(&self, index: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String>;
+}
+
+/// What happened, for progress displays.
+#[derive(Debug)]
+pub enum Event<'a> {
+    /// Workers are up; `done` of `total` episodes are already in the journal.
+    Started {
+        /// Episodes of the whole run.
+        total: usize,
+        /// Episodes reused from the journal.
+        done: usize,
+        /// Plant instance of each worker.
+        plants: &'a [String],
+    },
+    /// An episode finished (or was reused from the journal).
+    Episode {
+        /// The record.
+        rec: &'a EpisodeRecord,
+        /// Reused from the journal rather than run now.
+        reused: bool,
+    },
+    /// A (method, seed) finished an iteration.
+    Iteration {
+        /// Method.
+        method: &'a str,
+        /// Seed index.
+        seed: usize,
+        /// Iteration index.
+        iter: usize,
+        /// Points told.
+        xs: &'a [Vec<f64>],
+        /// Their y.
+        ys: &'a [f64],
+        /// Best y so far of this (method, seed).
+        best_y: f64,
+    },
+    /// A worker died; its episode goes back in the queue.
+    WorkerLost {
+        /// Worker index.
+        worker: usize,
+        /// Its plant.
+        plant: &'a str,
+        /// Why.
+        reason: &'a str,
+        /// Workers still alive.
+        alive: usize,
+    },
+}
+
+/// Receives [`Event`]s.
+pub trait Observer {
+    /// Called on the coordinating thread.
+    fn event(&mut self, e: &Event<'_>);
+}
+
+/// Observer that ignores everything.
+pub struct Quiet;
+impl Observer for Quiet {
+    fn event(&mut self, _: &Event<'_>) {}
+}
+
+/// Identifies one episode of a run.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct EpisodeKey {
+    /// Method.
+    pub method: String,
+    /// Seed index.
+    pub seed: usize,
+    /// Iteration.
+    pub iter: usize,
+    /// Batch point.
+    pub point: usize,
+    /// Repetition.
+    pub rep: usize,
+}
+
+impl EpisodeKey {
+    /// The key of a record.
+    pub fn of(r: &EpisodeRecord) -> Self {
+        Self {
+            method: r.method.clone(),
+            seed: r.seed,
+            iter: r.iter,
+            point: r.point,
+            rep: r.rep,
+        }
+    }
+}
+
+impl std::fmt::Display for EpisodeKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} seed {} iteration {} point {} episode {}",
+            self.method, self.seed, self.iter, self.point, self.rep
+        )
+    }
+}
+
+/// Number of points evaluated at iteration `iter`.
+pub fn points_at(spec: &RunSpec, iter: usize) -> usize {
+    if iter == 0 && spec.start.is_some() {
+        1
+    } else {
+        spec.batch
+    }
+}
+
+/// Episodes in the whole run.
+pub fn total_episodes(spec: &RunSpec) -> usize {
+    let per_run: usize = (0..spec.iterations).map(|i| points_at(spec, i)).sum();
+    spec.methods.len() * spec.seeds * per_run * spec.episodes
+}
+
+#[derive(Debug, Clone)]
+struct Job {
+    run: usize,
+    key: EpisodeKey,
+    x: Vec<f64>,
+    seed: u64,
+}
+
+enum Msg {
+    Ready(usize, std::result::Result<String, String>),
+    Done(
+        usize,
+        Job,
+        std::result::Result<EpisodeOutcome, EpisodeError>,
+        f64,
+    ),
+}
+
+/// FIFO shared by the workers; closing it stops them.
+struct Queue {
+    q: Mutex<(VecDeque<Job>, bool)>,
+    cv: Condvar,
+}
+
+impl Queue {
+    fn push(&self, j: Job) {
+        if let Ok(mut g) = self.q.lock() {
+            g.0.push_back(j);
+            self.cv.notify_one();
+        }
+    }
+    fn close(&self) {
+        if let Ok(mut g) = self.q.lock() {
+            g.1 = true;
+            self.cv.notify_all();
+        }
+    }
+    fn pop(&self) -> Option<Job> {
+        let mut g = self.q.lock().ok()?;
+        loop {
+            if g.1 {
+                return None;
+            }
+            if let Some(j) = g.0.pop_front() {
+                return Some(j);
+            }
+            g = self.cv.wait(g).ok()?;
+        }
+    }
+}
+
+struct Batch {
+    iter: usize,
+    xs: Vec<Vec<f64>>,
+    slots: Vec<Vec<Option<EpisodeRecord>>>,
+    missing: usize,
+}
+
+struct RunState {
+    method: String,
+    seed: usize,
+    tuner: Box<dyn Proposer>,
+    next_iter: usize,
+    batch: Option<Batch>,
+    best: f64,
+}
+
+/// Everything the engine produced: all episode records in canonical order
+/// (method, seed, iteration, point, repetition).
+#[derive(Debug, Clone)]
+pub struct EngineOutput {
+    /// All episodes, reused and new.
+    pub episodes: Vec<EpisodeRecord>,
+    /// Episodes run in this session (not reused).
+    pub ran: usize,
+    /// Worker losses in this session.
+    pub lost: usize,
+}
+
+/// Runs (or resumes) a whole tuning run.
+///
+/// Workers are started first; only when all are ready is `open_journal`
+/// called, so a script error or an unreachable plant stops the run before
+/// anything is written. `known` are episodes from the journal of an
+/// interrupted run.
+#[allow(clippy::too_many_arguments)]
+pub fn execute(
+    spec: &RunSpec,
+    tuners: &dyn TunerFactory,
+    workers: &dyn WorkerFactory,
+    n_workers: usize,
+    known: Vec<EpisodeRecord>,
+    open_journal: &mut dyn FnMut() -> Result<Journal>,
+    how: &str,
+    obs: &mut dyn Observer,
+) -> Result<EngineOutput> {
+    if n_workers == 0 {
+        return Err(RunnerError::Config("--workers must be at least 1".into()));
+    }
+    if spec.batch == 0
+        || spec.episodes == 0
+        || spec.iterations == 0
+        || spec.seeds == 0
+        || spec.methods.is_empty()
+    {
+        return Err(RunnerError::Config(format!(
+            "nothing to run: methods {:?}, seeds {}, iterations {}, episodes {}, batch {} must all be non-empty / ≥ 1",
+            spec.methods, spec.seeds, spec.iterations, spec.episodes, spec.batch
+        )));
+    }
+    // Tuners first: a bad tuner configuration is reported before any worker starts.
+    let mut runs = Vec::new();
+    for m in &spec.methods {
+        for s in 0..spec.seeds {
+            let tuner = tuners
+                .make(m, tuner_seed(spec.seed, m, s))
+                .map_err(|reason| RunnerError::Tuner {
+                    method: m.clone(),
+                    seed: s,
+                    reason,
+                })?;
+            runs.push(RunState {
+                method: m.clone(),
+                seed: s,
+                tuner,
+                next_iter: 0,
+                batch: None,
+                best: f64::NEG_INFINITY,
+            });
+        }
+    }
+    let mut known: HashMap<EpisodeKey, EpisodeRecord> =
+        known.into_iter().map(|r| (EpisodeKey::of(&r), r)).collect();
+    let queue = Arc::new(Queue {
+        q: Mutex::new((VecDeque::new(), false)),
+        cv: Condvar::new(),
+    });
+    let (tx, rx) = mpsc::channel::<Msg>();
+
+    std::thread::scope(|scope| {
+        for w in 0..n_workers {
+            let (tx, queue) = (tx.clone(), queue.clone());
+            scope.spawn(move || worker_main(w, workers, &queue, &tx));
+        }
+        drop(tx);
+        let res = coordinate(
+            spec,
+            &mut runs,
+            &mut known,
+            n_workers,
+            &queue,
+            &rx,
+            open_journal,
+            how,
+            obs,
+        );
+        queue.close();
+        res
+    })
+}
+
+fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::Sender<Msg>) {
+    let made = catch_unwind(AssertUnwindSafe(|| factory.make(w)))
+        .unwrap_or_else(|_| Err("worker panicked while starting".into()));
+    let mut worker = match made {
+        Ok(wk) => {
+            if tx.send(Msg::Ready(w, Ok(wk.plant()))).is_err() {
+                return;
+            }
+            wk
+        }
+        Err(e) => {
+            let _ = tx.send(Msg::Ready(w, Err(e)));
+            return;
+        }
+    };
+    while let Some(job) = queue.pop() {
+        let t0 = Instant::now();
+        let r = catch_unwind(AssertUnwindSafe(|| worker.episode(&job.x, job.seed))).unwrap_or_else(
+            |_| {
+                Err(EpisodeError::Fatal(
+                    "the controller panicked (a bug in hetbo)".into(),
+                ))
+            },
+        );
+        let lost = matches!(r, Err(EpisodeError::Lost(_)));
+        if tx
+            .send(Msg::Done(w, job, r, t0.elapsed().as_secs_f64()))
+            .is_err()
+            || lost
+        {
+            return;
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn coordinate(
+    spec: &RunSpec,
+    runs: &mut [RunState],
+    known: &mut HashMap<EpisodeKey, EpisodeRecord>,
+    n_workers: usize,
+    queue: &Queue,
+    rx: &mpsc::Receiver<Msg>,
+    open_journal: &mut dyn FnMut() -> Result<Journal>,
+    how: &str,
+    obs: &mut dyn Observer,
+) -> Result<EngineOutput> {
+    let mut plants = vec![String::new(); n_workers];
+    let mut first_err = None;
+    for _ in 0..n_workers {
+        match rx.recv() {
+            Ok(Msg::Ready(w, Ok(p))) => plants[w] = p,
+            Ok(Msg::Ready(w, Err(reason))) => {
+                first_err.get_or_insert(RunnerError::WorkerStart { worker: w, reason });
+            }
+            Ok(Msg::Done(..)) => {}
+            Err(_) => break,
+        }
+    }
+    if let Some(e) = first_err {
+        return Err(e);
+    }
+    let mut journal = open_journal()?;
+    journal.append(&Entry::Session {
+        how: how.into(),
+        workers: n_workers,
+        unix_time: unix_time(),
+    })?;
+    let total = total_episodes(spec);
+    let reusable = known.len().min(total);
+    obs.event(&Event::Started {
+        total,
+        done: reusable,
+        plants: &plants,
+    });
+
+    let mut all = Vec::new();
+    let (mut ran, mut lost, mut alive) = (0usize, 0usize, n_workers);
+    let mut in_flight = 0usize;
+    loop {
+        for (ri, r) in runs.iter_mut().enumerate() {
+            while r.batch.is_none() && r.next_iter < spec.iterations {
+                let iter = r.next_iter;
+                let q = points_at(spec, iter);
+                let xs = match (&spec.start, iter) {
+                    (Some(s), 0) => vec![s.clone()],
+                    _ => r.tuner.ask(q).map_err(|reason| RunnerError::Tuner {
+                        method: r.method.clone(),
+                        seed: r.seed,
+                        reason,
+                    })?,
+                };
+                if xs.len() != q || xs.iter().any(|x| x.len() != spec.dims.len()) {
+                    return Err(RunnerError::Tuner {
+                        method: r.method.clone(),
+                        seed: r.seed,
+                        reason: format!(
+                            "asked for {q} points of dimension {}, got {:?}",
+                            spec.dims.len(),
+                            xs
+                        ),
+                    });
+                }
+                let mut b = Batch {
+                    iter,
+                    slots: vec![vec![None; spec.episodes]; q],
+                    xs,
+                    missing: 0,
+                };
+                for (p, x) in b.xs.iter().enumerate() {
+                    for rep in 0..spec.episodes {
+                        let key = EpisodeKey {
+                            method: r.method.clone(),
+                            seed: r.seed,
+                            iter,
+                            point: p,
+                            rep,
+                        };
+                        if let Some(rec) = known.remove(&key) {
+                            if rec.x.len() != x.len()
+                                || rec.x.iter().zip(x).any(|(a, b)| a.to_bits() != b.to_bits())
+                            {
+                                return Err(RunnerError::Replay(format!(
+                                    "{key}: the journal has x = {:?} but the rebuilt tuner proposes {x:?}; the experiment or hetbo changed since the run started",
+                                    rec.x
+                                )));
+                            }
+                            obs.event(&Event::Episode {
+                                rec: &rec,
+                                reused: true,
+                            });
+                            b.slots[p][rep] = Some(rec);
+                        } else {
+                            let seed = episode_seed(spec.seed, &r.method, r.seed, iter, p, rep);
+                            queue.push(Job {
+                                run: ri,
+                                key,
+                                x: x.clone(),
+                                seed,
+                            });
+                            in_flight += 1;
+                            b.missing += 1;
+                        }
+                    }
+                }
+                r.batch = Some(b);
+                if r.batch.as_ref().is_some_and(|b| b.missing == 0) {
+                    complete(spec, r, &mut all, obs)?;
+                }
+            }
+        }
+        if in_flight == 0 {
+            break;
+        }
+        let msg = rx.recv().map_err(|_| RunnerError::AllWorkersLost {
+            workers: n_workers,
+            last: "every worker thread ended".into(),
+        })?;
+        let Msg::Done(w, job, res, wall) = msg else {
+            continue;
+        };
+        match res {
+            Ok(out) => {
+                in_flight -= 1;
+                ran += 1;
+                let rec = EpisodeRecord {
+                    method: job.key.method.clone(),
+                    seed: job.key.seed,
+                    iter: job.key.iter,
+                    point: job.key.point,
+                    rep: job.key.rep,
+                    x: job.x,
+                    episode_seed: job.seed,
+                    ret: out.ret,
+                    steps: out.steps,
+                    wall_s: wall,
+                    plant: plants[w].clone(),
+                    worker: w,
+                };
+                journal.append(&Entry::Episode(rec.clone()))?;
+                obs.event(&Event::Episode {
+                    rec: &rec,
+                    reused: false,
+                });
+                let r = &mut runs[job.run];
+                let Some(b) = r.batch.as_mut() else { continue };
+                b.slots[job.key.point][job.key.rep] = Some(rec);
+                b.missing -= 1;
+                if b.missing == 0 {
+                    complete(spec, r, &mut all, obs)?;
+                }
+            }
+            Err(EpisodeError::Lost(reason)) => {
+                lost += 1;
+                alive -= 1;
+                journal.append(&Entry::WorkerLost {
+                    worker: w,
+                    plant: plants[w].clone(),
+                    reason: reason.clone(),
+                    episode: Some(job.key.to_string()),
+                })?;
+                obs.event(&Event::WorkerLost {
+                    worker: w,
+                    plant: &plants[w],
+                    reason: &reason,
+                    alive,
+                });
+                if alive == 0 {
+                    return Err(RunnerError::AllWorkersLost {
+                        workers: n_workers,
+                        last: reason,
+                    });
+                }
+                queue.push(job);
+            }
+            Err(EpisodeError::Fatal(reason)) => {
+                return Err(RunnerError::Episode {
+                    job: job.key.to_string(),
+                    reason,
+                });
+            }
+        }
+    }
+    journal.append(&Entry::Done {
+        unix_time: unix_time(),
+    })?;
+    all.sort_by_key(EpisodeKey::of);
+    Ok(EngineOutput {
+        episodes: all,
+        ran,
+        lost,
+    })
+}
+
+fn complete(
+    spec: &RunSpec,
+    r: &mut RunState,
+    all: &mut Vec<EpisodeRecord>,
+    obs: &mut dyn Observer,
+) -> Result<()> {
+    let Some(b) = r.batch.take() else {
+        return Ok(());
+    };
+    let mut ys = Vec::with_capacity(b.xs.len());
+    for point in &b.slots {
+        let rets: Vec<f64> = point.iter().flatten().map(|e| e.ret).collect();
+        ys.push(rets.iter().sum::<f64>() / rets.len().max(1) as f64);
+    }
+    r.tuner
+        .tell(&b.xs, &ys)
+        .map_err(|reason| RunnerError::Tuner {
+            method: r.method.clone(),
+            seed: r.seed,
+            reason,
+        })?;
+    for &y in &ys {
+        if y > r.best {
+            r.best = y;
+        }
+    }
+    obs.event(&Event::Iteration {
+        method: &r.method,
+        seed: r.seed,
+        iter: b.iter,
+        xs: &b.xs,
+        ys: &ys,
+        best_y: r.best,
+    });
+    all.extend(b.slots.into_iter().flatten().flatten());
+    r.next_iter += 1;
+    let _ = spec;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::journal::{self, DimSpec};
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Deterministic toy tuner: x = frac(seed·φ + Σy) — depends on what it was told.
+    struct Toy {
+        state: f64,
+    }
+    impl Proposer for Toy {
+        fn ask(&mut self, q: usize) -> std::result::Result<Vec<Vec<f64>>, String> {
+            Ok((0..q)
+                .map(|i| vec![(self.state + 0.618 * (i as f64 + 1.0)).fract()])
+                .collect())
+        }
+        fn tell(&mut self, _xs: &[Vec<f64>], ys: &[f64]) -> std::result::Result<(), String> {
+            self.state = (self.state + ys.iter().sum::<f64>().abs() * 1e-3 + 0.37).fract();
+            Ok(())
+        }
+    }
+    struct ToyTuners;
+    impl TunerFactory for ToyTuners {
+        fn make(&self, _m: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, String> {
+            Ok(Box::new(Toy {
+                state: (seed % 1000) as f64 / 1000.0,
+            }))
+        }
+    }
+
+    /// Return = a function of (x, seed) only; worker `die` loses its second episode.
+    struct ToyWorker {
+        die: bool,
+        count: usize,
+    }
+    impl EpisodeWorker for ToyWorker {
+        fn plant(&self) -> String {
+            "toy/0".into()
+        }
+        fn episode(
+            &mut self,
+            x: &[f64],
+            seed: u64,
+        ) -> std::result::Result<EpisodeOutcome, EpisodeError> {
+            self.count += 1;
+            if self.die && self.count == 2 {
+                return Err(EpisodeError::Lost("simulator vanished".into()));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(seed % 3));
+            Ok(EpisodeOutcome {
+                ret: -(x[0] - 0.3).powi(2) * 100.0 + (seed % 17) as f64,
+                steps: 5,
+            })
+        }
+    }
+    struct ToyWorkers {
+        die: Option<usize>,
+        made: AtomicUsize,
+    }
+    impl WorkerFactory for ToyWorkers {
+        fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String> {
+            self.made.fetch_add(1, Ordering::SeqCst);
+            Ok(Box::new(ToyWorker {
+                die: self.die == Some(i),
+                count: 0,
+            }))
+        }
+    }
+
+    fn spec() -> RunSpec {
+        RunSpec {
+            experiment: "toy.lua".into(),
+            experiment_hash: "0".into(),
+            name: "toy".into(),
+            methods: vec!["a".into(), "b".into()],
+            seeds: 2,
+            iterations: 4,
+            episodes: 3,
+            steps: 5,
+            batch: 2,
+            seed: 9,
+            dims: vec![DimSpec {
+                name: "lambda".into(),
+                lo: 0.0,
+                hi: 1.0,
+                log: false,
+            }],
+            start: Some(vec![0.9]),
+            plant: "toy".into(),
+            kind: "run".into(),
+        }
+    }
+
+    fn strip(v: &[EpisodeRecord]) -> Vec<(EpisodeKey, Vec<u64>, u64, u64)> {
+        v.iter()
+            .map(|r| {
+                (
+                    EpisodeKey::of(r),
+                    r.x.iter().map(|x| x.to_bits()).collect(),
+                    r.episode_seed,
+                    r.ret.to_bits(),
+                )
+            })
+            .collect()
+    }
+
+    fn run(
+        dir: &Path,
+        workers: usize,
+        die: Option<usize>,
+        known: Vec<EpisodeRecord>,
+    ) -> Result<EngineOutput> {
+        let s = spec();
+        let p = dir.join("journal.jsonl");
+        let mut open = || {
+            if p.exists() {
+                Journal::open_append(&p, journal::read(&p)?.valid_len)
+            } else {
+                Journal::create(&p, &s)
+            }
+        };
+        execute(
+            &s,
+            &ToyTuners,
+            &ToyWorkers {
+                die,
+                made: AtomicUsize::new(0),
+            },
+            workers,
+            known,
+            &mut open,
+            "run",
+            &mut Quiet,
+        )
+    }
+    use std::path::Path;
+
+    #[test]
+    fn results_do_not_depend_on_worker_count() {
+        let (d1, d3) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let one = run(d1.path(), 1, None, vec![]).unwrap();
+        let three = run(d3.path(), 3, None, vec![]).unwrap();
+        assert_eq!(one.episodes.len(), total_episodes(&spec()));
+        assert_eq!(total_episodes(&spec()), 2 * 2 * (1 + 3 * 2) * 3);
+        assert_eq!(strip(&one.episodes), strip(&three.episodes));
+        // Start point first, for every method and seed.
+        assert!(one
+            .episodes
+            .iter()
+            .filter(|e| e.iter == 0)
+            .all(|e| e.x == vec![0.9]));
+        let j = journal::read(&d3.path().join("journal.jsonl")).unwrap();
+        assert!(j.done);
+        assert_eq!(j.episodes.len(), one.episodes.len());
+    }
+
+    #[test]
+    fn resume_from_partial_journal_gives_same_result() {
+        let (full, part) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let reference = run(full.path(), 2, None, vec![]).unwrap();
+        // Keep an arbitrary subset (every third episode) as the "killed" journal.
+        let kept: Vec<EpisodeRecord> = reference.episodes.iter().step_by(3).cloned().collect();
+        let resumed = run(part.path(), 2, None, kept.clone()).unwrap();
+        assert_eq!(strip(&reference.episodes), strip(&resumed.episodes));
+        assert_eq!(resumed.ran, reference.episodes.len() - kept.len());
+    }
+
+    #[test]
+    fn lost_worker_episode_is_rerun_elsewhere() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let reference = run(a.path(), 1, None, vec![]).unwrap();
+        let out = run(b.path(), 3, Some(1), vec![]).unwrap();
+        assert_eq!(out.lost, 1);
+        assert_eq!(strip(&reference.episodes), strip(&out.episodes));
+        let j = journal::read(&b.path().join("journal.jsonl")).unwrap();
+        assert_eq!(j.lost.len(), 1);
+        assert!(j.episodes.iter().all(|e| e.worker != 1 || e.steps == 5));
+    }
+
+    #[test]
+    fn replay_mismatch_is_reported() {
+        let d = tempfile::tempdir().unwrap();
+        let reference = run(d.path(), 1, None, vec![]).unwrap();
+        let mut bad: Vec<EpisodeRecord> = reference.episodes[..10].to_vec();
+        bad[5].x[0] += 1e-9;
+        let e = tempfile::tempdir().unwrap();
+        let err = run(e.path(), 1, None, bad).unwrap_err().to_string();
+        assert!(err.contains("rebuilt tuner proposes"), "{err}");
+    }
+
+    #[test]
+    fn worker_start_failure_writes_nothing() {
+        struct Bad;
+        impl WorkerFactory for Bad {
+            fn make(&self, _: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String> {
+                Err("no simulator answered".into())
+            }
+        }
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("journal.jsonl");
+        let s = spec();
+        let mut open = || Journal::create(&p, &s);
+        let err = execute(
+            &s,
+            &ToyTuners,
+            &Bad,
+            2,
+            vec![],
+            &mut open,
+            "run",
+            &mut Quiet,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("no simulator answered"), "{err}");
+        assert!(!p.exists());
+    }
+}

@@ -1,0 +1,178 @@
+//! Progress of a run: a bar on a terminal, plain lines otherwise, JSON
+//! lines for machines.
+
+use crate::engine::{Event, Observer};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::io::{IsTerminal, Write};
+use std::time::Instant;
+
+/// How progress is shown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// A bar when stderr is a terminal, else plain lines.
+    Auto,
+    /// Plain lines on stderr.
+    Plain,
+    /// One JSON object per line on stdout.
+    Json,
+    /// Nothing.
+    Quiet,
+}
+
+/// The progress observer.
+pub struct Progress {
+    mode: Mode,
+    bar: Option<ProgressBar>,
+    total: usize,
+    done: usize,
+    best: f64,
+    t0: Instant,
+    last_line: Instant,
+}
+
+impl Progress {
+    /// A progress display in `mode`.
+    pub fn new(mode: Mode) -> Self {
+        let mode = match mode {
+            Mode::Auto if std::io::stderr().is_terminal() => Mode::Auto,
+            Mode::Auto => Mode::Plain,
+            m => m,
+        };
+        Self {
+            mode,
+            bar: None,
+            total: 0,
+            done: 0,
+            best: f64::NEG_INFINITY,
+            t0: Instant::now(),
+            last_line: Instant::now(),
+        }
+    }
+
+    /// Prints a line that does not disturb the bar.
+    pub fn line(&self, s: &str) {
+        match (&self.bar, self.mode) {
+            (_, Mode::Quiet) => {}
+            (Some(b), _) => b.println(s),
+            (None, Mode::Json) => {}
+            (None, _) => eprintln!("{s}"),
+        }
+    }
+
+    /// Removes the bar.
+    pub fn finish(&mut self) {
+        if let Some(b) = self.bar.take() {
+            b.finish_and_clear();
+        }
+    }
+
+    fn json(&self, v: serde_json::Value) {
+        let mut out = std::io::stdout().lock();
+        let _ = writeln!(out, "{v}");
+        let _ = out.flush();
+    }
+
+    fn eta(&self) -> String {
+        let el = self.t0.elapsed().as_secs_f64();
+        if self.done == 0 {
+            return "?".into();
+        }
+        let rem = el / self.done as f64 * (self.total.saturating_sub(self.done)) as f64;
+        format!("{rem:.0}s")
+    }
+}
+
+impl Observer for Progress {
+    fn event(&mut self, e: &Event<'_>) {
+        match e {
+            Event::Started {
+                total,
+                done,
+                plants,
+            } => {
+                self.total = *total;
+                self.done = *done;
+                self.t0 = Instant::now();
+                match self.mode {
+                    Mode::Auto => {
+                        let b = ProgressBar::with_draw_target(Some(*total as u64), ProgressDrawTarget::stderr());
+                        let style = ProgressStyle::with_template("{bar:30} {pos}/{len} episodes  {msg}  elapsed {elapsed} ETA {eta}")
+                            .unwrap_or_else(|_| ProgressStyle::default_bar());
+                        b.set_style(style);
+                        b.set_position(*done as u64);
+                        b.reset_eta();
+                        self.bar = Some(b);
+                    }
+                    Mode::Plain => eprintln!("{} workers on {}; {done}/{total} episodes already done", plants.len(), plants.join(", ")),
+                    Mode::Json => self.json(serde_json::json!({"event": "started", "total": total, "done": done, "plants": plants})),
+                    Mode::Quiet => {}
+                }
+            }
+            Event::Episode { reused, .. } => {
+                if *reused {
+                    return;
+                }
+                self.done += 1;
+                if let Some(b) = &self.bar {
+                    b.set_position(self.done as u64);
+                }
+            }
+            Event::Iteration {
+                method,
+                seed,
+                iter,
+                xs,
+                ys,
+                best_y,
+            } => {
+                self.best = self.best.max(*best_y);
+                match self.mode {
+                    Mode::Auto => {
+                        if let Some(b) = &self.bar {
+                            b.set_message(format!(
+                                "{method} seed {seed} iteration {} best y {:.2}",
+                                iter + 1,
+                                self.best
+                            ));
+                        }
+                    }
+                    Mode::Plain => {
+                        // At most one line per second, plus every iteration of a slow run.
+                        if self.last_line.elapsed().as_secs_f64() >= 1.0 || self.done == self.total
+                        {
+                            self.last_line = Instant::now();
+                            eprintln!(
+                                "[{}/{} episodes, ETA {}] {method} seed {seed} iteration {}: y = {:.3} at {:?}, best {:.3}",
+                                self.done,
+                                self.total,
+                                self.eta(),
+                                iter + 1,
+                                ys.first().copied().unwrap_or(f64::NAN),
+                                xs.first().cloned().unwrap_or_default(),
+                                best_y
+                            );
+                        }
+                    }
+                    Mode::Json => self.json(serde_json::json!({
+                        "event": "iteration", "method": method, "seed": seed, "iter": iter,
+                        "x": xs, "y": ys, "best_y": best_y, "done": self.done, "total": self.total
+                    })),
+                    Mode::Quiet => {}
+                }
+            }
+            Event::WorkerLost {
+                worker,
+                plant,
+                reason,
+                alive,
+            } => {
+                let msg = format!("warning: worker {worker} ({plant}) lost: {reason}; its episode is rerun on another worker ({alive} left)");
+                match self.mode {
+                    Mode::Json => self.json(serde_json::json!({"event": "worker_lost", "worker": worker, "plant": plant, "reason": reason, "alive": alive})),
+                    Mode::Quiet => {}
+                    _ => self.line(&msg),
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,433 @@
+//! Results derived from the journal: `observations.csv`, `summary.json`,
+//! the grid data, and the series the plots draw.
+
+use crate::error::{Result, RunnerError};
+use crate::files::write_atomic;
+use crate::journal::{EpisodeRecord, RunSpec};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// One evaluated point: y = mean of its n_r returns (Algorithm 2).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Observation {
+    /// Method.
+    pub method: String,
+    /// Seed index.
+    pub seed: usize,
+    /// Iteration.
+    pub iter: usize,
+    /// Batch point.
+    pub point: usize,
+    /// Hyper-parameters.
+    pub x: Vec<f64>,
+    /// Mean return y.
+    pub y: f64,
+    /// Sample standard deviation of the returns (0 for one episode).
+    pub std: f64,
+    /// The returns g_j in repetition order.
+    pub returns: Vec<f64>,
+}
+
+/// Groups episodes into observations, in (method order, seed, iter, point) order.
+pub fn observations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<Observation> {
+    let mut groups: BTreeMap<(usize, usize, usize, usize), Vec<&EpisodeRecord>> = BTreeMap::new();
+    for e in eps {
+        let m = spec
+            .methods
+            .iter()
+            .position(|m| *m == e.method)
+            .unwrap_or(usize::MAX);
+        groups
+            .entry((m, e.seed, e.iter, e.point))
+            .or_default()
+            .push(e);
+    }
+    let mut out = Vec::new();
+    for ((_, seed, iter, point), mut g) in groups {
+        g.sort_by_key(|e| e.rep);
+        let returns: Vec<f64> = g.iter().map(|e| e.ret).collect();
+        let (y, std) = mean_std(&returns);
+        out.push(Observation {
+            method: g[0].method.clone(),
+            seed,
+            iter,
+            point,
+            x: g[0].x.clone(),
+            y,
+            std,
+            returns,
+        });
+    }
+    out
+}
+
+/// Mean and sample standard deviation (n − 1; 0 when n < 2).
+pub fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN);
+    }
+    let m = v.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (m, 0.0);
+    }
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64;
+    (m, var.sqrt())
+}
+
+/// Best y so far after each iteration of one (method, seed); iterations
+/// not (yet) complete are left out.
+pub fn best_so_far(spec: &RunSpec, obs: &[Observation], method: &str, seed: usize) -> Vec<f64> {
+    let mut per_iter: BTreeMap<usize, Vec<&Observation>> = BTreeMap::new();
+    for o in obs.iter().filter(|o| o.method == method && o.seed == seed) {
+        per_iter.entry(o.iter).or_default().push(o);
+    }
+    let mut best = f64::NEG_INFINITY;
+    let mut out = Vec::new();
+    for it in 0..spec.iterations {
+        let Some(v) = per_iter.get(&it) else { break };
+        if v.iter().any(|o| o.returns.len() < spec.episodes) {
+            break;
+        }
+        for o in v {
+            best = best.max(o.y);
+        }
+        out.push(best);
+    }
+    out
+}
+
+/// Per-seed best of one method.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SeedBest {
+    /// Seed index.
+    pub seed: usize,
+    /// Best observed y.
+    pub best_y: f64,
+    /// Its x.
+    pub best_x: Vec<f64>,
+    /// Iteration it was found at.
+    pub iter: usize,
+    /// Iterations completed.
+    pub iterations: usize,
+}
+
+/// Summary of one method over seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MethodSummary {
+    /// Method.
+    pub method: String,
+    /// Each seed's best.
+    pub seeds: Vec<SeedBest>,
+    /// Mean over seeds of the final best y.
+    pub mean_best_y: f64,
+    /// Standard deviation over seeds of the final best y.
+    pub std_best_y: f64,
+    /// Mean over seeds of best-so-far y per iteration.
+    pub curve_mean: Vec<f64>,
+    /// Standard deviation over seeds per iteration.
+    pub curve_std: Vec<f64>,
+}
+
+/// `summary.json`. Contains no wall times, so a resumed run's summary is
+/// identical to an uninterrupted one's.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Experiment name.
+    pub experiment: String,
+    /// `run` or `grid`.
+    pub kind: String,
+    /// Hyper-parameter names.
+    pub dims: Vec<String>,
+    /// n_BO, n_r, n_e, q.
+    pub iterations: usize,
+    /// n_r.
+    pub episodes_per_point: usize,
+    /// n_e.
+    pub steps_per_episode: usize,
+    /// q.
+    pub batch: usize,
+    /// Episodes in the journal.
+    pub episodes: usize,
+    /// Whether every planned episode is present.
+    pub complete: bool,
+    /// Per method.
+    pub methods: Vec<MethodSummary>,
+    /// Best observation overall: method, seed, x, y.
+    pub best: Option<BestOverall>,
+}
+
+/// The best observation of the whole run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BestOverall {
+    /// Method.
+    pub method: String,
+    /// Seed.
+    pub seed: usize,
+    /// x.
+    pub x: Vec<f64>,
+    /// y.
+    pub y: f64,
+    /// Return spread (sample std) at that point.
+    pub std: f64,
+}
+
+/// Builds the summary.
+pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
+    let obs = observations(spec, eps);
+    let mut methods = Vec::new();
+    let mut best: Option<BestOverall> = None;
+    for m in &spec.methods {
+        let mut seeds = Vec::new();
+        let mut curves = Vec::new();
+        for s in 0..spec.seeds {
+            let mine: Vec<&Observation> = obs
+                .iter()
+                .filter(|o| o.method == *m && o.seed == s)
+                .collect();
+            if let Some(b) = mine.iter().max_by(|a, b| a.y.total_cmp(&b.y)) {
+                seeds.push(SeedBest {
+                    seed: s,
+                    best_y: b.y,
+                    best_x: b.x.clone(),
+                    iter: b.iter,
+                    iterations: best_so_far(spec, &obs, m, s).len(),
+                });
+                if best.as_ref().is_none_or(|o| b.y > o.y) {
+                    best = Some(BestOverall {
+                        method: m.clone(),
+                        seed: s,
+                        x: b.x.clone(),
+                        y: b.y,
+                        std: b.std,
+                    });
+                }
+            }
+            curves.push(best_so_far(spec, &obs, m, s));
+        }
+        let finals: Vec<f64> = seeds.iter().map(|s| s.best_y).collect();
+        let (mean_best_y, std_best_y) = mean_std(&finals);
+        let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
+        let (mut curve_mean, mut curve_std) = (Vec::new(), Vec::new());
+        for i in 0..len {
+            let col: Vec<f64> = curves.iter().map(|c| c[i]).collect();
+            let (mu, sd) = mean_std(&col);
+            curve_mean.push(mu);
+            curve_std.push(sd);
+        }
+        methods.push(MethodSummary {
+            method: m.clone(),
+            seeds,
+            mean_best_y,
+            std_best_y,
+            curve_mean,
+            curve_std,
+        });
+    }
+    Summary {
+        experiment: spec.name.clone(),
+        kind: spec.kind.clone(),
+        dims: spec.dims.iter().map(|d| d.name.clone()).collect(),
+        iterations: spec.iterations,
+        episodes_per_point: spec.episodes,
+        steps_per_episode: spec.steps,
+        batch: spec.batch,
+        episodes: eps.len(),
+        complete: eps.len() == crate::engine::total_episodes(spec),
+        methods,
+        best,
+    }
+}
+
+/// Formats a float so that it reads back bit-exactly (Rust's shortest
+/// round-trip representation).
+fn f(x: f64) -> String {
+    format!("{x:?}")
+}
+
+/// `observations.csv`: method, seed, iter, point, the x columns, y, std, n.
+pub fn observations_csv(spec: &RunSpec, obs: &[Observation]) -> String {
+    let mut s = String::from("method,seed,iter,point");
+    for d in &spec.dims {
+        let _ = write!(s, ",{}", d.name);
+    }
+    s.push_str(",y,std,n\n");
+    for o in obs {
+        let _ = write!(s, "{},{},{},{}", o.method, o.seed, o.iter, o.point);
+        for x in &o.x {
+            let _ = write!(s, ",{}", f(*x));
+        }
+        let _ = writeln!(s, ",{},{},{}", f(o.y), f(o.std), o.returns.len());
+    }
+    s
+}
+
+/// Grid data, one row per episode (the layout `hetbo fit --x … --y return`
+/// reads): the x columns, the repetition, the episode seed and the return.
+pub fn episodes_csv(spec: &RunSpec, eps: &[EpisodeRecord]) -> String {
+    let mut s = String::new();
+    for d in &spec.dims {
+        let _ = write!(s, "{},", d.name);
+    }
+    s.push_str("rep,episode_seed,return\n");
+    let mut sorted: Vec<&EpisodeRecord> = eps.iter().collect();
+    sorted.sort_by_key(|e| (e.point, e.rep));
+    for e in sorted {
+        for x in &e.x {
+            let _ = write!(s, "{},", f(*x));
+        }
+        let _ = writeln!(s, "{},{},{}", e.rep, e.episode_seed, f(e.ret));
+    }
+    s
+}
+
+/// Grid points with their spread: x columns, n, mean, std, min, max.
+pub fn grid_points_csv(spec: &RunSpec, obs: &[Observation]) -> String {
+    let mut s = String::new();
+    for d in &spec.dims {
+        let _ = write!(s, "{},", d.name);
+    }
+    s.push_str("n,mean,std,min,max\n");
+    for o in obs {
+        for x in &o.x {
+            let _ = write!(s, "{},", f(*x));
+        }
+        let min = o.returns.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = o.returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{}",
+            o.returns.len(),
+            f(o.y),
+            f(o.std),
+            f(min),
+            f(max)
+        );
+    }
+    s
+}
+
+/// Writes observations.csv, summary.json (and the grid CSVs for a grid
+/// run) into `dir`, each atomically.
+pub fn write_all(dir: &Path, spec: &RunSpec, eps: &[EpisodeRecord]) -> Result<Summary> {
+    let obs = observations(spec, eps);
+    write_atomic(
+        &dir.join("observations.csv"),
+        observations_csv(spec, &obs).as_bytes(),
+    )?;
+    let sum = summary(spec, eps);
+    let json = serde_json::to_string_pretty(&sum)
+        .map_err(|e| RunnerError::Config(format!("cannot encode summary: {e}")))?;
+    write_atomic(&dir.join("summary.json"), (json + "\n").as_bytes())?;
+    if spec.kind == "grid" {
+        write_atomic(
+            &dir.join("grid_episodes.csv"),
+            episodes_csv(spec, eps).as_bytes(),
+        )?;
+        write_atomic(
+            &dir.join("grid_points.csv"),
+            grid_points_csv(spec, &obs).as_bytes(),
+        )?;
+    }
+    Ok(sum)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::journal::DimSpec;
+
+    fn spec() -> RunSpec {
+        RunSpec {
+            experiment: "e.lua".into(),
+            experiment_hash: "0".into(),
+            name: "e".into(),
+            methods: vec!["a".into(), "b".into()],
+            seeds: 2,
+            iterations: 2,
+            episodes: 2,
+            steps: 1,
+            batch: 1,
+            seed: 0,
+            dims: vec![DimSpec {
+                name: "lambda".into(),
+                lo: 0.0,
+                hi: 1.0,
+                log: false,
+            }],
+            start: None,
+            plant: "p".into(),
+            kind: "run".into(),
+        }
+    }
+
+    fn ep(method: &str, seed: usize, iter: usize, rep: usize, x: f64, ret: f64) -> EpisodeRecord {
+        EpisodeRecord {
+            method: method.into(),
+            seed,
+            iter,
+            point: 0,
+            rep,
+            x: vec![x],
+            episode_seed: 0,
+            ret,
+            steps: 1,
+            wall_s: 0.0,
+            plant: String::new(),
+            worker: 0,
+        }
+    }
+
+    #[test]
+    fn summary_by_hand() {
+        let s = spec();
+        // method a: seed 0 y = [1, 3] → best-so-far [1, 3]; seed 1 y = [2, 0] → [2, 2].
+        let eps = vec![
+            ep("a", 0, 0, 0, 0.1, 0.0),
+            ep("a", 0, 0, 1, 0.1, 2.0),
+            ep("a", 0, 1, 0, 0.2, 3.0),
+            ep("a", 0, 1, 1, 0.2, 3.0),
+            ep("a", 1, 0, 1, 0.3, 1.0),
+            ep("a", 1, 0, 0, 0.3, 3.0),
+            ep("a", 1, 1, 0, 0.4, 0.0),
+            ep("a", 1, 1, 1, 0.4, 0.0),
+        ];
+        let sum = summary(&s, &eps);
+        let a = &sum.methods[0];
+        assert_eq!(a.curve_mean, vec![1.5, 2.5]);
+        let sd = (0.5f64).sqrt();
+        assert!((a.curve_std[0] - sd).abs() < 1e-15 && (a.curve_std[1] - sd).abs() < 1e-15);
+        assert_eq!(a.mean_best_y, 2.5);
+        assert_eq!(a.seeds[0].best_x, vec![0.2]);
+        let best = sum.best.unwrap();
+        assert_eq!((best.method.as_str(), best.seed, best.y), ("a", 0, 3.0));
+        assert!(!sum.complete);
+        let obs = observations(&s, &eps);
+        // Returns kept in repetition order even when journalled out of order.
+        assert_eq!(obs[2].returns, vec![3.0, 1.0]);
+        assert_eq!(obs[0].std, 2f64.sqrt());
+        let csv = observations_csv(&s, &obs);
+        assert_eq!(
+            csv.lines().next().unwrap(),
+            "method,seed,iter,point,lambda,y,std,n"
+        );
+        assert_eq!(
+            csv.lines().nth(1).unwrap(),
+            "a,0,0,0,0.1,1.0,1.4142135623730951,2"
+        );
+    }
+
+    #[test]
+    fn incomplete_iteration_is_not_in_curve() {
+        let s = spec();
+        let eps = vec![
+            ep("a", 0, 0, 0, 0.1, 1.0),
+            ep("a", 0, 0, 1, 0.1, 1.0),
+            ep("a", 0, 1, 0, 0.2, 9.0),
+        ];
+        let obs = observations(&s, &eps);
+        assert_eq!(best_so_far(&s, &obs, "a", 0), vec![1.0]);
+    }
+}

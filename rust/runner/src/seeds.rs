@@ -1,0 +1,88 @@
+//! Deterministic seeds: every episode's seed is a function of where it sits
+//! in the run, never of which worker ran it or when.
+
+/// SplitMix64 finaliser.
+#[inline]
+pub fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// FNV-1a 64 of a byte string (method names, experiment files).
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+fn chain(parts: &[u64]) -> u64 {
+    parts
+        .iter()
+        .fold(0x6865_7462_6f00_0000u64, |h, &p| mix(h ^ mix(p)))
+}
+
+/// Seed of a tuner: (experiment seed, method, seed index).
+pub fn tuner_seed(exp_seed: u64, method: &str, seed_idx: usize) -> u64 {
+    chain(&[
+        exp_seed,
+        fnv1a(method.as_bytes()),
+        seed_idx as u64,
+        0x7475_6e65,
+    ])
+}
+
+/// Seed of one episode: (experiment seed, method, seed index, iteration,
+/// batch point, repetition). It seeds the plant's reset and the controller.
+pub fn episode_seed(
+    exp_seed: u64,
+    method: &str,
+    seed_idx: usize,
+    iter: usize,
+    point: usize,
+    rep: usize,
+) -> u64 {
+    chain(&[
+        exp_seed,
+        fnv1a(method.as_bytes()),
+        seed_idx as u64,
+        iter as u64,
+        point as u64,
+        rep as u64,
+    ])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fnv_matches_reference_vectors() {
+        // Published FNV-1a 64 test vectors.
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn splitmix_matches_reference() {
+        // SplitMix64 from state 0: first output of the reference generator.
+        assert_eq!(mix(0), 0xe220_a839_7b1d_cdaf);
+    }
+
+    #[test]
+    fn episode_seeds_differ_per_coordinate() {
+        let base = episode_seed(1, "hetero", 0, 0, 0, 0);
+        assert_ne!(base, episode_seed(2, "hetero", 0, 0, 0, 0));
+        assert_ne!(base, episode_seed(1, "homo", 0, 0, 0, 0));
+        assert_ne!(base, episode_seed(1, "hetero", 1, 0, 0, 0));
+        assert_ne!(base, episode_seed(1, "hetero", 0, 1, 0, 0));
+        assert_ne!(base, episode_seed(1, "hetero", 0, 0, 1, 0));
+        assert_ne!(base, episode_seed(1, "hetero", 0, 0, 0, 1));
+        assert_eq!(base, episode_seed(1, "hetero", 0, 0, 0, 0));
+    }
+}
