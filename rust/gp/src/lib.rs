@@ -2,8 +2,71 @@
 //!
 //! Gaussian processes with heteroscedastic noise σ_ν(x) = z·exp(βᵀφ(x)) + ζ
 //! (paper §III-C, §IV-B).
+//!
+//! * Model: y_i = g(x_i) + ν_i, g ~ GP(m, k), ν ~ N(0, Σ_ν),
+//!   Σ_ν = diag(σ_ν(x_i)²/c_i) (c_i replicate count, 1 by default).
+//!   Posterior mean and variance are the paper's eq. (posteriors); the
+//!   noise model is the paper's eq. (noise-model) for the *standard
+//!   deviation* σ_ν.
+//! * Kernels ([`Kernel`]): SE isotropic, SE ARD, rational quadratic, each
+//!   with a signal variance; gradients in their log parameters and in x.
+//! * Noise ([`NoiseModel`]): homoscedastic σ_n or parametric with feature
+//!   maps ([`Features`]): polynomial ([`PolyFeatures`], inputs scaled to
+//!   [−1, 1] by a box or the data range), kernel features
+//!   ([`KernelFeatures`], SE or RQ, fixed or learnt centres), or any
+//!   [`FeatureMap`] (fixed).
+//! * Learning ([`FitMethod`]): ML-II jointly over kernel and noise with
+//!   analytic gradients (Rasmussen & Williams eq. 5.9) and the bounded
+//!   L-BFGS of [`lbfgs`] with seeded random restarts (positive parameters
+//!   in log space); the paper's two-stage regression; MAP with log-normal
+//!   / Gaussian priors; or fixed parameters (the paper fits once, then
+//!   keeps θ: pass `GpConfig::fixed(gp.hyper().clone())` on later data).
+//! * Output scaling: with `standardize` (default) y is centred and scaled
+//!   by its standard deviation internally; the paper's [0, 100] scaling of
+//!   returns is then unnecessary. Everything reported — hyperparameters,
+//!   predictions, LML — is in the data's own units.
+//! * Repeated episodes: kept as replicates, see [`Data`].
+//! * Robustness: non-finite data is rejected naming the entry; too few
+//!   points for the free parameters is an error; K + Σ that is not
+//!   positive definite gets a bounded jitter escalation (relative 1e-10 →
+//!   1e-4 of the mean diagonal, reported by [`Gp::jitter`]), then an error.
+//!
+//! ## Use
+//!
+//! ```
+//! use hetbo_gp::{Data, Gp, GpConfig, KernelKind, NoiseSpec};
+//! let x: Vec<Vec<f64>> = (0..20).map(|i| vec![i as f64 / 19.0]).collect();
+//! let y: Vec<f64> = x.iter().map(|p| (6.0 * p[0]).sin()).collect();
+//! let data = Data::new(x, y).unwrap();
+//! let gp = Gp::fit(&data, &GpConfig::new(KernelKind::SeIso, NoiseSpec::Homoscedastic)).unwrap();
+//! let p = gp.predict(&[0.5]).unwrap();
+//! assert!((p.mean - 3.0f64.sin()).abs() < 0.05);
+//! let g = gp.predict_with_grad(&[0.5]).unwrap(); // ∇μ, ∇σ for UCB
+//! assert_eq!(g.d_mean.len(), 1);
+//! ```
 
 #![warn(missing_docs)]
+// Index loops over several parallel arrays read closer to the maths.
+#![allow(clippy::needless_range_loop)]
+
+mod chol;
+mod data;
+pub mod error;
+pub mod features;
+mod fit;
+mod gp;
+pub mod kernel;
+pub mod lbfgs;
+pub mod noise;
+
+pub use data::Data;
+pub use error::Error;
+pub use features::{FeatureKernel, Features, InputBox, KernelFeatures, PolyFeatures};
+pub use gp::{
+    FitMethod, FitReport, Gp, GpConfig, Hyper, LatentGrad, Prediction, Priors, StartReport,
+};
+pub use kernel::{Kernel, KernelKind};
+pub use noise::{NoiseModel, NoiseSpec};
 
 /// Boxed error of a user-supplied feature map (for instance a Lua function).
 pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;

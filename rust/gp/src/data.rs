@@ -1,0 +1,151 @@
+//! Training data: inputs, observations, replicate counts and (for custom
+//! feature maps) precomputed features.
+
+use crate::error::{Error, Result};
+use crate::FeatureMap;
+
+/// Observations (x_i, y_i) for the GP.
+///
+/// **Repeated episodes.** Rows with the same x are kept as replicates: each
+/// row is one observation with its own noise term. This is exact (the GP
+/// posterior equals the one from averaged data) and keeps the spread between
+/// replicates visible to the noise model, which averaging would hide. When
+/// only the mean of n_r episodes is known, give it as one row with
+/// [`Data::with_counts`]: its noise variance is then σ_ν(x)²/n_r, so σ_ν is
+/// always the standard deviation of a *single* episode's return.
+#[derive(Clone, Debug)]
+pub struct Data {
+    pub(crate) x: Vec<f64>,
+    pub(crate) dim: usize,
+    pub(crate) y: Vec<f64>,
+    pub(crate) counts: Vec<f64>,
+    /// Custom features, row-major n × m.
+    pub(crate) phi: Option<(usize, Vec<f64>)>,
+}
+
+impl Data {
+    /// Data from points `x` (all of one dimension ≥ 1) and observations `y`.
+    /// Every value must be finite.
+    pub fn new(x: Vec<Vec<f64>>, y: Vec<f64>) -> Result<Data> {
+        if x.is_empty() {
+            return Err(Error::InvalidData("no observations".into()));
+        }
+        if x.len() != y.len() {
+            return Err(Error::Dimension {
+                what: "y (one value per point)".into(),
+                expected: x.len(),
+                got: y.len(),
+            });
+        }
+        let dim = x[0].len();
+        if dim == 0 {
+            return Err(Error::InvalidData("points have dimension 0".into()));
+        }
+        let mut flat = Vec::with_capacity(x.len() * dim);
+        for (i, p) in x.iter().enumerate() {
+            if p.len() != dim {
+                return Err(Error::Dimension {
+                    what: format!("point {i}"),
+                    expected: dim,
+                    got: p.len(),
+                });
+            }
+            if let Some(d) = p.iter().position(|v| !v.is_finite()) {
+                return Err(Error::InvalidData(format!(
+                    "x[{i}][{d}] = {} is not finite",
+                    p[d]
+                )));
+            }
+            flat.extend_from_slice(p);
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(Error::InvalidData(format!(
+                "y[{i}] = {} is not finite",
+                y[i]
+            )));
+        }
+        let n = y.len();
+        Ok(Data {
+            x: flat,
+            dim,
+            y,
+            counts: vec![1.0; n],
+            phi: None,
+        })
+    }
+
+    /// Declares y_i to be the mean of `counts[i]` ≥ 1 episodes.
+    pub fn with_counts(mut self, counts: Vec<usize>) -> Result<Data> {
+        if counts.len() != self.y.len() {
+            return Err(Error::Dimension {
+                what: "counts (one per point)".into(),
+                expected: self.y.len(),
+                got: counts.len(),
+            });
+        }
+        if let Some(i) = counts.iter().position(|&c| c == 0) {
+            return Err(Error::InvalidData(format!(
+                "counts[{i}] = 0 (must be >= 1)"
+            )));
+        }
+        self.counts = counts.iter().map(|&c| c as f64).collect();
+        Ok(self)
+    }
+
+    /// Evaluates a custom feature map at every point (needed when the noise
+    /// model uses [`crate::Features::Custom`]). Errors name the point.
+    pub fn with_features(mut self, map: &dyn FeatureMap) -> Result<Data> {
+        let m = map.dim();
+        if m == 0 {
+            return Err(Error::InvalidParameter {
+                name: "custom feature map dimension".into(),
+                value: 0.0,
+                why: "must be >= 1".into(),
+            });
+        }
+        let n = self.y.len();
+        let mut phi = vec![0.0; n * m];
+        for i in 0..n {
+            let out = &mut phi[i * m..(i + 1) * m];
+            map.eval(&self.x[i * self.dim..(i + 1) * self.dim], out)
+                .map_err(|source| Error::FeatureMap { index: i, source })?;
+            if let Some(k) = out.iter().position(|v| !v.is_finite()) {
+                return Err(Error::FeatureMap {
+                    index: i,
+                    source: format!("feature {k} = {} is not finite", out[k]).into(),
+                });
+            }
+        }
+        self.phi = Some((m, phi));
+        Ok(self)
+    }
+
+    /// Number of observations.
+    pub fn len(&self) -> usize {
+        self.y.len()
+    }
+    /// Always false (empty data is rejected).
+    pub fn is_empty(&self) -> bool {
+        self.y.is_empty()
+    }
+    /// Input dimension.
+    pub fn dim(&self) -> usize {
+        self.dim
+    }
+    /// Point i.
+    pub fn x(&self, i: usize) -> &[f64] {
+        &self.x[i * self.dim..(i + 1) * self.dim]
+    }
+    /// Observations.
+    pub fn y(&self) -> &[f64] {
+        &self.y
+    }
+    /// Replicate counts (1 unless set).
+    pub fn counts(&self) -> &[f64] {
+        &self.counts
+    }
+    /// Points as owned rows.
+    pub fn points(&self) -> Vec<Vec<f64>> {
+        self.x.chunks(self.dim).map(|c| c.to_vec()).collect()
+    }
+}

@@ -1,0 +1,356 @@
+//! The learning problem: log marginal likelihood (Rasmussen & Williams
+//! eq. 2.30) of y ~ N(m, K + Σ_ν) and its analytic gradient
+//! ∂L/∂θ = ½ tr((ααᵀ − (K+Σ)⁻¹) ∂(K+Σ)/∂θ) (eq. 5.9), in standardised
+//! output units, over the parameter vector
+//! `[kernel ln-params…, noise params…]` with noise params
+//! `[ln σ_n]` or `[ln z, β…, ln ζ, centres…]`.
+
+use crate::chol;
+use crate::error::{Error, Result};
+use crate::features::{Features, KernelFeatures};
+use crate::kernel::Kernel;
+use crate::noise::NoiseModel;
+
+/// Largest relative diagonal jitter (relative to the mean diagonal).
+pub(crate) const MAX_JITTER: f64 = 1e-4;
+
+/// Factorises `k` (column-major, lower triangle) in `l`, escalating the
+/// diagonal jitter 0, 1e-10, 1e-9, … 1e-4 (relative). Returns the jitter used.
+pub(crate) fn factor_with_jitter(k: &[f64], n: usize, l: &mut Vec<f64>) -> Result<f64> {
+    let mean_diag = (0..n).map(|i| k[i * n + i]).sum::<f64>() / n as f64;
+    if !mean_diag.is_finite() || mean_diag <= 0.0 {
+        return Err(Error::NotPositiveDefinite { jitter: 0.0, n });
+    }
+    let mut rel = 0.0;
+    loop {
+        l.clear();
+        l.extend_from_slice(k);
+        if rel > 0.0 {
+            for i in 0..n {
+                l[i * n + i] += rel * mean_diag;
+            }
+        }
+        if chol::factor(l, n) {
+            return Ok(rel);
+        }
+        rel = if rel == 0.0 { 1e-10 } else { rel * 10.0 };
+        if rel > MAX_JITTER * 1.0001 {
+            return Err(Error::NotPositiveDefinite {
+                jitter: MAX_JITTER,
+                n,
+            });
+        }
+    }
+}
+
+/// Gaussian prior N(mean, sd²) per entry of the parameter vector.
+#[derive(Clone, Debug)]
+pub(crate) struct PriorVec {
+    pub mean: Vec<f64>,
+    pub sd: Vec<f64>,
+}
+
+impl PriorVec {
+    pub fn log_density(&self, theta: &[f64], grad: Option<&mut [f64]>) -> f64 {
+        let mut lp = 0.0;
+        let c = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        for i in 0..theta.len() {
+            let z = (theta[i] - self.mean[i]) / self.sd[i];
+            lp += -0.5 * z * z - self.sd[i].ln() - c;
+        }
+        if let Some(g) = grad {
+            for i in 0..theta.len() {
+                g[i] += -(theta[i] - self.mean[i]) / (self.sd[i] * self.sd[i]);
+            }
+        }
+        lp
+    }
+}
+
+/// The noise part of a problem: fixed features or learnt centres.
+#[derive(Clone, Debug)]
+pub(crate) enum NoiseKind {
+    Homo,
+    /// Features fixed: φ row-major n × m.
+    Fixed {
+        m: usize,
+        phi: Vec<f64>,
+    },
+    /// Kernel features with learnt centres (template).
+    Learnt {
+        feats: KernelFeatures,
+    },
+}
+
+/// A likelihood problem in standardised units (borrowed inputs).
+pub(crate) struct Problem<'a> {
+    pub n: usize,
+    pub d: usize,
+    pub x: &'a [f64],
+    pub y: Vec<f64>,
+    pub inv_counts: Vec<f64>,
+    pub kernel: Kernel,
+    pub noise: NoiseKind,
+    pub nk: usize,
+    pub nn: usize,
+    pub prior: Option<PriorVec>,
+}
+
+/// Reusable buffers of one evaluation thread.
+#[derive(Default)]
+pub(crate) struct Workspace {
+    pub k: Vec<f64>,
+    pub l: Vec<f64>,
+    pub kinv: Vec<f64>,
+    pub alpha: Vec<f64>,
+    pub sig: Vec<f64>,
+    pub dsig: Vec<f64>,
+    pub phi: Vec<f64>,
+    pub dphi: Vec<f64>,
+    pub kg: Vec<f64>,
+}
+
+/// Number of noise parameters for a noise kind.
+pub(crate) fn n_noise_params(noise: &NoiseKind) -> usize {
+    match noise {
+        NoiseKind::Homo => 1,
+        NoiseKind::Fixed { m, .. } => m + 2,
+        NoiseKind::Learnt { feats } => {
+            let m = feats.n_centres();
+            m + 2 + feats.scaled_centres().len()
+        }
+    }
+}
+
+/// Writes the noise parameter vector of a model.
+pub(crate) fn noise_params(model: &NoiseModel) -> Vec<f64> {
+    match model {
+        NoiseModel::Homoscedastic { sigma } => vec![sigma.ln()],
+        NoiseModel::Parametric {
+            z,
+            beta,
+            zeta,
+            features,
+        } => {
+            let mut v = vec![z.ln()];
+            v.extend_from_slice(beta);
+            v.push(zeta.max(1e-300).ln());
+            if let Features::Kernel(k) = features {
+                if k.learns_centres() {
+                    v.extend_from_slice(k.scaled_centres());
+                }
+            }
+            v
+        }
+    }
+}
+
+/// Builds a noise model from a parameter vector and a template.
+pub(crate) fn noise_from_params(template: &NoiseModel, p: &[f64]) -> Result<NoiseModel> {
+    Ok(match template {
+        NoiseModel::Homoscedastic { .. } => NoiseModel::Homoscedastic { sigma: p[0].exp() },
+        NoiseModel::Parametric { features, .. } => {
+            let m = features.dim();
+            let mut features = features.clone();
+            if let Features::Kernel(k) = &mut features {
+                if k.learns_centres() {
+                    k.set_scaled_centres(&p[m + 2..])?;
+                }
+            }
+            NoiseModel::Parametric {
+                z: p[0].exp(),
+                beta: p[1..1 + m].to_vec(),
+                zeta: p[m + 1].exp(),
+                features,
+            }
+        }
+    })
+}
+
+impl<'a> Problem<'a> {
+    /// Total number of parameters.
+    pub fn n_params(&self) -> usize {
+        self.nk + self.nn
+    }
+
+    /// σ_i per point and, if `grad`, ∂σ_i/∂θ_noise (row-major n × nn) in ws.dsig.
+    pub fn noise_sigma(&self, p: &[f64], ws: &mut Workspace, grad: bool) {
+        let n = self.n;
+        let nn = self.nn;
+        ws.sig.resize(n, 0.0);
+        if grad {
+            ws.dsig.clear();
+            ws.dsig.resize(n * nn, 0.0);
+        }
+        match &self.noise {
+            NoiseKind::Homo => {
+                let s = p[0].exp();
+                ws.sig.iter_mut().for_each(|v| *v = s);
+                if grad {
+                    ws.dsig.iter_mut().for_each(|v| *v = s);
+                }
+            }
+            NoiseKind::Fixed { m, phi } => {
+                let m = *m;
+                let z = p[0].exp();
+                let beta = &p[1..1 + m];
+                let zeta = p[1 + m].exp();
+                for i in 0..n {
+                    let f = &phi[i * m..(i + 1) * m];
+                    let s: f64 = beta.iter().zip(f).map(|(b, q)| b * q).sum();
+                    let a = z * s.exp();
+                    ws.sig[i] = a + zeta;
+                    if grad {
+                        let row = &mut ws.dsig[i * nn..(i + 1) * nn];
+                        row[0] = a;
+                        for k in 0..m {
+                            row[1 + k] = a * f[k];
+                        }
+                        row[1 + m] = zeta;
+                    }
+                }
+            }
+            NoiseKind::Learnt { feats } => {
+                let m = feats.n_centres();
+                let d = self.d;
+                let mut f = feats.clone();
+                // Centres in the parameter vector; values checked by bounds.
+                let _ = f.set_scaled_centres(&p[m + 2..]);
+                let z = p[0].exp();
+                let beta = &p[1..1 + m];
+                let zeta = p[1 + m].exp();
+                ws.phi.resize(m, 0.0);
+                ws.dphi.resize(m * d, 0.0);
+                for i in 0..n {
+                    let xi = &self.x[i * d..(i + 1) * d];
+                    f.eval_with_centre_grad(
+                        xi,
+                        &mut ws.phi,
+                        if grad { Some(&mut ws.dphi) } else { None },
+                    );
+                    let s: f64 = beta.iter().zip(&ws.phi).map(|(b, q)| b * q).sum();
+                    let a = z * s.exp();
+                    ws.sig[i] = a + zeta;
+                    if grad {
+                        let row = &mut ws.dsig[i * nn..(i + 1) * nn];
+                        row[0] = a;
+                        for k in 0..m {
+                            row[1 + k] = a * ws.phi[k];
+                        }
+                        row[1 + m] = zeta;
+                        for j in 0..m {
+                            for k in 0..d {
+                                row[m + 2 + j * d + k] = a * beta[j] * ws.dphi[j * d + k];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Log marginal likelihood (+ log prior when set) at θ; gradient into
+    /// `grad` when given. Errors only when K + Σ cannot be factorised.
+    pub fn eval(&self, theta: &[f64], grad: Option<&mut [f64]>, ws: &mut Workspace) -> Result<f64> {
+        let n = self.n;
+        let d = self.d;
+        let mut kern = self.kernel.clone();
+        kern.set_log_params(&theta[..self.nk])?;
+        let want = grad.is_some();
+        self.noise_sigma(&theta[self.nk..], ws, want);
+        // K + Σ, lower triangle, column-major.
+        ws.k.resize(n * n, 0.0);
+        for j in 0..n {
+            let xj = &self.x[j * d..(j + 1) * d];
+            for i in j..n {
+                let xi = &self.x[i * d..(i + 1) * d];
+                ws.k[j * n + i] = kern.eval(xi, xj);
+            }
+            ws.k[j * n + j] += ws.sig[j] * ws.sig[j] * self.inv_counts[j];
+        }
+        let mut l = std::mem::take(&mut ws.l);
+        let r = factor_with_jitter(&ws.k, n, &mut l);
+        ws.l = l;
+        r?;
+        ws.alpha.clear();
+        ws.alpha.extend_from_slice(&self.y);
+        chol::solve_l(&ws.l, n, &mut ws.alpha);
+        let quad: f64 = ws.alpha.iter().map(|v| v * v).sum();
+        chol::solve_lt(&ws.l, n, &mut ws.alpha);
+        let logdet: f64 = (0..n).map(|i| ws.l[i * n + i].ln()).sum();
+        let mut lml = -0.5 * quad - logdet - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
+        if let Some(g) = grad {
+            g.iter_mut().for_each(|v| *v = 0.0);
+            ws.kinv.resize(n * n, 0.0);
+            chol::inverse(&ws.l, n, &mut ws.kinv);
+            let nk = self.nk;
+            ws.kg.resize(nk, 0.0);
+            let mut kg = std::mem::take(&mut ws.kg);
+            for j in 0..n {
+                let xj = &self.x[j * d..(j + 1) * d];
+                let aj = ws.alpha[j];
+                for i in j..n {
+                    let xi = &self.x[i * d..(i + 1) * d];
+                    let w = ws.alpha[i] * aj - ws.kinv[j * n + i];
+                    // off-diagonal pairs count twice in the trace; ½ cancels it
+                    let wt = if i == j { 0.5 * w } else { w };
+                    kern.eval_grad_params(xi, xj, &mut kg);
+                    for q in 0..nk {
+                        g[q] += wt * kg[q];
+                    }
+                }
+            }
+            ws.kg = kg;
+            let nn = self.nn;
+            for i in 0..n {
+                let w = ws.alpha[i] * ws.alpha[i] - ws.kinv[i * n + i];
+                // ∂Σ_ii = 2 σ_i ∂σ_i / c_i
+                let c = 0.5 * w * 2.0 * ws.sig[i] * self.inv_counts[i];
+                let row = &ws.dsig[i * nn..(i + 1) * nn];
+                for q in 0..nn {
+                    g[nk + q] += c * row[q];
+                }
+            }
+            if let Some(p) = &self.prior {
+                lml += p.log_density(theta, Some(g));
+            }
+        } else if let Some(p) = &self.prior {
+            lml += p.log_density(theta, None);
+        }
+        Ok(lml)
+    }
+
+    /// Gaussian log likelihood of residuals r_i ~ N(0, σ_ν(x_i)²/c_i) over
+    /// the noise parameters only (two-stage regression, stage 2).
+    pub fn residual_loglik(
+        &self,
+        r: &[f64],
+        p: &[f64],
+        grad: Option<&mut [f64]>,
+        ws: &mut Workspace,
+    ) -> f64 {
+        let want = grad.is_some();
+        self.noise_sigma(p, ws, want);
+        let nn = self.nn;
+        let mut ll = 0.0;
+        let c0 = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let mut gbuf = grad;
+        if let Some(g) = gbuf.as_deref_mut() {
+            g.iter_mut().for_each(|v| *v = 0.0);
+        }
+        for i in 0..self.n {
+            let v = ws.sig[i] * ws.sig[i] * self.inv_counts[i];
+            ll += -0.5 * v.ln() - 0.5 * r[i] * r[i] / v - c0;
+            if let Some(g) = gbuf.as_deref_mut() {
+                let dv = 0.5 / v - 0.5 * r[i] * r[i] / (v * v);
+                // ∂v = 2 σ ∂σ / c
+                let c = -dv * 2.0 * ws.sig[i] * self.inv_counts[i];
+                let row = &ws.dsig[i * nn..(i + 1) * nn];
+                for q in 0..nn {
+                    g[q] += c * row[q];
+                }
+            }
+        }
+        ll
+    }
+}
