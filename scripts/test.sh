@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# The whole test suite of hetbo, runnable on a fresh machine with nothing but
+# cargo and python3: it makes the Python venv and the FMUs it needs itself.
+#
+#   scripts/test.sh            everything (what CI runs)
+#   scripts/test.sh --quick    Rust tests only, no lint, no Python
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+quick=0
+[[ "${1:-}" == "--quick" ]] && quick=1
+
+step() { printf '\n==> %s\n' "$*"; }
+
+if [[ $quick == 0 ]]; then
+    step "Python venv (.venv) from scripts/requirements.txt"
+    scripts/setup_venv.sh
+    step "FMUs from rust/fmu into models/fmu/"
+    scripts/build_fmu.sh
+    step "cargo fmt --check"
+    cargo fmt --all -- --check
+    step "cargo clippy -D warnings"
+    cargo clippy --workspace --all-targets -- -D warnings
+    step "cargo doc (warnings are errors)"
+    RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
+fi
+
+step "Rust tests (nextest, with hang timeouts from .config/nextest.toml)"
+export HETBO_PYTHON="$ROOT/.venv/bin/python"
+if cargo nextest --version >/dev/null 2>&1; then
+    cargo nextest run --workspace --no-fail-fast
+else
+    cargo test --workspace --no-fail-fast
+fi
+
+if [[ $quick == 0 ]]; then
+    step "hetbo check scripts/experiments/*.lua"
+    cargo run --quiet -p hetbo -- check scripts/experiments/*.lua
+    step "Python tests of the bridges (pytest)"
+    .venv/bin/python -m pytest -q tests/python
+fi
+step "all tests passed"
