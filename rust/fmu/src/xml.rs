@@ -1,0 +1,208 @@
+//! modelDescription.xml of each exported model, generated from the model's
+//! own names, dimensions, bounds and step so that it cannot drift from the code.
+
+use crate::error::{FmuError, Result};
+use hetbo_mppi::{Builtin, Model};
+use std::fmt::Write as _;
+
+/// The FMUs `scripts/build_fmu.sh` packs: (file stem, model, state support).
+pub const FMU_MODELS: [(&str, &str, bool); 5] = [
+    ("pendulum", "pendulum", true),
+    ("cartpole", "cartpole", true),
+    ("acrobot", "acrobot", true),
+    ("unicycle", "unicycle", true),
+    ("pendulum_nostate", "pendulum", false),
+];
+
+/// FMI name of action `i`: the model's action name, with `_cmd` appended
+/// when a state has the same name (the unicycle's `v`, `omega`).
+pub fn input_name(m: &Builtin, i: usize) -> String {
+    let n = m.action_names()[i];
+    if m.state_names().contains(&n) {
+        format!("{n}_cmd")
+    } else {
+        n.to_string()
+    }
+}
+
+/// GUID of a model + state-support variant, e.g. `hetbo:1:pendulum:state`.
+pub fn guid(model: &str, state_support: bool) -> String {
+    format!(
+        "hetbo:1:{model}:{}",
+        if state_support { "state" } else { "nostate" }
+    )
+}
+
+/// Parses a GUID made by [`guid`].
+pub fn parse_guid(g: &str) -> Result<(Builtin, bool)> {
+    let parts: Vec<&str> = g.split(':').collect();
+    match parts.as_slice() {
+        ["hetbo", "1", model, support @ ("state" | "nostate")] => {
+            Ok((Builtin::from_name(model)?, *support == "state"))
+        }
+        _ => Err(FmuError::BadGuid(g.to_string())),
+    }
+}
+
+/// modelIdentifier (and .so name): `hetbo_<model>` plus `_nostate` for the
+/// variant without FMU state support.
+pub fn model_identifier(model: &str, state_support: bool) -> String {
+    if state_support {
+        format!("hetbo_{model}")
+    } else {
+        format!("hetbo_{model}_nostate")
+    }
+}
+
+fn real(
+    out: &mut String,
+    name: &str,
+    vr: usize,
+    causality: &str,
+    variability: &str,
+    extra: &str,
+    desc: &str,
+) {
+    let _ = writeln!(
+        out,
+        "    <ScalarVariable name=\"{name}\" valueReference=\"{vr}\" causality=\"{causality}\" \
+         variability=\"{variability}\"{extra} description=\"{desc}\">"
+    );
+    let _ = writeln!(out, "      <Real/>");
+    let _ = writeln!(out, "    </ScalarVariable>");
+}
+
+#[allow(clippy::too_many_arguments)] // one XML attribute each
+fn real_start(
+    out: &mut String,
+    name: &str,
+    vr: usize,
+    causality: &str,
+    variability: &str,
+    initial: &str,
+    start: f64,
+    desc: &str,
+) {
+    let _ = writeln!(
+        out,
+        "    <ScalarVariable name=\"{name}\" valueReference=\"{vr}\" causality=\"{causality}\" \
+         variability=\"{variability}\"{initial} description=\"{desc}\">"
+    );
+    let _ = writeln!(out, "      <Real start=\"{start:?}\"/>");
+    let _ = writeln!(out, "    </ScalarVariable>");
+}
+
+/// The modelDescription.xml of `model` (with or without FMU state support).
+pub fn model_description(model: &str, state_support: bool) -> Result<String> {
+    let m = Builtin::from_name(model)?;
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    let (lo, hi) = m.action_bounds();
+    let id = model_identifier(model, state_support);
+    let flag = if state_support { "true" } else { "false" };
+    let mut x = String::new();
+    let _ = writeln!(x, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(
+        x,
+        "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"hetbo {model}\" guid=\"{}\" \
+         description=\"hetbo built-in {model} model (hetbo-mppi), one model step every {dt:?} s\" \
+         generationTool=\"hetbo-fmu {ver}\" variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">",
+        guid(model, state_support),
+        dt = m.dt(),
+        ver = env!("CARGO_PKG_VERSION"),
+    );
+    let _ = writeln!(
+        x,
+        "  <CoSimulation modelIdentifier=\"{id}\" canHandleVariableCommunicationStepSize=\"true\" \
+         canGetAndSetFMUstate=\"{flag}\" canSerializeFMUstate=\"{flag}\" \
+         canNotUseMemoryManagementFunctions=\"true\"/>"
+    );
+    let _ = writeln!(
+        x,
+        "  <DefaultExperiment startTime=\"0.0\" stepSize=\"{:?}\"/>",
+        m.dt()
+    );
+    let _ = writeln!(x, "  <ModelVariables>");
+    for (i, n) in m.state_names().iter().enumerate() {
+        real(
+            &mut x,
+            n,
+            i,
+            "output",
+            "continuous",
+            "",
+            &format!("state {i} ({n})"),
+        );
+    }
+    for i in 0..nu {
+        real_start(
+            &mut x,
+            &input_name(&m, i),
+            nx + i,
+            "input",
+            "continuous",
+            "",
+            0.0,
+            &format!("action {i}, clamped to [{:?}, {:?}]", lo[i], hi[i]),
+        );
+    }
+    let init = m.initial_state();
+    for (i, n) in m.state_names().iter().enumerate() {
+        real_start(
+            &mut x,
+            &format!("{n}_init"),
+            nx + nu + i,
+            "parameter",
+            "fixed",
+            " initial=\"exact\"",
+            init[i],
+            &format!("initial value of {n}"),
+        );
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    let _ = writeln!(x, "    <Outputs>");
+    for i in 0..nx {
+        let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+    }
+    let _ = writeln!(x, "    </Outputs>");
+    let _ = writeln!(x, "    <InitialUnknowns>");
+    for i in 0..nx {
+        let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+    }
+    let _ = writeln!(x, "    </InitialUnknowns>");
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    Ok(x)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn guid_round_trips() {
+        for (_, model, st) in FMU_MODELS {
+            let (m, s) = parse_guid(&guid(model, st)).unwrap();
+            assert_eq!(m.name(), model);
+            assert_eq!(s, st);
+        }
+        assert!(parse_guid("hetbo:2:pendulum:state").is_err());
+        assert!(parse_guid("hetbo:1:nope:state").is_err());
+    }
+
+    #[test]
+    fn description_names_every_variable() {
+        let x = model_description("cartpole", false).unwrap();
+        for n in [
+            "\"x\"",
+            "\"x_dot\"",
+            "\"theta_dot\"",
+            "\"force\"",
+            "\"theta_init\"",
+        ] {
+            assert!(x.contains(n), "{n} missing");
+        }
+        assert!(x.contains("canGetAndSetFMUstate=\"false\""));
+        assert!(x.contains("modelIdentifier=\"hetbo_cartpole_nostate\""));
+    }
+}
