@@ -1098,3 +1098,79 @@ fn two_stage_noise(
         noise: noise_hyper,
     })
 }
+
+/// The hyperparameter vector θ used by the optimiser, in data units:
+/// `[ln σ_f², ln ℓ…, (ln α), noise…]` with noise `[ln σ_n]` or
+/// `[ln z, β_1…β_m, ln ζ, (centres, scaled units, row-major m × d)]`.
+pub fn hyper_to_params(h: &Hyper) -> Vec<f64> {
+    theta_of(h)
+}
+
+/// Inverse of [`hyper_to_params`]; `template` gives kinds and feature maps.
+pub fn hyper_from_params(template: &Hyper, p: &[f64]) -> Result<Hyper> {
+    let want = theta_of(template).len();
+    if p.len() != want {
+        return Err(Error::Dimension {
+            what: "hyperparameter vector".into(),
+            expected: want,
+            got: p.len(),
+        });
+    }
+    hyper_of(template, p)
+}
+
+/// Names of the entries of [`hyper_to_params`].
+pub fn param_names(h: &Hyper) -> Vec<String> {
+    let mut v: Vec<String> = h
+        .kernel
+        .param_names()
+        .into_iter()
+        .map(|s| format!("ln {s}"))
+        .collect();
+    match &h.noise {
+        NoiseModel::Homoscedastic { .. } => v.push("ln sigma_n".into()),
+        NoiseModel::Parametric { beta, features, .. } => {
+            v.push("ln z".into());
+            v.extend((0..beta.len()).map(|k| format!("beta[{k}]")));
+            v.push("ln zeta".into());
+            if let Features::Kernel(k) = features {
+                if k.learns_centres() {
+                    let d = k.scaling().dim();
+                    for j in 0..k.n_centres() {
+                        for q in 0..d {
+                            v.push(format!("centre[{j}][{q}]"));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    v
+}
+
+/// Log marginal likelihood log p(y | X, θ) in data units and its gradient
+/// with respect to [`hyper_to_params`]. With `standardize` the prior mean is
+/// mean(y), else 0 (the gradient does not depend on the choice of scale).
+pub fn log_marginal_likelihood(
+    data: &Data,
+    hyper: &Hyper,
+    standardize: bool,
+) -> Result<(f64, Vec<f64>)> {
+    hyper.kernel.validate(data.dim())?;
+    hyper.noise.validate()?;
+    if let NoiseModel::Parametric { features, .. } = &hyper.noise {
+        check_features(features, data, data.dim())?;
+    }
+    let n = data.len();
+    let y_mean = if standardize {
+        data.y.iter().sum::<f64>() / n as f64
+    } else {
+        0.0
+    };
+    let prob = problem(data, hyper, y_mean, 1.0, None)?;
+    let theta = theta_of(hyper);
+    let mut g = vec![0.0; theta.len()];
+    let mut ws = Workspace::default();
+    let v = prob.eval(&theta, Some(&mut g), &mut ws)?;
+    Ok((v, g))
+}

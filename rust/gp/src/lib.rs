@@ -63,7 +63,8 @@ pub use data::Data;
 pub use error::Error;
 pub use features::{FeatureKernel, Features, InputBox, KernelFeatures, PolyFeatures};
 pub use gp::{
-    FitMethod, FitReport, Gp, GpConfig, Hyper, LatentGrad, Prediction, Priors, StartReport,
+    hyper_from_params, hyper_to_params, log_marginal_likelihood, param_names, FitMethod, FitReport,
+    Gp, GpConfig, Hyper, LatentGrad, Prediction, Priors, StartReport,
 };
 pub use kernel::{Kernel, KernelKind};
 pub use noise::{NoiseModel, NoiseSpec};
