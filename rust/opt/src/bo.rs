@@ -1,0 +1,443 @@
+//! Bayesian optimisation (paper Algorithm 2 / §V-C): a GP on the unit cube
+//! of the search space — heteroscedastic noise σ_ν(x) = z·exp(βᵀφ(x)) + ζ
+//! for BO-hetero, constant σ_n for BO-homo — and an acquisition on the
+//! latent function maximised by [`crate::maximize`].
+//!
+//! Sequence of asks: the start point (if any), then a shifted Halton
+//! initial design until `n_init` points are out, then one acquisition
+//! maximiser per ask. Points asked and not yet told are "pending": the next
+//! ask conditions the GP on them at their posterior mean (kriging
+//! believer), so `ask_batch(q)` gives q distinct points. Every random
+//! choice is seeded from (seed, number told, number pending), so the same
+//! seed and the same tells give the same asks.
+
+use crate::acq::Acquisition;
+use crate::error::{OptError, Result};
+use crate::maximize::{maximize, MaximizerOptions};
+use crate::qmc::Halton;
+use crate::space::Space;
+use crate::tuner::{check_start, History, Recommendation, Tuner};
+use hetbo_gp::{
+    Data, FeatureMap, FitMethod, Gp, GpConfig, Hyper, KernelKind, NoiseModel, NoiseSpec,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Validated settings of [`BoTuner`] (build them from a
+/// [`crate::BoConfig`], or fill them in and let [`BoTuner::new`] check).
+#[derive(Debug, Clone)]
+pub struct BoOptions {
+    /// Seed of the design, the GP restarts and the maximiser.
+    pub seed: u64,
+    /// Point returned by the first ask (natural units); counts as one of
+    /// the initial design.
+    pub start: Option<Vec<f64>>,
+    /// Initial design size (start point included), ≥ 1.
+    pub n_init: usize,
+    /// Acquisition on the latent function.
+    pub acquisition: Acquisition,
+    /// GP kernel (paper: squared exponential).
+    pub kernel: KernelKind,
+    /// Noise model; its feature maps act on the unit cube.
+    pub noise: NoiseSpec,
+    /// How hyperparameters are learnt.
+    pub fit: FitMethod,
+    /// Refit the hyperparameters at every ask (warm-started from the last
+    /// fit); `false` keeps those of the first fit, as the paper does.
+    pub refit: bool,
+    /// Hyperparameters learnt beforehand (for instance from a grid-search
+    /// data set by [`fit_prior`]) and kept fixed: the `noise = prior(...)`
+    /// setting. Overrides `kernel`, `noise`, `fit` and `refit`.
+    pub prior: Option<Hyper>,
+    /// GP optimiser restarts besides the start point.
+    pub gp_restarts: usize,
+    /// Learn hyperparameters on at most this many points (0: all).
+    pub max_fit_points: usize,
+    /// Run GP restarts in parallel.
+    pub parallel: bool,
+    /// Acquisition maximiser settings.
+    pub maximizer: MaximizerOptions,
+}
+
+impl BoOptions {
+    /// Paper defaults: UCB κ = 1.2, SE kernel, ML-II, θ fixed after the
+    /// first fit, 5 initial points, with the given noise model.
+    pub fn new(noise: NoiseSpec, seed: u64) -> Self {
+        Self {
+            seed,
+            start: None,
+            n_init: 5,
+            acquisition: Acquisition::Ucb { kappa: 1.2 },
+            kernel: KernelKind::SeIso,
+            noise,
+            fit: FitMethod::MaxLikelihood,
+            refit: false,
+            prior: None,
+            gp_restarts: 4,
+            max_fit_points: 0,
+            parallel: true,
+            maximizer: MaximizerOptions::default(),
+        }
+    }
+
+    fn validate(&self, space: &Space) -> Result<()> {
+        let bad = |field: &'static str, reason: String| OptError::InvalidConfig {
+            tuner: "bo",
+            field,
+            reason,
+        };
+        check_start(space, &self.start)?;
+        if self.n_init == 0 {
+            return Err(bad("n_init", "must be at least 1".into()));
+        }
+        match self.acquisition {
+            Acquisition::Ucb { kappa } if !(kappa.is_finite() && kappa >= 0.0) => {
+                return Err(bad(
+                    "kappa",
+                    format!("must be finite and >= 0, got {kappa}"),
+                ))
+            }
+            Acquisition::LogEi { xi } if !(xi.is_finite() && xi >= 0.0) => {
+                return Err(bad("xi", format!("must be finite and >= 0, got {xi}")))
+            }
+            _ => {}
+        }
+        let m = &self.maximizer;
+        if m.raw_samples == 0 {
+            return Err(bad("raw_samples", "must be at least 1".into()));
+        }
+        if m.top_starts + m.random_starts == 0 {
+            return Err(bad("acq_restarts", "need at least one L-BFGS start".into()));
+        }
+        if let Some(h) = &self.prior {
+            h.noise.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// Presents a user feature map (natural units) to the GP (unit cube).
+struct UnitMap<'a> {
+    space: &'a Space,
+    map: &'a dyn FeatureMap,
+}
+
+impl FeatureMap for UnitMap<'_> {
+    fn dim(&self) -> usize {
+        self.map.dim()
+    }
+    fn eval(&self, x: &[f64], out: &mut [f64]) -> std::result::Result<(), hetbo_gp::BoxError> {
+        self.map.eval(&self.space.from_unit(x), out)
+    }
+}
+
+/// Mixes a seed with counters (SplitMix64 finaliser) so every step has its
+/// own reproducible stream.
+fn mix(seed: u64, a: u64, b: u64) -> u64 {
+    let mut z =
+        seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// BO-hetero / BO-homo tuner (which one is decided by the noise model).
+pub struct BoTuner {
+    space: Space,
+    opts: BoOptions,
+    map: Option<Box<dyn FeatureMap>>,
+    hist: History,
+    pending: Vec<Vec<f64>>,
+    start: Option<Vec<f64>>,
+    design: Halton,
+    handed_out: usize,
+    /// Hyperparameters of the last fit (kept when `refit` is false).
+    hyper: Option<Hyper>,
+    name: String,
+}
+
+impl std::fmt::Debug for BoTuner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BoTuner")
+            .field("name", &self.name)
+            .field("n_told", &self.hist.len())
+            .field("pending", &self.pending.len())
+            .field("hyper", &self.hyper)
+            .finish()
+    }
+}
+
+impl BoTuner {
+    /// Builds a BO tuner with a built-in noise feature map.
+    pub fn new(space: Space, opts: BoOptions) -> Result<Self> {
+        Self::build(space, opts, None)
+    }
+
+    /// Builds a BO tuner whose noise model uses a user feature map
+    /// (`NoiseSpec::Parametric(Features::Custom { dim })`), evaluated at
+    /// points in natural units.
+    pub fn with_feature_map(
+        space: Space,
+        opts: BoOptions,
+        map: Box<dyn FeatureMap>,
+    ) -> Result<Self> {
+        Self::build(space, opts, Some(map))
+    }
+
+    fn build(space: Space, opts: BoOptions, map: Option<Box<dyn FeatureMap>>) -> Result<Self> {
+        opts.validate(&space)?;
+        let noise = match &opts.prior {
+            Some(h) => h.noise.spec(),
+            None => opts.noise.clone(),
+        };
+        if let NoiseSpec::Parametric(hetbo_gp::Features::Custom { dim }) = &noise {
+            match &map {
+                None => {
+                    return Err(OptError::InvalidConfig {
+                        tuner: "bo",
+                        field: "noise",
+                        reason: "a custom feature map was declared but none was given".into(),
+                    })
+                }
+                Some(m) if m.dim() != *dim => {
+                    return Err(OptError::InvalidConfig {
+                        tuner: "bo",
+                        field: "noise",
+                        reason: format!(
+                            "the feature map has {} features, the noise model {dim}",
+                            m.dim()
+                        ),
+                    })
+                }
+                _ => {}
+            }
+        }
+        let name = match noise {
+            NoiseSpec::Homoscedastic => "bo-homo",
+            NoiseSpec::Parametric(_) => "bo-hetero",
+        }
+        .to_string();
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(opts.seed, u64::MAX, 0));
+        let shift: Vec<f64> = (0..space.dim()).map(|_| rng.random::<f64>()).collect();
+        Ok(Self {
+            start: opts.start.clone(),
+            hyper: opts.prior.clone(),
+            design: Halton::shifted(shift),
+            space,
+            opts,
+            map,
+            hist: History::default(),
+            pending: Vec::new(),
+            handed_out: 0,
+            name,
+        })
+    }
+
+    /// Hyperparameters in use (after the first fit, or the prior).
+    pub fn hyper(&self) -> Option<&Hyper> {
+        self.hyper.as_ref()
+    }
+
+    /// The search space.
+    pub fn space(&self) -> &Space {
+        &self.space
+    }
+
+    fn data(&self, u: &[Vec<f64>], y: &[f64]) -> Result<Data> {
+        let data = Data::new(u.to_vec(), y.to_vec())?;
+        Ok(match &self.map {
+            Some(m) => data.with_features(&UnitMap {
+                space: &self.space,
+                map: m.as_ref(),
+            })?,
+            None => data,
+        })
+    }
+
+    fn gp_config(&self, fixed: Option<&Hyper>, seed: u64) -> GpConfig {
+        let mut cfg = match fixed {
+            Some(h) => GpConfig::fixed(h.clone()),
+            None => {
+                let mut c = GpConfig::new(self.opts.kernel, self.opts.noise.clone());
+                c.method = self.opts.fit.clone();
+                // Warm start a refit from the previous hyperparameters.
+                c.init = self.hyper.clone();
+                c
+            }
+        };
+        cfg.restarts = self.opts.gp_restarts;
+        cfg.seed = seed;
+        cfg.max_fit_points = self.opts.max_fit_points;
+        cfg.parallel = self.opts.parallel;
+        cfg
+    }
+
+    /// Fits the GP to the told data, learning hyperparameters unless they
+    /// are fixed (prior, or kept after the first fit).
+    fn fit_told(&mut self) -> Result<Gp> {
+        let data = self.data(&self.hist.u, &self.hist.y)?;
+        let keep = self.opts.prior.is_some() || !self.opts.refit;
+        let fixed = if keep { self.hyper.clone() } else { None };
+        let cfg = self.gp_config(
+            fixed.as_ref(),
+            mix(self.opts.seed, self.hist.len() as u64, 1),
+        );
+        let gp = Gp::fit(&data, &cfg)?;
+        self.hyper = Some(gp.hyper().clone());
+        Ok(gp)
+    }
+
+    fn design_point(&mut self) -> Vec<f64> {
+        self.handed_out += 1;
+        let u = self.design.next_point();
+        self.space.snap_unit(&u)
+    }
+
+    fn bo_point(&mut self) -> Result<Vec<f64>> {
+        let gp = self.fit_told()?;
+        // Kriging believer: pending points observed at their posterior mean.
+        let gp = if self.pending.is_empty() {
+            gp
+        } else {
+            let mut u = self.hist.u.clone();
+            let mut y = self.hist.y.clone();
+            for p in &self.pending {
+                u.push(p.clone());
+                y.push(gp.predict_latent(p)?.0);
+            }
+            let data = self.data(&u, &y)?;
+            Gp::fit(&data, &self.gp_config(Some(gp.hyper()), 0))?
+        };
+        let incumbent = gp
+            .predict_latent_batch(&self.hist.u)?
+            .iter()
+            .map(|p| p.0)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let acq = self.opts.acquisition;
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(
+            self.opts.seed,
+            self.hist.len() as u64,
+            2 + self.pending.len() as u64,
+        ));
+        let (u, _) = maximize(
+            self.space.dim(),
+            &mut rng,
+            &self.opts.maximizer,
+            &self.hist.u,
+            |pts| {
+                Ok(gp
+                    .predict_latent_batch(pts)?
+                    .iter()
+                    .map(|&(m, v)| acq.eval(m, v.max(0.0).sqrt(), incumbent).0)
+                    .collect())
+            },
+            |u, g| {
+                let p = gp.predict_with_grad(u)?;
+                let (v, dm, ds) = acq.eval(p.mean, p.std, incumbent);
+                for (gk, (a, b)) in g.iter_mut().zip(p.d_mean.iter().zip(&p.d_std)) {
+                    *gk = dm * a + ds * b;
+                }
+                Ok(v)
+            },
+        )?;
+        Ok(self.space.snap_unit(&u))
+    }
+}
+
+impl Tuner for BoTuner {
+    fn ask(&mut self) -> Result<Vec<f64>> {
+        if let Some(x) = self.start.take() {
+            self.handed_out += 1;
+            self.pending.push(self.space.to_unit(&x)?);
+            return Ok(x);
+        }
+        let u = if self.handed_out < self.opts.n_init || self.hist.len() == 0 {
+            self.design_point()
+        } else {
+            match self.bo_point() {
+                Ok(u) => u,
+                // Not enough data yet for the model's parameters: the
+                // initial design goes on until there is.
+                Err(OptError::Gp(hetbo_gp::Error::TooFewPoints { .. })) => self.design_point(),
+                Err(e) => return Err(e),
+            }
+        };
+        self.pending.push(u.clone());
+        Ok(self.space.from_unit(&u))
+    }
+
+    fn tell(&mut self, x: &[f64], y: f64) -> Result<()> {
+        let u = self.hist.push(&self.space, x, y)?;
+        if let Some(i) = self
+            .pending
+            .iter()
+            .position(|p| p.iter().zip(&u).all(|(a, b)| (a - b).abs() <= 1e-12))
+        {
+            self.pending.remove(i);
+        }
+        Ok(())
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The observed point with the highest posterior latent mean (falls
+    /// back to the best observed y while no GP can be fitted).
+    fn best(&self) -> Option<Recommendation> {
+        if self.hist.len() == 0 {
+            return None;
+        }
+        let gp = self.data(&self.hist.u, &self.hist.y).and_then(|data| {
+            let cfg = self.gp_config(
+                self.hyper.as_ref(),
+                mix(self.opts.seed, self.hist.len() as u64, 1),
+            );
+            Ok(Gp::fit(&data, &cfg)?)
+        });
+        let means = gp.and_then(|gp| Ok(gp.predict_latent_batch(&self.hist.u)?));
+        match means {
+            Ok(m) => {
+                let mut bi = 0;
+                for (i, p) in m.iter().enumerate() {
+                    if p.0 > m[bi].0 {
+                        bi = i;
+                    }
+                }
+                Some(Recommendation {
+                    x: self.hist.x[bi].clone(),
+                    value: m[bi].0,
+                })
+            }
+            Err(_) => self.hist.best_observed(),
+        }
+    }
+
+    fn n_told(&self) -> usize {
+        self.hist.len()
+    }
+}
+
+/// Learns hyperparameters beforehand from preliminary data (for instance a
+/// grid search's episode returns, one row per episode) on the unit cube of
+/// `space`, for [`BoOptions::prior`]. `xs` are in natural units.
+pub fn fit_prior(space: &Space, xs: &[Vec<f64>], ys: &[f64], cfg: &GpConfig) -> Result<Hyper> {
+    let u = xs
+        .iter()
+        .map(|x| space.to_unit(x))
+        .collect::<Result<Vec<_>>>()?;
+    let data = Data::new(u, ys.to_vec())?;
+    if let NoiseSpec::Parametric(hetbo_gp::Features::Custom { .. }) = cfg.noise {
+        return Err(OptError::InvalidConfig {
+            tuner: "bo",
+            field: "noise",
+            reason: "fit_prior supports built-in feature maps only".into(),
+        });
+    }
+    Ok(Gp::fit(&data, cfg)?.hyper().clone())
+}
+
+/// True if the noise model of `h` is heteroscedastic.
+pub fn is_hetero(h: &Hyper) -> bool {
+    matches!(h.noise, NoiseModel::Parametric { .. })
+}

@@ -1,0 +1,439 @@
+//! Tuner behaviour: determinism and journal replay, bounds, integer
+//! dimensions, grid enumeration, convergence, config validation.
+
+use hetbo_opt::{
+    BoConfig, CmaEs, CmaEsConfig, CmaEsOptions, DimSpec, GridConfig, GridSearch, NoiseConfig,
+    OptError, RandomConfig, Space, Tuner, TunerConfig,
+};
+
+fn space2() -> Space {
+    Space::new(vec![
+        DimSpec::linear("lambda", 0.0, 1.2),
+        DimSpec::log("sigma", 0.01, 3.0),
+    ])
+    .unwrap()
+}
+
+fn objective(x: &[f64]) -> f64 {
+    let a = x[0] / 1.2 - 0.6;
+    let b = (x[1] / 0.01).ln() / 300f64.ln() - 0.4;
+    10.0 - 20.0 * (a * a + b * b) + (7.0 * x[0]).sin()
+}
+
+fn small_bo(noise: NoiseConfig, seed: u64) -> TunerConfig {
+    TunerConfig::Bo(BoConfig {
+        seed,
+        noise,
+        n_init: 4,
+        raw_samples: 256,
+        gp_restarts: 2,
+        start: Some(vec![0.1, 0.05]),
+        ..BoConfig::default()
+    })
+}
+
+fn configs() -> Vec<TunerConfig> {
+    vec![
+        small_bo(NoiseConfig::Homo, 3),
+        small_bo(NoiseConfig::Poly { degree: 2 }, 4),
+        TunerConfig::Cmaes(CmaEsConfig {
+            seed: 5,
+            start: Some(vec![0.1, 0.05]),
+            sigma0: 0.3,
+            population: 3,
+        }),
+        TunerConfig::Random(RandomConfig {
+            seed: 6,
+            start: Some(vec![0.1, 0.05]),
+        }),
+        TunerConfig::Grid(GridConfig {
+            points: vec![4],
+            start: Some(vec![0.1, 0.05]),
+        }),
+    ]
+}
+
+/// Deterministic pseudo-noise so the replay sees identical y values.
+fn noisy(x: &[f64], i: usize) -> f64 {
+    objective(x) + 0.3 * ((i as f64 * 12.9898).sin() * 43758.5453).fract()
+}
+
+#[test]
+fn same_seed_same_tells_same_asks_and_journal_replay_resumes() {
+    for cfg in configs() {
+        let space = space2();
+        let mut a = cfg.build(space.clone()).unwrap();
+        let mut journal = Vec::new();
+        for i in 0..14 {
+            let x = a.ask().unwrap();
+            let y = noisy(&x, i);
+            a.tell(&x, y).unwrap();
+            journal.push((x, y));
+        }
+        assert_eq!(
+            journal[0].0,
+            vec![0.1, 0.05],
+            "{}: start point first",
+            a.name()
+        );
+        // A run killed after 9 evaluations, resumed by replaying the journal.
+        let mut b = cfg.build(space.clone()).unwrap();
+        for (x, y) in &journal[..9] {
+            let asked = b.ask().unwrap();
+            assert_eq!(&asked, x, "{}: replayed ask differs", b.name());
+            b.tell(x, *y).unwrap();
+        }
+        for (i, (x, y)) in journal.iter().enumerate().skip(9) {
+            let asked = b.ask().unwrap();
+            assert_eq!(&asked, x, "{}: resumed ask {i} differs", b.name());
+            b.tell(x, *y).unwrap();
+        }
+        assert_eq!(a.best(), b.best(), "{}", a.name());
+        assert_eq!(b.n_told(), 14);
+        // A different seed gives a different sequence (grid has no seed).
+        if !matches!(cfg, TunerConfig::Grid(_)) {
+            let mut cfg2 = cfg.clone();
+            match &mut cfg2 {
+                TunerConfig::Bo(c) => c.seed += 100,
+                TunerConfig::Cmaes(c) => c.seed += 100,
+                TunerConfig::Random(c) => c.seed += 100,
+                TunerConfig::Grid(_) => {}
+            }
+            let mut c = cfg2.build(space).unwrap();
+            let mut differs = false;
+            for (i, (x, y)) in journal.iter().enumerate() {
+                let asked = c.ask().unwrap();
+                differs |= &asked != x;
+                c.tell(&asked, if &asked == x { *y } else { noisy(&asked, i) })
+                    .unwrap();
+            }
+            assert!(differs, "{}: another seed gave identical asks", a.name());
+        }
+    }
+}
+
+#[test]
+fn asks_respect_bounds_and_integer_dims() {
+    let space = Space::new(vec![
+        DimSpec::linear("lambda", 1e-10, 1.2),
+        DimSpec::linear("horizon", 5.0, 30.0).integer(),
+        DimSpec::log("rollouts", 10.0, 500.0).integer(),
+    ])
+    .unwrap();
+    let f = |x: &[f64]| {
+        -(x[0] - 0.7).powi(2) - ((x[1] - 12.0) / 25.0).powi(2) - ((x[2] / 100.0).ln()).powi(2)
+    };
+    let mut cfgs = vec![
+        TunerConfig::Bo(BoConfig {
+            n_init: 4,
+            raw_samples: 256,
+            gp_restarts: 1,
+            ..BoConfig::default()
+        }),
+        TunerConfig::Cmaes(CmaEsConfig {
+            seed: 1,
+            start: None,
+            sigma0: 2.0,
+            population: 2,
+        }),
+        TunerConfig::Random(RandomConfig::default()),
+        TunerConfig::Grid(GridConfig {
+            points: vec![3, 4, 3],
+            start: None,
+        }),
+    ];
+    for cfg in cfgs.drain(..) {
+        let mut t = cfg.build(space.clone()).unwrap();
+        for _ in 0..20 {
+            let x = match t.ask() {
+                Ok(x) => x,
+                Err(OptError::Exhausted(36)) => break,
+                Err(e) => panic!("{}: {e}", t.name()),
+            };
+            space.check(&x).unwrap();
+            assert_eq!(x[1].fract(), 0.0, "{}", t.name());
+            assert_eq!(x[2].fract(), 0.0, "{}", t.name());
+            t.tell(&x, f(&x)).unwrap();
+        }
+    }
+}
+
+#[test]
+fn grid_enumerates_exactly() {
+    let space = Space::new(vec![
+        DimSpec::linear("a", 0.0, 1.0),
+        DimSpec::log("b", 1.0, 100.0),
+        DimSpec::linear("t", 1.0, 3.0).integer(),
+    ])
+    .unwrap();
+    let mut g = GridSearch::new(space, &[3, 3, 5], None).unwrap();
+    // integer dim: 5 evenly spaced values on [1, 3] round to 1, 2, 2, 3, 3 → {1, 2, 3}
+    assert_eq!(g.values()[2], vec![1.0, 2.0, 3.0]);
+    assert_eq!(g.len(), 27);
+    let mut got = Vec::new();
+    loop {
+        match g.ask() {
+            Ok(x) => got.push(x),
+            Err(OptError::Exhausted(27)) => break,
+            Err(e) => panic!("{e}"),
+        }
+    }
+    let mut want = Vec::new();
+    for a in [0.0, 0.5, 1.0] {
+        for b in [1.0, 10.0, 100.0] {
+            for t in [1.0, 2.0, 3.0] {
+                want.push(vec![a, b, t]);
+            }
+        }
+    }
+    assert_eq!(got.len(), 27);
+    for (g, w) in got.iter().zip(&want) {
+        for (p, q) in g.iter().zip(w) {
+            assert!((p - q).abs() < 1e-12 * q.abs().max(1.0), "{g:?} vs {w:?}");
+        }
+    }
+}
+
+fn cmaes_run(
+    space: Space,
+    f: impl Fn(&[f64]) -> f64,
+    pop: usize,
+    sigma0: f64,
+    evals: usize,
+    seed: u64,
+) -> (Vec<f64>, CmaEs) {
+    let mut t = CmaEs::new(
+        space,
+        CmaEsOptions {
+            sigma0,
+            population: pop,
+            seed,
+            start: None,
+        },
+    )
+    .unwrap();
+    for _ in 0..evals {
+        let x = t.ask().unwrap();
+        let y = f(&x);
+        t.tell(&x, y).unwrap();
+    }
+    (t.best().unwrap().x, t)
+}
+
+#[test]
+fn cmaes_converges_on_sphere_and_rosenbrock_in_bounds() {
+    let c = [1.0, -2.0, 0.5, 3.0, -4.0];
+    let dims: Vec<DimSpec> = (0..5)
+        .map(|i| DimSpec::linear(format!("x{i}"), -5.0, 5.0))
+        .collect();
+    let sphere = |x: &[f64]| -x.iter().zip(&c).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+    for (pop, seed) in [(10, 1), (2, 2)] {
+        let (best, t) = cmaes_run(
+            Space::new(dims.clone()).unwrap(),
+            sphere,
+            pop,
+            0.3,
+            3000,
+            seed,
+        );
+        for (b, ci) in best.iter().zip(&c) {
+            assert!(
+                (b - ci).abs() < 1e-3,
+                "pop {pop}: {best:?}, sigma {}",
+                t.sigma()
+            );
+        }
+    }
+    // optimum outside the box on two coordinates: ends on the bound
+    let c2 = [7.0, -9.0, 0.5];
+    let d3: Vec<DimSpec> = (0..3)
+        .map(|i| DimSpec::linear(format!("x{i}"), -5.0, 5.0))
+        .collect();
+    let (best, _) = cmaes_run(
+        Space::new(d3).unwrap(),
+        |x| -x.iter().zip(&c2).map(|(a, b)| (a - b).powi(2)).sum::<f64>(),
+        6,
+        0.3,
+        2000,
+        3,
+    );
+    assert!(
+        best[0] > 4.99 && best[1] < -4.99 && (best[2] - 0.5).abs() < 1e-2,
+        "{best:?}"
+    );
+    let rosen = |x: &[f64]| -(100.0 * (x[1] - x[0] * x[0]).powi(2) + (1.0 - x[0]).powi(2));
+    let sp = Space::new(vec![
+        DimSpec::linear("a", -2.0, 2.0),
+        DimSpec::linear("b", -2.0, 2.0),
+    ])
+    .unwrap();
+    let (best, _) = cmaes_run(sp, rosen, 6, 0.3, 3000, 4);
+    assert!(
+        (best[0] - 1.0).abs() < 1e-3 && (best[1] - 1.0).abs() < 2e-3,
+        "{best:?}"
+    );
+}
+
+fn bo_run(cfg: BoConfig, space: Space, f: impl Fn(&[f64]) -> f64, n: usize) -> Vec<f64> {
+    let mut t = TunerConfig::Bo(cfg).build(space).unwrap();
+    for _ in 0..n {
+        let x = t.ask().unwrap();
+        let y = f(&x);
+        t.tell(&x, y).unwrap();
+    }
+    t.best().unwrap().x
+}
+
+#[test]
+fn bo_finds_the_optimum_of_smooth_functions() {
+    // 1-D: global bump at 0.65, a lower one at 0.2.
+    let f1 = |x: &[f64]| {
+        (-(x[0] - 0.65f64).powi(2) / 0.02).exp() + 0.6 * (-(x[0] - 0.2f64).powi(2) / 0.01).exp()
+    };
+    let s1 = Space::new(vec![DimSpec::linear("x", 0.0, 1.0)]).unwrap();
+    for noise in [NoiseConfig::Homo, NoiseConfig::Poly { degree: 2 }] {
+        let cfg = BoConfig {
+            seed: 1,
+            noise: noise.clone(),
+            refit: true,
+            ..BoConfig::default()
+        };
+        let best = bo_run(cfg, s1.clone(), f1, 15);
+        assert!((best[0] - 0.65).abs() < 0.02, "{noise:?}: {best:?}");
+    }
+    // 2-D: bump at (0.7, 0.3) with a second one at (0.2, 0.8), one log dim.
+    let s2 = Space::new(vec![
+        DimSpec::linear("a", 0.0, 1.0),
+        DimSpec::log("b", 0.01, 1.0),
+    ])
+    .unwrap();
+    let f2 = |x: &[f64]| {
+        let b = (x[1] / 0.01).ln() / 100f64.ln();
+        (-((x[0] - 0.7).powi(2) + (b - 0.3).powi(2)) / 0.05).exp()
+            + 0.7 * (-((x[0] - 0.2).powi(2) + (b - 0.8).powi(2)) / 0.02).exp()
+    };
+    for acq in [
+        hetbo_opt::Acquisition::Ucb { kappa: 1.2 },
+        hetbo_opt::Acquisition::LogEi { xi: 0.0 },
+    ] {
+        let cfg = BoConfig {
+            seed: 2,
+            acquisition: acq,
+            refit: true,
+            ..BoConfig::default()
+        };
+        let best = bo_run(cfg, s2.clone(), f2, 30);
+        let b = (best[1] / 0.01).ln() / 100f64.ln();
+        assert!(
+            (best[0] - 0.7).abs() < 0.05 && (b - 0.3).abs() < 0.05,
+            "{acq:?}: {best:?}"
+        );
+    }
+}
+
+#[test]
+fn bo_batch_asks_are_distinct_and_in_bounds() {
+    let space = space2();
+    let mut t = small_bo(NoiseConfig::Homo, 9).build(space.clone()).unwrap();
+    for i in 0..6 {
+        let x = t.ask().unwrap();
+        t.tell(&x, noisy(&x, i)).unwrap();
+    }
+    let batch = t.ask_batch(4).unwrap();
+    for (i, x) in batch.iter().enumerate() {
+        space.check(x).unwrap();
+        for y in &batch[..i] {
+            assert!(
+                x.iter().zip(y).any(|(a, b)| (a - b).abs() > 1e-6),
+                "{batch:?}"
+            );
+        }
+    }
+    for (i, x) in batch.iter().enumerate() {
+        t.tell(x, noisy(x, 10 + i)).unwrap();
+    }
+    assert_eq!(t.n_told(), 10);
+}
+
+#[test]
+fn invalid_configs_and_inputs_are_errors() {
+    let s = space2();
+    let bad_bo = |f: fn(&mut BoConfig)| {
+        let mut c = BoConfig::default();
+        f(&mut c);
+        TunerConfig::Bo(c)
+            .build(space2())
+            .err()
+            .map(|e| e.to_string())
+    };
+    assert!(bad_bo(|c| c.n_init = 0).unwrap().contains("n_init"));
+    assert!(
+        bad_bo(|c| c.acquisition = hetbo_opt::Acquisition::Ucb { kappa: -1.0 })
+            .unwrap()
+            .contains("kappa")
+    );
+    assert!(
+        bad_bo(|c| c.acquisition = hetbo_opt::Acquisition::LogEi { xi: f64::NAN })
+            .unwrap()
+            .contains("xi")
+    );
+    assert!(bad_bo(|c| c.noise = NoiseConfig::Poly { degree: 0 })
+        .unwrap()
+        .contains("degree"));
+    assert!(bad_bo(|c| c.noise = NoiseConfig::Custom { dim: 3 })
+        .unwrap()
+        .contains("feature map"));
+    assert!(bad_bo(|c| c.raw_samples = 0)
+        .unwrap()
+        .contains("raw_samples"));
+    assert!(bad_bo(|c| c.acq_restarts = 0)
+        .unwrap()
+        .contains("acq_restarts"));
+    assert!(bad_bo(|c| c.start = Some(vec![5.0, 1.0]))
+        .unwrap()
+        .contains("lambda"));
+    let e = TunerConfig::Cmaes(CmaEsConfig {
+        seed: 0,
+        start: None,
+        sigma0: 0.0,
+        population: 2,
+    })
+    .build(s.clone());
+    assert!(e.err().unwrap().to_string().contains("sigma0"));
+    let e = TunerConfig::Cmaes(CmaEsConfig {
+        seed: 0,
+        start: None,
+        sigma0: 0.3,
+        population: 1,
+    })
+    .build(s.clone());
+    assert!(e.err().unwrap().to_string().contains("population"));
+    let e = TunerConfig::Grid(GridConfig {
+        points: vec![2, 2, 2],
+        start: None,
+    })
+    .build(s.clone());
+    assert!(e.err().unwrap().to_string().contains("points"));
+    let e = TunerConfig::Grid(GridConfig {
+        points: vec![0],
+        start: None,
+    })
+    .build(s.clone());
+    assert!(e.err().unwrap().to_string().contains("0 points"));
+    let e = TunerConfig::Random(RandomConfig {
+        seed: 0,
+        start: Some(vec![0.5]),
+    })
+    .build(s.clone());
+    assert!(matches!(e.err().unwrap(), OptError::DimMismatch { .. }));
+    // observations
+    let mut t = TunerConfig::Random(RandomConfig::default())
+        .build(s.clone())
+        .unwrap();
+    let x = t.ask().unwrap();
+    assert!(matches!(t.tell(&x, f64::NAN), Err(OptError::NonFiniteY(_))));
+    assert!(matches!(
+        t.tell(&[9.0, 0.1], 1.0),
+        Err(OptError::OutOfBounds { .. })
+    ));
+}
