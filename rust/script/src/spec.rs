@@ -1,0 +1,485 @@
+//! Plain, validated experiment configuration.
+//!
+//! These types are what an experiment script *means*, without any Lua in
+//! them: the runner converts them to tuner, plant and model types. Every
+//! value here has been checked once when the script was loaded (bounds
+//! ordered, positive where it must be, dimensions agreeing), so consumers
+//! may trust them. Lua functions (the task's cost, reward, terminal and
+//! done, a φ(x) given as a function) are not here; they live in
+//! [`crate::Task`] and [`crate::LuaFeatureMap`].
+//!
+//! The Lua constructors that produce each type are named in its docs; see
+//! `docs/scripting.md` for the script side.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::PathBuf;
+
+/// Where a value was written: the script file and the line of the
+/// constructor call (`task{…}`, `bo{…}`, …).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Origin {
+    /// Script file, as the host loaded it.
+    pub file: PathBuf,
+    /// 1-based line.
+    pub line: u32,
+}
+
+impl fmt::Display for Origin {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}", self.file.display(), self.line)
+    }
+}
+
+/// Whether the task's per-state function is a cost (minimised by MPPI) or a
+/// reward (cost = −reward).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Objective {
+    /// `cost = function(s, a, t) … end` was given.
+    Cost,
+    /// `reward = function(s, a, t) … end` was given; the MPPI cost is −reward.
+    Reward,
+}
+
+/// `task{ name, obs_dim, action_dim, action_bounds, cost|reward, terminal, done }`.
+///
+/// The functions themselves are in [`crate::Task`]; this is their shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskSpec {
+    /// Task name (`pendulum`, `half_cheetah`, …).
+    pub name: String,
+    /// Length of the observation the functions receive.
+    pub obs_dim: usize,
+    /// Number of action dimensions.
+    pub action_dim: usize,
+    /// Lower action bound per dimension (`action_bounds = {lo, hi}` with
+    /// scalars is broadcast to every dimension).
+    pub action_lo: Vec<f64>,
+    /// Upper action bound per dimension, each > the lower one.
+    pub action_hi: Vec<f64>,
+    /// Which function the user wrote.
+    pub objective: Objective,
+    /// A `terminal(s)` cost φ(s_T) was given (else φ = 0).
+    pub has_terminal: bool,
+    /// A `done(s)` predicate was given (else episodes never end early).
+    pub has_done: bool,
+    /// Optional names of the observation entries (`obs_names = {…}`).
+    pub obs_names: Vec<String>,
+    /// Where `task{…}` was called.
+    pub origin: Origin,
+}
+
+/// How a search-space dimension is explored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Scale {
+    /// Uniform in the value itself.
+    #[default]
+    Linear,
+    /// Uniform in log(value); requires lo > 0.
+    Log,
+}
+
+/// The MPPI parameter a search-space dimension sets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MppiParam {
+    /// Temperature λ.
+    Lambda,
+    /// σ_ε shared by all action dimensions.
+    Sigma,
+    /// σ_ε of one action dimension (0-based).
+    SigmaDim(usize),
+    /// Horizon T (integer).
+    Horizon,
+    /// Rollouts M (integer).
+    Rollouts,
+}
+
+/// One dimension of the search space.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dimension {
+    /// Name as written and as used by `start = {…}` and reports:
+    /// `lambda`, `sigma`, `sigma1`, `sigma2`, … (1-based), `horizon`, `rollouts`.
+    pub name: String,
+    /// What the value sets.
+    pub param: MppiParam,
+    /// Lower bound (inclusive).
+    pub lo: f64,
+    /// Upper bound (inclusive), > `lo`.
+    pub hi: f64,
+    /// Linear or log.
+    pub scale: Scale,
+    /// Values are rounded to integers (always true for horizon and rollouts).
+    pub integer: bool,
+}
+
+/// `search_space{ lambda = {lo, hi, scale = "log"}, sigma = {…}, horizon = {…}, rollouts = {…} }`.
+///
+/// Dimensions are in a fixed order whatever the order in the script:
+/// lambda, sigma (or sigma1, sigma2, …), horizon, rollouts. A point of the
+/// space is a `Vec<f64>` in this order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SearchSpaceSpec {
+    /// The dimensions, in the fixed order above; at least one.
+    pub dims: Vec<Dimension>,
+    /// Where `search_space{…}` was called.
+    pub origin: Origin,
+}
+
+impl SearchSpaceSpec {
+    /// Index of the dimension called `name`.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.dims.iter().position(|d| d.name == name)
+    }
+}
+
+/// What is appended to the nominal sequence after the shift (`tail = "zero" | "repeat_last"`).
+pub use hetbo_mppi::Tail;
+
+/// `mppi{ lambda, sigma, horizon, rollouts, tail }`: the controller settings
+/// in force for every parameter the search space does not set.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MppiSpec {
+    /// Temperature λ > 0.
+    pub lambda: f64,
+    /// σ_ε per action dimension (a scalar in the script is broadcast), each > 0.
+    pub sigma: Vec<f64>,
+    /// Horizon T ≥ 1.
+    pub horizon: usize,
+    /// Rollouts M ≥ 1.
+    pub rollouts: usize,
+    /// Tail policy.
+    pub tail: Tail,
+}
+
+impl MppiSpec {
+    /// The MPPI parameters at a point `x` of `space` (values in the space's
+    /// order), with the task's action bounds. Dimensions override the fixed
+    /// settings; integers are rounded.
+    pub fn params_at(
+        &self,
+        space: &SearchSpaceSpec,
+        x: &[f64],
+        task: &TaskSpec,
+    ) -> hetbo_mppi::MppiParams {
+        let mut p = hetbo_mppi::MppiParams::new(
+            self.lambda,
+            self.sigma.clone(),
+            self.horizon,
+            self.rollouts,
+        )
+        .with_bounds(task.action_lo.clone(), task.action_hi.clone());
+        p.tail = self.tail;
+        for (d, &v) in space.dims.iter().zip(x) {
+            match d.param {
+                MppiParam::Lambda => p.lambda = v,
+                MppiParam::Sigma => p.sigma.iter_mut().for_each(|s| *s = v),
+                MppiParam::SigmaDim(i) => {
+                    if let Some(s) = p.sigma.get_mut(i) {
+                        *s = v
+                    }
+                }
+                MppiParam::Horizon => p.horizon = v.round().max(1.0) as usize,
+                MppiParam::Rollouts => p.rollouts = v.round().max(1.0) as usize,
+            }
+        }
+        p
+    }
+}
+
+/// How a built-in plant's episodes start (`init = "random" | "nominal" | {…}`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum InitSpec {
+    /// The model's nominal initial state plus the Gymnasium-style uniform
+    /// spread (`Model::init_spread`), drawn from the episode seed.
+    Random,
+    /// The model's nominal initial state, exactly.
+    Nominal,
+    /// This state, exactly (length = the model's state length).
+    State(Vec<f64>),
+}
+
+/// Where the controlled system lives.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlantSpec {
+    /// `builtin("pendulum", { noise = 0.01, init = "random" })`: a built-in
+    /// `hetbo_mppi::Builtin` model in-process (served over the embedded
+    /// Zenoh sim where the runner does so).
+    Builtin {
+        /// One of `hetbo_mppi::BUILTIN_NAMES` (checked).
+        model: String,
+        /// Standard deviation of Gaussian noise added to every state entry
+        /// after each plant step (process noise), ≥ 0; 0 = deterministic.
+        noise: f64,
+        /// Start of each episode.
+        init: InitSpec,
+    },
+    /// `zenoh{ name = "half_cheetah", endpoints = {"tcp/127.0.0.1:7447"}, timeout = 10, options = {…} }`:
+    /// a lockstep simulator or bridge found by its liveliness token
+    /// `hetbo/alive/{name}/*` (docs/protocol.md).
+    Zenoh {
+        /// Plant name in the key expressions.
+        name: String,
+        /// Zenoh endpoints to connect to; empty = the runner's default.
+        endpoints: Vec<String>,
+        /// Timeout of each query in seconds, > 0 (default 10).
+        timeout_s: f64,
+        /// Free-form options passed on to the simulator at reset
+        /// (string → number/string/bool), e.g. `{ env = "HalfCheetah-v5" }`.
+        options: BTreeMap<String, OptionValue>,
+    },
+    /// `robot{ name = "wombot", period = 0.02, endpoints = {…}, timeout = 1 }`:
+    /// a streaming plant (pub/sub of state and action).
+    Robot {
+        /// Robot name in the key expressions.
+        name: String,
+        /// Control period in seconds, > 0 (default 0.02).
+        period_s: f64,
+        /// Zenoh endpoints; empty = the runner's default.
+        endpoints: Vec<String>,
+        /// How long to wait for a state message before failing, seconds (default 1).
+        timeout_s: f64,
+        /// Free-form options.
+        options: BTreeMap<String, OptionValue>,
+    },
+}
+
+/// A scalar option value passed through to a simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub enum OptionValue {
+    /// A number.
+    Number(f64),
+    /// A string.
+    Str(String),
+    /// A boolean.
+    Bool(bool),
+}
+
+/// MPPI's rollout model (`model = …`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelSpec {
+    /// `model = "pendulum"`: a built-in model by name (checked).
+    Builtin(String),
+    /// `model = "plant"`: the plant's own rollout service.
+    Plant,
+    /// `model = zenoh{ name = …, endpoints = …, timeout = … }`: a named remote rollout service.
+    Remote {
+        /// Simulator name.
+        name: String,
+        /// Endpoints; empty = the runner's default.
+        endpoints: Vec<String>,
+        /// Query timeout in seconds.
+        timeout_s: f64,
+    },
+}
+
+/// The acquisition function of BO.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Acquisition {
+    /// `ucb(kappa)`: μ + κσ (paper eq. (ucb), κ = 1.2 in §V); κ ≥ 0.
+    Ucb {
+        /// κ.
+        kappa: f64,
+    },
+    /// `ei()` or `ei(xi)`: expected improvement with exploration offset ξ ≥ 0 (default 0).
+    Ei {
+        /// ξ.
+        xi: f64,
+    },
+}
+
+/// Kernel of `kernel_features{…}` or of the GP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelKind {
+    /// Squared exponential.
+    Se,
+    /// Rational quadratic (needs α).
+    Rq,
+    /// Matérn 5/2 (GP kernel only).
+    Matern52,
+}
+
+/// Centres of kernel features.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Centres {
+    /// Explicit points in search-space units, each of the space's length.
+    Points(Vec<Vec<f64>>),
+    /// This many centres on a grid (or chosen by the runner) over the space.
+    Count(usize),
+}
+
+/// The noise model's feature map φ of σ_ν(x) = z·exp(βᵀφ(x)) + ζ (paper eq. (noise-model)).
+#[derive(Debug, Clone, PartialEq)]
+pub enum NoiseSpec {
+    /// `homo()`: homoscedastic noise (BO_homo), no feature map.
+    Homo,
+    /// `poly(degree)`: polynomial features of x (degree ≥ 1; the paper uses 10).
+    Poly {
+        /// Degree.
+        degree: usize,
+    },
+    /// `kernel_features{ kernel = "rq"|"se", centres = {…}|n, lengthscale = ℓ|{ℓ…}, alpha = α }`:
+    /// φ_i(x) = k(x, c_i) (paper §V-E).
+    KernelFeatures {
+        /// Se or Rq.
+        kernel: KernelKind,
+        /// Centres c_i.
+        centres: Centres,
+        /// One lengthscale, or one per search-space dimension; each > 0.
+        lengthscale: Vec<f64>,
+        /// RQ shape α > 0 (ignored for SE; default 1).
+        alpha: f64,
+    },
+    /// `noise = function(x) return {…} end`: a Lua φ(x); obtain the
+    /// `FeatureMap` from [`crate::Experiment::feature_map`].
+    Function {
+        /// Number of features (measured by evaluating φ at the centre of the space).
+        dim: usize,
+        /// Where the function was defined.
+        origin: Origin,
+    },
+    /// `prior("path.csv", { features = …, fit = "map" })`: a noise model
+    /// fitted offline on prior data (columns: the space's dimension names,
+    /// then `y`), with the given features.
+    Prior {
+        /// CSV path, resolved relative to the experiment file's directory.
+        path: PathBuf,
+        /// Features of the fitted model (not `Prior` itself).
+        features: Box<NoiseSpec>,
+        /// How the offline fit is done.
+        fit: Fit,
+    },
+}
+
+/// How GP (and noise) hyper-parameters are fitted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Fit {
+    /// `"ml"`: maximise the log marginal likelihood jointly (paper §IV).
+    #[default]
+    Ml,
+    /// `"two_stage"`: the two-stage regression of §IV-B, then ML for the rest.
+    TwoStage,
+    /// `"map"`: maximum a posteriori with `priors` (paper §V-E).
+    Map,
+}
+
+/// A prior on one hyper-parameter (for `fit = "map"`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PriorDist {
+    /// `lognormal(mu, sigma)`: log θ ~ N(mu, sigma²); for positive parameters.
+    LogNormal {
+        /// Mean of log θ.
+        mu: f64,
+        /// Std of log θ, > 0.
+        sigma: f64,
+    },
+    /// `normal(mu, sigma)`: θ ~ N(mu, sigma²).
+    Normal {
+        /// Mean.
+        mu: f64,
+        /// Std, > 0.
+        sigma: f64,
+    },
+}
+
+/// Hyper-parameter names accepted in `priors = {…}`.
+pub const PRIOR_KEYS: [&str; 6] = ["signal", "lengthscale", "noise", "z", "beta", "zeta"];
+
+/// `bo{ acquisition, noise, fit, priors, refit, init, kernel, name }`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoSpec {
+    /// Acquisition (default `ucb(1.2)`, the paper's).
+    pub acquisition: Acquisition,
+    /// Noise feature map (default `poly(10)`, the paper's BO_hetero).
+    pub noise: NoiseSpec,
+    /// Fit method (default `"ml"`).
+    pub fit: Fit,
+    /// Priors by hyper-parameter name (keys from [`PRIOR_KEYS`]); required
+    /// non-empty when `fit = "map"`.
+    pub priors: BTreeMap<String, PriorDist>,
+    /// Refit hyper-parameters after every observation (default false: the
+    /// paper fits once after the initial points and keeps θ fixed).
+    pub refit: bool,
+    /// Number of initial random points before BO proper (default 5), ≥ 1.
+    pub init: usize,
+    /// GP kernel (default SE, the paper's).
+    pub kernel: KernelKind,
+}
+
+/// `cmaes{ sigma0, popsize }`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CmaesSpec {
+    /// Initial step size as a fraction of each dimension's range (default 0.3), > 0.
+    pub sigma0: f64,
+    /// Population size; `None` = the default 4 + ⌊3 ln n⌋.
+    pub popsize: Option<usize>,
+}
+
+/// The optimiser.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TunerSpec {
+    /// Bayesian optimisation.
+    Bo(BoSpec),
+    /// CMA-ES.
+    Cmaes(CmaesSpec),
+    /// `random{}`: uniform random search (log-uniform on log dimensions).
+    Random,
+    /// `grid{ points = n }`: a full grid with n points per dimension (≥ 2).
+    Grid {
+        /// Points per dimension.
+        points: usize,
+    },
+}
+
+/// One method of a comparison: a name (for reports) and its tuner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Method {
+    /// `name = …` in the constructor, else `bo_hetero` / `bo_homo` / `cmaes` /
+    /// `random` / `grid`; unique within an experiment.
+    pub name: String,
+    /// The tuner.
+    pub tuner: TunerSpec,
+    /// Where the constructor was called.
+    pub origin: Origin,
+}
+
+/// `experiment{ … }`: everything a tuning run needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentSpec {
+    /// `name = …`, default the file stem.
+    pub name: String,
+    /// The task.
+    pub task: TaskSpec,
+    /// The plant.
+    pub plant: PlantSpec,
+    /// MPPI's rollout model.
+    pub model: ModelSpec,
+    /// Fixed controller settings.
+    pub mppi: MppiSpec,
+    /// What is tuned.
+    pub search_space: SearchSpaceSpec,
+    /// Methods to run: `tuner = …` gives one, `methods = {…}` several (in
+    /// order); never empty. The first is the default.
+    pub methods: Vec<Method>,
+    /// BO/optimiser iterations per trial, ≥ 1.
+    pub iterations: usize,
+    /// Episodes per evaluation n_r, ≥ 1.
+    pub episodes: usize,
+    /// Steps per episode n_e, ≥ 1.
+    pub steps: usize,
+    /// Base seed.
+    pub seed: u64,
+    /// Independent repetitions of every method (seeds seed, seed+1, …), ≥ 1.
+    pub trials: usize,
+    /// Start point in the space's order, if `start = { lambda = …, … }`
+    /// was given (every dimension named, within bounds).
+    pub start: Option<Vec<f64>>,
+    /// Where `experiment{…}` was called.
+    pub origin: Origin,
+}
+
+impl ExperimentSpec {
+    /// The default (first) method's tuner.
+    pub fn tuner(&self) -> &TunerSpec {
+        &self.methods[0].tuner
+    }
+}
