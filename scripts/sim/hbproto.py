@@ -222,33 +222,29 @@ def repo_root() -> Path:
 
 @dataclass
 class LinkConfig:
-    """Zenoh session settings and key templates."""
+    """Zenoh session settings, key templates and timeouts (pubsub.toml)."""
 
     mode: str = "peer"
-    connect: list[str] = field(default_factory=list)
-    listen: list[str] = field(default_factory=list)
+    connect: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    listen: list[str] = field(default_factory=lambda: ["tcp/127.0.0.1:0"])
     multicast: bool = False
+    gossip: bool = True
+    retry_init_ms: int = 100
+    retry_max_ms: int = 1000
     keys: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_KEYS))
-    raw: dict[str, Any] = field(default_factory=dict)
+    timeouts_ms: dict[str, int] = field(default_factory=lambda: {
+        "describe_ms": 2000, "reset_ms": 5000, "step_ms": 2000, "rollout_ms": 5000, "discovery_ms": 1500})
 
     def key(self, channel: str, name: str, instance: str) -> str:
         return self.keys[channel].format(name=name, instance=instance)
 
 
-def _dig(d: dict, *path: str) -> Any:
-    for p in path:
-        if not isinstance(d, dict) or p not in d:
-            return None
-        d = d[p]
-    return d
+def load_config(path: str | os.PathLike | None, role: str = "simulator") -> LinkConfig:
+    """Reads pubsub.toml (the link's file, documented inline there).
 
-
-def load_config(path: str | os.PathLike | None) -> LinkConfig:
-    """Reads session settings and key templates from pubsub.toml.
-
-    Missing file → the defaults of docs/protocol.md. Only the sections the
-    bridges need are read (``[session]``, ``[keys]``); others are left to
-    their owners. A present but malformed file is an error, never ignored.
+    ``path=None`` reads <repo>/pubsub.toml when it exists, else uses the same
+    defaults. The bridges take the ``[session.<role>]`` endpoints, ``[keys]``
+    and ``[timeouts]``; a malformed file is an error naming the field.
     """
     cfg = LinkConfig()
     if path is None:
@@ -263,28 +259,53 @@ def load_config(path: str | os.PathLike | None) -> LinkConfig:
         raise SystemExit(f"config: {path} does not exist") from None
     except tomllib.TOMLDecodeError as e:
         raise SystemExit(f"config: {path} is not valid TOML: {e}") from None
-    cfg.raw = raw
+
+    def bad(field_: str, want: str):
+        raise SystemExit(f"config: {path}: {field_} must be {want}")
+
     sess = raw.get("session", {})
     if not isinstance(sess, dict):
-        raise SystemExit(f"config: {path}: [session] must be a table")
-    for key, attr in (("connect", "connect"), ("listen", "listen")):
-        v = sess.get(key)
+        bad("[session]", "a table")
+    if "mode" in sess:
+        if sess["mode"] != "peer":
+            bad("session.mode", '"peer" (the only supported mode)')
+        cfg.mode = sess["mode"]
+    for key, attr in (("multicast_scouting", "multicast"), ("gossip_scouting", "gossip")):
+        if key in sess:
+            if not isinstance(sess[key], bool):
+                bad(f"session.{key}", "true or false")
+            setattr(cfg, attr, sess[key])
+    for key, attr in (("connect_retry_init_ms", "retry_init_ms"), ("connect_retry_max_ms", "retry_max_ms")):
+        if key in sess:
+            if not isinstance(sess[key], int) or sess[key] <= 0:
+                bad(f"session.{key}", "a positive integer")
+            setattr(cfg, attr, sess[key])
+    ep = sess.get(role, {})
+    if not isinstance(ep, dict):
+        bad(f"[session.{role}]", "a table")
+    for key in ("connect", "listen"):
+        v = ep.get(key)
         if v is not None:
             if not isinstance(v, list) or not all(isinstance(e, str) for e in v):
-                raise SystemExit(f"config: {path}: session.{key} must be a list of endpoint strings")
-            setattr(cfg, attr, list(v))
-    if isinstance(sess.get("mode"), str):
-        cfg.mode = sess["mode"]
-    if isinstance(sess.get("multicast_scouting"), bool):
-        cfg.multicast = sess["multicast_scouting"]
+                bad(f"session.{role}.{key}", "a list of endpoint strings")
+            setattr(cfg, key, list(v))
     keys = raw.get("keys", {})
-    if isinstance(keys, dict):
-        for ch in DEFAULT_KEYS:
-            v = keys.get(ch)
-            if v is None:
-                v = _dig(keys, "sim", ch)
-            if isinstance(v, str):
-                cfg.keys[ch] = v
+    if not isinstance(keys, dict):
+        bad("[keys]", "a table")
+    for ch in DEFAULT_KEYS:
+        v = keys.get(ch)
+        if v is not None:
+            if not isinstance(v, str):
+                bad(f"keys.{ch}", "a string")
+            cfg.keys[ch] = v
+    tmo = raw.get("timeouts", {})
+    if not isinstance(tmo, dict):
+        bad("[timeouts]", "a table")
+    for k in cfg.timeouts_ms:
+        if k in tmo:
+            if not isinstance(tmo[k], int) or not 1 <= tmo[k] <= 3_600_000:
+                bad(f"timeouts.{k}", "an integer between 1 and 3600000")
+            cfg.timeouts_ms[k] = tmo[k]
     return cfg
 
 
@@ -292,9 +313,11 @@ def add_link_args(p: argparse.ArgumentParser) -> None:
     """Flags shared by every bridge."""
     p.add_argument("--config", help="pubsub.toml to read (default: <repo>/pubsub.toml if it exists)")
     p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+                   help="replace the connect endpoints (default session.simulator.connect, "
+                        "tcp/127.0.0.1:7447: the runtime); repeatable")
     p.add_argument("--listen", action="append", default=None, metavar="ENDPOINT",
-                   help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7448 (repeatable)")
+                   help="replace the listen endpoints (default session.simulator.listen, "
+                        "tcp/127.0.0.1:0); repeatable")
     p.add_argument("--name", help="plant/model name used in the key expressions")
     p.add_argument("--instance", help="instance id in the key expressions (default: random 8 hex digits)")
 
@@ -315,8 +338,17 @@ def open_session(cfg: LinkConfig):
     zc = zenoh.Config()
     zc.insert_json5("mode", json.dumps(cfg.mode))
     zc.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast))
+    zc.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip))
     zc.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     zc.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    # As rust/link: retry connecting forever in the background, so a bridge
+    # started before the runtime meets it once it listens.
+    zc.insert_json5("connect/timeout_ms", "-1")
+    zc.insert_json5("connect/exit_on_failure", "false")
+    zc.insert_json5("connect/retry", json.dumps({"period_init_ms": cfg.retry_init_ms,
+                                                 "period_max_ms": cfg.retry_max_ms,
+                                                 "period_increase_factor": 2.0}))
+    zc.insert_json5("listen/exit_on_failure", "true")
     return zenoh.open(zc)
 
 

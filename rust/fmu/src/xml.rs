@@ -75,6 +75,7 @@ fn real(
 #[allow(clippy::too_many_arguments)] // one XML attribute each
 fn real_start(
     out: &mut String,
+    bounds: &str,
     name: &str,
     vr: usize,
     causality: &str,
@@ -88,7 +89,7 @@ fn real_start(
         "    <ScalarVariable name=\"{name}\" valueReference=\"{vr}\" causality=\"{causality}\" \
          variability=\"{variability}\"{initial} description=\"{desc}\">"
     );
-    let _ = writeln!(out, "      <Real start=\"{start:?}\"/>");
+    let _ = writeln!(out, "      <Real start=\"{start:?}\"{bounds}/>");
     let _ = writeln!(out, "    </ScalarVariable>");
 }
 
@@ -136,6 +137,7 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
     for i in 0..nu {
         real_start(
             &mut x,
+            &format!(" min=\"{:?}\" max=\"{:?}\"", lo[i], hi[i]),
             &input_name(&m, i),
             nx + i,
             "input",
@@ -149,6 +151,7 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
     for (i, n) in m.state_names().iter().enumerate() {
         real_start(
             &mut x,
+            "",
             &format!("{n}_init"),
             nx + nu + i,
             "parameter",
