@@ -324,10 +324,11 @@ def add_link_args(p: argparse.ArgumentParser) -> None:
 
 def link_config_from_args(args: argparse.Namespace) -> LinkConfig:
     cfg = load_config(args.config)
+    # An empty value (--connect=) clears the list: e.g. a bridge that only listens.
     if args.connect is not None:
-        cfg.connect = args.connect
+        cfg.connect = [e for e in args.connect if e]
     if args.listen is not None:
-        cfg.listen = args.listen
+        cfg.listen = [e for e in args.listen if e]
     return cfg
 
 

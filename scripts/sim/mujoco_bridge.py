@@ -68,6 +68,7 @@ import json
 import os
 import re
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -117,8 +118,10 @@ def _joint_names(model, kind: str) -> list[str]:
         jt = model.jnt_type[j]
         size = {0: (7, 6), 1: (4, 3), 2: (1, 1), 3: (1, 1)}[int(jt)][0 if kind == "qpos" else 1]
         adr = model.jnt_qposadr[j] if kind == "qpos" else model.jnt_dofadr[j]
+        # Velocities are named <joint>_dot, as the built-in models name them.
+        base = jn if kind == "qpos" else f"{jn}_dot"
         for k in range(size):
-            names[adr + k] = jn if size == 1 else f"{jn}[{k}]"
+            names[adr + k] = base if size == 1 else f"{base}[{k}]"
     return names
 
 
@@ -332,7 +335,11 @@ class MujocoSim(hbproto.Simulator):
             s.objname = "fingertip"
             s.reftype = mujoco.mjtObj.mjOBJ_XBODY
             s.refname = "target"
-        self.rmodel = spec.compile()
+        with warnings.catch_warnings():
+            # Gymnasium's XML uses attributes MuJoCo now deprecates; gym.make
+            # already warned about them once.
+            warnings.simplefilter("ignore", UserWarning)
+            self.rmodel = spec.compile()
         self.rmodel.opt.timestep = self.model.opt.timestep
         self.reward = True
 
