@@ -1,0 +1,1493 @@
+//! Lua tables → validated spec types. Every key is accounted for: an unknown
+//! key is an error naming it and the `file:line` of its constructor.
+
+use crate::error::{Result, ScriptError};
+use crate::host::Host;
+use crate::spec::*;
+use crate::task::{LuaFeatureMap, Task, UserFn};
+use hetbo_mppi::Model;
+use mlua::{Function, Table, Value};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A constructor table being read: tracks which keys were used.
+struct Obj {
+    t: Table,
+    kind: String,
+    origin: Origin,
+    used: Vec<String>,
+}
+
+fn lev(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for i in 1..=a.len() {
+        let mut cur = vec![i; b.len() + 1];
+        for j in 1..=b.len() {
+            let sub = prev[j - 1] + usize::from(a[i - 1] != b[j - 1]);
+            cur[j] = sub.min(prev[j] + 1).min(cur[j - 1] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+fn type_of(v: &Value) -> String {
+    match v {
+        Value::Number(_) | Value::Integer(_) => "a number".into(),
+        Value::String(s) => format!("the string \"{}\"", s.to_string_lossy()),
+        Value::Boolean(b) => format!("{b}"),
+        Value::Nil => "nil".into(),
+        Value::Table(_) => "a table".into(),
+        Value::Function(_) => "a function".into(),
+        other => format!("a {}", other.type_name()),
+    }
+}
+
+impl Obj {
+    fn ctx(&self, key: &str) -> String {
+        if key.is_empty() {
+            format!("{}{{…}}", self.kind)
+        } else {
+            format!("{}{{…}}.{}", self.kind, key)
+        }
+    }
+
+    fn err(&self, key: &str, message: impl Into<String>) -> ScriptError {
+        ScriptError::Config {
+            location: self.origin.to_string(),
+            context: self.ctx(key),
+            message: message.into(),
+        }
+    }
+
+    fn raw(&mut self, key: &str) -> Result<Value> {
+        self.used.push(key.to_string());
+        self.t
+            .raw_get(key)
+            .map_err(|e| ScriptError::Host(e.to_string()))
+    }
+
+    fn opt(&mut self, key: &str) -> Result<Option<Value>> {
+        let v = self.raw(key)?;
+        Ok(if v.is_nil() { None } else { Some(v) })
+    }
+
+    fn req(&mut self, key: &str) -> Result<Value> {
+        match self.opt(key)? {
+            Some(v) => Ok(v),
+            None => Err(self.err(key, "is required")),
+        }
+    }
+
+    /// Every key of the table must have been read.
+    fn finish(&self, known: &[&str]) -> Result<()> {
+        for pair in self.t.pairs::<Value, Value>() {
+            let (k, _) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+            let name = match &k {
+                Value::String(s) => s.to_string_lossy(),
+                Value::Number(_) | Value::Integer(_) => {
+                    return Err(self.err("", format!("positional value at index {} is not allowed; write `key = value` (known keys: {})", num(&k).unwrap_or(0.0), known.join(", "))))
+                }
+                other => return Err(self.err("", format!("key of type {} is not allowed", other.type_name()))),
+            };
+            if name == "__args" || self.used.contains(&name) {
+                continue;
+            }
+            let hint = known
+                .iter()
+                .map(|k| (lev(k, &name), *k))
+                .filter(|(d, _)| *d <= 2)
+                .min()
+                .map(|(_, k)| format!("; did you mean `{k}`?"))
+                .unwrap_or_default();
+            return Err(self.err(
+                "",
+                format!("unknown key `{name}` (known: {}){hint}", known.join(", ")),
+            ));
+        }
+        Ok(())
+    }
+
+    fn f64(&mut self, key: &str) -> Result<f64> {
+        let v = self.req(key)?;
+        num(&v).ok_or_else(|| self.err(key, format!("expected a number, got {}", type_of(&v))))
+    }
+
+    fn opt_f64(&mut self, key: &str) -> Result<Option<f64>> {
+        match self.opt(key)? {
+            None => Ok(None),
+            Some(v) => num(&v)
+                .map(Some)
+                .ok_or_else(|| self.err(key, format!("expected a number, got {}", type_of(&v)))),
+        }
+    }
+
+    fn check_pos(&self, key: &str, x: f64) -> Result<f64> {
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            Err(self.err(key, format!("must be a finite number > 0, got {x}")))
+        }
+    }
+
+    fn check_nonneg(&self, key: &str, x: f64) -> Result<f64> {
+        if x.is_finite() && x >= 0.0 {
+            Ok(x)
+        } else {
+            Err(self.err(key, format!("must be a finite number ≥ 0, got {x}")))
+        }
+    }
+
+    fn to_uint(&self, key: &str, x: f64, min: u64) -> Result<u64> {
+        if x.is_finite() && x.fract() == 0.0 && x >= min as f64 && x <= 9.0e15 {
+            Ok(x as u64)
+        } else {
+            Err(self.err(key, format!("must be an integer ≥ {min}, got {x}")))
+        }
+    }
+
+    fn uint(&mut self, key: &str, min: u64) -> Result<u64> {
+        let x = self.f64(key)?;
+        self.to_uint(key, x, min)
+    }
+
+    fn opt_uint(&mut self, key: &str, min: u64) -> Result<Option<u64>> {
+        match self.opt_f64(key)? {
+            None => Ok(None),
+            Some(x) => self.to_uint(key, x, min).map(Some),
+        }
+    }
+
+    fn string(&mut self, key: &str) -> Result<String> {
+        let v = self.req(key)?;
+        match v {
+            Value::String(s) => Ok(s.to_string_lossy()),
+            other => Err(self.err(key, format!("expected a string, got {}", type_of(&other)))),
+        }
+    }
+
+    fn opt_string(&mut self, key: &str) -> Result<Option<String>> {
+        match self.opt(key)? {
+            None => Ok(None),
+            Some(Value::String(s)) => Ok(Some(s.to_string_lossy())),
+            Some(other) => {
+                Err(self.err(key, format!("expected a string, got {}", type_of(&other))))
+            }
+        }
+    }
+
+    fn opt_bool(&mut self, key: &str) -> Result<Option<bool>> {
+        match self.opt(key)? {
+            None => Ok(None),
+            Some(Value::Boolean(b)) => Ok(Some(b)),
+            Some(other) => Err(self.err(
+                key,
+                format!("expected true or false, got {}", type_of(&other)),
+            )),
+        }
+    }
+
+    fn opt_fn(&mut self, key: &str) -> Result<Option<Function>> {
+        match self.opt(key)? {
+            None => Ok(None),
+            Some(Value::Function(f)) => Ok(Some(f)),
+            Some(other) => {
+                Err(self.err(key, format!("expected a function, got {}", type_of(&other))))
+            }
+        }
+    }
+
+    /// A scalar (broadcast to `n`) or an array of exactly `n` numbers.
+    fn vec_n(&self, key: &str, v: &Value, n: usize) -> Result<Vec<f64>> {
+        if let Some(x) = num(v) {
+            return Ok(vec![x; n]);
+        }
+        let a = self.array(key, v)?;
+        if a.len() != n {
+            return Err(self.err(
+                key,
+                format!(
+                    "expected a number or an array of {n} numbers, got an array of {}",
+                    a.len()
+                ),
+            ));
+        }
+        Ok(a)
+    }
+
+    fn array(&self, key: &str, v: &Value) -> Result<Vec<f64>> {
+        let Value::Table(t) = v else {
+            return Err(self.err(
+                key,
+                format!("expected an array of numbers, got {}", type_of(v)),
+            ));
+        };
+        let len = t.raw_len();
+        let mut out = Vec::with_capacity(len);
+        for i in 1..=len {
+            let e: Value = t.raw_get(i).map_err(|e| ScriptError::Host(e.to_string()))?;
+            out.push(num(&e).ok_or_else(|| {
+                self.err(
+                    key,
+                    format!("element {i} is {}, expected a number", type_of(&e)),
+                )
+            })?);
+        }
+        if count_keys(t)? != len {
+            return Err(self.err(key, "expected a plain array (keys 1..n only)"));
+        }
+        Ok(out)
+    }
+
+    fn string_map(&mut self, key: &str) -> Result<BTreeMap<String, OptionValue>> {
+        let mut m = BTreeMap::new();
+        let Some(v) = self.opt(key)? else {
+            return Ok(m);
+        };
+        let Value::Table(t) = v else {
+            return Err(self.err(
+                key,
+                format!("expected a table of `name = value`, got {}", type_of(&v)),
+            ));
+        };
+        for pair in t.pairs::<Value, Value>() {
+            let (k, v) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+            let Value::String(k) = k else {
+                return Err(self.err(key, "keys must be strings"));
+            };
+            let k = k.to_string_lossy();
+            let v = match v {
+                Value::Boolean(b) => OptionValue::Bool(b),
+                Value::String(s) => OptionValue::Str(s.to_string_lossy()),
+                ref x if num(x).is_some() => OptionValue::Number(num(x).unwrap_or(0.0)),
+                other => {
+                    return Err(self.err(
+                        key,
+                        format!(
+                            "option `{k}` is {}, expected a number, string or boolean",
+                            type_of(&other)
+                        ),
+                    ))
+                }
+            };
+            m.insert(k, v);
+        }
+        Ok(m)
+    }
+
+    fn endpoints(&mut self) -> Result<Vec<String>> {
+        let Some(v) = self.opt("endpoints")? else {
+            return Ok(Vec::new());
+        };
+        let v = match v {
+            Value::String(s) => return Ok(vec![s.to_string_lossy()]),
+            Value::Table(t) => t,
+            other => {
+                return Err(self.err(
+                    "endpoints",
+                    format!(
+                        "expected a string or an array of strings, got {}",
+                        type_of(&other)
+                    ),
+                ))
+            }
+        };
+        let mut out = Vec::new();
+        for e in v.sequence_values::<Value>() {
+            match e.map_err(|e| ScriptError::Host(e.to_string()))? {
+                Value::String(s) => out.push(s.to_string_lossy()),
+                other => {
+                    return Err(self.err(
+                        "endpoints",
+                        format!("expected strings, got {}", type_of(&other)),
+                    ))
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn count_keys(t: &Table) -> Result<usize> {
+    let mut n = 0;
+    for p in t.pairs::<Value, Value>() {
+        p.map_err(|e| ScriptError::Host(e.to_string()))?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+fn num(v: &Value) -> Option<f64> {
+    match v {
+        Value::Number(x) => Some(*x),
+        Value::Integer(x) => Some(*x as f64),
+        _ => None,
+    }
+}
+
+/// The reader that turns constructor tables into specs.
+pub(crate) struct Reader<'h> {
+    pub(crate) host: &'h Host,
+    meta: Function,
+    /// Location used for plain tables that carry no constructor metadata.
+    fallback: Origin,
+}
+
+impl<'h> Reader<'h> {
+    pub(crate) fn new(host: &'h Host, fallback: Origin) -> Result<Self> {
+        let meta = host
+            .prelude()
+            .get("meta")
+            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        Ok(Self {
+            host,
+            meta,
+            fallback,
+        })
+    }
+
+    fn meta_of(&self, t: &Table) -> Result<Option<(String, Origin)>> {
+        let (kind, file, line): (Option<String>, Option<String>, Option<u32>) = self
+            .meta
+            .call(t.clone())
+            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        Ok(kind.map(|k| {
+            (
+                k,
+                Origin {
+                    file: PathBuf::from(file.unwrap_or_default()),
+                    line: line.unwrap_or(0),
+                },
+            )
+        }))
+    }
+
+    /// Opens `v` as one of the constructor kinds in `kinds`; a plain table is
+    /// accepted as the first kind when `plain_ok`.
+    fn open(
+        &self,
+        v: Value,
+        kinds: &[&str],
+        what: &str,
+        parent: &Origin,
+        plain_ok: bool,
+    ) -> Result<Obj> {
+        let expected = kinds
+            .iter()
+            .map(|k| format!("{k}{{…}}"))
+            .collect::<Vec<_>>()
+            .join(" or ");
+        let Value::Table(t) = v else {
+            return Err(ScriptError::Config {
+                location: parent.to_string(),
+                context: what.into(),
+                message: format!("expected {expected}, got {}", type_of(&v)),
+            });
+        };
+        match self.meta_of(&t)? {
+            Some((kind, origin)) if kinds.contains(&kind.as_str()) => Ok(Obj {
+                t,
+                kind,
+                origin,
+                used: Vec::new(),
+            }),
+            Some((kind, origin)) => Err(ScriptError::Config {
+                location: origin.to_string(),
+                context: what.into(),
+                message: format!("expected {expected}, got {kind}{{…}}"),
+            }),
+            None if plain_ok => Ok(Obj {
+                t,
+                kind: kinds[0].to_string(),
+                origin: parent.clone(),
+                used: Vec::new(),
+            }),
+            None => Err(ScriptError::Config {
+                location: parent.to_string(),
+                context: what.into(),
+                message: format!("expected {expected}, got a plain table"),
+            }),
+        }
+    }
+
+    /// `task{…}`.
+    pub(crate) fn task(&self, v: Value, parent: &Origin) -> Result<Task> {
+        let mut o = self.open(v, &["task"], "task", parent, false)?;
+        let name = o.string("name")?;
+        let obs_dim = o.uint("obs_dim", 1)? as usize;
+        let action_dim = o.uint("action_dim", 1)? as usize;
+        let bounds = o.req("action_bounds")?;
+        let (action_lo, action_hi) = {
+            let Value::Table(b) = &bounds else {
+                return Err(o.err(
+                    "action_bounds",
+                    format!("expected {{lo, hi}}, got {}", type_of(&bounds)),
+                ));
+            };
+            let (lo, hi): (Value, Value) = (
+                b.raw_get(1).map_err(|e| ScriptError::Host(e.to_string()))?,
+                b.raw_get(2).map_err(|e| ScriptError::Host(e.to_string()))?,
+            );
+            if count_keys(b)? != 2 {
+                return Err(o.err("action_bounds", "expected exactly {lo, hi}"));
+            }
+            (
+                o.vec_n("action_bounds", &lo, action_dim)?,
+                o.vec_n("action_bounds", &hi, action_dim)?,
+            )
+        };
+        for d in 0..action_dim {
+            if !(action_lo[d].is_finite()
+                && action_hi[d].is_finite()
+                && action_lo[d] < action_hi[d])
+            {
+                return Err(o.err(
+                    "action_bounds",
+                    format!(
+                        "dimension {}: need finite lo < hi, got [{}, {}]",
+                        d + 1,
+                        action_lo[d],
+                        action_hi[d]
+                    ),
+                ));
+            }
+        }
+        let cost = o.opt_fn("cost")?;
+        let reward = o.opt_fn("reward")?;
+        let (objective, f, fname) = match (cost, reward) {
+            (Some(c), None) => (Objective::Cost, c, "cost"),
+            (None, Some(r)) => (Objective::Reward, r, "reward"),
+            (Some(_), Some(_)) => return Err(o.err("", "give either `cost` or `reward`, not both")),
+            (None, None) => {
+                return Err(o.err(
+                    "",
+                    "a task needs `cost = function(s, a, t) … end` or `reward = …`",
+                ))
+            }
+        };
+        let terminal = o.opt_fn("terminal")?;
+        let done = o.opt_fn("done")?;
+        let mut obs_names = Vec::new();
+        if let Some(v) = o.opt("obs_names")? {
+            let Value::Table(t) = &v else {
+                return Err(o.err("obs_names", "expected an array of strings"));
+            };
+            for e in t.sequence_values::<Value>() {
+                match e.map_err(|e| ScriptError::Host(e.to_string()))? {
+                    Value::String(s) => obs_names.push(s.to_string_lossy()),
+                    other => {
+                        return Err(o.err(
+                            "obs_names",
+                            format!("expected strings, got {}", type_of(&other)),
+                        ))
+                    }
+                }
+            }
+            if obs_names.len() != obs_dim {
+                return Err(o.err(
+                    "obs_names",
+                    format!("{} names for obs_dim = {obs_dim}", obs_names.len()),
+                ));
+            }
+        }
+        // Free-form parameters of the task module, for its own functions.
+        let _ = o.opt("params")?;
+        let _ = o.opt("description")?;
+        o.finish(&[
+            "name",
+            "obs_dim",
+            "action_dim",
+            "action_bounds",
+            "cost",
+            "reward",
+            "terminal",
+            "done",
+            "obs_names",
+            "params",
+            "description",
+        ])?;
+        let spec = TaskSpec {
+            name,
+            obs_dim,
+            action_dim,
+            action_lo,
+            action_hi,
+            objective,
+            has_terminal: terminal.is_some(),
+            has_done: done.is_some(),
+            obs_names,
+            origin: o.origin.clone(),
+        };
+        let objective_fn = UserFn::new(self.host, f, fname)?;
+        let terminal = terminal
+            .map(|f| UserFn::new(self.host, f, "terminal"))
+            .transpose()?;
+        let done = done
+            .map(|f| UserFn::new(self.host, f, "done"))
+            .transpose()?;
+        Task::new(self.host, spec, objective_fn, terminal, done)
+    }
+
+    fn dim_bounds(
+        &self,
+        o: &Obj,
+        key: &str,
+        name: &str,
+        v: &Value,
+        param: MppiParam,
+        integer: bool,
+    ) -> Result<Dimension> {
+        let Value::Table(t) = v else {
+            return Err(o.err(
+                key,
+                format!("expected {{lo, hi, scale = \"log\"}}, got {}", type_of(v)),
+            ));
+        };
+        let g = |k: mlua::Value| -> Result<Value> {
+            t.raw_get(k).map_err(|e| ScriptError::Host(e.to_string()))
+        };
+        let lo = num(&g(Value::Integer(1))?)
+            .ok_or_else(|| o.err(key, "expected {lo, hi}: lo is missing or not a number"))?;
+        let hi = num(&g(Value::Integer(2))?)
+            .ok_or_else(|| o.err(key, "expected {lo, hi}: hi is missing or not a number"))?;
+        let mut scale = Scale::Linear;
+        let mut int = integer;
+        for pair in t.pairs::<Value, Value>() {
+            let (k, val) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+            match &k {
+                Value::Integer(1 | 2) => {}
+                Value::Number(x) if *x == 1.0 || *x == 2.0 => {}
+                Value::String(s) if s.to_string_lossy() == "scale" => {
+                    scale = match &val {
+                        Value::String(s) if s.to_string_lossy() == "log" => Scale::Log,
+                        Value::String(s) if s.to_string_lossy() == "linear" => Scale::Linear,
+                        other => {
+                            return Err(o.err(
+                                key,
+                                format!(
+                                    "scale must be \"linear\" or \"log\", got {}",
+                                    type_of(other)
+                                ),
+                            ))
+                        }
+                    }
+                }
+                Value::String(s) if s.to_string_lossy() == "integer" => match val {
+                    Value::Boolean(b) => int = b || integer,
+                    other => {
+                        return Err(o.err(
+                            key,
+                            format!("integer must be true or false, got {}", type_of(&other)),
+                        ))
+                    }
+                },
+                other => {
+                    return Err(o.err(
+                        key,
+                        format!(
+                            "unknown entry {} (expected {{lo, hi, scale = …, integer = …}})",
+                            match other {
+                                Value::String(s) => format!("`{}`", s.to_string_lossy()),
+                                x => type_of(x),
+                            }
+                        ),
+                    ))
+                }
+            }
+        }
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(o.err(key, format!("need finite lo < hi, got [{lo}, {hi}]")));
+        }
+        if scale == Scale::Log && lo <= 0.0 {
+            return Err(o.err(key, format!("a log scale needs lo > 0, got {lo}")));
+        }
+        match param {
+            MppiParam::Lambda | MppiParam::Sigma | MppiParam::SigmaDim(_) if lo <= 0.0 => {
+                return Err(o.err(
+                    key,
+                    format!(
+                        "{name} must stay > 0: lo = {lo} (use a tiny positive bound such as 1e-10)"
+                    ),
+                ));
+            }
+            MppiParam::Horizon | MppiParam::Rollouts
+                if lo < 1.0 || lo.fract() != 0.0 || hi.fract() != 0.0 =>
+            {
+                return Err(o.err(
+                    key,
+                    format!("{name} bounds must be integers ≥ 1, got [{lo}, {hi}]"),
+                ));
+            }
+            _ => {}
+        }
+        if int && (lo.fract() != 0.0 || hi.fract() != 0.0) {
+            return Err(o.err(
+                key,
+                format!("an integer dimension needs integer bounds, got [{lo}, {hi}]"),
+            ));
+        }
+        Ok(Dimension {
+            name: name.to_string(),
+            param,
+            lo,
+            hi,
+            scale,
+            integer: int,
+        })
+    }
+
+    /// `search_space{…}`.
+    fn search_space(
+        &self,
+        v: Value,
+        parent: &Origin,
+        action_dim: usize,
+    ) -> Result<SearchSpaceSpec> {
+        let mut o = self.open(v, &["search_space"], "search_space", parent, true)?;
+        let mut dims = Vec::new();
+        if let Some(v) = o.opt("lambda")? {
+            dims.push(self.dim_bounds(&o, "lambda", "lambda", &v, MppiParam::Lambda, false)?);
+        }
+        if let Some(v) = o.opt("sigma")? {
+            // {lo, hi} for one shared σ, or {{lo, hi}, {lo, hi}, …} per action dimension.
+            let per_dim = matches!(&v, Value::Table(t) if matches!(t.raw_get::<Value>(1), Ok(Value::Table(_))));
+            if per_dim {
+                let Value::Table(t) = &v else {
+                    unreachable!("checked above")
+                };
+                let n = t.raw_len();
+                if n != action_dim || count_keys(t)? != n {
+                    return Err(o.err("sigma", format!("per-dimension σ needs exactly {action_dim} {{lo, hi}} entries (one per action dimension), got {n}")));
+                }
+                for i in 0..n {
+                    let e: Value = t
+                        .raw_get(i + 1)
+                        .map_err(|e| ScriptError::Host(e.to_string()))?;
+                    dims.push(self.dim_bounds(
+                        &o,
+                        "sigma",
+                        &format!("sigma{}", i + 1),
+                        &e,
+                        MppiParam::SigmaDim(i),
+                        false,
+                    )?);
+                }
+            } else {
+                dims.push(self.dim_bounds(&o, "sigma", "sigma", &v, MppiParam::Sigma, false)?);
+            }
+        }
+        if let Some(v) = o.opt("horizon")? {
+            dims.push(self.dim_bounds(&o, "horizon", "horizon", &v, MppiParam::Horizon, true)?);
+        }
+        if let Some(v) = o.opt("rollouts")? {
+            dims.push(self.dim_bounds(
+                &o,
+                "rollouts",
+                "rollouts",
+                &v,
+                MppiParam::Rollouts,
+                true,
+            )?);
+        }
+        o.finish(&["lambda", "sigma", "horizon", "rollouts"])?;
+        if dims.is_empty() {
+            return Err(o.err(
+                "",
+                "the search space needs at least one of lambda, sigma, horizon, rollouts",
+            ));
+        }
+        Ok(SearchSpaceSpec {
+            dims,
+            origin: o.origin.clone(),
+        })
+    }
+
+    /// `mppi{…}`; λ and σ may be left out when the search space tunes them.
+    fn mppi(
+        &self,
+        v: Value,
+        parent: &Origin,
+        action_dim: usize,
+        space: &SearchSpaceSpec,
+    ) -> Result<MppiSpec> {
+        let mut o = self.open(v, &["mppi"], "mppi", parent, true)?;
+        let mid = |p: MppiParam| {
+            space
+                .dims
+                .iter()
+                .find(|d| d.param == p)
+                .map(|d| match d.scale {
+                    Scale::Log => (d.lo * d.hi).sqrt(),
+                    Scale::Linear => 0.5 * (d.lo + d.hi),
+                })
+        };
+        let lambda = match o.opt_f64("lambda")? {
+            Some(x) => o.check_pos("lambda", x)?,
+            None => mid(MppiParam::Lambda).ok_or_else(|| {
+                o.err("lambda", "is required unless the search space tunes lambda")
+            })?,
+        };
+        let sigma = match o.opt("sigma")? {
+            Some(v) => {
+                let s = o.vec_n("sigma", &v, action_dim)?;
+                for &x in &s {
+                    o.check_pos("sigma", x)?;
+                }
+                s
+            }
+            None => match mid(MppiParam::Sigma) {
+                Some(s) => vec![s; action_dim],
+                None => {
+                    let per: Option<Vec<f64>> = (0..action_dim)
+                        .map(|i| mid(MppiParam::SigmaDim(i)))
+                        .collect();
+                    per.ok_or_else(|| {
+                        o.err("sigma", "is required unless the search space tunes sigma")
+                    })?
+                }
+            },
+        };
+        let horizon = o.uint("horizon", 1)? as usize;
+        let rollouts = o.uint("rollouts", 1)? as usize;
+        let tail = match o.opt_string("tail")?.as_deref() {
+            None | Some("zero") => Tail::Zero,
+            Some("repeat_last") => Tail::RepeatLast,
+            Some(other) => {
+                return Err(o.err(
+                    "tail",
+                    format!("must be \"zero\" or \"repeat_last\", got \"{other}\""),
+                ))
+            }
+        };
+        o.finish(&["lambda", "sigma", "horizon", "rollouts", "tail"])?;
+        Ok(MppiSpec {
+            lambda,
+            sigma,
+            horizon,
+            rollouts,
+            tail,
+        })
+    }
+
+    fn check_builtin(
+        &self,
+        o: &Obj,
+        key: &str,
+        name: &str,
+        task: &TaskSpec,
+    ) -> Result<hetbo_mppi::Builtin> {
+        let m = hetbo_mppi::Builtin::from_name(name).map_err(|e| o.err(key, e.to_string()))?;
+        if m.state_dim() != task.obs_dim || m.action_dim() != task.action_dim {
+            return Err(o.err(
+                key,
+                format!(
+                    "built-in model `{name}` has state length {} and {} action(s), but task `{}` has obs_dim = {} and action_dim = {}",
+                    m.state_dim(),
+                    m.action_dim(),
+                    task.name,
+                    task.obs_dim,
+                    task.action_dim
+                ),
+            ));
+        }
+        Ok(m)
+    }
+
+    /// `builtin(…)`, `zenoh{…}` or `robot{…}`.
+    fn plant(&self, v: Value, parent: &Origin, task: &TaskSpec) -> Result<PlantSpec> {
+        let mut o = self.open(v, &["builtin", "zenoh", "robot"], "plant", parent, false)?;
+        match o.kind.as_str() {
+            "builtin" => {
+                let model = o.string("model")?;
+                let m = self.check_builtin(&o, "model", &model, task)?;
+                let mut noise = 0.0;
+                let mut init = InitSpec::Random;
+                if let Some(opts) = o.opt("options")? {
+                    let Value::Table(t) = opts else {
+                        return Err(o.err(
+                            "options",
+                            format!(
+                                "expected a table {{noise = …, init = …}}, got {}",
+                                type_of(&opts)
+                            ),
+                        ));
+                    };
+                    let mut p = Obj {
+                        t,
+                        kind: "builtin".into(),
+                        origin: o.origin.clone(),
+                        used: Vec::new(),
+                    };
+                    if let Some(x) = p.opt_f64("noise")? {
+                        noise = p.check_nonneg("noise", x)?;
+                    }
+                    if let Some(v) = p.opt("init")? {
+                        init = match &v {
+                            Value::String(s) if s.to_string_lossy() == "random" => InitSpec::Random,
+                            Value::String(s) if s.to_string_lossy() == "nominal" => {
+                                InitSpec::Nominal
+                            }
+                            Value::Table(_) => {
+                                let s = p.array("init", &v)?;
+                                if s.len() != m.state_dim() || s.iter().any(|x| !x.is_finite()) {
+                                    return Err(p.err("init", format!("expected {} finite numbers (the state of `{model}`), got {}", m.state_dim(), s.len())));
+                                }
+                                InitSpec::State(s)
+                            }
+                            other => {
+                                return Err(p.err(
+                                    "init",
+                                    format!(
+                                        "expected \"random\", \"nominal\" or a state array, got {}",
+                                        type_of(other)
+                                    ),
+                                ))
+                            }
+                        };
+                    }
+                    p.finish(&["noise", "init"])?;
+                }
+                o.finish(&["model", "options"])?;
+                Ok(PlantSpec::Builtin { model, noise, init })
+            }
+            "zenoh" => {
+                let name = o.string("name")?;
+                let endpoints = o.endpoints()?;
+                let timeout_s = match o.opt_f64("timeout")? {
+                    Some(x) => o.check_pos("timeout", x)?,
+                    None => 10.0,
+                };
+                let options = o.string_map("options")?;
+                o.finish(&["name", "endpoints", "timeout", "options"])?;
+                Ok(PlantSpec::Zenoh {
+                    name,
+                    endpoints,
+                    timeout_s,
+                    options,
+                })
+            }
+            _ => {
+                let name = o.string("name")?;
+                let period_s = match o.opt_f64("period")? {
+                    Some(x) => o.check_pos("period", x)?,
+                    None => 0.02,
+                };
+                let endpoints = o.endpoints()?;
+                let timeout_s = match o.opt_f64("timeout")? {
+                    Some(x) => o.check_pos("timeout", x)?,
+                    None => 1.0,
+                };
+                let options = o.string_map("options")?;
+                o.finish(&["name", "period", "endpoints", "timeout", "options"])?;
+                Ok(PlantSpec::Robot {
+                    name,
+                    period_s,
+                    endpoints,
+                    timeout_s,
+                    options,
+                })
+            }
+        }
+    }
+
+    fn model(
+        &self,
+        v: Option<Value>,
+        parent: &Origin,
+        plant: &PlantSpec,
+        task: &TaskSpec,
+    ) -> Result<ModelSpec> {
+        let err = |message: String| ScriptError::Config {
+            location: parent.to_string(),
+            context: "experiment{…}.model".into(),
+            message,
+        };
+        match v {
+            None => match plant {
+                PlantSpec::Builtin { model, .. } => Ok(ModelSpec::Builtin(model.clone())),
+                PlantSpec::Zenoh { .. } => Ok(ModelSpec::Plant),
+                PlantSpec::Robot { .. } => Err(err("a robot plant has no rollout service: give model = \"unicycle\" (a built-in) or zenoh{…}".into())),
+            },
+            Some(Value::String(s)) => {
+                let s = s.to_string_lossy();
+                if s == "plant" {
+                    if matches!(plant, PlantSpec::Robot { .. }) {
+                        return Err(err("model = \"plant\" needs a plant with a rollout service; a robot has none".into()));
+                    }
+                    return Ok(ModelSpec::Plant);
+                }
+                let m = hetbo_mppi::Builtin::from_name(&s).map_err(|e| err(format!("{e}, or \"plant\"")))?;
+                if m.state_dim() != task.obs_dim || m.action_dim() != task.action_dim {
+                    return Err(err(format!(
+                        "built-in model `{s}` has state length {} and {} action(s), but task `{}` has obs_dim = {} and action_dim = {}",
+                        m.state_dim(), m.action_dim(), task.name, task.obs_dim, task.action_dim
+                    )));
+                }
+                Ok(ModelSpec::Builtin(s))
+            }
+            Some(v) => {
+                let mut o = self.open(v, &["zenoh"], "experiment{…}.model", parent, false)?;
+                let name = o.string("name")?;
+                let endpoints = o.endpoints()?;
+                let timeout_s = match o.opt_f64("timeout")? {
+                    Some(x) => o.check_pos("timeout", x)?,
+                    None => 10.0,
+                };
+                o.finish(&["name", "endpoints", "timeout"])?;
+                Ok(ModelSpec::Remote { name, endpoints, timeout_s })
+            }
+        }
+    }
+
+    fn prior_dist(&self, v: Value, parent: &Origin, key: &str) -> Result<PriorDist> {
+        let mut o = self.open(
+            v,
+            &["lognormal", "normal"],
+            &format!("bo{{…}}.priors.{key}"),
+            parent,
+            false,
+        )?;
+        let mu = o.f64("mu")?;
+        if !mu.is_finite() {
+            return Err(o.err("mu", format!("must be finite, got {mu}")));
+        }
+        let sigma = o.f64("sigma")?;
+        let sigma = o.check_pos("sigma", sigma)?;
+        o.finish(&["mu", "sigma"])?;
+        Ok(if o.kind == "lognormal" {
+            PriorDist::LogNormal { mu, sigma }
+        } else {
+            PriorDist::Normal { mu, sigma }
+        })
+    }
+
+    fn fit(o: &Obj, key: &str, s: Option<String>) -> Result<Fit> {
+        match s.as_deref() {
+            None | Some("ml") => Ok(Fit::Ml),
+            Some("two_stage") => Ok(Fit::TwoStage),
+            Some("map") => Ok(Fit::Map),
+            Some(other) => Err(o.err(
+                key,
+                format!("must be \"ml\", \"two_stage\" or \"map\", got \"{other}\""),
+            )),
+        }
+    }
+
+    /// A noise spec, and the Lua feature map if it is a function.
+    fn noise(
+        &self,
+        v: Value,
+        parent: &Origin,
+        space: &SearchSpaceSpec,
+        base_dir: &Path,
+    ) -> Result<(NoiseSpec, Option<LuaFeatureMap>)> {
+        if let Value::Function(f) = v {
+            let uf = UserFn::new(self.host, f, "noise")?;
+            let centre: Vec<f64> = space
+                .dims
+                .iter()
+                .map(|d| match d.scale {
+                    Scale::Log => (d.lo * d.hi).sqrt(),
+                    Scale::Linear => 0.5 * (d.lo + d.hi),
+                })
+                .collect();
+            let origin = {
+                let (file, line) = uf
+                    .defined
+                    .rsplit_once(':')
+                    .unwrap_or((uf.defined.as_str(), "0"));
+                Origin {
+                    file: PathBuf::from(file),
+                    line: line.parse().unwrap_or(0),
+                }
+            };
+            let map = LuaFeatureMap::new(self.host, uf, &centre)?;
+            let dim = hetbo_gp::FeatureMap::dim(&map);
+            return Ok((NoiseSpec::Function { dim, origin }, Some(map)));
+        }
+        let mut o = self.open(
+            v,
+            &["homo", "poly", "kernel_features", "prior"],
+            "bo{…}.noise",
+            parent,
+            false,
+        )?;
+        let n = space.dims.len();
+        let spec = match o.kind.as_str() {
+            "homo" => {
+                o.finish(&[])?;
+                NoiseSpec::Homo
+            }
+            "poly" => {
+                let degree = o.uint("degree", 1)? as usize;
+                if degree > 20 {
+                    return Err(o.err("degree", format!("must be in 1..=20, got {degree}")));
+                }
+                o.finish(&["degree"])?;
+                NoiseSpec::Poly { degree }
+            }
+            "kernel_features" => {
+                let kernel = match o.opt_string("kernel")?.as_deref() {
+                    None | Some("rq") => KernelKind::Rq,
+                    Some("se") => KernelKind::Se,
+                    Some(other) => {
+                        return Err(o.err(
+                            "kernel",
+                            format!("must be \"rq\" or \"se\", got \"{other}\""),
+                        ))
+                    }
+                };
+                let c = o.req("centres")?;
+                let centres = if let Some(k) = num(&c) {
+                    Centres::Count(o.to_uint("centres", k, 1)? as usize)
+                } else {
+                    let Value::Table(t) = &c else {
+                        return Err(o.err(
+                            "centres",
+                            format!(
+                                "expected a count or an array of points, got {}",
+                                type_of(&c)
+                            ),
+                        ));
+                    };
+                    let mut pts = Vec::new();
+                    for (i, p) in t.sequence_values::<Value>().enumerate() {
+                        let p = p.map_err(|e| ScriptError::Host(e.to_string()))?;
+                        let p = o.array("centres", &p)?;
+                        if p.len() != n {
+                            return Err(o.err("centres", format!("centre {} has {} coordinates; the search space has {n} dimensions", i + 1, p.len())));
+                        }
+                        pts.push(p);
+                    }
+                    if pts.is_empty() {
+                        return Err(o.err("centres", "needs at least one centre"));
+                    }
+                    Centres::Points(pts)
+                };
+                let lengthscale = match o.opt("lengthscale")? {
+                    None => vec![0.5],
+                    Some(v) => {
+                        let l = if let Some(x) = num(&v) {
+                            vec![x]
+                        } else {
+                            o.array("lengthscale", &v)?
+                        };
+                        if l.len() != 1 && l.len() != n {
+                            return Err(o.err(
+                                "lengthscale",
+                                format!(
+                                    "give one lengthscale or {n} (one per dimension), got {}",
+                                    l.len()
+                                ),
+                            ));
+                        }
+                        for &x in &l {
+                            o.check_pos("lengthscale", x)?;
+                        }
+                        l
+                    }
+                };
+                let alpha = match o.opt_f64("alpha")? {
+                    Some(a) => o.check_pos("alpha", a)?,
+                    None => 1.0,
+                };
+                o.finish(&["kernel", "centres", "lengthscale", "alpha"])?;
+                NoiseSpec::KernelFeatures {
+                    kernel,
+                    centres,
+                    lengthscale,
+                    alpha,
+                }
+            }
+            _ => {
+                let rel = PathBuf::from(o.string("path")?);
+                let path = if rel.is_absolute() {
+                    rel
+                } else {
+                    base_dir.join(rel)
+                };
+                if !path.is_file() {
+                    return Err(o.err("path", format!("no prior data file {}", path.display())));
+                }
+                let (features, fit) = match o.opt("options")? {
+                    None => {
+                        return Err(o.err(
+                            "options",
+                            "prior(path, { features = …, fit = … }) needs its features",
+                        ))
+                    }
+                    Some(Value::Table(t)) => {
+                        let mut p = Obj {
+                            t,
+                            kind: "prior".into(),
+                            origin: o.origin.clone(),
+                            used: Vec::new(),
+                        };
+                        let fv = p.req("features")?;
+                        let (features, lua) = self.noise(fv, &p.origin, space, base_dir)?;
+                        if lua.is_some()
+                            || matches!(features, NoiseSpec::Prior { .. } | NoiseSpec::Homo)
+                        {
+                            return Err(p.err("features", "must be poly(…) or kernel_features{…}"));
+                        }
+                        let f = p.opt_string("fit")?;
+                        let fit = Self::fit(&p, "fit", f)?;
+                        p.finish(&["features", "fit"])?;
+                        (features, fit)
+                    }
+                    Some(other) => {
+                        return Err(o.err(
+                            "options",
+                            format!("expected a table, got {}", type_of(&other)),
+                        ))
+                    }
+                };
+                o.finish(&["path", "options"])?;
+                NoiseSpec::Prior {
+                    path,
+                    features: Box::new(features),
+                    fit,
+                }
+            }
+        };
+        Ok((spec, None))
+    }
+
+    /// A tuner constructor → method.
+    fn method(
+        &self,
+        v: Value,
+        parent: &Origin,
+        space: &SearchSpaceSpec,
+        base_dir: &Path,
+    ) -> Result<(Method, Option<LuaFeatureMap>)> {
+        let mut o = self.open(
+            v,
+            &["bo", "cmaes", "random", "grid"],
+            "tuner",
+            parent,
+            false,
+        )?;
+        let name = o.opt_string("name")?;
+        let (tuner, fmap, default_name) = match o.kind.as_str() {
+            "bo" => {
+                let acquisition = match o.opt("acquisition")? {
+                    None => Acquisition::Ucb { kappa: 1.2 },
+                    Some(v) => {
+                        let mut a =
+                            self.open(v, &["ucb", "ei"], "bo{…}.acquisition", &o.origin, false)?;
+                        let r = if a.kind == "ucb" {
+                            let kappa = a.f64("kappa")?;
+                            Acquisition::Ucb {
+                                kappa: a.check_nonneg("kappa", kappa)?,
+                            }
+                        } else {
+                            let xi = a.opt_f64("xi")?.unwrap_or(0.0);
+                            Acquisition::Ei {
+                                xi: a.check_nonneg("xi", xi)?,
+                            }
+                        };
+                        a.finish(&["kappa", "xi"])?;
+                        r
+                    }
+                };
+                let (noise, fmap) = match o.opt("noise")? {
+                    None => (NoiseSpec::Poly { degree: 10 }, None),
+                    Some(v) => self.noise(v, &o.origin, space, base_dir)?,
+                };
+                let f = o.opt_string("fit")?;
+                let fit = Self::fit(&o, "fit", f)?;
+                let mut priors = BTreeMap::new();
+                if let Some(v) = o.opt("priors")? {
+                    let Value::Table(t) = v else {
+                        return Err(o.err(
+                            "priors",
+                            format!(
+                                "expected {{ name = lognormal(…) | normal(…) }}, got {}",
+                                type_of(&v)
+                            ),
+                        ));
+                    };
+                    for pair in t.pairs::<Value, Value>() {
+                        let (k, v) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+                        let Value::String(k) = k else {
+                            return Err(o.err("priors", "keys must be hyper-parameter names"));
+                        };
+                        let k = k.to_string_lossy();
+                        if !PRIOR_KEYS.contains(&k.as_str()) {
+                            return Err(o.err(
+                                "priors",
+                                format!(
+                                    "unknown hyper-parameter `{k}` (known: {})",
+                                    PRIOR_KEYS.join(", ")
+                                ),
+                            ));
+                        }
+                        priors.insert(k.clone(), self.prior_dist(v, &o.origin, &k)?);
+                    }
+                }
+                if !priors.is_empty() && fit != Fit::Map {
+                    return Err(o.err("priors", "priors are used only with fit = \"map\""));
+                }
+                let refit = o.opt_bool("refit")?.unwrap_or(false);
+                let init = o.opt_uint("init", 1)?.unwrap_or(5) as usize;
+                let kernel = match o.opt_string("kernel")?.as_deref() {
+                    None | Some("se") => KernelKind::Se,
+                    Some("rq") => KernelKind::Rq,
+                    Some("matern52") => KernelKind::Matern52,
+                    Some(other) => {
+                        return Err(o.err(
+                            "kernel",
+                            format!("must be \"se\", \"rq\" or \"matern52\", got \"{other}\""),
+                        ))
+                    }
+                };
+                o.finish(&[
+                    "name",
+                    "acquisition",
+                    "noise",
+                    "fit",
+                    "priors",
+                    "refit",
+                    "init",
+                    "kernel",
+                ])?;
+                let dn = if noise == NoiseSpec::Homo {
+                    "bo_homo"
+                } else {
+                    "bo_hetero"
+                };
+                (
+                    TunerSpec::Bo(BoSpec {
+                        acquisition,
+                        noise,
+                        fit,
+                        priors,
+                        refit,
+                        init,
+                        kernel,
+                    }),
+                    fmap,
+                    dn,
+                )
+            }
+            "cmaes" => {
+                let sigma0 = match o.opt_f64("sigma0")? {
+                    Some(x) => o.check_pos("sigma0", x)?,
+                    None => 0.3,
+                };
+                let popsize = o.opt_uint("popsize", 2)?.map(|p| p as usize);
+                o.finish(&["name", "sigma0", "popsize"])?;
+                (
+                    TunerSpec::Cmaes(CmaesSpec { sigma0, popsize }),
+                    None,
+                    "cmaes",
+                )
+            }
+            "random" => {
+                o.finish(&["name"])?;
+                (TunerSpec::Random, None, "random")
+            }
+            _ => {
+                let points = o.uint("points", 2)? as usize;
+                o.finish(&["name", "points"])?;
+                (TunerSpec::Grid { points }, None, "grid")
+            }
+        };
+        Ok((
+            Method {
+                name: name.unwrap_or_else(|| default_name.to_string()),
+                tuner,
+                origin: o.origin.clone(),
+            },
+            fmap,
+        ))
+    }
+
+    /// `experiment{…}`.
+    pub(crate) fn experiment(&self, v: Value, file: &Path) -> Result<crate::Experiment> {
+        let mut o = self
+            .open(v, &["experiment"], "experiment", &self.fallback, false)
+            .map_err(|e| match e {
+                ScriptError::Config {
+                    location, message, ..
+                } => ScriptError::Config {
+                    location,
+                    context: "the script's return value".into(),
+                    message: format!(
+                        "{message}; an experiment script must end with `return experiment{{…}}`"
+                    ),
+                },
+                e => e,
+            })?;
+        let origin = o.origin.clone();
+        let base_dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
+        let name = match o.opt_string("name")? {
+            Some(n) => n,
+            None => file
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "experiment".into()),
+        };
+        let tv = o.req("task")?;
+        let task = self.task(tv, &origin)?;
+        let ts = task.spec().clone();
+        let sv = o.req("search_space")?;
+        let space = self.search_space(sv, &origin, ts.action_dim)?;
+        let mv = o.req("mppi")?;
+        let mppi = self.mppi(mv, &origin, ts.action_dim, &space)?;
+        let pv = o.req("plant")?;
+        let plant = self.plant(pv, &origin, &ts)?;
+        let mv = o.opt("model")?;
+        let model = self.model(mv, &origin, &plant, &ts)?;
+        let mut methods = Vec::new();
+        let mut maps = Vec::new();
+        let tuner = o.opt("tuner")?;
+        let list = o.opt("methods")?;
+        match (tuner, list) {
+            (Some(_), Some(_)) => {
+                return Err(o.err("", "give `tuner = …` or `methods = {…}`, not both"))
+            }
+            (None, None) => {
+                return Err(o.err(
+                    "tuner",
+                    "is required (or `methods = { bo{…}, cmaes{…}, … }`)",
+                ))
+            }
+            (Some(t), None) => {
+                let (m, f) = self.method(t, &origin, &space, &base_dir)?;
+                methods.push(m);
+                maps.push(f);
+            }
+            (None, Some(Value::Table(t))) => {
+                for v in t.sequence_values::<Value>() {
+                    let v = v.map_err(|e| ScriptError::Host(e.to_string()))?;
+                    let (m, f) = self.method(v, &origin, &space, &base_dir)?;
+                    if methods.iter().any(|x: &Method| x.name == m.name) {
+                        return Err(ScriptError::Config {
+                            location: m.origin.to_string(),
+                            context: "experiment{…}.methods".into(),
+                            message: format!(
+                                "two methods are called `{}`; give each a distinct `name = …`",
+                                m.name
+                            ),
+                        });
+                    }
+                    methods.push(m);
+                    maps.push(f);
+                }
+                if methods.is_empty() {
+                    return Err(o.err("methods", "needs at least one tuner"));
+                }
+            }
+            (None, Some(other)) => {
+                return Err(o.err(
+                    "methods",
+                    format!("expected a list of tuners, got {}", type_of(&other)),
+                ))
+            }
+        }
+        let iterations = o.uint("iterations", 1)? as usize;
+        let episodes = o.uint("episodes", 1)? as usize;
+        let steps = o.uint("steps", 1)? as usize;
+        let seed = o.opt_uint("seed", 0)?.unwrap_or(0);
+        let trials = o.opt_uint("trials", 1)?.unwrap_or(1) as usize;
+        let start = match o.opt("start")? {
+            None => None,
+            Some(Value::Table(t)) => {
+                let mut x = vec![f64::NAN; space.dims.len()];
+                for pair in t.pairs::<Value, Value>() {
+                    let (k, v) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+                    let names: Vec<&str> = space.dims.iter().map(|d| d.name.as_str()).collect();
+                    let k = match k {
+                        Value::String(s) => s.to_string_lossy(),
+                        _ => {
+                            return Err(o.err(
+                                "start",
+                                format!("keys must be dimension names ({})", names.join(", ")),
+                            ))
+                        }
+                    };
+                    let Some(i) = space.index_of(&k) else {
+                        return Err(o.err(
+                            "start",
+                            format!(
+                                "unknown dimension `{k}` (the search space has: {})",
+                                names.join(", ")
+                            ),
+                        ));
+                    };
+                    let val = num(&v).ok_or_else(|| {
+                        o.err(
+                            "start",
+                            format!("`{k}` is {}, expected a number", type_of(&v)),
+                        )
+                    })?;
+                    let d = &space.dims[i];
+                    if !(val >= d.lo && val <= d.hi) {
+                        return Err(o.err(
+                            "start",
+                            format!("`{k}` = {val} is outside [{}, {}]", d.lo, d.hi),
+                        ));
+                    }
+                    x[i] = val;
+                }
+                if let Some(i) = x.iter().position(|v| v.is_nan()) {
+                    return Err(o.err(
+                        "start",
+                        format!(
+                            "gives no value for `{}`; name every dimension",
+                            space.dims[i].name
+                        ),
+                    ));
+                }
+                Some(x)
+            }
+            Some(other) => {
+                return Err(o.err(
+                    "start",
+                    format!("expected {{ lambda = …, … }}, got {}", type_of(&other)),
+                ))
+            }
+        };
+        o.finish(&[
+            "name",
+            "task",
+            "search_space",
+            "mppi",
+            "plant",
+            "model",
+            "tuner",
+            "methods",
+            "iterations",
+            "episodes",
+            "steps",
+            "seed",
+            "trials",
+            "start",
+        ])?;
+        let spec = ExperimentSpec {
+            name,
+            task: ts,
+            plant,
+            model,
+            mppi,
+            search_space: space,
+            methods,
+            iterations,
+            episodes,
+            steps,
+            seed,
+            trials,
+            start,
+            origin,
+        };
+        Ok(crate::Experiment {
+            spec,
+            task,
+            feature_maps: maps,
+            host: self.host.clone(),
+        })
+    }
+}

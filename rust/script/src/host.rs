@@ -1,0 +1,569 @@
+//! The Lua state: trusted prelude, sandboxed environments, `require` under
+//! `scripts/`, memory and loop limits, and error translation.
+
+use crate::error::{Result, ScriptError};
+use mlua::{Function, Lua, LuaOptions, StdLib, Table, Value};
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+
+const PRELUDE: &str = include_str!("prelude.lua");
+
+/// Resource limits of a host. Both stop a runaway script with a clear error.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Bytes of memory the Lua state may allocate in total (default 512 MiB).
+    pub memory_bytes: usize,
+    /// Loop iterations (and function entries) one call of a script function
+    /// may take (default 10⁷). For a batch cost the budget applies to each
+    /// state separately. LuaJIT does not run instruction-count hooks inside
+    /// compiled code, so the host counts loop iterations instead: it inserts
+    /// a counter at the top of every loop body and function of user code.
+    pub loop_iterations: u64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            memory_bytes: 512 << 20,
+            loop_iterations: 10_000_000,
+        }
+    }
+}
+
+pub(crate) struct Inner {
+    pub(crate) lua: Lua,
+    pub(crate) prelude: Table,
+    root: PathBuf,
+    loaded: RefCell<HashMap<String, Value>>,
+    loading: RefCell<Vec<String>>,
+}
+
+/// A Lua state for hetbo scripts. Cheap to create (≈ a millisecond); not
+/// `Send`: create one per thread.
+#[derive(Clone)]
+pub struct Host {
+    pub(crate) inner: Rc<Inner>,
+}
+
+impl std::fmt::Debug for Host {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Host")
+            .field("root", &self.inner.root)
+            .finish()
+    }
+}
+
+fn host_err(e: mlua::Error) -> ScriptError {
+    ScriptError::Host(e.to_string())
+}
+
+/// Splits `"file:12: message"` into (`"file:12"`, `"message"`).
+pub(crate) fn split_location(msg: &str) -> Option<(String, String)> {
+    let bytes = msg.as_bytes();
+    let mut i = 0;
+    while let Some(off) = msg[i..].find(':') {
+        let c = i + off;
+        let mut j = c + 1;
+        while j < bytes.len() && bytes[j].is_ascii_digit() {
+            j += 1;
+        }
+        if j > c + 1 && j < bytes.len() && bytes[j] == b':' {
+            let rest = msg[j + 1..].trim_start();
+            return Some((msg[..j].to_string(), rest.to_string()));
+        }
+        i = c + 1;
+    }
+    None
+}
+
+/// The message of a Lua error without mlua's traceback decoration.
+pub(crate) fn lua_message(e: &mlua::Error) -> String {
+    match e {
+        mlua::Error::RuntimeError(m) | mlua::Error::MemoryError(m) => strip_traceback(m),
+        mlua::Error::SyntaxError { message, .. } => strip_traceback(message),
+        mlua::Error::CallbackError { cause, .. } => lua_message(cause),
+        mlua::Error::WithContext { cause, .. } => lua_message(cause),
+        mlua::Error::ExternalError(inner) => {
+            if let Some(s) = inner.downcast_ref::<ScriptError>() {
+                s.to_string()
+            } else {
+                inner.to_string()
+            }
+        }
+        other => strip_traceback(&other.to_string()),
+    }
+}
+
+fn strip_traceback(m: &str) -> String {
+    match m.find("\nstack traceback:") {
+        Some(i) => m[..i].to_string(),
+        None => m.to_string(),
+    }
+}
+
+/// A `ScriptError` carried through Lua unchanged (from a Rust callback).
+fn inner_script_error(e: &mlua::Error) -> Option<&ScriptError> {
+    match e {
+        mlua::Error::CallbackError { cause, .. } | mlua::Error::WithContext { cause, .. } => {
+            inner_script_error(cause)
+        }
+        mlua::Error::ExternalError(inner) => inner.downcast_ref::<ScriptError>(),
+        _ => None,
+    }
+}
+
+/// Translates an error raised while running user code.
+pub(crate) fn runtime_error(e: mlua::Error, function: &str, fallback: &str) -> ScriptError {
+    if let Some(s) = inner_script_error(&e) {
+        return clone_error(s);
+    }
+    if let mlua::Error::MemoryError(m) = &e {
+        return ScriptError::Runtime {
+            location: fallback.to_string(),
+            function: function.to_string(),
+            message: format!("memory limit exceeded ({m})"),
+        };
+    }
+    let msg = lua_message(&e);
+    match split_location(&msg) {
+        Some((location, message)) => ScriptError::Runtime {
+            location,
+            function: function.to_string(),
+            message,
+        },
+        None => ScriptError::Runtime {
+            location: fallback.to_string(),
+            function: function.to_string(),
+            message: msg,
+        },
+    }
+}
+
+fn clone_error(e: &ScriptError) -> ScriptError {
+    match e {
+        ScriptError::Io { path, source } => ScriptError::Io {
+            path: path.clone(),
+            source: std::io::Error::new(source.kind(), source.to_string()),
+        },
+        ScriptError::Syntax { location, message } => ScriptError::Syntax {
+            location: location.clone(),
+            message: message.clone(),
+        },
+        ScriptError::Config {
+            location,
+            context,
+            message,
+        } => ScriptError::Config {
+            location: location.clone(),
+            context: context.clone(),
+            message: message.clone(),
+        },
+        ScriptError::Runtime {
+            location,
+            function,
+            message,
+        } => ScriptError::Runtime {
+            location: location.clone(),
+            function: function.clone(),
+            message: message.clone(),
+        },
+        ScriptError::Require {
+            location,
+            module,
+            message,
+        } => ScriptError::Require {
+            location: location.clone(),
+            module: module.clone(),
+            message: message.clone(),
+        },
+        ScriptError::Dim {
+            what,
+            expected,
+            got,
+        } => ScriptError::Dim {
+            what: what.clone(),
+            expected: *expected,
+            got: *got,
+        },
+        ScriptError::Host(m) => ScriptError::Host(m.clone()),
+    }
+}
+
+/// Inserts the loop-budget counter into user source, keeping every line
+/// where it was: after each `do` and `repeat`, before each `goto`, and at
+/// the start of each function body. Strings and comments are skipped.
+pub(crate) fn instrument(src: &str) -> String {
+    const TICK: &str = " __hb_tick();";
+    let b = src.as_bytes();
+    let mut out = String::with_capacity(src.len() + 256);
+    // A shebang line is not Lua; keep the line, drop its text.
+    let (start, prefix_comment) = if src.starts_with("#") {
+        (src.find('\n').unwrap_or(src.len()), true)
+    } else {
+        (0, false)
+    };
+    out.push_str("local __hb_tick = __hb_tick;");
+    if prefix_comment {
+        out.push_str(" --");
+    }
+    let mut last = start;
+    let mut i = start;
+    let long_open = |i: usize| -> Option<(usize, usize)> {
+        // `[` `=`* `[` → (level, index after the opening)
+        if b.get(i) != Some(&b'[') {
+            return None;
+        }
+        let mut j = i + 1;
+        while b.get(j) == Some(&b'=') {
+            j += 1;
+        }
+        if b.get(j) == Some(&b'[') {
+            Some((j - i - 1, j + 1))
+        } else {
+            None
+        }
+    };
+    let skip_long = |mut j: usize, level: usize| -> usize {
+        while j < b.len() {
+            if b[j] == b']' {
+                let mut k = j + 1;
+                while b.get(k) == Some(&b'=') {
+                    k += 1;
+                }
+                if k - j - 1 == level && b.get(k) == Some(&b']') {
+                    return k + 1;
+                }
+            }
+            j += 1;
+        }
+        b.len()
+    };
+    while i < b.len() {
+        let c = b[i];
+        if c == b'-' && b.get(i + 1) == Some(&b'-') {
+            i += 2;
+            if let Some((level, after)) = long_open(i) {
+                i = skip_long(after, level);
+            } else {
+                while i < b.len() && b[i] != b'\n' {
+                    i += 1;
+                }
+            }
+        } else if c == b'[' {
+            match long_open(i) {
+                Some((level, after)) => i = skip_long(after, level),
+                None => i += 1,
+            }
+        } else if c == b'"' || c == b'\'' {
+            i += 1;
+            while i < b.len() && b[i] != c && b[i] != b'\n' {
+                if b[i] == b'\\' {
+                    i += 1;
+                }
+                i += 1;
+            }
+            i += 1;
+        } else if c.is_ascii_alphabetic() || c == b'_' {
+            let s = i;
+            while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                i += 1;
+            }
+            match &src[s..i] {
+                "do" | "repeat" => {
+                    out.push_str(&src[last..i]);
+                    out.push_str(TICK);
+                    last = i;
+                }
+                "goto" => {
+                    out.push_str(&src[last..s]);
+                    out.push_str("__hb_tick(); ");
+                    last = s;
+                }
+                "function" => {
+                    // Parameter lists hold only names, commas and `...`; give up
+                    // on anything else (a comment, a string) rather than guess.
+                    let mut j = i;
+                    while j < b.len()
+                        && b[j] != b')'
+                        && (b[j].is_ascii_alphanumeric() || b"_ \t\r\n(,.:".contains(&b[j]))
+                    {
+                        j += 1;
+                    }
+                    if b.get(j) == Some(&b')') {
+                        i = j + 1;
+                        out.push_str(&src[last..i]);
+                        out.push_str(TICK);
+                        last = i;
+                    }
+                }
+                _ => {}
+            }
+        } else if c.is_ascii_digit() {
+            while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'.' || b[i] == b'_') {
+                i += 1;
+            }
+        } else {
+            i += 1;
+        }
+    }
+    out.push_str(&src[last..]);
+    out
+}
+
+/// True if `name` is a valid module name: dot-separated identifiers.
+fn valid_module(name: &str) -> bool {
+    !name.is_empty()
+        && name.split('.').all(|p| {
+            !p.is_empty()
+                && p.bytes().all(|c| c.is_ascii_alphanumeric() || c == b'_')
+                && !p.as_bytes()[0].is_ascii_digit()
+        })
+}
+
+impl Host {
+    /// A host whose `require` resolves modules under `root` (normally the
+    /// project's `scripts/` directory), with default limits.
+    pub fn new(root: impl Into<PathBuf>) -> Result<Self> {
+        Self::with_limits(root, Limits::default())
+    }
+
+    /// A host with explicit limits.
+    pub fn with_limits(root: impl Into<PathBuf>, limits: Limits) -> Result<Self> {
+        // SAFETY-relevant: the full library (ffi, debug) is loaded for the
+        // trusted prelude only; user chunks run in sandbox environments that
+        // never contain these libraries.
+        let lua = unsafe { Lua::unsafe_new_with(StdLib::ALL, LuaOptions::default()) };
+        lua.set_memory_limit(limits.memory_bytes)
+            .map_err(host_err)?;
+        let prelude: Table = lua
+            .load(PRELUDE)
+            .set_name("=hetbo prelude")
+            .eval()
+            .map_err(host_err)?;
+        let set_limit: Function = prelude.get("set_loop_limit").map_err(host_err)?;
+        set_limit
+            .call::<()>(limits.loop_iterations as f64)
+            .map_err(host_err)?;
+        let inner = Rc::new(Inner {
+            lua: lua.clone(),
+            prelude,
+            root: root.into(),
+            loaded: RefCell::new(HashMap::new()),
+            loading: RefCell::new(Vec::new()),
+        });
+        let host = Host { inner };
+        host.install_require()?;
+        host.install_load()?;
+        Ok(host)
+    }
+
+    /// The directory `require` resolves under.
+    pub fn root(&self) -> &Path {
+        &self.inner.root
+    }
+
+    pub(crate) fn lua(&self) -> &Lua {
+        &self.inner.lua
+    }
+
+    pub(crate) fn prelude(&self) -> &Table {
+        &self.inner.prelude
+    }
+
+    fn install_require(&self) -> Result<()> {
+        let weak = Rc::downgrade(&self.inner);
+        let f = self
+            .inner
+            .lua
+            .create_function(move |lua, name: Value| {
+                let inner = weak
+                    .upgrade()
+                    .ok_or_else(|| mlua::Error::runtime("host is gone"))?;
+                let host = Host { inner };
+                let location = caller_location(lua);
+                let name = match name {
+                    Value::String(s) => s.to_str()?.to_string(),
+                    other => {
+                        return Err(mlua::Error::external(ScriptError::Require {
+                            location,
+                            module: format!("{other:?}"),
+                            message: "the module name must be a string".into(),
+                        }))
+                    }
+                };
+                host.require(&name, &location)
+                    .map_err(mlua::Error::external)
+            })
+            .map_err(host_err)?;
+        let base: Table = self.inner.prelude.get("base").map_err(host_err)?;
+        base.raw_set("require", f).map_err(host_err)?;
+        Ok(())
+    }
+
+    fn install_load(&self) -> Result<()> {
+        let weak = Rc::downgrade(&self.inner);
+        let f = self
+            .inner
+            .lua
+            .create_function(
+                move |_lua, (src, name, env): (String, String, Option<Table>)| {
+                    let inner = weak
+                        .upgrade()
+                        .ok_or_else(|| mlua::Error::runtime("host is gone"))?;
+                    let host = Host { inner };
+                    match host.compile(&src, &name, env) {
+                        Ok(f) => Ok((Value::Function(f), Value::Nil)),
+                        Err(e) => Ok((
+                            Value::Nil,
+                            Value::String(host.lua().create_string(e.to_string())?),
+                        )),
+                    }
+                },
+            )
+            .map_err(host_err)?;
+        self.inner.prelude.set("host_load", f).map_err(host_err)?;
+        Ok(())
+    }
+
+    /// Resolves and runs a module once; later calls return the cached value.
+    fn require(&self, name: &str, location: &str) -> Result<Value> {
+        let err = |message: String| ScriptError::Require {
+            location: location.to_string(),
+            module: name.to_string(),
+            message,
+        };
+        if !valid_module(name) {
+            return Err(err(
+                "module names are dot-separated identifiers resolved under scripts/ (e.g. \"tasks.pendulum\")".into(),
+            ));
+        }
+        if let Some(v) = self.inner.loaded.borrow().get(name) {
+            return Ok(v.clone());
+        }
+        if self.inner.loading.borrow().iter().any(|n| n == name) {
+            return Err(err("circular require".into()));
+        }
+        let rel: PathBuf = name.split('.').collect::<PathBuf>().with_extension("lua");
+        let path = self.inner.root.join(&rel);
+        if !path.is_file() {
+            return Err(err(format!(
+                "no file {} (modules resolve under {} only)",
+                path.display(),
+                self.inner.root.display()
+            )));
+        }
+        self.inner.loading.borrow_mut().push(name.to_string());
+        let result = self.run_file(&path);
+        self.inner.loading.borrow_mut().retain(|n| n != name);
+        let v = result?;
+        // A module that returns nothing is cached as `true`, as Lua does.
+        let v = if v.is_nil() { Value::Boolean(true) } else { v };
+        self.inner
+            .loaded
+            .borrow_mut()
+            .insert(name.to_string(), v.clone());
+        Ok(v)
+    }
+
+    /// Compiles user source in a fresh sandbox environment (or `env`).
+    pub(crate) fn compile(&self, src: &str, name: &str, env: Option<Table>) -> Result<Function> {
+        if src.as_bytes().first() == Some(&0x1b) {
+            return Err(ScriptError::Syntax {
+                location: format!("{name}:1"),
+                message: "binary (bytecode) chunks are not allowed".into(),
+            });
+        }
+        let env = match env {
+            Some(e) => e,
+            None => self.new_env()?,
+        };
+        let chunk_name = format!("@{name}");
+        self.inner
+            .lua
+            .load(instrument(src))
+            .set_name(chunk_name)
+            .set_mode(mlua::ChunkMode::Text)
+            .set_environment(env)
+            .into_function()
+            .map_err(|e| {
+                let msg = lua_message(&e);
+                match split_location(&msg) {
+                    Some((location, message)) => ScriptError::Syntax { location, message },
+                    None => ScriptError::Syntax {
+                        location: format!("{name}:?"),
+                        message: msg,
+                    },
+                }
+            })
+    }
+
+    pub(crate) fn new_env(&self) -> Result<Table> {
+        let f: Function = self.inner.prelude.get("new_env").map_err(host_err)?;
+        f.call(()).map_err(host_err)
+    }
+
+    /// Loads and runs a script file in a fresh sandbox, returning what it returns.
+    pub fn run_file(&self, path: &Path) -> Result<Value> {
+        let src = std::fs::read_to_string(path).map_err(|source| ScriptError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let name = path.display().to_string();
+        self.run_source(&src, &name)
+    }
+
+    /// Runs source text as if it were a file called `name`.
+    pub fn run_source(&self, src: &str, name: &str) -> Result<Value> {
+        let f = self.compile(src, name, None)?;
+        let run: Function = self.inner.prelude.get("run").map_err(host_err)?;
+        run.call::<Value>(f)
+            .map_err(|e| runtime_error(e, "main chunk", &format!("{name}:?")))
+    }
+}
+
+/// `file:line` of the Lua code calling the current Rust callback.
+pub(crate) fn caller_location(lua: &Lua) -> String {
+    lua.inspect_stack(1, |d| {
+        let src = d.source();
+        let file = src.source.as_deref().unwrap_or("?");
+        let file = file.strip_prefix('@').unwrap_or(file).to_string();
+        format!("{}:{}", file, d.current_line().unwrap_or(0))
+    })
+    .unwrap_or_else(|| "?:?".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split_location_finds_file_and_line() {
+        assert_eq!(
+            split_location("scripts/a.lua:12: attempt to call nil"),
+            Some(("scripts/a.lua:12".into(), "attempt to call nil".into()))
+        );
+        assert_eq!(split_location("no location here"), None);
+    }
+
+    #[test]
+    fn instrument_keeps_lines_and_skips_strings() {
+        let src = "local s = \"do\" -- repeat\nfor i=1,3 do\n x = [[while true do]]\nend\nrepeat until true\n";
+        let out = instrument(src);
+        assert_eq!(out.lines().count(), src.lines().count());
+        assert!(out.contains("for i=1,3 do __hb_tick();"));
+        assert!(out.contains("repeat __hb_tick(); until"));
+        assert!(out.contains("[[while true do]]"));
+        assert!(out.contains("\"do\" -- repeat"));
+    }
+
+    #[test]
+    fn module_names_are_checked() {
+        assert!(valid_module("tasks.pendulum"));
+        assert!(!valid_module("../etc/passwd"));
+        assert!(!valid_module("tasks/pendulum"));
+        assert!(!valid_module(""));
+        assert!(!valid_module("a..b"));
+    }
+}

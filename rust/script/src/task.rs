@@ -1,0 +1,440 @@
+//! A task's Lua functions as Rust: the batched MPPI [`Cost`], per-transition
+//! reward and `done` for the plant, and Lua noise feature maps.
+
+use crate::error::{Result, ScriptError};
+use crate::host::{runtime_error, Host};
+use crate::spec::{Objective, TaskSpec};
+use hetbo_mppi::{BoxError, Cost, CostBatch};
+use mlua::{Function, LightUserData, Value};
+use std::ffi::c_void;
+
+/// A user function with its name and definition site, for messages.
+#[derive(Clone)]
+pub(crate) struct UserFn {
+    pub(crate) f: Function,
+    pub(crate) name: &'static str,
+    pub(crate) defined: String,
+}
+
+impl UserFn {
+    pub(crate) fn new(host: &Host, f: Function, name: &'static str) -> Result<Self> {
+        let defined: Function = host
+            .prelude()
+            .get("defined")
+            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let (file, line): (String, i64) = defined
+            .call(f.clone())
+            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        Ok(Self {
+            f,
+            name,
+            defined: format!("{file}:{line}"),
+        })
+    }
+
+    fn err(&self, e: mlua::Error) -> ScriptError {
+        runtime_error(e, self.name, &self.defined)
+    }
+}
+
+/// Describes a returned value that is not a finite number.
+fn describe(v: &Value) -> String {
+    match v {
+        Value::Nil => "nil".into(),
+        Value::Number(x) => format!("{x}"),
+        Value::Integer(x) => format!("{x}"),
+        Value::String(s) => format!("a string \"{}\"", s.to_string_lossy()),
+        Value::Boolean(b) => format!("a boolean {b}"),
+        Value::Table(_) => "a table".into(),
+        Value::Function(_) => "a function".into(),
+        other => format!("a {}", other.type_name()),
+    }
+}
+
+fn fmt_vec(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x}")).collect();
+    format!("{{{}}}", parts.join(", "))
+}
+
+/// A loaded task: its spec and its Lua functions.
+///
+/// `Task` implements [`hetbo_mppi::Cost`]: the running cost is evaluated in
+/// one call into LuaJIT per control step, where the prelude loops over FFI
+/// views of the batch and calls the user's per-state `cost(s, a, t)` (or
+/// `−reward(s, a, t)`). `s` and `a` are two tables reused for every state;
+/// `t` is the 0-based step index within the horizon.
+#[derive(Clone)]
+pub struct Task {
+    spec: TaskSpec,
+    host: Host,
+    objective: UserFn,
+    running: Function,
+    terminal: Option<(UserFn, Function)>,
+    done: Option<UserFn>,
+    call: Function,
+}
+
+impl std::fmt::Debug for Task {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Task").field("spec", &self.spec).finish()
+    }
+}
+
+impl Task {
+    pub(crate) fn new(
+        host: &Host,
+        spec: TaskSpec,
+        objective: UserFn,
+        terminal: Option<UserFn>,
+        done: Option<UserFn>,
+    ) -> Result<Self> {
+        let p = host.prelude();
+        let h = |e: mlua::Error| ScriptError::Host(e.to_string());
+        let sign = match spec.objective {
+            Objective::Cost => 1.0,
+            Objective::Reward => -1.0,
+        };
+        let make_running: Function = p.get("make_running").map_err(h)?;
+        let running: Function = make_running
+            .call((objective.f.clone(), sign, spec.obs_dim, spec.action_dim))
+            .map_err(h)?;
+        let terminal = match terminal {
+            Some(t) => {
+                let make: Function = p.get("make_terminal").map_err(h)?;
+                let batch: Function = make.call((t.f.clone(), sign, spec.obs_dim)).map_err(h)?;
+                Some((t, batch))
+            }
+            None => None,
+        };
+        let call: Function = p.get("call").map_err(h)?;
+        Ok(Self {
+            spec,
+            host: host.clone(),
+            objective,
+            running,
+            terminal,
+            done,
+            call,
+        })
+    }
+
+    /// The task's validated description.
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+
+    fn check_len(&self, what: &str, expected: usize, got: usize) -> Result<()> {
+        if expected != got {
+            return Err(ScriptError::Dim {
+                what: format!("task `{}`: {what}", self.spec.name),
+                expected,
+                got,
+            });
+        }
+        Ok(())
+    }
+
+    fn bad_return(&self, f: &UserFn, v: &Value, expected: &str, at: String) -> ScriptError {
+        ScriptError::Runtime {
+            location: f.defined.clone(),
+            function: f.name.to_string(),
+            message: format!("returned {}, expected {expected} ({at})", describe(v)),
+        }
+    }
+
+    fn call_number(
+        &self,
+        f: &UserFn,
+        args: impl mlua::IntoLuaMulti,
+        at: impl Fn() -> String,
+    ) -> Result<f64> {
+        let v: Value = self.call.call((f.f.clone(), args)).map_err(|e| f.err(e))?;
+        match v {
+            Value::Number(x) if x.is_finite() => Ok(x),
+            Value::Integer(x) => Ok(x as f64),
+            other => Err(self.bad_return(f, &other, "a finite number", at())),
+        }
+    }
+
+    fn seq(&self, v: &[f64]) -> Result<mlua::Table> {
+        self.host
+            .lua()
+            .create_sequence_from(v.iter().copied())
+            .map_err(|e| ScriptError::Host(e.to_string()))
+    }
+
+    /// The user's per-state function at one state: `cost(s, a, t)` or `reward(s, a, t)`, as written.
+    fn objective_at(&self, obs: &[f64], action: &[f64], t: usize) -> Result<f64> {
+        self.check_len("observation length", self.spec.obs_dim, obs.len())?;
+        self.check_len("action length", self.spec.action_dim, action.len())?;
+        let (s, a) = (self.seq(obs)?, self.seq(action)?);
+        self.call_number(&self.objective, (s, a, t as f64), || {
+            format!("at s = {}, a = {}, t = {t}", fmt_vec(obs), fmt_vec(action))
+        })
+    }
+
+    /// Cost c(s, a, t) of one transition (−reward if the task gives a reward).
+    pub fn cost(&self, obs: &[f64], action: &[f64], t: usize) -> Result<f64> {
+        let v = self.objective_at(obs, action, t)?;
+        Ok(match self.spec.objective {
+            Objective::Cost => v,
+            Objective::Reward => -v,
+        })
+    }
+
+    /// Reward r(s, a, t) of one transition on the plant (−cost if the task gives a cost).
+    /// `t` is the 0-based step index in the episode.
+    pub fn reward(&self, obs: &[f64], action: &[f64], t: usize) -> Result<f64> {
+        Ok(-self.cost(obs, action, t)?)
+    }
+
+    /// Terminal cost φ(s) (−terminal reward for a reward task); 0 without `terminal`.
+    pub fn terminal_cost(&self, obs: &[f64]) -> Result<f64> {
+        let Some((f, _)) = &self.terminal else {
+            return Ok(0.0);
+        };
+        self.check_len("observation length", self.spec.obs_dim, obs.len())?;
+        let s = self.seq(obs)?;
+        let v = self.call_number(f, s, || format!("at s = {}", fmt_vec(obs)))?;
+        Ok(match self.spec.objective {
+            Objective::Cost => v,
+            Objective::Reward => -v,
+        })
+    }
+
+    /// Whether the episode ends at `obs`; false without `done`.
+    pub fn done(&self, obs: &[f64]) -> Result<bool> {
+        let Some(f) = &self.done else {
+            return Ok(false);
+        };
+        self.check_len("observation length", self.spec.obs_dim, obs.len())?;
+        let s = self.seq(obs)?;
+        let v: Value = self.call.call((f.f.clone(), s)).map_err(|e| f.err(e))?;
+        match v {
+            Value::Boolean(b) => Ok(b),
+            other => Err(self.bad_return(
+                f,
+                &other,
+                "true or false",
+                format!("at s = {}", fmt_vec(obs)),
+            )),
+        }
+    }
+
+    fn batch_error(
+        &self,
+        f: &UserFn,
+        v: &Value,
+        k: usize,
+        obs: &[f64],
+        no: usize,
+        act: Option<(&[f64], usize, usize)>,
+    ) -> ScriptError {
+        let s = &obs[k * no..(k + 1) * no];
+        let at = match act {
+            Some((a, nu, horizon)) => {
+                format!(
+                    "at s = {}, a = {}, t = {}",
+                    fmt_vec(s),
+                    fmt_vec(&a[k * nu..(k + 1) * nu]),
+                    k % horizon
+                )
+            }
+            None => format!("at s = {}", fmt_vec(s)),
+        };
+        self.bad_return(f, v, "a finite number", at)
+    }
+
+    fn running_batch(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
+        let n = b.rollouts * b.horizon;
+        self.check_len("batch observation length", self.spec.obs_dim, b.obs_dim)?;
+        self.check_len("batch action length", self.spec.action_dim, b.action_dim)?;
+        self.check_len("batch observations", n * b.obs_dim, b.obs.len())?;
+        self.check_len("batch actions", n * b.action_dim, b.actions.len())?;
+        self.check_len("running cost output", n, out.len())?;
+        if n == 0 {
+            return Ok(());
+        }
+        // The prelude only reads through the first two pointers and writes
+        // `n` doubles through the third; all three outlive the call.
+        let (po, pa, pout) = (
+            LightUserData(b.obs.as_ptr() as *mut c_void),
+            LightUserData(b.actions.as_ptr() as *mut c_void),
+            LightUserData(out.as_mut_ptr() as *mut c_void),
+        );
+        let (k, v): (Option<f64>, Value) = self
+            .running
+            .call((po, pa, pout, b.rollouts as f64, b.horizon as f64))
+            .map_err(|e| self.objective.err(e))?;
+        if let Some(k) = k {
+            return Err(self.batch_error(
+                &self.objective,
+                &v,
+                k as usize,
+                b.obs,
+                b.obs_dim,
+                Some((b.actions, b.action_dim, b.horizon)),
+            ));
+        }
+        Ok(())
+    }
+
+    fn terminal_batch(&self, last: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<()> {
+        let Some((f, batch)) = &self.terminal else {
+            out.iter_mut().for_each(|c| *c = 0.0);
+            return Ok(());
+        };
+        self.check_len("terminal observation length", self.spec.obs_dim, obs_dim)?;
+        self.check_len("terminal observations", out.len() * obs_dim, last.len())?;
+        if out.is_empty() {
+            return Ok(());
+        }
+        let (po, pout) = (
+            LightUserData(last.as_ptr() as *mut c_void),
+            LightUserData(out.as_mut_ptr() as *mut c_void),
+        );
+        let (k, v): (Option<f64>, Value) = batch
+            .call((po, pout, out.len() as f64))
+            .map_err(|e| f.err(e))?;
+        if let Some(k) = k {
+            return Err(self.batch_error(f, &v, k as usize, last, obs_dim, None));
+        }
+        Ok(())
+    }
+}
+
+impl Cost for Task {
+    fn running(&self, batch: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        self.running_batch(batch, out)
+            .map_err(|e| Box::new(e) as BoxError)
+    }
+
+    fn terminal(&self, last_obs: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<(), BoxError> {
+        self.terminal_batch(last_obs, obs_dim, out)
+            .map_err(|e| Box::new(e) as BoxError)
+    }
+}
+
+/// A noise feature map φ(x) written as a Lua function returning an array.
+#[derive(Clone)]
+pub struct LuaFeatureMap {
+    host: Host,
+    f: UserFn,
+    call: Function,
+    dim: usize,
+    x_dim: usize,
+}
+
+impl std::fmt::Debug for LuaFeatureMap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LuaFeatureMap")
+            .field("defined", &self.f.defined)
+            .field("dim", &self.dim)
+            .finish()
+    }
+}
+
+impl LuaFeatureMap {
+    /// Wraps `f`, measuring its output length at `probe` (a point of the space).
+    pub(crate) fn new(host: &Host, f: UserFn, probe: &[f64]) -> Result<Self> {
+        let call: Function = host
+            .prelude()
+            .get("call")
+            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let mut m = Self {
+            host: host.clone(),
+            f,
+            call,
+            dim: 0,
+            x_dim: probe.len(),
+        };
+        let v = m.values(probe)?;
+        if v.is_empty() {
+            return Err(ScriptError::Runtime {
+                location: m.f.defined.clone(),
+                function: m.f.name.into(),
+                message: "returned an empty array; a feature map needs at least one feature".into(),
+            });
+        }
+        m.dim = v.len();
+        Ok(m)
+    }
+
+    /// Where the function is defined.
+    pub fn defined(&self) -> &str {
+        &self.f.defined
+    }
+
+    fn values(&self, x: &[f64]) -> Result<Vec<f64>> {
+        let bad = |msg: String| ScriptError::Runtime {
+            location: self.f.defined.clone(),
+            function: self.f.name.into(),
+            message: format!("{msg} (at x = {})", fmt_vec(x)),
+        };
+        if x.len() != self.x_dim {
+            return Err(ScriptError::Dim {
+                what: "feature map input".into(),
+                expected: self.x_dim,
+                got: x.len(),
+            });
+        }
+        let t = self
+            .host
+            .lua()
+            .create_sequence_from(x.iter().copied())
+            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let v: Value = self
+            .call
+            .call((self.f.f.clone(), t))
+            .map_err(|e| self.f.err(e))?;
+        let Value::Table(t) = v else {
+            return Err(bad(format!(
+                "returned {}, expected an array of numbers",
+                describe(&v)
+            )));
+        };
+        let mut out = Vec::new();
+        for (i, e) in t.sequence_values::<Value>().enumerate() {
+            let e = e.map_err(|e| ScriptError::Host(e.to_string()))?;
+            match e {
+                Value::Number(x) if x.is_finite() => out.push(x),
+                Value::Integer(x) => out.push(x as f64),
+                other => {
+                    return Err(bad(format!(
+                        "element {} is {}, expected a finite number",
+                        i + 1,
+                        describe(&other)
+                    )))
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl hetbo_gp::FeatureMap for LuaFeatureMap {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn eval(&self, x: &[f64], out: &mut [f64]) -> Result<(), hetbo_gp::BoxError> {
+        let v = self
+            .values(x)
+            .map_err(|e| Box::new(e) as hetbo_gp::BoxError)?;
+        if v.len() != self.dim || out.len() != self.dim {
+            let e = ScriptError::Runtime {
+                location: self.f.defined.clone(),
+                function: self.f.name.into(),
+                message: format!(
+                    "returned {} features, but it returned {} before (output has room for {})",
+                    v.len(),
+                    self.dim,
+                    out.len()
+                ),
+            };
+            return Err(Box::new(e));
+        }
+        out.copy_from_slice(&v);
+        Ok(())
+    }
+}

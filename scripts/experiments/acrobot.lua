@@ -1,0 +1,23 @@
+-- Acrobot (paper Table II: T = 8, M = 30, λ ∈ [1e-10, 1.2], σ_ε ∈ [1e-10, 10]):
+-- BO-hetero against BO-homo and CMA-ES on the built-in acrobot.
+local acrobot = require("tasks.acrobot")
+
+return experiment{
+  task = acrobot,
+  plant = builtin("acrobot", { init = "random" }),
+  model = "acrobot",
+  mppi = mppi{ horizon = 8, rollouts = 30 },
+  search_space = search_space{
+    lambda = {1e-10, 1.2},
+    sigma = {1e-10, 10.0},
+  },
+  methods = {
+    bo{ name = "bo_hetero", noise = poly(10) },
+    bo{ name = "bo_homo", noise = homo() },
+    cmaes{ sigma0 = 0.3 },
+  },
+  iterations = 30,
+  episodes = 3,
+  steps = 200,
+  seed = 1,
+}
