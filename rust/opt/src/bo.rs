@@ -49,6 +49,9 @@ pub struct BoOptions {
     /// data set by [`fit_prior`]) and kept fixed: the `noise = prior(...)`
     /// setting. Overrides `kernel`, `noise`, `fit` and `refit`.
     pub prior: Option<Hyper>,
+    /// Start point of the first hyperparameter fit (for instance the last
+    /// fit of an earlier run); learnt from there, unlike `prior`.
+    pub init: Option<Hyper>,
     /// GP optimiser restarts besides the start point.
     pub gp_restarts: usize,
     /// Learn hyperparameters on at most this many points (0: all).
@@ -73,6 +76,7 @@ impl BoOptions {
             fit: FitMethod::MaxLikelihood,
             refit: false,
             prior: None,
+            init: None,
             gp_restarts: 4,
             max_fit_points: 0,
             parallel: true,
@@ -109,7 +113,7 @@ impl BoOptions {
         if m.top_starts + m.random_starts == 0 {
             return Err(bad("acq_restarts", "need at least one L-BFGS start".into()));
         }
-        if let Some(h) = &self.prior {
+        for h in self.prior.iter().chain(&self.init) {
             h.noise.validate()?;
         }
         Ok(())
@@ -151,8 +155,10 @@ pub struct BoTuner {
     start: Option<Vec<f64>>,
     design: Halton,
     handed_out: usize,
-    /// Hyperparameters of the last fit (kept when `refit` is false).
+    /// Hyperparameters of the last fit (warm start of the next one).
     hyper: Option<Hyper>,
+    /// Hyperparameters no longer learnt (prior, or first fit kept).
+    frozen: bool,
     name: String,
 }
 
@@ -221,7 +227,8 @@ impl BoTuner {
         let shift: Vec<f64> = (0..space.dim()).map(|_| rng.random::<f64>()).collect();
         Ok(Self {
             start: opts.start.clone(),
-            hyper: opts.prior.clone(),
+            hyper: opts.prior.clone().or(opts.init.clone()),
+            frozen: opts.prior.is_some(),
             design: Halton::shifted(shift),
             space,
             opts,
@@ -276,14 +283,22 @@ impl BoTuner {
     /// are fixed (prior, or kept after the first fit).
     fn fit_told(&mut self) -> Result<Gp> {
         let data = self.data(&self.hist.u, &self.hist.y)?;
-        let keep = self.opts.prior.is_some() || !self.opts.refit;
-        let fixed = if keep { self.hyper.clone() } else { None };
+        let fixed = if self.frozen {
+            self.hyper.clone()
+        } else {
+            None
+        };
         let cfg = self.gp_config(
             fixed.as_ref(),
             mix(self.opts.seed, self.hist.len() as u64, 1),
         );
         let gp = Gp::fit(&data, &cfg)?;
-        self.hyper = Some(gp.hyper().clone());
+        // Frozen values stay bit-identical (the GP's unit round trip
+        // through its output scale would perturb them).
+        if !self.frozen {
+            self.hyper = Some(gp.hyper().clone());
+        }
+        self.frozen |= !self.opts.refit;
         Ok(gp)
     }
 
@@ -351,7 +366,8 @@ impl Tuner for BoTuner {
             self.pending.push(self.space.to_unit(&x)?);
             return Ok(x);
         }
-        let u = if self.handed_out < self.opts.n_init || self.hist.len() == 0 {
+        // Told data that was never asked (prior data) counts towards the design.
+        let u = if self.handed_out.max(self.hist.len()) < self.opts.n_init || self.hist.len() == 0 {
             self.design_point()
         } else {
             match self.bo_point() {

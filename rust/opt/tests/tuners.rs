@@ -437,3 +437,89 @@ fn invalid_configs_and_inputs_are_errors() {
         Err(OptError::OutOfBounds { .. })
     ));
 }
+
+#[test]
+fn hyperparameters_fixed_after_first_fit_or_refit_or_prior() {
+    let space = space2();
+    let run = |refit: bool, prior: Option<hetbo_gp::Hyper>| {
+        let cfg = BoConfig {
+            seed: 1,
+            n_init: 4,
+            raw_samples: 128,
+            refit,
+            noise: NoiseConfig::Poly { degree: 2 },
+            ..BoConfig::default()
+        };
+        let mut opts = cfg.options(&space).unwrap();
+        opts.prior = prior;
+        let mut t = hetbo_opt::BoTuner::new(space.clone(), opts).unwrap();
+        let mut hs = Vec::new();
+        for i in 0..14 {
+            let x = t.ask().unwrap();
+            t.tell(&x, noisy(&x, i)).unwrap();
+            if let Some(h) = t.hyper() {
+                hs.push(h.clone());
+            }
+        }
+        assert_eq!(t.name(), "bo-hetero");
+        hs
+    };
+    let kept = run(false, None);
+    assert!(
+        kept.len() >= 4 && kept.windows(2).all(|w| w[0] == w[1]),
+        "θ changed with refit = false"
+    );
+    let refit = run(true, None);
+    assert!(
+        refit.windows(2).any(|w| w[0] != w[1]),
+        "θ never changed with refit = true"
+    );
+    // a prior is used as given from the first ask on
+    let prior = kept[0].clone();
+    let with_prior = run(true, Some(prior.clone()));
+    assert_eq!(with_prior.len(), 14);
+    assert!(with_prior.iter().all(|h| *h == prior));
+}
+
+#[test]
+fn configs_deserialise_and_reject_unknown_keys() {
+    let c: TunerConfig = serde_json::from_str(
+        r#"{"kind": "bo", "seed": 7, "noise": {"kind": "poly", "degree": 10},
+            "acquisition": {"kind": "ucb", "kappa": 1.2}, "start": [0.1, 0.5]}"#,
+    )
+    .unwrap();
+    match &c {
+        TunerConfig::Bo(b) => {
+            assert_eq!(b.noise, NoiseConfig::Poly { degree: 10 });
+            assert_eq!(b.n_init, 5);
+            assert!(!b.refit);
+        }
+        other => panic!("{other:?}"),
+    }
+    let c: TunerConfig = serde_json::from_str(r#"{"kind": "cmaes", "sigma0": 0.5}"#).unwrap();
+    assert_eq!(
+        c,
+        TunerConfig::Cmaes(CmaEsConfig {
+            seed: 0,
+            start: None,
+            sigma0: 0.5,
+            population: 2
+        })
+    );
+    for bad in [
+        r#"{"kind": "bo", "kapa": 1.2}"#,
+        r#"{"kind": "cmaes", "sigma": 0.5}"#,
+        r#"{"kind": "grid"}"#,
+        r#"{"kind": "bo", "noise": {"kind": "poly", "deg": 3}}"#,
+        r#"{"kind": "annealing"}"#,
+    ] {
+        assert!(serde_json::from_str::<TunerConfig>(bad).is_err(), "{bad}");
+    }
+    let d: DimSpec =
+        serde_json::from_str(r#"{"name": "horizon", "lo": 5, "hi": 30, "integer": true}"#).unwrap();
+    assert!(d.integer);
+    assert!(
+        serde_json::from_str::<DimSpec>(r#"{"name": "h", "lo": 5, "hi": 30, "log": true}"#)
+            .is_err()
+    );
+}
