@@ -191,41 +191,49 @@ fn clone_error(e: &ScriptError) -> ScriptError {
     }
 }
 
-/// Inserts the loop-budget counter into user source, keeping every line
-/// where it was: after each `do` and `repeat`, before each `goto`, and at
-/// the start of each function body. Strings and comments are skipped.
-pub(crate) fn instrument(src: &str) -> String {
-    const TICK: &str = " __hb_tick();";
-    let b = src.as_bytes();
-    let mut out = String::with_capacity(src.len() + 256);
-    // A shebang line is not Lua; keep the line, drop its text.
-    let (start, prefix_comment) = if src.starts_with("#") {
-        (src.find('\n').unwrap_or(src.len()), true)
-    } else {
-        (0, false)
-    };
-    out.push_str("local __hb_tick = __hb_tick;");
-    if prefix_comment {
-        out.push_str(" --");
-    }
-    let mut last = start;
-    let mut i = start;
-    let long_open = |i: usize| -> Option<(usize, usize)> {
-        // `[` `=`* `[` → (level, index after the opening)
-        if b.get(i) != Some(&b'[') {
+/// Names of the prelude's constructors (see `prelude.lua`).
+const CTORS: [&str; 19] = [
+    "task",
+    "search_space",
+    "mppi",
+    "experiment",
+    "bo",
+    "cmaes",
+    "random",
+    "grid",
+    "kernel_features",
+    "zenoh",
+    "robot",
+    "ucb",
+    "ei",
+    "homo",
+    "poly",
+    "builtin",
+    "prior",
+    "lognormal",
+    "normal",
+];
+
+/// Lexical scanner over Lua source that skips comments and strings.
+struct Lex<'a> {
+    b: &'a [u8],
+}
+
+impl Lex<'_> {
+    /// `[` `=`* `[` at `i` → (level, index after the opening).
+    fn long_open(&self, i: usize) -> Option<(usize, usize)> {
+        if self.b.get(i) != Some(&b'[') {
             return None;
         }
         let mut j = i + 1;
-        while b.get(j) == Some(&b'=') {
+        while self.b.get(j) == Some(&b'=') {
             j += 1;
         }
-        if b.get(j) == Some(&b'[') {
-            Some((j - i - 1, j + 1))
-        } else {
-            None
-        }
-    };
-    let skip_long = |mut j: usize, level: usize| -> usize {
+        (self.b.get(j) == Some(&b'[')).then_some((j - i - 1, j + 1))
+    }
+
+    fn skip_long(&self, mut j: usize, level: usize) -> usize {
+        let b = self.b;
         while j < b.len() {
             if b[j] == b']' {
                 let mut k = j + 1;
@@ -239,48 +247,111 @@ pub(crate) fn instrument(src: &str) -> String {
             j += 1;
         }
         b.len()
-    };
-    while i < b.len() {
+    }
+
+    /// If a comment or string starts at `i`, the index after it.
+    fn skip_opaque(&self, i: usize) -> Option<usize> {
+        let b = self.b;
         let c = b[i];
         if c == b'-' && b.get(i + 1) == Some(&b'-') {
-            i += 2;
-            if let Some((level, after)) = long_open(i) {
-                i = skip_long(after, level);
-            } else {
-                while i < b.len() && b[i] != b'\n' {
-                    i += 1;
-                }
+            let mut i = i + 2;
+            if let Some((level, after)) = self.long_open(i) {
+                return Some(self.skip_long(after, level));
             }
-        } else if c == b'[' {
-            match long_open(i) {
-                Some((level, after)) => i = skip_long(after, level),
-                None => i += 1,
+            while i < b.len() && b[i] != b'\n' {
+                i += 1;
             }
-        } else if c == b'"' || c == b'\'' {
-            i += 1;
+            return Some(i);
+        }
+        if c == b'[' {
+            return self
+                .long_open(i)
+                .map(|(level, after)| self.skip_long(after, level));
+        }
+        if c == b'"' || c == b'\'' {
+            let mut i = i + 1;
             while i < b.len() && b[i] != c && b[i] != b'\n' {
                 if b[i] == b'\\' {
                     i += 1;
                 }
                 i += 1;
             }
+            return Some((i + 1).min(b.len()));
+        }
+        None
+    }
+
+    fn skip_space(&self, mut i: usize) -> usize {
+        while i < self.b.len() && self.b[i].is_ascii_whitespace() {
             i += 1;
-        } else if c.is_ascii_alphabetic() || c == b'_' {
-            let s = i;
-            while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
-                i += 1;
+        }
+        i
+    }
+
+    fn ident_end(&self, mut i: usize) -> usize {
+        while i < self.b.len() && (self.b[i].is_ascii_alphanumeric() || self.b[i] == b'_') {
+            i += 1;
+        }
+        i
+    }
+
+    /// Index after the bracket matching the opener at `i` (`{` or `(`).
+    fn matching(&self, i: usize) -> Option<usize> {
+        let (open, close) = (self.b[i], if self.b[i] == b'{' { b'}' } else { b')' });
+        let mut depth = 0usize;
+        let mut j = i;
+        while j < self.b.len() {
+            if let Some(k) = self.skip_opaque(j) {
+                j = k;
+                continue;
             }
+            if self.b[j] == open {
+                depth += 1;
+            } else if self.b[j] == close {
+                depth -= 1;
+                if depth == 0 {
+                    return Some(j + 1);
+                }
+            }
+            j += 1;
+        }
+        None
+    }
+}
+
+/// Prepares user source, keeping every line where it was:
+///
+/// * inserts the loop-budget counter after each `do` and `repeat`, before
+///   each `goto`, and at the start of each function body;
+/// * wraps `return ctor{…}` / `return ctor(…)` in parentheses, so that the
+///   constructor call is not a tail call and can see the line it was
+///   called from.
+///
+/// Strings and comments are skipped.
+pub(crate) fn instrument(src: &str) -> String {
+    const TICK: &str = " __hb_tick();";
+    let b = src.as_bytes();
+    let lex = Lex { b };
+    // A shebang line is not Lua; keep the line, drop its text.
+    let start = if src.starts_with('#') {
+        src.find('\n').unwrap_or(src.len())
+    } else {
+        0
+    };
+    let mut inserts: Vec<(usize, &str)> = Vec::new();
+    let mut i = start;
+    while i < b.len() {
+        if let Some(j) = lex.skip_opaque(i) {
+            i = j;
+            continue;
+        }
+        let c = b[i];
+        if c.is_ascii_alphabetic() || c == b'_' {
+            let s = i;
+            i = lex.ident_end(i);
             match &src[s..i] {
-                "do" | "repeat" => {
-                    out.push_str(&src[last..i]);
-                    out.push_str(TICK);
-                    last = i;
-                }
-                "goto" => {
-                    out.push_str(&src[last..s]);
-                    out.push_str("__hb_tick(); ");
-                    last = s;
-                }
+                "do" | "repeat" => inserts.push((i, TICK)),
+                "goto" => inserts.push((s, "__hb_tick(); ")),
                 "function" => {
                     // Parameter lists hold only names, commas and `...`; give up
                     // on anything else (a comment, a string) rather than guess.
@@ -293,9 +364,20 @@ pub(crate) fn instrument(src: &str) -> String {
                     }
                     if b.get(j) == Some(&b')') {
                         i = j + 1;
-                        out.push_str(&src[last..i]);
-                        out.push_str(TICK);
-                        last = i;
+                        inserts.push((i, TICK));
+                    }
+                }
+                "return" => {
+                    let k = lex.skip_space(i);
+                    let e = lex.ident_end(k);
+                    if e > k && CTORS.contains(&&src[k..e]) {
+                        let o = lex.skip_space(e);
+                        if matches!(b.get(o), Some(b'{') | Some(b'(')) {
+                            if let Some(end) = lex.matching(o) {
+                                inserts.push((k, "("));
+                                inserts.push((end, ")"));
+                            }
+                        }
                     }
                 }
                 _ => {}
@@ -307,6 +389,18 @@ pub(crate) fn instrument(src: &str) -> String {
         } else {
             i += 1;
         }
+    }
+    inserts.sort_by_key(|&(p, _)| p);
+    let mut out = String::with_capacity(src.len() + 16 * inserts.len() + 64);
+    out.push_str("local __hb_tick = __hb_tick;");
+    if start > 0 {
+        out.push_str(" --");
+    }
+    let mut last = start;
+    for (p, text) in inserts {
+        out.push_str(&src[last..p]);
+        out.push_str(text);
+        last = p;
     }
     out.push_str(&src[last..]);
     out
@@ -525,13 +619,21 @@ impl Host {
 
 /// `file:line` of the Lua code calling the current Rust callback.
 pub(crate) fn caller_location(lua: &Lua) -> String {
-    lua.inspect_stack(1, |d| {
-        let src = d.source();
-        let file = src.source.as_deref().unwrap_or("?");
-        let file = file.strip_prefix('@').unwrap_or(file).to_string();
-        format!("{}:{}", file, d.current_line().unwrap_or(0))
-    })
-    .unwrap_or_else(|| "?:?".into())
+    // The nearest frame of a script file (chunk names start with `@`).
+    for level in 1..8 {
+        let found = lua.inspect_stack(level, |d| {
+            let src = d.source();
+            let file = src.source.as_deref().unwrap_or("");
+            file.strip_prefix('@')
+                .map(|f| format!("{}:{}", f, d.current_line().unwrap_or(0)))
+        });
+        match found {
+            Some(Some(loc)) => return loc,
+            Some(None) => continue,
+            None => break,
+        }
+    }
+    "?:?".into()
 }
 
 #[cfg(test)]
@@ -556,6 +658,18 @@ mod tests {
         assert!(out.contains("repeat __hb_tick(); until"));
         assert!(out.contains("[[while true do]]"));
         assert!(out.contains("\"do\" -- repeat"));
+    }
+
+    #[test]
+    fn returned_constructors_are_not_tail_calls() {
+        let src = "return task{ a = \"}\", b = { 1 } -- }\n}\nreturn x{}\n";
+        let out = instrument(src);
+        assert!(
+            out.contains("return (task{ a = \"}\", b = { 1 } -- }\n})"),
+            "{out}"
+        );
+        assert!(out.contains("return x{}"), "{out}");
+        assert_eq!(out.lines().count(), src.lines().count());
     }
 
     #[test]

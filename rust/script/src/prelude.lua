@@ -58,7 +58,8 @@ for _, k in ipairs({ "task", "search_space", "mppi", "experiment", "bo", "cmaes"
   "grid", "kernel_features", "zenoh", "robot" }) do
   ctors[k] = function(t)
     if t == nil then t = {} end
-    return tagged(k, t, 2)
+    local r = tagged(k, t, 2) -- not a tail call: `caller` counts frames
+    return r
   end
 end
 -- Call constructors with positional arguments.
@@ -70,7 +71,8 @@ local function positional(kind, names)
     end
     local t = { __args = n }
     for i = 1, n do t[names[i]] = (select(i, ...)) end
-    return tagged(kind, t, 2)
+    local r = tagged(kind, t, 2) -- not a tail call: `caller` counts frames
+    return r
   end
 end
 ctors.ucb = positional("ucb", { "kappa" })
@@ -149,13 +151,9 @@ setmetatable(base.os, {
 
 -- A fresh environment per chunk: globals a script defines stay its own.
 function P.new_env()
-  local env = {}
-  return setmetatable(env, {
-    __index = function(_, k)
-      local v = base[k]
-      return v
-    end,
-  })
+  -- __index is the table itself (not a function) so that a sandbox error
+  -- raised by `base`'s own __index points at the user's line.
+  return setmetatable({}, { __index = base })
 end
 
 -- Runs a loaded user chunk with a fresh budget.
