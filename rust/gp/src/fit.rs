@@ -102,12 +102,15 @@ pub(crate) struct Workspace {
     pub k: Vec<f64>,
     pub l: Vec<f64>,
     pub kinv: Vec<f64>,
+    pub linv: Vec<f64>,
     pub alpha: Vec<f64>,
     pub sig: Vec<f64>,
     pub dsig: Vec<f64>,
     pub phi: Vec<f64>,
     pub dphi: Vec<f64>,
     pub kg: Vec<f64>,
+    /// Relative jitter of the last factorisation.
+    pub jitter: f64,
 }
 
 /// Number of noise parameters for a noise kind.
@@ -271,7 +274,7 @@ impl<'a> Problem<'a> {
         let mut l = std::mem::take(&mut ws.l);
         let r = factor_with_jitter(&ws.k, n, &mut l);
         ws.l = l;
-        r?;
+        ws.jitter = r?;
         ws.alpha.clear();
         ws.alpha.extend_from_slice(&self.y);
         chol::solve_l(&ws.l, n, &mut ws.alpha);
@@ -281,8 +284,7 @@ impl<'a> Problem<'a> {
         let mut lml = -0.5 * quad - logdet - 0.5 * n as f64 * (2.0 * std::f64::consts::PI).ln();
         if let Some(g) = grad {
             g.iter_mut().for_each(|v| *v = 0.0);
-            ws.kinv.resize(n * n, 0.0);
-            chol::inverse(&ws.l, n, &mut ws.kinv);
+            chol::inverse_lower(&ws.l, n, &mut ws.linv, &mut ws.kinv);
             let nk = self.nk;
             ws.kg.resize(nk, 0.0);
             let mut kg = std::mem::take(&mut ws.kg);

@@ -105,18 +105,20 @@ pub struct GpConfig {
 }
 
 impl GpConfig {
-    /// ML-II with 4 restarts, standardised y, no subset.
+    /// ML-II with 2 random restarts (plus the default start and, for
+    /// parametric noise, a two-stage start), 60 L-BFGS iterations each,
+    /// standardised y, hyperparameters learnt on at most 200 points.
     pub fn new(kernel: KernelKind, noise: NoiseSpec) -> GpConfig {
         GpConfig {
             kernel,
             noise,
             method: FitMethod::MaxLikelihood,
             init: None,
-            restarts: 4,
-            max_iters: 100,
+            restarts: 2,
+            max_iters: 60,
             seed: 0,
             standardize: true,
-            max_fit_points: 0,
+            max_fit_points: 200,
             parallel: true,
         }
     }
@@ -483,9 +485,8 @@ impl Gp {
         let mut ws = Workspace::default();
         let theta = theta_of(&hyper_std);
         let lml_std = prob.eval(&theta, None, &mut ws)?;
-        // Recover the jitter the evaluation used (same escalation, same matrix).
-        let mut l = Vec::new();
-        let jitter = fit::factor_with_jitter(&ws.k, n, &mut l)?;
+        let jitter = ws.jitter;
+        let l = std::mem::take(&mut ws.l);
         let lml = lml_std - n as f64 * y_scale.ln();
         let hyper = from_std(&hyper_std, y_scale);
         Ok(Gp {
@@ -825,7 +826,7 @@ fn optimise(
         max_iters: cfg.max_iters,
         max_evals: cfg.max_iters * 3 + 20,
         gtol: 1e-5,
-        ftol: 1e-9,
+        ftol: 1e-8,
         ..LbfgsOptions::default()
     };
     let run = |start: &Vec<f64>| -> (Vec<f64>, f64, StartReport) {
