@@ -161,17 +161,12 @@ pub(crate) fn inverse_lower(l: &[f64], n: usize, x: &mut Vec<f64>, out: &mut Vec
             let r0 = i0 + ib;
             if r0 < n {
                 let r = n - r0;
-                let (xa, xb) = x.split_at_mut(j0 * n);
-                let _ = xa;
+                let xb = &mut x[j0 * n..];
                 // X[I, J] and X[r0.., J] live in the same columns: copy the small block.
-                let xij: Vec<f64> = (0..jb)
-                    .flat_map(|c| {
-                        xb[c * n + i0..c * n + i0 + ib]
-                            .iter()
-                            .copied()
-                            .collect::<Vec<_>>()
-                    })
-                    .collect();
+                let mut xij = Vec::with_capacity(ib * jb);
+                for c in 0..jb {
+                    xij.extend_from_slice(&xb[c * n + i0..c * n + i0 + ib]);
+                }
                 gemm(
                     -1.0,
                     &l[i0 * n + r0..],
