@@ -91,7 +91,7 @@ impl Obj {
                 }
                 other => return Err(self.err("", format!("key of type {} is not allowed", other.type_name()))),
             };
-            if name == "__args" || self.used.contains(&name) {
+            if name == "__args" || self.used.contains(&name) || known.contains(&name.as_str()) {
                 continue;
             }
             let hint = known
@@ -326,6 +326,67 @@ fn num(v: &Value) -> Option<f64> {
     }
 }
 
+/// Keys each constructor accepts, checked as soon as a table is opened so
+/// that a typo is reported before anything it causes (a missing key).
+fn known_keys(kind: &str) -> &'static [&'static str] {
+    match kind {
+        "task" => &[
+            "name",
+            "obs_dim",
+            "action_dim",
+            "action_bounds",
+            "cost",
+            "reward",
+            "terminal",
+            "done",
+            "obs_names",
+            "params",
+            "description",
+        ],
+        "search_space" => &["lambda", "sigma", "horizon", "rollouts"],
+        "mppi" => &["lambda", "sigma", "horizon", "rollouts", "tail"],
+        "experiment" => &[
+            "name",
+            "task",
+            "search_space",
+            "mppi",
+            "plant",
+            "model",
+            "tuner",
+            "methods",
+            "iterations",
+            "episodes",
+            "steps",
+            "seed",
+            "trials",
+            "start",
+        ],
+        "bo" => &[
+            "name",
+            "acquisition",
+            "noise",
+            "fit",
+            "priors",
+            "refit",
+            "init",
+            "kernel",
+        ],
+        "cmaes" => &["name", "sigma0", "popsize"],
+        "random" => &["name"],
+        "grid" => &["name", "points"],
+        "kernel_features" => &["kernel", "centres", "lengthscale", "alpha"],
+        "zenoh" => &["name", "endpoints", "timeout", "options"],
+        "robot" => &["name", "period", "endpoints", "timeout", "options"],
+        "ucb" => &["kappa"],
+        "ei" => &["xi"],
+        "poly" => &["degree"],
+        "builtin" => &["model", "options"],
+        "prior" => &["path", "options"],
+        "lognormal" | "normal" => &["mu", "sigma"],
+        _ => &[],
+    }
+}
+
 /// The reader that turns constructor tables into specs.
 pub(crate) struct Reader<'h> {
     pub(crate) host: &'h Host,
@@ -366,6 +427,19 @@ impl<'h> Reader<'h> {
     /// Opens `v` as one of the constructor kinds in `kinds`; a plain table is
     /// accepted as the first kind when `plain_ok`.
     fn open(
+        &self,
+        v: Value,
+        kinds: &[&str],
+        what: &str,
+        parent: &Origin,
+        plain_ok: bool,
+    ) -> Result<Obj> {
+        let o = self.open_raw(v, kinds, what, parent, plain_ok)?;
+        o.finish(known_keys(&o.kind))?;
+        Ok(o)
+    }
+
+    fn open_raw(
         &self,
         v: Value,
         kinds: &[&str],
