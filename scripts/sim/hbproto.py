@@ -462,6 +462,7 @@ class Server:
             check_arrays(frame, [])
             seed = parse_seed(frame)
             obs, state, t = self.sim.reset(seed)
+            _finite_reply("reset", obs=obs, state=state)
             self.is_reset = True
             return encode("reset", {"t": float(t)}, [("obs", obs), ("state", state)])
         if frame.op == "step":
@@ -470,6 +471,7 @@ class Server:
             if not self.is_reset:
                 raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
             obs, state, t, reward, term, trunc = self.sim.step(frame.arrays["action"])
+            _finite_reply("step", obs=obs, state=state, reward=reward)
             return encode("step", {"t": float(t), "reward": None if reward is None else float(reward),
                                    "terminated": bool(term), "truncated": bool(trunc)},
                           [("obs", obs), ("state", state)])
@@ -482,8 +484,21 @@ class Server:
                                     else "rollout: this simulator does not serve rollouts")
             check_arrays(frame, [("state", (d["state_dim"],)), ("controls", (None, None, d["action_dim"]))])
             obs = self.sim.rollout(frame.arrays["state"], frame.arrays["controls"])
+            _finite_reply("rollout", obs=obs)
             return encode("rollout", None, [("obs", obs)])
         raise ProtocolError("bad_request", f"unknown op {frame.op!r}")
+
+
+def _finite_reply(op: str, **arrays) -> None:
+    """Replies carry finite numbers only (docs/protocol.md): a diverged
+    simulation is reported as an ``internal`` error instead."""
+    for name, a in arrays.items():
+        if a is None:
+            continue
+        a = np.asarray(a, dtype=float)
+        if a.size and not np.isfinite(a).all():
+            raise ProtocolError("internal", f"{op}: the simulation produced a non-finite {name} "
+                                f"(it diverged); reset it")
 
 
 def serve_forever(server: Server, ready_extra: dict[str, Any] | None = None) -> None:

@@ -135,3 +135,12 @@ def test_describe_reply_has_exactly_the_documented_fields(pendulum_server):
 def test_large_seed_is_accepted(pendulum_server):
     op, fields, arrays = reply(pendulum_server, "reset", encode("reset", {"seed": 2**64 - 1}))
     assert op == "reset" and fields == {"t": 0.0}
+
+
+def test_non_finite_results_become_internal_errors():
+    with pytest.raises(ProtocolError) as e:
+        hbproto._finite_reply("step", obs=np.array([1.0, np.nan]), reward=None)
+    assert e.value.code == "internal" and "non-finite obs" in e.value.message
+    with pytest.raises(ProtocolError):
+        hbproto._finite_reply("step", obs=np.zeros(2), reward=float("inf"))
+    hbproto._finite_reply("step", obs=np.zeros(2), state=np.zeros(3), reward=None)
