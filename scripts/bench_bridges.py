@@ -10,6 +10,10 @@
         mujoco.rollout called directly on HalfCheetah-v5 (frame skip 5, the
         same persistent pool and buffers as the bridge), printing one JSON line
         with the median seconds per batch and physics steps per second.
+
+    bench_bridges.py step-py --n 2000
+        Both step round trips (echo vs the MuJoCo pendulum bridge) measured
+        from a Python client, printing median/p99 as JSON.
 """
 
 from __future__ import annotations
@@ -78,6 +82,59 @@ def rollout_direct(args) -> int:
     return 0
 
 
+def _spawn(cmd):
+    import subprocess
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    return p, json.loads(p.stdout.readline())
+
+
+def step_py(args) -> int:
+    """Both round trips from a Python client (when the Rust bench is not at hand)."""
+    import socket
+    import subprocess
+
+    def port():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    here = Path(__file__).resolve()
+    ep1, ep2 = f"tcp/127.0.0.1:{port()}", f"tcp/127.0.0.1:{port()}"
+    echo_p, _ = _spawn([sys.executable, str(here), "echo", "--listen", ep1, "--key", "hetbo/bench/echo"])
+    br_p, info = _spawn([sys.executable, str(here.parent / "sim" / "mujoco_bridge.py"), "--mjcf",
+                         str(here.parents[1] / "models" / "pendulum.xml"), "--threads", "0",
+                         "--listen", ep2, "--connect="])
+    cfg = hbproto.LinkConfig(connect=[ep1, ep2], listen=[])
+    session = hbproto.open_session(cfg)
+    time.sleep(1.0)
+    client = hbproto.Client(session, cfg, info["name"], info["instance"])
+    req = hbproto.encode("step", None, [("action", np.array([0.5]))])
+    client.reset(0)
+
+    def bare():
+        for r in session.get("hetbo/bench/echo", payload=req, timeout=5):
+            return r.ok.payload.to_bytes()
+
+    res = {}
+    for name, f in (("bare", bare), ("bridge", lambda: client.step([0.5]))):
+        for _ in range(200):
+            f()
+        ts = []
+        for _ in range(args.n):
+            t0 = time.perf_counter()
+            f()
+            ts.append((time.perf_counter() - t0) * 1e3)
+        ts.sort()
+        res[name] = {"median_ms": ts[len(ts) // 2], "p99_ms": ts[int(0.99 * (len(ts) - 1))]}
+    res["ratio_median"] = res["bridge"]["median_ms"] / res["bare"]["median_ms"]
+    print(json.dumps(res), flush=True)
+    session.close()
+    for p in (echo_p, br_p):
+        p.terminate()
+        p.wait(10)
+    return 0
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -90,8 +147,10 @@ def main() -> int:
     r.add_argument("--t", type=int, default=150)
     r.add_argument("--threads", type=int, default=2)
     r.add_argument("--reps", type=int, default=5)
+    s = sub.add_parser("step-py")
+    s.add_argument("--n", type=int, default=2000)
     args = p.parse_args()
-    return echo(args) if args.cmd == "echo" else rollout_direct(args)
+    return {"echo": echo, "rollout-direct": rollout_direct, "step-py": step_py}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -88,6 +88,12 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"non-finite number {name} in header (JSON has no NaN/Infinity)")
 
 
+# One decoder/encoder each, made once: building them per call costs more
+# than the (small) headers take to parse.
+_DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 def encode(op: str, fields: dict[str, Any] | None = None,
            arrays: list[tuple[str, np.ndarray]] | None = None) -> bytes:
     """Encodes one frame. ``arrays`` are written in order as f64 LE."""
@@ -104,7 +110,7 @@ def encode(op: str, fields: dict[str, Any] | None = None,
             if k in ("op", "arrays"):
                 raise ValueError(f"header field {k!r} is reserved")
         header.update(fields)
-    hbytes = json.dumps(header, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    hbytes = _ENCODER.encode(header).encode("utf-8")
     return b"".join([_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, *blobs])
 
 
@@ -129,7 +135,7 @@ def decode(buf: bytes | bytearray | memoryview) -> Frame:
     if _PREFIX.size + hlen > mv.nbytes:
         raise ProtocolError("bad_frame", f"header length {hlen} runs past the end of the {mv.nbytes}-byte frame")
     try:
-        header = json.loads(bytes(mv[8:8 + hlen]).decode("utf-8"), parse_constant=_reject_constant)
+        header = _DECODER.decode(bytes(mv[8:8 + hlen]).decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as e:
         raise ProtocolError("bad_frame", f"header is not valid UTF-8 JSON: {e}") from None
     if not isinstance(header, dict):
@@ -196,10 +202,18 @@ def check_arrays(frame: Frame, expected: list[tuple[str, tuple[int | None, ...]]
             want = [("*" if s is None else s) for s in shape]
             raise ProtocolError("bad_request", f"{frame.op}: {name} has shape {list(got)}, expected {want}")
         a = frame.arrays[name]
-        if a.size and not np.isfinite(a).all():
+        if a.size and not _all_finite(a):
             bad = np.argwhere(~np.isfinite(a))[0].tolist()
             raise ProtocolError("bad_request", f"{frame.op}: {name} has a non-finite number at index {bad}"
                                 f" ({float(a[tuple(bad)])})")
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    # Small arrays (actions) are checked faster in Python than through numpy's
+    # reduction machinery; large ones vectorised.
+    if a.size <= 32:
+        return all(map(math.isfinite, a.ravel().tolist()))
+    return bool(np.isfinite(a).all())
 
 
 def parse_seed(frame: Frame) -> int | None:
@@ -496,7 +510,7 @@ def _finite_reply(op: str, **arrays) -> None:
         if a is None:
             continue
         a = np.asarray(a, dtype=float)
-        if a.size and not np.isfinite(a).all():
+        if a.size and not _all_finite(a):
             raise ProtocolError("internal", f"{op}: the simulation produced a non-finite {name} "
                                 f"(it diverged); reset it")
 

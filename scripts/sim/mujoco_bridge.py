@@ -390,7 +390,7 @@ class MujocoSim(hbproto.Simulator):
         return self.plant_obs(state), state, d.time
 
     def step(self, action):
-        a = np.clip(action, self.lo, self.hi)
+        a = np.minimum(np.maximum(action, self.lo), self.hi)  # the ufuncs; np.clip's wrapper costs more
         reward = None
         if self.env is not None:
             _, reward, _, _, _ = self.env.step(a)
