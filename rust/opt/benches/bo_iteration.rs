@@ -2,7 +2,10 @@
 //! ML-II (SE kernel, polynomial noise features of degree 2) warm-started
 //! from the previous iteration's hyperparameters plus `gp_restarts` random
 //! restarts, then the acquisition maximiser (UCB κ = 1.2, screening
-//! sample, L-BFGS starts). `cargo bench -p hetbo-opt --bench bo_iteration`.
+//! sample, L-BFGS starts). Hyperparameters are learnt on at most 150
+//! points (a seeded subset) and the GP then conditions on all n. A second
+//! group times the paper's loop, where θ stays fixed after the first fit.
+//! `cargo bench -p hetbo-opt --bench bo_iteration`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_gp::Hyper;
@@ -50,9 +53,10 @@ fn bench(c: &mut Criterion) {
             noise: NoiseConfig::Poly { degree: 2 },
             n_init: 1,
             refit: true,
-            gp_restarts: 2,
+            gp_restarts: 1,
+            max_fit_points: 150,
             raw_samples: 512,
-            acq_restarts: 6,
+            acq_restarts: 5,
             ..BoConfig::default()
         };
         // The previous iteration's fit (on n − 1 points) is the warm start.
@@ -62,6 +66,42 @@ fn bench(c: &mut Criterion) {
         g.bench_function(format!("n={n}"), |b| {
             b.iter_batched(
                 || tuner(n, &cfg, init.clone()),
+                |mut t| t.ask().unwrap(),
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+    // The paper's loop: θ kept after the first fit, so an iteration is one
+    // conditioning on n points plus the acquisition maximiser.
+    let mut g = c.benchmark_group("bo_hetero_iteration_2d_theta_fixed");
+    g.sample_size(20);
+    for n in [100usize, 500] {
+        let cfg = BoConfig {
+            noise: NoiseConfig::Poly { degree: 2 },
+            n_init: 1,
+            refit: false,
+            raw_samples: 512,
+            acq_restarts: 5,
+            ..BoConfig::default()
+        };
+        let mut prev = tuner(n - 1, &cfg, None);
+        prev.ask().unwrap();
+        let space = space();
+        let mut opts = cfg.options(&space).unwrap();
+        opts.prior = prev.hyper().cloned();
+        g.bench_function(format!("n={n}"), |b| {
+            b.iter_batched(
+                || {
+                    let mut t = BoTuner::new(space.clone(), opts.clone()).unwrap();
+                    let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+                    for _ in 0..n {
+                        let x = vec![rng.random::<f64>(), rng.random::<f64>()];
+                        let y = toy(&x, &mut rng);
+                        t.tell(&x, y).unwrap();
+                    }
+                    t
+                },
                 |mut t| t.ask().unwrap(),
                 BatchSize::LargeInput,
             )

@@ -1,7 +1,7 @@
 //! Bayesian optimisation (paper Algorithm 2 / §V-C): a GP on the unit cube
 //! of the search space — heteroscedastic noise σ_ν(x) = z·exp(βᵀφ(x)) + ζ
 //! for BO-hetero, constant σ_n for BO-homo — and an acquisition on the
-//! latent function maximised by [`crate::maximize`].
+//! latent function maximised by [`crate::maximize()`].
 //!
 //! Sequence of asks: the start point (if any), then a shifted Halton
 //! initial design until `n_init` points are out, then one acquisition

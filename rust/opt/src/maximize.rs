@@ -27,7 +27,7 @@ impl Default for MaximizerOptions {
             raw_samples: 1024,
             top_starts: 6,
             random_starts: 2,
-            max_iters: 60,
+            max_iters: 30,
         }
     }
 }
@@ -82,8 +82,9 @@ where
     let lb = LbfgsOptions {
         max_iters: opts.max_iters,
         max_evals: opts.max_iters * 4,
-        gtol: 1e-7,
-        ftol: 1e-9,
+        // An acquisition optimum needs no more than ~7 digits.
+        gtol: 1e-6,
+        ftol: 1e-7,
         ..LbfgsOptions::default()
     };
     let lo = vec![0.0; d];

@@ -92,3 +92,15 @@ fn check_rejects_bad_points() {
     assert!(s.check(&[f64::NAN, 0.0]).is_err());
     assert!(s.to_unit(&[1.0 + 1e-12, 0.0]).is_ok());
 }
+
+proptest::proptest! {
+    #[test]
+    fn unit_round_trip_and_bounds(lo in -1e3f64..1e3, w in 1e-6f64..1e4, llo in 1e-8f64..10.0, lw in 1.01f64..1e6, u0 in -0.5f64..1.5, u1 in -0.5f64..1.5) {
+        let s = Space::new(vec![DimSpec::linear("a", lo, lo + w), DimSpec::log("b", llo, llo * lw)]).unwrap();
+        let x = s.from_unit(&[u0, u1]);
+        s.check(&x).unwrap();
+        let back = s.to_unit(&x).unwrap();
+        proptest::prop_assert!((back[0] - u0.clamp(0.0, 1.0)).abs() < 1e-9);
+        proptest::prop_assert!((back[1] - u1.clamp(0.0, 1.0)).abs() < 1e-9);
+    }
+}
