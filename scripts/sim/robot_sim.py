@@ -306,6 +306,7 @@ def main(argv=None):
             state["stopped"] = True
             state["pending"] = 0
             state["odom_stopped"] = False
+            state["reanchor"] = True
             pos, quat, lin, ang = robot.odometry()
             cov = [0.0] * 36
             payload = encode_odometry(0, 0, "odom", "base_link", pos, quat, cov, lin, ang, cov)
@@ -328,8 +329,15 @@ def main(argv=None):
     try:
         with lock:
             publish_odom()
-        while time.monotonic() - wall0 < args.max_wall:
+        started = time.monotonic()
+        while time.monotonic() - started < args.max_wall:
             with lock:
+                if state.pop("reanchor", False):
+                    # A reset moved robot time back to 0: the clock restarts here.
+                    wall0, sim0 = time.monotonic(), robot.time
+                    next_odom = robot.time
+                    if args.clock == "lockstep":
+                        free_running = False
                 # Watchdog: no command for too long → stop the wheels.
                 last = state["last_cmd_wall"]
                 if not state["stopped"] and last is not None and time.monotonic() - last > timeout_wall:
