@@ -39,10 +39,14 @@ pub struct Args {
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
     let model = Builtin::from_name(&a.model)?;
-    let cost = costs::StateFnCost(costs::for_model(model.name()).context("model has no built-in cost")?);
+    let cost =
+        costs::StateFnCost(costs::for_model(model.name()).context("model has no built-in cost")?);
     let (lo, hi) = model.action_bounds();
-    let params = MppiParams::new(a.lambda, a.sigma.clone(), a.horizon, a.rollouts).with_bounds(lo, hi);
-    let params = params.validate(model.action_dim()).context("bad MPPI parameters")?;
+    let params =
+        MppiParams::new(a.lambda, a.sigma.clone(), a.horizon, a.rollouts).with_bounds(lo, hi);
+    let params = params
+        .validate(model.action_dim())
+        .context("bad MPPI parameters")?;
     let mut ctrl = Mppi::new(params, a.seed);
     let mut state = model.initial_state();
     if a.random_init {
@@ -69,10 +73,23 @@ pub fn run(a: Args) -> Result<()> {
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
     let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
     println!("model        {}", model.name());
-    println!("return       {ret:.4}   (sum over {} steps of −cost, Table I reward without its constant)", a.steps);
-    println!("step time    mean {:.1} µs, median {:.1} µs (M = {}, T = {})", mean * 1e6, median * 1e6, a.rollouts, a.horizon);
+    println!(
+        "return       {ret:.4}   (sum over {} steps of −cost, Table I reward without its constant)",
+        a.steps
+    );
+    println!(
+        "step time    mean {:.1} µs, median {:.1} µs (M = {}, T = {})",
+        mean * 1e6,
+        median * 1e6,
+        a.rollouts,
+        a.horizon
+    );
     let names = model.state_names();
-    let fin: Vec<String> = names.iter().zip(&state).map(|(n, x)| format!("{n}={x:.4}")).collect();
+    let fin: Vec<String> = names
+        .iter()
+        .zip(&state)
+        .map(|(n, x)| format!("{n}={x:.4}"))
+        .collect();
     println!("final state  {}", fin.join(" "));
     Ok(())
 }
