@@ -1,5 +1,63 @@
 //! # hetbo-link
 //!
-//! Zenoh link: config, wire protocol, lockstep plants, remote rollout models, simulator server
+//! The Zenoh link between hetbo's runtime and its plants: the `pubsub.toml`
+//! configuration, the wire protocol of `docs/protocol.md`, lockstep plants,
+//! remote rollout models and the built-in simulator server.
+//!
+//! It implements no equation of the paper itself; it carries the rollouts of
+//! MPPI (§III-B, eq. 1–2: M × T predicted states per control step) and the
+//! episodes of Algorithm 2 (reset, then n_e steps) to an external simulator.
+//!
+//! ## Runtime side (synchronous; use from any thread)
+//!
+//! ```no_run
+//! use hetbo_link::{open_session, LinkConfig, PlantClient, Role};
+//! # fn main() -> hetbo_link::Result<()> {
+//! let cfg = LinkConfig::load(None)?;                    // ./pubsub.toml or the built-in one
+//! let session = open_session(&cfg, Role::Runtime)?;     // listens on tcp/127.0.0.1:7447
+//! let plant = PlantClient::connect_by_name(&session, &cfg, "pendulum", None)?;
+//! let model = plant.remote_model()?;                    // impl hetbo_mppi::Dynamics
+//! let first = plant.reset(Some(17))?;
+//! let next = plant.step(&[0.5])?;
+//! # let _ = (model, first, next); Ok(()) }
+//! ```
+//!
+//! * [`open_session`] — one session per process; [`Role::Runtime`] listens,
+//!   [`Role::Simulator`] connects with retry, so either may start first.
+//! * [`discover`], [`wait_for`], [`list`] — liveliness discovery.
+//! * [`PlantClient`] — `describe` (at connect), `reset`, `step`, `rollout`;
+//!   `Clone + Send + Sync`. Every call waits at most its timeout and then
+//!   fails with [`LinkError::NoAnswer`] ("no simulator answered on <key>
+//!   within <t> — start one with `hetbo sim pendulum` …"): a simulator that
+//!   vanished mid-episode is reported, never waited for.
+//! * [`RemoteModel`] — [`hetbo_mppi::Dynamics`] over the rollout queryable,
+//!   one query per MPPI step; bit-identical to the local model for built-ins.
+//!
+//! ## Simulator side
+//!
+//! [`SimServer::spawn`] serves any [`hetbo_mppi::Model`] (e.g.
+//! [`hetbo_mppi::Builtin`]) on a session — the session of `hetbo sim`, or the
+//! runtime's own session for the in-process default plant — and returns a
+//! [`SimHandle`] that stops serving when dropped.
+//!
+//! ## Wire
+//!
+//! [`wire`] encodes and decodes frames; decoders never panic, reject with a
+//! [`WireError`] and count rejections in [`RejectStats`].
 
 #![warn(missing_docs)]
+
+pub mod client;
+pub mod config;
+pub mod error;
+pub mod server;
+pub mod wire;
+
+pub use client::{
+    discover, list, open_session, wait_for, Listing, PlantClient, RemoteModel, SimAddress,
+};
+pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
+pub use error::{LinkError, Result};
+pub use server::{SimHandle, SimOptions, SimServer};
+pub use wire::{Description, Kind, RejectStats, ResetReply, StepReply, WireError};
+pub use zenoh::Session;

@@ -1,0 +1,130 @@
+//! Link benchmarks: `cargo bench -p hetbo-link --bench link`.
+//!
+//! Two real Zenoh sessions in this process, talking over tcp/127.0.0.1
+//! (runtime listens, simulator connects), as `hetbo run` and `hetbo sim` do:
+//! * lockstep step round trip (pendulum), median and p99;
+//! * rollout request at M = 100, T = 10, nx = 4 (cartpole) against the
+//!   model's own rollout time in this process.
+
+use hetbo_link::{open_session, wait_for, LinkConfig, PlantClient, Role, SimOptions, SimServer};
+use hetbo_mppi::{Builtin, Dynamics, ModelDynamics};
+use std::hint::black_box;
+use std::net::TcpListener;
+use std::time::{Duration, Instant};
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let i = ((v.len() as f64 - 1.0) * p).round() as usize;
+    v[i]
+}
+
+fn time_n(n: usize, mut f: impl FnMut()) -> Vec<f64> {
+    (0..n)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect()
+}
+
+fn report(what: &str, v: &mut [f64]) -> f64 {
+    let med = percentile(v, 0.5);
+    println!(
+        "{what:<44} n={:<6} median {med:>8.1} µs  p90 {:>8.1} µs  p99 {:>8.1} µs",
+        v.len(),
+        percentile(v, 0.9),
+        percentile(v, 0.99)
+    );
+    med
+}
+
+fn main() {
+    // `cargo test --benches` runs this with `--bench`; keep that quick.
+    let quick = !std::env::args().any(|a| a == "--bench");
+    let n = if quick { 200 } else { 20_000 };
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let ep = format!("tcp/127.0.0.1:{port}");
+    let cfg = LinkConfig::builtin()
+        .with_endpoints(Role::Runtime, std::slice::from_ref(&ep), &[])
+        .and_then(|c| c.with_endpoints(Role::Simulator, &[], &[ep]))
+        .unwrap();
+    let rt = open_session(&cfg, Role::Runtime).unwrap();
+    let sim = open_session(&cfg, Role::Simulator).unwrap();
+    let pend = Builtin::from_name("pendulum").unwrap();
+    let cart = Builtin::from_name("cartpole").unwrap();
+    let _a = SimServer::spawn(
+        &sim,
+        &cfg,
+        pend,
+        SimOptions {
+            instance: Some("bench".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let _b = SimServer::spawn(
+        &sim,
+        &cfg,
+        cart,
+        SimOptions {
+            instance: Some("bench".into()),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let p = PlantClient::connect(
+        &rt,
+        &cfg,
+        &wait_for(&rt, &cfg, "pendulum", Some("bench"), Duration::from_secs(5)).unwrap(),
+    )
+    .unwrap();
+    let c = PlantClient::connect(
+        &rt,
+        &cfg,
+        &wait_for(&rt, &cfg, "cartpole", Some("bench"), Duration::from_secs(5)).unwrap(),
+    )
+    .unwrap();
+
+    p.reset(Some(1)).unwrap();
+    for _ in 0..500 {
+        p.step(&[0.1]).unwrap();
+    }
+    let mut v = time_n(n, || {
+        black_box(p.step(&[0.1]).unwrap());
+    });
+    report("step round trip (pendulum, tcp loopback)", &mut v);
+
+    let (m, t) = (100, 10);
+    let state = [0.0, 0.0, 0.1, 0.0];
+    let controls: Vec<f64> = (0..m * t)
+        .map(|i| ((i * 7919) % 200) as f64 / 10.0 - 10.0)
+        .collect();
+    let mut out = vec![0.0; m * t * 4];
+    let remote = c.remote_model().unwrap();
+    let local = ModelDynamics(cart);
+    for _ in 0..200 {
+        remote.rollout(&state, &controls, m, t, &mut out).unwrap();
+    }
+    let nr = n / 4;
+    let mut lv = time_n(nr, || {
+        local
+            .rollout(&state, &controls, m, t, black_box(&mut out))
+            .unwrap();
+    });
+    let ml = report("cartpole rollout M=100 T=10, local model", &mut lv);
+    let mut rv = time_n(nr, || {
+        remote
+            .rollout(&state, &controls, m, t, black_box(&mut out))
+            .unwrap();
+    });
+    let mr = report("cartpole rollout M=100 T=10, remote (RemoteModel)", &mut rv);
+    println!(
+        "rollout overhead over the model's own time: median {:.1} µs",
+        mr - ml
+    );
+}

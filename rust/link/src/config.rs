@@ -1,0 +1,548 @@
+//! `pubsub.toml`: the Zenoh session and the key expression of every channel.
+//!
+//! The file is parsed once into [`LinkConfig`], validated (unknown keys,
+//! malformed key expressions, missing placeholders and zero timeouts are
+//! errors naming the field), and then trusted by the rest of the crate.
+
+use crate::error::{LinkError, Result};
+use serde::Deserialize;
+use std::path::Path;
+use std::time::Duration;
+use zenoh::key_expr::KeyExpr;
+
+/// The `pubsub.toml` committed at the repository root; the built-in default.
+pub const DEFAULT_PUBSUB_TOML: &str = include_str!("../../../pubsub.toml");
+
+/// Which side of the link a process is: it decides the endpoints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// `hetbo run`, `hetbo ls`: listens; simulators connect to it.
+    Runtime,
+    /// `hetbo sim` and the Python bridges: connect to the runtime with retry.
+    Simulator,
+}
+
+/// The whole `pubsub.toml`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LinkConfig {
+    /// The Zenoh session.
+    pub session: SessionConfig,
+    /// Key expressions of every channel.
+    pub keys: KeysConfig,
+    /// Query and discovery timeouts.
+    pub timeouts: TimeoutsConfig,
+    /// `[robot]`, optional: a robot reached by ROS 2 messages (docs/robot.md).
+    #[serde(default)]
+    pub robot: Option<crate::stream::RobotConfig>,
+}
+
+/// `[session]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SessionConfig {
+    /// Zenoh mode; only `peer` is supported without a router.
+    pub mode: String,
+    /// Multicast scouting (off: processes meet through explicit endpoints).
+    pub multicast_scouting: bool,
+    /// Gossip scouting: peers tell each other about peers they know.
+    pub gossip_scouting: bool,
+    /// First delay between connection attempts (ms).
+    pub connect_retry_init_ms: u64,
+    /// Longest delay between connection attempts (ms).
+    pub connect_retry_max_ms: u64,
+    /// Endpoints of the runtime side.
+    pub runtime: Endpoints,
+    /// Endpoints of simulators.
+    pub simulator: Endpoints,
+}
+
+/// `listen` and `connect` endpoints of one role.
+#[derive(Debug, Clone, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Endpoints {
+    /// Endpoints to listen on.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to (retried in the background until they answer).
+    pub connect: Vec<String>,
+}
+
+/// `[keys]`: templates with `{name}` and `{instance}` placeholders.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KeysConfig {
+    /// Describe queryable.
+    pub describe: String,
+    /// Reset queryable.
+    pub reset: String,
+    /// Step queryable.
+    pub step: String,
+    /// Rollout queryable.
+    pub rollout: String,
+    /// Liveliness token of a simulator.
+    pub liveliness: String,
+    /// State publication of a streaming plant.
+    pub state: String,
+    /// Action publication to a streaming plant.
+    pub action: String,
+}
+
+/// `[timeouts]`, all in milliseconds.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TimeoutsConfig {
+    /// Describe query.
+    pub describe_ms: u64,
+    /// Reset query.
+    pub reset_ms: u64,
+    /// Step query.
+    pub step_ms: u64,
+    /// Rollout query.
+    pub rollout_ms: u64,
+    /// How long discovery waits for liveliness tokens.
+    pub discovery_ms: u64,
+}
+
+impl TimeoutsConfig {
+    /// Describe timeout.
+    pub fn describe(&self) -> Duration {
+        Duration::from_millis(self.describe_ms)
+    }
+    /// Reset timeout.
+    pub fn reset(&self) -> Duration {
+        Duration::from_millis(self.reset_ms)
+    }
+    /// Step timeout.
+    pub fn step(&self) -> Duration {
+        Duration::from_millis(self.step_ms)
+    }
+    /// Rollout timeout.
+    pub fn rollout(&self) -> Duration {
+        Duration::from_millis(self.rollout_ms)
+    }
+    /// Discovery timeout.
+    pub fn discovery(&self) -> Duration {
+        Duration::from_millis(self.discovery_ms)
+    }
+}
+
+/// Command-line overrides of a [`LinkConfig`]; empty lists keep the file's values.
+#[derive(Debug, Clone, Default)]
+pub struct Overrides {
+    /// Replace the role's listen endpoints.
+    pub listen: Vec<String>,
+    /// Replace the role's connect endpoints.
+    pub connect: Vec<String>,
+    /// Replace every query timeout (not discovery).
+    pub timeout_ms: Option<u64>,
+}
+
+fn cfg_err(source: &str, message: impl Into<String>) -> LinkError {
+    LinkError::Config {
+        source_name: source.to_string(),
+        message: message.into(),
+    }
+}
+
+/// Which placeholders a key template must contain.
+const NEEDS_INSTANCE: bool = true;
+
+impl LinkConfig {
+    /// Parses and validates TOML text; `source` names it in errors.
+    pub fn from_toml(text: &str, source: &str) -> Result<Self> {
+        let cfg: LinkConfig = toml::from_str(text).map_err(|e| cfg_err(source, e.to_string()))?;
+        cfg.validate(source)?;
+        Ok(cfg)
+    }
+
+    /// Reads and validates a `pubsub.toml`.
+    pub fn from_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| LinkError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// The committed default (the repository's `pubsub.toml`, compiled in).
+    pub fn builtin() -> Self {
+        // The file is part of the crate and checked by a unit test, so this
+        // cannot fail for a user; fall back to a panic-free parse error path.
+        match Self::from_toml(DEFAULT_PUBSUB_TOML, "built-in pubsub.toml") {
+            Ok(c) => c,
+            Err(e) => unreachable!("the committed pubsub.toml is invalid: {e}"),
+        }
+    }
+
+    /// `path` if given, else `./pubsub.toml` if it exists, else the built-in default.
+    pub fn load(path: Option<&Path>) -> Result<Self> {
+        match path {
+            Some(p) => Self::from_file(p),
+            None => {
+                let local = Path::new("pubsub.toml");
+                if local.is_file() {
+                    Self::from_file(local)
+                } else {
+                    Ok(Self::builtin())
+                }
+            }
+        }
+    }
+
+    /// Applies command-line overrides for `role` and re-validates.
+    pub fn with_overrides(mut self, role: Role, o: &Overrides) -> Result<Self> {
+        let ep = match role {
+            Role::Runtime => &mut self.session.runtime,
+            Role::Simulator => &mut self.session.simulator,
+        };
+        if !o.listen.is_empty() {
+            ep.listen = o.listen.clone();
+        }
+        if !o.connect.is_empty() {
+            ep.connect = o.connect.clone();
+        }
+        if let Some(t) = o.timeout_ms {
+            let t_ = &mut self.timeouts;
+            t_.describe_ms = t;
+            t_.reset_ms = t;
+            t_.step_ms = t;
+            t_.rollout_ms = t;
+        }
+        self.validate("command line")?;
+        Ok(self)
+    }
+
+    /// Only the given endpoints for `role` (tests and embedded use).
+    pub fn with_endpoints(self, role: Role, listen: &[String], connect: &[String]) -> Result<Self> {
+        let mut s = self;
+        let ep = match role {
+            Role::Runtime => &mut s.session.runtime,
+            Role::Simulator => &mut s.session.simulator,
+        };
+        ep.listen = listen.to_vec();
+        ep.connect = connect.to_vec();
+        s.validate("endpoints")?;
+        Ok(s)
+    }
+
+    fn validate(&self, src: &str) -> Result<()> {
+        if self.session.mode != "peer" {
+            return Err(cfg_err(
+                src,
+                format!("session.mode = {:?}: only \"peer\" is supported (processes meet through explicit endpoints)", self.session.mode),
+            ));
+        }
+        if self.session.connect_retry_init_ms == 0
+            || self.session.connect_retry_max_ms < self.session.connect_retry_init_ms
+        {
+            return Err(cfg_err(
+                src,
+                "session.connect_retry_init_ms must be > 0 and ≤ connect_retry_max_ms",
+            ));
+        }
+        for (role, ep) in [
+            ("runtime", &self.session.runtime),
+            ("simulator", &self.session.simulator),
+        ] {
+            for (kind, list) in [("listen", &ep.listen), ("connect", &ep.connect)] {
+                for e in list {
+                    check_endpoint(e)
+                        .map_err(|m| cfg_err(src, format!("session.{role}.{kind}: {m}")))?;
+                }
+            }
+        }
+        let k = &self.keys;
+        for (field, tpl, inst) in [
+            ("describe", &k.describe, NEEDS_INSTANCE),
+            ("reset", &k.reset, NEEDS_INSTANCE),
+            ("step", &k.step, NEEDS_INSTANCE),
+            ("rollout", &k.rollout, NEEDS_INSTANCE),
+            ("liveliness", &k.liveliness, NEEDS_INSTANCE),
+            ("state", &k.state, !NEEDS_INSTANCE),
+            ("action", &k.action, !NEEDS_INSTANCE),
+        ] {
+            check_template(tpl, inst)
+                .map_err(|m| cfg_err(src, format!("keys.{field} = {tpl:?}: {m}")))?;
+        }
+        let t = &self.timeouts;
+        for (f, v) in [
+            ("describe_ms", t.describe_ms),
+            ("reset_ms", t.reset_ms),
+            ("step_ms", t.step_ms),
+            ("rollout_ms", t.rollout_ms),
+            ("discovery_ms", t.discovery_ms),
+        ] {
+            if v == 0 || v > 3_600_000 {
+                return Err(cfg_err(
+                    src,
+                    format!("timeouts.{f} = {v}: must be between 1 and 3600000 ms"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The Zenoh configuration of a session for `role`.
+    pub fn zenoh_config(&self, role: Role) -> Result<zenoh::Config> {
+        let s = &self.session;
+        let ep = match role {
+            Role::Runtime => &s.runtime,
+            Role::Simulator => &s.simulator,
+        };
+        let mut c = zenoh::Config::default();
+        let mut set = |k: &str, v: String| {
+            c.insert_json5(k, &v)
+                .map_err(|e| LinkError::zenoh(format!("config {k} = {v}"), e))
+        };
+        set("mode", js(&s.mode))?;
+        set("listen/endpoints", js(&ep.listen))?;
+        set("connect/endpoints", js(&ep.connect))?;
+        set(
+            "scouting/multicast/enabled",
+            s.multicast_scouting.to_string(),
+        )?;
+        set("scouting/gossip/enabled", s.gossip_scouting.to_string())?;
+        // Retry connecting in the background forever, quickly at first, so a
+        // simulator started before the runtime meets it soon after it starts.
+        set("connect/timeout_ms", "-1".into())?;
+        set("connect/exit_on_failure", "false".into())?;
+        set(
+            "connect/retry",
+            format!(
+                "{{\"period_init_ms\": {}, \"period_max_ms\": {}, \"period_increase_factor\": 2.0}}",
+                s.connect_retry_init_ms, s.connect_retry_max_ms
+            ),
+        )?;
+        // A busy listen port is an error at open, not a silent retry.
+        set("listen/exit_on_failure", "true".into())?;
+        // Session open waits at most this long for the configured peers.
+        set("scouting/delay", "200".into())?;
+        Ok(c)
+    }
+
+    /// Key expressions of one simulator instance.
+    pub fn instance_keys(&self, name: &str, instance: &str) -> Result<InstanceKeys> {
+        check_chunk("name", name)?;
+        check_chunk("instance", instance)?;
+        let k = &self.keys;
+        let f = |t: &String| -> Result<KeyExpr<'static>> {
+            let s = fill(t, name, instance);
+            KeyExpr::try_from(s.clone()).map_err(|e| cfg_err("keys", format!("{s}: {e}")))
+        };
+        Ok(InstanceKeys {
+            describe: f(&k.describe)?,
+            reset: f(&k.reset)?,
+            step: f(&k.step)?,
+            rollout: f(&k.rollout)?,
+            liveliness: f(&k.liveliness)?,
+        })
+    }
+
+    /// The liveliness key expression matching all instances of `name`, or
+    /// all simulators when `name` is `None`.
+    pub fn liveliness_pattern(&self, name: Option<&str>) -> Result<KeyExpr<'static>> {
+        if let Some(n) = name {
+            check_chunk("name", n)?;
+        }
+        let s = fill(&self.keys.liveliness, name.unwrap_or("*"), "*");
+        KeyExpr::try_from(s.clone()).map_err(|e| cfg_err("keys.liveliness", format!("{s}: {e}")))
+    }
+
+    /// Splits a liveliness key into (name, instance) using the template.
+    pub fn parse_liveliness(&self, key: &str) -> Option<(String, String)> {
+        let tpl: Vec<&str> = self.keys.liveliness.split('/').collect();
+        let got: Vec<&str> = key.split('/').collect();
+        if tpl.len() != got.len() {
+            return None;
+        }
+        let (mut name, mut inst) = (None, None);
+        for (t, g) in tpl.iter().zip(&got) {
+            match *t {
+                "{name}" => name = Some(g.to_string()),
+                "{instance}" => inst = Some(g.to_string()),
+                lit if lit != *g => return None,
+                _ => {}
+            }
+        }
+        Some((name?, inst?))
+    }
+}
+
+/// A small config value as a JSON5 literal (strings and string lists only).
+fn js<T: serde::Serialize + ?Sized>(v: &T) -> String {
+    serde_json::to_string(v).unwrap_or_default()
+}
+
+/// Key expressions of one simulator instance, ready to query.
+#[derive(Debug, Clone)]
+pub struct InstanceKeys {
+    /// Describe queryable.
+    pub describe: KeyExpr<'static>,
+    /// Reset queryable.
+    pub reset: KeyExpr<'static>,
+    /// Step queryable.
+    pub step: KeyExpr<'static>,
+    /// Rollout queryable.
+    pub rollout: KeyExpr<'static>,
+    /// Liveliness token.
+    pub liveliness: KeyExpr<'static>,
+}
+
+fn fill(t: &str, name: &str, instance: &str) -> String {
+    t.replace("{name}", name).replace("{instance}", instance)
+}
+
+/// A name or instance must be one key-expression chunk without wildcards.
+pub fn check_chunk(what: &str, v: &str) -> Result<()> {
+    let bad = v.is_empty()
+        || v.chars()
+            .any(|c| matches!(c, '/' | '*' | '$' | '?' | '#' | '{' | '}') || c.is_whitespace());
+    if bad {
+        return Err(LinkError::Config {
+            source_name: what.to_string(),
+            message: format!("{what} {v:?} must be a non-empty word without '/', '*', '$', '?', '#', braces or spaces"),
+        });
+    }
+    Ok(())
+}
+
+fn check_template(t: &str, needs_instance: bool) -> std::result::Result<(), String> {
+    let chunks: Vec<&str> = t.split('/').collect();
+    let count = |p: &str| chunks.iter().filter(|c| **c == p).count();
+    if count("{name}") != 1 {
+        return Err("must contain {name} exactly once, as a whole chunk between slashes".into());
+    }
+    let ni = count("{instance}");
+    if needs_instance && ni != 1 {
+        return Err(
+            "must contain {instance} exactly once, as a whole chunk between slashes".into(),
+        );
+    }
+    if !needs_instance && ni != 0 {
+        return Err("must not contain {instance} (streaming channels are per plant)".into());
+    }
+    if chunks
+        .iter()
+        .any(|c| c.contains('{') && *c != "{name}" && *c != "{instance}")
+    {
+        return Err("unknown placeholder (only {name} and {instance} exist)".into());
+    }
+    let sample = fill(t, "n", "i");
+    let ke = zenoh::key_expr::keyexpr::new(&sample)
+        .map_err(|e| format!("not a valid key expression: {e}"))?;
+    if sample.contains('*') || sample.contains('$') {
+        return Err(format!("{ke} must not contain wildcards"));
+    }
+    Ok(())
+}
+
+fn check_endpoint(e: &str) -> std::result::Result<(), String> {
+    let ep: zenoh::config::EndPoint = e
+        .parse()
+        .map_err(|err| format!("{e:?} is not an endpoint: {err}"))?;
+    if ep.protocol().as_str() != "tcp" {
+        return Err(format!("{e:?}: only tcp/ endpoints are built in"));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn committed_file_is_valid() {
+        let c = LinkConfig::from_toml(DEFAULT_PUBSUB_TOML, "pubsub.toml").unwrap();
+        assert_eq!(
+            c.session.runtime.listen,
+            vec!["tcp/127.0.0.1:7447".to_string()]
+        );
+        assert_eq!(
+            c.session.simulator.connect,
+            vec!["tcp/127.0.0.1:7447".to_string()]
+        );
+        assert!(!c.session.multicast_scouting);
+        let k = c.instance_keys("pendulum", "a1b2c3d4").unwrap();
+        assert_eq!(k.step.as_str(), "hetbo/sim/pendulum/a1b2c3d4/step");
+        assert_eq!(k.liveliness.as_str(), "hetbo/alive/pendulum/a1b2c3d4");
+        assert_eq!(
+            c.liveliness_pattern(None).unwrap().as_str(),
+            "hetbo/alive/*/*"
+        );
+        assert_eq!(
+            c.parse_liveliness("hetbo/alive/pendulum/x1"),
+            Some(("pendulum".into(), "x1".into()))
+        );
+        assert_eq!(c.parse_liveliness("hetbo/alive/pendulum"), None);
+        c.zenoh_config(Role::Runtime).unwrap();
+        c.zenoh_config(Role::Simulator).unwrap();
+    }
+
+    #[test]
+    fn unknown_key_is_rejected() {
+        let t = DEFAULT_PUBSUB_TOML.replace("[timeouts]", "[timeouts]\nstep_msec = 3");
+        let e = LinkConfig::from_toml(&t, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("step_msec"), "{e}");
+    }
+
+    #[test]
+    fn bad_templates_are_rejected() {
+        let base = LinkConfig::builtin();
+        for (bad, why) in [
+            ("hetbo/sim/{name}/step", "{instance}"),
+            ("hetbo/sim/{instance}/step", "{name}"),
+            ("hetbo/sim/x{name}/{instance}/step", "{name}"),
+            ("hetbo//{name}/{instance}", "key expression"),
+            ("hetbo/*/{name}/{instance}", "wildcards"),
+            ("hetbo/{name}/{instance}/{other}", "placeholder"),
+        ] {
+            let mut c = base.clone();
+            c.keys.step = bad.to_string();
+            let e = c.validate("t").unwrap_err().to_string();
+            assert!(e.contains("keys.step") && e.contains(why), "{bad}: {e}");
+        }
+        let mut c = base.clone();
+        c.keys.state = "hetbo/robot/{name}/{instance}/state".into();
+        assert!(c.validate("t").is_err());
+    }
+
+    #[test]
+    fn overrides_replace_endpoints_and_are_checked() {
+        let o = Overrides {
+            connect: vec!["tcp/127.0.0.1:7448".into()],
+            ..Default::default()
+        };
+        let c = LinkConfig::builtin()
+            .with_overrides(Role::Simulator, &o)
+            .unwrap();
+        assert_eq!(
+            c.session.simulator.connect,
+            vec!["tcp/127.0.0.1:7448".to_string()]
+        );
+        let o = Overrides {
+            listen: vec!["127.0.0.1:7448".into()],
+            ..Default::default()
+        };
+        let e = LinkConfig::builtin()
+            .with_overrides(Role::Runtime, &o)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("session.runtime.listen"), "{e}");
+        let o = Overrides {
+            timeout_ms: Some(0),
+            ..Default::default()
+        };
+        assert!(LinkConfig::builtin()
+            .with_overrides(Role::Runtime, &o)
+            .is_err());
+    }
+
+    #[test]
+    fn names_must_be_single_chunks() {
+        let c = LinkConfig::builtin();
+        for bad in ["", "a/b", "a*", "a b", "$x"] {
+            assert!(c.instance_keys(bad, "i").is_err(), "{bad:?}");
+            assert!(c.instance_keys("n", bad).is_err(), "{bad:?}");
+        }
+    }
+}

@@ -1,0 +1,379 @@
+//! The simulator side: serves a [`hetbo_mppi::Model`] as plant and rollout model.
+
+use crate::client::SimAddress;
+use crate::config::{check_chunk, LinkConfig};
+use crate::error::{LinkError, Result};
+use crate::wire::{
+    self, Description, ErrorCode, ErrorReply, Kind, RejectStats, Reply, Request, ResetReply,
+    RolloutReply, RolloutRequest, StepReply,
+};
+use hetbo_mppi::{Dynamics, Model, ModelDynamics};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::query::{Query, Queryable};
+use zenoh::{Session, Wait};
+
+/// Largest rollout output accepted, in f64 (bounds memory a peer can make us allocate).
+pub const MAX_ROLLOUT_VALUES: usize = 1 << 26;
+
+/// How a simulator serves its model.
+#[derive(Debug, Clone, Default)]
+pub struct SimOptions {
+    /// Instance id; `None` draws 8 random hex digits.
+    pub instance: Option<String>,
+    /// Process-noise standard deviation added to the state after each step:
+    /// empty for none, one value for every entry, or one per state entry.
+    pub noise: Vec<f64>,
+    /// Seed of the simulator, mixed with each episode's reset seed.
+    pub seed: u64,
+    /// Do not randomise the initial state on `reset{seed}` (it is always
+    /// randomised by `Model::init_spread` otherwise; `reset{null}` never is).
+    pub no_init_randomisation: bool,
+}
+
+/// Request and rejection counts of a running simulator.
+#[derive(Debug, Default)]
+pub struct ServerStats {
+    requests: AtomicU64,
+    errors: AtomicU64,
+    /// Frames rejected by the decoder, by code.
+    pub rejects: RejectStats,
+}
+
+impl ServerStats {
+    /// Requests received (well-formed or not).
+    pub fn requests(&self) -> u64 {
+        self.requests.load(Ordering::Relaxed)
+    }
+    /// Requests answered with an `error` reply.
+    pub fn errors(&self) -> u64 {
+        self.errors.load(Ordering::Relaxed)
+    }
+}
+
+struct Episode {
+    state: Option<Vec<f64>>,
+    t: f64,
+    rng: ChaCha8Rng,
+}
+
+struct Core<M: Model> {
+    model: M,
+    dynamics: ModelDynamics<M>,
+    desc: Description,
+    noise: Vec<Normal<f64>>,
+    opts: SimOptions,
+    episode: Mutex<Episode>,
+    stats: Arc<ServerStats>,
+}
+
+fn mix(a: u64, b: u64) -> u64 {
+    // splitmix64 of the pair, so nearby seeds give unrelated streams.
+    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn err(code: ErrorCode, message: impl Into<String>) -> Reply {
+    Reply::Error(ErrorReply {
+        code,
+        message: message.into(),
+    })
+}
+
+impl<M: Model + Clone> Core<M> {
+    fn handle(&self, channel: &'static str, bytes: &[u8]) -> Reply {
+        let req = match wire::decode_request_counted(bytes, &self.stats.rejects) {
+            Ok(r) => r,
+            Err(e) => return Reply::from_wire_error(&e),
+        };
+        if req.op() != channel {
+            return err(
+                ErrorCode::BadRequest,
+                format!("the {channel} queryable got a {} request", req.op()),
+            );
+        }
+        match req {
+            Request::Describe => Reply::Describe(self.desc.clone()),
+            Request::Reset { seed } => self.reset(seed),
+            Request::Step { action } => self.step(&action),
+            Request::Rollout(r) => self.rollout(r),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Episode> {
+        // A panic while holding the lock cannot leave the episode half
+        // written in a way that matters: reset overwrites it whole.
+        self.episode.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn reset(&self, seed: Option<u64>) -> Reply {
+        let mut s = self.model.initial_state();
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(self.opts.seed, seed.unwrap_or(0)));
+        if seed.is_some() && !self.opts.no_init_randomisation {
+            for (x, w) in s.iter_mut().zip(self.model.init_spread()) {
+                if w > 0.0 {
+                    *x += rng.random_range(-w..=w);
+                }
+            }
+        }
+        let mut ep = self.lock();
+        *ep = Episode {
+            state: Some(s.clone()),
+            t: 0.0,
+            rng,
+        };
+        Reply::Reset(ResetReply {
+            obs: s.clone(),
+            state: s,
+            t: 0.0,
+        })
+    }
+
+    fn step(&self, action: &[f64]) -> Reply {
+        let nu = self.model.action_dim();
+        if action.len() != nu {
+            return err(
+                ErrorCode::BadRequest,
+                format!("step: action has shape [{}], expected [{nu}]", action.len()),
+            );
+        }
+        let mut ep = self.lock();
+        let ep = &mut *ep;
+        let Some(cur) = ep.state.as_ref() else {
+            return err(
+                ErrorCode::NotReset,
+                "step before reset: send a reset request first",
+            );
+        };
+        let mut next = vec![0.0; cur.len()];
+        self.model.step(cur, action, &mut next);
+        for (i, x) in next.iter_mut().enumerate() {
+            if let Some(n) = self.noise.get(i) {
+                *x += n.sample(&mut ep.rng);
+            }
+        }
+        if let Some(i) = next.iter().position(|x| !x.is_finite()) {
+            return err(
+                ErrorCode::Internal,
+                format!("step: state entry {i} became {} — reset the plant", next[i]),
+            );
+        }
+        ep.t += self.model.dt();
+        ep.state = Some(next.clone());
+        Reply::Step(StepReply {
+            obs: next.clone(),
+            state: next,
+            t: ep.t,
+            reward: None,
+            terminated: false,
+            truncated: false,
+        })
+    }
+
+    fn rollout(&self, r: RolloutRequest) -> Reply {
+        let (nx, nu) = (self.model.state_dim(), self.model.action_dim());
+        if r.state.len() != nx {
+            return err(
+                ErrorCode::BadRequest,
+                format!(
+                    "rollout: state has shape [{}], expected [{nx}]",
+                    r.state.len()
+                ),
+            );
+        }
+        if r.action_dim != nu {
+            return err(
+                ErrorCode::BadRequest,
+                format!(
+                    "rollout: controls have shape [{}, {}, {}], expected [M, T, {nu}]",
+                    r.m, r.horizon, r.action_dim
+                ),
+            );
+        }
+        let n = r.m.checked_mul(r.horizon).and_then(|k| k.checked_mul(nx));
+        let Some(n) = n.filter(|n| *n <= MAX_ROLLOUT_VALUES) else {
+            return err(
+                ErrorCode::BadRequest,
+                format!("rollout: M × T × state_dim exceeds {MAX_ROLLOUT_VALUES} values"),
+            );
+        };
+        let mut obs = vec![0.0; n];
+        if let Err(e) = self
+            .dynamics
+            .rollout(&r.state, &r.controls, r.m, r.horizon, &mut obs)
+        {
+            return err(ErrorCode::Internal, format!("rollout: {e}"));
+        }
+        Reply::Rollout(RolloutReply {
+            obs,
+            m: r.m,
+            horizon: r.horizon,
+            obs_dim: nx,
+        })
+    }
+}
+
+/// Serves built-in models over the protocol.
+pub struct SimServer;
+
+/// A running simulator; dropping it undeclares its queryables and token.
+pub struct SimHandle {
+    address: SimAddress,
+    desc: Description,
+    stats: Arc<ServerStats>,
+    // Declared after the queryables so it disappears first on drop.
+    _token: LivelinessToken,
+    _queryables: Vec<Queryable<()>>,
+}
+
+impl std::fmt::Debug for SimHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimHandle")
+            .field("address", &self.address)
+            .finish()
+    }
+}
+
+impl SimHandle {
+    /// The instance served.
+    pub fn address(&self) -> &SimAddress {
+        &self.address
+    }
+    /// What `describe` answers.
+    pub fn description(&self) -> &Description {
+        &self.desc
+    }
+    /// Request counts.
+    pub fn stats(&self) -> &ServerStats {
+        &self.stats
+    }
+}
+
+/// A random 8-hex-digit instance id.
+pub fn random_instance() -> String {
+    format!("{:08x}", rand::random::<u32>())
+}
+
+fn noise_dists(noise: &[f64], nx: usize) -> Result<Vec<Normal<f64>>> {
+    let per = match noise.len() {
+        0 => return Ok(Vec::new()),
+        1 => vec![noise[0]; nx],
+        n if n == nx => noise.to_vec(),
+        n => {
+            return Err(LinkError::SimOption {
+                name: "noise",
+                message: format!("{n} values given; give one, or one per state entry ({nx})"),
+            })
+        }
+    };
+    per.iter()
+        .map(|&s| {
+            if !(s.is_finite() && s >= 0.0) {
+                return Err(LinkError::SimOption {
+                    name: "noise",
+                    message: format!("{s} is not a finite standard deviation ≥ 0"),
+                });
+            }
+            Normal::new(0.0, s).map_err(|e| LinkError::SimOption {
+                name: "noise",
+                message: e.to_string(),
+            })
+        })
+        .collect()
+}
+
+impl SimServer {
+    /// Declares the describe, reset, step and rollout queryables of `model`
+    /// on `session`, then its liveliness token. Works on a simulator's own
+    /// session (`hetbo sim`) and inside the runtime's session (the embedded
+    /// default plant) alike.
+    pub fn spawn<M: Model + Clone + 'static>(
+        session: &Session,
+        cfg: &LinkConfig,
+        model: M,
+        opts: SimOptions,
+    ) -> Result<SimHandle> {
+        let instance = opts.instance.clone().unwrap_or_else(random_instance);
+        check_chunk("instance", &instance)?;
+        let name = model.name().to_string();
+        let keys = cfg.instance_keys(&name, &instance)?;
+        let nx = model.state_dim();
+        let noise = noise_dists(&opts.noise, nx)?;
+        let (lo, hi) = model.action_bounds();
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let desc = Description {
+            name: name.clone(),
+            instance: instance.clone(),
+            kind: Kind::Builtin,
+            state_dim: nx,
+            obs_dim: nx,
+            action_dim: model.action_dim(),
+            dt: model.dt(),
+            action_lo: lo,
+            action_hi: hi,
+            state_names: names(model.state_names()),
+            obs_names: names(model.state_names()),
+            action_names: names(model.action_names()),
+            rollout: true,
+            reward: false,
+        };
+        let stats = Arc::new(ServerStats::default());
+        let core = Arc::new(Core {
+            dynamics: ModelDynamics(model.clone()),
+            model,
+            desc: desc.clone(),
+            noise,
+            episode: Mutex::new(Episode {
+                state: None,
+                t: 0.0,
+                rng: ChaCha8Rng::seed_from_u64(opts.seed),
+            }),
+            opts,
+            stats: stats.clone(),
+        });
+        let mut queryables = Vec::with_capacity(4);
+        for (channel, ke) in [
+            ("describe", &keys.describe),
+            ("reset", &keys.reset),
+            ("step", &keys.step),
+            ("rollout", &keys.rollout),
+        ] {
+            let core = core.clone();
+            let q = session
+                .declare_queryable(ke.clone())
+                .callback(move |query: Query| {
+                    core.stats.requests.fetch_add(1, Ordering::Relaxed);
+                    let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
+                    let reply = core.handle(channel, &bytes);
+                    if matches!(reply, Reply::Error(_)) {
+                        core.stats.errors.fetch_add(1, Ordering::Relaxed);
+                    }
+                    // A failed reply means the querier is gone; nothing to tell it.
+                    let _ = query.reply(query.key_expr().clone(), reply.encode()).wait();
+                })
+                .wait()
+                .map_err(|e| LinkError::zenoh(format!("declare queryable {ke}"), e))?;
+            queryables.push(q);
+        }
+        let token = session
+            .liveliness()
+            .declare_token(keys.liveliness.clone())
+            .wait()
+            .map_err(|e| {
+                LinkError::zenoh(format!("declare liveliness token {}", keys.liveliness), e)
+            })?;
+        Ok(SimHandle {
+            address: SimAddress { name, instance },
+            desc,
+            stats,
+            _token: token,
+            _queryables: queryables,
+        })
+    }
+}

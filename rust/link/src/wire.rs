@@ -1,0 +1,1056 @@
+//! The wire protocol of `docs/protocol.md`, version 1.
+//!
+//! A frame is `b"HB"`, a u16 LE version, a u32 LE header length, a JSON
+//! header, then the arrays the header names, packed f64 LE. Decoding checks
+//! every length before reading, so no input panics: a frame is either
+//! decoded into a typed message or rejected with a [`WireError`] naming what
+//! was wrong. [`RejectStats`] counts rejections by protocol error code.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Map, Value};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// The two magic bytes that open every frame.
+pub const MAGIC: [u8; 2] = *b"HB";
+/// The protocol version this crate speaks.
+pub const VERSION: u16 = 1;
+/// Largest header accepted (bytes); headers are small, this bounds JSON parsing.
+pub const MAX_HEADER: usize = 1 << 20;
+/// Most dimensions an array may declare.
+const MAX_RANK: usize = 4;
+
+/// Protocol error codes (`error.code`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Hash)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// Magic, lengths or JSON.
+    BadFrame,
+    /// Another protocol version.
+    Version,
+    /// Unknown or missing field, wrong shape, non-finite number.
+    BadRequest,
+    /// The operation is not served by this simulator.
+    Unsupported,
+    /// Step before reset.
+    NotReset,
+    /// The simulator failed.
+    Internal,
+}
+
+impl ErrorCode {
+    /// The code as it appears on the wire.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::BadFrame => "bad_frame",
+            Self::Version => "version",
+            Self::BadRequest => "bad_request",
+            Self::Unsupported => "unsupported",
+            Self::NotReset => "not_reset",
+            Self::Internal => "internal",
+        }
+    }
+}
+
+impl std::fmt::Display for ErrorCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Why a frame was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    /// Magic, lengths, JSON syntax.
+    #[error("bad frame: {0}")]
+    BadFrame(String),
+    /// The frame speaks another protocol version.
+    #[error("protocol version {got}, this side speaks version {VERSION}")]
+    Version {
+        /// The version in the frame.
+        got: u16,
+    },
+    /// A well-formed frame whose message is wrong (fields, shapes, numbers).
+    #[error("{op}: {message}")]
+    BadMessage {
+        /// The `op` of the message.
+        op: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl WireError {
+    /// The protocol error code an `error` reply to this carries.
+    pub fn code(&self) -> ErrorCode {
+        match self {
+            Self::BadFrame(_) => ErrorCode::BadFrame,
+            Self::Version { .. } => ErrorCode::Version,
+            Self::BadMessage { .. } => ErrorCode::BadRequest,
+        }
+    }
+    fn msg(op: &str, m: impl Into<String>) -> Self {
+        Self::BadMessage {
+            op: op.to_string(),
+            message: m.into(),
+        }
+    }
+}
+
+/// Counts of rejected frames, by error code; shared between threads.
+#[derive(Debug, Default)]
+pub struct RejectStats {
+    bad_frame: AtomicU64,
+    version: AtomicU64,
+    bad_request: AtomicU64,
+}
+
+impl RejectStats {
+    /// Records one rejection.
+    pub fn record(&self, e: &WireError) {
+        let c = match e.code() {
+            ErrorCode::BadFrame => &self.bad_frame,
+            ErrorCode::Version => &self.version,
+            _ => &self.bad_request,
+        };
+        c.fetch_add(1, Ordering::Relaxed);
+    }
+    /// Frames rejected for magic, lengths or JSON.
+    pub fn bad_frame(&self) -> u64 {
+        self.bad_frame.load(Ordering::Relaxed)
+    }
+    /// Frames rejected for their version.
+    pub fn version(&self) -> u64 {
+        self.version.load(Ordering::Relaxed)
+    }
+    /// Frames rejected for their content.
+    pub fn bad_request(&self) -> u64 {
+        self.bad_request.load(Ordering::Relaxed)
+    }
+    /// All rejections.
+    pub fn total(&self) -> u64 {
+        self.bad_frame() + self.version() + self.bad_request()
+    }
+}
+
+/// What a simulator is (`describe.kind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Kind {
+    /// A `hetbo sim` built-in model.
+    Builtin,
+    /// A MuJoCo bridge.
+    Mujoco,
+    /// An FMU bridge.
+    Fmu,
+    /// A robot (or its simulator).
+    Robot,
+}
+
+impl std::fmt::Display for Kind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Builtin => "builtin",
+            Self::Mujoco => "mujoco",
+            Self::Fmu => "fmu",
+            Self::Robot => "robot",
+        })
+    }
+}
+
+/// The `describe` reply: everything a worker needs to bind to a simulator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Description {
+    /// Plant or model name.
+    pub name: String,
+    /// Instance id.
+    pub instance: String,
+    /// What serves it.
+    pub kind: Kind,
+    /// Length of the full simulator state a rollout starts from.
+    pub state_dim: usize,
+    /// Length of an observation.
+    pub obs_dim: usize,
+    /// Number of action dimensions.
+    pub action_dim: usize,
+    /// Control step (s).
+    pub dt: f64,
+    /// Lower action bounds.
+    pub action_lo: Vec<f64>,
+    /// Upper action bounds.
+    pub action_hi: Vec<f64>,
+    /// Names of the state entries.
+    pub state_names: Vec<String>,
+    /// Names of the observation entries.
+    pub obs_names: Vec<String>,
+    /// Names of the action entries.
+    pub action_names: Vec<String>,
+    /// Whether rollout requests are served.
+    pub rollout: bool,
+    /// Whether step replies carry a plant-computed reward.
+    pub reward: bool,
+}
+
+impl Description {
+    fn check(&self) -> Result<(), String> {
+        let lens = [
+            ("action_lo", self.action_lo.len(), self.action_dim),
+            ("action_hi", self.action_hi.len(), self.action_dim),
+            ("state_names", self.state_names.len(), self.state_dim),
+            ("obs_names", self.obs_names.len(), self.obs_dim),
+            ("action_names", self.action_names.len(), self.action_dim),
+        ];
+        for (f, got, want) in lens {
+            if got != want {
+                return Err(format!("{f} has {got} entries, expected {want}"));
+            }
+        }
+        if self.state_dim == 0 || self.obs_dim == 0 || self.action_dim == 0 {
+            return Err("state_dim, obs_dim and action_dim must be ≥ 1".into());
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(format!("dt = {} must be a finite number > 0", self.dt));
+        }
+        for (i, (lo, hi)) in self.action_lo.iter().zip(&self.action_hi).enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(format!(
+                    "action bound {i}: [{lo}, {hi}] must be finite with lo ≤ hi"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A `rollout` request: M control sequences of T steps from one full state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutRequest {
+    /// Full start state.
+    pub state: Vec<f64>,
+    /// `m × horizon × action_dim` controls, row-major.
+    pub controls: Vec<f64>,
+    /// Rollouts M.
+    pub m: usize,
+    /// Horizon T.
+    pub horizon: usize,
+    /// Action dimension.
+    pub action_dim: usize,
+}
+
+/// A request to a simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Request {
+    /// Ask for the [`Description`].
+    Describe,
+    /// Start an episode; `None` is the nominal initial state.
+    Reset {
+        /// Episode seed.
+        seed: Option<u64>,
+    },
+    /// Apply one action.
+    Step {
+        /// The action, `action_dim` values.
+        action: Vec<f64>,
+    },
+    /// Roll out from a full state.
+    Rollout(RolloutRequest),
+}
+
+impl Request {
+    /// The `op` string.
+    pub fn op(&self) -> &'static str {
+        match self {
+            Self::Describe => "describe",
+            Self::Reset { .. } => "reset",
+            Self::Step { .. } => "step",
+            Self::Rollout(_) => "rollout",
+        }
+    }
+}
+
+/// The reply to `reset`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResetReply {
+    /// First observation.
+    pub obs: Vec<f64>,
+    /// Full state.
+    pub state: Vec<f64>,
+    /// Simulation time (s).
+    pub t: f64,
+}
+
+/// The reply to `step`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepReply {
+    /// Observation after the step.
+    pub obs: Vec<f64>,
+    /// Full state after the step.
+    pub state: Vec<f64>,
+    /// Simulation time (s).
+    pub t: f64,
+    /// Plant-computed reward, if the plant computes one.
+    pub reward: Option<f64>,
+    /// The episode ended (a terminal state).
+    pub terminated: bool,
+    /// The episode was cut (a time limit).
+    pub truncated: bool,
+}
+
+/// The reply to `rollout`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutReply {
+    /// `m × horizon × obs_dim` observations.
+    pub obs: Vec<f64>,
+    /// Rollouts M.
+    pub m: usize,
+    /// Horizon T.
+    pub horizon: usize,
+    /// Observation length.
+    pub obs_dim: usize,
+}
+
+/// An `error` reply.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ErrorReply {
+    /// Protocol error code.
+    pub code: ErrorCode,
+    /// What was wrong.
+    pub message: String,
+}
+
+/// A reply from a simulator.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Reply {
+    /// To `describe`.
+    Describe(Description),
+    /// To `reset`.
+    Reset(ResetReply),
+    /// To `step`.
+    Step(StepReply),
+    /// To `rollout`.
+    Rollout(RolloutReply),
+    /// Any request can be refused.
+    Error(ErrorReply),
+}
+
+impl Reply {
+    /// The `op` string.
+    pub fn op(&self) -> &'static str {
+        match self {
+            Self::Describe(_) => "describe",
+            Self::Reset(_) => "reset",
+            Self::Step(_) => "step",
+            Self::Rollout(_) => "rollout",
+            Self::Error(_) => "error",
+        }
+    }
+    /// An error reply for a rejected frame.
+    pub fn from_wire_error(e: &WireError) -> Self {
+        Self::Error(ErrorReply {
+            code: e.code(),
+            message: e.to_string(),
+        })
+    }
+}
+
+// ---------------------------------------------------------------- encoding
+
+/// Writes a frame: header object (the `arrays` entry is added here) and arrays.
+fn frame(op: &str, mut header: Map<String, Value>, arrays: &[(&str, &[usize], &[f64])]) -> Vec<u8> {
+    header.insert("op".into(), Value::String(op.into()));
+    let decl: Vec<Value> = arrays.iter().map(|(n, s, _)| json!([n, s])).collect();
+    header.insert("arrays".into(), Value::Array(decl));
+    // Serialising a Map of plain values cannot fail.
+    let h = serde_json::to_vec(&Value::Object(header)).unwrap_or_default();
+    let n: usize = arrays.iter().map(|(_, _, d)| d.len()).sum();
+    let mut out = Vec::with_capacity(8 + h.len() + 8 * n);
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&(h.len() as u32).to_le_bytes());
+    out.extend_from_slice(&h);
+    for (_, _, d) in arrays {
+        for x in d.iter() {
+            out.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    out
+}
+
+fn obj(v: Value) -> Map<String, Value> {
+    match v {
+        Value::Object(m) => m,
+        _ => Map::new(),
+    }
+}
+
+/// Encodes a rollout request from borrowed slices (no copy into a [`Request`]).
+pub fn encode_rollout_request(
+    state: &[f64],
+    controls: &[f64],
+    m: usize,
+    horizon: usize,
+    action_dim: usize,
+) -> Vec<u8> {
+    frame(
+        "rollout",
+        Map::new(),
+        &[
+            ("state", &[state.len()], state),
+            ("controls", &[m, horizon, action_dim], controls),
+        ],
+    )
+}
+
+/// Encodes a step request from a borrowed action.
+pub fn encode_step_request(action: &[f64]) -> Vec<u8> {
+    frame("step", Map::new(), &[("action", &[action.len()], action)])
+}
+
+impl Request {
+    /// The frame of this request.
+    pub fn encode(&self) -> Vec<u8> {
+        match self {
+            Self::Describe => frame("describe", Map::new(), &[]),
+            Self::Reset { seed } => frame("reset", obj(json!({ "seed": seed })), &[]),
+            Self::Step { action } => encode_step_request(action),
+            Self::Rollout(r) => {
+                encode_rollout_request(&r.state, &r.controls, r.m, r.horizon, r.action_dim)
+            }
+        }
+    }
+}
+
+impl Reply {
+    /// The frame of this reply.
+    pub fn encode(&self) -> Vec<u8> {
+        match self {
+            Self::Describe(d) => frame(
+                "describe",
+                obj(serde_json::to_value(d).unwrap_or(Value::Null)),
+                &[],
+            ),
+            Self::Reset(r) => frame(
+                "reset",
+                obj(json!({ "t": r.t })),
+                &[
+                    ("obs", &[r.obs.len()], &r.obs),
+                    ("state", &[r.state.len()], &r.state),
+                ],
+            ),
+            Self::Step(s) => frame(
+                "step",
+                obj(
+                    json!({ "t": s.t, "reward": s.reward, "terminated": s.terminated, "truncated": s.truncated }),
+                ),
+                &[
+                    ("obs", &[s.obs.len()], &s.obs),
+                    ("state", &[s.state.len()], &s.state),
+                ],
+            ),
+            Self::Rollout(r) => frame(
+                "rollout",
+                Map::new(),
+                &[("obs", &[r.m, r.horizon, r.obs_dim], &r.obs)],
+            ),
+            Self::Error(e) => frame(
+                "error",
+                obj(json!({ "code": e.code, "message": e.message })),
+                &[],
+            ),
+        }
+    }
+}
+
+// ---------------------------------------------------------------- decoding
+
+/// One declared array.
+struct Array {
+    name: String,
+    shape: Vec<usize>,
+    data: Vec<f64>,
+}
+
+/// A frame split into its header object and arrays; nothing op-specific checked yet.
+struct RawFrame {
+    op: String,
+    header: Map<String, Value>,
+    arrays: Vec<Array>,
+}
+
+fn bad(m: impl Into<String>) -> WireError {
+    WireError::BadFrame(m.into())
+}
+
+fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
+    if bytes.len() < 8 {
+        return Err(bad(format!(
+            "{} bytes is shorter than the 8-byte frame prefix",
+            bytes.len()
+        )));
+    }
+    if bytes[0..2] != MAGIC {
+        return Err(bad(format!(
+            "magic is {:02x?}, expected \"HB\"",
+            &bytes[0..2]
+        )));
+    }
+    let version = u16::from_le_bytes([bytes[2], bytes[3]]);
+    if version != VERSION {
+        return Err(WireError::Version { got: version });
+    }
+    let hlen = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) as usize;
+    if hlen > MAX_HEADER {
+        return Err(bad(format!(
+            "header length {hlen} exceeds the {MAX_HEADER}-byte limit"
+        )));
+    }
+    let rest = &bytes[8..];
+    if hlen > rest.len() {
+        return Err(bad(format!(
+            "header length {hlen} but only {} bytes follow the prefix",
+            rest.len()
+        )));
+    }
+    let (h, payload) = rest.split_at(hlen);
+    let header: Value =
+        serde_json::from_slice(h).map_err(|e| bad(format!("header is not valid JSON: {e}")))?;
+    let Value::Object(header) = header else {
+        return Err(bad("header is not a JSON object"));
+    };
+    let op = match header.get("op") {
+        Some(Value::String(s)) => s.clone(),
+        Some(_) => return Err(bad("header field `op` is not a string")),
+        None => return Err(bad("header has no `op`")),
+    };
+    let decl = match header.get("arrays") {
+        Some(Value::Array(a)) => a,
+        Some(_) => return Err(WireError::msg(&op, "`arrays` is not a list")),
+        None => return Err(WireError::msg(&op, "header has no `arrays`")),
+    };
+    let mut shapes = Vec::with_capacity(decl.len());
+    let mut total: usize = 0;
+    for (i, d) in decl.iter().enumerate() {
+        let pair = match d {
+            Value::Array(p) if p.len() == 2 => p,
+            _ => {
+                return Err(WireError::msg(
+                    &op,
+                    format!("arrays[{i}] is not a [name, shape] pair"),
+                ))
+            }
+        };
+        let Value::String(name) = &pair[0] else {
+            return Err(WireError::msg(
+                &op,
+                format!("arrays[{i}] name is not a string"),
+            ));
+        };
+        let Value::Array(dims) = &pair[1] else {
+            return Err(WireError::msg(
+                &op,
+                format!("array `{name}` shape is not a list"),
+            ));
+        };
+        if dims.len() > MAX_RANK {
+            return Err(WireError::msg(
+                &op,
+                format!(
+                    "array `{name}` has {} dimensions (at most {MAX_RANK})",
+                    dims.len()
+                ),
+            ));
+        }
+        let mut shape = Vec::with_capacity(dims.len());
+        let mut n: usize = 1;
+        for v in dims {
+            let k = v
+                .as_u64()
+                .and_then(|k| usize::try_from(k).ok())
+                .ok_or_else(|| {
+                    WireError::msg(
+                        &op,
+                        format!("array `{name}` shape entry {v} is not a non-negative integer"),
+                    )
+                })?;
+            n = n
+                .checked_mul(k)
+                .ok_or_else(|| WireError::msg(&op, format!("array `{name}` shape overflows")))?;
+            shape.push(k);
+        }
+        total = total
+            .checked_add(n)
+            .ok_or_else(|| WireError::msg(&op, "array sizes overflow"))?;
+        shapes.push((name.clone(), shape, n));
+    }
+    let want = total
+        .checked_mul(8)
+        .ok_or_else(|| WireError::msg(&op, "array sizes overflow"))?;
+    if payload.len() != want {
+        return Err(bad(format!(
+            "{op}: arrays declare {total} f64 ({want} bytes) but {} bytes follow the header",
+            payload.len()
+        )));
+    }
+    let mut arrays = Vec::with_capacity(shapes.len());
+    let mut chunks = payload.chunks_exact(8);
+    for (name, shape, n) in shapes {
+        // chunks_exact over a payload of exactly 8·total bytes yields exactly n items here.
+        let data: Vec<f64> = chunks
+            .by_ref()
+            .take(n)
+            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+            .collect();
+        arrays.push(Array { name, shape, data });
+    }
+    Ok(RawFrame { op, header, arrays })
+}
+
+impl RawFrame {
+    /// Deserialises the header into `T` (which has `deny_unknown_fields`).
+    fn fields<T: DeserializeOwned>(&mut self) -> Result<T, WireError> {
+        let mut h = std::mem::take(&mut self.header);
+        h.remove("op");
+        h.remove("arrays");
+        serde_json::from_value(Value::Object(h))
+            .map_err(|e| WireError::msg(&self.op, e.to_string()))
+    }
+
+    /// Checks the arrays are exactly `names` with the given ranks, returns them in order.
+    fn take(&mut self, want: &[(&str, usize)]) -> Result<Vec<Array>, WireError> {
+        let got: Vec<&str> = self.arrays.iter().map(|a| a.name.as_str()).collect();
+        let names: Vec<&str> = want.iter().map(|w| w.0).collect();
+        if got != names {
+            return Err(WireError::msg(
+                &self.op,
+                format!("arrays are {got:?}, expected {names:?}"),
+            ));
+        }
+        for (a, (n, rank)) in self.arrays.iter().zip(want) {
+            if a.shape.len() != *rank {
+                return Err(WireError::msg(
+                    &self.op,
+                    format!(
+                        "array `{n}` has shape {:?}, expected {rank} dimension(s)",
+                        a.shape
+                    ),
+                ));
+            }
+        }
+        Ok(std::mem::take(&mut self.arrays))
+    }
+
+    fn finite(&self, a: &Array) -> Result<(), WireError> {
+        if let Some(i) = a.data.iter().position(|x| !x.is_finite()) {
+            return Err(WireError::msg(
+                &self.op,
+                format!("`{}` entry {i} is {} (must be finite)", a.name, a.data[i]),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NoFields {}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ResetFields {
+    seed: Option<u64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ResetReplyFields {
+    t: f64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StepReplyFields {
+    t: f64,
+    reward: Option<f64>,
+    terminated: bool,
+    truncated: bool,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ErrorFields {
+    code: ErrorCode,
+    message: String,
+}
+
+/// Decodes a request frame.
+pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
+    let mut f = split(bytes)?;
+    match f.op.as_str() {
+        "describe" => {
+            let NoFields {} = f.fields()?;
+            f.take(&[])?;
+            Ok(Request::Describe)
+        }
+        "reset" => {
+            // `seed` must be present (null allowed): a missing field is an error.
+            if !f.header.contains_key("seed") {
+                return Err(WireError::msg(
+                    "reset",
+                    "missing field `seed` (an integer or null)",
+                ));
+            }
+            let ResetFields { seed } = f.fields()?;
+            f.take(&[])?;
+            Ok(Request::Reset { seed })
+        }
+        "step" => {
+            let NoFields {} = f.fields()?;
+            let mut a = f.take(&[("action", 1)])?;
+            f.finite(&a[0])?;
+            Ok(Request::Step {
+                action: std::mem::take(&mut a[0].data),
+            })
+        }
+        "rollout" => {
+            let NoFields {} = f.fields()?;
+            let mut a = f.take(&[("state", 1), ("controls", 3)])?;
+            f.finite(&a[0])?;
+            f.finite(&a[1])?;
+            let sh = a[1].shape.clone();
+            Ok(Request::Rollout(RolloutRequest {
+                state: std::mem::take(&mut a[0].data),
+                controls: std::mem::take(&mut a[1].data),
+                m: sh[0],
+                horizon: sh[1],
+                action_dim: sh[2],
+            }))
+        }
+        other => Err(WireError::msg(
+            other,
+            "unknown request op (expected describe, reset, step or rollout)",
+        )),
+    }
+}
+
+/// Decodes a reply frame.
+pub fn decode_reply(bytes: &[u8]) -> Result<Reply, WireError> {
+    let mut f = split(bytes)?;
+    match f.op.as_str() {
+        "describe" => {
+            f.take(&[])?;
+            let d: Description = f.fields()?;
+            d.check().map_err(|m| WireError::msg("describe", m))?;
+            Ok(Reply::Describe(d))
+        }
+        "reset" => {
+            let mut a = f.take(&[("obs", 1), ("state", 1)])?;
+            f.finite(&a[0])?;
+            f.finite(&a[1])?;
+            let ResetReplyFields { t } = f.fields()?;
+            Ok(Reply::Reset(ResetReply {
+                obs: std::mem::take(&mut a[0].data),
+                state: std::mem::take(&mut a[1].data),
+                t,
+            }))
+        }
+        "step" => {
+            for k in ["reward", "terminated", "truncated", "t"] {
+                if !f.header.contains_key(k) {
+                    return Err(WireError::msg("step", format!("missing field `{k}`")));
+                }
+            }
+            let mut a = f.take(&[("obs", 1), ("state", 1)])?;
+            f.finite(&a[0])?;
+            f.finite(&a[1])?;
+            let s: StepReplyFields = f.fields()?;
+            if let Some(r) = s.reward.filter(|r| !r.is_finite()) {
+                return Err(WireError::msg(
+                    "step",
+                    format!("reward is {r} (must be finite)"),
+                ));
+            }
+            Ok(Reply::Step(StepReply {
+                obs: std::mem::take(&mut a[0].data),
+                state: std::mem::take(&mut a[1].data),
+                t: s.t,
+                reward: s.reward,
+                terminated: s.terminated,
+                truncated: s.truncated,
+            }))
+        }
+        "rollout" => {
+            let NoFields {} = f.fields()?;
+            let mut a = f.take(&[("obs", 3)])?;
+            f.finite(&a[0])?;
+            let sh = a[0].shape.clone();
+            Ok(Reply::Rollout(RolloutReply {
+                obs: std::mem::take(&mut a[0].data),
+                m: sh[0],
+                horizon: sh[1],
+                obs_dim: sh[2],
+            }))
+        }
+        "error" => {
+            f.take(&[])?;
+            let e: ErrorFields = f.fields()?;
+            Ok(Reply::Error(ErrorReply {
+                code: e.code,
+                message: e.message,
+            }))
+        }
+        other => Err(WireError::msg(
+            other,
+            "unknown reply op (expected describe, reset, step, rollout or error)",
+        )),
+    }
+}
+
+/// [`decode_request`], recording a rejection in `stats`.
+pub fn decode_request_counted(bytes: &[u8], stats: &RejectStats) -> Result<Request, WireError> {
+    decode_request(bytes).inspect_err(|e| stats.record(e))
+}
+
+/// [`decode_reply`], recording a rejection in `stats`.
+pub fn decode_reply_counted(bytes: &[u8], stats: &RejectStats) -> Result<Reply, WireError> {
+    decode_reply(bytes).inspect_err(|e| stats.record(e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn desc() -> Description {
+        Description {
+            name: "pendulum".into(),
+            instance: "a1b2c3d4".into(),
+            kind: Kind::Builtin,
+            state_dim: 2,
+            obs_dim: 2,
+            action_dim: 1,
+            dt: 0.05,
+            action_lo: vec![-2.0],
+            action_hi: vec![2.0],
+            state_names: vec!["theta".into(), "theta_dot".into()],
+            obs_names: vec!["theta".into(), "theta_dot".into()],
+            action_names: vec!["torque".into()],
+            rollout: true,
+            reward: false,
+        }
+    }
+
+    #[test]
+    fn requests_round_trip() {
+        let reqs = [
+            Request::Describe,
+            Request::Reset { seed: None },
+            Request::Reset {
+                seed: Some(u64::MAX),
+            },
+            Request::Step {
+                action: vec![0.5, -1.25],
+            },
+            Request::Rollout(RolloutRequest {
+                state: vec![1.0, 2.0],
+                controls: (0..6).map(f64::from).collect(),
+                m: 3,
+                horizon: 2,
+                action_dim: 1,
+            }),
+        ];
+        for r in reqs {
+            assert_eq!(decode_request(&r.encode()).unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn replies_round_trip() {
+        let reps = [
+            Reply::Describe(desc()),
+            Reply::Reset(ResetReply {
+                obs: vec![1.0, 2.0],
+                state: vec![1.0, 2.0, 3.0],
+                t: 0.0,
+            }),
+            Reply::Step(StepReply {
+                obs: vec![1.0],
+                state: vec![2.0],
+                t: 0.05,
+                reward: Some(-1.5),
+                terminated: true,
+                truncated: false,
+            }),
+            Reply::Step(StepReply {
+                obs: vec![1.0],
+                state: vec![2.0],
+                t: 0.05,
+                reward: None,
+                terminated: false,
+                truncated: true,
+            }),
+            Reply::Rollout(RolloutReply {
+                obs: vec![0.25; 12],
+                m: 2,
+                horizon: 3,
+                obs_dim: 2,
+            }),
+            Reply::Error(ErrorReply {
+                code: ErrorCode::NotReset,
+                message: "step before reset".into(),
+            }),
+        ];
+        for r in reps {
+            assert_eq!(decode_reply(&r.encode()).unwrap(), r);
+        }
+    }
+
+    /// The byte layout of docs/protocol.md, written out by hand.
+    #[test]
+    fn frame_layout_matches_the_protocol_page() {
+        let b = encode_step_request(&[1.5]);
+        assert_eq!(&b[0..4], b"HB\x01\x00");
+        let h = u32::from_le_bytes([b[4], b[5], b[6], b[7]]) as usize;
+        let header: Value = serde_json::from_slice(&b[8..8 + h]).unwrap();
+        assert_eq!(header, json!({"op": "step", "arrays": [["action", [1]]]}));
+        assert_eq!(&b[8 + h..], &[0, 0, 0, 0, 0, 0, 0xf8, 0x3f]);
+    }
+
+    fn raw(version: u16, header: &str, payload: &[f64]) -> Vec<u8> {
+        let mut v = b"HB".to_vec();
+        v.extend_from_slice(&version.to_le_bytes());
+        v.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        v.extend_from_slice(header.as_bytes());
+        for x in payload {
+            v.extend_from_slice(&x.to_le_bytes());
+        }
+        v
+    }
+
+    #[test]
+    fn malformed_frames_name_the_problem() {
+        let cases: Vec<(Vec<u8>, ErrorCode, &str)> = vec![
+            (b"HB\x01".to_vec(), ErrorCode::BadFrame, "shorter"),
+            (
+                b"XY\x01\x00\x00\x00\x00\x00".to_vec(),
+                ErrorCode::BadFrame,
+                "magic",
+            ),
+            (
+                raw(2, r#"{"op":"describe","arrays":[]}"#, &[]),
+                ErrorCode::Version,
+                "version 2",
+            ),
+            (
+                raw(1, r#"{"op":"describe","arrays":[]"#, &[]),
+                ErrorCode::BadFrame,
+                "JSON",
+            ),
+            (
+                raw(1, r#"[1,2]"#, &[]),
+                ErrorCode::BadFrame,
+                "not a JSON object",
+            ),
+            (
+                raw(1, r#"{"op":"describe","arrays":[],"extra":1}"#, &[]),
+                ErrorCode::BadRequest,
+                "extra",
+            ),
+            (
+                raw(1, r#"{"op":"reset","arrays":[]}"#, &[]),
+                ErrorCode::BadRequest,
+                "seed",
+            ),
+            (
+                raw(1, r#"{"op":"reset","arrays":[],"seed":-1}"#, &[]),
+                ErrorCode::BadRequest,
+                "reset",
+            ),
+            (
+                raw(1, r#"{"op":"step","arrays":[["action",[2]]]}"#, &[1.0]),
+                ErrorCode::BadFrame,
+                "8 bytes follow",
+            ),
+            (
+                raw(1, r#"{"op":"step","arrays":[["action",[1]]]}"#, &[1.0, 2.0]),
+                ErrorCode::BadFrame,
+                "16 bytes",
+            ),
+            (
+                raw(1, r#"{"op":"step","arrays":[["action",[1]]]}"#, &[f64::NAN]),
+                ErrorCode::BadRequest,
+                "NaN",
+            ),
+            (
+                raw(1, r#"{"op":"step","arrays":[["action",[1,1]]]}"#, &[1.0]),
+                ErrorCode::BadRequest,
+                "shape",
+            ),
+            (
+                raw(1, r#"{"op":"step","arrays":[["actoin",[1]]]}"#, &[1.0]),
+                ErrorCode::BadRequest,
+                "actoin",
+            ),
+            (
+                raw(
+                    1,
+                    r#"{"op":"rollout","arrays":[["state",[1]],["controls",[2,1]]]}"#,
+                    &[0.0, 1.0, 2.0],
+                ),
+                ErrorCode::BadRequest,
+                "controls",
+            ),
+            (
+                raw(
+                    1,
+                    r#"{"op":"step","arrays":[["action",[4294967296,4294967296,4294967296]]]}"#,
+                    &[],
+                ),
+                ErrorCode::BadRequest,
+                "overflow",
+            ),
+            (
+                raw(1, r#"{"op":"jump","arrays":[]}"#, &[]),
+                ErrorCode::BadRequest,
+                "unknown request op",
+            ),
+        ];
+        for (bytes, code, needle) in cases {
+            let e = decode_request(&bytes).unwrap_err();
+            assert_eq!(e.code(), code, "{e}");
+            assert!(e.to_string().contains(needle), "{e} lacks {needle}");
+        }
+    }
+
+    #[test]
+    fn bad_replies_are_rejected() {
+        let mut d = serde_json::to_value(desc()).unwrap();
+        d["action_lo"] = json!([]);
+        let mut h = obj(d);
+        h.insert("op".into(), "describe".into());
+        h.insert("arrays".into(), json!([]));
+        let e = decode_reply(&raw(1, &Value::Object(h).to_string(), &[])).unwrap_err();
+        assert!(e.to_string().contains("action_lo"), "{e}");
+        let e = decode_reply(&raw(1, r#"{"op":"step","arrays":[["obs",[1]],["state",[1]]],"t":0,"terminated":false,"truncated":false}"#, &[1.0, 1.0])).unwrap_err();
+        assert!(e.to_string().contains("reward"), "{e}");
+        let e = decode_reply(&raw(
+            1,
+            r#"{"op":"error","arrays":[],"code":"oops","message":"x"}"#,
+            &[],
+        ))
+        .unwrap_err();
+        assert!(e.to_string().contains("oops"), "{e}");
+    }
+
+    #[test]
+    fn stats_count_by_code() {
+        let s = RejectStats::default();
+        let _ = decode_request_counted(b"", &s);
+        let _ = decode_request_counted(&raw(9, "{}", &[]), &s);
+        let _ = decode_request_counted(&raw(1, r#"{"op":"x","arrays":[]}"#, &[]), &s);
+        let _ = decode_request_counted(&Request::Describe.encode(), &s);
+        assert_eq!(
+            (s.bad_frame(), s.version(), s.bad_request(), s.total()),
+            (1, 1, 1, 3)
+        );
+    }
+}
