@@ -358,7 +358,12 @@ def main(argv=None):
                     continue
                 if free_running:
                     target = sim0 + (time.monotonic() - wall0) * args.rate
-                    while robot.time + 1e-12 < target:
+                    # At most 10 physics steps per lock hold, so commands are
+                    # taken (and the watchdog checked) promptly even when the
+                    # physics runs behind its clock.
+                    for _ in range(10):
+                        if robot.time + 1e-12 >= target:
+                            break
                         robot.advance(robot.model.opt.timestep)
                         if robot.time >= next_odom:
                             publish_odom()

@@ -19,6 +19,7 @@ import json
 import math
 import os
 import random
+import struct
 
 import zenoh.ext as ze
 from rosbags.typesys import Stores, get_typestore
@@ -70,10 +71,18 @@ def odom_case(name, rng, frame_id, child, sec, nanosec, little_endian=True):
     data = ts.serialize_cdr(msg, "nav_msgs/msg/Odometry", little_endian=little_endian)
     back = ts.deserialize_cdr(bytes(data), "nav_msgs/msg/Odometry")
     assert back.child_frame_id == child and back.header.stamp.nanosec == nanosec
+    # Exact values as the hex of their little-endian float64 bytes, so no
+    # reader's decimal parsing can round them differently.
+    def bits(xs):
+        return [struct.pack("<d", x).hex() for x in xs]
+
     return {"name": name, "type": "nav_msgs/msg/Odometry", "little_endian": little_endian,
             "sec": sec, "nanosec": nanosec, "frame_id": frame_id, "child_frame_id": child,
             "position": pos, "orientation": quat, "pose_covariance": pcov,
-            "linear": lin, "angular": ang, "twist_covariance": tcov, "cdr": bytes(data).hex()}
+            "linear": lin, "angular": ang, "twist_covariance": tcov,
+            "position_bits": bits(pos), "orientation_bits": bits(quat),
+            "pose_covariance_bits": bits(pcov), "linear_bits": bits(lin), "angular_bits": bits(ang),
+            "twist_covariance_bits": bits(tcov), "cdr": bytes(data).hex()}
 
 
 def attachment_case(name, seq, stamp, gid):

@@ -61,3 +61,5 @@ pub use error::{LinkError, Result};
 pub use server::{SimHandle, SimOptions, SimServer};
 pub use wire::{Description, Kind, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
+pub mod ros2;
+pub mod stream;

@@ -1,0 +1,960 @@
+//! The streaming plant: a robot reached over Zenoh with ROS 2 messages.
+//!
+//! Unlike a lockstep simulator, a robot owns its time. The plant subscribes
+//! to the robot's `nav_msgs/msg/Odometry`, and at a fixed control period
+//! publishes the MPPI action as a `geometry_msgs/msg/Twist` (see
+//! [`crate::ros2`] for the encoding and key conventions). The control loop is
+//! Algorithm 2's inner loop (paper §IV) with the plant's clock in charge:
+//! [`StreamPlant::step`] publishes the action and returns the newest state at
+//! the next tick; a step that arrives after its tick is a missed deadline,
+//! counted in [`StreamStats`].
+//!
+//! Safety: a robot never keeps driving on a dead controller.
+//! * No odometry within `state_timeout` → a zero Twist is published and the
+//!   step fails with [`StreamError::NoState`].
+//! * A controller error inside [`run_episode`] → zero Twist, then the error.
+//! * A controller that stalls (no step for `state_timeout`) → the plant's
+//!   watchdog thread publishes a zero Twist; the next step fails with
+//!   [`StreamError::Stalled`].
+//! * Dropping the plant publishes a zero Twist.
+//! * A killed controller process cannot publish anything: the robot's own
+//!   watchdog must stop it (`scripts/sim/robot_sim.py --cmd-timeout`).
+//!
+//! Episode start: an operator-defined reset query (the robot answers with
+//! its first Odometry, as `robot_sim.py` does) or a wait-for-start (fresh
+//! odometry with the robot at rest). See `docs/robot.md`.
+
+use crate::ros2::{self, KeyStyle, Odometry, RmwAttachment, Twist};
+use serde::Deserialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use zenoh::Wait;
+
+/// Errors of the streaming plant. Every error that ends an episode is raised
+/// after a zero command has been published (or its publication failed, which
+/// is reported too).
+#[derive(Debug, Error)]
+pub enum StreamError {
+    /// A `[robot]` setting is invalid.
+    #[error("pubsub.toml [robot]: {0}")]
+    Config(String),
+    /// Opening the Zenoh session, a publisher or a subscriber failed.
+    #[error("zenoh: {what}: {message}")]
+    Zenoh {
+        /// What was being done.
+        what: String,
+        /// Zenoh's message.
+        message: String,
+    },
+    /// No odometry arrived in time; the robot was sent a zero command.
+    #[error("no odometry on `{key}` for {waited:.3} s (state_timeout {timeout:.3} s): robot stopped with a zero cmd_vel and the episode aborted — is the robot (or scripts/sim/robot_sim.py) running and publishing odom?")]
+    NoState {
+        /// Odometry key expression.
+        key: String,
+        /// Time since the last odometry (or since the wait began).
+        waited: f64,
+        /// Configured timeout.
+        timeout: f64,
+    },
+    /// The reset query got no usable answer.
+    #[error("episode start: no robot answered the reset query on `{key}` within {timeout:.3} s ({detail}) — start the robot's reset service, or set [robot] start = \"wait\"")]
+    NoReset {
+        /// Query key.
+        key: String,
+        /// Timeout.
+        timeout: f64,
+        /// What went wrong.
+        detail: String,
+    },
+    /// The controller did not step in time; the watchdog stopped the robot.
+    #[error("controller stalled: no action for more than {timeout:.3} s, the plant's watchdog sent a zero cmd_vel and the episode aborted")]
+    Stalled {
+        /// Configured timeout.
+        timeout: f64,
+    },
+    /// The controller failed; the robot was stopped.
+    #[error("controller error at step {step}: {message}; robot stopped with a zero cmd_vel and the episode aborted")]
+    Controller {
+        /// Step index.
+        step: usize,
+        /// The controller's error.
+        message: String,
+    },
+    /// An action of the wrong length or with a non-finite entry.
+    #[error("action {action:?} at step {step}: {reason}; robot stopped with a zero cmd_vel")]
+    BadAction {
+        /// Step index.
+        step: usize,
+        /// The action.
+        action: Vec<f64>,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Step called before reset.
+    #[error("step before reset: call reset() to start an episode")]
+    NotReset,
+    /// A name could not form a key expression.
+    #[error(transparent)]
+    Ros2(#[from] ros2::Ros2Error),
+}
+
+/// Result of this module.
+pub type Result<T, E = StreamError> = std::result::Result<T, E>;
+
+fn zerr(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> StreamError {
+    let what = what.into();
+    move |e| StreamError::Zenoh {
+        what,
+        message: e.to_string(),
+    }
+}
+
+/// Who keeps time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClockMode {
+    /// The robot's own clock: one action per `period / time_scale` wall seconds.
+    Wall,
+    /// A simulated robot that advances one `period` per command and then
+    /// publishes one odometry (`robot_sim.py --clock lockstep`).
+    Lockstep,
+}
+
+/// How an episode starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartMode {
+    /// Query `reset_key`; the robot (or an operator's service) puts itself at
+    /// the start and answers with an Odometry.
+    Query,
+    /// Wait for fresh odometry with the robot at rest (the operator has
+    /// placed it at the start).
+    Wait,
+}
+
+/// Zenoh access control for a robot session.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AuthConfig {
+    /// User name presented to the robot (zenoh usrpwd authentication).
+    pub user: Option<String>,
+    /// Name of the environment variable holding the password (never the
+    /// password itself in a file under version control).
+    pub password_env: Option<String>,
+    /// File of accepted `user:password` lines, for the side that requires
+    /// authentication of its peers.
+    pub dictionary_file: Option<String>,
+    /// TLS: the CA certificate that signs the peers' certificates.
+    pub root_ca_certificate: Option<String>,
+    /// TLS: this side's certificate (PEM).
+    pub certificate: Option<String>,
+    /// TLS: this side's private key (PEM).
+    pub private_key: Option<String>,
+}
+
+/// The `[robot]` section of `pubsub.toml`, as written (see the file for the
+/// meaning of each field).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// `bridge` (zenoh-bridge-ros2dds) or `rmw` (rmw_zenoh).
+    #[serde(default = "d_keys")]
+    pub keys: String,
+    /// ROS namespace of the robot (`robot` → `/robot/cmd_vel`).
+    #[serde(default = "d_ns")]
+    pub namespace: String,
+    /// zenoh-bridge-ros2dds namespace prefix (empty: none).
+    #[serde(default)]
+    pub bridge_prefix: String,
+    /// ROS_DOMAIN_ID for rmw keys.
+    #[serde(default)]
+    pub domain: u32,
+    /// Command topic.
+    #[serde(default = "d_cmd")]
+    pub cmd_topic: String,
+    /// Odometry topic.
+    #[serde(default = "d_odom")]
+    pub odom_topic: String,
+    /// Control period in robot seconds.
+    #[serde(default = "d_period")]
+    pub period: f64,
+    /// `wall` or `lockstep`.
+    #[serde(default = "d_clock")]
+    pub clock: ClockMode,
+    /// Robot seconds per wall second (1 for a real robot).
+    #[serde(default = "d_one")]
+    pub time_scale: f64,
+    /// Wall seconds without odometry (or without a controller step) before
+    /// the robot is stopped and the episode aborted.
+    #[serde(default = "d_timeout")]
+    pub state_timeout: f64,
+    /// `query` or `wait`.
+    #[serde(default = "d_start")]
+    pub start: StartMode,
+    /// Reset query key (`{namespace}` is replaced).
+    #[serde(default = "d_reset_key")]
+    pub reset_key: String,
+    /// Wall seconds to wait for the reset answer or the start condition.
+    #[serde(default = "d_start_timeout")]
+    pub start_timeout: f64,
+    /// `start = "wait"`: the robot counts as at rest below this speed (m/s and rad/s).
+    #[serde(default = "d_rest")]
+    pub rest_speed: f64,
+    /// Limits applied to every command: |v| ≤ max_v, |ω| ≤ max_omega.
+    #[serde(default = "d_max_v")]
+    pub max_v: f64,
+    /// Yaw-rate limit (rad/s).
+    #[serde(default = "d_max_w")]
+    pub max_omega: f64,
+    /// Access control.
+    #[serde(default)]
+    pub auth: AuthConfig,
+}
+
+fn d_keys() -> String {
+    "bridge".into()
+}
+fn d_ns() -> String {
+    "robot".into()
+}
+fn d_cmd() -> String {
+    "cmd_vel".into()
+}
+fn d_odom() -> String {
+    "odom".into()
+}
+fn d_period() -> f64 {
+    0.05
+}
+fn d_clock() -> ClockMode {
+    ClockMode::Wall
+}
+fn d_one() -> f64 {
+    1.0
+}
+fn d_timeout() -> f64 {
+    0.5
+}
+fn d_start() -> StartMode {
+    StartMode::Query
+}
+fn d_reset_key() -> String {
+    "{namespace}/hetbo/reset".into()
+}
+fn d_start_timeout() -> f64 {
+    10.0
+}
+fn d_rest() -> f64 {
+    0.02
+}
+fn d_max_v() -> f64 {
+    1.0
+}
+fn d_max_w() -> f64 {
+    2.0
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        // The serde defaults are the one place defaults are written.
+        toml::from_str("").unwrap_or_else(|_| unreachable!("an empty [robot] table deserialises"))
+    }
+}
+
+/// A checked robot configuration with the key expressions resolved.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotSpec {
+    /// Raw settings.
+    pub config: RobotConfig,
+    /// Key style.
+    pub style: KeyStyle,
+    /// Where actions are published.
+    pub cmd_key: String,
+    /// Where odometry is subscribed.
+    pub odom_key: String,
+    /// Reset query key.
+    pub reset_key: String,
+}
+
+impl RobotConfig {
+    /// Parses the `[robot]` table of a `pubsub.toml` text; a missing table
+    /// gives the defaults, unknown keys are errors.
+    pub fn from_pubsub_toml(text: &str) -> Result<Self> {
+        let doc: toml::Table =
+            toml::from_str(text).map_err(|e| StreamError::Config(format!("not TOML: {e}")))?;
+        match doc.get("robot") {
+            None => Ok(Self::default()),
+            Some(v) => v
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| StreamError::Config(e.to_string())),
+        }
+    }
+
+    /// Checks every field and resolves the key expressions.
+    pub fn validate(&self) -> Result<RobotSpec> {
+        let bad = |f: &str, why: String| Err(StreamError::Config(format!("{f}: {why}")));
+        for (name, v) in [
+            ("period", self.period),
+            ("time_scale", self.time_scale),
+            ("state_timeout", self.state_timeout),
+            ("start_timeout", self.start_timeout),
+            ("rest_speed", self.rest_speed),
+            ("max_v", self.max_v),
+            ("max_omega", self.max_omega),
+        ] {
+            if !v.is_finite() || v <= 0.0 {
+                return bad(name, format!("must be a finite number > 0, got {v}"));
+            }
+        }
+        let style = match self.keys.as_str() {
+            "bridge" => KeyStyle::Bridge {
+                prefix: self.bridge_prefix.clone(),
+            },
+            "rmw" => KeyStyle::RmwZenoh {
+                domain: self.domain,
+            },
+            other => {
+                return bad(
+                    "keys",
+                    format!("`{other}` is neither \"bridge\" nor \"rmw\""),
+                )
+            }
+        };
+        let cmd_key = ros2::topic_key(
+            &style,
+            &self.namespace,
+            &self.cmd_topic,
+            ros2::TWIST_DDS_TYPE,
+            ros2::TWIST_TYPE_HASH,
+        )?;
+        // Subscribe to any type hash: distributions before Jazzy publish others.
+        let odom_key = ros2::topic_key(
+            &style,
+            &self.namespace,
+            &self.odom_topic,
+            ros2::ODOMETRY_DDS_TYPE,
+            "*",
+        )?;
+        let ns = self.namespace.trim_matches('/');
+        let reset_key = self
+            .reset_key
+            .replace("{namespace}", ns)
+            .trim_matches('/')
+            .to_string();
+        for (what, k) in [
+            ("cmd key", &cmd_key),
+            ("odom key", &odom_key),
+            ("reset_key", &reset_key),
+        ] {
+            if zenoh::key_expr::KeyExpr::try_from(k.as_str()).is_err() {
+                return bad(what, format!("`{k}` is not a valid Zenoh key expression"));
+            }
+        }
+        let a = &self.auth;
+        if a.user.is_some() != a.password_env.is_some() {
+            return bad("auth", "user and password_env go together".into());
+        }
+        if a.certificate.is_some() != a.private_key.is_some() {
+            return bad("auth", "certificate and private_key go together".into());
+        }
+        Ok(RobotSpec {
+            config: self.clone(),
+            style,
+            cmd_key,
+            odom_key,
+            reset_key,
+        })
+    }
+}
+
+impl AuthConfig {
+    /// Writes the access-control settings into a Zenoh session config:
+    /// `transport/auth/usrpwd` for user/password, `transport/link/tls` for
+    /// certificates. The password is read from the named environment variable.
+    pub fn apply(&self, conf: &mut zenoh::Config) -> Result<()> {
+        let set = |conf: &mut zenoh::Config, key: &str, val: &str| {
+            let json = serde_json::to_string(val).unwrap_or_default();
+            conf.insert_json5(key, &json)
+                .map_err(|e| StreamError::Config(format!("auth: zenoh rejected {key}: {e}")))
+        };
+        if let (Some(user), Some(var)) = (&self.user, &self.password_env) {
+            let pw = std::env::var(var).map_err(|_| {
+                StreamError::Config(format!(
+                    "auth.password_env: environment variable `{var}` is not set"
+                ))
+            })?;
+            set(conf, "transport/auth/usrpwd/user", user)?;
+            set(conf, "transport/auth/usrpwd/password", &pw)?;
+        }
+        if let Some(dict) = &self.dictionary_file {
+            if !std::path::Path::new(dict).is_file() {
+                return Err(StreamError::Config(format!(
+                    "auth.dictionary_file: `{dict}` is not a file"
+                )));
+            }
+            set(conf, "transport/auth/usrpwd/dictionary_file", dict)?;
+        }
+        if let Some(ca) = &self.root_ca_certificate {
+            set(conf, "transport/link/tls/root_ca_certificate", ca)?;
+        }
+        if let (Some(cert), Some(key)) = (&self.certificate, &self.private_key) {
+            set(conf, "transport/link/tls/listen_certificate", cert)?;
+            set(conf, "transport/link/tls/listen_private_key", key)?;
+            set(conf, "transport/link/tls/connect_certificate", cert)?;
+            set(conf, "transport/link/tls/connect_private_key", key)?;
+            conf.insert_json5("transport/link/tls/enable_mtls", "true")
+                .map_err(|e| StreamError::Config(format!("auth: enable_mtls: {e}")))?;
+        }
+        Ok(())
+    }
+}
+
+/// The Zenoh config of a robot deployment: the session settings of
+/// `pubsub.toml` for `role` plus its `[robot.auth]` access control.
+pub fn robot_zenoh_config(cfg: &crate::LinkConfig, role: crate::Role) -> Result<zenoh::Config> {
+    let mut zc = cfg
+        .zenoh_config(role)
+        .map_err(|e| StreamError::Config(e.to_string()))?;
+    if let Some(robot) = &cfg.robot {
+        robot.validate()?;
+        robot.auth.apply(&mut zc)?;
+    }
+    Ok(zc)
+}
+
+/// Counters of one episode.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StreamStats {
+    /// Steps taken.
+    pub steps: usize,
+    /// Steps whose action came after its tick (wall clock only).
+    pub missed_deadlines: usize,
+    /// Largest lateness past a tick, in wall seconds.
+    pub max_overrun: f64,
+    /// Odometry messages received.
+    pub odometry: u64,
+    /// Odometry payloads that failed to decode (ignored, counted).
+    pub bad_odometry: u64,
+    /// Zero commands sent by the safety paths.
+    pub zero_commands: u64,
+}
+
+#[derive(Default)]
+struct Latest {
+    odom: Option<Odometry>,
+    count: u64,
+    bad: u64,
+    at: Option<Instant>,
+    last_error: Option<String>,
+}
+
+type Shared = Arc<(Mutex<Latest>, Condvar)>;
+
+/// Publishes Twists with the rmw_zenoh attachment where needed.
+struct CmdSender {
+    session: zenoh::Session,
+    key: String,
+    rmw: bool,
+    gid: [u8; 16],
+    seq: Mutex<i64>,
+}
+
+impl CmdSender {
+    fn send(&self, t: &Twist) -> Result<()> {
+        let payload = ros2::encode_twist(t);
+        let mut put = self.session.put(&self.key, payload);
+        if self.rmw {
+            let mut seq = self.seq.lock().unwrap_or_else(|p| p.into_inner());
+            *seq += 1;
+            let stamp = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as i64)
+                .unwrap_or(0);
+            let att = RmwAttachment {
+                sequence_number: *seq,
+                source_timestamp: stamp,
+                source_gid: self.gid,
+            };
+            put = put.attachment(att.encode().to_vec());
+        }
+        put.wait()
+            .map_err(zerr(format!("publishing cmd_vel on `{}`", self.key)))
+    }
+}
+
+struct Watchdog {
+    last_step: Mutex<Instant>,
+    armed: AtomicBool,
+    fired: AtomicBool,
+    stop: AtomicBool,
+}
+
+/// A robot as a plant: see the module docs.
+pub struct StreamPlant {
+    spec: RobotSpec,
+    session: zenoh::Session,
+    sender: Arc<CmdSender>,
+    latest: Shared,
+    _sub: zenoh::pubsub::Subscriber<()>,
+    watchdog: Arc<Watchdog>,
+    dog_thread: Option<std::thread::JoinHandle<()>>,
+    stats: StreamStats,
+    t0: Option<Instant>,
+    tick: u64,
+    seen: u64,
+}
+
+impl StreamPlant {
+    /// Subscribes to the robot's odometry and prepares the command publisher
+    /// on an open session.
+    pub fn open(session: &zenoh::Session, spec: RobotSpec) -> Result<Self> {
+        let latest: Shared = Arc::new((Mutex::new(Latest::default()), Condvar::new()));
+        let l2 = latest.clone();
+        let sub = session
+            .declare_subscriber(&spec.odom_key)
+            .callback(move |sample| {
+                let decoded = ros2::decode_odometry(&sample.payload().to_bytes());
+                let (m, cv) = &*l2;
+                let mut g = m.lock().unwrap_or_else(|p| p.into_inner());
+                match decoded {
+                    Ok(o) => {
+                        g.odom = Some(o);
+                        g.count += 1;
+                        g.at = Some(Instant::now());
+                    }
+                    Err(e) => {
+                        g.bad += 1;
+                        g.last_error = Some(e.to_string());
+                    }
+                }
+                cv.notify_all();
+            })
+            .wait()
+            .map_err(zerr(format!(
+                "subscribing to odometry on `{}`",
+                spec.odom_key
+            )))?;
+        let sender = Arc::new(CmdSender {
+            session: session.clone(),
+            key: spec.cmd_key.clone(),
+            rmw: matches!(spec.style, KeyStyle::RmwZenoh { .. }),
+            gid: session.zid().to_le_bytes(),
+            seq: Mutex::new(0),
+        });
+        let watchdog = Arc::new(Watchdog {
+            last_step: Mutex::new(Instant::now()),
+            armed: AtomicBool::new(false),
+            fired: AtomicBool::new(false),
+            stop: AtomicBool::new(false),
+        });
+        let (dog, snd) = (watchdog.clone(), sender.clone());
+        let timeout = Duration::from_secs_f64(spec.config.state_timeout);
+        let dog_thread = std::thread::Builder::new()
+            .name("hetbo-robot-watchdog".into())
+            .spawn(move || {
+                while !dog.stop.load(Ordering::Acquire) {
+                    std::thread::sleep(Duration::from_millis(5).min(timeout / 4));
+                    if !dog.armed.load(Ordering::Acquire) {
+                        continue;
+                    }
+                    let last = *dog.last_step.lock().unwrap_or_else(|p| p.into_inner());
+                    if last.elapsed() > timeout {
+                        dog.armed.store(false, Ordering::Release);
+                        dog.fired.store(true, Ordering::Release);
+                        // Best effort: the error surfaces at the next step.
+                        let _ = snd.send(&Twist::zero());
+                    }
+                }
+            })
+            .map_err(|e| StreamError::Zenoh {
+                what: "starting the watchdog thread".into(),
+                message: e.to_string(),
+            })?;
+        Ok(Self {
+            spec,
+            session: session.clone(),
+            sender,
+            latest,
+            _sub: sub,
+            watchdog,
+            dog_thread: Some(dog_thread),
+            stats: StreamStats::default(),
+            t0: None,
+            tick: 0,
+            seen: 0,
+        })
+    }
+
+    /// The resolved configuration.
+    pub fn spec(&self) -> &RobotSpec {
+        &self.spec
+    }
+
+    /// Counters of the current (or last) episode.
+    pub fn stats(&self) -> &StreamStats {
+        &self.stats
+    }
+
+    /// Observation length: `[x, y, yaw, v, ω]`.
+    pub fn obs_dim(&self) -> usize {
+        5
+    }
+
+    /// Action length: `[v, ω]`.
+    pub fn action_dim(&self) -> usize {
+        2
+    }
+
+    /// Publishes a zero command (the robot stops) and disarms the watchdog.
+    pub fn stop(&mut self) -> Result<()> {
+        self.watchdog.armed.store(false, Ordering::Release);
+        self.stats.zero_commands += 1;
+        self.sender.send(&Twist::zero())
+    }
+
+    fn abort(&mut self, e: StreamError) -> StreamError {
+        match self.stop() {
+            Ok(()) => e,
+            Err(z) => StreamError::Zenoh {
+                what: format!("sending the zero command after: {e}"),
+                message: z.to_string(),
+            },
+        }
+    }
+
+    /// Starts an episode (reset query or wait-for-start) and returns the
+    /// first observation.
+    pub fn reset(&mut self) -> Result<Vec<f64>> {
+        self.watchdog.armed.store(false, Ordering::Release);
+        self.watchdog.fired.store(false, Ordering::Release);
+        self.stats = StreamStats::default();
+        let (start, timeout) = (
+            self.spec.config.start,
+            Duration::from_secs_f64(self.spec.config.start_timeout),
+        );
+        let obs = match start {
+            StartMode::Query => self.reset_by_query(timeout)?,
+            StartMode::Wait => self.wait_for_start(timeout)?,
+        };
+        let (m, _) = &*self.latest;
+        self.seen = m.lock().unwrap_or_else(|p| p.into_inner()).count;
+        self.t0 = Some(Instant::now());
+        self.tick = 0;
+        *self
+            .watchdog
+            .last_step
+            .lock()
+            .unwrap_or_else(|p| p.into_inner()) = Instant::now();
+        self.watchdog.armed.store(true, Ordering::Release);
+        Ok(obs)
+    }
+
+    fn reset_by_query(&mut self, timeout: Duration) -> Result<Vec<f64>> {
+        let key = self.spec.reset_key.clone();
+        let fail = |detail: String| StreamError::NoReset {
+            key: key.clone(),
+            timeout: timeout.as_secs_f64(),
+            detail,
+        };
+        let replies = self
+            .session
+            .get(&key)
+            .timeout(timeout)
+            .wait()
+            .map_err(|e| fail(format!("query failed: {e}")))?;
+        // The channel closes at the query's timeout; the margin is a backstop.
+        match replies.recv_timeout(timeout + Duration::from_millis(200)) {
+            Ok(Some(reply)) => match reply.result() {
+                Ok(sample) => {
+                    let o = ros2::decode_odometry(&sample.payload().to_bytes())
+                        .map_err(|e| fail(format!("reply is not an Odometry: {e}")))?;
+                    Ok(o.planar_state().to_vec())
+                }
+                Err(e) => Err(fail(format!(
+                    "error reply: {:?}",
+                    e.payload().try_to_string()
+                ))),
+            },
+            Ok(None) | Err(_) => Err(fail("no reply".into())),
+        }
+    }
+
+    fn wait_for_start(&mut self, timeout: Duration) -> Result<Vec<f64>> {
+        let rest = self.spec.config.rest_speed;
+        let start = Instant::now();
+        let (m, cv) = &*self.latest;
+        let mut g = m.lock().unwrap_or_else(|p| p.into_inner());
+        let first = g.count;
+        loop {
+            if g.count > first {
+                if let Some(o) = &g.odom {
+                    let s = o.planar_state();
+                    if s[3].abs() <= rest && s[4].abs() <= rest {
+                        return Ok(s.to_vec());
+                    }
+                }
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                return Err(StreamError::NoReset {
+                    key: self.spec.odom_key.clone(),
+                    timeout: timeout.as_secs_f64(),
+                    detail: if g.count > first {
+                        format!("odometry arrives but the robot is not at rest (|v|, |ω| > {rest})")
+                    } else {
+                        "no odometry arrived".into()
+                    },
+                });
+            }
+            g = cv
+                .wait_timeout(g, left)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
+        }
+    }
+
+    /// Publishes `action = [v, ω]` (clamped to the limits) and returns the
+    /// state at the next control tick. Any error has stopped the robot.
+    pub fn step(&mut self, action: &[f64]) -> Result<Vec<f64>> {
+        let step = self.stats.steps;
+        let Some(t0) = self.t0 else {
+            return Err(StreamError::NotReset);
+        };
+        if self.watchdog.fired.load(Ordering::Acquire) {
+            let e = StreamError::Stalled {
+                timeout: self.spec.config.state_timeout,
+            };
+            return Err(self.abort(e));
+        }
+        if action.len() != 2 || action.iter().any(|a| !a.is_finite()) {
+            let reason = if action.len() != 2 {
+                format!("expected 2 entries [v, omega], got {}", action.len())
+            } else {
+                "non-finite entry".into()
+            };
+            let e = StreamError::BadAction {
+                step,
+                action: action.to_vec(),
+                reason,
+            };
+            return Err(self.abort(e));
+        }
+        let cfg = self.spec.config.clone();
+        let v = action[0].clamp(-cfg.max_v, cfg.max_v);
+        let w = action[1].clamp(-cfg.max_omega, cfg.max_omega);
+        *self
+            .watchdog
+            .last_step
+            .lock()
+            .unwrap_or_else(|p| p.into_inner()) = Instant::now();
+        let before = {
+            let (m, _) = &*self.latest;
+            m.lock().unwrap_or_else(|p| p.into_inner()).count
+        };
+        if let Err(e) = self.sender.send(&Twist::planar(v, w)) {
+            return Err(self.abort(e));
+        }
+        self.stats.steps += 1;
+        let timeout = Duration::from_secs_f64(cfg.state_timeout);
+        let obs = match cfg.clock {
+            ClockMode::Lockstep => self.wait_newer(before, timeout),
+            ClockMode::Wall => {
+                let period = Duration::from_secs_f64(cfg.period / cfg.time_scale);
+                let now = Instant::now();
+                let this_tick = t0 + period.mul_f64(self.tick as f64);
+                // Lateness of this action against its own tick.
+                if self.tick > 0 && now > this_tick + period / 10 {
+                    self.stats.missed_deadlines += 1;
+                    let late = (now - this_tick).as_secs_f64();
+                    self.stats.max_overrun = self.stats.max_overrun.max(late);
+                    // Skip the ticks already gone instead of bunching commands.
+                    self.tick = ((now - t0).as_secs_f64() / period.as_secs_f64()).floor() as u64;
+                }
+                self.tick += 1;
+                let next = t0 + period.mul_f64(self.tick as f64);
+                std::thread::sleep(next.saturating_duration_since(Instant::now()));
+                self.latest_fresh(timeout)
+            }
+        };
+        match obs {
+            Ok(o) => {
+                *self
+                    .watchdog
+                    .last_step
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner()) = Instant::now();
+                Ok(o)
+            }
+            Err(e) => Err(self.abort(e)),
+        }
+    }
+
+    fn sync_stats(&mut self, g: &Latest) {
+        self.stats.odometry = g.count - self.seen.min(g.count);
+        self.stats.bad_odometry = g.bad;
+    }
+
+    fn wait_newer(&mut self, before: u64, timeout: Duration) -> Result<Vec<f64>> {
+        let start = Instant::now();
+        let latest = self.latest.clone();
+        let (m, cv) = &*latest;
+        let mut g = m.lock().unwrap_or_else(|p| p.into_inner());
+        loop {
+            if g.count > before {
+                if let Some(o) = &g.odom {
+                    let s = o.planar_state().to_vec();
+                    self.sync_stats(&g);
+                    return Ok(s);
+                }
+            }
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                self.sync_stats(&g);
+                return Err(StreamError::NoState {
+                    key: self.spec.odom_key.clone(),
+                    waited: start.elapsed().as_secs_f64(),
+                    timeout: timeout.as_secs_f64(),
+                });
+            }
+            g = cv
+                .wait_timeout(g, left)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
+        }
+    }
+
+    fn latest_fresh(&mut self, timeout: Duration) -> Result<Vec<f64>> {
+        let latest = self.latest.clone();
+        let (m, _) = &*latest;
+        let g = m.lock().unwrap_or_else(|p| p.into_inner());
+        self.sync_stats(&g);
+        let age = g.at.map(|t| t.elapsed());
+        match (&g.odom, age) {
+            (Some(o), Some(a)) if a <= timeout => Ok(o.planar_state().to_vec()),
+            _ => Err(StreamError::NoState {
+                key: self.spec.odom_key.clone(),
+                waited: age.map(|a| a.as_secs_f64()).unwrap_or(f64::INFINITY),
+                timeout: timeout.as_secs_f64(),
+            }),
+        }
+    }
+}
+
+impl Drop for StreamPlant {
+    fn drop(&mut self) {
+        // A plant that goes away leaves the robot stopped.
+        let _ = self.sender.send(&Twist::zero());
+        self.watchdog.stop.store(true, Ordering::Release);
+        if let Some(h) = self.dog_thread.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// What one streamed episode did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeTrace {
+    /// Observation after reset, then after each step.
+    pub obs: Vec<Vec<f64>>,
+    /// The actions sent.
+    pub actions: Vec<Vec<f64>>,
+    /// Counters.
+    pub stats: StreamStats,
+}
+
+/// Runs one episode of `steps` control periods: reset, then `controller`
+/// (e.g. an MPPI step) on each state and [`StreamPlant::step`]. A controller
+/// error stops the robot and aborts; at the end the robot is stopped.
+pub fn run_episode<F>(
+    plant: &mut StreamPlant,
+    steps: usize,
+    mut controller: F,
+) -> Result<EpisodeTrace>
+where
+    F: FnMut(&[f64]) -> std::result::Result<Vec<f64>, Box<dyn std::error::Error + Send + Sync>>,
+{
+    let mut obs = vec![plant.reset()?];
+    let mut actions = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let s = obs.last().cloned().unwrap_or_default();
+        let a = match controller(&s) {
+            Ok(a) => a,
+            Err(e) => {
+                let err = StreamError::Controller {
+                    step: k,
+                    message: e.to_string(),
+                };
+                return Err(plant.abort(err));
+            }
+        };
+        let next = plant.step(&a)?;
+        actions.push(a);
+        obs.push(next);
+    }
+    plant.stop()?;
+    Ok(EpisodeTrace {
+        obs,
+        actions,
+        stats: plant.stats().clone(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate() {
+        let spec = RobotConfig::default()
+            .validate()
+            .expect("defaults are valid");
+        assert_eq!(spec.cmd_key, "robot/cmd_vel");
+        assert_eq!(spec.odom_key, "robot/odom");
+        assert_eq!(spec.reset_key, "robot/hetbo/reset");
+    }
+
+    #[test]
+    fn rmw_keys() {
+        let c = RobotConfig::from_pubsub_toml(
+            "[robot]\nkeys = \"rmw\"\ndomain = 3\nnamespace = \"r1\"\n",
+        )
+        .expect("parses");
+        let spec = c.validate().expect("valid");
+        assert_eq!(
+            spec.cmd_key,
+            format!(
+                "3/r1/cmd_vel/{}/{}",
+                ros2::TWIST_DDS_TYPE,
+                ros2::TWIST_TYPE_HASH
+            )
+        );
+        assert_eq!(
+            spec.odom_key,
+            format!("3/r1/odom/{}/*", ros2::ODOMETRY_DDS_TYPE)
+        );
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let e =
+            RobotConfig::from_pubsub_toml("[robot]\nperiood = 0.1\n").expect_err("typo rejected");
+        assert!(e.to_string().contains("periood"), "{e}");
+        let c = RobotConfig::from_pubsub_toml("[robot]\nperiod = -1.0\n").expect("parses");
+        assert!(c
+            .validate()
+            .expect_err("negative")
+            .to_string()
+            .contains("period"));
+        let c = RobotConfig::from_pubsub_toml("[robot]\nkeys = \"dds\"\n").expect("parses");
+        assert!(c.validate().is_err());
+        let c = RobotConfig::from_pubsub_toml("[robot.auth]\nuser = \"a\"\n").expect("parses");
+        assert!(c
+            .validate()
+            .expect_err("no password")
+            .to_string()
+            .contains("password_env"));
+    }
+}
