@@ -31,6 +31,21 @@
 //!   positive definite gets a bounded jitter escalation (relative 1e-10 →
 //!   1e-4 of the mean diagonal, reported by [`Gp::jitter`]), then an error.
 //!
+//! ## For BO and acquisition maximisers
+//!
+//! * [`Gp`] is `Send + Sync` (it never holds a user feature map), so an
+//!   acquisition maximiser may evaluate it from rayon threads.
+//! * [`Gp::predict_with_grad`] gives μ, σ and ∇ₓμ, ∇ₓσ (SE/ARD/RQ), so
+//!   ∇UCB = ∇μ + κ∇σ; [`Gp::predict_latent_batch`] scores many candidates.
+//! * [`lbfgs::minimize`] is a bounded L-BFGS usable for acquisitions.
+//! * Keeping θ fixed after a first fit (the paper):
+//!   `Gp::fit(&data, &GpConfig::fixed(first.hyper().clone()))` costs one
+//!   Cholesky; warm-starting a refit: set `cfg.init = Some(prev.hyper().clone())`.
+//! * Speed: one LML + gradient costs a blocked Cholesky and inverse
+//!   (O(n³), through matrixmultiply's gemm) plus O(n²) kernel work; by
+//!   default hyperparameters are learnt on a seeded subset of at most 200
+//!   points ([`GpConfig::max_fit_points`]) and the posterior uses all points.
+//!
 //! ## Use
 //!
 //! ```
