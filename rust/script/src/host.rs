@@ -36,6 +36,7 @@ pub(crate) struct Inner {
     pub(crate) lua: Lua,
     pub(crate) prelude: Table,
     root: PathBuf,
+    pub(crate) limits: Limits,
     loaded: RefCell<HashMap<String, Value>>,
     loading: RefCell<Vec<String>>,
 }
@@ -444,6 +445,7 @@ impl Host {
             lua: lua.clone(),
             prelude,
             root: root.into(),
+            limits,
             loaded: RefCell::new(HashMap::new()),
             loading: RefCell::new(Vec::new()),
         });

@@ -93,13 +93,27 @@ impl Host {
             line: 0,
         };
         let r = convert::Reader::new(self, fallback.clone())?;
-        r.experiment(v, path)
+        let mut exp = r.experiment(v, path)?;
+        exp.task
+            .set_recipe(self.recipe(path, task::Source::Experiment));
+        Ok(exp)
     }
 
     /// Loads a task module file (which must `return task{…}`).
     pub fn load_task(&self, path: &Path) -> Result<Task> {
         let v = self.run_file(path)?;
-        self.task_from_value(v, path)
+        let mut t = self.task_from_value(v, path)?;
+        t.set_recipe(self.recipe(path, task::Source::TaskModule));
+        Ok(t)
+    }
+
+    fn recipe(&self, path: &Path, source: task::Source) -> task::Recipe {
+        task::Recipe::new(
+            self.root().to_path_buf(),
+            path.to_path_buf(),
+            source,
+            self.inner.limits,
+        )
     }
 
     /// Runs task-module source text as if it were the file `name`.
@@ -117,6 +131,19 @@ impl Host {
         };
         let r = convert::Reader::new(self, fallback)?;
         r.experiment(v, Path::new(name))
+    }
+
+    pub(crate) fn task_from_value_pub(&self, v: Value, path: &Path) -> Result<Task> {
+        self.task_from_value(v, path)
+    }
+
+    pub(crate) fn load_experiment_unreplicated(&self, path: &Path) -> Result<Experiment> {
+        let v = self.run_file(path)?;
+        let fallback = Origin {
+            file: path.to_path_buf(),
+            line: 0,
+        };
+        convert::Reader::new(self, fallback)?.experiment(v, path)
     }
 
     fn task_from_value(&self, v: Value, path: &Path) -> Result<Task> {

@@ -6,7 +6,66 @@ use crate::host::{runtime_error, Host};
 use crate::spec::{Objective, TaskSpec};
 use hetbo_mppi::{BoxError, Cost, CostBatch};
 use mlua::{Function, LightUserData, Value};
+use std::cell::RefCell;
+use std::collections::HashMap;
 use std::ffi::c_void;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+/// What a task was loaded from, so that worker threads can load their own
+/// copy (Lua states cannot move between threads).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Source {
+    TaskModule,
+    Experiment,
+}
+
+/// How to load a replica of a task in another thread.
+#[derive(Debug)]
+pub(crate) struct Recipe {
+    id: u64,
+    root: PathBuf,
+    path: PathBuf,
+    source: Source,
+    limits: crate::Limits,
+}
+
+static NEXT_RECIPE: AtomicU64 = AtomicU64::new(1);
+
+impl Recipe {
+    pub(crate) fn new(root: PathBuf, path: PathBuf, source: Source, limits: crate::Limits) -> Self {
+        Self {
+            id: NEXT_RECIPE.fetch_add(1, Ordering::Relaxed),
+            root,
+            path,
+            source,
+            limits,
+        }
+    }
+
+    fn load(&self) -> Result<Task> {
+        let host = Host::with_limits(self.root.clone(), self.limits)?;
+        match self.source {
+            Source::TaskModule => {
+                let v = host.run_file(&self.path)?;
+                host.task_from_value_pub(v, &self.path)
+            }
+            Source::Experiment => Ok(host
+                .load_experiment_unreplicated(&self.path)?
+                .task()
+                .clone()),
+        }
+    }
+}
+
+thread_local! {
+    /// Replicas of tasks loaded in this (worker) thread, by recipe id.
+    static REPLICAS: RefCell<HashMap<u64, Task>> = RefCell::new(HashMap::new());
+}
+
+/// Batches smaller than this many states are evaluated on the calling thread.
+const PARALLEL_MIN: usize = 8192;
 
 /// A user function with its name and definition site, for messages.
 #[derive(Clone)]
@@ -72,6 +131,7 @@ pub struct Task {
     terminal: Option<(UserFn, Function)>,
     done: Option<UserFn>,
     call: Function,
+    recipe: Option<Arc<Recipe>>,
 }
 
 impl std::fmt::Debug for Task {
@@ -115,7 +175,54 @@ impl Task {
             terminal,
             done,
             call,
+            recipe: None,
         })
+    }
+
+    /// Lets large batches run in parallel on replicas loaded from `recipe`.
+    pub(crate) fn set_recipe(&mut self, recipe: Recipe) {
+        self.recipe = Some(Arc::new(recipe));
+    }
+
+    /// Splits the batch by rollouts over rayon's threads; each thread
+    /// evaluates its part on its own replica of the task (loaded once per
+    /// thread). Costs must be pure functions of (s, a, t) for this to equal
+    /// the serial result, as the docs require.
+    fn running_parallel(
+        &self,
+        recipe: &Arc<Recipe>,
+        b: &CostBatch<'_>,
+        out: &mut [f64],
+    ) -> Result<()> {
+        use rayon::prelude::*;
+        let threads = rayon::current_num_threads().max(1);
+        let rows = b.rollouts.div_ceil(threads).max(1);
+        let (h, no, nu) = (b.horizon, b.obs_dim, b.action_dim);
+        out.par_chunks_mut(rows * h)
+            .enumerate()
+            .try_for_each(|(ci, o)| {
+                let r0 = ci * rows;
+                let m = o.len() / h;
+                let sub = CostBatch {
+                    obs: &b.obs[r0 * h * no..(r0 + m) * h * no],
+                    actions: &b.actions[r0 * h * nu..(r0 + m) * h * nu],
+                    rollouts: m,
+                    horizon: h,
+                    obs_dim: no,
+                    action_dim: nu,
+                };
+                REPLICAS.with(|cell| {
+                    let mut map = cell.borrow_mut();
+                    if !map.contains_key(&recipe.id) {
+                        let t = recipe.load()?;
+                        map.insert(recipe.id, t);
+                    }
+                    match map.get(&recipe.id) {
+                        Some(t) => t.running_serial(&sub, o),
+                        None => Err(ScriptError::Host("task replica vanished".into())),
+                    }
+                })
+            })
     }
 
     /// The task's validated description.
@@ -246,6 +353,21 @@ impl Task {
     }
 
     fn running_batch(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
+        let n = b.rollouts * b.horizon;
+        if let Some(r) = &self.recipe {
+            if n >= PARALLEL_MIN && b.rollouts > 1 && rayon::current_num_threads() > 1 {
+                self.check_len("batch observation length", self.spec.obs_dim, b.obs_dim)?;
+                self.check_len("batch action length", self.spec.action_dim, b.action_dim)?;
+                self.check_len("batch observations", n * b.obs_dim, b.obs.len())?;
+                self.check_len("batch actions", n * b.action_dim, b.actions.len())?;
+                self.check_len("running cost output", n, out.len())?;
+                return self.running_parallel(r, b, out);
+            }
+        }
+        self.running_serial(b, out)
+    }
+
+    fn running_serial(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
         let n = b.rollouts * b.horizon;
         self.check_len("batch observation length", self.spec.obs_dim, b.obs_dim)?;
         self.check_len("batch action length", self.spec.action_dim, b.action_dim)?;

@@ -179,7 +179,8 @@ fn lua_pendulum_cost_equals_rust_cost() {
         let c = s[0].cos() - 1.0;
         50.0 * c * c + s[1] * s[1] - 4000.0
     });
-    let (m, h) = (16, 10);
+    // 10 240 states: large enough for the parallel path (per-thread replicas).
+    let (m, h) = (1024, 10);
     let obs = pseudo(m * h * 2, 3);
     let act = pseudo(m * h, 4);
     let b = CostBatch {
@@ -214,4 +215,50 @@ fn mppi_step_runs_with_a_lua_cost() {
     let dynamics = ModelDynamics(Builtin::from_name("pendulum").unwrap());
     let a = c.step(&[PI, 0.0], &dynamics, exp.task()).unwrap();
     assert!(a[0].abs() <= 2.0);
+}
+
+#[test]
+fn parallel_batch_reports_errors_with_location() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("tasks")).unwrap();
+    let path = dir.path().join("tasks/picky.lua");
+    std::fs::write(
+        &path,
+        "return task{ name = \"picky\", obs_dim = 2, action_dim = 1, action_bounds = {-1, 1},\n  cost = function(s, a, t)\n    if s[1] > 2.999 then return nil end\n    return s[1]\n  end }\n",
+    )
+    .unwrap();
+    let t = hetbo_script::Host::new(dir.path())
+        .unwrap()
+        .load_task(&path)
+        .unwrap();
+    let (m, h) = (1024, 10);
+    let mut obs = vec![0.5; m * h * 2];
+    let act = vec![0.0; m * h];
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = vec![0.0; m * h];
+    t.running(&b, &mut out).unwrap();
+    assert!(out.iter().all(|&c| c == 0.5));
+    let k = 900 * h + 3; // rollout 900, step 3: in the second half of the batch
+    obs[2 * k] = 3.0;
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let e = t.running(&b, &mut out).unwrap_err().to_string();
+    assert!(
+        e.contains("picky.lua:2: in function `cost`: returned nil"),
+        "{e}"
+    );
+    assert!(e.contains("at s = {3, 0.5}, a = {0}, t = 3"), "{e}");
 }
