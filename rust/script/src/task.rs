@@ -213,14 +213,11 @@ impl Task {
                 };
                 REPLICAS.with(|cell| {
                     let mut map = cell.borrow_mut();
-                    if !map.contains_key(&recipe.id) {
-                        let t = recipe.load()?;
-                        map.insert(recipe.id, t);
-                    }
-                    match map.get(&recipe.id) {
-                        Some(t) => t.running_serial(&sub, o),
-                        None => Err(ScriptError::Host("task replica vanished".into())),
-                    }
+                    let t = match map.entry(recipe.id) {
+                        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                        std::collections::hash_map::Entry::Vacant(e) => e.insert(recipe.load()?),
+                    };
+                    t.running_serial(&sub, o)
                 })
             })
     }
