@@ -20,6 +20,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Validate experiment and task scripts without running anything.
+    Check(cmd::check::Args),
     /// Run one MPPI episode on a built-in model, in-process.
     Episode(cmd::episode::Args),
 }
@@ -27,6 +29,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Check(a) => cmd::check::run(a),
         Command::Episode(a) => cmd::episode::run(a),
     };
     match result {

@@ -1,0 +1,41 @@
+//! `hetbo check`: validate experiment and task scripts without starting anything.
+
+use anyhow::Result;
+use std::path::PathBuf;
+
+/// Flags of `hetbo check`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scripts to check (experiments under scripts/experiments, or task modules).
+    #[arg(required = true)]
+    pub scripts: Vec<PathBuf>,
+    /// Print only errors.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Runs the subcommand: loads each script (syntax, types, unknown keys) and
+/// evaluates its cost on a sample state. Fails if any script fails.
+pub fn run(a: Args) -> Result<()> {
+    let mut failed = 0;
+    for path in &a.scripts {
+        match hetbo_script::check_script(path) {
+            Ok(report) => {
+                if !a.quiet {
+                    println!("ok   {} ({} `{}`)", path.display(), report.kind, report.name);
+                    for line in &report.summary {
+                        println!("     {line}");
+                    }
+                }
+            }
+            Err(e) => {
+                failed += 1;
+                eprintln!("FAIL {}: {e}", path.display());
+            }
+        }
+    }
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} script(s) failed the check", a.scripts.len());
+    }
+    Ok(())
+}
