@@ -1,0 +1,239 @@
+//! # hetbo-integration
+//!
+//! Harness of the cross-process tests in `tests/tests/`: the hetbo runtime
+//! (this process, `hetbo-link`'s client) against the Python bridges of
+//! `scripts/sim/` started as child processes, over Zenoh on
+//! `tcp/127.0.0.1:<free port>`. It implements no equation of the paper; it
+//! checks that MPPI's rollouts (§III-B, eq. 1–2) and Algorithm 2's episodes
+//! reach MuJoCo and FMU physics intact.
+//!
+//! The bridges need the venv made by `scripts/setup_venv.sh` and the FMUs
+//! made by `scripts/build_fmu.sh`. Without them a test skips with a message —
+//! unless `CI=true`, where a missing venv or FMU is a failure.
+
+#![warn(missing_docs)]
+
+use hetbo_link::{open_session, wait_for, LinkConfig, PlantClient, Role, SimAddress};
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// Errors of the harness.
+#[derive(Debug, thiserror::Error)]
+pub enum HarnessError {
+    /// A bridge process could not be started or did not become ready.
+    #[error("bridge {cmd}: {reason}\n--- bridge stderr ---\n{stderr}")]
+    Bridge {
+        /// The command line.
+        cmd: String,
+        /// What went wrong.
+        reason: String,
+        /// What the bridge wrote to stderr.
+        stderr: String,
+    },
+    /// The link failed.
+    #[error(transparent)]
+    Link(#[from] hetbo_link::LinkError),
+    /// Local I/O.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: String,
+        /// The error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Result alias of the harness.
+pub type Result<T, E = HarnessError> = std::result::Result<T, E>;
+
+/// How long a bridge may take to import MuJoCo/fmpy and declare its keys.
+pub const READY_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// The repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+}
+
+fn in_ci() -> bool {
+    std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false)
+}
+
+/// The venv's Python, or `None` (with a message) when the test should skip.
+///
+/// Panics under `CI=true` when the venv is missing: CI must never pass by skipping.
+pub fn venv_python() -> Option<PathBuf> {
+    let py = repo_root().join(".venv/bin/python");
+    if py.exists() {
+        return Some(py);
+    }
+    if in_ci() {
+        panic!("CI=true but {} is missing: run scripts/setup_venv.sh before the tests", py.display());
+    }
+    eprintln!("SKIPPED: {} is missing — run scripts/setup_venv.sh to run the bridge tests", py.display());
+    None
+}
+
+/// An FMU of `models/fmu/`, or `None` (with a message) when it is not built.
+/// Panics under `CI=true` when it is missing.
+pub fn fmu(name: &str) -> Option<PathBuf> {
+    let p = repo_root().join("models/fmu").join(format!("{name}.fmu"));
+    if p.exists() {
+        return Some(p);
+    }
+    if in_ci() {
+        panic!("CI=true but {} is missing: run scripts/build_fmu.sh before the tests", p.display());
+    }
+    eprintln!("SKIPPED: {} is missing — run scripts/build_fmu.sh", p.display());
+    None
+}
+
+/// A free loopback TCP port (bound and released; the race is harmless for tests).
+pub fn free_port() -> Result<u16> {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(|source| HarnessError::Io { what: "bind 127.0.0.1:0".into(), source })?;
+    l.local_addr().map(|a| a.port()).map_err(|source| HarnessError::Io { what: "local_addr".into(), source })
+}
+
+/// The runtime side: a session listening on its own free loopback port.
+pub struct Runtime {
+    /// Link configuration (built-in pubsub.toml, this runtime's endpoint).
+    pub cfg: LinkConfig,
+    /// The runtime's session.
+    pub session: zenoh::Session,
+    /// `tcp/127.0.0.1:<port>` the bridges connect to.
+    pub endpoint: String,
+}
+
+impl Runtime {
+    /// Opens the session on a free port.
+    pub fn new() -> Result<Self> {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let cfg = LinkConfig::builtin().with_endpoints(Role::Runtime, std::slice::from_ref(&endpoint), &[])?;
+        let session = open_session(&cfg, Role::Runtime)?;
+        Ok(Self { cfg, session, endpoint })
+    }
+
+    /// Starts `scripts/sim/<script>` connected to this runtime and binds a client to it.
+    pub fn bridge(&self, python: &Path, script: &str, args: &[&str]) -> Result<(Bridge, PlantClient)> {
+        let b = Bridge::spawn(python, script, args, &self.endpoint)?;
+        let client = self.bind(&b)?;
+        Ok((b, client))
+    }
+
+    /// Waits for the bridge's liveliness token, then connects a [`PlantClient`].
+    pub fn bind(&self, b: &Bridge) -> Result<PlantClient> {
+        let a = wait_for(&self.session, &self.cfg, &b.address.name, Some(&b.address.instance), Duration::from_secs(30))?;
+        Ok(PlantClient::connect(&self.session, &self.cfg, &a)?)
+    }
+}
+
+/// A bridge child process; killed when dropped.
+pub struct Bridge {
+    child: Child,
+    /// Name and instance it serves.
+    pub address: SimAddress,
+    /// Its ready line (JSON).
+    pub ready: serde_json::Value,
+    stderr: Arc<Mutex<String>>,
+}
+
+impl Bridge {
+    /// Spawns `python scripts/sim/<script> <args> --connect <endpoint> --listen=`
+    /// and waits (at most [`READY_TIMEOUT`]) for its ready line.
+    pub fn spawn(python: &Path, script: &str, args: &[&str], endpoint: &str) -> Result<Self> {
+        let path = format!("scripts/sim/{script}");
+        let mut all: Vec<&str> = args.to_vec();
+        all.extend(["--connect", endpoint, "--listen="]);
+        let b = Self::spawn_raw(python, &path, &all)?;
+        if b.address.name.is_empty() || b.address.instance.is_empty() {
+            return Err(HarnessError::Bridge {
+                cmd: path,
+                reason: format!("ready line {} lacks name/instance", b.ready),
+                stderr: b.stderr(),
+            });
+        }
+        Ok(b)
+    }
+
+    /// Spawns `python <script> <args>` (script relative to the repository
+    /// root) and waits (at most [`READY_TIMEOUT`]) for a JSON ready line.
+    pub fn spawn_raw(python: &Path, script: &str, args: &[&str]) -> Result<Self> {
+        let root = repo_root();
+        let path = root.join(script);
+        let cmd_line = format!("{} {} {}", python.display(), path.display(), args.join(" "));
+        let mut child = Command::new(python)
+            .arg(&path)
+            .args(args)
+            .current_dir(&root)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| HarnessError::Bridge { cmd: cmd_line.clone(), reason: e.to_string(), stderr: String::new() })?;
+        let stderr = Arc::new(Mutex::new(String::new()));
+        if let Some(mut err) = child.stderr.take() {
+            let buf = stderr.clone();
+            std::thread::spawn(move || {
+                let mut chunk = [0u8; 4096];
+                while let Ok(n) = err.read(&mut chunk) {
+                    if n == 0 {
+                        break;
+                    }
+                    if let Ok(mut b) = buf.lock() {
+                        b.push_str(&String::from_utf8_lossy(&chunk[..n]));
+                    }
+                }
+            });
+        }
+        let (tx, rx) = mpsc::channel();
+        if let Some(out) = child.stdout.take() {
+            std::thread::spawn(move || {
+                let mut lines = BufReader::new(out).lines();
+                if let Some(Ok(l)) = lines.next() {
+                    let _ = tx.send(l);
+                }
+                // Keep draining so the bridge never blocks on a full pipe.
+                for _ in lines {}
+            });
+        }
+        let fail = |child: &mut Child, reason: String, stderr: &Arc<Mutex<String>>| {
+            let _ = child.kill();
+            let _ = child.wait();
+            std::thread::sleep(Duration::from_millis(100));
+            let s = stderr.lock().map(|s| s.clone()).unwrap_or_default();
+            HarnessError::Bridge { cmd: cmd_line.clone(), reason, stderr: s }
+        };
+        let line = match rx.recv_timeout(READY_TIMEOUT) {
+            Ok(l) => l,
+            Err(_) => return Err(fail(&mut child, format!("no ready line within {READY_TIMEOUT:?}"), &stderr)),
+        };
+        let ready: serde_json::Value = match serde_json::from_str(&line) {
+            Ok(v) => v,
+            Err(e) => return Err(fail(&mut child, format!("ready line {line:?} is not JSON: {e}"), &stderr)),
+        };
+        let field = |k: &str| ready[k].as_str().unwrap_or_default().to_string();
+        let address = SimAddress { name: field("name"), instance: field("instance") };
+        Ok(Self { child, address, ready, stderr })
+    }
+
+    /// Kills the bridge at once (SIGKILL), as a crash would.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// What the bridge wrote to stderr so far.
+    pub fn stderr(&self) -> String {
+        self.stderr.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
