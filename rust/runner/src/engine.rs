@@ -431,14 +431,12 @@ fn coordinate(
             while r.batch.is_none() && r.next_iter < spec.iterations {
                 let iter = r.next_iter;
                 let q = points_at(spec, iter);
-                let xs = match (&spec.start, iter) {
-                    (Some(s), 0) => vec![s.clone()],
-                    _ => r.tuner.ask(q).map_err(|reason| RunnerError::Tuner {
-                        method: r.method.clone(),
-                        seed: r.seed,
-                        reason,
-                    })?,
-                };
+                // The tuner hands out the start point first (hetbo-opt's contract).
+                let xs = r.tuner.ask(q).map_err(|reason| RunnerError::Tuner {
+                    method: r.method.clone(),
+                    seed: r.seed,
+                    reason,
+                })?;
                 if xs.len() != q || xs.iter().any(|x| x.len() != spec.dims.len()) {
                     return Err(RunnerError::Tuner {
                         method: r.method.clone(),
@@ -630,9 +628,13 @@ mod tests {
     /// Deterministic toy tuner: x = frac(seed·φ + Σy) — depends on what it was told.
     struct Toy {
         state: f64,
+        start: Option<Vec<f64>>,
     }
     impl Proposer for Toy {
         fn ask(&mut self, q: usize) -> std::result::Result<Vec<Vec<f64>>, String> {
+            if let Some(s) = self.start.take() {
+                return Ok(vec![s]);
+            }
             Ok((0..q)
                 .map(|i| vec![(self.state + 0.618 * (i as f64 + 1.0)).fract()])
                 .collect())
@@ -647,6 +649,7 @@ mod tests {
         fn make(&self, _m: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, String> {
             Ok(Box::new(Toy {
                 state: (seed % 1000) as f64 / 1000.0,
+                start: Some(vec![0.9]),
             }))
         }
     }
@@ -711,6 +714,8 @@ mod tests {
             start: Some(vec![0.9]),
             plant: "toy".into(),
             kind: "run".into(),
+            noise_degree: 4,
+            grid_points: None,
         }
     }
 

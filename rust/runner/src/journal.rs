@@ -57,6 +57,16 @@ pub struct RunSpec {
     pub plant: String,
     /// Kind of run: `run` or `grid`.
     pub kind: String,
+    /// Polynomial degree of the noise features of the figures' hetero GP.
+    #[serde(default = "default_degree")]
+    pub noise_degree: usize,
+    /// Grid points per dimension (`hetbo grid --points`).
+    #[serde(default)]
+    pub grid_points: Option<usize>,
+}
+
+fn default_degree() -> usize {
+    4
 }
 
 /// One finished episode.
@@ -304,6 +314,8 @@ mod tests {
             start: None,
             plant: "pendulum".into(),
             kind: "run".into(),
+            noise_degree: 4,
+            grid_points: None,
         }
     }
 

@@ -14,11 +14,16 @@
 
 #![warn(missing_docs)]
 
+pub mod app;
+mod bo;
 pub mod engine;
 pub mod error;
 pub mod files;
 pub mod journal;
+pub mod live;
+pub mod plots;
 pub mod progress;
+pub mod report;
 pub mod results;
 pub mod seeds;
 

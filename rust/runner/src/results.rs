@@ -360,6 +360,8 @@ mod tests {
             start: None,
             plant: "p".into(),
             kind: "run".into(),
+            noise_degree: 4,
+            grid_points: None,
         }
     }
 

@@ -1,0 +1,75 @@
+//! `hetbo grid`: grid search with repeated episodes — the best setting
+//! (Table II's last columns) and the spread per point (the
+//! heteroscedasticity), saved for `hetbo fit` and `noise = prior(...)`.
+
+use anyhow::Result;
+use hetbo_runner::app::{self, RunOptions};
+use std::path::PathBuf;
+
+/// Flags of `hetbo grid`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Experiment script.
+    pub experiment: PathBuf,
+    /// Points per dimension (default: the experiment's grid{…}, else 10).
+    #[arg(long)]
+    pub points: Option<usize>,
+    /// Episodes per grid point (default: the experiment's `episodes`).
+    #[arg(long)]
+    pub repeats: Option<usize>,
+    /// Run directory (default results/<experiment>-grid-<time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Parallel workers.
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// JSON progress and result.
+    #[arg(long)]
+    pub json: bool,
+    /// Plain progress lines even on a terminal.
+    #[arg(long)]
+    pub plain: bool,
+    /// Zenoh configuration.
+    #[arg(long)]
+    pub pubsub: Option<PathBuf>,
+    /// Runtime listen endpoints.
+    #[arg(long)]
+    pub listen: Vec<String>,
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> Result<()> {
+    let o = RunOptions {
+        experiment: a.experiment.clone(),
+        episodes: a.repeats,
+        out: a.out.clone(),
+        workers: a.workers,
+        batch: 1,
+        progress: Some(super::run::mode(a.json, a.plain)),
+        pubsub: a.pubsub.clone(),
+        listen: a.listen.clone(),
+        grid_points: a.points,
+        ..Default::default()
+    };
+    let r = app::run(&o, "grid")?;
+    super::run::print_report(&r, a.json);
+    if !a.json {
+        let pts = std::fs::read_to_string(r.dir.join("grid_points.csv")).unwrap_or_default();
+        let mut rows: Vec<Vec<f64>> = pts.lines().skip(1).map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect()).collect();
+        let d = r.dims.len();
+        rows.retain(|row| row.len() == d + 5);
+        if !rows.is_empty() {
+            let stds: Vec<f64> = rows.iter().map(|row| row[d + 2]).collect();
+            let (lo, hi) = stds.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| (a.min(s), b.max(s)));
+            println!("per-point spread of one episode's return (std): {lo:.2} … {hi:.2} over {} points", rows.len());
+            rows.sort_by(|a, b| b[d + 1].total_cmp(&a[d + 1]));
+            println!("top points ({}, n, mean, std):", r.dims.join(", "));
+            for row in rows.iter().take(5) {
+                let xs: Vec<String> = row[..d].iter().map(|v| format!("{v:.4}")).collect();
+                println!("  {}  n={} mean={:.2} std={:.2}", xs.join(", "), row[d], row[d + 1], row[d + 2]);
+            }
+        }
+        println!("data for `hetbo fit` / noise = prior(...): {}", r.dir.join("grid_episodes.csv").display());
+    }
+    Ok(())
+}

@@ -1,0 +1,42 @@
+//! `hetbo resume`: continue a killed run from its journal.
+
+use anyhow::Result;
+use hetbo_runner::app::{self, RunOptions};
+use std::path::PathBuf;
+
+/// Flags of `hetbo resume`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The run directory (holding journal.jsonl).
+    pub dir: PathBuf,
+    /// Parallel workers (default as for `hetbo run`); results do not depend on it.
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// JSON progress and result.
+    #[arg(long)]
+    pub json: bool,
+    /// Plain progress lines even on a terminal.
+    #[arg(long)]
+    pub plain: bool,
+    /// Zenoh configuration.
+    #[arg(long)]
+    pub pubsub: Option<PathBuf>,
+    /// Runtime listen endpoints.
+    #[arg(long)]
+    pub listen: Vec<String>,
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> Result<()> {
+    let o = RunOptions {
+        workers: a.workers,
+        progress: Some(super::run::mode(a.json, a.plain)),
+        pubsub: a.pubsub.clone(),
+        listen: a.listen.clone(),
+        batch: 1,
+        ..Default::default()
+    };
+    let r = app::resume(&a.dir, &o)?;
+    super::run::print_report(&r, a.json);
+    Ok(())
+}

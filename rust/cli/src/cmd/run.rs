@@ -1,0 +1,128 @@
+//! `hetbo run`: tune an experiment's MPPI controller (the paper's Algorithm 2).
+
+use anyhow::Result;
+use hetbo_runner::app::{self, RunOptions, RunReport};
+use hetbo_runner::progress::Mode;
+use std::path::PathBuf;
+
+/// Flags of `hetbo run`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Experiment script (scripts/experiments/*.lua).
+    pub experiment: PathBuf,
+    /// Methods to compare: hetero, homo, cmaes, random, grid or the
+    /// experiment's method names (repeat or comma-separate). Default: the experiment's.
+    #[arg(long = "method", value_delimiter = ',')]
+    pub methods: Vec<String>,
+    /// Independent seeds per method (default: the experiment's `trials`).
+    #[arg(long)]
+    pub seeds: Option<usize>,
+    /// Iterations per seed (default: the experiment's `iterations`).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Episodes per evaluated point, n_r (default: the experiment's `episodes`).
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Run directory (default results/<experiment>-<time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Parallel workers: embedded simulators, or external ones found by
+    /// liveliness (default: 2 embedded, or every one announced).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Points proposed per iteration (kriging believer for BO).
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Progress as JSON lines on stdout, and the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Plain progress lines even on a terminal.
+    #[arg(long)]
+    pub plain: bool,
+    /// Zenoh configuration (default ./pubsub.toml, else the built-in one).
+    #[arg(long)]
+    pub pubsub: Option<PathBuf>,
+    /// Endpoints the runtime listens on for external simulators (replaces pubsub.toml's).
+    #[arg(long)]
+    pub listen: Vec<String>,
+}
+
+impl Args {
+    /// The runner's options.
+    pub fn options(&self) -> RunOptions {
+        RunOptions {
+            experiment: self.experiment.clone(),
+            methods: self.methods.clone(),
+            seeds: self.seeds,
+            iterations: self.iterations,
+            episodes: self.episodes,
+            out: self.out.clone(),
+            workers: self.workers,
+            batch: self.batch,
+            progress: Some(mode(self.json, self.plain)),
+            pubsub: self.pubsub.clone(),
+            listen: self.listen.clone(),
+            grid_points: None,
+        }
+    }
+}
+
+/// Progress mode from the flags.
+pub fn mode(json: bool, plain: bool) -> Mode {
+    if json {
+        Mode::Json
+    } else if plain {
+        Mode::Plain
+    } else {
+        Mode::Auto
+    }
+}
+
+/// Prints the outcome of a run, resume or plot.
+pub fn print_report(r: &RunReport, json: bool) {
+    if json {
+        let v = serde_json::json!({
+            "event": "finished",
+            "dir": r.dir,
+            "summary": r.summary,
+            "plots": r.plots,
+            "notes": r.notes,
+            "episodes_run": r.ran,
+            "workers_lost": r.lost,
+            "wall_s": r.wall_s,
+        });
+        println!("{v}");
+        return;
+    }
+    let s = &r.summary;
+    println!("{} ({} episodes, {} run now in {:.1} s{})", s.experiment, s.episodes, r.ran, r.wall_s, if r.lost > 0 { format!(", {} worker(s) lost", r.lost) } else { String::new() });
+    for m in &s.methods {
+        println!("  {:<12} best y over {} seed(s): mean {:.2} ± {:.2} (std)", m.method, m.seeds.len(), m.mean_best_y, m.std_best_y);
+    }
+    if let Some(b) = &s.best {
+        let xs: Vec<String> = r.dims.iter().zip(&b.x).map(|(n, v)| format!("{} = {v:.4}", pretty(n))).collect();
+        println!("best: {} ({} seed {}), y = {:.2} (episode std {:.2})", xs.join(", "), b.method, b.seed, b.y, b.std);
+    }
+    println!("results: {}", r.dir.display());
+    for p in r.plots.iter().filter(|p| p.extension().is_some_and(|e| e == "png")) {
+        println!("  plot: {}", p.display());
+    }
+    for n in &r.notes {
+        println!("  note: {n}");
+    }
+}
+
+fn pretty(n: &str) -> &str {
+    match n {
+        "lambda" => "λ",
+        "sigma" => "σ_ε",
+        o => o,
+    }
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> Result<()> {
+    let r = app::run(&a.options(), "run")?;
+    print_report(&r, a.json);
+    Ok(())
+}

@@ -1,0 +1,461 @@
+//! The subcommands' logic: `run`, `resume`, `grid` and `plot`, so the
+//! binary only parses flags and prints.
+
+use crate::engine::{self, execute};
+use crate::error::{Result, RunnerError};
+use crate::journal::{self, EpisodeRecord, Journal, RunSpec};
+use crate::live::{self, HostLoader, MppiWorkers, Plants, SpecTuners, TaskHost};
+use crate::progress::{Mode, Progress};
+use crate::results::{self, Summary};
+use crate::seeds::fnv1a;
+use hetbo_link::LinkConfig;
+use hetbo_mppi::Cost;
+use hetbo_script::spec::{CmaesSpec, ExperimentSpec, Method, NoiseSpec, TunerSpec};
+use std::path::{Path, PathBuf};
+
+struct ScriptHost(hetbo_script::Experiment);
+
+impl TaskHost for ScriptHost {
+    fn spec(&self) -> &ExperimentSpec {
+        &self.0.spec
+    }
+    fn cost(&self) -> &dyn Cost {
+        self.0.task()
+    }
+    fn reward(&self, obs: &[f64], action: &[f64], t: usize) -> std::result::Result<f64, String> {
+        self.0
+            .task()
+            .reward(obs, action, t)
+            .map_err(|e| e.to_string())
+    }
+    fn done(&self, obs: &[f64]) -> std::result::Result<bool, String> {
+        self.0.task().done(obs).map_err(|e| e.to_string())
+    }
+}
+
+/// Loads an experiment script (on the calling thread).
+pub fn load(path: &Path) -> std::result::Result<hetbo_script::Experiment, String> {
+    hetbo_script::load_experiment(path).map_err(|e| e.to_string())
+}
+
+/// Options of `hetbo run` and `hetbo grid`.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// The experiment script.
+    pub experiment: PathBuf,
+    /// Methods (aliases hetero, homo, cmaes, random, grid, or the
+    /// experiment's method names); empty = the experiment's own.
+    pub methods: Vec<String>,
+    /// Seeds per method; `None` = the experiment's `trials`.
+    pub seeds: Option<usize>,
+    /// Iterations override.
+    pub iterations: Option<usize>,
+    /// Episodes per point override (n_r; `hetbo grid --repeats`).
+    pub episodes: Option<usize>,
+    /// Run directory; `None` = `results/<name>-<time>`.
+    pub out: Option<PathBuf>,
+    /// Workers; `None` = 2 embedded or every external simulator announced.
+    pub workers: Option<usize>,
+    /// Points per iteration.
+    pub batch: usize,
+    /// Progress display.
+    pub progress: Option<Mode>,
+    /// `pubsub.toml` to use instead of the default.
+    pub pubsub: Option<PathBuf>,
+    /// Runtime listen endpoints override (external simulators).
+    pub listen: Vec<String>,
+    /// Grid points per dimension (`hetbo grid`).
+    pub grid_points: Option<usize>,
+}
+
+/// What a finished run reports.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// The summary written.
+    pub summary: Summary,
+    /// Figures written.
+    pub plots: Vec<PathBuf>,
+    /// Notes on figures that could not be drawn.
+    pub notes: Vec<String>,
+    /// Episodes run in this session.
+    pub ran: usize,
+    /// Worker losses.
+    pub lost: usize,
+    /// Dimension names.
+    pub dims: Vec<String>,
+    /// Wall time of this session (s).
+    pub wall_s: f64,
+}
+
+/// Resolves method names against the experiment. Aliases: `hetero` (the
+/// experiment's heteroscedastic BO), `homo` (its homoscedastic BO, else the
+/// hetero settings with constant noise), `cmaes` (paper: population 2),
+/// `random`, `grid`.
+pub fn resolve_methods(
+    spec: &ExperimentSpec,
+    names: &[String],
+) -> std::result::Result<Vec<Method>, String> {
+    if names.is_empty() {
+        return Ok(spec.methods.clone());
+    }
+    let origin = spec.origin.clone();
+    let bo_of = |hetero: bool| {
+        spec.methods.iter().find(
+            |m| matches!(&m.tuner, TunerSpec::Bo(b) if (b.noise != NoiseSpec::Homo) == hetero),
+        )
+    };
+    let mut out = Vec::new();
+    for n in names {
+        if out.iter().any(|m: &Method| m.name == *n) {
+            return Err(format!("--method {n} given twice"));
+        }
+        if let Some(m) = spec.methods.iter().find(|m| m.name == *n) {
+            out.push(m.clone());
+            continue;
+        }
+        let tuner = match n.as_str() {
+            "hetero" => match bo_of(true) {
+                Some(m) => m.tuner.clone(),
+                None => match bo_of(false) {
+                    Some(Method {
+                        tuner: TunerSpec::Bo(b),
+                        ..
+                    }) => {
+                        let mut b = b.clone();
+                        b.noise = NoiseSpec::Poly { degree: 10 };
+                        TunerSpec::Bo(b)
+                    }
+                    _ => {
+                        return Err(format!(
+                            "--method hetero: the experiment {} has no bo{{…}} method",
+                            spec.origin
+                        ))
+                    }
+                },
+            },
+            "homo" => match bo_of(false) {
+                Some(m) => m.tuner.clone(),
+                None => match bo_of(true) {
+                    Some(Method {
+                        tuner: TunerSpec::Bo(b),
+                        ..
+                    }) => {
+                        let mut b = b.clone();
+                        b.noise = NoiseSpec::Homo;
+                        TunerSpec::Bo(b)
+                    }
+                    _ => {
+                        return Err(format!(
+                            "--method homo: the experiment {} has no bo{{…}} method",
+                            spec.origin
+                        ))
+                    }
+                },
+            },
+            "cmaes" => spec
+                .methods
+                .iter()
+                .find(|m| matches!(m.tuner, TunerSpec::Cmaes(_)))
+                .map(|m| m.tuner.clone())
+                .unwrap_or(TunerSpec::Cmaes(CmaesSpec {
+                    sigma0: 0.3,
+                    popsize: Some(2),
+                })),
+            "random" => TunerSpec::Random,
+            "grid" => spec
+                .methods
+                .iter()
+                .find(|m| matches!(m.tuner, TunerSpec::Grid { .. }))
+                .map(|m| m.tuner.clone())
+                .unwrap_or(TunerSpec::Grid { points: 10 }),
+            other => {
+                let known: Vec<&str> = spec.methods.iter().map(|m| m.name.as_str()).collect();
+                return Err(format!(
+                    "unknown method `{other}`: use hetero, homo, cmaes, random, grid or one of the experiment's methods ({})",
+                    known.join(", ")
+                ));
+            }
+        };
+        out.push(Method {
+            name: n.clone(),
+            tuner,
+            origin: origin.clone(),
+        });
+    }
+    Ok(out)
+}
+
+fn civil(secs: u64) -> String {
+    // Days since 1970-01-01 to a civil date (Howard Hinnant's algorithm).
+    let days = (secs / 86400) as i64;
+    let rem = secs % 86400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn link_config(o: &RunOptions) -> Result<LinkConfig> {
+    let cfg =
+        LinkConfig::load(o.pubsub.as_deref()).map_err(|e| RunnerError::Config(e.to_string()))?;
+    if o.listen.is_empty() {
+        return Ok(cfg);
+    }
+    cfg.with_overrides(
+        hetbo_link::Role::Runtime,
+        &hetbo_link::Overrides {
+            listen: o.listen.clone(),
+            ..Default::default()
+        },
+    )
+    .map_err(|e| RunnerError::Config(e.to_string()))
+}
+
+/// The run's spec from the experiment and the options.
+fn run_spec(
+    o: &RunOptions,
+    exp: &ExperimentSpec,
+    bytes: &[u8],
+    methods: &[Method],
+    kind: &str,
+    plant: String,
+) -> Result<RunSpec> {
+    let dims = live::dims_of(exp);
+    let (iterations, batch, start, seeds) = if kind == "grid" {
+        let space = live::opt_space(exp).map_err(RunnerError::Config)?;
+        let TunerSpec::Grid { points } = methods[0].tuner else {
+            return Err(RunnerError::Config("grid method expected".into()));
+        };
+        let n = o.grid_points.unwrap_or(points);
+        let g = hetbo_opt::GridSearch::new(space, &[n], None)
+            .map_err(|e| RunnerError::Config(e.to_string()))?;
+        (1, g.len(), None, 1)
+    } else {
+        (
+            o.iterations.unwrap_or(exp.iterations),
+            o.batch.max(1),
+            exp.start.clone(),
+            o.seeds.unwrap_or(exp.trials),
+        )
+    };
+    let noise_degree = methods
+        .iter()
+        .find_map(|m| match &m.tuner {
+            TunerSpec::Bo(b) => match &b.noise {
+                NoiseSpec::Poly { degree } => Some(*degree),
+                _ => None,
+            },
+            _ => None,
+        })
+        .unwrap_or(4);
+    Ok(RunSpec {
+        experiment: o.experiment.display().to_string(),
+        experiment_hash: format!("{:016x}", fnv1a(bytes)),
+        name: exp.name.clone(),
+        methods: methods.iter().map(|m| m.name.clone()).collect(),
+        seeds,
+        iterations,
+        episodes: o.episodes.unwrap_or(exp.episodes),
+        steps: exp.steps,
+        batch,
+        seed: exp.seed,
+        dims,
+        start,
+        plant,
+        kind: kind.into(),
+        noise_degree,
+        grid_points: o.grid_points,
+    })
+}
+
+struct Prepared {
+    exp: hetbo_script::Experiment,
+    tuner_spec: ExperimentSpec,
+    plants: Plants,
+}
+
+fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec<Method>)> {
+    let bytes = std::fs::read(&o.experiment).map_err(crate::error::io_err(
+        "cannot read experiment",
+        &o.experiment,
+    ))?;
+    let exp = load(&o.experiment).map_err(RunnerError::Config)?;
+    let resolved = resolve_methods(&exp.spec, methods).map_err(RunnerError::Config)?;
+    let mut tuner_spec = exp.spec.clone();
+    tuner_spec.methods = resolved.clone();
+    let plants =
+        Plants::open(&exp.spec, link_config(o)?, o.workers).map_err(RunnerError::Config)?;
+    Ok((
+        Prepared {
+            exp,
+            tuner_spec,
+            plants,
+        },
+        bytes,
+        resolved,
+    ))
+}
+
+fn finish(
+    dir: &Path,
+    spec: &RunSpec,
+    out: engine::EngineOutput,
+    t0: std::time::Instant,
+) -> Result<RunReport> {
+    let summary = results::write_all(dir, spec, &out.episodes)?;
+    let (plots, notes) = crate::report::render(dir, spec, &out.episodes, spec.noise_degree)?;
+    Ok(RunReport {
+        dir: dir.to_path_buf(),
+        summary,
+        plots,
+        notes,
+        ran: out.ran,
+        lost: out.lost,
+        dims: spec.dims.iter().map(|d| d.name.clone()).collect(),
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+fn drive(
+    o: &RunOptions,
+    spec: &RunSpec,
+    prep: &Prepared,
+    known: Vec<EpisodeRecord>,
+    dir: &Path,
+    how: &str,
+) -> Result<engine::EngineOutput> {
+    let path = o.experiment.clone();
+    let loader: &HostLoader =
+        &move || load(&path).map(|e| Box::new(ScriptHost(e)) as Box<dyn TaskHost>);
+    let factory = MppiWorkers {
+        plants: &prep.plants,
+        loader,
+        sim_seed: spec.seed,
+    };
+    let tuners = SpecTuners {
+        spec: &prep.tuner_spec,
+        grid_points: spec.grid_points,
+    };
+    let jpath = dir.join("journal.jsonl");
+    let resuming = how == "resume";
+    let mut open = || -> Result<Journal> {
+        if resuming {
+            let d = journal::read(&jpath)?;
+            Journal::open_append(&jpath, d.valid_len)
+        } else {
+            std::fs::create_dir_all(dir)
+                .map_err(crate::error::io_err("cannot create run directory", dir))?;
+            Journal::create(&jpath, spec)
+        }
+    };
+    let mut progress = Progress::new(o.progress.unwrap_or(Mode::Auto));
+    let r = execute(
+        spec,
+        &tuners,
+        &factory,
+        prep.plants.workers,
+        known,
+        &mut open,
+        how,
+        &mut progress,
+    );
+    progress.finish();
+    let _ = &prep.exp;
+    r
+}
+
+/// `hetbo run` (kind `run`) and `hetbo grid` (kind `grid`).
+pub fn run(o: &RunOptions, kind: &str) -> Result<RunReport> {
+    let t0 = std::time::Instant::now();
+    let methods = if kind == "grid" {
+        vec!["grid".to_string()]
+    } else {
+        o.methods.clone()
+    };
+    let (prep, bytes, resolved) = prepare(o, &methods)?;
+    let spec = run_spec(
+        o,
+        &prep.exp.spec,
+        &bytes,
+        &resolved,
+        kind,
+        prep.plants.label(),
+    )?;
+    let dir = match &o.out {
+        Some(d) => d.clone(),
+        None => {
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            PathBuf::from("results").join(format!(
+                "{}{}-{}",
+                spec.name,
+                if kind == "grid" { "-grid" } else { "" },
+                civil(now)
+            ))
+        }
+    };
+    if dir.join("journal.jsonl").exists() {
+        return Err(RunnerError::Config(format!(
+            "{} already holds a run; continue it with `hetbo resume {}` or choose another --out",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    let out = drive(o, &spec, &prep, Vec::new(), &dir, "run")?;
+    finish(&dir, &spec, out, t0)
+}
+
+/// `hetbo resume <run-dir>`: continues a killed run from its journal.
+pub fn resume(dir: &Path, o: &RunOptions) -> Result<RunReport> {
+    let t0 = std::time::Instant::now();
+    let jpath = dir.join("journal.jsonl");
+    let data = journal::read(&jpath)?;
+    let spec = data.spec.clone();
+    let mut o = o.clone();
+    o.experiment = PathBuf::from(&spec.experiment);
+    o.grid_points = spec.grid_points;
+    let bytes = std::fs::read(&o.experiment).map_err(crate::error::io_err(
+        "cannot read the run's experiment",
+        &o.experiment,
+    ))?;
+    let hash = format!("{:016x}", fnv1a(&bytes));
+    if hash != spec.experiment_hash {
+        return Err(RunnerError::Replay(format!(
+            "{} changed since the run started (hash {hash}, journal {}); resuming would mix two experiments",
+            spec.experiment, spec.experiment_hash
+        )));
+    }
+    let (prep, _, _) = prepare(&o, &spec.methods)?;
+    let out = drive(&o, &spec, &prep, data.episodes, dir, "resume")?;
+    finish(dir, &spec, out, t0)
+}
+
+/// `hetbo plot <run-dir>`: redraws the results and figures from the journal.
+pub fn plot(dir: &Path) -> Result<RunReport> {
+    let t0 = std::time::Instant::now();
+    let data = journal::read(&dir.join("journal.jsonl"))?;
+    let mut eps = data.episodes;
+    eps.sort_by_key(engine::EpisodeKey::of);
+    let out = engine::EngineOutput {
+        episodes: eps,
+        ran: 0,
+        lost: data.lost.len(),
+    };
+    finish(dir, &data.spec, out, t0)
+}

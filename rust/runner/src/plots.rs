@@ -1,0 +1,398 @@
+//! Figures as SVG and PNG with plotters. Text is drawn with DejaVu Sans
+//! embedded in the binary (the `ab_glyph` backend), so plots render the
+//! same on a machine without any system font.
+
+use crate::error::{Result, RunnerError};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // DejaVu Sans is a valid TTF; a failure would only lose the text.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+    });
+}
+
+/// A line with a shaded band (mean ± 2σ, or mean ± 2 std over seeds).
+#[derive(Debug, Clone, Default)]
+pub struct Band {
+    /// Legend label.
+    pub label: String,
+    /// Abscissae.
+    pub x: Vec<f64>,
+    /// Line.
+    pub mean: Vec<f64>,
+    /// Lower edge of the band.
+    pub lo: Vec<f64>,
+    /// Upper edge of the band.
+    pub hi: Vec<f64>,
+}
+
+/// One panel of a figure.
+#[derive(Debug, Clone, Default)]
+pub struct Panel {
+    /// Title above the panel.
+    pub title: String,
+    /// X axis label.
+    pub xlabel: String,
+    /// Y axis label.
+    pub ylabel: String,
+    /// Bands, each in its own colour.
+    pub bands: Vec<Band>,
+    /// Scatter points (x, y).
+    pub points: Vec<(f64, f64)>,
+    /// A dashed horizontal line (the best observation, as in the paper's figure).
+    pub hline: Option<f64>,
+}
+
+/// A 2-D field over a grid.
+#[derive(Debug, Clone, Default)]
+pub struct Heat {
+    /// Title.
+    pub title: String,
+    /// X label.
+    pub xlabel: String,
+    /// Y label.
+    pub ylabel: String,
+    /// Cell centres along x.
+    pub xs: Vec<f64>,
+    /// Cell centres along y.
+    pub ys: Vec<f64>,
+    /// Values, `values[i * ys.len() + j]` at (xs[i], ys[j]).
+    pub values: Vec<f64>,
+    /// Points to mark.
+    pub points: Vec<(f64, f64)>,
+}
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(255, 127, 14),
+    RGBColor(23, 190, 207),
+];
+
+fn plot_err(path: &Path) -> impl Fn(String) -> RunnerError + '_ {
+    move |reason| RunnerError::Plot {
+        path: path.display().to_string(),
+        reason,
+    }
+}
+
+fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9 * (1.0 + lo.abs()));
+    (lo - pad, hi + pad)
+}
+
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> std::result::Result<(), String> {
+    let (x0, x1) = range(
+        p.bands
+            .iter()
+            .flat_map(|b| b.x.iter().copied())
+            .chain(p.points.iter().map(|q| q.0)),
+    );
+    let (y0, y1) = range(
+        p.bands
+            .iter()
+            .flat_map(|b| b.lo.iter().chain(&b.hi).chain(&b.mean).copied())
+            .chain(p.points.iter().map(|q| q.1))
+            .chain(p.hline),
+    );
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(&p.xlabel)
+        .y_desc(&p.ylabel)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .light_line_style(WHITE.mix(0.0))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, b) in p.bands.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let mut poly: Vec<(f64, f64)> = b.x.iter().zip(&b.hi).map(|(&x, &y)| (x, y)).collect();
+        poly.extend(b.x.iter().zip(&b.lo).rev().map(|(&x, &y)| (x, y)));
+        chart
+            .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
+            .map_err(|e| e.to_string())?;
+        chart
+            .draw_series(LineSeries::new(
+                b.x.iter().zip(&b.mean).map(|(&x, &y)| (x, y)),
+                c.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(b.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    chart
+        .draw_series(
+            p.points
+                .iter()
+                .map(|&(x, y)| Circle::new((x, y), 3, BLACK.mix(0.6).filled())),
+        )
+        .map_err(|e| e.to_string())?;
+    if let Some(h) = p.hline {
+        let red = RGBColor(200, 0, 0);
+        let n = 40;
+        let segs = (0..n).filter(|i| i % 2 == 0).map(|i| {
+            let a = x0 + (x1 - x0) * i as f64 / n as f64;
+            let b = x0 + (x1 - x0) * (i + 1) as f64 / n as f64;
+            PathElement::new(vec![(a, h), (b, h)], red.stroke_width(2))
+        });
+        chart.draw_series(segs).map_err(|e| e.to_string())?;
+    }
+    if p.bands.iter().any(|b| !b.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 13))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+fn draw_heat<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    h: &Heat,
+) -> std::result::Result<(), String> {
+    let step = |v: &[f64]| {
+        if v.len() > 1 {
+            (v[1] - v[0]) / 2.0
+        } else {
+            0.5
+        }
+    };
+    let (dx, dy) = (step(&h.xs), step(&h.ys));
+    let (x0, x1) = (
+        h.xs.first().copied().unwrap_or(0.0) - dx,
+        h.xs.last().copied().unwrap_or(1.0) + dx,
+    );
+    let (y0, y1) = (
+        h.ys.first().copied().unwrap_or(0.0) - dy,
+        h.ys.last().copied().unwrap_or(1.0) + dy,
+    );
+    let (vmin, vmax) = range(h.values.iter().copied());
+    let (main, bar) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(90));
+    let mut chart = ChartBuilder::on(&main)
+        .caption(&h.title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(&h.xlabel)
+        .y_desc(&h.ylabel)
+        .label_style(("sans-serif", 13))
+        .axis_desc_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let colour = |v: f64| ViridisRGB::get_color_normalized(v, vmin, vmax);
+    let ny = h.ys.len();
+    chart
+        .draw_series(
+            h.xs.iter()
+                .enumerate()
+                .flat_map(|(i, &x)| h.ys.iter().enumerate().map(move |(j, &y)| (i, j, x, y)))
+                .map(|(i, j, x, y)| {
+                    let v = h.values[i * ny + j];
+                    Rectangle::new([(x - dx, y - dy), (x + dx, y + dy)], colour(v).filled())
+                }),
+        )
+        .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(
+            h.points
+                .iter()
+                .map(|&(x, y)| Circle::new((x, y), 3, WHITE.filled())),
+        )
+        .map_err(|e| e.to_string())?;
+    // Colour bar.
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(40)
+        .margin_bottom(50)
+        .margin_right(5)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..1.0, vmin..vmax)
+        .map_err(|e| e.to_string())?;
+    cb.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let n = 64;
+    cb.draw_series((0..n).map(|k| {
+        let a = vmin + (vmax - vmin) * k as f64 / n as f64;
+        let b = vmin + (vmax - vmin) * (k + 1) as f64 / n as f64;
+        Rectangle::new([(0.0, a), (1.0, b)], colour((a + b) / 2.0).filled())
+    }))
+    .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// Writes `stem.svg` and `stem.png` with `panels` side by side; returns both paths.
+pub fn panels(stem: &Path, panels: &[Panel]) -> Result<Vec<PathBuf>> {
+    register_font();
+    let w = 520 * panels.len().max(1) as u32;
+    let h = 400;
+    let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
+    let tmp_svg = tmp_of(&svg);
+    let tmp_png = tmp_of(&png);
+    {
+        let root = SVGBackend::new(&tmp_svg, (w, h)).into_drawing_area();
+        draw_all(&root, panels).map_err(plot_err(&svg))?;
+        root.present().map_err(|e| plot_err(&svg)(e.to_string()))?;
+    }
+    {
+        let root = BitMapBackend::new(&tmp_png, (w, h)).into_drawing_area();
+        draw_all(&root, panels).map_err(plot_err(&png))?;
+        root.present().map_err(|e| plot_err(&png)(e.to_string()))?;
+    }
+    commit(&tmp_svg, &svg)?;
+    commit(&tmp_png, &png)?;
+    Ok(vec![svg, png])
+}
+
+/// Writes `stem.svg` and `stem.png` with the heatmaps side by side.
+pub fn heatmaps(stem: &Path, heats: &[Heat]) -> Result<Vec<PathBuf>> {
+    register_font();
+    let w = 560 * heats.len().max(1) as u32;
+    let h = 440;
+    let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
+    let (tmp_svg, tmp_png) = (tmp_of(&svg), tmp_of(&png));
+    {
+        let root = SVGBackend::new(&tmp_svg, (w, h)).into_drawing_area();
+        draw_heats(&root, heats).map_err(plot_err(&svg))?;
+        root.present().map_err(|e| plot_err(&svg)(e.to_string()))?;
+    }
+    {
+        let root = BitMapBackend::new(&tmp_png, (w, h)).into_drawing_area();
+        draw_heats(&root, heats).map_err(plot_err(&png))?;
+        root.present().map_err(|e| plot_err(&png)(e.to_string()))?;
+    }
+    commit(&tmp_svg, &svg)?;
+    commit(&tmp_png, &png)?;
+    Ok(vec![svg, png])
+}
+
+fn draw_all<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    panels: &[Panel],
+) -> std::result::Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((1, panels.len().max(1)));
+    for (a, p) in areas.iter().zip(panels) {
+        draw_panel(a, p)?;
+    }
+    Ok(())
+}
+
+fn draw_heats<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    heats: &[Heat],
+) -> std::result::Result<(), String> {
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let areas = root.split_evenly((1, heats.len().max(1)));
+    for (a, h) in areas.iter().zip(heats) {
+        draw_heat(a, h)?;
+    }
+    Ok(())
+}
+
+fn tmp_of(p: &Path) -> PathBuf {
+    let name = p
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = p
+        .extension()
+        .map(|e| e.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // Keep the extension: the bitmap backend picks the encoder from it.
+    p.with_file_name(format!(".{name}.tmp{}.{ext}", std::process::id()))
+}
+
+fn commit(tmp: &Path, dst: &Path) -> Result<()> {
+    if let Ok(f) = std::fs::File::open(tmp) {
+        let _ = f.sync_all();
+    }
+    std::fs::rename(tmp, dst).map_err(crate::error::io_err("cannot rename plot into place", dst))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_svg_and_png_with_text() {
+        let d = tempfile::tempdir().unwrap();
+        let band = Band {
+            label: "hetero".into(),
+            x: vec![0.0, 1.0, 2.0],
+            mean: vec![1.0, 2.0, 1.5],
+            lo: vec![0.5, 1.0, 1.0],
+            hi: vec![1.5, 3.0, 2.0],
+        };
+        let p = Panel {
+            title: "Reward λ".into(),
+            xlabel: "λ".into(),
+            ylabel: "y".into(),
+            bands: vec![band],
+            points: vec![(0.5, 1.2)],
+            hline: Some(2.5),
+        };
+        let out = panels(&d.path().join("fig"), &[p.clone(), p]).unwrap();
+        let svg = std::fs::read_to_string(&out[0]).unwrap();
+        assert!(svg.contains("Reward λ"), "title text in the SVG");
+        let png = std::fs::read(&out[1]).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        let h = Heat {
+            title: "mean".into(),
+            xlabel: "a".into(),
+            ylabel: "b".into(),
+            xs: vec![0.0, 1.0],
+            ys: vec![0.0, 1.0, 2.0],
+            values: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+            points: vec![(0.5, 0.5)],
+        };
+        let out = heatmaps(&d.path().join("heat"), &[h]).unwrap();
+        assert!(out[1].exists());
+        let names: Vec<_> = std::fs::read_dir(d.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+    }
+}

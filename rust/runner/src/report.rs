@@ -1,0 +1,348 @@
+//! The figures of a run, all derived from the journal:
+//!
+//! * `reward_<dim>` — y against each hyper-parameter with GP mean ± 2σ
+//!   (σ² = latent variance + σ_ν(x)², the spread of one evaluation),
+//!   homoscedastic and heteroscedastic side by side, the best observation
+//!   dashed (the paper's reward-curve figure);
+//! * `noise_<dim>` — the learnt σ_ν(x) of one episode's return along each
+//!   hyper-parameter, with the empirical per-point spread;
+//! * `best_so_far` — best expected return so far against iteration per
+//!   method, mean ± 2 std over seeds (the paper's comparison figure);
+//! * `heatmap` — for 2-D spaces, the heteroscedastic GP mean and σ_ν.
+//!
+//! The GPs are fitted in the unit cube of the search space (log
+//! dimensions on a log scale), SE kernel, ML-II, with polynomial noise
+//! features for the heteroscedastic one, on y = mean return with n_r
+//! replicates per point.
+
+use crate::error::Result;
+use crate::journal::{EpisodeRecord, RunSpec};
+use crate::plots::{self, Band, Heat, Panel};
+use crate::results::{observations, Observation};
+use hetbo_gp::{Data, Features, Gp, GpConfig, InputBox, KernelKind, NoiseSpec, PolyFeatures};
+use std::path::{Path, PathBuf};
+
+fn to_unit(spec: &RunSpec, x: &[f64]) -> Vec<f64> {
+    spec.dims
+        .iter()
+        .zip(x)
+        .map(|(d, &v)| {
+            if d.log && d.lo > 0.0 && v > 0.0 {
+                (v.ln() - d.lo.ln()) / (d.hi.ln() - d.lo.ln())
+            } else {
+                (v - d.lo) / (d.hi - d.lo)
+            }
+        })
+        .collect()
+}
+
+fn from_unit(spec: &RunSpec, u: &[f64]) -> Vec<f64> {
+    spec.dims
+        .iter()
+        .zip(u)
+        .map(|(d, &v)| {
+            if d.log && d.lo > 0.0 {
+                (d.lo.ln() + v * (d.hi.ln() - d.lo.ln())).exp()
+            } else {
+                d.lo + v * (d.hi - d.lo)
+            }
+        })
+        .collect()
+}
+
+/// Displayed coordinate of dimension `d` (log10 for log dimensions).
+fn disp(spec: &RunSpec, d: usize, v: f64) -> f64 {
+    if spec.dims[d].log && v > 0.0 {
+        v.log10()
+    } else {
+        v
+    }
+}
+
+fn label(spec: &RunSpec, d: usize) -> String {
+    let n = match spec.dims[d].name.as_str() {
+        "lambda" => "λ".to_string(),
+        "sigma" => "σ_ε".to_string(),
+        other => other.to_string(),
+    };
+    if spec.dims[d].log {
+        format!("log10 {n}")
+    } else {
+        n
+    }
+}
+
+/// Number of monomials of total degree ≤ `deg` in `d` variables.
+fn n_monomials(d: usize, deg: usize) -> usize {
+    // C(d + deg, deg)
+    let mut c = 1usize;
+    for i in 1..=deg {
+        c = c * (d + i) / i;
+    }
+    c
+}
+
+/// The two GPs of the figures.
+pub struct Surrogates {
+    /// Homoscedastic GP.
+    pub homo: Option<Gp>,
+    /// Heteroscedastic GP.
+    pub hetero: Option<Gp>,
+    /// Why a fit failed, if one did.
+    pub notes: Vec<String>,
+}
+
+/// Fits homo and hetero GPs to the observations (unit coordinates).
+pub fn fit_surrogates(spec: &RunSpec, obs: &[Observation], degree: usize) -> Surrogates {
+    let mut notes = Vec::new();
+    // Merge points told more than once (the start point of every seed).
+    let mut pts: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
+    for o in obs {
+        let u = to_unit(spec, &o.x);
+        match pts
+            .iter_mut()
+            .find(|(p, _)| p.iter().zip(&u).all(|(a, b)| (a - b).abs() < 1e-12))
+        {
+            Some((_, r)) => r.extend(&o.returns),
+            None => pts.push((u, o.returns.clone())),
+        }
+    }
+    if pts.len() < 4 {
+        notes.push(format!("{} distinct points: too few for a GP", pts.len()));
+        return Surrogates {
+            homo: None,
+            hetero: None,
+            notes,
+        };
+    }
+    let x: Vec<Vec<f64>> = pts.iter().map(|p| p.0.clone()).collect();
+    let y: Vec<f64> = pts
+        .iter()
+        .map(|p| p.1.iter().sum::<f64>() / p.1.len() as f64)
+        .collect();
+    let counts: Vec<usize> = pts.iter().map(|p| p.1.len()).collect();
+    let data = match Data::new(x, y).and_then(|d| d.with_counts(counts)) {
+        Ok(d) => d,
+        Err(e) => {
+            notes.push(format!("GP data: {e}"));
+            return Surrogates {
+                homo: None,
+                hetero: None,
+                notes,
+            };
+        }
+    };
+    let dim = spec.dims.len();
+    let mut cfg = GpConfig::new(KernelKind::SeIso, NoiseSpec::Homoscedastic);
+    cfg.max_fit_points = 300;
+    let homo = Gp::fit(&data, &cfg)
+        .map_err(|e| notes.push(format!("homoscedastic GP: {e}")))
+        .ok();
+    // Keep the noise model's parameters well below the number of points.
+    let mut deg = degree.max(1);
+    while deg > 1 && n_monomials(dim, deg) + 3 > pts.len() / 2 {
+        deg -= 1;
+    }
+    let hetero = InputBox::new(vec![0.0; dim], vec![1.0; dim])
+        .and_then(|b| PolyFeatures::new(deg, b))
+        .and_then(|p| {
+            let mut c = GpConfig::new(
+                KernelKind::SeIso,
+                NoiseSpec::Parametric(Features::Polynomial(p)),
+            );
+            c.max_fit_points = 300;
+            Gp::fit(&data, &c)
+        })
+        .map_err(|e| notes.push(format!("heteroscedastic GP (poly degree {deg}): {e}")))
+        .ok();
+    Surrogates {
+        homo,
+        hetero,
+        notes,
+    }
+}
+
+/// Draws every figure into `dir`; returns the files written and notes on
+/// what could not be drawn.
+pub fn render(
+    dir: &Path,
+    spec: &RunSpec,
+    eps: &[EpisodeRecord],
+    noise_degree: usize,
+) -> Result<(Vec<PathBuf>, Vec<String>)> {
+    let obs = observations(spec, eps);
+    let mut files = Vec::new();
+    let sum = crate::results::summary(spec, eps);
+    // Best so far.
+    if spec.kind == "run" {
+        let bands: Vec<Band> = sum
+            .methods
+            .iter()
+            .filter(|m| !m.curve_mean.is_empty())
+            .map(|m| Band {
+                label: m.method.clone(),
+                x: (1..=m.curve_mean.len()).map(|i| i as f64).collect(),
+                mean: m.curve_mean.clone(),
+                lo: m
+                    .curve_mean
+                    .iter()
+                    .zip(&m.curve_std)
+                    .map(|(a, s)| a - 2.0 * s)
+                    .collect(),
+                hi: m
+                    .curve_mean
+                    .iter()
+                    .zip(&m.curve_std)
+                    .map(|(a, s)| a + 2.0 * s)
+                    .collect(),
+            })
+            .collect();
+        let p = Panel {
+            title: format!(
+                "{}: best expected return so far ({} seeds, ±2 std)",
+                spec.name, spec.seeds
+            ),
+            xlabel: "iteration".into(),
+            ylabel: "best y".into(),
+            bands,
+            points: vec![],
+            hline: None,
+        };
+        files.extend(plots::panels(&dir.join("best_so_far"), &[p])?);
+    }
+    let s = fit_surrogates(spec, &obs, noise_degree);
+    let mut notes = s.notes.clone();
+    let best_obs = obs.iter().max_by(|a, b| a.y.total_cmp(&b.y));
+    let Some(best) = best_obs else {
+        return Ok((files, notes));
+    };
+    let ubest = to_unit(spec, &best.x);
+    let n = 101;
+    for d in 0..spec.dims.len() {
+        let grid: Vec<Vec<f64>> = (0..n)
+            .map(|i| {
+                let mut u = ubest.clone();
+                u[d] = i as f64 / (n - 1) as f64;
+                u
+            })
+            .collect();
+        let xs: Vec<f64> = grid
+            .iter()
+            .map(|u| disp(spec, d, from_unit(spec, u)[d]))
+            .collect();
+        let pts: Vec<(f64, f64)> = obs.iter().map(|o| (disp(spec, d, o.x[d]), o.y)).collect();
+        let other = if spec.dims.len() > 1 {
+            " (others at the best point)"
+        } else {
+            ""
+        };
+        let mut panels = Vec::new();
+        let mut noise_bands = Vec::new();
+        for (name, gp) in [("homoscedastic", &s.homo), ("heteroscedastic", &s.hetero)] {
+            let Some(gp) = gp else { continue };
+            let preds: Vec<_> = grid.iter().filter_map(|u| gp.predict(u).ok()).collect();
+            if preds.len() != grid.len() {
+                notes.push(format!(
+                    "{name} GP prediction failed along {}",
+                    spec.dims[d].name
+                ));
+                continue;
+            }
+            let mean: Vec<f64> = preds.iter().map(|p| p.mean).collect();
+            let sd: Vec<f64> = preds
+                .iter()
+                .map(|p| (p.latent_var + p.noise_var).max(0.0).sqrt())
+                .collect();
+            panels.push(Panel {
+                title: format!("{name} GP{other}"),
+                xlabel: label(spec, d),
+                ylabel: "expected return".into(),
+                bands: vec![Band {
+                    label: "mean ± 2σ".into(),
+                    x: xs.clone(),
+                    lo: mean.iter().zip(&sd).map(|(m, s)| m - 2.0 * s).collect(),
+                    hi: mean.iter().zip(&sd).map(|(m, s)| m + 2.0 * s).collect(),
+                    mean,
+                }],
+                points: pts.clone(),
+                hline: Some(best.y),
+            });
+            let nz: Vec<f64> = preds.iter().map(|p| p.noise_var.max(0.0).sqrt()).collect();
+            noise_bands.push(Band {
+                label: format!("σ_ν ({name})"),
+                x: xs.clone(),
+                lo: nz.clone(),
+                hi: nz.clone(),
+                mean: nz,
+            });
+        }
+        let stem = spec.dims[d].name.clone();
+        if !panels.is_empty() {
+            files.extend(plots::panels(&dir.join(format!("reward_{stem}")), &panels)?);
+        }
+        if !noise_bands.is_empty() {
+            // Empirical spread of one episode's return per evaluated point.
+            let spread: Vec<(f64, f64)> = obs
+                .iter()
+                .filter(|o| o.returns.len() > 1)
+                .map(|o| (disp(spec, d, o.x[d]), o.std))
+                .collect();
+            let p = Panel {
+                title: format!("learnt noise σ_ν of one episode{other}"),
+                xlabel: label(spec, d),
+                ylabel: "σ_ν (return)".into(),
+                bands: noise_bands,
+                points: spread,
+                hline: None,
+            };
+            files.extend(plots::panels(&dir.join(format!("noise_{stem}")), &[p])?);
+        }
+    }
+    if spec.dims.len() == 2 {
+        if let Some(gp) = &s.hetero {
+            let m = 41;
+            let us: Vec<f64> = (0..m).map(|i| i as f64 / (m - 1) as f64).collect();
+            let xs: Vec<f64> = us
+                .iter()
+                .map(|&u| disp(spec, 0, from_unit(spec, &[u, 0.0])[0]))
+                .collect();
+            let ys: Vec<f64> = us
+                .iter()
+                .map(|&u| disp(spec, 1, from_unit(spec, &[0.0, u])[1]))
+                .collect();
+            let (mut mean, mut noise) = (Vec::new(), Vec::new());
+            for &a in &us {
+                for &b in &us {
+                    match gp.predict(&[a, b]) {
+                        Ok(p) => {
+                            mean.push(p.mean);
+                            noise.push(p.noise_var.max(0.0).sqrt());
+                        }
+                        Err(_) => {
+                            mean.push(f64::NAN);
+                            noise.push(f64::NAN);
+                        }
+                    }
+                }
+            }
+            let pts: Vec<(f64, f64)> = obs
+                .iter()
+                .map(|o| (disp(spec, 0, o.x[0]), disp(spec, 1, o.x[1])))
+                .collect();
+            let h = |title: &str, values: Vec<f64>| Heat {
+                title: title.into(),
+                xlabel: label(spec, 0),
+                ylabel: label(spec, 1),
+                xs: xs.clone(),
+                ys: ys.clone(),
+                values,
+                points: pts.clone(),
+            };
+            files.extend(plots::heatmaps(
+                &dir.join("heatmap"),
+                &[h("heteroscedastic GP mean", mean), h("learnt σ_ν", noise)],
+            )?);
+        }
+    }
+    Ok((files, notes))
+}
