@@ -24,6 +24,20 @@ enum Command {
     Check(cmd::check::Args),
     /// Run one MPPI episode on a built-in model, in-process.
     Episode(cmd::episode::Args),
+    /// Serve a built-in model as a simulator over Zenoh.
+    Sim(cmd::sim::Args),
+    /// List the simulators reachable now.
+    Ls(cmd::ls::Args),
+    /// Tune an experiment's MPPI controller (Algorithm 2) and write results/<run>/.
+    Run(cmd::run::Args),
+    /// Grid search with repeated episodes: best setting and per-point spread.
+    Grid(cmd::grid::Args),
+    /// Continue a killed run from its journal.
+    Resume(cmd::resume::Args),
+    /// Redraw a run's results and figures from its journal.
+    Plot(cmd::plot::Args),
+    /// Fit a heteroscedastic GP to data (for instance a grid search's returns).
+    Fit(cmd::fit::Args),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +45,13 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Check(a) => cmd::check::run(a),
         Command::Episode(a) => cmd::episode::run(a),
+        Command::Sim(a) => cmd::sim::run(a),
+        Command::Ls(a) => cmd::ls::run(a),
+        Command::Run(a) => cmd::run::run(a),
+        Command::Grid(a) => cmd::grid::run(a),
+        Command::Resume(a) => cmd::resume::run(a),
+        Command::Plot(a) => cmd::plot::run(a),
+        Command::Fit(a) => cmd::fit::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,3 +2,10 @@
 
 pub mod check;
 pub mod episode;
+pub mod fit;
+pub mod grid;
+pub mod ls;
+pub mod plot;
+pub mod resume;
+pub mod run;
+pub mod sim;

@@ -1,0 +1,236 @@
+//! `hetbo fit`: fit the heteroscedastic GP to tabular data (for instance a
+//! grid search's episode returns) and write predictions — how a user fits a
+//! noise model to preliminary data, as the paper does (§IV-B).
+
+use anyhow::{bail, Context, Result};
+use hetbo_gp::{
+    param_names, hyper_to_params, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox, KernelFeatures,
+    KernelKind, NoiseModel, NoiseSpec, PolyFeatures, Priors,
+};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Flags of `hetbo fit`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// CSV file with a header row.
+    pub data: PathBuf,
+    /// Input columns, comma-separated names.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub x: Vec<String>,
+    /// Output column name.
+    #[arg(long)]
+    pub y: String,
+    /// Noise model: homo, poly:DEG (polynomial features of total degree DEG)
+    /// or rq:M (M rational-quadratic kernel features, learnt centres).
+    #[arg(long, default_value = "homo")]
+    pub noise: String,
+    /// Learning: ml (marginal likelihood), two_stage (the paper's
+    /// regression of residuals) or map (log-normal/Gaussian priors).
+    #[arg(long, default_value = "ml")]
+    pub fit: String,
+    /// Kernel: se (isotropic), ard or rq.
+    #[arg(long, default_value = "ard")]
+    pub kernel: String,
+    /// Random restarts of the optimiser.
+    #[arg(long, default_value_t = 4)]
+    pub restarts: usize,
+    /// Seed of the restarts.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// CSV of points to predict at (same x column names); default: the data's own x.
+    #[arg(long)]
+    pub predict: Option<PathBuf>,
+    /// Where to write predictions (x…, mean, latent_std, noise_std); default stdout.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+struct Table {
+    header: Vec<String>,
+    rows: Vec<(usize, Vec<String>)>,
+}
+
+fn split_line(line: &str) -> Vec<String> {
+    line.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect()
+}
+
+fn read_table(path: &Path) -> Result<Table> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let (_, head) = lines.next().with_context(|| format!("{}: empty file (needs a header row)", path.display()))?;
+    let header = split_line(head);
+    let mut rows = Vec::new();
+    for (i, l) in lines {
+        let cells = split_line(l);
+        if cells.len() != header.len() {
+            bail!(
+                "{}: line {} has {} cells, the header has {}",
+                path.display(),
+                i + 1,
+                cells.len(),
+                header.len()
+            );
+        }
+        rows.push((i + 1, cells));
+    }
+    if rows.is_empty() {
+        bail!("{}: no data rows", path.display());
+    }
+    Ok(Table { header, rows })
+}
+
+fn columns(t: &Table, path: &Path, names: &[String]) -> Result<Vec<Vec<f64>>> {
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            t.header.iter().position(|h| h == n).with_context(|| {
+                format!("{}: no column {n:?} (columns: {})", path.display(), t.header.join(", "))
+            })
+        })
+        .collect::<Result<_>>()?;
+    t.rows
+        .iter()
+        .map(|(line, cells)| {
+            idx.iter()
+                .zip(names)
+                .map(|(&c, name)| {
+                    let s = &cells[c];
+                    match s.parse::<f64>() {
+                        Ok(v) if v.is_finite() => Ok(v),
+                        _ => bail!("{}: line {line}, column {name:?}: {s:?} is not a finite number", path.display()),
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Deterministic farthest-point choice of `m` centres among the data points.
+fn centres(points: &[Vec<f64>], m: usize, bx: &InputBox) -> Vec<Vec<f64>> {
+    let d = bx.dim();
+    let scaled: Vec<Vec<f64>> = points
+        .iter()
+        .map(|p| {
+            let mut u = vec![0.0; d];
+            bx.scale(p, &mut u);
+            u
+        })
+        .collect();
+    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let centroid: Vec<f64> = (0..d).map(|k| scaled.iter().map(|u| u[k]).sum::<f64>() / scaled.len() as f64).collect();
+    let mut chosen = vec![(0..scaled.len())
+        .min_by(|&i, &j| dist(&scaled[i], &centroid).total_cmp(&dist(&scaled[j], &centroid)))
+        .unwrap_or(0)];
+    while chosen.len() < m.min(scaled.len()) {
+        let next = (0..scaled.len())
+            .max_by(|&i, &j| {
+                let di = chosen.iter().map(|&c| dist(&scaled[i], &scaled[c])).fold(f64::INFINITY, f64::min);
+                let dj = chosen.iter().map(|&c| dist(&scaled[j], &scaled[c])).fold(f64::INFINITY, f64::min);
+                di.total_cmp(&dj)
+            })
+            .unwrap_or(0);
+        chosen.push(next);
+    }
+    chosen.iter().map(|&i| points[i].clone()).collect()
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> Result<()> {
+    let table = read_table(&a.data)?;
+    let xs = columns(&table, &a.data, &a.x)?;
+    let ys: Vec<f64> = columns(&table, &a.data, std::slice::from_ref(&a.y))?
+        .into_iter()
+        .map(|r| r[0])
+        .collect();
+    let bx = InputBox::from_points(&xs)?;
+    let noise = if a.noise == "homo" {
+        NoiseSpec::Homoscedastic
+    } else if let Some(deg) = a.noise.strip_prefix("poly:") {
+        let deg: usize = deg.parse().with_context(|| format!("--noise {}: degree must be an integer", a.noise))?;
+        NoiseSpec::Parametric(Features::Polynomial(PolyFeatures::new(deg, bx.clone())?))
+    } else if let Some(m) = a.noise.strip_prefix("rq:") {
+        let m: usize = m.parse().with_context(|| format!("--noise {}: M must be an integer", a.noise))?;
+        if m == 0 || m > xs.len() {
+            bail!("--noise {}: M must be in 1..={} (the number of rows)", a.noise, xs.len());
+        }
+        let c = centres(&xs, m, &bx);
+        let kf = KernelFeatures::new(FeatureKernel::Rq { lengthscale: 0.5, alpha: 1.0 }, &c, true, bx.clone())?;
+        NoiseSpec::Parametric(Features::Kernel(kf))
+    } else {
+        bail!("--noise {:?}: expected homo, poly:DEG or rq:M", a.noise);
+    };
+    let kernel = match a.kernel.as_str() {
+        "se" => KernelKind::SeIso,
+        "ard" => KernelKind::SeArd,
+        "rq" => KernelKind::RationalQuadratic,
+        k => bail!("--kernel {k:?}: expected se, ard or rq"),
+    };
+    let mut cfg = GpConfig::new(kernel, noise);
+    cfg.method = match a.fit.as_str() {
+        "ml" => FitMethod::MaxLikelihood,
+        "two_stage" => FitMethod::TwoStage { mean_degree: 4 },
+        "map" => FitMethod::Map(Priors::default()),
+        f => bail!("--fit {f:?}: expected ml, two_stage or map"),
+    };
+    cfg.restarts = a.restarts;
+    cfg.seed = a.seed;
+    cfg.max_fit_points = 0;
+    let data = Data::new(xs.clone(), ys)?;
+    let gp = Gp::fit(&data, &cfg).context("fitting the GP")?;
+
+    let h = gp.hyper();
+    println!("fitted {} points ({} inputs), method {}", data.len(), data.dim(), a.fit);
+    println!("kernel: {:?}", h.kernel);
+    match &h.noise {
+        NoiseModel::Homoscedastic { sigma } => println!("noise: homoscedastic sigma_n = {sigma}"),
+        NoiseModel::Parametric { z, beta, zeta, features } => {
+            println!("noise: sigma(x) = z exp(beta^T phi(x)) + zeta, z = {z}, zeta = {zeta}");
+            println!("  beta = {beta:?}");
+            if let Features::Kernel(k) = features {
+                println!("  centres = {:?}", k.centres());
+            }
+        }
+    }
+    for (name, v) in param_names(h).iter().zip(hyper_to_params(h)) {
+        println!("  {name} = {v}");
+    }
+    println!("log marginal likelihood = {}", gp.lml());
+    if gp.jitter() > 0.0 {
+        println!("note: relative diagonal jitter {:e} was needed", gp.jitter());
+    }
+
+    let (pts, path_for_err) = match &a.predict {
+        Some(p) => (columns(&read_table(p)?, p, &a.x)?, p.clone()),
+        None => (xs, a.data.clone()),
+    };
+    let mut out = String::new();
+    out.push_str(&a.x.join(","));
+    out.push_str(",mean,latent_std,noise_std\n");
+    for (i, p) in pts.iter().enumerate() {
+        let pr = gp
+            .predict(p)
+            .with_context(|| format!("predicting at row {} of {}", i + 1, path_for_err.display()))?;
+        let cells: Vec<String> = p.iter().map(|v| v.to_string()).collect();
+        out.push_str(&format!(
+            "{},{},{},{}\n",
+            cells.join(","),
+            pr.mean,
+            pr.latent_var.sqrt(),
+            pr.noise_var.sqrt()
+        ));
+    }
+    match &a.out {
+        Some(path) => {
+            // temp file + rename: readers never see a half-written file
+            let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
+            let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+            f.write_all(out.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+            println!("wrote {} predictions to {}", pts.len(), path.display());
+        }
+        None => print!("{out}"),
+    }
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! `hetbo ls`: list the simulators reachable now.
+
+use super::sim::LinkArgs;
+use anyhow::Result;
+use hetbo_link::{list, open_session, LinkConfig, Role};
+use std::time::Duration;
+
+/// Flags of `hetbo ls`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Only simulators of this plant name.
+    pub name: Option<String>,
+    /// How long to wait for simulators to announce themselves (ms; default: timeouts.discovery_ms).
+    #[arg(long, value_name = "MS")]
+    pub wait_ms: Option<u64>,
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+/// Runs the subcommand.
+pub fn run(a: Args) -> Result<()> {
+    let cfg = a.link.config(Role::Runtime)?;
+    let session = match open_session(&cfg, Role::Runtime) {
+        Ok(s) => s,
+        // The runtime port is taken (a `hetbo run` is listening): join it as a
+        // peer instead; gossip introduces the simulators connected to it.
+        Err(listen_err) if a.link.listen.is_empty() => {
+            let eps = cfg.session.runtime.listen.clone();
+            let c2: LinkConfig = cfg.clone().with_endpoints(Role::Runtime, &[], &eps)?;
+            open_session(&c2, Role::Runtime)
+                .map_err(|e| anyhow::anyhow!("{listen_err}; joining instead: {e}"))?
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let wait = a
+        .wait_ms
+        .map(Duration::from_millis)
+        .unwrap_or(cfg.timeouts.discovery());
+    // Simulators connect with retry; give them the wait to arrive.
+    std::thread::sleep(wait);
+    let found = list(
+        &session,
+        &cfg,
+        a.name.as_deref(),
+        Duration::from_millis(500),
+    )?;
+    if found.is_empty() {
+        println!(
+            "no simulators found (start one with `hetbo sim pendulum` or a bridge in scripts/sim/)"
+        );
+        return Ok(());
+    }
+    println!(
+        "{:<16} {:<12} {:<8} {:>5} {:>5} {:>5} {:>8} {:<7}",
+        "NAME", "INSTANCE", "KIND", "NX", "NOBS", "NU", "DT", "ROLLOUT"
+    );
+    for l in found {
+        match l.description {
+            Ok(d) => println!(
+                "{:<16} {:<12} {:<8} {:>5} {:>5} {:>5} {:>8} {:<7}",
+                l.address.name,
+                l.address.instance,
+                d.kind.to_string(),
+                d.state_dim,
+                d.obs_dim,
+                d.action_dim,
+                d.dt,
+                if d.rollout { "yes" } else { "no" }
+            ),
+            Err(e) => println!(
+                "{:<16} {:<12} (no description: {e})",
+                l.address.name, l.address.instance
+            ),
+        }
+    }
+    Ok(())
+}
