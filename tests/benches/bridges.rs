@@ -20,7 +20,10 @@ use std::time::{Duration, Instant};
 use zenoh::Wait;
 
 fn env_usize(k: &str, d: usize) -> usize {
-    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
 }
 
 fn quantiles(mut v: Vec<f64>) -> (f64, f64) {
@@ -51,12 +54,22 @@ fn main() {
 
     // --- 1a. bare Python get/reply -------------------------------------
     let key = format!("hetbo/bench/echo/{}", std::process::id());
-    let echo = Bridge::spawn_raw(&py, "scripts/bench_bridges.py", &["echo", "--key", &key, "--connect", &rt.endpoint])
-        .unwrap_or_else(|e| fail("echo", &e));
+    let echo = Bridge::spawn_raw(
+        &py,
+        "scripts/bench_bridges.py",
+        &["echo", "--key", &key, "--connect", &rt.endpoint],
+    )
+    .unwrap_or_else(|e| fail("echo", &e));
     let req = wire::encode_step_request(&[0.5]);
     let get = |payload: Vec<u8>| -> Duration {
         let t0 = Instant::now();
-        let rx = rt.session.get(&key).payload(payload).timeout(Duration::from_secs(5)).wait().unwrap_or_else(|e| fail("get", &e));
+        let rx = rt
+            .session
+            .get(&key)
+            .payload(payload)
+            .timeout(Duration::from_secs(5))
+            .wait()
+            .unwrap_or_else(|e| fail("get", &e));
         match rx.recv_timeout(Duration::from_secs(6)) {
             Ok(Some(_)) => t0.elapsed(),
             _ => fail("echo", &"no reply"),
@@ -65,7 +78,13 @@ fn main() {
     // The echo queryable may need a moment to be routed.
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
-        let rx = rt.session.get(&key).payload(req.clone()).timeout(Duration::from_secs(1)).wait().unwrap_or_else(|e| fail("get", &e));
+        let rx = rt
+            .session
+            .get(&key)
+            .payload(req.clone())
+            .timeout(Duration::from_secs(1))
+            .wait()
+            .unwrap_or_else(|e| fail("get", &e));
         if let Ok(Some(_)) = rx.recv_timeout(Duration::from_secs(2)) {
             break;
         }
@@ -76,11 +95,19 @@ fn main() {
     for _ in 0..200 {
         get(req.clone());
     }
-    let bare: Vec<f64> = (0..steps).map(|_| get(req.clone()).as_secs_f64() * 1e3).collect();
+    let bare: Vec<f64> = (0..steps)
+        .map(|_| get(req.clone()).as_secs_f64() * 1e3)
+        .collect();
     drop(echo);
 
     // --- 1b. the MuJoCo pendulum bridge ---------------------------------
-    let (b, plant) = rt.bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml", "--threads", "0"]).unwrap_or_else(|e| fail("bridge", &e));
+    let (b, plant) = rt
+        .bridge(
+            &py,
+            "mujoco_bridge.py",
+            &["--mjcf", "models/pendulum.xml", "--threads", "0"],
+        )
+        .unwrap_or_else(|e| fail("bridge", &e));
     plant.reset(Some(0)).unwrap_or_else(|e| fail("reset", &e));
     for _ in 0..200 {
         plant.step(&[0.5]).unwrap_or_else(|e| fail("step", &e));
@@ -102,16 +129,29 @@ fn main() {
 
     // --- 2. rollout throughput on HalfCheetah ---------------------------
     let th = threads.to_string();
-    let (b, plant) = rt.bridge(&py, "mujoco_bridge.py", &["--gym", "HalfCheetah-v5", "--threads", &th]).unwrap_or_else(|e| fail("bridge", &e));
-    let model = plant.remote_model().unwrap_or_else(|e| fail("remote model", &e));
-    let s0 = plant.reset(Some(0)).unwrap_or_else(|e| fail("reset", &e)).state;
+    let (b, plant) = rt
+        .bridge(
+            &py,
+            "mujoco_bridge.py",
+            &["--gym", "HalfCheetah-v5", "--threads", &th],
+        )
+        .unwrap_or_else(|e| fail("bridge", &e));
+    let model = plant
+        .remote_model()
+        .unwrap_or_else(|e| fail("remote model", &e));
+    let s0 = plant
+        .reset(Some(0))
+        .unwrap_or_else(|e| fail("reset", &e))
+        .state;
     let (m, t) = (256usize, 150usize);
     let controls: Vec<f64> = (0..m * t * 6).map(|i| ((i as f64) * 0.618).sin()).collect();
     let mut out = vec![0.0; m * t * model.obs_dim()];
     let mut times = Vec::new();
     for r in 0..=reps {
         let t0 = Instant::now();
-        model.rollout(&s0, &controls, m, t, &mut out).unwrap_or_else(|e| fail("rollout", &e));
+        model
+            .rollout(&s0, &controls, m, t, &mut out)
+            .unwrap_or_else(|e| fail("rollout", &e));
         if r > 0 {
             times.push(t0.elapsed().as_secs_f64());
         }
@@ -119,16 +159,36 @@ fn main() {
     drop(b);
     let (rm, _) = quantiles(times);
     let direct = Command::new(&py)
-        .args(["scripts/bench_bridges.py", "rollout-direct", "--threads", &th, "--reps", &reps.to_string()])
+        .args([
+            "scripts/bench_bridges.py",
+            "rollout-direct",
+            "--threads",
+            &th,
+            "--reps",
+            &reps.to_string(),
+        ])
         .current_dir(hetbo_integration::repo_root())
         .output()
         .unwrap_or_else(|e| fail("rollout-direct", &e));
-    let line = String::from_utf8_lossy(&direct.stdout).lines().last().unwrap_or_default().to_string();
-    let v: serde_json::Value = serde_json::from_str(&line).unwrap_or_else(|e| fail(&format!("rollout-direct output {line:?}"), &e));
+    let line = String::from_utf8_lossy(&direct.stdout)
+        .lines()
+        .last()
+        .unwrap_or_default()
+        .to_string();
+    let v: serde_json::Value = serde_json::from_str(&line)
+        .unwrap_or_else(|e| fail(&format!("rollout-direct output {line:?}"), &e));
     let dm = v["median_s"].as_f64().unwrap_or(f64::NAN);
     let steps_phys = (m * t * 5) as f64;
-    println!("rollout HalfCheetah-v5 M={m} T={t} (x5 frame skip), {threads} threads, median of {reps}:");
-    println!("  through the bridge (RemoteModel)  {rm:.3} s  ({:.0} physics steps/s)", steps_phys / rm);
-    println!("  mujoco.rollout direct in Python   {dm:.3} s  ({:.0} physics steps/s)", steps_phys / dm);
+    println!(
+        "rollout HalfCheetah-v5 M={m} T={t} (x5 frame skip), {threads} threads, median of {reps}:"
+    );
+    println!(
+        "  through the bridge (RemoteModel)  {rm:.3} s  ({:.0} physics steps/s)",
+        steps_phys / rm
+    );
+    println!(
+        "  mujoco.rollout direct in Python   {dm:.3} s  ({:.0} physics steps/s)",
+        steps_phys / dm
+    );
     println!("  bridge / direct throughput        {:.2}x", dm / rm);
 }

@@ -56,11 +56,16 @@ pub const READY_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().map(Path::to_path_buf).unwrap_or_default()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_default()
 }
 
 fn in_ci() -> bool {
-    std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false)
+    std::env::var("CI")
+        .map(|v| v == "true" || v == "1")
+        .unwrap_or(false)
 }
 
 /// The venv's Python, or `None` (with a message) when the test should skip.
@@ -72,9 +77,15 @@ pub fn venv_python() -> Option<PathBuf> {
         return Some(py);
     }
     if in_ci() {
-        panic!("CI=true but {} is missing: run scripts/setup_venv.sh before the tests", py.display());
+        panic!(
+            "CI=true but {} is missing: run scripts/setup_venv.sh before the tests",
+            py.display()
+        );
     }
-    eprintln!("SKIPPED: {} is missing — run scripts/setup_venv.sh to run the bridge tests", py.display());
+    eprintln!(
+        "SKIPPED: {} is missing — run scripts/setup_venv.sh to run the bridge tests",
+        py.display()
+    );
     None
 }
 
@@ -86,16 +97,30 @@ pub fn fmu(name: &str) -> Option<PathBuf> {
         return Some(p);
     }
     if in_ci() {
-        panic!("CI=true but {} is missing: run scripts/build_fmu.sh before the tests", p.display());
+        panic!(
+            "CI=true but {} is missing: run scripts/build_fmu.sh before the tests",
+            p.display()
+        );
     }
-    eprintln!("SKIPPED: {} is missing — run scripts/build_fmu.sh", p.display());
+    eprintln!(
+        "SKIPPED: {} is missing — run scripts/build_fmu.sh",
+        p.display()
+    );
     None
 }
 
 /// A free loopback TCP port (bound and released; the race is harmless for tests).
 pub fn free_port() -> Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(|source| HarnessError::Io { what: "bind 127.0.0.1:0".into(), source })?;
-    l.local_addr().map(|a| a.port()).map_err(|source| HarnessError::Io { what: "local_addr".into(), source })
+    let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(|source| HarnessError::Io {
+        what: "bind 127.0.0.1:0".into(),
+        source,
+    })?;
+    l.local_addr()
+        .map(|a| a.port())
+        .map_err(|source| HarnessError::Io {
+            what: "local_addr".into(),
+            source,
+        })
 }
 
 /// The runtime side: a session listening on its own free loopback port.
@@ -112,13 +137,26 @@ impl Runtime {
     /// Opens the session on a free port.
     pub fn new() -> Result<Self> {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
-        let cfg = LinkConfig::builtin().with_endpoints(Role::Runtime, std::slice::from_ref(&endpoint), &[])?;
+        let cfg = LinkConfig::builtin().with_endpoints(
+            Role::Runtime,
+            std::slice::from_ref(&endpoint),
+            &[],
+        )?;
         let session = open_session(&cfg, Role::Runtime)?;
-        Ok(Self { cfg, session, endpoint })
+        Ok(Self {
+            cfg,
+            session,
+            endpoint,
+        })
     }
 
     /// Starts `scripts/sim/<script>` connected to this runtime and binds a client to it.
-    pub fn bridge(&self, python: &Path, script: &str, args: &[&str]) -> Result<(Bridge, PlantClient)> {
+    pub fn bridge(
+        &self,
+        python: &Path,
+        script: &str,
+        args: &[&str],
+    ) -> Result<(Bridge, PlantClient)> {
         let b = Bridge::spawn(python, script, args, &self.endpoint)?;
         let client = self.bind(&b)?;
         Ok((b, client))
@@ -126,7 +164,13 @@ impl Runtime {
 
     /// Waits for the bridge's liveliness token, then connects a [`PlantClient`].
     pub fn bind(&self, b: &Bridge) -> Result<PlantClient> {
-        let a = wait_for(&self.session, &self.cfg, &b.address.name, Some(&b.address.instance), Duration::from_secs(30))?;
+        let a = wait_for(
+            &self.session,
+            &self.cfg,
+            &b.address.name,
+            Some(&b.address.instance),
+            Duration::from_secs(30),
+        )?;
         Ok(PlantClient::connect(&self.session, &self.cfg, &a)?)
     }
 }
@@ -173,7 +217,11 @@ impl Bridge {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| HarnessError::Bridge { cmd: cmd_line.clone(), reason: e.to_string(), stderr: String::new() })?;
+            .map_err(|e| HarnessError::Bridge {
+                cmd: cmd_line.clone(),
+                reason: e.to_string(),
+                stderr: String::new(),
+            })?;
         let stderr = Arc::new(Mutex::new(String::new()));
         if let Some(mut err) = child.stderr.take() {
             let buf = stderr.clone();
@@ -205,19 +253,43 @@ impl Bridge {
             let _ = child.wait();
             std::thread::sleep(Duration::from_millis(100));
             let s = stderr.lock().map(|s| s.clone()).unwrap_or_default();
-            HarnessError::Bridge { cmd: cmd_line.clone(), reason, stderr: s }
+            HarnessError::Bridge {
+                cmd: cmd_line.clone(),
+                reason,
+                stderr: s,
+            }
         };
         let line = match rx.recv_timeout(READY_TIMEOUT) {
             Ok(l) => l,
-            Err(_) => return Err(fail(&mut child, format!("no ready line within {READY_TIMEOUT:?}"), &stderr)),
+            Err(_) => {
+                return Err(fail(
+                    &mut child,
+                    format!("no ready line within {READY_TIMEOUT:?}"),
+                    &stderr,
+                ))
+            }
         };
         let ready: serde_json::Value = match serde_json::from_str(&line) {
             Ok(v) => v,
-            Err(e) => return Err(fail(&mut child, format!("ready line {line:?} is not JSON: {e}"), &stderr)),
+            Err(e) => {
+                return Err(fail(
+                    &mut child,
+                    format!("ready line {line:?} is not JSON: {e}"),
+                    &stderr,
+                ))
+            }
         };
         let field = |k: &str| ready[k].as_str().unwrap_or_default().to_string();
-        let address = SimAddress { name: field("name"), instance: field("instance") };
-        Ok(Self { child, address, ready, stderr })
+        let address = SimAddress {
+            name: field("name"),
+            instance: field("instance"),
+        };
+        Ok(Self {
+            child,
+            address,
+            ready,
+            stderr,
+        })
     }
 
     /// Kills the bridge at once (SIGKILL), as a crash would.

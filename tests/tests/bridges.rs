@@ -11,7 +11,9 @@ use zenoh::Wait;
 
 /// One deterministic torque sequence within ±2 N·m (and beyond, to check clamping).
 fn torques(n: usize) -> Vec<f64> {
-    (0..n).map(|k| 2.2 * (0.37 * k as f64).sin() * (0.11 * k as f64).cos()).collect()
+    (0..n)
+        .map(|k| 2.2 * (0.37 * k as f64).sin() * (0.11 * k as f64).cos())
+        .collect()
 }
 
 /// Test 1. Built-in pendulum (hetbo-mppi), MuJoCo pendulum (models/pendulum.xml
@@ -26,11 +28,17 @@ fn torques(n: usize) -> Vec<f64> {
 #[test]
 fn pendulum_builtin_mujoco_fmu_agree() {
     let Some(py) = venv_python() else { return };
-    let Some(fmu_path) = fmu("pendulum") else { return };
+    let Some(fmu_path) = fmu("pendulum") else {
+        return;
+    };
     let rt = Runtime::new().expect("runtime session");
-    let (_mj, mj) = rt.bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"]).expect("mujoco bridge");
+    let (_mj, mj) = rt
+        .bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"])
+        .expect("mujoco bridge");
     let fmu_arg = fmu_path.display().to_string();
-    let (_fm, fm) = rt.bridge(&py, "fmu_bridge.py", &["--fmu", &fmu_arg]).expect("fmu bridge");
+    let (_fm, fm) = rt
+        .bridge(&py, "fmu_bridge.py", &["--fmu", &fmu_arg])
+        .expect("fmu bridge");
 
     let model = Builtin::from_name("pendulum").expect("built-in");
     let mut s = model.initial_state();
@@ -43,7 +51,10 @@ fn pendulum_builtin_mujoco_fmu_agree() {
     for (k, u) in torques(100).into_iter().enumerate() {
         model.step(&s, &[u], &mut next);
         s.copy_from_slice(&next);
-        assert!(s[1].abs() < 8.0, "premise: step {k} reaches the 8 rad/s clip");
+        assert!(
+            s[1].abs() < 8.0,
+            "premise: step {k} reaches the 8 rad/s clip"
+        );
         let o_mj = mj.step(&[u]).expect("mujoco step").obs;
         let o_fm = fm.step(&[u]).expect("fmu step").obs;
         assert_eq!(o_fm, s, "FMU differs from the built-in model at step {k}");
@@ -51,7 +62,10 @@ fn pendulum_builtin_mujoco_fmu_agree() {
             worst = worst.max((o_mj[i] - s[i]).abs());
         }
     }
-    assert!(worst < 1e-9, "MuJoCo pendulum deviates by {worst:e} from the built-in model");
+    assert!(
+        worst < 1e-9,
+        "MuJoCo pendulum deviates by {worst:e} from the built-in model"
+    );
     eprintln!("pendulum: max |MuJoCo - built-in| over 100 steps = {worst:e}; FMU bit-identical");
 }
 
@@ -77,7 +91,13 @@ impl Cost for CheetahCost {
 fn mppi_on_half_cheetah_bridge_moves_forward() {
     let Some(py) = venv_python() else { return };
     let rt = Runtime::new().expect("runtime session");
-    let (_b, plant) = rt.bridge(&py, "mujoco_bridge.py", &["--gym", "HalfCheetah-v5", "--threads", "2"]).expect("bridge");
+    let (_b, plant) = rt
+        .bridge(
+            &py,
+            "mujoco_bridge.py",
+            &["--gym", "HalfCheetah-v5", "--threads", "2"],
+        )
+        .expect("bridge");
     let d = plant.description().clone();
     assert_eq!((d.state_dim, d.obs_dim, d.action_dim), (19, 17, 6));
     let model = plant.remote_model().expect("rollout model");
@@ -92,14 +112,22 @@ fn mppi_on_half_cheetah_bridge_moves_forward() {
     let mut state = first.state;
     let mut reward = 0.0;
     for k in 0..50 {
-        let a = mppi.step(&state, &model, &CheetahCost).unwrap_or_else(|e| panic!("MPPI step {k}: {e}")).to_vec();
-        let r = plant.step(&a).unwrap_or_else(|e| panic!("plant step {k}: {e}"));
+        let a = mppi
+            .step(&state, &model, &CheetahCost)
+            .unwrap_or_else(|e| panic!("MPPI step {k}: {e}"))
+            .to_vec();
+        let r = plant
+            .step(&a)
+            .unwrap_or_else(|e| panic!("plant step {k}: {e}"));
         reward += r.reward.expect("HalfCheetah reports Gymnasium's reward");
         state = r.state;
     }
     let dx = state[1] - x0;
     eprintln!("half_cheetah: 50 MPPI steps moved {dx:.3} m, Gymnasium return {reward:.2}");
-    assert!(dx > 0.5, "the cheetah moved {dx} m in 2.5 s; MPPI through the bridge should run forward");
+    assert!(
+        dx > 0.5,
+        "the cheetah moved {dx} m in 2.5 s; MPPI through the bridge should run forward"
+    );
     assert!(reward > 0.0);
 }
 
@@ -109,7 +137,9 @@ fn mppi_on_half_cheetah_bridge_moves_forward() {
 fn killed_bridge_gives_a_clear_error_within_the_timeout() {
     let Some(py) = venv_python() else { return };
     let rt = Runtime::new().expect("runtime session");
-    let (mut b, plant) = rt.bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"]).expect("bridge");
+    let (mut b, plant) = rt
+        .bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"])
+        .expect("bridge");
     plant.reset(Some(1)).expect("reset");
     for _ in 0..5 {
         plant.step(&[0.5]).expect("step while alive");
@@ -117,14 +147,25 @@ fn killed_bridge_gives_a_clear_error_within_the_timeout() {
     b.kill();
     let timeout = Duration::from_millis(rt.cfg.timeouts.step_ms);
     let t0 = Instant::now();
-    let err = plant.step(&[0.5]).expect_err("a step on a dead bridge must fail");
+    let err = plant
+        .step(&[0.5])
+        .expect_err("a step on a dead bridge must fail");
     let took = t0.elapsed();
     let msg = err.to_string();
     eprintln!("killed bridge: error after {took:?}: {msg}");
-    assert!(matches!(err, LinkError::NoAnswer { .. }), "expected NoAnswer, got {err:?}");
-    assert!(msg.contains(&format!("hetbo/sim/pendulum/{}/step", b.address.instance)), "{msg}");
+    assert!(
+        matches!(err, LinkError::NoAnswer { .. }),
+        "expected NoAnswer, got {err:?}"
+    );
+    assert!(
+        msg.contains(&format!("hetbo/sim/pendulum/{}/step", b.address.instance)),
+        "{msg}"
+    );
     // Bounded by the timeout (plus the client's 250 ms backstop and slack for a loaded machine).
-    assert!(took < timeout + Duration::from_secs(3), "took {took:?} with a {timeout:?} timeout");
+    assert!(
+        took < timeout + Duration::from_secs(3),
+        "took {took:?} with a {timeout:?} timeout"
+    );
 }
 
 /// Test 4. An FMU without state support (pendulum_nostate.fmu) is served as
@@ -133,10 +174,14 @@ fn killed_bridge_gives_a_clear_error_within_the_timeout() {
 #[test]
 fn nostate_fmu_is_a_plant_and_refuses_rollouts() {
     let Some(py) = venv_python() else { return };
-    let Some(path) = fmu("pendulum_nostate") else { return };
+    let Some(path) = fmu("pendulum_nostate") else {
+        return;
+    };
     let rt = Runtime::new().expect("runtime session");
     let arg = path.display().to_string();
-    let (_b, plant) = rt.bridge(&py, "fmu_bridge.py", &["--fmu", &arg]).expect("bridge");
+    let (_b, plant) = rt
+        .bridge(&py, "fmu_bridge.py", &["--fmu", &arg])
+        .expect("bridge");
     let d = plant.description();
     assert!(!d.rollout);
     let model = Builtin::from_name("pendulum").expect("built-in");
@@ -149,10 +194,14 @@ fn nostate_fmu_is_a_plant_and_refuses_rollouts() {
         s.copy_from_slice(&next);
         assert_eq!(plant.step(&[u]).expect("plant step").obs, s);
     }
-    let e = plant.remote_model().expect_err("no rollout model without FMU state");
+    let e = plant
+        .remote_model()
+        .expect_err("no rollout model without FMU state");
     assert!(matches!(e, LinkError::NoRollout(_)), "{e:?}");
     let mut out = vec![0.0; 2 * 3 * 2];
-    let e = plant.rollout(&r.state, &[0.0; 6], 2, 3, &mut out).expect_err("the bridge must refuse");
+    let e = plant
+        .rollout(&r.state, &[0.0; 6], 2, 3, &mut out)
+        .expect_err("the bridge must refuse");
     let msg = e.to_string();
     eprintln!("nostate rollout: {msg}");
     match e {
@@ -163,7 +212,9 @@ fn nostate_fmu_is_a_plant_and_refuses_rollouts() {
         other => panic!("expected an unsupported error reply, got {other:?}"),
     }
     // Still a working plant afterwards.
-    plant.step(&[0.0]).expect("plant step after the refused rollout");
+    plant
+        .step(&[0.0])
+        .expect("plant step after the refused rollout");
 }
 
 fn raw_query(rt: &Runtime, key: &str, payload: Vec<u8>) -> Reply {
@@ -174,7 +225,10 @@ fn raw_query(rt: &Runtime, key: &str, payload: Vec<u8>) -> Reply {
         .timeout(Duration::from_secs(10))
         .wait()
         .expect("query");
-    let reply = rx.recv_timeout(Duration::from_secs(12)).expect("reply channel").expect("a reply before the timeout");
+    let reply = rx
+        .recv_timeout(Duration::from_secs(12))
+        .expect("reply channel")
+        .expect("a reply before the timeout");
     let bytes = match reply.result() {
         Ok(s) => s.payload().to_bytes().into_owned(),
         Err(e) => e.payload().to_bytes().into_owned(),
@@ -201,12 +255,20 @@ fn bad_requests_get_error_replies_and_bridges_keep_serving() {
     let Some(path) = fmu("pendulum") else { return };
     let rt = Runtime::new().expect("runtime session");
     let arg = path.display().to_string();
-    let (_m, mj) = rt.bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"]).expect("mujoco bridge");
-    let (_f, fm) = rt.bridge(&py, "fmu_bridge.py", &["--fmu", &arg]).expect("fmu bridge");
+    let (_m, mj) = rt
+        .bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"])
+        .expect("mujoco bridge");
+    let (_f, fm) = rt
+        .bridge(&py, "fmu_bridge.py", &["--fmu", &arg])
+        .expect("fmu bridge");
     for plant in [&mj, &fm] {
         let a = plant.address().clone();
         let key = |op: &str| format!("hetbo/sim/{}/{}/{op}", a.name, a.instance);
-        let step_before_reset = raw_query(&rt, &key("step"), frame(r#"{"op":"step","arrays":[["action",[1]]]}"#, &[0.0]));
+        let step_before_reset = raw_query(
+            &rt,
+            &key("step"),
+            frame(r#"{"op":"step","arrays":[["action",[1]]]}"#, &[0.0]),
+        );
         // A bridge serves steps only after a reset.
         if let Reply::Error(e) = &step_before_reset {
             assert_eq!(e.code.as_str(), "not_reset");
@@ -215,19 +277,75 @@ fn bad_requests_get_error_replies_and_bridges_keep_serving() {
         }
         plant.reset(Some(9)).expect("reset");
         let cases: Vec<(&str, Vec<u8>, &str, &str)> = vec![
-            ("step", frame(r#"{"op":"step","arrays":[["action",[3]]]}"#, &[0.0; 3]), "bad_request", "shape [3]"),
-            ("step", frame(r#"{"op":"step","arrays":[["action",[1]]]}"#, &[f64::NAN]), "bad_request", "non-finite"),
-            ("step", frame(r#"{"op":"step","arrays":[["action",[1]]],"actoin":1}"#, &[0.0]), "bad_request", "unknown"),
-            ("reset", frame(r#"{"op":"reset","arrays":[]}"#, &[]), "bad_request", "seed"),
-            ("reset", frame(r#"{"op":"reset","arrays":[],"seed":-3}"#, &[]), "bad_request", "seed"),
-            ("step", frame(r#"{"op":"step","arrays":[["action",[1]]]}"#, &[]), "bad_frame", "payload"),
-            ("step", b"XX\x01\x00\x02\x00\x00\x00{}".to_vec(), "bad_frame", "magic"),
-            ("step", b"HB\x07\x00\x02\x00\x00\x00{}".to_vec(), "version", "version 7"),
-            ("step", b"HB\x01\x00\x03\x00\x00\x00{x}".to_vec(), "bad_frame", "JSON"),
-            ("describe", frame(r#"{"op":"describe","arrays":[],"verbose":true}"#, &[]), "bad_request", "unknown"),
+            (
+                "step",
+                frame(r#"{"op":"step","arrays":[["action",[3]]]}"#, &[0.0; 3]),
+                "bad_request",
+                "shape [3]",
+            ),
+            (
+                "step",
+                frame(r#"{"op":"step","arrays":[["action",[1]]]}"#, &[f64::NAN]),
+                "bad_request",
+                "non-finite",
+            ),
+            (
+                "step",
+                frame(
+                    r#"{"op":"step","arrays":[["action",[1]]],"actoin":1}"#,
+                    &[0.0],
+                ),
+                "bad_request",
+                "unknown",
+            ),
+            (
+                "reset",
+                frame(r#"{"op":"reset","arrays":[]}"#, &[]),
+                "bad_request",
+                "seed",
+            ),
+            (
+                "reset",
+                frame(r#"{"op":"reset","arrays":[],"seed":-3}"#, &[]),
+                "bad_request",
+                "seed",
+            ),
+            (
+                "step",
+                frame(r#"{"op":"step","arrays":[["action",[1]]]}"#, &[]),
+                "bad_frame",
+                "payload",
+            ),
+            (
+                "step",
+                b"XX\x01\x00\x02\x00\x00\x00{}".to_vec(),
+                "bad_frame",
+                "magic",
+            ),
+            (
+                "step",
+                b"HB\x07\x00\x02\x00\x00\x00{}".to_vec(),
+                "version",
+                "version 7",
+            ),
+            (
+                "step",
+                b"HB\x01\x00\x03\x00\x00\x00{x}".to_vec(),
+                "bad_frame",
+                "JSON",
+            ),
+            (
+                "describe",
+                frame(r#"{"op":"describe","arrays":[],"verbose":true}"#, &[]),
+                "bad_request",
+                "unknown",
+            ),
             (
                 "rollout",
-                frame(r#"{"op":"rollout","arrays":[["state",[1]],["controls",[1,1,1]]]}"#, &[0.0, 0.0]),
+                frame(
+                    r#"{"op":"rollout","arrays":[["state",[1]],["controls",[1,1,1]]]}"#,
+                    &[0.0, 0.0],
+                ),
                 "bad_request",
                 "state has shape [1]",
             ),
@@ -236,12 +354,18 @@ fn bad_requests_get_error_replies_and_bridges_keep_serving() {
             match raw_query(&rt, &key(op), payload) {
                 Reply::Error(e) => {
                     assert_eq!(e.code.as_str(), code, "{a} {op}: {}", e.message);
-                    assert!(e.message.contains(words), "{a} {op}: message {:?} lacks {words:?}", e.message);
+                    assert!(
+                        e.message.contains(words),
+                        "{a} {op}: message {:?} lacks {words:?}",
+                        e.message
+                    );
                 }
                 other => panic!("{a} {op}: expected an error reply, got {other:?}"),
             }
             // Keeps serving: a good step right after each bad request.
-            plant.step(&[0.3]).unwrap_or_else(|e| panic!("{a}: step after a bad {op} request: {e}"));
+            plant
+                .step(&[0.3])
+                .unwrap_or_else(|e| panic!("{a}: step after a bad {op} request: {e}"));
         }
     }
 }

@@ -28,7 +28,7 @@ enum Command {
     Sim(cmd::sim::Args),
     /// List the simulators reachable now.
     Ls(cmd::ls::Args),
-    /// Tune an experiment's MPPI controller (Algorithm 2) and write results/<run>/.
+    /// Tune an experiment's MPPI controller (Algorithm 2) and write results/RUN/.
     Run(cmd::run::Args),
     /// Grid search with repeated episodes: best setting and per-point spread.
     Grid(cmd::grid::Args),

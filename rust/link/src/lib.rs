@@ -27,8 +27,8 @@
 //! * [`discover`], [`wait_for`], [`list`] — liveliness discovery.
 //! * [`PlantClient`] — `describe` (at connect), `reset`, `step`, `rollout`;
 //!   `Clone + Send + Sync`. Every call waits at most its timeout and then
-//!   fails with [`LinkError::NoAnswer`] ("no simulator answered on <key>
-//!   within <t> — start one with `hetbo sim pendulum` …"): a simulator that
+//!   fails with [`LinkError::NoAnswer`] ("no simulator answered on `<key>`
+//!   within `<t>` — start one with `hetbo sim pendulum` …"): a simulator that
 //!   vanished mid-episode is reported, never waited for.
 //! * [`RemoteModel`] — [`hetbo_mppi::Dynamics`] over the rollout queryable,
 //!   one query per MPPI step; bit-identical to the local model for built-ins.

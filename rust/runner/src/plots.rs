@@ -66,7 +66,7 @@ pub struct Heat {
     pub xs: Vec<f64>,
     /// Cell centres along y.
     pub ys: Vec<f64>,
-    /// Values, `values[i * ys.len() + j]` at (xs[i], ys[j]).
+    /// Values, `values[i * ys.len() + j]` at (`xs[i]`, `ys[j]`).
     pub values: Vec<f64>,
     /// Points to mark.
     pub points: Vec<(f64, f64)>,

@@ -22,7 +22,12 @@ pub fn run(a: Args) -> Result<()> {
         match hetbo_script::check_script(path) {
             Ok(report) => {
                 if !a.quiet {
-                    println!("ok   {} ({} `{}`)", path.display(), report.kind, report.name);
+                    println!(
+                        "ok   {} ({} `{}`)",
+                        path.display(),
+                        report.kind,
+                        report.name
+                    );
                     for line in &report.summary {
                         println!("     {line}");
                     }

@@ -4,8 +4,8 @@
 
 use anyhow::{bail, Context, Result};
 use hetbo_gp::{
-    param_names, hyper_to_params, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox, KernelFeatures,
-    KernelKind, NoiseModel, NoiseSpec, PolyFeatures, Priors,
+    hyper_to_params, param_names, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox,
+    KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyFeatures, Priors,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -52,13 +52,21 @@ struct Table {
 }
 
 fn split_line(line: &str) -> Vec<String> {
-    line.split(',').map(|c| c.trim().trim_matches('"').to_string()).collect()
+    line.split(',')
+        .map(|c| c.trim().trim_matches('"').to_string())
+        .collect()
 }
 
 fn read_table(path: &Path) -> Result<Table> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, head) = lines.next().with_context(|| format!("{}: empty file (needs a header row)", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, head) = lines
+        .next()
+        .with_context(|| format!("{}: empty file (needs a header row)", path.display()))?;
     let header = split_line(head);
     let mut rows = Vec::new();
     for (i, l) in lines {
@@ -85,7 +93,11 @@ fn columns(t: &Table, path: &Path, names: &[String]) -> Result<Vec<Vec<f64>>> {
         .iter()
         .map(|n| {
             t.header.iter().position(|h| h == n).with_context(|| {
-                format!("{}: no column {n:?} (columns: {})", path.display(), t.header.join(", "))
+                format!(
+                    "{}: no column {n:?} (columns: {})",
+                    path.display(),
+                    t.header.join(", ")
+                )
             })
         })
         .collect::<Result<_>>()?;
@@ -98,7 +110,10 @@ fn columns(t: &Table, path: &Path, names: &[String]) -> Result<Vec<Vec<f64>>> {
                     let s = &cells[c];
                     match s.parse::<f64>() {
                         Ok(v) if v.is_finite() => Ok(v),
-                        _ => bail!("{}: line {line}, column {name:?}: {s:?} is not a finite number", path.display()),
+                        _ => bail!(
+                            "{}: line {line}, column {name:?}: {s:?} is not a finite number",
+                            path.display()
+                        ),
                     }
                 })
                 .collect()
@@ -118,15 +133,23 @@ fn centres(points: &[Vec<f64>], m: usize, bx: &InputBox) -> Vec<Vec<f64>> {
         })
         .collect();
     let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
-    let centroid: Vec<f64> = (0..d).map(|k| scaled.iter().map(|u| u[k]).sum::<f64>() / scaled.len() as f64).collect();
+    let centroid: Vec<f64> = (0..d)
+        .map(|k| scaled.iter().map(|u| u[k]).sum::<f64>() / scaled.len() as f64)
+        .collect();
     let mut chosen = vec![(0..scaled.len())
         .min_by(|&i, &j| dist(&scaled[i], &centroid).total_cmp(&dist(&scaled[j], &centroid)))
         .unwrap_or(0)];
     while chosen.len() < m.min(scaled.len()) {
         let next = (0..scaled.len())
             .max_by(|&i, &j| {
-                let di = chosen.iter().map(|&c| dist(&scaled[i], &scaled[c])).fold(f64::INFINITY, f64::min);
-                let dj = chosen.iter().map(|&c| dist(&scaled[j], &scaled[c])).fold(f64::INFINITY, f64::min);
+                let di = chosen
+                    .iter()
+                    .map(|&c| dist(&scaled[i], &scaled[c]))
+                    .fold(f64::INFINITY, f64::min);
+                let dj = chosen
+                    .iter()
+                    .map(|&c| dist(&scaled[j], &scaled[c]))
+                    .fold(f64::INFINITY, f64::min);
                 di.total_cmp(&dj)
             })
             .unwrap_or(0);
@@ -147,15 +170,31 @@ pub fn run(a: Args) -> Result<()> {
     let noise = if a.noise == "homo" {
         NoiseSpec::Homoscedastic
     } else if let Some(deg) = a.noise.strip_prefix("poly:") {
-        let deg: usize = deg.parse().with_context(|| format!("--noise {}: degree must be an integer", a.noise))?;
+        let deg: usize = deg
+            .parse()
+            .with_context(|| format!("--noise {}: degree must be an integer", a.noise))?;
         NoiseSpec::Parametric(Features::Polynomial(PolyFeatures::new(deg, bx.clone())?))
     } else if let Some(m) = a.noise.strip_prefix("rq:") {
-        let m: usize = m.parse().with_context(|| format!("--noise {}: M must be an integer", a.noise))?;
+        let m: usize = m
+            .parse()
+            .with_context(|| format!("--noise {}: M must be an integer", a.noise))?;
         if m == 0 || m > xs.len() {
-            bail!("--noise {}: M must be in 1..={} (the number of rows)", a.noise, xs.len());
+            bail!(
+                "--noise {}: M must be in 1..={} (the number of rows)",
+                a.noise,
+                xs.len()
+            );
         }
         let c = centres(&xs, m, &bx);
-        let kf = KernelFeatures::new(FeatureKernel::Rq { lengthscale: 0.5, alpha: 1.0 }, &c, true, bx.clone())?;
+        let kf = KernelFeatures::new(
+            FeatureKernel::Rq {
+                lengthscale: 0.5,
+                alpha: 1.0,
+            },
+            &c,
+            true,
+            bx.clone(),
+        )?;
         NoiseSpec::Parametric(Features::Kernel(kf))
     } else {
         bail!("--noise {:?}: expected homo, poly:DEG or rq:M", a.noise);
@@ -180,11 +219,21 @@ pub fn run(a: Args) -> Result<()> {
     let gp = Gp::fit(&data, &cfg).context("fitting the GP")?;
 
     let h = gp.hyper();
-    println!("fitted {} points ({} inputs), method {}", data.len(), data.dim(), a.fit);
+    println!(
+        "fitted {} points ({} inputs), method {}",
+        data.len(),
+        data.dim(),
+        a.fit
+    );
     println!("kernel: {:?}", h.kernel);
     match &h.noise {
         NoiseModel::Homoscedastic { sigma } => println!("noise: homoscedastic sigma_n = {sigma}"),
-        NoiseModel::Parametric { z, beta, zeta, features } => {
+        NoiseModel::Parametric {
+            z,
+            beta,
+            zeta,
+            features,
+        } => {
             println!("noise: sigma(x) = z exp(beta^T phi(x)) + zeta, z = {z}, zeta = {zeta}");
             println!("  beta = {beta:?}");
             if let Features::Kernel(k) = features {
@@ -197,7 +246,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     println!("log marginal likelihood = {}", gp.lml());
     if gp.jitter() > 0.0 {
-        println!("note: relative diagonal jitter {:e} was needed", gp.jitter());
+        println!(
+            "note: relative diagonal jitter {:e} was needed",
+            gp.jitter()
+        );
     }
 
     let (pts, path_for_err) = match &a.predict {
@@ -208,9 +260,9 @@ pub fn run(a: Args) -> Result<()> {
     out.push_str(&a.x.join(","));
     out.push_str(",mean,latent_std,noise_std\n");
     for (i, p) in pts.iter().enumerate() {
-        let pr = gp
-            .predict(p)
-            .with_context(|| format!("predicting at row {} of {}", i + 1, path_for_err.display()))?;
+        let pr = gp.predict(p).with_context(|| {
+            format!("predicting at row {} of {}", i + 1, path_for_err.display())
+        })?;
         let cells: Vec<String> = p.iter().map(|v| v.to_string()).collect();
         out.push_str(&format!(
             "{},{},{},{}\n",
@@ -224,10 +276,12 @@ pub fn run(a: Args) -> Result<()> {
         Some(path) => {
             // temp file + rename: readers never see a half-written file
             let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
-            let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
+            let mut f = std::fs::File::create(&tmp)
+                .with_context(|| format!("creating {}", tmp.display()))?;
             f.write_all(out.as_bytes())?;
             f.sync_all()?;
-            std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
+            std::fs::rename(&tmp, path)
+                .with_context(|| format!("renaming to {}", path.display()))?;
             println!("wrote {} predictions to {}", pts.len(), path.display());
         }
         None => print!("{out}"),

@@ -17,7 +17,7 @@ pub struct Args {
     /// Episodes per grid point (default: the experiment's `episodes`).
     #[arg(long)]
     pub repeats: Option<usize>,
-    /// Run directory (default results/<experiment>-grid-<time>).
+    /// Run directory (default results/EXPERIMENT-grid-TIME).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Parallel workers.
@@ -55,21 +55,41 @@ pub fn run(a: Args) -> Result<()> {
     super::run::print_report(&r, a.json);
     if !a.json {
         let pts = std::fs::read_to_string(r.dir.join("grid_points.csv")).unwrap_or_default();
-        let mut rows: Vec<Vec<f64>> = pts.lines().skip(1).map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect()).collect();
+        let mut rows: Vec<Vec<f64>> = pts
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').filter_map(|v| v.parse().ok()).collect())
+            .collect();
         let d = r.dims.len();
         rows.retain(|row| row.len() == d + 5);
         if !rows.is_empty() {
             let stds: Vec<f64> = rows.iter().map(|row| row[d + 2]).collect();
-            let (lo, hi) = stds.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| (a.min(s), b.max(s)));
-            println!("per-point spread of one episode's return (std): {lo:.2} … {hi:.2} over {} points", rows.len());
+            let (lo, hi) = stds
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| {
+                    (a.min(s), b.max(s))
+                });
+            println!(
+                "per-point spread of one episode's return (std): {lo:.2} … {hi:.2} over {} points",
+                rows.len()
+            );
             rows.sort_by(|a, b| b[d + 1].total_cmp(&a[d + 1]));
             println!("top points ({}, n, mean, std):", r.dims.join(", "));
             for row in rows.iter().take(5) {
                 let xs: Vec<String> = row[..d].iter().map(|v| format!("{v:.4}")).collect();
-                println!("  {}  n={} mean={:.2} std={:.2}", xs.join(", "), row[d], row[d + 1], row[d + 2]);
+                println!(
+                    "  {}  n={} mean={:.2} std={:.2}",
+                    xs.join(", "),
+                    row[d],
+                    row[d + 1],
+                    row[d + 2]
+                );
             }
         }
-        println!("data for `hetbo fit` / noise = prior(...): {}", r.dir.join("grid_episodes.csv").display());
+        println!(
+            "data for `hetbo fit` / noise = prior(...): {}",
+            r.dir.join("grid_episodes.csv").display()
+        );
     }
     Ok(())
 }

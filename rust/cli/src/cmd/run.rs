@@ -23,7 +23,7 @@ pub struct Args {
     /// Episodes per evaluated point, n_r (default: the experiment's `episodes`).
     #[arg(long)]
     pub episodes: Option<usize>,
-    /// Run directory (default results/<experiment>-<time>).
+    /// Run directory (default results/EXPERIMENT-TIME).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Parallel workers: embedded simulators, or external ones found by
@@ -95,16 +95,49 @@ pub fn print_report(r: &RunReport, json: bool) {
         return;
     }
     let s = &r.summary;
-    println!("{} ({} episodes, {} run now in {:.1} s{})", s.experiment, s.episodes, r.ran, r.wall_s, if r.lost > 0 { format!(", {} worker(s) lost", r.lost) } else { String::new() });
+    println!(
+        "{} ({} episodes, {} run now in {:.1} s{})",
+        s.experiment,
+        s.episodes,
+        r.ran,
+        r.wall_s,
+        if r.lost > 0 {
+            format!(", {} worker(s) lost", r.lost)
+        } else {
+            String::new()
+        }
+    );
     for m in &s.methods {
-        println!("  {:<12} best y over {} seed(s): mean {:.2} ± {:.2} (std)", m.method, m.seeds.len(), m.mean_best_y, m.std_best_y);
+        println!(
+            "  {:<12} best y over {} seed(s): mean {:.2} ± {:.2} (std)",
+            m.method,
+            m.seeds.len(),
+            m.mean_best_y,
+            m.std_best_y
+        );
     }
     if let Some(b) = &s.best {
-        let xs: Vec<String> = r.dims.iter().zip(&b.x).map(|(n, v)| format!("{} = {v:.4}", pretty(n))).collect();
-        println!("best: {} ({} seed {}), y = {:.2} (episode std {:.2})", xs.join(", "), b.method, b.seed, b.y, b.std);
+        let xs: Vec<String> = r
+            .dims
+            .iter()
+            .zip(&b.x)
+            .map(|(n, v)| format!("{} = {v:.4}", pretty(n)))
+            .collect();
+        println!(
+            "best: {} ({} seed {}), y = {:.2} (episode std {:.2})",
+            xs.join(", "),
+            b.method,
+            b.seed,
+            b.y,
+            b.std
+        );
     }
     println!("results: {}", r.dir.display());
-    for p in r.plots.iter().filter(|p| p.extension().is_some_and(|e| e == "png")) {
+    for p in r
+        .plots
+        .iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+    {
         println!("  plot: {}", p.display());
     }
     for n in &r.notes {
