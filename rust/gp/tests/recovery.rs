@@ -106,7 +106,7 @@ fn rq_kernel_features_fixed_centres_ml() {
             "rq:5 fixed ML",
             Features::Kernel(kf),
             FitMethod::MaxLikelihood
-        ) <= 0.10
+        ) <= GUARD
     );
 }
 
@@ -140,6 +140,6 @@ fn rq_kernel_features_learnt_centres_map() {
             "rq:4 learnt MAP",
             Features::Kernel(kf),
             FitMethod::Map(Priors::default())
-        ) <= 0.10
+        ) <= GUARD
     );
 }
