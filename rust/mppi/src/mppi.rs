@@ -385,12 +385,15 @@ impl Mppi {
                 let mut rng = ChaCha8Rng::seed_from_u64(mix(
                     base ^ (j as u64).wrapping_mul(0xA24B_AED4_963E_E407)
                 ));
-                for k in 0..row {
-                    let d = k % nu;
-                    let n: f64 = StandardNormal.sample(&mut rng);
-                    let u = (a_star[k] + sigma[d] * n).clamp(lo[d], hi[d]);
-                    v[k] = u;
-                    e[k] = u - a_star[k];
+                // Nested (step, dimension) loops: no integer division in the hot loop.
+                let rows = a_star.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
+                for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
+                    for d in 0..nu {
+                        let n: f64 = StandardNormal.sample(&mut rng);
+                        let u = (a_i[d] + sigma[d] * n).clamp(lo[d], hi[d]);
+                        v_i[d] = u;
+                        e_i[d] = u - a_i[d];
+                    }
                 }
             });
     }
@@ -405,8 +408,10 @@ impl Mppi {
             c += self.running[j * t..(j + 1) * t].iter().sum::<f64>();
             let v = &self.controls[j * t * nu..(j + 1) * t * nu];
             let mut ctrl = 0.0;
-            for (k, (&a, &u)) in self.a_star.iter().zip(v).enumerate() {
-                ctrl += inv_var[k % nu] * a * u;
+            for (a_i, v_i) in self.a_star.chunks_exact(nu).zip(v.chunks_exact(nu)) {
+                for d in 0..nu {
+                    ctrl += inv_var[d] * a_i[d] * v_i[d];
+                }
             }
             let s = c + ctrl;
             if !s.is_finite() {
