@@ -37,6 +37,6 @@ if [[ $quick == 0 ]]; then
     step "hetbo check scripts/experiments/*.lua"
     cargo run --quiet -p hetbo -- check scripts/experiments/*.lua
     step "Python tests of the bridges (pytest)"
-    .venv/bin/python -m pytest -q tests/python
+    .venv/bin/python -m pytest -q tests/python tests/ros2
 fi
 step "all tests passed"
