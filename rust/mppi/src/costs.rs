@@ -5,6 +5,7 @@
 
 use crate::cost::{Cost, CostBatch};
 use crate::error::BoxError;
+use crate::trig;
 use rayon::prelude::*;
 
 /// Running cost of one state for a named task.
@@ -12,20 +13,20 @@ pub type StateCost = fn(&[f64], &[f64]) -> f64;
 
 /// Pendulum (Table I): r = −(50 (cos θ − 1)² + θ̇²) + 4000; θ = 0 upright.
 pub fn pendulum(s: &[f64], _a: &[f64]) -> f64 {
-    let c = s[0].cos() - 1.0;
+    let c = trig::cos(s[0]) - 1.0;
     50.0 * c * c + s[1] * s[1]
 }
 
 /// Cartpole (Table I): r = −(x² + 500 sin²θ + ẋ² + θ̇²) on `[x, ẋ, θ, θ̇]`.
 pub fn cartpole(s: &[f64], _a: &[f64]) -> f64 {
-    let st = s[2].sin();
+    let st = trig::sin(s[2]);
     s[0] * s[0] + 500.0 * st * st + s[1] * s[1] + s[3] * s[3]
 }
 
 /// Acrobot: the tip height −cos θ₁ − cos(θ₁ + θ₂) (θ₁ = 0 hanging down) as
 /// reward, so the cost is cos θ₁ + cos(θ₁ + θ₂), lowest with both links up.
 pub fn acrobot(s: &[f64], _a: &[f64]) -> f64 {
-    s[0].cos() + (s[0] + s[1]).cos()
+    trig::cos(s[0]) + trig::cos(s[0] + s[1])
 }
 
 /// Unicycle circle following (§V-E): √(d² + (v_r − v)²), d the distance to

@@ -26,6 +26,7 @@ pub mod error;
 pub mod model;
 pub mod models;
 mod mppi;
+pub mod trig;
 
 pub use cost::{Cost, CostBatch, FnCost};
 pub use dynamics::Dynamics;

@@ -64,15 +64,28 @@ impl<M: Model> Dynamics for ModelDynamics<M> {
         out.par_chunks_mut(chunk * horizon * nx)
             .zip(controls.par_chunks(chunk * horizon * nu))
             .for_each(|(o, u)| {
-                let rows = o.len() / (horizon * nx);
-                let mut cur = vec![0.0; nx];
-                for j in 0..rows {
-                    cur.copy_from_slice(state);
-                    for i in 0..horizon {
-                        let k = j * horizon + i;
-                        let next = &mut o[k * nx..(k + 1) * nx];
-                        self.0.step(&cur, &u[k * nu..(k + 1) * nu], next);
-                        cur.copy_from_slice(next);
+                // A rollout is a chain of dependent steps, so one at a time
+                // the CPU waits on each step's latency. Stepping a group of
+                // rollouts together at each time lets independent chains
+                // overlap. Each step reads the previous row in place.
+                const GROUP: usize = 8;
+                let (row_o, row_u) = (horizon * nx, horizon * nu);
+                for (o, u) in o.chunks_mut(GROUP * row_o).zip(u.chunks(GROUP * row_u)) {
+                    let g = o.len() / row_o;
+                    for j in 0..g {
+                        self.0.step(
+                            state,
+                            &u[j * row_u..j * row_u + nu],
+                            &mut o[j * row_o..j * row_o + nx],
+                        );
+                    }
+                    for i in 1..horizon {
+                        for j in 0..g {
+                            let k = j * row_o + i * nx;
+                            let (done, next) = o.split_at_mut(k);
+                            let a = j * row_u + i * nu;
+                            self.0.step(&done[k - nx..], &u[a..a + nu], &mut next[..nx]);
+                        }
                     }
                 }
             });

@@ -3,6 +3,7 @@
 
 use crate::error::{MppiError, Result};
 use crate::model::Model;
+use crate::trig;
 use std::f64::consts::PI;
 
 #[inline]
@@ -89,7 +90,8 @@ impl Model for Pendulum {
     fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
         let u = clamp(a[0], -self.max_torque, self.max_torque);
         let (th, thdot) = (s[0], s[1]);
-        let acc = 3.0 * self.g / (2.0 * self.l) * th.sin() + 3.0 / (self.m * self.l * self.l) * u;
+        let acc =
+            3.0 * self.g / (2.0 * self.l) * trig::sin(th) + 3.0 / (self.m * self.l * self.l) * u;
         let w = (thdot + acc * self.dt).clamp(-self.max_speed, self.max_speed);
         next[0] = th + w * self.dt;
         next[1] = w;
@@ -168,7 +170,7 @@ impl Model for CartPole {
         let (x, xd, th, thd) = (s[0], s[1], s[2], s[3]);
         let total = self.m_cart + self.m_pole;
         let pml = self.m_pole * self.half_length;
-        let (sin, cos) = th.sin_cos();
+        let (sin, cos) = trig::sin_cos(th);
         let tmp = (f + pml * thd * thd * sin) / total;
         let thacc = (self.g * sin - cos * tmp)
             / (self.half_length * (4.0 / 3.0 - self.m_pole * cos * cos / total));
@@ -230,14 +232,14 @@ impl Acrobot {
             Self::G,
         );
         let [t1, t2, dt1, dt2] = s;
-        let d1 = m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * t2.cos()) + i1 + i2;
-        let d2 = m2 * (lc2 * lc2 + l1 * lc2 * t2.cos()) + i2;
-        let phi2 = m2 * lc2 * g * (t1 + t2 - PI / 2.0).cos();
-        let phi1 = -m2 * l1 * lc2 * dt2 * dt2 * t2.sin()
-            - 2.0 * m2 * l1 * lc2 * dt2 * dt1 * t2.sin()
-            + (m1 * lc1 + m2 * l1) * g * (t1 - PI / 2.0).cos()
+        let (sin2, cos2) = trig::sin_cos(t2);
+        let d1 = m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * cos2) + i1 + i2;
+        let d2 = m2 * (lc2 * lc2 + l1 * lc2 * cos2) + i2;
+        let phi2 = m2 * lc2 * g * trig::cos(t1 + t2 - PI / 2.0);
+        let phi1 = -m2 * l1 * lc2 * dt2 * dt2 * sin2 - 2.0 * m2 * l1 * lc2 * dt2 * dt1 * sin2
+            + (m1 * lc1 + m2 * l1) * g * trig::cos(t1 - PI / 2.0)
             + phi2;
-        let ddt2 = (tau + d2 / d1 * phi1 - m2 * l1 * lc2 * dt1 * dt1 * t2.sin() - phi2)
+        let ddt2 = (tau + d2 / d1 * phi1 - m2 * l1 * lc2 * dt1 * dt1 * sin2 - phi2)
             / (m2 * lc2 * lc2 + i2 - d2 * d2 / d1);
         let ddt1 = -(d2 * ddt2 + phi1) / d1;
         [dt1, dt2, ddt1, ddt2]
@@ -366,12 +368,13 @@ impl Model for Unicycle {
         let sinc = if half.abs() < 1e-9 {
             1.0
         } else {
-            half.sin() / half
+            trig::sin(half) / half
         };
         let dist = v * self.dt * sinc;
         let mid = s[2] + half;
-        next[0] = s[0] + dist * mid.cos();
-        next[1] = s[1] + dist * mid.sin();
+        let (sm, cm) = trig::sin_cos(mid);
+        next[0] = s[0] + dist * cm;
+        next[1] = s[1] + dist * sm;
         next[2] = s[2] + w * self.dt;
         next[3] = v;
         next[4] = w;

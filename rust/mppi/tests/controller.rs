@@ -35,24 +35,29 @@ fn episode(
 #[test]
 fn pendulum_swings_up_and_holds() {
     // Hanging down, at rest: the hardest start. 10 s at dt = 0.05 is 200 steps.
-    // λ = 1, σ = 1.5, T = 40 (2 s), M = 256 with the paper's pendulum cost.
-    let mut ctrl = pendulum_ctrl(1.0, 1.5, 40, 256, 7);
-    let (states, _) = episode(
-        &mut ctrl,
-        Builtin::from_name("pendulum").unwrap(),
-        vec![std::f64::consts::PI, 0.0],
-        200,
-        &StateFnCost(costs::pendulum),
-    );
-    let last = &states[states.len() - 40..];
-    let worst = last
-        .iter()
-        .map(|s| wrap_angle(s[0]).abs())
-        .fold(0.0, f64::max);
-    assert!(
-        worst < 0.1,
-        "pendulum not held upright over the last 2 s: max |θ| = {worst}"
-    );
+    // λ = 1, σ = 0.8, T = 20 (1 s), M = 256 with the paper's pendulum cost.
+    // Longer horizons (T = 40) and larger noise (σ = 1.5) also swing up but
+    // hold only to about ±0.14 rad: with a zero tail, the far end of a long
+    // horizon is mostly noise. Eight seeds, so a lucky one cannot pass it.
+    for seed in 0..8 {
+        let mut ctrl = pendulum_ctrl(1.0, 0.8, 20, 256, seed);
+        let (states, _) = episode(
+            &mut ctrl,
+            Builtin::from_name("pendulum").unwrap(),
+            vec![std::f64::consts::PI, 0.0],
+            200,
+            &StateFnCost(costs::pendulum),
+        );
+        let last = &states[states.len() - 40..];
+        let worst = last
+            .iter()
+            .map(|s| wrap_angle(s[0]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.1,
+            "seed {seed}: pendulum not held upright over the last 2 s: max |θ| = {worst}"
+        );
+    }
 }
 
 #[test]
