@@ -15,7 +15,7 @@
 //! the next term is below 5·10⁻¹⁷, and the quadrant k mod 4 picks and signs
 //! one of them.
 
-const TWO_OVER_PI: f64 = 0.636_619_772_367_581_4;
+const TWO_OVER_PI: f64 = std::f64::consts::FRAC_2_PI;
 const P1: f64 = 1.570_796_326_734_125_6;
 const P2: f64 = 6.077_100_506_303_966e-11;
 const P3: f64 = 2.022_266_248_795_950_6e-21;
@@ -84,7 +84,7 @@ fn quadrant(r: f64, q: u64) -> f64 {
 /// sin x.
 #[inline]
 pub fn sin(x: f64) -> f64 {
-    if !(x.abs() < LIMIT) {
+    if x.abs() >= LIMIT || x.is_nan() {
         return x.sin();
     }
     if x == 0.0 {
@@ -97,7 +97,7 @@ pub fn sin(x: f64) -> f64 {
 /// cos x = sin(x + π/2): the same reduction, one quadrant on.
 #[inline]
 pub fn cos(x: f64) -> f64 {
-    if !(x.abs() < LIMIT) {
+    if x.abs() >= LIMIT || x.is_nan() {
         return x.cos();
     }
     let (r, q) = reduce(x);
@@ -107,7 +107,7 @@ pub fn cos(x: f64) -> f64 {
 /// (sin x, cos x) with one reduction.
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    if !(x.abs() < LIMIT) {
+    if x.abs() >= LIMIT || x.is_nan() {
         return x.sin_cos();
     }
     if x == 0.0 {
