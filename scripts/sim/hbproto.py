@@ -94,29 +94,94 @@ _DECODER = json.JSONDecoder(parse_constant=_reject_constant)
 _ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
+# A control loop sends the same few headers over and over (every step
+# request of an episode has the same one), so both directions cache what
+# does not change: the JSON of an array list, and the parsed form of a
+# request header without fields. A step round trip is then bounded by the
+# simulator, not by JSON.
+_SPECS_JSON: dict[tuple, str] = {}
+_HEADER_CACHE: dict[bytes, tuple[str, list[tuple[str, tuple[int, ...], int]], int]] = {}
+_CACHE_MAX = 256
+
+
+def _field_json(v: Any) -> str | None:
+    """JSON of a scalar header value exactly as the encoder writes it, or None."""
+    t = type(v)
+    if t is float:
+        # float.__repr__ is what json uses; non-finite is refused by the encoder.
+        return repr(v) if math.isfinite(v) else None
+    if t is bool:
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if t is int:
+        return str(v)
+    return None
+
+
 def encode(op: str, fields: dict[str, Any] | None = None,
            arrays: list[tuple[str, np.ndarray]] | None = None) -> bytes:
     """Encodes one frame. ``arrays`` are written in order as f64 LE."""
-    arrays = arrays or []
     blobs = []
     specs = []
-    for name, a in arrays:
+    for name, a in arrays or ():
         a = np.ascontiguousarray(a, dtype="<f8")
-        specs.append([name, list(a.shape)])
+        specs.append((name, a.shape))
         blobs.append(a.tobytes())
-    header = {"op": op, "arrays": specs}
+    key = tuple(specs)
+    specs_json = _SPECS_JSON.get(key)
+    if specs_json is None:
+        specs_json = _ENCODER.encode([[n, list(sh)] for n, sh in specs])
+        if len(_SPECS_JSON) < _CACHE_MAX:
+            _SPECS_JSON[key] = specs_json
+    parts = [f'{{"op":{_ENCODER.encode(op)},"arrays":{specs_json}']
     if fields:
-        for k in fields:
+        for k, v in fields.items():
             if k in ("op", "arrays"):
                 raise ValueError(f"header field {k!r} is reserved")
-        header.update(fields)
-    hbytes = _ENCODER.encode(header).encode("utf-8")
+            j = _field_json(v)
+            if j is None:
+                j = _ENCODER.encode(v)  # lists, strings, dicts; raises on NaN
+            parts.append(f",{_ENCODER.encode(k)}:{j}")
+    parts.append("}")
+    hbytes = "".join(parts).encode("utf-8")
     return b"".join([_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, *blobs])
 
 
 def encode_error(code: str, message: str) -> bytes:
     """An ``error`` frame."""
     return encode("error", {"code": code, "message": message})
+
+
+def _parse_header(raw: bytes) -> tuple[str, dict[str, Any], list[tuple[str, tuple[int, ...], int]], int]:
+    try:
+        header = _DECODER.decode(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ProtocolError("bad_frame", f"header is not valid UTF-8 JSON: {e}") from None
+    if not isinstance(header, dict):
+        raise ProtocolError("bad_frame", f"header is a JSON {type(header).__name__}, expected an object")
+    op = header.pop("op", None)
+    if not isinstance(op, str):
+        raise ProtocolError("bad_frame", "header has no string field 'op'")
+    specs = header.pop("arrays", None)
+    if not isinstance(specs, list):
+        raise ProtocolError("bad_frame", f"{op}: header has no list field 'arrays'")
+    shapes = []
+    seen = set()
+    total = 0
+    for i, spec in enumerate(specs):
+        if (not isinstance(spec, list) or len(spec) != 2 or not isinstance(spec[0], str)
+                or not isinstance(spec[1], list)
+                or not all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in spec[1])):
+            raise ProtocolError("bad_frame", f"{op}: arrays[{i}] is {json.dumps(spec)}, expected [name, [non-negative ints]]")
+        name, shape = spec
+        if name in seen:
+            raise ProtocolError("bad_frame", f"{op}: array {name!r} is declared twice")
+        seen.add(name)
+        n = math.prod(shape)
+        shapes.append((name, tuple(shape), n))
+        total += n
+    return op, header, shapes, total
 
 
 def decode(buf: bytes | bytearray | memoryview) -> Frame:
@@ -134,43 +199,26 @@ def decode(buf: bytes | bytearray | memoryview) -> Frame:
         raise ProtocolError("version", f"frame has protocol version {version}, this simulator speaks version {VERSION}")
     if _PREFIX.size + hlen > mv.nbytes:
         raise ProtocolError("bad_frame", f"header length {hlen} runs past the end of the {mv.nbytes}-byte frame")
-    try:
-        header = _DECODER.decode(bytes(mv[8:8 + hlen]).decode("utf-8"))
-    except (UnicodeDecodeError, ValueError) as e:
-        raise ProtocolError("bad_frame", f"header is not valid UTF-8 JSON: {e}") from None
-    if not isinstance(header, dict):
-        raise ProtocolError("bad_frame", f"header is a JSON {type(header).__name__}, expected an object")
-    op = header.pop("op", None)
-    if not isinstance(op, str):
-        raise ProtocolError("bad_frame", "header has no string field 'op'")
-    specs = header.pop("arrays", None)
-    if not isinstance(specs, list):
-        raise ProtocolError("bad_frame", f"{op}: header has no list field 'arrays'")
-    arrays: dict[str, np.ndarray] = {}
-    order: list[str] = []
+    raw = bytes(mv[8:8 + hlen])
+    hit = _HEADER_CACHE.get(raw)
+    if hit is not None:
+        op, shapes, total = hit
+        fields: dict[str, Any] = {}
+    else:
+        op, fields, shapes, total = _parse_header(raw)
+        # Only headers without fields repeat verbatim (a reset's seed changes).
+        if not fields and len(_HEADER_CACHE) < _CACHE_MAX:
+            _HEADER_CACHE[raw] = (op, shapes, total)
     offset = 8 + hlen
-    shapes = []
-    total = 0
-    for i, spec in enumerate(specs):
-        if (not isinstance(spec, list) or len(spec) != 2 or not isinstance(spec[0], str)
-                or not isinstance(spec[1], list)
-                or not all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in spec[1])):
-            raise ProtocolError("bad_frame", f"{op}: arrays[{i}] is {json.dumps(spec)}, expected [name, [non-negative ints]]")
-        name, shape = spec
-        if name in arrays or name in order:
-            raise ProtocolError("bad_frame", f"{op}: array {name!r} is declared twice")
-        n = math.prod(shape)
-        shapes.append((name, tuple(shape), n))
-        order.append(name)
-        total += n
     if mv.nbytes - offset != 8 * total:
         raise ProtocolError(
             "bad_frame",
             f"{op}: payload is {mv.nbytes - offset} bytes but the arrays declare {8 * total} bytes")
+    arrays: dict[str, np.ndarray] = {}
     for name, shape, n in shapes:
         arrays[name] = np.frombuffer(mv, dtype="<f8", count=n, offset=offset).reshape(shape)
         offset += 8 * n
-    return Frame(op=op, fields=header, arrays=arrays, order=order)
+    return Frame(op=op, fields=fields, arrays=arrays, order=[name for name, _, _ in shapes])
 
 
 # --------------------------------------------------------------------------

@@ -188,9 +188,19 @@ class ObsLayout:
                                    base[0] + idx[0], base[0] + idx[-1] + 1, names))
         self.names = [n for t in self.terms for n in t.names]
         self.dim = len(self.names)
+        # Most layouts pick state entries without a function: one slice or
+        # one gather instead of a concatenation per step.
+        plain = all(t.fn is None and t.src == "state" for t in self.terms)
+        self._slice = slice(self.terms[0].lo, self.terms[0].hi) if plain and len(self.terms) == 1 else None
+        self._gather = (np.concatenate([np.arange(t.lo, t.hi) for t in self.terms])
+                        if plain and self._slice is None else None)
 
     def __call__(self, state: np.ndarray, sensordata: np.ndarray | None) -> np.ndarray:
         """obs[..., :] from state[..., nstate] (and sensordata[..., nsensordata])."""
+        if self._slice is not None:
+            return state[..., self._slice]
+        if self._gather is not None:
+            return state[..., self._gather]
         parts = []
         for t in self.terms:
             src = state if t.src == "state" else sensordata
