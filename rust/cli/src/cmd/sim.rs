@@ -2,9 +2,10 @@
 
 use anyhow::{Context, Result};
 use hetbo_link::{open_session, LinkConfig, Overrides, Role, SimOptions, SimServer};
-use hetbo_mppi::Builtin;
+use hetbo_mppi::{Builtin, Model};
 use std::io::Write;
 use std::path::PathBuf;
+use std::time::Duration;
 
 /// Link flags shared by the subcommands that open a Zenoh session.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -53,6 +54,11 @@ pub struct Args {
     /// Keep the nominal initial state even on a seeded reset.
     #[arg(long)]
     pub no_init_randomisation: bool,
+    /// Wall time every model step takes, in milliseconds (a sleep after the
+    /// step): emulates a simulator or robot whose steps cost real time.
+    /// Rollouts step the model M × T times and are slowed alike.
+    #[arg(long, value_name = "MS", default_value_t = 0.0)]
+    pub step_delay_ms: f64,
     #[command(flatten)]
     pub link: LinkArgs,
 }
@@ -60,6 +66,16 @@ pub struct Args {
 /// Runs the subcommand: serves until the process is terminated.
 pub fn run(a: Args) -> Result<()> {
     let model = Builtin::from_name(&a.model)?;
+    if !(a.step_delay_ms.is_finite() && (0.0..=60_000.0).contains(&a.step_delay_ms)) {
+        anyhow::bail!(
+            "--step-delay-ms {}: must be a number of milliseconds between 0 and 60000",
+            a.step_delay_ms
+        );
+    }
+    let model = Paced {
+        model,
+        delay: Duration::from_secs_f64(a.step_delay_ms / 1000.0),
+    };
     let cfg = a.link.config(Role::Simulator)?;
     let session = open_session(&cfg, Role::Simulator)?;
     let opts = SimOptions {
@@ -86,5 +102,50 @@ pub fn run(a: Args) -> Result<()> {
     // Zenoh's threads.
     loop {
         std::thread::park();
+    }
+}
+
+/// A model whose every step takes at least `delay` of wall time.
+#[derive(Debug, Clone)]
+struct Paced {
+    model: Builtin,
+    delay: Duration,
+}
+
+impl Model for Paced {
+    fn name(&self) -> &'static str {
+        self.model.name()
+    }
+    fn state_dim(&self) -> usize {
+        self.model.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.model.action_dim()
+    }
+    fn dt(&self) -> f64 {
+        self.model.dt()
+    }
+    fn state_names(&self) -> &'static [&'static str] {
+        self.model.state_names()
+    }
+    fn action_names(&self) -> &'static [&'static str] {
+        self.model.action_names()
+    }
+    fn action_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.model.action_bounds()
+    }
+    fn initial_state(&self) -> Vec<f64> {
+        self.model.initial_state()
+    }
+    fn init_spread(&self) -> Vec<f64> {
+        self.model.init_spread()
+    }
+    fn step(&self, state: &[f64], action: &[f64], next: &mut [f64]) {
+        self.model.step(state, action, next);
+        // Sleeping (not spinning) so that paced simulators cost no CPU:
+        // their parallel speed-up is not bounded by the cores.
+        if !self.delay.is_zero() {
+            std::thread::sleep(self.delay);
+        }
     }
 }
