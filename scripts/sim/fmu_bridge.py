@@ -5,7 +5,8 @@ a rollout model when the FMU can get, set and serialize its state.
 
 Start (from the repository root, after scripts/setup_venv.sh and scripts/build_fmu.sh):
 
-    .venv/bin/python scripts/sim/fmu_bridge.py --fmu models/fmu/pendulum.fmu
+    .venv/bin/python scripts/sim/fmu_bridge.py --fmu models/fmu/pendulum.fmu        # FMI 2.0
+    .venv/bin/python scripts/sim/fmu_bridge.py --fmu models/fmu/pendulum_fmi3.fmu   # FMI 3.0
     .venv/bin/python scripts/sim/fmu_bridge.py --fmu plant.fmu --inputs u --outputs y1,y2 \\
         --step-size 0.01 --init x0=0.0:0.1 --connect tcp/127.0.0.1:7447
     .venv/bin/python scripts/sim/fmu_bridge.py --fmu-config plant.toml   # a [fmu] table, see below
@@ -37,17 +38,44 @@ Reset. ``reset = "reset"`` (default) calls fmi2Reset/fmi3Reset,
 setup, start values, initialization. ``seed = null`` sets the nominal start
 values; a seed adds ``U(-spread, spread)`` from ``numpy.random.default_rng(seed)``.
 
+FMI versions. Both FMI 2.0 and FMI 3.0 co-simulation FMUs are served; the
+archive's ``fmiVersion`` picks the API (fmpy's ``FMU2Slave`` / ``FMU3Slave``):
+
+    ==================  ===================================  ==========================================
+    step of the bridge  FMI 2.0                              FMI 3.0
+    ==================  ===================================  ==========================================
+    variables           ``Real`` scalars                     ``Float64`` scalars (arrays and ``time``,
+                                                             the independent variable, cannot be mapped)
+    start values        after fmi2EnterInitializationMode    before fmi3EnterInitializationMode
+                        (after fmi2SetupExperiment)          (start time passed to it)
+    initialization      Enter/ExitInitializationMode         Enter/ExitInitializationMode; the FMU is
+                                                             then in Step Mode (eventModeUsed = false,
+                                                             no early return, no intermediate update)
+    step                fmi2DoStep                           fmi3DoStep; terminateSimulation = true
+                                                             ends the episode (``terminated``)
+    state               fmi2Get/Set/SerializeFMUstate,       fmi3Get/Set/SerializeFMUState,
+                        canGetAndSetFMUstate +               canGetAndSetFMUState +
+                        canSerializeFMUstate                 canSerializeFMUState
+    reset               fmi2Reset                            fmi3Reset
+    ==================  ===================================  ==========================================
+
+The project's FMUs come in both versions from one library (rust/fmu,
+scripts/build_fmu.sh): ``models/fmu/<model>.fmu`` (2.0) and
+``models/fmu/<model>_fmi3.fmu`` (3.0), with the same variables and value
+references; tests/python/test_fmu.py checks that both give the same numbers.
+
 State and rollouts. The "full state" of the protocol is the FMU's own
-serialized FMU state (fmi2SerializeFMUstate), carried opaquely as f64s:
+serialized FMU state (fmi2SerializeFMUstate / fmi3SerializeFMUState), carried opaquely as f64s:
 ``[t, nbytes, w0, w1, …]`` where ``w_i`` are the bytes as little-endian u32
 words (zero-padded), each exactly representable and finite. ``state_dim`` is
 fixed at start-up from the FMU's serialized size; a size change later is an
 ``internal`` error. A rollout deserializes the start state into a second
 instance and, per sequence, sets it, steps T times and reads the outputs —
 the plant instance is never touched. An FMU without
-canGetAndSetFMUstate/canSerializeFMUstate is still served as a plant; its
-state is then the outputs, ``describe.rollout`` is false and a rollout
-request gets an ``unsupported`` error reply.
+canGetAndSetFMUstate/canSerializeFMUstate (FMI 3.0: canGetAndSetFMUState/
+canSerializeFMUState) is still served as a plant; its state is then the
+outputs, ``describe.rollout`` is false and a rollout request gets an
+``unsupported`` error reply naming the attributes as the FMU declares them.
 """
 
 from __future__ import annotations
@@ -213,6 +241,10 @@ class FmuSim(hbproto.Simulator):
             raise SystemExit(f"--fmu {self.path}: cannot read modelDescription.xml: {e}") from None
         if self.md.coSimulation is None:
             raise SystemExit(f"--fmu {self.path}: not a co-simulation FMU (no <CoSimulation> element)")
+        version = self.md.fmiVersion or ""
+        if not (version.startswith("2.") or version.startswith("3.")):
+            raise SystemExit(f"--fmu {self.path}: fmiVersion {version!r} is not supported (2.0 or 3.0)")
+        self.fmi3 = version.startswith("3.")
         self.unzipdir = extract(str(self.path))
         self.log: collections.deque = collections.deque(maxlen=50)
         vars_ = {v.name: v for v in self.md.modelVariables}
@@ -235,7 +267,12 @@ class FmuSim(hbproto.Simulator):
             raise SystemExit(f"{self.path}: no outputs to map the observation to (name them with --outputs)")
         for v in self.inputs + self.outputs:
             if v.type not in ("Real", "Float64"):
-                raise SystemExit(f"variable {v.name!r} has type {v.type}; only Real/Float64 can be mapped")
+                raise SystemExit(f"variable {v.name!r} has type {v.type}; only Real (FMI 2.0) / "
+                                 f"Float64 (FMI 3.0) can be mapped")
+            if getattr(v, "dimensions", None):
+                raise SystemExit(f"variable {v.name!r} is an FMI 3.0 array; only scalar variables can be mapped")
+            if v.causality == "independent":
+                raise SystemExit(f"variable {v.name!r} is the independent variable (time); it cannot be mapped")
         self.in_vr = [v.valueReference for v in self.inputs]
         self.out_vr = [v.valueReference for v in self.outputs]
         self.reward_vr = None
@@ -327,10 +364,13 @@ class FmuSim(hbproto.Simulator):
 
     def rollout_unsupported_reason(self) -> str:
         cs = self.md.coSimulation
-        return (f"rollout: {self.path.name} cannot be rolled out: it declares canGetAndSetFMUstate="
-                f"{str(bool(cs.canGetAndSetFMUstate)).lower()} and canSerializeFMUstate="
-                f"{str(bool(cs.canSerializeFMUstate)).lower()}; serve it as a plant only and roll out "
-                f"another model")
+        # The attribute names as the FMU's own modelDescription.xml spells them.
+        get_set, ser = (("canGetAndSetFMUState", "canSerializeFMUState") if self.fmi3
+                        else ("canGetAndSetFMUstate", "canSerializeFMUstate"))
+        return (f"rollout: {self.path.name} (FMI {self.md.fmiVersion}) cannot be rolled out: it declares "
+                f"{get_set}={str(bool(cs.canGetAndSetFMUstate)).lower()} and "
+                f"{ser}={str(bool(cs.canSerializeFMUstate)).lower()}; serve it as a plant only and roll "
+                f"out another model")
 
     # -------------------------------------------------------------- protocol
 

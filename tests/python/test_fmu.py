@@ -1,18 +1,40 @@
-"""The project's FMUs (rust/fmu) under fmpy, and the FMU bridge."""
+"""The project's FMUs (rust/fmu, FMI 2.0 and 3.0) under fmpy, and the FMU bridge."""
+
+import subprocess
 
 import numpy as np
 import pytest
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 import fmu_bridge
 import hbproto
-from conftest import FMUS
+from conftest import FMUS, ROOT
+
+# The FMI 3.0 archives scripts/build_fmu.sh packs from the same library.
+FMUS3 = ["pendulum_fmi3", "cartpole_fmi3", "acrobot_fmi3", "unicycle_fmi3", "pendulum_nostate_fmi3"]
+
+
+@pytest.fixture(scope="session")
+def fmus_all(fmus):
+    """The FMI 2.0 and 3.0 FMUs; built by scripts/build_fmu.sh when any is missing."""
+    if not all((fmus / f"{n}.fmu").exists() for n in FMUS + FMUS3):
+        subprocess.run(["bash", str(ROOT / "scripts" / "build_fmu.sh")], check=True, cwd=ROOT, timeout=1800)
+    return fmus
 
 
 @pytest.mark.parametrize("name", FMUS)
 def test_fmpy_validation_passes(fmus, name):
     assert validate_fmu(str(fmus / f"{name}.fmu")) == []
+
+
+@pytest.mark.parametrize("name", FMUS3)
+def test_fmpy_validation_passes_fmi3(fmus_all, name):
+    path = str(fmus_all / f"{name}.fmu")
+    assert validate_fmu(path) == []
+    md = read_model_description(path)
+    assert md.fmiVersion == "3.0"
+    assert md.coSimulation.canGetAndSetFMUstate is (not name.startswith("pendulum_nostate"))
 
 
 def test_simulate_fmu_runs_the_rust_pendulum(fmus):
@@ -23,6 +45,19 @@ def test_simulate_fmu_runs_the_rust_pendulum(fmus):
     for _ in range(10):
         w = w + (15.0 * np.sin(th) + 3.0 * 1.0) * 0.05
         th = th + w * 0.05
+    assert r["theta"][-1] == pytest.approx(th, abs=1e-12)
+    assert r["theta_dot"][-1] == pytest.approx(w, abs=1e-12)
+
+
+def test_simulate_fmu_runs_the_rust_pendulum_fmi3(fmus_all):
+    # fmpy's own FMI 3.0 co-simulation driver; the same hand reference as above.
+    r = simulate_fmu(str(fmus_all / "pendulum_fmi3.fmu"), stop_time=0.5, output_interval=0.05,
+                     start_values={"theta_init": 3.0, "torque": 1.0})
+    th, w = 3.0, 0.0
+    for _ in range(10):
+        w = w + (15.0 * np.sin(th) + 3.0 * 1.0) * 0.05
+        th = th + w * 0.05
+    assert r["time"][-1] == pytest.approx(0.5, abs=1e-12)
     assert r["theta"][-1] == pytest.approx(th, abs=1e-12)
     assert r["theta_dot"][-1] == pytest.approx(w, abs=1e-12)
 
@@ -47,9 +82,10 @@ def test_state_encoding_round_trips():
         fmu_bridge.decode_state(bad, len(s))
 
 
-@pytest.mark.parametrize("name", ["pendulum", "cartpole", "acrobot"])
-def test_fmu_rollout_equals_sequential_stepping(fmus, name):
-    sim = make(fmus, name)
+@pytest.mark.parametrize("name", ["pendulum", "cartpole", "acrobot", "pendulum_fmi3", "cartpole_fmi3"])
+def test_fmu_rollout_equals_sequential_stepping(fmus_all, name):
+    sim = make(fmus_all, name)
+    assert sim.fmi3 == name.endswith("_fmi3")
     sim.reset(None)
     rng = np.random.default_rng(0)
     for _ in range(5):
@@ -72,6 +108,62 @@ def test_fmu_rollout_equals_sequential_stepping(fmus, name):
     np.testing.assert_array_equal(ro, np.array(ref))
 
 
+def torques(n):
+    """One deterministic torque sequence within ±2 N·m and beyond (clamped by the bridge)."""
+    k = np.arange(n)
+    return 2.2 * np.sin(0.37 * k) * np.cos(0.11 * k)
+
+
+def test_fmi3_pendulum_matches_fmi2_through_the_bridge(fmus_all):
+    # The FMI 3.0 path of the bridge (FMU3Slave, Float64, fmi3DoStep) against its
+    # FMI 2.0 path on the FMU of the same model: the library runs the same
+    # hetbo-mppi code behind both APIs, so 1e-12 is a rounding-free bound.
+    s3 = make(fmus_all, "pendulum_fmi3")
+    s2 = make(fmus_all, "pendulum")
+    assert (s3.md.fmiVersion, s2.md.fmiVersion) == ("3.0", "2.0")
+    assert s3.describe() | {"state_names": None} == s2.describe() | {"state_names": None}
+    o3, x3, t3 = s3.reset(None)
+    o2, x2, t2 = s2.reset(None)
+    np.testing.assert_array_equal(o3, [np.pi, 0.0])
+    np.testing.assert_array_equal(o3, o2)
+    worst = 0.0
+    for k, u in enumerate(torques(100)):
+        r3 = s3.step(np.array([u]))
+        r2 = s2.step(np.array([u]))
+        worst = max(worst, float(np.max(np.abs(r3[0] - r2[0]))))
+        assert worst <= 1e-12, f"step {k}: FMI 3.0 {r3[0]} vs FMI 2.0 {r2[0]}"
+        assert r3[2] == pytest.approx(r2[2], abs=1e-12) and r3[4] is False
+    # Same serialized FMU state bytes: the state encoding is version-neutral too.
+    np.testing.assert_array_equal(s3._plant_state(), s2._plant_state())
+    # And the same rollouts from it.
+    u = np.random.default_rng(3).uniform(-2.5, 2.5, size=(3, 20, 1))
+    np.testing.assert_allclose(s3.rollout(s3._plant_state(), u), s2.rollout(s2._plant_state(), u),
+                               rtol=0, atol=1e-12)
+    for sim in (s3, s2):
+        sim.close()
+
+
+def test_fmi3_reset_modes_and_seeded_init(fmus_all):
+    a = make(fmus_all, "pendulum_fmi3", "--init", "theta_init=3.0:0.5", "--reset-mode", "reinstantiate")
+    b = make(fmus_all, "pendulum_fmi3", "--init", "theta_init=3.0:0.5")
+    ref = make(fmus_all, "pendulum", "--init", "theta_init=3.0:0.5")
+    oa, _, _ = a.reset(42)
+    ob, _, _ = b.reset(42)
+    np.testing.assert_array_equal(oa, ob)
+    np.testing.assert_array_equal(oa, ref.reset(42)[0])
+    assert 2.5 <= oa[0] <= 3.5 and oa[0] != 3.0
+    for sim in (a, b, ref):
+        sim.step(np.array([1.0]))
+    assert a.reset(None)[0][0] == 3.0 and b.reset(None)[0][0] == 3.0
+    for sim in (a, b, ref):
+        sim.close()
+
+
+def test_fmi3_time_is_not_mappable(fmus_all):
+    with pytest.raises(SystemExit, match="independent variable"):
+        make(fmus_all, "pendulum_fmi3", "--outputs", "theta,time")
+
+
 def test_reset_modes_and_seeded_init(fmus):
     a = make(fmus, "pendulum", "--init", "theta_init=3.0:0.5", "--reset-mode", "reinstantiate")
     b = make(fmus, "pendulum", "--init", "theta_init=3.0:0.5")
@@ -92,8 +184,11 @@ def test_bad_mapping_is_a_clear_error(fmus):
         make(fmus, "pendulum", "--step-size", "0")
 
 
-def test_nostate_fmu_is_a_plant_and_refuses_rollouts_over_zenoh(fmus, bridge):
-    b = bridge("fmu_bridge.py", "--fmu", str(fmus / "pendulum_nostate.fmu"))
+@pytest.mark.parametrize("name, attribute", [("pendulum_nostate", "canGetAndSetFMUstate"),
+                                             ("pendulum_nostate_fmi3", "canGetAndSetFMUState")])
+def test_nostate_fmu_is_a_plant_and_refuses_rollouts_over_zenoh(fmus_all, bridge, name, attribute):
+    b = bridge("fmu_bridge.py", "--fmu", str(fmus_all / f"{name}.fmu"))
+    assert b.info["fmi_version"] == ("3.0" if name.endswith("_fmi3") else "2.0")
     c = b.client
     d = c.describe()
     assert d["kind"] == "fmu" and d["rollout"] is False and d["state_dim"] == 2
@@ -103,15 +198,16 @@ def test_nostate_fmu_is_a_plant_and_refuses_rollouts_over_zenoh(fmus, bridge):
     assert f.fields["t"] == pytest.approx(0.05)
     with pytest.raises(hbproto.RemoteError) as e:
         c.rollout(f.arrays["state"], np.zeros((2, 3, 1)))
-    assert e.value.code == "unsupported" and "canGetAndSetFMUstate=false" in e.value.message
+    assert e.value.code == "unsupported" and f"{attribute}=false" in e.value.message
     with pytest.raises(hbproto.RemoteError) as e:
         c.step([np.nan])
     assert e.value.code == "bad_request"
     assert c.step([0.0]).fields["t"] == pytest.approx(0.10)  # still serving
 
 
-def test_fmu_bridge_over_zenoh_rolls_out(fmus, bridge):
-    b = bridge("fmu_bridge.py", "--fmu", str(fmus / "pendulum.fmu"))
+@pytest.mark.parametrize("name", ["pendulum", "pendulum_fmi3"])
+def test_fmu_bridge_over_zenoh_rolls_out(fmus_all, bridge, name):
+    b = bridge("fmu_bridge.py", "--fmu", str(fmus_all / f"{name}.fmu"))
     c = b.client
     d = c.describe()
     assert d["rollout"] is True and d["obs_names"] == ["theta", "theta_dot"]

@@ -1,16 +1,19 @@
-//! Errors of the FMU export; each becomes `fmi2Error` plus a log message.
+//! Errors of the FMU export; each becomes `fmi2Error` / `fmi3Error` plus a log message.
 
 /// Everything an FMI call into a hetbo FMU can get wrong.
 #[derive(Debug, thiserror::Error)]
 pub enum FmuError {
-    /// The GUID passed to `fmi2Instantiate` is not one this library serves.
+    /// The GUID (FMI 3.0: instantiationToken) is not one this library serves.
     #[error("GUID `{0}` is not a hetbo FMU GUID (expected `hetbo:1:<model>:<state|nostate>`)")]
     BadGuid(String),
     /// The GUID names an unknown model.
     #[error("GUID names unknown model: {0}")]
     UnknownModel(#[from] hetbo_mppi::MppiError),
     /// Only co-simulation is exported.
-    #[error("this FMU exports co-simulation only (fmuType must be fmi2CoSimulation)")]
+    #[error(
+        "this FMU exports co-simulation only (FMI 2.0 fmuType must be fmi2CoSimulation, \
+         FMI 3.0 must use fmi3InstantiateCoSimulation)"
+    )]
     NotCoSimulation,
     /// A null pointer where a value was required.
     #[error("{0} is a null pointer")]
@@ -80,7 +83,10 @@ pub enum FmuError {
         t: f64,
     },
     /// FMU state functions on an FMU built without them.
-    #[error("{0}: this FMU is built without FMU state support (canGetAndSetFMUstate=\"false\")")]
+    #[error(
+        "{0}: this FMU is built without FMU state support \
+         (FMI 2.0 canGetAndSetFMUstate / FMI 3.0 canGetAndSetFMUState = \"false\")"
+    )]
     NoStateSupport(&'static str),
     /// A serialized FMU state that does not belong to this model.
     #[error("serialized FMU state rejected: {0}")]
@@ -96,6 +102,19 @@ pub enum FmuError {
     /// A type this FMU has no variables of (integer, boolean, string).
     #[error("{0}: this FMU has no variables of that type")]
     NoSuchType(&'static str),
+    /// FMI 3.0 array access: nValues must equal nValueReferences (all variables are scalars).
+    #[error(
+        "nValues = {values} but {refs} value references were given (every variable is a scalar)"
+    )]
+    ValueCount {
+        /// Number of value references.
+        refs: usize,
+        /// Number of values.
+        values: usize,
+    },
+    /// FMI 3.0 Event Mode was requested; this FMU has none (hasEventMode="false").
+    #[error("eventModeUsed = true, but this FMU has no Event Mode (hasEventMode=\"false\")")]
+    NoEventMode,
     /// A function the FMU does not provide.
     #[error("{0} is not supported by this FMU")]
     Unsupported(&'static str),

@@ -78,8 +78,11 @@ pub struct fmi2CallbackFunctions {
 }
 
 const COMPONENT_MAGIC: u64 = 0x6865_7462_6f46_4d55; // "hetboFMU"
-const STATE_MAGIC: u64 = 0x6865_7462_6f53_5441; // "hetboSTA"
+pub(crate) const STATE_MAGIC: u64 = 0x6865_7462_6f53_5441; // "hetboSTA"
 
+// repr(C), magic first: `with` reads the first u64 of an unknown pointer
+// before making a reference (FMI 3.0 instances of `ffi3` start the same way).
+#[repr(C)]
 struct Component {
     magic: u64,
     name: CString,
@@ -89,9 +92,11 @@ struct Component {
     inst: Instance,
 }
 
-struct StateBox {
-    magic: u64,
-    snap: Snapshot,
+/// What an `fmi2FMUstate` / `fmi3FMUState` points at (shared by both APIs).
+#[repr(C)]
+pub(crate) struct StateBox {
+    pub(crate) magic: u64,
+    pub(crate) snap: Snapshot,
 }
 
 fn log_raw(
@@ -129,12 +134,14 @@ fn with(
     if c.is_null() {
         return FMI2_ERROR;
     }
-    // SAFETY: c was returned by fmi2Instantiate (checked by the magic below)
-    // and the importer does not call one instance from two threads at once.
-    let comp = unsafe { &mut *(c as *mut Component) };
-    if comp.magic != COMPONENT_MAGIC {
+    // SAFETY: c points at an instance of this library (FMI contract); FMI 2.0
+    // and 3.0 instances both start with their u64 magic.
+    if unsafe { *(c as *const u64) } != COMPONENT_MAGIC {
         return FMI2_ERROR;
     }
+    // SAFETY: made by fmi2Instantiate (magic checked); the importer does not
+    // call one instance from two threads at once.
+    let comp = unsafe { &mut *(c as *mut Component) };
     match catch_unwind(AssertUnwindSafe(|| f(comp))) {
         Ok(Ok(status)) => status,
         Ok(Err(e)) => {
@@ -152,7 +159,7 @@ fn with(
     }
 }
 
-fn slice<'a, T>(p: *const T, n: usize, what: &'static str) -> Result<&'a [T]> {
+pub(crate) fn slice<'a, T>(p: *const T, n: usize, what: &'static str) -> Result<&'a [T]> {
     if n == 0 {
         return Ok(&[]);
     }
@@ -163,7 +170,7 @@ fn slice<'a, T>(p: *const T, n: usize, what: &'static str) -> Result<&'a [T]> {
     Ok(unsafe { std::slice::from_raw_parts(p, n) })
 }
 
-fn slice_mut<'a, T>(p: *mut T, n: usize, what: &'static str) -> Result<&'a mut [T]> {
+pub(crate) fn slice_mut<'a, T>(p: *mut T, n: usize, what: &'static str) -> Result<&'a mut [T]> {
     if n == 0 {
         return Ok(&mut []);
     }
@@ -174,18 +181,19 @@ fn slice_mut<'a, T>(p: *mut T, n: usize, what: &'static str) -> Result<&'a mut [
     Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
 }
 
-fn state_ref<'a>(s: fmi2FMUstate) -> Result<&'a mut StateBox> {
+pub(crate) fn state_ref<'a>(s: *mut c_void) -> Result<&'a mut StateBox> {
     if s.is_null() {
         return Err(FmuError::Null("FMUstate"));
     }
-    // SAFETY: s was returned by fmi2GetFMUstate / fmi2DeSerializeFMUstate (magic checked).
-    let b = unsafe { &mut *(s as *mut StateBox) };
-    if b.magic != STATE_MAGIC {
+    // SAFETY: s was made by Get/DeserializeFMUstate of this library (FMI
+    // contract); a StateBox starts with its u64 magic.
+    if unsafe { *(s as *const u64) } != STATE_MAGIC {
         return Err(FmuError::BadSerializedState(
             "the FMUstate pointer was not made by this FMU".into(),
         ));
     }
-    Ok(b)
+    // SAFETY: magic checked.
+    Ok(unsafe { &mut *(s as *mut StateBox) })
 }
 
 /// `fmi2GetTypesPlatform`.
@@ -273,12 +281,12 @@ pub extern "C" fn fmi2FreeInstance(c: fmi2Component) {
         return;
     }
     let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: checked by magic; the importer frees each instance once.
-        let comp = unsafe { &mut *(c as *mut Component) };
-        if comp.magic != COMPONENT_MAGIC {
+        // SAFETY: as in `with`; the importer frees each instance once.
+        if unsafe { *(c as *const u64) } != COMPONENT_MAGIC {
             return;
         }
-        comp.magic = 0;
+        // SAFETY: magic checked.
+        unsafe { *(c as *mut u64) = 0 };
         // SAFETY: made by Box::into_raw in fmi2Instantiate.
         drop(unsafe { Box::from_raw(c as *mut Component) });
     }));

@@ -1,20 +1,21 @@
-//! One FMU instance: the state machine of FMI 2.0 co-simulation around a
-//! built-in model. Pure Rust; `ffi` adapts it to the C API.
+//! One FMU instance: the state machine of FMI 2.0 / 3.0 co-simulation around
+//! a built-in model. Pure Rust; `ffi` (FMI 2.0) and `ffi3` (FMI 3.0) adapt it
+//! to the two C APIs, so both run the very same instance code.
 
 use crate::error::{FmuError, Result};
 use hetbo_mppi::{Builtin, Model};
 
-/// FMI 2.0 co-simulation phases (the states of the spec's state machine that
-/// matter here).
+/// Co-simulation phases (the states of the FMI 2.0 / 3.0 state machines that
+/// matter here; FMI 3.0's Event and Configuration Modes are not offered).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Phase {
-    /// After fmi2Instantiate or fmi2Reset.
+    /// After fmi2Instantiate / fmi3InstantiateCoSimulation or a reset.
     Instantiated,
     /// Between fmi2EnterInitializationMode and fmi2ExitInitializationMode.
     Initialization,
-    /// Stepping.
+    /// Stepping (FMI 3.0: Step Mode, entered directly by ExitInitializationMode).
     StepMode,
-    /// After fmi2Terminate.
+    /// After terminate.
     Terminated,
     /// After a step failed; only reset, free and getters are allowed.
     Error,
@@ -32,7 +33,7 @@ pub enum Var {
 }
 
 /// A copy of everything that determines the instance's future: the value
-/// behind `fmi2FMUstate`.
+/// behind `fmi2FMUstate` / `fmi3FMUState`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Snapshot {
     /// Model name, so a snapshot is never applied to another model.
@@ -252,7 +253,7 @@ impl Instance {
 
     /// fmi2SetupExperiment.
     pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
-        self.expect("fmi2SetupExperiment", &[Phase::Instantiated])?;
+        self.expect("setupExperiment", &[Phase::Instantiated])?;
         if !start.is_finite() {
             return Err(FmuError::NonFinite {
                 what: "startTime".into(),
@@ -266,14 +267,14 @@ impl Instance {
 
     /// fmi2EnterInitializationMode.
     pub fn enter_init(&mut self) -> Result<()> {
-        self.expect("fmi2EnterInitializationMode", &[Phase::Instantiated])?;
+        self.expect("enterInitializationMode", &[Phase::Instantiated])?;
         self.phase = Phase::Initialization;
         Ok(())
     }
 
     /// fmi2ExitInitializationMode.
     pub fn exit_init(&mut self) -> Result<()> {
-        self.expect("fmi2ExitInitializationMode", &[Phase::Initialization])?;
+        self.expect("exitInitializationMode", &[Phase::Initialization])?;
         self.state.copy_from_slice(&self.init);
         self.phase = Phase::StepMode;
         Ok(())
@@ -281,7 +282,7 @@ impl Instance {
 
     /// fmi2Terminate.
     pub fn terminate(&mut self) -> Result<()> {
-        self.expect("fmi2Terminate", &[Phase::StepMode, Phase::Error])?;
+        self.expect("terminate", &[Phase::StepMode, Phase::Error])?;
         self.phase = Phase::Terminated;
         Ok(())
     }
@@ -293,7 +294,7 @@ impl Instance {
 
     /// fmi2DoStep: h/dt model steps with the current inputs held.
     pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
-        self.expect("fmi2DoStep", &[Phase::StepMode])?;
+        self.expect("doStep", &[Phase::StepMode])?;
         let dt = self.model.dt();
         let tol = 1e-9 * self.time.abs().max(1.0);
         if !current.is_finite() || (current - self.time).abs() > tol {
@@ -336,7 +337,7 @@ impl Instance {
 
     /// fmi2GetFMUstate.
     pub fn snapshot(&self) -> Result<Snapshot> {
-        self.need_state("fmi2GetFMUstate")?;
+        self.need_state("getFMUState")?;
         Ok(Snapshot {
             model: self.model.name(),
             phase: self.phase,
@@ -349,7 +350,7 @@ impl Instance {
 
     /// fmi2SetFMUstate.
     pub fn restore(&mut self, s: &Snapshot) -> Result<()> {
-        self.need_state("fmi2SetFMUstate")?;
+        self.need_state("setFMUState")?;
         if s.model != self.model.name()
             || s.state.len() != self.state.len()
             || s.input.len() != self.input.len()

@@ -1,33 +1,67 @@
 //! # hetbo-fmu
 //!
-//! FMI 2.0 co-simulation export of hetbo's built-in models
-//! ([`hetbo_mppi::Builtin`]: pendulum, cartpole, acrobot, unicycle).
+//! FMI 2.0 and FMI 3.0 co-simulation export of hetbo's built-in models
+//! ([`hetbo_mppi::Builtin`]: pendulum, cartpole, acrobot, unicycle) — the
+//! discrete-time dynamics x_{t+1} = F(x_t, u_t) that MPPI rolls out (§III-B,
+//! eq. 1 of the paper), packaged so that FMU importers run exactly them.
 //!
-//! One shared library serves every model: `scripts/build_fmu.sh` copies it
-//! into each `models/fmu/<name>.fmu` as `binaries/linux64/<modelIdentifier>.so`
-//! next to the `modelDescription.xml` that [`model_description`] writes. The
-//! GUID names the model and whether FMU state support is exported
-//! (`hetbo:1:pendulum:state`), so `fmi2Instantiate` knows which model to run.
+//! One shared library serves every model and both FMI versions: it exports
+//! the `fmi2*` functions ([`ffi`]) and the `fmi3*` functions ([`ffi3`]); the
+//! prefixes keep them apart. `scripts/build_fmu.sh` copies it into each
+//! archive next to the `modelDescription.xml` for one version (an archive
+//! declares one `fmiVersion`):
 //!
-//! The physics is not copied: `fmi2DoStep` calls [`hetbo_mppi::Model::step`]
-//! of the same `Builtin` value the controller uses, n = h/dt times for a
-//! communication step h (h must be a whole multiple of the model's dt; the
-//! discrete-time model has no meaning between its steps).
+//! | archive                          | description              | binary                                   |
+//! |----------------------------------|--------------------------|------------------------------------------|
+//! | `models/fmu/<model>.fmu`         | [`model_description`]    | `binaries/linux64/<modelIdentifier>.so`  |
+//! | `models/fmu/<model>_fmi3.fmu`    | [`model_description3`]   | `binaries/x86_64-linux/<modelIdentifier>.so` |
 //!
-//! Variables (value references): `0..nx` the state as outputs, `nx..nx+nu`
-//! the actions as inputs ([`input_name`]), `nx+nu..2nx+nu` the initial state as fixed
-//! parameters `<state>_init` (start = the model's nominal initial state).
+//! The GUID (FMI 3.0: instantiationToken) names the model and whether FMU
+//! state support is exported (`hetbo:1:pendulum:state`), so
+//! `fmi2Instantiate` / `fmi3InstantiateCoSimulation` know which model to run.
+//! [`FMU_MODELS`] lists the archives, including `pendulum_nostate[_fmi3]`
+//! without FMU state support (canGetAndSetFMUstate / canGetAndSetFMUState
+//! false; the state functions then return an error).
+//!
+//! The physics is not copied: `fmi2DoStep` and `fmi3DoStep` both drive one
+//! [`Instance`], which calls [`hetbo_mppi::Model::step`] of the same
+//! `Builtin` value the controller uses, n = h/dt times for a communication
+//! step h (h must be a whole multiple of the model's dt; the discrete-time
+//! model has no meaning between its steps). Both versions therefore give
+//! bit-identical trajectories, and their serialized FMU states are the same
+//! bytes ([`Snapshot::to_bytes`]).
+//!
+//! Variables (value references, shared by both versions): `0..nx` the state
+//! as outputs, `nx..nx+nu` the actions as inputs ([`input_name`]),
+//! `nx+nu..2nx+nu` the initial state as fixed parameters `<state>_init`
+//! (start = the model's nominal initial state). FMI 3.0 adds the independent
+//! variable `time` at [`time_value_reference`] (2nx+nu); all are `Float64`
+//! scalars there.
+//!
+//! FMI 3.0 specifics: co-simulation only (Model Exchange and Scheduled
+//! Execution instantiation return null with a logged error); no Event Mode
+//! (`eventModeUsed = true` is refused, `fmi3ExitInitializationMode` enters
+//! Step Mode, `fmi3EnterStepMode` only confirms it); `fmi3DoStep` never asks
+//! for event handling, never terminates, never returns early. Every other
+//! function of the standard is exported (importers such as fmpy bind them all
+//! at load time) and returns `fmi3Error` with a message through the logger.
 //!
 //! No panic crosses the C boundary: every exported function runs its body
-//! under `catch_unwind` and turns a panic into `fmi2Fatal`.
+//! under `catch_unwind` and turns a panic into `fmi2Fatal` / `fmi3Fatal`;
+//! pointers are checked for null and instances by a magic number, and errors
+//! go to the importer's logger callback, never to stdout/stderr.
 
 #![warn(missing_docs)]
 
 mod error;
 pub mod ffi;
+pub mod ffi3;
 mod instance;
 mod xml;
 
 pub use error::{FmuError, Result};
 pub use instance::{Instance, Phase, Snapshot, Var};
-pub use xml::{guid, input_name, model_description, model_identifier, parse_guid, FMU_MODELS};
+pub use xml::{
+    guid, input_name, model_description, model_description3, model_identifier, parse_guid,
+    time_value_reference, Fmi, FMU_MODELS,
+};

@@ -5,13 +5,39 @@ use crate::error::{FmuError, Result};
 use hetbo_mppi::{Builtin, Model};
 use std::fmt::Write as _;
 
-/// The FMUs `scripts/build_fmu.sh` packs: (file stem, model, state support).
-pub const FMU_MODELS: [(&str, &str, bool); 5] = [
-    ("pendulum", "pendulum", true),
-    ("cartpole", "cartpole", true),
-    ("acrobot", "acrobot", true),
-    ("unicycle", "unicycle", true),
-    ("pendulum_nostate", "pendulum", false),
+/// The FMI version an FMU archive declares (one per archive; the shared
+/// library exports both APIs, `fmi2*` and `fmi3*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fmi {
+    /// FMI 2.0 (`fmiVersion="2.0"`, `fmi2*` functions).
+    V2,
+    /// FMI 3.0 (`fmiVersion="3.0"`, `fmi3*` functions).
+    V3,
+}
+
+impl Fmi {
+    /// The `fmiVersion` attribute value.
+    pub fn version(self) -> &'static str {
+        match self {
+            Fmi::V2 => "2.0",
+            Fmi::V3 => "3.0",
+        }
+    }
+}
+
+/// The FMUs `scripts/build_fmu.sh` packs: (file stem, model, state support,
+/// FMI version). The FMI 3.0 archives carry the suffix `_fmi3`.
+pub const FMU_MODELS: [(&str, &str, bool, Fmi); 10] = [
+    ("pendulum", "pendulum", true, Fmi::V2),
+    ("cartpole", "cartpole", true, Fmi::V2),
+    ("acrobot", "acrobot", true, Fmi::V2),
+    ("unicycle", "unicycle", true, Fmi::V2),
+    ("pendulum_nostate", "pendulum", false, Fmi::V2),
+    ("pendulum_fmi3", "pendulum", true, Fmi::V3),
+    ("cartpole_fmi3", "cartpole", true, Fmi::V3),
+    ("acrobot_fmi3", "acrobot", true, Fmi::V3),
+    ("unicycle_fmi3", "unicycle", true, Fmi::V3),
+    ("pendulum_nostate_fmi3", "pendulum", false, Fmi::V3),
 ];
 
 /// FMI name of action `i`: the model's action name, with `_cmd` appended
@@ -178,13 +204,127 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
     Ok(x)
 }
 
+/// The value reference of FMI 3.0's independent variable `time`: the one
+/// after the FMI 2.0 variables (2·nx + nu), so both versions share the
+/// references `0..2nx+nu`.
+pub fn time_value_reference(m: &Builtin) -> u32 {
+    (2 * m.state_dim() + m.action_dim()) as u32
+}
+
+fn float64(
+    out: &mut String,
+    name: &str,
+    vr: usize,
+    causality: &str,
+    variability: &str,
+    extra: &str,
+    desc: &str,
+) {
+    let _ = writeln!(
+        out,
+        "    <Float64 name=\"{name}\" valueReference=\"{vr}\" causality=\"{causality}\" \
+         variability=\"{variability}\"{extra} description=\"{desc}\"/>"
+    );
+}
+
+/// The FMI 3.0 modelDescription.xml of `model`: the same variables and value
+/// references as [`model_description`] as `Float64`, plus the independent
+/// variable `time` ([`time_value_reference`]).
+pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
+    let m = Builtin::from_name(model)?;
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    let (lo, hi) = m.action_bounds();
+    let id = model_identifier(model, state_support);
+    let flag = if state_support { "true" } else { "false" };
+    let mut x = String::new();
+    let _ = writeln!(x, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    let _ = writeln!(
+        x,
+        "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"hetbo {model}\" instantiationToken=\"{}\" \
+         description=\"hetbo built-in {model} model (hetbo-mppi), one model step every {dt:?} s\" \
+         generationTool=\"hetbo-fmu {ver}\" variableNamingConvention=\"flat\">",
+        guid(model, state_support),
+        dt = m.dt(),
+        ver = env!("CARGO_PKG_VERSION"),
+    );
+    // No Event Mode, no early return, no intermediate update: a step is h/dt
+    // model steps, so the internal step is fixed at the model's dt.
+    let _ = writeln!(
+        x,
+        "  <CoSimulation modelIdentifier=\"{id}\" canHandleVariableCommunicationStepSize=\"true\" \
+         fixedInternalStepSize=\"{dt:?}\" canGetAndSetFMUState=\"{flag}\" canSerializeFMUState=\"{flag}\" \
+         hasEventMode=\"false\" mightReturnEarlyFromDoStep=\"false\" providesIntermediateUpdate=\"false\"/>",
+        dt = m.dt(),
+    );
+    let _ = writeln!(
+        x,
+        "  <DefaultExperiment startTime=\"0.0\" stepSize=\"{:?}\"/>",
+        m.dt()
+    );
+    let _ = writeln!(x, "  <ModelVariables>");
+    float64(
+        &mut x,
+        "time",
+        time_value_reference(&m) as usize,
+        "independent",
+        "continuous",
+        "",
+        "simulation time (s)",
+    );
+    for (i, n) in m.state_names().iter().enumerate() {
+        float64(
+            &mut x,
+            n,
+            i,
+            "output",
+            "continuous",
+            "",
+            &format!("state {i} ({n})"),
+        );
+    }
+    for i in 0..nu {
+        float64(
+            &mut x,
+            &input_name(&m, i),
+            nx + i,
+            "input",
+            "continuous",
+            &format!(" start=\"0.0\" min=\"{:?}\" max=\"{:?}\"", lo[i], hi[i]),
+            &format!("action {i}, clamped to [{:?}, {:?}]", lo[i], hi[i]),
+        );
+    }
+    let init = m.initial_state();
+    for (i, n) in m.state_names().iter().enumerate() {
+        float64(
+            &mut x,
+            &format!("{n}_init"),
+            nx + nu + i,
+            "parameter",
+            "fixed",
+            &format!(" initial=\"exact\" start=\"{:?}\"", init[i]),
+            &format!("initial value of {n}"),
+        );
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    for i in 0..nx {
+        let _ = writeln!(x, "    <Output valueReference=\"{i}\"/>");
+    }
+    for i in 0..nx {
+        let _ = writeln!(x, "    <InitialUnknown valueReference=\"{i}\"/>");
+    }
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    Ok(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn guid_round_trips() {
-        for (_, model, st) in FMU_MODELS {
+        for (_, model, st, _) in FMU_MODELS {
             let (m, s) = parse_guid(&guid(model, st)).unwrap();
             assert_eq!(m.name(), model);
             assert_eq!(s, st);
@@ -207,5 +347,23 @@ mod tests {
         }
         assert!(x.contains("canGetAndSetFMUstate=\"false\""));
         assert!(x.contains("modelIdentifier=\"hetbo_cartpole_nostate\""));
+    }
+
+    #[test]
+    fn fmi3_description_shares_value_references_with_fmi2() {
+        let x2 = model_description("cartpole", true).unwrap();
+        let x3 = model_description3("cartpole", true).unwrap();
+        assert!(x3.contains("fmiVersion=\"3.0\""));
+        assert!(x3.contains("canGetAndSetFMUState=\"true\""));
+        assert!(x3.contains("instantiationToken=\"hetbo:1:cartpole:state\""));
+        // cartpole: nx = 4, nu = 1, so time is vr 9.
+        assert!(x3.contains("name=\"time\" valueReference=\"9\" causality=\"independent\""));
+        for (n, vr) in [("x", 0), ("theta_dot", 3), ("force", 4), ("theta_init", 7)] {
+            let tag = format!("name=\"{n}\" valueReference=\"{vr}\"");
+            assert!(x2.contains(&tag) && x3.contains(&tag), "{tag}");
+        }
+        let x3n = model_description3("pendulum", false).unwrap();
+        assert!(x3n.contains("canGetAndSetFMUState=\"false\""));
+        assert!(x3n.contains("modelIdentifier=\"hetbo_pendulum_nostate\""));
     }
 }
