@@ -375,3 +375,148 @@ fn killed_simulator_loses_no_episode_and_results_match() {
         read(&run_dir.join("summary.json"))
     );
 }
+
+/// `pubsub.toml` of docs/cluster.md: every process a Zenoh client of the
+/// router at `router`, nobody listening.
+fn cluster_pubsub(dir: &Path, router: &str) -> PathBuf {
+    let s = read(&pubsub(dir));
+    let edits = [
+        ("mode = \"peer\"", "mode = \"client\"".to_string()),
+        (
+            "listen = [\"tcp/127.0.0.1:7447\"]",
+            "listen = []".to_string(),
+        ),
+        (
+            "# The runtime connects to nobody by default.\nconnect = []",
+            format!("connect = [\"{router}\"]"),
+        ),
+        ("listen = [\"tcp/127.0.0.1:0\"]", "listen = []".to_string()),
+        (
+            "connect = [\"tcp/127.0.0.1:7447\"]",
+            format!("connect = [\"{router}\"]"),
+        ),
+    ];
+    let mut s = s;
+    for (from, to) in edits {
+        assert!(s.contains(from), "pubsub.toml changed: {from}");
+        s = s.replacen(from, &to, 1);
+    }
+    let p = dir.join("cluster.toml");
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+#[test]
+fn run_and_ls_through_a_router_in_client_mode() {
+    let d = tempfile::tempdir().unwrap();
+    // A Zenoh router (the routing zenohd runs, without its plugins) in this
+    // process; the runtime, `hetbo ls` and the simulators reach each other
+    // only through it: none of them listens.
+    let port = free_port();
+    let router = format!("tcp/127.0.0.1:{port}");
+    let cfg = cluster_pubsub(d.path(), &router);
+    // No router yet: a client fails after discovery_ms, it does not hang.
+    let child = spawn_logged(
+        &["ls", "--config", cfg.to_str().unwrap()],
+        d.path(),
+        "norouter",
+    );
+    let r = finish(child, d.path(), "norouter", Duration::from_secs(60));
+    assert!(!r.ok, "hetbo ls without a router succeeded:\n{}", r.stdout);
+    assert!(
+        r.stderr.contains(&format!("connect [\"{router}\"]")) && r.stderr.contains("Timeout"),
+        "{}",
+        r.stderr
+    );
+    let mut rc = hetbo_link::LinkConfig::builtin()
+        .with_endpoints(
+            hetbo_link::Role::Runtime,
+            std::slice::from_ref(&router),
+            &[],
+        )
+        .unwrap();
+    rc.session.mode = "router".into();
+    let _router = hetbo_link::open_session(&rc, hetbo_link::Role::Runtime).expect("router");
+
+    let sims: Vec<Proc> = ["c0", "c1"]
+        .iter()
+        .map(|n| {
+            let mut child = hetbo()
+                .args(["sim", "pendulum", "--name", n, "--seed", "1", "--config"])
+                .arg(&cfg)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::inherit())
+                .spawn()
+                .expect("spawn hetbo sim");
+            let stdout = child.stdout.take().unwrap();
+            let p = Proc(child);
+            let (tx, rx) = mpsc::channel();
+            std::thread::spawn(move || {
+                let mut line = String::new();
+                let _ = BufReader::new(stdout).read_line(&mut line);
+                let _ = tx.send(line);
+            });
+            let line = rx
+                .recv_timeout(Duration::from_secs(20))
+                .expect("hetbo sim printed nothing within 20 s");
+            assert!(line.contains("listen []"), "{line}");
+            p
+        })
+        .collect();
+
+    let child = spawn_logged(
+        &["ls", "--config", cfg.to_str().unwrap(), "--wait-ms", "1000"],
+        d.path(),
+        "ls",
+    );
+    let r = finish(child, d.path(), "ls", Duration::from_secs(60));
+    assert!(r.ok, "{}", r.stderr);
+    for n in ["c0", "c1"] {
+        assert!(
+            r.stdout
+                .lines()
+                .any(|l| l.starts_with("pendulum ") && l.contains(&format!(" {n} "))),
+            "hetbo ls does not list {n}:\n{}",
+            r.stdout
+        );
+    }
+
+    let ext = experiment(
+        "router",
+        Some("plant = zenoh{ name = \"pendulum\", timeout = 3 }"),
+    );
+    let run_dir = d.path().join("cluster");
+    let child = spawn_logged(
+        &[
+            "run",
+            ext.0.to_str().unwrap(),
+            "--method",
+            "hetero",
+            "--seeds",
+            "1",
+            "--iterations",
+            "2",
+            "--workers",
+            "2",
+            "--plain",
+            "--pubsub",
+            cfg.to_str().unwrap(),
+            "--out",
+            run_dir.to_str().unwrap(),
+        ],
+        d.path(),
+        "cluster",
+    );
+    let r = finish(child, d.path(), "cluster", Duration::from_secs(120));
+    drop(sims);
+    assert!(r.ok, "run through the router failed:\n{}", r.stderr);
+    let eps = entries(&read(&run_dir.join("journal.jsonl")), "episode");
+    assert_eq!(eps.len(), 2 * 3);
+    let plants: std::collections::BTreeSet<&str> =
+        eps.iter().map(|e| e["plant"].as_str().unwrap()).collect();
+    assert_eq!(
+        plants,
+        ["pendulum/c0", "pendulum/c1"].into_iter().collect(),
+        "both simulators ran episodes"
+    );
+}

@@ -41,7 +41,7 @@ pub struct LinkConfig {
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SessionConfig {
-    /// Zenoh mode; only `peer` is supported without a router.
+    /// Zenoh mode: `peer` (no router) or `client` (through a router).
     pub mode: String,
     /// Multicast scouting (off: processes meet through explicit endpoints).
     pub multicast_scouting: bool,
@@ -226,11 +226,25 @@ impl LinkConfig {
     }
 
     fn validate(&self, src: &str) -> Result<()> {
-        if self.session.mode != "peer" {
-            return Err(cfg_err(
-                src,
-                format!("session.mode = {:?}: only \"peer\" is supported (processes meet through explicit endpoints)", self.session.mode),
-            ));
+        match self.session.mode.as_str() {
+            "peer" => {}
+            // Across machines every process connects to a Zenoh router (docs/cluster.md).
+            "client" => {
+                for (role, ep) in [
+                    ("runtime", &self.session.runtime),
+                    ("simulator", &self.session.simulator),
+                ] {
+                    if !ep.listen.is_empty() {
+                        return Err(cfg_err(src, format!("session.mode = \"client\": a client does not listen; session.{role}.listen must be [] (it is {:?}); connect to the router instead", ep.listen)));
+                    }
+                }
+            }
+            m => {
+                return Err(cfg_err(
+                    src,
+                    format!("session.mode = {m:?}: use \"peer\" (processes meet through explicit endpoints) or \"client\" (every process connects to a Zenoh router)"),
+                ))
+            }
         }
         if self.session.connect_retry_init_ms == 0
             || self.session.connect_retry_max_ms < self.session.connect_retry_init_ms
@@ -306,6 +320,12 @@ impl LinkConfig {
         // simulator started before the runtime meets it soon after it starts.
         set("connect/timeout_ms", "-1".into())?;
         set("connect/exit_on_failure", "false".into())?;
+        if s.mode == "client" {
+            // A client meets nobody without its router: opening waits for
+            // it at most discovery_ms, then fails instead of hanging.
+            set("connect/timeout_ms", self.timeouts.discovery_ms.to_string())?;
+            set("connect/exit_on_failure", "true".into())?;
+        }
         set(
             "connect/retry",
             format!(

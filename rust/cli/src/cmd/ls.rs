@@ -24,7 +24,7 @@ pub fn run(a: Args) -> Result<()> {
         Ok(s) => s,
         // The runtime port is taken (a `hetbo run` is listening): join it as a
         // peer instead; gossip introduces the simulators connected to it.
-        Err(listen_err) if a.link.listen.is_empty() => {
+        Err(listen_err) if a.link.listen.is_empty() && !cfg.session.runtime.listen.is_empty() => {
             let eps = cfg.session.runtime.listen.clone();
             let c2: LinkConfig = cfg.clone().with_endpoints(Role::Runtime, &[], &eps)?;
             open_session(&c2, Role::Runtime)
