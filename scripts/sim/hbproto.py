@@ -329,8 +329,8 @@ def load_config(path: str | os.PathLike | None, role: str = "simulator") -> Link
     if not isinstance(sess, dict):
         bad("[session]", "a table")
     if "mode" in sess:
-        if sess["mode"] != "peer":
-            bad("session.mode", '"peer" (the only supported mode)')
+        if sess["mode"] not in ("peer", "client"):
+            bad("session.mode", '"peer" or "client" (through a Zenoh router, docs/cluster.md)')
         cfg.mode = sess["mode"]
     for key, attr in (("multicast_scouting", "multicast"), ("gossip_scouting", "gossip")):
         if key in sess:
@@ -391,6 +391,9 @@ def link_config_from_args(args: argparse.Namespace) -> LinkConfig:
         cfg.connect = [e for e in args.connect if e]
     if args.listen is not None:
         cfg.listen = [e for e in args.listen if e]
+    if cfg.mode == "client" and cfg.listen:
+        raise SystemExit(f'config: session.mode = "client": a client does not listen; '
+                         f'session.simulator.listen must be [] (it is {cfg.listen})')
     return cfg
 
 
@@ -412,6 +415,10 @@ def open_session(cfg: LinkConfig):
                                                  "period_max_ms": cfg.retry_max_ms,
                                                  "period_increase_factor": 2.0}))
     zc.insert_json5("listen/exit_on_failure", "true")
+    if cfg.mode == "client":
+        # As rust/link: without its router a client waits at most discovery_ms.
+        zc.insert_json5("connect/timeout_ms", str(cfg.timeouts_ms["discovery_ms"]))
+        zc.insert_json5("connect/exit_on_failure", "true")
     return zenoh.open(zc)
 
 
