@@ -159,8 +159,9 @@ impl std::fmt::Display for Kind {
 }
 
 /// The `describe` reply: everything a worker needs to bind to a simulator.
+///
+/// Unknown fields are ignored (see [`decode_reply`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct Description {
     /// Plant or model name.
     pub name: String,
@@ -607,7 +608,7 @@ fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
 }
 
 impl RawFrame {
-    /// Deserialises the header into `T` (which has `deny_unknown_fields`).
+    /// Deserialises the header into `T` (requests: `deny_unknown_fields`).
     fn fields<T: DeserializeOwned>(&mut self) -> Result<T, WireError> {
         let mut h = std::mem::take(&mut self.header);
         h.remove("op");
@@ -661,14 +662,14 @@ struct ResetFields {
     seed: Option<u64>,
 }
 
+// Replies ignore fields they do not know: a newer peer may add optional ones.
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct ResetReplyFields {
     t: f64,
 }
 
+// Replies ignore fields they do not know: a newer peer may add optional ones.
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct StepReplyFields {
     t: f64,
     reward: Option<f64>,
@@ -676,8 +677,8 @@ struct StepReplyFields {
     truncated: bool,
 }
 
+// Replies ignore fields they do not know: a newer peer may add optional ones.
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct ErrorFields {
     code: ErrorCode,
     message: String,
@@ -734,6 +735,12 @@ pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
 }
 
 /// Decodes a reply frame.
+///
+/// Requests are strict (an unknown field is a typo and an error); replies
+/// ignore header fields they do not know, so that a simulator may add an
+/// optional reply field without a version bump (docs/protocol.md,
+/// Versioning). Unknown arrays, wrong shapes and non-finite numbers are
+/// still errors.
 pub fn decode_reply(bytes: &[u8]) -> Result<Reply, WireError> {
     let mut f = split(bytes)?;
     match f.op.as_str() {
@@ -1039,6 +1046,39 @@ mod tests {
         ))
         .unwrap_err();
         assert!(e.to_string().contains("oops"), "{e}");
+    }
+
+    #[test]
+    fn replies_ignore_unknown_fields_requests_do_not() {
+        let step = r#"{"op":"step","arrays":[["obs",[1]],["state",[1]]],"t":0.5,"reward":-1.0,"terminated":false,"truncated":false,"contact":true}"#;
+        match decode_reply(&raw(1, step, &[2.0, 3.0])).unwrap() {
+            Reply::Step(r) => {
+                assert_eq!((r.obs, r.state, r.t), (vec![2.0], vec![3.0], 0.5));
+                assert_eq!(r.reward, Some(-1.0));
+            }
+            other => panic!("{other:?}"),
+        }
+        let reset = r#"{"op":"reset","arrays":[["obs",[1]],["state",[1]]],"t":0,"note":"x"}"#;
+        assert!(matches!(
+            decode_reply(&raw(1, reset, &[0.0, 0.0])),
+            Ok(Reply::Reset(_))
+        ));
+        let mut d = serde_json::to_value(desc()).unwrap();
+        d["firmware"] = json!("2.1");
+        let mut h = obj(d);
+        h.insert("op".into(), "describe".into());
+        h.insert("arrays".into(), json!([]));
+        assert_eq!(
+            decode_reply(&raw(1, &Value::Object(h).to_string(), &[])).unwrap(),
+            Reply::Describe(desc())
+        );
+        // An extra array is not an optional field: still an error.
+        let extra = r#"{"op":"reset","arrays":[["obs",[1]],["state",[1]],["x",[1]]],"t":0}"#;
+        assert!(decode_reply(&raw(1, extra, &[0.0, 0.0, 0.0])).is_err());
+        let req = r#"{"op":"step","arrays":[["action",[1]]],"contact":true}"#;
+        let e = decode_request(&raw(1, req, &[0.0])).unwrap_err();
+        assert_eq!(e.code(), ErrorCode::BadRequest);
+        assert!(e.to_string().contains("contact"), "{e}");
     }
 
     #[test]
