@@ -33,6 +33,15 @@ fn small_experiment(tag: &str, body_tweak: &str) -> PathBuf {
     p
 }
 
+/// Removes a generated experiment file even when the test panics.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
@@ -123,7 +132,14 @@ fn e2e_run_writes_consistent_results() {
 
 #[test]
 fn e2e_sigkill_then_resume_matches_uninterrupted() {
+    // Long enough (16 episodes of 120 steps) that the kill after the second
+    // episode always lands mid-run, even on a loaded machine.
     let exp = small_experiment("resume", "");
+    let _cleanup = RemoveOnDrop(exp.clone());
+    let body = read(&exp)
+        .replace("iterations = 4", "iterations = 8")
+        .replace("steps = 30", "steps = 120");
+    std::fs::write(&exp, body).expect("write experiment");
     let d = tempfile::tempdir().unwrap();
     let (full, cut) = (d.path().join("full"), d.path().join("cut"));
     let o = hetbo()
@@ -163,7 +179,7 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         let n = std::fs::read_to_string(cut.join("journal.jsonl"))
             .map(|s| s.matches("\"episode\"").count())
             .unwrap_or(0);
-        if n >= 3 || t0.elapsed() > Duration::from_secs(60) {
+        if n >= 2 || t0.elapsed() > Duration::from_secs(60) {
             break;
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -174,8 +190,8 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         .matches("\"episode\"")
         .count();
     assert!(
-        before < 8,
-        "the run finished before the kill ({before} episodes); make it longer"
+        (2..16).contains(&before),
+        "the kill did not land mid-run ({before} of 16 episodes journaled)"
     );
     let o = hetbo()
         .args(["resume", "--plain"])
@@ -195,7 +211,7 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
     let after = read(&cut.join("journal.jsonl"))
         .matches("\"kind\":\"episode\"")
         .count();
-    assert_eq!(after, 8, "no episode repeated or lost");
+    assert_eq!(after, 16, "no episode repeated or lost");
 }
 
 #[test]
