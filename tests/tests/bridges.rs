@@ -69,6 +69,71 @@ fn pendulum_builtin_mujoco_fmu_agree() {
     eprintln!("pendulum: max |MuJoCo - built-in| over 100 steps = {worst:e}; FMU bit-identical");
 }
 
+/// Test 1 for FMI 3.0: the FMU pendulum packed as FMI 3.0
+/// (models/fmu/pendulum_fmi3.fmu, the `fmi3*` API of the same library)
+/// through fmu_bridge.py's FMI 3.0 path, under test 1's action sequence.
+/// Tolerance as for the FMI 2.0 FMU in test 1: bit-identical, since behind
+/// `fmi3DoStep` runs hetbo-mppi's own `Pendulum::step`. The rollout path
+/// (fmi3 FMU state get/set) is checked against the built-in model too.
+#[test]
+fn fmi3_pendulum_bridge_matches_builtin() {
+    let Some(py) = venv_python() else { return };
+    let Some(path) = fmu("pendulum_fmi3") else {
+        return;
+    };
+    let rt = Runtime::new().expect("runtime session");
+    let arg = path.display().to_string();
+    let (_b, plant) = rt
+        .bridge(&py, "fmu_bridge.py", &["--fmu", &arg])
+        .expect("FMI 3.0 fmu bridge");
+    let d = plant.description().clone();
+    assert!(
+        d.rollout,
+        "the FMI 3.0 pendulum declares canGetAndSetFMUState"
+    );
+    assert_eq!((d.obs_dim, d.action_dim, d.dt), (2, 1, 0.05));
+
+    let model = Builtin::from_name("pendulum").expect("built-in");
+    let mut s = model.initial_state();
+    let mut next = vec![0.0; 2];
+    assert_eq!(plant.reset(None).expect("reset").obs, s);
+    let mut last = None;
+    for (k, u) in torques(100).into_iter().enumerate() {
+        model.step(&s, &[u], &mut next);
+        s.copy_from_slice(&next);
+        let r = plant.step(&[u]).expect("FMI 3.0 step");
+        assert_eq!(
+            r.obs, s,
+            "FMI 3.0 FMU differs from the built-in model at step {k}"
+        );
+        assert!(!r.terminated);
+        last = Some(r);
+    }
+    let Some(last) = last else { return };
+    assert!((last.t - 5.0).abs() < 1e-9, "t = {}", last.t);
+
+    // Rollout from the final state (two sequences, ten steps) against the
+    // built-in model rolled out by hand from the same state.
+    let (m, h) = (2, 10);
+    let controls: Vec<f64> = (0..m * h).map(|i| 2.5 * (0.7 * i as f64).cos()).collect();
+    let mut out = vec![0.0; m * h * 2];
+    plant
+        .rollout(&last.state, &controls, m, h, &mut out)
+        .expect("FMI 3.0 rollout");
+    let (lo, hi) = model.action_bounds();
+    for j in 0..m {
+        let mut x = s.clone();
+        for k in 0..h {
+            // The bridge clamps to the inputs' min/max = the model's bounds.
+            let u = controls[j * h + k].clamp(lo[0], hi[0]);
+            model.step(&x, &[u], &mut next);
+            x.copy_from_slice(&next);
+            let o = &out[(j * h + k) * 2..(j * h + k + 1) * 2];
+            assert_eq!(o, &x[..], "rollout {j} step {k}");
+        }
+    }
+}
+
 /// HalfCheetah-v5 running cost on obs = [qpos[1:] (8), qvel (9)]: the
 /// negative forward speed qvel[0] = obs[8] plus Gymnasium's 0.1·|a|².
 struct CheetahCost;
