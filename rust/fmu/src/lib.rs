@@ -14,7 +14,7 @@
 //! | archive                          | description              | binary                                   |
 //! |----------------------------------|--------------------------|------------------------------------------|
 //! | `models/fmu/<model>.fmu`         | [`model_description`]    | `binaries/linux64/<modelIdentifier>.so`  |
-//! | `models/fmu/<model>_fmi3.fmu`    | [`model_description3`]   | `binaries/x86_64-linux/<modelIdentifier>.so` |
+//! | `models/fmu/<model>_fmi3.fmu`    | [`model_description3`]   | `binaries/<arch>-linux/<modelIdentifier>.so` (FMI 3.0 platform tuple, e.g. `x86_64-linux`) |
 //!
 //! The GUID (FMI 3.0: instantiationToken) names the model and whether FMU
 //! state support is exported (`hetbo:1:pendulum:state`), so
