@@ -127,6 +127,54 @@ pub(crate) fn solve_lt(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
+/// Solves L X = B in place for many right-hand sides: `b` is n × m
+/// column-major (leading dimension n). Blocked by rows so that the bulk of
+/// the work (the updates below each diagonal block) runs through gemm; one
+/// call on m columns is much faster than m calls of [`solve_l`].
+pub(crate) fn solve_l_multi(l: &[f64], n: usize, b: &mut [f64], m: usize) {
+    if m == 0 || n == 0 {
+        return;
+    }
+    let mut tmp: Vec<f64> = Vec::with_capacity(NB * m);
+    let mut i0 = 0;
+    while i0 < n {
+        let ib = NB.min(n - i0);
+        // Diagonal block: forward substitution, column by column.
+        for c in 0..m {
+            let col = c * n;
+            for i in i0..i0 + ib {
+                let v = b[col + i] / l[i * n + i];
+                b[col + i] = v;
+                if v != 0.0 {
+                    for q in i + 1..i0 + ib {
+                        b[col + q] -= v * l[i * n + q];
+                    }
+                }
+            }
+        }
+        // B[r0.., :] −= L[r0.., I] B[I, :] (B[I, :] copied: same columns).
+        let r0 = i0 + ib;
+        if r0 < n {
+            tmp.clear();
+            for c in 0..m {
+                tmp.extend_from_slice(&b[c * n + i0..c * n + i0 + ib]);
+            }
+            gemm(
+                -1.0,
+                &l[i0 * n + r0..],
+                (1, n),
+                &tmp,
+                (1, ib),
+                1.0,
+                &mut b[r0..],
+                n,
+                (n - r0, ib, m),
+            );
+        }
+        i0 += ib;
+    }
+}
+
 /// Writes the lower triangle (and diagonal) of (L Lᵀ)⁻¹ into `out`
 /// (column-major n × n); `x` is scratch for L⁻¹. Upper triangle undefined.
 pub(crate) fn inverse_lower(l: &[f64], n: usize, x: &mut Vec<f64>, out: &mut Vec<f64>) {
@@ -236,6 +284,21 @@ mod tests {
                     assert!(
                         (inv[j * n + i] - ir[(i, j)]).abs() < 1e-12,
                         "inv[{i},{j}] n={n}"
+                    );
+                }
+            }
+            // Many right-hand sides at once equal one-by-one solves.
+            let m = 7;
+            let rhs: Vec<f64> = (0..n * m).map(|i| ((i * 3) as f64).cos()).collect();
+            let mut multi = rhs.clone();
+            solve_l_multi(&buf, n, &mut multi, m);
+            for c in 0..m {
+                let mut one = rhs[c * n..(c + 1) * n].to_vec();
+                solve_l(&buf, n, &mut one);
+                for i in 0..n {
+                    assert!(
+                        (multi[c * n + i] - one[i]).abs() < 1e-12,
+                        "multi[{i},{c}] n={n}"
                     );
                 }
             }

@@ -288,6 +288,7 @@ impl<'a> Problem<'a> {
             let nk = self.nk;
             ws.kg.resize(nk, 0.0);
             let mut kg = std::mem::take(&mut ws.kg);
+            let kv = kern.variance();
             for j in 0..n {
                 let xj = &self.x[j * d..(j + 1) * d];
                 let aj = ws.alpha[j];
@@ -296,7 +297,10 @@ impl<'a> Problem<'a> {
                     let w = ws.alpha[i] * aj - ws.kinv[j * n + i];
                     // off-diagonal pairs count twice in the trace; ½ cancels it
                     let wt = if i == j { 0.5 * w } else { w };
-                    kern.eval_grad_params(xi, xj, &mut kg);
+                    // ws.k holds k(x_i, x_j) below the diagonal (the
+                    // diagonal also carries the noise, and k(x, x) = σ_f²).
+                    let kij = if i == j { kv } else { ws.k[j * n + i] };
+                    kern.grad_params_from_value(xi, xj, kij, &mut kg);
                     for q in 0..nk {
                         g[q] += wt * kg[q];
                     }

@@ -85,12 +85,20 @@ pub struct GpConfig {
     /// Learning method.
     pub method: FitMethod,
     /// Start point of the optimiser (data units); required by
-    /// [`FitMethod::Fixed`]. `None`: data-driven defaults.
+    /// [`FitMethod::Fixed`]. `None`: data-driven defaults (and, for
+    /// parametric noise under ML/MAP, a two-stage start as well; a given
+    /// `init` is taken as a warm start and replaces that extra start).
     pub init: Option<Hyper>,
     /// Random restarts in addition to the start point.
     pub restarts: usize,
-    /// L-BFGS iterations per start.
+    /// L-BFGS iterations of the best start (every start gets 15 before
+    /// they are compared).
     pub max_iters: usize,
+    /// L-BFGS stops when an iteration improves the objective by less than
+    /// `ftol` relative to its magnitude (default 1e-8). A BO loop that
+    /// refits at every step from the previous fit may use a coarser value:
+    /// the next refit continues from where this one stopped.
+    pub ftol: f64,
     /// Seed of the restarts and of the subset (deterministic for a seed).
     pub seed: u64,
     /// Standardise y (prior mean = mean y, hyperparameters searched in units
@@ -106,7 +114,8 @@ pub struct GpConfig {
 
 impl GpConfig {
     /// ML-II with 2 random restarts (plus the default start and, for
-    /// parametric noise, a two-stage start), 60 L-BFGS iterations each,
+    /// parametric noise, a two-stage start), 15 L-BFGS iterations each
+    /// before the best start continues to 60,
     /// standardised y, hyperparameters learnt on at most 200 points.
     pub fn new(kernel: KernelKind, noise: NoiseSpec) -> GpConfig {
         GpConfig {
@@ -116,6 +125,7 @@ impl GpConfig {
             init: None,
             restarts: 2,
             max_iters: 60,
+            ftol: 1e-8,
             seed: 0,
             standardize: true,
             max_fit_points: 200,
@@ -392,6 +402,13 @@ impl Gp {
     pub fn fit(data: &Data, cfg: &GpConfig) -> Result<Gp> {
         let n = data.len();
         let d = data.dim();
+        if !(cfg.ftol.is_finite() && cfg.ftol >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "GpConfig::ftol".into(),
+                value: cfg.ftol,
+                why: "must be finite and >= 0".into(),
+            });
+        }
         // Output standardisation.
         let (y_mean, y_scale) = if cfg.standardize {
             let m = data.y.iter().sum::<f64>() / n as f64;
@@ -572,29 +589,49 @@ impl Gp {
         ))
     }
 
-    /// Latent mean and variance at many points (one matrix solve; faster
-    /// than repeated [`Gp::predict_latent`]).
+    /// Latent mean and variance at many points: blocks of points share one
+    /// multi-right-hand-side triangular solve (gemm-based, far faster than
+    /// repeated [`Gp::predict_latent`]); blocks run on rayon threads, the
+    /// result is in input order and does not depend on the thread count.
     pub fn predict_latent_batch(&self, xs: &[Vec<f64>]) -> Result<Vec<(f64, f64)>> {
         for x in xs {
             self.check_x(x)?;
         }
-        let (n, d) = (self.n, self.d);
+        const BLOCK: usize = 128;
+        let blocks: Vec<Vec<(f64, f64)>> = if xs.len() > BLOCK {
+            xs.par_chunks(BLOCK).map(|c| self.latent_block(c)).collect()
+        } else {
+            vec![self.latent_block(xs)]
+        };
+        Ok(blocks.into_iter().flatten().collect())
+    }
+
+    /// [`Gp::predict_latent_batch`] on one block of checked points.
+    fn latent_block(&self, xs: &[Vec<f64>]) -> Vec<(f64, f64)> {
+        let (n, d, m) = (self.n, self.d, xs.len());
         let k = &self.hyper_std.kernel;
-        let mut out = Vec::with_capacity(xs.len());
-        let mut v = vec![0.0; n];
-        for x in xs {
+        // K* (n × m, column-major): column p holds k(x_j, xs[p]).
+        let mut ks = vec![0.0; n * m];
+        for (p, x) in xs.iter().enumerate() {
+            let col = &mut ks[p * n..(p + 1) * n];
             for j in 0..n {
-                v[j] = k.eval(x, &self.x[j * d..(j + 1) * d]);
+                col[j] = k.eval(x, &self.x[j * d..(j + 1) * d]);
             }
-            let mean: f64 = v.iter().zip(&self.alpha).map(|(a, b)| a * b).sum();
-            chol::solve_l(&self.l, n, &mut v);
-            let var = (k.variance() - v.iter().map(|a| a * a).sum::<f64>()).max(0.0);
-            out.push((
-                self.y_mean + self.y_scale * mean,
-                self.y_scale * self.y_scale * var,
-            ));
         }
-        Ok(out)
+        let means: Vec<f64> = ks
+            .chunks(n.max(1))
+            .take(m)
+            .map(|col| col.iter().zip(&self.alpha).map(|(a, b)| a * b).sum())
+            .collect();
+        chol::solve_l_multi(&self.l, n, &mut ks, m);
+        let s2 = self.y_scale * self.y_scale;
+        (0..m)
+            .map(|p| {
+                let v = &ks[p * n..(p + 1) * n];
+                let var = (k.variance() - v.iter().map(|a| a * a).sum::<f64>()).max(0.0);
+                (self.y_mean + self.y_scale * means[p], s2 * var)
+            })
+            .collect()
     }
 
     /// Latent mean and standard deviation with their gradients in x (for
@@ -809,8 +846,16 @@ fn too_few(n: usize, what: String, needed: usize) -> Result<()> {
     Ok(())
 }
 
-/// Maximises `prob.eval` over the free entries of θ (mask) from several starts.
-#[allow(clippy::too_many_arguments)]
+/// L-BFGS iterations every start gets before the starts are compared.
+const SCREEN_ITERS: usize = 15;
+
+/// Maximises `prob.eval` over the free entries of θ (mask) from several
+/// starts, in two phases: every start runs [`SCREEN_ITERS`] iterations
+/// (in parallel when `cfg.parallel`), then only the best one, if not yet
+/// converged, continues to `cfg.max_iters`. Starts heading for a poor local
+/// optimum are dropped early instead of being run to convergence, so extra
+/// restarts cost little; the order of starts and results is fixed, so the
+/// outcome is the same for any thread count.
 fn optimise(
     prob: &Problem<'_>,
     starts: Vec<Vec<f64>>,
@@ -822,19 +867,20 @@ fn optimise(
     let free_idx: Vec<usize> = (0..free.len()).filter(|&i| free[i]).collect();
     let lo: Vec<f64> = free_idx.iter().map(|&i| b.lo[i]).collect();
     let hi: Vec<f64> = free_idx.iter().map(|&i| b.hi[i]).collect();
-    let opts = LbfgsOptions {
-        max_iters: cfg.max_iters,
-        max_evals: cfg.max_iters * 3 + 20,
+    let opts = |iters: usize| LbfgsOptions {
+        max_iters: iters,
+        max_evals: iters * 3 + 20,
         gtol: 1e-5,
-        ftol: 1e-8,
+        ftol: cfg.ftol,
         ..LbfgsOptions::default()
     };
-    let run = |start: &Vec<f64>| -> (Vec<f64>, f64, StartReport) {
+    type Run = (Vec<f64>, f64, StartReport, lbfgs::Memory);
+    let run = |start: &Vec<f64>, iters: usize, mut memory: lbfgs::Memory| -> Run {
         let mut ws = Workspace::default();
         let mut full = start.clone();
         let mut gfull = vec![0.0; full.len()];
         let x0: Vec<f64> = free_idx.iter().map(|&i| start[i]).collect();
-        let r = lbfgs::minimize(
+        let r = lbfgs::minimize_with_memory(
             |x, g| {
                 for (k, &i) in free_idx.iter().enumerate() {
                     full[i] = x[k];
@@ -852,7 +898,8 @@ fn optimise(
             &x0,
             &lo,
             &hi,
-            &opts,
+            &opts(iters),
+            &mut memory,
         );
         let mut th = start.clone();
         for (k, &i) in free_idx.iter().enumerate() {
@@ -869,21 +916,47 @@ fn optimise(
                 evals: r.evals,
                 stop: if ok { Some(r.stop) } else { None },
             },
+            memory,
         )
     };
-    let results: Vec<(Vec<f64>, f64, StartReport)> = if cfg.parallel && starts.len() > 1 {
-        starts.par_iter().map(run).collect()
+    let screen = if starts.len() > 1 {
+        SCREEN_ITERS.min(cfg.max_iters)
     } else {
-        starts.iter().map(run).collect()
+        cfg.max_iters
     };
-    let mut best: Option<(Vec<f64>, f64)> = None;
-    for (th, obj, rep) in results {
-        report.starts.push(rep);
-        if obj.is_finite() && best.as_ref().is_none_or(|(_, b)| obj > *b) {
-            best = Some((th, obj));
+    let fresh = lbfgs::Memory::default;
+    let mut results: Vec<Run> = if cfg.parallel && starts.len() > 1 {
+        starts.par_iter().map(|s| run(s, screen, fresh())).collect()
+    } else {
+        starts.iter().map(|s| run(s, screen, fresh())).collect()
+    };
+    let mut best: Option<usize> = None;
+    for (i, (_, obj, _, _)) in results.iter().enumerate() {
+        if obj.is_finite() && best.is_none_or(|b| *obj > results[b].1) {
+            best = Some(i);
         }
     }
-    best.ok_or_else(|| {
+    // Phase 2: the best start continues if it ran out of iterations.
+    if let Some(bi) = best {
+        let (th, obj, rep, memory) = &results[bi];
+        if rep.stop == Some(Stop::Budget) && cfg.max_iters > screen {
+            let (th2, obj2, rep2, _) = run(th, cfg.max_iters - screen, memory.clone());
+            let merged = StartReport {
+                objective: obj2.max(*obj),
+                iters: rep.iters + rep2.iters,
+                evals: rep.evals + rep2.evals,
+                stop: rep2.stop.or(rep.stop),
+            };
+            if obj2 >= *obj {
+                results[bi] = (th2, obj2, merged, lbfgs::Memory::default());
+            } else {
+                results[bi].2 = merged;
+            }
+        }
+    }
+    let out = best.map(|bi| (results[bi].0.clone(), results[bi].1));
+    report.starts.extend(results.into_iter().map(|r| r.2));
+    out.ok_or_else(|| {
         Error::Optimisation(format!(
             "all {} starts failed (K + Σ not positive definite at every start)",
             report.starts.len()
@@ -955,8 +1028,10 @@ fn learn(
             }
             let base = theta_of(&init);
             let mut starts = vec![base.clone()];
-            // A two-stage estimate of the noise is a good ML start when there is data for it.
-            if let NoiseModel::Parametric { .. } = &init.noise {
+            // A two-stage estimate of the noise is a good ML start when there
+            // is data for it; a warm start (cfg.init, e.g. the previous BO
+            // fit) is already near the optimum, so refits skip it.
+            if let (NoiseModel::Parametric { .. }, None) = (&init.noise, &cfg.init) {
                 if let Ok(h2) = two_stage_noise(data, &init, y_mean, y_scale, 2, &b) {
                     starts.push(theta_of(&h2));
                 }

@@ -282,6 +282,33 @@ impl Kernel {
         }
     }
 
+    /// The gradient of k(a, b) with respect to the log parameters given the
+    /// value `k` = k(a, b) already computed (the likelihood gradient reuses
+    /// the covariance matrix instead of recomputing an exponential per pair).
+    #[inline]
+    pub(crate) fn grad_params_from_value(&self, a: &[f64], b: &[f64], k: f64, grad: &mut [f64]) {
+        match self {
+            Kernel::SeIso { .. } => {
+                grad[0] = k;
+                grad[1] = k * self.r2(a, b);
+            }
+            Kernel::SeArd { lengthscales, .. } => {
+                grad[0] = k;
+                for (d, l) in lengthscales.iter().enumerate() {
+                    let t = (a[d] - b[d]) / l;
+                    grad[1 + d] = k * t * t;
+                }
+            }
+            Kernel::RationalQuadratic { alpha, .. } => {
+                let r2 = self.r2(a, b);
+                let t = 1.0 + 0.5 * r2 / alpha;
+                grad[0] = k;
+                grad[1] = k * r2 / t;
+                grad[2] = k * alpha * ((t - 1.0) / t - t.ln());
+            }
+        }
+    }
+
     /// k(a, b) and its gradient with respect to `a`, written into `grad`
     /// (length of `a`). Used for ∇μ and ∇σ of the posterior.
     #[inline]

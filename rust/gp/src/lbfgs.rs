@@ -83,17 +83,38 @@ fn proj_grad_norm(x: &[f64], g: &[f64], lo: &[f64], hi: &[f64]) -> f64 {
     m
 }
 
+/// The quasi-Newton memory of a run (correction pairs), so that a run
+/// stopped by its budget can be continued by [`minimize_with_memory`]
+/// without rebuilding its curvature estimate.
+#[derive(Clone, Debug, Default)]
+pub struct Memory {
+    s_hist: Vec<Vec<f64>>,
+    y_hist: Vec<Vec<f64>>,
+    rho: Vec<f64>,
+}
+
 /// Minimises `fg(x, grad) -> f` (which writes ∇f into `grad`) over the box
 /// `lo <= x <= hi`, starting from `x0` (projected into the box).
 ///
 /// Panics never; lengths of `x0`, `lo`, `hi` must agree (shorter bounds are
 /// treated as unbounded in the missing coordinates).
-pub fn minimize<F>(
+pub fn minimize<F>(fg: F, x0: &[f64], lo: &[f64], hi: &[f64], opts: &LbfgsOptions) -> LbfgsResult
+where
+    F: FnMut(&[f64], &mut [f64]) -> f64,
+{
+    minimize_with_memory(fg, x0, lo, hi, opts, &mut Memory::default())
+}
+
+/// [`minimize`] starting with (and updating) the correction pairs in
+/// `memory`: pass the memory of an earlier run and its end point to
+/// continue that run. Pairs of another dimension are discarded.
+pub fn minimize_with_memory<F>(
     mut fg: F,
     x0: &[f64],
     lo: &[f64],
     hi: &[f64],
     opts: &LbfgsOptions,
+    memory: &mut Memory,
 ) -> LbfgsResult
 where
     F: FnMut(&[f64], &mut [f64]) -> f64,
@@ -120,9 +141,19 @@ where
         };
     }
     let m = opts.memory.max(1);
-    let mut s_hist: Vec<Vec<f64>> = Vec::with_capacity(m);
-    let mut y_hist: Vec<Vec<f64>> = Vec::with_capacity(m);
-    let mut rho: Vec<f64> = Vec::with_capacity(m);
+    let mut s_hist: Vec<Vec<f64>> = std::mem::take(&mut memory.s_hist);
+    let mut y_hist: Vec<Vec<f64>> = std::mem::take(&mut memory.y_hist);
+    let mut rho: Vec<f64> = std::mem::take(&mut memory.rho);
+    if s_hist.iter().chain(&y_hist).any(|v| v.len() != n) || rho.len() != s_hist.len() {
+        s_hist.clear();
+        y_hist.clear();
+        rho.clear();
+    }
+    while s_hist.len() > m {
+        s_hist.remove(0);
+        y_hist.remove(0);
+        rho.remove(0);
+    }
     let mut d = vec![0.0; n];
     let mut xt = vec![0.0; n];
     let mut gt = vec![0.0; n];
@@ -243,6 +274,11 @@ where
             break;
         }
     }
+    *memory = Memory {
+        s_hist,
+        y_hist,
+        rho,
+    };
     LbfgsResult {
         x,
         f,

@@ -18,7 +18,11 @@
 //! * Learning ([`FitMethod`]): ML-II jointly over kernel and noise with
 //!   analytic gradients (Rasmussen & Williams eq. 5.9) and the bounded
 //!   L-BFGS of [`lbfgs`] with seeded random restarts (positive parameters
-//!   in log space); the paper's two-stage regression; MAP with log-normal
+//!   in log space; every start runs 15 iterations, then only the best one
+//!   continues, so restarts are cheap); the paper's two-stage regression
+//!   (the residual fit maximises the likelihood of r_i ~ N(0, σ_ν(x_i)²),
+//!   so it is not biased by E|r| = σ√(2/π) as a least-squares fit of
+//!   q = |r| would be); MAP with log-normal
 //!   / Gaussian priors; or fixed parameters (the paper fits once, then
 //!   keeps θ: pass `GpConfig::fixed(gp.hyper().clone())` on later data).
 //! * Output scaling: with `standardize` (default) y is centred and scaled
@@ -36,11 +40,23 @@
 //! * [`Gp`] is `Send + Sync` (it never holds a user feature map), so an
 //!   acquisition maximiser may evaluate it from rayon threads.
 //! * [`Gp::predict_with_grad`] gives μ, σ and ∇ₓμ, ∇ₓσ (SE/ARD/RQ), so
-//!   ∇UCB = ∇μ + κ∇σ; [`Gp::predict_latent_batch`] scores many candidates.
+//!   ∇UCB = ∇μ + κ∇σ; [`Gp::predict_latent_batch`] scores many candidates
+//!   (blocks of 128 points share one gemm-based triangular solve with the
+//!   stored Cholesky factor and run on rayon threads).
 //! * [`lbfgs::minimize`] is a bounded L-BFGS usable for acquisitions.
 //! * Keeping θ fixed after a first fit (the paper):
 //!   `Gp::fit(&data, &GpConfig::fixed(first.hyper().clone()))` costs one
-//!   Cholesky; warm-starting a refit: set `cfg.init = Some(prev.hyper().clone())`.
+//!   Cholesky; warm-starting a refit: set `cfg.init = Some(prev.hyper().clone())`
+//!   (the warm start replaces the two-stage start; a coarser
+//!   [`GpConfig::ftol`] suits a loop that refits at every step).
+//! * Noise recovery (σ = 0.1 + x², 400 points, `tests/recovery.rs`): mean
+//!   RMSE(σ_ν)/mean σ over seeds 0–5 is 6.2 % (degree-2 polynomial, ML),
+//!   9.1 % (3 SE features, learnt centres, ML), 8.7 % (4 RQ features,
+//!   learnt centres, MAP). Single seeds reach 12 % (polynomial) and 15 %
+//!   (kernel features); an oracle fit of the same model to the true
+//!   residuals spreads as much, so 400 points do not pin σ_ν down further
+//!   (`examples/recovery_study.rs`). Fixed centres on a 5-point grid give
+//!   ≈ 10 % (seeds 0–9): more free weights than these data support.
 //! * Speed: one LML + gradient costs a blocked Cholesky and inverse
 //!   (O(n³), through matrixmultiply's gemm) plus O(n²) kernel work; by
 //!   default hyperparameters are learnt on a seeded subset of at most 200

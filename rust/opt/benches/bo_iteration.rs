@@ -1,7 +1,8 @@
 //! One BO-hetero iteration in 2-D, as inside a running loop: GP refit by
 //! ML-II (SE kernel, polynomial noise features of degree 2) warm-started
 //! from the previous iteration's hyperparameters plus `gp_restarts` random
-//! restarts, then the acquisition maximiser (UCB κ = 1.2, screening
+//! restarts (15 screening iterations each; the best continues), then the
+//! acquisition maximiser (UCB κ = 1.2, screening
 //! sample, L-BFGS starts). Hyperparameters are learnt on at most 150
 //! points (a seeded subset) and the GP then conditions on all n. A second
 //! group times the paper's loop, where θ stays fixed after the first fit.

@@ -15,8 +15,8 @@
 
 use hetbo_gp::{GpConfig, KernelKind};
 use hetbo_opt::{
-    fit_prior, BoConfig, BoTuner, CmaEsConfig, DimSpec, NoiseConfig, RandomConfig, Space, Tuner,
-    TunerConfig,
+    fit_prior, BoConfig, BoTuner, CmaEsConfig, DimSpec, FitConfig, NoiseConfig, RandomConfig,
+    Space, Tuner, TunerConfig,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -106,6 +106,7 @@ fn grid_data(d: usize, rng: &mut ChaCha8Rng) -> (Vec<Vec<f64>>, Vec<f64>) {
 #[derive(Clone, Copy, PartialEq)]
 enum Method {
     BoHeteroOnline,
+    BoHeteroMap,
     BoHomoOnline,
     BoHeteroPrior,
     BoHomoPrior,
@@ -117,6 +118,7 @@ impl Method {
     fn label(self) -> &'static str {
         match self {
             Method::BoHeteroOnline => "BO-hetero (poly-2 noise, refit each step)",
+            Method::BoHeteroMap => "BO-hetero (poly-2 noise, MAP refit each step, β sd 0.5)",
             Method::BoHomoOnline => "BO-homo (refit each step)",
             Method::BoHeteroPrior => "BO-hetero (noise = prior from grid data, fixed)",
             Method::BoHomoPrior => "BO-homo (θ from grid data, fixed)",
@@ -126,8 +128,9 @@ impl Method {
     }
 }
 
-const METHODS: [Method; 6] = [
+const METHODS: [Method; 7] = [
     Method::BoHeteroOnline,
+    Method::BoHeteroMap,
     Method::BoHomoOnline,
     Method::BoHeteroPrior,
     Method::BoHomoPrior,
@@ -149,6 +152,15 @@ fn build(m: Method, d: usize, seed: u64, start: Vec<f64>) -> Box<dyn Tuner> {
         Method::BoHeteroOnline => TunerConfig::Bo(bo(NoiseConfig::Poly { degree: 2 }))
             .build(sp)
             .unwrap(),
+        Method::BoHeteroMap => TunerConfig::Bo(BoConfig {
+            fit: FitConfig::Map {
+                log_sd: 1.5,
+                beta_sd: 0.5,
+            },
+            ..bo(NoiseConfig::Poly { degree: 2 })
+        })
+        .build(sp)
+        .unwrap(),
         Method::BoHomoOnline => TunerConfig::Bo(bo(NoiseConfig::Homo)).build(sp).unwrap(),
         Method::BoHeteroPrior | Method::BoHomoPrior => {
             let noise = if m == Method::BoHeteroPrior {

@@ -135,6 +135,10 @@ impl FeatureMap for UnitMap<'_> {
     }
 }
 
+/// Relative L-BFGS tolerance of warm-started refits (a fit from scratch
+/// uses hetbo-gp's default 1e-8).
+const REFIT_FTOL: f64 = 1e-6;
+
 /// Mixes a seed with counters (SplitMix64 finaliser) so every step has its
 /// own reproducible stream.
 fn mix(seed: u64, a: u64, b: u64) -> u64 {
@@ -267,8 +271,13 @@ impl BoTuner {
             None => {
                 let mut c = GpConfig::new(self.opts.kernel, self.opts.noise.clone());
                 c.method = self.opts.fit.clone();
-                // Warm start a refit from the previous hyperparameters.
+                // Warm start a refit from the previous hyperparameters. The
+                // next refit continues from this one, so a coarser stopping
+                // tolerance loses nothing over the run.
                 c.init = self.hyper.clone();
+                if c.init.is_some() {
+                    c.ftol = REFIT_FTOL;
+                }
                 c
             }
         };
@@ -323,12 +332,16 @@ impl BoTuner {
             let data = self.data(&u, &y)?;
             Gp::fit(&data, &self.gp_config(Some(gp.hyper()), 0))?
         };
-        let incumbent = gp
-            .predict_latent_batch(&self.hist.u)?
-            .iter()
-            .map(|p| p.0)
-            .fold(f64::NEG_INFINITY, f64::max);
         let acq = self.opts.acquisition;
+        // UCB ignores the incumbent: skip n predictions at large n.
+        let incumbent = match acq {
+            Acquisition::Ucb { .. } => f64::NAN,
+            Acquisition::LogEi { .. } => gp
+                .predict_latent_batch(&self.hist.u)?
+                .iter()
+                .map(|p| p.0)
+                .fold(f64::NEG_INFINITY, f64::max),
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(mix(
             self.opts.seed,
             self.hist.len() as u64,

@@ -49,26 +49,28 @@
 //!
 //! ## Regret benchmark (synthetic, heteroscedastic)
 //!
-//! `cargo run -p hetbo-opt --release --example regret` (30 seeds, 30
+//! `cargo run -p hetbo-opt --release --example regret -- 30` (30 seeds, 30
 //! single-episode evaluations each, every method starting at the same
-//! low-reward point 0.05·𝟙). Objective on the unit cube: mean = 100 at a
-//! peak near λ = 0.72 plus a lower local optimum (70) at λ = 0.25; the
-//! episode noise sd is 2 + 30λ², so the best mean sits in the noisy half,
-//! as for MPPI's temperature (paper Fig. 2). Simple regret = 100 − true
-//! mean at the recommendation, mean ± std. err. over seeds. The "prior"
-//! rows learn θ beforehand from a preliminary grid (10 points × 4
-//! episodes in 1-D, 6 × 6 × 3 in 2-D; not counted in the 30) and keep it,
-//! as the paper does; the "refit" rows learn online at every ask.
+//! low-reward point 0.05·𝟙; about 30 s). Objective on the unit cube:
+//! mean = 100 at a peak near λ = 0.72 plus a lower local optimum (70) at
+//! λ = 0.25; the episode noise sd is 2 + 30λ², so the best mean sits in
+//! the noisy half, as for MPPI's temperature (paper Fig. 2). Simple regret
+//! = 100 − true mean at the recommendation, mean ± std. err. over seeds.
+//! The "prior" rows learn θ beforehand from a preliminary grid (10 points
+//! × 4 episodes in 1-D, 6 × 6 × 3 in 2-D; not counted in the 30) and keep
+//! it, as the paper does; the "refit" rows learn online at every ask (ML,
+//! or MAP with the default log-normal priors and β ~ N(0, 0.5²)).
 //!
 //! Recommendation = each tuner's [`Tuner::best`] (BO: evaluated point with
 //! the highest posterior mean; CMA-ES, random: best observed y):
 //!
 //! | method | 1-D | 2-D |
 //! |---|---|---|
-//! | BO-hetero (poly-2 noise, refit each step) | 6.17 ± 1.81 | 37.47 ± 5.61 |
-//! | BO-homo (refit each step) | 6.34 ± 2.02 | 28.94 ± 5.18 |
-//! | BO-hetero (noise = prior from grid data, fixed) | 9.75 ± 2.36 | 24.42 ± 3.39 |
-//! | BO-homo (θ from grid data, fixed) | 8.58 ± 2.25 | 20.86 ± 2.42 |
+//! | BO-hetero (poly-2 noise, ML refit each step) | 6.36 ± 1.83 | 39.21 ± 5.45 |
+//! | BO-hetero (poly-2 noise, MAP refit each step, β sd 0.5) | 10.51 ± 2.44 | 23.21 ± 4.51 |
+//! | BO-homo (refit each step) | 7.31 ± 2.16 | 31.21 ± 5.29 |
+//! | BO-hetero (noise = prior from grid data, fixed) | 9.75 ± 2.36 | 24.33 ± 3.40 |
+//! | BO-homo (θ from grid data, fixed) | 8.58 ± 2.25 | 20.86 ± 2.43 |
 //! | CMA-ES (σ0 = 0.3 of range, λ = 2) | 21.38 ± 2.54 | 33.61 ± 3.81 |
 //! | random search | 7.55 ± 1.82 | 26.74 ± 3.29 |
 //!
@@ -76,40 +78,51 @@
 //!
 //! | method | 1-D | 2-D |
 //! |---|---|---|
-//! | BO-hetero (poly-2 noise, refit each step) | 6.98 ± 1.85 | 31.33 ± 4.54 |
-//! | BO-homo (refit each step) | 6.92 ± 2.00 | 30.07 ± 5.08 |
-//! | BO-hetero (noise = prior from grid data, fixed) | 9.74 ± 2.24 | 28.60 ± 4.06 |
-//! | BO-homo (θ from grid data, fixed) | 9.38 ± 2.24 | 22.39 ± 2.44 |
+//! | BO-hetero (poly-2 noise, ML refit each step) | 6.40 ± 1.83 | 30.19 ± 3.96 |
+//! | BO-hetero (poly-2 noise, MAP refit each step, β sd 0.5) | 10.83 ± 2.39 | 24.20 ± 4.31 |
+//! | BO-homo (refit each step) | 7.79 ± 2.15 | 31.72 ± 5.22 |
+//! | BO-hetero (noise = prior from grid data, fixed) | 9.74 ± 2.24 | 28.76 ± 4.03 |
+//! | BO-homo (θ from grid data, fixed) | 9.38 ± 2.24 | 22.39 ± 2.43 |
 //! | CMA-ES (σ0 = 0.3 of range, λ = 2) | 21.38 ± 2.54 | 33.61 ± 3.81 |
 //! | random search | 7.55 ± 1.82 | 26.74 ± 3.29 |
 //!
 //! Reading, honestly: on this problem and budget no BO variant beats
-//! random search clearly. In 1-D, online BO-hetero, BO-homo and random are
-//! within one standard error; CMA-ES (λ = 2) is clearly worst. In 2-D the
-//! BO variants with θ learnt from the preliminary grid are best (BO-homo
-//! 20.9 ± 2.4, BO-hetero 24.4 ± 3.4, random 26.7 ± 3.3), while online
-//! BO-hetero is worst of the BO variants: with κ = 1.2 it often settles on
-//! the quiet local optimum (regret 30), since its noise model makes the
-//! noisy peak look uninformative, and a degree-2 noise model learnt from
-//! under ~10 points (the design is extended until the model is
-//! identifiable) extrapolates poorly to the box edges. The gain of
-//! BO-hetero over BO-homo the paper reports is not reproduced here.
+//! random search clearly, and the gain of BO-hetero over BO-homo the paper
+//! reports is not reproduced. In 1-D, online BO-hetero (ML) is nominally
+//! best (6.4) but within one standard error of BO-homo and random search;
+//! CMA-ES (λ = 2) is clearly worst. In 2-D the variants whose θ is learnt
+//! from the preliminary grid are best (BO-homo 20.9 ± 2.4), and online
+//! BO-hetero by ML is worst (39.2 ± 5.5): a degree-2 noise model in 2-D has
+//! 7 noise parameters, learnt online from 10–30 points it overfits —
+//! it explains the high returns of the noisy peak as noise, and with
+//! κ = 1.2 the search then settles on the quiet local optimum (regret 30).
+//! Regularising the same model (MAP, β ~ N(0, 0.5²)) removes most of that
+//! loss in 2-D (23.2 ± 4.5) but costs in 1-D (10.5 ± 2.4).
 //!
 //! ## Speed
 //!
 //! `cargo bench -p hetbo-opt --bench bo_iteration`, one BO-hetero
 //! iteration in 2-D (poly-2 noise, UCB, 512 screening points, 5 L-BFGS
-//! starts), medians measured on the 2-core machine at load average ≈ 15
-//! (other builds running), so absolute figures are pessimistic:
+//! starts), medians measured on the 2-core machine while other builds and
+//! tests were running (load average ≈ 11), so absolute figures are
+//! pessimistic:
 //!
 //! | iteration | n = 100 | n = 500 |
 //! |---|---|---|
-//! | refit (warm start + 1 restart, θ learnt on ≤ 150 points) + maximiser | 160 ms | 555 ms |
-//! | θ fixed after the first fit (the paper's loop): condition + maximiser | 8.0 ms | 228 ms |
+//! | refit (warm start + 1 restart, θ learnt on ≤ 150 points) + maximiser | 31.5 ms | 125 ms |
+//! | θ fixed after the first fit (the paper's loop): condition + maximiser | 1.9 ms | 59 ms |
 //!
-//! The refit rows miss the 35 ms / 250 ms targets; the time is in the GP
-//! marginal-likelihood fit (hetbo-gp), at n = 500 also in the O(n²)
-//! predictive gradients of the maximiser.
+//! Targets: 35 ms at n = 100, 250 ms at n = 500 (met on these figures;
+//! under heavier load single runs spread widely). Before the changes below
+//! the same bench gave 100 ms / 319 ms (refit) and 4.9 ms / 128 ms (θ
+//! fixed) at similar load. What made the refit fast:
+//! every GP restart gets 15 L-BFGS iterations and only the best continues
+//! (with its quasi-Newton memory); the warm start replaces the two-stage
+//! start and stops at a relative LML decrease of 1e-6 (the next refit
+//! continues from it); the covariance gradient reuses the covariance
+//! matrix; the screening sample is scored in blocks through one gemm-based
+//! triangular solve per block on rayon threads; the UCB incumbent is not
+//! computed.
 #![warn(missing_docs)]
 
 pub mod acq;

@@ -523,3 +523,52 @@ fn configs_deserialise_and_reject_unknown_keys() {
             .is_err()
     );
 }
+
+/// Bad observations for BO: non-finite y is refused naming the value;
+/// duplicate points, constant returns and too few points for the noise
+/// model's parameters never panic — an ask gives a valid point (the design
+/// goes on until the model is identifiable) or a clear error.
+#[test]
+fn bo_bad_observations_are_errors_or_handled() {
+    for noise in [NoiseConfig::Homo, NoiseConfig::Poly { degree: 2 }] {
+        let mut t = small_bo(noise.clone(), 9).build(space2()).unwrap();
+        let x = t.ask().unwrap();
+        for y in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(matches!(t.tell(&x, y), Err(OptError::NonFiniteY(_))));
+        }
+        assert_eq!(t.n_told(), 0);
+        // The same point told again and again, with the same return.
+        for _ in 0..12 {
+            t.tell(&x, 3.0).unwrap();
+        }
+        let s = space2();
+        for _ in 0..3 {
+            let a = t.ask().unwrap();
+            assert!(s.to_unit(&a).is_ok(), "{noise:?}: ask {a:?} out of bounds");
+            t.tell(&a, 3.0).unwrap();
+        }
+        // Duplicates with different returns (replicates) next to a few points.
+        for i in 0..6 {
+            t.tell(&x, 3.0 + i as f64).unwrap();
+        }
+        let a = t.ask().unwrap();
+        assert!(s.to_unit(&a).is_ok());
+        assert!(t.best().is_some());
+    }
+    // Degree-4 noise in 2-D has 14 features (17 parameters): with 3 points
+    // BO keeps to the initial design instead of failing.
+    let cfg = TunerConfig::Bo(BoConfig {
+        seed: 1,
+        noise: NoiseConfig::Poly { degree: 4 },
+        n_init: 2,
+        raw_samples: 64,
+        ..BoConfig::default()
+    });
+    let mut t = cfg.build(space2()).unwrap();
+    for _ in 0..3 {
+        let a = t.ask().unwrap();
+        t.tell(&a, objective(&a)).unwrap();
+    }
+    let a = t.ask().unwrap();
+    assert!(space2().to_unit(&a).is_ok());
+}
