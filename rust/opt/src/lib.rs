@@ -103,14 +103,15 @@
 //!
 //! `cargo bench -p hetbo-opt --bench bo_iteration`, one BO-hetero
 //! iteration in 2-D (poly-2 noise, UCB, 512 screening points, 5 L-BFGS
-//! starts), medians measured on the 2-core machine while other builds and
-//! tests were running (load average ≈ 11), so absolute figures are
-//! pessimistic:
+//! starts), medians (`-- --warm-up-time 1 --measurement-time 3`) measured
+//! on the 2-core machine while other builds and tests were running, so
+//! absolute figures are pessimistic:
 //!
 //! | iteration | n = 100 | n = 500 |
 //! |---|---|---|
-//! | refit (warm start + 1 restart, θ learnt on ≤ 150 points) + maximiser | 31.5 ms | 125 ms |
-//! | θ fixed after the first fit (the paper's loop): condition + maximiser | 1.9 ms | 59 ms |
+//! | refit (warm start + 1 restart, θ learnt on ≤ 150 points) + maximiser, load ≈ 6 | 20.7 ms | 65 ms |
+//! | same, load ≈ 12 | 31.5 ms | 125 ms |
+//! | θ fixed after the first fit (the paper's loop): condition + maximiser, load ≈ 6 | 2.5 ms | 46 ms |
 //!
 //! Targets: 35 ms at n = 100, 250 ms at n = 500 (met on these figures;
 //! under heavier load single runs spread widely). Before the changes below
