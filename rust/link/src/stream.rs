@@ -425,6 +425,20 @@ pub fn robot_zenoh_config(cfg: &crate::LinkConfig, role: crate::Role) -> Result<
     Ok(zc)
 }
 
+/// Opens the Zenoh session of a robot deployment for `role`
+/// ([`robot_zenoh_config`]: the session settings plus `[robot.auth]`).
+pub fn open_robot_session(cfg: &crate::LinkConfig, role: crate::Role) -> Result<zenoh::Session> {
+    let zc = robot_zenoh_config(cfg, role)?;
+    let ep = match role {
+        crate::Role::Runtime => &cfg.session.runtime,
+        crate::Role::Simulator => &cfg.session.simulator,
+    };
+    zenoh::open(zc).wait().map_err(zerr(format!(
+        "opening the robot session (listen {:?}, connect {:?})",
+        ep.listen, ep.connect
+    )))
+}
+
 /// Counters of one episode.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StreamStats {

@@ -349,6 +349,7 @@ fn drive(
     let tuners = SpecTuners {
         spec: &prep.tuner_spec,
         grid_points: spec.grid_points,
+        experiment: Some(&prep.exp),
     };
     let jpath = dir.join("journal.jsonl");
     let resuming = how == "resume";

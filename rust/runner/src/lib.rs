@@ -25,6 +25,7 @@ pub mod plots;
 pub mod progress;
 pub mod report;
 pub mod results;
+pub mod robot;
 pub mod seeds;
 
 pub use engine::{

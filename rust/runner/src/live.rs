@@ -1,7 +1,8 @@
 //! The live parts of a run: tuners from the experiment's methods
 //! (`hetbo-opt`), and workers that drive MPPI on a plant over Zenoh
 //! (`hetbo-link`) — the embedded built-in simulator served in this process,
-//! or external simulators found by liveliness.
+//! external simulators found by liveliness, or a streaming robot
+//! ([`crate::robot`]).
 
 use crate::engine::{
     EpisodeError, EpisodeOutcome, EpisodeWorker, Proposer, TunerFactory, WorkerFactory,
@@ -92,6 +93,9 @@ pub struct SpecTuners<'a> {
     pub spec: &'a ExperimentSpec,
     /// Grid points per dimension override (`hetbo grid --points`).
     pub grid_points: Option<usize>,
+    /// The experiment as loaded on the coordinating thread, for its Lua
+    /// noise feature maps (`noise = function(x) … end`).
+    pub experiment: Option<&'a hetbo_script::Experiment>,
 }
 
 impl TunerFactory for SpecTuners<'_> {
@@ -127,7 +131,22 @@ impl TunerFactory for SpecTuners<'_> {
                     .map_err(|e| e.to_string())?,
                 )
             }
-            TunerSpec::Bo(_) => crate::bo::make_bo(self.spec, m, space, seed, start)?,
+            TunerSpec::Bo(b) => {
+                // A Lua φ(x) lives in the experiment loaded on this thread;
+                // the method may be an alias (`hetero`) of the script's own.
+                let lua = match (&b.noise, self.experiment) {
+                    (hetbo_script::spec::NoiseSpec::Function { .. }, Some(e)) => e
+                        .spec
+                        .methods
+                        .iter()
+                        .position(|em| em.name == m.name)
+                        .or_else(|| e.spec.methods.iter().position(|em| em.tuner == m.tuner))
+                        .and_then(|i| e.feature_map(i))
+                        .map(|f| Box::new(f.clone()) as Box<dyn hetbo_gp::FeatureMap>),
+                    _ => None,
+                };
+                crate::bo::make_bo(self.spec, m, space, seed, start, lua)?
+            }
         };
         Ok(Box::new(OptProposer(t)))
     }
@@ -146,6 +165,8 @@ pub enum PlantMode {
     },
     /// External simulators, one per worker.
     External(Vec<SimAddress>),
+    /// A streaming robot (one worker), see [`crate::robot`].
+    Robot(Box<crate::robot::RobotTarget>),
 }
 
 /// Starts the shared Zenoh session and decides the plants: the embedded
@@ -176,35 +197,69 @@ impl Plants {
                     return Err("plant = builtin(…, { init = {…} }): a fixed initial state is not served by the built-in simulator; use init = \"random\" or \"nominal\"".into());
                 }
                 // The embedded plant needs no network: no listen, no connect.
-                let cfg = cfg.with_endpoints(Role::Runtime, &[], &[]).map_err(|e| e.to_string())?;
-                let session = hetbo_link::open_session(&cfg, Role::Runtime).map_err(|e| e.to_string())?;
+                let cfg = cfg
+                    .with_endpoints(Role::Runtime, &[], &[])
+                    .map_err(|e| e.to_string())?;
+                let session =
+                    hetbo_link::open_session(&cfg, Role::Runtime).map_err(|e| e.to_string())?;
                 let workers = workers.unwrap_or(1);
                 Ok(Self {
                     session,
                     cfg,
-                    mode: PlantMode::Embedded { model: model.clone(), noise: *noise, randomise: *init == InitSpec::Random },
+                    mode: PlantMode::Embedded {
+                        model: model.clone(),
+                        noise: *noise,
+                        randomise: *init == InitSpec::Random,
+                    },
                     workers,
                     handles: Mutex::new(Vec::new()),
                 })
             }
-            PlantSpec::Zenoh { name, endpoints, timeout_s, .. } => {
+            PlantSpec::Zenoh {
+                name,
+                endpoints,
+                timeout_s,
+                ..
+            } => {
                 let mut cfg = cfg;
                 if !endpoints.is_empty() {
                     let listen = cfg.session.runtime.listen.clone();
-                    cfg = cfg.with_endpoints(Role::Runtime, &listen, endpoints).map_err(|e| e.to_string())?;
+                    cfg = cfg
+                        .with_endpoints(Role::Runtime, &listen, endpoints)
+                        .map_err(|e| e.to_string())?;
                 }
                 let ms = (timeout_s * 1000.0).round().max(1.0) as u64;
                 cfg = cfg
-                    .with_overrides(Role::Runtime, &hetbo_link::Overrides { timeout_ms: Some(ms), ..Default::default() })
+                    .with_overrides(
+                        Role::Runtime,
+                        &hetbo_link::Overrides {
+                            timeout_ms: Some(ms),
+                            ..Default::default()
+                        },
+                    )
                     .map_err(|e| e.to_string())?;
-                let session = hetbo_link::open_session(&cfg, Role::Runtime).map_err(|e| e.to_string())?;
+                let session =
+                    hetbo_link::open_session(&cfg, Role::Runtime).map_err(|e| e.to_string())?;
                 let found = discover_n(&session, &cfg, name, workers)?;
                 let workers = found.len();
-                Ok(Self { session, cfg, mode: PlantMode::External(found), workers, handles: Mutex::new(Vec::new()) })
+                Ok(Self {
+                    session,
+                    cfg,
+                    mode: PlantMode::External(found),
+                    workers,
+                    handles: Mutex::new(Vec::new()),
+                })
             }
-            PlantSpec::Robot { name, .. } => Err(format!(
-                "plant = robot{{ name = {name:?} }}: streaming robots are driven by `hetbo robot`, not by `hetbo run`'s lockstep episodes"
-            )),
+            PlantSpec::Robot { .. } => {
+                let (session, cfg, target) = crate::robot::open(spec, cfg, workers)?;
+                Ok(Self {
+                    session,
+                    cfg,
+                    mode: PlantMode::Robot(Box::new(target)),
+                    workers: 1,
+                    handles: Mutex::new(Vec::new()),
+                })
+            }
         }
     }
 
@@ -213,6 +268,7 @@ impl Plants {
         match &self.mode {
             PlantMode::Embedded { model, .. } => format!("{model} (embedded)"),
             PlantMode::External(a) => a.first().map(|a| a.name.clone()).unwrap_or_default(),
+            PlantMode::Robot(t) => t.label(),
         }
     }
 }
@@ -277,6 +333,11 @@ impl WorkerFactory for MppiWorkers<'_> {
         let host = (self.loader)()?;
         let p = self.plants;
         let addr = match &p.mode {
+            PlantMode::Robot(target) => {
+                return Ok(Box::new(crate::robot::RobotWorker::new(
+                    host, &p.session, target,
+                )?))
+            }
             PlantMode::Embedded {
                 model,
                 noise,

@@ -1,0 +1,218 @@
+//! The robot path of a run: Algorithm 2's episodes on a streaming plant
+//! (`plant = robot{…}`), a robot or `scripts/sim/robot_sim.py` reached over
+//! Zenoh with ROS 2 messages ([`hetbo_link::stream`]).
+//!
+//! Each episode starts through the robot's reset query or a wait-for-start
+//! (`[robot] start` in `pubsub.toml`), then MPPI on the experiment's rollout
+//! model (the kinematic unicycle, paper §V-E) computes one action per control
+//! period with [`hetbo_link::stream::run_episode`]; the return is the sum of
+//! the task's rewards (−cost) over the observed states, as on a lockstep
+//! plant. A robot error (no odometry in time, a controller error, a stalled
+//! controller) has already stopped the robot with a zero cmd_vel when it
+//! reaches the runner; it stops the run, and the journal keeps the finished
+//! episodes for `hetbo resume`.
+
+use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
+use crate::live::TaskHost;
+use hetbo_link::stream::{run_episode, RobotSpec, StreamError, StreamPlant};
+use hetbo_link::{LinkConfig, Role, Session};
+use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Mppi, Unicycle};
+use hetbo_script::spec::{ExperimentSpec, ModelSpec, PlantSpec};
+
+/// A robot plant resolved from the experiment's `robot{…}` and the
+/// `[robot]` table of `pubsub.toml`.
+#[derive(Debug, Clone)]
+pub struct RobotTarget {
+    /// The experiment's robot name (a label in the journal and messages).
+    pub name: String,
+    /// Keys, clock, start mode, limits, with the experiment's control period
+    /// and state timeout.
+    pub spec: RobotSpec,
+}
+
+impl RobotTarget {
+    /// Label of the plant for the journal.
+    pub fn label(&self) -> String {
+        format!("{} (robot {})", self.name, self.spec.cmd_key)
+    }
+}
+
+/// Resolves the robot and opens the runtime's session with the robot's
+/// access control (`[robot.auth]`). The experiment's `robot{ period,
+/// timeout }` are the control period and the state timeout; everything else
+/// comes from `[robot]` (defaults when the table is absent).
+pub fn open(
+    spec: &ExperimentSpec,
+    cfg: LinkConfig,
+    workers: Option<usize>,
+) -> Result<(Session, LinkConfig, RobotTarget), String> {
+    let PlantSpec::Robot {
+        name,
+        period_s,
+        endpoints,
+        timeout_s,
+        options,
+    } = &spec.plant
+    else {
+        return Err("not a robot plant".into());
+    };
+    let what = format!("plant = robot{{ name = {name:?} }} ({})", spec.origin);
+    if let Some(n) = workers.filter(|&n| n != 1) {
+        return Err(format!(
+            "{what}: --workers {n}: a robot is one plant, driven by one worker; use --workers 1"
+        ));
+    }
+    if let Some(k) = options.keys().next() {
+        return Err(format!(
+            "{what}: options.{k}: a robot takes no options; its keys, clock and start mode are the [robot] table of pubsub.toml (docs/robot.md)"
+        ));
+    }
+    let mut cfg = cfg;
+    if !endpoints.is_empty() {
+        let listen = cfg.session.runtime.listen.clone();
+        cfg = cfg
+            .with_endpoints(Role::Runtime, &listen, endpoints)
+            .map_err(|e| format!("{what}: endpoints: {e}"))?;
+    }
+    let mut rc = cfg.robot.clone().unwrap_or_default();
+    rc.period = *period_s;
+    rc.state_timeout = *timeout_s;
+    let rspec = rc
+        .validate()
+        .map_err(|e| format!("{what} with pubsub.toml [robot]: {e}"))?;
+    cfg.robot = Some(rc);
+    let session = hetbo_link::stream::open_robot_session(&cfg, Role::Runtime)
+        .map_err(|e| format!("{what}: {e}"))?;
+    Ok((
+        session,
+        cfg,
+        RobotTarget {
+            name: name.clone(),
+            spec: rspec,
+        },
+    ))
+}
+
+/// MPPI's rollout model for a robot: a built-in with the robot's state
+/// `[x, y, yaw, v, ω]` and action `[v, ω]`; the unicycle steps at the
+/// control period.
+fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn Dynamics>, String> {
+    let name = match &spec.model {
+        ModelSpec::Builtin(n) => n,
+        ModelSpec::Plant => {
+            return Err("model = \"plant\": a robot has no rollout service; use model = \"unicycle\"".into())
+        }
+        ModelSpec::Remote { name, .. } => {
+            return Err(format!(
+                "model = zenoh{{ name = {name:?} }}: a remote rollout model is not supported with a robot plant; use model = \"unicycle\""
+            ))
+        }
+    };
+    let m = match Builtin::from_name(name).map_err(|e| e.to_string())? {
+        Builtin::Unicycle(u) => Builtin::Unicycle(Unicycle { dt: period, ..u }),
+        other => other,
+    };
+    let d = ModelDynamics(m);
+    if d.state_dim() != 5 || d.action_dim() != 2 {
+        return Err(format!(
+            "model = {name:?} has state length {} and action length {}; a robot's state is [x, y, yaw, v, omega] and its action [v, omega] (use \"unicycle\")",
+            d.state_dim(),
+            d.action_dim()
+        ));
+    }
+    Ok(Box::new(d))
+}
+
+/// MPPI(x) on a robot.
+pub struct RobotWorker {
+    host: Box<dyn TaskHost>,
+    plant: StreamPlant,
+    dynamics: Box<dyn Dynamics>,
+    target: RobotTarget,
+}
+
+impl RobotWorker {
+    /// Subscribes to the robot's odometry on `session` and checks the task
+    /// and the rollout model against the robot's state and action.
+    pub fn new(
+        host: Box<dyn TaskHost>,
+        session: &Session,
+        target: &RobotTarget,
+    ) -> Result<Self, String> {
+        let spec = host.spec();
+        if spec.task.obs_dim != 5 || spec.task.action_dim != 2 {
+            return Err(format!(
+                "task `{}` ({}) has obs_dim {} and action_dim {}, but a robot's observation is [x, y, yaw, v, omega] (5) and its action [v, omega] (2)",
+                spec.task.name, spec.task.origin, spec.task.obs_dim, spec.task.action_dim
+            ));
+        }
+        let dynamics = rollout_model(spec, target.spec.config.period)?;
+        let plant = StreamPlant::open(session, target.spec.clone())
+            .map_err(|e| format!("robot `{}`: {e}", target.name))?;
+        // Let the odometry subscription and the command publisher reach the
+        // robot before the first reset (Zenoh declarations propagate
+        // asynchronously; a command sent earlier could be lost).
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        Ok(Self {
+            host,
+            plant,
+            dynamics,
+            target: target.clone(),
+        })
+    }
+
+    fn fail(&self, e: StreamError) -> EpisodeError {
+        let s = &self.target.spec;
+        EpisodeError::Fatal(format!(
+            "robot `{}` (cmd_vel `{}`, odom `{}`): {e}. The run stops here; its journal keeps the finished episodes — check the robot, then continue with `hetbo resume <run dir>`",
+            self.target.name, s.cmd_key, s.odom_key
+        ))
+    }
+}
+
+impl EpisodeWorker for RobotWorker {
+    fn plant(&self) -> String {
+        self.target.label()
+    }
+
+    fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
+        let spec = self.host.spec();
+        let params = spec.mppi.params_at(&spec.search_space, x, &spec.task);
+        let valid = params
+            .validate(spec.task.action_dim)
+            .map_err(|e| EpisodeError::Fatal(format!("MPPI at x = {x:?}: {e}")))?;
+        let mut mppi = Mppi::new(valid, seed);
+        let steps = spec.steps;
+        let (dynamics, cost) = (self.dynamics.as_ref(), self.host.cost());
+        let trace = run_episode(&mut self.plant, steps, |s| {
+            Ok(mppi.step(s, dynamics, cost)?.to_vec())
+        });
+        let trace = match trace {
+            Ok(t) => t,
+            Err(e) => return Err(self.fail(e)),
+        };
+        // The return over the states the robot reached, as on a lockstep
+        // plant: the reward of step t is computed from the state after it.
+        let mut g = 0.0;
+        let mut taken = 0;
+        for (t, (a, obs)) in trace.actions.iter().zip(&trace.obs[1..]).enumerate() {
+            let r = self.host.reward(obs, a, t).map_err(EpisodeError::Fatal)?;
+            if !r.is_finite() {
+                return Err(EpisodeError::Fatal(format!(
+                    "reward {r} at step {t} is not a finite number (state {obs:?})"
+                )));
+            }
+            g += r;
+            taken = t + 1;
+            // A robot keeps its own time: the episode ran to its end, but the
+            // return stops at the task's `done`, as a lockstep episode would.
+            if spec.task.has_done && self.host.done(obs).map_err(EpisodeError::Fatal)? {
+                break;
+            }
+        }
+        Ok(EpisodeOutcome {
+            ret: g,
+            steps: taken,
+        })
+    }
+}
