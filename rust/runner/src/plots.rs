@@ -51,6 +51,9 @@ pub struct Panel {
     pub points: Vec<(f64, f64)>,
     /// A dashed horizontal line (the best observation, as in the paper's figure).
     pub hline: Option<f64>,
+    /// The y axis range, when the full range of the data would squash most
+    /// of it (a bad start point); what lies outside is clipped.
+    pub y_range: Option<(f64, f64)>,
 }
 
 /// A 2-D field over a grid.
@@ -135,6 +138,10 @@ fn draw_panel<DB: DrawingBackend>(
             .chain(p.points.iter().map(|q| q.1))
             .chain(p.hline),
     );
+    let (y0, y1) = match p.y_range {
+        Some((a, b)) if a < b => (a - 0.05 * (b - a), b + 0.05 * (b - a)),
+        _ => (y0, y1),
+    };
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 18))
         .margin(10)
@@ -412,6 +419,7 @@ mod tests {
             bands: vec![band],
             points: vec![(0.5, 1.2)],
             hline: Some(2.5),
+            y_range: None,
         };
         let out = panels(&d.path().join("fig"), &[p.clone(), p]).unwrap();
         let svg = std::fs::read_to_string(&out[0]).unwrap();

@@ -162,6 +162,31 @@ pub fn fit_surrogates(spec: &RunSpec, obs: &[Observation], degree: usize) -> Sur
     }
 }
 
+/// A y range for the best-so-far plot: when the first fifth of the
+/// iterations (the common start point, the initial design) stretches the
+/// axis to more than four times the range of the rest, zoom on the rest.
+fn best_so_far_zoom(bands: &[Band]) -> Option<(f64, f64)> {
+    let n = bands.iter().map(|b| b.lo.len()).max()?;
+    if n < 2 {
+        return None;
+    }
+    let k = (n / 5).clamp(1, n - 1);
+    let span = |from: usize| {
+        let lo = bands
+            .iter()
+            .flat_map(|b| b.lo.iter().skip(from).copied())
+            .fold(f64::INFINITY, f64::min);
+        let hi = bands
+            .iter()
+            .flat_map(|b| b.hi.iter().skip(from).copied())
+            .fold(f64::NEG_INFINITY, f64::max);
+        (lo, hi)
+    };
+    let ((a, b), (c, d)) = (span(0), span(k));
+    let ok = [a, b, c, d].iter().all(|v| v.is_finite()) && d > c;
+    (ok && d - c < 0.25 * (b - a)).then_some((c, d))
+}
+
 /// Draws every figure into `dir`; returns the files written and notes on
 /// what could not be drawn.
 pub fn render(
@@ -197,7 +222,7 @@ pub fn render(
                     .collect(),
             })
             .collect();
-        let p = Panel {
+        let mut p = Panel {
             title: format!(
                 "{}: best expected return so far ({} seeds, ±2 std)",
                 spec.name, spec.seeds
@@ -207,7 +232,12 @@ pub fn render(
             bands,
             points: vec![],
             hline: None,
+            y_range: None,
         };
+        p.y_range = best_so_far_zoom(&p.bands);
+        if p.y_range.is_some() {
+            p.ylabel = "best y (first iterations clipped)".into();
+        }
         files.extend(plots::panels(&dir.join("best_so_far"), &[p])?);
     }
     let s = fit_surrogates(spec, &obs, noise_degree);
@@ -266,6 +296,7 @@ pub fn render(
                 }],
                 points: pts.clone(),
                 hline: Some(best.y),
+                y_range: None,
             });
             let nz: Vec<f64> = preds.iter().map(|p| p.noise_var.max(0.0).sqrt()).collect();
             noise_bands.push(Band {
@@ -294,6 +325,7 @@ pub fn render(
                 bands: noise_bands,
                 points: spread,
                 hline: None,
+                y_range: None,
             };
             files.extend(plots::panels(&dir.join(format!("noise_{stem}")), &[p])?);
         }
@@ -345,4 +377,36 @@ pub fn render(
         }
     }
     Ok((files, notes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn band(mean: &[f64]) -> Band {
+        Band {
+            label: "m".into(),
+            x: (1..=mean.len()).map(|i| i as f64).collect(),
+            mean: mean.to_vec(),
+            lo: mean.iter().map(|m| m - 1.0).collect(),
+            hi: mean.iter().map(|m| m + 1.0).collect(),
+        }
+    }
+
+    #[test]
+    fn best_so_far_zooms_only_past_a_dominating_start() {
+        // A start at -40 000 then values near -2: zoom on iterations 2.. .
+        let mut v = vec![-40_000.0];
+        v.extend((0..9).map(|i| -3.0 + 0.1 * i as f64));
+        let (lo, hi) = best_so_far_zoom(&[band(&v)]).expect("zoom");
+        // n = 10: the first fifth (2 iterations) is left out of the range.
+        assert!(
+            (lo - (-3.9)).abs() < 1e-9 && (hi - (-1.2)).abs() < 1e-9,
+            "{lo} {hi}"
+        );
+        // A steady climb: the whole range is kept.
+        let w: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        assert_eq!(best_so_far_zoom(&[band(&w)]), None);
+        assert_eq!(best_so_far_zoom(&[band(&[1.0])]), None);
+    }
 }
