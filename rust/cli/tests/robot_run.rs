@@ -382,3 +382,40 @@ fn stopped_odometry_mid_run_stops_the_robot_and_the_run() {
     assert!(sim.count("cmd") > 1);
     assert_eq!(sim.last_cmd(), Some((0.0, 0.0)), "{:?}", sim.log.last());
 }
+
+#[test]
+fn robot_run_with_a_lua_noise_feature_map() {
+    let port = free_port();
+    let mut sim = Sim::start(port, &[]);
+    // 7 iterations: past BO's 5 initial points, so the GP is fitted with
+    // the Lua φ(x) evaluated on the tuner's thread.
+    let s = setup(port, 7, 50);
+    let src = std::fs::read_to_string(&s.experiment).expect("experiment");
+    let line = src
+        .lines()
+        .find(|l| l.contains("noise = kernel_features"))
+        .expect("robot_circle.lua's hetero noise line")
+        .to_string();
+    let lua = "      noise = function(x) return { x[1], x[2], x[1] * x[2] } end,";
+    std::fs::write(&s.experiment, src.replace(&line, lua)).expect("write experiment");
+    let child = hetbo(
+        &[
+            "run",
+            s.experiment.to_str().unwrap(),
+            "--method",
+            "bo_hetero",
+            "--out",
+            s.out.to_str().unwrap(),
+        ],
+        &s,
+    )
+    .spawn()
+    .expect("spawn hetbo");
+    let (ok, stdout, stderr) = wait_output(child, Duration::from_secs(240));
+    assert!(ok, "hetbo run failed; stdout: {stdout}\nstderr: {stderr}");
+    let eps = journal_episodes(&s.out);
+    assert_eq!(eps.len(), 7, "{eps:?}");
+    assert!(eps.iter().all(|e| e["method"] == "bo_hetero"));
+    sim.wait_for(Duration::from_millis(500), |_| false);
+    assert_eq!(sim.count("reset"), 7);
+}
