@@ -31,6 +31,46 @@ pub trait Model: Send + Sync {
     /// One step: writes f(state, action) into `next`. The action is clamped
     /// to the bounds inside.
     fn step(&self, state: &[f64], action: &[f64], next: &mut [f64]);
+
+    /// Rolls out `controls` (`rows × horizon × action_dim`) from `state`,
+    /// writing the state after each control to `out` (`rows × horizon ×
+    /// state_dim`). Lengths are checked by the caller.
+    ///
+    /// A rollout is a chain of dependent steps, so one at a time the CPU
+    /// waits on each step's latency. This steps a group of rollouts together
+    /// at each time so that independent chains overlap, reading the previous
+    /// row in place. Generic over `Self`, so [`Model::step`] inlines into the
+    /// loop; [`Builtin`](crate::Builtin) dispatches once per call, not per step.
+    #[inline]
+    fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64])
+    where
+        Self: Sized,
+    {
+        const GROUP: usize = 8;
+        let (nx, nu) = (self.state_dim(), self.action_dim());
+        let (row_o, row_u) = (horizon * nx, horizon * nu);
+        for (o, u) in out
+            .chunks_mut(GROUP * row_o)
+            .zip(controls.chunks(GROUP * row_u))
+        {
+            let g = o.len() / row_o;
+            for j in 0..g {
+                self.step(
+                    state,
+                    &u[j * row_u..j * row_u + nu],
+                    &mut o[j * row_o..j * row_o + nx],
+                );
+            }
+            for i in 1..horizon {
+                for j in 0..g {
+                    let k = j * row_o + i * nx;
+                    let (done, next) = o.split_at_mut(k);
+                    let a = j * row_u + i * nu;
+                    self.step(&done[k - nx..], &u[a..a + nu], &mut next[..nx]);
+                }
+            }
+        }
+    }
 }
 
 /// Rolls out a [`Model`] for MPPI, one rollout per rayon task.
@@ -63,32 +103,7 @@ impl<M: Model> Dynamics for ModelDynamics<M> {
         let chunk = if m * horizon < 2048 { m } else { 8.max(m / 64) };
         out.par_chunks_mut(chunk * horizon * nx)
             .zip(controls.par_chunks(chunk * horizon * nu))
-            .for_each(|(o, u)| {
-                // A rollout is a chain of dependent steps, so one at a time
-                // the CPU waits on each step's latency. Stepping a group of
-                // rollouts together at each time lets independent chains
-                // overlap. Each step reads the previous row in place.
-                const GROUP: usize = 8;
-                let (row_o, row_u) = (horizon * nx, horizon * nu);
-                for (o, u) in o.chunks_mut(GROUP * row_o).zip(u.chunks(GROUP * row_u)) {
-                    let g = o.len() / row_o;
-                    for j in 0..g {
-                        self.0.step(
-                            state,
-                            &u[j * row_u..j * row_u + nu],
-                            &mut o[j * row_o..j * row_o + nx],
-                        );
-                    }
-                    for i in 1..horizon {
-                        for j in 0..g {
-                            let k = j * row_o + i * nx;
-                            let (done, next) = o.split_at_mut(k);
-                            let a = j * row_u + i * nu;
-                            self.0.step(&done[k - nx..], &u[a..a + nu], &mut next[..nx]);
-                        }
-                    }
-                }
-            });
+            .for_each(|(o, u)| self.0.rollout_rows(state, u, horizon, o));
         Ok(())
     }
 }

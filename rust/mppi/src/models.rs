@@ -457,4 +457,13 @@ impl Model for Builtin {
             Self::Unicycle(m) => m.step(s, a, next),
         }
     }
+    fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+        // One match per batch: the concrete model's loop has its step inlined.
+        match self {
+            Self::Pendulum(m) => m.rollout_rows(state, controls, horizon, out),
+            Self::CartPole(m) => m.rollout_rows(state, controls, horizon, out),
+            Self::Acrobot(m) => m.rollout_rows(state, controls, horizon, out),
+            Self::Unicycle(m) => m.rollout_rows(state, controls, horizon, out),
+        }
+    }
 }

@@ -400,27 +400,34 @@ impl Mppi {
 
     /// S_j = C_j + (λ/σ²) Σ a*·v_j; w_j = exp(−(S_j − min S)/λ)/η.
     fn weigh(&mut self) -> Result<()> {
-        let (m, t, nu) = (self.p.rollouts, self.p.horizon, self.p.action_dim());
+        let (t, nu) = (self.p.horizon, self.p.action_dim());
         let lambda = self.p.lambda;
         let inv_var: Vec<f64> = self.p.sigma.iter().map(|s| lambda / (s * s)).collect();
-        for j in 0..m {
-            let mut c = self.terminal[j];
-            c += self.running[j * t..(j + 1) * t].iter().sum::<f64>();
-            let v = &self.controls[j * t * nu..(j + 1) * t * nu];
-            let mut ctrl = 0.0;
-            for (a_i, v_i) in self.a_star.chunks_exact(nu).zip(v.chunks_exact(nu)) {
-                for d in 0..nu {
-                    ctrl += inv_var[d] * a_i[d] * v_i[d];
+        let (a_star, running, controls, terminal) =
+            (&self.a_star, &self.running, &self.controls, &self.terminal);
+        // Each S_j is summed by one task in a fixed order: the same bits on
+        // any number of threads.
+        self.total
+            .par_iter_mut()
+            .with_min_len(64)
+            .enumerate()
+            .for_each(|(j, total)| {
+                let mut c = terminal[j];
+                c += running[j * t..(j + 1) * t].iter().sum::<f64>();
+                let v = &controls[j * t * nu..(j + 1) * t * nu];
+                let mut ctrl = 0.0;
+                for (a_i, v_i) in a_star.chunks_exact(nu).zip(v.chunks_exact(nu)) {
+                    for d in 0..nu {
+                        ctrl += inv_var[d] * a_i[d] * v_i[d];
+                    }
                 }
-            }
-            let s = c + ctrl;
-            if !s.is_finite() {
-                return Err(MppiError::NonFiniteCost {
-                    rollout: j,
-                    value: s,
-                });
-            }
-            self.total[j] = s;
+                *total = c + ctrl;
+            });
+        if let Some(j) = self.total.iter().position(|s| !s.is_finite()) {
+            return Err(MppiError::NonFiniteCost {
+                rollout: j,
+                value: self.total[j],
+            });
         }
         let min = self.total.iter().copied().fold(f64::INFINITY, f64::min);
         let mut eta = 0.0;
@@ -435,16 +442,33 @@ impl Mppi {
 
     /// a* ← clamp(a* + Σ w ε); emit a*_0; shift; append the tail.
     fn update(&mut self) {
-        let (m, t, nu) = (self.p.rollouts, self.p.horizon, self.p.action_dim());
+        let (t, nu) = (self.p.horizon, self.p.action_dim());
         let row = t * nu;
+        // Σ_j w_j ε_j in blocks of a fixed number of rollouts, then the
+        // block sums in order: parallel, and the same bits on any number of
+        // threads (the blocks do not depend on the thread count).
+        const BLOCK: usize = 64;
+        let (weights, eps) = (&self.weights, &self.eps);
+        let partial: Vec<Vec<f64>> = weights
+            .par_chunks(BLOCK)
+            .zip(eps.par_chunks(BLOCK * row))
+            .map(|(w, e)| {
+                let mut acc = vec![0.0; row];
+                for (&w, e) in w.iter().zip(e.chunks_exact(row)) {
+                    if w == 0.0 {
+                        continue;
+                    }
+                    for (d, &x) in acc.iter_mut().zip(e) {
+                        *d += w * x;
+                    }
+                }
+                acc
+            })
+            .collect();
         let mut delta = vec![0.0; row];
-        for j in 0..m {
-            let w = self.weights[j];
-            if w == 0.0 {
-                continue;
-            }
-            for (d, &e) in delta.iter_mut().zip(&self.eps[j * row..(j + 1) * row]) {
-                *d += w * e;
+        for p in &partial {
+            for (d, x) in delta.iter_mut().zip(p) {
+                *d += x;
             }
         }
         for (k, (a, d)) in self.a_star.iter_mut().zip(&delta).enumerate() {
