@@ -40,6 +40,32 @@ pub struct Priors {
     /// Prior medians θ₀ in data units; `None`: the default start point
     /// (σ_f² = var y, ℓ = 0.3 × data range, σ_n = z = 0.3 std y, ζ = 0.05 std y).
     pub median: Option<Hyper>,
+    /// Per-parameter priors that replace the ones above, by name.
+    pub by_name: Vec<ParamPrior>,
+}
+
+/// A prior on every parameter called `name`, in the GP's standardised
+/// units (y divided by its standard deviation, x as the GP sees it — for
+/// hetbo-opt's BO, the unit cube of the search space): for a
+/// positive parameter ln θ ~ N(mean, sd²), for β_k β_k ~ N(mean, sd²).
+///
+/// Names: `variance` (signal variance σ_f²), `lengthscale` (every ℓ of
+/// the kernel), `alpha` (RQ), `sigma_n` (homoscedastic noise), `z`, `beta`
+/// (every β_k), `zeta`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParamPrior {
+    /// Parameter name, as above.
+    pub name: String,
+    /// Mean (of ln θ for positive parameters).
+    pub mean: f64,
+    /// Standard deviation, > 0.
+    pub sd: f64,
+}
+
+/// The [`ParamPrior`] name of a [`param_names`] entry: `ln lengthscale[1]` → `lengthscale`.
+fn prior_name(param: &str) -> &str {
+    let p = param.strip_prefix("ln ").unwrap_or(param);
+    p.split('[').next().unwrap_or(p)
 }
 
 impl Default for Priors {
@@ -49,11 +75,15 @@ impl Default for Priors {
             beta_sd: 2.0,
             centre_sd: 0.5,
             median: None,
+            by_name: Vec::new(),
         }
     }
 }
 
 /// How to learn the hyperparameters.
+// A configuration value made once per fit: its size does not matter, and a
+// boxed `Priors` would only make it clumsier to build.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum FitMethod {
     /// No learning: use [`GpConfig::init`] as is (the paper keeps θ fixed
@@ -1012,6 +1042,34 @@ fn learn(
                             value: v,
                             why: "must be finite and > 0".into(),
                         });
+                    }
+                }
+                let names = param_names(&med);
+                let mut mean = mean;
+                for q in &p.by_name {
+                    if !(q.mean.is_finite() && q.sd.is_finite() && q.sd > 0.0) {
+                        return Err(Error::InvalidParameter {
+                            name: format!("prior on {}", q.name),
+                            value: if q.mean.is_finite() { q.sd } else { q.mean },
+                            why: "needs a finite mean and a finite sd > 0".into(),
+                        });
+                    }
+                    let hits: Vec<usize> = (0..names.len())
+                        .filter(|&i| prior_name(&names[i]) == q.name)
+                        .collect();
+                    if hits.is_empty() {
+                        return Err(Error::InvalidParameter {
+                            name: format!("prior on {}", q.name),
+                            value: q.mean,
+                            why: format!(
+                                "this model has no such parameter (its parameters: {})",
+                                names.join(", ")
+                            ),
+                        });
+                    }
+                    for i in hits {
+                        mean[i] = q.mean;
+                        sd[i] = q.sd;
                     }
                 }
                 Some(PriorVec { mean, sd })

@@ -95,7 +95,7 @@ pub use error::Error;
 pub use features::{FeatureKernel, Features, InputBox, KernelFeatures, PolyFeatures};
 pub use gp::{
     hyper_from_params, hyper_to_params, log_marginal_likelihood, param_names, FitMethod, FitReport,
-    Gp, GpConfig, Hyper, LatentGrad, Prediction, Priors, StartReport,
+    Gp, GpConfig, Hyper, LatentGrad, ParamPrior, Prediction, Priors, StartReport,
 };
 pub use kernel::{Kernel, KernelKind};
 pub use noise::{NoiseModel, NoiseSpec};

@@ -156,6 +156,7 @@ fn build(m: Method, d: usize, seed: u64, start: Vec<f64>) -> Box<dyn Tuner> {
             fit: FitConfig::Map {
                 log_sd: 1.5,
                 beta_sd: 0.5,
+                by_name: Vec::new(),
             },
             ..bo(NoiseConfig::Poly { degree: 2 })
         })

@@ -237,6 +237,10 @@ pub enum FitConfig {
         /// Standard deviation of each β (default 2).
         #[serde(default = "default_beta_sd")]
         beta_sd: f64,
+        /// Per-parameter priors replacing those two, as
+        /// (name, mean, sd) — see [`hetbo_gp::ParamPrior`].
+        #[serde(default)]
+        by_name: Vec<(String, f64, f64)>,
     },
 }
 
@@ -343,7 +347,11 @@ impl BoConfig {
             FitConfig::TwoStage { mean_degree } => FitMethod::TwoStage {
                 mean_degree: *mean_degree,
             },
-            FitConfig::Map { log_sd, beta_sd } => {
+            FitConfig::Map {
+                log_sd,
+                beta_sd,
+                by_name,
+            } => {
                 for (field, v) in [("log_sd", log_sd), ("beta_sd", beta_sd)] {
                     if !(v.is_finite() && *v > 0.0) {
                         return Err(OptError::InvalidConfig {
@@ -356,6 +364,14 @@ impl BoConfig {
                 FitMethod::Map(Priors {
                     log_sd: *log_sd,
                     beta_sd: *beta_sd,
+                    by_name: by_name
+                        .iter()
+                        .map(|(name, mean, sd)| hetbo_gp::ParamPrior {
+                            name: name.clone(),
+                            mean: *mean,
+                            sd: *sd,
+                        })
+                        .collect(),
                     ..Priors::default()
                 })
             }

@@ -125,6 +125,48 @@ fn feature_map(
     }
 }
 
+/// The script's `priors = {…}` as hetbo-gp parameter priors: log-normal
+/// for positive parameters, normal for β (paper §V-E), each in the GP's
+/// standardised units (y / std y, x on the unit cube). Parameters without
+/// an entry keep the default prior.
+fn map_priors(
+    priors: &std::collections::BTreeMap<String, spec::PriorDist>,
+    where_: &str,
+) -> Result<Vec<(String, f64, f64)>, String> {
+    let mut out = Vec::new();
+    for (key, dist) in priors {
+        let (name, positive) = match key.as_str() {
+            "signal" => ("variance", true),
+            "lengthscale" => ("lengthscale", true),
+            "noise" => ("sigma_n", true),
+            "z" => ("z", true),
+            "zeta" => ("zeta", true),
+            "beta" => ("beta", false),
+            other => {
+                return Err(format!(
+                    "{where_}: priors.{other} is not a hyper-parameter name"
+                ))
+            }
+        };
+        let (mean, sd) = match (dist, positive) {
+            (spec::PriorDist::LogNormal { mu, sigma }, true) => (*mu, *sigma),
+            (spec::PriorDist::Normal { mu, sigma }, false) => (*mu, *sigma),
+            (_, true) => {
+                return Err(format!(
+                    "{where_}: priors.{key} is a positive parameter: give lognormal(mu, sigma)"
+                ))
+            }
+            (_, false) => {
+                return Err(format!(
+                    "{where_}: priors.beta can be negative: give normal(mu, sigma)"
+                ))
+            }
+        };
+        out.push((name.to_string(), mean, sd));
+    }
+    Ok(out)
+}
+
 /// The `hetbo-opt` BO configuration of a script's `bo{…}`.
 pub fn bo_config(
     b: &BoSpec,
@@ -158,6 +200,7 @@ pub fn bo_config(
         Fit::Map => FitConfig::Map {
             log_sd: 1.5,
             beta_sd: 2.0,
+            by_name: map_priors(&b.priors, where_)?,
         },
     };
     c.noise = match &b.noise {
@@ -281,6 +324,65 @@ pub fn make_bo(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn script_priors_map_by_name_and_kind() {
+        use spec::PriorDist::{LogNormal, Normal};
+        let mut p = std::collections::BTreeMap::new();
+        p.insert(
+            "signal".to_string(),
+            LogNormal {
+                mu: 0.0,
+                sigma: 1.0,
+            },
+        );
+        p.insert(
+            "zeta".to_string(),
+            LogNormal {
+                mu: -2.0,
+                sigma: 1.0,
+            },
+        );
+        p.insert(
+            "beta".to_string(),
+            Normal {
+                mu: 0.0,
+                sigma: 2.0,
+            },
+        );
+        let got = map_priors(&p, "exp.lua: bo").unwrap();
+        assert_eq!(
+            got,
+            vec![
+                ("beta".to_string(), 0.0, 2.0),
+                ("variance".to_string(), 0.0, 1.0),
+                ("zeta".to_string(), -2.0, 1.0),
+            ]
+        );
+        let mut bad = std::collections::BTreeMap::new();
+        bad.insert(
+            "z".to_string(),
+            Normal {
+                mu: 0.0,
+                sigma: 1.0,
+            },
+        );
+        let e = map_priors(&bad, "exp.lua: bo").unwrap_err();
+        assert!(e.contains("priors.z") && e.contains("lognormal"), "{e}");
+        let mut bad = std::collections::BTreeMap::new();
+        bad.insert(
+            "beta".to_string(),
+            LogNormal {
+                mu: 0.0,
+                sigma: 1.0,
+            },
+        );
+        let e = map_priors(&bad, "exp.lua: bo").unwrap_err();
+        assert!(
+            e.contains("priors.beta") && e.contains("normal(mu, sigma)"),
+            "{e}"
+        );
+    }
 
     /// RQ features with per-dimension lengthscales, written out directly:
     /// φ_i(x) = (1 + Σ_d ((x_d − c_id)/ℓ_d)² / (2α))^(−α).
