@@ -48,13 +48,31 @@ pub fn for_model(name: &str) -> Option<StateCost> {
     })
 }
 
-/// A [`Cost`] from a per-state function, evaluated in parallel over rollouts.
-#[derive(Clone, Copy)]
-pub struct StateFnCost(pub StateCost);
+/// The Rust-native cost of a built-in model as a [`Cost`], with the
+/// per-state function inlined into the batch loop (a fn pointer, as
+/// [`for_model`] gives, is called per state instead).
+pub fn builtin(name: &str) -> Option<Box<dyn Cost + Send + Sync>> {
+    Some(match name {
+        "pendulum" => Box::new(StateFnCost(pendulum)),
+        "cartpole" => Box::new(StateFnCost(cartpole)),
+        "acrobot" => Box::new(StateFnCost(acrobot)),
+        "unicycle" => Box::new(StateFnCost(unicycle_circle)),
+        _ => return None,
+    })
+}
 
-impl Cost for StateFnCost {
+/// A [`Cost`] from a per-state function c(s, a), evaluated in parallel over
+/// rollouts. With a fn item or closure (`StateFnCost(costs::pendulum)`) the
+/// function inlines into the loop; with a [`StateCost`] pointer it is called.
+#[derive(Clone, Copy)]
+pub struct StateFnCost<F = StateCost>(pub F);
+
+impl<F> Cost for StateFnCost<F>
+where
+    F: Fn(&[f64], &[f64]) -> f64 + Sync,
+{
     fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
-        let f = self.0;
+        let f = &self.0;
         let (no, nu, t) = (b.obs_dim, b.action_dim, b.horizon);
         let chunk = if b.rollouts * t < 4096 {
             b.rollouts.max(1)
