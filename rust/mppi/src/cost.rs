@@ -51,17 +51,37 @@ where
     F: Fn(&[f64], &[f64], usize) -> f64 + Sync,
 {
     fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
-        use rayon::prelude::*;
-        out.par_chunks_mut(b.horizon)
-            .enumerate()
-            .for_each(|(j, row)| {
-                for (i, c) in row.iter_mut().enumerate() {
-                    let k = j * b.horizon + i;
-                    let s = &b.obs[k * b.obs_dim..(k + 1) * b.obs_dim];
-                    let a = &b.actions[k * b.action_dim..(k + 1) * b.action_dim];
-                    *c = (self.0)(s, a, i);
-                }
-            });
+        each_state(b, out, &self.0);
         Ok(())
     }
+}
+
+/// Writes `f(obs, action, t)` for every element of the batch into `out`, in
+/// parallel over blocks of rollouts (one block for small batches, where
+/// rayon's queue costs more than it saves). Each element is computed on its
+/// own, so the result does not depend on the thread count.
+pub(crate) fn each_state<F>(b: &CostBatch<'_>, out: &mut [f64], f: F)
+where
+    F: Fn(&[f64], &[f64], usize) -> f64 + Sync,
+{
+    use rayon::prelude::*;
+    let (no, nu, t) = (b.obs_dim, b.action_dim, b.horizon);
+    let rows = if b.rollouts * t < 4096 {
+        b.rollouts.max(1)
+    } else {
+        16
+    };
+    out.par_chunks_mut(rows * t)
+        .enumerate()
+        .for_each(|(c, block)| {
+            let k0 = c * rows * t;
+            for (i, o) in block.iter_mut().enumerate() {
+                let k = k0 + i;
+                *o = f(
+                    &b.obs[k * no..(k + 1) * no],
+                    &b.actions[k * nu..(k + 1) * nu],
+                    k % t,
+                );
+            }
+        });
 }

@@ -6,7 +6,6 @@
 use crate::cost::{Cost, CostBatch};
 use crate::error::BoxError;
 use crate::trig;
-use rayon::prelude::*;
 
 /// Running cost of one state for a named task.
 pub type StateCost = fn(&[f64], &[f64]) -> f64;
@@ -73,24 +72,7 @@ where
 {
     fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
         let f = &self.0;
-        let (no, nu, t) = (b.obs_dim, b.action_dim, b.horizon);
-        let chunk = if b.rollouts * t < 4096 {
-            b.rollouts.max(1)
-        } else {
-            16
-        };
-        out.par_chunks_mut(chunk * t)
-            .enumerate()
-            .for_each(|(c, rows)| {
-                let k0 = c * chunk * t;
-                for (i, o) in rows.iter_mut().enumerate() {
-                    let k = k0 + i;
-                    *o = f(
-                        &b.obs[k * no..(k + 1) * no],
-                        &b.actions[k * nu..(k + 1) * nu],
-                    );
-                }
-            });
+        crate::cost::each_state(b, out, |s, a, _t| f(s, a));
         Ok(())
     }
 }

@@ -39,8 +39,9 @@ pub struct Args {
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
     let model = Builtin::from_name(&a.model)?;
-    let cost =
-        costs::StateFnCost(costs::for_model(model.name()).context("model has no built-in cost")?);
+    // MPPI gets the inlined batch cost; the return is summed with the same function.
+    let cost = costs::builtin(model.name()).context("model has no built-in cost")?;
+    let step_cost = costs::for_model(model.name()).context("model has no built-in cost")?;
     let (lo, hi) = model.action_bounds();
     let params =
         MppiParams::new(a.lambda, a.sigma.clone(), a.horizon, a.rollouts).with_bounds(lo, hi);
@@ -63,11 +64,11 @@ pub fn run(a: Args) -> Result<()> {
     let mut times = Vec::with_capacity(a.steps);
     for _ in 0..a.steps {
         let t0 = Instant::now();
-        let act = ctrl.step(&state, &dynamics, &cost)?.to_vec();
+        let act = ctrl.step(&state, &dynamics, cost.as_ref())?.to_vec();
         times.push(t0.elapsed().as_secs_f64());
         model.step(&state, &act, &mut next);
         state.clone_from(&next);
-        ret -= (cost.0)(&state, &act);
+        ret -= step_cost(&state, &act);
     }
     times.sort_by(f64::total_cmp);
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
