@@ -12,6 +12,11 @@ quick=0
 
 step() { printf '\n==> %s\n' "$*"; }
 
+# A one-off build (CI, a fresh clone) gains nothing from incremental caches,
+# which would double the disk the build needs.
+if [[ -n "${CI:-}" ]]; then export CARGO_INCREMENTAL=0; fi
+TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
+
 if [[ $quick == 0 ]]; then
     step "Python venv (.venv) from scripts/requirements.txt"
     scripts/setup_venv.sh
@@ -35,7 +40,9 @@ fi
 
 if [[ $quick == 0 ]]; then
     step "hetbo check scripts/experiments/*.lua"
-    cargo run --quiet -p hetbo -- check scripts/experiments/*.lua
+    # The binary the tests just built: `cargo run -p hetbo` would resolve
+    # features for hetbo alone and build zenoh and the rest a second time.
+    "$TARGET_DIR/debug/hetbo" check scripts/experiments/*.lua
     step "Python tests of the bridges (pytest)"
     .venv/bin/python -m pytest -q tests/python tests/ros2
 fi
