@@ -474,6 +474,12 @@ class Server:
         self.desc["instance"] = self.instance
         self._queryables = []
         self._token = None
+        # Step fast path: the exact header bytes of the last well-formed step
+        # request, learnt from the general decoder. A request whose first
+        # bytes and length match them has been validated already bar its
+        # numbers, so a control loop pays for neither JSON nor the checks.
+        self._step_req: tuple[bytes, int] | None = None  # (header bytes, frame length)
+        self._step_fmt: dict[tuple, str] = {}
 
     def keys(self) -> dict[str, str]:
         return {ch: self.cfg.key(ch, self.name, self.instance) for ch in DEFAULT_KEYS}
@@ -508,19 +514,62 @@ class Server:
 
     def handle(self, channel: str, data: bytes) -> bytes:
         """Decodes, validates and dispatches one request; returns the reply frame."""
+        fast = self._step_req
+        if channel == "step" and fast is not None and len(data) == fast[1] and data.startswith(fast[0]):
+            head = fast[0]
+            try:
+                return self._fast_step(data, len(head))
+            except ProtocolError as e:
+                return encode_error(e.code, e.message)
+            except Exception as e:
+                self.log(f"{channel}: internal error\n{traceback.format_exc()}")
+                return encode_error("internal", f"{channel}: {type(e).__name__}: {e}")
         try:
             frame = decode(data)
             if frame.op != channel:
                 raise ProtocolError("bad_request", f"request with op {frame.op!r} sent to the {channel} key")
             with self.lock:
-                return self._dispatch(frame)
+                return self._dispatch(frame, data)
         except ProtocolError as e:
             return encode_error(e.code, e.message)
         except Exception as e:
             self.log(f"{channel}: internal error\n{traceback.format_exc()}")
             return encode_error("internal", f"{channel}: {type(e).__name__}: {e}")
 
-    def _dispatch(self, frame: Frame) -> bytes:
+    def _fast_step(self, data: bytes, hlen: int) -> bytes:
+        action = np.frombuffer(data, dtype="<f8", offset=hlen)
+        vals = action.tolist()
+        if not all(map(math.isfinite, vals)):
+            i = next(i for i, v in enumerate(vals) if not math.isfinite(v))
+            raise ProtocolError("bad_request", f"step: action has a non-finite number at index [{i}] ({vals[i]})")
+        with self.lock:
+            if not self.is_reset:
+                raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
+            obs, state, t, reward, term, trunc = self.sim.step(action)
+            return self._step_reply(obs, state, t, reward, term, trunc)
+
+    def _step_reply(self, obs, state, t, reward, term, trunc) -> bytes:
+        """The step reply frame; the header from a per-shape template."""
+        obs = np.ascontiguousarray(obs, dtype="<f8")
+        state = np.ascontiguousarray(state, dtype="<f8")
+        t = float(t)
+        if reward is not None:
+            reward = float(reward)
+        if not (_all_finite(obs) and _all_finite(state) and math.isfinite(t)
+                and (reward is None or math.isfinite(reward))):
+            _finite_reply("step", obs=obs, state=state, reward=reward)
+            raise ProtocolError("internal", f"step: the simulation produced a non-finite time {t}")
+        key = (obs.shape, state.shape)
+        fmt = self._step_fmt.get(key)
+        if fmt is None:
+            specs = _ENCODER.encode([["obs", list(obs.shape)], ["state", list(state.shape)]])
+            fmt = '{"op":"step","arrays":' + specs + ',"t":%s,"reward":%s,"terminated":%s,"truncated":%s}'
+            self._step_fmt[key] = fmt
+        hbytes = (fmt % (repr(t), "null" if reward is None else repr(reward),
+                         "true" if term else "false", "true" if trunc else "false")).encode()
+        return b"".join((_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, obs.tobytes(), state.tobytes()))
+
+    def _dispatch(self, frame: Frame, data: bytes) -> bytes:
         d = self.desc
         if frame.op == "describe":
             check_fields(frame, set(), set())
@@ -540,10 +589,9 @@ class Server:
             if not self.is_reset:
                 raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
             obs, state, t, reward, term, trunc = self.sim.step(frame.arrays["action"])
-            _finite_reply("step", obs=obs, state=state, reward=reward)
-            return encode("step", {"t": float(t), "reward": None if reward is None else float(reward),
-                                   "terminated": bool(term), "truncated": bool(trunc)},
-                          [("obs", obs), ("state", state)])
+            if not frame.fields:
+                self._step_req = (bytes(data[:8 + _PREFIX.unpack_from(data, 0)[2]]), len(data))
+            return self._step_reply(obs, state, t, reward, term, trunc)
         if frame.op == "rollout":
             check_fields(frame, set(), set())
             if not d.get("rollout", False):

@@ -144,3 +144,47 @@ def test_non_finite_results_become_internal_errors():
     with pytest.raises(ProtocolError):
         hbproto._finite_reply("step", obs=np.zeros(2), reward=float("inf"))
     hbproto._finite_reply("step", obs=np.zeros(2), state=np.zeros(3), reward=None)
+
+
+def _fresh_pendulum_server():
+    import mujoco_bridge
+
+    args = mujoco_bridge.build_parser().parse_args(["--mjcf", str(hbproto.repo_root() / "models/pendulum.xml"),
+                                                    "--threads", "0"])
+    return hbproto.Server(mujoco_bridge.MujocoSim(args), session=None, cfg=hbproto.LinkConfig(),
+                          name="pendulum", instance="unit")
+
+
+def test_step_fast_path_replies_byte_for_byte_as_the_general_path():
+    fast, slow = _fresh_pendulum_server(), _fresh_pendulum_server()
+    for s in (fast, slow):
+        reply(s, "reset", encode("reset", {"seed": 3}))
+    rng = np.random.default_rng(1)
+    for i in range(50):
+        req = encode("step", None, [("action", rng.uniform(-2, 2, 1))])
+        slow._step_req = None  # every request through decode + checks
+        got, want = fast.handle("step", req), slow.handle("step", req)
+        assert got == want, i
+        if i == 0:
+            # The general path's reply is exactly what encode() writes.
+            f = decode(want)
+            assert want == encode("step", f.fields, [("obs", f.arrays["obs"]), ("state", f.arrays["state"])])
+    assert fast._step_req is not None and slow._step_req is not None
+
+
+def test_step_fast_path_still_refuses_bad_numbers_and_an_unreset_simulator():
+    s = _fresh_pendulum_server()
+    reply(s, "reset", encode("reset", {"seed": 0}))
+    reply(s, "step", encode("step", None, [("action", np.array([0.5]))]))
+    assert s._step_req is not None  # the fast path is armed
+    op, fields, _ = reply(s, "step", encode("step", None, [("action", np.array([np.nan]))]))
+    assert op == "error" and fields["code"] == "bad_request" and "index [0]" in fields["message"]
+    s.is_reset = False
+    op, fields, _ = reply(s, "step", encode("step", None, [("action", np.array([0.5]))]))
+    assert op == "error" and fields["code"] == "not_reset"
+    # Same length, other header: not taken for a step.
+    reply(s, "reset", encode("reset", {"seed": 0}))
+    other = encode("step", None, [("actio_", np.array([0.5]))])
+    assert len(other) == s._step_req[1]
+    op, fields, _ = reply(s, "step", other)
+    assert op == "error" and "expected ['action']" in fields["message"]
