@@ -293,6 +293,7 @@ class LinkConfig:
     gossip: bool = True
     retry_init_ms: int = 100
     retry_max_ms: int = 1000
+    cpu_dma_latency_us: int | None = None
     keys: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_KEYS))
     timeouts_ms: dict[str, int] = field(default_factory=lambda: {
         "describe_ms": 2000, "reset_ms": 5000, "step_ms": 2000, "rollout_ms": 5000, "discovery_ms": 1500})
@@ -342,6 +343,11 @@ def load_config(path: str | os.PathLike | None, role: str = "simulator") -> Link
             if not isinstance(sess[key], int) or sess[key] <= 0:
                 bad(f"session.{key}", "a positive integer")
             setattr(cfg, attr, sess[key])
+    if "cpu_dma_latency_us" in sess:
+        v = sess["cpu_dma_latency_us"]
+        if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= 2**31 - 1:
+            bad("session.cpu_dma_latency_us", "an integer number of µs between 0 and 2147483647")
+        cfg.cpu_dma_latency_us = v
     ep = sess.get(role, {})
     if not isinstance(ep, dict):
         bad(f"[session.{role}]", "a table")
@@ -397,9 +403,39 @@ def link_config_from_args(args: argparse.Namespace) -> LinkConfig:
     return cfg
 
 
+_CPU_LATENCY: list = []  # [fd, µs] of the request this process holds
+
+
+def hold_cpu_latency(us: int) -> None:
+    """Holds a PM QoS CPU wake-up latency request of ``us`` µs until exit
+    (``session.cpu_dma_latency_us`` in pubsub.toml; as rust/link's latency
+    module). The lowest request of the process wins."""
+    if _CPU_LATENCY and _CPU_LATENCY[1] <= us:
+        return
+    path = "/dev/cpu_dma_latency"
+    try:
+        fd = os.open(path, os.O_WRONLY)
+        os.write(fd, struct.pack("=i", us))
+    except OSError as e:
+        raise SystemExit(f"config: session.cpu_dma_latency_us = {us}: cannot write {path} ({e}); run as "
+                         f"root, grant write access (a udev rule), or remove the setting from pubsub.toml") from None
+    if _CPU_LATENCY:
+        os.close(_CPU_LATENCY[0])
+    _CPU_LATENCY[:] = [fd, us]
+
+
+#: Zenoh's runtime layout in hetbo's processes (rust/link/src/latency.rs says why).
+ZENOH_RUNTIME = "(net: (handover: rx), rx: (worker_threads: 1))"
+
+
 def open_session(cfg: LinkConfig):
     """One Zenoh peer session on explicit endpoints, multicast scouting off."""
+    # Read by Zenoh when its first session opens; a user's own setting wins.
+    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
     import zenoh
+
+    if cfg.cpu_dma_latency_us is not None:
+        hold_cpu_latency(cfg.cpu_dma_latency_us)
 
     zc = zenoh.Config()
     zc.insert_json5("mode", json.dumps(cfg.mode))
@@ -479,6 +515,9 @@ class Server:
         # bytes and length match them has been validated already bar its
         # numbers, so a control loop pays for neither JSON nor the checks.
         self._step_req: tuple[bytes, int] | None = None  # (header bytes, frame length)
+        # HETBO_BRIDGE_TIMING=1: time every request in its callback (entry to
+        # reply sent) and log the quantiles per channel when serving stops.
+        self._timing: dict[str, list[float]] | None = {} if os.environ.get("HETBO_BRIDGE_TIMING") else None
         self._step_fmt: dict[tuple, str] = {}
 
     def keys(self) -> dict[str, str]:
@@ -491,6 +530,13 @@ class Server:
         self._token = self.session.liveliness().declare_token(keys["liveliness"])
 
     def stop(self) -> None:
+        for ch, ts in sorted((self._timing or {}).items()):
+            if not ts:
+                continue
+            ts = sorted(ts)
+            q = lambda p: ts[round(p * (len(ts) - 1))] * 1e6  # noqa: E731
+            self.log(f"timing {ch}: n={len(ts)} median {q(0.5):.1f} us p90 {q(0.9):.1f} us p99 {q(0.99):.1f} us"
+                     " (callback entry to reply sent)")
         for q in self._queryables:
             q.undeclare()
         self._queryables.clear()
@@ -499,7 +545,10 @@ class Server:
             self._token = None
 
     def _make_handler(self, channel: str):
+        timing = None if self._timing is None else self._timing.setdefault(channel, [])
+
         def handler(query):
+            t0 = time.perf_counter() if timing is not None else 0.0
             try:
                 payload = query.payload
                 data = payload.to_bytes() if payload is not None else b""
@@ -510,6 +559,8 @@ class Server:
                 query.reply(query.key_expr, reply)
             except Exception as e:
                 self.log(f"{channel}: could not send reply: {e}")
+            if timing is not None:
+                timing.append(time.perf_counter() - t0)
         return handler
 
     def handle(self, channel: str, data: bytes) -> bytes:

@@ -3,7 +3,7 @@
 //! 1. Step round trip runtime → bridge → runtime: `PlantClient::step` on the
 //!    MuJoCo pendulum bridge, against a bare Python Zenoh queryable that
 //!    answers a prebuilt reply of the same size (scripts/bench_bridges.py
-//!    echo), both queried from this process in the same run. Median and p99;
+//!    echo), both queried from this process in the same run, interleaved. Median and p99;
 //!    the bridge's overhead is the ratio of the medians.
 //! 2. Rollout throughput on HalfCheetah-v5 (M = 256, T = 150, frame skip 5)
 //!    through the bridge (`RemoteModel::rollout`) against `mujoco.rollout`
@@ -13,7 +13,7 @@
 //! `BENCH_THREADS` (default 2).
 
 use hetbo_integration::{venv_python, Bridge, Runtime};
-use hetbo_link::wire;
+use hetbo_link::{wire, CpuLatencyRequest};
 use hetbo_mppi::Dynamics;
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -33,6 +33,8 @@ fn quantiles(mut v: Vec<f64>) -> (f64, f64) {
 }
 
 fn main() {
+    // As the hetbo binary does; the bridges inherit it.
+    hetbo_link::latency::default_zenoh_runtime();
     if std::env::args().any(|a| a == "--list") {
         return; // `cargo test --benches` probing: nothing to list
     }
@@ -52,14 +54,10 @@ fn main() {
         std::process::exit(1);
     };
 
-    // --- 1a. bare Python get/reply -------------------------------------
+    // --- 1. step round trips: bare Python get/reply against the bridge ---
+    // The bridge times its own callbacks and logs them when it stops.
+    std::env::set_var("HETBO_BRIDGE_TIMING", "1");
     let key = format!("hetbo/bench/echo/{}", std::process::id());
-    let echo = Bridge::spawn_raw(
-        &py,
-        "scripts/bench_bridges.py",
-        &["echo", "--key", &key, "--connect", &rt.endpoint],
-    )
-    .unwrap_or_else(|e| fail("echo", &e));
     let req = wire::encode_step_request(&[0.5]);
     let get = |payload: Vec<u8>| -> Duration {
         let t0 = Instant::now();
@@ -75,57 +73,71 @@ fn main() {
             _ => fail("echo", &"no reply"),
         }
     };
-    // The echo queryable may need a moment to be routed.
-    let deadline = Instant::now() + Duration::from_secs(30);
-    loop {
-        let rx = rt
-            .session
-            .get(&key)
-            .payload(req.clone())
-            .timeout(Duration::from_secs(1))
-            .wait()
-            .unwrap_or_else(|e| fail("get", &e));
-        if let Ok(Some(_)) = rx.recv_timeout(Duration::from_secs(2)) {
-            break;
-        }
-        if Instant::now() > deadline {
-            fail("echo", &"never answered");
-        }
-    }
-    for _ in 0..200 {
-        get(req.clone());
-    }
-    let bare: Vec<f64> = (0..steps)
-        .map(|_| get(req.clone()).as_secs_f64() * 1e3)
-        .collect();
-    drop(echo);
-
-    // --- 1b. the MuJoCo pendulum bridge ---------------------------------
-    let (b, plant) = rt
-        .bridge(
+    // Interleaved, one bare query then one bridge step, so that both see the
+    // same machine: on a shared VM the background shifts within a run.
+    let round = |label: &str| {
+        let mut echo = Bridge::spawn_raw(
             &py,
-            "mujoco_bridge.py",
-            &["--mjcf", "models/pendulum.xml", "--threads", "0"],
+            "scripts/bench_bridges.py",
+            &["echo", "--key", &key, "--connect", &rt.endpoint],
         )
-        .unwrap_or_else(|e| fail("bridge", &e));
-    plant.reset(Some(0)).unwrap_or_else(|e| fail("reset", &e));
-    for _ in 0..200 {
-        plant.step(&[0.5]).unwrap_or_else(|e| fail("step", &e));
-    }
-    let bridge: Vec<f64> = (0..steps)
-        .map(|_| {
+        .unwrap_or_else(|e| fail("echo", &e));
+        let (mut b, plant) = rt
+            .bridge(
+                &py,
+                "mujoco_bridge.py",
+                &["--mjcf", "models/pendulum.xml", "--threads", "0"],
+            )
+            .unwrap_or_else(|e| fail("bridge", &e));
+        plant.reset(Some(0)).unwrap_or_else(|e| fail("reset", &e));
+        // The echo queryable may need a moment to be routed.
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let rx = rt
+                .session
+                .get(&key)
+                .payload(req.clone())
+                .timeout(Duration::from_secs(1))
+                .wait()
+                .unwrap_or_else(|e| fail("get", &e));
+            if let Ok(Some(_)) = rx.recv_timeout(Duration::from_secs(2)) {
+                break;
+            }
+            if Instant::now() > deadline {
+                fail("echo", &"never answered");
+            }
+        }
+        for _ in 0..200 {
+            get(req.clone());
+            plant.step(&[0.5]).unwrap_or_else(|e| fail("step", &e));
+        }
+        let mut bare = Vec::with_capacity(steps);
+        let mut bridge = Vec::with_capacity(steps);
+        for _ in 0..steps {
+            bare.push(get(req.clone()).as_secs_f64() * 1e3);
             let t0 = Instant::now();
             plant.step(&[0.5]).unwrap_or_else(|e| fail("step", &e));
-            t0.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    drop(b);
-    let (bm, b99) = quantiles(bare);
-    let (sm, s99) = quantiles(bridge);
-    println!("step round trip, {steps} queries each:");
-    println!("  bare Python zenoh get/reply   median {bm:.3} ms  p99 {b99:.3} ms");
-    println!("  PlantClient::step -> MuJoCo pendulum bridge  median {sm:.3} ms  p99 {s99:.3} ms");
-    println!("  bridge / bare (median)        {:.2}x", sm / bm);
+            bridge.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        let (bm, b99) = quantiles(bare);
+        let (sm, s99) = quantiles(bridge);
+        println!("step round trip, {steps} queries each, {label}:");
+        println!("  bare Python zenoh get/reply   median {bm:.3} ms  p99 {b99:.3} ms");
+        println!(
+            "  PlantClient::step -> MuJoCo pendulum bridge  median {sm:.3} ms  p99 {s99:.3} ms"
+        );
+        println!("  bridge / bare (median)        {:.2}x", sm / bm);
+        b.terminate(Duration::from_secs(5));
+        echo.kill();
+        for line in b.stderr().lines().filter(|l| l.contains("timing step")) {
+            println!("  in the bridge: {line}");
+        }
+    };
+    round("the kernel's idle states");
+    match CpuLatencyRequest::new(0) {
+        Ok(_held) => round("cpu_dma_latency_us = 0 (idle CPUs poll)"),
+        Err(e) => println!("skipped the cpu_dma_latency_us = 0 round: {e}"),
+    }
 
     // --- 2. rollout throughput on HalfCheetah ---------------------------
     let th = threads.to_string();

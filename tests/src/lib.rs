@@ -298,6 +298,27 @@ impl Bridge {
         let _ = self.child.wait();
     }
 
+    /// Stops the bridge as Ctrl-C would (SIGTERM), waits at most `timeout`
+    /// for it to exit, then kills it. Returns whether it exited by itself.
+    pub fn terminate(&mut self, timeout: Duration) -> bool {
+        let pid = self.child.id().to_string();
+        let sent = Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .is_ok_and(|s| s.success());
+        let deadline = std::time::Instant::now() + timeout;
+        while sent && std::time::Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                // Let the stderr reader take the last lines.
+                std::thread::sleep(Duration::from_millis(100));
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        self.kill();
+        false
+    }
+
     /// What the bridge wrote to stderr so far.
     pub fn stderr(&self) -> String {
         self.stderr.lock().map(|s| s.clone()).unwrap_or_default()

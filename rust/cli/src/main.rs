@@ -41,6 +41,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Before any thread: Zenoh reads its runtime layout once.
+    hetbo_link::latency::default_zenoh_runtime();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Check(a) => cmd::check::run(a),

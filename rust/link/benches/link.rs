@@ -1,12 +1,17 @@
 //! Link benchmarks: `cargo bench -p hetbo-link --bench link`.
 //!
-//! Two real Zenoh sessions in this process, talking over tcp/127.0.0.1
-//! (runtime listens, simulator connects), as `hetbo run` and `hetbo sim` do:
+//! Two real Zenoh sessions, talking over tcp/127.0.0.1 (runtime listens,
+//! simulator connects), as `hetbo run` and `hetbo sim` do — both in this
+//! process, or with `HETBO_BIN=target/release/hetbo` the simulators as
+//! `hetbo sim` processes. Each figure is measured twice: with the kernel's
+//! default idle states, then holding `cpu_dma_latency_us = 0`.
 //! * lockstep step round trip (pendulum), median and p99;
 //! * rollout request at M = 100, T = 10, nx = 4 (cartpole) against the
 //!   model's own rollout time in this process.
 
-use hetbo_link::{open_session, wait_for, LinkConfig, PlantClient, Role, SimOptions, SimServer};
+use hetbo_link::{
+    open_session, wait_for, CpuLatencyRequest, LinkConfig, PlantClient, Role, SimOptions, SimServer,
+};
 use hetbo_mppi::{Builtin, Dynamics, ModelDynamics};
 use std::hint::black_box;
 use std::net::TcpListener;
@@ -39,7 +44,18 @@ fn report(what: &str, v: &mut [f64]) -> f64 {
     med
 }
 
+struct KillOnDrop(std::process::Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 fn main() {
+    // As the hetbo binary does; `hetbo sim` children inherit it.
+    hetbo_link::latency::default_zenoh_runtime();
     // `cargo test --benches` runs this with `--bench`; keep that quick.
     let quick = !std::env::args().any(|a| a == "--bench");
     let n = if quick { 200 } else { 20_000 };
@@ -51,32 +67,37 @@ fn main() {
     let ep = format!("tcp/127.0.0.1:{port}");
     let cfg = LinkConfig::builtin()
         .with_endpoints(Role::Runtime, std::slice::from_ref(&ep), &[])
-        .and_then(|c| c.with_endpoints(Role::Simulator, &[], &[ep]))
+        .and_then(|c| c.with_endpoints(Role::Simulator, &[], std::slice::from_ref(&ep)))
         .unwrap();
     let rt = open_session(&cfg, Role::Runtime).unwrap();
-    let sim = open_session(&cfg, Role::Simulator).unwrap();
     let pend = Builtin::from_name("pendulum").unwrap();
     let cart = Builtin::from_name("cartpole").unwrap();
-    let _a = SimServer::spawn(
-        &sim,
-        &cfg,
-        pend,
-        SimOptions {
-            instance: Some("bench".into()),
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let _b = SimServer::spawn(
-        &sim,
-        &cfg,
-        cart,
-        SimOptions {
-            instance: Some("bench".into()),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    // HETBO_BIN=<path of the hetbo binary>: the simulators run as `hetbo sim`
+    // processes instead of in this one (the cross-process figures).
+    let mut children = Vec::new();
+    let mut servers = Vec::new();
+    let sim;
+    if let Ok(bin) = std::env::var("HETBO_BIN") {
+        println!("simulators: `{bin} sim` processes");
+        for model in ["pendulum", "cartpole"] {
+            let child = std::process::Command::new(&bin)
+                .args(["sim", model, "--name", "bench", "--connect", &ep])
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .expect("spawn hetbo sim");
+            children.push(KillOnDrop(child));
+        }
+    } else {
+        println!("simulators: in this process, a second session");
+        sim = open_session(&cfg, Role::Simulator).unwrap();
+        for model in [pend, cart] {
+            let opts = SimOptions {
+                instance: Some("bench".into()),
+                ..Default::default()
+            };
+            servers.push(SimServer::spawn(&sim, &cfg, model, opts).unwrap());
+        }
+    }
     let p = PlantClient::connect(
         &rt,
         &cfg,
@@ -91,14 +112,6 @@ fn main() {
     .unwrap();
 
     p.reset(Some(1)).unwrap();
-    for _ in 0..500 {
-        p.step(&[0.1]).unwrap();
-    }
-    let mut v = time_n(n, || {
-        black_box(p.step(&[0.1]).unwrap());
-    });
-    report("step round trip (pendulum, tcp loopback)", &mut v);
-
     let (m, t) = (100, 10);
     let state = [0.0, 0.0, 0.1, 0.0];
     let controls: Vec<f64> = (0..m * t)
@@ -107,24 +120,40 @@ fn main() {
     let mut out = vec![0.0; m * t * 4];
     let remote = c.remote_model().unwrap();
     let local = ModelDynamics(cart);
-    for _ in 0..200 {
-        remote.rollout(&state, &controls, m, t, &mut out).unwrap();
+    let mut round = |label: &str| {
+        println!("-- {label}");
+        for _ in 0..500 {
+            p.step(&[0.1]).unwrap();
+        }
+        let mut v = time_n(n, || {
+            black_box(p.step(&[0.1]).unwrap());
+        });
+        report("step round trip (pendulum, tcp loopback)", &mut v);
+        for _ in 0..200 {
+            remote.rollout(&state, &controls, m, t, &mut out).unwrap();
+        }
+        let nr = n / 4;
+        let mut lv = time_n(nr, || {
+            local
+                .rollout(&state, &controls, m, t, black_box(&mut out))
+                .unwrap();
+        });
+        let ml = report("cartpole rollout M=100 T=10, local model", &mut lv);
+        let mut rv = time_n(nr, || {
+            remote
+                .rollout(&state, &controls, m, t, black_box(&mut out))
+                .unwrap();
+        });
+        let mr = report("cartpole rollout M=100 T=10, remote (RemoteModel)", &mut rv);
+        println!(
+            "rollout overhead over the model's own time: median {:.1} µs",
+            mr - ml
+        );
+    };
+    round("default (the kernel's idle states)");
+    // The same with session.cpu_dma_latency_us = 0, when this process may.
+    match CpuLatencyRequest::new(0) {
+        Ok(_held) => round("cpu_dma_latency_us = 0 (idle CPUs poll)"),
+        Err(e) => println!("-- skipped the cpu_dma_latency_us = 0 round: {e}"),
     }
-    let nr = n / 4;
-    let mut lv = time_n(nr, || {
-        local
-            .rollout(&state, &controls, m, t, black_box(&mut out))
-            .unwrap();
-    });
-    let ml = report("cartpole rollout M=100 T=10, local model", &mut lv);
-    let mut rv = time_n(nr, || {
-        remote
-            .rollout(&state, &controls, m, t, black_box(&mut out))
-            .unwrap();
-    });
-    let mr = report("cartpole rollout M=100 T=10, remote (RemoteModel)", &mut rv);
-    println!(
-        "rollout overhead over the model's own time: median {:.1} µs",
-        mr - ml
-    );
 }

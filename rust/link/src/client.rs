@@ -16,7 +16,13 @@ use zenoh::{Session, Wait};
 const BACKSTOP: Duration = Duration::from_millis(250);
 
 /// Opens the one Zenoh session of a process, with the endpoints of `role`.
+///
+/// With `session.cpu_dma_latency_us` set, first holds that CPU wake-up
+/// latency request until the process exits, or fails saying why it cannot.
 pub fn open_session(cfg: &LinkConfig, role: Role) -> Result<Session> {
+    if let Some(us) = cfg.session.cpu_dma_latency_us {
+        crate::latency::hold_for_process(us)?;
+    }
     let zc = cfg.zenoh_config(role)?;
     let (listen, connect) = match role {
         Role::Runtime => (&cfg.session.runtime.listen, &cfg.session.runtime.connect),

@@ -51,6 +51,10 @@ pub struct SessionConfig {
     pub connect_retry_init_ms: u64,
     /// Longest delay between connection attempts (ms).
     pub connect_retry_max_ms: u64,
+    /// Optional CPU wake-up latency request (µs) held by every process that
+    /// opens a session with this file (see [`crate::latency`]).
+    #[serde(default)]
+    pub cpu_dma_latency_us: Option<u32>,
     /// Endpoints of the runtime side.
     pub runtime: Endpoints,
     /// Endpoints of simulators.
@@ -496,6 +500,23 @@ mod tests {
         assert_eq!(c.parse_liveliness("hetbo/alive/pendulum"), None);
         c.zenoh_config(Role::Runtime).unwrap();
         c.zenoh_config(Role::Simulator).unwrap();
+    }
+
+    #[test]
+    fn cpu_dma_latency_is_optional_and_typed() {
+        let c = LinkConfig::from_toml(DEFAULT_PUBSUB_TOML, "pubsub.toml").unwrap();
+        assert_eq!(c.session.cpu_dma_latency_us, None);
+        let with = DEFAULT_PUBSUB_TOML.replace(
+            "connect_retry_max_ms = 1000\n",
+            "connect_retry_max_ms = 1000\ncpu_dma_latency_us = 0\n",
+        );
+        let c = LinkConfig::from_toml(&with, "t.toml").unwrap();
+        assert_eq!(c.session.cpu_dma_latency_us, Some(0));
+        let bad = with.replace("cpu_dma_latency_us = 0", "cpu_dma_latency_us = -1");
+        let e = LinkConfig::from_toml(&bad, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cpu_dma_latency_us"), "{e}");
     }
 
     #[test]

@@ -85,6 +85,14 @@ pub enum LinkError {
     /// A built-in model name or option is invalid.
     #[error("{0}")]
     Model(#[from] hetbo_mppi::MppiError),
+    /// A CPU wake-up latency request (`session.cpu_dma_latency_us`) failed.
+    #[error("session.cpu_dma_latency_us = {us}: {message}")]
+    CpuLatency {
+        /// The requested latency, µs.
+        us: u32,
+        /// What went wrong and how to fix it.
+        message: String,
+    },
     /// A requested simulator is not (or no longer) announced.
     #[error(
         "no simulator {what} is announced on {key} within {} ms — start one with `hetbo sim pendulum` or a bridge in scripts/sim/",

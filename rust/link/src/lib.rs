@@ -50,6 +50,7 @@
 pub mod client;
 pub mod config;
 pub mod error;
+pub mod latency;
 pub mod server;
 pub mod wire;
 
@@ -58,6 +59,7 @@ pub use client::{
 };
 pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
 pub use error::{LinkError, Result};
+pub use latency::CpuLatencyRequest;
 pub use server::{SimHandle, SimOptions, SimServer};
 pub use wire::{Description, Kind, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
