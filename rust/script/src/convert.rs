@@ -1304,6 +1304,22 @@ impl<'h> Reader<'h> {
                 if !priors.is_empty() && fit != Fit::Map {
                     return Err(o.err("priors", "priors are used only with fit = \"map\""));
                 }
+                // A prior on a parameter the noise model lacks is a mistake,
+                // caught here rather than at the first fit.
+                let homo = noise == NoiseSpec::Homo;
+                for k in priors.keys() {
+                    let msg = match (k.as_str(), homo) {
+                        ("z" | "zeta" | "beta", true) => format!(
+                            "`{k}` belongs to a heteroscedastic noise model; noise = homo() has \
+                             one constant σ_n, whose prior is `noise`"
+                        ),
+                        ("noise", false) => "`noise` is the constant σ_n of homo(); this noise \
+                             model has z, zeta and beta"
+                            .to_string(),
+                        _ => continue,
+                    };
+                    return Err(o.err("priors", msg));
+                }
                 let refit = o.opt_bool("refit")?.unwrap_or(false);
                 let init = o.opt_uint("init", 1)?.unwrap_or(5) as usize;
                 let kernel = match o.opt_string("kernel")?.as_deref() {

@@ -254,6 +254,22 @@ fn wrong_types_and_ranges_are_named() {
             ),
             "sigma: is required unless the search space tunes sigma",
         ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ noise = homo(), fit = \"map\", priors = { z = lognormal(0, 1) } }",
+            ),
+            "`z` belongs to a heteroscedastic noise model",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ noise = poly(2), fit = \"map\", priors = { noise = lognormal(0, 1) } }",
+            ),
+            "`noise` is the constant σ_n of homo()",
+        ),
     ] {
         let s = h
             .load_experiment_source(&src, "experiments/e.lua")
