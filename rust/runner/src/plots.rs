@@ -73,6 +73,10 @@ pub struct Heat {
     pub values: Vec<f64>,
     /// Points to mark.
     pub points: Vec<(f64, f64)>,
+    /// Colour by log10 of the values (positive fields spanning decades, such
+    /// as a learnt σ_ν that grows far from the data); the colour bar is
+    /// labelled in the values themselves.
+    pub log_scale: bool,
 }
 
 const COLOURS: [RGBColor; 6] = [
@@ -108,7 +112,8 @@ fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
 /// tiny magnitudes (episode returns reach 10⁵–10⁶).
 fn tick(v: &f64) -> String {
     let a = v.abs();
-    if a == 0.0 {
+    // Below 1e-14 is a rounding error of a tick at zero (-5.551e-17).
+    if a < 1e-14 {
         return "0".into();
     }
     if !(1e-3..1e4).contains(&a) {
@@ -226,7 +231,35 @@ fn draw_heat<DB: DrawingBackend>(
         h.ys.first().copied().unwrap_or(0.0) - dy,
         h.ys.last().copied().unwrap_or(1.0) + dy,
     );
-    let (vmin, vmax) = range(h.values.iter().copied());
+    // With a log scale the colours and the bar live in log10 units.
+    let scaled = |v: f64| {
+        if !h.log_scale {
+            v
+        } else if v > 0.0 {
+            v.log10()
+        } else {
+            f64::NAN
+        }
+    };
+    let (vmin, vmax) = range(h.values.iter().map(|&v| scaled(v)));
+    // Log bar: over two decades or more, label the decades only; else three
+    // significant digits.
+    let decades_only = vmax - vmin >= 2.0;
+    let bar_tick = |v: &f64| {
+        if !h.log_scale {
+            tick(v)
+        } else if decades_only {
+            if (v - v.round()).abs() < 1e-6 {
+                tick(&10f64.powf(v.round()))
+            } else {
+                String::new()
+            }
+        } else {
+            let x = 10f64.powf(*v);
+            let m = 10f64.powf(x.abs().log10().floor() - 2.0);
+            tick(&((x / m).round() * m))
+        }
+    };
     let (main, bar) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(90));
     let mut chart = ChartBuilder::on(&main)
         .caption(&h.title, ("sans-serif", 18))
@@ -254,7 +287,7 @@ fn draw_heat<DB: DrawingBackend>(
                 .enumerate()
                 .flat_map(|(i, &x)| h.ys.iter().enumerate().map(move |(j, &y)| (i, j, x, y)))
                 .map(|(i, j, x, y)| {
-                    let v = h.values[i * ny + j];
+                    let v = scaled(h.values[i * ny + j]);
                     Rectangle::new([(x - dx, y - dy), (x + dx, y + dy)], colour(v).filled())
                 }),
         )
@@ -277,7 +310,7 @@ fn draw_heat<DB: DrawingBackend>(
     cb.configure_mesh()
         .disable_mesh()
         .disable_x_axis()
-        .y_label_formatter(&tick)
+        .y_label_formatter(&bar_tick)
         .label_style(("sans-serif", 12))
         .draw()
         .map_err(|e| e.to_string())?;
@@ -434,9 +467,37 @@ mod tests {
             ys: vec![0.0, 1.0, 2.0],
             values: vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
             points: vec![(0.5, 0.5)],
+            log_scale: false,
         };
-        let out = heatmaps(&d.path().join("heat"), &[h]).unwrap();
+        let out = heatmaps(&d.path().join("heat"), std::slice::from_ref(&h)).unwrap();
         assert!(out[1].exists());
+        // Log scale: five decades; the bar is labelled in values, not logs,
+        // and the linear bar's top label (6.x) is gone.
+        let labels = |svg: &str| -> Vec<String> {
+            svg.split("<text")
+                .skip(1)
+                .filter_map(|t| t.split_once('>'))
+                .map(|(_, rest)| rest.split('<').next().unwrap_or("").trim().to_string())
+                .collect()
+        };
+        let lin = labels(&std::fs::read_to_string(&out[0]).unwrap());
+        assert!(lin.iter().any(|l| l == "6"), "linear bar up to 6: {lin:?}");
+        assert!(
+            !lin.iter().any(|l| l.contains("e-17")),
+            "a rounding-error zero: {lin:?}"
+        );
+        let logh = Heat {
+            values: vec![0.01, 0.1, 1.0, 10.0, 100.0, 1000.0],
+            log_scale: true,
+            ..h
+        };
+        let out = heatmaps(&d.path().join("logheat"), &[logh]).unwrap();
+        let log = labels(&std::fs::read_to_string(&out[0]).unwrap());
+        assert!(
+            log.iter().any(|l| l == "100") && log.iter().any(|l| l == "0.01"),
+            "decade labels: {log:?}"
+        );
+        assert!(!log.iter().any(|l| l == "6"), "{log:?}");
         let names: Vec<_> = std::fs::read_dir(d.path())
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())

@@ -361,7 +361,7 @@ pub fn render(
                 .iter()
                 .map(|o| (disp(spec, 0, o.x[0]), disp(spec, 1, o.x[1])))
                 .collect();
-            let h = |title: &str, values: Vec<f64>| Heat {
+            let h = |title: &str, values: Vec<f64>, log_scale: bool| Heat {
                 title: title.into(),
                 xlabel: label(spec, 0),
                 ylabel: label(spec, 1),
@@ -369,10 +369,14 @@ pub fn render(
                 ys: ys.clone(),
                 values,
                 points: pts.clone(),
+                log_scale,
             };
             files.extend(plots::heatmaps(
                 &dir.join("heatmap"),
-                &[h("heteroscedastic GP mean", mean), h("learnt σ_ν", noise)],
+                &[
+                    h("heteroscedastic GP mean", mean, false),
+                    h("learnt σ_ν (log colour scale)", noise, true),
+                ],
             )?);
         }
     }
