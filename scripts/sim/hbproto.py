@@ -424,14 +424,8 @@ def hold_cpu_latency(us: int) -> None:
     _CPU_LATENCY[:] = [fd, us]
 
 
-#: Zenoh's runtime layout in hetbo's processes (rust/link/src/latency.rs says why).
-ZENOH_RUNTIME = "(net: (handover: rx), rx: (worker_threads: 1))"
-
-
 def open_session(cfg: LinkConfig):
     """One Zenoh peer session on explicit endpoints, multicast scouting off."""
-    # Read by Zenoh when its first session opens; a user's own setting wins.
-    os.environ.setdefault("ZENOH_RUNTIME", ZENOH_RUNTIME)
     import zenoh
 
     if cfg.cpu_dma_latency_us is not None:

@@ -33,7 +33,8 @@ fn quantiles(mut v: Vec<f64>) -> (f64, f64) {
 }
 
 fn main() {
-    // As the hetbo binary does; the bridges inherit it.
+    // This process as the hetbo binary; the harness starts the bridges with
+    // Zenoh's default layout, as a user would.
     hetbo_link::latency::default_zenoh_runtime();
     if std::env::args().any(|a| a == "--list") {
         return; // `cargo test --benches` probing: nothing to list

@@ -1,7 +1,5 @@
 """pubsub.toml as the Python bridges read it (hbproto.load_config), against
-the committed file and the Rust side's constants."""
-
-import re
+the committed file."""
 
 import pytest
 
@@ -31,9 +29,3 @@ def test_cpu_dma_latency_is_read_and_checked(tmp_path):
         with pytest.raises(SystemExit) as e:
             hbproto.load_config(_with_session_line(tmp_path, bad))
         assert "session.cpu_dma_latency_us" in str(e.value)
-
-
-def test_zenoh_runtime_layout_matches_the_rust_side():
-    src = (hbproto.repo_root() / "rust/link/src/latency.rs").read_text()
-    m = re.search(r'pub const ZENOH_RUNTIME: &str = "([^"]+)";', src)
-    assert m is not None and m.group(1) == hbproto.ZENOH_RUNTIME

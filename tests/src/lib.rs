@@ -209,7 +209,13 @@ impl Bridge {
         let root = repo_root();
         let path = root.join(script);
         let cmd_line = format!("{} {} {}", python.display(), path.display(), args.join(" "));
-        let mut child = Command::new(python)
+        let mut cmd = Command::new(python);
+        // The bridges keep Zenoh's own runtime layout, as they do when a
+        // user starts them (the hetbo binary's layout is its own).
+        if std::env::var("ZENOH_RUNTIME").is_ok_and(|v| v == hetbo_link::latency::ZENOH_RUNTIME) {
+            cmd.env_remove("ZENOH_RUNTIME");
+        }
+        let mut child = cmd
             .arg(&path)
             .args(args)
             .current_dir(&root)

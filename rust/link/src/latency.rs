@@ -10,8 +10,8 @@
 //! `cyclictest` do. It costs power: idle CPUs poll instead of sleeping.
 //!
 //! The other half is Zenoh's own thread hops: [`ZENOH_RUNTIME`] is the
-//! runtime layout hetbo's processes use (the `hetbo` binary and the Python
-//! bridges set it unless the environment already does).
+//! runtime layout of the `hetbo` binary unless the environment sets one.
+//! The Python bridges keep Zenoh's default: there it measured no faster.
 
 use crate::error::{LinkError, Result};
 use std::fs::File;
