@@ -1,19 +1,12 @@
 //! End to end: the `hetbo` binary on the built-in pendulum (embedded
 //! simulator over in-process Zenoh), small budget.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+mod support;
+use support::*;
+
+use std::path::PathBuf;
+use std::process::Stdio;
 use std::time::{Duration, Instant};
-
-fn hetbo() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_hetbo"));
-    c.current_dir(repo());
-    c
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 /// A small copy of the pendulum experiment inside scripts/ (so `require` works).
 fn small_experiment(tag: &str, body_tweak: &str) -> PathBuf {
@@ -31,19 +24,6 @@ fn small_experiment(tag: &str, body_tweak: &str) -> PathBuf {
     ));
     std::fs::write(&p, s).expect("write experiment");
     p
-}
-
-/// Removes a generated experiment file even when the test panics.
-struct RemoveOnDrop(PathBuf);
-
-impl Drop for RemoveOnDrop {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
-}
-
-fn read(p: &Path) -> String {
-    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
@@ -135,7 +115,7 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
     // Long enough (16 episodes of 120 steps) that the kill after the second
     // episode always lands mid-run, even on a loaded machine.
     let exp = small_experiment("resume", "");
-    let _cleanup = RemoveOnDrop(exp.clone());
+    let _cleanup = TempFile(exp.clone());
     let body = read(&exp)
         .replace("iterations = 4", "iterations = 8")
         .replace("steps = 30", "steps = 120");

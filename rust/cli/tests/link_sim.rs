@@ -1,31 +1,15 @@
 //! Cross-process: this test process is the runtime (listening on a fresh
 //! loopback port); `hetbo sim` runs as a child process connecting to it.
 
+mod support;
+use support::*;
+
 use hetbo_link::{discover, open_session, wait_for, LinkConfig, LinkError, PlantClient, Role};
 use hetbo_mppi::{models::wrap_angle, FnCost, Model, ModelDynamics, Mppi, MppiParams, Pendulum};
 use std::io::{BufRead, BufReader};
-use std::net::TcpListener;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
-
-/// A child process killed on drop, so a failing test leaves nothing behind.
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 fn config(port: u16, timeout_ms: u64) -> LinkConfig {
     let ep = format!("tcp/127.0.0.1:{port}");

@@ -9,16 +9,15 @@
 //! (`scripts/setup_venv.sh`). Loopback only, a free port per test, a timeout
 //! on every wait.
 
+mod support;
+use support::*;
+
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{channel, Receiver};
 use std::time::{Duration, Instant};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
 
 fn python() -> PathBuf {
     if let Ok(p) = std::env::var("HETBO_PYTHON") {
@@ -31,11 +30,6 @@ fn python() -> PathBuf {
         p.display()
     );
     p
-}
-
-fn free_port() -> u16 {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind an ephemeral loopback port");
-    l.local_addr().expect("local addr").port()
 }
 
 /// robot_sim.py as a child process, with its JSON event lines.
