@@ -190,6 +190,15 @@ fn hetbo(args: &[&str], s: &Setup) -> Command {
     c
 }
 
+/// `hetbo run <experiment> <extra> --out <out>`, started.
+fn hetbo_run(s: &Setup, extra: &[&str]) -> Child {
+    let (exp, out) = (s.experiment.to_str().unwrap(), s.out.to_str().unwrap());
+    let mut args = vec!["run", exp];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out]);
+    hetbo(&args, s).spawn().expect("spawn hetbo")
+}
+
 /// Waits for a child with a deadline; kills it at the deadline.
 fn wait_output(mut child: Child, timeout: Duration) -> (bool, String, String) {
     let deadline = Instant::now() + timeout;
@@ -234,17 +243,7 @@ fn robot_run_completes_against_robot_sim() {
     let port = free_port();
     let mut sim = Sim::start(port, &[]);
     let s = setup(port, 3, 100);
-    let child = hetbo(
-        &[
-            "run",
-            s.experiment.to_str().unwrap(),
-            "--out",
-            s.out.to_str().unwrap(),
-        ],
-        &s,
-    )
-    .spawn()
-    .expect("spawn hetbo");
+    let child = hetbo_run(&s, &[]);
     let (ok, stdout, stderr) = wait_output(child, Duration::from_secs(240));
     assert!(ok, "hetbo run failed; stdout: {stdout}\nstderr: {stderr}");
     for f in [
@@ -281,17 +280,7 @@ fn killed_robot_stops_the_run_with_a_clear_error_and_resume_finishes_it() {
     let port = free_port();
     let mut sim = Sim::start(port, &[]);
     let s = setup(port, 4, 100);
-    let child = hetbo(
-        &[
-            "run",
-            s.experiment.to_str().unwrap(),
-            "--out",
-            s.out.to_str().unwrap(),
-        ],
-        &s,
-    )
-    .spawn()
-    .expect("spawn hetbo");
+    let child = hetbo_run(&s, &[]);
     // Let two episodes finish, then kill the robot in the third.
     assert!(
         sim.wait_for(Duration::from_secs(120), {
@@ -352,17 +341,7 @@ fn stopped_odometry_mid_run_stops_the_robot_and_the_run() {
     // Odometry stops 1 s (robot time) into every episode: the first fails.
     let mut sim = Sim::start(port, &["--stop-odom-after", "1.0"]);
     let s = setup(port, 2, 100);
-    let child = hetbo(
-        &[
-            "run",
-            s.experiment.to_str().unwrap(),
-            "--out",
-            s.out.to_str().unwrap(),
-        ],
-        &s,
-    )
-    .spawn()
-    .expect("spawn hetbo");
+    let child = hetbo_run(&s, &[]);
     let (ok, stdout, stderr) = wait_output(child, Duration::from_secs(120));
     assert!(
         !ok,
@@ -392,19 +371,7 @@ fn robot_run_with_a_lua_noise_feature_map() {
         .to_string();
     let lua = "      noise = function(x) return { x[1], x[2], x[1] * x[2] } end,";
     std::fs::write(&s.experiment, src.replace(&line, lua)).expect("write experiment");
-    let child = hetbo(
-        &[
-            "run",
-            s.experiment.to_str().unwrap(),
-            "--method",
-            "bo_hetero",
-            "--out",
-            s.out.to_str().unwrap(),
-        ],
-        &s,
-    )
-    .spawn()
-    .expect("spawn hetbo");
+    let child = hetbo_run(&s, &["--method", "bo_hetero"]);
     let (ok, stdout, stderr) = wait_output(child, Duration::from_secs(240));
     assert!(ok, "hetbo run failed; stdout: {stdout}\nstderr: {stderr}");
     let eps = journal_episodes(&s.out);

@@ -3,8 +3,9 @@
 //! Two real Zenoh sessions, talking over tcp/127.0.0.1 (runtime listens,
 //! simulator connects), as `hetbo run` and `hetbo sim` do — both in this
 //! process, or with `HETBO_BIN=target/release/hetbo` the simulators as
-//! `hetbo sim` processes. Each figure is measured twice: with the kernel's
-//! default idle states, then holding `cpu_dma_latency_us = 0`.
+//! `hetbo sim` processes. A bare TCP ping-pong gives the floor. Each figure
+//! is measured twice: with the kernel's default idle states, then holding
+//! `cpu_dma_latency_us = 0`.
 //! * lockstep step round trip (pendulum), median and p99;
 //! * rollout request at M = 100, T = 10, nx = 4 (cartpole) against the
 //!   model's own rollout time in this process.
@@ -42,6 +43,38 @@ fn report(what: &str, v: &mut [f64]) -> f64 {
         percentile(v, 0.99)
     );
     med
+}
+
+/// Round trips of a 64-byte request and a 160-byte reply (a step's sizes)
+/// between two threads over plain TCP loopback: the floor under any link.
+fn tcp_ping_pong(n: usize) -> Vec<f64> {
+    use std::io::{Read, Write};
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    let echo = std::thread::spawn(move || {
+        let (mut s, _) = listener.accept().unwrap();
+        s.set_nodelay(true).unwrap();
+        let (mut req, reply) = ([0u8; 64], [0u8; 160]);
+        while s.read_exact(&mut req).is_ok() {
+            if s.write_all(&reply).is_err() {
+                break;
+            }
+        }
+    });
+    let mut c = std::net::TcpStream::connect(addr).unwrap();
+    c.set_nodelay(true).unwrap();
+    let (req, mut reply) = ([0u8; 64], [0u8; 160]);
+    let mut once = || {
+        c.write_all(&req).unwrap();
+        c.read_exact(&mut reply).unwrap();
+    };
+    for _ in 0..500 {
+        once();
+    }
+    let v = time_n(n, once);
+    drop(c);
+    let _ = echo.join();
+    v
 }
 
 struct KillOnDrop(std::process::Child);
@@ -122,6 +155,10 @@ fn main() {
     let local = ModelDynamics(cart);
     let mut round = |label: &str| {
         println!("-- {label}");
+        report(
+            "bare TCP ping-pong (two threads, loopback)",
+            &mut tcp_ping_pong(n),
+        );
         for _ in 0..500 {
             p.step(&[0.1]).unwrap();
         }

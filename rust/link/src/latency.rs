@@ -90,13 +90,15 @@ static PROCESS: Mutex<Option<CpuLatencyRequest>> = Mutex::new(None);
 /// Holds a request of `us` µs until the process exits (the lowest of all
 /// calls wins). [`crate::open_session`] calls it when `pubsub.toml` sets
 /// `session.cpu_dma_latency_us`.
-pub fn hold_for_process(us: u32) -> Result<u32> {
+pub fn hold_for_process(us: u32) -> Result<()> {
     let mut held = PROCESS.lock().unwrap_or_else(|p| p.into_inner());
     match held.as_mut() {
-        Some(r) => r.tighten(us)?,
-        None => *held = Some(CpuLatencyRequest::new(us)?),
+        Some(r) => r.tighten(us),
+        None => {
+            *held = Some(CpuLatencyRequest::new(us)?);
+            Ok(())
+        }
     }
-    Ok(held.as_ref().map_or(us, |r| r.us))
 }
 
 #[cfg(test)]

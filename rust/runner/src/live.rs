@@ -425,6 +425,16 @@ pub struct MppiWorker {
     label: String,
 }
 
+/// MPPI with the parameters of search-space point `x`, seeded for one
+/// episode; parameters MPPI refuses end the run.
+pub(crate) fn mppi_at(spec: &ExperimentSpec, x: &[f64], seed: u64) -> Result<Mppi, EpisodeError> {
+    let params = spec.mppi.params_at(&spec.search_space, x, &spec.task);
+    let valid = params
+        .validate(spec.task.action_dim)
+        .map_err(|e| EpisodeError::Fatal(format!("MPPI at x = {x:?}: {e}")))?;
+    Ok(Mppi::new(valid, seed))
+}
+
 fn link_err(e: LinkError) -> EpisodeError {
     match e {
         // The simulator stopped answering or its link broke: another worker can rerun this.
@@ -453,11 +463,7 @@ impl EpisodeWorker for MppiWorker {
 
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
         let spec = self.host.spec();
-        let params = spec.mppi.params_at(&spec.search_space, x, &spec.task);
-        let valid = params
-            .validate(spec.task.action_dim)
-            .map_err(|e| EpisodeError::Fatal(format!("MPPI at x = {x:?}: {e}")))?;
-        let mut mppi = Mppi::new(valid, seed);
+        let mut mppi = mppi_at(spec, x, seed)?;
         let steps = spec.steps;
         let first = self.plant.reset(Some(seed)).map_err(link_err)?;
         let mut state = first.state;

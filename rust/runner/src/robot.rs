@@ -13,10 +13,10 @@
 //! episodes for `hetbo resume`.
 
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
-use crate::live::TaskHost;
+use crate::live::{mppi_at, TaskHost};
 use hetbo_link::stream::{run_episode, RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
-use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Mppi, Unicycle};
+use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Unicycle};
 use hetbo_script::spec::{ExperimentSpec, ModelSpec, PlantSpec};
 
 /// A robot plant resolved from the experiment's `robot{…}` and the
@@ -177,11 +177,7 @@ impl EpisodeWorker for RobotWorker {
 
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
         let spec = self.host.spec();
-        let params = spec.mppi.params_at(&spec.search_space, x, &spec.task);
-        let valid = params
-            .validate(spec.task.action_dim)
-            .map_err(|e| EpisodeError::Fatal(format!("MPPI at x = {x:?}: {e}")))?;
-        let mut mppi = Mppi::new(valid, seed);
+        let mut mppi = mppi_at(spec, x, seed)?;
         let steps = spec.steps;
         let (dynamics, cost) = (self.dynamics.as_ref(), self.host.cost());
         let trace = run_episode(&mut self.plant, steps, |s| {
