@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import statistics
 import sys
@@ -40,8 +41,14 @@ def echo(args) -> int:
     reply = hbproto.encode("step", {"t": 0.05, "reward": None, "terminated": False, "truncated": False},
                            [("obs", np.zeros(2)), ("state", np.zeros(3))])
 
+    # HETBO_BRIDGE_TIMING=1: time the callback as the bridges time theirs.
+    times: list[float] | None = [] if os.environ.get("HETBO_BRIDGE_TIMING") else None
+
     def handler(query):
+        t0 = time.perf_counter()
         query.reply(query.key_expr, reply)
+        if times is not None:
+            times.append(time.perf_counter() - t0)
 
     q = session.declare_queryable(args.key, handler)
     stop = threading.Event()
@@ -50,6 +57,11 @@ def echo(args) -> int:
     print(json.dumps({"ready": True, "key": args.key}), flush=True)
     while not stop.wait(0.5):
         pass
+    if times:
+        times.sort()
+        at = lambda p: times[round(p * (len(times) - 1))] * 1e6  # noqa: E731
+        print(f"timing echo: n={len(times)} median {at(0.5):.1f} us p90 {at(0.9):.1f} us p99 {at(0.99):.1f} us"
+              " (callback entry to reply sent)", file=sys.stderr, flush=True)
     q.undeclare()
     session.close()
     return 0

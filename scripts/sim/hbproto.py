@@ -474,6 +474,18 @@ class Simulator:
     def step(self, action: np.ndarray):
         raise NotImplementedError
 
+    def step_packed(self, action: tuple[float, ...]):
+        """``step`` for the lockstep hot path: the action as Python floats,
+        the result as ``(t, reward, terminated, truncated, payload)`` with
+        ``payload`` the obs then the state as little-endian float64 bytes.
+
+        A simulator that can produce the bytes without numpy's per-call
+        overhead overrides this; the default packs what ``step`` returns."""
+        obs, state, t, reward, term, trunc = self.step(np.array(action))
+        payload = (np.ascontiguousarray(obs, dtype="<f8").tobytes()
+                   + np.ascontiguousarray(state, dtype="<f8").tobytes())
+        return t, reward, term, trunc, payload
+
     def rollout(self, state: np.ndarray, controls: np.ndarray) -> np.ndarray:
         raise ProtocolError("unsupported", "rollout: this simulator does not serve rollouts")
 
@@ -513,6 +525,18 @@ class Server:
         # reply sent) and log the quantiles per channel when serving stops.
         self._timing: dict[str, list[float]] | None = {} if os.environ.get("HETBO_BRIDGE_TIMING") else None
         self._step_fmt: dict[tuple, str] = {}
+        # The fast path's fixed parts: the action and reply layouts and the
+        # reply header with its four values left open; prefixes by length.
+        nu, nobs, nst = (int(self.desc[k]) for k in ("action_dim", "obs_dim", "state_dim"))
+        self._unpack_action = struct.Struct(f"<{nu}d").unpack_from
+        self._unpack_payload = struct.Struct(f"<{nobs + nst}d").unpack
+        self._payload_len = 8 * (nobs + nst)
+        self._nobs = nobs
+        specs = _ENCODER.encode([["obs", [nobs]], ["state", [nst]]])
+        head = '{"op":"step","arrays":' + specs + ',"t":%r,'
+        self._fast_head = (head + '"reward":%b,"terminated":%b,"truncated":%b}').encode()
+        self._fast_head_plain = (head + '"reward":null,"terminated":false,"truncated":false}').encode()
+        self._prefixes: dict[int, bytes] = {}
 
     def keys(self) -> dict[str, str]:
         return {ch: self.cfg.key(ch, self.name, self.instance) for ch in DEFAULT_KEYS}
@@ -582,16 +606,38 @@ class Server:
             return encode_error("internal", f"{channel}: {type(e).__name__}: {e}")
 
     def _fast_step(self, data: bytes, hlen: int) -> bytes:
-        action = np.frombuffer(data, dtype="<f8", offset=hlen)
-        vals = action.tolist()
-        if not all(map(math.isfinite, vals)):
+        # A lockstep server's callback runs on a CPU that has just woken, with
+        # cold caches, where each numpy call costs 10-20 us; this path makes
+        # none. Finiteness: x * 0.0 is 0.0 for finite x and NaN otherwise
+        # (an overflowing sum of finite values falls through to the exact test).
+        vals = self._unpack_action(data, hlen)
+        if sum(vals) * 0.0 != 0.0 and not all(map(math.isfinite, vals)):
             i = next(i for i, v in enumerate(vals) if not math.isfinite(v))
             raise ProtocolError("bad_request", f"step: action has a non-finite number at index [{i}] ({vals[i]})")
         with self.lock:
             if not self.is_reset:
                 raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
-            obs, state, t, reward, term, trunc = self.sim.step(action)
-            return self._step_reply(obs, state, t, reward, term, trunc)
+            t, reward, term, trunc, payload = self.sim.step_packed(vals)
+            if len(payload) != self._payload_len:
+                raise ProtocolError("internal", f"step: the simulator returned {len(payload) // 8} obs and state "
+                                    f"numbers, its description says {self._payload_len // 8}")
+            t = float(t)
+            r = 0.0 if reward is None else float(reward)
+            if (sum(self._unpack_payload(payload)) + t + r) * 0.0 != 0.0:
+                n = self._nobs
+                _finite_reply("step", obs=np.frombuffer(payload, "<f8", n), reward=reward,
+                              state=np.frombuffer(payload, "<f8", offset=8 * n))
+                if not math.isfinite(t):
+                    raise ProtocolError("internal", f"step: the simulation produced a non-finite time {t}")
+            if reward is None and not term and not trunc:
+                head = self._fast_head_plain % t
+            else:
+                head = self._fast_head % (t, b"null" if reward is None else b"%r" % r,
+                                          b"true" if term else b"false", b"true" if trunc else b"false")
+            pre = self._prefixes.get(len(head))
+            if pre is None:
+                pre = self._prefixes[len(head)] = _PREFIX.pack(MAGIC, VERSION, len(head))
+            return pre + head + payload
 
     def _step_reply(self, obs, state, t, reward, term, trunc) -> bytes:
         """The step reply frame; the header from a per-shape template."""

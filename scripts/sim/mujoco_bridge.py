@@ -67,6 +67,7 @@ import argparse
 import json
 import os
 import re
+import struct
 import sys
 import warnings
 from dataclasses import dataclass
@@ -81,7 +82,12 @@ from hbproto import ProtocolError  # noqa: E402
 import mujoco  # noqa: E402
 from mujoco import rollout as mj_rollout  # noqa: E402
 
-FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)  # an int: the enum costs a conversion per call
+_TIME = struct.Struct("<d")  # a FULLPHYSICS state starts with the time
+#: The warnings with which MuJoCo reports it reset a diverged simulation.
+_UNSTABLE = tuple((int(getattr(mujoco.mjtWarning, f"mjWARN_BAD{k.upper()}")), k)
+                  for k in ("qpos", "qvel", "qacc", "ctrl"))
+_WQPOS, _WQVEL, _WQACC, _WCTRL = (i for i, _ in _UNSTABLE)
 
 #: Observation layouts of the Gymnasium envs, matching their v5 ``_get_obs``.
 GYM_LAYOUTS = {
@@ -194,6 +200,8 @@ class ObsLayout:
         self._slice = slice(self.terms[0].lo, self.terms[0].hi) if plain and len(self.terms) == 1 else None
         self._gather = (np.concatenate([np.arange(t.lo, t.hi) for t in self.terms])
                         if plain and self._slice is None else None)
+        # Plain layouts as byte ranges of a packed float64 state.
+        self.byte_ranges = [(8 * t.lo, 8 * t.hi) for t in self.terms] if plain else None
 
     def __call__(self, state: np.ndarray, sensordata: np.ndarray | None) -> np.ndarray:
         """obs[..., :] from state[..., nstate] (and sensordata[..., nsensordata])."""
@@ -259,6 +267,14 @@ class MujocoSim(hbproto.Simulator):
                              f"finite action bounds (add ctrlrange=\"lo hi\" to each actuator)")
         self.lo = rng[:, 0].copy()
         self.hi = rng[:, 1].copy()
+        # step_packed writes ctrl through a memoryview of MjData's array (a
+        # view, valid while data lives) and clamps with Python floats.
+        self._ctrl = memoryview(self.data.ctrl)
+        self._lo, self._hi = self.lo.tolist(), self.hi.tolist()
+        self._state = np.empty(self.nstate)
+        # MuJoCo's warning counters (a live view; mjtWarning order), for _check_stable.
+        self._warnings = memoryview(self.data.warning.number)
+        self._diverged: str | None = None
         self.dt = float(m.opt.timestep * self.frame_skip)
         # Rollout: persistent pool and one MjData per thread, made once.
         self.nthread = int(args.threads)
@@ -396,19 +412,59 @@ class MujocoSim(hbproto.Simulator):
                 d.qpos[:] += noise[:m.nq]
                 d.qvel[:] += noise[m.nq:]
             mujoco.mj_forward(m, d)
+        self._clear_warnings()
         state = self.full_state()
         return self.plant_obs(state), state, d.time
+
+    def _check_stable(self) -> None:
+        """MuJoCo answers a diverged simulation (NaN, Inf or huge qpos, qvel,
+        qacc or ctrl) by resetting its state and counting a warning; a plant
+        that silently jumps back to its initial state would mislead the
+        controller, so that is an error until the next reset."""
+        w = self._warnings
+        if self._diverged or w[_WQPOS] or w[_WQVEL] or w[_WQACC] or w[_WCTRL]:
+            if not self._diverged:
+                what = [n for i, n in _UNSTABLE if w[i]]
+                self._diverged = f"the simulation diverged (NaN, Inf or huge {'/'.join(what)})"
+            raise hbproto.ProtocolError("internal", f"step: {self._diverged}; MuJoCo reset its state, "
+                                        "send a reset request")
+
+    def _clear_warnings(self) -> None:
+        for i, _ in _UNSTABLE:
+            self._warnings[i] = 0
+        self._diverged = None
 
     def step(self, action):
         a = np.minimum(np.maximum(action, self.lo), self.hi)  # the ufuncs; np.clip's wrapper costs more
         reward = None
+        if self._diverged:
+            self._check_stable()
         if self.env is not None:
             _, reward, _, _, _ = self.env.step(a)
         else:
             self.data.ctrl[:] = a
             mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        self._check_stable()
         state = self.full_state()
         return self.plant_obs(state), state, self.data.time, reward, False, False
+
+    def step_packed(self, action):
+        # step for the lockstep hot path: Python floats in, bytes out, and
+        # MuJoCo's two calls the only C calls beyond the packing.
+        if self.env is not None or self.layout.byte_ranges is None:
+            return super().step_packed(action)
+        if self._diverged:
+            self._check_stable()
+        ctrl, lo, hi = self._ctrl, self._lo, self._hi
+        for i, v in enumerate(action):
+            ctrl[i] = lo[i] if v < lo[i] else hi[i] if v > hi[i] else v
+        mujoco.mj_step(self.model, self.data, self.frame_skip)
+        self._check_stable()
+        mujoco.mj_getState(self.model, self.data, self._state, FULL)
+        sb = self._state.tobytes()
+        ranges = self.layout.byte_ranges
+        obs = sb[ranges[0][0]:ranges[0][1]] if len(ranges) == 1 else b"".join([sb[a:b] for a, b in ranges])
+        return _TIME.unpack_from(sb)[0], None, False, False, obs + sb
 
     def rollout(self, state, controls):
         M, T, _ = controls.shape
@@ -433,8 +489,16 @@ class MujocoSim(hbproto.Simulator):
             self._buf[key] = (np.empty((M, nstep, self.nstate)), sens)
         st, sens = self._buf[key]
         init = np.ascontiguousarray(np.broadcast_to(state, (M, self.nstate)))
+        for d in self.rdatas:
+            d.warning.number[:] = 0
         self.roller.rollout(self.rmodel, self.rdatas, init, np.ascontiguousarray(ctrl),
                             nstep=nstep, state=st, sensordata=sens)
+        bad = sorted({k for d in self.rdatas for i, k in _UNSTABLE if d.warning.number[i]})
+        if bad:
+            # MuJoCo reset the diverged samples mid-rollout: their states are not predictions.
+            raise hbproto.ProtocolError("internal", f"rollout: a sample diverged (NaN, Inf or huge {'/'.join(bad)}) "
+                                        "and MuJoCo reset it mid-rollout, so its predictions are wrong; check the "
+                                        "start state, the control noise and the model's timestep")
         states = st[:, k - 1:T * k:k]
         return self.layout(states, None if sens is None else sens[:, k::k])
 

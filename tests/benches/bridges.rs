@@ -17,6 +17,7 @@ use hetbo_link::{wire, CpuLatencyRequest};
 use hetbo_mppi::Dynamics;
 use std::process::Command;
 use std::time::{Duration, Instant};
+use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::Wait;
 
 fn env_usize(k: &str, d: usize) -> usize {
@@ -62,10 +63,14 @@ fn main() {
     let req = wire::encode_step_request(&[0.5]);
     let get = |payload: Vec<u8>| -> Duration {
         let t0 = Instant::now();
+        // The query options PlantClient uses: the first reply is delivered as
+        // it arrives (the default consolidation would hold it for the final).
         let rx = rt
             .session
             .get(&key)
             .payload(payload)
+            .target(QueryTarget::BestMatching)
+            .consolidation(ConsolidationMode::None)
             .timeout(Duration::from_secs(5))
             .wait()
             .unwrap_or_else(|e| fail("get", &e));
@@ -129,7 +134,10 @@ fn main() {
         );
         println!("  bridge / bare (median)        {:.2}x", sm / bm);
         b.terminate(Duration::from_secs(5));
-        echo.kill();
+        echo.terminate(Duration::from_secs(5));
+        for line in echo.stderr().lines().filter(|l| l.contains("timing")) {
+            println!("  in the bare echo: {line}");
+        }
         for line in b.stderr().lines().filter(|l| l.contains("timing step")) {
             println!("  in the bridge: {line}");
         }

@@ -155,21 +155,89 @@ def _fresh_pendulum_server():
                           name="pendulum", instance="unit")
 
 
-def test_step_fast_path_replies_byte_for_byte_as_the_general_path():
-    fast, slow = _fresh_pendulum_server(), _fresh_pendulum_server()
+class CountingSim(hbproto.Simulator):
+    """A pure-Python plant with a reward and an episode end: it has no
+    step_packed of its own, so the fast path packs what step returns."""
+
+    def __init__(self, bad=None):
+        self.x = np.zeros(3)
+        self.t = 0.0
+        self.bad = bad  # None, "nan" or "size": what step gets wrong
+
+    def describe(self):
+        return {"kind": "test", "state_dim": 3, "obs_dim": 2, "action_dim": 2, "dt": 0.1,
+                "action_lo": [-1.0, -1.0], "action_hi": [1.0, 1.0], "rollout": False, "reward": True}
+
+    def reset(self, seed):
+        self.x[:] = 0.0
+        self.t = 0.0
+        return self.x[:2].copy(), self.x.copy(), self.t
+
+    def step(self, action):
+        self.t += 0.1
+        self.x += [action[0], action[1], action[0] * action[1]]
+        obs = self.x[:2].copy()
+        if self.bad == "nan":
+            obs[1] = np.nan
+        if self.bad == "size":
+            obs = self.x.copy()
+        return obs, self.x.copy(), self.t, -float(self.x @ self.x), bool(self.x[0] > 3.0), False
+
+
+def _fresh_server(source):
+    import mujoco_bridge
+
+    if source == "counting":
+        sim = CountingSim()
+    else:
+        argv = list(source) + ["--threads", "0"]
+        if argv[0] == "--mjcf":
+            argv[1] = str(hbproto.repo_root() / argv[1])
+        sim = mujoco_bridge.MujocoSim(mujoco_bridge.build_parser().parse_args(argv))
+    return hbproto.Server(sim, session=None, cfg=hbproto.LinkConfig(), name="unit", instance="unit")
+
+
+@pytest.mark.parametrize("source", [("--mjcf", "models/pendulum.xml"), ("--mjcf", "models/cartpole.xml"),
+                                    ("--gym", "Reacher-v5"), "counting"])
+def test_step_fast_path_replies_byte_for_byte_as_the_general_path(source):
+    # MuJoCo MJCF with one and with several obs slices (the packed path), a
+    # Gymnasium env with rewards and a plain Python plant that terminates
+    # (the default packing); actions beyond the bounds are clamped alike.
+    fast, slow = _fresh_server(source), _fresh_server(source)
     for s in (fast, slow):
         reply(s, "reset", encode("reset", {"seed": 3}))
+    nu = fast.desc["action_dim"]
+    hi = np.asarray(fast.desc["action_hi"])
     rng = np.random.default_rng(1)
+    ends = 0
     for i in range(50):
-        req = encode("step", None, [("action", rng.uniform(-2, 2, 1))])
+        req = encode("step", None, [("action", rng.uniform(-1.5, 1.5, nu) * hi)])
         slow._step_req = None  # every request through decode + checks
         got, want = fast.handle("step", req), slow.handle("step", req)
         assert got == want, i
+        assert decode(got).op == "step"
+        ends += decode(got).fields["terminated"]
         if i == 0:
             # The general path's reply is exactly what encode() writes.
             f = decode(want)
             assert want == encode("step", f.fields, [("obs", f.arrays["obs"]), ("state", f.arrays["state"])])
     assert fast._step_req is not None and slow._step_req is not None
+    if source == "counting":
+        assert ends > 0  # the terminated flag went through the fast path too
+
+
+@pytest.mark.parametrize("bad,words", [("nan", "non-finite obs"), ("size", "returned 6 obs and state numbers, "
+                                                                             "its description says 5")])
+def test_step_fast_path_refuses_what_the_simulator_gets_wrong(bad, words):
+    s = hbproto.Server(CountingSim(), session=None, cfg=hbproto.LinkConfig(), name="unit", instance="unit")
+    reply(s, "reset", encode("reset", {"seed": 0}))
+    req = encode("step", None, [("action", np.array([0.1, 0.2]))])
+    assert reply(s, "step", req)[0] == "step"
+    assert s._step_req is not None
+    s.sim.bad = bad
+    op, fields, _ = reply(s, "step", req)
+    assert op == "error" and fields["code"] == "internal", fields
+    assert words in fields["message"], fields["message"]
 
 
 def test_step_fast_path_still_refuses_bad_numbers_and_an_unreset_simulator():

@@ -193,3 +193,39 @@ def test_over_zenoh_rollout_bad_requests_and_liveliness(bridge):
     assert raw.op == "error" and raw.fields["code"] == "version"
     f = c.step(np.zeros(6))
     assert f.arrays["obs"].shape == (17,) and f.fields["reward"] is not None
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_a_diverged_simulation_is_an_error_until_reset(fast):
+    # MuJoCo resets a diverged simulation by itself; the plant must not
+    # report that as a step. Both step paths (packed and general) refuse.
+    sim = make("--mjcf", str(ROOT / "models/pendulum.xml"), "--threads", "0")
+    s = hbproto.Server(sim, session=None, cfg=hbproto.LinkConfig(), name="unit", instance="unit")
+    s.handle("reset", hbproto.encode("reset", {"seed": 1}))
+    req = hbproto.encode("step", None, [("action", np.array([0.5]))])
+    assert hbproto.decode(s.handle("step", req)).op == "step"
+    if not fast:
+        s._step_req = None
+    sim.data.qvel[0] = 1e12  # what an unstable model or timestep produces
+    for _ in range(2):  # and stays refused
+        if not fast:
+            s._step_req = None
+        f = hbproto.decode(s.handle("step", req))
+        assert f.op == "error" and f.fields["code"] == "internal", f.fields
+        assert "diverged" in f.fields["message"] and "qvel" in f.fields["message"]
+        assert "send a reset request" in f.fields["message"]
+    s.handle("reset", hbproto.encode("reset", {"seed": 1}))
+    f = hbproto.decode(s.handle("step", req))
+    assert f.op == "step" and f.fields["t"] == pytest.approx(0.05)
+
+
+def test_a_diverged_rollout_sample_is_an_error():
+    sim = make("--mjcf", str(ROOT / "models/pendulum.xml"), "--threads", "2")
+    _, state, _ = sim.reset(1)
+    assert sim.rollout(state, np.zeros((4, 5, 1))).shape == (4, 5, 2)
+    bad = state.copy()
+    bad[2] = 1e11  # qvel
+    with pytest.raises(hbproto.ProtocolError) as e:
+        sim.rollout(bad, np.zeros((4, 5, 1)))
+    assert e.value.code == "internal" and "diverged" in e.value.message and "qvel" in e.value.message
+    assert sim.rollout(state, np.zeros((4, 5, 1))).shape == (4, 5, 2)  # the next batch is clean

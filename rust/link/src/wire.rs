@@ -742,6 +742,80 @@ pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
 /// Versioning). Unknown arrays, wrong shapes and non-finite numbers are
 /// still errors.
 pub fn decode_reply(bytes: &[u8]) -> Result<Reply, WireError> {
+    if let Some(r) = step_reply_fast(bytes) {
+        return Ok(Reply::Step(r));
+    }
+    decode_reply_general(bytes)
+}
+
+/// `["name", [n]]`: a one-dimensional array's declaration.
+type VectorDecl<'a> = (&'a str, (usize,));
+
+/// The header of a well-formed step reply, read in one pass without building
+/// a JSON tree. Borrowed names fail on escapes, a missing `reward` fails
+/// (`deserialize_with` lifts serde's missing-`Option` default), and any other
+/// departure fails too — the general decoder then gives its answer.
+#[derive(Deserialize)]
+struct StepHead<'a> {
+    #[serde(borrow)]
+    op: &'a str,
+    #[serde(borrow)]
+    arrays: (VectorDecl<'a>, VectorDecl<'a>),
+    t: f64,
+    #[serde(deserialize_with = "present")]
+    reward: Option<f64>,
+    terminated: bool,
+    truncated: bool,
+}
+
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    Option::<f64>::deserialize(d)
+}
+
+/// A lockstep loop decodes a step reply per control step, so well-formed
+/// ones skip the general decoder's JSON tree; `None` for anything else
+/// (errors included), which [`decode_reply_general`] then decodes — so the
+/// result is always the general decoder's.
+fn step_reply_fast(bytes: &[u8]) -> Option<StepReply> {
+    if bytes.len() < 8
+        || bytes[0..2] != MAGIC
+        || u16::from_le_bytes([bytes[2], bytes[3]]) != VERSION
+    {
+        return None;
+    }
+    let hlen = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) as usize;
+    if hlen > MAX_HEADER || hlen > bytes.len() - 8 {
+        return None;
+    }
+    let (h, payload) = bytes[8..].split_at(hlen);
+    let head: StepHead = serde_json::from_slice(h).ok()?;
+    let ((on, (n_obs,)), (sn, (n_state,))) = head.arrays;
+    if head.op != "step" || on != "obs" || sn != "state" {
+        return None;
+    }
+    if payload.len() != n_obs.checked_add(n_state)?.checked_mul(8)? {
+        return None;
+    }
+    let mut vals = payload
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]));
+    let obs: Vec<f64> = vals.by_ref().take(n_obs).collect();
+    let state: Vec<f64> = vals.collect();
+    let finite = obs.iter().chain(&state).all(|x| x.is_finite())
+        && head.t.is_finite()
+        && head.reward.is_none_or(f64::is_finite);
+    finite.then_some(StepReply {
+        obs,
+        state,
+        t: head.t,
+        reward: head.reward,
+        terminated: head.terminated,
+        truncated: head.truncated,
+    })
+}
+
+/// [`decode_reply`] without the step fast path.
+fn decode_reply_general(bytes: &[u8]) -> Result<Reply, WireError> {
     let mut f = split(bytes)?;
     match f.op.as_str() {
         "describe" => {
@@ -1092,5 +1166,65 @@ mod tests {
             (s.bad_frame(), s.version(), s.bad_request(), s.total()),
             (1, 1, 1, 3)
         );
+    }
+
+    /// Step reply headers: the well-formed ones the fast path takes and the
+    /// near misses it must hand to the general decoder.
+    const STEP_HEADERS: &[&str] = &[
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]]],"t":1e-3,"reward":-2.5,"terminated":true,"truncated":false,"extra":[1]}"#,
+        r#"{ "truncated":true, "terminated":false, "reward":3, "t":7, "arrays":[["obs",[2]],["state",[3]]], "op":"step" }"#,
+        r#"{"op":"step","arrays":[["obs",[4]],["state",[1]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]]],"t":0.05,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["ob\u0073",[2]],["state",[3]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["state",[3]],["obs",[2]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[1,2]],["state",[3]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]]],"t":0.05,"t":0.1,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]]],"t":"0","reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]]],"t":1e400,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"reset","arrays":[["obs",[2]],["state",[3]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"step","arrays":[["obs",[2]],["state",[3]],["x",[0]]],"t":0.05,"reward":null,"terminated":false,"truncated":false}"#,
+        r#"{"op":"error","arrays":[],"code":"internal","message":"diverged"}"#,
+    ];
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
+        /// Whatever the bytes, decode_reply answers as the general decoder:
+        /// the fast path only ever skips work.
+        #[test]
+        fn step_fast_path_agrees_with_the_general_decoder(
+            hi in 0..STEP_HEADERS.len(),
+            vals in proptest::collection::vec(
+                proptest::prop_oneof![8 => -1e3f64..1e3, 1 => proptest::prelude::Just(f64::NAN),
+                                      1 => proptest::prelude::Just(f64::INFINITY)], 0..7),
+            edits in proptest::collection::vec((proptest::prelude::any::<usize>(), proptest::prelude::any::<u8>()), 0..3),
+        ) {
+            let mut b = raw(1, STEP_HEADERS[hi], &vals);
+            for (i, x) in edits {
+                let n = b.len();
+                b[i % n] = x;
+            }
+            let got = format!("{:?}", decode_reply(&b));
+            let want = format!("{:?}", decode_reply_general(&b));
+            proptest::prop_assert_eq!(got, want);
+        }
+    }
+
+    #[test]
+    fn step_fast_path_takes_the_well_formed_replies() {
+        for (i, h) in STEP_HEADERS.iter().enumerate() {
+            let b = raw(1, h, &[1.0, 2.0, 3.0, 4.0, 5.0]);
+            let fast = step_reply_fast(&b);
+            assert_eq!(fast.is_some(), i < 4, "{h}");
+            if let Some(r) = fast {
+                assert_eq!(Ok(Reply::Step(r)), decode_reply_general(&b), "{h}");
+            }
+        }
+        let b = raw(1, STEP_HEADERS[0], &[1.0, f64::NAN, 3.0, 4.0, 5.0]);
+        assert!(step_reply_fast(&b).is_none());
+        assert!(decode_reply(&b)
+            .unwrap_err()
+            .to_string()
+            .contains("must be finite"));
     }
 }
