@@ -59,6 +59,12 @@ Gymnasium envs use ``env.reset(seed=seed)``, i.e. their own noise.
 Actions are clamped to the actuators' ctrlrange (the bounds in describe);
 every actuator must have one. Episodes never terminate or truncate here: the
 runtime owns the episode length.
+
+Divergence. MuJoCo answers NaN, Inf or huge qpos/qvel/qacc/ctrl by resetting
+the simulation and counting a warning. The bridge does not pass that off as a
+step: the step gets an ``internal`` error reply, and so does every step until
+the next reset; a rollout in which any sample diverged gets one too (its
+predictions would be of a reset pendulum, not of the controls).
 """
 
 from __future__ import annotations

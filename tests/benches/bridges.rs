@@ -3,8 +3,10 @@
 //! 1. Step round trip runtime → bridge → runtime: `PlantClient::step` on the
 //!    MuJoCo pendulum bridge, against a bare Python Zenoh queryable that
 //!    answers a prebuilt reply of the same size (scripts/bench_bridges.py
-//!    echo), both queried from this process in the same run, interleaved. Median and p99;
-//!    the bridge's overhead is the ratio of the medians.
+//!    echo), both queried from this process in the same run, interleaved, with
+//!    the query options PlantClient uses. Median and p99; the bridge's
+//!    overhead is the ratio of the medians. Both Python processes time their
+//!    callbacks and the bench prints those medians too.
 //! 2. Rollout throughput on HalfCheetah-v5 (M = 256, T = 150, frame skip 5)
 //!    through the bridge (`RemoteModel::rollout`) against `mujoco.rollout`
 //!    called directly in Python with the same thread count.
