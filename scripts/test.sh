@@ -22,6 +22,8 @@ if [[ $quick == 0 ]]; then
     scripts/setup_venv.sh
     step "FMUs from rust/fmu into models/fmu/"
     scripts/build_fmu.sh
+    step "The bridges' native step (rust/pystep) into the venv"
+    scripts/build_pystep.sh
     step "cargo fmt --check"
     cargo fmt --all -- --check
     step "cargo clippy -D warnings"

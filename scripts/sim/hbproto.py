@@ -486,6 +486,12 @@ class Simulator:
                    + np.ascontiguousarray(state, dtype="<f8").tobytes())
         return t, reward, term, trunc, payload
 
+    def native_step(self, server: "Server", timing: list[float] | None):
+        """A native callable to declare as the step queryable's callback
+        instead of the Python one, or None. It must answer every request as
+        ``server.handle("step", ...)`` would (it may hand requests to it)."""
+        return None
+
     def rollout(self, state: np.ndarray, controls: np.ndarray) -> np.ndarray:
         raise ProtocolError("unsupported", "rollout: this simulator does not serve rollouts")
 
@@ -516,6 +522,7 @@ class Server:
         self.desc["instance"] = self.instance
         self._queryables = []
         self._token = None
+        self.step_is_native = False  # set by start()
         # Step fast path: the exact header bytes of the last well-formed step
         # request, learnt from the general decoder. A request whose first
         # bytes and length match them has been validated already bar its
@@ -544,7 +551,12 @@ class Server:
     def start(self) -> None:
         keys = self.keys()
         for op in ("describe", "reset", "step", "rollout"):
-            self._queryables.append(self.session.declare_queryable(keys[op], self._make_handler(op)))
+            handler = None
+            if op == "step":
+                timing = None if self._timing is None else self._timing.setdefault(op, [])
+                handler = self.sim.native_step(self, timing)
+                self.step_is_native = handler is not None
+            self._queryables.append(self.session.declare_queryable(keys[op], handler or self._make_handler(op)))
         self._token = self.session.liveliness().declare_token(keys["liveliness"])
 
     def stop(self) -> None:
@@ -580,6 +592,10 @@ class Server:
             if timing is not None:
                 timing.append(time.perf_counter() - t0)
         return handler
+
+    def _internal_error(self, message: str) -> bytes:
+        """An ``internal`` error reply (for native handlers)."""
+        return encode_error("internal", message)
 
     def handle(self, channel: str, data: bytes) -> bytes:
         """Decodes, validates and dispatches one request; returns the reply frame."""

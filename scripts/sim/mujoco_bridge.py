@@ -70,6 +70,7 @@ predictions would be of a reset pendulum, not of the controls).
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import re
@@ -281,6 +282,7 @@ class MujocoSim(hbproto.Simulator):
         # MuJoCo's warning counters (a live view; mjtWarning order), for _check_stable.
         self._warnings = memoryview(self.data.warning.number)
         self._diverged: str | None = None
+        self.python_step = bool(getattr(args, "python_step", False))
         self.dt = float(m.opt.timestep * self.frame_skip)
         # Rollout: persistent pool and one MjData per thread, made once.
         self.nthread = int(args.threads)
@@ -472,6 +474,34 @@ class MujocoSim(hbproto.Simulator):
         obs = sb[ranges[0][0]:ranges[0][1]] if len(ranges) == 1 else b"".join([sb[a:b] for a, b in ranges])
         return _TIME.unpack_from(sb)[0], None, False, False, obs + sb
 
+    def _diverged_reply(self) -> bytes:
+        """The error reply of a step after which MuJoCo reset the simulation."""
+        try:
+            self._check_stable()
+        except hbproto.ProtocolError as e:
+            return hbproto.encode_error(e.code, e.message)
+        return hbproto.encode_error("internal", "step: MuJoCo reported a diverged simulation")
+
+    def native_step(self, server, timing):
+        # The step in native code (rust/pystep) where the layout allows it:
+        # MJCF, an obs of state slices; Gymnasium envs step through env.step.
+        if self.env is not None or self.layout.byte_ranges is None or self.python_step:
+            return None
+        try:
+            import hetbo_pystep
+        except ImportError:
+            server.log("step served in Python: the hetbo_pystep module is not built (scripts/build_pystep.sh)")
+            return None
+        lib = ctypes.CDLL(_libmujoco_path())
+        fn = lambda f: ctypes.cast(getattr(lib, f), ctypes.c_void_p).value  # noqa: E731
+        warn = self.data.warning.number
+        return hetbo_pystep.MujocoStep(
+            step=fn("mj_step"), get_state=fn("mj_getState"), model=self.model._address, data=self.data._address,
+            ctrl=self.data.ctrl.ctypes.data, warnings=warn.ctypes.data, warning_stride=warn.strides[0],
+            unstable=[i for i, _ in _UNSTABLE], lo=self._lo, hi=self._hi, spec=FULL, frame_skip=self.frame_skip,
+            nstate=self.nstate, obs=[(a // 8, b // 8) for a, b in self.layout.byte_ranges],
+            server=server, sim=self, timing=timing)
+
     def rollout(self, state, controls):
         M, T, _ = controls.shape
         if M == 0 or T == 0:
@@ -512,6 +542,14 @@ class MujocoSim(hbproto.Simulator):
         self.roller.close()
 
 
+def _libmujoco_path() -> str:
+    """The libmujoco the bindings load (the wheel ships one next to them)."""
+    libs = sorted(Path(mujoco.__file__).parent.glob("libmujoco.so*"))
+    if not libs:
+        raise RuntimeError(f"no libmujoco.so* next to {mujoco.__file__}")
+    return str(libs[-1])
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -523,6 +561,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reset-noise", type=float, help="uniform reset noise half-width for all qpos/qvel "
                    "(MJCF) or the env's reset_noise_scale (Gymnasium)")
     p.add_argument("--gym-kwargs", help="JSON object of extra gymnasium.make keyword arguments")
+    p.add_argument("--python-step", action="store_true",
+                   help="serve steps in Python even when the native step module (rust/pystep) is built")
     p.add_argument("--threads", type=int, default=os.cpu_count() or 1,
                    help="rollout thread-pool size (0: roll out on the serving thread)")
     hbproto.add_link_args(p)

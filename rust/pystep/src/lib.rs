@@ -1,0 +1,308 @@
+//! The MuJoCo bridge's lockstep step without the Python interpreter.
+//!
+//! A lockstep plant answers one step request per control step, and on a CPU
+//! that has just woken each interpreted line and each numpy or pybind11 call
+//! costs microseconds. `scripts/sim/mujoco_bridge.py` therefore declares its
+//! step queryable with a `MujocoStep` as the callback: well-formed step
+//! requests are decoded, clamped, stepped with `mj_step` on the bridge's own
+//! `mjData`, read back with `mj_getState` and answered here; everything else
+//! (the first request, malformed ones, a simulator that is not reset or has
+//! diverged) goes to the Python server's `handle`, which owns every error
+//! message. The wire format is docs/protocol.md's; the replies decode to the
+//! same values as the Python path's (tests/python/test_pystep.py).
+//!
+//! MuJoCo is called through the function pointers of the `libmujoco` the
+//! Python bindings loaded, on the pointers of their `mjModel`/`mjData`, so the
+//! Python side and this one step one simulation.
+
+#![warn(missing_docs)]
+
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyList};
+use std::ffi::c_void;
+use std::time::Instant;
+
+type MjStep = unsafe extern "C" fn(*const c_void, *mut c_void);
+type MjGetState = unsafe extern "C" fn(*const c_void, *const c_void, *mut f64, u32);
+
+/// The step handler of one MuJoCo bridge (see the crate docs).
+#[pyclass(module = "hetbo_pystep")]
+struct MujocoStep {
+    step: MjStep,
+    get_state: MjGetState,
+    model: *const c_void,
+    data: *mut c_void,
+    ctrl: *mut f64,
+    /// MuJoCo's warning counters and their stride (bytes), and the indices
+    /// of the warnings that mean MuJoCo reset a diverged simulation.
+    warnings: *const u8,
+    warning_stride: usize,
+    unstable: Vec<usize>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    spec: u32,
+    frame_skip: usize,
+    /// The obs as ranges of the state vector.
+    obs: Vec<(usize, usize)>,
+    n_obs: usize,
+    state: Vec<f64>,
+    /// The Python server (`hbproto.Server`) and simulator (`MujocoSim`).
+    server: PyObject,
+    sim: PyObject,
+    /// The learnt request header (`Server._step_req`) once the server has one.
+    request: Option<(Vec<u8>, usize)>,
+    header_head: String,
+    reply: Vec<u8>,
+    timing: Option<Py<PyList>>,
+}
+
+// The raw pointers are the bridge's mjModel/mjData, used only under the GIL
+// and the server's lock, as the Python code uses them.
+unsafe impl Send for MujocoStep {}
+unsafe impl Sync for MujocoStep {}
+
+#[pymethods]
+impl MujocoStep {
+    /// Builds the handler from the bridge's addresses and layout; every
+    /// address is the Python side's (`ctypes` function pointers, `_address`,
+    /// numpy `ctypes.data`).
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (*, step, get_state, model, data, ctrl, warnings, warning_stride, unstable, lo, hi, spec,
+                        frame_skip, nstate, obs, server, sim, timing=None))]
+    fn new(
+        step: usize,
+        get_state: usize,
+        model: usize,
+        data: usize,
+        ctrl: usize,
+        warnings: usize,
+        warning_stride: usize,
+        unstable: Vec<usize>,
+        lo: Vec<f64>,
+        hi: Vec<f64>,
+        spec: u32,
+        frame_skip: usize,
+        nstate: usize,
+        obs: Vec<(usize, usize)>,
+        server: PyObject,
+        sim: PyObject,
+        timing: Option<Py<PyList>>,
+    ) -> PyResult<Self> {
+        if [step, get_state, model, data, ctrl, warnings].contains(&0) {
+            return Err(PyValueError::new_err("MujocoStep: a null address"));
+        }
+        if lo.len() != hi.len() || lo.is_empty() || frame_skip == 0 || nstate == 0 {
+            return Err(PyValueError::new_err("MujocoStep: inconsistent layout"));
+        }
+        if obs.iter().any(|&(a, b)| a >= b || b > nstate) {
+            return Err(PyValueError::new_err(
+                "MujocoStep: an obs range outside the state",
+            ));
+        }
+        let n_obs = obs.iter().map(|(a, b)| b - a).sum();
+        // SAFETY: the caller passes the addresses of mj_step and mj_getState.
+        let (step, get_state) = unsafe {
+            (
+                std::mem::transmute::<usize, MjStep>(step),
+                std::mem::transmute::<usize, MjGetState>(get_state),
+            )
+        };
+        Ok(Self {
+            step,
+            get_state,
+            model: model as *const c_void,
+            data: data as *mut c_void,
+            ctrl: ctrl as *mut f64,
+            warnings: warnings as *const u8,
+            warning_stride,
+            unstable,
+            lo,
+            hi,
+            spec,
+            frame_skip,
+            header_head: format!(
+                r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{nstate}]]],"t":"#
+            ),
+            obs,
+            n_obs,
+            state: vec![0.0; nstate],
+            server,
+            sim,
+            request: None,
+            reply: Vec::new(),
+            timing,
+        })
+    }
+
+    /// The queryable callback: answers `query` (a zenoh `Query`).
+    fn __call__(&mut self, py: Python<'_>, query: &Bound<'_, PyAny>) -> PyResult<()> {
+        let t0 = Instant::now();
+        let reply = match self.answer(py, query) {
+            Ok(r) => r,
+            Err(e) => {
+                // As the Python callback: an internal error reply, never a dead callback.
+                let msg = format!("step: {e}");
+                self.server
+                    .bind(py)
+                    .getattr("_internal_error")?
+                    .call1((msg,))?
+            }
+        };
+        if let Err(e) = query.call_method1("reply", (query.getattr("key_expr")?, reply)) {
+            let log = self.server.bind(py).getattr("log")?;
+            log.call1((format!("step: could not send reply: {e}"),))?;
+        }
+        if let Some(t) = &self.timing {
+            t.bind(py).append(t0.elapsed().as_secs_f64())?;
+        }
+        Ok(())
+    }
+}
+
+/// Releases the server's lock when dropped.
+struct Held<'py>(Bound<'py, PyAny>);
+
+impl Drop for Held<'_> {
+    fn drop(&mut self) {
+        let _ = self.0.call_method0("release");
+    }
+}
+
+impl MujocoStep {
+    fn answer<'py>(
+        &mut self,
+        py: Python<'py>,
+        query: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let payload = query.getattr("payload")?;
+        let data = if payload.is_none() {
+            PyBytes::new(py, b"")
+        } else {
+            payload
+                .call_method0("to_bytes")?
+                .downcast_into::<PyBytes>()?
+        };
+        if let Some(r) = self.fast(py, data.as_bytes())? {
+            return Ok(r.into_any());
+        }
+        let server = self.server.bind(py);
+        let reply = server.call_method1("handle", ("step", &data))?;
+        if self.request.is_none() {
+            let learnt = server.getattr("_step_req")?;
+            if !learnt.is_none() {
+                let (head, len): (Vec<u8>, usize) = learnt.extract()?;
+                self.request = Some((head, len));
+            }
+        }
+        Ok(reply)
+    }
+
+    /// A well-formed request on a reset, stable simulator: stepped here.
+    /// `None` hands the request to the Python server.
+    fn fast<'py>(&mut self, py: Python<'py>, req: &[u8]) -> PyResult<Option<Bound<'py, PyBytes>>> {
+        let Some((head, len)) = &self.request else {
+            return Ok(None);
+        };
+        if req.len() != *len || !req.starts_with(head) {
+            return Ok(None);
+        }
+        let nu = self.lo.len();
+        let action = &req[head.len()..];
+        if action.len() != 8 * nu {
+            return Ok(None);
+        }
+        let mut u = [0.0f64; 64];
+        if nu > u.len() {
+            return Ok(None);
+        }
+        for (i, c) in action.chunks_exact(8).enumerate() {
+            let v = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+            if !v.is_finite() {
+                return Ok(None); // the server names the bad entry
+            }
+            u[i] = v.clamp(self.lo[i], self.hi[i]);
+        }
+        let server = self.server.bind(py);
+        let lock = server.getattr("lock")?;
+        lock.call_method0("acquire")?;
+        let _held = Held(lock);
+        if !server.getattr("is_reset")?.is_truthy()?
+            || !self.sim.bind(py).getattr("_diverged")?.is_none()
+        {
+            return Ok(None);
+        }
+        // SAFETY: ctrl points at the bridge's mjData.ctrl (nu doubles); the
+        // model and data are alive while the Python simulator is, and the
+        // server's lock keeps every other MuJoCo call out.
+        unsafe {
+            std::ptr::copy_nonoverlapping(u.as_ptr(), self.ctrl, nu);
+            for _ in 0..self.frame_skip {
+                (self.step)(self.model, self.data);
+            }
+        }
+        if self.unstable.iter().any(|&i| {
+            // SAFETY: i indexes MuJoCo's warning array (mjNWARNING entries).
+            unsafe {
+                std::ptr::read_unaligned(self.warnings.add(i * self.warning_stride) as *const i32)
+                    != 0
+            }
+        }) {
+            // MuJoCo reset a diverged simulation: the simulator words the error.
+            let reply = self.sim.bind(py).call_method0("_diverged_reply")?;
+            return Ok(Some(reply.downcast_into::<PyBytes>()?));
+        }
+        // SAFETY: state holds mj_stateSize(model, spec) doubles.
+        unsafe { (self.get_state)(self.model, self.data, self.state.as_mut_ptr(), self.spec) };
+        if !self.state.iter().all(|x| x.is_finite()) {
+            let reply = server.call_method1(
+                "_internal_error",
+                ("step: the simulation produced a non-finite state (it diverged); reset it",),
+            )?;
+            return Ok(Some(reply.downcast_into::<PyBytes>()?));
+        }
+        Ok(Some(PyBytes::new(py, self.encode())))
+    }
+
+    /// The step reply frame (docs/protocol.md) of `self.state`.
+    fn encode(&mut self) -> &[u8] {
+        use std::fmt::Write;
+        let mut h = std::mem::take(&mut self.header_head);
+        let base = h.len();
+        // Display prints the shortest digits that read back to the same f64.
+        let _ = write!(h, "{}", self.state[0]);
+        h.push_str(r#","reward":null,"terminated":false,"truncated":false}"#);
+        let r = &mut self.reply;
+        r.clear();
+        r.extend_from_slice(b"HB");
+        r.extend_from_slice(&1u16.to_le_bytes());
+        r.extend_from_slice(&(h.len() as u32).to_le_bytes());
+        r.extend_from_slice(h.as_bytes());
+        for &(a, b) in &self.obs {
+            for x in &self.state[a..b] {
+                r.extend_from_slice(&x.to_le_bytes());
+            }
+        }
+        for x in &self.state {
+            r.extend_from_slice(&x.to_le_bytes());
+        }
+        h.truncate(base);
+        self.header_head = h;
+        debug_assert_eq!(
+            r.len(),
+            8 + self.header_len() + 8 * (self.n_obs + self.state.len())
+        );
+        &self.reply
+    }
+
+    fn header_len(&self) -> usize {
+        u32::from_le_bytes([self.reply[4], self.reply[5], self.reply[6], self.reply[7]]) as usize
+    }
+}
+
+/// The module `hetbo_pystep`.
+#[pymodule]
+fn hetbo_pystep(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<MujocoStep>()
+}
