@@ -60,6 +60,14 @@ Actions are clamped to the actuators' ctrlrange (the bounds in describe);
 every actuator must have one. Episodes never terminate or truncate here: the
 runtime owns the episode length.
 
+Native step. With the module hetbo_pystep installed in the venv
+(scripts/build_pystep.sh; rust/pystep), well-formed step requests of an MJCF
+model whose obs are state slices are answered in native code on this
+bridge's own MjData, with the same replies; everything else, Gymnasium envs
+and ``--python-step`` go through Python. A MuJoCo error inside a native step
+(``mju_error``, e.g. an exhausted arena) ends the bridge with MuJoCo's message
+instead of raising, and the runtime reports the lost bridge.
+
 Divergence. MuJoCo answers NaN, Inf or huge qpos/qvel/qacc/ctrl by resetting
 the simulation and counting a warning. The bridge does not pass that off as a
 step: the step gets an ``internal`` error reply, and so does every step until

@@ -113,3 +113,27 @@ def test_native_step_is_not_used_where_it_does_not_apply():
     sim = mujoco_bridge.MujocoSim(args)  # Gymnasium env: steps through env.step (rewards)
     s = hbproto.Server(sim, session=None, cfg=hbproto.LinkConfig(), name="unit", instance="unit")
     assert sim.native_step(s, None) is None
+
+
+def test_native_step_serialises_concurrent_callers():
+    # Zenoh may run two step callbacks at once (two clients on one instance):
+    # both must be answered, one step after the other.
+    import threading
+
+    step, s, _ = servers("models/pendulum.xml")
+    s.handle("reset", encode("reset", {"seed": 1}))
+    ok = encode("step", None, [("action", np.array([0.1]))])
+    ask(step, ok)
+    ops: list[str] = []
+
+    def client():
+        for _ in range(200):
+            ops.append(decode(ask(step, ok)).op)
+
+    ts = [threading.Thread(target=client) for _ in range(3)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join(timeout=60)
+    assert ops == ["step"] * 600
+    assert s.sim.data.time == pytest.approx(601 * 0.05)

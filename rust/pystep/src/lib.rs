@@ -21,13 +21,18 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyList};
 use std::ffi::c_void;
+use std::sync::{Mutex, OnceLock};
 use std::time::Instant;
 
 type MjStep = unsafe extern "C" fn(*const c_void, *mut c_void);
 type MjGetState = unsafe extern "C" fn(*const c_void, *const c_void, *mut f64, u32);
 
 /// The step handler of one MuJoCo bridge (see the crate docs).
-#[pyclass(module = "hetbo_pystep")]
+///
+/// Zenoh may call it from several threads at once (two clients stepping one
+/// instance); the server's lock serialises the steps, as in Python, and the
+/// scratch buffers are only touched under it.
+#[pyclass(module = "hetbo_pystep", frozen)]
 struct MujocoStep {
     step: MjStep,
     get_state: MjGetState,
@@ -45,16 +50,21 @@ struct MujocoStep {
     frame_skip: usize,
     /// The obs as ranges of the state vector.
     obs: Vec<(usize, usize)>,
-    n_obs: usize,
-    state: Vec<f64>,
     /// The Python server (`hbproto.Server`) and simulator (`MujocoSim`).
     server: PyObject,
     sim: PyObject,
     /// The learnt request header (`Server._step_req`) once the server has one.
-    request: Option<(Vec<u8>, usize)>,
+    request: OnceLock<(Vec<u8>, usize)>,
+    scratch: Mutex<Scratch>,
+    timing: Option<Py<PyList>>,
+}
+
+/// The buffers of one step, reused.
+struct Scratch {
+    state: Vec<f64>,
+    /// The reply header up to the time.
     header_head: String,
     reply: Vec<u8>,
-    timing: Option<Py<PyList>>,
 }
 
 // The raw pointers are the bridge's mjModel/mjData, used only under the GIL
@@ -101,7 +111,7 @@ impl MujocoStep {
                 "MujocoStep: an obs range outside the state",
             ));
         }
-        let n_obs = obs.iter().map(|(a, b)| b - a).sum();
+        let n_obs: usize = obs.iter().map(|(a, b)| b - a).sum();
         // SAFETY: the caller passes the addresses of mj_step and mj_getState.
         let (step, get_state) = unsafe {
             (
@@ -122,22 +132,23 @@ impl MujocoStep {
             hi,
             spec,
             frame_skip,
-            header_head: format!(
-                r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{nstate}]]],"t":"#
-            ),
             obs,
-            n_obs,
-            state: vec![0.0; nstate],
             server,
             sim,
-            request: None,
-            reply: Vec::new(),
+            request: OnceLock::new(),
+            scratch: Mutex::new(Scratch {
+                state: vec![0.0; nstate],
+                header_head: format!(
+                    r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{nstate}]]],"t":"#
+                ),
+                reply: Vec::new(),
+            }),
             timing,
         })
     }
 
     /// The queryable callback: answers `query` (a zenoh `Query`).
-    fn __call__(&mut self, py: Python<'_>, query: &Bound<'_, PyAny>) -> PyResult<()> {
+    fn __call__(&self, py: Python<'_>, query: &Bound<'_, PyAny>) -> PyResult<()> {
         let t0 = Instant::now();
         let reply = match self.answer(py, query) {
             Ok(r) => r,
@@ -172,7 +183,7 @@ impl Drop for Held<'_> {
 
 impl MujocoStep {
     fn answer<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         query: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyAny>> {
@@ -189,11 +200,10 @@ impl MujocoStep {
         }
         let server = self.server.bind(py);
         let reply = server.call_method1("handle", ("step", &data))?;
-        if self.request.is_none() {
+        if self.request.get().is_none() {
             let learnt = server.getattr("_step_req")?;
             if !learnt.is_none() {
-                let (head, len): (Vec<u8>, usize) = learnt.extract()?;
-                self.request = Some((head, len));
+                let _ = self.request.set(learnt.extract()?);
             }
         }
         Ok(reply)
@@ -201,8 +211,8 @@ impl MujocoStep {
 
     /// A well-formed request on a reset, stable simulator: stepped here.
     /// `None` hands the request to the Python server.
-    fn fast<'py>(&mut self, py: Python<'py>, req: &[u8]) -> PyResult<Option<Bound<'py, PyBytes>>> {
-        let Some((head, len)) = &self.request else {
+    fn fast<'py>(&self, py: Python<'py>, req: &[u8]) -> PyResult<Option<Bound<'py, PyBytes>>> {
+        let Some((head, len)) = self.request.get() else {
             return Ok(None);
         };
         if req.len() != *len || !req.starts_with(head) {
@@ -233,6 +243,11 @@ impl MujocoStep {
         {
             return Ok(None);
         }
+        // Uncontended: the server's lock is held.
+        let Ok(mut scratch) = self.scratch.lock() else {
+            return Ok(None);
+        };
+        let scratch = &mut *scratch;
         // SAFETY: ctrl points at the bridge's mjData.ctrl (nu doubles); the
         // model and data are alive while the Python simulator is, and the
         // server's lock keeps every other MuJoCo call out.
@@ -254,50 +269,41 @@ impl MujocoStep {
             return Ok(Some(reply.downcast_into::<PyBytes>()?));
         }
         // SAFETY: state holds mj_stateSize(model, spec) doubles.
-        unsafe { (self.get_state)(self.model, self.data, self.state.as_mut_ptr(), self.spec) };
-        if !self.state.iter().all(|x| x.is_finite()) {
+        unsafe { (self.get_state)(self.model, self.data, scratch.state.as_mut_ptr(), self.spec) };
+        if !scratch.state.iter().all(|x| x.is_finite()) {
             let reply = server.call_method1(
                 "_internal_error",
                 ("step: the simulation produced a non-finite state (it diverged); reset it",),
             )?;
             return Ok(Some(reply.downcast_into::<PyBytes>()?));
         }
-        Ok(Some(PyBytes::new(py, self.encode())))
+        Ok(Some(PyBytes::new(py, self.encode(scratch))))
     }
 
-    /// The step reply frame (docs/protocol.md) of `self.state`.
-    fn encode(&mut self) -> &[u8] {
+    /// The step reply frame (docs/protocol.md) of `s.state`.
+    fn encode<'s>(&self, s: &'s mut Scratch) -> &'s [u8] {
         use std::fmt::Write;
-        let mut h = std::mem::take(&mut self.header_head);
-        let base = h.len();
+        let base = s.header_head.len();
         // Display prints the shortest digits that read back to the same f64.
-        let _ = write!(h, "{}", self.state[0]);
-        h.push_str(r#","reward":null,"terminated":false,"truncated":false}"#);
-        let r = &mut self.reply;
+        let _ = write!(s.header_head, "{}", s.state[0]);
+        s.header_head
+            .push_str(r#","reward":null,"terminated":false,"truncated":false}"#);
+        let (h, r) = (&s.header_head, &mut s.reply);
         r.clear();
         r.extend_from_slice(b"HB");
         r.extend_from_slice(&1u16.to_le_bytes());
         r.extend_from_slice(&(h.len() as u32).to_le_bytes());
         r.extend_from_slice(h.as_bytes());
         for &(a, b) in &self.obs {
-            for x in &self.state[a..b] {
+            for x in &s.state[a..b] {
                 r.extend_from_slice(&x.to_le_bytes());
             }
         }
-        for x in &self.state {
+        for x in &s.state {
             r.extend_from_slice(&x.to_le_bytes());
         }
-        h.truncate(base);
-        self.header_head = h;
-        debug_assert_eq!(
-            r.len(),
-            8 + self.header_len() + 8 * (self.n_obs + self.state.len())
-        );
-        &self.reply
-    }
-
-    fn header_len(&self) -> usize {
-        u32::from_le_bytes([self.reply[4], self.reply[5], self.reply[6], self.reply[7]]) as usize
+        s.header_head.truncate(base);
+        &s.reply
     }
 }
 
