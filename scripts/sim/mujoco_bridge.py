@@ -503,12 +503,18 @@ class MujocoSim(hbproto.Simulator):
         lib = ctypes.CDLL(_libmujoco_path())
         fn = lambda f: ctypes.cast(getattr(lib, f), ctypes.c_void_p).value  # noqa: E731
         warn = self.data.warning.number
-        return hetbo_pystep.MujocoStep(
-            step=fn("mj_step"), get_state=fn("mj_getState"), model=self.model._address, data=self.data._address,
-            ctrl=self.data.ctrl.ctypes.data, warnings=warn.ctypes.data, warning_stride=warn.strides[0],
-            unstable=[i for i, _ in _UNSTABLE], lo=self._lo, hi=self._hi, spec=FULL, frame_skip=self.frame_skip,
-            nstate=self.nstate, obs=[(a // 8, b // 8) for a, b in self.layout.byte_ranges],
-            server=server, sim=self, timing=timing)
+        layout = {
+            "step": fn("mj_step"), "get_state": fn("mj_getState"), "model": self.model._address,
+            "data": self.data._address, "ctrl": self.data.ctrl.ctypes.data, "warnings": warn.ctypes.data,
+            "warning_stride": warn.strides[0], "unstable": [i for i, _ in _UNSTABLE], "lo": self._lo,
+            "hi": self._hi, "spec": FULL, "nstate": self.nstate, "frame_skip": self.frame_skip,
+            "obs": [(a // 8, b // 8) for a, b in self.layout.byte_ranges],
+        }
+        try:
+            return hetbo_pystep.MujocoStep(layout, server, self, timing)
+        except ValueError as e:  # e.g. more actuators than the native step takes
+            server.log(f"step served in Python: {e}")
+            return None
 
     def rollout(self, state, controls):
         M, T, _ = controls.shape

@@ -27,6 +27,38 @@ use std::time::Instant;
 type MjStep = unsafe extern "C" fn(*const c_void, *mut c_void);
 type MjGetState = unsafe extern "C" fn(*const c_void, *const c_void, *mut f64, u32);
 
+/// Actions longer than this go through Python (a stack buffer holds one).
+const MAX_ACTIONS: usize = 64;
+
+/// Where the bridge's MuJoCo lives and how its step reply is laid out: a
+/// dict from `MujocoSim.native_step`, every address the Python side's
+/// (`ctypes` function pointers, `_address`, numpy `ctypes.data`).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct Layout {
+    /// `mj_step` and `mj_getState`.
+    step: usize,
+    get_state: usize,
+    /// The `mjModel`, the `mjData` and its `ctrl` array.
+    model: usize,
+    data: usize,
+    ctrl: usize,
+    /// MuJoCo's warning counters and their stride (bytes), and the indices
+    /// of the warnings that mean MuJoCo reset a diverged simulation.
+    warnings: usize,
+    warning_stride: usize,
+    unstable: Vec<usize>,
+    /// The actuators' ctrlrange.
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// The `mjtState` spec of the state vector, its length, the physics
+    /// steps per control step and the obs as ranges of the state vector.
+    spec: u32,
+    nstate: usize,
+    frame_skip: usize,
+    obs: Vec<(usize, usize)>,
+}
+
 /// The step handler of one MuJoCo bridge (see the crate docs).
 ///
 /// Zenoh may call it from several threads at once (two clients stepping one
@@ -34,22 +66,9 @@ type MjGetState = unsafe extern "C" fn(*const c_void, *const c_void, *mut f64, u
 /// scratch buffers are only touched under it.
 #[pyclass(module = "hetbo_pystep", frozen)]
 struct MujocoStep {
+    l: Layout,
     step: MjStep,
     get_state: MjGetState,
-    model: *const c_void,
-    data: *mut c_void,
-    ctrl: *mut f64,
-    /// MuJoCo's warning counters and their stride (bytes), and the indices
-    /// of the warnings that mean MuJoCo reset a diverged simulation.
-    warnings: *const u8,
-    warning_stride: usize,
-    unstable: Vec<usize>,
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    spec: u32,
-    frame_skip: usize,
-    /// The obs as ranges of the state vector.
-    obs: Vec<(usize, usize)>,
     /// The Python server (`hbproto.Server`) and simulator (`MujocoSim`).
     server: PyObject,
     sim: PyObject,
@@ -67,82 +86,68 @@ struct Scratch {
     reply: Vec<u8>,
 }
 
-// The raw pointers are the bridge's mjModel/mjData, used only under the GIL
-// and the server's lock, as the Python code uses them.
+// The addresses are the bridge's mjModel/mjData, used only under the GIL and
+// the server's lock, as the Python code uses them.
 unsafe impl Send for MujocoStep {}
 unsafe impl Sync for MujocoStep {}
 
 #[pymethods]
 impl MujocoStep {
-    /// Builds the handler from the bridge's addresses and layout; every
-    /// address is the Python side's (`ctypes` function pointers, `_address`,
-    /// numpy `ctypes.data`).
+    /// Builds the handler from the bridge's [`Layout`] (a dict).
     #[new]
-    #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (*, step, get_state, model, data, ctrl, warnings, warning_stride, unstable, lo, hi, spec,
-                        frame_skip, nstate, obs, server, sim, timing=None))]
+    #[pyo3(signature = (layout, server, sim, timing=None))]
     fn new(
-        step: usize,
-        get_state: usize,
-        model: usize,
-        data: usize,
-        ctrl: usize,
-        warnings: usize,
-        warning_stride: usize,
-        unstable: Vec<usize>,
-        lo: Vec<f64>,
-        hi: Vec<f64>,
-        spec: u32,
-        frame_skip: usize,
-        nstate: usize,
-        obs: Vec<(usize, usize)>,
+        layout: Layout,
         server: PyObject,
         sim: PyObject,
         timing: Option<Py<PyList>>,
     ) -> PyResult<Self> {
-        if [step, get_state, model, data, ctrl, warnings].contains(&0) {
+        let l = layout;
+        if [l.step, l.get_state, l.model, l.data, l.ctrl, l.warnings].contains(&0) {
             return Err(PyValueError::new_err("MujocoStep: a null address"));
         }
-        if lo.len() != hi.len() || lo.is_empty() || frame_skip == 0 || nstate == 0 {
-            return Err(PyValueError::new_err("MujocoStep: inconsistent layout"));
+        if l.lo.len() != l.hi.len()
+            || l.lo.is_empty()
+            || l.lo.len() > MAX_ACTIONS
+            || l.frame_skip == 0
+            || l.nstate == 0
+        {
+            return Err(PyValueError::new_err(format!(
+                "MujocoStep: {} actuators (1 to {MAX_ACTIONS} supported), frame skip {}, state size {}",
+                l.lo.len(),
+                l.frame_skip,
+                l.nstate
+            )));
         }
-        if obs.iter().any(|&(a, b)| a >= b || b > nstate) {
+        if l.obs.iter().any(|&(a, b)| a >= b || b > l.nstate) {
             return Err(PyValueError::new_err(
                 "MujocoStep: an obs range outside the state",
             ));
         }
-        let n_obs: usize = obs.iter().map(|(a, b)| b - a).sum();
+        let n_obs: usize = l.obs.iter().map(|(a, b)| b - a).sum();
         // SAFETY: the caller passes the addresses of mj_step and mj_getState.
         let (step, get_state) = unsafe {
             (
-                std::mem::transmute::<usize, MjStep>(step),
-                std::mem::transmute::<usize, MjGetState>(get_state),
+                std::mem::transmute::<usize, MjStep>(l.step),
+                std::mem::transmute::<usize, MjGetState>(l.get_state),
             )
         };
+        let scratch = Scratch {
+            state: vec![0.0; l.nstate],
+            header_head: format!(
+                r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{}]]],"t":"#,
+                l.nstate
+            ),
+            reply: Vec::new(),
+        };
         Ok(Self {
+            l,
             step,
             get_state,
-            model: model as *const c_void,
-            data: data as *mut c_void,
-            ctrl: ctrl as *mut f64,
-            warnings: warnings as *const u8,
-            warning_stride,
-            unstable,
-            lo,
-            hi,
-            spec,
-            frame_skip,
-            obs,
             server,
             sim,
             request: OnceLock::new(),
-            scratch: Mutex::new(Scratch {
-                state: vec![0.0; nstate],
-                header_head: format!(
-                    r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{nstate}]]],"t":"#
-                ),
-                reply: Vec::new(),
-            }),
+            scratch: Mutex::new(scratch),
             timing,
         })
     }
@@ -218,21 +223,19 @@ impl MujocoStep {
         if req.len() != *len || !req.starts_with(head) {
             return Ok(None);
         }
-        let nu = self.lo.len();
+        let l = &self.l;
+        let nu = l.lo.len();
         let action = &req[head.len()..];
         if action.len() != 8 * nu {
             return Ok(None);
         }
-        let mut u = [0.0f64; 64];
-        if nu > u.len() {
-            return Ok(None);
-        }
+        let mut u = [0.0f64; MAX_ACTIONS];
         for (i, c) in action.chunks_exact(8).enumerate() {
             let v = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
             if !v.is_finite() {
                 return Ok(None); // the server names the bad entry
             }
-            u[i] = v.clamp(self.lo[i], self.hi[i]);
+            u[i] = v.clamp(l.lo[i], l.hi[i]);
         }
         let server = self.server.bind(py);
         let lock = server.getattr("lock")?;
@@ -252,16 +255,17 @@ impl MujocoStep {
         // model and data are alive while the Python simulator is, and the
         // server's lock keeps every other MuJoCo call out.
         unsafe {
-            std::ptr::copy_nonoverlapping(u.as_ptr(), self.ctrl, nu);
-            for _ in 0..self.frame_skip {
-                (self.step)(self.model, self.data);
+            std::ptr::copy_nonoverlapping(u.as_ptr(), l.ctrl as *mut f64, nu);
+            for _ in 0..l.frame_skip {
+                (self.step)(l.model as *const c_void, l.data as *mut c_void);
             }
         }
-        if self.unstable.iter().any(|&i| {
+        if l.unstable.iter().any(|&i| {
             // SAFETY: i indexes MuJoCo's warning array (mjNWARNING entries).
             unsafe {
-                std::ptr::read_unaligned(self.warnings.add(i * self.warning_stride) as *const i32)
-                    != 0
+                std::ptr::read_unaligned(
+                    (l.warnings as *const u8).add(i * l.warning_stride) as *const i32
+                ) != 0
             }
         }) {
             // MuJoCo reset a diverged simulation: the simulator words the error.
@@ -269,7 +273,14 @@ impl MujocoStep {
             return Ok(Some(reply.downcast_into::<PyBytes>()?));
         }
         // SAFETY: state holds mj_stateSize(model, spec) doubles.
-        unsafe { (self.get_state)(self.model, self.data, scratch.state.as_mut_ptr(), self.spec) };
+        unsafe {
+            (self.get_state)(
+                l.model as *const c_void,
+                l.data as *const c_void,
+                scratch.state.as_mut_ptr(),
+                l.spec,
+            )
+        };
         if !scratch.state.iter().all(|x| x.is_finite()) {
             let reply = server.call_method1(
                 "_internal_error",
@@ -294,7 +305,7 @@ impl MujocoStep {
         r.extend_from_slice(&1u16.to_le_bytes());
         r.extend_from_slice(&(h.len() as u32).to_le_bytes());
         r.extend_from_slice(h.as_bytes());
-        for &(a, b) in &self.obs {
+        for &(a, b) in &self.l.obs {
             for x in &s.state[a..b] {
                 r.extend_from_slice(&x.to_le_bytes());
             }
