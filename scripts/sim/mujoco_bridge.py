@@ -57,8 +57,9 @@ uniform noise ``U(-s, s)`` of the spreads (MJCF ``<numeric name=
 Gymnasium envs use ``env.reset(seed=seed)``, i.e. their own noise.
 
 Actions are clamped to the actuators' ctrlrange (the bounds in describe);
-every actuator must have one. Episodes never terminate or truncate here: the
-runtime owns the episode length.
+every actuator must have one. The runtime owns the episode length, so nothing
+truncates here; MJCF models never terminate, Gymnasium envs report their own
+``terminated`` (e.g. Hopper-v5 falling over), which ends the runtime's episode.
 
 Native step. With the module hetbo_pystep installed in the venv
 (scripts/build_pystep.sh; rust/pystep), well-formed step requests of an MJCF
@@ -452,17 +453,19 @@ class MujocoSim(hbproto.Simulator):
 
     def step(self, action):
         a = np.minimum(np.maximum(action, self.lo), self.hi)  # the ufuncs; np.clip's wrapper costs more
-        reward = None
+        reward, term = None, False
         if self._diverged:
             self._check_stable()
         if self.env is not None:
-            _, reward, _, _, _ = self.env.step(a)
+            # The unwrapped env: no time limit, so no truncation; `terminated`
+            # is the env's own end of an episode (a hopper that fell).
+            _, reward, term, _, _ = self.env.step(a)
         else:
             self.data.ctrl[:] = a
             mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._check_stable()
         state = self.full_state()
-        return self.plant_obs(state), state, self.data.time, reward, False, False
+        return self.plant_obs(state), state, self.data.time, reward, bool(term), False
 
     def step_packed(self, action):
         # step for the lockstep hot path: Python floats in, bytes out, and

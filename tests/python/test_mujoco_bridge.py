@@ -229,3 +229,25 @@ def test_a_diverged_rollout_sample_is_an_error():
         sim.rollout(bad, np.zeros((4, 5, 1)))
     assert e.value.code == "internal" and "diverged" in e.value.message and "qvel" in e.value.message
     assert sim.rollout(state, np.zeros((4, 5, 1))).shape == (4, 5, 2)  # the next batch is clean
+
+
+def test_gym_termination_is_reported_as_gymnasium_reports_it():
+    # Hopper-v5 ends its episode when the hopper falls; the step reply says
+    # so at the same step as Gymnasium's own env, with the same reward.
+    import gymnasium as gym
+
+    sim = make("--gym", "Hopper-v5", "--obs", "qpos qvel", "--threads", "0")
+    s = hbproto.Server(sim, session=None, cfg=hbproto.LinkConfig(), name="unit", instance="unit")
+    s.handle("reset", hbproto.encode("reset", {"seed": 3}))
+    env = gym.make("Hopper-v5").unwrapped
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for i in range(300):
+        u = rng.uniform(-1, 1, 3)
+        f = hbproto.decode(s.handle("step", hbproto.encode("step", None, [("action", u)])))
+        _, reward, terminated, _, _ = env.step(u)
+        assert f.op == "step" and f.fields["reward"] == reward, i
+        assert f.fields["terminated"] == terminated, i
+        if terminated:
+            break
+    assert terminated and i > 0
