@@ -58,10 +58,7 @@ def echo(args) -> int:
     while not stop.wait(0.5):
         pass
     if times:
-        times.sort()
-        at = lambda p: times[round(p * (len(times) - 1))] * 1e6  # noqa: E731
-        print(f"timing echo: n={len(times)} median {at(0.5):.1f} us p90 {at(0.9):.1f} us p99 {at(0.99):.1f} us"
-              " (callback entry to reply sent)", file=sys.stderr, flush=True)
+        print(hbproto.timing_line("echo", times), file=sys.stderr, flush=True)
     q.undeclare()
     session.close()
     return 0

@@ -499,6 +499,14 @@ class Simulator:
         pass
 
 
+def timing_line(channel: str, seconds: list[float]) -> str:
+    """The ``HETBO_BRIDGE_TIMING`` log line of one channel's callback times."""
+    ts = sorted(seconds)
+    q = lambda p: ts[round(p * (len(ts) - 1))] * 1e6  # noqa: E731
+    return (f"timing {channel}: n={len(ts)} median {q(0.5):.1f} us p90 {q(0.9):.1f} us p99 {q(0.99):.1f} us"
+            " (callback entry to reply sent)")
+
+
 class Server:
     """Serves a :class:`Simulator` on the four queryables + a liveliness token.
 
@@ -522,7 +530,6 @@ class Server:
         self.desc["instance"] = self.instance
         self._queryables = []
         self._token = None
-        self.step_is_native = False  # set by start()
         # Step fast path: the exact header bytes of the last well-formed step
         # request, learnt from the general decoder. A request whose first
         # bytes and length match them has been validated already bar its
@@ -531,7 +538,6 @@ class Server:
         # HETBO_BRIDGE_TIMING=1: time every request in its callback (entry to
         # reply sent) and log the quantiles per channel when serving stops.
         self._timing: dict[str, list[float]] | None = {} if os.environ.get("HETBO_BRIDGE_TIMING") else None
-        self._step_fmt: dict[tuple, str] = {}
         # The fast path's fixed parts: the action and reply layouts and the
         # reply header with its four values left open; prefixes by length.
         nu, nobs, nst = (int(self.desc[k]) for k in ("action_dim", "obs_dim", "state_dim"))
@@ -555,18 +561,13 @@ class Server:
             if op == "step":
                 timing = None if self._timing is None else self._timing.setdefault(op, [])
                 handler = self.sim.native_step(self, timing)
-                self.step_is_native = handler is not None
             self._queryables.append(self.session.declare_queryable(keys[op], handler or self._make_handler(op)))
         self._token = self.session.liveliness().declare_token(keys["liveliness"])
 
     def stop(self) -> None:
         for ch, ts in sorted((self._timing or {}).items()):
-            if not ts:
-                continue
-            ts = sorted(ts)
-            q = lambda p: ts[round(p * (len(ts) - 1))] * 1e6  # noqa: E731
-            self.log(f"timing {ch}: n={len(ts)} median {q(0.5):.1f} us p90 {q(0.9):.1f} us p99 {q(0.99):.1f} us"
-                     " (callback entry to reply sent)")
+            if ts:
+                self.log(timing_line(ch, ts))
         for q in self._queryables:
             q.undeclare()
         self._queryables.clear()
@@ -633,48 +634,31 @@ class Server:
         with self.lock:
             if not self.is_reset:
                 raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
-            t, reward, term, trunc, payload = self.sim.step_packed(vals)
-            if len(payload) != self._payload_len:
-                raise ProtocolError("internal", f"step: the simulator returned {len(payload) // 8} obs and state "
-                                    f"numbers, its description says {self._payload_len // 8}")
-            t = float(t)
-            r = 0.0 if reward is None else float(reward)
-            if (sum(self._unpack_payload(payload)) + t + r) * 0.0 != 0.0:
-                n = self._nobs
-                _finite_reply("step", obs=np.frombuffer(payload, "<f8", n), reward=reward,
-                              state=np.frombuffer(payload, "<f8", offset=8 * n))
-                if not math.isfinite(t):
-                    raise ProtocolError("internal", f"step: the simulation produced a non-finite time {t}")
-            if reward is None and not term and not trunc:
-                head = self._fast_head_plain % t
-            else:
-                head = self._fast_head % (t, b"null" if reward is None else b"%r" % r,
-                                          b"true" if term else b"false", b"true" if trunc else b"false")
-            pre = self._prefixes.get(len(head))
-            if pre is None:
-                pre = self._prefixes[len(head)] = _PREFIX.pack(MAGIC, VERSION, len(head))
-            return pre + head + payload
+            return self._packed_reply(*self.sim.step_packed(vals))
 
-    def _step_reply(self, obs, state, t, reward, term, trunc) -> bytes:
-        """The step reply frame; the header from a per-shape template."""
-        obs = np.ascontiguousarray(obs, dtype="<f8")
-        state = np.ascontiguousarray(state, dtype="<f8")
+    def _packed_reply(self, t, reward, term, trunc, payload: bytes) -> bytes:
+        """The step reply frame of what ``Simulator.step_packed`` returned;
+        the header from a fixed template."""
+        if len(payload) != self._payload_len:
+            raise ProtocolError("internal", f"step: the simulator returned {len(payload) // 8} obs and state "
+                                f"numbers, its description says {self._payload_len // 8}")
         t = float(t)
-        if reward is not None:
-            reward = float(reward)
-        if not (_all_finite(obs) and _all_finite(state) and math.isfinite(t)
-                and (reward is None or math.isfinite(reward))):
-            _finite_reply("step", obs=obs, state=state, reward=reward)
-            raise ProtocolError("internal", f"step: the simulation produced a non-finite time {t}")
-        key = (obs.shape, state.shape)
-        fmt = self._step_fmt.get(key)
-        if fmt is None:
-            specs = _ENCODER.encode([["obs", list(obs.shape)], ["state", list(state.shape)]])
-            fmt = '{"op":"step","arrays":' + specs + ',"t":%s,"reward":%s,"terminated":%s,"truncated":%s}'
-            self._step_fmt[key] = fmt
-        hbytes = (fmt % (repr(t), "null" if reward is None else repr(reward),
-                         "true" if term else "false", "true" if trunc else "false")).encode()
-        return b"".join((_PREFIX.pack(MAGIC, VERSION, len(hbytes)), hbytes, obs.tobytes(), state.tobytes()))
+        r = 0.0 if reward is None else float(reward)
+        if (sum(self._unpack_payload(payload)) + t + r) * 0.0 != 0.0:
+            n = self._nobs
+            _finite_reply("step", obs=np.frombuffer(payload, "<f8", n), reward=reward,
+                          state=np.frombuffer(payload, "<f8", offset=8 * n))
+            if not math.isfinite(t):
+                raise ProtocolError("internal", f"step: the simulation produced a non-finite time {t}")
+        if reward is None and not term and not trunc:
+            head = self._fast_head_plain % t
+        else:
+            head = self._fast_head % (t, b"null" if reward is None else b"%r" % r,
+                                      b"true" if term else b"false", b"true" if trunc else b"false")
+        pre = self._prefixes.get(len(head))
+        if pre is None:
+            pre = self._prefixes[len(head)] = _PREFIX.pack(MAGIC, VERSION, len(head))
+        return pre + head + payload
 
     def _dispatch(self, frame: Frame, data: bytes) -> bytes:
         d = self.desc
@@ -695,10 +679,12 @@ class Server:
             check_arrays(frame, [("action", (d["action_dim"],))])
             if not self.is_reset:
                 raise ProtocolError("not_reset", "step: the simulator has not been reset; send a reset request first")
-            obs, state, t, reward, term, trunc = self.sim.step(frame.arrays["action"])
+            # The simulator's plain step, packed by the base class: the fast
+            # path's step_packed is checked against it (tests/python).
+            reply = self._packed_reply(*Simulator.step_packed(self.sim, frame.arrays["action"]))
             if not frame.fields:
                 self._step_req = (bytes(data[:8 + _PREFIX.unpack_from(data, 0)[2]]), len(data))
-            return self._step_reply(obs, state, t, reward, term, trunc)
+            return reply
         if frame.op == "rollout":
             check_fields(frame, set(), set())
             if not d.get("rollout", False):

@@ -105,6 +105,12 @@ _UNSTABLE = tuple((int(getattr(mujoco.mjtWarning, f"mjWARN_BAD{k.upper()}")), k)
                   for k in ("qpos", "qvel", "qacc", "ctrl"))
 _WQPOS, _WQVEL, _WQACC, _WCTRL = (i for i, _ in _UNSTABLE)
 
+
+def _unstable_in(counters) -> str:
+    """Which of qpos/qvel/qacc/ctrl the warning counters (one array per
+    MjData) say diverged, as "qvel" or "qpos/qvel"; "" for none."""
+    return "/".join(k for i, k in _UNSTABLE if any(c[i] for c in counters))
+
 #: Observation layouts of the Gymnasium envs, matching their v5 ``_get_obs``.
 GYM_LAYOUTS = {
     "HalfCheetah": "qpos[1:] qvel",
@@ -216,8 +222,8 @@ class ObsLayout:
         self._slice = slice(self.terms[0].lo, self.terms[0].hi) if plain and len(self.terms) == 1 else None
         self._gather = (np.concatenate([np.arange(t.lo, t.hi) for t in self.terms])
                         if plain and self._slice is None else None)
-        # Plain layouts as byte ranges of a packed float64 state.
-        self.byte_ranges = [(8 * t.lo, 8 * t.hi) for t in self.terms] if plain else None
+        # Plain layouts as [lo, hi) ranges of the state vector.
+        self.state_ranges = [(t.lo, t.hi) for t in self.terms] if plain else None
 
     def __call__(self, state: np.ndarray, sensordata: np.ndarray | None) -> np.ndarray:
         """obs[..., :] from state[..., nstate] (and sensordata[..., nsensordata])."""
@@ -288,10 +294,12 @@ class MujocoSim(hbproto.Simulator):
         self._ctrl = memoryview(self.data.ctrl)
         self._lo, self._hi = self.lo.tolist(), self.hi.tolist()
         self._state = np.empty(self.nstate)
+        sr = self.layout.state_ranges
+        self._obs_bytes = None if sr is None else [(8 * a, 8 * b) for a, b in sr]  # of the packed state
         # MuJoCo's warning counters (a live view; mjtWarning order), for _check_stable.
         self._warnings = memoryview(self.data.warning.number)
         self._diverged: str | None = None
-        self.python_step = bool(getattr(args, "python_step", False))
+        self.python_step = args.python_step
         self.dt = float(m.opt.timestep * self.frame_skip)
         # Rollout: persistent pool and one MjData per thread, made once.
         self.nthread = int(args.threads)
@@ -441,8 +449,7 @@ class MujocoSim(hbproto.Simulator):
         w = self._warnings
         if self._diverged or w[_WQPOS] or w[_WQVEL] or w[_WQACC] or w[_WCTRL]:
             if not self._diverged:
-                what = [n for i, n in _UNSTABLE if w[i]]
-                self._diverged = f"the simulation diverged (NaN, Inf or huge {'/'.join(what)})"
+                self._diverged = f"the simulation diverged (NaN, Inf or huge {_unstable_in([w])})"
             raise hbproto.ProtocolError("internal", f"step: {self._diverged}; MuJoCo reset its state, "
                                         "send a reset request")
 
@@ -470,7 +477,7 @@ class MujocoSim(hbproto.Simulator):
     def step_packed(self, action):
         # step for the lockstep hot path: Python floats in, bytes out, and
         # MuJoCo's two calls the only C calls beyond the packing.
-        if self.env is not None or self.layout.byte_ranges is None:
+        if self.env is not None or self._obs_bytes is None:
             return super().step_packed(action)
         if self._diverged:
             self._check_stable()
@@ -481,7 +488,7 @@ class MujocoSim(hbproto.Simulator):
         self._check_stable()
         mujoco.mj_getState(self.model, self.data, self._state, FULL)
         sb = self._state.tobytes()
-        ranges = self.layout.byte_ranges
+        ranges = self._obs_bytes
         obs = sb[ranges[0][0]:ranges[0][1]] if len(ranges) == 1 else b"".join([sb[a:b] for a, b in ranges])
         return _TIME.unpack_from(sb)[0], None, False, False, obs + sb
 
@@ -496,7 +503,11 @@ class MujocoSim(hbproto.Simulator):
     def native_step(self, server, timing):
         # The step in native code (rust/pystep) where the layout allows it:
         # MJCF, an obs of state slices; Gymnasium envs step through env.step.
-        if self.env is not None or self.layout.byte_ranges is None or self.python_step:
+        why = ("a Gymnasium env steps through env.step" if self.env is not None else
+               "the obs layout is not slices of the state" if self._obs_bytes is None else
+               "--python-step" if self.python_step else None)
+        if why:
+            server.log(f"step served in Python: {why}")
             return None
         try:
             import hetbo_pystep
@@ -511,7 +522,7 @@ class MujocoSim(hbproto.Simulator):
             "data": self.data._address, "ctrl": self.data.ctrl.ctypes.data, "warnings": warn.ctypes.data,
             "warning_stride": warn.strides[0], "unstable": [i for i, _ in _UNSTABLE], "lo": self._lo,
             "hi": self._hi, "spec": FULL, "nstate": self.nstate, "frame_skip": self.frame_skip,
-            "obs": [(a // 8, b // 8) for a, b in self.layout.byte_ranges],
+            "obs": self.layout.state_ranges,
         }
         try:
             return hetbo_pystep.MujocoStep(layout, server, self, timing)
@@ -546,10 +557,10 @@ class MujocoSim(hbproto.Simulator):
             d.warning.number[:] = 0
         self.roller.rollout(self.rmodel, self.rdatas, init, np.ascontiguousarray(ctrl),
                             nstep=nstep, state=st, sensordata=sens)
-        bad = sorted({k for d in self.rdatas for i, k in _UNSTABLE if d.warning.number[i]})
+        bad = _unstable_in([d.warning.number for d in self.rdatas])
         if bad:
             # MuJoCo reset the diverged samples mid-rollout: their states are not predictions.
-            raise hbproto.ProtocolError("internal", f"rollout: a sample diverged (NaN, Inf or huge {'/'.join(bad)}) "
+            raise hbproto.ProtocolError("internal", f"rollout: a sample diverged (NaN, Inf or huge {bad}) "
                                         "and MuJoCo reset it mid-rollout, so its predictions are wrong; check the "
                                         "start state, the control noise and the model's timestep")
         states = st[:, k - 1:T * k:k]

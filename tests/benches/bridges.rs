@@ -12,7 +12,8 @@
 //!    called directly in Python with the same thread count.
 //!
 //! Environment: `BENCH_STEPS` (default 2000), `BENCH_REPS` (default 5),
-//! `BENCH_THREADS` (default 2).
+//! `BENCH_THREADS` (default 2); `BENCH_PYTHON_STEP=1` makes the pendulum
+//! bridge step in Python (`--python-step`) instead of its native step.
 
 use hetbo_integration::{venv_python, Bridge, Runtime};
 use hetbo_link::{wire, CpuLatencyRequest};
@@ -46,6 +47,11 @@ fn main() {
     let steps = env_usize("BENCH_STEPS", 2000);
     let reps = env_usize("BENCH_REPS", 5);
     let threads = env_usize("BENCH_THREADS", 2);
+    let python_step = std::env::var("BENCH_PYTHON_STEP").is_ok_and(|v| v == "1");
+    let mut pendulum = vec!["--mjcf", "models/pendulum.xml", "--threads", "0"];
+    if python_step {
+        pendulum.push("--python-step");
+    }
     let rt = match Runtime::new() {
         Ok(r) => r,
         Err(e) => {
@@ -91,11 +97,7 @@ fn main() {
         )
         .unwrap_or_else(|e| fail("echo", &e));
         let (mut b, plant) = rt
-            .bridge(
-                &py,
-                "mujoco_bridge.py",
-                &["--mjcf", "models/pendulum.xml", "--threads", "0"],
-            )
+            .bridge(&py, "mujoco_bridge.py", &pendulum)
             .unwrap_or_else(|e| fail("bridge", &e));
         plant.reset(Some(0)).unwrap_or_else(|e| fail("reset", &e));
         // The echo queryable may need a moment to be routed.
@@ -140,6 +142,16 @@ fn main() {
         for line in echo.stderr().lines().filter(|l| l.contains("timing")) {
             println!("  in the bare echo: {line}");
         }
+        // Which step served: the bridge says when it is not the native one.
+        let fallback = b
+            .stderr()
+            .lines()
+            .find(|l| l.contains("step served in Python"))
+            .map(str::to_owned);
+        println!(
+            "  the bridge's step: {}",
+            fallback.unwrap_or_else(|| "native (rust/pystep)".into())
+        );
         for line in b.stderr().lines().filter(|l| l.contains("timing step")) {
             println!("  in the bridge: {line}");
         }

@@ -483,7 +483,8 @@ fn bad(m: impl Into<String>) -> WireError {
     WireError::BadFrame(m.into())
 }
 
-fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
+/// The header and payload of a frame, after its 8-byte prefix is checked.
+fn prefix(bytes: &[u8]) -> Result<(&[u8], &[u8]), WireError> {
     if bytes.len() < 8 {
         return Err(bad(format!(
             "{} bytes is shorter than the 8-byte frame prefix",
@@ -513,7 +514,18 @@ fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
             rest.len()
         )));
     }
-    let (h, payload) = rest.split_at(hlen);
+    Ok(rest.split_at(hlen))
+}
+
+/// The little-endian f64s of a payload (whole 8-byte chunks).
+fn f64s(payload: &[u8]) -> impl Iterator<Item = f64> + '_ {
+    payload
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+}
+
+fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
+    let (h, payload) = prefix(bytes)?;
     let header: Value =
         serde_json::from_slice(h).map_err(|e| bad(format!("header is not valid JSON: {e}")))?;
     let Value::Object(header) = header else {
@@ -594,14 +606,10 @@ fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
         )));
     }
     let mut arrays = Vec::with_capacity(shapes.len());
-    let mut chunks = payload.chunks_exact(8);
+    let mut vals = f64s(payload);
     for (name, shape, n) in shapes {
-        // chunks_exact over a payload of exactly 8·total bytes yields exactly n items here.
-        let data: Vec<f64> = chunks
-            .by_ref()
-            .take(n)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-            .collect();
+        // A payload of exactly 8·total bytes yields exactly n values here.
+        let data: Vec<f64> = vals.by_ref().take(n).collect();
         arrays.push(Array { name, shape, data });
     }
     Ok(RawFrame { op, header, arrays })
@@ -777,17 +785,7 @@ fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Err
 /// (errors included), which [`decode_reply_general`] then decodes — so the
 /// result is always the general decoder's.
 fn step_reply_fast(bytes: &[u8]) -> Option<StepReply> {
-    if bytes.len() < 8
-        || bytes[0..2] != MAGIC
-        || u16::from_le_bytes([bytes[2], bytes[3]]) != VERSION
-    {
-        return None;
-    }
-    let hlen = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) as usize;
-    if hlen > MAX_HEADER || hlen > bytes.len() - 8 {
-        return None;
-    }
-    let (h, payload) = bytes[8..].split_at(hlen);
+    let (h, payload) = prefix(bytes).ok()?;
     let head: StepHead = serde_json::from_slice(h).ok()?;
     let ((on, (n_obs,)), (sn, (n_state,))) = head.arrays;
     if head.op != "step" || on != "obs" || sn != "state" {
@@ -796,9 +794,7 @@ fn step_reply_fast(bytes: &[u8]) -> Option<StepReply> {
     if payload.len() != n_obs.checked_add(n_state)?.checked_mul(8)? {
         return None;
     }
-    let mut vals = payload
-        .chunks_exact(8)
-        .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]));
+    let mut vals = f64s(payload);
     let obs: Vec<f64> = vals.by_ref().take(n_obs).collect();
     let state: Vec<f64> = vals.collect();
     let finite = obs.iter().chain(&state).all(|x| x.is_finite())

@@ -83,7 +83,6 @@ struct Scratch {
     state: Vec<f64>,
     /// The reply header up to the time.
     header_head: String,
-    reply: Vec<u8>,
 }
 
 // The addresses are the bridge's mjModel/mjData, used only under the GIL and
@@ -138,7 +137,6 @@ impl MujocoStep {
                 r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{}]]],"t":"#,
                 l.nstate
             ),
-            reply: Vec::new(),
         };
         Ok(Self {
             l,
@@ -288,33 +286,39 @@ impl MujocoStep {
             )?;
             return Ok(Some(reply.downcast_into::<PyBytes>()?));
         }
-        Ok(Some(PyBytes::new(py, self.encode(scratch))))
+        self.encode(py, scratch).map(Some)
     }
 
-    /// The step reply frame (docs/protocol.md) of `s.state`.
-    fn encode<'s>(&self, s: &'s mut Scratch) -> &'s [u8] {
+    /// The step reply frame (docs/protocol.md) of `s.state`, written
+    /// straight into the Python bytes object.
+    fn encode<'py>(&self, py: Python<'py>, s: &mut Scratch) -> PyResult<Bound<'py, PyBytes>> {
         use std::fmt::Write;
         let base = s.header_head.len();
         // Display prints the shortest digits that read back to the same f64.
         let _ = write!(s.header_head, "{}", s.state[0]);
         s.header_head
             .push_str(r#","reward":null,"terminated":false,"truncated":false}"#);
-        let (h, r) = (&s.header_head, &mut s.reply);
-        r.clear();
-        r.extend_from_slice(b"HB");
-        r.extend_from_slice(&1u16.to_le_bytes());
-        r.extend_from_slice(&(h.len() as u32).to_le_bytes());
-        r.extend_from_slice(h.as_bytes());
-        for &(a, b) in &self.l.obs {
-            for x in &s.state[a..b] {
-                r.extend_from_slice(&x.to_le_bytes());
+        let h = s.header_head.as_bytes();
+        let n_obs: usize = self.l.obs.iter().map(|(a, b)| b - a).sum();
+        let len = 8 + h.len() + 8 * (n_obs + s.state.len());
+        let values = self
+            .l
+            .obs
+            .iter()
+            .flat_map(|&(a, b)| &s.state[a..b])
+            .chain(&s.state);
+        let frame = PyBytes::new_with(py, len, |out| {
+            out[..2].copy_from_slice(b"HB");
+            out[2..4].copy_from_slice(&1u16.to_le_bytes());
+            out[4..8].copy_from_slice(&(h.len() as u32).to_le_bytes());
+            out[8..8 + h.len()].copy_from_slice(h);
+            for (dst, x) in out[8 + h.len()..].chunks_exact_mut(8).zip(values) {
+                dst.copy_from_slice(&x.to_le_bytes());
             }
-        }
-        for x in &s.state {
-            r.extend_from_slice(&x.to_le_bytes());
-        }
+            Ok(())
+        });
         s.header_head.truncate(base);
-        &s.reply
+        frame
     }
 }
 
