@@ -12,10 +12,12 @@ return experiment{
     sigma = {1e-10, 10.0},
   },
   methods = {
-    bo{ name = "bo_hetero", noise = poly(10) },
+    bo{ name = "bo_hetero", noise = poly(3) },
     bo{ name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3 },
   },
+  -- Every method starts at the same poor point (paper §V-D).
+  start = { lambda = 0.05, sigma = 0.1 },
   iterations = 30,
   episodes = 3,
   steps = 200,

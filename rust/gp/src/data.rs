@@ -13,12 +13,24 @@ use crate::FeatureMap;
 /// only the mean of n_r episodes is known, give it as one row with
 /// [`Data::with_counts`]: its noise variance is then σ_ν(x)²/n_r, so σ_ν is
 /// always the standard deviation of a *single* episode's return.
+///
+/// **Replicates, HetGP style** ([`Data::from_replicates`]): one row per
+/// distinct point with the mean ȳ_i of its c_i returns, plus their
+/// within-point sum of squares S_i = Σ_j (y_ij − ȳ_i)². The likelihood then
+/// factorises exactly into the GP likelihood of the means (noise
+/// σ_ν(x_i)²/c_i) and S_i ~ σ_ν(x_i)²·χ²(c_i − 1) (Binois, Gramacy and
+/// Ludkovski 2018, eq. 7): the noise model sees c_i − 1 degrees of freedom
+/// per point that the means cannot absorb, at the cost of an n × n rather
+/// than a Σc_i × Σc_i factorisation.
 #[derive(Clone, Debug)]
 pub struct Data {
     pub(crate) x: Vec<f64>,
     pub(crate) dim: usize,
     pub(crate) y: Vec<f64>,
     pub(crate) counts: Vec<f64>,
+    /// Within-point sums of squares S_i of the replicates (None: only the
+    /// means are known).
+    pub(crate) ss: Option<Vec<f64>>,
     /// Custom features, row-major n × m.
     pub(crate) phi: Option<(usize, Vec<f64>)>,
 }
@@ -70,8 +82,44 @@ impl Data {
             dim,
             y,
             counts: vec![1.0; n],
+            ss: None,
             phi: None,
         })
+    }
+
+    /// One row per point from its replicate returns `reps[i]` (≥ 1 each):
+    /// the mean, the count and the within-point sum of squares, so the fit
+    /// learns σ_ν from the spread between replicates as well as from the
+    /// means (see the type's doc).
+    pub fn from_replicates(x: Vec<Vec<f64>>, reps: &[Vec<f64>]) -> Result<Data> {
+        if reps.len() != x.len() {
+            return Err(Error::Dimension {
+                what: "replicate groups (one per point)".into(),
+                expected: x.len(),
+                got: reps.len(),
+            });
+        }
+        let mut means = Vec::with_capacity(reps.len());
+        let mut counts = Vec::with_capacity(reps.len());
+        let mut ss = Vec::with_capacity(reps.len());
+        for (i, r) in reps.iter().enumerate() {
+            if r.is_empty() {
+                return Err(Error::InvalidData(format!("point {i} has no returns")));
+            }
+            if let Some(j) = r.iter().position(|v| !v.is_finite()) {
+                return Err(Error::InvalidData(format!(
+                    "return {j} of point {i} = {} is not finite",
+                    r[j]
+                )));
+            }
+            let m = r.iter().sum::<f64>() / r.len() as f64;
+            means.push(m);
+            counts.push(r.len());
+            ss.push(r.iter().map(|v| (v - m) * (v - m)).sum::<f64>());
+        }
+        let mut data = Data::new(x, means)?.with_counts(counts)?;
+        data.ss = Some(ss);
+        Ok(data)
     }
 
     /// Declares y_i to be the mean of `counts[i]` ≥ 1 episodes.
@@ -143,6 +191,16 @@ impl Data {
     /// Replicate counts (1 unless set).
     pub fn counts(&self) -> &[f64] {
         &self.counts
+    }
+    /// Within-point sums of squares, when built from replicates.
+    pub fn sum_squares(&self) -> Option<&[f64]> {
+        self.ss.as_deref()
+    }
+    /// The same data with the within-point spread dropped: the GP then
+    /// sees only the means (with their counts), as ML on means does.
+    pub fn means_only(mut self) -> Data {
+        self.ss = None;
+        self
     }
     /// Points as owned rows.
     pub fn points(&self) -> Vec<Vec<f64>> {

@@ -1,10 +1,14 @@
 //! Feature maps φ of the noise model σ_ν(x) = z·exp(βᵀφ(x)) + ζ (paper
 //! eq. (noise-model), §IV-B and the robot experiment of §V-E).
 //!
-//! * [`PolyFeatures`]: all products of Legendre polynomials of total degree
-//!   1..=d of the inputs scaled to [−1, 1] — the same span as the monomials
-//!   of the paper's polynomial map, far better conditioned at degree 10. The
-//!   constant term is left out: it would duplicate ln z.
+//! * [`PolyFeatures`]: Legendre polynomials of the inputs scaled to [−1, 1],
+//!   in one of two bases ([`PolyBasis`]). *Additive*: P_1..P_deg of each
+//!   input on its own, d·deg features — the paper's degree-10 polynomial is
+//!   1-D, and this is its d-dimensional form that a handful of points can
+//!   still fit. *Total degree*: all products of total degree 1..=deg, the
+//!   span of the monomials of that degree (C(d+deg, d) − 1 features: 65 at
+//!   d = 2, deg = 10), far better conditioned than monomials. The constant
+//!   term is left out either way: it would duplicate ln z.
 //! * [`KernelFeatures`]: φ_j(x) = k_q(u(x), c_j), k_q an SE or RQ kernel of
 //!   unit amplitude on the scaled input u(x); centres fixed or learnt.
 //! * [`Features::Custom`]: any [`crate::FeatureMap`] (a Lua function in
@@ -109,10 +113,20 @@ impl InputBox {
     }
 }
 
-/// Polynomial features of total degree 1..=`degree` (Legendre basis).
+/// Which products of per-input Legendre polynomials a [`PolyFeatures`] map holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PolyBasis {
+    /// P_1(u_k)..P_deg(u_k) of each input k alone: d·deg features.
+    Additive,
+    /// Every product P_{e_1}(u_1)…P_{e_d}(u_d) with 1 ≤ Σe ≤ deg.
+    TotalDegree,
+}
+
+/// Polynomial features in the Legendre basis, additive or of total degree.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PolyFeatures {
     degree: usize,
+    basis: PolyBasis,
     scaling: InputBox,
     /// Multi-indices of the products P_{e_1}(u_1)…P_{e_d}(u_d).
     exponents: Vec<Vec<usize>>,
@@ -157,6 +171,16 @@ fn legendre(u: f64, deg: usize, out: &mut [f64]) {
 impl PolyFeatures {
     /// Polynomial features of total degree `degree` ≥ 1 on inputs scaled by `scaling`.
     pub fn new(degree: usize, scaling: InputBox) -> Result<PolyFeatures> {
+        PolyFeatures::with_basis(degree, PolyBasis::TotalDegree, scaling)
+    }
+
+    /// Additive polynomial features: degree 1..=`degree` of each input alone.
+    pub fn additive(degree: usize, scaling: InputBox) -> Result<PolyFeatures> {
+        PolyFeatures::with_basis(degree, PolyBasis::Additive, scaling)
+    }
+
+    /// Polynomial features of `degree` ≥ 1 in the given basis.
+    pub fn with_basis(degree: usize, basis: PolyBasis, scaling: InputBox) -> Result<PolyFeatures> {
         if degree == 0 || degree > 30 {
             return Err(Error::InvalidParameter {
                 name: "polynomial degree".into(),
@@ -164,16 +188,51 @@ impl PolyFeatures {
                 why: "must be in 1..=30".into(),
             });
         }
-        let exponents = multi_indices(scaling.dim(), degree);
+        let d = scaling.dim();
+        let exponents = match basis {
+            PolyBasis::TotalDegree => multi_indices(d, degree),
+            // Ordered by degree, then input, like the total-degree basis.
+            PolyBasis::Additive => (1..=degree)
+                .flat_map(|e| {
+                    (0..d).map(move |k| {
+                        let mut v = vec![0; d];
+                        v[k] = e;
+                        v
+                    })
+                })
+                .collect(),
+        };
         Ok(PolyFeatures {
             degree,
+            basis,
             scaling,
             exponents,
         })
     }
-    /// Total degree.
+
+    /// Number of features of `basis` at `degree` in `dim` inputs (without
+    /// building the map), for messages that say what would fit.
+    pub fn count(basis: PolyBasis, dim: usize, degree: usize) -> usize {
+        match basis {
+            PolyBasis::Additive => dim * degree,
+            PolyBasis::TotalDegree => {
+                // C(dim + degree, dim) − 1
+                let mut c: u128 = 1;
+                for i in 1..=dim as u128 {
+                    c = c * (degree as u128 + i) / i;
+                }
+                usize::try_from(c - 1).unwrap_or(usize::MAX)
+            }
+        }
+    }
+
+    /// The degree (per input for the additive basis, total otherwise).
     pub fn degree(&self) -> usize {
         self.degree
+    }
+    /// The basis.
+    pub fn basis(&self) -> PolyBasis {
+        self.basis
     }
     /// The scaling box.
     pub fn scaling(&self) -> &InputBox {

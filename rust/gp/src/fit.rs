@@ -43,27 +43,154 @@ pub(crate) fn factor_with_jitter(k: &[f64], n: usize, l: &mut Vec<f64>) -> Resul
     }
 }
 
-/// Gaussian prior N(mean, sd²) per entry of the parameter vector.
+/// Gaussian prior N(mean, sd²) per entry of the parameter vector, except
+/// for an optional group (the β's) that shares one scale.
 #[derive(Clone, Debug)]
 pub(crate) struct PriorVec {
     pub mean: Vec<f64>,
     pub sd: Vec<f64>,
+    pub group: Option<SharedScale>,
+}
+
+/// β_k | τ² ~ N(0, τ²), τ² ~ InvGamma(a, b), τ integrated out: the β's of
+/// one model share a scale, so one strong β does not license the others.
+/// The marginal is a multivariate Student-t with 2a degrees of freedom:
+/// log p(β) = −(a + m/2)·ln(1 + |β|²/(2b)) + const.
+#[derive(Clone, Debug)]
+pub(crate) struct SharedScale {
+    pub start: usize,
+    pub len: usize,
+    pub shape: f64,
+    pub scale: f64,
+}
+
+impl SharedScale {
+    fn log_density(&self, beta: &[f64], grad: Option<&mut [f64]>) -> f64 {
+        let (a, b, m) = (self.shape, self.scale, self.len as f64);
+        let r2: f64 = beta.iter().map(|v| v * v).sum();
+        let t = 1.0 + r2 / (2.0 * b);
+        // Normalising constant of the multivariate t (θ-free, kept so the
+        // log prior is a density).
+        let c =
+            ln_gamma(a + 0.5 * m) - ln_gamma(a) - 0.5 * m * (2.0 * std::f64::consts::PI * b).ln();
+        if let Some(g) = grad {
+            for (gk, v) in g.iter_mut().zip(beta) {
+                *gk += -(a + 0.5 * m) * (v / b) / t;
+            }
+        }
+        c - (a + 0.5 * m) * t.ln()
+    }
+}
+
+/// ln Γ(x) for x > 0 (Lanczos, g = 7, 9 terms; |error| < 1e-13).
+fn ln_gamma(x: f64) -> f64 {
+    const G: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = G[0];
+    let t = x + 7.5;
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
 }
 
 impl PriorVec {
-    pub fn log_density(&self, theta: &[f64], grad: Option<&mut [f64]>) -> f64 {
+    pub fn log_density(&self, theta: &[f64], mut grad: Option<&mut [f64]>) -> f64 {
         let mut lp = 0.0;
         let c = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let grouped = |i: usize| {
+            self.group
+                .as_ref()
+                .is_some_and(|g| i >= g.start && i < g.start + g.len)
+        };
         for i in 0..theta.len() {
+            if grouped(i) {
+                continue;
+            }
             let z = (theta[i] - self.mean[i]) / self.sd[i];
             lp += -0.5 * z * z - self.sd[i].ln() - c;
-        }
-        if let Some(g) = grad {
-            for i in 0..theta.len() {
+            if let Some(g) = grad.as_deref_mut() {
                 g[i] += -(theta[i] - self.mean[i]) / (self.sd[i] * self.sd[i]);
             }
         }
+        if let Some(sh) = &self.group {
+            let r = sh.start..sh.start + sh.len;
+            lp += sh.log_density(&theta[r.clone()], grad.map(|g| &mut g[r]));
+        }
         lp
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ln_gamma_matches_known_values() {
+        // Γ(1) = Γ(2) = 1, Γ(1/2) = √π, Γ(5) = 24, Γ(7.5) = 1871.25431…
+        assert!(ln_gamma(1.0).abs() < 1e-13);
+        assert!(ln_gamma(2.0).abs() < 1e-13);
+        assert!((ln_gamma(0.5) - std::f64::consts::PI.sqrt().ln()).abs() < 1e-13);
+        assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-12);
+        assert!((ln_gamma(7.5) - 1871.254_305_797_788_6f64.ln()).abs() < 1e-12);
+    }
+
+    /// The shared-scale prior integrates to one (numerically, m = 1, 2).
+    #[test]
+    fn shared_scale_prior_is_a_density() {
+        let sh = |len| SharedScale {
+            start: 0,
+            len,
+            shape: 1.5,
+            scale: 0.4,
+        };
+        let h = 0.01;
+        let one: f64 = (-4000..=4000)
+            .map(|k| (sh(1).log_density(&[k as f64 * h], None)).exp() * h)
+            .sum();
+        assert!((one - 1.0).abs() < 2e-3, "{one}");
+        let h = 0.04;
+        let mut two = 0.0;
+        for i in -500..=500 {
+            for j in -500..=500 {
+                two += sh(2).log_density(&[i as f64 * h, j as f64 * h], None).exp() * h * h;
+            }
+        }
+        assert!((two - 1.0).abs() < 1e-2, "{two}");
+    }
+
+    #[test]
+    fn shared_scale_gradient_matches_differences() {
+        let sh = SharedScale {
+            start: 0,
+            len: 3,
+            shape: 1.0,
+            scale: 0.5,
+        };
+        let b = [0.3, -1.2, 2.0];
+        let mut g = [0.0; 3];
+        sh.log_density(&b, Some(&mut g));
+        for k in 0..3 {
+            let (mut p, mut m) = (b, b);
+            p[k] += 1e-6;
+            m[k] -= 1e-6;
+            let fd = (sh.log_density(&p, None) - sh.log_density(&m, None)) / 2e-6;
+            assert!((fd - g[k]).abs() < 1e-7, "{k}: {fd} vs {}", g[k]);
+        }
     }
 }
 
@@ -89,6 +216,9 @@ pub(crate) struct Problem<'a> {
     pub x: &'a [f64],
     pub y: Vec<f64>,
     pub inv_counts: Vec<f64>,
+    /// Per point (c_i − 1, S_i): the replicates' degrees of freedom and
+    /// within-point sum of squares (standardised units), when known.
+    pub within: Option<Vec<(f64, f64)>>,
     pub kernel: Kernel,
     pub noise: NoiseKind,
     pub nk: usize,
@@ -171,6 +301,36 @@ pub(crate) fn noise_from_params(template: &NoiseModel, p: &[f64]) -> Result<Nois
 }
 
 impl<'a> Problem<'a> {
+    /// The replicates' term Σ_i log p(S_i | σ_i), S_i ~ σ_i²·χ²(c_i − 1)
+    /// up to terms free of θ: −(c_i − 1)·ln σ_i − S_i / (2σ_i²) −
+    /// (c_i − 1)/2 · ln 2π (kept so the total is the likelihood of every
+    /// replicate), with its gradient into `grad` (noise part, added).
+    fn within_term(&self, ws: &Workspace, grad: Option<&mut [f64]>) -> f64 {
+        let Some(w) = &self.within else { return 0.0 };
+        let ln2pi = (2.0 * std::f64::consts::PI).ln();
+        let mut v = 0.0;
+        for (i, &(k, ss)) in w.iter().enumerate() {
+            if k > 0.0 {
+                let s = ws.sig[i];
+                v += -k * s.ln() - 0.5 * ss / (s * s) - 0.5 * k * ln2pi;
+            }
+        }
+        if let Some(g) = grad {
+            let nn = self.nn;
+            for (i, &(k, ss)) in w.iter().enumerate() {
+                if k > 0.0 {
+                    let s = ws.sig[i];
+                    let c = -k / s + ss / (s * s * s);
+                    let row = &ws.dsig[i * nn..(i + 1) * nn];
+                    for q in 0..nn {
+                        g[q] += c * row[q];
+                    }
+                }
+            }
+        }
+        v
+    }
+
     /// Total number of parameters.
     pub fn n_params(&self) -> usize {
         self.nk + self.nn
@@ -317,11 +477,15 @@ impl<'a> Problem<'a> {
                     g[nk + q] += c * row[q];
                 }
             }
+            lml += self.within_term(ws, Some(&mut g[self.nk..]));
             if let Some(p) = &self.prior {
                 lml += p.log_density(theta, Some(g));
             }
-        } else if let Some(p) = &self.prior {
-            lml += p.log_density(theta, None);
+        } else {
+            lml += self.within_term(ws, None);
+            if let Some(p) = &self.prior {
+                lml += p.log_density(theta, None);
+            }
         }
         Ok(lml)
     }
@@ -357,6 +521,6 @@ impl<'a> Problem<'a> {
                 }
             }
         }
-        ll
+        ll + self.within_term(ws, gbuf)
     }
 }

@@ -42,6 +42,33 @@ pub struct Priors {
     pub median: Option<Hyper>,
     /// Per-parameter priors that replace the ones above, by name.
     pub by_name: Vec<ParamPrior>,
+    /// Shrinkage of β: instead of independent N(0, beta_sd²), the β's share
+    /// one scale τ² ~ InvGamma(shape, scale), integrated out (a
+    /// multivariate Student-t). With few points this keeps σ_ν near
+    /// constant unless the data say otherwise. A `beta` entry of
+    /// `by_name` replaces it.
+    pub beta_shrinkage: Option<Shrinkage>,
+}
+
+/// Hyper-prior of [`Priors::beta_shrinkage`]: τ² ~ InvGamma(shape, scale).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shrinkage {
+    /// a > 0 (the marginal of each β_k is a Student-t with 2a degrees of freedom).
+    pub shape: f64,
+    /// b > 0 (the t's scale is √(b/a)).
+    pub scale: f64,
+}
+
+impl Default for Shrinkage {
+    /// a = 1, b = 0.5: a Student-t with 2 degrees of freedom and scale 0.7
+    /// per β_k — heavy tails, so a real noise trend survives, while the
+    /// shared scale stops many weak β's from fitting noise.
+    fn default() -> Self {
+        Shrinkage {
+            shape: 1.0,
+            scale: 0.5,
+        }
+    }
 }
 
 /// A prior on every parameter called `name`, in the GP's standardised
@@ -76,6 +103,7 @@ impl Default for Priors {
             centre_sd: 0.5,
             median: None,
             by_name: Vec::new(),
+            beta_shrinkage: None,
         }
     }
 }
@@ -534,7 +562,13 @@ impl Gp {
         let lml_std = prob.eval(&theta, None, &mut ws)?;
         let jitter = ws.jitter;
         let l = std::mem::take(&mut ws.l);
-        let lml = lml_std - n as f64 * y_scale.ln();
+        // Each replicate is one observation in the data's units.
+        let n_obs = n as f64
+            + prob
+                .within
+                .as_ref()
+                .map_or(0.0, |w| w.iter().map(|p| p.0).sum());
+        let lml = lml_std - n_obs * y_scale.ln();
         let hyper = from_std(&hyper_std, y_scale);
         Ok(Gp {
             n,
@@ -794,6 +828,10 @@ fn subset(data: &Data, idx: &[usize]) -> Data {
         y.push(data.y[i]);
         counts.push(data.counts[i]);
     }
+    let ss = data
+        .ss
+        .as_ref()
+        .map(|s| idx.iter().map(|&i| s[i]).collect());
     let phi = data.phi.as_ref().map(|(m, p)| {
         let mut q = Vec::with_capacity(idx.len() * m);
         for &i in idx {
@@ -806,6 +844,7 @@ fn subset(data: &Data, idx: &[usize]) -> Data {
         dim: d,
         y,
         counts,
+        ss,
         phi,
     }
 }
@@ -857,6 +896,12 @@ fn problem<'a>(
         x: &data.x,
         y: data.y.iter().map(|y| (y - y_mean) / y_scale).collect(),
         inv_counts: data.counts.iter().map(|c| 1.0 / c).collect(),
+        within: data.ss.as_ref().map(|ss| {
+            ss.iter()
+                .zip(&data.counts)
+                .map(|(s, c)| (c - 1.0, s / (y_scale * y_scale)))
+                .collect()
+        }),
         nk: h.kernel.n_params(),
         kernel: h.kernel.clone(),
         noise,
@@ -1045,6 +1090,28 @@ fn learn(
                     }
                 }
                 let names = param_names(&med);
+                let mut group = match (&med.noise, p.beta_shrinkage) {
+                    (NoiseModel::Parametric { beta, .. }, Some(sh)) if !beta.is_empty() => {
+                        for (name, v) in
+                            [("shrinkage shape", sh.shape), ("shrinkage scale", sh.scale)]
+                        {
+                            if !(v.is_finite() && v > 0.0) {
+                                return Err(Error::InvalidParameter {
+                                    name: format!("prior {name}"),
+                                    value: v,
+                                    why: "must be finite and > 0".into(),
+                                });
+                            }
+                        }
+                        Some(fit::SharedScale {
+                            start: nk + 1,
+                            len: beta.len(),
+                            shape: sh.shape,
+                            scale: sh.scale,
+                        })
+                    }
+                    _ => None,
+                };
                 let mut mean = mean;
                 for q in &p.by_name {
                     if !(q.mean.is_finite() && q.sd.is_finite() && q.sd > 0.0) {
@@ -1067,12 +1134,15 @@ fn learn(
                             ),
                         });
                     }
+                    if q.name == "beta" {
+                        group = None;
+                    }
                     for i in hits {
                         mean[i] = q.mean;
                         sd[i] = q.sd;
                     }
                 }
-                Some(PriorVec { mean, sd })
+                Some(PriorVec { mean, sd, group })
             } else {
                 None
             };

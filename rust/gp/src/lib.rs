@@ -92,10 +92,10 @@ pub mod noise;
 
 pub use data::Data;
 pub use error::Error;
-pub use features::{FeatureKernel, Features, InputBox, KernelFeatures, PolyFeatures};
+pub use features::{FeatureKernel, Features, InputBox, KernelFeatures, PolyBasis, PolyFeatures};
 pub use gp::{
     hyper_from_params, hyper_to_params, log_marginal_likelihood, param_names, FitMethod, FitReport,
-    Gp, GpConfig, Hyper, LatentGrad, ParamPrior, Prediction, Priors, StartReport,
+    Gp, GpConfig, Hyper, LatentGrad, ParamPrior, Prediction, Priors, Shrinkage, StartReport,
 };
 pub use kernel::{Kernel, KernelKind};
 pub use noise::{NoiseModel, NoiseSpec};

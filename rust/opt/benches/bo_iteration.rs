@@ -51,7 +51,10 @@ fn bench(c: &mut Criterion) {
     g.sample_size(20);
     for n in [100usize, 500] {
         let cfg = BoConfig {
-            noise: NoiseConfig::Poly { degree: 2 },
+            noise: NoiseConfig::Poly {
+                degree: 2,
+                total: false,
+            },
             n_init: 1,
             refit: true,
             gp_restarts: 1,
@@ -79,7 +82,10 @@ fn bench(c: &mut Criterion) {
     g.sample_size(20);
     for n in [100usize, 500] {
         let cfg = BoConfig {
-            noise: NoiseConfig::Poly { degree: 2 },
+            noise: NoiseConfig::Poly {
+                degree: 2,
+                total: false,
+            },
             n_init: 1,
             refit: false,
             raw_samples: 512,

@@ -3,6 +3,14 @@
 //! expected improvement, computed stably far into the tail (Ament et al.,
 //! "Unexpected improvements to expected improvement", 2023), where plain EI
 //! underflows to 0 and has no useful gradient.
+//!
+//! Augmented EI (Huang, Allen, Notz and Zeng 2006) is the noise-aware one:
+//! EI against the *effective best* — the evaluated point maximising
+//! μ(x) − σ(x) — times 1 − σ_n(x)/√(σ(x)² + σ_n(x)²), σ_n(x) the noise of
+//! one more evaluation there. Where σ_ν makes an evaluation uninformative
+//! (σ_n ≫ σ) the factor goes to 0, so a loud region is sampled only when
+//! its mean is worth it; with σ_n → 0 it is plain EI. BO-hetero passes its
+//! learnt σ_ν(x)/√n_r; BO-homo a constant.
 
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, SQRT_2};
@@ -21,6 +29,9 @@ pub enum Acquisition {
         /// Improvement margin ξ ≥ 0 (in units of y).
         xi: f64,
     },
+    /// log of augmented EI: log EI against the effective best plus
+    /// ln(1 − σ_n/√(σ² + σ_n²)) (see the module doc).
+    AugmentedEi,
 }
 
 impl Default for Acquisition {
@@ -37,6 +48,7 @@ impl Acquisition {
     /// standard deviation `sigma`; `incumbent` is f* for EI (ignored by UCB).
     pub fn eval(&self, mu: f64, sigma: f64, incumbent: f64) -> (f64, f64, f64) {
         match *self {
+            Acquisition::AugmentedEi => Acquisition::LogEi { xi: 0.0 }.eval(mu, sigma, incumbent),
             Acquisition::Ucb { kappa } => (mu + kappa * sigma, 1.0, kappa),
             Acquisition::LogEi { xi } => {
                 let s = sigma.max(SIGMA_MIN);
@@ -52,6 +64,20 @@ impl Acquisition {
             }
         }
     }
+}
+
+/// ln(1 − σ_n/√(σ² + σ_n²)), augmented EI's noise factor, with its
+/// derivatives (∂/∂σ, ∂/∂σ_n). Floored where σ → 0 (an evaluated point
+/// under noise: no information left to gain there).
+pub fn log_noise_factor(sigma: f64, noise: f64) -> (f64, f64, f64) {
+    let s = sigma.max(SIGMA_MIN);
+    let n = noise.max(0.0);
+    let r2 = s * s + n * n;
+    let r = r2.sqrt();
+    // 1 − n/r written as s²/(r(r + n)) stays accurate when n ≪ s.
+    let p = (s * s / (r * (r + n))).max(1e-300);
+    let r3 = r2 * r;
+    (p.ln(), (n * s / r3) / p, (-s * s / r3) / p)
 }
 
 /// Standard normal density.

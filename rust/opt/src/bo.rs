@@ -5,7 +5,16 @@
 //!
 //! Sequence of asks: the start point (if any), then a shifted Halton
 //! initial design until `n_init` points are out, then one acquisition
-//! maximiser per ask. Points asked and not yet told are "pending": the next
+//! maximiser per ask. Every ask says where it came from
+//! ([`Tuner::last_source`]); the design never grows past `n_init`: an ask
+//! after it whose GP fit fails is a [`Source::Fallback`] design point and a
+//! [`TunerEvent::FitFailed`] with the reason. A noise model that no fit
+//! could learn from `n_init` points is refused when the tuner is built.
+//!
+//! Replicates: told with [`Tuner::tell_replicates`], each point keeps its
+//! n_r returns and (with [`NoiseLearning::Replicates`]) the GP learns σ_ν
+//! from their spread as well as from the means (hetbo-gp's
+//! `Data::from_replicates`), σ_ν being one episode's standard deviation. Points asked and not yet told are "pending": the next
 //! ask conditions the GP on them at their posterior mean (kriging
 //! believer), so `ask_batch(q)` gives q distinct points. Every random
 //! choice is seeded from (seed, number told, number pending), so the same
@@ -16,10 +25,21 @@ use crate::error::{OptError, Result};
 use crate::maximize::{maximize, MaximizerOptions};
 use crate::qmc::Halton;
 use crate::space::Space;
-use crate::tuner::{check_start, History, Recommendation, Tuner};
+use crate::tuner::{check_start, History, Recommendation, Source, Tuner, TunerEvent};
 use hetbo_gp::{
     Data, FeatureMap, FitMethod, Gp, GpConfig, Hyper, KernelKind, NoiseModel, NoiseSpec,
 };
+
+/// What the noise model learns from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NoiseLearning {
+    /// The means with variance σ_ν²/n_r and the within-point spread,
+    /// S_i ~ σ_ν²·χ²(n_r − 1) (HetGP-style; the default).
+    #[default]
+    Replicates,
+    /// The means alone, with variance σ_ν²/n_r (ML on means).
+    Means,
+}
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -42,6 +62,8 @@ pub struct BoOptions {
     pub noise: NoiseSpec,
     /// How hyperparameters are learnt.
     pub fit: FitMethod,
+    /// Whether the replicates' spread is learnt from.
+    pub noise_learning: NoiseLearning,
     /// Refit the hyperparameters at every ask (warm-started from the last
     /// fit); `false` keeps those of the first fit, as the paper does.
     pub refit: bool,
@@ -74,6 +96,7 @@ impl BoOptions {
             kernel: KernelKind::SeIso,
             noise,
             fit: FitMethod::MaxLikelihood,
+            noise_learning: NoiseLearning::Replicates,
             refit: false,
             prior: None,
             init: None,
@@ -116,7 +139,64 @@ impl BoOptions {
         for h in self.prior.iter().chain(&self.init) {
             h.noise.validate()?;
         }
+        if self.prior.is_none() {
+            let (need, what) = self.points_needed(space.dim());
+            if self.n_init < need {
+                return Err(bad(
+                    "init",
+                    format!(
+                        "{what}, but init = {}: the model could not be fitted after the \
+                         initial design. Raise init to {need}, or use fit = \"map\" (needs 2 \
+                         points), or fewer noise features (the additive poly(deg) has d·deg)",
+                        self.n_init
+                    ),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// Points the first fit needs, with a sentence saying why.
+    fn points_needed(&self, d: usize) -> (usize, String) {
+        let nk = match self.kernel {
+            KernelKind::SeIso => 2,
+            KernelKind::SeArd => d + 1,
+            KernelKind::RationalQuadratic => 3,
+        };
+        let (nn, m) = match &self.noise {
+            NoiseSpec::Homoscedastic => (1, 0),
+            NoiseSpec::Parametric(f) => (f.dim() + 2 + f.n_learnt(), f.dim()),
+        };
+        let features = if m > 0 {
+            format!(" ({m} noise features)")
+        } else {
+            String::new()
+        };
+        match &self.fit {
+            FitMethod::Map(_) | FitMethod::Fixed => (2, "a MAP fit needs 2 points".into()),
+            FitMethod::MaxLikelihood => (
+                nk + nn + 1,
+                format!(
+                    "an ML fit of {} parameters{features} needs {} points",
+                    nk + nn,
+                    nk + nn + 1
+                ),
+            ),
+            FitMethod::TwoStage { mean_degree } => {
+                let p = hetbo_gp::PolyFeatures::count(
+                    hetbo_gp::PolyBasis::TotalDegree,
+                    d,
+                    (*mean_degree).max(1),
+                ) + 1;
+                let need = (p + nn + 1).max(nk + 1);
+                (
+                    need,
+                    format!(
+                        "a two-stage fit of {p} mean terms and {nn} noise parameters{features} needs {need} points"
+                    ),
+                )
+            }
+        }
     }
 }
 
@@ -164,6 +244,8 @@ pub struct BoTuner {
     /// Hyperparameters no longer learnt (prior, or first fit kept).
     frozen: bool,
     name: String,
+    source: Source,
+    events: Vec<TunerEvent>,
 }
 
 impl std::fmt::Debug for BoTuner {
@@ -241,6 +323,8 @@ impl BoTuner {
             pending: Vec::new(),
             handed_out: 0,
             name,
+            source: Source::Design,
+            events: Vec::new(),
         })
     }
 
@@ -254,8 +338,14 @@ impl BoTuner {
         &self.space
     }
 
-    fn data(&self, u: &[Vec<f64>], y: &[f64]) -> Result<Data> {
-        let data = Data::new(u.to_vec(), y.to_vec())?;
+    /// The GP's data: one row per point, its returns as replicates (or
+    /// only their mean and count with [`NoiseLearning::Means`]).
+    fn data(&self, u: &[Vec<f64>], reps: &[Vec<f64>]) -> Result<Data> {
+        let data = Data::from_replicates(u.to_vec(), reps)?;
+        let data = match self.opts.noise_learning {
+            NoiseLearning::Replicates => data,
+            NoiseLearning::Means => data.means_only(),
+        };
         Ok(match &self.map {
             Some(m) => data.with_features(&UnitMap {
                 space: &self.space,
@@ -291,7 +381,7 @@ impl BoTuner {
     /// Fits the GP to the told data, learning hyperparameters unless they
     /// are fixed (prior, or kept after the first fit).
     fn fit_told(&mut self) -> Result<Gp> {
-        let data = self.data(&self.hist.u, &self.hist.y)?;
+        let data = self.data(&self.hist.u, &self.hist.reps)?;
         let fixed = if self.frozen {
             self.hyper.clone()
         } else {
@@ -320,16 +410,18 @@ impl BoTuner {
     fn bo_point(&mut self) -> Result<Vec<f64>> {
         let gp = self.fit_told()?;
         // Kriging believer: pending points observed at their posterior mean.
+        // The replicates a new evaluation will have (the told points' typical count).
+        let n_r = self.typical_count();
         let gp = if self.pending.is_empty() {
             gp
         } else {
             let mut u = self.hist.u.clone();
-            let mut y = self.hist.y.clone();
+            let mut reps = self.hist.reps.clone();
             for p in &self.pending {
                 u.push(p.clone());
-                y.push(gp.predict_latent(p)?.0);
+                reps.push(vec![gp.predict_latent(p)?.0; n_r]);
             }
-            let data = self.data(&u, &y)?;
+            let data = self.data(&u, &reps)?;
             Gp::fit(&data, &self.gp_config(Some(gp.hyper()), 0))?
         };
         let acq = self.opts.acquisition;
@@ -341,7 +433,24 @@ impl BoTuner {
                 .iter()
                 .map(|p| p.0)
                 .fold(f64::NEG_INFINITY, f64::max),
+            // The effective best: the evaluated point maximising μ − σ.
+            Acquisition::AugmentedEi => {
+                gp.predict_latent_batch(&self.hist.u)?
+                    .iter()
+                    .fold((f64::NEG_INFINITY, f64::NAN), |best, &(m, v)| {
+                        let score = m - v.max(0.0).sqrt();
+                        if score > best.0 {
+                            (score, m)
+                        } else {
+                            best
+                        }
+                    })
+                    .1
+            }
         };
+        if let Acquisition::AugmentedEi = acq {
+            return self.aei_point(&gp, incumbent, n_r);
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(mix(
             self.opts.seed,
             self.hist.len() as u64,
@@ -370,6 +479,90 @@ impl BoTuner {
         )?;
         Ok(self.space.snap_unit(&u))
     }
+
+    /// Replicates per told point (the median count; 1 before any tell).
+    fn typical_count(&self) -> usize {
+        let mut c: Vec<usize> = self.hist.reps.iter().map(Vec::len).collect();
+        c.sort_unstable();
+        c.get(c.len() / 2).copied().unwrap_or(1).max(1)
+    }
+
+    /// σ_ν at a unit-cube point, through the user's map when it is custom.
+    fn noise_at(&self, gp: &Gp, u: &[f64]) -> Result<f64> {
+        Ok(match &self.map {
+            Some(m) => gp.noise_std_with(
+                u,
+                &UnitMap {
+                    space: &self.space,
+                    map: m.as_ref(),
+                },
+            )?,
+            None => gp.noise_std(u)?,
+        })
+    }
+
+    /// Maximises log augmented EI: log EI against the effective best plus
+    /// the log noise factor with σ_n = σ_ν(u)/√n_r. ∇σ_ν by central
+    /// differences (σ_ν is cheap; d is small).
+    fn aei_point(&self, gp: &Gp, incumbent: f64, n_r: usize) -> Result<Vec<f64>> {
+        let root = (n_r as f64).sqrt();
+        let acq = Acquisition::AugmentedEi;
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(
+            self.opts.seed,
+            self.hist.len() as u64,
+            2 + self.pending.len() as u64,
+        ));
+        let (u, _) = maximize(
+            self.space.dim(),
+            &mut rng,
+            &self.opts.maximizer,
+            &self.hist.u,
+            |pts| {
+                let lat = gp.predict_latent_batch(pts)?;
+                pts.iter()
+                    .zip(lat)
+                    .map(|(p, (m, v))| {
+                        let s = v.max(0.0).sqrt();
+                        let n = self.noise_at(gp, p)? / root;
+                        Ok(acq.eval(m, s, incumbent).0 + crate::acq::log_noise_factor(s, n).0)
+                    })
+                    .collect()
+            },
+            |u, g| {
+                let p = gp.predict_with_grad(u)?;
+                let n = self.noise_at(gp, u)? / root;
+                let (v, dm, ds) = acq.eval(p.mean, p.std, incumbent);
+                let (w, dws, dwn) = crate::acq::log_noise_factor(p.std, n);
+                let h = 1e-6;
+                let mut q = u.to_vec();
+                for (k, gk) in g.iter_mut().enumerate() {
+                    let (lo, hi) = ((u[k] - h).max(0.0), (u[k] + h).min(1.0));
+                    q[k] = hi;
+                    let up = self.noise_at(gp, &q)?;
+                    q[k] = lo;
+                    let dn = (up - self.noise_at(gp, &q)?) / (hi - lo) / root;
+                    q[k] = u[k];
+                    *gk = dm * p.d_mean[k] + (ds + dws) * p.d_std[k] + dwn * dn;
+                }
+                Ok(v + w)
+            },
+        )?;
+        Ok(self.space.snap_unit(&u))
+    }
+}
+
+/// Whether a GP error means "this data cannot be fitted now" (reported,
+/// and a fallback point handed out) rather than a broken configuration or
+/// feature map (an error of the run).
+fn is_fit_failure(e: &OptError) -> bool {
+    matches!(
+        e,
+        OptError::Gp(
+            hetbo_gp::Error::TooFewPoints { .. }
+                | hetbo_gp::Error::NotPositiveDefinite { .. }
+                | hetbo_gp::Error::Optimisation(_)
+        )
+    )
 }
 
 impl Tuner for BoTuner {
@@ -377,26 +570,37 @@ impl Tuner for BoTuner {
         if let Some(x) = self.start.take() {
             self.handed_out += 1;
             self.pending.push(self.space.to_unit(&x)?);
+            self.source = Source::Start;
             return Ok(x);
         }
         // Told data that was never asked (prior data) counts towards the design.
-        let u = if self.handed_out.max(self.hist.len()) < self.opts.n_init || self.hist.len() == 0 {
-            self.design_point()
-        } else {
-            match self.bo_point() {
-                Ok(u) => u,
-                // Not enough data yet for the model's parameters: the
-                // initial design goes on until there is.
-                Err(OptError::Gp(hetbo_gp::Error::TooFewPoints { .. })) => self.design_point(),
-                Err(e) => return Err(e),
-            }
-        };
+        let (u, source) =
+            if self.handed_out.max(self.hist.len()) < self.opts.n_init || self.hist.len() == 0 {
+                (self.design_point(), Source::Design)
+            } else {
+                match self.bo_point() {
+                    Ok(u) => (u, Source::Model),
+                    Err(e) if is_fit_failure(&e) => {
+                        self.events.push(TunerEvent::FitFailed {
+                            n_told: self.hist.len(),
+                            reason: e.to_string(),
+                        });
+                        (self.design_point(), Source::Fallback)
+                    }
+                    Err(e) => return Err(e),
+                }
+            };
+        self.source = source;
         self.pending.push(u.clone());
         Ok(self.space.from_unit(&u))
     }
 
     fn tell(&mut self, x: &[f64], y: f64) -> Result<()> {
-        let u = self.hist.push(&self.space, x, y)?;
+        self.tell_replicates(x, &[y])
+    }
+
+    fn tell_replicates(&mut self, x: &[f64], ys: &[f64]) -> Result<()> {
+        let u = self.hist.push_replicates(&self.space, x, ys)?;
         if let Some(i) = self
             .pending
             .iter()
@@ -411,13 +615,21 @@ impl Tuner for BoTuner {
         &self.name
     }
 
+    fn last_source(&self) -> Source {
+        self.source
+    }
+
+    fn take_events(&mut self) -> Vec<TunerEvent> {
+        std::mem::take(&mut self.events)
+    }
+
     /// The observed point with the highest posterior latent mean (falls
     /// back to the best observed y while no GP can be fitted).
     fn best(&self) -> Option<Recommendation> {
         if self.hist.len() == 0 {
             return None;
         }
-        let gp = self.data(&self.hist.u, &self.hist.y).and_then(|data| {
+        let gp = self.data(&self.hist.u, &self.hist.reps).and_then(|data| {
             let cfg = self.gp_config(
                 self.hyper.as_ref(),
                 mix(self.opts.seed, self.hist.len() as u64, 1),
@@ -436,8 +648,11 @@ impl Tuner for BoTuner {
                 Some(Recommendation {
                     x: self.hist.x[bi].clone(),
                     value: m[bi].0,
+                    by_model: true,
                 })
             }
+            // Said in the recommendation (`by_model = false`), which the
+            // runner reports.
             Err(_) => self.hist.best_observed(),
         }
     }
@@ -451,11 +666,6 @@ impl Tuner for BoTuner {
 /// grid search's episode returns, one row per episode) on the unit cube of
 /// `space`, for [`BoOptions::prior`]. `xs` are in natural units.
 pub fn fit_prior(space: &Space, xs: &[Vec<f64>], ys: &[f64], cfg: &GpConfig) -> Result<Hyper> {
-    let u = xs
-        .iter()
-        .map(|x| space.to_unit(x))
-        .collect::<Result<Vec<_>>>()?;
-    let data = Data::new(u, ys.to_vec())?;
     if let NoiseSpec::Parametric(hetbo_gp::Features::Custom { .. }) = cfg.noise {
         return Err(OptError::InvalidConfig {
             tuner: "bo",
@@ -463,6 +673,29 @@ pub fn fit_prior(space: &Space, xs: &[Vec<f64>], ys: &[f64], cfg: &GpConfig) -> 
             reason: "fit_prior supports built-in feature maps only".into(),
         });
     }
+    if xs.len() != ys.len() {
+        return Err(OptError::DimMismatch {
+            expected: xs.len(),
+            got: ys.len(),
+        });
+    }
+    // Rows at the same point are that point's replicates: one GP row each
+    // with its spread (exactly the likelihood of every row, at the cost of
+    // the distinct points only).
+    let mut u: Vec<Vec<f64>> = Vec::new();
+    let mut reps: Vec<Vec<f64>> = Vec::new();
+    let mut at: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::new();
+    for (x, &y) in xs.iter().zip(ys) {
+        let ux = space.to_unit(x)?;
+        let key: Vec<u64> = ux.iter().map(|v| v.to_bits()).collect();
+        let i = *at.entry(key).or_insert_with(|| {
+            u.push(ux);
+            reps.push(Vec::new());
+            u.len() - 1
+        });
+        reps[i].push(y);
+    }
+    let data = Data::from_replicates(u, &reps)?;
     Ok(Gp::fit(&data, cfg)?.hyper().clone())
 }
 

@@ -13,7 +13,7 @@
 
 use crate::error::{OptError, Result};
 use crate::space::Space;
-use crate::tuner::{check_start, History, Recommendation, Tuner};
+use crate::tuner::{check_start, History, Recommendation, Source, Tuner};
 use nalgebra::{DMatrix, DVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -66,6 +66,7 @@ pub struct CmaEs {
     generation: usize,
     pending: Vec<Candidate>,
     told_in_gen: Vec<usize>,
+    source: Source,
 }
 
 /// Mirror into [0, 1]: periodic reflection, so any real maps inside.
@@ -155,6 +156,7 @@ impl CmaEs {
             generation: 0,
             pending: Vec::new(),
             told_in_gen: Vec::new(),
+            source: Source::Model,
             space,
         })
     }
@@ -236,8 +238,10 @@ impl CmaEs {
 impl Tuner for CmaEs {
     fn ask(&mut self) -> Result<Vec<f64>> {
         if let Some(x) = self.start.take() {
+            self.source = Source::Start;
             return Ok(x);
         }
+        self.source = Source::Model;
         let n = self.space.dim();
         let z = DVector::from_fn(n, |_, _| StandardNormal.sample(&mut self.rng));
         let step = &self.b * z.component_mul(&self.dvec);
@@ -271,6 +275,10 @@ impl Tuner for CmaEs {
 
     fn name(&self) -> &str {
         "cmaes"
+    }
+
+    fn last_source(&self) -> Source {
+        self.source
     }
 
     fn best(&self) -> Option<Recommendation> {

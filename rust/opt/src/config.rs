@@ -4,7 +4,7 @@
 //! onto [`TunerConfig`] directly.
 
 use crate::acq::Acquisition;
-use crate::bo::{BoOptions, BoTuner};
+use crate::bo::{BoOptions, BoTuner, NoiseLearning};
 use crate::cmaes::{CmaEs, CmaEsOptions};
 use crate::error::{OptError, Result};
 use crate::maximize::MaximizerOptions;
@@ -13,7 +13,7 @@ use crate::space::Space;
 use crate::tuner::Tuner;
 use hetbo_gp::{
     FeatureKernel, FeatureMap, Features, FitMethod, InputBox, KernelFeatures, KernelKind,
-    NoiseSpec, PolyFeatures, Priors,
+    NoiseSpec, PolyBasis, PolyFeatures, Priors, Shrinkage,
 };
 use serde::{Deserialize, Serialize};
 
@@ -126,11 +126,16 @@ pub enum NoiseConfig {
     /// Constant σ_n: BO-homo.
     #[default]
     Homo,
-    /// σ_ν = z·exp(βᵀφ) + ζ with Legendre polynomial features of total
-    /// degree `degree` (paper: 10).
+    /// σ_ν = z·exp(βᵀφ) + ζ with Legendre polynomial features of the unit
+    /// cube: additive (degree 1..=`degree` of each input alone, d·degree
+    /// features; the paper's 1-D degree-10 map in d dimensions) or, with
+    /// `total`, every product of total degree ≤ `degree`.
     Poly {
-        /// Total degree, 1..=20.
+        /// Degree, 1..=20.
         degree: usize,
+        /// The total-degree basis (C(d + degree, d) − 1 features).
+        #[serde(default)]
+        total: bool,
     },
     /// Kernel features on a regular grid of centres (`per_dim` per
     /// dimension); `alpha` given: rational quadratic, else SE.
@@ -170,13 +175,20 @@ impl NoiseConfig {
         let unit = InputBox::new(vec![0.0; d], vec![1.0; d])?;
         Ok(match self {
             NoiseConfig::Homo => NoiseSpec::Homoscedastic,
-            NoiseConfig::Poly { degree } => {
+            NoiseConfig::Poly { degree, total } => {
                 if !(1..=20).contains(degree) {
                     return Err(bad(format!(
                         "polynomial degree must be in 1..=20, got {degree}"
                     )));
                 }
-                NoiseSpec::Parametric(Features::Polynomial(PolyFeatures::new(*degree, unit)?))
+                let basis = if *total {
+                    PolyBasis::TotalDegree
+                } else {
+                    PolyBasis::Additive
+                };
+                NoiseSpec::Parametric(Features::Polynomial(PolyFeatures::with_basis(
+                    *degree, basis, unit,
+                )?))
             }
             NoiseConfig::Kernel {
                 per_dim,
@@ -217,11 +229,10 @@ impl NoiseConfig {
 }
 
 /// How BO learns GP hyperparameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum FitConfig {
     /// Maximum marginal likelihood (the paper's).
-    #[default]
     Ml,
     /// The paper's two-stage regression (§IV-B).
     TwoStage {
@@ -238,10 +249,52 @@ pub enum FitConfig {
         #[serde(default = "default_beta_sd")]
         beta_sd: f64,
         /// Per-parameter priors replacing those two, as
-        /// (name, mean, sd) — see [`hetbo_gp::ParamPrior`].
+        /// (name, mean, sd) — see [`hetbo_gp::ParamPrior`]. Without a
+        /// `lengthscale` entry the lengthscales get
+        /// [`default_lengthscale_prior`].
         #[serde(default)]
         by_name: Vec<(String, f64, f64)>,
+        /// The β's share one scale (a shrinkage prior, see
+        /// [`hetbo_gp::Priors::beta_shrinkage`]); default true.
+        #[serde(default = "yes")]
+        shrinkage: bool,
     },
+}
+
+impl Default for FitConfig {
+    /// MAP with the default priors: the same kernel priors for BO-homo and
+    /// BO-hetero, and shrinkage on β, so a fit works from 2 points on.
+    fn default() -> Self {
+        FitConfig::Map {
+            log_sd: default_log_sd(),
+            beta_sd: default_beta_sd(),
+            by_name: Vec::new(),
+            shrinkage: true,
+        }
+    }
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// The lengthscale prior of BO on the unit cube, (mean, sd) of ln ℓ:
+/// BoTorch's long-standing Gamma(3, 6) prior (mean 0.5, mode 1/3), matched
+/// in log space (E ln ℓ = ψ(3) − ln 6, Var ln ℓ = ψ′(3)), the same for
+/// BO-homo and BO-hetero. For the low-dimensional boxes of controller
+/// tuning it keeps ℓ near the scale of the box: BoTorch's newer
+/// dimension-scaled prior (median ≈ 4–6 for d ≤ 2) lets a 5-point fit
+/// explain every bump as noise. `d` is taken for a future scaling with
+/// dimension and is unused below d = 6.
+pub fn default_lengthscale_prior(d: usize) -> (f64, f64) {
+    const MEAN_LN: f64 = 0.922_784_335_098_467_1 - 1.791_759_469_228_055; // ψ(3) − ln 6
+    const SD_LN: f64 = 0.628_437_798_710_601_5; // √ψ′(3) = √(π²/6 − 5/4)
+    let shift = if d > 5 {
+        0.5 * (d as f64 / 5.0).ln()
+    } else {
+        0.0
+    };
+    (MEAN_LN + shift, SD_LN)
 }
 
 fn default_mean_degree() -> usize {
@@ -252,6 +305,17 @@ fn default_log_sd() -> f64 {
 }
 fn default_beta_sd() -> f64 {
     2.0
+}
+
+/// What BO's noise model learns from (see [`NoiseLearning`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum NoiseLearningConfig {
+    /// Means and the within-point spread of the replicates.
+    #[default]
+    Replicates,
+    /// Means only.
+    Means,
 }
 
 /// Settings of BO as written in a script.
@@ -279,8 +343,13 @@ pub struct BoConfig {
     /// Hyperparameter learning (default ML-II).
     #[serde(default)]
     pub fit: FitConfig,
-    /// Refit at every ask instead of keeping the first fit (default false).
+    /// Whether the noise model learns from the replicates' spread
+    /// (default) or from the means only.
     #[serde(default)]
+    pub noise_learning: NoiseLearningConfig,
+    /// Refit at every ask, warm-started from the last fit (default true);
+    /// false keeps the first fit, as the paper does.
+    #[serde(default = "yes")]
     pub refit: bool,
     /// GP optimiser restarts (default 4).
     #[serde(default = "default_gp_restarts")]
@@ -320,7 +389,8 @@ impl Default for BoConfig {
             kernel: KernelChoice::default(),
             noise: NoiseConfig::default(),
             fit: FitConfig::default(),
-            refit: false,
+            noise_learning: NoiseLearningConfig::default(),
+            refit: true,
             gp_restarts: default_gp_restarts(),
             max_fit_points: 0,
             raw_samples: default_raw_samples(),
@@ -351,6 +421,7 @@ impl BoConfig {
                 log_sd,
                 beta_sd,
                 by_name,
+                shrinkage,
             } => {
                 for (field, v) in [("log_sd", log_sd), ("beta_sd", beta_sd)] {
                     if !(v.is_finite() && *v > 0.0) {
@@ -361,22 +432,36 @@ impl BoConfig {
                         });
                     }
                 }
+                let mut by_name: Vec<hetbo_gp::ParamPrior> = by_name
+                    .iter()
+                    .map(|(name, mean, sd)| hetbo_gp::ParamPrior {
+                        name: name.clone(),
+                        mean: *mean,
+                        sd: *sd,
+                    })
+                    .collect();
+                if !by_name.iter().any(|p| p.name == "lengthscale") {
+                    let (mean, sd) = default_lengthscale_prior(space.dim());
+                    by_name.push(hetbo_gp::ParamPrior {
+                        name: "lengthscale".into(),
+                        mean,
+                        sd,
+                    });
+                }
                 FitMethod::Map(Priors {
                     log_sd: *log_sd,
                     beta_sd: *beta_sd,
-                    by_name: by_name
-                        .iter()
-                        .map(|(name, mean, sd)| hetbo_gp::ParamPrior {
-                            name: name.clone(),
-                            mean: *mean,
-                            sd: *sd,
-                        })
-                        .collect(),
+                    by_name,
+                    beta_shrinkage: shrinkage.then(Shrinkage::default),
                     ..Priors::default()
                 })
             }
         };
         o.refit = self.refit;
+        o.noise_learning = match self.noise_learning {
+            NoiseLearningConfig::Replicates => NoiseLearning::Replicates,
+            NoiseLearningConfig::Means => NoiseLearning::Means,
+        };
         o.gp_restarts = self.gp_restarts;
         o.max_fit_points = self.max_fit_points;
         if self.acq_restarts == 0 {

@@ -58,6 +58,9 @@ pub enum OptError {
     /// An observation is NaN or infinite.
     #[error("observation y = {0} is not finite")]
     NonFiniteY(f64),
+    /// A point was told with no returns.
+    #[error("a point was told with no returns (need at least one episode)")]
+    NoReplicates,
     /// The grid has been fully enumerated.
     #[error("grid search exhausted: all {0} points have been asked")]
     Exhausted(usize),

@@ -138,14 +138,14 @@ pub mod space;
 pub mod tuner;
 
 pub use acq::Acquisition;
-pub use bo::{fit_prior, BoOptions, BoTuner};
+pub use bo::{fit_prior, BoOptions, BoTuner, NoiseLearning};
 pub use cmaes::{CmaEs, CmaEsOptions};
 pub use config::{
-    BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice, NoiseConfig, RandomConfig,
-    TunerConfig,
+    default_lengthscale_prior, BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice,
+    NoiseConfig, NoiseLearningConfig, RandomConfig, TunerConfig,
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
 pub use simple::{GridSearch, RandomSearch};
 pub use space::{DimSpec, Scale, Space};
-pub use tuner::{Recommendation, Tuner};
+pub use tuner::{Recommendation, Source, Tuner, TunerEvent};

@@ -2,7 +2,7 @@
 
 use crate::error::{OptError, Result};
 use crate::space::Space;
-use crate::tuner::{check_start, History, Recommendation, Tuner};
+use crate::tuner::{check_start, History, Recommendation, Source, Tuner};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -14,6 +14,7 @@ pub struct RandomSearch {
     rng: ChaCha8Rng,
     start: Option<Vec<f64>>,
     hist: History,
+    source: Source,
 }
 
 impl RandomSearch {
@@ -25,6 +26,7 @@ impl RandomSearch {
             rng: ChaCha8Rng::seed_from_u64(seed),
             start,
             hist: History::default(),
+            source: Source::Design,
         })
     }
 }
@@ -32,8 +34,10 @@ impl RandomSearch {
 impl Tuner for RandomSearch {
     fn ask(&mut self) -> Result<Vec<f64>> {
         if let Some(x) = self.start.take() {
+            self.source = Source::Start;
             return Ok(x);
         }
+        self.source = Source::Design;
         let u: Vec<f64> = (0..self.space.dim())
             .map(|_| self.rng.random::<f64>())
             .collect();
@@ -44,6 +48,9 @@ impl Tuner for RandomSearch {
     }
     fn name(&self) -> &str {
         "random"
+    }
+    fn last_source(&self) -> Source {
+        self.source
     }
     fn best(&self) -> Option<Recommendation> {
         self.hist.best_observed()
@@ -67,6 +74,7 @@ pub struct GridSearch {
     total: usize,
     start: Option<Vec<f64>>,
     hist: History,
+    source: Source,
 }
 
 impl GridSearch {
@@ -125,6 +133,7 @@ impl GridSearch {
             total,
             start,
             hist: History::default(),
+            source: Source::Design,
         })
     }
 
@@ -147,8 +156,10 @@ impl GridSearch {
 impl Tuner for GridSearch {
     fn ask(&mut self) -> Result<Vec<f64>> {
         if let Some(x) = self.start.take() {
+            self.source = Source::Start;
             return Ok(x);
         }
+        self.source = Source::Design;
         if self.next >= self.total {
             return Err(OptError::Exhausted(self.total));
         }
@@ -166,6 +177,9 @@ impl Tuner for GridSearch {
     }
     fn name(&self) -> &str {
         "grid"
+    }
+    fn last_source(&self) -> Source {
+        self.source
     }
     fn best(&self) -> Option<Recommendation> {
         self.hist.best_observed()

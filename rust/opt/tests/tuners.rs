@@ -35,7 +35,13 @@ fn small_bo(noise: NoiseConfig, seed: u64) -> TunerConfig {
 fn configs() -> Vec<TunerConfig> {
     vec![
         small_bo(NoiseConfig::Homo, 3),
-        small_bo(NoiseConfig::Poly { degree: 2 }, 4),
+        small_bo(
+            NoiseConfig::Poly {
+                degree: 2,
+                total: false,
+            },
+            4,
+        ),
         TunerConfig::Cmaes(CmaEsConfig {
             seed: 5,
             start: Some(vec![0.1, 0.05]),
@@ -291,7 +297,13 @@ fn bo_finds_the_optimum_of_smooth_functions() {
         (-(x[0] - 0.65f64).powi(2) / 0.02).exp() + 0.6 * (-(x[0] - 0.2f64).powi(2) / 0.01).exp()
     };
     let s1 = Space::new(vec![DimSpec::linear("x", 0.0, 1.0)]).unwrap();
-    for noise in [NoiseConfig::Homo, NoiseConfig::Poly { degree: 2 }] {
+    for noise in [
+        NoiseConfig::Homo,
+        NoiseConfig::Poly {
+            degree: 2,
+            total: false,
+        },
+    ] {
         let cfg = BoConfig {
             seed: 1,
             noise: noise.clone(),
@@ -377,9 +389,12 @@ fn invalid_configs_and_inputs_are_errors() {
             .unwrap()
             .contains("xi")
     );
-    assert!(bad_bo(|c| c.noise = NoiseConfig::Poly { degree: 0 })
-        .unwrap()
-        .contains("degree"));
+    assert!(bad_bo(|c| c.noise = NoiseConfig::Poly {
+        degree: 0,
+        total: false
+    })
+    .unwrap()
+    .contains("degree"));
     assert!(bad_bo(|c| c.noise = NoiseConfig::Custom { dim: 3 })
         .unwrap()
         .contains("feature map"));
@@ -447,7 +462,10 @@ fn hyperparameters_fixed_after_first_fit_or_refit_or_prior() {
             n_init: 4,
             raw_samples: 128,
             refit,
-            noise: NoiseConfig::Poly { degree: 2 },
+            noise: NoiseConfig::Poly {
+                degree: 2,
+                total: false,
+            },
             ..BoConfig::default()
         };
         let mut opts = cfg.options(&space).unwrap();
@@ -490,9 +508,25 @@ fn configs_deserialise_and_reject_unknown_keys() {
     .unwrap();
     match &c {
         TunerConfig::Bo(b) => {
-            assert_eq!(b.noise, NoiseConfig::Poly { degree: 10 });
+            assert_eq!(
+                b.noise,
+                NoiseConfig::Poly {
+                    degree: 10,
+                    total: false
+                }
+            );
             assert_eq!(b.n_init, 5);
-            assert!(!b.refit);
+            // Refit every iteration, by MAP, learning from replicates.
+            assert!(b.refit);
+            assert_eq!(b.fit, hetbo_opt::FitConfig::default());
+            assert!(matches!(
+                b.fit,
+                hetbo_opt::FitConfig::Map {
+                    shrinkage: true,
+                    ..
+                }
+            ));
+            assert_eq!(b.noise_learning, hetbo_opt::NoiseLearningConfig::Replicates);
         }
         other => panic!("{other:?}"),
     }
@@ -530,7 +564,13 @@ fn configs_deserialise_and_reject_unknown_keys() {
 /// goes on until the model is identifiable) or a clear error.
 #[test]
 fn bo_bad_observations_are_errors_or_handled() {
-    for noise in [NoiseConfig::Homo, NoiseConfig::Poly { degree: 2 }] {
+    for noise in [
+        NoiseConfig::Homo,
+        NoiseConfig::Poly {
+            degree: 2,
+            total: false,
+        },
+    ] {
         let mut t = small_bo(noise.clone(), 9).build(space2()).unwrap();
         let x = t.ask().unwrap();
         for y in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
@@ -559,7 +599,10 @@ fn bo_bad_observations_are_errors_or_handled() {
     // BO keeps to the initial design instead of failing.
     let cfg = TunerConfig::Bo(BoConfig {
         seed: 1,
-        noise: NoiseConfig::Poly { degree: 4 },
+        noise: NoiseConfig::Poly {
+            degree: 4,
+            total: false,
+        },
         n_init: 2,
         raw_samples: 64,
         ..BoConfig::default()

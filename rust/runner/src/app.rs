@@ -13,7 +13,7 @@ use hetbo_mppi::Cost;
 use hetbo_script::spec::{CmaesSpec, ExperimentSpec, Method, NoiseSpec, TunerSpec};
 use std::path::{Path, PathBuf};
 
-struct ScriptHost(hetbo_script::Experiment);
+pub(crate) struct ScriptHost(pub(crate) hetbo_script::Experiment);
 
 impl TaskHost for ScriptHost {
     fn spec(&self) -> &ExperimentSpec {
@@ -66,6 +66,9 @@ pub struct RunOptions {
     pub listen: Vec<String>,
     /// Grid points per dimension (`hetbo grid`).
     pub grid_points: Option<usize>,
+    /// Fresh episodes per re-evaluation of each recommendation at the
+    /// checkpoints (`--reevaluate N`; 0: none).
+    pub reevaluate: usize,
 }
 
 /// What a finished run reports.
@@ -124,7 +127,10 @@ pub fn resolve_methods(
                         ..
                     }) => {
                         let mut b = b.clone();
-                        b.noise = NoiseSpec::Poly { degree: 10 };
+                        b.noise = NoiseSpec::Poly {
+                            degree: 3,
+                            total: false,
+                        };
                         TunerSpec::Bo(b)
                     }
                     _ => {
@@ -209,7 +215,7 @@ fn civil(secs: u64) -> String {
     )
 }
 
-fn link_config(o: &RunOptions) -> Result<LinkConfig> {
+pub(crate) fn link_config(o: &RunOptions) -> Result<LinkConfig> {
     let cfg =
         LinkConfig::load(o.pubsub.as_deref()).map_err(|e| RunnerError::Config(e.to_string()))?;
     if o.listen.is_empty() {
@@ -256,7 +262,7 @@ fn run_spec(
         .iter()
         .find_map(|m| match &m.tuner {
             TunerSpec::Bo(b) => match &b.noise {
-                NoiseSpec::Poly { degree } => Some(*degree),
+                NoiseSpec::Poly { degree, .. } => Some(*degree),
                 _ => None,
             },
             _ => None,
@@ -279,6 +285,12 @@ fn run_spec(
         kind: kind.into(),
         noise_degree,
         grid_points: o.grid_points,
+        reevaluate: if kind == "grid" { 0 } else { o.reevaluate },
+        checkpoints: if kind == "grid" || o.reevaluate == 0 {
+            Vec::new()
+        } else {
+            crate::journal::checkpoints_for(iterations)
+        },
     })
 }
 

@@ -14,7 +14,10 @@ use std::path::Path;
 fn noise_config(n: &NoiseSpec, where_: &str) -> Result<NoiseConfig, String> {
     Ok(match n {
         NoiseSpec::Homo => NoiseConfig::Homo,
-        NoiseSpec::Poly { degree } => NoiseConfig::Poly { degree: *degree },
+        NoiseSpec::Poly { degree, total } => NoiseConfig::Poly {
+            degree: *degree,
+            total: *total,
+        },
         NoiseSpec::KernelFeatures {
             kernel,
             centres,
@@ -184,6 +187,7 @@ pub fn bo_config(
     c.acquisition = match b.acquisition {
         spec::Acquisition::Ucb { kappa } => Acquisition::Ucb { kappa },
         spec::Acquisition::Ei { xi } => Acquisition::LogEi { xi },
+        spec::Acquisition::Aei => Acquisition::AugmentedEi,
     };
     c.kernel = match b.kernel {
         KernelKind::Se => KernelChoice::Se,
@@ -201,7 +205,12 @@ pub fn bo_config(
             log_sd: 1.5,
             beta_sd: 2.0,
             by_name: map_priors(&b.priors, where_)?,
+            shrinkage: true,
         },
+    };
+    c.noise_learning = match b.noise_learning {
+        spec::NoiseLearning::Replicates => hetbo_opt::NoiseLearningConfig::Replicates,
+        spec::NoiseLearning::Means => hetbo_opt::NoiseLearningConfig::Means,
     };
     c.noise = match &b.noise {
         NoiseSpec::Prior { features, .. } => match features.as_ref() {

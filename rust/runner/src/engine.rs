@@ -14,20 +14,48 @@
 
 use crate::error::{Result, RunnerError};
 use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec};
-use crate::seeds::{episode_seed, tuner_seed};
+use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
 use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::mpsc;
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 
+/// A proposed point and where it came from (`start`, `design`, `model`,
+/// `fallback`: hetbo-opt's [`hetbo_opt::Source`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Proposal {
+    /// The point, in the search space's own units.
+    pub x: Vec<f64>,
+    /// Its source.
+    pub source: String,
+}
+
+/// A tuner's recommendation as the runner re-evaluates it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recommended {
+    /// The point.
+    pub x: Vec<f64>,
+    /// How it was chosen: `posterior-mean` or `best-observed`.
+    pub how: String,
+}
+
 /// An ask/tell optimiser as the runner sees it (implemented over
 /// `hetbo-opt`'s tuners, and by simple test tuners).
 pub trait Proposer {
-    /// Proposes `q` points in the search space's own units.
-    fn ask(&mut self, q: usize) -> std::result::Result<Vec<Vec<f64>>, String>;
-    /// Reports the observed y (mean episode return) of each point.
-    fn tell(&mut self, xs: &[Vec<f64>], ys: &[f64]) -> std::result::Result<(), String>;
+    /// Proposes `q` points.
+    fn ask(&mut self, q: usize) -> std::result::Result<Vec<Proposal>, String>;
+    /// Reports the episode returns of each point (n_r each; y is their mean).
+    fn tell(&mut self, xs: &[Vec<f64>], returns: &[Vec<f64>]) -> std::result::Result<(), String>;
+    /// Why the model could not be fitted, for each fit that failed since
+    /// the last call (each made a `fallback` ask).
+    fn fit_failures(&mut self) -> Vec<String> {
+        Vec::new()
+    }
+    /// The point the tuner would deploy now, `None` before the first tell.
+    fn recommend(&self) -> Option<Recommended> {
+        None
+    }
 }
 
 /// Builds the tuner of one (method, seed). Called on the coordinating
@@ -108,6 +136,32 @@ pub enum Event<'a> {
         /// Best y so far of this (method, seed).
         best_y: f64,
     },
+    /// A tuner's model could not be fitted; its ask was a fallback point.
+    FitFailed {
+        /// Method.
+        method: &'a str,
+        /// Seed index.
+        seed: usize,
+        /// Iteration of the ask.
+        iter: usize,
+        /// The fit's error.
+        reason: &'a str,
+    },
+    /// A recommendation's re-evaluation finished.
+    Reevaluated {
+        /// Method.
+        method: &'a str,
+        /// Seed index.
+        seed: usize,
+        /// Iterations done when it was recommended.
+        checkpoint: usize,
+        /// The recommendation.
+        x: &'a [f64],
+        /// Mean of its fresh episodes.
+        mean: f64,
+        /// How it was chosen (`posterior-mean`, `best-observed`).
+        how: &'a str,
+    },
     /// A worker died; its episode goes back in the queue.
     WorkerLost {
         /// Worker index.
@@ -146,6 +200,8 @@ pub struct EpisodeKey {
     pub point: usize,
     /// Repetition.
     pub rep: usize,
+    /// Re-evaluation at this checkpoint (None: an episode of the run).
+    pub reeval: Option<usize>,
 }
 
 impl EpisodeKey {
@@ -157,17 +213,25 @@ impl EpisodeKey {
             iter: r.iter,
             point: r.point,
             rep: r.rep,
+            reeval: r.reeval,
         }
     }
 }
 
 impl std::fmt::Display for EpisodeKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{} seed {} iteration {} point {} episode {}",
-            self.method, self.seed, self.iter, self.point, self.rep
-        )
+        match self.reeval {
+            Some(c) => write!(
+                f,
+                "{} seed {} re-evaluation after iteration {} episode {}",
+                self.method, self.seed, c, self.rep
+            ),
+            None => write!(
+                f,
+                "{} seed {} iteration {} point {} episode {}",
+                self.method, self.seed, self.iter, self.point, self.rep
+            ),
+        }
     }
 }
 
@@ -180,10 +244,11 @@ pub fn points_at(spec: &RunSpec, iter: usize) -> usize {
     }
 }
 
-/// Episodes in the whole run.
+/// Episodes in the whole run, re-evaluations included.
 pub fn total_episodes(spec: &RunSpec) -> usize {
     let per_run: usize = (0..spec.iterations).map(|i| points_at(spec, i)).sum();
-    spec.methods.len() * spec.seeds * per_run * spec.episodes
+    let reeval = spec.checkpoints.len() * spec.reevaluate;
+    spec.methods.len() * spec.seeds * (per_run * spec.episodes + reeval)
 }
 
 #[derive(Debug, Clone)]
@@ -192,6 +257,7 @@ struct Job {
     key: EpisodeKey,
     x: Vec<f64>,
     seed: u64,
+    source: String,
 }
 
 enum Msg {
@@ -241,6 +307,14 @@ struct Batch {
     iter: usize,
     xs: Vec<Vec<f64>>,
     slots: Vec<Vec<Option<EpisodeRecord>>>,
+    missing: usize,
+}
+
+/// Re-evaluation episodes of one recommendation still out.
+struct Reeval {
+    x: Vec<f64>,
+    how: String,
+    returns: Vec<f64>,
     missing: usize,
 }
 
@@ -300,13 +374,14 @@ pub fn execute(
     let mut runs = Vec::new();
     for m in &spec.methods {
         for s in 0..spec.seeds {
-            let tuner = tuners
-                .make(m, tuner_seed(spec.seed, m, s))
-                .map_err(|reason| RunnerError::Tuner {
-                    method: m.clone(),
-                    seed: s,
-                    reason,
-                })?;
+            let tuner =
+                tuners
+                    .make(m, tuner_seed(spec.seed, s))
+                    .map_err(|reason| RunnerError::Tuner {
+                        method: m.clone(),
+                        seed: s,
+                        reason,
+                    })?;
             runs.push(RunState {
                 method: m.clone(),
                 seed: s,
@@ -426,32 +501,35 @@ fn coordinate(
     let mut all = Vec::new();
     let (mut ran, mut lost, mut alive) = (0usize, 0usize, n_workers);
     let mut in_flight = 0usize;
+    let mut reevals: HashMap<(usize, usize), Reeval> = HashMap::new();
     loop {
         for (ri, r) in runs.iter_mut().enumerate() {
             while r.batch.is_none() && r.next_iter < spec.iterations {
                 let iter = r.next_iter;
                 let q = points_at(spec, iter);
                 // The tuner hands out the start point first (hetbo-opt's contract).
-                let xs = r.tuner.ask(q).map_err(|reason| RunnerError::Tuner {
+                let props = r.tuner.ask(q).map_err(|reason| RunnerError::Tuner {
                     method: r.method.clone(),
                     seed: r.seed,
                     reason,
                 })?;
-                if xs.len() != q || xs.iter().any(|x| x.len() != spec.dims.len()) {
+                if props.len() != q || props.iter().any(|p| p.x.len() != spec.dims.len()) {
                     return Err(RunnerError::Tuner {
                         method: r.method.clone(),
                         seed: r.seed,
                         reason: format!(
                             "asked for {q} points of dimension {}, got {:?}",
                             spec.dims.len(),
-                            xs
+                            props
                         ),
                     });
                 }
+                let failures = r.tuner.fit_failures();
+                let sources: Vec<String> = props.iter().map(|p| p.source.clone()).collect();
                 let mut b = Batch {
                     iter,
                     slots: vec![vec![None; spec.episodes]; q],
-                    xs,
+                    xs: props.into_iter().map(|p| p.x).collect(),
                     missing: 0,
                 };
                 for (p, x) in b.xs.iter().enumerate() {
@@ -462,6 +540,7 @@ fn coordinate(
                             iter,
                             point: p,
                             rep,
+                            reeval: None,
                         };
                         if let Some(rec) = known.remove(&key) {
                             if rec.x.len() != x.len()
@@ -478,21 +557,51 @@ fn coordinate(
                             });
                             b.slots[p][rep] = Some(rec);
                         } else {
-                            let seed = episode_seed(spec.seed, &r.method, r.seed, iter, p, rep);
+                            let seed = episode_seed(spec.seed, r.seed, iter, p, rep);
                             queue.push(Job {
                                 run: ri,
                                 key,
                                 x: x.clone(),
                                 seed,
+                                source: sources[p].clone(),
                             });
                             in_flight += 1;
                             b.missing += 1;
                         }
                     }
                 }
+                for reason in &failures {
+                    // Journalled once: a resumed run replays the same failure
+                    // for a batch whose episodes are all known.
+                    if b.missing > 0 {
+                        journal.append(&Entry::FitFailed {
+                            method: r.method.clone(),
+                            seed: r.seed,
+                            iter,
+                            reason: reason.clone(),
+                        })?;
+                    }
+                    obs.event(&Event::FitFailed {
+                        method: &r.method,
+                        seed: r.seed,
+                        iter,
+                        reason,
+                    });
+                }
                 r.batch = Some(b);
                 if r.batch.as_ref().is_some_and(|b| b.missing == 0) {
                     complete(spec, r, &mut all, obs)?;
+                    schedule_reeval(
+                        spec,
+                        ri,
+                        r,
+                        known,
+                        queue,
+                        &mut reevals,
+                        &mut in_flight,
+                        &mut all,
+                        obs,
+                    )?;
                 }
             }
         }
@@ -523,6 +632,8 @@ fn coordinate(
                     wall_s: wall,
                     plant: plants[w].clone(),
                     worker: w,
+                    source: job.source,
+                    reeval: job.key.reeval,
                 };
                 journal.append(&Entry::Episode(rec.clone()))?;
                 obs.event(&Event::Episode {
@@ -530,11 +641,26 @@ fn coordinate(
                     reused: false,
                 });
                 let r = &mut runs[job.run];
+                if let Some(c) = job.key.reeval {
+                    reeval_done(r, job.run, c, rec, &mut reevals, &mut all, obs);
+                    continue;
+                }
                 let Some(b) = r.batch.as_mut() else { continue };
                 b.slots[job.key.point][job.key.rep] = Some(rec);
                 b.missing -= 1;
                 if b.missing == 0 {
                     complete(spec, r, &mut all, obs)?;
+                    schedule_reeval(
+                        spec,
+                        job.run,
+                        r,
+                        known,
+                        queue,
+                        &mut reevals,
+                        &mut in_flight,
+                        &mut all,
+                        obs,
+                    )?;
                 }
             }
             Err(EpisodeError::Lost(reason)) => {
@@ -589,12 +715,14 @@ fn complete(
         return Ok(());
     };
     let mut ys = Vec::with_capacity(b.xs.len());
+    let mut returns = Vec::with_capacity(b.xs.len());
     for point in &b.slots {
         let rets: Vec<f64> = point.iter().flatten().map(|e| e.ret).collect();
         ys.push(rets.iter().sum::<f64>() / rets.len().max(1) as f64);
+        returns.push(rets);
     }
     r.tuner
-        .tell(&b.xs, &ys)
+        .tell(&b.xs, &returns)
         .map_err(|reason| RunnerError::Tuner {
             method: r.method.clone(),
             seed: r.seed,
@@ -619,6 +747,118 @@ fn complete(
     Ok(())
 }
 
+/// After an iteration: at a checkpoint, queue the re-evaluation of the
+/// tuner's recommendation on fresh episodes (seeds disjoint from the run's,
+/// the same for every method), reusing journalled ones.
+#[allow(clippy::too_many_arguments)]
+fn schedule_reeval(
+    spec: &RunSpec,
+    ri: usize,
+    r: &mut RunState,
+    known: &mut HashMap<EpisodeKey, EpisodeRecord>,
+    queue: &Queue,
+    reevals: &mut HashMap<(usize, usize), Reeval>,
+    in_flight: &mut usize,
+    all: &mut Vec<EpisodeRecord>,
+    obs: &mut dyn Observer,
+) -> Result<()> {
+    let c = r.next_iter;
+    if spec.reevaluate == 0 || !spec.checkpoints.contains(&c) {
+        return Ok(());
+    }
+    let rec = r.tuner.recommend().ok_or_else(|| RunnerError::Tuner {
+        method: r.method.clone(),
+        seed: r.seed,
+        reason: format!("no recommendation after {c} iterations"),
+    })?;
+    let mut pending = Reeval {
+        x: rec.x.clone(),
+        how: rec.how.clone(),
+        returns: vec![f64::NAN; spec.reevaluate],
+        missing: 0,
+    };
+    let mut done = Vec::new();
+    for rep in 0..spec.reevaluate {
+        let key = EpisodeKey {
+            method: r.method.clone(),
+            seed: r.seed,
+            iter: c,
+            point: 0,
+            rep,
+            reeval: Some(c),
+        };
+        if let Some(e) = known.remove(&key) {
+            if e.x.len() != rec.x.len()
+                || e.x
+                    .iter()
+                    .zip(&rec.x)
+                    .any(|(a, b)| a.to_bits() != b.to_bits())
+            {
+                return Err(RunnerError::Replay(format!(
+                    "{key}: the journal re-evaluates x = {:?} but the rebuilt tuner recommends {:?}; the experiment or hetbo changed since the run started",
+                    e.x, rec.x
+                )));
+            }
+            obs.event(&Event::Episode {
+                rec: &e,
+                reused: true,
+            });
+            pending.returns[rep] = e.ret;
+            done.push(e);
+        } else {
+            queue.push(Job {
+                run: ri,
+                key,
+                x: rec.x.clone(),
+                seed: reeval_seed(spec.seed, r.seed, c, rep),
+                source: rec.how.clone(),
+            });
+            *in_flight += 1;
+            pending.missing += 1;
+        }
+    }
+    all.extend(done);
+    if pending.missing == 0 {
+        finish_reeval(r, c, &pending, obs);
+    } else {
+        reevals.insert((ri, c), pending);
+    }
+    Ok(())
+}
+
+/// One re-evaluation episode came back.
+fn reeval_done(
+    r: &RunState,
+    ri: usize,
+    c: usize,
+    rec: EpisodeRecord,
+    reevals: &mut HashMap<(usize, usize), Reeval>,
+    all: &mut Vec<EpisodeRecord>,
+    obs: &mut dyn Observer,
+) {
+    if let Some(p) = reevals.get_mut(&(ri, c)) {
+        p.returns[rec.rep] = rec.ret;
+        p.missing -= 1;
+        if p.missing == 0 {
+            finish_reeval(r, c, p, obs);
+            reevals.remove(&(ri, c));
+        }
+    }
+    all.push(rec);
+}
+
+fn finish_reeval(r: &RunState, c: usize, p: &Reeval, obs: &mut dyn Observer) {
+    let mean = p.returns.iter().sum::<f64>() / p.returns.len().max(1) as f64;
+    obs.event(&Event::Reevaluated {
+        method: &r.method,
+        seed: r.seed,
+        checkpoint: c,
+        x: &p.x,
+        mean,
+        how: &p.how,
+    });
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -629,19 +869,37 @@ mod tests {
     struct Toy {
         state: f64,
         start: Option<Vec<f64>>,
+        best: Option<Vec<f64>>,
     }
     impl Proposer for Toy {
-        fn ask(&mut self, q: usize) -> std::result::Result<Vec<Vec<f64>>, String> {
+        fn ask(&mut self, q: usize) -> std::result::Result<Vec<Proposal>, String> {
             if let Some(s) = self.start.take() {
-                return Ok(vec![s]);
+                return Ok(vec![Proposal {
+                    x: s,
+                    source: "start".into(),
+                }]);
             }
             Ok((0..q)
-                .map(|i| vec![(self.state + 0.618 * (i as f64 + 1.0)).fract()])
+                .map(|i| Proposal {
+                    x: vec![(self.state + 0.618 * (i as f64 + 1.0)).fract()],
+                    source: "model".into(),
+                })
                 .collect())
         }
-        fn tell(&mut self, _xs: &[Vec<f64>], ys: &[f64]) -> std::result::Result<(), String> {
-            self.state = (self.state + ys.iter().sum::<f64>().abs() * 1e-3 + 0.37).fract();
+        fn tell(&mut self, xs: &[Vec<f64>], rets: &[Vec<f64>]) -> std::result::Result<(), String> {
+            let ys: f64 = rets
+                .iter()
+                .map(|r| r.iter().sum::<f64>() / r.len() as f64)
+                .sum();
+            self.state = (self.state + ys.abs() * 1e-3 + 0.37).fract();
+            self.best = xs.last().cloned();
             Ok(())
+        }
+        fn recommend(&self) -> Option<Recommended> {
+            self.best.clone().map(|x| Recommended {
+                x,
+                how: "best-observed".into(),
+            })
         }
     }
     struct ToyTuners;
@@ -650,6 +908,7 @@ mod tests {
             Ok(Box::new(Toy {
                 state: (seed % 1000) as f64 / 1000.0,
                 start: Some(vec![0.9]),
+                best: None,
             }))
         }
     }
@@ -716,6 +975,8 @@ mod tests {
             kind: "run".into(),
             noise_degree: 4,
             grid_points: None,
+            reevaluate: 2,
+            checkpoints: vec![2, 4],
         }
     }
 
@@ -769,14 +1030,36 @@ mod tests {
         let one = run(d1.path(), 1, None, vec![]).unwrap();
         let three = run(d3.path(), 3, None, vec![]).unwrap();
         assert_eq!(one.episodes.len(), total_episodes(&spec()));
-        assert_eq!(total_episodes(&spec()), 2 * 2 * (1 + 3 * 2) * 3);
+        assert_eq!(total_episodes(&spec()), 2 * 2 * ((1 + 3 * 2) * 3 + 2 * 2));
         assert_eq!(strip(&one.episodes), strip(&three.episodes));
         // Start point first, for every method and seed.
         assert!(one
             .episodes
             .iter()
             .filter(|e| e.iter == 0)
-            .all(|e| e.x == vec![0.9]));
+            .all(|e| e.x == vec![0.9] && e.source == "start"));
+        // Methods of one seed see the same episode seeds (common random numbers).
+        for e in one.episodes.iter().filter(|e| e.method == "a") {
+            let twin = one
+                .episodes
+                .iter()
+                .find(|o| {
+                    o.method == "b"
+                        && (o.seed, o.iter, o.point, o.rep, o.reeval)
+                            == (e.seed, e.iter, e.point, e.rep, e.reeval)
+                })
+                .expect("same episode in method b");
+            assert_eq!(twin.episode_seed, e.episode_seed);
+        }
+        // Re-evaluations at checkpoints 2 and 4, on seeds disjoint from the run's.
+        let re: Vec<&EpisodeRecord> = one.episodes.iter().filter(|e| e.reeval.is_some()).collect();
+        assert_eq!(re.len(), 2 * 2 * 2 * 2);
+        assert!(re.iter().all(|e| e.source == "best-observed"));
+        assert!(re.iter().all(|r| one
+            .episodes
+            .iter()
+            .filter(|e| e.reeval.is_none())
+            .all(|e| e.episode_seed != r.episode_seed)));
         let j = journal::read(&d3.path().join("journal.jsonl")).unwrap();
         assert!(j.done);
         assert_eq!(j.episodes.len(), one.episodes.len());

@@ -10,7 +10,9 @@ use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// Journal format version.
-pub const JOURNAL_VERSION: u32 = 1;
+/// 2: episode seeds no longer depend on the method (common random
+/// numbers), proposals carry their source, re-evaluation episodes.
+pub const JOURNAL_VERSION: u32 = 2;
 
 /// One dimension of the search space, as recorded in the header.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -63,6 +65,25 @@ pub struct RunSpec {
     /// Grid points per dimension (`hetbo grid --points`).
     #[serde(default)]
     pub grid_points: Option<usize>,
+    /// Fresh episodes each recommendation is re-evaluated on at every
+    /// checkpoint (`--reevaluate N`; 0: none).
+    #[serde(default)]
+    pub reevaluate: usize,
+    /// Iterations (completed, 1-based) after which the recommendation is
+    /// re-evaluated.
+    #[serde(default)]
+    pub checkpoints: Vec<usize>,
+}
+
+/// The checkpoints of a run of `iterations`: 5, 10, 20 and the last.
+pub fn checkpoints_for(iterations: usize) -> Vec<usize> {
+    let mut c: Vec<usize> = [5, 10, 20, iterations]
+        .into_iter()
+        .filter(|&k| k >= 1 && k <= iterations)
+        .collect();
+    c.sort_unstable();
+    c.dedup();
+    c
 }
 
 fn default_degree() -> usize {
@@ -97,6 +118,15 @@ pub struct EpisodeRecord {
     pub plant: String,
     /// Worker index.
     pub worker: usize,
+    /// Where x came from: `start`, `design`, `model` or `fallback` (the
+    /// tuner's [`hetbo_opt::Source`]); for a re-evaluation, how the
+    /// recommendation was chosen: `posterior-mean` or `best-observed`.
+    #[serde(default)]
+    pub source: String,
+    /// For a re-evaluation episode: the checkpoint (iterations done) whose
+    /// recommendation it evaluates; `iter` is then the checkpoint too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reeval: Option<usize>,
 }
 
 /// A line of the journal.
@@ -122,6 +152,17 @@ pub enum Entry {
         reason: String,
         /// The episode it was running, if any.
         episode: Option<String>,
+    },
+    /// A tuner's model could not be fitted; the ask was a fallback point.
+    FitFailed {
+        /// Method.
+        method: String,
+        /// Seed index.
+        seed: usize,
+        /// Iteration whose ask it was.
+        iter: usize,
+        /// The fit's error.
+        reason: String,
     },
     /// A session (the first run or a resume) started.
     Session {
@@ -209,6 +250,8 @@ pub struct JournalData {
     pub episodes: Vec<EpisodeRecord>,
     /// Worker losses.
     pub lost: Vec<Entry>,
+    /// Fit failures.
+    pub fit_failures: Vec<Entry>,
     /// Whether the run completed.
     pub done: bool,
     /// Byte length of the well-formed prefix (a torn last line excluded).
@@ -224,6 +267,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
     let mut r = BufReader::new(f);
     let mut spec = None;
     let (mut episodes, mut lost, mut done) = (Vec::new(), Vec::new(), false);
+    let mut fit_failures = Vec::new();
     let (mut valid_len, mut torn) = (0u64, false);
     let mut buf = String::new();
     let mut line_no = 0;
@@ -261,6 +305,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
             _ if spec.is_none() => return Err(bad("the first line must be the header".into())),
             Entry::Episode(rec) => episodes.push(rec),
             l @ Entry::WorkerLost { .. } => lost.push(l),
+            f @ Entry::FitFailed { .. } => fit_failures.push(f),
             Entry::Session { .. } => {}
             Entry::Done { .. } => done = true,
         }
@@ -275,6 +320,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         spec,
         episodes,
         lost,
+        fit_failures,
         done,
         valid_len,
         torn,
@@ -316,6 +362,8 @@ mod tests {
             kind: "run".into(),
             noise_degree: 4,
             grid_points: None,
+            reevaluate: 0,
+            checkpoints: Vec::new(),
         }
     }
 
@@ -333,6 +381,8 @@ mod tests {
             wall_s: 0.1,
             plant: "pendulum/a".into(),
             worker: 0,
+            source: "design".into(),
+            reeval: None,
         }
     }
 

@@ -5,7 +5,8 @@
 //! ([`crate::robot`]).
 
 use crate::engine::{
-    EpisodeError, EpisodeOutcome, EpisodeWorker, Proposer, TunerFactory, WorkerFactory,
+    EpisodeError, EpisodeOutcome, EpisodeWorker, Proposal, Proposer, Recommended, TunerFactory,
+    WorkerFactory,
 };
 use crate::journal::DimSpec as JDim;
 use hetbo_link::{
@@ -72,18 +73,46 @@ pub fn opt_space(spec: &ExperimentSpec) -> Result<hetbo_opt::Space, String> {
 pub struct OptProposer(pub Box<dyn Tuner>);
 
 impl Proposer for OptProposer {
-    fn ask(&mut self, q: usize) -> Result<Vec<Vec<f64>>, String> {
-        if q == 1 {
-            self.0.ask().map(|x| vec![x]).map_err(|e| e.to_string())
-        } else {
-            self.0.ask_batch(q).map_err(|e| e.to_string())
-        }
+    fn ask(&mut self, q: usize) -> Result<Vec<Proposal>, String> {
+        // One ask at a time, so each point keeps its own source (BO's
+        // batch is q asks with the earlier ones pending).
+        (0..q)
+            .map(|_| {
+                let x = self.0.ask().map_err(|e| e.to_string())?;
+                Ok(Proposal {
+                    x,
+                    source: self.0.last_source().as_str().to_string(),
+                })
+            })
+            .collect()
     }
-    fn tell(&mut self, xs: &[Vec<f64>], ys: &[f64]) -> Result<(), String> {
-        for (x, &y) in xs.iter().zip(ys) {
-            self.0.tell(x, y).map_err(|e| e.to_string())?;
+    fn tell(&mut self, xs: &[Vec<f64>], returns: &[Vec<f64>]) -> Result<(), String> {
+        for (x, r) in xs.iter().zip(returns) {
+            self.0.tell_replicates(x, r).map_err(|e| e.to_string())?;
         }
         Ok(())
+    }
+    fn fit_failures(&mut self) -> Vec<String> {
+        self.0
+            .take_events()
+            .into_iter()
+            .map(|e| match e {
+                hetbo_opt::TunerEvent::FitFailed { n_told, reason } => {
+                    format!("GP fit on {n_told} points failed: {reason}")
+                }
+            })
+            .collect()
+    }
+    fn recommend(&self) -> Option<Recommended> {
+        self.0.best().map(|r| Recommended {
+            x: r.x,
+            how: if r.by_model {
+                "posterior-mean"
+            } else {
+                "best-observed"
+            }
+            .into(),
+        })
     }
 }
 
@@ -150,6 +179,24 @@ impl TunerFactory for SpecTuners<'_> {
         };
         Ok(Box::new(OptProposer(t)))
     }
+}
+
+/// Builds every method's tuner of a loaded experiment as a run would (with
+/// seed index 0's seed), so that a configuration no run could use — a
+/// noise model that cannot be fitted on the initial design, a bad prior
+/// data file — fails at load (`hetbo check`) rather than mid-run.
+pub fn check_tuners(exp: &hetbo_script::Experiment) -> Result<(), String> {
+    let tuners = SpecTuners {
+        spec: &exp.spec,
+        grid_points: None,
+        experiment: Some(exp),
+    };
+    for m in &exp.spec.methods {
+        tuners
+            .make(&m.name, crate::seeds::tuner_seed(exp.spec.seed, 0))
+            .map_err(|e| format!("method `{}`: {e}", m.name))?;
+    }
+    Ok(())
 }
 
 /// Where the workers' plants are.

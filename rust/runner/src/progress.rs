@@ -160,6 +160,36 @@ impl Observer for Progress {
                     Mode::Quiet => {}
                 }
             }
+            Event::FitFailed {
+                method,
+                seed,
+                iter,
+                reason,
+            } => {
+                let msg = format!(
+                    "warning: {method} seed {seed} iteration {}: {reason}; this ask is a design point (source `fallback`)",
+                    iter + 1
+                );
+                match self.mode {
+                    Mode::Json => self.json(serde_json::json!({"event": "fit_failed", "method": method, "seed": seed, "iter": iter, "reason": reason})),
+                    Mode::Quiet => {}
+                    _ => self.line(&msg),
+                }
+            }
+            Event::Reevaluated {
+                method,
+                seed,
+                checkpoint,
+                x,
+                mean,
+                how,
+            } => match self.mode {
+                Mode::Json => self.json(serde_json::json!({"event": "reevaluated", "method": method, "seed": seed, "checkpoint": checkpoint, "x": x, "mean": mean, "how": how})),
+                Mode::Plain => eprintln!(
+                    "{method} seed {seed} after {checkpoint} iterations: recommendation {x:?} ({how}) re-evaluated at {mean:.3}"
+                ),
+                _ => {}
+            },
             Event::WorkerLost {
                 worker,
                 plant,

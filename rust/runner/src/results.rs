@@ -28,12 +28,15 @@ pub struct Observation {
     pub std: f64,
     /// The returns g_j in repetition order.
     pub returns: Vec<f64>,
+    /// Where x came from (`start`, `design`, `model`, `fallback`).
+    pub source: String,
 }
 
-/// Groups episodes into observations, in (method order, seed, iter, point) order.
+/// Groups the run's episodes (not the re-evaluations) into observations,
+/// in (method order, seed, iter, point) order.
 pub fn observations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<Observation> {
     let mut groups: BTreeMap<(usize, usize, usize, usize), Vec<&EpisodeRecord>> = BTreeMap::new();
-    for e in eps {
+    for e in eps.iter().filter(|e| e.reeval.is_none()) {
         let m = spec
             .methods
             .iter()
@@ -58,9 +61,90 @@ pub fn observations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<Observation> {
             y,
             std,
             returns,
+            source: g[0].source.clone(),
         });
     }
     out
+}
+
+/// A recommendation's re-evaluation: one (method, seed, checkpoint).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Reevaluation {
+    /// Seed index.
+    pub seed: usize,
+    /// Iterations done when it was recommended.
+    pub checkpoint: usize,
+    /// The recommendation.
+    pub x: Vec<f64>,
+    /// `posterior-mean` or `best-observed`.
+    pub how: String,
+    /// Mean of the fresh episodes.
+    pub mean: f64,
+    /// Fresh episodes.
+    pub n: usize,
+}
+
+/// The complete re-evaluations, in (method order, seed, checkpoint) order.
+pub fn reevaluations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<(String, Reevaluation)> {
+    let mut groups: BTreeMap<(usize, usize, usize), Vec<&EpisodeRecord>> = BTreeMap::new();
+    for e in eps {
+        if let Some(c) = e.reeval {
+            let m = spec
+                .methods
+                .iter()
+                .position(|m| *m == e.method)
+                .unwrap_or(usize::MAX);
+            groups.entry((m, e.seed, c)).or_default().push(e);
+        }
+    }
+    groups
+        .into_iter()
+        .filter(|(_, g)| g.len() == spec.reevaluate)
+        .map(|((_, seed, checkpoint), g)| {
+            let rets: Vec<f64> = g.iter().map(|e| e.ret).collect();
+            (
+                g[0].method.clone(),
+                Reevaluation {
+                    seed,
+                    checkpoint,
+                    x: g[0].x.clone(),
+                    how: g[0].source.clone(),
+                    mean: mean_std(&rets).0,
+                    n: rets.len(),
+                },
+            )
+        })
+        .collect()
+}
+
+/// Episodes spent by one (method, seed) in its first `iters` iterations.
+pub fn episodes_spent(spec: &RunSpec, iters: usize) -> usize {
+    (0..iters.min(spec.iterations))
+        .map(|i| crate::engine::points_at(spec, i))
+        .sum::<usize>()
+        * spec.episodes
+}
+
+/// One method's re-evaluated score at one checkpoint, over seeds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CheckpointScore {
+    /// Iterations done.
+    pub checkpoint: usize,
+    /// Episodes each seed had spent by then.
+    pub episodes_spent: usize,
+    /// Seeds re-evaluated.
+    pub seeds: usize,
+    /// Mean over seeds of the re-evaluated mean return.
+    pub mean: f64,
+    /// Its standard error (std over seeds / √seeds).
+    pub se: f64,
+    /// Each seed's re-evaluated mean, by seed index.
+    pub per_seed: Vec<f64>,
+    /// Mean over seeds of the best observed y by then (biased upwards by
+    /// noise; beside the re-evaluation for comparison).
+    pub best_observed: f64,
+    /// Seeds whose recommendation came from the model's posterior mean.
+    pub by_model: usize,
 }
 
 /// Mean and sample standard deviation (n − 1; 0 when n < 2).
@@ -129,6 +213,12 @@ pub struct MethodSummary {
     pub curve_mean: Vec<f64>,
     /// Standard deviation over seeds per iteration.
     pub curve_std: Vec<f64>,
+    /// Observations by source (`start`, `design`, `model`, `fallback`).
+    pub sources: BTreeMap<String, usize>,
+    /// Asks whose model fit failed (the `fallback` observations).
+    pub fit_failures: usize,
+    /// Re-evaluated recommendations per checkpoint (`--reevaluate`).
+    pub reevaluated: Vec<CheckpointScore>,
 }
 
 /// `summary.json`. Contains no wall times, so a resumed run's summary is
@@ -153,6 +243,8 @@ pub struct Summary {
     pub episodes: usize,
     /// Whether every planned episode is present.
     pub complete: bool,
+    /// Fresh episodes per re-evaluation (0: none).
+    pub reevaluate: usize,
     /// Per method.
     pub methods: Vec<MethodSummary>,
     /// Best observation overall: method, seed, x, y.
@@ -177,6 +269,7 @@ pub struct BestOverall {
 /// Builds the summary.
 pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
     let obs = observations(spec, eps);
+    let re = reevaluations(spec, eps);
     let mut methods = Vec::new();
     let mut best: Option<BestOverall> = None;
     for m in &spec.methods {
@@ -217,6 +310,38 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
             curve_mean.push(mu);
             curve_std.push(sd);
         }
+        let mut sources = BTreeMap::new();
+        for o in obs.iter().filter(|o| o.method == *m) {
+            *sources.entry(o.source.clone()).or_insert(0) += 1;
+        }
+        let fit_failures = sources.get("fallback").copied().unwrap_or(0);
+        let mut reevaluated = Vec::new();
+        for &c in &spec.checkpoints {
+            let mine: Vec<&Reevaluation> = re
+                .iter()
+                .filter(|(rm, r)| rm == m && r.checkpoint == c)
+                .map(|(_, r)| r)
+                .collect();
+            if mine.is_empty() {
+                continue;
+            }
+            let per_seed: Vec<f64> = mine.iter().map(|r| r.mean).collect();
+            let (mean, sd) = mean_std(&per_seed);
+            let bests: Vec<f64> = mine
+                .iter()
+                .filter_map(|r| curves.get(r.seed).and_then(|cv| cv.get(c - 1)).copied())
+                .collect();
+            reevaluated.push(CheckpointScore {
+                checkpoint: c,
+                episodes_spent: episodes_spent(spec, c),
+                seeds: mine.len(),
+                mean,
+                se: sd / (mine.len() as f64).sqrt(),
+                per_seed,
+                best_observed: mean_std(&bests).0,
+                by_model: mine.iter().filter(|r| r.how == "posterior-mean").count(),
+            });
+        }
         methods.push(MethodSummary {
             method: m.clone(),
             seeds,
@@ -224,6 +349,9 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
             std_best_y,
             curve_mean,
             curve_std,
+            sources,
+            fit_failures,
+            reevaluated,
         });
     }
     Summary {
@@ -236,6 +364,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         batch: spec.batch,
         episodes: eps.len(),
         complete: eps.len() == crate::engine::total_episodes(spec),
+        reevaluate: spec.reevaluate,
         methods,
         best,
     }
@@ -247,19 +376,51 @@ fn f(x: f64) -> String {
     format!("{x:?}")
 }
 
-/// `observations.csv`: method, seed, iter, point, the x columns, y, std, n.
+/// `observations.csv`: method, seed, iter, point, the x columns, y, std,
+/// n, source.
 pub fn observations_csv(spec: &RunSpec, obs: &[Observation]) -> String {
     let mut s = String::from("method,seed,iter,point");
     for d in &spec.dims {
         let _ = write!(s, ",{}", d.name);
     }
-    s.push_str(",y,std,n\n");
+    s.push_str(",y,std,n,source\n");
     for o in obs {
         let _ = write!(s, "{},{},{},{}", o.method, o.seed, o.iter, o.point);
         for x in &o.x {
             let _ = write!(s, ",{}", f(*x));
         }
-        let _ = writeln!(s, ",{},{},{}", f(o.y), f(o.std), o.returns.len());
+        let _ = writeln!(
+            s,
+            ",{},{},{},{}",
+            f(o.y),
+            f(o.std),
+            o.returns.len(),
+            o.source
+        );
+    }
+    s
+}
+
+/// `reevaluations.csv`: method, seed, checkpoint, episodes spent, the x
+/// columns, how it was chosen, n, the re-evaluated mean.
+pub fn reevaluations_csv(spec: &RunSpec, eps: &[EpisodeRecord]) -> String {
+    let mut s = String::from("method,seed,checkpoint,episodes_spent");
+    for d in &spec.dims {
+        let _ = write!(s, ",{}", d.name);
+    }
+    s.push_str(",how,n,mean\n");
+    for (m, r) in reevaluations(spec, eps) {
+        let _ = write!(
+            s,
+            "{m},{},{},{}",
+            r.seed,
+            r.checkpoint,
+            episodes_spent(spec, r.checkpoint)
+        );
+        for x in &r.x {
+            let _ = write!(s, ",{}", f(*x));
+        }
+        let _ = writeln!(s, ",{},{},{}", r.how, r.n, f(r.mean));
     }
     s
 }
@@ -317,6 +478,12 @@ pub fn write_all(dir: &Path, spec: &RunSpec, eps: &[EpisodeRecord]) -> Result<Su
         &dir.join("observations.csv"),
         observations_csv(spec, &obs).as_bytes(),
     )?;
+    if spec.reevaluate > 0 {
+        write_atomic(
+            &dir.join("reevaluations.csv"),
+            reevaluations_csv(spec, eps).as_bytes(),
+        )?;
+    }
     let sum = summary(spec, eps);
     let json = serde_json::to_string_pretty(&sum)
         .map_err(|e| RunnerError::Config(format!("cannot encode summary: {e}")))?;
@@ -362,6 +529,8 @@ mod tests {
             kind: "run".into(),
             noise_degree: 4,
             grid_points: None,
+            reevaluate: 0,
+            checkpoints: Vec::new(),
         }
     }
 
@@ -379,6 +548,8 @@ mod tests {
             wall_s: 0.0,
             plant: String::new(),
             worker: 0,
+            source: "design".into(),
+            reeval: None,
         }
     }
 

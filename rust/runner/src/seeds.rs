@@ -26,32 +26,36 @@ fn chain(parts: &[u64]) -> u64 {
         .fold(0x6865_7462_6f00_0000u64, |h, &p| mix(h ^ mix(p)))
 }
 
-/// Seed of a tuner: (experiment seed, method, seed index).
-pub fn tuner_seed(exp_seed: u64, method: &str, seed_idx: usize) -> u64 {
-    chain(&[
-        exp_seed,
-        fnv1a(method.as_bytes()),
-        seed_idx as u64,
-        0x7475_6e65,
-    ])
+/// Seed of a tuner: (experiment seed, seed index). Not the method: every
+/// method of one seed draws the same initial design, so methods are
+/// compared on common random numbers.
+pub fn tuner_seed(exp_seed: u64, seed_idx: usize) -> u64 {
+    chain(&[exp_seed, seed_idx as u64, 0x7475_6e65])
 }
 
-/// Seed of one episode: (experiment seed, method, seed index, iteration,
-/// batch point, repetition). It seeds the plant's reset and the controller.
-pub fn episode_seed(
-    exp_seed: u64,
-    method: &str,
-    seed_idx: usize,
-    iter: usize,
-    point: usize,
-    rep: usize,
-) -> u64 {
+/// Seed of one episode: (experiment seed, seed index, iteration, batch
+/// point, repetition), never the method, so the methods of one seed see
+/// the same episode seeds (common random numbers: a paired comparison).
+/// It seeds the plant's reset and the controller.
+pub fn episode_seed(exp_seed: u64, seed_idx: usize, iter: usize, point: usize, rep: usize) -> u64 {
     chain(&[
         exp_seed,
-        fnv1a(method.as_bytes()),
         seed_idx as u64,
         iter as u64,
         point as u64,
+        rep as u64,
+    ])
+}
+
+/// Seed of re-evaluation episode `rep` of a seed's recommendation after
+/// iteration `checkpoint` (1-based count of iterations done). Tagged, so
+/// disjoint from every run episode's seed, and the same for every method.
+pub fn reeval_seed(exp_seed: u64, seed_idx: usize, checkpoint: usize, rep: usize) -> u64 {
+    chain(&[
+        exp_seed,
+        seed_idx as u64,
+        0x7265_6576_616c,
+        checkpoint as u64,
         rep as u64,
     ])
 }
@@ -76,13 +80,29 @@ mod tests {
 
     #[test]
     fn episode_seeds_differ_per_coordinate() {
-        let base = episode_seed(1, "hetero", 0, 0, 0, 0);
-        assert_ne!(base, episode_seed(2, "hetero", 0, 0, 0, 0));
-        assert_ne!(base, episode_seed(1, "homo", 0, 0, 0, 0));
-        assert_ne!(base, episode_seed(1, "hetero", 1, 0, 0, 0));
-        assert_ne!(base, episode_seed(1, "hetero", 0, 1, 0, 0));
-        assert_ne!(base, episode_seed(1, "hetero", 0, 0, 1, 0));
-        assert_ne!(base, episode_seed(1, "hetero", 0, 0, 0, 1));
-        assert_eq!(base, episode_seed(1, "hetero", 0, 0, 0, 0));
+        let base = episode_seed(1, 0, 0, 0, 0);
+        assert_ne!(base, episode_seed(2, 0, 0, 0, 0));
+        assert_ne!(base, episode_seed(1, 1, 0, 0, 0));
+        assert_ne!(base, episode_seed(1, 0, 1, 0, 0));
+        assert_ne!(base, episode_seed(1, 0, 0, 1, 0));
+        assert_ne!(base, episode_seed(1, 0, 0, 0, 1));
+        assert_eq!(base, episode_seed(1, 0, 0, 0, 0));
+    }
+
+    #[test]
+    fn reevaluation_seeds_are_disjoint_from_run_seeds() {
+        let run: std::collections::HashSet<u64> = (0..4)
+            .flat_map(|s| {
+                (0..30).flat_map(move |i| (0..5).map(move |r| episode_seed(1, s, i, 0, r)))
+            })
+            .collect();
+        for s in 0..4 {
+            for c in [5, 10, 20, 30] {
+                for r in 0..30 {
+                    assert!(!run.contains(&reeval_seed(1, s, c, r)));
+                }
+            }
+        }
+        assert_ne!(reeval_seed(1, 0, 5, 0), reeval_seed(1, 0, 10, 0));
     }
 }

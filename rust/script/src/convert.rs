@@ -367,6 +367,7 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
             "noise",
             "fit",
             "priors",
+            "noise_learning",
             "refit",
             "init",
             "kernel",
@@ -379,7 +380,8 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
         "robot" => &["name", "period", "endpoints", "timeout", "options"],
         "ucb" => &["kappa"],
         "ei" => &["xi"],
-        "poly" => &["degree"],
+        "aei" => &[],
+        "poly" => &["degree", "basis"],
         "builtin" => &["model", "options"],
         "prior" => &["path", "options"],
         "lognormal" | "normal" => &["mu", "sigma"],
@@ -1038,9 +1040,9 @@ impl<'h> Reader<'h> {
 
     fn fit(o: &Obj, key: &str, s: Option<String>) -> Result<Fit> {
         match s.as_deref() {
-            None | Some("ml") => Ok(Fit::Ml),
+            Some("ml") => Ok(Fit::Ml),
             Some("two_stage") => Ok(Fit::TwoStage),
-            Some("map") => Ok(Fit::Map),
+            None | Some("map") => Ok(Fit::Map),
             Some(other) => Err(o.err(
                 key,
                 format!("must be \"ml\", \"two_stage\" or \"map\", got \"{other}\""),
@@ -1098,8 +1100,18 @@ impl<'h> Reader<'h> {
                 if degree > 20 {
                     return Err(o.err("degree", format!("must be in 1..=20, got {degree}")));
                 }
-                o.finish(&["degree"])?;
-                NoiseSpec::Poly { degree }
+                let total = match o.opt_string("basis")?.as_deref() {
+                    None | Some("additive") => false,
+                    Some("total") => true,
+                    Some(other) => {
+                        return Err(o.err(
+                            "basis",
+                            format!("must be \"additive\" or \"total\", got \"{other}\""),
+                        ))
+                    }
+                };
+                o.finish(&["degree", "basis"])?;
+                NoiseSpec::Poly { degree, total }
             }
             "kernel_features" => {
                 let kernel = match o.opt_string("kernel")?.as_deref() {
@@ -1249,9 +1261,16 @@ impl<'h> Reader<'h> {
                 let acquisition = match o.opt("acquisition")? {
                     None => Acquisition::Ucb { kappa: 1.2 },
                     Some(v) => {
-                        let mut a =
-                            self.open(v, &["ucb", "ei"], "bo{…}.acquisition", &o.origin, false)?;
-                        let r = if a.kind == "ucb" {
+                        let mut a = self.open(
+                            v,
+                            &["ucb", "ei", "aei"],
+                            "bo{…}.acquisition",
+                            &o.origin,
+                            false,
+                        )?;
+                        let r = if a.kind == "aei" {
+                            Acquisition::Aei
+                        } else if a.kind == "ucb" {
                             let kappa = a.f64("kappa")?;
                             Acquisition::Ucb {
                                 kappa: a.check_nonneg("kappa", kappa)?,
@@ -1267,7 +1286,13 @@ impl<'h> Reader<'h> {
                     }
                 };
                 let (noise, fmap) = match o.opt("noise")? {
-                    None => (NoiseSpec::Poly { degree: 10 }, None),
+                    None => (
+                        NoiseSpec::Poly {
+                            degree: 3,
+                            total: false,
+                        },
+                        None,
+                    ),
                     Some(v) => self.noise(v, &o.origin, space, base_dir)?,
                 };
                 let f = o.opt_string("fit")?;
@@ -1320,7 +1345,17 @@ impl<'h> Reader<'h> {
                     };
                     return Err(o.err("priors", msg));
                 }
-                let refit = o.opt_bool("refit")?.unwrap_or(false);
+                let refit = o.opt_bool("refit")?.unwrap_or(true);
+                let noise_learning = match o.opt_string("noise_learning")?.as_deref() {
+                    None | Some("replicates") => NoiseLearning::Replicates,
+                    Some("means") => NoiseLearning::Means,
+                    Some(other) => {
+                        return Err(o.err(
+                            "noise_learning",
+                            format!("must be \"replicates\" or \"means\", got \"{other}\""),
+                        ))
+                    }
+                };
                 let init = o.opt_uint("init", 1)?.unwrap_or(5) as usize;
                 let kernel = match o.opt_string("kernel")?.as_deref() {
                     None | Some("se") => KernelKind::Se,
@@ -1339,6 +1374,7 @@ impl<'h> Reader<'h> {
                     "noise",
                     "fit",
                     "priors",
+                    "noise_learning",
                     "refit",
                     "init",
                     "kernel",
@@ -1354,6 +1390,7 @@ impl<'h> Reader<'h> {
                         noise,
                         fit,
                         priors,
+                        noise_learning,
                         refit,
                         init,
                         kernel,

@@ -285,6 +285,10 @@ pub enum Acquisition {
         /// ξ.
         xi: f64,
     },
+    /// `aei()`: augmented expected improvement (Huang et al. 2006), which
+    /// discounts points where the learnt noise makes an evaluation
+    /// uninformative.
+    Aei,
 }
 
 /// Kernel of `kernel_features{…}` or of the GP.
@@ -312,10 +316,15 @@ pub enum Centres {
 pub enum NoiseSpec {
     /// `homo()`: homoscedastic noise (BO_homo), no feature map.
     Homo,
-    /// `poly(degree)`: polynomial features of x (degree ≥ 1; the paper uses 10).
+    /// `poly(degree)`: additive Legendre features of x, degree 1..=`degree`
+    /// of each dimension alone (d·degree features; in 1-D the paper's
+    /// degree-10 polynomial); `poly(degree, "total")`: every product of
+    /// total degree ≤ `degree` (C(d + degree, d) − 1 features).
     Poly {
         /// Degree.
         degree: usize,
+        /// The total-degree basis instead of the additive one.
+        total: bool,
     },
     /// `kernel_features{ kernel = "rq"|"se", centres = {…}|n, lengthscale = ℓ|{ℓ…}, alpha = α }`:
     /// φ_i(x) = k(x, c_i) (paper §V-E).
@@ -354,12 +363,26 @@ pub enum NoiseSpec {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Fit {
     /// `"ml"`: maximise the log marginal likelihood jointly (paper §IV).
-    #[default]
     Ml,
     /// `"two_stage"`: the two-stage regression of §IV-B, then ML for the rest.
     TwoStage,
-    /// `"map"`: maximum a posteriori with `priors` (paper §V-E).
+    /// `"map"` (default): maximum a posteriori — the same kernel priors for
+    /// BO-homo and BO-hetero (a log-normal lengthscale prior on the unit
+    /// cube), a shared-scale shrinkage prior on β, and any `priors` given
+    /// (paper §V-E). Fits from 2 points on.
+    #[default]
     Map,
+}
+
+/// What the noise model learns from (`bo{ noise_learning = … }`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum NoiseLearning {
+    /// `"replicates"` (default): the means with variance σ_ν²/n_r and the
+    /// spread between a point's n_r returns (HetGP-style).
+    #[default]
+    Replicates,
+    /// `"means"`: the means alone.
+    Means,
 }
 
 /// A prior on one hyper-parameter (for `fit = "map"`).
@@ -393,11 +416,14 @@ pub struct BoSpec {
     pub noise: NoiseSpec,
     /// Fit method (default `"ml"`).
     pub fit: Fit,
-    /// Priors by hyper-parameter name (keys from [`PRIOR_KEYS`]); required
-    /// non-empty when `fit = "map"`.
+    /// Priors by hyper-parameter name (keys from [`PRIOR_KEYS`]), for
+    /// `fit = "map"`; others keep the defaults.
     pub priors: BTreeMap<String, PriorDist>,
-    /// Refit hyper-parameters after every observation (default false: the
-    /// paper fits once after the initial points and keeps θ fixed).
+    /// What the noise model learns from (default the replicates).
+    pub noise_learning: NoiseLearning,
+    /// Refit hyper-parameters at every iteration, warm-started (default
+    /// true; false: fit once after the initial points and keep θ, as the
+    /// paper does).
     pub refit: bool,
     /// Number of initial random points before BO proper (default 5), ≥ 1.
     pub init: usize,

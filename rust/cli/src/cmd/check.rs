@@ -14,12 +14,22 @@ pub struct Args {
     pub quiet: bool,
 }
 
-/// Runs the subcommand: loads each script (syntax, types, unknown keys) and
-/// evaluates its cost on a sample state. Fails if any script fails.
+/// Runs the subcommand: loads each script (syntax, types, unknown keys),
+/// evaluates its cost on a sample state and, for an experiment, builds each
+/// method's tuner as a run would. Fails if any script fails.
 pub fn run(a: Args) -> Result<()> {
     let mut failed = 0;
     for path in &a.scripts {
-        match hetbo_script::check_script(path) {
+        let checked = hetbo_script::check_script(path)
+            .map_err(|e| e.to_string())
+            .and_then(|report| {
+                if report.kind == "experiment" {
+                    let exp = hetbo_runner::app::load(path)?;
+                    hetbo_runner::live::check_tuners(&exp)?;
+                }
+                Ok(report)
+            });
+        match checked {
             Ok(report) => {
                 if !a.quiet {
                     println!(

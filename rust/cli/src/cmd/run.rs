@@ -45,6 +45,11 @@ pub struct Args {
     /// Endpoints the runtime listens on for external simulators (replaces pubsub.toml's).
     #[arg(long)]
     pub listen: Vec<String>,
+    /// Re-evaluate each seed's recommendation on N fresh episodes after
+    /// iterations 5, 10, 20 and the last (seeds disjoint from the run's,
+    /// the same for every method); the summary scores these.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    pub reevaluate: usize,
 }
 
 impl Args {
@@ -63,6 +68,7 @@ impl Args {
             pubsub: self.pubsub.clone(),
             listen: self.listen.clone(),
             grid_points: None,
+            reevaluate: self.reevaluate,
         }
     }
 }
