@@ -1,16 +1,22 @@
 #!/usr/bin/env python3
-"""Markdown tables of `hetbo run` results, as in docs/results.md.
+"""Markdown tables of `hetbo run --reevaluate N` results, as in docs/results.md.
 
-    scripts/results_table.py results/pendulum-5seeds results/cartpole-5seeds
+    scripts/results_table.py results/pendulum-20 [results/bench/outside_pendulum.json …]
 
-For each run directory: per method, the best observed mean return over seeds
-(mean ± std), the best-so-far curve at a quarter, half and all of the
-budget, and how many seeds each method won. Reads only `summary.json`.
+For each run directory, per method: seeds, the re-evaluated return of each
+seed's recommendation (mean ± standard error over seeds) at every checkpoint,
+the best observed y beside it (biased upwards by noise), the two-sided
+Wilcoxon signed-rank p-value of the paired per-seed differences against the
+first BO-hetero method (same seed index = same episodes), where each point
+came from, and the fit failures. Reads only `summary.json` (and, for outside
+baselines, the JSON files of scripts/bench/outside_baselines.py). Standard
+library only.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import statistics
 import sys
 from pathlib import Path
@@ -18,59 +24,121 @@ from pathlib import Path
 
 def fmt(v: float) -> str:
     a = abs(v)
-    return f"{v:.4g}" if a < 1e4 else f"{v:.6g}"
+    if a >= 1e4:
+        return f"{v:,.0f}".replace(",", " ")
+    return f"{v:.4g}"
 
 
-def table(run: Path) -> str:
-    s = json.loads((run / "summary.json").read_text())
-    methods = s["methods"]
-    n_iter = s["iterations"]
-    marks = sorted({max(1, n_iter // 4), max(1, n_iter // 2), n_iter})
-    # Seed-wise winner (same seed index across methods).
-    best_by_seed: dict[int, tuple[float, str]] = {}
-    for m in methods:
-        for sd in m["seeds"]:
-            k = sd["seed"]
-            if k not in best_by_seed or sd["best_y"] > best_by_seed[k][0]:
-                best_by_seed[k] = (sd["best_y"], m["method"])
-    wins = {m["method"]: 0 for m in methods}
-    for _, name in best_by_seed.values():
-        wins[name] += 1
-    head = ["method", "seeds", "best y (mean ± std)"] + [f"best-so-far @ {i}" for i in marks] + ["seeds won"]
+def wilcoxon_p(d: list[float]) -> float:
+    """Two-sided Wilcoxon signed-rank test, normal approximation with tie
+    correction; zero differences dropped (Wilcoxon's method)."""
+    d = [x for x in d if x != 0.0]
+    n = len(d)
+    if n == 0:
+        return 1.0
+    order = sorted(range(n), key=lambda i: abs(d[i]))
+    ranks = [0.0] * n
+    i = 0
+    ties = 0.0
+    while i < n:
+        j = i
+        while j + 1 < n and abs(d[order[j + 1]]) == abs(d[order[i]]):
+            j += 1
+        r = (i + j) / 2 + 1
+        for k in range(i, j + 1):
+            ranks[order[k]] = r
+        t = j - i + 1
+        ties += t**3 - t
+        i = j + 1
+    w_plus = sum(r for r, x in zip(ranks, d) if x > 0)
+    mean = n * (n + 1) / 4
+    var = n * (n + 1) * (2 * n + 1) / 24 - ties / 48
+    if var <= 0:
+        return 1.0
+    z = (w_plus - mean) / math.sqrt(var)
+    return math.erfc(abs(z) / math.sqrt(2))
+
+
+def outside_rows(path: Path) -> tuple[str, list[dict]]:
+    """Methods of an outside-baseline JSON file in summary.json's shape."""
+    data = json.loads(path.read_text())
+    rows = []
+    for name, m in data["methods"].items():
+        per_ck: dict[int, list[tuple[int, float, float]]] = {}
+        for seed in m["seeds"]:
+            for ck in seed["checkpoints"]:
+                per_ck.setdefault(int(ck["checkpoint"]), []).append(
+                    (int(seed["seed_index"]), float(ck["reevaluated_mean"]), float(ck["best_observed"]))
+                )
+        re = []
+        for c, v in sorted(per_ck.items()):
+            v.sort()
+            vals = [x[1] for x in v]
+            re.append(
+                {
+                    "checkpoint": c,
+                    "seeds": len(v),
+                    "mean": statistics.fmean(vals),
+                    "se": statistics.stdev(vals) / math.sqrt(len(vals)) if len(vals) > 1 else 0.0,
+                    "per_seed": vals,
+                    "best_observed": statistics.fmean(x[2] for x in v),
+                    "by_model": 0,
+                }
+            )
+        rows.append({"method": name, "reevaluated": re, "sources": {}, "fit_failures": 0, "seeds": m["seeds"]})
+    return data.get("task", path.stem), rows
+
+
+def table(title: str, s: dict, extra: list[dict]) -> str:
+    methods = s["methods"] + extra
+    ref = next((m for m in methods if "hetero" in m["method"]), methods[0])
+    cks = [c["checkpoint"] for c in ref["reevaluated"]]
+    head = ["method", "seeds"]
+    for c in ref["reevaluated"]:
+        head.append(f"re-evaluated @ {c['checkpoint']} it. ({c['episodes_spent']} ep.)" if "episodes_spent" in c else f"@ {c['checkpoint']}")
+    head += [f"best observed @ {cks[-1]}" if cks else "best observed", f"p vs {ref['method']} @ {cks[-1]}" if cks else "p", "points (source)", "fit failures"]
     lines = [
-        f"**{s['experiment']}** — {n_iter} iterations × {s['episodes_per_point']} episodes × "
-        f"{s['steps_per_episode']} steps per seed; `{run}`",
+        f"**{title}** — n_r = {s['episodes_per_point']} episodes of {s['steps_per_episode']} steps per point, "
+        f"{s['reevaluate']} fresh episodes per re-evaluation",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
     ]
+    ref_last = {c["checkpoint"]: c for c in ref["reevaluated"]}
     for m in methods:
-        ys = [sd["best_y"] for sd in m["seeds"]]
-        sd = statistics.stdev(ys) if len(ys) > 1 else 0.0
-        row = [m["method"], str(len(ys)), f"{fmt(statistics.mean(ys))} ± {fmt(sd)}"]
-        row += [f"{fmt(m['curve_mean'][i - 1])} ± {fmt(m['curve_std'][i - 1])}" for i in marks]
-        row.append(str(wins[m["method"]]))
+        byc = {c["checkpoint"]: c for c in m["reevaluated"]}
+        row = [m["method"], str(max((c["seeds"] for c in m["reevaluated"]), default=0))]
+        for c in cks:
+            v = byc.get(c)
+            row.append(f"{fmt(v['mean'])} ± {fmt(v['se'])}" if v else "—")
+        last = byc.get(cks[-1]) if cks else None
+        row.append(fmt(last["best_observed"]) if last else "—")
+        if last and m is not ref and cks and len(last["per_seed"]) == len(ref_last[cks[-1]]["per_seed"]):
+            d = [a - b for a, b in zip(ref_last[cks[-1]]["per_seed"], last["per_seed"])]
+            row.append(f"{wilcoxon_p(d):.3g}")
+        else:
+            row.append("—")
+        row.append(", ".join(f"{n} {k}" for k, n in sorted(m.get("sources", {}).items())) or "—")
+        row.append(str(m.get("fit_failures", 0)))
         lines.append("| " + " | ".join(row) + " |")
-    b = s.get("best")
-    if b:
-        xs = ", ".join(f"{d} = {v:.4g}" for d, v in zip(s["dims"], b["x"]))
-        lines += ["", f"Best point: {xs} ({b['method']} seed {b['seed']}), y = {fmt(b['y'])}, "
-                      f"episode std {fmt(b['std'])}."]
     return "\n".join(lines)
 
 
-def main(argv: list[str]) -> int:
-    if not argv:
+def main(args: list[str]) -> int:
+    if not args:
         print(__doc__, file=sys.stderr)
         return 2
-    out = []
-    for a in argv:
-        p = Path(a)
-        if not (p / "summary.json").is_file():
-            print(f"{p}: no summary.json (is it a `hetbo run` directory?)", file=sys.stderr)
-            return 1
-        out.append(table(p))
-    print("\n\n".join(out))
+    runs = [Path(a) for a in args if Path(a).is_dir()]
+    outside = [Path(a) for a in args if Path(a).is_file()]
+    for run in runs:
+        s = json.loads((run / "summary.json").read_text())
+        extra = []
+        for o in outside:
+            task, rows = outside_rows(o)
+            if task == s["experiment"]:
+                extra += rows
+        print(table(s["experiment"], s, extra))
+        print()
     return 0
 
 

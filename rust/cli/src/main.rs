@@ -38,6 +38,8 @@ enum Command {
     Plot(cmd::plot::Args),
     /// Fit a heteroscedastic GP to data (for instance a grid search's returns).
     Fit(cmd::fit::Args),
+    /// Serve an experiment's episodes to an outside optimiser (JSON lines on stdin/stdout).
+    Evaluate(cmd::evaluate::Args),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
         Command::Resume(a) => cmd::resume::run(a),
         Command::Plot(a) => cmd::plot::run(a),
         Command::Fit(a) => cmd::fit::run(a),
+        Command::Evaluate(a) => cmd::evaluate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

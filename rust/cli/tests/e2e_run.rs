@@ -105,15 +105,36 @@ fn e2e_run_writes_consistent_results() {
             assert_eq!(x0.len(), 2);
         }
     }
+    // Where each point came from: start, then BO's design (init = 2), then
+    // its model; CMA-ES's own distribution after the start.
+    let header: Vec<&str> = obs.lines().next().unwrap().split(',').collect();
+    let src = header
+        .iter()
+        .position(|h| *h == "source")
+        .expect("a source column");
+    for line in obs.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let it: usize = f[2].parse().unwrap();
+        let want = match (f[0], it) {
+            (_, 0) => "start",
+            ("hetero", 1) => "design",
+            _ => "model",
+        };
+        assert_eq!(f[src], want, "{line}");
+    }
     let sum: serde_json::Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
     assert_eq!(sum["complete"], true);
     assert_eq!(sum["episodes"], 32);
+    for m in sum["methods"].as_array().unwrap() {
+        assert_eq!(m["fit_failures"], 0, "{m}");
+    }
 }
 
 #[test]
 fn e2e_sigkill_then_resume_matches_uninterrupted() {
-    // Long enough (16 episodes of 120 steps) that the kill after the second
-    // episode always lands mid-run, even on a loaded machine.
+    // Long enough (16 episodes of 120 steps, and 2 checkpoints × 3
+    // re-evaluation episodes) that the kill after the second episode
+    // always lands mid-run, even on a loaded machine.
     let exp = small_experiment("resume", "");
     let _cleanup = TempFile(exp.clone());
     let body = read(&exp)
@@ -130,6 +151,8 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
             "hetero",
             "--seeds",
             "1",
+            "--reevaluate",
+            "3",
             "--plain",
             "--out",
         ])
@@ -145,6 +168,8 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
             "hetero",
             "--seeds",
             "1",
+            "--reevaluate",
+            "3",
             "--plain",
             "--out",
         ])
@@ -170,8 +195,8 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         .matches("\"episode\"")
         .count();
     assert!(
-        (2..16).contains(&before),
-        "the kill did not land mid-run ({before} of 16 episodes journaled)"
+        (2..22).contains(&before),
+        "the kill did not land mid-run ({before} of 22 episodes journaled)"
     );
     let o = hetbo()
         .args(["resume", "--plain"])
@@ -188,10 +213,14 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         read(&full.join("summary.json")),
         read(&cut.join("summary.json"))
     );
+    // Re-evaluations after iterations 5 and 8, 3 fresh episodes each.
+    let re = read(&cut.join("reevaluations.csv"));
+    assert_eq!(re, read(&full.join("reevaluations.csv")));
+    assert_eq!(re.lines().count(), 1 + 2, "{re}");
     let after = read(&cut.join("journal.jsonl"))
         .matches("\"kind\":\"episode\"")
         .count();
-    assert_eq!(after, 16, "no episode repeated or lost");
+    assert_eq!(after, 22, "no episode repeated or lost");
 }
 
 #[test]
@@ -243,4 +272,46 @@ fn e2e_unreachable_plant_stops_before_any_output() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("no simulator `nosuchplant`"), "{err}");
     assert!(!out.exists());
+}
+
+#[test]
+fn check_refuses_a_noise_model_that_cannot_fit_on_init() {
+    let exp = small_experiment("check", "");
+    let _cleanup = TempFile(exp.clone());
+    // The paper's degree-10 polynomial in its 2-D total-degree form under
+    // ML: 65 features, 69 parameters, with init = 2.
+    let body = read(&exp).replace(
+        "noise = poly(3)",
+        "noise = poly(10, \"total\"), fit = \"ml\"",
+    );
+    std::fs::write(&exp, body).expect("write experiment");
+    let o = hetbo().arg("check").arg(&exp).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("FAIL"), "{err}");
+    assert!(
+        err.contains("65 noise features") && err.contains("needs 70 points"),
+        "{err}"
+    );
+    assert!(
+        err.contains("init = 2") && err.contains("fit = \"map\""),
+        "{err}"
+    );
+    // A run refuses it the same way, before writing anything.
+    let d = tempfile::tempdir().unwrap();
+    let o = hetbo()
+        .args(["run", exp.to_str().unwrap(), "--plain", "--out"])
+        .arg(d.path().join("r"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(!d.path().join("r").exists());
+    // The shipped form of it (additive, MAP) passes.
+    let body = read(&exp).replace(
+        "noise = poly(10, \"total\"), fit = \"ml\"",
+        "noise = poly(10)",
+    );
+    std::fs::write(&exp, body).expect("write experiment");
+    let o = hetbo().arg("check").arg(&exp).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -192,6 +192,33 @@ impl Data {
     pub fn counts(&self) -> &[f64] {
         &self.counts
     }
+    /// One row per distinct point of `x` (bit-identical coordinates), the
+    /// rows at it being its replicates ([`Data::from_replicates`]): the
+    /// likelihood of every row, at the cost of the distinct points only.
+    /// Points keep their order of first appearance.
+    pub fn grouped(x: Vec<Vec<f64>>, y: Vec<f64>) -> Result<Data> {
+        if x.len() != y.len() {
+            return Err(Error::Dimension {
+                what: "y (one value per point)".into(),
+                expected: x.len(),
+                got: y.len(),
+            });
+        }
+        let mut pts: Vec<Vec<f64>> = Vec::new();
+        let mut reps: Vec<Vec<f64>> = Vec::new();
+        let mut at: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::new();
+        for (p, v) in x.into_iter().zip(y) {
+            let key: Vec<u64> = p.iter().map(|c| c.to_bits()).collect();
+            let i = *at.entry(key).or_insert_with(|| {
+                pts.push(p);
+                reps.push(Vec::new());
+                pts.len() - 1
+            });
+            reps[i].push(v);
+        }
+        Data::from_replicates(pts, &reps)
+    }
+
     /// Within-point sums of squares, when built from replicates.
     pub fn sum_squares(&self) -> Option<&[f64]> {
         self.ss.as_deref()

@@ -146,7 +146,7 @@ mod tests {
         assert!(ln_gamma(2.0).abs() < 1e-13);
         assert!((ln_gamma(0.5) - std::f64::consts::PI.sqrt().ln()).abs() < 1e-13);
         assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-12);
-        assert!((ln_gamma(7.5) - 1871.254_305_797_788_6f64.ln()).abs() < 1e-12);
+        assert!((ln_gamma(7.5) - 1_871.254_305_797_788_6_f64.ln()).abs() < 1e-12);
     }
 
     /// The shared-scale prior integrates to one (numerically, m = 1, 2).

@@ -6,11 +6,16 @@
 //! sample, L-BFGS starts). Hyperparameters are learnt on at most 150
 //! points (a seeded subset) and the GP then conditions on all n. A second
 //! group times the paper's loop, where θ stays fixed after the first fit.
-//! `cargo bench -p hetbo-opt --bench bo_iteration`.
+//! The `bo_hetero_replicates` group is what a shipped experiment runs: 100
+//! points × 3 episodes told as replicates, additive degree-3 noise
+//! features (6), MAP with the default priors, σ_ν learnt from the
+//! replicates' spread, the default restarts and maximiser; each timed ask
+//! is checked to come from the model. `cargo bench -p hetbo-opt --bench
+//! bo_iteration`.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_gp::Hyper;
-use hetbo_opt::{BoConfig, BoTuner, DimSpec, NoiseConfig, Space, Tuner};
+use hetbo_opt::{Acquisition, BoConfig, BoTuner, DimSpec, NoiseConfig, Source, Space, Tuner};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -44,6 +49,58 @@ fn tuner(n: usize, cfg: &BoConfig, init: Option<Hyper>) -> BoTuner {
         t.tell(&x, y).unwrap();
     }
     t
+}
+
+/// A tuner with n points of 3 replicates each, warm-started from `init`.
+fn tuner_reps(n: usize, cfg: &BoConfig, init: Option<Hyper>) -> BoTuner {
+    let space = space();
+    let mut opts = cfg.options(&space).unwrap();
+    opts.init = init;
+    let mut t = BoTuner::new(space, opts).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+    for _ in 0..n {
+        let x = vec![rng.random::<f64>(), rng.random::<f64>()];
+        let ys: Vec<f64> = (0..3).map(|_| toy(&x, &mut rng)).collect();
+        t.tell_replicates(&x, &ys).unwrap();
+    }
+    t
+}
+
+fn bench_replicates(c: &mut Criterion) {
+    let mut g = c.benchmark_group("bo_hetero_replicates");
+    g.sample_size(20);
+    for (name, acq) in [
+        ("ucb", Acquisition::Ucb { kappa: 1.2 }),
+        ("aei", Acquisition::AugmentedEi),
+    ] {
+        let cfg = BoConfig {
+            noise: NoiseConfig::Poly {
+                degree: 3,
+                total: false,
+            },
+            acquisition: acq,
+            n_init: 1,
+            ..BoConfig::default()
+        };
+        let n = 100;
+        let mut prev = tuner_reps(n - 1, &cfg, None);
+        prev.ask().unwrap();
+        assert_eq!(prev.last_source(), Source::Model);
+        let init = prev.hyper().cloned();
+        g.bench_function(format!("{name} n={n}x3"), |b| {
+            b.iter_batched(
+                || tuner_reps(n, &cfg, init.clone()),
+                |mut t| {
+                    let x = t.ask().unwrap();
+                    // The timed ask must be the model's, not a fallback.
+                    assert_eq!(t.last_source(), Source::Model);
+                    x
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
 }
 
 fn bench(c: &mut Criterion) {
@@ -117,5 +174,5 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, bench_replicates, bench);
 criterion_main!(benches);

@@ -338,10 +338,19 @@ impl Method {
             return 1;
         };
         let space = p.space();
-        while cfg.options(&space).is_ok()
-            && BoTuner::new(space.clone(), cfg.options(&space).unwrap()).is_err()
-        {
+        let accepts = |cfg: &BoConfig| {
+            cfg.options(&space)
+                .and_then(|o| BoTuner::new(space.clone(), o))
+                .is_ok()
+        };
+        while !accepts(&cfg) {
             cfg.n_init += 1;
+            assert!(
+                cfg.n_init < p.budget,
+                "{}: no initial design below the budget of {} is accepted",
+                self.label(),
+                p.budget
+            );
         }
         cfg.n_init
     }
@@ -392,6 +401,13 @@ struct Run {
     global_end: bool,
     /// Evaluations in the trap basin.
     evals_in_trap: usize,
+    /// f* − the best true mean among the evaluated points (what a perfect
+    /// recommendation would achieve).
+    oracle_end: f64,
+    /// Some evaluated point's true mean exceeds the trap's peak.
+    found_better: bool,
+    /// ... and so does the final recommendation's.
+    kept_better: bool,
     /// Asks after the initial design by source.
     model: usize,
     fallback: usize,
@@ -406,6 +422,7 @@ fn run(p: &Problem, f_star: f64, m: Method, seed: u64, n_init: usize, n_r: usize
     let t0 = Instant::now();
     let mut tuner = m.build(p, seed, n_init);
     let mut r = Run::default();
+    let mut best_true = f64::NEG_INFINITY;
     let what = |i: usize| format!("{} ({}-D, seed {seed}, evaluation {i})", m.label(), p.d);
     for i in 0..p.budget {
         let x = tuner
@@ -420,6 +437,7 @@ fn run(p: &Problem, f_star: f64, m: Method, seed: u64, n_init: usize, n_r: usize
         }
         r.fit_failed += tuner.take_events().len();
         r.evals_in_trap += usize::from(p.in_trap(&x));
+        best_true = best_true.max(p.mean(&x));
         let ys = episodes(p, &x, seed, i, n_r);
         tuner
             .tell_replicates(&x, &ys)
@@ -435,6 +453,9 @@ fn run(p: &Problem, f_star: f64, m: Method, seed: u64, n_init: usize, n_r: usize
                 r.regret_end = regret;
                 r.trap_end = p.in_trap(&rec.x);
                 r.global_end = p.at_global(&rec.x);
+                r.oracle_end = f_star - best_true;
+                r.found_better = best_true > TRAP_PEAK;
+                r.kept_better = p.mean(&rec.x) > TRAP_PEAK;
             }
         }
     }
@@ -588,8 +609,11 @@ fn main() {
          p = two-sided Wilcoxon signed-rank test of those paired differences. \
          \"trap\" / \"global\": fraction of seeds whose recommendation lies within two \
          bump widths of the trap / the global optimum; \"evals in trap\": share of all \
-         evaluations there. \"model / fallback\": asks after the initial design \
-         (n_init points, start included), summed over seeds.\n"
+         evaluations there. \"best evaluated\": f* − the best true mean among the evaluated \
+         points (the regret of a perfect recommendation). \"found\": seeds that evaluated a \
+         point whose true mean beats the trap's peak (90); \"kept\": those of them whose final \
+         recommendation beats it too. \"model / fallback\": asks after the initial design \
+         (BO: n_init points, start included; the others: the start point), summed over seeds.\n"
     );
     for (pi, p) in problems.iter().enumerate() {
         println!(
@@ -610,15 +634,21 @@ fn main() {
         let (mid, end) = (p.mid, p.budget);
         println!(
             "| method | n_init | regret @{mid} | regret @{end} | Δ @{end} | p @{mid} | p @{end} \
-             | trap @{mid} | trap @{end} | global @{end} | evals in trap | model / fallback | s/run |"
+             | trap @{mid} | trap @{end} | global @{end} | evals in trap | best evaluated @{end} | found | kept | model / fallback | s/run |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         let reference = &results[pi][0];
         for (mi, m) in METHODS.iter().enumerate() {
             let rs = &results[pi][mi];
             let col = |f: &dyn Fn(&Run) -> f64| -> Vec<f64> { rs.iter().map(f).collect() };
             let (rm, rme) = mean_se(&col(&|r| r.regret_mid));
             let (re, ree) = mean_se(&col(&|r| r.regret_end));
+            let (ro, roe) = mean_se(&col(&|r| r.oracle_end));
+            let found = rs.iter().filter(|r| r.found_better).count();
+            let kept = rs
+                .iter()
+                .filter(|r| r.found_better && r.kept_better)
+                .count();
             let diff = |f: &dyn Fn(&Run) -> f64| -> Vec<f64> {
                 rs.iter().zip(reference).map(|(a, b)| f(a) - f(b)).collect()
             };
@@ -639,11 +669,15 @@ fn main() {
             let model: usize = rs.iter().map(|r| r.model).sum();
             let fallback: usize = rs.iter().map(|r| r.fallback).sum();
             let secs = rs.iter().map(|r| r.secs).sum::<f64>() / rs.len() as f64;
+            let n_init = if m.bo().is_some() {
+                n_inits[pi][mi].to_string()
+            } else {
+                "—".to_string()
+            };
             println!(
-                "| {} | {} | {rm:.2} ± {rme:.2} | {re:.2} ± {ree:.2} | {delta} | {cell_mid} | {cell_end} \
-                 | {:.2} | {:.2} | {:.2} | {evals_trap:.2} | {model} / {fallback} | {secs:.2} |",
+                "| {} | {n_init} | {rm:.2} ± {rme:.2} | {re:.2} ± {ree:.2} | {delta} | {cell_mid} | {cell_end} \
+                 | {:.2} | {:.2} | {:.2} | {evals_trap:.2} | {ro:.2} ± {roe:.2} | {found} | {kept} | {model} / {fallback} | {secs:.2} |",
                 m.label(),
-                n_inits[pi][mi],
                 frac(&|r| r.trap_mid),
                 frac(&|r| r.trap_end),
                 frac(&|r| r.global_end),

@@ -679,23 +679,12 @@ pub fn fit_prior(space: &Space, xs: &[Vec<f64>], ys: &[f64], cfg: &GpConfig) -> 
             got: ys.len(),
         });
     }
-    // Rows at the same point are that point's replicates: one GP row each
-    // with its spread (exactly the likelihood of every row, at the cost of
-    // the distinct points only).
-    let mut u: Vec<Vec<f64>> = Vec::new();
-    let mut reps: Vec<Vec<f64>> = Vec::new();
-    let mut at: std::collections::HashMap<Vec<u64>, usize> = std::collections::HashMap::new();
-    for (x, &y) in xs.iter().zip(ys) {
-        let ux = space.to_unit(x)?;
-        let key: Vec<u64> = ux.iter().map(|v| v.to_bits()).collect();
-        let i = *at.entry(key).or_insert_with(|| {
-            u.push(ux);
-            reps.push(Vec::new());
-            u.len() - 1
-        });
-        reps[i].push(y);
-    }
-    let data = Data::from_replicates(u, &reps)?;
+    // Rows at the same point are that point's replicates.
+    let u = xs
+        .iter()
+        .map(|x| space.to_unit(x))
+        .collect::<Result<Vec<_>>>()?;
+    let data = Data::grouped(u, ys.to_vec())?;
     Ok(Gp::fit(&data, cfg)?.hyper().clone())
 }
 

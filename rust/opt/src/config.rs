@@ -340,7 +340,7 @@ pub struct BoConfig {
     /// Noise model (default homoscedastic).
     #[serde(default)]
     pub noise: NoiseConfig,
-    /// Hyperparameter learning (default ML-II).
+    /// Hyperparameter learning (default MAP with the default priors, see [`FitConfig::default`]).
     #[serde(default)]
     pub fit: FitConfig,
     /// Whether the noise model learns from the replicates' spread

@@ -1099,6 +1099,110 @@ mod tests {
         assert!(err.contains("rebuilt tuner proposes"), "{err}");
     }
 
+    /// Asks one fallback point at iteration 2 and says why.
+    struct Flaky {
+        n: usize,
+        failed: Vec<String>,
+    }
+    impl Proposer for Flaky {
+        fn ask(&mut self, _q: usize) -> std::result::Result<Vec<Proposal>, String> {
+            self.n += 1;
+            let source = if self.n == 3 {
+                self.failed
+                    .push("GP fit on 2 points failed: too few points".into());
+                "fallback"
+            } else {
+                "model"
+            };
+            Ok(vec![Proposal {
+                x: vec![0.1 * self.n as f64],
+                source: source.into(),
+            }])
+        }
+        fn tell(&mut self, _: &[Vec<f64>], _: &[Vec<f64>]) -> std::result::Result<(), String> {
+            Ok(())
+        }
+        fn fit_failures(&mut self) -> Vec<String> {
+            std::mem::take(&mut self.failed)
+        }
+        fn recommend(&self) -> Option<Recommended> {
+            Some(Recommended {
+                x: vec![0.5],
+                how: "best-observed".into(),
+            })
+        }
+    }
+    struct FlakyTuners;
+    impl TunerFactory for FlakyTuners {
+        fn make(&self, _m: &str, _seed: u64) -> std::result::Result<Box<dyn Proposer>, String> {
+            Ok(Box::new(Flaky {
+                n: 0,
+                failed: Vec::new(),
+            }))
+        }
+    }
+
+    #[test]
+    fn fit_failures_are_journalled_once_and_counted() {
+        let mut s = spec();
+        s.batch = 1;
+        s.start = None;
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("journal.jsonl");
+        let mut open = || {
+            if p.exists() {
+                Journal::open_append(&p, journal::read(&p)?.valid_len)
+            } else {
+                Journal::create(&p, &s)
+            }
+        };
+        let workers = ToyWorkers {
+            die: None,
+            made: AtomicUsize::new(0),
+        };
+        let out = execute(
+            &s,
+            &FlakyTuners,
+            &workers,
+            2,
+            vec![],
+            &mut open,
+            "run",
+            &mut Quiet,
+        )
+        .unwrap();
+        let j = journal::read(&p).unwrap();
+        // One per (method, seed): 2 methods × 2 seeds.
+        assert_eq!(j.fit_failures.len(), 4);
+        assert!(j.fit_failures.iter().all(|e| matches!(e,
+            Entry::FitFailed { iter: 2, reason, .. } if reason.contains("too few points"))));
+        let sum = crate::results::summary(&s, &out.episodes);
+        for m in &sum.methods {
+            assert_eq!(m.fit_failures, 2, "{}", m.method);
+            assert_eq!(m.sources.get("fallback"), Some(&2));
+            assert_eq!(m.sources.get("model"), Some(&6));
+            // The re-evaluations say the recommendation was not the model's.
+            assert!(m
+                .reevaluated
+                .iter()
+                .all(|c| c.by_model == 0 && c.seeds == 2));
+        }
+        // Resuming the complete run replays the failures without journalling them again.
+        let again = execute(
+            &s,
+            &FlakyTuners,
+            &workers,
+            1,
+            j.episodes.clone(),
+            &mut open,
+            "resume",
+            &mut Quiet,
+        )
+        .unwrap();
+        assert_eq!(again.ran, 0);
+        assert_eq!(journal::read(&p).unwrap().fit_failures.len(), 4);
+    }
+
     #[test]
     fn worker_start_failure_writes_nothing() {
         struct Bad;

@@ -18,6 +18,7 @@ pub mod app;
 mod bo;
 pub mod engine;
 pub mod error;
+pub mod evaluate;
 pub mod files;
 pub mod journal;
 pub mod live;

@@ -549,3 +549,84 @@ impl EpisodeWorker for MppiWorker {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A smooth return over the unit cube with noise that grows along the
+    /// first dimension: enough for every tuner to have something to model.
+    fn synthetic(space: &hetbo_opt::Space, x: &[f64], rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+        let u = space.to_unit(x).expect("asks are in the space");
+        let mean: f64 = 100.0
+            - 80.0
+                * u.iter()
+                    .enumerate()
+                    .map(|(k, v)| (v - 0.3 - 0.2 * k as f64).powi(2))
+                    .sum::<f64>();
+        let e: f64 = StandardNormal.sample(rng);
+        mean + (1.0 + 15.0 * u[0]) * e
+    }
+
+    /// Every shipped experiment's methods, as a run builds them, propose
+    /// from their model after the initial design: no fallback, no design
+    /// growing past `init`, for every iteration of the experiment.
+    #[test]
+    fn shipped_experiments_ask_from_the_model_after_init() {
+        let dir =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/experiments");
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).expect("scripts/experiments") {
+            let path = entry.expect("entry").path();
+            if path.extension().is_none_or(|e| e != "lua") {
+                continue;
+            }
+            let exp = hetbo_script::load_experiment(&path).expect("shipped experiments load");
+            check_tuners(&exp).expect("shipped tuners build");
+            let space = opt_space(&exp.spec).expect("space");
+            let tuners = SpecTuners {
+                spec: &exp.spec,
+                grid_points: None,
+                experiment: Some(&exp),
+            };
+            for m in &exp.spec.methods {
+                let mut t = tuners
+                    .make(&m.name, crate::seeds::tuner_seed(exp.spec.seed, 0))
+                    .expect("tuner");
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+                let init = match &m.tuner {
+                    TunerSpec::Bo(b) => b.init,
+                    _ => 1,
+                };
+                for it in 0..exp.spec.iterations {
+                    let p = t.ask(1).expect("ask").remove(0);
+                    let want = match (it, &exp.spec.start, &m.tuner) {
+                        (0, Some(_), _) => "start",
+                        (_, _, TunerSpec::Bo(_)) if it < init => "design",
+                        _ => "model",
+                    };
+                    assert_eq!(
+                        p.source,
+                        want,
+                        "{} method {} iteration {it}",
+                        path.display(),
+                        m.name
+                    );
+                    assert!(t.fit_failures().is_empty());
+                    let reps: Vec<f64> = (0..exp.spec.episodes.max(1))
+                        .map(|_| synthetic(&space, &p.x, &mut rng))
+                        .collect();
+                    t.tell(&[p.x], &[reps]).expect("tell");
+                }
+                let rec = t.recommend().expect("a recommendation");
+                if let TunerSpec::Bo(_) = m.tuner {
+                    assert_eq!(rec.how, "posterior-mean", "{} {}", path.display(), m.name);
+                }
+            }
+            seen += 1;
+        }
+        assert!(seen >= 6, "found {seen} experiments");
+    }
+}

@@ -584,11 +584,71 @@ mod tests {
         let csv = observations_csv(&s, &obs);
         assert_eq!(
             csv.lines().next().unwrap(),
-            "method,seed,iter,point,lambda,y,std,n"
+            "method,seed,iter,point,lambda,y,std,n,source"
         );
         assert_eq!(
             csv.lines().nth(1).unwrap(),
-            "a,0,0,0,0.1,1.0,1.4142135623730951,2"
+            "a,0,0,0,0.1,1.0,1.4142135623730951,2,design"
+        );
+        assert_eq!(a.sources.get("design"), Some(&4));
+        assert_eq!(a.fit_failures, 0);
+    }
+
+    #[test]
+    fn reevaluations_by_hand() {
+        let mut s = spec();
+        s.reevaluate = 2;
+        s.checkpoints = vec![1, 2];
+        let re = |seed: usize, c: usize, rep: usize, ret: f64, how: &str| {
+            let mut e = ep("a", seed, c, rep, 0.5, ret);
+            e.reeval = Some(c);
+            e.source = how.into();
+            e
+        };
+        let mut eps = vec![
+            ep("a", 0, 0, 0, 0.1, 0.0),
+            ep("a", 0, 0, 1, 0.1, 2.0),
+            ep("a", 0, 1, 0, 0.2, 3.0),
+            ep("a", 0, 1, 1, 0.2, 3.0),
+            ep("a", 1, 0, 1, 0.3, 1.0),
+            ep("a", 1, 0, 0, 0.3, 3.0),
+            ep("a", 1, 1, 0, 0.4, 0.0),
+            ep("a", 1, 1, 1, 0.4, 0.0),
+            // After iteration 1: seed 0 re-evaluates at 4, seed 1 at 8.
+            re(0, 1, 0, 3.0, "posterior-mean"),
+            re(0, 1, 1, 5.0, "posterior-mean"),
+            re(1, 1, 1, 9.0, "best-observed"),
+            re(1, 1, 0, 7.0, "best-observed"),
+            // After iteration 2: only one of seed 0's two episodes is in.
+            re(0, 2, 0, 1.0, "posterior-mean"),
+        ];
+        let sum = summary(&s, &eps);
+        let a = &sum.methods[0];
+        // Re-evaluation episodes are not observations.
+        assert_eq!(observations(&s, &eps).len(), 4);
+        assert_eq!(a.reevaluated.len(), 1, "checkpoint 2 is incomplete");
+        let c = &a.reevaluated[0];
+        assert_eq!((c.checkpoint, c.seeds, c.episodes_spent), (1, 2, 2));
+        assert_eq!(c.per_seed, vec![4.0, 8.0]);
+        assert_eq!(c.mean, 6.0);
+        // s.e. = sample std over seeds (√8) / √2 = 2.
+        assert!((c.se - 2.0).abs() < 1e-12);
+        // Best observed after iteration 1: seed 0 has y = 1, seed 1 y = 2.
+        assert_eq!(c.best_observed, 1.5);
+        assert_eq!(c.by_model, 1);
+        eps.push(re(0, 2, 1, 3.0, "posterior-mean"));
+        let sum = summary(&s, &eps);
+        let c2 = &sum.methods[0].reevaluated;
+        assert_eq!(c2.len(), 2);
+        assert_eq!((c2[1].checkpoint, c2[1].seeds, c2[1].mean), (2, 1, 2.0));
+        let csv = reevaluations_csv(&s, &eps);
+        assert_eq!(
+            csv.lines().next().unwrap(),
+            "method,seed,checkpoint,episodes_spent,lambda,how,n,mean"
+        );
+        assert_eq!(
+            csv.lines().nth(2).unwrap(),
+            "a,0,2,4,0.5,posterior-mean,2,2.0"
         );
     }
 

@@ -21,9 +21,9 @@ fn all_experiments_and_tasks_check() {
 fn origins_point_at_the_constructor_lines() {
     let exp =
         hetbo_script::load_experiment(&common::scripts().join("experiments/pendulum.lua")).unwrap();
-    // `return task{` is on line 8 of tasks/pendulum.lua, `return experiment{` on line 7.
+    // `return task{` is on line 8 of tasks/pendulum.lua, `return experiment{` on line 11.
     assert_eq!(exp.spec.task.origin.line, 8, "{}", exp.spec.task.origin);
     assert!(exp.spec.task.origin.file.ends_with("tasks/pendulum.lua"));
-    assert_eq!(exp.spec.origin.line, 7, "{}", exp.spec.origin);
+    assert_eq!(exp.spec.origin.line, 11, "{}", exp.spec.origin);
     assert_eq!(exp.spec.methods[0].name, "bo_hetero");
 }

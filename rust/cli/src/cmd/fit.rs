@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use hetbo_gp::{
     hyper_to_params, param_names, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox,
-    KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyFeatures, Priors,
+    KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyBasis, PolyFeatures, Priors,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -21,8 +21,10 @@ pub struct Args {
     /// Output column name.
     #[arg(long)]
     pub y: String,
-    /// Noise model: homo, poly:DEG (polynomial features of total degree DEG)
-    /// or rq:M (M rational-quadratic kernel features, learnt centres).
+    /// Noise model: homo, poly:DEG (Legendre degree 1..DEG of each input
+    /// alone), poly-total:DEG (all products of total degree ≤ DEG) or rq:M
+    /// (M rational-quadratic kernel features, learnt centres). Rows at the
+    /// same x are that point's replicates; σ_ν is one row's std.
     #[arg(long, default_value = "homo")]
     pub noise: String,
     /// Learning: ml (marginal likelihood), two_stage (the paper's
@@ -169,11 +171,24 @@ pub fn run(a: Args) -> Result<()> {
     let bx = InputBox::from_points(&xs)?;
     let noise = if a.noise == "homo" {
         NoiseSpec::Homoscedastic
-    } else if let Some(deg) = a.noise.strip_prefix("poly:") {
+    } else if let Some((basis, deg)) = a
+        .noise
+        .strip_prefix("poly-total:")
+        .map(|d| (PolyBasis::TotalDegree, d))
+        .or_else(|| {
+            a.noise
+                .strip_prefix("poly:")
+                .map(|d| (PolyBasis::Additive, d))
+        })
+    {
         let deg: usize = deg
             .parse()
             .with_context(|| format!("--noise {}: degree must be an integer", a.noise))?;
-        NoiseSpec::Parametric(Features::Polynomial(PolyFeatures::new(deg, bx.clone())?))
+        NoiseSpec::Parametric(Features::Polynomial(PolyFeatures::with_basis(
+            deg,
+            basis,
+            bx.clone(),
+        )?))
     } else if let Some(m) = a.noise.strip_prefix("rq:") {
         let m: usize = m
             .parse()
@@ -197,7 +212,10 @@ pub fn run(a: Args) -> Result<()> {
         )?;
         NoiseSpec::Parametric(Features::Kernel(kf))
     } else {
-        bail!("--noise {:?}: expected homo, poly:DEG or rq:M", a.noise);
+        bail!(
+            "--noise {:?}: expected homo, poly:DEG, poly-total:DEG or rq:M",
+            a.noise
+        );
     };
     let kernel = match a.kernel.as_str() {
         "se" => KernelKind::SeIso,
@@ -215,12 +233,15 @@ pub fn run(a: Args) -> Result<()> {
     cfg.restarts = a.restarts;
     cfg.seed = a.seed;
     cfg.max_fit_points = 0;
-    let data = Data::new(xs.clone(), ys)?;
+    // Rows at the same point are its replicates: σ_ν is one row's
+    // (one episode's) standard deviation, learnt from their spread too.
+    let n_rows = ys.len();
+    let data = Data::grouped(xs.clone(), ys)?;
     let gp = Gp::fit(&data, &cfg).context("fitting the GP")?;
 
     let h = gp.hyper();
     println!(
-        "fitted {} points ({} inputs), method {}",
+        "fitted {n_rows} rows at {} distinct points ({} inputs), method {}",
         data.len(),
         data.dim(),
         a.fit

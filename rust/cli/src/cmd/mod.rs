@@ -2,6 +2,7 @@
 
 pub mod check;
 pub mod episode;
+pub mod evaluate;
 pub mod fit;
 pub mod grid;
 pub mod ls;

@@ -114,13 +114,27 @@ pub fn print_report(r: &RunReport, json: bool) {
         }
     );
     for m in &s.methods {
+        let sources: Vec<String> = m.sources.iter().map(|(k, n)| format!("{n} {k}")).collect();
         println!(
-            "  {:<12} best y over {} seed(s): mean {:.2} ± {:.2} (std)",
+            "  {:<12} best observed y over {} seed(s): mean {:.2} ± {:.2} (std); points: {}",
             m.method,
             m.seeds.len(),
             m.mean_best_y,
-            m.std_best_y
+            m.std_best_y,
+            sources.join(", ")
         );
+        if m.fit_failures > 0 {
+            println!(
+                "  {:<12} warning: {} ask(s) were fallback design points because the model fit failed (see journal.jsonl)",
+                "", m.fit_failures
+            );
+        }
+        for c in &m.reevaluated {
+            println!(
+                "  {:<12} after {:>3} iterations ({} episodes): re-evaluated {:.2} ± {:.2} (s.e., {} seed(s) × {} episodes; {} by the model's posterior mean)",
+                "", c.checkpoint, c.episodes_spent, c.mean, c.se, c.seeds, s.reevaluate, c.by_model
+            );
+        }
     }
     if let Some(b) = &s.best {
         let xs: Vec<String> = r

@@ -1,0 +1,308 @@
+#!/usr/bin/env python3
+"""Outside baselines: Optuna's TPE and random samplers tuning hetbo's MPPI.
+
+    scripts/bench/setup_bench_venv.sh
+    .venv-bench/bin/python scripts/bench/outside_baselines.py --tasks pendulum --seeds 20
+
+For each task (scripts/experiments/<task>.lua) and seed index s, one Optuna
+study per sampler (TPESampler(seed=s), RandomSampler(seed=s)) tunes the
+experiment's search space (λ, σ_ε) for the experiment's `iterations` trials.
+Trial i runs the experiment's n_r episodes through `hetbo evaluate` with
+iteration i's episode seeds, so each trial sees exactly the episodes hetbo's
+own methods see at that iteration of that seed (common random numbers); the
+objective is their mean return (maximised). When the experiment has a
+`start` point, trial 0 evaluates it (enqueued), as hetbo's methods do.
+
+Scoring is hetbo's: after 5, 10, 20 and all trials, the recommendation (the
+trial with the best mean so far, Optuna's best_trial among the first k) is
+re-evaluated on N fresh episodes, with the re-evaluation seeds of that seed
+index and checkpoint, the same for every method. The best observed y is
+kept beside it.
+
+Writes results/bench/outside_<task>.json and prints a Markdown table per
+task: re-evaluated mean ± standard error over seeds per checkpoint, and the
+best observed y.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+from optuna.distributions import FloatDistribution, IntDistribution
+
+ROOT = Path(__file__).resolve().parents[2]
+METHODS = ("optuna-tpe", "optuna-random")
+
+
+class Evaluate:
+    """A running `hetbo evaluate EXPERIMENT`: one JSON request line in, one reply line out."""
+
+    def __init__(self, hetbo: Path, experiment: Path) -> None:
+        self.cmd = [str(hetbo), "evaluate", str(experiment)]
+        self.proc = subprocess.Popen(
+            self.cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            bufsize=1,
+            cwd=ROOT,
+        )
+        self.episodes = 0
+
+    def ask(self, req: dict) -> dict:
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self.proc.stdin.write(json.dumps(req) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            rc = self.proc.wait()
+            raise RuntimeError(f"`{shlex.join(self.cmd)}` ended (exit status {rc}) before answering {req}")
+        reply = json.loads(line)
+        if "error" in reply:
+            raise RuntimeError(f"hetbo evaluate: {reply['error']} (request {req})")
+        self.episodes += len(reply.get("returns", []))
+        return reply
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        try:
+            rc = self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            rc = self.proc.wait()
+        if rc != 0:
+            raise RuntimeError(f"`{shlex.join(self.cmd)}` exited with status {rc}")
+
+
+def checkpoints_for(iterations: int) -> list[int]:
+    """hetbo's checkpoints: 5, 10, 20 and the last (those within the budget)."""
+    return sorted({k for k in (5, 10, 20, iterations) if 1 <= k <= iterations})
+
+
+def distribution(d: dict):
+    if d["integer"]:
+        return IntDistribution(math.ceil(d["lo"]), math.floor(d["hi"]), log=d["log"])
+    return FloatDistribution(d["lo"], d["hi"], log=d["log"])
+
+
+def sampler_of(method: str, seed: int, tpe_startup: int | None):
+    if method == "optuna-tpe":
+        kw = {} if tpe_startup is None else {"n_startup_trials": tpe_startup}
+        return optuna.samplers.TPESampler(seed=seed, **kw)
+    if method == "optuna-random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    raise ValueError(method)
+
+
+def first_best(trials: list[dict], k: int) -> int:
+    """Index of the best mean among the first k trials (the first one on ties)."""
+    return max(range(k), key=lambda j: trials[j]["y"])
+
+
+def run_seed(ev: Evaluate, desc: dict, method: str, s: int, a, reevals: dict) -> dict:
+    names = [d["name"] for d in desc["dims"]]
+    dists = {d["name"]: distribution(d) for d in desc["dims"]}
+    study = optuna.create_study(direction="maximize", sampler=sampler_of(method, s, a.tpe_startup))
+    if desc.get("start") is not None:
+        study.enqueue_trial(dict(zip(names, desc["start"])))
+    trials = []
+    for i in range(a.iterations):
+        t = study.ask(dists)
+        x = [float(t.params[n]) for n in names]
+        r = ev.ask({"x": x, "seed_index": s, "iter": i, "episodes": a.episodes})
+        y = statistics.fmean(r["returns"])
+        study.tell(t, y)
+        trials.append({"x": x, "returns": r["returns"], "steps": r["steps"], "y": y})
+    # The recommendation after all trials is Optuna's own best trial.
+    if study.best_value != trials[first_best(trials, a.iterations)]["y"]:
+        raise RuntimeError(f"{method} seed {s}: Optuna's best trial is not the best mean")
+    cps = {}
+    for c in checkpoints_for(a.iterations):
+        j = first_best(trials, c)
+        x = trials[j]["x"]
+        key = (s, c, tuple(x))
+        if key not in reevals:
+            r = ev.ask({"x": x, "seed_index": s, "reeval": c, "episodes": a.reeval})
+            reevals[key] = r["returns"]
+        rets = reevals[key]
+        cps[str(c)] = {
+            "reeval_mean": statistics.fmean(rets),
+            "reeval_returns": rets,
+            "x": x,
+            "trial": j,
+            "best_y": trials[j]["y"],
+        }
+    return {"seed_index": s, "sampler_seed": s, "checkpoints": cps, "trials": trials}
+
+
+def fmt(v: float) -> str:
+    return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.6g}"
+
+
+def mean_se(vs: list[float]) -> str:
+    m = statistics.fmean(vs)
+    if len(vs) < 2:
+        return f"{fmt(m)} ± –"
+    return f"{fmt(m)} ± {fmt(statistics.stdev(vs) / math.sqrt(len(vs)))}"
+
+
+def table(res: dict) -> str:
+    cps = res["settings"]["checkpoints"]
+    last = str(cps[-1])
+    head = ["method", "seeds"] + [f"re-evaluated @ {c}" for c in cps] + [f"best observed y @ {last}"]
+    st = res["settings"]
+    lines = [
+        f"**{res['task']}** — {st['iterations']} trials × {st['episodes']} episodes × "
+        f"{st['steps']} steps per seed; re-evaluated on {st['reeval']} fresh episodes; "
+        "mean ± standard error over seeds",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for name, m in res["methods"].items():
+        seeds = m["seeds"]
+        row = [name, str(len(seeds))]
+        row += [mean_se([sd["checkpoints"][str(c)]["reeval_mean"] for sd in seeds]) for c in cps]
+        row.append(mean_se([sd["checkpoints"][last]["best_y"] for sd in seeds]))
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def experiment_of(task: str) -> Path:
+    p = Path(task)
+    if p.suffix == ".lua":
+        return p if p.is_absolute() else (Path.cwd() / p)
+    return ROOT / "scripts" / "experiments" / f"{task}.lua"
+
+
+def task_name(task: str) -> str:
+    return Path(task).stem
+
+
+def rel(p: str | Path) -> str:
+    """`p` relative to the working directory when it lies inside it."""
+    p = Path(p).absolute()
+    try:
+        return str(p.relative_to(Path.cwd()))
+    except ValueError:
+        return str(p)
+
+
+def reproduce(args: list[str]) -> str:
+    """The command line that runs this again, from the working directory."""
+    cmd = shlex.join([rel(sys.executable), rel(__file__), *args])
+    return cmd if Path.cwd() == ROOT else f"cd {shlex.quote(str(Path.cwd()))} && {cmd}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hetbo", type=Path, default=ROOT / "target" / "release" / "hetbo",
+                    help="the hetbo binary (default target/release/hetbo)")
+    ap.add_argument("--tasks", default="pendulum,cartpole,acrobot",
+                    help="comma-separated experiments: names under scripts/experiments or .lua paths")
+    ap.add_argument("--seeds", type=int, default=20, help="seed indices 0..S-1 per method (default 20)")
+    ap.add_argument("--reeval", type=int, default=30,
+                    help="fresh episodes per re-evaluation of a recommendation (default 30)")
+    ap.add_argument("--iterations", type=int, default=None,
+                    help="trials per study (default: the experiment's `iterations`)")
+    ap.add_argument("--episodes", type=int, default=None,
+                    help="episodes per trial, n_r (default: the experiment's `episodes`)")
+    ap.add_argument("--out", default=None,
+                    help="output JSON; {task} is replaced by the task "
+                         "(default <repo>/results/bench/outside_{task}.json)")
+    ap.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {', '.join(METHODS)}")
+    ap.add_argument("--tpe-startup", type=int, default=None,
+                    help="TPE's random startup trials (default: Optuna's, 10)")
+    a = ap.parse_args(argv)
+    tasks = [t for t in a.tasks.split(",") if t]
+    methods = [m for m in a.methods.split(",") if m]
+    for m in methods:
+        if m not in METHODS:
+            ap.error(f"unknown method {m}: use {', '.join(METHODS)}")
+    out_tpl = str(ROOT / "results" / "bench" / "outside_{task}.json") if a.out is None else a.out
+    if len(tasks) > 1 and "{task}" not in out_tpl:
+        ap.error("--out must contain {task} when several tasks are given")
+    for flag, v in (("--seeds", a.seeds), ("--reeval", a.reeval), ("--iterations", a.iterations),
+                    ("--episodes", a.episodes)):
+        if v is not None and v < 1:
+            ap.error(f"{flag} must be ≥ 1")
+    hetbo = a.hetbo if a.hetbo.is_absolute() else Path.cwd() / a.hetbo
+    if not hetbo.is_file():
+        ap.error(f"{hetbo} not found: build it with `cargo build --release` or give --hetbo")
+    for task in tasks:
+        if not experiment_of(task).is_file():
+            ap.error(f"no experiment {experiment_of(task)} for task {task}")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    command = reproduce(sys.argv[1:] if argv is None else argv)
+    t_all = time.monotonic()
+    for task in tasks:
+        t0 = time.monotonic()
+        exp = experiment_of(task)
+        ev = Evaluate(hetbo, exp)
+        desc = ev.ask({"describe": True})
+        # Defaults from the experiment, resolved per task.
+        ta = argparse.Namespace(**vars(a))
+        ta.iterations = a.iterations or desc["iterations"]
+        ta.episodes = a.episodes or desc["episodes"]
+        reevals: dict = {}
+        res = {
+            "task": task_name(task),
+            "experiment": str(exp.relative_to(ROOT)) if exp.is_relative_to(ROOT) else str(exp),
+            "describe": desc,
+            "settings": {
+                "seeds": a.seeds,
+                "iterations": ta.iterations,
+                "episodes": ta.episodes,
+                "reeval": a.reeval,
+                "checkpoints": checkpoints_for(ta.iterations),
+                "steps": desc["steps"],
+                "exp_seed": desc["seed"],
+                "start": desc.get("start"),
+                "tpe_startup": a.tpe_startup,
+                "optuna": optuna.__version__,
+            },
+            "methods": {},
+        }
+        for m in methods:
+            seeds = []
+            for s in range(a.seeds):
+                seeds.append(run_seed(ev, desc, m, s, ta, reevals))
+                print(f"{res['task']} {m} seed {s}: re-evaluated "
+                      + ", ".join(f"@{c} {fmt(v['reeval_mean'])}" for c, v in seeds[-1]["checkpoints"].items()),
+                      file=sys.stderr, flush=True)
+            res["methods"][m] = {"sampler": {"optuna-tpe": "TPESampler", "optuna-random": "RandomSampler"}[m],
+                                 "seeds": seeds}
+        ev.close()
+        res["episodes_run"] = ev.episodes
+        res["wall_s"] = time.monotonic() - t0
+        res["command"] = command
+        out = Path(out_tpl.replace("{task}", res["task"])).absolute()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(out.suffix + ".tmp")
+        tmp.write_text(json.dumps(res, indent=1) + "\n")
+        tmp.replace(out)
+        print(table(res))
+        print()
+        print(f"{ev.episodes} episodes in {res['wall_s']:.1f} s; written to {out}")
+        print()
+    print(f"command: {command}")
+    print(f"wall time: {time.monotonic() - t_all:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    try:
+        sys.exit(main())
+    except RuntimeError as e:
+        print(f"outside_baselines: {e}", file=sys.stderr)
+        sys.exit(1)
