@@ -301,10 +301,12 @@ pub(crate) fn noise_from_params(template: &NoiseModel, p: &[f64]) -> Result<Nois
 }
 
 impl<'a> Problem<'a> {
-    /// The replicates' term Σ_i log p(S_i | σ_i), S_i ~ σ_i²·χ²(c_i − 1)
-    /// up to terms free of θ: −(c_i − 1)·ln σ_i − S_i / (2σ_i²) −
-    /// (c_i − 1)/2 · ln 2π (kept so the total is the likelihood of every
-    /// replicate), with its gradient into `grad` (noise part, added).
+    /// The replicates' term: per point −(c_i − 1)·ln σ_i − S_i / (2σ_i²)
+    /// − (c_i − 1)/2 · ln 2π − ½ ln c_i. With the GP term of the means
+    /// (noise σ_i²/c_i) this is exactly the likelihood of every replicate
+    /// as its own row (the ½ ln c_i is the Jacobian from the c_i returns
+    /// to their mean and deviations); only the first two depend on θ.
+    /// Gradient into `grad` (noise part, added).
     fn within_term(&self, ws: &Workspace, grad: Option<&mut [f64]>) -> f64 {
         let Some(w) = &self.within else { return 0.0 };
         let ln2pi = (2.0 * std::f64::consts::PI).ln();
@@ -312,7 +314,7 @@ impl<'a> Problem<'a> {
         for (i, &(k, ss)) in w.iter().enumerate() {
             if k > 0.0 {
                 let s = ws.sig[i];
-                v += -k * s.ln() - 0.5 * ss / (s * s) - 0.5 * k * ln2pi;
+                v += -k * s.ln() - 0.5 * ss / (s * s) - 0.5 * k * ln2pi - 0.5 * (k + 1.0).ln();
             }
         }
         if let Some(g) = grad {

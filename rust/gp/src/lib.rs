@@ -11,8 +11,9 @@
 //! * Kernels ([`Kernel`]): SE isotropic, SE ARD, rational quadratic, each
 //!   with a signal variance; gradients in their log parameters and in x.
 //! * Noise ([`NoiseModel`]): homoscedastic σ_n or parametric with feature
-//!   maps ([`Features`]): polynomial ([`PolyFeatures`], inputs scaled to
-//!   [−1, 1] by a box or the data range), kernel features
+//!   maps ([`Features`]): polynomial ([`PolyFeatures`], Legendre, additive
+//!   — d·deg features — or of total degree, inputs scaled to [−1, 1] by a
+//!   box or the data range), kernel features
 //!   ([`KernelFeatures`], SE or RQ, fixed or learnt centres), or any
 //!   [`FeatureMap`] (fixed).
 //! * Learning ([`FitMethod`]): ML-II jointly over kernel and noise with
@@ -23,13 +24,20 @@
 //!   (the residual fit maximises the likelihood of r_i ~ N(0, σ_ν(x_i)²),
 //!   so it is not biased by E|r| = σ√(2/π) as a least-squares fit of
 //!   q = |r| would be); MAP with log-normal
-//!   / Gaussian priors; or fixed parameters (the paper fits once, then
+//!   / Gaussian priors, optionally a shared-scale shrinkage prior on β
+//!   ([`Shrinkage`]: β_k | τ ~ N(0, τ²), τ² inverse-gamma, integrated out)
+//!   so that 5–30 points can fit a model with more β's than points; or
+//!   fixed parameters (the paper fits once, then
 //!   keeps θ: pass `GpConfig::fixed(gp.hyper().clone())` on later data).
 //! * Output scaling: with `standardize` (default) y is centred and scaled
 //!   by its standard deviation internally; the paper's [0, 100] scaling of
 //!   returns is then unnecessary. Everything reported — hyperparameters,
 //!   predictions, LML — is in the data's own units.
-//! * Repeated episodes: kept as replicates, see [`Data`].
+//! * Repeated episodes: [`Data::from_replicates`] keeps each point's mean,
+//!   count and within-point sum of squares, and the likelihood adds the
+//!   χ²(n_r − 1) term of the spread (HetGP, Binois et al. 2018) — exactly
+//!   the likelihood of every replicate as its own row, at the cost of the
+//!   distinct points; σ_ν is always one episode's standard deviation.
 //! * Robustness: non-finite data is rejected naming the entry; too few
 //!   points for the free parameters is an error; K + Σ that is not
 //!   positive definite gets a bounded jitter escalation (relative 1e-10 →

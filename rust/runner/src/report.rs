@@ -19,7 +19,10 @@ use crate::error::Result;
 use crate::journal::{EpisodeRecord, RunSpec};
 use crate::plots::{self, Band, Heat, Panel};
 use crate::results::{observations, Observation};
-use hetbo_gp::{Data, Features, Gp, GpConfig, InputBox, KernelKind, NoiseSpec, PolyFeatures};
+use hetbo_gp::{
+    Data, Features, FitMethod, Gp, GpConfig, InputBox, KernelKind, NoiseSpec, ParamPrior,
+    PolyFeatures, Priors, Shrinkage,
+};
 use std::path::{Path, PathBuf};
 
 fn to_unit(spec: &RunSpec, x: &[f64]) -> Vec<f64> {
@@ -72,16 +75,6 @@ fn label(spec: &RunSpec, d: usize) -> String {
     }
 }
 
-/// Number of monomials of total degree ≤ `deg` in `d` variables.
-fn n_monomials(d: usize, deg: usize) -> usize {
-    // C(d + deg, deg)
-    let mut c = 1usize;
-    for i in 1..=deg {
-        c = c * (d + i) / i;
-    }
-    c
-}
-
 /// The two GPs of the figures.
 pub struct Surrogates {
     /// Homoscedastic GP.
@@ -116,12 +109,10 @@ pub fn fit_surrogates(spec: &RunSpec, obs: &[Observation], degree: usize) -> Sur
         };
     }
     let x: Vec<Vec<f64>> = pts.iter().map(|p| p.0.clone()).collect();
-    let y: Vec<f64> = pts
-        .iter()
-        .map(|p| p.1.iter().sum::<f64>() / p.1.len() as f64)
-        .collect();
-    let counts: Vec<usize> = pts.iter().map(|p| p.1.len()).collect();
-    let data = match Data::new(x, y).and_then(|d| d.with_counts(counts)) {
+    let reps: Vec<Vec<f64>> = pts.iter().map(|p| p.1.clone()).collect();
+    // Each point's returns as replicates: σ_ν is one episode's standard
+    // deviation, learnt from the spread between them as the tuner does.
+    let data = match Data::from_replicates(x, &reps) {
         Ok(d) => d,
         Err(e) => {
             notes.push(format!("GP data: {e}"));
@@ -133,24 +124,35 @@ pub fn fit_surrogates(spec: &RunSpec, obs: &[Observation], degree: usize) -> Sur
         }
     };
     let dim = spec.dims.len();
+    // The tuner's default fit: MAP with one lengthscale prior for both
+    // models and shrinkage on β, so the noise model's degree is the run's
+    // whatever the number of points.
+    let (ls_mean, ls_sd) = hetbo_opt::default_lengthscale_prior(dim);
+    let map = FitMethod::Map(Priors {
+        by_name: vec![ParamPrior {
+            name: "lengthscale".into(),
+            mean: ls_mean,
+            sd: ls_sd,
+        }],
+        beta_shrinkage: Some(Shrinkage::default()),
+        ..Priors::default()
+    });
     let mut cfg = GpConfig::new(KernelKind::SeIso, NoiseSpec::Homoscedastic);
     cfg.max_fit_points = 300;
+    cfg.method = map.clone();
     let homo = Gp::fit(&data, &cfg)
         .map_err(|e| notes.push(format!("homoscedastic GP: {e}")))
         .ok();
-    // Keep the noise model's parameters well below the number of points.
-    let mut deg = degree.max(1);
-    while deg > 1 && n_monomials(dim, deg) + 3 > pts.len() / 2 {
-        deg -= 1;
-    }
+    let deg = degree.max(1);
     let hetero = InputBox::new(vec![0.0; dim], vec![1.0; dim])
-        .and_then(|b| PolyFeatures::new(deg, b))
+        .and_then(|b| PolyFeatures::additive(deg, b))
         .and_then(|p| {
             let mut c = GpConfig::new(
                 KernelKind::SeIso,
                 NoiseSpec::Parametric(Features::Polynomial(p)),
             );
             c.max_fit_points = 300;
+            c.method = map;
             Gp::fit(&data, &c)
         })
         .map_err(|e| notes.push(format!("heteroscedastic GP (poly degree {deg}): {e}")))
@@ -238,7 +240,36 @@ pub fn render(
         if p.y_range.is_some() {
             p.ylabel = "best y (first iterations clipped)".into();
         }
-        files.extend(plots::panels(&dir.join("best_so_far"), &[p])?);
+        let mut panels = vec![p];
+        // The score noise cannot inflate: each seed's recommendation run
+        // on fresh episodes, mean ± 1.96 s.e. over seeds.
+        let re: Vec<Band> = sum
+            .methods
+            .iter()
+            .filter(|m| !m.reevaluated.is_empty())
+            .map(|m| Band {
+                label: m.method.clone(),
+                x: m.reevaluated.iter().map(|c| c.checkpoint as f64).collect(),
+                mean: m.reevaluated.iter().map(|c| c.mean).collect(),
+                lo: m.reevaluated.iter().map(|c| c.mean - 1.96 * c.se).collect(),
+                hi: m.reevaluated.iter().map(|c| c.mean + 1.96 * c.se).collect(),
+            })
+            .collect();
+        if !re.is_empty() {
+            panels.push(Panel {
+                title: format!(
+                    "re-evaluated recommendation ({} fresh episodes, ±1.96 s.e.)",
+                    spec.reevaluate
+                ),
+                xlabel: "iteration".into(),
+                ylabel: "mean return".into(),
+                bands: re,
+                points: vec![],
+                hline: None,
+                y_range: None,
+            });
+        }
+        files.extend(plots::panels(&dir.join("best_so_far"), &panels)?);
     }
     let s = fit_surrogates(spec, &obs, noise_degree);
     let mut notes = s.notes.clone();
