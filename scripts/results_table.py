@@ -66,9 +66,9 @@ def outside_rows(path: Path) -> tuple[str, list[dict]]:
     for name, m in data["methods"].items():
         per_ck: dict[int, list[tuple[int, float, float]]] = {}
         for seed in m["seeds"]:
-            for ck in seed["checkpoints"]:
-                per_ck.setdefault(int(ck["checkpoint"]), []).append(
-                    (int(seed["seed_index"]), float(ck["reevaluated_mean"]), float(ck["best_observed"]))
+            for c, ck in seed["checkpoints"].items():
+                per_ck.setdefault(int(c), []).append(
+                    (int(seed["seed_index"]), float(ck["reeval_mean"]), float(ck["best_y"]))
                 )
         re = []
         for c, v in sorted(per_ck.items()):
@@ -85,7 +85,7 @@ def outside_rows(path: Path) -> tuple[str, list[dict]]:
                     "by_model": 0,
                 }
             )
-        rows.append({"method": name, "reevaluated": re, "sources": {}, "fit_failures": 0, "seeds": m["seeds"]})
+        rows.append({"method": name, "reevaluated": re, "sources": {}, "fit_failures": 0})
     return data.get("task", path.stem), rows
 
 

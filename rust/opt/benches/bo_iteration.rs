@@ -79,7 +79,7 @@ fn bench_replicates(c: &mut Criterion) {
                 total: false,
             },
             acquisition: acq,
-            n_init: 1,
+            n_init: 2,
             ..BoConfig::default()
         };
         let n = 100;
@@ -112,7 +112,7 @@ fn bench(c: &mut Criterion) {
                 degree: 2,
                 total: false,
             },
-            n_init: 1,
+            n_init: 2,
             refit: true,
             gp_restarts: 1,
             max_fit_points: 150,
@@ -143,7 +143,7 @@ fn bench(c: &mut Criterion) {
                 degree: 2,
                 total: false,
             },
-            n_init: 1,
+            n_init: 2,
             refit: false,
             raw_samples: 512,
             acq_restarts: 5,

@@ -142,12 +142,17 @@ impl BoOptions {
         if self.prior.is_none() {
             let (need, what) = self.points_needed(space.dim());
             if self.n_init < need {
+                let other = match self.fit {
+                    FitMethod::Map(_) | FitMethod::Fixed => String::new(),
+                    _ => ", or use fit = \"map\" (needs 2 points), or fewer noise features \
+                          (the additive poly(deg) has d·deg)"
+                        .into(),
+                };
                 return Err(bad(
                     "init",
                     format!(
                         "{what}, but init = {}: the model could not be fitted after the \
-                         initial design. Raise init to {need}, or use fit = \"map\" (needs 2 \
-                         points), or fewer noise features (the additive poly(deg) has d·deg)",
+                         initial design. Raise init to {need}{other}",
                         self.n_init
                     ),
                 ));
@@ -451,16 +456,7 @@ impl BoTuner {
         if let Acquisition::AugmentedEi = acq {
             return self.aei_point(&gp, incumbent, n_r);
         }
-        let mut rng = ChaCha8Rng::seed_from_u64(mix(
-            self.opts.seed,
-            self.hist.len() as u64,
-            2 + self.pending.len() as u64,
-        ));
-        let (u, _) = maximize(
-            self.space.dim(),
-            &mut rng,
-            &self.opts.maximizer,
-            &self.hist.u,
+        self.maximise(
             |pts| {
                 Ok(gp
                     .predict_latent_batch(pts)?
@@ -476,6 +472,29 @@ impl BoTuner {
                 }
                 Ok(v)
             },
+        )
+    }
+
+    /// Maximises an acquisition (values of a batch, value and gradient at
+    /// a point) over the unit cube, seeded by (seed, told, pending), and
+    /// snaps the maximiser to the space's grid.
+    fn maximise<V, G>(&self, values: V, value_grad: G) -> Result<Vec<f64>>
+    where
+        V: FnMut(&[Vec<f64>]) -> Result<Vec<f64>>,
+        G: FnMut(&[f64], &mut [f64]) -> Result<f64>,
+    {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(
+            self.opts.seed,
+            self.hist.len() as u64,
+            2 + self.pending.len() as u64,
+        ));
+        let (u, _) = maximize(
+            self.space.dim(),
+            &mut rng,
+            &self.opts.maximizer,
+            &self.hist.u,
+            values,
+            value_grad,
         )?;
         Ok(self.space.snap_unit(&u))
     }
@@ -507,16 +526,7 @@ impl BoTuner {
     fn aei_point(&self, gp: &Gp, incumbent: f64, n_r: usize) -> Result<Vec<f64>> {
         let root = (n_r as f64).sqrt();
         let acq = Acquisition::AugmentedEi;
-        let mut rng = ChaCha8Rng::seed_from_u64(mix(
-            self.opts.seed,
-            self.hist.len() as u64,
-            2 + self.pending.len() as u64,
-        ));
-        let (u, _) = maximize(
-            self.space.dim(),
-            &mut rng,
-            &self.opts.maximizer,
-            &self.hist.u,
+        self.maximise(
             |pts| {
                 let lat = gp.predict_latent_batch(pts)?;
                 pts.iter()
@@ -546,8 +556,7 @@ impl BoTuner {
                 }
                 Ok(v + w)
             },
-        )?;
-        Ok(self.space.snap_unit(&u))
+        )
     }
 }
 

@@ -278,6 +278,23 @@ fn yes() -> bool {
     true
 }
 
+/// hetbo's default MAP priors for a GP on the `d`-dimensional unit cube:
+/// the lengthscale prior [`default_lengthscale_prior`] and β shrinkage,
+/// other parameters as [`Priors::default`]. BO, `hetbo fit --fit map` and
+/// the figures' surrogates all fit with these.
+pub fn default_map_priors(d: usize) -> Priors {
+    let (mean, sd) = default_lengthscale_prior(d);
+    Priors {
+        by_name: vec![hetbo_gp::ParamPrior {
+            name: "lengthscale".into(),
+            mean,
+            sd,
+        }],
+        beta_shrinkage: Some(Shrinkage::default()),
+        ..Priors::default()
+    }
+}
+
 /// The lengthscale prior of BO on the unit cube, (mean, sd) of ln ℓ:
 /// BoTorch's long-standing Gamma(3, 6) prior (mean 0.5, mode 1/3), matched
 /// in log space (E ln ℓ = ψ(3) − ln 6, Var ln ℓ = ψ′(3)), the same for
@@ -432,29 +449,24 @@ impl BoConfig {
                         });
                     }
                 }
-                let mut by_name: Vec<hetbo_gp::ParamPrior> = by_name
-                    .iter()
-                    .map(|(name, mean, sd)| hetbo_gp::ParamPrior {
+                let mut priors = default_map_priors(space.dim());
+                priors.log_sd = *log_sd;
+                priors.beta_sd = *beta_sd;
+                if !shrinkage {
+                    priors.beta_shrinkage = None;
+                }
+                // Given priors replace the defaults of the same name.
+                priors
+                    .by_name
+                    .retain(|p| !by_name.iter().any(|(n, _, _)| *n == p.name));
+                priors
+                    .by_name
+                    .extend(by_name.iter().map(|(name, mean, sd)| hetbo_gp::ParamPrior {
                         name: name.clone(),
                         mean: *mean,
                         sd: *sd,
-                    })
-                    .collect();
-                if !by_name.iter().any(|p| p.name == "lengthscale") {
-                    let (mean, sd) = default_lengthscale_prior(space.dim());
-                    by_name.push(hetbo_gp::ParamPrior {
-                        name: "lengthscale".into(),
-                        mean,
-                        sd,
-                    });
-                }
-                FitMethod::Map(Priors {
-                    log_sd: *log_sd,
-                    beta_sd: *beta_sd,
-                    by_name,
-                    beta_shrinkage: shrinkage.then(Shrinkage::default),
-                    ..Priors::default()
-                })
+                    }));
+                FitMethod::Map(priors)
             }
         };
         o.refit = self.refit;

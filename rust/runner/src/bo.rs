@@ -83,9 +83,9 @@ pub fn centre_features(
             alpha,
         },
         KernelKind::Se => FeatureKernel::Se { lengthscale: 1.0 },
-        KernelKind::Matern52 => {
+        KernelKind::Matern52 | KernelKind::SeArd => {
             return Err(format!(
-                "{where_}: kernel_features with the Matérn 5/2 kernel is not available; use \"rq\" or \"se\""
+                "{where_}: kernel_features take \"rq\" or \"se\" (the feature kernel has the given lengthscales)"
             ))
         }
     };
@@ -191,10 +191,11 @@ pub fn bo_config(
     };
     c.kernel = match b.kernel {
         KernelKind::Se => KernelChoice::Se,
+        KernelKind::SeArd => KernelChoice::SeArd,
         KernelKind::Rq => KernelChoice::Rq,
         KernelKind::Matern52 => {
             return Err(format!(
-                "{where_}: the Matérn 5/2 kernel is not available in BO; use \"se\" or \"rq\""
+                "{where_}: the Matérn 5/2 kernel is not available in BO; use \"se\", \"se_ard\" or \"rq\""
             ))
         }
     };

@@ -20,8 +20,7 @@ use crate::journal::{EpisodeRecord, RunSpec};
 use crate::plots::{self, Band, Heat, Panel};
 use crate::results::{observations, Observation};
 use hetbo_gp::{
-    Data, Features, FitMethod, Gp, GpConfig, InputBox, KernelKind, NoiseSpec, ParamPrior,
-    PolyFeatures, Priors, Shrinkage,
+    Data, Features, FitMethod, Gp, GpConfig, InputBox, KernelKind, NoiseSpec, PolyFeatures,
 };
 use std::path::{Path, PathBuf};
 
@@ -127,16 +126,7 @@ pub fn fit_surrogates(spec: &RunSpec, obs: &[Observation], degree: usize) -> Sur
     // The tuner's default fit: MAP with one lengthscale prior for both
     // models and shrinkage on β, so the noise model's degree is the run's
     // whatever the number of points.
-    let (ls_mean, ls_sd) = hetbo_opt::default_lengthscale_prior(dim);
-    let map = FitMethod::Map(Priors {
-        by_name: vec![ParamPrior {
-            name: "lengthscale".into(),
-            mean: ls_mean,
-            sd: ls_sd,
-        }],
-        beta_shrinkage: Some(Shrinkage::default()),
-        ..Priors::default()
-    });
+    let map = FitMethod::Map(hetbo_opt::default_map_priors(dim));
     let mut cfg = GpConfig::new(KernelKind::SeIso, NoiseSpec::Homoscedastic);
     cfg.max_fit_points = 300;
     cfg.method = map.clone();

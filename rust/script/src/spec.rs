@@ -221,8 +221,13 @@ pub enum PlantSpec {
         name: String,
         /// Zenoh endpoints to connect to; empty = the runner's default.
         endpoints: Vec<String>,
-        /// Timeout of each query in seconds, > 0 (default 10).
+        /// The script's `timeout` of each query in seconds, > 0. Only in
+        /// force when `timeout_given`; read it through
+        /// [`PlantSpec::query_timeout_s`].
         timeout_s: f64,
+        /// Whether the script gave `timeout`; if not, the query timeouts
+        /// are `pubsub.toml`'s `[timeouts]` (or their defaults).
+        timeout_given: bool,
         /// Free-form options passed on to the simulator at reset
         /// (string → number/string/bool), e.g. `{ env = "HalfCheetah-v5" }`.
         options: BTreeMap<String, OptionValue>,
@@ -241,6 +246,25 @@ pub enum PlantSpec {
         /// Free-form options.
         options: BTreeMap<String, OptionValue>,
     },
+}
+
+/// What `zenoh{…}` holds when the script gives no `timeout` (unused then).
+pub const ZENOH_TIMEOUT_UNSET_S: f64 = 10.0;
+
+impl PlantSpec {
+    /// The query timeout the script sets, in seconds: `zenoh{ timeout = s }`
+    /// when given. `None` (not given, or not a `zenoh{…}` plant) leaves the
+    /// query timeouts to `pubsub.toml`'s `[timeouts]`.
+    pub fn query_timeout_s(&self) -> Option<f64> {
+        match self {
+            Self::Zenoh {
+                timeout_s,
+                timeout_given: true,
+                ..
+            } => Some(*timeout_s),
+            _ => None,
+        }
+    }
 }
 
 /// A scalar option value passed through to a simulator.
@@ -296,6 +320,10 @@ pub enum Acquisition {
 pub enum KernelKind {
     /// Squared exponential.
     Se,
+    /// Squared exponential with one lengthscale per dimension (GP kernel
+    /// only): a response that changes fast along one parameter (a cliff in
+    /// σ_ε) and slowly along the other.
+    SeArd,
     /// Rational quadratic (needs α).
     Rq,
     /// Matérn 5/2 (GP kernel only).

@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use hetbo_gp::{
     hyper_to_params, param_names, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox,
-    KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyBasis, PolyFeatures, Priors,
+    KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyBasis, PolyFeatures,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -227,7 +227,18 @@ pub fn run(a: Args) -> Result<()> {
     cfg.method = match a.fit.as_str() {
         "ml" => FitMethod::MaxLikelihood,
         "two_stage" => FitMethod::TwoStage { mean_degree: 4 },
-        "map" => FitMethod::Map(Priors::default()),
+        "map" => {
+            // BO's default priors; its lengthscale prior is in unit-cube
+            // units, and this GP sees the data's own units: scale it by
+            // the box's mean width.
+            let d = bx.dim();
+            let width = (0..d).map(|k| bx.hi()[k] - bx.lo()[k]).sum::<f64>() / d as f64;
+            let mut p = hetbo_opt::default_map_priors(d);
+            for q in p.by_name.iter_mut().filter(|q| q.name == "lengthscale") {
+                q.mean += width.ln();
+            }
+            FitMethod::Map(p)
+        }
         f => bail!("--fit {f:?}: expected ml, two_stage or map"),
     };
     cfg.restarts = a.restarts;
