@@ -693,6 +693,10 @@ class Server:
                                     if hasattr(self.sim, "rollout_unsupported_reason")
                                     else "rollout: this simulator does not serve rollouts")
             check_arrays(frame, [("state", (d["state_dim"],)), ("controls", (None, None, d["action_dim"]))])
+            m, t, nu = frame.arrays["controls"].shape
+            if m == 0 or t == 0:
+                raise ProtocolError("bad_request", f"rollout: controls have shape [{m}, {t}, {nu}]: "
+                                    "M (rollouts) and T (horizon) must be ≥ 1")
             obs = self.sim.rollout(frame.arrays["state"], frame.arrays["controls"])
             _finite_reply("rollout", obs=obs)
             return encode("rollout", None, [("obs", obs)])

@@ -109,6 +109,10 @@ def test_step_before_reset_is_not_reset(pendulum_server):
      "bad_request", "controls has shape [2, 3]"),
     ("rollout", encode("rollout", None, [("state", np.array([0, np.nan, 0])), ("controls", np.zeros((1, 1, 1)))]),
      "bad_request", "state has a non-finite"),
+    ("rollout", encode("rollout", None, [("state", np.zeros(3)), ("controls", np.zeros((0, 10, 1)))]),
+     "bad_request", "controls have shape [0, 10, 1]: M (rollouts) and T (horizon) must be ≥ 1"),
+    ("rollout", encode("rollout", None, [("state", np.zeros(3)), ("controls", np.zeros((10, 0, 1)))]),
+     "bad_request", "controls have shape [10, 0, 1]"),
     ("step", b"junk", "bad_frame", "shorter"),
 ])
 def test_bad_requests_get_error_replies_and_serving_goes_on(pendulum_server, channel, frame, code, words):

@@ -5,7 +5,26 @@
 
 #![warn(missing_docs)]
 
+/// `println!` that never panics on a closed stdout: the line goes through
+/// [`hetbo_runner::progress::say`], which records a reader that went away.
+macro_rules! out {
+    ($($arg:tt)*) => {
+        hetbo_runner::progress::say(hetbo_runner::progress::Stream::Stdout, &format!($($arg)*))
+    };
+}
+
+/// `eprintln!` that never panics on a closed stderr (see [`out!`]).
+macro_rules! note {
+    ($($arg:tt)*) => {
+        hetbo_runner::progress::say(hetbo_runner::progress::Stream::Stderr, &format!($($arg)*))
+    };
+}
+
 mod cmd;
+
+/// Exit status when stdout or stderr was closed under hetbo (128 + SIGPIPE,
+/// what a shell reports for a program a closed pipe stopped).
+const CLOSED_OUTPUT: u8 = 141;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -58,11 +77,12 @@ fn main() -> ExitCode {
         Command::Fit(a) => cmd::fit::run(a),
         Command::Evaluate(a) => cmd::evaluate::run(a),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
+    if let Err(e) = &result {
+        note!("error: {e:#}");
+    }
+    match (result, hetbo_runner::progress::closed_output()) {
+        (_, Some(_)) => ExitCode::from(CLOSED_OUTPUT),
+        (Ok(()), None) => ExitCode::SUCCESS,
+        (Err(_), None) => ExitCode::FAILURE,
     }
 }

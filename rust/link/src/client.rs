@@ -129,6 +129,33 @@ pub fn wait_for(
     }
 }
 
+/// What Zenoh itself answers a query with when its timeout elapses.
+const ZENOH_TIMEOUT_REPLY: &[u8] = b"Timeout";
+
+/// A Zenoh error reply whose payload is not a protocol frame: Zenoh's own
+/// (its timeout, or a routing failure), not a simulator's. A timeout is
+/// reported as the timeout it is.
+fn zenoh_error_reply(
+    key: &KeyExpr<'_>,
+    payload: &[u8],
+    timeout: Duration,
+    t0: Instant,
+) -> LinkError {
+    if payload == ZENOH_TIMEOUT_REPLY || t0.elapsed() >= timeout {
+        return LinkError::NoAnswer {
+            key: key.to_string(),
+            timeout,
+        };
+    }
+    LinkError::Zenoh {
+        what: format!("query on {key}"),
+        message: format!(
+            "error reply without a protocol frame: {:?}",
+            String::from_utf8_lossy(payload)
+        ),
+    }
+}
+
 /// One query, one reply: sends `payload` to `key` and decodes the answer.
 /// An `error` reply becomes [`LinkError::Remote`]; no reply within `timeout`
 /// becomes [`LinkError::NoAnswer`] — never a hang.
@@ -139,6 +166,7 @@ pub(crate) fn query(
     timeout: Duration,
     stats: &RejectStats,
 ) -> Result<Reply> {
+    let t0 = Instant::now();
     let rx = session
         .get(key)
         .payload(payload)
@@ -159,7 +187,14 @@ pub(crate) fn query(
     };
     let bytes = match reply.result() {
         Ok(sample) => sample.payload().to_bytes(),
-        Err(err) => err.payload().to_bytes(),
+        // A simulator may send its `error` frame as a Zenoh error reply.
+        Err(err) => {
+            let b = err.payload().to_bytes();
+            if !b.starts_with(&wire::MAGIC) {
+                return Err(zenoh_error_reply(key, &b, timeout, t0));
+            }
+            b
+        }
     };
     match wire::decode_reply_counted(&bytes, stats) {
         Ok(Reply::Error(e)) => Err(LinkError::Remote {
@@ -381,14 +416,12 @@ fn rollout_query(
     (state, controls, m, horizon): RolloutArgs<'_>,
     out: &mut [f64],
 ) -> Result<()> {
+    // Saturating: a product too large for memory is a mismatch, not an overflow.
+    let len = |per: usize| m.saturating_mul(horizon).saturating_mul(per);
     let checks = [
         ("rollout start state", d.state_dim, state.len()),
-        (
-            "rollout controls",
-            m * horizon * d.action_dim,
-            controls.len(),
-        ),
-        ("rollout output", m * horizon * d.obs_dim, out.len()),
+        ("rollout controls", len(d.action_dim), controls.len()),
+        ("rollout output", len(d.obs_dim), out.len()),
     ];
     for (what, expected, got) in checks {
         if expected != got {

@@ -30,7 +30,8 @@ pub struct LinkConfig {
     pub session: SessionConfig,
     /// Key expressions of every channel.
     pub keys: KeysConfig,
-    /// Query and discovery timeouts.
+    /// Query and discovery timeouts; a field left out takes its default.
+    #[serde(default)]
     pub timeouts: TimeoutsConfig,
     /// `[robot]`, optional: a robot reached by ROS 2 messages (docs/robot.md).
     #[serde(default)]
@@ -91,9 +92,14 @@ pub struct KeysConfig {
     pub action: String,
 }
 
-/// `[timeouts]`, all in milliseconds.
+/// `[timeouts]`, all in milliseconds. A field the file leaves out takes its
+/// [`Default`], the value the committed `pubsub.toml` shows.
+///
+/// The query timeouts of a `zenoh{…}` plant come from one place,
+/// [`LinkConfig::with_plant_timeout`]: the experiment's `zenoh{ timeout }`
+/// when it gives one, else these.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct TimeoutsConfig {
     /// Describe query.
     pub describe_ms: u64,
@@ -105,6 +111,18 @@ pub struct TimeoutsConfig {
     pub rollout_ms: u64,
     /// How long discovery waits for liveliness tokens.
     pub discovery_ms: u64,
+}
+
+impl Default for TimeoutsConfig {
+    fn default() -> Self {
+        Self {
+            describe_ms: 2000,
+            reset_ms: 5000,
+            step_ms: 2000,
+            rollout_ms: 5000,
+            discovery_ms: 1500,
+        }
+    }
 }
 
 impl TimeoutsConfig {
@@ -213,6 +231,31 @@ impl LinkConfig {
             t_.rollout_ms = t;
         }
         self.validate("command line")?;
+        Ok(self)
+    }
+
+    /// The query timeouts of a run on a `zenoh{…}` plant, in order of
+    /// precedence: the experiment's `zenoh{ timeout = s }` when the script
+    /// gives one (it replaces the describe, reset, step and rollout
+    /// timeouts), else this file's `[timeouts]`, whose fields left out take
+    /// the defaults. Discovery keeps `timeouts.discovery_ms` either way.
+    pub fn with_plant_timeout(mut self, script_timeout_s: Option<f64>) -> Result<Self> {
+        let Some(s) = script_timeout_s else {
+            return Ok(self);
+        };
+        let ms = s * 1000.0;
+        if !(0.5..=3_600_000.0).contains(&ms) {
+            return Err(cfg_err(
+                "the experiment",
+                format!("zenoh{{ timeout = {s} }}: must be between 0.001 and 3600 seconds"),
+            ));
+        }
+        let ms = ms.round() as u64;
+        let t = &mut self.timeouts;
+        t.describe_ms = ms;
+        t.reset_ms = ms;
+        t.step_ms = ms;
+        t.rollout_ms = ms;
         Ok(self)
     }
 
@@ -500,6 +543,45 @@ mod tests {
         assert_eq!(c.parse_liveliness("hetbo/alive/pendulum"), None);
         c.zenoh_config(Role::Runtime).unwrap();
         c.zenoh_config(Role::Simulator).unwrap();
+    }
+
+    /// The committed file shows the defaults; a file may leave them out;
+    /// an experiment's `zenoh{ timeout }` wins over both.
+    #[test]
+    fn timeouts_default_and_the_plant_timeout_wins() {
+        let c = LinkConfig::from_toml(DEFAULT_PUBSUB_TOML, "pubsub.toml").unwrap();
+        assert_eq!(c.timeouts, TimeoutsConfig::default());
+        let i = DEFAULT_PUBSUB_TOML.find("\n[timeouts]\n").unwrap() + 1;
+        let j = DEFAULT_PUBSUB_TOML[i..].find("discovery_ms").unwrap() + i;
+        let j = DEFAULT_PUBSUB_TOML[j..].find('\n').unwrap() + j;
+        let partial = format!(
+            "{}[timeouts]\nstep_ms = 700\n{}",
+            &DEFAULT_PUBSUB_TOML[..i],
+            &DEFAULT_PUBSUB_TOML[j..]
+        );
+        let p = LinkConfig::from_toml(&partial, "partial.toml").unwrap();
+        assert_eq!(p.timeouts.step_ms, 700);
+        assert_eq!(p.timeouts.reset_ms, TimeoutsConfig::default().reset_ms);
+        let kept = p.clone().with_plant_timeout(None).unwrap();
+        assert_eq!(kept.timeouts, p.timeouts);
+        let s = p.with_plant_timeout(Some(0.25)).unwrap().timeouts;
+        assert_eq!(
+            (
+                s.describe_ms,
+                s.reset_ms,
+                s.step_ms,
+                s.rollout_ms,
+                s.discovery_ms
+            ),
+            (250, 250, 250, 250, 1500)
+        );
+        for bad in [0.0, 1e-6, 4000.0, f64::NAN] {
+            let e = LinkConfig::builtin()
+                .with_plant_timeout(Some(bad))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("zenoh{ timeout = "), "{e}");
+        }
     }
 
     #[test]

@@ -38,7 +38,10 @@
 //! [`SimServer::spawn`] serves any [`hetbo_mppi::Model`] (e.g.
 //! [`hetbo_mppi::Builtin`]) on a session — the session of `hetbo sim`, or the
 //! runtime's own session for the in-process default plant — and returns a
-//! [`SimHandle`] that stops serving when dropped.
+//! [`SimHandle`] that stops serving when dropped. [`SimService`] is the
+//! request handling without the network (frame in, frame out): shapes are
+//! checked before anything is computed, and a panic in a model is answered
+//! with an `internal` error instead of killing the serving thread.
 //!
 //! ## Wire
 //!
@@ -60,7 +63,7 @@ pub use client::{
 pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
 pub use error::{LinkError, Result};
 pub use latency::CpuLatencyRequest;
-pub use server::{SimHandle, SimOptions, SimServer};
+pub use server::{Channel, SimHandle, SimOptions, SimServer, SimService};
 pub use wire::{Description, Kind, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
 pub mod ros2;

@@ -11,6 +11,7 @@ use hetbo_mppi::{Dynamics, Model, ModelDynamics};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use zenoh::liveliness::LivelinessToken;
@@ -86,16 +87,52 @@ fn err(code: ErrorCode, message: impl Into<String>) -> Reply {
     })
 }
 
-impl<M: Model + Clone> Core<M> {
-    fn handle(&self, channel: &'static str, bytes: &[u8]) -> Reply {
+/// The queryable a request arrived on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// `describe`.
+    Describe,
+    /// `reset`.
+    Reset,
+    /// `step`.
+    Step,
+    /// `rollout`.
+    Rollout,
+}
+
+impl Channel {
+    /// The channel's name, as in `pubsub.toml`'s `[keys]` and a request's `op`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Describe => "describe",
+            Self::Reset => "reset",
+            Self::Step => "step",
+            Self::Rollout => "rollout",
+        }
+    }
+}
+
+fn panic_text(p: &(dyn std::any::Any + Send)) -> &str {
+    p.downcast_ref::<&str>()
+        .copied()
+        .or_else(|| p.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("no message")
+}
+
+impl<M: Model> Core<M> {
+    fn handle(&self, channel: Channel, bytes: &[u8]) -> Reply {
         let req = match wire::decode_request_counted(bytes, &self.stats.rejects) {
             Ok(r) => r,
             Err(e) => return Reply::from_wire_error(&e),
         };
-        if req.op() != channel {
+        if req.op() != channel.as_str() {
             return err(
                 ErrorCode::BadRequest,
-                format!("the {channel} queryable got a {} request", req.op()),
+                format!(
+                    "the {} queryable got a {} request",
+                    channel.as_str(),
+                    req.op()
+                ),
             );
         }
         match req {
@@ -196,11 +233,23 @@ impl<M: Model + Clone> Core<M> {
                 ),
             );
         }
+        if r.m == 0 || r.horizon == 0 {
+            return err(
+                ErrorCode::BadRequest,
+                format!(
+                    "rollout: controls have shape [{}, {}, {}]: M (rollouts) and T (horizon) must be ≥ 1",
+                    r.m, r.horizon, r.action_dim
+                ),
+            );
+        }
         let n = r.m.checked_mul(r.horizon).and_then(|k| k.checked_mul(nx));
         let Some(n) = n.filter(|n| *n <= MAX_ROLLOUT_VALUES) else {
             return err(
                 ErrorCode::BadRequest,
-                format!("rollout: M × T × state_dim exceeds {MAX_ROLLOUT_VALUES} values"),
+                format!(
+                    "rollout: controls have shape [{}, {}, {}]: M × T × state_dim ({} × {} × {nx}) exceeds {MAX_ROLLOUT_VALUES} values",
+                    r.m, r.horizon, r.action_dim, r.m, r.horizon
+                ),
             );
         };
         let mut obs = vec![0.0; n];
@@ -216,6 +265,108 @@ impl<M: Model + Clone> Core<M> {
             horizon: r.horizon,
             obs_dim: nx,
         })
+    }
+}
+
+/// What a simulator answers, without the network: decodes a request frame
+/// that arrived on one channel and encodes the reply frame. [`SimServer`]
+/// serves one on Zenoh; it is public so that the request handling can be
+/// exercised (and fuzzed) in-process.
+///
+/// No input makes it panic or stop answering: frames are validated before
+/// anything is computed from them, and a panic inside the model (a bug) is
+/// caught and answered with an `internal` error, after which it keeps serving.
+pub struct SimService<M: Model> {
+    core: Core<M>,
+}
+
+impl<M: Model> std::fmt::Debug for SimService<M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimService")
+            .field("name", &self.core.desc.name)
+            .field("instance", &self.core.desc.instance)
+            .finish()
+    }
+}
+
+impl<M: Model + Clone> SimService<M> {
+    /// Prepares `model` for serving with `opts` (instance id, noise, seed).
+    pub fn new(model: M, opts: SimOptions) -> Result<Self> {
+        let instance = opts.instance.clone().unwrap_or_else(random_instance);
+        check_chunk("instance", &instance)?;
+        let name = model.name().to_string();
+        let nx = model.state_dim();
+        let noise = noise_dists(&opts.noise, nx)?;
+        let (lo, hi) = model.action_bounds();
+        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let desc = Description {
+            name,
+            instance: instance.clone(),
+            kind: Kind::Builtin,
+            state_dim: nx,
+            obs_dim: nx,
+            action_dim: model.action_dim(),
+            dt: model.dt(),
+            action_lo: lo,
+            action_hi: hi,
+            state_names: names(model.state_names()),
+            obs_names: names(model.state_names()),
+            action_names: names(model.action_names()),
+            rollout: true,
+            reward: false,
+        };
+        let opts = SimOptions {
+            instance: Some(instance),
+            ..opts
+        };
+        Ok(Self {
+            core: Core {
+                dynamics: ModelDynamics(model.clone()),
+                model,
+                desc,
+                noise,
+                episode: Mutex::new(Episode {
+                    state: None,
+                    t: 0.0,
+                    rng: ChaCha8Rng::seed_from_u64(opts.seed),
+                }),
+                opts,
+                stats: Arc::new(ServerStats::default()),
+            },
+        })
+    }
+}
+
+impl<M: Model> SimService<M> {
+    /// What `describe` answers.
+    pub fn description(&self) -> &Description {
+        &self.core.desc
+    }
+
+    /// Request counts.
+    pub fn stats(&self) -> &ServerStats {
+        &self.core.stats
+    }
+
+    /// The reply frame to the request frame `bytes` that arrived on `channel`.
+    pub fn answer(&self, channel: Channel, bytes: &[u8]) -> Vec<u8> {
+        let c = &self.core;
+        c.stats.requests.fetch_add(1, Ordering::Relaxed);
+        let reply = catch_unwind(AssertUnwindSafe(|| c.handle(channel, bytes)))
+            .unwrap_or_else(|p| {
+                err(
+                    ErrorCode::Internal,
+                    format!(
+                        "{}: the simulator failed on this request ({}); it keeps serving — please report this as a bug in hetbo",
+                        channel.as_str(),
+                        panic_text(p.as_ref())
+                    ),
+                )
+            });
+        if matches!(reply, Reply::Error(_)) {
+            c.stats.errors.fetch_add(1, Ordering::Relaxed);
+        }
+        reply.encode()
     }
 }
 
@@ -299,63 +450,24 @@ impl SimServer {
         model: M,
         opts: SimOptions,
     ) -> Result<SimHandle> {
-        let instance = opts.instance.clone().unwrap_or_else(random_instance);
-        check_chunk("instance", &instance)?;
-        let name = model.name().to_string();
-        let keys = cfg.instance_keys(&name, &instance)?;
-        let nx = model.state_dim();
-        let noise = noise_dists(&opts.noise, nx)?;
-        let (lo, hi) = model.action_bounds();
-        let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
-        let desc = Description {
-            name: name.clone(),
-            instance: instance.clone(),
-            kind: Kind::Builtin,
-            state_dim: nx,
-            obs_dim: nx,
-            action_dim: model.action_dim(),
-            dt: model.dt(),
-            action_lo: lo,
-            action_hi: hi,
-            state_names: names(model.state_names()),
-            obs_names: names(model.state_names()),
-            action_names: names(model.action_names()),
-            rollout: true,
-            reward: false,
-        };
-        let stats = Arc::new(ServerStats::default());
-        let core = Arc::new(Core {
-            dynamics: ModelDynamics(model.clone()),
-            model,
-            desc: desc.clone(),
-            noise,
-            episode: Mutex::new(Episode {
-                state: None,
-                t: 0.0,
-                rng: ChaCha8Rng::seed_from_u64(opts.seed),
-            }),
-            opts,
-            stats: stats.clone(),
-        });
+        let service = Arc::new(SimService::new(model, opts)?);
+        let desc = service.description().clone();
+        let keys = cfg.instance_keys(&desc.name, &desc.instance)?;
         let mut queryables = Vec::with_capacity(4);
         for (channel, ke) in [
-            ("describe", &keys.describe),
-            ("reset", &keys.reset),
-            ("step", &keys.step),
-            ("rollout", &keys.rollout),
+            (Channel::Describe, &keys.describe),
+            (Channel::Reset, &keys.reset),
+            (Channel::Step, &keys.step),
+            (Channel::Rollout, &keys.rollout),
         ] {
-            let core = core.clone();
+            let service = service.clone();
             let q = session
                 .declare_queryable(ke.clone())
                 .callback(move |query: Query| {
-                    core.stats.requests.fetch_add(1, Ordering::Relaxed);
                     let bytes = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
-                    let reply = core.handle(channel, &bytes);
-                    if matches!(reply, Reply::Error(_)) {
-                        core.stats.errors.fetch_add(1, Ordering::Relaxed);
-                    }
+                    let reply = service.answer(channel, &bytes);
                     // A failed reply means the querier is gone; nothing to tell it.
-                    let _ = query.reply(query.key_expr().clone(), reply.encode()).wait();
+                    let _ = query.reply(query.key_expr().clone(), reply).wait();
                 })
                 .wait()
                 .map_err(|e| LinkError::zenoh(format!("declare queryable {ke}"), e))?;
@@ -369,9 +481,12 @@ impl SimServer {
                 LinkError::zenoh(format!("declare liveliness token {}", keys.liveliness), e)
             })?;
         Ok(SimHandle {
-            address: SimAddress { name, instance },
+            address: SimAddress {
+                name: desc.name.clone(),
+                instance: desc.instance.clone(),
+            },
             desc,
-            stats,
+            stats: service.core.stats.clone(),
             _token: token,
             _queryables: queryables,
         })

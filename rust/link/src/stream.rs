@@ -68,6 +68,18 @@ pub enum StreamError {
         /// What went wrong.
         detail: String,
     },
+    /// `start = "wait"`: no odometry, or none with the robot at rest, arrived in time.
+    #[error("episode start (start = \"wait\"): waited {timeout:.3} s (start_timeout) for odometry on `{key}` showing the robot at rest (|v| and |ω| ≤ {rest_speed}), but {detail} — check that the robot (or scripts/sim/robot_sim.py) is running, publishes odom and stands still at the start")]
+    NoStart {
+        /// Odometry key expression.
+        key: String,
+        /// How long the start waited (`start_timeout`).
+        timeout: f64,
+        /// `rest_speed`.
+        rest_speed: f64,
+        /// What arrived instead.
+        detail: String,
+    },
     /// The controller did not step in time; the watchdog stopped the robot.
     #[error("controller stalled: no action for more than {timeout:.3} s, the plant's watchdog sent a zero cmd_vel and the episode aborted")]
     Stalled {
@@ -713,14 +725,23 @@ impl StreamPlant {
             }
             let left = timeout.saturating_sub(start.elapsed());
             if left.is_zero() {
-                return Err(StreamError::NoReset {
+                let detail = match (&g.odom, g.count - first) {
+                    (_, 0) => "no odometry arrived".to_string(),
+                    (Some(o), n) => {
+                        let s = o.planar_state();
+                        format!(
+                            "the robot was moving in all {n} odometry message(s) (last |v| = {:.3}, |ω| = {:.3})",
+                            s[3].abs(),
+                            s[4].abs()
+                        )
+                    }
+                    (None, n) => format!("{n} odometry message(s) arrived, none decodable"),
+                };
+                return Err(StreamError::NoStart {
                     key: self.spec.odom_key.clone(),
                     timeout: timeout.as_secs_f64(),
-                    detail: if g.count > first {
-                        format!("odometry arrives but the robot is not at rest (|v|, |ω| > {rest})")
-                    } else {
-                        "no odometry arrived".into()
-                    },
+                    rest_speed: rest,
+                    detail,
                 });
             }
             g = cv

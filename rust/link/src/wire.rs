@@ -472,9 +472,20 @@ struct Array {
     data: Vec<f64>,
 }
 
+/// Which way a frame travels; it decides what an unknown header field means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Runtime to simulator: an unknown field is a typo, and an error.
+    Request,
+    /// Simulator to runtime: an unknown field is an optional field of a
+    /// newer peer, and ignored (docs/protocol.md, Versioning).
+    Reply,
+}
+
 /// A frame split into its header object and arrays; nothing op-specific checked yet.
 struct RawFrame {
     op: String,
+    side: Side,
     header: Map<String, Value>,
     arrays: Vec<Array>,
 }
@@ -524,7 +535,7 @@ fn f64s(payload: &[u8]) -> impl Iterator<Item = f64> + '_ {
         .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
 }
 
-fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
+fn split(bytes: &[u8], side: Side) -> Result<RawFrame, WireError> {
     let (h, payload) = prefix(bytes)?;
     let header: Value =
         serde_json::from_slice(h).map_err(|e| bad(format!("header is not valid JSON: {e}")))?;
@@ -612,15 +623,85 @@ fn split(bytes: &[u8]) -> Result<RawFrame, WireError> {
         let data: Vec<f64> = vals.by_ref().take(n).collect();
         arrays.push(Array { name, shape, data });
     }
-    Ok(RawFrame { op, header, arrays })
+    Ok(RawFrame {
+        op,
+        side,
+        header,
+        arrays,
+    })
+}
+
+/// The field names of a struct that derives `Deserialize` (serde passes
+/// them to `deserialize_struct`; this deserializer only records them).
+fn field_names<T: DeserializeOwned>() -> &'static [&'static str] {
+    use serde::de::{Deserializer, Visitor};
+
+    #[derive(Debug)]
+    struct Recorded;
+    impl std::fmt::Display for Recorded {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("field names recorded")
+        }
+    }
+    impl std::error::Error for Recorded {}
+    impl serde::de::Error for Recorded {
+        fn custom<D: std::fmt::Display>(_: D) -> Self {
+            Recorded
+        }
+    }
+    struct Probe<'a>(&'a mut &'static [&'static str]);
+    impl<'de> Deserializer<'de> for Probe<'_> {
+        type Error = Recorded;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Recorded> {
+            Err(Recorded)
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Recorded> {
+            *self.0 = fields;
+            Err(Recorded)
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string
+            bytes byte_buf option unit unit_struct newtype_struct seq tuple
+            tuple_struct map enum identifier ignored_any
+        }
+    }
+    let mut fields: &'static [&'static str] = &[];
+    let _ = T::deserialize(Probe(&mut fields));
+    fields
 }
 
 impl RawFrame {
-    /// Deserialises the header into `T` (requests: `deny_unknown_fields`).
+    /// Deserialises the header into `T`. The one rule for header fields
+    /// `T` does not know: a request is refused naming the field (a typo is
+    /// an error), a reply ignores it (an optional field of a newer peer).
     fn fields<T: DeserializeOwned>(&mut self) -> Result<T, WireError> {
         let mut h = std::mem::take(&mut self.header);
         h.remove("op");
         h.remove("arrays");
+        if self.side == Side::Request {
+            let known = field_names::<T>();
+            if let Some(k) = h.keys().find(|k| !known.contains(&k.as_str())) {
+                let expected = match known {
+                    [] => "this request has no fields besides `op` and `arrays`".to_string(),
+                    k => format!(
+                        "expected {}",
+                        k.iter()
+                            .map(|f| format!("`{f}`"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                };
+                return Err(WireError::msg(
+                    &self.op,
+                    format!("unknown field `{k}` ({expected})"),
+                ));
+            }
+        }
         serde_json::from_value(Value::Object(h))
             .map_err(|e| WireError::msg(&self.op, e.to_string()))
     }
@@ -660,23 +741,22 @@ impl RawFrame {
     }
 }
 
+// Header fields beyond `op` and `arrays`. Whether an unknown one is an
+// error or ignored is decided in one place, [`RawFrame::fields`], by the
+// frame's direction.
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct NoFields {}
 
 #[derive(Deserialize)]
-#[serde(deny_unknown_fields)]
 struct ResetFields {
     seed: Option<u64>,
 }
 
-// Replies ignore fields they do not know: a newer peer may add optional ones.
 #[derive(Deserialize)]
 struct ResetReplyFields {
     t: f64,
 }
 
-// Replies ignore fields they do not know: a newer peer may add optional ones.
 #[derive(Deserialize)]
 struct StepReplyFields {
     t: f64,
@@ -685,7 +765,6 @@ struct StepReplyFields {
     truncated: bool,
 }
 
-// Replies ignore fields they do not know: a newer peer may add optional ones.
 #[derive(Deserialize)]
 struct ErrorFields {
     code: ErrorCode,
@@ -694,7 +773,7 @@ struct ErrorFields {
 
 /// Decodes a request frame.
 pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
-    let mut f = split(bytes)?;
+    let mut f = split(bytes, Side::Request)?;
     match f.op.as_str() {
         "describe" => {
             let NoFields {} = f.fields()?;
@@ -812,7 +891,7 @@ fn step_reply_fast(bytes: &[u8]) -> Option<StepReply> {
 
 /// [`decode_reply`] without the step fast path.
 fn decode_reply_general(bytes: &[u8]) -> Result<Reply, WireError> {
-    let mut f = split(bytes)?;
+    let mut f = split(bytes, Side::Reply)?;
     match f.op.as_str() {
         "describe" => {
             f.take(&[])?;
@@ -1142,13 +1221,41 @@ mod tests {
             decode_reply(&raw(1, &Value::Object(h).to_string(), &[])).unwrap(),
             Reply::Describe(desc())
         );
+        // Rollout and error replies follow the same rule.
+        let rollout = r#"{"op":"rollout","arrays":[["obs",[1,1,2]]],"sim_time_s":0.01}"#;
+        match decode_reply(&raw(1, rollout, &[1.0, 2.0])).unwrap() {
+            Reply::Rollout(r) => assert_eq!(
+                (r.obs, r.m, r.horizon, r.obs_dim),
+                (vec![1.0, 2.0], 1, 1, 2)
+            ),
+            other => panic!("{other:?}"),
+        }
+        let error = r#"{"op":"error","arrays":[],"code":"internal","message":"x","trace":"y"}"#;
+        assert!(matches!(
+            decode_reply(&raw(1, error, &[])),
+            Ok(Reply::Error(ErrorReply {
+                code: ErrorCode::Internal,
+                ..
+            }))
+        ));
         // An extra array is not an optional field: still an error.
         let extra = r#"{"op":"reset","arrays":[["obs",[1]],["state",[1]],["x",[1]]],"t":0}"#;
         assert!(decode_reply(&raw(1, extra, &[0.0, 0.0, 0.0])).is_err());
         let req = r#"{"op":"step","arrays":[["action",[1]]],"contact":true}"#;
         let e = decode_request(&raw(1, req, &[0.0])).unwrap_err();
         assert_eq!(e.code(), ErrorCode::BadRequest);
-        assert!(e.to_string().contains("contact"), "{e}");
+        assert!(e.to_string().contains("unknown field `contact`"), "{e}");
+        let req = r#"{"op":"reset","arrays":[],"seed":1,"sed":2}"#;
+        let e = decode_request(&raw(1, req, &[])).unwrap_err();
+        assert_eq!(e.code(), ErrorCode::BadRequest);
+        assert!(
+            e.to_string()
+                .contains("unknown field `sed` (expected `seed`)"),
+            "{e}"
+        );
+        let req = r#"{"op":"rollout","arrays":[["state",[1]],["controls",[1,1,1]]],"fast":1}"#;
+        let e = decode_request(&raw(1, req, &[0.0, 0.0])).unwrap_err();
+        assert!(e.to_string().contains("unknown field `fast`"), "{e}");
     }
 
     #[test]

@@ -99,6 +99,10 @@ impl<M: Model> Dynamics for ModelDynamics<M> {
     ) -> Result<(), BoxError> {
         let (nx, nu) = (self.0.state_dim(), self.0.action_dim());
         check_rollout_dims(state, controls, out, m, horizon, nx, nu, nx)?;
+        if m == 0 || horizon == 0 || nx == 0 {
+            // Nothing to roll out; and the chunks below must not be empty.
+            return Ok(());
+        }
         // Small batches are faster on one thread than through rayon's queue.
         let chunk = if m * horizon < 2048 { m } else { 8.max(m / 64) };
         out.par_chunks_mut(chunk * horizon * nx)
@@ -120,10 +124,12 @@ pub fn check_rollout_dims(
     nu: usize,
     no: usize,
 ) -> Result<()> {
+    // Saturating: a product too large for memory is a mismatch, not an overflow.
+    let len = |per: usize| m.saturating_mul(horizon).saturating_mul(per);
     let want = [
         ("rollout start state", nx, state.len()),
-        ("rollout controls", m * horizon * nu, controls.len()),
-        ("rollout output", m * horizon * no, out.len()),
+        ("rollout controls", len(nu), controls.len()),
+        ("rollout output", len(no), out.len()),
     ];
     for (what, expected, got) in want {
         if expected != got {

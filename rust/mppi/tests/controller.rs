@@ -289,3 +289,21 @@ fn invalid_parameters_are_typed_errors() {
         Err(MppiError::UnknownModel(_))
     ));
 }
+
+/// Zero rollouts or a zero horizon is an empty rollout (nothing to write),
+/// not a panic in the parallel chunking; sizes that do not fit are refused.
+#[test]
+fn empty_rollouts_are_empty_and_oversized_ones_are_refused() {
+    let d = ModelDynamics(Builtin::from_name("pendulum").unwrap());
+    let s = [0.1, 0.0];
+    for (m, t) in [(0, 10), (10, 0), (0, 0)] {
+        let mut out = vec![0.0; m * t * 2];
+        d.rollout(&s, &vec![0.5; m * t], m, t, &mut out)
+            .unwrap_or_else(|e| panic!("M = {m}, T = {t}: {e}"));
+    }
+    let e = d
+        .rollout(&s, &[0.5; 4], usize::MAX, 3, &mut [0.0; 8])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rollout controls"), "{e}");
+}

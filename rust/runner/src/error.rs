@@ -66,6 +66,16 @@ pub enum RunnerError {
         /// Why.
         reason: String,
     },
+    /// hetbo's stdout or stderr was closed (its reader went away, as with
+    /// `hetbo run --json | head -1`): the run stopped before its next
+    /// journal line, so the journal holds every episode that finished.
+    #[error("{stream} was closed (broken pipe), so the run stopped: `{journal}` keeps every finished episode — continue it with `hetbo resume {}`", run_dir(journal))]
+    OutputClosed {
+        /// `stdout` or `stderr`.
+        stream: &'static str,
+        /// The run's journal.
+        journal: String,
+    },
     /// Drawing a plot failed.
     #[error("plot `{path}`: {reason}")]
     Plot {
@@ -74,6 +84,14 @@ pub enum RunnerError {
         /// Why.
         reason: String,
     },
+}
+
+fn run_dir(journal: &str) -> String {
+    std::path::Path::new(journal)
+        .parent()
+        .map(|d| d.display().to_string())
+        .filter(|d| !d.is_empty())
+        .unwrap_or_else(|| ".".into())
 }
 
 /// Result alias of this crate.

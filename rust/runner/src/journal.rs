@@ -227,7 +227,17 @@ impl Journal {
     }
 
     /// Appends one entry and fsyncs it.
+    ///
+    /// Refused once hetbo's stdout or stderr was found closed
+    /// ([`crate::progress::closed_output`]): that is how a run whose reader
+    /// went away stops, between two whole lines, resumable.
     pub fn append(&mut self, e: &Entry) -> Result<()> {
+        if let Some(stream) = crate::progress::closed_output() {
+            return Err(RunnerError::OutputClosed {
+                stream: stream.name(),
+                journal: self.path.display().to_string(),
+            });
+        }
         let mut line = serde_json::to_string(e)
             .map_err(|err| RunnerError::Config(format!("cannot encode journal entry: {err}")))?;
         line.push('\n');
@@ -258,6 +268,8 @@ pub struct JournalData {
     pub valid_len: u64,
     /// Whether a torn last line was found.
     pub torn: bool,
+    /// Bytes of the torn last line (after `valid_len`), 0 if none.
+    pub torn_bytes: u64,
 }
 
 /// Reads a journal. A last line without its newline (killed mid-write) is
@@ -268,7 +280,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
     let mut spec = None;
     let (mut episodes, mut lost, mut done) = (Vec::new(), Vec::new(), false);
     let mut fit_failures = Vec::new();
-    let (mut valid_len, mut torn) = (0u64, false);
+    let (mut valid_len, mut torn, mut torn_bytes) = (0u64, false, 0u64);
     let mut buf = String::new();
     let mut line_no = 0;
     loop {
@@ -282,6 +294,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         line_no += 1;
         if !buf.ends_with('\n') {
             torn = true;
+            torn_bytes = n as u64;
             break;
         }
         let bad = |reason: String| RunnerError::Journal {
@@ -324,6 +337,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         done,
         valid_len,
         torn,
+        torn_bytes,
     })
 }
 
@@ -399,6 +413,7 @@ mod tests {
         drop(f);
         let data = read(&p).unwrap();
         assert!(data.torn);
+        assert_eq!(data.torn_bytes, 31);
         assert_eq!(data.episodes, vec![rec(0)]);
         let mut j = Journal::open_append(&p, data.valid_len).unwrap();
         j.append(&Entry::Episode(rec(1))).unwrap();

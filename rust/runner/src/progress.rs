@@ -1,10 +1,79 @@
 //! Progress of a run: a bar on a terminal, plain lines otherwise, JSON
 //! lines for machines.
+//!
+//! Every line hetbo prints goes through [`say`], which never panics or
+//! blocks on a reader that went away: a closed stdout or stderr (`hetbo run
+//! --json | head -1`) is recorded, later lines to it are dropped, and the run
+//! stops at its next journal write ([`crate::journal::Journal::append`]
+//! refuses it), so that every finished episode is in the journal and
+//! `hetbo resume` continues the run.
 
 use crate::engine::{Event, Observer};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::{IsTerminal, Write};
+use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::Instant;
+
+/// A standard stream hetbo writes to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// Results, and JSON progress lines.
+    Stdout,
+    /// Plain progress lines, warnings and errors.
+    Stderr,
+}
+
+impl Stream {
+    /// `stdout` or `stderr`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Stdout => "stdout",
+            Self::Stderr => "stderr",
+        }
+    }
+    fn bit(self) -> u8 {
+        match self {
+            Self::Stdout => 1,
+            Self::Stderr => 2,
+        }
+    }
+}
+
+/// The streams found closed, as [`Stream::bit`]s.
+static CLOSED: AtomicU8 = AtomicU8::new(0);
+
+/// Writes `text` and a newline to `stream`, flushed. Never panics: if the
+/// reader has gone away (a closed pipe), the stream is recorded as closed
+/// ([`closed_output`]) and this and later lines to it are dropped; any
+/// other write error drops the line.
+pub fn say(stream: Stream, text: &str) {
+    if CLOSED.load(Ordering::Relaxed) & stream.bit() != 0 {
+        return;
+    }
+    let r = match stream {
+        Stream::Stdout => {
+            let mut out = std::io::stdout().lock();
+            writeln!(out, "{text}").and_then(|()| out.flush())
+        }
+        Stream::Stderr => {
+            let mut err = std::io::stderr().lock();
+            writeln!(err, "{text}").and_then(|()| err.flush())
+        }
+    };
+    if let Err(e) = r {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            CLOSED.fetch_or(stream.bit(), Ordering::Relaxed);
+        }
+    }
+}
+
+/// The stream found closed by [`say`], if any (stdout first).
+pub fn closed_output() -> Option<Stream> {
+    let c = CLOSED.load(Ordering::Relaxed);
+    [Stream::Stdout, Stream::Stderr]
+        .into_iter()
+        .find(|s| c & s.bit() != 0)
+}
 
 /// How progress is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -55,7 +124,7 @@ impl Progress {
             (_, Mode::Quiet) => {}
             (Some(b), _) => b.println(s),
             (None, Mode::Json) => {}
-            (None, _) => eprintln!("{s}"),
+            (None, _) => say(Stream::Stderr, s),
         }
     }
 
@@ -67,9 +136,7 @@ impl Progress {
     }
 
     fn json(&self, v: serde_json::Value) {
-        let mut out = std::io::stdout().lock();
-        let _ = writeln!(out, "{v}");
-        let _ = out.flush();
+        say(Stream::Stdout, &v.to_string());
     }
 
     fn eta(&self) -> String {
@@ -103,7 +170,7 @@ impl Observer for Progress {
                         b.reset_eta();
                         self.bar = Some(b);
                     }
-                    Mode::Plain => eprintln!("{} workers on {}; {done}/{total} episodes already done", plants.len(), plants.join(", ")),
+                    Mode::Plain => say(Stream::Stderr, &format!("{} workers on {}; {done}/{total} episodes already done", plants.len(), plants.join(", "))),
                     Mode::Json => self.json(serde_json::json!({"event": "started", "total": total, "done": done, "plants": plants})),
                     Mode::Quiet => {}
                 }
@@ -141,7 +208,7 @@ impl Observer for Progress {
                         if self.last_line.elapsed().as_secs_f64() >= 1.0 || self.done == self.total
                         {
                             self.last_line = Instant::now();
-                            eprintln!(
+                            say(Stream::Stderr, &format!(
                                 "[{}/{} episodes, ETA {}] {method} seed {seed} iteration {}: y = {:.3} at {:?}, best {:.3}",
                                 self.done,
                                 self.total,
@@ -150,7 +217,7 @@ impl Observer for Progress {
                                 ys.first().copied().unwrap_or(f64::NAN),
                                 xs.first().cloned().unwrap_or_default(),
                                 best_y
-                            );
+                            ));
                         }
                     }
                     Mode::Json => self.json(serde_json::json!({
@@ -185,9 +252,9 @@ impl Observer for Progress {
                 how,
             } => match self.mode {
                 Mode::Json => self.json(serde_json::json!({"event": "reevaluated", "method": method, "seed": seed, "checkpoint": checkpoint, "x": x, "mean": mean, "how": how})),
-                Mode::Plain => eprintln!(
+                Mode::Plain => say(Stream::Stderr, &format!(
                     "{method} seed {seed} after {checkpoint} iterations: recommendation {x:?} ({how}) re-evaluated at {mean:.3}"
-                ),
+                )),
                 _ => {}
             },
             Event::WorkerLost {

@@ -129,6 +129,9 @@ pub struct RobotWorker {
     plant: StreamPlant,
     dynamics: Box<dyn Dynamics>,
     target: RobotTarget,
+    /// The robot error that stopped the run: the robot is not driven again
+    /// (an episode already queued would otherwise wait for it once more).
+    failed: Option<String>,
 }
 
 impl RobotWorker {
@@ -158,15 +161,16 @@ impl RobotWorker {
             plant,
             dynamics,
             target: target.clone(),
+            failed: None,
         })
     }
 
-    fn fail(&self, e: StreamError) -> EpisodeError {
-        let s = &self.target.spec;
-        EpisodeError::Fatal(format!(
+    fn fail(target: &RobotTarget, e: StreamError) -> String {
+        let s = &target.spec;
+        format!(
             "robot `{}` (cmd_vel `{}`, odom `{}`): {e}. The run stops here; its journal keeps the finished episodes — check the robot, then continue with `hetbo resume <run dir>`",
-            self.target.name, s.cmd_key, s.odom_key
-        ))
+            target.name, s.cmd_key, s.odom_key
+        )
     }
 }
 
@@ -176,6 +180,9 @@ impl EpisodeWorker for RobotWorker {
     }
 
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
+        if let Some(msg) = &self.failed {
+            return Err(EpisodeError::Fatal(msg.clone()));
+        }
         let spec = self.host.spec();
         let mut mppi = mppi_at(spec, x, seed)?;
         let steps = spec.steps;
@@ -185,7 +192,11 @@ impl EpisodeWorker for RobotWorker {
         });
         let trace = match trace {
             Ok(t) => t,
-            Err(e) => return Err(self.fail(e)),
+            Err(e) => {
+                let msg = Self::fail(&self.target, e);
+                self.failed = Some(msg.clone());
+                return Err(EpisodeError::Fatal(msg));
+            }
         };
         // The return over the states the robot reached, as on a lockstep
         // plant: the reward of step t is computed from the state after it.

@@ -9,6 +9,7 @@ use hetbo_mppi::Model;
 use mlua::{Function, Table, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::rc::Rc;
 
 /// A constructor table being read: tracks which keys were used.
 struct Obj {
@@ -16,6 +17,8 @@ struct Obj {
     kind: String,
     origin: Origin,
     used: Vec<String>,
+    /// Source of the file the constructor was called in, to find key lines.
+    src: Option<Rc<str>>,
 }
 
 fn lev(a: &str, b: &str) -> usize {
@@ -53,9 +56,27 @@ impl Obj {
         }
     }
 
+    /// `file:line` of `key` (its first segment: `options.env` → `options`)
+    /// as written in this constructor call; the call's own line when the
+    /// key is not found there (a key set from a variable, a plain table).
+    fn location(&self, key: &str) -> String {
+        let head = key.split(['.', '[']).next().unwrap_or_default();
+        let line = match &self.src {
+            Some(src) if !head.is_empty() => {
+                crate::host::key_line(src, self.origin.line, &self.kind, head)
+            }
+            _ => None,
+        };
+        Origin {
+            file: self.origin.file.clone(),
+            line: line.unwrap_or(self.origin.line),
+        }
+        .to_string()
+    }
+
     fn err(&self, key: &str, message: impl Into<String>) -> ScriptError {
         ScriptError::Config {
-            location: self.origin.to_string(),
+            location: self.location(key),
             context: self.ctx(key),
             message: message.into(),
         }
@@ -101,10 +122,11 @@ impl Obj {
                 .min()
                 .map(|(_, k)| format!("; did you mean `{k}`?"))
                 .unwrap_or_default();
-            return Err(self.err(
-                "",
-                format!("unknown key `{name}` (known: {}){hint}", known.join(", ")),
-            ));
+            return Err(ScriptError::Config {
+                location: self.location(&name),
+                context: self.ctx(""),
+                message: format!("unknown key `{name}` (known: {}){hint}", known.join(", ")),
+            });
         }
         Ok(())
     }
@@ -463,6 +485,7 @@ impl<'h> Reader<'h> {
         };
         match self.meta_of(&t)? {
             Some((kind, origin)) if kinds.contains(&kind.as_str()) => Ok(Obj {
+                src: self.host.source_of(&origin.file.display().to_string()),
                 t,
                 kind,
                 origin,
@@ -473,11 +496,13 @@ impl<'h> Reader<'h> {
                 context: what.into(),
                 message: format!("expected {expected}, got {kind}{{…}}"),
             }),
+            // A plain table has no constructor call to find keys in.
             None if plain_ok => Ok(Obj {
                 t,
                 kind: kinds[0].to_string(),
                 origin: parent.clone(),
                 used: Vec::new(),
+                src: None,
             }),
             None => Err(ScriptError::Config {
                 location: parent.to_string(),
@@ -894,6 +919,8 @@ impl<'h> Reader<'h> {
                         kind: "builtin".into(),
                         origin: o.origin.clone(),
                         used: Vec::new(),
+                        // Options of a positional constructor: keys are not located.
+                        src: None,
                     };
                     if let Some(x) = p.opt_f64("noise")? {
                         noise = p.check_nonneg("noise", x)?;
@@ -930,16 +957,17 @@ impl<'h> Reader<'h> {
             "zenoh" => {
                 let name = o.string("name")?;
                 let endpoints = o.endpoints()?;
-                let timeout_s = match o.opt_f64("timeout")? {
-                    Some(x) => o.check_pos("timeout", x)?,
-                    None => 10.0,
+                let timeout = match o.opt_f64("timeout")? {
+                    Some(x) => Some(o.check_pos("timeout", x)?),
+                    None => None,
                 };
                 let options = o.string_map("options")?;
                 o.finish(&["name", "endpoints", "timeout", "options"])?;
                 Ok(PlantSpec::Zenoh {
                     name,
                     endpoints,
-                    timeout_s,
+                    timeout_s: timeout.unwrap_or(ZENOH_TIMEOUT_UNSET_S),
+                    timeout_given: timeout.is_some(),
                     options,
                 })
             }
@@ -1209,6 +1237,8 @@ impl<'h> Reader<'h> {
                             kind: "prior".into(),
                             origin: o.origin.clone(),
                             used: Vec::new(),
+                            // Options of a positional constructor: keys are not located.
+                            src: None,
                         };
                         let fv = p.req("features")?;
                         let (features, lua) = self.noise(fv, &p.origin, space, base_dir)?;
@@ -1359,12 +1389,15 @@ impl<'h> Reader<'h> {
                 let init = o.opt_uint("init", 1)?.unwrap_or(5) as usize;
                 let kernel = match o.opt_string("kernel")?.as_deref() {
                     None | Some("se") => KernelKind::Se,
+                    Some("se_ard") => KernelKind::SeArd,
                     Some("rq") => KernelKind::Rq,
                     Some("matern52") => KernelKind::Matern52,
                     Some(other) => {
                         return Err(o.err(
                             "kernel",
-                            format!("must be \"se\", \"rq\" or \"matern52\", got \"{other}\""),
+                            format!(
+                            "must be \"se\", \"se_ard\", \"rq\" or \"matern52\", got \"{other}\""
+                        ),
                         ))
                     }
                 };
@@ -1434,8 +1467,10 @@ impl<'h> Reader<'h> {
 
     /// `experiment{…}`.
     pub(crate) fn experiment(&self, v: Value, file: &Path) -> Result<crate::Experiment> {
+        // Only a return value that is not experiment{…} gets the hint; an
+        // unknown key inside it is reported as such (below).
         let mut o = self
-            .open(v, &["experiment"], "experiment", &self.fallback, false)
+            .open_raw(v, &["experiment"], "experiment", &self.fallback, false)
             .map_err(|e| match e {
                 ScriptError::Config {
                     location, message, ..
@@ -1448,6 +1483,7 @@ impl<'h> Reader<'h> {
                 },
                 e => e,
             })?;
+        o.finish(known_keys("experiment"))?;
         let origin = o.origin.clone();
         let base_dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
         let name = match o.opt_string("name")? {

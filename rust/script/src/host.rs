@@ -39,6 +39,9 @@ pub(crate) struct Inner {
     pub(crate) limits: Limits,
     loaded: RefCell<HashMap<String, Value>>,
     loading: RefCell<Vec<String>>,
+    /// Source text of every script file run (by chunk name), for locating
+    /// keys in error messages. Chunks of the sandbox's `load` are not kept.
+    sources: RefCell<HashMap<String, Rc<str>>>,
 }
 
 /// A Lua state for hetbo scripts. Cheap to create (≈ a millisecond); not
@@ -121,10 +124,22 @@ pub(crate) fn runtime_error(e: mlua::Error, function: &str, fallback: &str) -> S
         return clone_error(s);
     }
     if let mlua::Error::MemoryError(m) = &e {
+        // Lua calls no error handler for a failed allocation, so no line is
+        // known; a script that grows gradually is stopped earlier, at its
+        // line, by the prelude's memory check.
+        let (location, at) = match fallback.strip_suffix(":?") {
+            Some(file) => (file.to_string(), "the script".to_string()),
+            None => (
+                fallback.to_string(),
+                format!("where `{function}` is defined"),
+            ),
+        };
         return ScriptError::Runtime {
-            location: fallback.to_string(),
+            location,
             function: function.to_string(),
-            message: format!("memory limit exceeded ({m})"),
+            message: format!(
+                "memory limit exceeded ({m}): one allocation would have passed the host's memory limit; Lua reports no line for an allocation that fails, so this names {at} — look there for a large string.rep, string or table"
+            ),
         };
     }
     let msg = lua_message(&e);
@@ -407,6 +422,135 @@ pub(crate) fn instrument(src: &str) -> String {
     out
 }
 
+/// Block keywords of Lua: each opener is closed by `end` (`until` for `repeat`).
+fn block_depth_change(word: &str) -> isize {
+    match word {
+        "function" | "if" | "do" | "repeat" => 1,
+        "end" | "until" => -1,
+        _ => 0,
+    }
+}
+
+/// The 1-based line of `key = …` written directly inside the constructor
+/// call `ctor{…}` that starts on line `line` of `src`: where a key error
+/// belongs, rather than the line of the call. `None` if there is no such
+/// call on that line or no such key in it (then the call's line is used).
+pub(crate) fn key_line(src: &str, line: u32, ctor: &str, key: &str) -> Option<u32> {
+    let b = src.as_bytes();
+    let lex = Lex { b };
+    let line_no = |pos: usize| 1 + b[..pos].iter().filter(|&&c| c == b'\n').count() as u32;
+    let start = match line {
+        0 => return None,
+        1 => 0,
+        n => {
+            b.iter()
+                .enumerate()
+                .filter(|(_, &c)| c == b'\n')
+                .nth(n as usize - 2)?
+                .0
+                + 1
+        }
+    };
+    let end = src[start..].find('\n').map_or(b.len(), |k| start + k);
+    let mut i = start;
+    while i < end {
+        if let Some(j) = lex.skip_opaque(i) {
+            i = j;
+            continue;
+        }
+        let c = b[i];
+        if c.is_ascii_alphabetic() || c == b'_' {
+            let s = i;
+            i = lex.ident_end(i);
+            let field = s > 0 && matches!(b[s - 1], b'.' | b':');
+            let open = lex.skip_space(i);
+            if !field && &src[s..i] == ctor && b.get(open) == Some(&b'{') {
+                if let Some(pos) = key_in_table(&lex, src, open, key) {
+                    return Some(line_no(pos));
+                }
+            }
+        } else if c.is_ascii_digit() {
+            while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'.' || b[i] == b'_') {
+                i += 1;
+            }
+        } else {
+            i += 1;
+        }
+    }
+    None
+}
+
+/// Byte offset of the key `key` among the direct `key = value` fields of
+/// the table constructor whose `{` is at `open`.
+fn key_in_table(lex: &Lex<'_>, src: &str, open: usize, key: &str) -> Option<usize> {
+    let b = lex.b;
+    // `=` that assigns (not `==`) at `i`, after spaces.
+    let assigns = |i: usize| {
+        let e = lex.skip_space(i);
+        b.get(e) == Some(&b'=') && b.get(e + 1) != Some(&b'=')
+    };
+    let mut depth: isize = 0;
+    let mut i = open + 1;
+    while i < b.len() {
+        if let Some(j) = lex.skip_opaque(i) {
+            i = j;
+            continue;
+        }
+        let c = b[i];
+        if c.is_ascii_alphabetic() || c == b'_' {
+            let s = i;
+            i = lex.ident_end(i);
+            let word = &src[s..i];
+            let change = block_depth_change(word);
+            if change != 0 {
+                depth += change;
+            } else if depth == 0
+                && word == key
+                && !(s > 0 && matches!(b[s - 1], b'.' | b':'))
+                && assigns(i)
+            {
+                return Some(s);
+            }
+            continue;
+        }
+        match c {
+            b'[' if depth == 0 => {
+                // `["key"] = …`
+                let q = lex.skip_space(i + 1);
+                if matches!(b.get(q), Some(b'"') | Some(b'\'')) {
+                    let after = lex.skip_opaque(q)?;
+                    let close = lex.skip_space(after);
+                    if b.get(close) == Some(&b']')
+                        && after >= q + 2
+                        && &src[q + 1..after - 1] == key
+                        && assigns(close + 1)
+                    {
+                        return Some(q);
+                    }
+                }
+                depth += 1;
+            }
+            b'{' | b'(' | b'[' => depth += 1,
+            b'}' | b')' | b']' => {
+                if depth == 0 {
+                    return None;
+                }
+                depth -= 1;
+            }
+            b'0'..=b'9' => {
+                while i + 1 < b.len()
+                    && (b[i + 1].is_ascii_alphanumeric() || b[i + 1] == b'.' || b[i + 1] == b'_')
+                {
+                    i += 1;
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
 /// True if `name` is a valid module name: dot-separated identifiers.
 fn valid_module(name: &str) -> bool {
     !name.is_empty()
@@ -441,6 +585,10 @@ impl Host {
         set_limit
             .call::<()>(limits.loop_iterations as f64)
             .map_err(host_err)?;
+        let set_memory: Function = prelude.get("set_memory_limit").map_err(host_err)?;
+        set_memory
+            .call::<()>(limits.memory_bytes as f64)
+            .map_err(host_err)?;
         let inner = Rc::new(Inner {
             lua: lua.clone(),
             prelude,
@@ -448,6 +596,7 @@ impl Host {
             limits,
             loaded: RefCell::new(HashMap::new()),
             loading: RefCell::new(Vec::new()),
+            sources: RefCell::new(HashMap::new()),
         });
         let host = Host { inner };
         host.install_require()?;
@@ -610,8 +759,17 @@ impl Host {
         self.run_source(&src, &name)
     }
 
+    /// The source text of the script file `name` this host ran, if any.
+    pub(crate) fn source_of(&self, name: &str) -> Option<Rc<str>> {
+        self.inner.sources.borrow().get(name).cloned()
+    }
+
     /// Runs source text as if it were a file called `name`.
     pub fn run_source(&self, src: &str, name: &str) -> Result<Value> {
+        self.inner
+            .sources
+            .borrow_mut()
+            .insert(name.to_string(), Rc::from(src));
         let f = self.compile(src, name, None)?;
         let run: Function = self.inner.prelude.get("run").map_err(host_err)?;
         run.call::<Value>(f)
@@ -672,6 +830,25 @@ mod tests {
         );
         assert!(out.contains("return x{}"), "{out}");
         assert_eq!(out.lines().count(), src.lines().count());
+    }
+
+    #[test]
+    fn key_lines_are_found_inside_their_constructor() {
+        let src = "local t = x{ a = 1 }\nreturn experiment{\n  task = t, -- note = 1\n  plant = builtin(\"p\", { noise = 1 }),\n  cost = function(s) local tuner = 1 if s then tuner = 2 end return tuner end,\n  [\"quoted\"] = 3,\n  nested = { tuner = 1 },\n  tunr = random{},\n}\n";
+        let at = |key| key_line(src, 2, "experiment", key);
+        assert_eq!(at("task"), Some(3));
+        assert_eq!(at("plant"), Some(4));
+        assert_eq!(at("quoted"), Some(6));
+        assert_eq!(at("tunr"), Some(8));
+        // Not direct fields: inside a function body, a nested table, a comment.
+        assert_eq!(at("tuner"), None);
+        assert_eq!(at("noise"), None);
+        assert_eq!(at("note"), None);
+        // Not a constructor on that line, or another constructor.
+        assert_eq!(key_line(src, 3, "experiment", "task"), None);
+        assert_eq!(key_line(src, 1, "x", "a"), Some(1));
+        assert_eq!(key_line(src, 1, "experiment", "a"), None);
+        assert_eq!(key_line(src, 99, "experiment", "a"), None);
     }
 
     #[test]

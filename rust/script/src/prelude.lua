@@ -2,28 +2,55 @@
 -- and hands user scripts only a sandboxed environment. Nothing here is
 -- reachable from user code except the functions placed into the sandbox.
 local ffi, debug, jit = require("ffi"), require("debug"), require("jit")
-local type, pairs, ipairs, select, error, tostring, setmetatable, rawget =
-  type, pairs, ipairs, select, error, tostring, setmetatable, rawget
+local type, pairs, ipairs, select, error, tostring, setmetatable, rawget, collectgarbage =
+  type, pairs, ipairs, select, error, tostring, setmetatable, rawget, collectgarbage
 local string, math, table = string, math, table
 local inf = math.huge
 
 local P = {}
 
 -- Loop-iteration budget per call: ctr[0] counts, ctr[1] is the limit.
+-- Memory: ctr[2] counts down the ticks to the next memory check, ctr[3] is
+-- the soft memory limit in bytes (0: none), ctr[4] the host's limit.
 -- Doubles, not int64, so that the interpreter never boxes them.
-local ctr = ffi.new("double[2]")
+local ctr = ffi.new("double[5]")
 ctr[1] = 1e7
 function P.set_loop_limit(n) ctr[1] = n end
+
+-- Ticks between two memory checks.
+local MEMORY_CHECK_TICKS = 4096
+ctr[2] = MEMORY_CHECK_TICKS
+-- A state past 7/8 of the host's memory limit stops with an error at the
+-- user's line; the limit itself is enforced by the allocator, and an
+-- allocation that fails there has no line (Lua calls no handler for it).
+function P.set_memory_limit(bytes)
+  ctr[3] = bytes * 7 / 8
+  ctr[4] = bytes
+end
 
 local function over_budget()
   error(string.format("instruction limit exceeded: more than %.0f loop iterations in one call"
     .. " (an infinite loop?)", ctr[1]), 3)
+end
+local function check_memory()
+  ctr[2] = MEMORY_CHECK_TICKS
+  local soft = ctr[3]
+  if soft <= 0 or collectgarbage("count") * 1024 <= soft then return end
+  collectgarbage("collect")
+  local used = collectgarbage("count") * 1024
+  if used > soft then
+    error(string.format("memory limit exceeded: the script holds %.1f MiB, more than 7/8 of"
+      .. " its %.0f MiB limit", used / 1048576, ctr[4] / 1048576), 3)
+  end
 end
 -- Called at the top of every loop body of user code (inserted by the host).
 local function tick()
   local c = ctr[0] + 1
   ctr[0] = c
   if c > ctr[1] then over_budget() end
+  local m = ctr[2] - 1
+  ctr[2] = m
+  if m <= 0 then check_memory() end
 end
 
 -- Where a constructor was called from: file and line of the user's call.

@@ -169,6 +169,34 @@ fn unknown_key_names_key_file_and_line() {
     );
 }
 
+/// A misspelt key of the experiment itself is reported at its own line,
+/// not at `return experiment{`; so is a wrong value of a key.
+#[test]
+fn misspelt_experiment_key_names_its_own_line() {
+    let src = "local p = require(\"tasks.pendulum\")\nreturn experiment{\n  task = p,\n  plant = builtin(\"pendulum\"),\n  mppi = mppi{ horizon = 10, rollouts = 10 },\n  search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n  -- the tuner:\n  tunr = random{},\n  iterations = 1, episodes = 1, steps = 1,\n}\n";
+    let e = common::host()
+        .load_experiment_source(src, "experiments/typo.lua")
+        .unwrap_err();
+    let s = e.to_string();
+    assert!(
+        s.starts_with("experiments/typo.lua:8: in experiment{…}: unknown key `tunr`")
+            && s.contains("did you mean `tuner`?"),
+        "{s}"
+    );
+    let src = src
+        .replace("  tunr = random{},", "  tuner = random{},")
+        .replace("iterations = 1, episodes", "iterations = 1,\n  episodes")
+        .replace("episodes = 1,", "episodes = -1,");
+    let s = common::host()
+        .load_experiment_source(&src, "experiments/range.lua")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        s.starts_with("experiments/range.lua:10: in experiment{…}.episodes"),
+        "{s}"
+    );
+}
+
 #[test]
 fn unknown_key_in_a_task_module() {
     let src = "return task{ name = \"t\", obs_dim = 1, action_dim = 1, action_bounds = {-1, 1},\n  cost = function(s) return 0 end,\n  termnial = function(s) return 0 end }\n";
@@ -177,7 +205,7 @@ fn unknown_key_in_a_task_module() {
         .unwrap_err()
         .to_string();
     assert!(
-        s.starts_with("tasks/t.lua:1: in task{…}: unknown key `termnial`")
+        s.starts_with("tasks/t.lua:3: in task{…}: unknown key `termnial`")
             && s.contains("did you mean `terminal`?"),
         "{s}"
     );

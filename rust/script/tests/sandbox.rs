@@ -131,7 +131,44 @@ fn memory_limit_stops_a_hog() {
         .unwrap_err()
         .to_string();
     assert!(e.contains("memory limit exceeded"), "{e}");
-    assert!(e.contains("hog.lua"), "{e}");
+    // Stopped at the line that grows, before the allocator's hard limit.
+    assert!(e.starts_with("hog.lua:2: in function `main chunk`"), "{e}");
+    assert!(e.contains("of its 32 MiB limit"), "{e}");
+    // Memory held in a task's cost is found at its line too.
+    let task = "local held = {}\nreturn task{ name = \"t\", obs_dim = 1, action_dim = 1, action_bounds = {-1, 1},\n  cost = function(s)\n    for i = 1, 1e8 do held[#held + 1] = string.rep('y', 200) .. i end\n    return 0\n  end }\n";
+    let t = h.load_task_source(task, "tasks/hog.lua").unwrap();
+    let e = t.cost(&[0.0], &[0.0], 0).unwrap_err().to_string();
+    assert!(
+        e.starts_with("tasks/hog.lua:4: in function `cost`: memory limit exceeded"),
+        "{e}"
+    );
+}
+
+/// One allocation past the limit fails inside the allocator, where Lua
+/// knows no line: the error names the script and says why there is no line.
+#[test]
+fn memory_limit_in_one_allocation_says_why_no_line_is_known() {
+    let h = Host::with_limits(
+        common::scripts(),
+        Limits {
+            memory_bytes: 32 << 20,
+            loop_iterations: 1e9 as u64,
+        },
+    )
+    .unwrap();
+    let e = h
+        .run_source(
+            "local n = 64 * 1024 * 1024\nlocal s = string.rep('x', n)\nreturn #s",
+            "big.lua",
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.starts_with("big.lua: in function `main chunk`: memory limit exceeded"),
+        "{e}"
+    );
+    assert!(e.contains("Lua reports no line"), "{e}");
+    assert!(!e.contains(":?"), "{e}");
 }
 
 #[test]

@@ -32,20 +32,20 @@ pub fn run(a: Args) -> Result<()> {
         match checked {
             Ok(report) => {
                 if !a.quiet {
-                    println!(
+                    out!(
                         "ok   {} ({} `{}`)",
                         path.display(),
                         report.kind,
                         report.name
                     );
                     for line in &report.summary {
-                        println!("     {line}");
+                        out!("     {line}");
                     }
                 }
             }
             Err(e) => {
                 failed += 1;
-                eprintln!("FAIL {}: {e}", path.display());
+                note!("FAIL {}: {e}", path.display());
             }
         }
     }

@@ -73,12 +73,12 @@ pub fn run(a: Args) -> Result<()> {
     times.sort_by(f64::total_cmp);
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
     let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
-    println!("model        {}", model.name());
-    println!(
+    out!("model        {}", model.name());
+    out!(
         "return       {ret:.4}   (sum over {} steps of −cost, Table I reward without its constant)",
         a.steps
     );
-    println!(
+    out!(
         "step time    mean {:.1} µs, median {:.1} µs (M = {}, T = {})",
         mean * 1e6,
         median * 1e6,
@@ -91,6 +91,6 @@ pub fn run(a: Args) -> Result<()> {
         .zip(&state)
         .map(|(n, x)| format!("{n}={x:.4}"))
         .collect();
-    println!("final state  {}", fin.join(" "));
+    out!("final state  {}", fin.join(" "));
     Ok(())
 }

@@ -69,15 +69,15 @@ pub fn run(a: Args) -> Result<()> {
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &s| {
                     (a.min(s), b.max(s))
                 });
-            println!(
+            out!(
                 "per-point spread of one episode's return (std): {lo:.2} … {hi:.2} over {} points",
                 rows.len()
             );
             rows.sort_by(|a, b| b[d + 1].total_cmp(&a[d + 1]));
-            println!("top points ({}, n, mean, std):", r.dims.join(", "));
+            out!("top points ({}, n, mean, std):", r.dims.join(", "));
             for row in rows.iter().take(5) {
                 let xs: Vec<String> = row[..d].iter().map(|v| format!("{v:.4}")).collect();
-                println!(
+                out!(
                     "  {}  n={} mean={:.2} std={:.2}",
                     xs.join(", "),
                     row[d],
@@ -86,7 +86,7 @@ pub fn run(a: Args) -> Result<()> {
                 );
             }
         }
-        println!(
+        out!(
             "data for `hetbo fit` / noise = prior(...): {}",
             r.dir.join("grid_episodes.csv").display()
         );

@@ -45,18 +45,25 @@ pub fn run(a: Args) -> Result<()> {
         Duration::from_millis(500),
     )?;
     if found.is_empty() {
-        println!(
+        out!(
             "no simulators found (start one with `hetbo sim pendulum` or a bridge in scripts/sim/)"
         );
         return Ok(());
     }
-    println!(
+    out!(
         "{:<16} {:<12} {:<8} {:>5} {:>5} {:>5} {:>8} {:<7}",
-        "NAME", "INSTANCE", "KIND", "NX", "NOBS", "NU", "DT", "ROLLOUT"
+        "NAME",
+        "INSTANCE",
+        "KIND",
+        "NX",
+        "NOBS",
+        "NU",
+        "DT",
+        "ROLLOUT"
     );
     for l in found {
         match l.description {
-            Ok(d) => println!(
+            Ok(d) => out!(
                 "{:<16} {:<12} {:<8} {:>5} {:>5} {:>5} {:>8} {:<7}",
                 l.address.name,
                 l.address.instance,
@@ -67,9 +74,10 @@ pub fn run(a: Args) -> Result<()> {
                 d.dt,
                 if d.rollout { "yes" } else { "no" }
             ),
-            Err(e) => println!(
+            Err(e) => out!(
                 "{:<16} {:<12} (no description: {e})",
-                l.address.name, l.address.instance
+                l.address.name,
+                l.address.instance
             ),
         }
     }

@@ -33,7 +33,9 @@ pub struct Args {
     /// Points proposed per iteration (kriging believer for BO).
     #[arg(long, default_value_t = 1)]
     pub batch: usize,
-    /// Progress as JSON lines on stdout, and the result as JSON.
+    /// Progress as JSON lines on stdout, and the result as JSON. A reader
+    /// that goes away (`| head -1`) stops the run after its last finished
+    /// episode (exit status 141); `hetbo resume` continues it.
     #[arg(long)]
     pub json: bool,
     /// Plain progress lines even on a terminal.
@@ -86,6 +88,17 @@ pub fn mode(json: bool, plain: bool) -> Mode {
 
 /// Prints the outcome of a run, resume or plot.
 pub fn print_report(r: &RunReport, json: bool) {
+    write_report(r, json);
+    if hetbo_runner::progress::closed_output() == Some(hetbo_runner::progress::Stream::Stdout) {
+        note!(
+            "stdout was closed (broken pipe) before the report was printed in full; the run is complete and its results are in {} (`hetbo plot {}` prints the report again)",
+            r.dir.display(),
+            r.dir.display()
+        );
+    }
+}
+
+fn write_report(r: &RunReport, json: bool) {
     if json {
         let v = serde_json::json!({
             "event": "finished",
@@ -97,11 +110,11 @@ pub fn print_report(r: &RunReport, json: bool) {
             "workers_lost": r.lost,
             "wall_s": r.wall_s,
         });
-        println!("{v}");
+        out!("{v}");
         return;
     }
     let s = &r.summary;
-    println!(
+    out!(
         "{} ({} episodes, {} run now in {:.1} s{})",
         s.experiment,
         s.episodes,
@@ -115,7 +128,7 @@ pub fn print_report(r: &RunReport, json: bool) {
     );
     for m in &s.methods {
         let sources: Vec<String> = m.sources.iter().map(|(k, n)| format!("{n} {k}")).collect();
-        println!(
+        out!(
             "  {:<12} best observed y over {} seed(s): mean {:.2} ± {:.2} (std); points: {}",
             m.method,
             m.seeds.len(),
@@ -124,13 +137,13 @@ pub fn print_report(r: &RunReport, json: bool) {
             sources.join(", ")
         );
         if m.fit_failures > 0 {
-            println!(
+            out!(
                 "  {:<12} warning: {} ask(s) were fallback design points because the model fit failed (see journal.jsonl)",
                 "", m.fit_failures
             );
         }
         for c in &m.reevaluated {
-            println!(
+            out!(
                 "  {:<12} after {:>3} iterations ({} episodes): re-evaluated {:.2} ± {:.2} (s.e., {} seed(s) × {} episodes; {} by the model's posterior mean)",
                 "", c.checkpoint, c.episodes_spent, c.mean, c.se, c.seeds, s.reevaluate, c.by_model
             );
@@ -143,7 +156,7 @@ pub fn print_report(r: &RunReport, json: bool) {
             .zip(&b.x)
             .map(|(n, v)| format!("{} = {v:.4}", pretty(n)))
             .collect();
-        println!(
+        out!(
             "best: {} ({} seed {}), y = {:.2} (episode std {:.2})",
             xs.join(", "),
             b.method,
@@ -152,16 +165,16 @@ pub fn print_report(r: &RunReport, json: bool) {
             b.std
         );
     }
-    println!("results: {}", r.dir.display());
+    out!("results: {}", r.dir.display());
     for p in r
         .plots
         .iter()
         .filter(|p| p.extension().is_some_and(|e| e == "png"))
     {
-        println!("  plot: {}", p.display());
+        out!("  plot: {}", p.display());
     }
     for n in &r.notes {
-        println!("  note: {n}");
+        out!("  note: {n}");
     }
 }
 
