@@ -7,11 +7,16 @@
 #   scripts/setup_venv.sh            # create or update
 #   scripts/setup_venv.sh --force    # rebuild from scratch
 #   PYTHON=python3.11 scripts/setup_venv.sh
+#
+# Another venv from another requirements file (scripts/bench/setup_bench_venv.sh):
+#   HETBO_VENV=dir HETBO_REQUIREMENTS=file HETBO_VENV_CHECK='import …' scripts/setup_venv.sh
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-venv="$root/.venv"
-req="$root/scripts/requirements.txt"
+venv="${HETBO_VENV:-$root/.venv}"
+req="${HETBO_REQUIREMENTS:-$root/scripts/requirements.txt}"
+default_check='import zenoh, mujoco, gymnasium, fmpy, numpy; print("setup_venv: mujoco", mujoco.__version__, "numpy", numpy.__version__)'
+check="${HETBO_VENV_CHECK:-$default_check}"
 stamp="$venv/.hetbo-requirements.sha256"
 python="${PYTHON:-python3}"
 
@@ -41,7 +46,7 @@ fi
 rm -f "$stamp"
 "$venv/bin/python" -m pip install --disable-pip-version-check -q --upgrade pip
 "$venv/bin/python" -m pip install --disable-pip-version-check -q -r "$req"
-"$venv/bin/python" -c 'import zenoh, mujoco, gymnasium, fmpy, numpy; print("setup_venv: mujoco", mujoco.__version__, "numpy", numpy.__version__)'
+"$venv/bin/python" -c "$check"
 tmp="$(mktemp "$venv/.stamp.XXXXXX")"
 echo "$want" >"$tmp"
 mv "$tmp" "$stamp"
