@@ -133,9 +133,11 @@ impl RejectStats {
     }
 }
 
-/// What a simulator is (`describe.kind`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+/// What a simulator is (`describe.kind`): hetbo's own bridges name
+/// themselves with the first four; any other simulator may say what it is
+/// in its own word, which `hetbo ls` shows as given.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(from = "String", into = "String")]
 pub enum Kind {
     /// A `hetbo sim` built-in model.
     Builtin,
@@ -145,6 +147,26 @@ pub enum Kind {
     Fmu,
     /// A robot (or its simulator).
     Robot,
+    /// Any other simulator, by its own name (`gazebo`, `isaac`, …).
+    Other(String),
+}
+
+impl From<String> for Kind {
+    fn from(s: String) -> Self {
+        match s.as_str() {
+            "builtin" => Self::Builtin,
+            "mujoco" => Self::Mujoco,
+            "fmu" => Self::Fmu,
+            "robot" => Self::Robot,
+            _ => Self::Other(s),
+        }
+    }
+}
+
+impl From<Kind> for String {
+    fn from(k: Kind) -> Self {
+        k.to_string()
+    }
 }
 
 impl std::fmt::Display for Kind {
@@ -154,6 +176,7 @@ impl std::fmt::Display for Kind {
             Self::Mujoco => "mujoco",
             Self::Fmu => "fmu",
             Self::Robot => "robot",
+            Self::Other(s) => s,
         })
     }
 }
@@ -209,6 +232,13 @@ impl Description {
         }
         if self.state_dim == 0 || self.obs_dim == 0 || self.action_dim == 0 {
             return Err("state_dim, obs_dim and action_dim must be ≥ 1".into());
+        }
+        if let Kind::Other(k) = &self.kind {
+            if k.trim().is_empty() || k.len() > 64 || k.chars().any(char::is_control) {
+                return Err(format!(
+                    "kind {k:?} must be a short name (1–64 printable characters)"
+                ));
+            }
         }
         if !(self.dt.is_finite() && self.dt > 0.0) {
             return Err(format!("dt = {} must be a finite number > 0", self.dt));
@@ -1016,6 +1046,32 @@ mod tests {
         ];
         for r in reqs {
             assert_eq!(decode_request(&r.encode()).unwrap(), r);
+        }
+    }
+
+    #[test]
+    fn describe_kind_is_open() {
+        // A third-party simulator names itself; the names hetbo knows map
+        // to their variants, both ways.
+        for (word, kind) in [
+            ("gazebo", Kind::Other("gazebo".into())),
+            ("builtin", Kind::Builtin),
+            ("robot", Kind::Robot),
+        ] {
+            let mut d = desc();
+            d.kind = kind.clone();
+            let back = decode_reply(&Reply::Describe(d.clone()).encode()).unwrap();
+            assert_eq!(back, Reply::Describe(d));
+            assert_eq!(kind.to_string(), word);
+            let json = serde_json::to_string(&kind).unwrap();
+            assert_eq!(json, format!("\"{word}\""));
+            assert_eq!(serde_json::from_str::<Kind>(&json).unwrap(), kind);
+        }
+        for bad in ["", "   ", "a\nb"] {
+            let mut d = desc();
+            d.kind = Kind::Other(bad.into());
+            let e = decode_reply(&Reply::Describe(d).encode()).unwrap_err();
+            assert!(e.to_string().contains("kind"), "{bad:?}: {e}");
         }
     }
 
