@@ -98,18 +98,12 @@ struct Out {
 /// Waits for `child` at most `limit`, killing it (and failing) past that.
 fn finish(child: Child, dir: &Path, tag: &str, limit: Duration) -> Out {
     let mut p = Proc(child);
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = p.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t0.elapsed() < limit,
+    let status = p.wait_within(limit, || {
+        format!(
             "hetbo {tag} did not finish within {limit:?}; stderr so far:\n{}",
             std::fs::read_to_string(dir.join(format!("{tag}.err"))).unwrap_or_default()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+        )
+    });
     Out {
         ok: status.success(),
         stdout: read(&dir.join(format!("{tag}.out"))),

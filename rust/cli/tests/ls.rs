@@ -9,7 +9,7 @@ use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// pubsub.toml whose runtime listens on `port`, simulators retrying fast.
 fn pubsub(dir: &Path, port: u16) -> PathBuf {
@@ -76,17 +76,9 @@ fn ls(args: &[&str], dir: &Path) -> (bool, String, String) {
         .spawn()
         .expect("spawn hetbo ls");
     let mut p = Proc(child);
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = p.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "hetbo ls did not finish within 60 s"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = p.wait_within(Duration::from_secs(60), || {
+        "hetbo ls did not finish within 60 s".into()
+    });
     (
         status.success(),
         std::fs::read_to_string(o).unwrap(),

@@ -50,17 +50,9 @@ fn waiting_for_a_robot_that_is_not_there_takes_one_start_timeout() {
             let _ = tx.send((Instant::now(), line));
         }
     });
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = p.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "hetbo run did not stop within 60 s"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = p.wait_within(Duration::from_secs(60), || {
+        "hetbo run did not stop within 60 s".into()
+    });
     let end = Instant::now();
     let lines: Vec<(Instant, String)> = rx.try_iter().collect();
     let text: Vec<&str> = lines.iter().map(|(_, l)| l.as_str()).collect();

@@ -8,7 +8,7 @@ use support::*;
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 use std::process::Stdio;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The built-in pendulum, long enough (2 seeds × 30 iterations × 3
 /// episodes) that it is still running when the test closes the pipe.
@@ -73,17 +73,9 @@ fn close_after_first_line(args: &[&str], close_stdout: bool) -> (Option<i32>, St
         .recv_timeout(Duration::from_secs(30))
         .expect("hetbo printed no first line within 30 s");
     assert!(!first.is_empty(), "hetbo closed its stream without a line");
-    let t0 = Instant::now();
-    let status = loop {
-        if let Some(s) = p.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "hetbo did not end within 60 s of its reader going away"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = p.wait_within(Duration::from_secs(60), || {
+        "hetbo did not end within 60 s of its reader going away".into()
+    });
     (status.code(), other.join().unwrap_or_default())
 }
 

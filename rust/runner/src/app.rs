@@ -231,25 +231,6 @@ pub(crate) fn link_config(o: &RunOptions) -> Result<LinkConfig> {
     .map_err(|e| RunnerError::Config(e.to_string()))
 }
 
-/// Opens the plants of `spec` with the query timeouts of
-/// [`LinkConfig::with_plant_timeout`] — the experiment's `zenoh{ timeout }`
-/// when it gives one, else `[timeouts]` of the link config — which then
-/// hold for every worker's plant and rollout model.
-pub(crate) fn open_plants(
-    spec: &ExperimentSpec,
-    cfg: LinkConfig,
-    workers: Option<usize>,
-) -> std::result::Result<Plants, String> {
-    let timeouts = cfg
-        .clone()
-        .with_plant_timeout(spec.plant.query_timeout_s())
-        .map_err(|e| e.to_string())?
-        .timeouts;
-    let mut plants = Plants::open(spec, cfg, workers)?;
-    plants.cfg.timeouts = timeouts;
-    Ok(plants)
-}
-
 /// The run's spec from the experiment and the options.
 fn run_spec(
     o: &RunOptions,
@@ -328,7 +309,8 @@ fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec
     let resolved = resolve_methods(&exp.spec, methods).map_err(RunnerError::Config)?;
     let mut tuner_spec = exp.spec.clone();
     tuner_spec.methods = resolved.clone();
-    let plants = open_plants(&exp.spec, link_config(o)?, o.workers).map_err(RunnerError::Config)?;
+    let plants =
+        Plants::open(&exp.spec, link_config(o)?, o.workers).map_err(RunnerError::Config)?;
     Ok((
         Prepared {
             exp,

@@ -172,7 +172,7 @@ impl Evaluator {
             workers: Some(1),
             ..Default::default()
         };
-        let plants = app::open_plants(&exp.spec, app::link_config(&ro)?, Some(1))
+        let plants = Plants::open(&exp.spec, app::link_config(&ro)?, Some(1))
             .map_err(RunnerError::Config)?;
         let path = o.experiment.clone();
         let loader: &HostLoader =

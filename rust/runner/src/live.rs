@@ -263,10 +263,7 @@ impl Plants {
                 })
             }
             PlantSpec::Zenoh {
-                name,
-                endpoints,
-                timeout_s,
-                ..
+                name, endpoints, ..
             } => {
                 let mut cfg = cfg;
                 if !endpoints.is_empty() {
@@ -275,15 +272,10 @@ impl Plants {
                         .with_endpoints(Role::Runtime, &listen, endpoints)
                         .map_err(|e| e.to_string())?;
                 }
-                let ms = (timeout_s * 1000.0).round().max(1.0) as u64;
+                // The script's `zenoh{ timeout }` when it gives one, else
+                // pubsub.toml's [timeouts] (discovery's describe queries too).
                 cfg = cfg
-                    .with_overrides(
-                        Role::Runtime,
-                        &hetbo_link::Overrides {
-                            timeout_ms: Some(ms),
-                            ..Default::default()
-                        },
-                    )
+                    .with_plant_timeout(spec.plant.query_timeout_s())
                     .map_err(|e| e.to_string())?;
                 let session =
                     hetbo_link::open_session(&cfg, Role::Runtime).map_err(|e| e.to_string())?;

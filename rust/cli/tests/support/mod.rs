@@ -16,6 +16,25 @@ impl Drop for Proc {
     }
 }
 
+impl Proc {
+    /// Waits for the process to exit, failing the test with `what()` after
+    /// `limit` (the process is then killed by drop).
+    pub fn wait_within(
+        &mut self,
+        limit: std::time::Duration,
+        what: impl Fn() -> String,
+    ) -> std::process::ExitStatus {
+        let t0 = std::time::Instant::now();
+        loop {
+            if let Some(s) = self.0.try_wait().expect("wait for a child process") {
+                return s;
+            }
+            assert!(t0.elapsed() < limit, "{}", what());
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+    }
+}
+
 /// A file removed on drop (experiment copies live in scripts/experiments so
 /// that `require("tasks.…")` resolves).
 pub struct TempFile(pub PathBuf);
