@@ -11,6 +11,7 @@
 //! * [`results`] — `observations.csv`, `summary.json`, grid data.
 //! * [`plots`] — SVG and PNG figures (text from an embedded font).
 //! * [`progress`] — bar, plain lines or JSON lines.
+//! * [`stats`] — Q1: is the return's noise heteroscedastic across a grid.
 
 #![warn(missing_docs)]
 
@@ -28,6 +29,7 @@ pub mod report;
 pub mod results;
 pub mod robot;
 pub mod seeds;
+pub mod stats;
 
 pub use engine::{
     execute, EngineOutput, EpisodeError, EpisodeOutcome, EpisodeWorker, Event, Observer, Proposer,

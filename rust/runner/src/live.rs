@@ -143,7 +143,10 @@ impl TunerFactory for SpecTuners<'_> {
             ),
             TunerSpec::Grid { points } => {
                 let n = self.grid_points.unwrap_or(*points);
-                Box::new(hetbo_opt::GridSearch::new(space, &[n], start).map_err(|e| e.to_string())?)
+                // A grid is the whole grid: the experiment's start point
+                // (for the tuners' common first episode) would take the
+                // place of a cell.
+                Box::new(hetbo_opt::GridSearch::new(space, &[n], None).map_err(|e| e.to_string())?)
             }
             TunerSpec::Cmaes(c) => {
                 let population = c.popsize.unwrap_or(2);
@@ -595,7 +598,9 @@ mod tests {
                 for it in 0..exp.spec.iterations {
                     let p = t.ask(1).expect("ask").remove(0);
                     let want = match (it, &exp.spec.start, &m.tuner) {
+                        (_, _, TunerSpec::Grid { .. }) => "design",
                         (0, Some(_), _) => "start",
+                        (_, _, TunerSpec::Random) => "design",
                         (_, _, TunerSpec::Bo(_)) if it < init => "design",
                         _ => "model",
                     };

@@ -279,7 +279,15 @@ fn draw_heat<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 15))
         .draw()
         .map_err(|e| e.to_string())?;
-    let colour = |v: f64| ViridisRGB::get_color_normalized(v, vmin, vmax);
+    // A cell without a value (a failed prediction, a cell with no spread on
+    // a log scale) is grey: the colour map has no colour for NaN.
+    let colour = |v: f64| {
+        if v.is_finite() {
+            ViridisRGB::get_color_normalized(v.clamp(vmin, vmax), vmin, vmax)
+        } else {
+            RGBColor(210, 210, 210)
+        }
+    };
     let ny = h.ys.len();
     chart
         .draw_series(
@@ -287,7 +295,7 @@ fn draw_heat<DB: DrawingBackend>(
                 .enumerate()
                 .flat_map(|(i, &x)| h.ys.iter().enumerate().map(move |(j, &y)| (i, j, x, y)))
                 .map(|(i, j, x, y)| {
-                    let v = scaled(h.values[i * ny + j]);
+                    let v = h.values.get(i * ny + j).map_or(f64::NAN, |&v| scaled(v));
                     Rectangle::new([(x - dx, y - dy), (x + dx, y + dy)], colour(v).filled())
                 }),
         )
@@ -503,5 +511,22 @@ mod tests {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+    }
+
+    #[test]
+    fn heatmap_cells_without_a_value_are_drawn_not_a_panic() {
+        let d = tempfile::tempdir().unwrap();
+        let h = Heat {
+            title: "spread".into(),
+            xs: vec![0.0, 1.0],
+            ys: vec![0.0, 1.0, 2.0],
+            // NaN, zero and negative cells on a log scale; one value short.
+            values: vec![f64::NAN, 0.0, -1.0, 2.0, 20.0],
+            log_scale: true,
+            ..Default::default()
+        };
+        let out = heatmaps(&d.path().join("gaps"), &[h]).unwrap();
+        assert_eq!(out.len(), 2);
+        assert!(std::fs::metadata(&out[1]).unwrap().len() > 0);
     }
 }

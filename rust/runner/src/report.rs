@@ -8,7 +8,10 @@
 //!   hyper-parameter, with the empirical per-point spread;
 //! * `best_so_far` — best expected return so far against iteration per
 //!   method, mean ± 2 std over seeds (the paper's comparison figure);
-//! * `heatmap` — for 2-D spaces, the heteroscedastic GP mean and σ_ν.
+//! * `heatmap` — for 2-D spaces, the heteroscedastic GP mean and σ_ν;
+//! * `grid_spread` — a 2-D grid run's measured mean and per-cell std (Q1);
+//! * `noise_vs_measured` — each GP's σ_ν against the std measured at every
+//!   point with replicates.
 //!
 //! The GPs are fitted in the unit cube of the search space (log
 //! dimensions on a log scale), SE kernel, ML-II, with polynomial noise
@@ -239,7 +242,10 @@ pub fn render(
             .filter(|m| !m.reevaluated.is_empty())
             .map(|m| Band {
                 label: m.method.clone(),
-                x: m.reevaluated.iter().map(|c| c.checkpoint as f64).collect(),
+                x: m.reevaluated
+                    .iter()
+                    .map(|c| c.episodes_spent as f64)
+                    .collect(),
                 mean: m.reevaluated.iter().map(|c| c.mean).collect(),
                 lo: m.reevaluated.iter().map(|c| c.mean - 1.96 * c.se).collect(),
                 hi: m.reevaluated.iter().map(|c| c.mean + 1.96 * c.se).collect(),
@@ -251,7 +257,7 @@ pub fn render(
                     "re-evaluated recommendation ({} fresh episodes, ±1.96 s.e.)",
                     spec.reevaluate
                 ),
-                xlabel: "iteration".into(),
+                xlabel: "episodes spent".into(),
                 ylabel: "mean return".into(),
                 bands: re,
                 points: vec![],
@@ -317,7 +323,9 @@ pub fn render(
                 }],
                 points: pts.clone(),
                 hline: Some(best.y),
-                y_range: None,
+                // The data's range: a band that widens far from the data
+                // (extrapolated σ_ν) must not squash the fit where it is.
+                y_range: data_range(&pts),
             });
             let nz: Vec<f64> = preds.iter().map(|p| p.noise_var.max(0.0).sqrt()).collect();
             noise_bands.push(Band {
@@ -401,7 +409,118 @@ pub fn render(
             )?);
         }
     }
+    if spec.kind == "grid" && spec.dims.len() == 2 {
+        files.extend(grid_spread(dir, spec, &obs)?);
+    }
+    files.extend(noise_against_measured(dir, spec, &obs, &s)?);
     Ok((files, notes))
+}
+
+/// The y range of scatter points, padded by a tenth of it.
+fn data_range(pts: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let lo = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let hi = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+    let pad = 0.1 * (hi - lo).max(1e-9 * hi.abs().max(1.0));
+    (lo.is_finite() && hi.is_finite()).then_some((lo - pad, hi + pad))
+}
+
+/// `grid_spread`: a 2-D grid run's measured mean return and per-cell
+/// standard deviation (Q1's heatmap).
+fn grid_spread(dir: &Path, spec: &RunSpec, obs: &[Observation]) -> Result<Vec<PathBuf>> {
+    let axis = |d: usize| {
+        let mut v: Vec<f64> = obs.iter().map(|o| o.x[d]).collect();
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+        v
+    };
+    let (a, b) = (axis(0), axis(1));
+    let (mut mean, mut std) = (
+        vec![f64::NAN; a.len() * b.len()],
+        vec![f64::NAN; a.len() * b.len()],
+    );
+    for o in obs {
+        let (Some(i), Some(j)) = (
+            a.iter().position(|v| *v == o.x[0]),
+            b.iter().position(|v| *v == o.x[1]),
+        ) else {
+            continue;
+        };
+        mean[i * b.len() + j] = o.y;
+        if o.returns.len() > 1 {
+            std[i * b.len() + j] = o.std;
+        }
+    }
+    let n = obs.iter().map(|o| o.returns.len()).min().unwrap_or(0);
+    let h = |title: String, values: Vec<f64>, log_scale: bool| Heat {
+        title,
+        xlabel: label(spec, 0),
+        ylabel: label(spec, 1),
+        xs: a.iter().map(|&v| disp(spec, 0, v)).collect(),
+        ys: b.iter().map(|&v| disp(spec, 1, v)).collect(),
+        values,
+        points: Vec::new(),
+        log_scale,
+    };
+    plots::heatmaps(
+        &dir.join("grid_spread"),
+        &[
+            h(format!("mean return ({n} episodes per cell)"), mean, false),
+            h(
+                "std of one episode's return (log colour scale)".into(),
+                std,
+                true,
+            ),
+        ],
+    )
+}
+
+/// `noise_vs_measured`: the σ_ν each GP learnt at every point with
+/// replicates against the standard deviation measured there; on the
+/// diagonal, the model has the noise right.
+fn noise_against_measured(
+    dir: &Path,
+    spec: &RunSpec,
+    obs: &[Observation],
+    s: &Surrogates,
+) -> Result<Vec<PathBuf>> {
+    let reps: Vec<&Observation> = obs.iter().filter(|o| o.returns.len() > 1).collect();
+    if reps.len() < 2 {
+        return Ok(Vec::new());
+    }
+    let mut panels = Vec::new();
+    for (name, gp) in [("homoscedastic", &s.homo), ("heteroscedastic", &s.hetero)] {
+        let Some(gp) = gp else { continue };
+        let pts: Vec<(f64, f64)> = reps
+            .iter()
+            .filter_map(|o| {
+                let p = gp.predict(&to_unit(spec, &o.x)).ok()?;
+                Some((o.std, p.noise_var.max(0.0).sqrt()))
+            })
+            .collect();
+        let hi = pts.iter().flat_map(|p| [p.0, p.1]).fold(0.0f64, f64::max);
+        panels.push(Panel {
+            title: format!("{name} GP: learnt σ_ν against measured std"),
+            xlabel: format!(
+                "measured std ({}+ episodes per point)",
+                reps.iter().map(|o| o.returns.len()).min().unwrap_or(0)
+            ),
+            ylabel: "learnt σ_ν".into(),
+            bands: vec![Band {
+                label: "equal".into(),
+                x: vec![0.0, hi],
+                mean: vec![0.0, hi],
+                lo: vec![0.0, hi],
+                hi: vec![0.0, hi],
+            }],
+            points: pts,
+            hline: None,
+            y_range: Some((0.0, 1.05 * hi.max(1e-12))),
+        });
+    }
+    if panels.is_empty() {
+        return Ok(Vec::new());
+    }
+    plots::panels(&dir.join("noise_vs_measured"), &panels)
 }
 
 #[cfg(test)]

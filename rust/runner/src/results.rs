@@ -249,6 +249,9 @@ pub struct Summary {
     pub methods: Vec<MethodSummary>,
     /// Best observation overall: method, seed, x, y.
     pub best: Option<BestOverall>,
+    /// A grid run's test of the return's spread across its cells (Q1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heteroscedasticity: Option<crate::stats::Heteroscedasticity>,
 }
 
 /// The best observation of the whole run.
@@ -367,6 +370,12 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         reevaluate: spec.reevaluate,
         methods,
         best,
+        heteroscedasticity: if spec.kind == "grid" {
+            let cells: Vec<&[f64]> = obs.iter().map(|o| o.returns.as_slice()).collect();
+            crate::stats::heteroscedasticity(&cells)
+        } else {
+            None
+        },
     }
 }
 

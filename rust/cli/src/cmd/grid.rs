@@ -86,6 +86,26 @@ pub fn run(a: Args) -> Result<()> {
                 );
             }
         }
+        match &r.summary.heteroscedasticity {
+            Some(h) => {
+                let ratio = |r: Option<f64>| r.map_or("∞ (a cell without spread)".into(), |v| format!("{v:.1}"));
+                out!(
+                    "heteroscedasticity: std max/min {} over {} cells, {} over the {} cells of the top half by mean; Brown–Forsythe F({}, {}) = {:.2}, p = {:.2e} (Levene F = {:.2}, p = {:.2e}): {}",
+                    ratio(h.std_ratio),
+                    h.cells,
+                    ratio(h.top_half_std_ratio),
+                    h.top_half_cells,
+                    h.brown_forsythe.df1,
+                    h.brown_forsythe.df2,
+                    h.brown_forsythe.f,
+                    h.brown_forsythe.p,
+                    h.levene.f,
+                    h.levene.p,
+                    h.verdict
+                );
+            }
+            None => out!("heteroscedasticity: not tested (it needs two or more cells with two or more episodes each)"),
+        }
         out!(
             "data for `hetbo fit` / noise = prior(...): {}",
             r.dir.join("grid_episodes.csv").display()

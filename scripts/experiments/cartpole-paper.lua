@@ -1,0 +1,35 @@
+-- Cart-pole, the paper's pipeline (§V-B): a 12 × 12 grid over Table II's box
+-- with 10 episodes per cell (1 440 episodes, `hetbo grid
+-- scripts/experiments/cartpole.lua --points 12 --repeats 10`, saved as
+-- data/cartpole_grid.csv) fits BO-hetero's noise model once — Legendre
+-- polynomials up to degree 10 in λ and in σ_ε, the paper's degree — and BO
+-- keeps it, with the GP's other hyper-parameters, fixed. Beside it the same
+-- tuner learning its noise online from the replicates (no grid), BO-homo,
+-- CMA-ES and random search, all from the same start point and, seed by
+-- seed, the same episodes. The grid's episodes are not counted in any
+-- method's budget: the tables in docs/results.md say so beside them.
+local cartpole = require("tasks.cartpole")
+
+return experiment{
+  name = "cartpole",
+  task = cartpole,
+  plant = builtin("cartpole", { init = "random" }),
+  model = "cartpole",
+  mppi = mppi{ horizon = 10, rollouts = 100 },
+  search_space = search_space{
+    lambda = {1e-10, 1.2},
+    sigma = {1e-10, 3.0},
+  },
+  methods = {
+    bo{ name = "bo_hetero", noise = poly(3) },
+    bo{ name = "bo_hetero_grid", noise = prior("data/cartpole_grid.csv", { features = poly(10) }) },
+    bo{ name = "bo_homo", noise = homo() },
+    cmaes{ sigma0 = 0.3 },
+    random{},
+  },
+  start = { lambda = 0.05, sigma = 0.1 },
+  iterations = 30,
+  episodes = 3,
+  steps = 200,
+  seed = 1,
+}
