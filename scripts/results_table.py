@@ -62,6 +62,11 @@ def wilcoxon_p(d: list[float]) -> float:
 def outside_rows(path: Path) -> tuple[str, list[dict]]:
     """Methods of an outside-baseline JSON file in summary.json's shape."""
     data = json.loads(path.read_text())
+    return data.get("task", path.stem), outside_methods(data)
+
+
+def outside_methods(data: dict) -> list[dict]:
+    """The methods of outside-baseline results in summary.json's shape."""
     rows = []
     for name, m in data["methods"].items():
         per_ck: dict[int, list[tuple[int, float, float]]] = {}
@@ -86,7 +91,7 @@ def outside_rows(path: Path) -> tuple[str, list[dict]]:
                 }
             )
         rows.append({"method": name, "reevaluated": re, "sources": {}, "fit_failures": 0})
-    return data.get("task", path.stem), rows
+    return rows
 
 
 def table(title: str, s: dict, extra: list[dict]) -> str:

@@ -1,0 +1,108 @@
+#!/usr/bin/env bash
+# The paper's two questions, measured per task, and docs/results.md made
+# again from what they wrote:
+#
+#   scripts/reproduce.sh [TASK …]        default: pendulum cartpole acrobot
+#
+# Per task:
+#   1. Q1  `hetbo grid` over Table II's box, GRID_POINTS² cells × GRID_REPEATS
+#          episodes: the spread per cell and the Brown–Forsythe test.
+#   2.     The grid's episodes become scripts/experiments/data/TASK_grid.csv,
+#          the data BO-hetero-grid fits its noise model on (the paper's
+#          pipeline, TASK-paper.lua).
+#   3. Q2  `hetbo run TASK-paper.lua`: BO-hetero (online), BO-hetero-grid,
+#          BO-homo, CMA-ES and random search over SEEDS seeds, every seed's
+#          recommendation re-evaluated on REEVAL fresh episodes.
+#   4.     Optuna's TPE on the same episodes (scripts/bench/outside_baselines.py,
+#          in .venv-bench; skipped with OPTUNA=0 or without that venv).
+#   5.     The summaries, the figures and the wall times into
+#          docs/results/runs/TASK/ and docs/results/, then
+#          scripts/results_doc.py writes docs/results.md and
+#          docs/results/summary.json from everything under docs/results/runs/.
+#
+# Half-cheetah and reacher need their MuJoCo bridge running
+# (`.venv/bin/python scripts/sim/mujoco_bridge.py --gym HalfCheetah-v5`);
+# this script starts one per task when the task's plant is a bridge and
+# stops it on exit.
+#
+# Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
+# WORKERS (1), OPTUNA (1), OUT (results/repro).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+SEEDS=${SEEDS:-30}
+REEVAL=${REEVAL:-20}
+GRID_POINTS=${GRID_POINTS:-12}
+GRID_REPEATS=${GRID_REPEATS:-10}
+WORKERS=${WORKERS:-1}
+OPTUNA=${OPTUNA:-1}
+OUT=${OUT:-results/repro}
+HETBO=$ROOT/target/release/hetbo
+tasks=("$@")
+[[ ${#tasks[@]} == 0 ]] && tasks=(pendulum cartpole acrobot)
+
+step() { printf '\n==> %s\n' "$*"; }
+now() { date +%s.%N; }
+since() { python3 -c "import sys; print(round(float(sys.argv[2]) - float(sys.argv[1]), 1))" "$1" "$(now)"; }
+
+bridge_pid=""
+stop_bridge() { [[ -n $bridge_pid ]] && kill "$bridge_pid" 2>/dev/null || true; bridge_pid=""; }
+trap stop_bridge EXIT
+
+step "cargo build --release"
+cargo build --release
+
+for t in "${tasks[@]}"; do
+    exp=scripts/experiments/$t.lua
+    paper=scripts/experiments/$t-paper.lua
+    for f in "$exp" "$paper"; do
+        [[ -f $f ]] || { echo "reproduce.sh: no experiment $f for task $t" >&2; exit 2; }
+    done
+    dir=$OUT/$t
+    mkdir -p "$dir"
+    case $t in
+        half_cheetah) gym=HalfCheetah-v5 ;;
+        reacher) gym=Reacher-v5 ;;
+        *) gym="" ;;
+    esac
+    if [[ -n $gym ]]; then
+        step "$t: MuJoCo bridge for $gym"
+        .venv/bin/python scripts/sim/mujoco_bridge.py --gym "$gym" >"$dir/bridge.log" 2>&1 &
+        bridge_pid=$!
+        sleep 5
+    fi
+
+    grid_cmd="target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $WORKERS --out $dir/grid"
+    step "$t Q1: $grid_cmd"
+    rm -rf "$dir/grid"
+    t0=$(now)
+    $grid_cmd --plain | tail -n 4
+    grid_s=$(since "$t0")
+    cp "$dir/grid/grid_episodes.csv" "scripts/experiments/data/${t}_grid.csv"
+
+    run_cmd="target/release/hetbo run $paper --seeds $SEEDS --reevaluate $REEVAL --workers $WORKERS --out $dir/run"
+    step "$t Q2: $run_cmd"
+    rm -rf "$dir/run"
+    t0=$(now)
+    $run_cmd --plain | tail -n 12
+    run_s=$(since "$t0")
+
+    outside_cmd=""
+    outside_s=0
+    if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym ]]; then
+        outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $SEEDS --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
+        step "$t Q2, Optuna: $outside_cmd"
+        t0=$(now)
+        $outside_cmd | tail -n 8
+        outside_s=$(since "$t0")
+    fi
+    stop_bridge
+
+    step "$t: into docs/results/runs/$t"
+    python3 scripts/results_doc.py --collect "$t" "$dir" \
+        --wall "grid=$grid_s" --wall "run=$run_s" --wall "outside=$outside_s" \
+        --command "grid=$grid_cmd" --command "run=$run_cmd" --command "outside=$outside_cmd"
+done
+
+step "docs/results.md and docs/results/summary.json"
+python3 scripts/results_doc.py

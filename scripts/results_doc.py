@@ -1,0 +1,408 @@
+#!/usr/bin/env python3
+"""docs/results.md and docs/results/summary.json, made from the committed run
+summaries under docs/results/runs/TASK/ (scripts/reproduce.sh puts them there).
+
+    scripts/results_doc.py             write both files
+    scripts/results_doc.py --check     exit 1 if either differs from what the
+                                       summaries give (the test suite runs this)
+    scripts/results_doc.py --collect TASK DIR --wall grid=S … --command grid=CMD …
+                                       copy DIR/grid, DIR/run, DIR/outside.json
+                                       and their figures into docs/
+
+Per task directory:
+    grid_summary.json   summary.json of `hetbo grid` (Q1: heteroscedasticity)
+    grid_points.csv     the grid's cells: mean, std per cell
+    run_summary.json    summary.json of `hetbo run TASK-paper.lua --reevaluate N`
+    outside.json        Optuna TPE on the same episodes (optional)
+    meta.json           wall times and the commands that made the files
+    reading.md          the hand-written reading of the numbers (optional)
+
+Statistics: re-evaluated return of each seed's recommendation, mean ±
+standard error over seeds, at every checkpoint; two-sided Wilcoxon
+signed-rank p-values of the paired per-seed differences (same seed index =
+same episodes) against BO-hetero and against BO-hetero-grid; the episodes
+each method needs before its mean re-evaluated return has come 95 % of the
+way from the common start point's return to the best re-evaluated return any
+method reached. Standard library only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shutil
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
+import results_table as rt  # noqa: E402
+
+RUNS = ROOT / "docs" / "results" / "runs"
+DOC = ROOT / "docs" / "results.md"
+SUMMARY = ROOT / "docs" / "results" / "summary.json"
+OTHER = ROOT / "docs" / "results" / "other.md"
+
+# Task module names in the paper's order, with Table II's grid optimum.
+TASKS = {
+    "pendulum": {"title": "Pendulum", "table2": (0.694, 1.579)},
+    "cartpole": {"title": "Cart-pole", "table2": (0.757, 0.158)},
+    "acrobot": {"title": "Acrobot", "table2": (0.063, 8.421)},
+    "half_cheetah": {"title": "Half-cheetah", "table2": (0.026, 0.263)},
+    "reacher": {"title": "Reacher", "table2": (0.005, 0.131)},
+    "robot_circle": {"title": "Robot (skid-steer circle, robot_sim)", "table2": None},
+}
+FIGURES = {
+    # run-dir file → docs/results/TASK_<name>.png
+    ("grid", "grid_spread.png"): "grid_spread",
+    ("grid", "noise_vs_measured.png"): "noise_vs_measured",
+    ("grid", "reward_lambda.png"): "reward_lambda",
+    ("grid", "reward_sigma.png"): "reward_sigma",
+    ("run", "best_so_far.png"): "comparison",
+}
+REF = "bo_hetero"
+REF_GRID = "bo_hetero_grid"
+WITHIN = 0.05
+
+
+def load(p: Path):
+    return json.loads(p.read_text())
+
+
+def grid_cells(path: Path) -> list[dict]:
+    with path.open() as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def methods_of(run: dict, outside: dict | None) -> list[dict]:
+    ms = [dict(m) for m in run["methods"]]
+    if outside is not None:
+        spent = {c["checkpoint"]: c["episodes_spent"] for m in run["methods"] for c in m["reevaluated"]}
+        rows = rt.outside_methods(outside)
+        for r in rows:
+            for c in r["reevaluated"]:
+                c["episodes_spent"] = spent.get(c["checkpoint"], 0)
+        ms += rows
+    return ms
+
+
+def paired_p(a: dict, b: dict, checkpoint: int) -> float | None:
+    ca = next((c for c in a["reevaluated"] if c["checkpoint"] == checkpoint), None)
+    cb = next((c for c in b["reevaluated"] if c["checkpoint"] == checkpoint), None)
+    if ca is None or cb is None or len(ca["per_seed"]) != len(cb["per_seed"]) or a is b:
+        return None
+    return rt.wilcoxon_p([x - y for x, y in zip(ca["per_seed"], cb["per_seed"])])
+
+
+def task_data(task: str) -> dict | None:
+    d = RUNS / task
+    if not (d / "run_summary.json").is_file() and not (d / "grid_summary.json").is_file():
+        return None
+    meta = load(d / "meta.json") if (d / "meta.json").is_file() else {"wall_s": {}, "commands": {}}
+    out: dict = {"task": task, "wall_s": meta.get("wall_s", {}), "commands": meta.get("commands", {})}
+    cells = grid_cells(d / "grid_points.csv") if (d / "grid_points.csv").is_file() else []
+    if (d / "grid_summary.json").is_file():
+        g = load(d / "grid_summary.json")
+        h = g.get("heteroscedasticity")
+        best = max(cells, key=lambda c: c["mean"]) if cells else None
+        out["q1"] = {
+            "cells": h["cells"] if h else len(cells),
+            "episodes": g["episodes"],
+            "episodes_per_cell": g["episodes_per_point"],
+            "steps_per_episode": g["steps_per_episode"],
+            "std_min": h["std_min"] if h else None,
+            "std_max": h["std_max"] if h else None,
+            "std_ratio": h["std_ratio"] if h else None,
+            "top_half_std_ratio": h["top_half_std_ratio"] if h else None,
+            "brown_forsythe": h["brown_forsythe"] if h else None,
+            "levene": h["levene"] if h else None,
+            "verdict": h["verdict"] if h else "not tested",
+            "grid_optimum": {"lambda": best["lambda"], "sigma": best["sigma"], "mean": best["mean"]} if best else None,
+            "table2_optimum": dict(zip(("lambda", "sigma"), TASKS[task]["table2"])) if TASKS[task]["table2"] else None,
+            "grid_range": (max(c["mean"] for c in cells) - min(c["mean"] for c in cells)) if cells else None,
+        }
+    if (d / "run_summary.json").is_file():
+        run = load(d / "run_summary.json")
+        outside = load(d / "outside.json") if (d / "outside.json").is_file() else None
+        ms = methods_of(run, outside)
+        cks = sorted({c["checkpoint"] for m in ms for c in m["reevaluated"]})
+        last = cks[-1] if cks else None
+        ref = next((m for m in ms if m["method"] == REF), None)
+        refg = next((m for m in ms if m["method"] == REF_GRID), None)
+        best = max((c["mean"] for m in ms for c in m["reevaluated"]), default=None)
+        # Every method's first point is the common start: the best-so-far
+        # curve's first value is its mean return over the seeds.
+        starts = [m["curve_mean"][0] for m in run["methods"] if m.get("curve_mean")]
+        start_y = sum(starts) / len(starts) if starts else None
+        target = (
+            start_y + (1 - WITHIN) * (best - start_y)
+            if best is not None and start_y is not None and best > start_y
+            else None
+        )
+        methods = {}
+        for m in ms:
+            cps = [
+                {k: c[k] for k in ("checkpoint", "episodes_spent", "seeds", "mean", "se", "best_observed")}
+                for c in m["reevaluated"]
+            ]
+            reach = next((c["episodes_spent"] for c in cps if target is not None and c["mean"] >= target), None)
+            methods[m["method"]] = {
+                "seeds": max((c["seeds"] for c in cps), default=0),
+                "checkpoints": cps,
+                "p_vs_bo_hetero": paired_p(ref, m, last) if ref else None,
+                "p_vs_bo_hetero_grid": paired_p(refg, m, last) if refg else None,
+                "episodes_to_target": reach,
+                "sources": m.get("sources", {}),
+                "fit_failures": m.get("fit_failures", 0),
+            }
+        out["q2"] = {
+            "seeds": max((v["seeds"] for v in methods.values()), default=0),
+            "iterations": run["iterations"],
+            "episodes_per_point": run["episodes_per_point"],
+            "steps_per_episode": run["steps_per_episode"],
+            "reevaluate": run["reevaluate"],
+            "checkpoints": cks,
+            "start_y": start_y,
+            "best_reevaluated": best,
+            "target": target,
+            "grid_episodes_not_counted": out.get("q1", {}).get("episodes"),
+            "methods": methods,
+            "verdict": verdict(methods, last),
+        }
+    return out
+
+
+def verdict(methods: dict, last: int | None) -> str:
+    """The paper's Q2 claim, BO-hetero ahead of BO-homo and CMA-ES, at the
+    last checkpoint, for each BO-hetero variant: ahead and p < 0.05 counts as
+    a win; ahead without significance as level."""
+    if last is None:
+        return "no re-evaluation"
+
+    def final(name):
+        m = methods.get(name)
+        c = m and next((c for c in m["checkpoints"] if c["checkpoint"] == last), None)
+        return c["mean"] if c else None
+
+    parts = []
+    for ref, pkey in ((REF, "p_vs_bo_hetero"), (REF_GRID, "p_vs_bo_hetero_grid")):
+        if ref not in methods:
+            continue
+        words = []
+        for other in ("bo_homo", "cmaes"):
+            if other not in methods:
+                continue
+            a, b, p = final(ref), final(other), methods[other][pkey]
+            if a is None or b is None or p is None:
+                continue
+            if p < 0.05:
+                words.append(f"{'ahead of' if a > b else 'behind'} {other} (p = {p:.2g})")
+            else:
+                words.append(f"level with {other} (p = {p:.2g})")
+        parts.append(f"{ref}: " + ", ".join(words))
+    wins = sum(p.count("ahead of") for p in parts)
+    losses = sum(p.count("behind") for p in parts)
+    if losses:
+        head = "claim fails here"
+    elif wins == 2 * len(parts) and parts:
+        head = "claim holds"
+    elif wins:
+        head = "claim holds in part"
+    else:
+        head = "no difference resolved"
+    return f"{head} — " + "; ".join(parts)
+
+
+def fmtp(p):
+    return "—" if p is None else f"{p:.2g}"
+
+
+def fnum(v):
+    return "—" if v is None else rt.fmt(v)
+
+
+def render(data: dict[str, dict]) -> str:
+    L = []
+    L.append("# Results\n")
+    L.append(
+        "Made by `scripts/results_doc.py` from the run summaries committed under "
+        "`docs/results/runs/`; `scripts/reproduce.sh TASK` runs them again "
+        "(the commands of every run are printed beside its numbers). Machine: "
+        "2 cores, 24 GiB, no GPU, shared with builds while these ran, so the wall "
+        "times are upper bounds.\n"
+    )
+    L.append(
+        "Protocol. **Q1** (is the return's noise heteroscedastic?): `hetbo grid` "
+        "over Table II's box, n episodes per cell; the per-cell standard deviation, "
+        "its ratio max/min over all cells and over the top half of cells by mean, and "
+        "the Brown–Forsythe test of equal variance across cells (Levene's mean-centred "
+        "form beside it); the verdict is the test at level 0.01. **Q2** (does BO-hetero "
+        "need fewer episodes?): every method of a seed sees the same episodes (common "
+        "random numbers) and starts from the same point; BO-hetero learns its noise "
+        "model online from the replicates (`bo_hetero`) or, as in the paper, fits it "
+        "once on the grid's episodes and keeps it fixed (`bo_hetero_grid`: those "
+        "grid episodes are **not** counted in its budget, and are stated beside "
+        "each table). Each seed's recommendation is re-evaluated on fresh episodes "
+        "(seeds disjoint from the run's, the same for every method) after iterations "
+        "5, 10, 20 and the last; tables give the mean ± standard error over seeds, "
+        "two-sided Wilcoxon signed-rank p-values of the paired differences, and the "
+        "episodes a method needs until its mean re-evaluated return has come "
+        f"{int(100 * (1 - WITHIN))} % of the way from the common start point's return to the best "
+        "re-evaluated mean of any method (\"episodes to target\"). The re-evaluation episodes "
+        "differ between checkpoints (they are shared by the methods within one), so read a "
+        "column across methods, not a row across checkpoints.\n"
+    )
+    # Q1 overview.
+    L.append("## Q1: heteroscedasticity per task\n")
+    L.append("| task | cells × episodes | std min … max | ratio all / top half | Brown–Forsythe F (df) | p | Levene p | verdict | grid optimum λ, σ_ε | Table II λ, σ_ε |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    for t, v in TASKS.items():
+        q = data.get(t, {}).get("q1") if data.get(t) else None
+        if not q:
+            L.append(f"| {t} | not run | | | | | | | | |")
+            continue
+        bf, lv = q["brown_forsythe"], q["levene"]
+        go, t2 = q["grid_optimum"], q["table2_optimum"]
+        t2s = "—" if not t2 else f"{t2['lambda']}, {t2['sigma']}"
+        L.append(
+            f"| {t} | {q['cells']} × {q['episodes_per_cell']} | {fnum(q['std_min'])} … {fnum(q['std_max'])} "
+            f"| {fnum(q['std_ratio'])} / {fnum(q['top_half_std_ratio'])} "
+            f"| {bf['f']:.2f} ({bf['df1']:.0f}, {bf['df2']:.0f}) | {bf['p']:.1e} | {lv['p']:.1e} | **{q['verdict']}** "
+            f"| {go['lambda']:.3g}, {go['sigma']:.3g} | {t2s} |"
+        )
+    L.append("")
+    for t, v in TASKS.items():
+        d = data.get(t)
+        L.append(f"## {v['title']} (`{t}`)\n")
+        if not d:
+            L.append("Not run under this protocol yet: no summaries in `docs/results/runs/" + t + "/`.\n")
+            continue
+        cmds = {k: c for k, c in d["commands"].items() if c}
+        if cmds:
+            L.append("```sh")
+            for k in ("grid", "run", "outside"):
+                if k in cmds:
+                    L.append(f"{cmds[k]}   # {d['wall_s'].get(k, 0):.0f} s")
+            L.append("```\n")
+        q1 = d.get("q1")
+        if q1:
+            L.append(
+                f"**Q1.** {q1['cells']} cells × {q1['episodes_per_cell']} episodes of {q1['steps_per_episode']} steps: "
+                f"per-cell std {fnum(q1['std_min'])} … {fnum(q1['std_max'])} (ratio {fnum(q1['std_ratio'])}; "
+                f"{fnum(q1['top_half_std_ratio'])} over the top half), Brown–Forsythe F = {q1['brown_forsythe']['f']:.2f}, "
+                f"p = {q1['brown_forsythe']['p']:.1e}: **{q1['verdict']}**. Best cell λ = {q1['grid_optimum']['lambda']:.3g}, "
+                f"σ_ε = {q1['grid_optimum']['sigma']:.3g} (mean {fnum(q1['grid_optimum']['mean'])})"
+                + (f"; Table II: λ = {q1['table2_optimum']['lambda']}, σ_ε = {q1['table2_optimum']['sigma']}." if q1["table2_optimum"] else ".")
+                + "\n"
+            )
+        q2 = d.get("q2")
+        if q2:
+            cks = q2["checkpoints"]
+            first = next(iter(q2["methods"].values()))
+            spent = {c["checkpoint"]: c["episodes_spent"] for c in first["checkpoints"]}
+            L.append(
+                f"**Q2.** {q2['seeds']} seeds, {q2['iterations']} iterations × {q2['episodes_per_point']} episodes of "
+                f"{q2['steps_per_episode']} steps, {q2['reevaluate']} fresh episodes per re-evaluation"
+                + (f"; `bo_hetero_grid` also had the grid's {q2['grid_episodes_not_counted']} episodes, not counted below" if q2.get("grid_episodes_not_counted") else "")
+                + f". Target: {fnum(q2['target'])}, {int(100 * (1 - WITHIN))} % of the way from the start point's return "
+                f"({fnum(q2['start_y'])}) to the best re-evaluated mean ({fnum(q2['best_reevaluated'])}).\n"
+            )
+            head = ["method", "seeds"] + [f"@ {c} it. ({spent.get(c, '?')} ep.)" for c in cks]
+            head += ["best observed (last)", "p vs bo_hetero", "p vs bo_hetero_grid", "episodes to target", "points (source)", "fit failures"]
+            L.append("| " + " | ".join(head) + " |")
+            L.append("|" + "---|" * len(head))
+            for name, m in q2["methods"].items():
+                byc = {c["checkpoint"]: c for c in m["checkpoints"]}
+                row = [name, str(m["seeds"])]
+                row += [f"{rt.fmt(byc[c]['mean'])} ± {rt.fmt(byc[c]['se'])}" if c in byc else "—" for c in cks]
+                row.append(fnum(byc[cks[-1]]["best_observed"]) if cks and cks[-1] in byc else "—")
+                row += [fmtp(m["p_vs_bo_hetero"]), fmtp(m["p_vs_bo_hetero_grid"])]
+                row.append("not reached" if m["episodes_to_target"] is None else str(m["episodes_to_target"]))
+                row.append(", ".join(f"{n} {k}" for k, n in sorted(m["sources"].items())) or "—")
+                row.append(str(m["fit_failures"]))
+                L.append("| " + " | ".join(row) + " |")
+            L.append("")
+            L.append(f"**Verdict:** {q2['verdict']}.\n")
+        figs = [(n, f"results/{t}_{n}.png") for n in FIGURES.values() if (ROOT / "docs" / "results" / f"{t}_{n}.png").is_file()]
+        if figs:
+            L.append("| " + " | ".join(n.replace("_", " ") for n, _ in figs) + " |")
+            L.append("|" + "---|" * len(figs))
+            L.append("| " + " | ".join(f"![]({p})" for _, p in figs) + " |\n")
+        reading = RUNS / t / "reading.md"
+        if reading.is_file():
+            L.append(reading.read_text().strip() + "\n")
+    if OTHER.is_file():
+        L.append(OTHER.read_text().strip() + "\n")
+    return "\n".join(L)
+
+
+def summary_json(data: dict[str, dict]) -> str:
+    out = {}
+    for t in TASKS:
+        d = data.get(t)
+        if not d:
+            continue
+        e = {"wall_s": d["wall_s"]}
+        if "q1" in d:
+            e["q1"] = d["q1"]
+        if "q2" in d:
+            e["seeds"] = d["q2"]["seeds"]
+            e["q2"] = d["q2"]
+        out[t] = e
+    return json.dumps(out, indent=1, sort_keys=True) + "\n"
+
+
+def collect(task: str, src: Path, walls: list[str], commands: list[str]) -> None:
+    if task not in TASKS:
+        raise SystemExit(f"results_doc.py: unknown task {task}; one of {', '.join(TASKS)}")
+    dst = RUNS / task
+    dst.mkdir(parents=True, exist_ok=True)
+    copies = {
+        src / "grid" / "summary.json": dst / "grid_summary.json",
+        src / "grid" / "grid_points.csv": dst / "grid_points.csv",
+        src / "run" / "summary.json": dst / "run_summary.json",
+        src / "outside.json": dst / "outside.json",
+    }
+    for a, b in copies.items():
+        if a.is_file():
+            shutil.copyfile(a, b)
+    for (sub, name), stem in FIGURES.items():
+        f = src / sub / name
+        if f.is_file():
+            shutil.copyfile(f, ROOT / "docs" / "results" / f"{task}_{stem}.png")
+    meta = {"wall_s": {}, "commands": {}}
+    for w in walls:
+        k, _, v = w.partition("=")
+        meta["wall_s"][k] = float(v)
+    for c in commands:
+        k, _, v = c.partition("=")
+        meta["commands"][k] = v
+    (dst / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--check", action="store_true")
+    ap.add_argument("--collect", nargs=2, metavar=("TASK", "DIR"))
+    ap.add_argument("--wall", action="append", default=[])
+    ap.add_argument("--command", action="append", default=[])
+    a = ap.parse_args(argv)
+    if a.collect:
+        collect(a.collect[0], Path(a.collect[1]), a.wall, a.command)
+        return 0
+    data = {t: d for t in TASKS if (d := task_data(t))}
+    doc, summ = render(data), summary_json(data)
+    if a.check:
+        bad = [p for p, want in ((DOC, doc), (SUMMARY, summ)) if not p.is_file() or p.read_text() != want]
+        for p in bad:
+            print(f"{p.relative_to(ROOT)} is not what the committed summaries give: run scripts/results_doc.py", file=sys.stderr)
+        return 1 if bad else 0
+    DOC.write_text(doc)
+    SUMMARY.write_text(summ)
+    print(f"wrote {DOC.relative_to(ROOT)} and {SUMMARY.relative_to(ROOT)} ({', '.join(data) or 'no tasks'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
