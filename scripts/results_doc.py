@@ -32,6 +32,7 @@ import argparse
 import csv
 import json
 import shutil
+import statistics
 import sys
 from pathlib import Path
 
@@ -87,12 +88,23 @@ def methods_of(run: dict, outside: dict | None) -> list[dict]:
     return ms
 
 
-def paired_p(a: dict, b: dict, checkpoint: int) -> float | None:
+def paired(a: dict, b: dict, checkpoint: int) -> list[float] | None:
+    """Per-seed differences a − b of the re-evaluated returns at a checkpoint."""
     ca = next((c for c in a["reevaluated"] if c["checkpoint"] == checkpoint), None)
     cb = next((c for c in b["reevaluated"] if c["checkpoint"] == checkpoint), None)
     if ca is None or cb is None or len(ca["per_seed"]) != len(cb["per_seed"]) or a is b:
         return None
-    return rt.wilcoxon_p([x - y for x, y in zip(ca["per_seed"], cb["per_seed"])])
+    return [x - y for x, y in zip(ca["per_seed"], cb["per_seed"])]
+
+
+def paired_p(a: dict, b: dict, checkpoint: int) -> float | None:
+    d = paired(a, b, checkpoint)
+    return None if d is None else rt.wilcoxon_p(d)
+
+
+def paired_median(a: dict, b: dict, checkpoint: int) -> float | None:
+    d = paired(a, b, checkpoint)
+    return None if d is None else statistics.median(d)
 
 
 def task_data(task: str) -> dict | None:
@@ -152,6 +164,10 @@ def task_data(task: str) -> dict | None:
                 "checkpoints": cps,
                 "p_vs_bo_hetero": paired_p(ref, m, last) if ref else None,
                 "p_vs_bo_hetero_grid": paired_p(refg, m, last) if refg else None,
+                "median_diff_bo_hetero_minus_this": paired_median(ref, m, last) if ref else None,
+                "median_diff_bo_hetero_grid_minus_this": paired_median(refg, m, last) if refg else None,
+                "p_vs_bo_hetero_at": {str(c): paired_p(ref, m, c) for c in cks} if ref else {},
+                "p_vs_bo_hetero_grid_at": {str(c): paired_p(refg, m, c) for c in cks} if refg else {},
                 "episodes_to_target": reach,
                 "sources": m.get("sources", {}),
                 "fit_failures": m.get("fit_failures", 0),
@@ -175,8 +191,9 @@ def task_data(task: str) -> dict | None:
 
 def verdict(methods: dict, last: int | None) -> str:
     """The paper's Q2 claim, BO-hetero ahead of BO-homo and CMA-ES, at the
-    last checkpoint, for each BO-hetero variant: ahead and p < 0.05 counts as
-    a win; ahead without significance as level."""
+    last checkpoint, for each BO-hetero variant: the paired test's direction
+    with p < 0.05 is a win or a loss, p ≥ 0.05 is level, and a direction the
+    mean contradicts is reported as such."""
     if last is None:
         return "no re-evaluation"
 
@@ -186,32 +203,50 @@ def verdict(methods: dict, last: int | None) -> str:
         return c["mean"] if c else None
 
     parts = []
-    for ref, pkey in ((REF, "p_vs_bo_hetero"), (REF_GRID, "p_vs_bo_hetero_grid")):
+    wins = losses = mixed = 0
+    for ref, key in ((REF, "bo_hetero"), (REF_GRID, "bo_hetero_grid")):
         if ref not in methods:
             continue
         words = []
         for other in ("bo_homo", "cmaes"):
             if other not in methods:
                 continue
-            a, b, p = final(ref), final(other), methods[other][pkey]
-            if a is None or b is None or p is None:
+            o = methods[other]
+            a, b = final(ref), final(other)
+            p, med = o[f"p_vs_{key}"], o[f"median_diff_{key}_minus_this"]
+            if a is None or b is None or p is None or med is None:
                 continue
-            if p < 0.05:
-                words.append(f"{'ahead of' if a > b else 'behind'} {other} (p = {p:.2g})")
-            else:
+            # The direction is the paired test's (the median per-seed
+            # difference); the mean can disagree when one seed fails badly.
+            if p >= 0.05:
                 words.append(f"level with {other} (p = {p:.2g})")
+            elif (med > 0) == (a > b):
+                words.append(f"{'ahead of' if med > 0 else 'behind'} {other} (p = {p:.2g})")
+                wins += med > 0
+                losses += med < 0
+            else:
+                mixed += 1
+                words.append(
+                    f"{'ahead of' if med > 0 else 'behind'} {other} seed by seed (median difference "
+                    f"{rt.fmt(med)}, p = {p:.2g}) but {'behind' if med > 0 else 'ahead'} in the mean "
+                    f"({rt.fmt(a)} against {rt.fmt(b)})"
+                )
         parts.append(f"{ref}: " + ", ".join(words))
-    wins = sum(p.count("ahead of") for p in parts)
-    losses = sum(p.count("behind") for p in parts)
+    reach = {n: m["episodes_to_target"] for n, m in methods.items()}
     if losses:
         head = "claim fails here"
+    elif mixed:
+        head = "claim holds seed by seed but not in the mean"
     elif wins == 2 * len(parts) and parts:
         head = "claim holds"
     elif wins:
         head = "claim holds in part"
     else:
         head = "no difference resolved"
-    return f"{head} — " + "; ".join(parts)
+    order = ", ".join(
+        f"{n} {'never' if e is None else e}" for n, e in sorted(reach.items(), key=lambda kv: (kv[1] is None, kv[1] or 0))
+    )
+    return f"{head} at the full budget — " + "; ".join(parts) + f". Episodes to target: {order}"
 
 
 def fmtp(p):
@@ -309,7 +344,8 @@ def render(data: dict[str, dict]) -> str:
                 f"({fnum(q2['start_y'])}) to the best re-evaluated mean ({fnum(q2['best_reevaluated'])}).\n"
             )
             head = ["method", "seeds"] + [f"@ {c} it. ({spent.get(c, '?')} ep.)" for c in cks]
-            head += ["best observed (last)", "p vs bo_hetero", "p vs bo_hetero_grid", "episodes to target", "points (source)", "fit failures"]
+            at = " · ".join(str(c) for c in cks)
+            head += ["best observed (last)", f"p vs bo_hetero @ {at}", f"p vs bo_hetero_grid @ {at}", "episodes to target", "points (source)", "fit failures"]
             L.append("| " + " | ".join(head) + " |")
             L.append("|" + "---|" * len(head))
             for name, m in q2["methods"].items():
@@ -317,7 +353,9 @@ def render(data: dict[str, dict]) -> str:
                 row = [name, str(m["seeds"])]
                 row += [f"{rt.fmt(byc[c]['mean'])} ± {rt.fmt(byc[c]['se'])}" if c in byc else "—" for c in cks]
                 row.append(fnum(byc[cks[-1]]["best_observed"]) if cks and cks[-1] in byc else "—")
-                row += [fmtp(m["p_vs_bo_hetero"]), fmtp(m["p_vs_bo_hetero_grid"])]
+                for key in ("p_vs_bo_hetero_at", "p_vs_bo_hetero_grid_at"):
+                    ps = [m[key].get(str(c)) for c in cks]
+                    row.append(" · ".join(fmtp(p) for p in ps) if any(p is not None for p in ps) else "—")
                 row.append("not reached" if m["episodes_to_target"] is None else str(m["episodes_to_target"]))
                 row.append(", ".join(f"{n} {k}" for k, n in sorted(m["sources"].items())) or "—")
                 row.append(str(m["fit_failures"]))
