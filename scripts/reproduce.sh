@@ -22,8 +22,8 @@
 #
 # Half-cheetah and reacher need their MuJoCo bridge running
 # (`.venv/bin/python scripts/sim/mujoco_bridge.py --gym HalfCheetah-v5`);
-# this script starts one per task when the task's plant is a bridge and
-# stops it on exit.
+# this script starts WORKERS of them when the task's plant is a bridge and
+# stops them when the task is done.
 #
 # Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
 # WORKERS (1), OPTUNA (1), OUT (results/repro).
@@ -45,8 +45,11 @@ step() { printf '\n==> %s\n' "$*"; }
 now() { date +%s.%N; }
 since() { python3 -c "import sys; print(round(float(sys.argv[2]) - float(sys.argv[1]), 1))" "$1" "$(now)"; }
 
-bridge_pid=""
-stop_bridge() { [[ -n $bridge_pid ]] && kill "$bridge_pid" 2>/dev/null || true; bridge_pid=""; }
+bridge_pids=()
+stop_bridge() {
+    for p in "${bridge_pids[@]}"; do kill "$p" 2>/dev/null || true; done
+    bridge_pids=()
+}
 trap stop_bridge EXIT
 
 step "cargo build --release"
@@ -66,9 +69,12 @@ for t in "${tasks[@]}"; do
         *) gym="" ;;
     esac
     if [[ -n $gym ]]; then
-        step "$t: MuJoCo bridge for $gym"
-        .venv/bin/python scripts/sim/mujoco_bridge.py --gym "$gym" >"$dir/bridge.log" 2>&1 &
-        bridge_pid=$!
+        # One bridge per worker: --workers N needs N simulators of that name.
+        step "$t: $WORKERS MuJoCo bridge(s) for $gym"
+        for w in $(seq 1 "$WORKERS"); do
+            .venv/bin/python scripts/sim/mujoco_bridge.py --gym "$gym" >"$dir/bridge$w.log" 2>&1 &
+            bridge_pids+=($!)
+        done
         sleep 5
     fi
 

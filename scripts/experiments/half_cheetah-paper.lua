@@ -1,0 +1,37 @@
+-- Half-cheetah, the paper's pipeline (§V-B), through the MuJoCo bridge
+-- (`.venv/bin/python scripts/sim/mujoco_bridge.py --gym HalfCheetah-v5`): a 12 × 12
+-- grid over Table II's box
+-- with 10 episodes per cell (1 440 episodes, `hetbo grid
+-- scripts/experiments/half_cheetah.lua --points 12 --repeats 10`, saved as
+-- data/half_cheetah_grid.csv) fits BO-hetero's noise model once — Legendre
+-- polynomials up to degree 10 in λ and in σ_ε, the paper's degree — and BO
+-- keeps it, with the GP's other hyper-parameters, fixed. Beside it the same
+-- tuner learning its noise online from the replicates (no grid), BO-homo,
+-- CMA-ES and random search, all from the same start point and, seed by
+-- seed, the same episodes. The grid's episodes are not counted in any
+-- method's budget: the tables in docs/results.md say so beside them.
+local half_cheetah = require("tasks.half_cheetah")
+
+return experiment{
+  name = "half_cheetah",
+  task = half_cheetah,
+  plant = zenoh{ name = "half_cheetah", timeout = 30, options = { env = "HalfCheetah-v5" } },
+  model = "plant",
+  mppi = mppi{ horizon = 14, rollouts = 10 },
+  search_space = search_space{
+    lambda = {1e-10, 0.1},
+    sigma = {1e-10, 2.5},
+  },
+  methods = {
+    bo{ name = "bo_hetero", noise = poly(3) },
+    bo{ name = "bo_hetero_grid", noise = prior("data/half_cheetah_grid.csv", { features = poly(10) }) },
+    bo{ name = "bo_homo", noise = homo() },
+    cmaes{ sigma0 = 0.3 },
+    random{},
+  },
+  start = { lambda = 0.005, sigma = 0.1 },
+  iterations = 30,
+  episodes = 3,
+  steps = 200,
+  seed = 1,
+}
