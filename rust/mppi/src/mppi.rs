@@ -489,3 +489,41 @@ impl Mppi {
         }
     }
 }
+
+/// Where a controller is in its episode, for saving and restoring it (an
+/// FMU master rolling back): the noise of step k is drawn from (seed, k), so
+/// seed, step count and nominal sequence determine every later action.
+impl Mppi {
+    /// The episode seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Control steps taken since the last reset.
+    pub fn step_count(&self) -> u64 {
+        self.step_count
+    }
+
+    /// Puts the controller at step `step_count` of the episode `seed` with
+    /// nominal sequence `nominal` (`horizon × action_dim`, as [`Mppi::nominal`]
+    /// gives it), as if it had got there by stepping.
+    pub fn resume_at(&mut self, seed: u64, step_count: u64, nominal: &[f64]) -> Result<()> {
+        if nominal.len() != self.a_star.len() {
+            return Err(MppiError::Dim {
+                what: "nominal sequence",
+                expected: self.a_star.len(),
+                got: nominal.len(),
+            });
+        }
+        if let Some(i) = nominal.iter().position(|x| !x.is_finite()) {
+            return Err(MppiError::InvalidParam {
+                name: "nominal sequence",
+                reason: format!("entry {i} is {}", nominal[i]),
+            });
+        }
+        self.seed = seed;
+        self.step_count = step_count;
+        self.a_star.copy_from_slice(nominal);
+        Ok(())
+    }
+}

@@ -609,6 +609,22 @@ impl Host {
         &self.inner.root
     }
 
+    /// Every script file this host has run — an experiment and the modules
+    /// it required — sorted, so that an experiment can be carried elsewhere
+    /// (an FMU's resources) with everything it needs.
+    pub fn files_run(&self) -> Vec<PathBuf> {
+        let mut v: Vec<PathBuf> = self
+            .inner
+            .sources
+            .borrow()
+            .keys()
+            .map(PathBuf::from)
+            .filter(|p| p.is_file())
+            .collect();
+        v.sort();
+        v
+    }
+
     pub(crate) fn lua(&self) -> &Lua {
         &self.inner.lua
     }

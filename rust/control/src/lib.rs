@@ -1,0 +1,593 @@
+//! # hetbo-control
+//!
+//! The MPPI controller of paper §III-B as one self-contained unit: the
+//! validated parameters (λ, σ_ε per action dimension, T, M, tail, bounds,
+//! seed), a built-in rollout model ([`hetbo_mppi::Builtin`]) and the task's
+//! cost — either the Rust built-in cost of that model
+//! ([`hetbo_mppi::costs::builtin`]) or the task's Lua script, run by
+//! `hetbo-script` in its sandbox and batched LuaJIT path.
+//!
+//! `hetbo episode` and the controller FMU (`hetbo export-fmu`, rust/fmu)
+//! both step a [`Controller`], so for one [`ControllerSpec`] and seed their
+//! actions are the same bits. A spec is plain data (JSON in an FMU's
+//! resources); [`ControllerState`] is what determines every later action
+//! (seed, step count, nominal sequence), so a co-simulation master can roll
+//! the controller back.
+
+#![warn(missing_docs)]
+
+use hetbo_mppi::{costs, Builtin, Cost, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Everything that can go wrong building or stepping a controller.
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    /// MPPI refused a parameter or a step.
+    #[error("{0}")]
+    Mppi(#[from] MppiError),
+    /// The task script failed (syntax, runtime error with its file:line, limits).
+    #[error("{0}")]
+    Script(#[from] hetbo_script::ScriptError),
+    /// The experiment cannot be run as a controller of this kind.
+    #[error("{0}")]
+    Unsupported(String),
+    /// A file the controller needs is missing or unreadable.
+    #[error("{}: {reason}", path.display())]
+    Missing {
+        /// The file.
+        path: PathBuf,
+        /// Why it could not be used.
+        reason: String,
+    },
+    /// A saved controller state that does not fit this controller.
+    #[error("controller state rejected: {0}")]
+    BadState(String),
+}
+
+/// Result alias of this crate.
+pub type Result<T, E = ControlError> = std::result::Result<T, E>;
+
+/// Where the cost comes from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CostSource {
+    /// The Rust built-in cost of the rollout model (`hetbo_mppi::costs`).
+    Builtin,
+    /// The task of a Lua experiment script, at this path relative to the
+    /// scripts root (`experiments/pendulum.lua`).
+    Script {
+        /// The experiment, `/`-separated, relative to the scripts root.
+        experiment: String,
+    },
+}
+
+/// Which cost to use when building a spec from an experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CostChoice {
+    /// The Rust built-in cost when the model has one that equals the task's
+    /// cost up to a constant (checked on sample states), else the script.
+    #[default]
+    Auto,
+    /// The Rust built-in cost (an error if the model has none).
+    Builtin,
+    /// The task's Lua script.
+    Script,
+}
+
+/// A controller as plain data: what an FMU carries in `resources/`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// Name for messages (the experiment's, or the model's).
+    pub name: String,
+    /// The built-in rollout model.
+    pub model: String,
+    /// Observation names (the controller's inputs), one per state entry.
+    pub obs_names: Vec<String>,
+    /// Action names (the controller's outputs).
+    pub action_names: Vec<String>,
+    /// Temperature λ.
+    pub lambda: f64,
+    /// σ_ε per action dimension.
+    pub sigma: Vec<f64>,
+    /// Horizon T.
+    pub horizon: usize,
+    /// Rollouts M.
+    pub rollouts: usize,
+    /// What is appended after the shift.
+    pub tail: Tail,
+    /// Lower action bounds.
+    pub action_lo: Vec<f64>,
+    /// Upper action bounds.
+    pub action_hi: Vec<f64>,
+    /// Seed of the controller's noise.
+    pub seed: u64,
+    /// The cost.
+    pub cost: CostSource,
+}
+
+fn model_of(name: &str) -> Result<Builtin> {
+    Ok(Builtin::from_name(name)?)
+}
+
+impl ControllerSpec {
+    /// A controller of a built-in model with its Rust cost (`hetbo episode`).
+    pub fn builtin(
+        model: &str,
+        lambda: f64,
+        sigma: Vec<f64>,
+        horizon: usize,
+        rollouts: usize,
+        seed: u64,
+    ) -> Result<Self> {
+        let m = model_of(model)?;
+        if costs::builtin(m.name()).is_none() {
+            return Err(ControlError::Unsupported(format!(
+                "model `{model}` has no built-in cost"
+            )));
+        }
+        let (lo, hi) = m.action_bounds();
+        let nu = m.action_dim();
+        let sigma = if sigma.len() == 1 {
+            vec![sigma[0]; nu]
+        } else {
+            sigma
+        };
+        Ok(Self {
+            name: m.name().to_string(),
+            model: m.name().to_string(),
+            obs_names: m.state_names().iter().map(|s| s.to_string()).collect(),
+            action_names: m.action_names().iter().map(|s| s.to_string()).collect(),
+            lambda,
+            sigma,
+            horizon,
+            rollouts,
+            tail: Tail::Zero,
+            action_lo: lo,
+            action_hi: hi,
+            seed,
+            cost: CostSource::Builtin,
+        })
+    }
+
+    /// The controller of a loaded experiment at its search-space point `x`
+    /// (`None`: the experiment's fixed `mppi{…}` settings). `experiment` is
+    /// the script's path relative to the scripts root. Returns the spec and
+    /// a sentence saying which cost was chosen and why.
+    pub fn from_experiment(
+        exp: &hetbo_script::Experiment,
+        experiment: &str,
+        x: Option<&[f64]>,
+        seed: u64,
+        choice: CostChoice,
+    ) -> Result<(Self, String)> {
+        let sp = &exp.spec;
+        let hetbo_script::spec::ModelSpec::Builtin(model) = &sp.model else {
+            return Err(ControlError::Unsupported(format!(
+                "experiment `{}`: the controller needs a built-in rollout model (model = \"pendulum\", …), this one rolls out on a simulator",
+                sp.name
+            )));
+        };
+        let m = model_of(model)?;
+        if sp.task.obs_dim != m.state_dim() || sp.task.action_dim != m.action_dim() {
+            return Err(ControlError::Unsupported(format!(
+                "task `{}` has obs_dim {} and action_dim {}, the built-in model `{model}` has {} and {}",
+                sp.task.name,
+                sp.task.obs_dim,
+                sp.task.action_dim,
+                m.state_dim(),
+                m.action_dim()
+            )));
+        }
+        let p = match x {
+            Some(x) => sp.mppi.params_at(&sp.search_space, x, &sp.task),
+            None => {
+                let mut p = MppiParams::new(
+                    sp.mppi.lambda,
+                    sp.mppi.sigma.clone(),
+                    sp.mppi.horizon,
+                    sp.mppi.rollouts,
+                )
+                .with_bounds(sp.task.action_lo.clone(), sp.task.action_hi.clone());
+                p.tail = sp.mppi.tail;
+                p
+            }
+        };
+        let v = p.validate(sp.task.action_dim)?;
+        let (cost, why) = choose_cost(exp.task(), &m, choice)?;
+        let cost = match cost {
+            CostSource::Builtin => CostSource::Builtin,
+            CostSource::Script { .. } => CostSource::Script {
+                experiment: experiment.to_string(),
+            },
+        };
+        let obs_names = if sp.task.obs_names.len() == sp.task.obs_dim {
+            sp.task.obs_names.clone()
+        } else {
+            m.state_names().iter().map(|s| s.to_string()).collect()
+        };
+        Ok((
+            Self {
+                name: sp.name.clone(),
+                model: m.name().to_string(),
+                obs_names,
+                action_names: m.action_names().iter().map(|s| s.to_string()).collect(),
+                lambda: v.lambda(),
+                sigma: v.sigma().to_vec(),
+                horizon: v.horizon(),
+                rollouts: v.rollouts(),
+                tail: sp.mppi.tail,
+                action_lo: p.action_lo.clone().unwrap_or_default(),
+                action_hi: p.action_hi.clone().unwrap_or_default(),
+                seed,
+                cost,
+            },
+            why,
+        ))
+    }
+
+    /// The MPPI parameters of this spec, unvalidated.
+    pub fn params(&self) -> MppiParams {
+        let mut p = MppiParams::new(self.lambda, self.sigma.clone(), self.horizon, self.rollouts)
+            .with_bounds(self.action_lo.clone(), self.action_hi.clone());
+        p.tail = self.tail;
+        p
+    }
+
+    /// The spec as JSON (floats round-trip exactly).
+    pub fn to_json(&self) -> String {
+        // A struct of plain fields always serialises.
+        serde_json::to_string_pretty(self).unwrap_or_default()
+    }
+
+    /// Parses [`ControllerSpec::to_json`]'s output.
+    pub fn from_json(text: &str) -> Result<Self> {
+        serde_json::from_str(text)
+            .map_err(|e| ControlError::Unsupported(format!("controller spec: {e}")))
+    }
+}
+
+/// Decides between the model's Rust cost and the task's script. The Rust
+/// cost stands in for the script only if it equals the script's cost up to
+/// one constant (which does not change MPPI's weights) on sample states.
+pub fn choose_cost(
+    task: &hetbo_script::Task,
+    model: &Builtin,
+    choice: CostChoice,
+) -> Result<(CostSource, String)> {
+    let script = CostSource::Script {
+        experiment: String::new(),
+    };
+    if choice == CostChoice::Script {
+        return Ok((script, "the task's Lua cost (asked for)".into()));
+    }
+    let Some(rust) = costs::for_model(model.name()) else {
+        return match choice {
+            CostChoice::Builtin => Err(ControlError::Unsupported(format!(
+                "model `{}` has no built-in Rust cost",
+                model.name()
+            ))),
+            _ => Ok((
+                script,
+                format!(
+                    "the task's Lua cost (model `{}` has no Rust cost)",
+                    model.name()
+                ),
+            )),
+        };
+    };
+    if choice == CostChoice::Builtin {
+        return Ok((
+            CostSource::Builtin,
+            format!("the Rust cost of `{}` (asked for)", model.name()),
+        ));
+    }
+    match agreement(task, model, rust)? {
+        None => Ok((
+            CostSource::Builtin,
+            format!(
+                "the Rust cost of `{}`: it equals task `{}`'s cost up to a constant on 256 sample states",
+                model.name(),
+                task.spec().name
+            ),
+        )),
+        Some(at) => Ok((
+            script,
+            format!(
+                "the task's Lua cost: the Rust cost of `{}` differs from it by more than a constant ({at})",
+                model.name()
+            ),
+        )),
+    }
+}
+
+/// `None` if script cost − Rust cost is one constant on sample states,
+/// else where it is not. Terminal costs count: the Rust costs have none.
+fn agreement(
+    task: &hetbo_script::Task,
+    model: &Builtin,
+    rust: costs::StateCost,
+) -> Result<Option<String>> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+    let (lo, hi) = model.action_bounds();
+    let nx = model.state_dim();
+    let mut offset = None;
+    for k in 0..256 {
+        let s: Vec<f64> = (0..nx).map(|_| rng.random_range(-4.0..4.0)).collect();
+        let a: Vec<f64> = lo
+            .iter()
+            .zip(&hi)
+            .map(|(&l, &h)| rng.random_range(l.max(-10.0)..h.min(10.0)))
+            .collect();
+        let d = task.cost(&s, &a, k % 7)? - rust(&s, &a);
+        let t = task.terminal_cost(&s)?;
+        if t != 0.0 {
+            return Ok(Some(format!(
+                "the task has a terminal cost, {t} at s = {s:?}"
+            )));
+        }
+        let o = *offset.get_or_insert(d);
+        if (d - o).abs() > 1e-9 * (1.0 + o.abs()) {
+            return Ok(Some(format!(
+                "at s = {s:?}, a = {a:?} they differ by {d}, elsewhere by {o}"
+            )));
+        }
+    }
+    Ok(None)
+}
+
+/// Seed, step count and nominal sequence: with the spec, everything that
+/// decides the controller's next actions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControllerState {
+    /// Episode seed.
+    pub seed: u64,
+    /// Steps taken.
+    pub step_count: u64,
+    /// λ in force.
+    pub lambda: f64,
+    /// σ_ε in force.
+    pub sigma: Vec<f64>,
+    /// Nominal sequence a*, `horizon × action_dim`.
+    pub nominal: Vec<f64>,
+}
+
+/// An MPPI controller ready to step: the same [`Mppi`] code the runner uses,
+/// on a built-in model, with the spec's cost.
+pub struct Controller {
+    spec: ControllerSpec,
+    model: Builtin,
+    dynamics: ModelDynamics<Builtin>,
+    cost: Box<dyn Cost>,
+    mppi: Mppi,
+}
+
+impl std::fmt::Debug for Controller {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Controller")
+            .field("spec", &self.spec)
+            .finish()
+    }
+}
+
+impl Controller {
+    /// Builds the controller. A script cost loads `spec.cost`'s experiment
+    /// under `scripts_root` in a fresh sandboxed host (its `require`s
+    /// resolve there too).
+    pub fn new(spec: &ControllerSpec, scripts_root: Option<&Path>) -> Result<Self> {
+        let model = model_of(&spec.model)?;
+        let valid = spec.params().validate(model.action_dim())?;
+        let cost: Box<dyn Cost> = match &spec.cost {
+            CostSource::Builtin => match costs::builtin(model.name()) {
+                Some(c) => c,
+                None => {
+                    return Err(ControlError::Unsupported(format!(
+                        "model `{}` has no built-in cost",
+                        model.name()
+                    )))
+                }
+            },
+            CostSource::Script { experiment } => {
+                let root = scripts_root.ok_or_else(|| {
+                    ControlError::Unsupported(
+                        "a script cost needs the scripts directory it was exported with".into(),
+                    )
+                })?;
+                let path = root.join(experiment);
+                if !path.is_file() {
+                    return Err(ControlError::Missing {
+                        path,
+                        reason: "the task script is not there".into(),
+                    });
+                }
+                let exp = hetbo_script::Host::new(root.to_path_buf())?.load_experiment(&path)?;
+                let t = &exp.spec.task;
+                if t.obs_dim != model.state_dim() || t.action_dim != model.action_dim() {
+                    return Err(ControlError::Unsupported(format!(
+                        "{}: task `{}` does not fit model `{}`",
+                        path.display(),
+                        t.name,
+                        model.name()
+                    )));
+                }
+                Box::new(exp.task().clone())
+            }
+        };
+        Ok(Self {
+            spec: spec.clone(),
+            model,
+            dynamics: ModelDynamics(model),
+            cost,
+            mppi: Mppi::new(valid, spec.seed),
+        })
+    }
+
+    /// The spec it was built from.
+    pub fn spec(&self) -> &ControllerSpec {
+        &self.spec
+    }
+
+    /// The rollout model.
+    pub fn model(&self) -> &Builtin {
+        &self.model
+    }
+
+    /// The MPPI controller inside.
+    pub fn mppi(&self) -> &Mppi {
+        &self.mppi
+    }
+
+    /// One control step on observation `obs`: the action to apply.
+    pub fn step(&mut self, obs: &[f64]) -> Result<&[f64]> {
+        Ok(self.mppi.step(obs, &self.dynamics, self.cost.as_ref())?)
+    }
+
+    /// Changes λ and σ_ε (one σ for all action dimensions, or one each).
+    pub fn set_lambda_sigma(&mut self, lambda: f64, sigma: &[f64]) -> Result<()> {
+        Ok(self.mppi.set_lambda_sigma(lambda, sigma)?)
+    }
+
+    /// A new episode with this seed: zero nominal sequence.
+    pub fn reset(&mut self, seed: u64) {
+        self.mppi.reset(seed);
+    }
+
+    /// What decides the next actions.
+    pub fn state(&self) -> ControllerState {
+        let p = self.mppi.params();
+        ControllerState {
+            seed: self.mppi.seed(),
+            step_count: self.mppi.step_count(),
+            lambda: p.lambda(),
+            sigma: p.sigma().to_vec(),
+            nominal: self.mppi.nominal().to_vec(),
+        }
+    }
+
+    /// Returns to a state [`Controller::state`] gave.
+    pub fn restore(&mut self, s: &ControllerState) -> Result<()> {
+        self.mppi
+            .set_lambda_sigma(s.lambda, &s.sigma)
+            .map_err(|e| ControlError::BadState(e.to_string()))?;
+        self.mppi
+            .resume_at(s.seed, s.step_count, &s.nominal)
+            .map_err(|e| ControlError::BadState(e.to_string()))
+    }
+}
+
+/// One closed-loop episode of a controller on its own built-in model as the
+/// plant, from `init`: what `hetbo episode` runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    /// Action of each step, `steps × action_dim`.
+    pub actions: Vec<Vec<f64>>,
+    /// State after each step.
+    pub states: Vec<Vec<f64>>,
+    /// Wall time of each controller step (s).
+    pub step_s: Vec<f64>,
+}
+
+/// Runs `steps` control steps of `c` on the plant `plant` from `init`.
+pub fn episode(c: &mut Controller, plant: &Builtin, init: &[f64], steps: usize) -> Result<Trace> {
+    let mut state = init.to_vec();
+    let mut next = vec![0.0; state.len()];
+    let mut tr = Trace {
+        actions: Vec::with_capacity(steps),
+        states: Vec::with_capacity(steps),
+        step_s: Vec::with_capacity(steps),
+    };
+    for _ in 0..steps {
+        let t0 = std::time::Instant::now();
+        let a = c.step(&state)?.to_vec();
+        tr.step_s.push(t0.elapsed().as_secs_f64());
+        plant.step(&state, &a, &mut next);
+        state.clone_from(&next);
+        tr.actions.push(a);
+        tr.states.push(state.clone());
+    }
+    Ok(tr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scripts() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts")
+    }
+
+    #[test]
+    fn restored_state_continues_with_the_same_actions() {
+        let spec = ControllerSpec::builtin("pendulum", 0.5, vec![1.0], 10, 16, 3).unwrap();
+        let mut c = Controller::new(&spec, None).unwrap();
+        let m = *c.model();
+        let init = m.initial_state();
+        let a = episode(&mut c, &m, &init, 30).unwrap();
+        let mut c2 = Controller::new(&spec, None).unwrap();
+        let first = episode(&mut c2, &m, &init, 12).unwrap();
+        let saved = c2.state();
+        let mid = first.states[11].clone();
+        let _ = episode(&mut c2, &m, &[0.3, 0.1], 5).unwrap();
+        c2.restore(&saved).unwrap();
+        let rest = episode(&mut c2, &m, &mid, 18).unwrap();
+        assert_eq!(&a.actions[..12], &first.actions[..]);
+        assert_eq!(&a.actions[12..], &rest.actions[..]);
+    }
+
+    #[test]
+    fn shipped_pendulum_uses_the_rust_cost_and_the_script_on_request() {
+        let path = scripts().join("experiments/pendulum.lua");
+        let exp = hetbo_script::load_experiment(&path).unwrap();
+        let (s, why) = ControllerSpec::from_experiment(
+            &exp,
+            "experiments/pendulum.lua",
+            None,
+            1,
+            CostChoice::Auto,
+        )
+        .unwrap();
+        assert_eq!(s.cost, CostSource::Builtin, "{why}");
+        assert_eq!(s.obs_names, ["theta", "theta_dot"]);
+        let (s, _) = ControllerSpec::from_experiment(
+            &exp,
+            "experiments/pendulum.lua",
+            Some(&[0.4, 1.5]),
+            1,
+            CostChoice::Script,
+        )
+        .unwrap();
+        assert_eq!((s.lambda, s.sigma.clone()), (0.4, vec![1.5]));
+        assert_eq!(ControllerSpec::from_json(&s.to_json()).unwrap(), s);
+        // The script cost gives the actions the runner's Lua task gives.
+        let mut c = Controller::new(&s, Some(&scripts())).unwrap();
+        let m = *c.model();
+        let a = episode(&mut c, &m, &m.initial_state(), 5).unwrap();
+        let mut mppi = Mppi::new(s.params().validate(1).unwrap(), 1);
+        let (dynamics, mut x) = (ModelDynamics(m), m.initial_state());
+        let mut next = vec![0.0; 2];
+        for want in &a.actions {
+            let got = mppi.step(&x, &dynamics, exp.task()).unwrap().to_vec();
+            assert_eq!(&got, want);
+            m.step(&x, &got, &mut next);
+            x.clone_from(&next);
+        }
+    }
+
+    #[test]
+    fn missing_script_and_bad_state_are_errors() {
+        let mut s = ControllerSpec::builtin("pendulum", 0.5, vec![1.0], 4, 4, 0).unwrap();
+        s.cost = CostSource::Script {
+            experiment: "experiments/nope.lua".into(),
+        };
+        let e = Controller::new(&s, Some(&scripts())).unwrap_err();
+        assert!(matches!(e, ControlError::Missing { .. }), "{e}");
+        s.cost = CostSource::Builtin;
+        let mut c = Controller::new(&s, None).unwrap();
+        let mut st = c.state();
+        st.nominal.push(0.0);
+        assert!(c.restore(&st).is_err());
+        assert!(c.step(&[f64::NAN, 0.0]).is_err());
+    }
+}
