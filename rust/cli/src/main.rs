@@ -59,6 +59,8 @@ enum Command {
     Fit(cmd::fit::Args),
     /// Serve an experiment's episodes to an outside optimiser (JSON lines on stdin/stdout).
     Evaluate(cmd::evaluate::Args),
+    /// Export an experiment's MPPI controller as an FMI 3.0 / 2.0 co-simulation FMU.
+    ExportFmu(cmd::export_fmu::Args),
 }
 
 fn main() -> ExitCode {
@@ -76,6 +78,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => cmd::plot::run(a),
         Command::Fit(a) => cmd::fit::run(a),
         Command::Evaluate(a) => cmd::evaluate::run(a),
+        Command::ExportFmu(a) => cmd::export_fmu::run(a),
     };
     if let Err(e) = &result {
         note!("error: {e:#}");

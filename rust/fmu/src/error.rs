@@ -4,7 +4,7 @@
 #[derive(Debug, thiserror::Error)]
 pub enum FmuError {
     /// The GUID (FMI 3.0: instantiationToken) is not one this library serves.
-    #[error("GUID `{0}` is not a hetbo FMU GUID (expected `hetbo:1:<model>:<state|nostate>`)")]
+    #[error("GUID `{0}` is not a hetbo FMU GUID (expected `hetbo:1:<model>:<state|nostate>` or `hetbo:1:mppi:<hash>`)")]
     BadGuid(String),
     /// The GUID names an unknown model.
     #[error("GUID names unknown model: {0}")]
@@ -115,6 +115,23 @@ pub enum FmuError {
     /// FMI 3.0 Event Mode was requested; this FMU has none (hasEventMode="false").
     #[error("eventModeUsed = true, but this FMU has no Event Mode (hasEventMode=\"false\")")]
     NoEventMode,
+    /// The controller refused a value or failed a step (MPPI, or the task
+    /// script with its file:line).
+    #[error("{0}")]
+    Controller(String),
+    /// A file of the FMU's resources/ is missing or does not fit.
+    #[error("resource: {0}")]
+    Resource(String),
+    /// A controller communication step that is not one control step.
+    #[error(
+        "communication step size {h} s: the controller makes one control step of {dt} s per doStep"
+    )]
+    ControlStep {
+        /// Requested step.
+        h: f64,
+        /// The control step.
+        dt: f64,
+    },
     /// A function the FMU does not provide.
     #[error("{0} is not supported by this FMU")]
     Unsupported(&'static str),

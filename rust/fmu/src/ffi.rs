@@ -9,8 +9,7 @@
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
 
 use crate::error::{FmuError, Result};
-use crate::instance::{Instance, Snapshot};
-use crate::xml::parse_guid;
+use crate::unit::{Unit, UnitSnapshot};
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -89,14 +88,14 @@ struct Component {
     logger: Option<Logger>,
     env: fmi2ComponentEnvironment,
     logging_on: bool,
-    inst: Instance,
+    inst: Unit,
 }
 
 /// What an `fmi2FMUstate` / `fmi3FMUState` points at (shared by both APIs).
 #[repr(C)]
 pub(crate) struct StateBox {
     pub(crate) magic: u64,
-    pub(crate) snap: Snapshot,
+    pub(crate) snap: UnitSnapshot,
 }
 
 fn log_raw(
@@ -217,7 +216,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
     instance_name: fmi2String,
     fmu_type: fmi2Type,
     guid: fmi2String,
-    _resource_location: fmi2String,
+    resource_location: fmi2String,
     functions: *const fmi2CallbackFunctions,
     _visible: fmi2Boolean,
     logging_on: fmi2Boolean,
@@ -257,7 +256,13 @@ pub unsafe extern "C" fn fmi2Instantiate(
         let g = unsafe { CStr::from_ptr(guid) }
             .to_string_lossy()
             .into_owned();
-        let (model, state_support) = match parse_guid(&g) {
+        let resources = (!resource_location.is_null()).then(|| {
+            // SAFETY: NUL-terminated.
+            unsafe { CStr::from_ptr(resource_location) }
+                .to_string_lossy()
+                .into_owned()
+        });
+        let inst = match Unit::instantiate(&g, resources.as_deref()) {
             Ok(v) => v,
             Err(e) => return fail(e.to_string()),
         };
@@ -267,7 +272,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
             logger,
             env,
             logging_on: logging_on != 0,
-            inst: Instance::new(model, state_support),
+            inst,
         });
         Box::into_raw(comp) as fmi2Component
     }));
@@ -354,7 +359,7 @@ pub extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
 #[no_mangle]
 pub extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
     with(c, "fmi2Reset", |comp| {
-        comp.inst.reset();
+        comp.inst.reset()?;
         Ok(FMI2_OK)
     })
 }
@@ -541,7 +546,7 @@ pub extern "C" fn fmi2DeSerializeFMUstate(
     with(c, "fmi2DeSerializeFMUstate", |comp| {
         comp.inst.check_serialize("fmi2DeSerializeFMUstate")?;
         let data = slice(bytes as *const u8, size, "serializedState")?;
-        let snap = Snapshot::from_bytes(&comp.inst.model, data)?;
+        let snap = comp.inst.snapshot_from_bytes(data)?;
         if state.is_null() {
             return Err(FmuError::Null("FMUstate*"));
         }
@@ -617,7 +622,7 @@ pub extern "C" fn fmi2DoStep(
             comp.log(
                 FMI2_OK,
                 "logAll",
-                &format!("fmi2DoStep: t = {} s", comp.inst.time),
+                &format!("fmi2DoStep: t = {} s", comp.inst.time()),
             );
         }
         Ok(FMI2_OK)
@@ -659,7 +664,7 @@ pub extern "C" fn fmi2GetRealStatus(
             return Err(FmuError::Null("value"));
         }
         // SAFETY: non-null out pointer.
-        unsafe { *v = comp.inst.time };
+        unsafe { *v = comp.inst.time() };
         Ok(FMI2_OK)
     })
 }

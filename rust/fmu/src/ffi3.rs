@@ -25,8 +25,8 @@
 
 use crate::error::{FmuError, Result};
 use crate::ffi::{slice, slice_mut, state_ref, StateBox, STATE_MAGIC};
-use crate::instance::{Instance, Phase, Snapshot};
-use crate::xml::{parse_guid, time_value_reference};
+use crate::instance::Phase;
+use crate::unit::{Unit, UnitSnapshot};
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -107,7 +107,7 @@ struct Component3 {
     logger: Option<fmi3LogMessageCallback>,
     env: fmi3InstanceEnvironment,
     logging_on: bool,
-    inst: Instance,
+    inst: Unit,
 }
 
 fn log_raw(
@@ -178,10 +178,10 @@ fn same_count(refs: usize, values: usize) -> Result<()> {
 }
 
 /// fmi3GetFloat64 of one reference: the FMI 2.0 variables plus `time`.
-fn get_float64(inst: &Instance, vr: fmi3ValueReference) -> Result<f64> {
-    let t = time_value_reference(&inst.model);
+fn get_float64(inst: &Unit, vr: fmi3ValueReference) -> Result<f64> {
+    let t = inst.time_vr();
     if vr == t {
-        Ok(inst.time)
+        Ok(inst.time())
     } else if vr > t {
         Err(FmuError::BadValueReference {
             vr,
@@ -192,8 +192,8 @@ fn get_float64(inst: &Instance, vr: fmi3ValueReference) -> Result<f64> {
     }
 }
 
-fn set_float64(inst: &mut Instance, vr: fmi3ValueReference, v: f64) -> Result<()> {
-    let t = time_value_reference(&inst.model);
+fn set_float64(inst: &mut Unit, vr: fmi3ValueReference, v: f64) -> Result<()> {
+    let t = inst.time_vr();
     if vr == t {
         Err(FmuError::NotSettable {
             name: "time".into(),
@@ -209,7 +209,7 @@ fn set_float64(inst: &mut Instance, vr: fmi3ValueReference, v: f64) -> Result<()
     }
 }
 
-fn store_state(slot: *mut fmi3FMUState, snap: Snapshot) -> Result<()> {
+fn store_state(slot: *mut fmi3FMUState, snap: UnitSnapshot) -> Result<()> {
     if slot.is_null() {
         return Err(FmuError::Null("FMUState*"));
     }
@@ -267,7 +267,7 @@ pub extern "C" fn fmi3SetDebugLogging(
 pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     instance_name: fmi3String,
     instantiation_token: fmi3String,
-    _resource_path: fmi3String,
+    resource_path: fmi3String,
     _visible: fmi3Boolean,
     logging_on: fmi3Boolean,
     event_mode_used: fmi3Boolean,
@@ -306,7 +306,13 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         let token = unsafe { CStr::from_ptr(instantiation_token) }
             .to_string_lossy()
             .into_owned();
-        let (model, state_support) = match parse_guid(&token) {
+        let resources = (!resource_path.is_null()).then(|| {
+            // SAFETY: NUL-terminated.
+            unsafe { CStr::from_ptr(resource_path) }
+                .to_string_lossy()
+                .into_owned()
+        });
+        let inst = match Unit::instantiate(&token, resources.as_deref()) {
             Ok(v) => v,
             Err(e) => return fail(e),
         };
@@ -316,7 +322,7 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
             logger: log_message,
             env: instance_environment,
             logging_on: logging_on != 0,
-            inst: Instance::new(model, state_support),
+            inst,
         });
         Box::into_raw(comp) as fmi3Instance
     }));
@@ -440,12 +446,12 @@ pub extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
 #[no_mangle]
 pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
     with(c, "fmi3EnterStepMode", |comp| {
-        if comp.inst.phase == Phase::StepMode {
+        if comp.inst.phase() == Phase::StepMode {
             Ok(FMI3_OK)
         } else {
             Err(FmuError::Phase {
                 op: "enterStepMode",
-                phase: comp.inst.phase,
+                phase: comp.inst.phase(),
             })
         }
     })
@@ -464,7 +470,7 @@ pub extern "C" fn fmi3Terminate(c: fmi3Instance) -> fmi3Status {
 #[no_mangle]
 pub extern "C" fn fmi3Reset(c: fmi3Instance) -> fmi3Status {
     with(c, "fmi3Reset", |comp| {
-        comp.inst.reset();
+        comp.inst.reset()?;
         Ok(FMI3_OK)
     })
 }
@@ -725,7 +731,7 @@ pub extern "C" fn fmi3DeserializeFMUState(
     with(c, "fmi3DeserializeFMUState", |comp| {
         comp.inst.check_serialize("fmi3DeserializeFMUState")?;
         let data = slice(serialized_state, size, "serializedState")?;
-        let snap = Snapshot::from_bytes(&comp.inst.model, data)?;
+        let snap = comp.inst.snapshot_from_bytes(data)?;
         store_state(state, snap)?;
         Ok(FMI3_OK)
     })
@@ -760,13 +766,13 @@ pub extern "C" fn fmi3DoStep(
         let r = comp
             .inst
             .do_step(current_communication_point, communication_step_size);
-        out(last_successful_time, "lastSuccessfulTime", comp.inst.time)?;
+        out(last_successful_time, "lastSuccessfulTime", comp.inst.time())?;
         r?;
         if comp.logging_on {
             comp.log(
                 FMI3_OK,
                 "logAll",
-                &format!("fmi3DoStep: t = {} s", comp.inst.time),
+                &format!("fmi3DoStep: t = {} s", comp.inst.time()),
             );
         }
         Ok(FMI3_OK)

@@ -53,15 +53,21 @@
 
 #![warn(missing_docs)]
 
+pub mod controller;
 mod error;
 pub mod ffi;
 pub mod ffi3;
 mod instance;
+pub mod pack;
+mod unit;
 mod xml;
 
+pub use controller::{ControllerInstance, CtrlSnapshot, CtrlVar};
 pub use error::{FmuError, Result};
 pub use instance::{Instance, Phase, Snapshot, Var};
+pub use unit::{resource_dir, Unit, UnitSnapshot};
 pub use xml::{
-    guid, input_name, model_description, model_description3, model_identifier, parse_guid,
-    time_value_reference, Fmi, FMU_MODELS,
+    controller_description, controller_guid, guid, input_name, model_description,
+    model_description3, model_identifier, parse_guid, time_value_reference, Fmi,
+    CONTROLLER_IDENTIFIER, FMU_MODELS,
 };

@@ -367,3 +367,251 @@ mod tests {
         assert!(x3n.contains("modelIdentifier=\"hetbo_pendulum_nostate\""));
     }
 }
+
+/// The instantiation token of a controller FMU: FNV-1a of its
+/// `controller.json`, so a description and resources from different
+/// exports are caught at instantiation.
+pub fn controller_guid(spec_json: &str) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in spec_json.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("hetbo:1:mppi:{h:016x}")
+}
+
+/// modelIdentifier (and .so name) of every controller FMU.
+pub const CONTROLLER_IDENTIFIER: &str = "hetbo_mppi";
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// One controller variable as both descriptions need it.
+struct CtrlVarDesc {
+    name: String,
+    causality: &'static str,
+    variability: &'static str,
+    start: Option<f64>,
+    min: Option<f64>,
+    max: Option<f64>,
+    desc: String,
+}
+
+fn controller_vars(spec: &hetbo_control::ControllerSpec) -> Vec<CtrlVarDesc> {
+    let mut v = Vec::new();
+    for (i, a) in spec.action_names.iter().enumerate() {
+        v.push(CtrlVarDesc {
+            name: a.clone(),
+            causality: "output",
+            variability: "discrete",
+            start: None,
+            min: spec.action_lo.get(i).copied().filter(|x| x.is_finite()),
+            max: spec.action_hi.get(i).copied().filter(|x| x.is_finite()),
+            desc: format!("action {i}: MPPI's a*_0 of the last doStep, held until the next"),
+        });
+    }
+    for (i, o) in spec.obs_names.iter().enumerate() {
+        v.push(CtrlVarDesc {
+            name: o.clone(),
+            causality: "input",
+            variability: "continuous",
+            start: Some(0.0),
+            min: None,
+            max: None,
+            desc: format!("observation {i}, the state MPPI rolls out from at the next doStep"),
+        });
+    }
+    v.push(CtrlVarDesc {
+        name: "lambda".into(),
+        causality: "parameter",
+        variability: "tunable",
+        start: Some(spec.lambda),
+        min: None,
+        max: None,
+        desc: "MPPI temperature lambda > 0".into(),
+    });
+    for (i, n) in crate::controller::sigma_names(spec).into_iter().enumerate() {
+        v.push(CtrlVarDesc {
+            name: n,
+            causality: "parameter",
+            variability: "tunable",
+            start: Some(spec.sigma[i]),
+            min: None,
+            max: None,
+            desc: format!("control noise sigma_eps > 0 of action {i}"),
+        });
+    }
+    for (n, val, d) in [
+        (
+            "horizon",
+            spec.horizon as f64,
+            "horizon T (whole number >= 1)",
+        ),
+        (
+            "rollouts",
+            spec.rollouts as f64,
+            "rollouts M (whole number >= 1)",
+        ),
+        (
+            "seed",
+            spec.seed as f64,
+            "seed of the control noise (whole number < 2^53)",
+        ),
+    ] {
+        v.push(CtrlVarDesc {
+            name: n.into(),
+            causality: "parameter",
+            variability: "fixed",
+            start: Some(val),
+            min: None,
+            max: None,
+            desc: d.into(),
+        });
+    }
+    v
+}
+
+fn bounds_attr(d: &CtrlVarDesc) -> String {
+    let mut s = String::new();
+    if let Some(x) = d.start {
+        let _ = write!(s, " start=\"{x:?}\"");
+    }
+    if let Some(x) = d.min {
+        let _ = write!(s, " min=\"{x:?}\"");
+    }
+    if let Some(x) = d.max {
+        let _ = write!(s, " max=\"{x:?}\"");
+    }
+    s
+}
+
+/// The modelDescription.xml of a controller FMU (`fmi` 2.0 or 3.0) for a
+/// spec whose `controller.json` text is `spec_json`.
+pub fn controller_description(
+    spec: &hetbo_control::ControllerSpec,
+    spec_json: &str,
+    dt: f64,
+    fmi: Fmi,
+) -> String {
+    let token = controller_guid(spec_json);
+    let vars = controller_vars(spec);
+    let cost = match &spec.cost {
+        hetbo_control::CostSource::Builtin => format!("the Rust cost of {}", spec.model),
+        hetbo_control::CostSource::Script { experiment } => {
+            format!("the Lua task of resources/scripts/{experiment}")
+        }
+    };
+    let about = esc(&format!(
+        "hetbo MPPI controller of {}: rollout model {}, {cost}; one control step of {dt:?} s per doStep",
+        spec.name, spec.model
+    ));
+    let name = esc(&format!("hetbo MPPI {}", spec.name));
+    let ver = env!("CARGO_PKG_VERSION");
+    let mut x = String::new();
+    let _ = writeln!(x, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>");
+    match fmi {
+        Fmi::V2 => {
+            let _ = writeln!(
+                x,
+                "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"{name}\" guid=\"{token}\" \
+                 description=\"{about}\" generationTool=\"hetbo {ver}\" \
+                 variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">"
+            );
+            let _ = writeln!(
+                x,
+                "  <CoSimulation modelIdentifier=\"{CONTROLLER_IDENTIFIER}\" \
+                 canHandleVariableCommunicationStepSize=\"false\" canGetAndSetFMUstate=\"true\" \
+                 canSerializeFMUstate=\"true\" canNotUseMemoryManagementFunctions=\"true\"/>"
+            );
+        }
+        Fmi::V3 => {
+            let _ = writeln!(
+                x,
+                "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"{name}\" instantiationToken=\"{token}\" \
+                 description=\"{about}\" generationTool=\"hetbo {ver}\" variableNamingConvention=\"flat\">"
+            );
+            let _ = writeln!(
+                x,
+                "  <CoSimulation modelIdentifier=\"{CONTROLLER_IDENTIFIER}\" \
+                 canHandleVariableCommunicationStepSize=\"false\" fixedInternalStepSize=\"{dt:?}\" \
+                 canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" hasEventMode=\"false\" \
+                 mightReturnEarlyFromDoStep=\"false\" providesIntermediateUpdate=\"false\"/>"
+            );
+        }
+    }
+    let _ = writeln!(
+        x,
+        "  <DefaultExperiment startTime=\"0.0\" stepSize=\"{dt:?}\"/>"
+    );
+    let _ = writeln!(x, "  <ModelVariables>");
+    if fmi == Fmi::V3 {
+        let _ = writeln!(
+            x,
+            "    <Float64 name=\"time\" valueReference=\"{}\" causality=\"independent\" \
+             variability=\"continuous\" description=\"simulation time (s)\"/>",
+            vars.len()
+        );
+    }
+    for (vr, d) in vars.iter().enumerate() {
+        let initial = if d.causality == "parameter" {
+            " initial=\"exact\""
+        } else {
+            ""
+        };
+        let (n, desc) = (esc(&d.name), esc(&d.desc));
+        match fmi {
+            Fmi::V2 => {
+                let _ = writeln!(
+                    x,
+                    "    <ScalarVariable name=\"{n}\" valueReference=\"{vr}\" causality=\"{}\" \
+                     variability=\"{}\"{initial} description=\"{desc}\">",
+                    d.causality, d.variability
+                );
+                let _ = writeln!(x, "      <Real{}/>", bounds_attr(d));
+                let _ = writeln!(x, "    </ScalarVariable>");
+            }
+            Fmi::V3 => {
+                let _ = writeln!(
+                    x,
+                    "    <Float64 name=\"{n}\" valueReference=\"{vr}\" causality=\"{}\" \
+                     variability=\"{}\"{initial}{} description=\"{desc}\"/>",
+                    d.causality,
+                    d.variability,
+                    bounds_attr(d)
+                );
+            }
+        }
+    }
+    let _ = writeln!(x, "  </ModelVariables>");
+    let _ = writeln!(x, "  <ModelStructure>");
+    let nu = spec.action_names.len();
+    match fmi {
+        Fmi::V2 => {
+            let _ = writeln!(x, "    <Outputs>");
+            for i in 0..nu {
+                let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+            }
+            let _ = writeln!(x, "    </Outputs>");
+            let _ = writeln!(x, "    <InitialUnknowns>");
+            for i in 0..nu {
+                let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+            }
+            let _ = writeln!(x, "    </InitialUnknowns>");
+        }
+        Fmi::V3 => {
+            for i in 0..nu {
+                let _ = writeln!(x, "    <Output valueReference=\"{i}\"/>");
+            }
+            for i in 0..nu {
+                let _ = writeln!(x, "    <InitialUnknown valueReference=\"{i}\"/>");
+            }
+        }
+    }
+    let _ = writeln!(x, "  </ModelStructure>");
+    let _ = writeln!(x, "</fmiModelDescription>");
+    x
+}

@@ -3,6 +3,7 @@
 pub mod check;
 pub mod episode;
 pub mod evaluate;
+pub mod export_fmu;
 pub mod fit;
 pub mod grid;
 pub mod ls;

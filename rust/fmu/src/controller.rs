@@ -1,0 +1,705 @@
+//! The MPPI controller as an FMU instance: the FMI 2.0 / 3.0 co-simulation
+//! state machine around a [`hetbo_control::Controller`] — the controller
+//! `hetbo episode` steps, not a copy of it.
+//!
+//! Value references (both FMI versions): `0..nu` the action (outputs),
+//! `nu..nu+no` the observation (inputs), then `lambda` and one σ_ε per
+//! action dimension (tunable parameters), then `horizon`, `rollouts` and
+//! `seed` (fixed parameters, whole numbers carried as reals); FMI 3.0 adds
+//! `time` after them ([`ControllerInstance::time_vr`]).
+//!
+//! One `doStep` of one control step (the model's dt) runs one MPPI step on
+//! the observation set before it and holds the action it returns until the
+//! next `doStep`.
+
+use crate::error::{FmuError, Result};
+use crate::instance::Phase;
+use hetbo_control::{Controller, ControllerSpec, ControllerState};
+use hetbo_mppi::Model;
+use std::path::{Path, PathBuf};
+
+/// Names of the FMU's parameters after the inputs, in value-reference order.
+pub fn parameter_names(spec: &ControllerSpec) -> Vec<String> {
+    let mut v = vec!["lambda".to_string()];
+    v.extend(sigma_names(spec));
+    v.extend(["horizon", "rollouts", "seed"].map(String::from));
+    v
+}
+
+/// `sigma` for one action dimension, else `sigma_<action name>`.
+pub fn sigma_names(spec: &ControllerSpec) -> Vec<String> {
+    if spec.action_names.len() == 1 {
+        vec!["sigma".into()]
+    } else {
+        spec.action_names
+            .iter()
+            .map(|a| format!("sigma_{a}"))
+            .collect()
+    }
+}
+
+/// What a value reference of the controller FMU points at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CtrlVar {
+    /// Action entry `i` (output).
+    Action(usize),
+    /// Observation entry `i` (input).
+    Obs(usize),
+    /// λ (tunable parameter).
+    Lambda,
+    /// σ_ε of action dimension `i` (tunable parameter).
+    Sigma(usize),
+    /// Horizon T (fixed parameter).
+    Horizon,
+    /// Rollouts M (fixed parameter).
+    Rollouts,
+    /// Seed (fixed parameter).
+    Seed,
+}
+
+/// A snapshot of a controller instance: everything that decides its future.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CtrlSnapshot {
+    phase: Phase,
+    time: f64,
+    obs: Vec<f64>,
+    action: Vec<f64>,
+    horizon: u64,
+    rollouts: u64,
+    seed: u64,
+    state: Option<ControllerState>,
+    lambda: f64,
+    sigma: Vec<f64>,
+}
+
+const CTRL_TAG: &[u8; 8] = b"HBMPPIS1";
+
+fn phase_code(p: Phase) -> u32 {
+    match p {
+        Phase::Instantiated => 0,
+        Phase::Initialization => 1,
+        Phase::StepMode => 2,
+        Phase::Terminated => 3,
+        Phase::Error => 4,
+    }
+}
+
+impl CtrlSnapshot {
+    /// Little-endian bytes: tag, phase, nu, no, horizon (u32 each); time,
+    /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); then a
+    /// byte saying whether a controller state follows, and if so its seed,
+    /// step count (u64), λ, σ_ε and nominal sequence (f64).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut b = Vec::new();
+        b.extend_from_slice(CTRL_TAG);
+        for v in [
+            phase_code(self.phase),
+            self.action.len() as u32,
+            self.obs.len() as u32,
+            self.horizon as u32,
+        ] {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        let f = |b: &mut Vec<u8>, v: &f64| b.extend_from_slice(&v.to_le_bytes());
+        f(&mut b, &self.time);
+        self.obs.iter().for_each(|v| f(&mut b, v));
+        self.action.iter().for_each(|v| f(&mut b, v));
+        f(&mut b, &self.lambda);
+        self.sigma.iter().for_each(|v| f(&mut b, v));
+        b.extend_from_slice(&self.rollouts.to_le_bytes());
+        b.extend_from_slice(&self.seed.to_le_bytes());
+        match &self.state {
+            None => b.push(0),
+            Some(s) => {
+                b.push(1);
+                b.extend_from_slice(&s.seed.to_le_bytes());
+                b.extend_from_slice(&s.step_count.to_le_bytes());
+                f(&mut b, &s.lambda);
+                s.sigma.iter().for_each(|v| f(&mut b, v));
+                s.nominal.iter().for_each(|v| f(&mut b, v));
+            }
+        }
+        b
+    }
+
+    /// Serialized size in bytes.
+    pub fn serialized_size(&self) -> usize {
+        self.to_bytes().len()
+    }
+}
+
+/// Reads little-endian values off the front of a byte slice.
+struct Reader<'a>(&'a [u8]);
+
+impl Reader<'_> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N]> {
+        if self.0.len() < N {
+            return Err(FmuError::BadSerializedState("it ends early".into()));
+        }
+        let (h, t) = self.0.split_at(N);
+        self.0 = t;
+        let mut a = [0u8; N];
+        a.copy_from_slice(h);
+        Ok(a)
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take()?))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take()?))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        Ok(f64::from_le_bytes(self.take()?))
+    }
+    fn f64s(&mut self, n: usize) -> Result<Vec<f64>> {
+        (0..n).map(|_| self.f64()).collect()
+    }
+}
+
+/// One co-simulation instance of the MPPI controller.
+pub struct ControllerInstance {
+    spec: ControllerSpec,
+    scripts: Option<PathBuf>,
+    ctrl: Controller,
+    /// Current phase.
+    pub phase: Phase,
+    /// Simulation time (s).
+    pub time: f64,
+    stop_time: Option<f64>,
+    obs: Vec<f64>,
+    action: Vec<f64>,
+    lambda: f64,
+    sigma: Vec<f64>,
+    horizon: u64,
+    rollouts: u64,
+    seed: u64,
+    dt: f64,
+}
+
+impl std::fmt::Debug for ControllerInstance {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ControllerInstance")
+            .field("spec", &self.spec.name)
+            .field("phase", &self.phase)
+            .field("time", &self.time)
+            .finish()
+    }
+}
+
+fn ctrl_err(e: hetbo_control::ControlError) -> FmuError {
+    FmuError::Controller(e.to_string())
+}
+
+impl ControllerInstance {
+    /// Reads `controller.json` (and, for a script cost, the scripts under
+    /// `scripts/`) from the FMU's resources directory and builds the
+    /// controller. `token` must be the instantiation token the spec was
+    /// exported with.
+    pub fn load(resources: &Path, token: &str) -> Result<Self> {
+        let file = resources.join("controller.json");
+        let text = std::fs::read_to_string(&file)
+            .map_err(|e| FmuError::Resource(format!("{}: cannot read: {e}", file.display())))?;
+        let want = crate::xml::controller_guid(&text);
+        if want != token {
+            return Err(FmuError::Resource(format!(
+                "{} belongs to instantiation token `{want}`, not `{token}` (the modelDescription.xml and resources/ come from different exports)",
+                file.display()
+            )));
+        }
+        let spec = ControllerSpec::from_json(&text)
+            .map_err(|e| FmuError::Resource(format!("{}: {e}", file.display())))?;
+        let scripts = match spec.cost {
+            hetbo_control::CostSource::Builtin => None,
+            hetbo_control::CostSource::Script { .. } => Some(resources.join("scripts")),
+        };
+        Self::new(spec, scripts)
+    }
+
+    /// An instance of `spec`; a script cost is loaded from `scripts`.
+    pub fn new(spec: ControllerSpec, scripts: Option<PathBuf>) -> Result<Self> {
+        let ctrl = Controller::new(&spec, scripts.as_deref()).map_err(ctrl_err)?;
+        let (nu, no) = (spec.action_names.len(), spec.obs_names.len());
+        if nu != ctrl.model().action_dim() || no != ctrl.model().state_dim() {
+            return Err(FmuError::Resource(format!(
+                "controller.json names {no} observations and {nu} actions, model `{}` has {} and {}",
+                spec.model,
+                ctrl.model().state_dim(),
+                ctrl.model().action_dim()
+            )));
+        }
+        let dt = ctrl.model().dt();
+        Ok(Self {
+            obs: vec![0.0; no],
+            action: vec![0.0; nu],
+            lambda: spec.lambda,
+            sigma: spec.sigma.clone(),
+            horizon: spec.horizon as u64,
+            rollouts: spec.rollouts as u64,
+            seed: spec.seed,
+            phase: Phase::Instantiated,
+            time: 0.0,
+            stop_time: None,
+            dt,
+            spec,
+            scripts,
+            ctrl,
+        })
+    }
+
+    /// The spec in use.
+    pub fn spec(&self) -> &ControllerSpec {
+        &self.spec
+    }
+
+    /// Number of variables shared by both FMI versions.
+    pub fn var_count(&self) -> usize {
+        let (nu, no) = (self.action.len(), self.obs.len());
+        nu + no + 1 + nu + 3
+    }
+
+    /// FMI 3.0's `time`: the reference after all others.
+    pub fn time_vr(&self) -> u32 {
+        self.var_count() as u32
+    }
+
+    /// Resolves a value reference.
+    pub fn var(&self, vr: u32) -> Result<CtrlVar> {
+        let (nu, no) = (self.action.len(), self.obs.len());
+        let i = vr as usize;
+        Ok(if i < nu {
+            CtrlVar::Action(i)
+        } else if i < nu + no {
+            CtrlVar::Obs(i - nu)
+        } else if i == nu + no {
+            CtrlVar::Lambda
+        } else if i < nu + no + 1 + nu {
+            CtrlVar::Sigma(i - nu - no - 1)
+        } else if i == 2 * nu + no + 1 {
+            CtrlVar::Horizon
+        } else if i == 2 * nu + no + 2 {
+            CtrlVar::Rollouts
+        } else if i == 2 * nu + no + 3 {
+            CtrlVar::Seed
+        } else {
+            return Err(FmuError::BadValueReference {
+                vr,
+                count: self.var_count(),
+            });
+        })
+    }
+
+    fn name(&self, v: CtrlVar) -> String {
+        match v {
+            CtrlVar::Action(i) => self.spec.action_names[i].clone(),
+            CtrlVar::Obs(i) => self.spec.obs_names[i].clone(),
+            CtrlVar::Lambda => "lambda".into(),
+            CtrlVar::Sigma(i) => sigma_names(&self.spec)[i].clone(),
+            CtrlVar::Horizon => "horizon".into(),
+            CtrlVar::Rollouts => "rollouts".into(),
+            CtrlVar::Seed => "seed".into(),
+        }
+    }
+
+    /// Value of one variable.
+    pub fn get(&self, vr: u32) -> Result<f64> {
+        Ok(match self.var(vr)? {
+            CtrlVar::Action(i) => self.action[i],
+            CtrlVar::Obs(i) => self.obs[i],
+            CtrlVar::Lambda => self.lambda,
+            CtrlVar::Sigma(i) => self.sigma[i],
+            CtrlVar::Horizon => self.horizon as f64,
+            CtrlVar::Rollouts => self.rollouts as f64,
+            CtrlVar::Seed => self.seed as f64,
+        })
+    }
+
+    /// Sets one variable: observations any time, λ and σ_ε any time (they
+    /// reach the sampler and the weights at the next step), T, M and the
+    /// seed before initialization ends.
+    pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
+        let v = self.var(vr)?;
+        if !value.is_finite() {
+            return Err(FmuError::NonFinite {
+                what: self.name(v),
+                value,
+            });
+        }
+        let whole = |max: f64| -> Result<u64> {
+            if value < 0.0 || value.fract() != 0.0 || value > max {
+                Err(FmuError::Controller(format!(
+                    "{} must be a whole number in [0, {max}], got {value}",
+                    self.name(v)
+                )))
+            } else {
+                Ok(value as u64)
+            }
+        };
+        let fixed = || -> Result<()> {
+            if matches!(self.phase, Phase::Instantiated | Phase::Initialization) {
+                Ok(())
+            } else {
+                Err(FmuError::NotSettable {
+                    name: self.name(v),
+                    when: "after initialization (it is a fixed parameter)",
+                })
+            }
+        };
+        match v {
+            CtrlVar::Action(_) => {
+                return Err(FmuError::NotSettable {
+                    name: self.name(v),
+                    when: "(it is an output)",
+                })
+            }
+            CtrlVar::Obs(i) => self.obs[i] = value,
+            CtrlVar::Lambda | CtrlVar::Sigma(_) => {
+                let (mut l, mut s) = (self.lambda, self.sigma.clone());
+                match v {
+                    CtrlVar::Lambda => l = value,
+                    CtrlVar::Sigma(i) => s[i] = value,
+                    _ => {}
+                }
+                // Checked now, so a bad value is refused at the call that set it.
+                self.ctrl.set_lambda_sigma(l, &s).map_err(ctrl_err)?;
+                (self.lambda, self.sigma) = (l, s);
+            }
+            CtrlVar::Horizon => {
+                fixed()?;
+                self.horizon = whole(1e7)?.max(1);
+            }
+            CtrlVar::Rollouts => {
+                fixed()?;
+                self.rollouts = whole(1e8)?.max(1);
+            }
+            CtrlVar::Seed => {
+                fixed()?;
+                // Reals carry integers exactly up to 2^53.
+                self.seed = whole(9_007_199_254_740_992.0)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn expect(&self, op: &'static str, allowed: &[Phase]) -> Result<()> {
+        if allowed.contains(&self.phase) {
+            Ok(())
+        } else {
+            Err(FmuError::Phase {
+                op,
+                phase: self.phase,
+            })
+        }
+    }
+
+    /// fmi2SetupExperiment / the times of fmi3EnterInitializationMode.
+    pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
+        self.expect("setupExperiment", &[Phase::Instantiated])?;
+        if !start.is_finite() {
+            return Err(FmuError::NonFinite {
+                what: "startTime".into(),
+                value: start,
+            });
+        }
+        self.time = start;
+        self.stop_time = stop;
+        Ok(())
+    }
+
+    /// Enter initialization mode.
+    pub fn enter_init(&mut self) -> Result<()> {
+        self.expect("enterInitializationMode", &[Phase::Instantiated])?;
+        self.phase = Phase::Initialization;
+        Ok(())
+    }
+
+    /// Exit initialization mode: the controller is rebuilt with the final
+    /// fixed parameters and starts its episode at `seed`.
+    pub fn exit_init(&mut self) -> Result<()> {
+        self.expect("exitInitializationMode", &[Phase::Initialization])?;
+        let mut spec = self.spec.clone();
+        spec.lambda = self.lambda;
+        spec.sigma = self.sigma.clone();
+        spec.horizon = self.horizon as usize;
+        spec.rollouts = self.rollouts as usize;
+        spec.seed = self.seed;
+        if spec != self.spec {
+            self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
+        }
+        self.ctrl.reset(self.seed);
+        self.phase = Phase::StepMode;
+        Ok(())
+    }
+
+    /// Terminate.
+    pub fn terminate(&mut self) -> Result<()> {
+        self.expect("terminate", &[Phase::StepMode, Phase::Error])?;
+        self.phase = Phase::Terminated;
+        Ok(())
+    }
+
+    /// Reset: back to the state after instantiation (the exported start values).
+    pub fn reset(&mut self) -> Result<()> {
+        *self = Self::new(self.spec.clone(), self.scripts.clone())?;
+        Ok(())
+    }
+
+    /// One communication step = one control step: one MPPI step on the
+    /// current observation; the action is the output until the next step.
+    pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
+        self.expect("doStep", &[Phase::StepMode])?;
+        let tol = 1e-9 * self.time.abs().max(1.0);
+        if !current.is_finite() || (current - self.time).abs() > tol {
+            return Err(FmuError::TimeMismatch {
+                expected: self.time,
+                got: current,
+            });
+        }
+        if !h.is_finite() || (h - self.dt).abs() > 1e-9 * self.dt {
+            return Err(FmuError::ControlStep { h, dt: self.dt });
+        }
+        if let Some(stop) = self.stop_time {
+            if self.time + h > stop + tol {
+                return Err(FmuError::PastStop {
+                    to: self.time + h,
+                    stop,
+                });
+            }
+        }
+        match self.ctrl.step(&self.obs) {
+            Ok(a) => self.action.copy_from_slice(a),
+            Err(e) => {
+                // A script or MPPI failure leaves the controller mid-step.
+                self.phase = Phase::Error;
+                return Err(ctrl_err(e));
+            }
+        }
+        self.time = current + h;
+        Ok(())
+    }
+
+    /// FMU state.
+    pub fn snapshot(&self) -> CtrlSnapshot {
+        CtrlSnapshot {
+            phase: self.phase,
+            time: self.time,
+            obs: self.obs.clone(),
+            action: self.action.clone(),
+            horizon: self.horizon,
+            rollouts: self.rollouts,
+            seed: self.seed,
+            state: matches!(
+                self.phase,
+                Phase::StepMode | Phase::Terminated | Phase::Error
+            )
+            .then(|| self.ctrl.state()),
+            lambda: self.lambda,
+            sigma: self.sigma.clone(),
+        }
+    }
+
+    /// Returns to a snapshot of this controller.
+    pub fn restore(&mut self, s: &CtrlSnapshot) -> Result<()> {
+        if s.obs.len() != self.obs.len() || s.action.len() != self.action.len() {
+            return Err(FmuError::BadSerializedState(format!(
+                "it has {} observations and {} actions, this controller {} and {}",
+                s.obs.len(),
+                s.action.len(),
+                self.obs.len(),
+                self.action.len()
+            )));
+        }
+        if let Some(st) = &s.state {
+            let built = (
+                self.ctrl.mppi().params().horizon() as u64,
+                self.ctrl.mppi().params().rollouts() as u64,
+            );
+            if built != (s.horizon, s.rollouts) {
+                let mut spec = self.spec.clone();
+                spec.horizon = s.horizon as usize;
+                spec.rollouts = s.rollouts as usize;
+                self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
+            }
+            self.ctrl
+                .restore(st)
+                .map_err(|e| FmuError::BadSerializedState(e.to_string()))?;
+        }
+        self.phase = s.phase;
+        self.time = s.time;
+        self.obs.clone_from(&s.obs);
+        self.action.clone_from(&s.action);
+        self.horizon = s.horizon;
+        self.rollouts = s.rollouts;
+        self.seed = s.seed;
+        self.lambda = s.lambda;
+        self.sigma.clone_from(&s.sigma);
+        Ok(())
+    }
+
+    /// Parses [`CtrlSnapshot::to_bytes`] output for this controller.
+    pub fn snapshot_from_bytes(&self, bytes: &[u8]) -> Result<CtrlSnapshot> {
+        let bad = |m: &str| FmuError::BadSerializedState(m.into());
+        if bytes.len() < 8 || &bytes[..8] != CTRL_TAG {
+            return Err(bad("it is not a hetbo MPPI controller state"));
+        }
+        let mut r = Reader(&bytes[8..]);
+        let phase = match r.u32()? {
+            0 => Phase::Instantiated,
+            1 => Phase::Initialization,
+            2 => Phase::StepMode,
+            3 => Phase::Terminated,
+            4 => Phase::Error,
+            _ => return Err(bad("unknown phase")),
+        };
+        let (nu, no, horizon) = (r.u32()? as usize, r.u32()? as usize, r.u32()? as u64);
+        if nu != self.action.len() || no != self.obs.len() {
+            return Err(bad("it belongs to a controller of other dimensions"));
+        }
+        if horizon == 0 || horizon > 10_000_000 {
+            return Err(bad("its horizon is out of range"));
+        }
+        let time = r.f64()?;
+        let obs = r.f64s(no)?;
+        let action = r.f64s(nu)?;
+        let lambda = r.f64()?;
+        let sigma = r.f64s(nu)?;
+        let rollouts = r.u64()?;
+        let seed = r.u64()?;
+        let state = match r.take::<1>()?[0] {
+            0 => None,
+            1 => {
+                let (cseed, step_count, l) = (r.u64()?, r.u64()?, r.f64()?);
+                let s = r.f64s(nu)?;
+                let n = horizon as usize * nu;
+                if r.0.len() != 8 * n {
+                    return Err(bad("its nominal sequence has the wrong length"));
+                }
+                Some(ControllerState {
+                    seed: cseed,
+                    step_count,
+                    lambda: l,
+                    sigma: s,
+                    nominal: r.f64s(n)?,
+                })
+            }
+            _ => return Err(bad("bad controller-state flag")),
+        };
+        if !r.0.is_empty() {
+            return Err(bad("it has trailing bytes"));
+        }
+        Ok(CtrlSnapshot {
+            phase,
+            time,
+            obs,
+            action,
+            horizon,
+            rollouts,
+            seed,
+            state,
+            lambda,
+            sigma,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stepping(spec: &ControllerSpec) -> ControllerInstance {
+        let mut c = ControllerInstance::new(spec.clone(), None).unwrap();
+        c.setup(0.0, None).unwrap();
+        c.enter_init().unwrap();
+        c.exit_init().unwrap();
+        c
+    }
+
+    fn spec() -> ControllerSpec {
+        ControllerSpec::builtin("pendulum", 0.5, vec![2.0], 8, 16, 11).unwrap()
+    }
+
+    /// The instance's actions are the controller's, stepped by hand.
+    #[test]
+    fn do_step_is_one_controller_step() {
+        let s = spec();
+        let mut c = stepping(&s);
+        let mut reference = Controller::new(&s, None).unwrap();
+        let m = *reference.model();
+        let mut x = m.initial_state();
+        let mut next = vec![0.0; 2];
+        for k in 0..20 {
+            c.set(1, x[0]).unwrap();
+            c.set(2, x[1]).unwrap();
+            c.do_step(k as f64 * 0.05, 0.05).unwrap();
+            let want = reference.step(&x).unwrap().to_vec();
+            assert_eq!(c.get(0).unwrap(), want[0]);
+            m.step(&x, &want, &mut next);
+            x.clone_from(&next);
+        }
+    }
+
+    #[test]
+    fn snapshot_bytes_round_trip_and_restore() {
+        let mut c = stepping(&spec());
+        for k in 0..5 {
+            c.set(1, 3.0 - 0.1 * k as f64).unwrap();
+            c.do_step(k as f64 * 0.05, 0.05).unwrap();
+        }
+        let snap = c.snapshot();
+        let bytes = snap.to_bytes();
+        let back = c.snapshot_from_bytes(&bytes).unwrap();
+        assert_eq!(back, snap);
+        c.do_step(0.25, 0.05).unwrap();
+        let a = c.get(0).unwrap();
+        c.set(3, 0.9).unwrap(); // λ
+        c.do_step(0.30, 0.05).unwrap();
+        c.restore(&back).unwrap();
+        assert_eq!(c.get(3).unwrap(), 0.5);
+        c.do_step(0.25, 0.05).unwrap();
+        assert_eq!(c.get(0).unwrap(), a);
+        assert!(c.snapshot_from_bytes(&bytes[..bytes.len() - 1]).is_err());
+        assert!(c.snapshot_from_bytes(b"HBFMUST1....").is_err());
+    }
+
+    #[test]
+    fn refusals() {
+        let mut c = ControllerInstance::new(spec(), None).unwrap();
+        // vr: 0 torque, 1 theta, 2 theta_dot, 3 lambda, 4 sigma, 5 T, 6 M, 7 seed.
+        assert!(matches!(c.set(0, 1.0), Err(FmuError::NotSettable { .. })));
+        assert!(matches!(
+            c.set(1, f64::NAN),
+            Err(FmuError::NonFinite { .. })
+        ));
+        assert!(matches!(c.set(3, -1.0), Err(FmuError::Controller(_))));
+        assert!(matches!(c.set(5, 2.5), Err(FmuError::Controller(_))));
+        assert!(matches!(c.get(8), Err(FmuError::BadValueReference { .. })));
+        c.set(5, 4.0).unwrap();
+        c.set(7, 99.0).unwrap();
+        c.setup(0.0, None).unwrap();
+        c.enter_init().unwrap();
+        c.exit_init().unwrap();
+        assert_eq!(c.ctrl.mppi().params().horizon(), 4);
+        assert_eq!(c.ctrl.mppi().seed(), 99);
+        assert!(matches!(c.set(6, 8.0), Err(FmuError::NotSettable { .. })));
+        assert!(matches!(
+            c.do_step(0.0, 0.1),
+            Err(FmuError::ControlStep { .. })
+        ));
+        assert!(matches!(
+            c.do_step(1.0, 0.05),
+            Err(FmuError::TimeMismatch { .. })
+        ));
+        c.do_step(0.0, 0.05).unwrap();
+    }
+
+    #[test]
+    fn resources_are_checked_at_load() {
+        let d = tempfile::tempdir().unwrap();
+        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0").unwrap_err();
+        assert!(e.to_string().contains("controller.json"), "{e}");
+        let json = spec().to_json();
+        std::fs::write(d.path().join("controller.json"), &json).unwrap();
+        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0").unwrap_err();
+        assert!(e.to_string().contains("different exports"), "{e}");
+        ControllerInstance::load(d.path(), &crate::xml::controller_guid(&json)).unwrap();
+    }
+}

@@ -1,0 +1,245 @@
+//! What an FMI instance of this library runs: a built-in plant model
+//! ([`Instance`]) or the MPPI controller ([`ControllerInstance`]), chosen by
+//! the GUID / instantiation token. The FMI 2.0 and 3.0 adapters call only
+//! [`Unit`], so both kinds share every exported function.
+
+use crate::controller::{ControllerInstance, CtrlSnapshot};
+use crate::error::{FmuError, Result};
+use crate::instance::{Instance, Phase, Snapshot};
+use crate::xml::{parse_guid, time_value_reference};
+use std::path::PathBuf;
+
+/// A plant or a controller instance.
+#[derive(Debug)]
+pub enum Unit {
+    /// A built-in model as a plant.
+    Plant(Instance),
+    /// The MPPI controller.
+    Controller(Box<ControllerInstance>),
+}
+
+/// The value behind an FMU state pointer.
+#[derive(Debug, Clone, PartialEq)]
+pub enum UnitSnapshot {
+    /// Of a plant.
+    Plant(Snapshot),
+    /// Of a controller.
+    Controller(Box<CtrlSnapshot>),
+}
+
+impl UnitSnapshot {
+    /// Serialized bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        match self {
+            UnitSnapshot::Plant(s) => s.to_bytes(),
+            UnitSnapshot::Controller(s) => s.to_bytes(),
+        }
+    }
+
+    /// Serialized size.
+    pub fn serialized_size(&self) -> usize {
+        match self {
+            UnitSnapshot::Plant(s) => s.serialized_size(),
+            UnitSnapshot::Controller(s) => s.serialized_size(),
+        }
+    }
+}
+
+/// The directory behind an FMI resource location: a `file:` URI (FMI 2.0;
+/// `file:///p`, `file:/p`, `file://localhost/p`, percent-escapes decoded) or
+/// a plain path (FMI 3.0).
+pub fn resource_dir(location: &str) -> PathBuf {
+    let rest = if let Some(r) = location.strip_prefix("file://localhost") {
+        r
+    } else if let Some(r) = location.strip_prefix("file://") {
+        r
+    } else if let Some(r) = location.strip_prefix("file:") {
+        r
+    } else {
+        return PathBuf::from(location);
+    };
+    let b = rest.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    PathBuf::from(String::from_utf8_lossy(&out).into_owned())
+}
+
+impl Unit {
+    /// The instance a GUID / instantiation token names; a controller reads
+    /// its resources from `resources`.
+    pub fn instantiate(token: &str, resources: Option<&str>) -> Result<Self> {
+        if token.starts_with("hetbo:1:mppi:") {
+            let loc = resources.filter(|r| !r.is_empty()).ok_or_else(|| {
+                FmuError::Resource(
+                    "no resource location was given; the controller's controller.json and scripts are in the FMU's resources/".into(),
+                )
+            })?;
+            let dir = resource_dir(loc);
+            return Ok(Unit::Controller(Box::new(ControllerInstance::load(
+                &dir, token,
+            )?)));
+        }
+        let (model, state_support) = parse_guid(token)?;
+        Ok(Unit::Plant(Instance::new(model, state_support)))
+    }
+
+    /// Current phase.
+    pub fn phase(&self) -> Phase {
+        match self {
+            Unit::Plant(i) => i.phase,
+            Unit::Controller(c) => c.phase,
+        }
+    }
+
+    /// Simulation time.
+    pub fn time(&self) -> f64 {
+        match self {
+            Unit::Plant(i) => i.time,
+            Unit::Controller(c) => c.time,
+        }
+    }
+
+    /// FMI 3.0's `time` value reference.
+    pub fn time_vr(&self) -> u32 {
+        match self {
+            Unit::Plant(i) => time_value_reference(&i.model),
+            Unit::Controller(c) => c.time_vr(),
+        }
+    }
+
+    /// Get one real.
+    pub fn get(&self, vr: u32) -> Result<f64> {
+        match self {
+            Unit::Plant(i) => i.get(vr),
+            Unit::Controller(c) => c.get(vr),
+        }
+    }
+
+    /// Set one real.
+    pub fn set(&mut self, vr: u32, v: f64) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.set(vr, v),
+            Unit::Controller(c) => c.set(vr, v),
+        }
+    }
+
+    /// Setup experiment.
+    pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.setup(start, stop),
+            Unit::Controller(c) => c.setup(start, stop),
+        }
+    }
+
+    /// Enter initialization mode.
+    pub fn enter_init(&mut self) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.enter_init(),
+            Unit::Controller(c) => c.enter_init(),
+        }
+    }
+
+    /// Exit initialization mode.
+    pub fn exit_init(&mut self) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.exit_init(),
+            Unit::Controller(c) => c.exit_init(),
+        }
+    }
+
+    /// Terminate.
+    pub fn terminate(&mut self) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.terminate(),
+            Unit::Controller(c) => c.terminate(),
+        }
+    }
+
+    /// Reset to the instantiated state.
+    pub fn reset(&mut self) -> Result<()> {
+        match self {
+            Unit::Plant(i) => {
+                i.reset();
+                Ok(())
+            }
+            Unit::Controller(c) => c.reset(),
+        }
+    }
+
+    /// One communication step.
+    pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.do_step(current, h),
+            Unit::Controller(c) => c.do_step(current, h),
+        }
+    }
+
+    /// Whether FMU state functions are allowed (controllers always allow them).
+    pub fn check_serialize(&self, op: &'static str) -> Result<()> {
+        match self {
+            Unit::Plant(i) => i.check_serialize(op),
+            Unit::Controller(_) => Ok(()),
+        }
+    }
+
+    /// The FMU state.
+    pub fn snapshot(&self) -> Result<UnitSnapshot> {
+        match self {
+            Unit::Plant(i) => Ok(UnitSnapshot::Plant(i.snapshot()?)),
+            Unit::Controller(c) => Ok(UnitSnapshot::Controller(Box::new(c.snapshot()))),
+        }
+    }
+
+    /// Restores an FMU state of this instance's kind.
+    pub fn restore(&mut self, s: &UnitSnapshot) -> Result<()> {
+        match (self, s) {
+            (Unit::Plant(i), UnitSnapshot::Plant(s)) => i.restore(s),
+            (Unit::Controller(c), UnitSnapshot::Controller(s)) => c.restore(s),
+            _ => Err(FmuError::BadSerializedState(
+                "a plant's state given to a controller, or the reverse".into(),
+            )),
+        }
+    }
+
+    /// Parses serialized bytes of an FMU state of this instance.
+    pub fn snapshot_from_bytes(&self, bytes: &[u8]) -> Result<UnitSnapshot> {
+        match self {
+            Unit::Plant(i) => Ok(UnitSnapshot::Plant(Snapshot::from_bytes(&i.model, bytes)?)),
+            Unit::Controller(c) => Ok(UnitSnapshot::Controller(Box::new(
+                c.snapshot_from_bytes(bytes)?,
+            ))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resource_locations_become_paths() {
+        assert_eq!(
+            resource_dir("file:///tmp/a%20b/res/"),
+            PathBuf::from("/tmp/a b/res/")
+        );
+        assert_eq!(resource_dir("file:/tmp/x"), PathBuf::from("/tmp/x"));
+        assert_eq!(
+            resource_dir("file://localhost/tmp/x"),
+            PathBuf::from("/tmp/x")
+        );
+        assert_eq!(resource_dir("/tmp/y/"), PathBuf::from("/tmp/y/"));
+        assert_eq!(resource_dir("file:///tmp/100%"), PathBuf::from("/tmp/100%"));
+    }
+}

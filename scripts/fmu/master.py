@@ -1,0 +1,195 @@
+"""An FMI master in Python (fmpy) that closes the loop between hetbo's MPPI
+controller FMU (`hetbo export-fmu`) and a plant FMU: hetbo's own pendulum
+(models/fmu/pendulum[_fmi3].fmu) or a foreign one (foreign_pendulum.py,
+built with pythonfmu).
+
+Each communication step of h = the controller's control step, in order:
+
+    controller.set(observation <- plant outputs)
+    controller.doStep(t, h)          # one MPPI step on that observation
+    plant.set(action <- controller outputs)
+    plant.doStep(t, h)               # the plant moves under that action
+
+which is what `hetbo episode` does (a = mppi.step(s); s = model.step(s, a)),
+so with the same seed the actions are the same bits.
+
+    .venv/bin/python scripts/fmu/master.py CONTROLLER.fmu PLANT.fmu [--steps 200] [--out trace.json]
+    .venv/bin/python scripts/fmu/master.py CONTROLLER.fmu --build-foreign DIR   # pythonfmu plant
+
+Used by tests/python/test_fmu_controller.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+
+
+class Block:
+    """One FMU instance, FMI 2.0 or 3.0, addressed by variable names."""
+
+    def __init__(self, path: str | Path, name: str, logger=None):
+        self.path = str(path)
+        self.md = read_model_description(self.path)
+        self.dir = extract(self.path)
+        self.v3 = self.md.fmiVersion.startswith("3")
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.causality = {v.name: v.causality for v in self.md.modelVariables}
+        cs = self.md.coSimulation
+        kw = dict(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=cs.modelIdentifier, instanceName=name)
+        if self.v3:
+            self.fmu = FMU3Slave(**kw)
+            self.fmu.instantiate(logMessage=logger)
+        else:
+            self.fmu = FMU2Slave(**kw)
+            callbacks = None
+            if logger is not None:
+                from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE
+                from fmpy.fmi2 import fmi2CallbackFreeMemoryTYPE, calloc, free
+
+                callbacks = fmi2CallbackFunctions()
+                callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+                callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                self._callbacks = callbacks
+            self.fmu.instantiate(callbacks=callbacks)
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == causality]
+
+    def init(self, start: dict[str, float] | None = None, t0: float = 0.0):
+        if not self.v3:
+            self.fmu.setupExperiment(startTime=t0)
+        for k, v in (start or {}).items():
+            self.set([k], [v])
+        if self.v3:
+            self.fmu.enterInitializationMode(startTime=t0)
+        else:
+            self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def get(self, names: list[str]) -> list[float]:
+        vrs = [self.vr[n] for n in names]
+        return self.fmu.getFloat64(vrs) if self.v3 else self.fmu.getReal(vrs)
+
+    def set(self, names: list[str], values: list[float]):
+        vrs = [self.vr[n] for n in names]
+        if self.v3:
+            self.fmu.setFloat64(vrs, list(values))
+        else:
+            self.fmu.setReal(vrs, list(values))
+
+    def step(self, t: float, h: float):
+        self.fmu.doStep(t, h)
+
+    def save(self) -> bytes:
+        """The FMU state, serialized."""
+        if self.v3:
+            s = self.fmu.getFMUState()
+            b = self.fmu.serializeFMUState(s)
+            self.fmu.freeFMUState(s)
+        else:
+            s = self.fmu.getFMUstate()
+            b = self.fmu.serializeFMUstate(s)
+            self.fmu.freeFMUstate(s)
+        return b
+
+    def load(self, blob: bytes):
+        """Restores a state made by save (possibly by another instance)."""
+        if self.v3:
+            s = self.fmu.deserializeFMUState(blob)
+            self.fmu.setFMUState(s)
+            self.fmu.freeFMUState(s)
+        else:
+            s = self.fmu.deSerializeFMUstate(blob)
+            self.fmu.setFMUstate(s)
+            self.fmu.freeFMUstate(s)
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        finally:
+            self.fmu.freeInstance()
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def wrap(theta: float) -> float:
+    """An angle in (-pi, pi]."""
+    return math.atan2(math.sin(theta), math.cos(theta))
+
+
+def closed_loop(controller: Block, plant: Block, steps: int, h: float, t0: float = 0.0, on_step=None) -> dict:
+    """Runs `steps` communication steps; returns actions, plant states and
+    the wall time of each controller doStep (including its set/get)."""
+    obs_names = controller.names("input")
+    act_names = controller.names("output")
+    actions, states, step_s = [], [], []
+    t = t0
+    for k in range(steps):
+        obs = plant.get(obs_names)
+        t1 = time.perf_counter()
+        controller.set(obs_names, obs)
+        controller.step(t, h)
+        a = controller.get(act_names)
+        step_s.append(time.perf_counter() - t1)
+        plant.set(act_names, a)
+        plant.step(t, h)
+        t += h
+        actions.append(list(a))
+        states.append(list(plant.get(obs_names)))
+        if on_step is not None:
+            on_step(k, t)
+    return {"actions": actions, "states": states, "step_time_s": step_s}
+
+
+def build_foreign(out_dir: str | Path) -> Path:
+    """Builds foreign_pendulum.py into an FMU with pythonfmu."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    src = Path(__file__).with_name("foreign_pendulum.py")
+    subprocess.run(
+        [sys.executable, "-m", "pythonfmu", "build", "-f", str(src), "-d", str(out_dir)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    return out_dir / "ForeignPendulum.fmu"
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("controller", help="controller FMU from hetbo export-fmu")
+    p.add_argument("plant", nargs="?", help="plant FMU (default: the pythonfmu pendulum, see --build-foreign)")
+    p.add_argument("--build-foreign", metavar="DIR", help="build the pythonfmu pendulum into DIR and use it")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--out", help="write actions, states and doStep times as JSON here")
+    a = p.parse_args(argv)
+    plant_path = a.plant or build_foreign(a.build_foreign or "build/foreign")
+    ctrl = Block(a.controller, "controller")
+    plant = Block(plant_path, "plant")
+    h = ctrl.md.defaultExperiment.stepSize
+    ctrl.init()
+    plant.init()
+    tr = closed_loop(ctrl, plant, a.steps, float(h))
+    ctrl.close()
+    plant.close()
+    last = [abs(wrap(s[0])) for s in tr["states"][-int(round(2.0 / float(h))):]]
+    per = sorted(tr["step_time_s"])
+    print(f"steps {a.steps}, h = {h} s, max |theta| over the last 2 s: {max(last):.4f} rad")
+    print(f"controller doStep: median {per[len(per) // 2] * 1e6:.1f} us, mean {sum(per) / len(per) * 1e6:.1f} us")
+    if a.out:
+        Path(a.out).write_text(json.dumps(tr))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,295 @@
+"""hetbo's MPPI controller as an FMU (hetbo export-fmu) under fmpy as the
+master: validation, closed loop with hetbo's pendulum plant FMU and with a
+foreign (pythonfmu) plant, bit-identity with `hetbo episode`, a Lua cost
+from resources/, state save/restore, errors through the logger."""
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "scripts" / "fmu"))
+import master  # noqa: E402
+
+TARGET = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+
+
+def _hetbo_binary() -> Path:
+    """scripts/test.sh names the binary it built; else the newer of release and debug."""
+    if os.environ.get("HETBO_BIN"):
+        return Path(os.environ["HETBO_BIN"])
+    built = [b for b in (TARGET / "release" / "hetbo", TARGET / "debug" / "hetbo") if b.exists()]
+    return max(built, key=lambda b: b.stat().st_mtime) if built else TARGET / "debug" / "hetbo"
+
+
+HETBO = _hetbo_binary()
+# The FMU library scripts/build_fmu.sh builds (release).
+LIB = Path(os.environ.get("HETBO_FMU_LIBRARY") or TARGET / "release" / "libhetbo_fmu.so")
+EXPERIMENT = ROOT / "scripts" / "experiments" / "pendulum.lua"
+PLANT3 = ROOT / "models" / "fmu" / "pendulum_fmi3.fmu"
+PLANT2 = ROOT / "models" / "fmu" / "pendulum.fmu"
+# Settings that swing the pendulum up from hanging down and hold it.
+TUNED = ["--lambda", "0.05", "--sigma", "0.7", "--horizon", "20", "--rollouts", "512"]
+SEED = 7
+STEPS = 200
+H = 0.05
+
+# A pendulum task whose cost also penalises effort: no Rust cost equals it,
+# so the controller carries the Lua script in resources/.
+EFFORT_TASK = """\
+local cos = math.cos
+return task{
+  name = "pendulum_effort",
+  obs_dim = 2, action_dim = 1, action_bounds = {-2, 2},
+  obs_names = {"theta", "theta_dot"},
+  cost = function(s, a, t)
+    local c = cos(s[1]) - 1
+    return 50 * c * c + s[2] * s[2] + 0.05 * a[1] * a[1]
+  end,
+}
+"""
+BAD_TASK = """\
+return task{
+  name = "pendulum_bad",
+  obs_dim = 2, action_dim = 1, action_bounds = {-2, 2},
+  cost = function(s, a, t)
+    if t == 3 then
+      error("no cost at step 3")
+    end
+    return s[1] * s[1]
+  end,
+}
+"""
+EXPERIMENT_OF = """\
+return experiment{{
+  task = require("tasks.{task}"),
+  plant = builtin("pendulum"),
+  model = "pendulum",
+  mppi = mppi{{ horizon = 20, rollouts = 512, lambda = 0.05, sigma = 0.7 }},
+  search_space = search_space{{ lambda = {{0.01, 2}}, sigma = {{0.1, 3}} }},
+  tuner = random{{}},
+  iterations = 2, episodes = 1, steps = 50, seed = 1,
+}}
+"""
+
+
+def hetbo(*args, check=True):
+    if args[0] == "export-fmu":
+        args = (*args, "--library", LIB)
+    r = subprocess.run([str(HETBO), *map(str, args)], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    if check and r.returncode != 0:
+        raise AssertionError(f"hetbo {' '.join(map(str, args))} failed:\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+@pytest.fixture(scope="session")
+def built(fmus):
+    """hetbo (scripts/test.sh builds it; else cargo build -p hetbo) and the
+    release libhetbo_fmu.so with the plant FMUs (scripts/build_fmu.sh)."""
+    if not LIB.exists() or not PLANT3.exists():
+        subprocess.run(["bash", str(ROOT / "scripts" / "build_fmu.sh")], check=True, cwd=ROOT, timeout=3600)
+    if not HETBO.exists():
+        subprocess.run(["cargo", "build", "-p", "hetbo"], check=True, cwd=ROOT, timeout=3600)
+    return HETBO
+
+
+@pytest.fixture(scope="session")
+def scripts(tmp_path_factory):
+    """A scripts/ tree with the effort and the failing task."""
+    root = tmp_path_factory.mktemp("lua") / "scripts"
+    (root / "tasks").mkdir(parents=True)
+    (root / "experiments").mkdir()
+    for name, src in [("pendulum_effort", EFFORT_TASK), ("pendulum_bad", BAD_TASK)]:
+        (root / "tasks" / f"{name}.lua").write_text(src)
+        (root / "experiments" / f"{name}.lua").write_text(EXPERIMENT_OF.format(task=name))
+    return root
+
+
+@pytest.fixture(scope="session")
+def ctrl(built, scripts, tmp_path_factory):
+    """Controller FMUs: the pendulum with its Rust cost (FMI 3.0 and 2.0) and
+    the effort task with its Lua cost (FMI 3.0 and 2.0)."""
+    d = tmp_path_factory.mktemp("ctrl")
+    out = {}
+    for fmi in (3, 2):
+        p = d / f"pendulum_mppi_fmi{fmi}.fmu"
+        r = hetbo("export-fmu", EXPERIMENT, *TUNED, "--seed", SEED, "--fmi", fmi, "--out", p)
+        assert "the Rust cost of `pendulum`" in r.stdout, r.stdout
+        out[("rust", fmi)] = p
+        p = d / f"effort_mppi_fmi{fmi}.fmu"
+        r = hetbo("export-fmu", scripts / "experiments" / "pendulum_effort.lua", "--seed", SEED,
+                  "--fmi", fmi, "--out", p)
+        assert "the task's Lua cost" in r.stdout, r.stdout
+        out[("lua", fmi)] = p
+    return out
+
+
+def episode_actions(*args, tmp):
+    path = tmp / "episode.json"
+    hetbo("episode", *args, "--seed", SEED, "--steps", STEPS, "--actions", path)
+    return json.loads(path.read_text())
+
+
+def run_loop(controller, plant, steps=STEPS, logger=None):
+    c = master.Block(controller, "controller", logger=logger)
+    p = master.Block(plant, "plant")
+    c.init()
+    p.init()
+    try:
+        return master.closed_loop(c, p, steps, H)
+    finally:
+        c.close()
+        p.close()
+
+
+@pytest.mark.parametrize("kind,fmi", [("rust", 3), ("rust", 2), ("lua", 3), ("lua", 2)])
+def test_exported_controllers_validate(ctrl, kind, fmi):
+    path = str(ctrl[(kind, fmi)])
+    assert validate_fmu(path) == []
+    md = read_model_description(path)
+    assert md.fmiVersion == f"{fmi}.0"
+    names = {v.name: v for v in md.modelVariables}
+    assert names["torque"].causality == "output"
+    assert names["theta"].causality == "input" and names["theta_dot"].causality == "input"
+    assert names["lambda"].variability == "tunable" and names["sigma"].variability == "tunable"
+    assert all(names[n].variability == "fixed" for n in ("horizon", "rollouts", "seed"))
+    files = zipfile.ZipFile(path).namelist()
+    assert "resources/controller.json" in files
+    carries = {f for f in files if f.startswith("resources/scripts/")}
+    if kind == "lua":
+        assert carries == {"resources/scripts/experiments/pendulum_effort.lua",
+                           "resources/scripts/tasks/pendulum_effort.lua"}
+    else:
+        assert carries == set()
+
+
+@pytest.mark.parametrize("fmi,plant", [(3, PLANT3), (2, PLANT2)])
+def test_swings_up_and_holds_and_equals_hetbo_episode(ctrl, fmi, plant, tmp_path):
+    tr = run_loop(ctrl[("rust", fmi)], plant)
+    last2s = [abs(master.wrap(s[0])) for s in tr["states"][-40:]]
+    assert max(last2s) < 0.1, f"max |theta| over the last 2 s = {max(last2s)}"
+    ref = episode_actions("pendulum", *TUNED, tmp=tmp_path)
+    # Bit for bit: JSON floats round-trip exactly.
+    assert tr["actions"] == ref["actions"]
+    assert tr["states"] == ref["states"]
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_lua_cost_from_resources_equals_hetbo_episode(ctrl, scripts, fmi, tmp_path):
+    tr = run_loop(ctrl[("lua", fmi)], PLANT3)
+    ref = episode_actions(scripts / "experiments" / "pendulum_effort.lua", tmp=tmp_path)
+    assert ref["controller"]["cost"] == {"script": {"experiment": "experiments/pendulum_effort.lua"}}
+    assert tr["actions"] == ref["actions"]
+    last2s = [abs(master.wrap(s[0])) for s in tr["states"][-40:]]
+    assert max(last2s) < 0.1, f"max |theta| over the last 2 s = {max(last2s)}"
+
+
+def test_foreign_pythonfmu_plant(ctrl, tmp_path):
+    foreign = master.build_foreign(tmp_path / "foreign")
+    # Not hetbo's: pythonfmu's own description (fmpy's validate finds its
+    # InitialUnknowns incomplete, which no master here depends on).
+    assert "pythonfmu" in (read_model_description(str(foreign)).generationTool or "").lower()
+    tr = run_loop(ctrl[("rust", 3)], foreign)
+    last2s = [abs(master.wrap(s[0])) for s in tr["states"][-40:]]
+    assert max(last2s) < 0.1, f"max |theta| over the last 2 s = {max(last2s)}"
+
+
+@pytest.mark.parametrize("kind,fmi", [("rust", 3), ("lua", 2)])
+def test_state_serialised_and_restored_mid_run_continues_the_same(ctrl, kind, fmi):
+    ref = run_loop(ctrl[(kind, fmi)], PLANT3, steps=100)
+    c = master.Block(ctrl[(kind, fmi)], "c")
+    p = master.Block(PLANT3, "p")
+    c.init()
+    p.init()
+    first = master.closed_loop(c, p, 50, H)
+    blob_c, blob_p = c.save(), p.save()
+    # Wander off: other observations and λ change the controller's state.
+    c.set(["theta", "theta_dot", "lambda"], [0.3, -1.0, 0.9])
+    c.step(50 * H, H)
+    c.load(blob_c)
+    p.load(blob_p)
+    rest = master.closed_loop(c, p, 50, H, t0=50 * H)
+    c.close()
+    p.close()
+    assert first["actions"] + rest["actions"] == ref["actions"]
+    # Into a fresh instance, from the bytes alone.
+    c2 = master.Block(ctrl[(kind, fmi)], "c2")
+    p2 = master.Block(PLANT3, "p2")
+    c2.init()
+    p2.init()
+    c2.load(blob_c)
+    p2.load(blob_p)
+    again = master.closed_loop(c2, p2, 50, H, t0=50 * H)
+    c2.close()
+    p2.close()
+    assert again["actions"] == ref["actions"][50:]
+
+
+class Log:
+    def __init__(self):
+        self.lines = []
+
+    def fmi3(self, env, status, category, message):
+        self.lines.append((status, message.decode()))
+
+    def fmi2(self, env, name, status, category, message):
+        self.lines.append((status, message.decode()))
+
+    def text(self):
+        return "\n".join(m for _, m in self.lines)
+
+
+def test_non_finite_input_is_an_error_in_the_log(ctrl):
+    log = Log()
+    c = master.Block(ctrl[("rust", 3)], "c", logger=log.fmi3)
+    c.init()
+    with pytest.raises(Exception):
+        c.set(["theta"], [float("nan")])
+    assert "theta is not finite" in log.text()
+    with pytest.raises(Exception):
+        c.set(["lambda"], [-1.0])
+    assert "lambda" in log.text()
+    with pytest.raises(Exception):
+        c.step(0.0, 0.1)
+    assert "one control step of 0.05 s" in log.text()
+    # The instance keeps working after refused calls.
+    c.set(["theta", "theta_dot"], [3.0, 0.0])
+    c.step(0.0, H)
+    assert abs(c.get(["torque"])[0]) <= 2.0
+    c.close()
+
+
+def test_script_error_names_file_and_line(built, scripts, tmp_path):
+    path = tmp_path / "bad.fmu"
+    hetbo("export-fmu", scripts / "experiments" / "pendulum_bad.lua", "--cost", "script", "--out", path)
+    log = Log()
+    c = master.Block(path, "c", logger=log.fmi3)
+    c.init()
+    c.set(["theta", "theta_dot"], [3.0, 0.0])
+    with pytest.raises(Exception):
+        c.step(0.0, H)
+    assert "tasks/pendulum_bad.lua:6" in log.text(), log.text()
+    assert "no cost at step 3" in log.text()
+    c.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_missing_resource_fails_instantiation_with_a_message(ctrl, fmi, tmp_path):
+    src = zipfile.ZipFile(ctrl[("lua", fmi)])
+    path = tmp_path / "stripped.fmu"
+    with zipfile.ZipFile(path, "w") as z:
+        for n in src.namelist():
+            if not n.startswith("resources/scripts/tasks/"):
+                z.writestr(n, src.read(n))
+    log = Log()
+    with pytest.raises(Exception):
+        master.Block(path, "c", logger=log.fmi3 if fmi == 3 else log.fmi2)
+    assert "tasks.pendulum_effort" in log.text() or "pendulum_effort.lua" in log.text(), log.text()
