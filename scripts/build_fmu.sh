@@ -7,6 +7,8 @@
 #   binaries/<arch>-linux/<id>.so   FMI 3.0: the same library (FMI 3.0 platform tuple)
 # <model>.fmu declares FMI 2.0, <model>_fmi3.fmu FMI 3.0 (an archive has one
 # fmiVersion); pendulum_nostate[_fmi3].fmu is the pendulum without FMU state support.
+# The same library is the binary of the MPPI controller FMUs `hetbo export-fmu`
+# packs (docs/fmu.md); it finds it at $CARGO_TARGET_DIR/release/libhetbo_fmu.so.
 #
 #   scripts/build_fmu.sh            # release build into $CARGO_TARGET_DIR (default <repo>/target)
 set -euo pipefail

@@ -45,7 +45,9 @@ if [[ $quick == 0 ]]; then
     # The binary the tests just built: `cargo run -p hetbo` would resolve
     # features for hetbo alone and build zenoh and the rest a second time.
     "$TARGET_DIR/debug/hetbo" check scripts/experiments/*.lua
-    step "Python tests of the bridges (pytest)"
-    .venv/bin/python -m pytest -q tests/python tests/ros2
+    step "Python tests of the bridges and FMUs (pytest)"
+    # The controller-FMU tests export with the hetbo just built and the
+    # release libhetbo_fmu.so scripts/build_fmu.sh made above.
+    HETBO_BIN="$TARGET_DIR/debug/hetbo" .venv/bin/python -m pytest -q tests/python tests/ros2
 fi
 step "all tests passed"

@@ -318,56 +318,6 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
     Ok(x)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn guid_round_trips() {
-        for (_, model, st, _) in FMU_MODELS {
-            let (m, s) = parse_guid(&guid(model, st)).unwrap();
-            assert_eq!(m.name(), model);
-            assert_eq!(s, st);
-        }
-        assert!(parse_guid("hetbo:2:pendulum:state").is_err());
-        assert!(parse_guid("hetbo:1:nope:state").is_err());
-    }
-
-    #[test]
-    fn description_names_every_variable() {
-        let x = model_description("cartpole", false).unwrap();
-        for n in [
-            "\"x\"",
-            "\"x_dot\"",
-            "\"theta_dot\"",
-            "\"force\"",
-            "\"theta_init\"",
-        ] {
-            assert!(x.contains(n), "{n} missing");
-        }
-        assert!(x.contains("canGetAndSetFMUstate=\"false\""));
-        assert!(x.contains("modelIdentifier=\"hetbo_cartpole_nostate\""));
-    }
-
-    #[test]
-    fn fmi3_description_shares_value_references_with_fmi2() {
-        let x2 = model_description("cartpole", true).unwrap();
-        let x3 = model_description3("cartpole", true).unwrap();
-        assert!(x3.contains("fmiVersion=\"3.0\""));
-        assert!(x3.contains("canGetAndSetFMUState=\"true\""));
-        assert!(x3.contains("instantiationToken=\"hetbo:1:cartpole:state\""));
-        // cartpole: nx = 4, nu = 1, so time is vr 9.
-        assert!(x3.contains("name=\"time\" valueReference=\"9\" causality=\"independent\""));
-        for (n, vr) in [("x", 0), ("theta_dot", 3), ("force", 4), ("theta_init", 7)] {
-            let tag = format!("name=\"{n}\" valueReference=\"{vr}\"");
-            assert!(x2.contains(&tag) && x3.contains(&tag), "{tag}");
-        }
-        let x3n = model_description3("pendulum", false).unwrap();
-        assert!(x3n.contains("canGetAndSetFMUState=\"false\""));
-        assert!(x3n.contains("modelIdentifier=\"hetbo_pendulum_nostate\""));
-    }
-}
-
 /// The instantiation token of a controller FMU: FNV-1a of its
 /// `controller.json`, so a description and resources from different
 /// exports are caught at instantiation.
@@ -614,4 +564,54 @@ pub fn controller_description(
     let _ = writeln!(x, "  </ModelStructure>");
     let _ = writeln!(x, "</fmiModelDescription>");
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn guid_round_trips() {
+        for (_, model, st, _) in FMU_MODELS {
+            let (m, s) = parse_guid(&guid(model, st)).unwrap();
+            assert_eq!(m.name(), model);
+            assert_eq!(s, st);
+        }
+        assert!(parse_guid("hetbo:2:pendulum:state").is_err());
+        assert!(parse_guid("hetbo:1:nope:state").is_err());
+    }
+
+    #[test]
+    fn description_names_every_variable() {
+        let x = model_description("cartpole", false).unwrap();
+        for n in [
+            "\"x\"",
+            "\"x_dot\"",
+            "\"theta_dot\"",
+            "\"force\"",
+            "\"theta_init\"",
+        ] {
+            assert!(x.contains(n), "{n} missing");
+        }
+        assert!(x.contains("canGetAndSetFMUstate=\"false\""));
+        assert!(x.contains("modelIdentifier=\"hetbo_cartpole_nostate\""));
+    }
+
+    #[test]
+    fn fmi3_description_shares_value_references_with_fmi2() {
+        let x2 = model_description("cartpole", true).unwrap();
+        let x3 = model_description3("cartpole", true).unwrap();
+        assert!(x3.contains("fmiVersion=\"3.0\""));
+        assert!(x3.contains("canGetAndSetFMUState=\"true\""));
+        assert!(x3.contains("instantiationToken=\"hetbo:1:cartpole:state\""));
+        // cartpole: nx = 4, nu = 1, so time is vr 9.
+        assert!(x3.contains("name=\"time\" valueReference=\"9\" causality=\"independent\""));
+        for (n, vr) in [("x", 0), ("theta_dot", 3), ("force", 4), ("theta_init", 7)] {
+            let tag = format!("name=\"{n}\" valueReference=\"{vr}\"");
+            assert!(x2.contains(&tag) && x3.contains(&tag), "{tag}");
+        }
+        let x3n = model_description3("pendulum", false).unwrap();
+        assert!(x3n.contains("canGetAndSetFMUState=\"false\""));
+        assert!(x3n.contains("modelIdentifier=\"hetbo_pendulum_nostate\""));
+    }
 }
