@@ -6,7 +6,7 @@
 //! (`fmi3DoStep`, entered directly by `fmi3ExitInitializationMode` since
 //! there is no Event Mode), `fmi3GetFloat64` / `fmi3SetFloat64`, reset,
 //! terminate, and get/set/free/serialize/deserialize of the FMU state — all
-//! on the same [`Instance`] the FMI 2.0 API drives. Every other function of
+//! on the same [`Unit`] (plant or controller) the FMI 2.0 API drives. Every other function of
 //! the standard (Model Exchange, Scheduled Execution, clocks, event mode,
 //! derivatives, dependencies, other variable types) is exported so importers
 //! that bind the whole API at load time (fmpy) can load the library, and

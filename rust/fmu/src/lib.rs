@@ -3,7 +3,14 @@
 //! FMI 2.0 and FMI 3.0 co-simulation export of hetbo's built-in models
 //! ([`hetbo_mppi::Builtin`]: pendulum, cartpole, acrobot, unicycle) — the
 //! discrete-time dynamics x_{t+1} = F(x_t, u_t) that MPPI rolls out (§III-B,
-//! eq. 1 of the paper), packaged so that FMU importers run exactly them.
+//! eq. 1 of the paper), packaged so that FMU importers run exactly them —
+//! and of the MPPI controller itself ([`controller`]: observation in, action
+//! out, one MPPI step of [`hetbo_control::Controller`] per `doStep`), which
+//! `hetbo export-fmu` packs with [`controller_description`] and
+//! [`pack::zip_stored`]. An instantiation token `hetbo:1:mppi:<hash>` makes
+//! a controller ([`Unit`]), read from the archive's `resources/`; the
+//! plant-model details below apply to the other tokens. docs/fmu.md is the
+//! user's side.
 //!
 //! One shared library serves every model and both FMI versions: it exports
 //! the `fmi2*` functions ([`ffi`]) and the `fmi3*` functions ([`ffi3`]); the
