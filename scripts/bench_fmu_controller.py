@@ -1,7 +1,10 @@
 """Time per doStep of hetbo's MPPI controller FMU through fmpy, against
 `hetbo episode`'s in-process step time at the same (M, T).
 
-    .venv/bin/python scripts/bench_fmu_controller.py [--steps 200] [--fmi 3]
+    .venv/bin/python scripts/bench_fmu_controller.py [--steps 200] [--repeats 3]
+
+FMI 3.0 (the ctypes loop calls the fmi3 symbols; FMI 2.0 runs the same
+controller through the same library).
 
 Needs target/release/hetbo and target/release/libhetbo_fmu.so
 (scripts/build_fmu.sh). The FMU time is the master's wall time around
@@ -79,7 +82,6 @@ def run(*args):
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--fmi", type=int, default=3)
     p.add_argument("--repeats", type=int, default=3)
     a = p.parse_args()
     tmp = Path(tempfile.mkdtemp())
@@ -90,7 +92,7 @@ def main():
         fmu = tmp / f"mppi_{m}_{t}.fmu"
         flags = ["--lambda", "0.5", "--sigma", "2.0", "--horizon", t, "--rollouts", m]
         run(HETBO, "export-fmu", ROOT / "scripts/experiments/pendulum.lua", *flags, "--seed", 7,
-            "--fmi", a.fmi, "--library", LIB, "--out", fmu)
+            "--fmi", 3, "--library", LIB, "--out", fmu)
         med = {"fmpy": [], "ctypes": [], "episode": [], "floor": []}
         for _ in range(a.repeats):
             for kind in ("fmpy", "ctypes"):
