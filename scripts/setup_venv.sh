@@ -15,7 +15,7 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${HETBO_VENV:-$root/.venv}"
 req="${HETBO_REQUIREMENTS:-$root/scripts/requirements.txt}"
-default_check='import zenoh, mujoco, gymnasium, fmpy, numpy; print("setup_venv: mujoco", mujoco.__version__, "numpy", numpy.__version__)'
+default_check='import zenoh, mujoco, gymnasium, fmpy, numpy, pythonfmu; print("setup_venv: mujoco", mujoco.__version__, "numpy", numpy.__version__)'
 check="${HETBO_VENV_CHECK:-$default_check}"
 stamp="$venv/.hetbo-requirements.sha256"
 python="${PYTHON:-python3}"
