@@ -23,14 +23,17 @@ pub mod cost;
 pub mod costs;
 pub mod dynamics;
 pub mod error;
+pub mod lane;
 pub mod model;
 pub mod models;
 mod mppi;
+mod rollout;
 pub mod trig;
 
 pub use cost::{Cost, CostBatch, FnCost};
 pub use dynamics::Dynamics;
 pub use error::{BoxError, MppiError, Result};
+pub use lane::Lane;
 pub use model::{check_rollout_dims, Model, ModelDynamics};
-pub use models::{Acrobot, Builtin, CartPole, Pendulum, Unicycle, BUILTIN_NAMES};
+pub use models::{Acrobot, Builtin, CartPole, LaneModel, Pendulum, Unicycle, BUILTIN_NAMES};
 pub use mppi::{Mppi, MppiParams, Tail, ValidParams};

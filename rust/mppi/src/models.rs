@@ -2,18 +2,22 @@
 //! same structs over Zenoh and `rust/fmu` exports them as FMUs.
 
 use crate::error::{MppiError, Result};
+use crate::lane::Lane;
 use crate::model::Model;
-use crate::trig;
 use std::f64::consts::PI;
 
-#[inline]
-fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
+#[inline(always)]
+fn clamp<L: Lane>(x: L, lo: f64, hi: f64) -> L {
     // A NaN action is applied as zero so that the state never becomes NaN.
-    if x.is_nan() {
-        0.0
-    } else {
-        x.clamp(lo, hi)
-    }
+    x.nan_to_zero().clamp(lo, hi)
+}
+
+/// A built-in model whose step is written once over [`Lane`]: `f64` for the
+/// plant, four rollouts at a time for MPPI, with the same bits.
+pub trait LaneModel: Model + Sized {
+    /// One step on `L` lanes: `next = f(s, a)`, with `s`, `a`, `next` of
+    /// the state, action and state length. [`Model::step`] is this with `f64`.
+    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]);
 }
 
 /// Wraps an angle into [-π, π).
@@ -88,10 +92,23 @@ impl Model for Pendulum {
     }
     #[inline]
     fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        self.step_lanes(s, a, next)
+    }
+    fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+        crate::rollout::rows(self, state, controls, horizon, out)
+    }
+}
+
+impl LaneModel for Pendulum {
+    #[inline(always)]
+    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
         let u = clamp(a[0], -self.max_torque, self.max_torque);
         let (th, thdot) = (s[0], s[1]);
-        let acc =
-            3.0 * self.g / (2.0 * self.l) * trig::sin(th) + 3.0 / (self.m * self.l * self.l) * u;
+        let (c_sin, c_u) = (
+            3.0 * self.g / (2.0 * self.l),
+            3.0 / (self.m * self.l * self.l),
+        );
+        let acc = th.sin() * c_sin + u * c_u;
         let w = (thdot + acc * self.dt).clamp(-self.max_speed, self.max_speed);
         next[0] = th + w * self.dt;
         next[1] = w;
@@ -166,19 +183,29 @@ impl Model for CartPole {
     }
     #[inline]
     fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        self.step_lanes(s, a, next)
+    }
+    fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+        crate::rollout::rows(self, state, controls, horizon, out)
+    }
+}
+
+impl LaneModel for CartPole {
+    #[inline(always)]
+    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
         let f = clamp(a[0], -self.force_mag, self.force_mag);
         let (x, xd, th, thd) = (s[0], s[1], s[2], s[3]);
         let total = self.m_cart + self.m_pole;
         let pml = self.m_pole * self.half_length;
-        let (sin, cos) = trig::sin_cos(th);
-        let tmp = (f + pml * thd * thd * sin) / total;
-        let thacc = (self.g * sin - cos * tmp)
-            / (self.half_length * (4.0 / 3.0 - self.m_pole * cos * cos / total));
-        let xacc = tmp - pml * thacc * cos / total;
-        next[0] = x + self.tau * xd;
-        next[1] = xd + self.tau * xacc;
-        next[2] = th + self.tau * thd;
-        next[3] = thd + self.tau * thacc;
+        let (sin, cos) = th.sin_cos();
+        let tmp = (f + thd * pml * thd * sin) / total;
+        let den = (L::splat(4.0 / 3.0) - cos * self.m_pole * cos / total) * self.half_length;
+        let thacc = (sin * self.g - cos * tmp) / den;
+        let xacc = tmp - thacc * pml * cos / total;
+        next[0] = x + xd * self.tau;
+        next[1] = xd + xacc * self.tau;
+        next[2] = th + thd * self.tau;
+        next[3] = thd + thacc * self.tau;
     }
 }
 
@@ -219,8 +246,8 @@ impl Acrobot {
     const MAX_VEL_2: f64 = 9.0 * PI;
 
     /// Time derivative of `[θ₁, θ₂, θ̇₁, θ̇₂]` under torque `tau`.
-    #[inline]
-    pub fn derivs(s: [f64; 4], tau: f64) -> [f64; 4] {
+    #[inline(always)]
+    pub fn derivs<L: Lane>(s: [L; 4], tau: L) -> [L; 4] {
         let (m1, m2, l1, lc1, lc2, i1, i2, g) = (
             Self::M1,
             Self::M2,
@@ -232,16 +259,18 @@ impl Acrobot {
             Self::G,
         );
         let [t1, t2, dt1, dt2] = s;
-        let (sin2, cos2) = trig::sin_cos(t2);
-        let d1 = m1 * lc1 * lc1 + m2 * (l1 * l1 + lc2 * lc2 + 2.0 * l1 * lc2 * cos2) + i1 + i2;
-        let d2 = m2 * (lc2 * lc2 + l1 * lc2 * cos2) + i2;
-        let phi2 = m2 * lc2 * g * trig::cos(t1 + t2 - PI / 2.0);
-        let phi1 = -m2 * l1 * lc2 * dt2 * dt2 * sin2 - 2.0 * m2 * l1 * lc2 * dt2 * dt1 * sin2
-            + (m1 * lc1 + m2 * l1) * g * trig::cos(t1 - PI / 2.0)
+        let (sin2, cos2) = t2.sin_cos();
+        // The constant factors of Gymnasium's expressions, grouped as they
+        // evaluate left to right there, so that the bits are Gymnasium's.
+        let d1 = (cos2 * (2.0 * l1 * lc2) + (l1 * l1 + lc2 * lc2)) * m2 + m1 * lc1 * lc1 + i1 + i2;
+        let d2 = (cos2 * (l1 * lc2) + lc2 * lc2) * m2 + i2;
+        let phi2 = (t1 + t2 - PI / 2.0).cos() * (m2 * lc2 * g);
+        let phi1 = dt2 * (-m2 * l1 * lc2) * dt2 * sin2 - dt2 * (2.0 * m2 * l1 * lc2) * dt1 * sin2
+            + (t1 - PI / 2.0).cos() * ((m1 * lc1 + m2 * l1) * g)
             + phi2;
-        let ddt2 = (tau + d2 / d1 * phi1 - m2 * l1 * lc2 * dt1 * dt1 * sin2 - phi2)
-            / (m2 * lc2 * lc2 + i2 - d2 * d2 / d1);
-        let ddt1 = -(d2 * ddt2 + phi1) / d1;
+        let ddt2 = (d2 / d1 * phi1 + tau - dt1 * (m2 * l1 * lc2) * dt1 * sin2 - phi2)
+            / (L::splat(m2 * lc2 * lc2 + i2) - d2 * d2 / d1);
+        let ddt1 = (d2 * ddt2 + phi1).neg() / d1;
         [dt1, dt2, ddt1, ddt2]
     }
 }
@@ -276,28 +305,39 @@ impl Model for Acrobot {
     }
     #[inline]
     fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        self.step_lanes(s, a, next)
+    }
+    fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+        crate::rollout::rows(self, state, controls, horizon, out)
+    }
+}
+
+impl LaneModel for Acrobot {
+    #[inline(always)]
+    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
         let tau = clamp(a[0], -self.max_torque, self.max_torque);
         let y0 = [s[0], s[1], s[2], s[3]];
         let h = self.dt;
-        let add = |y: [f64; 4], k: [f64; 4], c: f64| {
+        let add = |y: [L; 4], k: [L; 4], c: f64| {
             [
-                y[0] + c * k[0],
-                y[1] + c * k[1],
-                y[2] + c * k[2],
-                y[3] + c * k[3],
+                y[0] + k[0] * c,
+                y[1] + k[1] * c,
+                y[2] + k[2] * c,
+                y[3] + k[3] * c,
             ]
         };
         let k1 = Self::derivs(y0, tau);
         let k2 = Self::derivs(add(y0, k1, h / 2.0), tau);
         let k3 = Self::derivs(add(y0, k2, h / 2.0), tau);
         let k4 = Self::derivs(add(y0, k3, h), tau);
+        let mut y = [y0[0]; 4];
         for i in 0..4 {
-            next[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            y[i] = y0[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * (h / 6.0);
         }
-        next[0] = wrap_angle(next[0]);
-        next[1] = wrap_angle(next[1]);
-        next[2] = next[2].clamp(-Self::MAX_VEL_1, Self::MAX_VEL_1);
-        next[3] = next[3].clamp(-Self::MAX_VEL_2, Self::MAX_VEL_2);
+        next[0] = y[0].wrap_angle();
+        next[1] = y[1].wrap_angle();
+        next[2] = y[2].clamp(-Self::MAX_VEL_1, Self::MAX_VEL_1);
+        next[3] = y[3].clamp(-Self::MAX_VEL_2, Self::MAX_VEL_2);
     }
 }
 
@@ -362,17 +402,24 @@ impl Model for Unicycle {
     }
     #[inline]
     fn step(&self, s: &[f64], a: &[f64], next: &mut [f64]) {
+        self.step_lanes(s, a, next)
+    }
+    fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+        crate::rollout::rows(self, state, controls, horizon, out)
+    }
+}
+
+impl LaneModel for Unicycle {
+    #[inline(always)]
+    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
         let v = clamp(a[0], -self.max_v, self.max_v);
         let w = clamp(a[1], -self.max_omega, self.max_omega);
-        let half = 0.5 * w * self.dt;
-        let sinc = if half.abs() < 1e-9 {
-            1.0
-        } else {
-            trig::sin(half) / half
-        };
+        let half = w * 0.5 * self.dt;
+        // sin(h)/h → 1 as h → 0; the division's 0/0 in the other branch is discarded.
+        let sinc = L::select(half.abs().lt(1e-9), L::splat(1.0), half.sin() / half);
         let dist = v * self.dt * sinc;
         let mid = s[2] + half;
-        let (sm, cm) = trig::sin_cos(mid);
+        let (sm, cm) = mid.sin_cos();
         next[0] = s[0] + dist * cm;
         next[1] = s[1] + dist * sm;
         next[2] = s[2] + w * self.dt;

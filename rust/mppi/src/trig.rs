@@ -117,6 +117,88 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     (quadrant(r, q), quadrant(r, q.wrapping_add(1)))
 }
 
+/// The same functions on four lanes at once, bit for bit equal to the scalar
+/// ones above: the same reduction and polynomials, the quadrant taken from k
+/// in floating point (k − 4·round(k/4) ∈ {−2, …, 2}) instead of from its
+/// integer bits, and lanes outside the fast range sent to the scalar path.
+pub(crate) mod x4 {
+    use super::*;
+    use wide::{f64x4, CmpEq, CmpLt};
+
+    /// IEEE negation (flips the sign bit; `0 − x` would turn −0 into +0).
+    #[inline(always)]
+    pub(crate) fn neg(x: f64x4) -> f64x4 {
+        x ^ f64x4::splat(-0.0)
+    }
+
+    #[inline(always)]
+    fn round(y: f64x4) -> f64x4 {
+        (y + ROUND) - ROUND
+    }
+
+    #[inline(always)]
+    fn sin_poly(r: f64x4) -> f64x4 {
+        let z = r * r;
+        let p = z * S15 + S13;
+        let p = z * p + S11;
+        let p = z * p + S9;
+        let p = z * p + S7;
+        let p = z * p + S5;
+        let p = z * p + S3;
+        r + r * z * p
+    }
+
+    #[inline(always)]
+    fn cos_poly(r: f64x4) -> f64x4 {
+        let z = r * r;
+        let p = z * C16 + C14;
+        let p = z * p + C12;
+        let p = z * p + C10;
+        let p = z * p + C8;
+        let p = z * p + C6;
+        let p = z * p + C4;
+        let p = z * p + C2;
+        z * p + 1.0
+    }
+
+    /// (sin x, cos x) per lane.
+    #[inline(always)]
+    pub(crate) fn sin_cos(x: f64x4) -> (f64x4, f64x4) {
+        let k = round(x * TWO_OVER_PI);
+        let r = ((x - k * P1) - k * P2) - k * P3;
+        let (sp, cp) = (sin_poly(r), cos_poly(r));
+        let q = k - round(k * 0.25) * 4.0;
+        let aq = q.abs();
+        let odd = aq.cmp_eq(f64x4::splat(1.0));
+        let two = aq.cmp_eq(f64x4::splat(2.0));
+        // sin: quadrants 0..3 give s, c, −s, −c; cos is one quadrant on.
+        let s0 = odd.blend(cp, sp);
+        let s = (two | q.cmp_eq(f64x4::splat(-1.0))).blend(neg(s0), s0);
+        let c0 = odd.blend(sp, cp);
+        let c = (two | q.cmp_eq(f64x4::splat(1.0))).blend(neg(c0), c0);
+        // sin(±0) = ±0, as the scalar path's early return keeps it.
+        let s = x.cmp_eq(f64x4::ZERO).blend(x, s);
+        let fast = x.abs().cmp_lt(f64x4::splat(LIMIT));
+        if fast.all() {
+            (s, c)
+        } else {
+            slow(x)
+        }
+    }
+
+    /// Lanes with |x| ≥ the fast range or NaN: the scalar functions, lane by lane.
+    #[cold]
+    #[inline(never)]
+    fn slow(x: f64x4) -> (f64x4, f64x4) {
+        let a = x.to_array();
+        let (mut s, mut c) = ([0.0; 4], [0.0; 4]);
+        for k in 0..4 {
+            (s[k], c[k]) = super::sin_cos(a[k]);
+        }
+        (f64x4::new(s), f64x4::new(c))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,8 +257,36 @@ mod tests {
         }
     }
 
+    fn check_x4(x: [f64; 4]) {
+        let (s, c) = x4::sin_cos(wide::f64x4::new(x));
+        let (s, c) = (s.to_array(), c.to_array());
+        for (k, &xk) in x.iter().enumerate() {
+            let (ws, wc) = sin_cos(xk);
+            assert_eq!(s[k].to_bits(), ws.to_bits(), "sin {xk}");
+            assert_eq!(c[k].to_bits(), wc.to_bits(), "cos {xk}");
+            assert_eq!(ws.to_bits(), sin(xk).to_bits());
+            assert_eq!(wc.to_bits(), cos(xk).to_bits());
+        }
+    }
+
+    #[test]
+    fn four_lanes_equal_scalar_bit_for_bit() {
+        let h = std::f64::consts::FRAC_PI_2;
+        check_x4([0.0, -0.0, 1e-300, -1e-300]);
+        check_x4([f64::NAN, 1e7, -1e5, f64::INFINITY]);
+        check_x4([1e5 - 1.0, 2.0, 3.0, 4.0]);
+        for k in -40..=40 {
+            let x = k as f64 * h;
+            check_x4([x, x + h / 2.0, x - h / 2.0, -x]);
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(20_000))]
+        #[test]
+        fn four_lanes_agree(a in -1.0e5f64..1.0e5, b in -50.0f64..50.0, c in -4.0f64..4.0, d in -1.5e5f64..1.5e5) {
+            check_x4([a, b, c, d]);
+        }
         #[test]
         fn agrees_with_platform(x in -1.0e5f64..1.0e5) {
             check(x);

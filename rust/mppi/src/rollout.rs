@@ -1,0 +1,160 @@
+//! Rolling out a [`LaneModel`] four rollouts per instruction.
+//!
+//! The buffers stay row-major (rollout, step, entry), as [`crate::Dynamics`]
+//! promises; inside, each group of four rollouts is held transposed, one
+//! rollout per lane of an `f64x4`, and stepped as one. A rollout is a chain
+//! of dependent steps, so two such groups are stepped side by side for the
+//! CPU to overlap their latencies. Rows left over (fewer than four) take
+//! the `f64` step, which gives the same bits.
+
+use crate::lane::f64x4;
+use crate::models::LaneModel;
+
+/// Largest state and action length of a built-in model.
+const MAX_X: usize = 8;
+const MAX_U: usize = 4;
+
+/// Rolls out `out.len() / (horizon × state_dim)` rows, as
+/// [`crate::Model::rollout_rows`]. Uses AVX2 where the CPU has it (decided at
+/// run time; the results are the same bits either way).
+pub(crate) fn rows<M: LaneModel>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { rows_avx2(m, state, controls, horizon, out) };
+    }
+    rows_any(m, state, controls, horizon, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn rows_avx2<M: LaneModel>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+) {
+    rows_any(m, state, controls, horizon, out)
+}
+
+#[inline(always)]
+fn rows_any<M: LaneModel>(m: &M, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    if horizon == 0 || nx == 0 || nx > MAX_X || nu > MAX_U {
+        // Not a shape the lanes hold: the generic scalar loop.
+        return scalar_rows(m, state, controls, horizon, out);
+    }
+    let rows = out.len() / (horizon * nx);
+    let (row_o, row_u) = (horizon * nx, horizon * nu);
+    let mut j = 0;
+    while j + 8 <= rows {
+        group::<M, 2>(m, state, controls, horizon, out, j);
+        j += 8;
+    }
+    if j + 4 <= rows {
+        group::<M, 1>(m, state, controls, horizon, out, j);
+        j += 4;
+    }
+    if j < rows {
+        scalar_rows(
+            m,
+            state,
+            &controls[j * row_u..rows * row_u],
+            horizon,
+            &mut out[j * row_o..rows * row_o],
+        );
+    }
+}
+
+/// Rows `j0 .. j0 + 4G`, as G groups of four lanes.
+#[inline(always)]
+fn group<M: LaneModel, const G: usize>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+    j0: usize,
+) {
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    let (row_o, row_u) = (horizon * nx, horizon * nu);
+    let mut s = [[f64x4::ZERO; MAX_X]; G];
+    for sg in s.iter_mut() {
+        for (d, x) in state.iter().enumerate().take(nx) {
+            sg[d] = f64x4::splat(*x);
+        }
+    }
+    let mut u = [f64x4::ZERO; MAX_U];
+    let mut next = [f64x4::ZERO; MAX_X];
+    for i in 0..horizon {
+        for (g, sg) in s.iter_mut().enumerate() {
+            let j = j0 + 4 * g;
+            let cu = j * row_u + i * nu;
+            for (d, ud) in u.iter_mut().enumerate().take(nu) {
+                let k = cu + d;
+                *ud = f64x4::new([
+                    controls[k],
+                    controls[k + row_u],
+                    controls[k + 2 * row_u],
+                    controls[k + 3 * row_u],
+                ]);
+            }
+            m.step_lanes(&sg[..nx], &u[..nu], &mut next[..nx]);
+            let co = j * row_o + i * nx;
+            for (d, x) in next.iter().enumerate().take(nx) {
+                let v = x.to_array();
+                let k = co + d;
+                out[k] = v[0];
+                out[k + row_o] = v[1];
+                out[k + 2 * row_o] = v[2];
+                out[k + 3 * row_o] = v[3];
+            }
+            sg[..nx].copy_from_slice(&next[..nx]);
+        }
+    }
+}
+
+/// One `f64` step at a time, eight rows side by side.
+#[inline(always)]
+fn scalar_rows<M: LaneModel>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+) {
+    const GROUP: usize = 8;
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    let (row_o, row_u) = (horizon * nx, horizon * nu);
+    if row_o == 0 {
+        return;
+    }
+    for (o, u) in out
+        .chunks_mut(GROUP * row_o)
+        .zip(controls.chunks(GROUP * row_u.max(1)))
+    {
+        let g = o.len() / row_o;
+        for j in 0..g {
+            m.step_lanes::<f64>(
+                state,
+                &u[j * row_u..j * row_u + nu],
+                &mut o[j * row_o..j * row_o + nx],
+            );
+        }
+        for i in 1..horizon {
+            for j in 0..g {
+                let k = j * row_o + i * nx;
+                let (done, next) = o.split_at_mut(k);
+                let a = j * row_u + i * nu;
+                m.step_lanes::<f64>(&done[k - nx..], &u[a..a + nu], &mut next[..nx]);
+            }
+        }
+    }
+}

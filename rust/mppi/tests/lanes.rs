@@ -1,0 +1,133 @@
+//! The four-lane step and rollout of every built-in model against the
+//! scalar step: equal bit for bit (the requirement is 1e-12; the equations
+//! are the same operations in the same order, so they agree exactly).
+
+use hetbo_mppi::lane::f64x4;
+use hetbo_mppi::*;
+use proptest::prelude::*;
+
+fn lanes_step<M: LaneModel>(m: &M, s: &[[f64; 4]], a: &[[f64; 4]]) -> Vec<[f64; 4]> {
+    let sl: Vec<f64x4> = s.iter().map(|x| f64x4::new(*x)).collect();
+    let al: Vec<f64x4> = a.iter().map(|x| f64x4::new(*x)).collect();
+    let mut next = vec![f64x4::ZERO; s.len()];
+    m.step_lanes(&sl, &al, &mut next);
+    next.iter().map(|x| x.to_array()).collect()
+}
+
+/// Steps four (state, action) pairs both ways and compares.
+fn check<M: LaneModel>(m: &M, states: &[Vec<f64>], actions: &[Vec<f64>]) {
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    let s: Vec<[f64; 4]> = (0..nx)
+        .map(|d| [0, 1, 2, 3].map(|k| states[k][d]))
+        .collect();
+    let a: Vec<[f64; 4]> = (0..nu)
+        .map(|d| [0, 1, 2, 3].map(|k| actions[k][d]))
+        .collect();
+    let got = lanes_step(m, &s, &a);
+    for k in 0..4 {
+        let mut want = vec![0.0; nx];
+        m.step(&states[k], &actions[k], &mut want);
+        for d in 0..nx {
+            let g = got[d][k];
+            assert!(
+                g.to_bits() == want[d].to_bits() || (g - want[d]).abs() <= 1e-12,
+                "{} lane {k} entry {d}: lanes {g}, scalar {}",
+                m.name(),
+                want[d]
+            );
+            assert_eq!(
+                g.to_bits(),
+                want[d].to_bits(),
+                "{} not bit-identical",
+                m.name()
+            );
+        }
+    }
+}
+
+fn model_case<M: LaneModel + Clone + std::fmt::Debug>(
+    m: M,
+    scale: f64,
+) -> impl Strategy<Value = (M, Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    // States well beyond the physical range, and actions beyond the bounds
+    // (the clamp is part of the step).
+    let s = prop::collection::vec(prop::collection::vec(-scale..scale, nx), 4);
+    let a = prop::collection::vec(prop::collection::vec(-30.0f64..30.0, nu), 4);
+    (Just(m), s, a)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+    #[test]
+    fn pendulum_lanes((m, s, a) in model_case(Pendulum::default(), 20.0)) { check(&m, &s, &a) }
+    #[test]
+    fn cartpole_lanes((m, s, a) in model_case(CartPole::default(), 20.0)) { check(&m, &s, &a) }
+    #[test]
+    fn acrobot_lanes((m, s, a) in model_case(Acrobot::default(), 40.0)) { check(&m, &s, &a) }
+    #[test]
+    fn unicycle_lanes((m, s, a) in model_case(Unicycle::default(), 20.0)) { check(&m, &s, &a) }
+    #[test]
+    fn unicycle_lanes_near_zero_yaw_rate((m, s, a) in model_case(Unicycle::default(), 3.0)
+        .prop_map(|(m, s, a)| (m, s, a.into_iter().map(|v| vec![v[0], v[1] * 1e-9]).collect::<Vec<_>>()))) {
+        check(&m, &s, &a)
+    }
+}
+
+#[test]
+fn special_values_take_the_same_path() {
+    let nan = f64::NAN;
+    let big = 1e6;
+    for name in BUILTIN_NAMES {
+        let m = Builtin::from_name(name).unwrap();
+        let (nx, nu) = (m.state_dim(), m.action_dim());
+        let states: Vec<Vec<f64>> = [0.0, -0.0, big, -std::f64::consts::PI]
+            .iter()
+            .map(|&x| vec![x; nx])
+            .collect();
+        let actions: Vec<Vec<f64>> = [nan, 0.0, -0.0, 1e300]
+            .iter()
+            .map(|&u| vec![u; nu])
+            .collect();
+        match m {
+            Builtin::Pendulum(p) => check(&p, &states, &actions),
+            Builtin::CartPole(p) => check(&p, &states, &actions),
+            Builtin::Acrobot(p) => check(&p, &states, &actions),
+            Builtin::Unicycle(p) => check(&p, &states, &actions),
+        }
+    }
+}
+
+/// The batch rollout (lanes, groups of eight and four, scalar remainder)
+/// equals stepping each rollout alone, for row counts around the group sizes.
+#[test]
+fn rollout_rows_equal_scalar_steps() {
+    for name in BUILTIN_NAMES {
+        let m = Builtin::from_name(name).unwrap();
+        let (nx, nu) = (m.state_dim(), m.action_dim());
+        let x0: Vec<f64> = (0..nx).map(|d| 0.3 - 0.2 * d as f64).collect();
+        for rows in [1, 3, 4, 5, 8, 11, 12, 13, 17] {
+            let t = 23;
+            let u: Vec<f64> = (0..rows * t * nu)
+                .map(|k| 2.5 * ((k as f64) * 0.731).sin())
+                .collect();
+            let mut out = vec![0.0; rows * t * nx];
+            m.rollout_rows(&x0, &u, t, &mut out);
+            for j in 0..rows {
+                let mut s = x0.clone();
+                let mut next = vec![0.0; nx];
+                for i in 0..t {
+                    let a = &u[(j * t + i) * nu..(j * t + i + 1) * nu];
+                    m.step(&s, a, &mut next);
+                    let got = &out[(j * t + i) * nx..(j * t + i + 1) * nx];
+                    assert_eq!(
+                        got.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        next.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        "{name}: rows {rows}, rollout {j}, step {i}"
+                    );
+                    s.clone_from(&next);
+                }
+            }
+        }
+    }
+}
