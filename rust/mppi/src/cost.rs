@@ -41,6 +41,14 @@ pub trait Cost {
         out.iter_mut().for_each(|c| *c = 0.0);
         Ok(())
     }
+
+    /// This cost, if it can be called from several threads at once. MPPI
+    /// then evaluates each block of rollouts on the thread that rolled it
+    /// out (a fused pass); a cost that keeps the default (a Lua state, say)
+    /// gets the whole batch in one call on the controller's thread.
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        None
+    }
 }
 
 /// A cost from a plain Rust closure `c(obs, action, t)` with zero terminal cost.
@@ -54,19 +62,23 @@ where
         each_state(b, out, &self.0);
         Ok(())
     }
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        Some(self)
+    }
 }
 
 /// Writes `f(obs, action, t)` for every element of the batch into `out`, in
 /// parallel over blocks of rollouts (one block for small batches, where
-/// rayon's queue costs more than it saves). Each element is computed on its
-/// own, so the result does not depend on the thread count.
+/// rayon's queue costs more than it saves, and for calls from a pool thread,
+/// which is already one of MPPI's parallel blocks). Each element is
+/// computed on its own, so the result does not depend on the thread count.
 pub(crate) fn each_state<F>(b: &CostBatch<'_>, out: &mut [f64], f: F)
 where
     F: Fn(&[f64], &[f64], usize) -> f64 + Sync,
 {
     use rayon::prelude::*;
     let (no, nu, t) = (b.obs_dim, b.action_dim, b.horizon);
-    let rows = if b.rollouts * t < 4096 {
+    let rows = if b.rollouts * t < 4096 || rayon::current_thread_index().is_some() {
         b.rollouts.max(1)
     } else {
         16

@@ -5,35 +5,59 @@
 
 use crate::cost::{Cost, CostBatch};
 use crate::error::BoxError;
-use crate::trig;
+use crate::lane::{f64x4, Lane};
 
 /// Running cost of one state for a named task.
 pub type StateCost = fn(&[f64], &[f64]) -> f64;
 
 /// Pendulum (Table I): r = −(50 (cos θ − 1)² + θ̇²) + 4000; θ = 0 upright.
+#[inline(always)]
+fn pendulum_l<L: Lane>(s: &[L]) -> L {
+    let c = s[0].cos() - 1.0;
+    c * 50.0 * c + s[1] * s[1]
+}
+
+/// Cartpole (Table I): r = −(x² + 500 sin²θ + ẋ² + θ̇²) on `[x, ẋ, θ, θ̇]`.
+#[inline(always)]
+fn cartpole_l<L: Lane>(s: &[L]) -> L {
+    let st = s[2].sin();
+    s[0] * s[0] + st * 500.0 * st + s[1] * s[1] + s[3] * s[3]
+}
+
+/// Acrobot: cos θ₁ + cos(θ₁ + θ₂), minus the tip height.
+#[inline(always)]
+fn acrobot_l<L: Lane>(s: &[L]) -> L {
+    s[0].cos() + (s[0] + s[1]).cos()
+}
+
+/// Unicycle circle following: √(d² + (v_r − v)²).
+#[inline(always)]
+fn unicycle_l<L: Lane>(s: &[L]) -> L {
+    let d = (s[0] * s[0] + s[1] * s[1]).sqrt() - 1.0;
+    let dv = L::splat(0.2) - s[3];
+    (d * d + dv * dv).sqrt()
+}
+
+/// Pendulum (Table I): r = −(50 (cos θ − 1)² + θ̇²) + 4000; θ = 0 upright.
 pub fn pendulum(s: &[f64], _a: &[f64]) -> f64 {
-    let c = trig::cos(s[0]) - 1.0;
-    50.0 * c * c + s[1] * s[1]
+    pendulum_l(s)
 }
 
 /// Cartpole (Table I): r = −(x² + 500 sin²θ + ẋ² + θ̇²) on `[x, ẋ, θ, θ̇]`.
 pub fn cartpole(s: &[f64], _a: &[f64]) -> f64 {
-    let st = trig::sin(s[2]);
-    s[0] * s[0] + 500.0 * st * st + s[1] * s[1] + s[3] * s[3]
+    cartpole_l(s)
 }
 
 /// Acrobot: the tip height −cos θ₁ − cos(θ₁ + θ₂) (θ₁ = 0 hanging down) as
 /// reward, so the cost is cos θ₁ + cos(θ₁ + θ₂), lowest with both links up.
 pub fn acrobot(s: &[f64], _a: &[f64]) -> f64 {
-    trig::cos(s[0]) + trig::cos(s[0] + s[1])
+    acrobot_l(s)
 }
 
 /// Unicycle circle following (§V-E): √(d² + (v_r − v)²), d the distance to
 /// a circle of radius 1 m about the origin, v_r = 0.2 m/s.
 pub fn unicycle_circle(s: &[f64], _a: &[f64]) -> f64 {
-    let d = (s[0] * s[0] + s[1] * s[1]).sqrt() - 1.0;
-    let dv = 0.2 - s[3];
-    (d * d + dv * dv).sqrt()
+    unicycle_l(s)
 }
 
 /// The Rust-native cost for a built-in model name.
@@ -47,17 +71,155 @@ pub fn for_model(name: &str) -> Option<StateCost> {
     })
 }
 
-/// The Rust-native cost of a built-in model as a [`Cost`], with the
-/// per-state function inlined into the batch loop (a fn pointer, as
-/// [`for_model`] gives, is called per state instead).
+/// The Rust-native cost of a built-in model as a [`Cost`]: a [`TaskCost`],
+/// evaluated four rollouts per instruction.
 pub fn builtin(name: &str) -> Option<Box<dyn Cost + Send + Sync>> {
-    Some(match name {
-        "pendulum" => Box::new(StateFnCost(pendulum)),
-        "cartpole" => Box::new(StateFnCost(cartpole)),
-        "acrobot" => Box::new(StateFnCost(acrobot)),
-        "unicycle" => Box::new(StateFnCost(unicycle_circle)),
-        _ => return None,
-    })
+    TaskCost::for_model(name).map(|c| Box::new(c) as Box<dyn Cost + Send + Sync>)
+}
+
+/// The running cost of a built-in model's task, written once over [`Lane`]:
+/// the functions above are its `f64` form, and as a [`Cost`] it evaluates
+/// four rollouts (at the same step) per instruction, with the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskCost {
+    /// [`pendulum`].
+    Pendulum,
+    /// [`cartpole`].
+    CartPole,
+    /// [`acrobot`].
+    Acrobot,
+    /// [`unicycle_circle`].
+    UnicycleCircle,
+}
+
+impl TaskCost {
+    /// The task cost of a built-in model name.
+    pub fn for_model(name: &str) -> Option<Self> {
+        Some(match name {
+            "pendulum" => Self::Pendulum,
+            "cartpole" => Self::CartPole,
+            "acrobot" => Self::Acrobot,
+            "unicycle" => Self::UnicycleCircle,
+            _ => return None,
+        })
+    }
+
+    /// The state length the cost reads.
+    pub fn obs_dim(self) -> usize {
+        match self {
+            Self::Pendulum => 2,
+            Self::CartPole | Self::Acrobot => 4,
+            Self::UnicycleCircle => 5,
+        }
+    }
+}
+
+impl Cost for TaskCost {
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        let need = self.obs_dim();
+        if b.obs_dim < need || b.obs.len() < b.rollouts * b.horizon * b.obs_dim {
+            return Err(format!(
+                "the {self:?} cost reads {need} observation entries; the batch has {} × {} of length {}",
+                b.rollouts, b.horizon, b.obs_dim
+            )
+            .into());
+        }
+        // One match per batch, so that the loop has the cost inlined.
+        match self {
+            Self::Pendulum => lanes_batch(b, out, pendulum_l::<f64x4>, pendulum_l::<f64>),
+            Self::CartPole => lanes_batch(b, out, cartpole_l::<f64x4>, cartpole_l::<f64>),
+            Self::Acrobot => lanes_batch(b, out, acrobot_l::<f64x4>, acrobot_l::<f64>),
+            Self::UnicycleCircle => lanes_batch(b, out, unicycle_l::<f64x4>, unicycle_l::<f64>),
+        }
+        Ok(())
+    }
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        Some(self)
+    }
+}
+
+/// Evaluates a per-state cost over the batch, four rollouts at a time (in
+/// parallel over blocks of rows for a large batch from outside the pool).
+fn lanes_batch<F4, F1>(b: &CostBatch<'_>, out: &mut [f64], f4: F4, f1: F1)
+where
+    F4: Fn(&[f64x4]) -> f64x4 + Sync + Copy,
+    F1: Fn(&[f64]) -> f64 + Sync + Copy,
+{
+    use rayon::prelude::*;
+    let (t, no) = (b.horizon, b.obs_dim);
+    if t == 0 || b.rollouts == 0 {
+        return;
+    }
+    let row_o = t * no;
+    if b.rollouts * t < 4096 || rayon::current_thread_index().is_some() {
+        return lanes_rows(b.obs, out, t, no, f4, f1);
+    }
+    const ROWS: usize = 16;
+    out.par_chunks_mut(ROWS * t)
+        .zip(b.obs.par_chunks(ROWS * row_o))
+        .for_each(|(o, s)| lanes_rows(s, o, t, no, f4, f1));
+}
+
+fn lanes_rows<F4, F1>(obs: &[f64], out: &mut [f64], t: usize, no: usize, f4: F4, f1: F1)
+where
+    F4: Fn(&[f64x4]) -> f64x4,
+    F1: Fn(&[f64]) -> f64,
+{
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        return unsafe { lanes_rows_avx2(obs, out, t, no, f4, f1) };
+    }
+    lanes_rows_any(obs, out, t, no, f4, f1)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn lanes_rows_avx2<F4, F1>(obs: &[f64], out: &mut [f64], t: usize, no: usize, f4: F4, f1: F1)
+where
+    F4: Fn(&[f64x4]) -> f64x4,
+    F1: Fn(&[f64]) -> f64,
+{
+    lanes_rows_any(obs, out, t, no, f4, f1)
+}
+
+#[inline(always)]
+fn lanes_rows_any<F4, F1>(obs: &[f64], out: &mut [f64], t: usize, no: usize, f4: F4, f1: F1)
+where
+    F4: Fn(&[f64x4]) -> f64x4,
+    F1: Fn(&[f64]) -> f64,
+{
+    const MAX_X: usize = 8;
+    let rows = out.len() / t;
+    let row_o = t * no;
+    let mut j = 0;
+    if no <= MAX_X {
+        let mut s = [f64x4::ZERO; MAX_X];
+        while j + 4 <= rows {
+            for i in 0..t {
+                let k0 = j * row_o + i * no;
+                for (d, sd) in s.iter_mut().enumerate().take(no) {
+                    let k = k0 + d;
+                    *sd = f64x4::new([
+                        obs[k],
+                        obs[k + row_o],
+                        obs[k + 2 * row_o],
+                        obs[k + 3 * row_o],
+                    ]);
+                }
+                let c = f4(&s[..no]).to_array();
+                let o = j * t + i;
+                out[o] = c[0];
+                out[o + t] = c[1];
+                out[o + 2 * t] = c[2];
+                out[o + 3 * t] = c[3];
+            }
+            j += 4;
+        }
+    }
+    for k in j * t..rows * t {
+        out[k] = f1(&obs[k * no..(k + 1) * no]);
+    }
 }
 
 /// A [`Cost`] from a per-state function c(s, a), evaluated in parallel over
@@ -74,5 +236,8 @@ where
         let f = &self.0;
         crate::cost::each_state(b, out, |s, a, _t| f(s, a));
         Ok(())
+    }
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        Some(self)
     }
 }

@@ -32,4 +32,21 @@ pub trait Dynamics: Send + Sync {
         horizon: usize,
         out: &mut [f64],
     ) -> Result<(), BoxError>;
+
+    /// This model as a [`BlockRollout`], if it is one: then MPPI rolls out
+    /// each block of rollouts right after sampling its noise, on the thread
+    /// that sampled it, while the block is in cache. A remote simulator,
+    /// which must see the whole batch in one request, keeps the default.
+    fn block_rollout(&self) -> Option<&dyn BlockRollout> {
+        None
+    }
+}
+
+/// A model that rolls out any block of rows on the calling thread, with no
+/// I/O: cheap to call once per block of rollouts from any thread.
+pub trait BlockRollout: Sync {
+    /// Rolls out `controls` (`rows × horizon × action_dim`) from `state`
+    /// into `out` (`rows × horizon × obs_dim`); lengths are the caller's to
+    /// get right, as in [`crate::Model::rollout_rows`].
+    fn rollout_block(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]);
 }

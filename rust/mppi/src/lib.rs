@@ -27,11 +27,12 @@ pub mod lane;
 pub mod model;
 pub mod models;
 mod mppi;
+mod noise;
 mod rollout;
 pub mod trig;
 
 pub use cost::{Cost, CostBatch, FnCost};
-pub use dynamics::Dynamics;
+pub use dynamics::{BlockRollout, Dynamics};
 pub use error::{BoxError, MppiError, Result};
 pub use lane::Lane;
 pub use model::{check_rollout_dims, Model, ModelDynamics};

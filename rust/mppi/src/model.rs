@@ -1,6 +1,6 @@
 //! Built-in step models and the adapter that rolls them out in parallel.
 
-use crate::dynamics::Dynamics;
+use crate::dynamics::{BlockRollout, Dynamics};
 use crate::error::{BoxError, MppiError, Result};
 use rayon::prelude::*;
 
@@ -109,6 +109,17 @@ impl<M: Model> Dynamics for ModelDynamics<M> {
             .zip(controls.par_chunks(chunk * horizon * nu))
             .for_each(|(o, u)| self.0.rollout_rows(state, u, horizon, o));
         Ok(())
+    }
+    fn block_rollout(&self) -> Option<&dyn BlockRollout> {
+        Some(self)
+    }
+}
+
+impl<M: Model> BlockRollout for ModelDynamics<M> {
+    fn rollout_block(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+        if horizon > 0 && self.0.state_dim() > 0 {
+            self.0.rollout_rows(state, controls, horizon, out);
+        }
     }
 }
 

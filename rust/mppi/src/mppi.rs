@@ -3,9 +3,7 @@
 use crate::cost::{Cost, CostBatch};
 use crate::dynamics::Dynamics;
 use crate::error::{MppiError, Result};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, StandardNormal};
+use crate::noise::Noise;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -185,7 +183,7 @@ impl MppiParams {
     }
 }
 
-/// SplitMix64 finaliser: decorrelates (seed, step, rollout) into one RNG seed.
+/// SplitMix64 finaliser: spreads nearby episode seeds over the noise keys.
 #[inline]
 fn mix(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -194,15 +192,30 @@ fn mix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// Below this many predicted states a step runs on the calling thread:
+/// handing work to the pool costs more than it saves.
+const PARALLEL_STATES: usize = 4096;
+
+/// Doubles of per-rollout data (noise, controls, observations, costs) a
+/// block aims at: well inside a core's L2, so that sampling, rolling out and
+/// costing a block touch memory that is still in cache.
+const BLOCK_DOUBLES: usize = 16 * 1024;
+
+/// Rollouts per block of the weighted update Σ w ε (fixed, so that the sum
+/// is added up in the same order on any number of threads).
+const UPDATE_BLOCK: usize = 64;
+
 /// The MPPI controller: nominal sequence a*, noise, weights.
 ///
-/// Each rollout draws its noise from its own generator, seeded from
-/// (episode seed, step, rollout index), and rolls out independently, so the
-/// chosen actions are bit-identical for a seed whatever the thread count.
+/// The noise of rollout j at control step n is a function of (episode seed,
+/// n, j) alone (see `noise.rs`), each rollout is rolled out and costed on
+/// its own, and every sum over rollouts is taken in a fixed block order, so
+/// the chosen actions are bit-identical for a seed whatever the thread count.
 #[derive(Debug, Clone)]
 pub struct Mppi {
     p: ValidParams,
     seed: u64,
+    noise: Noise,
     step_count: u64,
     a_star: Vec<f64>,
     eps: Vec<f64>,
@@ -216,6 +229,31 @@ pub struct Mppi {
     action: Vec<f64>,
 }
 
+/// One block of rollouts: disjoint slices of the controller's buffers.
+struct Block<'a> {
+    first: usize,
+    eps: &'a mut [f64],
+    controls: &'a mut [f64],
+    obs: &'a mut [f64],
+    running: &'a mut [f64],
+    terminal: &'a mut [f64],
+    last: &'a mut [f64],
+    total: &'a mut [f64],
+}
+
+/// What a step needs to read while it fills the blocks.
+struct Shared<'a> {
+    a_star: &'a [f64],
+    sigma: &'a [f64],
+    lo: &'a [f64],
+    hi: &'a [f64],
+    /// λ/σ_d², the control-cost factor per action dimension.
+    ctrl_w: &'a [f64],
+    horizon: usize,
+    nu: usize,
+    no: usize,
+}
+
 impl Mppi {
     /// A controller with a zero nominal sequence.
     pub fn new(p: ValidParams, seed: u64) -> Self {
@@ -224,6 +262,7 @@ impl Mppi {
             a_star: vec![0.0; p.horizon * nu],
             p,
             seed,
+            noise: Noise::new(mix(seed)),
             step_count: 0,
             eps: Vec::new(),
             controls: Vec::new(),
@@ -258,6 +297,7 @@ impl Mppi {
     /// Starts a new episode: zero nominal sequence, new seed.
     pub fn reset(&mut self, seed: u64) {
         self.seed = seed;
+        self.noise = Noise::new(mix(seed));
         self.step_count = 0;
         self.a_star.iter_mut().for_each(|a| *a = 0.0);
     }
@@ -315,6 +355,11 @@ impl Mppi {
 
     /// One control step from `state`: sample, roll out, weigh, update, shift.
     /// Returns the action to apply.
+    ///
+    /// With a local model ([`Dynamics::block_rollout`]) and a thread-safe
+    /// cost ([`Cost::as_sync`]), sampling, rollout and cost run fused, block
+    /// by block of rollouts; otherwise the model and the cost each see the
+    /// whole batch in one call.
     pub fn step(
         &mut self,
         state: &[f64],
@@ -343,12 +388,83 @@ impl Mppi {
             });
         }
         let no = dynamics.obs_dim();
+        let local = dynamics.block_rollout();
+        if local.is_some() && no != dynamics.state_dim() {
+            return Err(MppiError::Dim {
+                what: "observation of a local model (its state)",
+                expected: dynamics.state_dim(),
+                got: no,
+            });
+        }
         self.obs.resize(m * t * no, 0.0);
         self.last.resize(m * no, 0.0);
-        self.sample();
-        dynamics
-            .rollout(state, &self.controls, m, t, &mut self.obs)
-            .map_err(MppiError::Dynamics)?;
+        let fused_cost = local.and(cost.as_sync());
+        let lambda = self.p.lambda;
+        let ctrl_w: Vec<f64> = self.p.sigma.iter().map(|s| lambda / (s * s)).collect();
+        let parallel = m * t >= PARALLEL_STATES && rayon::current_num_threads() > 1;
+        // Rows per block: a multiple of 8 (two groups of four lanes).
+        let per_row = t * (2 * nu + no + 1) + no + 2;
+        let rows = ((BLOCK_DOUBLES / per_row.max(1)) / 8 * 8).clamp(8, 256);
+        let rng = self.noise.at_step(self.step_count);
+        {
+            let sh = Shared {
+                a_star: &self.a_star,
+                sigma: &self.p.sigma,
+                lo: &self.p.lo,
+                hi: &self.p.hi,
+                ctrl_w: &ctrl_w,
+                horizon: t,
+                nu,
+                no,
+            };
+            let blocks = split_blocks(
+                rows,
+                &sh,
+                &mut self.eps,
+                &mut self.controls,
+                &mut self.obs,
+                &mut self.running,
+                &mut self.terminal,
+                &mut self.last,
+                &mut self.total,
+            );
+            let run = |b: Block<'_>| -> Result<()> {
+                let mut g = rng.clone();
+                sample_block(&sh, &mut g, &mut *b.eps, &mut *b.controls, b.first);
+                if let Some(d) = local {
+                    d.rollout_block(state, b.controls, t, b.obs);
+                    if let Some(c) = fused_cost {
+                        cost_block(&sh, c, b)?;
+                    }
+                }
+                Ok(())
+            };
+            if parallel {
+                blocks.into_par_iter().try_for_each(run)?;
+            } else {
+                blocks.into_iter().try_for_each(run)?;
+            }
+        }
+        if local.is_none() {
+            dynamics
+                .rollout(state, &self.controls, m, t, &mut self.obs)
+                .map_err(MppiError::Dynamics)?;
+        }
+        if fused_cost.is_none() {
+            self.cost_whole(cost, &ctrl_w, parallel)?;
+        }
+        self.weigh()?;
+        self.update(parallel);
+        self.step_count += 1;
+        Ok(&self.action)
+    }
+
+    /// Running and terminal cost of the whole batch in one call each, then
+    /// the totals: for costs that must stay on this thread, or models that
+    /// are not local.
+    fn cost_whole(&mut self, cost: &dyn Cost, ctrl_w: &[f64], parallel: bool) -> Result<()> {
+        let (m, t, nu) = (self.p.rollouts, self.p.horizon, self.p.action_dim());
+        let no = self.obs.len() / (m * t);
         let batch = CostBatch {
             obs: &self.obs,
             actions: &self.controls,
@@ -365,64 +481,32 @@ impl Mppi {
         }
         cost.terminal(&self.last, no, &mut self.terminal)
             .map_err(MppiError::Cost)?;
-        self.weigh()?;
-        self.update();
-        self.step_count += 1;
-        Ok(&self.action)
-    }
-
-    /// Draws ε, forms v = clamp(a* + ε) and keeps ε = v − a* (the clamped noise).
-    fn sample(&mut self) {
-        let (t, nu) = (self.p.horizon, self.p.action_dim());
-        let row = t * nu;
-        let base = mix(self.seed ^ mix(self.step_count));
-        let (a_star, sigma, lo, hi) = (&self.a_star, &self.p.sigma, &self.p.lo, &self.p.hi);
-        self.eps
-            .par_chunks_mut(row)
-            .zip(self.controls.par_chunks_mut(row))
-            .enumerate()
-            .for_each(|(j, (e, v))| {
-                let mut rng = ChaCha8Rng::seed_from_u64(mix(
-                    base ^ (j as u64).wrapping_mul(0xA24B_AED4_963E_E407)
-                ));
-                // Nested (step, dimension) loops: no integer division in the hot loop.
-                let rows = a_star.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
-                for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
-                    for d in 0..nu {
-                        let n: f64 = StandardNormal.sample(&mut rng);
-                        let u = (a_i[d] + sigma[d] * n).clamp(lo[d], hi[d]);
-                        v_i[d] = u;
-                        e_i[d] = u - a_i[d];
-                    }
-                }
-            });
-    }
-
-    /// S_j = C_j + (λ/σ²) Σ a*·v_j; w_j = exp(−(S_j − min S)/λ)/η.
-    fn weigh(&mut self) -> Result<()> {
-        let (t, nu) = (self.p.horizon, self.p.action_dim());
-        let lambda = self.p.lambda;
-        let inv_var: Vec<f64> = self.p.sigma.iter().map(|s| lambda / (s * s)).collect();
         let (a_star, running, controls, terminal) =
             (&self.a_star, &self.running, &self.controls, &self.terminal);
-        // Each S_j is summed by one task in a fixed order: the same bits on
-        // any number of threads.
-        self.total
-            .par_iter_mut()
-            .with_min_len(64)
-            .enumerate()
-            .for_each(|(j, total)| {
-                let mut c = terminal[j];
-                c += running[j * t..(j + 1) * t].iter().sum::<f64>();
-                let v = &controls[j * t * nu..(j + 1) * t * nu];
-                let mut ctrl = 0.0;
-                for (a_i, v_i) in a_star.chunks_exact(nu).zip(v.chunks_exact(nu)) {
-                    for d in 0..nu {
-                        ctrl += inv_var[d] * a_i[d] * v_i[d];
-                    }
-                }
-                *total = c + ctrl;
-            });
+        let each = |(j, s): (usize, &mut f64)| {
+            *s = total_cost(
+                terminal[j],
+                &running[j * t..(j + 1) * t],
+                a_star,
+                &controls[j * t * nu..(j + 1) * t * nu],
+                ctrl_w,
+            );
+        };
+        if parallel {
+            self.total
+                .par_iter_mut()
+                .with_min_len(64)
+                .enumerate()
+                .for_each(each);
+        } else {
+            self.total.iter_mut().enumerate().for_each(each);
+        }
+        Ok(())
+    }
+
+    /// w_j = exp(−(S_j − min S)/λ)/η from the totals S_j.
+    fn weigh(&mut self) -> Result<()> {
+        let lambda = self.p.lambda;
         if let Some(j) = self.total.iter().position(|s| !s.is_finite()) {
             return Err(MppiError::NonFiniteCost {
                 rollout: j,
@@ -441,30 +525,38 @@ impl Mppi {
     }
 
     /// a* ← clamp(a* + Σ w ε); emit a*_0; shift; append the tail.
-    fn update(&mut self) {
+    fn update(&mut self, parallel: bool) {
         let (t, nu) = (self.p.horizon, self.p.action_dim());
         let row = t * nu;
         // Σ_j w_j ε_j in blocks of a fixed number of rollouts, then the
-        // block sums in order: parallel, and the same bits on any number of
-        // threads (the blocks do not depend on the thread count).
-        const BLOCK: usize = 64;
+        // block sums in order: the same bits on any number of threads, or
+        // on none (the blocks do not depend on the thread count).
         let (weights, eps) = (&self.weights, &self.eps);
-        let partial: Vec<Vec<f64>> = weights
-            .par_chunks(BLOCK)
-            .zip(eps.par_chunks(BLOCK * row))
-            .map(|(w, e)| {
-                let mut acc = vec![0.0; row];
-                for (&w, e) in w.iter().zip(e.chunks_exact(row)) {
-                    if w == 0.0 {
-                        continue;
-                    }
-                    for (d, &x) in acc.iter_mut().zip(e) {
-                        *d += w * x;
-                    }
+        let block = |(w, e): (&[f64], &[f64])| {
+            let mut acc = vec![0.0; row];
+            for (&w, e) in w.iter().zip(e.chunks_exact(row)) {
+                if w == 0.0 {
+                    continue;
                 }
-                acc
-            })
-            .collect();
+                for (d, &x) in acc.iter_mut().zip(e) {
+                    *d += w * x;
+                }
+            }
+            acc
+        };
+        let partial: Vec<Vec<f64>> = if parallel {
+            weights
+                .par_chunks(UPDATE_BLOCK)
+                .zip(eps.par_chunks(UPDATE_BLOCK * row))
+                .map(block)
+                .collect()
+        } else {
+            weights
+                .chunks(UPDATE_BLOCK)
+                .zip(eps.chunks(UPDATE_BLOCK * row))
+                .map(block)
+                .collect()
+        };
         let mut delta = vec![0.0; row];
         for p in &partial {
             for (d, x) in delta.iter_mut().zip(p) {
@@ -488,4 +580,122 @@ impl Mppi {
             }
         }
     }
+}
+
+/// Cuts the per-rollout buffers into blocks of `rows` rollouts.
+#[allow(clippy::too_many_arguments)]
+fn split_blocks<'a>(
+    rows: usize,
+    sh: &Shared<'_>,
+    eps: &'a mut [f64],
+    controls: &'a mut [f64],
+    obs: &'a mut [f64],
+    running: &'a mut [f64],
+    terminal: &'a mut [f64],
+    last: &'a mut [f64],
+    total: &'a mut [f64],
+) -> Vec<Block<'a>> {
+    let (t, nu, no) = (sh.horizon, sh.nu, sh.no);
+    let (ru, ro) = (rows * t * nu, rows * t * no);
+    // `max(1)`: chunks of an empty buffer (no = 0) must not have size 0.
+    eps.chunks_mut(ru)
+        .zip(controls.chunks_mut(ru))
+        .zip(
+            obs.chunks_mut(ro.max(1))
+                .chain(std::iter::repeat_with(|| &mut [][..])),
+        )
+        .zip(running.chunks_mut(rows * t))
+        .zip(terminal.chunks_mut(rows))
+        .zip(
+            last.chunks_mut((rows * no).max(1))
+                .chain(std::iter::repeat_with(|| &mut [][..])),
+        )
+        .zip(total.chunks_mut(rows))
+        .enumerate()
+        .map(
+            |(b, ((((((eps, controls), obs), running), terminal), last), total))| Block {
+                first: b * rows,
+                eps,
+                controls,
+                obs,
+                running,
+                terminal,
+                last,
+                total,
+            },
+        )
+        .collect()
+}
+
+/// Draws ε for the block's rollouts, forms v = clamp(a* + σ ε) and keeps
+/// ε = v − a* (the clamped noise).
+fn sample_block(
+    sh: &Shared<'_>,
+    g: &mut rand_chacha::ChaCha8Rng,
+    eps: &mut [f64],
+    controls: &mut [f64],
+    first: usize,
+) {
+    let (nu, row) = (sh.nu, sh.horizon * sh.nu);
+    for (r, (e, v)) in eps
+        .chunks_mut(row)
+        .zip(controls.chunks_mut(row))
+        .enumerate()
+    {
+        Noise::row(g, first + r, e);
+        let rows = sh.a_star.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
+        for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
+            for d in 0..nu {
+                let u = (a_i[d] + sh.sigma[d] * e_i[d]).clamp(sh.lo[d], sh.hi[d]);
+                v_i[d] = u;
+                e_i[d] = u - a_i[d];
+            }
+        }
+    }
+}
+
+/// Running and terminal cost of one block, then its totals.
+fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>) -> Result<()> {
+    let (t, nu, no) = (sh.horizon, sh.nu, sh.no);
+    let n = b.total.len();
+    let batch = CostBatch {
+        obs: b.obs,
+        actions: b.controls,
+        rollouts: n,
+        horizon: t,
+        obs_dim: no,
+        action_dim: nu,
+    };
+    cost.running(&batch, b.running).map_err(MppiError::Cost)?;
+    for j in 0..n {
+        let k = (j * t + t - 1) * no;
+        b.last[j * no..(j + 1) * no].copy_from_slice(&b.obs[k..k + no]);
+    }
+    cost.terminal(&b.last[..n * no], no, b.terminal)
+        .map_err(MppiError::Cost)?;
+    for (j, s) in b.total.iter_mut().enumerate() {
+        *s = total_cost(
+            b.terminal[j],
+            &b.running[j * t..(j + 1) * t],
+            sh.a_star,
+            &b.controls[j * t * nu..(j + 1) * t * nu],
+            sh.ctrl_w,
+        );
+    }
+    Ok(())
+}
+
+/// S_j = φ_j + Σ_t c_jt + Σ_t Σ_d (λ/σ_d²) a*_td v_jtd, summed in one fixed order.
+#[inline]
+fn total_cost(terminal: f64, running: &[f64], a_star: &[f64], v: &[f64], ctrl_w: &[f64]) -> f64 {
+    let nu = ctrl_w.len();
+    let mut c = terminal;
+    c += running.iter().sum::<f64>();
+    let mut ctrl = 0.0;
+    for (a_i, v_i) in a_star.chunks_exact(nu).zip(v.chunks_exact(nu)) {
+        for d in 0..nu {
+            ctrl += ctrl_w[d] * a_i[d] * v_i[d];
+        }
+    }
+    c + ctrl
 }
