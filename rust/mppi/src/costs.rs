@@ -5,7 +5,7 @@
 
 use crate::cost::{Cost, CostBatch};
 use crate::error::BoxError;
-use crate::lane::{f64x4, Lane};
+use crate::lane::Lane;
 
 /// Running cost of one state for a named task.
 pub type StateCost = fn(&[f64], &[f64]) -> f64;
@@ -71,15 +71,14 @@ pub fn for_model(name: &str) -> Option<StateCost> {
     })
 }
 
-/// The Rust-native cost of a built-in model as a [`Cost`]: a [`TaskCost`],
-/// evaluated four rollouts per instruction.
+/// The Rust-native cost of a built-in model as a [`Cost`]: a [`TaskCost`].
 pub fn builtin(name: &str) -> Option<Box<dyn Cost + Send + Sync>> {
     TaskCost::for_model(name).map(|c| Box::new(c) as Box<dyn Cost + Send + Sync>)
 }
 
-/// The running cost of a built-in model's task, written once over [`Lane`]:
-/// the functions above are its `f64` form, and as a [`Cost`] it evaluates
-/// four rollouts (at the same step) per instruction, with the same bits.
+/// The running cost of a built-in model's task, written once over [`Lane`]
+/// (the functions above are its `f64` form), as a thread-safe [`Cost`] with
+/// the cost inlined into the batch loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TaskCost {
     /// [`pendulum`].
@@ -117,7 +116,8 @@ impl TaskCost {
 impl Cost for TaskCost {
     fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
         let need = self.obs_dim();
-        if b.obs_dim < need || b.obs.len() < b.rollouts * b.horizon * b.obs_dim {
+        let n = b.rollouts * b.horizon;
+        if b.obs_dim < need || b.obs.len() < n * b.obs_dim || out.len() < n {
             return Err(format!(
                 "the {self:?} cost reads {need} observation entries; the batch has {} × {} of length {}",
                 b.rollouts, b.horizon, b.obs_dim
@@ -126,10 +126,10 @@ impl Cost for TaskCost {
         }
         // One match per batch, so that the loop has the cost inlined.
         match self {
-            Self::Pendulum => lanes_batch(b, out, pendulum_l::<f64x4>, pendulum_l::<f64>),
-            Self::CartPole => lanes_batch(b, out, cartpole_l::<f64x4>, cartpole_l::<f64>),
-            Self::Acrobot => lanes_batch(b, out, acrobot_l::<f64x4>, acrobot_l::<f64>),
-            Self::UnicycleCircle => lanes_batch(b, out, unicycle_l::<f64x4>, unicycle_l::<f64>),
+            Self::Pendulum => scalar_batch(b, out, pendulum_l::<f64>),
+            Self::CartPole => scalar_batch(b, out, cartpole_l::<f64>),
+            Self::Acrobot => scalar_batch(b, out, acrobot_l::<f64>),
+            Self::UnicycleCircle => scalar_batch(b, out, unicycle_l::<f64>),
         }
         Ok(())
     }
@@ -138,11 +138,14 @@ impl Cost for TaskCost {
     }
 }
 
-/// Evaluates a per-state cost over the batch, four rollouts at a time (in
-/// parallel over blocks of rows for a large batch from outside the pool).
-fn lanes_batch<F4, F1>(b: &CostBatch<'_>, out: &mut [f64], f4: F4, f1: F1)
+/// Evaluates a per-state cost over the batch (in parallel over blocks of
+/// rows for a large batch from outside the pool).
+///
+/// One state at a time in `f64`: on the portable (SSE2) build of the lane
+/// type, the four-lane sine, which evaluates both polynomials and selects,
+/// measured slower here than the scalar one, which branches to one.
+fn scalar_batch<F1>(b: &CostBatch<'_>, out: &mut [f64], f1: F1)
 where
-    F4: Fn(&[f64x4]) -> f64x4 + Sync + Copy,
     F1: Fn(&[f64]) -> f64 + Sync + Copy,
 {
     use rayon::prelude::*;
@@ -150,76 +153,20 @@ where
     if t == 0 || b.rollouts == 0 {
         return;
     }
-    let row_o = t * no;
-    if b.rollouts * t < 4096 || rayon::current_thread_index().is_some() {
-        return lanes_rows(b.obs, out, t, no, f4, f1);
+    let n = b.rollouts * t;
+    let each = |obs: &[f64], out: &mut [f64]| {
+        for (o, s) in out.iter_mut().zip(obs.chunks_exact(no)) {
+            *o = f1(s);
+        }
+    };
+    if n < 4096 || rayon::current_thread_index().is_some() {
+        return each(&b.obs[..n * no], &mut out[..n]);
     }
     const ROWS: usize = 16;
-    out.par_chunks_mut(ROWS * t)
-        .zip(b.obs.par_chunks(ROWS * row_o))
-        .for_each(|(o, s)| lanes_rows(s, o, t, no, f4, f1));
-}
-
-fn lanes_rows<F4, F1>(obs: &[f64], out: &mut [f64], t: usize, no: usize, f4: F4, f1: F1)
-where
-    F4: Fn(&[f64x4]) -> f64x4,
-    F1: Fn(&[f64]) -> f64,
-{
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { lanes_rows_avx2(obs, out, t, no, f4, f1) };
-    }
-    lanes_rows_any(obs, out, t, no, f4, f1)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn lanes_rows_avx2<F4, F1>(obs: &[f64], out: &mut [f64], t: usize, no: usize, f4: F4, f1: F1)
-where
-    F4: Fn(&[f64x4]) -> f64x4,
-    F1: Fn(&[f64]) -> f64,
-{
-    lanes_rows_any(obs, out, t, no, f4, f1)
-}
-
-#[inline(always)]
-fn lanes_rows_any<F4, F1>(obs: &[f64], out: &mut [f64], t: usize, no: usize, f4: F4, f1: F1)
-where
-    F4: Fn(&[f64x4]) -> f64x4,
-    F1: Fn(&[f64]) -> f64,
-{
-    const MAX_X: usize = 8;
-    let rows = out.len() / t;
-    let row_o = t * no;
-    let mut j = 0;
-    if no <= MAX_X {
-        let mut s = [f64x4::ZERO; MAX_X];
-        while j + 4 <= rows {
-            for i in 0..t {
-                let k0 = j * row_o + i * no;
-                for (d, sd) in s.iter_mut().enumerate().take(no) {
-                    let k = k0 + d;
-                    *sd = f64x4::new([
-                        obs[k],
-                        obs[k + row_o],
-                        obs[k + 2 * row_o],
-                        obs[k + 3 * row_o],
-                    ]);
-                }
-                let c = f4(&s[..no]).to_array();
-                let o = j * t + i;
-                out[o] = c[0];
-                out[o + t] = c[1];
-                out[o + 2 * t] = c[2];
-                out[o + 3 * t] = c[3];
-            }
-            j += 4;
-        }
-    }
-    for k in j * t..rows * t {
-        out[k] = f1(&obs[k * no..(k + 1) * no]);
-    }
+    out[..n]
+        .par_chunks_mut(ROWS * t)
+        .zip(b.obs[..n * no].par_chunks(ROWS * t * no))
+        .for_each(|(o, s)| each(s, o));
 }
 
 /// A [`Cost`] from a per-state function c(s, a), evaluated in parallel over

@@ -405,7 +405,7 @@ impl Mppi {
         // Rows per block: a multiple of 8 (two groups of four lanes).
         let per_row = t * (2 * nu + no + 1) + no + 2;
         let rows = ((BLOCK_DOUBLES / per_row.max(1)) / 8 * 8).clamp(8, 256);
-        let rng = self.noise.at_step(self.step_count);
+        let (noise, step) = (&self.noise, self.step_count);
         {
             let sh = Shared {
                 a_star: &self.a_star,
@@ -429,8 +429,8 @@ impl Mppi {
                 &mut self.total,
             );
             let run = |b: Block<'_>| -> Result<()> {
-                let mut g = rng.clone();
-                sample_block(&sh, &mut g, &mut *b.eps, &mut *b.controls, b.first);
+                let mut g = noise.generator();
+                sample_block(&sh, &mut g, step, &mut *b.eps, &mut *b.controls, b.first);
                 if let Some(d) = local {
                     d.rollout_block(state, b.controls, t, b.obs);
                     if let Some(c) = fused_cost {
@@ -632,6 +632,7 @@ fn split_blocks<'a>(
 fn sample_block(
     sh: &Shared<'_>,
     g: &mut rand_chacha::ChaCha8Rng,
+    step: u64,
     eps: &mut [f64],
     controls: &mut [f64],
     first: usize,
@@ -642,7 +643,7 @@ fn sample_block(
         .zip(controls.chunks_mut(row))
         .enumerate()
     {
-        Noise::row(g, first + r, e);
+        Noise::row(g, step, first + r, e);
         let rows = sh.a_star.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
         for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
             for d in 0..nu {

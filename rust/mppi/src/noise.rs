@@ -3,19 +3,19 @@
 //! function of (seed, n, j, k) alone, so any split of the rollouts over
 //! threads draws the same numbers.
 //!
-//! Uniform words come from ChaCha8 blocks: the key from the episode seed,
-//! the stream number from the control step, the block counter from the
-//! rollout (each rollout owns a run of whole blocks). Four pairs of words
-//! become eight normals at once by the Box–Muller transform in `f64x4`
-//! lanes.
+//! The words come from ChaCha8 blocks: the key from the episode seed, the
+//! 64-bit stream number from (step, rollout), the block counter from zero;
+//! a ziggurat (rand_distr's `StandardNormal`) turns them into normals. Each
+//! (step, rollout) owning a whole stream, a row may take as many words as
+//! the ziggurat's rare rejections need without touching another row's.
+//!
+//! (A four-lane Box–Muller on these words was measured too: on the
+//! portable SSE2 build of the lane type, its log, square root and sine cost
+//! three times the scalar ziggurat per sample.)
 
-use crate::lane::f64x4;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use wide::i32x4;
-
-/// Words of one ChaCha block; each rollout starts on a block boundary.
-const BLOCK_WORDS: usize = 16;
+use rand_distr::{Distribution, StandardNormal};
 
 /// A seeded source of per-(step, rollout) Gaussian rows.
 #[derive(Debug, Clone)]
@@ -31,61 +31,24 @@ impl Noise {
         }
     }
 
-    /// A generator positioned at control step `step`, for [`Noise::row`].
-    pub(crate) fn at_step(&self, step: u64) -> ChaCha8Rng {
-        let mut g = self.key.clone();
-        g.set_stream(step);
-        g
+    /// A generator to draw rows with, one per thread or block.
+    pub(crate) fn generator(&self) -> ChaCha8Rng {
+        self.key.clone()
     }
 
-    /// Fills `out` with the standard normals of rollout `rollout` (`g` from
-    /// [`Noise::at_step`]). The row length fixes how many blocks a rollout
-    /// owns, so a row is the same whatever other rows are drawn.
-    pub(crate) fn row(g: &mut ChaCha8Rng, rollout: usize, out: &mut [f64]) {
-        let words = out.len().div_ceil(BLOCK_WORDS) * BLOCK_WORDS;
-        g.set_word_pos(rollout as u128 * words as u128);
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { row_avx2(g, out) };
+    /// Fills `out` with the standard normals of rollout `rollout` at control
+    /// step `step` (`g` from [`Noise::generator`]).
+    ///
+    /// Steps and rollouts below 2³² each have their own stream; beyond
+    /// that (more than four billion steps in one episode, or rollouts)
+    /// streams would repeat.
+    pub(crate) fn row(g: &mut ChaCha8Rng, step: u64, rollout: usize, out: &mut [f64]) {
+        g.set_stream((step << 32) | (rollout as u64 & 0xFFFF_FFFF));
+        g.set_word_pos(0);
+        for x in out {
+            *x = StandardNormal.sample(g);
         }
-        row_any(g, out)
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn row_avx2(g: &mut ChaCha8Rng, out: &mut [f64]) {
-    row_any(g, out)
-}
-
-#[inline(always)]
-fn row_any(g: &mut ChaCha8Rng, out: &mut [f64]) {
-    let mut w = [0u32; 8];
-    for chunk in out.chunks_mut(8) {
-        g.fill(&mut w[..]);
-        let z = box_muller(w);
-        chunk.copy_from_slice(&z[..chunk.len()]);
-    }
-}
-
-/// Eight standard normals from eight uniform words: words 0–3 give the
-/// radii, 4–7 the angles.
-#[inline(always)]
-fn box_muller(w: [u32; 8]) -> [f64; 8] {
-    const TWO_M32: f64 = 1.0 / 4_294_967_296.0;
-    // u32 → f64 through i32 lanes (one conversion instruction): w − 2³¹.
-    let lanes = |a: [u32; 4]| f64x4::from_i32x4(i32x4::new(a.map(|x| (x ^ 0x8000_0000) as i32)));
-    let a = lanes([w[0], w[1], w[2], w[3]]);
-    let b = lanes([w[4], w[5], w[6], w[7]]);
-    // u ∈ (0, 1), never 0, so ln u is finite (|z| ≤ 6.7).
-    let u = (a + 2_147_483_648.5) * TWO_M32;
-    let r = (u.ln() * -2.0).sqrt();
-    // θ ∈ [−π, π): the fast range of the lane sine.
-    let theta = (b * TWO_M32) * std::f64::consts::TAU;
-    let (s, c) = crate::trig::x4::sin_cos(theta);
-    let (zc, zs) = ((r * c).to_array(), (r * s).to_array());
-    [zc[0], zc[1], zc[2], zc[3], zs[0], zs[1], zs[2], zs[3]]
 }
 
 #[cfg(test)]
@@ -95,37 +58,36 @@ mod tests {
     #[test]
     fn rows_depend_on_seed_step_and_rollout_only() {
         let draw = |seed: u64, step: u64, j: usize, len: usize| {
-            let mut g = Noise::new(seed).at_step(step);
+            let mut g = Noise::new(seed).generator();
             let mut v = vec![0.0; len];
-            Noise::row(&mut g, j, &mut v);
+            Noise::row(&mut g, step, j, &mut v);
             v
         };
         let a = draw(9, 3, 5, 37);
         // Drawing other rows first does not move this one.
-        let mut g = Noise::new(9).at_step(3);
+        let mut g = Noise::new(9).generator();
         let mut junk = vec![0.0; 37];
-        for j in [7, 1, 4] {
-            Noise::row(&mut g, j, &mut junk);
+        for (n, j) in [(3, 7), (2, 5), (3, 4)] {
+            Noise::row(&mut g, n, j, &mut junk);
         }
         let mut b = vec![0.0; 37];
-        Noise::row(&mut g, 5, &mut b);
+        Noise::row(&mut g, 3, 5, &mut b);
         assert_eq!(a, b);
         assert_ne!(a, draw(9, 4, 5, 37));
         assert_ne!(a, draw(9, 3, 6, 37));
         assert_ne!(a, draw(10, 3, 5, 37));
-        // A longer row starts with other numbers only if it owns more blocks.
-        assert_eq!(a[..30], draw(9, 3, 5, 40)[..30]);
+        // A longer row starts with the same numbers.
+        assert_eq!(a[..], draw(9, 3, 5, 40)[..37]);
     }
 
     #[test]
     fn moments_are_standard_normal() {
-        let n = Noise::new(1);
-        let mut g = n.at_step(0);
+        let mut g = Noise::new(1).generator();
         let (rows, len) = (400, 250);
         let mut all = Vec::with_capacity(rows * len);
         let mut v = vec![0.0; len];
         for j in 0..rows {
-            Noise::row(&mut g, j, &mut v);
+            Noise::row(&mut g, j as u64 % 3, j, &mut v);
             all.extend_from_slice(&v);
         }
         let k = all.len() as f64;

@@ -307,3 +307,131 @@ fn empty_rollouts_are_empty_and_oversized_ones_are_refused() {
         .to_string();
     assert!(e.contains("rollout controls"), "{e}");
 }
+
+/// A cost that must stay on the controller's thread (as a Lua cost does):
+/// the controller hands it the whole batch in one call.
+struct OneThread<'a>(&'a (dyn Cost + Sync));
+
+impl Cost for OneThread<'_> {
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        self.0.running(b, out)
+    }
+    fn terminal(&self, last: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<(), BoxError> {
+        self.0.terminal(last, obs_dim, out)
+    }
+}
+
+/// A model that is not local (as a remote simulator is): one rollout call
+/// per step over the whole batch.
+struct WholeBatch<D>(D);
+
+impl<D: Dynamics> Dynamics for WholeBatch<D> {
+    fn state_dim(&self) -> usize {
+        self.0.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.0.action_dim()
+    }
+    fn dt(&self) -> f64 {
+        self.0.dt()
+    }
+    fn rollout(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        m: usize,
+        horizon: usize,
+        out: &mut [f64],
+    ) -> Result<(), BoxError> {
+        self.0.rollout(state, controls, m, horizon, out)
+    }
+}
+
+/// The fused path (model and cost per block) and the whole-batch paths
+/// (a non-local model, a one-thread cost) choose the same actions, bit for
+/// bit, on every built-in model with its task cost, in and out of a pool.
+#[test]
+fn fused_and_whole_batch_paths_agree() {
+    for name in BUILTIN_NAMES {
+        let model = Builtin::from_name(name).unwrap();
+        let nu = model.action_dim();
+        let (lo, hi) = model.action_bounds();
+        let task = costs::builtin(name).unwrap();
+        let x0: Vec<f64> = (0..model.state_dim())
+            .map(|d| 0.4 - 0.3 * d as f64)
+            .collect();
+        let run = |dynamics: &dyn Dynamics, cost: &(dyn Cost + Sync), threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let p = MppiParams::new(0.8, vec![0.9; nu], 40, 203)
+                    .with_bounds(lo.clone(), hi.clone());
+                let mut ctrl = Mppi::new(p.validate(nu).unwrap(), 17);
+                let mut s = x0.clone();
+                let mut next = vec![0.0; s.len()];
+                let mut bits = Vec::new();
+                for _ in 0..6 {
+                    let a = ctrl.step(&s, dynamics, cost).unwrap().to_vec();
+                    model.step(&s, &a, &mut next);
+                    s.clone_from(&next);
+                    bits.extend(a.iter().map(|x| x.to_bits()));
+                    bits.extend(ctrl.last_noise().iter().map(|x| x.to_bits()));
+                    bits.extend(ctrl.weights().iter().map(|x| x.to_bits()));
+                }
+                bits
+            })
+        };
+        let local = ModelDynamics(model);
+        let remote = WholeBatch(ModelDynamics(model));
+        let want = run(&local, task.as_ref(), 2);
+        for threads in [1, 2] {
+            assert!(
+                want == run(&local, task.as_ref(), threads),
+                "{name}: fused, {threads} threads"
+            );
+            assert!(
+                want == run(&local, &OneThread(task.as_ref()), threads),
+                "{name}: one-thread cost"
+            );
+            assert!(
+                want == run(&remote, task.as_ref(), threads),
+                "{name}: non-local model"
+            );
+            assert!(
+                want == run(&remote, &OneThread(task.as_ref()), threads),
+                "{name}: both"
+            );
+        }
+    }
+}
+
+/// The noise of rollout j is a function of (seed, step, j): the same rows on
+/// one and two threads, and the same first rows whatever the number of rollouts.
+#[test]
+fn noise_stream_depends_on_seed_step_and_rollout_only() {
+    let model = ModelDynamics(Builtin::from_name("pendulum").unwrap());
+    let cost = StateFnCost(costs::pendulum);
+    let noise = |m: usize, threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            // Unbounded, so ε is σ times the stream itself.
+            let p = MppiParams::new(1.0, vec![1.0], 50, m);
+            let mut ctrl = Mppi::new(p.validate(1).unwrap(), 5);
+            ctrl.step(&[1.0, 0.0], &model, &cost).unwrap();
+            ctrl.last_noise().to_vec()
+        })
+    };
+    let one = noise(1000, 1);
+    let two = noise(1000, 2);
+    assert_eq!(
+        one.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+        two.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+    );
+    let fewer = noise(37, 2);
+    assert_eq!(fewer[..], one[..37 * 50]);
+}
