@@ -183,15 +183,6 @@ impl MppiParams {
     }
 }
 
-/// SplitMix64 finaliser: spreads nearby episode seeds over the noise keys.
-#[inline]
-fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 /// Below this many predicted states a step runs on the calling thread:
 /// handing work to the pool costs more than it saves.
 const PARALLEL_STATES: usize = 4096;
@@ -262,7 +253,7 @@ impl Mppi {
             a_star: vec![0.0; p.horizon * nu],
             p,
             seed,
-            noise: Noise::new(mix(seed)),
+            noise: Noise::new(seed),
             step_count: 0,
             eps: Vec::new(),
             controls: Vec::new(),
@@ -297,7 +288,7 @@ impl Mppi {
     /// Starts a new episode: zero nominal sequence, new seed.
     pub fn reset(&mut self, seed: u64) {
         self.seed = seed;
-        self.noise = Noise::new(mix(seed));
+        self.noise = Noise::new(seed);
         self.step_count = 0;
         self.a_star.iter_mut().for_each(|a| *a = 0.0);
     }
@@ -429,8 +420,7 @@ impl Mppi {
                 &mut self.total,
             );
             let run = |b: Block<'_>| -> Result<()> {
-                let mut g = noise.generator();
-                sample_block(&sh, &mut g, step, &mut *b.eps, &mut *b.controls, b.first);
+                sample_block(&sh, noise, step, &mut *b.eps, &mut *b.controls, b.first);
                 if let Some(d) = local {
                     d.rollout_block(state, b.controls, t, b.obs);
                     if let Some(c) = fused_cost {
@@ -631,7 +621,7 @@ fn split_blocks<'a>(
 /// ε = v − a* (the clamped noise).
 fn sample_block(
     sh: &Shared<'_>,
-    g: &mut rand_chacha::ChaCha8Rng,
+    noise: &Noise,
     step: u64,
     eps: &mut [f64],
     controls: &mut [f64],
@@ -643,7 +633,7 @@ fn sample_block(
         .zip(controls.chunks_mut(row))
         .enumerate()
     {
-        Noise::row(g, step, first + r, e);
+        noise.row(step, first + r, e);
         let rows = sh.a_star.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
         for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
             for d in 0..nu {

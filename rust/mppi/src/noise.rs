@@ -3,50 +3,80 @@
 //! function of (seed, n, j, k) alone, so any split of the rollouts over
 //! threads draws the same numbers.
 //!
-//! The words come from ChaCha8 blocks: the key from the episode seed, the
-//! 64-bit stream number from (step, rollout), the block counter from zero;
-//! a ziggurat (rand_distr's `StandardNormal`) turns them into normals. Each
-//! (step, rollout) owning a whole stream, a row may take as many words as
-//! the ziggurat's rare rejections need without touching another row's.
+//! Each (seed, step, rollout) has a 64-bit row key, and word k of the row is
+//! the SplitMix64 output function applied to key + (k + 1)·γ (γ the golden
+//! ratio constant): a counter-based generator, the counter being the word's
+//! index, so a row can be drawn alone, in any order, on any thread. A
+//! ziggurat (rand_distr's `StandardNormal`, one word per sample but for its
+//! rare rejections) turns the words into normals.
 //!
-//! (A four-lane Box–Muller on these words was measured too: on the
-//! portable SSE2 build of the lane type, its log, square root and sine cost
-//! three times the scalar ziggurat per sample.)
+//! Measured here: ChaCha8 blocks through the same ziggurat spent more time
+//! making words than the rest of the MPPI step together, and a four-lane
+//! Box–Muller on the portable (SSE2) build of the lane type cost three
+//! times the ziggurat per sample.
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
+
+const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
+
+/// The SplitMix64 output function: a bijection of u64 with good avalanche.
+#[inline(always)]
+pub(crate) fn mix(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
 
 /// A seeded source of per-(step, rollout) Gaussian rows.
 #[derive(Debug, Clone)]
 pub(crate) struct Noise {
-    key: ChaCha8Rng,
+    key: u64,
+}
+
+/// The words of one row: a counter and its key.
+struct Row {
+    key: u64,
+    k: u64,
+}
+
+impl RngCore for Row {
+    #[inline(always)]
+    fn next_u64(&mut self) -> u64 {
+        self.k = self.k.wrapping_add(1);
+        mix(self.key.wrapping_add(self.k.wrapping_mul(GAMMA)))
+    }
+    #[inline(always)]
+    fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+    fn fill_bytes(&mut self, dst: &mut [u8]) {
+        for c in dst.chunks_mut(8) {
+            let w = self.next_u64().to_le_bytes();
+            c.copy_from_slice(&w[..c.len()]);
+        }
+    }
 }
 
 impl Noise {
     /// The stream of an episode seed.
     pub(crate) fn new(seed: u64) -> Self {
         Self {
-            key: ChaCha8Rng::seed_from_u64(seed),
+            key: mix(seed.wrapping_add(GAMMA)),
         }
     }
 
-    /// A generator to draw rows with, one per thread or block.
-    pub(crate) fn generator(&self) -> ChaCha8Rng {
-        self.key.clone()
-    }
-
     /// Fills `out` with the standard normals of rollout `rollout` at control
-    /// step `step` (`g` from [`Noise::generator`]).
-    ///
-    /// Steps and rollouts below 2³² each have their own stream; beyond
-    /// that (more than four billion steps in one episode, or rollouts)
-    /// streams would repeat.
-    pub(crate) fn row(g: &mut ChaCha8Rng, step: u64, rollout: usize, out: &mut [f64]) {
-        g.set_stream((step << 32) | (rollout as u64 & 0xFFFF_FFFF));
-        g.set_word_pos(0);
+    /// step `step`.
+    pub(crate) fn row(&self, step: u64, rollout: usize, out: &mut [f64]) {
+        // Row keys: the episode key, mixed with the step, mixed with the
+        // rollout; distinct rows land 2⁶⁴-far apart on average, so their
+        // counters never meet in practice.
+        let key =
+            mix(mix(self.key ^ step.wrapping_mul(GAMMA)) ^ (rollout as u64).wrapping_add(GAMMA));
+        let mut g = Row { key, k: 0 };
         for x in out {
-            *x = StandardNormal.sample(g);
+            *x = StandardNormal.sample(&mut g);
         }
     }
 }
@@ -58,20 +88,19 @@ mod tests {
     #[test]
     fn rows_depend_on_seed_step_and_rollout_only() {
         let draw = |seed: u64, step: u64, j: usize, len: usize| {
-            let mut g = Noise::new(seed).generator();
             let mut v = vec![0.0; len];
-            Noise::row(&mut g, step, j, &mut v);
+            Noise::new(seed).row(step, j, &mut v);
             v
         };
         let a = draw(9, 3, 5, 37);
         // Drawing other rows first does not move this one.
-        let mut g = Noise::new(9).generator();
+        let g = Noise::new(9);
         let mut junk = vec![0.0; 37];
         for (n, j) in [(3, 7), (2, 5), (3, 4)] {
-            Noise::row(&mut g, n, j, &mut junk);
+            g.row(n, j, &mut junk);
         }
         let mut b = vec![0.0; 37];
-        Noise::row(&mut g, 3, 5, &mut b);
+        g.row(3, 5, &mut b);
         assert_eq!(a, b);
         assert_ne!(a, draw(9, 4, 5, 37));
         assert_ne!(a, draw(9, 3, 6, 37));
@@ -82,12 +111,12 @@ mod tests {
 
     #[test]
     fn moments_are_standard_normal() {
-        let mut g = Noise::new(1).generator();
+        let g = Noise::new(1);
         let (rows, len) = (400, 250);
         let mut all = Vec::with_capacity(rows * len);
         let mut v = vec![0.0; len];
         for j in 0..rows {
-            Noise::row(&mut g, j as u64 % 3, j, &mut v);
+            g.row(j as u64 % 3, j, &mut v);
             all.extend_from_slice(&v);
         }
         let k = all.len() as f64;
