@@ -15,7 +15,22 @@
 //!
 //! The crate is pure numerics: [`Dynamics`] and [`Cost`] are the seams
 //! through which Lua costs and remote simulators come in. The built-in
-//! models in [`models`] are the single definition of each model.
+//! models in [`models`] are the single definition of each model, written
+//! over a [`Lane`] type: `f64` for the plant, the FMU and `hetbo sim`, and
+//! `f64x4` for rollouts, four per instruction, with the same bits.
+//!
+//! How a step is computed:
+//!
+//! * ε comes from a counter-based stream: each (episode seed, step,
+//!   rollout) row has its own key and word k of it is a hash of k, so the
+//!   noise, and with it every action, is the same for any thread count.
+//! * With a local model ([`Dynamics::block_rollout`]) and a thread-safe cost
+//!   ([`Cost::as_sync`]), sampling, rollout, the cost of eq. 1 and the total
+//!   S_j of eq. 2 run fused, block by block of rollouts, each block on one
+//!   thread while its data is in cache; a Lua cost or a remote simulator
+//!   gets the whole batch in one call instead.
+//! * The weights of eq. 2 and the update Σ w ε are reductions in a fixed
+//!   order (per rollout, then over fixed blocks of rollouts).
 
 #![warn(missing_docs)]
 
