@@ -15,8 +15,11 @@ const MAX_X: usize = 8;
 const MAX_U: usize = 4;
 
 /// Rolls out `out.len() / (horizon × state_dim)` rows, as
-/// [`crate::Model::rollout_rows`]. Uses AVX2 where the CPU has it (decided at
-/// run time; the results are the same bits either way).
+/// [`crate::Model::rollout_rows`]. Compiled for AVX2 where the CPU has it
+/// (decided at run time; the same bits either way). wide picks its
+/// instructions when it is compiled, so on the default x86-64 target an
+/// `f64x4` operation is two SSE2 operations even here; a build for
+/// `x86-64-v3` or newer makes it one AVX operation.
 pub(crate) fn rows<M: LaneModel>(
     m: &M,
     state: &[f64],
