@@ -134,7 +134,14 @@ struct Setup {
     out: PathBuf,
 }
 
+/// [`setup_with`] with a one-second state timeout: a loaded machine must
+/// not trip it between two lockstep commands.
 fn setup(port: u16, iterations: usize, steps: usize) -> Setup {
+    setup_with(port, iterations, steps, "state_timeout = 1.0\n")
+}
+
+/// A run directory whose pubsub.toml's `[robot]` table has `robot_extra`.
+fn setup_with(port: u16, iterations: usize, steps: usize, robot_extra: &str) -> Setup {
     let dir = tempfile::tempdir().expect("temp dir");
     let scripts = dir.path().join("scripts");
     std::fs::create_dir_all(scripts.join("tasks")).expect("mkdir");
@@ -166,7 +173,8 @@ fn setup(port: u16, iterations: usize, steps: usize) -> Setup {
     let conf = base
         .replace(listen, "listen = []")
         .replace(connect, &format!("connect = [\"tcp/127.0.0.1:{port}\"]"))
-        + "\n[robot]\nclock = \"lockstep\"\nstart = \"query\"\nstart_timeout = 10.0\n";
+        + "\n[robot]\nclock = \"lockstep\"\nstart = \"query\"\nstart_timeout = 10.0\n"
+        + robot_extra;
     let pubsub = dir.path().join("pubsub.toml");
     std::fs::write(&pubsub, conf).expect("write pubsub.toml");
     let out = dir.path().join("run");
@@ -303,7 +311,7 @@ fn killed_robot_stops_the_run_with_a_clear_error_and_resume_finishes_it() {
         !ok,
         "hetbo run succeeded without its robot; stdout: {stdout}"
     );
-    // state_timeout is the experiment's robot{ timeout = 1 } (default).
+    // state_timeout is pubsub.toml's [robot] state_timeout = 1.0.
     assert!(
         took < Duration::from_secs(20),
         "hetbo took {took:?} to notice"
@@ -379,4 +387,99 @@ fn robot_run_with_a_lua_noise_feature_map() {
     assert!(eps.iter().all(|e| e["method"] == "bo_hetero"));
     sim.wait_for(Duration::from_millis(500), |_| false);
     assert_eq!(sim.count("reset"), 7);
+}
+
+fn cmd_of(v: &Value) -> Option<(f64, f64, f64)> {
+    (v["event"] == "cmd").then(|| {
+        (
+            v["t"].as_f64().unwrap_or(f64::NAN),
+            v["v"].as_f64().unwrap_or(f64::NAN),
+            v["w"].as_f64().unwrap_or(f64::NAN),
+        )
+    })
+}
+
+/// pubsub.toml's `[robot] state_timeout` is the state timeout (the
+/// experiment gives none). Robot time on the lockstep clock: odometry stops
+/// at t_stop; the first command the robot receives at or after t_stop is
+/// the zero command, within state_timeout of robot time, before the robot's
+/// own watchdog (0.5 robot s) would have stopped it, and no non-zero
+/// command follows.
+#[test]
+fn pubsub_state_timeout_stops_the_robot_first_in_robot_time() {
+    let state_timeout = 0.1;
+    let port = free_port();
+    let mut sim = Sim::start(port, &["--stop-odom-after", "1.0", "--cmd-timeout", "0.5"]);
+    let s = setup_with(port, 1, 200, &format!("state_timeout = {state_timeout}\n"));
+    let child = hetbo_run(&s, &["--method", "bo_homo"]);
+    let (ok, stdout, stderr) = wait_output(child, Duration::from_secs(120));
+    assert!(
+        !ok,
+        "hetbo run succeeded without odometry; stdout: {stdout}"
+    );
+    assert!(stderr.contains("no odometry"), "{stderr}");
+    assert!(
+        stderr.contains(&format!("state_timeout {state_timeout:.3} s")),
+        "{stderr}"
+    );
+    sim.wait_for(Duration::from_millis(500), |_| false);
+    let stop = sim
+        .log
+        .iter()
+        .position(|v| v["event"] == "odom_stopped")
+        .unwrap_or_else(|| panic!("robot_sim never stopped odometry: {:?}", sim.log));
+    let t_stop = sim.log[stop]["t"].as_f64().expect("odom_stopped t");
+    let after = &sim.log[stop + 1..];
+    let first_zero = after
+        .iter()
+        .position(|v| matches!(cmd_of(v), Some((_, a, b)) if a == 0.0 && b == 0.0))
+        .unwrap_or_else(|| panic!("no zero command after odometry stopped: {after:?}"));
+    let nonzero_before: Vec<_> = after[..first_zero]
+        .iter()
+        .filter_map(cmd_of)
+        .filter(|c| c.0 >= t_stop)
+        .collect();
+    assert!(
+        nonzero_before.is_empty(),
+        "non-zero commands at or after t_stop = {t_stop} before the zero: {nonzero_before:?}"
+    );
+    let (t_zero, _, _) = cmd_of(&after[first_zero]).expect("a command");
+    assert!(
+        t_zero <= t_stop + state_timeout,
+        "zero command at robot time {t_zero}, odometry stopped at {t_stop}: {after:?}"
+    );
+    assert!(
+        !after[..first_zero].iter().any(|v| v["event"] == "watchdog"),
+        "the robot's own watchdog stopped it before hetbo did: {after:?}"
+    );
+    let later: Vec<_> = after[first_zero + 1..]
+        .iter()
+        .filter_map(cmd_of)
+        .filter(|c| c.1 != 0.0 || c.2 != 0.0)
+        .collect();
+    assert!(
+        later.is_empty(),
+        "non-zero commands after the zero: {later:?}"
+    );
+}
+
+/// The experiment's robot{ timeout } and pubsub.toml's state_timeout both
+/// given and different: an error naming both, before any robot is driven.
+#[test]
+fn conflicting_state_timeouts_are_an_error() {
+    let port = free_port();
+    let s = setup_with(port, 1, 10, "state_timeout = 0.1\n");
+    let src = std::fs::read_to_string(&s.experiment).expect("experiment");
+    let edited = src.replace("period = 0.02 }", "period = 0.02, timeout = 1 }");
+    assert_ne!(edited, src, "robot_circle.lua's plant line changed shape");
+    std::fs::write(&s.experiment, edited).expect("write experiment");
+    let child = hetbo_run(&s, &[]);
+    let (ok, stdout, stderr) = wait_output(child, Duration::from_secs(60));
+    assert!(
+        !ok,
+        "a conflicting state timeout was accepted; stdout: {stdout}"
+    );
+    for needle in ["state_timeout = 0.1", "robot{ timeout = 1 }", "one source"] {
+        assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
+    }
 }

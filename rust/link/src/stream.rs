@@ -189,9 +189,10 @@ pub struct RobotConfig {
     /// Odometry topic.
     #[serde(default = "d_odom")]
     pub odom_topic: String,
-    /// Control period in robot seconds.
-    #[serde(default = "d_period")]
-    pub period: f64,
+    /// Control period in robot seconds, when this file gives it (else the
+    /// experiment's `robot{ period }`, else [`DEFAULT_PERIOD_S`]).
+    #[serde(default)]
+    pub period: Option<f64>,
     /// `wall` or `lockstep`.
     #[serde(default = "d_clock")]
     pub clock: ClockMode,
@@ -199,9 +200,11 @@ pub struct RobotConfig {
     #[serde(default = "d_one")]
     pub time_scale: f64,
     /// Wall seconds without odometry (or without a controller step) before
-    /// the robot is stopped and the episode aborted.
-    #[serde(default = "d_timeout")]
-    pub state_timeout: f64,
+    /// the robot is stopped and the episode aborted, when this file gives
+    /// it (else the experiment's `robot{ timeout }`, else
+    /// [`DEFAULT_STATE_TIMEOUT_S`]).
+    #[serde(default)]
+    pub state_timeout: Option<f64>,
     /// `query` or `wait`.
     #[serde(default = "d_start")]
     pub start: StartMode,
@@ -237,17 +240,11 @@ fn d_cmd() -> String {
 fn d_odom() -> String {
     "odom".into()
 }
-fn d_period() -> f64 {
-    0.05
-}
 fn d_clock() -> ClockMode {
     ClockMode::Wall
 }
 fn d_one() -> f64 {
     1.0
-}
-fn d_timeout() -> f64 {
-    0.5
 }
 fn d_start() -> StartMode {
     StartMode::Query
@@ -275,11 +272,24 @@ impl Default for RobotConfig {
     }
 }
 
+/// The control period when neither `pubsub.toml` nor the experiment gives
+/// one: 50 Hz.
+pub const DEFAULT_PERIOD_S: f64 = 0.02;
+
+/// The state timeout when neither `pubsub.toml` nor the experiment gives
+/// one: five periods of a 50 Hz robot. A robot drives on its last command
+/// for at most this long after its odometry stops.
+pub const DEFAULT_STATE_TIMEOUT_S: f64 = 0.1;
+
 /// A checked robot configuration with the key expressions resolved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotSpec {
     /// Raw settings.
     pub config: RobotConfig,
+    /// The control period in robot seconds (`period`, or its default).
+    pub period: f64,
+    /// The state timeout in wall seconds (`state_timeout`, or its default).
+    pub state_timeout: f64,
     /// Key style.
     pub style: KeyStyle,
     /// Where actions are published.
@@ -305,13 +315,42 @@ impl RobotConfig {
         }
     }
 
+    /// Takes the experiment's `robot{ period, timeout }`: each setting has
+    /// one source. A value only one side gives is taken; both giving
+    /// different values is an error naming both (a safety setting is never
+    /// silently replaced).
+    pub fn with_experiment(mut self, period: Option<f64>, timeout: Option<f64>) -> Result<Self> {
+        for (field, script, mine) in [
+            ("period", period, &mut self.period),
+            ("timeout", timeout, &mut self.state_timeout),
+        ] {
+            let key = if field == "timeout" {
+                "state_timeout"
+            } else {
+                "period"
+            };
+            match (script, *mine) {
+                (Some(a), Some(b)) if a != b => {
+                    return Err(StreamError::Config(format!(
+                        "{key} = {b} conflicts with the experiment's robot{{ {field} = {a} }}: the {key} has one source; remove one of them"
+                    )))
+                }
+                (Some(a), _) => *mine = Some(a),
+                (None, _) => {}
+            }
+        }
+        Ok(self)
+    }
+
     /// Checks every field and resolves the key expressions.
     pub fn validate(&self) -> Result<RobotSpec> {
         let bad = |f: &str, why: String| Err(StreamError::Config(format!("{f}: {why}")));
+        let period = self.period.unwrap_or(DEFAULT_PERIOD_S);
+        let state_timeout = self.state_timeout.unwrap_or(DEFAULT_STATE_TIMEOUT_S);
         for (name, v) in [
-            ("period", self.period),
+            ("period", period),
             ("time_scale", self.time_scale),
-            ("state_timeout", self.state_timeout),
+            ("state_timeout", state_timeout),
             ("start_timeout", self.start_timeout),
             ("rest_speed", self.rest_speed),
             ("max_v", self.max_v),
@@ -374,6 +413,8 @@ impl RobotConfig {
         }
         Ok(RobotSpec {
             config: self.clone(),
+            period,
+            state_timeout,
             style,
             cmd_key,
             odom_key,
@@ -577,7 +618,7 @@ impl StreamPlant {
             stop: AtomicBool::new(false),
         });
         let (dog, snd) = (watchdog.clone(), sender.clone());
-        let timeout = Duration::from_secs_f64(spec.config.state_timeout);
+        let timeout = Duration::from_secs_f64(spec.state_timeout);
         let dog_thread = std::thread::Builder::new()
             .name("hetbo-robot-watchdog".into())
             .spawn(move || {
@@ -678,6 +719,11 @@ impl StreamPlant {
         Ok(obs)
     }
 
+    /// The reset query, sent again until a reply comes or `timeout` is
+    /// spent. A query sent before the session's link to the robot is up
+    /// finds no queryable and ends at once with no reply, whichever side
+    /// listens; so "no reply" is retried within the timeout. A reply — an
+    /// Odometry, or an error the robot sends — ends the wait.
     fn reset_by_query(&mut self, timeout: Duration) -> Result<Vec<f64>> {
         let key = self.spec.reset_key.clone();
         let fail = |detail: String| StreamError::NoReset {
@@ -685,26 +731,42 @@ impl StreamPlant {
             timeout: timeout.as_secs_f64(),
             detail,
         };
-        let replies = self
-            .session
-            .get(&key)
-            .timeout(timeout)
-            .wait()
-            .map_err(|e| fail(format!("query failed: {e}")))?;
-        // The channel closes at the query's timeout; the margin is a backstop.
-        match replies.recv_timeout(timeout + Duration::from_millis(200)) {
-            Ok(Some(reply)) => match reply.result() {
-                Ok(sample) => {
-                    let o = ros2::decode_odometry(&sample.payload().to_bytes())
-                        .map_err(|e| fail(format!("reply is not an Odometry: {e}")))?;
-                    Ok(o.planar_state().to_vec())
-                }
-                Err(e) => Err(fail(format!(
-                    "error reply: {:?}",
-                    e.payload().try_to_string()
-                ))),
-            },
-            Ok(None) | Err(_) => Err(fail("no reply".into())),
+        let start = Instant::now();
+        let mut attempts = 0u32;
+        loop {
+            let left = timeout.saturating_sub(start.elapsed());
+            if left.is_zero() {
+                return Err(fail(format!(
+                    "no reply to {attempts} attempt(s) — no queryable on the key, or the link to the robot never came up"
+                )));
+            }
+            attempts += 1;
+            let replies = self
+                .session
+                .get(&key)
+                .timeout(left)
+                .wait()
+                .map_err(|e| fail(format!("query failed: {e}")))?;
+            // The channel closes at the query's timeout, or at once when no
+            // queryable matched; the margin is a backstop.
+            if let Ok(Some(reply)) = replies.recv_timeout(left + Duration::from_millis(200)) {
+                return match reply.result() {
+                    Ok(sample) => {
+                        let o = ros2::decode_odometry(&sample.payload().to_bytes())
+                            .map_err(|e| fail(format!("reply is not an Odometry: {e}")))?;
+                        Ok(o.planar_state().to_vec())
+                    }
+                    // Zenoh's own reply at the query's timeout: no answer.
+                    Err(e) if e.payload().to_bytes().as_ref() == b"Timeout" => continue,
+                    Err(e) => Err(fail(format!(
+                        "error reply: {:?}",
+                        e.payload().try_to_string()
+                    ))),
+                };
+            }
+            std::thread::sleep(
+                Duration::from_millis(20).min(timeout.saturating_sub(start.elapsed())),
+            );
         }
     }
 
@@ -760,7 +822,7 @@ impl StreamPlant {
         };
         if self.watchdog.fired.load(Ordering::Acquire) {
             let e = StreamError::Stalled {
-                timeout: self.spec.config.state_timeout,
+                timeout: self.spec.state_timeout,
             };
             return Err(self.abort(e));
         }
@@ -793,11 +855,11 @@ impl StreamPlant {
             return Err(self.abort(e));
         }
         self.stats.steps += 1;
-        let timeout = Duration::from_secs_f64(cfg.state_timeout);
+        let timeout = Duration::from_secs_f64(self.spec.state_timeout);
         let obs = match cfg.clock {
             ClockMode::Lockstep => self.wait_newer(before, timeout),
             ClockMode::Wall => {
-                let period = Duration::from_secs_f64(cfg.period / cfg.time_scale);
+                let period = Duration::from_secs_f64(self.spec.period / cfg.time_scale);
                 let now = Instant::now();
                 let this_tick = t0 + period.mul_f64(self.tick as f64);
                 // Lateness of this action against its own tick.
@@ -949,6 +1011,43 @@ mod tests {
         assert_eq!(spec.cmd_key, "robot/cmd_vel");
         assert_eq!(spec.odom_key, "robot/odom");
         assert_eq!(spec.reset_key, "robot/hetbo/reset");
+    }
+
+    #[test]
+    fn period_and_state_timeout_have_one_source() {
+        let d = RobotConfig::default().validate().expect("valid");
+        assert_eq!((d.period, d.state_timeout), (0.02, 0.1));
+        let file = RobotConfig::from_pubsub_toml("[robot]\nstate_timeout = 0.2\n").expect("parses");
+        // The file alone, the experiment alone, both agreeing.
+        let s = file
+            .clone()
+            .with_experiment(None, None)
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!(s.state_timeout, 0.2);
+        let s = RobotConfig::default()
+            .with_experiment(Some(0.05), Some(0.3))
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!((s.period, s.state_timeout), (0.05, 0.3));
+        let s = file
+            .clone()
+            .with_experiment(None, Some(0.2))
+            .unwrap()
+            .validate()
+            .unwrap();
+        assert_eq!(s.state_timeout, 0.2);
+        // Both, different: an error naming both.
+        let e = file.with_experiment(None, Some(1.0)).expect_err("conflict");
+        let m = e.to_string();
+        assert!(
+            m.contains("state_timeout = 0.2") && m.contains("robot{ timeout = 1 }"),
+            "{m}"
+        );
+        let p = RobotConfig::from_pubsub_toml("[robot]\nperiod = 0.05\n").unwrap();
+        assert!(p.with_experiment(Some(0.02), None).is_err());
     }
 
     #[test]

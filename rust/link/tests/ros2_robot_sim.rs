@@ -31,8 +31,8 @@ fn drive(keys: &str) {
     let cfg = RobotConfig {
         keys: keys.into(),
         clock: ClockMode::Lockstep,
-        period: 0.05,
-        state_timeout: 5.0,
+        period: Some(0.05),
+        state_timeout: Some(5.0),
         start: StartMode::Query,
         ..RobotConfig::default()
     };

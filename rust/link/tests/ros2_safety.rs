@@ -21,8 +21,8 @@ fn wall_plant(session: &zenoh::Session, rate: f64, state_timeout: f64) -> Stream
     let cfg = RobotConfig {
         clock: ClockMode::Wall,
         time_scale: rate,
-        period: 0.05,
-        state_timeout,
+        period: Some(0.05),
+        state_timeout: Some(state_timeout),
         start: StartMode::Query,
         ..RobotConfig::default()
     };
@@ -83,7 +83,7 @@ fn controller_error_stops_the_robot() {
     let session = session_to(&sim.endpoint(), &[]);
     let cfg = RobotConfig {
         clock: ClockMode::Lockstep,
-        state_timeout: 5.0,
+        state_timeout: Some(5.0),
         ..RobotConfig::default()
     };
     let mut plant = StreamPlant::open(&session, cfg.validate().expect("valid")).expect("open");

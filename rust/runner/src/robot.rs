@@ -38,9 +38,10 @@ impl RobotTarget {
 }
 
 /// Resolves the robot and opens the runtime's session with the robot's
-/// access control (`[robot.auth]`). The experiment's `robot{ period,
-/// timeout }` are the control period and the state timeout; everything else
-/// comes from `[robot]` (defaults when the table is absent).
+/// access control (`[robot.auth]`). The control period and the state
+/// timeout come from the experiment's `robot{ period, timeout }` or from
+/// `[robot]` (one of them, or both agreeing; else their defaults);
+/// everything else comes from `[robot]` (defaults when the table is absent).
 pub fn open(
     spec: &ExperimentSpec,
     cfg: LinkConfig,
@@ -74,9 +75,15 @@ pub fn open(
             .with_endpoints(Role::Runtime, &listen, endpoints)
             .map_err(|e| format!("{what}: endpoints: {e}"))?;
     }
-    let mut rc = cfg.robot.clone().unwrap_or_default();
-    rc.period = *period_s;
-    rc.state_timeout = *timeout_s;
+    // period and state_timeout have one source each: the experiment's
+    // robot{ period, timeout } or pubsub.toml's [robot]; both is an error
+    // unless they agree.
+    let rc = cfg
+        .robot
+        .clone()
+        .unwrap_or_default()
+        .with_experiment(*period_s, *timeout_s)
+        .map_err(|e| format!("{what} with pubsub.toml [robot]: {e}"))?;
     let rspec = rc
         .validate()
         .map_err(|e| format!("{what} with pubsub.toml [robot]: {e}"))?;
@@ -149,7 +156,7 @@ impl RobotWorker {
                 spec.task.name, spec.task.origin, spec.task.obs_dim, spec.task.action_dim
             ));
         }
-        let dynamics = rollout_model(spec, target.spec.config.period)?;
+        let dynamics = rollout_model(spec, target.spec.period)?;
         let plant = StreamPlant::open(session, target.spec.clone())
             .map_err(|e| format!("robot `{}`: {e}", target.name))?;
         // Let the odometry subscription and the command publisher reach the

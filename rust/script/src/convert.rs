@@ -974,13 +974,13 @@ impl<'h> Reader<'h> {
             _ => {
                 let name = o.string("name")?;
                 let period_s = match o.opt_f64("period")? {
-                    Some(x) => o.check_pos("period", x)?,
-                    None => 0.02,
+                    Some(x) => Some(o.check_pos("period", x)?),
+                    None => None,
                 };
                 let endpoints = o.endpoints()?;
                 let timeout_s = match o.opt_f64("timeout")? {
-                    Some(x) => o.check_pos("timeout", x)?,
-                    None => 1.0,
+                    Some(x) => Some(o.check_pos("timeout", x)?),
+                    None => None,
                 };
                 let options = o.string_map("options")?;
                 o.finish(&["name", "period", "endpoints", "timeout", "options"])?;

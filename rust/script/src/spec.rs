@@ -232,17 +232,20 @@ pub enum PlantSpec {
         /// (string → number/string/bool), e.g. `{ env = "HalfCheetah-v5" }`.
         options: BTreeMap<String, OptionValue>,
     },
-    /// `robot{ name = "wombot", period = 0.02, endpoints = {…}, timeout = 1 }`:
+    /// `robot{ name = "wombot", period = 0.02, endpoints = {…}, timeout = 0.1 }`:
     /// a streaming plant (pub/sub of state and action).
     Robot {
         /// Robot name in the key expressions.
         name: String,
-        /// Control period in seconds, > 0 (default 0.02).
-        period_s: f64,
+        /// Control period in seconds, > 0, when the script gives it. The
+        /// period has one source: this or `pubsub.toml`'s `[robot] period`
+        /// (both given and different is an error), else its default.
+        period_s: Option<f64>,
         /// Zenoh endpoints; empty = the runner's default.
         endpoints: Vec<String>,
-        /// How long to wait for a state message before failing, seconds (default 1).
-        timeout_s: f64,
+        /// The state timeout in seconds, > 0, when the script gives it: one
+        /// source with `pubsub.toml`'s `[robot] state_timeout`, as `period_s`.
+        timeout_s: Option<f64>,
         /// Free-form options.
         options: BTreeMap<String, OptionValue>,
     },

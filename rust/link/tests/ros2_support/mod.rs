@@ -79,6 +79,40 @@ impl Sim {
         sim
     }
 
+    /// Starts robot_sim.py connecting to `connect` (and listening on a free
+    /// port) with `args`, without waiting for it: the caller's session may
+    /// not see it yet.
+    pub fn spawn_connecting(connect: &str, args: &[&str]) -> Sim {
+        let port = free_port();
+        let ep = format!("tcp/127.0.0.1:{port}");
+        let script = repo().join("scripts/sim/robot_sim.py");
+        let mut child = Command::new(python())
+            .arg(script)
+            .args(["--listen", &ep, "--connect", connect, "--max-wall", "120"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("spawn robot_sim.py");
+        let out = child.stdout.take().expect("stdout");
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(out).lines().map_while(|l| l.ok()) {
+                if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                    if tx.send((Instant::now(), v)).is_err() {
+                        break;
+                    }
+                }
+            }
+        });
+        Sim {
+            child,
+            events: rx,
+            log: Vec::new(),
+            port,
+        }
+    }
+
     pub fn endpoint(&self) -> String {
         format!("tcp/127.0.0.1:{}", self.port)
     }
@@ -137,6 +171,18 @@ pub fn session_to(endpoint: &str, extra: &[(&str, String)]) -> zenoh::Session {
     for (k, v) in extra {
         c.insert_json5(k, v).expect("extra config");
     }
+    zenoh::open(c).wait().expect("open zenoh session")
+}
+
+/// A peer session listening on `endpoint` and connecting to nobody.
+pub fn session_listening(endpoint: &str) -> zenoh::Session {
+    let mut c = zenoh::Config::default();
+    c.insert_json5("mode", "\"peer\"").expect("mode");
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    c.insert_json5("listen/endpoints", &format!("[\"{endpoint}\"]"))
+        .expect("listen");
+    c.insert_json5("connect/endpoints", "[]").expect("connect");
     zenoh::open(c).wait().expect("open zenoh session")
 }
 
