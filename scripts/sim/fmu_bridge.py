@@ -30,6 +30,9 @@ pubsub.toml is parsed strictly by rust/link, so this lives in its own file):
     reward = "r"                       # optional output carried as the step reward
     action_lo = [-2.0]                 # optional, else the inputs' min
     action_hi = [2.0]
+    state = "handle"                   # or "serialized" (see State and rollouts)
+    state_capacity = 4096              # serialized: bytes of room for the FMU state
+    state_history = 256                # handle: FMU states kept for rollouts
     [fmu.init]                         # start values set before initialization:
     theta_init = [3.141592653589793, 3.141592653589793]   # [nominal, uniform spread]
 
@@ -64,18 +67,36 @@ scripts/build_fmu.sh): ``models/fmu/<model>.fmu`` (2.0) and
 ``models/fmu/<model>_fmi3.fmu`` (3.0), with the same variables and value
 references; tests/python/test_fmu.py checks that both give the same numbers.
 
-State and rollouts. The "full state" of the protocol is the FMU's own
-serialized FMU state (fmi2SerializeFMUstate / fmi3SerializeFMUState), carried opaquely as f64s:
-``[t, nbytes, w0, w1, …]`` where ``w_i`` are the bytes as little-endian u32
-words (zero-padded), each exactly representable and finite. ``state_dim`` is
-fixed at start-up from the FMU's serialized size; a size change later is an
-``internal`` error. A rollout deserializes the start state into a second
-instance and, per sequence, sets it, steps T times and reads the outputs —
-the plant instance is never touched. An FMU without
-canGetAndSetFMUstate/canSerializeFMUstate (FMI 3.0: canGetAndSetFMUState/
-canSerializeFMUState) is still served as a plant; its state is then the
-outputs, ``describe.rollout`` is false and a rollout request gets an
-``unsupported`` error reply naming the attributes as the FMU declares them.
+State and rollouts. An FMU's state stays in this process as what FMI makes
+it, an opaque handle (fmi2GetFMUstate / fmi3GetFMUState); the protocol's
+"full state" names one, and nothing is serialized unless asked:
+
+* ``state = "handle"`` (default, ``--state handle``; needs
+  canGetAndSetFMUstate, FMI 3.0: canGetAndSetFMUState): the state is
+  ``[t, owner, handle]``, three exactly representable numbers: the FMU time,
+  this bridge process's random id and the number of an FMU state it took
+  after the reset or step that returned it. The bridge keeps the last
+  ``--state-history`` (default 256) of them. A rollout sets the plant
+  instance to the named state, per sequence, steps T times and reads the
+  outputs, then sets the plant back to where it was: the episode goes on as
+  if no rollout happened. A state from another bridge process, or one
+  older than the history, is refused with ``bad_request`` saying which.
+* ``state = "serialized"`` (``--state serialized``; needs
+  canSerializeFMUstate too): the state leaves the process, as the FMU's
+  serialized FMU state carried opaquely as f64s: ``[t, nbytes, w0, w1, …]``
+  where ``w_i`` are the bytes as little-endian u32 words, zero-padded to the
+  state capacity (``--state-capacity`` bytes; default 4096 or 4× the first
+  serialized size, whichever is larger), each exactly representable and
+  finite. The serialized size may change from step to step (pythonfmu's
+  does); ``nbytes`` says how many bytes are the FMU's. A state larger than
+  the capacity is an ``internal`` error naming both sizes. A rollout
+  deserializes the start state into a second instance, so the plant
+  instance is never touched.
+
+An FMU without canGetAndSetFMUstate (FMI 3.0: canGetAndSetFMUState) is
+still served as a plant; its state is then the outputs, ``describe.rollout``
+is false and a rollout request gets an ``unsupported`` error reply naming
+the attributes as the FMU declares them.
 """
 
 from __future__ import annotations
@@ -83,6 +104,7 @@ from __future__ import annotations
 import argparse
 import collections
 import ctypes
+import secrets
 import sys
 import tomllib
 from pathlib import Path
@@ -209,24 +231,38 @@ class FmuInstance:
         self.fmu.freeInstance()
 
 
-def encode_state(t: float, blob: bytes) -> np.ndarray:
-    """``[t, nbytes, u32 words…]`` (see the module docs)."""
+def encode_state(t: float, blob: bytes, capacity: int | None = None) -> np.ndarray:
+    """``[t, nbytes, u32 words…]`` (see the module docs), zero-padded to
+    ``capacity`` bytes when given."""
     n = len(blob)
+    cap = n if capacity is None else capacity
+    if n > cap:
+        raise ValueError(f"{n} bytes exceed the capacity of {cap}")
     padded = blob + b"\0" * (-n % 4)
     words = np.frombuffer(padded, dtype="<u4").astype(np.float64)
-    return np.concatenate([[t, float(n)], words])
+    out = np.zeros(2 + (cap + 3) // 4)
+    out[0], out[1] = t, float(n)
+    out[2:2 + len(words)] = words
+    return out
 
 
 def decode_state(state: np.ndarray, state_dim: int) -> tuple[float, bytes]:
+    """The FMU time and serialized bytes of an ``encode_state`` array of
+    ``state_dim`` values; the serialized size may be anything up to the
+    capacity, the words past it must be zero."""
     t, n = float(state[0]), state[1]
     nwords = state_dim - 2
-    if n != int(n) or not 0 <= n <= 4 * nwords or 4 * nwords - n >= 4:
+    if n != int(n) or not 0 <= n <= 4 * nwords:
         raise ProtocolError("bad_request", f"rollout: state[1] = {n} is not the byte length of a serialized "
-                            f"FMU state of {nwords} words; send a state from a reset or step reply")
+                            f"FMU state of at most {4 * nwords} bytes; send a state from a reset or step reply")
     w = state[2:]
     if np.any(w != np.floor(w)) or np.any(w < 0) or np.any(w >= 2.0**32):
         raise ProtocolError("bad_request", "rollout: state[2:] are not u32 words of a serialized FMU state; "
                             "send a state from a reset or step reply")
+    used = (int(n) + 3) // 4
+    if np.any(w[used:] != 0):
+        raise ProtocolError("bad_request", f"rollout: state words past the {int(n)} bytes of the serialized "
+                            "FMU state are not zero; send a state from a reset or step reply")
     return t, w.astype("<u4").tobytes()[:int(n)]
 
 
@@ -317,14 +353,47 @@ class FmuSim(hbproto.Simulator):
             self.init[vars_[n].valueReference] = (float(spec[0]), float(spec[1]))
             self.init_names.append(n)
         cs = self.md.coSimulation
-        self.can_state = bool(cs.canGetAndSetFMUstate and cs.canSerializeFMUstate)
+        get_set, ser = (("canGetAndSetFMUState", "canSerializeFMUState") if self.fmi3
+                        else ("canGetAndSetFMUstate", "canSerializeFMUstate"))
+        mode = conf.get("state", "handle")
+        if mode not in ("handle", "serialized"):
+            raise SystemExit(f"state must be 'handle' or 'serialized', got {mode!r}")
+        if not cs.canGetAndSetFMUstate:
+            if "state" in conf:
+                raise SystemExit(f"state = {mode!r}: {self.path.name} declares {get_set}=false, so its state "
+                                 f"cannot be taken; leave state out to serve it as a plant without rollouts")
+            mode = "outputs"
+        elif mode == "serialized" and not cs.canSerializeFMUstate:
+            raise SystemExit(f"state = 'serialized': {self.path.name} declares {ser}=false; use state = 'handle'")
+        self.state_mode = mode
+        self.can_state = mode != "outputs"
+        self.history = int(conf.get("state_history", 256))
+        if self.history < 1:
+            raise SystemExit(f"state_history must be >= 1, got {self.history}")
+        # This process's id in handle states: a state another bridge handed
+        # out names none of this process's FMU states.
+        self.owner = float(secrets.randbits(31))
+        self.handles: collections.OrderedDict[int, object] = collections.OrderedDict()
+        self.next_handle = 0
+        self.capacity = conf.get("state_capacity")
+        if self.capacity is not None and not (isinstance(self.capacity, int) and self.capacity > 0):
+            raise SystemExit(f"state_capacity must be a positive number of bytes, got {self.capacity!r}")
         self.kind_name = self.path.stem
         self.plant = self._new_instance("plant")
         self.t = 0.0
         self.rollout_inst = None
         self._init_instance(self.plant, None)
-        if self.can_state:
-            self.state_dim = len(self._plant_state())
+        if mode == "serialized":
+            first = len(self._serialized_blob())
+            if self.capacity is None:
+                self.capacity = max(4096, 4 * first)
+            if first > self.capacity:
+                raise SystemExit(f"state_capacity {self.capacity} bytes: the FMU's serialized state is "
+                                 f"already {first} bytes; give a larger --state-capacity")
+            self.capacity += -self.capacity % 4
+            self.state_dim = 2 + self.capacity // 4
+        elif mode == "handle":
+            self.state_dim = 3
         else:
             self.state_dim = len(self.outputs)
 
@@ -345,37 +414,74 @@ class FmuSim(hbproto.Simulator):
             values[vr] = nominal + (rng.uniform(-spread, spread) if rng is not None else 0.0)
         inst.initialize(0.0, values)
 
-    def _plant_state(self) -> np.ndarray:
-        if not self.can_state:
-            return np.asarray(self.plant.get(self.out_vr), dtype=float)
+    def _serialized_blob(self) -> bytes:
         s = self.plant.call("getFMUstate", self.plant.get_state)
         try:
-            blob = self.plant.call("serializeFMUstate", self.plant.serialize, s)
+            return self.plant.call("serializeFMUstate", self.plant.serialize, s)
         finally:
             self.plant.free_state(s)
-        st = encode_state(self.t, blob)
-        if hasattr(self, "state_dim") and len(st) != self.state_dim:
-            raise ProtocolError("internal", f"the FMU's serialized state changed size ({len(st)} values, "
-                                f"describe said {self.state_dim}); it cannot be carried as a fixed-size state")
-        return st
+
+    def _free_handles(self) -> None:
+        """Frees every FMU state held (before a reset: they belong to the
+        episode that ends)."""
+        while self.handles:
+            _, h = self.handles.popitem(last=False)
+            try:
+                self.plant.free_state(h)
+            except Exception:
+                pass  # an instance being freed takes its states with it
+
+    def _plant_state(self) -> np.ndarray:
+        if self.state_mode == "outputs":
+            return np.asarray(self.plant.get(self.out_vr), dtype=float)
+        if self.state_mode == "handle":
+            h = self.plant.call("getFMUstate", self.plant.get_state)
+            n = self.next_handle
+            self.next_handle += 1
+            self.handles[n] = h
+            while len(self.handles) > self.history:
+                _, old = self.handles.popitem(last=False)
+                self.plant.free_state(old)
+            return np.array([self.t, self.owner, float(n)])
+        blob = self._serialized_blob()
+        if len(blob) > self.capacity:
+            raise ProtocolError("internal", f"the FMU's serialized state is {len(blob)} bytes, more than the "
+                                f"state capacity of {self.capacity} bytes (describe.state_dim "
+                                f"{self.state_dim}); restart the bridge with a larger --state-capacity")
+        return encode_state(self.t, blob, self.capacity)
+
+    def _held(self, state: np.ndarray):
+        """The FMU state a ``[t, owner, handle]`` state names."""
+        t, owner, n = (float(x) for x in state)
+        if owner != self.owner:
+            raise ProtocolError("bad_request", f"rollout: state [t, owner, handle] = {[t, owner, n]} was not "
+                                f"handed out by this bridge (owner {owner:.0f}, this bridge is "
+                                f"{self.owner:.0f}); send a state from this bridge's reset or step replies")
+        h = self.handles.get(int(n)) if n == int(n) else None
+        if h is None:
+            kept = f"{min(self.handles)}..{max(self.handles)}" if self.handles else "none"
+            raise ProtocolError("bad_request", f"rollout: FMU state handle {n:g} is not held (this episode's "
+                                f"held handles: {kept}; the bridge keeps the last {self.history} states of the "
+                                f"current episode, --state-history)")
+        return t, h
 
     def _obs(self, inst: FmuInstance) -> np.ndarray:
         return np.asarray(inst.call("get outputs", inst.get, self.out_vr), dtype=float)
 
     def rollout_unsupported_reason(self) -> str:
         cs = self.md.coSimulation
-        # The attribute names as the FMU's own modelDescription.xml spells them.
-        get_set, ser = (("canGetAndSetFMUState", "canSerializeFMUState") if self.fmi3
-                        else ("canGetAndSetFMUstate", "canSerializeFMUstate"))
+        # The attribute name as the FMU's own modelDescription.xml spells it.
+        get_set = "canGetAndSetFMUState" if self.fmi3 else "canGetAndSetFMUstate"
         return (f"rollout: {self.path.name} (FMI {self.md.fmiVersion}) cannot be rolled out: it declares "
-                f"{get_set}={str(bool(cs.canGetAndSetFMUstate)).lower()} and "
-                f"{ser}={str(bool(cs.canSerializeFMUstate)).lower()}; serve it as a plant only and roll "
-                f"out another model")
+                f"{get_set}={str(bool(cs.canGetAndSetFMUstate)).lower()}, so its state cannot be taken "
+                f"and set; serve it as a plant only and roll out another model")
 
     # -------------------------------------------------------------- protocol
 
     def describe(self):
-        if self.can_state:
+        if self.state_mode == "handle":
+            names = ["t", "fmu_state_owner", "fmu_state_handle"]
+        elif self.state_mode == "serialized":
             names = ["t", "nbytes"] + [f"fmu_state_word[{i}]" for i in range(self.state_dim - 2)]
         else:
             names = [v.name for v in self.outputs]
@@ -390,6 +496,7 @@ class FmuSim(hbproto.Simulator):
 
     def reset(self, seed):
         try:
+            self._free_handles()
             if self.reset_mode == "reset":
                 self.plant.reset()
             else:
@@ -415,10 +522,12 @@ class FmuSim(hbproto.Simulator):
         return obs, self._plant_state(), self.t, reward, term, False
 
     def rollout(self, state, controls):
-        t0, blob = decode_state(state, self.state_dim)
         M, T, _ = controls.shape
-        out = np.empty((M, T, len(self.outputs)))
         ctrl = np.clip(controls, self.lo, self.hi)
+        if self.state_mode == "handle":
+            t0, start = self._held(state)
+            return self._roll(self.plant, start, t0, ctrl, restore=True)
+        t0, blob = decode_state(state, self.state_dim)
         if self.rollout_inst is None:
             self.rollout_inst = self._new_instance("rollout")
             self._init_instance(self.rollout_inst, None)
@@ -427,6 +536,20 @@ class FmuSim(hbproto.Simulator):
             start = r.call("deSerializeFMUstate", r.deserialize, blob)
         except FmuCallError as e:
             raise ProtocolError("bad_request", f"rollout: the FMU rejected the start state: {e}") from None
+        try:
+            return self._roll(r, start, t0, ctrl, restore=False)
+        finally:
+            try:
+                r.free_state(start)
+            except Exception:
+                pass
+
+    def _roll(self, r: FmuInstance, start, t0: float, ctrl: np.ndarray, restore: bool) -> np.ndarray:
+        """Each control sequence from FMU state ``start`` on instance ``r``;
+        with ``restore``, ``r`` is set back to its state before the rollout."""
+        M, T, _ = ctrl.shape
+        out = np.empty((M, T, len(self.outputs)))
+        saved = r.call("getFMUstate", r.get_state) if restore else None
         try:
             fmu = r.fmu
             get = fmu.getReal if r.version.startswith("2") else fmu.getFloat64
@@ -444,13 +567,15 @@ class FmuSim(hbproto.Simulator):
         except Exception as e:
             raise ProtocolError("internal", f"rollout: the FMU failed: {e} (FMU log: {list(self.log)[-2:]})") from None
         finally:
-            try:
-                r.free_state(start)
-            except Exception:
-                pass
+            if saved is not None:
+                try:
+                    r.set_state(saved)
+                finally:
+                    r.free_state(saved)
         return out
 
     def close(self):
+        self._free_handles()
         for inst in (self.plant, self.rollout_inst):
             if inst is not None:
                 try:
@@ -479,7 +604,8 @@ def build_conf(args) -> dict:
         conf = dict(raw.get("fmu", {}))
         if not conf:
             raise SystemExit(f"--fmu-config {p}: no [fmu] table")
-        known = {"path", "inputs", "outputs", "step_size", "reset", "reward", "action_lo", "action_hi", "init", "name"}
+        known = {"path", "inputs", "outputs", "step_size", "reset", "reward", "action_lo", "action_hi", "init", "name",
+                 "state", "state_capacity", "state_history"}
         unknown = set(conf) - known
         if unknown:
             raise SystemExit(f"--fmu-config {p}: unknown key(s) in [fmu]: {sorted(unknown)} (known: {sorted(known)})")
@@ -503,6 +629,12 @@ def build_conf(args) -> dict:
         conf["action_lo"] = _floats(args.action_lo, "--action-lo")
     if args.action_hi:
         conf["action_hi"] = _floats(args.action_hi, "--action-hi")
+    if args.state:
+        conf["state"] = args.state
+    if args.state_capacity is not None:
+        conf["state_capacity"] = args.state_capacity
+    if args.state_history is not None:
+        conf["state_history"] = args.state_history
     for spec in args.init or []:
         name, _, rest = spec.partition("=")
         nominal, _, spread = rest.partition(":")
@@ -527,6 +659,12 @@ def build_parser():
     p.add_argument("--action-hi", help="comma-separated upper action bounds (default: inputs' max)")
     p.add_argument("--init", action="append", metavar="NAME=NOMINAL[:SPREAD]",
                    help="start value set at reset, with uniform seeded noise of half-width SPREAD (repeatable)")
+    p.add_argument("--state", choices=["handle", "serialized"],
+                   help="the protocol state: an FMU state held in this process (default) or serialized")
+    p.add_argument("--state-capacity", type=int, metavar="BYTES",
+                   help="state = serialized: room for the serialized state (default max(4096, 4x the first))")
+    p.add_argument("--state-history", type=int, metavar="N",
+                   help="state = handle: FMU states kept for rollouts (default 256)")
     hbproto.add_link_args(p)
     return p
 

@@ -84,7 +84,7 @@ def test_state_encoding_round_trips():
 
 @pytest.mark.parametrize("name", ["pendulum", "cartpole", "acrobot", "pendulum_fmi3", "cartpole_fmi3"])
 def test_fmu_rollout_equals_sequential_stepping(fmus_all, name):
-    sim = make(fmus_all, name)
+    sim = make(fmus_all, name, "--state", "serialized")
     assert sim.fmi3 == name.endswith("_fmi3")
     sim.reset(None)
     rng = np.random.default_rng(0)
@@ -118,8 +118,8 @@ def test_fmi3_pendulum_matches_fmi2_through_the_bridge(fmus_all):
     # The FMI 3.0 path of the bridge (FMU3Slave, Float64, fmi3DoStep) against its
     # FMI 2.0 path on the FMU of the same model: the library runs the same
     # hetbo-mppi code behind both APIs, so 1e-12 is a rounding-free bound.
-    s3 = make(fmus_all, "pendulum_fmi3")
-    s2 = make(fmus_all, "pendulum")
+    s3 = make(fmus_all, "pendulum_fmi3", "--state", "serialized")
+    s2 = make(fmus_all, "pendulum", "--state", "serialized")
     assert (s3.md.fmiVersion, s2.md.fmiVersion) == ("3.0", "2.0")
     assert s3.describe() | {"state_names": None} == s2.describe() | {"state_names": None}
     o3, x3, t3 = s3.reset(None)
