@@ -251,34 +251,34 @@ pub fn run(a: Args) -> Result<()> {
     let gp = Gp::fit(&data, &cfg).context("fitting the GP")?;
 
     let h = gp.hyper();
-    println!(
+    out!(
         "fitted {n_rows} rows at {} distinct points ({} inputs), method {}",
         data.len(),
         data.dim(),
         a.fit
     );
-    println!("kernel: {:?}", h.kernel);
+    out!("kernel: {:?}", h.kernel);
     match &h.noise {
-        NoiseModel::Homoscedastic { sigma } => println!("noise: homoscedastic sigma_n = {sigma}"),
+        NoiseModel::Homoscedastic { sigma } => out!("noise: homoscedastic sigma_n = {sigma}"),
         NoiseModel::Parametric {
             z,
             beta,
             zeta,
             features,
         } => {
-            println!("noise: sigma(x) = z exp(beta^T phi(x)) + zeta, z = {z}, zeta = {zeta}");
-            println!("  beta = {beta:?}");
+            out!("noise: sigma(x) = z exp(beta^T phi(x)) + zeta, z = {z}, zeta = {zeta}");
+            out!("  beta = {beta:?}");
             if let Features::Kernel(k) = features {
-                println!("  centres = {:?}", k.centres());
+                out!("  centres = {:?}", k.centres());
             }
         }
     }
     for (name, v) in param_names(h).iter().zip(hyper_to_params(h)) {
-        println!("  {name} = {v}");
+        out!("  {name} = {v}");
     }
-    println!("log marginal likelihood = {}", gp.lml());
+    out!("log marginal likelihood = {}", gp.lml());
     if gp.jitter() > 0.0 {
-        println!(
+        out!(
             "note: relative diagonal jitter {:e} was needed",
             gp.jitter()
         );
@@ -314,9 +314,9 @@ pub fn run(a: Args) -> Result<()> {
             f.sync_all()?;
             std::fs::rename(&tmp, path)
                 .with_context(|| format!("renaming to {}", path.display()))?;
-            println!("wrote {} predictions to {}", pts.len(), path.display());
+            out!("wrote {} predictions to {}", pts.len(), path.display());
         }
-        None => print!("{out}"),
+        None => out!("{}", out.trim_end_matches('\n')),
     }
     Ok(())
 }
