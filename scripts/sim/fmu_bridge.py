@@ -412,6 +412,7 @@ class FmuSim(hbproto.Simulator):
         values = {}
         for vr, (nominal, spread) in self.init.items():
             values[vr] = nominal + (rng.uniform(-spread, spread) if rng is not None else 0.0)
+        values.update(getattr(self, "start_options", {}))
         inst.initialize(0.0, values)
 
     def _serialized_blob(self) -> bytes:
@@ -493,6 +494,20 @@ class FmuSim(hbproto.Simulator):
             "action_names": [v.name for v in self.inputs],
             "rollout": self.can_state, "reward": self.reward_vr is not None,
         }
+
+    def options(self, op, options):
+        """Options name FMU variables set as start values at each reset,
+        over the nominal of ``init`` (no spread): numbers only."""
+        vars_ = {v.name: v for v in self.md.modelVariables}
+        unknown = sorted(k for k in options if k not in vars_)
+        if unknown:
+            raise ProtocolError("bad_request", f"{op}: options {', '.join(unknown)}: {self.path.name} has no such "
+                                f"variable; an option of the FMU bridge names an FMU variable set at reset")
+        bad = sorted(k for k, v in options.items() if isinstance(v, bool) or not isinstance(v, (int, float)))
+        if bad:
+            raise ProtocolError("bad_request", f"{op}: options {', '.join(bad)}: an FMU start value is a number")
+        if op == "reset":
+            self.start_options = {vars_[k].valueReference: float(v) for k, v in options.items()}
 
     def reset(self, seed):
         try:

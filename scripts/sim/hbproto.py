@@ -264,6 +264,19 @@ def _all_finite(a: np.ndarray) -> bool:
     return bool(np.isfinite(a).all())
 
 
+def parse_options(frame: Frame) -> dict[str, Any]:
+    """The ``options`` of a describe or reset request (absent: none): an
+    object of numbers, strings and booleans."""
+    opts = frame.fields.get("options", {})
+    if not isinstance(opts, dict):
+        raise ProtocolError("bad_request", f"{frame.op}: options is {json.dumps(opts)}, expected an object")
+    for k, v in opts.items():
+        if not isinstance(v, (int, float, str, bool)):
+            raise ProtocolError("bad_request", f"{frame.op}: options.{k} is {json.dumps(v)}: an option is a "
+                                "number, a string or a boolean")
+    return opts
+
+
 def parse_seed(frame: Frame) -> int | None:
     """The ``seed`` of a reset request: an unsigned 64-bit integer or null."""
     seed = frame.fields["seed"]
@@ -296,7 +309,7 @@ class LinkConfig:
     cpu_dma_latency_us: int | None = None
     keys: dict[str, str] = field(default_factory=lambda: dict(DEFAULT_KEYS))
     timeouts_ms: dict[str, int] = field(default_factory=lambda: {
-        "describe_ms": 2000, "reset_ms": 5000, "step_ms": 2000, "rollout_ms": 5000, "discovery_ms": 1500})
+        "describe_ms": 2000, "reset_ms": 5000, "step_ms": 2000, "rollout_ms": 5000, "discovery_ms": 5000})
 
     def key(self, channel: str, name: str, instance: str) -> str:
         return self.keys[channel].format(name=name, instance=instance)
@@ -495,6 +508,15 @@ class Simulator:
     def rollout(self, state: np.ndarray, controls: np.ndarray) -> np.ndarray:
         raise ProtocolError("unsupported", "rollout: this simulator does not serve rollouts")
 
+    def options(self, op: str, options: dict[str, Any]) -> None:
+        """The experiment's ``zenoh{ options = {…} }``, with every describe
+        and reset request (``op``) that carries them, before the reset.
+        A simulator takes the options it knows and raises ``bad_request``
+        for any other; this default takes none."""
+        if options:
+            raise ProtocolError("bad_request", f"{op}: this simulator takes no options (got "
+                                f"{', '.join(sorted(options))}); remove them from the experiment's zenoh{{…}}")
+
     def close(self) -> None:
         pass
 
@@ -663,13 +685,15 @@ class Server:
     def _dispatch(self, frame: Frame, data: bytes) -> bytes:
         d = self.desc
         if frame.op == "describe":
-            check_fields(frame, set(), set())
+            check_fields(frame, {"options"}, set())
             check_arrays(frame, [])
+            self.sim.options("describe", parse_options(frame))
             return encode("describe", {k: v for k, v in d.items()})
         if frame.op == "reset":
-            check_fields(frame, {"seed"}, {"seed"})
+            check_fields(frame, {"seed", "options"}, {"seed"})
             check_arrays(frame, [])
             seed = parse_seed(frame)
+            self.sim.options("reset", parse_options(frame))
             obs, state, t = self.sim.reset(seed)
             _finite_reply("reset", obs=obs, state=state)
             self.is_reset = True
@@ -768,11 +792,11 @@ class Client:
             raise ProtocolError("bad_frame", f"{channel}: reply has op {f.op!r}")
         return f
 
-    def describe(self) -> dict[str, Any]:
-        return self.request("describe").fields
+    def describe(self, options: dict[str, Any] | None = None) -> dict[str, Any]:
+        return self.request("describe", {"options": options} if options else None).fields
 
-    def reset(self, seed: int | None = None) -> Frame:
-        return self.request("reset", {"seed": seed})
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> Frame:
+        return self.request("reset", {"seed": seed, **({"options": options} if options else {})})
 
     def step(self, action) -> Frame:
         return self.request("step", None, [("action", np.asarray(action, dtype=float).reshape(-1))])

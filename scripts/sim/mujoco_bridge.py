@@ -396,6 +396,22 @@ class MujocoSim(hbproto.Simulator):
 
     # --------------------------------------------------------------- protocol
 
+    def options(self, op, options):
+        """``env``: the Gymnasium env id the experiment expects this bridge
+        to serve (half_cheetah.lua's ``env = "HalfCheetah-v5"``)."""
+        unknown = sorted(set(options) - {"env"})
+        if unknown:
+            raise hbproto.ProtocolError("bad_request", f"{op}: the MuJoCo bridge takes the option env only, "
+                                        f"got {', '.join(unknown)}")
+        if "env" in options:
+            want = options["env"]
+            if self.env is None:
+                raise hbproto.ProtocolError("bad_request", f"{op}: options.env = {want!r}, but this bridge serves "
+                                            f"the MJCF model {self.source}; start it with --gym {want}")
+            if want != self.source:
+                raise hbproto.ProtocolError("bad_request", f"{op}: options.env = {want!r}, but this bridge serves "
+                                            f"{self.source}; start one with --gym {want}")
+
     def describe(self):
         return {
             "kind": "mujoco", "state_dim": self.nstate, "obs_dim": self.layout.dim,

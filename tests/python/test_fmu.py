@@ -216,3 +216,27 @@ def test_fmu_bridge_over_zenoh_rolls_out(fmus_all, bridge, name):
     ro = c.rollout(st, u)
     seq = np.array([c.step(a).arrays["obs"] for a in u[0]])
     np.testing.assert_array_equal(ro[0], seq)
+
+
+def test_options_set_fmu_start_values_over_zenoh(fmus, bridge):
+    # zenoh{ options = {…} } of an experiment: FMU variables set at reset.
+    c = bridge("fmu_bridge.py", "--fmu", str(fmus / "pendulum.fmu")).client
+    assert c.describe({"theta_init": 1.0})["obs_names"] == ["theta", "theta_dot"]
+    assert c.reset(None, {"theta_init": 1.0}).arrays["obs"][0] == 1.0
+    assert c.reset(None).arrays["obs"][0] == np.pi  # per request: none now
+    for bad, needle in [({"thetta": 1.0}, "thetta"), ({"theta_init": "x"}, "a number"),
+                        ({"theta_init": [1]}, "number, a string or a boolean")]:
+        with pytest.raises(hbproto.RemoteError) as e:
+            c.reset(None, bad)
+        assert e.value.code == "bad_request" and needle in e.value.message
+    assert c.step([0.0]).fields["t"] == pytest.approx(0.05)  # still serving
+
+
+def test_mujoco_bridge_checks_the_env_option(bridge):
+    c = bridge("mujoco_bridge.py", "--mjcf", "models/pendulum.xml").client
+    with pytest.raises(hbproto.RemoteError) as e:
+        c.describe({"env": "HalfCheetah-v5"})
+    assert e.value.code == "bad_request" and "--gym HalfCheetah-v5" in e.value.message
+    with pytest.raises(hbproto.RemoteError) as e:
+        c.reset(1, {"speed": 2})
+    assert "env only" in e.value.message

@@ -4,7 +4,7 @@
 
 use hetbo_integration::{fmu, venv_python, Runtime};
 use hetbo_link::wire::{self, Reply};
-use hetbo_link::LinkError;
+use hetbo_link::{LinkError, PlantClient};
 use hetbo_mppi::{Builtin, Cost, CostBatch, Dynamics, Model, Mppi, MppiParams};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
@@ -433,4 +433,78 @@ fn bad_requests_get_error_replies_and_bridges_keep_serving() {
                 .unwrap_or_else(|e| panic!("{a}: step after a bad {op} request: {e}"));
         }
     }
+}
+
+fn options(pairs: &[(&str, serde_json::Value)]) -> hetbo_link::Options {
+    pairs
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.clone()))
+        .collect()
+}
+
+/// Test 6. An experiment's `zenoh{ options = {…} }` reach the bridges in
+/// describe and reset: the FMU bridge sets FMU variables named by options
+/// as start values, the MuJoCo bridge checks `env` against the env it
+/// serves, and an option a bridge does not take is refused by name.
+#[test]
+fn options_reach_the_bridges_in_describe_and_reset() {
+    let Some(py) = venv_python() else { return };
+    let Some(path) = fmu("pendulum") else { return };
+    let rt = Runtime::new().expect("runtime session");
+    let arg = path.display().to_string();
+    let (fb, plain) = rt
+        .bridge(&py, "fmu_bridge.py", &["--fmu", &arg])
+        .expect("fmu bridge");
+    let a = plain.address().clone();
+    let with = PlantClient::connect_with(
+        &rt.session,
+        &rt.cfg,
+        &a,
+        options(&[("theta_init", serde_json::json!(2.0))]),
+    )
+    .expect("the FMU bridge takes an FMU variable as an option");
+    assert_eq!(with.reset(None).expect("reset").obs[0], 2.0);
+    // Without options the nominal start again (the options are per request).
+    assert_eq!(
+        plain.reset(None).expect("reset").obs[0],
+        std::f64::consts::PI
+    );
+    let e = PlantClient::connect_with(
+        &rt.session,
+        &rt.cfg,
+        &a,
+        options(&[("thetta_init", serde_json::json!(2.0))]),
+    )
+    .expect_err("no such variable");
+    assert!(e.to_string().contains("thetta_init"), "{e}");
+    drop(fb);
+
+    let (_mb, gym) = rt
+        .bridge(
+            &py,
+            "mujoco_bridge.py",
+            &["--gym", "HalfCheetah-v5", "--threads", "1"],
+        )
+        .expect("mujoco bridge");
+    let g = gym.address().clone();
+    let ok = PlantClient::connect_with(
+        &rt.session,
+        &rt.cfg,
+        &g,
+        options(&[("env", serde_json::json!("HalfCheetah-v5"))]),
+    )
+    .expect("env matches");
+    ok.reset(Some(1)).expect("reset with options");
+    let e = PlantClient::connect_with(
+        &rt.session,
+        &rt.cfg,
+        &g,
+        options(&[("env", serde_json::json!("Hopper-v5"))]),
+    )
+    .expect_err("another env");
+    let m = e.to_string();
+    assert!(
+        m.contains("Hopper-v5") && m.contains("HalfCheetah-v5"),
+        "{m}"
+    );
 }

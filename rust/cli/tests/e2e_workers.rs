@@ -46,12 +46,12 @@ fn experiment(tag: &str, plant: Option<&str>) -> TempFile {
 /// as soon as N are announced, so the long wait costs nothing).
 fn pubsub(dir: &Path) -> PathBuf {
     let s = read(&repo().join("pubsub.toml"));
-    for k in ["connect_retry_max_ms = 1000", "discovery_ms = 1500"] {
+    for k in ["connect_retry_max_ms = 1000", "discovery_ms = 5000"] {
         assert!(s.contains(k), "pubsub.toml changed: {k}");
     }
     let s = s
         .replace("connect_retry_max_ms = 1000", "connect_retry_max_ms = 200")
-        .replace("discovery_ms = 1500", "discovery_ms = 10000");
+        .replace("discovery_ms = 5000", "discovery_ms = 10000");
     let p = dir.join("pubsub.toml");
     std::fs::write(&p, s).unwrap();
     p

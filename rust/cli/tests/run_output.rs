@@ -207,3 +207,40 @@ fn resume_says_once_that_it_drops_a_torn_last_line() {
     assert_eq!(count(&lines, "episode"), 3 * 2);
     assert_eq!(count(&lines, "done"), 1);
 }
+
+/// `hetbo fit … | head -1`: the predictions (far more than a pipe holds)
+/// go to a stdout closed after the first line; hetbo stops with 141 and
+/// no panic.
+#[test]
+fn fit_into_a_pipe_closed_early_stops_without_a_panic() {
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("data.csv");
+    let mut csv = String::from("x,y\n");
+    for i in 0..30 {
+        let x = i as f64 / 29.0;
+        csv.push_str(&format!(
+            "{x},{}\n",
+            (6.0 * x).sin() + 0.1 * ((i * 7 % 5) as f64)
+        ));
+    }
+    std::fs::write(&data, csv).unwrap();
+    let grid = d.path().join("grid.csv");
+    let mut g = String::from("x\n");
+    for i in 0..40_000 {
+        g.push_str(&format!("{}\n", i as f64 / 40_000.0));
+    }
+    std::fs::write(&grid, g).unwrap();
+    let args = [
+        "fit",
+        data.to_str().unwrap(),
+        "--x",
+        "x",
+        "--y",
+        "y",
+        "--predict",
+        grid.to_str().unwrap(),
+    ];
+    let (code, stderr) = close_after_first_line(&args, true);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(code, Some(141), "{stderr}");
+}

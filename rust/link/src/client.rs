@@ -2,7 +2,7 @@
 
 use crate::config::{InstanceKeys, LinkConfig, Role};
 use crate::error::{LinkError, Result};
-use crate::wire::{self, Description, RejectStats, Reply, Request, ResetReply, StepReply};
+use crate::wire::{self, Description, Options, RejectStats, Reply, Request, ResetReply, StepReply};
 use hetbo_mppi::{BoxError, Dynamics};
 use std::fmt;
 use std::sync::Arc;
@@ -241,6 +241,7 @@ pub struct PlantClient {
     step_t: Duration,
     rollout_t: Duration,
     stats: Arc<RejectStats>,
+    options: Options,
 }
 
 impl fmt::Debug for PlantClient {
@@ -255,12 +256,27 @@ impl fmt::Debug for PlantClient {
 impl PlantClient {
     /// Binds to one instance: asks for its description and checks it.
     pub fn connect(session: &Session, cfg: &LinkConfig, addr: &SimAddress) -> Result<Self> {
+        Self::connect_with(session, cfg, addr, Options::new())
+    }
+
+    /// [`PlantClient::connect`] with the experiment's `options`, sent in
+    /// the describe request and in every reset (docs/protocol.md): a
+    /// simulator refuses options it does not take when it is bound.
+    pub fn connect_with(
+        session: &Session,
+        cfg: &LinkConfig,
+        addr: &SimAddress,
+        options: Options,
+    ) -> Result<Self> {
         let keys = cfg.instance_keys(&addr.name, &addr.instance)?;
         let stats = Arc::new(RejectStats::default());
         let r = query(
             session,
             &keys.describe,
-            Request::Describe.encode(),
+            Request::Describe {
+                options: options.clone(),
+            }
+            .encode(),
             cfg.timeouts.describe(),
             &stats,
         )?;
@@ -286,6 +302,7 @@ impl PlantClient {
             step_t: cfg.timeouts.step(),
             rollout_t: cfg.timeouts.rollout(),
             stats,
+            options,
         })
     }
 
@@ -321,7 +338,11 @@ impl PlantClient {
         match query(
             &self.session,
             k,
-            Request::Reset { seed }.encode(),
+            Request::Reset {
+                seed,
+                options: self.options.clone(),
+            }
+            .encode(),
             self.reset_t,
             &self.stats,
         )? {
@@ -537,7 +558,10 @@ pub fn list(
         let d = match query(
             session,
             &keys.describe,
-            Request::Describe.encode(),
+            Request::Describe {
+                options: Options::new(),
+            }
+            .encode(),
             cfg.timeouts.describe(),
             &stats,
         ) {

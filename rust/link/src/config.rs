@@ -109,7 +109,7 @@ pub struct TimeoutsConfig {
     pub step_ms: u64,
     /// Rollout query.
     pub rollout_ms: u64,
-    /// How long discovery waits for liveliness tokens.
+    /// How long discovery waits for a simulator not yet announced.
     pub discovery_ms: u64,
 }
 
@@ -120,7 +120,7 @@ impl Default for TimeoutsConfig {
             reset_ms: 5000,
             step_ms: 2000,
             rollout_ms: 5000,
-            discovery_ms: 1500,
+            discovery_ms: 5000,
         }
     }
 }
@@ -573,7 +573,7 @@ mod tests {
                 s.rollout_ms,
                 s.discovery_ms
             ),
-            (250, 250, 250, 250, 1500)
+            (250, 250, 250, 250, 5000)
         );
         for bad in [0.0, 1e-6, 4000.0, f64::NAN] {
             let e = LinkConfig::builtin()

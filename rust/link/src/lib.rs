@@ -64,7 +64,7 @@ pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
 pub use error::{LinkError, Result};
 pub use latency::CpuLatencyRequest;
 pub use server::{Channel, SimHandle, SimOptions, SimServer, SimService};
-pub use wire::{Description, Kind, RejectStats, ResetReply, StepReply, WireError};
+pub use wire::{Description, Kind, Options, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
 pub mod ros2;
 pub mod stream;

@@ -136,8 +136,22 @@ impl<M: Model> Core<M> {
             );
         }
         match req {
-            Request::Describe => Reply::Describe(self.desc.clone()),
-            Request::Reset { seed } => self.reset(seed),
+            Request::Describe { options } | Request::Reset { options, .. }
+                if !options.is_empty() =>
+            {
+                let names: Vec<&str> = options.keys().map(String::as_str).collect();
+                err(
+                    ErrorCode::BadRequest,
+                    format!(
+                        "{}: hetbo sim serves the built-in model `{}`, which takes no options (got options {}); remove `options` from the experiment's zenoh{{…}}",
+                        channel.as_str(),
+                        self.desc.name,
+                        names.join(", ")
+                    ),
+                )
+            }
+            Request::Describe { .. } => Reply::Describe(self.desc.clone()),
+            Request::Reset { seed, .. } => self.reset(seed),
             Request::Step { action } => self.step(&action),
             Request::Rollout(r) => self.rollout(r),
         }

@@ -269,15 +269,26 @@ pub struct RolloutRequest {
     pub action_dim: usize,
 }
 
+/// An experiment's options for its simulator (`zenoh{ options = {…} }`):
+/// names to numbers, strings or booleans. Sent with describe and reset when
+/// not empty.
+pub type Options = Map<String, Value>;
+
 /// A request to a simulator.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Request {
-    /// Ask for the [`Description`].
-    Describe,
+    /// Ask for the [`Description`], with the experiment's options (the
+    /// simulator refuses options it does not take).
+    Describe {
+        /// The experiment's options; empty: none.
+        options: Options,
+    },
     /// Start an episode; `None` is the nominal initial state.
     Reset {
         /// Episode seed.
         seed: Option<u64>,
+        /// The experiment's options; empty: none.
+        options: Options,
     },
     /// Apply one action.
     Step {
@@ -292,7 +303,7 @@ impl Request {
     /// The `op` string.
     pub fn op(&self) -> &'static str {
         match self {
-            Self::Describe => "describe",
+            Self::Describe { .. } => "describe",
             Self::Reset { .. } => "reset",
             Self::Step { .. } => "step",
             Self::Rollout(_) => "rollout",
@@ -442,8 +453,12 @@ impl Request {
     /// The frame of this request.
     pub fn encode(&self) -> Vec<u8> {
         match self {
-            Self::Describe => frame("describe", Map::new(), &[]),
-            Self::Reset { seed } => frame("reset", obj(json!({ "seed": seed })), &[]),
+            Self::Describe { options } => frame("describe", with_options(Map::new(), options), &[]),
+            Self::Reset { seed, options } => frame(
+                "reset",
+                with_options(obj(json!({ "seed": seed })), options),
+                &[],
+            ),
             Self::Step { action } => encode_step_request(action),
             Self::Rollout(r) => {
                 encode_rollout_request(&r.state, &r.controls, r.m, r.horizon, r.action_dim)
@@ -778,8 +793,38 @@ impl RawFrame {
 struct NoFields {}
 
 #[derive(Deserialize)]
+struct DescribeFields {
+    #[serde(default)]
+    options: Options,
+}
+
+#[derive(Deserialize)]
 struct ResetFields {
     seed: Option<u64>,
+    #[serde(default)]
+    options: Options,
+}
+
+/// `options` only when there are some: a simulator that takes none sees
+/// the requests it always saw.
+fn with_options(mut m: Map<String, Value>, options: &Options) -> Map<String, Value> {
+    if !options.is_empty() {
+        m.insert("options".into(), Value::Object(options.clone()));
+    }
+    m
+}
+
+/// Option values are numbers, strings or booleans.
+fn check_options(op: &str, options: &Options) -> Result<(), WireError> {
+    for (k, v) in options {
+        if !(v.is_number() || v.is_string() || v.is_boolean()) {
+            return Err(WireError::msg(
+                op,
+                format!("options.{k} is {v}: an option is a number, a string or a boolean"),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[derive(Deserialize)]
@@ -806,9 +851,10 @@ pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
     let mut f = split(bytes, Side::Request)?;
     match f.op.as_str() {
         "describe" => {
-            let NoFields {} = f.fields()?;
+            let DescribeFields { options } = f.fields()?;
+            check_options("describe", &options)?;
             f.take(&[])?;
-            Ok(Request::Describe)
+            Ok(Request::Describe { options })
         }
         "reset" => {
             // `seed` must be present (null allowed): a missing field is an error.
@@ -818,9 +864,10 @@ pub fn decode_request(bytes: &[u8]) -> Result<Request, WireError> {
                     "missing field `seed` (an integer or null)",
                 ));
             }
-            let ResetFields { seed } = f.fields()?;
+            let ResetFields { seed, options } = f.fields()?;
+            check_options("reset", &options)?;
             f.take(&[])?;
-            Ok(Request::Reset { seed })
+            Ok(Request::Reset { seed, options })
         }
         "step" => {
             let NoFields {} = f.fields()?;
@@ -1027,11 +1074,24 @@ mod tests {
 
     #[test]
     fn requests_round_trip() {
+        let mut options = Options::new();
+        options.insert("env".into(), json!("HalfCheetah-v5"));
+        options.insert("gain".into(), json!(2.5));
+        options.insert("render".into(), json!(false));
         let reqs = [
-            Request::Describe,
-            Request::Reset { seed: None },
+            Request::Describe {
+                options: Options::new(),
+            },
+            Request::Describe {
+                options: options.clone(),
+            },
+            Request::Reset {
+                seed: None,
+                options: Options::new(),
+            },
             Request::Reset {
                 seed: Some(u64::MAX),
+                options: options.clone(),
             },
             Request::Step {
                 action: vec![0.5, -1.25],
@@ -1047,6 +1107,25 @@ mod tests {
         for r in reqs {
             assert_eq!(decode_request(&r.encode()).unwrap(), r);
         }
+    }
+
+    #[test]
+    fn options_are_sent_only_when_given_and_must_be_scalars() {
+        let plain = Request::Reset {
+            seed: Some(1),
+            options: Options::new(),
+        }
+        .encode();
+        assert!(!String::from_utf8_lossy(&plain).contains("options"));
+        let bad = raw(
+            1,
+            r#"{"op":"reset","arrays":[],"seed":1,"options":{"env":["a"]}}"#,
+            &[],
+        );
+        let e = decode_request(&bad).expect_err("a list is not an option value");
+        assert!(e.to_string().contains("options.env"), "{e}");
+        let bad = raw(1, r#"{"op":"describe","arrays":[],"options":3}"#, &[]);
+        assert!(decode_request(&bad).is_err());
     }
 
     #[test]
@@ -1304,10 +1383,10 @@ mod tests {
         let req = r#"{"op":"reset","arrays":[],"seed":1,"sed":2}"#;
         let e = decode_request(&raw(1, req, &[])).unwrap_err();
         assert_eq!(e.code(), ErrorCode::BadRequest);
+        let m = e.to_string();
         assert!(
-            e.to_string()
-                .contains("unknown field `sed` (expected `seed`)"),
-            "{e}"
+            m.contains("unknown field `sed`") && m.contains("`seed`"),
+            "{m}"
         );
         let req = r#"{"op":"rollout","arrays":[["state",[1]],["controls",[1,1,1]]],"fast":1}"#;
         let e = decode_request(&raw(1, req, &[0.0, 0.0])).unwrap_err();
@@ -1320,7 +1399,13 @@ mod tests {
         let _ = decode_request_counted(b"", &s);
         let _ = decode_request_counted(&raw(9, "{}", &[]), &s);
         let _ = decode_request_counted(&raw(1, r#"{"op":"x","arrays":[]}"#, &[]), &s);
-        let _ = decode_request_counted(&Request::Describe.encode(), &s);
+        let _ = decode_request_counted(
+            &Request::Describe {
+                options: Options::new(),
+            }
+            .encode(),
+            &s,
+        );
         assert_eq!(
             (s.bad_frame(), s.version(), s.bad_request(), s.total()),
             (1, 1, 1, 3)

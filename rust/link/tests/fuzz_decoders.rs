@@ -13,9 +13,20 @@ const CASES: u32 = 30_000;
 
 fn valid_frames() -> Vec<Vec<u8>> {
     vec![
-        Request::Describe.encode(),
-        Request::Reset { seed: Some(7) }.encode(),
-        Request::Reset { seed: None }.encode(),
+        Request::Describe {
+            options: Default::default(),
+        }
+        .encode(),
+        Request::Reset {
+            seed: Some(7),
+            options: Default::default(),
+        }
+        .encode(),
+        Request::Reset {
+            seed: None,
+            options: Default::default(),
+        }
+        .encode(),
         Request::Step { action: vec![0.5] }.encode(),
         Request::Rollout(RolloutRequest {
             state: vec![1.0, 2.0],

@@ -223,7 +223,10 @@ fn bad_requests_get_error_replies_and_the_server_keeps_serving() {
             "expected [1]",
         ),
         (
-            hetbo_link::wire::Request::Describe.encode(),
+            hetbo_link::wire::Request::Describe {
+                options: Default::default(),
+            }
+            .encode(),
             ErrorCode::BadRequest,
             "step queryable got a describe",
         ),

@@ -428,7 +428,11 @@ fn check(reply: &[u8], expect: &Expect) -> Result<(), String> {
 #[test]
 fn fuzz_request_shapes_in_process() {
     let svc = SimService::new(pendulum(), named("fz")).unwrap();
-    let reset = hetbo_link::wire::Request::Reset { seed: Some(3) }.encode();
+    let reset = hetbo_link::wire::Request::Reset {
+        seed: Some(3),
+        options: Default::default(),
+    }
+    .encode();
     assert!(matches!(
         decode_reply(&svc.answer(Channel::Reset, &reset)),
         Ok(Reply::Reset(_))

@@ -12,7 +12,7 @@ use crate::journal::DimSpec as JDim;
 use hetbo_link::{
     LinkConfig, LinkError, PlantClient, Role, Session, SimAddress, SimHandle, SimOptions, SimServer,
 };
-use hetbo_mppi::{Builtin, Cost, Dynamics, ModelDynamics, Mppi, MppiError};
+use hetbo_mppi::{Builtin, Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError};
 use hetbo_opt::Tuner;
 use hetbo_script::spec::{ExperimentSpec, InitSpec, ModelSpec, PlantSpec, Scale, TunerSpec};
 use std::sync::Mutex;
@@ -210,8 +210,9 @@ pub enum PlantMode {
         /// Randomised initial states.
         randomise: bool,
     },
-    /// External simulators, one per worker.
-    External(Vec<SimAddress>),
+    /// External simulators, one per worker, and the experiment's
+    /// `zenoh{ options }` for them (sent with describe and reset).
+    External(Vec<SimAddress>, hetbo_link::Options),
     /// A streaming robot (one worker), see [`crate::robot`].
     Robot(Box<crate::robot::RobotTarget>),
 }
@@ -263,8 +264,12 @@ impl Plants {
                 })
             }
             PlantSpec::Zenoh {
-                name, endpoints, ..
+                name,
+                endpoints,
+                options,
+                ..
             } => {
+                let options = wire_options(options)?;
                 let mut cfg = cfg;
                 if !endpoints.is_empty() {
                     let listen = cfg.session.runtime.listen.clone();
@@ -284,7 +289,7 @@ impl Plants {
                 Ok(Self {
                     session,
                     cfg,
-                    mode: PlantMode::External(found),
+                    mode: PlantMode::External(found, options),
                     workers,
                     handles: Mutex::new(Vec::new()),
                 })
@@ -306,34 +311,80 @@ impl Plants {
     pub fn label(&self) -> String {
         match &self.mode {
             PlantMode::Embedded { model, .. } => format!("{model} (embedded)"),
-            PlantMode::External(a) => a.first().map(|a| a.name.clone()).unwrap_or_default(),
+            PlantMode::External(a, _) => a.first().map(|a| a.name.clone()).unwrap_or_default(),
             PlantMode::Robot(t) => t.label(),
         }
     }
 }
 
+/// What to start for a simulator `name` that is missing: `hetbo sim` only
+/// serves the built-in models.
+fn start_hint(name: &str, more: bool) -> String {
+    if hetbo_mppi::BUILTIN_NAMES.contains(&name) {
+        if more {
+            format!("start more with `hetbo sim {name} --name …`")
+        } else {
+            format!("start one with `hetbo sim {name}` or a bridge in scripts/sim/")
+        }
+    } else {
+        format!(
+            "start {} simulator `{name}` (a bridge in scripts/sim/, or your own: docs/protocol.md, \"Writing a simulator\") connected to the runtime",
+            if more { "more instances of the" } else { "the" }
+        )
+    }
+}
+
+/// The experiment's `zenoh{ options }` as the protocol's JSON options.
+fn wire_options(
+    options: &std::collections::BTreeMap<String, hetbo_script::spec::OptionValue>,
+) -> Result<hetbo_link::Options, String> {
+    use hetbo_script::spec::OptionValue;
+    let mut out = hetbo_link::Options::new();
+    for (k, v) in options {
+        let j = match v {
+            OptionValue::Number(x) => serde_json::Number::from_f64(*x)
+                .map(serde_json::Value::Number)
+                .ok_or_else(|| {
+                    format!("zenoh{{ options.{k} = {x} }}: an option must be a finite number")
+                })?,
+            OptionValue::Str(s) => serde_json::Value::String(s.clone()),
+            OptionValue::Bool(b) => serde_json::Value::Bool(*b),
+        };
+        out.insert(k.clone(), j);
+    }
+    Ok(out)
+}
+
 /// Waits for `want` instances of `name` (or, with `None`, takes all seen
 /// within the discovery timeout, at least one).
+///
+/// A simulator still connecting (its reconnect delay not yet spent) is
+/// waited for up to `discovery_ms`; without `want`, discovery ends once no
+/// new instance has come for `connect_retry_max_ms`.
 fn discover_n(
     session: &Session,
     cfg: &LinkConfig,
     name: &str,
     want: Option<usize>,
 ) -> Result<Vec<SimAddress>, String> {
-    let deadline =
-        std::time::Instant::now() + cfg.timeouts.discovery().max(Duration::from_millis(500));
-    let mut found;
+    use std::time::Instant;
+    let start = Instant::now();
+    let deadline = start + cfg.timeouts.discovery().max(Duration::from_millis(500));
+    let settle = Duration::from_millis(cfg.session.connect_retry_max_ms.max(300));
+    let (mut found, mut last_new) = (Vec::new(), start);
     loop {
-        found = hetbo_link::discover(session, cfg, Some(name), Duration::from_millis(300))
+        let now_found = hetbo_link::discover(session, cfg, Some(name), Duration::from_millis(300))
             .map_err(|e| e.to_string())?;
-        let enough = match want {
-            Some(n) => found.len() >= n,
-            None => !found.is_empty(),
-        };
-        if enough && (want.is_some() || std::time::Instant::now() >= deadline) {
-            break;
+        if now_found.len() > found.len() {
+            last_new = Instant::now();
         }
-        if std::time::Instant::now() >= deadline {
+        found = now_found;
+        let now = Instant::now();
+        let done = match want {
+            Some(n) => found.len() >= n,
+            None => !found.is_empty() && now >= last_new + settle,
+        };
+        if done || now >= deadline {
             break;
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -344,13 +395,16 @@ fn discover_n(
         .unwrap_or_default();
     match want {
         _ if found.is_empty() => Err(format!(
-            "no simulator `{name}` answered on {key} within {:.1} s — start one with `hetbo sim {name}` or a bridge in scripts/sim/",
-            cfg.timeouts.discovery().as_secs_f64()
+            "no simulator `{name}` answered on {key} within {:.1} s (discovery_ms); the runtime listens on {:?} — {}",
+            cfg.timeouts.discovery().as_secs_f64(),
+            cfg.session.runtime.listen,
+            start_hint(name, false)
         )),
         Some(n) if found.len() < n => Err(format!(
-            "--workers {n}: only {} simulator(s) `{name}` announced on {key} ({}) — start more with `hetbo sim {name} --name …`",
+            "--workers {n}: only {} simulator(s) `{name}` announced on {key} ({}) — {}",
             found.len(),
-            found.iter().map(|a| a.instance.clone()).collect::<Vec<_>>().join(", ")
+            found.iter().map(|a| a.instance.clone()).collect::<Vec<_>>().join(", "),
+            start_hint(name, true)
         )),
         Some(n) => Ok(found.into_iter().take(n).collect()),
         None => Ok(found),
@@ -371,6 +425,7 @@ impl WorkerFactory for MppiWorkers<'_> {
     fn make(&self, index: usize) -> Result<Box<dyn EpisodeWorker>, String> {
         let host = (self.loader)()?;
         let p = self.plants;
+        let mut options = hetbo_link::Options::new();
         let addr = match &p.mode {
             PlantMode::Robot(target) => {
                 return Ok(Box::new(crate::robot::RobotWorker::new(
@@ -400,12 +455,15 @@ impl WorkerFactory for MppiWorkers<'_> {
                 }
                 a
             }
-            PlantMode::External(v) => v
-                .get(index)
-                .cloned()
-                .ok_or_else(|| format!("no simulator for worker {index}"))?,
+            PlantMode::External(v, o) => {
+                options = o.clone();
+                v.get(index)
+                    .cloned()
+                    .ok_or_else(|| format!("no simulator for worker {index}"))?
+            }
         };
-        let plant = PlantClient::connect(&p.session, &p.cfg, &addr).map_err(|e| e.to_string())?;
+        let plant = PlantClient::connect_with(&p.session, &p.cfg, &addr, options)
+            .map_err(|e| e.to_string())?;
         let spec = host.spec();
         let d = plant.description();
         if d.action_dim != spec.task.action_dim || d.obs_dim != spec.task.obs_dim {
@@ -415,29 +473,55 @@ impl WorkerFactory for MppiWorkers<'_> {
             ));
         }
         let dynamics: Box<dyn Dynamics> = match &spec.model {
-            ModelSpec::Builtin(name) => Box::new(ModelDynamics(
-                Builtin::from_name(name).map_err(|e| e.to_string())?,
-            )),
+            ModelSpec::Builtin(name) => {
+                let m = Builtin::from_name(name).map_err(|e| e.to_string())?;
+                let names: Vec<String> = m.state_names().iter().map(|n| n.to_string()).collect();
+                check_model_state(
+                    &addr,
+                    d,
+                    &format!("model = {name:?} (built-in)"),
+                    m.state_dim(),
+                    &names,
+                )?;
+                Box::new(ModelDynamics(m))
+            }
             ModelSpec::Plant => Box::new(plant.remote_model().map_err(|e| e.to_string())?),
             ModelSpec::Remote { name, .. } => {
-                let found = hetbo_link::discover(
+                let found = match hetbo_link::wait_for(
                     &p.session,
                     &p.cfg,
-                    Some(name),
+                    name,
+                    None,
                     p.cfg.timeouts.discovery(),
-                )
-                .map_err(|e| e.to_string())?;
+                ) {
+                    Ok(_) => hetbo_link::discover(
+                        &p.session,
+                        &p.cfg,
+                        Some(name),
+                        Duration::from_millis(300),
+                    )
+                    .map_err(|e| e.to_string())?,
+                    Err(LinkError::NotFound { .. }) => Vec::new(),
+                    Err(e) => return Err(e.to_string()),
+                };
                 if found.is_empty() {
                     return Err(format!(
-                        "no rollout model `{name}` announced — start one with `hetbo sim {name}`"
+                        "no rollout model `{name}` announced within {:.1} s (discovery_ms) — {}",
+                        p.cfg.timeouts.discovery().as_secs_f64(),
+                        start_hint(name, false)
                     ));
                 }
                 let a = &found[index % found.len()];
-                Box::new(
-                    PlantClient::connect(&p.session, &p.cfg, a)
-                        .and_then(|c| c.remote_model())
-                        .map_err(|e| e.to_string())?,
-                )
+                let c = PlantClient::connect(&p.session, &p.cfg, a).map_err(|e| e.to_string())?;
+                let md = c.description();
+                check_model_state(
+                    &addr,
+                    d,
+                    &format!("model = zenoh{{ name = {name:?} }} ({a})"),
+                    md.state_dim,
+                    &md.state_names,
+                )?;
+                Box::new(c.remote_model().map_err(|e| e.to_string())?)
             }
         };
         if dynamics.action_dim() != spec.task.action_dim {
@@ -454,6 +538,36 @@ impl WorkerFactory for MppiWorkers<'_> {
             label: addr.to_string(),
         }))
     }
+}
+
+/// MPPI starts every rollout of a separate rollout model from the plant's
+/// state, so the plant's state must be the model's state: the same length
+/// and, where both name their entries, the same names. The error names
+/// which side is which.
+pub(crate) fn check_model_state(
+    plant: &SimAddress,
+    d: &hetbo_link::Description,
+    model: &str,
+    model_dim: usize,
+    model_names: &[String],
+) -> Result<(), String> {
+    let same_names =
+        d.state_names.is_empty() || model_names.is_empty() || d.state_names == model_names;
+    if d.state_dim == model_dim && same_names {
+        return Ok(());
+    }
+    Err(format!(
+        "the plant's state does not fit the rollout model: plant {plant} (kind {}) has a state of {} values {:?}, {model} takes a state of {model_dim} values {:?}. MPPI starts each rollout from the plant's state, so they must be the same state — use model = \"plant\" to roll out on the plant itself, or a plant whose state is the model's",
+        d.kind, d.state_dim, abbreviated(&d.state_names), abbreviated(model_names)
+    ))
+}
+
+/// The first few names of a long list, and how many there are.
+fn abbreviated(names: &[String]) -> String {
+    if names.len() <= 6 {
+        return names.join(", ");
+    }
+    format!("{}, … ({} in all)", names[..4].join(", "), names.len())
 }
 
 /// MPPI(x) on one plant.
@@ -544,6 +658,33 @@ impl EpisodeWorker for MppiWorker {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_plant_state_that_is_not_the_models_names_both_sides() {
+        let json = r#"{"name":"pendulum","instance":"ab12cd34","kind":"fmu","state_dim":3,"obs_dim":2,"action_dim":1,"dt":0.05,"action_lo":[-2.0],"action_hi":[2.0],"state_names":["t","fmu_state_owner","fmu_state_handle"],"obs_names":["theta","theta_dot"],"action_names":["torque"],"rollout":true,"reward":false}"#;
+        let mut d: hetbo_link::Description = serde_json::from_str(json).expect("description");
+        let addr = SimAddress {
+            name: "pendulum".into(),
+            instance: "ab12cd34".into(),
+        };
+        let m = Builtin::from_name("pendulum").expect("pendulum");
+        let names: Vec<String> = m.state_names().iter().map(|n| n.to_string()).collect();
+        let e = check_model_state(&addr, &d, "model = \"pendulum\" (built-in)", 2, &names)
+            .expect_err("a 3-value FMU state is not the pendulum's");
+        for needle in [
+            "plant pendulum/ab12cd34 (kind fmu) has a state of 3 values",
+            "model = \"pendulum\" (built-in) takes a state of 2 values",
+            "model = \"plant\"",
+        ] {
+            assert!(e.contains(needle), "`{needle}` not in: {e}");
+        }
+        // Same length, other names: still not the model's state.
+        d.state_dim = 2;
+        d.state_names = vec!["t".into(), "handle".into()];
+        assert!(check_model_state(&addr, &d, "model", 2, &names).is_err());
+        d.state_names = names.clone();
+        assert!(check_model_state(&addr, &d, "model", 2, &names).is_ok());
+    }
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};
