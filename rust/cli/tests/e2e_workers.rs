@@ -392,12 +392,18 @@ fn run_and_ls_through_a_router_in_client_mode() {
     rc.session.mode = "router".into();
     let _router = hetbo_link::open_session(&rc, hetbo_link::Role::Runtime).expect("router");
 
+    through_router(d.path(), &cfg);
+}
+
+/// Two `hetbo sim pendulum` in client mode, `hetbo ls` and a two-worker
+/// `hetbo run`, all reaching each other only through the router of `cfg`.
+fn through_router(d: &Path, cfg: &Path) {
     let sims: Vec<Proc> = ["c0", "c1"]
         .iter()
         .map(|n| {
             let mut child = hetbo()
                 .args(["sim", "pendulum", "--name", n, "--seed", "1", "--config"])
-                .arg(&cfg)
+                .arg(cfg)
                 .stdout(Stdio::piped())
                 .stderr(Stdio::inherit())
                 .spawn()
@@ -420,10 +426,10 @@ fn run_and_ls_through_a_router_in_client_mode() {
 
     let child = spawn_logged(
         &["ls", "--config", cfg.to_str().unwrap(), "--wait-ms", "1000"],
-        d.path(),
+        d,
         "ls",
     );
-    let r = finish(child, d.path(), "ls", Duration::from_secs(60));
+    let r = finish(child, d, "ls", Duration::from_secs(60));
     assert!(r.ok, "{}", r.stderr);
     for n in ["c0", "c1"] {
         assert!(
@@ -439,7 +445,7 @@ fn run_and_ls_through_a_router_in_client_mode() {
         "router",
         Some("plant = zenoh{ name = \"pendulum\", timeout = 3 }"),
     );
-    let run_dir = d.path().join("cluster");
+    let run_dir = d.join("cluster");
     let child = spawn_logged(
         &[
             "run",
@@ -458,10 +464,10 @@ fn run_and_ls_through_a_router_in_client_mode() {
             "--out",
             run_dir.to_str().unwrap(),
         ],
-        d.path(),
+        d,
         "cluster",
     );
-    let r = finish(child, d.path(), "cluster", Duration::from_secs(120));
+    let r = finish(child, d, "cluster", Duration::from_secs(120));
     drop(sims);
     assert!(r.ok, "run through the router failed:\n{}", r.stderr);
     let eps = entries(&read(&run_dir.join("journal.jsonl")), "episode");
@@ -473,4 +479,39 @@ fn run_and_ls_through_a_router_in_client_mode() {
         ["pendulum/c0", "pendulum/c1"].into_iter().collect(),
         "both simulators ran episodes"
     );
+}
+
+/// The router a separate process: eclipse-zenoh's router mode in Python
+/// (`scripts/zenoh_router.py`), the runtime and two simulators in client
+/// mode (docs/cluster.md).
+#[test]
+fn run_and_ls_through_a_router_process() {
+    let python = std::env::var_os("HETBO_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join(".venv/bin/python"));
+    let d = tempfile::tempdir().unwrap();
+    let router = format!("tcp/127.0.0.1:{}", free_port());
+    let cfg = cluster_pubsub(d.path(), &router);
+    let mut child = std::process::Command::new(python)
+        .arg(repo().join("scripts/zenoh_router.py"))
+        .args(["--listen", &router])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect(
+            "spawn scripts/zenoh_router.py (the venv of scripts/setup_venv.sh, or HETBO_PYTHON)",
+        );
+    let stdout = child.stdout.take().unwrap();
+    let _router = Proc(child);
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let line = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("zenoh_router.py printed nothing within 60 s");
+    assert!(line.contains("\"mode\": \"router\""), "{line}");
+    through_router(d.path(), &cfg);
 }
