@@ -16,6 +16,11 @@ step() { printf '\n==> %s\n' "$*"; }
 # which would double the disk the build needs.
 if [[ -n "${CI:-}" ]]; then export CARGO_INCREMENTAL=0; fi
 TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
+# The TLS transport is a non-default feature (it lengthens the first build);
+# the suite builds and tests with it, so the TLS test runs. Without it,
+# `cargo nextest run -p hetbo-link --test ros2_tls` tests the error a
+# tls/ setting gets instead.
+FEATURES=(--features hetbo-link/tls)
 
 if [[ $quick == 0 ]]; then
     step "Python venv (.venv) from scripts/requirements.txt"
@@ -27,7 +32,7 @@ if [[ $quick == 0 ]]; then
     step "cargo fmt --check"
     cargo fmt --all -- --check
     step "cargo clippy -D warnings"
-    cargo clippy --workspace --all-targets -- -D warnings
+    cargo clippy --workspace --all-targets "${FEATURES[@]}" -- -D warnings
     step "cargo doc (warnings are errors)"
     RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 fi
@@ -35,9 +40,9 @@ fi
 step "Rust tests (nextest, with hang timeouts from .config/nextest.toml)"
 export HETBO_PYTHON="$ROOT/.venv/bin/python"
 if cargo nextest --version >/dev/null 2>&1; then
-    cargo nextest run --workspace --no-fail-fast
+    cargo nextest run --workspace --no-fail-fast "${FEATURES[@]}"
 else
-    cargo test --workspace --no-fail-fast
+    cargo test --workspace --no-fail-fast "${FEATURES[@]}"
 fi
 
 if [[ $quick == 0 ]]; then

@@ -507,10 +507,16 @@ fn check_endpoint(e: &str) -> std::result::Result<(), String> {
     let ep: zenoh::config::EndPoint = e
         .parse()
         .map_err(|err| format!("{e:?} is not an endpoint: {err}"))?;
-    if ep.protocol().as_str() != "tcp" {
-        return Err(format!("{e:?}: only tcp/ endpoints are built in"));
+    match ep.protocol().as_str() {
+        "tcp" => Ok(()),
+        "tls" if cfg!(feature = "tls") => Ok(()),
+        "tls" => Err(format!(
+            "{e:?}: this hetbo was built without TLS; tls/ endpoints need `cargo build --release --features tls` (docs/robot.md)"
+        )),
+        _ => Err(format!(
+            "{e:?}: only tcp/ endpoints (and tls/ in a build with --features tls) are supported"
+        )),
     }
-    Ok(())
 }
 
 #[cfg(test)]

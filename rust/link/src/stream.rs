@@ -450,6 +450,20 @@ impl AuthConfig {
             }
             set(conf, "transport/auth/usrpwd/dictionary_file", dict)?;
         }
+        if !cfg!(feature = "tls") {
+            if let Some(f) = [
+                ("root_ca_certificate", &self.root_ca_certificate),
+                ("certificate", &self.certificate),
+                ("private_key", &self.private_key),
+            ]
+            .iter()
+            .find_map(|(f, v)| v.as_ref().map(|_| *f))
+            {
+                return Err(StreamError::Config(format!(
+                    "auth.{f}: this hetbo was built without TLS; TLS settings need `cargo build --release --features tls` (docs/robot.md)"
+                )));
+            }
+        }
         if let Some(ca) = &self.root_ca_certificate {
             set(conf, "transport/link/tls/root_ca_certificate", ca)?;
         }
