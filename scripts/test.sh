@@ -34,7 +34,7 @@ if [[ $quick == 0 ]]; then
     step "cargo clippy -D warnings"
     cargo clippy --workspace --all-targets "${FEATURES[@]}" -- -D warnings
     step "cargo doc (warnings are errors)"
-    RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
+    RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet "${FEATURES[@]}"
 fi
 
 step "Rust tests (nextest, with hang timeouts from .config/nextest.toml)"
