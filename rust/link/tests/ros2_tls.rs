@@ -168,7 +168,10 @@ mod tls {
             "the robot never received hetbo's cmd_vel over TLS"
         );
 
-        // Three peers that must not get through, each given 3 s.
+        // Three peers that must not get through, each given the same window
+        // in which a fresh session with the right credentials does (checked
+        // last), so that a rejection is not just a slow connection.
+        let window = Duration::from_secs(6);
         for (who, cert, pw, v) in [
             (
                 "a certificate of another CA",
@@ -185,12 +188,18 @@ mod tls {
             ),
         ] {
             let s = hetbo_session(dir, &ep, cert, pw);
-            drive(&s, v, Duration::from_secs(3), || false);
+            drive(&s, v, window, || false);
             assert!(!seen(v), "a peer with {who} published cmd_vel to the robot");
             drop(s);
         }
-        // hetbo still gets through.
-        drive(&h, 0.3, Duration::from_secs(10), || seen(0.3));
-        assert!(seen(0.3));
+        // A new session with the right certificate and password gets
+        // through within that window, beside the first one still open.
+        let fresh = hetbo_session(dir, &ep, "hetbo", "HETBO_TLS_TEST_PW");
+        drive(&fresh, 0.3, window, || seen(0.3));
+        assert!(
+            seen(0.3),
+            "a fresh session with the right credentials did not get through within {window:?}: the rejections above prove nothing"
+        );
+        drop(h);
     }
 }
