@@ -14,7 +14,8 @@ Per task directory:
     grid_points.csv     the grid's cells: mean, std per cell
     run_summary.json    summary.json of `hetbo run TASK-paper.lua --reevaluate N`
     outside.json        Optuna TPE on the same episodes (optional)
-    meta.json           wall times and the commands that made the files
+    meta.json           wall times, the commands that made the files and the
+                        commit of hetbo they ran
     reading.md          the hand-written reading of the numbers (optional)
 
 Statistics: re-evaluated return of each seed's recommendation, mean ±
@@ -33,6 +34,7 @@ import csv
 import json
 import shutil
 import statistics
+import subprocess
 import sys
 from pathlib import Path
 
@@ -112,7 +114,12 @@ def task_data(task: str) -> dict | None:
     if not (d / "run_summary.json").is_file() and not (d / "grid_summary.json").is_file():
         return None
     meta = load(d / "meta.json") if (d / "meta.json").is_file() else {"wall_s": {}, "commands": {}}
-    out: dict = {"task": task, "wall_s": meta.get("wall_s", {}), "commands": meta.get("commands", {})}
+    out: dict = {
+        "task": task,
+        "wall_s": meta.get("wall_s", {}),
+        "commands": meta.get("commands", {}),
+        "commit": meta.get("commit"),
+    }
     cells = grid_cells(d / "grid_points.csv") if (d / "grid_points.csv").is_file() else []
     if (d / "grid_summary.json").is_file():
         g = load(d / "grid_summary.json")
@@ -315,6 +322,12 @@ def render(data: dict[str, dict]) -> str:
             continue
         cmds = {k: c for k, c in d["commands"].items() if c}
         if cmds:
+            if d.get("commit"):
+                L.append(
+                    f"Run with hetbo at commit `{d['commit']}` (`git checkout {d['commit']}` gives these "
+                    "numbers bit for bit; a later MPPI noise stream gives other episodes of the same "
+                    "distribution):\n"
+                )
             L.append("```sh")
             for k in ("grid", "run", "outside"):
                 if k in cmds:
@@ -381,7 +394,7 @@ def summary_json(data: dict[str, dict]) -> str:
         d = data.get(t)
         if not d:
             continue
-        e = {"wall_s": d["wall_s"]}
+        e = {"wall_s": d["wall_s"], "commit": d.get("commit")}
         if "q1" in d:
             e["q1"] = d["q1"]
         if "q2" in d:
@@ -409,7 +422,8 @@ def collect(task: str, src: Path, walls: list[str], commands: list[str]) -> None
         f = src / sub / name
         if f.is_file():
             shutil.copyfile(f, ROOT / "docs" / "results" / f"{task}_{stem}.png")
-    meta = {"wall_s": {}, "commands": {}}
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    meta = {"wall_s": {}, "commands": {}, "commit": head.stdout.strip() or None}
     for w in walls:
         k, _, v = w.partition("=")
         meta["wall_s"][k] = float(v)
