@@ -45,7 +45,7 @@
 //!
 //! ## Wire
 //!
-//! [`wire`] encodes and decodes frames; decoders never panic, reject with a
+//! [`wire`] (the `hetbo-wire` crate) encodes and decodes frames; decoders never panic, reject with a
 //! [`WireError`] and count rejections in [`RejectStats`].
 
 #![warn(missing_docs)]
@@ -55,13 +55,15 @@ pub mod config;
 pub mod error;
 pub mod latency;
 pub mod server;
-pub mod wire;
 
 pub use client::{
     discover, list, open_session, wait_for, Listing, PlantClient, RemoteModel, SimAddress,
 };
 pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
 pub use error::{LinkError, Result};
+/// The wire protocol, `hetbo-wire`: re-exported so users of the link name
+/// one crate.
+pub use hetbo_wire as wire;
 pub use latency::CpuLatencyRequest;
 pub use server::{Channel, SimHandle, SimOptions, SimServer, SimService};
 pub use wire::{Description, Kind, Options, RejectStats, ResetReply, StepReply, WireError};

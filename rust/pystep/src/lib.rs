@@ -8,8 +8,10 @@
 //! `mjData`, read back with `mj_getState` and answered here; everything else
 //! (the first request, malformed ones, a simulator that is not reset or has
 //! diverged) goes to the Python server's `handle`, which owns every error
-//! message. The wire format is docs/protocol.md's; the replies decode to the
-//! same values as the Python path's (tests/python/test_pystep.py).
+//! message. The frame format is `hetbo-wire`'s (docs/protocol.md): the reply
+//! is written by its [`StepReplyWriter`] and the action read with its
+//! [`f64s`]; the replies decode to the same values as the Python path's
+//! (tests/python/test_pystep.py).
 //!
 //! MuJoCo is called through the function pointers of the `libmujoco` the
 //! Python bindings loaded, on the pointers of their `mjModel`/`mjData`, so the
@@ -17,6 +19,7 @@
 
 #![warn(missing_docs)]
 
+use hetbo_wire::{f64s, StepReplyWriter};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyList};
@@ -81,8 +84,8 @@ struct MujocoStep {
 /// The buffers of one step, reused.
 struct Scratch {
     state: Vec<f64>,
-    /// The reply header up to the time.
-    header_head: String,
+    /// The reply frames of this simulator's shapes.
+    reply: StepReplyWriter,
 }
 
 // The addresses are the bridge's mjModel/mjData, used only under the GIL and
@@ -133,10 +136,7 @@ impl MujocoStep {
         };
         let scratch = Scratch {
             state: vec![0.0; l.nstate],
-            header_head: format!(
-                r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{}]]],"t":"#,
-                l.nstate
-            ),
+            reply: StepReplyWriter::new(n_obs, l.nstate),
         };
         Ok(Self {
             l,
@@ -228,8 +228,7 @@ impl MujocoStep {
             return Ok(None);
         }
         let mut u = [0.0f64; MAX_ACTIONS];
-        for (i, c) in action.chunks_exact(8).enumerate() {
-            let v = f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+        for (i, v) in f64s(action).enumerate() {
             if !v.is_finite() {
                 return Ok(None); // the server names the bad entry
             }
@@ -289,36 +288,20 @@ impl MujocoStep {
         self.encode(py, scratch).map(Some)
     }
 
-    /// The step reply frame (docs/protocol.md) of `s.state`, written
-    /// straight into the Python bytes object.
+    /// The step reply frame of `s.state` (the time is its first entry),
+    /// written straight into the Python bytes object.
     fn encode<'py>(&self, py: Python<'py>, s: &mut Scratch) -> PyResult<Bound<'py, PyBytes>> {
-        use std::fmt::Write;
-        let base = s.header_head.len();
-        // Display prints the shortest digits that read back to the same f64.
-        let _ = write!(s.header_head, "{}", s.state[0]);
-        s.header_head
-            .push_str(r#","reward":null,"terminated":false,"truncated":false}"#);
-        let h = s.header_head.as_bytes();
-        let n_obs: usize = self.l.obs.iter().map(|(a, b)| b - a).sum();
-        let len = 8 + h.len() + 8 * (n_obs + s.state.len());
+        let err = |e: hetbo_wire::WireError| PyValueError::new_err(format!("MujocoStep: {e}"));
+        s.reply.set(s.state[0], None, false, false).map_err(err)?;
         let values = self
             .l
             .obs
             .iter()
             .flat_map(|&(a, b)| &s.state[a..b])
-            .chain(&s.state);
-        let frame = PyBytes::new_with(py, len, |out| {
-            out[..2].copy_from_slice(b"HB");
-            out[2..4].copy_from_slice(&1u16.to_le_bytes());
-            out[4..8].copy_from_slice(&(h.len() as u32).to_le_bytes());
-            out[8..8 + h.len()].copy_from_slice(h);
-            for (dst, x) in out[8 + h.len()..].chunks_exact_mut(8).zip(values) {
-                dst.copy_from_slice(&x.to_le_bytes());
-            }
-            Ok(())
-        });
-        s.header_head.truncate(base);
-        frame
+            .chain(&s.state)
+            .copied();
+        let w = &s.reply;
+        PyBytes::new_with(py, w.frame_len(), |out| w.write(values, out).map_err(err))
     }
 }
 

@@ -1,10 +1,27 @@
-//! The wire protocol of `docs/protocol.md`, version 1.
+//! # hetbo-wire
 //!
-//! A frame is `b"HB"`, a u16 LE version, a u32 LE header length, a JSON
-//! header, then the arrays the header names, packed f64 LE. Decoding checks
-//! every length before reading, so no input panics: a frame is either
-//! decoded into a typed message or rejected with a [`WireError`] naming what
-//! was wrong. [`RejectStats`] counts rejections by protocol error code.
+//! The wire protocol between hetbo's runtime and its simulators, version 1,
+//! as `docs/protocol.md` specifies it: the frame (`b"HB"`, a u16 LE version,
+//! a u32 LE header length, a JSON header, then the arrays the header names,
+//! packed f64 LE), the header of every message (describe, reset, step,
+//! rollout, error) and its arrays. No network: `hetbo-link` carries these
+//! frames over Zenoh, and the MuJoCo bridge's native step (`rust/pystep`)
+//! writes its step replies with [`StepReplyWriter`]. The Python half of the
+//! codec is `scripts/sim/hbproto/wire.py`; both are checked against the
+//! committed frames of `tests/fixtures/wire`.
+//!
+//! Decoding checks every length before reading, so no input panics: a frame
+//! is either decoded into a typed message ([`decode_request`],
+//! [`decode_reply`]) or rejected with a [`WireError`] naming what was wrong
+//! and where. [`RejectStats`] counts rejections by protocol error code.
+//!
+//! ```
+//! use hetbo_wire::{decode_request, encode_step_request, Request};
+//! let frame = encode_step_request(&[0.5]);
+//! assert_eq!(decode_request(&frame).unwrap(), Request::Step { action: vec![0.5] });
+//! ```
+
+#![warn(missing_docs)]
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -217,7 +234,10 @@ pub struct Description {
 }
 
 impl Description {
-    fn check(&self) -> Result<(), String> {
+    /// A description whose lengths, dimensions, `kind`, `dt` or bounds are
+    /// inconsistent is refused at bind time, naming the field.
+    fn check(&self) -> Result<(), WireError> {
+        let bad = |m: String| Err(WireError::msg("describe", m));
         let lens = [
             ("action_lo", self.action_lo.len(), self.action_dim),
             ("action_hi", self.action_hi.len(), self.action_dim),
@@ -227,25 +247,25 @@ impl Description {
         ];
         for (f, got, want) in lens {
             if got != want {
-                return Err(format!("{f} has {got} entries, expected {want}"));
+                return bad(format!("{f} has {got} entries, expected {want}"));
             }
         }
         if self.state_dim == 0 || self.obs_dim == 0 || self.action_dim == 0 {
-            return Err("state_dim, obs_dim and action_dim must be ≥ 1".into());
+            return bad("state_dim, obs_dim and action_dim must be ≥ 1".into());
         }
         if let Kind::Other(k) = &self.kind {
             if k.trim().is_empty() || k.len() > 64 || k.chars().any(char::is_control) {
-                return Err(format!(
+                return bad(format!(
                     "kind {k:?} must be a short name (1–64 printable characters)"
                 ));
             }
         }
         if !(self.dt.is_finite() && self.dt > 0.0) {
-            return Err(format!("dt = {} must be a finite number > 0", self.dt));
+            return bad(format!("dt = {} must be a finite number > 0", self.dt));
         }
         for (i, (lo, hi)) in self.action_lo.iter().zip(&self.action_hi).enumerate() {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(format!(
+                return bad(format!(
                     "action bound {i}: [{lo}, {hi}] must be finite with lo ≤ hi"
                 ));
             }
@@ -508,6 +528,142 @@ impl Reply {
     }
 }
 
+/// The 8-byte prefix of a frame whose header is `header_len` bytes: magic,
+/// [`VERSION`], header length. A header longer than [`MAX_HEADER`] is refused
+/// here, since no decoder would take it.
+pub fn frame_prefix(header_len: usize) -> Result<[u8; 8], WireError> {
+    if header_len > MAX_HEADER {
+        return Err(bad(format!(
+            "header length {header_len} exceeds the {MAX_HEADER}-byte limit"
+        )));
+    }
+    let mut p = [0u8; 8];
+    p[..2].copy_from_slice(&MAGIC);
+    p[2..4].copy_from_slice(&VERSION.to_le_bytes());
+    // MAX_HEADER < 2³², so the length fits its u32.
+    p[4..].copy_from_slice(&(header_len as u32).to_le_bytes());
+    Ok(p)
+}
+
+/// Writes the step replies of one simulator's shapes into a caller's buffer,
+/// as a lockstep server does once per control step.
+///
+/// The header differs from step to step only in its four values, so it is
+/// kept as text and only its tail rewritten: `op` and `arrays` first, as the
+/// Python bridges write them, then `t`, `reward`, `terminated`, `truncated`.
+/// Numbers are written in the shortest decimal that reads back to the same
+/// f64, without an exponent (`0.05`, `0`, `0.0000001`); [`decode_reply`]
+/// reads every form back to the same values.
+#[derive(Debug, Clone)]
+pub struct StepReplyWriter {
+    header: String,
+    /// Length of the header up to and including `"t":`.
+    base: usize,
+    n_obs: usize,
+    n_state: usize,
+}
+
+impl StepReplyWriter {
+    /// A writer for replies of `n_obs` observations and `n_state` state values.
+    pub fn new(n_obs: usize, n_state: usize) -> Self {
+        let header =
+            format!(r#"{{"op":"step","arrays":[["obs",[{n_obs}]],["state",[{n_state}]]],"t":"#);
+        Self {
+            base: header.len(),
+            header,
+            n_obs,
+            n_state,
+        }
+    }
+
+    /// Sets the header's values for the next [`Self::write`]; non-finite
+    /// values are refused (a reply carries finite numbers only).
+    pub fn set(
+        &mut self,
+        t: f64,
+        reward: Option<f64>,
+        terminated: bool,
+        truncated: bool,
+    ) -> Result<(), WireError> {
+        use std::fmt::Write;
+        if !t.is_finite() || reward.is_some_and(|r| !r.is_finite()) {
+            return Err(WireError::msg(
+                "step",
+                format!("t = {t}, reward = {reward:?}: a reply's numbers must be finite"),
+            ));
+        }
+        self.header.truncate(self.base);
+        // Writing to a String cannot fail.
+        let _ = write!(self.header, "{t}");
+        match reward {
+            Some(r) => {
+                let _ = write!(self.header, r#","reward":{r}"#);
+            }
+            None => self.header.push_str(r#","reward":null"#),
+        }
+        let _ = write!(
+            self.header,
+            r#","terminated":{terminated},"truncated":{truncated}}}"#
+        );
+        Ok(())
+    }
+
+    /// The header of the values last [`Self::set`] (JSON text).
+    pub fn header(&self) -> &[u8] {
+        self.header.as_bytes()
+    }
+
+    /// The frame's length in bytes: what [`Self::write`] fills.
+    pub fn frame_len(&self) -> usize {
+        8 + self.header.len() + 8 * (self.n_obs + self.n_state)
+    }
+
+    /// Writes the frame into `out` (exactly [`Self::frame_len`] bytes):
+    /// prefix, header, then `values`, the observation followed by the state.
+    /// A buffer or a number of values that does not match is refused, naming
+    /// both sizes.
+    pub fn write(
+        &self,
+        values: impl IntoIterator<Item = f64>,
+        out: &mut [u8],
+    ) -> Result<(), WireError> {
+        if out.len() != self.frame_len() {
+            return Err(WireError::msg(
+                "step",
+                format!(
+                    "reply buffer of {} bytes, the frame needs {}",
+                    out.len(),
+                    self.frame_len()
+                ),
+            ));
+        }
+        let h = self.header.as_bytes();
+        let (head, payload) = out.split_at_mut(8 + h.len());
+        head[..8].copy_from_slice(&frame_prefix(h.len())?);
+        head[8..].copy_from_slice(h);
+        let want = self.n_obs + self.n_state;
+        let mut n = 0;
+        let mut slots = payload.chunks_exact_mut(8);
+        for x in values {
+            let Some(dst) = slots.next() else {
+                return Err(WireError::msg(
+                    "step",
+                    format!("more than the {want} obs and state values the reply declares"),
+                ));
+            };
+            dst.copy_from_slice(&x.to_le_bytes());
+            n += 1;
+        }
+        if n != want {
+            return Err(WireError::msg(
+                "step",
+                format!("{n} obs and state values, the reply declares {want}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 // ---------------------------------------------------------------- decoding
 
 /// One declared array.
@@ -573,8 +729,9 @@ fn prefix(bytes: &[u8]) -> Result<(&[u8], &[u8]), WireError> {
     Ok(rest.split_at(hlen))
 }
 
-/// The little-endian f64s of a payload (whole 8-byte chunks).
-fn f64s(payload: &[u8]) -> impl Iterator<Item = f64> + '_ {
+/// The little-endian f64s of a payload, one per whole 8-byte chunk (a
+/// trailing partial chunk is not read): how every array travels.
+pub fn f64s(payload: &[u8]) -> impl Iterator<Item = f64> + '_ {
     payload
         .chunks_exact(8)
         .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
@@ -973,7 +1130,7 @@ fn decode_reply_general(bytes: &[u8]) -> Result<Reply, WireError> {
         "describe" => {
             f.take(&[])?;
             let d: Description = f.fields()?;
-            d.check().map_err(|m| WireError::msg("describe", m))?;
+            d.check()?;
             Ok(Reply::Describe(d))
         }
         "reset" => {
