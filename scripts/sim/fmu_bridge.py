@@ -111,12 +111,13 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import hbproto  # noqa: E402
-from hbproto import ProtocolError  # noqa: E402
+# hbproto is the package beside this script: Python puts a script's own
+# directory first on the module path.
+import hbproto
+from hbproto import ProtocolError
 
-import fmpy  # noqa: E402
-from fmpy import read_model_description, extract  # noqa: E402
+import fmpy
+from fmpy import read_model_description, extract
 
 
 class FmuCallError(Exception):

@@ -91,12 +91,13 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import hbproto  # noqa: E402
-from hbproto import ProtocolError  # noqa: E402
+# hbproto is the package beside this script: Python puts a script's own
+# directory first on the module path.
+import hbproto
+from hbproto import ProtocolError
 
-import mujoco  # noqa: E402
-from mujoco import rollout as mj_rollout  # noqa: E402
+import mujoco
+from mujoco import rollout as mj_rollout
 
 FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)  # an int: the enum costs a conversion per call
 _TIME = struct.Struct("<d")  # a FULLPHYSICS state starts with the time

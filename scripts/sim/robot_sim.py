@@ -32,6 +32,8 @@ Events are printed to stdout as JSON lines (ready, cmd, watchdog, reset,
 odom_stopped, error) and flushed, for operators and tests.
 """
 
+from __future__ import annotations
+
 import argparse
 import json
 import math
@@ -40,6 +42,10 @@ import struct
 import sys
 import threading
 import time
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+Vec3 = Sequence[float]
 
 # ---------------------------------------------------------------------------
 # ROS 2 CDR (plain CDR, little-endian, 4-byte encapsulation header). Same
@@ -57,23 +63,23 @@ class CdrError(ValueError):
     """A payload that is not the expected CDR message."""
 
 
-def _pad(buf_len_body, n):
+def _pad(buf_len_body: int, n: int) -> int:
     return (n - buf_len_body % n) % n
 
 
-def _cdr_string(body, s):
+def _cdr_string(body: bytearray, s: str) -> bytearray:
     raw = s.encode("utf-8") + b"\x00"
     body += b"\x00" * _pad(len(body), 4)
     body += struct.pack("<I", len(raw)) + raw
     return body
 
 
-def encode_twist(lin, ang):
+def encode_twist(lin: Vec3, ang: Vec3) -> bytes:
     """geometry_msgs/msg/Twist from (x, y, z) linear and angular tuples."""
     return CDR_LE + struct.pack("<6d", *lin, *ang)
 
 
-def decode_twist(payload):
+def decode_twist(payload: bytes) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """(linear, angular) tuples from a Twist payload; CdrError if malformed."""
     if len(payload) < 4 or payload[0] != 0 or payload[1] not in (0, 1):
         raise CdrError(f"Twist: encapsulation header {payload[:4].hex()} is not plain CDR")
@@ -84,7 +90,8 @@ def decode_twist(payload):
     return vals[:3], vals[3:]
 
 
-def encode_odometry(sec, nanosec, frame_id, child_frame_id, pos, quat, pose_cov, lin, ang, twist_cov):
+def encode_odometry(sec: int, nanosec: int, frame_id: str, child_frame_id: str, pos: Vec3, quat: Sequence[float],
+                    pose_cov: Sequence[float], lin: Vec3, ang: Vec3, twist_cov: Sequence[float]) -> bytes:
     """nav_msgs/msg/Odometry, field for field."""
     body = bytearray(struct.pack("<iI", sec, nanosec))
     body = _cdr_string(body, frame_id)
@@ -97,21 +104,22 @@ def encode_odometry(sec, nanosec, frame_id, child_frame_id, pos, quat, pose_cov,
     return CDR_LE + bytes(body)
 
 
-def encode_attachment(seq, stamp_ns, gid):
+def encode_attachment(seq: int, stamp_ns: int, gid: bytes) -> bytes:
     """rmw_zenoh attachment: int64 seq, int64 stamp, LEB128 16, 16 GID bytes."""
     if len(gid) != 16:
         raise ValueError("GID must be 16 bytes")
     return struct.pack("<qq", seq, stamp_ns) + b"\x10" + bytes(gid)
 
 
-def decode_attachment(b):
+def decode_attachment(b: bytes) -> tuple[int, int, bytes]:
     if len(b) != 33 or b[16] != 16:
         raise CdrError(f"rmw_zenoh attachment of {len(b)} bytes is not seq, stamp, 16-byte GID")
     seq, stamp = struct.unpack("<qq", b[:16])
     return seq, stamp, bytes(b[17:])
 
 
-def topic_key(style, namespace, topic, dds_type, type_hash, domain=0, prefix=""):
+def topic_key(style: str, namespace: str, topic: str, dds_type: str, type_hash: str, domain: int = 0,
+              prefix: str = "") -> str:
     fq = "/".join(p for p in (namespace.strip("/"), topic.strip("/")) if p)
     if style == "bridge":
         return "/".join(p for p in (prefix.strip("/"), fq) if p)
@@ -127,17 +135,37 @@ WHEEL_RADIUS = 0.098  # m, models/skid_steer.xml
 TRACK = 0.37  # m, nominal distance between left and right wheels
 
 
-def emit(event, **fields):
+def emit(event: str, **fields: Any) -> None:
     fields["event"] = event
     fields["wall"] = time.time()
     sys.stdout.write(json.dumps(fields) + "\n")
     sys.stdout.flush()
 
 
+@dataclass
+class RobotState:
+    """What the command, reset and main threads share, under the one lock."""
+
+    #: The last (v, ω) command taken.
+    cmd: tuple[float, float] = (0.0, 0.0)
+    #: time.monotonic() of the last cmd_vel; None: none since start or reset.
+    last_cmd_wall: float | None = None
+    #: The wheels are stopped (at start, after a reset, after the watchdog).
+    stopped: bool = True
+    #: Sequence number of the last odometry (rmw_zenoh attachments).
+    seq: int = 0
+    #: Commands not yet stepped (lockstep clock).
+    pending: int = 0
+    #: --stop-odom-after has taken effect.
+    odom_stopped: bool = False
+    #: A reset moved robot time back: the main loop restarts its clock.
+    reanchor: bool = False
+
+
 class Robot:
     """MuJoCo skid-steer robot driven by (v, ω) commands."""
 
-    def __init__(self, model_path, start):
+    def __init__(self, model_path: str, start: Sequence[float]):
         import mujoco
         import numpy as np
 
@@ -145,7 +173,7 @@ class Robot:
         self.model = mujoco.MjModel.from_xml_path(model_path)
         self.data = mujoco.MjData(self.model)
         self.start = start
-        self.sensor = {}
+        self.sensor: dict[str, slice] = {}
         for name in ("pos", "quat", "body_vel", "body_gyro"):
             sid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, name)
             if sid < 0:
@@ -154,7 +182,7 @@ class Robot:
             self.sensor[name] = slice(adr, adr + dim)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         m, d = self.model, self.data
         self.mujoco.mj_resetData(m, d)
         x, y, yaw = self.start
@@ -164,22 +192,22 @@ class Robot:
         self.mujoco.mj_forward(m, d)
 
     @property
-    def time(self):
+    def time(self) -> float:
         return float(self.data.time)
 
-    def set_cmd(self, v, w):
+    def set_cmd(self, v: float, w: float) -> None:
         # Naive skid-steer mixing with the nominal track: the slip the model
         # lacks is what makes the unicycle prediction inexact.
         left = (v - 0.5 * w * TRACK) / WHEEL_RADIUS
         right = (v + 0.5 * w * TRACK) / WHEEL_RADIUS
         self.data.ctrl[:] = [left, left, right, right]
 
-    def advance(self, seconds):
+    def advance(self, seconds: float) -> None:
         n = max(1, int(round(seconds / self.model.opt.timestep)))
         for _ in range(n):
             self.mujoco.mj_step(self.model, self.data)
 
-    def odometry(self):
+    def odometry(self) -> tuple[list[float], tuple[float, float, float, float], list[float], list[float]]:
         sd = self.data.sensordata
         pos = [float(v) for v in sd[self.sensor["pos"]]]
         w, x, y, z = (float(v) for v in sd[self.sensor["quat"]])
@@ -188,7 +216,7 @@ class Robot:
         return pos, (x, y, z, w), lin, ang
 
 
-def zenoh_config(args):
+def zenoh_config(args: argparse.Namespace) -> Any:
     import zenoh
 
     if args.zenoh_config:
@@ -215,7 +243,7 @@ def zenoh_config(args):
     return conf
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     here = os.path.dirname(os.path.abspath(__file__))
     p.add_argument("--model", default=os.path.join(here, "..", "..", "models", "skid_steer.xml"))
@@ -253,15 +281,14 @@ def main(argv=None):
     session = zenoh.open(zenoh_config(args))
     gid = bytes(session.zid().__str__().encode()[:16].ljust(16, b"\x00"))
     lock = threading.Lock()
-    state = {"cmd": (0.0, 0.0), "last_cmd_wall": None, "stopped": True, "seq": 0, "pending": 0,
-             "odom_stopped": False}
+    state = RobotState()
     wake = threading.Condition(lock)
 
-    def publish_odom():
+    def publish_odom() -> None:
         # caller holds the lock
         if args.stop_odom_after is not None and robot.time >= args.stop_odom_after:
-            if not state["odom_stopped"]:
-                state["odom_stopped"] = True
+            if not state.odom_stopped:
+                state.odom_stopped = True
                 emit("odom_stopped", t=robot.time)
             return
         pos, quat, lin, ang = robot.odometry()
@@ -270,14 +297,14 @@ def main(argv=None):
         nsec = min(int(round((t - sec) * 1e9)), 999_999_999)
         cov = [0.0] * 36
         payload = encode_odometry(sec, nsec, "odom", "base_link", pos, quat, cov, lin, ang, cov)
-        state["seq"] += 1
+        state.seq += 1
         if args.keys == "rmw":
-            att = encode_attachment(state["seq"], time.time_ns(), gid)
+            att = encode_attachment(state.seq, time.time_ns(), gid)
             odom_pub.put(payload, attachment=att)
         else:
             odom_pub.put(payload)
 
-    def on_cmd(sample):
+    def on_cmd(sample: Any) -> None:
         try:
             payload = sample.payload.to_bytes()
             lin, ang = decode_twist(payload)
@@ -289,24 +316,24 @@ def main(argv=None):
             emit("error", what=f"cmd_vel on {sample.key_expr}", message=str(e))
             return
         with lock:
-            state["cmd"] = (lin[0], ang[2])
-            state["last_cmd_wall"] = time.monotonic()
-            if state["stopped"] and (lin[0] != 0.0 or ang[2] != 0.0):
-                state["stopped"] = False
+            state.cmd = (lin[0], ang[2])
+            state.last_cmd_wall = time.monotonic()
+            if state.stopped and (lin[0] != 0.0 or ang[2] != 0.0):
+                state.stopped = False
             robot.set_cmd(lin[0], ang[2])
-            state["pending"] += 1
+            state.pending += 1
             emit("cmd", v=lin[0], w=ang[2], t=robot.time)
             wake.notify_all()
 
-    def on_reset(query):
+    def on_reset(query: Any) -> None:
         with lock:
             robot.reset()
-            state["cmd"] = (0.0, 0.0)
-            state["last_cmd_wall"] = None
-            state["stopped"] = True
-            state["pending"] = 0
-            state["odom_stopped"] = False
-            state["reanchor"] = True
+            state.cmd = (0.0, 0.0)
+            state.last_cmd_wall = None
+            state.stopped = True
+            state.pending = 0
+            state.odom_stopped = False
+            state.reanchor = True
             pos, quat, lin, ang = robot.odometry()
             cov = [0.0] * 36
             payload = encode_odometry(0, 0, "odom", "base_link", pos, quat, cov, lin, ang, cov)
@@ -332,27 +359,28 @@ def main(argv=None):
         started = time.monotonic()
         while time.monotonic() - started < args.max_wall:
             with lock:
-                if state.pop("reanchor", False):
+                if state.reanchor:
+                    state.reanchor = False
                     # A reset moved robot time back to 0: the clock restarts here.
                     wall0, sim0 = time.monotonic(), robot.time
                     next_odom = robot.time
                     if args.clock == "lockstep":
                         free_running = False
                 # Watchdog: no command for too long → stop the wheels.
-                last = state["last_cmd_wall"]
-                if not state["stopped"] and last is not None and time.monotonic() - last > timeout_wall:
+                last = state.last_cmd_wall
+                if not state.stopped and last is not None and time.monotonic() - last > timeout_wall:
                     robot.set_cmd(0.0, 0.0)
-                    state["cmd"] = (0.0, 0.0)
-                    state["stopped"] = True
+                    state.cmd = (0.0, 0.0)
+                    state.stopped = True
                     emit("watchdog", since_last_cmd=time.monotonic() - last, timeout=timeout_wall, t=robot.time)
                     if args.clock == "lockstep":
                         free_running = True
                         wall0, sim0 = time.monotonic(), robot.time
                         next_odom = robot.time
-                if args.clock == "lockstep" and state["pending"] > 0:
+                if args.clock == "lockstep" and state.pending > 0:
                     if free_running:
                         free_running = False
-                    state["pending"] = 0
+                    state.pending = 0
                     robot.advance(args.period)
                     publish_odom()
                     continue

@@ -36,9 +36,9 @@ fn flags_in_the_pubsub_header_are_the_commands_flags() {
                 .filter_map(|c| c.trim().strip_prefix("hetbo "))
                 .map(str::to_string)
                 .collect();
-            // `(and the bridges: --config, …)`: flags of scripts/sim/hbproto.py.
+            // `(and the bridges: --config, …)`: flags of scripts/sim/hbproto/config.py.
             if let Some(b) = text.split("the bridges:").nth(1) {
-                let py = read(&repo().join("scripts/sim/hbproto.py"));
+                let py = read(&repo().join("scripts/sim/hbproto/config.py"));
                 for f in flags(b) {
                     assert!(py.contains(&format!("\"{f}\"")), "the bridges take no {f}");
                     checked += 1;
