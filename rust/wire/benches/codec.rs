@@ -8,7 +8,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_wire::{
     decode_reply, decode_request, encode_rollout_request, encode_step_request, Reply, RolloutReply,
-    StepReply,
+    StepReply, StepReplyWriter,
 };
 use std::hint::black_box;
 
@@ -43,6 +43,16 @@ fn codec(c: &mut Criterion) {
     let rust_step = rust_step.encode();
     c.bench_function("decode step reply (hetbo sim form)", |b| {
         b.iter(|| decode_reply(black_box(&rust_step)))
+    });
+    // The native MuJoCo step's reply (rust/pystep): pendulum-sized, 2 + 5 values.
+    let mut w = StepReplyWriter::new(2, 5);
+    let mut out = Vec::new();
+    c.bench_function("write step reply (native step)", |b| {
+        b.iter(|| {
+            let _ = w.set(black_box(0.05), None, false, false);
+            out.resize(w.frame_len(), 0);
+            w.write([0.1, -0.2, 0.05, 0.1, -0.2, 0.0, 0.0], &mut out)
+        })
     });
     c.bench_function("encode step request", |b| {
         b.iter(|| encode_step_request(black_box(&[0.5])))

@@ -531,6 +531,7 @@ impl Reply {
 /// The 8-byte prefix of a frame whose header is `header_len` bytes: magic,
 /// [`VERSION`], header length. A header longer than [`MAX_HEADER`] is refused
 /// here, since no decoder would take it.
+#[inline]
 pub fn frame_prefix(header_len: usize) -> Result<[u8; 8], WireError> {
     if header_len > MAX_HEADER {
         return Err(bad(format!(
@@ -578,6 +579,7 @@ impl StepReplyWriter {
 
     /// Sets the header's values for the next [`Self::write`]; non-finite
     /// values are refused (a reply carries finite numbers only).
+    #[inline]
     pub fn set(
         &mut self,
         t: f64,
@@ -601,10 +603,13 @@ impl StepReplyWriter {
             }
             None => self.header.push_str(r#","reward":null"#),
         }
-        let _ = write!(
-            self.header,
-            r#","terminated":{terminated},"truncated":{truncated}}}"#
-        );
+        // Constant pieces, not formatting: this runs once per control step.
+        self.header.push_str(match (terminated, truncated) {
+            (false, false) => r#","terminated":false,"truncated":false}"#,
+            (true, false) => r#","terminated":true,"truncated":false}"#,
+            (false, true) => r#","terminated":false,"truncated":true}"#,
+            (true, true) => r#","terminated":true,"truncated":true}"#,
+        });
         Ok(())
     }
 
@@ -614,6 +619,7 @@ impl StepReplyWriter {
     }
 
     /// The frame's length in bytes: what [`Self::write`] fills.
+    #[inline]
     pub fn frame_len(&self) -> usize {
         8 + self.header.len() + 8 * (self.n_obs + self.n_state)
     }
@@ -642,22 +648,22 @@ impl StepReplyWriter {
         head[..8].copy_from_slice(&frame_prefix(h.len())?);
         head[8..].copy_from_slice(h);
         let want = self.n_obs + self.n_state;
+        let mut values = values.into_iter();
         let mut n = 0;
-        let mut slots = payload.chunks_exact_mut(8);
-        for x in values {
-            let Some(dst) = slots.next() else {
-                return Err(WireError::msg(
-                    "step",
-                    format!("more than the {want} obs and state values the reply declares"),
-                ));
-            };
+        // zip asks the slots first, so no value past the last slot is taken.
+        for (dst, x) in payload.chunks_exact_mut(8).zip(&mut values) {
             dst.copy_from_slice(&x.to_le_bytes());
             n += 1;
         }
-        if n != want {
+        if n != want || values.next().is_some() {
+            let got = if n == want {
+                format!("more than {want}")
+            } else {
+                n.to_string()
+            };
             return Err(WireError::msg(
                 "step",
-                format!("{n} obs and state values, the reply declares {want}"),
+                format!("{got} obs and state values, the reply declares {want}"),
             ));
         }
         Ok(())

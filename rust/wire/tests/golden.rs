@@ -223,7 +223,7 @@ fn step_reply_writer_refuses_what_does_not_fit() {
     let e = w.write([1.0, 2.0], &mut out).unwrap_err();
     assert!(e.to_string().contains("2 obs and state values"), "{e}");
     let e = w.write([1.0, 2.0, 3.0, 4.0], &mut out).unwrap_err();
-    assert!(e.to_string().contains("more than the 3"), "{e}");
+    assert!(e.to_string().contains("more than 3"), "{e}");
     w.write([1.0, 2.0, 3.0], &mut out).expect("fits");
     assert!(matches!(decode_reply(&out), Ok(Reply::Step(s)) if s.state == [2.0, 3.0]));
 }
