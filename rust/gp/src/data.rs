@@ -1,8 +1,10 @@
 //! Training data: inputs, observations, replicate counts and (for custom
-//! feature maps) precomputed features.
+//! feature maps) precomputed features; and [`Csv`], the one reader of
+//! tabular data files (`hetbo fit`, an experiment's `prior("data.csv", …)`).
 
 use crate::error::{Error, Result};
 use crate::FeatureMap;
+use std::path::{Path, PathBuf};
 
 /// Observations (x_i, y_i) for the GP.
 ///
@@ -232,5 +234,238 @@ impl Data {
     /// Points as owned rows.
     pub fn points(&self) -> Vec<Vec<f64>> {
         self.x.chunks(self.dim).map(|c| c.to_vec()).collect()
+    }
+}
+
+/// Why a CSV file could not be read; every message names the file and,
+/// where there is one, its line and column.
+#[derive(Debug, thiserror::Error)]
+pub enum CsvError {
+    /// The file could not be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file has no header row.
+    #[error("{}: empty file (needs a header row)", path.display())]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file has a header and no data rows.
+    #[error("{}: no data rows", path.display())]
+    NoRows {
+        /// The file.
+        path: PathBuf,
+    },
+    /// A row has more or fewer cells than the header.
+    #[error("{}:{line}: {cells} cells, the header has {header}", path.display())]
+    Ragged {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the row.
+        line: usize,
+        /// Cells in the row.
+        cells: usize,
+        /// Cells in the header.
+        header: usize,
+    },
+    /// A column that is needed is not in the header.
+    #[error("{}: no column {wanted} (columns: {})", path.display(), columns.join(", "))]
+    NoColumn {
+        /// The file.
+        path: PathBuf,
+        /// The column, or the alternatives, wanted (quoted).
+        wanted: String,
+        /// The header's columns.
+        columns: Vec<String>,
+    },
+    /// A cell that must be a number is not a finite one.
+    #[error("{}:{line}: column \"{column}\": {text:?} is not a finite number", path.display())]
+    NotNumber {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the row.
+        line: usize,
+        /// Column name.
+        column: String,
+        /// The cell as written.
+        text: String,
+    },
+}
+
+/// A CSV table with a header row: cells split at commas, trimmed and
+/// unquoted; blank lines skipped. Every row has the header's number of
+/// cells and there is at least one, so that a truncated or hand-edited file
+/// is caught where it is wrong rather than as a bad fit.
+#[derive(Debug, Clone)]
+pub struct Csv {
+    path: PathBuf,
+    header: Vec<String>,
+    /// (1-based line, cells).
+    rows: Vec<(usize, Vec<String>)>,
+}
+
+fn split_line(line: &str) -> Vec<String> {
+    line.split(',')
+        .map(|c| c.trim().trim_matches('"').to_string())
+        .collect()
+}
+
+impl Csv {
+    /// Reads and checks `path`.
+    pub fn read(path: &Path) -> std::result::Result<Csv, CsvError> {
+        let text = std::fs::read_to_string(path).map_err(|source| CsvError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Csv::parse(path, &text)
+    }
+
+    /// Checks `text` as the contents of the file `path` (named in errors).
+    pub fn parse(path: &Path, text: &str) -> std::result::Result<Csv, CsvError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty());
+        let (_, head) = lines.next().ok_or_else(|| CsvError::Empty {
+            path: path.to_path_buf(),
+        })?;
+        let header = split_line(head);
+        let mut rows = Vec::new();
+        for (i, l) in lines {
+            let cells = split_line(l);
+            if cells.len() != header.len() {
+                return Err(CsvError::Ragged {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    cells: cells.len(),
+                    header: header.len(),
+                });
+            }
+            rows.push((i + 1, cells));
+        }
+        if rows.is_empty() {
+            return Err(CsvError::NoRows {
+                path: path.to_path_buf(),
+            });
+        }
+        Ok(Csv {
+            path: path.to_path_buf(),
+            header,
+            rows,
+        })
+    }
+
+    /// The header's column names.
+    pub fn header(&self) -> &[String] {
+        &self.header
+    }
+
+    /// The first of `names` that is a column (`prior(…)` takes `y` or
+    /// `return`).
+    pub fn first_column<'a>(&self, names: &[&'a str]) -> std::result::Result<&'a str, CsvError> {
+        names
+            .iter()
+            .find(|n| self.header.iter().any(|h| h == *n))
+            .copied()
+            .ok_or_else(|| self.no_column(names))
+    }
+
+    fn no_column(&self, names: &[&str]) -> CsvError {
+        let wanted: Vec<String> = names.iter().map(|n| format!("{n:?}")).collect();
+        CsvError::NoColumn {
+            path: self.path.clone(),
+            wanted: wanted.join(" or "),
+            columns: self.header.clone(),
+        }
+    }
+
+    /// The named columns as numbers, one `Vec` per row in `names`' order.
+    pub fn numbers<S: AsRef<str>>(
+        &self,
+        names: &[S],
+    ) -> std::result::Result<Vec<Vec<f64>>, CsvError> {
+        let idx: Vec<usize> = names
+            .iter()
+            .map(|n| {
+                self.header
+                    .iter()
+                    .position(|h| h == n.as_ref())
+                    .ok_or_else(|| self.no_column(&[n.as_ref()]))
+            })
+            .collect::<std::result::Result<_, _>>()?;
+        self.rows
+            .iter()
+            .map(|(line, cells)| {
+                idx.iter()
+                    .zip(names)
+                    .map(|(&c, name)| {
+                        let s = &cells[c];
+                        match s.parse::<f64>() {
+                            Ok(v) if v.is_finite() => Ok(v),
+                            _ => Err(CsvError::NotNumber {
+                                path: self.path.clone(),
+                                line: *line,
+                                column: name.as_ref().to_string(),
+                                text: s.clone(),
+                            }),
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod csv_tests {
+    use super::*;
+
+    fn parse(text: &str) -> std::result::Result<Csv, CsvError> {
+        Csv::parse(Path::new("d.csv"), text)
+    }
+
+    #[test]
+    fn reads_columns_by_name_with_quotes_and_blank_lines() {
+        let t = parse("\"a\", b ,y\n1,2,3\n\n4, \"5\",6\n").expect("valid");
+        assert_eq!(
+            t.numbers(&["y", "a"]).unwrap(),
+            vec![vec![3.0, 1.0], vec![6.0, 4.0]]
+        );
+        assert_eq!(t.first_column(&["y", "return"]).unwrap(), "y");
+    }
+
+    #[test]
+    fn errors_name_file_line_and_column() {
+        let e = parse("a,y\n1,2\n\n3\n").unwrap_err().to_string();
+        assert_eq!(e, "d.csv:4: 1 cells, the header has 2");
+        let e = parse("a,y\n1,2\n1,x\n")
+            .unwrap()
+            .numbers(&["y"])
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "d.csv:3: column \"y\": \"x\" is not a finite number"
+        );
+        let e = parse("a,y\n1,inf\n").unwrap().numbers(&["y"]).unwrap_err();
+        assert!(e.to_string().contains("d.csv:2"), "{e}");
+        let t = parse("a,b\n1,2\n").unwrap();
+        let e = t.first_column(&["y", "return"]).unwrap_err().to_string();
+        assert_eq!(e, "d.csv: no column \"y\" or \"return\" (columns: a, b)");
+        let e = t.numbers(&["lambda"]).unwrap_err().to_string();
+        assert_eq!(e, "d.csv: no column \"lambda\" (columns: a, b)");
+        assert_eq!(
+            parse("\n\n").unwrap_err().to_string(),
+            "d.csv: empty file (needs a header row)"
+        );
+        assert_eq!(
+            parse("a,b\n").unwrap_err().to_string(),
+            "d.csv: no data rows"
+        );
     }
 }

@@ -14,6 +14,8 @@
 //! * [`Features::Custom`]: any [`crate::FeatureMap`] (a Lua function in
 //!   hetbo-script); its values are computed by the caller
 //!   ([`crate::Data::with_features`]) so the fitted GP stays `Send + Sync`.
+//! * [`farthest_points`]: centres for kernel features picked among data
+//!   points (`hetbo fit --noise rq:M`).
 
 use crate::error::{Error, Result};
 use crate::FeatureMap;
@@ -560,5 +562,67 @@ impl Features {
             Features::Kernel(k) if k.learns_centres() => k.scaled_centres().len(),
             _ => 0,
         }
+    }
+}
+
+/// A deterministic farthest-point choice of `m` of `points` (at most all of
+/// them), distances taken in `bx`'s scaled units: first the point nearest
+/// the centroid, then each time the point farthest from those chosen. The
+/// centres of kernel features then cover the data rather than its dense
+/// parts.
+pub fn farthest_points(points: &[Vec<f64>], m: usize, bx: &InputBox) -> Vec<Vec<f64>> {
+    if points.is_empty() || m == 0 {
+        return Vec::new();
+    }
+    let d = bx.dim();
+    let scaled: Vec<Vec<f64>> = points
+        .iter()
+        .map(|p| {
+            let mut u = vec![0.0; d];
+            bx.scale(p, &mut u);
+            u
+        })
+        .collect();
+    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let centroid: Vec<f64> = (0..d)
+        .map(|k| scaled.iter().map(|u| u[k]).sum::<f64>() / scaled.len() as f64)
+        .collect();
+    let mut chosen = vec![(0..scaled.len())
+        .min_by(|&i, &j| dist(&scaled[i], &centroid).total_cmp(&dist(&scaled[j], &centroid)))
+        .unwrap_or(0)];
+    while chosen.len() < m.min(scaled.len()) {
+        let next = (0..scaled.len())
+            .max_by(|&i, &j| {
+                let di = chosen
+                    .iter()
+                    .map(|&c| dist(&scaled[i], &scaled[c]))
+                    .fold(f64::INFINITY, f64::min);
+                let dj = chosen
+                    .iter()
+                    .map(|&c| dist(&scaled[j], &scaled[c]))
+                    .fold(f64::INFINITY, f64::min);
+                di.total_cmp(&dj)
+            })
+            .unwrap_or(0);
+        chosen.push(next);
+    }
+    chosen.iter().map(|&i| points[i].clone()).collect()
+}
+
+#[cfg(test)]
+mod farthest_tests {
+    use super::*;
+
+    #[test]
+    fn farthest_points_start_central_and_spread_out() {
+        let pts: Vec<Vec<f64>> = [0.0, 0.1, 0.45, 0.5, 0.9, 1.0]
+            .iter()
+            .map(|&x| vec![x])
+            .collect();
+        let bx = InputBox::from_points(&pts).expect("box");
+        let c = farthest_points(&pts, 3, &bx);
+        assert_eq!(c, vec![vec![0.5], vec![1.0], vec![0.0]]);
+        assert_eq!(farthest_points(&pts, 10, &bx).len(), 6);
+        assert!(farthest_points(&[], 2, &bx).is_empty());
     }
 }

@@ -89,7 +89,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod chol;
-mod data;
+pub mod data;
 pub mod error;
 pub mod features;
 mod fit;
