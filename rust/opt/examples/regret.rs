@@ -377,13 +377,13 @@ impl Method {
                 sigma0: 0.3,
                 population: 2,
             })
-            .build(space)
+            .build(space, None)
             .expect("valid CMA-ES"),
             Method::Random => TunerConfig::Random(RandomConfig {
                 seed,
                 start: Some(start),
             })
-            .build(space)
+            .build(space, None)
             .expect("valid random search"),
             Method::Halton => Box::new(HaltonOnly::new(p.d, seed, start)),
             _ => unreachable!("BO methods are built above"),

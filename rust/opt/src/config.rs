@@ -1,10 +1,15 @@
 //! Tuner configurations as written in experiment scripts, validated into
-//! tuners. Deserialisable (serde; unknown keys are errors), so a Lua table
-//! such as `{ kind = "bo", noise = { kind = "poly", degree = 10 } }` maps
-//! onto [`TunerConfig`] directly.
+//! tuners. Deserialisable (serde; unknown keys are errors), so a table such
+//! as `{ kind = "bo", noise = { kind = "poly", degree = 10 } }` maps onto
+//! [`TunerConfig`] directly; hetbo-script builds them from its `bo{…}`,
+//! `cmaes{…}`, `random{}` and `grid{…}` constructors.
+//!
+//! The kinds are told apart in one place, [`TunerConfig`]'s private
+//! `settings`; whatever else needs a per-kind fact asks a method of
+//! [`TunerConfig`].
 
 use crate::acq::Acquisition;
-use crate::bo::{BoOptions, BoTuner, NoiseLearning};
+use crate::bo::{fit_prior, BoOptions, BoTuner, NoiseLearning};
 use crate::cmaes::{CmaEs, CmaEsOptions};
 use crate::error::{OptError, Result};
 use crate::maximize::MaximizerOptions;
@@ -12,7 +17,7 @@ use crate::simple::{GridSearch, RandomSearch};
 use crate::space::Space;
 use crate::tuner::Tuner;
 use hetbo_gp::{
-    FeatureKernel, FeatureMap, Features, FitMethod, InputBox, KernelFeatures, KernelKind,
+    FeatureKernel, FeatureMap, Features, FitMethod, GpConfig, InputBox, KernelFeatures, KernelKind,
     NoiseSpec, PolyBasis, PolyFeatures, Priors, Shrinkage,
 };
 use serde::{Deserialize, Serialize};
@@ -31,18 +36,152 @@ pub enum TunerConfig {
     Grid(GridConfig),
 }
 
+/// What every kind's settings answer, so that [`TunerConfig`] tells the
+/// kinds apart once.
+trait Settings {
+    /// Validates and builds the tuner.
+    fn build(&self, space: Space, custom: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>>;
+    /// The same settings with `seed` and the common start point `start`.
+    fn for_trial(&self, seed: u64, start: Option<Vec<f64>>) -> TunerConfig;
+    /// The settings of BO.
+    fn bo(&self) -> Option<&BoConfig> {
+        None
+    }
+    /// The settings of a grid.
+    fn grid(&self) -> Option<&GridConfig> {
+        None
+    }
+}
+
 impl TunerConfig {
-    /// Validates and builds the tuner (built-in noise feature maps only).
-    pub fn build(&self, space: Space) -> Result<Box<dyn Tuner>> {
-        Ok(match self {
-            TunerConfig::Bo(c) => {
-                let opts = c.options(&space)?;
-                Box::new(BoTuner::new(space, opts)?)
-            }
-            TunerConfig::Cmaes(c) => Box::new(CmaEs::new(space, c.options())?),
-            TunerConfig::Random(c) => Box::new(RandomSearch::new(space, c.seed, c.start.clone())?),
-            TunerConfig::Grid(c) => Box::new(GridSearch::new(space, &c.points, c.start.clone())?),
+    /// The one place that tells the kinds apart.
+    fn settings(&self) -> &dyn Settings {
+        match self {
+            TunerConfig::Bo(c) => c,
+            TunerConfig::Cmaes(c) => c,
+            TunerConfig::Random(c) => c,
+            TunerConfig::Grid(c) => c,
+        }
+    }
+
+    /// Validates and builds the tuner. `custom` is the user feature map of
+    /// a [`NoiseConfig::Custom`] noise model (a Lua φ(x), which hetbo-opt
+    /// cannot make itself); other configurations ignore it.
+    pub fn build(
+        &self,
+        space: Space,
+        custom: Option<Box<dyn FeatureMap>>,
+    ) -> Result<Box<dyn Tuner>> {
+        self.settings().build(space, custom)
+    }
+
+    /// This configuration for one trial of an experiment: the trial's
+    /// `seed`, and `start`, the point every method starts from (paper
+    /// §V-D) — except a grid, which keeps its own: it is the whole grid,
+    /// and the common start would take the place of a cell.
+    pub fn for_trial(&self, seed: u64, start: Option<Vec<f64>>) -> TunerConfig {
+        self.settings().for_trial(seed, start)
+    }
+
+    /// The settings of BO, if this is BO.
+    pub fn bo(&self) -> Option<&BoConfig> {
+        self.settings().bo()
+    }
+
+    /// The settings of a grid, if this is one.
+    pub fn grid(&self) -> Option<&GridConfig> {
+        self.settings().grid()
+    }
+
+    /// Whether `other` is the same kind of tuner (settings aside).
+    pub fn same_kind(&self, other: &TunerConfig) -> bool {
+        std::mem::discriminant(self) == std::mem::discriminant(other)
+    }
+
+    /// With `n` points per dimension if this is a grid (`hetbo grid
+    /// --points`); any other tuner as it is.
+    pub fn with_grid_points(&self, n: usize) -> TunerConfig {
+        match self.grid() {
+            Some(g) => TunerConfig::Grid(GridConfig {
+                points: vec![n],
+                ..g.clone()
+            }),
+            None => self.clone(),
+        }
+    }
+}
+
+impl Settings for BoConfig {
+    fn build(&self, space: Space, custom: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
+        let mut opts = self.options(&space)?;
+        if let NoiseConfig::Prior { source, x, y, .. } = &self.noise {
+            let mut g = GpConfig::new(opts.kernel, opts.noise.clone());
+            g.method = opts.fit.clone();
+            g.seed = self.seed;
+            g.max_fit_points = 400;
+            let h = fit_prior(&space, x, y, &g).map_err(|e| OptError::Prior {
+                data: source.clone(),
+                error: Box::new(e),
+            })?;
+            opts.prior = Some(h);
+        }
+        let tuner = match self.noise.feature_map(space.dim(), custom)? {
+            Some(map) => BoTuner::with_feature_map(space, opts, map)?,
+            None => BoTuner::new(space, opts)?,
+        };
+        Ok(Box::new(tuner))
+    }
+    fn for_trial(&self, seed: u64, start: Option<Vec<f64>>) -> TunerConfig {
+        TunerConfig::Bo(BoConfig {
+            seed,
+            start,
+            ..self.clone()
         })
+    }
+    fn bo(&self) -> Option<&BoConfig> {
+        Some(self)
+    }
+}
+
+impl Settings for CmaEsConfig {
+    fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
+        Ok(Box::new(CmaEs::new(space, self.options())?))
+    }
+    fn for_trial(&self, seed: u64, start: Option<Vec<f64>>) -> TunerConfig {
+        TunerConfig::Cmaes(CmaEsConfig {
+            seed,
+            start,
+            ..self.clone()
+        })
+    }
+}
+
+impl Settings for RandomConfig {
+    fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
+        Ok(Box::new(RandomSearch::new(
+            space,
+            self.seed,
+            self.start.clone(),
+        )?))
+    }
+    fn for_trial(&self, seed: u64, start: Option<Vec<f64>>) -> TunerConfig {
+        TunerConfig::Random(RandomConfig { seed, start })
+    }
+}
+
+impl Settings for GridConfig {
+    fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
+        Ok(Box::new(GridSearch::new(
+            space,
+            &self.points,
+            self.start.clone(),
+        )?))
+    }
+    fn for_trial(&self, _seed: u64, _start: Option<Vec<f64>>) -> TunerConfig {
+        TunerConfig::Grid(self.clone())
+    }
+    fn grid(&self) -> Option<&GridConfig> {
+        Some(self)
     }
 }
 
@@ -69,6 +208,17 @@ fn default_sigma0() -> f64 {
 }
 fn default_population() -> usize {
     2
+}
+
+impl Default for CmaEsConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            start: None,
+            sigma0: default_sigma0(),
+            population: default_population(),
+        }
+    }
 }
 
 impl CmaEsConfig {
@@ -152,11 +302,38 @@ pub enum NoiseConfig {
         #[serde(default)]
         learn_centres: bool,
     },
-    /// A user feature map with `dim` features (a Lua function), given to
-    /// [`BoTuner::with_feature_map`].
+    /// Kernel features at given centres, in the search space's own units:
+    /// φ_i(x) = k(x, c_i), r² = Σ_d ((x_d − c_{i,d}) / ℓ_d)² (the robot
+    /// experiment's features, paper §V-E); `alpha` given: rational
+    /// quadratic, else SE.
+    KernelAt {
+        /// The centres c_i, each a point of the space.
+        centres: Vec<Vec<f64>>,
+        /// One lengthscale for every dimension, or one per dimension
+        /// (natural units).
+        lengthscale: Vec<f64>,
+        /// RQ shape α; absent: SE features.
+        #[serde(default)]
+        alpha: Option<f64>,
+    },
+    /// A user feature map with `dim` features (a Lua function), handed to
+    /// [`TunerConfig::build`].
     Custom {
         /// Number of features.
         dim: usize,
+    },
+    /// A noise model learnt beforehand from earlier returns (a grid's,
+    /// say) with the BO's own kernel and fit, then used from the first ask
+    /// on ([`BoOptions::prior`]).
+    Prior {
+        /// Where the data came from, named in errors (`data/grid.csv`).
+        source: String,
+        /// Points in natural units, one row per episode or per point.
+        x: Vec<Vec<f64>>,
+        /// The return of each row.
+        y: Vec<f64>,
+        /// Features of the model (built-in ones: poly or kernel on a grid).
+        features: Box<NoiseConfig>,
     },
 }
 
@@ -218,14 +395,106 @@ impl NoiseConfig {
                     unit,
                 )?))
             }
+            NoiseConfig::KernelAt { centres, .. } => {
+                NoiseSpec::Parametric(Features::Custom { dim: centres.len() })
+            }
             NoiseConfig::Custom { dim } => {
                 if *dim == 0 {
                     return Err(bad("a custom feature map needs at least one feature".into()));
                 }
                 NoiseSpec::Parametric(Features::Custom { dim: *dim })
             }
+            NoiseConfig::Prior { features, .. } => {
+                match features.as_ref() {
+                    NoiseConfig::Prior { .. } => {
+                        return Err(bad("a prior noise model cannot be nested".into()))
+                    }
+                    NoiseConfig::KernelAt { .. } | NoiseConfig::Custom { .. } => return Err(bad(
+                        "a prior noise model takes built-in features (poly, or kernel features \
+                         on a grid), not explicit centres or a custom map"
+                            .into(),
+                    )),
+                    f => f.spec(d)?,
+                }
+            }
         })
     }
+
+    /// Whether this is the constant noise of BO-homo.
+    pub fn is_homo(&self) -> bool {
+        *self == NoiseConfig::Homo
+    }
+
+    /// The feature map the tuner must be handed: kernel features at
+    /// explicit centres, or the user's `custom` map; `None` for built-in
+    /// features.
+    fn feature_map(
+        &self,
+        d: usize,
+        custom: Option<Box<dyn FeatureMap>>,
+    ) -> Result<Option<Box<dyn FeatureMap>>> {
+        Ok(match self {
+            NoiseConfig::KernelAt {
+                centres,
+                lengthscale,
+                alpha,
+            } => Some(Box::new(centre_features(centres, lengthscale, *alpha, d)?)),
+            NoiseConfig::Custom { .. } => Some(custom.ok_or_else(|| OptError::InvalidConfig {
+                tuner: "bo",
+                field: "noise",
+                reason: "a custom feature map was not given to the tuner".into(),
+            })?),
+            _ => None,
+        })
+    }
+}
+
+/// Kernel features at explicit centres with lengthscales in natural units:
+/// hetbo-gp's fixed-centre [`KernelFeatures`] on a box of width 2ℓ_d per
+/// dimension, where its unit lengthscale is ℓ_d.
+fn centre_features(
+    centres: &[Vec<f64>],
+    lengthscale: &[f64],
+    alpha: Option<f64>,
+    d: usize,
+) -> Result<KernelFeatures> {
+    let bad = |reason: String| OptError::InvalidConfig {
+        tuner: "bo",
+        field: "noise",
+        reason,
+    };
+    let ls: Vec<f64> = match lengthscale.len() {
+        1 => vec![lengthscale[0]; d],
+        n if n == d => lengthscale.to_vec(),
+        n => {
+            return Err(bad(format!(
+            "kernel features: {n} lengthscales; give one, or one per search-space dimension ({d})"
+        )))
+        }
+    };
+    if let Some(l) = ls.iter().find(|l| !(l.is_finite() && **l > 0.0)) {
+        return Err(bad(format!(
+            "kernel features: lengthscale {l} must be a finite number > 0"
+        )));
+    }
+    for (i, c) in centres.iter().enumerate() {
+        if c.len() != d {
+            return Err(bad(format!(
+                "kernel features: centre {} has {} coordinates, the search space {d}",
+                i + 1,
+                c.len()
+            )));
+        }
+    }
+    let k = match alpha {
+        Some(alpha) => FeatureKernel::Rq {
+            lengthscale: 1.0,
+            alpha,
+        },
+        None => FeatureKernel::Se { lengthscale: 1.0 },
+    };
+    let scaling = InputBox::new(vec![0.0; d], ls.iter().map(|l| 2.0 * l).collect())?;
+    Ok(KernelFeatures::new(k, centres, false, scaling)?)
 }
 
 /// How BO learns GP hyperparameters.
@@ -259,6 +528,15 @@ pub enum FitConfig {
         #[serde(default = "yes")]
         shrinkage: bool,
     },
+}
+
+impl FitConfig {
+    /// The two-stage fit with its default mean degree.
+    pub fn two_stage() -> Self {
+        FitConfig::TwoStage {
+            mean_degree: default_mean_degree(),
+        }
+    }
 }
 
 impl Default for FitConfig {
@@ -492,15 +770,90 @@ impl BoConfig {
         };
         Ok(o)
     }
+}
 
-    /// Builds a BO tuner with a user feature map (for `noise = { kind =
-    /// "custom" }`).
-    pub fn build_with_feature_map(
-        &self,
-        space: Space,
-        map: Box<dyn FeatureMap>,
-    ) -> Result<BoTuner> {
-        let opts = self.options(&space)?;
-        BoTuner::with_feature_map(space, opts, map)
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// RQ features with per-dimension lengthscales, written out directly:
+    /// φ_i(x) = (1 + Σ_d ((x_d − c_id)/ℓ_d)² / (2α))^(−α).
+    fn rq(x: &[f64], c: &[f64], ls: &[f64], alpha: f64) -> f64 {
+        let r2: f64 = x
+            .iter()
+            .zip(c)
+            .zip(ls)
+            .map(|((x, c), l)| ((x - c) / l).powi(2))
+            .sum();
+        (1.0 + r2 / (2.0 * alpha)).powf(-alpha)
+    }
+
+    #[test]
+    fn explicit_centres_are_rq_features_in_natural_units() {
+        let centres = vec![
+            vec![0.11, 0.40],
+            vec![0.06, 0.35],
+            vec![0.16, 0.35],
+            vec![0.06, 0.45],
+            vec![0.16, 0.45],
+        ];
+        let (ls, alpha) = ([0.05, 0.1], 1.5);
+        let f = centre_features(&centres, &ls, Some(alpha), 2).expect("valid features");
+        assert_eq!(FeatureMap::dim(&f), 5);
+        for x in [[0.01, 0.3], [0.11, 0.4], [0.2, 0.47], [0.08, 0.33]] {
+            let mut out = [0.0; 5];
+            f.eval(&x, &mut out).expect("eval");
+            for (c, o) in centres.iter().zip(out) {
+                let want = rq(&x, c, &ls, alpha);
+                assert!((o - want).abs() < 1e-12, "x {x:?} c {c:?}: {o} vs {want}");
+            }
+        }
+        // At a centre its own feature is 1.
+        let mut out = [0.0; 5];
+        f.eval(&centres[0], &mut out).expect("eval");
+        assert!((out[0] - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn explicit_centres_are_a_custom_noise_model_with_its_map() {
+        let n = NoiseConfig::KernelAt {
+            centres: vec![vec![0.1, 0.4], vec![0.2, 0.3]],
+            lengthscale: vec![0.1],
+            alpha: None,
+        };
+        assert_eq!(
+            n.spec(2).expect("spec"),
+            NoiseSpec::Parametric(Features::Custom { dim: 2 })
+        );
+        let map = n.feature_map(2, None).expect("ok").expect("a map");
+        let mut out = [0.0; 2];
+        map.eval(&[0.1, 0.5], &mut out).expect("eval");
+        // SE with ℓ = 0.1 in both dimensions: exp(−r²/2), r² = 1 and 5.
+        assert!((out[0] - (-0.5f64).exp()).abs() < 1e-12);
+        assert!((out[1] - (-2.5f64).exp()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_explicit_centres_and_missing_maps_are_named() {
+        let e = centre_features(&[vec![0.1]], &[0.1], Some(1.0), 2)
+            .expect_err("wrong length")
+            .to_string();
+        assert!(e.contains("centre 1 has 1 coordinates"), "{e}");
+        let e = centre_features(&[vec![0.1, 0.2]], &[0.1, 0.2, 0.3], Some(1.0), 2)
+            .expect_err("lengthscales")
+            .to_string();
+        assert!(e.contains("3 lengthscales"), "{e}");
+        let e = centre_features(&[vec![0.1, 0.2]], &[-1.0], Some(1.0), 2)
+            .expect_err("negative")
+            .to_string();
+        assert!(e.contains("-1"), "{e}");
+        assert!(NoiseConfig::Custom { dim: 3 }.feature_map(2, None).is_err());
+        let nested = NoiseConfig::Prior {
+            source: "grid.csv".into(),
+            x: vec![vec![0.5, 0.5]],
+            y: vec![1.0],
+            features: Box::new(NoiseConfig::Custom { dim: 1 }),
+        };
+        assert!(nested.spec(2).is_err());
     }
 }

@@ -67,6 +67,15 @@ pub enum OptError {
     /// A numerical failure that could not be recovered.
     #[error("{0}")]
     Numerical(String),
+    /// A noise model could not be learnt from its prior data.
+    #[error("fitting the noise model to `{data}`: {error}")]
+    Prior {
+        /// Where the data came from.
+        data: String,
+        /// Why the fit failed.
+        #[source]
+        error: Box<OptError>,
+    },
     /// The Gaussian process failed (fit or prediction).
     #[error("GP: {0}")]
     Gp(#[from] hetbo_gp::Error),

@@ -36,7 +36,7 @@
 //! let cfg: TunerConfig = serde_json::from_str(
 //!     r#"{"kind": "bo", "seed": 1, "noise": {"kind": "poly", "degree": 2},
 //!         "start": [0.1, 0.1], "raw_samples": 256}"#).unwrap();
-//! let mut tuner = cfg.build(space).unwrap();
+//! let mut tuner = cfg.build(space, None).unwrap();
 //! for _ in 0..12 {
 //!     let x = tuner.ask().unwrap();
 //!     let y = -(x[0] - 0.7).powi(2) - (x[1] - 1.6).powi(2); // an episode's return

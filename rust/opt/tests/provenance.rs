@@ -72,7 +72,7 @@ fn asks_after_the_design_come_from_the_model() {
     ] {
         let mut c = bo(noise.clone(), 7);
         c.acquisition = acq;
-        let mut t = TunerConfig::Bo(c).build(space()).unwrap();
+        let mut t = TunerConfig::Bo(c).build(space(), None).unwrap();
         let s = run(t.as_mut(), 15, 3, 1);
         assert_eq!(s[0], Source::Start, "{noise:?}");
         assert!(s[1..5].iter().all(|&x| x == Source::Design), "{s:?}");
@@ -101,7 +101,7 @@ fn a_failed_fit_is_an_event_and_a_fallback_ask() {
     c.fit = FitConfig::Ml;
     c.n_init = 11;
     c.start = None;
-    let mut t = TunerConfig::Bo(c).build(space()).unwrap();
+    let mut t = TunerConfig::Bo(c).build(space(), None).unwrap();
     let xs: Vec<Vec<f64>> = (0..11).map(|_| t.ask().unwrap()).collect();
     assert_eq!(t.last_source(), Source::Design);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
@@ -132,7 +132,7 @@ fn a_model_that_cannot_fit_on_the_design_is_refused_at_build() {
         1,
     );
     c.fit = FitConfig::Ml;
-    let Err(e) = TunerConfig::Bo(c).build(space()) else {
+    let Err(e) = TunerConfig::Bo(c).build(space(), None) else {
         panic!("poly(10, total) under ML with init = 5 must be refused")
     };
     let msg = e.to_string();
@@ -150,7 +150,7 @@ fn a_model_that_cannot_fit_on_the_design_is_refused_at_build() {
         },
         1,
     );
-    assert!(TunerConfig::Bo(c).build(space()).is_ok());
+    assert!(TunerConfig::Bo(c).build(space(), None).is_ok());
     // As is the additive degree-10 model under ML with enough points.
     let mut c = bo(
         NoiseConfig::Poly {
@@ -161,13 +161,13 @@ fn a_model_that_cannot_fit_on_the_design_is_refused_at_build() {
     );
     c.fit = FitConfig::Ml;
     c.n_init = 25;
-    assert!(TunerConfig::Bo(c).build(space()).is_ok());
+    assert!(TunerConfig::Bo(c).build(space(), None).is_ok());
 }
 
 #[test]
 fn homo_and_hetero_of_one_seed_share_the_design() {
     let mut a = TunerConfig::Bo(bo(NoiseConfig::Homo, 11))
-        .build(space())
+        .build(space(), None)
         .unwrap();
     let mut b = TunerConfig::Bo(bo(
         NoiseConfig::Poly {
@@ -176,7 +176,7 @@ fn homo_and_hetero_of_one_seed_share_the_design() {
         },
         11,
     ))
-    .build(space())
+    .build(space(), None)
     .unwrap();
     for _ in 0..5 {
         let (xa, xb) = (a.ask().unwrap(), b.ask().unwrap());
@@ -198,7 +198,7 @@ fn both_noise_learnings_act_and_differ() {
             5,
         );
         c.noise_learning = nl;
-        let mut t = TunerConfig::Bo(c).build(space()).unwrap();
+        let mut t = TunerConfig::Bo(c).build(space(), None).unwrap();
         let s = run(t.as_mut(), 10, 4, 9);
         assert!(s[5..].iter().all(|&x| x == Source::Model), "{nl:?}: {s:?}");
         out.push(t.ask().unwrap());

@@ -68,7 +68,7 @@ fn noisy(x: &[f64], i: usize) -> f64 {
 fn same_seed_same_tells_same_asks_and_journal_replay_resumes() {
     for cfg in configs() {
         let space = space2();
-        let mut a = cfg.build(space.clone()).unwrap();
+        let mut a = cfg.build(space.clone(), None).unwrap();
         let mut journal = Vec::new();
         for i in 0..14 {
             let x = a.ask().unwrap();
@@ -83,7 +83,7 @@ fn same_seed_same_tells_same_asks_and_journal_replay_resumes() {
             a.name()
         );
         // A run killed after 9 evaluations, resumed by replaying the journal.
-        let mut b = cfg.build(space.clone()).unwrap();
+        let mut b = cfg.build(space.clone(), None).unwrap();
         for (x, y) in &journal[..9] {
             let asked = b.ask().unwrap();
             assert_eq!(&asked, x, "{}: replayed ask differs", b.name());
@@ -97,15 +97,9 @@ fn same_seed_same_tells_same_asks_and_journal_replay_resumes() {
         assert_eq!(a.best(), b.best(), "{}", a.name());
         assert_eq!(b.n_told(), 14);
         // A different seed gives a different sequence (grid has no seed).
-        if !matches!(cfg, TunerConfig::Grid(_)) {
-            let mut cfg2 = cfg.clone();
-            match &mut cfg2 {
-                TunerConfig::Bo(c) => c.seed += 100,
-                TunerConfig::Cmaes(c) => c.seed += 100,
-                TunerConfig::Random(c) => c.seed += 100,
-                TunerConfig::Grid(_) => {}
-            }
-            let mut c = cfg2.build(space).unwrap();
+        if cfg.grid().is_none() {
+            let cfg2 = cfg.for_trial(1000, Some(vec![0.1, 0.05]));
+            let mut c = cfg2.build(space, None).unwrap();
             let mut differs = false;
             for (i, (x, y)) in journal.iter().enumerate() {
                 let asked = c.ask().unwrap();
@@ -149,7 +143,7 @@ fn asks_respect_bounds_and_integer_dims() {
         }),
     ];
     for cfg in cfgs.drain(..) {
-        let mut t = cfg.build(space.clone()).unwrap();
+        let mut t = cfg.build(space.clone(), None).unwrap();
         for _ in 0..20 {
             let x = match t.ask() {
                 Ok(x) => x,
@@ -281,7 +275,7 @@ fn cmaes_converges_on_sphere_and_rosenbrock_in_bounds() {
 }
 
 fn bo_run(cfg: BoConfig, space: Space, f: impl Fn(&[f64]) -> f64, n: usize) -> Vec<f64> {
-    let mut t = TunerConfig::Bo(cfg).build(space).unwrap();
+    let mut t = TunerConfig::Bo(cfg).build(space, None).unwrap();
     for _ in 0..n {
         let x = t.ask().unwrap();
         let y = f(&x);
@@ -346,7 +340,9 @@ fn bo_finds_the_optimum_of_smooth_functions() {
 #[test]
 fn bo_batch_asks_are_distinct_and_in_bounds() {
     let space = space2();
-    let mut t = small_bo(NoiseConfig::Homo, 9).build(space.clone()).unwrap();
+    let mut t = small_bo(NoiseConfig::Homo, 9)
+        .build(space.clone(), None)
+        .unwrap();
     for i in 0..6 {
         let x = t.ask().unwrap();
         t.tell(&x, noisy(&x, i)).unwrap();
@@ -374,7 +370,7 @@ fn invalid_configs_and_inputs_are_errors() {
         let mut c = BoConfig::default();
         f(&mut c);
         TunerConfig::Bo(c)
-            .build(space2())
+            .build(space2(), None)
             .err()
             .map(|e| e.to_string())
     };
@@ -413,7 +409,7 @@ fn invalid_configs_and_inputs_are_errors() {
         sigma0: 0.0,
         population: 2,
     })
-    .build(s.clone());
+    .build(s.clone(), None);
     assert!(e.err().unwrap().to_string().contains("sigma0"));
     let e = TunerConfig::Cmaes(CmaEsConfig {
         seed: 0,
@@ -421,29 +417,29 @@ fn invalid_configs_and_inputs_are_errors() {
         sigma0: 0.3,
         population: 1,
     })
-    .build(s.clone());
+    .build(s.clone(), None);
     assert!(e.err().unwrap().to_string().contains("population"));
     let e = TunerConfig::Grid(GridConfig {
         points: vec![2, 2, 2],
         start: None,
     })
-    .build(s.clone());
+    .build(s.clone(), None);
     assert!(e.err().unwrap().to_string().contains("points"));
     let e = TunerConfig::Grid(GridConfig {
         points: vec![0],
         start: None,
     })
-    .build(s.clone());
+    .build(s.clone(), None);
     assert!(e.err().unwrap().to_string().contains("0 points"));
     let e = TunerConfig::Random(RandomConfig {
         seed: 0,
         start: Some(vec![0.5]),
     })
-    .build(s.clone());
+    .build(s.clone(), None);
     assert!(matches!(e.err().unwrap(), OptError::DimMismatch { .. }));
     // observations
     let mut t = TunerConfig::Random(RandomConfig::default())
-        .build(s.clone())
+        .build(s.clone(), None)
         .unwrap();
     let x = t.ask().unwrap();
     assert!(matches!(t.tell(&x, f64::NAN), Err(OptError::NonFiniteY(_))));
@@ -506,30 +502,26 @@ fn configs_deserialise_and_reject_unknown_keys() {
             "acquisition": {"kind": "ucb", "kappa": 1.2}, "start": [0.1, 0.5]}"#,
     )
     .unwrap();
-    match &c {
-        TunerConfig::Bo(b) => {
-            assert_eq!(
-                b.noise,
-                NoiseConfig::Poly {
-                    degree: 10,
-                    total: false
-                }
-            );
-            assert_eq!(b.n_init, 5);
-            // Refit every iteration, by MAP, learning from replicates.
-            assert!(b.refit);
-            assert_eq!(b.fit, hetbo_opt::FitConfig::default());
-            assert!(matches!(
-                b.fit,
-                hetbo_opt::FitConfig::Map {
-                    shrinkage: true,
-                    ..
-                }
-            ));
-            assert_eq!(b.noise_learning, hetbo_opt::NoiseLearningConfig::Replicates);
+    let b = c.bo().expect("a BO config");
+    assert_eq!(
+        b.noise,
+        NoiseConfig::Poly {
+            degree: 10,
+            total: false
         }
-        other => panic!("{other:?}"),
-    }
+    );
+    assert_eq!(b.n_init, 5);
+    // Refit every iteration, by MAP, learning from replicates.
+    assert!(b.refit);
+    assert_eq!(b.fit, hetbo_opt::FitConfig::default());
+    assert!(matches!(
+        b.fit,
+        hetbo_opt::FitConfig::Map {
+            shrinkage: true,
+            ..
+        }
+    ));
+    assert_eq!(b.noise_learning, hetbo_opt::NoiseLearningConfig::Replicates);
     let c: TunerConfig = serde_json::from_str(r#"{"kind": "cmaes", "sigma0": 0.5}"#).unwrap();
     assert_eq!(
         c,
@@ -571,7 +563,7 @@ fn bo_bad_observations_are_errors_or_handled() {
             total: false,
         },
     ] {
-        let mut t = small_bo(noise.clone(), 9).build(space2()).unwrap();
+        let mut t = small_bo(noise.clone(), 9).build(space2(), None).unwrap();
         let x = t.ask().unwrap();
         for y in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
             assert!(matches!(t.tell(&x, y), Err(OptError::NonFiniteY(_))));
@@ -607,7 +599,7 @@ fn bo_bad_observations_are_errors_or_handled() {
         raw_samples: 64,
         ..BoConfig::default()
     });
-    let mut t = cfg.build(space2()).unwrap();
+    let mut t = cfg.build(space2(), None).unwrap();
     for _ in 0..3 {
         let a = t.ask().unwrap();
         t.tell(&a, objective(&a)).unwrap();
