@@ -4,13 +4,15 @@
 use crate::engine::{self, execute};
 use crate::error::{Result, RunnerError};
 use crate::journal::{self, EpisodeRecord, Journal, RunSpec};
-use crate::live::{self, HostLoader, MppiWorkers, Plants, SpecTuners, TaskHost};
+use crate::live::{HostLoader, MppiWorkers, Plants, TaskHost};
 use crate::progress::{Mode, Progress};
 use crate::results::{self, Summary};
 use crate::seeds::fnv1a;
+use crate::tuners::{self, SpecTuners};
 use hetbo_link::LinkConfig;
 use hetbo_mppi::Cost;
-use hetbo_script::spec::{CmaesSpec, ExperimentSpec, Method, NoiseSpec, TunerSpec};
+use hetbo_opt::{BoConfig, CmaEsConfig, GridConfig, NoiseConfig, RandomConfig, TunerConfig};
+use hetbo_script::spec::{ExperimentSpec, Method};
 use std::path::{Path, PathBuf};
 
 pub(crate) struct ScriptHost(pub(crate) hetbo_script::Experiment);
@@ -94,25 +96,44 @@ pub struct RunReport {
 
 /// Resolves method names against the experiment. Aliases: `hetero` (the
 /// experiment's heteroscedastic BO), `homo` (its homoscedastic BO, else the
-/// hetero settings with constant noise), `cmaes` (paper: population 2),
-/// `random`, `grid`.
-pub fn resolve_methods(
-    spec: &ExperimentSpec,
-    names: &[String],
-) -> std::result::Result<Vec<Method>, String> {
+/// hetero settings with constant noise), `cmaes` (the experiment's, else
+/// the paper's: population 2), `random`, `grid` (the experiment's, else 10
+/// points per dimension).
+pub fn resolve_methods(spec: &ExperimentSpec, names: &[String]) -> Result<Vec<Method>> {
     if names.is_empty() {
         return Ok(spec.methods.clone());
     }
+    let bad = |m: String| RunnerError::Config(m);
     let origin = spec.origin.clone();
     let bo_of = |hetero: bool| {
-        spec.methods.iter().find(
-            |m| matches!(&m.tuner, TunerSpec::Bo(b) if (b.noise != NoiseSpec::Homo) == hetero),
-        )
+        spec.methods
+            .iter()
+            .filter_map(|m| m.tuner.bo())
+            .find(|b| b.noise.is_homo() != hetero)
+    };
+    // The other's BO settings with this noise model.
+    let bo_from = |hetero: bool, noise: NoiseConfig| {
+        let alias = if hetero { "hetero" } else { "homo" };
+        bo_of(!hetero)
+            .map(|b| TunerConfig::Bo(BoConfig { noise, ..b.clone() }))
+            .ok_or_else(|| {
+                bad(format!(
+                    "--method {alias}: the experiment {} has no bo{{…}} method",
+                    spec.origin
+                ))
+            })
+    };
+    // The experiment's method of this kind, else this one.
+    let own_or = |default: TunerConfig| {
+        spec.methods
+            .iter()
+            .find(|m| m.tuner.same_kind(&default))
+            .map_or(default, |m| m.tuner.clone())
     };
     let mut out = Vec::new();
     for n in names {
         if out.iter().any(|m: &Method| m.name == *n) {
-            return Err(format!("--method {n} given twice"));
+            return Err(bad(format!("--method {n} given twice")));
         }
         if let Some(m) = spec.methods.iter().find(|m| m.name == *n) {
             out.push(m.clone());
@@ -120,68 +141,31 @@ pub fn resolve_methods(
         }
         let tuner = match n.as_str() {
             "hetero" => match bo_of(true) {
-                Some(m) => m.tuner.clone(),
-                None => match bo_of(false) {
-                    Some(Method {
-                        tuner: TunerSpec::Bo(b),
-                        ..
-                    }) => {
-                        let mut b = b.clone();
-                        b.noise = NoiseSpec::Poly {
-                            degree: 3,
-                            total: false,
-                        };
-                        TunerSpec::Bo(b)
-                    }
-                    _ => {
-                        return Err(format!(
-                            "--method hetero: the experiment {} has no bo{{…}} method",
-                            spec.origin
-                        ))
-                    }
-                },
+                Some(b) => TunerConfig::Bo(b.clone()),
+                None => bo_from(
+                    true,
+                    NoiseConfig::Poly {
+                        degree: 3,
+                        total: false,
+                    },
+                )?,
             },
             "homo" => match bo_of(false) {
-                Some(m) => m.tuner.clone(),
-                None => match bo_of(true) {
-                    Some(Method {
-                        tuner: TunerSpec::Bo(b),
-                        ..
-                    }) => {
-                        let mut b = b.clone();
-                        b.noise = NoiseSpec::Homo;
-                        TunerSpec::Bo(b)
-                    }
-                    _ => {
-                        return Err(format!(
-                            "--method homo: the experiment {} has no bo{{…}} method",
-                            spec.origin
-                        ))
-                    }
-                },
+                Some(b) => TunerConfig::Bo(b.clone()),
+                None => bo_from(false, NoiseConfig::Homo)?,
             },
-            "cmaes" => spec
-                .methods
-                .iter()
-                .find(|m| matches!(m.tuner, TunerSpec::Cmaes(_)))
-                .map(|m| m.tuner.clone())
-                .unwrap_or(TunerSpec::Cmaes(CmaesSpec {
-                    sigma0: 0.3,
-                    popsize: Some(2),
-                })),
-            "random" => TunerSpec::Random,
-            "grid" => spec
-                .methods
-                .iter()
-                .find(|m| matches!(m.tuner, TunerSpec::Grid { .. }))
-                .map(|m| m.tuner.clone())
-                .unwrap_or(TunerSpec::Grid { points: 10 }),
+            "cmaes" => own_or(TunerConfig::Cmaes(CmaEsConfig::default())),
+            "random" => TunerConfig::Random(RandomConfig::default()),
+            "grid" => own_or(TunerConfig::Grid(GridConfig {
+                points: vec![10],
+                start: None,
+            })),
             other => {
                 let known: Vec<&str> = spec.methods.iter().map(|m| m.name.as_str()).collect();
-                return Err(format!(
+                return Err(bad(format!(
                     "unknown method `{other}`: use hetero, homo, cmaes, random, grid or one of the experiment's methods ({})",
                     known.join(", ")
-                ));
+                )));
             }
         };
         out.push(Method {
@@ -240,14 +224,17 @@ fn run_spec(
     kind: &str,
     plant: String,
 ) -> Result<RunSpec> {
-    let dims = live::dims_of(exp);
+    let dims = tuners::dims_of(exp);
     let (iterations, batch, start, seeds) = if kind == "grid" {
-        let space = live::opt_space(exp).map_err(RunnerError::Config)?;
-        let TunerSpec::Grid { points } = methods[0].tuner else {
-            return Err(RunnerError::Config("grid method expected".into()));
+        let space = tuners::opt_space(exp).map_err(|e| RunnerError::Config(e.to_string()))?;
+        let cfg = match o.grid_points {
+            Some(n) => methods[0].tuner.with_grid_points(n),
+            None => methods[0].tuner.clone(),
         };
-        let n = o.grid_points.unwrap_or(points);
-        let g = hetbo_opt::GridSearch::new(space, &[n], None)
+        let g = cfg
+            .grid()
+            .ok_or_else(|| RunnerError::Config("grid method expected".into()))?;
+        let g = hetbo_opt::GridSearch::new(space, &g.points, None)
             .map_err(|e| RunnerError::Config(e.to_string()))?;
         (1, g.len(), None, 1)
     } else {
@@ -260,11 +247,9 @@ fn run_spec(
     };
     let noise_degree = methods
         .iter()
-        .find_map(|m| match &m.tuner {
-            TunerSpec::Bo(b) => match &b.noise {
-                NoiseSpec::Poly { degree, .. } => Some(*degree),
-                _ => None,
-            },
+        .filter_map(|m| m.tuner.bo())
+        .find_map(|b| match b.noise {
+            NoiseConfig::Poly { degree, .. } => Some(degree),
             _ => None,
         })
         .unwrap_or(4);
@@ -306,7 +291,7 @@ fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec
         &o.experiment,
     ))?;
     let exp = load(&o.experiment).map_err(RunnerError::Config)?;
-    let resolved = resolve_methods(&exp.spec, methods).map_err(RunnerError::Config)?;
+    let resolved = resolve_methods(&exp.spec, methods)?;
     let mut tuner_spec = exp.spec.clone();
     tuner_spec.methods = resolved.clone();
     let plants =

@@ -12,11 +12,11 @@
 //! * [`plots`] — SVG and PNG figures (text from an embedded font).
 //! * [`progress`] — bar, plain lines or JSON lines.
 //! * [`stats`] — Q1: is the return's noise heteroscedastic across a grid.
+//! * [`tuners`] — each method's tuner, built from the experiment.
 
 #![warn(missing_docs)]
 
 pub mod app;
-mod bo;
 pub mod engine;
 pub mod error;
 pub mod evaluate;
@@ -30,6 +30,7 @@ pub mod results;
 pub mod robot;
 pub mod seeds;
 pub mod stats;
+pub mod tuners;
 
 pub use engine::{
     execute, EngineOutput, EpisodeError, EpisodeOutcome, EpisodeWorker, Event, Observer, Proposer,

@@ -6,10 +6,17 @@ use crate::host::Host;
 use crate::spec::*;
 use crate::task::{LuaFeatureMap, Task, UserFn};
 use hetbo_mppi::Model;
+use hetbo_opt::{
+    Acquisition, BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice, NoiseConfig,
+    NoiseLearningConfig, RandomConfig, TunerConfig,
+};
 use mlua::{Function, Table, Value};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
+
+/// Hyper-parameter names accepted in `bo{ priors = {…} }`.
+const PRIOR_KEYS: [&str; 6] = ["signal", "lengthscale", "noise", "z", "beta", "zeta"];
 
 /// A constructor table being read: tracks which keys were used.
 struct Obj {
@@ -1044,7 +1051,9 @@ impl<'h> Reader<'h> {
         }
     }
 
-    fn prior_dist(&self, v: Value, parent: &Origin, key: &str) -> Result<PriorDist> {
+    /// A `priors = { key = lognormal(…) | normal(…) }` entry: whether it is
+    /// log-normal, μ and σ.
+    fn prior_dist(&self, v: Value, parent: &Origin, key: &str) -> Result<(bool, f64, f64)> {
         let mut o = self.open(
             v,
             &["lognormal", "normal"],
@@ -1059,18 +1068,14 @@ impl<'h> Reader<'h> {
         let sigma = o.f64("sigma")?;
         let sigma = o.check_pos("sigma", sigma)?;
         o.finish(&["mu", "sigma"])?;
-        Ok(if o.kind == "lognormal" {
-            PriorDist::LogNormal { mu, sigma }
-        } else {
-            PriorDist::Normal { mu, sigma }
-        })
+        Ok((o.kind == "lognormal", mu, sigma))
     }
 
-    fn fit(o: &Obj, key: &str, s: Option<String>) -> Result<Fit> {
+    fn fit(o: &Obj, key: &str, s: Option<String>) -> Result<FitConfig> {
         match s.as_deref() {
-            Some("ml") => Ok(Fit::Ml),
-            Some("two_stage") => Ok(Fit::TwoStage),
-            None | Some("map") => Ok(Fit::Map),
+            Some("ml") => Ok(FitConfig::Ml),
+            Some("two_stage") => Ok(FitConfig::two_stage()),
+            None | Some("map") => Ok(FitConfig::default()),
             Some(other) => Err(o.err(
                 key,
                 format!("must be \"ml\", \"two_stage\" or \"map\", got \"{other}\""),
@@ -1078,14 +1083,14 @@ impl<'h> Reader<'h> {
         }
     }
 
-    /// A noise spec, and the Lua feature map if it is a function.
+    /// A noise model, and the Lua feature map if it is a function.
     fn noise(
         &self,
         v: Value,
         parent: &Origin,
         space: &SearchSpaceSpec,
         base_dir: &Path,
-    ) -> Result<(NoiseSpec, Option<LuaFeatureMap>)> {
+    ) -> Result<(NoiseConfig, Option<LuaFeatureMap>)> {
         if let Value::Function(f) = v {
             let uf = UserFn::new(self.host, f, "noise")?;
             let centre: Vec<f64> = space
@@ -1096,19 +1101,9 @@ impl<'h> Reader<'h> {
                     Scale::Linear => 0.5 * (d.lo + d.hi),
                 })
                 .collect();
-            let origin = {
-                let (file, line) = uf
-                    .defined
-                    .rsplit_once(':')
-                    .unwrap_or((uf.defined.as_str(), "0"));
-                Origin {
-                    file: PathBuf::from(file),
-                    line: line.parse().unwrap_or(0),
-                }
-            };
             let map = LuaFeatureMap::new(self.host, uf, &centre)?;
             let dim = hetbo_gp::FeatureMap::dim(&map);
-            return Ok((NoiseSpec::Function { dim, origin }, Some(map)));
+            return Ok((NoiseConfig::Custom { dim }, Some(map)));
         }
         let mut o = self.open(
             v,
@@ -1121,7 +1116,7 @@ impl<'h> Reader<'h> {
         let spec = match o.kind.as_str() {
             "homo" => {
                 o.finish(&[])?;
-                NoiseSpec::Homo
+                NoiseConfig::Homo
             }
             "poly" => {
                 let degree = o.uint("degree", 1)? as usize;
@@ -1139,12 +1134,12 @@ impl<'h> Reader<'h> {
                     }
                 };
                 o.finish(&["degree", "basis"])?;
-                NoiseSpec::Poly { degree, total }
+                NoiseConfig::Poly { degree, total }
             }
             "kernel_features" => {
-                let kernel = match o.opt_string("kernel")?.as_deref() {
-                    None | Some("rq") => KernelKind::Rq,
-                    Some("se") => KernelKind::Se,
+                let rq = match o.opt_string("kernel")?.as_deref() {
+                    None | Some("rq") => true,
+                    Some("se") => false,
                     Some(other) => {
                         return Err(o.err(
                             "kernel",
@@ -1154,7 +1149,7 @@ impl<'h> Reader<'h> {
                 };
                 let c = o.req("centres")?;
                 let centres = if let Some(k) = num(&c) {
-                    Centres::Count(o.to_uint("centres", k, 1)? as usize)
+                    Err(o.to_uint("centres", k, 1)? as usize)
                 } else {
                     let Value::Table(t) = &c else {
                         return Err(o.err(
@@ -1177,7 +1172,7 @@ impl<'h> Reader<'h> {
                     if pts.is_empty() {
                         return Err(o.err("centres", "needs at least one centre"));
                     }
-                    Centres::Points(pts)
+                    Ok(pts)
                 };
                 let lengthscale = match o.opt("lengthscale")? {
                     None => vec![0.5],
@@ -1207,11 +1202,21 @@ impl<'h> Reader<'h> {
                     None => 1.0,
                 };
                 o.finish(&["kernel", "centres", "lengthscale", "alpha"])?;
-                NoiseSpec::KernelFeatures {
-                    kernel,
-                    centres,
-                    lengthscale,
-                    alpha,
+                let alpha = rq.then_some(alpha);
+                match centres {
+                    Ok(centres) => NoiseConfig::KernelAt {
+                        centres,
+                        lengthscale,
+                        alpha,
+                    },
+                    // A count: a grid of centres over the unit cube, with
+                    // the (first) lengthscale in its units.
+                    Err(per_dim) => NoiseConfig::Kernel {
+                        per_dim,
+                        lengthscale: lengthscale[0],
+                        alpha,
+                        learn_centres: false,
+                    },
                 }
             }
             _ => {
@@ -1224,7 +1229,7 @@ impl<'h> Reader<'h> {
                 if !path.is_file() {
                     return Err(o.err("path", format!("no prior data file {}", path.display())));
                 }
-                let (features, fit) = match o.opt("options")? {
+                let features = match o.opt("options")? {
                     None => {
                         return Err(o.err(
                             "options",
@@ -1243,14 +1248,24 @@ impl<'h> Reader<'h> {
                         let fv = p.req("features")?;
                         let (features, lua) = self.noise(fv, &p.origin, space, base_dir)?;
                         if lua.is_some()
-                            || matches!(features, NoiseSpec::Prior { .. } | NoiseSpec::Homo)
+                            || matches!(
+                                features,
+                                NoiseConfig::Prior { .. }
+                                    | NoiseConfig::Homo
+                                    | NoiseConfig::KernelAt { .. }
+                            )
                         {
-                            return Err(p.err("features", "must be poly(…) or kernel_features{…}"));
+                            return Err(p.err(
+                                "features",
+                                "must be poly(…) or kernel_features{ centres = n }",
+                            ));
                         }
+                        // Checked as written; the offline fit is the
+                        // method's own `fit` (see `NoiseConfig::Prior`).
                         let f = p.opt_string("fit")?;
-                        let fit = Self::fit(&p, "fit", f)?;
+                        Self::fit(&p, "fit", f)?;
                         p.finish(&["features", "fit"])?;
-                        (features, fit)
+                        features
                     }
                     Some(other) => {
                         return Err(o.err(
@@ -1260,10 +1275,21 @@ impl<'h> Reader<'h> {
                     }
                 };
                 o.finish(&["path", "options"])?;
-                NoiseSpec::Prior {
-                    path,
+                // Columns: the dimensions' names and `y` (or `return`).
+                let names: Vec<&str> = space.dims.iter().map(|d| d.name.as_str()).collect();
+                let read = |path: &Path| -> std::result::Result<_, hetbo_gp::data::CsvError> {
+                    let csv = hetbo_gp::data::Csv::read(path)?;
+                    let y = csv.first_column(&["y", "return"])?;
+                    let x = csv.numbers(&names)?;
+                    let y = csv.numbers(&[y])?.into_iter().map(|r| r[0]).collect();
+                    Ok((x, y))
+                };
+                let (x, y) = read(&path).map_err(|e| o.err("path", e.to_string()))?;
+                NoiseConfig::Prior {
+                    source: path.display().to_string(),
+                    x,
+                    y,
                     features: Box::new(features),
-                    fit,
                 }
             }
         };
@@ -1286,10 +1312,11 @@ impl<'h> Reader<'h> {
             false,
         )?;
         let name = o.opt_string("name")?;
+        // The script's constructors, read into hetbo-opt's configuration.
         let (tuner, fmap, default_name) = match o.kind.as_str() {
             "bo" => {
                 let acquisition = match o.opt("acquisition")? {
-                    None => Acquisition::Ucb { kappa: 1.2 },
+                    None => Acquisition::default(),
                     Some(v) => {
                         let mut a = self.open(
                             v,
@@ -1299,7 +1326,7 @@ impl<'h> Reader<'h> {
                             false,
                         )?;
                         let r = if a.kind == "aei" {
-                            Acquisition::Aei
+                            Acquisition::AugmentedEi
                         } else if a.kind == "ucb" {
                             let kappa = a.f64("kappa")?;
                             Acquisition::Ucb {
@@ -1307,7 +1334,7 @@ impl<'h> Reader<'h> {
                             }
                         } else {
                             let xi = a.opt_f64("xi")?.unwrap_or(0.0);
-                            Acquisition::Ei {
+                            Acquisition::LogEi {
                                 xi: a.check_nonneg("xi", xi)?,
                             }
                         };
@@ -1317,7 +1344,7 @@ impl<'h> Reader<'h> {
                 };
                 let (noise, fmap) = match o.opt("noise")? {
                     None => (
-                        NoiseSpec::Poly {
+                        NoiseConfig::Poly {
                             degree: 3,
                             total: false,
                         },
@@ -1326,7 +1353,8 @@ impl<'h> Reader<'h> {
                     Some(v) => self.noise(v, &o.origin, space, base_dir)?,
                 };
                 let f = o.opt_string("fit")?;
-                let fit = Self::fit(&o, "fit", f)?;
+                let mut fit = Self::fit(&o, "fit", f)?;
+                // By the script's key, so hetbo-opt gets them in one order.
                 let mut priors = BTreeMap::new();
                 if let Some(v) = o.opt("priors")? {
                     let Value::Table(t) = v else {
@@ -1353,15 +1381,40 @@ impl<'h> Reader<'h> {
                                 ),
                             ));
                         }
-                        priors.insert(k.clone(), self.prior_dist(v, &o.origin, &k)?);
+                        let (lognormal, mu, sd) = self.prior_dist(v, &o.origin, &k)?;
+                        // hetbo-gp's name; log-normal for the positive
+                        // parameters, normal for β (paper §V-E), both in
+                        // the GP's standardised units.
+                        let (name, positive) = match k.as_str() {
+                            "signal" => ("variance", true),
+                            "noise" => ("sigma_n", true),
+                            "beta" => ("beta", false),
+                            other => (other, true),
+                        };
+                        if lognormal != positive {
+                            return Err(o.err(
+                                "priors",
+                                if positive {
+                                    format!(
+                                        "`{k}` is a positive parameter: give lognormal(mu, sigma)"
+                                    )
+                                } else {
+                                    "`beta` can be negative: give normal(mu, sigma)".to_string()
+                                },
+                            ));
+                        }
+                        priors.insert(k.clone(), (name.to_string(), mu, sd));
                     }
                 }
-                if !priors.is_empty() && fit != Fit::Map {
-                    return Err(o.err("priors", "priors are used only with fit = \"map\""));
+                if !priors.is_empty() {
+                    let FitConfig::Map { by_name, .. } = &mut fit else {
+                        return Err(o.err("priors", "priors are used only with fit = \"map\""));
+                    };
+                    *by_name = priors.values().cloned().collect();
                 }
                 // A prior on a parameter the noise model lacks is a mistake,
                 // caught here rather than at the first fit.
-                let homo = noise == NoiseSpec::Homo;
+                let homo = noise.is_homo();
                 for k in priors.keys() {
                     let msg = match (k.as_str(), homo) {
                         ("z" | "zeta" | "beta", true) => format!(
@@ -1377,8 +1430,8 @@ impl<'h> Reader<'h> {
                 }
                 let refit = o.opt_bool("refit")?.unwrap_or(true);
                 let noise_learning = match o.opt_string("noise_learning")?.as_deref() {
-                    None | Some("replicates") => NoiseLearning::Replicates,
-                    Some("means") => NoiseLearning::Means,
+                    None | Some("replicates") => NoiseLearningConfig::Replicates,
+                    Some("means") => NoiseLearningConfig::Means,
                     Some(other) => {
                         return Err(o.err(
                             "noise_learning",
@@ -1386,18 +1439,24 @@ impl<'h> Reader<'h> {
                         ))
                     }
                 };
-                let init = o.opt_uint("init", 1)?.unwrap_or(5) as usize;
+                let defaults = BoConfig::default();
+                let n_init = o
+                    .opt_uint("init", 1)?
+                    .map_or(defaults.n_init, |n| n as usize);
                 let kernel = match o.opt_string("kernel")?.as_deref() {
-                    None | Some("se") => KernelKind::Se,
-                    Some("se_ard") => KernelKind::SeArd,
-                    Some("rq") => KernelKind::Rq,
-                    Some("matern52") => KernelKind::Matern52,
+                    None | Some("se") => KernelChoice::Se,
+                    Some("se_ard") => KernelChoice::SeArd,
+                    Some("rq") => KernelChoice::Rq,
+                    Some("matern52") => {
+                        return Err(o.err(
+                            "kernel",
+                            "the Matérn 5/2 kernel is not available in BO; use \"se\", \"se_ard\" or \"rq\"",
+                        ))
+                    }
                     Some(other) => {
                         return Err(o.err(
                             "kernel",
-                            format!(
-                            "must be \"se\", \"se_ard\", \"rq\" or \"matern52\", got \"{other}\""
-                        ),
+                            format!("must be \"se\", \"se_ard\" or \"rq\", got \"{other}\""),
                         ))
                     }
                 };
@@ -1412,47 +1471,57 @@ impl<'h> Reader<'h> {
                     "init",
                     "kernel",
                 ])?;
-                let dn = if noise == NoiseSpec::Homo {
-                    "bo_homo"
-                } else {
-                    "bo_hetero"
-                };
+                let dn = if homo { "bo_homo" } else { "bo_hetero" };
                 (
-                    TunerSpec::Bo(BoSpec {
+                    TunerConfig::Bo(BoConfig {
+                        n_init,
                         acquisition,
+                        kernel,
                         noise,
                         fit,
-                        priors,
                         noise_learning,
                         refit,
-                        init,
-                        kernel,
+                        ..defaults
                     }),
                     fmap,
                     dn,
                 )
             }
             "cmaes" => {
+                let defaults = CmaEsConfig::default();
                 let sigma0 = match o.opt_f64("sigma0")? {
                     Some(x) => o.check_pos("sigma0", x)?,
-                    None => 0.3,
+                    None => defaults.sigma0,
                 };
-                let popsize = o.opt_uint("popsize", 2)?.map(|p| p as usize);
+                let population = o
+                    .opt_uint("popsize", 2)?
+                    .map_or(defaults.population, |p| p as usize);
                 o.finish(&["name", "sigma0", "popsize"])?;
                 (
-                    TunerSpec::Cmaes(CmaesSpec { sigma0, popsize }),
+                    TunerConfig::Cmaes(CmaEsConfig {
+                        sigma0,
+                        population,
+                        ..defaults
+                    }),
                     None,
                     "cmaes",
                 )
             }
             "random" => {
                 o.finish(&["name"])?;
-                (TunerSpec::Random, None, "random")
+                (TunerConfig::Random(RandomConfig::default()), None, "random")
             }
             _ => {
                 let points = o.uint("points", 2)? as usize;
                 o.finish(&["name", "points"])?;
-                (TunerSpec::Grid { points }, None, "grid")
+                (
+                    TunerConfig::Grid(GridConfig {
+                        points: vec![points],
+                        start: None,
+                    }),
+                    None,
+                    "grid",
+                )
             }
         };
         Ok((

@@ -1,12 +1,14 @@
 //! Plain, validated experiment configuration.
 //!
 //! These types are what an experiment script *means*, without any Lua in
-//! them: the runner converts them to tuner, plant and model types. Every
+//! them: the runner converts them to plant and model types; tuners are
+//! hetbo-opt's [`TunerConfig`] already. Every
 //! value here has been checked once when the script was loaded (bounds
 //! ordered, positive where it must be, dimensions agreeing), so consumers
 //! may trust them. Lua functions (the task's cost, reward, terminal and
 //! done, a φ(x) given as a function) are not here; they live in
-//! [`crate::Task`] and [`crate::LuaFeatureMap`].
+//! [`crate::Task`] and [`crate::LuaFeatureMap`] (see
+//! [`crate::Experiment::feature_map`]).
 //!
 //! The Lua constructors that produce each type are named in its docs; see
 //! `docs/scripting.md` for the script side.
@@ -14,6 +16,10 @@
 use std::collections::BTreeMap;
 use std::fmt;
 use std::path::PathBuf;
+
+/// What a tuner constructor (`bo{…}`, `cmaes{…}`, `random{}`, `grid{…}`)
+/// means: hetbo-opt's own configuration, with any prior data read in.
+pub use hetbo_opt::TunerConfig;
 
 /// Where a value was written: the script file and the line of the
 /// constructor call (`task{…}`, `bo{…}`, …).
@@ -299,202 +305,15 @@ pub enum ModelSpec {
     },
 }
 
-/// The acquisition function of BO.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Acquisition {
-    /// `ucb(kappa)`: μ + κσ (paper eq. (ucb), κ = 1.2 in §V); κ ≥ 0.
-    Ucb {
-        /// κ.
-        kappa: f64,
-    },
-    /// `ei()` or `ei(xi)`: expected improvement with exploration offset ξ ≥ 0 (default 0).
-    Ei {
-        /// ξ.
-        xi: f64,
-    },
-    /// `aei()`: augmented expected improvement (Huang et al. 2006), which
-    /// discounts points where the learnt noise makes an evaluation
-    /// uninformative.
-    Aei,
-}
-
-/// Kernel of `kernel_features{…}` or of the GP.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum KernelKind {
-    /// Squared exponential.
-    Se,
-    /// Squared exponential with one lengthscale per dimension (GP kernel
-    /// only): a response that changes fast along one parameter (a cliff in
-    /// σ_ε) and slowly along the other.
-    SeArd,
-    /// Rational quadratic (needs α).
-    Rq,
-    /// Matérn 5/2 (GP kernel only).
-    Matern52,
-}
-
-/// Centres of kernel features.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Centres {
-    /// Explicit points in search-space units, each of the space's length.
-    Points(Vec<Vec<f64>>),
-    /// This many centres on a grid (or chosen by the runner) over the space.
-    Count(usize),
-}
-
-/// The noise model's feature map φ of σ_ν(x) = z·exp(βᵀφ(x)) + ζ (paper eq. (noise-model)).
-#[derive(Debug, Clone, PartialEq)]
-pub enum NoiseSpec {
-    /// `homo()`: homoscedastic noise (BO_homo), no feature map.
-    Homo,
-    /// `poly(degree)`: additive Legendre features of x, degree 1..=`degree`
-    /// of each dimension alone (d·degree features; in 1-D the paper's
-    /// degree-10 polynomial); `poly(degree, "total")`: every product of
-    /// total degree ≤ `degree` (C(d + degree, d) − 1 features).
-    Poly {
-        /// Degree.
-        degree: usize,
-        /// The total-degree basis instead of the additive one.
-        total: bool,
-    },
-    /// `kernel_features{ kernel = "rq"|"se", centres = {…}|n, lengthscale = ℓ|{ℓ…}, alpha = α }`:
-    /// φ_i(x) = k(x, c_i) (paper §V-E).
-    KernelFeatures {
-        /// Se or Rq.
-        kernel: KernelKind,
-        /// Centres c_i.
-        centres: Centres,
-        /// One lengthscale, or one per search-space dimension; each > 0.
-        lengthscale: Vec<f64>,
-        /// RQ shape α > 0 (ignored for SE; default 1).
-        alpha: f64,
-    },
-    /// `noise = function(x) return {…} end`: a Lua φ(x); obtain the
-    /// `FeatureMap` from [`crate::Experiment::feature_map`].
-    Function {
-        /// Number of features (measured by evaluating φ at the centre of the space).
-        dim: usize,
-        /// Where the function was defined.
-        origin: Origin,
-    },
-    /// `prior("path.csv", { features = …, fit = "map" })`: a noise model
-    /// fitted offline on prior data (columns: the space's dimension names,
-    /// then `y`), with the given features.
-    Prior {
-        /// CSV path, resolved relative to the experiment file's directory.
-        path: PathBuf,
-        /// Features of the fitted model (not `Prior` itself).
-        features: Box<NoiseSpec>,
-        /// How the offline fit is done.
-        fit: Fit,
-    },
-}
-
-/// How GP (and noise) hyper-parameters are fitted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Fit {
-    /// `"ml"`: maximise the log marginal likelihood jointly (paper §IV).
-    Ml,
-    /// `"two_stage"`: the two-stage regression of §IV-B, then ML for the rest.
-    TwoStage,
-    /// `"map"` (default): maximum a posteriori — the same kernel priors for
-    /// BO-homo and BO-hetero (a log-normal lengthscale prior on the unit
-    /// cube), a shared-scale shrinkage prior on β, and any `priors` given
-    /// (paper §V-E). Fits from 2 points on.
-    #[default]
-    Map,
-}
-
-/// What the noise model learns from (`bo{ noise_learning = … }`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum NoiseLearning {
-    /// `"replicates"` (default): the means with variance σ_ν²/n_r and the
-    /// spread between a point's n_r returns (HetGP-style).
-    #[default]
-    Replicates,
-    /// `"means"`: the means alone.
-    Means,
-}
-
-/// A prior on one hyper-parameter (for `fit = "map"`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum PriorDist {
-    /// `lognormal(mu, sigma)`: log θ ~ N(mu, sigma²); for positive parameters.
-    LogNormal {
-        /// Mean of log θ.
-        mu: f64,
-        /// Std of log θ, > 0.
-        sigma: f64,
-    },
-    /// `normal(mu, sigma)`: θ ~ N(mu, sigma²).
-    Normal {
-        /// Mean.
-        mu: f64,
-        /// Std, > 0.
-        sigma: f64,
-    },
-}
-
-/// Hyper-parameter names accepted in `priors = {…}`.
-pub const PRIOR_KEYS: [&str; 6] = ["signal", "lengthscale", "noise", "z", "beta", "zeta"];
-
-/// `bo{ acquisition, noise, fit, priors, refit, init, kernel, name }`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BoSpec {
-    /// Acquisition (default `ucb(1.2)`, the paper's).
-    pub acquisition: Acquisition,
-    /// Noise feature map (default `poly(10)`, the paper's BO_hetero).
-    pub noise: NoiseSpec,
-    /// Fit method (default `"ml"`).
-    pub fit: Fit,
-    /// Priors by hyper-parameter name (keys from [`PRIOR_KEYS`]), for
-    /// `fit = "map"`; others keep the defaults.
-    pub priors: BTreeMap<String, PriorDist>,
-    /// What the noise model learns from (default the replicates).
-    pub noise_learning: NoiseLearning,
-    /// Refit hyper-parameters at every iteration, warm-started (default
-    /// true; false: fit once after the initial points and keep θ, as the
-    /// paper does).
-    pub refit: bool,
-    /// Number of initial random points before BO proper (default 5), ≥ 1.
-    pub init: usize,
-    /// GP kernel (default SE, the paper's).
-    pub kernel: KernelKind,
-}
-
-/// `cmaes{ sigma0, popsize }`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CmaesSpec {
-    /// Initial step size as a fraction of each dimension's range (default 0.3), > 0.
-    pub sigma0: f64,
-    /// Population size; `None` = the default 4 + ⌊3 ln n⌋.
-    pub popsize: Option<usize>,
-}
-
-/// The optimiser.
-#[derive(Debug, Clone, PartialEq)]
-pub enum TunerSpec {
-    /// Bayesian optimisation.
-    Bo(BoSpec),
-    /// CMA-ES.
-    Cmaes(CmaesSpec),
-    /// `random{}`: uniform random search (log-uniform on log dimensions).
-    Random,
-    /// `grid{ points = n }`: a full grid with n points per dimension (≥ 2).
-    Grid {
-        /// Points per dimension.
-        points: usize,
-    },
-}
-
 /// One method of a comparison: a name (for reports) and its tuner.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Method {
     /// `name = …` in the constructor, else `bo_hetero` / `bo_homo` / `cmaes` /
     /// `random` / `grid`; unique within an experiment.
     pub name: String,
-    /// The tuner.
-    pub tuner: TunerSpec,
+    /// The tuner (seed and start point set per trial by the runner, see
+    /// [`hetbo_opt::TunerConfig::for_trial`]).
+    pub tuner: TunerConfig,
     /// Where the constructor was called.
     pub origin: Origin,
 }
@@ -536,7 +355,7 @@ pub struct ExperimentSpec {
 
 impl ExperimentSpec {
     /// The default (first) method's tuner.
-    pub fn tuner(&self) -> &TunerSpec {
+    pub fn tuner(&self) -> &TunerConfig {
         &self.methods[0].tuner
     }
 }

@@ -298,6 +298,41 @@ fn wrong_types_and_ranges_are_named() {
             ),
             "`noise` is the constant σ_n of homo()",
         ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ priors = { z = normal(0, 1) } }",
+            ),
+            "`z` is a positive parameter: give lognormal(mu, sigma)",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ priors = { beta = lognormal(0, 1) } }",
+            ),
+            "`beta` can be negative: give normal(mu, sigma)",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ kernel = \"matern52\" }",
+            ),
+            "the Matérn 5/2 kernel is not available in BO",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                &format!(
+                    "bo{{ noise = prior({:?}, {{ features = kernel_features{{ centres = {{{{0.5, 0.5}}}} }} }}) }}",
+                    common::scripts().join("experiments/data/pendulum_grid.csv")
+                ),
+            ),
+            "must be poly(…) or kernel_features{ centres = n }",
+        ),
     ] {
         let s = h
             .load_experiment_source(&src, "experiments/e.lua")
@@ -319,4 +354,67 @@ fn noise_function_errors_name_the_function() {
         s.starts_with("experiments/n.lua:5: in function `noise`"),
         "{s}"
     );
+}
+
+/// The script's prior names map onto hetbo-gp's, in the script's key order.
+#[test]
+fn priors_map_by_name_and_kind() {
+    let src = "return experiment{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{ horizon = 10, rollouts = 10 },\n search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n tuner = bo{ priors = { signal = lognormal(0, 1), zeta = lognormal(-2, 1), beta = normal(0, 2) } },\n iterations = 2, episodes = 1, steps = 10 }\n";
+    let exp = common::host()
+        .load_experiment_source(src, "experiments/e.lua")
+        .expect("loads");
+    let b = exp.spec.tuner().bo().expect("bo");
+    let hetbo_opt::FitConfig::Map { by_name, .. } = &b.fit else {
+        panic!("{:?}", b.fit)
+    };
+    assert_eq!(
+        by_name,
+        &vec![
+            ("beta".to_string(), 0.0, 2.0),
+            ("variance".to_string(), 0.0, 1.0),
+            ("zeta".to_string(), -2.0, 1.0),
+        ]
+    );
+}
+
+/// Prior data is read when the experiment loads; a bad row is named by
+/// file, line and column.
+#[test]
+fn bad_prior_data_names_file_line_and_column() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let csv = dir.path().join("grid.csv");
+    let exp = dir.path().join("e.lua");
+    let src = "return experiment{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{ horizon = 10, rollouts = 10 },\n search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n tuner = bo{ noise = prior(\"grid.csv\", { features = poly(2) }) },\n iterations = 2, episodes = 1, steps = 10 }\n";
+    std::fs::write(&exp, src).expect("write");
+    let h = common::host();
+    for (data, needle) in [
+        (
+            "lambda,sigma,return\n0.5,0.5,1\n0.2,oops,2\n",
+            ":3: column \"sigma\": \"oops\" is not a finite number",
+        ),
+        (
+            "lambda,sigma,return\n0.5,0.5\n",
+            ":2: 2 cells, the header has 3",
+        ),
+        (
+            "lambda,return\n0.5,1\n",
+            "no column \"sigma\" (columns: lambda, return)",
+        ),
+        (
+            "lambda,sigma,r\n0.5,0.5,1\n",
+            "no column \"y\" or \"return\"",
+        ),
+    ] {
+        std::fs::write(&csv, data).expect("write");
+        let e = h.load_experiment(&exp).unwrap_err().to_string();
+        assert!(e.contains(needle), "{e}\n  wanted: {needle}");
+        assert!(e.contains(&csv.display().to_string()), "{e}");
+    }
+    std::fs::write(&csv, "lambda,sigma,return\n0.5,0.5,1\n0.2,0.3,2\n").expect("write");
+    let e = h.load_experiment(&exp).expect("good data loads");
+    let Some(hetbo_opt::NoiseConfig::Prior { x, y, .. }) = e.spec.tuner().bo().map(|b| &b.noise)
+    else {
+        panic!("a prior noise model")
+    };
+    assert_eq!((x.len(), y.as_slice()), (2, &[1.0, 2.0][..]));
 }

@@ -25,7 +25,7 @@ pub fn run(a: Args) -> Result<()> {
             .and_then(|report| {
                 if report.kind == "experiment" {
                     let exp = hetbo_runner::app::load(path)?;
-                    hetbo_runner::live::check_tuners(&exp)?;
+                    hetbo_runner::tuners::check_tuners(&exp).map_err(|e| e.to_string())?;
                 }
                 Ok(report)
             });

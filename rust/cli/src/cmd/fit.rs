@@ -3,12 +3,14 @@
 //! noise model to preliminary data, as the paper does (§IV-B).
 
 use anyhow::{bail, Context, Result};
+use hetbo_gp::data::Csv;
+use hetbo_gp::features::farthest_points;
 use hetbo_gp::{
     hyper_to_params, param_names, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox,
     KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyBasis, PolyFeatures,
 };
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Flags of `hetbo fit`.
 #[derive(clap::Args)]
@@ -48,123 +50,12 @@ pub struct Args {
     pub out: Option<PathBuf>,
 }
 
-struct Table {
-    header: Vec<String>,
-    rows: Vec<(usize, Vec<String>)>,
-}
-
-fn split_line(line: &str) -> Vec<String> {
-    line.split(',')
-        .map(|c| c.trim().trim_matches('"').to_string())
-        .collect()
-}
-
-fn read_table(path: &Path) -> Result<Table> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, head) = lines
-        .next()
-        .with_context(|| format!("{}: empty file (needs a header row)", path.display()))?;
-    let header = split_line(head);
-    let mut rows = Vec::new();
-    for (i, l) in lines {
-        let cells = split_line(l);
-        if cells.len() != header.len() {
-            bail!(
-                "{}: line {} has {} cells, the header has {}",
-                path.display(),
-                i + 1,
-                cells.len(),
-                header.len()
-            );
-        }
-        rows.push((i + 1, cells));
-    }
-    if rows.is_empty() {
-        bail!("{}: no data rows", path.display());
-    }
-    Ok(Table { header, rows })
-}
-
-fn columns(t: &Table, path: &Path, names: &[String]) -> Result<Vec<Vec<f64>>> {
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            t.header.iter().position(|h| h == n).with_context(|| {
-                format!(
-                    "{}: no column {n:?} (columns: {})",
-                    path.display(),
-                    t.header.join(", ")
-                )
-            })
-        })
-        .collect::<Result<_>>()?;
-    t.rows
-        .iter()
-        .map(|(line, cells)| {
-            idx.iter()
-                .zip(names)
-                .map(|(&c, name)| {
-                    let s = &cells[c];
-                    match s.parse::<f64>() {
-                        Ok(v) if v.is_finite() => Ok(v),
-                        _ => bail!(
-                            "{}: line {line}, column {name:?}: {s:?} is not a finite number",
-                            path.display()
-                        ),
-                    }
-                })
-                .collect()
-        })
-        .collect()
-}
-
-/// Deterministic farthest-point choice of `m` centres among the data points.
-fn centres(points: &[Vec<f64>], m: usize, bx: &InputBox) -> Vec<Vec<f64>> {
-    let d = bx.dim();
-    let scaled: Vec<Vec<f64>> = points
-        .iter()
-        .map(|p| {
-            let mut u = vec![0.0; d];
-            bx.scale(p, &mut u);
-            u
-        })
-        .collect();
-    let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
-    let centroid: Vec<f64> = (0..d)
-        .map(|k| scaled.iter().map(|u| u[k]).sum::<f64>() / scaled.len() as f64)
-        .collect();
-    let mut chosen = vec![(0..scaled.len())
-        .min_by(|&i, &j| dist(&scaled[i], &centroid).total_cmp(&dist(&scaled[j], &centroid)))
-        .unwrap_or(0)];
-    while chosen.len() < m.min(scaled.len()) {
-        let next = (0..scaled.len())
-            .max_by(|&i, &j| {
-                let di = chosen
-                    .iter()
-                    .map(|&c| dist(&scaled[i], &scaled[c]))
-                    .fold(f64::INFINITY, f64::min);
-                let dj = chosen
-                    .iter()
-                    .map(|&c| dist(&scaled[j], &scaled[c]))
-                    .fold(f64::INFINITY, f64::min);
-                di.total_cmp(&dj)
-            })
-            .unwrap_or(0);
-        chosen.push(next);
-    }
-    chosen.iter().map(|&i| points[i].clone()).collect()
-}
-
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
-    let table = read_table(&a.data)?;
-    let xs = columns(&table, &a.data, &a.x)?;
-    let ys: Vec<f64> = columns(&table, &a.data, std::slice::from_ref(&a.y))?
+    let table = Csv::read(&a.data)?;
+    let xs = table.numbers(&a.x)?;
+    let ys: Vec<f64> = table
+        .numbers(std::slice::from_ref(&a.y))?
         .into_iter()
         .map(|r| r[0])
         .collect();
@@ -200,7 +91,7 @@ pub fn run(a: Args) -> Result<()> {
                 xs.len()
             );
         }
-        let c = centres(&xs, m, &bx);
+        let c = farthest_points(&xs, m, &bx);
         let kf = KernelFeatures::new(
             FeatureKernel::Rq {
                 lengthscale: 0.5,
@@ -285,7 +176,7 @@ pub fn run(a: Args) -> Result<()> {
     }
 
     let (pts, path_for_err) = match &a.predict {
-        Some(p) => (columns(&read_table(p)?, p, &a.x)?, p.clone()),
+        Some(p) => (Csv::read(p)?.numbers(&a.x)?, p.clone()),
         None => (xs, a.data.clone()),
     };
     let mut out = String::new();

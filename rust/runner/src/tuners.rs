@@ -1,0 +1,306 @@
+//! Tuners from the experiment: its search space as hetbo-opt and the
+//! journal see it, each method's [`hetbo_opt::TunerConfig`] built for one
+//! trial (with the script's Lua noise feature map where it has one), and
+//! the wrapper through which the engine drives a hetbo-opt tuner.
+
+use crate::engine::{Proposal, Proposer, Recommended, TunerFactory};
+use crate::journal::DimSpec as JDim;
+use hetbo_gp::FeatureMap;
+use hetbo_opt::{OptError, Tuner};
+use hetbo_script::spec::{ExperimentSpec, Method, Origin, Scale};
+
+/// Why a method's tuner could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TunerBuildError {
+    /// The search space is not one hetbo-opt accepts.
+    #[error(transparent)]
+    Space(OptError),
+    /// No method of that name in the experiment.
+    #[error("the experiment has no method `{0}`")]
+    NoMethod(String),
+    /// The method's configuration does not make a tuner.
+    #[error("method `{method}` ({origin}): {source}")]
+    Method {
+        /// The method's name.
+        method: String,
+        /// Where its constructor was called.
+        origin: Origin,
+        /// What hetbo-opt refused.
+        #[source]
+        source: OptError,
+    },
+}
+
+/// The run's search space as journal dimensions.
+pub fn dims_of(spec: &ExperimentSpec) -> Vec<JDim> {
+    spec.search_space
+        .dims
+        .iter()
+        .map(|d| JDim {
+            name: d.name.clone(),
+            lo: d.lo,
+            hi: d.hi,
+            log: d.scale == Scale::Log,
+        })
+        .collect()
+}
+
+/// The search space as `hetbo-opt` sees it.
+pub fn opt_space(spec: &ExperimentSpec) -> Result<hetbo_opt::Space, TunerBuildError> {
+    let dims = spec
+        .search_space
+        .dims
+        .iter()
+        .map(|d| {
+            let s = match d.scale {
+                Scale::Log => hetbo_opt::DimSpec::log(d.name.clone(), d.lo, d.hi),
+                Scale::Linear => hetbo_opt::DimSpec::linear(d.name.clone(), d.lo, d.hi),
+            };
+            if d.integer {
+                s.integer()
+            } else {
+                s
+            }
+        })
+        .collect();
+    hetbo_opt::Space::new(dims).map_err(TunerBuildError::Space)
+}
+
+/// Wraps a `hetbo-opt` tuner.
+pub struct OptProposer(pub Box<dyn Tuner>);
+
+impl Proposer for OptProposer {
+    fn ask(&mut self, q: usize) -> Result<Vec<Proposal>, String> {
+        // One ask at a time, so each point keeps its own source (BO's
+        // batch is q asks with the earlier ones pending).
+        (0..q)
+            .map(|_| {
+                let x = self.0.ask().map_err(|e| e.to_string())?;
+                Ok(Proposal {
+                    x,
+                    source: self.0.last_source().as_str().to_string(),
+                })
+            })
+            .collect()
+    }
+    fn tell(&mut self, xs: &[Vec<f64>], returns: &[Vec<f64>]) -> Result<(), String> {
+        for (x, r) in xs.iter().zip(returns) {
+            self.0.tell_replicates(x, r).map_err(|e| e.to_string())?;
+        }
+        Ok(())
+    }
+    fn fit_failures(&mut self) -> Vec<String> {
+        self.0
+            .take_events()
+            .into_iter()
+            .map(|e| match e {
+                hetbo_opt::TunerEvent::FitFailed { n_told, reason } => {
+                    format!("GP fit on {n_told} points failed: {reason}")
+                }
+            })
+            .collect()
+    }
+    fn recommend(&self) -> Option<Recommended> {
+        self.0.best().map(|r| Recommended {
+            x: r.x,
+            how: if r.by_model {
+                "posterior-mean"
+            } else {
+                "best-observed"
+            }
+            .into(),
+        })
+    }
+}
+
+/// Builds tuners from the experiment's methods, by method name.
+pub struct SpecTuners<'a> {
+    /// The experiment.
+    pub spec: &'a ExperimentSpec,
+    /// Grid points per dimension override (`hetbo grid --points`).
+    pub grid_points: Option<usize>,
+    /// The experiment as loaded on the coordinating thread, for its Lua
+    /// noise feature maps (`noise = function(x) … end`).
+    pub experiment: Option<&'a hetbo_script::Experiment>,
+}
+
+impl SpecTuners<'_> {
+    /// The tuner of `method` for the trial seeded `seed`, starting from
+    /// the experiment's start point.
+    pub fn tuner(&self, method: &str, seed: u64) -> Result<Box<dyn Tuner>, TunerBuildError> {
+        let m = self
+            .spec
+            .methods
+            .iter()
+            .find(|m| m.name == method)
+            .ok_or_else(|| TunerBuildError::NoMethod(method.to_string()))?;
+        let space = opt_space(self.spec)?;
+        let mut cfg = m.tuner.for_trial(seed, self.spec.start.clone());
+        if let Some(n) = self.grid_points {
+            cfg = cfg.with_grid_points(n);
+        }
+        cfg.build(space, self.lua_map(m))
+            .map_err(|source| TunerBuildError::Method {
+                method: m.name.clone(),
+                origin: m.origin.clone(),
+                source,
+            })
+    }
+
+    /// The script's Lua φ(x) of method `m`, which lives in the experiment
+    /// loaded on this thread; `m` may be an alias (`hetero`) of one of the
+    /// script's own methods.
+    fn lua_map(&self, m: &Method) -> Option<Box<dyn FeatureMap>> {
+        let e = self.experiment?;
+        let i = e
+            .spec
+            .methods
+            .iter()
+            .position(|em| em.name == m.name)
+            .or_else(|| e.spec.methods.iter().position(|em| em.tuner == m.tuner))?;
+        e.feature_map(i)
+            .map(|f| Box::new(f.clone()) as Box<dyn FeatureMap>)
+    }
+}
+
+impl TunerFactory for SpecTuners<'_> {
+    fn make(&self, method: &str, seed: u64) -> Result<Box<dyn Proposer>, String> {
+        // The engine's interface carries messages.
+        let t = self.tuner(method, seed).map_err(|e| e.to_string())?;
+        Ok(Box::new(OptProposer(t)))
+    }
+}
+
+/// Builds every method's tuner of a loaded experiment as a run would (with
+/// seed index 0's seed), so that a configuration no run could use — a
+/// noise model that cannot be fitted on the initial design, prior data it
+/// cannot be fitted to — fails at load (`hetbo check`) rather than mid-run.
+pub fn check_tuners(exp: &hetbo_script::Experiment) -> Result<(), TunerBuildError> {
+    let tuners = SpecTuners {
+        spec: &exp.spec,
+        grid_points: None,
+        experiment: Some(exp),
+    };
+    for m in &exp.spec.methods {
+        tuners.tuner(&m.name, crate::seeds::tuner_seed(exp.spec.seed, 0))?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hetbo_opt::{RandomConfig, TunerConfig};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A smooth return over the unit cube with noise that grows along the
+    /// first dimension: enough for every tuner to have something to model.
+    fn synthetic(space: &hetbo_opt::Space, x: &[f64], rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+        let u = space.to_unit(x).expect("asks are in the space");
+        let mean: f64 = 100.0
+            - 80.0
+                * u.iter()
+                    .enumerate()
+                    .map(|(k, v)| (v - 0.3 - 0.2 * k as f64).powi(2))
+                    .sum::<f64>();
+        let e: f64 = StandardNormal.sample(rng);
+        mean + (1.0 + 15.0 * u[0]) * e
+    }
+
+    /// Every shipped experiment's methods, as a run builds them, propose
+    /// from their model after the initial design: no fallback, no design
+    /// growing past `init`, for every iteration of the experiment.
+    #[test]
+    fn shipped_experiments_ask_from_the_model_after_init() {
+        let dir =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/experiments");
+        let random = TunerConfig::Random(RandomConfig::default());
+        let mut seen = 0;
+        for entry in std::fs::read_dir(&dir).expect("scripts/experiments") {
+            let path = entry.expect("entry").path();
+            if path.extension().is_none_or(|e| e != "lua") {
+                continue;
+            }
+            let exp = hetbo_script::load_experiment(&path).expect("shipped experiments load");
+            check_tuners(&exp).expect("shipped tuners build");
+            let space = opt_space(&exp.spec).expect("space");
+            let tuners = SpecTuners {
+                spec: &exp.spec,
+                grid_points: None,
+                experiment: Some(&exp),
+            };
+            for m in &exp.spec.methods {
+                let mut t = tuners
+                    .make(&m.name, crate::seeds::tuner_seed(exp.spec.seed, 0))
+                    .expect("tuner");
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+                let bo = m.tuner.bo();
+                let init = bo.map_or(1, |b| b.n_init);
+                // Random search only ever asks its design.
+                let design_only = m.tuner.same_kind(&random);
+                for it in 0..exp.spec.iterations {
+                    let p = t.ask(1).expect("ask").remove(0);
+                    let want = if m.tuner.grid().is_some() {
+                        "design"
+                    } else if it == 0 && exp.spec.start.is_some() {
+                        "start"
+                    } else if design_only || (bo.is_some() && it < init) {
+                        "design"
+                    } else {
+                        "model"
+                    };
+                    assert_eq!(
+                        p.source,
+                        want,
+                        "{} method {} iteration {it}",
+                        path.display(),
+                        m.name
+                    );
+                    assert!(t.fit_failures().is_empty());
+                    let reps: Vec<f64> = (0..exp.spec.episodes.max(1))
+                        .map(|_| synthetic(&space, &p.x, &mut rng))
+                        .collect();
+                    t.tell(&[p.x], &[reps]).expect("tell");
+                }
+                let rec = t.recommend().expect("a recommendation");
+                if bo.is_some() {
+                    assert_eq!(rec.how, "posterior-mean", "{} {}", path.display(), m.name);
+                }
+            }
+            seen += 1;
+        }
+        assert!(seen >= 6, "found {seen} experiments");
+    }
+
+    /// A Lua φ(x) reaches the tuner, also through an alias of its method;
+    /// a homoscedastic alias made from it needs none.
+    #[test]
+    fn a_lua_feature_map_is_handed_to_the_tuner() {
+        let src = "return experiment{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{ horizon = 10, rollouts = 10 },\n search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n tuner = bo{ init = 3, noise = function(x) return { x[1], x[2] } end },\n iterations = 2, episodes = 1, steps = 10 }\n";
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts");
+        let host = hetbo_script::Host::new(root).expect("host");
+        let exp = host
+            .load_experiment_source(src, "lua_map.lua")
+            .expect("loads");
+        check_tuners(&exp).expect("builds with its map");
+        let mut spec = exp.spec.clone();
+        spec.methods = crate::app::resolve_methods(&exp.spec, &["hetero".into(), "homo".into()])
+            .expect("aliases");
+        let tuners = SpecTuners {
+            spec: &spec,
+            grid_points: None,
+            experiment: Some(&exp),
+        };
+        for m in ["hetero", "homo"] {
+            tuners.tuner(m, 1).expect(m);
+        }
+        let without = SpecTuners {
+            spec: &spec,
+            grid_points: None,
+            experiment: None,
+        };
+        let e = without.tuner("hetero", 1).err().expect("no map, no tuner");
+        assert!(e.to_string().starts_with("method `hetero` ("), "{e}");
+    }
+}
