@@ -242,7 +242,7 @@ impl Data {
 #[derive(Debug, thiserror::Error)]
 pub enum CsvError {
     /// The file could not be read.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Io {
         /// The file.
         path: PathBuf,

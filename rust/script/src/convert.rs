@@ -1284,7 +1284,14 @@ impl<'h> Reader<'h> {
                     let y = csv.numbers(&[y])?.into_iter().map(|r| r[0]).collect();
                     Ok((x, y))
                 };
-                let (x, y) = read(&path).map_err(|e| o.err("path", e.to_string()))?;
+                let (x, y) = read(&path).map_err(|e| {
+                    // With its cause: a CSV error says where, its source why.
+                    let chain: Vec<String> =
+                        std::iter::successors(Some(&e as &dyn std::error::Error), |e| e.source())
+                            .map(ToString::to_string)
+                            .collect();
+                    o.err("path", chain.join(": "))
+                })?;
                 NoiseConfig::Prior {
                     source: path.display().to_string(),
                     x,
