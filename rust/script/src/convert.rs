@@ -1148,8 +1148,9 @@ impl<'h> Reader<'h> {
                     }
                 };
                 let c = o.req("centres")?;
-                let centres = if let Some(k) = num(&c) {
-                    Err(o.to_uint("centres", k, 1)? as usize)
+                // A count per dimension (a grid over the box), or the points.
+                let (per_dim, centres) = if let Some(k) = num(&c) {
+                    (Some(o.to_uint("centres", k, 1)? as usize), Vec::new())
                 } else {
                     let Value::Table(t) = &c else {
                         return Err(o.err(
@@ -1172,7 +1173,7 @@ impl<'h> Reader<'h> {
                     if pts.is_empty() {
                         return Err(o.err("centres", "needs at least one centre"));
                     }
-                    Ok(pts)
+                    (None, pts)
                 };
                 let lengthscale = match o.opt("lengthscale")? {
                     None => vec![0.5],
@@ -1203,19 +1204,19 @@ impl<'h> Reader<'h> {
                 };
                 o.finish(&["kernel", "centres", "lengthscale", "alpha"])?;
                 let alpha = rq.then_some(alpha);
-                match centres {
-                    Ok(centres) => NoiseConfig::KernelAt {
-                        centres,
-                        lengthscale,
-                        alpha,
-                    },
-                    // A count: a grid of centres over the unit cube, with
-                    // the (first) lengthscale in its units.
-                    Err(per_dim) => NoiseConfig::Kernel {
+                match per_dim {
+                    // A grid over the unit cube, with the (first)
+                    // lengthscale in its units.
+                    Some(per_dim) => NoiseConfig::Kernel {
                         per_dim,
                         lengthscale: lengthscale[0],
                         alpha,
                         learn_centres: false,
+                    },
+                    None => NoiseConfig::KernelAt {
+                        centres,
+                        lengthscale,
+                        alpha,
                     },
                 }
             }
