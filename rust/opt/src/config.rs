@@ -420,6 +420,16 @@ impl NoiseConfig {
         })
     }
 
+    /// The heteroscedastic model BO-hetero gets when none is named:
+    /// additive Legendre features of degree 3 (d·3 features, which a
+    /// handful of points can fit).
+    pub fn default_hetero() -> Self {
+        NoiseConfig::Poly {
+            degree: 3,
+            total: false,
+        }
+    }
+
     /// Whether this is the constant noise of BO-homo.
     pub fn is_homo(&self) -> bool {
         *self == NoiseConfig::Homo

@@ -142,13 +142,7 @@ pub fn resolve_methods(spec: &ExperimentSpec, names: &[String]) -> Result<Vec<Me
         let tuner = match n.as_str() {
             "hetero" => match bo_of(true) {
                 Some(b) => TunerConfig::Bo(b.clone()),
-                None => bo_from(
-                    true,
-                    NoiseConfig::Poly {
-                        degree: 3,
-                        total: false,
-                    },
-                )?,
+                None => bo_from(true, NoiseConfig::default_hetero())?,
             },
             "homo" => match bo_of(false) {
                 Some(b) => TunerConfig::Bo(b.clone()),

@@ -1351,13 +1351,7 @@ impl<'h> Reader<'h> {
                     }
                 };
                 let (noise, fmap) = match o.opt("noise")? {
-                    None => (
-                        NoiseConfig::Poly {
-                            degree: 3,
-                            total: false,
-                        },
-                        None,
-                    ),
+                    None => (NoiseConfig::default_hetero(), None),
                     Some(v) => self.noise(v, &o.origin, space, base_dir)?,
                 };
                 let f = o.opt_string("fit")?;
