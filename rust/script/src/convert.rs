@@ -1203,10 +1203,20 @@ impl<'h> Reader<'h> {
                     None => 1.0,
                 };
                 o.finish(&["kernel", "centres", "lengthscale", "alpha"])?;
+                // Counted centres lie on a grid over the unit cube, where one
+                // lengthscale serves every dimension; a per-dimension list
+                // would be half ignored, so it is refused.
+                if per_dim.is_some() && lengthscale.len() > 1 {
+                    return Err(o.err(
+                        "lengthscale",
+                        "with `centres = n` (a grid over the unit cube) give one lengthscale; \
+                         per-dimension lengthscales need explicit centres",
+                    ));
+                }
                 let alpha = rq.then_some(alpha);
                 match per_dim {
-                    // A grid over the unit cube, with the (first)
-                    // lengthscale in its units.
+                    // A grid over the unit cube, with the lengthscale in
+                    // its units.
                     Some(per_dim) => NoiseConfig::Kernel {
                         per_dim,
                         lengthscale: lengthscale[0],

@@ -333,6 +333,14 @@ fn wrong_types_and_ranges_are_named() {
             ),
             "must be poly(…) or kernel_features{ centres = n }",
         ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ noise = kernel_features{ centres = 3, lengthscale = {0.3, 0.6} } }",
+            ),
+            "per-dimension lengthscales need explicit centres",
+        ),
     ] {
         let s = h
             .load_experiment_source(&src, "experiments/e.lua")
