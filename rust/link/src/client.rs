@@ -498,6 +498,27 @@ impl RemoteModel {
     pub fn description(&self) -> &Description {
         &self.desc
     }
+
+    /// [`Dynamics::rollout`] with the link's own error, for a caller that
+    /// tells a simulator that stopped answering from a refused request.
+    pub fn query_rollout(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        m: usize,
+        horizon: usize,
+        out: &mut [f64],
+    ) -> Result<()> {
+        rollout_query(
+            &self.session,
+            &self.key,
+            &self.desc,
+            self.timeout,
+            &self.stats,
+            (state, controls, m, horizon),
+            out,
+        )
+    }
 }
 
 impl Dynamics for RemoteModel {
@@ -521,16 +542,8 @@ impl Dynamics for RemoteModel {
         horizon: usize,
         out: &mut [f64],
     ) -> Result<(), BoxError> {
-        rollout_query(
-            &self.session,
-            &self.key,
-            &self.desc,
-            self.timeout,
-            &self.stats,
-            (state, controls, m, horizon),
-            out,
-        )
-        .map_err(|e| Box::new(e) as BoxError)
+        self.query_rollout(state, controls, m, horizon, out)
+            .map_err(|e| Box::new(e) as BoxError)
     }
 }
 

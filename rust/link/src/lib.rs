@@ -41,7 +41,9 @@
 //! [`SimHandle`] that stops serving when dropped. [`SimService`] is the
 //! request handling without the network (frame in, frame out): shapes are
 //! checked before anything is computed, and a panic in a model is answered
-//! with an `internal` error instead of killing the serving thread.
+//! with an `internal` error instead of killing the serving thread. Both step
+//! a [`Simulator`], which the runner also steps in-process for a
+//! `builtin(…)` plant, without a session.
 //!
 //! ## Wire
 //!
@@ -55,6 +57,7 @@ pub mod config;
 pub mod error;
 pub mod latency;
 pub mod server;
+pub mod sim;
 pub mod wire;
 
 pub use client::{
@@ -64,6 +67,7 @@ pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
 pub use error::{LinkError, Result};
 pub use latency::CpuLatencyRequest;
 pub use server::{Channel, SimHandle, SimOptions, SimServer, SimService};
+pub use sim::{SimStepError, Simulator};
 pub use wire::{Description, Kind, Options, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
 pub mod ros2;

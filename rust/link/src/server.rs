@@ -3,14 +3,12 @@
 use crate::client::SimAddress;
 use crate::config::{check_chunk, LinkConfig};
 use crate::error::{LinkError, Result};
+use crate::sim::{SimStepError, Simulator};
 use crate::wire::{
     self, Description, ErrorCode, ErrorReply, Kind, RejectStats, Reply, Request, ResetReply,
     RolloutReply, RolloutRequest, StepReply,
 };
 use hetbo_mppi::{Dynamics, Model, ModelDynamics};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -56,28 +54,12 @@ impl ServerStats {
     }
 }
 
-struct Episode {
-    state: Option<Vec<f64>>,
-    t: f64,
-    rng: ChaCha8Rng,
-}
-
 struct Core<M: Model> {
     model: M,
     dynamics: ModelDynamics<M>,
     desc: Description,
-    noise: Vec<Normal<f64>>,
-    opts: SimOptions,
-    episode: Mutex<Episode>,
+    sim: Mutex<Simulator<M>>,
     stats: Arc<ServerStats>,
-}
-
-fn mix(a: u64, b: u64) -> u64 {
-    // splitmix64 of the pair, so nearby seeds give unrelated streams.
-    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
 
 fn err(code: ErrorCode, message: impl Into<String>) -> Reply {
@@ -157,28 +139,14 @@ impl<M: Model> Core<M> {
         }
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Episode> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Simulator<M>> {
         // A panic while holding the lock cannot leave the episode half
         // written in a way that matters: reset overwrites it whole.
-        self.episode.lock().unwrap_or_else(|p| p.into_inner())
+        self.sim.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     fn reset(&self, seed: Option<u64>) -> Reply {
-        let mut s = self.model.initial_state();
-        let mut rng = ChaCha8Rng::seed_from_u64(mix(self.opts.seed, seed.unwrap_or(0)));
-        if seed.is_some() && !self.opts.no_init_randomisation {
-            for (x, w) in s.iter_mut().zip(self.model.init_spread()) {
-                if w > 0.0 {
-                    *x += rng.random_range(-w..=w);
-                }
-            }
-        }
-        let mut ep = self.lock();
-        *ep = Episode {
-            state: Some(s.clone()),
-            t: 0.0,
-            rng,
-        };
+        let s = self.lock().reset(seed);
         Reply::Reset(ResetReply {
             obs: s.clone(),
             state: s,
@@ -187,44 +155,25 @@ impl<M: Model> Core<M> {
     }
 
     fn step(&self, action: &[f64]) -> Reply {
-        let nu = self.model.action_dim();
-        if action.len() != nu {
-            return err(
-                ErrorCode::BadRequest,
-                format!("step: action has shape [{}], expected [{nu}]", action.len()),
-            );
-        }
-        let mut ep = self.lock();
-        let ep = &mut *ep;
-        let Some(cur) = ep.state.as_ref() else {
-            return err(
-                ErrorCode::NotReset,
-                "step before reset: send a reset request first",
-            );
-        };
-        let mut next = vec![0.0; cur.len()];
-        self.model.step(cur, action, &mut next);
-        for (i, x) in next.iter_mut().enumerate() {
-            if let Some(n) = self.noise.get(i) {
-                *x += n.sample(&mut ep.rng);
+        let mut sim = self.lock();
+        match sim.step(action) {
+            Ok((next, t)) => Reply::Step(StepReply {
+                obs: next.to_vec(),
+                state: next.to_vec(),
+                t,
+                reward: None,
+                terminated: false,
+                truncated: false,
+            }),
+            Err(e) => {
+                let code = match e {
+                    SimStepError::ActionDim { .. } => ErrorCode::BadRequest,
+                    SimStepError::NotReset => ErrorCode::NotReset,
+                    SimStepError::NonFinite { .. } => ErrorCode::Internal,
+                };
+                err(code, e.to_string())
             }
         }
-        if let Some(i) = next.iter().position(|x| !x.is_finite()) {
-            return err(
-                ErrorCode::Internal,
-                format!("step: state entry {i} became {} — reset the plant", next[i]),
-            );
-        }
-        ep.t += self.model.dt();
-        ep.state = Some(next.clone());
-        Reply::Step(StepReply {
-            obs: next.clone(),
-            state: next,
-            t: ep.t,
-            reward: None,
-            terminated: false,
-            truncated: false,
-        })
     }
 
     fn rollout(&self, r: RolloutRequest) -> Reply {
@@ -310,7 +259,12 @@ impl<M: Model + Clone> SimService<M> {
         check_chunk("instance", &instance)?;
         let name = model.name().to_string();
         let nx = model.state_dim();
-        let noise = noise_dists(&opts.noise, nx)?;
+        let sim = Simulator::new(
+            model.clone(),
+            &opts.noise,
+            opts.seed,
+            !opts.no_init_randomisation,
+        )?;
         let (lo, hi) = model.action_bounds();
         let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
         let desc = Description {
@@ -329,22 +283,12 @@ impl<M: Model + Clone> SimService<M> {
             rollout: true,
             reward: false,
         };
-        let opts = SimOptions {
-            instance: Some(instance),
-            ..opts
-        };
         Ok(Self {
             core: Core {
                 dynamics: ModelDynamics(model.clone()),
                 model,
                 desc,
-                noise,
-                episode: Mutex::new(Episode {
-                    state: None,
-                    t: 0.0,
-                    rng: ChaCha8Rng::seed_from_u64(opts.seed),
-                }),
-                opts,
+                sim: Mutex::new(sim),
                 stats: Arc::new(ServerStats::default()),
             },
         })
@@ -423,34 +367,6 @@ impl SimHandle {
 /// A random 8-hex-digit instance id.
 pub fn random_instance() -> String {
     format!("{:08x}", rand::random::<u32>())
-}
-
-fn noise_dists(noise: &[f64], nx: usize) -> Result<Vec<Normal<f64>>> {
-    let per = match noise.len() {
-        0 => return Ok(Vec::new()),
-        1 => vec![noise[0]; nx],
-        n if n == nx => noise.to_vec(),
-        n => {
-            return Err(LinkError::SimOption {
-                name: "noise",
-                message: format!("{n} values given; give one, or one per state entry ({nx})"),
-            })
-        }
-    };
-    per.iter()
-        .map(|&s| {
-            if !(s.is_finite() && s >= 0.0) {
-                return Err(LinkError::SimOption {
-                    name: "noise",
-                    message: format!("{s} is not a finite standard deviation ≥ 0"),
-                });
-            }
-            Normal::new(0.0, s).map_err(|e| LinkError::SimOption {
-                name: "noise",
-                message: e.to_string(),
-            })
-        })
-        .collect()
 }
 
 impl SimServer {

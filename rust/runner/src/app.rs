@@ -1,16 +1,19 @@
 //! The subcommands' logic: `run`, `resume`, `grid` and `plot`, so the
 //! binary only parses flags and prints.
 
+use crate::controller::{HostLoader, TaskHost};
 use crate::engine::{self, execute};
 use crate::error::{Result, RunnerError};
-use crate::journal::{self, EpisodeRecord, Journal, RunSpec};
-use crate::live::{self, HostLoader, MppiWorkers, Plants, SpecTuners, TaskHost};
+use crate::journal::{self, EpisodeRecord, Journal, RunKind, RunSpec, Start};
 use crate::progress::{Mode, Progress};
 use crate::results::{self, Summary};
 use crate::seeds::fnv1a;
+use crate::tuners::{self, SpecTuners};
+use crate::worker::{MppiWorkers, Plants};
 use hetbo_link::LinkConfig;
 use hetbo_mppi::Cost;
 use hetbo_script::spec::{CmaesSpec, ExperimentSpec, Method, NoiseSpec, TunerSpec};
+use hetbo_script::ScriptError;
 use std::path::{Path, PathBuf};
 
 pub(crate) struct ScriptHost(pub(crate) hetbo_script::Experiment);
@@ -22,20 +25,22 @@ impl TaskHost for ScriptHost {
     fn cost(&self) -> &dyn Cost {
         self.0.task()
     }
-    fn reward(&self, obs: &[f64], action: &[f64], t: usize) -> std::result::Result<f64, String> {
-        self.0
-            .task()
-            .reward(obs, action, t)
-            .map_err(|e| e.to_string())
+    fn reward(
+        &self,
+        obs: &[f64],
+        action: &[f64],
+        t: usize,
+    ) -> std::result::Result<f64, ScriptError> {
+        self.0.task().reward(obs, action, t)
     }
-    fn done(&self, obs: &[f64]) -> std::result::Result<bool, String> {
-        self.0.task().done(obs).map_err(|e| e.to_string())
+    fn done(&self, obs: &[f64]) -> std::result::Result<bool, ScriptError> {
+        self.0.task().done(obs)
     }
 }
 
 /// Loads an experiment script (on the calling thread).
-pub fn load(path: &Path) -> std::result::Result<hetbo_script::Experiment, String> {
-    hetbo_script::load_experiment(path).map_err(|e| e.to_string())
+pub fn load(path: &Path) -> std::result::Result<hetbo_script::Experiment, ScriptError> {
+    hetbo_script::load_experiment(path)
 }
 
 /// Options of `hetbo run` and `hetbo grid`.
@@ -216,19 +221,17 @@ fn civil(secs: u64) -> String {
 }
 
 pub(crate) fn link_config(o: &RunOptions) -> Result<LinkConfig> {
-    let cfg =
-        LinkConfig::load(o.pubsub.as_deref()).map_err(|e| RunnerError::Config(e.to_string()))?;
+    let cfg = LinkConfig::load(o.pubsub.as_deref())?;
     if o.listen.is_empty() {
         return Ok(cfg);
     }
-    cfg.with_overrides(
+    Ok(cfg.with_overrides(
         hetbo_link::Role::Runtime,
         &hetbo_link::Overrides {
             listen: o.listen.clone(),
             ..Default::default()
         },
-    )
-    .map_err(|e| RunnerError::Config(e.to_string()))
+    )?)
 }
 
 /// The run's spec from the experiment and the options.
@@ -237,12 +240,12 @@ fn run_spec(
     exp: &ExperimentSpec,
     bytes: &[u8],
     methods: &[Method],
-    kind: &str,
+    kind: RunKind,
     plant: String,
 ) -> Result<RunSpec> {
-    let dims = live::dims_of(exp);
-    let (iterations, batch, start, seeds) = if kind == "grid" {
-        let space = live::opt_space(exp).map_err(RunnerError::Config)?;
+    let dims = tuners::dims_of(exp);
+    let (iterations, batch, start, seeds) = if kind == RunKind::Grid {
+        let space = tuners::opt_space(exp).map_err(RunnerError::Config)?;
         let TunerSpec::Grid { points } = methods[0].tuner else {
             return Err(RunnerError::Config("grid method expected".into()));
         };
@@ -282,11 +285,15 @@ fn run_spec(
         dims,
         start,
         plant,
-        kind: kind.into(),
+        kind,
         noise_degree,
         grid_points: o.grid_points,
-        reevaluate: if kind == "grid" { 0 } else { o.reevaluate },
-        checkpoints: if kind == "grid" || o.reevaluate == 0 {
+        reevaluate: if kind == RunKind::Grid {
+            0
+        } else {
+            o.reevaluate
+        },
+        checkpoints: if kind == RunKind::Grid || o.reevaluate == 0 {
             Vec::new()
         } else {
             crate::journal::checkpoints_for(iterations)
@@ -305,12 +312,11 @@ fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec
         "cannot read experiment",
         &o.experiment,
     ))?;
-    let exp = load(&o.experiment).map_err(RunnerError::Config)?;
+    let exp = load(&o.experiment)?;
     let resolved = resolve_methods(&exp.spec, methods).map_err(RunnerError::Config)?;
     let mut tuner_spec = exp.spec.clone();
     tuner_spec.methods = resolved.clone();
-    let plants =
-        Plants::open(&exp.spec, link_config(o)?, o.workers).map_err(RunnerError::Config)?;
+    let plants = Plants::open(&exp.spec, link_config(o)?, o.workers)?;
     Ok((
         Prepared {
             exp,
@@ -348,7 +354,7 @@ fn drive(
     prep: &Prepared,
     known: Vec<EpisodeRecord>,
     dir: &Path,
-    how: &str,
+    how: Start,
 ) -> Result<engine::EngineOutput> {
     let path = o.experiment.clone();
     let loader: &HostLoader =
@@ -364,7 +370,7 @@ fn drive(
         experiment: Some(&prep.exp),
     };
     let jpath = dir.join("journal.jsonl");
-    let resuming = how == "resume";
+    let resuming = how == Start::Resume;
     let mut open = || -> Result<Journal> {
         if resuming {
             let d = journal::read(&jpath)?;
@@ -391,10 +397,10 @@ fn drive(
     r
 }
 
-/// `hetbo run` (kind `run`) and `hetbo grid` (kind `grid`).
-pub fn run(o: &RunOptions, kind: &str) -> Result<RunReport> {
+/// `hetbo run` ([`RunKind::Run`]) and `hetbo grid` ([`RunKind::Grid`]).
+pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
     let t0 = std::time::Instant::now();
-    let methods = if kind == "grid" {
+    let methods = if kind == RunKind::Grid {
         vec!["grid".to_string()]
     } else {
         o.methods.clone()
@@ -418,7 +424,7 @@ pub fn run(o: &RunOptions, kind: &str) -> Result<RunReport> {
             PathBuf::from("results").join(format!(
                 "{}{}-{}",
                 spec.name,
-                if kind == "grid" { "-grid" } else { "" },
+                if kind == RunKind::Grid { "-grid" } else { "" },
                 civil(now)
             ))
         }
@@ -430,7 +436,7 @@ pub fn run(o: &RunOptions, kind: &str) -> Result<RunReport> {
             dir.display()
         )));
     }
-    let out = drive(o, &spec, &prep, Vec::new(), &dir, "run")?;
+    let out = drive(o, &spec, &prep, Vec::new(), &dir, Start::Run)?;
     finish(&dir, &spec, out, t0)
 }
 
@@ -465,7 +471,7 @@ pub fn resume(dir: &Path, o: &RunOptions) -> Result<RunReport> {
         )));
     }
     let (prep, _, _) = prepare(&o, &spec.methods)?;
-    let out = drive(&o, &spec, &prep, data.episodes, dir, "resume")?;
+    let out = drive(&o, &spec, &prep, data.episodes, dir, Start::Resume)?;
     finish(dir, &spec, out, t0)
 }
 

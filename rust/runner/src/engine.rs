@@ -13,7 +13,7 @@
 //! episodes already in the journal are reused instead of rerun.
 
 use crate::error::{Result, RunnerError};
-use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec};
+use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
 use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -99,7 +99,7 @@ pub trait EpisodeWorker {
 /// Builds worker `index` on the worker's own thread.
 pub trait WorkerFactory: Sync {
     /// A ready worker, or why it cannot start.
-    fn make(&self, index: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String>;
+    fn make(&self, index: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError>;
 }
 
 /// What happened, for progress displays.
@@ -261,7 +261,7 @@ struct Job {
 }
 
 enum Msg {
-    Ready(usize, std::result::Result<String, String>),
+    Ready(usize, std::result::Result<String, RunnerError>),
     Done(
         usize,
         Job,
@@ -353,7 +353,7 @@ pub fn execute(
     n_workers: usize,
     known: Vec<EpisodeRecord>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
-    how: &str,
+    how: Start,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
     if n_workers == 0 {
@@ -424,7 +424,7 @@ pub fn execute(
 
 fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::Sender<Msg>) {
     let made = catch_unwind(AssertUnwindSafe(|| factory.make(w)))
-        .unwrap_or_else(|_| Err("worker panicked while starting".into()));
+        .unwrap_or_else(|_| Err(RunnerError::WorkerPanicked));
     let mut worker = match made {
         Ok(wk) => {
             if tx.send(Msg::Ready(w, Ok(wk.plant()))).is_err() {
@@ -466,7 +466,7 @@ fn coordinate(
     queue: &Queue,
     rx: &mpsc::Receiver<Msg>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
-    how: &str,
+    how: Start,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
     let mut plants = vec![String::new(); n_workers];
@@ -474,8 +474,11 @@ fn coordinate(
     for _ in 0..n_workers {
         match rx.recv() {
             Ok(Msg::Ready(w, Ok(p))) => plants[w] = p,
-            Ok(Msg::Ready(w, Err(reason))) => {
-                first_err.get_or_insert(RunnerError::WorkerStart { worker: w, reason });
+            Ok(Msg::Ready(w, Err(source))) => {
+                first_err.get_or_insert(RunnerError::WorkerStart {
+                    worker: w,
+                    source: Box::new(source),
+                });
             }
             Ok(Msg::Done(..)) => {}
             Err(_) => break,
@@ -486,7 +489,7 @@ fn coordinate(
     }
     let mut journal = open_journal()?;
     journal.append(&Entry::Session {
-        how: how.into(),
+        how,
         workers: n_workers,
         unix_time: unix_time(),
     })?;
@@ -943,7 +946,7 @@ mod tests {
         made: AtomicUsize,
     }
     impl WorkerFactory for ToyWorkers {
-        fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String> {
+        fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError> {
             self.made.fetch_add(1, Ordering::SeqCst);
             Ok(Box::new(ToyWorker {
                 die: self.die == Some(i),
@@ -972,7 +975,7 @@ mod tests {
             }],
             start: Some(vec![0.9]),
             plant: "toy".into(),
-            kind: "run".into(),
+            kind: crate::journal::RunKind::Run,
             noise_degree: 4,
             grid_points: None,
             reevaluate: 2,
@@ -1018,7 +1021,7 @@ mod tests {
             workers,
             known,
             &mut open,
-            "run",
+            Start::Run,
             &mut Quiet,
         )
     }
@@ -1167,7 +1170,7 @@ mod tests {
             2,
             vec![],
             &mut open,
-            "run",
+            Start::Run,
             &mut Quiet,
         )
         .unwrap();
@@ -1195,7 +1198,7 @@ mod tests {
             1,
             j.episodes.clone(),
             &mut open,
-            "resume",
+            Start::Resume,
             &mut Quiet,
         )
         .unwrap();
@@ -1207,8 +1210,8 @@ mod tests {
     fn worker_start_failure_writes_nothing() {
         struct Bad;
         impl WorkerFactory for Bad {
-            fn make(&self, _: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String> {
-                Err("no simulator answered".into())
+            fn make(&self, _: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError> {
+                Err(RunnerError::Config("no simulator answered".into()))
             }
         }
         let d = tempfile::tempdir().unwrap();
@@ -1222,7 +1225,7 @@ mod tests {
             2,
             vec![],
             &mut open,
-            "run",
+            Start::Run,
             &mut Quiet,
         )
         .unwrap_err()

@@ -1,4 +1,10 @@
-//! Errors of the runner.
+//! Errors of the runner: [`RunnerError`] for what stops a run, with the
+//! library error that caused it as its source, and [`PlantError`] for what
+//! stops an episode, which says whether another worker could rerun it.
+
+use hetbo_link::stream::StreamError;
+use hetbo_link::{LinkError, SimStepError};
+use hetbo_mppi::MppiError;
 
 /// Everything that can stop a tuning run.
 #[derive(Debug, thiserror::Error)]
@@ -31,14 +37,45 @@ pub enum RunnerError {
     /// The experiment or its settings are invalid.
     #[error("{0}")]
     Config(String),
+    /// The experiment script did not load, or one of its functions failed.
+    #[error(transparent)]
+    Script(#[from] hetbo_script::ScriptError),
+    /// The Zenoh link (configuration, session, discovery, a simulator).
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The Zenoh link, while doing what `what` says.
+    #[error("{what}: {source}")]
+    LinkAt {
+        /// What was being done, and for which plant.
+        what: String,
+        /// The underlying error.
+        #[source]
+        source: LinkError,
+    },
+    /// The robot's configuration, session or stream.
+    #[error("{what}: {source}")]
+    Robot {
+        /// Which robot, and what was being done.
+        what: String,
+        /// The underlying error.
+        #[source]
+        source: StreamError,
+    },
+    /// A built-in model or MPPI refused its parameters.
+    #[error(transparent)]
+    Mppi(#[from] MppiError),
     /// A worker could not be started (Lua error, unreachable plant, …).
-    #[error("worker {worker} could not start: {reason}")]
+    #[error("worker {worker} could not start: {source}")]
     WorkerStart {
         /// Worker index.
         worker: usize,
         /// Why.
-        reason: String,
+        #[source]
+        source: Box<RunnerError>,
     },
+    /// A worker panicked while starting (a bug in hetbo).
+    #[error("worker panicked while starting")]
+    WorkerPanicked,
     /// An episode failed in a way rerunning elsewhere cannot fix (a Lua
     /// error in the cost, a bad action dimension, …).
     #[error("episode {job} failed: {reason}")]
@@ -84,6 +121,49 @@ pub enum RunnerError {
         /// Why.
         reason: String,
     },
+}
+
+/// Why a plant could not reset or step.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    /// A simulator over Zenoh failed or stopped answering.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The in-process built-in plant refused the step.
+    #[error("plant {plant}: {source}")]
+    Local {
+        /// The plant instance.
+        plant: String,
+        /// Why.
+        #[source]
+        source: SimStepError,
+    },
+    /// The robot's stream (it has been stopped with a zero command).
+    #[error(transparent)]
+    Robot(#[from] StreamError),
+}
+
+impl PlantError {
+    /// Whether the plant or its link died, so that the episode can be rerun
+    /// on another worker, rather than the episode itself being wrong.
+    pub fn is_lost(&self) -> bool {
+        matches!(
+            self,
+            Self::Link(
+                LinkError::NoAnswer { .. } | LinkError::Zenoh { .. } | LinkError::NotFound { .. }
+            )
+        )
+    }
+}
+
+impl From<PlantError> for crate::engine::EpisodeError {
+    fn from(e: PlantError) -> Self {
+        if e.is_lost() {
+            Self::Lost(e.to_string())
+        } else {
+            Self::Fatal(e.to_string())
+        }
+    }
 }
 
 fn run_dir(journal: &str) -> String {

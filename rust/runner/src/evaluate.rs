@@ -18,10 +18,11 @@
 //! wrong gives `{"error": "…"}` and the server keeps serving.
 
 use crate::app::{self, ScriptHost};
+use crate::controller::{HostLoader, TaskHost};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
 use crate::error::{Result, RunnerError};
-use crate::live::{HostLoader, MppiWorkers, Plants, TaskHost};
 use crate::seeds::{episode_seed, reeval_seed};
+use crate::worker::{MppiWorkers, Plants};
 use hetbo_script::spec::{ExperimentSpec, Scale};
 use serde::Deserialize;
 use serde_json::{json, Value};
@@ -164,7 +165,7 @@ pub struct Evaluator {
 impl Evaluator {
     /// Loads the experiment, opens its plant and builds the worker.
     pub fn open(o: &EvaluateOptions) -> Result<Self> {
-        let exp = app::load(&o.experiment).map_err(RunnerError::Config)?;
+        let exp = app::load(&o.experiment)?;
         let ro = app::RunOptions {
             experiment: o.experiment.clone(),
             pubsub: o.pubsub.clone(),
@@ -172,8 +173,7 @@ impl Evaluator {
             workers: Some(1),
             ..Default::default()
         };
-        let plants = Plants::open(&exp.spec, app::link_config(&ro)?, Some(1))
-            .map_err(RunnerError::Config)?;
+        let plants = Plants::open(&exp.spec, app::link_config(&ro)?, Some(1))?;
         let path = o.experiment.clone();
         let loader: &HostLoader =
             &move || app::load(&path).map(|e| Box::new(ScriptHost(e)) as Box<dyn TaskHost>);
@@ -183,7 +183,10 @@ impl Evaluator {
             sim_seed: exp.spec.seed,
         }
         .make(0)
-        .map_err(|reason| RunnerError::WorkerStart { worker: 0, reason })?;
+        .map_err(|source| RunnerError::WorkerStart {
+            worker: 0,
+            source: Box::new(source),
+        })?;
         Ok(Self {
             worker,
             plants,

@@ -57,8 +57,8 @@ pub struct RunSpec {
     pub start: Option<Vec<f64>>,
     /// Plant name.
     pub plant: String,
-    /// Kind of run: `run` or `grid`.
-    pub kind: String,
+    /// Kind of run.
+    pub kind: RunKind,
     /// Polynomial degree of the noise features of the figures' hetero GP.
     #[serde(default = "default_degree")]
     pub noise_degree: usize,
@@ -129,6 +129,26 @@ pub struct EpisodeRecord {
     pub reeval: Option<usize>,
 }
 
+/// What a run does: `hetbo run` tunes, `hetbo grid` evaluates a grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunKind {
+    /// Tuning with the experiment's methods (`hetbo run`).
+    Run,
+    /// Every point of a grid (`hetbo grid`).
+    Grid,
+}
+
+/// How a session of a run started: the journal's `session.how`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    /// A new run, with a new journal.
+    Run,
+    /// `hetbo resume`: the journal's run, continued.
+    Resume,
+}
+
 /// A line of the journal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -166,8 +186,8 @@ pub enum Entry {
     },
     /// A session (the first run or a resume) started.
     Session {
-        /// `run` or `resume`.
-        how: String,
+        /// How it started.
+        how: Start,
         /// Workers in this session.
         workers: usize,
         /// Unix time.
@@ -373,7 +393,7 @@ mod tests {
             }],
             start: None,
             plant: "pendulum".into(),
-            kind: "run".into(),
+            kind: RunKind::Run,
             noise_degree: 4,
             grid_points: None,
             reevaluate: 0,

@@ -19,7 +19,7 @@
 //! replicates per point.
 
 use crate::error::Result;
-use crate::journal::{EpisodeRecord, RunSpec};
+use crate::journal::{EpisodeRecord, RunKind, RunSpec};
 use crate::plots::{self, Band, Heat, Panel};
 use crate::results::{observations, Observation};
 use hetbo_gp::{
@@ -194,7 +194,7 @@ pub fn render(
     let mut files = Vec::new();
     let sum = crate::results::summary(spec, eps);
     // Best so far.
-    if spec.kind == "run" {
+    if spec.kind == RunKind::Run {
         let bands: Vec<Band> = sum
             .methods
             .iter()
@@ -409,7 +409,7 @@ pub fn render(
             )?);
         }
     }
-    if spec.kind == "grid" && spec.dims.len() == 2 {
+    if spec.kind == RunKind::Grid && spec.dims.len() == 2 {
         files.extend(grid_spread(dir, spec, &obs)?);
     }
     files.extend(noise_against_measured(dir, spec, &obs, &s)?);

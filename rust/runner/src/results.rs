@@ -3,7 +3,7 @@
 
 use crate::error::{Result, RunnerError};
 use crate::files::write_atomic;
-use crate::journal::{EpisodeRecord, RunSpec};
+use crate::journal::{EpisodeRecord, RunKind, RunSpec};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -228,7 +228,7 @@ pub struct Summary {
     /// Experiment name.
     pub experiment: String,
     /// `run` or `grid`.
-    pub kind: String,
+    pub kind: RunKind,
     /// Hyper-parameter names.
     pub dims: Vec<String>,
     /// n_BO, n_r, n_e, q.
@@ -359,7 +359,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
     }
     Summary {
         experiment: spec.name.clone(),
-        kind: spec.kind.clone(),
+        kind: spec.kind,
         dims: spec.dims.iter().map(|d| d.name.clone()).collect(),
         iterations: spec.iterations,
         episodes_per_point: spec.episodes,
@@ -370,7 +370,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         reevaluate: spec.reevaluate,
         methods,
         best,
-        heteroscedasticity: if spec.kind == "grid" {
+        heteroscedasticity: if spec.kind == RunKind::Grid {
             let cells: Vec<&[f64]> = obs.iter().map(|o| o.returns.as_slice()).collect();
             crate::stats::heteroscedasticity(&cells)
         } else {
@@ -497,7 +497,7 @@ pub fn write_all(dir: &Path, spec: &RunSpec, eps: &[EpisodeRecord]) -> Result<Su
     let json = serde_json::to_string_pretty(&sum)
         .map_err(|e| RunnerError::Config(format!("cannot encode summary: {e}")))?;
     write_atomic(&dir.join("summary.json"), (json + "\n").as_bytes())?;
-    if spec.kind == "grid" {
+    if spec.kind == RunKind::Grid {
         write_atomic(
             &dir.join("grid_episodes.csv"),
             episodes_csv(spec, eps).as_bytes(),
@@ -535,7 +535,7 @@ mod tests {
             }],
             start: None,
             plant: "p".into(),
-            kind: "run".into(),
+            kind: RunKind::Run,
             noise_degree: 4,
             grid_points: None,
             reevaluate: 0,

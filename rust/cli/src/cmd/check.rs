@@ -21,11 +21,11 @@ pub fn run(a: Args) -> Result<()> {
     let mut failed = 0;
     for path in &a.scripts {
         let checked = hetbo_script::check_script(path)
-            .map_err(|e| e.to_string())
+            .map_err(anyhow::Error::from)
             .and_then(|report| {
                 if report.kind == "experiment" {
                     let exp = hetbo_runner::app::load(path)?;
-                    hetbo_runner::live::check_tuners(&exp)?;
+                    hetbo_runner::tuners::check_tuners(&exp).map_err(anyhow::Error::msg)?;
                 }
                 Ok(report)
             });

@@ -51,7 +51,7 @@ pub fn run(a: Args) -> Result<()> {
         grid_points: a.points,
         ..Default::default()
     };
-    let r = app::run(&o, "grid")?;
+    let r = app::run(&o, hetbo_runner::RunKind::Grid)?;
     super::run::print_report(&r, a.json);
     if !a.json {
         let pts = std::fs::read_to_string(r.dir.join("grid_points.csv")).unwrap_or_default();

@@ -188,7 +188,7 @@ fn pretty(n: &str) -> &str {
 
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
-    let r = app::run(&a.options(), "run")?;
+    let r = app::run(&a.options(), hetbo_runner::RunKind::Run)?;
     print_report(&r, a.json);
     Ok(())
 }

@@ -12,8 +12,10 @@
 //! reaches the runner; it stops the run, and the journal keeps the finished
 //! episodes for `hetbo resume`.
 
+use super::{Observed, Plant};
+use crate::controller::{mppi_at, TaskHost};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
-use crate::live::{mppi_at, TaskHost};
+use crate::error::{PlantError, RunnerError};
 use hetbo_link::stream::{run_episode, RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
 use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Unicycle};
@@ -46,7 +48,7 @@ pub fn open(
     spec: &ExperimentSpec,
     cfg: LinkConfig,
     workers: Option<usize>,
-) -> Result<(Session, LinkConfig, RobotTarget), String> {
+) -> Result<(Session, LinkConfig, RobotTarget), RunnerError> {
     let PlantSpec::Robot {
         name,
         period_s,
@@ -55,41 +57,51 @@ pub fn open(
         options,
     } = &spec.plant
     else {
-        return Err("not a robot plant".into());
+        return Err(RunnerError::Config("not a robot plant".into()));
     };
     let what = format!("plant = robot{{ name = {name:?} }} ({})", spec.origin);
     if let Some(n) = workers.filter(|&n| n != 1) {
-        return Err(format!(
+        return Err(RunnerError::Config(format!(
             "{what}: --workers {n}: a robot is one plant, driven by one worker; use --workers 1"
-        ));
+        )));
     }
     if let Some(k) = options.keys().next() {
-        return Err(format!(
+        return Err(RunnerError::Config(format!(
             "{what}: options.{k}: a robot takes no options; its keys, clock and start mode are the [robot] table of pubsub.toml (docs/robot.md)"
-        ));
+        )));
     }
     let mut cfg = cfg;
     if !endpoints.is_empty() {
         let listen = cfg.session.runtime.listen.clone();
         cfg = cfg
             .with_endpoints(Role::Runtime, &listen, endpoints)
-            .map_err(|e| format!("{what}: endpoints: {e}"))?;
+            .map_err(|source| RunnerError::LinkAt {
+                what: format!("{what}: endpoints"),
+                source,
+            })?;
     }
     // period and state_timeout have one source each: the experiment's
     // robot{ period, timeout } or pubsub.toml's [robot]; both is an error
     // unless they agree.
+    let with_robot = |source| RunnerError::Robot {
+        what: format!("{what} with pubsub.toml [robot]"),
+        source,
+    };
     let rc = cfg
         .robot
         .clone()
         .unwrap_or_default()
         .with_experiment(*period_s, *timeout_s)
-        .map_err(|e| format!("{what} with pubsub.toml [robot]: {e}"))?;
-    let rspec = rc
-        .validate()
-        .map_err(|e| format!("{what} with pubsub.toml [robot]: {e}"))?;
+        .map_err(with_robot)?;
+    let rspec = rc.validate().map_err(with_robot)?;
     cfg.robot = Some(rc);
-    let session = hetbo_link::stream::open_robot_session(&cfg, Role::Runtime)
-        .map_err(|e| format!("{what}: {e}"))?;
+    let session =
+        hetbo_link::stream::open_robot_session(&cfg, Role::Runtime).map_err(|source| {
+            RunnerError::Robot {
+                what: what.clone(),
+                source,
+            }
+        })?;
     Ok((
         session,
         cfg,
@@ -103,29 +115,29 @@ pub fn open(
 /// MPPI's rollout model for a robot: a built-in with the robot's state
 /// `[x, y, yaw, v, ω]` and action `[v, ω]`; the unicycle steps at the
 /// control period.
-fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn Dynamics>, String> {
+fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn Dynamics>, RunnerError> {
     let name = match &spec.model {
         ModelSpec::Builtin(n) => n,
         ModelSpec::Plant => {
-            return Err("model = \"plant\": a robot has no rollout service; use model = \"unicycle\"".into())
+            return Err(RunnerError::Config("model = \"plant\": a robot has no rollout service; use model = \"unicycle\"".into()))
         }
         ModelSpec::Remote { name, .. } => {
-            return Err(format!(
+            return Err(RunnerError::Config(format!(
                 "model = zenoh{{ name = {name:?} }}: a remote rollout model is not supported with a robot plant; use model = \"unicycle\""
-            ))
+            )))
         }
     };
-    let m = match Builtin::from_name(name).map_err(|e| e.to_string())? {
+    let m = match Builtin::from_name(name)? {
         Builtin::Unicycle(u) => Builtin::Unicycle(Unicycle { dt: period, ..u }),
         other => other,
     };
     let d = ModelDynamics(m);
     if d.state_dim() != 5 || d.action_dim() != 2 {
-        return Err(format!(
+        return Err(RunnerError::Config(format!(
             "model = {name:?} has state length {} and action length {}; a robot's state is [x, y, yaw, v, omega] and its action [v, omega] (use \"unicycle\")",
             d.state_dim(),
             d.action_dim()
-        ));
+        )));
     }
     Ok(Box::new(d))
 }
@@ -148,17 +160,21 @@ impl RobotWorker {
         host: Box<dyn TaskHost>,
         session: &Session,
         target: &RobotTarget,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, RunnerError> {
         let spec = host.spec();
         if spec.task.obs_dim != 5 || spec.task.action_dim != 2 {
-            return Err(format!(
+            return Err(RunnerError::Config(format!(
                 "task `{}` ({}) has obs_dim {} and action_dim {}, but a robot's observation is [x, y, yaw, v, omega] (5) and its action [v, omega] (2)",
                 spec.task.name, spec.task.origin, spec.task.obs_dim, spec.task.action_dim
-            ));
+            )));
         }
         let dynamics = rollout_model(spec, target.spec.period)?;
-        let plant = StreamPlant::open(session, target.spec.clone())
-            .map_err(|e| format!("robot `{}`: {e}", target.name))?;
+        let plant = StreamPlant::open(session, target.spec.clone()).map_err(|source| {
+            RunnerError::Robot {
+                what: format!("robot `{}`", target.name),
+                source,
+            }
+        })?;
         // Let the odometry subscription and the command publisher reach the
         // robot before the first reset (Zenoh declarations propagate
         // asynchronously; a command sent earlier could be lost).
@@ -210,7 +226,7 @@ impl EpisodeWorker for RobotWorker {
         let mut g = 0.0;
         let mut taken = 0;
         for (t, (a, obs)) in trace.actions.iter().zip(&trace.obs[1..]).enumerate() {
-            let r = self.host.reward(obs, a, t).map_err(EpisodeError::Fatal)?;
+            let r = self.host.reward(obs, a, t).map_err(fatal)?;
             if !r.is_finite() {
                 return Err(EpisodeError::Fatal(format!(
                     "reward {r} at step {t} is not a finite number (state {obs:?})"
@@ -220,13 +236,39 @@ impl EpisodeWorker for RobotWorker {
             taken = t + 1;
             // A robot keeps its own time: the episode ran to its end, but the
             // return stops at the task's `done`, as a lockstep episode would.
-            if spec.task.has_done && self.host.done(obs).map_err(EpisodeError::Fatal)? {
+            if spec.task.has_done && self.host.done(obs).map_err(fatal)? {
                 break;
             }
         }
         Ok(EpisodeOutcome {
             ret: g,
             steps: taken,
+        })
+    }
+}
+
+fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
+    EpisodeError::Fatal(e.to_string())
+}
+
+/// A streaming robot seen as a [`Plant`]: reset is the robot's own (the
+/// seed is not the robot's to use), each step waits for the next control
+/// tick. The robot's episodes go through [`run_episode`], which also stops
+/// the robot when the controller fails and at the end.
+pub struct RobotPlant(pub StreamPlant);
+
+impl Plant for RobotPlant {
+    fn reset(&mut self, _seed: u64) -> Result<Vec<f64>, PlantError> {
+        Ok(self.0.reset()?)
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<Observed, PlantError> {
+        let obs = self.0.step(action)?;
+        Ok(Observed {
+            state: obs.clone(),
+            obs,
+            reward: None,
+            terminated: false,
         })
     }
 }

@@ -1,0 +1,264 @@
+//! The workers of a run: the experiment's plants, opened by kind
+//! ([`Plants`]), each paired with MPPI on the experiment's rollout model
+//! ([`MppiWorkers`]), and the lockstep episode loop ([`MppiWorker`]).
+
+use crate::controller::{
+    check_model_state, check_task, mppi_at, mppi_failed, HostLoader, PlantShape, RolloutModel,
+    TaskHost,
+};
+use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
+use crate::error::RunnerError;
+use crate::plants::local::LocalPlant;
+use crate::plants::robot::{RobotTarget, RobotWorker};
+use crate::plants::{lockstep, Plant};
+use hetbo_link::{LinkConfig, Role, Session, SimAddress};
+use hetbo_mppi::{Builtin, Model, ModelDynamics};
+use hetbo_script::spec::{ExperimentSpec, InitSpec, ModelSpec, PlantSpec};
+
+/// Where the workers' plants are.
+pub enum PlantMode {
+    /// One built-in plant per worker, stepped in this process.
+    Local {
+        /// The built-in model.
+        model: String,
+        /// Process noise.
+        noise: f64,
+        /// Randomised initial states.
+        randomise: bool,
+    },
+    /// External simulators, one per worker, and the experiment's
+    /// `zenoh{ options }` for them (sent with describe and reset).
+    Lockstep(Vec<SimAddress>, hetbo_link::Options),
+    /// A streaming robot (one worker), see [`crate::plants::robot`].
+    Robot(Box<RobotTarget>),
+}
+
+/// The runtime's Zenoh session and its configuration.
+pub struct Link {
+    /// The session.
+    pub session: Session,
+    /// The link configuration.
+    pub cfg: LinkConfig,
+}
+
+/// The plants of a run: the built-in plants, or `workers` external ones
+/// found by liveliness (`None` = every one announced), or a robot; and the
+/// Zenoh session, which a run on built-in plants only opens when its
+/// rollout model is a remote one.
+pub struct Plants {
+    /// The session, when a plant or the rollout model is over Zenoh.
+    pub link: Option<Link>,
+    /// Plant of each worker.
+    pub mode: PlantMode,
+    /// Number of workers.
+    pub workers: usize,
+}
+
+impl Plants {
+    /// Finds or prepares the plants, opening the session they need.
+    pub fn open(
+        spec: &ExperimentSpec,
+        cfg: LinkConfig,
+        workers: Option<usize>,
+    ) -> Result<Self, RunnerError> {
+        match &spec.plant {
+            PlantSpec::Builtin { model, noise, init } => {
+                if let InitSpec::State(_) = init {
+                    return Err(RunnerError::Config("plant = builtin(…, { init = {…} }): a fixed initial state is not served by the built-in simulator; use init = \"random\" or \"nominal\"".into()));
+                }
+                // The built-in plant needs no network; only a remote
+                // rollout model does, found without listening or connecting.
+                let link = match spec.model {
+                    ModelSpec::Remote { .. } => {
+                        let cfg = cfg.with_endpoints(Role::Runtime, &[], &[])?;
+                        let session = hetbo_link::open_session(&cfg, Role::Runtime)?;
+                        Some(Link { session, cfg })
+                    }
+                    ModelSpec::Builtin(_) | ModelSpec::Plant => None,
+                };
+                Ok(Self {
+                    link,
+                    mode: PlantMode::Local {
+                        model: model.clone(),
+                        noise: *noise,
+                        randomise: *init == InitSpec::Random,
+                    },
+                    workers: workers.unwrap_or(1),
+                })
+            }
+            PlantSpec::Zenoh { .. } => {
+                let s = lockstep::open(spec, cfg, workers)?;
+                Ok(Self {
+                    workers: s.found.len(),
+                    mode: PlantMode::Lockstep(s.found, s.options),
+                    link: Some(Link {
+                        session: s.session,
+                        cfg: s.cfg,
+                    }),
+                })
+            }
+            PlantSpec::Robot { .. } => {
+                let (session, cfg, target) = crate::plants::robot::open(spec, cfg, workers)?;
+                Ok(Self {
+                    link: Some(Link { session, cfg }),
+                    mode: PlantMode::Robot(Box::new(target)),
+                    workers: 1,
+                })
+            }
+        }
+    }
+
+    /// Label of the plant for the journal.
+    pub fn label(&self) -> String {
+        match &self.mode {
+            PlantMode::Local { model, .. } => format!("{model} (embedded)"),
+            PlantMode::Lockstep(a, _) => a.first().map(|a| a.name.clone()).unwrap_or_default(),
+            PlantMode::Robot(t) => t.label(),
+        }
+    }
+
+    fn link(&self) -> Result<&Link, RunnerError> {
+        self.link
+            .as_ref()
+            .ok_or_else(|| RunnerError::Config("this plant has no Zenoh session".into()))
+    }
+}
+
+/// The factory of MPPI workers.
+pub struct MppiWorkers<'a> {
+    /// The plants.
+    pub plants: &'a Plants,
+    /// Loads the experiment on a worker's thread.
+    pub loader: &'a HostLoader,
+    /// Simulator seed (mixed with each reset seed by the simulator).
+    pub sim_seed: u64,
+}
+
+impl WorkerFactory for MppiWorkers<'_> {
+    fn make(&self, index: usize) -> Result<Box<dyn EpisodeWorker>, RunnerError> {
+        let host = (self.loader)()?;
+        let p = self.plants;
+        let (plant, shape): (Box<dyn Plant>, PlantShape) = match &p.mode {
+            PlantMode::Robot(target) => {
+                let link = p.link()?;
+                return Ok(Box::new(RobotWorker::new(host, &link.session, target)?));
+            }
+            PlantMode::Local {
+                model,
+                noise,
+                randomise,
+            } => {
+                let (plant, shape) =
+                    LocalPlant::new(model, *noise, *randomise, self.sim_seed, index)?;
+                (Box::new(plant), shape)
+            }
+            PlantMode::Lockstep(v, o) => {
+                let addr = v.get(index).ok_or_else(|| {
+                    RunnerError::Config(format!("no simulator for worker {index}"))
+                })?;
+                let link = p.link()?;
+                let (plant, shape) = lockstep::connect(&link.session, &link.cfg, addr, o.clone())?;
+                (Box::new(plant), shape)
+            }
+        };
+        let spec = host.spec();
+        check_task(spec, &shape)?;
+        let dynamics: Box<dyn RolloutModel> = match &spec.model {
+            ModelSpec::Builtin(name) => {
+                let m = Builtin::from_name(name)?;
+                let names: Vec<String> = m.state_names().iter().map(|n| n.to_string()).collect();
+                check_model_state(
+                    &shape,
+                    &format!("model = {name:?} (built-in)"),
+                    m.state_dim(),
+                    &names,
+                )?;
+                Box::new(ModelDynamics(m))
+            }
+            ModelSpec::Plant => plant.rollouts().unwrap_or_else(|| {
+                Err(RunnerError::Config(format!(
+                    "model = \"plant\": plant {} serves no rollouts",
+                    shape.label
+                )))
+            })?,
+            ModelSpec::Remote { name, .. } => {
+                let link = p.link()?;
+                let (model, model_shape) =
+                    lockstep::remote_model(&link.session, &link.cfg, name, index)?;
+                check_model_state(
+                    &shape,
+                    &format!("model = zenoh{{ name = {name:?} }} ({})", model_shape.label),
+                    model_shape.state_dim,
+                    &model_shape.state_names,
+                )?;
+                Box::new(model)
+            }
+        };
+        let action_dim = dynamics.dynamics().action_dim();
+        if action_dim != spec.task.action_dim {
+            return Err(RunnerError::Config(format!(
+                "rollout model has action_dim {action_dim}, task expects {}",
+                spec.task.action_dim
+            )));
+        }
+        Ok(Box::new(MppiWorker {
+            host,
+            plant,
+            dynamics,
+            label: shape.label,
+        }))
+    }
+}
+
+/// MPPI(x) on one lockstep plant (built-in or over Zenoh).
+pub struct MppiWorker {
+    host: Box<dyn TaskHost>,
+    plant: Box<dyn Plant>,
+    dynamics: Box<dyn RolloutModel>,
+    label: String,
+}
+
+fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
+    EpisodeError::Fatal(e.to_string())
+}
+
+impl EpisodeWorker for MppiWorker {
+    fn plant(&self) -> String {
+        self.label.clone()
+    }
+
+    fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
+        let spec = self.host.spec();
+        let mut mppi = mppi_at(spec, x, seed)?;
+        let steps = spec.steps;
+        let mut state = self.plant.reset(seed)?;
+        let mut g = 0.0;
+        let mut taken = 0;
+        for t in 0..steps {
+            let a = mppi
+                .step(&state, self.dynamics.dynamics(), self.host.cost())
+                .map_err(|e| mppi_failed(e, self.dynamics.as_ref()))?
+                .to_vec();
+            let r = self.plant.step(&a)?;
+            let reward = match r.reward {
+                Some(v) => v,
+                None => self.host.reward(&r.obs, &a, t).map_err(fatal)?,
+            };
+            if !reward.is_finite() {
+                return Err(EpisodeError::Fatal(format!(
+                    "reward {reward} at step {t} is not a finite number"
+                )));
+            }
+            g += reward;
+            taken = t + 1;
+            state = r.state;
+            if r.terminated || (spec.task.has_done && self.host.done(&r.obs).map_err(fatal)?) {
+                break;
+            }
+        }
+        Ok(EpisodeOutcome {
+            ret: g,
+            steps: taken,
+        })
+    }
+}
