@@ -15,6 +15,19 @@ use zenoh::{Session, Wait};
 /// channel: Zenoh closes it at the timeout, this is only a backstop.
 const BACKSTOP: Duration = Duration::from_millis(250);
 
+static SESSIONS_OPENED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many Zenoh sessions this process has asked Zenoh to open, through
+/// [`open_session`] or [`crate::stream::open_robot_session`]: a run that
+/// needs no network (built-in plant and model) opens none.
+pub fn sessions_opened() -> usize {
+    SESSIONS_OPENED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+pub(crate) fn count_session() {
+    SESSIONS_OPENED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Opens the one Zenoh session of a process, with the endpoints of `role`.
 ///
 /// With `session.cpu_dma_latency_us` set, first holds that CPU wake-up
@@ -31,6 +44,7 @@ pub fn open_session(cfg: &LinkConfig, role: Role) -> Result<Session> {
             &cfg.session.simulator.connect,
         ),
     };
+    count_session();
     zenoh::open(zc).wait().map_err(|e| {
         LinkError::zenoh(
             format!("open session (listen {listen:?}, connect {connect:?})"),

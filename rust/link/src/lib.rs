@@ -61,7 +61,8 @@ pub mod sim;
 pub mod wire;
 
 pub use client::{
-    discover, list, open_session, wait_for, Listing, PlantClient, RemoteModel, SimAddress,
+    discover, list, open_session, sessions_opened, wait_for, Listing, PlantClient, RemoteModel,
+    SimAddress,
 };
 pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
 pub use error::{LinkError, Result};

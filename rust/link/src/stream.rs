@@ -500,6 +500,7 @@ pub fn open_robot_session(cfg: &crate::LinkConfig, role: crate::Role) -> Result<
         crate::Role::Runtime => &cfg.session.runtime,
         crate::Role::Simulator => &cfg.session.simulator,
     };
+    crate::client::count_session();
     zenoh::open(zc).wait().map_err(zerr(format!(
         "opening the robot session (listen {:?}, connect {:?})",
         ep.listen, ep.connect
