@@ -63,6 +63,20 @@ enum Command {
     ExportFmu(cmd::export_fmu::Args),
 }
 
+/// The error and its causes, each said once: hetbo's own errors already
+/// name their cause in their message, a library's or a context's may not.
+fn said_once(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
+}
+
 fn main() -> ExitCode {
     // Before any thread: Zenoh reads its runtime layout once.
     hetbo_link::latency::default_zenoh_runtime();
@@ -81,7 +95,7 @@ fn main() -> ExitCode {
         Command::ExportFmu(a) => cmd::export_fmu::run(a),
     };
     if let Err(e) = &result {
-        note!("error: {e:#}");
+        note!("error: {}", said_once(e));
     }
     match (result, hetbo_runner::progress::closed_output()) {
         (_, Some(_)) => ExitCode::from(CLOSED_OUTPUT),

@@ -562,12 +562,12 @@ impl Dynamics for RemoteModel {
 }
 
 /// One line of `hetbo ls`: an announced simulator and, if it answered, its description.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Listing {
     /// The instance.
     pub address: SimAddress,
     /// Its description, or why it could not be had.
-    pub description: std::result::Result<Description, String>,
+    pub description: Result<Description>,
 }
 
 /// Discovers simulators and asks each for its description.
@@ -593,8 +593,8 @@ pub fn list(
             &stats,
         ) {
             Ok(Reply::Describe(d)) => Ok(d),
-            Ok(other) => Err(format!("answered describe with a {} reply", other.op())),
-            Err(e) => Err(e.to_string()),
+            Ok(other) => Err(unexpected(&keys.describe, "describe", &other)),
+            Err(e) => Err(e),
         };
         out.push(Listing {
             address: a,

@@ -473,49 +473,75 @@ pub fn check_chunk(what: &str, v: &str) -> Result<()> {
     Ok(())
 }
 
-fn check_template(t: &str, needs_instance: bool) -> std::result::Result<(), String> {
+/// What is wrong with a key template of `[keys]`.
+#[derive(Debug, thiserror::Error)]
+enum TemplateError {
+    #[error("must contain {{name}} exactly once, as a whole chunk between slashes")]
+    Name,
+    #[error("must contain {{instance}} exactly once, as a whole chunk between slashes")]
+    Instance,
+    #[error("must not contain {{instance}} (streaming channels are per plant)")]
+    PerPlant,
+    #[error("unknown placeholder (only {{name}} and {{instance}} exist)")]
+    Placeholder,
+    #[error("not a valid key expression: {0}")]
+    KeyExpr(#[source] zenoh::Error),
+    #[error("{0} must not contain wildcards")]
+    Wildcard(String),
+}
+
+fn check_template(t: &str, needs_instance: bool) -> std::result::Result<(), TemplateError> {
     let chunks: Vec<&str> = t.split('/').collect();
     let count = |p: &str| chunks.iter().filter(|c| **c == p).count();
     if count("{name}") != 1 {
-        return Err("must contain {name} exactly once, as a whole chunk between slashes".into());
+        return Err(TemplateError::Name);
     }
     let ni = count("{instance}");
     if needs_instance && ni != 1 {
-        return Err(
-            "must contain {instance} exactly once, as a whole chunk between slashes".into(),
-        );
+        return Err(TemplateError::Instance);
     }
     if !needs_instance && ni != 0 {
-        return Err("must not contain {instance} (streaming channels are per plant)".into());
+        return Err(TemplateError::PerPlant);
     }
     if chunks
         .iter()
         .any(|c| c.contains('{') && *c != "{name}" && *c != "{instance}")
     {
-        return Err("unknown placeholder (only {name} and {instance} exist)".into());
+        return Err(TemplateError::Placeholder);
     }
     let sample = fill(t, "n", "i");
-    let ke = zenoh::key_expr::keyexpr::new(&sample)
-        .map_err(|e| format!("not a valid key expression: {e}"))?;
+    let ke = zenoh::key_expr::keyexpr::new(&sample).map_err(TemplateError::KeyExpr)?;
     if sample.contains('*') || sample.contains('$') {
-        return Err(format!("{ke} must not contain wildcards"));
+        return Err(TemplateError::Wildcard(ke.to_string()));
     }
     Ok(())
 }
 
-fn check_endpoint(e: &str) -> std::result::Result<(), String> {
-    let ep: zenoh::config::EndPoint = e
-        .parse()
-        .map_err(|err| format!("{e:?} is not an endpoint: {err}"))?;
+/// What is wrong with an endpoint of `[session]`.
+#[derive(Debug, thiserror::Error)]
+enum EndpointError {
+    #[error("{endpoint:?} is not an endpoint: {source}")]
+    Parse {
+        endpoint: String,
+        #[source]
+        source: zenoh::Error,
+    },
+    #[error("{0:?}: this hetbo was built without TLS; tls/ endpoints need `cargo build --release --features tls` (docs/robot.md)")]
+    NoTls(String),
+    #[error("{0:?}: only tcp/ endpoints (and tls/ in a build with --features tls) are supported")]
+    Protocol(String),
+}
+
+fn check_endpoint(e: &str) -> std::result::Result<(), EndpointError> {
+    let ep: zenoh::config::EndPoint = e.parse().map_err(|source| EndpointError::Parse {
+        endpoint: e.to_string(),
+        source,
+    })?;
     match ep.protocol().as_str() {
         "tcp" => Ok(()),
         "tls" if cfg!(feature = "tls") => Ok(()),
-        "tls" => Err(format!(
-            "{e:?}: this hetbo was built without TLS; tls/ endpoints need `cargo build --release --features tls` (docs/robot.md)"
-        )),
-        _ => Err(format!(
-            "{e:?}: only tcp/ endpoints (and tls/ in a build with --features tls) are supported"
-        )),
+        "tls" => Err(EndpointError::NoTls(e.to_string())),
+        _ => Err(EndpointError::Protocol(e.to_string())),
     }
 }
 

@@ -101,10 +101,7 @@ pub struct RunReport {
 /// experiment's heteroscedastic BO), `homo` (its homoscedastic BO, else the
 /// hetero settings with constant noise), `cmaes` (paper: population 2),
 /// `random`, `grid`.
-pub fn resolve_methods(
-    spec: &ExperimentSpec,
-    names: &[String],
-) -> std::result::Result<Vec<Method>, String> {
+pub fn resolve_methods(spec: &ExperimentSpec, names: &[String]) -> Result<Vec<Method>> {
     if names.is_empty() {
         return Ok(spec.methods.clone());
     }
@@ -117,7 +114,7 @@ pub fn resolve_methods(
     let mut out = Vec::new();
     for n in names {
         if out.iter().any(|m: &Method| m.name == *n) {
-            return Err(format!("--method {n} given twice"));
+            return Err(RunnerError::Config(format!("--method {n} given twice")));
         }
         if let Some(m) = spec.methods.iter().find(|m| m.name == *n) {
             out.push(m.clone());
@@ -139,10 +136,10 @@ pub fn resolve_methods(
                         TunerSpec::Bo(b)
                     }
                     _ => {
-                        return Err(format!(
+                        return Err(RunnerError::Config(format!(
                             "--method hetero: the experiment {} has no bo{{…}} method",
                             spec.origin
-                        ))
+                        )))
                     }
                 },
             },
@@ -158,10 +155,10 @@ pub fn resolve_methods(
                         TunerSpec::Bo(b)
                     }
                     _ => {
-                        return Err(format!(
+                        return Err(RunnerError::Config(format!(
                             "--method homo: the experiment {} has no bo{{…}} method",
                             spec.origin
-                        ))
+                        )))
                     }
                 },
             },
@@ -183,10 +180,10 @@ pub fn resolve_methods(
                 .unwrap_or(TunerSpec::Grid { points: 10 }),
             other => {
                 let known: Vec<&str> = spec.methods.iter().map(|m| m.name.as_str()).collect();
-                return Err(format!(
+                return Err(RunnerError::Config(format!(
                     "unknown method `{other}`: use hetero, homo, cmaes, random, grid or one of the experiment's methods ({})",
                     known.join(", ")
-                ));
+                )));
             }
         };
         out.push(Method {
@@ -313,7 +310,7 @@ fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec
         &o.experiment,
     ))?;
     let exp = load(&o.experiment)?;
-    let resolved = resolve_methods(&exp.spec, methods).map_err(RunnerError::Config)?;
+    let resolved = resolve_methods(&exp.spec, methods)?;
     let mut tuner_spec = exp.spec.clone();
     tuner_spec.methods = resolved.clone();
     let plants = Plants::open(&exp.spec, link_config(o)?, o.workers)?;

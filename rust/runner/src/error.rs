@@ -61,6 +61,9 @@ pub enum RunnerError {
         #[source]
         source: StreamError,
     },
+    /// A `hetbo evaluate` request was refused.
+    #[error(transparent)]
+    Request(#[from] crate::evaluate::RequestError),
     /// A built-in model or MPPI refused its parameters.
     #[error(transparent)]
     Mppi(#[from] MppiError),
@@ -114,12 +117,13 @@ pub enum RunnerError {
         journal: String,
     },
     /// Drawing a plot failed.
-    #[error("plot `{path}`: {reason}")]
+    #[error("plot `{path}`: {source}")]
     Plot {
         /// Output file.
         path: String,
         /// Why.
-        reason: String,
+        #[source]
+        source: crate::plots::DrawError,
     },
 }
 

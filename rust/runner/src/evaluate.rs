@@ -84,34 +84,72 @@ pub enum Line {
     Describe,
 }
 
+/// Why a request line was refused; the reply's `error`.
+#[derive(Debug, thiserror::Error)]
+pub enum RequestError {
+    /// The line is not JSON.
+    #[error("request is not valid JSON: {0}")]
+    Json(#[source] serde_json::Error),
+    /// The JSON is not a request (a field missing, unknown or mistyped).
+    #[error("bad request: {0}")]
+    Fields(#[source] serde_json::Error),
+    /// The request's fields do not make a request.
+    #[error("{0}")]
+    Invalid(&'static str),
+    /// `x` has another length than the search space.
+    #[error("x has {got} value(s) but the search space has {want} ({names})")]
+    Length {
+        /// Values given.
+        got: usize,
+        /// Dimensions of the space.
+        want: usize,
+        /// Their names.
+        names: String,
+    },
+    /// A value of `x` is outside its dimension.
+    #[error("{name} = {value} is outside the search space [{lo}, {hi}]")]
+    Outside {
+        /// The dimension.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Its lower bound.
+        lo: f64,
+        /// Its upper bound.
+        hi: f64,
+    },
+}
+
 /// Parses one request line (without checking x against the space).
-pub fn parse_line(line: &str) -> std::result::Result<Line, String> {
-    let v: Value =
-        serde_json::from_str(line).map_err(|e| format!("request is not valid JSON: {e}"))?;
+pub fn parse_line(line: &str) -> std::result::Result<Line, RequestError> {
+    let v: Value = serde_json::from_str(line).map_err(RequestError::Json)?;
     let Value::Object(map) = &v else {
-        return Err("request must be a JSON object".into());
+        return Err(RequestError::Invalid("request must be a JSON object"));
     };
     if let Some(d) = map.get("describe") {
         if map.len() != 1 || d != &Value::Bool(true) {
-            return Err("a describe request is exactly {\"describe\": true}".into());
+            return Err(RequestError::Invalid(
+                "a describe request is exactly {\"describe\": true}",
+            ));
         }
         return Ok(Line::Describe);
     }
-    let w: Wire = serde_json::from_value(v).map_err(|e| format!("bad request: {e}"))?;
+    let w: Wire = serde_json::from_value(v).map_err(RequestError::Fields)?;
     let which =
         match (w.iter, w.reeval) {
             (Some(i), None) => Episodes::Iter(i),
             (None, Some(c)) => Episodes::Reeval(c),
             (Some(_), Some(_)) => {
-                return Err("bad request: give either `iter` or `reeval`, not both".into())
+                return Err(RequestError::Invalid(
+                    "bad request: give either `iter` or `reeval`, not both",
+                ))
             }
-            (None, None) => return Err(
-                "bad request: missing `iter` (run episodes) or `reeval` (re-evaluation episodes)"
-                    .into(),
-            ),
+            (None, None) => return Err(RequestError::Invalid(
+                "bad request: missing `iter` (run episodes) or `reeval` (re-evaluation episodes)",
+            )),
         };
     if w.episodes == 0 {
-        return Err("bad request: `episodes` must be ≥ 1".into());
+        return Err(RequestError::Invalid("bad request: `episodes` must be ≥ 1"));
     }
     Ok(Line::Run(Request {
         x: w.x,
@@ -122,23 +160,24 @@ pub fn parse_line(line: &str) -> std::result::Result<Line, String> {
 }
 
 /// Checks that `x` is a point of the experiment's search space.
-pub fn check_point(spec: &ExperimentSpec, x: &[f64]) -> std::result::Result<(), String> {
+pub fn check_point(spec: &ExperimentSpec, x: &[f64]) -> std::result::Result<(), RequestError> {
     let dims = &spec.search_space.dims;
     if x.len() != dims.len() {
         let names: Vec<&str> = dims.iter().map(|d| d.name.as_str()).collect();
-        return Err(format!(
-            "x has {} value(s) but the search space has {} ({})",
-            x.len(),
-            dims.len(),
-            names.join(", ")
-        ));
+        return Err(RequestError::Length {
+            got: x.len(),
+            want: dims.len(),
+            names: names.join(", "),
+        });
     }
     for (d, &v) in dims.iter().zip(x) {
         if !v.is_finite() || v < d.lo || v > d.hi {
-            return Err(format!(
-                "{} = {v} is outside the search space [{}, {}]",
-                d.name, d.lo, d.hi
-            ));
+            return Err(RequestError::Outside {
+                name: d.name.clone(),
+                value: v,
+                lo: d.lo,
+                hi: d.hi,
+            });
         }
     }
     Ok(())
@@ -236,7 +275,7 @@ impl Evaluator {
     /// Runs one episode per seed of MPPI(x); the first failure ends the
     /// request.
     pub fn episodes(&mut self, x: &[f64], seeds: &[u64]) -> Result<Vec<EpisodeOutcome>> {
-        check_point(&self.spec, x).map_err(RunnerError::Config)?;
+        check_point(&self.spec, x)?;
         let mut out = Vec::with_capacity(seeds.len());
         for (rep, &seed) in seeds.iter().enumerate() {
             let r = catch_unwind(AssertUnwindSafe(|| self.worker.episode(x, seed))).unwrap_or_else(
@@ -267,7 +306,7 @@ impl Evaluator {
         let req = match parse_line(line) {
             Ok(Line::Describe) => return self.describe(),
             Ok(Line::Run(r)) => r,
-            Err(e) => return json!({ "error": e }),
+            Err(e) => return json!({ "error": e.to_string() }),
         };
         let seeds = seeds_of(self.spec.seed, &req);
         match self.episodes(&req.x, &seeds) {
@@ -310,8 +349,8 @@ mod tests {
     fn parses_run_and_reeval_requests() {
         let l = parse_line(r#"{"x": [0.5, 1.0], "seed_index": 2, "iter": 3, "episodes": 4}"#);
         assert_eq!(
-            l,
-            Ok(Line::Run(Request {
+            l.ok(),
+            Some(Line::Run(Request {
                 x: vec![0.5, 1.0],
                 seed_index: 2,
                 which: Episodes::Iter(3),
@@ -326,12 +365,15 @@ mod tests {
                 ..
             }))
         ));
-        assert_eq!(parse_line(r#"{"describe": true}"#), Ok(Line::Describe));
+        assert_eq!(
+            parse_line(r#"{"describe": true}"#).ok(),
+            Some(Line::Describe)
+        );
     }
 
     #[test]
     fn bad_requests_say_what_is_wrong() {
-        let err = |s: &str| parse_line(s).unwrap_err();
+        let err = |s: &str| parse_line(s).unwrap_err().to_string();
         assert!(err("not json").contains("not valid JSON"));
         assert!(err("[1, 2]").contains("JSON object"));
         assert!(err(r#"{"x": [1], "seed_index": 0, "episodes": 1}"#).contains("missing `iter`"));
@@ -357,14 +399,14 @@ mod tests {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../scripts/experiments/pendulum.lua");
         let spec = app::load(&path).unwrap().spec;
-        assert_eq!(check_point(&spec, &[0.5, 1.0]), Ok(()));
-        assert_eq!(check_point(&spec, &[1.2, 3.0]), Ok(()));
-        let e = check_point(&spec, &[0.5]).unwrap_err();
+        assert!(check_point(&spec, &[0.5, 1.0]).is_ok());
+        assert!(check_point(&spec, &[1.2, 3.0]).is_ok());
+        let e = check_point(&spec, &[0.5]).unwrap_err().to_string();
         assert!(
             e.contains("1 value(s)") && e.contains("lambda, sigma"),
             "{e}"
         );
-        let e = check_point(&spec, &[0.5, 3.5]).unwrap_err();
+        let e = check_point(&spec, &[0.5, 3.5]).unwrap_err().to_string();
         assert!(e.contains("sigma = 3.5 is outside"), "{e}");
         assert!(check_point(&spec, &[f64::NAN, 1.0]).is_err());
         assert!(check_point(&spec, &[0.0, 1.0]).is_err(), "lo is 1e-10");

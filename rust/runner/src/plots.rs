@@ -88,10 +88,22 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-fn plot_err(path: &Path) -> impl Fn(String) -> RunnerError + '_ {
-    move |reason| RunnerError::Plot {
+/// A drawing error of plotters, whichever backend (SVG or bitmap) it came
+/// from.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct DrawError(#[source] Box<dyn std::error::Error + Send + Sync>);
+
+impl<E: std::error::Error + Send + Sync + 'static> From<DrawingAreaErrorKind<E>> for DrawError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        Self(Box::new(e))
+    }
+}
+
+fn plot_err(path: &Path) -> impl Fn(DrawError) -> RunnerError + '_ {
+    move |source| RunnerError::Plot {
         path: path.display().to_string(),
-        reason,
+        source,
     }
 }
 
@@ -126,10 +138,10 @@ fn tick(v: &f64) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
-fn draw_panel<DB: DrawingBackend>(
+fn draw_panel<DB: DrawingBackend<ErrorType: 'static>>(
     area: &DrawingArea<DB, Shift>,
     p: &Panel,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), DrawError> {
     let (x0, x1) = range(
         p.bands
             .iter()
@@ -153,7 +165,7 @@ fn draw_panel<DB: DrawingBackend>(
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     chart
         .configure_mesh()
         .x_desc(&p.xlabel)
@@ -164,20 +176,20 @@ fn draw_panel<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 15))
         .light_line_style(WHITE.mix(0.0))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     for (i, b) in p.bands.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         let mut poly: Vec<(f64, f64)> = b.x.iter().zip(&b.hi).map(|(&x, &y)| (x, y)).collect();
         poly.extend(b.x.iter().zip(&b.lo).rev().map(|(&x, &y)| (x, y)));
         chart
             .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::from)?;
         chart
             .draw_series(LineSeries::new(
                 b.x.iter().zip(&b.mean).map(|(&x, &y)| (x, y)),
                 c.stroke_width(2),
             ))
-            .map_err(|e| e.to_string())?
+            .map_err(DrawError::from)?
             .label(b.label.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
     }
@@ -187,7 +199,7 @@ fn draw_panel<DB: DrawingBackend>(
                 .iter()
                 .map(|&(x, y)| Circle::new((x, y), 3, BLACK.mix(0.6).filled())),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     if let Some(h) = p.hline {
         let red = RGBColor(200, 0, 0);
         let n = 40;
@@ -196,7 +208,7 @@ fn draw_panel<DB: DrawingBackend>(
             let b = x0 + (x1 - x0) * (i + 1) as f64 / n as f64;
             PathElement::new(vec![(a, h), (b, h)], red.stroke_width(2))
         });
-        chart.draw_series(segs).map_err(|e| e.to_string())?;
+        chart.draw_series(segs).map_err(DrawError::from)?;
     }
     if p.bands.iter().any(|b| !b.label.is_empty()) {
         chart
@@ -206,15 +218,15 @@ fn draw_panel<DB: DrawingBackend>(
             .border_style(BLACK)
             .position(SeriesLabelPosition::LowerRight)
             .draw()
-            .map_err(|e| e.to_string())?;
+            .map_err(DrawError::from)?;
     }
     Ok(())
 }
 
-fn draw_heat<DB: DrawingBackend>(
+fn draw_heat<DB: DrawingBackend<ErrorType: 'static>>(
     area: &DrawingArea<DB, Shift>,
     h: &Heat,
-) -> std::result::Result<(), String> {
+) -> std::result::Result<(), DrawError> {
     let step = |v: &[f64]| {
         if v.len() > 1 {
             (v[1] - v[0]) / 2.0
@@ -267,7 +279,7 @@ fn draw_heat<DB: DrawingBackend>(
         .x_label_area_size(40)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     chart
         .configure_mesh()
         .disable_mesh()
@@ -278,7 +290,7 @@ fn draw_heat<DB: DrawingBackend>(
         .label_style(("sans-serif", 13))
         .axis_desc_style(("sans-serif", 15))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     // A cell without a value (a failed prediction, a cell with no spread on
     // a log scale) is grey: the colour map has no colour for NaN.
     let colour = |v: f64| {
@@ -299,14 +311,14 @@ fn draw_heat<DB: DrawingBackend>(
                     Rectangle::new([(x - dx, y - dy), (x + dx, y + dy)], colour(v).filled())
                 }),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     chart
         .draw_series(
             h.points
                 .iter()
                 .map(|&(x, y)| Circle::new((x, y), 3, WHITE.filled())),
         )
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     // Colour bar.
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(40)
@@ -314,21 +326,21 @@ fn draw_heat<DB: DrawingBackend>(
         .margin_right(5)
         .y_label_area_size(55)
         .build_cartesian_2d(0.0..1.0, vmin..vmax)
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     cb.configure_mesh()
         .disable_mesh()
         .disable_x_axis()
         .y_label_formatter(&bar_tick)
         .label_style(("sans-serif", 12))
         .draw()
-        .map_err(|e| e.to_string())?;
+        .map_err(DrawError::from)?;
     let n = 64;
     cb.draw_series((0..n).map(|k| {
         let a = vmin + (vmax - vmin) * k as f64 / n as f64;
         let b = vmin + (vmax - vmin) * (k + 1) as f64 / n as f64;
         Rectangle::new([(0.0, a), (1.0, b)], colour((a + b) / 2.0).filled())
     }))
-    .map_err(|e| e.to_string())?;
+    .map_err(DrawError::from)?;
     Ok(())
 }
 
@@ -343,12 +355,12 @@ pub fn panels(stem: &Path, panels: &[Panel]) -> Result<Vec<PathBuf>> {
     {
         let root = SVGBackend::new(&tmp_svg, (w, h)).into_drawing_area();
         draw_all(&root, panels).map_err(plot_err(&svg))?;
-        root.present().map_err(|e| plot_err(&svg)(e.to_string()))?;
+        root.present().map_err(|e| plot_err(&svg)(e.into()))?;
     }
     {
         let root = BitMapBackend::new(&tmp_png, (w, h)).into_drawing_area();
         draw_all(&root, panels).map_err(plot_err(&png))?;
-        root.present().map_err(|e| plot_err(&png)(e.to_string()))?;
+        root.present().map_err(|e| plot_err(&png)(e.into()))?;
     }
     commit(&tmp_svg, &svg)?;
     commit(&tmp_png, &png)?;
@@ -365,23 +377,23 @@ pub fn heatmaps(stem: &Path, heats: &[Heat]) -> Result<Vec<PathBuf>> {
     {
         let root = SVGBackend::new(&tmp_svg, (w, h)).into_drawing_area();
         draw_heats(&root, heats).map_err(plot_err(&svg))?;
-        root.present().map_err(|e| plot_err(&svg)(e.to_string()))?;
+        root.present().map_err(|e| plot_err(&svg)(e.into()))?;
     }
     {
         let root = BitMapBackend::new(&tmp_png, (w, h)).into_drawing_area();
         draw_heats(&root, heats).map_err(plot_err(&png))?;
-        root.present().map_err(|e| plot_err(&png)(e.to_string()))?;
+        root.present().map_err(|e| plot_err(&png)(e.into()))?;
     }
     commit(&tmp_svg, &svg)?;
     commit(&tmp_png, &png)?;
     Ok(vec![svg, png])
 }
 
-fn draw_all<DB: DrawingBackend>(
+fn draw_all<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     panels: &[Panel],
-) -> std::result::Result<(), String> {
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+) -> std::result::Result<(), DrawError> {
+    root.fill(&WHITE).map_err(DrawError::from)?;
     let areas = root.split_evenly((1, panels.len().max(1)));
     for (a, p) in areas.iter().zip(panels) {
         draw_panel(a, p)?;
@@ -389,11 +401,11 @@ fn draw_all<DB: DrawingBackend>(
     Ok(())
 }
 
-fn draw_heats<DB: DrawingBackend>(
+fn draw_heats<DB: DrawingBackend<ErrorType: 'static>>(
     root: &DrawingArea<DB, Shift>,
     heats: &[Heat],
-) -> std::result::Result<(), String> {
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+) -> std::result::Result<(), DrawError> {
+    root.fill(&WHITE).map_err(DrawError::from)?;
     let areas = root.split_evenly((1, heats.len().max(1)));
     for (a, h) in areas.iter().zip(heats) {
         draw_heat(a, h)?;

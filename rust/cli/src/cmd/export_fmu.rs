@@ -87,7 +87,7 @@ fn find_library(given: Option<&Path>) -> Result<PathBuf> {
 fn recommended(run: &Path) -> Result<(Vec<f64>, String)> {
     let jp = run.join("journal.jsonl");
     if jp.is_file() {
-        let j = hetbo_runner::journal::read(&jp).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let j = hetbo_runner::journal::read(&jp)?;
         let re = hetbo_runner::results::reevaluations(&j.spec, &j.episodes);
         if let Some(last) = re.iter().map(|(_, r)| r.checkpoint).max() {
             if let Some((m, r)) = re
