@@ -2,7 +2,7 @@
 //! ([`TaskHost`]), MPPI at a search-space point ([`mppi_at`]), and the
 //! checks that bind MPPI's rollout model to the plant it controls.
 
-use crate::engine::EpisodeError;
+use crate::error::EpisodeError;
 use crate::error::RunnerError;
 use hetbo_mppi::{Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError};
 use hetbo_script::spec::ExperimentSpec;

@@ -12,6 +12,7 @@
 //! replays the journal: the same asks come out of the rebuilt tuners, and
 //! episodes already in the journal are reused instead of rerun.
 
+pub use crate::error::EpisodeError;
 use crate::error::{Result, RunnerError};
 use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
@@ -72,15 +73,6 @@ pub struct EpisodeOutcome {
     pub ret: f64,
     /// Steps taken.
     pub steps: usize,
-}
-
-/// Why an episode did not finish.
-#[derive(Debug, Clone, PartialEq)]
-pub enum EpisodeError {
-    /// The plant or its link died: rerun the episode on another worker.
-    Lost(String),
-    /// An error rerunning cannot fix (script error, bad dimensions): stop.
-    Fatal(String),
 }
 
 /// One worker: a controller bound to one plant instance. Lives on its own

@@ -5,6 +5,7 @@
 use hetbo_link::stream::StreamError;
 use hetbo_link::{LinkError, SimStepError};
 use hetbo_mppi::MppiError;
+use plotters::drawing::DrawingAreaErrorKind;
 
 /// Everything that can stop a tuning run.
 #[derive(Debug, thiserror::Error)]
@@ -63,7 +64,7 @@ pub enum RunnerError {
     },
     /// A `hetbo evaluate` request was refused.
     #[error(transparent)]
-    Request(#[from] crate::evaluate::RequestError),
+    Request(#[from] RequestError),
     /// A built-in model or MPPI refused its parameters.
     #[error(transparent)]
     Mppi(#[from] MppiError),
@@ -123,7 +124,7 @@ pub enum RunnerError {
         path: String,
         /// Why.
         #[source]
-        source: crate::plots::DrawError,
+        source: DrawError,
     },
 }
 
@@ -160,13 +161,70 @@ impl PlantError {
     }
 }
 
-impl From<PlantError> for crate::engine::EpisodeError {
+impl From<PlantError> for EpisodeError {
     fn from(e: PlantError) -> Self {
         if e.is_lost() {
             Self::Lost(e.to_string())
         } else {
             Self::Fatal(e.to_string())
         }
+    }
+}
+
+/// Why an episode did not finish.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpisodeError {
+    /// The plant or its link died: rerun the episode on another worker.
+    Lost(String),
+    /// An error rerunning cannot fix (script error, bad dimensions): stop.
+    Fatal(String),
+}
+
+/// Why a request line was refused; the reply's `error`.
+#[derive(Debug, thiserror::Error)]
+pub enum RequestError {
+    /// The line is not JSON.
+    #[error("request is not valid JSON: {0}")]
+    Json(#[source] serde_json::Error),
+    /// The JSON is not a request (a field missing, unknown or mistyped).
+    #[error("bad request: {0}")]
+    Fields(#[source] serde_json::Error),
+    /// The request's fields do not make a request.
+    #[error("{0}")]
+    Invalid(&'static str),
+    /// `x` has another length than the search space.
+    #[error("x has {got} value(s) but the search space has {want} ({names})")]
+    Length {
+        /// Values given.
+        got: usize,
+        /// Dimensions of the space.
+        want: usize,
+        /// Their names.
+        names: String,
+    },
+    /// A value of `x` is outside its dimension.
+    #[error("{name} = {value} is outside the search space [{lo}, {hi}]")]
+    Outside {
+        /// The dimension.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Its lower bound.
+        lo: f64,
+        /// Its upper bound.
+        hi: f64,
+    },
+}
+
+/// A drawing error of plotters, whichever backend (SVG or bitmap) it came
+/// from.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct DrawError(#[source] Box<dyn std::error::Error + Send + Sync>);
+
+impl<E: std::error::Error + Send + Sync + 'static> From<DrawingAreaErrorKind<E>> for DrawError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        Self(Box::new(e))
     }
 }
 

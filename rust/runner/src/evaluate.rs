@@ -20,6 +20,7 @@
 use crate::app::{self, ScriptHost};
 use crate::controller::{HostLoader, TaskHost};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
+pub use crate::error::RequestError;
 use crate::error::{Result, RunnerError};
 use crate::seeds::{episode_seed, reeval_seed};
 use crate::worker::{MppiWorkers, Plants};
@@ -82,42 +83,6 @@ pub enum Line {
     Run(Request),
     /// Describe the experiment.
     Describe,
-}
-
-/// Why a request line was refused; the reply's `error`.
-#[derive(Debug, thiserror::Error)]
-pub enum RequestError {
-    /// The line is not JSON.
-    #[error("request is not valid JSON: {0}")]
-    Json(#[source] serde_json::Error),
-    /// The JSON is not a request (a field missing, unknown or mistyped).
-    #[error("bad request: {0}")]
-    Fields(#[source] serde_json::Error),
-    /// The request's fields do not make a request.
-    #[error("{0}")]
-    Invalid(&'static str),
-    /// `x` has another length than the search space.
-    #[error("x has {got} value(s) but the search space has {want} ({names})")]
-    Length {
-        /// Values given.
-        got: usize,
-        /// Dimensions of the space.
-        want: usize,
-        /// Their names.
-        names: String,
-    },
-    /// A value of `x` is outside its dimension.
-    #[error("{name} = {value} is outside the search space [{lo}, {hi}]")]
-    Outside {
-        /// The dimension.
-        name: String,
-        /// The value given.
-        value: f64,
-        /// Its lower bound.
-        lo: f64,
-        /// Its upper bound.
-        hi: f64,
-    },
 }
 
 /// Parses one request line (without checking x against the space).

@@ -249,10 +249,10 @@ impl Journal {
     /// Appends one entry and fsyncs it.
     ///
     /// Refused once hetbo's stdout or stderr was found closed
-    /// ([`crate::progress::closed_output`]): that is how a run whose reader
+    /// ([`crate::output::closed_output`]): that is how a run whose reader
     /// went away stops, between two whole lines, resumable.
     pub fn append(&mut self, e: &Entry) -> Result<()> {
-        if let Some(stream) = crate::progress::closed_output() {
+        if let Some(stream) = crate::output::closed_output() {
             return Err(RunnerError::OutputClosed {
                 stream: stream.name(),
                 journal: self.path.display().to_string(),

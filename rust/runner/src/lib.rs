@@ -25,6 +25,7 @@
 //! * [`report`] — which figures a run gets, from its episodes.
 //! * [`plots`] — SVG and PNG figures (text from an embedded font).
 //! * [`progress`] — bar, plain lines or JSON lines.
+//! * [`output`] — hetbo's stdout and stderr, and a reader that went away.
 //! * [`stats`] — Q1: is the return's noise heteroscedastic across a grid.
 //! * [`seeds`] — every seed of a run, from its place in the run.
 //! * [`files`] — atomic file writes.
@@ -40,6 +41,7 @@ pub mod error;
 pub mod evaluate;
 pub mod files;
 pub mod journal;
+pub mod output;
 pub mod plants;
 pub mod plots;
 pub mod progress;

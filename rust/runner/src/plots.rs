@@ -2,6 +2,7 @@
 //! embedded in the binary (the `ab_glyph` backend), so plots render the
 //! same on a machine without any system font.
 
+pub use crate::error::DrawError;
 use crate::error::{Result, RunnerError};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -87,18 +88,6 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
 ];
-
-/// A drawing error of plotters, whichever backend (SVG or bitmap) it came
-/// from.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct DrawError(#[source] Box<dyn std::error::Error + Send + Sync>);
-
-impl<E: std::error::Error + Send + Sync + 'static> From<DrawingAreaErrorKind<E>> for DrawError {
-    fn from(e: DrawingAreaErrorKind<E>) -> Self {
-        Self(Box::new(e))
-    }
-}
 
 fn plot_err(path: &Path) -> impl Fn(DrawError) -> RunnerError + '_ {
     move |source| RunnerError::Plot {
