@@ -70,6 +70,6 @@ impl Plant for LocalPlant {
     }
 
     fn rollouts(&self) -> Option<Result<Box<dyn RolloutModel>, RunnerError>> {
-        Some(Ok(Box::new(ModelDynamics(self.sim.model().clone()))))
+        Some(Ok(Box::new(ModelDynamics(*self.sim.model()))))
     }
 }
