@@ -11,6 +11,7 @@
 //! * [`engine`] — the loop, over a pool of workers (one plant each),
 //!   deterministic whatever the scheduling, resumable from the journal.
 //! * [`tuners`] — the tuners of the experiment's methods and their space.
+//! * `bo` (private) — a `bo{…}` method as `hetbo-opt`'s BO configuration.
 //! * [`worker`] — the run's plants by kind, each paired with MPPI; the
 //!   lockstep episode loop.
 //! * [`controller`] — the task on one thread, MPPI at a point, and the

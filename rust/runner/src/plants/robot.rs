@@ -145,7 +145,7 @@ fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn Dynamics>
 /// MPPI(x) on a robot.
 pub struct RobotWorker {
     host: Box<dyn TaskHost>,
-    plant: StreamPlant,
+    plant: RobotPlant,
     dynamics: Box<dyn Dynamics>,
     target: RobotTarget,
     /// The robot error that stopped the run: the robot is not driven again
@@ -181,7 +181,7 @@ impl RobotWorker {
         std::thread::sleep(std::time::Duration::from_millis(500));
         Ok(Self {
             host,
-            plant,
+            plant: RobotPlant(plant),
             dynamics,
             target: target.clone(),
             failed: None,
@@ -210,7 +210,7 @@ impl EpisodeWorker for RobotWorker {
         let mut mppi = mppi_at(spec, x, seed)?;
         let steps = spec.steps;
         let (dynamics, cost) = (self.dynamics.as_ref(), self.host.cost());
-        let trace = run_episode(&mut self.plant, steps, |s| {
+        let trace = run_episode(&mut self.plant.0, steps, |s| {
             Ok(mppi.step(s, dynamics, cost)?.to_vec())
         });
         let trace = match trace {
