@@ -42,7 +42,7 @@ pub enum ControlError {
     },
     /// A saved controller state that does not fit this controller.
     #[error("controller state rejected: {0}")]
-    BadState(String),
+    BadState(#[source] MppiError),
 }
 
 /// Result alias of this crate.
@@ -470,10 +470,10 @@ impl Controller {
     pub fn restore(&mut self, s: &ControllerState) -> Result<()> {
         self.mppi
             .set_lambda_sigma(s.lambda, &s.sigma)
-            .map_err(|e| ControlError::BadState(e.to_string()))?;
+            .map_err(ControlError::BadState)?;
         self.mppi
             .resume_at(s.seed, s.step_count, &s.nominal)
-            .map_err(|e| ControlError::BadState(e.to_string()))
+            .map_err(ControlError::BadState)
     }
 }
 
