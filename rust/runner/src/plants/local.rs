@@ -73,3 +73,42 @@ impl Plant for LocalPlant {
         Some(Ok(Box::new(ModelDynamics(*self.sim.model()))))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::EpisodeError;
+
+    #[test]
+    fn a_local_plant_is_seeded_and_refuses_a_bad_action_fatally() {
+        let (mut p, shape) = LocalPlant::new("pendulum", 0.1, true, 7, 3).expect("pendulum");
+        assert_eq!(shape.label, "pendulum/embedded3");
+        assert_eq!((shape.obs_dim, shape.action_dim), (2, 1));
+        let s0 = p.reset(11).expect("reset");
+        let a = p.step(&[0.5]).expect("step");
+        assert_eq!(p.reset(11).expect("reset"), s0, "same seed, same start");
+        assert_eq!(p.step(&[0.5]).expect("step"), a, "same seed, same noise");
+        assert_ne!(p.reset(12).expect("reset"), s0);
+        let e = EpisodeError::from(p.step(&[0.5, 1.0]).expect_err("two actions"));
+        assert_eq!(
+            e,
+            EpisodeError::Fatal(
+                "plant pendulum/embedded3: step: action has shape [2], expected [1]".into()
+            )
+        );
+        let m = p.rollouts().expect("a built-in rolls out").expect("model");
+        assert!(!m.link_lost());
+        assert_eq!(m.dynamics().state_dim(), 2);
+    }
+
+    #[test]
+    fn only_a_dead_link_loses_an_episode() {
+        let lost = PlantError::Link(hetbo_link::LinkError::NoAnswer {
+            key: "hetbo/sim/pendulum/a/step".into(),
+            timeout: std::time::Duration::from_millis(10),
+        });
+        assert!(matches!(EpisodeError::from(lost), EpisodeError::Lost(_)));
+        let refused = PlantError::Link(hetbo_link::LinkError::NoRollout("pendulum/a".into()));
+        assert!(matches!(EpisodeError::from(refused), EpisodeError::Fatal(_)));
+    }
+}
