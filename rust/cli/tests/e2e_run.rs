@@ -1,5 +1,5 @@
-//! End to end: the `hetbo` binary on the built-in pendulum (embedded
-//! simulator over in-process Zenoh), small budget.
+//! End to end: the `hetbo` binary on the built-in pendulum (stepped in
+//! process, no Zenoh), small budget.
 
 mod support;
 use support::*;
@@ -314,4 +314,56 @@ fn check_refuses_a_noise_model_that_cannot_fit_on_init() {
     std::fs::write(&exp, body).expect("write experiment");
     let o = hetbo().arg("check").arg(&exp).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A built-in plant opens no Zenoh session: a run succeeds with a
+/// `pubsub.toml` whose session could not open (a client of a router that
+/// is not there, with scouting off).
+#[test]
+fn e2e_builtin_run_needs_no_zenoh_session() {
+    let exp = small_experiment("nozenoh", "");
+    let d = tempfile::tempdir().unwrap();
+    let mut section = String::new();
+    let toml: Vec<String> = std::fs::read_to_string(repo().join("pubsub.toml"))
+        .expect("pubsub.toml")
+        .lines()
+        .map(|l| {
+            if l.starts_with('[') {
+                section = l.to_string();
+            }
+            let key = l.split('=').next().unwrap_or("").trim();
+            match (section.as_str(), key) {
+                ("[session]", "mode") => "mode = \"client\"".into(),
+                ("[session]", "multicast_scouting") => "multicast_scouting = false".into(),
+                ("[session.runtime]" | "[session.simulator]", "listen") => "listen = []".into(),
+                ("[session.runtime]" | "[session.simulator]", "connect") => {
+                    "connect = [\"tcp/127.0.0.1:1\"]".into()
+                }
+                _ => l.to_string(),
+            }
+        })
+        .collect();
+    let pubsub = d.path().join("no-router.toml");
+    std::fs::write(&pubsub, toml.join("\n")).unwrap();
+    let o = hetbo()
+        .args([
+            "run",
+            exp.to_str().unwrap(),
+            "--method",
+            "random",
+            "--plain",
+        ])
+        .arg("--pubsub")
+        .arg(&pubsub)
+        .arg("--out")
+        .arg(d.path().join("run"))
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&exp);
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(d.path().join("run/journal.jsonl").exists());
 }

@@ -109,6 +109,9 @@ mod tests {
         });
         assert!(matches!(EpisodeError::from(lost), EpisodeError::Lost(_)));
         let refused = PlantError::Link(hetbo_link::LinkError::NoRollout("pendulum/a".into()));
-        assert!(matches!(EpisodeError::from(refused), EpisodeError::Fatal(_)));
+        assert!(matches!(
+            EpisodeError::from(refused),
+            EpisodeError::Fatal(_)
+        ));
     }
 }
