@@ -15,6 +15,19 @@ use zenoh::{Session, Wait};
 /// channel: Zenoh closes it at the timeout, this is only a backstop.
 const BACKSTOP: Duration = Duration::from_millis(250);
 
+static SESSIONS_OPENED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// How many Zenoh sessions this process has asked Zenoh to open, through
+/// [`open_session`] or [`crate::stream::open_robot_session`]: a run that
+/// needs no network (built-in plant and model) opens none.
+pub fn sessions_opened() -> usize {
+    SESSIONS_OPENED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+pub(crate) fn count_session() {
+    SESSIONS_OPENED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Opens the one Zenoh session of a process, with the endpoints of `role`.
 ///
 /// With `session.cpu_dma_latency_us` set, first holds that CPU wake-up
@@ -31,6 +44,7 @@ pub fn open_session(cfg: &LinkConfig, role: Role) -> Result<Session> {
             &cfg.session.simulator.connect,
         ),
     };
+    count_session();
     zenoh::open(zc).wait().map_err(|e| {
         LinkError::zenoh(
             format!("open session (listen {listen:?}, connect {connect:?})"),
@@ -498,6 +512,27 @@ impl RemoteModel {
     pub fn description(&self) -> &Description {
         &self.desc
     }
+
+    /// [`Dynamics::rollout`] with the link's own error, for a caller that
+    /// tells a simulator that stopped answering from a refused request.
+    pub fn query_rollout(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        m: usize,
+        horizon: usize,
+        out: &mut [f64],
+    ) -> Result<()> {
+        rollout_query(
+            &self.session,
+            &self.key,
+            &self.desc,
+            self.timeout,
+            &self.stats,
+            (state, controls, m, horizon),
+            out,
+        )
+    }
 }
 
 impl Dynamics for RemoteModel {
@@ -521,26 +556,18 @@ impl Dynamics for RemoteModel {
         horizon: usize,
         out: &mut [f64],
     ) -> Result<(), BoxError> {
-        rollout_query(
-            &self.session,
-            &self.key,
-            &self.desc,
-            self.timeout,
-            &self.stats,
-            (state, controls, m, horizon),
-            out,
-        )
-        .map_err(|e| Box::new(e) as BoxError)
+        self.query_rollout(state, controls, m, horizon, out)
+            .map_err(|e| Box::new(e) as BoxError)
     }
 }
 
 /// One line of `hetbo ls`: an announced simulator and, if it answered, its description.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Listing {
     /// The instance.
     pub address: SimAddress,
     /// Its description, or why it could not be had.
-    pub description: std::result::Result<Description, String>,
+    pub description: Result<Description>,
 }
 
 /// Discovers simulators and asks each for its description.
@@ -566,8 +593,8 @@ pub fn list(
             &stats,
         ) {
             Ok(Reply::Describe(d)) => Ok(d),
-            Ok(other) => Err(format!("answered describe with a {} reply", other.op())),
-            Err(e) => Err(e.to_string()),
+            Ok(other) => Err(unexpected(&keys.describe, "describe", &other)),
+            Err(e) => Err(e),
         };
         out.push(Listing {
             address: a,

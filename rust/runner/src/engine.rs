@@ -12,8 +12,9 @@
 //! replays the journal: the same asks come out of the rebuilt tuners, and
 //! episodes already in the journal are reused instead of rerun.
 
-use crate::error::{Result, RunnerError};
-use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec};
+pub use crate::error::EpisodeError;
+use crate::error::{Result, RunnerError, TunerError};
+use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
 use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -44,9 +45,13 @@ pub struct Recommended {
 /// `hetbo-opt`'s tuners, and by simple test tuners).
 pub trait Proposer {
     /// Proposes `q` points.
-    fn ask(&mut self, q: usize) -> std::result::Result<Vec<Proposal>, String>;
+    fn ask(&mut self, q: usize) -> std::result::Result<Vec<Proposal>, TunerError>;
     /// Reports the episode returns of each point (n_r each; y is their mean).
-    fn tell(&mut self, xs: &[Vec<f64>], returns: &[Vec<f64>]) -> std::result::Result<(), String>;
+    fn tell(
+        &mut self,
+        xs: &[Vec<f64>],
+        returns: &[Vec<f64>],
+    ) -> std::result::Result<(), TunerError>;
     /// Why the model could not be fitted, for each fit that failed since
     /// the last call (each made a `fallback` ask).
     fn fit_failures(&mut self) -> Vec<String> {
@@ -62,7 +67,7 @@ pub trait Proposer {
 /// thread, so it may hold a Lua state.
 pub trait TunerFactory {
     /// A fresh, seeded tuner.
-    fn make(&self, method: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, String>;
+    fn make(&self, method: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, TunerError>;
 }
 
 /// Result of one episode.
@@ -72,15 +77,6 @@ pub struct EpisodeOutcome {
     pub ret: f64,
     /// Steps taken.
     pub steps: usize,
-}
-
-/// Why an episode did not finish.
-#[derive(Debug, Clone, PartialEq)]
-pub enum EpisodeError {
-    /// The plant or its link died: rerun the episode on another worker.
-    Lost(String),
-    /// An error rerunning cannot fix (script error, bad dimensions): stop.
-    Fatal(String),
 }
 
 /// One worker: a controller bound to one plant instance. Lives on its own
@@ -99,7 +95,7 @@ pub trait EpisodeWorker {
 /// Builds worker `index` on the worker's own thread.
 pub trait WorkerFactory: Sync {
     /// A ready worker, or why it cannot start.
-    fn make(&self, index: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String>;
+    fn make(&self, index: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError>;
 }
 
 /// What happened, for progress displays.
@@ -261,7 +257,7 @@ struct Job {
 }
 
 enum Msg {
-    Ready(usize, std::result::Result<String, String>),
+    Ready(usize, std::result::Result<String, RunnerError>),
     Done(
         usize,
         Job,
@@ -353,7 +349,7 @@ pub fn execute(
     n_workers: usize,
     known: Vec<EpisodeRecord>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
-    how: &str,
+    how: Start,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
     if n_workers == 0 {
@@ -377,10 +373,10 @@ pub fn execute(
             let tuner =
                 tuners
                     .make(m, tuner_seed(spec.seed, s))
-                    .map_err(|reason| RunnerError::Tuner {
+                    .map_err(|source| RunnerError::Tuner {
                         method: m.clone(),
                         seed: s,
-                        reason,
+                        source,
                     })?;
             runs.push(RunState {
                 method: m.clone(),
@@ -424,7 +420,7 @@ pub fn execute(
 
 fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::Sender<Msg>) {
     let made = catch_unwind(AssertUnwindSafe(|| factory.make(w)))
-        .unwrap_or_else(|_| Err("worker panicked while starting".into()));
+        .unwrap_or_else(|_| Err(RunnerError::WorkerPanicked));
     let mut worker = match made {
         Ok(wk) => {
             if tx.send(Msg::Ready(w, Ok(wk.plant()))).is_err() {
@@ -466,7 +462,7 @@ fn coordinate(
     queue: &Queue,
     rx: &mpsc::Receiver<Msg>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
-    how: &str,
+    how: Start,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
     let mut plants = vec![String::new(); n_workers];
@@ -474,8 +470,11 @@ fn coordinate(
     for _ in 0..n_workers {
         match rx.recv() {
             Ok(Msg::Ready(w, Ok(p))) => plants[w] = p,
-            Ok(Msg::Ready(w, Err(reason))) => {
-                first_err.get_or_insert(RunnerError::WorkerStart { worker: w, reason });
+            Ok(Msg::Ready(w, Err(source))) => {
+                first_err.get_or_insert(RunnerError::WorkerStart {
+                    worker: w,
+                    source: Box::new(source),
+                });
             }
             Ok(Msg::Done(..)) => {}
             Err(_) => break,
@@ -486,7 +485,7 @@ fn coordinate(
     }
     let mut journal = open_journal()?;
     journal.append(&Entry::Session {
-        how: how.into(),
+        how,
         workers: n_workers,
         unix_time: unix_time(),
     })?;
@@ -508,20 +507,20 @@ fn coordinate(
                 let iter = r.next_iter;
                 let q = points_at(spec, iter);
                 // The tuner hands out the start point first (hetbo-opt's contract).
-                let props = r.tuner.ask(q).map_err(|reason| RunnerError::Tuner {
+                let props = r.tuner.ask(q).map_err(|source| RunnerError::Tuner {
                     method: r.method.clone(),
                     seed: r.seed,
-                    reason,
+                    source,
                 })?;
                 if props.len() != q || props.iter().any(|p| p.x.len() != spec.dims.len()) {
                     return Err(RunnerError::Tuner {
                         method: r.method.clone(),
                         seed: r.seed,
-                        reason: format!(
-                            "asked for {q} points of dimension {}, got {:?}",
-                            spec.dims.len(),
-                            props
-                        ),
+                        source: TunerError::BadAnswer {
+                            asked: q,
+                            dim: spec.dims.len(),
+                            got: format!("{props:?}"),
+                        },
                     });
                 }
                 let failures = r.tuner.fit_failures();
@@ -723,10 +722,10 @@ fn complete(
     }
     r.tuner
         .tell(&b.xs, &returns)
-        .map_err(|reason| RunnerError::Tuner {
+        .map_err(|source| RunnerError::Tuner {
             method: r.method.clone(),
             seed: r.seed,
-            reason,
+            source,
         })?;
     for &y in &ys {
         if y > r.best {
@@ -769,7 +768,7 @@ fn schedule_reeval(
     let rec = r.tuner.recommend().ok_or_else(|| RunnerError::Tuner {
         method: r.method.clone(),
         seed: r.seed,
-        reason: format!("no recommendation after {c} iterations"),
+        source: TunerError::NoRecommendation(c),
     })?;
     let mut pending = Reeval {
         x: rec.x.clone(),
@@ -872,7 +871,7 @@ mod tests {
         best: Option<Vec<f64>>,
     }
     impl Proposer for Toy {
-        fn ask(&mut self, q: usize) -> std::result::Result<Vec<Proposal>, String> {
+        fn ask(&mut self, q: usize) -> std::result::Result<Vec<Proposal>, TunerError> {
             if let Some(s) = self.start.take() {
                 return Ok(vec![Proposal {
                     x: s,
@@ -886,7 +885,11 @@ mod tests {
                 })
                 .collect())
         }
-        fn tell(&mut self, xs: &[Vec<f64>], rets: &[Vec<f64>]) -> std::result::Result<(), String> {
+        fn tell(
+            &mut self,
+            xs: &[Vec<f64>],
+            rets: &[Vec<f64>],
+        ) -> std::result::Result<(), TunerError> {
             let ys: f64 = rets
                 .iter()
                 .map(|r| r.iter().sum::<f64>() / r.len() as f64)
@@ -904,7 +907,7 @@ mod tests {
     }
     struct ToyTuners;
     impl TunerFactory for ToyTuners {
-        fn make(&self, _m: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, String> {
+        fn make(&self, _m: &str, seed: u64) -> std::result::Result<Box<dyn Proposer>, TunerError> {
             Ok(Box::new(Toy {
                 state: (seed % 1000) as f64 / 1000.0,
                 start: Some(vec![0.9]),
@@ -943,7 +946,7 @@ mod tests {
         made: AtomicUsize,
     }
     impl WorkerFactory for ToyWorkers {
-        fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String> {
+        fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError> {
             self.made.fetch_add(1, Ordering::SeqCst);
             Ok(Box::new(ToyWorker {
                 die: self.die == Some(i),
@@ -972,7 +975,7 @@ mod tests {
             }],
             start: Some(vec![0.9]),
             plant: "toy".into(),
-            kind: "run".into(),
+            kind: crate::journal::RunKind::Run,
             noise_degree: 4,
             grid_points: None,
             reevaluate: 2,
@@ -1018,7 +1021,7 @@ mod tests {
             workers,
             known,
             &mut open,
-            "run",
+            Start::Run,
             &mut Quiet,
         )
     }
@@ -1105,7 +1108,7 @@ mod tests {
         failed: Vec<String>,
     }
     impl Proposer for Flaky {
-        fn ask(&mut self, _q: usize) -> std::result::Result<Vec<Proposal>, String> {
+        fn ask(&mut self, _q: usize) -> std::result::Result<Vec<Proposal>, TunerError> {
             self.n += 1;
             let source = if self.n == 3 {
                 self.failed
@@ -1119,7 +1122,7 @@ mod tests {
                 source: source.into(),
             }])
         }
-        fn tell(&mut self, _: &[Vec<f64>], _: &[Vec<f64>]) -> std::result::Result<(), String> {
+        fn tell(&mut self, _: &[Vec<f64>], _: &[Vec<f64>]) -> std::result::Result<(), TunerError> {
             Ok(())
         }
         fn fit_failures(&mut self) -> Vec<String> {
@@ -1134,7 +1137,7 @@ mod tests {
     }
     struct FlakyTuners;
     impl TunerFactory for FlakyTuners {
-        fn make(&self, _m: &str, _seed: u64) -> std::result::Result<Box<dyn Proposer>, String> {
+        fn make(&self, _m: &str, _seed: u64) -> std::result::Result<Box<dyn Proposer>, TunerError> {
             Ok(Box::new(Flaky {
                 n: 0,
                 failed: Vec::new(),
@@ -1167,7 +1170,7 @@ mod tests {
             2,
             vec![],
             &mut open,
-            "run",
+            Start::Run,
             &mut Quiet,
         )
         .unwrap();
@@ -1195,7 +1198,7 @@ mod tests {
             1,
             j.episodes.clone(),
             &mut open,
-            "resume",
+            Start::Resume,
             &mut Quiet,
         )
         .unwrap();
@@ -1207,8 +1210,8 @@ mod tests {
     fn worker_start_failure_writes_nothing() {
         struct Bad;
         impl WorkerFactory for Bad {
-            fn make(&self, _: usize) -> std::result::Result<Box<dyn EpisodeWorker>, String> {
-                Err("no simulator answered".into())
+            fn make(&self, _: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError> {
+                Err(RunnerError::Config("no simulator answered".into()))
             }
         }
         let d = tempfile::tempdir().unwrap();
@@ -1222,7 +1225,7 @@ mod tests {
             2,
             vec![],
             &mut open,
-            "run",
+            Start::Run,
             &mut Quiet,
         )
         .unwrap_err()

@@ -1,4 +1,13 @@
-//! Errors of the runner.
+//! Errors of the runner: [`RunnerError`] for what stops a run, with the
+//! library error that caused it as its source, and [`PlantError`] for what
+//! stops an episode, which says whether another worker could rerun it.
+
+use hetbo_link::stream::StreamError;
+use hetbo_link::{LinkError, SimStepError};
+use hetbo_mppi::MppiError;
+use hetbo_opt::OptError;
+use hetbo_script::spec::Origin;
+use plotters::drawing::DrawingAreaErrorKind;
 
 /// Everything that can stop a tuning run.
 #[derive(Debug, thiserror::Error)]
@@ -31,14 +40,48 @@ pub enum RunnerError {
     /// The experiment or its settings are invalid.
     #[error("{0}")]
     Config(String),
+    /// The experiment script did not load, or one of its functions failed.
+    #[error(transparent)]
+    Script(#[from] hetbo_script::ScriptError),
+    /// The Zenoh link (configuration, session, discovery, a simulator).
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The Zenoh link, while doing what `what` says.
+    #[error("{what}: {source}")]
+    LinkAt {
+        /// What was being done, and for which plant.
+        what: String,
+        /// The underlying error.
+        #[source]
+        source: LinkError,
+    },
+    /// The robot's configuration, session or stream.
+    #[error("{what}: {source}")]
+    Robot {
+        /// Which robot, and what was being done.
+        what: String,
+        /// The underlying error.
+        #[source]
+        source: StreamError,
+    },
+    /// A `hetbo evaluate` request was refused.
+    #[error(transparent)]
+    Request(#[from] RequestError),
+    /// A built-in model or MPPI refused its parameters.
+    #[error(transparent)]
+    Mppi(#[from] MppiError),
     /// A worker could not be started (Lua error, unreachable plant, …).
-    #[error("worker {worker} could not start: {reason}")]
+    #[error("worker {worker} could not start: {source}")]
     WorkerStart {
         /// Worker index.
         worker: usize,
         /// Why.
-        reason: String,
+        #[source]
+        source: Box<RunnerError>,
     },
+    /// A worker panicked while starting (a bug in hetbo).
+    #[error("worker panicked while starting")]
+    WorkerPanicked,
     /// An episode failed in a way rerunning elsewhere cannot fix (a Lua
     /// error in the cost, a bad action dimension, …).
     #[error("episode {job} failed: {reason}")]
@@ -56,16 +99,23 @@ pub enum RunnerError {
         /// The last reason.
         last: String,
     },
-    /// The tuner failed.
-    #[error("tuner {method} (seed {seed}): {reason}")]
+    /// A method's tuner failed to be built, to ask or to be told.
+    #[error("tuner {method} (seed {seed}): {source}")]
     Tuner {
         /// Method name.
         method: String,
         /// Seed index.
         seed: usize,
         /// Why.
-        reason: String,
+        #[source]
+        source: TunerError,
     },
+    /// A tuner of the experiment cannot be built (checked before a run).
+    #[error(transparent)]
+    TunerBuild(#[from] TunerBuildError),
+    /// hetbo-opt refused a search space or a grid.
+    #[error(transparent)]
+    Opt(#[from] OptError),
     /// hetbo's stdout or stderr was closed (its reader went away, as with
     /// `hetbo run --json | head -1`): the run stopped before its next
     /// journal line, so the journal holds every episode that finished.
@@ -77,13 +127,114 @@ pub enum RunnerError {
         journal: String,
     },
     /// Drawing a plot failed.
-    #[error("plot `{path}`: {reason}")]
+    #[error("plot `{path}`: {source}")]
     Plot {
         /// Output file.
         path: String,
         /// Why.
-        reason: String,
+        #[source]
+        source: DrawError,
     },
+}
+
+/// Why a plant could not reset or step.
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    /// A simulator over Zenoh failed or stopped answering.
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    /// The in-process built-in plant refused the step.
+    #[error("plant {plant}: {source}")]
+    Local {
+        /// The plant instance.
+        plant: String,
+        /// Why.
+        #[source]
+        source: SimStepError,
+    },
+    /// The robot's stream (it has been stopped with a zero command).
+    #[error(transparent)]
+    Robot(#[from] StreamError),
+}
+
+impl PlantError {
+    /// Whether the plant or its link died, so that the episode can be rerun
+    /// on another worker, rather than the episode itself being wrong.
+    pub fn is_lost(&self) -> bool {
+        matches!(
+            self,
+            Self::Link(
+                LinkError::NoAnswer { .. } | LinkError::Zenoh { .. } | LinkError::NotFound { .. }
+            )
+        )
+    }
+}
+
+impl From<PlantError> for EpisodeError {
+    fn from(e: PlantError) -> Self {
+        if e.is_lost() {
+            Self::Lost(e.to_string())
+        } else {
+            Self::Fatal(e.to_string())
+        }
+    }
+}
+
+/// Why an episode did not finish.
+#[derive(Debug, Clone, PartialEq)]
+pub enum EpisodeError {
+    /// The plant or its link died: rerun the episode on another worker.
+    Lost(String),
+    /// An error rerunning cannot fix (script error, bad dimensions): stop.
+    Fatal(String),
+}
+
+/// Why a request line was refused; the reply's `error`.
+#[derive(Debug, thiserror::Error)]
+pub enum RequestError {
+    /// The line is not JSON.
+    #[error("request is not valid JSON: {0}")]
+    Json(#[source] serde_json::Error),
+    /// The JSON is not a request (a field missing, unknown or mistyped).
+    #[error("bad request: {0}")]
+    Fields(#[source] serde_json::Error),
+    /// The request's fields do not make a request.
+    #[error("{0}")]
+    Invalid(&'static str),
+    /// `x` has another length than the search space.
+    #[error("x has {got} value(s) but the search space has {want} ({names})")]
+    Length {
+        /// Values given.
+        got: usize,
+        /// Dimensions of the space.
+        want: usize,
+        /// Their names.
+        names: String,
+    },
+    /// A value of `x` is outside its dimension.
+    #[error("{name} = {value} is outside the search space [{lo}, {hi}]")]
+    Outside {
+        /// The dimension.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Its lower bound.
+        lo: f64,
+        /// Its upper bound.
+        hi: f64,
+    },
+}
+
+/// A drawing error of plotters, whichever backend (SVG or bitmap) it came
+/// from.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct DrawError(#[source] Box<dyn std::error::Error + Send + Sync>);
+
+impl<E: std::error::Error + Send + Sync + 'static> From<DrawingAreaErrorKind<E>> for DrawError {
+    fn from(e: DrawingAreaErrorKind<E>) -> Self {
+        Self(Box::new(e))
+    }
 }
 
 fn run_dir(journal: &str) -> String {
@@ -106,4 +257,50 @@ pub(crate) fn io_err<'a>(
         path: path.display().to_string(),
         source,
     }
+}
+
+/// Why a method's tuner could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum TunerBuildError {
+    /// The search space is not one hetbo-opt accepts.
+    #[error(transparent)]
+    Space(OptError),
+    /// No method of that name in the experiment.
+    #[error("the experiment has no method `{0}`")]
+    NoMethod(String),
+    /// The method's configuration does not make a tuner.
+    #[error("method `{method}` ({origin}): {source}")]
+    Method {
+        /// The method's name.
+        method: String,
+        /// Where its constructor was called.
+        origin: Origin,
+        /// What hetbo-opt refused.
+        #[source]
+        source: OptError,
+    },
+}
+
+/// Why a tuner did not give the engine what it asked for.
+#[derive(Debug, thiserror::Error)]
+pub enum TunerError {
+    /// The method's tuner could not be built.
+    #[error(transparent)]
+    Build(#[from] TunerBuildError),
+    /// hetbo-opt refused an ask or a tell.
+    #[error(transparent)]
+    Opt(#[from] OptError),
+    /// The tuner answered with the wrong number or size of points.
+    #[error("asked for {asked} points of dimension {dim}, got {got}")]
+    BadAnswer {
+        /// Points asked for.
+        asked: usize,
+        /// The search space's dimension.
+        dim: usize,
+        /// What came back.
+        got: String,
+    },
+    /// No recommendation to re-evaluate at a checkpoint.
+    #[error("no recommendation after {0} iterations")]
+    NoRecommendation(usize),
 }

@@ -4,32 +4,12 @@
 //! the wrapper through which the engine drives a hetbo-opt tuner.
 
 use crate::engine::{Proposal, Proposer, Recommended, TunerFactory};
+pub use crate::error::TunerBuildError;
+use crate::error::TunerError;
 use crate::journal::DimSpec as JDim;
 use hetbo_gp::FeatureMap;
-use hetbo_opt::{OptError, Tuner};
-use hetbo_script::spec::{ExperimentSpec, Method, Origin, Scale};
-
-/// Why a method's tuner could not be built.
-#[derive(Debug, thiserror::Error)]
-pub enum TunerBuildError {
-    /// The search space is not one hetbo-opt accepts.
-    #[error(transparent)]
-    Space(OptError),
-    /// No method of that name in the experiment.
-    #[error("the experiment has no method `{0}`")]
-    NoMethod(String),
-    /// The method's configuration does not make a tuner.
-    #[error("method `{method}` ({origin}): {source}")]
-    Method {
-        /// The method's name.
-        method: String,
-        /// Where its constructor was called.
-        origin: Origin,
-        /// What hetbo-opt refused.
-        #[source]
-        source: OptError,
-    },
-}
+use hetbo_opt::Tuner;
+use hetbo_script::spec::{ExperimentSpec, Method, Scale};
 
 /// The run's search space as journal dimensions.
 pub fn dims_of(spec: &ExperimentSpec) -> Vec<JDim> {
@@ -70,12 +50,12 @@ pub fn opt_space(spec: &ExperimentSpec) -> Result<hetbo_opt::Space, TunerBuildEr
 pub struct OptProposer(pub Box<dyn Tuner>);
 
 impl Proposer for OptProposer {
-    fn ask(&mut self, q: usize) -> Result<Vec<Proposal>, String> {
+    fn ask(&mut self, q: usize) -> Result<Vec<Proposal>, TunerError> {
         // One ask at a time, so each point keeps its own source (BO's
         // batch is q asks with the earlier ones pending).
         (0..q)
             .map(|_| {
-                let x = self.0.ask().map_err(|e| e.to_string())?;
+                let x = self.0.ask()?;
                 Ok(Proposal {
                     x,
                     source: self.0.last_source().as_str().to_string(),
@@ -83,9 +63,9 @@ impl Proposer for OptProposer {
             })
             .collect()
     }
-    fn tell(&mut self, xs: &[Vec<f64>], returns: &[Vec<f64>]) -> Result<(), String> {
+    fn tell(&mut self, xs: &[Vec<f64>], returns: &[Vec<f64>]) -> Result<(), TunerError> {
         for (x, r) in xs.iter().zip(returns) {
-            self.0.tell_replicates(x, r).map_err(|e| e.to_string())?;
+            self.0.tell_replicates(x, r)?;
         }
         Ok(())
     }
@@ -164,9 +144,8 @@ impl SpecTuners<'_> {
 }
 
 impl TunerFactory for SpecTuners<'_> {
-    fn make(&self, method: &str, seed: u64) -> Result<Box<dyn Proposer>, String> {
-        // The engine's interface carries messages.
-        let t = self.tuner(method, seed).map_err(|e| e.to_string())?;
+    fn make(&self, method: &str, seed: u64) -> Result<Box<dyn Proposer>, TunerError> {
+        let t = self.tuner(method, seed)?;
         Ok(Box::new(OptProposer(t)))
     }
 }
