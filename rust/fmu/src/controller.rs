@@ -13,7 +13,7 @@
 //! next `doStep`.
 
 use crate::error::{FmuError, Result};
-use crate::instance::Phase;
+use crate::lifecycle::{Lifecycle, Phase};
 use hetbo_control::{Controller, ControllerSpec, ControllerState};
 use hetbo_mppi::Model;
 use std::path::{Path, PathBuf};
@@ -74,16 +74,6 @@ pub struct CtrlSnapshot {
 
 const CTRL_TAG: &[u8; 8] = b"HBMPPIS1";
 
-fn phase_code(p: Phase) -> u32 {
-    match p {
-        Phase::Instantiated => 0,
-        Phase::Initialization => 1,
-        Phase::StepMode => 2,
-        Phase::Terminated => 3,
-        Phase::Error => 4,
-    }
-}
-
 impl CtrlSnapshot {
     /// Little-endian bytes: tag, phase, nu, no, horizon (u32 each); time,
     /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); then a
@@ -93,7 +83,7 @@ impl CtrlSnapshot {
         let mut b = Vec::new();
         b.extend_from_slice(CTRL_TAG);
         for v in [
-            phase_code(self.phase),
+            self.phase.code(),
             self.action.len() as u32,
             self.obs.len() as u32,
             self.horizon as u32,
@@ -161,11 +151,8 @@ pub struct ControllerInstance {
     spec: ControllerSpec,
     scripts: Option<PathBuf>,
     ctrl: Controller,
-    /// Current phase.
-    pub phase: Phase,
-    /// Simulation time (s).
-    pub time: f64,
-    stop_time: Option<f64>,
+    /// Phase, time and stop time.
+    pub life: Lifecycle,
     obs: Vec<f64>,
     action: Vec<f64>,
     lambda: f64,
@@ -180,8 +167,8 @@ impl std::fmt::Debug for ControllerInstance {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ControllerInstance")
             .field("spec", &self.spec.name)
-            .field("phase", &self.phase)
-            .field("time", &self.time)
+            .field("phase", &self.life.phase)
+            .field("time", &self.life.time)
             .finish()
     }
 }
@@ -236,9 +223,7 @@ impl ControllerInstance {
             horizon: spec.horizon as u64,
             rollouts: spec.rollouts as u64,
             seed: spec.seed,
-            phase: Phase::Instantiated,
-            time: 0.0,
-            stop_time: None,
+            life: Lifecycle::default(),
             dt,
             spec,
             scripts,
@@ -335,7 +320,7 @@ impl ControllerInstance {
             }
         };
         let fixed = || -> Result<()> {
-            if matches!(self.phase, Phase::Instantiated | Phase::Initialization) {
+            if self.life.before_step_mode() {
                 Ok(())
             } else {
                 Err(FmuError::NotSettable {
@@ -380,61 +365,22 @@ impl ControllerInstance {
         Ok(())
     }
 
-    fn expect(&self, op: &'static str, allowed: &[Phase]) -> Result<()> {
-        if allowed.contains(&self.phase) {
-            Ok(())
-        } else {
-            Err(FmuError::Phase {
-                op,
-                phase: self.phase,
-            })
-        }
-    }
-
-    /// fmi2SetupExperiment / the times of fmi3EnterInitializationMode.
-    pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
-        self.expect("setupExperiment", &[Phase::Instantiated])?;
-        if !start.is_finite() {
-            return Err(FmuError::NonFinite {
-                what: "startTime".into(),
-                value: start,
-            });
-        }
-        self.time = start;
-        self.stop_time = stop;
-        Ok(())
-    }
-
-    /// Enter initialization mode.
-    pub fn enter_init(&mut self) -> Result<()> {
-        self.expect("enterInitializationMode", &[Phase::Instantiated])?;
-        self.phase = Phase::Initialization;
-        Ok(())
-    }
-
     /// Exit initialization mode: the controller is rebuilt with the final
     /// fixed parameters and starts its episode at `seed`.
     pub fn exit_init(&mut self) -> Result<()> {
-        self.expect("exitInitializationMode", &[Phase::Initialization])?;
-        let mut spec = self.spec.clone();
-        spec.lambda = self.lambda;
-        spec.sigma = self.sigma.clone();
-        spec.horizon = self.horizon as usize;
-        spec.rollouts = self.rollouts as usize;
-        spec.seed = self.seed;
-        if spec != self.spec {
-            self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
-        }
-        self.ctrl.reset(self.seed);
-        self.phase = Phase::StepMode;
-        Ok(())
-    }
-
-    /// Terminate.
-    pub fn terminate(&mut self) -> Result<()> {
-        self.expect("terminate", &[Phase::StepMode, Phase::Error])?;
-        self.phase = Phase::Terminated;
-        Ok(())
+        self.life.exit_init(|| {
+            let mut spec = self.spec.clone();
+            spec.lambda = self.lambda;
+            spec.sigma = self.sigma.clone();
+            spec.horizon = self.horizon as usize;
+            spec.rollouts = self.rollouts as usize;
+            spec.seed = self.seed;
+            if spec != self.spec {
+                self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
+            }
+            self.ctrl.reset(self.seed);
+            Ok(())
+        })
     }
 
     /// Reset: back to the state after instantiation (the exported start values).
@@ -446,49 +392,37 @@ impl ControllerInstance {
     /// One communication step = one control step: one MPPI step on the
     /// current observation; the action is the output until the next step.
     pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
-        self.expect("doStep", &[Phase::StepMode])?;
-        let tol = 1e-9 * self.time.abs().max(1.0);
-        if !current.is_finite() || (current - self.time).abs() > tol {
-            return Err(FmuError::TimeMismatch {
-                expected: self.time,
-                got: current,
-            });
-        }
-        if !h.is_finite() || (h - self.dt).abs() > 1e-9 * self.dt {
-            return Err(FmuError::ControlStep { h, dt: self.dt });
-        }
-        if let Some(stop) = self.stop_time {
-            if self.time + h > stop + tol {
-                return Err(FmuError::PastStop {
-                    to: self.time + h,
-                    stop,
-                });
+        let dt = self.dt;
+        self.life.check_step(current, h, || {
+            if !h.is_finite() || (h - dt).abs() > 1e-9 * dt {
+                return Err(FmuError::ControlStep { h, dt });
             }
-        }
+            Ok(())
+        })?;
         match self.ctrl.step(&self.obs) {
             Ok(a) => self.action.copy_from_slice(a),
             Err(e) => {
                 // A script or MPPI failure leaves the controller mid-step.
-                self.phase = Phase::Error;
+                self.life.phase = Phase::Error;
                 return Err(ctrl_err(e));
             }
         }
-        self.time = current + h;
+        self.life.time = current + h;
         Ok(())
     }
 
     /// FMU state.
     pub fn snapshot(&self) -> CtrlSnapshot {
         CtrlSnapshot {
-            phase: self.phase,
-            time: self.time,
+            phase: self.life.phase,
+            time: self.life.time,
             obs: self.obs.clone(),
             action: self.action.clone(),
             horizon: self.horizon,
             rollouts: self.rollouts,
             seed: self.seed,
             state: matches!(
-                self.phase,
+                self.life.phase,
                 Phase::StepMode | Phase::Terminated | Phase::Error
             )
             .then(|| self.ctrl.state()),
@@ -523,8 +457,8 @@ impl ControllerInstance {
                 .restore(st)
                 .map_err(|e| FmuError::BadSerializedState(e.to_string()))?;
         }
-        self.phase = s.phase;
-        self.time = s.time;
+        self.life.phase = s.phase;
+        self.life.time = s.time;
         self.obs.clone_from(&s.obs);
         self.action.clone_from(&s.action);
         self.horizon = s.horizon;
@@ -542,14 +476,7 @@ impl ControllerInstance {
             return Err(bad("it is not a hetbo MPPI controller state"));
         }
         let mut r = Reader(&bytes[8..]);
-        let phase = match r.u32()? {
-            0 => Phase::Instantiated,
-            1 => Phase::Initialization,
-            2 => Phase::StepMode,
-            3 => Phase::Terminated,
-            4 => Phase::Error,
-            _ => return Err(bad("unknown phase")),
-        };
+        let phase = Phase::from_code(r.u32()?).ok_or_else(|| bad("unknown phase"))?;
         let (nu, no, horizon) = (r.u32()? as usize, r.u32()? as usize, r.u32()? as u64);
         if nu != self.action.len() || no != self.obs.len() {
             return Err(bad("it belongs to a controller of other dimensions"));
@@ -607,8 +534,8 @@ mod tests {
 
     fn stepping(spec: &ControllerSpec) -> ControllerInstance {
         let mut c = ControllerInstance::new(spec.clone(), None).unwrap();
-        c.setup(0.0, None).unwrap();
-        c.enter_init().unwrap();
+        c.life.setup(0.0, None).unwrap();
+        c.life.enter_init().unwrap();
         c.exit_init().unwrap();
         c
     }
@@ -674,8 +601,8 @@ mod tests {
         assert!(matches!(c.get(8), Err(FmuError::BadValueReference { .. })));
         c.set(5, 4.0).unwrap();
         c.set(7, 99.0).unwrap();
-        c.setup(0.0, None).unwrap();
-        c.enter_init().unwrap();
+        c.life.setup(0.0, None).unwrap();
+        c.life.enter_init().unwrap();
         c.exit_init().unwrap();
         assert_eq!(c.ctrl.mppi().params().horizon(), 4);
         assert_eq!(c.ctrl.mppi().seed(), 99);

@@ -8,10 +8,9 @@
 // the FMI contract, checked for null here, so they are safe Rust signatures.
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
 
-use crate::error::{FmuError, Result};
-use crate::unit::{Unit, UnitSnapshot};
+use crate::boundary::{self, get_each, no_vars, out, set_each, unsupported, Api};
+use crate::error::FmuError;
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
-use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// `fmi2Component`.
 pub type fmi2Component = *mut c_void;
@@ -76,123 +75,34 @@ pub struct fmi2CallbackFunctions {
     pub component_environment: fmi2ComponentEnvironment,
 }
 
-const COMPONENT_MAGIC: u64 = 0x6865_7462_6f46_4d55; // "hetboFMU"
-pub(crate) const STATE_MAGIC: u64 = 0x6865_7462_6f53_5441; // "hetboSTA"
+/// The FMI 2.0 side of [`boundary`].
+pub(crate) struct Fmi2;
 
-// repr(C), magic first: `with` reads the first u64 of an unknown pointer
-// before making a reference (FMI 3.0 instances of `ffi3` start the same way).
-#[repr(C)]
-struct Component {
-    magic: u64,
-    name: CString,
-    logger: Option<Logger>,
-    env: fmi2ComponentEnvironment,
-    logging_on: bool,
-    inst: Unit,
-}
+impl Api for Fmi2 {
+    const MAGIC: u64 = 0x6865_7462_6f46_4d55; // "hetboFMU"
+    const OK: c_int = FMI2_OK;
+    const ERROR: c_int = FMI2_ERROR;
+    const FATAL: c_int = FMI2_FATAL;
+    type Logger = Logger;
 
-/// What an `fmi2FMUstate` / `fmi3FMUState` points at (shared by both APIs).
-#[repr(C)]
-pub(crate) struct StateBox {
-    pub(crate) magic: u64,
-    pub(crate) snap: UnitSnapshot,
-}
-
-fn log_raw(
-    logger: Option<Logger>,
-    env: fmi2ComponentEnvironment,
-    name: &CStr,
-    status: fmi2Status,
-    category: &str,
-    msg: &str,
-) {
-    let Some(logger) = logger else { return };
-    // The message is passed as the format string; escape % so no varargs are read.
-    let Ok(msg) = CString::new(msg.replace('%', "%%").replace('\0', " ")) else {
-        return;
-    };
-    let Ok(cat) = CString::new(category) else {
-        return;
-    };
-    // SAFETY: the importer gave us this logger for this environment.
-    unsafe { logger(env, name.as_ptr(), status, cat.as_ptr(), msg.as_ptr()) };
-}
-
-impl Component {
-    fn log(&self, status: fmi2Status, category: &str, msg: &str) {
-        log_raw(self.logger, self.env, &self.name, status, category, msg);
+    fn log_to(
+        logger: Logger,
+        env: *mut c_void,
+        name: &CStr,
+        status: c_int,
+        category: &str,
+        msg: &str,
+    ) {
+        // The message is passed as the format string; escape % so no varargs are read.
+        let Ok(msg) = CString::new(msg.replace('%', "%%").replace('\0', " ")) else {
+            return;
+        };
+        let Ok(cat) = CString::new(category) else {
+            return;
+        };
+        // SAFETY: the importer gave us this logger for this environment.
+        unsafe { logger(env, name.as_ptr(), status, cat.as_ptr(), msg.as_ptr()) };
     }
-}
-
-/// Runs `f` on the component behind `c` with panic and pointer checks.
-fn with(
-    c: fmi2Component,
-    op: &'static str,
-    f: impl FnOnce(&mut Component) -> Result<fmi2Status>,
-) -> fmi2Status {
-    if c.is_null() {
-        return FMI2_ERROR;
-    }
-    // SAFETY: c points at an instance of this library (FMI contract); FMI 2.0
-    // and 3.0 instances both start with their u64 magic.
-    if unsafe { *(c as *const u64) } != COMPONENT_MAGIC {
-        return FMI2_ERROR;
-    }
-    // SAFETY: made by fmi2Instantiate (magic checked); the importer does not
-    // call one instance from two threads at once.
-    let comp = unsafe { &mut *(c as *mut Component) };
-    match catch_unwind(AssertUnwindSafe(|| f(comp))) {
-        Ok(Ok(status)) => status,
-        Ok(Err(e)) => {
-            comp.log(FMI2_ERROR, "logStatusError", &format!("{op}: {e}"));
-            FMI2_ERROR
-        }
-        Err(_) => {
-            comp.log(
-                FMI2_FATAL,
-                "logStatusFatal",
-                &format!("{op}: internal panic"),
-            );
-            FMI2_FATAL
-        }
-    }
-}
-
-pub(crate) fn slice<'a, T>(p: *const T, n: usize, what: &'static str) -> Result<&'a [T]> {
-    if n == 0 {
-        return Ok(&[]);
-    }
-    if p.is_null() {
-        return Err(FmuError::Null(what));
-    }
-    // SAFETY: the importer passes n valid elements at p (FMI contract).
-    Ok(unsafe { std::slice::from_raw_parts(p, n) })
-}
-
-pub(crate) fn slice_mut<'a, T>(p: *mut T, n: usize, what: &'static str) -> Result<&'a mut [T]> {
-    if n == 0 {
-        return Ok(&mut []);
-    }
-    if p.is_null() {
-        return Err(FmuError::Null(what));
-    }
-    // SAFETY: as in `slice`.
-    Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
-}
-
-pub(crate) fn state_ref<'a>(s: *mut c_void) -> Result<&'a mut StateBox> {
-    if s.is_null() {
-        return Err(FmuError::Null("FMUstate"));
-    }
-    // SAFETY: s was made by Get/DeserializeFMUstate of this library (FMI
-    // contract); a StateBox starts with its u64 magic.
-    if unsafe { *(s as *const u64) } != STATE_MAGIC {
-        return Err(FmuError::BadSerializedState(
-            "the FMUstate pointer was not made by this FMU".into(),
-        ));
-    }
-    // SAFETY: magic checked.
-    Ok(unsafe { &mut *(s as *mut StateBox) })
 }
 
 /// `fmi2GetTypesPlatform`.
@@ -221,80 +131,30 @@ pub unsafe extern "C" fn fmi2Instantiate(
     _visible: fmi2Boolean,
     logging_on: fmi2Boolean,
 ) -> fmi2Component {
-    let r = catch_unwind(AssertUnwindSafe(|| {
-        let (logger, env) = if functions.is_null() {
-            (None, std::ptr::null_mut())
-        } else {
-            // SAFETY: non-null, points at the importer's callback struct.
-            let f = unsafe { &*functions };
-            (f.logger, f.component_environment)
-        };
-        let name = if instance_name.is_null() {
-            CString::from(c"hetbo")
-        } else {
-            // SAFETY: FMI strings are NUL-terminated.
-            CString::from(unsafe { CStr::from_ptr(instance_name) })
-        };
-        let fail = |msg: String| {
-            log_raw(
-                logger,
-                env,
-                &name,
-                FMI2_ERROR,
-                "logStatusError",
-                &format!("fmi2Instantiate: {msg}"),
-            );
-            std::ptr::null_mut()
-        };
-        if fmu_type != FMI2_COSIMULATION {
-            return fail(FmuError::NotCoSimulation.to_string());
-        }
-        if guid.is_null() {
-            return fail(FmuError::Null("fmuGUID").to_string());
-        }
-        // SAFETY: NUL-terminated.
-        let g = unsafe { CStr::from_ptr(guid) }
-            .to_string_lossy()
-            .into_owned();
-        let resources = (!resource_location.is_null()).then(|| {
-            // SAFETY: NUL-terminated.
-            unsafe { CStr::from_ptr(resource_location) }
-                .to_string_lossy()
-                .into_owned()
-        });
-        let inst = match Unit::instantiate(&g, resources.as_deref()) {
-            Ok(v) => v,
-            Err(e) => return fail(e.to_string()),
-        };
-        let comp = Box::new(Component {
-            magic: COMPONENT_MAGIC,
-            name,
-            logger,
-            env,
-            logging_on: logging_on != 0,
-            inst,
-        });
-        Box::into_raw(comp) as fmi2Component
-    }));
-    r.unwrap_or(std::ptr::null_mut())
+    // SAFETY: null or the importer's callback struct.
+    let (logger, env) = match unsafe { functions.as_ref() } {
+        None => (None, std::ptr::null_mut()),
+        Some(f) => (f.logger, f.component_environment),
+    };
+    Fmi2::instantiate(
+        "fmi2Instantiate",
+        instance_name,
+        logger,
+        env,
+        logging_on != 0,
+        (guid, "fmuGUID"),
+        resource_location,
+        || match fmu_type {
+            FMI2_COSIMULATION => Ok(()),
+            _ => Err(FmuError::NotCoSimulation),
+        },
+    )
 }
 
 /// `fmi2FreeInstance`.
 #[no_mangle]
 pub extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-    if c.is_null() {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: as in `with`; the importer frees each instance once.
-        if unsafe { *(c as *const u64) } != COMPONENT_MAGIC {
-            return;
-        }
-        // SAFETY: magic checked.
-        unsafe { *(c as *mut u64) = 0 };
-        // SAFETY: made by Box::into_raw in fmi2Instantiate.
-        drop(unsafe { Box::from_raw(c as *mut Component) });
-    }));
+    Fmi2::free(c)
 }
 
 /// `fmi2SetDebugLogging`.
@@ -305,9 +165,9 @@ pub extern "C" fn fmi2SetDebugLogging(
     _n: usize,
     _categories: *const fmi2String,
 ) -> fmi2Status {
-    with(c, "fmi2SetDebugLogging", |comp| {
+    Fmi2::run(c, "fmi2SetDebugLogging", |comp| {
         comp.logging_on = logging_on != 0;
-        Ok(FMI2_OK)
+        Ok(())
     })
 }
 
@@ -321,47 +181,38 @@ pub extern "C" fn fmi2SetupExperiment(
     stop_time_defined: fmi2Boolean,
     stop_time: fmi2Real,
 ) -> fmi2Status {
-    with(c, "fmi2SetupExperiment", |comp| {
-        comp.inst
-            .setup(start_time, (stop_time_defined != 0).then_some(stop_time))?;
-        Ok(FMI2_OK)
+    let stop = (stop_time_defined != 0).then_some(stop_time);
+    Fmi2::run(c, "fmi2SetupExperiment", |comp| {
+        comp.inst.setup(start_time, stop)
     })
 }
 
 /// `fmi2EnterInitializationMode`.
 #[no_mangle]
 pub extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
-    with(c, "fmi2EnterInitializationMode", |comp| {
-        comp.inst.enter_init()?;
-        Ok(FMI2_OK)
+    Fmi2::run(c, "fmi2EnterInitializationMode", |comp| {
+        comp.inst.enter_init()
     })
 }
 
 /// `fmi2ExitInitializationMode`.
 #[no_mangle]
 pub extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
-    with(c, "fmi2ExitInitializationMode", |comp| {
-        comp.inst.exit_init()?;
-        Ok(FMI2_OK)
+    Fmi2::run(c, "fmi2ExitInitializationMode", |comp| {
+        comp.inst.exit_init()
     })
 }
 
 /// `fmi2Terminate`.
 #[no_mangle]
 pub extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
-    with(c, "fmi2Terminate", |comp| {
-        comp.inst.terminate()?;
-        Ok(FMI2_OK)
-    })
+    Fmi2::run(c, "fmi2Terminate", |comp| comp.inst.terminate())
 }
 
 /// `fmi2Reset`.
 #[no_mangle]
 pub extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
-    with(c, "fmi2Reset", |comp| {
-        comp.inst.reset()?;
-        Ok(FMI2_OK)
-    })
+    Fmi2::run(c, "fmi2Reset", |comp| comp.inst.reset())
 }
 
 /// `fmi2GetReal`.
@@ -372,13 +223,8 @@ pub extern "C" fn fmi2GetReal(
     nvr: usize,
     value: *mut fmi2Real,
 ) -> fmi2Status {
-    with(c, "fmi2GetReal", |comp| {
-        let vr = slice(vr, nvr, "vr")?;
-        let out = slice_mut(value, nvr, "value")?;
-        for (o, &r) in out.iter_mut().zip(vr) {
-            *o = comp.inst.get(r)?;
-        }
-        Ok(FMI2_OK)
+    Fmi2::run(c, "fmi2GetReal", |comp| {
+        get_each(vr, value, nvr, ["vr", "value"], |r| comp.inst.get(r))
     })
 }
 
@@ -390,19 +236,16 @@ pub extern "C" fn fmi2SetReal(
     nvr: usize,
     value: *const fmi2Real,
 ) -> fmi2Status {
-    with(c, "fmi2SetReal", |comp| {
-        let vr = slice(vr, nvr, "vr")?;
-        let vals = slice(value, nvr, "value")?;
-        for (&r, &v) in vr.iter().zip(vals) {
-            comp.inst.set(r, v)?;
-        }
-        Ok(FMI2_OK)
+    Fmi2::run(c, "fmi2SetReal", |comp| {
+        set_each(vr, value, nvr, ["vr", "value"], |r, v| comp.inst.set(r, v))
     })
 }
 
+/// Getter and setter of a type this FMU has no variables of (zero
+/// references succeed).
 macro_rules! no_vars {
-    ($get:ident, $set:ident, $t:ty, $what:literal) => {
-        /// Getter of a type this FMU has no variables of.
+    ($($get:ident, $set:ident, $t:ty, $what:literal;)+) => {$(
+        #[doc = concat!("`", stringify!($get), "`: no ", $what, " variables; 0 refs succeed.")]
         #[no_mangle]
         pub extern "C" fn $get(
             c: fmi2Component,
@@ -410,15 +253,9 @@ macro_rules! no_vars {
             nvr: usize,
             _v: *mut $t,
         ) -> fmi2Status {
-            with(c, stringify!($get), |_| {
-                if nvr == 0 {
-                    Ok(FMI2_OK)
-                } else {
-                    Err(FmuError::NoSuchType($what))
-                }
-            })
+            Fmi2::run(c, stringify!($get), |_| no_vars(nvr, $what))
         }
-        /// Setter of a type this FMU has no variables of.
+        #[doc = concat!("`", stringify!($set), "`: no ", $what, " variables; 0 refs succeed.")]
         #[no_mangle]
         pub extern "C" fn $set(
             c: fmi2Component,
@@ -426,71 +263,36 @@ macro_rules! no_vars {
             nvr: usize,
             _v: *const $t,
         ) -> fmi2Status {
-            with(c, stringify!($set), |_| {
-                if nvr == 0 {
-                    Ok(FMI2_OK)
-                } else {
-                    Err(FmuError::NoSuchType($what))
-                }
-            })
+            Fmi2::run(c, stringify!($set), |_| no_vars(nvr, $what))
         }
-    };
+    )+};
 }
-no_vars!(fmi2GetInteger, fmi2SetInteger, fmi2Integer, "integer");
-no_vars!(fmi2GetBoolean, fmi2SetBoolean, fmi2Boolean, "boolean");
-no_vars!(fmi2GetString, fmi2SetString, fmi2String, "string");
+no_vars! {
+    fmi2GetInteger, fmi2SetInteger, fmi2Integer, "integer";
+    fmi2GetBoolean, fmi2SetBoolean, fmi2Boolean, "boolean";
+    fmi2GetString, fmi2SetString, fmi2String, "string";
+}
 
 /// `fmi2GetFMUstate`: allocates a snapshot, or overwrites `*state` if non-null.
 #[no_mangle]
 pub extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
-    with(c, "fmi2GetFMUstate", |comp| {
-        let snap = comp.inst.snapshot()?;
-        if state.is_null() {
-            return Err(FmuError::Null("FMUstate*"));
-        }
-        // SAFETY: state points at the importer's fmi2FMUstate variable.
-        let slot = unsafe { &mut *state };
-        if slot.is_null() {
-            *slot = Box::into_raw(Box::new(StateBox {
-                magic: STATE_MAGIC,
-                snap,
-            })) as fmi2FMUstate;
-        } else {
-            state_ref(*slot)?.snap = snap;
-        }
-        Ok(FMI2_OK)
+    Fmi2::run(c, "fmi2GetFMUstate", |comp| {
+        boundary::get_state(&comp.inst, state, "FMUstate*")
     })
 }
 
 /// `fmi2SetFMUstate`.
 #[no_mangle]
 pub extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
-    with(c, "fmi2SetFMUstate", |comp| {
-        comp.inst.check_serialize("fmi2SetFMUstate")?;
-        let snap = state_ref(state)?.snap.clone();
-        comp.inst.restore(&snap)?;
-        Ok(FMI2_OK)
+    Fmi2::run_state(c, "fmi2SetFMUstate", |inst| {
+        boundary::set_state(inst, state)
     })
 }
 
 /// `fmi2FreeFMUstate`.
 #[no_mangle]
 pub extern "C" fn fmi2FreeFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
-    with(c, "fmi2FreeFMUstate", |comp| {
-        comp.inst.check_serialize("fmi2FreeFMUstate")?;
-        if state.is_null() {
-            return Ok(FMI2_OK);
-        }
-        // SAFETY: state points at the importer's fmi2FMUstate variable.
-        let slot = unsafe { &mut *state };
-        if !slot.is_null() {
-            state_ref(*slot)?.magic = 0;
-            // SAFETY: made by Box::into_raw in this module.
-            drop(unsafe { Box::from_raw(*slot as *mut StateBox) });
-            *slot = std::ptr::null_mut();
-        }
-        Ok(FMI2_OK)
-    })
+    Fmi2::run_state(c, "fmi2FreeFMUstate", |_| boundary::free_state(state))
 }
 
 /// `fmi2SerializedFMUstateSize`.
@@ -500,15 +302,8 @@ pub extern "C" fn fmi2SerializedFMUstateSize(
     state: fmi2FMUstate,
     size: *mut usize,
 ) -> fmi2Status {
-    with(c, "fmi2SerializedFMUstateSize", |comp| {
-        comp.inst.check_serialize("fmi2SerializedFMUstateSize")?;
-        let n = state_ref(state)?.snap.serialized_size();
-        if size.is_null() {
-            return Err(FmuError::Null("size"));
-        }
-        // SAFETY: non-null out pointer.
-        unsafe { *size = n };
-        Ok(FMI2_OK)
+    Fmi2::run_state(c, "fmi2SerializedFMUstateSize", |_| {
+        boundary::serialized_size(state, size)
     })
 }
 
@@ -520,18 +315,8 @@ pub extern "C" fn fmi2SerializeFMUstate(
     bytes: *mut fmi2Byte,
     size: usize,
 ) -> fmi2Status {
-    with(c, "fmi2SerializeFMUstate", |comp| {
-        comp.inst.check_serialize("fmi2SerializeFMUstate")?;
-        let data = state_ref(state)?.snap.to_bytes();
-        if size < data.len() {
-            return Err(FmuError::BufferSize {
-                needed: data.len(),
-                got: size,
-            });
-        }
-        let out = slice_mut(bytes as *mut u8, data.len(), "serializedState")?;
-        out.copy_from_slice(&data);
-        Ok(FMI2_OK)
+    Fmi2::run_state(c, "fmi2SerializeFMUstate", |_| {
+        boundary::serialize(state, bytes.cast(), size)
     })
 }
 
@@ -543,69 +328,26 @@ pub extern "C" fn fmi2DeSerializeFMUstate(
     size: usize,
     state: *mut fmi2FMUstate,
 ) -> fmi2Status {
-    with(c, "fmi2DeSerializeFMUstate", |comp| {
-        comp.inst.check_serialize("fmi2DeSerializeFMUstate")?;
-        let data = slice(bytes as *const u8, size, "serializedState")?;
-        let snap = comp.inst.snapshot_from_bytes(data)?;
-        if state.is_null() {
-            return Err(FmuError::Null("FMUstate*"));
-        }
-        // SAFETY: state points at the importer's fmi2FMUstate variable.
-        let slot = unsafe { &mut *state };
-        if slot.is_null() {
-            *slot = Box::into_raw(Box::new(StateBox {
-                magic: STATE_MAGIC,
-                snap,
-            })) as fmi2FMUstate;
-        } else {
-            state_ref(*slot)?.snap = snap;
-        }
-        Ok(FMI2_OK)
+    Fmi2::run_state(c, "fmi2DeSerializeFMUstate", |inst| {
+        boundary::deserialize(inst, bytes.cast(), size, state, "FMUstate*")
     })
 }
 
-/// `fmi2GetDirectionalDerivative`: not provided (providesDirectionalDerivative is false).
-#[no_mangle]
-pub extern "C" fn fmi2GetDirectionalDerivative(
-    c: fmi2Component,
-    _vu: *const fmi2ValueReference,
-    _nu: usize,
-    _vk: *const fmi2ValueReference,
-    _nk: usize,
-    _dvk: *const fmi2Real,
-    _dvu: *mut fmi2Real,
-) -> fmi2Status {
-    with(c, "fmi2GetDirectionalDerivative", |_| {
-        Err(FmuError::Unsupported("fmi2GetDirectionalDerivative"))
-    })
-}
-
-/// `fmi2SetRealInputDerivatives`: not provided (canInterpolateInputs is false).
-#[no_mangle]
-pub extern "C" fn fmi2SetRealInputDerivatives(
-    c: fmi2Component,
-    _vr: *const fmi2ValueReference,
-    _nvr: usize,
-    _order: *const fmi2Integer,
-    _value: *const fmi2Real,
-) -> fmi2Status {
-    with(c, "fmi2SetRealInputDerivatives", |_| {
-        Err(FmuError::Unsupported("fmi2SetRealInputDerivatives"))
-    })
-}
-
-/// `fmi2GetRealOutputDerivatives`: not provided (maxOutputDerivativeOrder is 0).
-#[no_mangle]
-pub extern "C" fn fmi2GetRealOutputDerivatives(
-    c: fmi2Component,
-    _vr: *const fmi2ValueReference,
-    _nvr: usize,
-    _order: *const fmi2Integer,
-    _value: *mut fmi2Real,
-) -> fmi2Status {
-    with(c, "fmi2GetRealOutputDerivatives", |_| {
-        Err(FmuError::Unsupported("fmi2GetRealOutputDerivatives"))
-    })
+unsupported! { Fmi2, fmi2Component, fmi2Status;
+    /// `fmi2GetDirectionalDerivative`: not provided (providesDirectionalDerivative is false).
+    fmi2GetDirectionalDerivative(
+        _vu: *const fmi2ValueReference, _nu: usize, _vk: *const fmi2ValueReference, _nk: usize,
+        _dvk: *const fmi2Real, _dvu: *mut fmi2Real) => "fmi2GetDirectionalDerivative";
+    /// `fmi2SetRealInputDerivatives`: not provided (canInterpolateInputs is false).
+    fmi2SetRealInputDerivatives(
+        _vr: *const fmi2ValueReference, _nvr: usize, _order: *const fmi2Integer,
+        _value: *const fmi2Real) => "fmi2SetRealInputDerivatives";
+    /// `fmi2GetRealOutputDerivatives`: not provided (maxOutputDerivativeOrder is 0).
+    fmi2GetRealOutputDerivatives(
+        _vr: *const fmi2ValueReference, _nvr: usize, _order: *const fmi2Integer,
+        _value: *mut fmi2Real) => "fmi2GetRealOutputDerivatives";
+    /// `fmi2CancelStep`: steps are synchronous, nothing to cancel.
+    fmi2CancelStep() => "fmi2CancelStep (steps are synchronous)";
 }
 
 /// `fmi2DoStep`: h/dt steps of the built-in model with the inputs held.
@@ -616,37 +358,11 @@ pub extern "C" fn fmi2DoStep(
     h: fmi2Real,
     _no_set_prior: fmi2Boolean,
 ) -> fmi2Status {
-    with(c, "fmi2DoStep", |comp| {
+    Fmi2::run(c, "fmi2DoStep", |comp| {
         comp.inst.do_step(current, h)?;
-        if comp.logging_on {
-            comp.log(
-                FMI2_OK,
-                "logAll",
-                &format!("fmi2DoStep: t = {} s", comp.inst.time()),
-            );
-        }
-        Ok(FMI2_OK)
+        comp.log_step("fmi2DoStep");
+        Ok(())
     })
-}
-
-/// `fmi2CancelStep`: steps are synchronous, nothing to cancel.
-#[no_mangle]
-pub extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
-    with(c, "fmi2CancelStep", |_| {
-        Err(FmuError::Unsupported(
-            "fmi2CancelStep (steps are synchronous)",
-        ))
-    })
-}
-
-/// `fmi2GetStatus`: only meaningful after fmi2Pending, which never happens.
-#[no_mangle]
-pub extern "C" fn fmi2GetStatus(
-    c: fmi2Component,
-    _s: fmi2StatusKind,
-    _v: *mut fmi2Status,
-) -> fmi2Status {
-    with(c, "fmi2GetStatus", |_| Ok(FMI2_DISCARD))
 }
 
 /// `fmi2GetRealStatus`: `fmi2LastSuccessfulTime` gives the current time.
@@ -656,47 +372,31 @@ pub extern "C" fn fmi2GetRealStatus(
     s: fmi2StatusKind,
     v: *mut fmi2Real,
 ) -> fmi2Status {
-    with(c, "fmi2GetRealStatus", |comp| {
+    Fmi2::with(c, "fmi2GetRealStatus", |comp| {
         if s != FMI2_LAST_SUCCESSFUL_TIME {
             return Ok(FMI2_DISCARD);
         }
-        if v.is_null() {
-            return Err(FmuError::Null("value"));
-        }
-        // SAFETY: non-null out pointer.
-        unsafe { *v = comp.inst.time() };
+        out(v, "value", comp.inst.time())?;
         Ok(FMI2_OK)
     })
 }
 
-/// `fmi2GetIntegerStatus`.
-#[no_mangle]
-pub extern "C" fn fmi2GetIntegerStatus(
-    c: fmi2Component,
-    _s: fmi2StatusKind,
-    _v: *mut fmi2Integer,
-) -> fmi2Status {
-    with(c, "fmi2GetIntegerStatus", |_| Ok(FMI2_DISCARD))
+/// Status getters with nothing to report: no step is ever pending
+/// (fmi2Pending never happens), so they all return fmi2Discard.
+macro_rules! discard_status {
+    ($($name:ident: $t:ty;)+) => {$(
+        #[doc = concat!("`", stringify!($name), "`: fmi2Discard (no step is ever pending).")]
+        #[no_mangle]
+        pub extern "C" fn $name(c: fmi2Component, _s: fmi2StatusKind, _v: *mut $t) -> fmi2Status {
+            Fmi2::with(c, stringify!($name), |_| Ok(FMI2_DISCARD))
+        }
+    )+};
 }
-
-/// `fmi2GetBooleanStatus`.
-#[no_mangle]
-pub extern "C" fn fmi2GetBooleanStatus(
-    c: fmi2Component,
-    _s: fmi2StatusKind,
-    _v: *mut fmi2Boolean,
-) -> fmi2Status {
-    with(c, "fmi2GetBooleanStatus", |_| Ok(FMI2_DISCARD))
-}
-
-/// `fmi2GetStringStatus`.
-#[no_mangle]
-pub extern "C" fn fmi2GetStringStatus(
-    c: fmi2Component,
-    _s: fmi2StatusKind,
-    _v: *mut fmi2String,
-) -> fmi2Status {
-    with(c, "fmi2GetStringStatus", |_| Ok(FMI2_DISCARD))
+discard_status! {
+    fmi2GetStatus: fmi2Status;
+    fmi2GetIntegerStatus: fmi2Integer;
+    fmi2GetBooleanStatus: fmi2Boolean;
+    fmi2GetStringStatus: fmi2String;
 }
 
 #[cfg(test)]

@@ -23,12 +23,11 @@
 // The signatures are fixed by fmi3FunctionTypes.h.
 #![allow(clippy::too_many_arguments)]
 
+use crate::boundary::{self, get_each, no_vars, out, set_each, unsupported, Api};
 use crate::error::{FmuError, Result};
-use crate::ffi::{slice, slice_mut, state_ref, StateBox, STATE_MAGIC};
-use crate::instance::Phase;
-use crate::unit::{Unit, UnitSnapshot};
+use crate::lifecycle::Phase;
+use crate::unit::Unit;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
-use std::panic::{catch_unwind, AssertUnwindSafe};
 
 /// `fmi3Instance`.
 pub type fmi3Instance = *mut c_void;
@@ -94,79 +93,36 @@ pub type fmi3IntermediateUpdateCallback = unsafe extern "C" fn(
 /// A callback this FMU never calls (clock update, preemption locks).
 pub type fmi3UnusedCallback = Option<unsafe extern "C" fn()>;
 
-// Distinct from the FMI 2.0 component's magic: an fmi2Component handed to an
-// fmi3 function (or the reverse) is rejected, not misread.
-const INSTANCE3_MAGIC: u64 = 0x6865_7462_6f46_4d33; // "hetboFM3"
+/// The FMI 3.0 side of [`boundary`].
+pub(crate) struct Fmi3;
 
-// repr(C), magic first: the magic of an unknown pointer is read as its first
-// u64 before any reference to a Component3 is made (as in `ffi`).
-#[repr(C)]
-struct Component3 {
-    magic: u64,
-    name: CString,
-    logger: Option<fmi3LogMessageCallback>,
-    env: fmi3InstanceEnvironment,
-    logging_on: bool,
-    inst: Unit,
-}
+impl Api for Fmi3 {
+    const MAGIC: u64 = 0x6865_7462_6f46_4d33; // "hetboFM3"
+    const OK: c_int = FMI3_OK;
+    const ERROR: c_int = FMI3_ERROR;
+    const FATAL: c_int = FMI3_FATAL;
+    type Logger = fmi3LogMessageCallback;
 
-fn log_raw(
-    logger: Option<fmi3LogMessageCallback>,
-    env: fmi3InstanceEnvironment,
-    name: &CStr,
-    status: fmi3Status,
-    category: &str,
-    msg: &str,
-) {
-    let Some(logger) = logger else { return };
-    // FMI 3.0's logger takes no instance name; put it in the message.
-    let text = format!("{}: {msg}", name.to_string_lossy()).replace('\0', " ");
-    let (Ok(msg), Ok(cat)) = (CString::new(text), CString::new(category)) else {
-        return;
-    };
-    // SAFETY: the importer gave us this callback for this environment.
-    unsafe { logger(env, status, cat.as_ptr(), msg.as_ptr()) };
-}
-
-impl Component3 {
-    fn log(&self, status: fmi3Status, category: &str, msg: &str) {
-        log_raw(self.logger, self.env, &self.name, status, category, msg);
+    fn log_to(
+        logger: fmi3LogMessageCallback,
+        env: *mut c_void,
+        name: &CStr,
+        status: c_int,
+        category: &str,
+        msg: &str,
+    ) {
+        // FMI 3.0's logger takes no instance name; put it in the message.
+        let text = format!("{}: {msg}", name.to_string_lossy()).replace('\0', " ");
+        let (Ok(msg), Ok(cat)) = (CString::new(text), CString::new(category)) else {
+            return;
+        };
+        // SAFETY: the importer gave us this callback for this environment.
+        unsafe { logger(env, status, cat.as_ptr(), msg.as_ptr()) };
     }
 }
 
-/// Runs `f` on the instance behind `c` with panic and pointer checks.
-fn with(
-    c: fmi3Instance,
-    op: &'static str,
-    f: impl FnOnce(&mut Component3) -> Result<fmi3Status>,
-) -> fmi3Status {
-    if c.is_null() {
-        return FMI3_ERROR;
-    }
-    // SAFETY: c points at an instance of this library (FMI contract); both
-    // instance types start with their u64 magic.
-    if unsafe { *(c as *const u64) } != INSTANCE3_MAGIC {
-        return FMI3_ERROR;
-    }
-    // SAFETY: made by fmi3InstantiateCoSimulation (magic checked); the
-    // importer does not call one instance from two threads at once.
-    let comp = unsafe { &mut *(c as *mut Component3) };
-    match catch_unwind(AssertUnwindSafe(|| f(comp))) {
-        Ok(Ok(status)) => status,
-        Ok(Err(e)) => {
-            comp.log(FMI3_ERROR, "logStatusError", &format!("{op}: {e}"));
-            FMI3_ERROR
-        }
-        Err(_) => {
-            comp.log(
-                FMI3_FATAL,
-                "logStatusFatal",
-                &format!("{op}: internal panic"),
-            );
-            FMI3_FATAL
-        }
-    }
-}
+/// How errors name the arrays of fmi3GetFloat64 / fmi3SetFloat64.
+const VALUES: [&str; 2] = ["valueReferences", "values"];
 
 /// Scalar variables only: FMI 3.0 passes nValues separately for arrays.
 fn same_count(refs: usize, values: usize) -> Result<()> {
@@ -209,32 +165,6 @@ fn set_float64(inst: &mut Unit, vr: fmi3ValueReference, v: f64) -> Result<()> {
     }
 }
 
-fn store_state(slot: *mut fmi3FMUState, snap: UnitSnapshot) -> Result<()> {
-    if slot.is_null() {
-        return Err(FmuError::Null("FMUState*"));
-    }
-    // SAFETY: slot points at the importer's fmi3FMUState variable.
-    let slot = unsafe { &mut *slot };
-    if slot.is_null() {
-        *slot = Box::into_raw(Box::new(StateBox {
-            magic: STATE_MAGIC,
-            snap,
-        })) as fmi3FMUState;
-    } else {
-        state_ref(*slot)?.snap = snap;
-    }
-    Ok(())
-}
-
-fn out<T>(p: *mut T, what: &'static str, v: T) -> Result<()> {
-    if p.is_null() {
-        return Err(FmuError::Null(what));
-    }
-    // SAFETY: non-null out pointer from the importer.
-    unsafe { *p = v };
-    Ok(())
-}
-
 // ------------------------------------------------------------------ common
 
 /// `fmi3GetVersion`.
@@ -251,9 +181,9 @@ pub extern "C" fn fmi3SetDebugLogging(
     _n_categories: usize,
     _categories: *const fmi3String,
 ) -> fmi3Status {
-    with(c, "fmi3SetDebugLogging", |comp| {
+    Fmi3::run(c, "fmi3SetDebugLogging", |comp| {
         comp.logging_on = logging_on != 0;
-        Ok(FMI3_OK)
+        Ok(())
     })
 }
 
@@ -278,55 +208,24 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     log_message: Option<fmi3LogMessageCallback>,
     _intermediate_update: Option<fmi3IntermediateUpdateCallback>,
 ) -> fmi3Instance {
-    let r = catch_unwind(AssertUnwindSafe(|| {
-        let name = if instance_name.is_null() {
-            CString::from(c"hetbo")
-        } else {
-            // SAFETY: FMI strings are NUL-terminated.
-            CString::from(unsafe { CStr::from_ptr(instance_name) })
-        };
-        let fail = |e: FmuError| {
-            log_raw(
-                log_message,
-                instance_environment,
-                &name,
-                FMI3_ERROR,
-                "logStatusError",
-                &format!("fmi3InstantiateCoSimulation: {e}"),
-            );
-            std::ptr::null_mut()
-        };
-        if instantiation_token.is_null() {
-            return fail(FmuError::Null("instantiationToken"));
-        }
-        if event_mode_used != 0 {
-            return fail(FmuError::NoEventMode);
-        }
-        // SAFETY: NUL-terminated.
-        let token = unsafe { CStr::from_ptr(instantiation_token) }
-            .to_string_lossy()
-            .into_owned();
-        let resources = (!resource_path.is_null()).then(|| {
-            // SAFETY: NUL-terminated.
-            unsafe { CStr::from_ptr(resource_path) }
-                .to_string_lossy()
-                .into_owned()
-        });
-        let inst = match Unit::instantiate(&token, resources.as_deref()) {
-            Ok(v) => v,
-            Err(e) => return fail(e),
-        };
-        let comp = Box::new(Component3 {
-            magic: INSTANCE3_MAGIC,
-            name,
-            logger: log_message,
-            env: instance_environment,
-            logging_on: logging_on != 0,
-            inst,
-        });
-        Box::into_raw(comp) as fmi3Instance
-    }));
-    r.unwrap_or(std::ptr::null_mut())
+    Fmi3::instantiate(
+        "fmi3InstantiateCoSimulation",
+        instance_name,
+        log_message,
+        instance_environment,
+        logging_on != 0,
+        (instantiation_token, "instantiationToken"),
+        resource_path,
+        || {
+            if instantiation_token.is_null() {
+                Err(FmuError::Null("instantiationToken"))
+            } else if event_mode_used != 0 {
+                Err(FmuError::NoEventMode)
+            } else {
+                Ok(())
+            }
+        },
+    )
 }
 
 fn refuse_instantiation(
@@ -335,21 +234,10 @@ fn refuse_instantiation(
     log_message: Option<fmi3LogMessageCallback>,
     op: &str,
 ) -> fmi3Instance {
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        let name = if instance_name.is_null() {
-            CString::from(c"hetbo")
-        } else {
-            // SAFETY: FMI strings are NUL-terminated.
-            CString::from(unsafe { CStr::from_ptr(instance_name) })
-        };
-        log_raw(
-            log_message,
-            env,
-            &name,
-            FMI3_ERROR,
-            "logStatusError",
-            &format!("{op}: {}", FmuError::NotCoSimulation),
-        );
+    let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let name = boundary::instance_name(instance_name);
+        let msg = format!("{op}: {}", FmuError::NotCoSimulation);
+        boundary::log::<Fmi3>(log_message, env, &name, &msg);
     }));
     std::ptr::null_mut()
 }
@@ -398,19 +286,7 @@ pub extern "C" fn fmi3InstantiateScheduledExecution(
 /// `fmi3FreeInstance`.
 #[no_mangle]
 pub extern "C" fn fmi3FreeInstance(c: fmi3Instance) {
-    if c.is_null() {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: as in `with`; the importer frees each instance once.
-        if unsafe { *(c as *const u64) } != INSTANCE3_MAGIC {
-            return;
-        }
-        // SAFETY: magic checked.
-        unsafe { *(c as *mut u64) = 0 };
-        // SAFETY: made by Box::into_raw in fmi3InstantiateCoSimulation.
-        drop(unsafe { Box::from_raw(c as *mut Component3) });
-    }));
+    Fmi3::free(c)
 }
 
 /// `fmi3EnterInitializationMode`: start and (optional) stop time as
@@ -424,20 +300,18 @@ pub extern "C" fn fmi3EnterInitializationMode(
     stop_time_defined: fmi3Boolean,
     stop_time: fmi3Float64,
 ) -> fmi3Status {
-    with(c, "fmi3EnterInitializationMode", |comp| {
-        comp.inst
-            .setup(start_time, (stop_time_defined != 0).then_some(stop_time))?;
-        comp.inst.enter_init()?;
-        Ok(FMI3_OK)
+    let stop = (stop_time_defined != 0).then_some(stop_time);
+    Fmi3::run(c, "fmi3EnterInitializationMode", |comp| {
+        comp.inst.setup(start_time, stop)?;
+        comp.inst.enter_init()
     })
 }
 
 /// `fmi3ExitInitializationMode`: into Step Mode (eventModeUsed is always false).
 #[no_mangle]
 pub extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
-    with(c, "fmi3ExitInitializationMode", |comp| {
-        comp.inst.exit_init()?;
-        Ok(FMI3_OK)
+    Fmi3::run(c, "fmi3ExitInitializationMode", |comp| {
+        comp.inst.exit_init()
     })
 }
 
@@ -445,34 +319,21 @@ pub extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
 /// initialization (there is no Event Mode to leave), so this only checks that.
 #[no_mangle]
 pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
-    with(c, "fmi3EnterStepMode", |comp| {
-        if comp.inst.phase() == Phase::StepMode {
-            Ok(FMI3_OK)
-        } else {
-            Err(FmuError::Phase {
-                op: "enterStepMode",
-                phase: comp.inst.phase(),
-            })
-        }
+    Fmi3::run(c, "fmi3EnterStepMode", |comp| {
+        comp.inst.life().expect("enterStepMode", &[Phase::StepMode])
     })
 }
 
 /// `fmi3Terminate`.
 #[no_mangle]
 pub extern "C" fn fmi3Terminate(c: fmi3Instance) -> fmi3Status {
-    with(c, "fmi3Terminate", |comp| {
-        comp.inst.terminate()?;
-        Ok(FMI3_OK)
-    })
+    Fmi3::run(c, "fmi3Terminate", |comp| comp.inst.terminate())
 }
 
 /// `fmi3Reset`: back to the state after instantiation.
 #[no_mangle]
 pub extern "C" fn fmi3Reset(c: fmi3Instance) -> fmi3Status {
-    with(c, "fmi3Reset", |comp| {
-        comp.inst.reset()?;
-        Ok(FMI3_OK)
-    })
+    Fmi3::run(c, "fmi3Reset", |comp| comp.inst.reset())
 }
 
 // --------------------------------------------------------------- variables
@@ -486,14 +347,9 @@ pub extern "C" fn fmi3GetFloat64(
     values: *mut fmi3Float64,
     n_values: usize,
 ) -> fmi3Status {
-    with(c, "fmi3GetFloat64", |comp| {
+    Fmi3::run(c, "fmi3GetFloat64", |comp| {
         same_count(nvr, n_values)?;
-        let vr = slice(vr, nvr, "valueReferences")?;
-        let out = slice_mut(values, nvr, "values")?;
-        for (o, &r) in out.iter_mut().zip(vr) {
-            *o = get_float64(&comp.inst, r)?;
-        }
-        Ok(FMI3_OK)
+        get_each(vr, values, nvr, VALUES, |r| get_float64(&comp.inst, r))
     })
 }
 
@@ -506,137 +362,53 @@ pub extern "C" fn fmi3SetFloat64(
     values: *const fmi3Float64,
     n_values: usize,
 ) -> fmi3Status {
-    with(c, "fmi3SetFloat64", |comp| {
+    Fmi3::run(c, "fmi3SetFloat64", |comp| {
         same_count(nvr, n_values)?;
-        let vr = slice(vr, nvr, "valueReferences")?;
-        let vals = slice(values, nvr, "values")?;
-        for (&r, &v) in vr.iter().zip(vals) {
-            set_float64(&mut comp.inst, r, v)?;
-        }
-        Ok(FMI3_OK)
+        set_each(vr, values, nvr, VALUES, |r, v| {
+            set_float64(&mut comp.inst, r, v)
+        })
     })
 }
 
+/// Getters and setters of types this FMU has no variables of: zero
+/// references succeed. The typed form makes the getter and the setter of
+/// one type; the other lists one function with its arguments after `nvr`.
 macro_rules! no_vars3 {
-    ($get:ident, $set:ident, $t:ty, $what:literal) => {
-        #[doc = concat!("`", stringify!($get), "`: no ", $what, " variables; 0 refs succeed.")]
+    ($($get:ident, $set:ident, $t:ty, $what:literal;)+) => {$(
+        no_vars3!(@ $get(_values: *mut $t, _n_values: usize) $what);
+        no_vars3!(@ $set(_values: *const $t, _n_values: usize) $what);
+    )+};
+    ($(@ $name:ident ( $($arg:ident : $at:ty),* ) $what:literal);+ $(;)?) => {$(
+        #[doc = concat!("`", stringify!($name), "`: no ", $what, " variables; 0 refs succeed.")]
         #[no_mangle]
-        pub extern "C" fn $get(
+        pub extern "C" fn $name(
             c: fmi3Instance,
             _vr: *const fmi3ValueReference,
             nvr: usize,
-            _values: *mut $t,
-            _n_values: usize,
+            $($arg: $at),*
         ) -> fmi3Status {
-            with(c, stringify!($get), |_| {
-                if nvr == 0 {
-                    Ok(FMI3_OK)
-                } else {
-                    Err(FmuError::NoSuchType($what))
-                }
-            })
+            Fmi3::run(c, stringify!($name), |_| no_vars(nvr, $what))
         }
-        #[doc = concat!("`", stringify!($set), "`: no ", $what, " variables; 0 refs succeed.")]
-        #[no_mangle]
-        pub extern "C" fn $set(
-            c: fmi3Instance,
-            _vr: *const fmi3ValueReference,
-            nvr: usize,
-            _values: *const $t,
-            _n_values: usize,
-        ) -> fmi3Status {
-            with(c, stringify!($set), |_| {
-                if nvr == 0 {
-                    Ok(FMI3_OK)
-                } else {
-                    Err(FmuError::NoSuchType($what))
-                }
-            })
-        }
-    };
+    )+};
 }
-no_vars3!(fmi3GetFloat32, fmi3SetFloat32, fmi3Float32, "Float32");
-no_vars3!(fmi3GetInt8, fmi3SetInt8, i8, "Int8");
-no_vars3!(fmi3GetUInt8, fmi3SetUInt8, u8, "UInt8");
-no_vars3!(fmi3GetInt16, fmi3SetInt16, i16, "Int16");
-no_vars3!(fmi3GetUInt16, fmi3SetUInt16, u16, "UInt16");
-no_vars3!(fmi3GetInt32, fmi3SetInt32, i32, "Int32");
-no_vars3!(fmi3GetUInt32, fmi3SetUInt32, u32, "UInt32");
-no_vars3!(fmi3GetInt64, fmi3SetInt64, i64, "Int64");
-no_vars3!(fmi3GetUInt64, fmi3SetUInt64, u64, "UInt64");
-no_vars3!(fmi3GetBoolean, fmi3SetBoolean, fmi3Boolean, "Boolean");
-no_vars3!(fmi3GetString, fmi3SetString, fmi3String, "String");
-
-/// `fmi3GetBinary`: this FMU has no Binary variables (zero references succeed).
-#[no_mangle]
-pub extern "C" fn fmi3GetBinary(
-    c: fmi3Instance,
-    _vr: *const fmi3ValueReference,
-    nvr: usize,
-    _value_sizes: *mut usize,
-    _values: *mut fmi3Binary,
-    _n_values: usize,
-) -> fmi3Status {
-    with(c, "fmi3GetBinary", |_| {
-        if nvr == 0 {
-            Ok(FMI3_OK)
-        } else {
-            Err(FmuError::NoSuchType("Binary"))
-        }
-    })
+no_vars3! {
+    fmi3GetFloat32, fmi3SetFloat32, fmi3Float32, "Float32";
+    fmi3GetInt8, fmi3SetInt8, i8, "Int8";
+    fmi3GetUInt8, fmi3SetUInt8, u8, "UInt8";
+    fmi3GetInt16, fmi3SetInt16, i16, "Int16";
+    fmi3GetUInt16, fmi3SetUInt16, u16, "UInt16";
+    fmi3GetInt32, fmi3SetInt32, i32, "Int32";
+    fmi3GetUInt32, fmi3SetUInt32, u32, "UInt32";
+    fmi3GetInt64, fmi3SetInt64, i64, "Int64";
+    fmi3GetUInt64, fmi3SetUInt64, u64, "UInt64";
+    fmi3GetBoolean, fmi3SetBoolean, fmi3Boolean, "Boolean";
+    fmi3GetString, fmi3SetString, fmi3String, "String";
 }
-
-/// `fmi3SetBinary`: this FMU has no Binary variables (zero references succeed).
-#[no_mangle]
-pub extern "C" fn fmi3SetBinary(
-    c: fmi3Instance,
-    _vr: *const fmi3ValueReference,
-    nvr: usize,
-    _value_sizes: *const usize,
-    _values: *const fmi3Binary,
-    _n_values: usize,
-) -> fmi3Status {
-    with(c, "fmi3SetBinary", |_| {
-        if nvr == 0 {
-            Ok(FMI3_OK)
-        } else {
-            Err(FmuError::NoSuchType("Binary"))
-        }
-    })
-}
-
-/// `fmi3GetClock`: this FMU has no clocks (zero references succeed).
-#[no_mangle]
-pub extern "C" fn fmi3GetClock(
-    c: fmi3Instance,
-    _vr: *const fmi3ValueReference,
-    nvr: usize,
-    _values: *mut fmi3Clock,
-) -> fmi3Status {
-    with(c, "fmi3GetClock", |_| {
-        if nvr == 0 {
-            Ok(FMI3_OK)
-        } else {
-            Err(FmuError::NoSuchType("Clock"))
-        }
-    })
-}
-
-/// `fmi3SetClock`: this FMU has no clocks (zero references succeed).
-#[no_mangle]
-pub extern "C" fn fmi3SetClock(
-    c: fmi3Instance,
-    _vr: *const fmi3ValueReference,
-    nvr: usize,
-    _values: *const fmi3Clock,
-) -> fmi3Status {
-    with(c, "fmi3SetClock", |_| {
-        if nvr == 0 {
-            Ok(FMI3_OK)
-        } else {
-            Err(FmuError::NoSuchType("Clock"))
-        }
-    })
+no_vars3! {
+    @ fmi3GetBinary(_value_sizes: *mut usize, _values: *mut fmi3Binary, _n_values: usize) "Binary";
+    @ fmi3SetBinary(_value_sizes: *const usize, _values: *const fmi3Binary, _n_values: usize) "Binary";
+    @ fmi3GetClock(_values: *mut fmi3Clock) "Clock";
+    @ fmi3SetClock(_values: *const fmi3Clock) "Clock";
 }
 
 // --------------------------------------------------------------- FMU state
@@ -644,42 +416,23 @@ pub extern "C" fn fmi3SetClock(
 /// `fmi3GetFMUState`: allocates a snapshot, or overwrites `*state` if non-null.
 #[no_mangle]
 pub extern "C" fn fmi3GetFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    with(c, "fmi3GetFMUState", |comp| {
-        let snap = comp.inst.snapshot()?;
-        store_state(state, snap)?;
-        Ok(FMI3_OK)
+    Fmi3::run(c, "fmi3GetFMUState", |comp| {
+        boundary::get_state(&comp.inst, state, "FMUState*")
     })
 }
 
 /// `fmi3SetFMUState`.
 #[no_mangle]
 pub extern "C" fn fmi3SetFMUState(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
-    with(c, "fmi3SetFMUState", |comp| {
-        comp.inst.check_serialize("fmi3SetFMUState")?;
-        let snap = state_ref(state)?.snap.clone();
-        comp.inst.restore(&snap)?;
-        Ok(FMI3_OK)
+    Fmi3::run_state(c, "fmi3SetFMUState", |inst| {
+        boundary::set_state(inst, state)
     })
 }
 
 /// `fmi3FreeFMUState`: frees `*state` and sets it to null.
 #[no_mangle]
 pub extern "C" fn fmi3FreeFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    with(c, "fmi3FreeFMUState", |comp| {
-        comp.inst.check_serialize("fmi3FreeFMUState")?;
-        if state.is_null() {
-            return Ok(FMI3_OK);
-        }
-        // SAFETY: state points at the importer's fmi3FMUState variable.
-        let slot = unsafe { &mut *state };
-        if !slot.is_null() {
-            state_ref(*slot)?.magic = 0;
-            // SAFETY: made by Box::into_raw in this crate.
-            drop(unsafe { Box::from_raw(*slot as *mut StateBox) });
-            *slot = std::ptr::null_mut();
-        }
-        Ok(FMI3_OK)
-    })
+    Fmi3::run_state(c, "fmi3FreeFMUState", |_| boundary::free_state(state))
 }
 
 /// `fmi3SerializedFMUStateSize`.
@@ -689,11 +442,8 @@ pub extern "C" fn fmi3SerializedFMUStateSize(
     state: fmi3FMUState,
     size: *mut usize,
 ) -> fmi3Status {
-    with(c, "fmi3SerializedFMUStateSize", |comp| {
-        comp.inst.check_serialize("fmi3SerializedFMUStateSize")?;
-        let n = state_ref(state)?.snap.serialized_size();
-        out(size, "size", n)?;
-        Ok(FMI3_OK)
+    Fmi3::run_state(c, "fmi3SerializedFMUStateSize", |_| {
+        boundary::serialized_size(state, size)
     })
 }
 
@@ -705,18 +455,8 @@ pub extern "C" fn fmi3SerializeFMUState(
     serialized_state: *mut fmi3Byte,
     size: usize,
 ) -> fmi3Status {
-    with(c, "fmi3SerializeFMUState", |comp| {
-        comp.inst.check_serialize("fmi3SerializeFMUState")?;
-        let data = state_ref(state)?.snap.to_bytes();
-        if size < data.len() {
-            return Err(FmuError::BufferSize {
-                needed: data.len(),
-                got: size,
-            });
-        }
-        let dst = slice_mut(serialized_state, data.len(), "serializedState")?;
-        dst.copy_from_slice(&data);
-        Ok(FMI3_OK)
+    Fmi3::run_state(c, "fmi3SerializeFMUState", |_| {
+        boundary::serialize(state, serialized_state, size)
     })
 }
 
@@ -728,12 +468,8 @@ pub extern "C" fn fmi3DeserializeFMUState(
     size: usize,
     state: *mut fmi3FMUState,
 ) -> fmi3Status {
-    with(c, "fmi3DeserializeFMUState", |comp| {
-        comp.inst.check_serialize("fmi3DeserializeFMUState")?;
-        let data = slice(serialized_state, size, "serializedState")?;
-        let snap = comp.inst.snapshot_from_bytes(data)?;
-        store_state(state, snap)?;
-        Ok(FMI3_OK)
+    Fmi3::run_state(c, "fmi3DeserializeFMUState", |inst| {
+        boundary::deserialize(inst, serialized_state, size, state, "FMUState*")
     })
 }
 
@@ -752,7 +488,7 @@ pub extern "C" fn fmi3DoStep(
     early_return: *mut fmi3Boolean,
     last_successful_time: *mut fmi3Float64,
 ) -> fmi3Status {
-    with(c, "fmi3DoStep", |comp| {
+    Fmi3::run(c, "fmi3DoStep", |comp| {
         for (p, what) in [
             (event_handling_needed, "eventHandlingNeeded"),
             (terminate_simulation, "terminateSimulation"),
@@ -768,28 +504,20 @@ pub extern "C" fn fmi3DoStep(
             .do_step(current_communication_point, communication_step_size);
         out(last_successful_time, "lastSuccessfulTime", comp.inst.time())?;
         r?;
-        if comp.logging_on {
-            comp.log(
-                FMI3_OK,
-                "logAll",
-                &format!("fmi3DoStep: t = {} s", comp.inst.time()),
-            );
-        }
-        Ok(FMI3_OK)
+        comp.log_step("fmi3DoStep");
+        Ok(())
     })
 }
 
 // ------------------------------------------------------------- unsupported
 
+/// The FMI 3.0 functions this FMU does not provide, each with why.
 macro_rules! unsupported3 {
     ($name:ident ( $($arg:ident : $t:ty),* ) $why:literal) => {
-        #[doc = concat!("`", stringify!($name), "`: not supported (", $why,
-                        "); returns fmi3Error with a log message.")]
-        #[no_mangle]
-        pub extern "C" fn $name(c: fmi3Instance $(, $arg: $t)*) -> fmi3Status {
-            with(c, stringify!($name), |_| {
-                Err(FmuError::Unsupported(concat!(stringify!($name), " (", $why, ")")))
-            })
+        unsupported! { Fmi3, fmi3Instance, fmi3Status;
+            #[doc = concat!("`", stringify!($name), "`: not supported (", $why,
+                            "); returns fmi3Error with a log message.")]
+            $name($($arg: $t),*) => concat!(stringify!($name), " (", $why, ")");
         }
     };
 }

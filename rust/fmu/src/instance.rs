@@ -3,23 +3,8 @@
 //! to the two C APIs, so both run the very same instance code.
 
 use crate::error::{FmuError, Result};
+use crate::lifecycle::{Lifecycle, Phase};
 use hetbo_mppi::{Builtin, Model};
-
-/// Co-simulation phases (the states of the FMI 2.0 / 3.0 state machines that
-/// matter here; FMI 3.0's Event and Configuration Modes are not offered).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    /// After fmi2Instantiate / fmi3InstantiateCoSimulation or a reset.
-    Instantiated,
-    /// Between fmi2EnterInitializationMode and fmi2ExitInitializationMode.
-    Initialization,
-    /// Stepping (FMI 3.0: Step Mode, entered directly by ExitInitializationMode).
-    StepMode,
-    /// After terminate.
-    Terminated,
-    /// After a step failed; only reset, free and getters are allowed.
-    Error,
-}
 
 /// What a value reference points at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -63,14 +48,7 @@ impl Snapshot {
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(self.serialized_size());
         out.extend_from_slice(SNAP_TAG);
-        let phase: u32 = match self.phase {
-            Phase::Instantiated => 0,
-            Phase::Initialization => 1,
-            Phase::StepMode => 2,
-            Phase::Terminated => 3,
-            Phase::Error => 4,
-        };
-        out.extend_from_slice(&phase.to_le_bytes());
+        out.extend_from_slice(&self.phase.code().to_le_bytes());
         out.extend_from_slice(&(self.state.len() as u32).to_le_bytes());
         out.extend_from_slice(&(self.input.len() as u32).to_le_bytes());
         for v in std::iter::once(&self.time)
@@ -91,14 +69,8 @@ impl Snapshot {
         }
         let u32_at =
             |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
-        let phase = match u32_at(8) {
-            0 => Phase::Instantiated,
-            1 => Phase::Initialization,
-            2 => Phase::StepMode,
-            3 => Phase::Terminated,
-            4 => Phase::Error,
-            p => return Err(bad(format!("unknown phase {p}"))),
-        };
+        let phase = Phase::from_code(u32_at(8))
+            .ok_or_else(|| bad(format!("unknown phase {}", u32_at(8))))?;
         let (nx, nu) = (u32_at(12) as usize, u32_at(16) as usize);
         if nx != model.state_dim() || nu != model.action_dim() {
             return Err(bad(format!(
@@ -134,12 +106,8 @@ pub struct Instance {
     pub model: Builtin,
     /// Whether FMU state get/set/serialize is exported.
     pub state_support: bool,
-    /// Current phase.
-    pub phase: Phase,
-    /// Simulation time (s).
-    pub time: f64,
-    /// Stop time from fmi2SetupExperiment, if defined.
-    pub stop_time: Option<f64>,
+    /// Phase, time and stop time.
+    pub life: Lifecycle,
     /// Model state.
     pub state: Vec<f64>,
     /// Inputs (actions).
@@ -157,9 +125,7 @@ impl Instance {
         Self {
             model,
             state_support,
-            phase: Phase::Instantiated,
-            time: 0.0,
-            stop_time: None,
+            life: Lifecycle::default(),
             state: init.clone(),
             input: vec![0.0; model.action_dim()],
             next: vec![0.0; model.state_dim()],
@@ -226,7 +192,7 @@ impl Instance {
             }
             Var::Input(i) => self.input[i] = value,
             Var::Init(i) => {
-                if !matches!(self.phase, Phase::Instantiated | Phase::Initialization) {
+                if !self.life.before_step_mode() {
                     return Err(FmuError::NotSettable {
                         name: self.var_name(v),
                         when: "after initialization (it is a fixed parameter)",
@@ -240,51 +206,13 @@ impl Instance {
         Ok(())
     }
 
-    fn expect(&self, op: &'static str, allowed: &[Phase]) -> Result<()> {
-        if allowed.contains(&self.phase) {
-            Ok(())
-        } else {
-            Err(FmuError::Phase {
-                op,
-                phase: self.phase,
-            })
-        }
-    }
-
-    /// fmi2SetupExperiment.
-    pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
-        self.expect("setupExperiment", &[Phase::Instantiated])?;
-        if !start.is_finite() {
-            return Err(FmuError::NonFinite {
-                what: "startTime".into(),
-                value: start,
-            });
-        }
-        self.time = start;
-        self.stop_time = stop;
-        Ok(())
-    }
-
-    /// fmi2EnterInitializationMode.
-    pub fn enter_init(&mut self) -> Result<()> {
-        self.expect("enterInitializationMode", &[Phase::Instantiated])?;
-        self.phase = Phase::Initialization;
-        Ok(())
-    }
-
     /// fmi2ExitInitializationMode.
     pub fn exit_init(&mut self) -> Result<()> {
-        self.expect("exitInitializationMode", &[Phase::Initialization])?;
-        self.state.copy_from_slice(&self.init);
-        self.phase = Phase::StepMode;
-        Ok(())
-    }
-
-    /// fmi2Terminate.
-    pub fn terminate(&mut self) -> Result<()> {
-        self.expect("terminate", &[Phase::StepMode, Phase::Error])?;
-        self.phase = Phase::Terminated;
-        Ok(())
+        let (state, init) = (&mut self.state, &self.init);
+        self.life.exit_init(|| {
+            state.copy_from_slice(init);
+            Ok(())
+        })
     }
 
     /// fmi2Reset: back to the state after fmi2Instantiate.
@@ -294,35 +222,22 @@ impl Instance {
 
     /// fmi2DoStep: h/dt model steps with the current inputs held.
     pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
-        self.expect("doStep", &[Phase::StepMode])?;
         let dt = self.model.dt();
-        let tol = 1e-9 * self.time.abs().max(1.0);
-        if !current.is_finite() || (current - self.time).abs() > tol {
-            return Err(FmuError::TimeMismatch {
-                expected: self.time,
-                got: current,
-            });
-        }
-        let n = (h / dt).round();
-        if !h.is_finite() || n < 1.0 || (n * dt - h).abs() > 1e-9 * h.max(dt) || n > 1e9 {
-            return Err(FmuError::StepSize { h, dt });
-        }
-        if let Some(stop) = self.stop_time {
-            if self.time + h > stop + tol {
-                return Err(FmuError::PastStop {
-                    to: self.time + h,
-                    stop,
-                });
+        let n = self.life.check_step(current, h, || {
+            let n = (h / dt).round();
+            if !h.is_finite() || n < 1.0 || (n * dt - h).abs() > 1e-9 * h.max(dt) || n > 1e9 {
+                return Err(FmuError::StepSize { h, dt });
             }
-        }
-        for _ in 0..n as u64 {
+            Ok(n as u64)
+        })?;
+        for _ in 0..n {
             self.model.step(&self.state, &self.input, &mut self.next);
             std::mem::swap(&mut self.state, &mut self.next);
         }
-        self.time = current + h;
+        self.life.time = current + h;
         if !self.state.iter().all(|x| x.is_finite()) {
-            self.phase = Phase::Error;
-            return Err(FmuError::Diverged { t: self.time });
+            self.life.phase = Phase::Error;
+            return Err(FmuError::Diverged { t: self.life.time });
         }
         Ok(())
     }
@@ -340,8 +255,8 @@ impl Instance {
         self.need_state("getFMUState")?;
         Ok(Snapshot {
             model: self.model.name(),
-            phase: self.phase,
-            time: self.time,
+            phase: self.life.phase,
+            time: self.life.time,
             state: self.state.clone(),
             input: self.input.clone(),
             init: self.init.clone(),
@@ -361,8 +276,8 @@ impl Instance {
                 self.model.name()
             )));
         }
-        self.phase = s.phase;
-        self.time = s.time;
+        self.life.phase = s.phase;
+        self.life.time = s.time;
         self.state.copy_from_slice(&s.state);
         self.input.copy_from_slice(&s.input);
         self.init.copy_from_slice(&s.init);
@@ -381,8 +296,8 @@ mod tests {
 
     fn stepping(name: &str) -> Instance {
         let mut i = Instance::new(Builtin::from_name(name).unwrap(), true);
-        i.setup(0.0, None).unwrap();
-        i.enter_init().unwrap();
+        i.life.setup(0.0, None).unwrap();
+        i.life.enter_init().unwrap();
         i.exit_init().unwrap();
         i
     }
@@ -401,7 +316,7 @@ mod tests {
             s.copy_from_slice(&n);
         }
         assert_eq!(i.state, s);
-        assert!((i.time - 0.15).abs() < 1e-15);
+        assert!((i.life.time - 0.15).abs() < 1e-15);
     }
 
     #[test]

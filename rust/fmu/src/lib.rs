@@ -60,18 +60,21 @@
 
 #![warn(missing_docs)]
 
+mod boundary;
 pub mod controller;
 mod error;
 pub mod ffi;
 pub mod ffi3;
 mod instance;
+mod lifecycle;
 pub mod pack;
 mod unit;
 mod xml;
 
 pub use controller::{ControllerInstance, CtrlSnapshot, CtrlVar};
 pub use error::{FmuError, Result};
-pub use instance::{Instance, Phase, Snapshot, Var};
+pub use instance::{Instance, Snapshot, Var};
+pub use lifecycle::{Lifecycle, Phase};
 pub use unit::{resource_dir, Unit, UnitSnapshot};
 pub use xml::{
     controller_description, controller_guid, guid, input_name, model_description,

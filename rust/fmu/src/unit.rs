@@ -5,7 +5,8 @@
 
 use crate::controller::{ControllerInstance, CtrlSnapshot};
 use crate::error::{FmuError, Result};
-use crate::instance::{Instance, Phase, Snapshot};
+use crate::instance::{Instance, Snapshot};
+use crate::lifecycle::Lifecycle;
 use crate::xml::{parse_guid, time_value_reference};
 use std::path::PathBuf;
 
@@ -95,20 +96,24 @@ impl Unit {
         Ok(Unit::Plant(Instance::new(model, state_support)))
     }
 
-    /// Current phase.
-    pub fn phase(&self) -> Phase {
+    /// Phase, time and stop time.
+    pub fn life(&self) -> &Lifecycle {
         match self {
-            Unit::Plant(i) => i.phase,
-            Unit::Controller(c) => c.phase,
+            Unit::Plant(i) => &i.life,
+            Unit::Controller(c) => &c.life,
+        }
+    }
+
+    fn life_mut(&mut self) -> &mut Lifecycle {
+        match self {
+            Unit::Plant(i) => &mut i.life,
+            Unit::Controller(c) => &mut c.life,
         }
     }
 
     /// Simulation time.
     pub fn time(&self) -> f64 {
-        match self {
-            Unit::Plant(i) => i.time,
-            Unit::Controller(c) => c.time,
-        }
+        self.life().time
     }
 
     /// FMI 3.0's `time` value reference.
@@ -137,18 +142,12 @@ impl Unit {
 
     /// Setup experiment.
     pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
-        match self {
-            Unit::Plant(i) => i.setup(start, stop),
-            Unit::Controller(c) => c.setup(start, stop),
-        }
+        self.life_mut().setup(start, stop)
     }
 
     /// Enter initialization mode.
     pub fn enter_init(&mut self) -> Result<()> {
-        match self {
-            Unit::Plant(i) => i.enter_init(),
-            Unit::Controller(c) => c.enter_init(),
-        }
+        self.life_mut().enter_init()
     }
 
     /// Exit initialization mode.
@@ -161,10 +160,7 @@ impl Unit {
 
     /// Terminate.
     pub fn terminate(&mut self) -> Result<()> {
-        match self {
-            Unit::Plant(i) => i.terminate(),
-            Unit::Controller(c) => c.terminate(),
-        }
+        self.life_mut().terminate()
     }
 
     /// Reset to the instantiated state.
