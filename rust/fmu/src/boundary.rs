@@ -400,3 +400,110 @@ macro_rules! unsupported {
     };
 }
 pub(crate) use unsupported;
+
+/// The exported functions whose bodies are the same in both APIs (only
+/// their names and C types differ): instance lifetime, debug logging,
+/// leaving initialization, terminate, reset, and the FMU-state functions.
+/// `$slot` names the state out-pointer in errors.
+macro_rules! shared_entries {
+    ($api:ident, $handle:ty, $status:ty, $boolean:ty, $string:ty, $state:ty, $byte:ty, $slot:literal;
+     $free:ident, $debug:ident, $exit:ident, $terminate:ident, $reset:ident,
+     $get:ident, $set:ident, $free_state:ident, $size:ident, $serialize:ident, $deserialize:ident) => {
+        #[doc = concat!("`", stringify!($free), "`: frees an instance of this API once; anything else is ignored.")]
+        #[no_mangle]
+        pub extern "C" fn $free(c: $handle) {
+            $api::free(c)
+        }
+
+        #[doc = concat!("`", stringify!($debug), "`: switches the per-step log messages (errors are always logged).")]
+        #[no_mangle]
+        pub extern "C" fn $debug(
+            c: $handle,
+            logging_on: $boolean,
+            _n_categories: usize,
+            _categories: *const $string,
+        ) -> $status {
+            $api::run(c, stringify!($debug), |comp| {
+                comp.logging_on = logging_on != 0;
+                Ok(())
+            })
+        }
+
+        #[doc = concat!("`", stringify!($exit), "`: into Step Mode.")]
+        #[no_mangle]
+        pub extern "C" fn $exit(c: $handle) -> $status {
+            $api::run(c, stringify!($exit), |comp| comp.inst.exit_init())
+        }
+
+        #[doc = concat!("`", stringify!($terminate), "`.")]
+        #[no_mangle]
+        pub extern "C" fn $terminate(c: $handle) -> $status {
+            $api::run(c, stringify!($terminate), |comp| comp.inst.terminate())
+        }
+
+        #[doc = concat!("`", stringify!($reset), "`: back to the state after instantiation.")]
+        #[no_mangle]
+        pub extern "C" fn $reset(c: $handle) -> $status {
+            $api::run(c, stringify!($reset), |comp| comp.inst.reset())
+        }
+
+        #[doc = concat!("`", stringify!($get), "`: allocates a snapshot, or overwrites `*state` if non-null.")]
+        #[no_mangle]
+        pub extern "C" fn $get(c: $handle, state: *mut $state) -> $status {
+            $api::run(c, stringify!($get), |comp| {
+                $crate::boundary::get_state(&comp.inst, state, $slot)
+            })
+        }
+
+        #[doc = concat!("`", stringify!($set), "`.")]
+        #[no_mangle]
+        pub extern "C" fn $set(c: $handle, state: $state) -> $status {
+            $api::run_state(c, stringify!($set), |inst| {
+                $crate::boundary::set_state(inst, state)
+            })
+        }
+
+        #[doc = concat!("`", stringify!($free_state), "`: frees `*state` and sets it to null.")]
+        #[no_mangle]
+        pub extern "C" fn $free_state(c: $handle, state: *mut $state) -> $status {
+            $api::run_state(c, stringify!($free_state), |_| {
+                $crate::boundary::free_state(state)
+            })
+        }
+
+        #[doc = concat!("`", stringify!($size), "`.")]
+        #[no_mangle]
+        pub extern "C" fn $size(c: $handle, state: $state, size: *mut usize) -> $status {
+            $api::run_state(c, stringify!($size), |_| {
+                $crate::boundary::serialized_size(state, size)
+            })
+        }
+
+        #[doc = concat!("`", stringify!($serialize), "`: the same bytes in both FMI versions.")]
+        #[no_mangle]
+        pub extern "C" fn $serialize(
+            c: $handle,
+            state: $state,
+            bytes: *mut $byte,
+            size: usize,
+        ) -> $status {
+            $api::run_state(c, stringify!($serialize), |_| {
+                $crate::boundary::serialize(state, bytes.cast(), size)
+            })
+        }
+
+        #[doc = concat!("`", stringify!($deserialize), "`.")]
+        #[no_mangle]
+        pub extern "C" fn $deserialize(
+            c: $handle,
+            bytes: *const $byte,
+            size: usize,
+            state: *mut $state,
+        ) -> $status {
+            $api::run_state(c, stringify!($deserialize), |inst| {
+                $crate::boundary::deserialize(inst, bytes.cast(), size, state, $slot)
+            })
+        }
+    };
+}
+pub(crate) use shared_entries;

@@ -303,12 +303,7 @@ impl ControllerInstance {
     /// seed before initialization ends.
     pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
         let v = self.var(vr)?;
-        if !value.is_finite() {
-            return Err(FmuError::NonFinite {
-                what: self.name(v),
-                value,
-            });
-        }
+        FmuError::check_finite(value, || self.name(v))?;
         let whole = |max: f64| -> Result<u64> {
             if value < 0.0 || value.fract() != 0.0 || value > max {
                 Err(FmuError::Controller(format!(
@@ -319,23 +314,9 @@ impl ControllerInstance {
                 Ok(value as u64)
             }
         };
-        let fixed = || -> Result<()> {
-            if self.life.before_step_mode() {
-                Ok(())
-            } else {
-                Err(FmuError::NotSettable {
-                    name: self.name(v),
-                    when: "after initialization (it is a fixed parameter)",
-                })
-            }
-        };
+        let fixed = || self.life.check_fixed(|| self.name(v));
         match v {
-            CtrlVar::Action(_) => {
-                return Err(FmuError::NotSettable {
-                    name: self.name(v),
-                    when: "(it is an output)",
-                })
-            }
+            CtrlVar::Action(_) => return Err(FmuError::output(self.name(v))),
             CtrlVar::Obs(i) => self.obs[i] = value,
             CtrlVar::Lambda | CtrlVar::Sigma(_) => {
                 let (mut l, mut s) = (self.lambda, self.sigma.clone());

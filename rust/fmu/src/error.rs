@@ -137,5 +137,27 @@ pub enum FmuError {
     Unsupported(&'static str),
 }
 
+impl FmuError {
+    /// Refuses a non-finite `value` passed in for `what`.
+    pub(crate) fn check_finite(value: f64, what: impl FnOnce() -> String) -> Result<()> {
+        if value.is_finite() {
+            Ok(())
+        } else {
+            Err(FmuError::NonFinite {
+                what: what(),
+                value,
+            })
+        }
+    }
+
+    /// Refuses setting the output `name`.
+    pub(crate) fn output(name: String) -> Self {
+        FmuError::NotSettable {
+            name,
+            when: "(it is an output)",
+        }
+    }
+}
+
 /// Result alias of this crate.
 pub type Result<T, E = FmuError> = std::result::Result<T, E>;

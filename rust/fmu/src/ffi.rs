@@ -8,7 +8,7 @@
 // the FMI contract, checked for null here, so they are safe Rust signatures.
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
 
-use crate::boundary::{self, get_each, no_vars, out, set_each, unsupported, Api};
+use crate::boundary::{get_each, no_vars, out, set_each, shared_entries, unsupported, Api};
 use crate::error::FmuError;
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 
@@ -75,7 +75,7 @@ pub struct fmi2CallbackFunctions {
     pub component_environment: fmi2ComponentEnvironment,
 }
 
-/// The FMI 2.0 side of [`boundary`].
+/// The FMI 2.0 side of [`crate::boundary`].
 pub(crate) struct Fmi2;
 
 impl Api for Fmi2 {
@@ -151,24 +151,11 @@ pub unsafe extern "C" fn fmi2Instantiate(
     )
 }
 
-/// `fmi2FreeInstance`.
-#[no_mangle]
-pub extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-    Fmi2::free(c)
-}
-
-/// `fmi2SetDebugLogging`.
-#[no_mangle]
-pub extern "C" fn fmi2SetDebugLogging(
-    c: fmi2Component,
-    logging_on: fmi2Boolean,
-    _n: usize,
-    _categories: *const fmi2String,
-) -> fmi2Status {
-    Fmi2::run(c, "fmi2SetDebugLogging", |comp| {
-        comp.logging_on = logging_on != 0;
-        Ok(())
-    })
+shared_entries! { Fmi2, fmi2Component, fmi2Status, fmi2Boolean, fmi2String, fmi2FMUstate, fmi2Byte,
+    "FMUstate*";
+    fmi2FreeInstance, fmi2SetDebugLogging, fmi2ExitInitializationMode, fmi2Terminate, fmi2Reset,
+    fmi2GetFMUstate, fmi2SetFMUstate, fmi2FreeFMUstate, fmi2SerializedFMUstateSize,
+    fmi2SerializeFMUstate, fmi2DeSerializeFMUstate
 }
 
 /// `fmi2SetupExperiment`.
@@ -193,26 +180,6 @@ pub extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
     Fmi2::run(c, "fmi2EnterInitializationMode", |comp| {
         comp.inst.enter_init()
     })
-}
-
-/// `fmi2ExitInitializationMode`.
-#[no_mangle]
-pub extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
-    Fmi2::run(c, "fmi2ExitInitializationMode", |comp| {
-        comp.inst.exit_init()
-    })
-}
-
-/// `fmi2Terminate`.
-#[no_mangle]
-pub extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
-    Fmi2::run(c, "fmi2Terminate", |comp| comp.inst.terminate())
-}
-
-/// `fmi2Reset`.
-#[no_mangle]
-pub extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
-    Fmi2::run(c, "fmi2Reset", |comp| comp.inst.reset())
 }
 
 /// `fmi2GetReal`.
@@ -271,66 +238,6 @@ no_vars! {
     fmi2GetInteger, fmi2SetInteger, fmi2Integer, "integer";
     fmi2GetBoolean, fmi2SetBoolean, fmi2Boolean, "boolean";
     fmi2GetString, fmi2SetString, fmi2String, "string";
-}
-
-/// `fmi2GetFMUstate`: allocates a snapshot, or overwrites `*state` if non-null.
-#[no_mangle]
-pub extern "C" fn fmi2GetFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
-    Fmi2::run(c, "fmi2GetFMUstate", |comp| {
-        boundary::get_state(&comp.inst, state, "FMUstate*")
-    })
-}
-
-/// `fmi2SetFMUstate`.
-#[no_mangle]
-pub extern "C" fn fmi2SetFMUstate(c: fmi2Component, state: fmi2FMUstate) -> fmi2Status {
-    Fmi2::run_state(c, "fmi2SetFMUstate", |inst| {
-        boundary::set_state(inst, state)
-    })
-}
-
-/// `fmi2FreeFMUstate`.
-#[no_mangle]
-pub extern "C" fn fmi2FreeFMUstate(c: fmi2Component, state: *mut fmi2FMUstate) -> fmi2Status {
-    Fmi2::run_state(c, "fmi2FreeFMUstate", |_| boundary::free_state(state))
-}
-
-/// `fmi2SerializedFMUstateSize`.
-#[no_mangle]
-pub extern "C" fn fmi2SerializedFMUstateSize(
-    c: fmi2Component,
-    state: fmi2FMUstate,
-    size: *mut usize,
-) -> fmi2Status {
-    Fmi2::run_state(c, "fmi2SerializedFMUstateSize", |_| {
-        boundary::serialized_size(state, size)
-    })
-}
-
-/// `fmi2SerializeFMUstate`.
-#[no_mangle]
-pub extern "C" fn fmi2SerializeFMUstate(
-    c: fmi2Component,
-    state: fmi2FMUstate,
-    bytes: *mut fmi2Byte,
-    size: usize,
-) -> fmi2Status {
-    Fmi2::run_state(c, "fmi2SerializeFMUstate", |_| {
-        boundary::serialize(state, bytes.cast(), size)
-    })
-}
-
-/// `fmi2DeSerializeFMUstate`.
-#[no_mangle]
-pub extern "C" fn fmi2DeSerializeFMUstate(
-    c: fmi2Component,
-    bytes: *const fmi2Byte,
-    size: usize,
-    state: *mut fmi2FMUstate,
-) -> fmi2Status {
-    Fmi2::run_state(c, "fmi2DeSerializeFMUstate", |inst| {
-        boundary::deserialize(inst, bytes.cast(), size, state, "FMUstate*")
-    })
 }
 
 unsupported! { Fmi2, fmi2Component, fmi2Status;
@@ -405,13 +312,16 @@ mod tests {
     use crate::guid;
 
     fn inst(model: &str, state: bool) -> fmi2Component {
-        let g = CString::new(guid(model, state)).unwrap();
+        inst_of(&CString::new(guid(model, state)).unwrap())
+    }
+
+    fn inst_of(guid: &CStr) -> fmi2Component {
         // SAFETY: valid C strings, no callbacks.
         unsafe {
             fmi2Instantiate(
                 c"t".as_ptr(),
                 FMI2_COSIMULATION,
-                g.as_ptr(),
+                guid.as_ptr(),
                 std::ptr::null(),
                 std::ptr::null(),
                 0,
@@ -475,20 +385,7 @@ mod tests {
         let mut s: fmi2FMUstate = std::ptr::null_mut();
         assert_eq!(fmi2GetFMUstate(c, &mut s), FMI2_ERROR);
         fmi2FreeInstance(c);
-        let g = c"nope";
-        // SAFETY: valid C strings.
-        let bad = unsafe {
-            fmi2Instantiate(
-                c"t".as_ptr(),
-                FMI2_COSIMULATION,
-                g.as_ptr(),
-                std::ptr::null(),
-                std::ptr::null(),
-                0,
-                0,
-            )
-        };
-        assert!(bad.is_null());
+        assert!(inst_of(c"nope").is_null());
         assert_eq!(fmi2DoStep(std::ptr::null_mut(), 0.0, 0.1, 0), FMI2_ERROR);
     }
 }

@@ -23,7 +23,7 @@
 // The signatures are fixed by fmi3FunctionTypes.h.
 #![allow(clippy::too_many_arguments)]
 
-use crate::boundary::{self, get_each, no_vars, out, set_each, unsupported, Api};
+use crate::boundary::{self, get_each, no_vars, out, set_each, shared_entries, unsupported, Api};
 use crate::error::{FmuError, Result};
 use crate::lifecycle::Phase;
 use crate::unit::Unit;
@@ -93,7 +93,7 @@ pub type fmi3IntermediateUpdateCallback = unsafe extern "C" fn(
 /// A callback this FMU never calls (clock update, preemption locks).
 pub type fmi3UnusedCallback = Option<unsafe extern "C" fn()>;
 
-/// The FMI 3.0 side of [`boundary`].
+/// The FMI 3.0 side of [`crate::boundary`].
 pub(crate) struct Fmi3;
 
 impl Api for Fmi3 {
@@ -173,20 +173,6 @@ pub extern "C" fn fmi3GetVersion() -> *const c_char {
     c"3.0".as_ptr()
 }
 
-/// `fmi3SetDebugLogging`: switches the per-step log messages (errors are always logged).
-#[no_mangle]
-pub extern "C" fn fmi3SetDebugLogging(
-    c: fmi3Instance,
-    logging_on: fmi3Boolean,
-    _n_categories: usize,
-    _categories: *const fmi3String,
-) -> fmi3Status {
-    Fmi3::run(c, "fmi3SetDebugLogging", |comp| {
-        comp.logging_on = logging_on != 0;
-        Ok(())
-    })
-}
-
 /// `fmi3InstantiateCoSimulation`: the instantiationToken picks the model
 /// (see [`crate::guid`]). Event Mode cannot be requested (hasEventMode is
 /// false); early return and intermediate variables are never used.
@@ -242,51 +228,40 @@ fn refuse_instantiation(
     std::ptr::null_mut()
 }
 
-/// `fmi3InstantiateModelExchange`: refused (co-simulation only); returns null.
-#[no_mangle]
-pub extern "C" fn fmi3InstantiateModelExchange(
-    instance_name: fmi3String,
-    _instantiation_token: fmi3String,
-    _resource_path: fmi3String,
-    _visible: fmi3Boolean,
-    _logging_on: fmi3Boolean,
-    instance_environment: fmi3InstanceEnvironment,
-    log_message: Option<fmi3LogMessageCallback>,
-) -> fmi3Instance {
-    refuse_instantiation(
-        instance_name,
-        instance_environment,
-        log_message,
-        "fmi3InstantiateModelExchange",
-    )
+/// The instantiations of the interface types this FMU does not export:
+/// each logs that co-simulation is the only one and returns null.
+macro_rules! refused_instantiation {
+    ($($name:ident($($arg:ident: $t:ty),*);)+) => {$(
+        #[doc = concat!("`", stringify!($name), "`: refused (co-simulation only); returns null.")]
+        #[no_mangle]
+        pub extern "C" fn $name(
+            instance_name: fmi3String,
+            _instantiation_token: fmi3String,
+            _resource_path: fmi3String,
+            _visible: fmi3Boolean,
+            _logging_on: fmi3Boolean,
+            instance_environment: fmi3InstanceEnvironment,
+            log_message: Option<fmi3LogMessageCallback>
+            $(, $arg: $t)*
+        ) -> fmi3Instance {
+            refuse_instantiation(instance_name, instance_environment, log_message, stringify!($name))
+        }
+    )+};
+}
+refused_instantiation! {
+    fmi3InstantiateModelExchange();
+    fmi3InstantiateScheduledExecution(
+        _clock_update: fmi3UnusedCallback,
+        _lock_preemption: fmi3UnusedCallback,
+        _unlock_preemption: fmi3UnusedCallback
+    );
 }
 
-/// `fmi3InstantiateScheduledExecution`: refused (co-simulation only); returns null.
-#[no_mangle]
-pub extern "C" fn fmi3InstantiateScheduledExecution(
-    instance_name: fmi3String,
-    _instantiation_token: fmi3String,
-    _resource_path: fmi3String,
-    _visible: fmi3Boolean,
-    _logging_on: fmi3Boolean,
-    instance_environment: fmi3InstanceEnvironment,
-    log_message: Option<fmi3LogMessageCallback>,
-    _clock_update: fmi3UnusedCallback,
-    _lock_preemption: fmi3UnusedCallback,
-    _unlock_preemption: fmi3UnusedCallback,
-) -> fmi3Instance {
-    refuse_instantiation(
-        instance_name,
-        instance_environment,
-        log_message,
-        "fmi3InstantiateScheduledExecution",
-    )
-}
-
-/// `fmi3FreeInstance`.
-#[no_mangle]
-pub extern "C" fn fmi3FreeInstance(c: fmi3Instance) {
-    Fmi3::free(c)
+shared_entries! { Fmi3, fmi3Instance, fmi3Status, fmi3Boolean, fmi3String, fmi3FMUState, fmi3Byte,
+    "FMUState*";
+    fmi3FreeInstance, fmi3SetDebugLogging, fmi3ExitInitializationMode, fmi3Terminate, fmi3Reset,
+    fmi3GetFMUState, fmi3SetFMUState, fmi3FreeFMUState, fmi3SerializedFMUStateSize,
+    fmi3SerializeFMUState, fmi3DeserializeFMUState
 }
 
 /// `fmi3EnterInitializationMode`: start and (optional) stop time as
@@ -307,14 +282,6 @@ pub extern "C" fn fmi3EnterInitializationMode(
     })
 }
 
-/// `fmi3ExitInitializationMode`: into Step Mode (eventModeUsed is always false).
-#[no_mangle]
-pub extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
-    Fmi3::run(c, "fmi3ExitInitializationMode", |comp| {
-        comp.inst.exit_init()
-    })
-}
-
 /// `fmi3EnterStepMode`: the instance is in Step Mode already after
 /// initialization (there is no Event Mode to leave), so this only checks that.
 #[no_mangle]
@@ -322,18 +289,6 @@ pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
     Fmi3::run(c, "fmi3EnterStepMode", |comp| {
         comp.inst.life().expect("enterStepMode", &[Phase::StepMode])
     })
-}
-
-/// `fmi3Terminate`.
-#[no_mangle]
-pub extern "C" fn fmi3Terminate(c: fmi3Instance) -> fmi3Status {
-    Fmi3::run(c, "fmi3Terminate", |comp| comp.inst.terminate())
-}
-
-/// `fmi3Reset`: back to the state after instantiation.
-#[no_mangle]
-pub extern "C" fn fmi3Reset(c: fmi3Instance) -> fmi3Status {
-    Fmi3::run(c, "fmi3Reset", |comp| comp.inst.reset())
 }
 
 // --------------------------------------------------------------- variables
@@ -409,68 +364,6 @@ no_vars3! {
     @ fmi3SetBinary(_value_sizes: *const usize, _values: *const fmi3Binary, _n_values: usize) "Binary";
     @ fmi3GetClock(_values: *mut fmi3Clock) "Clock";
     @ fmi3SetClock(_values: *const fmi3Clock) "Clock";
-}
-
-// --------------------------------------------------------------- FMU state
-
-/// `fmi3GetFMUState`: allocates a snapshot, or overwrites `*state` if non-null.
-#[no_mangle]
-pub extern "C" fn fmi3GetFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    Fmi3::run(c, "fmi3GetFMUState", |comp| {
-        boundary::get_state(&comp.inst, state, "FMUState*")
-    })
-}
-
-/// `fmi3SetFMUState`.
-#[no_mangle]
-pub extern "C" fn fmi3SetFMUState(c: fmi3Instance, state: fmi3FMUState) -> fmi3Status {
-    Fmi3::run_state(c, "fmi3SetFMUState", |inst| {
-        boundary::set_state(inst, state)
-    })
-}
-
-/// `fmi3FreeFMUState`: frees `*state` and sets it to null.
-#[no_mangle]
-pub extern "C" fn fmi3FreeFMUState(c: fmi3Instance, state: *mut fmi3FMUState) -> fmi3Status {
-    Fmi3::run_state(c, "fmi3FreeFMUState", |_| boundary::free_state(state))
-}
-
-/// `fmi3SerializedFMUStateSize`.
-#[no_mangle]
-pub extern "C" fn fmi3SerializedFMUStateSize(
-    c: fmi3Instance,
-    state: fmi3FMUState,
-    size: *mut usize,
-) -> fmi3Status {
-    Fmi3::run_state(c, "fmi3SerializedFMUStateSize", |_| {
-        boundary::serialized_size(state, size)
-    })
-}
-
-/// `fmi3SerializeFMUState`: the same bytes as fmi2SerializeFMUstate.
-#[no_mangle]
-pub extern "C" fn fmi3SerializeFMUState(
-    c: fmi3Instance,
-    state: fmi3FMUState,
-    serialized_state: *mut fmi3Byte,
-    size: usize,
-) -> fmi3Status {
-    Fmi3::run_state(c, "fmi3SerializeFMUState", |_| {
-        boundary::serialize(state, serialized_state, size)
-    })
-}
-
-/// `fmi3DeserializeFMUState`.
-#[no_mangle]
-pub extern "C" fn fmi3DeserializeFMUState(
-    c: fmi3Instance,
-    serialized_state: *const fmi3Byte,
-    size: usize,
-    state: *mut fmi3FMUState,
-) -> fmi3Status {
-    Fmi3::run_state(c, "fmi3DeserializeFMUState", |inst| {
-        boundary::deserialize(inst, serialized_state, size, state, "FMUState*")
-    })
 }
 
 // ------------------------------------------------------------ co-simulation

@@ -177,27 +177,12 @@ impl Instance {
     /// fmi2SetReal for one reference.
     pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
         let v = self.var(vr)?;
-        if !value.is_finite() {
-            return Err(FmuError::NonFinite {
-                what: self.var_name(v),
-                value,
-            });
-        }
+        FmuError::check_finite(value, || self.var_name(v))?;
         match v {
-            Var::State(_) => {
-                return Err(FmuError::NotSettable {
-                    name: self.var_name(v),
-                    when: "(it is an output)",
-                })
-            }
+            Var::State(_) => return Err(FmuError::output(self.var_name(v))),
             Var::Input(i) => self.input[i] = value,
             Var::Init(i) => {
-                if !self.life.before_step_mode() {
-                    return Err(FmuError::NotSettable {
-                        name: self.var_name(v),
-                        when: "after initialization (it is a fixed parameter)",
-                    });
-                }
+                self.life.check_fixed(|| self.var_name(v))?;
                 self.init[i] = value;
                 // Outputs are "calculated" from the initial state until the first step.
                 self.state[i] = value;

@@ -76,20 +76,22 @@ impl Lifecycle {
         }
     }
 
-    /// Whether fixed parameters may still be set (before initialization ends).
-    pub fn before_step_mode(&self) -> bool {
-        matches!(self.phase, Phase::Instantiated | Phase::Initialization)
+    /// Refuses setting the fixed parameter `name` once initialization has ended.
+    pub fn check_fixed(&self, name: impl FnOnce() -> String) -> Result<()> {
+        if matches!(self.phase, Phase::Instantiated | Phase::Initialization) {
+            Ok(())
+        } else {
+            Err(FmuError::NotSettable {
+                name: name(),
+                when: "after initialization (it is a fixed parameter)",
+            })
+        }
     }
 
     /// fmi2SetupExperiment / the times of fmi3EnterInitializationMode.
     pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
         self.expect("setupExperiment", &[Phase::Instantiated])?;
-        if !start.is_finite() {
-            return Err(FmuError::NonFinite {
-                what: "startTime".into(),
-                value: start,
-            });
-        }
+        FmuError::check_finite(start, || "startTime".into())?;
         self.time = start;
         self.stop_time = stop;
         Ok(())
@@ -172,7 +174,7 @@ mod tests {
         assert!(l.exit_init(|| Err(FmuError::NoEventMode)).is_err());
         assert_eq!(l.phase, Phase::Initialization);
         l.exit_init(|| Ok(())).unwrap();
-        assert!(!l.before_step_mode());
+        assert!(l.check_fixed(|| "x".into()).is_err());
         assert!(matches!(
             l.check_step(1.0, 1.5, || Ok(())),
             Err(FmuError::PastStop { .. })
