@@ -133,35 +133,36 @@ fn same_count(refs: usize, values: usize) -> Result<()> {
     }
 }
 
-/// fmi3GetFloat64 of one reference: the FMI 2.0 variables plus `time`.
-fn get_float64(inst: &Unit, vr: fmi3ValueReference) -> Result<f64> {
+/// A Float64 reference: one of the variables FMI 2.0 has too, or (None)
+/// `time`, which comes after them.
+fn shared_vr(inst: &Unit, vr: fmi3ValueReference) -> Result<Option<u32>> {
     let t = inst.time_vr();
-    if vr == t {
-        Ok(inst.time())
-    } else if vr > t {
-        Err(FmuError::BadValueReference {
+    match vr.cmp(&t) {
+        std::cmp::Ordering::Less => Ok(Some(vr)),
+        std::cmp::Ordering::Equal => Ok(None),
+        std::cmp::Ordering::Greater => Err(FmuError::BadValueReference {
             vr,
             count: t as usize + 1,
-        })
-    } else {
-        inst.get(vr)
+        }),
     }
 }
 
+/// fmi3GetFloat64 of one reference.
+fn get_float64(inst: &Unit, vr: fmi3ValueReference) -> Result<f64> {
+    match shared_vr(inst, vr)? {
+        Some(vr) => inst.get(vr),
+        None => Ok(inst.time()),
+    }
+}
+
+/// fmi3SetFloat64 of one reference.
 fn set_float64(inst: &mut Unit, vr: fmi3ValueReference, v: f64) -> Result<()> {
-    let t = inst.time_vr();
-    if vr == t {
-        Err(FmuError::NotSettable {
+    match shared_vr(inst, vr)? {
+        Some(vr) => inst.set(vr, v),
+        None => Err(FmuError::NotSettable {
             name: "time".into(),
             when: "(it is the independent variable)",
-        })
-    } else if vr > t {
-        Err(FmuError::BadValueReference {
-            vr,
-            count: t as usize + 1,
-        })
-    } else {
-        inst.set(vr, v)
+        }),
     }
 }
 

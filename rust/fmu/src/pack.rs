@@ -36,44 +36,44 @@ pub fn zip_stored(entries: &[(String, Vec<u8>)]) -> Result<Vec<u8>> {
         let crc = crc32(data);
         // Version 2.0, no flags, stored, DOS time 1980-01-01 00:00.
         let common = |v: &mut Vec<u8>| {
-            v.extend_from_slice(&20u16.to_le_bytes());
-            v.extend_from_slice(&0u16.to_le_bytes());
-            v.extend_from_slice(&0u16.to_le_bytes());
-            v.extend_from_slice(&0u16.to_le_bytes());
-            v.extend_from_slice(&0x21u16.to_le_bytes());
-            v.extend_from_slice(&crc.to_le_bytes());
-            v.extend_from_slice(&size.to_le_bytes());
-            v.extend_from_slice(&size.to_le_bytes());
-            v.extend_from_slice(&nlen.to_le_bytes());
-            v.extend_from_slice(&0u16.to_le_bytes());
+            put16(v, &[20, 0, 0, 0, 0x21]);
+            put32(v, &[crc, size, size]);
+            put16(v, &[nlen, 0]);
         };
-        out.extend_from_slice(&0x0403_4b50u32.to_le_bytes());
+        put32(&mut out, &[0x0403_4b50]);
         common(&mut out);
         out.extend_from_slice(name.as_bytes());
         out.extend_from_slice(data);
-        central.extend_from_slice(&0x0201_4b50u32.to_le_bytes());
-        central.extend_from_slice(&0x031eu16.to_le_bytes()); // made by: Unix, 3.0
+        put32(&mut central, &[0x0201_4b50]);
+        put16(&mut central, &[0x031e]); // made by: Unix, 3.0
         common(&mut central);
-        central.extend_from_slice(&0u16.to_le_bytes()); // comment length
-        central.extend_from_slice(&0u16.to_le_bytes()); // disk
-        central.extend_from_slice(&0u16.to_le_bytes()); // internal attributes
-        central.extend_from_slice(&(0o100755u32 << 16).to_le_bytes()); // rwxr-xr-x
-        central.extend_from_slice(&offset.to_le_bytes());
+        put16(&mut central, &[0, 0, 0]); // comment length, disk, internal attributes
+        put32(&mut central, &[0o100755 << 16, offset]); // rwxr-xr-x
         central.extend_from_slice(name.as_bytes());
     }
     let cd_offset = u32::try_from(out.len()).map_err(|_| too_big())?;
     let cd_size = u32::try_from(central.len()).map_err(|_| too_big())?;
     let n = u16::try_from(entries.len()).map_err(|_| too_big())?;
     out.extend_from_slice(&central);
-    out.extend_from_slice(&0x0605_4b50u32.to_le_bytes());
-    out.extend_from_slice(&0u16.to_le_bytes());
-    out.extend_from_slice(&0u16.to_le_bytes());
-    out.extend_from_slice(&n.to_le_bytes());
-    out.extend_from_slice(&n.to_le_bytes());
-    out.extend_from_slice(&cd_size.to_le_bytes());
-    out.extend_from_slice(&cd_offset.to_le_bytes());
-    out.extend_from_slice(&0u16.to_le_bytes());
+    put32(&mut out, &[0x0605_4b50]);
+    put16(&mut out, &[0, 0, n, n]);
+    put32(&mut out, &[cd_size, cd_offset]);
+    put16(&mut out, &[0]);
     Ok(out)
+}
+
+/// Appends little-endian u16 fields (ZIP header fields are all u16 or u32).
+fn put16(v: &mut Vec<u8>, fields: &[u16]) {
+    fields
+        .iter()
+        .for_each(|f| v.extend_from_slice(&f.to_le_bytes()));
+}
+
+/// Appends little-endian u32 fields.
+fn put32(v: &mut Vec<u8>, fields: &[u32]) {
+    fields
+        .iter()
+        .for_each(|f| v.extend_from_slice(&f.to_le_bytes()));
 }
 
 #[cfg(test)]
