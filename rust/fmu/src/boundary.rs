@@ -245,7 +245,7 @@ pub(crate) fn out<T>(p: *mut T, what: &'static str, v: T) -> Result<()> {
 
 /// The body of a getter or setter of a type this FMU has no variables of:
 /// zero references succeed.
-pub(crate) fn no_vars(nvr: usize, what: &'static str) -> Result<()> {
+pub(crate) fn no_variables(nvr: usize, what: &'static str) -> Result<()> {
     if nvr == 0 {
         Ok(())
     } else {
@@ -507,3 +507,26 @@ macro_rules! shared_entries {
     };
 }
 pub(crate) use shared_entries;
+
+/// Getters and setters of types this FMU has no variables of: zero
+/// references succeed, any other count is an error. The pair form
+/// `get / set: T, <arguments after the values>` makes both of one type;
+/// the `@` form one function with all its arguments after `nvr`.
+macro_rules! empty_accessors {
+    ($api:ident, $handle:ty, $vr:ty, $status:ty;
+     $(@ $name:ident ( $($arg:ident : $at:ty),* ) $what:literal;)+) => {$(
+        #[doc = concat!("`", stringify!($name), "`: no ", $what, " variables; 0 refs succeed.")]
+        #[no_mangle]
+        pub extern "C" fn $name(c: $handle, _vr: *const $vr, nvr: usize $(, $arg: $at)*) -> $status {
+            $api::run(c, stringify!($name), |_| $crate::boundary::no_variables(nvr, $what))
+        }
+    )+};
+    ($api:ident, $handle:ty, $vr:ty, $status:ty;
+     $($get:ident / $set:ident : $t:ty $(, $extra:ident : $et:ty)* => $what:literal;)+) => {
+        $crate::boundary::empty_accessors! { $api, $handle, $vr, $status; $(
+            @ $get(_values: *mut $t $(, $extra: $et)*) $what;
+            @ $set(_values: *const $t $(, $extra: $et)*) $what;
+        )+ }
+    };
+}
+pub(crate) use empty_accessors;

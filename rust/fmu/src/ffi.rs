@@ -8,7 +8,7 @@
 // the FMI contract, checked for null here, so they are safe Rust signatures.
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
 
-use crate::boundary::{get_each, no_vars, out, set_each, shared_entries, unsupported, Api};
+use crate::boundary::{empty_accessors, get_each, out, set_each, shared_entries, unsupported, Api};
 use crate::error::FmuError;
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 
@@ -208,36 +208,10 @@ pub extern "C" fn fmi2SetReal(
     })
 }
 
-/// Getter and setter of a type this FMU has no variables of (zero
-/// references succeed).
-macro_rules! no_vars {
-    ($($get:ident, $set:ident, $t:ty, $what:literal;)+) => {$(
-        #[doc = concat!("`", stringify!($get), "`: no ", $what, " variables; 0 refs succeed.")]
-        #[no_mangle]
-        pub extern "C" fn $get(
-            c: fmi2Component,
-            _vr: *const fmi2ValueReference,
-            nvr: usize,
-            _v: *mut $t,
-        ) -> fmi2Status {
-            Fmi2::run(c, stringify!($get), |_| no_vars(nvr, $what))
-        }
-        #[doc = concat!("`", stringify!($set), "`: no ", $what, " variables; 0 refs succeed.")]
-        #[no_mangle]
-        pub extern "C" fn $set(
-            c: fmi2Component,
-            _vr: *const fmi2ValueReference,
-            nvr: usize,
-            _v: *const $t,
-        ) -> fmi2Status {
-            Fmi2::run(c, stringify!($set), |_| no_vars(nvr, $what))
-        }
-    )+};
-}
-no_vars! {
-    fmi2GetInteger, fmi2SetInteger, fmi2Integer, "integer";
-    fmi2GetBoolean, fmi2SetBoolean, fmi2Boolean, "boolean";
-    fmi2GetString, fmi2SetString, fmi2String, "string";
+empty_accessors! { Fmi2, fmi2Component, fmi2ValueReference, fmi2Status;
+    fmi2GetInteger / fmi2SetInteger: fmi2Integer => "integer";
+    fmi2GetBoolean / fmi2SetBoolean: fmi2Boolean => "boolean";
+    fmi2GetString / fmi2SetString: fmi2String => "string";
 }
 
 unsupported! { Fmi2, fmi2Component, fmi2Status;

@@ -23,7 +23,9 @@
 // The signatures are fixed by fmi3FunctionTypes.h.
 #![allow(clippy::too_many_arguments)]
 
-use crate::boundary::{self, get_each, no_vars, out, set_each, shared_entries, unsupported, Api};
+use crate::boundary::{
+    self, empty_accessors, get_each, out, set_each, shared_entries, unsupported, Api,
+};
 use crate::error::{FmuError, Result};
 use crate::lifecycle::Phase;
 use crate::unit::Unit;
@@ -326,41 +328,20 @@ pub extern "C" fn fmi3SetFloat64(
     })
 }
 
-/// Getters and setters of types this FMU has no variables of: zero
-/// references succeed. The typed form makes the getter and the setter of
-/// one type; the other lists one function with its arguments after `nvr`.
-macro_rules! no_vars3 {
-    ($($get:ident, $set:ident, $t:ty, $what:literal;)+) => {$(
-        no_vars3!(@ $get(_values: *mut $t, _n_values: usize) $what);
-        no_vars3!(@ $set(_values: *const $t, _n_values: usize) $what);
-    )+};
-    ($(@ $name:ident ( $($arg:ident : $at:ty),* ) $what:literal);+ $(;)?) => {$(
-        #[doc = concat!("`", stringify!($name), "`: no ", $what, " variables; 0 refs succeed.")]
-        #[no_mangle]
-        pub extern "C" fn $name(
-            c: fmi3Instance,
-            _vr: *const fmi3ValueReference,
-            nvr: usize,
-            $($arg: $at),*
-        ) -> fmi3Status {
-            Fmi3::run(c, stringify!($name), |_| no_vars(nvr, $what))
-        }
-    )+};
+empty_accessors! { Fmi3, fmi3Instance, fmi3ValueReference, fmi3Status;
+    fmi3GetFloat32 / fmi3SetFloat32: fmi3Float32, _n_values: usize => "Float32";
+    fmi3GetInt8 / fmi3SetInt8: i8, _n_values: usize => "Int8";
+    fmi3GetUInt8 / fmi3SetUInt8: u8, _n_values: usize => "UInt8";
+    fmi3GetInt16 / fmi3SetInt16: i16, _n_values: usize => "Int16";
+    fmi3GetUInt16 / fmi3SetUInt16: u16, _n_values: usize => "UInt16";
+    fmi3GetInt32 / fmi3SetInt32: i32, _n_values: usize => "Int32";
+    fmi3GetUInt32 / fmi3SetUInt32: u32, _n_values: usize => "UInt32";
+    fmi3GetInt64 / fmi3SetInt64: i64, _n_values: usize => "Int64";
+    fmi3GetUInt64 / fmi3SetUInt64: u64, _n_values: usize => "UInt64";
+    fmi3GetBoolean / fmi3SetBoolean: fmi3Boolean, _n_values: usize => "Boolean";
+    fmi3GetString / fmi3SetString: fmi3String, _n_values: usize => "String";
 }
-no_vars3! {
-    fmi3GetFloat32, fmi3SetFloat32, fmi3Float32, "Float32";
-    fmi3GetInt8, fmi3SetInt8, i8, "Int8";
-    fmi3GetUInt8, fmi3SetUInt8, u8, "UInt8";
-    fmi3GetInt16, fmi3SetInt16, i16, "Int16";
-    fmi3GetUInt16, fmi3SetUInt16, u16, "UInt16";
-    fmi3GetInt32, fmi3SetInt32, i32, "Int32";
-    fmi3GetUInt32, fmi3SetUInt32, u32, "UInt32";
-    fmi3GetInt64, fmi3SetInt64, i64, "Int64";
-    fmi3GetUInt64, fmi3SetUInt64, u64, "UInt64";
-    fmi3GetBoolean, fmi3SetBoolean, fmi3Boolean, "Boolean";
-    fmi3GetString, fmi3SetString, fmi3String, "String";
-}
-no_vars3! {
+empty_accessors! { Fmi3, fmi3Instance, fmi3ValueReference, fmi3Status;
     @ fmi3GetBinary(_value_sizes: *mut usize, _values: *mut fmi3Binary, _n_values: usize) "Binary";
     @ fmi3SetBinary(_value_sizes: *const usize, _values: *const fmi3Binary, _n_values: usize) "Binary";
     @ fmi3GetClock(_values: *mut fmi3Clock) "Clock";
