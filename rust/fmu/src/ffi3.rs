@@ -205,6 +205,7 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         logging_on != 0,
         (instantiation_token, "instantiationToken"),
         resource_path,
+        // A missing token is reported before a refused Event Mode.
         || {
             if instantiation_token.is_null() {
                 Err(FmuError::Null("instantiationToken"))
@@ -217,6 +218,7 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     )
 }
 
+/// Logs `op: <only co-simulation is exported>` and returns null.
 fn refuse_instantiation(
     instance_name: fmi3String,
     env: fmi3InstanceEnvironment,
