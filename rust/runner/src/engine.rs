@@ -376,7 +376,7 @@ pub fn execute(
                     .map_err(|source| RunnerError::Tuner {
                         method: m.clone(),
                         seed: s,
-                        source,
+                        source: Box::new(source),
                     })?;
             runs.push(RunState {
                 method: m.clone(),
@@ -510,17 +510,17 @@ fn coordinate(
                 let props = r.tuner.ask(q).map_err(|source| RunnerError::Tuner {
                     method: r.method.clone(),
                     seed: r.seed,
-                    source,
+                    source: Box::new(source),
                 })?;
                 if props.len() != q || props.iter().any(|p| p.x.len() != spec.dims.len()) {
                     return Err(RunnerError::Tuner {
                         method: r.method.clone(),
                         seed: r.seed,
-                        source: TunerError::BadAnswer {
+                        source: Box::new(TunerError::BadAnswer {
                             asked: q,
                             dim: spec.dims.len(),
                             got: format!("{props:?}"),
-                        },
+                        }),
                     });
                 }
                 let failures = r.tuner.fit_failures();
@@ -725,7 +725,7 @@ fn complete(
         .map_err(|source| RunnerError::Tuner {
             method: r.method.clone(),
             seed: r.seed,
-            source,
+            source: Box::new(source),
         })?;
     for &y in &ys {
         if y > r.best {
@@ -768,7 +768,7 @@ fn schedule_reeval(
     let rec = r.tuner.recommend().ok_or_else(|| RunnerError::Tuner {
         method: r.method.clone(),
         seed: r.seed,
-        source: TunerError::NoRecommendation(c),
+        source: Box::new(TunerError::NoRecommendation(c)),
     })?;
     let mut pending = Reeval {
         x: rec.x.clone(),

@@ -106,13 +106,13 @@ pub enum RunnerError {
         method: String,
         /// Seed index.
         seed: usize,
-        /// Why.
+        /// Why (boxed: it can carry a whole hetbo-opt error).
         #[source]
-        source: TunerError,
+        source: Box<TunerError>,
     },
     /// A tuner of the experiment cannot be built (checked before a run).
     #[error(transparent)]
-    TunerBuild(#[from] TunerBuildError),
+    TunerBuild(Box<TunerBuildError>),
     /// hetbo-opt refused a search space or a grid.
     #[error(transparent)]
     Opt(#[from] OptError),
@@ -279,6 +279,12 @@ pub enum TunerBuildError {
         #[source]
         source: OptError,
     },
+}
+
+impl From<TunerBuildError> for RunnerError {
+    fn from(e: TunerBuildError) -> Self {
+        RunnerError::TunerBuild(Box::new(e))
+    }
 }
 
 /// Why a tuner did not give the engine what it asked for.
