@@ -75,15 +75,9 @@ pub struct TaskSpec {
     pub origin: Origin,
 }
 
-/// How a search-space dimension is explored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Scale {
-    /// Uniform in the value itself.
-    #[default]
-    Linear,
-    /// Uniform in log(value); requires lo > 0.
-    Log,
-}
+/// How a search-space dimension is explored: hetbo-opt's, so the script
+/// and the tuner cannot disagree.
+pub use hetbo_opt::Scale;
 
 /// The MPPI parameter a search-space dimension sets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
