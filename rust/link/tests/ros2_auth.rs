@@ -3,11 +3,9 @@
 //! peer without credentials, and does from a peer configured through
 //! `[robot.auth]` (`AuthConfig::apply`).
 
-mod ros2_support;
-
 use hetbo_link::ros2::{encode_twist, Twist};
 use hetbo_link::stream::AuthConfig;
-use ros2_support::*;
+use hetbo_testkit::robot::RobotSim;
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -39,7 +37,7 @@ fn unauthenticated_peer_cannot_command_the_robot() {
     std::fs::create_dir_all(&dir).expect("temp dir");
     let dict = dir.join("robot_users.txt");
     std::fs::write(&dict, "robot:robot-secret\nhetbo:s3cret-pw\n").expect("write dictionary");
-    let mut sim = Sim::start(&[
+    let mut sim = RobotSim::start(&[
         "--clock",
         "lockstep",
         "--usrpwd-dict",

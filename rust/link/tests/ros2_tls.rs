@@ -64,11 +64,6 @@ mod tls {
         std::fs::write(dir.join(format!("{name}.key")), key.serialize_pem()).unwrap();
     }
 
-    fn free_port() -> u16 {
-        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-        l.local_addr().unwrap().port()
-    }
-
     /// The robot: listens on `ep` with mTLS (client certificates of `ca`)
     /// and user/password, and records every cmd_vel it receives.
     fn robot(dir: &Path, ep: &str) -> (zenoh::Session, Arc<Mutex<Vec<f64>>>) {
@@ -156,7 +151,7 @@ mod tls {
         std::fs::write(dir.join("users.txt"), "robot:robot-pw\nhetbo:hetbo-pw\n").unwrap();
         std::env::set_var("HETBO_TLS_TEST_PW", "hetbo-pw");
         std::env::set_var("HETBO_TLS_TEST_BAD_PW", "guess");
-        let ep = format!("tls/127.0.0.1:{}", free_port());
+        let ep = format!("tls/127.0.0.1:{}", hetbo_testkit::free_port());
         let (_robot, got) = robot(dir, &ep);
 
         // hetbo, with the CA's certificate and the password: received.

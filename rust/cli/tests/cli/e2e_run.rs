@@ -1,0 +1,316 @@
+//! End to end: the `hetbo` binary on the built-in pendulum (embedded
+//! simulator over in-process Zenoh), small budget.
+
+use crate::support::*;
+
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+/// A small copy of the pendulum experiment inside scripts/ (so `require` works).
+fn small_experiment(tag: &str, body_tweak: &str) -> PathBuf {
+    let src = std::fs::read_to_string(repo().join("scripts/experiments/pendulum.lua"))
+        .expect("pendulum.lua");
+    let s = src
+        .replace("iterations = 20", "iterations = 4")
+        .replace("steps = 200", "steps = 30")
+        .replace("episodes = 3", "episodes = 2")
+        .replace("init = 5", "init = 2");
+    let s = format!("{body_tweak}\n{s}");
+    let p = repo().join(format!(
+        "scripts/experiments/_e2e_{tag}_{}.lua",
+        std::process::id()
+    ));
+    std::fs::write(&p, s).expect("write experiment");
+    p
+}
+
+#[test]
+fn e2e_run_writes_consistent_results() {
+    let exp = small_experiment("run", "");
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let o = hetbo()
+        .args([
+            "run",
+            exp.to_str().unwrap(),
+            "--method",
+            "hetero,cmaes",
+            "--seeds",
+            "2",
+            "--plain",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&exp);
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("best: λ ="), "{stdout}");
+    for f in [
+        "journal.jsonl",
+        "observations.csv",
+        "summary.json",
+        "best_so_far.svg",
+        "best_so_far.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    // 2 methods × 2 seeds × 4 iterations × 2 episodes.
+    let journal = read(&out.join("journal.jsonl"));
+    let episodes: Vec<serde_json::Value> = journal
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["kind"] == "episode")
+        .collect();
+    assert_eq!(episodes.len(), 2 * 2 * 4 * 2);
+    // observations.csv: y is the mean of the journal's two returns.
+    let obs = read(&out.join("observations.csv"));
+    assert_eq!(obs.lines().count(), 1 + 2 * 2 * 4);
+    for line in obs.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let (m, s, it) = (
+            f[0],
+            f[1].parse::<u64>().unwrap(),
+            f[2].parse::<u64>().unwrap(),
+        );
+        let y: f64 = f[6].parse().unwrap();
+        let rets: Vec<f64> = episodes
+            .iter()
+            .filter(|e| e["method"] == m && e["seed"] == s && e["iter"] == it)
+            .map(|e| e["return"].as_f64().unwrap())
+            .collect();
+        assert_eq!(rets.len(), 2);
+        assert!(
+            (y - (rets[0] + rets[1]) / 2.0).abs() <= 1e-9 * y.abs().max(1.0),
+            "{line}"
+        );
+        // Every method starts at the experiment's start point (first ask).
+        if it == 0 {
+            let x0: Vec<f64> = episodes
+                .iter()
+                .find(|e| e["method"] == m && e["iter"] == 0)
+                .unwrap()["x"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(x0.len(), 2);
+        }
+    }
+    // Where each point came from: start, then BO's design (init = 2), then
+    // its model; CMA-ES's own distribution after the start.
+    let header: Vec<&str> = obs.lines().next().unwrap().split(',').collect();
+    let src = header
+        .iter()
+        .position(|h| *h == "source")
+        .expect("a source column");
+    for line in obs.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let it: usize = f[2].parse().unwrap();
+        let want = match (f[0], it) {
+            (_, 0) => "start",
+            ("hetero", 1) => "design",
+            _ => "model",
+        };
+        assert_eq!(f[src], want, "{line}");
+    }
+    let sum: serde_json::Value = serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    assert_eq!(sum["complete"], true);
+    assert_eq!(sum["episodes"], 32);
+    for m in sum["methods"].as_array().unwrap() {
+        assert_eq!(m["fit_failures"], 0, "{m}");
+    }
+}
+
+#[test]
+fn e2e_sigkill_then_resume_matches_uninterrupted() {
+    // Long enough (16 episodes of 120 steps, and 2 checkpoints × 3
+    // re-evaluation episodes) that the kill after the second episode
+    // always lands mid-run, even on a loaded machine.
+    let exp = small_experiment("resume", "");
+    let _cleanup = TempFile(exp.clone());
+    let body = read(&exp)
+        .replace("iterations = 4", "iterations = 8")
+        .replace("steps = 30", "steps = 120");
+    std::fs::write(&exp, body).expect("write experiment");
+    let d = tempfile::tempdir().unwrap();
+    let (full, cut) = (d.path().join("full"), d.path().join("cut"));
+    let o = hetbo()
+        .args([
+            "run",
+            exp.to_str().unwrap(),
+            "--method",
+            "hetero",
+            "--seeds",
+            "1",
+            "--reevaluate",
+            "3",
+            "--plain",
+            "--out",
+        ])
+        .arg(&full)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut child = hetbo()
+        .args([
+            "run",
+            exp.to_str().unwrap(),
+            "--method",
+            "hetero",
+            "--seeds",
+            "1",
+            "--reevaluate",
+            "3",
+            "--plain",
+            "--out",
+        ])
+        .arg(&cut)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill once a few episodes are in the journal.
+    let t0 = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(cut.join("journal.jsonl"))
+            .map(|s| s.matches("\"episode\"").count())
+            .unwrap_or(0);
+        if n >= 2 || t0.elapsed() > Duration::from_secs(60) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = child.kill(); // SIGKILL on Unix
+    let _ = child.wait();
+    let before = read(&cut.join("journal.jsonl"))
+        .matches("\"episode\"")
+        .count();
+    assert!(
+        (2..22).contains(&before),
+        "the kill did not land mid-run ({before} of 22 episodes journaled)"
+    );
+    let o = hetbo()
+        .args(["resume", "--plain"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&exp);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        read(&full.join("observations.csv")),
+        read(&cut.join("observations.csv"))
+    );
+    assert_eq!(
+        read(&full.join("summary.json")),
+        read(&cut.join("summary.json"))
+    );
+    // Re-evaluations after iterations 5 and 8, 3 fresh episodes each.
+    let re = read(&cut.join("reevaluations.csv"));
+    assert_eq!(re, read(&full.join("reevaluations.csv")));
+    assert_eq!(re.lines().count(), 1 + 2, "{re}");
+    let after = read(&cut.join("journal.jsonl"))
+        .matches("\"kind\":\"episode\"")
+        .count();
+    assert_eq!(after, 22, "no episode repeated or lost");
+}
+
+#[test]
+fn e2e_lua_error_stops_before_any_output() {
+    let exp = small_experiment("luaerr", "local x = nil + 1");
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let o = hetbo()
+        .args(["run", exp.to_str().unwrap(), "--plain", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&exp);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("_e2e_luaerr"), "names the file: {err}");
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn e2e_unreachable_plant_stops_before_any_output() {
+    let src = std::fs::read_to_string(repo().join("scripts/experiments/pendulum.lua")).unwrap();
+    let s = src.replace(
+        "plant = builtin(\"pendulum\", { init = \"random\" })",
+        "plant = zenoh{ name = \"nosuchplant\", timeout = 1 }",
+    );
+    let p = repo().join(format!(
+        "scripts/experiments/_e2e_unreach_{}.lua",
+        std::process::id()
+    ));
+    std::fs::write(&p, s).unwrap();
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let port = 20000 + (std::process::id() % 20000);
+    let o = hetbo()
+        .args([
+            "run",
+            p.to_str().unwrap(),
+            "--plain",
+            "--listen",
+            &format!("tcp/127.0.0.1:{port}"),
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&p);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no simulator `nosuchplant`"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn check_refuses_a_noise_model_that_cannot_fit_on_init() {
+    let exp = small_experiment("check", "");
+    let _cleanup = TempFile(exp.clone());
+    // The paper's degree-10 polynomial in its 2-D total-degree form under
+    // ML: 65 features, 69 parameters, with init = 2.
+    let body = read(&exp).replace(
+        "noise = poly(3)",
+        "noise = poly(10, \"total\"), fit = \"ml\"",
+    );
+    std::fs::write(&exp, body).expect("write experiment");
+    let o = hetbo().arg("check").arg(&exp).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("FAIL"), "{err}");
+    assert!(
+        err.contains("65 noise features") && err.contains("needs 70 points"),
+        "{err}"
+    );
+    assert!(
+        err.contains("init = 2") && err.contains("fit = \"map\""),
+        "{err}"
+    );
+    // A run refuses it the same way, before writing anything.
+    let d = tempfile::tempdir().unwrap();
+    let o = hetbo()
+        .args(["run", exp.to_str().unwrap(), "--plain", "--out"])
+        .arg(d.path().join("r"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(!d.path().join("r").exists());
+    // The shipped form of it (additive, MAP) passes.
+    let body = read(&exp).replace(
+        "noise = poly(10, \"total\"), fit = \"ml\"",
+        "noise = poly(10)",
+    );
+    std::fs::write(&exp, body).expect("write experiment");
+    let o = hetbo().arg("check").arg(&exp).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

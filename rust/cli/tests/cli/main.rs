@@ -1,0 +1,20 @@
+//! The `hetbo` binary's cross-process tests, one test binary: each module
+//! runs `hetbo` (and simulators, robots, routers) as child processes on
+//! loopback ports of their own.
+
+mod support;
+
+mod e2e_run;
+mod e2e_workers;
+mod evaluate;
+mod export_fmu;
+mod foreign_sim;
+mod grid;
+mod link_sim;
+mod ls;
+mod plant_options;
+mod plant_timeouts;
+mod pubsub_flags;
+mod robot_run;
+mod robot_start;
+mod run_output;

@@ -1,0 +1,416 @@
+//! End to end, across processes: the `hetbo` binary tunes MPPI on
+//! `scripts/sim/robot_sim.py` (MuJoCo skid-steer, ROS 2 CDR over Zenoh) on
+//! the accelerated lockstep clock, with a small copy of
+//! `scripts/experiments/robot_circle.lua` (BO-hetero with explicit RQ
+//! feature centres against BO-homo). A robot that dies mid-run stops the run
+//! with a clear error, keeps the journal, and `hetbo resume` finishes it.
+//!
+//! Python: `HETBO_PYTHON`, else the repository's `.venv/bin/python`
+//! (`scripts/setup_venv.sh`). Loopback only, a free port per test, a timeout
+//! on every wait.
+
+use crate::support::*;
+
+use hetbo_testkit::robot::{Cmd, RobotSim};
+use hetbo_testkit::wait_output;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+/// robot_sim's `--period`: robot seconds per lockstep command.
+const PERIOD: f64 = 0.02;
+/// Robot time equality: MuJoCo sums its time steps.
+const EPS: f64 = 1e-6;
+/// pubsub.toml's `[robot] state_timeout` of most tests (wall seconds): far
+/// beyond any stall of a loaded machine between two lockstep commands, so
+/// only a robot that stopped publishing trips it.
+const STATE_TIMEOUT: f64 = 5.0;
+
+/// robot_sim.py on the lockstep clock listening on `port`. Its watchdog
+/// (wall time on the lockstep clock) is far longer than hetbo's state
+/// timeout: a zero command can only come from hetbo.
+fn robot(port: u16, extra: &[&str]) -> RobotSim {
+    let mut args = vec![
+        "--clock",
+        "lockstep",
+        "--period",
+        "0.02",
+        "--cmd-timeout",
+        "120",
+    ];
+    args.extend_from_slice(extra);
+    RobotSim::start_on(port, &args)
+}
+
+/// A run directory with a small robot experiment under `scripts/` (so
+/// `require("tasks.robot_circle")` resolves) and a pubsub.toml that connects
+/// to the simulator on `port` and listens nowhere.
+struct Setup {
+    _dir: tempfile::TempDir,
+    experiment: PathBuf,
+    pubsub: PathBuf,
+    out: PathBuf,
+}
+
+/// [`setup_with`] with [`STATE_TIMEOUT`].
+fn setup(port: u16, iterations: usize, steps: usize) -> Setup {
+    setup_with(
+        port,
+        iterations,
+        steps,
+        &format!("state_timeout = {STATE_TIMEOUT:.1}\n"),
+    )
+}
+
+/// A run directory whose pubsub.toml's `[robot]` table has `robot_extra`.
+fn setup_with(port: u16, iterations: usize, steps: usize, robot_extra: &str) -> Setup {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let scripts = dir.path().join("scripts");
+    std::fs::create_dir_all(scripts.join("tasks")).expect("mkdir");
+    std::fs::create_dir_all(scripts.join("experiments")).expect("mkdir");
+    std::fs::copy(
+        repo().join("scripts/tasks/robot_circle.lua"),
+        scripts.join("tasks/robot_circle.lua"),
+    )
+    .expect("copy task");
+    let src = std::fs::read_to_string(repo().join("scripts/experiments/robot_circle.lua"))
+        .expect("robot_circle.lua");
+    let small = src
+        .replace("iterations = 20", &format!("iterations = {iterations}"))
+        .replace("steps = 1000", &format!("steps = {steps}"))
+        .replace("trials = 3", "trials = 1")
+        // A shorter horizon keeps the debug build's MPPI quick.
+        .replace("horizon = 400", "horizon = 60");
+    assert_ne!(small, src, "robot_circle.lua changed shape");
+    let experiment = scripts.join("experiments/robot_small.lua");
+    std::fs::write(&experiment, small).expect("write experiment");
+    let base = std::fs::read_to_string(repo().join("pubsub.toml")).expect("pubsub.toml");
+    // The runtime listens nowhere and connects to the simulator.
+    let listen = "listen = [\"tcp/127.0.0.1:7447\"]";
+    let connect = "# The runtime connects to nobody by default.\nconnect = []";
+    assert!(
+        base.matches(listen).count() == 1 && base.matches(connect).count() == 1,
+        "pubsub.toml's [session.runtime] changed shape"
+    );
+    let conf = base
+        .replace(listen, "listen = []")
+        .replace(connect, &format!("connect = [\"tcp/127.0.0.1:{port}\"]"))
+        + "\n[robot]\nclock = \"lockstep\"\nstart = \"query\"\nstart_timeout = 10.0\n"
+        + robot_extra;
+    let pubsub = dir.path().join("pubsub.toml");
+    std::fs::write(&pubsub, conf).expect("write pubsub.toml");
+    let out = dir.path().join("run");
+    Setup {
+        _dir: dir,
+        experiment,
+        pubsub,
+        out,
+    }
+}
+
+fn hetbo_cmd(args: &[&str], s: &Setup) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hetbo"));
+    c.current_dir(repo())
+        .args(args)
+        .arg("--pubsub")
+        .arg(&s.pubsub)
+        .arg("--plain")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    c
+}
+
+/// `hetbo run <experiment> <extra> --out <out>`, started.
+fn hetbo_run(s: &Setup, extra: &[&str]) -> Child {
+    let (exp, out) = (s.experiment.to_str().unwrap(), s.out.to_str().unwrap());
+    let mut args = vec!["run", exp];
+    args.extend_from_slice(extra);
+    args.extend(["--out", out]);
+    hetbo_cmd(&args, s).spawn().expect("spawn hetbo")
+}
+
+/// Waits (at most `limit`) for `hetbo`: (success, stdout, stderr).
+fn finish(child: Child, limit: Duration) -> (bool, String, String) {
+    let f = wait_output(child, limit);
+    (f.status.success(), f.stdout, f.stderr)
+}
+
+fn journal_episodes(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["kind"] == "episode")
+        .collect()
+}
+
+fn ret_of(e: &Value) -> f64 {
+    e["return"].as_f64().unwrap_or(f64::NAN)
+}
+
+/// The robot's log holds `n` resets and its last command is the zero.
+fn reset_and_stopped(n: usize) -> impl Fn(&[Value]) -> bool {
+    move |log| {
+        hetbo_testkit::robot::count(log, "reset") >= n
+            && log
+                .iter()
+                .filter_map(Cmd::of)
+                .last()
+                .is_some_and(|c| c.is_zero())
+    }
+}
+
+#[test]
+fn robot_run_completes_against_robot_sim() {
+    let port = free_port();
+    let mut sim = robot(port, &[]);
+    let s = setup(port, 3, 100);
+    let child = hetbo_run(&s, &[]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(240));
+    assert!(ok, "hetbo run failed; stdout: {stdout}\nstderr: {stderr}");
+    for f in [
+        "journal.jsonl",
+        "observations.csv",
+        "summary.json",
+        "best_so_far.svg",
+        "best_so_far.png",
+    ] {
+        assert!(s.out.join(f).is_file(), "{f} missing; stdout: {stdout}");
+    }
+    // 2 methods × 1 trial × 3 iterations × 1 episode of 100 steps.
+    let eps = journal_episodes(&s.out);
+    assert_eq!(eps.len(), 6, "{eps:?}");
+    for e in &eps {
+        let ret = ret_of(e);
+        // Per step the cost √(d² + (v_r − v)²) is > 0 and, with the robot
+        // within 2 m of the circle and |v| ≤ 1, below 3: −300 < g < 0.
+        assert!(ret < 0.0 && ret > -300.0, "return {ret} of {e}");
+    }
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(s.out.join("summary.json")).unwrap())
+            .expect("summary.json");
+    assert_eq!(summary["methods"].as_array().map(|m| m.len()), Some(2));
+    // The robot was reset for every episode and left stopped.
+    sim.wait_until(Duration::from_secs(30), reset_and_stopped(6));
+    sim.drain(Duration::from_millis(200));
+    assert_eq!(sim.count("reset"), 6, "resets: {:?}", sim.count("reset"));
+    assert_eq!(sim.last_cmd(), Some((0.0, 0.0)));
+    assert_eq!(sim.count("error"), 0, "robot_sim errors: {:?}", sim.log);
+    assert_eq!(sim.count("watchdog"), 0, "{:?}", sim.log);
+    // Every episode is 100 commands, one period apart in robot time from its
+    // reset, then the zero that ends it.
+    let resets: Vec<usize> = (0..sim.log.len())
+        .filter(|&i| sim.log[i]["event"] == "reset")
+        .collect();
+    for (k, &r) in resets.iter().enumerate() {
+        let end = resets.get(k + 1).copied().unwrap_or(sim.log.len());
+        let cmds: Vec<Cmd> = sim.log[r..end].iter().filter_map(Cmd::of).collect();
+        let drive = cmds.iter().take_while(|c| !c.is_zero()).count();
+        assert_eq!(drive, 100, "episode {k}: {cmds:?}");
+        for (i, c) in cmds[..drive].iter().enumerate() {
+            assert!((c.t - i as f64 * PERIOD).abs() < EPS, "episode {k}: {c:?}");
+        }
+        assert!(
+            cmds[drive..].iter().all(Cmd::is_zero),
+            "episode {k}: {cmds:?}"
+        );
+    }
+}
+
+#[test]
+fn killed_robot_stops_the_run_with_a_clear_error_and_resume_finishes_it() {
+    let port = free_port();
+    let mut sim = robot(port, &[]);
+    let s = setup(port, 4, 100);
+    let child = hetbo_run(&s, &[]);
+    // Let two episodes finish, then kill the robot in the third.
+    assert!(
+        sim.wait_until(Duration::from_secs(180), |log| {
+            hetbo_testkit::robot::count(log, "reset") >= 3
+        }),
+        "robot_sim saw no third reset: {:?}",
+        sim.log
+    );
+    sim.kill();
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(120));
+    assert!(
+        !ok,
+        "hetbo run succeeded without its robot; stdout: {stdout}"
+    );
+    for needle in [
+        "no odometry",
+        "zero cmd_vel",
+        "hetbo resume",
+        "skid_steer",
+        &format!("state_timeout {STATE_TIMEOUT:.3} s"),
+    ] {
+        assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
+    }
+    let kept = journal_episodes(&s.out);
+    assert!(
+        kept.len() >= 2 && kept.len() < 8,
+        "journal after the kill: {kept:?}"
+    );
+
+    // A fresh robot on the same port: resume finishes the run.
+    let mut sim2 = robot(port, &[]);
+    let child = hetbo_cmd(&["resume", s.out.to_str().unwrap()], &s)
+        .spawn()
+        .expect("spawn hetbo resume");
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(240));
+    assert!(
+        ok,
+        "hetbo resume failed; stdout: {stdout}\nstderr: {stderr}"
+    );
+    let eps = journal_episodes(&s.out);
+    assert_eq!(eps.len(), 8, "2 methods × 4 iterations: {eps:?}");
+    sim2.wait_until(Duration::from_secs(30), reset_and_stopped(8 - kept.len()));
+    sim2.drain(Duration::from_millis(200));
+    assert_eq!(sim2.count("reset"), 8 - kept.len());
+    assert_eq!(sim2.last_cmd(), Some((0.0, 0.0)));
+    assert!(s.out.join("summary.json").is_file());
+}
+
+#[test]
+fn stopped_odometry_mid_run_stops_the_robot_and_the_run() {
+    let port = free_port();
+    // Odometry stops 1 s (robot time) into every episode: the first fails.
+    let mut sim = robot(port, &["--stop-odom-after", "1.0"]);
+    let s = setup(port, 2, 100);
+    let child = hetbo_run(&s, &[]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(120));
+    assert!(
+        !ok,
+        "hetbo run succeeded without odometry; stdout: {stdout}"
+    );
+    assert!(stderr.contains("no odometry"), "{stderr}");
+    assert!(journal_episodes(&s.out).is_empty());
+    // The last command the robot received is the zero command.
+    sim.wait_until(Duration::from_secs(30), reset_and_stopped(1));
+    sim.drain(Duration::from_millis(200));
+    assert!(sim.count("odom_stopped") >= 1, "{:?}", sim.log);
+    assert!(sim.count("cmd") > 1);
+    assert_eq!(sim.last_cmd(), Some((0.0, 0.0)), "{:?}", sim.log.last());
+}
+
+#[test]
+fn robot_run_with_a_lua_noise_feature_map() {
+    let port = free_port();
+    let mut sim = robot(port, &[]);
+    // 7 iterations: past BO's 5 initial points, so the GP is fitted with
+    // the Lua φ(x) evaluated on the tuner's thread.
+    let s = setup(port, 7, 50);
+    let src = std::fs::read_to_string(&s.experiment).expect("experiment");
+    let line = src
+        .lines()
+        .find(|l| l.contains("noise = kernel_features"))
+        .expect("robot_circle.lua's hetero noise line")
+        .to_string();
+    let lua = "      noise = function(x) return { x[1], x[2], x[1] * x[2] } end,";
+    std::fs::write(&s.experiment, src.replace(&line, lua)).expect("write experiment");
+    let child = hetbo_run(&s, &["--method", "bo_hetero"]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(240));
+    assert!(ok, "hetbo run failed; stdout: {stdout}\nstderr: {stderr}");
+    let eps = journal_episodes(&s.out);
+    assert_eq!(eps.len(), 7, "{eps:?}");
+    assert!(eps.iter().all(|e| e["method"] == "bo_hetero"));
+    sim.wait_until(Duration::from_secs(30), reset_and_stopped(7));
+    sim.drain(Duration::from_millis(200));
+    assert_eq!(sim.count("reset"), 7);
+}
+
+/// pubsub.toml's `[robot] state_timeout` is the state timeout (the
+/// experiment gives none). In robot time on the lockstep clock: odometry
+/// stops at t_stop; the first command the robot receives at or after t_stop
+/// is the zero command, at t_stop itself (the robot drives no further
+/// period), before the robot's own watchdog fired, and no drive command
+/// follows.
+#[test]
+fn pubsub_state_timeout_stops_the_robot_first_in_robot_time() {
+    // Not the default (0.1 s): the message names the value pubsub.toml gave.
+    let state_timeout = 2.0;
+    let port = free_port();
+    let mut sim = robot(port, &["--stop-odom-after", "1.0"]);
+    let s = setup_with(port, 1, 200, &format!("state_timeout = {state_timeout}\n"));
+    let child = hetbo_run(&s, &["--method", "bo_homo"]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(120));
+    assert!(
+        !ok,
+        "hetbo run succeeded without odometry; stdout: {stdout}"
+    );
+    assert!(stderr.contains("no odometry"), "{stderr}");
+    assert!(
+        stderr.contains(&format!("state_timeout {state_timeout:.3} s")),
+        "{stderr}"
+    );
+    sim.wait_until(Duration::from_secs(30), |log| {
+        let stop = log.iter().position(|v| v["event"] == "odom_stopped");
+        stop.is_some_and(|i| log[i..].iter().filter_map(Cmd::of).any(|c| c.is_zero()))
+    });
+    sim.drain(Duration::from_millis(200));
+    let stop = sim
+        .log
+        .iter()
+        .position(|v| v["event"] == "odom_stopped")
+        .unwrap_or_else(|| panic!("robot_sim never stopped odometry: {:?}", sim.log));
+    let t_stop = sim.log[stop]["t"].as_f64().expect("odom_stopped t");
+    let after = &sim.log[stop + 1..];
+    let cmds: Vec<Cmd> = after.iter().filter_map(Cmd::of).collect();
+    let first = cmds
+        .first()
+        .unwrap_or_else(|| panic!("no command after odometry stopped: {after:?}"));
+    assert!(
+        first.is_zero(),
+        "the first command after odometry stopped at {t_stop} drives the robot: {cmds:?}"
+    );
+    assert!(
+        (first.t - t_stop).abs() < EPS,
+        "zero command at robot time {}, odometry stopped at {t_stop}: {after:?}",
+        first.t
+    );
+    assert!(
+        cmds.iter().all(Cmd::is_zero),
+        "drive commands after the zero: {cmds:?}"
+    );
+    assert_eq!(
+        sim.count("watchdog"),
+        0,
+        "the robot's own watchdog stopped it, not hetbo: {:?}",
+        sim.log
+    );
+    // Up to t_stop: one drive command per period since the reset.
+    let reset = sim
+        .log
+        .iter()
+        .rposition(|v| v["event"] == "reset")
+        .expect("a reset");
+    let before: Vec<Cmd> = sim.log[reset..stop].iter().filter_map(Cmd::of).collect();
+    assert_eq!(
+        before.len(),
+        (t_stop / PERIOD).round() as usize,
+        "{before:?}"
+    );
+    assert!(before.iter().all(|c| !c.is_zero()), "{before:?}");
+}
+
+/// The experiment's robot{ timeout } and pubsub.toml's state_timeout both
+/// given and different: an error naming both, before any robot is driven.
+#[test]
+fn conflicting_state_timeouts_are_an_error() {
+    let port = free_port();
+    let s = setup_with(port, 1, 10, "state_timeout = 0.1\n");
+    let src = std::fs::read_to_string(&s.experiment).expect("experiment");
+    let edited = src.replace("period = 0.02 }", "period = 0.02, timeout = 1 }");
+    assert_ne!(edited, src, "robot_circle.lua's plant line changed shape");
+    std::fs::write(&s.experiment, edited).expect("write experiment");
+    let child = hetbo_run(&s, &[]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(60));
+    assert!(
+        !ok,
+        "a conflicting state timeout was accepted; stdout: {stdout}"
+    );
+    for needle in ["state_timeout = 0.1", "robot{ timeout = 1 }", "one source"] {
+        assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
+    }
+}

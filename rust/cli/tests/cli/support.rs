@@ -1,0 +1,72 @@
+//! Helpers of the `hetbo` binary's cross-process tests (the rest are
+//! hetbo-testkit's).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub use hetbo_testkit::{free_port, python, read, repo, run_within, Finished, Proc, TempFile};
+
+/// The `hetbo` binary under test, run from the repository root.
+pub fn hetbo() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_hetbo"));
+    c.current_dir(repo());
+    c
+}
+
+/// A copy of `scripts/experiments/<name>.lua` (inside scripts/ so that
+/// `require` resolves) with each `(from, to)` replacement made; every `from`
+/// must occur, so a changed experiment fails the test loudly.
+pub fn experiment_copy(name: &str, tag: &str, edits: &[(&str, &str)]) -> TempFile {
+    let mut s = read(&repo().join(format!("scripts/experiments/{name}.lua")));
+    for (from, to) in edits {
+        assert!(s.contains(from), "{name}.lua changed: no {from:?}");
+        s = s.replace(from, to);
+    }
+    let p = repo().join(format!(
+        "scripts/experiments/_{tag}_{}.lua",
+        std::process::id()
+    ));
+    std::fs::write(&p, s).expect("write experiment copy");
+    TempFile(p)
+}
+
+/// The committed pubsub.toml with each `(from, to)` replacement made (every
+/// `from` must occur), written to `dir`.
+pub fn pubsub_copy(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
+    let mut s = read(&repo().join("pubsub.toml"));
+    for (from, to) in edits {
+        assert!(s.contains(from), "pubsub.toml changed: no {from:?}");
+        s = s.replace(from, to);
+    }
+    let p = dir.join("pubsub.toml");
+    std::fs::write(&p, s).expect("write pubsub.toml");
+    p
+}
+
+/// Starts `hetbo sim <args>` and waits (at most 20 s) for its readiness line.
+pub fn spawn_sim_ready(args: &[&str]) -> Proc {
+    use std::io::BufRead;
+    let mut child = hetbo()
+        .arg("sim")
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::inherit())
+        .spawn()
+        .expect("spawn hetbo sim");
+    let stdout = child.stdout.take().expect("piped stdout");
+    let p = Proc(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = std::io::BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let line = rx
+        .recv_timeout(std::time::Duration::from_secs(20))
+        .expect("hetbo sim printed nothing within 20 s");
+    assert!(
+        line.starts_with("serving "),
+        "unexpected first line: {line:?}"
+    );
+    p
+}

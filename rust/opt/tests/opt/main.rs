@@ -1,0 +1,7 @@
+//! hetbo-opt's integration tests, one binary: one module per area.
+
+mod acq;
+mod lbfgsb;
+mod provenance;
+mod space;
+mod tuners;

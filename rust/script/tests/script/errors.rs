@@ -1,0 +1,320 @@
+//! Bad scripts give errors naming the file, the line and the function.
+use hetbo_mppi::{Cost, CostBatch};
+use hetbo_script::{Host, Limits, ScriptError};
+
+fn task_with_cost(body: &str) -> String {
+    // The cost function starts on line 6; its body on line 7.
+    format!(
+        "-- test task\nlocal bad\nreturn task{{\n  name = \"t\", obs_dim = 2, action_dim = 1,\n  action_bounds = {{-1, 1}},\n  cost = function(s, a, t)\n    {body}\n  end,\n}}\n"
+    )
+}
+
+/// Runs the cost both ways (single call and MPPI batch) and returns both errors.
+fn cost_errors(host: &Host, body: &str) -> [ScriptError; 2] {
+    let t = host
+        .load_task_source(&task_with_cost(body), "tasks/bad.lua")
+        .unwrap();
+    let single = t.cost(&[0.1, 0.2], &[0.0], 0).unwrap_err();
+    let obs = [0.1, 0.2, 0.3, 0.4];
+    let act = [0.0, 0.5];
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: 1,
+        horizon: 2,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = [0.0; 2];
+    let batch = t.running(&b, &mut out).unwrap_err();
+    let batch = *batch.downcast::<ScriptError>().unwrap();
+    [single, batch]
+}
+
+fn assert_runtime(e: &ScriptError, location: &str, needle: &str) {
+    match e {
+        ScriptError::Runtime {
+            location: l,
+            function,
+            message,
+        } => {
+            assert_eq!(l, location, "{e}");
+            assert_eq!(function, "cost", "{e}");
+            assert!(message.contains(needle), "{e}");
+        }
+        other => panic!("expected a runtime error, got {other}"),
+    }
+    let s = e.to_string();
+    assert!(
+        s.starts_with(&format!("{location}: in function `cost`")),
+        "{s}"
+    );
+}
+
+#[test]
+fn syntax_error_names_file_and_line() {
+    let src = "return task{\n  name = \"t\"\n  obs_dim = 2,\n}\n";
+    let e = crate::common::host()
+        .load_task_source(src, "tasks/syntax.lua")
+        .unwrap_err();
+    assert!(
+        matches!(&e, ScriptError::Syntax { location, .. } if location == "tasks/syntax.lua:3"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("'}' expected"), "{e}");
+}
+
+#[test]
+fn runtime_error_in_cost() {
+    for e in cost_errors(&crate::common::host(), "return s[1] + bad.x") {
+        assert_runtime(&e, "tasks/bad.lua:7", "attempt to index upvalue 'bad'");
+    }
+}
+
+#[test]
+fn error_called_in_cost() {
+    for e in cost_errors(&crate::common::host(), "error(\"no cost today\")") {
+        assert_runtime(&e, "tasks/bad.lua:7", "no cost today");
+    }
+}
+
+#[test]
+fn cost_returning_nil_nan_or_string() {
+    let h = crate::common::host();
+    for (body, needle) in [
+        ("return nil", "returned nil, expected a finite number"),
+        ("return 0/0", "returned NaN, expected a finite number"),
+        ("return 1/0", "returned inf, expected a finite number"),
+        (
+            "return \"cheap\"",
+            "returned a string \"cheap\", expected a finite number",
+        ),
+        ("return {}", "returned a table"),
+    ] {
+        let [single, batch] = cost_errors(&h, body);
+        // A bad return value is reported at the function's definition.
+        assert_runtime(&single, "tasks/bad.lua:6", needle);
+        assert!(
+            single
+                .to_string()
+                .contains("at s = {0.1, 0.2}, a = {0}, t = 0"),
+            "{single}"
+        );
+        assert_runtime(&batch, "tasks/bad.lua:6", needle);
+        assert!(
+            batch
+                .to_string()
+                .contains("at s = {0.1, 0.2}, a = {0}, t = 0"),
+            "{batch}"
+        );
+    }
+}
+
+#[test]
+fn bad_value_later_in_the_batch_names_the_state() {
+    let h = crate::common::host();
+    let t = h
+        .load_task_source(
+            &task_with_cost("if t == 1 then return nil end return s[1]"),
+            "tasks/bad.lua",
+        )
+        .unwrap();
+    let obs = [0.1, 0.2, 0.3, 0.4];
+    let act = [0.0, 0.5];
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: 1,
+        horizon: 2,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let e = t.running(&b, &mut [0.0; 2]).unwrap_err().to_string();
+    assert!(e.contains("at s = {0.3, 0.4}, a = {0.5}, t = 1"), "{e}");
+}
+
+#[test]
+fn infinite_loop_in_cost() {
+    let h = Host::with_limits(
+        crate::common::scripts(),
+        Limits {
+            memory_bytes: 64 << 20,
+            loop_iterations: 100_000,
+        },
+    )
+    .unwrap();
+    for e in cost_errors(&h, "while true do end") {
+        assert_runtime(&e, "tasks/bad.lua:7", "instruction limit exceeded");
+    }
+}
+
+#[test]
+fn unknown_key_names_key_file_and_line() {
+    let src = "local p = require(\"tasks.pendulum\")\nreturn experiment{\n  task = p,\n  plant = builtin(\"pendulum\"),\n  mppi = mppi{ lamda = 1.0, sigma = 1.0,\n    horizon = 10, rollouts = 10 },\n  search_space = { lambda = {0.1, 1} },\n  tuner = random{},\n  iterations = 1, episodes = 1, steps = 1,\n}\n";
+    let e = crate::common::host()
+        .load_experiment_source(src, "experiments/typo.lua")
+        .unwrap_err();
+    let s = e.to_string();
+    assert!(
+        matches!(&e, ScriptError::Config { location, .. } if location == "experiments/typo.lua:5"),
+        "{s}"
+    );
+    assert!(
+        s.contains("unknown key `lamda`")
+            && s.contains("did you mean `lambda`?")
+            && s.contains("mppi{…}"),
+        "{s}"
+    );
+}
+
+/// A misspelt key of the experiment itself is reported at its own line,
+/// not at `return experiment{`; so is a wrong value of a key.
+#[test]
+fn misspelt_experiment_key_names_its_own_line() {
+    let src = "local p = require(\"tasks.pendulum\")\nreturn experiment{\n  task = p,\n  plant = builtin(\"pendulum\"),\n  mppi = mppi{ horizon = 10, rollouts = 10 },\n  search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n  -- the tuner:\n  tunr = random{},\n  iterations = 1, episodes = 1, steps = 1,\n}\n";
+    let e = crate::common::host()
+        .load_experiment_source(src, "experiments/typo.lua")
+        .unwrap_err();
+    let s = e.to_string();
+    assert!(
+        s.starts_with("experiments/typo.lua:8: in experiment{…}: unknown key `tunr`")
+            && s.contains("did you mean `tuner`?"),
+        "{s}"
+    );
+    let src = src
+        .replace("  tunr = random{},", "  tuner = random{},")
+        .replace("iterations = 1, episodes", "iterations = 1,\n  episodes")
+        .replace("episodes = 1,", "episodes = -1,");
+    let s = crate::common::host()
+        .load_experiment_source(&src, "experiments/range.lua")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        s.starts_with("experiments/range.lua:10: in experiment{…}.episodes"),
+        "{s}"
+    );
+}
+
+#[test]
+fn unknown_key_in_a_task_module() {
+    let src = "return task{ name = \"t\", obs_dim = 1, action_dim = 1, action_bounds = {-1, 1},\n  cost = function(s) return 0 end,\n  termnial = function(s) return 0 end }\n";
+    let s = crate::common::host()
+        .load_task_source(src, "tasks/t.lua")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        s.starts_with("tasks/t.lua:3: in task{…}: unknown key `termnial`")
+            && s.contains("did you mean `terminal`?"),
+        "{s}"
+    );
+}
+
+#[test]
+fn wrong_types_and_ranges_are_named() {
+    let h = crate::common::host();
+    let base = |mppi: &str, space: &str, tuner: &str| {
+        format!("return experiment{{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = {mppi},\n search_space = {space},\n tuner = {tuner},\n iterations = 2, episodes = 1, steps = 10 }}\n")
+    };
+    for (src, needle) in [
+        (
+            base(
+                "mppi{ horizon = 10.5, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "random{}",
+            ),
+            "mppi{…}.horizon: must be an integer ≥ 1, got 10.5",
+        ),
+        (
+            base(
+                "mppi{ horizon = \"ten\", rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "random{}",
+            ),
+            "expected a number, got the string \"ten\"",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0, 1}, sigma = {0.1, 1} }",
+                "random{}",
+            ),
+            "lambda must stay > 0",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {1, 0.1}, sigma = {0.1, 1} }",
+                "random{}",
+            ),
+            "need finite lo < hi",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ fit = \"mle\" }",
+            ),
+            "must be \"ml\", \"two_stage\" or \"map\"",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ noise = poly(0) }",
+            ),
+            "poly{…}.degree: must be an integer ≥ 1",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "ucb(1.2)",
+            ),
+            "expected bo{…} or cmaes{…} or random{…} or grid{…}, got ucb{…}",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1} }",
+                "random{}",
+            ),
+            "sigma: is required unless the search space tunes sigma",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ noise = homo(), fit = \"map\", priors = { z = lognormal(0, 1) } }",
+            ),
+            "`z` belongs to a heteroscedastic noise model",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ noise = poly(2), fit = \"map\", priors = { noise = lognormal(0, 1) } }",
+            ),
+            "`noise` is the constant σ_n of homo()",
+        ),
+    ] {
+        let s = h
+            .load_experiment_source(&src, "experiments/e.lua")
+            .unwrap_err()
+            .to_string();
+        assert!(s.contains(needle), "{s}\n  wanted: {needle}");
+        assert!(s.starts_with("experiments/e.lua:"), "{s}");
+    }
+}
+
+#[test]
+fn noise_function_errors_name_the_function() {
+    let src = "return experiment{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{ horizon = 10, rollouts = 10 },\n search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n tuner = bo{ noise = function(x)\n   return { x[1], x[3].y }\n end },\n iterations = 2, episodes = 1, steps = 10 }\n";
+    let s = crate::common::host()
+        .load_experiment_source(src, "experiments/n.lua")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        s.starts_with("experiments/n.lua:5: in function `noise`"),
+        "{s}"
+    );
+}

@@ -1,0 +1,8 @@
+//! hetbo-script's integration tests, one binary: one module per area.
+
+mod common;
+mod doc_examples;
+mod errors;
+mod sandbox;
+mod scripts;
+mod tasks;
