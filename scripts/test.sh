@@ -19,7 +19,9 @@ TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
 # The TLS transport is a non-default feature (it lengthens the first build);
 # the suite builds and tests with it, so the TLS test runs. Without it,
 # `cargo nextest run -p hetbo-link --test ros2_tls` tests the error a
-# tls/ setting gets instead.
+# tls/ setting gets instead. Test binaries are one per crate (e.g.
+# `--test link`, `--test cli`) with a module per area: select one with a
+# filter, e.g. `cargo nextest run -p hetbo -E 'test(/^robot_run::/)'`.
 FEATURES=(--features hetbo-link/tls)
 
 if [[ $quick == 0 ]]; then

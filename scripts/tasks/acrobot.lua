@@ -12,7 +12,7 @@
 -- which is Gymnasium's own tip-height expression; it equals Table I's
 -- formula once θ₁ is measured from upright (θ₁ ↦ θ₁ − π) up to the sign of
 -- its second term. We use the tip height: highest (2) upright, lowest (−2)
--- hanging down (checked in rust/script/tests/tasks.rs).
+-- hanging down (checked in rust/script/tests/script/tasks.rs).
 local cos = math.cos
 
 return task{

@@ -1,7 +1,7 @@
 """Reference trajectories of the built-in models from Gymnasium's own classic
 control environments (an independent implementation of the same physics).
 
-Writes tests/models/gym_fixtures.json, read by rust/mppi/tests/gym_reference.rs.
+Writes tests/models/gym_fixtures.json, read by rust/mppi/tests/mppi/gym_reference.rs.
 Run with a Python that has gymnasium==1.4.0 and numpy:
 
     python tests/models/gen_gym_fixtures.py
