@@ -155,8 +155,8 @@ fn reset_and_stopped(n: usize) -> impl Fn(&[Value]) -> bool {
         hetbo_testkit::robot::count(log, "reset") >= n
             && log
                 .iter()
-                .filter_map(Cmd::of)
-                .last()
+                .rev()
+                .find_map(Cmd::of)
                 .is_some_and(|c| c.is_zero())
     }
 }
@@ -224,12 +224,24 @@ fn killed_robot_stops_the_run_with_a_clear_error_and_resume_finishes_it() {
     let mut sim = robot(port, &[]);
     let s = setup(port, 4, 100);
     let child = hetbo_run(&s, &[]);
-    // Let two episodes finish, then kill the robot in the third.
+    // Let two episodes finish, then kill the robot in the third, once it
+    // has driven 10 periods of it (robot time): mid-episode, not mid-reset.
     assert!(
         sim.wait_until(Duration::from_secs(180), |log| {
-            hetbo_testkit::robot::count(log, "reset") >= 3
+            let third = log
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v["event"] == "reset")
+                .nth(2)
+                .map(|(i, _)| i);
+            third.is_some_and(|i| {
+                log[i..]
+                    .iter()
+                    .filter_map(Cmd::of)
+                    .any(|c| c.t >= 10.0 * PERIOD - EPS)
+            })
         }),
-        "robot_sim saw no third reset: {:?}",
+        "robot_sim saw no third episode: {:?}",
         sim.log
     );
     sim.kill();
