@@ -198,22 +198,32 @@ fn robot_run_completes_against_robot_sim() {
     assert_eq!(sim.last_cmd(), Some((0.0, 0.0)));
     assert_eq!(sim.count("error"), 0, "robot_sim errors: {:?}", sim.log);
     assert_eq!(sim.count("watchdog"), 0, "{:?}", sim.log);
-    // Every episode is 100 commands, one period apart in robot time from its
-    // reset, then the zero that ends it.
+    // Every episode drives the robot with 100 commands, one period apart in
+    // robot time from its reset, and ends with the zero command. (The zero
+    // that ends an episode and the next reset take different paths through
+    // Zenoh and robot_sim, so either may be logged first.)
     let resets: Vec<usize> = (0..sim.log.len())
         .filter(|&i| sim.log[i]["event"] == "reset")
         .collect();
     for (k, &r) in resets.iter().enumerate() {
         let end = resets.get(k + 1).copied().unwrap_or(sim.log.len());
         let cmds: Vec<Cmd> = sim.log[r..end].iter().filter_map(Cmd::of).collect();
-        let drive = cmds.iter().take_while(|c| !c.is_zero()).count();
-        assert_eq!(drive, 100, "episode {k}: {cmds:?}");
-        for (i, c) in cmds[..drive].iter().enumerate() {
-            assert!((c.t - i as f64 * PERIOD).abs() < EPS, "episode {k}: {c:?}");
+        let drive: Vec<Cmd> = cmds.iter().copied().filter(|c| !c.is_zero()).collect();
+        assert_eq!(drive.len(), 100, "episode {k}: {cmds:?}");
+        // A zero logged after the reset advanced the robot one period too.
+        let zeros_first = cmds.iter().take_while(|c| c.is_zero()).count();
+        for (i, c) in drive.iter().enumerate() {
+            let t = (zeros_first + i) as f64 * PERIOD;
+            assert!((c.t - t).abs() < EPS, "episode {k}: {c:?}: {cmds:?}");
         }
+        let stop = sim.log[r..]
+            .iter()
+            .filter_map(Cmd::of)
+            .skip_while(|c| c.is_zero())
+            .nth(100);
         assert!(
-            cmds[drive..].iter().all(Cmd::is_zero),
-            "episode {k}: {cmds:?}"
+            stop.is_some_and(|c| c.is_zero()),
+            "episode {k} does not end with the zero command: {stop:?}"
         );
     }
 }
@@ -403,7 +413,15 @@ fn pubsub_state_timeout_stops_the_robot_first_in_robot_time() {
         (t_stop / PERIOD).round() as usize,
         "{before:?}"
     );
-    assert!(before.iter().all(|c| !c.is_zero()), "{before:?}");
+    // (A zero from hetbo's stop may be logged after the reset: it too
+    // advanced the robot one period.)
+    assert!(
+        before
+            .iter()
+            .skip_while(|c| c.is_zero())
+            .all(|c| !c.is_zero()),
+        "{before:?}"
+    );
 }
 
 /// The experiment's robot{ timeout } and pubsub.toml's state_timeout both
