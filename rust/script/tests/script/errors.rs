@@ -326,7 +326,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 &format!(
                     "bo{{ noise = prior({:?}, {{ features = kernel_features{{ centres = {{{{0.5, 0.5}}}} }} }}) }}",
-                    common::scripts().join("experiments/data/pendulum_grid.csv")
+                    crate::common::scripts().join("experiments/data/pendulum_grid.csv")
                 ),
             ),
             "must be poly(…) or kernel_features{ centres = n }",
@@ -366,7 +366,7 @@ fn noise_function_errors_name_the_function() {
 #[test]
 fn priors_map_by_name_and_kind() {
     let src = "return experiment{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{ horizon = 10, rollouts = 10 },\n search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n tuner = bo{ priors = { signal = lognormal(0, 1), zeta = lognormal(-2, 1), beta = normal(0, 2) } },\n iterations = 2, episodes = 1, steps = 10 }\n";
-    let exp = common::host()
+    let exp = crate::common::host()
         .load_experiment_source(src, "experiments/e.lua")
         .expect("loads");
     let b = exp.spec.tuner().bo().expect("bo");
@@ -392,7 +392,7 @@ fn bad_prior_data_names_file_line_and_column() {
     let exp = dir.path().join("e.lua");
     let src = "return experiment{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{ horizon = 10, rollouts = 10 },\n search_space = { lambda = {0.1, 1}, sigma = {0.1, 1} },\n tuner = bo{ noise = prior(\"grid.csv\", { features = poly(2) }) },\n iterations = 2, episodes = 1, steps = 10 }\n";
     std::fs::write(&exp, src).expect("write");
-    let h = common::host();
+    let h = crate::common::host();
     for (data, needle) in [
         (
             "lambda,sigma,return\n0.5,0.5,1\n0.2,oops,2\n",
