@@ -149,15 +149,18 @@ fn ret_of(e: &Value) -> f64 {
     e["return"].as_f64().unwrap_or(f64::NAN)
 }
 
-/// The robot's log holds `n` resets and its last command is the zero.
+/// The robot's log holds `n` resets, the last episode drove, and the last
+/// command is the zero. (A zero logged right after a reset is the previous
+/// episode's: it does not count as the last episode's stop.)
 fn reset_and_stopped(n: usize) -> impl Fn(&[Value]) -> bool {
     move |log| {
+        let Some(last_reset) = log.iter().rposition(|v| v["event"] == "reset") else {
+            return false;
+        };
+        let after: Vec<Cmd> = hetbo_testkit::robot::cmds(&log[last_reset..]);
         hetbo_testkit::robot::count(log, "reset") >= n
-            && log
-                .iter()
-                .rev()
-                .find_map(Cmd::of)
-                .is_some_and(|c| c.is_zero())
+            && after.iter().any(|c| !c.is_zero())
+            && after.last().is_some_and(|c| c.is_zero())
     }
 }
 
@@ -191,8 +194,24 @@ fn robot_run_completes_against_robot_sim() {
         serde_json::from_str(&std::fs::read_to_string(s.out.join("summary.json")).unwrap())
             .expect("summary.json");
     assert_eq!(summary["methods"].as_array().map(|m| m.len()), Some(2));
-    // The robot was reset for every episode and left stopped.
-    sim.wait_until(Duration::from_secs(30), reset_and_stopped(6));
+    // The robot was reset for every episode, drove each, and was left
+    // stopped. hetbo has exited, but robot_sim may still be logging: wait
+    // for every drive command, not only the last zero (a zero that ends an
+    // episode can be logged after the next reset, before that episode's
+    // drive commands).
+    let logged = sim.wait_until(Duration::from_secs(30), |log| {
+        reset_and_stopped(6)(log)
+            && hetbo_testkit::robot::cmds(log)
+                .iter()
+                .filter(|c| !c.is_zero())
+                .count()
+                >= 6 * 100
+    });
+    assert!(
+        logged,
+        "robot_sim did not log 6 driven episodes: {:?}",
+        sim.log
+    );
     sim.drain(Duration::from_millis(200));
     assert_eq!(sim.count("reset"), 6, "resets: {:?}", sim.count("reset"));
     assert_eq!(sim.last_cmd(), Some((0.0, 0.0)));
