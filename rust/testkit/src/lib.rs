@@ -3,8 +3,8 @@
 //!
 //! * [`repo`], [`scripts`], [`python`]: where things are;
 //! * [`free_port`], [`loopback`]: loopback endpoints on ports free right now;
-//! * [`Proc`], [`run_within`]: child processes that are killed when a test
-//!   fails and waited for with a limit;
+//! * [`Proc`], [`run_within`], [`spawn_ready`]: child processes that are
+//!   killed when a test fails and waited for with a limit;
 //! * [`robot`]: `scripts/sim/robot_sim.py` as a child process, its events in
 //!   robot time, and Zenoh sessions to it.
 //!
@@ -103,6 +103,31 @@ impl Proc {
         let _ = self.0.kill();
         let _ = self.0.wait();
     }
+}
+
+/// Spawns `cmd` with stdout piped (stderr inherited) and waits at most
+/// `limit` for its first line — the readiness line every hetbo simulator,
+/// bridge and router prints — returning the running process and the line.
+/// Past the limit the test fails naming `what`.
+pub fn spawn_ready(cmd: &mut Command, what: &str, limit: Duration) -> (Proc, String) {
+    use std::io::{BufRead, BufReader};
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap_or_else(|e| panic!("spawn {what}: {e}"));
+    let stdout = child.stdout.take().expect("piped stdout");
+    let p = Proc(child);
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let line = rx
+        .recv_timeout(limit)
+        .unwrap_or_else(|_| panic!("{what} printed nothing within {} s", limit.as_secs()));
+    (p, line)
 }
 
 /// What a finished process printed.

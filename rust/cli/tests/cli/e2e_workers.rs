@@ -8,10 +8,10 @@
 use crate::support::*;
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader};
+
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
-use std::sync::mpsc;
+use std::process::Child;
+
 use std::time::{Duration, Instant};
 
 /// The pendulum experiment, small, under a fixed name so that the summaries
@@ -59,27 +59,16 @@ fn pubsub(dir: &Path) -> PathBuf {
 /// Starts `hetbo sim pendulum --name <name>` connecting to the runtime's
 /// port and waits (bounded) for its readiness line.
 fn spawn_sim(name: &str, port: u16, cfg: &Path, extra: &[&str]) -> Proc {
-    let mut child = hetbo()
-        .args(["sim", "pendulum", "--name", name, "--seed", "1"])
-        .args(extra)
-        .arg("--config")
-        .arg(cfg)
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn hetbo sim");
-    let stdout = child.stdout.take().unwrap();
-    let p = Proc(child);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("hetbo sim printed nothing within 20 s");
+    let (p, line) = spawn_ready(
+        hetbo()
+            .args(["sim", "pendulum", "--name", name, "--seed", "1"])
+            .args(extra)
+            .arg("--config")
+            .arg(cfg)
+            .args(["--connect", &format!("tcp/127.0.0.1:{port}")]),
+        "hetbo sim",
+        Duration::from_secs(20),
+    );
     assert!(
         line.starts_with("serving "),
         "unexpected first line: {line:?}"
@@ -400,24 +389,13 @@ fn through_router(d: &Path, cfg: &Path) {
     let sims: Vec<Proc> = ["c0", "c1"]
         .iter()
         .map(|n| {
-            let mut child = hetbo()
-                .args(["sim", "pendulum", "--name", n, "--seed", "1", "--config"])
-                .arg(cfg)
-                .stdout(Stdio::piped())
-                .stderr(Stdio::inherit())
-                .spawn()
-                .expect("spawn hetbo sim");
-            let stdout = child.stdout.take().unwrap();
-            let p = Proc(child);
-            let (tx, rx) = mpsc::channel();
-            std::thread::spawn(move || {
-                let mut line = String::new();
-                let _ = BufReader::new(stdout).read_line(&mut line);
-                let _ = tx.send(line);
-            });
-            let line = rx
-                .recv_timeout(Duration::from_secs(20))
-                .expect("hetbo sim printed nothing within 20 s");
+            let (p, line) = spawn_ready(
+                hetbo()
+                    .args(["sim", "pendulum", "--name", n, "--seed", "1", "--config"])
+                    .arg(cfg),
+                "hetbo sim",
+                Duration::from_secs(20),
+            );
             assert!(line.contains("listen []"), "{line}");
             p
         })
@@ -489,26 +467,14 @@ fn run_and_ls_through_a_router_process() {
     let d = tempfile::tempdir().unwrap();
     let router = format!("tcp/127.0.0.1:{}", free_port());
     let cfg = cluster_pubsub(d.path(), &router);
-    let mut child = std::process::Command::new(python)
-        .arg(repo().join("scripts/zenoh_router.py"))
-        .args(["--listen", &router])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect(
-            "spawn scripts/zenoh_router.py (the venv of scripts/setup_venv.sh, or HETBO_PYTHON)",
-        );
-    let stdout = child.stdout.take().unwrap();
-    let _router = Proc(child);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(60))
-        .expect("zenoh_router.py printed nothing within 60 s");
+    // The venv of scripts/setup_venv.sh, or HETBO_PYTHON.
+    let (_router, line) = spawn_ready(
+        std::process::Command::new(python)
+            .arg(repo().join("scripts/zenoh_router.py"))
+            .args(["--listen", &router]),
+        "scripts/zenoh_router.py",
+        Duration::from_secs(60),
+    );
     assert!(line.contains("\"mode\": \"router\""), "{line}");
     through_router(d.path(), &cfg);
 }

@@ -5,8 +5,7 @@
 
 use crate::support::*;
 
-use std::io::BufRead;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 fn experiment(tag: &str, plant: &str) -> TempFile {
@@ -47,25 +46,15 @@ fn run(exp: &TempFile, dir: &std::path::Path, edits: &[(&str, &str)]) -> Finishe
 #[test]
 fn the_minimal_simulator_on_zenohs_default_reconnect_delays_is_found_and_driven() {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let mut child = Command::new(python())
-        .current_dir(repo())
-        .arg("scripts/examples/minimal_sim.py")
-        .args(["--connect", &ep])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn minimal_sim.py (the venv of scripts/setup_venv.sh, or HETBO_PYTHON)");
-    let out = child.stdout.take().expect("stdout");
-    let _sim = Proc(child);
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = std::io::BufReader::new(out).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(60))
-        .expect("minimal_sim.py printed nothing within 60 s");
+    // The venv of scripts/setup_venv.sh, or HETBO_PYTHON.
+    let (_sim, line) = spawn_ready(
+        Command::new(python())
+            .current_dir(repo())
+            .arg("scripts/examples/minimal_sim.py")
+            .args(["--connect", &ep]),
+        "minimal_sim.py",
+        Duration::from_secs(60),
+    );
     assert!(line.contains("\"ready\": true"), "{line:?}");
     std::thread::sleep(Duration::from_millis(3200));
     let d = tempfile::tempdir().unwrap();

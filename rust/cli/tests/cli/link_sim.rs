@@ -5,9 +5,9 @@ use crate::support::*;
 
 use hetbo_link::{discover, open_session, wait_for, LinkConfig, LinkError, PlantClient, Role};
 use hetbo_mppi::{models::wrap_angle, FnCost, Model, ModelDynamics, Mppi, MppiParams, Pendulum};
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-use std::sync::mpsc;
+
+use std::process::Command;
+
 use std::time::{Duration, Instant};
 
 fn config(port: u16, timeout_ms: u64) -> LinkConfig {
@@ -28,25 +28,14 @@ fn config(port: u16, timeout_ms: u64) -> LinkConfig {
 
 /// Starts `hetbo sim` and waits (bounded) for its readiness line.
 fn spawn_sim(args: &[&str], port: u16) -> Proc {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hetbo"))
-        .arg("sim")
-        .args(args)
-        .args(["--connect", &format!("tcp/127.0.0.1:{port}")])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn hetbo sim");
-    let stdout = child.stdout.take().unwrap();
-    let p = Proc(child);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("hetbo sim printed nothing within 20 s");
+    let (p, line) = spawn_ready(
+        Command::new(env!("CARGO_BIN_EXE_hetbo"))
+            .arg("sim")
+            .args(args)
+            .args(["--connect", &format!("tcp/127.0.0.1:{port}")]),
+        "hetbo sim",
+        Duration::from_secs(20),
+    );
     assert!(
         line.starts_with("serving "),
         "unexpected first line: {line:?}"

@@ -4,10 +4,9 @@
 
 use crate::support::*;
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::sync::mpsc;
+use std::process::Command;
+
 use std::time::Duration;
 
 /// pubsub.toml whose runtime listens on `port`, simulators retrying fast.
@@ -39,24 +38,13 @@ fn pubsub(dir: &Path, port: u16) -> PathBuf {
 
 /// `hetbo sim <model> --name <name>` with `cfg`, ready (bounded wait).
 fn spawn_sim(model: &str, name: &str, cfg: &Path) -> Proc {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_hetbo"))
-        .args(["sim", model, "--name", name, "--config"])
-        .arg(cfg)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn hetbo sim");
-    let stdout = child.stdout.take().unwrap();
-    let p = Proc(child);
-    let (tx, rx) = mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(20))
-        .expect("hetbo sim printed nothing within 20 s");
+    let (p, line) = spawn_ready(
+        Command::new(env!("CARGO_BIN_EXE_hetbo"))
+            .args(["sim", model, "--name", name, "--config"])
+            .arg(cfg),
+        "hetbo sim",
+        Duration::from_secs(20),
+    );
     assert!(
         line.starts_with(&format!("serving {model}/{name} ")),
         "{line:?}"

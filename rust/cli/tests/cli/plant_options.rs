@@ -6,8 +6,7 @@
 
 use crate::support::*;
 
-use std::io::BufRead;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 /// The pendulum experiment on `plant` with MPPI's model `model`, tiny.
@@ -64,27 +63,17 @@ fn fmu_bridge(ep: &str) -> Option<Proc> {
         );
         return None;
     }
-    let mut child = Command::new(python())
-        .current_dir(repo())
-        .arg("scripts/sim/fmu_bridge.py")
-        .arg("--fmu")
-        .arg(&fmu)
-        .args(["--connect", ep, "--listen", "tcp/127.0.0.1:0"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .expect("spawn fmu_bridge.py (the venv of scripts/setup_venv.sh, or HETBO_PYTHON)");
-    let out = child.stdout.take().expect("stdout");
-    let p = Proc(child);
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = std::io::BufReader::new(out).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(Duration::from_secs(60))
-        .expect("fmu_bridge.py printed nothing within 60 s");
+    // The venv of scripts/setup_venv.sh, or HETBO_PYTHON.
+    let (p, line) = spawn_ready(
+        Command::new(python())
+            .current_dir(repo())
+            .arg("scripts/sim/fmu_bridge.py")
+            .arg("--fmu")
+            .arg(&fmu)
+            .args(["--connect", ep, "--listen", "tcp/127.0.0.1:0"]),
+        "fmu_bridge.py",
+        Duration::from_secs(60),
+    );
     assert!(line.contains("\"instance\""), "not a ready line: {line:?}");
     Some(p)
 }

@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-pub use hetbo_testkit::{free_port, python, read, repo, run_within, Finished, Proc, TempFile};
+pub use hetbo_testkit::{
+    free_port, python, read, repo, run_within, spawn_ready, Finished, Proc, TempFile,
+};
 
 /// The `hetbo` binary under test, run from the repository root.
 pub fn hetbo() -> Command {
@@ -45,25 +47,11 @@ pub fn pubsub_copy(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
 
 /// Starts `hetbo sim <args>` and waits (at most 20 s) for its readiness line.
 pub fn spawn_sim_ready(args: &[&str]) -> Proc {
-    use std::io::BufRead;
-    let mut child = hetbo()
-        .arg("sim")
-        .args(args)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::inherit())
-        .spawn()
-        .expect("spawn hetbo sim");
-    let stdout = child.stdout.take().expect("piped stdout");
-    let p = Proc(child);
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = std::io::BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
-    });
-    let line = rx
-        .recv_timeout(std::time::Duration::from_secs(20))
-        .expect("hetbo sim printed nothing within 20 s");
+    let (p, line) = hetbo_testkit::spawn_ready(
+        hetbo().arg("sim").args(args),
+        "hetbo sim",
+        std::time::Duration::from_secs(20),
+    );
     assert!(
         line.starts_with("serving "),
         "unexpected first line: {line:?}"
