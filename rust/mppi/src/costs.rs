@@ -126,10 +126,10 @@ impl Cost for TaskCost {
         }
         // One match per batch, so that the loop has the cost inlined.
         match self {
-            Self::Pendulum => scalar_batch(b, out, pendulum_l::<f64>),
-            Self::CartPole => scalar_batch(b, out, cartpole_l::<f64>),
-            Self::Acrobot => scalar_batch(b, out, acrobot_l::<f64>),
-            Self::UnicycleCircle => scalar_batch(b, out, unicycle_l::<f64>),
+            Self::Pendulum => lane_batch::<PendulumL>(b, out),
+            Self::CartPole => lane_batch::<CartPoleL>(b, out),
+            Self::Acrobot => lane_batch::<AcrobotL>(b, out),
+            Self::UnicycleCircle => lane_batch::<UnicycleL>(b, out),
         }
         Ok(())
     }
@@ -138,27 +138,45 @@ impl Cost for TaskCost {
     }
 }
 
+/// A task's running cost of one state, over any [`Lane`] type.
+trait LaneCost {
+    /// The state entries it reads.
+    const DIM: usize;
+    fn eval<L: Lane>(s: &[L]) -> L;
+}
+
+macro_rules! lane_cost {
+    ($t:ident, $f:ident, $dim:expr) => {
+        struct $t;
+        impl LaneCost for $t {
+            const DIM: usize = $dim;
+            #[inline(always)]
+            fn eval<L: Lane>(s: &[L]) -> L {
+                $f(s)
+            }
+        }
+    };
+}
+lane_cost!(PendulumL, pendulum_l, 2);
+lane_cost!(CartPoleL, cartpole_l, 4);
+lane_cost!(AcrobotL, acrobot_l, 2);
+lane_cost!(UnicycleL, unicycle_l, 4);
+
 /// Evaluates a per-state cost over the batch (in parallel over blocks of
 /// rows for a large batch from outside the pool).
 ///
-/// One state at a time in `f64`: on the portable (SSE2) build of the lane
-/// type, the four-lane sine, which evaluates both polynomials and selects,
-/// measured slower here than the scalar one, which branches to one.
-fn scalar_batch<F1>(b: &CostBatch<'_>, out: &mut [f64], f1: F1)
-where
-    F1: Fn(&[f64]) -> f64 + Sync + Copy,
-{
+/// Four states at a time in AVX lanes where the CPU has AVX2, else one at
+/// a time in `f64` (on the portable SSE2 build of the lane type the
+/// four-lane sine, which evaluates both polynomials and selects, measured
+/// slower than the scalar one, which branches to one). Same bits either way.
+fn lane_batch<C: LaneCost>(b: &CostBatch<'_>, out: &mut [f64]) {
     use rayon::prelude::*;
     let (t, no) = (b.horizon, b.obs_dim);
     if t == 0 || b.rollouts == 0 {
         return;
     }
     let n = b.rollouts * t;
-    let each = |obs: &[f64], out: &mut [f64]| {
-        for (o, s) in out.iter_mut().zip(obs.chunks_exact(no)) {
-            *o = f1(s);
-        }
-    };
+    let each = |obs: &[f64], out: &mut [f64]| states::<C>(obs, no, out);
     if n < 4096 || rayon::current_thread_index().is_some() {
         return each(&b.obs[..n * no], &mut out[..n]);
     }
@@ -167,6 +185,45 @@ where
         .par_chunks_mut(ROWS * t)
         .zip(b.obs[..n * no].par_chunks(ROWS * t * no))
         .for_each(|(o, s)| each(s, o));
+}
+
+/// `out[k]` = the cost of state k of `obs` (rows of length `no`).
+fn states<C: LaneCost>(obs: &[f64], no: usize, out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::lane::avx::available() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { states_avx2::<C>(obs, no, out) };
+    }
+    for (o, s) in out.iter_mut().zip(obs.chunks_exact(no)) {
+        *o = C::eval::<f64>(s);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn states_avx2<C: LaneCost>(obs: &[f64], no: usize, out: &mut [f64]) {
+    use crate::lane::{Avx4, Vector};
+    const MAX: usize = 8;
+    debug_assert!(C::DIM <= MAX && C::DIM <= no);
+    let n = out.len().min(obs.len() / no);
+    let mut s = [Avx4::splat(0.0); MAX];
+    let mut k = 0;
+    while k + 4 <= n {
+        let base = k * no;
+        for (d, sd) in s.iter_mut().enumerate().take(C::DIM) {
+            *sd = Avx4::from_array([
+                obs[base + d],
+                obs[base + no + d],
+                obs[base + 2 * no + d],
+                obs[base + 3 * no + d],
+            ]);
+        }
+        out[k..k + 4].copy_from_slice(&C::eval(&s[..C::DIM]).to_array());
+        k += 4;
+    }
+    for j in k..n {
+        out[j] = C::eval::<f64>(&obs[j * no..(j + 1) * no]);
+    }
 }
 
 /// A [`Cost`] from a per-state function c(s, a), evaluated in parallel over

@@ -2,12 +2,13 @@
 //!
 //! The buffers stay row-major (rollout, step, entry), as [`crate::Dynamics`]
 //! promises; inside, each group of four rollouts is held transposed, one
-//! rollout per lane of an `f64x4`, and stepped as one. A rollout is a chain
-//! of dependent steps, so two such groups are stepped side by side for the
-//! CPU to overlap their latencies. Rows left over (fewer than four) take
-//! the `f64` step, which gives the same bits.
+//! rollout per lane of a four-lane register, and stepped as one. A rollout
+//! is a chain of dependent steps, so four such groups are stepped side by
+//! side for the CPU to overlap their latencies (4 measured faster than 2
+//! and 8 here). Rows left over (fewer than four) take the `f64` step,
+//! which gives the same bits.
 
-use crate::lane::f64x4;
+use crate::lane::{f64x4, Vector};
 use crate::models::LaneModel;
 
 /// Largest state and action length of a built-in model.
@@ -15,11 +16,9 @@ const MAX_X: usize = 8;
 const MAX_U: usize = 4;
 
 /// Rolls out `out.len() / (horizon × state_dim)` rows, as
-/// [`crate::Model::rollout_rows`]. Compiled for AVX2 where the CPU has it
-/// (decided at run time; the same bits either way). wide picks its
-/// instructions when it is compiled, so on the default x86-64 target an
-/// `f64x4` operation is two SSE2 operations even here; a build for
-/// `x86-64-v3` or newer makes it one AVX operation.
+/// [`crate::Model::rollout_rows`]. Where the CPU has AVX2 (decided at run
+/// time) the lanes are one AVX register each; elsewhere wide's portable
+/// `f64x4`. The same bits either way.
 pub(crate) fn rows<M: LaneModel>(
     m: &M,
     state: &[f64],
@@ -32,7 +31,7 @@ pub(crate) fn rows<M: LaneModel>(
         // SAFETY: the CPU supports AVX2, checked just above.
         return unsafe { rows_avx2(m, state, controls, horizon, out) };
     }
-    rows_any(m, state, controls, horizon, out)
+    rows_any::<M, f64x4>(m, state, controls, horizon, out)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -44,11 +43,17 @@ unsafe fn rows_avx2<M: LaneModel>(
     horizon: usize,
     out: &mut [f64],
 ) {
-    rows_any(m, state, controls, horizon, out)
+    rows_any::<M, crate::lane::Avx4>(m, state, controls, horizon, out)
 }
 
 #[inline(always)]
-fn rows_any<M: LaneModel>(m: &M, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
+fn rows_any<M: LaneModel, V: Vector>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
     if horizon == 0 || nx == 0 || nx > MAX_X || nu > MAX_U {
         // Not a shape the lanes hold: the generic scalar loop.
@@ -57,12 +62,16 @@ fn rows_any<M: LaneModel>(m: &M, state: &[f64], controls: &[f64], horizon: usize
     let rows = out.len() / (horizon * nx);
     let (row_o, row_u) = (horizon * nx, horizon * nu);
     let mut j = 0;
-    while j + 8 <= rows {
-        group::<M, 2>(m, state, controls, horizon, out, j);
+    while j + 16 <= rows {
+        group::<M, V, 4>(m, state, controls, horizon, out, j);
+        j += 16;
+    }
+    if j + 8 <= rows {
+        group::<M, V, 2>(m, state, controls, horizon, out, j);
         j += 8;
     }
     if j + 4 <= rows {
-        group::<M, 1>(m, state, controls, horizon, out, j);
+        group::<M, V, 1>(m, state, controls, horizon, out, j);
         j += 4;
     }
     if j < rows {
@@ -78,7 +87,7 @@ fn rows_any<M: LaneModel>(m: &M, state: &[f64], controls: &[f64], horizon: usize
 
 /// Rows `j0 .. j0 + 4G`, as G groups of four lanes.
 #[inline(always)]
-fn group<M: LaneModel, const G: usize>(
+fn group<M: LaneModel, V: Vector, const G: usize>(
     m: &M,
     state: &[f64],
     controls: &[f64],
@@ -88,21 +97,22 @@ fn group<M: LaneModel, const G: usize>(
 ) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
     let (row_o, row_u) = (horizon * nx, horizon * nu);
-    let mut s = [[f64x4::ZERO; MAX_X]; G];
+    let zero = V::splat(0.0);
+    let mut s = [[zero; MAX_X]; G];
     for sg in s.iter_mut() {
         for (d, x) in state.iter().enumerate().take(nx) {
-            sg[d] = f64x4::splat(*x);
+            sg[d] = V::splat(*x);
         }
     }
-    let mut u = [f64x4::ZERO; MAX_U];
-    let mut next = [f64x4::ZERO; MAX_X];
+    let mut u = [zero; MAX_U];
+    let mut next = [zero; MAX_X];
     for i in 0..horizon {
         for (g, sg) in s.iter_mut().enumerate() {
             let j = j0 + 4 * g;
             let cu = j * row_u + i * nu;
             for (d, ud) in u.iter_mut().enumerate().take(nu) {
                 let k = cu + d;
-                *ud = f64x4::new([
+                *ud = V::from_array([
                     controls[k],
                     controls[k + row_u],
                     controls[k + 2 * row_u],

@@ -121,23 +121,18 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
 /// ones above: the same reduction and polynomials, the quadrant taken from k
 /// in floating point (k − 4·round(k/4) ∈ {−2, …, 2}) instead of from its
 /// integer bits, and lanes outside the fast range sent to the scalar path.
+/// Written once over the crate's four-lane types (portable and AVX).
 pub(crate) mod x4 {
     use super::*;
-    use wide::{f64x4, CmpEq, CmpLt};
-
-    /// IEEE negation (flips the sign bit; `0 − x` would turn −0 into +0).
-    #[inline(always)]
-    pub(crate) fn neg(x: f64x4) -> f64x4 {
-        x ^ f64x4::splat(-0.0)
-    }
+    use crate::lane::Vector;
 
     #[inline(always)]
-    fn round(y: f64x4) -> f64x4 {
+    fn round<V: Vector>(y: V) -> V {
         (y + ROUND) - ROUND
     }
 
     #[inline(always)]
-    fn sin_poly(r: f64x4) -> f64x4 {
+    fn sin_poly<V: Vector>(r: V) -> V {
         let z = r * r;
         let p = z * S15 + S13;
         let p = z * p + S11;
@@ -149,7 +144,7 @@ pub(crate) mod x4 {
     }
 
     #[inline(always)]
-    fn cos_poly(r: f64x4) -> f64x4 {
+    fn cos_poly<V: Vector>(r: V) -> V {
         let z = r * r;
         let p = z * C16 + C14;
         let p = z * p + C12;
@@ -163,22 +158,22 @@ pub(crate) mod x4 {
 
     /// (sin x, cos x) per lane.
     #[inline(always)]
-    pub(crate) fn sin_cos(x: f64x4) -> (f64x4, f64x4) {
+    pub(crate) fn sin_cos<V: Vector>(x: V) -> (V, V) {
         let k = round(x * TWO_OVER_PI);
         let r = ((x - k * P1) - k * P2) - k * P3;
         let (sp, cp) = (sin_poly(r), cos_poly(r));
         let q = k - round(k * 0.25) * 4.0;
         let aq = q.abs();
-        let odd = aq.cmp_eq(f64x4::splat(1.0));
-        let two = aq.cmp_eq(f64x4::splat(2.0));
+        let odd = aq.eq_v(V::splat(1.0));
+        let two = aq.eq_v(V::splat(2.0));
         // sin: quadrants 0..3 give s, c, −s, −c; cos is one quadrant on.
-        let s0 = odd.blend(cp, sp);
-        let s = (two | q.cmp_eq(f64x4::splat(-1.0))).blend(neg(s0), s0);
-        let c0 = odd.blend(sp, cp);
-        let c = (two | q.cmp_eq(f64x4::splat(1.0))).blend(neg(c0), c0);
+        let s0 = V::select(odd, cp, sp);
+        let s = V::select(two.or(q.eq_v(V::splat(-1.0))), s0.neg(), s0);
+        let c0 = V::select(odd, sp, cp);
+        let c = V::select(two.or(q.eq_v(V::splat(1.0))), c0.neg(), c0);
         // sin(±0) = ±0, as the scalar path's early return keeps it.
-        let s = x.cmp_eq(f64x4::ZERO).blend(x, s);
-        let fast = x.abs().cmp_lt(f64x4::splat(LIMIT));
+        let s = V::select(x.eq_v(V::splat(0.0)), x, s);
+        let fast = x.abs().lt_v(V::splat(LIMIT));
         if fast.all() {
             (s, c)
         } else {
@@ -189,13 +184,13 @@ pub(crate) mod x4 {
     /// Lanes with |x| ≥ the fast range or NaN: the scalar functions, lane by lane.
     #[cold]
     #[inline(never)]
-    fn slow(x: f64x4) -> (f64x4, f64x4) {
+    fn slow<V: Vector>(x: V) -> (V, V) {
         let a = x.to_array();
         let (mut s, mut c) = ([0.0; 4], [0.0; 4]);
         for k in 0..4 {
             (s[k], c[k]) = super::sin_cos(a[k]);
         }
-        (f64x4::new(s), f64x4::new(c))
+        (V::from_array(s), V::from_array(c))
     }
 }
 
@@ -259,7 +254,19 @@ mod tests {
 
     fn check_x4(x: [f64; 4]) {
         let (s, c) = x4::sin_cos(wide::f64x4::new(x));
-        let (s, c) = (s.to_array(), c.to_array());
+        let mut got = vec![(s.to_array(), c.to_array())];
+        #[cfg(target_arch = "x86_64")]
+        if crate::lane::avx::available() {
+            use crate::lane::Vector;
+            let (s, c) = x4::sin_cos(crate::lane::Avx4::from_array(x));
+            got.push((s.to_array(), c.to_array()));
+        }
+        for (s, c) in got {
+            check_lanes(x, s, c);
+        }
+    }
+
+    fn check_lanes(x: [f64; 4], s: [f64; 4], c: [f64; 4]) {
         for (k, &xk) in x.iter().enumerate() {
             let (ws, wc) = sin_cos(xk);
             assert_eq!(s[k].to_bits(), ws.to_bits(), "sin {xk}");

@@ -2,19 +2,12 @@
 //! scalar step: equal bit for bit (the requirement is 1e-12; the equations
 //! are the same operations in the same order, so they agree exactly).
 
-use hetbo_mppi::lane::f64x4;
+use hetbo_mppi::lane::step_four_each;
 use hetbo_mppi::*;
 use proptest::prelude::*;
 
-fn lanes_step<M: LaneModel>(m: &M, s: &[[f64; 4]], a: &[[f64; 4]]) -> Vec<[f64; 4]> {
-    let sl: Vec<f64x4> = s.iter().map(|x| f64x4::new(*x)).collect();
-    let al: Vec<f64x4> = a.iter().map(|x| f64x4::new(*x)).collect();
-    let mut next = vec![f64x4::ZERO; s.len()];
-    m.step_lanes(&sl, &al, &mut next);
-    next.iter().map(|x| x.to_array()).collect()
-}
-
-/// Steps four (state, action) pairs both ways and compares.
+/// Steps four (state, action) pairs with each lane type and the scalar step
+/// and compares.
 fn check<M: LaneModel>(m: &M, states: &[Vec<f64>], actions: &[Vec<f64>]) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
     let s: Vec<[f64; 4]> = (0..nx)
@@ -23,7 +16,24 @@ fn check<M: LaneModel>(m: &M, states: &[Vec<f64>], actions: &[Vec<f64>]) {
     let a: Vec<[f64; 4]> = (0..nu)
         .map(|d| [0, 1, 2, 3].map(|k| actions[k][d]))
         .collect();
-    let got = lanes_step(m, &s, &a);
+    let each = step_four_each(m, &s, &a);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        assert_eq!(each.len(), 2, "the AVX lanes were not tested");
+    }
+    for (lane, got) in each {
+        check_one(m, lane, &got, states, actions);
+    }
+}
+
+fn check_one<M: LaneModel>(
+    m: &M,
+    lane: &str,
+    got: &[[f64; 4]],
+    states: &[Vec<f64>],
+    actions: &[Vec<f64>],
+) {
+    let nx = m.state_dim();
     for k in 0..4 {
         let mut want = vec![0.0; nx];
         m.step(&states[k], &actions[k], &mut want);
@@ -31,14 +41,14 @@ fn check<M: LaneModel>(m: &M, states: &[Vec<f64>], actions: &[Vec<f64>]) {
             let g = got[d][k];
             assert!(
                 g.to_bits() == want[d].to_bits() || (g - want[d]).abs() <= 1e-12,
-                "{} lane {k} entry {d}: lanes {g}, scalar {}",
+                "{} {lane} lane {k} entry {d}: lanes {g}, scalar {}",
                 m.name(),
                 want[d]
             );
             assert_eq!(
                 g.to_bits(),
                 want[d].to_bits(),
-                "{} not bit-identical",
+                "{} {lane} not bit-identical",
                 m.name()
             );
         }
@@ -81,19 +91,22 @@ fn special_values_take_the_same_path() {
     for name in BUILTIN_NAMES {
         let m = Builtin::from_name(name).unwrap();
         let (nx, nu) = (m.state_dim(), m.action_dim());
-        let states: Vec<Vec<f64>> = [0.0, -0.0, big, -std::f64::consts::PI]
-            .iter()
-            .map(|&x| vec![x; nx])
-            .collect();
-        let actions: Vec<Vec<f64>> = [nan, 0.0, -0.0, 1e300]
-            .iter()
-            .map(|&u| vec![u; nu])
-            .collect();
-        match m {
-            Builtin::Pendulum(p) => check(&p, &states, &actions),
-            Builtin::CartPole(p) => check(&p, &states, &actions),
-            Builtin::Acrobot(p) => check(&p, &states, &actions),
-            Builtin::Unicycle(p) => check(&p, &states, &actions),
+        use std::f64::consts::PI;
+        // Zeros, the trig's slow path, the wrap's boundaries (±π, and 1e5
+        // where the fast trig range ends), actions on their bounds.
+        let cases = [
+            ([0.0, -0.0, big, -PI], [nan, 0.0, -0.0, 1e300]),
+            ([PI, 1e5, -1e5, 3.0 * PI], [2.0, -2.0, 10.0, -10.0]),
+        ];
+        for (xs, us) in cases {
+            let states: Vec<Vec<f64>> = xs.iter().map(|&x| vec![x; nx]).collect();
+            let actions: Vec<Vec<f64>> = us.iter().map(|&u| vec![u; nu]).collect();
+            match m {
+                Builtin::Pendulum(p) => check(&p, &states, &actions),
+                Builtin::CartPole(p) => check(&p, &states, &actions),
+                Builtin::Acrobot(p) => check(&p, &states, &actions),
+                Builtin::Unicycle(p) => check(&p, &states, &actions),
+            }
         }
     }
 }
@@ -106,7 +119,7 @@ fn rollout_rows_equal_scalar_steps() {
         let m = Builtin::from_name(name).unwrap();
         let (nx, nu) = (m.state_dim(), m.action_dim());
         let x0: Vec<f64> = (0..nx).map(|d| 0.3 - 0.2 * d as f64).collect();
-        for rows in [1, 3, 4, 5, 8, 11, 12, 13, 17] {
+        for rows in [1, 3, 4, 5, 8, 11, 12, 13, 16, 17, 24, 28, 31, 33] {
             let t = 23;
             let u: Vec<f64> = (0..rows * t * nu)
                 .map(|k| 2.5 * ((k as f64) * 0.731).sin())
@@ -129,5 +142,62 @@ fn rollout_rows_equal_scalar_steps() {
                 }
             }
         }
+    }
+}
+
+/// The batched task cost (four states per AVX instruction where the CPU has
+/// AVX2) equals the scalar per-state cost bit for bit, for batch sizes
+/// around the lane width, observations longer than the cost reads, and
+/// states that take the trig's slow path.
+fn check_cost(name: &str, states: &[f64], obs_dim: usize) {
+    let cost = costs::TaskCost::for_model(name).unwrap();
+    let scalar = costs::for_model(name).unwrap();
+    let n = states.len() / obs_dim;
+    let batch = CostBatch {
+        obs: states,
+        actions: &[],
+        rollouts: n,
+        horizon: 1,
+        obs_dim,
+        action_dim: 0,
+    };
+    let mut out = vec![f64::NAN; n];
+    cost.running(&batch, &mut out).unwrap();
+    for (k, s) in states.chunks_exact(obs_dim).enumerate() {
+        let want = scalar(s, &[]);
+        assert_eq!(
+            out[k].to_bits(),
+            want.to_bits(),
+            "{name} state {k} {s:?}: batch {}, scalar {want}",
+            out[k]
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+    #[test]
+    fn task_costs_in_lanes_equal_scalar(
+        n in 1usize..23,
+        extra in 0usize..2,
+        seed in prop::collection::vec(-30.0f64..30.0, 23 * 7),
+    ) {
+        for name in BUILTIN_NAMES {
+            let need = costs::TaskCost::for_model(name).unwrap().obs_dim();
+            let d = need + extra;
+            check_cost(name, &seed[..n * d], d);
+        }
+    }
+}
+
+#[test]
+fn task_costs_in_lanes_take_the_slow_path_alike() {
+    let odd = [0.0, -0.0, 1e6, -1e300, f64::NAN, f64::INFINITY, 3.0, -7.5];
+    for name in BUILTIN_NAMES {
+        let d = costs::TaskCost::for_model(name).unwrap().obs_dim();
+        let states: Vec<f64> = (0..9 * d)
+            .map(|k| odd[(k * 5 + k / d) % odd.len()])
+            .collect();
+        check_cost(name, &states, d);
     }
 }
