@@ -666,22 +666,71 @@ fn sample_block(
     controls: &mut [f64],
     first: usize,
 ) {
-    let (nu, row) = (sh.nu, sh.horizon * sh.nu);
+    let row = sh.horizon * sh.nu;
     for (r, (e, v)) in eps
         .chunks_mut(row)
         .zip(controls.chunks_mut(row))
         .enumerate()
     {
         noise.row(step, first + r, e);
-        let rows = sh.a_star.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
-        for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
-            for d in 0..nu {
-                let u = (a_i[d] + sh.sigma[d] * e_i[d]).clamp(sh.lo[d], sh.hi[d]);
-                v_i[d] = u;
-                e_i[d] = u - a_i[d];
-            }
+        perturb(sh, e, v);
+    }
+}
+
+/// v = clamp(a* + σ ε, lo, hi) and ε ← v − a* (the clamped noise) for one
+/// rollout's row.
+#[inline]
+fn perturb(sh: &Shared<'_>, e: &mut [f64], v: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if 4 % sh.nu == 0 && crate::lane::avx::available() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { perturb_avx2(sh, e, v) };
+    }
+    perturb_scalar(sh, e, v, 0);
+}
+
+/// [`perturb`] from time step `from` on, one entry at a time.
+#[inline(always)]
+fn perturb_scalar(sh: &Shared<'_>, e: &mut [f64], v: &mut [f64], from: usize) {
+    let nu = sh.nu;
+    let (a, e, v) = (
+        &sh.a_star[from * nu..],
+        &mut e[from * nu..],
+        &mut v[from * nu..],
+    );
+    let rows = a.chunks_exact(nu).zip(v.chunks_exact_mut(nu));
+    for ((a_i, v_i), e_i) in rows.zip(e.chunks_exact_mut(nu)) {
+        for d in 0..nu {
+            let u = (a_i[d] + sh.sigma[d] * e_i[d]).clamp(sh.lo[d], sh.hi[d]);
+            v_i[d] = u;
+            e_i[d] = u - a_i[d];
         }
     }
+}
+
+/// [`perturb`] four entries per AVX instruction: with the action length
+/// dividing 4, every four consecutive entries have the same σ and bounds
+/// pattern. The same operations as the scalar loop, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn perturb_avx2(sh: &Shared<'_>, e: &mut [f64], v: &mut [f64]) {
+    use crate::lane::{Avx4, Lane, Vector};
+    let nu = sh.nu;
+    let pattern = |x: &[f64]| Avx4::from_array([0, 1, 2, 3].map(|k| x[k % nu]));
+    let (sigma, lo, hi) = (pattern(sh.sigma), pattern(sh.lo), pattern(sh.hi));
+    let load = |x: &[f64]| Avx4::from_array([x[0], x[1], x[2], x[3]]);
+    let n = e.len().min(v.len()).min(sh.a_star.len());
+    let mut k = 0;
+    while k + 4 <= n {
+        let a = load(&sh.a_star[k..k + 4]);
+        let u = a + sigma * load(&e[k..k + 4]);
+        let u = Avx4::select(u.gt_v(hi), hi, u);
+        let u = Avx4::select(u.lt_v(lo), lo, u);
+        v[k..k + 4].copy_from_slice(&u.to_array());
+        e[k..k + 4].copy_from_slice(&(u - a).to_array());
+        k += 4;
+    }
+    perturb_scalar(sh, e, v, k / nu);
 }
 
 /// Running and terminal cost of one block, then its totals.
@@ -703,7 +752,13 @@ fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>) -> Result
     }
     cost.terminal(&b.last[..n * no], no, b.terminal)
         .map_err(MppiError::Cost)?;
-    for (j, s) in b.total.iter_mut().enumerate() {
+    let mut from = 0;
+    #[cfg(target_arch = "x86_64")]
+    if crate::lane::avx::available() {
+        // SAFETY: the CPU has AVX2, checked just above.
+        from = unsafe { totals_avx2(sh, b.terminal, b.running, b.controls, b.total) };
+    }
+    for (j, s) in b.total.iter_mut().enumerate().skip(from) {
         *s = total_cost(
             b.terminal[j],
             &b.running[j * t..(j + 1) * t],
@@ -713,6 +768,47 @@ fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>) -> Result
         );
     }
     Ok(())
+}
+
+/// [`total_cost`] of four rollouts at a time, one per AVX lane, each lane
+/// summing in the scalar order (so the same bits): a rollout's sum is one
+/// chain of dependent additions, and four run side by side. Returns how
+/// many rollouts it did (a multiple of four); the caller does the rest.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn totals_avx2(
+    sh: &Shared<'_>,
+    terminal: &[f64],
+    running: &[f64],
+    controls: &[f64],
+    total: &mut [f64],
+) -> usize {
+    use crate::lane::{Avx4, Lane, Vector};
+    let (t, nu) = (sh.horizon, sh.nu);
+    let n = total.len();
+    // What `f64`'s `Sum` starts from, as total_cost's `iter().sum()`.
+    let empty: f64 = std::iter::empty::<f64>().sum();
+    let mut j = 0;
+    while j + 4 <= n {
+        let lanes = |x: &[f64], stride: usize, k: usize| {
+            Avx4::from_array([x[k], x[k + stride], x[k + 2 * stride], x[k + 3 * stride]])
+        };
+        let mut run = Avx4::splat(empty);
+        for i in 0..t {
+            run = run + lanes(running, t, j * t + i);
+        }
+        let c = lanes(terminal, 1, j) + run;
+        let mut ctrl = Avx4::splat(0.0);
+        for i in 0..t {
+            for d in 0..nu {
+                let wa = sh.ctrl_w[d] * sh.a_star[i * nu + d];
+                ctrl = ctrl + Avx4::splat(wa) * lanes(controls, t * nu, j * t * nu + i * nu + d);
+            }
+        }
+        total[j..j + 4].copy_from_slice(&(c + ctrl).to_array());
+        j += 4;
+    }
+    j
 }
 
 /// S_j = φ_j + Σ_t c_jt + Σ_t Σ_d (λ/σ_d²) a*_td v_jtd, summed in one fixed order.
@@ -728,4 +824,110 @@ fn total_cost(terminal: f64, running: &[f64], a_star: &[f64], v: &[f64], ctrl_w:
         }
     }
     c + ctrl
+}
+
+#[cfg(test)]
+mod perturb_tests {
+    use super::*;
+
+    /// The AVX totals equal total_cost bit for bit, for rollout counts
+    /// around the lane width, any action length, and a rollout of zeros.
+    #[test]
+    fn avx_totals_equal_scalar() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !crate::lane::avx::available() {
+                eprintln!("no AVX2 on this CPU: the scalar totals are the only ones");
+                return;
+            }
+            for nu in [1usize, 2, 3] {
+                for (n, t) in [(1usize, 4usize), (4, 1), (5, 7), (8, 3), (9, 10), (13, 2)] {
+                    let f = |k: usize, a: f64| a * ((k as f64) * 0.77 + a).sin();
+                    let a_star: Vec<f64> = (0..t * nu).map(|k| f(k, 1.3)).collect();
+                    let w: Vec<f64> = (0..nu).map(|d| 2.0 + d as f64).collect();
+                    let mut terminal: Vec<f64> = (0..n).map(|k| f(k, 5.0)).collect();
+                    let mut running: Vec<f64> = (0..n * t).map(|k| f(k, 40.0)).collect();
+                    let mut controls: Vec<f64> = (0..n * t * nu).map(|k| f(k, 2.0)).collect();
+                    // Rollout 0: every term a negative zero.
+                    terminal[0] = -0.0;
+                    running[..t].fill(-0.0);
+                    controls[..t * nu].fill(0.0);
+                    let sh = Shared {
+                        a_star: &a_star,
+                        sigma: &w,
+                        lo: &w,
+                        hi: &w,
+                        ctrl_w: &w,
+                        horizon: t,
+                        nu,
+                        no: 1,
+                    };
+                    let mut got = vec![f64::NAN; n];
+                    // SAFETY: AVX2 checked above.
+                    let done =
+                        unsafe { totals_avx2(&sh, &terminal, &running, &controls, &mut got) };
+                    assert_eq!(done, n / 4 * 4);
+                    for j in 0..done {
+                        let want = total_cost(
+                            terminal[j],
+                            &running[j * t..(j + 1) * t],
+                            &a_star,
+                            &controls[j * t * nu..(j + 1) * t * nu],
+                            &w,
+                        );
+                        assert_eq!(
+                            got[j].to_bits(),
+                            want.to_bits(),
+                            "rollout {j}, n {n}, t {t}, nu {nu}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The AVX perturbation equals the scalar one bit for bit, for every
+    /// action length it takes, rows that do not fill the last lane group,
+    /// and samples far beyond the bounds.
+    #[test]
+    fn avx_perturbation_equals_scalar() {
+        #[cfg(target_arch = "x86_64")]
+        if !crate::lane::avx::available() {
+            eprintln!("no AVX2 on this CPU: the scalar perturbation is the only one");
+            return;
+        }
+        for nu in [1usize, 2, 4] {
+            for horizon in [1usize, 3, 5, 8, 13] {
+                let n = horizon * nu;
+                let a_star: Vec<f64> = (0..n).map(|k| 0.9 * ((k as f64) * 1.7).sin()).collect();
+                let sigma: Vec<f64> = (0..nu).map(|d| 0.5 + d as f64).collect();
+                let lo: Vec<f64> = (0..nu).map(|d| -1.0 - 0.25 * d as f64).collect();
+                let hi: Vec<f64> = (0..nu).map(|d| 1.0 + 0.5 * d as f64).collect();
+                let sh = Shared {
+                    a_star: &a_star,
+                    sigma: &sigma,
+                    lo: &lo,
+                    hi: &hi,
+                    ctrl_w: &sigma,
+                    horizon,
+                    nu,
+                    no: 1,
+                };
+                let e0: Vec<f64> = (0..n)
+                    .map(|k| 3.0 * ((k as f64) * 0.37 + 0.2).cos() * (k % 3) as f64)
+                    .collect();
+                let (mut e1, mut v1) = (e0.clone(), vec![0.0; n]);
+                perturb_scalar(&sh, &mut e1, &mut v1, 0);
+                let (mut e2, mut v2) = (e0.clone(), vec![0.0; n]);
+                perturb(&sh, &mut e2, &mut v2);
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&v1), bits(&v2), "controls, nu {nu}, horizon {horizon}");
+                assert_eq!(bits(&e1), bits(&e2), "noise, nu {nu}, horizon {horizon}");
+                assert!(v1
+                    .iter()
+                    .zip((0..n).map(|k| k % nu))
+                    .all(|(v, d)| *v >= lo[d] && *v <= hi[d]));
+            }
+        }
+    }
 }
