@@ -1,6 +1,7 @@
 //! One MPPI step on the built-in pendulum at M = 1024, T = 100 with the
 //! task's cost in Lua (scripts/tasks/pendulum.lua, evaluated in one batch
-//! inside LuaJIT) against the same cost in Rust (`FnCost`). Also the bare
+//! inside LuaJIT) against the same cost in Rust: the built-in `TaskCost`
+//! (fused with the rollout, in SIMD lanes) and a per-state `FnCost`. Also the bare
 //! batch-cost evaluation of 102 400 states, both ways.
 //!
 //! `cargo bench -p hetbo-script --bench lua_cost`
@@ -28,7 +29,13 @@ fn bench(c: &mut Criterion) {
 
     let mut g = c.benchmark_group("mppi_step_pendulum_m1024_t100");
     g.sample_size(30);
-    let costs: [(&str, &dyn Cost); 2] = [("rust_fncost", &rust), ("lua", &lua)];
+    // The built-in task cost: the fused, four-lane path `hetbo episode` uses.
+    let task = hetbo_mppi::costs::TaskCost::Pendulum;
+    let costs: [(&str, &dyn Cost); 3] = [
+        ("rust_taskcost", &task),
+        ("rust_fncost", &rust),
+        ("lua", &lua),
+    ];
     for (name, cost) in costs {
         let mut ctl = Mppi::new(params.validate(1).expect("params"), 7);
         g.bench_function(name, |b| {
