@@ -17,7 +17,10 @@
 //! through which Lua costs and remote simulators come in. The built-in
 //! models in [`models`] are the single definition of each model, written
 //! over a [`Lane`] type: `f64` for the plant, the FMU and `hetbo sim`, and
-//! `f64x4` for rollouts, four per instruction, with the same bits.
+//! a four-lane register for rollouts, four per instruction, with the same
+//! bits: one AVX register where the CPU has AVX2 (detected at run time),
+//! wide's portable `f64x4` elsewhere. The task costs, the perturbation of
+//! the noise and the rollout totals take the same lanes.
 //!
 //! How a step is computed:
 //!
