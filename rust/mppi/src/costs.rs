@@ -104,7 +104,7 @@ impl TaskCost {
     }
 
     /// The state length the cost reads.
-    pub fn obs_dim(self) -> usize {
+    pub const fn obs_dim(self) -> usize {
         match self {
             Self::Pendulum => 2,
             Self::CartPole | Self::Acrobot => 4,
@@ -140,16 +140,16 @@ impl Cost for TaskCost {
 
 /// A task's running cost of one state, over any [`Lane`] type.
 trait LaneCost {
-    /// The state entries it reads.
+    /// The state entries it reads ([`TaskCost::obs_dim`]).
     const DIM: usize;
     fn eval<L: Lane>(s: &[L]) -> L;
 }
 
 macro_rules! lane_cost {
-    ($t:ident, $f:ident, $dim:expr) => {
+    ($t:ident, $f:ident, $task:expr) => {
         struct $t;
         impl LaneCost for $t {
-            const DIM: usize = $dim;
+            const DIM: usize = $task.obs_dim();
             #[inline(always)]
             fn eval<L: Lane>(s: &[L]) -> L {
                 $f(s)
@@ -157,10 +157,10 @@ macro_rules! lane_cost {
         }
     };
 }
-lane_cost!(PendulumL, pendulum_l, 2);
-lane_cost!(CartPoleL, cartpole_l, 4);
-lane_cost!(AcrobotL, acrobot_l, 2);
-lane_cost!(UnicycleL, unicycle_l, 4);
+lane_cost!(PendulumL, pendulum_l, TaskCost::Pendulum);
+lane_cost!(CartPoleL, cartpole_l, TaskCost::CartPole);
+lane_cost!(AcrobotL, acrobot_l, TaskCost::Acrobot);
+lane_cost!(UnicycleL, unicycle_l, TaskCost::UnicycleCircle);
 
 /// Evaluates a per-state cost over the batch (in parallel over blocks of
 /// rows for a large batch from outside the pool).
@@ -211,12 +211,7 @@ unsafe fn states_avx2<C: LaneCost>(obs: &[f64], no: usize, out: &mut [f64]) {
     while k + 4 <= n {
         let base = k * no;
         for (d, sd) in s.iter_mut().enumerate().take(C::DIM) {
-            *sd = Avx4::from_array([
-                obs[base + d],
-                obs[base + no + d],
-                obs[base + 2 * no + d],
-                obs[base + 3 * no + d],
-            ]);
+            *sd = Avx4::strided(obs, base + d, no);
         }
         out[k..k + 4].copy_from_slice(&C::eval(&s[..C::DIM]).to_array());
         k += 4;

@@ -130,6 +130,11 @@ pub(crate) trait Vector: Lane<Mask = Self> {
     fn from_array(a: [f64; 4]) -> Self;
     /// The lanes as an array.
     fn to_array(self) -> [f64; 4];
+    /// Lane l = `x[k + l·stride]`: entry k of four rows `stride` apart.
+    #[inline(always)]
+    fn strided(x: &[f64], k: usize, stride: usize) -> Self {
+        Self::from_array([x[k], x[k + stride], x[k + 2 * stride], x[k + 3 * stride]])
+    }
     /// self == rhs, per lane.
     fn eq_v(self, rhs: Self) -> Self;
     /// self < rhs, per lane.

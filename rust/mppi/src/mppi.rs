@@ -718,12 +718,11 @@ unsafe fn perturb_avx2(sh: &Shared<'_>, e: &mut [f64], v: &mut [f64]) {
     let nu = sh.nu;
     let pattern = |x: &[f64]| Avx4::from_array([0, 1, 2, 3].map(|k| x[k % nu]));
     let (sigma, lo, hi) = (pattern(sh.sigma), pattern(sh.lo), pattern(sh.hi));
-    let load = |x: &[f64]| Avx4::from_array([x[0], x[1], x[2], x[3]]);
     let n = e.len().min(v.len()).min(sh.a_star.len());
     let mut k = 0;
     while k + 4 <= n {
-        let a = load(&sh.a_star[k..k + 4]);
-        let u = a + sigma * load(&e[k..k + 4]);
+        let a = Avx4::strided(sh.a_star, k, 1);
+        let u = a + sigma * Avx4::strided(e, k, 1);
         let u = Avx4::select(u.gt_v(hi), hi, u);
         let u = Avx4::select(u.lt_v(lo), lo, u);
         v[k..k + 4].copy_from_slice(&u.to_array());
@@ -790,19 +789,17 @@ unsafe fn totals_avx2(
     let empty: f64 = std::iter::empty::<f64>().sum();
     let mut j = 0;
     while j + 4 <= n {
-        let lanes = |x: &[f64], stride: usize, k: usize| {
-            Avx4::from_array([x[k], x[k + stride], x[k + 2 * stride], x[k + 3 * stride]])
-        };
         let mut run = Avx4::splat(empty);
         for i in 0..t {
-            run = run + lanes(running, t, j * t + i);
+            run = run + Avx4::strided(running, j * t + i, t);
         }
-        let c = lanes(terminal, 1, j) + run;
+        let c = Avx4::strided(terminal, j, 1) + run;
         let mut ctrl = Avx4::splat(0.0);
         for i in 0..t {
             for d in 0..nu {
                 let wa = sh.ctrl_w[d] * sh.a_star[i * nu + d];
-                ctrl = ctrl + Avx4::splat(wa) * lanes(controls, t * nu, j * t * nu + i * nu + d);
+                ctrl = ctrl
+                    + Avx4::splat(wa) * Avx4::strided(controls, j * t * nu + i * nu + d, t * nu);
             }
         }
         total[j..j + 4].copy_from_slice(&(c + ctrl).to_array());
@@ -830,6 +827,25 @@ fn total_cost(terminal: f64, running: &[f64], a_star: &[f64], v: &[f64], ctrl_w:
 mod perturb_tests {
     use super::*;
 
+    /// A step's shared inputs from a* and [σ, lo, hi, λ/σ²].
+    fn shared<'a>(
+        a_star: &'a [f64],
+        [sigma, lo, hi, ctrl_w]: [&'a [f64]; 4],
+        horizon: usize,
+        nu: usize,
+    ) -> Shared<'a> {
+        Shared {
+            a_star,
+            sigma,
+            lo,
+            hi,
+            ctrl_w,
+            horizon,
+            nu,
+            no: 1,
+        }
+    }
+
     /// The AVX totals equal total_cost bit for bit, for rollout counts
     /// around the lane width, any action length, and a rollout of zeros.
     #[test]
@@ -852,16 +868,7 @@ mod perturb_tests {
                     terminal[0] = -0.0;
                     running[..t].fill(-0.0);
                     controls[..t * nu].fill(0.0);
-                    let sh = Shared {
-                        a_star: &a_star,
-                        sigma: &w,
-                        lo: &w,
-                        hi: &w,
-                        ctrl_w: &w,
-                        horizon: t,
-                        nu,
-                        no: 1,
-                    };
+                    let sh = shared(&a_star, [&w, &w, &w, &w], t, nu);
                     let mut got = vec![f64::NAN; n];
                     // SAFETY: AVX2 checked above.
                     let done =
@@ -903,16 +910,7 @@ mod perturb_tests {
                 let sigma: Vec<f64> = (0..nu).map(|d| 0.5 + d as f64).collect();
                 let lo: Vec<f64> = (0..nu).map(|d| -1.0 - 0.25 * d as f64).collect();
                 let hi: Vec<f64> = (0..nu).map(|d| 1.0 + 0.5 * d as f64).collect();
-                let sh = Shared {
-                    a_star: &a_star,
-                    sigma: &sigma,
-                    lo: &lo,
-                    hi: &hi,
-                    ctrl_w: &sigma,
-                    horizon,
-                    nu,
-                    no: 1,
-                };
+                let sh = shared(&a_star, [&sigma, &lo, &hi, &sigma], horizon, nu);
                 let e0: Vec<f64> = (0..n)
                     .map(|k| 3.0 * ((k as f64) * 0.37 + 0.2).cos() * (k % 3) as f64)
                     .collect();

@@ -112,12 +112,7 @@ fn group<M: LaneModel, V: Vector, const G: usize>(
             let cu = j * row_u + i * nu;
             for (d, ud) in u.iter_mut().enumerate().take(nu) {
                 let k = cu + d;
-                *ud = V::from_array([
-                    controls[k],
-                    controls[k + row_u],
-                    controls[k + 2 * row_u],
-                    controls[k + 3 * row_u],
-                ]);
+                *ud = V::strided(controls, k, row_u);
             }
             m.step_lanes(&sg[..nx], &u[..nu], &mut next[..nx]);
             let co = j * row_o + i * nx;
