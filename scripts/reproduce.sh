@@ -26,7 +26,9 @@
 # stops them when the task is done.
 #
 # Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
-# WORKERS (1), OPTUNA (1), OUT (results/repro).
+# WORKERS (1), OPTUNA (1), OUT (results/repro), GRID (1; 0 skips step 1 and 2:
+# Q2 then uses the committed scripts/experiments/data/TASK_grid.csv, and
+# docs/results/runs/TASK keeps the grid summary, command and commit it has).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -37,6 +39,7 @@ GRID_REPEATS=${GRID_REPEATS:-10}
 WORKERS=${WORKERS:-1}
 OPTUNA=${OPTUNA:-1}
 OUT=${OUT:-results/repro}
+GRID=${GRID:-1}
 HETBO=$ROOT/target/release/hetbo
 tasks=("$@")
 [[ ${#tasks[@]} == 0 ]] && tasks=(pendulum cartpole acrobot)
@@ -54,6 +57,18 @@ trap stop_bridge EXIT
 
 step "cargo build --release"
 cargo build --release
+for t in "${tasks[@]}"; do
+    case $t in
+        half_cheetah | reacher | robot_circle)
+            # The bridges' venv and their native step (rust/pystep): without
+            # the latter a bridge serves steps in Python, several times slower.
+            step "Python venv and the bridges' native step"
+            scripts/setup_venv.sh
+            scripts/build_pystep.sh
+            break
+            ;;
+    esac
+done
 
 for t in "${tasks[@]}"; do
     exp=scripts/experiments/$t.lua
@@ -78,36 +93,38 @@ for t in "${tasks[@]}"; do
         sleep 5
     fi
 
-    grid_cmd="target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $WORKERS --out $dir/grid"
-    step "$t Q1: $grid_cmd"
-    rm -rf "$dir/grid"
-    t0=$(now)
-    $grid_cmd --plain | tail -n 4
-    grid_s=$(since "$t0")
-    cp "$dir/grid/grid_episodes.csv" "scripts/experiments/data/${t}_grid.csv"
+    parts=()
+    if [[ $GRID == 1 ]]; then
+        grid_cmd="target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $WORKERS --out $dir/grid"
+        step "$t Q1: $grid_cmd"
+        rm -rf "$dir/grid"
+        t0=$(now)
+        $grid_cmd --plain | tail -n 4
+        parts+=(--wall "grid=$(since "$t0")" --command "grid=$grid_cmd")
+        cp "$dir/grid/grid_episodes.csv" "scripts/experiments/data/${t}_grid.csv"
+    else
+        step "$t Q1: skipped (GRID=0), Q2 uses the committed scripts/experiments/data/${t}_grid.csv"
+        rm -rf "$dir/grid"
+    fi
 
     run_cmd="target/release/hetbo run $paper --seeds $SEEDS --reevaluate $REEVAL --workers $WORKERS --out $dir/run"
     step "$t Q2: $run_cmd"
     rm -rf "$dir/run"
     t0=$(now)
     $run_cmd --plain | tail -n 12
-    run_s=$(since "$t0")
+    parts+=(--wall "run=$(since "$t0")" --command "run=$run_cmd")
 
-    outside_cmd=""
-    outside_s=0
     if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $SEEDS --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
         step "$t Q2, Optuna: $outside_cmd"
         t0=$(now)
         $outside_cmd | tail -n 8
-        outside_s=$(since "$t0")
+        parts+=(--wall "outside=$(since "$t0")" --command "outside=$outside_cmd")
     fi
     stop_bridge
 
     step "$t: into docs/results/runs/$t"
-    python3 scripts/results_doc.py --collect "$t" "$dir" \
-        --wall "grid=$grid_s" --wall "run=$run_s" --wall "outside=$outside_s" \
-        --command "grid=$grid_cmd" --command "run=$run_cmd" --command "outside=$outside_cmd"
+    python3 scripts/results_doc.py --collect "$t" "$dir" "${parts[@]}"
 done
 
 step "docs/results.md and docs/results/summary.json"

@@ -291,9 +291,9 @@ def render(data: dict[str, dict]) -> str:
         "two-sided Wilcoxon signed-rank p-values of the paired differences, and the "
         "episodes a method needs until its mean re-evaluated return has come "
         f"{int(100 * (1 - WITHIN))} % of the way from the common start point's return to the best "
-        "re-evaluated mean of any method (\"episodes to target\"). The re-evaluation episodes "
-        "differ between checkpoints (they are shared by the methods within one), so read a "
-        "column across methods, not a row across checkpoints.\n"
+        "re-evaluated mean of any method (\"episodes to target\"). A seed's re-evaluation "
+        "episodes are the same at every checkpoint and for every method, so both a column "
+        "(methods) and a row (checkpoints) compare recommendations on the same episodes.\n"
     )
     # Q1 overview.
     L.append("## Q1: heteroscedasticity per task\n")

@@ -130,7 +130,8 @@ def run_seed(ev: Evaluate, desc: dict, method: str, s: int, a, reevals: dict) ->
     for c in checkpoints_for(a.iterations):
         j = first_best(trials, c)
         x = trials[j]["x"]
-        key = (s, c, tuple(x))
+        # Re-evaluation episodes are the same at every checkpoint of a seed.
+        key = (s, tuple(x))
         if key not in reevals:
             r = ev.ask({"x": x, "seed_index": s, "reeval": c, "episodes": a.reeval})
             reevals[key] = r["returns"]

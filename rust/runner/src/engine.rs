@@ -748,7 +748,7 @@ fn complete(
 
 /// After an iteration: at a checkpoint, queue the re-evaluation of the
 /// tuner's recommendation on fresh episodes (seeds disjoint from the run's,
-/// the same for every method), reusing journalled ones.
+/// the same for every method and every checkpoint), reusing journalled ones.
 #[allow(clippy::too_many_arguments)]
 fn schedule_reeval(
     spec: &RunSpec,
@@ -809,7 +809,7 @@ fn schedule_reeval(
                 run: ri,
                 key,
                 x: rec.x.clone(),
-                seed: reeval_seed(spec.seed, r.seed, c, rep),
+                seed: reeval_seed(spec.seed, r.seed, rep),
                 source: rec.how.clone(),
             });
             *in_flight += 1;

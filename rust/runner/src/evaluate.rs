@@ -9,8 +9,9 @@
 //!   episodes with seeds [`episode_seed`]`(exp_seed, s, i, 0, rep)` —
 //!   the episodes `hetbo run` gives seed `s`, iteration `i`;
 //! * `{"x": [λ, σ], "seed_index": s, "reeval": c, "episodes": n}` runs n
-//!   episodes with seeds [`reeval_seed`]`(exp_seed, s, c, rep)`, the fresh
-//!   episodes that re-evaluate seed `s`'s recommendation at checkpoint `c`;
+//!   episodes with seeds [`reeval_seed`]`(exp_seed, s, rep)`, the fresh
+//!   episodes that re-evaluate seed `s`'s recommendation at checkpoint `c`
+//!   (the same episodes at every checkpoint);
 //! * `{"describe": true}` returns the experiment: name, seed, dimensions
 //!   (name, lo, hi, log, integer), start, iterations, episodes, steps.
 //!
@@ -153,7 +154,7 @@ pub fn seeds_of(exp_seed: u64, r: &Request) -> Vec<u64> {
     (0..r.episodes)
         .map(|rep| match r.which {
             Episodes::Iter(i) => episode_seed(exp_seed, r.seed_index, i, 0, rep),
-            Episodes::Reeval(c) => reeval_seed(exp_seed, r.seed_index, c, rep),
+            Episodes::Reeval(_) => reeval_seed(exp_seed, r.seed_index, rep),
         })
         .collect()
 }
@@ -395,7 +396,7 @@ mod tests {
         };
         assert_eq!(
             seeds_of(5, &r),
-            vec![reeval_seed(5, 3, 10, 0), reeval_seed(5, 3, 10, 1)]
+            vec![reeval_seed(5, 3, 0), reeval_seed(5, 3, 1)]
         );
     }
 }

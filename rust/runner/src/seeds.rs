@@ -47,17 +47,13 @@ pub fn episode_seed(exp_seed: u64, seed_idx: usize, iter: usize, point: usize, r
     ])
 }
 
-/// Seed of re-evaluation episode `rep` of a seed's recommendation after
-/// iteration `checkpoint` (1-based count of iterations done). Tagged, so
-/// disjoint from every run episode's seed, and the same for every method.
-pub fn reeval_seed(exp_seed: u64, seed_idx: usize, checkpoint: usize, rep: usize) -> u64 {
-    chain(&[
-        exp_seed,
-        seed_idx as u64,
-        0x7265_6576_616c,
-        checkpoint as u64,
-        rep as u64,
-    ])
+/// Seed of re-evaluation episode `rep` of a seed's recommendation. Tagged,
+/// so disjoint from every run episode's seed; the same for every method and
+/// every checkpoint, so a seed's re-evaluated returns differ between
+/// methods and between checkpoints only by the recommendation, never by the
+/// episodes (a curve over checkpoints is paired, like a column of methods).
+pub fn reeval_seed(exp_seed: u64, seed_idx: usize, rep: usize) -> u64 {
+    chain(&[exp_seed, seed_idx as u64, 0x7265_6576_616c, rep as u64])
 }
 
 #[cfg(test)]
@@ -97,12 +93,11 @@ mod tests {
             })
             .collect();
         for s in 0..4 {
-            for c in [5, 10, 20, 30] {
-                for r in 0..30 {
-                    assert!(!run.contains(&reeval_seed(1, s, c, r)));
-                }
+            for r in 0..30 {
+                assert!(!run.contains(&reeval_seed(1, s, r)));
             }
         }
-        assert_ne!(reeval_seed(1, 0, 5, 0), reeval_seed(1, 0, 10, 0));
+        assert_ne!(reeval_seed(1, 0, 0), reeval_seed(1, 1, 0));
+        assert_ne!(reeval_seed(1, 0, 0), reeval_seed(1, 0, 1));
     }
 }

@@ -208,6 +208,12 @@ fn evaluate_serves_the_episodes_of_a_run() {
     let a = srv.ask(&q);
     assert_eq!(floats(&a["returns"]).len(), 2, "{a}");
     assert_eq!(srv.ask(&q)["returns"], a["returns"]);
+    // The same episodes at every checkpoint: only the recommendation moves
+    // a seed's re-evaluated curve.
+    let later = srv.ask(&json!({"x": [0.5, 1.0], "seed_index": 0, "reeval": 9, "episodes": 2}));
+    assert_eq!(later["returns"], a["returns"]);
+    let other = srv.ask(&json!({"x": [0.5, 1.0], "seed_index": 1, "reeval": 3, "episodes": 2}));
+    assert_ne!(other["returns"], a["returns"]);
     let run = srv.ask(&json!({"x": [0.5, 1.0], "seed_index": 0, "iter": 3, "episodes": 2}));
     assert_ne!(run["returns"], a["returns"]);
 
