@@ -14,8 +14,9 @@ Per task directory:
     grid_points.csv     the grid's cells: mean, std per cell
     run_summary.json    summary.json of `hetbo run TASK-paper.lua --reevaluate N`
     outside.json        Optuna TPE on the same episodes (optional)
-    meta.json           wall times, the commands that made the files and the
-                        commit of hetbo they ran
+    meta.json           wall times, the commands that made the files and, per
+                        command, the commit of hetbo it ran (`commits`; an
+                        older `commit` holds for every command)
     reading.md          the hand-written reading of the numbers (optional)
 
 Statistics: re-evaluated return of each seed's recommendation, mean ±
@@ -67,6 +68,9 @@ FIGURES = {
 REF = "bo_hetero"
 REF_GRID = "bo_hetero_grid"
 WITHIN = 0.05
+# Commits whose `--reevaluate` drew new episodes at every checkpoint (since
+# then a seed's re-evaluation episodes are the same at all of them).
+PER_CHECKPOINT_REEVAL = {"c898a89"}
 
 
 def load(p: Path):
@@ -109,6 +113,16 @@ def paired_median(a: dict, b: dict, checkpoint: int) -> float | None:
     return None if d is None else statistics.median(d)
 
 
+def commits_of(meta: dict) -> dict[str, str]:
+    """The commit each command ran at: `commits`, or the one `commit` of an
+    older meta.json for all of them."""
+    c = dict(meta.get("commits", {}))
+    for k in meta.get("commands", {}):
+        if k not in c and meta.get("commit"):
+            c[k] = meta["commit"]
+    return c
+
+
 def task_data(task: str) -> dict | None:
     d = RUNS / task
     if not (d / "run_summary.json").is_file() and not (d / "grid_summary.json").is_file():
@@ -118,7 +132,7 @@ def task_data(task: str) -> dict | None:
         "task": task,
         "wall_s": meta.get("wall_s", {}),
         "commands": meta.get("commands", {}),
-        "commit": meta.get("commit"),
+        "commits": commits_of(meta),
     }
     cells = grid_cells(d / "grid_points.csv") if (d / "grid_points.csv").is_file() else []
     if (d / "grid_summary.json").is_file():
@@ -322,16 +336,18 @@ def render(data: dict[str, dict]) -> str:
             continue
         cmds = {k: c for k, c in d["commands"].items() if c}
         if cmds:
-            if d.get("commit"):
+            commits = d["commits"]
+            if commits:
                 L.append(
-                    f"Run with hetbo at commit `{d['commit']}` (`git checkout {d['commit']}` gives these "
-                    "numbers bit for bit; a later MPPI noise stream gives other episodes of the same "
-                    "distribution):\n"
+                    "Run with hetbo at the commit beside each command (`git checkout COMMIT` gives "
+                    "these numbers bit for bit; a later MPPI noise stream or re-evaluation scheme "
+                    "gives other episodes of the same distribution):\n"
                 )
             L.append("```sh")
             for k in ("grid", "run", "outside"):
                 if k in cmds:
-                    L.append(f"{cmds[k]}   # {d['wall_s'].get(k, 0):.0f} s")
+                    at = f", at {commits[k]}" if k in commits else ""
+                    L.append(f"{cmds[k]}   # {d['wall_s'].get(k, 0):.0f} s{at}")
             L.append("```\n")
         q1 = d.get("q1")
         if q1:
@@ -352,6 +368,9 @@ def render(data: dict[str, dict]) -> str:
             L.append(
                 f"**Q2.** {q2['seeds']} seeds, {q2['iterations']} iterations × {q2['episodes_per_point']} episodes of "
                 f"{q2['steps_per_episode']} steps, {q2['reevaluate']} fresh episodes per re-evaluation"
+                + (" (run before re-evaluations shared their episodes across checkpoints: each checkpoint "
+                   "had its own, so compare methods within a column, not a curve across checkpoints)"
+                   if d["commits"].get("run") in PER_CHECKPOINT_REEVAL else "")
                 + (f"; `bo_hetero_grid` also had the grid's {q2['grid_episodes_not_counted']} episodes, not counted below" if q2.get("grid_episodes_not_counted") else "")
                 + f". Target: {fnum(q2['target'])}, {int(100 * (1 - WITHIN))} % of the way from the start point's return "
                 f"({fnum(q2['start_y'])}) to the best re-evaluated mean ({fnum(q2['best_reevaluated'])}).\n"
@@ -394,7 +413,7 @@ def summary_json(data: dict[str, dict]) -> str:
         d = data.get(t)
         if not d:
             continue
-        e = {"wall_s": d["wall_s"], "commit": d.get("commit")}
+        e = {"wall_s": d["wall_s"], "commits": d["commits"]}
         if "q1" in d:
             e["q1"] = d["q1"]
         if "q2" in d:
@@ -423,13 +442,21 @@ def collect(task: str, src: Path, walls: list[str], commands: list[str]) -> None
         if f.is_file():
             shutil.copyfile(f, ROOT / "docs" / "results" / f"{task}_{stem}.png")
     head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True)
-    meta = {"wall_s": {}, "commands": {}, "commit": head.stdout.strip() or None}
+    # Parts not run this time (e.g. the grid with GRID=0) keep their command,
+    # wall time and commit.
+    old = load(dst / "meta.json") if (dst / "meta.json").is_file() else {}
+    meta = {"wall_s": dict(old.get("wall_s", {})), "commands": dict(old.get("commands", {})),
+            "commits": commits_of(old)}
     for w in walls:
         k, _, v = w.partition("=")
         meta["wall_s"][k] = float(v)
     for c in commands:
         k, _, v = c.partition("=")
         meta["commands"][k] = v
+        if head.stdout.strip():
+            meta["commits"][k] = head.stdout.strip()
+        else:
+            meta["commits"].pop(k, None)
     (dst / "meta.json").write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
 
 

@@ -54,3 +54,30 @@ def test_summary_json_agrees_with_the_run_summaries():
                 if name in mine:
                     assert mine[name]["fit_failures"] == 0, (task, name)
                     assert mine[name]["sources"].get("model", 0) > 0, (task, name)
+
+
+def test_collect_keeps_the_parts_it_did_not_run(tmp_path, monkeypatch):
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import results_doc
+
+    runs = tmp_path / "runs"
+    (runs / "reacher").mkdir(parents=True)
+    old = {
+        "commit": "c898a89",
+        "commands": {"grid": "hetbo grid reacher.lua", "run": "hetbo run old"},
+        "wall_s": {"grid": 461.3, "run": 9.0},
+    }
+    (runs / "reacher" / "meta.json").write_text(json.dumps(old))
+    monkeypatch.setattr(results_doc, "RUNS", runs)
+    src = tmp_path / "src"
+    src.mkdir()
+    results_doc.collect("reacher", src, ["run=12.5"], ["run=hetbo run new"])
+    meta = json.loads((runs / "reacher" / "meta.json").read_text())
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                          capture_output=True, text=True).stdout.strip()
+    # The grid that was not run again keeps its command, time and commit.
+    assert meta["commands"] == {"grid": "hetbo grid reacher.lua", "run": "hetbo run new"}
+    assert meta["wall_s"] == {"grid": 461.3, "run": 12.5}
+    assert meta["commits"]["grid"] == "c898a89"
+    assert meta["commits"]["run"] == head
+    assert results_doc.commits_of(old) == {"grid": "c898a89", "run": "c898a89"}
