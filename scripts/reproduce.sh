@@ -23,10 +23,14 @@
 # Half-cheetah and reacher need their MuJoCo bridge running
 # (`.venv/bin/python scripts/sim/mujoco_bridge.py --gym HalfCheetah-v5`);
 # this script starts WORKERS of them when the task's plant is a bridge and
-# stops them when the task is done.
+# stops them when the task is done. robot_circle runs against one
+# scripts/sim/robot_sim.py on its lockstep clock (one worker: one robot),
+# reached through DIR/pubsub.toml, which this script writes; its default
+# is 5 trials (SEEDS_ROBOT).
 #
 # Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
-# WORKERS (1), OPTUNA (1), OUT (results/repro), GRID (1; 0 skips step 1 and 2:
+# WORKERS (1), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOT_PORT
+# (7611), GRID (1; 0 skips step 1 and 2:
 # Q2 then uses the committed scripts/experiments/data/TASK_grid.csv, and
 # docs/results/runs/TASK keeps the grid summary, command and commit it has).
 set -euo pipefail
@@ -83,6 +87,43 @@ for t in "${tasks[@]}"; do
         reacher) gym=Reacher-v5 ;;
         *) gym="" ;;
     esac
+    seeds=$SEEDS
+    workers=$WORKERS
+    link=""
+    if [[ $t == robot_circle ]]; then
+        seeds=${SEEDS_ROBOT:-5}
+        workers=1
+        port=${ROBOT_PORT:-7611}
+        # The repository's pubsub.toml, connecting to the robot, plus [robot].
+        python3 - "$port" pubsub.toml "$dir/pubsub.toml" <<'PY'
+import sys
+port, src, dst = sys.argv[1:]
+text = open(src).read()
+head = "[session.runtime]\n"
+i = text.index(head) + len(head)
+j = text.index("connect = []", i)
+text = text[:j] + f'connect = ["tcp/127.0.0.1:{port}"]' + text[j + len("connect = []"):]
+text = text.replace('listen = ["tcp/127.0.0.1:7447"]', "listen = []", 1)
+text += (
+    "\n# Written by scripts/reproduce.sh: robot_sim on its lockstep clock.\n"
+    '[robot]\nclock = "lockstep"\nstart = "query"\n'
+    "# Wall seconds, generous: other work may share the machine; the robot's\n"
+    "# own watchdog (--cmd-timeout) stays the last line of defence.\n"
+    "state_timeout = 2.0\n"
+)
+open(dst, "w").write(text)
+PY
+        step "$t: robot_sim (lockstep) on tcp/127.0.0.1:$port"
+        .venv/bin/python scripts/sim/robot_sim.py --listen "tcp/127.0.0.1:$port" --clock lockstep \
+            --period 0.02 --cmd-timeout 5 --max-wall 1000000 >"$dir/robot.log" 2>&1 &
+        bridge_pids+=($!)
+        for _ in $(seq 1 60); do
+            grep -q '"ready"' "$dir/robot.log" 2>/dev/null && break
+            sleep 0.5
+        done
+        grep -q '"ready"' "$dir/robot.log" || { echo "reproduce.sh: robot_sim did not start; see $dir/robot.log" >&2; exit 1; }
+        link="--pubsub $dir/pubsub.toml"
+    fi
     if [[ -n $gym ]]; then
         # One bridge per worker: --workers N needs N simulators of that name.
         step "$t: $WORKERS MuJoCo bridge(s) for $gym"
@@ -95,7 +136,7 @@ for t in "${tasks[@]}"; do
 
     parts=()
     if [[ $GRID == 1 ]]; then
-        grid_cmd="target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $WORKERS --out $dir/grid"
+        grid_cmd="target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $workers $link --out $dir/grid"
         step "$t Q1: $grid_cmd"
         rm -rf "$dir/grid"
         t0=$(now)
@@ -107,15 +148,15 @@ for t in "${tasks[@]}"; do
         rm -rf "$dir/grid"
     fi
 
-    run_cmd="target/release/hetbo run $paper --seeds $SEEDS --reevaluate $REEVAL --workers $WORKERS --out $dir/run"
+    run_cmd="target/release/hetbo run $paper --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run"
     step "$t Q2: $run_cmd"
     rm -rf "$dir/run"
     t0=$(now)
     $run_cmd --plain | tail -n 12
     parts+=(--wall "run=$(since "$t0")" --command "run=$run_cmd")
 
-    if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym ]]; then
-        outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $SEEDS --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
+    if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
+        outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
         step "$t Q2, Optuna: $outside_cmd"
         t0=$(now)
         $outside_cmd | tail -n 8
