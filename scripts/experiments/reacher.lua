@@ -17,7 +17,8 @@ return experiment{
     bo{ name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3 },
   },
-  -- Every method starts at the same poor point (paper §V-D).
+  -- Every method starts at the same point (paper §V-D); on this reacher it
+  -- is already in the optimum band (docs/results.md, reacher).
   start = { lambda = 0.005, sigma = 0.1 },
   iterations = 30,
   episodes = 3,

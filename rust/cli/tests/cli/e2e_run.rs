@@ -220,6 +220,29 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         .matches("\"kind\":\"episode\"")
         .count();
     assert_eq!(after, 22, "no episode repeated or lost");
+
+    // Both checkpoints re-evaluate on the same episodes (rep by rep), none
+    // of them a run episode: a curve over checkpoints is paired.
+    let mut run_seeds = std::collections::HashSet::new();
+    let mut reeval: std::collections::BTreeMap<(u64, u64), u64> = Default::default();
+    for l in read(&full.join("journal.jsonl")).lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        if v["kind"] != "episode" {
+            continue;
+        }
+        let seed = v["episode_seed"].as_u64().unwrap();
+        match v["reeval"].as_u64() {
+            Some(c) => assert!(reeval.insert((c, v["rep"].as_u64().unwrap()), seed).is_none()),
+            None => assert!(run_seeds.insert(seed)),
+        }
+    }
+    assert_eq!(run_seeds.len(), 16);
+    for rep in 0..3 {
+        let (a, b) = (reeval[&(5, rep)], reeval[&(8, rep)]);
+        assert_eq!(a, b, "rep {rep}: checkpoints 5 and 8 on different episodes");
+        assert!(!run_seeds.contains(&a), "rep {rep}: a run episode re-used");
+    }
+    assert_ne!(reeval[&(5, 0)], reeval[&(5, 1)]);
 }
 
 #[test]
