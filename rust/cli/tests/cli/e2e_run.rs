@@ -232,7 +232,9 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         }
         let seed = v["episode_seed"].as_u64().unwrap();
         match v["reeval"].as_u64() {
-            Some(c) => assert!(reeval.insert((c, v["rep"].as_u64().unwrap()), seed).is_none()),
+            Some(c) => assert!(reeval
+                .insert((c, v["rep"].as_u64().unwrap()), seed)
+                .is_none()),
             None => assert!(run_seeds.insert(seed)),
         }
     }
