@@ -203,7 +203,8 @@ def task_data(task: str) -> dict | None:
             "start_y": start_y,
             "best_reevaluated": best,
             "target": target,
-            "grid_episodes_not_counted": out.get("q1", {}).get("episodes"),
+            # Only a method that fitted its noise model on the grid had them.
+            "grid_episodes_not_counted": out.get("q1", {}).get("episodes") if "bo_hetero_grid" in methods else None,
             "methods": methods,
             "verdict": verdict(methods, last),
         }
