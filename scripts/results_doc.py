@@ -204,7 +204,7 @@ def task_data(task: str) -> dict | None:
             "best_reevaluated": best,
             "target": target,
             # Only a method that fitted its noise model on the grid had them.
-            "grid_episodes_not_counted": out.get("q1", {}).get("episodes") if "bo_hetero_grid" in methods else None,
+            "grid_episodes_not_counted": out.get("q1", {}).get("episodes") if REF_GRID in methods else None,
             "methods": methods,
             "verdict": verdict(methods, last),
         }

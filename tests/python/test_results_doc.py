@@ -48,6 +48,9 @@ def test_summary_json_agrees_with_the_run_summaries():
                     for k in ("checkpoint", "episodes_spent", "seeds", "mean", "se"):
                         assert c[k] == want[k], (task, m["method"], k)
             assert entry["seeds"] == max(len(m["seeds"]) for m in run["methods"])
+            # The grid's episodes are stated only beside a method that had them.
+            has_grid = "bo_hetero_grid" in mine
+            assert (entry["q2"]["grid_episodes_not_counted"] is not None) == (has_grid and "q1" in entry), task
             # BO-hetero proposed from its model after the initial design:
             # a comparison of a method that never ran says nothing.
             for name in ("bo_hetero", "bo_hetero_grid"):
