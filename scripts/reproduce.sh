@@ -29,7 +29,7 @@
 # is 5 trials (SEEDS_ROBOT).
 #
 # Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
-# WORKERS (1), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOT_PORT
+# WORKERS (1), BRIDGE_THREADS (cores / WORKERS), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOT_PORT
 # (7611), GRID (1; 0 skips step 1 and 2:
 # Q2 then uses the committed scripts/experiments/data/TASK_grid.csv, and
 # docs/results/runs/TASK keeps the grid summary, command and commit it has).
@@ -126,9 +126,13 @@ PY
     fi
     if [[ -n $gym ]]; then
         # One bridge per worker: --workers N needs N simulators of that name.
-        step "$t: $WORKERS MuJoCo bridge(s) for $gym"
+        # They share the cores: a bridge with a thread per core each
+        # oversubscribes them (two such bridges served fewer episodes per
+        # second than one on this 2-core machine).
+        bridge_threads=${BRIDGE_THREADS:-$(( $(nproc) / WORKERS > 0 ? $(nproc) / WORKERS : 1 ))}
+        step "$t: $WORKERS MuJoCo bridge(s) for $gym, $bridge_threads rollout thread(s) each"
         for w in $(seq 1 "$WORKERS"); do
-            .venv/bin/python scripts/sim/mujoco_bridge.py --gym "$gym" >"$dir/bridge$w.log" 2>&1 &
+            .venv/bin/python scripts/sim/mujoco_bridge.py --gym "$gym" --threads "$bridge_threads" >"$dir/bridge$w.log" 2>&1 &
             bridge_pids+=($!)
         done
         sleep 5

@@ -205,6 +205,11 @@ def task_data(task: str) -> dict | None:
             "target": target,
             # Only a method that fitted its noise model on the grid had them.
             "grid_episodes_not_counted": out.get("q1", {}).get("episodes") if REF_GRID in methods else None,
+            # Episodes copied from an identical one (same x and seed on a
+            # deterministic plant) rather than run: the wall time paid for
+            # the others only; each method is charged for all of them.
+            "episodes": run.get("episodes"),
+            "replayed": run.get("replayed", 0),
             "methods": methods,
             "verdict": verdict(methods, last),
         }
@@ -373,6 +378,9 @@ def render(data: dict[str, dict]) -> str:
                    "had its own, so compare methods within a column, not a curve across checkpoints)"
                    if d["commits"].get("run") in PER_CHECKPOINT_REEVAL else "")
                 + (f"; `bo_hetero_grid` also had the grid's {q2['grid_episodes_not_counted']} episodes, not counted below" if q2.get("grid_episodes_not_counted") else "")
+                + (f"; {q2['replayed']} of its {q2['episodes']} episodes were replays of an identical earlier one "
+                   "(same x, same seed, a deterministic simulator), run once, so the wall time above paid for "
+                   f"{q2['episodes'] - q2['replayed']}; every method is still charged for each" if q2.get("replayed") else "")
                 + f". Target: {fnum(q2['target'])}, {int(100 * (1 - WITHIN))} % of the way from the start point's return "
                 f"({fnum(q2['start_y'])}) to the best re-evaluated mean ({fnum(q2['best_reevaluated'])}).\n"
             )

@@ -420,6 +420,11 @@ class MujocoSim(hbproto.Simulator):
             "action_lo": self.lo.tolist(), "action_hi": self.hi.tolist(),
             "state_names": self.state_names, "obs_names": self.layout.names,
             "action_names": self.action_names, "rollout": True, "reward": self.reward,
+            # MuJoCo steps bit for bit alike from the same state and controls,
+            # and reset(seed) draws the initial state from the seed alone
+            # (Gymnasium's np_random): an episode is a function of its seed
+            # and actions, on any instance.
+            "deterministic": True,
         }
 
     def full_state(self) -> np.ndarray:

@@ -131,7 +131,9 @@ def test_describe_reply_has_exactly_the_documented_fields(pendulum_server):
     op, fields, arrays = reply(pendulum_server, "describe", encode("describe"))
     assert op == "describe" and arrays == {}
     assert set(fields) == {"name", "instance", "kind", "state_dim", "obs_dim", "action_dim", "dt", "action_lo",
-                           "action_hi", "state_names", "obs_names", "action_names", "rollout", "reward"}
+                           "action_hi", "state_names", "obs_names", "action_names", "rollout", "reward",
+                           "deterministic"}
+    assert fields["deterministic"] is True
     assert fields["obs_names"] == ["theta", "theta_dot"] and fields["action_names"] == ["torque"]
     assert fields["action_lo"] == [-2.0] and fields["action_hi"] == [2.0] and fields["dt"] == 0.05
 

@@ -193,6 +193,18 @@ def test_over_zenoh_rollout_bad_requests_and_liveliness(bridge):
     assert raw.op == "error" and raw.fields["code"] == "version"
     f = c.step(np.zeros(6))
     assert f.arrays["obs"].shape == (17,) and f.fields["reward"] is not None
+    # describe.deterministic, and the promise behind it (hetbo replays
+    # episodes on it): the same seed and actions give the same replies bit
+    # for bit, again and on another instance.
+    assert d["deterministic"] is True
+    acts = np.random.default_rng(1).uniform(-1, 1, (15, 6))
+    runs = []
+    for _ in range(2):
+        r = c.reset(7)
+        runs.append([r.arrays["state"]] + [c.step(a).arrays["state"] for a in acts])
+    np.testing.assert_array_equal(runs[0], runs[1])
+    other = [local.reset(7)[1]] + [local.step(a)[1] for a in acts]
+    np.testing.assert_array_equal(runs[0], other)
 
 
 @pytest.mark.parametrize("fast", [True, False])

@@ -51,6 +51,11 @@ def test_summary_json_agrees_with_the_run_summaries():
             # The grid's episodes are stated only beside a method that had them.
             has_grid = "bo_hetero_grid" in mine
             assert (entry["q2"]["grid_episodes_not_counted"] is not None) == (has_grid and "q1" in entry), task
+            # Replays are counted as the run counted them, and said where there were any.
+            assert entry["q2"]["replayed"] == run.get("replayed", 0), task
+            text = (ROOT / "docs" / "results.md").read_text()
+            assert (f"{entry['q2']['replayed']} of its {run['episodes']} episodes were replays" in text) == (
+                entry["q2"]["replayed"] > 0), task
             # BO-hetero proposed from its model after the initial design:
             # a comparison of a method that never ran says nothing.
             for name in ("bo_hetero", "bo_hetero_grid"):

@@ -282,6 +282,8 @@ impl<M: Model + Clone> SimService<M> {
             action_names: names(model.action_names()),
             rollout: true,
             reward: false,
+            // The process noise is drawn from the reset seed.
+            deterministic: true,
         };
         Ok(Self {
             core: Core {

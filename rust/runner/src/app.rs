@@ -75,6 +75,9 @@ pub struct RunOptions {
     /// Fresh episodes per re-evaluation of each recommendation at the
     /// checkpoints (`--reevaluate N`; 0: none).
     pub reevaluate: usize,
+    /// Run every episode, even one identical (same x, same seed) to an
+    /// episode already run on deterministic plants (`--no-replay`).
+    pub no_replay: bool,
 }
 
 /// What a finished run reports.
@@ -92,6 +95,8 @@ pub struct RunReport {
     pub ran: usize,
     /// Worker losses.
     pub lost: usize,
+    /// Episodes replayed in this session instead of run.
+    pub replayed: usize,
     /// Dimension names.
     pub dims: Vec<String>,
     /// Wall time of this session (s).
@@ -320,6 +325,7 @@ fn finish(
         notes,
         ran: out.ran,
         lost: out.lost,
+        replayed: out.replayed,
         dims: spec.dims.iter().map(|d| d.name.clone()).collect(),
         wall_s: t0.elapsed().as_secs_f64(),
     })
@@ -367,6 +373,7 @@ fn drive(
         known,
         &mut open,
         how,
+        !o.no_replay,
         &mut progress,
     );
     progress.finish();
@@ -462,6 +469,7 @@ pub fn plot(dir: &Path) -> Result<RunReport> {
         episodes: eps,
         ran: 0,
         lost: data.lost.len(),
+        replayed: 0,
     };
     finish(dir, &data.spec, out, t0)
 }

@@ -78,6 +78,9 @@ pub struct PlantShape {
     pub state_dim: usize,
     /// State entry names (may be empty).
     pub state_names: Vec<String>,
+    /// The simulator declares its episodes a function of the reset seed
+    /// and the actions (`describe.deterministic`).
+    pub deterministic: bool,
 }
 
 impl PlantShape {
@@ -90,6 +93,7 @@ impl PlantShape {
             action_dim: d.action_dim,
             state_dim: d.state_dim,
             state_names: d.state_names.clone(),
+            deterministic: d.deterministic,
         }
     }
 }

@@ -84,6 +84,13 @@ pub struct EpisodeOutcome {
 pub trait EpisodeWorker {
     /// Which plant instance this worker drives (`pendulum/a1b2c3d4`).
     fn plant(&self) -> String;
+    /// Whether an episode is a function of (x, seed) alone, bit for bit,
+    /// whichever worker runs it: its plant and rollout model say so. Only
+    /// then may the engine replay an identical episode instead of running
+    /// it again. A robot is not.
+    fn deterministic(&self) -> bool {
+        false
+    }
     /// Runs one episode of MPPI(x) from the plant's reset(seed).
     fn episode(
         &mut self,
@@ -109,6 +116,9 @@ pub enum Event<'a> {
         done: usize,
         /// Plant instance of each worker.
         plants: &'a [String],
+        /// Identical episodes are replayed (every plant is deterministic
+        /// and replays were not turned off).
+        replaying: bool,
     },
     /// An episode finished (or was reused from the journal).
     Episode {
@@ -257,7 +267,8 @@ struct Job {
 }
 
 enum Msg {
-    Ready(usize, std::result::Result<String, RunnerError>),
+    /// A worker is up: its plant and whether its episodes are deterministic.
+    Ready(usize, std::result::Result<(String, bool), RunnerError>),
     Done(
         usize,
         Job,
@@ -333,6 +344,9 @@ pub struct EngineOutput {
     pub ran: usize,
     /// Worker losses in this session.
     pub lost: usize,
+    /// Episodes of this session replayed from an identical one (same x,
+    /// same seed, deterministic plants) instead of run.
+    pub replayed: usize,
 }
 
 /// Runs (or resumes) a whole tuning run.
@@ -350,6 +364,7 @@ pub fn execute(
     known: Vec<EpisodeRecord>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
     how: Start,
+    replay: bool,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
     if n_workers == 0 {
@@ -411,6 +426,7 @@ pub fn execute(
             &rx,
             open_journal,
             how,
+            replay,
             obs,
         );
         queue.close();
@@ -423,7 +439,10 @@ fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::
         .unwrap_or_else(|_| Err(RunnerError::WorkerPanicked));
     let mut worker = match made {
         Ok(wk) => {
-            if tx.send(Msg::Ready(w, Ok(wk.plant()))).is_err() {
+            if tx
+                .send(Msg::Ready(w, Ok((wk.plant(), wk.deterministic()))))
+                .is_err()
+            {
                 return;
             }
             wk
@@ -463,13 +482,18 @@ fn coordinate(
     rx: &mpsc::Receiver<Msg>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
     how: Start,
+    replay: bool,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
     let mut plants = vec![String::new(); n_workers];
+    let mut all_deterministic = true;
     let mut first_err = None;
     for _ in 0..n_workers {
         match rx.recv() {
-            Ok(Msg::Ready(w, Ok(p))) => plants[w] = p,
+            Ok(Msg::Ready(w, Ok((p, det)))) => {
+                plants[w] = p;
+                all_deterministic &= det;
+            }
             Ok(Msg::Ready(w, Err(source))) => {
                 first_err.get_or_insert(RunnerError::WorkerStart {
                     worker: w,
@@ -491,14 +515,16 @@ fn coordinate(
     })?;
     let total = total_episodes(spec);
     let reusable = known.len().min(total);
+    let mut replays = Replays::new(replay && all_deterministic);
     obs.event(&Event::Started {
         total,
         done: reusable,
         plants: &plants,
+        replaying: replays.on,
     });
 
     let mut all = Vec::new();
-    let (mut ran, mut lost, mut alive) = (0usize, 0usize, n_workers);
+    let (mut ran, mut lost, mut alive, mut replayed) = (0usize, 0usize, n_workers, 0usize);
     let mut in_flight = 0usize;
     let mut reevals: HashMap<(usize, usize), Reeval> = HashMap::new();
     loop {
@@ -554,16 +580,20 @@ fn coordinate(
                                 rec: &rec,
                                 reused: true,
                             });
+                            replays.known(&rec);
                             b.slots[p][rep] = Some(rec);
                         } else {
                             let seed = episode_seed(spec.seed, r.seed, iter, p, rep);
-                            queue.push(Job {
-                                run: ri,
-                                key,
-                                x: x.clone(),
-                                seed,
-                                source: sources[p].clone(),
-                            });
+                            replays.dispatch(
+                                queue,
+                                Job {
+                                    run: ri,
+                                    key,
+                                    x: x.clone(),
+                                    seed,
+                                    source: sources[p].clone(),
+                                },
+                            );
                             in_flight += 1;
                             b.missing += 1;
                         }
@@ -596,6 +626,7 @@ fn coordinate(
                         r,
                         known,
                         queue,
+                        &mut replays,
                         &mut reevals,
                         &mut in_flight,
                         &mut all,
@@ -607,90 +638,94 @@ fn coordinate(
         if in_flight == 0 {
             break;
         }
-        let msg = rx.recv().map_err(|_| RunnerError::AllWorkersLost {
-            workers: n_workers,
-            last: "every worker thread ended".into(),
-        })?;
-        let Msg::Done(w, job, res, wall) = msg else {
-            continue;
-        };
-        match res {
-            Ok(out) => {
-                in_flight -= 1;
-                ran += 1;
-                let rec = EpisodeRecord {
-                    method: job.key.method.clone(),
-                    seed: job.key.seed,
-                    iter: job.key.iter,
-                    point: job.key.point,
-                    rep: job.key.rep,
-                    x: job.x,
-                    episode_seed: job.seed,
-                    ret: out.ret,
-                    steps: out.steps,
-                    wall_s: wall,
-                    plant: plants[w].clone(),
-                    worker: w,
-                    source: job.source,
-                    reeval: job.key.reeval,
-                };
-                journal.append(&Entry::Episode(rec.clone()))?;
-                obs.event(&Event::Episode {
-                    rec: &rec,
-                    reused: false,
-                });
-                let r = &mut runs[job.run];
-                if let Some(c) = job.key.reeval {
-                    reeval_done(r, job.run, c, rec, &mut reevals, &mut all, obs);
+        let (job, rec) = if let Some((job, out, origin)) = replays.ready.pop_front() {
+            replayed += 1;
+            // No plant ran it: `plant` says so, `replay_of` names the one that did.
+            let rec = record(
+                &job,
+                &out,
+                0.0,
+                "replay".into(),
+                origin.worker,
+                Some(origin.key),
+            );
+            (job, rec)
+        } else {
+            let msg = rx.recv().map_err(|_| RunnerError::AllWorkersLost {
+                workers: n_workers,
+                last: "every worker thread ended".into(),
+            })?;
+            let Msg::Done(w, job, res, wall) = msg else {
+                continue;
+            };
+            match res {
+                Ok(out) => {
+                    ran += 1;
+                    let rec = record(&job, &out, wall, plants[w].clone(), w, None);
+                    replays.ran(&rec, &out);
+                    (job, rec)
+                }
+                Err(EpisodeError::Lost(reason)) => {
+                    lost += 1;
+                    alive -= 1;
+                    journal.append(&Entry::WorkerLost {
+                        worker: w,
+                        plant: plants[w].clone(),
+                        reason: reason.clone(),
+                        episode: Some(job.key.to_string()),
+                    })?;
+                    obs.event(&Event::WorkerLost {
+                        worker: w,
+                        plant: &plants[w],
+                        reason: &reason,
+                        alive,
+                    });
+                    if alive == 0 {
+                        return Err(RunnerError::AllWorkersLost {
+                            workers: n_workers,
+                            last: reason,
+                        });
+                    }
+                    // Back in the queue as it is: its twins still wait on it.
+                    queue.push(job);
                     continue;
                 }
-                let Some(b) = r.batch.as_mut() else { continue };
-                b.slots[job.key.point][job.key.rep] = Some(rec);
-                b.missing -= 1;
-                if b.missing == 0 {
-                    complete(spec, r, &mut all, obs)?;
-                    schedule_reeval(
-                        spec,
-                        job.run,
-                        r,
-                        known,
-                        queue,
-                        &mut reevals,
-                        &mut in_flight,
-                        &mut all,
-                        obs,
-                    )?;
-                }
-            }
-            Err(EpisodeError::Lost(reason)) => {
-                lost += 1;
-                alive -= 1;
-                journal.append(&Entry::WorkerLost {
-                    worker: w,
-                    plant: plants[w].clone(),
-                    reason: reason.clone(),
-                    episode: Some(job.key.to_string()),
-                })?;
-                obs.event(&Event::WorkerLost {
-                    worker: w,
-                    plant: &plants[w],
-                    reason: &reason,
-                    alive,
-                });
-                if alive == 0 {
-                    return Err(RunnerError::AllWorkersLost {
-                        workers: n_workers,
-                        last: reason,
+                Err(EpisodeError::Fatal(reason)) => {
+                    return Err(RunnerError::Episode {
+                        job: job.key.to_string(),
+                        reason,
                     });
                 }
-                queue.push(job);
             }
-            Err(EpisodeError::Fatal(reason)) => {
-                return Err(RunnerError::Episode {
-                    job: job.key.to_string(),
-                    reason,
-                });
-            }
+        };
+        in_flight -= 1;
+        journal.append(&Entry::Episode(rec.clone()))?;
+        obs.event(&Event::Episode {
+            rec: &rec,
+            reused: false,
+        });
+        let r = &mut runs[job.run];
+        if let Some(c) = job.key.reeval {
+            reeval_done(r, job.run, c, rec, &mut reevals, &mut all, obs);
+            continue;
+        }
+        let Some(b) = r.batch.as_mut() else { continue };
+        b.slots[job.key.point][job.key.rep] = Some(rec);
+        b.missing -= 1;
+        if b.missing == 0 {
+            complete(spec, r, &mut all, obs)?;
+            schedule_reeval(
+                spec,
+                job.run,
+                r,
+                known,
+                queue,
+                &mut replays,
+                &mut reevals,
+                &mut in_flight,
+                &mut all,
+                obs,
+            )?;
         }
     }
     journal.append(&Entry::Done {
@@ -701,7 +736,127 @@ fn coordinate(
         episodes: all,
         ran,
         lost,
+        replayed,
     })
+}
+
+/// The record of `job`'s episode.
+fn record(
+    job: &Job,
+    out: &EpisodeOutcome,
+    wall_s: f64,
+    plant: String,
+    worker: usize,
+    replay_of: Option<String>,
+) -> EpisodeRecord {
+    EpisodeRecord {
+        method: job.key.method.clone(),
+        seed: job.key.seed,
+        iter: job.key.iter,
+        point: job.key.point,
+        rep: job.key.rep,
+        x: job.x.clone(),
+        episode_seed: job.seed,
+        ret: out.ret,
+        steps: out.steps,
+        wall_s,
+        plant,
+        worker,
+        source: job.source.clone(),
+        reeval: job.key.reeval,
+        replay_of,
+    }
+}
+
+/// The episode an identical one replays, and the worker that ran it.
+#[derive(Debug, Clone)]
+struct Origin {
+    key: String,
+    worker: usize,
+}
+
+enum Seen {
+    /// Out on a worker; these identical jobs wait for it.
+    Running(Vec<Job>),
+    /// Ran (now or in the journal).
+    Done(EpisodeOutcome, Origin),
+}
+
+/// Identical episodes (x equal bit for bit, the same episode seed) on
+/// deterministic plants are run once and replayed after. Methods share
+/// episode seeds seed by seed, so every method's start point, and every
+/// recommendation that did not move between checkpoints or that two
+/// methods share, would otherwise be run again for the same return. A
+/// replay is journalled as an episode with `replay_of` naming the one it
+/// copies, plant `replay` and a wall time of 0; each method is still
+/// charged for it.
+struct Replays {
+    on: bool,
+    seen: HashMap<(Vec<u64>, u64), Seen>,
+    ready: VecDeque<(Job, EpisodeOutcome, Origin)>,
+}
+
+fn twin_key(x: &[f64], seed: u64) -> (Vec<u64>, u64) {
+    (x.iter().map(|v| v.to_bits()).collect(), seed)
+}
+
+impl Replays {
+    fn new(on: bool) -> Self {
+        Self {
+            on,
+            seen: HashMap::new(),
+            ready: VecDeque::new(),
+        }
+    }
+
+    /// Queues `job` for a worker, or holds it as a replay of its twin.
+    fn dispatch(&mut self, queue: &Queue, job: Job) {
+        if !self.on {
+            queue.push(job);
+            return;
+        }
+        match self.seen.entry(twin_key(&job.x, job.seed)) {
+            std::collections::hash_map::Entry::Occupied(mut e) => match e.get_mut() {
+                Seen::Running(waiting) => waiting.push(job),
+                Seen::Done(out, origin) => {
+                    let (out, origin) = (out.clone(), origin.clone());
+                    self.ready.push_back((job, out, origin));
+                }
+            },
+            std::collections::hash_map::Entry::Vacant(v) => {
+                v.insert(Seen::Running(Vec::new()));
+                queue.push(job);
+            }
+        }
+    }
+
+    /// An episode ran: its waiting twins become ready.
+    fn ran(&mut self, rec: &EpisodeRecord, out: &EpisodeOutcome) {
+        if !self.on || rec.replay_of.is_some() {
+            return;
+        }
+        let origin = Origin {
+            key: EpisodeKey::of(rec).to_string(),
+            worker: rec.worker,
+        };
+        let done = Seen::Done(out.clone(), origin.clone());
+        if let Some(Seen::Running(waiting)) =
+            self.seen.insert(twin_key(&rec.x, rec.episode_seed), done)
+        {
+            for j in waiting {
+                self.ready.push_back((j, out.clone(), origin.clone()));
+            }
+        }
+    }
+
+    /// An episode came from the journal: later twins replay it.
+    fn known(&mut self, rec: &EpisodeRecord) {
+        let out = EpisodeOutcome {
+            ret: rec.ret,
+            steps: rec.steps,
+        };
+        self.ran(rec, &out);
+    }
 }
 
 fn complete(
@@ -756,6 +911,7 @@ fn schedule_reeval(
     r: &mut RunState,
     known: &mut HashMap<EpisodeKey, EpisodeRecord>,
     queue: &Queue,
+    replays: &mut Replays,
     reevals: &mut HashMap<(usize, usize), Reeval>,
     in_flight: &mut usize,
     all: &mut Vec<EpisodeRecord>,
@@ -803,15 +959,19 @@ fn schedule_reeval(
                 reused: true,
             });
             pending.returns[rep] = e.ret;
+            replays.known(&e);
             done.push(e);
         } else {
-            queue.push(Job {
-                run: ri,
-                key,
-                x: rec.x.clone(),
-                seed: reeval_seed(spec.seed, r.seed, rep),
-                source: rec.how.clone(),
-            });
+            replays.dispatch(
+                queue,
+                Job {
+                    run: ri,
+                    key,
+                    x: rec.x.clone(),
+                    seed: reeval_seed(spec.seed, r.seed, rep),
+                    source: rec.how.clone(),
+                },
+            );
             *in_flight += 1;
             pending.missing += 1;
         }
@@ -920,10 +1080,14 @@ mod tests {
     struct ToyWorker {
         die: bool,
         count: usize,
+        det: bool,
     }
     impl EpisodeWorker for ToyWorker {
         fn plant(&self) -> String {
             "toy/0".into()
+        }
+        fn deterministic(&self) -> bool {
+            self.det
         }
         fn episode(
             &mut self,
@@ -944,6 +1108,8 @@ mod tests {
     struct ToyWorkers {
         die: Option<usize>,
         made: AtomicUsize,
+        /// Worker indices whose plant declares itself deterministic.
+        det: Vec<usize>,
     }
     impl WorkerFactory for ToyWorkers {
         fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError> {
@@ -951,6 +1117,7 @@ mod tests {
             Ok(Box::new(ToyWorker {
                 die: self.die == Some(i),
                 count: 0,
+                det: self.det.contains(&i),
             }))
         }
     }
@@ -1002,6 +1169,17 @@ mod tests {
         die: Option<usize>,
         known: Vec<EpisodeRecord>,
     ) -> Result<EngineOutput> {
+        run_with(dir, workers, die, Vec::new(), true, known)
+    }
+
+    fn run_with(
+        dir: &Path,
+        workers: usize,
+        die: Option<usize>,
+        det: Vec<usize>,
+        replay: bool,
+        known: Vec<EpisodeRecord>,
+    ) -> Result<EngineOutput> {
         let s = spec();
         let p = dir.join("journal.jsonl");
         let mut open = || {
@@ -1017,11 +1195,13 @@ mod tests {
             &ToyWorkers {
                 die,
                 made: AtomicUsize::new(0),
+                det,
             },
             workers,
             known,
             &mut open,
             Start::Run,
+            replay,
             &mut Quiet,
         )
     }
@@ -1077,6 +1257,79 @@ mod tests {
         let resumed = run(part.path(), 2, None, kept.clone()).unwrap();
         assert_eq!(strip(&reference.episodes), strip(&resumed.episodes));
         assert_eq!(resumed.ran, reference.episodes.len() - kept.len());
+    }
+
+    /// Toy tuners ignore the method, so method b asks what a asks: every
+    /// episode of b is a twin of one of a's (same x, same seed).
+    #[test]
+    fn twins_on_deterministic_plants_are_replayed_with_the_same_results() {
+        let (a, b, c) = (
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+            tempfile::tempdir().unwrap(),
+        );
+        let reference = run(a.path(), 2, None, vec![]).unwrap();
+        assert_eq!(reference.replayed, 0, "a plant that is not deterministic");
+        let out = run_with(b.path(), 2, None, vec![0, 1], true, vec![]).unwrap();
+        assert_eq!(strip(&reference.episodes), strip(&out.episodes));
+        let n = total_episodes(&spec());
+        assert_eq!(out.ran + out.replayed, n);
+        assert!(
+            out.replayed >= n / 2,
+            "b's episodes are all twins: {}",
+            out.replayed
+        );
+        let by_key: HashMap<String, &EpisodeRecord> = out
+            .episodes
+            .iter()
+            .map(|e| (EpisodeKey::of(e).to_string(), e))
+            .collect();
+        let mut replays = 0;
+        for e in &out.episodes {
+            let Some(o) = &e.replay_of else { continue };
+            replays += 1;
+            let origin = by_key[o];
+            assert!(origin.replay_of.is_none(), "a replay copies a run episode");
+            assert_eq!(
+                (origin.x.clone(), origin.episode_seed),
+                (e.x.clone(), e.episode_seed)
+            );
+            assert_eq!(origin.ret.to_bits(), e.ret.to_bits());
+            assert_eq!((e.wall_s, e.plant.as_str()), (0.0, "replay"));
+        }
+        assert_eq!(replays, out.replayed);
+        // The journal has them, marked; the summary counts them.
+        let j = journal::read(&b.path().join("journal.jsonl")).unwrap();
+        assert_eq!(
+            j.episodes.iter().filter(|e| e.replay_of.is_some()).count(),
+            replays
+        );
+        assert_eq!(
+            crate::results::summary(&spec(), &out.episodes).replayed,
+            replays
+        );
+        // Resuming from part of that journal gives the same run again.
+        let kept: Vec<EpisodeRecord> = j.episodes.iter().step_by(3).cloned().collect();
+        let resumed = run_with(c.path(), 2, None, vec![0, 1], true, kept).unwrap();
+        assert_eq!(strip(&reference.episodes), strip(&resumed.episodes));
+        // One worker that is not deterministic, or --no-replay: every episode runs.
+        let d = tempfile::tempdir().unwrap();
+        let mixed = run_with(d.path(), 2, None, vec![0], true, vec![]).unwrap();
+        assert_eq!((mixed.ran, mixed.replayed), (n, 0));
+        let e = tempfile::tempdir().unwrap();
+        let off = run_with(e.path(), 2, None, vec![0, 1], false, vec![]).unwrap();
+        assert_eq!((off.ran, off.replayed), (n, 0));
+        assert_eq!(strip(&reference.episodes), strip(&off.episodes));
+    }
+
+    #[test]
+    fn a_lost_episode_with_waiting_twins_is_rerun_and_they_follow() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let reference = run(a.path(), 1, None, vec![]).unwrap();
+        let out = run_with(b.path(), 3, Some(1), vec![0, 1, 2], true, vec![]).unwrap();
+        assert_eq!(out.lost, 1);
+        assert_eq!(strip(&reference.episodes), strip(&out.episodes));
+        assert_eq!(out.ran + out.replayed, total_episodes(&spec()));
     }
 
     #[test]
@@ -1162,6 +1415,7 @@ mod tests {
         let workers = ToyWorkers {
             die: None,
             made: AtomicUsize::new(0),
+            det: Vec::new(),
         };
         let out = execute(
             &s,
@@ -1171,6 +1425,7 @@ mod tests {
             vec![],
             &mut open,
             Start::Run,
+            true,
             &mut Quiet,
         )
         .unwrap();
@@ -1199,6 +1454,7 @@ mod tests {
             j.episodes.clone(),
             &mut open,
             Start::Resume,
+            true,
             &mut Quiet,
         )
         .unwrap();
@@ -1226,6 +1482,7 @@ mod tests {
             vec![],
             &mut open,
             Start::Run,
+            true,
             &mut Quiet,
         )
         .unwrap_err()

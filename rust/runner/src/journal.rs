@@ -127,6 +127,11 @@ pub struct EpisodeRecord {
     /// recommendation it evaluates; `iter` is then the checkpoint too.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reeval: Option<usize>,
+    /// A replay: the episode (its key, as progress names it) whose return
+    /// this one copies, the same x and seed on a deterministic plant; its
+    /// `plant` is then `replay` and its wall time 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay_of: Option<String>,
 }
 
 /// What a run does: `hetbo run` tunes, `hetbo grid` evaluates a grid.
@@ -417,6 +422,7 @@ mod tests {
             worker: 0,
             source: "design".into(),
             reeval: None,
+            replay_of: None,
         }
     }
 

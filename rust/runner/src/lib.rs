@@ -9,7 +9,9 @@
 //!
 //! * [`app`] — the subcommands `run`, `resume`, `grid` and `plot`.
 //! * [`engine`] — the loop, over a pool of workers (one plant each),
-//!   deterministic whatever the scheduling, resumable from the journal.
+//!   deterministic whatever the scheduling, resumable from the journal; on
+//!   deterministic plants an episode identical to one already run is
+//!   replayed, not run.
 //! * [`tuners`] — each method's tuner, built from the experiment's
 //!   `TunerConfig`, and the search space as hetbo-opt sees it.
 //! * [`worker`] — the run's plants by kind, each paired with MPPI; the

@@ -95,7 +95,11 @@ impl Observer for Progress {
                 total,
                 done,
                 plants,
+                replaying,
             } => {
+                if *replaying && self.mode != Mode::Json && self.mode != Mode::Quiet {
+                    say(Stream::Stderr, "every plant declares itself deterministic: an episode with the same x and seed as one already run is replayed from it, not run again (--no-replay runs them all)");
+                }
                 self.total = *total;
                 self.done = *done;
                 self.t0 = Instant::now();
@@ -110,7 +114,7 @@ impl Observer for Progress {
                         self.bar = Some(b);
                     }
                     Mode::Plain => say(Stream::Stderr, &format!("{} workers on {}; {done}/{total} episodes already done", plants.len(), plants.join(", "))),
-                    Mode::Json => self.json(serde_json::json!({"event": "started", "total": total, "done": done, "plants": plants})),
+                    Mode::Json => self.json(serde_json::json!({"event": "started", "total": total, "done": done, "plants": plants, "replaying": replaying})),
                     Mode::Quiet => {}
                 }
             }

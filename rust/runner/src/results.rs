@@ -243,6 +243,10 @@ pub struct Summary {
     pub episodes: usize,
     /// Whether every planned episode is present.
     pub complete: bool,
+    /// Of `episodes`, those replayed from an identical one (same x, same
+    /// seed, deterministic plants) rather than run: each method is charged
+    /// for them all the same.
+    pub replayed: usize,
     /// Fresh episodes per re-evaluation (0: none).
     pub reevaluate: usize,
     /// Per method.
@@ -367,6 +371,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         batch: spec.batch,
         episodes: eps.len(),
         complete: eps.len() == crate::engine::total_episodes(spec),
+        replayed: eps.iter().filter(|e| e.replay_of.is_some()).count(),
         reevaluate: spec.reevaluate,
         methods,
         best,
@@ -559,6 +564,7 @@ mod tests {
             worker: 0,
             source: "design".into(),
             reeval: None,
+            replay_of: None,
         }
     }
 

@@ -163,6 +163,9 @@ impl WorkerFactory for MppiWorkers<'_> {
         };
         let spec = host.spec();
         check_task(spec, &shape)?;
+        // An episode is a function of (x, seed) when the plant and the
+        // rollout model both are (MPPI itself is seeded).
+        let mut deterministic = shape.deterministic;
         let dynamics: Box<dyn RolloutModel> = match &spec.model {
             ModelSpec::Builtin(name) => {
                 let m = Builtin::from_name(name)?;
@@ -191,6 +194,7 @@ impl WorkerFactory for MppiWorkers<'_> {
                     model_shape.state_dim,
                     &model_shape.state_names,
                 )?;
+                deterministic &= model_shape.deterministic;
                 Box::new(model)
             }
         };
@@ -206,6 +210,7 @@ impl WorkerFactory for MppiWorkers<'_> {
             plant,
             dynamics,
             label: shape.label,
+            deterministic,
         }))
     }
 }
@@ -216,6 +221,7 @@ pub struct MppiWorker {
     plant: Box<dyn Plant>,
     dynamics: Box<dyn RolloutModel>,
     label: String,
+    deterministic: bool,
 }
 
 fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
@@ -225,6 +231,10 @@ fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
 impl EpisodeWorker for MppiWorker {
     fn plant(&self) -> String {
         self.label.clone()
+    }
+
+    fn deterministic(&self) -> bool {
+        self.deterministic
     }
 
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {

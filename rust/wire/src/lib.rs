@@ -231,6 +231,13 @@ pub struct Description {
     pub rollout: bool,
     /// Whether step replies carry a plant-computed reward.
     pub reward: bool,
+    /// The simulator promises that an episode is a function of its reset
+    /// seed and the actions sent: the same seed and actions give the same
+    /// replies, bit for bit, on every instance. hetbo then runs an episode
+    /// whose (x, seed) it has already run once and replays the rest.
+    /// Absent means `false`: a robot, or a simulator that does not know.
+    #[serde(default)]
+    pub deterministic: bool,
 }
 
 impl Description {
@@ -1232,7 +1239,19 @@ mod tests {
             action_names: vec!["torque".into()],
             rollout: true,
             reward: false,
+            deterministic: true,
         }
+    }
+
+    #[test]
+    fn a_simulator_that_does_not_say_is_not_deterministic() {
+        let mut v = serde_json::to_value(desc()).expect("a description");
+        assert_eq!(v["deterministic"], json!(true));
+        if let Some(o) = v.as_object_mut() {
+            o.remove("deterministic");
+        }
+        let d: Description = serde_json::from_value(v).expect("still a description");
+        assert!(!d.deterministic);
     }
 
     #[test]

@@ -24,6 +24,9 @@ pub struct Args {
     /// Runtime listen endpoints.
     #[arg(long)]
     pub listen: Vec<String>,
+    /// Run every episode (see `hetbo run --no-replay`).
+    #[arg(long)]
+    pub no_replay: bool,
 }
 
 /// Runs the subcommand.
@@ -34,6 +37,7 @@ pub fn run(a: Args) -> Result<()> {
         pubsub: a.pubsub.clone(),
         listen: a.listen.clone(),
         batch: 1,
+        no_replay: a.no_replay,
         ..Default::default()
     };
     let r = app::resume(&a.dir, &o)?;

@@ -52,6 +52,11 @@ pub struct Args {
     /// the same for every method); the summary scores these.
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub reevaluate: usize,
+    /// Run every episode. By default, when every plant declares itself
+    /// deterministic, an episode with the same x and seed as one already
+    /// run is replayed from it (journalled with `replay_of`).
+    #[arg(long)]
+    pub no_replay: bool,
 }
 
 impl Args {
@@ -71,6 +76,7 @@ impl Args {
             listen: self.listen.clone(),
             grid_points: None,
             reevaluate: self.reevaluate,
+            no_replay: self.no_replay,
         }
     }
 }
@@ -108,6 +114,7 @@ fn write_report(r: &RunReport, json: bool) {
             "notes": r.notes,
             "episodes_run": r.ran,
             "workers_lost": r.lost,
+            "episodes_replayed": r.replayed,
             "wall_s": r.wall_s,
         });
         out!("{v}");
@@ -115,11 +122,19 @@ fn write_report(r: &RunReport, json: bool) {
     }
     let s = &r.summary;
     out!(
-        "{} ({} episodes, {} run now in {:.1} s{})",
+        "{} ({} episodes, {} run now in {:.1} s{}{})",
         s.experiment,
         s.episodes,
         r.ran,
         r.wall_s,
+        if r.replayed > 0 {
+            format!(
+                ", {} replayed from identical episodes on deterministic plants",
+                r.replayed
+            )
+        } else {
+            String::new()
+        },
         if r.lost > 0 {
             format!(", {} worker(s) lost", r.lost)
         } else {

@@ -478,3 +478,116 @@ fn run_and_ls_through_a_router_process() {
     assert!(line.contains("\"mode\": \"router\""), "{line}");
     through_router(d.path(), &cfg);
 }
+
+/// `hetbo sim` declares itself deterministic over the wire, so a run on it
+/// replays every episode whose x and seed it has already run (here BO-homo's
+/// start point is BO-hetero's, on the same seeds) and ends with exactly the
+/// results of `--no-replay`, which runs every episode.
+#[test]
+fn replays_across_processes_give_the_results_of_running_every_episode() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = pubsub(d.path());
+    let port = free_port();
+    let sims = [spawn_sim("r0", port, &cfg, &[])];
+    let ext = experiment(
+        "replay",
+        Some("plant = zenoh{ name = \"pendulum\", timeout = 3 }"),
+    );
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let mut outs = Vec::new();
+    for (tag, extra) in [("replay", None), ("noreplay", Some("--no-replay"))] {
+        let dir = d.path().join(tag);
+        let mut args = vec![
+            "run",
+            ext.0.to_str().unwrap(),
+            "--method",
+            "hetero,homo",
+            "--seeds",
+            "1",
+            "--reevaluate",
+            "2",
+            "--workers",
+            "1",
+            "--plain",
+            "--pubsub",
+            cfg.to_str().unwrap(),
+            "--listen",
+            &listen,
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let child = spawn_logged(&args, d.path(), tag);
+        let r = finish(child, d.path(), tag, Duration::from_secs(120));
+        assert!(r.ok, "run {tag} failed:\n{}", r.stderr);
+        outs.push((dir, r));
+    }
+    drop(sims);
+    let ((on, r_on), (off, r_off)) = (&outs[0], &outs[1]);
+    for f in ["observations.csv", "reevaluations.csv"] {
+        assert_eq!(read(&on.join(f)), read(&off.join(f)), "{f} differs");
+    }
+    let eps_on = entries(&read(&on.join("journal.jsonl")), "episode");
+    let eps_off = entries(&read(&off.join("journal.jsonl")), "episode");
+    assert_eq!(eps_on.len(), eps_off.len());
+    assert!(eps_off.iter().all(|e| e.get("replay_of").is_none()));
+    let name = |e: &serde_json::Value| match e.get("reeval") {
+        Some(c) => format!(
+            "{} seed {} re-evaluation after iteration {c} episode {}",
+            e["method"].as_str().unwrap(),
+            e["seed"],
+            e["rep"]
+        ),
+        None => format!(
+            "{} seed {} iteration {} point {} episode {}",
+            e["method"].as_str().unwrap(),
+            e["seed"],
+            e["iter"],
+            e["point"],
+            e["rep"]
+        ),
+    };
+    let named: BTreeMap<String, &serde_json::Value> = eps_on.iter().map(|e| (name(e), e)).collect();
+    let replays: Vec<&serde_json::Value> = eps_on
+        .iter()
+        .filter(|e| e.get("replay_of").is_some())
+        .collect();
+    // At least BO-homo's start point: the 3 episodes BO-hetero ran at it.
+    assert!(replays.len() >= 3, "{} replays", replays.len());
+    for e in &replays {
+        let o = named[e["replay_of"].as_str().unwrap()];
+        assert!(o.get("replay_of").is_none());
+        assert_ne!(o["plant"], "replay");
+        for f in ["x", "episode_seed", "return", "steps"] {
+            assert_eq!(e[f], o[f], "{f}");
+        }
+        assert_eq!(
+            (e["plant"].as_str(), e["wall_s"].as_f64()),
+            (Some("replay"), Some(0.0))
+        );
+    }
+    assert!(
+        r_on.stderr
+            .contains("every plant declares itself deterministic"),
+        "{}",
+        r_on.stderr
+    );
+    assert!(
+        r_on.stdout.contains(&format!(
+            "{} replayed from identical episodes",
+            replays.len()
+        )),
+        "{}",
+        r_on.stdout
+    );
+    assert!(!r_off.stdout.contains("replayed"), "{}", r_off.stdout);
+    let mut s_on: serde_json::Value =
+        serde_json::from_str(&read(&on.join("summary.json"))).unwrap();
+    let mut s_off: serde_json::Value =
+        serde_json::from_str(&read(&off.join("summary.json"))).unwrap();
+    assert_eq!(s_on["replayed"], replays.len());
+    assert_eq!(s_off["replayed"], 0);
+    s_on["replayed"] = 0.into();
+    s_off["replayed"] = 0.into();
+    assert_eq!(s_on, s_off);
+}

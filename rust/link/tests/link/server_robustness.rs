@@ -205,6 +205,7 @@ fn fake_description(name: &str, instance: &str) -> Description {
         action_names: vec!["u".into()],
         rollout: true,
         reward: false,
+        deterministic: false,
     }
 }
 

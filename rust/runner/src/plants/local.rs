@@ -39,6 +39,8 @@ impl LocalPlant {
             action_dim: m.action_dim(),
             state_dim: m.state_dim(),
             state_names: m.state_names().iter().map(|n| n.to_string()).collect(),
+            // Its noise is drawn from the run's seed and the reset seed.
+            deterministic: true,
         };
         let sim =
             Simulator::new(m, &noise, seed, randomise).map_err(|source| RunnerError::LinkAt {
