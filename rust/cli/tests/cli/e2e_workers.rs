@@ -132,6 +132,21 @@ fn key(e: &serde_json::Value) -> Key {
     )
 }
 
+/// An episode as the journal's `worker_lost.episode` and `replay_of` name it.
+fn episode_name(e: &serde_json::Value) -> String {
+    let m = e["method"].as_str().unwrap();
+    match e.get("reeval") {
+        Some(c) => format!(
+            "{m} seed {} re-evaluation after iteration {c} episode {}",
+            e["seed"], e["rep"]
+        ),
+        None => format!(
+            "{m} seed {} iteration {} point {} episode {}",
+            e["seed"], e["iter"], e["point"], e["rep"]
+        ),
+    }
+}
+
 /// Finished episodes by key, failing on a key that appears twice.
 fn by_key(eps: &[serde_json::Value]) -> BTreeMap<Key, serde_json::Value> {
     let mut m = BTreeMap::new();
@@ -264,16 +279,7 @@ fn killed_simulator_loses_no_episode_and_results_match() {
     let lost_ep = lost[0]["episode"].as_str().unwrap().to_string();
     let rerun: Vec<&serde_json::Value> = got
         .values()
-        .filter(|e| {
-            format!(
-                "{} seed {} iteration {} point {} episode {}",
-                e["method"].as_str().unwrap(),
-                e["seed"],
-                e["iter"],
-                e["point"],
-                e["rep"]
-            ) == lost_ep
-        })
+        .filter(|e| episode_name(e) == lost_ep)
         .collect();
     assert_eq!(rerun.len(), 1, "lost episode {lost_ep} finished once");
     assert_ne!(rerun[0]["plant"], "pendulum/w1", "rerun elsewhere");
@@ -531,23 +537,8 @@ fn replays_across_processes_give_the_results_of_running_every_episode() {
     let eps_off = entries(&read(&off.join("journal.jsonl")), "episode");
     assert_eq!(eps_on.len(), eps_off.len());
     assert!(eps_off.iter().all(|e| e.get("replay_of").is_none()));
-    let name = |e: &serde_json::Value| match e.get("reeval") {
-        Some(c) => format!(
-            "{} seed {} re-evaluation after iteration {c} episode {}",
-            e["method"].as_str().unwrap(),
-            e["seed"],
-            e["rep"]
-        ),
-        None => format!(
-            "{} seed {} iteration {} point {} episode {}",
-            e["method"].as_str().unwrap(),
-            e["seed"],
-            e["iter"],
-            e["point"],
-            e["rep"]
-        ),
-    };
-    let named: BTreeMap<String, &serde_json::Value> = eps_on.iter().map(|e| (name(e), e)).collect();
+    let named: BTreeMap<String, &serde_json::Value> =
+        eps_on.iter().map(|e| (episode_name(e), e)).collect();
     let replays: Vec<&serde_json::Value> = eps_on
         .iter()
         .filter(|e| e.get("replay_of").is_some())
