@@ -10,7 +10,9 @@ ROOT=$(pwd)
 quick=0
 [[ "${1:-}" == "--quick" ]] && quick=1
 
-step() { printf '\n==> %s\n' "$*"; }
+# Each step says how long the suite has run, so a slow step shows in the log.
+start=$SECONDS
+step() { printf '\n==> [%d s] %s\n' "$((SECONDS - start))" "$*"; }
 
 # A one-off build (CI, a fresh clone) gains nothing from incremental caches,
 # which would double the disk the build needs.
