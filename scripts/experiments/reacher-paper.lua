@@ -10,6 +10,10 @@
 -- CMA-ES and random search, all from the same start point and, seed by
 -- seed, the same episodes. The grid's episodes are not counted in any
 -- method's budget: the tables in docs/results.md say so beside them.
+--
+-- The start is a poor setting (σ_ε = 1.5: the arm flails, one episode's
+-- spread is 5–12), so the comparison asks the paper's question, how fast
+-- each method finds the band near σ_ε ≈ 0.1. reacher.lua starts there.
 local reacher = require("tasks.reacher")
 
 return experiment{
@@ -29,7 +33,7 @@ return experiment{
     cmaes{ sigma0 = 0.3 },
     random{},
   },
-  start = { lambda = 0.005, sigma = 0.1 },
+  start = { lambda = 0.005, sigma = 1.5 },
   iterations = 30,
   episodes = 3,
   steps = 50,
