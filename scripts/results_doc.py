@@ -67,6 +67,12 @@ FIGURES = {
 }
 REF = "bo_hetero"
 REF_GRID = "bo_hetero_grid"
+
+
+def grid_methods(methods):
+    """The methods that fitted their noise model on the grid's episodes:
+    bo_hetero_grid and the variants named after it (bo_hetero_grid_warp)."""
+    return sorted(m for m in methods if m == REF_GRID or m.startswith(REF_GRID + "_"))
 WITHIN = 0.05
 # Commits whose `--reevaluate` drew new episodes at every checkpoint (since
 # then a seed's re-evaluation episodes are the same at all of them).
@@ -203,8 +209,10 @@ def task_data(task: str) -> dict | None:
             "start_y": start_y,
             "best_reevaluated": best,
             "target": target,
-            # Only a method that fitted its noise model on the grid had them.
-            "grid_episodes_not_counted": out.get("q1", {}).get("episodes") if REF_GRID in methods else None,
+            # Only a method that fitted its noise model on the grid had them:
+            # bo_hetero_grid and its variants (bo_hetero_grid_warp, …).
+            "grid_methods": grid_methods(methods),
+            "grid_episodes_not_counted": out.get("q1", {}).get("episodes") if grid_methods(methods) else None,
             # Episodes copied from an identical one (same x and seed on a
             # deterministic plant) rather than run: the wall time paid for
             # the others only; each method is charged for all of them.
@@ -305,7 +313,8 @@ def render(data: dict[str, dict]) -> str:
         "model online from the replicates (`bo_hetero`) or, as in the paper, fits it "
         "once on the grid's episodes and keeps it fixed (`bo_hetero_grid`: those "
         "grid episodes are **not** counted in its budget, and are stated beside "
-        "each table). Each seed's recommendation is re-evaluated on fresh episodes "
+        "each table); a `_warp` variant of either (cart-pole) fits the same model to "
+        "Yeo–Johnson-warped returns (`warp = \"yeo_johnson\"`, docs/scripting.md). Each seed's recommendation is re-evaluated on fresh episodes "
         "(seeds disjoint from the run's, the same for every method) after iterations "
         "5, 10, 20 and the last; tables give the mean ± standard error over seeds, "
         "two-sided Wilcoxon signed-rank p-values of the paired differences, and the "
@@ -377,7 +386,8 @@ def render(data: dict[str, dict]) -> str:
                 + (" (run before re-evaluations shared their episodes across checkpoints: each checkpoint "
                    "had its own, so compare methods within a column, not a curve across checkpoints)"
                    if d["commits"].get("run") in PER_CHECKPOINT_REEVAL else "")
-                + (f"; `bo_hetero_grid` also had the grid's {q2['grid_episodes_not_counted']} episodes, not counted below" if q2.get("grid_episodes_not_counted") else "")
+                + (f"; {' and '.join(f'`{m}`' for m in q2['grid_methods'])} also had the grid's "
+                   f"{q2['grid_episodes_not_counted']} episodes, not counted below" if q2.get("grid_episodes_not_counted") else "")
                 + (f"; {q2['replayed']} of its {q2['episodes']} episodes were replays of an identical earlier one "
                    "(same x, same seed, a deterministic simulator), run once, so the wall time above paid for "
                    f"{q2['episodes'] - q2['replayed']}; every method is still charged for each" if q2.get("replayed") else "")

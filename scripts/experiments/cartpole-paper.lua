@@ -8,6 +8,9 @@
 -- CMA-ES and random search, all from the same start point and, seed by
 -- seed, the same episodes. The grid's episodes are not counted in any
 -- method's budget: the tables in docs/results.md say so beside them.
+-- The `_warp` variants model Yeo–Johnson-warped returns (docs/scripting.md):
+-- the cliff below σ_ε ≈ 0.3 (−40 000 beside a plateau near −5) is a few
+-- units deep on that scale, so the GP need not call it noise.
 local cartpole = require("tasks.cartpole")
 
 return experiment{
@@ -23,6 +26,8 @@ return experiment{
   methods = {
     bo{ name = "bo_hetero", noise = poly(3) },
     bo{ name = "bo_hetero_grid", noise = prior("data/cartpole_grid.csv", { features = poly(10) }) },
+    bo{ name = "bo_hetero_warp", noise = poly(3), warp = "yeo_johnson" },
+    bo{ name = "bo_hetero_grid_warp", noise = prior("data/cartpole_grid.csv", { features = poly(10) }), warp = "yeo_johnson" },
     bo{ name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3 },
     random{},

@@ -49,8 +49,9 @@ def test_summary_json_agrees_with_the_run_summaries():
                         assert c[k] == want[k], (task, m["method"], k)
             assert entry["seeds"] == max(len(m["seeds"]) for m in run["methods"])
             # The grid's episodes are stated only beside a method that had them.
-            has_grid = "bo_hetero_grid" in mine
-            assert (entry["q2"]["grid_episodes_not_counted"] is not None) == (has_grid and "q1" in entry), task
+            grid = sorted(m for m in mine if m.startswith("bo_hetero_grid"))
+            assert entry["q2"]["grid_methods"] == grid, task
+            assert (entry["q2"]["grid_episodes_not_counted"] is not None) == (bool(grid) and "q1" in entry), task
             # Replays are counted as the run counted them, and said where there were any.
             assert entry["q2"]["replayed"] == run.get("replayed", 0), task
             text = (ROOT / "docs" / "results.md").read_text()
@@ -58,8 +59,8 @@ def test_summary_json_agrees_with_the_run_summaries():
                 entry["q2"]["replayed"] > 0), task
             # BO-hetero proposed from its model after the initial design:
             # a comparison of a method that never ran says nothing.
-            for name in ("bo_hetero", "bo_hetero_grid"):
-                if name in mine:
+            for name in mine:
+                if name.startswith("bo_hetero"):
                     assert mine[name]["fit_failures"] == 0, (task, name)
                     assert mine[name]["sources"].get("model", 0) > 0, (task, name)
 

@@ -26,6 +26,7 @@ use crate::maximize::{maximize, MaximizerOptions};
 use crate::qmc::Halton;
 use crate::space::Space;
 use crate::tuner::{check_start, History, Recommendation, Source, Tuner, TunerEvent};
+use crate::warp::Warp;
 use hetbo_gp::{
     Data, FeatureMap, FitMethod, Gp, GpConfig, Hyper, KernelKind, NoiseModel, NoiseSpec,
 };
@@ -82,6 +83,12 @@ pub struct BoOptions {
     pub parallel: bool,
     /// Acquisition maximiser settings.
     pub maximizer: MaximizerOptions,
+    /// Warp the returns (Yeo–Johnson, see [`crate::warp`]) before the GP
+    /// sees them: refitted with the hyperparameters, kept when they are.
+    pub warp: bool,
+    /// The warp of the data `prior` was learnt on: with a prior, the GP
+    /// sees returns warped by it (its noise model is on that scale).
+    pub prior_warp: Option<Warp>,
 }
 
 impl BoOptions {
@@ -104,6 +111,8 @@ impl BoOptions {
             max_fit_points: 0,
             parallel: true,
             maximizer: MaximizerOptions::default(),
+            warp: false,
+            prior_warp: None,
         }
     }
 
@@ -138,6 +147,22 @@ impl BoOptions {
         }
         for h in self.prior.iter().chain(&self.init) {
             h.noise.validate()?;
+        }
+        // A prior's noise model is on the scale of the data it was learnt
+        // on: a warped tuner needs that data's warp, an unwarped one none.
+        match (self.warp, self.prior.is_some(), self.prior_warp.is_some()) {
+            (true, true, false) => return Err(bad(
+                "warp",
+                "the prior was learnt on unwarped returns; learn it with fit_prior(…, warp = true)"
+                    .into(),
+            )),
+            (false, _, true) | (true, false, true) => {
+                return Err(bad(
+                    "warp",
+                    "a prior_warp is given without a warped prior to go with it".into(),
+                ))
+            }
+            _ => {}
         }
         if self.prior.is_none() {
             let (need, what) = self.points_needed(space.dim());
@@ -248,6 +273,9 @@ pub struct BoTuner {
     hyper: Option<Hyper>,
     /// Hyperparameters no longer learnt (prior, or first fit kept).
     frozen: bool,
+    /// The output warp in use (with `opts.warp`), fitted with the
+    /// hyperparameters and frozen with them.
+    warp: Option<Warp>,
     name: String,
     source: Source,
     events: Vec<TunerEvent>,
@@ -320,6 +348,11 @@ impl BoTuner {
             start: opts.start.clone(),
             hyper: opts.prior.clone().or(opts.init.clone()),
             frozen: opts.prior.is_some(),
+            warp: if opts.prior.is_some() {
+                opts.prior_warp
+            } else {
+                None
+            },
             design: Halton::shifted(shift),
             space,
             opts,
@@ -338,13 +371,33 @@ impl BoTuner {
         self.hyper.as_ref()
     }
 
+    /// The output warp in use (with [`BoOptions::warp`], after the first
+    /// fit; from the start with a prior).
+    pub fn warp(&self) -> Option<&Warp> {
+        self.warp.as_ref()
+    }
+
     /// The search space.
     pub fn space(&self) -> &Space {
         &self.space
     }
 
-    /// The GP's data: one row per point, its returns as replicates (or
-    /// only their mean and count with [`NoiseLearning::Means`]).
+    /// The told returns as the GP sees them: warped when a warp is in use.
+    fn gp_reps(&self) -> Vec<Vec<f64>> {
+        match &self.warp {
+            Some(w) => self
+                .hist
+                .reps
+                .iter()
+                .map(|r| r.iter().map(|&y| w.apply(y)).collect())
+                .collect(),
+            None => self.hist.reps.clone(),
+        }
+    }
+
+    /// The GP's data: one row per point, its returns (on the GP's scale,
+    /// see [`Self::gp_reps`]) as replicates (or only their mean and count
+    /// with [`NoiseLearning::Means`]).
     fn data(&self, u: &[Vec<f64>], reps: &[Vec<f64>]) -> Result<Data> {
         let data = Data::from_replicates(u.to_vec(), reps)?;
         let data = match self.opts.noise_learning {
@@ -386,7 +439,11 @@ impl BoTuner {
     /// Fits the GP to the told data, learning hyperparameters unless they
     /// are fixed (prior, or kept after the first fit).
     fn fit_told(&mut self) -> Result<Gp> {
-        let data = self.data(&self.hist.u, &self.hist.reps)?;
+        if self.opts.warp && !self.frozen {
+            let all: Vec<f64> = self.hist.reps.iter().flatten().copied().collect();
+            self.warp = Some(Warp::fit(&all)?);
+        }
+        let data = self.data(&self.hist.u, &self.gp_reps())?;
         let fixed = if self.frozen {
             self.hyper.clone()
         } else {
@@ -421,7 +478,7 @@ impl BoTuner {
             gp
         } else {
             let mut u = self.hist.u.clone();
-            let mut reps = self.hist.reps.clone();
+            let mut reps = self.gp_reps();
             for p in &self.pending {
                 u.push(p.clone());
                 reps.push(vec![gp.predict_latent(p)?.0; n_r]);
@@ -633,12 +690,13 @@ impl Tuner for BoTuner {
     }
 
     /// The observed point with the highest posterior latent mean (falls
-    /// back to the best observed y while no GP can be fitted).
+    /// back to the best observed y while no GP can be fitted). With an
+    /// output warp, `value` is on the warped scale.
     fn best(&self) -> Option<Recommendation> {
         if self.hist.len() == 0 {
             return None;
         }
-        let gp = self.data(&self.hist.u, &self.hist.reps).and_then(|data| {
+        let gp = self.data(&self.hist.u, &self.gp_reps()).and_then(|data| {
             let cfg = self.gp_config(
                 self.hyper.as_ref(),
                 mix(self.opts.seed, self.hist.len() as u64, 1),
@@ -673,8 +731,16 @@ impl Tuner for BoTuner {
 
 /// Learns hyperparameters beforehand from preliminary data (for instance a
 /// grid search's episode returns, one row per episode) on the unit cube of
-/// `space`, for [`BoOptions::prior`]. `xs` are in natural units.
-pub fn fit_prior(space: &Space, xs: &[Vec<f64>], ys: &[f64], cfg: &GpConfig) -> Result<Hyper> {
+/// `space`, for [`BoOptions::prior`]. `xs` are in natural units. With
+/// `warp`, the returns are warped first by a [`Warp`] fitted on them,
+/// which is returned for [`BoOptions::prior_warp`].
+pub fn fit_prior(
+    space: &Space,
+    xs: &[Vec<f64>],
+    ys: &[f64],
+    cfg: &GpConfig,
+    warp: bool,
+) -> Result<(Hyper, Option<Warp>)> {
     if let NoiseSpec::Parametric(hetbo_gp::Features::Custom { .. }) = cfg.noise {
         return Err(OptError::InvalidConfig {
             tuner: "bo",
@@ -693,8 +759,13 @@ pub fn fit_prior(space: &Space, xs: &[Vec<f64>], ys: &[f64], cfg: &GpConfig) -> 
         .iter()
         .map(|x| space.to_unit(x))
         .collect::<Result<Vec<_>>>()?;
-    let data = Data::grouped(u, ys.to_vec())?;
-    Ok(Gp::fit(&data, cfg)?.hyper().clone())
+    let w = if warp { Some(Warp::fit(ys)?) } else { None };
+    let ys = match &w {
+        Some(w) => ys.iter().map(|&y| w.apply(y)).collect(),
+        None => ys.to_vec(),
+    };
+    let data = Data::grouped(u, ys)?;
+    Ok((Gp::fit(&data, cfg)?.hyper().clone(), w))
 }
 
 /// True if the noise model of `h` is heteroscedastic.

@@ -119,11 +119,12 @@ impl Settings for BoConfig {
             g.method = opts.fit.clone();
             g.seed = self.seed;
             g.max_fit_points = 400;
-            let h = fit_prior(&space, x, y, &g).map_err(|e| OptError::Prior {
+            let (h, w) = fit_prior(&space, x, y, &g, opts.warp).map_err(|e| OptError::Prior {
                 data: source.clone(),
                 error: Box::new(e),
             })?;
             opts.prior = Some(h);
+            opts.prior_warp = w;
         }
         let tuner = match self.noise.feature_map(space.dim(), custom)? {
             Some(map) => BoTuner::with_feature_map(space, opts, map)?,
@@ -623,6 +624,17 @@ pub enum NoiseLearningConfig {
     Means,
 }
 
+/// A transform of the returns before the GP sees them (see [`crate::warp`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WarpConfig {
+    /// The returns as they are.
+    #[default]
+    None,
+    /// Yeo–Johnson on robustly standardised returns, λ by maximum likelihood.
+    YeoJohnson,
+}
+
 /// Settings of BO as written in a script.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -669,6 +681,9 @@ pub struct BoConfig {
     /// the sample and 2 random).
     #[serde(default = "default_acq_restarts")]
     pub acq_restarts: usize,
+    /// Output warp (default none).
+    #[serde(default)]
+    pub warp: WarpConfig,
 }
 
 fn default_n_init() -> usize {
@@ -700,6 +715,7 @@ impl Default for BoConfig {
             max_fit_points: 0,
             raw_samples: default_raw_samples(),
             acq_restarts: default_acq_restarts(),
+            warp: WarpConfig::None,
         }
     }
 }
@@ -758,6 +774,7 @@ impl BoConfig {
             }
         };
         o.refit = self.refit;
+        o.warp = self.warp == WarpConfig::YeoJohnson;
         o.noise_learning = match self.noise_learning {
             NoiseLearningConfig::Replicates => NoiseLearning::Replicates,
             NoiseLearningConfig::Means => NoiseLearning::Means,

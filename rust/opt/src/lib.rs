@@ -186,16 +186,18 @@ pub mod qmc;
 pub mod simple;
 pub mod space;
 pub mod tuner;
+pub mod warp;
 
 pub use acq::Acquisition;
 pub use bo::{fit_prior, BoOptions, BoTuner, NoiseLearning};
 pub use cmaes::{CmaEs, CmaEsOptions};
 pub use config::{
     default_lengthscale_prior, default_map_priors, BoConfig, CmaEsConfig, FitConfig, GridConfig,
-    KernelChoice, NoiseConfig, NoiseLearningConfig, RandomConfig, TunerConfig,
+    KernelChoice, NoiseConfig, NoiseLearningConfig, RandomConfig, TunerConfig, WarpConfig,
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
 pub use simple::{GridSearch, RandomSearch};
 pub use space::{DimSpec, Scale, Space};
 pub use tuner::{Recommendation, Source, Tuner, TunerEvent};
+pub use warp::Warp;

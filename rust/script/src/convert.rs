@@ -8,7 +8,7 @@ use crate::task::{LuaFeatureMap, Task, UserFn};
 use hetbo_mppi::Model;
 use hetbo_opt::{
     Acquisition, BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice, NoiseConfig,
-    NoiseLearningConfig, RandomConfig, TunerConfig,
+    NoiseLearningConfig, RandomConfig, TunerConfig, WarpConfig,
 };
 use mlua::{Function, Table, Value};
 use std::collections::BTreeMap;
@@ -400,6 +400,7 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
             "refit",
             "init",
             "kernel",
+            "warp",
         ],
         "cmaes" => &["name", "sigma0", "popsize"],
         "random" => &["name"],
@@ -1472,6 +1473,16 @@ impl<'h> Reader<'h> {
                         ))
                     }
                 };
+                let warp = match o.opt_string("warp")?.as_deref() {
+                    None | Some("none") => WarpConfig::None,
+                    Some("yeo_johnson") => WarpConfig::YeoJohnson,
+                    Some(other) => {
+                        return Err(o.err(
+                            "warp",
+                            format!("must be \"none\" or \"yeo_johnson\", got \"{other}\""),
+                        ))
+                    }
+                };
                 o.finish(&[
                     "name",
                     "acquisition",
@@ -1482,6 +1493,7 @@ impl<'h> Reader<'h> {
                     "refit",
                     "init",
                     "kernel",
+                    "warp",
                 ])?;
                 let dn = if homo { "bo_homo" } else { "bo_hetero" };
                 (
@@ -1493,6 +1505,7 @@ impl<'h> Reader<'h> {
                         fit,
                         noise_learning,
                         refit,
+                        warp,
                         ..defaults
                     }),
                     fmap,

@@ -5,3 +5,4 @@ mod lbfgsb;
 mod provenance;
 mod space;
 mod tuners;
+mod warp;
