@@ -19,6 +19,9 @@
 //!   D_{1:t}, maximise h, evaluate. [`CmaEs`] is the paper's baseline
 //!   (σ0, population settable; σ0 is a fraction of each range, see
 //!   [`cmaes`]). [`RandomSearch`] and [`GridSearch`] complete the set.
+//! * [`Warp`]: optional output warping of BO's returns (Yeo–Johnson on
+//!   robustly standardised returns, λ by maximum likelihood), for returns
+//!   with a cliff that a stationary GP would otherwise give to its noise.
 //! * [`TunerConfig`]: what an experiment script writes (serde, unknown keys
 //!   rejected), validated into a tuner by [`TunerConfig::build`].
 //!
