@@ -32,7 +32,11 @@
 # WORKERS (1), BRIDGE_THREADS (cores / WORKERS), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOT_PORT
 # (7611), GRID (1; 0 skips step 1 and 2:
 # Q2 then uses the committed scripts/experiments/data/TASK_grid.csv, and
-# docs/results/runs/TASK keeps the grid summary, command and commit it has).
+# docs/results/runs/TASK keeps the grid summary, command and commit it has),
+# RESUME (0; 1 continues a killed Q2 run in OUT/TASK/run from its journal
+# with `hetbo resume`, e.g. a 20-seed half-cheetah run over several
+# sittings: `GRID=0 RESUME=1 SEEDS=20 WORKERS=2 scripts/reproduce.sh
+# half_cheetah`; the wall time given is that of all attempts).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -44,6 +48,7 @@ WORKERS=${WORKERS:-1}
 OPTUNA=${OPTUNA:-1}
 OUT=${OUT:-results/repro}
 GRID=${GRID:-1}
+RESUME=${RESUME:-0}
 HETBO=$ROOT/target/release/hetbo
 tasks=("$@")
 [[ ${#tasks[@]} == 0 ]] && tasks=(pendulum cartpole acrobot)
@@ -153,11 +158,34 @@ PY
     fi
 
     run_cmd="target/release/hetbo run $paper --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run"
-    step "$t Q2: $run_cmd"
-    rm -rf "$dir/run"
-    t0=$(now)
-    $run_cmd --plain | tail -n 12
-    parts+=(--wall "run=$(since "$t0")" --command "run=$run_cmd")
+    # The run's wall time survives a kill: $dir/run_wall holds the seconds
+    # of earlier attempts (a killed one ends at its journal's last write)
+    # and the start of the current one.
+    wall_file=$dir/run_wall
+    if [[ $RESUME == 1 && -f $dir/run/journal.jsonl ]]; then
+        if [[ -f $wall_file ]]; then
+            read -r done_s started < "$wall_file"
+        else
+            # A run this script did not start: from its journal's first session.
+            done_s=0
+            started=$(python3 -c "import json, sys; print(next(r['unix_time'] for r in map(json.loads, open(sys.argv[1])) if r.get('kind') == 'session'))" "$dir/run/journal.jsonl")
+        fi
+        done_s=$(python3 -c "import os, sys; print(float(sys.argv[1]) + os.path.getmtime(sys.argv[3]) - float(sys.argv[2]))" \
+            "$done_s" "$started" "$dir/run/journal.jsonl")
+        step "$t Q2 (RESUME=1, ${done_s%.*} s run before): target/release/hetbo resume $dir/run"
+        echo "$done_s $(now)" > "$wall_file"
+        t0=$(now)
+        target/release/hetbo resume "$dir/run" --workers "$workers" $link --plain | tail -n 12
+    else
+        step "$t Q2: $run_cmd"
+        rm -rf "$dir/run"
+        done_s=0
+        echo "0 $(now)" > "$wall_file"
+        t0=$(now)
+        $run_cmd --plain | tail -n 12
+    fi
+    wall=$(python3 -c "import sys; print(round(float(sys.argv[1]) + float(sys.argv[2]), 1))" "$done_s" "$(since "$t0")")
+    parts+=(--wall "run=$wall" --command "run=$run_cmd")
 
     if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
