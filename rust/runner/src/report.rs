@@ -492,10 +492,8 @@ fn noise_against_measured(
         let Some(gp) = gp else { continue };
         let pts: Vec<(f64, f64)> = reps
             .iter()
-            .filter_map(|o| {
-                let p = gp.predict(&to_unit(spec, &o.x)).ok()?;
-                Some((o.std, p.noise_var.max(0.0).sqrt()))
-            })
+            // σ_ν alone: the latent variance, O(n²) per point, is not drawn.
+            .filter_map(|o| Some((o.std, gp.noise_std(&to_unit(spec, &o.x)).ok()?)))
             .collect();
         let hi = pts.iter().flat_map(|p| [p.0, p.1]).fold(0.0f64, f64::max);
         panels.push(Panel {
