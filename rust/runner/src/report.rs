@@ -493,7 +493,7 @@ fn noise_against_measured(
         let pts: Vec<(f64, f64)> = reps
             .iter()
             // σ_ν alone: the latent variance, O(n²) per point, is not drawn.
-            .filter_map(|o| Some((o.std, gp.noise_std(&to_unit(spec, &o.x)).ok()?)))
+            .filter_map(|o| gp.noise_std(&to_unit(spec, &o.x)).ok().map(|s| (o.std, s)))
             .collect();
         let hi = pts.iter().flat_map(|p| [p.0, p.1]).fold(0.0f64, f64::max);
         panels.push(Panel {
