@@ -70,7 +70,7 @@ pub fn yeo_johnson_llf(z: &[f64], lambda: f64) -> f64 {
     -0.5 * n * var.ln() + (lambda - 1.0) * jac
 }
 
-/// The λ in [`LAMBDA_RANGE`] maximising [`yeo_johnson_llf`]: the best of a
+/// The λ in −5 … 7 maximising [`yeo_johnson_llf`]: the best of a
 /// grid of 49, refined by golden sections in the cells beside it.
 pub fn yeo_johnson_normmax(z: &[f64]) -> f64 {
     let (lo, hi) = LAMBDA_RANGE;
