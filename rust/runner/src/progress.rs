@@ -33,6 +33,9 @@ pub struct Progress {
     bar: Option<ProgressBar>,
     total: usize,
     done: usize,
+    /// Episodes already in the journal when this session started: they took
+    /// no time here, so the ETA's rate leaves them out.
+    done_at_start: usize,
     best: f64,
     t0: Instant,
     last_line: Instant,
@@ -51,6 +54,7 @@ impl Progress {
             bar: None,
             total: 0,
             done: 0,
+            done_at_start: 0,
             best: f64::NEG_INFINITY,
             t0: Instant::now(),
             last_line: Instant::now(),
@@ -79,13 +83,24 @@ impl Progress {
     }
 
     fn eta(&self) -> String {
-        let el = self.t0.elapsed().as_secs_f64();
-        if self.done == 0 {
-            return "?".into();
+        match eta_secs(
+            self.t0.elapsed().as_secs_f64(),
+            self.done_at_start,
+            self.done,
+            self.total,
+        ) {
+            Some(rem) => format!("{rem:.0}s"),
+            None => "?".into(),
         }
-        let rem = el / self.done as f64 * (self.total.saturating_sub(self.done)) as f64;
-        format!("{rem:.0}s")
     }
+}
+
+/// Seconds left at the rate of this session: `elapsed` seconds for the
+/// episodes done since it started (`done - done_at_start`). `None` before the
+/// first one.
+fn eta_secs(elapsed: f64, done_at_start: usize, done: usize, total: usize) -> Option<f64> {
+    let here = done.checked_sub(done_at_start).filter(|&n| n > 0)?;
+    Some(elapsed / here as f64 * total.saturating_sub(done) as f64)
 }
 
 impl Observer for Progress {
@@ -102,6 +117,7 @@ impl Observer for Progress {
                 }
                 self.total = *total;
                 self.done = *done;
+                self.done_at_start = *done;
                 self.t0 = Instant::now();
                 match self.mode {
                     Mode::Auto => {
@@ -214,5 +230,24 @@ impl Observer for Progress {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::eta_secs;
+
+    #[test]
+    fn eta_counts_only_this_sessions_episodes() {
+        // A resumed run: 12 000 of 17 000 were in the journal, 100 ran in 60 s.
+        let rem = eta_secs(60.0, 12_000, 12_100, 17_000).unwrap();
+        assert!((rem - 60.0 / 100.0 * 4_900.0).abs() < 1e-9, "{rem}");
+        // A fresh run.
+        assert_eq!(eta_secs(10.0, 0, 50, 100), Some(10.0));
+        // Nothing run yet in this session: no rate to extrapolate.
+        assert_eq!(eta_secs(5.0, 12_000, 12_000, 17_000), None);
+        assert_eq!(eta_secs(5.0, 0, 0, 17_000), None);
+        // Finished.
+        assert_eq!(eta_secs(5.0, 0, 100, 100), Some(0.0));
     }
 }
