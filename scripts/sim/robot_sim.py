@@ -21,6 +21,14 @@ controller that dies never leaves the robot driving. In lockstep mode, once the
 watchdog fires the robot keeps simulating at --rate with zero command until
 commands come back.
 
+Localisation: --odom-delay N publishes the pose of N odometry periods ago (a
+localiser's lag; in lockstep one period is one command), --odom-noise SXY
+SYAW adds Gaussian noise of those standard deviations (m, rad) to the
+published position and heading, drawn from one stream seeded by --odom-seed
+for the process's life. Both default to 0: exact, immediate odometry. The
+paper's robot was localised by a particle filter, whose lag and error are
+what made MPPI unstable there.
+
 Episode start: a queryable on <namespace>/hetbo/reset (--reset-key) puts the
 robot back at its start pose and answers with the first Odometry (CDR).
 
@@ -216,6 +224,43 @@ class Robot:
         return pos, (x, y, z, w), lin, ang
 
 
+class OdometryChannel:
+    """What the controller is told of the robot: each reading `delay`
+    readings late, its position and heading with Gaussian noise of standard
+    deviation `sigma_xy` (m) and `sigma_yaw` (rad). The twist is delayed too
+    but not perturbed."""
+
+    def __init__(self, delay: int, sigma_xy: float, sigma_yaw: float, seed: int):
+        import numpy as np
+
+        if delay < 0 or not (sigma_xy >= 0 and sigma_yaw >= 0):
+            raise ValueError(f"odometry delay {delay} and noise ({sigma_xy}, {sigma_yaw}) must be >= 0")
+        self.delay, self.sigma_xy, self.sigma_yaw = delay, sigma_xy, sigma_yaw
+        self.rng = np.random.default_rng(seed)
+        self.line: list = []
+
+    def reset(self, reading):
+        """A new episode: the delay line holds only the start reading."""
+        self.line = [reading] * self.delay
+        return self.perturb(reading)
+
+    def push(self, reading):
+        """The reading to publish now that the robot reads `reading`."""
+        self.line.append(reading)
+        return self.perturb(self.line.pop(0))
+
+    def perturb(self, reading):
+        if self.sigma_xy == 0.0 and self.sigma_yaw == 0.0:
+            return reading
+        pos, (x, y, z, w), lin, ang = reading
+        ex, ey = self.rng.normal(0.0, self.sigma_xy, 2) if self.sigma_xy > 0 else (0.0, 0.0)
+        e = float(self.rng.normal(0.0, self.sigma_yaw)) if self.sigma_yaw > 0 else 0.0
+        # Heading error: the reading's rotation followed by a turn of e about z.
+        c, s = math.cos(e / 2), math.sin(e / 2)
+        quat = (c * x - s * y, c * y + s * x, c * z + s * w, c * w - s * z)
+        return [pos[0] + float(ex), pos[1] + float(ey), *pos[2:]], quat, lin, ang
+
+
 def zenoh_config(args: argparse.Namespace) -> Any:
     import zenoh
 
@@ -260,6 +305,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--reset-key", default=None, help="default <namespace>/hetbo/reset")
     p.add_argument("--stop-odom-after", type=float, default=None,
                    help="stop publishing odometry after this robot time (tests a dead localiser)")
+    p.add_argument("--odom-delay", type=int, default=0, help="publish the pose of this many odometry periods ago")
+    p.add_argument("--odom-noise", type=float, nargs=2, default=[0.0, 0.0], metavar=("SXY", "SYAW"),
+                   help="standard deviations of the published position (m) and heading (rad)")
+    p.add_argument("--odom-seed", type=int, default=0, help="seed of the odometry noise")
     p.add_argument("--max-wall", type=float, default=600.0, help="exit after this many wall seconds")
     p.add_argument("--listen", action="append", default=[])
     p.add_argument("--connect", action="append", default=[])
@@ -268,10 +317,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     args = p.parse_args(argv)
     if not (args.rate > 0 and args.period > 0 and args.odom_hz > 0 and args.cmd_timeout > 0):
         raise SystemExit("robot_sim: --rate, --period, --odom-hz and --cmd-timeout must be > 0")
+    if args.odom_delay < 0 or not all(v >= 0 and math.isfinite(v) for v in args.odom_noise):
+        raise SystemExit(f"robot_sim: --odom-delay ({args.odom_delay}) and --odom-noise "
+                         f"({args.odom_noise[0]}, {args.odom_noise[1]}) must be finite and >= 0")
 
     import zenoh
 
     robot = Robot(args.model, args.start)
+    channel = OdometryChannel(args.odom_delay, args.odom_noise[0], args.odom_noise[1], args.odom_seed)
+    channel.reset(robot.odometry())
     cmd_key = topic_key(args.keys, args.namespace, "cmd_vel", TWIST_DDS_TYPE, "*" if args.keys == "rmw" else "",
                         args.domain, args.prefix)
     odom_key = topic_key(args.keys, args.namespace, "odom", ODOMETRY_DDS_TYPE, ODOMETRY_TYPE_HASH,
@@ -291,7 +345,7 @@ def main(argv: Sequence[str] | None = None) -> None:
                 state.odom_stopped = True
                 emit("odom_stopped", t=robot.time)
             return
-        pos, quat, lin, ang = robot.odometry()
+        pos, quat, lin, ang = channel.push(robot.odometry())
         t = robot.time
         sec = int(math.floor(t))
         nsec = min(int(round((t - sec) * 1e9)), 999_999_999)
@@ -334,7 +388,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             state.pending = 0
             state.odom_stopped = False
             state.reanchor = True
-            pos, quat, lin, ang = robot.odometry()
+            pos, quat, lin, ang = channel.reset(robot.odometry())
             cov = [0.0] * 36
             payload = encode_odometry(0, 0, "odom", "base_link", pos, quat, cov, lin, ang, cov)
             emit("reset", t=robot.time)
@@ -345,7 +399,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     qbl = session.declare_queryable(reset_key, on_reset)
     token = session.liveliness().declare_token(f"hetbo/alive/robot/{args.namespace.strip('/') or 'robot'}")
     emit("ready", cmd_key=cmd_key, odom_key=odom_key, reset_key=reset_key, clock=args.clock, rate=args.rate,
-         zid=str(session.zid()))
+         odom_delay=args.odom_delay, odom_noise=args.odom_noise, zid=str(session.zid()))
 
     timeout_wall = args.cmd_timeout / args.rate
     wall0 = time.monotonic()
