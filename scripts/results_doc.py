@@ -73,6 +73,15 @@ def grid_methods(methods):
     """The methods that fitted their noise model on the grid's episodes:
     bo_hetero_grid and the variants named after it (bo_hetero_grid_warp)."""
     return sorted(m for m in methods if m == REF_GRID or m.startswith(REF_GRID + "_"))
+
+
+def hetero_refs(names) -> list[str]:
+    """Every BO-hetero variant of a run (bo_hetero, bo_hetero_grid,
+    bo_hetero_warp, …), in the run's order: each is tested against the
+    other methods."""
+    return [n for n in names if n == REF or n.startswith(REF + "_")]
+
+
 WITHIN = 0.05
 # Commits whose `--reevaluate` drew new episodes at every checkpoint (since
 # then a seed's re-evaluation episodes are the same at all of them).
@@ -169,6 +178,7 @@ def task_data(task: str) -> dict | None:
         last = cks[-1] if cks else None
         ref = next((m for m in ms if m["method"] == REF), None)
         refg = next((m for m in ms if m["method"] == REF_GRID), None)
+        refs = {n: next(m for m in ms if m["method"] == n) for n in hetero_refs([m["method"] for m in ms])}
         best = max((c["mean"] for m in ms for c in m["reevaluated"]), default=None)
         # Every method's first point is the common start: the best-so-far
         # curve's first value is its mean return over the seeds.
@@ -195,6 +205,9 @@ def task_data(task: str) -> dict | None:
                 "median_diff_bo_hetero_grid_minus_this": paired_median(refg, m, last) if refg else None,
                 "p_vs_bo_hetero_at": {str(c): paired_p(ref, m, c) for c in cks} if ref else {},
                 "p_vs_bo_hetero_grid_at": {str(c): paired_p(refg, m, c) for c in cks} if refg else {},
+                # The same for every BO-hetero variant, keyed by its name.
+                "p_vs_at": {n: {str(c): paired_p(r, m, c) for c in cks} for n, r in refs.items()},
+                "median_diff_vs": {n: paired_median(r, m, last) for n, r in refs.items()},
                 "episodes_to_target": reach,
                 "sources": m.get("sources", {}),
                 "fit_failures": m.get("fit_failures", 0),
@@ -238,19 +251,19 @@ def verdict(methods: dict, last: int | None) -> str:
         return c["mean"] if c else None
 
     parts = []
-    wins = losses = mixed = 0
-    for ref, key in ((REF, "bo_hetero"), (REF_GRID, "bo_hetero_grid")):
-        if ref not in methods:
-            continue
+    for ref in hetero_refs(methods):
         words = []
+        wins = losses = mixed = tested = 0
         for other in ("bo_homo", "cmaes"):
             if other not in methods:
                 continue
             o = methods[other]
             a, b = final(ref), final(other)
-            p, med = o[f"p_vs_{key}"], o[f"median_diff_{key}_minus_this"]
+            p = o["p_vs_at"].get(ref, {}).get(str(last))
+            med = o["median_diff_vs"].get(ref)
             if a is None or b is None or p is None or med is None:
                 continue
+            tested += 1
             # The direction is the paired test's (the median per-seed
             # difference); the mean can disagree when one seed fails badly.
             if p >= 0.05:
@@ -266,22 +279,24 @@ def verdict(methods: dict, last: int | None) -> str:
                     f"{rt.fmt(med)}, p = {p:.2g}) but {'behind' if med > 0 else 'ahead'} in the mean "
                     f"({rt.fmt(a)} against {rt.fmt(b)})"
                 )
-        parts.append(f"{ref}: " + ", ".join(words))
+        if not tested:
+            continue
+        if losses:
+            head = "claim fails"
+        elif mixed:
+            head = "claim holds seed by seed but not in the mean"
+        elif wins == tested:
+            head = "claim holds"
+        elif wins:
+            head = "claim holds in part"
+        else:
+            head = "no difference resolved"
+        parts.append(f"{ref}: {head} — " + ", ".join(words))
     reach = {n: m["episodes_to_target"] for n, m in methods.items()}
-    if losses:
-        head = "claim fails here"
-    elif mixed:
-        head = "claim holds seed by seed but not in the mean"
-    elif wins == 2 * len(parts) and parts:
-        head = "claim holds"
-    elif wins:
-        head = "claim holds in part"
-    else:
-        head = "no difference resolved"
     order = ", ".join(
         f"{n} {'never' if e is None else e}" for n, e in sorted(reach.items(), key=lambda kv: (kv[1] is None, kv[1] or 0))
     )
-    return f"{head} at the full budget — " + "; ".join(parts) + f". Episodes to target: {order}"
+    return "at the full budget, " + "; ".join(parts) + f". Episodes to target: {order}"
 
 
 def fmtp(p):
@@ -396,7 +411,8 @@ def render(data: dict[str, dict]) -> str:
             )
             head = ["method", "seeds"] + [f"@ {c} it. ({spent.get(c, '?')} ep.)" for c in cks]
             at = " · ".join(str(c) for c in cks)
-            head += ["best observed (last)", f"p vs bo_hetero @ {at}", f"p vs bo_hetero_grid @ {at}", "episodes to target", "points (source)", "fit failures"]
+            refs = hetero_refs(q2["methods"])
+            head += ["best observed (last)"] + [f"p vs {r} @ {at}" for r in refs] + ["episodes to target", "points (source)", "fit failures"]
             L.append("| " + " | ".join(head) + " |")
             L.append("|" + "---|" * len(head))
             for name, m in q2["methods"].items():
@@ -404,8 +420,8 @@ def render(data: dict[str, dict]) -> str:
                 row = [name, str(m["seeds"])]
                 row += [f"{rt.fmt(byc[c]['mean'])} ± {rt.fmt(byc[c]['se'])}" if c in byc else "—" for c in cks]
                 row.append(fnum(byc[cks[-1]]["best_observed"]) if cks and cks[-1] in byc else "—")
-                for key in ("p_vs_bo_hetero_at", "p_vs_bo_hetero_grid_at"):
-                    ps = [m[key].get(str(c)) for c in cks]
+                for r in refs:
+                    ps = [m["p_vs_at"].get(r, {}).get(str(c)) for c in cks]
                     row.append(" · ".join(fmtp(p) for p in ps) if any(p is not None for p in ps) else "—")
                 row.append("not reached" if m["episodes_to_target"] is None else str(m["episodes_to_target"]))
                 row.append(", ".join(f"{n} {k}" for k, n in sorted(m["sources"].items())) or "—")

@@ -57,6 +57,15 @@ def test_summary_json_agrees_with_the_run_summaries():
             text = (ROOT / "docs" / "results.md").read_text()
             assert (f"{entry['q2']['replayed']} of its {run['episodes']} episodes were replays" in text) == (
                 entry["q2"]["replayed"] > 0), task
+            # Every BO-hetero variant is tested against the others and has its
+            # own verdict, the warped ones included.
+            refs = [m["method"] for m in run["methods"] if m["method"] == "bo_hetero" or m["method"].startswith("bo_hetero_")]
+            for name, got in mine.items():
+                assert sorted(got["p_vs_at"]) == sorted(refs), (task, name)
+                if "bo_hetero" in refs:
+                    assert got["p_vs_at"]["bo_hetero"] == got["p_vs_bo_hetero_at"], (task, name)
+            for r in refs:
+                assert f"{r}: " in entry["q2"]["verdict"], (task, r)
             # BO-hetero proposed from its model after the initial design:
             # a comparison of a method that never ran says nothing.
             for name in mine:
