@@ -12,7 +12,9 @@
 #          pipeline, TASK-paper.lua).
 #   3. Q2  `hetbo run TASK-paper.lua`: BO-hetero (online), BO-hetero-grid,
 #          BO-homo, CMA-ES and random search over SEEDS seeds, every seed's
-#          recommendation re-evaluated on REEVAL fresh episodes.
+#          recommendation re-evaluated on REEVAL fresh episodes; then
+#          TASK-paper-extra.lua where there is one (methods added later, on
+#          the same episodes, merged into the same table).
 #   4.     Optuna's TPE on the same episodes (scripts/bench/outside_baselines.py,
 #          in .venv-bench; skipped with OPTUNA=0 or without that venv).
 #   5.     The summaries, the figures and the wall times into
@@ -56,6 +58,39 @@ tasks=("$@")
 step() { printf '\n==> %s\n' "$*"; }
 now() { date +%s.%N; }
 since() { python3 -c "import sys; print(round(float(sys.argv[2]) - float(sys.argv[1]), 1))" "$1" "$(now)"; }
+
+# Q2 into $dir/NAME with experiment EXP; appends its wall time and command
+# to parts. The wall time survives a kill: $dir/NAME_wall holds the seconds
+# of earlier attempts (a killed one ends at its journal's last write) and
+# the start of the current one; RESUME=1 continues the journal.
+q2() {
+    local name=$1 exp=$2 wall_file=$dir/${1}_wall done_s started t0 wall
+    local cmd="target/release/hetbo run $exp --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/$name"
+    if [[ $RESUME == 1 && -f $dir/$name/journal.jsonl ]]; then
+        if [[ -f $wall_file ]]; then
+            read -r done_s started < "$wall_file"
+        else
+            # A run this script did not start: from its journal's first session.
+            done_s=0
+            started=$(python3 -c "import json, sys; print(next(r['unix_time'] for r in map(json.loads, open(sys.argv[1])) if r.get('kind') == 'session'))" "$dir/$name/journal.jsonl")
+        fi
+        done_s=$(python3 -c "import os, sys; print(float(sys.argv[1]) + os.path.getmtime(sys.argv[3]) - float(sys.argv[2]))" \
+            "$done_s" "$started" "$dir/$name/journal.jsonl")
+        step "$t Q2 (RESUME=1, ${done_s%.*} s run before): target/release/hetbo resume $dir/$name"
+        echo "$done_s $(now)" > "$wall_file"
+        t0=$(now)
+        target/release/hetbo resume "$dir/$name" --workers "$workers" $link --plain | tail -n 12
+    else
+        step "$t Q2: $cmd"
+        rm -rf "${dir:?}/$name"
+        done_s=0
+        echo "0 $(now)" > "$wall_file"
+        t0=$(now)
+        $cmd --plain | tail -n 12
+    fi
+    wall=$(python3 -c "import sys; print(round(float(sys.argv[1]) + float(sys.argv[2]), 1))" "$done_s" "$(since "$t0")")
+    parts+=(--wall "$name=$wall" --command "$name=$cmd")
+}
 
 bridge_pids=()
 stop_bridge() {
@@ -157,36 +192,11 @@ PY
         rm -rf "$dir/grid"
     fi
 
-    run_cmd="target/release/hetbo run $paper --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run"
-    # The run's wall time survives a kill: $dir/run_wall holds the seconds
-    # of earlier attempts (a killed one ends at its journal's last write)
-    # and the start of the current one.
-    wall_file=$dir/run_wall
-    if [[ $RESUME == 1 && -f $dir/run/journal.jsonl ]]; then
-        if [[ -f $wall_file ]]; then
-            read -r done_s started < "$wall_file"
-        else
-            # A run this script did not start: from its journal's first session.
-            done_s=0
-            started=$(python3 -c "import json, sys; print(next(r['unix_time'] for r in map(json.loads, open(sys.argv[1])) if r.get('kind') == 'session'))" "$dir/run/journal.jsonl")
-        fi
-        done_s=$(python3 -c "import os, sys; print(float(sys.argv[1]) + os.path.getmtime(sys.argv[3]) - float(sys.argv[2]))" \
-            "$done_s" "$started" "$dir/run/journal.jsonl")
-        step "$t Q2 (RESUME=1, ${done_s%.*} s run before): target/release/hetbo resume $dir/run"
-        echo "$done_s $(now)" > "$wall_file"
-        t0=$(now)
-        target/release/hetbo resume "$dir/run" --workers "$workers" $link --plain | tail -n 12
-    else
-        step "$t Q2: $run_cmd"
-        rm -rf "$dir/run"
-        done_s=0
-        echo "0 $(now)" > "$wall_file"
-        t0=$(now)
-        $run_cmd --plain | tail -n 12
-    fi
-    wall=$(python3 -c "import sys; print(round(float(sys.argv[1]) + float(sys.argv[2]), 1))" "$done_s" "$(since "$t0")")
-    parts+=(--wall "run=$wall" --command "run=$run_cmd")
-
+    q2 run "$paper"
+    # Methods added later on the same episodes (TASK-paper-extra.lua):
+    # results_doc.py merges them into the table after checking the protocol.
+    extra=scripts/experiments/${t}-paper-extra.lua
+    [[ -f $extra ]] && q2 run_extra "$extra"
     if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
         step "$t Q2, Optuna: $outside_cmd"

@@ -6,13 +6,18 @@ summaries under docs/results/runs/TASK/ (scripts/reproduce.sh puts them there).
     scripts/results_doc.py --check     exit 1 if either differs from what the
                                        summaries give (the test suite runs this)
     scripts/results_doc.py --collect TASK DIR --wall grid=S … --command grid=CMD …
-                                       copy DIR/grid, DIR/run, DIR/outside.json
+                                       copy DIR/grid, DIR/run, DIR/run_extra, DIR/outside.json
                                        and their figures into docs/
 
 Per task directory:
     grid_summary.json   summary.json of `hetbo grid` (Q1: heteroscedasticity)
     grid_points.csv     the grid's cells: mean, std per cell
     run_summary.json    summary.json of `hetbo run TASK-paper.lua --reevaluate N`
+    run_extra_summary.json
+                        summary.json of `hetbo run TASK-paper-extra.lua`, methods
+                        added later on the same episodes (optional; merged into
+                        the table after checking that it is the same protocol
+                        and that its start point's returns are run_summary's)
     outside.json        Optuna TPE on the same episodes (optional)
     meta.json           wall times, the commands that made the files and, per
                         command, the commit of hetbo it ran (`commits`; an
@@ -128,6 +133,38 @@ def paired_median(a: dict, b: dict, checkpoint: int) -> float | None:
     return None if d is None else statistics.median(d)
 
 
+# What must agree for a later run's methods to pair seed by seed with the
+# main run's: the same protocol, hence the same episode seeds.
+SAME_PROTOCOL = ("experiment", "dims", "iterations", "episodes_per_point", "steps_per_episode", "batch", "reevaluate")
+
+
+def merge_extra(run: dict, extra: dict, where: str) -> dict:
+    """`run` with the methods of `extra`, a later run of added methods on the
+    same episodes. Refused, naming the field, unless the protocol, the seeds
+    and the common start point's returns (its first best-so-far value, a
+    function of the episodes alone) agree, and no method is in both."""
+    for k in SAME_PROTOCOL:
+        if run.get(k) != extra.get(k):
+            raise SystemExit(f"results_doc.py: {where}: {k} is {extra.get(k)!r}, the main run's is {run.get(k)!r}")
+    names = {m["method"] for m in run["methods"]}
+    seeds = [s["seed"] for s in run["methods"][0]["seeds"]]
+    start = run["methods"][0]["curve_mean"][0]
+    for m in extra["methods"]:
+        if m["method"] in names:
+            raise SystemExit(f"results_doc.py: {where}: method {m['method']} is in the main run too")
+        if [s["seed"] for s in m["seeds"]] != seeds:
+            raise SystemExit(f"results_doc.py: {where}: {m['method']} has seeds {[s['seed'] for s in m['seeds']]}, "
+                             f"the main run {seeds}")
+        if abs(m["curve_mean"][0] - start) > 1e-9 * max(1.0, abs(start)):
+            raise SystemExit(f"results_doc.py: {where}: {m['method']}'s start point returns {m['curve_mean'][0]!r} "
+                             f"on average, the main run's {start!r}: not the same episodes")
+    out = dict(run)
+    out["methods"] = run["methods"] + extra["methods"]
+    out["episodes"] = run.get("episodes", 0) + extra.get("episodes", 0)
+    out["replayed"] = run.get("replayed", 0) + extra.get("replayed", 0)
+    return out
+
+
 def commits_of(meta: dict) -> dict[str, str]:
     """The commit each command ran at: `commits`, or the one `commit` of an
     older meta.json for all of them."""
@@ -172,6 +209,8 @@ def task_data(task: str) -> dict | None:
         }
     if (d / "run_summary.json").is_file():
         run = load(d / "run_summary.json")
+        if (d / "run_extra_summary.json").is_file():
+            run = merge_extra(run, load(d / "run_extra_summary.json"), f"{task}/run_extra_summary.json")
         outside = load(d / "outside.json") if (d / "outside.json").is_file() else None
         ms = methods_of(run, outside)
         cks = sorted({c["checkpoint"] for m in ms for c in m["reevaluated"]})
@@ -374,7 +413,7 @@ def render(data: dict[str, dict]) -> str:
                     "gives other episodes of the same distribution):\n"
                 )
             L.append("```sh")
-            for k in ("grid", "run", "outside"):
+            for k in ("grid", "run", "run_extra", "outside"):
                 if k in cmds:
                     at = f", at {commits[k]}" if k in commits else ""
                     L.append(f"{cmds[k]}   # {d['wall_s'].get(k, 0):.0f} s{at}")
@@ -467,6 +506,7 @@ def collect(task: str, src: Path, walls: list[str], commands: list[str]) -> None
         src / "grid" / "summary.json": dst / "grid_summary.json",
         src / "grid" / "grid_points.csv": dst / "grid_points.csv",
         src / "run" / "summary.json": dst / "run_summary.json",
+        src / "run_extra" / "summary.json": dst / "run_extra_summary.json",
         src / "outside.json": dst / "outside.json",
     }
     for a, b in copies.items():

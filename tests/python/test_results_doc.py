@@ -39,7 +39,15 @@ def test_summary_json_agrees_with_the_run_summaries():
             assert (q1["verdict"] == "heteroscedastic") == (h["brown_forsythe"]["p"] < 0.01)
         if "q2" in entry:
             run = json.loads((d / "run_summary.json").read_text())
+            extra = d / "run_extra_summary.json"
+            if extra.is_file():
+                more = json.loads(extra.read_text())
+                run = {**run, "methods": run["methods"] + more["methods"],
+                       "episodes": run["episodes"] + more["episodes"],
+                       "replayed": run.get("replayed", 0) + more.get("replayed", 0)}
             mine = entry["q2"]["methods"]
+            # Every method of the run and of a later run on its episodes is in the table.
+            assert {m["method"] for m in run["methods"]} <= set(mine), task
             for m in run["methods"]:
                 got = mine[m["method"]]
                 assert got["fit_failures"] == m["fit_failures"], (task, m["method"])
@@ -99,3 +107,35 @@ def test_collect_keeps_the_parts_it_did_not_run(tmp_path, monkeypatch):
     assert meta["commits"]["grid"] == "c898a89"
     assert meta["commits"]["run"] == head
     assert results_doc.commits_of(old) == {"grid": "c898a89", "run": "c898a89"}
+
+
+def summary(methods, **kw):
+    base = {"experiment": "reacher", "dims": ["lambda", "sigma"], "iterations": 30, "episodes_per_point": 3,
+            "steps_per_episode": 50, "batch": 1, "reevaluate": 20, "episodes": 100, "replayed": 10}
+    base.update(kw)
+    base["methods"] = [{"method": m, "seeds": [{"seed": 0}, {"seed": 1}], "curve_mean": [start, -5.0]}
+                       for m, start in methods]
+    return base
+
+
+def test_a_later_run_is_merged_only_on_the_same_episodes():
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import pytest
+    import results_doc
+
+    run = summary([("bo_hetero", -67.5), ("bo_homo", -67.5)])
+    got = results_doc.merge_extra(run, summary([("bo_hetero_warp", -67.5)], episodes=40, replayed=4), "x")
+    assert [m["method"] for m in got["methods"]] == ["bo_hetero", "bo_homo", "bo_hetero_warp"]
+    assert (got["episodes"], got["replayed"]) == (140, 14)
+    # Another protocol, other seeds, other start returns or a method run
+    # twice are refused, naming what differs.
+    with pytest.raises(SystemExit, match="steps_per_episode is 200"):
+        results_doc.merge_extra(run, summary([("w", -67.5)], steps_per_episode=200), "x")
+    other = summary([("w", -67.5)])
+    other["methods"][0]["seeds"] = [{"seed": 0}, {"seed": 2}]
+    with pytest.raises(SystemExit, match="has seeds"):
+        results_doc.merge_extra(run, other, "x")
+    with pytest.raises(SystemExit, match="not the same episodes"):
+        results_doc.merge_extra(run, summary([("w", -66.0)]), "x")
+    with pytest.raises(SystemExit, match="bo_homo is in the main run too"):
+        results_doc.merge_extra(run, summary([("bo_homo", -67.5)]), "x")
