@@ -32,10 +32,11 @@
 #
 # Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
 # WORKERS (1), BRIDGE_THREADS (cores / WORKERS), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOT_PORT
-# (7611), GRID (1; 0 skips step 1 and 2:
+# (7611), ROBOT_ARGS (robot_sim's localiser, default
+# `--odom-delay 10 --odom-noise 0.02 0.03`), GRID (1; 0 skips step 1 and 2:
 # Q2 then uses the committed scripts/experiments/data/TASK_grid.csv, and
 # docs/results/runs/TASK keeps the grid summary, command and commit it has),
-# RESUME (0; 1 continues a killed Q2 run in OUT/TASK/run from its journal
+# RESUME (0; 1 continues a killed grid or Q2 run in OUT/TASK from its journal
 # with `hetbo resume`, e.g. a 20-seed half-cheetah run over several
 # sittings: `GRID=0 RESUME=1 SEEDS=20 WORKERS=2 scripts/reproduce.sh
 # half_cheetah`; the wall time given is that of all attempts).
@@ -51,6 +52,9 @@ OPTUNA=${OPTUNA:-1}
 OUT=${OUT:-results/repro}
 GRID=${GRID:-1}
 RESUME=${RESUME:-0}
+# The robot analogue's localiser: 0.2 s of odometry lag (10 periods of
+# 0.02 s), 2 cm and 0.03 rad of noise, as a particle filter gives them.
+ROBOT_ARGS=${ROBOT_ARGS---odom-delay 10 --odom-noise 0.02 0.03}
 HETBO=$ROOT/target/release/hetbo
 tasks=("$@")
 [[ ${#tasks[@]} == 0 ]] && tasks=(pendulum cartpole acrobot)
@@ -59,13 +63,13 @@ step() { printf '\n==> %s\n' "$*"; }
 now() { date +%s.%N; }
 since() { python3 -c "import sys; print(round(float(sys.argv[2]) - float(sys.argv[1]), 1))" "$1" "$(now)"; }
 
-# Q2 into $dir/NAME with experiment EXP; appends its wall time and command
-# to parts. The wall time survives a kill: $dir/NAME_wall holds the seconds
-# of earlier attempts (a killed one ends at its journal's last write) and
-# the start of the current one; RESUME=1 continues the journal.
-q2() {
-    local name=$1 exp=$2 wall_file=$dir/${1}_wall done_s started t0 wall
-    local cmd="target/release/hetbo run $exp --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/$name"
+# One journaled phase, `hetbo grid` or `hetbo run` CMD writing $dir/NAME;
+# appends its wall time and command (with the simulator it ran against) to
+# parts. The wall time survives a kill: $dir/NAME_wall holds the seconds of
+# earlier attempts (a killed one ends at its journal's last write) and the
+# start of the current one; RESUME=1 continues the journal.
+phase() {
+    local name=$1 cmd=$2 wall_file=$dir/${1}_wall done_s started t0 wall
     if [[ $RESUME == 1 && -f $dir/$name/journal.jsonl ]]; then
         if [[ -f $wall_file ]]; then
             read -r done_s started < "$wall_file"
@@ -76,12 +80,12 @@ q2() {
         fi
         done_s=$(python3 -c "import os, sys; print(float(sys.argv[1]) + os.path.getmtime(sys.argv[3]) - float(sys.argv[2]))" \
             "$done_s" "$started" "$dir/$name/journal.jsonl")
-        step "$t Q2 (RESUME=1, ${done_s%.*} s run before): target/release/hetbo resume $dir/$name"
+        step "$t $name (RESUME=1, ${done_s%.*} s run before): target/release/hetbo resume $dir/$name"
         echo "$done_s $(now)" > "$wall_file"
         t0=$(now)
         target/release/hetbo resume "$dir/$name" --workers "$workers" $link --plain | tail -n 12
     else
-        step "$t Q2: $cmd"
+        step "$t $name: $cmd"
         rm -rf "${dir:?}/$name"
         done_s=0
         echo "0 $(now)" > "$wall_file"
@@ -89,7 +93,7 @@ q2() {
         $cmd --plain | tail -n 12
     fi
     wall=$(python3 -c "import sys; print(round(float(sys.argv[1]) + float(sys.argv[2]), 1))" "$done_s" "$(since "$t0")")
-    parts+=(--wall "$name=$wall" --command "$name=$cmd")
+    parts+=(--wall "$name=$wall" --command "$name=$cmd$plant_note")
 }
 
 bridge_pids=()
@@ -130,6 +134,7 @@ for t in "${tasks[@]}"; do
     seeds=$SEEDS
     workers=$WORKERS
     link=""
+    plant_note=""
     if [[ $t == robot_circle ]]; then
         seeds=${SEEDS_ROBOT:-5}
         workers=1
@@ -153,9 +158,12 @@ text += (
 )
 open(dst, "w").write(text)
 PY
-        step "$t: robot_sim (lockstep) on tcp/127.0.0.1:$port"
-        .venv/bin/python scripts/sim/robot_sim.py --listen "tcp/127.0.0.1:$port" --clock lockstep \
-            --period 0.02 --cmd-timeout 5 --max-wall 1000000 >"$dir/robot.log" 2>&1 &
+        # ROBOT_ARGS: the localiser robot_sim imitates (odometry lag and
+        # noise); words, so no quoting inside.
+        robot_cmd=".venv/bin/python scripts/sim/robot_sim.py --listen tcp/127.0.0.1:$port --clock lockstep --period 0.02 --cmd-timeout 5 --max-wall 1000000 $ROBOT_ARGS"
+        plant_note="   # with $robot_cmd running, and that pubsub.toml connecting to it ([robot] clock = lockstep, start = query)"
+        step "$t: $robot_cmd"
+        $robot_cmd >"$dir/robot.log" 2>&1 &
         bridge_pids+=($!)
         for _ in $(seq 1 60); do
             grep -q '"ready"' "$dir/robot.log" 2>/dev/null && break
@@ -171,6 +179,7 @@ PY
         # second than one on this 2-core machine).
         bridge_threads=${BRIDGE_THREADS:-$(( $(nproc) / WORKERS > 0 ? $(nproc) / WORKERS : 1 ))}
         step "$t: $WORKERS MuJoCo bridge(s) for $gym, $bridge_threads rollout thread(s) each"
+        plant_note="   # with $WORKERS × .venv/bin/python scripts/sim/mujoco_bridge.py --gym $gym --threads $bridge_threads running"
         for w in $(seq 1 "$WORKERS"); do
             .venv/bin/python scripts/sim/mujoco_bridge.py --gym "$gym" --threads "$bridge_threads" >"$dir/bridge$w.log" 2>&1 &
             bridge_pids+=($!)
@@ -180,23 +189,20 @@ PY
 
     parts=()
     if [[ $GRID == 1 ]]; then
-        grid_cmd="target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $workers $link --out $dir/grid"
-        step "$t Q1: $grid_cmd"
-        rm -rf "$dir/grid"
-        t0=$(now)
-        $grid_cmd --plain | tail -n 4
-        parts+=(--wall "grid=$(since "$t0")" --command "grid=$grid_cmd")
+        phase grid "target/release/hetbo grid $exp --points $GRID_POINTS --repeats $GRID_REPEATS --workers $workers $link --out $dir/grid"
         cp "$dir/grid/grid_episodes.csv" "scripts/experiments/data/${t}_grid.csv"
     else
         step "$t Q1: skipped (GRID=0), Q2 uses the committed scripts/experiments/data/${t}_grid.csv"
         rm -rf "$dir/grid"
     fi
 
-    q2 run "$paper"
+    phase run "target/release/hetbo run $paper --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run"
     # Methods added later on the same episodes (TASK-paper-extra.lua):
     # results_doc.py merges them into the table after checking the protocol.
     extra=scripts/experiments/${t}-paper-extra.lua
-    [[ -f $extra ]] && q2 run_extra "$extra"
+    if [[ -f $extra ]]; then
+        phase run_extra "target/release/hetbo run $extra --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run_extra"
+    fi
     if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
         step "$t Q2, Optuna: $outside_cmd"

@@ -1,21 +1,22 @@
 -- The robot analogue's comparison (paper §V-E, Q2): the skid-steer robot of
 -- scripts/sim/robot_sim.py on its lockstep clock follows the circle, and
--- BO-hetero with the paper's rational-quadratic noise features centred in
--- Table II's box, BO-homo, CMA-ES and random search each tune λ and σ_ε
--- from the same poor start, trial by trial on the same episode seeds (on
--- the lockstep robot_sim, which resets to one exact pose, an episode is a
--- function of its seed; on a real robot only the controller's noise is).
--- `scripts/reproduce.sh robot_circle` starts the robot and writes the
--- pubsub.toml that reaches it. No grid variant: the grid found no
--- heteroscedasticity on this robot (docs/results.md), so there is no noise
--- model to carry over, and one 1 000-step episode per iteration, as on the
+-- BO-hetero with the paper's rational-quadratic noise features, BO-homo,
+-- CMA-ES and random search each tune λ and σ_ε from the same poor start,
+-- trial by trial on the same episode seeds. On the lockstep robot_sim,
+-- which resets to one exact pose and seeds its odometry noise with the
+-- episode's seed (the reset query carries it), an episode is a function of
+-- its seed; on a real robot only the controller's noise is.
+-- `scripts/reproduce.sh robot_circle` starts the robot with a lagged, noisy
+-- localiser (ROBOT_ARGS) and writes the pubsub.toml that reaches it. The
+-- box is robot_circle.lua's, wider than Table II's, which holds no unstable
+-- setting on this robot. One 1 000-step episode per iteration, as on the
 -- paper's robot.
 local robot_circle = require("tasks.robot_circle")
 
 local centres = {
-  {0.11, 0.40},
-  {0.06, 0.35}, {0.16, 0.35},
-  {0.06, 0.45}, {0.16, 0.45},
+  {1.0, 0.55},
+  {0.5, 0.325}, {1.5, 0.325},
+  {0.5, 0.775}, {1.5, 0.775},
 }
 
 return experiment{
@@ -25,13 +26,13 @@ return experiment{
   model = "unicycle",
   mppi = mppi{ horizon = 400, rollouts = 50 },
   search_space = search_space{
-    lambda = {0.01, 0.21},
-    sigma = {0.3, 0.5},
+    lambda = {0.01, 2.0},
+    sigma = {0.1, 1.0},
   },
   methods = {
     bo{
       name = "bo_hetero",
-      noise = kernel_features{ kernel = "rq", centres = centres, lengthscale = {0.05, 0.1}, alpha = 1.0 },
+      noise = kernel_features{ kernel = "rq", centres = centres, lengthscale = {0.5, 0.225}, alpha = 1.0 },
       fit = "map",
       priors = {
         signal = lognormal(0, 1),
@@ -45,7 +46,7 @@ return experiment{
     cmaes{ sigma0 = 0.3 },
     random{},
   },
-  start = { lambda = 0.01, sigma = 0.3 },
+  start = { lambda = 1.0, sigma = 0.1 },
   iterations = 20,
   episodes = 1,
   steps = 1000,

@@ -24,8 +24,11 @@ commands come back.
 Localisation: --odom-delay N publishes the pose of N odometry periods ago (a
 localiser's lag; in lockstep one period is one command), --odom-noise SXY
 SYAW adds Gaussian noise of those standard deviations (m, rad) to the
-published position and heading, drawn from one stream seeded by --odom-seed
-for the process's life. Both default to 0: exact, immediate odometry. The
+published position and heading. The noise of an episode is a function of
+--odom-seed and of the seed the reset query carries (hetbo sends the
+episode's seed, decimal ASCII), so two controllers run on the same episode
+seed see the same localisation error; a reset without a seed continues the
+stream. Both default to 0: exact, immediate odometry. The
 paper's robot was localised by a particle filter, whose lag and error are
 what made MPPI unstable there.
 
@@ -235,12 +238,16 @@ class OdometryChannel:
 
         if delay < 0 or not (sigma_xy >= 0 and sigma_yaw >= 0):
             raise ValueError(f"odometry delay {delay} and noise ({sigma_xy}, {sigma_yaw}) must be >= 0")
-        self.delay, self.sigma_xy, self.sigma_yaw = delay, sigma_xy, sigma_yaw
+        self.np = np
+        self.delay, self.sigma_xy, self.sigma_yaw, self.seed = delay, sigma_xy, sigma_yaw, seed
         self.rng = np.random.default_rng(seed)
         self.line: list = []
 
-    def reset(self, reading):
-        """A new episode: the delay line holds only the start reading."""
+    def reset(self, reading, episode: int | None = None):
+        """A new episode: the delay line holds only the start reading; with
+        an episode seed, the noise restarts from (seed, episode)."""
+        if episode is not None:
+            self.rng = self.np.random.default_rng([self.seed, episode])
         self.line = [reading] * self.delay
         return self.perturb(reading)
 
@@ -380,6 +387,17 @@ def main(argv: Sequence[str] | None = None) -> None:
             wake.notify_all()
 
     def on_reset(query: Any) -> None:
+        episode = None
+        raw = query.payload.to_bytes() if query.payload is not None else b""
+        if raw:
+            try:
+                episode = int(raw.decode("ascii"))
+                if episode < 0 or episode >= 2**64:
+                    raise ValueError
+            except (UnicodeDecodeError, ValueError):
+                emit("error", what=f"reset on {query.key_expr}", message=f"payload {raw[:40]!r} is not a seed (a decimal u64)")
+                query.reply_err(f"robot_sim: reset payload {raw[:40]!r} is not a seed (a decimal u64)")
+                return
         with lock:
             robot.reset()
             state.cmd = (0.0, 0.0)
@@ -388,10 +406,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             state.pending = 0
             state.odom_stopped = False
             state.reanchor = True
-            pos, quat, lin, ang = channel.reset(robot.odometry())
+            pos, quat, lin, ang = channel.reset(robot.odometry(), episode)
             cov = [0.0] * 36
             payload = encode_odometry(0, 0, "odom", "base_link", pos, quat, cov, lin, ang, cov)
-            emit("reset", t=robot.time)
+            emit("reset", t=robot.time, seed=episode)
         query.reply(query.key_expr, payload)
 
     odom_pub = session.declare_publisher(odom_key)

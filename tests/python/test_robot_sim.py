@@ -65,6 +65,20 @@ def test_noise_has_the_standard_deviations_asked_and_keeps_the_quaternion_unit()
     assert a == b
 
 
+def test_an_episode_seed_makes_the_noise_a_function_of_the_episode():
+    ch = robot_sim.OdometryChannel(0, 0.05, 0.02, seed=3)
+    first = [ch.reset(reading(0.0), 11)] + [ch.push(reading(0.0)) for _ in range(5)]
+    other = [ch.reset(reading(0.0), 12)] + [ch.push(reading(0.0)) for _ in range(5)]
+    again = [ch.reset(reading(0.0), 11)] + [ch.push(reading(0.0)) for _ in range(5)]
+    assert first == again
+    assert first != other
+    # Another --odom-seed, the same episode: other noise.
+    ch2 = robot_sim.OdometryChannel(0, 0.05, 0.02, seed=4)
+    assert ch2.reset(reading(0.0), 11) != first[0]
+    # No episode seed: the stream goes on rather than restarting.
+    assert ch.reset(reading(0.0)) != first[0]
+
+
 @pytest.mark.parametrize("bad", [(-1, 0.0, 0.0), (0, -0.1, 0.0), (0, 0.0, float("nan"))])
 def test_bad_settings_are_refused(bad):
     with pytest.raises(ValueError, match="must be >= 0"):
@@ -111,9 +125,11 @@ class Robot:
         self.proc.kill()
         raise RuntimeError(f"robot_sim did not start: {self.proc.stderr.read()[-2000:]}")
 
-    def reset(self):
-        replies = list(self.session.get(self.info["reset_key"], timeout=10.0))
-        assert replies and replies[0].ok is not None, "reset query not answered"
+    def reset(self, seed: str | None = None):
+        replies = list(self.session.get(self.info["reset_key"], payload=seed, timeout=10.0))
+        assert replies, "reset query not answered"
+        if replies[0].ok is None:
+            return replies[0].err.payload.to_string()
         self.odoms.clear()
         return x_of(replies[0].ok.payload.to_bytes())
 
@@ -171,3 +187,23 @@ def test_a_delayed_robot_tells_the_undelayed_path_late():
     finally:
         plain.close()
         late.close()
+
+
+def test_the_reset_seed_makes_a_noisy_episode_repeatable_and_a_bad_seed_is_refused():
+    r = Robot("--odom-noise", "0.05", "0.05", "--odom-seed", "9")
+    try:
+        a0 = r.reset("1234")
+        a = r.drive(6)
+        b0 = r.reset("1235")
+        b = r.drive(6)
+        c0 = r.reset("1234")
+        c = r.drive(6)
+        # The same physics and the same episode seed: the same noisy odometry.
+        assert (c0, c) == (a0, a)
+        assert (b0, b) != (a0, a)
+        err = r.reset("-3")
+        assert "is not a seed" in err, err
+        err = r.reset("twelve")
+        assert "is not a seed" in err, err
+    finally:
+        r.close()

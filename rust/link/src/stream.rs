@@ -710,6 +710,14 @@ impl StreamPlant {
     /// Starts an episode (reset query or wait-for-start) and returns the
     /// first observation.
     pub fn reset(&mut self) -> Result<Vec<f64>> {
+        self.reset_seeded(None)
+    }
+
+    /// [`Self::reset`] for the episode with this seed: a reset query carries
+    /// it as its payload (decimal ASCII), so that a simulated robot can make
+    /// its own noise a function of the episode (robot_sim's odometry noise);
+    /// a robot's reset service may ignore it. `None` sends no payload.
+    pub fn reset_seeded(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
         self.watchdog.armed.store(false, Ordering::Release);
         self.watchdog.fired.store(false, Ordering::Release);
         self.stats = StreamStats::default();
@@ -718,7 +726,7 @@ impl StreamPlant {
             Duration::from_secs_f64(self.spec.config.start_timeout),
         );
         let obs = match start {
-            StartMode::Query => self.reset_by_query(timeout)?,
+            StartMode::Query => self.reset_by_query(timeout, seed)?,
             StartMode::Wait => self.wait_for_start(timeout)?,
         };
         let (m, _) = &*self.latest;
@@ -739,7 +747,7 @@ impl StreamPlant {
     /// finds no queryable and ends at once with no reply, whichever side
     /// listens; so "no reply" is retried within the timeout. A reply — an
     /// Odometry, or an error the robot sends — ends the wait.
-    fn reset_by_query(&mut self, timeout: Duration) -> Result<Vec<f64>> {
+    fn reset_by_query(&mut self, timeout: Duration, seed: Option<u64>) -> Result<Vec<f64>> {
         let key = self.spec.reset_key.clone();
         let fail = |detail: String| StreamError::NoReset {
             key: key.clone(),
@@ -756,10 +764,11 @@ impl StreamPlant {
                 )));
             }
             attempts += 1;
-            let replies = self
-                .session
-                .get(&key)
-                .timeout(left)
+            let mut query = self.session.get(&key).timeout(left);
+            if let Some(seed) = seed {
+                query = query.payload(seed.to_string());
+            }
+            let replies = query
                 .wait()
                 .map_err(|e| fail(format!("query failed: {e}")))?;
             // The channel closes at the query's timeout, or at once when no

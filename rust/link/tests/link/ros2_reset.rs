@@ -72,3 +72,30 @@ fn reset_with_no_robot_fails_after_start_timeout_naming_the_attempts() {
         "took {took:?}"
     );
 }
+
+#[test]
+fn the_reset_query_carries_the_episode_seed() {
+    let mut sim = RobotSim::start(&["--clock", "lockstep", "--start", "0.5", "0", "0"]);
+    let session = session_to(&sim.endpoint(), &[]);
+    let mut p = plant(&session, 30.0);
+    at_start(
+        &p.reset_seeded(Some(18_446_744_073_709_551_615))
+            .expect("reset answered"),
+    );
+    let ev = sim
+        .wait_event("reset", Duration::from_secs(10))
+        .expect("reset event");
+    assert_eq!(
+        ev["seed"],
+        serde_json::json!(18_446_744_073_709_551_615u64),
+        "{ev}"
+    );
+    at_start(&p.reset().expect("reset answered"));
+    let ev = sim
+        .wait_event("reset", Duration::from_secs(10))
+        .expect("reset event");
+    assert!(
+        ev["seed"].is_null(),
+        "a reset without a seed sent one: {ev}"
+    );
+}

@@ -251,15 +251,15 @@ fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
     EpisodeError::Fatal(e.to_string())
 }
 
-/// A streaming robot seen as a [`Plant`]: reset is the robot's own (the
-/// seed is not the robot's to use), each step waits for the next control
-/// tick. The robot's episodes go through [`run_episode`], which also stops
+/// A streaming robot seen as a [`Plant`]: reset is the robot's own, told
+/// the episode's seed (a simulated robot may seed its noise with it; a real
+/// one has no use for it), each step waits for the next control tick. The robot's episodes go through [`run_episode`], which also stops
 /// the robot when the controller fails and at the end.
 pub struct RobotPlant(pub StreamPlant);
 
 impl Plant for RobotPlant {
-    fn reset(&mut self, _seed: u64) -> Result<Vec<f64>, PlantError> {
-        Ok(self.0.reset()?)
+    fn reset(&mut self, seed: u64) -> Result<Vec<f64>, PlantError> {
+        Ok(self.0.reset_seeded(Some(seed))?)
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Observed, PlantError> {
