@@ -989,15 +989,25 @@ pub struct EpisodeTrace {
 /// Runs one episode of `steps` control periods: reset, then `controller`
 /// (e.g. an MPPI step) on each state and [`StreamPlant::step`]. A controller
 /// error stops the robot and aborts; at the end the robot is stopped.
-pub fn run_episode<F>(
+pub fn run_episode<F>(plant: &mut StreamPlant, steps: usize, controller: F) -> Result<EpisodeTrace>
+where
+    F: FnMut(&[f64]) -> std::result::Result<Vec<f64>, Box<dyn std::error::Error + Send + Sync>>,
+{
+    run_episode_seeded(plant, None, steps, controller)
+}
+
+/// [`run_episode`] whose reset is told the episode's seed
+/// ([`StreamPlant::reset_seeded`]).
+pub fn run_episode_seeded<F>(
     plant: &mut StreamPlant,
+    seed: Option<u64>,
     steps: usize,
     mut controller: F,
 ) -> Result<EpisodeTrace>
 where
     F: FnMut(&[f64]) -> std::result::Result<Vec<f64>, Box<dyn std::error::Error + Send + Sync>>,
 {
-    let mut obs = vec![plant.reset()?];
+    let mut obs = vec![plant.reset_seeded(seed)?];
     let mut actions = Vec::with_capacity(steps);
     for k in 0..steps {
         let s = obs.last().cloned().unwrap_or_default();

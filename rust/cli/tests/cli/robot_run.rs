@@ -217,6 +217,21 @@ fn robot_run_completes_against_robot_sim() {
     assert_eq!(sim.last_cmd(), Some((0.0, 0.0)));
     assert_eq!(sim.count("error"), 0, "robot_sim errors: {:?}", sim.log);
     assert_eq!(sim.count("watchdog"), 0, "{:?}", sim.log);
+    // Each reset was told its episode's seed, the one the journal records.
+    let mut told: Vec<u64> = sim
+        .log
+        .iter()
+        .filter(|v| v["event"] == "reset")
+        .filter_map(|v| v["seed"].as_u64())
+        .collect();
+    let mut journaled: Vec<u64> = eps
+        .iter()
+        .filter_map(|e| e["episode_seed"].as_u64())
+        .collect();
+    told.sort_unstable();
+    journaled.sort_unstable();
+    assert_eq!(told.len(), 6, "resets without a seed: {:?}", sim.log);
+    assert_eq!(told, journaled);
     // Every episode drives the robot with 100 commands, one period apart in
     // robot time from its reset, and ends with the zero command. (The zero
     // that ends an episode and the next reset take different paths through

@@ -5,7 +5,7 @@
 //! Each episode starts through the robot's reset query or a wait-for-start
 //! (`[robot] start` in `pubsub.toml`), then MPPI on the experiment's rollout
 //! model (the kinematic unicycle, paper §V-E) computes one action per control
-//! period with [`hetbo_link::stream::run_episode`]; the return is the sum of
+//! period with [`hetbo_link::stream::run_episode_seeded`]; the return is the sum of
 //! the task's rewards (−cost) over the observed states, as on a lockstep
 //! plant. A robot error (no odometry in time, a controller error, a stalled
 //! controller) has already stopped the robot with a zero cmd_vel when it
@@ -16,7 +16,7 @@ use super::{Observed, Plant};
 use crate::controller::{mppi_at, TaskHost};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
 use crate::error::{PlantError, RunnerError};
-use hetbo_link::stream::{run_episode, RobotSpec, StreamError, StreamPlant};
+use hetbo_link::stream::{run_episode_seeded, RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
 use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Unicycle};
 use hetbo_script::spec::{ExperimentSpec, ModelSpec, PlantSpec};
@@ -210,7 +210,9 @@ impl EpisodeWorker for RobotWorker {
         let mut mppi = mppi_at(spec, x, seed)?;
         let steps = spec.steps;
         let (dynamics, cost) = (self.dynamics.as_ref(), self.host.cost());
-        let trace = run_episode(&mut self.plant.0, steps, |s| {
+        // The seed goes to the robot's reset too: robot_sim seeds its
+        // odometry noise with it, so methods meet the same localisation error.
+        let trace = run_episode_seeded(&mut self.plant.0, Some(seed), steps, |s| {
             Ok(mppi.step(s, dynamics, cost)?.to_vec())
         });
         let trace = match trace {
@@ -253,8 +255,9 @@ fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
 
 /// A streaming robot seen as a [`Plant`]: reset is the robot's own, told
 /// the episode's seed (a simulated robot may seed its noise with it; a real
-/// one has no use for it), each step waits for the next control tick. The robot's episodes go through [`run_episode`], which also stops
-/// the robot when the controller fails and at the end.
+/// one has no use for it), each step waits for the next control tick. The
+/// robot's episodes go through [`run_episode_seeded`], which also stops the
+/// robot when the controller fails and at the end.
 pub struct RobotPlant(pub StreamPlant);
 
 impl Plant for RobotPlant {
