@@ -27,7 +27,8 @@ Per task directory:
 Statistics: re-evaluated return of each seed's recommendation, mean ±
 standard error over seeds, at every checkpoint; two-sided Wilcoxon
 signed-rank p-values of the paired per-seed differences (same seed index =
-same episodes) against BO-hetero and against BO-hetero-grid; the episodes
+same episodes) against every BO-hetero variant (bo_hetero, bo_hetero_grid,
+bo_hetero_warp, …); the episodes
 each method needs before its mean re-evaluated return has come 95 % of the
 way from the common start point's return to the best re-evaluated return any
 method reached. Standard library only.
@@ -367,11 +368,15 @@ def render(data: dict[str, dict]) -> str:
         "model online from the replicates (`bo_hetero`) or, as in the paper, fits it "
         "once on the grid's episodes and keeps it fixed (`bo_hetero_grid`: those "
         "grid episodes are **not** counted in its budget, and are stated beside "
-        "each table); a `_warp` variant of either (cart-pole) fits the same model to "
-        "Yeo–Johnson-warped returns (`warp = \"yeo_johnson\"`, docs/scripting.md). Each seed's recommendation is re-evaluated on fresh episodes "
+        "each table); a `_warp` variant (cart-pole, reacher) fits the same model to "
+        "Yeo–Johnson-warped returns (`warp = \"yeo_johnson\"`, docs/scripting.md). Methods "
+        "added to a task later (`TASK-paper-extra.lua`) run on the same episodes and are "
+        "merged into its table only once their start point's returns equal the main run's. "
+        "Each seed's recommendation is re-evaluated on fresh episodes "
         "(seeds disjoint from the run's, the same for every method) after iterations "
         "5, 10, 20 and the last; tables give the mean ± standard error over seeds, "
-        "two-sided Wilcoxon signed-rank p-values of the paired differences, and the "
+        "two-sided Wilcoxon signed-rank p-values of the paired differences against each "
+        "BO-hetero variant, a verdict per variant against BO-homo and CMA-ES, and the "
         "episodes a method needs until its mean re-evaluated return has come "
         f"{int(100 * (1 - WITHIN))} % of the way from the common start point's return to the best "
         "re-evaluated mean of any method (\"episodes to target\"). A seed's re-evaluation "
