@@ -216,9 +216,8 @@ def task_data(task: str) -> dict | None:
         ms = methods_of(run, outside)
         cks = sorted({c["checkpoint"] for m in ms for c in m["reevaluated"]})
         last = cks[-1] if cks else None
-        ref = next((m for m in ms if m["method"] == REF), None)
-        refg = next((m for m in ms if m["method"] == REF_GRID), None)
         refs = {n: next(m for m in ms if m["method"] == n) for n in hetero_refs([m["method"] for m in ms])}
+        ref, refg = refs.get(REF), refs.get(REF_GRID)
         best = max((c["mean"] for m in ms for c in m["reevaluated"]), default=None)
         # Every method's first point is the common start: the best-so-far
         # curve's first value is its mean return over the seeds.
