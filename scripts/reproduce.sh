@@ -25,14 +25,16 @@
 # Half-cheetah and reacher need their MuJoCo bridge running
 # (`.venv/bin/python scripts/sim/mujoco_bridge.py --gym HalfCheetah-v5`);
 # this script starts WORKERS of them when the task's plant is a bridge and
-# stops them when the task is done. robot_circle runs against one
-# scripts/sim/robot_sim.py on its lockstep clock (one worker: one robot),
-# reached through DIR/pubsub.toml, which this script writes; its default
-# is 5 trials (SEEDS_ROBOT).
+# stops them when the task is done. robot_circle runs against ROBOTS
+# scripts/sim/robot_sim.py processes on their lockstep clock, a fleet of
+# identical robots (namespaces robot1 … robotN, one worker each: an episode
+# is a function of its seed, whichever robot drives it), reached through
+# DIR/pubsub.toml, which this script writes; its default is 5 trials
+# (SEEDS_ROBOT).
 #
 # Environment: SEEDS (30), REEVAL (20), GRID_POINTS (12), GRID_REPEATS (10),
-# WORKERS (1), BRIDGE_THREADS (cores / WORKERS), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOT_PORT
-# (7611), ROBOT_ARGS (robot_sim's localiser, default
+# WORKERS (1), BRIDGE_THREADS (cores / WORKERS), OPTUNA (1), OUT (results/repro), SEEDS_ROBOT (5), ROBOTS
+# (2), ROBOT_PORT (7611: the first robot's; the others the next ports), ROBOT_ARGS (robot_sim's localiser, default
 # `--odom-delay 10 --odom-noise 0.02 0.03`), GRID (1; 0 skips step 1 and 2:
 # Q2 then uses the committed scripts/experiments/data/TASK_grid.csv, and
 # docs/results/runs/TASK keeps the grid summary, command and commit it has),
@@ -137,21 +139,25 @@ for t in "${tasks[@]}"; do
     plant_note=""
     if [[ $t == robot_circle ]]; then
         seeds=${SEEDS_ROBOT:-5}
-        workers=1
+        robots=${ROBOTS:-2}
+        workers=$robots
         port=${ROBOT_PORT:-7611}
-        # The repository's pubsub.toml, connecting to the robot, plus [robot].
-        python3 - "$port" pubsub.toml "$dir/pubsub.toml" <<'PY'
+        # The repository's pubsub.toml, connecting to the robots, plus
+        # [robot] with their fleet.
+        python3 - "$port" "$robots" pubsub.toml "$dir/pubsub.toml" <<'PY'
 import sys
-port, src, dst = sys.argv[1:]
+port, robots, src, dst = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4]
 text = open(src).read()
 head = "[session.runtime]\n"
 i = text.index(head) + len(head)
 j = text.index("connect = []", i)
-text = text[:j] + f'connect = ["tcp/127.0.0.1:{port}"]' + text[j + len("connect = []"):]
+ends = ", ".join(f'"tcp/127.0.0.1:{port + r}"' for r in range(robots))
+text = text[:j] + f"connect = [{ends}]" + text[j + len("connect = []"):]
 text = text.replace('listen = ["tcp/127.0.0.1:7447"]', "listen = []", 1)
+fleet = ", ".join(f'"robot{r + 1}"' for r in range(robots))
 text += (
     "\n# Written by scripts/reproduce.sh: robot_sim on its lockstep clock.\n"
-    '[robot]\nclock = "lockstep"\nstart = "query"\n'
+    f'[robot]\nclock = "lockstep"\nstart = "query"\nfleet = [{fleet}]\n'
     "# Wall seconds, generous: other work may share the machine; the robot's\n"
     "# own watchdog (--cmd-timeout) stays the last line of defence.\n"
     "state_timeout = 2.0\n"
@@ -160,16 +166,21 @@ open(dst, "w").write(text)
 PY
         # ROBOT_ARGS: the localiser robot_sim imitates (odometry lag and
         # noise); words, so no quoting inside.
-        robot_cmd=".venv/bin/python scripts/sim/robot_sim.py --listen tcp/127.0.0.1:$port --clock lockstep --period 0.02 --cmd-timeout 5 --max-wall 1000000 $ROBOT_ARGS"
-        plant_note="   # with $robot_cmd running, and that pubsub.toml connecting to it ([robot] clock = lockstep, start = query)"
-        step "$t: $robot_cmd"
-        $robot_cmd >"$dir/robot.log" 2>&1 &
-        bridge_pids+=($!)
-        for _ in $(seq 1 60); do
-            grep -q '"ready"' "$dir/robot.log" 2>/dev/null && break
-            sleep 0.5
+        robot_cmd=".venv/bin/python scripts/sim/robot_sim.py --listen tcp/127.0.0.1:PORT --namespace robotR --clock lockstep --period 0.02 --cmd-timeout 5 --max-wall 1000000 $ROBOT_ARGS"
+        plant_note="   # with $robots × $robot_cmd (R = 1 … $robots, PORT = $port + R − 1) running, and that pubsub.toml connecting to them ([robot] clock = lockstep, start = query, fleet = robot1 … robot$robots)"
+        step "$t: $robots × $robot_cmd"
+        for r in $(seq 1 "$robots"); do
+            cmd=${robot_cmd/PORT/$((port + r - 1))}
+            ${cmd/robotR/robot$r} >"$dir/robot$r.log" 2>&1 &
+            bridge_pids+=($!)
         done
-        grep -q '"ready"' "$dir/robot.log" || { echo "reproduce.sh: robot_sim did not start; see $dir/robot.log" >&2; exit 1; }
+        for r in $(seq 1 "$robots"); do
+            for _ in $(seq 1 60); do
+                grep -q '"ready"' "$dir/robot$r.log" 2>/dev/null && break
+                sleep 0.5
+            done
+            grep -q '"ready"' "$dir/robot$r.log" || { echo "reproduce.sh: robot_sim $r did not start; see $dir/robot$r.log" >&2; exit 1; }
+        done
         link="--pubsub $dir/pubsub.toml"
     fi
     if [[ -n $gym ]]; then

@@ -174,9 +174,15 @@ pub struct RobotConfig {
     /// `bridge` (zenoh-bridge-ros2dds) or `rmw` (rmw_zenoh).
     #[serde(default = "d_keys")]
     pub keys: String,
-    /// ROS namespace of the robot (`robot` → `/robot/cmd_vel`).
-    #[serde(default = "d_ns")]
-    pub namespace: String,
+    /// ROS namespace of the robot (`robot` → `/robot/cmd_vel`); absent:
+    /// `robot`, or the fleet's.
+    #[serde(default)]
+    pub namespace: Option<String>,
+    /// A fleet of identical robots (or robot_sim processes), by namespace:
+    /// worker i of `--workers N` drives the i-th, so N of them run episodes
+    /// side by side. Empty: the one robot of `namespace`.
+    #[serde(default)]
+    pub fleet: Vec<String>,
     /// zenoh-bridge-ros2dds namespace prefix (empty: none).
     #[serde(default)]
     pub bridge_prefix: String,
@@ -230,9 +236,6 @@ pub struct RobotConfig {
 
 fn d_keys() -> String {
     "bridge".into()
-}
-fn d_ns() -> String {
-    "robot".into()
 }
 fn d_cmd() -> String {
     "cmd_vel".into()
@@ -342,9 +345,65 @@ impl RobotConfig {
         Ok(self)
     }
 
-    /// Checks every field and resolves the key expressions.
+    /// The robot's namespace: `namespace`, else the fleet's first, else
+    /// `robot`.
+    pub fn namespace(&self) -> &str {
+        match (&self.namespace, self.fleet.first()) {
+            (Some(ns), _) => ns,
+            (None, Some(ns)) => ns,
+            (None, None) => "robot",
+        }
+    }
+
+    /// Checks every field and resolves the key expressions of every robot:
+    /// the fleet's, in order, or the one robot's.
+    pub fn validate_fleet(&self) -> Result<Vec<RobotSpec>> {
+        if self.fleet.is_empty() {
+            return Ok(vec![self.validate()?]);
+        }
+        self.validate()?;
+        self.fleet
+            .iter()
+            .map(|ns| {
+                let one = RobotConfig {
+                    namespace: Some(ns.clone()),
+                    fleet: Vec::new(),
+                    ..self.clone()
+                };
+                one.validate()
+                    .map_err(|e| StreamError::Config(format!("fleet robot `{ns}`: {e}")))
+            })
+            .collect()
+    }
+
+    /// Checks every field and resolves the key expressions (of the fleet's
+    /// first robot when there is a fleet: [`RobotConfig::validate_fleet`]
+    /// gives them all).
     pub fn validate(&self) -> Result<RobotSpec> {
         let bad = |f: &str, why: String| Err(StreamError::Config(format!("{f}: {why}")));
+        if let (Some(ns), false) = (&self.namespace, self.fleet.is_empty()) {
+            return bad(
+                "namespace",
+                format!("`{ns}` beside fleet = {:?}: a fleet names every robot's namespace; remove one of them", self.fleet),
+            );
+        }
+        for (i, ns) in self.fleet.iter().enumerate() {
+            if ns.trim_matches('/').is_empty() {
+                return bad("fleet", format!("entry {} is an empty namespace", i + 1));
+            }
+            if self.fleet[..i].contains(ns) {
+                return bad(
+                    "fleet",
+                    format!("`{ns}` is listed twice: two workers would drive one robot"),
+                );
+            }
+        }
+        if self.fleet.len() > 1 && !self.reset_key.contains("{namespace}") {
+            return bad(
+                "reset_key",
+                format!("`{}` has no {{namespace}}: every robot of the fleet would answer the same reset", self.reset_key),
+            );
+        }
         let period = self.period.unwrap_or(DEFAULT_PERIOD_S);
         let state_timeout = self.state_timeout.unwrap_or(DEFAULT_STATE_TIMEOUT_S);
         for (name, v) in [
@@ -376,7 +435,7 @@ impl RobotConfig {
         };
         let cmd_key = ros2::topic_key(
             &style,
-            &self.namespace,
+            self.namespace(),
             &self.cmd_topic,
             ros2::TWIST_DDS_TYPE,
             ros2::TWIST_TYPE_HASH,
@@ -384,12 +443,12 @@ impl RobotConfig {
         // Subscribe to any type hash: distributions before Jazzy publish others.
         let odom_key = ros2::topic_key(
             &style,
-            &self.namespace,
+            self.namespace(),
             &self.odom_topic,
             ros2::ODOMETRY_DDS_TYPE,
             "*",
         )?;
-        let ns = self.namespace.trim_matches('/');
+        let ns = self.namespace().trim_matches('/');
         let reset_key = self
             .reset_key
             .replace("{namespace}", ns)
@@ -695,6 +754,29 @@ impl StreamPlant {
         self.watchdog.armed.store(false, Ordering::Release);
         self.stats.zero_commands += 1;
         self.sender.send(&Twist::zero())
+    }
+
+    /// Ends an episode: the zero command and, on the lockstep clock, the
+    /// reading that command advances the robot to. Waiting for it puts the
+    /// zero before the next reset: else it can reach the robot after that
+    /// reset and step the new episode once at rest, and its reading can be
+    /// taken for the new episode's first, so that an episode's return would
+    /// depend on message timing, not only on its seed.
+    pub fn finish(&mut self) -> Result<()> {
+        let before = {
+            let (m, _) = &*self.latest;
+            m.lock().unwrap_or_else(|p| p.into_inner()).count
+        };
+        self.stop()?;
+        if matches!(self.spec.config.clock, ClockMode::Lockstep) {
+            let timeout = Duration::from_secs_f64(self.spec.state_timeout);
+            self.wait_newer(before, timeout)
+                .map_err(|e| StreamError::Zenoh {
+                    what: "waiting for the robot to apply the final zero command".into(),
+                    message: e.to_string(),
+                })?;
+        }
+        Ok(())
     }
 
     fn abort(&mut self, e: StreamError) -> StreamError {
@@ -1025,7 +1107,7 @@ where
         actions.push(a);
         obs.push(next);
     }
-    plant.stop()?;
+    plant.finish()?;
     Ok(EpisodeTrace {
         obs,
         actions,
@@ -1103,6 +1185,52 @@ mod tests {
             spec.odom_key,
             format!("3/r1/odom/{}/*", ros2::ODOMETRY_DDS_TYPE)
         );
+    }
+
+    #[test]
+    fn a_fleet_resolves_each_robots_keys_in_order() {
+        let c =
+            RobotConfig::from_pubsub_toml("[robot]\nfleet = [\"r1\", \"r2\"]\n").expect("parses");
+        let specs = c.validate_fleet().expect("valid");
+        let keys: Vec<(&str, &str, &str)> = specs
+            .iter()
+            .map(|s| {
+                (
+                    s.cmd_key.as_str(),
+                    s.odom_key.as_str(),
+                    s.reset_key.as_str(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            keys,
+            [
+                ("r1/cmd_vel", "r1/odom", "r1/hetbo/reset"),
+                ("r2/cmd_vel", "r2/odom", "r2/hetbo/reset")
+            ]
+        );
+        // One robot is a fleet of one; validate() gives the fleet's first.
+        assert_eq!(c.validate().expect("valid").cmd_key, "r1/cmd_vel");
+        let one = RobotConfig::default().validate_fleet().expect("valid");
+        assert_eq!(one.len(), 1);
+        assert_eq!(one[0].cmd_key, "robot/cmd_vel");
+    }
+
+    #[test]
+    fn a_bad_fleet_is_named() {
+        for (toml, needle) in [
+            ("namespace = \"a\"\nfleet = [\"b\", \"c\"]", "beside fleet"),
+            ("fleet = [\"a\", \"b\", \"a\"]", "`a` is listed twice"),
+            ("fleet = [\"a\", \"/\"]", "entry 2 is an empty namespace"),
+            (
+                "fleet = [\"a\", \"b\"]\nreset_key = \"reset\"",
+                "every robot of the fleet",
+            ),
+        ] {
+            let c = RobotConfig::from_pubsub_toml(&format!("[robot]\n{toml}\n")).expect("parses");
+            let e = c.validate_fleet().expect_err(toml).to_string();
+            assert!(e.contains(needle), "{toml}: {e}");
+        }
     }
 
     #[test]

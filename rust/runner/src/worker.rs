@@ -29,8 +29,8 @@ pub enum PlantMode {
     /// External simulators, one per worker, and the experiment's
     /// `zenoh{ options }` for them (sent with describe and reset).
     Lockstep(Vec<SimAddress>, hetbo_link::Options),
-    /// A streaming robot (one worker), see [`crate::plants::robot`].
-    Robot(Box<RobotTarget>),
+    /// Streaming robots, one per worker, see [`crate::plants::robot`].
+    Robot(Vec<RobotTarget>),
 }
 
 /// The runtime's Zenoh session and its configuration.
@@ -98,11 +98,11 @@ impl Plants {
                 })
             }
             PlantSpec::Robot { .. } => {
-                let (session, cfg, target) = crate::plants::robot::open(spec, cfg, workers)?;
+                let (session, cfg, targets) = crate::plants::robot::open(spec, cfg, workers)?;
                 Ok(Self {
                     link: Some(Link { session, cfg }),
-                    mode: PlantMode::Robot(Box::new(target)),
-                    workers: 1,
+                    workers: targets.len(),
+                    mode: PlantMode::Robot(targets),
                 })
             }
         }
@@ -113,7 +113,18 @@ impl Plants {
         match &self.mode {
             PlantMode::Local { model, .. } => format!("{model} (embedded)"),
             PlantMode::Lockstep(a, _) => a.first().map(|a| a.name.clone()).unwrap_or_default(),
-            PlantMode::Robot(t) => t.label(),
+            PlantMode::Robot(t) => match t.as_slice() {
+                [one] => one.label(),
+                all => format!(
+                    "{} (fleet of {}: {})",
+                    all.first().map(|t| t.name.as_str()).unwrap_or_default(),
+                    all.len(),
+                    all.iter()
+                        .map(|t| t.spec.cmd_key.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            },
         }
     }
 
@@ -139,7 +150,10 @@ impl WorkerFactory for MppiWorkers<'_> {
         let host = (self.loader)()?;
         let p = self.plants;
         let (plant, shape): (Box<dyn Plant>, PlantShape) = match &p.mode {
-            PlantMode::Robot(target) => {
+            PlantMode::Robot(targets) => {
+                let target = targets
+                    .get(index)
+                    .ok_or_else(|| RunnerError::Config(format!("no robot for worker {index}")))?;
                 let link = p.link()?;
                 return Ok(Box::new(RobotWorker::new(host, &link.session, target)?));
             }

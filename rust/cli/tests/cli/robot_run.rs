@@ -65,6 +65,11 @@ fn setup(port: u16, iterations: usize, steps: usize) -> Setup {
 
 /// A run directory whose pubsub.toml's `[robot]` table has `robot_extra`.
 fn setup_with(port: u16, iterations: usize, steps: usize, robot_extra: &str) -> Setup {
+    setup_on(&[port], iterations, steps, robot_extra)
+}
+
+/// [`setup_with`], connecting to a simulator on each of `ports`.
+fn setup_on(ports: &[u16], iterations: usize, steps: usize, robot_extra: &str) -> Setup {
     let dir = tempfile::tempdir().expect("temp dir");
     let scripts = dir.path().join("scripts");
     std::fs::create_dir_all(scripts.join("tasks")).expect("mkdir");
@@ -93,10 +98,17 @@ fn setup_with(port: u16, iterations: usize, steps: usize, robot_extra: &str) -> 
         base.matches(listen).count() == 1 && base.matches(connect).count() == 1,
         "pubsub.toml's [session.runtime] changed shape"
     );
-    let conf = base
-        .replace(listen, "listen = []")
-        .replace(connect, &format!("connect = [\"tcp/127.0.0.1:{port}\"]"))
-        + "\n[robot]\nclock = \"lockstep\"\nstart = \"query\"\nstart_timeout = 10.0\n"
+    let conf = base.replace(listen, "listen = []").replace(
+        connect,
+        &format!(
+            "connect = [{}]",
+            ports
+                .iter()
+                .map(|p| format!("\"tcp/127.0.0.1:{p}\""))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    ) + "\n[robot]\nclock = \"lockstep\"\nstart = \"query\"\nstart_timeout = 10.0\n"
         + robot_extra;
     let pubsub = dir.path().join("pubsub.toml");
     std::fs::write(&pubsub, conf).expect("write pubsub.toml");
@@ -244,10 +256,16 @@ fn robot_run_completes_against_robot_sim() {
         let cmds: Vec<Cmd> = sim.log[r..end].iter().filter_map(Cmd::of).collect();
         let drive: Vec<Cmd> = cmds.iter().copied().filter(|c| !c.is_zero()).collect();
         assert_eq!(drive.len(), 100, "episode {k}: {cmds:?}");
-        // A zero logged after the reset advanced the robot one period too.
-        let zeros_first = cmds.iter().take_while(|c| c.is_zero()).count();
+        // The previous episode's zero reached the robot before this reset
+        // (hetbo waits for the reading it produces): none comes after it,
+        // so the episode's first command is its first drive, at t = 0.
+        assert_eq!(
+            cmds.iter().take_while(|c| c.is_zero()).count(),
+            0,
+            "episode {k} starts with a stray zero: {cmds:?}"
+        );
         for (i, c) in drive.iter().enumerate() {
-            let t = (zeros_first + i) as f64 * PERIOD;
+            let t = i as f64 * PERIOD;
             assert!((c.t - t).abs() < EPS, "episode {k}: {c:?}: {cmds:?}");
         }
         let stop = sim.log[r..]
@@ -477,4 +495,116 @@ fn conflicting_state_timeouts_are_an_error() {
     for needle in ["state_timeout = 0.1", "robot{ timeout = 1 }", "one source"] {
         assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
     }
+}
+
+/// The returns of a run, by (method, episode seed).
+fn returns_by_seed(dir: &Path) -> Vec<(String, u64, f64)> {
+    let mut v: Vec<(String, u64, f64)> = journal_episodes(dir)
+        .iter()
+        .map(|e| {
+            (
+                e["method"].as_str().unwrap_or_default().to_string(),
+                e["episode_seed"].as_u64().unwrap_or(u64::MAX),
+                ret_of(e),
+            )
+        })
+        .collect();
+    v.sort_by(|a, b| (&a.0, a.1).cmp(&(&b.0, b.1)));
+    v
+}
+
+/// A fleet of two robot_sim processes (`[robot] fleet`), one per worker,
+/// gives the returns one robot gives, bit for bit: on the lockstep clock
+/// with seeded odometry noise an episode is a function of its seed, not of
+/// the robot that drove it or of what that robot drove before.
+#[test]
+fn a_fleet_of_two_robots_gives_one_robots_returns() {
+    // Odometry lag and noise: a stray step or a stale reading would shift
+    // the noise stream and change the return.
+    let args = |ns: &'static str| {
+        [
+            "--odom-delay",
+            "5",
+            "--odom-noise",
+            "0.02",
+            "0.03",
+            "--namespace",
+            ns,
+        ]
+    };
+    let (p1, p2) = (free_port(), free_port());
+    let mut r1 = robot(p1, &args("r1"));
+    let mut r2 = robot(p2, &args("r2"));
+    let fleet = setup_on(
+        &[p1, p2],
+        3,
+        100,
+        &format!("state_timeout = {STATE_TIMEOUT:.1}\nfleet = [\"r1\", \"r2\"]\n"),
+    );
+    let child = hetbo_run(&fleet, &["--workers", "2"]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(240));
+    assert!(ok, "fleet run failed; stdout: {stdout}\nstderr: {stderr}");
+    assert!(
+        stderr.contains("2 workers on"),
+        "the run did not use both robots; stderr: {stderr}"
+    );
+    // Then r2 alone, after what it drove in the fleet run.
+    let one = setup_on(
+        &[p2],
+        3,
+        100,
+        &format!("state_timeout = {STATE_TIMEOUT:.1}\nnamespace = \"r2\"\n"),
+    );
+    let child = hetbo_run(&one, &[]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(240));
+    assert!(
+        ok,
+        "one-robot run failed; stdout: {stdout}\nstderr: {stderr}"
+    );
+    let (a, b) = (returns_by_seed(&fleet.out), returns_by_seed(&one.out));
+    assert_eq!(a.len(), 6, "{a:?}");
+    assert_eq!(a, b, "the fleet's returns differ from one robot's");
+    // Both robots drove in the fleet run (6 episodes between them), r2 all
+    // 6 of the second run.
+    r1.wait_until(Duration::from_secs(30), reset_and_stopped(1));
+    r2.wait_until(Duration::from_secs(30), |log| {
+        hetbo_testkit::robot::count(log, "reset") >= 7 && reset_and_stopped(7)(log)
+    });
+    r1.drain(Duration::from_millis(300));
+    r2.drain(Duration::from_millis(300));
+    let (n1, n2) = (r1.count("reset"), r2.count("reset"));
+    assert!(
+        n1 >= 1 && n2 >= 7 && n1 + n2 == 12,
+        "resets: r1 {n1}, r2 {n2}"
+    );
+}
+
+/// More workers than robots, or a fleet that names one robot twice: an
+/// error naming the setting, before any robot is driven.
+#[test]
+fn more_workers_than_robots_is_an_error() {
+    let port = free_port();
+    let s = setup(port, 1, 10);
+    let child = hetbo_run(&s, &["--workers", "2"]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(60));
+    assert!(
+        !ok,
+        "two workers on one robot were accepted; stdout: {stdout}"
+    );
+    for needle in ["--workers 2", "one robot (namespace `robot`)", "fleet"] {
+        assert!(stderr.contains(needle), "`{needle}` not in: {stderr}");
+    }
+    let s = setup_with(port, 1, 10, "fleet = [\"a\", \"b\"]\n");
+    let child = hetbo_run(&s, &["--workers", "3"]);
+    let (ok, _, stderr) = finish(child, Duration::from_secs(60));
+    assert!(!ok);
+    assert!(
+        stderr.contains("--workers 3") && stderr.contains("2 robots (fleet = [\"a\", \"b\"])"),
+        "{stderr}"
+    );
+    let s = setup_with(port, 1, 10, "fleet = [\"a\", \"a\"]\n");
+    let child = hetbo_run(&s, &[]);
+    let (ok, _, stderr) = finish(child, Duration::from_secs(60));
+    assert!(!ok);
+    assert!(stderr.contains("`a` is listed twice"), "{stderr}");
 }

@@ -39,16 +39,18 @@ impl RobotTarget {
     }
 }
 
-/// Resolves the robot and opens the runtime's session with the robot's
-/// access control (`[robot.auth]`). The control period and the state
-/// timeout come from the experiment's `robot{ period, timeout }` or from
-/// `[robot]` (one of them, or both agreeing; else their defaults);
+/// Resolves the robots, one per worker, and opens the runtime's session
+/// with their access control (`[robot.auth]`). The control period and the
+/// state timeout come from the experiment's `robot{ period, timeout }` or
+/// from `[robot]` (one of them, or both agreeing; else their defaults);
 /// everything else comes from `[robot]` (defaults when the table is absent).
+/// `--workers N` drives the first N robots of `[robot] fleet` (all of them
+/// when N is not given); without a fleet there is one robot and one worker.
 pub fn open(
     spec: &ExperimentSpec,
     cfg: LinkConfig,
     workers: Option<usize>,
-) -> Result<(Session, LinkConfig, RobotTarget), RunnerError> {
+) -> Result<(Session, LinkConfig, Vec<RobotTarget>), RunnerError> {
     let PlantSpec::Robot {
         name,
         period_s,
@@ -60,11 +62,6 @@ pub fn open(
         return Err(RunnerError::Config("not a robot plant".into()));
     };
     let what = format!("plant = robot{{ name = {name:?} }} ({})", spec.origin);
-    if let Some(n) = workers.filter(|&n| n != 1) {
-        return Err(RunnerError::Config(format!(
-            "{what}: --workers {n}: a robot is one plant, driven by one worker; use --workers 1"
-        )));
-    }
     if let Some(k) = options.keys().next() {
         return Err(RunnerError::Config(format!(
             "{what}: options.{k}: a robot takes no options; its keys, clock and start mode are the [robot] table of pubsub.toml (docs/robot.md)"
@@ -93,7 +90,27 @@ pub fn open(
         .unwrap_or_default()
         .with_experiment(*period_s, *timeout_s)
         .map_err(with_robot)?;
-    let rspec = rc.validate().map_err(with_robot)?;
+    let mut specs = rc.validate_fleet().map_err(with_robot)?;
+    match workers {
+        Some(0) => {
+            return Err(RunnerError::Config(format!(
+                "{what}: --workers 0: a run needs at least one robot"
+            )))
+        }
+        Some(n) if n > specs.len() => {
+            let have = if rc.fleet.is_empty() {
+                format!("one robot (namespace `{}`)", rc.namespace())
+            } else {
+                format!("{} robots (fleet = {:?})", specs.len(), rc.fleet)
+            };
+            return Err(RunnerError::Config(format!(
+                "{what}: --workers {n}, but pubsub.toml's [robot] has {have}: a robot is driven by one worker; list one namespace per worker in [robot] fleet (docs/robot.md) or use --workers {}",
+                specs.len()
+            )));
+        }
+        Some(n) => specs.truncate(n),
+        None => {}
+    }
     cfg.robot = Some(rc);
     let session =
         hetbo_link::stream::open_robot_session(&cfg, Role::Runtime).map_err(|source| {
@@ -102,14 +119,14 @@ pub fn open(
                 source,
             }
         })?;
-    Ok((
-        session,
-        cfg,
-        RobotTarget {
+    let targets = specs
+        .into_iter()
+        .map(|spec| RobotTarget {
             name: name.clone(),
-            spec: rspec,
-        },
-    ))
+            spec,
+        })
+        .collect();
+    Ok((session, cfg, targets))
 }
 
 /// MPPI's rollout model for a robot: a built-in with the robot's state
