@@ -213,6 +213,9 @@ PY
     extra=scripts/experiments/${t}-paper-extra.lua
     if [[ -f $extra ]]; then
         phase run_extra "target/release/hetbo run $extra --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run_extra"
+        # One comparison figure of both runs' methods (refused unless the
+        # two saw the same episodes).
+        target/release/hetbo plot "$dir/run" --with "$dir/run_extra" --out "$dir/comparison"
     fi
     if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"

@@ -70,6 +70,9 @@ FIGURES = {
     ("grid", "reward_lambda.png"): "reward_lambda",
     ("grid", "reward_sigma.png"): "reward_sigma",
     ("run", "best_so_far.png"): "comparison",
+    # With a later run on the same episodes: `hetbo plot run --with
+    # run_extra`, every method in one figure (copied after, so it wins).
+    ("comparison", "comparison.png"): "comparison",
 }
 REF = "bo_hetero"
 REF_GRID = "bo_hetero_grid"

@@ -473,3 +473,108 @@ pub fn plot(dir: &Path) -> Result<RunReport> {
     };
     finish(dir, &data.spec, out, t0)
 }
+
+/// Why two runs' methods cannot share one comparison figure: the first
+/// protocol field in which their journals differ, if any. Methods added
+/// later (a `…-extra.lua` run) compare with a run's methods only on its
+/// episodes: the same search space, start, seeds, iterations, episodes
+/// per point, steps, batch, experiment seed and re-evaluations.
+pub fn protocol_difference(a: &RunSpec, b: &RunSpec) -> Option<String> {
+    let fields: [(&str, String, String); 11] = [
+        ("kind", format!("{:?}", a.kind), format!("{:?}", b.kind)),
+        ("dims", format!("{:?}", a.dims), format!("{:?}", b.dims)),
+        ("start", format!("{:?}", a.start), format!("{:?}", b.start)),
+        ("seeds", a.seeds.to_string(), b.seeds.to_string()),
+        (
+            "iterations",
+            a.iterations.to_string(),
+            b.iterations.to_string(),
+        ),
+        ("episodes", a.episodes.to_string(), b.episodes.to_string()),
+        ("steps", a.steps.to_string(), b.steps.to_string()),
+        ("batch", a.batch.to_string(), b.batch.to_string()),
+        ("seed", a.seed.to_string(), b.seed.to_string()),
+        (
+            "reevaluate",
+            a.reevaluate.to_string(),
+            b.reevaluate.to_string(),
+        ),
+        (
+            "checkpoints",
+            format!("{:?}", a.checkpoints),
+            format!("{:?}", b.checkpoints),
+        ),
+    ];
+    fields
+        .into_iter()
+        .find(|(_, x, y)| x != y)
+        .map(|(f, x, y)| format!("{f}: {x} against {y}"))
+}
+
+/// `hetbo plot <run-dir> --with <run-dir> …`: one comparison figure
+/// (`best_so_far` panels) of the methods of several runs made on the same
+/// episodes, written as `<out>/comparison.{svg,png}`. Refused, naming the
+/// field, when the runs' protocols differ, a method is in two of them, or
+/// the start point's returns differ (the proof that they saw the same
+/// episodes).
+pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
+    let mut first: Option<(RunSpec, PathBuf, f64)> = None;
+    let mut methods = Vec::new();
+    for dir in dirs {
+        let data = journal::read(&dir.join("journal.jsonl"))?;
+        if data.spec.kind != RunKind::Run {
+            return Err(RunnerError::Config(format!(
+                "{}: a comparison figure is of tuning runs; this is a {:?} run",
+                dir.display(),
+                data.spec.kind
+            )));
+        }
+        let mut eps = data.episodes;
+        eps.sort_by_key(engine::EpisodeKey::of);
+        let sum = crate::results::summary(&data.spec, &eps);
+        let start_y = sum
+            .methods
+            .first()
+            .and_then(|m| m.curve_mean.first())
+            .copied()
+            .unwrap_or(f64::NAN);
+        match &first {
+            None => first = Some((data.spec.clone(), dir.clone(), start_y)),
+            Some((spec, d0, y0)) => {
+                if let Some(why) = protocol_difference(spec, &data.spec) {
+                    return Err(RunnerError::Config(format!(
+                        "{} and {} are not on the same episodes ({why}); their methods cannot share a comparison",
+                        d0.display(),
+                        dir.display()
+                    )));
+                }
+                if spec.start.is_some() && start_y.to_bits() != y0.to_bits() {
+                    return Err(RunnerError::Config(format!(
+                        "{} and {}: the start point's mean return differs ({y0} against {start_y}): the runs did not see the same episodes",
+                        d0.display(),
+                        dir.display()
+                    )));
+                }
+            }
+        }
+        for m in sum.methods {
+            if methods
+                .iter()
+                .any(|o: &crate::results::MethodSummary| o.method == m.method)
+            {
+                return Err(RunnerError::Config(format!(
+                    "method `{}` is in two of the runs ({}); a comparison holds each method once",
+                    m.method,
+                    dir.display()
+                )));
+            }
+            methods.push(m);
+        }
+    }
+    let Some((spec, _, _)) = first else {
+        return Err(RunnerError::Config("no run to plot".into()));
+    };
+    std::fs::create_dir_all(out).map_err(crate::error::io_err("cannot create", out))?;
+    let panels = crate::report::comparison_panels(&spec, &methods);
+    Ok(crate::plots::panels(&out.join("comparison"), &panels)?)
+}

@@ -182,6 +182,82 @@ fn best_so_far_zoom(bands: &[Band]) -> Option<(f64, f64)> {
     (ok && d - c < 0.25 * (b - a)).then_some((c, d))
 }
 
+/// The comparison figure's panels (the paper's comparison): each method's
+/// best expected return so far against iteration, mean ± 2 std over seeds,
+/// and, when the run re-evaluated its recommendations, their re-evaluated
+/// return against episodes spent, mean ± 1.96 s.e. over seeds.
+pub fn comparison_panels(spec: &RunSpec, methods: &[crate::results::MethodSummary]) -> Vec<Panel> {
+    let bands: Vec<Band> = methods
+        .iter()
+        .filter(|m| !m.curve_mean.is_empty())
+        .map(|m| Band {
+            label: m.method.clone(),
+            x: (1..=m.curve_mean.len()).map(|i| i as f64).collect(),
+            mean: m.curve_mean.clone(),
+            lo: m
+                .curve_mean
+                .iter()
+                .zip(&m.curve_std)
+                .map(|(a, s)| a - 2.0 * s)
+                .collect(),
+            hi: m
+                .curve_mean
+                .iter()
+                .zip(&m.curve_std)
+                .map(|(a, s)| a + 2.0 * s)
+                .collect(),
+        })
+        .collect();
+    let mut p = Panel {
+        title: format!(
+            "{}: best expected return so far ({} seeds, ±2 std)",
+            spec.name, spec.seeds
+        ),
+        xlabel: "iteration".into(),
+        ylabel: "best y".into(),
+        bands,
+        points: vec![],
+        hline: None,
+        y_range: None,
+    };
+    p.y_range = best_so_far_zoom(&p.bands);
+    if p.y_range.is_some() {
+        p.ylabel = "best y (first iterations clipped)".into();
+    }
+    let mut panels = vec![p];
+    // The score noise cannot inflate: each seed's recommendation run on
+    // fresh episodes, mean ± 1.96 s.e. over seeds.
+    let re: Vec<Band> = methods
+        .iter()
+        .filter(|m| !m.reevaluated.is_empty())
+        .map(|m| Band {
+            label: m.method.clone(),
+            x: m.reevaluated
+                .iter()
+                .map(|c| c.episodes_spent as f64)
+                .collect(),
+            mean: m.reevaluated.iter().map(|c| c.mean).collect(),
+            lo: m.reevaluated.iter().map(|c| c.mean - 1.96 * c.se).collect(),
+            hi: m.reevaluated.iter().map(|c| c.mean + 1.96 * c.se).collect(),
+        })
+        .collect();
+    if !re.is_empty() {
+        panels.push(Panel {
+            title: format!(
+                "re-evaluated recommendation ({} fresh episodes, ±1.96 s.e.)",
+                spec.reevaluate
+            ),
+            xlabel: "episodes spent".into(),
+            ylabel: "mean return".into(),
+            bands: re,
+            points: vec![],
+            hline: None,
+            y_range: None,
+        });
+    }
+    panels
+}
+
 /// Draws every figure into `dir`; returns the files written and notes on
 /// what could not be drawn.
 pub fn render(
@@ -195,76 +271,7 @@ pub fn render(
     let sum = crate::results::summary(spec, eps);
     // Best so far.
     if spec.kind == RunKind::Run {
-        let bands: Vec<Band> = sum
-            .methods
-            .iter()
-            .filter(|m| !m.curve_mean.is_empty())
-            .map(|m| Band {
-                label: m.method.clone(),
-                x: (1..=m.curve_mean.len()).map(|i| i as f64).collect(),
-                mean: m.curve_mean.clone(),
-                lo: m
-                    .curve_mean
-                    .iter()
-                    .zip(&m.curve_std)
-                    .map(|(a, s)| a - 2.0 * s)
-                    .collect(),
-                hi: m
-                    .curve_mean
-                    .iter()
-                    .zip(&m.curve_std)
-                    .map(|(a, s)| a + 2.0 * s)
-                    .collect(),
-            })
-            .collect();
-        let mut p = Panel {
-            title: format!(
-                "{}: best expected return so far ({} seeds, ±2 std)",
-                spec.name, spec.seeds
-            ),
-            xlabel: "iteration".into(),
-            ylabel: "best y".into(),
-            bands,
-            points: vec![],
-            hline: None,
-            y_range: None,
-        };
-        p.y_range = best_so_far_zoom(&p.bands);
-        if p.y_range.is_some() {
-            p.ylabel = "best y (first iterations clipped)".into();
-        }
-        let mut panels = vec![p];
-        // The score noise cannot inflate: each seed's recommendation run
-        // on fresh episodes, mean ± 1.96 s.e. over seeds.
-        let re: Vec<Band> = sum
-            .methods
-            .iter()
-            .filter(|m| !m.reevaluated.is_empty())
-            .map(|m| Band {
-                label: m.method.clone(),
-                x: m.reevaluated
-                    .iter()
-                    .map(|c| c.episodes_spent as f64)
-                    .collect(),
-                mean: m.reevaluated.iter().map(|c| c.mean).collect(),
-                lo: m.reevaluated.iter().map(|c| c.mean - 1.96 * c.se).collect(),
-                hi: m.reevaluated.iter().map(|c| c.mean + 1.96 * c.se).collect(),
-            })
-            .collect();
-        if !re.is_empty() {
-            panels.push(Panel {
-                title: format!(
-                    "re-evaluated recommendation ({} fresh episodes, ±1.96 s.e.)",
-                    spec.reevaluate
-                ),
-                xlabel: "episodes spent".into(),
-                ylabel: "mean return".into(),
-                bands: re,
-                points: vec![],
-                hline: None,
-                y_range: None,
-            });
-        }
+        let panels = comparison_panels(spec, &sum.methods);
         files.extend(plots::panels(&dir.join("best_so_far"), &panels)?);
     }
     let s = fit_surrogates(spec, &obs, noise_degree);

@@ -14,6 +14,7 @@ mod link_sim;
 mod ls;
 mod plant_options;
 mod plant_timeouts;
+mod plot_with;
 mod pubsub_flags;
 mod robot_run;
 mod robot_start;
