@@ -475,7 +475,7 @@ def render(data: dict[str, dict]) -> str:
                 L.append("| " + " | ".join(row) + " |")
             L.append("")
             L.append(f"**Verdict:** {q2['verdict']}.\n")
-        figs = [(n, f"results/{t}_{n}.png") for n in FIGURES.values() if (ROOT / "docs" / "results" / f"{t}_{n}.png").is_file()]
+        figs = [(n, f"results/{t}_{n}.png") for n in dict.fromkeys(FIGURES.values()) if (ROOT / "docs" / "results" / f"{t}_{n}.png").is_file()]
         if figs:
             L.append("| " + " | ".join(n.replace("_", " ") for n, _ in figs) + " |")
             L.append("|" + "---|" * len(figs))
