@@ -1,6 +1,7 @@
 -- The robot analogue's comparison (paper §V-E, Q2): the skid-steer robot of
 -- scripts/sim/robot_sim.py on its lockstep clock follows the circle, and
--- BO-hetero with the paper's rational-quadratic noise features, BO-homo,
+-- BO-hetero with the paper's rational-quadratic noise features (learnt
+-- online, and fitted once on the grid's episodes), BO-homo,
 -- CMA-ES and random search each tune λ and σ_ε from the same poor start,
 -- trial by trial on the same episode seeds. On the lockstep robot_sim,
 -- which resets to one exact pose and seeds its odometry noise with the
@@ -41,6 +42,13 @@ return experiment{
         zeta = lognormal(-2, 1),
         beta = normal(0, 2),
       },
+    },
+    -- The paper's pipeline: the noise model fitted once on the grid's
+    -- episodes (`hetbo grid scripts/experiments/robot_circle.lua`, RQ
+    -- features with learnt centres) and kept fixed.
+    bo{
+      name = "bo_hetero_grid",
+      noise = prior("data/robot_circle_grid.csv", { features = kernel_features{ kernel = "rq", centres = 5 } }),
     },
     bo{ name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3 },
