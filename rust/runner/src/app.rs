@@ -576,5 +576,5 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     };
     std::fs::create_dir_all(out).map_err(crate::error::io_err("cannot create", out))?;
     let panels = crate::report::comparison_panels(&spec, &methods);
-    Ok(crate::plots::panels(&out.join("comparison"), &panels)?)
+    crate::plots::panels(&out.join("comparison"), &panels)
 }
