@@ -49,6 +49,14 @@ pub trait Cost {
     fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
         None
     }
+
+    /// The built-in task cost this is, if it is one: a built-in model then
+    /// adds up each rollout's running cost as it rolls it out
+    /// ([`crate::BlockRollout::rollout_block_costed`]), which gives the
+    /// same bits as [`Cost::running`] followed by the sum.
+    fn task_cost(&self) -> Option<crate::costs::TaskCost> {
+        None
+    }
 }
 
 /// A cost from a plain Rust closure `c(obs, action, t)` with zero terminal cost.

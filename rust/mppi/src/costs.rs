@@ -13,14 +13,25 @@ pub type StateCost = fn(&[f64], &[f64]) -> f64;
 /// Pendulum (Table I): r = −(50 (cos θ − 1)² + θ̇²) + 4000; θ = 0 upright.
 #[inline(always)]
 fn pendulum_l<L: Lane>(s: &[L]) -> L {
-    let c = s[0].cos() - 1.0;
-    c * 50.0 * c + s[1] * s[1]
+    pendulum_cos(s[0].cos(), s[1])
+}
+
+/// [`pendulum_l`] from cos θ and θ̇, for a step that has cos θ already.
+#[inline(always)]
+pub(crate) fn pendulum_cos<L: Lane>(cos: L, thdot: L) -> L {
+    let c = cos - 1.0;
+    c * 50.0 * c + thdot * thdot
 }
 
 /// Cartpole (Table I): r = −(x² + 500 sin²θ + ẋ² + θ̇²) on `[x, ẋ, θ, θ̇]`.
 #[inline(always)]
 fn cartpole_l<L: Lane>(s: &[L]) -> L {
-    let st = s[2].sin();
+    cartpole_sin(s, s[2].sin())
+}
+
+/// [`cartpole_l`] from the state and its sin θ, for a step that has it.
+#[inline(always)]
+pub(crate) fn cartpole_sin<L: Lane>(s: &[L], st: L) -> L {
     s[0] * s[0] + st * 500.0 * st + s[1] * s[1] + s[3] * s[3]
 }
 
@@ -91,6 +102,18 @@ pub enum TaskCost {
     UnicycleCircle,
 }
 
+/// The running cost of one state (or one per lane) under `task`; with a
+/// constant `task` the match compiles away.
+#[inline(always)]
+pub(crate) fn task_lanes<L: Lane>(task: TaskCost, s: &[L]) -> L {
+    match task {
+        TaskCost::Pendulum => pendulum_l(s),
+        TaskCost::CartPole => cartpole_l(s),
+        TaskCost::Acrobot => acrobot_l(s),
+        TaskCost::UnicycleCircle => unicycle_l(s),
+    }
+}
+
 impl TaskCost {
     /// The task cost of a built-in model name.
     pub fn for_model(name: &str) -> Option<Self> {
@@ -135,6 +158,9 @@ impl Cost for TaskCost {
     }
     fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
         Some(self)
+    }
+    fn task_cost(&self) -> Option<TaskCost> {
+        Some(*self)
     }
 }
 

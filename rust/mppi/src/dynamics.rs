@@ -49,4 +49,22 @@ pub trait BlockRollout: Sync {
     /// into `out` (`rows × horizon × obs_dim`); lengths are the caller's to
     /// get right, as in [`crate::Model::rollout_rows`].
     fn rollout_block(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]);
+
+    /// [`BlockRollout::rollout_block`], and `sums[j]` = Σₜ c(s_jt) of row
+    /// j under the task cost `cost`, in the same pass (see
+    /// [`crate::Model::rollout_rows_costed`]). Returns false, having done
+    /// nothing, where the model has no such pass for this cost (the
+    /// default): the caller then costs the states itself.
+    fn rollout_block_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: crate::costs::TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        let _ = (state, controls, horizon, out, cost, sums);
+        false
+    }
 }

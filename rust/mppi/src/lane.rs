@@ -452,7 +452,10 @@ pub(crate) mod avx {
 
 /// One model step on four (state, action) lanes with each four-lane type this
 /// CPU runs (`"f64x4"`, and `"avx"` where AVX2 is available), for the tests
-/// that hold them to the scalar step: `s[d][k]` is entry d of lane k.
+/// that hold them to the scalar step: `s[d][k]` is entry d of lane k. Each
+/// lane type also runs [`crate::LaneModel::step_lanes_costed`]; the last
+/// entry of its result is that step's cost per lane, and its next state
+/// must equal `step_lanes`' (it panics otherwise).
 #[doc(hidden)]
 pub fn step_four_each<M: crate::LaneModel>(
     m: &M,
@@ -468,7 +471,20 @@ pub fn step_four_each<M: crate::LaneModel>(
         let al: Vec<V> = a.iter().map(|x| V::from_array(*x)).collect();
         let mut next = vec![V::splat(0.0); s.len()];
         m.step_lanes(&sl, &al, &mut next);
-        next.into_iter().map(V::to_array).collect()
+        let mut again = vec![V::splat(0.0); s.len()];
+        let cost = m.step_lanes_costed(&sl, &al, &mut again);
+        let bits = |v: &[V]| -> Vec<[u64; 4]> {
+            v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
+        };
+        assert_eq!(
+            bits(&next),
+            bits(&again),
+            "{}: step_lanes_costed moved the state",
+            m.name()
+        );
+        let mut out: Vec<[f64; 4]> = next.into_iter().map(V::to_array).collect();
+        out.push(cost.to_array());
+        out
     }
     #[allow(unused_mut)]
     let mut out = vec![("f64x4", with::<f64x4, M>(m, s, a))];

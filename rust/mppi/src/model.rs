@@ -71,6 +71,25 @@ pub trait Model: Send + Sync {
             }
         }
     }
+
+    /// [`Model::rollout_rows`], and `sums[j]` = Σₜ c(s_jt) over row j's
+    /// states under the task cost `cost` (one entry per row), with the
+    /// bits of [`crate::Cost::running`] summed by `iter().sum()`. Returns
+    /// false, having done nothing, where this model has no fused pass for
+    /// this cost (the default); the built-in models have one for their
+    /// own task's cost, which shares their trigonometry.
+    fn rollout_rows_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: crate::costs::TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        let _ = (state, controls, horizon, out, cost, sums);
+        false
+    }
 }
 
 /// Rolls out a [`Model`] for MPPI, one rollout per rayon task.
@@ -120,6 +139,21 @@ impl<M: Model> BlockRollout for ModelDynamics<M> {
         if horizon > 0 && self.0.state_dim() > 0 {
             self.0.rollout_rows(state, controls, horizon, out);
         }
+    }
+    fn rollout_block_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: crate::costs::TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        horizon > 0
+            && self.0.state_dim() > 0
+            && self
+                .0
+                .rollout_rows_costed(state, controls, horizon, out, cost, sums)
     }
 }
 

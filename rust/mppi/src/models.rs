@@ -1,6 +1,7 @@
 //! The built-in models. Each is defined once, here; `hetbo sim` serves these
 //! same structs over Zenoh and `rust/fmu` exports them as FMUs.
 
+use crate::costs::TaskCost;
 use crate::error::{MppiError, Result};
 use crate::lane::Lane;
 use crate::model::Model;
@@ -15,9 +16,21 @@ fn clamp<L: Lane>(x: L, lo: f64, hi: f64) -> L {
 /// A built-in model whose step is written once over [`Lane`]: `f64` for the
 /// plant, four rollouts at a time for MPPI, with the same bits.
 pub trait LaneModel: Model + Sized {
+    /// The task whose built-in cost (Table I) goes with this model.
+    const TASK: TaskCost;
+
     /// One step on `L` lanes: `next = f(s, a)`, with `s`, `a`, `next` of
     /// the state, action and state length. [`Model::step`] is this with `f64`.
     fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]);
+
+    /// [`LaneModel::step_lanes`], returning the running cost of `s` under
+    /// [`LaneModel::TASK`] with the bits of that cost alone. A model whose
+    /// step and cost share trigonometry overrides this to compute it once.
+    #[inline(always)]
+    fn step_lanes_costed<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> L {
+        self.step_lanes(s, a, next);
+        crate::costs::task_lanes(Self::TASK, s)
+    }
 }
 
 /// Wraps an angle into [-π, π).
@@ -97,21 +110,52 @@ impl Model for Pendulum {
     fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
         crate::rollout::rows(self, state, controls, horizon, out)
     }
+    fn rollout_rows_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        if cost != Self::TASK {
+            return false;
+        }
+        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
+        true
+    }
 }
 
-impl LaneModel for Pendulum {
+impl Pendulum {
+    /// The step given sin θ.
     #[inline(always)]
-    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
+    fn step_sin<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L], sin: L) {
         let u = clamp(a[0], -self.max_torque, self.max_torque);
         let (th, thdot) = (s[0], s[1]);
         let (c_sin, c_u) = (
             3.0 * self.g / (2.0 * self.l),
             3.0 / (self.m * self.l * self.l),
         );
-        let acc = th.sin() * c_sin + u * c_u;
+        let acc = sin * c_sin + u * c_u;
         let w = (thdot + acc * self.dt).clamp(-self.max_speed, self.max_speed);
         next[0] = th + w * self.dt;
         next[1] = w;
+    }
+}
+
+impl LaneModel for Pendulum {
+    const TASK: TaskCost = TaskCost::Pendulum;
+    #[inline(always)]
+    fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
+        self.step_sin(s, a, next, s[0].sin())
+    }
+    #[inline(always)]
+    fn step_lanes_costed<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> L {
+        // One sin_cos of θ: sin for the step, cos for the cost.
+        let (sin, cos) = s[0].sin_cos();
+        self.step_sin(s, a, next, sin);
+        crate::costs::pendulum_cos(cos, s[1])
     }
 }
 
@@ -188,16 +232,46 @@ impl Model for CartPole {
     fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
         crate::rollout::rows(self, state, controls, horizon, out)
     }
+    fn rollout_rows_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        if cost != Self::TASK {
+            return false;
+        }
+        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
+        true
+    }
 }
 
 impl LaneModel for CartPole {
+    const TASK: TaskCost = TaskCost::CartPole;
     #[inline(always)]
     fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
+        self.step_sin_cos(s, a, next, s[2].sin_cos())
+    }
+    #[inline(always)]
+    fn step_lanes_costed<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> L {
+        // The step's sin θ serves the cost too.
+        let sc = s[2].sin_cos();
+        self.step_sin_cos(s, a, next, sc);
+        crate::costs::cartpole_sin(s, sc.0)
+    }
+}
+
+impl CartPole {
+    /// The step given (sin θ, cos θ).
+    #[inline(always)]
+    fn step_sin_cos<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L], (sin, cos): (L, L)) {
         let f = clamp(a[0], -self.force_mag, self.force_mag);
         let (x, xd, th, thd) = (s[0], s[1], s[2], s[3]);
         let total = self.m_cart + self.m_pole;
         let pml = self.m_pole * self.half_length;
-        let (sin, cos) = th.sin_cos();
         let tmp = (f + thd * pml * thd * sin) / total;
         let den = (L::splat(4.0 / 3.0) - cos * self.m_pole * cos / total) * self.half_length;
         let thacc = (sin * self.g - cos * tmp) / den;
@@ -310,9 +384,25 @@ impl Model for Acrobot {
     fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
         crate::rollout::rows(self, state, controls, horizon, out)
     }
+    fn rollout_rows_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        if cost != Self::TASK {
+            return false;
+        }
+        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
+        true
+    }
 }
 
 impl LaneModel for Acrobot {
+    const TASK: TaskCost = TaskCost::Acrobot;
     #[inline(always)]
     fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
         let tau = clamp(a[0], -self.max_torque, self.max_torque);
@@ -407,9 +497,25 @@ impl Model for Unicycle {
     fn rollout_rows(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]) {
         crate::rollout::rows(self, state, controls, horizon, out)
     }
+    fn rollout_rows_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        if cost != Self::TASK {
+            return false;
+        }
+        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
+        true
+    }
 }
 
 impl LaneModel for Unicycle {
+    const TASK: TaskCost = TaskCost::UnicycleCircle;
     #[inline(always)]
     fn step_lanes<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) {
         let v = clamp(a[0], -self.max_v, self.max_v);
@@ -511,6 +617,22 @@ impl Model for Builtin {
             Self::CartPole(m) => m.rollout_rows(state, controls, horizon, out),
             Self::Acrobot(m) => m.rollout_rows(state, controls, horizon, out),
             Self::Unicycle(m) => m.rollout_rows(state, controls, horizon, out),
+        }
+    }
+    fn rollout_rows_costed(
+        &self,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        cost: TaskCost,
+        sums: &mut [f64],
+    ) -> bool {
+        match self {
+            Self::Pendulum(m) => m.rollout_rows_costed(state, controls, horizon, out, cost, sums),
+            Self::CartPole(m) => m.rollout_rows_costed(state, controls, horizon, out, cost, sums),
+            Self::Acrobot(m) => m.rollout_rows_costed(state, controls, horizon, out, cost, sums),
+            Self::Unicycle(m) => m.rollout_rows_costed(state, controls, horizon, out, cost, sums),
         }
     }
 }

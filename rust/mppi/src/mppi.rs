@@ -213,6 +213,8 @@ pub struct Mppi {
     controls: Vec<f64>,
     obs: Vec<f64>,
     running: Vec<f64>,
+    /// Σₜ of each rollout's running costs.
+    sums: Vec<f64>,
     terminal: Vec<f64>,
     last: Vec<f64>,
     total: Vec<f64>,
@@ -227,6 +229,7 @@ struct Block<'a> {
     controls: &'a mut [f64],
     obs: &'a mut [f64],
     running: &'a mut [f64],
+    sums: &'a mut [f64],
     terminal: &'a mut [f64],
     last: &'a mut [f64],
     total: &'a mut [f64],
@@ -259,6 +262,7 @@ impl Mppi {
             controls: Vec::new(),
             obs: Vec::new(),
             running: Vec::new(),
+            sums: Vec::new(),
             terminal: Vec::new(),
             last: Vec::new(),
             total: Vec::new(),
@@ -275,6 +279,7 @@ impl Mppi {
         self.eps.resize(m * t * nu, 0.0);
         self.controls.resize(m * t * nu, 0.0);
         self.running.resize(m * t, 0.0);
+        self.sums.resize(m, 0.0);
         self.terminal.resize(m, 0.0);
         self.total.resize(m, 0.0);
         self.weights.resize(m, 0.0);
@@ -390,6 +395,9 @@ impl Mppi {
         self.obs.resize(m * t * no, 0.0);
         self.last.resize(m * no, 0.0);
         let fused_cost = local.and(cost.as_sync());
+        // A built-in task cost is added up inside the built-in model's
+        // rollout where the model has that pass (the same bits).
+        let task_cost = fused_cost.and_then(|c| c.task_cost());
         let lambda = self.p.lambda;
         let ctrl_w: Vec<f64> = self.p.sigma.iter().map(|s| lambda / (s * s)).collect();
         let parallel = m * t >= PARALLEL_STATES && rayon::current_num_threads() > 1;
@@ -415,6 +423,7 @@ impl Mppi {
                 &mut self.controls,
                 &mut self.obs,
                 &mut self.running,
+                &mut self.sums,
                 &mut self.terminal,
                 &mut self.last,
                 &mut self.total,
@@ -422,9 +431,14 @@ impl Mppi {
             let run = |b: Block<'_>| -> Result<()> {
                 sample_block(&sh, noise, step, &mut *b.eps, &mut *b.controls, b.first);
                 if let Some(d) = local {
-                    d.rollout_block(state, b.controls, t, b.obs);
+                    let summed = task_cost.is_some_and(|c| {
+                        d.rollout_block_costed(state, b.controls, t, b.obs, c, b.sums)
+                    });
+                    if !summed {
+                        d.rollout_block(state, b.controls, t, b.obs);
+                    }
                     if let Some(c) = fused_cost {
-                        cost_block(&sh, c, b)?;
+                        cost_block(&sh, c, b, summed)?;
                     }
                 }
                 Ok(())
@@ -476,7 +490,7 @@ impl Mppi {
         let each = |(j, s): (usize, &mut f64)| {
             *s = total_cost(
                 terminal[j],
-                &running[j * t..(j + 1) * t],
+                running[j * t..(j + 1) * t].iter().sum(),
                 a_star,
                 &controls[j * t * nu..(j + 1) * t * nu],
                 ctrl_w,
@@ -620,6 +634,7 @@ fn split_blocks<'a>(
     controls: &'a mut [f64],
     obs: &'a mut [f64],
     running: &'a mut [f64],
+    sums: &'a mut [f64],
     terminal: &'a mut [f64],
     last: &'a mut [f64],
     total: &'a mut [f64],
@@ -634,6 +649,7 @@ fn split_blocks<'a>(
                 .chain(std::iter::repeat_with(|| &mut [][..])),
         )
         .zip(running.chunks_mut(rows * t))
+        .zip(sums.chunks_mut(rows))
         .zip(terminal.chunks_mut(rows))
         .zip(
             last.chunks_mut((rows * no).max(1))
@@ -642,12 +658,13 @@ fn split_blocks<'a>(
         .zip(total.chunks_mut(rows))
         .enumerate()
         .map(
-            |(b, ((((((eps, controls), obs), running), terminal), last), total))| Block {
+            |(b, (((((((eps, controls), obs), running), sums), terminal), last), total))| Block {
                 first: b * rows,
                 eps,
                 controls,
                 obs,
                 running,
+                sums,
                 terminal,
                 last,
                 total,
@@ -732,19 +749,31 @@ unsafe fn perturb_avx2(sh: &Shared<'_>, e: &mut [f64], v: &mut [f64]) {
     perturb_scalar(sh, e, v, k / nu);
 }
 
-/// Running and terminal cost of one block, then its totals.
-fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>) -> Result<()> {
+/// Running and terminal cost of one block, then its totals. `summed`: the
+/// rollout has already added up the running costs into `b.sums`.
+fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>, summed: bool) -> Result<()> {
     let (t, nu, no) = (sh.horizon, sh.nu, sh.no);
     let n = b.total.len();
-    let batch = CostBatch {
-        obs: b.obs,
-        actions: b.controls,
-        rollouts: n,
-        horizon: t,
-        obs_dim: no,
-        action_dim: nu,
-    };
-    cost.running(&batch, b.running).map_err(MppiError::Cost)?;
+    if !summed {
+        let batch = CostBatch {
+            obs: b.obs,
+            actions: b.controls,
+            rollouts: n,
+            horizon: t,
+            obs_dim: no,
+            action_dim: nu,
+        };
+        cost.running(&batch, b.running).map_err(MppiError::Cost)?;
+        let mut from = 0;
+        #[cfg(target_arch = "x86_64")]
+        if crate::lane::avx::available() {
+            // SAFETY: the CPU has AVX2, checked just above.
+            from = unsafe { sums_avx2(t, b.running, b.sums) };
+        }
+        for (j, s) in b.sums.iter_mut().enumerate().skip(from) {
+            *s = b.running[j * t..(j + 1) * t].iter().sum();
+        }
+    }
     for j in 0..n {
         let k = (j * t + t - 1) * no;
         b.last[j * no..(j + 1) * no].copy_from_slice(&b.obs[k..k + no]);
@@ -755,12 +784,12 @@ fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>) -> Result
     #[cfg(target_arch = "x86_64")]
     if crate::lane::avx::available() {
         // SAFETY: the CPU has AVX2, checked just above.
-        from = unsafe { totals_avx2(sh, b.terminal, b.running, b.controls, b.total) };
+        from = unsafe { totals_avx2(sh, b.terminal, b.sums, b.controls, b.total) };
     }
     for (j, s) in b.total.iter_mut().enumerate().skip(from) {
         *s = total_cost(
             b.terminal[j],
-            &b.running[j * t..(j + 1) * t],
+            b.sums[j],
             sh.a_star,
             &b.controls[j * t * nu..(j + 1) * t * nu],
             sh.ctrl_w,
@@ -769,31 +798,49 @@ fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>) -> Result
     Ok(())
 }
 
-/// [`total_cost`] of four rollouts at a time, one per AVX lane, each lane
-/// summing in the scalar order (so the same bits): a rollout's sum is one
-/// chain of dependent additions, and four run side by side. Returns how
-/// many rollouts it did (a multiple of four); the caller does the rest.
+/// `sums[j]` = `running[j·t..(j+1)·t].iter().sum()`, four rows at a time,
+/// one per AVX lane, each lane summing in the scalar order (so the same
+/// bits): a row's sum is one chain of dependent additions, and four run
+/// side by side. Returns how many rows it did (a multiple of four); the
+/// caller does the rest.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn totals_avx2(
-    sh: &Shared<'_>,
-    terminal: &[f64],
-    running: &[f64],
-    controls: &[f64],
-    total: &mut [f64],
-) -> usize {
+unsafe fn sums_avx2(t: usize, running: &[f64], sums: &mut [f64]) -> usize {
     use crate::lane::{Avx4, Lane, Vector};
-    let (t, nu) = (sh.horizon, sh.nu);
-    let n = total.len();
-    // What `f64`'s `Sum` starts from, as total_cost's `iter().sum()`.
+    // What `f64`'s `Sum` starts from.
     let empty: f64 = std::iter::empty::<f64>().sum();
+    let n = sums.len().min(running.len() / t.max(1));
     let mut j = 0;
     while j + 4 <= n {
         let mut run = Avx4::splat(empty);
         for i in 0..t {
             run = run + Avx4::strided(running, j * t + i, t);
         }
-        let c = Avx4::strided(terminal, j, 1) + run;
+        sums[j..j + 4].copy_from_slice(&run.to_array());
+        j += 4;
+    }
+    j
+}
+
+/// [`total_cost`] of four rollouts at a time, one per AVX lane, each lane
+/// adding up the control term in the scalar order (so the same bits).
+/// Returns how many rollouts it did (a multiple of four); the caller does
+/// the rest.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn totals_avx2(
+    sh: &Shared<'_>,
+    terminal: &[f64],
+    sums: &[f64],
+    controls: &[f64],
+    total: &mut [f64],
+) -> usize {
+    use crate::lane::{Avx4, Lane, Vector};
+    let (t, nu) = (sh.horizon, sh.nu);
+    let n = total.len();
+    let mut j = 0;
+    while j + 4 <= n {
+        let c = Avx4::strided(terminal, j, 1) + Avx4::strided(sums, j, 1);
         let mut ctrl = Avx4::splat(0.0);
         for i in 0..t {
             for d in 0..nu {
@@ -808,12 +855,13 @@ unsafe fn totals_avx2(
     j
 }
 
-/// S_j = φ_j + Σ_t c_jt + Σ_t Σ_d (λ/σ_d²) a*_td v_jtd, summed in one fixed order.
+/// S_j = φ_j + Σ_t c_jt + Σ_t Σ_d (λ/σ_d²) a*_td v_jtd, summed in one fixed
+/// order; `running` is Σ_t c_jt, added up by `iter().sum()` in time order.
 #[inline]
-fn total_cost(terminal: f64, running: &[f64], a_star: &[f64], v: &[f64], ctrl_w: &[f64]) -> f64 {
+fn total_cost(terminal: f64, running: f64, a_star: &[f64], v: &[f64], ctrl_w: &[f64]) -> f64 {
     let nu = ctrl_w.len();
     let mut c = terminal;
-    c += running.iter().sum::<f64>();
+    c += running;
     let mut ctrl = 0.0;
     for (a_i, v_i) in a_star.chunks_exact(nu).zip(v.chunks_exact(nu)) {
         for d in 0..nu {
@@ -870,14 +918,19 @@ mod perturb_tests {
                     controls[..t * nu].fill(0.0);
                     let sh = shared(&a_star, [&w, &w, &w, &w], t, nu);
                     let mut got = vec![f64::NAN; n];
+                    let mut sums = vec![f64::NAN; n];
                     // SAFETY: AVX2 checked above.
-                    let done =
-                        unsafe { totals_avx2(&sh, &terminal, &running, &controls, &mut got) };
+                    let summed = unsafe { sums_avx2(t, &running, &mut sums) };
+                    assert_eq!(summed, n / 4 * 4);
+                    // SAFETY: as above.
+                    let done = unsafe { totals_avx2(&sh, &terminal, &sums, &controls, &mut got) };
                     assert_eq!(done, n / 4 * 4);
                     for j in 0..done {
+                        let sum: f64 = running[j * t..(j + 1) * t].iter().sum();
+                        assert_eq!(sums[j].to_bits(), sum.to_bits(), "sum of row {j}");
                         let want = total_cost(
                             terminal[j],
-                            &running[j * t..(j + 1) * t],
+                            sum,
                             &a_star,
                             &controls[j * t * nu..(j + 1) * t * nu],
                             &w,

@@ -7,7 +7,14 @@
 //! side for the CPU to overlap their latencies (4 measured faster than 2
 //! and 8 here). Rows left over (fewer than four) take the `f64` step,
 //! which gives the same bits.
+//!
+//! [`rows_costed`] is the same loop with the model's task cost added up
+//! per row as the states are made (paper eq. 1, Σₜ c(sₜ)), through
+//! [`LaneModel::step_lanes_costed`]: a model whose step and cost share
+//! trigonometry computes it once there, and the states need not be read
+//! back to be costed.
 
+use crate::costs;
 use crate::lane::{f64x4, Vector};
 use crate::models::LaneModel;
 
@@ -26,73 +33,105 @@ pub(crate) fn rows<M: LaneModel>(
     horizon: usize,
     out: &mut [f64],
 ) {
+    rows_any_lane::<M, false>(m, state, controls, horizon, out, &mut [])
+}
+
+/// [`rows`], and `sums[j]` = Σₜ c(s_jt) over row j's states under the
+/// model's task cost ([`LaneModel::TASK`]), added from `f64`'s empty sum in
+/// time order: the bits of the task's [`crate::Cost::running`] summed by
+/// `iter().sum()`. `sums` has one entry per row.
+pub(crate) fn rows_costed<M: LaneModel>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+    sums: &mut [f64],
+) {
+    rows_any_lane::<M, true>(m, state, controls, horizon, out, sums)
+}
+
+/// `COST`: whether to add up the task cost into `sums`.
+#[inline(always)]
+fn rows_any_lane<M: LaneModel, const COST: bool>(
+    m: &M,
+    state: &[f64],
+    controls: &[f64],
+    horizon: usize,
+    out: &mut [f64],
+    sums: &mut [f64],
+) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
+    if crate::lane::avx::available() {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { rows_avx2(m, state, controls, horizon, out) };
+        return unsafe { rows_avx2::<M, COST>(m, state, controls, horizon, out, sums) };
     }
-    rows_any::<M, f64x4>(m, state, controls, horizon, out)
+    rows_any::<M, COST, f64x4>(m, state, controls, horizon, out, sums)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn rows_avx2<M: LaneModel>(
+unsafe fn rows_avx2<M: LaneModel, const COST: bool>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
+    sums: &mut [f64],
 ) {
-    rows_any::<M, crate::lane::Avx4>(m, state, controls, horizon, out)
+    rows_any::<M, COST, crate::lane::Avx4>(m, state, controls, horizon, out, sums)
 }
 
 #[inline(always)]
-fn rows_any<M: LaneModel, V: Vector>(
+fn rows_any<M: LaneModel, const COST: bool, V: Vector>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
+    sums: &mut [f64],
 ) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
     if horizon == 0 || nx == 0 || nx > MAX_X || nu > MAX_U {
         // Not a shape the lanes hold: the generic scalar loop.
-        return scalar_rows(m, state, controls, horizon, out);
+        return scalar_rows::<M, COST>(m, state, controls, horizon, out, sums);
     }
     let rows = out.len() / (horizon * nx);
     let (row_o, row_u) = (horizon * nx, horizon * nu);
     let mut j = 0;
     while j + 16 <= rows {
-        group::<M, V, 4>(m, state, controls, horizon, out, j);
+        group::<M, COST, V, 4>(m, state, controls, horizon, out, sums, j);
         j += 16;
     }
     if j + 8 <= rows {
-        group::<M, V, 2>(m, state, controls, horizon, out, j);
+        group::<M, COST, V, 2>(m, state, controls, horizon, out, sums, j);
         j += 8;
     }
     if j + 4 <= rows {
-        group::<M, V, 1>(m, state, controls, horizon, out, j);
+        group::<M, COST, V, 1>(m, state, controls, horizon, out, sums, j);
         j += 4;
     }
     if j < rows {
-        scalar_rows(
+        scalar_rows::<M, COST>(
             m,
             state,
             &controls[j * row_u..rows * row_u],
             horizon,
             &mut out[j * row_o..rows * row_o],
+            if COST { &mut sums[j..rows] } else { &mut [] },
         );
     }
 }
 
 /// Rows `j0 .. j0 + 4G`, as G groups of four lanes.
 #[inline(always)]
-fn group<M: LaneModel, V: Vector, const G: usize>(
+fn group<M: LaneModel, const COST: bool, V: Vector, const G: usize>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
+    sums: &mut [f64],
     j0: usize,
 ) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
@@ -104,6 +143,7 @@ fn group<M: LaneModel, V: Vector, const G: usize>(
             sg[d] = V::splat(*x);
         }
     }
+    let mut run = [V::splat(empty_sum()); G];
     let mut u = [zero; MAX_U];
     let mut next = [zero; MAX_X];
     for i in 0..horizon {
@@ -114,7 +154,16 @@ fn group<M: LaneModel, V: Vector, const G: usize>(
                 let k = cu + d;
                 *ud = V::strided(controls, k, row_u);
             }
-            m.step_lanes(&sg[..nx], &u[..nu], &mut next[..nx]);
+            if COST {
+                // The cost of the state this step starts from, with the
+                // step from it; the start state (i = 0) is not costed.
+                let c = m.step_lanes_costed(&sg[..nx], &u[..nu], &mut next[..nx]);
+                if i > 0 {
+                    run[g] = run[g] + c;
+                }
+            } else {
+                m.step_lanes(&sg[..nx], &u[..nu], &mut next[..nx]);
+            }
             let co = j * row_o + i * nx;
             for (d, x) in next.iter().enumerate().take(nx) {
                 let v = x.to_array();
@@ -127,21 +176,47 @@ fn group<M: LaneModel, V: Vector, const G: usize>(
             sg[..nx].copy_from_slice(&next[..nx]);
         }
     }
+    if COST {
+        for (g, sg) in s.iter().enumerate() {
+            let v = (run[g] + costs::task_lanes(M::TASK, &sg[..nx])).to_array();
+            sums[j0 + 4 * g..j0 + 4 * g + 4].copy_from_slice(&v);
+        }
+    }
+}
+
+/// What `f64`'s `Sum` starts from (−0.0), so that a sum added up here has
+/// the bits of `iter().sum()`.
+#[inline(always)]
+fn empty_sum() -> f64 {
+    std::iter::empty::<f64>().sum()
 }
 
 /// One `f64` step at a time, eight rows side by side.
 #[inline(always)]
-fn scalar_rows<M: LaneModel>(
+fn scalar_rows<M: LaneModel, const COST: bool>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
+    sums: &mut [f64],
 ) {
     const GROUP: usize = 8;
     let (nx, nu) = (m.state_dim(), m.action_dim());
     let (row_o, row_u) = (horizon * nx, horizon * nu);
     if row_o == 0 {
+        return;
+    }
+    if COST {
+        // The states are written first, then costed: this path serves a
+        // few leftover rows and unusual shapes only.
+        scalar_rows::<M, false>(m, state, controls, horizon, out, &mut []);
+        for (o, sum) in out.chunks_exact(row_o).zip(sums.iter_mut()) {
+            *sum = o
+                .chunks_exact(nx)
+                .map(|s| costs::task_lanes::<f64>(M::TASK, s))
+                .sum();
+        }
         return;
     }
     for (o, u) in out

@@ -34,7 +34,17 @@ fn check_one<M: LaneModel>(
     actions: &[Vec<f64>],
 ) {
     let nx = m.state_dim();
+    let cost = costs::for_model(m.name()).unwrap();
     for k in 0..4 {
+        // The cost of the state the step starts from, as the task's.
+        let c = cost(&states[k], &actions[k]);
+        assert_eq!(
+            got[nx][k].to_bits(),
+            c.to_bits(),
+            "{} {lane} lane {k}: costed step's cost {} against the task's {c}",
+            m.name(),
+            got[nx][k]
+        );
         let mut want = vec![0.0; nx];
         m.step(&states[k], &actions[k], &mut want);
         for d in 0..nx {
@@ -199,5 +209,60 @@ fn task_costs_in_lanes_take_the_slow_path_alike() {
             .map(|k| odd[(k * 5 + k / d) % odd.len()])
             .collect();
         check_cost(name, &states, d);
+    }
+}
+
+/// A built-in model's rollout with its task cost added up in the same pass
+/// gives the states of the plain rollout and, per row, the scalar cost of
+/// each state summed in time order, bit for bit: for row counts around the
+/// lane groups and start states whose angles take the trig's slow path.
+/// Another task's cost is refused, with nothing written.
+#[test]
+fn rollout_with_its_task_cost_equals_rollout_then_cost() {
+    for name in BUILTIN_NAMES {
+        let m = Builtin::from_name(name).unwrap();
+        let (nx, nu) = (m.state_dim(), m.action_dim());
+        let task = costs::TaskCost::for_model(name).unwrap();
+        let scalar = costs::for_model(name).unwrap();
+        for (x0_scale, rows) in [
+            (1.0, 1),
+            (1.0, 4),
+            (1.0, 13),
+            (1.0, 17),
+            (1.0, 36),
+            (3.0e5, 21),
+        ] {
+            let t = 19;
+            let x0: Vec<f64> = (0..nx).map(|d| (0.3 - 0.2 * d as f64) * x0_scale).collect();
+            let u: Vec<f64> = (0..rows * t * nu)
+                .map(|k| 2.5 * ((k as f64) * 0.731).sin())
+                .collect();
+            let mut plain = vec![0.0; rows * t * nx];
+            m.rollout_rows(&x0, &u, t, &mut plain);
+            let mut out = vec![f64::NAN; rows * t * nx];
+            let mut sums = vec![f64::NAN; rows];
+            assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, task, &mut sums));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&out), bits(&plain), "{name}: rows {rows}, x0 {x0:?}");
+            for j in 0..rows {
+                let want: f64 = plain[j * t * nx..(j + 1) * t * nx]
+                    .chunks_exact(nx)
+                    .map(|s| scalar(s, &[]))
+                    .sum();
+                assert_eq!(
+                    sums[j].to_bits(),
+                    want.to_bits(),
+                    "{name}: rows {rows}, x0 {x0:?}, row {j}: {} against {want}",
+                    sums[j]
+                );
+            }
+        }
+        // Another model's task cost: refused, nothing written.
+        let other = BUILTIN_NAMES.iter().find(|n| **n != name).unwrap();
+        let other = costs::TaskCost::for_model(other).unwrap();
+        let (mut out, mut sums) = (vec![7.0; 4 * nx], vec![7.0; 1]);
+        let x0 = vec![0.1; nx];
+        assert!(!m.rollout_rows_costed(&x0, &vec![0.0; 4 * nu], 4, &mut out, other, &mut sums));
+        assert!(out.iter().chain(&sums).all(|&x| x == 7.0));
     }
 }
