@@ -41,7 +41,12 @@
 # RESUME (0; 1 continues a killed grid or Q2 run in OUT/TASK from its journal
 # with `hetbo resume`, e.g. a 20-seed half-cheetah run over several
 # sittings: `GRID=0 RESUME=1 SEEDS=20 WORKERS=2 scripts/reproduce.sh
-# half_cheetah`; the wall time given is that of all attempts).
+# half_cheetah`; the wall time given is that of all attempts), FIRST_SEED
+# (0; K > 0 runs seeds K … K+SEEDS−1 of Q2 alone into OUT/TASK/run_fromK,
+# exactly as a run of all seeds would, and results_doc.py adds them to the
+# committed run's seeds: a comparison too long for one sitting, in parts,
+# e.g. `GRID=0 FIRST_SEED=4 SEEDS=4 WORKERS=2 scripts/reproduce.sh
+# half_cheetah` after a 4-seed run; needs GRID=0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
@@ -54,6 +59,11 @@ OPTUNA=${OPTUNA:-1}
 OUT=${OUT:-results/repro}
 GRID=${GRID:-1}
 RESUME=${RESUME:-0}
+FIRST_SEED=${FIRST_SEED:-0}
+if [[ $FIRST_SEED != 0 && $GRID != 0 ]]; then
+    echo "reproduce.sh: FIRST_SEED=$FIRST_SEED runs more seeds of a committed comparison; set GRID=0 (its grid is the committed one)" >&2
+    exit 2
+fi
 # The robot analogue's localiser: 0.2 s of odometry lag (10 periods of
 # 0.02 s), 2 cm and 0.03 rad of noise, as a particle filter gives them.
 ROBOT_ARGS=${ROBOT_ARGS---odom-delay 10 --odom-noise 0.02 0.03}
@@ -207,17 +217,24 @@ PY
         rm -rf "$dir/grid"
     fi
 
-    phase run "target/release/hetbo run $paper --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run"
+    # A range of seeds (FIRST_SEED > 0) goes to run_fromK, run_extra_fromK.
+    suffix="" seed_args="--seeds $seeds"
+    if [[ $FIRST_SEED != 0 ]]; then
+        suffix=_from$FIRST_SEED seed_args="--first-seed $FIRST_SEED --seeds $seeds"
+    fi
+    phase "run$suffix" "target/release/hetbo run $paper $seed_args --reevaluate $REEVAL --workers $workers $link --out $dir/run$suffix"
     # Methods added later on the same episodes (TASK-paper-extra.lua):
     # results_doc.py merges them into the table after checking the protocol.
     extra=scripts/experiments/${t}-paper-extra.lua
     if [[ -f $extra ]]; then
-        phase run_extra "target/release/hetbo run $extra --seeds $seeds --reevaluate $REEVAL --workers $workers $link --out $dir/run_extra"
+        phase "run_extra$suffix" "target/release/hetbo run $extra $seed_args --reevaluate $REEVAL --workers $workers $link --out $dir/run_extra$suffix"
         # One comparison figure of both runs' methods (refused unless the
-        # two saw the same episodes).
-        target/release/hetbo plot "$dir/run" --with "$dir/run_extra" --out "$dir/comparison"
+        # two saw the same episodes); a range of seeds has no figure of its own.
+        if [[ -z $suffix ]]; then
+            target/release/hetbo plot "$dir/run" --with "$dir/run_extra" --out "$dir/comparison"
+        fi
     fi
-    if [[ $OPTUNA == 1 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
+    if [[ $OPTUNA == 1 && $FIRST_SEED == 0 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
         step "$t Q2, Optuna: $outside_cmd"
         t0=$(now)

@@ -18,6 +18,12 @@ Per task directory:
                         added later on the same episodes (optional; merged into
                         the table after checking that it is the same protocol
                         and that its start point's returns are run_summary's)
+    run_fromK_summary.json, run_extra_fromK_summary.json
+                        `hetbo run … --first-seed K`: more seeds of the same
+                        comparison, run later (scripts/reproduce.sh
+                        FIRST_SEED=K); their seeds are added to run_summary's
+                        (run_extra_summary's) after checking that the protocol
+                        and the methods are the same and no seed is in both
     outside.json        Optuna TPE on the same episodes (optional)
     meta.json           wall times, the commands that made the files and, per
                         command, the commit of hetbo it ran (`commits`; an
@@ -169,6 +175,97 @@ def merge_extra(run: dict, extra: dict, where: str) -> dict:
     return out
 
 
+def _pooled(parts: list[tuple[int, float, float]]) -> tuple[float, float]:
+    """Mean and sample standard deviation of the union of groups given as
+    (n, mean, sample std), as hetbo's summaries give them."""
+    n = sum(k for k, _, _ in parts)
+    mean = sum(k * m for k, m, _ in parts) / n
+    ss = sum((k - 1) * sd * sd + k * (m - mean) ** 2 for k, m, sd in parts)
+    return mean, (ss / (n - 1)) ** 0.5 if n > 1 else 0.0
+
+
+def merge_seeds(run: dict, more: dict, where: str) -> dict:
+    """`run` with the seeds of `more`, a run of further seeds of the same
+    comparison (`hetbo run --first-seed K`). Refused, naming the field,
+    unless the protocol and the methods agree and no seed is in both. Every
+    statistic over seeds is recomputed over the union: means and sample
+    standard deviations of the best-so-far curves from the groups', the
+    re-evaluations from their per-seed values (kept in seed order, so that
+    methods still pair seed by seed)."""
+    for k in SAME_PROTOCOL:
+        if run.get(k) != more.get(k):
+            raise SystemExit(f"results_doc.py: {where}: {k} is {more.get(k)!r}, the first seeds' is {run.get(k)!r}")
+    names = [m["method"] for m in run["methods"]]
+    if [m["method"] for m in more["methods"]] != names:
+        raise SystemExit(f"results_doc.py: {where}: methods {[m['method'] for m in more['methods']]}, "
+                         f"the first seeds' {names}")
+    out = dict(run)
+    out["methods"] = []
+    for a, b in zip(run["methods"], more["methods"]):
+        sa, sb = [s["seed"] for s in a["seeds"]], [s["seed"] for s in b["seeds"]]
+        if set(sa) & set(sb):
+            raise SystemExit(f"results_doc.py: {where}: {a['method']}'s seeds {sorted(set(sa) & set(sb))} are in both")
+        if sb and sa and min(sb) < max(sa):
+            raise SystemExit(f"results_doc.py: {where}: {a['method']}'s seeds {sb} come before {sa}; add parts in seed order")
+        na, nb = len(sa), len(sb)
+        m = dict(a)
+        m["seeds"] = a["seeds"] + b["seeds"]
+        finals = [s["best_y"] for s in m["seeds"]]
+        m["mean_best_y"] = statistics.fmean(finals)
+        m["std_best_y"] = statistics.stdev(finals) if len(finals) > 1 else 0.0
+        n = min(len(a["curve_mean"]), len(b["curve_mean"]))
+        curve = [_pooled([(na, a["curve_mean"][i], a["curve_std"][i]), (nb, b["curve_mean"][i], b["curve_std"][i])])
+                 for i in range(n)]
+        m["curve_mean"] = [c[0] for c in curve]
+        m["curve_std"] = [c[1] for c in curve]
+        m["sources"] = {k: a.get("sources", {}).get(k, 0) + b.get("sources", {}).get(k, 0)
+                        for k in sorted(set(a.get("sources", {})) | set(b.get("sources", {})))}
+        m["fit_failures"] = a.get("fit_failures", 0) + b.get("fit_failures", 0)
+        rb = {c["checkpoint"]: c for c in b["reevaluated"]}
+        if sorted(rb) != sorted(c["checkpoint"] for c in a["reevaluated"]):
+            raise SystemExit(f"results_doc.py: {where}: {a['method']}'s checkpoints differ")
+        m["reevaluated"] = []
+        for ca in a["reevaluated"]:
+            cb = rb[ca["checkpoint"]]
+            per = ca["per_seed"] + cb["per_seed"]
+            k = len(per)
+            sd = statistics.stdev(per) if k > 1 else 0.0
+            m["reevaluated"].append({
+                **ca,
+                "seeds": k,
+                "mean": statistics.fmean(per),
+                "se": sd / k ** 0.5,
+                "per_seed": per,
+                "best_observed": (ca["seeds"] * ca["best_observed"] + cb["seeds"] * cb["best_observed"]) / k,
+                "by_model": ca["by_model"] + cb["by_model"],
+            })
+        out["methods"].append(m)
+    out["episodes"] = run.get("episodes", 0) + more.get("episodes", 0)
+    out["replayed"] = run.get("replayed", 0) + more.get("replayed", 0)
+    out["complete"] = bool(run.get("complete", True) and more.get("complete", True))
+    bests = [x for x in (run.get("best"), more.get("best")) if x]
+    if bests:
+        out["best"] = max(bests, key=lambda x: x["y"])
+    return out
+
+
+def seed_parts(d: Path, stem: str) -> list[Path]:
+    """`STEM_fromK_summary.json` of a task directory, by K."""
+    found = []
+    for f in d.glob(f"{stem}_from*_summary.json"):
+        k = f.name[len(stem) + len("_from"):-len("_summary.json")]
+        if k.isdigit():
+            found.append((int(k), f))
+    return [f for _, f in sorted(found)]
+
+
+def with_parts(d: Path, stem: str, task: str) -> dict:
+    run = load(d / f"{stem}_summary.json")
+    for f in seed_parts(d, stem):
+        run = merge_seeds(run, load(f), f"{task}/{f.name}")
+    return run
+
+
 def commits_of(meta: dict) -> dict[str, str]:
     """The commit each command ran at: `commits`, or the one `commit` of an
     older meta.json for all of them."""
@@ -212,9 +309,9 @@ def task_data(task: str) -> dict | None:
             "grid_range": (max(c["mean"] for c in cells) - min(c["mean"] for c in cells)) if cells else None,
         }
     if (d / "run_summary.json").is_file():
-        run = load(d / "run_summary.json")
+        run = with_parts(d, "run", task)
         if (d / "run_extra_summary.json").is_file():
-            run = merge_extra(run, load(d / "run_extra_summary.json"), f"{task}/run_extra_summary.json")
+            run = merge_extra(run, with_parts(d, "run_extra", task), f"{task}/run_extra_summary.json")
         outside = load(d / "outside.json") if (d / "outside.json").is_file() else None
         ms = methods_of(run, outside)
         cks = sorted({c["checkpoint"] for m in ms for c in m["reevaluated"]})
@@ -420,7 +517,8 @@ def render(data: dict[str, dict]) -> str:
                     "gives other episodes of the same distribution):\n"
                 )
             L.append("```sh")
-            for k in ("grid", "run", "run_extra", "outside"):
+            parts = sorted((k for k in cmds if "_from" in k), key=lambda k: (k.split("_from")[0], int(k.split("_from")[1])))
+            for k in ["grid", "run", "run_extra", *parts, "outside"]:
                 if k in cmds:
                     at = f", at {commits[k]}" if k in commits else ""
                     L.append(f"{cmds[k]}   # {d['wall_s'].get(k, 0):.0f} s{at}")
@@ -516,6 +614,9 @@ def collect(task: str, src: Path, walls: list[str], commands: list[str]) -> None
         src / "run_extra" / "summary.json": dst / "run_extra_summary.json",
         src / "outside.json": dst / "outside.json",
     }
+    # Runs of further seeds (reproduce.sh FIRST_SEED=K): DIR/run_fromK.
+    for sub in sorted(src.glob("run_from*")) + sorted(src.glob("run_extra_from*")):
+        copies[sub / "summary.json"] = dst / f"{sub.name}_summary.json"
     for a, b in copies.items():
         if a.is_file():
             shutil.copyfile(a, b)

@@ -139,3 +139,74 @@ def test_a_later_run_is_merged_only_on_the_same_episodes():
         results_doc.merge_extra(run, summary([("w", -66.0)]), "x")
     with pytest.raises(SystemExit, match="bo_homo is in the main run too"):
         results_doc.merge_extra(run, summary([("bo_homo", -67.5)]), "x")
+
+
+def _hetbo_binary() -> Path:
+    import os
+
+    if os.environ.get("HETBO_BIN"):
+        return Path(os.environ["HETBO_BIN"])
+    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
+    built = [b for b in (target / "release" / "hetbo", target / "debug" / "hetbo") if b.exists()]
+    return max(built, key=lambda b: b.stat().st_mtime) if built else target / "debug" / "hetbo"
+
+
+def test_runs_of_seed_ranges_add_up_to_the_whole_run(tmp_path):
+    """Seeds 0 and 1–2 run apart (`--first-seed`), merged by results_doc,
+    give the summary hetbo writes for a run of seeds 0–2: hetbo's own
+    statistics over all seeds are the reference for the merge."""
+    import math
+
+    import pytest
+
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import results_doc
+
+    text = (ROOT / "scripts" / "experiments" / "pendulum-paper.lua").read_text()
+    for a, b in (("iterations = 20", "iterations = 6"), ("episodes = 3", "episodes = 2"), ("steps = 200", "steps = 100")):
+        assert a in text
+        text = text.replace(a, b, 1)
+    # Beside the original, so that its grid prior's relative path holds.
+    exp = ROOT / "scripts" / "experiments" / f"seed_parts_{tmp_path.name}.lua"
+    exp.write_text(text)
+    try:
+        def run(name, *seeds):
+            out = tmp_path / name
+            r = subprocess.run(
+                [str(_hetbo_binary()), "run", str(exp), "--method", "bo_hetero,random", "--reevaluate", "2",
+                 "--plain", "--out", str(out), *seeds],
+                capture_output=True, text=True, timeout=600, cwd=ROOT,
+            )
+            assert r.returncode == 0, r.stderr
+            return json.loads((out / "summary.json").read_text())
+
+        whole = run("whole", "--seeds", "3")
+        first = run("first", "--seeds", "1")
+        rest = run("rest", "--first-seed", "1", "--seeds", "2")
+    finally:
+        exp.unlink()
+    got = results_doc.merge_seeds(first, rest, "x")
+
+    def close(a, b):
+        return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-9)
+
+    assert (got["episodes"], got["replayed"]) == (whole["episodes"], whole["replayed"])
+    for g, w in zip(got["methods"], whole["methods"], strict=True):
+        assert g["seeds"] == w["seeds"], g["method"]
+        assert close(g["mean_best_y"], w["mean_best_y"]) and close(g["std_best_y"], w["std_best_y"])
+        assert all(map(close, g["curve_mean"], w["curve_mean"])), g["method"]
+        assert all(map(close, g["curve_std"], w["curve_std"])), g["method"]
+        assert (g["sources"], g["fit_failures"]) == (w["sources"], w["fit_failures"])
+        for cg, cw in zip(g["reevaluated"], w["reevaluated"], strict=True):
+            assert cg["per_seed"] == cw["per_seed"]
+            assert (cg["checkpoint"], cg["seeds"], cg["by_model"], cg["episodes_spent"]) == (
+                cw["checkpoint"], cw["seeds"], cw["by_model"], cw["episodes_spent"])
+            assert close(cg["mean"], cw["mean"]) and close(cg["se"], cw["se"])
+            assert close(cg["best_observed"], cw["best_observed"])
+    # The same seeds twice, another protocol, other methods: refused by name.
+    with pytest.raises(SystemExit, match=r"seeds \[1, 2\] are in both"):
+        results_doc.merge_seeds(whole, rest, "x")
+    with pytest.raises(SystemExit, match="steps_per_episode is 200"):
+        results_doc.merge_seeds(first, {**rest, "steps_per_episode": 200}, "x")
+    with pytest.raises(SystemExit, match="methods"):
+        results_doc.merge_seeds(first, {**rest, "methods": rest["methods"][:1]}, "x")

@@ -54,6 +54,8 @@ pub struct RunOptions {
     pub methods: Vec<String>,
     /// Seeds per method; `None` = the experiment's `trials`.
     pub seeds: Option<usize>,
+    /// Index of the first seed (`--first-seed`; 0 by default).
+    pub first_seed: usize,
     /// Iterations override.
     pub iterations: Option<usize>,
     /// Episodes per point override (n_r; `hetbo grid --repeats`).
@@ -259,6 +261,11 @@ fn run_spec(
         name: exp.name.clone(),
         methods: methods.iter().map(|m| m.name.clone()).collect(),
         seeds,
+        first_seed: if kind == RunKind::Grid {
+            0
+        } else {
+            o.first_seed
+        },
         iterations,
         episodes: o.episodes.unwrap_or(exp.episodes),
         steps: exp.steps,
@@ -480,11 +487,16 @@ pub fn plot(dir: &Path) -> Result<RunReport> {
 /// episodes: the same search space, start, seeds, iterations, episodes
 /// per point, steps, batch, experiment seed and re-evaluations.
 pub fn protocol_difference(a: &RunSpec, b: &RunSpec) -> Option<String> {
-    let fields: [(&str, String, String); 11] = [
+    let fields: [(&str, String, String); 12] = [
         ("kind", format!("{:?}", a.kind), format!("{:?}", b.kind)),
         ("dims", format!("{:?}", a.dims), format!("{:?}", b.dims)),
         ("start", format!("{:?}", a.start), format!("{:?}", b.start)),
         ("seeds", a.seeds.to_string(), b.seeds.to_string()),
+        (
+            "first seed",
+            a.first_seed.to_string(),
+            b.first_seed.to_string(),
+        ),
         (
             "iterations",
             a.iterations.to_string(),

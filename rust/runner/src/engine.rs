@@ -384,7 +384,7 @@ pub fn execute(
     // Tuners first: a bad tuner configuration is reported before any worker starts.
     let mut runs = Vec::new();
     for m in &spec.methods {
-        for s in 0..spec.seeds {
+        for s in spec.first_seed..spec.first_seed + spec.seeds {
             let tuner =
                 tuners
                     .make(m, tuner_seed(spec.seed, s))
@@ -1129,6 +1129,7 @@ mod tests {
             name: "toy".into(),
             methods: vec!["a".into(), "b".into()],
             seeds: 2,
+            first_seed: 0,
             iterations: 4,
             episodes: 3,
             steps: 5,

@@ -41,6 +41,11 @@ pub struct RunSpec {
     pub methods: Vec<String>,
     /// Seeds per method.
     pub seeds: usize,
+    /// Index of the first seed (`--first-seed`): the run's seeds are
+    /// `first_seed .. first_seed + seeds`, each the same as in a run of
+    /// seeds from 0, so runs of disjoint seed ranges add up to one.
+    #[serde(default)]
+    pub first_seed: usize,
     /// n_BO: iterations per (method, seed), the start point included.
     pub iterations: usize,
     /// n_r: episodes per evaluated point.
@@ -385,6 +390,7 @@ mod tests {
             name: "e".into(),
             methods: vec!["random".into()],
             seeds: 1,
+            first_seed: 0,
             iterations: 2,
             episodes: 2,
             steps: 10,

@@ -282,7 +282,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
     for m in &spec.methods {
         let mut seeds = Vec::new();
         let mut curves = Vec::new();
-        for s in 0..spec.seeds {
+        for s in spec.first_seed..spec.first_seed + spec.seeds {
             let mine: Vec<&Observation> = obs
                 .iter()
                 .filter(|o| o.method == *m && o.seed == s)
@@ -336,7 +336,10 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
             let (mean, sd) = mean_std(&per_seed);
             let bests: Vec<f64> = mine
                 .iter()
-                .filter_map(|r| curves.get(r.seed).and_then(|cv| cv.get(c - 1)).copied())
+                .filter_map(|r| {
+                    let k = r.seed.checked_sub(spec.first_seed)?;
+                    curves.get(k).and_then(|cv| cv.get(c - 1)).copied()
+                })
                 .collect();
             reevaluated.push(CheckpointScore {
                 checkpoint: c,
@@ -527,6 +530,7 @@ mod tests {
             name: "e".into(),
             methods: vec!["a".into(), "b".into()],
             seeds: 2,
+            first_seed: 0,
             iterations: 2,
             episodes: 2,
             steps: 1,

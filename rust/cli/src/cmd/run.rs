@@ -17,6 +17,11 @@ pub struct Args {
     /// Independent seeds per method (default: the experiment's `trials`).
     #[arg(long)]
     pub seeds: Option<usize>,
+    /// Index of the first seed: `--first-seed 4 --seeds 4` runs seeds 4–7,
+    /// each exactly as a run of 8 seeds would, so that a long comparison
+    /// can be run in parts (scripts/results_doc.py adds them up).
+    #[arg(long, default_value_t = 0, value_name = "K")]
+    pub first_seed: usize,
     /// Iterations per seed (default: the experiment's `iterations`).
     #[arg(long)]
     pub iterations: Option<usize>,
@@ -66,6 +71,7 @@ impl Args {
             experiment: self.experiment.clone(),
             methods: self.methods.clone(),
             seeds: self.seeds,
+            first_seed: self.first_seed,
             iterations: self.iterations,
             episodes: self.episodes,
             out: self.out.clone(),
@@ -143,8 +149,13 @@ fn write_report(r: &RunReport, json: bool) {
     );
     for m in &s.methods {
         let sources: Vec<String> = m.sources.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        // A run of a seed range (`--first-seed`) names its seeds.
+        let range = match (m.seeds.first(), m.seeds.last()) {
+            (Some(a), Some(b)) if a.seed > 0 => format!(" ({}–{})", a.seed, b.seed),
+            _ => String::new(),
+        };
         out!(
-            "  {:<12} best observed y over {} seed(s): mean {:.2} ± {:.2} (std); points: {}",
+            "  {:<12} best observed y over {} seed(s){range}: mean {:.2} ± {:.2} (std); points: {}",
             m.method,
             m.seeds.len(),
             m.mean_best_y,

@@ -19,3 +19,4 @@ mod pubsub_flags;
 mod robot_run;
 mod robot_start;
 mod run_output;
+mod seed_ranges;
