@@ -58,7 +58,7 @@ fn a_range_of_seeds_runs_them_as_the_whole_run_does() {
         assert_eq!(w["method"], p["method"]);
         // Seeds 1 and 2: the same best point and return, bit for bit.
         let seeds = |m: &Value| m["seeds"].as_array().unwrap().clone();
-        assert_eq!(seeds(&w)[1..], seeds(p)[..], "{}", w["method"]);
+        assert_eq!(seeds(w)[1..], seeds(p)[..], "{}", w["method"]);
         assert_eq!(p["seeds"][0]["seed"], 1);
         // The re-evaluations of those seeds, checkpoint by checkpoint.
         let (wr, pr) = (
