@@ -8,6 +8,10 @@ summaries under docs/results/runs/TASK/ (scripts/reproduce.sh puts them there).
     scripts/results_doc.py --collect TASK DIR --wall grid=S … --command grid=CMD …
                                        copy DIR/grid, DIR/run, DIR/run_extra, DIR/outside.json
                                        and their figures into docs/
+    scripts/results_doc.py --merged TASK
+                                       print the task's run summary with its later
+                                       methods and further seeds merged in, for
+                                       `hetbo plot --summary FILE --out DIR`
 
 Per task directory:
     grid_summary.json   summary.json of `hetbo grid` (Q1: heteroscedasticity)
@@ -276,6 +280,16 @@ def commits_of(meta: dict) -> dict[str, str]:
     return c
 
 
+def merged_run(task: str) -> dict:
+    """The task's run summary with its further seeds and its later
+    methods (and theirs) merged in, as its tables are made from."""
+    d = RUNS / task
+    run = with_parts(d, "run", task)
+    if (d / "run_extra_summary.json").is_file():
+        run = merge_extra(run, with_parts(d, "run_extra", task), f"{task}/run_extra_summary.json")
+    return run
+
+
 def task_data(task: str) -> dict | None:
     d = RUNS / task
     if not (d / "run_summary.json").is_file() and not (d / "grid_summary.json").is_file():
@@ -309,9 +323,7 @@ def task_data(task: str) -> dict | None:
             "grid_range": (max(c["mean"] for c in cells) - min(c["mean"] for c in cells)) if cells else None,
         }
     if (d / "run_summary.json").is_file():
-        run = with_parts(d, "run", task)
-        if (d / "run_extra_summary.json").is_file():
-            run = merge_extra(run, with_parts(d, "run_extra", task), f"{task}/run_extra_summary.json")
+        run = merged_run(task)
         outside = load(d / "outside.json") if (d / "outside.json").is_file() else None
         ms = methods_of(run, outside)
         cks = sorted({c["checkpoint"] for m in ms for c in m["reevaluated"]})
@@ -647,11 +659,17 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--check", action="store_true")
     ap.add_argument("--collect", nargs=2, metavar=("TASK", "DIR"))
+    ap.add_argument("--merged", metavar="TASK")
     ap.add_argument("--wall", action="append", default=[])
     ap.add_argument("--command", action="append", default=[])
     a = ap.parse_args(argv)
     if a.collect:
         collect(a.collect[0], Path(a.collect[1]), a.wall, a.command)
+        return 0
+    if a.merged:
+        if a.merged not in TASKS or not (RUNS / a.merged / "run_summary.json").is_file():
+            raise SystemExit(f"results_doc.py: no run summary of task {a.merged!r} under {RUNS.relative_to(ROOT)}")
+        print(json.dumps(merged_run(a.merged), indent=1))
         return 0
     data = {t: d for t in TASKS if (d := task_data(t))}
     doc, summ = render(data), summary_json(data)

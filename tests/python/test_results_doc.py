@@ -151,6 +151,56 @@ def _hetbo_binary() -> Path:
     return max(built, key=lambda b: b.stat().st_mtime) if built else target / "debug" / "hetbo"
 
 
+def _small_pendulum(tmp_path) -> Path:
+    """pendulum-paper.lua with 6 iterations of 2 episodes of 100 steps,
+    beside the original so that its grid prior's relative path holds; the
+    caller removes it."""
+    text = (ROOT / "scripts" / "experiments" / "pendulum-paper.lua").read_text()
+    for a, b in (("iterations = 20", "iterations = 6"), ("episodes = 3", "episodes = 2"), ("steps = 200", "steps = 100")):
+        assert a in text
+        text = text.replace(a, b, 1)
+    exp = ROOT / "scripts" / "experiments" / f"small_{tmp_path.name}.lua"
+    exp.write_text(text)
+    return exp
+
+
+def _hetbo(*args):
+    r = subprocess.run([str(_hetbo_binary()), *map(str, args)], capture_output=True, text=True, timeout=600, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_the_comparison_figure_of_merged_summaries_is_that_of_the_journals(tmp_path):
+    """`hetbo plot --summary` of the summaries results_doc merges (a run and
+    a later run of added methods) draws the figure `hetbo plot --with` draws
+    from the two runs' journals, byte for byte: what the committed figures
+    of a task with later methods or further seeds are made with."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import results_doc
+
+    exp = _small_pendulum(tmp_path)
+    try:
+        for m in ("bo_homo", "random"):
+            _hetbo("run", exp, "--method", m, "--seeds", "2", "--reevaluate", "2", "--plain", "--out", tmp_path / m)
+    finally:
+        exp.unlink()
+    _hetbo("plot", tmp_path / "bo_homo", "--with", tmp_path / "random", "--out", tmp_path / "journals")
+    merged = results_doc.merge_extra(
+        json.loads((tmp_path / "bo_homo" / "summary.json").read_text()),
+        json.loads((tmp_path / "random" / "summary.json").read_text()),
+        "x",
+    )
+    (tmp_path / "merged.json").write_text(json.dumps(merged))
+    _hetbo("plot", "--summary", tmp_path / "merged.json", "--out", tmp_path / "summaries")
+    for f in ("comparison.svg", "comparison.png"):
+        assert (tmp_path / "summaries" / f).read_bytes() == (tmp_path / "journals" / f).read_bytes(), f
+    # A grid's summary has no comparison: refused by name.
+    (tmp_path / "grid.json").write_text(json.dumps({**merged, "kind": "grid"}))
+    r = subprocess.run([str(_hetbo_binary()), "plot", "--summary", tmp_path / "grid.json", "--out", tmp_path / "g"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "`kind` is \"grid\"" in r.stderr, r.stderr
+
+
 def test_runs_of_seed_ranges_add_up_to_the_whole_run(tmp_path):
     """Seeds 0 and 1–2 run apart (`--first-seed`), merged by results_doc,
     give the summary hetbo writes for a run of seeds 0–2: hetbo's own
@@ -162,13 +212,7 @@ def test_runs_of_seed_ranges_add_up_to_the_whole_run(tmp_path):
     sys.path.insert(0, str(ROOT / "scripts"))
     import results_doc
 
-    text = (ROOT / "scripts" / "experiments" / "pendulum-paper.lua").read_text()
-    for a, b in (("iterations = 20", "iterations = 6"), ("episodes = 3", "episodes = 2"), ("steps = 200", "steps = 100")):
-        assert a in text
-        text = text.replace(a, b, 1)
-    # Beside the original, so that its grid prior's relative path holds.
-    exp = ROOT / "scripts" / "experiments" / f"seed_parts_{tmp_path.name}.lua"
-    exp.write_text(text)
+    exp = _small_pendulum(tmp_path)
     try:
         def run(name, *seeds):
             out = tmp_path / name

@@ -587,6 +587,39 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
         return Err(RunnerError::Config("no run to plot".into()));
     };
     std::fs::create_dir_all(out).map_err(crate::error::io_err("cannot create", out))?;
-    let panels = crate::report::comparison_panels(&spec, &methods);
+    let panels =
+        crate::report::comparison_panels(&spec.name, spec.seeds, spec.reevaluate, &methods);
+    crate::plots::panels(&out.join("comparison"), &panels)
+}
+
+/// The comparison figure ([`plot_comparison`]'s) of a run summary file: a
+/// `summary.json`, or one that `scripts/results_doc.py --merged` made of a
+/// task's committed summaries (a run, its later methods, its further
+/// seeds), whose journals may be long gone. Writes `out/comparison.{svg,png}`.
+pub fn plot_summary(file: &Path, out: &Path) -> Result<Vec<PathBuf>> {
+    let bad = |what: String| RunnerError::Config(format!("{}: {what}", file.display()));
+    let text = std::fs::read_to_string(file).map_err(crate::error::io_err("cannot read", file))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+    if v.get("kind").and_then(|k| k.as_str()) != Some("run") {
+        return Err(bad(format!(
+            "a comparison figure is of a tuning run's summary; `kind` is {}",
+            v.get("kind").unwrap_or(&serde_json::Value::Null)
+        )));
+    }
+    let methods: Vec<crate::results::MethodSummary> =
+        serde_json::from_value(v.get("methods").cloned().unwrap_or(serde_json::Value::Null))
+            .map_err(|e| bad(format!("`methods`: {e}")))?;
+    if methods.is_empty() {
+        return Err(bad("no method to plot".into()));
+    }
+    let name = v
+        .get("experiment")
+        .and_then(|x| x.as_str())
+        .unwrap_or("run");
+    let reevaluate = v.get("reevaluate").and_then(|x| x.as_u64()).unwrap_or(0) as usize;
+    let seeds = methods.iter().map(|m| m.seeds.len()).max().unwrap_or(0);
+    std::fs::create_dir_all(out).map_err(crate::error::io_err("cannot create", out))?;
+    let panels = crate::report::comparison_panels(name, seeds, reevaluate, &methods);
     crate::plots::panels(&out.join("comparison"), &panels)
 }

@@ -80,13 +80,18 @@ pub struct Heat {
     pub log_scale: bool,
 }
 
-const COLOURS: [RGBColor; 6] = [
+// Ten distinct colours (a task with later methods has seven or more).
+const COLOURS: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
 ];
 
 fn plot_err(path: &Path) -> impl Fn(DrawError) -> RunnerError + '_ {

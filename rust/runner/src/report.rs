@@ -185,8 +185,14 @@ fn best_so_far_zoom(bands: &[Band]) -> Option<(f64, f64)> {
 /// The comparison figure's panels (the paper's comparison): each method's
 /// best expected return so far against iteration, mean ± 2 std over seeds,
 /// and, when the run re-evaluated its recommendations, their re-evaluated
-/// return against episodes spent, mean ± 1.96 s.e. over seeds.
-pub fn comparison_panels(spec: &RunSpec, methods: &[crate::results::MethodSummary]) -> Vec<Panel> {
+/// return against episodes spent, mean ± 1.96 s.e. over seeds. `name`,
+/// `seeds` and `reevaluate` (episodes per re-evaluation) go in the titles.
+pub fn comparison_panels(
+    name: &str,
+    seeds: usize,
+    reevaluate: usize,
+    methods: &[crate::results::MethodSummary],
+) -> Vec<Panel> {
     let bands: Vec<Band> = methods
         .iter()
         .filter(|m| !m.curve_mean.is_empty())
@@ -209,10 +215,7 @@ pub fn comparison_panels(spec: &RunSpec, methods: &[crate::results::MethodSummar
         })
         .collect();
     let mut p = Panel {
-        title: format!(
-            "{}: best expected return so far ({} seeds, ±2 std)",
-            spec.name, spec.seeds
-        ),
+        title: format!("{name}: best expected return so far ({seeds} seeds, ±2 std)"),
         xlabel: "iteration".into(),
         ylabel: "best y".into(),
         bands,
@@ -243,10 +246,7 @@ pub fn comparison_panels(spec: &RunSpec, methods: &[crate::results::MethodSummar
         .collect();
     if !re.is_empty() {
         panels.push(Panel {
-            title: format!(
-                "re-evaluated recommendation ({} fresh episodes, ±1.96 s.e.)",
-                spec.reevaluate
-            ),
+            title: format!("re-evaluated recommendation ({reevaluate} fresh episodes, ±1.96 s.e.)"),
             xlabel: "episodes spent".into(),
             ylabel: "mean return".into(),
             bands: re,
@@ -271,7 +271,7 @@ pub fn render(
     let sum = crate::results::summary(spec, eps);
     // Best so far.
     if spec.kind == RunKind::Run {
-        let panels = comparison_panels(spec, &sum.methods);
+        let panels = comparison_panels(&spec.name, spec.seeds, spec.reevaluate, &sum.methods);
         files.extend(plots::panels(&dir.join("best_so_far"), &panels)?);
     }
     let s = fit_surrogates(spec, &obs, noise_degree);

@@ -4,7 +4,7 @@
 use crate::error::{Result, RunnerError};
 use crate::files::write_atomic;
 use crate::journal::{EpisodeRecord, RunKind, RunSpec};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -126,7 +126,7 @@ pub fn episodes_spent(spec: &RunSpec, iters: usize) -> usize {
 }
 
 /// One method's re-evaluated score at one checkpoint, over seeds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointScore {
     /// Iterations done.
     pub checkpoint: usize,
@@ -184,7 +184,7 @@ pub fn best_so_far(spec: &RunSpec, obs: &[Observation], method: &str, seed: usiz
 }
 
 /// Per-seed best of one method.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SeedBest {
     /// Seed index.
     pub seed: usize,
@@ -199,7 +199,7 @@ pub struct SeedBest {
 }
 
 /// Summary of one method over seeds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MethodSummary {
     /// Method.
     pub method: String,

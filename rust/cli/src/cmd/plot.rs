@@ -7,7 +7,13 @@ use std::path::PathBuf;
 #[derive(clap::Args)]
 pub struct Args {
     /// The run directory (holding journal.jsonl).
-    pub dir: PathBuf,
+    #[arg(required_unless_present = "summary")]
+    pub dir: Option<PathBuf>,
+    /// Draw the comparison figure of a run summary file instead (a run's
+    /// summary.json, or the merged one `scripts/results_doc.py --merged
+    /// TASK` gives) into `<out>/comparison.{svg,png}`.
+    #[arg(long, value_name = "SUMMARY_JSON", conflicts_with_all = ["dir", "with"], requires = "out")]
+    pub summary: Option<PathBuf>,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -17,22 +23,36 @@ pub struct Args {
     #[arg(long = "with", value_name = "RUN_DIR")]
     pub with: Vec<PathBuf>,
     /// Directory of the comparison figure (default: the first run's).
-    #[arg(long, requires = "with")]
+    #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
+    if let (Some(file), Some(out)) = (&a.summary, &a.out) {
+        for f in hetbo_runner::app::plot_summary(file, out)? {
+            println!("  plot: {}", f.display());
+        }
+        return Ok(());
+    }
+    let Some(dir) = a.dir else {
+        anyhow::bail!("hetbo plot: give a run directory, or --summary FILE --out DIR");
+    };
+    if a.out.is_some() && a.with.is_empty() {
+        anyhow::bail!(
+            "hetbo plot: --out is the directory of a comparison figure (with --with or --summary)"
+        );
+    }
     if !a.with.is_empty() {
-        let out = a.out.clone().unwrap_or_else(|| a.dir.clone());
-        let mut dirs = vec![a.dir];
+        let out = a.out.clone().unwrap_or_else(|| dir.clone());
+        let mut dirs = vec![dir];
         dirs.extend(a.with);
         for f in hetbo_runner::app::plot_comparison(&dirs, &out)? {
             println!("  plot: {}", f.display());
         }
         return Ok(());
     }
-    let r = hetbo_runner::app::plot(&a.dir)?;
+    let r = hetbo_runner::app::plot(&dir)?;
     super::run::print_report(&r, a.json);
     Ok(())
 }
