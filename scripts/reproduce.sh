@@ -228,11 +228,6 @@ PY
     extra=scripts/experiments/${t}-paper-extra.lua
     if [[ -f $extra ]]; then
         phase "run_extra$suffix" "target/release/hetbo run $extra $seed_args --reevaluate $REEVAL --workers $workers $link --out $dir/run_extra$suffix"
-        # One comparison figure of both runs' methods (refused unless the
-        # two saw the same episodes); a range of seeds has no figure of its own.
-        if [[ -z $suffix ]]; then
-            target/release/hetbo plot "$dir/run" --with "$dir/run_extra" --out "$dir/comparison"
-        fi
     fi
     if [[ $OPTUNA == 1 && $FIRST_SEED == 0 && -x .venv-bench/bin/python && -z $gym && -z $link ]]; then
         outside_cmd=".venv-bench/bin/python scripts/bench/outside_baselines.py --tasks $paper --seeds $seeds --reeval $REEVAL --methods optuna-tpe --out $dir/outside.json"
@@ -245,6 +240,15 @@ PY
 
     step "$t: into docs/results/runs/$t"
     python3 scripts/results_doc.py --collect "$t" "$dir" "${parts[@]}"
+    # With later methods or further seeds, the comparison figure holds them
+    # all: drawn from the committed summaries merged as the tables are
+    # (refused unless they share the episodes).
+    runs=docs/results/runs/$t
+    if [[ -f $runs/run_extra_summary.json ]] || compgen -G "$runs/run*_from*_summary.json" >/dev/null; then
+        python3 scripts/results_doc.py --merged "$t" > "$dir/merged_summary.json"
+        target/release/hetbo plot --summary "$dir/merged_summary.json" --out "$dir/merged"
+        cp "$dir/merged/comparison.png" "docs/results/${t}_comparison.png"
+    fi
 done
 
 step "docs/results.md and docs/results/summary.json"

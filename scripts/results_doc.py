@@ -79,10 +79,9 @@ FIGURES = {
     ("grid", "noise_vs_measured.png"): "noise_vs_measured",
     ("grid", "reward_lambda.png"): "reward_lambda",
     ("grid", "reward_sigma.png"): "reward_sigma",
+    # A task with later methods or further seeds: reproduce.sh then draws
+    # this figure again from the merged summaries (`hetbo plot --summary`).
     ("run", "best_so_far.png"): "comparison",
-    # With a later run on the same episodes: `hetbo plot run --with
-    # run_extra`, every method in one figure (copied after, so it wins).
-    ("comparison", "comparison.png"): "comparison",
 }
 REF = "bo_hetero"
 REF_GRID = "bo_hetero_grid"
