@@ -4,6 +4,8 @@ summaries give, and summary.json carries their numbers unchanged."""
 from __future__ import annotations
 
 import json
+import math
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -39,6 +41,23 @@ def test_summary_json_agrees_with_the_run_summaries():
             assert (q1["verdict"] == "heteroscedastic") == (h["brown_forsythe"]["p"] < 0.01)
         if "q2" in entry:
             run = json.loads((d / "run_summary.json").read_text())
+            # Further seeds run later (`--first-seed`): their per-seed values
+            # follow the first seeds'; the statistics over seeds are of all.
+            parts = sorted(d.glob("run_from*_summary.json"), key=lambda f: int(f.name[8:-13]))
+            for f in parts:
+                more = json.loads(f.read_text())
+                for m, q in zip(run["methods"], more["methods"], strict=True):
+                    assert m["method"] == q["method"], (task, f.name)
+                    m["fit_failures"] += q["fit_failures"]
+                    m["sources"] = {k: m["sources"].get(k, 0) + q["sources"].get(k, 0)
+                                    for k in set(m["sources"]) | set(q["sources"])}
+                    m["seeds"] = m["seeds"] + q["seeds"]
+                    for c, cq in zip(m["reevaluated"], q["reevaluated"], strict=True):
+                        per = c["per_seed"] + cq["per_seed"]
+                        c.update(per_seed=per, seeds=len(per), mean=statistics.fmean(per),
+                                 se=statistics.stdev(per) / len(per) ** 0.5)
+                run["episodes"] += more["episodes"]
+                run["replayed"] = run.get("replayed", 0) + more.get("replayed", 0)
             extra = d / "run_extra_summary.json"
             if extra.is_file():
                 more = json.loads(extra.read_text())
@@ -53,8 +72,10 @@ def test_summary_json_agrees_with_the_run_summaries():
                 assert got["fit_failures"] == m["fit_failures"], (task, m["method"])
                 assert got["sources"] == m["sources"], (task, m["method"])
                 for want, c in zip(m["reevaluated"], got["checkpoints"], strict=True):
-                    for k in ("checkpoint", "episodes_spent", "seeds", "mean", "se"):
+                    for k in ("checkpoint", "episodes_spent", "seeds"):
                         assert c[k] == want[k], (task, m["method"], k)
+                    for k in ("mean", "se"):
+                        assert math.isclose(c[k], want[k], rel_tol=1e-12), (task, m["method"], k)
             assert entry["seeds"] == max(len(m["seeds"]) for m in run["methods"])
             # The grid's episodes are stated only beside a method that had them.
             grid = sorted(m for m in mine if m.startswith("bo_hetero_grid"))
