@@ -27,11 +27,16 @@
 //! * ε comes from a counter-based stream: each (episode seed, step,
 //!   rollout) row has its own key and word k of it is a hash of k, so the
 //!   noise, and with it every action, is the same for any thread count.
+//!   Where the CPU has AVX2 four words and their ziggurat samples are made
+//!   at once, the rare rejections by the scalar sampler: the same row.
 //! * With a local model ([`Dynamics::block_rollout`]) and a thread-safe cost
 //!   ([`Cost::as_sync`]), sampling, rollout, the cost of eq. 1 and the total
 //!   S_j of eq. 2 run fused, block by block of rollouts, each block on one
 //!   thread while its data is in cache; a Lua cost or a remote simulator
 //!   gets the whole batch in one call instead.
+//! * A built-in model with its own task's cost ([`Cost::task_cost`],
+//!   [`BlockRollout::rollout_block_costed`]) adds up Σₜ c(sₜ) in its lanes
+//!   as it rolls out, computing the trigonometry step and cost share once.
 //! * The weights of eq. 2 and the update Σ w ε are reductions in a fixed
 //!   order (per rollout, then over fixed blocks of rollouts).
 
