@@ -119,11 +119,7 @@ impl Model for Pendulum {
         cost: TaskCost,
         sums: &mut [f64],
     ) -> bool {
-        if cost != Self::TASK {
-            return false;
-        }
-        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
-        true
+        crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
     }
 }
 
@@ -241,11 +237,7 @@ impl Model for CartPole {
         cost: TaskCost,
         sums: &mut [f64],
     ) -> bool {
-        if cost != Self::TASK {
-            return false;
-        }
-        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
-        true
+        crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
     }
 }
 
@@ -393,11 +385,7 @@ impl Model for Acrobot {
         cost: TaskCost,
         sums: &mut [f64],
     ) -> bool {
-        if cost != Self::TASK {
-            return false;
-        }
-        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
-        true
+        crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
     }
 }
 
@@ -506,11 +494,7 @@ impl Model for Unicycle {
         cost: TaskCost,
         sums: &mut [f64],
     ) -> bool {
-        if cost != Self::TASK {
-            return false;
-        }
-        crate::rollout::rows_costed(self, state, controls, horizon, out, sums);
-        true
+        crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
     }
 }
 

@@ -39,16 +39,22 @@ pub(crate) fn rows<M: LaneModel>(
 /// [`rows`], and `sums[j]` = Σₜ c(s_jt) over row j's states under the
 /// model's task cost ([`LaneModel::TASK`]), added from `f64`'s empty sum in
 /// time order: the bits of the task's [`crate::Cost::running`] summed by
-/// `iter().sum()`. `sums` has one entry per row.
+/// `iter().sum()`. `sums` has one entry per row. False, with nothing done,
+/// when `cost` is not the model's own task's.
 pub(crate) fn rows_costed<M: LaneModel>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
+    cost: crate::costs::TaskCost,
     sums: &mut [f64],
-) {
-    rows_any_lane::<M, true>(m, state, controls, horizon, out, sums)
+) -> bool {
+    if cost != M::TASK {
+        return false;
+    }
+    rows_any_lane::<M, true>(m, state, controls, horizon, out, sums);
+    true
 }
 
 /// `COST`: whether to add up the task cost into `sums`.
