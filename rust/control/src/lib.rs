@@ -196,11 +196,14 @@ impl ControllerSpec {
         };
         let v = p.validate(sp.task.action_dim)?;
         let (cost, why) = choose_cost(exp.task(), &m, choice)?;
-        let cost = match cost {
-            CostSource::Builtin => CostSource::Builtin,
-            CostSource::Script { .. } => CostSource::Script {
-                experiment: experiment.to_string(),
-            },
+        let (cost, why) = match cost {
+            CostSource::Builtin => (CostSource::Builtin, why),
+            CostSource::Script { .. } => (
+                CostSource::Script {
+                    experiment: experiment.to_string(),
+                },
+                format!("{why}; {}", exp.task().describe_cost_path()),
+            ),
         };
         let obs_names = if sp.task.obs_names.len() == sp.task.obs_dim {
             sp.task.obs_names.clone()

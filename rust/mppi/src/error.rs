@@ -41,6 +41,14 @@ pub enum MppiError {
         /// Offending value.
         value: f64,
     },
+    /// A cost program that cannot be evaluated (see [`crate::expr::Program`]).
+    #[error("invalid cost program: instruction {at}: {reason}")]
+    InvalidProgram {
+        /// Index of the offending instruction.
+        at: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// An unknown built-in model name.
     #[error("unknown built-in model `{0}` (known: pendulum, cartpole, acrobot, unicycle)")]
     UnknownModel(String),

@@ -46,6 +46,7 @@ pub mod cost;
 pub mod costs;
 pub mod dynamics;
 pub mod error;
+pub mod expr;
 pub mod lane;
 pub mod model;
 pub mod models;

@@ -372,6 +372,9 @@ fn drive(
         }
     };
     let mut progress = Progress::new(o.progress.unwrap_or(Mode::Auto));
+    let task = prep.exp.task();
+    let traced = matches!(task.cost_path(), hetbo_script::CostPath::Traced { .. });
+    progress.cost_path(&task.describe_cost_path(), traced);
     let r = execute(
         spec,
         &tuners,
@@ -428,7 +431,16 @@ pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
         )));
     }
     let out = drive(o, &spec, &prep, Vec::new(), &dir, Start::Run)?;
-    finish(&dir, &spec, out, t0)
+    finish(&dir, &spec, out, t0).map(|r| cost_note(r, &prep))
+}
+
+/// A cost left to the per-state path is said again beside the results.
+fn cost_note(mut r: RunReport, prep: &Prepared) -> RunReport {
+    let task = prep.exp.task();
+    if let hetbo_script::CostPath::PerState { .. } = task.cost_path() {
+        r.notes.push(task.describe_cost_path());
+    }
+    r
 }
 
 /// `hetbo resume <run-dir>`: continues a killed run from its journal.
@@ -463,7 +475,7 @@ pub fn resume(dir: &Path, o: &RunOptions) -> Result<RunReport> {
     }
     let (prep, _, _) = prepare(&o, &spec.methods)?;
     let out = drive(&o, &spec, &prep, data.episodes, dir, Start::Resume)?;
-    finish(dir, &spec, out, t0)
+    finish(dir, &spec, out, t0).map(|r| cost_note(r, &prep))
 }
 
 /// `hetbo plot <run-dir>`: redraws the results and figures from the journal.

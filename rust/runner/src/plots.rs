@@ -351,11 +351,7 @@ pub fn panels(stem: &Path, panels: &[Panel]) -> Result<Vec<PathBuf>> {
         draw_all(&root, panels).map_err(plot_err(&svg))?;
         root.present().map_err(|e| plot_err(&svg)(e.into()))?;
     }
-    {
-        let root = BitMapBackend::new(&tmp_png, (w, h)).into_drawing_area();
-        draw_all(&root, panels).map_err(plot_err(&png))?;
-        root.present().map_err(|e| plot_err(&png)(e.into()))?;
-    }
+    write_png(&tmp_png, &png, (w, h), |root| draw_all(root, panels))?;
     commit(&tmp_svg, &svg)?;
     commit(&tmp_png, &png)?;
     Ok(vec![svg, png])
@@ -373,11 +369,7 @@ pub fn heatmaps(stem: &Path, heats: &[Heat]) -> Result<Vec<PathBuf>> {
         draw_heats(&root, heats).map_err(plot_err(&svg))?;
         root.present().map_err(|e| plot_err(&svg)(e.into()))?;
     }
-    {
-        let root = BitMapBackend::new(&tmp_png, (w, h)).into_drawing_area();
-        draw_heats(&root, heats).map_err(plot_err(&png))?;
-        root.present().map_err(|e| plot_err(&png)(e.into()))?;
-    }
+    write_png(&tmp_png, &png, (w, h), |root| draw_heats(root, heats))?;
     commit(&tmp_svg, &svg)?;
     commit(&tmp_png, &png)?;
     Ok(vec![svg, png])
@@ -416,8 +408,33 @@ fn tmp_of(p: &Path) -> PathBuf {
         .extension()
         .map(|e| e.to_string_lossy().into_owned())
         .unwrap_or_default();
-    // Keep the extension: the bitmap backend picks the encoder from it.
     p.with_file_name(format!(".{name}.tmp{}.{ext}", std::process::id()))
+}
+
+/// Draws into an RGB buffer and writes it to `tmp` as a PNG, with the png
+/// crate: plotters' own file writer would bring in the image crate, a
+/// large part of the first build, for this one format.
+fn write_png<F>(tmp: &Path, dst: &Path, (w, h): (u32, u32), draw: F) -> Result<()>
+where
+    F: FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), DrawError>,
+{
+    let mut buf = vec![0u8; w as usize * h as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        draw(&root).map_err(plot_err(dst))?;
+        root.present().map_err(|e| plot_err(dst)(e.into()))?;
+    }
+    let file =
+        std::fs::File::create(tmp).map_err(crate::error::io_err("cannot write plot", tmp))?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let io = |e: png::EncodingError| {
+        crate::error::io_err("cannot write plot", tmp)(std::io::Error::other(e))
+    };
+    let mut out = enc.write_header().map_err(io)?;
+    out.write_image_data(&buf).map_err(io)?;
+    out.finish().map_err(io)
 }
 
 fn commit(tmp: &Path, dst: &Path) -> Result<()> {

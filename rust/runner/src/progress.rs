@@ -71,6 +71,19 @@ impl Progress {
         }
     }
 
+    /// Says how MPPI evaluates the task's cost (`traced`: as a program in
+    /// Rust; otherwise per state in LuaJIT, with the reason in `text`).
+    pub fn cost_path(&self, text: &str, traced: bool) {
+        match self.mode {
+            Mode::Json => {
+                self.json(serde_json::json!({"event": "cost", "traced": traced, "text": text}))
+            }
+            Mode::Quiet => {}
+            _ if traced => self.line(&format!("cost: {text}")),
+            _ => self.line(&format!("warning: cost: {text}")),
+        }
+    }
+
     /// Removes the bar.
     pub fn finish(&mut self) {
         if let Some(b) = self.bar.take() {

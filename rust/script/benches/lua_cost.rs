@@ -1,8 +1,10 @@
 //! One MPPI step on the built-in pendulum at M = 1024, T = 100 with the
-//! task's cost in Lua (scripts/tasks/pendulum.lua, evaluated in one batch
-//! inside LuaJIT) against the same cost in Rust: the built-in `TaskCost`
-//! (fused with the rollout, in SIMD lanes) and a per-state `FnCost`. Also the bare
-//! batch-cost evaluation of 102 400 states, both ways.
+//! task's cost in Lua (scripts/tasks/pendulum.lua) against the same cost in
+//! Rust: the built-in `TaskCost` (fused with the rollout, in SIMD lanes) and
+//! a per-state `FnCost`. The Lua cost runs traced (a program evaluated in
+//! Rust, what hetbo does) and, with `trace = false`, per state in LuaJIT
+//! (what it falls back to). Also the bare batch-cost evaluation of 102 400
+//! states, each way.
 //!
 //! `cargo bench -p hetbo-script --bench lua_cost`
 
@@ -21,6 +23,29 @@ fn bench(c: &mut Criterion) {
     let lua = host
         .load_task(&scripts.join("tasks/pendulum.lua"))
         .expect("pendulum task");
+    // The same file with `trace = false`, loaded from a file so that its
+    // batches run on every thread, as a task of an experiment does.
+    let src = std::fs::read_to_string(scripts.join("tasks/pendulum.lua")).expect("pendulum source");
+    let dir = tempfile::tempdir().expect("temporary directory");
+    std::fs::create_dir_all(dir.path().join("tasks")).expect("tasks directory");
+    let file = dir.path().join("tasks/pendulum.lua");
+    std::fs::write(
+        &file,
+        src.replace("action_dim = 1,", "action_dim = 1, trace = false,"),
+    )
+    .expect("per-state pendulum task");
+    let per_state = hetbo_script::Host::new(dir.path())
+        .expect("host")
+        .load_task(&file)
+        .expect("pendulum task, per state");
+    assert!(matches!(
+        lua.cost_path(),
+        hetbo_script::CostPath::Traced { .. }
+    ));
+    assert!(matches!(
+        per_state.cost_path(),
+        hetbo_script::CostPath::PerState { .. }
+    ));
     let rust = FnCost(rust_cost);
     let (m, t) = (1024, 100);
     let params = MppiParams::new(0.7, vec![1.5], t, m).with_bounds(vec![-2.0], vec![2.0]);
@@ -31,10 +56,11 @@ fn bench(c: &mut Criterion) {
     g.sample_size(30);
     // The built-in task cost: the fused, four-lane path `hetbo episode` uses.
     let task = hetbo_mppi::costs::TaskCost::Pendulum;
-    let costs: [(&str, &dyn Cost); 3] = [
+    let costs: [(&str, &dyn Cost); 4] = [
         ("rust_taskcost", &task),
         ("rust_fncost", &rust),
-        ("lua", &lua),
+        ("lua_traced", &lua),
+        ("lua_per_state", &per_state),
     ];
     for (name, cost) in costs {
         let mut ctl = Mppi::new(params.validate(1).expect("params"), 7);

@@ -371,6 +371,7 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
             "obs_names",
             "params",
             "description",
+            "trace",
         ],
         "search_space" => &["lambda", "sigma", "horizon", "rollouts"],
         "mppi" => &["lambda", "sigma", "horizon", "rollouts", "tail"],
@@ -577,6 +578,8 @@ impl<'h> Reader<'h> {
         };
         let terminal = o.opt_fn("terminal")?;
         let done = o.opt_fn("done")?;
+        // `trace = false` keeps the cost in LuaJIT's per-state loop.
+        let trace = o.opt_bool("trace")?.unwrap_or(true);
         let mut obs_names = Vec::new();
         if let Some(v) = o.opt("obs_names")? {
             let Value::Table(t) = &v else {
@@ -615,6 +618,7 @@ impl<'h> Reader<'h> {
             "obs_names",
             "params",
             "description",
+            "trace",
         ])?;
         let spec = TaskSpec {
             name,
@@ -635,7 +639,7 @@ impl<'h> Reader<'h> {
         let done = done
             .map(|f| UserFn::new(self.host, f, "done"))
             .transpose()?;
-        Task::new(self.host, spec, objective_fn, terminal, done)
+        Task::new(self.host, spec, objective_fn, terminal, done, trace)
     }
 
     fn dim_bounds(

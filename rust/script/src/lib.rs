@@ -25,7 +25,7 @@ mod task;
 
 pub use error::{Result, ScriptError};
 pub use host::{Host, Limits};
-pub use task::{LuaFeatureMap, Task};
+pub use task::{CostPath, LuaFeatureMap, Task};
 
 use mlua::Value;
 use spec::{ExperimentSpec, Origin};

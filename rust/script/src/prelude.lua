@@ -140,6 +140,240 @@ local base = {
   _VERSION = _VERSION,
 }
 for k, v in pairs(ctors) do base[k] = v end
+
+-- Tracing. A per-state cost called once on symbolic values records the
+-- arithmetic it does as a straight-line program (hetbo_mppi::expr::Program),
+-- which Rust then evaluates over MPPI's batches on every thread. What such
+-- a program cannot express stops the trace with the reason and the user's
+-- line: a comparison or a branch on a state value, a string operation on
+-- one, a call whose result is not a function of (s, a, t). The cost then
+-- stays in the per-state loop below (make_running).
+--
+-- Instructions are four numbers each: kind, then its operands (indices of
+-- earlier instructions, from 0) or its value.
+local K_OBS, K_ACT, K_TIME, K_CONST, K_UN, K_BIN = 1, 2, 3, 4, 5, 6
+local UN = { neg = 1, abs = 2, sqrt = 3, exp = 4, log = 5, log10 = 6, sin = 7, cos = 8,
+  tan = 9, asin = 10, acos = 11, atan = 12, sinh = 13, cosh = 14, tanh = 15, floor = 16,
+  ceil = 17 }
+local BIN = { add = 1, sub = 2, mul = 3, div = 4, pow = 5, mod = 6, min = 7, max = 8,
+  atan2 = 9, fmod = 10 }
+local MAX_TRACE = 4096
+local getmetatable, tonumber = getmetatable, tonumber
+local Sym, ID = {}, {}
+local prog = nil -- the instructions while a trace runs
+-- `type` first: LuaJIT compiles it to a type check that a number passes at
+-- once, where getmetatable of a number would stop the compiled trace.
+local function is_sym(x)
+  return type(x) == "table" and getmetatable(x) == Sym
+end
+
+local function emit(kind, p1, p2, p3)
+  if not prog then
+    error("a state value kept from a traced call was used after it", 3)
+  end
+  local n = #prog
+  if n >= 4 * MAX_TRACE then
+    error(string.format("more than %d operations (a loop unrolled by the trace?)", MAX_TRACE), 0)
+  end
+  prog[n + 1], prog[n + 2], prog[n + 3], prog[n + 4] = kind, p1, p2 or 0, p3 or 0
+  return setmetatable({ [ID] = n / 4 }, Sym)
+end
+-- The instruction of an operand; level 3 is the user's code (operand ←
+-- metamethod or wrapper ← user).
+local function operand(x, what)
+  if getmetatable(x) == Sym then return x[ID] end
+  if type(x) == "number" then return emit(K_CONST, x)[ID] end
+  error(string.format("%s of a state value and a %s", what, type(x)), 3)
+end
+local function binop(code, what)
+  return function(x, y) return emit(K_BIN, code, operand(x, what), operand(y, what)) end
+end
+Sym.__add, Sym.__sub = binop(BIN.add, "+"), binop(BIN.sub, "-")
+Sym.__mul, Sym.__div = binop(BIN.mul, "*"), binop(BIN.div, "/")
+Sym.__pow, Sym.__mod = binop(BIN.pow, "^"), binop(BIN.mod, "%")
+Sym.__unm = function(x) return emit(K_UN, UN.neg, x[ID]) end
+local function refuse(what)
+  return function() error(what .. ": a traced cost cannot branch on the state", 2) end
+end
+Sym.__lt = refuse("compares a state value with <, <=, > or >=")
+Sym.__le = Sym.__lt
+Sym.__eq = refuse("compares state values with == or ~=")
+Sym.__concat = refuse("joins a state value to a string")
+Sym.__len = refuse("takes the length of a state value")
+Sym.__call = refuse("calls a state value")
+Sym.__index = refuse("indexes a state value")
+Sym.__newindex = Sym.__index
+Sym.__tostring = refuse("converts a state value to a string")
+Sym.__metatable = Sym
+
+-- The sandbox's math functions record an instruction when given a state
+-- value, and are the library's functions otherwise.
+local smath = base.math
+for name, code in pairs(UN) do
+  local f = math[name]
+  if f and name ~= "log" then
+    smath[name] = function(x)
+      if is_sym(x) then return emit(K_UN, code, x[ID]) end
+      return f(x)
+    end
+  end
+end
+do
+  local log = math.log
+  smath.log = function(x, b)
+    if is_sym(x) or is_sym(b) then
+      if b ~= nil then error("math.log with a base is not traced", 2) end
+      return emit(K_UN, UN.log, x[ID])
+    end
+    if b == nil then return log(x) end
+    return log(x, b)
+  end
+end
+for name, code in pairs({ pow = BIN.pow, fmod = BIN.fmod, atan2 = BIN.atan2 }) do
+  local f = math[name]
+  if f then
+    smath[name] = function(x, y)
+      if is_sym(x) or is_sym(y) then
+        return emit(K_BIN, code, operand(x, "math." .. name), operand(y, "math." .. name))
+      end
+      return f(x, y)
+    end
+  end
+end
+for name, code in pairs({ min = BIN.min, max = BIN.max }) do
+  local f = math[name]
+  local function fold(...)
+    local acc = (...)
+    for i = 2, select("#", ...) do
+      acc = emit(K_BIN, code, operand(acc, "math." .. name), operand((select(i, ...)), "math." .. name))
+    end
+    if getmetatable(acc) ~= Sym then acc = emit(K_CONST, acc) end
+    return acc
+  end
+  smath[name] = function(x, y, ...)
+    if is_sym(x) or is_sym(y) then return fold(x, y, ...) end
+    if select("#", ...) == 0 then
+      if y == nil then return f(x) end
+      return f(x, y)
+    end
+    for i = 1, select("#", ...) do
+      if is_sym((select(i, ...))) then return fold(x, y, ...) end
+    end
+    return f(x, y, ...)
+  end
+end
+-- Calls whose value is not a function of their arguments.
+local function not_while_tracing(what, f)
+  return function(...)
+    if prog then error(what .. ": a traced cost must be a function of (s, a, t) alone", 2) end
+    return f(...)
+  end
+end
+smath.random = not_while_tracing("calls math.random", math.random)
+smath.randomseed = not_while_tracing("calls math.randomseed", math.randomseed)
+base.os.clock = not_while_tracing("calls os.clock", os.clock)
+base.os.time = not_while_tracing("calls os.time", os.time)
+base.os.date = not_while_tracing("calls os.date", os.date)
+-- A state value is a number to the script.
+base.type = function(x)
+  if is_sym(x) then return "number" end
+  return type(x)
+end
+base.tonumber = function(x, b)
+  if b == nil then
+    if is_sym(x) then return x end
+    return tonumber(x)
+  end
+  return tonumber(x, b)
+end
+
+-- `==` and `~=` on a state value and a number give false without a
+-- metamethod, so a branch on them would be traced silently one way. The
+-- trace refuses any function it ran that compares with them: the opcodes of
+-- LuaJIT 2.1 (ISEQV, ISNEV, ISEQN, ISNEN), checked here on functions
+-- compiled for the purpose.
+local jutil = require("jit.util")
+local funcbc, funcinfo, band = jutil.funcbc, jutil.funcinfo, require("bit").band
+local EQ = { [4] = true, [5] = true, [8] = true, [9] = true }
+local function first_eq(f)
+  local pc = 0
+  while true do
+    local ins = funcbc(f, pc)
+    if not ins then return nil end
+    if EQ[band(ins, 0xff)] then return pc end
+    pc = pc + 1
+  end
+end
+local eq_checked = first_eq(function(x, y) if x == y then return 1 end return 2 end) ~= nil
+  and first_eq(function(x) if x == 1 then return 1 end return 2 end) ~= nil
+  and first_eq(function(x, y) if x < y then return 1 end return 2 end) == nil
+
+-- Runs `fn` on symbolic s (nobs entries), a (nact entries, none for a
+-- terminal cost) and t; returns the instructions (the last one the value,
+-- times `sign`), or nil and why the function cannot be traced.
+function P.trace(fn, nobs, nact, sign, terminal)
+  if not eq_checked then
+    return nil, "this LuaJIT's bytecode is not the one hetbo checks branches in"
+  end
+  prog = {}
+  local s, a = {}, {}
+  for i = 1, nobs do s[i] = emit(K_OBS, i - 1) end
+  for i = 1, nact do a[i] = emit(K_ACT, i - 1) end
+  local t = (not terminal) and emit(K_TIME, 0) or nil
+  local ran = {}
+  local function hook()
+    local info = debug.getinfo(2, "fS")
+    if info and info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" then
+      ran[info.func] = true
+    end
+  end
+  -- The hook runs in the interpreter only: no compiled code while tracing.
+  jit.flush()
+  jit.off()
+  debug.sethook(hook, "c")
+  ctr[0] = 0
+  local ok, r
+  if terminal then ok, r = pcall(fn, s) else ok, r = pcall(fn, s, a, t) end
+  debug.sethook()
+  jit.on()
+  local out = prog
+  prog = nil
+  if not ok then
+    -- LuaJIT compares a number with a table without asking the metatable.
+    local why = tostring(r):gsub("attempt to compare %a+ with %a+",
+      "compares a state value with <, <=, > or >=: a traced cost cannot branch on the state")
+    return nil, why
+  end
+  if getmetatable(r) ~= Sym then
+    if type(r) ~= "number" then
+      return nil, string.format("returned a %s, not a number", type(r))
+    end
+    prog = out
+    r = emit(K_CONST, r)
+    prog = nil
+  end
+  for f in pairs(ran) do
+    local pc = first_eq(f)
+    if pc then
+      local src = debug.getinfo(f, "S").source
+      if src:sub(1, 1) == "@" then src = src:sub(2) end
+      return nil, string.format("%s:%d: compares values with == or ~=: a traced cost cannot"
+        .. " branch on the state", src, funcinfo(f, pc).currentline or 0)
+    end
+  end
+  if sign < 0 then
+    prog = out
+    emit(K_UN, UN.neg, r[ID])
+    prog = nil
+  elseif r[ID] ~= #out / 4 - 1 then
+    -- The value must be the last instruction: −(−r) has r's bits.
+    prog = out
+    emit(K_UN, UN.neg, emit(K_UN, UN.neg, r[ID])[ID])
+    prog = nil
+  end
+  return out
+end
+
 base.__hb_tick = tick
 
 -- `load` of source text only, in a fresh sandbox; bytecode is refused.

@@ -4,9 +4,10 @@
 use crate::error::{Result, ScriptError};
 use crate::host::{runtime_error, Host};
 use crate::spec::{Objective, TaskSpec};
+use hetbo_mppi::expr::{Binary, Op, Program, Unary};
 use hetbo_mppi::{BoxError, Cost, CostBatch};
 use mlua::{Function, LightUserData, Value};
-use std::cell::RefCell;
+use std::cell::{OnceCell, RefCell};
 use std::collections::HashMap;
 use std::ffi::c_void;
 use std::path::PathBuf;
@@ -96,6 +97,46 @@ impl UserFn {
     }
 }
 
+/// A function's bad return value, located where the function is defined.
+fn bad_return_at(
+    defined: &str,
+    function: &str,
+    v: &Value,
+    expected: &str,
+    at: String,
+) -> ScriptError {
+    ScriptError::Runtime {
+        location: defined.to_string(),
+        function: function.to_string(),
+        message: format!("returned {}, expected {expected} ({at})", describe(v)),
+    }
+}
+
+/// Where in a batch a bad value came from: the state, its action and step.
+fn batch_at(k: usize, obs: &[f64], no: usize, act: Option<(&[f64], usize, usize)>) -> String {
+    let s = &obs[k * no..(k + 1) * no];
+    match act {
+        Some((a, nu, horizon)) => format!(
+            "at s = {}, a = {}, t = {}",
+            fmt_vec(s),
+            fmt_vec(&a[k * nu..(k + 1) * nu]),
+            k % horizon
+        ),
+        None => format!("at s = {}", fmt_vec(s)),
+    }
+}
+
+fn check_len_of(task: &str, what: &str, expected: usize, got: usize) -> Result<()> {
+    if expected != got {
+        return Err(ScriptError::Dim {
+            what: format!("task `{task}`: {what}"),
+            expected,
+            got,
+        });
+    }
+    Ok(())
+}
+
 /// Describes a returned value that is not a finite number.
 fn describe(v: &Value) -> String {
     match v {
@@ -132,6 +173,11 @@ pub struct Task {
     done: Option<UserFn>,
     call: Function,
     recipe: Option<Arc<Recipe>>,
+    /// Whether to trace the cost (`trace = false` in task{…} says no).
+    trace: bool,
+    /// The trace, made at first need: the first batch, or the first
+    /// question of how the cost is evaluated.
+    traced: OnceCell<(CostPath, Option<Arc<Traced>>)>,
 }
 
 impl std::fmt::Debug for Task {
@@ -147,6 +193,7 @@ impl Task {
         objective: UserFn,
         terminal: Option<UserFn>,
         done: Option<UserFn>,
+        trace: bool,
     ) -> Result<Self> {
         let p = host.prelude();
         let h = |e: mlua::Error| ScriptError::Host(e.to_string());
@@ -176,7 +223,154 @@ impl Task {
             done,
             call,
             recipe: None,
+            trace,
+            traced: OnceCell::new(),
         })
+    }
+
+    fn traced(&self) -> &(CostPath, Option<Arc<Traced>>) {
+        self.traced.get_or_init(|| {
+            if !self.trace {
+                let reason = "`trace = false` in its task{…}".to_string();
+                return (CostPath::PerState { reason }, None);
+            }
+            match self.trace() {
+                Ok(t) => {
+                    let instructions = t.running.ops().len();
+                    (CostPath::Traced { instructions }, Some(Arc::new(t)))
+                }
+                Err(reason) => (CostPath::PerState { reason }, None),
+            }
+        })
+    }
+
+    /// How MPPI evaluates this task's cost: traced into a program that Rust
+    /// evaluates, or per state in LuaJIT (and why).
+    pub fn cost_path(&self) -> &CostPath {
+        &self.traced().0
+    }
+
+    /// One sentence on [`Task::cost_path`] for the user, naming the
+    /// function and where it is defined.
+    pub fn describe_cost_path(&self) -> String {
+        let f = &self.objective;
+        match self.cost_path() {
+            CostPath::Traced { instructions } => format!(
+                "task `{}`: `{}` ({}) traced into {instructions} instructions, evaluated in Rust on every thread",
+                self.spec.name, f.name, f.defined
+            ),
+            CostPath::PerState { reason } => format!(
+                "task `{}`: `{}` ({}) is evaluated per state in LuaJIT, which is slower: it cannot be traced ({reason})",
+                self.spec.name, f.name, f.defined
+            ),
+        }
+    }
+
+    /// Traces the running (and terminal) cost and checks the programs
+    /// against the functions on probe states.
+    fn trace(&self) -> std::result::Result<Traced, String> {
+        let (no, nu) = (self.spec.obs_dim, self.spec.action_dim);
+        let sign = match self.spec.objective {
+            Objective::Cost => 1.0,
+            Objective::Reward => -1.0,
+        };
+        let running = trace_fn(&self.host, &self.objective, sign, no, nu, false)?;
+        let terminal = match &self.terminal {
+            Some((f, _)) => Some(
+                trace_fn(&self.host, f, sign, no, 0, true)
+                    .map_err(|e| format!("terminal cost `{}`: {e}", f.name))?,
+            ),
+            None => None,
+        };
+        for k in 0..PROBES {
+            let (obs, act, t) = self.probe(k);
+            let traced = running.eval(&obs, &act, t).map_err(|e| e.to_string())?;
+            let lua = self.raw(&self.objective, Some((&act, t)), &obs)?;
+            if !agree(traced, sign * lua) {
+                return Err(format!(
+                    "the traced program gives {traced} where the function gives {} at s = {}, a = {}, t = {t}",
+                    sign * lua,
+                    fmt_vec(&obs),
+                    fmt_vec(&act)
+                ));
+            }
+            if let (Some(p), Some((f, _))) = (&terminal, &self.terminal) {
+                let traced = p.eval(&obs, &[], 0).map_err(|e| e.to_string())?;
+                let lua = self.raw(f, None, &obs)?;
+                if !agree(traced, sign * lua) {
+                    return Err(format!(
+                        "terminal cost `{}`: the traced program gives {traced} where the function gives {} at s = {}",
+                        f.name,
+                        sign * lua,
+                        fmt_vec(&obs)
+                    ));
+                }
+            }
+        }
+        Ok(Traced {
+            running,
+            terminal,
+            task: self.spec.name.clone(),
+            obs_dim: no,
+            action_dim: nu,
+            sign,
+            objective: Site::of(&self.objective),
+            terminal_site: self.terminal.as_ref().map(|(f, _)| Site::of(f)),
+        })
+    }
+
+    /// Probe k: a state, an action inside the bounds and a step, spread
+    /// deterministically over the space.
+    fn probe(&self, k: usize) -> (Vec<f64>, Vec<f64>, usize) {
+        let kf = k as f64;
+        let obs = (0..self.spec.obs_dim)
+            .map(|i| 2.5 * (1.3 + 0.917 * kf + 2.113 * i as f64).sin())
+            .collect();
+        let act = (0..self.spec.action_dim)
+            .map(|i| {
+                let (lo, hi) = (self.spec.action_lo[i], self.spec.action_hi[i]);
+                let (lo, hi) = if lo.is_finite() && hi.is_finite() {
+                    (lo, hi)
+                } else {
+                    (-1.0, 1.0)
+                };
+                let u = 0.5 + 0.45 * (0.2 + 1.71 * kf + 0.53 * i as f64).sin();
+                lo + (hi - lo) * u
+            })
+            .collect();
+        (obs, act, k * k)
+    }
+
+    /// The user's function at one state as a number, whatever it is
+    /// (non-finite included); an error or a non-number is the trace's reason.
+    fn raw(
+        &self,
+        f: &UserFn,
+        at: Option<(&[f64], usize)>,
+        obs: &[f64],
+    ) -> std::result::Result<f64, String> {
+        let s = self.seq(obs).map_err(|e| e.to_string())?;
+        let v: Value = match at {
+            Some((a, t)) => {
+                let a = self.seq(a).map_err(|e| e.to_string())?;
+                self.call.call((f.f.clone(), s, a, t as f64))
+            }
+            None => self.call.call((f.f.clone(), s)),
+        }
+        .map_err(|e| {
+            format!(
+                "the function raised an error on a probe state: {}",
+                f.err(e)
+            )
+        })?;
+        match v {
+            Value::Number(x) => Ok(x),
+            Value::Integer(x) => Ok(x as f64),
+            other => Err(format!(
+                "the function returned {} on a probe state",
+                describe(&other)
+            )),
+        }
     }
 
     /// Lets large batches run in parallel on replicas loaded from `recipe`.
@@ -228,22 +422,11 @@ impl Task {
     }
 
     fn check_len(&self, what: &str, expected: usize, got: usize) -> Result<()> {
-        if expected != got {
-            return Err(ScriptError::Dim {
-                what: format!("task `{}`: {what}", self.spec.name),
-                expected,
-                got,
-            });
-        }
-        Ok(())
+        check_len_of(&self.spec.name, what, expected, got)
     }
 
     fn bad_return(&self, f: &UserFn, v: &Value, expected: &str, at: String) -> ScriptError {
-        ScriptError::Runtime {
-            location: f.defined.clone(),
-            function: f.name.to_string(),
-            message: format!("returned {}, expected {expected} ({at})", describe(v)),
-        }
+        bad_return_at(&f.defined, f.name, v, expected, at)
     }
 
     fn call_number(
@@ -334,19 +517,7 @@ impl Task {
         no: usize,
         act: Option<(&[f64], usize, usize)>,
     ) -> ScriptError {
-        let s = &obs[k * no..(k + 1) * no];
-        let at = match act {
-            Some((a, nu, horizon)) => {
-                format!(
-                    "at s = {}, a = {}, t = {}",
-                    fmt_vec(s),
-                    fmt_vec(&a[k * nu..(k + 1) * nu]),
-                    k % horizon
-                )
-            }
-            None => format!("at s = {}", fmt_vec(s)),
-        };
-        self.bad_return(f, v, "a finite number", at)
+        self.bad_return(f, v, "a finite number", batch_at(k, obs, no, act))
     }
 
     fn running_batch(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
@@ -424,14 +595,250 @@ impl Task {
 
 impl Cost for Task {
     fn running(&self, batch: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        if let Some(t) = &self.traced().1 {
+            return t.running(batch, out);
+        }
         self.running_batch(batch, out)
             .map_err(|e| Box::new(e) as BoxError)
     }
 
     fn terminal(&self, last_obs: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<(), BoxError> {
+        if let Some(t) = &self.traced().1 {
+            return t.terminal(last_obs, obs_dim, out);
+        }
         self.terminal_batch(last_obs, obs_dim, out)
             .map_err(|e| Box::new(e) as BoxError)
     }
+
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        self.traced().1.as_deref().map(|t| t as &(dyn Cost + Sync))
+    }
+}
+
+/// How MPPI evaluates a task's cost.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CostPath {
+    /// Traced into a program of this many instructions
+    /// ([`hetbo_mppi::expr::Program`]), evaluated in Rust on every thread
+    /// inside MPPI's fused block pass.
+    Traced {
+        /// Instructions of the running cost's program.
+        instructions: usize,
+    },
+    /// Evaluated per state in LuaJIT, in one call per batch.
+    PerState {
+        /// Why the cost could not be traced, with the user's line where
+        /// there is one.
+        reason: String,
+    },
+}
+
+/// Probe states on which a traced program must give the function's values.
+const PROBES: usize = 24;
+
+/// Traced and function values agree: to 10⁻⁹ of the value (the traced sine
+/// and cosine are within a few units in the last place of LuaJIT's), or
+/// both the same non-finite value.
+fn agree(traced: f64, lua: f64) -> bool {
+    if !traced.is_finite() || !lua.is_finite() {
+        return traced == lua || (traced.is_nan() && lua.is_nan());
+    }
+    (traced - lua).abs() <= 1e-9 * lua.abs().max(1.0)
+}
+
+/// A user function's name and definition site, for messages from threads
+/// that cannot hold its Lua value.
+#[derive(Debug, Clone)]
+struct Site {
+    name: &'static str,
+    defined: String,
+}
+
+impl Site {
+    fn of(f: &UserFn) -> Self {
+        Self {
+            name: f.name,
+            defined: f.defined.clone(),
+        }
+    }
+}
+
+/// A task's cost as traced programs: plain data, so every thread evaluates
+/// it, and the errors are those of the per-state path.
+#[derive(Debug)]
+struct Traced {
+    running: Program,
+    terminal: Option<Program>,
+    task: String,
+    obs_dim: usize,
+    action_dim: usize,
+    /// 1 for a cost, −1 for a reward: the programs' values are costs.
+    sign: f64,
+    objective: Site,
+    terminal_site: Option<Site>,
+}
+
+impl Traced {
+    fn bad(&self, site: &Site, value: f64, at: String) -> BoxError {
+        // The user's own value, as the per-state path reports it.
+        let v = Value::Number(self.sign * value);
+        Box::new(bad_return_at(
+            &site.defined,
+            site.name,
+            &v,
+            "a finite number",
+            at,
+        ))
+    }
+}
+
+impl Cost for Traced {
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        let n = b.rollouts * b.horizon;
+        let task = &self.task;
+        check_len_of(task, "batch observation length", self.obs_dim, b.obs_dim)?;
+        check_len_of(task, "batch action length", self.action_dim, b.action_dim)?;
+        check_len_of(task, "batch observations", n * b.obs_dim, b.obs.len())?;
+        check_len_of(task, "batch actions", n * b.action_dim, b.actions.len())?;
+        check_len_of(task, "running cost output", n, out.len())?;
+        self.running.running(b, out)?;
+        if let Some(k) = out.iter().position(|c| !c.is_finite()) {
+            let at = batch_at(
+                k,
+                b.obs,
+                b.obs_dim,
+                Some((b.actions, b.action_dim, b.horizon)),
+            );
+            return Err(self.bad(&self.objective, out[k], at));
+        }
+        Ok(())
+    }
+
+    fn terminal(&self, last: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<(), BoxError> {
+        let (Some(p), Some(site)) = (&self.terminal, &self.terminal_site) else {
+            out.iter_mut().for_each(|c| *c = 0.0);
+            return Ok(());
+        };
+        check_len_of(
+            &self.task,
+            "terminal observation length",
+            self.obs_dim,
+            obs_dim,
+        )?;
+        check_len_of(
+            &self.task,
+            "terminal observations",
+            out.len() * obs_dim,
+            last.len(),
+        )?;
+        p.terminal(last, out)?;
+        if let Some(k) = out.iter().position(|c| !c.is_finite()) {
+            return Err(self.bad(site, out[k], batch_at(k, last, obs_dim, None)));
+        }
+        Ok(())
+    }
+
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        Some(self)
+    }
+}
+
+/// Runs the prelude's tracer on `f` and decodes its instructions.
+fn trace_fn(
+    host: &Host,
+    f: &UserFn,
+    sign: f64,
+    no: usize,
+    nu: usize,
+    terminal: bool,
+) -> std::result::Result<Program, String> {
+    let trace: Function = host
+        .prelude()
+        .get("trace")
+        .map_err(|e| format!("Lua host: {e}"))?;
+    let (prog, why): (Option<mlua::Table>, Option<String>) = trace
+        .call((f.f.clone(), no, nu, sign, terminal))
+        .map_err(|e| format!("Lua host: {e}"))?;
+    let Some(prog) = prog else {
+        return Err(why.unwrap_or_else(|| "the tracer gave no reason".into()));
+    };
+    let words: Vec<f64> = prog
+        .sequence_values::<f64>()
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| format!("Lua host: trace: {e}"))?;
+    let ops = decode(&words)?;
+    Program::new(ops, no, nu).map_err(|e| e.to_string())
+}
+
+/// The prelude's four-number instructions as [`Op`]s (codes in prelude.lua).
+fn decode(words: &[f64]) -> std::result::Result<Vec<Op>, String> {
+    const UNARY: [Unary; 17] = [
+        Unary::Neg,
+        Unary::Abs,
+        Unary::Sqrt,
+        Unary::Exp,
+        Unary::Log,
+        Unary::Log10,
+        Unary::Sin,
+        Unary::Cos,
+        Unary::Tan,
+        Unary::Asin,
+        Unary::Acos,
+        Unary::Atan,
+        Unary::Sinh,
+        Unary::Cosh,
+        Unary::Tanh,
+        Unary::Floor,
+        Unary::Ceil,
+    ];
+    const BINARY: [Binary; 10] = [
+        Binary::Add,
+        Binary::Sub,
+        Binary::Mul,
+        Binary::Div,
+        Binary::Pow,
+        Binary::Mod,
+        Binary::Min,
+        Binary::Max,
+        Binary::Atan2,
+        Binary::Fmod,
+    ];
+    if words.len() % 4 != 0 {
+        return Err(format!("Lua host: a trace of {} numbers", words.len()));
+    }
+    let index = |x: f64| -> std::result::Result<usize, String> {
+        if x >= 0.0 && x.fract() == 0.0 && x < 1e9 {
+            Ok(x as usize)
+        } else {
+            Err(format!("Lua host: trace operand {x}"))
+        }
+    };
+    let code = |x: f64, n: usize| -> std::result::Result<usize, String> {
+        let i = index(x)?;
+        if (1..=n).contains(&i) {
+            Ok(i - 1)
+        } else {
+            Err(format!("Lua host: trace code {x}"))
+        }
+    };
+    words
+        .chunks_exact(4)
+        .map(|w| {
+            Ok(match w[0] as i64 {
+                1 => Op::Obs(index(w[1])?),
+                2 => Op::Act(index(w[1])?),
+                3 => Op::Time,
+                4 => Op::Const(w[1]),
+                5 => Op::Unary(UNARY[code(w[1], UNARY.len())?], index(w[2])?),
+                6 => Op::Binary(
+                    BINARY[code(w[1], BINARY.len())?],
+                    index(w[2])?,
+                    index(w[3])?,
+                ),
+                k => return Err(format!("Lua host: trace instruction kind {k}")),
+            })
+        })
+        .collect()
 }
 
 /// A noise feature map φ(x) written as a Lua function returning an array.

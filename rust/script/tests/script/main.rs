@@ -6,3 +6,4 @@ mod errors;
 mod sandbox;
 mod scripts;
 mod tasks;
+mod trace;

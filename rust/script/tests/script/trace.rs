@@ -1,0 +1,298 @@
+//! Traced task costs: every shipped task's cost becomes a program that Rust
+//! evaluates, with LuaJIT's values; what cannot be traced stays per state in
+//! LuaJIT and says why, naming the user's line.
+use hetbo_mppi::{Cost, CostBatch, FnCost};
+use hetbo_script::{CostPath, Task};
+
+fn source(cost: &str) -> String {
+    format!(
+        "local params = {{ w = {{1, 2, 3}} }}\nreturn task{{ name = \"t\", obs_dim = 2, action_dim = 1, action_bounds = {{-2, 2}},\n  cost = function(s, a, t)\n{cost}\n  end }}\n"
+    )
+}
+
+fn load(cost: &str) -> Task {
+    crate::common::host()
+        .load_task_source(&source(cost), "tasks/t.lua")
+        .unwrap()
+}
+
+fn reason(t: &Task) -> String {
+    match t.cost_path() {
+        CostPath::PerState { reason } => reason.clone(),
+        CostPath::Traced { instructions } => panic!("traced into {instructions} instructions"),
+    }
+}
+
+fn pseudo(n: usize, seed: u64) -> Vec<f64> {
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    (0..n)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            ((x >> 11) as f64 / (1u64 << 53) as f64) * 6.0 - 3.0
+        })
+        .collect()
+}
+
+/// The batch through the task's Cost against each state through LuaJIT
+/// (`Task::cost`, the per-state call), to 10⁻¹²: the independent reference.
+fn batch_equals_luajit(t: &Task, m: usize, h: usize) {
+    let (no, nu) = (t.spec().obs_dim, t.spec().action_dim);
+    let obs = pseudo(m * h * no, 5);
+    let act = pseudo(m * h * nu, 6);
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: no,
+        action_dim: nu,
+    };
+    let mut out = vec![f64::NAN; m * h];
+    t.running(&b, &mut out).unwrap();
+    for k in 0..m * h {
+        let want = t
+            .cost(
+                &obs[k * no..(k + 1) * no],
+                &act[k * nu..(k + 1) * nu],
+                k % h,
+            )
+            .unwrap();
+        assert!(
+            (out[k] - want).abs() <= 1e-12 * (1.0 + want.abs()),
+            "task `{}` element {k}: {} != {want}",
+            t.spec().name,
+            out[k]
+        );
+    }
+}
+
+#[test]
+fn every_shipped_task_cost_is_traced_and_gives_luajits_values() {
+    for name in [
+        "pendulum",
+        "cartpole",
+        "acrobot",
+        "half_cheetah",
+        "reacher",
+        "robot_circle",
+    ] {
+        let t = crate::common::host()
+            .load_task(&crate::common::scripts().join(format!("tasks/{name}.lua")))
+            .unwrap();
+        let CostPath::Traced { instructions } = t.cost_path() else {
+            panic!("task `{name}` not traced: {:?}", t.cost_path());
+        };
+        assert!(*instructions >= 3, "{name}: {instructions}");
+        assert!(
+            t.as_sync().is_some(),
+            "{name}: a traced cost runs on every thread"
+        );
+        let said = t.describe_cost_path();
+        assert!(
+            said.contains("traced into") && said.contains(&format!("tasks/{name}.lua:")),
+            "{said}"
+        );
+        batch_equals_luajit(&t, 13, 7);
+        // Large enough for MPPI's parallel path.
+        batch_equals_luajit(&t, 1024, 10);
+    }
+}
+
+#[test]
+fn the_traced_pendulum_is_its_formula_with_hetbos_cosine() {
+    // −(−(50 (cos θ − 1)² + θ̇²) + 4000) in the script's order, cos from
+    // hetbo_mppi::trig: the same bits.
+    let t = crate::common::host()
+        .load_task(&crate::common::scripts().join("tasks/pendulum.lua"))
+        .unwrap();
+    let (m, h) = (64, 10);
+    let obs = pseudo(m * h * 2, 7);
+    let act = pseudo(m * h, 8);
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = vec![0.0; m * h];
+    t.running(&b, &mut out).unwrap();
+    for k in 0..m * h {
+        let (th, thd) = (obs[2 * k], obs[2 * k + 1]);
+        let c = hetbo_mppi::trig::cos(th) - 1.0;
+        let want = -(-(50.0 * c * c + thd * thd) + 4000.0);
+        assert_eq!(out[k].to_bits(), want.to_bits(), "element {k}");
+    }
+}
+
+#[test]
+fn mppi_with_a_traced_cost_acts_as_with_the_same_cost_in_rust() {
+    use hetbo_mppi::{Builtin, ModelDynamics, Mppi, MppiParams};
+    let t = crate::common::host()
+        .load_task(&crate::common::scripts().join("tasks/pendulum.lua"))
+        .unwrap();
+    let rust = FnCost(|s: &[f64], _a: &[f64], _t: usize| {
+        let c = hetbo_mppi::trig::cos(s[0]) - 1.0;
+        -(-(50.0 * c * c + s[1] * s[1]) + 4000.0)
+    });
+    let dynamics = ModelDynamics(Builtin::from_name("pendulum").unwrap());
+    let p = MppiParams::new(0.7, vec![1.5], 100, 1024).with_bounds(vec![-2.0], vec![2.0]);
+    let (mut a, mut b) = (
+        Mppi::new(p.validate(1).unwrap(), 3),
+        Mppi::new(p.validate(1).unwrap(), 3),
+    );
+    let mut s = [3.0, 0.0];
+    for _ in 0..5 {
+        let ua = a.step(&s, &dynamics, &t).unwrap()[0];
+        let ub = b.step(&s, &dynamics, &rust).unwrap()[0];
+        assert_eq!(ua.to_bits(), ub.to_bits());
+        s = [s[0] + 0.05 * s[1], s[1] + 0.05 * ua];
+    }
+}
+
+#[test]
+fn what_the_trace_supports_gives_luajits_values() {
+    let t = load(
+        "    local function sq(x) return x * x end\n\
+         \x20   local acc = 0\n\
+         \x20   for i = 1, 2 do acc = acc + sq(s[i]) * params.w[i] end\n\
+         \x20   local v = math.min(acc, 7, math.abs(s[1]) + 1) + math.max(s[2], -1)\n\
+         \x20   v = v + math.sqrt(acc + 1) + math.exp(-acc) + math.log(acc + 2) + math.log10(acc + 3)\n\
+         \x20   v = v + math.atan2(s[2], s[1] + 4) + math.fmod(s[1] * 5, 1.5) + (s[2] * 7) % 2\n\
+         \x20   v = v + math.floor(s[1] * 3) - math.ceil(s[2]) + math.tanh(a[1]) + s[1] ^ 2 + math.abs(s[2]) ^ 1.5\n\
+         \x20   v = v + math.sin(s[1]) * math.cos(s[2]) + math.atan(s[1]) + math.sinh(a[1]) + math.cosh(a[1] / 2)\n\
+         \x20   v = v + 0.99 ^ t * s[1] + t / 10 + (type(s[1]) == \"number\" and 1 or 0) + tonumber(s[2])\n\
+         \x20   return -v",
+    );
+    let CostPath::Traced { .. } = t.cost_path() else {
+        panic!("{:?}", t.cost_path())
+    };
+    batch_equals_luajit(&t, 17, 9);
+    // A constant cost and a cost that returns an earlier value.
+    let c = load("    return 3");
+    assert!(
+        matches!(c.cost_path(), CostPath::Traced { .. }),
+        "{:?}",
+        c.cost_path()
+    );
+    batch_equals_luajit(&c, 3, 4);
+    let e = load("    local x = s[1] * 2\n    local y = x + s[2]\n    return x");
+    assert!(
+        matches!(e.cost_path(), CostPath::Traced { .. }),
+        "{:?}",
+        e.cost_path()
+    );
+    batch_equals_luajit(&e, 3, 4);
+}
+
+#[test]
+fn what_cannot_be_traced_stays_per_state_and_says_why_where() {
+    let cases = [
+        (
+            "    if s[1] > 0 then return s[1] end\n    return -s[1]",
+            "tasks/t.lua:4: compares a state value with <",
+        ),
+        (
+            "    if a[1] == 0 then return 1 end\n    return s[1]",
+            "tasks/t.lua:4: compares values with == or ~=",
+        ),
+        (
+            "    return s[1] + math.random()",
+            "tasks/t.lua:4: calls math.random",
+        ),
+        (
+            "    return #tostring(s[1])",
+            "converts a state value to a string",
+        ),
+        ("    return s[1] + params.w[t + 1]", "tasks/t.lua:4: "),
+        (
+            "    local v = 0\n    for i = 1, 5000 do v = v + s[1] end\n    return v",
+            "more than 4096 operations",
+        ),
+        // A tail call leaves no frame of the user's to name.
+        ("    return math.log(s[1] + 4, 2)", "math.log with a base"),
+    ];
+    for (cost, want) in cases {
+        let t = load(cost);
+        let r = reason(&t);
+        assert!(r.contains(want), "{cost}: {r}");
+        assert!(t.as_sync().is_none(), "{cost}");
+        let said = t.describe_cost_path();
+        assert!(
+            said.contains("per state in LuaJIT") && said.contains(want),
+            "{said}"
+        );
+    }
+    // A table indexed by the step gives nil in the trace, so `or` takes the
+    // other branch silently there: the probe states catch it.
+    let t = load("    return s[1] * (params.w[t] or 10)");
+    let r = reason(&t);
+    assert!(
+        r.contains("the traced program gives") && r.contains("where the function gives"),
+        "{r}"
+    );
+    batch_equals_luajit(&t, 2, 3);
+    // The per-state path still gives the function's values.
+    let t = load("    if s[1] > 0 then return s[1] end\n    return -s[1]");
+    batch_equals_luajit(&t, 5, 6);
+}
+
+#[test]
+fn a_traced_cost_reports_a_bad_value_as_the_per_state_path_does() {
+    let t = load("    return math.log(s[1] + 3)");
+    assert!(
+        matches!(t.cost_path(), CostPath::Traced { .. }),
+        "{:?}",
+        t.cost_path()
+    );
+    let (m, h) = (4, 5);
+    let mut obs = vec![0.5; m * h * 2];
+    obs[2 * 13] = -4.0; // rollout 2, step 3
+    let act = vec![0.0; m * h];
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = vec![0.0; m * h];
+    let e = t.running(&b, &mut out).unwrap_err().to_string();
+    assert!(
+        e.contains("tasks/t.lua:3: in function `cost`: returned NaN, expected a finite number (at s = {-4, 0.5}, a = {0}, t = 3)"),
+        "{e}"
+    );
+    // A wrong batch shape is the task's own error.
+    let b = CostBatch { obs_dim: 3, ..b };
+    let e = t.running(&b, &mut out).unwrap_err().to_string();
+    assert!(
+        e.contains("task `t`: batch observation length: expected 2, got 3"),
+        "{e}"
+    );
+}
+
+#[test]
+fn trace_false_keeps_the_per_state_path() {
+    let src = source("    return s[1]").replace(
+        "action_bounds = {-2, 2},",
+        "action_bounds = {-2, 2}, trace = false,",
+    );
+    let t = crate::common::host()
+        .load_task_source(&src, "tasks/t.lua")
+        .unwrap();
+    assert_eq!(reason(&t), "`trace = false` in its task{…}");
+    batch_equals_luajit(&t, 3, 3);
+    let bad = source("    return s[1]").replace(
+        "action_bounds = {-2, 2},",
+        "action_bounds = {-2, 2}, trace = 1,",
+    );
+    let e = crate::common::host()
+        .load_task_source(&bad, "tasks/t.lua")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("trace"), "{e}");
+}
