@@ -9,8 +9,13 @@
 //!   `package.loadlib`, bytecode); `require` resolves only under `scripts/`;
 //!   memory and loop-iteration limits.
 //! * [`load_experiment`] → [`Experiment`]: the validated [`spec::ExperimentSpec`]
-//!   plus the [`Task`] (a [`hetbo_mppi::Cost`], evaluated in batches inside
-//!   LuaJIT) and any Lua [`LuaFeatureMap`].
+//!   plus the [`Task`] and any Lua [`LuaFeatureMap`]. A task is the
+//!   [`hetbo_mppi::Cost`] of eq. (1): its per-state function is traced once
+//!   on symbolic values into a [`hetbo_mppi::expr::Program`] that Rust
+//!   evaluates on every thread ([`CostPath::Traced`]); a function the trace
+//!   cannot follow (a branch on the state, say) is evaluated per state in
+//!   one LuaJIT loop per batch instead, and [`Task::describe_cost_path`]
+//!   says why.
 //! * [`check_script`]: what `hetbo check` runs.
 //!
 //! See `docs/scripting.md` for the script side.
@@ -234,13 +239,16 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
             kind: "task",
             name: task.spec().name.clone(),
             sample_cost: cost,
-            summary: vec![format!(
-                "task `{}`: obs_dim {}, action_dim {}, cost at s = {:?}: {cost}",
-                task.spec().name,
-                task.spec().obs_dim,
-                task.spec().action_dim,
-                s
-            )],
+            summary: vec![
+                format!(
+                    "task `{}`: obs_dim {}, action_dim {}, cost at s = {:?}: {cost}",
+                    task.spec().name,
+                    task.spec().obs_dim,
+                    task.spec().action_dim,
+                    s
+                ),
+                format!("cost for MPPI: {}", task.describe_cost_path()),
+            ],
         });
     }
     let r = convert::Reader::new(&host, fallback)?;
@@ -288,6 +296,7 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
                 sp.trials
             ),
             format!("cost at s = {s:?}, a = 0: {cost}"),
+            format!("cost for MPPI: {}", exp.task().describe_cost_path()),
         ],
     })
 }

@@ -701,7 +701,27 @@ impl Cost for Traced {
         check_len_of(task, "batch observations", n * b.obs_dim, b.obs.len())?;
         check_len_of(task, "batch actions", n * b.action_dim, b.actions.len())?;
         check_len_of(task, "running cost output", n, out.len())?;
-        self.running.running(b, out)?;
+        if n >= PARALLEL_MIN && b.rollouts > 1 && rayon::current_thread_index().is_none() {
+            // A whole batch (a remote model's): split over rayon's threads.
+            // Inside MPPI's block pass a block is already one thread's share.
+            use rayon::prelude::*;
+            let (h, no, nu) = (b.horizon, b.obs_dim, b.action_dim);
+            let rows = b.rollouts.div_ceil(4 * rayon::current_num_threads()).max(1);
+            out.par_chunks_mut(rows * h)
+                .enumerate()
+                .try_for_each(|(ci, o)| {
+                    let (r0, m) = (ci * rows, o.len() / h);
+                    let sub = CostBatch {
+                        obs: &b.obs[r0 * h * no..(r0 + m) * h * no],
+                        actions: &b.actions[r0 * h * nu..(r0 + m) * h * nu],
+                        rollouts: m,
+                        ..*b
+                    };
+                    self.running.running(&sub, o)
+                })?;
+        } else {
+            self.running.running(b, out)?;
+        }
         if let Some(k) = out.iter().position(|c| !c.is_finite()) {
             let at = batch_at(
                 k,
