@@ -82,7 +82,7 @@ pub enum Op {
 }
 
 /// Programs longer than this are refused: each instruction holds a
-/// register of [`CHUNK`] values per thread while a batch is evaluated.
+/// register of 64 values per thread while a batch is evaluated.
 pub const MAX_OPS: usize = 4096;
 
 /// States evaluated together, instruction by instruction.
