@@ -45,6 +45,30 @@ pub enum Unary {
     Ceil,
 }
 
+impl Unary {
+    /// Every function, in the order of the script host's codes (1-based
+    /// there).
+    pub const ALL: [Unary; 17] = [
+        Unary::Neg,
+        Unary::Abs,
+        Unary::Sqrt,
+        Unary::Exp,
+        Unary::Log,
+        Unary::Log10,
+        Unary::Sin,
+        Unary::Cos,
+        Unary::Tan,
+        Unary::Asin,
+        Unary::Acos,
+        Unary::Atan,
+        Unary::Sinh,
+        Unary::Cosh,
+        Unary::Tanh,
+        Unary::Floor,
+        Unary::Ceil,
+    ];
+}
+
 /// A function of two values (the left operand first).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[allow(missing_docs)] // the names are the functions
@@ -61,6 +85,23 @@ pub enum Binary {
     Atan2,
     /// C's `fmod` (Lua's `math.fmod`).
     Fmod,
+}
+
+impl Binary {
+    /// Every function, in the order of the script host's codes (1-based
+    /// there).
+    pub const ALL: [Binary; 10] = [
+        Binary::Add,
+        Binary::Sub,
+        Binary::Mul,
+        Binary::Div,
+        Binary::Pow,
+        Binary::Mod,
+        Binary::Min,
+        Binary::Max,
+        Binary::Atan2,
+        Binary::Fmod,
+    ];
 }
 
 /// One instruction. Operands are indices of earlier instructions; the last
@@ -507,38 +548,6 @@ fn binary_scalar(f: Binary, a: f64, b: f64) -> f64 {
 mod tests {
     use super::*;
 
-    const UNARY: [Unary; 17] = [
-        Unary::Neg,
-        Unary::Abs,
-        Unary::Sqrt,
-        Unary::Exp,
-        Unary::Log,
-        Unary::Log10,
-        Unary::Sin,
-        Unary::Cos,
-        Unary::Tan,
-        Unary::Asin,
-        Unary::Acos,
-        Unary::Atan,
-        Unary::Sinh,
-        Unary::Cosh,
-        Unary::Tanh,
-        Unary::Floor,
-        Unary::Ceil,
-    ];
-    const BINARY: [Binary; 10] = [
-        Binary::Add,
-        Binary::Sub,
-        Binary::Mul,
-        Binary::Div,
-        Binary::Pow,
-        Binary::Mod,
-        Binary::Min,
-        Binary::Max,
-        Binary::Atan2,
-        Binary::Fmod,
-    ];
-
     fn pendulum_reward_cost() -> Program {
         // −(−(50 (cos θ − 1)² + θ̇²) + 4000), as the pendulum task writes it.
         use Op::*;
@@ -637,7 +646,7 @@ mod tests {
             })
             .collect();
         let row = |k: usize| [obs[2 * k], obs[2 * k + 1]];
-        for u in UNARY {
+        for u in Unary::ALL {
             let p = Program::new(vec![Op::Obs(0), Op::Unary(u, 0)], 2, 0).unwrap();
             let mut out = vec![0.0; n];
             p.terminal(&obs, &mut out).unwrap();
@@ -647,7 +656,7 @@ mod tests {
                 assert_eq!(p.eval(&row(k), &[], 0).unwrap().to_bits(), want.to_bits());
             }
         }
-        for f in BINARY {
+        for f in Binary::ALL {
             let p = Program::new(vec![Op::Obs(0), Op::Obs(1), Op::Binary(f, 0, 1)], 2, 0).unwrap();
             let mut out = vec![0.0; n];
             p.terminal(&obs, &mut out).unwrap();

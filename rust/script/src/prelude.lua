@@ -150,7 +150,8 @@ for k, v in pairs(ctors) do base[k] = v end
 -- stays in the per-state loop below (make_running).
 --
 -- Instructions are four numbers each: kind, then its operands (indices of
--- earlier instructions, from 0) or its value.
+-- earlier instructions, from 0) or its value; the codes below are the
+-- orders of hetbo_mppi::expr::Unary::ALL and Binary::ALL, from 1.
 local K_OBS, K_ACT, K_TIME, K_CONST, K_UN, K_BIN = 1, 2, 3, 4, 5, 6
 local UN = { neg = 1, abs = 2, sqrt = 3, exp = 4, log = 5, log10 = 6, sin = 7, cos = 8,
   tan = 9, asin = 10, acos = 11, atan = 12, sinh = 13, cosh = 14, tanh = 15, floor = 16,

@@ -792,37 +792,6 @@ fn trace_fn(
 
 /// The prelude's four-number instructions as [`Op`]s (codes in prelude.lua).
 fn decode(words: &[f64]) -> std::result::Result<Vec<Op>, String> {
-    const UNARY: [Unary; 17] = [
-        Unary::Neg,
-        Unary::Abs,
-        Unary::Sqrt,
-        Unary::Exp,
-        Unary::Log,
-        Unary::Log10,
-        Unary::Sin,
-        Unary::Cos,
-        Unary::Tan,
-        Unary::Asin,
-        Unary::Acos,
-        Unary::Atan,
-        Unary::Sinh,
-        Unary::Cosh,
-        Unary::Tanh,
-        Unary::Floor,
-        Unary::Ceil,
-    ];
-    const BINARY: [Binary; 10] = [
-        Binary::Add,
-        Binary::Sub,
-        Binary::Mul,
-        Binary::Div,
-        Binary::Pow,
-        Binary::Mod,
-        Binary::Min,
-        Binary::Max,
-        Binary::Atan2,
-        Binary::Fmod,
-    ];
     if words.len() % 4 != 0 {
         return Err(format!("Lua host: a trace of {} numbers", words.len()));
     }
@@ -849,9 +818,9 @@ fn decode(words: &[f64]) -> std::result::Result<Vec<Op>, String> {
                 2 => Op::Act(index(w[1])?),
                 3 => Op::Time,
                 4 => Op::Const(w[1]),
-                5 => Op::Unary(UNARY[code(w[1], UNARY.len())?], index(w[2])?),
+                5 => Op::Unary(Unary::ALL[code(w[1], Unary::ALL.len())?], index(w[2])?),
                 6 => Op::Binary(
-                    BINARY[code(w[1], BINARY.len())?],
+                    Binary::ALL[code(w[1], Binary::ALL.len())?],
                     index(w[2])?,
                     index(w[3])?,
                 ),
