@@ -39,6 +39,9 @@
 //!   as it rolls out, computing the trigonometry step and cost share once.
 //! * The weights of eq. 2 and the update Σ w ε are reductions in a fixed
 //!   order (per rollout, then over fixed blocks of rollouts).
+//! * A scripted cost c(s, a, t) of eq. 1 comes in as an [`expr::Program`]
+//!   (the script host traces the user's function into one) and is
+//!   evaluated in the same lanes, on every thread, in the block pass.
 
 #![warn(missing_docs)]
 
