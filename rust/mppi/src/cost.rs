@@ -50,13 +50,26 @@ pub trait Cost {
         None
     }
 
-    /// The built-in task cost this is, if it is one: a built-in model then
-    /// adds up each rollout's running cost as it rolls it out
-    /// ([`crate::BlockRollout::rollout_block_costed`]), which gives the
-    /// same bits as [`Cost::running`] followed by the sum.
-    fn task_cost(&self) -> Option<crate::costs::TaskCost> {
+    /// The running cost as one a built-in model can add up while it rolls
+    /// out ([`crate::BlockRollout::rollout_block_costed`]), if it is one: a
+    /// built-in task's cost or a program. The sums have the bits of
+    /// [`Cost::running`] followed by `iter().sum()` over each rollout.
+    fn row_cost(&self) -> Option<RowCost<'_>> {
         None
     }
+}
+
+/// A running cost that a built-in model adds up in its own lanes as it
+/// rolls out, so that the states need not be stored and read back to be
+/// costed.
+#[derive(Debug, Clone, Copy)]
+pub enum RowCost<'a> {
+    /// A built-in task's cost c(s_t); the model whose task it is shares
+    /// its trigonometry with it.
+    Task(crate::costs::TaskCost),
+    /// A program c(s_t, a_t, t) (a traced script cost), evaluated on each
+    /// state as it is made.
+    Program(&'a crate::expr::Program),
 }
 
 /// A cost from a plain Rust closure `c(obs, action, t)` with zero terminal cost.

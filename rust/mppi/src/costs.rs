@@ -159,8 +159,8 @@ impl Cost for TaskCost {
     fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
         Some(self)
     }
-    fn task_cost(&self) -> Option<TaskCost> {
-        Some(*self)
+    fn row_cost(&self) -> Option<crate::cost::RowCost<'_>> {
+        Some(crate::cost::RowCost::Task(*self))
     }
 }
 

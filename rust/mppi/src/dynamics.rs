@@ -51,7 +51,7 @@ pub trait BlockRollout: Sync {
     fn rollout_block(&self, state: &[f64], controls: &[f64], horizon: usize, out: &mut [f64]);
 
     /// [`BlockRollout::rollout_block`], and `sums[j]` = Σₜ c(s_jt) of row
-    /// j under the task cost `cost`, in the same pass (see
+    /// j under the running cost `cost`, in the same pass (see
     /// [`crate::Model::rollout_rows_costed`]). Returns false, having done
     /// nothing, where the model has no such pass for this cost (the
     /// default): the caller then costs the states itself.
@@ -61,7 +61,7 @@ pub trait BlockRollout: Sync {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: crate::costs::TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         let _ = (state, controls, horizon, out, cost, sums);

@@ -257,6 +257,73 @@ impl Program {
         &self.ops
     }
 
+    /// Observation length it reads.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Action length it reads (0 for a terminal cost).
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+
+    /// Registers for [`Program::eval_groups`], constants filled in.
+    pub(crate) fn group_registers<V: Vector, const G: usize>(&self) -> Vec<[V; G]> {
+        self.ops
+            .iter()
+            .map(|op| match *op {
+                Op::Const(c) => [V::splat(c); G],
+                _ => [V::splat(0.0); G],
+            })
+            .collect()
+    }
+
+    /// The value at G groups of four states held in lanes, as a laned
+    /// rollout makes them: `obs[g][d]` is entry d of group g's states,
+    /// `act[g][d]` of its actions, all at step `t`. Each instruction is
+    /// the batch path's lane or scalar function, so the bits are
+    /// [`Program::running`]'s. `regs` is from [`Program::group_registers`].
+    /// `angle`, if given, is an entry d of the state and (sin, cos) of it
+    /// in each group, which `sin`/`cos` of that entry then take (computed
+    /// by the model's step with the same bits).
+    #[inline(always)]
+    pub(crate) fn eval_groups<V: Vector, const G: usize, const X: usize, const U: usize>(
+        &self,
+        regs: &mut [[V; G]],
+        obs: &[[V; X]; G],
+        act: &[[V; U]; G],
+        t: usize,
+        angle: Option<(usize, &[(V, V); G])>,
+    ) -> [V; G] {
+        let of_angle = |a: usize| match (angle, self.ops[a]) {
+            (Some((d, sc)), Op::Obs(e)) if e == d => Some(sc),
+            _ => None,
+        };
+        for (i, op) in self.ops.iter().enumerate() {
+            let (done, rest) = regs.split_at_mut(i);
+            let dst = &mut rest[0];
+            match *op {
+                Op::Unary(Unary::Sin, a) if of_angle(a).is_some() => {
+                    if let Some(sc) = of_angle(a) {
+                        *dst = std::array::from_fn(|g| sc[g].0);
+                    }
+                }
+                Op::Unary(Unary::Cos, a) if of_angle(a).is_some() => {
+                    if let Some(sc) = of_angle(a) {
+                        *dst = std::array::from_fn(|g| sc[g].1);
+                    }
+                }
+                Op::Obs(d) => *dst = std::array::from_fn(|g| obs[g][d]),
+                Op::Act(d) => *dst = std::array::from_fn(|g| act[g][d]),
+                Op::Time => *dst = [V::splat(t as f64); G],
+                Op::Const(_) => {}
+                Op::Unary(u, a) => unary_group(u, &done[a], dst),
+                Op::Binary(f, a, b) => binary_group(f, &done[a], &done[b], dst),
+            }
+        }
+        regs[regs.len() - 1]
+    }
+
     /// The value at one state, action and step (the scalar path, with the
     /// batch's bits).
     pub fn eval(&self, obs: &[f64], action: &[f64], t: usize) -> Result<f64> {
@@ -437,22 +504,32 @@ fn load<V: Vector>(x: &[f64]) -> V {
     V::from_array([x[0], x[1], x[2], x[3]])
 }
 
-#[inline(always)]
-fn lanes1<V: Vector>(a: &[f64], dst: &mut [f64], f: impl Fn(V) -> V) {
-    for (x, y) in a.chunks_exact(4).zip(dst.chunks_exact_mut(4)) {
-        y.copy_from_slice(&f(load(x)).to_array());
-    }
+// The loops below are macros, not functions taking closures: a closure's
+// body is compiled on its own, outside the AVX2 function that inlines the
+// loop, and its SIMD intrinsics then become calls (measured 6× slower).
+
+/// `dst[k] = f(a[k])` four values at a time, `$x` bound to each vector.
+macro_rules! lanes1 {
+    ($a:expr, $dst:expr, |$x:ident| $f:expr) => {
+        for (x, y) in $a.chunks_exact(4).zip($dst.chunks_exact_mut(4)) {
+            let $x: V = load(x);
+            y.copy_from_slice(&($f).to_array());
+        }
+    };
 }
 
-#[inline(always)]
-fn lanes2<V: Vector>(a: &[f64], b: &[f64], dst: &mut [f64], f: impl Fn(V, V) -> V) {
-    for ((x, z), y) in a
-        .chunks_exact(4)
-        .zip(b.chunks_exact(4))
-        .zip(dst.chunks_exact_mut(4))
-    {
-        y.copy_from_slice(&f(load(x), load(z)).to_array());
-    }
+/// `dst[k] = f(a[k], b[k])` four values at a time.
+macro_rules! lanes2 {
+    ($a:expr, $b:expr, $dst:expr, |$x:ident, $y:ident| $f:expr) => {
+        for ((x, z), y) in $a
+            .chunks_exact(4)
+            .zip($b.chunks_exact(4))
+            .zip($dst.chunks_exact_mut(4))
+        {
+            let ($x, $y): (V, V) = (load(x), load(z));
+            y.copy_from_slice(&($f).to_array());
+        }
+    };
 }
 
 #[inline(always)]
@@ -472,11 +549,11 @@ fn each2(a: &[f64], b: &[f64], dst: &mut [f64], f: fn(f64, f64) -> f64) {
 #[inline(always)]
 fn unary_lanes<V: Vector>(u: Unary, a: &[f64], dst: &mut [f64]) {
     match u {
-        Unary::Neg => lanes1::<V>(a, dst, V::neg),
-        Unary::Abs => lanes1::<V>(a, dst, V::abs),
-        Unary::Sqrt => lanes1::<V>(a, dst, V::sqrt),
-        Unary::Sin => lanes1::<V>(a, dst, V::sin),
-        Unary::Cos => lanes1::<V>(a, dst, V::cos),
+        Unary::Neg => lanes1!(a, dst, |x| x.neg()),
+        Unary::Abs => lanes1!(a, dst, |x| x.abs()),
+        Unary::Sqrt => lanes1!(a, dst, |x| x.sqrt()),
+        Unary::Sin => lanes1!(a, dst, |x| x.sin()),
+        Unary::Cos => lanes1!(a, dst, |x| x.cos()),
         other => each1(a, dst, scalar_fn(other)),
     }
 }
@@ -484,13 +561,87 @@ fn unary_lanes<V: Vector>(u: Unary, a: &[f64], dst: &mut [f64]) {
 #[inline(always)]
 fn binary_lanes<V: Vector>(f: Binary, a: &[f64], b: &[f64], dst: &mut [f64]) {
     match f {
-        Binary::Add => lanes2::<V>(a, b, dst, |x, y| x + y),
-        Binary::Sub => lanes2::<V>(a, b, dst, |x, y| x - y),
-        Binary::Mul => lanes2::<V>(a, b, dst, |x, y| x * y),
-        Binary::Div => lanes2::<V>(a, b, dst, |x, y| x / y),
-        Binary::Min => lanes2::<V>(a, b, dst, |x, y| V::select(y.lt_v(x), y, x)),
-        Binary::Max => lanes2::<V>(a, b, dst, |x, y| V::select(y.gt_v(x), y, x)),
+        Binary::Add => lanes2!(a, b, dst, |x, y| x + y),
+        Binary::Sub => lanes2!(a, b, dst, |x, y| x - y),
+        Binary::Mul => lanes2!(a, b, dst, |x, y| x * y),
+        Binary::Div => lanes2!(a, b, dst, |x, y| x / y),
+        Binary::Min => lanes2!(a, b, dst, |x, y| V::select(y.lt_v(x), y, x)),
+        Binary::Max => lanes2!(a, b, dst, |x, y| V::select(y.gt_v(x), y, x)),
         other => each2(a, b, dst, scalar_fn2(other)),
+    }
+}
+
+/// `dst[g] = f(a[g])` over G registers.
+macro_rules! group1 {
+    ($a:expr, $dst:expr, |$x:ident| $f:expr) => {
+        for (y, &$x) in $dst.iter_mut().zip($a) {
+            *y = $f;
+        }
+    };
+}
+
+/// `dst[g] = f(a[g], b[g])` over G registers.
+macro_rules! group2 {
+    ($a:expr, $b:expr, $dst:expr, |$x:ident, $y:ident| $f:expr) => {
+        for ((d, &$x), &$y) in $dst.iter_mut().zip($a).zip($b) {
+            *d = $f;
+        }
+    };
+}
+
+/// [`unary_lanes`] over G registers.
+#[inline(always)]
+fn unary_group<V: Vector, const G: usize>(u: Unary, a: &[V; G], dst: &mut [V; G]) {
+    match u {
+        Unary::Neg => group1!(a, dst, |x| x.neg()),
+        Unary::Abs => group1!(a, dst, |x| x.abs()),
+        Unary::Sqrt => group1!(a, dst, |x| x.sqrt()),
+        Unary::Sin => group1!(a, dst, |x| x.sin()),
+        Unary::Cos => group1!(a, dst, |x| x.cos()),
+        other => scalar_group1(scalar_fn(other), a, dst),
+    }
+}
+
+/// [`binary_lanes`] over G registers.
+#[inline(always)]
+fn binary_group<V: Vector, const G: usize>(f: Binary, a: &[V; G], b: &[V; G], dst: &mut [V; G]) {
+    match f {
+        Binary::Add => group2!(a, b, dst, |x, y| x + y),
+        Binary::Sub => group2!(a, b, dst, |x, y| x - y),
+        Binary::Mul => group2!(a, b, dst, |x, y| x * y),
+        Binary::Div => group2!(a, b, dst, |x, y| x / y),
+        Binary::Min => group2!(a, b, dst, |x, y| V::select(y.lt_v(x), y, x)),
+        Binary::Max => group2!(a, b, dst, |x, y| V::select(y.gt_v(x), y, x)),
+        other => scalar_group2(scalar_fn2(other), a, b, dst),
+    }
+}
+
+/// A scalar function lane by lane over G registers.
+#[inline(always)]
+fn scalar_group1<V: Vector, const G: usize>(f: fn(f64) -> f64, a: &[V; G], dst: &mut [V; G]) {
+    for (y, x) in dst.iter_mut().zip(a) {
+        let mut v = x.to_array();
+        for e in &mut v {
+            *e = f(*e);
+        }
+        *y = V::from_array(v);
+    }
+}
+
+/// A scalar function of two values lane by lane over G registers.
+#[inline(always)]
+fn scalar_group2<V: Vector, const G: usize>(
+    f: fn(f64, f64) -> f64,
+    a: &[V; G],
+    b: &[V; G],
+    dst: &mut [V; G],
+) {
+    for ((y, x), z) in dst.iter_mut().zip(a).zip(b) {
+        let (mut v, w) = (x.to_array(), z.to_array());
+        for (e, w) in v.iter_mut().zip(w) {
+            *e = f(*e, w);
+        }
+        *y = V::from_array(v);
     }
 }
 

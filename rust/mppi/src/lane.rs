@@ -482,6 +482,24 @@ pub fn step_four_each<M: crate::LaneModel>(
             "{}: step_lanes_costed moved the state",
             m.name()
         );
+        let mut third = vec![V::splat(0.0); s.len()];
+        let (sin, cos) = m.step_lanes_angle(&sl, &al, &mut third);
+        assert_eq!(
+            bits(&next),
+            bits(&third),
+            "{}: step_lanes_angle moved the state",
+            m.name()
+        );
+        if let Some(d) = M::ANGLE {
+            // What a cost program's sin and cos of that entry would be.
+            let (want_sin, want_cos) = (sl[d].sin(), sl[d].cos());
+            assert_eq!(
+                bits(&[sin, cos]),
+                bits(&[want_sin, want_cos]),
+                "{}: angle",
+                m.name()
+            );
+        }
         let mut out: Vec<[f64; 4]> = next.into_iter().map(V::to_array).collect();
         out.push(cost.to_array());
         out

@@ -34,14 +34,16 @@
 //!   S_j of eq. 2 run fused, block by block of rollouts, each block on one
 //!   thread while its data is in cache; a Lua cost or a remote simulator
 //!   gets the whole batch in one call instead.
-//! * A built-in model with its own task's cost ([`Cost::task_cost`],
-//!   [`BlockRollout::rollout_block_costed`]) adds up Σₜ c(sₜ) in its lanes
-//!   as it rolls out, computing the trigonometry step and cost share once.
+//! * A built-in model adds up Σₜ c(sₜ, aₜ, t) in its lanes as it rolls
+//!   out ([`Cost::row_cost`], [`BlockRollout::rollout_block_costed`]) when
+//!   the cost is its own task's or an [`expr::Program`], computing the
+//!   trigonometry step and cost share once; the states are not read back.
 //! * The weights of eq. 2 and the update Σ w ε are reductions in a fixed
 //!   order (per rollout, then over fixed blocks of rollouts).
 //! * A scripted cost c(s, a, t) of eq. 1 comes in as an [`expr::Program`]
 //!   (the script host traces the user's function into one) and is
-//!   evaluated in the same lanes, on every thread, in the block pass.
+//!   evaluated in the same lanes, on every thread: inside the rollout
+//!   with a built-in model, else in the block pass.
 
 #![warn(missing_docs)]
 
@@ -58,7 +60,7 @@ mod noise;
 mod rollout;
 pub mod trig;
 
-pub use cost::{Cost, CostBatch, FnCost};
+pub use cost::{Cost, CostBatch, FnCost, RowCost};
 pub use dynamics::{BlockRollout, Dynamics};
 pub use error::{BoxError, MppiError, Result};
 pub use lane::Lane;

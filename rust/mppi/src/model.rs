@@ -72,19 +72,20 @@ pub trait Model: Send + Sync {
         }
     }
 
-    /// [`Model::rollout_rows`], and `sums[j]` = Σₜ c(s_jt) over row j's
-    /// states under the task cost `cost` (one entry per row), with the
-    /// bits of [`crate::Cost::running`] summed by `iter().sum()`. Returns
-    /// false, having done nothing, where this model has no fused pass for
-    /// this cost (the default); the built-in models have one for their
-    /// own task's cost, which shares their trigonometry.
+    /// [`Model::rollout_rows`], and `sums[j]` = Σₜ c(s_jt, a_jt, t) over
+    /// row j's states under the running cost `cost` (one entry per row),
+    /// with the bits of [`crate::Cost::running`] summed by `iter().sum()`.
+    /// Returns false, having done nothing, where this model has no fused
+    /// pass for this cost (the default); the built-in models have one for
+    /// their own task's cost, which shares their trigonometry, and for any
+    /// program of their state and action lengths.
     fn rollout_rows_costed(
         &self,
         state: &[f64],
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: crate::costs::TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         let _ = (state, controls, horizon, out, cost, sums);
@@ -146,7 +147,7 @@ impl<M: Model> BlockRollout for ModelDynamics<M> {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: crate::costs::TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         horizon > 0

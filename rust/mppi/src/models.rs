@@ -31,6 +31,24 @@ pub trait LaneModel: Model + Sized {
         self.step_lanes(s, a, next);
         crate::costs::task_lanes(Self::TASK, s)
     }
+
+    /// The state entry whose sine and cosine the step computes from the
+    /// state it starts from, if one: a cost program's `sin` and `cos` of
+    /// that entry are then the step's (`sin_cos`, the same bits as `sin`
+    /// and `cos` alone).
+    const ANGLE: Option<usize> = None;
+
+    /// [`LaneModel::step_lanes`], returning (sin, cos) of entry
+    /// [`LaneModel::ANGLE`] of `s` (zeros where there is none). A model
+    /// with an angle overrides this to compute them once for both.
+    #[inline(always)]
+    fn step_lanes_angle<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> (L, L) {
+        self.step_lanes(s, a, next);
+        match Self::ANGLE {
+            Some(d) => s[d].sin_cos(),
+            None => (L::splat(0.0), L::splat(0.0)),
+        }
+    }
 }
 
 /// Wraps an angle into [-π, π).
@@ -116,7 +134,7 @@ impl Model for Pendulum {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
@@ -152,6 +170,13 @@ impl LaneModel for Pendulum {
         let (sin, cos) = s[0].sin_cos();
         self.step_sin(s, a, next, sin);
         crate::costs::pendulum_cos(cos, s[1])
+    }
+    const ANGLE: Option<usize> = Some(0);
+    #[inline(always)]
+    fn step_lanes_angle<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> (L, L) {
+        let sc = s[0].sin_cos();
+        self.step_sin(s, a, next, sc.0);
+        sc
     }
 }
 
@@ -234,7 +259,7 @@ impl Model for CartPole {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
@@ -253,6 +278,13 @@ impl LaneModel for CartPole {
         let sc = s[2].sin_cos();
         self.step_sin_cos(s, a, next, sc);
         crate::costs::cartpole_sin(s, sc.0)
+    }
+    const ANGLE: Option<usize> = Some(2);
+    #[inline(always)]
+    fn step_lanes_angle<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> (L, L) {
+        let sc = s[2].sin_cos();
+        self.step_sin_cos(s, a, next, sc);
+        sc
     }
 }
 
@@ -382,7 +414,7 @@ impl Model for Acrobot {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
@@ -491,7 +523,7 @@ impl Model for Unicycle {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         crate::rollout::rows_costed(self, state, controls, horizon, out, cost, sums)
@@ -609,7 +641,7 @@ impl Model for Builtin {
         controls: &[f64],
         horizon: usize,
         out: &mut [f64],
-        cost: TaskCost,
+        cost: crate::cost::RowCost<'_>,
         sums: &mut [f64],
     ) -> bool {
         match self {

@@ -395,9 +395,9 @@ impl Mppi {
         self.obs.resize(m * t * no, 0.0);
         self.last.resize(m * no, 0.0);
         let fused_cost = local.and(cost.as_sync());
-        // A built-in task cost is added up inside the built-in model's
-        // rollout where the model has that pass (the same bits).
-        let task_cost = fused_cost.and_then(|c| c.task_cost());
+        // A built-in task cost or a program is added up inside a built-in
+        // model's rollout where the model has that pass (the same bits).
+        let row_cost = fused_cost.and_then(|c| c.row_cost());
         let lambda = self.p.lambda;
         let ctrl_w: Vec<f64> = self.p.sigma.iter().map(|s| lambda / (s * s)).collect();
         let parallel = m * t >= PARALLEL_STATES && rayon::current_num_threads() > 1;
@@ -431,7 +431,7 @@ impl Mppi {
             let run = |b: Block<'_>| -> Result<()> {
                 sample_block(&sh, noise, step, &mut *b.eps, &mut *b.controls, b.first);
                 if let Some(d) = local {
-                    let summed = task_cost.is_some_and(|c| {
+                    let summed = row_cost.is_some_and(|c| {
                         d.rollout_block_costed(state, b.controls, t, b.obs, c, b.sums)
                     });
                     if !summed {
@@ -754,6 +754,9 @@ unsafe fn perturb_avx2(sh: &Shared<'_>, e: &mut [f64], v: &mut [f64]) {
 fn cost_block(sh: &Shared<'_>, cost: &(dyn Cost + Sync), b: Block<'_>, summed: bool) -> Result<()> {
     let (t, nu, no) = (sh.horizon, sh.nu, sh.no);
     let n = b.total.len();
+    // A sum that is not finite is costed again state by state, so that a
+    // cost that refuses such a value names the state (else the same sums).
+    let summed = summed && b.sums.iter().all(|s| s.is_finite());
     if !summed {
         let batch = CostBatch {
             obs: b.obs,

@@ -8,13 +8,18 @@
 //! and 8 here). Rows left over (fewer than four) take the `f64` step,
 //! which gives the same bits.
 //!
-//! [`rows_costed`] is the same loop with the model's task cost added up
-//! per row as the states are made (paper eq. 1, Σₜ c(sₜ)), through
-//! [`LaneModel::step_lanes_costed`]: a model whose step and cost share
-//! trigonometry computes it once there, and the states need not be read
-//! back to be costed.
+//! [`rows_costed`] is the same loop with a running cost added up per row
+//! as the states are made (paper eq. 1, Σₜ c(sₜ, aₜ, t)), so that the
+//! states need not be read back to be costed: the model's task cost
+//! through [`LaneModel::step_lanes_costed`], or a program evaluated on
+//! eight groups (32 rollouts) at a time, each instruction once per group
+//! step, its `sin`/`cos` of the model's angle taken from the step
+//! ([`LaneModel::step_lanes_angle`]). Either way a model whose step and
+//! cost share trigonometry computes it once.
 
+use crate::cost::RowCost;
 use crate::costs;
+use crate::expr::Program;
 use crate::lane::{f64x4, Vector};
 use crate::models::LaneModel;
 
@@ -33,88 +38,106 @@ pub(crate) fn rows<M: LaneModel>(
     horizon: usize,
     out: &mut [f64],
 ) {
-    rows_any_lane::<M, false>(m, state, controls, horizon, out, &mut [])
+    rows_any_lane::<M, NONE>(m, state, controls, horizon, out, &mut [], None)
 }
 
-/// [`rows`], and `sums[j]` = Σₜ c(s_jt) over row j's states under the
-/// model's task cost ([`LaneModel::TASK`]), added from `f64`'s empty sum in
-/// time order: the bits of the task's [`crate::Cost::running`] summed by
-/// `iter().sum()`. `sums` has one entry per row. False, with nothing done,
-/// when `cost` is not the model's own task's.
+/// [`rows`], and `sums[j]` = Σₜ c(s_jt, a_jt, t) over row j's states
+/// under `cost`, added from `f64`'s empty sum in time order: the bits of
+/// the cost's [`crate::Cost::running`] summed by `iter().sum()`. `sums` has
+/// one entry per row. False, with nothing done, when `cost` is another
+/// model's task cost or a program of other state or action lengths.
 pub(crate) fn rows_costed<M: LaneModel>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
-    cost: crate::costs::TaskCost,
+    cost: RowCost<'_>,
     sums: &mut [f64],
 ) -> bool {
-    if cost != M::TASK {
-        return false;
+    match cost {
+        RowCost::Task(c) if c == M::TASK => {
+            rows_any_lane::<M, TASK>(m, state, controls, horizon, out, sums, None);
+            true
+        }
+        RowCost::Program(p) if p.obs_dim() == m.state_dim() && p.action_dim() == m.action_dim() => {
+            rows_any_lane::<M, PROGRAM>(m, state, controls, horizon, out, sums, Some(p));
+            true
+        }
+        _ => false,
     }
-    rows_any_lane::<M, true>(m, state, controls, horizon, out, sums);
-    true
 }
 
-/// `COST`: whether to add up the task cost into `sums`.
+/// What the rollout adds up into `sums` as it goes (its `COST` parameter):
+/// nothing, the model's task cost, or a program.
+const NONE: u8 = 0;
+const TASK: u8 = 1;
+const PROGRAM: u8 = 2;
+
 #[inline(always)]
-fn rows_any_lane<M: LaneModel, const COST: bool>(
+fn rows_any_lane<M: LaneModel, const COST: u8>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
     sums: &mut [f64],
+    prog: Option<&Program>,
 ) {
     #[cfg(target_arch = "x86_64")]
     if crate::lane::avx::available() {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { rows_avx2::<M, COST>(m, state, controls, horizon, out, sums) };
+        return unsafe { rows_avx2::<M, COST>(m, state, controls, horizon, out, sums, prog) };
     }
-    rows_any::<M, COST, f64x4>(m, state, controls, horizon, out, sums)
+    rows_any::<M, COST, f64x4>(m, state, controls, horizon, out, sums, prog)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn rows_avx2<M: LaneModel, const COST: bool>(
+unsafe fn rows_avx2<M: LaneModel, const COST: u8>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
     sums: &mut [f64],
+    prog: Option<&Program>,
 ) {
-    rows_any::<M, COST, crate::lane::Avx4>(m, state, controls, horizon, out, sums)
+    rows_any::<M, COST, crate::lane::Avx4>(m, state, controls, horizon, out, sums, prog)
 }
 
 #[inline(always)]
-fn rows_any<M: LaneModel, const COST: bool, V: Vector>(
+fn rows_any<M: LaneModel, const COST: u8, V: Vector>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
     sums: &mut [f64],
+    prog: Option<&Program>,
 ) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
     if horizon == 0 || nx == 0 || nx > MAX_X || nu > MAX_U {
         // Not a shape the lanes hold: the generic scalar loop.
-        return scalar_rows::<M, COST>(m, state, controls, horizon, out, sums);
+        return scalar_rows::<M, COST>(m, state, controls, horizon, out, sums, prog);
     }
     let rows = out.len() / (horizon * nx);
     let (row_o, row_u) = (horizon * nx, horizon * nu);
     let mut j = 0;
+    while COST == PROGRAM && j + 32 <= rows {
+        group::<M, COST, V, 8>(m, state, controls, horizon, out, sums, prog, j);
+        j += 32;
+    }
     while j + 16 <= rows {
-        group::<M, COST, V, 4>(m, state, controls, horizon, out, sums, j);
+        group::<M, COST, V, 4>(m, state, controls, horizon, out, sums, prog, j);
         j += 16;
     }
     if j + 8 <= rows {
-        group::<M, COST, V, 2>(m, state, controls, horizon, out, sums, j);
+        group::<M, COST, V, 2>(m, state, controls, horizon, out, sums, prog, j);
         j += 8;
     }
     if j + 4 <= rows {
-        group::<M, COST, V, 1>(m, state, controls, horizon, out, sums, j);
+        group::<M, COST, V, 1>(m, state, controls, horizon, out, sums, prog, j);
         j += 4;
     }
     if j < rows {
@@ -124,20 +147,27 @@ fn rows_any<M: LaneModel, const COST: bool, V: Vector>(
             &controls[j * row_u..rows * row_u],
             horizon,
             &mut out[j * row_o..rows * row_o],
-            if COST { &mut sums[j..rows] } else { &mut [] },
+            if COST != NONE {
+                &mut sums[j..rows]
+            } else {
+                &mut []
+            },
+            prog,
         );
     }
 }
 
 /// Rows `j0 .. j0 + 4G`, as G groups of four lanes.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn group<M: LaneModel, const COST: bool, V: Vector, const G: usize>(
+fn group<M: LaneModel, const COST: u8, V: Vector, const G: usize>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
     sums: &mut [f64],
+    prog: Option<&Program>,
     j0: usize,
 ) {
     let (nx, nu) = (m.state_dim(), m.action_dim());
@@ -150,28 +180,42 @@ fn group<M: LaneModel, const COST: bool, V: Vector, const G: usize>(
         }
     }
     let mut run = [V::splat(empty_sum()); G];
-    let mut u = [zero; MAX_U];
-    let mut next = [zero; MAX_X];
+    let mut u = [[zero; MAX_U]; G];
+    let mut next = [[zero; MAX_X]; G];
+    let prog = prog.filter(|_| COST == PROGRAM);
+    let mut regs = prog.map_or(Vec::new(), |p| p.group_registers::<V, G>());
+    // A program costs c(s_i, a_{i-1}, i-1) of the state step i starts
+    // from, so that it can take that state's sine and cosine from the step
+    // (`LaneModel::ANGLE`); the last state is costed after the loop.
+    let mut u_prev = [[zero; MAX_U]; G];
+    let mut trig = [(zero, zero); G];
     for i in 0..horizon {
-        for (g, sg) in s.iter_mut().enumerate() {
+        for (g, ((sg, ug), ng)) in s
+            .iter_mut()
+            .zip(u.iter_mut())
+            .zip(next.iter_mut())
+            .enumerate()
+        {
             let j = j0 + 4 * g;
             let cu = j * row_u + i * nu;
-            for (d, ud) in u.iter_mut().enumerate().take(nu) {
+            for (d, ud) in ug.iter_mut().enumerate().take(nu) {
                 let k = cu + d;
                 *ud = V::strided(controls, k, row_u);
             }
-            if COST {
+            if COST == TASK {
                 // The cost of the state this step starts from, with the
                 // step from it; the start state (i = 0) is not costed.
-                let c = m.step_lanes_costed(&sg[..nx], &u[..nu], &mut next[..nx]);
+                let c = m.step_lanes_costed(&sg[..nx], &ug[..nu], &mut ng[..nx]);
                 if i > 0 {
                     run[g] = run[g] + c;
                 }
+            } else if COST == PROGRAM {
+                trig[g] = m.step_lanes_angle(&sg[..nx], &ug[..nu], &mut ng[..nx]);
             } else {
-                m.step_lanes(&sg[..nx], &u[..nu], &mut next[..nx]);
+                m.step_lanes(&sg[..nx], &ug[..nu], &mut ng[..nx]);
             }
             let co = j * row_o + i * nx;
-            for (d, x) in next.iter().enumerate().take(nx) {
+            for (d, x) in ng.iter().enumerate().take(nx) {
                 let v = x.to_array();
                 let k = co + d;
                 out[k] = v[0];
@@ -179,13 +223,35 @@ fn group<M: LaneModel, const COST: bool, V: Vector, const G: usize>(
                 out[k + 2 * row_o] = v[2];
                 out[k + 3 * row_o] = v[3];
             }
-            sg[..nx].copy_from_slice(&next[..nx]);
+            if COST != PROGRAM {
+                sg[..nx].copy_from_slice(&ng[..nx]);
+            }
+        }
+        if let Some(p) = prog {
+            if i > 0 {
+                let angle = M::ANGLE.map(|d| (d, &trig));
+                let c = p.eval_groups(&mut regs, &s, &u_prev, i - 1, angle);
+                for (r, c) in run.iter_mut().zip(c) {
+                    *r = *r + c;
+                }
+            }
+            for (sg, ng) in s.iter_mut().zip(&next) {
+                sg[..nx].copy_from_slice(&ng[..nx]);
+            }
+            std::mem::swap(&mut u, &mut u_prev);
         }
     }
-    if COST {
+    if COST == TASK {
         for (g, sg) in s.iter().enumerate() {
             let v = (run[g] + costs::task_lanes(M::TASK, &sg[..nx])).to_array();
             sums[j0 + 4 * g..j0 + 4 * g + 4].copy_from_slice(&v);
+        }
+    }
+    if let Some(p) = prog {
+        // The last state, whose sine and cosine no step computes.
+        let c = p.eval_groups(&mut regs, &s, &u_prev, horizon - 1, None);
+        for (g, r) in run.iter().enumerate() {
+            sums[j0 + 4 * g..j0 + 4 * g + 4].copy_from_slice(&(*r + c[g]).to_array());
         }
     }
 }
@@ -199,13 +265,14 @@ fn empty_sum() -> f64 {
 
 /// One `f64` step at a time, eight rows side by side.
 #[inline(always)]
-fn scalar_rows<M: LaneModel, const COST: bool>(
+fn scalar_rows<M: LaneModel, const COST: u8>(
     m: &M,
     state: &[f64],
     controls: &[f64],
     horizon: usize,
     out: &mut [f64],
     sums: &mut [f64],
+    prog: Option<&Program>,
 ) {
     const GROUP: usize = 8;
     let (nx, nu) = (m.state_dim(), m.action_dim());
@@ -213,15 +280,40 @@ fn scalar_rows<M: LaneModel, const COST: bool>(
     if row_o == 0 {
         return;
     }
-    if COST {
+    if COST != NONE {
         // The states are written first, then costed: this path serves a
         // few leftover rows and unusual shapes only.
-        scalar_rows::<M, false>(m, state, controls, horizon, out, &mut []);
-        for (o, sum) in out.chunks_exact(row_o).zip(sums.iter_mut()) {
-            *sum = o
-                .chunks_exact(nx)
-                .map(|s| costs::task_lanes::<f64>(M::TASK, s))
-                .sum();
+        scalar_rows::<M, NONE>(m, state, controls, horizon, out, &mut [], None);
+        match prog {
+            Some(p) if COST == PROGRAM => {
+                let rows = sums.len();
+                let batch = crate::cost::CostBatch {
+                    obs: out,
+                    actions: controls,
+                    rollouts: rows,
+                    horizon,
+                    obs_dim: nx,
+                    action_dim: nu,
+                };
+                let mut c = vec![0.0; rows * horizon];
+                if p.running(&batch, &mut c).is_err() {
+                    // Not reached (the lengths were checked); NaN sends the
+                    // caller to the cost's own path, which names the error.
+                    sums.fill(f64::NAN);
+                    return;
+                }
+                for (sum, c) in sums.iter_mut().zip(c.chunks_exact(horizon)) {
+                    *sum = c.iter().sum();
+                }
+            }
+            _ => {
+                for (o, sum) in out.chunks_exact(row_o).zip(sums.iter_mut()) {
+                    *sum = o
+                        .chunks_exact(nx)
+                        .map(|s| costs::task_lanes::<f64>(M::TASK, s))
+                        .sum();
+                }
+            }
         }
         return;
     }

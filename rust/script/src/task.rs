@@ -761,6 +761,12 @@ impl Cost for Traced {
     fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
         Some(self)
     }
+
+    fn row_cost(&self) -> Option<hetbo_mppi::RowCost<'_>> {
+        // Only where the values it reports on are not needed: a non-finite
+        // sum sends MPPI back to `running`, which names the state.
+        Some(hetbo_mppi::RowCost::Program(&self.running))
+    }
 }
 
 /// Runs the prelude's tracer on `f` and decodes its instructions.

@@ -241,7 +241,7 @@ fn rollout_with_its_task_cost_equals_rollout_then_cost() {
             m.rollout_rows(&x0, &u, t, &mut plain);
             let mut out = vec![f64::NAN; rows * t * nx];
             let mut sums = vec![f64::NAN; rows];
-            assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, task, &mut sums));
+            assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, RowCost::Task(task), &mut sums));
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&out), bits(&plain), "{name}: rows {rows}, x0 {x0:?}");
             for j in 0..rows {
@@ -262,7 +262,139 @@ fn rollout_with_its_task_cost_equals_rollout_then_cost() {
         let other = costs::TaskCost::for_model(other).unwrap();
         let (mut out, mut sums) = (vec![7.0; 4 * nx], vec![7.0; 1]);
         let x0 = vec![0.1; nx];
-        assert!(!m.rollout_rows_costed(&x0, &vec![0.0; 4 * nu], 4, &mut out, other, &mut sums));
+        assert!(!m.rollout_rows_costed(
+            &x0,
+            &vec![0.0; 4 * nu],
+            4,
+            &mut out,
+            RowCost::Task(other),
+            &mut sums
+        ));
+        assert!(out.iter().chain(&sums).all(|&x| x == 7.0));
+    }
+}
+
+/// A program over every entry of the state and action, the step index,
+/// and every function the programs have: each function's argument kept in
+/// its domain so that no value is NaN (whose bits the comparison could not
+/// rely on).
+fn every_op_program(nx: usize, nu: usize) -> expr::Program {
+    use expr::{Binary, Op, Unary};
+    let mut ops = Vec::new();
+    let push = |ops: &mut Vec<Op>, op: Op| {
+        ops.push(op);
+        ops.len() - 1
+    };
+    // y_d = 0.1 + 0.5 |sin(s_d)|, in [0.1, 0.6]: every function's domain.
+    let c01 = push(&mut ops, Op::Const(0.1));
+    let c05 = push(&mut ops, Op::Const(0.5));
+    let mut ys = Vec::new();
+    for d in 0..nx {
+        let s = push(&mut ops, Op::Obs(d));
+        let sin = push(&mut ops, Op::Unary(Unary::Sin, s));
+        let abs = push(&mut ops, Op::Unary(Unary::Abs, sin));
+        let half = push(&mut ops, Op::Binary(Binary::Mul, c05, abs));
+        ys.push(push(&mut ops, Op::Binary(Binary::Add, c01, half)));
+    }
+    let time = push(&mut ops, Op::Time);
+    let mut acc = push(&mut ops, Op::Binary(Binary::Mul, time, c01));
+    for d in 0..nu {
+        let a = push(&mut ops, Op::Act(d));
+        let a2 = push(&mut ops, Op::Binary(Binary::Mul, a, a));
+        acc = push(&mut ops, Op::Binary(Binary::Add, acc, a2));
+    }
+    for d in 0..nx {
+        // The raw state too, unbounded as it is.
+        let s = push(&mut ops, Op::Obs(d));
+        let c = push(&mut ops, Op::Unary(Unary::Cos, s));
+        acc = push(&mut ops, Op::Binary(Binary::Add, acc, c));
+    }
+    for (k, u) in Unary::ALL.into_iter().enumerate() {
+        let v = push(&mut ops, Op::Unary(u, ys[k % nx]));
+        acc = push(&mut ops, Op::Binary(Binary::Sub, acc, v));
+    }
+    for (k, f) in Binary::ALL.into_iter().enumerate() {
+        let v = push(&mut ops, Op::Binary(f, ys[k % nx], ys[(k + 1) % nx]));
+        acc = push(&mut ops, Op::Binary(Binary::Add, acc, v));
+    }
+    let _ = acc;
+    expr::Program::new(ops, nx, nu).unwrap()
+}
+
+/// A program cost added up inside a built-in model's rollout gives the
+/// states of the plain rollout and, per row, the program's batch values
+/// ([`expr::Program::running`]) summed in time order, bit for bit: every
+/// model, every function, row counts around the lane groups, start angles
+/// on the trig's slow path. A program of other lengths is refused, with
+/// nothing written.
+#[test]
+fn rollout_with_a_program_cost_equals_rollout_then_program() {
+    for name in BUILTIN_NAMES {
+        let m = Builtin::from_name(name).unwrap();
+        let (nx, nu) = (m.state_dim(), m.action_dim());
+        let p = every_op_program(nx, nu);
+        for (x0_scale, rows) in [
+            (1.0, 1),
+            (1.0, 3),
+            (1.0, 4),
+            (1.0, 9),
+            (1.0, 13),
+            (1.0, 17),
+            (1.0, 36),
+            (3.0e5, 21),
+        ] {
+            let t = 19;
+            let x0: Vec<f64> = (0..nx).map(|d| (0.3 - 0.2 * d as f64) * x0_scale).collect();
+            let u: Vec<f64> = (0..rows * t * nu)
+                .map(|k| 2.5 * ((k as f64) * 0.731).sin())
+                .collect();
+            let mut plain = vec![0.0; rows * t * nx];
+            m.rollout_rows(&x0, &u, t, &mut plain);
+            let mut out = vec![f64::NAN; rows * t * nx];
+            let mut sums = vec![f64::NAN; rows];
+            assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, RowCost::Program(&p), &mut sums));
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&out), bits(&plain), "{name}: rows {rows}, x0 {x0:?}");
+            let batch = CostBatch {
+                obs: &plain,
+                actions: &u,
+                rollouts: rows,
+                horizon: t,
+                obs_dim: nx,
+                action_dim: nu,
+            };
+            let mut c = vec![0.0; rows * t];
+            p.running(&batch, &mut c).unwrap();
+            for j in 0..rows {
+                let want: f64 = c[j * t..(j + 1) * t].iter().sum();
+                if want.is_nan() && x0_scale > 1.0 {
+                    // A state that overflowed (the cart-pole's at 10⁵ rad/s):
+                    // NaN in both, its bits not compared.
+                    assert!(
+                        sums[j].is_nan(),
+                        "{name}: rows {rows}, row {j}: {}",
+                        sums[j]
+                    );
+                    continue;
+                }
+                assert!(
+                    want.is_finite(),
+                    "{name}: rows {rows}, x0 {x0:?}, row {j}: {want}"
+                );
+                assert_eq!(
+                    sums[j].to_bits(),
+                    want.to_bits(),
+                    "{name}: rows {rows}, x0 {x0:?}, row {j}: {} against {want}",
+                    sums[j]
+                );
+            }
+        }
+        // A program of another state length: refused, nothing written.
+        let other = every_op_program(nx + 1, nu);
+        let (mut out, mut sums) = (vec![7.0; 4 * nx], vec![7.0; 1]);
+        let x0 = vec![0.1; nx];
+        let u = vec![0.0; 4 * nu];
+        assert!(!m.rollout_rows_costed(&x0, &u, 4, &mut out, RowCost::Program(&other), &mut sums));
         assert!(out.iter().chain(&sums).all(|&x| x == 7.0));
     }
 }

@@ -296,3 +296,81 @@ fn trace_false_keeps_the_per_state_path() {
         .to_string();
     assert!(e.contains("trace"), "{e}");
 }
+
+/// A cost that MPPI must evaluate state by state: the traced cost without
+/// the pass that adds it up inside the rollout.
+struct Unfused<'a>(&'a (dyn Cost + Sync));
+
+impl Cost for Unfused<'_> {
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), hetbo_mppi::BoxError> {
+        self.0.running(b, out)
+    }
+    fn terminal(
+        &self,
+        last: &[f64],
+        obs_dim: usize,
+        out: &mut [f64],
+    ) -> Result<(), hetbo_mppi::BoxError> {
+        self.0.terminal(last, obs_dim, out)
+    }
+    fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
+        Some(self)
+    }
+}
+
+#[test]
+fn a_traced_cost_added_up_in_the_rollout_gives_the_actions_of_the_per_state_sums() {
+    use hetbo_mppi::{Builtin, ModelDynamics, Mppi, MppiParams};
+    // The state, the action, the step index, a power (a scalar-only
+    // function in the lanes) and a terminal cost.
+    let src = source(
+        "    return 10 * (1 - math.cos(s[1])) + 0.1 * s[2]^2 + 0.01 * a[1] * a[1] + 0.001 * t",
+    )
+    .replace(
+        "  end }",
+        "  end, terminal = function(s) return 5 * s[2] * s[2] end }",
+    );
+    let t = crate::common::host()
+        .load_task_source(&src, "tasks/t.lua")
+        .unwrap();
+    assert!(
+        matches!(t.cost_path(), CostPath::Traced { .. }),
+        "{:?}",
+        t.cost_path()
+    );
+    let unfused = Unfused(t.as_sync().unwrap());
+    assert!(t.as_sync().unwrap().row_cost().is_some() && unfused.row_cost().is_none());
+    let dynamics = ModelDynamics(Builtin::from_name("pendulum").unwrap());
+    // Rollout counts with every lane group and scalar leftovers.
+    for (m, h) in [(300, 30), (37, 12), (3, 5)] {
+        let p = MppiParams::new(0.7, vec![1.5], h, m).with_bounds(vec![-2.0], vec![2.0]);
+        let (mut a, mut b) = (
+            Mppi::new(p.validate(1).unwrap(), 5),
+            Mppi::new(p.validate(1).unwrap(), 5),
+        );
+        let mut s = [3.0, 0.0];
+        for k in 0..4 {
+            let ua = a.step(&s, &dynamics, &t).unwrap()[0];
+            let ub = b.step(&s, &dynamics, &unfused).unwrap()[0];
+            assert_eq!(ua.to_bits(), ub.to_bits(), "(M, T) = ({m}, {h}), step {k}");
+            s = [s[0] + 0.05 * s[1], s[1] + 0.05 * ua];
+        }
+    }
+}
+
+#[test]
+fn a_bad_value_in_the_fused_pass_names_the_state() {
+    use hetbo_mppi::{Builtin, ModelDynamics, Mppi, MppiParams};
+    let t = load("    return math.log(s[1] + 3)");
+    let dynamics = ModelDynamics(Builtin::from_name("pendulum").unwrap());
+    let p = MppiParams::new(0.7, vec![1.5], 10, 64).with_bounds(vec![-2.0], vec![2.0]);
+    let mut mppi = Mppi::new(p.validate(1).unwrap(), 1);
+    let e = mppi
+        .step(&[-3.5, 0.0], &dynamics, &t)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("tasks/t.lua:3: in function `cost`: returned NaN, expected a finite number (at s = {-3."),
+        "{e}"
+    );
+}
