@@ -190,12 +190,10 @@ fn group<M: LaneModel, const COST: u8, V: Vector, const G: usize>(
     let mut u_prev = [[zero; MAX_U]; G];
     let mut trig = [(zero, zero); G];
     for i in 0..horizon {
-        for (g, ((sg, ug), ng)) in s
-            .iter_mut()
-            .zip(u.iter_mut())
-            .zip(next.iter_mut())
-            .enumerate()
-        {
+        for (g, (sg, ug)) in s.iter_mut().zip(u.iter_mut()).enumerate() {
+            // One next state serves every group unless a program reads the
+            // groups' start states after their steps.
+            let ng = &mut next[if COST == PROGRAM { g } else { 0 }];
             let j = j0 + 4 * g;
             let cu = j * row_u + i * nu;
             for (d, ud) in ug.iter_mut().enumerate().take(nu) {
