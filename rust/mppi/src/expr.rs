@@ -267,7 +267,7 @@ impl Program {
         self.action_dim
     }
 
-    /// Registers for [`Program::eval_groups`], constants filled in.
+    /// Registers for [`GroupLanes::eval_groups`], constants filled in.
     pub(crate) fn group_registers<V: Vector, const G: usize>(&self) -> Vec<[V; G]> {
         self.ops
             .iter()
@@ -287,7 +287,7 @@ impl Program {
     /// in each group, which `sin`/`cos` of that entry then take (computed
     /// by the model's step with the same bits).
     #[inline(always)]
-    pub(crate) fn eval_groups<V: Vector, const G: usize, const X: usize, const U: usize>(
+    fn eval_groups_in<V: Vector, const G: usize, const X: usize, const U: usize>(
         &self,
         regs: &mut [[V; G]],
         obs: &[[V; X]; G],
@@ -483,6 +483,68 @@ fn eval_chunks<V: Vector>(p: &Program, src: &Src<'_>, out: &mut [f64], regs: &mu
         out[k0..k0 + len].copy_from_slice(&regs[last..last + len]);
         k0 += len;
     }
+}
+
+/// A lane type whose groups a program is evaluated over by
+/// [`GroupLanes::eval_groups`] (the arguments of
+/// `Program::eval_groups_in`), in one function per lane type and group
+/// count compiled for that type's instructions, not inlined into every
+/// model's rollout: the interpreter and its sine and cosine are compiled
+/// eight times, not once per model as well (hetbo-mppi's release build
+/// took 35 s with it inlined, against 15 s before the programs).
+pub(crate) trait GroupLanes: Vector {
+    /// [`Program::eval_groups_in`] over this lane type.
+    fn eval_groups<const G: usize, const X: usize, const U: usize>(
+        p: &Program,
+        regs: &mut [[Self; G]],
+        obs: &[[Self; X]; G],
+        act: &[[Self; U]; G],
+        t: usize,
+        angle: Option<(usize, &[(Self, Self); G])>,
+    ) -> [Self; G];
+}
+
+impl GroupLanes for f64x4 {
+    #[inline(never)]
+    fn eval_groups<const G: usize, const X: usize, const U: usize>(
+        p: &Program,
+        regs: &mut [[Self; G]],
+        obs: &[[Self; X]; G],
+        act: &[[Self; U]; G],
+        t: usize,
+        angle: Option<(usize, &[(Self, Self); G])>,
+    ) -> [Self; G] {
+        p.eval_groups_in(regs, obs, act, t, angle)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl GroupLanes for crate::lane::Avx4 {
+    #[inline(never)]
+    fn eval_groups<const G: usize, const X: usize, const U: usize>(
+        p: &Program,
+        regs: &mut [[Self; G]],
+        obs: &[[Self; X]; G],
+        act: &[[Self; U]; G],
+        t: usize,
+        angle: Option<(usize, &[(Self, Self); G])>,
+    ) -> [Self; G] {
+        // SAFETY: an Avx4 is made only where AVX2 is available (its doc).
+        unsafe { eval_groups_avx2(p, regs, obs, act, t, angle) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn eval_groups_avx2<const G: usize, const X: usize, const U: usize>(
+    p: &Program,
+    regs: &mut [[crate::lane::Avx4; G]],
+    obs: &[[crate::lane::Avx4; X]; G],
+    act: &[[crate::lane::Avx4; U]; G],
+    t: usize,
+    angle: Option<(usize, &[(crate::lane::Avx4, crate::lane::Avx4); G])>,
+) -> [crate::lane::Avx4; G] {
+    p.eval_groups_in(regs, obs, act, t, angle)
 }
 
 /// Entry d of each row of `rows` (rows of `width`) into register i, for

@@ -19,8 +19,8 @@
 
 use crate::cost::RowCost;
 use crate::costs;
-use crate::expr::Program;
-use crate::lane::{f64x4, Vector};
+use crate::expr::{GroupLanes, Program};
+use crate::lane::f64x4;
 use crate::models::LaneModel;
 
 /// Largest state and action length of a built-in model.
@@ -107,7 +107,7 @@ unsafe fn rows_avx2<M: LaneModel, const COST: u8>(
 }
 
 #[inline(always)]
-fn rows_any<M: LaneModel, const COST: u8, V: Vector>(
+fn rows_any<M: LaneModel, const COST: u8, V: GroupLanes>(
     m: &M,
     state: &[f64],
     controls: &[f64],
@@ -124,6 +124,10 @@ fn rows_any<M: LaneModel, const COST: u8, V: Vector>(
     let rows = out.len() / (horizon * nx);
     let (row_o, row_u) = (horizon * nx, horizon * nu);
     let mut j = 0;
+    // A program's instructions are dispatched once per group step: eight
+    // groups amortise that. The smaller sizes serve the rows left over
+    // (the robot's M = 50 is 32 + 16 + 2: its traced cost took 1.42× the
+    // built-in one with the 18 rows four at a time, 1.25× so).
     while COST == PROGRAM && j + 32 <= rows {
         group::<M, COST, V, 8>(m, state, controls, horizon, out, sums, prog, j);
         j += 32;
@@ -160,7 +164,7 @@ fn rows_any<M: LaneModel, const COST: u8, V: Vector>(
 /// Rows `j0 .. j0 + 4G`, as G groups of four lanes.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn group<M: LaneModel, const COST: u8, V: Vector, const G: usize>(
+fn group<M: LaneModel, const COST: u8, V: GroupLanes, const G: usize>(
     m: &M,
     state: &[f64],
     controls: &[f64],
@@ -228,7 +232,7 @@ fn group<M: LaneModel, const COST: u8, V: Vector, const G: usize>(
         if let Some(p) = prog {
             if i > 0 {
                 let angle = M::ANGLE.map(|d| (d, &trig));
-                let c = p.eval_groups(&mut regs, &s, &u_prev, i - 1, angle);
+                let c = V::eval_groups(p, &mut regs, &s, &u_prev, i - 1, angle);
                 for (r, c) in run.iter_mut().zip(c) {
                     *r = *r + c;
                 }
@@ -247,7 +251,7 @@ fn group<M: LaneModel, const COST: u8, V: Vector, const G: usize>(
     }
     if let Some(p) = prog {
         // The last state, whose sine and cosine no step computes.
-        let c = p.eval_groups(&mut regs, &s, &u_prev, horizon - 1, None);
+        let c = V::eval_groups(p, &mut regs, &s, &u_prev, horizon - 1, None);
         for (g, r) in run.iter().enumerate() {
             sums[j0 + 4 * g..j0 + 4 * g + 4].copy_from_slice(&(*r + c[g]).to_array());
         }
