@@ -212,6 +212,49 @@ fn task_costs_in_lanes_take_the_slow_path_alike() {
     }
 }
 
+/// (start-state scale, rows) of the costed-rollout tests: row counts
+/// around every lane group size, and start angles on the trig's slow path.
+const COSTED_CASES: &[(f64, usize)] = &[
+    (1.0, 1),
+    (1.0, 3),
+    (1.0, 4),
+    (1.0, 9),
+    (1.0, 13),
+    (1.0, 17),
+    (1.0, 36),
+    (3.0e5, 21),
+];
+
+/// `rows` rows of `t` steps from a start state scaled by `x0_scale` with
+/// `cost` added up, asserting the states are the plain rollout's, bit for
+/// bit: (states, controls, sums).
+fn costed_rollout(
+    m: &Builtin,
+    x0_scale: f64,
+    rows: usize,
+    t: usize,
+    cost: RowCost<'_>,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let (nx, nu) = (m.state_dim(), m.action_dim());
+    let x0: Vec<f64> = (0..nx).map(|d| (0.3 - 0.2 * d as f64) * x0_scale).collect();
+    let u: Vec<f64> = (0..rows * t * nu)
+        .map(|k| 2.5 * ((k as f64) * 0.731).sin())
+        .collect();
+    let mut plain = vec![0.0; rows * t * nx];
+    m.rollout_rows(&x0, &u, t, &mut plain);
+    let mut out = vec![f64::NAN; rows * t * nx];
+    let mut sums = vec![f64::NAN; rows];
+    assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, cost, &mut sums));
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(
+        bits(&out),
+        bits(&plain),
+        "{}: rows {rows}, x0 {x0:?}",
+        m.name()
+    );
+    (plain, u, sums)
+}
+
 /// A built-in model's rollout with its task cost added up in the same pass
 /// gives the states of the plain rollout and, per row, the scalar cost of
 /// each state summed in time order, bit for bit: for row counts around the
@@ -224,26 +267,9 @@ fn rollout_with_its_task_cost_equals_rollout_then_cost() {
         let (nx, nu) = (m.state_dim(), m.action_dim());
         let task = costs::TaskCost::for_model(name).unwrap();
         let scalar = costs::for_model(name).unwrap();
-        for (x0_scale, rows) in [
-            (1.0, 1),
-            (1.0, 4),
-            (1.0, 13),
-            (1.0, 17),
-            (1.0, 36),
-            (3.0e5, 21),
-        ] {
+        for &(x0_scale, rows) in COSTED_CASES {
             let t = 19;
-            let x0: Vec<f64> = (0..nx).map(|d| (0.3 - 0.2 * d as f64) * x0_scale).collect();
-            let u: Vec<f64> = (0..rows * t * nu)
-                .map(|k| 2.5 * ((k as f64) * 0.731).sin())
-                .collect();
-            let mut plain = vec![0.0; rows * t * nx];
-            m.rollout_rows(&x0, &u, t, &mut plain);
-            let mut out = vec![f64::NAN; rows * t * nx];
-            let mut sums = vec![f64::NAN; rows];
-            assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, RowCost::Task(task), &mut sums));
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&out), bits(&plain), "{name}: rows {rows}, x0 {x0:?}");
+            let (plain, _u, sums) = costed_rollout(&m, x0_scale, rows, t, RowCost::Task(task));
             for j in 0..rows {
                 let want: f64 = plain[j * t * nx..(j + 1) * t * nx]
                     .chunks_exact(nx)
@@ -252,7 +278,7 @@ fn rollout_with_its_task_cost_equals_rollout_then_cost() {
                 assert_eq!(
                     sums[j].to_bits(),
                     want.to_bits(),
-                    "{name}: rows {rows}, x0 {x0:?}, row {j}: {} against {want}",
+                    "{name}: rows {rows}, x0 scale {x0_scale}, row {j}: {} against {want}",
                     sums[j]
                 );
             }
@@ -333,28 +359,9 @@ fn rollout_with_a_program_cost_equals_rollout_then_program() {
         let m = Builtin::from_name(name).unwrap();
         let (nx, nu) = (m.state_dim(), m.action_dim());
         let p = every_op_program(nx, nu);
-        for (x0_scale, rows) in [
-            (1.0, 1),
-            (1.0, 3),
-            (1.0, 4),
-            (1.0, 9),
-            (1.0, 13),
-            (1.0, 17),
-            (1.0, 36),
-            (3.0e5, 21),
-        ] {
+        for &(x0_scale, rows) in COSTED_CASES {
             let t = 19;
-            let x0: Vec<f64> = (0..nx).map(|d| (0.3 - 0.2 * d as f64) * x0_scale).collect();
-            let u: Vec<f64> = (0..rows * t * nu)
-                .map(|k| 2.5 * ((k as f64) * 0.731).sin())
-                .collect();
-            let mut plain = vec![0.0; rows * t * nx];
-            m.rollout_rows(&x0, &u, t, &mut plain);
-            let mut out = vec![f64::NAN; rows * t * nx];
-            let mut sums = vec![f64::NAN; rows];
-            assert!(m.rollout_rows_costed(&x0, &u, t, &mut out, RowCost::Program(&p), &mut sums));
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&out), bits(&plain), "{name}: rows {rows}, x0 {x0:?}");
+            let (plain, u, sums) = costed_rollout(&m, x0_scale, rows, t, RowCost::Program(&p));
             let batch = CostBatch {
                 obs: &plain,
                 actions: &u,
@@ -379,12 +386,12 @@ fn rollout_with_a_program_cost_equals_rollout_then_program() {
                 }
                 assert!(
                     want.is_finite(),
-                    "{name}: rows {rows}, x0 {x0:?}, row {j}: {want}"
+                    "{name}: rows {rows}, x0 scale {x0_scale}, row {j}: {want}"
                 );
                 assert_eq!(
                     sums[j].to_bits(),
                     want.to_bits(),
-                    "{name}: rows {rows}, x0 {x0:?}, row {j}: {} against {want}",
+                    "{name}: rows {rows}, x0 scale {x0_scale}, row {j}: {} against {want}",
                     sums[j]
                 );
             }
