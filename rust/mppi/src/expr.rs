@@ -493,18 +493,8 @@ fn eval_chunks<V: Vector>(p: &Program, src: &Src<'_>, out: &mut [f64], regs: &mu
 /// eight times, not once per model as well (hetbo-mppi's release build
 /// took 35 s with it inlined, against 15 s before the programs).
 pub(crate) trait GroupLanes: Vector {
-    /// [`Program::eval_groups_in`] over this lane type.
-    fn eval_groups<const G: usize, const X: usize, const U: usize>(
-        p: &Program,
-        regs: &mut [[Self; G]],
-        obs: &[[Self; X]; G],
-        act: &[[Self; U]; G],
-        t: usize,
-        angle: Option<(usize, &[(Self, Self); G])>,
-    ) -> [Self; G];
-}
-
-impl GroupLanes for f64x4 {
+    /// [`Program::eval_groups_in`] over this lane type, compiled for the
+    /// target's baseline instructions unless the type overrides it.
     #[inline(never)]
     fn eval_groups<const G: usize, const X: usize, const U: usize>(
         p: &Program,
@@ -517,6 +507,8 @@ impl GroupLanes for f64x4 {
         p.eval_groups_in(regs, obs, act, t, angle)
     }
 }
+
+impl GroupLanes for f64x4 {}
 
 #[cfg(target_arch = "x86_64")]
 impl GroupLanes for crate::lane::Avx4 {

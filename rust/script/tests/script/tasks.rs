@@ -118,20 +118,6 @@ fn robot_circle_values() {
     );
 }
 
-fn pseudo(n: usize, seed: u64) -> Vec<f64> {
-    let mut x = seed
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    (0..n)
-        .map(|_| {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((x >> 11) as f64 / (1u64 << 53) as f64) * 6.0 - 3.0
-        })
-        .collect()
-}
-
 #[test]
 fn batch_matches_single_calls_for_every_task() {
     for name in [
@@ -145,8 +131,8 @@ fn batch_matches_single_calls_for_every_task() {
         let t = task(name);
         let (no, nu) = (t.spec().obs_dim, t.spec().action_dim);
         let (m, h) = (7, 5);
-        let obs = pseudo(m * h * no, 1);
-        let act = pseudo(m * h * nu, 2);
+        let obs = crate::common::pseudo(m * h * no, 1);
+        let act = crate::common::pseudo(m * h * nu, 2);
         let mut out = vec![0.0; m * h];
         let b = CostBatch {
             obs: &obs,
@@ -179,8 +165,8 @@ fn lua_pendulum_cost_equals_rust_cost() {
     });
     // 10 240 states: large enough for the parallel path (per-thread replicas).
     let (m, h) = (1024, 10);
-    let obs = pseudo(m * h * 2, 3);
-    let act = pseudo(m * h, 4);
+    let obs = crate::common::pseudo(m * h * 2, 3);
+    let act = crate::common::pseudo(m * h, 4);
     let b = CostBatch {
         obs: &obs,
         actions: &act,

@@ -23,24 +23,12 @@ fn reason(t: &Task) -> String {
     }
 }
 
-fn pseudo(n: usize, seed: u64) -> Vec<f64> {
-    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
-    (0..n)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            ((x >> 11) as f64 / (1u64 << 53) as f64) * 6.0 - 3.0
-        })
-        .collect()
-}
-
 /// The batch through the task's Cost against each state through LuaJIT
 /// (`Task::cost`, the per-state call), to 10⁻¹²: the independent reference.
 fn batch_equals_luajit(t: &Task, m: usize, h: usize) {
     let (no, nu) = (t.spec().obs_dim, t.spec().action_dim);
-    let obs = pseudo(m * h * no, 5);
-    let act = pseudo(m * h * nu, 6);
+    let obs = crate::common::pseudo(m * h * no, 5);
+    let act = crate::common::pseudo(m * h * nu, 6);
     let b = CostBatch {
         obs: &obs,
         actions: &act,
@@ -108,8 +96,8 @@ fn the_traced_pendulum_is_its_formula_with_hetbos_cosine() {
         .load_task(&crate::common::scripts().join("tasks/pendulum.lua"))
         .unwrap();
     let (m, h) = (64, 10);
-    let obs = pseudo(m * h * 2, 7);
-    let act = pseudo(m * h, 8);
+    let obs = crate::common::pseudo(m * h * 2, 7);
+    let act = crate::common::pseudo(m * h, 8);
     let b = CostBatch {
         obs: &obs,
         actions: &act,
