@@ -341,3 +341,77 @@ fn scalar_rows<M: LaneModel, const COST: u8>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::expr::{Binary, Op, Unary};
+    use crate::models::{Acrobot, CartPole, Pendulum, Unicycle};
+
+    /// The portable lanes (`f64x4`, the path of a CPU without AVX2) give
+    /// what [`rows_costed`] gives on this machine, bit for bit, for the
+    /// plain rollout, the task cost and a program with the model's angle
+    /// in it. On an AVX2 machine nothing else runs that path.
+    fn portable_equals_dispatched<M: LaneModel>(m: &M) {
+        let (nx, nu) = (m.state_dim(), m.action_dim());
+        // sin(s_angle)·cos(s_0) + a_0·t: the shared trig where there is one.
+        let d = M::ANGLE.unwrap_or(0);
+        let ops = vec![
+            Op::Obs(d),
+            Op::Unary(Unary::Sin, 0),
+            Op::Obs(0),
+            Op::Unary(Unary::Cos, 2),
+            Op::Binary(Binary::Mul, 1, 3),
+            Op::Act(0),
+            Op::Time,
+            Op::Binary(Binary::Mul, 5, 6),
+            Op::Binary(Binary::Add, 4, 7),
+        ];
+        let p = Program::new(ops, nx, nu).unwrap();
+        // 61 = 32 + 16 + 8 + 4 + 1: every group size and a scalar row.
+        let (n, t) = (61, 11);
+        let x0: Vec<f64> = (0..nx).map(|k| 0.4 - 0.3 * k as f64).collect();
+        let u: Vec<f64> = (0..n * t * nu)
+            .map(|k| 1.5 * (k as f64 * 0.37).sin())
+            .collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for (cost, c) in [
+            (NONE, None),
+            (TASK, Some(RowCost::Task(M::TASK))),
+            (PROGRAM, Some(RowCost::Program(&p))),
+        ] {
+            let mut want = (vec![0.0; n * t * nx], vec![0.0; n]);
+            match c {
+                Some(c) => assert!(rows_costed(m, &x0, &u, t, &mut want.0, c, &mut want.1)),
+                None => rows(m, &x0, &u, t, &mut want.0),
+            }
+            let mut got = (vec![0.0; n * t * nx], vec![0.0; n]);
+            let sums: &mut [f64] = if cost == NONE { &mut [] } else { &mut got.1 };
+            match cost {
+                NONE => rows_any::<M, NONE, f64x4>(m, &x0, &u, t, &mut got.0, sums, None),
+                TASK => rows_any::<M, TASK, f64x4>(m, &x0, &u, t, &mut got.0, sums, None),
+                _ => rows_any::<M, PROGRAM, f64x4>(m, &x0, &u, t, &mut got.0, sums, Some(&p)),
+            }
+            assert_eq!(
+                bits(&got.0),
+                bits(&want.0),
+                "{}: states, mode {cost}",
+                m.name()
+            );
+            assert_eq!(
+                bits(&got.1),
+                bits(&want.1),
+                "{}: sums, mode {cost}",
+                m.name()
+            );
+        }
+    }
+
+    #[test]
+    fn portable_lanes_equal_the_dispatched_ones() {
+        portable_equals_dispatched(&Pendulum::default());
+        portable_equals_dispatched(&CartPole::default());
+        portable_equals_dispatched(&Acrobot::default());
+        portable_equals_dispatched(&Unicycle::default());
+    }
+}
