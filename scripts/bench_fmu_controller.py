@@ -6,15 +6,19 @@
 FMI 3.0 (the ctypes loop calls the fmi3 symbols; FMI 2.0 runs the same
 controller through the same library).
 
-Needs target/release/hetbo and target/release/libhetbo_fmu.so
-(scripts/build_fmu.sh). The FMU time is the master's wall time around
+Needs target/release/hetbo, target/release/libhetbo_fmu.so and
+target/release/examples/native_master (scripts/build_fmu.sh). The FMU time is the master's wall time around
 set(observation) + doStep + get(action) of the controller; the episode time
 is hetbo-control's Controller::step alone, timed inside `hetbo episode`.
 Columns: through fmpy's API (Block.set/step/get); through the library's
-symbols with ctypes and arrays made once; hetbo episode; their ratios; and
-the ctypes time less the same three calls on the pendulum plant FMU (whose
-model step is ~10 ns), i.e. less the cost of calling into any FMU.
-Both run the pendulum from hanging down with the same seed, and the script
+symbols with ctypes and arrays made once; through a compiled master
+(rust/fmu/examples/native_master.rs: dlopen, direct calls), first as it is,
+then touching 2 MiB of its own memory between steps (outside the timed
+calls: what an interpreter does to the caches between two steps); hetbo
+episode; the ratios to it; and the ctypes time less the same three calls on
+the pendulum plant FMU (whose model step is ~10 ns), i.e. less the cost of
+calling into any FMU from Python.
+All run the pendulum from hanging down with the same seed, and the script
 checks that their actions are the same bits.
 """
 
@@ -75,6 +79,25 @@ def lean_loop(c, pl, steps, h):
     return {"actions": actions, "step_time_s": times, "floor_s": floor}
 
 
+def ctypes_call_ns(n=200_000):
+    """What CPython's ctypes charges per call, whatever the callee: libc's
+    getpid (no arguments) and memcmp of two arrays (three arguments)."""
+    libc = ctypes.CDLL(None)
+    getpid, memcmp = libc.getpid, libc.memcmp
+    getpid.argtypes, getpid.restype = [], ctypes.c_int
+    memcmp.argtypes, memcmp.restype = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t], ctypes.c_int
+    x, y = (ctypes.c_double * 2)(), (ctypes.c_double * 2)()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        getpid()
+    t1 = time.perf_counter()
+    for _ in range(n):
+        memcmp(x, y, 16)
+    t2 = time.perf_counter()
+    out = [(t1 - t0) / n * 1e9, (t2 - t1) / n * 1e9]
+    return out
+
+
 def run(*args):
     subprocess.run([str(a) for a in args], check=True, capture_output=True, cwd=ROOT, timeout=3600)
 
@@ -86,14 +109,17 @@ def main():
     a = p.parse_args()
     tmp = Path(tempfile.mkdtemp())
     print(f"machine: {platform.processor() or platform.machine()}, {platform.system()} {platform.release()}")
-    print(f"{'M':>6} {'T':>5} {'fmpy API':>10} {'ctypes':>10} {'episode':>10} {'fmpy/ep':>8} {'ctypes/ep':>10} {'-floor/ep':>12}"
-          f"   median µs per controller step, {a.steps} steps, best of {a.repeats}")
+    g, m3 = ctypes_call_ns()
+    print(f"one ctypes call: {g:.0f} ns with no arguments, {m3:.0f} ns with three (two arrays)")
+    print(f"median µs per controller step, {a.steps} steps, best of {a.repeats}")
+    print(f"{'M':>6} {'T':>5} {'fmpy API':>9} {'ctypes':>8} {'floor':>6} {'compiled':>9} {'+2MiB':>7} {'episode':>8}"
+          f" {'fmpy/ep':>8} {'ctypes/ep':>9} {'-floor/ep':>9} {'compiled/ep':>11} {'+2MiB/ep':>8}")
     for m, t in [(10, 10), (1024, 100)]:
         fmu = tmp / f"mppi_{m}_{t}.fmu"
         flags = ["--lambda", "0.5", "--sigma", "2.0", "--horizon", t, "--rollouts", m]
         run(HETBO, "export-fmu", ROOT / "scripts/experiments/pendulum.lua", *flags, "--seed", 7,
             "--fmi", 3, "--library", LIB, "--out", fmu)
-        med = {"fmpy": [], "ctypes": [], "episode": [], "floor": []}
+        med = {"fmpy": [], "ctypes": [], "episode": [], "floor": [], "compiled": [], "thrash": []}
         for _ in range(a.repeats):
             for kind in ("fmpy", "ctypes"):
                 c = master.Block(fmu, "c")
@@ -112,13 +138,18 @@ def main():
                 else:
                     assert tr["actions"] == ref_actions
                     med["floor"].append(statistics.median(tr["floor_s"]))
+            for kind, thrash in (("compiled", 0), ("thrash", 2 << 20)):
+                tr = master.compiled_loop(fmu, PLANT, a.steps, 0.05, thrash_bytes=thrash)
+                assert tr["actions"] == ref_actions, "the compiled master's actions differ from fmpy's"
+                med[kind].append(statistics.median(tr["step_time_s"]))
             out = tmp / "ep.json"
             run(HETBO, "episode", "pendulum", *flags, "--seed", 7, "--steps", a.steps, "--actions", out)
             ep = json.loads(out.read_text())
             assert ep["actions"] == ref_actions, "the FMU's actions differ from hetbo episode's"
             med["episode"].append(statistics.median(ep["step_time_s"]))
-        f, c_, e, fl = (min(med[k]) * 1e6 for k in ("fmpy", "ctypes", "episode", "floor"))
-        print(f"{m:>6} {t:>5} {f:>10.1f} {c_:>10.1f} {e:>10.1f} {f / e:>8.2f} {c_ / e:>10.2f} {(c_ - fl) / e:>12.2f}")
+        f, c_, e, fl, n, th = (min(med[k]) * 1e6 for k in ("fmpy", "ctypes", "episode", "floor", "compiled", "thrash"))
+        print(f"{m:>6} {t:>5} {f:>9.1f} {c_:>8.1f} {fl:>6.1f} {n:>9.1f} {th:>7.1f} {e:>8.1f}"
+              f" {f / e:>8.2f} {c_ / e:>9.2f} {(c_ - fl) / e:>9.2f} {n / e:>11.2f} {th / e:>8.2f}")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,8 @@ out="$root/models/fmu"
 python="${PYTHON:-python3}"
 if [[ -x "$root/.venv/bin/python" ]]; then python="$root/.venv/bin/python"; fi
 
-cargo build --release --quiet -p hetbo-fmu --manifest-path "$root/Cargo.toml"
+# native_master: the compiled FMI master the tests and the benchmark also run.
+cargo build --release --quiet -p hetbo-fmu --lib --bins --example native_master --manifest-path "$root/Cargo.toml"
 so="$target/release/libhetbo_fmu.so"
 describe="$target/release/hetbo-fmu-describe"
 for f in "$so" "$describe"; do

@@ -24,7 +24,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
+import struct
 import subprocess
 import sys
 import time
@@ -150,6 +152,59 @@ def closed_loop(controller: Block, plant: Block, steps: int, h: float, t0: float
         if on_step is not None:
             on_step(k, t)
     return {"actions": actions, "states": states, "step_time_s": step_s}
+
+
+def native_master() -> Path:
+    """The compiled master (rust/fmu/examples/native_master.rs), which
+    scripts/build_fmu.sh builds."""
+    target = Path(os.environ.get("CARGO_TARGET_DIR") or Path(__file__).resolve().parents[2] / "target")
+    return target / "release" / "examples" / "native_master"
+
+
+def compiled_loop(controller: str | Path, plant: str | Path, steps: int, h: float, thrash_bytes: int = 0) -> dict:
+    """closed_loop run by a compiled master instead of fmpy: the FMI 3.0
+    binaries loaded with dlopen and called directly, the controller's
+    set + doStep + get timed as in closed_loop. Between steps the master
+    touches `thrash_bytes` of its own memory (an interpreter's footprint in
+    the caches). Returns actions, states, and the controller's and the
+    plant's call times."""
+    binary = native_master()
+    if not binary.exists():
+        raise FileNotFoundError(f"{binary} is not built: run scripts/build_fmu.sh")
+    args, dirs = [], []
+    try:
+        for path in (controller, plant):
+            md = read_model_description(str(path))
+            if not md.fmiVersion.startswith("3"):
+                raise ValueError(f"{path}: the compiled master runs FMI 3.0 FMUs, this is FMI {md.fmiVersion}")
+            vr = {v.name: v.valueReference for v in md.modelVariables}
+            names = {c: [v.name for v in md.modelVariables if v.causality == c] for c in ("input", "output")}
+            d = extract(str(path))
+            dirs.append(d)
+            args.append((d, md.coSimulation.modelIdentifier, md.guid, names, vr))
+        (cd, cid, ctok, cn, cvr), (pd, pid, ptok, _, pvr) = args
+        obs, act = cn["input"], cn["output"]
+        missing = [n for n in obs + act if n not in pvr]
+        if missing:
+            raise ValueError(f"{plant}: no variables {missing}, which {controller} connects to")
+        csv = lambda vrs, ns: ",".join(str(vrs[n]) for n in ns)  # noqa: E731
+        cmd = [str(binary), str(steps), repr(h), str(thrash_bytes),
+               cd, cid, ctok, csv(cvr, obs), csv(cvr, act),
+               pd, pid, ptok, csv(pvr, act), csv(pvr, obs)]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        if r.returncode != 0:
+            raise RuntimeError(f"native_master failed ({r.returncode}):\n{r.stderr}")
+    finally:
+        for d in dirs:
+            shutil.rmtree(d, ignore_errors=True)
+    floats = lambda s: [struct.unpack(">d", bytes.fromhex(x))[0] for x in s.split(",")]  # noqa: E731
+    rows = [line.split() for line in r.stdout.splitlines()]
+    return {
+        "actions": [floats(x[0]) for x in rows],
+        "states": [floats(x[1]) for x in rows],
+        "step_time_s": [int(x[2]) * 1e-9 for x in rows],
+        "plant_time_s": [int(x[3]) * 1e-9 for x in rows],
+    }
 
 
 def build_foreign(out_dir: str | Path) -> Path:

@@ -93,8 +93,9 @@ def hetbo(*args, check=True):
 @pytest.fixture(scope="session")
 def built(fmus):
     """hetbo (scripts/test.sh builds it; else cargo build -p hetbo) and the
-    release libhetbo_fmu.so with the plant FMUs (scripts/build_fmu.sh)."""
-    if not LIB.exists() or not PLANT3.exists():
+    release libhetbo_fmu.so with the plant FMUs and the compiled master
+    (scripts/build_fmu.sh)."""
+    if not LIB.exists() or not PLANT3.exists() or not master.native_master().exists():
         subprocess.run(["bash", str(ROOT / "scripts" / "build_fmu.sh")], check=True, cwd=ROOT, timeout=3600)
     if not HETBO.exists():
         subprocess.run(["cargo", "build", "-p", "hetbo"], check=True, cwd=ROOT, timeout=3600)
@@ -190,6 +191,20 @@ def test_lua_cost_from_resources_equals_hetbo_episode(ctrl, scripts, fmi, tmp_pa
     assert tr["actions"] == ref["actions"]
     last2s = [abs(master.wrap(s[0])) for s in tr["states"][-40:]]
     assert max(last2s) < 0.1, f"max |theta| over the last 2 s = {max(last2s)}"
+
+
+@pytest.mark.parametrize("kind", ["rust", "lua"])
+def test_a_compiled_master_gets_hetbo_episodes_actions(ctrl, scripts, kind, tmp_path):
+    """Outside Python: the FMI 3.0 binaries loaded with dlopen and driven by
+    a compiled master (rust/fmu/examples/native_master.rs)."""
+    tr = master.compiled_loop(ctrl[(kind, 3)], PLANT3, STEPS, H)
+    if kind == "rust":
+        ref = episode_actions("pendulum", *TUNED, tmp=tmp_path)
+    else:
+        ref = episode_actions(scripts / "experiments" / "pendulum_effort.lua", tmp=tmp_path)
+    assert len(tr["actions"]) == STEPS
+    assert tr["actions"] == ref["actions"]
+    assert tr["states"] == ref["states"]
 
 
 def test_foreign_pythonfmu_plant(ctrl, tmp_path):
