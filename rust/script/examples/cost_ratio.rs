@@ -6,24 +6,17 @@
 //!
 //! `cargo run --release -p hetbo-script --example cost_ratio [ROUNDS]`
 
+mod common;
+
 use hetbo_mppi::{Builtin, Cost, FnCost, ModelDynamics, Mppi, MppiParams};
-use std::time::Instant;
 
 fn main() {
     let rounds: usize = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(30);
-    let scripts = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../scripts");
-    let host = hetbo_script::Host::new(&scripts).expect("host");
-    let traced = host
-        .load_task(&scripts.join("tasks/pendulum.lua"))
-        .expect("pendulum task");
-    assert!(
-        matches!(traced.cost_path(), hetbo_script::CostPath::Traced { .. }),
-        "{}",
-        traced.describe_cost_path()
-    );
+    let scripts = common::scripts();
+    let traced = common::traced_task("tasks/pendulum.lua");
     // The same file with `trace = false`, from a file so that its batches
     // run on every thread.
     let src = std::fs::read_to_string(scripts.join("tasks/pendulum.lua")).expect("source");
@@ -52,42 +45,17 @@ fn main() {
     ];
     let params = MppiParams::new(0.7, vec![1.5], 100, 1024).with_bounds(vec![-2.0], vec![2.0]);
     let dynamics = ModelDynamics(Builtin::from_name("pendulum").expect("model"));
-    let state = [std::f64::consts::PI, 0.0];
     let mut ctl: Vec<Mppi> = costs
         .iter()
         .map(|_| Mppi::new(params.validate(1).expect("params"), 7))
         .collect();
     let steps = 10;
-    let mut times: Vec<Vec<f64>> = vec![Vec::new(); costs.len()];
-    for r in 0..rounds + 1 {
-        for i in 0..costs.len() {
-            let i = (i + r) % costs.len();
-            let t0 = Instant::now();
-            for _ in 0..steps {
-                ctl[i].step(&state, &dynamics, costs[i].1).expect("step");
-            }
-            if r > 0 {
-                times[i].push(t0.elapsed().as_secs_f64() / steps as f64 * 1e6);
-            }
-        }
-    }
+    let state = [std::f64::consts::PI, 0.0];
+    let stats = common::interleaved(&costs, &mut ctl, &state, &dynamics, rounds, steps);
     let _ = std::fs::remove_dir_all(&dir);
-    let stats: Vec<(f64, f64)> = times
-        .iter_mut()
-        .map(|t| {
-            t.sort_by(f64::total_cmp);
-            (t[0], t[t.len() / 2])
-        })
-        .collect();
     println!(
         "pendulum (M, T) = (1024, 100), {} thread(s), {rounds} rounds × {steps} steps",
         rayon::current_num_threads()
     );
-    for ((name, _), (best, med)) in costs.iter().zip(&stats) {
-        println!(
-            "  {name:34} best {best:7.0} µs  median {med:7.0} µs  ratio to built-in: best {:.2}, median {:.2}",
-            best / stats[0].0,
-            med / stats[0].1
-        );
-    }
+    common::report(&costs, &stats);
 }

@@ -118,7 +118,6 @@ fn the_traced_pendulum_is_its_formula_with_hetbos_cosine() {
 
 #[test]
 fn mppi_with_a_traced_cost_acts_as_with_the_same_cost_in_rust() {
-    use hetbo_mppi::{Builtin, ModelDynamics, Mppi, MppiParams};
     let t = crate::common::host()
         .load_task(&crate::common::scripts().join("tasks/pendulum.lua"))
         .unwrap();
@@ -126,17 +125,31 @@ fn mppi_with_a_traced_cost_acts_as_with_the_same_cost_in_rust() {
         let c = hetbo_mppi::trig::cos(s[0]) - 1.0;
         -(-(50.0 * c * c + s[1] * s[1]) + 4000.0)
     });
+    same_pendulum_actions(&t, &rust, (1024, 100), 3, 5);
+}
+
+/// MPPI on the built-in pendulum model at (M, T), one controller per cost
+/// with the same seed, stepped along a crude plant from θ = 3: the actions
+/// must be the same bits at every step.
+fn same_pendulum_actions(
+    x: &dyn Cost,
+    y: &dyn Cost,
+    (m, h): (usize, usize),
+    seed: u64,
+    steps: usize,
+) {
+    use hetbo_mppi::{Builtin, ModelDynamics, Mppi, MppiParams};
     let dynamics = ModelDynamics(Builtin::from_name("pendulum").unwrap());
-    let p = MppiParams::new(0.7, vec![1.5], 100, 1024).with_bounds(vec![-2.0], vec![2.0]);
+    let p = MppiParams::new(0.7, vec![1.5], h, m).with_bounds(vec![-2.0], vec![2.0]);
     let (mut a, mut b) = (
-        Mppi::new(p.validate(1).unwrap(), 3),
-        Mppi::new(p.validate(1).unwrap(), 3),
+        Mppi::new(p.validate(1).unwrap(), seed),
+        Mppi::new(p.validate(1).unwrap(), seed),
     );
     let mut s = [3.0, 0.0];
-    for _ in 0..5 {
-        let ua = a.step(&s, &dynamics, &t).unwrap()[0];
-        let ub = b.step(&s, &dynamics, &rust).unwrap()[0];
-        assert_eq!(ua.to_bits(), ub.to_bits());
+    for k in 0..steps {
+        let ua = a.step(&s, &dynamics, x).unwrap()[0];
+        let ub = b.step(&s, &dynamics, y).unwrap()[0];
+        assert_eq!(ua.to_bits(), ub.to_bits(), "(M, T) = ({m}, {h}), step {k}");
         s = [s[0] + 0.05 * s[1], s[1] + 0.05 * ua];
     }
 }
@@ -308,7 +321,6 @@ impl Cost for Unfused<'_> {
 
 #[test]
 fn a_traced_cost_added_up_in_the_rollout_gives_the_actions_of_the_per_state_sums() {
-    use hetbo_mppi::{Builtin, ModelDynamics, Mppi, MppiParams};
     // The state, the action, the step index, a power (a scalar-only
     // function in the lanes) and a terminal cost.
     let src = source(
@@ -328,21 +340,9 @@ fn a_traced_cost_added_up_in_the_rollout_gives_the_actions_of_the_per_state_sums
     );
     let unfused = Unfused(t.as_sync().unwrap());
     assert!(t.as_sync().unwrap().row_cost().is_some() && unfused.row_cost().is_none());
-    let dynamics = ModelDynamics(Builtin::from_name("pendulum").unwrap());
     // Rollout counts with every lane group and scalar leftovers.
-    for (m, h) in [(300, 30), (37, 12), (3, 5)] {
-        let p = MppiParams::new(0.7, vec![1.5], h, m).with_bounds(vec![-2.0], vec![2.0]);
-        let (mut a, mut b) = (
-            Mppi::new(p.validate(1).unwrap(), 5),
-            Mppi::new(p.validate(1).unwrap(), 5),
-        );
-        let mut s = [3.0, 0.0];
-        for k in 0..4 {
-            let ua = a.step(&s, &dynamics, &t).unwrap()[0];
-            let ub = b.step(&s, &dynamics, &unfused).unwrap()[0];
-            assert_eq!(ua.to_bits(), ub.to_bits(), "(M, T) = ({m}, {h}), step {k}");
-            s = [s[0] + 0.05 * s[1], s[1] + 0.05 * ua];
-        }
+    for mh in [(300, 30), (37, 12), (3, 5)] {
+        same_pendulum_actions(&t, &unfused, mh, 5, 4);
     }
 }
 
