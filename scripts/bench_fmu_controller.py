@@ -20,6 +20,17 @@ the pendulum plant FMU (whose model step is ~10 ns), i.e. less the cost of
 calling into any FMU from Python.
 All run the pendulum from hanging down with the same seed, and the script
 checks that their actions are the same bits.
+
+Last, fmpy's own compiled master: the controller and the plant packed into
+one container FMU (fmpy.container_fmu), which fmpy steps 50 control steps
+per doStep (**container**). Its time per step is the whole loop: the
+controller's doStep, the plant's and the exchange between them, in native
+code. The container is a Jacobi master (the plant one step behind, see
+master.jacobi_loop), so its actions are checked against jacobi_loop under
+fmpy's API, bit for bit, not against the episode's; the MPPI step costs
+the same on either trajectory. The row (M, T) = (1, 1), an MPPI step of
+well under a microsecond, shows what each master costs by itself: there,
+container − compiled is the container's exchange and the plant's step.
 """
 
 import argparse
@@ -113,13 +124,21 @@ def main():
     print(f"one ctypes call: {g:.0f} ns with no arguments, {m3:.0f} ns with three (two arrays)")
     print(f"median µs per controller step, {a.steps} steps, best of {a.repeats}")
     print(f"{'M':>6} {'T':>5} {'fmpy API':>9} {'ctypes':>8} {'floor':>6} {'compiled':>9} {'+2MiB':>7} {'episode':>8}"
-          f" {'fmpy/ep':>8} {'ctypes/ep':>9} {'-floor/ep':>9} {'compiled/ep':>11} {'+2MiB/ep':>8}")
-    for m, t in [(10, 10), (1024, 100)]:
+          f" {'container':>9} {'fmpy/ep':>8} {'ctypes/ep':>9} {'-floor/ep':>9} {'compiled/ep':>11} {'+2MiB/ep':>8}"
+          f" {'container/ep':>12}")
+    for m, t in [(1, 1), (10, 10), (1024, 100)]:
         fmu = tmp / f"mppi_{m}_{t}.fmu"
         flags = ["--lambda", "0.5", "--sigma", "2.0", "--horizon", t, "--rollouts", m]
         run(HETBO, "export-fmu", ROOT / "scripts/experiments/pendulum.lua", *flags, "--seed", 7,
             "--fmi", 3, "--library", LIB, "--out", fmu)
-        med = {"fmpy": [], "ctypes": [], "episode": [], "floor": [], "compiled": [], "thrash": []}
+        med = {"fmpy": [], "ctypes": [], "episode": [], "floor": [], "compiled": [], "thrash": [], "container": []}
+        container = master.build_container(fmu, PLANT, 0.05, tmp / f"loop_{m}_{t}.fmu")
+        c, pl = master.Block(fmu, "c"), master.Block(PLANT, "p")
+        c.init()
+        pl.init()
+        jacobi = master.jacobi_loop(c, pl, a.steps, 0.05)["actions"]
+        c.close()
+        pl.close()
         for _ in range(a.repeats):
             for kind in ("fmpy", "ctypes"):
                 c = master.Block(fmu, "c")
@@ -142,14 +161,18 @@ def main():
                 tr = master.compiled_loop(fmu, PLANT, a.steps, 0.05, thrash_bytes=thrash)
                 assert tr["actions"] == ref_actions, "the compiled master's actions differ from fmpy's"
                 med[kind].append(statistics.median(tr["step_time_s"]))
+            tr = master.container_loop(container, a.steps, 0.05, chunk=50)
+            assert tr["actions"] == jacobi[49::50], "fmpy's container gives other actions than jacobi_loop"
+            med["container"].append(statistics.median(tr["step_time_s"]))
             out = tmp / "ep.json"
             run(HETBO, "episode", "pendulum", *flags, "--seed", 7, "--steps", a.steps, "--actions", out)
             ep = json.loads(out.read_text())
             assert ep["actions"] == ref_actions, "the FMU's actions differ from hetbo episode's"
             med["episode"].append(statistics.median(ep["step_time_s"]))
-        f, c_, e, fl, n, th = (min(med[k]) * 1e6 for k in ("fmpy", "ctypes", "episode", "floor", "compiled", "thrash"))
-        print(f"{m:>6} {t:>5} {f:>9.1f} {c_:>8.1f} {fl:>6.1f} {n:>9.1f} {th:>7.1f} {e:>8.1f}"
-              f" {f / e:>8.2f} {c_ / e:>9.2f} {(c_ - fl) / e:>9.2f} {n / e:>11.2f} {th / e:>8.2f}")
+        f, c_, e, fl, n, th, co = (min(med[k]) * 1e6 for k in
+                                   ("fmpy", "ctypes", "episode", "floor", "compiled", "thrash", "container"))
+        print(f"{m:>6} {t:>5} {f:>9.1f} {c_:>8.1f} {fl:>6.1f} {n:>9.1f} {th:>7.1f} {e:>8.1f} {co:>9.1f}"
+              f" {f / e:>8.2f} {c_ / e:>9.2f} {(c_ - fl) / e:>9.2f} {n / e:>11.2f} {th / e:>8.2f} {co / e:>12.2f}")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,11 @@ Each communication step of h = the controller's control step, in order:
 which is what `hetbo episode` does (a = mppi.step(s); s = model.step(s, a)),
 so with the same seed the actions are the same bits.
 
+jacobi_loop runs the other common order (every block steps, then values are
+exchanged: the plant one step behind), and build_container / container_loop
+run that order in fmpy's compiled container FMU. compiled_loop runs
+closed_loop's order in a compiled master (rust/fmu/examples/native_master.rs).
+
     .venv/bin/python scripts/fmu/master.py CONTROLLER.fmu PLANT.fmu [--steps 200] [--out trace.json]
     .venv/bin/python scripts/fmu/master.py CONTROLLER.fmu --build-foreign DIR   # pythonfmu plant
 
@@ -152,6 +157,111 @@ def closed_loop(controller: Block, plant: Block, steps: int, h: float, t0: float
         if on_step is not None:
             on_step(k, t)
     return {"actions": actions, "states": states, "step_time_s": step_s}
+
+
+def jacobi_loop(controller: Block, plant: Block, steps: int, h: float, t0: float = 0.0) -> dict:
+    """closed_loop in the order of a Jacobi master (fmpy's container FMU, and
+    most SSP runners): every block steps on the values exchanged at the last
+    communication point, then the values are exchanged. The plant so gets
+    each action one step after the controller computed it (an actuation
+    delay of one step), and the first step applies the controller's initial
+    output. Returns actions and plant states after each step."""
+    obs_names = controller.names("input")
+    act_names = controller.names("output")
+
+    def exchange():
+        s, a = plant.get(obs_names), controller.get(act_names)
+        controller.set(obs_names, s)
+        plant.set(act_names, a)
+        return s, a
+
+    exchange()
+    actions, states, t = [], [], t0
+    for _ in range(steps):
+        controller.step(t, h)
+        plant.step(t, h)
+        t += h
+        s, a = exchange()
+        actions.append(list(a))
+        states.append(list(s))
+    return {"actions": actions, "states": states}
+
+
+def build_container(controller: str | Path, plant: str | Path, h: float, out: str | Path) -> Path:
+    """Packs the controller and the plant FMU, wired observation -> controller
+    and action -> plant, into one FMI 3.0 container FMU with fmpy's
+    container_fmu (a compiled co-simulation master that fmpy ships: it
+    steps its components every `h` and exchanges their values in native
+    code, in jacobi_loop's order). The container's outputs are `act.<name>`
+    (the controller's) and `obs.<name>` (the plant's)."""
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Configuration, Connection
+    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
+
+    comps, var = [], []
+    for name, path in (("controller", controller), ("plant", plant)):
+        md = read_model_description(str(path))
+        comps.append(Component(name=name, filename=Path(path), modelDescription=md))
+        var.append({v.name: v for v in md.modelVariables})
+    (ctl, pl), (cv, pv) = comps, var
+    obs = [v.name for v in ctl.modelDescription.modelVariables if v.causality == "input"]
+    act = [v.name for v in ctl.modelDescription.modelVariables if v.causality == "output"]
+    missing = [n for n in obs + act if n not in pv]
+    if missing:
+        raise ValueError(f"{plant}: no variables {missing}, which {controller} connects to")
+    # One connection each way: the container gets and sets each as one call.
+    connections = [Connection(pl, [pv[n] for n in obs], ctl, [cv[n] for n in obs]),
+                   Connection(ctl, [cv[n] for n in act], pl, [pv[n] for n in act])]
+    mappings = {}
+    for prefix, comp, vs, names in (("act", ctl, cv, act), ("obs", pl, pv, obs)):
+        for n in names:
+            out_var = ModelVariable(type="Float64", variability="continuous", causality="output",
+                                    initial="calculated", name=f"{prefix}.{n}")
+            mappings[out_var] = [(comp, vs[n])]
+    time_var = ModelVariable(type="Float64", variability="continuous", causality="independent", name="time")
+    md = ModelDescription(
+        fmiVersion="3.0",
+        modelName="hetbo_closed_loop",
+        instantiationToken="",
+        defaultExperiment=DefaultExperiment(stepSize=str(h)),
+        coSimulation=CoSimulation(fixedInternalStepSize=h),
+        modelVariables=[time_var, *mappings],  # the mappings' order is the container's
+    )
+    config = Configuration(parallelDoStep=False, modelDescription=md, components=comps,
+                           connections=connections, variableMappings=mappings)
+    out = Path(out)
+    work = out.with_suffix(".build")
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        create_container_fmu(config, work, out)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return out
+
+
+def container_loop(container: str | Path, steps: int, h: float, chunk: int = 1) -> dict:
+    """Runs a container FMU from build_container with fmpy: `steps` steps of
+    `h`, one container doStep per `chunk` steps. Returns the outputs after
+    each chunk and the wall time of each chunk's doStep divided by `chunk`
+    (the whole closed loop per step: controller, plant and the exchange)."""
+    b = Block(container, "loop")
+    try:
+        b.init()
+        names = b.names("output")
+        act = [n for n in names if n.startswith("act.")]
+        obs = [n for n in names if n.startswith("obs.")]
+        actions, states, per_step, t = [], [], [], 0.0
+        for k in range(0, steps, chunk):
+            n = min(chunk, steps - k)
+            t1 = time.perf_counter()
+            b.step(t, n * h)
+            per_step.append((time.perf_counter() - t1) / n)
+            t = (k + n) * h
+            actions.append(b.get(act))
+            states.append(b.get(obs))
+    finally:
+        b.close()
+    return {"actions": actions, "states": states, "step_time_s": per_step}
 
 
 def native_master() -> Path:

@@ -207,6 +207,36 @@ def test_a_compiled_master_gets_hetbo_episodes_actions(ctrl, scripts, kind, tmp_
     assert tr["states"] == ref["states"]
 
 
+@pytest.mark.parametrize("kind", ["rust", "lua"])
+def test_fmpys_container_fmu_runs_the_controller_beside_the_plant(ctrl, kind, tmp_path):
+    """fmpy's compiled master: the controller and the plant packed into one
+    container FMU (fmpy.container_fmu), which steps both and exchanges their
+    values in native code. It is a Jacobi master, so its actions are those
+    of master.jacobi_loop under fmpy's Python API (the plant one step
+    behind), bit for bit, whether fmpy asks for one step at a time or for
+    50 at once."""
+    container = master.build_container(ctrl[(kind, 3)], PLANT3, H, tmp_path / "loop.fmu")
+    each = master.container_loop(container, STEPS, H)
+    c, p = master.Block(ctrl[(kind, 3)], "c"), master.Block(PLANT3, "p")
+    c.init()
+    p.init()
+    try:
+        ref = master.jacobi_loop(c, p, STEPS, H)
+    finally:
+        c.close()
+        p.close()
+    assert len(each["actions"]) == STEPS
+    assert each["actions"] == ref["actions"]
+    assert each["states"] == ref["states"]
+    # The loop is the Jacobi one, not closed_loop's: the plant lags.
+    assert ref["actions"] != run_loop(ctrl[(kind, 3)], PLANT3)["actions"]
+    chunks = master.container_loop(container, STEPS, H, chunk=50)
+    assert chunks["actions"] == ref["actions"][49::50]
+    assert chunks["states"] == ref["states"][49::50]
+    last2s = [abs(master.wrap(s[0])) for s in ref["states"][-40:]]
+    assert max(last2s) < 0.1, f"max |theta| over the last 2 s = {max(last2s)}"
+
+
 def test_foreign_pythonfmu_plant(ctrl, tmp_path):
     foreign = master.build_foreign(tmp_path / "foreign")
     # Not hetbo's: pythonfmu's own description (fmpy's validate finds its
