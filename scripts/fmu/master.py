@@ -159,6 +159,20 @@ def closed_loop(controller: Block, plant: Block, steps: int, h: float, t0: float
     return {"actions": actions, "states": states, "step_time_s": step_s}
 
 
+def wiring(controller: str | Path, plant: str | Path):
+    """The controller's and the plant's model descriptions and the names that
+    connect them: the controller's inputs (the observation) and outputs (the
+    action), each of which the plant must have under the same name."""
+    cmd, pmd = (read_model_description(str(p)) for p in (controller, plant))
+    obs = [v.name for v in cmd.modelVariables if v.causality == "input"]
+    act = [v.name for v in cmd.modelVariables if v.causality == "output"]
+    have = {v.name for v in pmd.modelVariables}
+    missing = [n for n in obs + act if n not in have]
+    if missing:
+        raise ValueError(f"{plant}: no variables {missing}, which {controller} connects to")
+    return cmd, pmd, obs, act
+
+
 def jacobi_loop(controller: Block, plant: Block, steps: int, h: float, t0: float = 0.0) -> dict:
     """closed_loop in the order of a Jacobi master (fmpy's container FMU, and
     most SSP runners): every block steps on the values exchanged at the last
@@ -198,17 +212,10 @@ def build_container(controller: str | Path, plant: str | Path, h: float, out: st
     from fmpy.container_fmu.config import Component, Configuration, Connection
     from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription, ModelVariable
 
-    comps, var = [], []
-    for name, path in (("controller", controller), ("plant", plant)):
-        md = read_model_description(str(path))
-        comps.append(Component(name=name, filename=Path(path), modelDescription=md))
-        var.append({v.name: v for v in md.modelVariables})
-    (ctl, pl), (cv, pv) = comps, var
-    obs = [v.name for v in ctl.modelDescription.modelVariables if v.causality == "input"]
-    act = [v.name for v in ctl.modelDescription.modelVariables if v.causality == "output"]
-    missing = [n for n in obs + act if n not in pv]
-    if missing:
-        raise ValueError(f"{plant}: no variables {missing}, which {controller} connects to")
+    cmd, pmd, obs, act = wiring(controller, plant)
+    ctl = Component(name="controller", filename=Path(controller), modelDescription=cmd)
+    pl = Component(name="plant", filename=Path(plant), modelDescription=pmd)
+    cv, pv = ({v.name: v for v in md.modelVariables} for md in (cmd, pmd))
     # One connection each way: the container gets and sets each as one call.
     connections = [Connection(pl, [pv[n] for n in obs], ctl, [cv[n] for n in obs]),
                    Connection(ctl, [cv[n] for n in act], pl, [pv[n] for n in act])]
@@ -227,7 +234,7 @@ def build_container(controller: str | Path, plant: str | Path, h: float, out: st
         coSimulation=CoSimulation(fixedInternalStepSize=h),
         modelVariables=[time_var, *mappings],  # the mappings' order is the container's
     )
-    config = Configuration(parallelDoStep=False, modelDescription=md, components=comps,
+    config = Configuration(parallelDoStep=False, modelDescription=md, components=[ctl, pl],
                            connections=connections, variableMappings=mappings)
     out = Path(out)
     work = out.with_suffix(".build")
@@ -281,22 +288,18 @@ def compiled_loop(controller: str | Path, plant: str | Path, steps: int, h: floa
     binary = native_master()
     if not binary.exists():
         raise FileNotFoundError(f"{binary} is not built: run scripts/build_fmu.sh")
+    cmd, pmd, obs, act = wiring(controller, plant)
+    for path, md in ((controller, cmd), (plant, pmd)):
+        if not md.fmiVersion.startswith("3"):
+            raise ValueError(f"{path}: the compiled master runs FMI 3.0 FMUs, this is FMI {md.fmiVersion}")
     args, dirs = [], []
     try:
-        for path in (controller, plant):
-            md = read_model_description(str(path))
-            if not md.fmiVersion.startswith("3"):
-                raise ValueError(f"{path}: the compiled master runs FMI 3.0 FMUs, this is FMI {md.fmiVersion}")
+        for path, md in ((controller, cmd), (plant, pmd)):
             vr = {v.name: v.valueReference for v in md.modelVariables}
-            names = {c: [v.name for v in md.modelVariables if v.causality == c] for c in ("input", "output")}
             d = extract(str(path))
             dirs.append(d)
-            args.append((d, md.coSimulation.modelIdentifier, md.guid, names, vr))
-        (cd, cid, ctok, cn, cvr), (pd, pid, ptok, _, pvr) = args
-        obs, act = cn["input"], cn["output"]
-        missing = [n for n in obs + act if n not in pvr]
-        if missing:
-            raise ValueError(f"{plant}: no variables {missing}, which {controller} connects to")
+            args.append((d, md.coSimulation.modelIdentifier, md.guid, vr))
+        (cd, cid, ctok, cvr), (pd, pid, ptok, pvr) = args
         csv = lambda vrs, ns: ",".join(str(vrs[n]) for n in ns)  # noqa: E731
         cmd = [str(binary), str(steps), repr(h), str(thrash_bytes),
                cd, cid, ctok, csv(cvr, obs), csv(cvr, act),

@@ -237,6 +237,17 @@ def test_fmpys_container_fmu_runs_the_controller_beside_the_plant(ctrl, kind, tm
     assert max(last2s) < 0.1, f"max |theta| over the last 2 s = {max(last2s)}"
 
 
+def test_a_plant_without_the_controllers_variables_is_named(ctrl, tmp_path):
+    """The cart-pole plant has theta and theta_dot but takes `force`, not
+    `torque`: both compiled masters refuse to wire it and say what is missing."""
+    cartpole = ROOT / "models" / "fmu" / "cartpole_fmi3.fmu"
+    with pytest.raises(ValueError, match=r"cartpole_fmi3.fmu: no variables \['torque'\]"):
+        master.build_container(ctrl[("rust", 3)], cartpole, H, tmp_path / "loop.fmu")
+    with pytest.raises(ValueError, match=r"cartpole_fmi3.fmu: no variables \['torque'\]"):
+        master.compiled_loop(ctrl[("rust", 3)], cartpole, 1, H)
+    assert not (tmp_path / "loop.fmu").exists()
+
+
 def test_foreign_pythonfmu_plant(ctrl, tmp_path):
     foreign = master.build_foreign(tmp_path / "foreign")
     # Not hetbo's: pythonfmu's own description (fmpy's validate finds its
