@@ -35,8 +35,9 @@ Per task directory:
     reading.md          the hand-written reading of the numbers (optional)
 
 Statistics: re-evaluated return of each seed's recommendation, mean ±
-standard error over seeds, at every checkpoint; two-sided Wilcoxon
-signed-rank p-values of the paired per-seed differences (same seed index =
+standard error over seeds, at every checkpoint; two-sided exact Wilcoxon
+signed-rank p-values (scripts/stats.py), Holm-adjusted at the full budget over
+each task's family, of the paired per-seed differences (same seed index =
 same episodes) against every BO-hetero variant (bo_hetero, bo_hetero_grid,
 bo_hetero_warp, …); the episodes
 each method needs before its mean re-evaluated return has come 95 % of the
@@ -58,6 +59,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
 import results_table as rt  # noqa: E402
+import stats  # noqa: E402
 
 RUNS = ROOT / "docs" / "results" / "runs"
 DOC = ROOT / "docs" / "results.md"
@@ -362,8 +364,15 @@ def task_data(task: str) -> dict | None:
                 "sources": m.get("sources", {}),
                 "fit_failures": m.get("fit_failures", 0),
             }
+        # One family per task: every BO-hetero variant against every other
+        # method at the full budget, Holm-adjusted together.
+        fam = [(r, n) for r in refs for n in methods if n != r]
+        adj = stats.holm([methods[n]["p_vs_at"].get(r, {}).get(str(last)) for r, n in fam])
+        for (r, n), a in zip(fam, adj):
+            methods[n].setdefault("p_holm_vs", {})[r] = a
         out["q2"] = {
             "seeds": max((v["seeds"] for v in methods.values()), default=0),
+            "holm_family": len([a for a in adj if a is not None]),
             "iterations": run["iterations"],
             "episodes_per_point": run["episodes_per_point"],
             "steps_per_episode": run["steps_per_episode"],
@@ -390,7 +399,7 @@ def task_data(task: str) -> dict | None:
 def verdict(methods: dict, last: int | None) -> str:
     """The paper's Q2 claim, BO-hetero ahead of BO-homo and CMA-ES, at the
     last checkpoint, for each BO-hetero variant: the paired test's direction
-    with p < 0.05 is a win or a loss, p ≥ 0.05 is level, and a direction the
+    with Holm-adjusted p < 0.05 (the task's family) is a win or a loss, p ≥ 0.05 is level, and a direction the
     mean contradicts is reported as such."""
     if last is None:
         return "no re-evaluation"
@@ -409,7 +418,7 @@ def verdict(methods: dict, last: int | None) -> str:
                 continue
             o = methods[other]
             a, b = final(ref), final(other)
-            p = o["p_vs_at"].get(ref, {}).get(str(last))
+            p = o.get("p_holm_vs", {}).get(ref)
             med = o["median_diff_vs"].get(ref)
             if a is None or b is None or p is None or med is None:
                 continue
@@ -417,16 +426,16 @@ def verdict(methods: dict, last: int | None) -> str:
             # The direction is the paired test's (the median per-seed
             # difference); the mean can disagree when one seed fails badly.
             if p >= 0.05:
-                words.append(f"level with {other} (p = {p:.2g})")
+                words.append(f"level with {other} (Holm p = {p:.2g})")
             elif (med > 0) == (a > b):
-                words.append(f"{'ahead of' if med > 0 else 'behind'} {other} (p = {p:.2g})")
+                words.append(f"{'ahead of' if med > 0 else 'behind'} {other} (Holm p = {p:.2g})")
                 wins += med > 0
                 losses += med < 0
             else:
                 mixed += 1
                 words.append(
                     f"{'ahead of' if med > 0 else 'behind'} {other} seed by seed (median difference "
-                    f"{rt.fmt(med)}, p = {p:.2g}) but {'behind' if med > 0 else 'ahead'} in the mean "
+                    f"{rt.fmt(med)}, Holm p = {p:.2g}) but {'behind' if med > 0 else 'ahead'} in the mean "
                     f"({rt.fmt(a)} against {rt.fmt(b)})"
                 )
         if not tested:
@@ -488,8 +497,11 @@ def render(data: dict[str, dict]) -> str:
         "Each seed's recommendation is re-evaluated on fresh episodes "
         "(seeds disjoint from the run's, the same for every method) after iterations "
         "5, 10, 20 and the last; tables give the mean ± standard error over seeds, "
-        "two-sided Wilcoxon signed-rank p-values of the paired differences against each "
-        "BO-hetero variant, a verdict per variant against BO-homo and CMA-ES, and the "
+        "two-sided exact Wilcoxon signed-rank p-values of the paired differences against each "
+        "BO-hetero variant (exact null distribution of the signed ranks, ties at mid-ranks, "
+        "scripts/stats.py; with 5 seeds no p below 0.0625 is possible), the same at the full "
+        "budget Holm-adjusted over the task's family (every BO-hetero variant against every "
+        "other method), a verdict per variant against BO-homo and CMA-ES, and the "
         "episodes a method needs until its mean re-evaluated return has come "
         f"{int(100 * (1 - WITHIN))} % of the way from the common start point's return to the best "
         "re-evaluated mean of any method (\"episodes to target\"). A seed's re-evaluation "
@@ -570,7 +582,7 @@ def render(data: dict[str, dict]) -> str:
             head = ["method", "seeds"] + [f"@ {c} it. ({spent.get(c, '?')} ep.)" for c in cks]
             at = " · ".join(str(c) for c in cks)
             refs = hetero_refs(q2["methods"])
-            head += ["best observed (last)"] + [f"p vs {r} @ {at}" for r in refs] + ["episodes to target", "points (source)", "fit failures"]
+            head += ["best observed (last)"] + [f"p vs {r} @ {at}" for r in refs] + [f"Holm p vs {r} @ {cks[-1]}" for r in refs] + ["episodes to target", "points (source)", "fit failures"]
             L.append("| " + " | ".join(head) + " |")
             L.append("|" + "---|" * len(head))
             for name, m in q2["methods"].items():
@@ -581,6 +593,8 @@ def render(data: dict[str, dict]) -> str:
                 for r in refs:
                     ps = [m["p_vs_at"].get(r, {}).get(str(c)) for c in cks]
                     row.append(" · ".join(fmtp(p) for p in ps) if any(p is not None for p in ps) else "—")
+                for r in refs:
+                    row.append(fmtp(m.get("p_holm_vs", {}).get(r)))
                 row.append("not reached" if m["episodes_to_target"] is None else str(m["episodes_to_target"]))
                 row.append(", ".join(f"{n} {k}" for k, n in sorted(m["sources"].items())) or "—")
                 row.append(str(m["fit_failures"]))

@@ -21,6 +21,9 @@ import statistics
 import sys
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import stats  # noqa: E402
+
 
 def fmt(v: float) -> str:
     a = abs(v)
@@ -30,33 +33,9 @@ def fmt(v: float) -> str:
 
 
 def wilcoxon_p(d: list[float]) -> float:
-    """Two-sided Wilcoxon signed-rank test, normal approximation with tie
-    correction; zero differences dropped (Wilcoxon's method)."""
-    d = [x for x in d if x != 0.0]
-    n = len(d)
-    if n == 0:
-        return 1.0
-    order = sorted(range(n), key=lambda i: abs(d[i]))
-    ranks = [0.0] * n
-    i = 0
-    ties = 0.0
-    while i < n:
-        j = i
-        while j + 1 < n and abs(d[order[j + 1]]) == abs(d[order[i]]):
-            j += 1
-        r = (i + j) / 2 + 1
-        for k in range(i, j + 1):
-            ranks[order[k]] = r
-        t = j - i + 1
-        ties += t**3 - t
-        i = j + 1
-    w_plus = sum(r for r, x in zip(ranks, d) if x > 0)
-    mean = n * (n + 1) / 4
-    var = n * (n + 1) * (2 * n + 1) / 24 - ties / 48
-    if var <= 0:
-        return 1.0
-    z = (w_plus - mean) / math.sqrt(var)
-    return math.erfc(abs(z) / math.sqrt(2))
+    """Two-sided Wilcoxon signed-rank test, exact (scripts/stats.py); zero
+    differences dropped (Wilcoxon's method)."""
+    return stats.wilcoxon_exact_p(d)
 
 
 def outside_rows(path: Path) -> tuple[str, list[dict]]:
