@@ -29,7 +29,7 @@ return experiment{
     bo{ name = "bo_hetero_warp", noise = poly(3), warp = "yeo_johnson" },
     bo{ name = "bo_hetero_grid_warp", noise = prior("data/cartpole_grid.csv", { features = poly(10) }), warp = "yeo_johnson" },
     bo{ name = "bo_homo", noise = homo() },
-    cmaes{ sigma0 = 0.3 },
+    cmaes{ sigma0 = 0.3, popsize = 2 },  -- the paper's population (§V-D)
     random{},
   },
   start = { lambda = 0.05, sigma = 0.1 },

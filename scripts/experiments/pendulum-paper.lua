@@ -24,7 +24,7 @@ return experiment{
     bo{ name = "bo_hetero", noise = poly(3) },
     bo{ name = "bo_hetero_grid", noise = prior("data/pendulum_grid.csv", { features = poly(10) }) },
     bo{ name = "bo_homo", noise = homo() },
-    cmaes{ sigma0 = 0.3 },
+    cmaes{ sigma0 = 0.3, popsize = 2 },  -- the paper's population (§V-D)
     random{},
   },
   start = { lambda = 0.05, sigma = 0.1 },

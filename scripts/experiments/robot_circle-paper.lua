@@ -51,7 +51,7 @@ return experiment{
       noise = prior("data/robot_circle_grid.csv", { features = kernel_features{ kernel = "rq", centres = 5 } }),
     },
     bo{ name = "bo_homo", noise = homo() },
-    cmaes{ sigma0 = 0.3 },
+    cmaes{ sigma0 = 0.3, popsize = 2 },  -- the paper's population (§V-D)
     random{},
   },
   start = { lambda = 1.0, sigma = 0.1 },

@@ -375,7 +375,7 @@ impl Method {
                 seed,
                 start: Some(start),
                 sigma0: 0.3,
-                population: 2,
+                population: Some(2),
             })
             .build(space, None)
             .expect("valid CMA-ES"),

@@ -146,7 +146,8 @@ impl Settings for BoConfig {
 
 impl Settings for CmaEsConfig {
     fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
-        Ok(Box::new(CmaEs::new(space, self.options())?))
+        let opts = self.options(space.dim());
+        Ok(Box::new(CmaEs::new(space, opts)?))
     }
     fn for_trial(&self, seed: u64, start: Option<Vec<f64>>) -> TunerConfig {
         TunerConfig::Cmaes(CmaEsConfig {
@@ -199,16 +200,22 @@ pub struct CmaEsConfig {
     /// Initial step size as a fraction of each dimension's range (default 0.3).
     #[serde(default = "default_sigma0")]
     pub sigma0: f64,
-    /// Population size λ ≥ 2 (default 2, as in the paper).
-    #[serde(default = "default_population")]
-    pub population: usize,
+    /// Population size λ ≥ 2; absent: pycma's and Hansen's default for
+    /// the space's dimension, [`default_population`] (6 for d = 2; the
+    /// paper's population is 2, which its experiment files name).
+    #[serde(default)]
+    pub population: Option<usize>,
 }
 
 fn default_sigma0() -> f64 {
     0.3
 }
-fn default_population() -> usize {
-    2
+
+/// CMA-ES's default population for `d` dimensions, 4 + ⌊3 ln d⌋ (Hansen's
+/// tutorial, arXiv:1604.00772, and pycma's `popsize`): 4 for d = 1, 6 for
+/// d = 2, 8 for d = 4 and 5, 9 for d = 6 and 7.
+pub fn default_population(d: usize) -> usize {
+    4 + (3.0 * (d.max(1) as f64).ln()).floor() as usize
 }
 
 impl Default for CmaEsConfig {
@@ -217,17 +224,17 @@ impl Default for CmaEsConfig {
             seed: 0,
             start: None,
             sigma0: default_sigma0(),
-            population: default_population(),
+            population: None,
         }
     }
 }
 
 impl CmaEsConfig {
-    /// The options (validated by [`CmaEs::new`]).
-    pub fn options(&self) -> CmaEsOptions {
+    /// The options for a `d`-dimensional space (validated by [`CmaEs::new`]).
+    pub fn options(&self, d: usize) -> CmaEsOptions {
         CmaEsOptions {
             sigma0: self.sigma0,
-            population: self.population,
+            population: self.population.unwrap_or_else(|| default_population(d)),
             seed: self.seed,
             start: self.start.clone(),
         }

@@ -1524,7 +1524,8 @@ impl<'h> Reader<'h> {
                 };
                 let population = o
                     .opt_uint("popsize", 2)?
-                    .map_or(defaults.population, |p| p as usize);
+                    .map(|p| p as usize)
+                    .or(defaults.population);
                 o.finish(&["name", "sigma0", "popsize"])?;
                 (
                     TunerConfig::Cmaes(CmaEsConfig {

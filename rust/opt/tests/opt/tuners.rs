@@ -46,7 +46,7 @@ fn configs() -> Vec<TunerConfig> {
             seed: 5,
             start: Some(vec![0.1, 0.05]),
             sigma0: 0.3,
-            population: 3,
+            population: Some(3),
         }),
         TunerConfig::Random(RandomConfig {
             seed: 6,
@@ -134,7 +134,7 @@ fn asks_respect_bounds_and_integer_dims() {
             seed: 1,
             start: None,
             sigma0: 2.0,
-            population: 2,
+            population: Some(2),
         }),
         TunerConfig::Random(RandomConfig::default()),
         TunerConfig::Grid(GridConfig {
@@ -407,7 +407,7 @@ fn invalid_configs_and_inputs_are_errors() {
         seed: 0,
         start: None,
         sigma0: 0.0,
-        population: 2,
+        population: Some(2),
     })
     .build(s.clone(), None);
     assert!(e.err().unwrap().to_string().contains("sigma0"));
@@ -415,7 +415,7 @@ fn invalid_configs_and_inputs_are_errors() {
         seed: 0,
         start: None,
         sigma0: 0.3,
-        population: 1,
+        population: Some(1),
     })
     .build(s.clone(), None);
     assert!(e.err().unwrap().to_string().contains("population"));
@@ -529,9 +529,12 @@ fn configs_deserialise_and_reject_unknown_keys() {
             seed: 0,
             start: None,
             sigma0: 0.5,
-            population: 2
+            population: None
         })
     );
+    // Hansen's and pycma's default population, 4 + ⌊3 ln d⌋.
+    let pops: Vec<usize> = (1..=7).map(hetbo_opt::default_population).collect();
+    assert_eq!(pops, [4, 6, 7, 8, 8, 9, 9]);
     for bad in [
         r#"{"kind": "bo", "kapa": 1.2}"#,
         r#"{"kind": "cmaes", "sigma": 0.5}"#,
