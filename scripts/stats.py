@@ -115,3 +115,74 @@ def quantile(v: list[float], q: float) -> float:
     lo = math.floor(h)
     hi = min(lo + 1, len(s) - 1)
     return s[lo] + (h - lo) * (s[hi] - s[lo])
+
+
+def _beta_cf(a: float, b: float, x: float) -> float:
+    """Continued fraction of the incomplete beta function (modified Lentz)."""
+    tiny = 1e-300
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 10_000):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        delta = d * c
+        h *= delta
+        if abs(delta - 1.0) < 1e-15:
+            return h
+    raise ArithmeticError(f"incomplete beta ({a}, {b}, {x}) did not converge")
+
+
+def beta_reg(a: float, b: float, x: float) -> float:
+    """The regularised incomplete beta function I_x(a, b)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    ln_front = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(ln_front) * _beta_cf(a, b, x) / a
+    return 1.0 - math.exp(ln_front) * _beta_cf(b, a, 1.0 - x) / b
+
+
+def f_sf(f: float, d1: float, d2: float) -> float:
+    """P(F > f) for the F distribution with (d1, d2) degrees of freedom."""
+    if not f > 0.0:
+        return 1.0
+    return beta_reg(d2 / 2.0, d1 / 2.0, d2 / (d2 + d1 * f))
+
+
+def brown_forsythe(groups: list[list[float]]) -> tuple[float, float, float, float]:
+    """Brown–Forsythe test of equal variances (Levene's test centred on each
+    group's median, SciPy's `levene(center="median")`): (F, df1, df2, p)."""
+    groups = [list(map(float, g)) for g in groups if len(g) > 0]
+    k = len(groups)
+    n = sum(len(g) for g in groups)
+    if k < 2 or n <= k:
+        raise ValueError(f"brown_forsythe: needs ≥ 2 groups and more values than groups, got {k} groups of {n}")
+    z = []
+    for g in groups:
+        s = sorted(g)
+        m = len(s)
+        med = s[m // 2] if m % 2 else 0.5 * (s[m // 2 - 1] + s[m // 2])
+        z.append([abs(v - med) for v in g])
+    zbar = [sum(g) / len(g) for g in z]
+    grand = sum(sum(g) for g in z) / n
+    between = sum(len(g) * (zb - grand) ** 2 for g, zb in zip(z, zbar))
+    within = sum((v - zb) ** 2 for g, zb in zip(z, zbar) for v in g)
+    d1, d2 = k - 1.0, float(n - k)
+    if within == 0.0:
+        return (math.inf, d1, d2, 0.0) if between > 0 else (math.nan, d1, d2, 1.0)
+    f = (between / d1) / (within / d2)
+    return f, d1, d2, f_sf(f, d1, d2)

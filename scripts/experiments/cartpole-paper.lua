@@ -23,12 +23,14 @@ return experiment{
     lambda = {1e-10, 1.2},
     sigma = {1e-10, 3.0},
   },
+  -- preset = "paper": the paper's BO (UCB κ = 1.2, no output warp), not
+  -- hetbo's default bo{} (docs/benchmark.md), so these runs stay the paper's.
   methods = {
-    bo{ name = "bo_hetero", noise = poly(3) },
-    bo{ name = "bo_hetero_grid", noise = prior("data/cartpole_grid.csv", { features = poly(10) }) },
-    bo{ name = "bo_hetero_warp", noise = poly(3), warp = "yeo_johnson" },
-    bo{ name = "bo_hetero_grid_warp", noise = prior("data/cartpole_grid.csv", { features = poly(10) }), warp = "yeo_johnson" },
-    bo{ name = "bo_homo", noise = homo() },
+    bo{ preset = "paper", name = "bo_hetero", noise = poly(3) },
+    bo{ preset = "paper", name = "bo_hetero_grid", noise = prior("data/cartpole_grid.csv", { features = poly(10) }) },
+    bo{ preset = "paper", name = "bo_hetero_warp", noise = poly(3), warp = "yeo_johnson" },
+    bo{ preset = "paper", name = "bo_hetero_grid_warp", noise = prior("data/cartpole_grid.csv", { features = poly(10) }), warp = "yeo_johnson" },
+    bo{ preset = "paper", name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3, popsize = 2 },  -- the paper's population (§V-D)
     random{},
   },

@@ -20,10 +20,12 @@ return experiment{
     lambda = {1e-10, 1.2},
     sigma = {1e-10, 3.0},
   },
+  -- preset = "paper": the paper's BO (UCB κ = 1.2, no output warp), not
+  -- hetbo's default bo{} (docs/benchmark.md), so these runs stay the paper's.
   methods = {
-    bo{ name = "bo_hetero", noise = poly(3) },
-    bo{ name = "bo_hetero_grid", noise = prior("data/pendulum_grid.csv", { features = poly(10) }) },
-    bo{ name = "bo_homo", noise = homo() },
+    bo{ preset = "paper", name = "bo_hetero", noise = poly(3) },
+    bo{ preset = "paper", name = "bo_hetero_grid", noise = prior("data/pendulum_grid.csv", { features = poly(10) }) },
+    bo{ preset = "paper", name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3, popsize = 2 },  -- the paper's population (§V-D)
     random{},
   },

@@ -18,9 +18,11 @@ return experiment{
     lambda = {1e-10, 0.1},
     sigma = {1e-10, 2.5},
   },
+  -- preset = "paper": the paper's BO (UCB κ = 1.2, no output warp), not
+  -- hetbo's default bo{} (docs/benchmark.md), so these runs stay the paper's.
   methods = {
-    bo{ name = "bo_hetero_warp", noise = poly(3), warp = "yeo_johnson" },
-    bo{ name = "bo_homo_warp", noise = homo(), warp = "yeo_johnson" },
+    bo{ preset = "paper", name = "bo_hetero_warp", noise = poly(3), warp = "yeo_johnson" },
+    bo{ preset = "paper", name = "bo_homo_warp", noise = homo(), warp = "yeo_johnson" },
   },
   start = { lambda = 0.005, sigma = 1.5 },
   iterations = 30,

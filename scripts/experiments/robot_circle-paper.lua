@@ -30,8 +30,11 @@ return experiment{
     lambda = {0.01, 2.0},
     sigma = {0.1, 1.0},
   },
+  -- preset = "paper": the paper's BO (UCB κ = 1.2, no output warp), not
+  -- hetbo's default bo{} (docs/benchmark.md), so these runs stay the paper's.
   methods = {
     bo{
+      preset = "paper",
       name = "bo_hetero",
       noise = kernel_features{ kernel = "rq", centres = centres, lengthscale = {0.5, 0.225}, alpha = 1.0 },
       fit = "map",
@@ -47,10 +50,11 @@ return experiment{
     -- episodes (`hetbo grid scripts/experiments/robot_circle.lua`, RQ
     -- features with learnt centres) and kept fixed.
     bo{
+      preset = "paper",
       name = "bo_hetero_grid",
       noise = prior("data/robot_circle_grid.csv", { features = kernel_features{ kernel = "rq", centres = 5 } }),
     },
-    bo{ name = "bo_homo", noise = homo() },
+    bo{ preset = "paper", name = "bo_homo", noise = homo() },
     cmaes{ sigma0 = 0.3, popsize = 2 },  -- the paper's population (§V-D)
     random{},
   },

@@ -42,3 +42,10 @@ def test_sign_flip_is_exact_on_small_samples():
 def test_bad_differences_are_named():
     with pytest.raises(ValueError, match="finite"):
         stats.wilcoxon_exact_p([1.0, float("nan")])
+
+
+@pytest.mark.parametrize("case", FIX["brown_forsythe"], ids=lambda c: f"k{len(c['groups'])}")
+def test_brown_forsythe_is_scipys_median_levene(case):
+    f, d1, d2, p = stats.brown_forsythe(case["groups"])
+    assert f == pytest.approx(case["f"], rel=1e-10)
+    assert p == pytest.approx(case["p"], rel=1e-8, abs=1e-300)

@@ -6,6 +6,8 @@
   differences with ties, SciPy's permutation method enumerating every sign
   assignment (`PermutationMethod(n_resamples=inf)`, n ≤ 14).
 * Holm: `statsmodels.stats.multitest.multipletests(p, method="holm")`.
+* Brown–Forsythe: `scipy.stats.levene(*groups, center="median")`, on
+  groups of equal and of unequal spread and size.
 
 Run: /path/to/venv/bin/python tests/stats/gen_scipy_stats_fixtures.py   (needs scipy, statsmodels, numpy)
 Writes tests/stats/fixtures/scipy_stats.json.
@@ -45,10 +47,17 @@ for m in [1, 2, 3, 5, 8, 12]:
     p[0] = 0.001
     holm.append({"p": p.tolist(), "adjusted": multipletests(p, method="holm")[1].tolist()})
 
+brown_forsythe = []
+for k, n, spread in [(2, 5, 1.0), (3, 10, 1.0), (5, 10, 3.0), (12, 10, 1.0), (20, 6, 5.0), (4, 3, 1.0)]:
+    groups = [rng.normal(0, 1 + spread * rng.uniform(), n + int(rng.integers(0, 3))).tolist() for _ in range(k)]
+    r = stats.levene(*groups, center="median")
+    brown_forsythe.append({"groups": groups, "f": float(r.statistic), "p": float(r.pvalue)})
+
 OUT.write_text(json.dumps({
     "scipy": scipy.__version__,
     "statsmodels": statsmodels.__version__,
     "wilcoxon": wilcoxon,
     "holm": holm,
+    "brown_forsythe": brown_forsythe,
 }, indent=1) + "\n")
 print(f"wrote {OUT}: {len(wilcoxon)} Wilcoxon cases, {len(holm)} Holm families")

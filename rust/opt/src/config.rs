@@ -278,11 +278,12 @@ pub enum KernelChoice {
 }
 
 /// Noise model of BO. Feature maps act on the unit cube of the space.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+/// The default is [`NoiseConfig::default_hetero`], in a script and in
+/// serde alike.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum NoiseConfig {
     /// Constant σ_n: BO-homo.
-    #[default]
     Homo,
     /// σ_ν = z·exp(βᵀφ) + ζ with Legendre polynomial features of the unit
     /// cube: additive (degree 1..=`degree` of each input alone, d·degree
@@ -343,6 +344,12 @@ pub enum NoiseConfig {
         /// Features of the model (built-in ones: poly or kernel on a grid).
         features: Box<NoiseConfig>,
     },
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        NoiseConfig::default_hetero()
+    }
 }
 
 fn default_feature_ls() -> f64 {
@@ -661,7 +668,7 @@ pub struct BoConfig {
     /// Kernel (default SE).
     #[serde(default)]
     pub kernel: KernelChoice,
-    /// Noise model (default homoscedastic).
+    /// Noise model (default [`NoiseConfig::default_hetero`]).
     #[serde(default)]
     pub noise: NoiseConfig,
     /// Hyperparameter learning (default MAP with the default priors, see [`FitConfig::default`]).
@@ -728,6 +735,22 @@ impl Default for BoConfig {
 }
 
 impl BoConfig {
+    /// The paper's configuration as hetbo runs it (§III–IV): UCB κ = 1.2,
+    /// the SE kernel, polynomial noise features ([`NoiseConfig::default_hetero`])
+    /// and the returns as they are, no output warp. A script names it with
+    /// `bo{ preset = "paper" }`; the reproduction runs it as the paper's
+    /// method. hetbo's default ([`BoConfig::default`]) differs from it only
+    /// where docs/benchmark.md measured a better choice.
+    pub fn paper() -> Self {
+        BoConfig {
+            acquisition: Acquisition::Ucb { kappa: 1.2 },
+            kernel: KernelChoice::Se,
+            noise: NoiseConfig::default_hetero(),
+            warp: WarpConfig::None,
+            ..BoConfig::default()
+        }
+    }
+
     /// Validated options for `space` (set [`BoOptions::prior`] afterwards
     /// for a noise model learnt beforehand).
     pub fn options(&self, space: &Space) -> Result<BoOptions> {

@@ -393,6 +393,7 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
         ],
         "bo" => &[
             "name",
+            "preset",
             "acquisition",
             "noise",
             "fit",
@@ -1338,8 +1339,20 @@ impl<'h> Reader<'h> {
         // The script's constructors, read into hetbo-opt's configuration.
         let (tuner, fmap, default_name) = match o.kind.as_str() {
             "bo" => {
+                // What an unset key gets: hetbo's default, or a named
+                // configuration (`preset = "paper"`) that the keys amend.
+                let defaults = match o.opt_string("preset")?.as_deref() {
+                    None | Some("default") => BoConfig::default(),
+                    Some("paper") => BoConfig::paper(),
+                    Some(other) => {
+                        return Err(o.err(
+                            "preset",
+                            format!("must be \"default\" or \"paper\", got \"{other}\""),
+                        ))
+                    }
+                };
                 let acquisition = match o.opt("acquisition")? {
-                    None => Acquisition::default(),
+                    None => defaults.acquisition,
                     Some(v) => {
                         let mut a = self.open(
                             v,
@@ -1366,7 +1379,7 @@ impl<'h> Reader<'h> {
                     }
                 };
                 let (noise, fmap) = match o.opt("noise")? {
-                    None => (NoiseConfig::default_hetero(), None),
+                    None => (defaults.noise.clone(), None),
                     Some(v) => self.noise(v, &o.origin, space, base_dir)?,
                 };
                 let f = o.opt_string("fit")?;
@@ -1456,12 +1469,12 @@ impl<'h> Reader<'h> {
                         ))
                     }
                 };
-                let defaults = BoConfig::default();
                 let n_init = o
                     .opt_uint("init", 1)?
                     .map_or(defaults.n_init, |n| n as usize);
                 let kernel = match o.opt_string("kernel")?.as_deref() {
-                    None | Some("se") => KernelChoice::Se,
+                    None => defaults.kernel,
+                    Some("se") => KernelChoice::Se,
                     Some("se_ard") => KernelChoice::SeArd,
                     Some("rq") => KernelChoice::Rq,
                     Some("matern52") => {
@@ -1478,7 +1491,8 @@ impl<'h> Reader<'h> {
                     }
                 };
                 let warp = match o.opt_string("warp")?.as_deref() {
-                    None | Some("none") => WarpConfig::None,
+                    None => defaults.warp,
+                    Some("none") => WarpConfig::None,
                     Some("yeo_johnson") => WarpConfig::YeoJohnson,
                     Some(other) => {
                         return Err(o.err(
@@ -1489,6 +1503,7 @@ impl<'h> Reader<'h> {
                 };
                 o.finish(&[
                     "name",
+                    "preset",
                     "acquisition",
                     "noise",
                     "fit",

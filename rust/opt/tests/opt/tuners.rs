@@ -522,6 +522,11 @@ fn configs_deserialise_and_reject_unknown_keys() {
         }
     ));
     assert_eq!(b.noise_learning, hetbo_opt::NoiseLearningConfig::Replicates);
+    // One default per setting: `{"kind": "bo"}` is BoConfig::default(),
+    // the configuration a script's `bo{}` gets too.
+    let c: TunerConfig = serde_json::from_str(r#"{"kind": "bo"}"#).unwrap();
+    assert_eq!(c, TunerConfig::Bo(BoConfig::default()));
+    assert_eq!(c.bo().unwrap().noise, NoiseConfig::default_hetero());
     let c: TunerConfig = serde_json::from_str(r#"{"kind": "cmaes", "sigma0": 0.5}"#).unwrap();
     assert_eq!(
         c,

@@ -332,6 +332,14 @@ fn wrong_types_and_ranges_are_named() {
             base(
                 "mppi{ horizon = 10, rollouts = 10 }",
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ preset = \"papper\" }",
+            ),
+            "bo{…}.preset: must be \"default\" or \"paper\", got \"papper\"",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 &format!(
                     "bo{{ noise = prior({:?}, {{ features = kernel_features{{ centres = {{{{0.5, 0.5}}}} }} }}) }}",
                     crate::common::scripts().join("experiments/data/pendulum_grid.csv")

@@ -26,3 +26,37 @@ fn origins_point_at_the_constructor_lines() {
     assert_eq!(exp.spec.origin.line, 11, "{}", exp.spec.origin);
     assert_eq!(exp.spec.methods[0].name, "bo_hetero");
 }
+
+/// A script's `bo{}` is hetbo-opt's one default, `preset = "paper"` its
+/// named paper configuration, and keys amend either.
+#[test]
+fn bo_defaults_are_hetbo_opts() {
+    use hetbo_opt::{BoConfig, NoiseConfig, TunerConfig, WarpConfig};
+    let h = crate::common::host();
+    let tuner = |t: &str| {
+        let src = format!(
+            "return experiment{{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{{ horizon = 5, rollouts = 5 }},\n search_space = {{ lambda = {{0.1, 1}}, sigma = {{0.1, 1}} }},\n tuner = {t},\n iterations = 2, episodes = 1, steps = 10 }}\n"
+        );
+        let e = h.load_experiment_source(&src, "experiments/e.lua").unwrap();
+        e.spec.methods[0].tuner.clone()
+    };
+    assert_eq!(tuner("bo{}"), TunerConfig::Bo(BoConfig::default()));
+    assert_eq!(
+        tuner("bo{ preset = \"paper\" }"),
+        TunerConfig::Bo(BoConfig::paper())
+    );
+    assert_eq!(
+        tuner("bo{ preset = \"paper\", noise = homo() }"),
+        TunerConfig::Bo(BoConfig {
+            noise: NoiseConfig::Homo,
+            ..BoConfig::paper()
+        })
+    );
+    assert_eq!(
+        tuner("bo{ warp = \"none\" }"),
+        TunerConfig::Bo(BoConfig {
+            warp: WarpConfig::None,
+            ..BoConfig::default()
+        })
+    );
+}
