@@ -291,6 +291,40 @@ def merged_run(task: str) -> dict:
     return run
 
 
+GRID_DATA = ROOT / "scripts" / "experiments" / "data"
+Q1_ALPHA = 0.01
+
+
+def where_it_matters(task: str) -> dict | None:
+    """Q1 over the cells a tuner would want, from the grid's episodes
+    (scripts/experiments/data/TASK_grid.csv): the Brown–Forsythe test over
+    the top half of cells by mean return, and over every cell but the
+    smallest-σ_ε row (σ_ε ≈ 0, where the controller does not explore)."""
+    path = GRID_DATA / f"{task}_grid.csv"
+    if not path.is_file():
+        return None
+    cells: dict[tuple[float, float], list[float]] = {}
+    with path.open() as f:
+        for row in csv.DictReader(f):
+            cells.setdefault((float(row["lambda"]), float(row["sigma"])), []).append(float(row["return"]))
+    by_mean = sorted(cells, key=lambda c: statistics.fmean(cells[c]), reverse=True)
+    top = by_mean[: len(by_mean) // 2]
+    low_sigma = min(c[1] for c in cells)
+    no_row = [c for c in cells if c[1] != low_sigma]
+    out = {}
+    for name, keys in (("top_half", top), ("without_lowest_sigma", no_row)):
+        f, d1, d2, pv = stats.brown_forsythe([cells[c] for c in keys])
+        out[name] = {
+            "cells": len(keys),
+            "f": f,
+            "df1": d1,
+            "df2": d2,
+            "p": pv,
+            "verdict": "heteroscedastic" if pv < Q1_ALPHA else "not shown heteroscedastic",
+        }
+    return out
+
+
 def task_data(task: str) -> dict | None:
     d = RUNS / task
     if not (d / "run_summary.json").is_file() and not (d / "grid_summary.json").is_file():
@@ -322,6 +356,7 @@ def task_data(task: str) -> dict | None:
             "grid_optimum": {"lambda": best["lambda"], "sigma": best["sigma"], "mean": best["mean"]} if best else None,
             "table2_optimum": dict(zip(("lambda", "sigma"), TASKS[task]["table2"])) if TASKS[task]["table2"] else None,
             "grid_range": (max(c["mean"] for c in cells) - min(c["mean"] for c in cells)) if cells else None,
+            "where_it_matters": where_it_matters(task),
         }
     if (d / "run_summary.json").is_file():
         run = merged_run(task)
@@ -466,6 +501,15 @@ def fnum(v):
     return "—" if v is None else rt.fmt(v)
 
 
+def wim(q: dict, part: str) -> str:
+    """A Q1 test over part of the grid: p, and bold where it is heteroscedastic."""
+    w = (q.get("where_it_matters") or {}).get(part)
+    if not w:
+        return "—"
+    p = f"{w['p']:.1e} ({w['cells']} cells)"
+    return f"**{p}**" if w["p"] < Q1_ALPHA else p
+
+
 def render(data: dict[str, dict]) -> str:
     L = []
     L.append("# Results\n")
@@ -481,7 +525,11 @@ def render(data: dict[str, dict]) -> str:
         "over Table II's box, n episodes per cell; the per-cell standard deviation, "
         "its ratio max/min over all cells and over the top half of cells by mean, and "
         "the Brown–Forsythe test of equal variance across cells (Levene's mean-centred "
-        "form beside it); the verdict is the test at level 0.01. **Q2** (does BO-hetero "
+        "form beside it); the verdict is the test at level 0.01. Beside it the same test where "
+        "a tuner spends its episodes (scripts/stats.py, from the grid's episodes in "
+        "`scripts/experiments/data/TASK_grid.csv`): over the top half of cells by mean return, "
+        "and over every cell but the smallest-σ_ε row, where the controller barely explores and "
+        "fails; a p in bold is heteroscedastic there at 0.01. **Q2** (does BO-hetero "
         "need fewer episodes?): every method of a seed sees the same episodes (common "
         "random numbers) and starts from the same point; BO-hetero learns its noise "
         "model online from the replicates (`bo_hetero`) or, as in the paper, fits it "
@@ -510,12 +558,12 @@ def render(data: dict[str, dict]) -> str:
     )
     # Q1 overview.
     L.append("## Q1: heteroscedasticity per task\n")
-    L.append("| task | cells × episodes | std min … max | ratio all / top half | Brown–Forsythe F (df) | p | Levene p | verdict | grid optimum λ, σ_ε | Table II λ, σ_ε |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    L.append("| task | cells × episodes | std min … max | ratio all / top half | Brown–Forsythe F (df) | p | Levene p | verdict | top half: p | without σ_ε ≈ 0: p | grid optimum λ, σ_ε | Table II λ, σ_ε |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for t, v in TASKS.items():
         q = data.get(t, {}).get("q1") if data.get(t) else None
         if not q:
-            L.append(f"| {t} | not run | | | | | | | | |")
+            L.append(f"| {t} | not run | | | | | | | | | | |")
             continue
         bf, lv = q["brown_forsythe"], q["levene"]
         go, t2 = q["grid_optimum"], q["table2_optimum"]
@@ -523,10 +571,24 @@ def render(data: dict[str, dict]) -> str:
         L.append(
             f"| {t} | {q['cells']} × {q['episodes_per_cell']} | {fnum(q['std_min'])} … {fnum(q['std_max'])} "
             f"| {fnum(q['std_ratio'])} / {fnum(q['top_half_std_ratio'])} "
-            f"| {bf['f']:.2f} ({bf['df1']:.0f}, {bf['df2']:.0f}) | {bf['p']:.1e} | {lv['p']:.1e} | **{q['verdict']}** "
+            f"| {bf['f']:.4g} ({bf['df1']:.0f}, {bf['df2']:.0f}) | {bf['p']:.1e} | {lv['p']:.1e} | **{q['verdict']}** "
+            f"| {wim(q, 'top_half')} | {wim(q, 'without_lowest_sigma')} "
             f"| {go['lambda']:.3g}, {go['sigma']:.3g} | {t2s} |"
         )
     L.append("")
+    hetero_in = {}
+    for part in ("top_half", "without_lowest_sigma"):
+        hetero_in[part] = [
+            t for t in TASKS
+            if ((((data.get(t) or {}).get("q1") or {}).get("where_it_matters") or {}).get(part) or {}).get("p", 1.0) < Q1_ALPHA
+        ]
+    names = lambda ts: ", ".join(ts) if ts else "none"  # noqa: E731
+    L.append(
+        "Where a tuner spends its episodes the picture is narrower: over the top half of cells by mean, "
+        f"heteroscedastic at 0.01 on {names(hetero_in['top_half'])}; without the σ_ε ≈ 0 row, on "
+        f"{names(hetero_in['without_lowest_sigma'])}. So the spread the whole-box test detects sits mostly "
+        "in cells a good tuner leaves after its first points: the σ_ε ≈ 0 row and the cliff beside it.\n"
+    )
     for t, v in TASKS.items():
         d = data.get(t)
         L.append(f"## {v['title']} (`{t}`)\n")
