@@ -12,9 +12,10 @@ return experiment{
     sigma = {1e-10, 10.0},
   },
   methods = {
-    bo{ name = "bo_hetero", noise = poly(3) },
-    bo{ name = "bo_homo", noise = homo() },
-    cmaes{ sigma0 = 0.3 },
+    bo{ name = "bo_hetero" },  -- hetbo's default bo{} (docs/benchmark.md)
+    bo{ name = "bo_homo", noise = homo() },  -- the same with constant noise
+    cmaes{},  -- population 4 + ⌊3 ln d⌋, σ0 = 0.3 of each range
+    random{},
   },
   -- Every method starts at the same poor point (paper §V-D).
   start = { lambda = 0.05, sigma = 0.1 },

@@ -1,11 +1,11 @@
 -- Pendulum (paper Table II: T = 10, M = 10, λ ∈ [1e-10, 1.2], σ_ε ∈ [1e-10, 3]),
--- tuned with BO-hetero (UCB κ = 1.2; noise features: Legendre polynomials of
--- degree 1–3 in λ and in σ_ε, 6 in all — the paper's degree-10 polynomial is
--- 1-D, and its 2-D total-degree form has 65 features, more than a 20-point
--- run can fit) on the built-in pendulum, in-process. The fit is MAP with
--- hetbo's default priors, refitted every iteration, and learns σ_ν from the
--- spread of each point's 3 episodes. Small on purpose: the default
--- experiment (`cargo run --release -- run scripts/experiments/pendulum.lua`).
+-- tuned with hetbo's default bo{} (docs/benchmark.md): UCB κ = 1.2 on
+-- Yeo–Johnson-warped returns; noise features: Legendre polynomials of degree
+-- 1–3 in λ and in σ_ε, 6 in all (the paper's degree-10 polynomial is 1-D).
+-- On the built-in pendulum, in-process. The fit is MAP with hetbo's default
+-- priors, refitted every iteration, and learns σ_ν from the spread of each
+-- point's 3 episodes. Small on purpose: the default experiment
+-- (`cargo run --release -- run scripts/experiments/pendulum.lua`).
 local pendulum = require("tasks.pendulum")
 
 return experiment{
@@ -18,7 +18,7 @@ return experiment{
     lambda = {1e-10, 1.2},
     sigma = {1e-10, 3.0},
   },
-  tuner = bo{ acquisition = ucb(1.2), noise = poly(3), init = 5 },
+  tuner = bo{},
   -- Every method starts at the same poor point (paper §V-D).
   start = { lambda = 0.05, sigma = 0.1 },
   iterations = 20,

@@ -13,9 +13,9 @@ return experiment{
     sigma = {1e-10, 2.5},
   },
   methods = {
-    bo{ name = "bo_hetero", noise = poly(3) },
-    bo{ name = "bo_homo", noise = homo() },
-    cmaes{ sigma0 = 0.3 },
+    bo{ name = "bo_hetero" },  -- hetbo's default bo{} (docs/benchmark.md)
+    bo{ name = "bo_homo", noise = homo() },  -- the same with constant noise
+    cmaes{},  -- population 4 + ⌊3 ln d⌋, σ0 = 0.3 of each range
   },
   -- Every method starts at the same point (paper §V-D); on this reacher it
   -- is already in the optimum band (docs/results.md, reacher).

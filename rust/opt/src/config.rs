@@ -639,13 +639,16 @@ pub enum NoiseLearningConfig {
 }
 
 /// A transform of the returns before the GP sees them (see [`crate::warp`]).
+/// The default is the warp: chosen by measurement (docs/benchmark.md), it
+/// keeps a cliff of failing controllers from swamping the GP, where the
+/// unwarped model recommended the cliff on 1 seed in 20 on cart-pole.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum WarpConfig {
-    /// The returns as they are.
-    #[default]
+    /// The returns as they are (the paper's).
     None,
     /// Yeo–Johnson on robustly standardised returns, λ by maximum likelihood.
+    #[default]
     YeoJohnson,
 }
 
@@ -695,7 +698,7 @@ pub struct BoConfig {
     /// the sample and 2 random).
     #[serde(default = "default_acq_restarts")]
     pub acq_restarts: usize,
-    /// Output warp (default none).
+    /// Output warp (default Yeo–Johnson, see [`WarpConfig`]).
     #[serde(default)]
     pub warp: WarpConfig,
 }
@@ -729,7 +732,7 @@ impl Default for BoConfig {
             max_fit_points: 0,
             raw_samples: default_raw_samples(),
             acq_restarts: default_acq_restarts(),
-            warp: WarpConfig::None,
+            warp: WarpConfig::default(),
         }
     }
 }

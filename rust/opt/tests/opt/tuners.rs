@@ -462,6 +462,8 @@ fn hyperparameters_fixed_after_first_fit_or_refit_or_prior() {
                 degree: 2,
                 total: false,
             },
+            // A prior handed in as raw hyperparameters is on the returns' own scale.
+            warp: hetbo_opt::WarpConfig::None,
             ..BoConfig::default()
         };
         let mut opts = cfg.options(&space).unwrap();
