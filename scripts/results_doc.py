@@ -670,6 +670,10 @@ def render(data: dict[str, dict]) -> str:
             L.append("| " + " | ".join(f"![]({p})" for _, p in figs) + " |\n")
         reading = RUNS / t / "reading.md"
         if reading.is_file():
+            L.append(
+                "*p-values in the reading: exact Wilcoxon signed-rank, uncorrected unless a Holm value "
+                "is given beside them; the verdict above reads only the Holm-adjusted ones.*\n"
+            )
             L.append(reading.read_text().strip() + "\n")
     if OTHER.is_file():
         L.append(OTHER.read_text().strip() + "\n")
