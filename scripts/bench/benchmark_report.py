@@ -94,8 +94,8 @@ def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
         f"{s['steps_per_episode']} steps, each recommendation re-evaluated on {s['reevaluate']} fresh episodes; "
         f"the default `{default}` against each other method, Holm over {len([p for p in ps if p is not None])} tests.",
         "",
-        "| method | mean ± se | median | 5th pct | worst | seeds below start | median diff (default − this) | p | Holm p | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| method | mean ± se | median | 5th pct | worst | seeds below start | median diff (default − this) | p | Holm p | verdict | points (source) | fit failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, m in methods.items():
         v = [m["per_seed"][k] for k in sorted(m["per_seed"])]
@@ -120,6 +120,9 @@ def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
             else:
                 verdict = "default ahead" if md > 0 else "default behind"
             row += [fmt(md), f"{p:.2g}", f"{a:.2g}", verdict]
+        # That the model proposed, and how often a fit failed (a fallback point).
+        row.append(", ".join(f"{v} {k}" for k, v in sorted(m["sources"].items())) or "—")
+        row.append(str(m["fit_failures"]))
         L.append("| " + " | ".join(row) + " |")
     L.append("")
     return L

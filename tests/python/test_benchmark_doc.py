@@ -1,0 +1,32 @@
+"""docs/benchmark.md's tables are what its scripts give on the committed runs."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+DOC = (ROOT / "docs" / "benchmark.md").read_text()
+RUNS = ROOT / "docs" / "results"
+
+
+def section(name: str) -> str:
+    m = re.search(rf"<!-- {re.escape(name)} output:[^>]*-->\n(.*?)\n<!-- end {re.escape(name)} output -->", DOC, re.S)
+    assert m, f"docs/benchmark.md has no {name} section"
+    return m.group(1).strip()
+
+
+def run(*args: str) -> str:
+    return subprocess.run([sys.executable, *args], cwd=ROOT, check=True, capture_output=True, text=True).stdout.strip()
+
+
+def test_the_default_is_the_one_the_rule_chose():
+    got = run("scripts/bench/select_default.py", *(str(RUNS / "select" / t) for t in ("pendulum", "cartpole", "acrobot")))
+    assert got == section("select_default.py")
+    assert got.endswith("rule 2 chooses **ucb_warp**.")
+
+
+def test_the_benchmark_tables_are_the_committed_runs():
+    b = RUNS / "bench"
+    args = [f"{t}={b / t},{b / f'outside_{t}.json'}" for t in ("pendulum", "cartpole", "acrobot")]
+    assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py")
