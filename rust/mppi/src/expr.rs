@@ -10,9 +10,10 @@
 //! Semantics are the script language's, in the order the script wrote them:
 //! `+ − × ÷`, `abs`, `sqrt`, `floor`, `ceil` are the IEEE operations; `exp`,
 //! `log`, `tan`, `atan2`, `pow`, `fmod`, … the platform functions the
-//! interpreter calls; `a % b` is a − ⌊a/b⌋·b; `min(x, y)` is y if y < x else
-//! x, `max(x, y)` y if y > x else x; `x ^ 2` is x·x (what LuaJIT compiles
-//! it to). Only sine and cosine differ: they are [`crate::trig`]'s, the
+//! interpreter calls; `a % b` is a − ⌊a/b⌋·b (so NaN for b = 0, as
+//! LuaJIT's); `min(x, y)` is x if x < y else y and `max(x, y)` x if x > y
+//! else y, LuaJIT's `minsd`/`maxsd` order (a NaN on the right is the value,
+//! one on the left is not); `x ^ 2` is x·x (what LuaJIT compiles it to). Only sine and cosine differ: they are [`crate::trig`]'s, the
 //! functions of the built-in models and costs, within a few units in the
 //! last place of the platform's.
 
@@ -619,8 +620,8 @@ fn binary_lanes<V: Vector>(f: Binary, a: &[f64], b: &[f64], dst: &mut [f64]) {
         Binary::Sub => lanes2!(a, b, dst, |x, y| x - y),
         Binary::Mul => lanes2!(a, b, dst, |x, y| x * y),
         Binary::Div => lanes2!(a, b, dst, |x, y| x / y),
-        Binary::Min => lanes2!(a, b, dst, |x, y| V::select(y.lt_v(x), y, x)),
-        Binary::Max => lanes2!(a, b, dst, |x, y| V::select(y.gt_v(x), y, x)),
+        Binary::Min => lanes2!(a, b, dst, |x, y| V::select(x.lt_v(y), x, y)),
+        Binary::Max => lanes2!(a, b, dst, |x, y| V::select(x.gt_v(y), x, y)),
         other => each2(a, b, dst, scalar_fn2(other)),
     }
 }
@@ -664,8 +665,8 @@ fn binary_group<V: Vector, const G: usize>(f: Binary, a: &[V; G], b: &[V; G], ds
         Binary::Sub => group2!(a, b, dst, |x, y| x - y),
         Binary::Mul => group2!(a, b, dst, |x, y| x * y),
         Binary::Div => group2!(a, b, dst, |x, y| x / y),
-        Binary::Min => group2!(a, b, dst, |x, y| V::select(y.lt_v(x), y, x)),
-        Binary::Max => group2!(a, b, dst, |x, y| V::select(y.gt_v(x), y, x)),
+        Binary::Min => group2!(a, b, dst, |x, y| V::select(x.lt_v(y), x, y)),
+        Binary::Max => group2!(a, b, dst, |x, y| V::select(x.gt_v(y), x, y)),
         other => scalar_group2(scalar_fn2(other), a, b, dst),
     }
 }
@@ -734,8 +735,8 @@ fn scalar_fn2(f: Binary) -> fn(f64, f64) -> f64 {
         Binary::Div => |a, b| a / b,
         Binary::Pow => f64::powf,
         Binary::Mod => lua_mod,
-        Binary::Min => |a, b| if b < a { b } else { a },
-        Binary::Max => |a, b| if b > a { b } else { a },
+        Binary::Min => |a, b| if a < b { a } else { b },
+        Binary::Max => |a, b| if a > b { a } else { b },
         Binary::Atan2 => f64::atan2,
         Binary::Fmod => |a, b| a % b,
     }
@@ -879,8 +880,21 @@ mod tests {
         assert_eq!(m(5.5, 2.0), 1.5);
         assert_eq!(m(-5.5, 2.0), 0.5); // the sign of the divisor, unlike fmod
         assert_eq!(binary_scalar(Binary::Fmod, -5.5, 2.0), -1.5);
-        assert_eq!(binary_scalar(Binary::Min, 1.0, f64::NAN), 1.0);
-        assert!(binary_scalar(Binary::Min, f64::NAN, 1.0).is_nan());
+        // LuaJIT's minsd/maxsd order: x < y ? x : y.
+        assert!(binary_scalar(Binary::Min, 1.0, f64::NAN).is_nan());
+        assert_eq!(binary_scalar(Binary::Min, f64::NAN, 1.0), 1.0);
+        assert!(binary_scalar(Binary::Max, 0.0, f64::NAN).is_nan());
+        assert_eq!(binary_scalar(Binary::Max, f64::NAN, 0.0), 0.0);
+        assert_eq!(
+            binary_scalar(Binary::Min, 0.0, -0.0).to_bits(),
+            (-0.0f64).to_bits()
+        );
+        assert_eq!(
+            binary_scalar(Binary::Max, -0.0, 0.0).to_bits(),
+            0.0f64.to_bits()
+        );
+        assert!(m(1.0, 0.0).is_nan() && m(0.0, 0.0).is_nan());
+        assert!(binary_scalar(Binary::Fmod, 1.0, 0.0).is_nan());
         assert_eq!(binary_scalar(Binary::Max, 2.0, 3.0), 3.0);
         // x ^ 2 becomes x·x and its constant is dropped.
         let p = Program::new(

@@ -30,7 +30,9 @@ mod task;
 
 pub use error::{Result, ScriptError};
 pub use host::{Host, Limits};
-pub use task::{CostPath, LuaFeatureMap, Task};
+pub use task::{
+    take_cost_switches, CostCheck, CostPath, LuaFeatureMap, Task, CHECK_EVERY, CHECK_ROWS,
+};
 
 use mlua::Value;
 use spec::{ExperimentSpec, Origin};

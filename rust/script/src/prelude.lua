@@ -28,7 +28,17 @@ function P.set_memory_limit(bytes)
   ctr[4] = bytes
 end
 
+-- While a cost is traced (interpreted, under a debug hook) the budget is
+-- much lower: a trace that runs this long is given up and the cost stays
+-- per state, where the full budget is spent at compiled speed. So an
+-- endless loop is the same error, as quickly, on either path.
+local TRACE_BUDGET = 100000
+local tracing_budget = false
 local function over_budget()
+  if tracing_budget then
+    error(string.format("the trace ran more than %d loop iterations (a long or endless loop;"
+      .. " the per-state path applies the full limit)", TRACE_BUDGET), 0)
+  end
   error(string.format("instruction limit exceeded: more than %.0f loop iterations in one call"
     .. " (an infinite loop?)", ctr[1]), 3)
 end
@@ -179,12 +189,36 @@ local function emit(kind, p1, p2, p3)
   prog[n + 1], prog[n + 2], prog[n + 3], prog[n + 4] = kind, p1, p2 or 0, p3 or 0
   return setmetatable({ [ID] = n / 4 }, Sym)
 end
--- The instruction of an operand; level 3 is the user's code (operand ←
--- metamethod or wrapper ← user).
-local function operand(x, what)
+-- What the trace saw that the user's code could have swallowed (a refusal
+-- caught by pcall, say): the first one, with its file:line. A trace with
+-- one fails, whatever the function returned.
+local failure = nil
+local function where(level)
+  local info = debug.getinfo(level + 1, "Sl")
+  if not info then return "?:0" end
+  local src = info.source or "?"
+  if src:sub(1, 1) == "@" then src = src:sub(2) end
+  return string.format("%s:%d", src, info.currentline or 0)
+end
+-- Stops the trace: `level` 1 is the caller of the function calling fail.
+local function fail(msg, level)
+  local full = where(level + 2) .. ": " .. msg
+  failure = failure or full
+  error(full, 0)
+end
+
+-- The instruction of an operand; `level` 1 is the caller of the function
+-- calling operand (the user's code for a metamethod or a wrapper). A
+-- numeric string is a number, as in Lua's arithmetic.
+local function operand(x, what, level)
   if getmetatable(x) == Sym then return x[ID] end
-  if type(x) == "number" then return emit(K_CONST, x)[ID] end
-  error(string.format("%s of a state value and a %s", what, type(x)), 3)
+  local tx = type(x)
+  if tx == "number" then return emit(K_CONST, x)[ID] end
+  if tx == "string" then
+    local n = tonumber(x)
+    if n then return emit(K_CONST, n)[ID] end
+  end
+  error(string.format("%s of a state value and a %s", what, tx), (level or 1) + 2)
 end
 local function binop(code, what)
   return function(x, y) return emit(K_BIN, code, operand(x, what), operand(y, what)) end
@@ -194,7 +228,7 @@ Sym.__mul, Sym.__div = binop(BIN.mul, "*"), binop(BIN.div, "/")
 Sym.__pow, Sym.__mod = binop(BIN.pow, "^"), binop(BIN.mod, "%")
 Sym.__unm = function(x) return emit(K_UN, UN.neg, x[ID]) end
 local function refuse(what)
-  return function() error(what .. ": a traced cost cannot branch on the state", 2) end
+  return function() fail(what .. ": a traced cost cannot branch on the state", 1) end
 end
 Sym.__lt = refuse("compares a state value with <, <=, > or >=")
 Sym.__le = Sym.__lt
@@ -223,7 +257,7 @@ do
   local log = math.log
   smath.log = function(x, b)
     if is_sym(x) or is_sym(b) then
-      if b ~= nil then error("math.log with a base is not traced", 2) end
+      if b ~= nil then fail("math.log with a base is not traced", 1) end
       return emit(K_UN, UN.log, x[ID])
     end
     if b == nil then return log(x) end
@@ -233,40 +267,49 @@ end
 for name, code in pairs({ pow = BIN.pow, fmod = BIN.fmod, atan2 = BIN.atan2 }) do
   local f = math[name]
   if f then
+    local what = "math." .. name
     smath[name] = function(x, y)
       if is_sym(x) or is_sym(y) then
-        return emit(K_BIN, code, operand(x, "math." .. name), operand(y, "math." .. name))
+        return emit(K_BIN, code, operand(x, what), operand(y, what))
       end
       return f(x, y)
     end
   end
 end
+-- min and max fold left to right as LuaJIT does: min(x, y) is
+-- x < y ? x : y (so a NaN on the right wins, one on the left loses), and
+-- one argument is itself.
 for name, code in pairs({ min = BIN.min, max = BIN.max }) do
   local f = math[name]
-  local function fold(...)
+  local what = "math." .. name
+  local function fold(n, ...)
     local acc = (...)
-    for i = 2, select("#", ...) do
-      acc = emit(K_BIN, code, operand(acc, "math." .. name), operand((select(i, ...)), "math." .. name))
+    if n == 1 then return acc end
+    acc = emit(K_BIN, code, operand(acc, what, 2), operand((select(2, ...)), what, 2))
+    for i = 3, n do
+      acc = emit(K_BIN, code, acc[ID], operand((select(i, ...)), what, 2))
     end
-    if getmetatable(acc) ~= Sym then acc = emit(K_CONST, acc) end
     return acc
   end
-  smath[name] = function(x, y, ...)
-    if is_sym(x) or is_sym(y) then return fold(x, y, ...) end
-    if select("#", ...) == 0 then
-      if y == nil then return f(x) end
+  smath[name] = function(...)
+    local n = select("#", ...)
+    if n == 2 then
+      local x, y = ...
+      if is_sym(x) or is_sym(y) then
+        return emit(K_BIN, code, operand(x, what), operand(y, what))
+      end
       return f(x, y)
     end
-    for i = 1, select("#", ...) do
-      if is_sym((select(i, ...))) then return fold(x, y, ...) end
+    for i = 1, n do
+      if is_sym((select(i, ...))) then return fold(n, ...) end
     end
-    return f(x, y, ...)
+    return f(...)
   end
 end
 -- Calls whose value is not a function of their arguments.
 local function not_while_tracing(what, f)
   return function(...)
-    if prog then error(what .. ": a traced cost must be a function of (s, a, t) alone", 2) end
+    if prog then fail(what .. ": a traced cost must be a function of (s, a, t) alone", 1) end
     return f(...)
   end
 end
@@ -286,6 +329,51 @@ base.tonumber = function(x, b)
     return tonumber(x)
   end
   return tonumber(x, b)
+end
+-- What sees a state value as the table it is, not as a number.
+do
+  local rawequal_, rawset_, next_ = rawequal, rawset, next
+  local key = "uses a state value as a table key"
+  local why = ": a traced cost cannot look values up by the state"
+  base.rawequal = function(x, y)
+    if is_sym(x) or is_sym(y) then
+      fail("calls rawequal on a state value: a traced cost cannot branch on the state", 1)
+    end
+    return rawequal_(x, y)
+  end
+  base.rawget = function(t, k)
+    if is_sym(k) then fail(key .. " (rawget)" .. why, 1) end
+    return rawget(t, k)
+  end
+  base.rawset = function(t, k, v)
+    if is_sym(k) then fail(key .. " (rawset)" .. why, 1) end
+    return rawset_(t, k, v)
+  end
+  base.next = function(t, k)
+    if is_sym(k) then fail(key .. " (next)" .. why, 1) end
+    return next_(t, k)
+  end
+  -- An error caught while tracing (a refused comparison, LuaJIT's own
+  -- "attempt to compare number with table") means the trace did not see
+  -- what the function does: it fails, naming the error.
+  local pcall_, xpcall_ = pcall, xpcall
+  local function caught(ok, ...)
+    if not ok and prog then
+      -- LuaJIT compares a number with a table without asking the metatable.
+      local why = tostring((...)):gsub("attempt to compare %a+ with %a+",
+        "compares a state value with <, <=, > or >=: a traced cost cannot branch on the state")
+      failure = failure or ("an error caught by pcall while tracing: " .. why)
+    end
+    return ok, ...
+  end
+  base.pcall = function(f, ...)
+    if not prog then return pcall_(f, ...) end
+    return caught(pcall_(f, ...))
+  end
+  base.xpcall = function(f, h)
+    if not prog then return xpcall_(f, h) end
+    return caught(xpcall_(f, h))
+  end
 end
 
 -- `==` and `~=` on a state value and a number give false without a
@@ -309,6 +397,177 @@ local eq_checked = first_eq(function(x, y) if x == y then return 1 end return 2 
   and first_eq(function(x) if x == 1 then return 1 end return 2 end) ~= nil
   and first_eq(function(x, y) if x < y then return 1 end return 2 end) == nil
 
+-- s[k] and a[k] out of range are errors that name the index and the size,
+-- on both paths (Lua would give nil, and an error about arithmetic on it).
+local function index_error(letter, what, n)
+  return {
+    __index = function(_, k)
+      local key
+      if is_sym(k) then key = "a state value"
+      elseif type(k) == "string" then key = string.format("%q", k)
+      else key = tostring(k) end
+      error(string.format("%s[%s] does not exist: the %s has %d entr%s, %s[1] to %s[%d]",
+        letter, key, what, n, n == 1 and "y" or "ies", letter, letter, n), 2)
+    end,
+  }
+end
+local index_mts = {}
+local function index_mt(letter, n)
+  local k = letter .. n
+  local mt = index_mts[k]
+  if not mt then
+    mt = index_error(letter, letter == "s" and "state" or "action", n)
+    index_mts[k] = mt
+  end
+  return mt
+end
+P.index_mt = index_mt
+
+-- What a cost can reach before it is called: the tables and Lua functions
+-- behind its upvalues and globals (not the sandbox's libraries, nor the
+-- prelude's own). During the trace each table gets a guard that refuses a
+-- state value as a key and a write to a new key; before and after, their
+-- contents and the functions' upvalues are compared, so that a cost that
+-- writes anything that outlives the call (a counter, a cache, a global)
+-- falls back, and what the trace wrote is put back.
+local skip_reach = { [base] = true, [P] = true, [Sym] = true, [meta] = true }
+for _, v in pairs(base) do
+  if type(v) == "table" then skip_reach[v] = true end
+end
+local rawnext = next
+local function reach_from(fn, skip)
+  local r = { tables = {}, funcs = {}, names = {}, envs = {}, snap = {}, ups = {}, mts = {} }
+  local seen = {}
+  local function walk(v, name)
+    local tv = type(v)
+    if tv == "table" then
+      if seen[v] or skip_reach[v] or skip[v] or debug.getmetatable(v) == Sym then return end
+      seen[v] = true
+      r.tables[#r.tables + 1] = v
+      r.names[v] = name
+      local copy = {}
+      for k, x in rawnext, v do
+        copy[k] = x
+        local kn = type(k) == "string" and (name .. "." .. k) or (name .. "[" .. tostring(k) .. "]")
+        walk(k, name .. " (a key)")
+        walk(x, kn)
+      end
+      r.snap[v] = copy
+      local mt = debug.getmetatable(v)
+      if mt then walk(mt, "the metatable of " .. name) end
+    elseif tv == "function" then
+      if seen[v] then return end
+      seen[v] = true
+      local info = debug.getinfo(v, "S")
+      if info.what ~= "Lua" or info.source:sub(1, 6) == "=hetbo" then return end
+      r.funcs[#r.funcs + 1] = v
+      local ups, i = {}, 1
+      while true do
+        local un, x = debug.getupvalue(v, i)
+        if not un then break end
+        ups[i] = x
+        walk(x, "`" .. un .. "`")
+        i = i + 1
+      end
+      r.ups[v] = ups
+      local env = getfenv(v)
+      if type(env) == "table" and not seen[env] then
+        r.envs[env] = true
+        walk(env, "the globals")
+      end
+    end
+  end
+  walk(fn, "the cost")
+  return r
+end
+local function same(x, y)
+  return rawequal(x, y) or (x ~= x and y ~= y)
+end
+local function slot(r, t, k)
+  local ks = type(k) == "string" and k or tostring(k)
+  if r.envs[t] then return string.format("the global `%s`", ks) end
+  return string.format("`%s` of %s", ks, r.names[t] or "a table")
+end
+local function guard(r)
+  for _, t in ipairs(r.tables) do
+    local old = debug.getmetatable(t)
+    r.mts[t] = old or false
+    local mt = {}
+    if old then for k, v in rawnext, old do mt[k] = v end end
+    local oi = old and old.__index
+    mt.__index = function(tt, k)
+      if is_sym(k) then
+        fail("uses a state value as a table key: a traced cost cannot look values up by the state", 1)
+      end
+      if oi == nil then return nil end
+      if type(oi) == "function" then return oi(tt, k) end
+      return oi[k]
+    end
+    mt.__newindex = function(_, k)
+      if is_sym(k) then
+        fail("uses a state value as a table key: a traced cost cannot look values up by the state", 1)
+      end
+      fail(string.format("writes %s, which outlives the call: a traced cost must be a function"
+        .. " of (s, a, t) alone", slot(r, t, k)), 1)
+    end
+    debug.setmetatable(t, mt)
+  end
+end
+local function unguard(r)
+  for _, t in ipairs(r.tables) do
+    debug.setmetatable(t, r.mts[t] or nil)
+  end
+end
+-- The first change since the walk, described; and puts everything back.
+local function changes(r)
+  local what
+  for _, t in ipairs(r.tables) do
+    local copy, n, m = r.snap[t], 0, 0
+    for k, v in rawnext, t do
+      n = n + 1
+      if not what and not same(copy[k], v) then what = slot(r, t, k) end
+    end
+    for _ in rawnext, copy do m = m + 1 end
+    if not what and n ~= m then
+      for k in rawnext, copy do
+        if rawget(t, k) == nil then what = slot(r, t, k) break end
+      end
+    end
+    if what then break end
+  end
+  if not what then
+    for _, f in ipairs(r.funcs) do
+      local ups = r.ups[f]
+      for i = 1, #ups do
+        local un, x = debug.getupvalue(f, i)
+        if not same(ups[i], x) then
+          local info = debug.getinfo(f, "S")
+          local src = info.source
+          if src:sub(1, 1) == "@" then src = src:sub(2) end
+          what = string.format("the upvalue `%s` of the function at %s:%d", un, src,
+            info.linedefined or 0)
+          break
+        end
+      end
+      if what then break end
+    end
+  end
+  if not what then return nil end
+  for _, t in ipairs(r.tables) do
+    local copy = r.snap[t]
+    for k in rawnext, t do
+      if copy[k] == nil then rawset(t, k, nil) end
+    end
+    for k, v in rawnext, copy do rawset(t, k, v) end
+  end
+  for _, f in ipairs(r.funcs) do
+    local ups = r.ups[f]
+    for i = 1, #ups do debug.setupvalue(f, i, ups[i]) end
+  end
+  return string.format("changes %s during a call, which the program cannot do: a traced cost"
+    .. " must be a function of (s, a, t) alone", what)
+end
+
 -- Runs `fn` on symbolic s (nobs entries), a (nact entries, none for a
 -- terminal cost) and t; returns the instructions (the last one the value,
 -- times `sign`), or nil and why the function cannot be traced.
@@ -317,26 +576,34 @@ function P.trace(fn, nobs, nact, sign, terminal)
     return nil, "this LuaJIT's bytecode is not the one hetbo checks branches in"
   end
   prog = {}
-  local s, a = {}, {}
+  failure = nil
+  local s, a = setmetatable({}, index_mt("s", nobs)), setmetatable({}, index_mt("a", nact))
   for i = 1, nobs do s[i] = emit(K_OBS, i - 1) end
   for i = 1, nact do a[i] = emit(K_ACT, i - 1) end
   local t = (not terminal) and emit(K_TIME, 0) or nil
+  local reach = reach_from(fn, { [s] = true, [a] = true })
   local ran = {}
   local function hook()
-    local info = debug.getinfo(2, "fS")
-    if info and info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" then
-      ran[info.func] = true
-    end
+    local info = debug.getinfo(2, "f")
+    if info then ran[info.func] = true end
   end
   -- The hook runs in the interpreter only: no compiled code while tracing.
   jit.flush()
   jit.off()
+  guard(reach)
+  local limit = ctr[1]
+  ctr[1] = math.min(limit, TRACE_BUDGET)
+  tracing_budget = true
   debug.sethook(hook, "c")
   ctr[0] = 0
   local ok, r
   if terminal then ok, r = pcall(fn, s) else ok, r = pcall(fn, s, a, t) end
   debug.sethook()
+  tracing_budget = false
+  ctr[1] = limit
+  unguard(reach)
   jit.on()
+  local changed = changes(reach)
   local out = prog
   prog = nil
   if not ok then
@@ -345,6 +612,8 @@ function P.trace(fn, nobs, nact, sign, terminal)
       "compares a state value with <, <=, > or >=: a traced cost cannot branch on the state")
     return nil, why
   end
+  if failure then return nil, failure end
+  if changed then return nil, changed end
   if getmetatable(r) ~= Sym then
     if type(r) ~= "number" then
       return nil, string.format("returned a %s, not a number", type(r))
@@ -354,9 +623,10 @@ function P.trace(fn, nobs, nact, sign, terminal)
     prog = nil
   end
   for f in pairs(ran) do
-    local pc = first_eq(f)
+    local info = debug.getinfo(f, "S")
+    local pc = info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" and first_eq(f)
     if pc then
-      local src = debug.getinfo(f, "S").source
+      local src = info.source
       if src:sub(1, 1) == "@" then src = src:sub(2) end
       return nil, string.format("%s:%d: compares values with == or ~=: a traced cost cannot"
         .. " branch on the state", src, funcinfo(f, pc).currentline or 0)
@@ -442,8 +712,10 @@ end
 -- reused tables and calls the user's per-state function; on a bad return it
 -- stops and reports the element index and the value.
 local running_cache = {}
-function P.make_running(fn, sign, nobs, nact)
-  local key = nobs .. ":" .. nact .. ":" .. sign
+-- With `raw`, a non-finite number is a value like any other (the check of
+-- a traced program against the function wants it); only a non-number stops.
+function P.make_running(fn, sign, nobs, nact, raw)
+  local key = nobs .. ":" .. nact .. ":" .. sign .. ":" .. tostring(raw)
   local maker = running_cache[key]
   if not maker then
     local fill_s, fill_a = {}, {}
@@ -451,8 +723,8 @@ function P.make_running(fn, sign, nobs, nact)
     for i = 1, nact do fill_a[i] = string.format("u[%d] = a[ba + %d]", i, i - 1) end
     local neg = sign < 0 and "-" or ""
     local src = string.format([[
-local ffi, ctr, bad, fn = ...
-local s, u = {}, {}
+local ffi, ctr, bad, fn, smt, umt = ...
+local s, u = setmetatable({}, smt), setmetatable({}, umt)
 for i = 1, %d do s[i] = 0 end
 for i = 1, %d do u[i] = 0 end
 return function(po, pa, pout, m, T)
@@ -467,22 +739,24 @@ return function(po, pa, pout, m, T)
       %s
       ctr[0] = 0
       local c = fn(s, u, t)
-      if bad(c) then return k, c end
+      if %s then return k, c end
       out[k] = %sc
     end
   end
   return nil
 end
-]], nobs, nact, nobs, nact, table.concat(fill_s, "; "), table.concat(fill_a, "; "), neg)
+]], nobs, nact, nobs, nact, table.concat(fill_s, "; "), table.concat(fill_a, "; "),
+      raw and 'type(c) ~= "number"' or "bad(c)", neg)
     maker = assert(loadstring(src, "=hetbo batch cost"))
     running_cache[key] = maker
   end
-  return maker(ffi, ctr, bad, fn)
+  return maker(ffi, ctr, bad, fn, index_mt("s", nobs), index_mt("a", nact))
 end
 
 -- Batch terminal cost over `m` last observations.
-function P.make_terminal(fn, sign, nobs)
-  local s = {}
+function P.make_terminal(fn, sign, nobs, raw)
+  local s = setmetatable({}, index_mt("s", nobs))
+  local bad = raw and function(c) return type(c) ~= "number" end or bad
   for i = 1, nobs do s[i] = 0 end
   return function(po, pout, m)
     local o = ffi.cast("const double*", po)
@@ -503,6 +777,17 @@ end
 function P.call(fn, ...)
   ctr[0] = 0
   return fn(...)
+end
+
+-- One call of a cost, reward, terminal or done function on a state s and
+-- an action a (tables of numbers; a may be absent), whose entries out of
+-- range are errors as in the batch loops.
+function P.call_state(fn, s, a, t)
+  setmetatable(s, index_mt("s", #s))
+  ctr[0] = 0
+  if a == nil then return fn(s) end
+  setmetatable(a, index_mt("a", #a))
+  return fn(s, a, t)
 end
 
 -- JIT settings: defaults are fine; make sure it is on.

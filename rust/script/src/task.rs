@@ -172,12 +172,69 @@ pub struct Task {
     terminal: Option<(UserFn, Function)>,
     done: Option<UserFn>,
     call: Function,
+    /// The running cost over a batch keeping non-finite values, and the
+    /// terminal one: what the traced programs are checked against.
+    running_raw: Function,
+    terminal_raw: Option<Function>,
     recipe: Option<Arc<Recipe>>,
     /// Whether to trace the cost (`trace = false` in task{…} says no).
     trace: bool,
     /// The trace, made at first need: the first batch, or the first
     /// question of how the cost is evaluated.
     traced: OnceCell<(CostPath, Option<Arc<Traced>>)>,
+    /// The checks of the traced programs against LuaJIT during a run.
+    check: RefCell<Check>,
+    /// The per-state path, once a check found the program differing.
+    switched: OnceCell<CostPath>,
+}
+
+/// What the checks of a traced cost against LuaJIT found so far
+/// ([`Task::cost_check`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CostCheck {
+    /// Batches in which the traced program was compared with LuaJIT.
+    pub checks: u64,
+    /// States compared (running and terminal costs).
+    pub states: u64,
+    /// Why the cost left the traced path, if a check found the program
+    /// giving another value than LuaJIT: from then on it is evaluated per
+    /// state in LuaJIT.
+    pub switched: Option<String>,
+}
+
+/// The state of the checks: the first batch is checked whole, then a few
+/// rollouts every [`CHECK_EVERY`] batches.
+#[derive(Debug, Default, Clone)]
+struct Check {
+    report: CostCheck,
+    running_checked: bool,
+    terminal_checked: bool,
+    since: usize,
+    running_due: bool,
+    terminal_due: bool,
+}
+
+/// Batches between two sampled checks of a traced cost against LuaJIT.
+/// A checked batch is costed outside MPPI's fused pass, whole, which
+/// costs about one more step: every 64th step keeps that under 2 %.
+pub const CHECK_EVERY: usize = 64;
+
+/// Rollouts (each at every step of the horizon) compared in a sampled check.
+pub const CHECK_ROWS: usize = 2;
+
+/// Every switch of a cost from its traced program to the per-state path
+/// in this process, for the run's progress, summary and journal: costs are
+/// evaluated on workers' own copies of the task.
+static SWITCHES: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+
+/// Takes the descriptions of the switches from traced programs to the
+/// per-state path since the last call ([`CostCheck::switched`] of every
+/// task in the process, whichever thread evaluated it).
+pub fn take_cost_switches() -> Vec<String> {
+    match SWITCHES.lock() {
+        Ok(mut v) => std::mem::take(&mut *v),
+        Err(p) => std::mem::take(&mut *p.into_inner()),
+    }
 }
 
 impl std::fmt::Debug for Task {
@@ -213,7 +270,26 @@ impl Task {
             }
             None => None,
         };
-        let call: Function = p.get("call").map_err(h)?;
+        let running_raw: Function = make_running
+            .call((
+                objective.f.clone(),
+                sign,
+                spec.obs_dim,
+                spec.action_dim,
+                true,
+            ))
+            .map_err(h)?;
+        let terminal_raw = match &terminal {
+            Some((t, _)) => {
+                let make: Function = p.get("make_terminal").map_err(h)?;
+                Some(
+                    make.call::<Function>((t.f.clone(), sign, spec.obs_dim, true))
+                        .map_err(h)?,
+                )
+            }
+            None => None,
+        };
+        let call: Function = p.get("call_state").map_err(h)?;
         Ok(Self {
             spec,
             host: host.clone(),
@@ -222,9 +298,13 @@ impl Task {
             terminal,
             done,
             call,
+            running_raw,
+            terminal_raw,
             recipe: None,
             trace,
             traced: OnceCell::new(),
+            check: RefCell::new(Check::default()),
+            switched: OnceCell::new(),
         })
     }
 
@@ -247,13 +327,53 @@ impl Task {
     /// How MPPI evaluates this task's cost: traced into a program that Rust
     /// evaluates, or per state in LuaJIT (and why).
     pub fn cost_path(&self) -> &CostPath {
-        &self.traced().0
+        self.switched.get().unwrap_or(&self.traced().0)
+    }
+
+    /// What the checks of the traced program against LuaJIT found so far:
+    /// how many, and whether the cost left the traced path (and why).
+    pub fn cost_check(&self) -> CostCheck {
+        self.check.borrow().report.clone()
+    }
+
+    /// The traced program of the running cost, if the cost was traced
+    /// (whether or not a check has since sent it to the per-state path).
+    pub fn traced_program(&self) -> Option<&Program> {
+        self.traced().1.as_ref().map(|t| &t.running)
+    }
+
+    /// LuaJIT's running costs of `b`, per state as the per-state path
+    /// computes them (times −1 for a reward), non-finite values included:
+    /// what a traced program is checked against. An error only where the
+    /// function raises one or returns something other than a number.
+    pub fn lua_running_costs(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
+        let n = b.rollouts * b.horizon;
+        self.check_len("batch observation length", self.spec.obs_dim, b.obs_dim)?;
+        self.check_len("batch action length", self.spec.action_dim, b.action_dim)?;
+        self.check_len("batch observations", n * b.obs_dim, b.obs.len())?;
+        self.check_len("batch actions", n * b.action_dim, b.actions.len())?;
+        self.check_len("running cost output", n, out.len())?;
+        if n == 0 {
+            return Ok(());
+        }
+        self.lua_running(b, out)
+    }
+
+    /// The traced programs, while the cost is on the traced path.
+    fn active(&self) -> Option<&Arc<Traced>> {
+        if self.switched.get().is_some() {
+            return None;
+        }
+        self.traced().1.as_ref()
     }
 
     /// One sentence on [`Task::cost_path`] for the user, naming the
     /// function and where it is defined.
     pub fn describe_cost_path(&self) -> String {
         let f = &self.objective;
+        if let Some(said) = &self.check.borrow().report.switched {
+            return said.clone();
+        }
         match self.cost_path() {
             CostPath::Traced { instructions } => format!(
                 "task `{}`: `{}` ({}) traced into {instructions} instructions, evaluated in Rust on every thread",
@@ -517,7 +637,8 @@ impl Task {
         no: usize,
         act: Option<(&[f64], usize, usize)>,
     ) -> ScriptError {
-        self.bad_return(f, v, "a finite number", batch_at(k, obs, no, act))
+        let at = format!("{}; per state in LuaJIT", batch_at(k, obs, no, act));
+        self.bad_return(f, v, "a finite number", at)
     }
 
     fn running_batch(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
@@ -593,25 +714,256 @@ impl Task {
     }
 }
 
+impl Task {
+    /// LuaJIT's running costs of `b` (the per-state loop, non-finite values
+    /// kept): what a traced program is checked against.
+    fn lua_running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<()> {
+        let (po, pa, pout) = (
+            LightUserData(b.obs.as_ptr() as *mut c_void),
+            LightUserData(b.actions.as_ptr() as *mut c_void),
+            LightUserData(out.as_mut_ptr() as *mut c_void),
+        );
+        // Read and written as in running_serial; the caller checked the shapes.
+        let (k, v): (Option<f64>, Value) = self
+            .running_raw
+            .call((po, pa, pout, b.rollouts as f64, b.horizon as f64))
+            .map_err(|e| self.objective.err(e))?;
+        if let Some(k) = k {
+            return Err(self.batch_error(
+                &self.objective,
+                &v,
+                k as usize,
+                b.obs,
+                b.obs_dim,
+                Some((b.actions, b.action_dim, b.horizon)),
+            ));
+        }
+        Ok(())
+    }
+
+    /// LuaJIT's terminal costs of `last` (non-finite values kept).
+    fn lua_terminal(&self, last: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<()> {
+        let (Some((f, _)), Some(raw)) = (&self.terminal, &self.terminal_raw) else {
+            out.iter_mut().for_each(|c| *c = 0.0);
+            return Ok(());
+        };
+        let (po, pout) = (
+            LightUserData(last.as_ptr() as *mut c_void),
+            LightUserData(out.as_mut_ptr() as *mut c_void),
+        );
+        let (k, v): (Option<f64>, Value) = raw
+            .call((po, pout, out.len() as f64))
+            .map_err(|e| f.err(e))?;
+        if let Some(k) = k {
+            return Err(self.batch_error(f, &v, k as usize, last, obs_dim, None));
+        }
+        Ok(())
+    }
+
+    /// Leaves the traced path for the rest of the run, saying why where
+    /// the run looks (the check's report and [`take_cost_switches`]).
+    fn switch(&self, why: String) {
+        let f = &self.objective;
+        let reason = format!(
+            "{why}; from then on it is evaluated per state in LuaJIT (check {} of the run)",
+            self.check.borrow().report.checks
+        );
+        let said = format!(
+            "task `{}`: `{}` ({}) left its traced program for the per-state path in LuaJIT: {reason}",
+            self.spec.name, f.name, f.defined
+        );
+        self.check.borrow_mut().report.switched = Some(said.clone());
+        let _ = self.switched.set(CostPath::PerState { reason });
+        match SWITCHES.lock() {
+            Ok(mut v) => v.push(said),
+            Err(p) => p.into_inner().push(said),
+        }
+    }
+
+    /// The rollouts a sampled check compares: [`CHECK_ROWS`] of them,
+    /// different ones each time.
+    fn sample_rows(&self, m: usize) -> Vec<usize> {
+        let c = self.check.borrow().report.checks as usize;
+        let mut rows: Vec<usize> = (0..CHECK_ROWS.min(m))
+            .map(|i| (c.wrapping_mul(40503) + i * m.div_ceil(CHECK_ROWS)) % m)
+            .collect();
+        rows.dedup();
+        rows
+    }
+
+    /// The traced running cost of `b`, compared with LuaJIT on every
+    /// rollout (`whole`) or a sample, and on every state where the program
+    /// is not finite. On a difference the cost switches to the per-state
+    /// path, which then gives the values.
+    fn checked_running(
+        &self,
+        t: &Traced,
+        b: &CostBatch<'_>,
+        out: &mut [f64],
+        whole: bool,
+    ) -> Result<(), BoxError> {
+        t.values(b, out)?;
+        let (m, h) = (b.rollouts, b.horizon);
+        if out.is_empty() || h == 0 {
+            return Ok(());
+        }
+        let (no, nu) = (b.obs_dim, b.action_dim);
+        let mut rows = if whole {
+            (0..m).collect()
+        } else {
+            self.sample_rows(m)
+        };
+        let mut taken = vec![false; m];
+        rows.iter().for_each(|&j| taken[j] = true);
+        for (k, c) in out.iter().enumerate() {
+            if !c.is_finite() && !taken[k / h] {
+                taken[k / h] = true;
+                rows.push(k / h);
+            }
+        }
+        let mut lua = vec![0.0; if whole { m * h } else { h }];
+        if whole {
+            self.lua_running(b, &mut lua).map_err(box_err)?;
+        }
+        for &j in &rows {
+            let sub = CostBatch {
+                obs: &b.obs[j * h * no..(j + 1) * h * no],
+                actions: &b.actions[j * h * nu..(j + 1) * h * nu],
+                rollouts: 1,
+                ..*b
+            };
+            let row = if whole {
+                &lua[j * h..(j + 1) * h]
+            } else {
+                self.lua_running(&sub, &mut lua).map_err(box_err)?;
+                &lua[..]
+            };
+            for i in 0..h {
+                let k = j * h + i;
+                if !agree(out[k], row[i]) {
+                    let at = batch_at(k, b.obs, no, Some((b.actions, nu, h)));
+                    self.switch(format!(
+                        "its traced program gave {} where LuaJIT gives {} {at}",
+                        t.sign * out[k],
+                        t.sign * row[i]
+                    ));
+                    return self.running_batch(b, out).map_err(box_err);
+                }
+            }
+        }
+        {
+            let mut c = self.check.borrow_mut();
+            c.report.checks += 1;
+            c.report.states += (rows.len() * h) as u64;
+        }
+        if let Some(k) = out.iter().position(|c| !c.is_finite()) {
+            let at = batch_at(k, b.obs, no, Some((b.actions, nu, h)));
+            return Err(t.bad(&t.objective, out[k], at, true));
+        }
+        Ok(())
+    }
+
+    /// The traced terminal cost compared with LuaJIT on every rollout.
+    fn checked_terminal(
+        &self,
+        t: &Traced,
+        last: &[f64],
+        obs_dim: usize,
+        out: &mut [f64],
+    ) -> Result<(), BoxError> {
+        let (Some(p), Some(site)) = (&t.terminal, &t.terminal_site) else {
+            out.iter_mut().for_each(|c| *c = 0.0);
+            return Ok(());
+        };
+        t.check_terminal_shape(last, obs_dim, out)?;
+        p.terminal(last, out)?;
+        let mut lua = vec![0.0; out.len()];
+        self.lua_terminal(last, obs_dim, &mut lua)
+            .map_err(box_err)?;
+        for k in 0..out.len() {
+            if !agree(out[k], lua[k]) {
+                let at = batch_at(k, last, obs_dim, None);
+                self.switch(format!(
+                    "its traced terminal cost `{}` gave {} where LuaJIT gives {} {at}",
+                    site.name,
+                    t.sign * out[k],
+                    t.sign * lua[k]
+                ));
+                return self.terminal_batch(last, obs_dim, out).map_err(box_err);
+            }
+        }
+        self.check.borrow_mut().report.states += out.len() as u64;
+        if let Some(k) = out.iter().position(|c| !c.is_finite()) {
+            return Err(t.bad(site, out[k], batch_at(k, last, obs_dim, None), true));
+        }
+        Ok(())
+    }
+}
+
+fn box_err(e: ScriptError) -> BoxError {
+    Box::new(e)
+}
+
 impl Cost for Task {
     fn running(&self, batch: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
-        if let Some(t) = &self.traced().1 {
+        let Some(t) = self.active() else {
+            return self.running_batch(batch, out).map_err(box_err);
+        };
+        let (first, due) = {
+            let c = self.check.borrow();
+            (!c.running_checked, c.running_due)
+        };
+        if !first && !due {
             return t.running(batch, out);
         }
-        self.running_batch(batch, out)
-            .map_err(|e| Box::new(e) as BoxError)
+        {
+            let mut c = self.check.borrow_mut();
+            c.running_checked = true;
+            c.running_due = false;
+        }
+        self.checked_running(t, batch, out, first)
     }
 
     fn terminal(&self, last_obs: &[f64], obs_dim: usize, out: &mut [f64]) -> Result<(), BoxError> {
-        if let Some(t) = &self.traced().1 {
+        let Some(t) = self.active() else {
+            return self.terminal_batch(last_obs, obs_dim, out).map_err(box_err);
+        };
+        let (first, due) = {
+            let c = self.check.borrow();
+            (!c.terminal_checked, c.terminal_due)
+        };
+        if !first && !due {
             return t.terminal(last_obs, obs_dim, out);
         }
-        self.terminal_batch(last_obs, obs_dim, out)
-            .map_err(|e| Box::new(e) as BoxError)
+        {
+            let mut c = self.check.borrow_mut();
+            c.terminal_checked = true;
+            c.terminal_due = false;
+        }
+        self.checked_terminal(t, last_obs, obs_dim, out)
     }
 
+    /// The traced program, except for the batches that are checked
+    /// against LuaJIT (the first, then one in [`CHECK_EVERY`]): MPPI gives
+    /// those whole to [`Cost::running`] on this thread, where LuaJIT is.
     fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
-        self.traced().1.as_deref().map(|t| t as &(dyn Cost + Sync))
+        let t = self.active()?;
+        let mut c = self.check.borrow_mut();
+        let terminal = t.terminal.is_some();
+        if !c.running_checked
+            || c.running_due
+            || (terminal && (!c.terminal_checked || c.terminal_due))
+        {
+            return None;
+        }
+        c.since += 1;
+        if c.since >= CHECK_EVERY {
+            c.since = 0;
+            c.running_due = true;
+            c.terminal_due = terminal;
+            return None;
+        }
+        Some(t.as_ref() as &(dyn Cost + Sync))
     }
 }
 
@@ -679,21 +1031,49 @@ struct Traced {
 }
 
 impl Traced {
-    fn bad(&self, site: &Site, value: f64, at: String) -> BoxError {
+    /// A non-finite value of a program, named as the per-state path names
+    /// it, and saying it came from the traced program (and whether LuaJIT
+    /// was asked and gives the same there).
+    fn bad(&self, site: &Site, value: f64, at: String, confirmed: bool) -> BoxError {
         // The user's own value, as the per-state path reports it.
         let v = Value::Number(self.sign * value);
+        let path = if confirmed {
+            "its traced program, and LuaJIT gives the same"
+        } else {
+            "its traced program"
+        };
         Box::new(bad_return_at(
             &site.defined,
             site.name,
             &v,
             "a finite number",
-            at,
+            format!("{at}; {path}"),
         ))
     }
-}
 
-impl Cost for Traced {
-    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+    fn check_terminal_shape(
+        &self,
+        last: &[f64],
+        obs_dim: usize,
+        out: &[f64],
+    ) -> Result<(), BoxError> {
+        check_len_of(
+            &self.task,
+            "terminal observation length",
+            self.obs_dim,
+            obs_dim,
+        )?;
+        check_len_of(
+            &self.task,
+            "terminal observations",
+            out.len() * obs_dim,
+            last.len(),
+        )?;
+        Ok(())
+    }
+
+    /// The program's running costs of `b`, whatever they are.
+    fn values(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
         let n = b.rollouts * b.horizon;
         let task = &self.task;
         check_len_of(task, "batch observation length", self.obs_dim, b.obs_dim)?;
@@ -722,6 +1102,13 @@ impl Cost for Traced {
         } else {
             self.running.running(b, out)?;
         }
+        Ok(())
+    }
+}
+
+impl Cost for Traced {
+    fn running(&self, b: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
+        self.values(b, out)?;
         if let Some(k) = out.iter().position(|c| !c.is_finite()) {
             let at = batch_at(
                 k,
@@ -729,7 +1116,7 @@ impl Cost for Traced {
                 b.obs_dim,
                 Some((b.actions, b.action_dim, b.horizon)),
             );
-            return Err(self.bad(&self.objective, out[k], at));
+            return Err(self.bad(&self.objective, out[k], at, false));
         }
         Ok(())
     }
@@ -739,21 +1126,10 @@ impl Cost for Traced {
             out.iter_mut().for_each(|c| *c = 0.0);
             return Ok(());
         };
-        check_len_of(
-            &self.task,
-            "terminal observation length",
-            self.obs_dim,
-            obs_dim,
-        )?;
-        check_len_of(
-            &self.task,
-            "terminal observations",
-            out.len() * obs_dim,
-            last.len(),
-        )?;
+        self.check_terminal_shape(last, obs_dim, out)?;
         p.terminal(last, out)?;
         if let Some(k) = out.iter().position(|c| !c.is_finite()) {
-            return Err(self.bad(site, out[k], batch_at(k, last, obs_dim, None)));
+            return Err(self.bad(site, out[k], batch_at(k, last, obs_dim, None), false));
         }
         Ok(())
     }

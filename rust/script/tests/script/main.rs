@@ -3,6 +3,7 @@
 mod common;
 mod doc_examples;
 mod errors;
+mod generated;
 mod sandbox;
 mod scripts;
 mod tasks;

@@ -73,6 +73,10 @@ fn every_shipped_task_cost_is_traced_and_gives_luajits_values() {
             panic!("task `{name}` not traced: {:?}", t.cost_path());
         };
         assert!(*instructions >= 3, "{name}: {instructions}");
+        // The first batch goes whole through LuaJIT's check, on this
+        // thread; then the program runs on every thread.
+        assert!(t.as_sync().is_none(), "{name}: checked first");
+        batch_equals_luajit(&t, 13, 7);
         assert!(
             t.as_sync().is_some(),
             "{name}: a traced cost runs on every thread"
@@ -227,15 +231,43 @@ fn what_cannot_be_traced_stays_per_state_and_says_why_where() {
             "{said}"
         );
     }
-    // A table indexed by the step gives nil in the trace, so `or` takes the
-    // other branch silently there: the probe states catch it.
-    let t = load("    return s[1] * (params.w[t] or 10)");
-    let r = reason(&t);
-    assert!(
-        r.contains("the traced program gives") && r.contains("where the function gives"),
-        "{r}"
-    );
-    batch_equals_luajit(&t, 2, 3);
+    // What the trace cannot see is refused where it happens, naming the
+    // construct and the line (not left to probe states to stumble on).
+    let header = "local W = { [6] = 100 }\nlocal BLOCKED = { [5] = true }\nlocal n = 0\n";
+    let seen = [
+        ("    return s[1] * (params.w[t] or 10)", "tasks/t.lua:4: uses a state value as a table key"),
+        ("    if W[t] then return 1 end\n    return s[1]", "tasks/t.lua:4: uses a state value as a table key"),
+        ("    return s[1] + (W[t] ~= nil and 1 or 0)", "tasks/t.lua:4: uses a state value as a table key"),
+        ("    return (type(W[t]) == \"number\" and 1 or 0)", "tasks/t.lua:4: uses a state value as a table key"),
+        ("    if BLOCKED[math.floor(s[1] * 2)] then return 1000 end\n    return 0", "tasks/t.lua:4: uses a state value as a table key"),
+        ("    return rawget(W, t) or s[1]", "tasks/t.lua:4: uses a state value as a table key (rawget)"),
+        ("    return select(2, next(W, t)) or s[1]", "tasks/t.lua:4: uses a state value as a table key (next)"),
+        ("    if rawequal(t, 6) then return 5 end\n    return s[1]", "tasks/t.lua:4: calls rawequal on a state value"),
+        ("    local ok, big = pcall(function() return s[1] > 0 end)\n    return (ok and big) and 1 or s[1]", "pcall while tracing: tasks/t.lua:4: compares a state value with <"),
+        ("    local ok = pcall(function() return 0 < t end)\n    return ok and 1 or s[1]", "an error caught by pcall while tracing"),
+        ("    n = n + 1\n    return s[1] + 0 * n", "changes the upvalue `n` of the function at tasks/t.lua:3"),
+        ("    counter = (counter or 0) + 1\n    return s[1]", "tasks/t.lua:4: writes the global `counter`"),
+        ("    W[1] = s[1]\n    return s[1]", "tasks/t.lua:4: writes `1` of `W`"),
+        ("    W[6] = W[6] + 1\n    return s[1]", "changes `6` of `W` during a call"),
+    ];
+    for (cost, want) in seen {
+        let src = source(cost).replacen("local params", &format!("{header}local params"), 1);
+        let src = src.replace("tasks/t.lua:4", "tasks/t.lua:7");
+        let t = crate::common::host()
+            .load_task_source(&src, "tasks/t.lua")
+            .unwrap();
+        let want = want
+            .replace("t.lua:4", "t.lua:7")
+            .replace("t.lua:3", "t.lua:6");
+        let r = reason(&t);
+        assert!(r.contains(&want), "{cost}: {r}");
+        // What the trace wrote is put back: the per-state path starts where
+        // the script left things.
+        if !cost.contains("next(") {
+            // (next with a key not in W is LuaJIT's own error.)
+            batch_equals_luajit(&t, 2, 7);
+        }
+    }
     // The per-state path still gives the function's values.
     let t = load("    if s[1] > 0 then return s[1] end\n    return -s[1]");
     batch_equals_luajit(&t, 5, 6);
@@ -264,7 +296,26 @@ fn a_traced_cost_reports_a_bad_value_as_the_per_state_path_does() {
     let mut out = vec![0.0; m * h];
     let e = t.running(&b, &mut out).unwrap_err().to_string();
     assert!(
-        e.contains("tasks/t.lua:3: in function `cost`: returned NaN, expected a finite number (at s = {-4, 0.5}, a = {0}, t = 3)"),
+        e.contains("tasks/t.lua:3: in function `cost`: returned NaN, expected a finite number (at s = {-4, 0.5}, a = {0}, t = 3; its traced program, and LuaJIT gives the same)"),
+        "{e}"
+    );
+    // Checked once: later batches are the program's alone, and say so.
+    let e = t.running(&b, &mut out).unwrap_err().to_string();
+    assert!(
+        e.contains("returned NaN, expected a finite number (at s = {-4, 0.5}, a = {0}, t = 3; its traced program)"),
+        "{e}"
+    );
+    // The per-state path names itself.
+    let src = source("    return math.log(s[1] + 3)").replace(
+        "action_bounds = {-2, 2},",
+        "action_bounds = {-2, 2}, trace = false,",
+    );
+    let p = crate::common::host()
+        .load_task_source(&src, "tasks/t.lua")
+        .unwrap();
+    let e = p.running(&b, &mut out).unwrap_err().to_string();
+    assert!(
+        e.contains("returned NaN, expected a finite number (at s = {-4, 0.5}, a = {0}, t = 3; per state in LuaJIT)"),
         "{e}"
     );
     // A wrong batch shape is the task's own error.
@@ -338,6 +389,9 @@ fn a_traced_cost_added_up_in_the_rollout_gives_the_actions_of_the_per_state_sums
         "{:?}",
         t.cost_path()
     );
+    // Past the first batch's check, so that the program is there to wrap.
+    batch_equals_luajit(&t, 3, 5);
+    t.terminal(&[0.5, 0.5], 2, &mut [0.0]).unwrap();
     let unfused = Unfused(t.as_sync().unwrap());
     assert!(t.as_sync().unwrap().row_cost().is_some() && unfused.row_cost().is_none());
     // Rollout counts with every lane group and scalar leftovers.
