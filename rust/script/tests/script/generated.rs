@@ -198,7 +198,8 @@ impl Gen<'_> {
             1 => format!("    if s[{i}] > 0.5 then v = v + {} end\n", self.expr(depth)),
             2 => format!("    if t == {} then v = v + 100 end\n", H - 1),
             3 => "    local ok, r = pcall(function() return s[1] > 0 end)\n    if ok and r then v = v + 1 end\n".into(),
-            4 => "    n = n + 1\n    v = v + 0 * n\n".into(),
+            4 => "    n = n + 1\n    v = v + n\n".into(),
+            12 => "    params.w[1] = params.w[1] + 1\n    v = v + params.w[1]\n".into(),
             5 => "    counter = (counter or 0) + 1\n".into(),
             6 => {
                 let e = self.expr(depth);

@@ -170,6 +170,7 @@ fn what_the_trace_supports_gives_luajits_values() {
          \x20   v = v + math.floor(s[1] * 3) - math.ceil(s[2]) + math.tanh(a[1]) + s[1] ^ 2 + math.abs(s[2]) ^ 1.5\n\
          \x20   v = v + math.sin(s[1]) * math.cos(s[2]) + math.atan(s[1]) + math.sinh(a[1]) + math.cosh(a[1] / 2)\n\
          \x20   v = v + 0.99 ^ t * s[1] + t / 10 + (type(s[1]) == \"number\" and 1 or 0) + tonumber(s[2])\n\
+         \x20   v = v + math.min(s[1]) + math.max(a[1]) + s[2] * \"2\" + \"0.5\" ^ s[1]\n\
          \x20   return -v",
     );
     let CostPath::Traced { .. } = t.cost_path() else {
@@ -414,5 +415,257 @@ fn a_bad_value_in_the_fused_pass_names_the_state() {
     assert!(
         e.contains("tasks/t.lua:3: in function `cost`: returned NaN, expected a finite number (at s = {-3."),
         "{e}"
+    );
+}
+
+fn batch(m: usize, h: usize, obs: Vec<f64>) -> (Vec<f64>, Vec<f64>, usize, usize) {
+    let act = vec![0.25; m * h];
+    (obs, act, m, h)
+}
+
+#[test]
+fn a_difference_found_on_the_first_batch_switches_to_the_per_state_path() {
+    // A table built during the call is not one the trace can guard: keyed
+    // by t it reads nil there, so the program has only the `or` branch.
+    // The probes' steps (0, 1, 4, 9, …) miss t = 6; the first batch has it.
+    let t = load("    local w = { [7] = 5 }\n    return s[1] * (w[t + 1] or 1)");
+    assert!(
+        matches!(t.cost_path(), CostPath::Traced { .. }),
+        "{:?}",
+        t.cost_path()
+    );
+    let _ = hetbo_script::take_cost_switches();
+    let (m, h) = (4, 7);
+    let (obs, act, ..) = batch(m, h, crate::common::pseudo(m * h * 2, 3));
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = vec![0.0; m * h];
+    t.running(&b, &mut out).unwrap();
+    for k in 0..m * h {
+        let want = t
+            .cost(&obs[2 * k..2 * k + 2], &act[k..k + 1], k % h)
+            .unwrap();
+        assert_eq!(out[k].to_bits(), want.to_bits(), "element {k}");
+    }
+    let r = reason(&t);
+    assert!(
+        r.contains("its traced program gave")
+            && r.contains("where LuaJIT gives")
+            && r.contains("t = 6"),
+        "{r}"
+    );
+    let check = t.cost_check();
+    let said = check.switched.clone().expect("switched");
+    assert!(
+        said.contains("tasks/t.lua:3") && said.contains("per-state path"),
+        "{said}"
+    );
+    assert_eq!(t.describe_cost_path(), said);
+    assert!(hetbo_script::take_cost_switches().contains(&said));
+    assert!(t.as_sync().is_none());
+    batch_equals_luajit(&t, 3, 7);
+}
+
+#[test]
+fn mppi_with_a_switched_cost_acts_as_with_the_per_state_copy() {
+    let cost = "    local w = { [7] = 5 }\n    return (s[1] - 3) ^ 2 * (w[t + 1] or 1) + 0.1 * a[1] * a[1]";
+    let t = load(cost);
+    assert!(matches!(t.cost_path(), CostPath::Traced { .. }));
+    let src = source(cost).replace(
+        "action_bounds = {-2, 2},",
+        "action_bounds = {-2, 2}, trace = false,",
+    );
+    let per_state = crate::common::host()
+        .load_task_source(&src, "tasks/t.lua")
+        .unwrap();
+    same_pendulum_actions(&t, &per_state, (64, 7), 11, 4);
+    assert!(t.cost_check().switched.is_some());
+}
+
+#[test]
+fn a_difference_found_by_a_later_sampled_check_switches() {
+    // Keyed by a state cell that the first batch does not reach.
+    let t = load(
+        "    local blocked = { [25] = true }\n    if blocked[math.floor(s[1] * 10)] then return 1000 + s[1] end\n    return s[1]",
+    );
+    assert!(matches!(t.cost_path(), CostPath::Traced { .. }));
+    let (m, h) = (8, 5);
+    let calm: Vec<f64> = crate::common::pseudo(m * h * 2, 4)
+        .iter()
+        .map(|x| x / 4.0)
+        .collect();
+    let act = vec![0.0; m * h];
+    let b = CostBatch {
+        obs: &calm,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = vec![0.0; m * h];
+    assert!(t.as_sync().is_none());
+    t.running(&b, &mut out).unwrap();
+    assert_eq!(t.cost_check().checks, 1);
+    assert_eq!(t.cost_check().states, (m * h) as u64);
+    // MPPI's steps: the program on every thread, then one checked batch.
+    for _ in 1..hetbo_script::CHECK_EVERY {
+        assert!(t.as_sync().is_some());
+    }
+    assert!(t.as_sync().is_none());
+    let hot: Vec<f64> = calm.iter().map(|_| 2.55).collect();
+    let b = CostBatch { obs: &hot, ..b };
+    t.running(&b, &mut out).unwrap();
+    assert!(out.iter().all(|&c| c == 1002.55), "{out:?}");
+    let r = reason(&t);
+    assert!(
+        r.contains("its traced program gave 2.55 where LuaJIT gives 1002.55"),
+        "{r}"
+    );
+    assert_eq!(t.cost_check().checks, 1);
+}
+
+#[test]
+fn a_traced_cost_that_agrees_is_checked_and_stays_traced() {
+    let t = load("    return s[1] * s[2] + a[1]");
+    let (m, h) = (16, 6);
+    let obs = crate::common::pseudo(m * h * 2, 9);
+    let act = crate::common::pseudo(m * h, 10);
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: h,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut out = vec![0.0; m * h];
+    for round in 0..3 {
+        while t.as_sync().is_some() {}
+        t.running(&b, &mut out).unwrap();
+        let c = t.cost_check();
+        assert_eq!(c.checks, round + 1);
+        assert!(c.switched.is_none());
+    }
+    // Whole first batch, then CHECK_ROWS rollouts at every step.
+    assert_eq!(
+        t.cost_check().states,
+        (m * h + 2 * hetbo_script::CHECK_ROWS * h) as u64
+    );
+    assert!(matches!(t.cost_path(), CostPath::Traced { .. }));
+}
+
+#[test]
+fn min_and_max_with_nan_are_luajits_in_either_position() {
+    // LuaJIT's math.min(x, y) is x < y ? x : y (minsd), interpreted and
+    // compiled alike: NaN on the right is the value, on the left it is not.
+    let t = load("    return math.min(s[1], s[2]) + 10 * math.max(s[1], s[2])");
+    let p = t.traced_program().expect("traced");
+    let nan = f64::NAN;
+    let pairs = [(1.0, nan), (nan, 1.0), (0.0, -0.0), (-0.0, 0.0), (nan, nan)];
+    // Enough states for LuaJIT to compile the batch loop and the cost.
+    let m = 400;
+    let obs: Vec<f64> = (0..m)
+        .flat_map(|k| {
+            let (x, y) = pairs[k % pairs.len()];
+            [x, y]
+        })
+        .collect();
+    let act = vec![0.0; m];
+    let b = CostBatch {
+        obs: &obs,
+        actions: &act,
+        rollouts: m,
+        horizon: 1,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let mut lua = vec![0.0; m];
+    t.lua_running_costs(&b, &mut lua).unwrap();
+    for k in 0..m {
+        let (x, y) = pairs[k % pairs.len()];
+        let min = if x < y { x } else { y };
+        let max = if x > y { x } else { y };
+        let want = min + 10.0 * max;
+        let got = p.eval(&[x, y], &[0.0], 0).unwrap();
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+        assert!(
+            same(lua[k], want),
+            "LuaJIT at ({x}, {y}): {} != {want}",
+            lua[k]
+        );
+        assert!(same(got, want), "program at ({x}, {y}): {got} != {want}");
+        // One state at a time, as the interpreter first runs it.
+        let one = t.cost(&[x, y], &[0.0], 0);
+        if want.is_finite() {
+            assert!(same(one.unwrap(), want), "({x}, {y})");
+        }
+    }
+}
+
+#[test]
+fn a_state_indexed_out_of_range_names_the_index_and_the_size() {
+    let want = "s[3] does not exist: the state has 2 entries, s[1] to s[2]";
+    let t = load("    return s[3] * 2");
+    let r = reason(&t);
+    assert!(r.contains(&format!("tasks/t.lua:4: {want}")), "{r}");
+    let e = t.cost(&[1.0, 2.0], &[0.0], 0).unwrap_err().to_string();
+    assert!(
+        e.contains(&format!("tasks/t.lua:4: in function `cost`: {want}")),
+        "{e}"
+    );
+    let b = CostBatch {
+        obs: &[1.0, 2.0],
+        actions: &[0.0],
+        rollouts: 1,
+        horizon: 1,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let e = t.running(&b, &mut [0.0]).unwrap_err().to_string();
+    assert!(e.contains(want), "{e}");
+    let t = load("    return a[2] + s[0]");
+    let r = reason(&t);
+    assert!(
+        r.contains("a[2] does not exist: the action has 1 entry, a[1] to a[1]"),
+        "{r}"
+    );
+    let e = t.cost(&[1.0, 2.0], &[0.0], 0).unwrap_err().to_string();
+    assert!(e.contains("a[2] does not exist"), "{e}");
+}
+
+#[test]
+fn an_endless_loop_is_the_instruction_limit_on_either_path() {
+    let t = load("    while true do end\n    return s[1]");
+    let t0 = std::time::Instant::now();
+    let r = reason(&t);
+    let traced_s = t0.elapsed().as_secs_f64();
+    assert!(
+        r.contains("the trace ran more than 100000 loop iterations"),
+        "{r}"
+    );
+    let b = CostBatch {
+        obs: &[1.0, 2.0],
+        actions: &[0.0],
+        rollouts: 1,
+        horizon: 1,
+        obs_dim: 2,
+        action_dim: 1,
+    };
+    let t1 = std::time::Instant::now();
+    let e = t.running(&b, &mut [0.0]).unwrap_err().to_string();
+    assert!(
+        e.contains("tasks/t.lua:4") && e.contains("instruction limit exceeded"),
+        "{e}"
+    );
+    eprintln!(
+        "endless loop: trace given up in {traced_s:.3} s, the per-state error in {:.3} s",
+        t1.elapsed().as_secs_f64()
     );
 }
