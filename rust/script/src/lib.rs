@@ -31,7 +31,8 @@ mod task;
 pub use error::{Result, ScriptError};
 pub use host::{Host, Limits};
 pub use task::{
-    take_cost_switches, CostCheck, CostPath, LuaFeatureMap, Task, CHECK_EVERY, CHECK_ROWS,
+    cost_switches, take_cost_switches, CostCheck, CostPath, LuaFeatureMap, Task, CHECK_EVERY,
+    CHECK_ROWS,
 };
 
 use mlua::Value;

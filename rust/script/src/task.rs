@@ -223,18 +223,29 @@ pub const CHECK_EVERY: usize = 64;
 pub const CHECK_ROWS: usize = 2;
 
 /// Every switch of a cost from its traced program to the per-state path
-/// in this process, for the run's progress, summary and journal: costs are
-/// evaluated on workers' own copies of the task.
-static SWITCHES: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+/// in this process, and how many of them [`take_cost_switches`] has
+/// handed out: costs are evaluated on workers' own copies of the task, so
+/// the run learns of them here.
+static SWITCHES: std::sync::Mutex<(Vec<String>, usize)> = std::sync::Mutex::new((Vec::new(), 0));
 
-/// Takes the descriptions of the switches from traced programs to the
-/// per-state path since the last call ([`CostCheck::switched`] of every
-/// task in the process, whichever thread evaluated it).
+fn switches() -> std::sync::MutexGuard<'static, (Vec<String>, usize)> {
+    SWITCHES.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The switches from traced programs to the per-state path since the last
+/// call ([`CostCheck::switched`] of every task in the process, whichever
+/// thread evaluated it): for a journal, which records each once.
 pub fn take_cost_switches() -> Vec<String> {
-    match SWITCHES.lock() {
-        Ok(mut v) => std::mem::take(&mut *v),
-        Err(p) => std::mem::take(&mut *p.into_inner()),
-    }
+    let mut g = switches();
+    let from = g.1;
+    g.1 = g.0.len();
+    g.0[from..].to_vec()
+}
+
+/// Every switch from a traced program to the per-state path in this
+/// process so far: for a run's progress and summary.
+pub fn cost_switches() -> Vec<String> {
+    switches().0.clone()
 }
 
 impl std::fmt::Debug for Task {
@@ -774,10 +785,7 @@ impl Task {
         );
         self.check.borrow_mut().report.switched = Some(said.clone());
         let _ = self.switched.set(CostPath::PerState { reason });
-        match SWITCHES.lock() {
-            Ok(mut v) => v.push(said),
-            Err(p) => p.into_inner().push(said),
-        }
+        switches().0.push(said);
     }
 
     /// The rollouts a sampled check compares: [`CHECK_ROWS`] of them,
