@@ -387,6 +387,9 @@ fn drive(
         &mut progress,
     );
     progress.finish();
+    for s in hetbo_script::cost_switches() {
+        progress.line(&format!("warning: cost: {s}"));
+    }
     let _ = &prep.exp;
     r
 }
@@ -440,6 +443,7 @@ fn cost_note(mut r: RunReport, prep: &Prepared) -> RunReport {
     if let hetbo_script::CostPath::PerState { .. } = task.cost_path() {
         r.notes.push(task.describe_cost_path());
     }
+    r.notes.extend(hetbo_script::cost_switches());
     r
 }
 

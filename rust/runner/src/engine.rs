@@ -700,6 +700,9 @@ fn coordinate(
         };
         in_flight -= 1;
         journal.append(&Entry::Episode(rec.clone()))?;
+        for reason in hetbo_script::take_cost_switches() {
+            journal.append(&Entry::CostSwitched { reason })?;
+        }
         obs.event(&Event::Episode {
             rec: &rec,
             reused: false,

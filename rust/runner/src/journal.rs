@@ -194,6 +194,12 @@ pub enum Entry {
         /// The fit's error.
         reason: String,
     },
+    /// A traced task cost gave another value than LuaJIT in a check and is
+    /// evaluated per state from then on.
+    CostSwitched {
+        /// What the check found, naming the function and the state.
+        reason: String,
+    },
     /// A session (the first run or a resume) started.
     Session {
         /// How it started.
@@ -349,7 +355,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
             Entry::Episode(rec) => episodes.push(rec),
             l @ Entry::WorkerLost { .. } => lost.push(l),
             f @ Entry::FitFailed { .. } => fit_failures.push(f),
-            Entry::Session { .. } => {}
+            Entry::Session { .. } | Entry::CostSwitched { .. } => {}
             Entry::Done { .. } => done = true,
         }
         valid_len += n as u64;

@@ -570,7 +570,12 @@ impl Task {
         match v {
             Value::Number(x) if x.is_finite() => Ok(x),
             Value::Integer(x) => Ok(x as f64),
-            other => Err(self.bad_return(f, &other, "a finite number", at())),
+            other => Err(self.bad_return(
+                f,
+                &other,
+                "a finite number",
+                format!("{}; per state in LuaJIT", at()),
+            )),
         }
     }
 

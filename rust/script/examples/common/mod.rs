@@ -26,7 +26,7 @@ pub fn traced_task(rel: &str) -> hetbo_script::Task {
     task
 }
 
-/// Best and median µs per MPPI step of each cost (one controller each),
+/// Best, median and mean µs per MPPI step of each cost (one controller each),
 /// from `state`. Round by round every cost runs `steps` steps in turn, the
 /// order rotated each round, so that a machine whose speed drifts from
 /// minute to minute slows them all alike; the first round warms up and is
@@ -38,7 +38,7 @@ pub fn interleaved(
     dynamics: &dyn Dynamics,
     rounds: usize,
     steps: usize,
-) -> Vec<(f64, f64)> {
+) -> Vec<(f64, f64, f64)> {
     let mut times: Vec<Vec<f64>> = vec![Vec::new(); costs.len()];
     for r in 0..rounds + 1 {
         for i in 0..costs.len() {
@@ -56,18 +56,22 @@ pub fn interleaved(
         .iter_mut()
         .map(|t| {
             t.sort_by(f64::total_cmp);
-            (t[0], t[t.len() / 2])
+            // The mean counts the rare slow steps too (a traced cost's
+            // checked batches, one step in 64).
+            let mean = t.iter().sum::<f64>() / t.len() as f64;
+            (t[0], t[t.len() / 2], mean)
         })
         .collect()
 }
 
-/// Prints each cost's best and median against the first cost's.
-pub fn report(costs: &[(&str, &dyn Cost)], stats: &[(f64, f64)]) {
-    for ((name, _), (best, med)) in costs.iter().zip(stats) {
+/// Prints each cost's best, median and mean against the first cost's.
+pub fn report(costs: &[(&str, &dyn Cost)], stats: &[(f64, f64, f64)]) {
+    for ((name, _), (best, med, mean)) in costs.iter().zip(stats) {
         println!(
-            "  {name:34} best {best:7.0} µs  median {med:7.0} µs  ratio to the first: best {:.2}, median {:.2}",
+            "  {name:34} best {best:7.0} µs  median {med:7.0} µs  mean {mean:7.0} µs  ratio to the first: best {:.2}, median {:.2}, mean {:.2}",
             best / stats[0].0,
-            med / stats[0].1
+            med / stats[0].1,
+            mean / stats[0].2
         );
     }
 }
