@@ -851,14 +851,14 @@ impl Task {
                 self.lua_running(&sub, &mut lua).map_err(box_err)?;
                 &lua[..]
             };
-            for i in 0..h {
+            for (i, &lua_k) in row.iter().enumerate() {
                 let k = j * h + i;
-                if !agree(out[k], row[i]) {
+                if !agree(out[k], lua_k) {
                     let at = batch_at(k, b.obs, no, Some((b.actions, nu, h)));
                     self.switch(format!(
                         "its traced program gave {} where LuaJIT gives {} {at}",
                         t.sign * out[k],
-                        t.sign * row[i]
+                        t.sign * lua_k
                     ));
                     return self.running_batch(b, out).map_err(box_err);
                 }
