@@ -30,7 +30,10 @@ mod task;
 
 pub use error::{Result, ScriptError};
 pub use host::{Host, Limits};
-pub use task::{CostPath, LuaFeatureMap, Task};
+pub use task::{
+    cost_switches, take_cost_switches, CostCheck, CostPath, LuaFeatureMap, Task, CHECK_EVERY,
+    CHECK_ROWS,
+};
 
 use mlua::Value;
 use spec::{ExperimentSpec, Origin};
