@@ -186,7 +186,7 @@ def test_swings_up_and_holds_and_equals_hetbo_episode(ctrl, fmi, plant, tmp_path
 @pytest.mark.parametrize("fmi", [3, 2])
 def test_lua_cost_from_resources_equals_hetbo_episode(ctrl, scripts, fmi, tmp_path):
     tr = run_loop(ctrl[("lua", fmi)], PLANT3)
-    ref = episode_actions(scripts / "experiments" / "pendulum_effort.lua", tmp=tmp_path)
+    ref = episode_actions(scripts / "experiments" / "pendulum_effort.lua", "--init", "nominal", tmp=tmp_path)
     assert ref["controller"]["cost"] == {"script": {"experiment": "experiments/pendulum_effort.lua"}}
     assert tr["actions"] == ref["actions"]
     last2s = [abs(master.wrap(s[0])) for s in tr["states"][-40:]]
@@ -201,7 +201,7 @@ def test_a_compiled_master_gets_hetbo_episodes_actions(ctrl, scripts, kind, tmp_
     if kind == "rust":
         ref = episode_actions("pendulum", *TUNED, tmp=tmp_path)
     else:
-        ref = episode_actions(scripts / "experiments" / "pendulum_effort.lua", tmp=tmp_path)
+        ref = episode_actions(scripts / "experiments" / "pendulum_effort.lua", "--init", "nominal", tmp=tmp_path)
     assert len(tr["actions"]) == STEPS
     assert tr["actions"] == ref["actions"]
     assert tr["states"] == ref["states"]

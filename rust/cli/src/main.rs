@@ -77,10 +77,46 @@ fn said_once(e: &anyhow::Error) -> String {
     msg
 }
 
+/// SIGINT/SIGTERM during a run: say how to continue it, then exit as the
+/// signal would have (128 + its number). Only async-signal-safe calls:
+/// atomic loads, access(2), write(2), _exit(2).
+extern "C" fn on_signal(sig: libc::c_int) {
+    if let Some((line, journal)) = hetbo_runner::output::resume_hint() {
+        // SAFETY: `journal` is a NUL-terminated string that is never freed;
+        // `line` is a live byte slice.
+        unsafe {
+            if libc::access(journal.cast(), libc::F_OK) == 0 {
+                let _ = libc::write(2, line.as_ptr().cast(), line.len());
+            }
+        }
+    }
+    // SAFETY: _exit is async-signal-safe and ends the process at once.
+    unsafe { libc::_exit(128 + sig) }
+}
+
+fn install_signal_handlers() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: a zeroed sigaction with a plain handler is valid, and the
+        // handler only makes async-signal-safe calls.
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+            libc::sigemptyset(&mut sa.sa_mask);
+            libc::sigaction(sig, &sa, std::ptr::null_mut());
+        }
+    }
+}
+
 fn main() -> ExitCode {
     // Before any thread: Zenoh reads its runtime layout once.
     hetbo_link::latency::default_zenoh_runtime();
     let cli = Cli::parse();
+    if matches!(
+        cli.command,
+        Command::Run(_) | Command::Grid(_) | Command::Resume(_)
+    ) {
+        install_signal_handlers();
+    }
     let result = match cli.command {
         Command::Check(a) => cmd::check::run(a),
         Command::Episode(a) => cmd::episode::run(a),

@@ -480,8 +480,7 @@ impl Controller {
     }
 }
 
-/// One closed-loop episode of a controller on its own built-in model as the
-/// plant, from `init`: what `hetbo episode` runs.
+/// One closed-loop episode of a controller: what `hetbo episode` runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trace {
     /// Action of each step, `steps × action_dim`.
@@ -490,27 +489,112 @@ pub struct Trace {
     pub states: Vec<Vec<f64>>,
     /// Wall time of each controller step (s).
     pub step_s: Vec<f64>,
+    /// Reward of each step, r(s_{t+1}, a_t, t) (empty from [`episode`],
+    /// which sums none).
+    pub rewards: Vec<f64>,
+    /// The return: the sum of `rewards`.
+    pub ret: f64,
 }
 
-/// Runs `steps` control steps of `c` on the plant `plant` from `init`.
-pub fn episode(c: &mut Controller, plant: &Builtin, init: &[f64], steps: usize) -> Result<Trace> {
+/// The return convention every hetbo command shares (`hetbo run`,
+/// `evaluate`, `episode`, and what a user of the controller FMU sums): an
+/// episode's return is Σ_t r(s_{t+1}, a_t, t), the task's reward of the
+/// state after each step, constants included, over the episode's steps,
+/// stopping after the first step whose state the task's `done` accepts.
+/// `reward` gives (r, done) of one step.
+pub fn episode_with(
+    c: &mut Controller,
+    init: &[f64],
+    steps: usize,
+    plant: &mut dyn FnMut(&[f64]) -> Result<Vec<f64>>,
+    reward: &mut dyn FnMut(&[f64], &[f64], usize) -> Result<(f64, bool)>,
+) -> Result<Trace> {
     let mut state = init.to_vec();
-    let mut next = vec![0.0; state.len()];
     let mut tr = Trace {
         actions: Vec::with_capacity(steps),
         states: Vec::with_capacity(steps),
         step_s: Vec::with_capacity(steps),
+        rewards: Vec::with_capacity(steps),
+        ret: 0.0,
     };
-    for _ in 0..steps {
+    for t in 0..steps {
         let t0 = std::time::Instant::now();
         let a = c.step(&state)?.to_vec();
         tr.step_s.push(t0.elapsed().as_secs_f64());
-        plant.step(&state, &a, &mut next);
-        state.clone_from(&next);
+        state = plant(&a)?;
+        let (r, done) = reward(&state, &a, t)?;
+        if !r.is_finite() {
+            return Err(ControlError::Unsupported(format!(
+                "reward {r} at step {t} is not a finite number"
+            )));
+        }
+        tr.ret += r;
+        tr.rewards.push(r);
         tr.actions.push(a);
         tr.states.push(state.clone());
+        if done {
+            break;
+        }
     }
     Ok(tr)
+}
+
+/// Runs `steps` control steps of `c` on the plant `plant` from `init`
+/// (no reward summed: see [`episode_with`]).
+pub fn episode(c: &mut Controller, plant: &Builtin, init: &[f64], steps: usize) -> Result<Trace> {
+    let mut state = init.to_vec();
+    let mut next = vec![0.0; state.len()];
+    episode_with(
+        c,
+        init,
+        steps,
+        &mut |a: &[f64]| {
+            plant.step(&state, a, &mut next);
+            state.clone_from(&next);
+            Ok(next.clone())
+        },
+        &mut |_: &[f64], _: &[f64], _: usize| Ok((0.0, false)),
+    )
+    .map(|mut t| {
+        t.rewards.clear();
+        t
+    })
+}
+
+/// The task a built-in model's Rust cost is the cost of, as shipped in
+/// `scripts/tasks/`, and that task's reward per step: r = −cost + the
+/// constant Table I adds (4000 for the pendulum, 0 for the others), so
+/// that `hetbo episode pendulum` sums the return `hetbo run` sums.
+#[derive(Debug, Clone, Copy)]
+pub struct BuiltinTask {
+    /// The task's name (`scripts/tasks/<name>.lua`).
+    pub task: &'static str,
+    /// The constant added to −cost in every step's reward.
+    pub constant: f64,
+    cost: costs::StateCost,
+}
+
+impl BuiltinTask {
+    /// The shipped task of built-in model `model`, if it has one.
+    pub fn of(model: &str) -> Option<Self> {
+        let (task, constant) = match model {
+            "pendulum" => ("pendulum", 4000.0),
+            "cartpole" => ("cartpole", 0.0),
+            "acrobot" => ("acrobot", 0.0),
+            "unicycle" => ("robot_circle", 0.0),
+            _ => return None,
+        };
+        Some(Self {
+            task,
+            constant,
+            cost: costs::for_model(model)?,
+        })
+    }
+
+    /// The reward of the step that took action `a` to state `s`.
+    pub fn reward(&self, s: &[f64], a: &[f64]) -> f64 {
+        self.constant - (self.cost)(s, a)
+    }
 }
 
 #[cfg(test)]
@@ -575,6 +659,33 @@ mod tests {
             assert_eq!(&got, want);
             m.step(&x, &got, &mut next);
             x.clone_from(&next);
+        }
+    }
+
+    #[test]
+    fn builtin_rewards_are_the_shipped_tasks_rewards() {
+        use rand::{Rng, SeedableRng};
+        let host = hetbo_script::Host::new(scripts()).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for model in hetbo_mppi::BUILTIN_NAMES {
+            let b = BuiltinTask::of(model).unwrap_or_else(|| panic!("{model}: no task"));
+            let path = scripts().join(format!("tasks/{}.lua", b.task));
+            let task = host.load_task(&path).unwrap();
+            let m = Builtin::from_name(model).unwrap();
+            for _ in 0..50 {
+                let s: Vec<f64> = (0..m.state_dim())
+                    .map(|_| rng.random_range(-3.0..3.0))
+                    .collect();
+                let a: Vec<f64> = (0..m.action_dim())
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect();
+                let want = task.reward(&s, &a, 0).unwrap();
+                let got = b.reward(&s, &a);
+                assert!(
+                    (got - want).abs() <= 1e-9 * want.abs().max(1.0),
+                    "{model}: {got} against the script's {want} at {s:?}"
+                );
+            }
         }
     }
 

@@ -13,7 +13,7 @@ use crate::worker::{MppiWorkers, Plants};
 use hetbo_link::LinkConfig;
 use hetbo_mppi::Cost;
 use hetbo_opt::{BoConfig, CmaEsConfig, GridConfig, NoiseConfig, RandomConfig, TunerConfig};
-use hetbo_script::spec::{ExperimentSpec, Method};
+use hetbo_script::spec::{ExperimentSpec, Method, ModelSpec};
 use hetbo_script::ScriptError;
 use std::path::{Path, PathBuf};
 
@@ -54,6 +54,8 @@ pub struct RunOptions {
     pub methods: Vec<String>,
     /// Seeds per method; `None` = the experiment's `trials`.
     pub seeds: Option<usize>,
+    /// The base seed; `None` = the experiment's `seed`.
+    pub seed: Option<u64>,
     /// Index of the first seed (`--first-seed`; 0 by default).
     pub first_seed: usize,
     /// Iterations override.
@@ -62,7 +64,7 @@ pub struct RunOptions {
     pub episodes: Option<usize>,
     /// Run directory; `None` = `results/<name>-<time>`.
     pub out: Option<PathBuf>,
-    /// Workers; `None` = 2 embedded or every external simulator announced.
+    /// Workers; `None` = 1 built-in plant, or every external simulator announced.
     pub workers: Option<usize>,
     /// Points per iteration.
     pub batch: usize,
@@ -218,6 +220,222 @@ pub(crate) fn link_config(o: &RunOptions) -> Result<LinkConfig> {
     )?)
 }
 
+/// MPPI's rollout model as a run records it: a built-in model's name,
+/// `plant`, or `zenoh:<name>`.
+pub fn model_label(m: &ModelSpec) -> String {
+    match m {
+        ModelSpec::Builtin(n) => n.clone(),
+        ModelSpec::Plant => "plant".into(),
+        ModelSpec::Remote { name, .. } => format!("zenoh:{name}"),
+    }
+}
+
+/// Whose run a run directory is: the experiment's name, its task, MPPI's
+/// rollout model and the search space's dimensions. Checked wherever a run
+/// is reused (`hetbo export-fmu --run`, `hetbo plot --with`, `hetbo
+/// resume`), so that a cart-pole run never hands its λ to a pendulum.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Identity {
+    /// Experiment name.
+    pub experiment: String,
+    /// Task name; empty when the run did not record it.
+    pub task: String,
+    /// Rollout model ([`model_label`]); empty when not recorded.
+    pub model: String,
+    /// Search-space dimension names, in order.
+    pub dims: Vec<String>,
+}
+
+impl Identity {
+    /// A run's, from its journal header.
+    pub fn of_run(s: &RunSpec) -> Self {
+        Self {
+            experiment: s.name.clone(),
+            task: s.task.clone(),
+            model: s.model.clone(),
+            dims: s.dims.iter().map(|d| d.name.clone()).collect(),
+        }
+    }
+
+    /// An experiment's.
+    pub fn of_experiment(e: &ExperimentSpec) -> Self {
+        Self {
+            experiment: e.name.clone(),
+            task: e.task.name.clone(),
+            model: model_label(&e.model),
+            dims: e.search_space.dims.iter().map(|d| d.name.clone()).collect(),
+        }
+    }
+
+    /// `` `cartpole`'s (task `cartpole`, model `cartpole`, tuning lambda, sigma) ``.
+    pub fn describe(&self) -> String {
+        let mut parts = Vec::new();
+        if !self.task.is_empty() {
+            parts.push(format!("task `{}`", self.task));
+        }
+        if !self.model.is_empty() {
+            parts.push(format!("model `{}`", self.model));
+        }
+        parts.push(format!("tuning {}", self.dims.join(", ")));
+        format!("`{}`'s ({})", self.experiment, parts.join(", "))
+    }
+
+    /// The fields in which two identities differ (a field one of them did
+    /// not record is not compared); empty when they are the same.
+    pub fn differences(&self, o: &Self) -> Vec<&'static str> {
+        let mut d = Vec::new();
+        if self.experiment != o.experiment {
+            d.push("experiment");
+        }
+        if !self.task.is_empty() && !o.task.is_empty() && self.task != o.task {
+            d.push("task");
+        }
+        if !self.model.is_empty() && !o.model.is_empty() && self.model != o.model {
+            d.push("model");
+        }
+        if self.dims != o.dims {
+            d.push("search space");
+        }
+        d
+    }
+}
+
+/// Refuses to reuse the run in `dir` (identity `run`) for an experiment
+/// (identity `exp`, script `path`) that is not the run's, naming both.
+pub fn check_run_is_of(dir: &Path, run: &Identity, path: &Path, exp: &Identity) -> Result<()> {
+    let d = run.differences(exp);
+    if d.is_empty() {
+        return Ok(());
+    }
+    Err(RunnerError::Config(format!(
+        "run {} is {}, this experiment ({}) is {}: different experiments ({} differ)",
+        dir.display(),
+        run.describe(),
+        path.display(),
+        exp.describe(),
+        d.join(", ")
+    )))
+}
+
+/// What a run directory hands over: whose run it is, its recommended point
+/// ([`results::recommendation`]) and a sentence on where the point comes
+/// from. Reads the journal, or for a run without one (a copied
+/// `summary.json`) the summary's `recommended` (else `best`) point.
+pub fn run_recommendation(dir: &Path) -> Result<(Identity, Vec<f64>, String)> {
+    let jp = dir.join("journal.jsonl");
+    let r = if jp.is_file() {
+        let j = journal::read(&jp)?;
+        let r = results::recommendation(&j.spec, &j.episodes).ok_or_else(|| {
+            RunnerError::Config(format!(
+                "{}: the run has no complete evaluated point yet",
+                dir.display()
+            ))
+        })?;
+        (Identity::of_run(&j.spec), r)
+    } else {
+        let sp = dir.join("summary.json");
+        let bad = |what: String| RunnerError::Config(format!("{}: {what}", sp.display()));
+        let text = std::fs::read_to_string(&sp).map_err(crate::error::io_err(
+            "cannot read the run's journal.jsonl or summary.json",
+            &sp,
+        ))?;
+        let v: serde_json::Value =
+            serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let text_of = |k: &str| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string();
+        let experiment = text_of("experiment");
+        if experiment.is_empty() {
+            return Err(bad(
+                "names no experiment, so whose run it is cannot be checked".into(),
+            ));
+        }
+        let dims: Vec<String> = v
+            .get("dims")
+            .and_then(|d| d.as_array())
+            .map(|a| {
+                a.iter()
+                    .filter_map(|x| x.as_str().map(String::from))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let id = Identity {
+            experiment,
+            task: text_of("task"),
+            model: text_of("model"),
+            dims,
+        };
+        let r = match v.get("recommended").filter(|r| !r.is_null()) {
+            Some(r) => recommendation_of_json(r),
+            None => v.get("best").and_then(|b| {
+                Some(results::Recommendation {
+                    method: b.get("method")?.as_str()?.to_string(),
+                    seed: b.get("seed")?.as_u64()? as usize,
+                    x: floats(b.get("x")?)?,
+                    reevaluated: false,
+                    iter: 0,
+                    how: "best-observed".into(),
+                    score: b.get("y")?.as_f64()?,
+                    std: b.get("std").and_then(|s| s.as_f64()).unwrap_or(f64::NAN),
+                    episodes: 0,
+                })
+            }),
+        }
+        .ok_or_else(|| bad("no `recommended` or `best` point".into()))?;
+        (id, r)
+    };
+    let (id, r) = r;
+    let about = recommendation_sentence(&r);
+    Ok((id, r.x, about))
+}
+
+fn floats(v: &serde_json::Value) -> Option<Vec<f64>> {
+    v.as_array()?.iter().map(|e| e.as_f64()).collect()
+}
+
+fn recommendation_of_json(r: &serde_json::Value) -> Option<results::Recommendation> {
+    Some(results::Recommendation {
+        method: r.get("method")?.as_str()?.to_string(),
+        seed: r.get("seed")?.as_u64()? as usize,
+        x: floats(r.get("x")?)?,
+        reevaluated: r.get("reevaluated")?.as_bool()?,
+        iter: r.get("iter")?.as_u64()? as usize,
+        how: r.get("how")?.as_str()?.to_string(),
+        score: r.get("score")?.as_f64()?,
+        std: r.get("std").and_then(|s| s.as_f64()).unwrap_or(f64::NAN),
+        episodes: r.get("episodes")?.as_u64()? as usize,
+    })
+}
+
+/// Where a recommendation comes from, for people.
+pub fn recommendation_sentence(r: &results::Recommendation) -> String {
+    use crate::output::num;
+    if r.reevaluated {
+        format!(
+            "{} seed {}'s recommendation after {} iterations (by {}), re-evaluated: mean return {} over {} fresh episodes",
+            r.method,
+            r.seed,
+            r.iter,
+            r.how.replace('-', " "),
+            num(r.score),
+            r.episodes
+        )
+    } else if r.episodes > 0 {
+        format!(
+            "the best observed point ({} seed {}, y = {} over {} episodes; optimistic: the run has no re-evaluations)",
+            r.method,
+            r.seed,
+            num(r.score),
+            r.episodes
+        )
+    } else {
+        format!(
+            "the best observed point ({} seed {}, y = {}; optimistic: the run has no re-evaluations)",
+            r.method,
+            r.seed,
+            num(r.score)
+        )
+    }
+}
+
 /// The run's spec from the experiment and the options.
 fn run_spec(
     o: &RunOptions,
@@ -259,6 +477,8 @@ fn run_spec(
         experiment: o.experiment.display().to_string(),
         experiment_hash: format!("{:016x}", fnv1a(bytes)),
         name: exp.name.clone(),
+        task: exp.task.name.clone(),
+        model: model_label(&exp.model),
         methods: methods.iter().map(|m| m.name.clone()).collect(),
         seeds,
         first_seed: if kind == RunKind::Grid {
@@ -270,7 +490,7 @@ fn run_spec(
         episodes: o.episodes.unwrap_or(exp.episodes),
         steps: exp.steps,
         batch,
-        seed: exp.seed,
+        seed: o.seed.unwrap_or(exp.seed),
         dims,
         start,
         plant,
@@ -371,6 +591,7 @@ fn drive(
             Journal::create(&jpath, spec)
         }
     };
+    crate::output::set_resume_hint(dir);
     let mut progress = Progress::new(o.progress.unwrap_or(Mode::Auto));
     let task = prep.exp.task();
     let traced = matches!(task.cost_path(), hetbo_script::CostPath::Traced { .. });
@@ -430,8 +651,20 @@ pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
             dir.display()
         )));
     }
-    let out = drive(o, &spec, &prep, Vec::new(), &dir, Start::Run)?;
+    let out = drive(o, &spec, &prep, Vec::new(), &dir, Start::Run).map_err(|e| stopped(&dir, e))?;
     finish(&dir, &spec, out, t0).map(|r| cost_note(r, &prep))
+}
+
+/// A run that stopped with its journal written says how to continue it.
+fn stopped(dir: &Path, e: RunnerError) -> RunnerError {
+    match e {
+        RunnerError::OutputClosed { .. } | RunnerError::Stopped { .. } => e,
+        _ if dir.join("journal.jsonl").is_file() => RunnerError::Stopped {
+            dir: dir.display().to_string(),
+            source: Box::new(e),
+        },
+        _ => e,
+    }
 }
 
 /// A cost left to the per-state path is said again beside the results.
@@ -468,13 +701,35 @@ pub fn resume(dir: &Path, o: &RunOptions) -> Result<RunReport> {
     ))?;
     let hash = format!("{:016x}", fnv1a(&bytes));
     if hash != spec.experiment_hash {
+        // Another experiment under the run's path is named as such.
+        if let Ok(exp) = load(&o.experiment) {
+            let (run, now) = (Identity::of_run(&spec), Identity::of_experiment(&exp.spec));
+            let d = run.differences(&now);
+            if !d.is_empty() {
+                return Err(RunnerError::Replay(format!(
+                    "run {} is {}, but {} is now {}: different experiments ({} differ); resuming would mix them",
+                    dir.display(),
+                    run.describe(),
+                    spec.experiment,
+                    now.describe(),
+                    d.join(", ")
+                )));
+            }
+        }
         return Err(RunnerError::Replay(format!(
             "{} changed since the run started (hash {hash}, journal {}); resuming would mix two experiments",
             spec.experiment, spec.experiment_hash
         )));
     }
     let (prep, _, _) = prepare(&o, &spec.methods)?;
-    let out = drive(&o, &spec, &prep, data.episodes, dir, Start::Resume)?;
+    check_run_is_of(
+        dir,
+        &Identity::of_run(&spec),
+        &o.experiment,
+        &Identity::of_experiment(&prep.exp.spec),
+    )?;
+    let out =
+        drive(&o, &spec, &prep, data.episodes, dir, Start::Resume).map_err(|e| stopped(dir, e))?;
     finish(dir, &spec, out, t0).map(|r| cost_note(r, &prep))
 }
 
@@ -565,6 +820,20 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
         match &first {
             None => first = Some((data.spec.clone(), dir.clone(), start_y)),
             Some((spec, d0, y0)) => {
+                let (a, b) = (Identity::of_run(spec), Identity::of_run(&data.spec));
+                let d = a.differences(&b);
+                if !d.is_empty() {
+                    return Err(RunnerError::Config(format!(
+                        "{} and {} are runs of different experiments ({} differ): {} is {}, {} is {}; a comparison is of methods on the same experiment",
+                        d0.display(),
+                        dir.display(),
+                        d.join(", "),
+                        d0.display(),
+                        a.describe(),
+                        dir.display(),
+                        b.describe()
+                    )));
+                }
                 if let Some(why) = protocol_difference(spec, &data.spec) {
                     return Err(RunnerError::Config(format!(
                         "{} and {} are not on the same episodes ({why}); their methods cannot share a comparison",

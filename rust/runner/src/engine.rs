@@ -1127,6 +1127,8 @@ mod tests {
             experiment: "toy.lua".into(),
             experiment_hash: "0".into(),
             name: "toy".into(),
+            task: String::new(),
+            model: String::new(),
             methods: vec!["a".into(), "b".into()],
             seeds: 2,
             first_seed: 0,

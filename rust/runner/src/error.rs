@@ -126,6 +126,16 @@ pub enum RunnerError {
         /// The run's journal.
         journal: String,
     },
+    /// A run stopped before its end, after its journal was written: the
+    /// cause, and the command that continues it.
+    #[error("{source}\nthe run stopped before its end; its journal keeps every finished episode — continue it with `hetbo resume {dir}`")]
+    Stopped {
+        /// The run directory.
+        dir: String,
+        /// Why it stopped.
+        #[source]
+        source: Box<RunnerError>,
+    },
     /// Drawing a plot failed.
     #[error("plot `{path}`: {source}")]
     Plot {

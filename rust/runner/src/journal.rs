@@ -37,6 +37,14 @@ pub struct RunSpec {
     pub experiment_hash: String,
     /// Experiment name.
     pub name: String,
+    /// The task's name (`task{ name = … }`); empty in journals written
+    /// before it was recorded.
+    #[serde(default)]
+    pub task: String,
+    /// MPPI's rollout model: a built-in model's name, `plant` or
+    /// `zenoh:<name>`; empty in journals written before it was recorded.
+    #[serde(default)]
+    pub model: String,
     /// Methods in order.
     pub methods: Vec<String>,
     /// Seeds per method.
@@ -388,6 +396,8 @@ mod tests {
             experiment: "e.lua".into(),
             experiment_hash: "0".into(),
             name: "e".into(),
+            task: String::new(),
+            model: String::new(),
             methods: vec!["random".into()],
             seeds: 1,
             first_seed: 0,

@@ -55,6 +55,8 @@ pub struct Panel {
     /// The y axis range, when the full range of the data would squash most
     /// of it (a bad start point); what lies outside is clipped.
     pub y_range: Option<(f64, f64)>,
+    /// The x axis counts (iterations): ticks at whole numbers only.
+    pub integer_x: bool,
 }
 
 /// A 2-D field over a grid.
@@ -160,17 +162,33 @@ fn draw_panel<DB: DrawingBackend<ErrorType: 'static>>(
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(DrawError::from)?;
+    // A count axis gets at most one tick per whole number, so that the
+    // ticks plotters chooses are whole numbers; any other is left blank.
+    let whole = (x1.floor() - x0.ceil()).max(0.0) as usize + 1;
+    let x_ticks = if p.integer_x { whole.clamp(2, 10) } else { 10 };
+    let int_tick = |v: &f64| {
+        if (v - v.round()).abs() < 1e-9 {
+            tick(&v.round())
+        } else {
+            String::new()
+        }
+    };
+    let x_fmt: &dyn Fn(&f64) -> String = if p.integer_x { &int_tick } else { &tick };
     chart
         .configure_mesh()
+        .x_labels(x_ticks)
         .x_desc(&p.xlabel)
         .y_desc(&p.ylabel)
-        .x_label_formatter(&tick)
+        .x_label_formatter(x_fmt)
         .y_label_formatter(&tick)
         .label_style(("sans-serif", 13))
         .axis_desc_style(("sans-serif", 15))
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(DrawError::from)?;
+    // Every band's fill first, then the lines over them: the first line
+    // widest and each later one narrower, dashed every other one, with a
+    // marker of its own, so identical curves stay visible one on another.
     for (i, b) in p.bands.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         let mut poly: Vec<(f64, f64)> = b.x.iter().zip(&b.hi).map(|(&x, &y)| (x, y)).collect();
@@ -178,14 +196,32 @@ fn draw_panel<DB: DrawingBackend<ErrorType: 'static>>(
         chart
             .draw_series(std::iter::once(Polygon::new(poly, c.mix(0.2).filled())))
             .map_err(DrawError::from)?;
-        chart
-            .draw_series(LineSeries::new(
-                b.x.iter().zip(&b.mean).map(|(&x, &y)| (x, y)),
-                c.stroke_width(2),
-            ))
-            .map_err(DrawError::from)?
-            .label(b.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+    }
+    let n = p.bands.len();
+    for (i, b) in p.bands.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        let style = line_style(c, i, n);
+        let pts: Vec<(f64, f64)> = b.x.iter().zip(&b.mean).map(|(&x, &y)| (x, y)).collect();
+        let series = if i % 2 == 1 {
+            chart.draw_series(DashedLineSeries::new(pts.clone(), 9, 5, style))
+        } else {
+            chart.draw_series(LineSeries::new(pts.clone(), style))
+        }
+        .map_err(DrawError::from)?;
+        series.label(b.label.clone()).legend(move |(x, y)| {
+            EmptyElement::at((x, y))
+                + PathElement::new(vec![(0, 0), (20, 0)], style)
+                + marker(i, (10, 0), c)
+        });
+        // Markers only where they stay apart (a curve of few points).
+        if pts.len() <= 40 {
+            chart
+                .draw_series(
+                    pts.iter()
+                        .map(|&q| EmptyElement::at(q) + marker(i, (0, 0), c)),
+                )
+                .map_err(DrawError::from)?;
+        }
     }
     chart
         .draw_series(
@@ -215,6 +251,28 @@ fn draw_panel<DB: DrawingBackend<ErrorType: 'static>>(
             .map_err(DrawError::from)?;
     }
     Ok(())
+}
+
+/// Line `i` of `n`: the first the widest, each later one narrower.
+fn line_style(c: RGBColor, i: usize, n: usize) -> ShapeStyle {
+    let w = 2 + 2 * (n.saturating_sub(1 + i)).min(3) as u32;
+    c.stroke_width(w)
+}
+
+/// Marker `i` at `at` (pixels from its anchor): circle, triangle, square,
+/// cross, in turn.
+fn marker<DB: DrawingBackend>(
+    i: usize,
+    at: (i32, i32),
+    c: RGBColor,
+) -> DynElement<'static, DB, (i32, i32)> {
+    let s = c.stroke_width(1);
+    match i % 4 {
+        0 => Circle::new(at, 4, s).into_dyn(),
+        1 => TriangleMarker::new(at, 5, s).into_dyn(),
+        2 => Rectangle::new([(at.0 - 4, at.1 - 4), (at.0 + 4, at.1 + 4)], s).into_dyn(),
+        _ => Cross::new(at, 4, s).into_dyn(),
+    }
 }
 
 fn draw_heat<DB: DrawingBackend<ErrorType: 'static>>(
@@ -484,6 +542,7 @@ mod tests {
             points: vec![(0.5, 1.2)],
             hline: Some(2.5),
             y_range: None,
+            integer_x: false,
         };
         let out = panels(&d.path().join("fig"), &[p.clone(), p]).unwrap();
         let svg = std::fs::read_to_string(&out[0]).unwrap();
@@ -534,6 +593,59 @@ mod tests {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         assert!(names.iter().all(|n| !n.starts_with('.')), "{names:?}");
+    }
+
+    fn svg_labels(svg: &str) -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| t.split_once('>'))
+            .map(|(_, rest)| rest.split('<').next().unwrap_or("").trim().to_string())
+            .collect()
+    }
+
+    #[test]
+    fn iteration_ticks_are_whole_and_identical_curves_stay_visible() {
+        let d = tempfile::tempdir().unwrap();
+        let curve = |label: &str| Band {
+            label: label.into(),
+            x: vec![1.0, 2.0, 3.0],
+            mean: vec![-5.0, -3.0, -2.0],
+            lo: vec![-6.0, -4.0, -3.0],
+            hi: vec![-4.0, -2.0, -1.0],
+        };
+        let p = Panel {
+            title: "best so far".into(),
+            xlabel: "iteration".into(),
+            ylabel: "best y".into(),
+            bands: vec![curve("first"), curve("second"), curve("third")],
+            integer_x: true,
+            ..Default::default()
+        };
+        let out = panels(&d.path().join("ticks"), &[p]).unwrap();
+        let svg = std::fs::read_to_string(&out[0]).unwrap();
+        let labels = svg_labels(&svg);
+        for want in ["1", "2", "3"] {
+            assert!(
+                labels.iter().any(|l| l == want),
+                "no tick {want}: {labels:?}"
+            );
+        }
+        for bad in ["1.5", "2.5", "0.5"] {
+            assert!(!labels.iter().any(|l| l == bad), "tick {bad}: {labels:?}");
+        }
+        // Three identical curves: three line widths, the widest first, so
+        // each shows around the next.
+        let widths: std::collections::BTreeSet<String> = svg
+            .split("stroke-width=\"")
+            .skip(1)
+            .filter_map(|t| t.split('"').next())
+            .map(str::to_string)
+            .collect();
+        for w in ["6", "4", "2"] {
+            assert!(widths.contains(w), "no line of width {w}: {widths:?}");
+        }
+        let at = |w: &str| svg.find(&format!("stroke-width=\"{w}\"")).unwrap();
+        assert!(at("6") < at("4") && at("4") < at("2"), "draw order");
     }
 
     #[test]

@@ -9,10 +9,15 @@
 //! `hetbo resume` continues the run.
 
 use crate::engine::{Event, Observer};
-pub use crate::output::{closed_output, say, Stream};
+pub use crate::output::{closed_output, num, nums, say, Stream};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::io::IsTerminal;
 use std::time::Instant;
+
+/// Said once when replays are on. Every plant reproduces an episode from
+/// its seed, process noise included (the noise is drawn from the episode
+/// seed), so the line must not read as if the noise were ignored.
+pub const REPLAY_LINE: &str = "every plant is reproducible (the same x and episode seed give the same episode, any process noise included, as it is drawn from the seed): an episode identical to one already run is replayed from it, not run again (--no-replay runs them all)";
 
 /// How progress is shown.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -126,7 +131,7 @@ impl Observer for Progress {
                 replaying,
             } => {
                 if *replaying && self.mode != Mode::Json && self.mode != Mode::Quiet {
-                    say(Stream::Stderr, "every plant declares itself deterministic: an episode with the same x and seed as one already run is replayed from it, not run again (--no-replay runs them all)");
+                    say(Stream::Stderr, REPLAY_LINE);
                 }
                 self.total = *total;
                 self.done = *done;
@@ -142,7 +147,7 @@ impl Observer for Progress {
                         b.reset_eta();
                         self.bar = Some(b);
                     }
-                    Mode::Plain => say(Stream::Stderr, &format!("{} workers on {}; {done}/{total} episodes already done", plants.len(), plants.join(", "))),
+                    Mode::Plain => say(Stream::Stderr, &format!("{} worker{} on {}; {done}/{total} episodes already done", plants.len(), if plants.len() == 1 { "" } else { "s" }, plants.join(", "))),
                     Mode::Json => self.json(serde_json::json!({"event": "started", "total": total, "done": done, "plants": plants, "replaying": replaying})),
                     Mode::Quiet => {}
                 }
@@ -169,9 +174,9 @@ impl Observer for Progress {
                     Mode::Auto => {
                         if let Some(b) = &self.bar {
                             b.set_message(format!(
-                                "{method} seed {seed} iteration {} best y {:.2}",
+                                "{method} seed {seed} iteration {} best y {}",
                                 iter + 1,
-                                self.best
+                                num(self.best)
                             ));
                         }
                     }
@@ -181,14 +186,14 @@ impl Observer for Progress {
                         {
                             self.last_line = Instant::now();
                             say(Stream::Stderr, &format!(
-                                "[{}/{} episodes, ETA {}] {method} seed {seed} iteration {}: y = {:.3} at {:?}, best {:.3}",
+                                "[{}/{} episodes, ETA {}] {method} seed {seed} iteration {}: y = {} at {}, best {}",
                                 self.done,
                                 self.total,
                                 self.eta(),
                                 iter + 1,
-                                ys.first().copied().unwrap_or(f64::NAN),
-                                xs.first().cloned().unwrap_or_default(),
-                                best_y
+                                num(ys.first().copied().unwrap_or(f64::NAN)),
+                                nums(xs.first().map_or(&[][..], |x| x.as_slice())),
+                                num(*best_y)
                             ));
                         }
                     }
@@ -225,7 +230,7 @@ impl Observer for Progress {
             } => match self.mode {
                 Mode::Json => self.json(serde_json::json!({"event": "reevaluated", "method": method, "seed": seed, "checkpoint": checkpoint, "x": x, "mean": mean, "how": how})),
                 Mode::Plain => say(Stream::Stderr, &format!(
-                    "{method} seed {seed} after {checkpoint} iterations: recommendation {x:?} ({how}) re-evaluated at {mean:.3}"
+                    "{method} seed {seed} after {checkpoint} iterations: recommendation {} ({how}) re-evaluated at {}", nums(x), num(*mean)
                 )),
                 _ => {}
             },
@@ -235,7 +240,11 @@ impl Observer for Progress {
                 reason,
                 alive,
             } => {
-                let msg = format!("warning: worker {worker} ({plant}) lost: {reason}; its episode is rerun on another worker ({alive} left)");
+                let msg = if *alive == 0 {
+                    format!("warning: worker {worker} ({plant}) lost: {reason}; no worker is left, so the run stops")
+                } else {
+                    format!("warning: worker {worker} ({plant}) lost: {reason}; its episode is rerun on another worker ({alive} left)")
+                };
                 match self.mode {
                     Mode::Json => self.json(serde_json::json!({"event": "worker_lost", "worker": worker, "plant": plant, "reason": reason, "alive": alive})),
                     Mode::Quiet => {}

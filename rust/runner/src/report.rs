@@ -182,6 +182,25 @@ fn best_so_far_zoom(bands: &[Band]) -> Option<(f64, f64)> {
     (ok && d - c < 0.25 * (b - a)).then_some((c, d))
 }
 
+/// One edge of a method's best-so-far band: mean + k·std over seeds per
+/// iteration, kept within the seeds' own range (a ±2 std band of a few
+/// skewed seeds reaches returns no seed had, above a return's maximum
+/// even). Summaries without the range keep the plain band.
+fn clipped(m: &crate::results::MethodSummary, k: f64) -> Vec<f64> {
+    m.curve_mean
+        .iter()
+        .zip(&m.curve_std)
+        .enumerate()
+        .map(|(i, (a, s))| {
+            let v = a + k * s;
+            match (m.curve_min.get(i), m.curve_max.get(i)) {
+                (Some(&lo), Some(&hi)) if lo <= hi => v.clamp(lo, hi),
+                _ => v,
+            }
+        })
+        .collect()
+}
+
 /// The comparison figure's panels (the paper's comparison): each method's
 /// best expected return so far against iteration, mean ± 2 std over seeds,
 /// and, when the run re-evaluated its recommendations, their re-evaluated
@@ -200,22 +219,15 @@ pub fn comparison_panels(
             label: m.method.clone(),
             x: (1..=m.curve_mean.len()).map(|i| i as f64).collect(),
             mean: m.curve_mean.clone(),
-            lo: m
-                .curve_mean
-                .iter()
-                .zip(&m.curve_std)
-                .map(|(a, s)| a - 2.0 * s)
-                .collect(),
-            hi: m
-                .curve_mean
-                .iter()
-                .zip(&m.curve_std)
-                .map(|(a, s)| a + 2.0 * s)
-                .collect(),
+            lo: clipped(m, -2.0),
+            hi: clipped(m, 2.0),
         })
         .collect();
     let mut p = Panel {
-        title: format!("{name}: best expected return so far ({seeds} seeds, ±2 std)"),
+        title: format!(
+            "{name}: best expected return so far ({seeds} trials, ±2 std within their range)"
+        ),
+        integer_x: true,
         xlabel: "iteration".into(),
         ylabel: "best y".into(),
         bands,
@@ -253,6 +265,7 @@ pub fn comparison_panels(
             points: vec![],
             hline: None,
             y_range: None,
+            integer_x: false,
         });
     }
     panels
@@ -333,6 +346,7 @@ pub fn render(
                 // The data's range: a band that widens far from the data
                 // (extrapolated σ_ν) must not squash the fit where it is.
                 y_range: data_range(&pts),
+                integer_x: false,
             });
             let nz: Vec<f64> = preds.iter().map(|p| p.noise_var.max(0.0).sqrt()).collect();
             noise_bands.push(Band {
@@ -362,6 +376,7 @@ pub fn render(
                 points: spread,
                 hline: None,
                 y_range: None,
+                integer_x: false,
             };
             files.extend(plots::panels(&dir.join(format!("noise_{stem}")), &[p])?);
         }
@@ -520,6 +535,7 @@ fn noise_against_measured(
             points: pts,
             hline: None,
             y_range: Some((0.0, 1.05 * hi.max(1e-12))),
+            integer_x: false,
         });
     }
     if panels.is_empty() {
@@ -540,6 +556,33 @@ mod tests {
             lo: mean.iter().map(|m| m - 1.0).collect(),
             hi: mean.iter().map(|m| m + 1.0).collect(),
         }
+    }
+
+    #[test]
+    fn the_best_so_far_band_stays_within_the_seeds_range() {
+        // Returns ≤ 0: nine seeds at −100, one at −10 000; mean ± 2 std
+        // reaches far above 0, where no seed was.
+        let col: Vec<f64> = std::iter::repeat_n(-100.0, 9).chain([-10_000.0]).collect();
+        let (mean, std) = crate::results::mean_std(&col);
+        assert!(mean + 2.0 * std > 0.0, "the case needs a band above 0");
+        let m = crate::results::MethodSummary {
+            method: "m".into(),
+            seeds: vec![],
+            mean_best_y: mean,
+            std_best_y: std,
+            curve_mean: vec![mean, mean],
+            curve_std: vec![std, std],
+            curve_min: vec![-10_000.0, -10_000.0],
+            curve_max: vec![-100.0, -100.0],
+            sources: Default::default(),
+            fit_failures: 0,
+            reevaluated: vec![],
+        };
+        let p = &comparison_panels("t", 10, 0, &[m])[0];
+        let b = &p.bands[0];
+        assert!(b.hi.iter().all(|&v| v <= -100.0), "{:?}", b.hi);
+        assert!(b.lo.iter().all(|&v| v >= -10_000.0), "{:?}", b.lo);
+        assert!(p.integer_x, "iterations are counted");
     }
 
     #[test]

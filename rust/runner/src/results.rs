@@ -80,6 +80,8 @@ pub struct Reevaluation {
     pub how: String,
     /// Mean of the fresh episodes.
     pub mean: f64,
+    /// Sample standard deviation of the fresh episodes' returns.
+    pub std: f64,
     /// Fresh episodes.
     pub n: usize,
 }
@@ -102,6 +104,7 @@ pub fn reevaluations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<(String, Reev
         .filter(|(_, g)| g.len() == spec.reevaluate)
         .map(|((_, seed, checkpoint), g)| {
             let rets: Vec<f64> = g.iter().map(|e| e.ret).collect();
+            let (mean, std) = mean_std(&rets);
             (
                 g[0].method.clone(),
                 Reevaluation {
@@ -109,7 +112,8 @@ pub fn reevaluations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<(String, Reev
                     checkpoint,
                     x: g[0].x.clone(),
                     how: g[0].source.clone(),
-                    mean: mean_std(&rets).0,
+                    mean,
+                    std,
                     n: rets.len(),
                 },
             )
@@ -213,6 +217,13 @@ pub struct MethodSummary {
     pub curve_mean: Vec<f64>,
     /// Standard deviation over seeds per iteration.
     pub curve_std: Vec<f64>,
+    /// Lowest best-so-far y over seeds per iteration (the figure's band
+    /// stays within the seeds' range); empty in older summaries.
+    #[serde(default)]
+    pub curve_min: Vec<f64>,
+    /// Highest best-so-far y over seeds per iteration.
+    #[serde(default)]
+    pub curve_max: Vec<f64>,
     /// Observations by source (`start`, `design`, `model`, `fallback`).
     pub sources: BTreeMap<String, usize>,
     /// Asks whose model fit failed (the `fallback` observations).
@@ -227,6 +238,10 @@ pub struct MethodSummary {
 pub struct Summary {
     /// Experiment name.
     pub experiment: String,
+    /// Task name (empty for a journal that did not record it).
+    pub task: String,
+    /// MPPI's rollout model (see [`RunSpec::model`]).
+    pub model: String,
     /// `run` or `grid`.
     pub kind: RunKind,
     /// Hyper-parameter names.
@@ -251,8 +266,13 @@ pub struct Summary {
     pub reevaluate: usize,
     /// Per method.
     pub methods: Vec<MethodSummary>,
-    /// Best observation overall: method, seed, x, y.
+    /// Best observation overall: method, seed, x, y. Optimistic: the
+    /// highest of many noisy means.
     pub best: Option<BestOverall>,
+    /// The point the run hands over ([`recommendation`]): the best
+    /// re-evaluated recommendation when there are re-evaluations, else the
+    /// best observed point.
+    pub recommended: Option<Recommendation>,
     /// A grid run's test of the return's spread across its cells (Q1).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub heteroscedasticity: Option<crate::stats::Heteroscedasticity>,
@@ -273,12 +293,93 @@ pub struct BestOverall {
     pub std: f64,
 }
 
+/// The point a run hands over (to `hetbo export-fmu --run`, and as the
+/// last line of `hetbo run`), and how it scored.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Recommendation {
+    /// Method.
+    pub method: String,
+    /// Seed index.
+    pub seed: usize,
+    /// The point.
+    pub x: Vec<f64>,
+    /// `true`: `score` is the mean of fresh episodes (an unbiased score);
+    /// `false`: it is the best observed mean y (optimistic).
+    pub reevaluated: bool,
+    /// For a re-evaluated point, the checkpoint (iterations done) whose
+    /// recommendation it is; else the iteration it was observed at (0-based).
+    pub iter: usize,
+    /// How the recommendation was chosen: `posterior-mean` or
+    /// `best-observed` (a re-evaluated one), `best-observed` otherwise.
+    pub how: String,
+    /// The mean return of its `episodes` episodes.
+    pub score: f64,
+    /// Sample standard deviation of one episode's return there.
+    pub std: f64,
+    /// Episodes behind `score`.
+    pub episodes: usize,
+}
+
+/// The run's recommendation: at the last checkpoint with complete
+/// re-evaluations, the seed's recommendation whose fresh episodes scored
+/// best; without re-evaluations, the best observed point (optimistic: the
+/// highest of many noisy means).
+pub fn recommendation(spec: &RunSpec, eps: &[EpisodeRecord]) -> Option<Recommendation> {
+    let re = reevaluations(spec, eps);
+    if let Some(last) = re.iter().map(|(_, r)| r.checkpoint).max() {
+        let (m, r) = re
+            .iter()
+            .filter(|(_, r)| r.checkpoint == last)
+            .max_by(|a, b| a.1.mean.total_cmp(&b.1.mean))?;
+        return Some(Recommendation {
+            method: m.clone(),
+            seed: r.seed,
+            x: r.x.clone(),
+            reevaluated: true,
+            iter: last,
+            how: r.how.clone(),
+            score: r.mean,
+            std: r.std,
+            episodes: r.n,
+        });
+    }
+    let obs = observations(spec, eps);
+    let b = best_observation(&obs)?;
+    Some(Recommendation {
+        method: b.method.clone(),
+        seed: b.seed,
+        x: b.x.clone(),
+        reevaluated: false,
+        iter: b.iter,
+        how: "best-observed".into(),
+        score: b.y,
+        std: b.std,
+        episodes: b.returns.len(),
+    })
+}
+
+/// The observation with the highest y, the first of equals in
+/// (method, seed, iteration, point) order.
+fn best_observation(obs: &[Observation]) -> Option<&Observation> {
+    obs.iter().fold(None, |b: Option<&Observation>, o| match b {
+        Some(b) if o.y <= b.y => Some(b),
+        _ if o.y.is_nan() => b,
+        _ => Some(o),
+    })
+}
+
 /// Builds the summary.
 pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
     let obs = observations(spec, eps);
     let re = reevaluations(spec, eps);
     let mut methods = Vec::new();
-    let mut best: Option<BestOverall> = None;
+    let best = best_observation(&obs).map(|b| BestOverall {
+        method: b.method.clone(),
+        seed: b.seed,
+        x: b.x.clone(),
+        y: b.y,
+        std: b.std,
+    });
     for m in &spec.methods {
         let mut seeds = Vec::new();
         let mut curves = Vec::new();
@@ -295,15 +396,6 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
                     iter: b.iter,
                     iterations: best_so_far(spec, &obs, m, s).len(),
                 });
-                if best.as_ref().is_none_or(|o| b.y > o.y) {
-                    best = Some(BestOverall {
-                        method: m.clone(),
-                        seed: s,
-                        x: b.x.clone(),
-                        y: b.y,
-                        std: b.std,
-                    });
-                }
             }
             curves.push(best_so_far(spec, &obs, m, s));
         }
@@ -311,11 +403,14 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         let (mean_best_y, std_best_y) = mean_std(&finals);
         let len = curves.iter().map(|c| c.len()).min().unwrap_or(0);
         let (mut curve_mean, mut curve_std) = (Vec::new(), Vec::new());
+        let (mut curve_min, mut curve_max) = (Vec::new(), Vec::new());
         for i in 0..len {
             let col: Vec<f64> = curves.iter().map(|c| c[i]).collect();
             let (mu, sd) = mean_std(&col);
             curve_mean.push(mu);
             curve_std.push(sd);
+            curve_min.push(col.iter().copied().fold(f64::INFINITY, f64::min));
+            curve_max.push(col.iter().copied().fold(f64::NEG_INFINITY, f64::max));
         }
         let mut sources = BTreeMap::new();
         for o in obs.iter().filter(|o| o.method == *m) {
@@ -359,6 +454,8 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
             std_best_y,
             curve_mean,
             curve_std,
+            curve_min,
+            curve_max,
             sources,
             fit_failures,
             reevaluated,
@@ -366,6 +463,9 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
     }
     Summary {
         experiment: spec.name.clone(),
+        task: spec.task.clone(),
+        model: spec.model.clone(),
+        recommended: recommendation(spec, eps),
         kind: spec.kind,
         dims: spec.dims.iter().map(|d| d.name.clone()).collect(),
         iterations: spec.iterations,
@@ -528,6 +628,8 @@ mod tests {
             experiment: "e.lua".into(),
             experiment_hash: "0".into(),
             name: "e".into(),
+            task: String::new(),
+            model: String::new(),
             methods: vec!["a".into(), "b".into()],
             seeds: 2,
             first_seed: 0,
@@ -669,6 +771,58 @@ mod tests {
             csv.lines().nth(2).unwrap(),
             "a,0,2,4,0.5,posterior-mean,2,2.0"
         );
+    }
+
+    #[test]
+    fn the_recommendation_is_the_best_reevaluated_point_not_the_luckiest() {
+        let mut s = spec();
+        s.reevaluate = 2;
+        s.checkpoints = vec![2];
+        let re = |seed: usize, rep: usize, x: f64, ret: f64| {
+            let mut e = ep("a", seed, 2, rep, x, ret);
+            e.reeval = Some(2);
+            e.source = "posterior-mean".into();
+            e
+        };
+        // Seed 0 observed y = 10 at x = 0.9 (lucky); seed 1's best is 3 at 0.4.
+        let eps = vec![
+            ep("a", 0, 0, 0, 0.1, 0.0),
+            ep("a", 0, 0, 1, 0.1, 0.0),
+            ep("a", 0, 1, 0, 0.9, 20.0),
+            ep("a", 0, 1, 1, 0.9, 0.0),
+            ep("a", 1, 0, 0, 0.3, 1.0),
+            ep("a", 1, 0, 1, 0.3, 1.0),
+            ep("a", 1, 1, 0, 0.4, 3.0),
+            ep("a", 1, 1, 1, 0.4, 3.0),
+            // Re-evaluated: 0.9 scores −5 ± 1, 0.4 scores 2 ± 2.
+            re(0, 0, 0.9, -4.0),
+            re(0, 1, 0.9, -6.0),
+            re(1, 0, 0.4, 0.0),
+            re(1, 1, 0.4, 4.0),
+        ];
+        let sum = summary(&s, &eps);
+        let best = sum.best.as_ref().unwrap();
+        assert_eq!((best.x.clone(), best.y), (vec![0.9], 10.0));
+        let r = sum.recommended.as_ref().unwrap();
+        assert!(r.reevaluated);
+        assert_eq!(
+            (r.seed, r.x.clone(), r.score, r.episodes),
+            (1, vec![0.4], 2.0, 2)
+        );
+        assert!((r.std - 8f64.sqrt()).abs() < 1e-12);
+        assert_eq!(recommendation(&s, &eps).as_ref(), Some(r));
+        // Without re-evaluations, the best observed point, said as such.
+        let plain: Vec<EpisodeRecord> = eps.into_iter().filter(|e| e.reeval.is_none()).collect();
+        let r = recommendation(&s, &plain).unwrap();
+        assert!(!r.reevaluated);
+        assert_eq!(
+            (r.x, r.score, r.how.as_str()),
+            (vec![0.9], 10.0, "best-observed")
+        );
+        // The seeds' range per iteration: seed 0 [0, 10], seed 1 [1, 3].
+        let a = &summary(&s, &plain).methods[0];
+        assert_eq!(a.curve_min, vec![0.0, 3.0]);
+        assert_eq!(a.curve_max, vec![1.0, 10.0]);
     }
 
     #[test]

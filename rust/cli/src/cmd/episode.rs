@@ -6,9 +6,10 @@
 //! FMU runs, so `--actions` gives what the FMU must reproduce.
 
 use anyhow::{bail, Context, Result};
-use hetbo_control::{episode, Controller, ControllerSpec};
-use hetbo_mppi::{costs, Model};
-use rand::{Rng, SeedableRng};
+use hetbo_control::{episode_with, BuiltinTask, Controller, ControllerSpec};
+use hetbo_mppi::Model;
+use hetbo_runner::output::{num, nums};
+use hetbo_script::spec::{InitSpec, PlantSpec};
 use std::path::{Path, PathBuf};
 
 /// Flags of `hetbo episode`.
@@ -17,28 +18,33 @@ pub struct Args {
     /// Built-in model (pendulum, cartpole, acrobot, unicycle), or an
     /// experiment script (`*.lua`) with a built-in rollout model.
     pub model: String,
-    /// Temperature λ [default: 1.0, or the experiment's].
+    /// Temperature λ [default: the experiment's, or 1.0].
     #[arg(long)]
     pub lambda: Option<f64>,
     /// Control noise σ_ε (one value for every action dimension, or one per
-    /// dimension separated by commas) [default: 1.0, or the experiment's].
+    /// dimension separated by commas) [default: the experiment's, or 1.0].
     #[arg(long, value_delimiter = ',')]
     pub sigma: Option<Vec<f64>>,
-    /// Horizon T [default: 40, or the experiment's].
+    /// Horizon T [default: the experiment's, or 40].
     #[arg(long)]
     pub horizon: Option<usize>,
-    /// Rollouts M [default: 256, or the experiment's].
+    /// Rollouts M [default: the experiment's, or 256].
     #[arg(long)]
     pub rollouts: Option<usize>,
-    /// Control steps n_e.
-    #[arg(long, default_value_t = 200)]
-    pub steps: usize,
-    /// Seed of the controller's noise and of the initial state.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Draw the initial state at random (as the Gymnasium environment does)
-    /// instead of starting from the nominal state.
+    /// Control steps n_e [default: the experiment's `steps`, or 200].
     #[arg(long)]
+    pub steps: Option<usize>,
+    /// The episode's seed: of the controller's noise, the initial state and
+    /// the process noise [default: the experiment's `seed`, or 0].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// The initial state: `random` (the nominal state plus the Gymnasium
+    /// environment's uniform spread, drawn from the seed) or `nominal`
+    /// [default: the experiment's plant `init`, or nominal].
+    #[arg(long, value_parser = ["random", "nominal"])]
+    pub init: Option<String>,
+    /// Same as `--init random`.
+    #[arg(long, conflicts_with = "init")]
     pub random_init: bool,
     /// With an experiment: `auto` (the model's Rust cost if it equals the
     /// task's up to a constant, else the Lua script), `builtin` or `script`.
@@ -76,62 +82,127 @@ pub fn relative_to_root(path: &Path) -> Result<(PathBuf, String)> {
 
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
-    let (spec, root, why) = if a.model.ends_with(".lua") {
-        let path = Path::new(&a.model);
-        let exp = hetbo_script::load_experiment(path)?;
-        let (root, rel) = relative_to_root(path)?;
-        let (mut spec, why) =
-            ControllerSpec::from_experiment(&exp, &rel, None, a.seed, cost_choice(&a.cost)?)?;
-        if let Some(l) = a.lambda {
-            spec.lambda = l;
-        }
-        if let Some(s) = &a.sigma {
-            spec.sigma = if s.len() == 1 {
-                vec![s[0]; spec.sigma.len()]
-            } else {
-                s.clone()
-            };
-        }
-        spec.horizon = a.horizon.unwrap_or(spec.horizon);
-        spec.rollouts = a.rollouts.unwrap_or(spec.rollouts);
-        (spec, Some(root), why)
+    let exp = if a.model.ends_with(".lua") {
+        Some(hetbo_script::load_experiment(Path::new(&a.model))?)
     } else {
-        let spec = ControllerSpec::builtin(
-            &a.model,
-            a.lambda.unwrap_or(1.0),
-            a.sigma.clone().unwrap_or_else(|| vec![1.0]),
-            a.horizon.unwrap_or(40),
-            a.rollouts.unwrap_or(256),
-            a.seed,
-        )?;
-        (spec, None, "the model's Rust cost".to_string())
+        None
+    };
+    let seed = a
+        .seed
+        .unwrap_or_else(|| exp.as_ref().map_or(0, |e| e.spec.seed));
+    let steps = a
+        .steps
+        .unwrap_or_else(|| exp.as_ref().map_or(200, |e| e.spec.steps));
+    let (spec, root, why) = match &exp {
+        Some(exp) => {
+            let (root, rel) = relative_to_root(Path::new(&a.model))?;
+            let (mut spec, why) =
+                ControllerSpec::from_experiment(exp, &rel, None, seed, cost_choice(&a.cost)?)?;
+            if let Some(l) = a.lambda {
+                spec.lambda = l;
+            }
+            if let Some(s) = &a.sigma {
+                spec.sigma = if s.len() == 1 {
+                    vec![s[0]; spec.sigma.len()]
+                } else {
+                    s.clone()
+                };
+            }
+            spec.horizon = a.horizon.unwrap_or(spec.horizon);
+            spec.rollouts = a.rollouts.unwrap_or(spec.rollouts);
+            (spec, Some(root), why)
+        }
+        None => {
+            let spec = ControllerSpec::builtin(
+                &a.model,
+                a.lambda.unwrap_or(1.0),
+                a.sigma.clone().unwrap_or_else(|| vec![1.0]),
+                a.horizon.unwrap_or(40),
+                a.rollouts.unwrap_or(256),
+                seed,
+            )?;
+            (spec, None, "the model's Rust cost".to_string())
+        }
     };
     let mut ctrl = Controller::new(&spec, root.as_deref()).context("bad controller")?;
     let model = *ctrl.model();
-    // The return is summed with the model's Rust cost, whatever MPPI's cost.
-    let step_cost = costs::for_model(model.name()).context("model has no built-in cost")?;
-    let mut init = model.initial_state();
-    if a.random_init {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(a.seed ^ 0x5eed);
-        for (x, w) in init.iter_mut().zip(model.init_spread()) {
-            if w > 0.0 {
-                *x += rng.random_range(-w..=w);
+    let random = match (a.init.as_deref(), a.random_init) {
+        (Some("random"), _) | (None, true) => Some(true),
+        (Some(_), _) => Some(false),
+        (None, false) => None,
+    };
+    // The plant: the run's built-in plant (its noise, its initial state,
+    // the experiment's simulator seed), else the rollout model itself.
+    let (noise, randomise, sim_seed, plant_note) = match exp.as_ref().map(|e| &e.spec.plant) {
+        Some(PlantSpec::Builtin { noise, init, .. }) => {
+            if let InitSpec::State(_) = init {
+                bail!("plant = builtin(…, {{ init = {{…}} }}): a fixed initial state is not served by the built-in simulator; use init = \"random\" or \"nominal\"");
             }
+            let n = if *noise > 0.0 { vec![*noise] } else { Vec::new() };
+            let e = exp.as_ref().map_or(0, |e| e.spec.seed);
+            (n, random.unwrap_or(*init == InitSpec::Random), e, String::new())
         }
-    }
-    let tr = episode(&mut ctrl, &model, &init, a.steps)?;
-    let ret: f64 = tr
-        .states
-        .iter()
-        .zip(&tr.actions)
-        .map(|(s, u)| -step_cost(s, u))
-        .sum();
+        Some(_) => (
+            Vec::new(),
+            random.unwrap_or(false),
+            0,
+            format!(" (the experiment's plant is not built in: the rollout model `{}` is the plant here; `hetbo evaluate` runs episodes on the experiment's own plant)", model.name()),
+        ),
+        None => (Vec::new(), random.unwrap_or(false), 0, String::new()),
+    };
+    let mut sim = hetbo_link::Simulator::new(model, &noise, sim_seed, randomise)?;
+    let init = sim.reset(Some(seed));
+    // The reward: the task's (the experiment's script), or the shipped
+    // task's of a built-in model (its Rust cost and Table I's constant).
+    type RewardFn<'a> =
+        Box<dyn FnMut(&[f64], &[f64], usize) -> hetbo_control::Result<(f64, bool)> + 'a>;
+    let (label, mut reward): (String, RewardFn<'_>) = match &exp {
+        Some(e) => {
+            let has_done = e.spec.task.has_done;
+            let task = e.task();
+            (
+                crate::cmd::run::return_label(&e.spec.task.name, steps),
+                Box::new(move |s: &[f64], u: &[f64], t: usize| {
+                    let r = task.reward(s, u, t)?;
+                    let d = has_done && task.done(s)?;
+                    Ok((r, d))
+                }),
+            )
+        }
+        None => {
+            let b = BuiltinTask::of(model.name())
+                .with_context(|| format!("model `{}` has no shipped task", model.name()))?;
+            (
+                format!(
+                    "{} — scripts/tasks/{}.lua's reward, here the Rust cost of `{}` negated{}",
+                    crate::cmd::run::return_label(b.task, steps),
+                    b.task,
+                    model.name(),
+                    if b.constant != 0.0 {
+                        format!(" plus {} per step", b.constant)
+                    } else {
+                        String::new()
+                    }
+                ),
+                Box::new(move |s: &[f64], u: &[f64], _t: usize| Ok((b.reward(s, u), false))),
+            )
+        }
+    };
+    let mut plant = |u: &[f64]| -> hetbo_control::Result<Vec<f64>> {
+        sim.step(u)
+            .map(|(next, _)| next.to_vec())
+            .map_err(|e| hetbo_control::ControlError::Unsupported(format!("plant step: {e}")))
+    };
+    let tr = episode_with(&mut ctrl, &init, steps, &mut plant, reward.as_mut())?;
+    let ret = tr.ret;
     if let Some(p) = &a.actions {
         let doc = serde_json::json!({
             "controller": serde_json::from_str::<serde_json::Value>(&spec.to_json())?,
             "init": init,
             "actions": tr.actions,
             "states": tr.states,
+            "rewards": tr.rewards,
+            "return": ret,
             "step_time_s": tr.step_s,
         });
         let tmp = p.with_extension("json.tmp");
@@ -143,12 +214,21 @@ pub fn run(a: Args) -> Result<()> {
     times.sort_by(f64::total_cmp);
     let mean = times.iter().sum::<f64>() / times.len().max(1) as f64;
     let median = times.get(times.len() / 2).copied().unwrap_or(0.0);
-    out!("model        {}", model.name());
+    out!("model        {}{plant_note}", model.name());
     out!("cost         {why}");
     out!(
-        "return       {ret:.4}   (sum over {} steps of −cost, Table I reward without its constant)",
-        a.steps
+        "controller   λ = {}, σ_ε = {}, T = {}, M = {}, seed {seed}",
+        num(spec.lambda),
+        nums(&spec.sigma),
+        spec.horizon,
+        spec.rollouts
     );
+    out!(
+        "return       {}   over {} steps",
+        num(ret),
+        tr.rewards.len()
+    );
+    out!("             ({label})");
     out!(
         "step time    mean {:.1} µs, median {:.1} µs (M = {}, T = {})",
         mean * 1e6,
@@ -161,7 +241,7 @@ pub fn run(a: Args) -> Result<()> {
     let fin: Vec<String> = names
         .iter()
         .zip(last)
-        .map(|(n, x)| format!("{n}={x:.4}"))
+        .map(|(n, x)| format!("{n}={}", num(*x)))
         .collect();
     out!("final state  {}", fin.join(" "));
     Ok(())

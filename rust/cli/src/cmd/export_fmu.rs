@@ -81,53 +81,6 @@ fn find_library(given: Option<&Path>) -> Result<PathBuf> {
     )
 }
 
-/// The run's recommended point: at the last checkpoint with re-evaluations,
-/// the recommendation whose fresh episodes scored best; without
-/// re-evaluations, summary.json's best observed point.
-fn recommended(run: &Path) -> Result<(Vec<f64>, String)> {
-    let jp = run.join("journal.jsonl");
-    if jp.is_file() {
-        let j = hetbo_runner::journal::read(&jp)?;
-        let re = hetbo_runner::results::reevaluations(&j.spec, &j.episodes);
-        if let Some(last) = re.iter().map(|(_, r)| r.checkpoint).max() {
-            if let Some((m, r)) = re
-                .iter()
-                .filter(|(_, r)| r.checkpoint == last)
-                .max_by(|a, b| a.1.mean.total_cmp(&b.1.mean))
-            {
-                return Ok((
-                    r.x.clone(),
-                    format!(
-                        "{m} seed {}'s recommendation after {last} iterations ({}, mean return {:.4} over {} fresh episodes)",
-                        r.seed, r.how, r.mean, r.n
-                    ),
-                ));
-            }
-        }
-    }
-    let sp = run.join("summary.json");
-    let text =
-        std::fs::read_to_string(&sp).with_context(|| format!("cannot read {}", sp.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}", sp.display()))?;
-    let best = &v["best"];
-    let x: Vec<f64> = best["x"]
-        .as_array()
-        .with_context(|| format!("{}: no best point", sp.display()))?
-        .iter()
-        .map(|e| e.as_f64().context("best.x holds a non-number"))
-        .collect::<Result<_>>()?;
-    Ok((
-        x,
-        format!(
-            "the best observed point of {} (method {}, y = {}; the run has no re-evaluations)",
-            sp.display(),
-            best["method"].as_str().unwrap_or("?"),
-            best["y"]
-        ),
-    ))
-}
-
 /// Runs the subcommand.
 pub fn run(a: Args) -> Result<()> {
     let fmi = match a.fmi {
@@ -141,7 +94,11 @@ pub fn run(a: Args) -> Result<()> {
     let (root, rel) = relative_to_root(&a.experiment)?;
     let (x, from) = match &a.run {
         Some(r) => {
-            let (x, how) = recommended(r)?;
+            // The point the run hands over (its report's `recommended:`),
+            // refused when the run is another experiment's.
+            let (id, x, how) = hetbo_runner::app::run_recommendation(r)?;
+            let mine = hetbo_runner::app::Identity::of_experiment(&exp.spec);
+            hetbo_runner::app::check_run_is_of(r, &id, &a.experiment, &mine)?;
             if x.len() != exp.spec.search_space.dims.len() {
                 bail!(
                     "{}: the run's point has {} values, the experiment's search space {} dimensions",

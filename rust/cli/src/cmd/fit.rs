@@ -9,8 +9,58 @@ use hetbo_gp::{
     hyper_to_params, param_names, Data, FeatureKernel, Features, FitMethod, Gp, GpConfig, InputBox,
     KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyBasis, PolyFeatures,
 };
+use hetbo_runner::output::{num, nums};
 use std::io::Write;
 use std::path::PathBuf;
+
+/// The points in first-seen order, each once (bit-equal coordinates).
+fn distinct(xs: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut seen = std::collections::HashSet::new();
+    xs.into_iter()
+        .filter(|p| seen.insert(p.iter().map(|v| v.to_bits()).collect::<Vec<u64>>()))
+        .collect()
+}
+
+/// The kernel for people: its kind and hyper-parameters, lengthscales by
+/// input name.
+fn kernel_text(k: &hetbo_gp::Kernel, names: &[String]) -> String {
+    use hetbo_gp::Kernel;
+    match k {
+        Kernel::SeIso {
+            variance,
+            lengthscale,
+        } => format!(
+            "squared exponential, signal variance σ_f² = {}, lengthscale ℓ = {}",
+            num(*variance),
+            num(*lengthscale)
+        ),
+        Kernel::SeArd {
+            variance,
+            lengthscales,
+        } => {
+            let ls: Vec<String> = names
+                .iter()
+                .zip(lengthscales)
+                .map(|(n, l)| format!("{n} {}", num(*l)))
+                .collect();
+            format!(
+                "squared exponential (ARD), signal variance σ_f² = {}, lengthscales ℓ: {}",
+                num(*variance),
+                ls.join(", ")
+            )
+        }
+        Kernel::RationalQuadratic {
+            variance,
+            lengthscale,
+            alpha,
+        } => format!(
+            "rational quadratic, signal variance σ_f² = {}, lengthscale ℓ = {}, shape α = {}",
+            num(*variance),
+            num(*lengthscale),
+            num(*alpha)
+        ),
+    }
+}
 
 /// Flags of `hetbo fit`.
 #[derive(clap::Args)]
@@ -141,43 +191,53 @@ pub fn run(a: Args) -> Result<()> {
     let data = Data::grouped(xs.clone(), ys)?;
     let gp = Gp::fit(&data, &cfg).context("fitting the GP")?;
 
+    // The report is for people, on stderr; stdout carries only the CSV,
+    // so `hetbo fit … > pred.csv` is the predictions.
     let h = gp.hyper();
-    out!(
+    note!(
         "fitted {n_rows} rows at {} distinct points ({} inputs), method {}",
         data.len(),
         data.dim(),
         a.fit
     );
-    out!("kernel: {:?}", h.kernel);
+    note!("kernel: {}", kernel_text(&h.kernel, &a.x));
     match &h.noise {
-        NoiseModel::Homoscedastic { sigma } => out!("noise: homoscedastic sigma_n = {sigma}"),
+        NoiseModel::Homoscedastic { sigma } => {
+            note!("noise: homoscedastic, σ_n = {}", num(*sigma))
+        }
         NoiseModel::Parametric {
             z,
             beta,
             zeta,
             features,
         } => {
-            out!("noise: sigma(x) = z exp(beta^T phi(x)) + zeta, z = {z}, zeta = {zeta}");
-            out!("  beta = {beta:?}");
+            note!(
+                "noise: σ_ν(x) = z·exp(βᵀφ(x)) + ζ, z = {}, ζ = {}",
+                num(*z),
+                num(*zeta)
+            );
+            note!("  β = {}", nums(beta.as_slice()));
             if let Features::Kernel(k) = features {
-                out!("  centres = {:?}", k.centres());
+                let c: Vec<String> = k.centres().iter().map(|c| nums(c)).collect();
+                note!("  centres = {}", c.join(", "));
             }
         }
     }
     for (name, v) in param_names(h).iter().zip(hyper_to_params(h)) {
-        out!("  {name} = {v}");
+        note!("  {name} = {}", num(v));
     }
-    out!("log marginal likelihood = {}", gp.lml());
+    note!("log marginal likelihood = {}", num(gp.lml()));
     if gp.jitter() > 0.0 {
-        out!(
-            "note: relative diagonal jitter {:e} was needed",
-            gp.jitter()
+        note!(
+            "note: relative diagonal jitter {} was needed",
+            num(gp.jitter())
         );
     }
 
     let (pts, path_for_err) = match &a.predict {
         Some(p) => (Csv::read(p)?.numbers(&a.x)?, p.clone()),
-        None => (xs, a.data.clone()),
+        // The data's own points, each once (replicates share one row).
+        None => (distinct(xs), a.data.clone()),
     };
     let mut out = String::new();
     out.push_str(&a.x.join(","));
@@ -205,7 +265,7 @@ pub fn run(a: Args) -> Result<()> {
             f.sync_all()?;
             std::fs::rename(&tmp, path)
                 .with_context(|| format!("renaming to {}", path.display()))?;
-            out!("wrote {} predictions to {}", pts.len(), path.display());
+            note!("wrote {} predictions to {}", pts.len(), path.display());
         }
         None => out!("{}", out.trim_end_matches('\n')),
     }

@@ -4,6 +4,7 @@
 
 use anyhow::Result;
 use hetbo_runner::app::{self, RunOptions};
+use hetbo_runner::output::num;
 use std::path::PathBuf;
 
 /// Flags of `hetbo grid`.
@@ -70,37 +71,39 @@ pub fn run(a: Args) -> Result<()> {
                     (a.min(s), b.max(s))
                 });
             out!(
-                "per-point spread of one episode's return (std): {lo:.2} … {hi:.2} over {} points",
+                "per-point spread of one episode's return (std): {} … {} over {} points",
+                num(lo),
+                num(hi),
                 rows.len()
             );
             rows.sort_by(|a, b| b[d + 1].total_cmp(&a[d + 1]));
             out!("top points ({}, n, mean, std):", r.dims.join(", "));
             for row in rows.iter().take(5) {
-                let xs: Vec<String> = row[..d].iter().map(|v| format!("{v:.4}")).collect();
+                let xs: Vec<String> = row[..d].iter().map(|v| num(*v)).collect();
                 out!(
-                    "  {}  n={} mean={:.2} std={:.2}",
+                    "  {}  n={} mean={} std={}",
                     xs.join(", "),
                     row[d],
-                    row[d + 1],
-                    row[d + 2]
+                    num(row[d + 1]),
+                    num(row[d + 2])
                 );
             }
         }
         match &r.summary.heteroscedasticity {
             Some(h) => {
-                let ratio = |r: Option<f64>| r.map_or("∞ (a cell without spread)".into(), |v| format!("{v:.1}"));
+                let ratio = |r: Option<f64>| r.map_or("∞ (a cell without spread)".into(), num);
                 out!(
-                    "heteroscedasticity: std max/min {} over {} cells, {} over the {} cells of the top half by mean; Brown–Forsythe F({}, {}) = {:.2}, p = {:.2e} (Levene F = {:.2}, p = {:.2e}): {}",
+                    "heteroscedasticity: std max/min {} over {} cells, {} over the {} cells of the top half by mean; Brown–Forsythe F({}, {}) = {}, p = {} (Levene F = {}, p = {}): {}",
                     ratio(h.std_ratio),
                     h.cells,
                     ratio(h.top_half_std_ratio),
                     h.top_half_cells,
                     h.brown_forsythe.df1,
                     h.brown_forsythe.df2,
-                    h.brown_forsythe.f,
-                    h.brown_forsythe.p,
-                    h.levene.f,
-                    h.levene.p,
+                    num(h.brown_forsythe.f),
+                    num(h.brown_forsythe.p),
+                    num(h.levene.f),
+                    num(h.levene.p),
                     h.verdict
                 );
             }

@@ -10,7 +10,10 @@ use std::time::Duration;
 pub struct Args {
     /// Only simulators of this plant name.
     pub name: Option<String>,
-    /// How long to wait for simulators to announce themselves (ms; default: timeouts.discovery_ms).
+    /// The longest to wait for simulators to announce themselves (ms;
+    /// default: timeouts.discovery_ms). `ls` returns sooner, once the
+    /// simulators found have been joined by no other for
+    /// connect_retry_max_ms.
     #[arg(long, value_name = "MS")]
     pub wait_ms: Option<u64>,
     #[command(flatten)]
@@ -36,8 +39,29 @@ pub fn run(a: Args) -> Result<()> {
         .wait_ms
         .map(Duration::from_millis)
         .unwrap_or(cfg.timeouts.discovery());
-    // Simulators connect with retry; give them the wait to arrive.
-    std::thread::sleep(wait);
+    // Simulators connect with retry: wait until some have announced
+    // themselves and no new one has come for connect_retry_max_ms (the
+    // longest a connecting simulator takes to retry), or until `wait`.
+    let start = std::time::Instant::now();
+    let settle = Duration::from_millis(cfg.session.connect_retry_max_ms.max(300));
+    let (mut seen, mut last_new) = (0usize, start);
+    loop {
+        let n = hetbo_link::discover(
+            &session,
+            &cfg,
+            a.name.as_deref(),
+            Duration::from_millis(300),
+        )?
+        .len();
+        let now = std::time::Instant::now();
+        if n > seen {
+            (seen, last_new) = (n, now);
+        }
+        if (seen > 0 && now >= last_new + settle) || now >= start + wait {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let found = list(
         &session,
         &cfg,

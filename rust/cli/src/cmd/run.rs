@@ -2,6 +2,7 @@
 
 use anyhow::Result;
 use hetbo_runner::app::{self, RunOptions, RunReport};
+use hetbo_runner::output::num;
 use hetbo_runner::progress::Mode;
 use std::path::PathBuf;
 
@@ -14,10 +15,15 @@ pub struct Args {
     /// experiment's method names (repeat or comma-separate). Default: the experiment's.
     #[arg(long = "method", value_delimiter = ',')]
     pub methods: Vec<String>,
-    /// Independent seeds per method (default: the experiment's `trials`).
-    #[arg(long)]
+    /// Independent repetitions (trials) of every method, each with its own
+    /// seed (default: the experiment's `trials`).
+    #[arg(long = "trials", visible_alias = "seeds", value_name = "N")]
     pub seeds: Option<usize>,
-    /// Index of the first seed: `--first-seed 4 --seeds 4` runs seeds 4–7,
+    /// The experiment's base seed, from which every seed of the run is
+    /// derived (default: the experiment's `seed`).
+    #[arg(long, value_name = "SEED")]
+    pub seed: Option<u64>,
+    /// Index of the first trial: `--first-seed 4 --trials 4` runs trials 4–7,
     /// each exactly as a run of 8 seeds would, so that a long comparison
     /// can be run in parts (scripts/results_doc.py adds them up).
     #[arg(long, default_value_t = 0, value_name = "K")]
@@ -31,8 +37,9 @@ pub struct Args {
     /// Run directory (default results/EXPERIMENT-TIME).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Parallel workers: embedded simulators, or external ones found by
-    /// liveliness (default: 2 embedded, or every one announced).
+    /// Parallel workers: built-in plants, or external simulators found by
+    /// liveliness (default: 1 for a built-in plant, as MPPI's rollouts
+    /// already use every core; every announced simulator for a zenoh plant).
     #[arg(long)]
     pub workers: Option<usize>,
     /// Points proposed per iteration (kriging believer for BO).
@@ -71,6 +78,7 @@ impl Args {
             experiment: self.experiment.clone(),
             methods: self.methods.clone(),
             seeds: self.seeds,
+            seed: self.seed,
             first_seed: self.first_seed,
             iterations: self.iterations,
             episodes: self.episodes,
@@ -135,7 +143,7 @@ fn write_report(r: &RunReport, json: bool) {
         r.wall_s,
         if r.replayed > 0 {
             format!(
-                ", {} replayed from identical episodes on deterministic plants",
+                ", {} replayed from identical episodes on reproducible plants",
                 r.replayed
             )
         } else {
@@ -147,6 +155,9 @@ fn write_report(r: &RunReport, json: bool) {
             String::new()
         }
     );
+    if !s.task.is_empty() {
+        out!("  return: {}", return_label(&s.task, s.steps_per_episode));
+    }
     for m in &s.methods {
         let sources: Vec<String> = m.sources.iter().map(|(k, n)| format!("{n} {k}")).collect();
         // A run of a seed range (`--first-seed`) names its seeds.
@@ -155,11 +166,11 @@ fn write_report(r: &RunReport, json: bool) {
             _ => String::new(),
         };
         out!(
-            "  {:<12} best observed y over {} seed(s){range}: mean {:.2} ± {:.2} (std); points: {}",
+            "  {:<12} best observed y over {} trial(s){range}: mean {} ± {} (std; optimistic); points: {}",
             m.method,
             m.seeds.len(),
-            m.mean_best_y,
-            m.std_best_y,
+            num(m.mean_best_y),
+            num(m.std_best_y),
             sources.join(", ")
         );
         if m.fit_failures > 0 {
@@ -170,26 +181,13 @@ fn write_report(r: &RunReport, json: bool) {
         }
         for c in &m.reevaluated {
             out!(
-                "  {:<12} after {:>3} iterations ({} episodes): re-evaluated {:.2} ± {:.2} (s.e., {} seed(s) × {} episodes; {} by the model's posterior mean)",
-                "", c.checkpoint, c.episodes_spent, c.mean, c.se, c.seeds, s.reevaluate, c.by_model
+                "  {:<12} after {:>3} iterations ({} episodes): re-evaluated {} ± {} (s.e., {} trial(s) × {} episodes; {} by the model's posterior mean)",
+                "", c.checkpoint, c.episodes_spent, num(c.mean), num(c.se), c.seeds, s.reevaluate, c.by_model
             );
         }
     }
-    if let Some(b) = &s.best {
-        let xs: Vec<String> = r
-            .dims
-            .iter()
-            .zip(&b.x)
-            .map(|(n, v)| format!("{} = {v:.4}", pretty(n)))
-            .collect();
-        out!(
-            "best: {} ({} seed {}), y = {:.2} (episode std {:.2})",
-            xs.join(", "),
-            b.method,
-            b.seed,
-            b.y,
-            b.std
-        );
+    for line in headline(s, &r.dims) {
+        out!("{line}");
     }
     out!("results: {}", r.dir.display());
     for p in r
@@ -202,6 +200,59 @@ fn write_report(r: &RunReport, json: bool) {
     for n in &r.notes {
         out!("  note: {n}");
     }
+}
+
+/// What a return is, for people: the sum of the task's reward over the
+/// steps of an episode, as `hetbo run`, `hetbo evaluate`, `hetbo episode`
+/// and the controller FMU's users sum it.
+pub fn return_label(task: &str, steps: usize) -> String {
+    format!("the sum over an episode's {steps} steps (fewer if `done`) of task `{task}`'s reward r(s, a, t), constants included (−cost for a task that gives a cost)")
+}
+
+/// The last lines of a run's report: the point the run hands over (the
+/// one `hetbo export-fmu --run` picks), with its score, and the best
+/// observed point beside it, marked optimistic.
+pub fn headline(s: &hetbo_runner::results::Summary, dims: &[String]) -> Vec<String> {
+    let point = |x: &[f64]| -> String {
+        dims.iter()
+            .zip(x)
+            .map(|(n, v)| format!("{} = {}", pretty(n), num(*v)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let mut lines = Vec::new();
+    let reeval = s.recommended.as_ref().filter(|r| r.reevaluated);
+    if let Some(b) = &s.best {
+        lines.push(format!(
+            "{}: {} ({} trial {}), y = {} (episode std {}); optimistic: the highest of {} noisy means{}",
+            if reeval.is_some() { "best observed" } else { "recommended (best observed)" },
+            point(&b.x),
+            b.method,
+            b.seed,
+            num(b.y),
+            num(b.std),
+            s.methods.iter().map(|m| m.sources.values().sum::<usize>()).sum::<usize>(),
+            if reeval.is_some() {
+                ""
+            } else {
+                " — `--reevaluate N` scores each recommendation on N fresh episodes"
+            }
+        ));
+    }
+    if let Some(r) = reeval {
+        lines.push(format!(
+            "recommended: {} ({} trial {} after {} iterations, by {}): re-evaluated return {} (mean of {} fresh episodes, episode std {})",
+            point(&r.x),
+            r.method,
+            r.seed,
+            r.iter,
+            r.how.replace('-', " "),
+            num(r.score),
+            r.episodes,
+            num(r.std)
+        ));
+    }
+    lines
 }
 
 fn pretty(n: &str) -> &str {

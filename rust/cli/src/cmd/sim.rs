@@ -10,8 +10,9 @@ use std::time::Duration;
 /// Link flags shared by the subcommands that open a Zenoh session.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct LinkArgs {
-    /// pubsub.toml to use (default: ./pubsub.toml if present, else the built-in one).
-    #[arg(long, value_name = "PATH")]
+    /// pubsub.toml to use (default: ./pubsub.toml if present, else the
+    /// built-in one); `--config` is the same flag.
+    #[arg(long = "pubsub", visible_alias = "config", value_name = "PATH")]
     pub config: Option<PathBuf>,
     /// Listen on this endpoint instead of the file's (repeatable), e.g. tcp/127.0.0.1:7447.
     #[arg(long, value_name = "ENDPOINT")]

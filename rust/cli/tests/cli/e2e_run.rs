@@ -51,7 +51,10 @@ fn e2e_run_writes_consistent_results() {
         String::from_utf8_lossy(&o.stderr)
     );
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("best: λ ="), "{stdout}");
+    assert!(
+        stdout.contains("recommended (best observed): λ ="),
+        "{stdout}"
+    );
     for f in [
         "journal.jsonl",
         "observations.csv",

@@ -33,7 +33,8 @@ fn exports_the_runs_recommendation_with_its_scripts() {
     std::fs::create_dir(&run).expect("mkdir");
     std::fs::write(
         run.join("summary.json"),
-        r#"{"best": {"method": "hetero", "seed": 0, "x": [0.3, 1.25], "y": -10.0, "std": 1.0}}"#,
+        r#"{"experiment": "pendulum", "task": "pendulum", "model": "pendulum", "dims": ["lambda", "sigma"],
+            "best": {"method": "hetero", "seed": 0, "x": [0.3, 1.25], "y": -10.0, "std": 1.0}}"#,
     )
     .expect("write summary");
     let out = dir.path().join("p.fmu");

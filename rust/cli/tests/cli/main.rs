@@ -8,6 +8,7 @@ mod e2e_run;
 mod e2e_workers;
 mod evaluate;
 mod export_fmu;
+mod first_hour;
 mod foreign_sim;
 mod grid;
 mod link_sim;

@@ -60,7 +60,7 @@ fn waiting_for_a_robot_that_is_not_there_takes_one_start_timeout() {
     // The episodes start once the worker is ready; from then on, one wait.
     let (started, _) = lines
         .iter()
-        .find(|(_, l)| l.contains("workers on"))
+        .find(|(_, l)| l.contains("episodes already done"))
         .unwrap_or_else(|| panic!("no start line: {text}"));
     let waited = end - *started;
     assert!(

@@ -168,8 +168,9 @@ pub fn remote_model(
     };
     if found.is_empty() {
         return Err(RunnerError::Config(format!(
-            "no rollout model `{name}` announced within {:.1} s (discovery_ms) — {}",
+            "no rollout model `{name}` announced within {:.1} s (discovery_ms); {} — {}",
             cfg.timeouts.discovery().as_secs_f64(),
+            announced_instead(session, cfg),
             start_hint(name, false)
         )));
     }
@@ -177,6 +178,28 @@ pub fn remote_model(
     let c = PlantClient::connect(session, cfg, a)?;
     let shape = PlantShape::of(a.to_string(), c.description());
     Ok((LinkRollouts::new(c.remote_model()?), shape))
+}
+
+/// The simulators that did announce themselves, for a plant name that
+/// none answered to (a misspelt name is then plain to see).
+fn announced_instead(session: &Session, cfg: &LinkConfig) -> String {
+    match hetbo_link::discover(session, cfg, None, Duration::from_millis(300)) {
+        Ok(all) if !all.is_empty() => {
+            let mut names: Vec<String> = all.iter().map(|a| a.name.clone()).collect();
+            names.sort();
+            names.dedup();
+            format!(
+                "the simulators that announced themselves are named {}",
+                names
+                    .iter()
+                    .map(|n| format!("`{n}`"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+        Ok(_) => "no simulator of any name announced itself".into(),
+        Err(e) => format!("listing the announced simulators failed: {e}"),
+    }
 }
 
 /// What to start for a simulator `name` that is missing: `hetbo sim` only
@@ -256,8 +279,9 @@ fn discover_n(
         .unwrap_or_default();
     match want {
         _ if found.is_empty() => Err(RunnerError::Config(format!(
-            "no simulator `{name}` answered on {key} within {:.1} s (discovery_ms); the runtime listens on {:?} — {}",
+            "no simulator `{name}` answered on {key} within {:.1} s (discovery_ms); {}; the runtime listens on {:?} — {}",
             cfg.timeouts.discovery().as_secs_f64(),
+            announced_instead(session, cfg),
             cfg.session.runtime.listen,
             start_hint(name, false)
         ))),
