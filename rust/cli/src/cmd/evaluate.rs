@@ -21,8 +21,9 @@ The end of stdin ends the process.")]
 pub struct Args {
     /// Experiment script (scripts/experiments/*.lua).
     pub experiment: PathBuf,
-    /// Zenoh configuration (default ./pubsub.toml, else the built-in one).
-    #[arg(long)]
+    /// pubsub.toml to use (default: ./pubsub.toml if present, else the
+    /// built-in one); `--config` is the same flag.
+    #[arg(long, visible_alias = "config", value_name = "PATH")]
     pub pubsub: Option<PathBuf>,
     /// Endpoints the runtime listens on for external simulators (replaces pubsub.toml's).
     #[arg(long)]

@@ -21,7 +21,8 @@ pub struct Args {
     /// Run directory (default results/EXPERIMENT-grid-TIME).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Parallel workers.
+    /// Parallel workers (default as for `hetbo run`: 1 for a built-in
+    /// plant, every announced simulator for a zenoh plant).
     #[arg(long)]
     pub workers: Option<usize>,
     /// JSON progress and result.
@@ -30,8 +31,9 @@ pub struct Args {
     /// Plain progress lines even on a terminal.
     #[arg(long)]
     pub plain: bool,
-    /// Zenoh configuration.
-    #[arg(long)]
+    /// pubsub.toml to use (default: ./pubsub.toml if present, else the
+    /// built-in one); `--config` is the same flag.
+    #[arg(long, visible_alias = "config", value_name = "PATH")]
     pub pubsub: Option<PathBuf>,
     /// Runtime listen endpoints.
     #[arg(long)]

@@ -9,7 +9,9 @@ use std::path::PathBuf;
 pub struct Args {
     /// The run directory (holding journal.jsonl).
     pub dir: PathBuf,
-    /// Parallel workers (default as for `hetbo run`); results do not depend on it.
+    /// Parallel workers (default as for `hetbo run`: 1 for a built-in
+    /// plant, every announced simulator for a zenoh plant); results do not
+    /// depend on it.
     #[arg(long)]
     pub workers: Option<usize>,
     /// JSON progress and result.
@@ -18,8 +20,9 @@ pub struct Args {
     /// Plain progress lines even on a terminal.
     #[arg(long)]
     pub plain: bool,
-    /// Zenoh configuration.
-    #[arg(long)]
+    /// pubsub.toml to use (default: ./pubsub.toml if present, else the
+    /// built-in one); `--config` is the same flag.
+    #[arg(long, visible_alias = "config", value_name = "PATH")]
     pub pubsub: Option<PathBuf>,
     /// Runtime listen endpoints.
     #[arg(long)]

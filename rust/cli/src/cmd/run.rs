@@ -53,8 +53,9 @@ pub struct Args {
     /// Plain progress lines even on a terminal.
     #[arg(long)]
     pub plain: bool,
-    /// Zenoh configuration (default ./pubsub.toml, else the built-in one).
-    #[arg(long)]
+    /// pubsub.toml to use (default: ./pubsub.toml if present, else the
+    /// built-in one); `--config` is the same flag.
+    #[arg(long, visible_alias = "config", value_name = "PATH")]
     pub pubsub: Option<PathBuf>,
     /// Endpoints the runtime listens on for external simulators (replaces pubsub.toml's).
     #[arg(long)]

@@ -4,6 +4,7 @@
 //! output that can be scripted, and the README's own example.
 
 use crate::support::*;
+use hetbo_testkit::wait_output;
 
 use std::path::Path;
 use std::process::Command;
@@ -84,7 +85,7 @@ fn a_run_is_reused_only_for_its_own_experiment() {
     );
     assert!(!f.status.success(), "accepted: {}", f.stdout);
     assert!(!out.exists(), "an FMU was written");
-    for needle in ["different experiments", "`cartpole`'s", "`pendulum`'s"] {
+    for needle in ["different experiments", "task `cartpole`", "`pendulum`'s"] {
         assert!(f.stderr.contains(needle), "no {needle:?}: {}", f.stderr);
     }
 
@@ -121,7 +122,9 @@ fn a_run_is_reused_only_for_its_own_experiment() {
     );
     assert!(!f.status.success());
     assert!(
-        f.stderr.contains("different experiments") && f.stderr.contains("`cartpole`'s"),
+        f.stderr.contains("different experiments")
+            && f.stderr.contains("is now")
+            && f.stderr.contains("task `cartpole`"),
         "{}",
         f.stderr
     );
@@ -362,13 +365,13 @@ fn numbers_flags_and_help_read_right() {
         "{}",
         help.stdout
     );
-    for flag in ["--trials <N>", "--seed <SEED>", "[aliases: --seeds]"] {
+    for flag in ["--trials <N>", "--seed <SEED>", "[alias: --seeds]"] {
         assert!(help.stdout.contains(flag), "no {flag}: {}", help.stdout);
     }
-    for cmd in ["sim", "ls"] {
+    for cmd in ["run", "resume", "grid", "evaluate", "sim", "ls"] {
         let h = run_within(hetbo().args([cmd, "--help"]), Duration::from_secs(30));
         assert!(
-            h.stdout.contains("--pubsub <PATH>") && h.stdout.contains("[aliases: --config]"),
+            h.stdout.contains("--pubsub <PATH>") && h.stdout.contains("[alias: --config]"),
             "hetbo {cmd}: {}",
             h.stdout
         );
