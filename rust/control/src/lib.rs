@@ -496,6 +496,10 @@ pub struct Trace {
     pub ret: f64,
 }
 
+/// One step's reward and end of episode: (r(s, a, t), done(s)) of the
+/// state `s` an action `a` led to at step `t`.
+pub type StepReward<'a> = dyn FnMut(&[f64], &[f64], usize) -> Result<(f64, bool)> + 'a;
+
 /// The return convention every hetbo command shares (`hetbo run`,
 /// `evaluate`, `episode`, and what a user of the controller FMU sums): an
 /// episode's return is Σ_t r(s_{t+1}, a_t, t), the task's reward of the
@@ -507,7 +511,7 @@ pub fn episode_with(
     init: &[f64],
     steps: usize,
     plant: &mut dyn FnMut(&[f64]) -> Result<Vec<f64>>,
-    reward: &mut dyn FnMut(&[f64], &[f64], usize) -> Result<(f64, bool)>,
+    reward: &mut StepReward<'_>,
 ) -> Result<Trace> {
     let mut state = init.to_vec();
     let mut tr = Trace {
