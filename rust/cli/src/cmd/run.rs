@@ -65,9 +65,10 @@ pub struct Args {
     /// the same for every method); the summary scores these.
     #[arg(long, default_value_t = 0, value_name = "N")]
     pub reevaluate: usize,
-    /// Run every episode. By default, when every plant declares itself
-    /// deterministic, an episode with the same x and seed as one already
-    /// run is replayed from it (journalled with `replay_of`).
+    /// Run every episode. By default, when every plant is reproducible (the
+    /// same x and episode seed give the same episode, any process noise
+    /// included), an episode with the same x and seed as one already run is
+    /// replayed from it (journalled with `replay_of`).
     #[arg(long)]
     pub no_replay: bool,
 }

@@ -558,8 +558,7 @@ fn replays_across_processes_give_the_results_of_running_every_episode() {
         );
     }
     assert!(
-        r_on.stderr
-            .contains("every plant declares itself deterministic"),
+        r_on.stderr.contains("every plant is reproducible"),
         "{}",
         r_on.stderr
     );
