@@ -7,7 +7,8 @@
 //! * `noise_<dim>` — the learnt σ_ν(x) of one episode's return along each
 //!   hyper-parameter, with the empirical per-point spread;
 //! * `best_so_far` — best expected return so far against iteration per
-//!   method, mean ± 2 std over seeds (the paper's comparison figure);
+//!   method, mean ± 2 std over seeds kept within the seeds' range (the
+//!   paper's comparison figure);
 //! * `heatmap` — for 2-D spaces, the heteroscedastic GP mean and σ_ν;
 //! * `grid_spread` — a 2-D grid run's measured mean and per-cell std (Q1);
 //! * `noise_vs_measured` — each GP's σ_ν against the std measured at every
@@ -224,9 +225,7 @@ pub fn comparison_panels(
         })
         .collect();
     let mut p = Panel {
-        title: format!(
-            "{name}: best expected return so far ({seeds} trials, ±2 std within their range)"
-        ),
+        title: format!("{name}: best y so far ({seeds} trials, ±2 std in their range)"),
         integer_x: true,
         xlabel: "iteration".into(),
         ylabel: "best y".into(),
