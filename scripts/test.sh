@@ -58,5 +58,17 @@ if [[ $quick == 0 ]]; then
     # The controller-FMU tests export with the hetbo just built and the
     # release libhetbo_fmu.so scripts/build_fmu.sh made above.
     HETBO_BIN="$TARGET_DIR/debug/hetbo" .venv/bin/python -m pytest -q tests/python tests/ros2
+    step "hetbo dashboard in headless Chromium (tests/dashboard)"
+    have_browser() { command -v chromium >/dev/null && command -v chromedriver >/dev/null; }
+    if ! have_browser && [[ $(id -u) == 0 ]] && command -v apt-get >/dev/null; then
+        echo "installing Debian's chromium and chromium-driver"
+        { apt-get update -qq && apt-get install -y -qq chromium chromium-driver >/dev/null; } ||
+            echo "apt-get could not install chromium"
+    fi
+    if have_browser; then
+        HETBO_BIN="$TARGET_DIR/debug/hetbo" .venv/bin/python -m pytest -q -rs tests/dashboard
+    else
+        echo "SKIPPED: the browser tests of hetbo dashboard need chromium and chromium-driver (Debian: apt-get install -y chromium chromium-driver, as root); not installed and not installable here"
+    fi
 fi
 step "all tests passed"

@@ -61,6 +61,8 @@ enum Command {
     Evaluate(cmd::evaluate::Args),
     /// Export an experiment's MPPI controller as an FMI 3.0 / 2.0 co-simulation FMU.
     ExportFmu(cmd::export_fmu::Args),
+    /// Serve a live web page of run directories on 127.0.0.1 (charts, progress, the GP).
+    Dashboard(cmd::dashboard::Args),
 }
 
 /// The error and its causes, each said once: hetbo's own errors already
@@ -93,6 +95,7 @@ fn main() -> ExitCode {
         Command::Fit(a) => cmd::fit::run(a),
         Command::Evaluate(a) => cmd::evaluate::run(a),
         Command::ExportFmu(a) => cmd::export_fmu::run(a),
+        Command::Dashboard(a) => cmd::dashboard::run(a),
     };
     if let Err(e) = &result {
         note!("error: {}", said_once(e));

@@ -1,6 +1,7 @@
 //! One module per subcommand; each exposes `Args` (clap) and `run`.
 
 pub mod check;
+pub mod dashboard;
 pub mod episode;
 pub mod evaluate;
 pub mod export_fmu;

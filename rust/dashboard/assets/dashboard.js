@@ -1,0 +1,482 @@
+// hetbo dashboard page: draws the JSON under /api/ with uPlot, follows
+// /api/events (server-sent events) for runs being written.
+"use strict";
+
+const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
+const SOURCES = ["start", "design", "model", "fallback"];
+const SOURCE_COLORS = { start: "#000000", design: "#7f7f7f", model: "#1f77b4", fallback: "#d62728" };
+
+const st = {
+  runs: [],          // /api/runs
+  selected: null,    // run name
+  overview: null,
+  points: null,
+  surrogate: null,
+  method: "all",
+  lastLine: 0,       // episode number of the newest line shown
+  charts: [],
+  timers: {},
+  lastFetch: {},
+};
+
+const $ = (sel, el = document) => el.querySelector(sel);
+const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
+function fmt(v, p = 4) {
+  if (v === null || v === undefined || Number.isNaN(v)) return "–";
+  if (typeof v !== "number") return esc(v);
+  if (v !== 0 && (Math.abs(v) >= 1e5 || Math.abs(v) < 1e-3)) return v.toExponential(p - 1);
+  return Number(v.toPrecision(p)).toString();
+}
+function fmtTime(s) {
+  if (s === null || s === undefined) return "–";
+  if (s < 90) return `${Math.round(s)} s`;
+  if (s < 5400) return `${Math.round(s / 60)} min`;
+  return `${(s / 3600).toFixed(1)} h`;
+}
+async function getJSON(url) {
+  const r = await fetch(url, { cache: "no-store" });
+  const body = await r.json();
+  if (!r.ok) throw new Error(body.error || `${url}: HTTP ${r.status}`);
+  return body;
+}
+
+// ---------- charts ----------
+
+function chartWidth(el) {
+  const w = el.parentElement ? el.parentElement.clientWidth : 600;
+  return Math.max(320, Math.min(620, w / 2 - 24));
+}
+
+// A chart whose DOM says what it holds: data-points counts the non-null
+// values of its data series, data-series names them.
+function plot(el, opts, data) {
+  el.innerHTML = "";
+  const count = data.slice(1).reduce((n, s) => n + s.filter((v) => v !== null && v !== undefined && !Number.isNaN(v)).length, 0);
+  el.dataset.points = String(count);
+  el.dataset.series = opts.series.slice(1).map((s) => s.label).join("|");
+  const o = Object.assign({ width: chartWidth(el), height: 260, scales: { x: { time: false } } }, opts);
+  o.scales = Object.assign({ x: { time: false } }, opts.scales || {});
+  o.scales.x.time = false;
+  const u = new uPlot(o, data, el);
+  st.charts.push(u);
+  return u;
+}
+const line = (label, color, extra = {}) => Object.assign({ label, stroke: color, width: 1.6, spanGaps: true, points: { show: false } }, extra);
+const dots = (label, color, size = 6) => ({ label, stroke: color, fill: color, paths: () => null, points: { show: true, size, fill: color, stroke: color } });
+const band = (label, color) => ({ label, stroke: color + "55", width: 0.5, spanGaps: true, points: { show: false } });
+
+function axes(xl, yl, xlog) {
+  return [{ label: xl, values: xlog ? (u, v) => v.map((x) => fmt(x, 2)) : undefined }, { label: yl, size: 70 }];
+}
+
+// Sort rows of [x, ...ys] by x (uPlot wants ascending x).
+function columns(rows, n) {
+  rows.sort((a, b) => a[0] - b[0]);
+  const cols = [];
+  for (let i = 0; i < n; i++) cols.push(rows.map((r) => (r[i] === undefined ? null : r[i])));
+  return cols;
+}
+
+// ---------- heatmaps (2-D): a plain canvas ----------
+
+function heatColor(t) {
+  // viridis-like ramp
+  const stops = [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]];
+  t = Math.max(0, Math.min(1, t)) * (stops.length - 1);
+  const i = Math.min(stops.length - 2, Math.floor(t)), f = t - i;
+  const c = stops[i].map((a, k) => Math.round(a + f * (stops[i + 1][k] - a)));
+  return `rgb(${c[0]},${c[1]},${c[2]})`;
+}
+
+function heatmap(el, title, xs, ys, values, pts, opts) {
+  const nx = xs.length, ny = ys.length, W = 300, H = 240, pad = 40;
+  const finite = values.filter((v) => v !== null && Number.isFinite(v));
+  const tr = (v) => (opts.log ? Math.log10(Math.max(v, 1e-300)) : v);
+  const lo = Math.min(...finite.map(tr)), hi = Math.max(...finite.map(tr));
+  const wrap = document.createElement("div");
+  wrap.className = "heat";
+  wrap.dataset.cells = String(finite.length);
+  wrap.dataset.points = String(pts.length);
+  wrap.innerHTML = `<div class="note">${esc(title)} <span>[${fmt(opts.log ? 10 ** lo : lo)} … ${fmt(opts.log ? 10 ** hi : hi)}]</span></div>`;
+  const cv = document.createElement("canvas");
+  cv.width = W + pad; cv.height = H + pad;
+  wrap.appendChild(cv);
+  el.appendChild(wrap);
+  const ctx = cv.getContext("2d");
+  const cw = W / nx, ch = H / ny;
+  for (let j = 0; j < ny; j++) for (let i = 0; i < nx; i++) {
+    const v = values[j * nx + i];
+    ctx.fillStyle = v === null || !Number.isFinite(v) ? "#eee" : heatColor(hi > lo ? (tr(v) - lo) / (hi - lo) : 0.5);
+    ctx.fillRect(pad + i * cw, (ny - 1 - j) * ch, cw + 0.5, ch + 0.5);
+  }
+  const sx = opts.xlog ? Math.log10 : (v) => v, sy = opts.ylog ? Math.log10 : (v) => v;
+  const x0 = sx(xs[0]), x1 = sx(xs[nx - 1]), y0 = sy(ys[0]), y1 = sy(ys[ny - 1]);
+  ctx.strokeStyle = "#fff"; ctx.fillStyle = "#000";
+  for (const p of pts) {
+    const px = pad + ((sx(p[0]) - x0) / (x1 - x0 || 1)) * W, py = H - ((sy(p[1]) - y0) / (y1 - y0 || 1)) * H;
+    ctx.beginPath(); ctx.arc(px, py, 3, 0, 2 * Math.PI); ctx.fill(); ctx.stroke();
+  }
+  ctx.fillStyle = "#333"; ctx.font = "11px sans-serif";
+  ctx.fillText(`${opts.xl}: ${fmt(xs[0], 3)} … ${fmt(xs[nx - 1], 3)}`, pad, H + 16);
+  ctx.save(); ctx.translate(12, H); ctx.rotate(-Math.PI / 2);
+  ctx.fillText(`${opts.yl}: ${fmt(ys[0], 3)} … ${fmt(ys[ny - 1], 3)}`, 0, 0); ctx.restore();
+}
+
+// ---------- nav ----------
+
+function renderNav() {
+  const nav = $("#runs");
+  nav.innerHTML = st.runs.map((r) =>
+    `<button data-run="${esc(r.name)}" class="${r.name === st.selected ? "sel" : ""}">${esc(r.name)} <span class="badge ${r.state}">${esc(r.state)}</span> <span class="eps">${r.episodes}</span></button>`).join("");
+  for (const b of nav.querySelectorAll("button")) b.onclick = () => { location.hash = "run=" + encodeURIComponent(b.dataset.run); };
+}
+
+// ---------- one run ----------
+
+function runSkeleton(name) {
+  $("#run").innerHTML = `
+  <h2 id="run-title">${esc(name)}</h2>
+  <div id="status"></div>
+  <h3>Methods</h3><div id="methods"></div>
+  <div class="charts">
+    <div><h3>Best so far, with the re-evaluated recommendations</h3><div class="chart" id="chart-best"></div></div>
+    <div><h3>Evaluated points (y ± the replicates' spread, by source)</h3><div class="chart" id="chart-points"></div></div>
+  </div>
+  <div id="grid"></div>
+  <h3>GP mean and learnt noise σ<sub>ν</sub> over the search space</h3>
+  <div>model of: <select id="method-pick"></select> <span class="note" id="surrogate-model"></span></div>
+  <div id="surrogate"><p class="note">fitting…</p></div>
+  <h3>Latest journal lines</h3>
+  <div class="scroll"><table id="lines"><thead><tr><th>#</th><th class="l">method</th><th>seed</th><th>iter</th><th>point</th><th>rep</th><th class="l">x</th><th>return</th><th class="l">source</th><th>wall s</th></tr></thead><tbody></tbody></table></div>
+  <h3>Evaluated points (newest 100)</h3>
+  <div class="scroll"><table id="points-table"><thead></thead><tbody></tbody></table></div>
+  <h3>Fit failures</h3><div id="fit-failures"></div>
+  <h3>Cost path</h3><div id="cost-path" class="note"></div>`;
+}
+
+function renderStatus(o) {
+  const el = $("#status");
+  if (o.state === "not_a_run" || o.state === "broken") {
+    el.innerHTML = `<p class="error" id="run-message">${esc(o.message)}</p>`;
+    for (const id of ["#methods", "#chart-best", "#chart-points", "#surrogate", "#fit-failures", "#cost-path"]) { const e = $(id); if (e) e.innerHTML = ""; }
+    return false;
+  }
+  const s = o.spec;
+  const pct = Math.round(1000 * o.progress) / 10;
+  let h = `<p><span class="badge ${o.state}" id="state">${esc(o.state)}</span>
+    <b>${esc(s.name)}</b> (${esc(s.kind)}, plant ${esc(s.plant)}, ${s.methods.length} method(s) × ${s.seeds} seed(s), ${s.iterations} iterations × ${s.batch} point(s) × ${s.episodes} episode(s) of ${s.steps} steps)</p>
+    <p><span class="bar"><div style="width:${pct}%"></div></span> <span id="progress">${o.episodes} / ${o.total} episodes (${pct} %)</span>
+    · ETA <span id="eta">${o.state === "done" ? "done" : fmtTime(o.eta_s)}</span> <span class="note">(${esc(o.eta_basis)})</span></p>
+    <p class="note">search space: ${s.dims.map((d) => `${esc(d.name)} ∈ [${fmt(d.lo)}, ${fmt(d.hi)}]${d.log ? " log" : ""}`).join(", ")} · files: ${o.files.map(esc).join(", ") || "journal only"} · ${esc(o.dir)}</p>`;
+  if (o.torn) h += `<p class="warn" id="torn">${esc(o.torn)}</p>`;
+  if (o.workers_lost.length) h += `<p class="warn">${o.workers_lost.length} worker(s) lost: ${o.workers_lost.map((w) => esc(`${w.plant}: ${w.reason}`)).join("; ")}</p>`;
+  el.innerHTML = h;
+  return true;
+}
+
+function renderMethods(o) {
+  const sum = o.summary;
+  const per = Object.fromEntries(o.per_method.map((m) => [m.method, m]));
+  const rows = sum.methods.map((m) => {
+    const re = m.reevaluated.length ? m.reevaluated[m.reevaluated.length - 1] : null;
+    const src = SOURCES.map((s) => `${s} ${m.sources[s] || 0}`).join(", ");
+    return `<tr><td class="l">${esc(m.method)}</td><td>${per[m.method].episodes} / ${per[m.method].total}</td><td>${m.seeds.length}</td>
+      <td>${fmt(m.mean_best_y)} ± ${fmt(m.std_best_y, 2)}</td>
+      <td>${re ? `${fmt(re.mean)} ± ${fmt(1.96 * re.se, 2)} (after ${re.checkpoint}, ${re.seeds} seeds)` : "–"}</td>
+      <td class="l">${src}</td><td>${m.fit_failures}</td></tr>`;
+  }).join("");
+  let h = `<table id="methods-table"><thead><tr><th class="l">method</th><th>episodes</th><th>seeds</th><th>best y (mean ± std over seeds)</th><th>re-evaluated (±1.96 s.e.)</th><th class="l">points by source</th><th>fit failures</th></tr></thead><tbody>${rows}</tbody></table>`;
+  if (sum.best) h += `<p class="note">best observation: ${esc(sum.best.method)} seed ${sum.best.seed}, x = (${sum.best.x.map((v) => fmt(v)).join(", ")}), y = ${fmt(sum.best.y)} (spread ${fmt(sum.best.std, 3)}): observed y rises with the noise, the re-evaluated score does not.</p>`;
+  $("#methods").innerHTML = h;
+}
+
+function renderBest(o) {
+  const el = $("#chart-best");
+  const ms = o.summary.methods;
+  if (o.spec.kind === "grid") { el.innerHTML = `<p class="note">a grid run: no best-so-far curve (see the Q1 spread below)</p>`; return; }
+  const n = Math.max(0, ...ms.map((m) => m.curve_mean.length), ...ms.flatMap((m) => m.reevaluated.map((c) => c.checkpoint)));
+  if (n === 0) { el.innerHTML = `<p class="note">no iteration complete yet</p>`; el.dataset.points = "0"; return; }
+  const xs = Array.from({ length: n }, (_, i) => i + 1);
+  const series = [{ label: "iteration" }], data = [xs], bands = [];
+  ms.forEach((m, k) => {
+    const c = COLORS[k % COLORS.length];
+    const at = (arr) => xs.map((_, i) => (i < arr.length ? arr[i] : null));
+    const mean = at(m.curve_mean), sd = at(m.curve_std);
+    series.push(line(`${m.method} best y`, c));
+    data.push(mean);
+    series.push(band(`${m.method} +2 std`, c)); data.push(mean.map((v, i) => (v === null ? null : v + 2 * sd[i])));
+    series.push(band(`${m.method} −2 std`, c)); data.push(mean.map((v, i) => (v === null ? null : v - 2 * sd[i])));
+    bands.push({ series: [data.length - 2, data.length - 1], fill: c + "22" });
+    if (m.reevaluated.length) {
+      const re = xs.map(() => null);
+      for (const cp of m.reevaluated) re[cp.checkpoint - 1] = cp.mean;
+      series.push(dots(`${m.method} re-evaluated`, c, 9)); data.push(re);
+    }
+  });
+  plot(el, { series, bands, axes: axes("iteration", "best y") }, data);
+}
+
+function renderPoints(p, o) {
+  const el = $("#chart-points");
+  const pts = p.points;
+  if (!pts.length) { el.innerHTML = `<p class="note">no evaluated point yet</p>`; el.dataset.points = "0"; }
+  else {
+    const xs = pts.map((_, i) => i + 1);
+    const series = [{ label: "point" }], data = [xs];
+    for (const s of SOURCES) {
+      if (!pts.some((q) => q.source === s)) continue;
+      series.push(dots(s, SOURCE_COLORS[s], 5));
+      data.push(pts.map((q) => (q.source === s ? q.y : null)));
+    }
+    const whiskers = (u) => {
+      const ctx = u.ctx; ctx.save(); ctx.strokeStyle = "rgba(0,0,0,0.3)"; ctx.lineWidth = 1;
+      pts.forEach((q, i) => {
+        if (q.n < 2) return;
+        const x = u.valToPos(i + 1, "x", true);
+        ctx.beginPath(); ctx.moveTo(x, u.valToPos(q.y - q.std, "y", true)); ctx.lineTo(x, u.valToPos(q.y + q.std, "y", true)); ctx.stroke();
+      });
+      ctx.restore();
+    };
+    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (method, seed, iteration order; whisker ±1 std of ${p.episodes_per_point} episodes)`, "y = mean return") }, data);
+  }
+  const dims = p.dims.map((d) => d.name);
+  $("#points-table thead").innerHTML = `<tr><th class="l">method</th><th>seed</th><th>iter</th>${dims.map((d) => `<th>${esc(d)}</th>`).join("")}<th>y</th><th>std</th><th>n</th><th>min</th><th>max</th><th class="l">source</th></tr>`;
+  const newest = pts.slice(-100).reverse();
+  $("#points-table tbody").innerHTML = newest.map((q) => `<tr><td class="l">${esc(q.method)}</td><td>${q.seed}</td><td>${q.iter}</td>${q.x.map((v) => `<td>${fmt(v)}</td>`).join("")}<td>${fmt(q.y)}</td><td>${fmt(q.std, 3)}</td><td>${q.n}</td><td>${fmt(q.min)}</td><td>${fmt(q.max)}</td><td class="l">${esc(q.source)}</td></tr>`).join("");
+}
+
+function renderGrid(o, p) {
+  const el = $("#grid");
+  if (o.spec.kind !== "grid") { el.innerHTML = ""; return; }
+  const h = o.summary.heteroscedasticity;
+  let html = `<h3>Q1: the return's spread across the grid</h3>`;
+  if (!h) html += `<p class="note" id="q1">no test yet: needs at least two cells with two or more episodes</p>`;
+  else html += `<p id="q1"><b>${esc(h.verdict)}</b>: Brown–Forsythe F = ${fmt(h.brown_forsythe.f)} (p = ${fmt(h.brown_forsythe.p, 3)}), Levene F = ${fmt(h.levene.f)} (p = ${fmt(h.levene.p, 3)}) over ${h.cells} cells, ${h.episodes} episodes; per-cell std ${fmt(h.std_min, 3)} … ${fmt(h.std_max, 3)} (ratio ${fmt(h.std_ratio, 3)}; top half ${fmt(h.top_half_std_ratio, 3)})</p>`;
+  el.innerHTML = html;
+  if (p.dims.length === 2 && p.points.length) {
+    const ax = (k) => [...new Set(p.points.map((q) => q.x[k]))].sort((a, b) => a - b);
+    const xs = ax(0), ys = ax(1);
+    const mean = new Array(xs.length * ys.length).fill(null), sd = mean.slice();
+    for (const q of p.points) {
+      const i = xs.indexOf(q.x[0]), j = ys.indexOf(q.x[1]);
+      mean[j * xs.length + i] = q.y;
+      if (q.n > 1) sd[j * xs.length + i] = q.std;
+    }
+    const box = document.createElement("div"); box.id = "grid-spread"; el.appendChild(box);
+    const opt = { xl: p.dims[0].name, yl: p.dims[1].name, xlog: p.dims[0].log, ylog: p.dims[1].log };
+    heatmap(box, "measured mean return per cell", xs, ys, mean, [], opt);
+    heatmap(box, "std of one episode's return per cell (log colour)", xs, ys, sd, [], Object.assign({ log: true }, opt));
+  }
+}
+
+function renderSurrogate(sg, p, o) {
+  const el = $("#surrogate");
+  $("#surrogate-model").textContent = sg.model + (sg.notes.length ? " — " + sg.notes.join("; ") : "");
+  el.innerHTML = "";
+  if (!sg.slices) { el.innerHTML = `<p class="note">nothing to fit yet</p>`; return; }
+  const mine = p.points.filter((q) => sg.method === "all" || q.method === sg.method);
+  const charts = document.createElement("div"); charts.className = "charts"; el.appendChild(charts);
+  const more = sg.slices.length > 1 ? " (others at the best point)" : "";
+  for (const sl of sg.slices) {
+    const d = sl.dim, h = sl.heteroscedastic, m = sl.homoscedastic;
+    // GP slice and the observations along this dimension, on one x axis.
+    const rows = sl.x.map((x, i) => [x, h ? h.mean[i] : null, h ? h.hi[i] : null, h ? h.lo[i] : null, m ? m.mean[i] : null, null]);
+    for (const q of mine) rows.push([q.x[d], null, null, null, null, q.y]);
+    const cols = columns(rows, 6);
+    const div = document.createElement("div");
+    div.innerHTML = `<div class="note">GP along ${esc(sl.name)}${more}</div><div class="chart" id="chart-gp-${d}"></div>`;
+    charts.appendChild(div);
+    const series = [{ label: sl.name }, line("hetero mean", COLORS[0]), band("hetero +2σ", COLORS[0]), band("hetero −2σ", COLORS[0]), line("homo mean", COLORS[1], { dash: [5, 4] }), dots("observed y", "#000", 4)];
+    plot($(`#chart-gp-${d}`, div), { series, bands: [{ series: [2, 3], fill: COLORS[0] + "22" }], scales: { x: { time: false, distr: sl.log ? 3 : 1 } }, axes: axes(sl.name, "expected return", sl.log) }, cols);
+    // σ_ν along this dimension, with the measured spread at each point.
+    const nrows = sl.x.map((x, i) => [x, h ? h.noise[i] : null, m ? m.noise[i] : null, null]);
+    for (const q of mine) if (q.n > 1) nrows.push([q.x[d], null, null, q.std]);
+    const ncols = columns(nrows, 4);
+    const nd = document.createElement("div");
+    nd.innerHTML = `<div class="note">learnt σ<sub>ν</sub> of one episode along ${esc(sl.name)}${more}</div><div class="chart" id="chart-noise-${d}"></div>`;
+    charts.appendChild(nd);
+    plot($(`#chart-noise-${d}`, nd), { series: [{ label: sl.name }, line("σ_ν hetero", COLORS[0]), line("σ_ν homo", COLORS[1], { dash: [5, 4] }), dots("measured std", "#000", 4)], scales: { x: { time: false, distr: sl.log ? 3 : 1 } }, axes: axes(sl.name, "σ_ν (return)", sl.log) }, ncols);
+  }
+  if (sg.heatmap) {
+    const hm = document.createElement("div"); hm.id = "heatmaps"; el.appendChild(hm);
+    const dims = o.spec.dims;
+    const opt = { xl: dims[0].name, yl: dims[1].name, xlog: dims[0].log, ylog: dims[1].log };
+    const pts = mine.map((q) => q.x);
+    heatmap(hm, "heteroscedastic GP mean", sg.heatmap.x, sg.heatmap.y, sg.heatmap.mean, pts, opt);
+    heatmap(hm, "learnt σ_ν (log colour)", sg.heatmap.x, sg.heatmap.y, sg.heatmap.noise, pts, Object.assign({ log: true }, opt));
+  }
+  // The noise the models learnt against what the replicates measured.
+  const nvm = sg.noise_vs_measured || {};
+  const rows = [];
+  for (const [k, name] of [[1, "heteroscedastic"], [2, "homoscedastic"]]) for (const pr of nvm[name] || []) { const r = [pr[0], null, null, null]; r[k] = pr[1]; rows.push(r); }
+  const div = document.createElement("div");
+  div.innerHTML = `<div class="note">learnt σ<sub>ν</sub> against the std measured at each point (on the diagonal: the noise is right)</div><div class="chart" id="chart-noise-measured"></div>`;
+  charts.appendChild(div);
+  if (rows.length) {
+    const hi = Math.max(...rows.flatMap((r) => [r[0], r[1] || 0, r[2] || 0]));
+    rows.push([0, null, null, 0], [hi, null, null, hi]);
+    plot($("#chart-noise-measured", div), { series: [{ label: "measured std" }, dots("hetero σ_ν", COLORS[0], 5), dots("homo σ_ν", COLORS[1], 5), line("equal", "#999", { dash: [3, 3] })], axes: axes("measured std", "learnt σ_ν") }, columns(rows, 4));
+  } else $("#chart-noise-measured", div).innerHTML = `<p class="note">needs points with replicates and a fitted GP</p>`;
+}
+
+function lineRow(e, fresh) {
+  return `<tr data-n="${e.n}" class="${fresh ? "fresh" : ""}"><td>${e.n}</td><td class="l">${esc(e.method)}</td><td>${e.seed}</td><td>${e.iter}</td><td>${e.point}</td><td>${e.rep}</td><td class="l">(${e.x.map((v) => fmt(v)).join(", ")})</td><td>${fmt(e.return)}</td><td class="l">${esc(e.source)}${e.reeval !== null && e.reeval !== undefined ? " (re-evaluation)" : ""}${e.replay ? " (replay)" : ""}</td><td>${fmt(e.wall_s, 3)}</td></tr>`;
+}
+
+function addLines(lines, fresh) {
+  const tb = $("#lines tbody");
+  if (!tb) return;
+  const add = lines.filter((e) => e.n > st.lastLine);
+  if (!add.length) return;
+  for (const r of tb.querySelectorAll("tr.fresh")) r.classList.remove("fresh");
+  tb.insertAdjacentHTML("afterbegin", add.slice().reverse().map((e) => lineRow(e, fresh)).join(""));
+  st.lastLine = add[add.length - 1].n;
+  while (tb.rows.length > 200) tb.deleteRow(tb.rows.length - 1);
+}
+
+function renderFits(o) {
+  const f = o.fit_failures;
+  $("#fit-failures").innerHTML = f.length
+    ? `<table id="fits-table"><thead><tr><th class="l">method</th><th>seed</th><th>iter</th><th class="l">reason (the ask was a fallback point)</th></tr></thead><tbody>${f.map((x) => `<tr><td class="l">${esc(x.method)}</td><td>${x.seed}</td><td>${x.iter}</td><td class="l">${esc(x.reason)}</td></tr>`).join("")}</tbody></table>`
+    : `<p class="note" id="fits-none">none: every model-based ask had its model.</p>`;
+  $("#cost-path").textContent = o.cost_path;
+}
+
+function methodPicker(o) {
+  const sel = $("#method-pick");
+  const opts = ["all", ...o.spec.methods];
+  if (sel.options.length !== opts.length) {
+    sel.innerHTML = opts.map((m) => `<option value="${esc(m)}">${esc(m === "all" ? "all methods' points" : m)}</option>`).join("");
+    sel.value = st.method;
+    sel.onchange = () => { st.method = sel.value; loadSurrogate(true); };
+  }
+}
+
+async function loadRun(full) {
+  const name = st.selected;
+  if (!name) return;
+  st.lastFetch.run = Date.now();
+  const o = await getJSON(`/api/runs/${encodeURIComponent(name)}`);
+  if (name !== st.selected) return;
+  st.overview = o;
+  if (!renderStatus(o)) { document.body.dataset.ready = "1"; return; }
+  renderMethods(o);
+  renderFits(o);
+  methodPicker(o);
+  addLines(o.recent, !full);
+  renderBest(o);
+  const p = await getJSON(`/api/runs/${encodeURIComponent(name)}/points`);
+  if (name !== st.selected) return;
+  st.points = p;
+  renderPoints(p, o);
+  renderGrid(o, p);
+  if (!document.body.dataset.ready) document.body.dataset.readyMs = String(performance.now());
+  document.body.dataset.ready = "1";
+  if (full || !st.surrogate) loadSurrogate(full);
+  else if (st.surrogate) renderSurrogate(st.surrogate, p, o);
+}
+
+async function loadSurrogate(now) {
+  const name = st.selected;
+  if (!name || !st.overview || !st.overview.spec) return;
+  if (!now && Date.now() - (st.lastFetch.surrogate || 0) < 15000) return;
+  st.lastFetch.surrogate = Date.now();
+  try {
+    const sg = await getJSON(`/api/runs/${encodeURIComponent(name)}/surrogate?method=${encodeURIComponent(st.method)}`);
+    if (name !== st.selected) return;
+    st.surrogate = sg;
+    renderSurrogate(sg, st.points, st.overview);
+  } catch (e) { $("#surrogate").innerHTML = `<p class="error">${esc(e.message)}</p>`; }
+}
+
+// ---------- comparison ----------
+
+async function loadCompare() {
+  if (st.runs.length < 2) { $("#compare").hidden = true; return; }
+  st.lastFetch.compare = Date.now();
+  const c = await getJSON("/api/compare");
+  $("#compare").hidden = false;
+  const el = $("#chart-compare");
+  const n = Math.max(0, ...c.series.map((s) => s.curve_mean.length));
+  if (!c.series.length || n === 0) { el.innerHTML = `<p class="note">no run has a complete iteration yet</p>`; el.dataset.points = "0"; }
+  else {
+    const xs = Array.from({ length: n }, (_, i) => i + 1);
+    const series = [{ label: "iteration" }], data = [xs], bands = [];
+    c.series.forEach((s, k) => {
+      const col = COLORS[k % COLORS.length];
+      const mean = xs.map((_, i) => (i < s.curve_mean.length ? s.curve_mean[i] : null));
+      series.push(line(s.label, col)); data.push(mean);
+      series.push(band(`${s.label} +2 std`, col)); data.push(mean.map((v, i) => (v === null ? null : v + 2 * s.curve_std[i])));
+      series.push(band(`${s.label} −2 std`, col)); data.push(mean.map((v, i) => (v === null ? null : v - 2 * s.curve_std[i])));
+      bands.push({ series: [data.length - 2, data.length - 1], fill: col + "18" });
+    });
+    plot(el, { series, bands, axes: axes("iteration", "best y") }, data);
+  }
+  $("#compare-table tbody").innerHTML = c.series.map((s) => {
+    const re = s.reevaluated.length ? s.reevaluated[s.reevaluated.length - 1] : null;
+    return `<tr><td class="l">${esc(s.run)}</td><td class="l">${esc(s.method)}</td><td>${s.seeds}</td><td>${fmt(s.mean_best_y)}</td><td>${re ? `${fmt(re.mean)} ± ${fmt(1.96 * re.se, 2)} (after ${re.checkpoint})` : "–"}</td></tr>`;
+  }).join("") + c.skipped.map((s) => `<tr><td class="l">${esc(s.name)}</td><td class="l" colspan="4">not compared: ${esc(s.state)}</td></tr>`).join("");
+}
+
+// ---------- live updates ----------
+
+// At most one refetch per period and kind; the last request wins.
+function throttle(kind, period, f) {
+  if (st.timers[kind]) return;
+  const wait = Math.max(0, period - (Date.now() - (st.lastFetch[kind] || 0)));
+  st.timers[kind] = setTimeout(() => { st.timers[kind] = null; f().catch(showError); }, wait);
+}
+
+function onRunEvent(ev) {
+  const e = JSON.parse(ev.data);
+  const r = st.runs.find((x) => x.name === e.name);
+  if (!r) return;
+  const changed = r.state !== e.state || r.episodes !== e.episodes;
+  r.state = e.state; r.episodes = e.episodes;
+  renderNav();
+  if (e.name === st.selected) {
+    addLines(e.lines, true);
+    if (changed) {
+      const p = $("#progress");
+      if (p && st.overview && st.overview.total) p.textContent = `${e.episodes} / ${st.overview.total} episodes (${Math.round(1000 * e.episodes / st.overview.total) / 10} %)`;
+      throttle("run", 1000, () => loadRun(false));
+      throttle("surrogate-timer", 15000, () => loadSurrogate(false));
+    }
+  }
+  if (changed) throttle("compare", 3000, loadCompare);
+}
+
+function connect() {
+  const es = new EventSource("/api/events");
+  const live = $("#live");
+  es.onopen = () => { live.textContent = "live"; live.className = "on"; };
+  es.onerror = () => { live.textContent = "disconnected (retrying)"; live.className = "off"; };
+  es.addEventListener("run", onRunEvent);
+}
+
+function showError(e) {
+  const el = $("#status") || $("#run");
+  el.insertAdjacentHTML("afterbegin", `<p class="error">${esc(e.message || e)}</p>`);
+}
+
+function select() {
+  const m = /run=([^&]+)/.exec(location.hash);
+  const want = m ? decodeURIComponent(m[1]) : null;
+  st.selected = st.runs.some((r) => r.name === want) ? want : (st.runs[0] || {}).name;
+  st.overview = st.points = st.surrogate = null; st.lastLine = 0; st.method = "all";
+  for (const u of st.charts) u.destroy();
+  st.charts = [];
+  renderNav();
+  runSkeleton(st.selected);
+  return loadRun(true);
+}
+
+async function main() {
+  st.runs = await getJSON("/api/runs");
+  window.addEventListener("hashchange", () => select().catch(showError));
+  connect();
+  await select();
+  await loadCompare();
+}
+
+main().catch(showError);

@@ -1,0 +1,464 @@
+//! The HTTP side: axum routes over the watched runs, the embedded page
+//! and its assets, and one server-sent-event stream that pushes each
+//! run's new journal lines.
+
+use crate::run::{Content, RunDir};
+use crate::{surrogate, views, DashboardError, Result};
+use axum::extract::{Path as UrlPath, Query, State};
+use axum::http::{header, StatusCode};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
+use futures_util::stream::{self, Stream};
+use serde_json::{json, Value};
+use std::collections::{HashMap, VecDeque};
+use std::convert::Infallible;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How often the run directories are looked at: a new journal line is on
+/// the page within this, the page's own throttle and a round trip.
+pub const POLL: Duration = Duration::from_millis(150);
+
+/// A surrogate is refitted at most this often per (run, method), however
+/// many pages ask: the fit is the one costly thing the dashboard does.
+pub const REFIT_EVERY: Duration = Duration::from_secs(15);
+
+/// Most new episodes one event carries; the page fetches the rest.
+const EVENT_MAX: usize = 50;
+
+const INDEX: &str = include_str!("../assets/index.html");
+const APP_JS: &str = include_str!("../assets/dashboard.js");
+const APP_CSS: &str = include_str!("../assets/dashboard.css");
+const UPLOT_JS: &str = include_str!("../assets/uplot/uPlot.iife.min.js");
+const UPLOT_CSS: &str = include_str!("../assets/uplot/uPlot.min.css");
+const UPLOT_LICENSE: &str = include_str!("../assets/uplot/LICENSE");
+
+type Cache = Mutex<HashMap<(String, String), (u64, Instant, Arc<String>)>>;
+
+struct App {
+    runs: Vec<Arc<RunDir>>,
+    changed: tokio::sync::watch::Sender<u64>,
+    views: Cache,
+    fits: Cache,
+    // One fit at a time, on the blocking pool.
+    fitting: Mutex<()>,
+}
+
+impl App {
+    fn run(&self, name: &str) -> Option<Arc<RunDir>> {
+        self.runs.iter().find(|r| r.name == name).cloned()
+    }
+}
+
+/// A bound dashboard, not yet serving.
+pub struct Server {
+    listener: std::net::TcpListener,
+    app: Arc<App>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Server {
+    /// Reads the run directories and binds `addr` (port 0: any free one).
+    pub fn bind(dirs: &[PathBuf], addr: SocketAddr) -> Result<Self> {
+        let dirs = crate::run::expand(dirs)?;
+        if dirs.is_empty() {
+            return Err(DashboardError::NoRuns);
+        }
+        let names = crate::run::names(&dirs);
+        let runs = names
+            .into_iter()
+            .zip(dirs)
+            .map(|(n, d)| RunDir::open(n, d))
+            .collect();
+        let listener = std::net::TcpListener::bind(addr).map_err(|source| DashboardError::Bind {
+            addr: addr.to_string(),
+            source,
+        })?;
+        listener
+            .set_nonblocking(true)
+            .map_err(DashboardError::Serve)?;
+        Ok(Self {
+            listener,
+            app: Arc::new(App {
+                runs,
+                changed: tokio::sync::watch::channel(0).0,
+                views: Mutex::new(HashMap::new()),
+                fits: Mutex::new(HashMap::new()),
+                fitting: Mutex::new(()),
+            }),
+            stop: Arc::new(AtomicBool::new(false)),
+        })
+    }
+
+    /// The address it listens on.
+    pub fn addr(&self) -> Result<SocketAddr> {
+        self.listener.local_addr().map_err(DashboardError::Serve)
+    }
+
+    /// The runs it shows: name, directory and state, as `/api/runs` has them.
+    pub fn runs(&self) -> Vec<Value> {
+        self.app.runs.iter().map(|r| views::run_entry(r)).collect()
+    }
+
+    /// Serves until the process ends, on a single-threaded runtime (the
+    /// dashboard shares the machine with the run it watches).
+    pub fn run(self) -> Result<()> {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .max_blocking_threads(2)
+            .build()
+            .map_err(DashboardError::Serve)?;
+        let watcher = {
+            let (app, stop) = (self.app.clone(), self.stop.clone());
+            std::thread::Builder::new()
+                .name("dashboard-watch".into())
+                .spawn(move || watch(&app, &stop))
+                .map_err(DashboardError::Serve)?
+        };
+        let r = rt.block_on(async move {
+            let listener =
+                tokio::net::TcpListener::from_std(self.listener).map_err(DashboardError::Serve)?;
+            axum::serve(listener, router(self.app.clone()))
+                .await
+                .map_err(DashboardError::Serve)
+        });
+        self.stop.store(true, Ordering::Relaxed);
+        let _ = watcher.join();
+        r
+    }
+}
+
+/// Looks at every run directory each [`POLL`] and tells the event streams
+/// what changed.
+fn watch(app: &App, stop: &AtomicBool) {
+    while !stop.load(Ordering::Relaxed) {
+        let mut any = false;
+        for r in &app.runs {
+            any |= r.refresh();
+        }
+        if any {
+            app.changed.send_modify(|v| *v += 1);
+        }
+        std::thread::sleep(POLL);
+    }
+}
+
+fn router(app: Arc<App>) -> Router {
+    Router::new()
+        .route("/", get(|| async { asset("text/html; charset=utf-8", INDEX) }))
+        .route(
+            "/assets/dashboard.js",
+            get(|| async { asset("text/javascript; charset=utf-8", APP_JS) }),
+        )
+        .route(
+            "/assets/dashboard.css",
+            get(|| async { asset("text/css; charset=utf-8", APP_CSS) }),
+        )
+        .route(
+            "/assets/uPlot.iife.min.js",
+            get(|| async { asset("text/javascript; charset=utf-8", UPLOT_JS) }),
+        )
+        .route(
+            "/assets/uPlot.min.css",
+            get(|| async { asset("text/css; charset=utf-8", UPLOT_CSS) }),
+        )
+        .route(
+            "/assets/uPlot-LICENSE.txt",
+            get(|| async { asset("text/plain; charset=utf-8", UPLOT_LICENSE) }),
+        )
+        .route("/api/runs", get(api_runs))
+        .route("/api/runs/{name}", get(api_overview))
+        .route("/api/runs/{name}/points", get(api_points))
+        .route("/api/runs/{name}/episodes", get(api_episodes))
+        .route("/api/runs/{name}/surrogate", get(api_surrogate))
+        .route("/api/compare", get(api_compare))
+        .route("/api/events", get(api_events))
+        .fallback(|| async {
+            json_error(
+                StatusCode::NOT_FOUND,
+                "no such page: the dashboard serves /, /api/runs, /api/runs/NAME[/points|/episodes|/surrogate], /api/compare and /api/events".into(),
+            )
+        })
+        .with_state(app)
+}
+
+fn asset(kind: &'static str, body: &'static str) -> Response {
+    ([(header::CONTENT_TYPE, kind)], body).into_response()
+}
+
+fn json_body(s: Arc<String>) -> Response {
+    (
+        [
+            (header::CONTENT_TYPE, "application/json"),
+            (header::CACHE_CONTROL, "no-store"),
+        ],
+        s.as_str().to_owned(),
+    )
+        .into_response()
+}
+
+fn json_error(code: StatusCode, msg: String) -> Response {
+    (
+        code,
+        [(header::CONTENT_TYPE, "application/json")],
+        json!({ "error": msg }).to_string(),
+    )
+        .into_response()
+}
+
+fn no_run(name: &str, app: &App) -> Response {
+    let names: Vec<&str> = app.runs.iter().map(|r| r.name.as_str()).collect();
+    json_error(
+        StatusCode::NOT_FOUND,
+        format!("no run `{name}` here; the runs are: {}", names.join(", ")),
+    )
+}
+
+/// A view of one run, computed once per version of the run on the
+/// blocking pool and shared by every page that asks.
+async fn cached(
+    app: Arc<App>,
+    r: Arc<RunDir>,
+    kind: &'static str,
+    f: fn(&RunDir) -> Value,
+) -> Response {
+    let key = (r.name.clone(), kind.to_string());
+    let v = r.version();
+    if let Ok(c) = app.views.lock() {
+        if let Some((cv, _, s)) = c.get(&key) {
+            if *cv == v {
+                return json_body(s.clone());
+            }
+        }
+    }
+    let r2 = r.clone();
+    let body = tokio::task::spawn_blocking(move || f(&r2).to_string()).await;
+    match body {
+        Ok(s) => {
+            let s = Arc::new(s);
+            if let Ok(mut c) = app.views.lock() {
+                c.insert(key, (v, Instant::now(), s.clone()));
+            }
+            json_body(s)
+        }
+        Err(e) => json_error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("building the {kind} of `{}`: {e}", r.name),
+        ),
+    }
+}
+
+async fn api_runs(State(app): State<Arc<App>>) -> Response {
+    let v: Vec<Value> = app.runs.iter().map(|r| views::run_entry(r)).collect();
+    json_body(Arc::new(Value::Array(v).to_string()))
+}
+
+async fn api_overview(State(app): State<Arc<App>>, UrlPath(name): UrlPath<String>) -> Response {
+    match app.run(&name) {
+        Some(r) => cached(app, r, "overview", views::overview).await,
+        None => no_run(&name, &app),
+    }
+}
+
+async fn api_points(State(app): State<Arc<App>>, UrlPath(name): UrlPath<String>) -> Response {
+    match app.run(&name) {
+        Some(r) => cached(app, r, "points", views::points).await,
+        None => no_run(&name, &app),
+    }
+}
+
+#[derive(serde::Deserialize)]
+struct FromQuery {
+    from: Option<usize>,
+}
+
+async fn api_episodes(
+    State(app): State<Arc<App>>,
+    UrlPath(name): UrlPath<String>,
+    Query(q): Query<FromQuery>,
+) -> Response {
+    let Some(r) = app.run(&name) else {
+        return no_run(&name, &app);
+    };
+    let c = r.content();
+    let v = match &*c {
+        Content::Run(d) => json!({
+            "episodes": d.episodes.len(),
+            "lines": views::recent(d, q.from.unwrap_or(0), 1000),
+        }),
+        _ => json!({"episodes": 0, "lines": []}),
+    };
+    json_body(Arc::new(v.to_string()))
+}
+
+#[derive(serde::Deserialize)]
+struct MethodQuery {
+    method: Option<String>,
+}
+
+async fn api_surrogate(
+    State(app): State<Arc<App>>,
+    UrlPath(name): UrlPath<String>,
+    Query(q): Query<MethodQuery>,
+) -> Response {
+    let Some(r) = app.run(&name) else {
+        return no_run(&name, &app);
+    };
+    let method = q.method.unwrap_or_else(|| "all".into());
+    let (spec, obs, n) = {
+        let c = r.content();
+        let Content::Run(d) = &*c else {
+            return json_error(
+                StatusCode::CONFLICT,
+                format!("`{name}` is not a run yet: nothing to fit"),
+            );
+        };
+        if method != "all" && !d.spec.methods.contains(&method) {
+            return json_error(
+                StatusCode::NOT_FOUND,
+                format!(
+                    "run `{name}` has no method `{method}`; its methods are: {} (or all)",
+                    d.spec.methods.join(", ")
+                ),
+            );
+        }
+        let mut obs = hetbo_runner::results::observations(&d.spec, &d.episodes);
+        if method != "all" {
+            obs.retain(|o| o.method == method);
+        }
+        (d.spec.clone(), obs, d.episodes.len() as u64)
+    };
+    let key = (name.clone(), method.clone());
+    if let Ok(c) = app.fits.lock() {
+        if let Some((cn, at, s)) = c.get(&key) {
+            if *cn == n || at.elapsed() < REFIT_EVERY {
+                return json_body(s.clone());
+            }
+        }
+    }
+    let app2 = app.clone();
+    let m2 = method.clone();
+    let body = tokio::task::spawn_blocking(move || {
+        let _one = app2.fitting.lock();
+        let mut v = surrogate::surrogate(&spec, &m2, &obs);
+        v["episodes"] = json!(n);
+        v.to_string()
+    })
+    .await;
+    match body {
+        Ok(s) => {
+            let s = Arc::new(s);
+            if let Ok(mut c) = app.fits.lock() {
+                c.insert(key, (n, Instant::now(), s.clone()));
+            }
+            json_body(s)
+        }
+        Err(e) => json_error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("fitting the surrogate of `{name}` ({method}): {e}"),
+        ),
+    }
+}
+
+#[derive(serde::Deserialize)]
+struct RunsQuery {
+    runs: Option<String>,
+}
+
+async fn api_compare(State(app): State<Arc<App>>, Query(q): Query<RunsQuery>) -> Response {
+    let picked: Vec<Arc<RunDir>> = match &q.runs {
+        None => app.runs.clone(),
+        Some(list) => {
+            let mut v = Vec::new();
+            for n in list.split(',').filter(|n| !n.is_empty()) {
+                match app.run(n) {
+                    Some(r) => v.push(r),
+                    None => return no_run(n, &app),
+                }
+            }
+            v
+        }
+    };
+    let body = tokio::task::spawn_blocking(move || {
+        let refs: Vec<&RunDir> = picked.iter().map(|r| r.as_ref()).collect();
+        views::compare(&refs).to_string()
+    })
+    .await;
+    match body {
+        Ok(s) => json_body(Arc::new(s)),
+        Err(e) => json_error(StatusCode::INTERNAL_SERVER_ERROR, format!("compare: {e}")),
+    }
+}
+
+struct Events {
+    app: Arc<App>,
+    rx: tokio::sync::watch::Receiver<u64>,
+    seen: Vec<(u64, usize)>,
+    queue: VecDeque<Event>,
+}
+
+impl Events {
+    /// Queues one event per run whose version moved since the last look.
+    fn look(&mut self) {
+        for (i, r) in self.app.runs.iter().enumerate() {
+            let v = r.version();
+            if self.seen[i].0 == v && self.seen[i].1 != usize::MAX {
+                continue;
+            }
+            let c = r.content();
+            let n = views::episodes(&c);
+            let from = if self.seen[i].1 == usize::MAX {
+                n
+            } else {
+                self.seen[i].1.min(n)
+            };
+            let lines = match &*c {
+                Content::Run(d) => views::recent(d, from, EVENT_MAX),
+                _ => Vec::new(),
+            };
+            let data = json!({
+                "name": r.name,
+                "version": v,
+                "state": views::state(&c),
+                "episodes": n,
+                "lines": lines,
+            });
+            drop(c);
+            self.seen[i] = (v, n);
+            self.queue
+                .push_back(Event::default().event("run").data(data.to_string()));
+        }
+    }
+}
+
+/// `/api/events`: one `run` event per change of a run (state, episode
+/// count and its new episodes, at most 50), the first for every run at once.
+async fn api_events(
+    State(app): State<Arc<App>>,
+) -> Sse<impl Stream<Item = std::result::Result<Event, Infallible>>> {
+    let mut ev = Events {
+        rx: app.changed.subscribe(),
+        seen: vec![(0, usize::MAX); app.runs.len()],
+        queue: VecDeque::new(),
+        app,
+    };
+    ev.look();
+    let s = stream::unfold(ev, |mut ev| async move {
+        loop {
+            if let Some(e) = ev.queue.pop_front() {
+                return Some((Ok(e), ev));
+            }
+            // The sender lives as long as the server.
+            if ev.rx.changed().await.is_err() {
+                return None;
+            }
+            ev.look();
+        }
+    });
+    Sse::new(s).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+}

@@ -1,0 +1,369 @@
+//! The dashboard's API over real HTTP on loopback: a server bound to
+//! 127.0.0.1:0 in this process, journals written with hetbo-runner's
+//! `Journal` as a run writes them, and every wait bounded.
+
+use hetbo_dashboard::Server;
+use hetbo_runner::journal::{Entry, Journal};
+use hetbo_runner::{DimSpec, EpisodeRecord, RunKind, RunSpec};
+use serde_json::Value;
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::path::Path;
+use std::time::{Duration, Instant, SystemTime};
+
+const WAIT: Duration = Duration::from_secs(10);
+
+fn spec(name: &str, methods: &[&str], seeds: usize, iterations: usize, episodes: usize) -> RunSpec {
+    RunSpec {
+        experiment: format!("{name}.lua"),
+        experiment_hash: "0".into(),
+        name: name.into(),
+        methods: methods.iter().map(|m| m.to_string()).collect(),
+        seeds,
+        first_seed: 0,
+        iterations,
+        episodes,
+        steps: 10,
+        batch: 1,
+        seed: 1,
+        dims: vec![DimSpec {
+            name: "lambda".into(),
+            lo: 0.0,
+            hi: 1.0,
+            log: false,
+        }],
+        start: None,
+        plant: "pendulum".into(),
+        kind: RunKind::Run,
+        noise_degree: 2,
+        grid_points: None,
+        reevaluate: 0,
+        checkpoints: Vec::new(),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn ep(method: &str, seed: usize, iter: usize, rep: usize, x: f64, ret: f64, source: &str) -> Entry {
+    Entry::Episode(EpisodeRecord {
+        method: method.into(),
+        seed,
+        iter,
+        point: 0,
+        rep,
+        x: vec![x],
+        episode_seed: (seed * 1000 + iter * 10 + rep) as u64,
+        ret,
+        steps: 10,
+        wall_s: 0.5,
+        plant: "pendulum/0".into(),
+        worker: rep % 2,
+        source: source.into(),
+        reeval: None,
+        replay_of: None,
+    })
+}
+
+/// A journal of `iters` complete iterations of one seed of method `m`:
+/// x = iteration / 10, returns (−iter, −iter − 2): y = −iter − 1, std √2.
+fn write_run(dir: &Path, s: &RunSpec, iters: usize, done: bool) -> Journal {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut j = Journal::create(&dir.join("journal.jsonl"), s).unwrap();
+    for m in &s.methods {
+        for it in 0..iters {
+            let src = if it < 2 { "design" } else { "model" };
+            let x = it as f64 / 10.0;
+            j.append(&ep(m, 0, it, 0, x, -(it as f64), src)).unwrap();
+            j.append(&ep(m, 0, it, 1, x, -(it as f64) - 2.0, src)).unwrap();
+        }
+    }
+    if done {
+        j.append(&Entry::Done { unix_time: 1.0 }).unwrap();
+    }
+    j
+}
+
+fn age(path: &Path, secs: u64) {
+    let f = std::fs::File::options().write(true).open(path).unwrap();
+    f.set_modified(SystemTime::now() - Duration::from_secs(secs))
+        .unwrap();
+}
+
+fn start(dirs: &[&Path]) -> SocketAddr {
+    let dirs: Vec<_> = dirs.iter().map(|d| d.to_path_buf()).collect();
+    let server = Server::bind(&dirs, "127.0.0.1:0".parse().unwrap()).unwrap();
+    let addr = server.addr().unwrap();
+    // Serves until the test process ends.
+    std::thread::spawn(move || server.run());
+    addr
+}
+
+fn request(addr: SocketAddr, path: &str) -> TcpStream {
+    let mut s = TcpStream::connect_timeout(&addr, WAIT).unwrap();
+    s.set_read_timeout(Some(WAIT)).unwrap();
+    s.set_write_timeout(Some(WAIT)).unwrap();
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    s
+}
+
+/// Status and body of a GET.
+fn get(addr: SocketAddr, path: &str) -> (u16, String) {
+    let mut s = request(addr, path);
+    let mut raw = Vec::new();
+    s.read_to_end(&mut raw).unwrap();
+    let text = String::from_utf8(raw).unwrap();
+    let (head, body) = text.split_once("\r\n\r\n").expect("an HTTP response");
+    let status = head.split(' ').nth(1).unwrap().parse().unwrap();
+    (status, body.to_string())
+}
+
+fn get_json(addr: SocketAddr, path: &str) -> Value {
+    let (status, body) = get(addr, path);
+    assert_eq!(status, 200, "{path}: {body}");
+    serde_json::from_str(&body).unwrap()
+}
+
+/// Polls `f` until it gives a value, at most [`WAIT`].
+fn until<T>(what: &str, mut f: impl FnMut() -> Option<T>) -> T {
+    let t0 = Instant::now();
+    loop {
+        if let Some(v) = f() {
+            return v;
+        }
+        assert!(t0.elapsed() < WAIT, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+#[test]
+fn runs_list_names_states_and_episodes() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b, c) = (t.path().join("a"), t.path().join("b"), t.path().join("notes"));
+    drop(write_run(&a, &spec("pa", &["hetero"], 1, 3, 2), 3, true));
+    let _writing = write_run(&b, &spec("pb", &["hetero", "homo"], 1, 5, 2), 2, false);
+    std::fs::create_dir_all(&c).unwrap();
+    std::fs::write(c.join("readme.txt"), "not a run").unwrap();
+    let addr = start(&[&a, &b, &c]);
+    let runs = get_json(addr, "/api/runs");
+    let got: Vec<(String, String, u64)> = runs
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["name"].as_str().unwrap().to_string(),
+                r["state"].as_str().unwrap().to_string(),
+                r["episodes"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        got,
+        vec![
+            ("a".into(), "done".into(), 6),
+            ("b".into(), "running".into(), 8),
+            ("notes".into(), "not_a_run".into(), 0),
+        ]
+    );
+    let msg = runs[2]["message"].as_str().unwrap();
+    assert!(
+        msg.contains("is not a hetbo run") && msg.contains("no journal.jsonl"),
+        "{msg}"
+    );
+    // The planned episodes: methods × seeds × iterations × n_r.
+    assert_eq!(runs[1]["total"], 2 * 5 * 2);
+}
+
+#[test]
+fn overview_and_points_by_hand() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("r");
+    let mut j = write_run(&a, &spec("p", &["hetero"], 1, 4, 2), 3, false);
+    j.append(&Entry::FitFailed {
+        method: "hetero".into(),
+        seed: 0,
+        iter: 3,
+        reason: "Cholesky failed".into(),
+    })
+    .unwrap();
+    let addr = start(&[&a]);
+    let o = get_json(addr, "/api/runs/r");
+    assert_eq!(o["episodes"], 6);
+    assert_eq!(o["total"], 8);
+    assert!((o["progress"].as_f64().unwrap() - 0.75).abs() < 1e-12);
+    // 2 episodes left at 0.5 s over 2 workers: 0.5 s.
+    assert!((o["eta_s"].as_f64().unwrap() - 0.5).abs() < 1e-9, "{}", o["eta_s"]);
+    let m = &o["summary"]["methods"][0];
+    // y per iteration −1, −2, −3: the best is the first.
+    assert_eq!(m["mean_best_y"], -1.0);
+    assert_eq!(m["curve_mean"], serde_json::json!([-1.0, -1.0, -1.0]));
+    assert_eq!(m["sources"]["design"], 2);
+    assert_eq!(m["sources"]["model"], 1);
+    assert_eq!(o["fit_failures"][0]["reason"], "Cholesky failed");
+    assert_eq!(o["recent"].as_array().unwrap().len(), 6);
+    assert_eq!(o["recent"][5]["n"], 6);
+    assert_eq!(o["recent"][5]["return"], -4.0);
+    let p = get_json(addr, "/api/runs/r/points");
+    let pts = p["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 3);
+    let q = &pts[2];
+    assert_eq!((q["y"].as_f64(), q["n"].as_u64()), (Some(-3.0), Some(2)));
+    assert_eq!((q["min"].as_f64(), q["max"].as_f64()), (Some(-4.0), Some(-2.0)));
+    assert!((q["std"].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12);
+    assert_eq!(q["source"], "model");
+}
+
+#[test]
+fn appended_line_is_pushed_as_an_event() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("live");
+    let mut j = write_run(&a, &spec("p", &["hetero"], 1, 5, 2), 1, false);
+    let addr = start(&[&a]);
+    let mut s = request(addr, "/api/events");
+    let mut seen = String::new();
+    let mut buf = [0u8; 4096];
+    // The first event: the run as it is.
+    until("the first event", || {
+        let n = s.read(&mut buf).unwrap();
+        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
+        seen.contains("\"episodes\":2").then_some(())
+    });
+    let t0 = Instant::now();
+    j.append(&ep("hetero", 0, 1, 0, 0.1, 123.5, "design"))
+        .unwrap();
+    until("the appended episode's event", || {
+        let n = s.read(&mut buf).unwrap();
+        seen.push_str(&String::from_utf8_lossy(&buf[..n]));
+        seen.contains("\"return\":123.5").then_some(())
+    });
+    let dt = t0.elapsed();
+    assert!(seen.contains("event: run"), "{seen}");
+    assert!(seen.contains("\"episodes\":3"), "{seen}");
+    eprintln!("event {} ms after the append", dt.as_millis());
+}
+
+#[test]
+fn torn_last_line_is_left_out_and_said() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("torn");
+    drop(write_run(&a, &spec("p", &["hetero"], 1, 5, 2), 2, false));
+    let path = a.join("journal.jsonl");
+    let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+    f.write_all(br#"{"kind":"episode","method":"het"#).unwrap();
+    drop(f);
+    age(&path, 3600);
+    let addr = start(&[&a]);
+    let o = get_json(addr, "/api/runs/torn");
+    assert_eq!(o["state"], "stopped");
+    assert_eq!(o["episodes"], 4);
+    assert_eq!(o["pending_bytes"], 31);
+    assert!(o["torn"].as_str().unwrap().contains("31 bytes"), "{o}");
+    // `hetbo resume` cuts the torn line and appends: read again whole.
+    let d = hetbo_runner::journal::read(&path).unwrap();
+    let mut j = Journal::open_append(&path, d.valid_len).unwrap();
+    j.append(&ep("hetero", 0, 2, 0, 0.2, 7.0, "model")).unwrap();
+    let o = until("the resumed episode", || {
+        let o = get_json(addr, "/api/runs/torn");
+        (o["episodes"] == 5).then_some(o)
+    });
+    assert_eq!(o["pending_bytes"], 0);
+    assert_eq!(o["state"], "running");
+}
+
+#[test]
+fn not_a_run_broken_and_unknown_names_are_clear() {
+    let t = tempfile::tempdir().unwrap();
+    let empty = t.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let broken = t.path().join("broken");
+    drop(write_run(&broken, &spec("p", &["hetero"], 1, 5, 2), 1, false));
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(broken.join("journal.jsonl"))
+        .unwrap();
+    f.write_all(b"{not json}\n").unwrap();
+    drop(f);
+    let later = t.path().join("later");
+    let addr = start(&[&empty, &broken, &later]);
+    let o = get_json(addr, "/api/runs/empty");
+    assert_eq!(o["state"], "not_a_run");
+    assert!(o["message"].as_str().unwrap().contains("no journal.jsonl"));
+    let o = get_json(addr, "/api/runs/broken");
+    assert_eq!(o["state"], "broken");
+    assert!(o["message"].as_str().unwrap().contains("line 4"), "{o}");
+    let o = get_json(addr, "/api/runs/later");
+    assert!(o["message"].as_str().unwrap().contains("does not exist (yet)"), "{o}");
+    let (status, body) = get(addr, "/api/runs/nope");
+    assert_eq!(status, 404);
+    assert!(body.contains("no run `nope`") && body.contains("empty, broken, later"), "{body}");
+    let (status, _) = get(addr, "/api/runs/broken/surrogate?method=zzz");
+    assert_eq!(status, 409);
+    // A directory that does not exist yet becomes a run once written.
+    drop(write_run(&later, &spec("p", &["hetero"], 1, 5, 2), 1, false));
+    until("the new run", || {
+        let o = get_json(addr, "/api/runs/later");
+        (o["state"] == "running" && o["episodes"] == 2).then_some(())
+    });
+}
+
+#[test]
+fn surrogate_and_compare() {
+    let t = tempfile::tempdir().unwrap();
+    let (a, b) = (t.path().join("one"), t.path().join("two"));
+    drop(write_run(&a, &spec("p", &["hetero", "homo"], 1, 8, 2), 8, true));
+    drop(write_run(&b, &spec("p", &["cmaes"], 1, 8, 2), 4, false));
+    let addr = start(&[&a, &b]);
+    let s = get_json(addr, "/api/runs/one/surrogate?method=hetero");
+    assert!(s["model"].as_str().unwrap().contains("refitted from the journal"));
+    assert_eq!(s["method"], "hetero");
+    let sl = &s["slices"][0];
+    assert_eq!(sl["x"].as_array().unwrap().len(), 61);
+    assert_eq!(sl["x"][60], 1.0);
+    // The measured spread of every point is √2; the hetero model's σ_ν
+    // has one pair per point with replicates.
+    let nvm = s["noise_vs_measured"]["heteroscedastic"].as_array().unwrap();
+    assert_eq!(nvm.len(), 8);
+    assert!((nvm[0][0].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12);
+    let (status, body) = get(addr, "/api/runs/one/surrogate?method=zzz");
+    assert_eq!(status, 404);
+    assert!(body.contains("hetero, homo"), "{body}");
+    let c = get_json(addr, "/api/compare");
+    let labels: Vec<&str> = c["series"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels, vec!["one/hetero", "one/homo", "two/cmaes"]);
+    assert_eq!(c["series"][2]["curve_mean"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn page_and_vendored_assets_are_served_from_the_binary() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("r");
+    drop(write_run(&a, &spec("p", &["hetero"], 1, 2, 2), 1, false));
+    let addr = start(&[&a]);
+    let (status, html) = get(addr, "/");
+    assert_eq!(status, 200);
+    assert!(html.contains("/assets/uPlot.iife.min.js"), "{html}");
+    let (status, js) = get(addr, "/assets/uPlot.iife.min.js");
+    assert_eq!(status, 200);
+    let vendored =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/uplot/uPlot.iife.min.js"))
+            .unwrap();
+    assert_eq!(js, vendored);
+    // Offline: nothing the page loads points off this server.
+    let (_, app) = get(addr, "/assets/dashboard.js");
+    for text in [&html, &app] {
+        for bad in ["http://", "https://", "//cdn"] {
+            assert!(!text.contains(bad), "the page refers to `{bad}`");
+        }
+    }
+    let (status, body) = get(addr, "/nothing");
+    assert_eq!(status, 404);
+    assert!(body.contains("/api/runs"));
+}

@@ -1,0 +1,155 @@
+#!/usr/bin/env python3
+"""Two figures of `hetbo dashboard`, measured, never asserted:
+
+  page   RUN_DIR     how long headless Chromium takes from navigation to the
+                     drawn page (status, tables, best-so-far and points
+                     charts) of a run; make a large one with
+                     `cargo run -p hetbo-dashboard --example synthetic_journal -- DIR`.
+  overhead           a pendulum tuning run alone and with the dashboard
+                     following it (page open in headless Chromium),
+                     alternated; prints each wall time, the throughput ratio
+                     and the CPU seconds the dashboard server used.
+
+  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py page /tmp/big
+  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3
+
+Needs the venv's selenium and Debian's chromium and chromium-driver.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = os.environ.get("HETBO_BIN", str(ROOT / "target" / "release" / "hetbo"))
+
+
+def start_dashboard(*dirs):
+    p = subprocess.Popen([BIN, "dashboard", *map(str, dirs), "--port", "0"], cwd=ROOT,
+                         stdout=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = p.stdout.readline()
+        if not line:
+            break
+        if line.startswith("hetbo dashboard: http://"):
+            return p, line.split()[2]
+    p.kill()
+    sys.exit("hetbo dashboard did not print its address")
+
+
+def browser():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    o = webdriver.ChromeOptions()
+    o.binary_location = shutil.which("chromium")
+    for a in ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,1000"]:
+        o.add_argument(a)
+    d = webdriver.Chrome(service=Service(executable_path=shutil.which("chromedriver")), options=o)
+    d.set_page_load_timeout(60)
+    return d
+
+
+def cpu_seconds(pid: int) -> float:
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def ready_ms(d, timeout=60.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = d.execute_script(
+            "const p = document.querySelector('#chart-points');"
+            "return document.body.dataset.readyMs && p && +p.dataset.points > 0 ? +document.body.dataset.readyMs : null")
+        if v:
+            return v
+        time.sleep(0.02)
+    raise SystemExit("the page did not become ready")
+
+
+def page(args):
+    run = Path(args.run)
+    p, url = start_dashboard(run)
+    d = browser()
+    try:
+        name = json.loads(urllib.request.urlopen(url + "api/runs", timeout=60).read())[0]["name"]
+        for path in [f"api/runs/{name}", f"api/runs/{name}/points"]:
+            for k in ["cold", "warm"]:
+                t = time.perf_counter()
+                body = urllib.request.urlopen(url + path, timeout=60).read()
+                print(f"GET /{path} ({k}): {1000 * (time.perf_counter() - t):.0f} ms, {len(body) / 1e6:.2f} MB")
+        eps = json.loads(urllib.request.urlopen(url + f"api/runs/{name}", timeout=60).read())["episodes"]
+        times = []
+        for _ in range(args.loads):
+            d.get("about:blank")
+            d.get(url)
+            times.append(ready_ms(d))
+        print(f"page of {eps} episodes ready after {', '.join(f'{t:.0f}' for t in times)} ms (navigation start to charts drawn)")
+    finally:
+        d.quit()
+        p.terminate()
+
+
+def one_run(out: Path, args, watch: bool):
+    dash = d = None
+    if watch:
+        dash, url = start_dashboard(out)
+        d = browser()
+        d.get(url)
+    cmd = [BIN, "run", "scripts/experiments/pendulum.lua", "--method", "hetero", "--seeds", str(args.seeds),
+           "--out", str(out), "--plain"]
+    t = time.perf_counter()
+    subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t
+    cpu = None
+    if watch:
+        time.sleep(0.5)
+        cpu = cpu_seconds(dash.pid)
+        d.quit()
+        dash.terminate()
+        dash.wait()
+    eps = sum(1 for l in open(out / "journal.jsonl") if '"kind":"episode"' in l)
+    return wall, eps, cpu
+
+
+def overhead(args):
+    alone, watched, cpus = [], [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.pairs):
+            for watch in ([False, True] if i % 2 == 0 else [True, False]):
+                out = Path(tmp) / f"r{i}{int(watch)}"
+                wall, eps, cpu = one_run(out, args, watch)
+                (watched if watch else alone).append(eps / wall)
+                if cpu is not None:
+                    cpus.append((cpu, wall))
+                print(f"{'with dashboard' if watch else 'alone         '}: {eps} episodes in {wall:.2f} s ({eps / wall:.1f}/s)"
+                      + (f", dashboard server {cpu:.2f} CPU s" if cpu is not None else ""))
+    a, w = sum(alone) / len(alone), sum(watched) / len(watched)
+    print(f"throughput alone {a:.2f}/s, with the dashboard {w:.2f}/s: {100 * (a - w) / a:+.1f} % slower")
+    print("dashboard server CPU: " + ", ".join(f"{100 * c / t:.2f} % of one core" for c, t in cpus))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="what", required=True)
+    p = sub.add_parser("page")
+    p.add_argument("run")
+    p.add_argument("--loads", type=int, default=5)
+    o = sub.add_parser("overhead")
+    o.add_argument("--pairs", type=int, default=3)
+    o.add_argument("--seeds", type=int, default=2)
+    a = ap.parse_args()
+    page(a) if a.what == "page" else overhead(a)
+
+
+if __name__ == "__main__":
+    main()
