@@ -6,9 +6,10 @@ chromium-driver packages)."""
 from __future__ import annotations
 
 import os
-import select
+import queue
 import shutil
 import subprocess
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -64,20 +65,22 @@ def dashboard(*dirs: Path, timeout: float = 30.0):
     """`hetbo dashboard DIRS --port 0`; yields its URL."""
     cmd = [str(hetbo_bin()), "dashboard", *map(str, dirs), "--port", "0"]
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # A thread reads stdout: lines already in the pipe's buffer wake no select().
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(l) for l in p.stdout], daemon=True).start()
     try:
         url, seen = None, []
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline and url is None:
-            r, _, _ = select.select([p.stdout], [], [], 0.5)
-            if r:
-                line = p.stdout.readline()
-                if not line:
+            try:
+                line = lines.get(timeout=0.5)
+            except queue.Empty:
+                if p.poll() is not None:
                     break
-                seen.append(line)
-                if line.startswith("hetbo dashboard: http://"):
-                    url = line.split()[2]
-            if p.poll() is not None:
-                break
+                continue
+            seen.append(line)
+            if line.startswith("hetbo dashboard: http://"):
+                url = line.split()[2]
         if url is None:
             p.kill()
             err = p.stderr.read() if p.stderr else ""

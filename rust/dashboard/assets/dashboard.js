@@ -42,9 +42,9 @@ async function getJSON(url) {
 
 // ---------- charts ----------
 
-function chartWidth(el) {
-  const w = el.parentElement ? el.parentElement.clientWidth : 600;
-  return Math.max(320, Math.min(620, w / 2 - 24));
+function chartWidth() {
+  const w = document.documentElement.clientWidth || 1200;
+  return Math.max(320, Math.min(600, w / 2 - 60));
 }
 
 // A chart whose DOM says what it holds: data-points counts the non-null
@@ -54,16 +54,19 @@ function plot(el, opts, data) {
   const count = data.slice(1).reduce((n, s) => n + s.filter((v) => v !== null && v !== undefined && !Number.isNaN(v)).length, 0);
   el.dataset.points = String(count);
   el.dataset.series = opts.series.slice(1).map((s) => s.label).join("|");
-  const o = Object.assign({ width: chartWidth(el), height: 260, scales: { x: { time: false } } }, opts);
+  const o = Object.assign({ width: chartWidth(), height: 260, legend: { live: false } }, opts);
   o.scales = Object.assign({ x: { time: false } }, opts.scales || {});
   o.scales.x.time = false;
   const u = new uPlot(o, data, el);
+  // The ±2 std bands' edges are series too; the legend names the curves.
+  const edges = new Set(opts.series.filter((x) => x.edge).map((x) => x.label));
+  for (const row of el.querySelectorAll(".u-legend .u-series")) if (edges.has(row.textContent.trim())) row.style.display = "none";
   st.charts.push(u);
   return u;
 }
 const line = (label, color, extra = {}) => Object.assign({ label, stroke: color, width: 1.6, spanGaps: true, points: { show: false } }, extra);
 const dots = (label, color, size = 6) => ({ label, stroke: color, fill: color, paths: () => null, points: { show: true, size, fill: color, stroke: color } });
-const band = (label, color) => ({ label, stroke: color + "55", width: 0.5, spanGaps: true, points: { show: false } });
+const band = (label, color) => ({ label, edge: true, stroke: color + "55", width: 0.5, spanGaps: true, points: { show: false } });
 
 function axes(xl, yl, xlog) {
   return [{ label: xl, values: xlog ? (u, v) => v.map((x) => fmt(x, 2)) : undefined }, { label: yl, size: 70 }];
@@ -165,7 +168,7 @@ function renderStatus(o) {
   const pct = Math.round(1000 * o.progress) / 10;
   let h = `<p><span class="badge ${o.state}" id="state">${esc(o.state)}</span>
     <b>${esc(s.name)}</b> (${esc(s.kind)}, plant ${esc(s.plant)}, ${s.methods.length} method(s) × ${s.seeds} seed(s), ${s.iterations} iterations × ${s.batch} point(s) × ${s.episodes} episode(s) of ${s.steps} steps)</p>
-    <p><span class="bar"><div style="width:${pct}%"></div></span> <span id="progress">${o.episodes} / ${o.total} episodes (${pct} %)</span>
+    <p><span class="bar"><span style="width:${pct}%"></span></span> <span id="progress">${o.episodes} / ${o.total} episodes (${pct} %)</span>
     · ETA <span id="eta">${o.state === "done" ? "done" : fmtTime(o.eta_s)}</span> <span class="note">(${esc(o.eta_basis)})</span></p>
     <p class="note">search space: ${s.dims.map((d) => `${esc(d.name)} ∈ [${fmt(d.lo)}, ${fmt(d.hi)}]${d.log ? " log" : ""}`).join(", ")} · files: ${o.files.map(esc).join(", ") || "journal only"} · ${esc(o.dir)}</p>`;
   if (o.torn) h += `<p class="warn" id="torn">${esc(o.torn)}</p>`;

@@ -28,7 +28,10 @@ fn unit(mut z: u64) -> f64 {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let dir = PathBuf::from(args.first().ok_or("usage: synthetic_journal OUT_DIR [SEEDS ITERATIONS]")?);
+    let dir = PathBuf::from(
+        args.first()
+            .ok_or("usage: synthetic_journal OUT_DIR [SEEDS ITERATIONS]")?,
+    );
     let seeds: usize = args.get(1).map(|s| s.parse()).transpose()?.unwrap_or(30);
     let iterations: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(32);
     let methods = ["hetero", "homo", "paper", "cmaes", "random"];
@@ -84,30 +87,31 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         unix_time: 1.7e9,
     })?;
     let mut n = 0u64;
-    let mut episode = |m: usize, s: usize, it: usize, rep: usize, x: &[f64], src: &str, reeval: Option<usize>| {
-        n += 1;
-        let (l, sg) = (x[0].ln(), x[1]);
-        let mean = -400.0 * ((l + 2.0).powi(2) / 8.0 + (sg - 1.2).powi(2) / 2.0);
-        let noise = 20.0 + 60.0 * (l - 1e-3f64.ln()) / (1.2f64.ln() - 1e-3f64.ln());
-        let z = unit(n * 7919 + 1) + unit(n * 104_729 + 3) - 1.0;
-        Entry::Episode(EpisodeRecord {
-            method: methods[m].into(),
-            seed: s,
-            iter: it,
-            point: 0,
-            rep,
-            x: x.to_vec(),
-            episode_seed: n,
-            ret: mean + noise * z * 2.4,
-            steps: 200,
-            wall_s: 0.05,
-            plant: "pendulum/0".into(),
-            worker: (n % 2) as usize,
-            source: src.into(),
-            reeval,
-            replay_of: None,
-        })
-    };
+    let mut episode =
+        |m: usize, s: usize, it: usize, rep: usize, x: &[f64], src: &str, reeval: Option<usize>| {
+            n += 1;
+            let (l, sg) = (x[0].ln(), x[1]);
+            let mean = -400.0 * ((l + 2.0).powi(2) / 8.0 + (sg - 1.2).powi(2) / 2.0);
+            let noise = 20.0 + 60.0 * (l - 1e-3f64.ln()) / (1.2f64.ln() - 1e-3f64.ln());
+            let z = unit(n * 7919 + 1) + unit(n * 104_729 + 3) - 1.0;
+            Entry::Episode(EpisodeRecord {
+                method: methods[m].into(),
+                seed: s,
+                iter: it,
+                point: 0,
+                rep,
+                x: x.to_vec(),
+                episode_seed: n,
+                ret: mean + noise * z * 2.4,
+                steps: 200,
+                wall_s: 0.05,
+                plant: "pendulum/0".into(),
+                worker: (n % 2) as usize,
+                source: src.into(),
+                reeval,
+                replay_of: None,
+            })
+        };
     for (m, _) in methods.iter().enumerate() {
         for s in 0..seeds {
             let key = (m * 1000 + s) as u64 * 100_000;
@@ -117,8 +121,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 } else {
                     let u = unit(key + it as u64 * 2);
                     let v = unit(key + it as u64 * 2 + 1);
-                    let x = vec![(1e-3f64.ln() + u * (1.2f64.ln() - 1e-3f64.ln())).exp(), 0.05 + v * 2.95];
-                    (x, if it <= 5 { "design" } else if it % 17 == 0 { "fallback" } else { "model" })
+                    let x = vec![
+                        (1e-3f64.ln() + u * (1.2f64.ln() - 1e-3f64.ln())).exp(),
+                        0.05 + v * 2.95,
+                    ];
+                    (
+                        x,
+                        if it <= 5 {
+                            "design"
+                        } else if it % 17 == 0 {
+                            "fallback"
+                        } else {
+                            "model"
+                        },
+                    )
                 };
                 if src == "fallback" {
                     line(&Entry::FitFailed {
@@ -133,16 +149,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
                 if spec.checkpoints.contains(&(it + 1)) {
                     for rep in 0..spec.reevaluate {
-                        line(&episode(m, s, it + 1, rep, &x, "posterior-mean", Some(it + 1)))?;
+                        line(&episode(
+                            m,
+                            s,
+                            it + 1,
+                            rep,
+                            &x,
+                            "posterior-mean",
+                            Some(it + 1),
+                        ))?;
                     }
                 }
             }
         }
     }
-    line(&Entry::Done { unix_time: 1.7e9 + 3600.0 })?;
-    drop(line);
+    line(&Entry::Done {
+        unix_time: 1.7e9 + 3600.0,
+    })?;
     w.flush()?;
     let bytes = std::fs::metadata(&path)?.len();
-    println!("{}: {n} episodes, {:.1} MB", path.display(), bytes as f64 / 1e6);
+    println!(
+        "{}: {n} episodes, {:.1} MB",
+        path.display(),
+        bytes as f64 / 1e6
+    );
     Ok(())
 }

@@ -151,7 +151,10 @@ fn not_a_run(dir: &Path) -> Content {
             dir.display()
         )
     } else if !dir.is_dir() {
-        format!("`{}` is not a directory: give a run directory", dir.display())
+        format!(
+            "`{}` is not a directory: give a run directory",
+            dir.display()
+        )
     } else {
         format!(
             "`{}` is not a hetbo run: it has no journal.jsonl (a run directory is what `hetbo run` or `hetbo grid` writes, e.g. results/<run>/)",
@@ -322,12 +325,8 @@ fn read_tail(path: &Path, from: u64) -> Result<(Vec<Entry>, u64, u64), String> {
     let mut out = Vec::new();
     let mut at = from;
     for line in buf[..whole].split_inclusive(|&b| b == b'\n') {
-        let e: Entry = serde_json::from_slice(line).map_err(|e| {
-            format!(
-                "journal `{}`: the line at byte {at}: {e}",
-                path.display()
-            )
-        })?;
+        let e: Entry = serde_json::from_slice(line)
+            .map_err(|e| format!("journal `{}`: the line at byte {at}: {e}", path.display()))?;
         out.push(e);
         at += line.len() as u64;
     }

@@ -75,10 +75,11 @@ impl Server {
             .zip(dirs)
             .map(|(n, d)| RunDir::open(n, d))
             .collect();
-        let listener = std::net::TcpListener::bind(addr).map_err(|source| DashboardError::Bind {
-            addr: addr.to_string(),
-            source,
-        })?;
+        let listener =
+            std::net::TcpListener::bind(addr).map_err(|source| DashboardError::Bind {
+                addr: addr.to_string(),
+                source,
+            })?;
         listener
             .set_nonblocking(true)
             .map_err(DashboardError::Serve)?;

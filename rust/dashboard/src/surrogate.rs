@@ -56,7 +56,10 @@ fn model_text(spec: &RunSpec, method: &str, points: usize) -> String {
 
 /// Mean ± 2σ (σ² = latent variance + σ_ν²) and σ_ν along one slice.
 fn slice_of(gp: &Gp, grid: &[Vec<f64>]) -> Option<Value> {
-    let preds: Vec<_> = grid.iter().map(|u| gp.predict(u).ok()).collect::<Option<_>>()?;
+    let preds: Vec<_> = grid
+        .iter()
+        .map(|u| gp.predict(u).ok())
+        .collect::<Option<_>>()?;
     let preds: Vec<hetbo_gp::Prediction> = preds;
     let mean: Vec<f64> = preds.iter().map(|p| p.mean).collect();
     let sd: Vec<f64> = preds
@@ -144,11 +147,7 @@ pub fn surrogate(spec: &RunSpec, method: &str, obs: &[Observation]) -> Value {
         let pts: Vec<[f64; 2]> = obs
             .iter()
             .filter(|o| o.returns.len() > 1)
-            .filter_map(|o| {
-                gp.noise_std(&to_unit(spec, &o.x))
-                    .ok()
-                    .map(|s| [o.std, s])
-            })
+            .filter_map(|o| gp.noise_std(&to_unit(spec, &o.x)).ok().map(|s| [o.std, s]))
             .collect();
         nvm[name] = json!(pts);
     }
@@ -203,7 +202,10 @@ mod tests {
         let s = spec();
         // log10: 0.01 → 0, 1 → 0.5, 100 → 1; linear: 2 → 0.5.
         let u = to_unit(&s, &[1.0, 2.0]);
-        assert!((u[0] - 0.5).abs() < 1e-12 && (u[1] - 0.5).abs() < 1e-12, "{u:?}");
+        assert!(
+            (u[0] - 0.5).abs() < 1e-12 && (u[1] - 0.5).abs() < 1e-12,
+            "{u:?}"
+        );
         assert!((from_unit(&s, 0, 0.75) - 10.0).abs() < 1e-9);
         assert!((from_unit(&s, 1, 0.25) - 1.5).abs() < 1e-12);
     }

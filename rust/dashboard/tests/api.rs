@@ -73,7 +73,8 @@ fn write_run(dir: &Path, s: &RunSpec, iters: usize, done: bool) -> Journal {
             let src = if it < 2 { "design" } else { "model" };
             let x = it as f64 / 10.0;
             j.append(&ep(m, 0, it, 0, x, -(it as f64), src)).unwrap();
-            j.append(&ep(m, 0, it, 1, x, -(it as f64) - 2.0, src)).unwrap();
+            j.append(&ep(m, 0, it, 1, x, -(it as f64) - 2.0, src))
+                .unwrap();
         }
     }
     if done {
@@ -141,7 +142,11 @@ fn until<T>(what: &str, mut f: impl FnMut() -> Option<T>) -> T {
 #[test]
 fn runs_list_names_states_and_episodes() {
     let t = tempfile::tempdir().unwrap();
-    let (a, b, c) = (t.path().join("a"), t.path().join("b"), t.path().join("notes"));
+    let (a, b, c) = (
+        t.path().join("a"),
+        t.path().join("b"),
+        t.path().join("notes"),
+    );
     drop(write_run(&a, &spec("pa", &["hetero"], 1, 3, 2), 3, true));
     let _writing = write_run(&b, &spec("pb", &["hetero", "homo"], 1, 5, 2), 2, false);
     std::fs::create_dir_all(&c).unwrap();
@@ -195,7 +200,11 @@ fn overview_and_points_by_hand() {
     assert_eq!(o["total"], 8);
     assert!((o["progress"].as_f64().unwrap() - 0.75).abs() < 1e-12);
     // 2 episodes left at 0.5 s over 2 workers: 0.5 s.
-    assert!((o["eta_s"].as_f64().unwrap() - 0.5).abs() < 1e-9, "{}", o["eta_s"]);
+    assert!(
+        (o["eta_s"].as_f64().unwrap() - 0.5).abs() < 1e-9,
+        "{}",
+        o["eta_s"]
+    );
     let m = &o["summary"]["methods"][0];
     // y per iteration −1, −2, −3: the best is the first.
     assert_eq!(m["mean_best_y"], -1.0);
@@ -211,7 +220,10 @@ fn overview_and_points_by_hand() {
     assert_eq!(pts.len(), 3);
     let q = &pts[2];
     assert_eq!((q["y"].as_f64(), q["n"].as_u64()), (Some(-3.0), Some(2)));
-    assert_eq!((q["min"].as_f64(), q["max"].as_f64()), (Some(-4.0), Some(-2.0)));
+    assert_eq!(
+        (q["min"].as_f64(), q["max"].as_f64()),
+        (Some(-4.0), Some(-2.0))
+    );
     assert!((q["std"].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12);
     assert_eq!(q["source"], "model");
 }
@@ -251,7 +263,10 @@ fn torn_last_line_is_left_out_and_said() {
     let a = t.path().join("torn");
     drop(write_run(&a, &spec("p", &["hetero"], 1, 5, 2), 2, false));
     let path = a.join("journal.jsonl");
-    let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+    let mut f = std::fs::OpenOptions::new()
+        .append(true)
+        .open(&path)
+        .unwrap();
     f.write_all(br#"{"kind":"episode","method":"het"#).unwrap();
     drop(f);
     age(&path, 3600);
@@ -279,7 +294,12 @@ fn not_a_run_broken_and_unknown_names_are_clear() {
     let empty = t.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     let broken = t.path().join("broken");
-    drop(write_run(&broken, &spec("p", &["hetero"], 1, 5, 2), 1, false));
+    drop(write_run(
+        &broken,
+        &spec("p", &["hetero"], 1, 5, 2),
+        1,
+        false,
+    ));
     let mut f = std::fs::OpenOptions::new()
         .append(true)
         .open(broken.join("journal.jsonl"))
@@ -295,14 +315,28 @@ fn not_a_run_broken_and_unknown_names_are_clear() {
     assert_eq!(o["state"], "broken");
     assert!(o["message"].as_str().unwrap().contains("line 4"), "{o}");
     let o = get_json(addr, "/api/runs/later");
-    assert!(o["message"].as_str().unwrap().contains("does not exist (yet)"), "{o}");
+    assert!(
+        o["message"]
+            .as_str()
+            .unwrap()
+            .contains("does not exist (yet)"),
+        "{o}"
+    );
     let (status, body) = get(addr, "/api/runs/nope");
     assert_eq!(status, 404);
-    assert!(body.contains("no run `nope`") && body.contains("empty, broken, later"), "{body}");
+    assert!(
+        body.contains("no run `nope`") && body.contains("empty, broken, later"),
+        "{body}"
+    );
     let (status, _) = get(addr, "/api/runs/broken/surrogate?method=zzz");
     assert_eq!(status, 409);
     // A directory that does not exist yet becomes a run once written.
-    drop(write_run(&later, &spec("p", &["hetero"], 1, 5, 2), 1, false));
+    drop(write_run(
+        &later,
+        &spec("p", &["hetero"], 1, 5, 2),
+        1,
+        false,
+    ));
     until("the new run", || {
         let o = get_json(addr, "/api/runs/later");
         (o["state"] == "running" && o["episodes"] == 2).then_some(())
@@ -313,18 +347,28 @@ fn not_a_run_broken_and_unknown_names_are_clear() {
 fn surrogate_and_compare() {
     let t = tempfile::tempdir().unwrap();
     let (a, b) = (t.path().join("one"), t.path().join("two"));
-    drop(write_run(&a, &spec("p", &["hetero", "homo"], 1, 8, 2), 8, true));
+    drop(write_run(
+        &a,
+        &spec("p", &["hetero", "homo"], 1, 8, 2),
+        8,
+        true,
+    ));
     drop(write_run(&b, &spec("p", &["cmaes"], 1, 8, 2), 4, false));
     let addr = start(&[&a, &b]);
     let s = get_json(addr, "/api/runs/one/surrogate?method=hetero");
-    assert!(s["model"].as_str().unwrap().contains("refitted from the journal"));
+    assert!(s["model"]
+        .as_str()
+        .unwrap()
+        .contains("refitted from the journal"));
     assert_eq!(s["method"], "hetero");
     let sl = &s["slices"][0];
     assert_eq!(sl["x"].as_array().unwrap().len(), 61);
     assert_eq!(sl["x"][60], 1.0);
     // The measured spread of every point is √2; the hetero model's σ_ν
     // has one pair per point with replicates.
-    let nvm = s["noise_vs_measured"]["heteroscedastic"].as_array().unwrap();
+    let nvm = s["noise_vs_measured"]["heteroscedastic"]
+        .as_array()
+        .unwrap();
     assert_eq!(nvm.len(), 8);
     assert!((nvm[0][0].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12);
     let (status, body) = get(addr, "/api/runs/one/surrogate?method=zzz");
@@ -352,9 +396,11 @@ fn page_and_vendored_assets_are_served_from_the_binary() {
     assert!(html.contains("/assets/uPlot.iife.min.js"), "{html}");
     let (status, js) = get(addr, "/assets/uPlot.iife.min.js");
     assert_eq!(status, 200);
-    let vendored =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/uplot/uPlot.iife.min.js"))
-            .unwrap();
+    let vendored = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/assets/uplot/uPlot.iife.min.js"
+    ))
+    .unwrap();
     assert_eq!(js, vendored);
     // Offline: nothing the page loads points off this server.
     let (_, app) = get(addr, "/assets/dashboard.js");
