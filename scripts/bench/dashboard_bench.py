@@ -11,7 +11,7 @@
                      and the CPU seconds the dashboard server used.
 
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py page /tmp/big
-  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3
+  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3 [--no-browser]
 
 Needs the venv's selenium and Debian's chromium and chromium-driver.
 """
@@ -103,8 +103,12 @@ def one_run(out: Path, args, watch: bool):
     dash = d = None
     if watch:
         dash, url = start_dashboard(out)
-        d = browser()
-        d.get(url)
+        if not args.no_browser:
+            d = browser()
+            d.get(url)
+        # The browser settled on the page (a run directory not there yet)
+        # before the run starts: what is measured is the following.
+        time.sleep(3)
     cmd = [BIN, "run", "scripts/experiments/pendulum.lua", "--method", "hetero", "--seeds", str(args.seeds),
            "--out", str(out), "--plain"]
     t = time.perf_counter()
@@ -112,9 +116,9 @@ def one_run(out: Path, args, watch: bool):
     wall = time.perf_counter() - t
     cpu = None
     if watch:
-        time.sleep(0.5)
         cpu = cpu_seconds(dash.pid)
-        d.quit()
+        if d is not None:
+            d.quit()
         dash.terminate()
         dash.wait()
     eps = sum(1 for l in open(out / "journal.jsonl") if '"kind":"episode"' in l)
@@ -146,7 +150,8 @@ def main():
     p.add_argument("--loads", type=int, default=5)
     o = sub.add_parser("overhead")
     o.add_argument("--pairs", type=int, default=3)
-    o.add_argument("--seeds", type=int, default=2)
+    o.add_argument("--seeds", type=int, default=10)
+    o.add_argument("--no-browser", action="store_true", help="the server alone, no page open")
     a = ap.parse_args()
     page(a) if a.what == "page" else overhead(a)
 

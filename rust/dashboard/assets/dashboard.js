@@ -3,6 +3,7 @@
 "use strict";
 
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
+const REDRAW_MS = 5000;
 const SOURCES = ["start", "design", "model", "fallback"];
 const SOURCE_COLORS = { start: "#000000", design: "#7f7f7f", model: "#1f77b4", fallback: "#d62728" };
 
@@ -50,6 +51,7 @@ function chartWidth() {
 // A chart whose DOM says what it holds: data-points counts the non-null
 // values of its data series, data-series names them.
 function plot(el, opts, data) {
+  if (el._uplot) { el._uplot.destroy(); st.charts = st.charts.filter((c) => c !== el._uplot); }
   el.innerHTML = "";
   const count = data.slice(1).reduce((n, s) => n + s.filter((v) => v !== null && v !== undefined && !Number.isNaN(v)).length, 0);
   el.dataset.points = String(count);
@@ -62,6 +64,7 @@ function plot(el, opts, data) {
   const edges = new Set(opts.series.filter((x) => x.edge).map((x) => x.label));
   for (const row of el.querySelectorAll(".u-legend .u-series")) if (edges.has(row.textContent.trim())) row.style.display = "none";
   st.charts.push(u);
+  el._uplot = u;
   return u;
 }
 const line = (label, color, extra = {}) => Object.assign({ label, stroke: color, width: 1.6, spanGaps: true, points: { show: false } }, extra);
@@ -359,6 +362,9 @@ async function loadRun(full) {
   const name = st.selected;
   if (!name) return;
   st.lastFetch.run = Date.now();
+  // Both at once: the points are not needed to draw the status and tables.
+  const pointsReq = getJSON(`/api/runs/${encodeURIComponent(name)}/points`);
+  pointsReq.catch(() => {});
   const o = await getJSON(`/api/runs/${encodeURIComponent(name)}`);
   if (name !== st.selected) return;
   st.overview = o;
@@ -368,7 +374,7 @@ async function loadRun(full) {
   methodPicker(o);
   addLines(o.recent, !full);
   renderBest(o);
-  const p = await getJSON(`/api/runs/${encodeURIComponent(name)}/points`);
+  const p = await pointsReq;
   if (name !== st.selected) return;
   st.points = p;
   renderPoints(p, o);
@@ -442,7 +448,9 @@ function onRunEvent(ev) {
     if (changed) {
       const p = $("#progress");
       if (p && st.overview && st.overview.total) p.textContent = `${e.episodes} / ${st.overview.total} episodes (${Math.round(1000 * e.episodes / st.overview.total) / 10} %)`;
-      throttle("run", 1000, () => loadRun(false));
+      // The new lines are on the page already; the charts follow every
+      // few seconds, which keeps the page light beside the run.
+      throttle("run", REDRAW_MS, () => loadRun(false));
       throttle("surrogate-timer", 15000, () => loadSurrogate(false));
     }
   }

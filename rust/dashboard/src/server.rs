@@ -45,8 +45,9 @@ struct App {
     changed: tokio::sync::watch::Sender<u64>,
     views: Cache,
     fits: Cache,
-    // One fit at a time, on the blocking pool.
-    fitting: Mutex<()>,
+    // One fit at a time; waited for here, not on the blocking pool, so
+    // pages asking for a fit never hold the threads other views need.
+    fitting: tokio::sync::Mutex<()>,
 }
 
 impl App {
@@ -90,7 +91,7 @@ impl Server {
                 changed: tokio::sync::watch::channel(0).0,
                 views: Mutex::new(HashMap::new()),
                 fits: Mutex::new(HashMap::new()),
-                fitting: Mutex::new(()),
+                fitting: tokio::sync::Mutex::new(()),
             }),
             stop: Arc::new(AtomicBool::new(false)),
         })
@@ -111,7 +112,7 @@ impl Server {
     pub fn run(self) -> Result<()> {
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
-            .max_blocking_threads(2)
+            .max_blocking_threads(4)
             .build()
             .map_err(DashboardError::Serve)?;
         let watcher = {
@@ -335,17 +336,21 @@ async fn api_surrogate(
         (d.spec.clone(), obs, d.episodes.len() as u64)
     };
     let key = (name.clone(), method.clone());
-    if let Ok(c) = app.fits.lock() {
-        if let Some((cn, at, s)) = c.get(&key) {
-            if *cn == n || at.elapsed() < REFIT_EVERY {
-                return json_body(s.clone());
-            }
-        }
+    let fresh = |app: &App| {
+        let c = app.fits.lock().ok()?;
+        let (cn, at, s) = c.get(&key)?;
+        (*cn == n || at.elapsed() < REFIT_EVERY).then(|| s.clone())
+    };
+    if let Some(s) = fresh(&app) {
+        return json_body(s);
     }
-    let app2 = app.clone();
+    let _one = app.fitting.lock().await;
+    // Another page's request may have fitted it meanwhile.
+    if let Some(s) = fresh(&app) {
+        return json_body(s);
+    }
     let m2 = method.clone();
     let body = tokio::task::spawn_blocking(move || {
-        let _one = app2.fitting.lock();
         let mut v = surrogate::surrogate(&spec, &m2, &obs);
         v["episodes"] = json!(n);
         v.to_string()

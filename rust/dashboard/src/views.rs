@@ -9,7 +9,7 @@ use hetbo_runner::results::{self, Observation};
 use hetbo_runner::{EpisodeRecord, RunKind};
 use serde::Serialize;
 use serde_json::{json, Value};
-use std::time::{Duration, SystemTime};
+use std::time::SystemTime;
 
 /// The state of a run directory: `done`, `running` (journal written in the
 /// last minute), `stopped` (neither: killed or paused; `hetbo resume`
@@ -284,7 +284,3 @@ pub fn compare(runs: &[&RunDir]) -> Value {
     }
     json!({"series": series, "skipped": skipped})
 }
-
-/// How long the page waits between two refetches of a live run's views
-/// (the SSE event says what changed; the views follow at this pace).
-pub const REFETCH: Duration = Duration::from_millis(1000);
