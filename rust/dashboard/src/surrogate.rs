@@ -18,6 +18,8 @@ use serde_json::{json, Value};
 
 /// Points along each slice.
 const SLICE: usize = 61;
+/// Most evaluated points a surrogate is fitted on.
+const MAX_POINTS: usize = 400;
 /// Cells per side of a 2-D heatmap.
 const HEAT: usize = 31;
 
@@ -75,12 +77,25 @@ fn slice_of(gp: &Gp, grid: &[Vec<f64>]) -> Option<Value> {
 }
 
 /// Fits and evaluates the surrogates of `obs` (one method's, or all).
-pub fn surrogate(spec: &RunSpec, method: &str, obs: &[Observation]) -> Value {
+pub fn surrogate(spec: &RunSpec, method: &str, all: &[Observation]) -> Value {
+    // A long run's thousands of points, thinned evenly: the fit keeps at
+    // most 300 points anyway, and a page must not wait minutes for it.
+    let step = all.len().div_ceil(MAX_POINTS).max(1);
+    let obs: Vec<Observation> = all.iter().step_by(step).cloned().collect();
+    let obs = obs.as_slice();
     let s: Surrogates = report::fit_surrogates(spec, obs, spec.noise_degree);
+    let mut notes = s.notes.clone();
+    if step > 1 {
+        notes.push(format!(
+            "fitted on {} of the {} points (every {step}th)",
+            obs.len(),
+            all.len()
+        ));
+    }
     let mut v = json!({
         "method": method,
-        "model": model_text(spec, method, obs.len()),
-        "notes": s.notes,
+        "model": model_text(spec, method, all.len()),
+        "notes": notes,
         "fitted": {"homoscedastic": s.homo.is_some(), "heteroscedastic": s.hetero.is_some()},
     });
     let Some(best) = obs.iter().max_by(|a, b| a.y.total_cmp(&b.y)) else {
