@@ -413,3 +413,40 @@ fn page_and_vendored_assets_are_served_from_the_binary() {
     assert_eq!(status, 404);
     assert!(body.contains("/api/runs"));
 }
+
+#[test]
+fn grid_run_has_its_spread_test() {
+    let t = tempfile::tempdir().unwrap();
+    let g = t.path().join("grid");
+    let mut s = spec("p", &["grid"], 1, 4, 4);
+    s.kind = RunKind::Grid;
+    std::fs::create_dir_all(&g).unwrap();
+    let mut j = Journal::create(&g.join("journal.jsonl"), &s).unwrap();
+    // Four cells of four episodes; the spread grows tenfold per cell.
+    for cell in 0..4usize {
+        let w = 10f64.powi(cell as i32);
+        for (rep, z) in [-1.5, -0.5, 0.5, 1.5].into_iter().enumerate() {
+            let mut e = ep("grid", 0, cell, rep, cell as f64 / 4.0, w * z, "grid");
+            if let Entry::Episode(r) = &mut e {
+                r.point = cell;
+                r.iter = 0;
+            }
+            j.append(&e).unwrap();
+        }
+    }
+    let addr = start(&[&g]);
+    let o = get_json(addr, "/api/runs/grid");
+    let h = &o["summary"]["heteroscedasticity"];
+    assert_eq!(h["cells"], 4);
+    assert_eq!(h["episodes"], 16);
+    // Per-cell std of (−1.5, −0.5, 0.5, 1.5)·w is w·√(5/3).
+    let sd = (5.0f64 / 3.0).sqrt();
+    assert!((h["std_min"].as_f64().unwrap() - sd).abs() < 1e-9, "{h}");
+    assert!(
+        (h["std_ratio"].as_f64().unwrap() - 1000.0).abs() < 1e-6,
+        "{h}"
+    );
+    assert_eq!(h["verdict"], "heteroscedastic");
+    let c = get_json(addr, "/api/compare");
+    assert_eq!(c["skipped"][0]["state"], "grid (no best-so-far curve)");
+}
