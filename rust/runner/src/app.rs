@@ -110,8 +110,8 @@ pub struct RunReport {
 /// Resolves method names against the experiment. Aliases: `hetero` (the
 /// experiment's heteroscedastic BO), `homo` (its homoscedastic BO, else the
 /// hetero settings with constant noise), `cmaes` (the experiment's, else
-/// the paper's: population 2), `random`, `grid` (the experiment's, else 10
-/// points per dimension).
+/// CMA-ES at its default population, 4 + ⌊3 ln d⌋), `random`, `grid` (the
+/// experiment's, else 10 points per dimension).
 pub fn resolve_methods(spec: &ExperimentSpec, names: &[String]) -> Result<Vec<Method>> {
     if names.is_empty() {
         return Ok(spec.methods.clone());
