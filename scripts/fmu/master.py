@@ -52,6 +52,9 @@ class Block:
         self.v3 = self.md.fmiVersion.startswith("3")
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.causality = {v.name: v.causality for v in self.md.modelVariables}
+        # The controller's horizon, rollouts and seed are integers (FMI 3.0
+        # UInt64, FMI 2.0 Integer); everything else is a real.
+        self.type = {v.name: v.type for v in self.md.modelVariables}
         cs = self.md.coSimulation
         kw = dict(guid=self.md.guid, unzipDirectory=self.dir, modelIdentifier=cs.modelIdentifier, instanceName=name)
         if self.v3:
@@ -85,16 +88,31 @@ class Block:
             self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
 
-    def get(self, names: list[str]) -> list[float]:
-        vrs = [self.vr[n] for n in names]
-        return self.fmu.getFloat64(vrs) if self.v3 else self.fmu.getReal(vrs)
+    def _groups(self, names):
+        """The names by type, in order, with their positions."""
+        groups = {}
+        for i, n in enumerate(names):
+            groups.setdefault(self.type[n], []).append((i, n))
+        return groups
 
-    def set(self, names: list[str], values: list[float]):
-        vrs = [self.vr[n] for n in names]
-        if self.v3:
-            self.fmu.setFloat64(vrs, list(values))
-        else:
-            self.fmu.setReal(vrs, list(values))
+    _GET = {"Float64": "getFloat64", "Real": "getReal", "UInt64": "getUInt64", "Integer": "getInteger"}
+    _SET = {"Float64": "setFloat64", "Real": "setReal", "UInt64": "setUInt64", "Integer": "setInteger"}
+
+    def get(self, names: list[str]) -> list:
+        out = [None] * len(names)
+        for ty, items in self._groups(names).items():
+            vals = getattr(self.fmu, self._GET[ty])([self.vr[n] for _, n in items])
+            for (i, _), v in zip(items, vals):
+                out[i] = v
+        return out
+
+    def set(self, names: list[str], values: list):
+        """Sets each name through the functions of its type (a real for an
+        integer variable is passed as is, so the FMU's refusal shows)."""
+        values = list(values)
+        for ty, items in self._groups(names).items():
+            vals = [values[i] for i, _ in items]
+            getattr(self.fmu, self._SET[ty])([self.vr[n] for _, n in items], vals)
 
     def step(self, t: float, h: float):
         self.fmu.doStep(t, h)

@@ -238,6 +238,39 @@ impl ControllerSpec {
         p
     }
 
+    /// Bytes a controller of this spec needs: MPPI's buffers
+    /// ([`hetbo_mppi::memory_needed`]) plus, for a script cost, the Lua
+    /// host's memory limit.
+    pub fn memory_needed(&self) -> u64 {
+        let mppi = hetbo_mppi::memory_needed(
+            self.horizon,
+            self.rollouts,
+            self.action_names.len(),
+            self.obs_names.len(),
+        );
+        mppi.saturating_add(self.host_bytes())
+    }
+
+    fn host_bytes(&self) -> u64 {
+        match self.cost {
+            CostSource::Builtin => 0,
+            CostSource::Script { .. } => hetbo_script::Limits::default().memory_bytes as u64,
+        }
+    }
+
+    /// Refuses a spec whose [`ControllerSpec::memory_needed`] passes
+    /// [`hetbo_mppi::MEMORY_CAP`] (the message names T, M and the bytes);
+    /// [`Controller::new`] asks this before it allocates anything.
+    pub fn check_memory(&self) -> Result<u64> {
+        Ok(hetbo_mppi::check_memory(
+            self.horizon,
+            self.rollouts,
+            self.action_names.len(),
+            self.obs_names.len(),
+            self.host_bytes(),
+        )?)
+    }
+
     /// The spec as JSON (floats round-trip exactly).
     pub fn to_json(&self) -> String {
         // A struct of plain fields always serialises.
@@ -382,6 +415,7 @@ impl Controller {
     pub fn new(spec: &ControllerSpec, scripts_root: Option<&Path>) -> Result<Self> {
         let model = model_of(&spec.model)?;
         let valid = spec.params().validate(model.action_dim())?;
+        spec.check_memory()?;
         let cost: Box<dyn Cost> = match &spec.cost {
             CostSource::Builtin => match costs::builtin(model.name()) {
                 Some(c) => c,
@@ -519,6 +553,31 @@ mod tests {
 
     fn scripts() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts")
+    }
+
+    #[test]
+    fn a_controller_past_the_memory_cap_is_refused_before_allocating() {
+        let mut spec = ControllerSpec::builtin("pendulum", 0.5, vec![1.0], 10, 16, 3).unwrap();
+        assert_eq!(
+            spec.memory_needed(),
+            hetbo_mppi::memory_needed(10, 16, 1, 2)
+        );
+        spec.horizon = 10_000_000;
+        spec.rollouts = 512;
+        let e = Controller::new(&spec, None).unwrap_err().to_string();
+        assert!(e.contains("needs 204880024584 bytes"), "{e}");
+        let script = CostSource::Script {
+            experiment: "x.lua".into(),
+        };
+        let s2 = ControllerSpec {
+            cost: script,
+            horizon: 10,
+            ..spec
+        };
+        assert_eq!(
+            s2.memory_needed(),
+            hetbo_mppi::memory_needed(10, 512, 1, 2) + (512 << 20)
+        );
     }
 
     #[test]

@@ -24,6 +24,9 @@ pub(crate) trait Api: Sized {
     const ERROR: c_int;
     /// `fmiXFatal`.
     const FATAL: c_int;
+    /// What this version calls the token that picks the model: "GUID"
+    /// (FMI 2.0) or "instantiation token" (FMI 3.0).
+    const TOKEN: &'static str;
     /// The importer's logger callback.
     type Logger: Copy;
 
@@ -105,7 +108,7 @@ pub(crate) trait Api: Sized {
             let name = instance_name(name);
             let made = check().and_then(|()| {
                 let t = owned(token.0).ok_or(FmuError::Null(token.1))?;
-                Unit::instantiate(&t, owned(resources).as_deref())
+                Unit::instantiate(&t, owned(resources).as_deref(), Self::TOKEN)
             });
             match made {
                 Ok(inst) => Box::into_raw(Box::new(Component::<Self> {
@@ -253,13 +256,13 @@ pub(crate) fn no_variables(nvr: usize, what: &'static str) -> Result<()> {
     }
 }
 
-/// Reads `n` reals through `get` into `values`; `what` names the two arrays.
-pub(crate) fn get_each(
+/// Reads `n` values through `get` into `values`; `what` names the two arrays.
+pub(crate) fn get_each<T>(
     vr: *const u32,
-    values: *mut f64,
+    values: *mut T,
     n: usize,
     what: [&'static str; 2],
-    mut get: impl FnMut(u32) -> Result<f64>,
+    mut get: impl FnMut(u32) -> Result<T>,
 ) -> Result<()> {
     let vr = slice(vr, n, what[0])?;
     for (o, &r) in slice_mut(values, n, what[1])?.iter_mut().zip(vr) {
@@ -279,6 +282,21 @@ pub(crate) fn set_each(
     let vr = slice(vr, n, what[0])?;
     for (&r, &v) in vr.iter().zip(slice(values, n, what[1])?) {
         set(r, v)?;
+    }
+    Ok(())
+}
+
+/// Sets `n` integers through `set`, stopping at the first refusal.
+pub(crate) fn set_each_int<T: Copy + Into<i128>>(
+    vr: *const u32,
+    values: *const T,
+    n: usize,
+    what: [&'static str; 2],
+    mut set: impl FnMut(u32, i128) -> Result<()>,
+) -> Result<()> {
+    let vr = slice(vr, n, what[0])?;
+    for (&r, &v) in vr.iter().zip(slice(values, n, what[1])?) {
+        set(r, v.into())?;
     }
     Ok(())
 }

@@ -5,8 +5,16 @@
 //! Value references (both FMI versions): `0..nu` the action (outputs),
 //! `nu..nu+no` the observation (inputs), then `lambda` and one σ_ε per
 //! action dimension (tunable parameters), then `horizon`, `rollouts` and
-//! `seed` (fixed parameters, whole numbers carried as reals); FMI 3.0 adds
-//! `time` after them ([`ControllerInstance::time_vr`]).
+//! `seed` (fixed integer parameters: FMI 3.0 UInt64, FMI 2.0 Integer); FMI
+//! 3.0 adds `time` after them ([`ControllerInstance::time_vr`]).
+//!
+//! Every value is checked where it is set: a size of 0, a seed from 2^53 on,
+//! a horizon or rollout count past [`SIZE_MAX`], or a T × M whose buffers
+//! would pass [`hetbo_mppi::MEMORY_CAP`] is an error naming the value (and
+//! the bytes), never a silent change or an allocation that aborts the host.
+//! Serialized states carry the export's fingerprint
+//! ([`ControllerInstance::fingerprint`]), so a state of another export is
+//! refused by name.
 //!
 //! One `doStep` of one control step (the model's dt) runs one MPPI step on
 //! the observation set before it and holds the action it returns until the
@@ -17,6 +25,13 @@ use crate::lifecycle::{Lifecycle, Phase};
 use hetbo_control::{Controller, ControllerSpec, ControllerState};
 use hetbo_mppi::Model;
 use std::path::{Path, PathBuf};
+
+/// Largest horizon and rollout count accepted (T × M must also fit the memory cap).
+pub const SIZE_MAX: u64 = 10_000_000;
+
+/// Largest seed accepted: 2^53 - 1, so a seed is exact wherever it travels
+/// as a double (JSON, SSP parameter files, Python floats).
+pub const SEED_MAX: u64 = (1 << 53) - 1;
 
 /// Names of the FMU's parameters after the inputs, in value-reference order.
 pub fn parameter_names(spec: &ControllerSpec) -> Vec<String> {
@@ -57,9 +72,17 @@ pub enum CtrlVar {
     Seed,
 }
 
+impl CtrlVar {
+    /// Whether it is an integer variable (horizon, rollouts, seed).
+    pub fn is_integer(self) -> bool {
+        matches!(self, CtrlVar::Horizon | CtrlVar::Rollouts | CtrlVar::Seed)
+    }
+}
+
 /// A snapshot of a controller instance: everything that decides its future.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CtrlSnapshot {
+    fingerprint: String,
     phase: Phase,
     time: f64,
     obs: Vec<f64>,
@@ -72,16 +95,23 @@ pub struct CtrlSnapshot {
     sigma: Vec<f64>,
 }
 
-const CTRL_TAG: &[u8; 8] = b"HBMPPIS1";
+const CTRL_TAG: &[u8; 8] = b"HBMPPIS2";
+/// The tag's first bytes, shared by every version of the format.
+const CTRL_TAG_FAMILY: &[u8; 7] = b"HBMPPIS";
+/// Longest fingerprint a serialized state may carry.
+const FINGERPRINT_MAX: usize = 4096;
 
 impl CtrlSnapshot {
-    /// Little-endian bytes: tag, phase, nu, no, horizon (u32 each); time,
+    /// Little-endian bytes: tag, the fingerprint's length (u32) and UTF-8
+    /// bytes, phase, nu, no, horizon (u32 each); time,
     /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); then a
     /// byte saying whether a controller state follows, and if so its seed,
     /// step count (u64), λ, σ_ε and nominal sequence (f64).
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::new();
         b.extend_from_slice(CTRL_TAG);
+        b.extend_from_slice(&(self.fingerprint.len() as u32).to_le_bytes());
+        b.extend_from_slice(self.fingerprint.as_bytes());
         for v in [
             self.phase.code(),
             self.action.len() as u32,
@@ -142,6 +172,10 @@ impl Reader<'_> {
         Ok(f64::from_le_bytes(self.take()?))
     }
     fn f64s(&mut self, n: usize) -> Result<Vec<f64>> {
+        // n comes from the blob: never more than the bytes that are there.
+        if self.0.len() / 8 < n {
+            return Err(FmuError::BadSerializedState("it ends early".into()));
+        }
         (0..n).map(|_| self.f64()).collect()
     }
 }
@@ -149,6 +183,7 @@ impl Reader<'_> {
 /// One co-simulation instance of the MPPI controller.
 pub struct ControllerInstance {
     spec: ControllerSpec,
+    fingerprint: String,
     scripts: Option<PathBuf>,
     ctrl: Controller,
     /// Phase, time and stop time.
@@ -177,19 +212,36 @@ fn ctrl_err(e: hetbo_control::ControlError) -> FmuError {
     FmuError::Controller(e.to_string())
 }
 
+/// The fingerprint of an export: its token, model, T, M, cost and the
+/// hetbo version that serialises its states.
+fn fingerprint(token: &str, spec: &ControllerSpec) -> String {
+    let cost = match &spec.cost {
+        hetbo_control::CostSource::Builtin => "the Rust cost".to_string(),
+        hetbo_control::CostSource::Script { experiment } => format!("the Lua task {experiment}"),
+    };
+    format!(
+        "`{token}` ({}, T = {}, M = {}, {cost}, hetbo-fmu {})",
+        spec.model,
+        spec.horizon,
+        spec.rollouts,
+        env!("CARGO_PKG_VERSION")
+    )
+}
+
 impl ControllerInstance {
     /// Reads `controller.json` (and, for a script cost, the scripts under
     /// `scripts/`) from the FMU's resources directory and builds the
-    /// controller. `token` must be the instantiation token the spec was
-    /// exported with.
-    pub fn load(resources: &Path, token: &str) -> Result<Self> {
+    /// controller. `token` must be the GUID (FMI 2.0) or instantiation
+    /// token (FMI 3.0) the spec was exported with; `term` is what the
+    /// caller's FMI version calls it, for the messages.
+    pub fn load(resources: &Path, token: &str, term: &str) -> Result<Self> {
         let file = resources.join("controller.json");
         let text = std::fs::read_to_string(&file)
             .map_err(|e| FmuError::Resource(format!("{}: cannot read: {e}", file.display())))?;
         let want = crate::xml::controller_guid(&text);
         if want != token {
             return Err(FmuError::Resource(format!(
-                "{} belongs to instantiation token `{want}`, not `{token}` (the modelDescription.xml and resources/ come from different exports)",
+                "{} belongs to {term} `{want}`, not `{token}` (the modelDescription.xml and resources/ come from different exports)",
                 file.display()
             )));
         }
@@ -199,7 +251,9 @@ impl ControllerInstance {
             hetbo_control::CostSource::Builtin => None,
             hetbo_control::CostSource::Script { .. } => Some(resources.join("scripts")),
         };
-        Self::new(spec, scripts)
+        let mut c = Self::new(spec, scripts)?;
+        c.fingerprint = fingerprint(token, &c.spec);
+        Ok(c)
     }
 
     /// An instance of `spec`; a script cost is loaded from `scripts`.
@@ -216,6 +270,7 @@ impl ControllerInstance {
         }
         let dt = ctrl.model().dt();
         Ok(Self {
+            fingerprint: fingerprint(&crate::xml::controller_guid(&spec.to_json()), &spec),
             obs: vec![0.0; no],
             action: vec![0.0; nu],
             lambda: spec.lambda,
@@ -234,6 +289,20 @@ impl ControllerInstance {
     /// The spec in use.
     pub fn spec(&self) -> &ControllerSpec {
         &self.spec
+    }
+
+    /// What a serialized state must carry to be restored here: the export's
+    /// token and its model, T, M, cost and hetbo version.
+    pub fn fingerprint(&self) -> &str {
+        &self.fingerprint
+    }
+
+    /// Refuses T, M whose controller would pass the memory cap.
+    fn check_size(&self, horizon: u64, rollouts: u64) -> Result<()> {
+        let mut s = self.spec.clone();
+        s.horizon = horizon as usize;
+        s.rollouts = rollouts as usize;
+        s.check_memory().map(|_| ()).map_err(ctrl_err)
     }
 
     /// Number of variables shared by both FMI versions.
@@ -285,36 +354,90 @@ impl ControllerInstance {
         }
     }
 
-    /// Value of one variable.
+    /// The variable behind `vr` if it is a real one.
+    fn real_var(&self, vr: u32) -> Result<CtrlVar> {
+        let v = self.var(vr)?;
+        if v.is_integer() {
+            return Err(FmuError::WrongType {
+                name: self.name(v),
+                kind: "an integer (FMI 3.0 UInt64, FMI 2.0 Integer)",
+            });
+        }
+        Ok(v)
+    }
+
+    /// The variable behind `vr` if it is an integer one.
+    fn int_var(&self, vr: u32) -> Result<CtrlVar> {
+        let v = self.var(vr)?;
+        if !v.is_integer() {
+            return Err(FmuError::WrongType {
+                name: self.name(v),
+                kind: "a real (FMI 3.0 Float64, FMI 2.0 Real)",
+            });
+        }
+        Ok(v)
+    }
+
+    /// Value of one real variable.
     pub fn get(&self, vr: u32) -> Result<f64> {
-        Ok(match self.var(vr)? {
+        Ok(match self.real_var(vr)? {
             CtrlVar::Action(i) => self.action[i],
             CtrlVar::Obs(i) => self.obs[i],
             CtrlVar::Lambda => self.lambda,
             CtrlVar::Sigma(i) => self.sigma[i],
-            CtrlVar::Horizon => self.horizon as f64,
-            CtrlVar::Rollouts => self.rollouts as f64,
-            CtrlVar::Seed => self.seed as f64,
+            CtrlVar::Horizon | CtrlVar::Rollouts | CtrlVar::Seed => {
+                unreachable!("real_var refuses integers")
+            }
         })
     }
 
-    /// Sets one variable: observations any time, λ and σ_ε any time (they
-    /// reach the sampler and the weights at the next step), T, M and the
-    /// seed before initialization ends.
-    pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
-        let v = self.var(vr)?;
-        FmuError::check_finite(value, || self.name(v))?;
-        let whole = |max: f64| -> Result<u64> {
-            if value < 0.0 || value.fract() != 0.0 || value > max {
-                Err(FmuError::Controller(format!(
-                    "{} must be a whole number in [0, {max}], got {value}",
-                    self.name(v)
-                )))
-            } else {
-                Ok(value as u64)
-            }
+    /// Value of one integer variable (horizon, rollouts, seed).
+    pub fn get_int(&self, vr: u32) -> Result<u64> {
+        Ok(match self.int_var(vr)? {
+            CtrlVar::Horizon => self.horizon,
+            CtrlVar::Rollouts => self.rollouts,
+            _ => self.seed,
+        })
+    }
+
+    /// Sets one integer variable before initialization ends: horizon and
+    /// rollouts in [1, [`SIZE_MAX`]] with T × M within the memory cap, the
+    /// seed in [0, [`SEED_MAX`]]. `value` is as wide as any FMI integer
+    /// type, so a negative one is refused by name too.
+    pub fn set_int(&mut self, vr: u32, value: i128) -> Result<()> {
+        let v = self.int_var(vr)?;
+        self.life.check_fixed(|| self.name(v))?;
+        let (lo, hi) = match v {
+            CtrlVar::Seed => (0, SEED_MAX),
+            _ => (1, SIZE_MAX),
         };
-        let fixed = || self.life.check_fixed(|| self.name(v));
+        if value < i128::from(lo) || value > i128::from(hi) {
+            return Err(FmuError::OutOfRange {
+                name: self.name(v),
+                value: value.to_string(),
+                range: format!("[{lo}, {hi}]"),
+            });
+        }
+        let value = value as u64;
+        match v {
+            CtrlVar::Horizon => {
+                self.check_size(value, self.rollouts)?;
+                self.horizon = value;
+            }
+            CtrlVar::Rollouts => {
+                self.check_size(self.horizon, value)?;
+                self.rollouts = value;
+            }
+            _ => self.seed = value,
+        }
+        Ok(())
+    }
+
+    /// Sets one real variable: observations any time, λ and σ_ε any time
+    /// (they reach the sampler and the weights at the next step).
+    pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
+        let v = self.real_var(vr)?;
+        FmuError::check_finite(value, || self.name(v))?;
         match v {
             CtrlVar::Action(_) => return Err(FmuError::output(self.name(v))),
             CtrlVar::Obs(i) => self.obs[i] = value,
@@ -329,18 +452,8 @@ impl ControllerInstance {
                 self.ctrl.set_lambda_sigma(l, &s).map_err(ctrl_err)?;
                 (self.lambda, self.sigma) = (l, s);
             }
-            CtrlVar::Horizon => {
-                fixed()?;
-                self.horizon = whole(1e7)?.max(1);
-            }
-            CtrlVar::Rollouts => {
-                fixed()?;
-                self.rollouts = whole(1e8)?.max(1);
-            }
-            CtrlVar::Seed => {
-                fixed()?;
-                // Reals carry integers exactly up to 2^53.
-                self.seed = whole(9_007_199_254_740_992.0)?;
+            CtrlVar::Horizon | CtrlVar::Rollouts | CtrlVar::Seed => {
+                unreachable!("real_var refuses integers")
             }
         }
         Ok(())
@@ -356,6 +469,8 @@ impl ControllerInstance {
             spec.horizon = self.horizon as usize;
             spec.rollouts = self.rollouts as usize;
             spec.seed = self.seed;
+            // Checked again here: the sizes may have come from a restored state.
+            spec.check_memory().map_err(ctrl_err)?;
             if spec != self.spec {
                 self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
             }
@@ -366,7 +481,9 @@ impl ControllerInstance {
 
     /// Reset: back to the state after instantiation (the exported start values).
     pub fn reset(&mut self) -> Result<()> {
+        let fingerprint = std::mem::take(&mut self.fingerprint);
         *self = Self::new(self.spec.clone(), self.scripts.clone())?;
+        self.fingerprint = fingerprint;
         Ok(())
     }
 
@@ -395,6 +512,7 @@ impl ControllerInstance {
     /// FMU state.
     pub fn snapshot(&self) -> CtrlSnapshot {
         CtrlSnapshot {
+            fingerprint: self.fingerprint.clone(),
             phase: self.life.phase,
             time: self.life.time,
             obs: self.obs.clone(),
@@ -414,6 +532,7 @@ impl ControllerInstance {
 
     /// Returns to a snapshot of this controller.
     pub fn restore(&mut self, s: &CtrlSnapshot) -> Result<()> {
+        self.check_fingerprint(&s.fingerprint)?;
         if s.obs.len() != self.obs.len() || s.action.len() != self.action.len() {
             return Err(FmuError::BadSerializedState(format!(
                 "it has {} observations and {} actions, this controller {} and {}",
@@ -450,19 +569,45 @@ impl ControllerInstance {
         Ok(())
     }
 
+    /// Refuses a state saved by another export.
+    fn check_fingerprint(&self, theirs: &str) -> Result<()> {
+        if theirs == self.fingerprint {
+            return Ok(());
+        }
+        Err(FmuError::BadSerializedState(format!(
+            "it was saved by the controller FMU {theirs}; this is {}",
+            self.fingerprint
+        )))
+    }
+
     /// Parses [`CtrlSnapshot::to_bytes`] output for this controller.
     pub fn snapshot_from_bytes(&self, bytes: &[u8]) -> Result<CtrlSnapshot> {
         let bad = |m: &str| FmuError::BadSerializedState(m.into());
+        if bytes.len() >= 8 && &bytes[..7] == CTRL_TAG_FAMILY && &bytes[..8] != CTRL_TAG {
+            return Err(bad(
+                "it was saved by a hetbo version with another state format",
+            ));
+        }
         if bytes.len() < 8 || &bytes[..8] != CTRL_TAG {
             return Err(bad("it is not a hetbo MPPI controller state"));
         }
         let mut r = Reader(&bytes[8..]);
+        let n = r.u32()? as usize;
+        if n > FINGERPRINT_MAX || r.0.len() < n {
+            return Err(bad("its fingerprint is cut off or too long"));
+        }
+        let (fp, rest) = r.0.split_at(n);
+        r.0 = rest;
+        let fingerprint = std::str::from_utf8(fp)
+            .map_err(|_| bad("its fingerprint is not UTF-8"))?
+            .to_string();
+        self.check_fingerprint(&fingerprint)?;
         let phase = Phase::from_code(r.u32()?).ok_or_else(|| bad("unknown phase"))?;
         let (nu, no, horizon) = (r.u32()? as usize, r.u32()? as usize, r.u32()? as u64);
         if nu != self.action.len() || no != self.obs.len() {
             return Err(bad("it belongs to a controller of other dimensions"));
         }
-        if horizon == 0 || horizon > 10_000_000 {
+        if horizon == 0 || horizon > SIZE_MAX {
             return Err(bad("its horizon is out of range"));
         }
         let time = r.f64()?;
@@ -472,6 +617,9 @@ impl ControllerInstance {
         let sigma = r.f64s(nu)?;
         let rollouts = r.u64()?;
         let seed = r.u64()?;
+        if rollouts == 0 || rollouts > SIZE_MAX || seed > SEED_MAX {
+            return Err(bad("its rollouts or seed are out of range"));
+        }
         let state = match r.take::<1>()?[0] {
             0 => None,
             1 => {
@@ -495,6 +643,7 @@ impl ControllerInstance {
             return Err(bad("it has trailing bytes"));
         }
         Ok(CtrlSnapshot {
+            fingerprint,
             phase,
             time,
             obs,
@@ -578,16 +727,21 @@ mod tests {
             Err(FmuError::NonFinite { .. })
         ));
         assert!(matches!(c.set(3, -1.0), Err(FmuError::Controller(_))));
-        assert!(matches!(c.set(5, 2.5), Err(FmuError::Controller(_))));
+        // T, M and the seed are integers: the real functions refuse them.
+        assert!(matches!(c.set(5, 2.5), Err(FmuError::WrongType { .. })));
+        assert!(matches!(c.set(5, 4.0), Err(FmuError::WrongType { .. })));
+        assert!(matches!(c.get(5), Err(FmuError::WrongType { .. })));
+        assert!(matches!(c.set_int(3, 1), Err(FmuError::WrongType { .. })));
         assert!(matches!(c.get(8), Err(FmuError::BadValueReference { .. })));
-        c.set(5, 4.0).unwrap();
-        c.set(7, 99.0).unwrap();
+        c.set_int(5, 4).unwrap();
+        c.set_int(7, 99).unwrap();
+        assert_eq!(c.get_int(7).unwrap(), 99);
         c.life.setup(0.0, None).unwrap();
         c.life.enter_init().unwrap();
         c.exit_init().unwrap();
         assert_eq!(c.ctrl.mppi().params().horizon(), 4);
         assert_eq!(c.ctrl.mppi().seed(), 99);
-        assert!(matches!(c.set(6, 8.0), Err(FmuError::NotSettable { .. })));
+        assert!(matches!(c.set_int(6, 8), Err(FmuError::NotSettable { .. })));
         assert!(matches!(
             c.do_step(0.0, 0.1),
             Err(FmuError::ControlStep { .. })
@@ -599,15 +753,100 @@ mod tests {
         c.do_step(0.0, 0.05).unwrap();
     }
 
+    /// Zero sizes, seeds from 2^53 on, negatives and sizes past the range
+    /// are refused by name at set time; nothing is changed silently.
+    #[test]
+    fn out_of_range_integers_are_refused_at_set() {
+        let mut c = ControllerInstance::new(spec(), None).unwrap();
+        for (vr, v, range) in [
+            (5, 0, "[1, 10000000]"),
+            (6, 0, "[1, 10000000]"),
+            (5, -3, "[1, 10000000]"),
+            (6, 10_000_001, "[1, 10000000]"),
+            (7, 1 << 53, "[0, 9007199254740991]"),
+            (7, -1, "[0, 9007199254740991]"),
+        ] {
+            let e = c.set_int(vr, v).unwrap_err().to_string();
+            assert!(e.contains(range) && e.contains(&v.to_string()), "{e}");
+        }
+        assert_eq!((c.get_int(5).unwrap(), c.get_int(6).unwrap()), (8, 16));
+        c.set_int(7, (1 << 53) - 1).unwrap();
+        c.set_int(5, 1).unwrap();
+        c.set_int(6, 1).unwrap();
+    }
+
+    /// T = 10^7 with M = 512 would need ~205 GB: refused at set with the
+    /// bytes, and the instance keeps its sizes.
+    #[test]
+    fn sizes_past_the_memory_cap_are_refused_at_set_and_at_init() {
+        let mut c = ControllerInstance::new(spec(), None).unwrap();
+        c.set_int(6, 512).unwrap();
+        let e = c.set_int(5, 10_000_000).unwrap_err().to_string();
+        assert!(e.contains("needs 204880024584 bytes"), "{e}");
+        assert!(e.contains("4294967296"), "{e}");
+        assert_eq!(c.get_int(5).unwrap(), 8);
+        // Either order: T first with M = 1 fits, then M = 512 does not.
+        c.set_int(6, 1).unwrap();
+        c.set_int(5, 10_000_000).unwrap();
+        assert!(c.set_int(6, 512).unwrap_err().to_string().contains("bytes"));
+        // Sizes that arrive by a restored state are checked at initialization.
+        let mut snap = ControllerInstance::new(spec(), None).unwrap().snapshot();
+        snap.horizon = 10_000_000;
+        snap.rollouts = 512;
+        let mut d = ControllerInstance::new(spec(), None).unwrap();
+        d.restore(&snap).unwrap();
+        d.life.setup(0.0, None).unwrap();
+        d.life.enter_init().unwrap();
+        let e = d.exit_init().unwrap_err().to_string();
+        assert!(e.contains("needs 204880024584 bytes"), "{e}");
+    }
+
+    /// A state of a T = 10, M = 10 export is refused by a T = 20, M = 512
+    /// one, naming both; the same export takes it.
+    #[test]
+    fn a_state_of_another_export_is_refused_by_name() {
+        let small = ControllerSpec::builtin("pendulum", 0.6, vec![2.0], 10, 10, 1).unwrap();
+        let big = ControllerSpec::builtin("pendulum", 0.5, vec![2.0], 20, 512, 1).unwrap();
+        let mut a = stepping(&small);
+        a.set(1, 3.0).unwrap();
+        a.do_step(0.0, 0.05).unwrap();
+        let bytes = a.snapshot().to_bytes();
+        let b = stepping(&big);
+        let e = b.snapshot_from_bytes(&bytes).unwrap_err().to_string();
+        assert!(
+            e.contains("T = 10, M = 10") && e.contains("T = 20, M = 512"),
+            "{e}"
+        );
+        assert!(
+            e.contains(a.fingerprint()) && e.contains(b.fingerprint()),
+            "{e}"
+        );
+        let mut b = b;
+        assert!(b.restore(&a.snapshot()).is_err());
+        assert_eq!(a.snapshot_from_bytes(&bytes).unwrap(), a.snapshot());
+        // The earlier format (tag HBMPPIS1) is named as such.
+        let mut old = bytes.clone();
+        old[7] = b'1';
+        let e = a.snapshot_from_bytes(&old).unwrap_err().to_string();
+        assert!(e.contains("another state format"), "{e}");
+    }
+
     #[test]
     fn resources_are_checked_at_load() {
         let d = tempfile::tempdir().unwrap();
-        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0").unwrap_err();
+        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0", "GUID").unwrap_err();
         assert!(e.to_string().contains("controller.json"), "{e}");
         let json = spec().to_json();
         std::fs::write(d.path().join("controller.json"), &json).unwrap();
-        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0").unwrap_err();
+        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0", "GUID").unwrap_err();
         assert!(e.to_string().contains("different exports"), "{e}");
-        ControllerInstance::load(d.path(), &crate::xml::controller_guid(&json)).unwrap();
+        assert!(e.to_string().contains("belongs to GUID"), "{e}");
+        let e = ControllerInstance::load(d.path(), "hetbo:1:mppi:0", "instantiation token")
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("belongs to instantiation token"),
+            "{e}"
+        );
+        ControllerInstance::load(d.path(), &crate::xml::controller_guid(&json), "GUID").unwrap();
     }
 }

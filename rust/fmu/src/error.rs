@@ -4,8 +4,13 @@
 #[derive(Debug, thiserror::Error)]
 pub enum FmuError {
     /// The GUID (FMI 3.0: instantiationToken) is not one this library serves.
-    #[error("GUID `{0}` is not a hetbo FMU GUID (expected `hetbo:1:<model>:<state|nostate>` or `hetbo:1:mppi:<hash>`)")]
-    BadGuid(String),
+    #[error("{term} `{token}` is not one of a hetbo FMU (expected `hetbo:1:<model>:<state|nostate>` or `hetbo:1:mppi:<hash>`)")]
+    BadGuid {
+        /// What the FMI version calls it: "GUID" or "instantiation token".
+        term: &'static str,
+        /// The value given.
+        token: String,
+    },
     /// The GUID names an unknown model.
     #[error("GUID names unknown model: {0}")]
     UnknownModel(#[from] hetbo_mppi::MppiError),
@@ -131,6 +136,24 @@ pub enum FmuError {
         h: f64,
         /// The control step.
         dt: f64,
+    },
+    /// A variable accessed through the getter or setter of another type.
+    #[error("variable `{name}` is {kind}: use the functions of that type")]
+    WrongType {
+        /// Variable name.
+        name: String,
+        /// Its type, with the FMI functions that read and write it.
+        kind: &'static str,
+    },
+    /// A value outside the range modelDescription.xml declares.
+    #[error("{name} = {value} is outside its range {range}")]
+    OutOfRange {
+        /// Variable name.
+        name: String,
+        /// The value given.
+        value: String,
+        /// The declared range.
+        range: String,
     },
     /// A function the FMU does not provide.
     #[error("{0} is not supported by this FMU")]

@@ -8,7 +8,9 @@
 // the FMI contract, checked for null here, so they are safe Rust signatures.
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
 
-use crate::boundary::{empty_accessors, get_each, out, set_each, shared_entries, unsupported, Api};
+use crate::boundary::{
+    empty_accessors, get_each, out, set_each, set_each_int, shared_entries, unsupported, Api,
+};
 use crate::error::FmuError;
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 
@@ -83,6 +85,7 @@ impl Api for Fmi2 {
     const OK: c_int = FMI2_OK;
     const ERROR: c_int = FMI2_ERROR;
     const FATAL: c_int = FMI2_FATAL;
+    const TOKEN: &'static str = "GUID";
     type Logger = Logger;
 
     fn log_to(
@@ -208,8 +211,43 @@ pub extern "C" fn fmi2SetReal(
     })
 }
 
+/// `fmi2GetInteger`: the controller's horizon, rollouts and seed.
+#[no_mangle]
+pub extern "C" fn fmi2GetInteger(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
+    Fmi2::run(c, "fmi2GetInteger", |comp| {
+        get_each(vr, value, nvr, ["vr", "value"], |r| {
+            let v = comp.inst.get_int(r)?;
+            fmi2Integer::try_from(v).map_err(|_| FmuError::OutOfRange {
+                name: format!("value reference {r}"),
+                value: v.to_string(),
+                range: "of fmi2Integer".into(),
+            })
+        })
+    })
+}
+
+/// `fmi2SetInteger`: the controller's horizon, rollouts and seed, each
+/// checked against its declared range.
+#[no_mangle]
+pub extern "C" fn fmi2SetInteger(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2Integer,
+) -> fmi2Status {
+    Fmi2::run(c, "fmi2SetInteger", |comp| {
+        set_each_int(vr, value, nvr, ["vr", "value"], |r, v| {
+            comp.inst.set_int(r, v)
+        })
+    })
+}
+
 empty_accessors! { Fmi2, fmi2Component, fmi2ValueReference, fmi2Status;
-    fmi2GetInteger / fmi2SetInteger: fmi2Integer => "integer";
     fmi2GetBoolean / fmi2SetBoolean: fmi2Boolean => "boolean";
     fmi2GetString / fmi2SetString: fmi2String => "string";
 }

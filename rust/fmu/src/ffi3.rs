@@ -24,7 +24,7 @@
 #![allow(clippy::too_many_arguments)]
 
 use crate::boundary::{
-    self, empty_accessors, get_each, out, set_each, shared_entries, unsupported, Api,
+    self, empty_accessors, get_each, out, set_each, set_each_int, shared_entries, unsupported, Api,
 };
 use crate::error::{FmuError, Result};
 use crate::lifecycle::Phase;
@@ -103,6 +103,7 @@ impl Api for Fmi3 {
     const OK: c_int = FMI3_OK;
     const ERROR: c_int = FMI3_ERROR;
     const FATAL: c_int = FMI3_FATAL;
+    const TOKEN: &'static str = "instantiation token";
     type Logger = fmi3LogMessageCallback;
 
     fn log_to(
@@ -330,6 +331,37 @@ pub extern "C" fn fmi3SetFloat64(
     })
 }
 
+/// `fmi3GetUInt64`: the controller's horizon, rollouts and seed.
+#[no_mangle]
+pub extern "C" fn fmi3GetUInt64(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    values: *mut u64,
+    n_values: usize,
+) -> fmi3Status {
+    Fmi3::run(c, "fmi3GetUInt64", |comp| {
+        same_count(nvr, n_values)?;
+        get_each(vr, values, nvr, VALUES, |r| comp.inst.get_int(r))
+    })
+}
+
+/// `fmi3SetUInt64`: the controller's horizon, rollouts and seed, each
+/// checked against its declared range.
+#[no_mangle]
+pub extern "C" fn fmi3SetUInt64(
+    c: fmi3Instance,
+    vr: *const fmi3ValueReference,
+    nvr: usize,
+    values: *const u64,
+    n_values: usize,
+) -> fmi3Status {
+    Fmi3::run(c, "fmi3SetUInt64", |comp| {
+        same_count(nvr, n_values)?;
+        set_each_int(vr, values, nvr, VALUES, |r, v| comp.inst.set_int(r, v))
+    })
+}
+
 empty_accessors! { Fmi3, fmi3Instance, fmi3ValueReference, fmi3Status;
     fmi3GetFloat32 / fmi3SetFloat32: fmi3Float32, _n_values: usize => "Float32";
     fmi3GetInt8 / fmi3SetInt8: i8, _n_values: usize => "Int8";
@@ -339,7 +371,6 @@ empty_accessors! { Fmi3, fmi3Instance, fmi3ValueReference, fmi3Status;
     fmi3GetInt32 / fmi3SetInt32: i32, _n_values: usize => "Int32";
     fmi3GetUInt32 / fmi3SetUInt32: u32, _n_values: usize => "UInt32";
     fmi3GetInt64 / fmi3SetInt64: i64, _n_values: usize => "Int64";
-    fmi3GetUInt64 / fmi3SetUInt64: u64, _n_values: usize => "UInt64";
     fmi3GetBoolean / fmi3SetBoolean: fmi3Boolean, _n_values: usize => "Boolean";
     fmi3GetString / fmi3SetString: fmi3String, _n_values: usize => "String";
 }
@@ -644,7 +675,10 @@ mod tests {
         assert!(inst(&g, true).is_null());
         assert!(logged("no Event Mode"));
         assert!(inst(c"nope", false).is_null());
-        assert!(logged("not a hetbo FMU GUID"));
+        // FMI 3.0 calls it the instantiation token.
+        assert!(logged(
+            "instantiation token `nope` is not one of a hetbo FMU"
+        ));
         let me = fmi3InstantiateModelExchange(
             c"me".as_ptr(),
             g.as_ptr(),

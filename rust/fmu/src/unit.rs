@@ -79,8 +79,9 @@ pub fn resource_dir(location: &str) -> PathBuf {
 
 impl Unit {
     /// The instance a GUID / instantiation token names; a controller reads
-    /// its resources from `resources`.
-    pub fn instantiate(token: &str, resources: Option<&str>) -> Result<Self> {
+    /// its resources from `resources`. `term` is what the caller's FMI
+    /// version calls the token ("GUID", "instantiation token").
+    pub fn instantiate(token: &str, resources: Option<&str>, term: &'static str) -> Result<Self> {
         if token.starts_with("hetbo:1:mppi:") {
             let loc = resources.filter(|r| !r.is_empty()).ok_or_else(|| {
                 FmuError::Resource(
@@ -89,10 +90,13 @@ impl Unit {
             })?;
             let dir = resource_dir(loc);
             return Ok(Unit::Controller(Box::new(ControllerInstance::load(
-                &dir, token,
+                &dir, token, term,
             )?)));
         }
-        let (model, state_support) = parse_guid(token)?;
+        let (model, state_support) = parse_guid(token).map_err(|e| match e {
+            FmuError::BadGuid { token, .. } => FmuError::BadGuid { term, token },
+            e => e,
+        })?;
         Ok(Unit::Plant(Instance::new(model, state_support)))
     }
 
@@ -137,6 +141,22 @@ impl Unit {
         match self {
             Unit::Plant(i) => i.set(vr, v),
             Unit::Controller(c) => c.set(vr, v),
+        }
+    }
+
+    /// Get one integer (the controller's horizon, rollouts, seed).
+    pub fn get_int(&self, vr: u32) -> Result<u64> {
+        match self {
+            Unit::Plant(_) => Err(FmuError::NoSuchType("integer")),
+            Unit::Controller(c) => c.get_int(vr),
+        }
+    }
+
+    /// Set one integer.
+    pub fn set_int(&mut self, vr: u32, v: i128) -> Result<()> {
+        match self {
+            Unit::Plant(_) => Err(FmuError::NoSuchType("integer")),
+            Unit::Controller(c) => c.set_int(vr, v),
         }
     }
 

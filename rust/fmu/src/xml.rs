@@ -66,7 +66,10 @@ pub fn parse_guid(g: &str) -> Result<(Builtin, bool)> {
         ["hetbo", "1", model, support @ ("state" | "nostate")] => {
             Ok((Builtin::from_name(model)?, *support == "state"))
         }
-        _ => Err(FmuError::BadGuid(g.to_string())),
+        _ => Err(FmuError::BadGuid {
+            term: "GUID",
+            token: g.to_string(),
+        }),
     }
 }
 
@@ -80,21 +83,116 @@ pub fn model_identifier(model: &str, state_support: bool) -> String {
     }
 }
 
+/// The unit of a built-in model's state or action, by its name: angles in
+/// rad, lengths in m, their rates per s, torques in N.m, forces in N.
+pub fn unit_of(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "theta" | "theta1" | "theta2" | "yaw" => "rad",
+        "theta_dot" | "theta1_dot" | "theta2_dot" | "omega" => "rad/s",
+        "x" | "y" => "m",
+        "x_dot" | "v" => "m/s",
+        "torque" | "elbow_torque" => "N.m",
+        "force" => "N",
+        _ => return None,
+    })
+}
+
+/// The unit of state `i` of `m`.
+fn state_unit(m: &Builtin, i: usize) -> Result<&'static str> {
+    let n = m.state_names()[i];
+    unit_of(n)
+        .ok_or_else(|| FmuError::Resource(format!("no unit known for state `{n}` of {}", m.name())))
+}
+
+/// The unit of action `i` of `m`.
+fn action_unit(m: &Builtin, i: usize) -> Result<&'static str> {
+    let n = m.action_names()[i];
+    unit_of(n).ok_or_else(|| {
+        FmuError::Resource(format!("no unit known for action `{n}` of {}", m.name()))
+    })
+}
+
+/// `<UnitDefinitions>` of the units in `used` (SI base-unit exponents; the
+/// element is the same in FMI 2.0 and 3.0).
+fn unit_definitions(out: &mut String, used: &[&str]) {
+    const UNITS: [(&str, &str); 8] = [
+        ("1", ""),
+        ("s", " s=\"1\""),
+        ("rad", " rad=\"1\""),
+        ("rad/s", " s=\"-1\" rad=\"1\""),
+        ("m", " m=\"1\""),
+        ("m/s", " m=\"1\" s=\"-1\""),
+        ("N", " kg=\"1\" m=\"1\" s=\"-2\""),
+        ("N.m", " kg=\"1\" m=\"2\" s=\"-2\""),
+    ];
+    let _ = writeln!(out, "  <UnitDefinitions>");
+    for (name, base) in UNITS {
+        if !used.contains(&name) {
+            continue;
+        }
+        if base.is_empty() {
+            let _ = writeln!(out, "    <Unit name=\"{name}\"/>");
+        } else {
+            let _ = writeln!(out, "    <Unit name=\"{name}\"><BaseUnit{base}/></Unit>");
+        }
+    }
+    let _ = writeln!(out, "  </UnitDefinitions>");
+}
+
+/// `<LogCategories>`: the categories of the messages this library sends.
+fn log_categories(out: &mut String) {
+    let _ = writeln!(out, "  <LogCategories>");
+    for (n, d) in [
+        ("logAll", "one message per doStep when debug logging is on"),
+        ("logStatusError", "a call refused or failed: what, and why"),
+        (
+            "logStatusFatal",
+            "an internal error; the instance cannot be used further",
+        ),
+    ] {
+        let _ = writeln!(out, "    <Category name=\"{n}\" description=\"{d}\"/>");
+    }
+    let _ = writeln!(out, "  </LogCategories>");
+}
+
+/// Stop time of the plants' default experiment (s).
+pub const PLANT_STOP_TIME: f64 = 10.0;
+
+/// `<DefaultExperiment>` from `start` 0 to `stop` in steps of `dt`.
+fn default_experiment(out: &mut String, stop: f64, dt: f64) {
+    let _ = writeln!(
+        out,
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{stop:?}\" stepSize=\"{dt:?}\"/>"
+    );
+}
+
+/// The units a plant's variables use, time included.
+fn plant_units(m: &Builtin) -> Result<Vec<&'static str>> {
+    let mut u = vec!["s"];
+    for i in 0..m.state_dim() {
+        u.push(state_unit(m, i)?);
+    }
+    for i in 0..m.action_dim() {
+        u.push(action_unit(m, i)?);
+    }
+    Ok(u)
+}
+
 fn real(
     out: &mut String,
     name: &str,
     vr: usize,
     causality: &str,
     variability: &str,
-    extra: &str,
+    unit: &str,
     desc: &str,
 ) {
     let _ = writeln!(
         out,
         "    <ScalarVariable name=\"{name}\" valueReference=\"{vr}\" causality=\"{causality}\" \
-         variability=\"{variability}\"{extra} description=\"{desc}\">"
+         variability=\"{variability}\" description=\"{desc}\">"
     );
-    let _ = writeln!(out, "      <Real/>");
+    let _ = writeln!(out, "      <Real unit=\"{unit}\"/>");
     let _ = writeln!(out, "    </ScalarVariable>");
 }
 
@@ -143,11 +241,10 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
          canGetAndSetFMUstate=\"{flag}\" canSerializeFMUstate=\"{flag}\" \
          canNotUseMemoryManagementFunctions=\"true\"/>"
     );
-    let _ = writeln!(
-        x,
-        "  <DefaultExperiment startTime=\"0.0\" stepSize=\"{:?}\"/>",
-        m.dt()
-    );
+    let units = plant_units(&m)?;
+    unit_definitions(&mut x, &units);
+    log_categories(&mut x);
+    default_experiment(&mut x, PLANT_STOP_TIME, m.dt());
     let _ = writeln!(x, "  <ModelVariables>");
     for (i, n) in m.state_names().iter().enumerate() {
         real(
@@ -156,14 +253,19 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
             i,
             "output",
             "continuous",
-            "",
+            state_unit(&m, i)?,
             &format!("state {i} ({n})"),
         );
     }
     for i in 0..nu {
         real_start(
             &mut x,
-            &format!(" min=\"{:?}\" max=\"{:?}\"", lo[i], hi[i]),
+            &format!(
+                " min=\"{:?}\" max=\"{:?}\" unit=\"{}\"",
+                lo[i],
+                hi[i],
+                action_unit(&m, i)?
+            ),
             &input_name(&m, i),
             nx + i,
             "input",
@@ -177,7 +279,7 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
     for (i, n) in m.state_names().iter().enumerate() {
         real_start(
             &mut x,
-            "",
+            &format!(" unit=\"{}\"", state_unit(&m, i)?),
             &format!("{n}_init"),
             nx + nu + i,
             "parameter",
@@ -189,9 +291,10 @@ pub fn model_description(model: &str, state_support: bool) -> Result<String> {
     }
     let _ = writeln!(x, "  </ModelVariables>");
     let _ = writeln!(x, "  <ModelStructure>");
+    // A state output moves only in doStep: no input reaches it at the same instant.
     let _ = writeln!(x, "    <Outputs>");
     for i in 0..nx {
-        let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+        let _ = writeln!(x, "      <Unknown index=\"{}\" dependencies=\"\"/>", i + 1);
     }
     let _ = writeln!(x, "    </Outputs>");
     let _ = writeln!(x, "    <InitialUnknowns>");
@@ -256,11 +359,10 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
          hasEventMode=\"false\" mightReturnEarlyFromDoStep=\"false\" providesIntermediateUpdate=\"false\"/>",
         dt = m.dt(),
     );
-    let _ = writeln!(
-        x,
-        "  <DefaultExperiment startTime=\"0.0\" stepSize=\"{:?}\"/>",
-        m.dt()
-    );
+    let units = plant_units(&m)?;
+    unit_definitions(&mut x, &units);
+    log_categories(&mut x);
+    default_experiment(&mut x, PLANT_STOP_TIME, m.dt());
     let _ = writeln!(x, "  <ModelVariables>");
     float64(
         &mut x,
@@ -268,7 +370,7 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
         time_value_reference(&m) as usize,
         "independent",
         "continuous",
-        "",
+        " unit=\"s\"",
         "simulation time (s)",
     );
     for (i, n) in m.state_names().iter().enumerate() {
@@ -278,7 +380,7 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
             i,
             "output",
             "continuous",
-            "",
+            &format!(" unit=\"{}\"", state_unit(&m, i)?),
             &format!("state {i} ({n})"),
         );
     }
@@ -289,7 +391,12 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
             nx + i,
             "input",
             "continuous",
-            &format!(" start=\"0.0\" min=\"{:?}\" max=\"{:?}\"", lo[i], hi[i]),
+            &format!(
+                " start=\"0.0\" min=\"{:?}\" max=\"{:?}\" unit=\"{}\"",
+                lo[i],
+                hi[i],
+                action_unit(&m, i)?
+            ),
             &format!("action {i}, clamped to [{:?}, {:?}]", lo[i], hi[i]),
         );
     }
@@ -301,14 +408,18 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
             nx + nu + i,
             "parameter",
             "fixed",
-            &format!(" initial=\"exact\" start=\"{:?}\"", init[i]),
+            &format!(
+                " initial=\"exact\" start=\"{:?}\" unit=\"{}\"",
+                init[i],
+                state_unit(&m, i)?
+            ),
             &format!("initial value of {n}"),
         );
     }
     let _ = writeln!(x, "  </ModelVariables>");
     let _ = writeln!(x, "  <ModelStructure>");
     for i in 0..nx {
-        let _ = writeln!(x, "    <Output valueReference=\"{i}\"/>");
+        let _ = writeln!(x, "    <Output valueReference=\"{i}\" dependencies=\"\"/>");
     }
     for i in 0..nx {
         let _ = writeln!(x, "    <InitialUnknown valueReference=\"{i}\"/>");
@@ -340,27 +451,46 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// What a controller variable holds: a real with its unit and bounds, or a
+/// whole number with its range (horizon, rollouts, seed).
+enum Value {
+    Real {
+        start: Option<f64>,
+        min: Option<f64>,
+        max: Option<f64>,
+        unit: &'static str,
+    },
+    Int {
+        start: u64,
+        min: u64,
+        max: u64,
+    },
+}
+
 /// One controller variable as both descriptions need it.
 struct CtrlVarDesc {
     name: String,
     causality: &'static str,
     variability: &'static str,
-    start: Option<f64>,
-    min: Option<f64>,
-    max: Option<f64>,
+    value: Value,
     desc: String,
 }
 
-fn controller_vars(spec: &hetbo_control::ControllerSpec) -> Vec<CtrlVarDesc> {
+fn controller_vars(spec: &hetbo_control::ControllerSpec, fmi: Fmi) -> Result<Vec<CtrlVarDesc>> {
+    use crate::controller::{SEED_MAX, SIZE_MAX};
+    let m = Builtin::from_name(&spec.model)?;
     let mut v = Vec::new();
     for (i, a) in spec.action_names.iter().enumerate() {
         v.push(CtrlVarDesc {
             name: a.clone(),
             causality: "output",
             variability: "discrete",
-            start: None,
-            min: spec.action_lo.get(i).copied().filter(|x| x.is_finite()),
-            max: spec.action_hi.get(i).copied().filter(|x| x.is_finite()),
+            value: Value::Real {
+                start: None,
+                min: spec.action_lo.get(i).copied().filter(|x| x.is_finite()),
+                max: spec.action_hi.get(i).copied().filter(|x| x.is_finite()),
+                unit: action_unit(&m, i)?,
+            },
             desc: format!("action {i}: MPPI's a*_0 of the last doStep, held until the next"),
         });
     }
@@ -369,9 +499,12 @@ fn controller_vars(spec: &hetbo_control::ControllerSpec) -> Vec<CtrlVarDesc> {
             name: o.clone(),
             causality: "input",
             variability: "continuous",
-            start: Some(0.0),
-            min: None,
-            max: None,
+            value: Value::Real {
+                start: Some(0.0),
+                min: None,
+                max: None,
+                unit: state_unit(&m, i)?,
+            },
             desc: format!("observation {i}, the state MPPI rolls out from at the next doStep"),
         });
     }
@@ -379,76 +512,101 @@ fn controller_vars(spec: &hetbo_control::ControllerSpec) -> Vec<CtrlVarDesc> {
         name: "lambda".into(),
         causality: "parameter",
         variability: "tunable",
-        start: Some(spec.lambda),
-        min: None,
-        max: None,
-        desc: "MPPI temperature lambda > 0".into(),
+        value: Value::Real {
+            start: Some(spec.lambda),
+            min: None,
+            max: None,
+            unit: "1",
+        },
+        desc: "MPPI temperature lambda > 0 (in units of the task cost)".into(),
     });
     for (i, n) in crate::controller::sigma_names(spec).into_iter().enumerate() {
         v.push(CtrlVarDesc {
             name: n,
             causality: "parameter",
             variability: "tunable",
-            start: Some(spec.sigma[i]),
-            min: None,
-            max: None,
+            value: Value::Real {
+                start: Some(spec.sigma[i]),
+                min: None,
+                max: None,
+                unit: action_unit(&m, i)?,
+            },
             desc: format!("control noise sigma_eps > 0 of action {i}"),
         });
     }
-    for (n, val, d) in [
+    // FMI 2.0 Integer is 32-bit: its seeds end at 2^31 - 1.
+    let seed_max = match fmi {
+        Fmi::V2 => SEED_MAX.min(i32::MAX as u64),
+        Fmi::V3 => SEED_MAX,
+    };
+    if spec.seed > seed_max {
+        return Err(FmuError::Controller(format!(
+            "seed {} does not fit FMI {}'s seed parameter [0, {seed_max}]",
+            spec.seed,
+            fmi.version()
+        )));
+    }
+    for (n, start, min, max, d) in [
         (
             "horizon",
-            spec.horizon as f64,
-            "horizon T (whole number >= 1)",
+            spec.horizon as u64,
+            1,
+            SIZE_MAX,
+            "horizon T; T x M must fit the memory cap",
         ),
         (
             "rollouts",
-            spec.rollouts as f64,
-            "rollouts M (whole number >= 1)",
+            spec.rollouts as u64,
+            1,
+            SIZE_MAX,
+            "rollouts M; T x M must fit the memory cap",
         ),
-        (
-            "seed",
-            spec.seed as f64,
-            "seed of the control noise (whole number < 2^53)",
-        ),
+        ("seed", spec.seed, 0, seed_max, "seed of the control noise"),
     ] {
+        if start < min || start > max {
+            return Err(FmuError::Controller(format!(
+                "{n} = {start} is outside [{min}, {max}]"
+            )));
+        }
         v.push(CtrlVarDesc {
             name: n.into(),
             causality: "parameter",
             variability: "fixed",
-            start: Some(val),
-            min: None,
-            max: None,
+            value: Value::Int { start, min, max },
             desc: d.into(),
         });
     }
-    v
+    Ok(v)
 }
 
-fn bounds_attr(d: &CtrlVarDesc) -> String {
+/// The attributes of a real: start, bounds, unit.
+fn real_attrs(start: Option<f64>, min: Option<f64>, max: Option<f64>, unit: &str) -> String {
     let mut s = String::new();
-    if let Some(x) = d.start {
+    if let Some(x) = start {
         let _ = write!(s, " start=\"{x:?}\"");
     }
-    if let Some(x) = d.min {
+    if let Some(x) = min {
         let _ = write!(s, " min=\"{x:?}\"");
     }
-    if let Some(x) = d.max {
+    if let Some(x) = max {
         let _ = write!(s, " max=\"{x:?}\"");
     }
+    let _ = write!(s, " unit=\"{unit}\"");
     s
 }
 
 /// The modelDescription.xml of a controller FMU (`fmi` 2.0 or 3.0) for a
-/// spec whose `controller.json` text is `spec_json`.
+/// spec whose `controller.json` text is `spec_json`, stepping every `dt`
+/// seconds, with a default experiment that stops at `stop` seconds.
 pub fn controller_description(
     spec: &hetbo_control::ControllerSpec,
     spec_json: &str,
     dt: f64,
+    stop: f64,
     fmi: Fmi,
-) -> String {
+) -> Result<String> {
     let token = controller_guid(spec_json);
-    let vars = controller_vars(spec);
+    let vars = controller_vars(spec, fmi)?;
     let cost = match &spec.cost {
         hetbo_control::CostSource::Builtin => format!("the Rust cost of {}", spec.model),
         hetbo_control::CostSource::Script { experiment } => {
@@ -493,16 +651,21 @@ pub fn controller_description(
             );
         }
     }
-    let _ = writeln!(
-        x,
-        "  <DefaultExperiment startTime=\"0.0\" stepSize=\"{dt:?}\"/>"
-    );
+    let mut units = vec!["s"];
+    for d in &vars {
+        if let Value::Real { unit, .. } = d.value {
+            units.push(unit);
+        }
+    }
+    unit_definitions(&mut x, &units);
+    log_categories(&mut x);
+    default_experiment(&mut x, stop, dt);
     let _ = writeln!(x, "  <ModelVariables>");
     if fmi == Fmi::V3 {
         let _ = writeln!(
             x,
             "    <Float64 name=\"time\" valueReference=\"{}\" causality=\"independent\" \
-             variability=\"continuous\" description=\"simulation time (s)\"/>",
+             variability=\"continuous\" unit=\"s\" description=\"simulation time (s)\"/>",
             vars.len()
         );
     }
@@ -513,6 +676,34 @@ pub fn controller_description(
             ""
         };
         let (n, desc) = (esc(&d.name), esc(&d.desc));
+        let (ty, attrs) = match (&d.value, fmi) {
+            (
+                Value::Real {
+                    start,
+                    min,
+                    max,
+                    unit,
+                },
+                Fmi::V2,
+            ) => ("Real", real_attrs(*start, *min, *max, unit)),
+            (
+                Value::Real {
+                    start,
+                    min,
+                    max,
+                    unit,
+                },
+                Fmi::V3,
+            ) => ("Float64", real_attrs(*start, *min, *max, unit)),
+            (Value::Int { start, min, max }, Fmi::V2) => (
+                "Integer",
+                format!(" start=\"{start}\" min=\"{min}\" max=\"{max}\""),
+            ),
+            (Value::Int { start, min, max }, Fmi::V3) => (
+                "UInt64",
+                format!(" start=\"{start}\" min=\"{min}\" max=\"{max}\""),
+            ),
+        };
         match fmi {
             Fmi::V2 => {
                 let _ = writeln!(
@@ -521,49 +712,52 @@ pub fn controller_description(
                      variability=\"{}\"{initial} description=\"{desc}\">",
                     d.causality, d.variability
                 );
-                let _ = writeln!(x, "      <Real{}/>", bounds_attr(d));
+                let _ = writeln!(x, "      <{ty}{attrs}/>");
                 let _ = writeln!(x, "    </ScalarVariable>");
             }
             Fmi::V3 => {
                 let _ = writeln!(
                     x,
-                    "    <Float64 name=\"{n}\" valueReference=\"{vr}\" causality=\"{}\" \
-                     variability=\"{}\"{initial}{} description=\"{desc}\"/>",
-                    d.causality,
-                    d.variability,
-                    bounds_attr(d)
+                    "    <{ty} name=\"{n}\" valueReference=\"{vr}\" causality=\"{}\" \
+                     variability=\"{}\"{initial}{attrs} description=\"{desc}\"/>",
+                    d.causality, d.variability
                 );
             }
         }
     }
     let _ = writeln!(x, "  </ModelVariables>");
+    // The action is the one computed at the last doStep, held: no input
+    // reaches it at the same instant, at initialization neither (it is 0).
     let _ = writeln!(x, "  <ModelStructure>");
     let nu = spec.action_names.len();
     match fmi {
         Fmi::V2 => {
             let _ = writeln!(x, "    <Outputs>");
             for i in 0..nu {
-                let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+                let _ = writeln!(x, "      <Unknown index=\"{}\" dependencies=\"\"/>", i + 1);
             }
             let _ = writeln!(x, "    </Outputs>");
             let _ = writeln!(x, "    <InitialUnknowns>");
             for i in 0..nu {
-                let _ = writeln!(x, "      <Unknown index=\"{}\"/>", i + 1);
+                let _ = writeln!(x, "      <Unknown index=\"{}\" dependencies=\"\"/>", i + 1);
             }
             let _ = writeln!(x, "    </InitialUnknowns>");
         }
         Fmi::V3 => {
             for i in 0..nu {
-                let _ = writeln!(x, "    <Output valueReference=\"{i}\"/>");
+                let _ = writeln!(x, "    <Output valueReference=\"{i}\" dependencies=\"\"/>");
             }
             for i in 0..nu {
-                let _ = writeln!(x, "    <InitialUnknown valueReference=\"{i}\"/>");
+                let _ = writeln!(
+                    x,
+                    "    <InitialUnknown valueReference=\"{i}\" dependencies=\"\"/>"
+                );
             }
         }
     }
     let _ = writeln!(x, "  </ModelStructure>");
     let _ = writeln!(x, "</fmiModelDescription>");
-    x
+    Ok(x)
 }
 
 #[cfg(test)]
@@ -595,6 +789,74 @@ mod tests {
         }
         assert!(x.contains("canGetAndSetFMUstate=\"false\""));
         assert!(x.contains("modelIdentifier=\"hetbo_cartpole_nostate\""));
+    }
+
+    /// Every real variable of every plant has a unit that is defined; the
+    /// log categories and a complete default experiment are there; the
+    /// outputs depend on no input at the same instant.
+    #[test]
+    fn plants_declare_units_categories_and_experiment() {
+        for (_, model, st, fmi) in FMU_MODELS {
+            let x = match fmi {
+                Fmi::V2 => model_description(model, st).unwrap(),
+                Fmi::V3 => model_description3(model, st).unwrap(),
+            };
+            let reals = x.matches("<Real").count() + x.matches("<Float64").count();
+            assert!(reals > 0);
+            assert_eq!(x.matches(" unit=\"").count(), reals, "{model}: {x}");
+            for u in x.split(" unit=\"").skip(1) {
+                let u = &u[..u.find('"').unwrap()];
+                assert!(x.contains(&format!("<Unit name=\"{u}\"")), "{model}: {u}");
+            }
+            for c in ["logAll", "logStatusError", "logStatusFatal"] {
+                assert!(x.contains(&format!("<Category name=\"{c}\"")), "{c}");
+            }
+            assert!(x.contains("stopTime=\"10.0\""), "{x}");
+            assert!(!x.contains("<Unknown index=\"1\"/>") || fmi == Fmi::V2);
+            assert!(x.contains("dependencies=\"\""));
+        }
+        let p = model_description("pendulum", true).unwrap();
+        assert!(p.contains("name=\"theta\""));
+        assert!(p.contains("<Real unit=\"rad\"/>"));
+        assert!(p.contains("<Unit name=\"N.m\"><BaseUnit kg=\"1\" m=\"2\" s=\"-2\"/></Unit>"));
+        for b in hetbo_mppi::BUILTIN_NAMES {
+            let m = Builtin::from_name(b).unwrap();
+            plant_units(&m).unwrap();
+        }
+    }
+
+    /// horizon, rollouts and seed are integers with the ranges the FMU
+    /// accepts; every real has a unit; the action depends on no input.
+    #[test]
+    fn controller_declares_integer_sizes_units_and_held_outputs() {
+        let spec =
+            hetbo_control::ControllerSpec::builtin("pendulum", 0.5, vec![2.0], 8, 16, 11).unwrap();
+        let json = spec.to_json();
+        let x3 = controller_description(&spec, &json, 0.05, 5.0, Fmi::V3).unwrap();
+        assert!(x3.contains(
+            "<UInt64 name=\"horizon\" valueReference=\"5\" causality=\"parameter\" variability=\"fixed\" initial=\"exact\" start=\"8\" min=\"1\" max=\"10000000\""
+        ), "{x3}");
+        assert!(x3.contains("<UInt64 name=\"seed\" valueReference=\"7\""));
+        assert!(x3.contains("max=\"9007199254740991\""));
+        assert!(x3.contains("<Output valueReference=\"0\" dependencies=\"\"/>"));
+        assert!(x3.contains("stopTime=\"5.0\" stepSize=\"0.05\""));
+        assert!(x3.contains("name=\"torque\"") && x3.contains("unit=\"N.m\""));
+        assert_eq!(
+            x3.matches(" unit=\"").count(),
+            x3.matches("<Float64").count()
+        );
+        let x2 = controller_description(&spec, &json, 0.05, 5.0, Fmi::V2).unwrap();
+        assert!(x2.contains("<Integer start=\"16\" min=\"1\" max=\"10000000\"/>"));
+        assert!(x2.contains("<Integer start=\"11\" min=\"0\" max=\"2147483647\"/>"));
+        assert!(x2.contains("<Unknown index=\"1\" dependencies=\"\"/>"));
+        assert_eq!(x2.matches(" unit=\"").count(), x2.matches("<Real").count());
+        assert!(x2.contains("<Category name=\"logAll\""));
+        // A seed FMI 2.0's Integer cannot hold is an export error.
+        let mut big = spec.clone();
+        big.seed = 1 << 40;
+        let e = controller_description(&big, &json, 0.05, 5.0, Fmi::V2).unwrap_err();
+        assert!(e.to_string().contains("[0, 2147483647]"), "{e}");
+        controller_description(&big, &json, 0.05, 5.0, Fmi::V3).unwrap();
     }
 
     #[test]

@@ -302,6 +302,7 @@ fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec
         &o.experiment,
     ))?;
     let exp = load(&o.experiment)?;
+    check_memory(&exp.spec)?;
     let resolved = resolve_methods(&exp.spec, methods)?;
     let mut tuner_spec = exp.spec.clone();
     tuner_spec.methods = resolved.clone();
@@ -315,6 +316,30 @@ fn prepare(o: &RunOptions, methods: &[String]) -> Result<(Prepared, Vec<u8>, Vec
         bytes,
         resolved,
     ))
+}
+
+/// The largest controller the search space can ask for (T and M at their
+/// upper bounds) must fit [`hetbo_mppi::MEMORY_CAP`]; refused before the
+/// first episode rather than by an allocation abort mid-run.
+fn check_memory(spec: &hetbo_script::spec::ExperimentSpec) -> Result<()> {
+    use hetbo_script::spec::MppiParam;
+    let (mut t, mut m) = (spec.mppi.horizon, spec.mppi.rollouts);
+    for d in &spec.search_space.dims {
+        match d.param {
+            MppiParam::Horizon => t = t.max(d.hi.round() as usize),
+            MppiParam::Rollouts => m = m.max(d.hi.round() as usize),
+            _ => {}
+        }
+    }
+    let (nu, no) = (spec.task.action_dim, spec.task.obs_dim);
+    hetbo_mppi::check_memory(
+        t,
+        m,
+        nu,
+        no,
+        hetbo_script::Limits::default().memory_bytes as u64,
+    )?;
+    Ok(())
 }
 
 fn finish(

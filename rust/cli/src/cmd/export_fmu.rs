@@ -174,7 +174,9 @@ pub fn run(a: Args) -> Result<()> {
     let ctrl = Controller::new(&spec, Some(&root))?;
     let dt = ctrl.model().dt();
     let json = spec.to_json();
-    let xml = controller_description(&spec, &json, dt, fmi);
+    // The default experiment is one episode of the experiment.
+    let stop = exp.spec.steps as f64 * dt;
+    let xml = controller_description(&spec, &json, dt, stop, fmi)?;
     let platform = match fmi {
         Fmi::V2 => "linux64".to_string(),
         Fmi::V3 => format!("{}-linux", std::env::consts::ARCH),
