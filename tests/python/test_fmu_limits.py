@@ -10,6 +10,7 @@ import json
 import subprocess
 import sys
 import textwrap
+import xml.etree.ElementTree as ET
 import zipfile
 
 import pytest
@@ -127,7 +128,14 @@ def test_out_of_range_values_are_refused_at_set_with_a_log_line(ctrl, fmi):
     ty = "UInt64" if fmi == 3 else "Integer"
     for n in ("horizon", "rollouts", "seed"):
         assert var[n].type == ty, (n, var[n].type)
-    rng = {n: (int(var[n].min), int(var[n].max)) for n in ("horizon", "rollouts", "seed")}
+    # Read from the XML itself: fmpy keeps no min/max of FMI 3.0 integers.
+    root = ET.fromstring(zipfile.ZipFile(ctrl[("rust", fmi)]).read("modelDescription.xml"))
+    rng = {}
+    for sv in root.iter():
+        name = sv.get("name")
+        if name in ("horizon", "rollouts", "seed"):
+            el = sv if fmi == 3 else sv.find("Integer")
+            rng[name] = (int(el.get("min")), int(el.get("max")))
     assert rng["horizon"] == rng["rollouts"] == (1, 10_000_000)
     assert rng["seed"] == (0, 2**53 - 1 if fmi == 3 else 2**31 - 1)
     below = {"horizon": 0, "rollouts": 0, "seed": -1 if fmi == 2 else None}

@@ -69,9 +69,10 @@ def test_the_toolbox_checker_reports_nothing(ctrl, which):
     r = fmutool_check(path)
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
-    assert "ERROR" not in out.upper().replace("0 ERROR", ""), out
-    assert "WARNING" not in out.upper(), out
-    assert "seems to be compliant" in out, out
+    # Every line the checker logs is INFO: no WARNING, ERROR or CRITICAL.
+    levels = {line.split("|")[0].strip() for line in out.splitlines() if "|" in line}
+    assert levels == {"INFO"}, out
+    assert "seems to be compliant" in out and "No semantic error" in out, out
 
 
 # ---------------------------------------------------------------- libcosim
@@ -91,10 +92,11 @@ def libcosim_loop(controller, plant, steps=STEPS):
     c = ex.add_local_slave(CosimLocalSlave(fmu_path=str(controller), instance_name="controller"))
     p = ex.add_local_slave(CosimLocalSlave(fmu_path=str(plant), instance_name="plant"))
     assert c >= 0 and p >= 0, "libcosim could not load the FMUs"
+    # libcosim's C functions return 0 on success.
     for n in obs:
-        assert ex.connect_real_variables(p, pvr[n], c, cvr[n])
+        assert ex.connect_real_variables(p, pvr[n], c, cvr[n]) == 0, n
     for n in act:
-        assert ex.connect_real_variables(c, cvr[n], p, pvr[n])
+        assert ex.connect_real_variables(c, cvr[n], p, pvr[n]) == 0, n
     last = CosimObserver.create_last_value()
     ex.add_observer(last)
     actions, states = [], []
