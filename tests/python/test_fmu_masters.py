@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT
-from test_fmu_controller import PLANT2, PLANT3, STEPS, H, built, ctrl, scripts, run_loop  # noqa: F401
+from test_fmu_controller import PLANT2, PLANT3, STEPS, H, built, ctrl, scripts  # noqa: F401
 
 sys.path.insert(0, str(ROOT / "scripts" / "fmu"))
 import master  # noqa: E402
