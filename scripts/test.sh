@@ -45,6 +45,9 @@ step "Rust tests (nextest, with hang timeouts from .config/nextest.toml)"
 export HETBO_PYTHON="$ROOT/.venv/bin/python"
 if cargo nextest --version >/dev/null 2>&1; then
     cargo nextest run --workspace --no-fail-fast "${FEATURES[@]}"
+    # nextest does not run doctests: the examples in the docs run here.
+    step "Doctests (cargo test --doc)"
+    cargo test --doc --workspace --no-fail-fast "${FEATURES[@]}"
 else
     cargo test --workspace --no-fail-fast "${FEATURES[@]}"
 fi

@@ -11,8 +11,6 @@
 //! made by `scripts/build_fmu.sh`. Without them a test skips with a message —
 //! unless `CI=true`, where a missing venv or FMU is a failure.
 
-#![warn(missing_docs)]
-
 use hetbo_link::{open_session, wait_for, LinkConfig, PlantClient, Role, SimAddress};
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};

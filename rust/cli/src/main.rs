@@ -3,8 +3,6 @@
 //! The binary is thin: each subcommand parses its flags and calls into the
 //! library crates.
 
-#![warn(missing_docs)]
-
 /// `println!` that never panics on a closed stdout: the line goes through
 /// [`hetbo_runner::progress::say`], which records a reader that went away.
 macro_rules! out {

@@ -14,8 +14,6 @@
 //! (seed, step count, nominal sequence), so a co-simulation master can roll
 //! the controller back.
 
-#![warn(missing_docs)]
-
 use hetbo_mppi::{costs, Builtin, Cost, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

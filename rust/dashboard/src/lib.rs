@@ -23,8 +23,6 @@
 //! `assets/uplot/` with its licence and embedded in the binary: the page
 //! loads nothing from the network.
 
-#![warn(missing_docs)]
-
 pub mod error;
 pub mod run;
 pub mod server;

@@ -58,8 +58,6 @@
 //! pointers are checked for null and instances by a magic number, and errors
 //! go to the importer's logger callback, never to stdout/stderr.
 
-#![warn(missing_docs)]
-
 mod boundary;
 pub mod controller;
 mod error;

@@ -84,7 +84,6 @@
 //! assert_eq!(g.d_mean.len(), 1);
 //! ```
 
-#![warn(missing_docs)]
 // Index loops over several parallel arrays read closer to the maths.
 #![allow(clippy::needless_range_loop)]
 

@@ -50,8 +50,6 @@
 //! [`wire`] (the `hetbo-wire` crate) encodes and decodes frames; decoders never panic, reject with a
 //! [`WireError`] and count rejections in [`RejectStats`].
 
-#![warn(missing_docs)]
-
 pub mod client;
 pub mod config;
 pub mod error;

@@ -45,8 +45,6 @@
 //!   evaluated in the same lanes, on every thread: inside the rollout
 //!   with a built-in model, else in the block pass.
 
-#![warn(missing_docs)]
-
 pub mod cost;
 pub mod costs;
 pub mod dynamics;

@@ -17,8 +17,6 @@
 //! Python bindings loaded, on the pointers of their `mjModel`/`mjData`, so the
 //! Python side and this one step one simulation.
 
-#![warn(missing_docs)]
-
 use hetbo_wire::{f64s, StepReplyWriter};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;

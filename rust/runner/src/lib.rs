@@ -34,8 +34,6 @@
 //! * [`files`] — atomic file writes.
 //! * [`error`] — what stops a run, and what stops an episode.
 
-#![warn(missing_docs)]
-
 pub mod app;
 pub mod controller;
 pub mod engine;

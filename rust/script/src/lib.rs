@@ -20,8 +20,6 @@
 //!
 //! See `docs/scripting.md` for the script side.
 
-#![warn(missing_docs)]
-
 mod convert;
 pub mod error;
 mod host;

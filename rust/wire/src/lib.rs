@@ -21,8 +21,6 @@
 //! assert_eq!(decode_request(&frame).unwrap(), Request::Step { action: vec![0.5] });
 //! ```
 
-#![warn(missing_docs)]
-
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Map, Value};
