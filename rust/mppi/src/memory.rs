@@ -23,7 +23,12 @@ pub fn memory_needed(horizon: usize, rollouts: usize, action_dim: usize, obs_dim
         action_dim as u128,
         obs_dim as u128,
     );
-    let doubles = t * nu + m * t * (2 * nu + 1 + no) + m * (4 + no) + nu;
+    // Saturating throughout: T and M may be anything a user typed.
+    let mt = m.saturating_mul(t);
+    let doubles = (t.saturating_mul(nu))
+        .saturating_add(mt.saturating_mul(2 * nu + 1 + no))
+        .saturating_add(m.saturating_mul(4 + no))
+        .saturating_add(nu);
     u64::try_from(doubles.saturating_mul(8)).unwrap_or(u64::MAX)
 }
 
