@@ -175,6 +175,7 @@ function renderStatus(o) {
     · ETA <span id="eta">${o.state === "done" ? "done" : fmtTime(o.eta_s)}</span> <span class="note">(${esc(o.eta_basis)})</span></p>
     <p class="note">search space: ${s.dims.map((d) => `${esc(d.name)} ∈ [${fmt(d.lo)}, ${fmt(d.hi)}]${d.log ? " log" : ""}`).join(", ")} · files: ${o.files.map(esc).join(", ") || "journal only"} · ${esc(o.dir)}</p>`;
   if (o.torn) h += `<p class="warn" id="torn">${esc(o.torn)}</p>`;
+  if (o.cost_switches && o.cost_switches.length) h += `<p class="warn" id="cost-switch">the traced cost was switched to the per-state path: ${o.cost_switches.map(esc).join("; ")}</p>`;
   if (o.workers_lost.length) h += `<p class="warn">${o.workers_lost.length} worker(s) lost: ${o.workers_lost.map((w) => esc(`${w.plant}: ${w.reason}`)).join("; ")}</p>`;
   el.innerHTML = h;
   return true;

@@ -40,6 +40,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         experiment: "synthetic.lua".into(),
         experiment_hash: "0".into(),
         name: "synthetic".into(),
+        task: "pendulum".into(),
+        model: "pendulum".into(),
         methods: methods.iter().map(|m| m.to_string()).collect(),
         seeds,
         first_seed: 0,

@@ -56,6 +56,8 @@ pub struct RunData {
     pub fit_failures: Vec<FitFailure>,
     /// Workers lost.
     pub workers_lost: Vec<WorkerLost>,
+    /// Why a traced cost was switched to the per-state path.
+    pub cost_switches: Vec<String>,
     /// The run wrote its `done` line.
     pub done: bool,
     /// Bytes of whole lines read.
@@ -186,6 +188,7 @@ fn load(dir: &Path) -> Content {
                 episodes: d.episodes,
                 fit_failures,
                 workers_lost,
+                cost_switches: d.cost_switches,
                 done: d.done,
                 valid_len: d.valid_len,
                 pending_bytes: d.torn_bytes,
@@ -280,6 +283,7 @@ fn refresh(dir: &Path, c: &mut Content) -> bool {
                     Entry::Episode(r) => d.episodes.push(r),
                     Entry::FitFailed { .. } => d.fit_failures.extend(fit_failure(e)),
                     Entry::WorkerLost { .. } => d.workers_lost.extend(worker_lost(e)),
+                    Entry::CostSwitched { reason } => d.cost_switches.push(reason),
                     Entry::Done { .. } => d.done = true,
                     Entry::Session { .. } => {}
                     Entry::Header { .. } => {

@@ -180,6 +180,8 @@ mod tests {
             experiment: "e.lua".into(),
             experiment_hash: "0".into(),
             name: "e".into(),
+            task: "pendulum".into(),
+            model: "pendulum".into(),
             methods: vec!["a".into()],
             seeds: 1,
             first_seed: 0,

@@ -170,6 +170,7 @@ pub fn overview(r: &RunDir) -> Value {
     v["summary"] = json!(results::summary(&d.spec, &d.episodes));
     v["fit_failures"] = json!(d.fit_failures);
     v["workers_lost"] = json!(d.workers_lost);
+    v["cost_switches"] = json!(d.cost_switches);
     v["files"] = json!(files);
     v["cost_path"] = json!(
         "not in the run directory: `hetbo check` on the experiment, or the run's first progress line, names the cost path"

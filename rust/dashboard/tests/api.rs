@@ -18,6 +18,8 @@ fn spec(name: &str, methods: &[&str], seeds: usize, iterations: usize, episodes:
         experiment: format!("{name}.lua"),
         experiment_hash: "0".into(),
         name: name.into(),
+        task: "pendulum".into(),
+        model: "pendulum".into(),
         methods: methods.iter().map(|m| m.to_string()).collect(),
         seeds,
         first_seed: 0,

@@ -3,6 +3,8 @@
 //! at n = 100 and n = 500.
 //!
 //! `CARGO_TARGET_DIR=/work/tgt/gp cargo bench -p hetbo-gp --bench fit`
+// criterion_main! defines `main` without a doc comment.
+#![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use hetbo_gp::{

@@ -3,6 +3,8 @@
 //!
 //! `cargo bench -p hetbo-mppi --bench step`
 //! (a filter picks cases, e.g. `-- 'pendulum/M1024'`).
+// criterion_main! defines `main` without a doc comment.
+#![allow(missing_docs)]
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
 use hetbo_mppi::costs;

@@ -12,6 +12,8 @@
 //! replicates' spread, the default restarts and maximiser; each timed ask
 //! is checked to come from the model. `cargo bench -p hetbo-opt --bench
 //! bo_iteration`.
+// criterion_main! defines `main` without a doc comment.
+#![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_gp::Hyper;

@@ -632,10 +632,9 @@ fn drive(
         !o.no_replay,
         &mut progress,
     );
+    // A cost switched to the per-state path was said as it happened
+    // (Event::CostSwitched) and is noted again beside the results.
     progress.finish();
-    for s in hetbo_script::cost_switches() {
-        progress.line(&format!("warning: cost: {s}"));
-    }
     let _ = &prep.exp;
     r
 }

@@ -168,6 +168,12 @@ pub enum Event<'a> {
         /// How it was chosen (`posterior-mean`, `best-observed`).
         how: &'a str,
     },
+    /// A traced cost disagreed with LuaJIT; the rest of the run costs it
+    /// per state (also journalled as `cost_switched`).
+    CostSwitched {
+        /// What the check found.
+        reason: &'a str,
+    },
     /// A worker died; its episode goes back in the queue.
     WorkerLost {
         /// Worker index.
@@ -701,6 +707,7 @@ fn coordinate(
         in_flight -= 1;
         journal.append(&Entry::Episode(rec.clone()))?;
         for reason in hetbo_script::take_cost_switches() {
+            obs.event(&Event::CostSwitched { reason: &reason });
             journal.append(&Entry::CostSwitched { reason })?;
         }
         obs.event(&Event::Episode {

@@ -306,6 +306,8 @@ pub struct JournalData {
     pub lost: Vec<Entry>,
     /// Fit failures.
     pub fit_failures: Vec<Entry>,
+    /// Why a traced cost was switched to the per-state path, in journal order.
+    pub cost_switches: Vec<String>,
     /// Whether the run completed.
     pub done: bool,
     /// Byte length of the well-formed prefix (a torn last line excluded).
@@ -324,6 +326,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
     let mut spec = None;
     let (mut episodes, mut lost, mut done) = (Vec::new(), Vec::new(), false);
     let mut fit_failures = Vec::new();
+    let mut cost_switches = Vec::new();
     let (mut valid_len, mut torn, mut torn_bytes) = (0u64, false, 0u64);
     let mut buf = String::new();
     let mut line_no = 0;
@@ -363,7 +366,8 @@ pub fn read(path: &Path) -> Result<JournalData> {
             Entry::Episode(rec) => episodes.push(rec),
             l @ Entry::WorkerLost { .. } => lost.push(l),
             f @ Entry::FitFailed { .. } => fit_failures.push(f),
-            Entry::Session { .. } | Entry::CostSwitched { .. } => {}
+            Entry::CostSwitched { reason } => cost_switches.push(reason),
+            Entry::Session { .. } => {}
             Entry::Done { .. } => done = true,
         }
         valid_len += n as u64;
@@ -378,6 +382,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         episodes,
         lost,
         fit_failures,
+        cost_switches,
         done,
         valid_len,
         torn,

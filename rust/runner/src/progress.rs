@@ -234,6 +234,16 @@ impl Observer for Progress {
                 )),
                 _ => {}
             },
+            Event::CostSwitched { reason } => {
+                let msg = format!(
+                    "warning: cost: {reason}; the rest of the run costs it per state in LuaJIT"
+                );
+                match self.mode {
+                    Mode::Json => self.json(serde_json::json!({"event": "cost_switched", "reason": reason})),
+                    Mode::Quiet => {}
+                    _ => self.line(&msg),
+                }
+            }
             Event::WorkerLost {
                 worker,
                 plant,

@@ -7,6 +7,8 @@
 //! states, each way.
 //!
 //! `cargo bench -p hetbo-script --bench lua_cost`
+// criterion_main! defines `main` without a doc comment.
+#![allow(missing_docs)]
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use hetbo_mppi::{Builtin, Cost, CostBatch, FnCost, ModelDynamics, Mppi, MppiParams};

@@ -4,6 +4,8 @@
 //! control step, and a rollout reply of M × T observations per MPPI step;
 //! these are the frames measured, at the sizes of the pendulum (step) and
 //! of cartpole at M = 100, T = 10 (rollout).
+// criterion_main! defines `main` without a doc comment.
+#![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_wire::{
