@@ -18,7 +18,7 @@ return experiment{
     lambda = {1e-10, 1.2},
     sigma = {1e-10, 3.0},
   },
-  tuner = bo{},
+  tuner = bo{ noise = poly(3), init = 5 },  -- the default bo{}, spelled out
   -- Every method starts at the same poor point (paper §V-D).
   start = { lambda = 0.05, sigma = 0.1 },
   iterations = 20,
