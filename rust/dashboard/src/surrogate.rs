@@ -23,21 +23,8 @@ const MAX_POINTS: usize = 400;
 /// Cells per side of a 2-D heatmap.
 const HEAT: usize = 31;
 
-/// Unit-cube coordinate of x (log dimensions on a log scale), as the
-/// figures' GPs are fitted.
-pub fn to_unit(spec: &RunSpec, x: &[f64]) -> Vec<f64> {
-    spec.dims
-        .iter()
-        .zip(x)
-        .map(|(d, &v)| {
-            if d.log && d.lo > 0.0 && v > 0.0 {
-                (v.ln() - d.lo.ln()) / (d.hi.ln() - d.lo.ln())
-            } else {
-                (v - d.lo) / (d.hi - d.lo)
-            }
-        })
-        .collect()
-}
+/// Unit-cube coordinate of x: the runner's, so the page's GPs are the figures'.
+pub use hetbo_runner::report::to_unit;
 
 /// The value of dimension `d` at unit coordinate `u`.
 pub fn from_unit(spec: &RunSpec, d: usize, u: f64) -> f64 {

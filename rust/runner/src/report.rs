@@ -28,7 +28,9 @@ use hetbo_gp::{
 };
 use std::path::{Path, PathBuf};
 
-fn to_unit(spec: &RunSpec, x: &[f64]) -> Vec<f64> {
+/// Unit-cube coordinate of x (log dimensions on a log scale), as the
+/// figures' GPs are fitted.
+pub fn to_unit(spec: &RunSpec, x: &[f64]) -> Vec<f64> {
     spec.dims
         .iter()
         .zip(x)
