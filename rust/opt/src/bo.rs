@@ -24,6 +24,7 @@ use crate::acq::Acquisition;
 use crate::error::{OptError, Result};
 use crate::maximize::{maximize, MaximizerOptions};
 use crate::qmc::Halton;
+use crate::risk::{Risk, Safety, Taken, SAFE_RADIUS};
 use crate::space::Space;
 use crate::tuner::{check_start, History, Recommendation, Source, Tuner, TunerEvent};
 use crate::warp::Warp;
@@ -245,6 +246,13 @@ impl FeatureMap for UnitMap<'_> {
     }
 }
 
+/// With safety, the model vouches for a point only where its latent
+/// standard deviation is at most this fraction of the prior's: about half
+/// a lengthscale from what it has seen, so the safe set grows step by step
+/// from observed points rather than jumping to where it merely reverts to
+/// its prior mean.
+const CERTAIN: f64 = 0.5;
+
 /// Relative L-BFGS tolerance of warm-started refits (a fit from scratch
 /// uses hetbo-gp's default 1e-8).
 const REFIT_FTOL: f64 = 1e-6;
@@ -279,6 +287,31 @@ pub struct BoTuner {
     name: String,
     source: Source,
     events: Vec<TunerEvent>,
+    /// The objective and safety bound (neutral unless [`Tuner::set_risk`]).
+    risk: Risk,
+    /// c of the modelled objective f + c·σ_ν (0: the mean, or an objective
+    /// this tuner is told empirically).
+    objective_c: f64,
+    /// The start point in the unit cube: a safe anchor until told.
+    start_u: Option<Vec<f64>>,
+}
+
+/// What the acquisition needs of the risk setting for one fitted GP.
+#[derive(Debug, Clone, Copy)]
+struct RiskView {
+    /// c of f + c·σ_ν.
+    c: f64,
+    /// With safety: the failure bound on the GP's scale, the largest
+    /// failure probability allowed, and the largest latent standard
+    /// deviation at which the model may vouch for a point.
+    safety: Option<(f64, f64, f64)>,
+}
+
+impl RiskView {
+    /// Whether σ_ν is needed at all (else the paper's acquisition, as is).
+    fn needs_noise(&self) -> bool {
+        self.c != 0.0 || self.safety.is_some()
+    }
 }
 
 impl std::fmt::Debug for BoTuner {
@@ -344,7 +377,14 @@ impl BoTuner {
         .to_string();
         let mut rng = ChaCha8Rng::seed_from_u64(mix(opts.seed, u64::MAX, 0));
         let shift: Vec<f64> = (0..space.dim()).map(|_| rng.random::<f64>()).collect();
+        let start_u = match &opts.start {
+            Some(x) => Some(space.to_unit(x)?),
+            None => None,
+        };
         Ok(Self {
+            risk: Risk::default(),
+            objective_c: 0.0,
+            start_u,
             start: opts.start.clone(),
             hyper: opts.prior.clone().or(opts.init.clone()),
             frozen: opts.prior.is_some(),
@@ -380,6 +420,34 @@ impl BoTuner {
     /// The search space.
     pub fn space(&self) -> &Space {
         &self.space
+    }
+
+    /// The model's estimate of the objective at `x` (natural units): the
+    /// posterior mean of f(x) + c·σ_ν(x) on the GP's scale, unwarped —
+    /// for the quantile objective, the predicted quantile of one episode's
+    /// return (crate::risk); for the mean, the latent mean. Errors while
+    /// no GP can be fitted.
+    pub fn predict_objective(&self, x: &[f64]) -> Result<f64> {
+        let gp = self.fit_current()?;
+        let u = self.space.to_unit(x)?;
+        let (m, _) = gp.predict_latent(&u)?;
+        let view = self.risk_view(&gp, self.warp.as_ref());
+        let v = m + self.objective_c * self.noise_if(&gp, &view, &u)?;
+        Ok(match &self.warp {
+            Some(w) => w.invert(v),
+            None => v,
+        })
+    }
+
+    /// The GP on the told data with the hyperparameters in use (learnt if
+    /// none are yet), as the recommendation sees it.
+    fn fit_current(&self) -> Result<Gp> {
+        let data = self.data(&self.hist.u, &self.gp_reps())?;
+        let cfg = self.gp_config(
+            self.hyper.as_ref(),
+            mix(self.opts.seed, self.hist.len() as u64, 1),
+        );
+        Ok(Gp::fit(&data, &cfg)?)
     }
 
     /// The told returns as the GP sees them: warped when a warp is in use.
@@ -463,6 +531,15 @@ impl BoTuner {
         Ok(gp)
     }
 
+    /// The next design point, kept out of predicted failures with safety.
+    fn next_design(&mut self) -> Result<Vec<f64>> {
+        if self.risk.safety.is_some() {
+            self.safe_design_point()
+        } else {
+            Ok(self.design_point())
+        }
+    }
+
     fn design_point(&mut self) -> Vec<f64> {
         self.handed_out += 1;
         let u = self.design.next_point();
@@ -486,50 +563,325 @@ impl BoTuner {
             let data = self.data(&u, &reps)?;
             Gp::fit(&data, &self.gp_config(Some(gp.hyper()), 0))?
         };
+        let view = self.risk_view(&gp, self.warp.as_ref());
         let acq = self.opts.acquisition;
         // UCB ignores the incumbent: skip n predictions at large n.
         let incumbent = match acq {
             Acquisition::Ucb { .. } => f64::NAN,
-            Acquisition::LogEi { .. } => gp
-                .predict_latent_batch(&self.hist.u)?
-                .iter()
-                .map(|p| p.0)
-                .fold(f64::NEG_INFINITY, f64::max),
+            Acquisition::LogEi { .. } => {
+                let lat = gp.predict_latent_batch(&self.hist.u)?;
+                let mut best = f64::NEG_INFINITY;
+                for (u, (m, _)) in self.hist.u.iter().zip(lat) {
+                    best = best.max(m + view.c * self.noise_if(&gp, &view, u)?);
+                }
+                best
+            }
             // The effective best: the evaluated point maximising μ − σ.
             Acquisition::AugmentedEi => {
-                gp.predict_latent_batch(&self.hist.u)?
-                    .iter()
-                    .fold((f64::NEG_INFINITY, f64::NAN), |best, &(m, v)| {
-                        let score = m - v.max(0.0).sqrt();
-                        if score > best.0 {
-                            (score, m)
-                        } else {
-                            best
-                        }
-                    })
-                    .1
+                let lat = gp.predict_latent_batch(&self.hist.u)?;
+                let mut best = (f64::NEG_INFINITY, f64::NAN);
+                for (u, (m, v)) in self.hist.u.iter().zip(lat) {
+                    let m = m + view.c * self.noise_if(&gp, &view, u)?;
+                    let score = m - v.max(0.0).sqrt();
+                    if score > best.0 {
+                        best = (score, m);
+                    }
+                }
+                best.1
             }
         };
-        if let Acquisition::AugmentedEi = acq {
-            return self.aei_point(&gp, incumbent, n_r);
+        let picked = if let Acquisition::AugmentedEi = acq {
+            self.aei_point(&gp, incumbent, n_r, &view)
+        } else {
+            self.maximise(
+                |pts| {
+                    let lat = gp.predict_latent_batch(pts)?;
+                    if !view.needs_noise() {
+                        return Ok(lat
+                            .iter()
+                            .map(|&(m, v)| acq.eval(m, v.max(0.0).sqrt(), incumbent).0)
+                            .collect());
+                    }
+                    pts.iter()
+                        .zip(lat)
+                        .map(|(p, (m, v))| {
+                            let sn = self.noise_at(&gp, p)?;
+                            if !view.allows(m, v, sn) {
+                                return Ok(f64::NEG_INFINITY);
+                            }
+                            Ok(acq.eval(m + view.c * sn, v.max(0.0).sqrt(), incumbent).0)
+                        })
+                        .collect()
+                },
+                |u, g| {
+                    let p = gp.predict_with_grad(u)?;
+                    if !view.needs_noise() {
+                        let (v, dm, ds) = acq.eval(p.mean, p.std, incumbent);
+                        for (gk, (a, b)) in g.iter_mut().zip(p.d_mean.iter().zip(&p.d_std)) {
+                            *gk = dm * a + ds * b;
+                        }
+                        return Ok(v);
+                    }
+                    let (sn, dsn) = self.noise_with_grad(&gp, u)?;
+                    if !view.allows(p.mean, p.std * p.std, sn) {
+                        return Ok(f64::NEG_INFINITY);
+                    }
+                    let (v, dm, ds) = acq.eval(p.mean + view.c * sn, p.std, incumbent);
+                    for (k, gk) in g.iter_mut().enumerate() {
+                        *gk = dm * (p.d_mean[k] + view.c * dsn[k]) + ds * p.d_std[k];
+                    }
+                    Ok(v)
+                },
+            )
+        };
+        match view.safety {
+            None => picked,
+            Some(_) => match picked {
+                Ok(u) if self.allowed_at(&gp, &view, &u)? => Ok(u),
+                // Nothing in the screening sample was predicted safe (or
+                // the maximiser left the safe set): stay near what was seen.
+                Ok(_) | Err(OptError::Numerical(_)) => self.near_safe(Some(&gp), &view, true),
+                Err(e) => Err(e),
+            },
         }
-        self.maximise(
-            |pts| {
-                Ok(gp
-                    .predict_latent_batch(pts)?
-                    .iter()
-                    .map(|&(m, v)| acq.eval(m, v.max(0.0).sqrt(), incumbent).0)
-                    .collect())
-            },
-            |u, g| {
-                let p = gp.predict_with_grad(u)?;
-                let (v, dm, ds) = acq.eval(p.mean, p.std, incumbent);
-                for (gk, (a, b)) in g.iter_mut().zip(p.d_mean.iter().zip(&p.d_std)) {
-                    *gk = dm * a + ds * b;
+    }
+
+    /// The best observed point by the objective's empirical statistic
+    /// (the mean when a point has too few episodes for it), for when no GP
+    /// can be fitted.
+    fn best_observed_objective(&self) -> Option<Recommendation> {
+        if self.objective_c == 0.0 {
+            return self.hist.best_observed();
+        }
+        let obj = self.risk.objective;
+        let score = |i: usize| obj.empirical(&self.hist.reps[i]).unwrap_or(self.hist.y[i]);
+        let bi = (0..self.hist.len()).max_by(|&a, &b| score(a).total_cmp(&score(b)))?;
+        Some(Recommendation {
+            x: self.hist.x[bi].clone(),
+            value: score(bi),
+            by_model: false,
+        })
+    }
+
+    /// The risk setting as the acquisition sees it for `gp`, on the GP's
+    /// scale with the warp `warp`.
+    fn risk_view(&self, gp: &Gp, warp: Option<&Warp>) -> RiskView {
+        RiskView {
+            c: self.objective_c,
+            safety: self.risk.safety.map(|s| {
+                let t = match warp {
+                    Some(w) => w.apply(s.min_return),
+                    None => s.min_return,
+                };
+                (
+                    t,
+                    s.probability,
+                    CERTAIN * gp.hyper().kernel.variance().sqrt(),
+                )
+            }),
+        }
+    }
+
+    /// σ_ν at `u` when the view needs it, else 0.
+    fn noise_if(&self, gp: &Gp, view: &RiskView, u: &[f64]) -> Result<f64> {
+        if view.c != 0.0 {
+            self.noise_at(gp, u)
+        } else {
+            Ok(0.0)
+        }
+    }
+
+    /// σ_ν and its gradient (central differences, as σ_ν is cheap and d small).
+    fn noise_with_grad(&self, gp: &Gp, u: &[f64]) -> Result<(f64, Vec<f64>)> {
+        let sn = self.noise_at(gp, u)?;
+        let h = 1e-6;
+        let mut q = u.to_vec();
+        let mut g = vec![0.0; u.len()];
+        for (k, gk) in g.iter_mut().enumerate() {
+            let (lo, hi) = ((u[k] - h).max(0.0), (u[k] + h).min(1.0));
+            q[k] = hi;
+            let up = self.noise_at(gp, &q)?;
+            q[k] = lo;
+            *gk = (up - self.noise_at(gp, &q)?) / (hi - lo);
+            q[k] = u[k];
+        }
+        Ok((sn, g))
+    }
+
+    /// Whether the model vouches for `u`: certain enough, and a failure
+    /// probability within the bound.
+    fn allowed_at(&self, gp: &Gp, view: &RiskView, u: &[f64]) -> Result<bool> {
+        let (m, v) = gp.predict_latent(u)?;
+        Ok(view.allows(m, v, self.noise_at(gp, u)?))
+    }
+
+    /// Predicted probability of an episode below the safety bound at `u`.
+    fn failure_probability(&self, gp: &Gp, view: &RiskView, u: &[f64]) -> Result<f64> {
+        let Some((t, _, _)) = view.safety else {
+            return Ok(0.0);
+        };
+        let (m, v) = gp.predict_latent(u)?;
+        let sn = self.noise_at(gp, u)?;
+        Ok(Safety::failure_probability(t, m, v + sn * sn))
+    }
+
+    /// Points a proposal may stay near while the model cannot vouch for
+    /// one: the told points seen safe, and the start until it is told.
+    fn safe_anchors(&self) -> Vec<usize> {
+        let Some(s) = self.risk.safety else {
+            return Vec::new();
+        };
+        (0..self.hist.len())
+            .filter(|&i| s.seen_safe(&self.hist.reps[i]))
+            .collect()
+    }
+
+    /// A point within [`SAFE_RADIUS`] of the best point seen safe, towards
+    /// the next design point (or the start itself, before it is told).
+    /// Raises [`TunerEvent::NoSafePoint`] with `warn` (a model could not
+    /// vouch for any point; without a model staying near is the rule).
+    fn near_safe(&mut self, gp: Option<&Gp>, view: &RiskView, warn: bool) -> Result<Vec<f64>> {
+        let toward = self.design.next_point();
+        let anchors = self.safe_anchors();
+        let anchor = if anchors.is_empty() {
+            self.start_u.clone()
+        } else {
+            // The anchor with the best objective by the model (by the
+            // observed mean without one).
+            let score = |i: usize| -> Result<f64> {
+                Ok(match gp {
+                    Some(gp) => {
+                        gp.predict_latent(&self.hist.u[i])?.0
+                            + view.c * self.noise_if(gp, view, &self.hist.u[i])?
+                    }
+                    None => self.hist.y[i],
+                })
+            };
+            let mut best = (anchors[0], score(anchors[0])?);
+            for &i in &anchors[1..] {
+                let v = score(i)?;
+                if v > best.1 {
+                    best = (i, v);
                 }
-                Ok(v)
-            },
-        )
+            }
+            Some(self.hist.u[best.0].clone())
+        };
+        let u = match anchor {
+            Some(a) => {
+                let d: f64 = a
+                    .iter()
+                    .zip(&toward)
+                    .map(|(x, y)| (y - x).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let t = if d > SAFE_RADIUS {
+                    SAFE_RADIUS / d
+                } else {
+                    1.0
+                };
+                a.iter()
+                    .zip(&toward)
+                    .map(|(x, y)| x + t * (y - x))
+                    .collect()
+            }
+            // Nothing seen safe and no start: the design point as it is.
+            None => toward,
+        };
+        let u = self.space.snap_unit(&u);
+        let probability = match gp {
+            Some(gp) => self.failure_probability(gp, view, &u)?,
+            None => f64::NAN,
+        };
+        if warn {
+            self.events.push(TunerEvent::NoSafePoint {
+                n_told: self.hist.len(),
+                probability,
+            });
+        }
+        Ok(u)
+    }
+
+    /// The GP fitted to the told data without changing the tuner (its
+    /// hyperparameters and warp stay as they are): what a design ask with
+    /// safety screens against.
+    fn fit_view(&self) -> Result<(Gp, Option<Warp>)> {
+        let warp = if self.opts.warp && !self.frozen {
+            let all: Vec<f64> = self.hist.reps.iter().flatten().copied().collect();
+            Some(Warp::fit(&all)?)
+        } else {
+            self.warp
+        };
+        let reps: Vec<Vec<f64>> = match &warp {
+            Some(w) => self
+                .hist
+                .reps
+                .iter()
+                .map(|r| r.iter().map(|&y| w.apply(y)).collect())
+                .collect(),
+            None => self.hist.reps.clone(),
+        };
+        let data = self.data(&self.hist.u, &reps)?;
+        let fixed = if self.frozen {
+            self.hyper.clone()
+        } else {
+            None
+        };
+        let cfg = self.gp_config(
+            fixed.as_ref(),
+            mix(self.opts.seed, self.hist.len() as u64, u64::MAX - 1),
+        );
+        Ok((Gp::fit(&data, &cfg)?, warp))
+    }
+
+    /// A design point kept out of predicted failures: as it is when the
+    /// model predicts it safe, else pulled towards the nearest safe anchor
+    /// as far as the model allows; near a point seen safe while no model
+    /// can be fitted.
+    fn safe_design_point(&mut self) -> Result<Vec<f64>> {
+        let fitted = if self.hist.len() >= 2 {
+            self.fit_view().ok()
+        } else {
+            None
+        };
+        let Some((gp, warp)) = fitted else {
+            let view = RiskView {
+                c: self.objective_c,
+                safety: None,
+            };
+            self.handed_out += 1;
+            return self.near_safe(None, &view, false);
+        };
+        let view = self.risk_view(&gp, warp.as_ref());
+        let u = self.design_point();
+        if self.allowed_at(&gp, &view, &u)? {
+            return Ok(u);
+        }
+        let anchors = self.safe_anchors();
+        let nearest = anchors
+            .iter()
+            .map(|&i| &self.hist.u[i])
+            .chain(self.start_u.iter().filter(|_| anchors.is_empty()))
+            .min_by(|a, b| dist(a, &u).total_cmp(&dist(b, &u)))
+            .cloned();
+        let Some(a) = nearest else {
+            return self.near_safe(Some(&gp), &view, true);
+        };
+        // Bisect along the segment for the farthest point predicted safe.
+        let at = |t: f64| -> Vec<f64> { a.iter().zip(&u).map(|(x, y)| x + t * (y - x)).collect() };
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..12 {
+            let mid = 0.5 * (lo + hi);
+            if self.allowed_at(&gp, &view, &at(mid))? {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let d = dist(&a, &u);
+        if lo * d < 1e-3 {
+            return self.near_safe(Some(&gp), &view, true);
+        }
+        Ok(self.space.snap_unit(&at(lo)))
     }
 
     /// Maximises an acquisition (values of a batch, value and gradient at
@@ -580,7 +932,7 @@ impl BoTuner {
     /// Maximises log augmented EI: log EI against the effective best plus
     /// the log noise factor with σ_n = σ_ν(u)/√n_r. ∇σ_ν by central
     /// differences (σ_ν is cheap; d is small).
-    fn aei_point(&self, gp: &Gp, incumbent: f64, n_r: usize) -> Result<Vec<f64>> {
+    fn aei_point(&self, gp: &Gp, incumbent: f64, n_r: usize, view: &RiskView) -> Result<Vec<f64>> {
         let root = (n_r as f64).sqrt();
         let acq = Acquisition::AugmentedEi;
         self.maximise(
@@ -590,31 +942,56 @@ impl BoTuner {
                     .zip(lat)
                     .map(|(p, (m, v))| {
                         let s = v.max(0.0).sqrt();
-                        let n = self.noise_at(gp, p)? / root;
-                        Ok(acq.eval(m, s, incumbent).0 + crate::acq::log_noise_factor(s, n).0)
+                        let sn = self.noise_at(gp, p)?;
+                        if !view.allows(m, v, sn) {
+                            return Ok(f64::NEG_INFINITY);
+                        }
+                        let n = sn / root;
+                        Ok(acq.eval(m + view.c * sn, s, incumbent).0
+                            + crate::acq::log_noise_factor(s, n).0)
                     })
                     .collect()
             },
             |u, g| {
                 let p = gp.predict_with_grad(u)?;
-                let n = self.noise_at(gp, u)? / root;
-                let (v, dm, ds) = acq.eval(p.mean, p.std, incumbent);
+                let (sn, dsn) = self.noise_with_grad(gp, u)?;
+                if !view.allows(p.mean, p.std * p.std, sn) {
+                    return Ok(f64::NEG_INFINITY);
+                }
+                let n = sn / root;
+                let (v, dm, ds) = acq.eval(p.mean + view.c * sn, p.std, incumbent);
                 let (w, dws, dwn) = crate::acq::log_noise_factor(p.std, n);
-                let h = 1e-6;
-                let mut q = u.to_vec();
                 for (k, gk) in g.iter_mut().enumerate() {
-                    let (lo, hi) = ((u[k] - h).max(0.0), (u[k] + h).min(1.0));
-                    q[k] = hi;
-                    let up = self.noise_at(gp, &q)?;
-                    q[k] = lo;
-                    let dn = (up - self.noise_at(gp, &q)?) / (hi - lo) / root;
-                    q[k] = u[k];
-                    *gk = dm * p.d_mean[k] + (ds + dws) * p.d_std[k] + dwn * dn;
+                    *gk = dm * (p.d_mean[k] + view.c * dsn[k])
+                        + (ds + dws) * p.d_std[k]
+                        + dwn * (dsn[k] / root);
                 }
                 Ok(v + w)
             },
         )
     }
+}
+
+impl RiskView {
+    /// Whether a point with latent posterior (m, v) and noise σ_ν = `sn`
+    /// may be proposed.
+    fn allows(&self, m: f64, v: f64, sn: f64) -> bool {
+        match self.safety {
+            None => true,
+            Some((t, p_max, s_max)) => {
+                v.max(0.0).sqrt() <= s_max
+                    && Safety::failure_probability(t, m, v + sn * sn) <= p_max
+            }
+        }
+    }
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 /// Whether a GP error means "this data cannot be fitted now" (reported,
@@ -642,7 +1019,7 @@ impl Tuner for BoTuner {
         // Told data that was never asked (prior data) counts towards the design.
         let (u, source) =
             if self.handed_out.max(self.hist.len()) < self.opts.n_init || self.hist.len() == 0 {
-                (self.design_point(), Source::Design)
+                (self.next_design()?, Source::Design)
             } else {
                 match self.bo_point() {
                     Ok(u) => (u, Source::Model),
@@ -651,7 +1028,7 @@ impl Tuner for BoTuner {
                             n_told: self.hist.len(),
                             reason: e.to_string(),
                         });
-                        (self.design_point(), Source::Fallback)
+                        (self.next_design()?, Source::Fallback)
                     }
                     Err(e) => return Err(e),
                 }
@@ -696,22 +1073,33 @@ impl Tuner for BoTuner {
         if self.hist.len() == 0 {
             return None;
         }
-        let gp = self.data(&self.hist.u, &self.gp_reps()).and_then(|data| {
-            let cfg = self.gp_config(
-                self.hyper.as_ref(),
-                mix(self.opts.seed, self.hist.len() as u64, 1),
-            );
-            Ok(Gp::fit(&data, &cfg)?)
+        let gp = self.fit_current();
+        let scored = gp.and_then(|gp| {
+            let view = self.risk_view(&gp, self.warp.as_ref());
+            let lat = gp.predict_latent_batch(&self.hist.u)?;
+            let mut out = Vec::with_capacity(lat.len());
+            for (u, (m, v)) in self.hist.u.iter().zip(lat) {
+                if !view.needs_noise() {
+                    out.push((m, true));
+                    continue;
+                }
+                let sn = self.noise_at(&gp, u)?;
+                out.push((m + view.c * sn, view.allows(m, v, sn)));
+            }
+            Ok(out)
         });
-        let means = gp.and_then(|gp| Ok(gp.predict_latent_batch(&self.hist.u)?));
-        match means {
+        match scored {
             Ok(m) => {
-                let mut bi = 0;
+                // With safety, the best of the points predicted safe (of
+                // all, if none is).
+                let any_safe = m.iter().any(|p| p.1);
+                let mut bi: Option<usize> = None;
                 for (i, p) in m.iter().enumerate() {
-                    if p.0 > m[bi].0 {
-                        bi = i;
+                    if (p.1 || !any_safe) && bi.is_none_or(|b| p.0 > m[b].0) {
+                        bi = Some(i);
                     }
                 }
+                let bi = bi.unwrap_or(0);
                 Some(Recommendation {
                     x: self.hist.x[bi].clone(),
                     value: m[bi].0,
@@ -720,8 +1108,33 @@ impl Tuner for BoTuner {
             }
             // Said in the recommendation (`by_model = false`), which the
             // runner reports.
-            Err(_) => self.hist.best_observed(),
+            Err(_) => self.best_observed_objective(),
         }
+    }
+
+    fn set_risk(&mut self, risk: &Risk) -> Result<Taken> {
+        risk.validate()?;
+        if risk.safety.is_some() && self.start_u.is_none() && self.hist.len() == 0 {
+            return Err(OptError::InvalidRisk {
+                what: "safety",
+                reason: "BO with safety needs a start point known to be safe (the \
+                         experiment's `start`): it explores outward from what it has seen safe"
+                    .into(),
+            });
+        }
+        // Only a heteroscedastic model knows σ_ν(x); BO-homo is told the
+        // empirical statistic instead (crate::risk).
+        let models = self.name == "bo-hetero" && !risk.objective.is_mean();
+        self.objective_c = if models {
+            risk.objective.noise_coefficient()
+        } else {
+            0.0
+        };
+        self.risk = *risk;
+        Ok(Taken {
+            objective: models,
+            safety: risk.safety.is_some(),
+        })
     }
 
     fn n_told(&self) -> usize {

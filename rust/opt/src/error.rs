@@ -27,6 +27,14 @@ pub enum OptError {
         /// What is wrong.
         reason: String,
     },
+    /// An objective or a safety bound is invalid.
+    #[error("{what}: {reason}")]
+    InvalidRisk {
+        /// Which setting (`objective quantile(q)`, `safety.probability`).
+        what: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
     /// A point has the wrong number of coordinates.
     #[error("point has {got} coordinates, the search space has {expected}")]
     DimMismatch {

@@ -22,6 +22,11 @@
 //! * [`Warp`]: optional output warping of BO's returns (Yeo–Johnson on
 //!   robustly standardised returns, λ by maximum likelihood), for returns
 //!   with a cliff that a stationary GP would otherwise give to its noise.
+//! * [`Objective`] and [`Safety`] ([`risk`]): a quantile or mean − k·std
+//!   of one episode's return in place of the mean, which BO-hetero reads
+//!   from σ_ν(x) and the other tuners from their episodes ([`aim`]); and
+//!   safe exploration, no proposal with a predicted failure probability
+//!   above a bound.
 //! * [`TunerConfig`]: what an experiment script writes (serde, unknown keys
 //!   rejected), validated into a tuner by [`TunerConfig::build`].
 //!
@@ -60,6 +65,7 @@ pub mod config;
 pub mod error;
 pub mod maximize;
 pub mod qmc;
+pub mod risk;
 pub mod simple;
 pub mod space;
 pub mod tuner;
@@ -75,6 +81,7 @@ pub use config::{
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
+pub use risk::{aim, Handling, Objective, Risk, RiskHandling, Safety, Taken};
 pub use simple::{GridSearch, RandomSearch};
 pub use space::{DimSpec, Scale, Space};
 pub use tuner::{Recommendation, Source, Tuner, TunerEvent};

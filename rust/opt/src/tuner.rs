@@ -62,6 +62,15 @@ pub enum TunerEvent {
         /// The fit's error.
         reason: String,
     },
+    /// With safety, no point could be shown safe by the model; the ask
+    /// stayed near a point seen safe (or, with none seen safe, went where
+    /// the predicted failure probability is lowest).
+    NoSafePoint {
+        /// Observations told when it happened.
+        n_told: usize,
+        /// Predicted failure probability of the point asked.
+        probability: f64,
+    },
 }
 
 /// Ask/tell optimiser that **maximises** y (an expected cumulative reward).
@@ -107,6 +116,14 @@ pub trait Tuner {
     fn best(&self) -> Option<Recommendation>;
     /// Number of observations told so far.
     fn n_told(&self) -> usize;
+    /// Takes an experiment's objective and safety bound (see
+    /// [`crate::risk`]), before the first ask; says which parts the tuner
+    /// handles itself. The default takes neither: [`crate::aim`] then tells
+    /// the tuner the empirical statistic, and safety is not applied.
+    fn set_risk(&mut self, risk: &crate::risk::Risk) -> Result<crate::risk::Taken> {
+        let _ = risk;
+        Ok(crate::risk::Taken::default())
+    }
 }
 
 /// Observations in natural and unit coordinates, shared by the tuners.

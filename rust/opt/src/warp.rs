@@ -109,6 +109,32 @@ pub fn yeo_johnson_normmax(z: &[f64]) -> f64 {
     0.5 * (a + b)
 }
 
+/// The inverse of [`yeo_johnson`] in its first argument.
+pub fn yeo_johnson_inverse(v: f64, lambda: f64) -> f64 {
+    if v >= 0.0 {
+        if lambda.abs() < 1e-12 {
+            v.exp_m1()
+        } else {
+            let b = lambda * v;
+            if b <= -1.0 {
+                return f64::INFINITY;
+            }
+            (b.ln_1p() / lambda).exp_m1()
+        }
+    } else {
+        let p = 2.0 - lambda;
+        if p.abs() < 1e-12 {
+            -(-v).exp_m1()
+        } else {
+            let b = -p * v;
+            if b <= -1.0 {
+                return f64::NEG_INFINITY;
+            }
+            -(b.ln_1p() / p).exp_m1()
+        }
+    }
+}
+
 /// Quantile `q` of sorted values, linear between order statistics
 /// (NumPy's default).
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -161,6 +187,12 @@ impl Warp {
     pub fn apply(&self, y: f64) -> f64 {
         yeo_johnson((y - self.center) / self.scale, self.lambda)
     }
+
+    /// The return whose warped value is `v` (the inverse of
+    /// [`Warp::apply`]); ±∞ beyond the range a bounded branch can reach.
+    pub fn invert(&self, v: f64) -> f64 {
+        self.center + self.scale * yeo_johnson_inverse(v, self.lambda)
+    }
 }
 
 #[cfg(test)]
@@ -188,6 +220,26 @@ mod tests {
             assert!((yeo_johnson(z, 1e-7) - yeo_johnson(z, 0.0)).abs() < 1e-5);
             assert!((yeo_johnson(z, 2.0 - 1e-7) - yeo_johnson(z, 2.0)).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn the_inverse_undoes_the_transform() {
+        for lambda in [-5.0, -1.0, 0.0, 0.5, 1.0, 2.0, 3.5, 7.0] {
+            for i in -40..=40 {
+                let z = i as f64 * 0.25;
+                let back = yeo_johnson_inverse(yeo_johnson(z, lambda), lambda);
+                assert!(
+                    (back - z).abs() < 1e-9 * (1.0 + z.abs()),
+                    "λ = {lambda}, z = {z}: {back}"
+                );
+            }
+        }
+        let w = Warp {
+            center: -3.0,
+            scale: 2.5,
+            lambda: 0.3,
+        };
+        assert!((w.invert(w.apply(-11.0)) + 11.0).abs() < 1e-9);
     }
 
     #[test]

@@ -77,6 +77,13 @@ impl Proposer for OptProposer {
                 hetbo_opt::TunerEvent::FitFailed { n_told, reason } => {
                     format!("GP fit on {n_told} points failed: {reason}")
                 }
+                hetbo_opt::TunerEvent::NoSafePoint {
+                    n_told,
+                    probability,
+                } => format!(
+                    "safety: after {n_told} points no candidate was predicted safe; \
+                     asked near a point seen safe (predicted failure probability {probability:.3})"
+                ),
             })
             .collect()
     }

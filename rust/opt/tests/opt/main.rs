@@ -3,6 +3,7 @@
 mod acq;
 mod lbfgsb;
 mod provenance;
+mod risk;
 mod space;
 mod tuners;
 mod warp;

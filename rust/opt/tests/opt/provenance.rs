@@ -114,7 +114,9 @@ fn a_failed_fit_is_an_event_and_a_fallback_ask() {
     assert!(space().check(&x).is_ok());
     let ev = t.take_events();
     assert_eq!(ev.len(), 1, "{ev:?}");
-    let TunerEvent::FitFailed { n_told, reason } = &ev[0];
+    let TunerEvent::FitFailed { n_told, reason } = &ev[0] else {
+        panic!("not a fit failure: {:?}", ev[0])
+    };
     assert_eq!(*n_told, 2);
     assert!(reason.contains("ML fit of 10 parameters"), "{reason}");
     assert!(t.take_events().is_empty(), "events are handed out once");
