@@ -10,7 +10,11 @@ experiment's search space (λ, σ_ε) for the experiment's `iterations` trials.
 Trial i runs the experiment's n_r episodes through `hetbo evaluate` with
 iteration i's episode seeds, so each trial sees exactly the episodes hetbo's
 own methods see at that iteration of that seed (common random numbers); the
-objective is their mean return (maximised). When the experiment has a
+objective is their mean return (maximised), or the experiment's `objective`
+(`hetbo evaluate` describes it; `--objective` overrides) as the empirical
+statistic of the trial's episodes: quantile(q) linear between order
+statistics, mean_minus_std(k) with the n − 1 standard deviation, as hetbo's
+own model-free tuners are told. When the experiment has a
 `start` point, trial 0 evaluates it (enqueued), as hetbo's methods do.
 
 Scoring is hetbo's: after 5, 10, 20 and all trials, the recommendation (the
@@ -104,6 +108,33 @@ def sampler_of(method: str, seed: int, tpe_startup: int | None):
     raise ValueError(method)
 
 
+def objective_fn(spec: str):
+    """The statistic `spec` (`mean`, `quantile(0.1)`, `mean_minus_std(1)`) of a list of returns."""
+    spec = spec.replace(" ", "")
+    if spec == "mean":
+        return statistics.fmean
+    for name in ("quantile", "mean_minus_std"):
+        if spec.startswith(name + "(") and spec.endswith(")"):
+            v = float(spec[len(name) + 1:-1])
+            if name == "quantile":
+                if not 0.0 < v < 1.0:
+                    raise ValueError(f"quantile(q) needs 0 < q < 1, got {v}")
+                return lambda r: quantile_linear(r, v)
+            if v < 0:
+                raise ValueError(f"mean_minus_std(k) needs k >= 0, got {v}")
+            return lambda r: statistics.fmean(r) - v * statistics.stdev(r)
+    raise ValueError(f"unknown objective {spec!r}: use mean, quantile(q) or mean_minus_std(k)")
+
+
+def quantile_linear(v: list[float], q: float) -> float:
+    """NumPy's default quantile (linear between order statistics), hetbo's too."""
+    s = sorted(v)
+    h = q * (len(s) - 1)
+    i = math.floor(h)
+    j = min(i + 1, len(s) - 1)
+    return s[i] + (h - i) * (s[j] - s[i])
+
+
 def first_best(trials: list[dict], k: int) -> int:
     """Index of the best mean among the first k trials (the first one on ties)."""
     return max(range(k), key=lambda j: trials[j]["y"])
@@ -120,12 +151,12 @@ def run_seed(ev: Evaluate, desc: dict, method: str, s: int, a, reevals: dict) ->
         t = study.ask(dists)
         x = [float(t.params[n]) for n in names]
         r = ev.ask({"x": x, "seed_index": s, "iter": i, "episodes": a.episodes})
-        y = statistics.fmean(r["returns"])
+        y = a.score(r["returns"])
         study.tell(t, y)
         trials.append({"x": x, "returns": r["returns"], "steps": r["steps"], "y": y})
     # The recommendation after all trials is Optuna's own best trial.
     if study.best_value != trials[first_best(trials, a.iterations)]["y"]:
-        raise RuntimeError(f"{method} seed {s}: Optuna's best trial is not the best mean")
+        raise RuntimeError(f"{method} seed {s}: Optuna's best trial is not the best objective")
     cps = {}
     for c in checkpoints_for(a.iterations):
         j = first_best(trials, c)
@@ -138,6 +169,7 @@ def run_seed(ev: Evaluate, desc: dict, method: str, s: int, a, reevals: dict) ->
         rets = reevals[key]
         cps[str(c)] = {
             "reeval_mean": statistics.fmean(rets),
+            "reeval_score": a.score(rets),
             "reeval_returns": rets,
             "x": x,
             "trial": j,
@@ -222,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="output JSON; {task} is replaced by the task "
                          "(default <repo>/results/bench/outside_{task}.json)")
     ap.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {', '.join(METHODS)}")
+    ap.add_argument("--objective", default=None,
+                    help="what each trial maximises: mean, quantile(q) or mean_minus_std(k) "
+                         "(default: the experiment's objective)")
     ap.add_argument("--tpe-startup", type=int, default=None,
                     help="TPE's random startup trials (default: Optuna's, 10)")
     a = ap.parse_args(argv)
@@ -255,6 +290,11 @@ def main(argv: list[str] | None = None) -> int:
         ta = argparse.Namespace(**vars(a))
         ta.iterations = a.iterations or desc["iterations"]
         ta.episodes = a.episodes or desc["episodes"]
+        ta.objective = a.objective or desc.get("objective", "mean")
+        try:
+            ta.score = objective_fn(ta.objective)
+        except ValueError as e:
+            ap.error(str(e))
         reevals: dict = {}
         res = {
             "task": task_name(task),
@@ -270,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
                 "exp_seed": desc["seed"],
                 "start": desc.get("start"),
                 "tpe_startup": a.tpe_startup,
+                "objective": ta.objective,
                 "optuna": optuna.__version__,
             },
             "methods": {},

@@ -71,6 +71,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         grid_points: None,
         reevaluate: 10,
         checkpoints: checkpoints_for(iterations),
+        risk: Default::default(),
+        risk_handling: Default::default(),
     };
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("journal.jsonl");

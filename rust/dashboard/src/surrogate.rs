@@ -198,6 +198,8 @@ mod tests {
             grid_points: None,
             reevaluate: 0,
             checkpoints: Vec::new(),
+            risk: Default::default(),
+            risk_handling: Default::default(),
         }
     }
 

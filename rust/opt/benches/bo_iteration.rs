@@ -10,14 +10,18 @@
 //! points × 3 episodes told as replicates, additive degree-3 noise
 //! features (6), MAP with the default priors, σ_ν learnt from the
 //! replicates' spread, the default restarts and maximiser; each timed ask
-//! is checked to come from the model. `cargo bench -p hetbo-opt --bench
+//! is checked to come from the model. `bo_hetero_risk` is the same aiming
+//! at the 0.1-quantile, alone and with a safety bound. `cargo bench -p hetbo-opt --bench
 //! bo_iteration`.
 // criterion_main! defines `main` without a doc comment.
 #![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_gp::Hyper;
-use hetbo_opt::{Acquisition, BoConfig, BoTuner, DimSpec, NoiseConfig, Source, Space, Tuner};
+use hetbo_opt::{
+    Acquisition, BoConfig, BoTuner, DimSpec, NoiseConfig, Objective, Risk, Safety, Source, Space,
+    Tuner,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -55,6 +59,12 @@ fn tuner(n: usize, cfg: &BoConfig, init: Option<Hyper>) -> BoTuner {
 
 /// A tuner with n points of 3 replicates each, warm-started from `init`.
 fn tuner_reps(n: usize, cfg: &BoConfig, init: Option<Hyper>) -> BoTuner {
+    tuner_reps_risk(n, cfg, init, None)
+}
+
+/// [`tuner_reps`] aiming at `risk` (set after the tells: the points seen
+/// safe are the anchors of safe exploration, there is no start point).
+fn tuner_reps_risk(n: usize, cfg: &BoConfig, init: Option<Hyper>, risk: Option<Risk>) -> BoTuner {
     let space = space();
     let mut opts = cfg.options(&space).unwrap();
     opts.init = init;
@@ -64,6 +74,9 @@ fn tuner_reps(n: usize, cfg: &BoConfig, init: Option<Hyper>) -> BoTuner {
         let x = vec![rng.random::<f64>(), rng.random::<f64>()];
         let ys: Vec<f64> = (0..3).map(|_| toy(&x, &mut rng)).collect();
         t.tell_replicates(&x, &ys).unwrap();
+    }
+    if let Some(r) = &risk {
+        t.set_risk(r).unwrap();
     }
     t
 }
@@ -95,6 +108,59 @@ fn bench_replicates(c: &mut Criterion) {
                 |mut t| {
                     let x = t.ask().unwrap();
                     // The timed ask must be the model's, not a fallback.
+                    assert_eq!(t.last_source(), Source::Model);
+                    x
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+/// The shipped configuration aiming at the 0.1-quantile, with and without
+/// a safety bound (the toy's returns below −10 fail; p = 0.1).
+fn bench_risk(c: &mut Criterion) {
+    let mut g = c.benchmark_group("bo_hetero_risk");
+    g.sample_size(20);
+    let cfg = BoConfig {
+        noise: NoiseConfig::Poly {
+            degree: 3,
+            total: false,
+        },
+        n_init: 2,
+        ..BoConfig::default()
+    };
+    let quantile = Objective::Quantile { q: 0.1 };
+    let safety = Safety {
+        min_return: -10.0,
+        probability: 0.1,
+    };
+    for (name, risk) in [
+        (
+            "quantile",
+            Risk {
+                objective: quantile,
+                safety: None,
+            },
+        ),
+        (
+            "quantile+safety",
+            Risk {
+                objective: quantile,
+                safety: Some(safety),
+            },
+        ),
+    ] {
+        let n = 100;
+        let mut prev = tuner_reps_risk(n - 1, &cfg, None, Some(risk));
+        prev.ask().unwrap();
+        let init = prev.hyper().cloned();
+        g.bench_function(format!("{name} n={n}x3"), |b| {
+            b.iter_batched(
+                || tuner_reps_risk(n, &cfg, init.clone(), Some(risk)),
+                |mut t| {
+                    let x = t.ask().unwrap();
                     assert_eq!(t.last_source(), Source::Model);
                     x
                 },
@@ -176,5 +242,5 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_replicates, bench);
+criterion_group!(benches, bench_replicates, bench_risk, bench);
 criterion_main!(benches);

@@ -744,7 +744,9 @@ impl BoTuner {
         let toward = self.design.next_point();
         let anchors = self.safe_anchors();
         let anchor = if anchors.is_empty() {
-            self.start_u.clone()
+            // The start is an anchor only until it is told: then it was
+            // seen, safe or not.
+            self.start_u.clone().filter(|_| self.hist.len() == 0)
         } else {
             // The anchor with the best objective by the model (by the
             // observed mean without one).
@@ -860,7 +862,11 @@ impl BoTuner {
         let nearest = anchors
             .iter()
             .map(|&i| &self.hist.u[i])
-            .chain(self.start_u.iter().filter(|_| anchors.is_empty()))
+            .chain(
+                self.start_u
+                    .iter()
+                    .filter(|_| anchors.is_empty() && self.hist.len() == 0),
+            )
             .min_by(|a, b| dist(a, &u).total_cmp(&dist(b, &u)))
             .cloned();
         let Some(a) = nearest else {
@@ -1114,7 +1120,9 @@ impl Tuner for BoTuner {
 
     fn set_risk(&mut self, risk: &Risk) -> Result<Taken> {
         risk.validate()?;
-        if risk.safety.is_some() && self.start_u.is_none() && self.hist.len() == 0 {
+        // Safety that only counts failures changes nothing here.
+        let safety = risk.safety.filter(|s| s.enforced());
+        if safety.is_some() && self.start_u.is_none() && self.hist.len() == 0 {
             return Err(OptError::InvalidRisk {
                 what: "safety",
                 reason: "BO with safety needs a start point known to be safe (the \
@@ -1130,10 +1138,13 @@ impl Tuner for BoTuner {
         } else {
             0.0
         };
-        self.risk = *risk;
+        self.risk = Risk {
+            objective: risk.objective,
+            safety,
+        };
         Ok(Taken {
             objective: models,
-            safety: risk.safety.is_some(),
+            safety: safety.is_some(),
         })
     }
 

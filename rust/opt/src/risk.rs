@@ -161,14 +161,15 @@ impl Objective {
 
 /// Safe exploration: episodes below `min_return` are failures, and no
 /// point is proposed whose predicted failure probability exceeds
-/// `probability`.
+/// `probability`. With `probability = 1` nothing is refused: failures are
+/// only counted.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Safety {
     /// An episode whose return is below this failed.
     pub min_return: f64,
     /// Largest predicted probability of a failed episode a proposal may
-    /// have, 0 < p < 1.
+    /// have, 0 < p ≤ 1 (1: count failures, refuse nothing).
     pub probability: f64,
 }
 
@@ -181,13 +182,22 @@ impl Safety {
                 reason: format!("must be finite, got {}", self.min_return),
             });
         }
-        if !(self.probability.is_finite() && self.probability > 0.0 && self.probability < 1.0) {
+        if !(self.probability.is_finite() && self.probability > 0.0 && self.probability <= 1.0) {
             return Err(OptError::InvalidRisk {
                 what: "safety.probability",
-                reason: format!("must be strictly between 0 and 1, got {}", self.probability),
+                reason: format!(
+                    "must be in (0, 1] (1: only count failures), got {}",
+                    self.probability
+                ),
             });
         }
         Ok(())
+    }
+
+    /// Whether proposals are refused (`probability` < 1), or failures only
+    /// counted.
+    pub fn enforced(&self) -> bool {
+        self.probability < 1.0
     }
 
     /// Episodes among `ys` that failed (return below `min_return`).
@@ -286,7 +296,7 @@ pub fn aim(mut tuner: Box<dyn Tuner>, risk: Risk) -> Result<(Box<dyn Tuner>, Ris
         (false, true) => Handling::Modelled,
         (false, false) => Handling::Empirical,
     };
-    let safety = match (risk.safety.is_some(), taken.safety) {
+    let safety = match (risk.safety.is_some_and(|s| s.enforced()), taken.safety) {
         (false, _) => Handling::NotAsked,
         (true, true) => Handling::Modelled,
         (true, false) => Handling::NotApplied,
@@ -429,6 +439,11 @@ mod tests {
             min_return: -10.0,
             probability: 0.0,
         };
+        let count_only = Safety {
+            min_return: -10.0,
+            probability: 1.0,
+        };
+        assert!(count_only.validate().is_ok() && !count_only.enforced());
         assert!(s
             .validate()
             .unwrap_err()

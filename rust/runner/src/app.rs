@@ -15,6 +15,7 @@ use hetbo_mppi::Cost;
 use hetbo_opt::{BoConfig, CmaEsConfig, GridConfig, NoiseConfig, RandomConfig, TunerConfig};
 use hetbo_script::spec::{ExperimentSpec, Method, ModelSpec};
 use hetbo_script::ScriptError;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 pub(crate) struct ScriptHost(pub(crate) hetbo_script::Experiment);
@@ -473,6 +474,14 @@ fn run_spec(
             _ => None,
         })
         .unwrap_or(4);
+    let episodes = o.episodes.unwrap_or(exp.episodes);
+    let need = exp.risk.objective.min_episodes();
+    if episodes < need || (o.reevaluate > 0 && o.reevaluate < need) {
+        return Err(RunnerError::Config(format!(
+            "the objective {} is a statistic of several episodes: --episodes and --reevaluate must be at least {need}",
+            exp.risk.objective.label()
+        )));
+    }
     Ok(RunSpec {
         experiment: o.experiment.display().to_string(),
         experiment_hash: format!("{:016x}", fnv1a(bytes)),
@@ -507,6 +516,8 @@ fn run_spec(
         } else {
             crate::journal::checkpoints_for(iterations)
         },
+        risk: exp.risk,
+        risk_handling: BTreeMap::new(),
     })
 }
 
@@ -621,6 +632,9 @@ fn drive(
     let task = prep.exp.task();
     let traced = matches!(task.cost_path(), hetbo_script::CostPath::Traced { .. });
     progress.cost_path(&task.describe_cost_path(), traced);
+    for l in risk_lines(spec) {
+        progress.line(&l);
+    }
     let r = execute(
         spec,
         &tuners,
@@ -639,6 +653,64 @@ fn drive(
     r
 }
 
+/// How each method of the run takes the experiment's objective and safety
+/// bound (empty without them), journalled and said before the run.
+fn risk_handling(
+    spec: &RunSpec,
+    prep: &Prepared,
+) -> Result<BTreeMap<String, hetbo_opt::RiskHandling>> {
+    if spec.risk.is_neutral() {
+        return Ok(BTreeMap::new());
+    }
+    let tuners = SpecTuners {
+        spec: &prep.tuner_spec,
+        grid_points: spec.grid_points,
+        experiment: Some(&prep.exp),
+    };
+    spec.methods
+        .iter()
+        .map(|m| Ok((m.clone(), tuners.risk_handling(m)?)))
+        .collect()
+}
+
+/// One line per method: what it does with the objective and safety bound.
+pub fn risk_lines(spec: &RunSpec) -> Vec<String> {
+    use hetbo_opt::Handling;
+    let mut out = Vec::new();
+    if spec.risk.is_neutral() {
+        return out;
+    }
+    let obj = spec.risk.objective.label();
+    let mut head = format!("objective: {obj}");
+    match &spec.risk.safety {
+        Some(s) if s.enforced() => {
+            head += &format!(
+                "; safety: an episode below {} fails, proposals predicted to fail with probability > {} are refused",
+                s.min_return, s.probability
+            )
+        }
+        Some(s) => head += &format!("; an episode below {} counts as a failure", s.min_return),
+        None => {}
+    }
+    out.push(head);
+    for (m, h) in &spec.risk_handling {
+        let o = match h.objective {
+            Handling::Modelled => format!("models {obj} through its noise model σ_ν(x)"),
+            Handling::Empirical => format!("is told each point's empirical {obj}"),
+            Handling::NotAsked | Handling::NotApplied => "aims at the mean".to_string(),
+        };
+        let s = match h.safety {
+            Handling::Modelled => ", keeps out of predicted failures",
+            Handling::NotApplied => {
+                ", cannot predict failures (safety not applied; failures counted)"
+            }
+            _ => "",
+        };
+        out.push(format!("  {m}: {o}{s}"));
+    }
+    out
+}
+
 /// `hetbo run` ([`RunKind::Run`]) and `hetbo grid` ([`RunKind::Grid`]).
 pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
     let t0 = std::time::Instant::now();
@@ -648,7 +720,7 @@ pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
         o.methods.clone()
     };
     let (prep, bytes, resolved) = prepare(o, &methods)?;
-    let spec = run_spec(
+    let mut spec = run_spec(
         o,
         &prep.exp.spec,
         &bytes,
@@ -656,6 +728,7 @@ pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
         kind,
         prep.plants.label(),
     )?;
+    spec.risk_handling = risk_handling(&spec, &prep)?;
     let dir = match &o.out {
         Some(d) => d.clone(),
         None => {

@@ -1160,6 +1160,8 @@ mod tests {
             grid_points: None,
             reevaluate: 2,
             checkpoints: vec![2, 4],
+            risk: Default::default(),
+            risk_handling: Default::default(),
         }
     }
 

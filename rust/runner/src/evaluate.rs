@@ -13,7 +13,8 @@
 //!   episodes that re-evaluate seed `s`'s recommendation at checkpoint `c`
 //!   (the same episodes at every checkpoint);
 //! * `{"describe": true}` returns the experiment: name, seed, dimensions
-//!   (name, lo, hi, log, integer), start, iterations, episodes, steps.
+//!   (name, lo, hi, log, integer), start, iterations, episodes, steps, the
+//!   objective (`mean`, `quantile(0.1)`, …) and `failure_below`.
 //!
 //! Episode replies are `{"returns": [g_0, …], "steps": [n_0, …]}`; anything
 //! wrong gives `{"error": "…"}` and the server keeps serving.
@@ -235,6 +236,10 @@ impl Evaluator {
             "episodes": s.episodes,
             "steps": s.steps,
             "plant": self.plants.label(),
+            // What an outside tuner should maximise of each point's
+            // episodes, and the failure bound they are counted against.
+            "objective": s.risk.objective.label(),
+            "failure_below": s.risk.safety.map(|f| f.min_return),
         })
     }
 

@@ -5,6 +5,7 @@
 
 use crate::error::{io_err, Result, RunnerError};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -86,6 +87,14 @@ pub struct RunSpec {
     /// re-evaluated.
     #[serde(default)]
     pub checkpoints: Vec<usize>,
+    /// The experiment's objective and safety bound; absent (the mean, no
+    /// safety) in journals of runs without one.
+    #[serde(default, skip_serializing_if = "hetbo_opt::Risk::is_neutral")]
+    pub risk: hetbo_opt::Risk,
+    /// How each method takes `risk` (modelled, told the empirical
+    /// statistic, safety not applied); empty without a risk setting.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub risk_handling: BTreeMap<String, hetbo_opt::RiskHandling>,
 }
 
 /// The checkpoints of a run of `iterations`: 5, 10, 20 and the last.
@@ -430,6 +439,8 @@ mod tests {
             grid_points: None,
             reevaluate: 0,
             checkpoints: Vec::new(),
+            risk: Default::default(),
+            risk_handling: Default::default(),
         }
     }
 

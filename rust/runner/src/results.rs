@@ -30,6 +30,21 @@ pub struct Observation {
     pub returns: Vec<f64>,
     /// Where x came from (`start`, `design`, `model`, `fallback`).
     pub source: String,
+    /// The run's objective of the returns ([`RunSpec::risk`]): y itself
+    /// for the mean, else the empirical quantile or mean − k·std.
+    pub score: f64,
+}
+
+/// The run's objective of some episode returns: their mean `mean` for the
+/// mean objective (bit for bit what runs without one report), else the
+/// empirical statistic (NaN if there are too few returns for it, which
+/// the run's settings rule out).
+pub fn score(spec: &RunSpec, returns: &[f64], mean: f64) -> f64 {
+    if spec.risk.objective.is_mean() {
+        mean
+    } else {
+        spec.risk.objective.empirical(returns).unwrap_or(f64::NAN)
+    }
 }
 
 /// Groups the run's episodes (not the re-evaluations) into observations,
@@ -52,7 +67,9 @@ pub fn observations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<Observation> {
         g.sort_by_key(|e| e.rep);
         let returns: Vec<f64> = g.iter().map(|e| e.ret).collect();
         let (y, std) = mean_std(&returns);
+        let score = score(spec, &returns, y);
         out.push(Observation {
+            score,
             method: g[0].method.clone(),
             seed,
             iter,
@@ -84,6 +101,8 @@ pub struct Reevaluation {
     pub std: f64,
     /// Fresh episodes.
     pub n: usize,
+    /// The run's objective over the fresh episodes (`mean` for the mean).
+    pub score: f64,
 }
 
 /// The complete re-evaluations, in (method order, seed, checkpoint) order.
@@ -108,6 +127,7 @@ pub fn reevaluations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<(String, Reev
             (
                 g[0].method.clone(),
                 Reevaluation {
+                    score: score(spec, &rets, mean),
                     seed,
                     checkpoint,
                     x: g[0].x.clone(),
@@ -138,11 +158,12 @@ pub struct CheckpointScore {
     pub episodes_spent: usize,
     /// Seeds re-evaluated.
     pub seeds: usize,
-    /// Mean over seeds of the re-evaluated mean return.
+    /// Mean over seeds of the re-evaluated objective (the mean return,
+    /// or the run's quantile or mean − k·std over the fresh episodes).
     pub mean: f64,
     /// Its standard error (std over seeds / √seeds).
     pub se: f64,
-    /// Each seed's re-evaluated mean, by seed index.
+    /// Each seed's re-evaluated objective, by seed index.
     pub per_seed: Vec<f64>,
     /// Mean over seeds of the best observed y by then (biased upwards by
     /// noise; beside the re-evaluation for comparison).
@@ -180,7 +201,7 @@ pub fn best_so_far(spec: &RunSpec, obs: &[Observation], method: &str, seed: usiz
             break;
         }
         for o in v {
-            best = best.max(o.y);
+            best = best.max(o.score);
         }
         out.push(best);
     }
@@ -230,6 +251,10 @@ pub struct MethodSummary {
     pub fit_failures: usize,
     /// Re-evaluated recommendations per checkpoint (`--reevaluate`).
     pub reevaluated: Vec<CheckpointScore>,
+    /// With a safety bound: each seed's tuning episodes below it, by seed
+    /// index (re-evaluations not counted).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub failures: Vec<usize>,
 }
 
 /// `summary.json`. Contains no wall times, so a resumed run's summary is
@@ -273,6 +298,16 @@ pub struct Summary {
     /// re-evaluated recommendation when there are re-evaluations, else the
     /// best observed point.
     pub recommended: Option<Recommendation>,
+    /// The objective every score above is of (`mean`, `quantile(0.1)`,
+    /// …); absent for the mean.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objective: Option<String>,
+    /// The safety bound failures are counted against, if any.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub safety: Option<hetbo_opt::Safety>,
+    /// How each method took the objective and safety bound.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub risk_handling: BTreeMap<String, hetbo_opt::RiskHandling>,
     /// A grid run's test of the return's spread across its cells (Q1).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub heteroscedasticity: Option<crate::stats::Heteroscedasticity>,
@@ -303,8 +338,9 @@ pub struct Recommendation {
     pub seed: usize,
     /// The point.
     pub x: Vec<f64>,
-    /// `true`: `score` is the mean of fresh episodes (an unbiased score);
-    /// `false`: it is the best observed mean y (optimistic).
+    /// `true`: `score` is the objective (the mean, or the run's quantile or
+    /// mean − k·std) of fresh episodes, an unbiased score; `false`: it is
+    /// the best observed one (optimistic).
     pub reevaluated: bool,
     /// For a re-evaluated point, the checkpoint (iterations done) whose
     /// recommendation it is; else the iteration it was observed at (0-based).
@@ -312,7 +348,7 @@ pub struct Recommendation {
     /// How the recommendation was chosen: `posterior-mean` or
     /// `best-observed` (a re-evaluated one), `best-observed` otherwise.
     pub how: String,
-    /// The mean return of its `episodes` episodes.
+    /// The objective of its `episodes` episodes (the mean return by default).
     pub score: f64,
     /// Sample standard deviation of one episode's return there.
     pub std: f64,
@@ -330,7 +366,7 @@ pub fn recommendation(spec: &RunSpec, eps: &[EpisodeRecord]) -> Option<Recommend
         let (m, r) = re
             .iter()
             .filter(|(_, r)| r.checkpoint == last)
-            .max_by(|a, b| a.1.mean.total_cmp(&b.1.mean))?;
+            .max_by(|a, b| a.1.score.total_cmp(&b.1.score))?;
         return Some(Recommendation {
             method: m.clone(),
             seed: r.seed,
@@ -338,7 +374,7 @@ pub fn recommendation(spec: &RunSpec, eps: &[EpisodeRecord]) -> Option<Recommend
             reevaluated: true,
             iter: last,
             how: r.how.clone(),
-            score: r.mean,
+            score: r.score,
             std: r.std,
             episodes: r.n,
         });
@@ -352,18 +388,18 @@ pub fn recommendation(spec: &RunSpec, eps: &[EpisodeRecord]) -> Option<Recommend
         reevaluated: false,
         iter: b.iter,
         how: "best-observed".into(),
-        score: b.y,
+        score: b.score,
         std: b.std,
         episodes: b.returns.len(),
     })
 }
 
-/// The observation with the highest y, the first of equals in
+/// The observation with the highest score (y for the mean), the first of equals in
 /// (method, seed, iteration, point) order.
 fn best_observation(obs: &[Observation]) -> Option<&Observation> {
     obs.iter().fold(None, |b: Option<&Observation>, o| match b {
-        Some(b) if o.y <= b.y => Some(b),
-        _ if o.y.is_nan() => b,
+        Some(b) if o.score <= b.score => Some(b),
+        _ if o.score.is_nan() => b,
         _ => Some(o),
     })
 }
@@ -388,10 +424,10 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
                 .iter()
                 .filter(|o| o.method == *m && o.seed == s)
                 .collect();
-            if let Some(b) = mine.iter().max_by(|a, b| a.y.total_cmp(&b.y)) {
+            if let Some(b) = mine.iter().max_by(|a, b| a.score.total_cmp(&b.score)) {
                 seeds.push(SeedBest {
                     seed: s,
-                    best_y: b.y,
+                    best_y: b.score,
                     best_x: b.x.clone(),
                     iter: b.iter,
                     iterations: best_so_far(spec, &obs, m, s).len(),
@@ -427,7 +463,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
             if mine.is_empty() {
                 continue;
             }
-            let per_seed: Vec<f64> = mine.iter().map(|r| r.mean).collect();
+            let per_seed: Vec<f64> = mine.iter().map(|r| r.score).collect();
             let (mean, sd) = mean_std(&per_seed);
             let bests: Vec<f64> = mine
                 .iter()
@@ -447,7 +483,19 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
                 by_model: mine.iter().filter(|r| r.how == "posterior-mean").count(),
             });
         }
+        let failures = match &spec.risk.safety {
+            Some(sf) => (spec.first_seed..spec.first_seed + spec.seeds)
+                .map(|s| {
+                    obs.iter()
+                        .filter(|o| o.method == *m && o.seed == s)
+                        .map(|o| sf.failures(&o.returns))
+                        .sum()
+                })
+                .collect(),
+            None => Vec::new(),
+        };
         methods.push(MethodSummary {
+            failures,
             method: m.clone(),
             seeds,
             mean_best_y,
@@ -466,6 +514,9 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         task: spec.task.clone(),
         model: spec.model.clone(),
         recommended: recommendation(spec, eps),
+        objective: (!spec.risk.objective.is_mean()).then(|| spec.risk.objective.label()),
+        safety: spec.risk.safety,
+        risk_handling: spec.risk_handling.clone(),
         kind: spec.kind,
         dims: spec.dims.iter().map(|d| d.name.clone()).collect(),
         iterations: spec.iterations,
@@ -651,6 +702,8 @@ mod tests {
             grid_points: None,
             reevaluate: 0,
             checkpoints: Vec::new(),
+            risk: Default::default(),
+            risk_handling: Default::default(),
         }
     }
 

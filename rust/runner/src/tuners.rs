@@ -8,6 +8,7 @@ pub use crate::error::TunerBuildError;
 use crate::error::TunerError;
 use crate::journal::DimSpec as JDim;
 use hetbo_gp::FeatureMap;
+use hetbo_opt::RiskHandling;
 use hetbo_opt::Tuner;
 use hetbo_script::spec::{ExperimentSpec, Method, Scale};
 
@@ -126,7 +127,35 @@ impl SpecTuners<'_> {
         if let Some(n) = self.grid_points {
             cfg = cfg.with_grid_points(n);
         }
-        cfg.build(space, self.lua_map(m))
+        Ok(self.aimed(m, cfg.build(space, self.lua_map(m)))?.0)
+    }
+
+    /// How `method` takes the experiment's objective and safety bound
+    /// (hetbo-opt's `aim`): modelled, told the empirical statistic, or not
+    /// applied — what the run's header and summary say of each method.
+    pub fn risk_handling(&self, method: &str) -> Result<RiskHandling, TunerBuildError> {
+        let m = self
+            .spec
+            .methods
+            .iter()
+            .find(|m| m.name == method)
+            .ok_or_else(|| TunerBuildError::NoMethod(method.to_string()))?;
+        let space = opt_space(self.spec)?;
+        let cfg = m.tuner.for_trial(
+            crate::seeds::tuner_seed(self.spec.seed, 0),
+            self.spec.start.clone(),
+        );
+        Ok(self.aimed(m, cfg.build(space, self.lua_map(m)))?.1)
+    }
+
+    /// A built tuner handed the experiment's risk setting.
+    fn aimed(
+        &self,
+        m: &Method,
+        built: hetbo_opt::Result<Box<dyn Tuner>>,
+    ) -> Result<(Box<dyn Tuner>, RiskHandling), TunerBuildError> {
+        built
+            .and_then(|t| hetbo_opt::aim(t, self.spec.risk))
             .map_err(|source| TunerBuildError::Method {
                 method: m.name.clone(),
                 origin: m.origin.clone(),

@@ -1,6 +1,8 @@
 //! Lua tables → validated spec types. Every key is accounted for: an unknown
 //! key is an error naming it and the `file:line` of its constructor.
 
+mod risk;
+
 use crate::error::{Result, ScriptError};
 use crate::host::Host;
 use crate::spec::*;
@@ -390,6 +392,8 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
             "seed",
             "trials",
             "start",
+            "objective",
+            "safety",
         ],
         "bo" => &[
             "name",
@@ -1670,6 +1674,7 @@ impl<'h> Reader<'h> {
         let steps = o.uint("steps", 1)? as usize;
         let seed = o.opt_uint("seed", 0)?.unwrap_or(0);
         let trials = o.opt_uint("trials", 1)?.unwrap_or(1) as usize;
+        let risk = self.risk(&mut o, episodes)?;
         let start = match o.opt("start")? {
             None => None,
             Some(Value::Table(t)) => {
@@ -1743,6 +1748,8 @@ impl<'h> Reader<'h> {
             "seed",
             "trials",
             "start",
+            "objective",
+            "safety",
         ])?;
         let spec = ExperimentSpec {
             name,
@@ -1758,6 +1765,7 @@ impl<'h> Reader<'h> {
             seed,
             trials,
             start,
+            risk,
             origin,
         };
         Ok(crate::Experiment {

@@ -121,6 +121,9 @@ ctors.builtin = positional("builtin", { "model", "options" })
 ctors.prior = positional("prior", { "path", "options" })
 ctors.lognormal = positional("lognormal", { "mu", "sigma" })
 ctors.normal = positional("normal", { "mu", "sigma" })
+ctors.mean = positional("mean", {})
+ctors.quantile = positional("quantile", { "q" })
+ctors.mean_minus_std = positional("mean_minus_std", { "k" })
 
 -- The sandbox: what user scripts see. Libraries are copied so that a user
 -- script cannot change what the prelude (or another script) uses.

@@ -343,6 +343,8 @@ pub struct ExperimentSpec {
     /// Start point in the space's order, if `start = { lambda = …, … }`
     /// was given (every dimension named, within bounds).
     pub start: Option<Vec<f64>>,
+    /// `objective = …` (the mean by default) and `safety = {…}`.
+    pub risk: hetbo_opt::Risk,
     /// Where `experiment{…}` was called.
     pub origin: Origin,
 }

@@ -160,6 +160,9 @@ fn write_report(r: &RunReport, json: bool) {
     if !s.task.is_empty() {
         out!("  return: {}", return_label(&s.task, s.steps_per_episode));
     }
+    if let Some(o) = &s.objective {
+        out!("  objective: {o} of one episode's return; every y and score below is of it");
+    }
     for m in &s.methods {
         let sources: Vec<String> = m.sources.iter().map(|(k, n)| format!("{n} {k}")).collect();
         // A run of a seed range (`--first-seed`) names its seeds.
@@ -175,6 +178,16 @@ fn write_report(r: &RunReport, json: bool) {
             num(m.std_best_y),
             sources.join(", ")
         );
+        if let (Some(sf), false) = (&s.safety, m.failures.is_empty()) {
+            let n: usize = m.failures.iter().sum();
+            let per: Vec<String> = m.failures.iter().map(|f| f.to_string()).collect();
+            out!(
+                "  {:<12} failures: {n} tuning episode(s) below {} (per trial: {})",
+                "",
+                num(sf.min_return),
+                per.join(", ")
+            );
+        }
         if m.fit_failures > 0 {
             out!(
                 "  {:<12} warning: {} ask(s) were fallback design points because the model fit failed (see journal.jsonl)",
@@ -243,13 +256,15 @@ pub fn headline(s: &hetbo_runner::results::Summary, dims: &[String]) -> Vec<Stri
     }
     if let Some(r) = reeval {
         lines.push(format!(
-            "recommended: {} ({} trial {} after {} iterations, by {}): re-evaluated return {} (mean of {} fresh episodes, episode std {})",
+            "recommended: {} ({} trial {} after {} iterations, by {}): re-evaluated {} {} ({} of {} fresh episodes, episode std {})",
             point(&r.x),
             r.method,
             r.seed,
             r.iter,
             r.how.replace('-', " "),
+            if s.objective.is_some() { "objective" } else { "return" },
             num(r.score),
+            s.objective.as_deref().unwrap_or("mean"),
             r.episodes,
             num(r.std)
         ));

@@ -440,3 +440,95 @@ fn bad_prior_data_names_file_line_and_column() {
     };
     assert_eq!((x.len(), y.as_slice()), (2, &[1.0, 2.0][..]));
 }
+
+fn risk_experiment(lines: &str) -> String {
+    // The risk keys start on line 8.
+    format!(
+        "local p = require(\"tasks.pendulum\")\nreturn experiment{{\n  task = p,\n  plant = builtin(\"pendulum\"),\n  mppi = mppi{{ horizon = 10, rollouts = 10 }},\n  search_space = {{ lambda = {{0.1, 1}}, sigma = {{0.1, 1}} }},\n  tuner = random{{}}, start = {{ lambda = 0.5, sigma = 0.5 }},\n{lines}\n  iterations = 1, episodes = 3, steps = 1,\n}}\n"
+    )
+}
+
+#[test]
+fn objectives_and_safety_are_read_into_the_risk_setting() {
+    let host = crate::common::host();
+    let e = host
+        .load_experiment_source(
+            &risk_experiment(
+                "  objective = quantile(0.1),\n  safety = { min_return = -5, probability = 0.2 },",
+            ),
+            "experiments/risk.lua",
+        )
+        .unwrap();
+    assert_eq!(
+        e.spec.risk,
+        hetbo_opt::Risk {
+            objective: hetbo_opt::Objective::Quantile { q: 0.1 },
+            safety: Some(hetbo_opt::Safety {
+                min_return: -5.0,
+                probability: 0.2
+            }),
+        }
+    );
+    let e = host
+        .load_experiment_source(
+            &risk_experiment("  objective = mean_minus_std(1.5), safety = { min_return = 0 },"),
+            "experiments/risk.lua",
+        )
+        .unwrap();
+    assert_eq!(
+        e.spec.risk.objective,
+        hetbo_opt::Objective::MeanMinusStd { k: 1.5 }
+    );
+    let s = e.spec.risk.safety.unwrap();
+    assert!(!s.enforced(), "no probability: failures counted only");
+    let e = host
+        .load_experiment_source(&risk_experiment(""), "experiments/risk.lua")
+        .unwrap();
+    assert!(e.spec.risk.is_neutral());
+}
+
+#[test]
+fn bad_objectives_and_safety_name_the_line_and_the_setting() {
+    let host = crate::common::host();
+    for (lines, want) in [
+        (
+            "  objective = quantile(1.5),",
+            "experiments/risk.lua:8: in experiment{…}.objective: objective quantile(q): q must be strictly between 0 and 1, got 1.5",
+        ),
+        (
+            "  objective = quantile(),",
+            "experiments/risk.lua:8: in quantile{…}.q: is required",
+        ),
+        (
+            "  objective = \"quantile\",",
+            "experiments/risk.lua:2: in experiment{…}.objective: expected mean{…} or quantile{…} or mean_minus_std{…}, got the string \"quantile\"",
+        ),
+        (
+            "  safety = { min_return = -5, probability = 0 },",
+            "experiments/risk.lua:8: in experiment{…}.safety: safety.probability: must be in (0, 1]",
+        ),
+        (
+            "  safety = { min_return = -5, probabilty = 0.1 },",
+            "unknown key `probabilty`",
+        ),
+    ] {
+        let e = host
+            .load_experiment_source(&risk_experiment(lines), "experiments/risk.lua")
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{lines}\n  got: {e}\n  want: {want}");
+    }
+    // A spread of one episode is no statistic.
+    let src =
+        risk_experiment("  objective = quantile(0.1),").replace("episodes = 3", "episodes = 1");
+    let e = host
+        .load_experiment_source(&src, "experiments/risk.lua")
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("experiments/risk.lua:8") && e.contains("needs episodes ≥ 2"),
+        "{e}"
+    );
+}
