@@ -39,6 +39,10 @@ pub enum TunerConfig {
 /// What every kind's settings answer, so that [`TunerConfig`] tells the
 /// kinds apart once.
 trait Settings {
+    /// The serde tag.
+    fn kind(&self) -> &'static str;
+    /// See [`TunerConfig::check`].
+    fn check(&self) -> Result<()>;
     /// Validates and builds the tuner.
     fn build(&self, space: Space, custom: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>>;
     /// The same settings with `seed` and the common start point `start`.
@@ -53,7 +57,51 @@ trait Settings {
     }
 }
 
+/// The named configurations of [`TunerConfig::named`], with what each is.
+pub const NAMED: [(&str, &str); 7] = [
+    ("default", "BO with hetbo's defaults (BoConfig::default)"),
+    (
+        "hetero",
+        "BO-hetero with hetbo's defaults, the same as default",
+    ),
+    ("homo", "BO-homo: hetbo's defaults with constant noise"),
+    ("paper", "BO-hetero as the paper runs it (BoConfig::paper)"),
+    ("cmaes", "CMA-ES at its default population"),
+    ("random", "uniform random search"),
+    ("grid", "a grid of 10 points per dimension"),
+];
+
 impl TunerConfig {
+    /// A named configuration (see [`NAMED`]): what `hetbo run --method
+    /// homo` runs when the experiment has no such method, and what a
+    /// script's `preset = "paper"` starts from before its own keys.
+    pub fn named(name: &str) -> Option<TunerConfig> {
+        Some(match name {
+            "default" | "hetero" => TunerConfig::Bo(BoConfig::default()),
+            "homo" => TunerConfig::Bo(BoConfig {
+                noise: NoiseConfig::Homo,
+                ..BoConfig::default()
+            }),
+            "paper" => TunerConfig::Bo(BoConfig::paper()),
+            "cmaes" => TunerConfig::Cmaes(CmaEsConfig::default()),
+            "random" => TunerConfig::Random(RandomConfig::default()),
+            "grid" => TunerConfig::Grid(GridConfig::default()),
+            _ => return None,
+        })
+    }
+
+    /// The kind's name, as `kind` is written in serde (`bo`, `cmaes`, …).
+    pub fn kind(&self) -> &'static str {
+        self.settings().kind()
+    }
+
+    /// Checks what can be checked without the search space (counts and
+    /// scales), so that a script is told at load time; [`TunerConfig::build`]
+    /// checks the rest.
+    pub fn check(&self) -> Result<()> {
+        self.settings().check()
+    }
+
     /// The one place that tells the kinds apart.
     fn settings(&self) -> &dyn Settings {
         match self {
@@ -93,6 +141,15 @@ impl TunerConfig {
         self.settings().grid()
     }
 
+    /// The script's handle of this method's custom feature map, if its
+    /// noise model is one ([`NoiseConfig::Custom`]).
+    pub fn custom_map(&self) -> Option<usize> {
+        match self.bo()?.noise {
+            NoiseConfig::Custom { map, .. } => map,
+            _ => None,
+        }
+    }
+
     /// Whether `other` is the same kind of tuner (settings aside).
     pub fn same_kind(&self, other: &TunerConfig) -> bool {
         std::mem::discriminant(self) == std::mem::discriminant(other)
@@ -111,7 +168,26 @@ impl TunerConfig {
     }
 }
 
+/// A field that must be at least `min`.
+fn at_least(tuner: &'static str, field: &'static str, v: usize, min: usize) -> Result<()> {
+    if v < min {
+        return Err(OptError::InvalidConfig {
+            tuner,
+            field,
+            reason: format!("must be at least {min}, got {v}"),
+        });
+    }
+    Ok(())
+}
+
 impl Settings for BoConfig {
+    fn kind(&self) -> &'static str {
+        "bo"
+    }
+    fn check(&self) -> Result<()> {
+        at_least("bo", "n_init", self.n_init, 1)?;
+        at_least("bo", "acq_restarts", self.acq_restarts, 1)
+    }
     fn build(&self, space: Space, custom: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
         let mut opts = self.options(&space)?;
         if let NoiseConfig::Prior { source, x, y, .. } = &self.noise {
@@ -145,6 +221,22 @@ impl Settings for BoConfig {
 }
 
 impl Settings for CmaEsConfig {
+    fn kind(&self) -> &'static str {
+        "cmaes"
+    }
+    fn check(&self) -> Result<()> {
+        if !(self.sigma0.is_finite() && self.sigma0 > 0.0) {
+            return Err(OptError::InvalidConfig {
+                tuner: "cmaes",
+                field: "sigma0",
+                reason: format!("must be a finite number > 0, got {}", self.sigma0),
+            });
+        }
+        match self.population {
+            Some(p) => at_least("cmaes", "population", p, 2),
+            None => Ok(()),
+        }
+    }
     fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
         let opts = self.options(space.dim());
         Ok(Box::new(CmaEs::new(space, opts)?))
@@ -159,6 +251,12 @@ impl Settings for CmaEsConfig {
 }
 
 impl Settings for RandomConfig {
+    fn kind(&self) -> &'static str {
+        "random"
+    }
+    fn check(&self) -> Result<()> {
+        Ok(())
+    }
     fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
         Ok(Box::new(RandomSearch::new(
             space,
@@ -172,6 +270,22 @@ impl Settings for RandomConfig {
 }
 
 impl Settings for GridConfig {
+    fn kind(&self) -> &'static str {
+        "grid"
+    }
+    fn check(&self) -> Result<()> {
+        if self.points.is_empty() {
+            return Err(OptError::InvalidConfig {
+                tuner: "grid",
+                field: "points",
+                reason: "needs one count, or one per dimension".into(),
+            });
+        }
+        for &p in &self.points {
+            at_least("grid", "points", p, 2)?;
+        }
+        Ok(())
+    }
     fn build(&self, space: Space, _: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
         Ok(Box::new(GridSearch::new(
             space,
@@ -202,8 +316,9 @@ pub struct CmaEsConfig {
     pub sigma0: f64,
     /// Population size λ ≥ 2; absent: pycma's and Hansen's default for
     /// the space's dimension, [`default_population`] (6 for d = 2; the
-    /// paper's population is 2, which its experiment files name).
-    #[serde(default)]
+    /// paper's population is 2, which its experiment files name);
+    /// `popsize` in a script, as pycma calls it.
+    #[serde(default, alias = "popsize")]
     pub population: Option<usize>,
 }
 
@@ -257,11 +372,42 @@ pub struct RandomConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GridConfig {
-    /// Points per dimension: one entry for all dimensions or one each.
+    /// Points per dimension: one entry for all dimensions or one each
+    /// (a single number reads as one entry).
+    #[serde(deserialize_with = "one_or_many")]
     pub points: Vec<usize>,
     /// First point (natural units), asked before the grid.
     #[serde(default)]
     pub start: Option<Vec<f64>>,
+}
+
+/// A number, or an array of them.
+fn one_or_many<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Vec<usize>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(
+        untagged,
+        expecting = "a number of points or an array of them, one per dimension"
+    )]
+    enum OneOrMany {
+        One(usize),
+        Many(Vec<usize>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(n) => vec![n],
+        OneOrMany::Many(v) => v,
+    })
+}
+
+impl Default for GridConfig {
+    /// 10 points per dimension, the grid of `hetbo run --method grid`.
+    fn default() -> Self {
+        GridConfig {
+            points: vec![10],
+            start: None,
+        }
+    }
 }
 
 /// GP kernel of BO.
@@ -330,6 +476,13 @@ pub enum NoiseConfig {
     Custom {
         /// Number of features.
         dim: usize,
+        /// Which map of its experiment this is, set by the script host that
+        /// read the table (hetbo-script's `Experiment::feature_map`), so
+        /// that the map travels with its method (an alias or a copy of the
+        /// configuration included). Not part of the serde form: a map is
+        /// code, not data.
+        #[serde(skip)]
+        map: Option<usize>,
     },
     /// A noise model learnt beforehand from earlier returns (a grid's,
     /// say) with the BO's own kernel and fit, then used from the first ask
@@ -413,7 +566,7 @@ impl NoiseConfig {
             NoiseConfig::KernelAt { centres, .. } => {
                 NoiseSpec::Parametric(Features::Custom { dim: centres.len() })
             }
-            NoiseConfig::Custom { dim } => {
+            NoiseConfig::Custom { dim, .. } => {
                 if *dim == 0 {
                     return Err(bad("a custom feature map needs at least one feature".into()));
                 }
@@ -662,8 +815,9 @@ pub struct BoConfig {
     /// First point (natural units).
     #[serde(default)]
     pub start: Option<Vec<f64>>,
-    /// Initial design size, start point included (default 5).
-    #[serde(default = "default_n_init")]
+    /// Initial design size, start point included (default 5); `init` in
+    /// a script.
+    #[serde(default = "default_n_init", alias = "init")]
     pub n_init: usize,
     /// Acquisition (default UCB κ = 1.2).
     #[serde(default)]
@@ -907,12 +1061,14 @@ mod tests {
             .expect_err("negative")
             .to_string();
         assert!(e.contains("-1"), "{e}");
-        assert!(NoiseConfig::Custom { dim: 3 }.feature_map(2, None).is_err());
+        assert!(NoiseConfig::Custom { dim: 3, map: None }
+            .feature_map(2, None)
+            .is_err());
         let nested = NoiseConfig::Prior {
             source: "grid.csv".into(),
             x: vec![vec![0.5, 0.5]],
             y: vec![1.0],
-            features: Box::new(NoiseConfig::Custom { dim: 1 }),
+            features: Box::new(NoiseConfig::Custom { dim: 1, map: None }),
         };
         assert!(nested.spec(2).is_err());
     }

@@ -23,7 +23,12 @@
 //!   robustly standardised returns, λ by maximum likelihood), for returns
 //!   with a cliff that a stationary GP would otherwise give to its noise.
 //! * [`TunerConfig`]: what an experiment script writes (serde, unknown keys
-//!   rejected), validated into a tuner by [`TunerConfig::build`].
+//!   rejected, every default here), validated into a tuner by
+//!   [`TunerConfig::build`]. A script's tables are read into it by serde
+//!   too, under the aliases the fields declare (`init`, `popsize`);
+//!   [`TunerConfig::named`] holds the named configurations that the CLI's
+//!   `--method` and a script's `preset` share, and [`field_names`] the
+//!   keys a configuration accepts.
 //!
 //! All tuners **maximise** y, take points in natural units, accept a
 //! predefined start point returned by the first ask (§V-D: every method
@@ -60,6 +65,7 @@ pub mod config;
 pub mod error;
 pub mod maximize;
 pub mod qmc;
+pub mod schema;
 pub mod simple;
 pub mod space;
 pub mod tuner;
@@ -71,10 +77,11 @@ pub use cmaes::{CmaEs, CmaEsOptions};
 pub use config::{
     default_lengthscale_prior, default_map_priors, default_population, BoConfig, CmaEsConfig,
     FitConfig, GridConfig, KernelChoice, NoiseConfig, NoiseLearningConfig, RandomConfig,
-    TunerConfig, WarpConfig,
+    TunerConfig, WarpConfig, NAMED,
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
+pub use schema::field_names;
 pub use simple::{GridSearch, RandomSearch};
 pub use space::{DimSpec, Scale, Space};
 pub use tuner::{Recommendation, Source, Tuner, TunerEvent};

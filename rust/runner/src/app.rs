@@ -12,7 +12,7 @@ use crate::tuners::{self, SpecTuners};
 use crate::worker::{MppiWorkers, Plants};
 use hetbo_link::LinkConfig;
 use hetbo_mppi::Cost;
-use hetbo_opt::{BoConfig, CmaEsConfig, GridConfig, NoiseConfig, RandomConfig, TunerConfig};
+use hetbo_opt::{BoConfig, NoiseConfig, TunerConfig};
 use hetbo_script::spec::{ExperimentSpec, Method, ModelSpec};
 use hetbo_script::ScriptError;
 use std::path::{Path, PathBuf};
@@ -107,11 +107,12 @@ pub struct RunReport {
     pub wall_s: f64,
 }
 
-/// Resolves method names against the experiment. Aliases: `hetero` (the
-/// experiment's heteroscedastic BO), `homo` (its homoscedastic BO, else the
-/// hetero settings with constant noise), `cmaes` (the experiment's, else
-/// CMA-ES at its default population, 4 + ⌊3 ln d⌋), `random`, `grid` (the
-/// experiment's, else 10 points per dimension).
+/// Resolves method names against the experiment. Other names are hetbo-opt's
+/// named configurations ([`hetbo_opt::NAMED`]), taken from the experiment
+/// where it has one of the kind: `hetero` (the experiment's
+/// heteroscedastic BO, else its homoscedastic BO's settings with the named
+/// noise model), `homo` (the same the other way round), `paper` (as it
+/// is), `cmaes`, `random` and `grid` (the experiment's, else the named one).
 pub fn resolve_methods(spec: &ExperimentSpec, names: &[String]) -> Result<Vec<Method>> {
     if names.is_empty() {
         return Ok(spec.methods.clone());
@@ -152,25 +153,22 @@ pub fn resolve_methods(spec: &ExperimentSpec, names: &[String]) -> Result<Vec<Me
             out.push(m.clone());
             continue;
         }
-        let tuner = match n.as_str() {
-            "hetero" => match bo_of(true) {
-                Some(b) => TunerConfig::Bo(b.clone()),
-                None => bo_from(true, NoiseConfig::default_hetero())?,
-            },
-            "homo" => match bo_of(false) {
-                Some(b) => TunerConfig::Bo(b.clone()),
-                None => bo_from(false, NoiseConfig::Homo)?,
-            },
-            "cmaes" => own_or(TunerConfig::Cmaes(CmaEsConfig::default())),
-            "random" => TunerConfig::Random(RandomConfig::default()),
-            "grid" => own_or(TunerConfig::Grid(GridConfig {
-                points: vec![10],
-                start: None,
-            })),
-            other => {
+        let tuner = match (n.as_str(), TunerConfig::named(n)) {
+            (flavour @ ("hetero" | "homo"), Some(TunerConfig::Bo(named))) => {
+                let hetero = flavour == "hetero";
+                match bo_of(hetero) {
+                    Some(b) => TunerConfig::Bo(b.clone()),
+                    None => bo_from(hetero, named.noise)?,
+                }
+            }
+            (_, Some(named @ TunerConfig::Bo(_))) => named,
+            (_, Some(named)) => own_or(named),
+            (other, None) => {
                 let known: Vec<&str> = spec.methods.iter().map(|m| m.name.as_str()).collect();
+                let named: Vec<&str> = hetbo_opt::NAMED.iter().map(|(n, _)| *n).collect();
                 return Err(bad(format!(
-                    "unknown method `{other}`: use hetero, homo, cmaes, random, grid or one of the experiment's methods ({})",
+                    "unknown method `{other}`: use {} or one of the experiment's methods ({})",
+                    named.join(", "),
                     known.join(", ")
                 )));
             }

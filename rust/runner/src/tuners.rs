@@ -128,18 +128,11 @@ impl SpecTuners<'_> {
     }
 
     /// The script's Lua φ(x) of method `m`, which lives in the experiment
-    /// loaded on this thread; `m` may be an alias (`hetero`) of one of the
-    /// script's own methods.
+    /// loaded on this thread, by the handle `m`'s configuration carries (an
+    /// alias such as `hetero` carries its method's).
     fn lua_map(&self, m: &Method) -> Option<Box<dyn FeatureMap>> {
-        let e = self.experiment?;
-        let i = e
-            .spec
-            .methods
-            .iter()
-            .position(|em| em.name == m.name)
-            .or_else(|| e.spec.methods.iter().position(|em| em.tuner == m.tuner))?;
-        e.feature_map(i)
-            .map(|f| Box::new(f.clone()) as Box<dyn FeatureMap>)
+        let f = self.experiment?.feature_map(m.tuner.custom_map()?)?;
+        Some(Box::new(f.clone()) as Box<dyn FeatureMap>)
     }
 }
 

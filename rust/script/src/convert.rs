@@ -1,5 +1,12 @@
 //! Lua tables → validated spec types. Every key is accounted for: an unknown
 //! key is an error naming it and the `file:line` of its constructor.
+//!
+//! Tuner tables are read by serde into hetbo-opt's configuration: their
+//! keys are its fields (and aliases), their defaults its defaults. What is
+//! done here is only what serde cannot do: find the line of a table and of
+//! a key, suggest a field for a misspelt key, and put the values a script
+//! writes with constructors (`ucb(1.2)`, `poly(3)`, a Lua φ(x), a prior's
+//! data file) into serde's shape.
 
 use crate::error::{Result, ScriptError};
 use crate::host::Host;
@@ -7,10 +14,11 @@ use crate::spec::*;
 use crate::task::{LuaFeatureMap, Task, UserFn};
 use hetbo_mppi::Model;
 use hetbo_opt::{
-    Acquisition, BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice, NoiseConfig,
-    NoiseLearningConfig, RandomConfig, TunerConfig, WarpConfig,
+    field_names, Acquisition, BoConfig, CmaEsConfig, FitConfig, GridConfig, NoiseConfig,
+    RandomConfig, TunerConfig, NAMED,
 };
 use mlua::{Function, Table, Value};
+use serde_json::Value as Json;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::rc::Rc;
@@ -23,7 +31,6 @@ struct Obj {
     t: Table,
     kind: String,
     origin: Origin,
-    used: Vec<String>,
     /// Source of the file the constructor was called in, to find key lines.
     src: Option<Rc<str>>,
 }
@@ -90,10 +97,7 @@ impl Obj {
     }
 
     fn raw(&mut self, key: &str) -> Result<Value> {
-        self.used.push(key.to_string());
-        self.t
-            .raw_get(key)
-            .map_err(|e| ScriptError::Host(e.to_string()))
+        self.t.raw_get(key).map_err(ScriptError::Lua)
     }
 
     fn opt(&mut self, key: &str) -> Result<Option<Value>> {
@@ -108,10 +112,12 @@ impl Obj {
         }
     }
 
-    /// Every key of the table must have been read.
-    fn finish(&self, known: &[&str]) -> Result<()> {
+    /// Every key of the table must be one of `known`: checked as soon as a
+    /// table is opened, so that a typo is reported before anything it
+    /// causes (a missing key).
+    fn check_keys(&self, known: &[&str]) -> Result<()> {
         for pair in self.t.pairs::<Value, Value>() {
-            let (k, _) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+            let (k, _) = pair?;
             let name = match &k {
                 Value::String(s) => s.to_string_lossy(),
                 Value::Number(_) | Value::Integer(_) => {
@@ -119,7 +125,7 @@ impl Obj {
                 }
                 other => return Err(self.err("", format!("key of type {} is not allowed", other.type_name()))),
             };
-            if name == "__args" || self.used.contains(&name) || known.contains(&name.as_str()) {
+            if name == "__args" || known.contains(&name.as_str()) {
                 continue;
             }
             let hint = known
@@ -136,6 +142,52 @@ impl Obj {
             });
         }
         Ok(())
+    }
+
+    /// A plain Lua value in serde's data model: a table with keys 1..n is
+    /// an array, any other a map of names.
+    fn json(&self, key: &str, v: &Value) -> Result<Json> {
+        Ok(match v {
+            Value::Nil => Json::Null,
+            Value::Boolean(b) => Json::Bool(*b),
+            Value::Integer(i) => Json::from(*i),
+            Value::Number(x) => serde_json::Number::from_f64(*x)
+                .map(Json::Number)
+                .ok_or_else(|| self.err(key, format!("must be a finite number, got {x}")))?,
+            Value::String(s) => Json::String(s.to_string_lossy()),
+            Value::Table(t) => {
+                let n = t.raw_len();
+                if n > 0 && count_keys(t)? == n {
+                    let mut a = Vec::with_capacity(n);
+                    for i in 1..=n {
+                        a.push(self.json(key, &t.raw_get(i)?)?);
+                    }
+                    Json::Array(a)
+                } else {
+                    let mut m = serde_json::Map::new();
+                    for pair in t.pairs::<Value, Value>() {
+                        let (k, v) = pair?;
+                        let Value::String(k) = k else {
+                            return Err(self.err(
+                                key,
+                                "a table of settings takes `name = value` or a plain array",
+                            ));
+                        };
+                        m.insert(k.to_string_lossy(), self.json(key, &v)?);
+                    }
+                    Json::Object(m)
+                }
+            }
+            other => {
+                return Err(self.err(
+                    key,
+                    format!(
+                        "expected a number, string, boolean or table, got {}",
+                        type_of(other)
+                    ),
+                ))
+            }
+        })
     }
 
     fn f64(&mut self, key: &str) -> Result<f64> {
@@ -255,7 +307,7 @@ impl Obj {
         let len = t.raw_len();
         let mut out = Vec::with_capacity(len);
         for i in 1..=len {
-            let e: Value = t.raw_get(i).map_err(|e| ScriptError::Host(e.to_string()))?;
+            let e: Value = t.raw_get(i).map_err(ScriptError::Lua)?;
             out.push(num(&e).ok_or_else(|| {
                 self.err(
                     key,
@@ -281,7 +333,7 @@ impl Obj {
             ));
         };
         for pair in t.pairs::<Value, Value>() {
-            let (k, v) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+            let (k, v) = pair.map_err(ScriptError::Lua)?;
             let Value::String(k) = k else {
                 return Err(self.err(key, "keys must be strings"));
             };
@@ -324,7 +376,7 @@ impl Obj {
         };
         let mut out = Vec::new();
         for e in v.sequence_values::<Value>() {
-            match e.map_err(|e| ScriptError::Host(e.to_string()))? {
+            match e.map_err(ScriptError::Lua)? {
                 Value::String(s) => out.push(s.to_string_lossy()),
                 other => {
                     return Err(self.err(
@@ -341,10 +393,24 @@ impl Obj {
 fn count_keys(t: &Table) -> Result<usize> {
     let mut n = 0;
     for p in t.pairs::<Value, Value>() {
-        p.map_err(|e| ScriptError::Host(e.to_string()))?;
+        p.map_err(ScriptError::Lua)?;
         n += 1;
     }
     Ok(n)
+}
+
+/// `fit = "map"` names the kind of fit, with its defaults: serde's
+/// `{ kind = "map" }`.
+fn fit_json(v: Json) -> Json {
+    match v {
+        Json::String(s) => serde_json::json!({ "kind": s }),
+        v => v,
+    }
+}
+
+/// A configuration value in serde's shape.
+fn to_json<T: serde::Serialize>(o: &Obj, key: &str, v: &T) -> Result<Json> {
+    serde_json::to_value(v).map_err(|e| o.err(key, e.to_string()))
 }
 
 fn num(v: &Value) -> Option<f64> {
@@ -355,9 +421,41 @@ fn num(v: &Value) -> Option<f64> {
     }
 }
 
+/// The tuner constructors, each read into hetbo-opt's configuration of the
+/// same kind.
+const TUNER_KINDS: [&str; 4] = ["bo", "cmaes", "random", "grid"];
+
+/// Keys of a tuner table that are not its configuration's: the method's
+/// name and the named configuration it starts from.
+const METHOD_KEYS: [&str; 2] = ["name", "preset"];
+
+/// Settings of a tuner that the experiment sets for each trial
+/// (`experiment{ seed = …, start = … }`), not the tuner table.
+const PER_TRIAL: [&str; 2] = ["seed", "start"];
+
 /// Keys each constructor accepts, checked as soon as a table is opened so
-/// that a typo is reported before anything it causes (a missing key).
-fn known_keys(kind: &str) -> &'static [&'static str] {
+/// that a typo is reported before anything it causes (a missing key). A
+/// tuner's are its hetbo-opt configuration's own (serde's names and
+/// aliases).
+fn known_keys(kind: &str) -> Vec<&'static str> {
+    let schema: &[&str] = match kind {
+        "bo" => field_names::<BoConfig>(),
+        "cmaes" => field_names::<CmaEsConfig>(),
+        "random" => field_names::<RandomConfig>(),
+        "grid" => field_names::<GridConfig>(),
+        _ => return other_keys(kind).to_vec(),
+    };
+    let extra: &[&str] = if kind == "bo" { &["priors"] } else { &[] };
+    METHOD_KEYS
+        .iter()
+        .chain(schema.iter().filter(|f| !PER_TRIAL.contains(f)))
+        .chain(extra)
+        .copied()
+        .collect()
+}
+
+/// Keys of the constructors that are not tuners.
+fn other_keys(kind: &str) -> &'static [&'static str] {
     match kind {
         "task" => &[
             "name",
@@ -391,33 +489,10 @@ fn known_keys(kind: &str) -> &'static [&'static str] {
             "trials",
             "start",
         ],
-        "bo" => &[
-            "name",
-            "preset",
-            "acquisition",
-            "noise",
-            "fit",
-            "priors",
-            "noise_learning",
-            "refit",
-            "init",
-            "kernel",
-            "warp",
-        ],
-        "cmaes" => &["name", "sigma0", "popsize"],
-        "random" => &["name"],
-        "grid" => &["name", "points"],
         "kernel_features" => &["kernel", "centres", "lengthscale", "alpha"],
         "zenoh" => &["name", "endpoints", "timeout", "options"],
         "robot" => &["name", "period", "endpoints", "timeout", "options"],
-        "ucb" => &["kappa"],
-        "ei" => &["xi"],
-        "aei" => &[],
-        "poly" => &["degree", "basis"],
-        "builtin" => &["model", "options"],
-        "prior" => &["path", "options"],
-        "lognormal" | "normal" => &["mu", "sigma"],
-        _ => &[],
+        _ => crate::host::positional_args(kind).unwrap_or_default(),
     }
 }
 
@@ -431,10 +506,7 @@ pub(crate) struct Reader<'h> {
 
 impl<'h> Reader<'h> {
     pub(crate) fn new(host: &'h Host, fallback: Origin) -> Result<Self> {
-        let meta = host
-            .prelude()
-            .get("meta")
-            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let meta = host.prelude().get("meta").map_err(ScriptError::Lua)?;
         Ok(Self {
             host,
             meta,
@@ -443,10 +515,8 @@ impl<'h> Reader<'h> {
     }
 
     fn meta_of(&self, t: &Table) -> Result<Option<(String, Origin)>> {
-        let (kind, file, line): (Option<String>, Option<String>, Option<u32>) = self
-            .meta
-            .call(t.clone())
-            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let (kind, file, line): (Option<String>, Option<String>, Option<u32>) =
+            self.meta.call(t.clone()).map_err(ScriptError::Lua)?;
         Ok(kind.map(|k| {
             (
                 k,
@@ -469,7 +539,7 @@ impl<'h> Reader<'h> {
         plain_ok: bool,
     ) -> Result<Obj> {
         let o = self.open_raw(v, kinds, what, parent, plain_ok)?;
-        o.finish(known_keys(&o.kind))?;
+        o.check_keys(&known_keys(&o.kind))?;
         Ok(o)
     }
 
@@ -499,7 +569,6 @@ impl<'h> Reader<'h> {
                 t,
                 kind,
                 origin,
-                used: Vec::new(),
             }),
             Some((kind, origin)) => Err(ScriptError::Config {
                 location: origin.to_string(),
@@ -511,7 +580,6 @@ impl<'h> Reader<'h> {
                 t,
                 kind: kinds[0].to_string(),
                 origin: parent.clone(),
-                used: Vec::new(),
                 src: None,
             }),
             None => Err(ScriptError::Config {
@@ -537,8 +605,8 @@ impl<'h> Reader<'h> {
                 ));
             };
             let (lo, hi): (Value, Value) = (
-                b.raw_get(1).map_err(|e| ScriptError::Host(e.to_string()))?,
-                b.raw_get(2).map_err(|e| ScriptError::Host(e.to_string()))?,
+                b.raw_get(1).map_err(ScriptError::Lua)?,
+                b.raw_get(2).map_err(ScriptError::Lua)?,
             );
             if count_keys(b)? != 2 {
                 return Err(o.err("action_bounds", "expected exactly {lo, hi}"));
@@ -587,7 +655,7 @@ impl<'h> Reader<'h> {
                 return Err(o.err("obs_names", "expected an array of strings"));
             };
             for e in t.sequence_values::<Value>() {
-                match e.map_err(|e| ScriptError::Host(e.to_string()))? {
+                match e.map_err(ScriptError::Lua)? {
                     Value::String(s) => obs_names.push(s.to_string_lossy()),
                     other => {
                         return Err(o.err(
@@ -607,20 +675,6 @@ impl<'h> Reader<'h> {
         // Free-form parameters of the task module, for its own functions.
         let _ = o.opt("params")?;
         let _ = o.opt("description")?;
-        o.finish(&[
-            "name",
-            "obs_dim",
-            "action_dim",
-            "action_bounds",
-            "cost",
-            "reward",
-            "terminal",
-            "done",
-            "obs_names",
-            "params",
-            "description",
-            "trace",
-        ])?;
         let spec = TaskSpec {
             name,
             obs_dim,
@@ -658,9 +712,7 @@ impl<'h> Reader<'h> {
                 format!("expected {{lo, hi, scale = \"log\"}}, got {}", type_of(v)),
             ));
         };
-        let g = |k: mlua::Value| -> Result<Value> {
-            t.raw_get(k).map_err(|e| ScriptError::Host(e.to_string()))
-        };
+        let g = |k: mlua::Value| -> Result<Value> { t.raw_get(k).map_err(ScriptError::Lua) };
         let lo = num(&g(Value::Integer(1))?)
             .ok_or_else(|| o.err(key, "expected {lo, hi}: lo is missing or not a number"))?;
         let hi = num(&g(Value::Integer(2))?)
@@ -668,7 +720,7 @@ impl<'h> Reader<'h> {
         let mut scale = Scale::Linear;
         let mut int = integer;
         for pair in t.pairs::<Value, Value>() {
-            let (k, val) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+            let (k, val) = pair.map_err(ScriptError::Lua)?;
             match &k {
                 Value::Integer(1 | 2) => {}
                 Value::Number(x) if *x == 1.0 || *x == 2.0 => {}
@@ -775,9 +827,7 @@ impl<'h> Reader<'h> {
                     return Err(o.err("sigma", format!("per-dimension σ needs exactly {action_dim} {{lo, hi}} entries (one per action dimension), got {n}")));
                 }
                 for i in 0..n {
-                    let e: Value = t
-                        .raw_get(i + 1)
-                        .map_err(|e| ScriptError::Host(e.to_string()))?;
+                    let e: Value = t.raw_get(i + 1).map_err(ScriptError::Lua)?;
                     dims.push(self.dim_bounds(
                         &o,
                         "sigma",
@@ -804,7 +854,6 @@ impl<'h> Reader<'h> {
                 true,
             )?);
         }
-        o.finish(&["lambda", "sigma", "horizon", "rollouts"])?;
         if dims.is_empty() {
             return Err(o.err(
                 "",
@@ -874,7 +923,6 @@ impl<'h> Reader<'h> {
                 ))
             }
         };
-        o.finish(&["lambda", "sigma", "horizon", "rollouts", "tail"])?;
         Ok(MppiSpec {
             lambda,
             sigma,
@@ -931,10 +979,10 @@ impl<'h> Reader<'h> {
                         t,
                         kind: "builtin".into(),
                         origin: o.origin.clone(),
-                        used: Vec::new(),
                         // Options of a positional constructor: keys are not located.
                         src: None,
                     };
+                    p.check_keys(&["noise", "init"])?;
                     if let Some(x) = p.opt_f64("noise")? {
                         noise = p.check_nonneg("noise", x)?;
                     }
@@ -962,9 +1010,7 @@ impl<'h> Reader<'h> {
                             }
                         };
                     }
-                    p.finish(&["noise", "init"])?;
                 }
-                o.finish(&["model", "options"])?;
                 Ok(PlantSpec::Builtin { model, noise, init })
             }
             "zenoh" => {
@@ -975,7 +1021,6 @@ impl<'h> Reader<'h> {
                     None => None,
                 };
                 let options = o.string_map("options")?;
-                o.finish(&["name", "endpoints", "timeout", "options"])?;
                 Ok(PlantSpec::Zenoh {
                     name,
                     endpoints,
@@ -996,7 +1041,6 @@ impl<'h> Reader<'h> {
                     None => None,
                 };
                 let options = o.string_map("options")?;
-                o.finish(&["name", "period", "endpoints", "timeout", "options"])?;
                 Ok(PlantSpec::Robot {
                     name,
                     period_s,
@@ -1045,13 +1089,14 @@ impl<'h> Reader<'h> {
             }
             Some(v) => {
                 let mut o = self.open(v, &["zenoh"], "experiment{…}.model", parent, false)?;
+                // A rollout service takes no options.
+                o.check_keys(&["name", "endpoints", "timeout"])?;
                 let name = o.string("name")?;
                 let endpoints = o.endpoints()?;
                 let timeout_s = match o.opt_f64("timeout")? {
                     Some(x) => o.check_pos("timeout", x)?,
                     None => 10.0,
                 };
-                o.finish(&["name", "endpoints", "timeout"])?;
                 Ok(ModelSpec::Remote { name, endpoints, timeout_s })
             }
         }
@@ -1073,20 +1118,7 @@ impl<'h> Reader<'h> {
         }
         let sigma = o.f64("sigma")?;
         let sigma = o.check_pos("sigma", sigma)?;
-        o.finish(&["mu", "sigma"])?;
         Ok((o.kind == "lognormal", mu, sigma))
-    }
-
-    fn fit(o: &Obj, key: &str, s: Option<String>) -> Result<FitConfig> {
-        match s.as_deref() {
-            Some("ml") => Ok(FitConfig::Ml),
-            Some("two_stage") => Ok(FitConfig::two_stage()),
-            None | Some("map") => Ok(FitConfig::default()),
-            Some(other) => Err(o.err(
-                key,
-                format!("must be \"ml\", \"two_stage\" or \"map\", got \"{other}\""),
-            )),
-        }
     }
 
     /// A noise model, and the Lua feature map if it is a function.
@@ -1109,7 +1141,7 @@ impl<'h> Reader<'h> {
                 .collect();
             let map = LuaFeatureMap::new(self.host, uf, &centre)?;
             let dim = hetbo_gp::FeatureMap::dim(&map);
-            return Ok((NoiseConfig::Custom { dim }, Some(map)));
+            return Ok((NoiseConfig::Custom { dim, map: None }, Some(map)));
         }
         let mut o = self.open(
             v,
@@ -1120,10 +1152,7 @@ impl<'h> Reader<'h> {
         )?;
         let n = space.dims.len();
         let spec = match o.kind.as_str() {
-            "homo" => {
-                o.finish(&[])?;
-                NoiseConfig::Homo
-            }
+            "homo" => NoiseConfig::Homo,
             "poly" => {
                 let degree = o.uint("degree", 1)? as usize;
                 if degree > 20 {
@@ -1139,7 +1168,6 @@ impl<'h> Reader<'h> {
                         ))
                     }
                 };
-                o.finish(&["degree", "basis"])?;
                 NoiseConfig::Poly { degree, total }
             }
             "kernel_features" => {
@@ -1169,7 +1197,7 @@ impl<'h> Reader<'h> {
                     };
                     let mut pts = Vec::new();
                     for (i, p) in t.sequence_values::<Value>().enumerate() {
-                        let p = p.map_err(|e| ScriptError::Host(e.to_string()))?;
+                        let p = p.map_err(ScriptError::Lua)?;
                         let p = o.array("centres", &p)?;
                         if p.len() != n {
                             return Err(o.err("centres", format!("centre {} has {} coordinates; the search space has {n} dimensions", i + 1, p.len())));
@@ -1208,7 +1236,6 @@ impl<'h> Reader<'h> {
                     Some(a) => o.check_pos("alpha", a)?,
                     None => 1.0,
                 };
-                o.finish(&["kernel", "centres", "lengthscale", "alpha"])?;
                 // Counted centres lie on a grid over the unit cube, where one
                 // lengthscale serves every dimension; a per-dimension list
                 // would be half ignored, so it is refused.
@@ -1258,10 +1285,10 @@ impl<'h> Reader<'h> {
                             t,
                             kind: "prior".into(),
                             origin: o.origin.clone(),
-                            used: Vec::new(),
                             // Options of a positional constructor: keys are not located.
                             src: None,
                         };
+                        p.check_keys(&["features", "fit"])?;
                         let fv = p.req("features")?;
                         let (features, lua) = self.noise(fv, &p.origin, space, base_dir)?;
                         if lua.is_some()
@@ -1279,9 +1306,11 @@ impl<'h> Reader<'h> {
                         }
                         // Checked as written; the offline fit is the
                         // method's own `fit` (see `NoiseConfig::Prior`).
-                        let f = p.opt_string("fit")?;
-                        Self::fit(&p, "fit", f)?;
-                        p.finish(&["features", "fit"])?;
+                        if let Some(f) = p.opt("fit")? {
+                            let f = fit_json(p.json("fit", &f)?);
+                            serde_json::from_value::<FitConfig>(f)
+                                .map_err(|e| p.err("fit", e.to_string()))?;
+                        }
                         features
                     }
                     Some(other) => {
@@ -1291,7 +1320,6 @@ impl<'h> Reader<'h> {
                         ))
                     }
                 };
-                o.finish(&["path", "options"])?;
                 // Columns: the dimensions' names and `y` (or `return`).
                 let names: Vec<&str> = space.dims.iter().map(|d| d.name.as_str()).collect();
                 let read = |path: &Path| -> std::result::Result<_, hetbo_gp::data::CsvError> {
@@ -1320,263 +1348,277 @@ impl<'h> Reader<'h> {
         Ok((spec, None))
     }
 
-    /// A tuner constructor → method.
+    /// `acquisition = ucb(κ) | ei(ξ) | aei()`.
+    fn acquisition(&self, v: Value, parent: &Origin) -> Result<Acquisition> {
+        let mut a = self.open(v, &["ucb", "ei", "aei"], "bo{…}.acquisition", parent, false)?;
+        Ok(match a.kind.as_str() {
+            "aei" => Acquisition::AugmentedEi,
+            "ucb" => {
+                let kappa = a.f64("kappa")?;
+                Acquisition::Ucb {
+                    kappa: a.check_nonneg("kappa", kappa)?,
+                }
+            }
+            _ => {
+                let xi = a.opt_f64("xi")?.unwrap_or(0.0);
+                Acquisition::LogEi {
+                    xi: a.check_nonneg("xi", xi)?,
+                }
+            }
+        })
+    }
+
+    /// `priors = { name = lognormal(…) | normal(…) }` of `bo{…}`, into
+    /// the MAP fit's per-parameter priors; checked against the noise model.
+    fn priors(&self, o: &Obj, v: Value, cfg: &mut BoConfig) -> Result<()> {
+        let Value::Table(t) = v else {
+            return Err(o.err(
+                "priors",
+                format!(
+                    "expected {{ name = lognormal(…) | normal(…) }}, got {}",
+                    type_of(&v)
+                ),
+            ));
+        };
+        // By the script's key, so hetbo-opt gets them in one order.
+        let mut priors = BTreeMap::new();
+        for pair in t.pairs::<Value, Value>() {
+            let (k, v) = pair?;
+            let Value::String(k) = k else {
+                return Err(o.err("priors", "keys must be hyper-parameter names"));
+            };
+            let k = k.to_string_lossy();
+            if !PRIOR_KEYS.contains(&k.as_str()) {
+                return Err(o.err(
+                    "priors",
+                    format!(
+                        "unknown hyper-parameter `{k}` (known: {})",
+                        PRIOR_KEYS.join(", ")
+                    ),
+                ));
+            }
+            let (lognormal, mu, sd) = self.prior_dist(v, &o.origin, &k)?;
+            // hetbo-gp's name; log-normal for the positive parameters,
+            // normal for β (paper §V-E), both in the GP's standardised units.
+            let (name, positive) = match k.as_str() {
+                "signal" => ("variance", true),
+                "noise" => ("sigma_n", true),
+                "beta" => ("beta", false),
+                other => (other, true),
+            };
+            if lognormal != positive {
+                return Err(o.err(
+                    "priors",
+                    if positive {
+                        format!("`{k}` is a positive parameter: give lognormal(mu, sigma)")
+                    } else {
+                        "`beta` can be negative: give normal(mu, sigma)".to_string()
+                    },
+                ));
+            }
+            priors.insert(k.clone(), (name.to_string(), mu, sd));
+        }
+        if priors.is_empty() {
+            return Ok(());
+        }
+        let FitConfig::Map { by_name, .. } = &mut cfg.fit else {
+            return Err(o.err("priors", "priors are used only with fit = \"map\""));
+        };
+        *by_name = priors.values().cloned().collect();
+        // A prior on a parameter the noise model lacks is a mistake, caught
+        // here rather than at the first fit.
+        let homo = cfg.noise.is_homo();
+        for k in priors.keys() {
+            let msg = match (k.as_str(), homo) {
+                ("z" | "zeta" | "beta", true) => format!(
+                    "`{k}` belongs to a heteroscedastic noise model; noise = homo() has \
+                     one constant σ_n, whose prior is `noise`"
+                ),
+                ("noise", false) => "`noise` is the constant σ_n of homo(); this noise \
+                     model has z, zeta and beta"
+                    .to_string(),
+                _ => continue,
+            };
+            return Err(o.err("priors", msg));
+        }
+        Ok(())
+    }
+
+    /// Reads a tuner table into its hetbo-opt configuration by serde: the
+    /// keys `user` (in serde's shape) over `base` when a preset is named,
+    /// else over serde's own defaults. An error names the key it is about.
+    fn read<T: serde::de::DeserializeOwned + serde::Serialize>(
+        &self,
+        o: &Obj,
+        user: &[(String, Json)],
+        base: Option<&T>,
+    ) -> Result<T> {
+        let table = |keys: &[(String, Json)]| -> Result<serde_json::Map<String, Json>> {
+            let mut t = match base.map(serde_json::to_value).transpose() {
+                Ok(Some(Json::Object(t))) => t,
+                Ok(_) => serde_json::Map::new(),
+                Err(e) => return Err(o.err("preset", e.to_string())),
+            };
+            for (k, v) in keys {
+                t.insert(k.clone(), v.clone());
+            }
+            Ok(t)
+        };
+        let de = |t: &serde_json::Map<String, Json>| {
+            serde_json::from_value::<T>(Json::Object(t.clone())).map_err(|e| e.to_string())
+        };
+        let mut t = table(user)?;
+        let full = loop {
+            let m = match de(&t) {
+                Ok(c) => return Ok(c),
+                Err(m) => m,
+            };
+            // A key the user sets under its alias (`init`) meets the
+            // preset's value under the field's name (`n_init`): the
+            // user's wins.
+            let dup = m
+                .strip_prefix("duplicate field `")
+                .and_then(|r| r.strip_suffix('`'));
+            match dup {
+                Some(f) if base.is_some() && !user.iter().any(|(k, _)| k == f) => {
+                    t.remove(f);
+                }
+                _ => break m,
+            }
+        };
+        if let Some(f) = full
+            .strip_prefix("missing field `")
+            .and_then(|r| r.strip_suffix('`'))
+        {
+            return Err(o.err(f, "is required"));
+        }
+        // The first key whose value serde refuses: the shortest prefix of
+        // the keys that fails the same way.
+        for i in 0..user.len() {
+            if de(&table(&user[..=i])?).err().as_ref() == Some(&full) {
+                return Err(o.err(&user[i].0, full));
+            }
+        }
+        Err(o.err("", full))
+    }
+
+    /// A tuner constructor → method: the table read into hetbo-opt's
+    /// [`TunerConfig`] by serde, after the values serde cannot read itself
+    /// (constructors, a Lua feature map, a prior's data file) are put into
+    /// serde's shape. A Lua feature map is added to `maps`, and its index
+    /// kept in the configuration, so that it goes wherever the method goes.
     fn method(
         &self,
         v: Value,
         parent: &Origin,
         space: &SearchSpaceSpec,
         base_dir: &Path,
-    ) -> Result<(Method, Option<LuaFeatureMap>)> {
-        let mut o = self.open(
-            v,
-            &["bo", "cmaes", "random", "grid"],
-            "tuner",
-            parent,
-            false,
-        )?;
+        maps: &mut Vec<LuaFeatureMap>,
+    ) -> Result<Method> {
+        let mut o = self.open(v, &TUNER_KINDS, "tuner", parent, false)?;
         let name = o.opt_string("name")?;
-        // The script's constructors, read into hetbo-opt's configuration.
-        let (tuner, fmap, default_name) = match o.kind.as_str() {
-            "bo" => {
-                // What an unset key gets: hetbo's default, or a named
-                // configuration (`preset = "paper"`) that the keys amend.
-                let defaults = match o.opt_string("preset")?.as_deref() {
-                    None | Some("default") => BoConfig::default(),
-                    Some("paper") => BoConfig::paper(),
-                    Some(other) => {
+        let preset = match o.opt_string("preset")? {
+            None => None,
+            Some(p) => {
+                let same: Vec<&str> = NAMED
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .filter(|n| TunerConfig::named(n).is_some_and(|t| t.kind() == o.kind))
+                    .collect();
+                match TunerConfig::named(&p) {
+                    Some(t) if t.kind() == o.kind => Some(t),
+                    _ => {
                         return Err(o.err(
                             "preset",
-                            format!("must be \"default\" or \"paper\", got \"{other}\""),
-                        ))
-                    }
-                };
-                let acquisition = match o.opt("acquisition")? {
-                    None => defaults.acquisition,
-                    Some(v) => {
-                        let mut a = self.open(
-                            v,
-                            &["ucb", "ei", "aei"],
-                            "bo{…}.acquisition",
-                            &o.origin,
-                            false,
-                        )?;
-                        let r = if a.kind == "aei" {
-                            Acquisition::AugmentedEi
-                        } else if a.kind == "ucb" {
-                            let kappa = a.f64("kappa")?;
-                            Acquisition::Ucb {
-                                kappa: a.check_nonneg("kappa", kappa)?,
-                            }
-                        } else {
-                            let xi = a.opt_f64("xi")?.unwrap_or(0.0);
-                            Acquisition::LogEi {
-                                xi: a.check_nonneg("xi", xi)?,
-                            }
-                        };
-                        a.finish(&["kappa", "xi"])?;
-                        r
-                    }
-                };
-                let (noise, fmap) = match o.opt("noise")? {
-                    None => (defaults.noise.clone(), None),
-                    Some(v) => self.noise(v, &o.origin, space, base_dir)?,
-                };
-                let f = o.opt_string("fit")?;
-                let mut fit = Self::fit(&o, "fit", f)?;
-                // By the script's key, so hetbo-opt gets them in one order.
-                let mut priors = BTreeMap::new();
-                if let Some(v) = o.opt("priors")? {
-                    let Value::Table(t) = v else {
-                        return Err(o.err(
-                            "priors",
                             format!(
-                                "expected {{ name = lognormal(…) | normal(…) }}, got {}",
-                                type_of(&v)
+                                "`{p}` is not a named {}{{…}} configuration (named: {})",
+                                o.kind,
+                                same.join(", ")
                             ),
-                        ));
-                    };
-                    for pair in t.pairs::<Value, Value>() {
-                        let (k, v) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
-                        let Value::String(k) = k else {
-                            return Err(o.err("priors", "keys must be hyper-parameter names"));
-                        };
-                        let k = k.to_string_lossy();
-                        if !PRIOR_KEYS.contains(&k.as_str()) {
-                            return Err(o.err(
-                                "priors",
-                                format!(
-                                    "unknown hyper-parameter `{k}` (known: {})",
-                                    PRIOR_KEYS.join(", ")
-                                ),
-                            ));
-                        }
-                        let (lognormal, mu, sd) = self.prior_dist(v, &o.origin, &k)?;
-                        // hetbo-gp's name; log-normal for the positive
-                        // parameters, normal for β (paper §V-E), both in
-                        // the GP's standardised units.
-                        let (name, positive) = match k.as_str() {
-                            "signal" => ("variance", true),
-                            "noise" => ("sigma_n", true),
-                            "beta" => ("beta", false),
-                            other => (other, true),
-                        };
-                        if lognormal != positive {
-                            return Err(o.err(
-                                "priors",
-                                if positive {
-                                    format!(
-                                        "`{k}` is a positive parameter: give lognormal(mu, sigma)"
-                                    )
-                                } else {
-                                    "`beta` can be negative: give normal(mu, sigma)".to_string()
-                                },
-                            ));
-                        }
-                        priors.insert(k.clone(), (name.to_string(), mu, sd));
+                        ))
                     }
                 }
-                if !priors.is_empty() {
-                    let FitConfig::Map { by_name, .. } = &mut fit else {
-                        return Err(o.err("priors", "priors are used only with fit = \"map\""));
-                    };
-                    *by_name = priors.values().cloned().collect();
-                }
-                // A prior on a parameter the noise model lacks is a mistake,
-                // caught here rather than at the first fit.
-                let homo = noise.is_homo();
-                for k in priors.keys() {
-                    let msg = match (k.as_str(), homo) {
-                        ("z" | "zeta" | "beta", true) => format!(
-                            "`{k}` belongs to a heteroscedastic noise model; noise = homo() has \
-                             one constant σ_n, whose prior is `noise`"
-                        ),
-                        ("noise", false) => "`noise` is the constant σ_n of homo(); this noise \
-                             model has z, zeta and beta"
-                            .to_string(),
-                        _ => continue,
-                    };
-                    return Err(o.err("priors", msg));
-                }
-                let refit = o.opt_bool("refit")?.unwrap_or(true);
-                let noise_learning = match o.opt_string("noise_learning")?.as_deref() {
-                    None | Some("replicates") => NoiseLearningConfig::Replicates,
-                    Some("means") => NoiseLearningConfig::Means,
-                    Some(other) => {
-                        return Err(o.err(
-                            "noise_learning",
-                            format!("must be \"replicates\" or \"means\", got \"{other}\""),
-                        ))
-                    }
-                };
-                let n_init = o
-                    .opt_uint("init", 1)?
-                    .map_or(defaults.n_init, |n| n as usize);
-                let kernel = match o.opt_string("kernel")?.as_deref() {
-                    None => defaults.kernel,
-                    Some("se") => KernelChoice::Se,
-                    Some("se_ard") => KernelChoice::SeArd,
-                    Some("rq") => KernelChoice::Rq,
-                    Some("matern52") => {
-                        return Err(o.err(
-                            "kernel",
-                            "the Matérn 5/2 kernel is not available in BO; use \"se\", \"se_ard\" or \"rq\"",
-                        ))
-                    }
-                    Some(other) => {
-                        return Err(o.err(
-                            "kernel",
-                            format!("must be \"se\", \"se_ard\" or \"rq\", got \"{other}\""),
-                        ))
-                    }
-                };
-                let warp = match o.opt_string("warp")?.as_deref() {
-                    None => defaults.warp,
-                    Some("none") => WarpConfig::None,
-                    Some("yeo_johnson") => WarpConfig::YeoJohnson,
-                    Some(other) => {
-                        return Err(o.err(
-                            "warp",
-                            format!("must be \"none\" or \"yeo_johnson\", got \"{other}\""),
-                        ))
-                    }
-                };
-                o.finish(&[
-                    "name",
-                    "preset",
-                    "acquisition",
-                    "noise",
-                    "fit",
-                    "priors",
-                    "noise_learning",
-                    "refit",
-                    "init",
-                    "kernel",
-                    "warp",
-                ])?;
-                let dn = if homo { "bo_homo" } else { "bo_hetero" };
-                (
-                    TunerConfig::Bo(BoConfig {
-                        n_init,
-                        acquisition,
-                        kernel,
-                        noise,
-                        fit,
-                        noise_learning,
-                        refit,
-                        warp,
-                        ..defaults
-                    }),
-                    fmap,
-                    dn,
-                )
-            }
-            "cmaes" => {
-                let defaults = CmaEsConfig::default();
-                let sigma0 = match o.opt_f64("sigma0")? {
-                    Some(x) => o.check_pos("sigma0", x)?,
-                    None => defaults.sigma0,
-                };
-                let population = o
-                    .opt_uint("popsize", 2)?
-                    .map(|p| p as usize)
-                    .or(defaults.population);
-                o.finish(&["name", "sigma0", "popsize"])?;
-                (
-                    TunerConfig::Cmaes(CmaEsConfig {
-                        sigma0,
-                        population,
-                        ..defaults
-                    }),
-                    None,
-                    "cmaes",
-                )
-            }
-            "random" => {
-                o.finish(&["name"])?;
-                (TunerConfig::Random(RandomConfig::default()), None, "random")
-            }
-            _ => {
-                let points = o.uint("points", 2)? as usize;
-                o.finish(&["name", "points"])?;
-                (
-                    TunerConfig::Grid(GridConfig {
-                        points: vec![points],
-                        start: None,
-                    }),
-                    None,
-                    "grid",
-                )
             }
         };
-        Ok((
-            Method {
-                name: name.unwrap_or_else(|| default_name.to_string()),
-                tuner,
-                origin: o.origin.clone(),
-            },
-            fmap,
-        ))
+        let mut keys: Vec<(String, Json)> = Vec::new();
+        let mut priors = None;
+        let mut noise = None;
+        for pair in o.t.pairs::<Value, Value>() {
+            let (k, v) = pair?;
+            // `check_keys` has let only names through.
+            let Value::String(k) = k else { continue };
+            let k = k.to_string_lossy();
+            let v = match k.as_str() {
+                "name" | "preset" | "__args" => continue,
+                "priors" => {
+                    priors = Some(v);
+                    continue;
+                }
+                "acquisition" => to_json(&o, &k, &self.acquisition(v, &o.origin)?)?,
+                "noise" => {
+                    let (mut n, f) = self.noise(v, &o.origin, space, base_dir)?;
+                    if let (Some(f), NoiseConfig::Custom { map, .. }) = (f, &mut n) {
+                        *map = Some(maps.len());
+                        maps.push(f);
+                    }
+                    // serde skips the map's index: it is put back below.
+                    keys.push((k.clone(), to_json(&o, &k, &n)?));
+                    noise = Some(n);
+                    continue;
+                }
+                "fit" => fit_json(o.json(&k, &v)?),
+                _ => o.json(&k, &v)?,
+            };
+            keys.push((k, v));
+        }
+        keys.sort_by(|a, b| a.0.cmp(&b.0));
+        let tuner = match o.kind.as_str() {
+            "bo" => {
+                let mut c = self.read(&o, &keys, preset.as_ref().and_then(TunerConfig::bo))?;
+                if let Some(n) = noise {
+                    c.noise = n;
+                }
+                if let Some(p) = priors {
+                    self.priors(&o, p, &mut c)?;
+                }
+                TunerConfig::Bo(c)
+            }
+            "cmaes" => TunerConfig::Cmaes(self.read(
+                &o,
+                &keys,
+                match &preset {
+                    Some(TunerConfig::Cmaes(c)) => Some(c),
+                    _ => None,
+                },
+            )?),
+            "random" => TunerConfig::Random(self.read(
+                &o,
+                &keys,
+                match &preset {
+                    Some(TunerConfig::Random(c)) => Some(c),
+                    _ => None,
+                },
+            )?),
+            _ => TunerConfig::Grid(self.read(
+                &o,
+                &keys,
+                preset.as_ref().and_then(TunerConfig::grid),
+            )?),
+        };
+        tuner.check().map_err(|e| match e {
+            hetbo_opt::OptError::InvalidConfig { field, reason, .. } => o.err(field, reason),
+            e => o.err("", e.to_string()),
+        })?;
+        let default_name = match tuner.bo() {
+            Some(b) if b.noise.is_homo() => "bo_homo",
+            Some(_) => "bo_hetero",
+            None => tuner.kind(),
+        };
+        Ok(Method {
+            name: name.unwrap_or_else(|| default_name.to_string()),
+            tuner,
+            origin: o.origin.clone(),
+        })
     }
 
     /// `experiment{…}`.
@@ -1597,7 +1639,7 @@ impl<'h> Reader<'h> {
                 },
                 e => e,
             })?;
-        o.finish(known_keys("experiment"))?;
+        o.check_keys(&known_keys("experiment"))?;
         let origin = o.origin.clone();
         let base_dir = file.parent().map(Path::to_path_buf).unwrap_or_default();
         let name = match o.opt_string("name")? {
@@ -1633,14 +1675,12 @@ impl<'h> Reader<'h> {
                 ))
             }
             (Some(t), None) => {
-                let (m, f) = self.method(t, &origin, &space, &base_dir)?;
-                methods.push(m);
-                maps.push(f);
+                methods.push(self.method(t, &origin, &space, &base_dir, &mut maps)?);
             }
             (None, Some(Value::Table(t))) => {
                 for v in t.sequence_values::<Value>() {
-                    let v = v.map_err(|e| ScriptError::Host(e.to_string()))?;
-                    let (m, f) = self.method(v, &origin, &space, &base_dir)?;
+                    let v = v.map_err(ScriptError::Lua)?;
+                    let m = self.method(v, &origin, &space, &base_dir, &mut maps)?;
                     if methods.iter().any(|x: &Method| x.name == m.name) {
                         return Err(ScriptError::Config {
                             location: m.origin.to_string(),
@@ -1652,7 +1692,6 @@ impl<'h> Reader<'h> {
                         });
                     }
                     methods.push(m);
-                    maps.push(f);
                 }
                 if methods.is_empty() {
                     return Err(o.err("methods", "needs at least one tuner"));
@@ -1675,7 +1714,7 @@ impl<'h> Reader<'h> {
             Some(Value::Table(t)) => {
                 let mut x = vec![f64::NAN; space.dims.len()];
                 for pair in t.pairs::<Value, Value>() {
-                    let (k, v) = pair.map_err(|e| ScriptError::Host(e.to_string()))?;
+                    let (k, v) = pair.map_err(ScriptError::Lua)?;
                     let names: Vec<&str> = space.dims.iter().map(|d| d.name.as_str()).collect();
                     let k = match k {
                         Value::String(s) => s.to_string_lossy(),
@@ -1728,22 +1767,6 @@ impl<'h> Reader<'h> {
                 ))
             }
         };
-        o.finish(&[
-            "name",
-            "task",
-            "search_space",
-            "mppi",
-            "plant",
-            "model",
-            "tuner",
-            "methods",
-            "iterations",
-            "episodes",
-            "steps",
-            "seed",
-            "trials",
-            "start",
-        ])?;
         let spec = ExperimentSpec {
             name,
             task: ts,

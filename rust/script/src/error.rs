@@ -2,6 +2,7 @@
 //! file, the line and, where there is one, the function.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 /// Everything that can go wrong while loading or running a script.
 #[derive(Debug, thiserror::Error)]
@@ -67,8 +68,34 @@ pub enum ScriptError {
     },
     /// An error of the Lua host itself (not of the user's script).
     #[error("Lua host: {0}")]
-    Host(String),
+    Lua(#[from] mlua::Error),
+    /// A method's feature map failed on the centre of the search space
+    /// when the experiment was checked.
+    #[error("Lua host: method {method}: {source}")]
+    FeatureMap {
+        /// The method's name.
+        method: String,
+        /// The map's error.
+        #[source]
+        source: SharedError,
+    },
+    /// A task's batched cost failed in the check of `hetbo check`.
+    #[error("Lua host: {0}")]
+    Cost(#[source] SharedError),
+    /// A task's batched cost differs from its per-state cost at the same
+    /// state (a cost that keeps state between calls, say).
+    #[error("Lua host: batch cost {batch} differs from single cost {single}")]
+    CostMismatch {
+        /// The batched cost.
+        batch: f64,
+        /// The per-state cost.
+        single: f64,
+    },
 }
+
+/// A cause kept with its error; shared, so that [`ScriptError`] can be
+/// copied for every thread that reports it.
+pub type SharedError = Arc<dyn std::error::Error + Send + Sync>;
 
 /// Result alias of this crate.
 pub type Result<T, E = ScriptError> = std::result::Result<T, E>;

@@ -60,7 +60,7 @@ impl std::fmt::Debug for Host {
 }
 
 fn host_err(e: mlua::Error) -> ScriptError {
-    ScriptError::Host(e.to_string())
+    ScriptError::Lua(e)
 }
 
 /// Splits `"file:12: message"` into (`"file:12"`, `"message"`).
@@ -203,12 +203,23 @@ fn clone_error(e: &ScriptError) -> ScriptError {
             expected: *expected,
             got: *got,
         },
-        ScriptError::Host(m) => ScriptError::Host(m.clone()),
+        ScriptError::Lua(e) => ScriptError::Lua(e.clone()),
+        ScriptError::FeatureMap { method, source } => ScriptError::FeatureMap {
+            method: method.clone(),
+            source: source.clone(),
+        },
+        ScriptError::Cost(e) => ScriptError::Cost(e.clone()),
+        ScriptError::CostMismatch { batch, single } => ScriptError::CostMismatch {
+            batch: *batch,
+            single: *single,
+        },
     }
 }
 
-/// Names of the prelude's constructors (see `prelude.lua`).
-const CTORS: [&str; 19] = [
+/// The prelude's table constructors, `name{ key = value, … }`. With
+/// [`POSITIONAL_CTORS`] the one list of constructors: `prelude.lua` makes
+/// them from it, and key lines are looked for inside them.
+pub(crate) const TABLE_CTORS: [&str; 11] = [
     "task",
     "search_space",
     "mppi",
@@ -220,15 +231,33 @@ const CTORS: [&str; 19] = [
     "kernel_features",
     "zenoh",
     "robot",
-    "ucb",
-    "ei",
-    "homo",
-    "poly",
-    "builtin",
-    "prior",
-    "lognormal",
-    "normal",
 ];
+
+/// The prelude's positional constructors, `name(a, b)`, with the keys
+/// their arguments become (and the only keys they take).
+pub(crate) const POSITIONAL_CTORS: [(&str, &[&str]); 9] = [
+    ("ucb", &["kappa"]),
+    ("ei", &["xi"]),
+    ("aei", &[]),
+    ("homo", &[]),
+    ("poly", &["degree", "basis"]),
+    ("builtin", &["model", "options"]),
+    ("prior", &["path", "options"]),
+    ("lognormal", &["mu", "sigma"]),
+    ("normal", &["mu", "sigma"]),
+];
+
+/// The argument names of a positional constructor.
+pub(crate) fn positional_args(kind: &str) -> Option<&'static [&'static str]> {
+    POSITIONAL_CTORS
+        .iter()
+        .find(|(k, _)| *k == kind)
+        .map(|(_, a)| *a)
+}
+
+fn is_ctor(name: &str) -> bool {
+    TABLE_CTORS.contains(&name) || positional_args(name).is_some()
+}
 
 /// Lexical scanner over Lua source that skips comments and strings.
 struct Lex<'a> {
@@ -386,7 +415,7 @@ pub(crate) fn instrument(src: &str) -> String {
                 "return" => {
                     let k = lex.skip_space(i);
                     let e = lex.ident_end(k);
-                    if e > k && CTORS.contains(&&src[k..e]) {
+                    if e > k && is_ctor(&src[k..e]) {
                         let o = lex.skip_space(e);
                         if matches!(b.get(o), Some(b'{') | Some(b'(')) {
                             if let Some(end) = lex.matching(o) {
@@ -576,10 +605,16 @@ impl Host {
         let lua = unsafe { Lua::unsafe_new_with(StdLib::ALL, LuaOptions::default()) };
         lua.set_memory_limit(limits.memory_bytes)
             .map_err(host_err)?;
+        let positional = lua.create_table().map_err(host_err)?;
+        for (k, args) in POSITIONAL_CTORS {
+            positional
+                .raw_set(k, lua.create_sequence_from(args.iter().copied())?)
+                .map_err(host_err)?;
+        }
         let prelude: Table = lua
             .load(PRELUDE)
             .set_name("=hetbo prelude")
-            .eval()
+            .call((lua.create_sequence_from(TABLE_CTORS)?, positional))
             .map_err(host_err)?;
         let set_limit: Function = prelude.get("set_loop_limit").map_err(host_err)?;
         set_limit

@@ -9,7 +9,12 @@
 //!   `package.loadlib`, bytecode); `require` resolves only under `scripts/`;
 //!   memory and loop-iteration limits.
 //! * [`load_experiment`] → [`Experiment`]: the validated [`spec::ExperimentSpec`]
-//!   plus the [`Task`] and any Lua [`LuaFeatureMap`]. A task is the
+//!   plus the [`Task`] and any Lua [`LuaFeatureMap`] (each found by the
+//!   handle its method's configuration carries). Tuner tables are read by
+//!   serde into [`hetbo_opt::TunerConfig`], whose fields, aliases, defaults
+//!   and named configurations are the only ones; this crate adds what serde
+//!   cannot know: the `file:line` of each table and key, and "did you mean"
+//!   from the configuration's own field names. A task is the
 //!   [`hetbo_mppi::Cost`] of eq. (1): its per-state function is traced once
 //!   on symbolic values into a [`hetbo_mppi::expr::Program`] that Rust
 //!   evaluates on every thread ([`CostPath::Traced`]); a function the trace
@@ -46,7 +51,7 @@ pub struct Experiment {
     /// The validated configuration.
     pub spec: ExperimentSpec,
     task: Task,
-    feature_maps: Vec<Option<LuaFeatureMap>>,
+    feature_maps: Vec<LuaFeatureMap>,
     host: Host,
 }
 
@@ -56,10 +61,11 @@ impl Experiment {
         &self.task
     }
 
-    /// The Lua feature map of method `i` (index into `spec.methods`), if its
-    /// noise is a Lua function.
-    pub fn feature_map(&self, method: usize) -> Option<&LuaFeatureMap> {
-        self.feature_maps.get(method).and_then(Option::as_ref)
+    /// The Lua feature map of a method whose noise is a Lua function, by
+    /// the handle its configuration carries
+    /// ([`hetbo_opt::TunerConfig::custom_map`]).
+    pub fn feature_map(&self, handle: usize) -> Option<&LuaFeatureMap> {
+        self.feature_maps.get(handle)
     }
 
     /// The host this experiment runs in.
@@ -219,13 +225,9 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
     };
     let kind = match &v {
         Value::Table(t) => {
-            let meta: mlua::Function = host
-                .prelude()
-                .get("meta")
-                .map_err(|e| ScriptError::Host(e.to_string()))?;
-            let (k, _, _): (Option<String>, Option<String>, Option<u32>) = meta
-                .call(t.clone())
-                .map_err(|e| ScriptError::Host(e.to_string()))?;
+            let meta: mlua::Function = host.prelude().get("meta").map_err(ScriptError::Lua)?;
+            let (k, _, _): (Option<String>, Option<String>, Option<u32>) =
+                meta.call(t.clone()).map_err(ScriptError::Lua)?;
             k
         }
         _ => None,
@@ -256,8 +258,8 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
     let exp = r.experiment(v, path)?;
     let s = sample_state(&exp.spec);
     let cost = exercise(exp.task(), &s)?;
-    for (i, m) in exp.spec.methods.iter().enumerate() {
-        if let Some(f) = exp.feature_map(i) {
+    for m in &exp.spec.methods {
+        if let Some(f) = m.tuner.custom_map().and_then(|h| exp.feature_map(h)) {
             let mut out = vec![0.0; hetbo_gp::FeatureMap::dim(f)];
             let c: Vec<f64> = exp
                 .spec
@@ -266,8 +268,10 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
                 .iter()
                 .map(|d| 0.5 * (d.lo + d.hi))
                 .collect();
-            hetbo_gp::FeatureMap::eval(f, &c, &mut out)
-                .map_err(|e| ScriptError::Host(format!("method {}: {e}", m.name)))?;
+            hetbo_gp::FeatureMap::eval(f, &c, &mut out).map_err(|e| ScriptError::FeatureMap {
+                method: m.name.clone(),
+                source: e.into(),
+            })?;
         }
     }
     let sp = &exp.spec;
@@ -324,19 +328,19 @@ fn exercise(task: &Task, s: &[f64]) -> Result<f64> {
     task.running(&batch, &mut out)
         .map_err(|e| match e.downcast::<ScriptError>() {
             Ok(e) => *e,
-            Err(e) => ScriptError::Host(e.to_string()),
+            Err(e) => ScriptError::Cost(e.into()),
         })?;
     let mut term = [0.0; 1];
     task.terminal(s, sp.obs_dim, &mut term)
         .map_err(|e| match e.downcast::<ScriptError>() {
             Ok(e) => *e,
-            Err(e) => ScriptError::Host(e.to_string()),
+            Err(e) => ScriptError::Cost(e.into()),
         })?;
     if (out[0] - cost).abs() > 1e-9 * (1.0 + cost.abs()) {
-        return Err(ScriptError::Host(format!(
-            "batch cost {} differs from single cost {cost}",
-            out[0]
-        )));
+        return Err(ScriptError::CostMismatch {
+            batch: out[0],
+            single: cost,
+        });
     }
     Ok(cost)
 }

@@ -89,10 +89,14 @@ local function tagged(kind, t, level)
   return t
 end
 
+-- The constructors' names, from the host (host.rs TABLE_CTORS and
+-- POSITIONAL_CTORS): table constructors, and positional ones with the keys
+-- their arguments become.
+local TABLE_CTORS, POSITIONAL_CTORS = ...
+
 -- Table constructors: name{ key = value, … }.
 local ctors = {}
-for _, k in ipairs({ "task", "search_space", "mppi", "experiment", "bo", "cmaes", "random",
-  "grid", "kernel_features", "zenoh", "robot" }) do
+for _, k in ipairs(TABLE_CTORS) do
   ctors[k] = function(t)
     if t == nil then t = {} end
     local r = tagged(k, t, 2) -- not a tail call: `caller` counts frames
@@ -112,15 +116,7 @@ local function positional(kind, names)
     return r
   end
 end
-ctors.ucb = positional("ucb", { "kappa" })
-ctors.ei = positional("ei", { "xi" })
-ctors.aei = positional("aei", {})
-ctors.homo = positional("homo", {})
-ctors.poly = positional("poly", { "degree", "basis" })
-ctors.builtin = positional("builtin", { "model", "options" })
-ctors.prior = positional("prior", { "path", "options" })
-ctors.lognormal = positional("lognormal", { "mu", "sigma" })
-ctors.normal = positional("normal", { "mu", "sigma" })
+for k, names in pairs(POSITIONAL_CTORS) do ctors[k] = positional(k, names) end
 
 -- The sandbox: what user scripts see. Libraries are copied so that a user
 -- script cannot change what the prelude (or another script) uses.

@@ -78,13 +78,8 @@ pub(crate) struct UserFn {
 
 impl UserFn {
     pub(crate) fn new(host: &Host, f: Function, name: &'static str) -> Result<Self> {
-        let defined: Function = host
-            .prelude()
-            .get("defined")
-            .map_err(|e| ScriptError::Host(e.to_string()))?;
-        let (file, line): (String, i64) = defined
-            .call(f.clone())
-            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let defined: Function = host.prelude().get("defined").map_err(ScriptError::Lua)?;
+        let (file, line): (String, i64) = defined.call(f.clone()).map_err(ScriptError::Lua)?;
         Ok(Self {
             f,
             name,
@@ -264,7 +259,7 @@ impl Task {
         trace: bool,
     ) -> Result<Self> {
         let p = host.prelude();
-        let h = |e: mlua::Error| ScriptError::Host(e.to_string());
+        let h = ScriptError::Lua;
         let sign = match spec.objective {
             Objective::Cost => 1.0,
             Objective::Reward => -1.0,
@@ -583,7 +578,7 @@ impl Task {
         self.host
             .lua()
             .create_sequence_from(v.iter().copied())
-            .map_err(|e| ScriptError::Host(e.to_string()))
+            .map_err(ScriptError::Lua)
     }
 
     /// The user's per-state function at one state: `cost(s, a, t)` or `reward(s, a, t)`, as written.
@@ -1247,10 +1242,7 @@ impl std::fmt::Debug for LuaFeatureMap {
 impl LuaFeatureMap {
     /// Wraps `f`, measuring its output length at `probe` (a point of the space).
     pub(crate) fn new(host: &Host, f: UserFn, probe: &[f64]) -> Result<Self> {
-        let call: Function = host
-            .prelude()
-            .get("call")
-            .map_err(|e| ScriptError::Host(e.to_string()))?;
+        let call: Function = host.prelude().get("call").map_err(ScriptError::Lua)?;
         let mut m = Self {
             host: host.clone(),
             f,
@@ -1292,7 +1284,7 @@ impl LuaFeatureMap {
             .host
             .lua()
             .create_sequence_from(x.iter().copied())
-            .map_err(|e| ScriptError::Host(e.to_string()))?;
+            .map_err(ScriptError::Lua)?;
         let v: Value = self
             .call
             .call((self.f.f.clone(), t))
@@ -1305,7 +1297,7 @@ impl LuaFeatureMap {
         };
         let mut out = Vec::new();
         for (i, e) in t.sequence_values::<Value>().enumerate() {
-            let e = e.map_err(|e| ScriptError::Host(e.to_string()))?;
+            let e = e.map_err(ScriptError::Lua)?;
             match e {
                 Value::Number(x) if x.is_finite() => out.push(x),
                 Value::Integer(x) => out.push(x as f64),

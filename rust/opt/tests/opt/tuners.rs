@@ -391,9 +391,11 @@ fn invalid_configs_and_inputs_are_errors() {
     })
     .unwrap()
     .contains("degree"));
-    assert!(bad_bo(|c| c.noise = NoiseConfig::Custom { dim: 3 })
-        .unwrap()
-        .contains("feature map"));
+    assert!(
+        bad_bo(|c| c.noise = NoiseConfig::Custom { dim: 3, map: None })
+            .unwrap()
+            .contains("feature map")
+    );
     assert!(bad_bo(|c| c.raw_samples = 0)
         .unwrap()
         .contains("raw_samples"));

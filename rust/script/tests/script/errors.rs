@@ -254,7 +254,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ fit = \"mle\" }",
             ),
-            "must be \"ml\", \"two_stage\" or \"map\"",
+            "bo{…}.fit: unknown variant `mle`, expected one of `ml`, `two_stage`, `map`",
         ),
         (
             base(
@@ -318,7 +318,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ kernel = \"matern52\" }",
             ),
-            "the Matérn 5/2 kernel is not available in BO",
+            "bo{…}.kernel: unknown variant `matern52`, expected one of `se`, `se_ard`, `rq`",
         ),
         (
             base(
@@ -326,7 +326,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ warp = \"log\" }",
             ),
-            "must be \"none\" or \"yeo_johnson\", got \"log\"",
+            "bo{…}.warp: unknown variant `log`, expected `none` or `yeo_johnson`",
         ),
         (
             base(
@@ -334,7 +334,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ preset = \"papper\" }",
             ),
-            "bo{…}.preset: must be \"default\" or \"paper\", got \"papper\"",
+            "bo{…}.preset: `papper` is not a named bo{…} configuration (named: default, hetero, homo, paper)",
         ),
         (
             base(

@@ -5,6 +5,7 @@ mod doc_examples;
 mod errors;
 mod generated;
 mod sandbox;
+mod schema;
 mod scripts;
 mod tasks;
 mod trace;
