@@ -166,3 +166,32 @@ fn counts_are_checked_at_load_time() {
     let s = load("bo{ seed = 3 }").unwrap_err().to_string();
     assert!(s.contains("unknown key `seed`"), "{s}");
 }
+
+/// A Lua φ(x) travels with its method's configuration: the handle in the
+/// configuration finds it, in the method and in any copy of its
+/// configuration (what `--method hetero` runs).
+#[test]
+fn a_lua_feature_map_is_found_by_its_configs_handle() {
+    use hetbo_gp::FeatureMap;
+    let src =
+        experiment("bo{ name = \"mine\", noise = function(x) return { x[1], 2 * x[2] } end }")
+            .replace(
+                "tuner = bo{",
+                "methods = { cmaes{}, bo{ noise = homo() }, bo{",
+            )
+            .replace("end } }", "end } } }");
+    let e = crate::common::host()
+        .load_experiment_source(&src, "experiments/e.lua")
+        .unwrap_or_else(|e| panic!("{src}: {e}"));
+    let m = &e.spec.methods[2];
+    assert_eq!(m.name, "mine");
+    let copy = m.tuner.clone();
+    let h = copy.custom_map().expect("a handle");
+    let f = e.feature_map(h).expect("the map");
+    let mut out = [0.0; 2];
+    f.eval(&[0.25, 0.5], &mut out).unwrap();
+    assert_eq!(out, [0.25, 1.0]);
+    assert!(e.spec.methods[..2]
+        .iter()
+        .all(|m| m.tuner.custom_map().is_none()));
+}
