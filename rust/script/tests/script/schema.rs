@@ -195,3 +195,26 @@ fn a_lua_feature_map_is_found_by_its_configs_handle() {
         .iter()
         .all(|m| m.tuner.custom_map().is_none()));
 }
+
+#[path = "../../examples/dump_tuners.rs"]
+mod dump_tuners;
+
+/// Every shipped experiment reads into the configurations it had before
+/// tuner tables went through serde: `shipped_tuners.json` was written by
+/// `examples/dump_tuners.rs` against the hand-written reader serde
+/// replaced (commit a41b434), so the same scripts run the same tuners.
+#[test]
+fn shipped_experiments_keep_their_tuner_configs() {
+    let want: serde_json::Value =
+        serde_json::from_str(include_str!("shipped_tuners.json")).expect("the golden file");
+    let got = dump_tuners::dump();
+    let (want, got) = (want.as_object().unwrap(), got.as_object().unwrap());
+    assert_eq!(
+        want.keys().collect::<Vec<_>>(),
+        got.keys().collect::<Vec<_>>()
+    );
+    assert!(want.len() >= 16, "{} experiments", want.len());
+    for (file, w) in want {
+        assert_eq!(&got[file], w, "{file}");
+    }
+}
