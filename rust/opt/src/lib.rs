@@ -28,7 +28,12 @@
 //!   safe exploration, no proposal with a predicted failure probability
 //!   above a bound.
 //! * [`TunerConfig`]: what an experiment script writes (serde, unknown keys
-//!   rejected), validated into a tuner by [`TunerConfig::build`].
+//!   rejected, every default here), validated into a tuner by
+//!   [`TunerConfig::build`]. A script's tables are read into it by serde
+//!   too, under the aliases the fields declare (`init`, `popsize`);
+//!   [`TunerConfig::named`] holds the named configurations that the CLI's
+//!   `--method` and a script's `preset` share, and [`field_names`] the
+//!   keys a configuration accepts.
 //!
 //! All tuners **maximise** y, take points in natural units, accept a
 //! predefined start point returned by the first ask (§V-D: every method
@@ -66,6 +71,7 @@ pub mod error;
 pub mod maximize;
 pub mod qmc;
 pub mod risk;
+pub mod schema;
 pub mod simple;
 pub mod space;
 pub mod tuner;
@@ -77,11 +83,12 @@ pub use cmaes::{CmaEs, CmaEsOptions};
 pub use config::{
     default_lengthscale_prior, default_map_priors, default_population, BoConfig, CmaEsConfig,
     FitConfig, GridConfig, KernelChoice, NoiseConfig, NoiseLearningConfig, RandomConfig,
-    TunerConfig, WarpConfig,
+    TunerConfig, WarpConfig, NAMED,
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
 pub use risk::{aim, Handling, Objective, Risk, RiskHandling, Safety, Taken};
+pub use schema::field_names;
 pub use simple::{GridSearch, RandomSearch};
 pub use space::{DimSpec, Scale, Space};
 pub use tuner::{Recommendation, Source, Tuner, TunerEvent};

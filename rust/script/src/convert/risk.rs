@@ -15,14 +15,13 @@ impl Reader<'_> {
         let objective = match o.opt("objective")? {
             None => Objective::Mean,
             Some(v) => {
-                let mut a =
-                    self.open_raw(v, &OBJECTIVES, "experiment{…}.objective", &o.origin, false)?;
-                let (obj, keys): (_, &[&str]) = match a.kind.as_str() {
-                    "quantile" => (Objective::Quantile { q: a.f64("q")? }, &["q"]),
-                    "mean_minus_std" => (Objective::MeanMinusStd { k: a.f64("k")? }, &["k"]),
-                    _ => (Objective::Mean, &[]),
+                // Its keys are checked as the positional constructor's own.
+                let mut a = self.open(v, &OBJECTIVES, "experiment{…}.objective", &o.origin, false)?;
+                let obj = match a.kind.as_str() {
+                    "quantile" => Objective::Quantile { q: a.f64("q")? },
+                    "mean_minus_std" => Objective::MeanMinusStd { k: a.f64("k")? },
+                    _ => Objective::Mean,
                 };
-                a.finish(keys)?;
                 obj.validate().map_err(|e| a.err("", e.to_string()))?;
                 if episodes < obj.min_episodes() {
                     return Err(o.err(
@@ -41,18 +40,15 @@ impl Reader<'_> {
         let safety = match o.opt("safety")? {
             None => None,
             Some(v) => {
-                let mut s =
-                    self.open_raw(v, &["safety"], "experiment{…}.safety", &o.origin, true)?;
+                let mut s = self.open_raw(v, &["safety"], "experiment{…}.safety", &o.origin, true)?;
+                s.check_keys(&["min_return", "probability"])?;
                 // Without a probability, failures are counted and nothing
                 // is refused.
                 let safety = Safety {
                     min_return: s.f64("min_return")?,
                     probability: s.opt_f64("probability")?.unwrap_or(1.0),
                 };
-                s.finish(&["min_return", "probability"])?;
-                safety
-                    .validate()
-                    .map_err(|e| o.err("safety", e.to_string()))?;
+                safety.validate().map_err(|e| o.err("safety", e.to_string()))?;
                 Some(safety)
             }
         };
