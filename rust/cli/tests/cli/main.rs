@@ -10,6 +10,7 @@ mod evaluate;
 mod export_fmu;
 mod first_hour;
 mod foreign_sim;
+mod golden;
 mod grid;
 mod link_sim;
 mod ls;

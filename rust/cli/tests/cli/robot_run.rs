@@ -608,3 +608,17 @@ fn more_workers_than_robots_is_an_error() {
     assert!(!ok);
     assert!(stderr.contains("`a` is listed twice"), "{stderr}");
 }
+
+/// A short seeded robot run (lockstep clock, odometry lag and noise) gives
+/// the episodes recorded by an earlier build of hetbo, bit for bit.
+#[test]
+fn robot_episodes_are_the_recorded_ones() {
+    let port = free_port();
+    let mut r = robot(port, &["--odom-delay", "5", "--odom-noise", "0.02", "0.03"]);
+    let s = setup(port, 2, 60);
+    let child = hetbo_run(&s, &["--method", "random,hetero", "--seeds", "2"]);
+    let (ok, stdout, stderr) = finish(child, Duration::from_secs(240));
+    assert!(ok, "robot run failed; stdout: {stdout}\nstderr: {stderr}");
+    r.drain(Duration::from_millis(100));
+    crate::golden::check_golden("run_robot", &crate::golden::journal_golden(&s.out));
+}
