@@ -1,20 +1,27 @@
 //! # hetbo-control
 //!
-//! The MPPI controller of paper §III-B as one self-contained unit: the
-//! validated parameters (λ, σ_ε per action dimension, T, M, tail, bounds,
-//! seed), a built-in rollout model ([`hetbo_mppi::Builtin`]) and the task's
-//! cost — either the Rust built-in cost of that model
-//! ([`hetbo_mppi::costs::builtin`]) or the task's Lua script, run by
-//! `hetbo-script` in its sandbox and batched LuaJIT path.
+//! The MPPI controller of paper §III-B at a point x of an experiment's
+//! search space: the one place hetbo builds it. A [`Controller`] is MPPI
+//! with validated parameters (λ, σ_ε per action dimension, T, M, tail,
+//! bounds, seed), a rollout model ([`RolloutModel`]: a built-in model, a
+//! simulator's rollout service over Zenoh, a robot's kinematic model) and
+//! the task's cost (the Rust built-in cost of a model,
+//! [`hetbo_mppi::costs::builtin`], or the task's Lua script, run by
+//! `hetbo-script` in its sandbox and batched LuaJIT path).
 //!
-//! `hetbo episode` and the controller FMU (`hetbo export-fmu`, rust/fmu)
-//! both step a [`Controller`], so for one [`ControllerSpec`] and seed their
-//! actions are the same bits. A spec is plain data (JSON in an FMU's
-//! resources); [`ControllerState`] is what determines every later action
-//! (seed, step count, nominal sequence), so a co-simulation master can roll
-//! the controller back.
+//! [`Controller::at`] builds it from an experiment and a point x (what every
+//! episode of `hetbo run` and `hetbo evaluate` steps); [`Controller::new`]
+//! builds it from a [`ControllerSpec`], plain data (JSON in an FMU's
+//! resources), on a built-in model: what `hetbo episode` and the controller
+//! FMU (`hetbo export-fmu`, rust/fmu) step, so for one spec and seed their
+//! actions are the same bits. [`ControllerState`] is what determines every
+//! later action (seed, step count, nominal sequence), so a co-simulation
+//! master can roll the controller back.
 
-use hetbo_mppi::{costs, Builtin, Cost, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail};
+use hetbo_mppi::{
+    costs, Builtin, Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail,
+};
+use hetbo_script::spec::ExperimentSpec;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -41,6 +48,20 @@ pub enum ControlError {
     /// A saved controller state that does not fit this controller.
     #[error("controller state rejected: {0}")]
     BadState(#[source] MppiError),
+    /// MPPI refused the parameters of a search-space point.
+    #[error("MPPI at x = {x:?}: {source}")]
+    At {
+        /// The point.
+        x: Vec<f64>,
+        /// What MPPI refused.
+        #[source]
+        source: MppiError,
+    },
+    /// A rollout failed because the rollout model's simulator stopped
+    /// answering or its link broke ([`RolloutModel::link_lost`]): another
+    /// simulator can run the same episode.
+    #[error("{0}")]
+    ModelLost(#[source] MppiError),
 }
 
 /// Result alias of this crate.
@@ -103,6 +124,27 @@ pub struct ControllerSpec {
     pub seed: u64,
     /// The cost.
     pub cost: CostSource,
+}
+
+/// MPPI's parameters at search-space point `x` of an experiment (`None`:
+/// its fixed `mppi{…}` settings), unvalidated: the experiment's MPPI
+/// settings with the search dimensions that are MPPI's (λ, σ_ε, …) set from
+/// `x`, and the task's action bounds.
+pub fn params_at(sp: &ExperimentSpec, x: Option<&[f64]>) -> MppiParams {
+    match x {
+        Some(x) => sp.mppi.params_at(&sp.search_space, x, &sp.task),
+        None => {
+            let mut p = MppiParams::new(
+                sp.mppi.lambda,
+                sp.mppi.sigma.clone(),
+                sp.mppi.horizon,
+                sp.mppi.rollouts,
+            )
+            .with_bounds(sp.task.action_lo.clone(), sp.task.action_hi.clone());
+            p.tail = sp.mppi.tail;
+            p
+        }
+    }
 }
 
 fn model_of(name: &str) -> Result<Builtin> {
@@ -178,20 +220,7 @@ impl ControllerSpec {
                 m.action_dim()
             )));
         }
-        let p = match x {
-            Some(x) => sp.mppi.params_at(&sp.search_space, x, &sp.task),
-            None => {
-                let mut p = MppiParams::new(
-                    sp.mppi.lambda,
-                    sp.mppi.sigma.clone(),
-                    sp.mppi.horizon,
-                    sp.mppi.rollouts,
-                )
-                .with_bounds(sp.task.action_lo.clone(), sp.task.action_hi.clone());
-                p.tail = sp.mppi.tail;
-                p
-            }
-        };
+        let p = params_at(sp, x);
         let v = p.validate(sp.task.action_dim)?;
         let (cost, why) = choose_cost(exp.task(), &m, choice)?;
         let (cost, why) = match cost {
@@ -388,28 +417,167 @@ pub struct ControllerState {
     pub nominal: Vec<f64>,
 }
 
-/// An MPPI controller ready to step: the same [`Mppi`] code the runner uses,
-/// on a built-in model, with the spec's cost.
-pub struct Controller {
-    spec: ControllerSpec,
-    model: Builtin,
-    dynamics: ModelDynamics<Builtin>,
-    cost: Box<dyn Cost>,
+/// MPPI's rollout model, and whether its last failure was its link dying
+/// (then another worker can rerun the episode) rather than the model.
+pub trait RolloutModel {
+    /// The model MPPI rolls out on.
+    fn dynamics(&self) -> &dyn Dynamics;
+    /// Whether a rollout failed because the simulator behind it stopped
+    /// answering or its link broke.
+    fn link_lost(&self) -> bool {
+        false
+    }
+}
+
+impl<M: Model + 'static> RolloutModel for ModelDynamics<M> {
+    fn dynamics(&self) -> &dyn Dynamics {
+        self
+    }
+}
+
+impl<R: RolloutModel + ?Sized> RolloutModel for &R {
+    fn dynamics(&self) -> &dyn Dynamics {
+        (**self).dynamics()
+    }
+    fn link_lost(&self) -> bool {
+        (**self).link_lost()
+    }
+}
+
+impl<R: RolloutModel + ?Sized> RolloutModel for Box<R> {
+    fn dynamics(&self) -> &dyn Dynamics {
+        (**self).dynamics()
+    }
+    fn link_lost(&self) -> bool {
+        (**self).link_lost()
+    }
+}
+
+/// The cost a [`Controller`] holds: owned (`Box<dyn Cost>`) or borrowed
+/// from the task of the thread it runs on (`&dyn Cost`).
+pub trait CostRef {
+    /// The cost.
+    fn cost(&self) -> &dyn Cost;
+}
+
+impl CostRef for Box<dyn Cost> {
+    fn cost(&self) -> &dyn Cost {
+        &**self
+    }
+}
+
+impl<'a> CostRef for &'a (dyn Cost + 'a) {
+    fn cost(&self) -> &dyn Cost {
+        *self
+    }
+}
+
+/// An MPPI controller ready to step: [`Mppi`] with its rollout model `R`
+/// and its cost `C` (owned, `Box<dyn Cost>`, or borrowed, `&dyn Cost`).
+/// The default parameters are the built-in controller of a
+/// [`ControllerSpec`] ([`Controller::new`]).
+pub struct Controller<R = ModelDynamics<Builtin>, C = Box<dyn Cost>> {
+    model: R,
+    cost: C,
     mppi: Mppi,
 }
 
-impl std::fmt::Debug for Controller {
+impl<R, C> std::fmt::Debug for Controller<R, C> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Controller")
-            .field("spec", &self.spec)
-            .finish()
+            .field("params", self.mppi.params())
+            .field("seed", &self.mppi.seed())
+            .finish_non_exhaustive()
+    }
+}
+
+impl<R: RolloutModel, C: CostRef> Controller<R, C> {
+    /// MPPI with the parameters of search-space point `x` of experiment
+    /// `spec`, seeded for one episode, on rollout model `model` with cost
+    /// `cost`. Parameters MPPI refuses are [`ControlError::At`].
+    pub fn at(spec: &ExperimentSpec, x: &[f64], seed: u64, model: R, cost: C) -> Result<Self> {
+        let valid = params_at(spec, Some(x))
+            .validate(spec.task.action_dim)
+            .map_err(|source| ControlError::At {
+                x: x.to_vec(),
+                source,
+            })?;
+        Ok(Self {
+            model,
+            cost,
+            mppi: Mppi::new(valid, seed),
+        })
+    }
+
+    /// MPPI with validated parameters `params` and `seed` on `model`
+    /// with `cost` (a controller not built from an experiment).
+    pub fn from_parts(params: hetbo_mppi::ValidParams, seed: u64, model: R, cost: C) -> Self {
+        Self {
+            model,
+            cost,
+            mppi: Mppi::new(params, seed),
+        }
+    }
+
+    /// The rollout model.
+    pub fn rollout_model(&self) -> &R {
+        &self.model
+    }
+
+    /// The MPPI controller inside.
+    pub fn mppi(&self) -> &Mppi {
+        &self.mppi
+    }
+
+    /// One control step on observation `obs`: the action to apply. A
+    /// rollout that failed because its model's link died is
+    /// [`ControlError::ModelLost`].
+    pub fn step(&mut self, obs: &[f64]) -> Result<&[f64]> {
+        let (model, cost) = (&self.model, self.cost.cost());
+        match self.mppi.step(obs, model.dynamics(), cost) {
+            Ok(a) => Ok(a),
+            Err(e @ MppiError::Dynamics(_)) if model.link_lost() => Err(ControlError::ModelLost(e)),
+            Err(e) => Err(ControlError::Mppi(e)),
+        }
+    }
+
+    /// Changes λ and σ_ε (one σ for all action dimensions, or one each).
+    pub fn set_lambda_sigma(&mut self, lambda: f64, sigma: &[f64]) -> Result<()> {
+        Ok(self.mppi.set_lambda_sigma(lambda, sigma)?)
+    }
+
+    /// A new episode with this seed: zero nominal sequence.
+    pub fn reset(&mut self, seed: u64) {
+        self.mppi.reset(seed);
+    }
+
+    /// What decides the next actions.
+    pub fn state(&self) -> ControllerState {
+        let p = self.mppi.params();
+        ControllerState {
+            seed: self.mppi.seed(),
+            step_count: self.mppi.step_count(),
+            lambda: p.lambda(),
+            sigma: p.sigma().to_vec(),
+            nominal: self.mppi.nominal().to_vec(),
+        }
+    }
+
+    /// Returns to a state [`Controller::state`] gave.
+    pub fn restore(&mut self, s: &ControllerState) -> Result<()> {
+        self.mppi
+            .set_lambda_sigma(s.lambda, &s.sigma)
+            .map_err(ControlError::BadState)?;
+        self.mppi
+            .resume_at(s.seed, s.step_count, &s.nominal)
+            .map_err(ControlError::BadState)
     }
 }
 
 impl Controller {
-    /// Builds the controller. A script cost loads `spec.cost`'s experiment
-    /// under `scripts_root` in a fresh sandboxed host (its `require`s
-    /// resolve there too).
+    /// Builds the controller of `spec` on its built-in model. A script
+    /// cost loads `spec.cost`'s experiment under `scripts_root` in a fresh
+    /// sandboxed host (its `require`s resolve there too).
     pub fn new(spec: &ControllerSpec, scripts_root: Option<&Path>) -> Result<Self> {
         let model = model_of(&spec.model)?;
         let valid = spec.params().validate(model.action_dim())?;
@@ -451,150 +619,16 @@ impl Controller {
             }
         };
         Ok(Self {
-            spec: spec.clone(),
-            model,
-            dynamics: ModelDynamics(model),
+            model: ModelDynamics(model),
             cost,
             mppi: Mppi::new(valid, spec.seed),
         })
     }
 
-    /// The spec it was built from.
-    pub fn spec(&self) -> &ControllerSpec {
-        &self.spec
-    }
-
-    /// The rollout model.
+    /// The built-in rollout model.
     pub fn model(&self) -> &Builtin {
-        &self.model
+        &self.model.0
     }
-
-    /// The MPPI controller inside.
-    pub fn mppi(&self) -> &Mppi {
-        &self.mppi
-    }
-
-    /// One control step on observation `obs`: the action to apply.
-    pub fn step(&mut self, obs: &[f64]) -> Result<&[f64]> {
-        Ok(self.mppi.step(obs, &self.dynamics, self.cost.as_ref())?)
-    }
-
-    /// Changes λ and σ_ε (one σ for all action dimensions, or one each).
-    pub fn set_lambda_sigma(&mut self, lambda: f64, sigma: &[f64]) -> Result<()> {
-        Ok(self.mppi.set_lambda_sigma(lambda, sigma)?)
-    }
-
-    /// A new episode with this seed: zero nominal sequence.
-    pub fn reset(&mut self, seed: u64) {
-        self.mppi.reset(seed);
-    }
-
-    /// What decides the next actions.
-    pub fn state(&self) -> ControllerState {
-        let p = self.mppi.params();
-        ControllerState {
-            seed: self.mppi.seed(),
-            step_count: self.mppi.step_count(),
-            lambda: p.lambda(),
-            sigma: p.sigma().to_vec(),
-            nominal: self.mppi.nominal().to_vec(),
-        }
-    }
-
-    /// Returns to a state [`Controller::state`] gave.
-    pub fn restore(&mut self, s: &ControllerState) -> Result<()> {
-        self.mppi
-            .set_lambda_sigma(s.lambda, &s.sigma)
-            .map_err(ControlError::BadState)?;
-        self.mppi
-            .resume_at(s.seed, s.step_count, &s.nominal)
-            .map_err(ControlError::BadState)
-    }
-}
-
-/// One closed-loop episode of a controller: what `hetbo episode` runs.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Trace {
-    /// Action of each step, `steps × action_dim`.
-    pub actions: Vec<Vec<f64>>,
-    /// State after each step.
-    pub states: Vec<Vec<f64>>,
-    /// Wall time of each controller step (s).
-    pub step_s: Vec<f64>,
-    /// Reward of each step, r(s_{t+1}, a_t, t) (empty from [`episode`],
-    /// which sums none).
-    pub rewards: Vec<f64>,
-    /// The return: the sum of `rewards`.
-    pub ret: f64,
-}
-
-/// One step's reward and end of episode: (r(s, a, t), done(s)) of the
-/// state `s` an action `a` led to at step `t`.
-pub type StepReward<'a> = dyn FnMut(&[f64], &[f64], usize) -> Result<(f64, bool)> + 'a;
-
-/// The return convention every hetbo command shares (`hetbo run`,
-/// `evaluate`, `episode`, and what a user of the controller FMU sums): an
-/// episode's return is Σ_t r(s_{t+1}, a_t, t), the task's reward of the
-/// state after each step, constants included, over the episode's steps,
-/// stopping after the first step whose state the task's `done` accepts.
-/// `reward` gives (r, done) of one step.
-pub fn episode_with(
-    c: &mut Controller,
-    init: &[f64],
-    steps: usize,
-    plant: &mut dyn FnMut(&[f64]) -> Result<Vec<f64>>,
-    reward: &mut StepReward<'_>,
-) -> Result<Trace> {
-    let mut state = init.to_vec();
-    let mut tr = Trace {
-        actions: Vec::with_capacity(steps),
-        states: Vec::with_capacity(steps),
-        step_s: Vec::with_capacity(steps),
-        rewards: Vec::with_capacity(steps),
-        ret: 0.0,
-    };
-    for t in 0..steps {
-        let t0 = std::time::Instant::now();
-        let a = c.step(&state)?.to_vec();
-        tr.step_s.push(t0.elapsed().as_secs_f64());
-        state = plant(&a)?;
-        let (r, done) = reward(&state, &a, t)?;
-        if !r.is_finite() {
-            return Err(ControlError::Unsupported(format!(
-                "reward {r} at step {t} is not a finite number"
-            )));
-        }
-        tr.ret += r;
-        tr.rewards.push(r);
-        tr.actions.push(a);
-        tr.states.push(state.clone());
-        if done {
-            break;
-        }
-    }
-    Ok(tr)
-}
-
-/// Runs `steps` control steps of `c` on the plant `plant` from `init`
-/// (no reward summed: see [`episode_with`]).
-pub fn episode(c: &mut Controller, plant: &Builtin, init: &[f64], steps: usize) -> Result<Trace> {
-    let mut state = init.to_vec();
-    let mut next = vec![0.0; state.len()];
-    episode_with(
-        c,
-        init,
-        steps,
-        &mut |a: &[f64]| {
-            plant.step(&state, a, &mut next);
-            state.clone_from(&next);
-            Ok(next.clone())
-        },
-        &mut |_: &[f64], _: &[f64], _: usize| Ok((0.0, false)),
-    )
-    .map(|mut t| {
-        t.rewards.clear();
-        t
-    })
 }
 
 /// The task a built-in model's Rust cost is the cost of, as shipped in
@@ -637,6 +671,22 @@ impl BuiltinTask {
 mod tests {
     use super::*;
 
+    /// The actions of `steps` control steps of `c` on its own model from
+    /// `init`, and the states they led to.
+    fn actions(c: &mut Controller, init: &[f64], steps: usize) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+        let m = *c.model();
+        let (mut x, mut next) = (init.to_vec(), vec![0.0; init.len()]);
+        let (mut acts, mut states) = (Vec::new(), Vec::new());
+        for _ in 0..steps {
+            let a = c.step(&x).unwrap().to_vec();
+            m.step(&x, &a, &mut next);
+            x.clone_from(&next);
+            acts.push(a);
+            states.push(x.clone());
+        }
+        (acts, states)
+    }
+
     fn scripts() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts")
     }
@@ -670,18 +720,17 @@ mod tests {
     fn restored_state_continues_with_the_same_actions() {
         let spec = ControllerSpec::builtin("pendulum", 0.5, vec![1.0], 10, 16, 3).unwrap();
         let mut c = Controller::new(&spec, None).unwrap();
-        let m = *c.model();
-        let init = m.initial_state();
-        let a = episode(&mut c, &m, &init, 30).unwrap();
+        let init = c.model().initial_state();
+        let (a, _) = actions(&mut c, &init, 30);
         let mut c2 = Controller::new(&spec, None).unwrap();
-        let first = episode(&mut c2, &m, &init, 12).unwrap();
+        let (first, states) = actions(&mut c2, &init, 12);
         let saved = c2.state();
-        let mid = first.states[11].clone();
-        let _ = episode(&mut c2, &m, &[0.3, 0.1], 5).unwrap();
+        let mid = states[11].clone();
+        let _ = actions(&mut c2, &[0.3, 0.1], 5);
         c2.restore(&saved).unwrap();
-        let rest = episode(&mut c2, &m, &mid, 18).unwrap();
-        assert_eq!(&a.actions[..12], &first.actions[..]);
-        assert_eq!(&a.actions[12..], &rest.actions[..]);
+        let (rest, _) = actions(&mut c2, &mid, 18);
+        assert_eq!(&a[..12], &first[..]);
+        assert_eq!(&a[12..], &rest[..]);
     }
 
     #[test]
@@ -711,16 +760,43 @@ mod tests {
         // The script cost gives the actions the runner's Lua task gives.
         let mut c = Controller::new(&s, Some(&scripts())).unwrap();
         let m = *c.model();
-        let a = episode(&mut c, &m, &m.initial_state(), 5).unwrap();
+        let (a, _) = actions(&mut c, &m.initial_state(), 5);
         let mut mppi = Mppi::new(s.params().validate(1).unwrap(), 1);
         let (dynamics, mut x) = (ModelDynamics(m), m.initial_state());
         let mut next = vec![0.0; 2];
-        for want in &a.actions {
+        for want in &a {
             let got = mppi.step(&x, &dynamics, exp.task()).unwrap().to_vec();
             assert_eq!(&got, want);
             m.step(&x, &got, &mut next);
             x.clone_from(&next);
         }
+    }
+
+    #[test]
+    fn mppi_at_x_is_the_controller_of_the_spec_at_x() {
+        let path = scripts().join("experiments/pendulum.lua");
+        let exp = hetbo_script::load_experiment(&path).unwrap();
+        let x = [0.4, 1.5];
+        let rel = "experiments/pendulum.lua";
+        let (s, _) =
+            ControllerSpec::from_experiment(&exp, rel, Some(&x), 9, CostChoice::Script).unwrap();
+        let mut by_spec = Controller::new(&s, Some(&scripts())).unwrap();
+        let m = *by_spec.model();
+        let (want, states) = actions(&mut by_spec, &m.initial_state(), 6);
+        let cost: &dyn Cost = exp.task();
+        let mut at = Controller::at(&exp.spec, &x, 9, ModelDynamics(m), cost).unwrap();
+        let mut x0 = m.initial_state();
+        for (a, next) in want.iter().zip(&states) {
+            assert_eq!(at.step(&x0).unwrap(), &a[..]);
+            x0.clone_from(next);
+        }
+        // A point MPPI refuses is named.
+        let e = Controller::at(&exp.spec, &[-1.0, 1.5], 9, ModelDynamics(m), cost).unwrap_err();
+        assert!(matches!(e, ControlError::At { .. }), "{e}");
+        assert!(
+            e.to_string().starts_with("MPPI at x = [-1.0, 1.5]: "),
+            "{e}"
+        );
     }
 
     #[test]

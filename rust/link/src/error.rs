@@ -127,3 +127,12 @@ impl LinkError {
 
 /// Result alias of this crate.
 pub type Result<T, E = LinkError> = std::result::Result<T, E>;
+
+impl From<hetbo_mppi::SimOptionError> for LinkError {
+    fn from(e: hetbo_mppi::SimOptionError) -> Self {
+        Self::SimOption {
+            name: e.name,
+            message: e.message,
+        }
+    }
+}

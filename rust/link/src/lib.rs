@@ -42,8 +42,8 @@
 //! request handling without the network (frame in, frame out): shapes are
 //! checked before anything is computed, and a panic in a model is answered
 //! with an `internal` error instead of killing the serving thread. Both step
-//! a [`Simulator`], which the runner also steps in-process for a
-//! `builtin(…)` plant, without a session.
+//! a [`hetbo_mppi::Simulator`], which the runner also steps in-process for a
+//! `builtin(…)` plant, without a session or this crate.
 //!
 //! ## Wire
 //!
@@ -55,7 +55,6 @@ pub mod config;
 pub mod error;
 pub mod latency;
 pub mod server;
-pub mod sim;
 
 pub use client::{
     discover, list, open_session, sessions_opened, wait_for, Listing, PlantClient, RemoteModel,
@@ -68,7 +67,6 @@ pub use error::{LinkError, Result};
 pub use hetbo_wire as wire;
 pub use latency::CpuLatencyRequest;
 pub use server::{Channel, SimHandle, SimOptions, SimServer, SimService};
-pub use sim::{SimStepError, Simulator};
 pub use wire::{Description, Kind, Options, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
 pub mod ros2;

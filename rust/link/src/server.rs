@@ -3,12 +3,11 @@
 use crate::client::SimAddress;
 use crate::config::{check_chunk, LinkConfig};
 use crate::error::{LinkError, Result};
-use crate::sim::{SimStepError, Simulator};
 use crate::wire::{
     self, Description, ErrorCode, ErrorReply, Kind, RejectStats, Reply, Request, ResetReply,
     RolloutReply, RolloutRequest, StepReply,
 };
-use hetbo_mppi::{Dynamics, Model, ModelDynamics};
+use hetbo_mppi::{Dynamics, Model, ModelDynamics, SimStepError, Simulator};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};

@@ -779,7 +779,9 @@ impl StreamPlant {
         Ok(())
     }
 
-    fn abort(&mut self, e: StreamError) -> StreamError {
+    /// Stops the robot because of `e` (the controller failed): `e`, or
+    /// the error of sending the zero command after it.
+    pub fn abort(&mut self, e: StreamError) -> StreamError {
         match self.stop() {
             Ok(()) => e,
             Err(z) => StreamError::Zenoh {

@@ -57,6 +57,7 @@ pub mod models;
 mod mppi;
 mod noise;
 mod rollout;
+pub mod simulator;
 pub mod trig;
 
 pub use cost::{Cost, CostBatch, FnCost, RowCost};
@@ -67,3 +68,4 @@ pub use memory::{check_memory, memory_needed, MEMORY_CAP};
 pub use model::{check_rollout_dims, Model, ModelDynamics};
 pub use models::{Acrobot, Builtin, CartPole, LaneModel, Pendulum, Unicycle, BUILTIN_NAMES};
 pub use mppi::{Mppi, MppiParams, Tail, ValidParams};
+pub use simulator::{SimOptionError, SimStepError, Simulator};

@@ -1,13 +1,13 @@
 //! The subcommands' logic: `run`, `resume`, `grid` and `plot`, so the
 //! binary only parses flags and prints.
 
-use crate::controller::{HostLoader, TaskHost};
-use crate::engine::{self, execute};
+use crate::engine::{self, execute, Execution};
 use crate::error::{Result, RunnerError};
 use crate::journal::{self, EpisodeRecord, Journal, RunKind, RunSpec, Start};
 use crate::progress::{Mode, Progress};
 use crate::results::{self, Summary};
 use crate::seeds::fnv1a;
+use crate::task::{HostLoader, TaskHost};
 use crate::tuners::{self, SpecTuners};
 use crate::worker::{MppiWorkers, Plants};
 use hetbo_link::LinkConfig;
@@ -621,17 +621,15 @@ fn drive(
     let task = prep.exp.task();
     let traced = matches!(task.cost_path(), hetbo_script::CostPath::Traced { .. });
     progress.cost_path(&task.describe_cost_path(), traced);
-    let r = execute(
+    let ex = Execution {
         spec,
-        &tuners,
-        &factory,
-        prep.plants.workers,
-        known,
-        &mut open,
+        tuners: &tuners,
+        workers: &factory,
+        n_workers: prep.plants.workers,
         how,
-        !o.no_replay,
-        &mut progress,
-    );
+        replay: !o.no_replay,
+    };
+    let r = execute(&ex, known, &mut open, &mut progress);
     // A cost switched to the per-state path was said as it happened
     // (Event::CostSwitched) and is noted again beside the results.
     progress.finish();

@@ -355,25 +355,38 @@ pub struct EngineOutput {
     pub replayed: usize,
 }
 
+/// What a run executes: the run, its tuners and its workers, how it
+/// starts, and whether identical episodes are replayed.
+pub struct Execution<'a> {
+    /// The run.
+    pub spec: &'a RunSpec,
+    /// Builds each (method, seed)'s tuner.
+    pub tuners: &'a dyn TunerFactory,
+    /// Builds each worker on its thread.
+    pub workers: &'a dyn WorkerFactory,
+    /// Number of workers.
+    pub n_workers: usize,
+    /// A new run or a resumed one (journalled with each session).
+    pub how: Start,
+    /// Replay identical episodes on deterministic plants instead of
+    /// running them again.
+    pub replay: bool,
+}
+
 /// Runs (or resumes) a whole tuning run.
 ///
 /// Workers are started first; only when all are ready is `open_journal`
 /// called, so a script error or an unreachable plant stops the run before
 /// anything is written. `known` are episodes from the journal of an
 /// interrupted run.
-#[allow(clippy::too_many_arguments)]
 pub fn execute(
-    spec: &RunSpec,
-    tuners: &dyn TunerFactory,
-    workers: &dyn WorkerFactory,
-    n_workers: usize,
+    ex: &Execution<'_>,
     known: Vec<EpisodeRecord>,
     open_journal: &mut dyn FnMut() -> Result<Journal>,
-    how: Start,
-    replay: bool,
     obs: &mut dyn Observer,
 ) -> Result<EngineOutput> {
-    if n_workers == 0 {
+    let spec = ex.spec;
+    if ex.n_workers == 0 {
         return Err(RunnerError::Config("--workers must be at least 1".into()));
     }
     if spec.batch == 0
@@ -391,14 +404,14 @@ pub fn execute(
     let mut runs = Vec::new();
     for m in &spec.methods {
         for s in spec.first_seed..spec.first_seed + spec.seeds {
-            let tuner =
-                tuners
-                    .make(m, tuner_seed(spec.seed, s))
-                    .map_err(|source| RunnerError::Tuner {
-                        method: m.clone(),
-                        seed: s,
-                        source: Box::new(source),
-                    })?;
+            let tuner = ex
+                .tuners
+                .make(m, tuner_seed(spec.seed, s))
+                .map_err(|source| RunnerError::Tuner {
+                    method: m.clone(),
+                    seed: s,
+                    source: Box::new(source),
+                })?;
             runs.push(RunState {
                 method: m.clone(),
                 seed: s,
@@ -409,7 +422,7 @@ pub fn execute(
             });
         }
     }
-    let mut known: HashMap<EpisodeKey, EpisodeRecord> =
+    let known: HashMap<EpisodeKey, EpisodeRecord> =
         known.into_iter().map(|r| (EpisodeKey::of(&r), r)).collect();
     let queue = Arc::new(Queue {
         q: Mutex::new((VecDeque::new(), false)),
@@ -418,23 +431,18 @@ pub fn execute(
     let (tx, rx) = mpsc::channel::<Msg>();
 
     std::thread::scope(|scope| {
-        for w in 0..n_workers {
-            let (tx, queue) = (tx.clone(), queue.clone());
+        for w in 0..ex.n_workers {
+            let (tx, queue, workers) = (tx.clone(), queue.clone(), ex.workers);
             scope.spawn(move || worker_main(w, workers, &queue, &tx));
         }
         drop(tx);
-        let res = coordinate(
-            spec,
-            &mut runs,
-            &mut known,
-            n_workers,
-            &queue,
-            &rx,
-            open_journal,
-            how,
-            replay,
-            obs,
-        );
+        let pool = Pool {
+            queue: &queue,
+            rx: &rx,
+            workers: ex.n_workers,
+        };
+        let res =
+            Coordinator::start(ex, pool, runs, known, open_journal, obs).and_then(Coordinator::run);
         queue.close();
         res
     })
@@ -478,174 +486,244 @@ fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn coordinate(
-    spec: &RunSpec,
-    runs: &mut [RunState],
-    known: &mut HashMap<EpisodeKey, EpisodeRecord>,
-    n_workers: usize,
-    queue: &Queue,
-    rx: &mpsc::Receiver<Msg>,
-    open_journal: &mut dyn FnMut() -> Result<Journal>,
-    how: Start,
-    replay: bool,
-    obs: &mut dyn Observer,
-) -> Result<EngineOutput> {
-    let mut plants = vec![String::new(); n_workers];
-    let mut all_deterministic = true;
-    let mut first_err = None;
-    for _ in 0..n_workers {
-        match rx.recv() {
-            Ok(Msg::Ready(w, Ok((p, det)))) => {
-                plants[w] = p;
-                all_deterministic &= det;
+/// The workers' side of the coordinator: the queue it fills and the
+/// channel their results come back on.
+struct Pool<'a> {
+    queue: &'a Queue,
+    rx: &'a mpsc::Receiver<Msg>,
+    workers: usize,
+}
+
+impl Pool<'_> {
+    /// Waits until every worker is up: the plant of each and whether all
+    /// are deterministic, or the first worker's error.
+    fn ready(&self) -> Result<(Vec<String>, bool)> {
+        let mut plants = vec![String::new(); self.workers];
+        let mut all_deterministic = true;
+        let mut first_err = None;
+        for _ in 0..self.workers {
+            match self.rx.recv() {
+                Ok(Msg::Ready(w, Ok((p, det)))) => {
+                    plants[w] = p;
+                    all_deterministic &= det;
+                }
+                Ok(Msg::Ready(w, Err(source))) => {
+                    first_err.get_or_insert(RunnerError::WorkerStart {
+                        worker: w,
+                        source: Box::new(source),
+                    });
+                }
+                Ok(Msg::Done(..)) => {}
+                Err(_) => break,
             }
-            Ok(Msg::Ready(w, Err(source))) => {
-                first_err.get_or_insert(RunnerError::WorkerStart {
-                    worker: w,
-                    source: Box::new(source),
-                });
-            }
-            Ok(Msg::Done(..)) => {}
-            Err(_) => break,
+        }
+        match first_err {
+            Some(e) => Err(e),
+            None => Ok((plants, all_deterministic)),
         }
     }
-    if let Some(e) = first_err {
-        return Err(e);
-    }
-    let mut journal = open_journal()?;
-    journal.append(&Entry::Session {
-        how,
-        workers: n_workers,
-        unix_time: unix_time(),
-    })?;
-    let total = total_episodes(spec);
-    let reusable = known.len().min(total);
-    let mut replays = Replays::new(replay && all_deterministic);
-    obs.event(&Event::Started {
-        total,
-        done: reusable,
-        plants: &plants,
-        replaying: replays.on,
-    });
+}
 
-    let mut all = Vec::new();
-    let (mut ran, mut lost, mut alive, mut replayed) = (0usize, 0usize, n_workers, 0usize);
-    let mut in_flight = 0usize;
-    let mut reevals: HashMap<(usize, usize), Reeval> = HashMap::new();
-    loop {
-        for (ri, r) in runs.iter_mut().enumerate() {
-            while r.batch.is_none() && r.next_iter < spec.iterations {
-                let iter = r.next_iter;
-                let q = points_at(spec, iter);
-                // The tuner hands out the start point first (hetbo-opt's contract).
-                let props = r.tuner.ask(q).map_err(|source| RunnerError::Tuner {
+/// The coordinating thread of a run: asks the tuners, hands episodes to
+/// the workers (or replays or reuses them), journals what comes back in
+/// the order it comes, and tells the tuners in their fixed order.
+struct Coordinator<'a> {
+    spec: &'a RunSpec,
+    pool: Pool<'a>,
+    runs: Vec<RunState>,
+    /// Episodes of the journal not yet reused.
+    known: HashMap<EpisodeKey, EpisodeRecord>,
+    journal: Journal,
+    obs: &'a mut dyn Observer,
+    /// Plant of each worker.
+    plants: Vec<String>,
+    replays: Replays,
+    /// Re-evaluations still out, by (run, checkpoint).
+    reevals: HashMap<(usize, usize), Reeval>,
+    /// Every finished episode, reused and new.
+    all: Vec<EpisodeRecord>,
+    in_flight: usize,
+    ran: usize,
+    lost: usize,
+    alive: usize,
+    replayed: usize,
+}
+
+impl<'a> Coordinator<'a> {
+    /// Waits for the workers, then opens the journal and starts a session.
+    fn start(
+        ex: &Execution<'a>,
+        pool: Pool<'a>,
+        runs: Vec<RunState>,
+        known: HashMap<EpisodeKey, EpisodeRecord>,
+        open_journal: &mut dyn FnMut() -> Result<Journal>,
+        obs: &'a mut dyn Observer,
+    ) -> Result<Self> {
+        let (plants, all_deterministic) = pool.ready()?;
+        let mut journal = open_journal()?;
+        journal.append(&Entry::Session {
+            how: ex.how,
+            workers: pool.workers,
+            unix_time: unix_time(),
+        })?;
+        let spec = ex.spec;
+        let total = total_episodes(spec);
+        let reusable = known.len().min(total);
+        let replays = Replays::new(ex.replay && all_deterministic);
+        obs.event(&Event::Started {
+            total,
+            done: reusable,
+            plants: &plants,
+            replaying: replays.on,
+        });
+        Ok(Self {
+            spec,
+            alive: pool.workers,
+            pool,
+            runs,
+            known,
+            journal,
+            obs,
+            plants,
+            replays,
+            reevals: HashMap::new(),
+            all: Vec::new(),
+            in_flight: 0,
+            ran: 0,
+            lost: 0,
+            replayed: 0,
+        })
+    }
+
+    /// Until every episode is in: ask what can be asked, then take the
+    /// next episode that finished.
+    fn run(mut self) -> Result<EngineOutput> {
+        loop {
+            for ri in 0..self.runs.len() {
+                while self.runs[ri].batch.is_none()
+                    && self.runs[ri].next_iter < self.spec.iterations
+                {
+                    self.ask(ri)?;
+                }
+            }
+            if self.in_flight == 0 {
+                break;
+            }
+            if let Some((job, rec)) = self.next_episode()? {
+                self.accept(job, rec)?;
+            }
+        }
+        self.journal.append(&Entry::Done {
+            unix_time: unix_time(),
+        })?;
+        self.all.sort_by_key(EpisodeKey::of);
+        Ok(EngineOutput {
+            episodes: self.all,
+            ran: self.ran,
+            lost: self.lost,
+            replayed: self.replayed,
+        })
+    }
+
+    /// Run `ri`'s next iteration: its tuner's points, each point's
+    /// episodes reused from the journal or queued.
+    fn ask(&mut self, ri: usize) -> Result<()> {
+        let spec = self.spec;
+        let r = &mut self.runs[ri];
+        let iter = r.next_iter;
+        let q = points_at(spec, iter);
+        let tuner_err = |r: &RunState, source| RunnerError::Tuner {
+            method: r.method.clone(),
+            seed: r.seed,
+            source: Box::new(source),
+        };
+        // The tuner hands out the start point first (hetbo-opt's contract).
+        let props = r.tuner.ask(q).map_err(|e| tuner_err(r, e))?;
+        if props.len() != q || props.iter().any(|p| p.x.len() != spec.dims.len()) {
+            let e = TunerError::BadAnswer {
+                asked: q,
+                dim: spec.dims.len(),
+                got: format!("{props:?}"),
+            };
+            return Err(tuner_err(r, e));
+        }
+        let failures = r.tuner.fit_failures();
+        let sources: Vec<String> = props.iter().map(|p| p.source.clone()).collect();
+        let mut b = Batch {
+            iter,
+            slots: vec![vec![None; spec.episodes]; q],
+            xs: props.into_iter().map(|p| p.x).collect(),
+            missing: 0,
+        };
+        for (p, x) in b.xs.iter().enumerate() {
+            for rep in 0..spec.episodes {
+                let key = EpisodeKey {
                     method: r.method.clone(),
                     seed: r.seed,
-                    source: Box::new(source),
-                })?;
-                if props.len() != q || props.iter().any(|p| p.x.len() != spec.dims.len()) {
-                    return Err(RunnerError::Tuner {
-                        method: r.method.clone(),
-                        seed: r.seed,
-                        source: Box::new(TunerError::BadAnswer {
-                            asked: q,
-                            dim: spec.dims.len(),
-                            got: format!("{props:?}"),
-                        }),
-                    });
-                }
-                let failures = r.tuner.fit_failures();
-                let sources: Vec<String> = props.iter().map(|p| p.source.clone()).collect();
-                let mut b = Batch {
                     iter,
-                    slots: vec![vec![None; spec.episodes]; q],
-                    xs: props.into_iter().map(|p| p.x).collect(),
-                    missing: 0,
+                    point: p,
+                    rep,
+                    reeval: None,
                 };
-                for (p, x) in b.xs.iter().enumerate() {
-                    for rep in 0..spec.episodes {
-                        let key = EpisodeKey {
-                            method: r.method.clone(),
-                            seed: r.seed,
-                            iter,
-                            point: p,
-                            rep,
-                            reeval: None,
-                        };
-                        if let Some(rec) = known.remove(&key) {
-                            if rec.x.len() != x.len()
-                                || rec.x.iter().zip(x).any(|(a, b)| a.to_bits() != b.to_bits())
-                            {
-                                return Err(RunnerError::Replay(format!(
-                                    "{key}: the journal has x = {:?} but the rebuilt tuner proposes {x:?}; the experiment or hetbo changed since the run started",
-                                    rec.x
-                                )));
-                            }
-                            obs.event(&Event::Episode {
-                                rec: &rec,
-                                reused: true,
-                            });
-                            replays.known(&rec);
-                            b.slots[p][rep] = Some(rec);
-                        } else {
-                            let seed = episode_seed(spec.seed, r.seed, iter, p, rep);
-                            replays.dispatch(
-                                queue,
-                                Job {
-                                    run: ri,
-                                    key,
-                                    x: x.clone(),
-                                    seed,
-                                    source: sources[p].clone(),
-                                },
-                            );
-                            in_flight += 1;
-                            b.missing += 1;
-                        }
+                if let Some(rec) = self.known.remove(&key) {
+                    if !same_x(&rec.x, x) {
+                        return Err(RunnerError::Replay(format!(
+                            "{key}: the journal has x = {:?} but the rebuilt tuner proposes {x:?}; the experiment or hetbo changed since the run started",
+                            rec.x
+                        )));
                     }
-                }
-                for reason in &failures {
-                    // Journalled once: a resumed run replays the same failure
-                    // for a batch whose episodes are all known.
-                    if b.missing > 0 {
-                        journal.append(&Entry::FitFailed {
-                            method: r.method.clone(),
-                            seed: r.seed,
-                            iter,
-                            reason: reason.clone(),
-                        })?;
-                    }
-                    obs.event(&Event::FitFailed {
-                        method: &r.method,
-                        seed: r.seed,
-                        iter,
-                        reason,
+                    self.obs.event(&Event::Episode {
+                        rec: &rec,
+                        reused: true,
                     });
-                }
-                r.batch = Some(b);
-                if r.batch.as_ref().is_some_and(|b| b.missing == 0) {
-                    complete(spec, r, &mut all, obs)?;
-                    schedule_reeval(
-                        spec,
-                        ri,
-                        r,
-                        known,
-                        queue,
-                        &mut replays,
-                        &mut reevals,
-                        &mut in_flight,
-                        &mut all,
-                        obs,
-                    )?;
+                    self.replays.known(&rec);
+                    b.slots[p][rep] = Some(rec);
+                } else {
+                    let seed = episode_seed(spec.seed, r.seed, iter, p, rep);
+                    let job = Job {
+                        run: ri,
+                        key,
+                        x: x.clone(),
+                        seed,
+                        source: sources[p].clone(),
+                    };
+                    self.replays.dispatch(self.pool.queue, job);
+                    self.in_flight += 1;
+                    b.missing += 1;
                 }
             }
         }
-        if in_flight == 0 {
-            break;
+        for reason in &failures {
+            // Journalled once: a resumed run replays the same failure
+            // for a batch whose episodes are all known.
+            if b.missing > 0 {
+                self.journal.append(&Entry::FitFailed {
+                    method: r.method.clone(),
+                    seed: r.seed,
+                    iter,
+                    reason: reason.clone(),
+                })?;
+            }
+            self.obs.event(&Event::FitFailed {
+                method: &r.method,
+                seed: r.seed,
+                iter,
+                reason,
+            });
         }
-        let (job, rec) = if let Some((job, out, origin)) = replays.ready.pop_front() {
-            replayed += 1;
+        let complete = b.missing == 0;
+        r.batch = Some(b);
+        if complete {
+            self.iteration_done(ri)?;
+        }
+        Ok(())
+    }
+
+    /// The next finished episode: a replay ready to go, else a worker's
+    /// result; `None` when a worker was lost (its episode is queued again).
+    fn next_episode(&mut self) -> Result<Option<(Job, EpisodeRecord)>> {
+        if let Some((job, out, origin)) = self.replays.ready.pop_front() {
+            self.replayed += 1;
             // No plant ran it: `plant` says so, `replay_of` names the one that did.
             let rec = record(
                 &job,
@@ -655,99 +733,238 @@ fn coordinate(
                 origin.worker,
                 Some(origin.key),
             );
-            (job, rec)
-        } else {
-            let msg = rx.recv().map_err(|_| RunnerError::AllWorkersLost {
-                workers: n_workers,
+            return Ok(Some((job, rec)));
+        }
+        let msg = self
+            .pool
+            .rx
+            .recv()
+            .map_err(|_| RunnerError::AllWorkersLost {
+                workers: self.pool.workers,
                 last: "every worker thread ended".into(),
             })?;
-            let Msg::Done(w, job, res, wall) = msg else {
-                continue;
-            };
-            match res {
-                Ok(out) => {
-                    ran += 1;
-                    let rec = record(&job, &out, wall, plants[w].clone(), w, None);
-                    replays.ran(&rec, &out);
-                    (job, rec)
-                }
-                Err(EpisodeError::Lost(reason)) => {
-                    lost += 1;
-                    alive -= 1;
-                    journal.append(&Entry::WorkerLost {
-                        worker: w,
-                        plant: plants[w].clone(),
-                        reason: reason.clone(),
-                        episode: Some(job.key.to_string()),
-                    })?;
-                    obs.event(&Event::WorkerLost {
-                        worker: w,
-                        plant: &plants[w],
-                        reason: &reason,
-                        alive,
-                    });
-                    if alive == 0 {
-                        return Err(RunnerError::AllWorkersLost {
-                            workers: n_workers,
-                            last: reason,
-                        });
-                    }
-                    // Back in the queue as it is: its twins still wait on it.
-                    queue.push(job);
-                    continue;
-                }
-                Err(EpisodeError::Fatal(reason)) => {
-                    return Err(RunnerError::Episode {
-                        job: job.key.to_string(),
-                        reason,
-                    });
-                }
-            }
+        let Msg::Done(w, job, res, wall) = msg else {
+            return Ok(None);
         };
-        in_flight -= 1;
-        journal.append(&Entry::Episode(rec.clone()))?;
-        for reason in hetbo_script::take_cost_switches() {
-            obs.event(&Event::CostSwitched { reason: &reason });
-            journal.append(&Entry::CostSwitched { reason })?;
+        match res {
+            Ok(out) => {
+                self.ran += 1;
+                let rec = record(&job, &out, wall, self.plants[w].clone(), w, None);
+                self.replays.ran(&rec, &out);
+                Ok(Some((job, rec)))
+            }
+            Err(EpisodeError::Lost(reason)) => {
+                self.worker_lost(w, job, reason)?;
+                Ok(None)
+            }
+            Err(EpisodeError::Fatal(reason)) => Err(RunnerError::Episode {
+                job: job.key.to_string(),
+                reason,
+            }),
         }
-        obs.event(&Event::Episode {
+    }
+
+    /// Worker `w` died running `job`: journal it, and queue the job again
+    /// unless no worker is left.
+    fn worker_lost(&mut self, w: usize, job: Job, reason: String) -> Result<()> {
+        self.lost += 1;
+        self.alive -= 1;
+        self.journal.append(&Entry::WorkerLost {
+            worker: w,
+            plant: self.plants[w].clone(),
+            reason: reason.clone(),
+            episode: Some(job.key.to_string()),
+        })?;
+        self.obs.event(&Event::WorkerLost {
+            worker: w,
+            plant: &self.plants[w],
+            reason: &reason,
+            alive: self.alive,
+        });
+        if self.alive == 0 {
+            return Err(RunnerError::AllWorkersLost {
+                workers: self.pool.workers,
+                last: reason,
+            });
+        }
+        // Back in the queue as it is: its twins still wait on it.
+        self.pool.queue.push(job);
+        Ok(())
+    }
+
+    /// A finished episode: journal it, then fill its batch or its
+    /// re-evaluation.
+    fn accept(&mut self, job: Job, rec: EpisodeRecord) -> Result<()> {
+        self.in_flight -= 1;
+        self.journal.append(&Entry::Episode(rec.clone()))?;
+        for reason in hetbo_script::take_cost_switches() {
+            self.obs.event(&Event::CostSwitched { reason: &reason });
+            self.journal.append(&Entry::CostSwitched { reason })?;
+        }
+        self.obs.event(&Event::Episode {
             rec: &rec,
             reused: false,
         });
-        let r = &mut runs[job.run];
         if let Some(c) = job.key.reeval {
-            reeval_done(r, job.run, c, rec, &mut reevals, &mut all, obs);
-            continue;
+            self.reeval_done(job.run, c, rec);
+            return Ok(());
         }
-        let Some(b) = r.batch.as_mut() else { continue };
+        let Some(b) = self.runs[job.run].batch.as_mut() else {
+            return Ok(());
+        };
         b.slots[job.key.point][job.key.rep] = Some(rec);
         b.missing -= 1;
         if b.missing == 0 {
-            complete(spec, r, &mut all, obs)?;
-            schedule_reeval(
-                spec,
-                job.run,
-                r,
-                known,
-                queue,
-                &mut replays,
-                &mut reevals,
-                &mut in_flight,
-                &mut all,
-                obs,
-            )?;
+            self.iteration_done(job.run)?;
         }
+        Ok(())
     }
-    journal.append(&Entry::Done {
-        unix_time: unix_time(),
-    })?;
-    all.sort_by_key(EpisodeKey::of);
-    Ok(EngineOutput {
-        episodes: all,
-        ran,
-        lost,
-        replayed,
-    })
+
+    /// Run `ri`'s batch is complete: tell its tuner, then re-evaluate at a
+    /// checkpoint.
+    fn iteration_done(&mut self, ri: usize) -> Result<()> {
+        self.tell(ri)?;
+        self.schedule_reeval(ri)
+    }
+
+    /// Tells run `ri`'s tuner its batch: each point's returns.
+    fn tell(&mut self, ri: usize) -> Result<()> {
+        let r = &mut self.runs[ri];
+        let Some(b) = r.batch.take() else {
+            return Ok(());
+        };
+        let mut ys = Vec::with_capacity(b.xs.len());
+        let mut returns = Vec::with_capacity(b.xs.len());
+        for point in &b.slots {
+            let rets: Vec<f64> = point.iter().flatten().map(|e| e.ret).collect();
+            ys.push(rets.iter().sum::<f64>() / rets.len().max(1) as f64);
+            returns.push(rets);
+        }
+        r.tuner
+            .tell(&b.xs, &returns)
+            .map_err(|source| RunnerError::Tuner {
+                method: r.method.clone(),
+                seed: r.seed,
+                source: Box::new(source),
+            })?;
+        for &y in &ys {
+            if y > r.best {
+                r.best = y;
+            }
+        }
+        self.obs.event(&Event::Iteration {
+            method: &r.method,
+            seed: r.seed,
+            iter: b.iter,
+            xs: &b.xs,
+            ys: &ys,
+            best_y: r.best,
+        });
+        self.all.extend(b.slots.into_iter().flatten().flatten());
+        r.next_iter += 1;
+        Ok(())
+    }
+
+    /// After an iteration: at a checkpoint, queue the re-evaluation of the
+    /// tuner's recommendation on fresh episodes (seeds disjoint from the
+    /// run's, the same for every method and every checkpoint), reusing
+    /// journalled ones.
+    fn schedule_reeval(&mut self, ri: usize) -> Result<()> {
+        let spec = self.spec;
+        let r = &self.runs[ri];
+        let c = r.next_iter;
+        if spec.reevaluate == 0 || !spec.checkpoints.contains(&c) {
+            return Ok(());
+        }
+        let rec = r.tuner.recommend().ok_or_else(|| RunnerError::Tuner {
+            method: r.method.clone(),
+            seed: r.seed,
+            source: Box::new(TunerError::NoRecommendation(c)),
+        })?;
+        let mut pending = Reeval {
+            x: rec.x.clone(),
+            how: rec.how.clone(),
+            returns: vec![f64::NAN; spec.reevaluate],
+            missing: 0,
+        };
+        let mut done = Vec::new();
+        for rep in 0..spec.reevaluate {
+            let key = EpisodeKey {
+                method: r.method.clone(),
+                seed: r.seed,
+                iter: c,
+                point: 0,
+                rep,
+                reeval: Some(c),
+            };
+            if let Some(e) = self.known.remove(&key) {
+                if !same_x(&e.x, &rec.x) {
+                    return Err(RunnerError::Replay(format!(
+                        "{key}: the journal re-evaluates x = {:?} but the rebuilt tuner recommends {:?}; the experiment or hetbo changed since the run started",
+                        e.x, rec.x
+                    )));
+                }
+                self.obs.event(&Event::Episode {
+                    rec: &e,
+                    reused: true,
+                });
+                pending.returns[rep] = e.ret;
+                self.replays.known(&e);
+                done.push(e);
+            } else {
+                let job = Job {
+                    run: ri,
+                    key,
+                    x: rec.x.clone(),
+                    seed: reeval_seed(spec.seed, r.seed, rep),
+                    source: rec.how.clone(),
+                };
+                self.replays.dispatch(self.pool.queue, job);
+                self.in_flight += 1;
+                pending.missing += 1;
+            }
+        }
+        self.all.extend(done);
+        if pending.missing == 0 {
+            self.reevaluated(ri, c, &pending);
+        } else {
+            self.reevals.insert((ri, c), pending);
+        }
+        Ok(())
+    }
+
+    /// One re-evaluation episode of run `ri` at checkpoint `c` came back.
+    fn reeval_done(&mut self, ri: usize, c: usize, rec: EpisodeRecord) {
+        if let Some(p) = self.reevals.get_mut(&(ri, c)) {
+            p.returns[rec.rep] = rec.ret;
+            p.missing -= 1;
+            if p.missing == 0 {
+                if let Some(p) = self.reevals.remove(&(ri, c)) {
+                    self.reevaluated(ri, c, &p);
+                }
+            }
+        }
+        self.all.push(rec);
+    }
+
+    /// Every re-evaluation episode of run `ri` at checkpoint `c` is in.
+    fn reevaluated(&mut self, ri: usize, c: usize, p: &Reeval) {
+        let r = &self.runs[ri];
+        let mean = p.returns.iter().sum::<f64>() / p.returns.len().max(1) as f64;
+        self.obs.event(&Event::Reevaluated {
+            method: &r.method,
+            seed: r.seed,
+            checkpoint: c,
+            x: &p.x,
+            mean,
+            how: &p.how,
+        });
+    }
+}
+
+/// Whether two points are the same bits.
+fn same_x(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(a, b)| a.to_bits() == b.to_bits())
 }
 
 /// The record of `job`'s episode.
@@ -867,165 +1084,6 @@ impl Replays {
         };
         self.ran(rec, &out);
     }
-}
-
-fn complete(
-    spec: &RunSpec,
-    r: &mut RunState,
-    all: &mut Vec<EpisodeRecord>,
-    obs: &mut dyn Observer,
-) -> Result<()> {
-    let Some(b) = r.batch.take() else {
-        return Ok(());
-    };
-    let mut ys = Vec::with_capacity(b.xs.len());
-    let mut returns = Vec::with_capacity(b.xs.len());
-    for point in &b.slots {
-        let rets: Vec<f64> = point.iter().flatten().map(|e| e.ret).collect();
-        ys.push(rets.iter().sum::<f64>() / rets.len().max(1) as f64);
-        returns.push(rets);
-    }
-    r.tuner
-        .tell(&b.xs, &returns)
-        .map_err(|source| RunnerError::Tuner {
-            method: r.method.clone(),
-            seed: r.seed,
-            source: Box::new(source),
-        })?;
-    for &y in &ys {
-        if y > r.best {
-            r.best = y;
-        }
-    }
-    obs.event(&Event::Iteration {
-        method: &r.method,
-        seed: r.seed,
-        iter: b.iter,
-        xs: &b.xs,
-        ys: &ys,
-        best_y: r.best,
-    });
-    all.extend(b.slots.into_iter().flatten().flatten());
-    r.next_iter += 1;
-    let _ = spec;
-    Ok(())
-}
-
-/// After an iteration: at a checkpoint, queue the re-evaluation of the
-/// tuner's recommendation on fresh episodes (seeds disjoint from the run's,
-/// the same for every method and every checkpoint), reusing journalled ones.
-#[allow(clippy::too_many_arguments)]
-fn schedule_reeval(
-    spec: &RunSpec,
-    ri: usize,
-    r: &mut RunState,
-    known: &mut HashMap<EpisodeKey, EpisodeRecord>,
-    queue: &Queue,
-    replays: &mut Replays,
-    reevals: &mut HashMap<(usize, usize), Reeval>,
-    in_flight: &mut usize,
-    all: &mut Vec<EpisodeRecord>,
-    obs: &mut dyn Observer,
-) -> Result<()> {
-    let c = r.next_iter;
-    if spec.reevaluate == 0 || !spec.checkpoints.contains(&c) {
-        return Ok(());
-    }
-    let rec = r.tuner.recommend().ok_or_else(|| RunnerError::Tuner {
-        method: r.method.clone(),
-        seed: r.seed,
-        source: Box::new(TunerError::NoRecommendation(c)),
-    })?;
-    let mut pending = Reeval {
-        x: rec.x.clone(),
-        how: rec.how.clone(),
-        returns: vec![f64::NAN; spec.reevaluate],
-        missing: 0,
-    };
-    let mut done = Vec::new();
-    for rep in 0..spec.reevaluate {
-        let key = EpisodeKey {
-            method: r.method.clone(),
-            seed: r.seed,
-            iter: c,
-            point: 0,
-            rep,
-            reeval: Some(c),
-        };
-        if let Some(e) = known.remove(&key) {
-            if e.x.len() != rec.x.len()
-                || e.x
-                    .iter()
-                    .zip(&rec.x)
-                    .any(|(a, b)| a.to_bits() != b.to_bits())
-            {
-                return Err(RunnerError::Replay(format!(
-                    "{key}: the journal re-evaluates x = {:?} but the rebuilt tuner recommends {:?}; the experiment or hetbo changed since the run started",
-                    e.x, rec.x
-                )));
-            }
-            obs.event(&Event::Episode {
-                rec: &e,
-                reused: true,
-            });
-            pending.returns[rep] = e.ret;
-            replays.known(&e);
-            done.push(e);
-        } else {
-            replays.dispatch(
-                queue,
-                Job {
-                    run: ri,
-                    key,
-                    x: rec.x.clone(),
-                    seed: reeval_seed(spec.seed, r.seed, rep),
-                    source: rec.how.clone(),
-                },
-            );
-            *in_flight += 1;
-            pending.missing += 1;
-        }
-    }
-    all.extend(done);
-    if pending.missing == 0 {
-        finish_reeval(r, c, &pending, obs);
-    } else {
-        reevals.insert((ri, c), pending);
-    }
-    Ok(())
-}
-
-/// One re-evaluation episode came back.
-fn reeval_done(
-    r: &RunState,
-    ri: usize,
-    c: usize,
-    rec: EpisodeRecord,
-    reevals: &mut HashMap<(usize, usize), Reeval>,
-    all: &mut Vec<EpisodeRecord>,
-    obs: &mut dyn Observer,
-) {
-    if let Some(p) = reevals.get_mut(&(ri, c)) {
-        p.returns[rec.rep] = rec.ret;
-        p.missing -= 1;
-        if p.missing == 0 {
-            finish_reeval(r, c, p, obs);
-            reevals.remove(&(ri, c));
-        }
-    }
-    all.push(rec);
-}
-
-fn finish_reeval(r: &RunState, c: usize, p: &Reeval, obs: &mut dyn Observer) {
-    let mean = p.returns.iter().sum::<f64>() / p.returns.len().max(1) as f64;
-    obs.event(&Event::Reevaluated {
-        method: &r.method,
-        seed: r.seed,
-        checkpoint: c,
-        x: &p.x,
-        mean,
-        how: &p.how,
-    });
 }
 
 #[cfg(test)]
@@ -1202,21 +1260,20 @@ mod tests {
                 Journal::create(&p, &s)
             }
         };
-        execute(
-            &s,
-            &ToyTuners,
-            &ToyWorkers {
-                die,
-                made: AtomicUsize::new(0),
-                det,
-            },
-            workers,
-            known,
-            &mut open,
-            Start::Run,
+        let toy = ToyWorkers {
+            die,
+            made: AtomicUsize::new(0),
+            det,
+        };
+        let ex = Execution {
+            spec: &s,
+            tuners: &ToyTuners,
+            workers: &toy,
+            n_workers: workers,
+            how: Start::Run,
             replay,
-            &mut Quiet,
-        )
+        };
+        execute(&ex, known, &mut open, &mut Quiet)
     }
     use std::path::Path;
 
@@ -1430,18 +1487,15 @@ mod tests {
             made: AtomicUsize::new(0),
             det: Vec::new(),
         };
-        let out = execute(
-            &s,
-            &FlakyTuners,
-            &workers,
-            2,
-            vec![],
-            &mut open,
-            Start::Run,
-            true,
-            &mut Quiet,
-        )
-        .unwrap();
+        let ex = |n_workers, how| Execution {
+            spec: &s,
+            tuners: &FlakyTuners,
+            workers: &workers,
+            n_workers,
+            how,
+            replay: true,
+        };
+        let out = execute(&ex(2, Start::Run), vec![], &mut open, &mut Quiet).unwrap();
         let j = journal::read(&p).unwrap();
         // One per (method, seed): 2 methods × 2 seeds.
         assert_eq!(j.fit_failures.len(), 4);
@@ -1460,14 +1514,9 @@ mod tests {
         }
         // Resuming the complete run replays the failures without journalling them again.
         let again = execute(
-            &s,
-            &FlakyTuners,
-            &workers,
-            1,
+            &ex(1, Start::Resume),
             j.episodes.clone(),
             &mut open,
-            Start::Resume,
-            true,
             &mut Quiet,
         )
         .unwrap();
@@ -1487,19 +1536,17 @@ mod tests {
         let p = d.path().join("journal.jsonl");
         let s = spec();
         let mut open = || Journal::create(&p, &s);
-        let err = execute(
-            &s,
-            &ToyTuners,
-            &Bad,
-            2,
-            vec![],
-            &mut open,
-            Start::Run,
-            true,
-            &mut Quiet,
-        )
-        .unwrap_err()
-        .to_string();
+        let ex = Execution {
+            spec: &s,
+            tuners: &ToyTuners,
+            workers: &Bad,
+            n_workers: 2,
+            how: Start::Run,
+            replay: true,
+        };
+        let err = execute(&ex, vec![], &mut open, &mut Quiet)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("no simulator answered"), "{err}");
         assert!(!p.exists());
     }

@@ -3,8 +3,8 @@
 //! stops an episode, which says whether another worker could rerun it.
 
 use hetbo_link::stream::StreamError;
-use hetbo_link::{LinkError, SimStepError};
-use hetbo_mppi::MppiError;
+use hetbo_link::LinkError;
+use hetbo_mppi::{MppiError, SimOptionError, SimStepError};
 use hetbo_opt::OptError;
 use hetbo_script::spec::Origin;
 use plotters::drawing::DrawingAreaErrorKind;
@@ -54,6 +54,15 @@ pub enum RunnerError {
         /// The underlying error.
         #[source]
         source: LinkError,
+    },
+    /// A built-in plant's option (its process noise) cannot be used.
+    #[error("{what}: {source}")]
+    SimOption {
+        /// Which plant.
+        what: String,
+        /// What is wrong.
+        #[source]
+        source: SimOptionError,
     },
     /// The robot's configuration, session or stream.
     #[error("{what}: {source}")]
@@ -165,6 +174,10 @@ pub enum PlantError {
     /// The robot's stream (it has been stopped with a zero command).
     #[error(transparent)]
     Robot(#[from] StreamError),
+    /// A plant that stopped the run: what it reported then (a robot
+    /// is not driven again after an error).
+    #[error("{0}")]
+    Stopped(String),
 }
 
 impl PlantError {

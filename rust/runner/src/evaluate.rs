@@ -19,11 +19,11 @@
 //! wrong gives `{"error": "…"}` and the server keeps serving.
 
 use crate::app::{self, ScriptHost};
-use crate::controller::{HostLoader, TaskHost};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
 pub use crate::error::RequestError;
 use crate::error::{Result, RunnerError};
 use crate::seeds::{episode_seed, reeval_seed};
+use crate::task::{HostLoader, TaskHost};
 use crate::worker::{MppiWorkers, Plants};
 use hetbo_script::spec::{ExperimentSpec, Scale};
 use serde::Deserialize;

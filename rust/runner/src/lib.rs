@@ -14,11 +14,13 @@
 //!   replayed, not run.
 //! * [`tuners`] — each method's tuner, built from the experiment's
 //!   `TunerConfig`, and the search space as hetbo-opt sees it.
-//! * [`worker`] — the run's plants by kind, each paired with MPPI; the
-//!   lockstep episode loop.
-//! * [`controller`] — the task on one thread, MPPI at a point, and the
-//!   checks binding the rollout model to the plant.
-//! * [`plants`] — the [`plants::Plant`] trait and one module per kind:
+//! * [`worker`] — the run's plants by kind, each paired with MPPI at x
+//!   (`hetbo_control::Controller`, the one place it is built).
+//! * [`episode`] — the one episode loop, for every plant kind and every
+//!   command that runs episodes.
+//! * [`task`] — the experiment's task as one worker thread sees it.
+//! * [`plants`] — the [`plants::Plant`] trait, the checks binding the
+//!   rollout model to the plant, and one module per kind:
 //!   [`plants::local`] (built-in, in-process), [`plants::lockstep`]
 //!   (simulators over Zenoh, with their discovery), [`plants::robot`]
 //!   (a streaming robot).
@@ -35,8 +37,8 @@
 //! * [`error`] — what stops a run, and what stops an episode.
 
 pub mod app;
-pub mod controller;
 pub mod engine;
+pub mod episode;
 pub mod error;
 pub mod evaluate;
 pub mod files;
@@ -49,12 +51,13 @@ pub mod report;
 pub mod results;
 pub mod seeds;
 pub mod stats;
+pub mod task;
 pub mod tuners;
 pub mod worker;
 
 pub use engine::{
-    execute, EngineOutput, EpisodeError, EpisodeOutcome, EpisodeWorker, Event, Observer, Proposer,
-    TunerFactory, WorkerFactory,
+    execute, EngineOutput, EpisodeError, EpisodeOutcome, EpisodeWorker, Event, Execution, Observer,
+    Proposer, TunerFactory, WorkerFactory,
 };
 pub use error::{PlantError, Result, RunnerError};
 pub use journal::{DimSpec, EpisodeRecord, Journal, JournalData, RunKind, RunSpec, Start};

@@ -1,16 +1,15 @@
 //! The workers of a run: the experiment's plants, opened by kind
 //! ([`Plants`]), each paired with MPPI on the experiment's rollout model
-//! ([`MppiWorkers`]), and the lockstep episode loop ([`MppiWorker`]).
+//! ([`MppiWorkers`]); a worker runs its episodes with the one episode loop
+//! ([`MppiWorker`], [`crate::episode::run`]), whatever its plant.
 
-use crate::controller::{
-    check_model_state, check_task, mppi_at, mppi_failed, HostLoader, PlantShape, RolloutModel,
-    TaskHost,
-};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
 use crate::error::RunnerError;
 use crate::plants::local::LocalPlant;
-use crate::plants::robot::{RobotTarget, RobotWorker};
-use crate::plants::{lockstep, Plant};
+use crate::plants::robot::RobotTarget;
+use crate::plants::{check_model_state, check_task, lockstep, robot, Plant, PlantShape};
+use crate::task::{HostLoader, TaskHost};
+use hetbo_control::{Controller, RolloutModel};
 use hetbo_link::{LinkConfig, Role, Session, SimAddress};
 use hetbo_mppi::{Builtin, Model, ModelDynamics};
 use hetbo_script::spec::{ExperimentSpec, InitSpec, ModelSpec, PlantSpec};
@@ -145,17 +144,27 @@ pub struct MppiWorkers<'a> {
     pub sim_seed: u64,
 }
 
-impl WorkerFactory for MppiWorkers<'_> {
-    fn make(&self, index: usize) -> Result<Box<dyn EpisodeWorker>, RunnerError> {
-        let host = (self.loader)()?;
+/// A worker's plant, opened.
+struct Opened {
+    plant: Box<dyn Plant>,
+    shape: PlantShape,
+    /// The plant's own rollout model, for a plant that brings one (a
+    /// robot: the unicycle at its control period).
+    model: Option<Box<dyn RolloutModel>>,
+}
+
+impl MppiWorkers<'_> {
+    /// Worker `index`'s plant.
+    fn plant(&self, spec: &ExperimentSpec, index: usize) -> Result<Opened, RunnerError> {
         let p = self.plants;
-        let (plant, shape): (Box<dyn Plant>, PlantShape) = match &p.mode {
+        let (plant, shape, model): (Box<dyn Plant>, _, _) = match &p.mode {
             PlantMode::Robot(targets) => {
                 let target = targets
                     .get(index)
                     .ok_or_else(|| RunnerError::Config(format!("no robot for worker {index}")))?;
                 let link = p.link()?;
-                return Ok(Box::new(RobotWorker::new(host, &link.session, target)?));
+                let (plant, shape, model) = robot::connect(spec, &link.session, target)?;
+                (Box::new(plant), shape, Some(model))
             }
             PlantMode::Local {
                 model,
@@ -164,7 +173,7 @@ impl WorkerFactory for MppiWorkers<'_> {
             } => {
                 let (plant, shape) =
                     LocalPlant::new(model, *noise, *randomise, self.sim_seed, index)?;
-                (Box::new(plant), shape)
+                (Box::new(plant), shape, None)
             }
             PlantMode::Lockstep(v, o) => {
                 let addr = v.get(index).ok_or_else(|| {
@@ -172,45 +181,77 @@ impl WorkerFactory for MppiWorkers<'_> {
                 })?;
                 let link = p.link()?;
                 let (plant, shape) = lockstep::connect(&link.session, &link.cfg, addr, o.clone())?;
-                (Box::new(plant), shape)
+                (Box::new(plant), shape, None)
             }
         };
-        let spec = host.spec();
-        check_task(spec, &shape)?;
-        // An episode is a function of (x, seed) when the plant and the
-        // rollout model both are (MPPI itself is seeded).
-        let mut deterministic = shape.deterministic;
-        let dynamics: Box<dyn RolloutModel> = match &spec.model {
+        Ok(Opened {
+            plant,
+            shape,
+            model,
+        })
+    }
+
+    /// The experiment's rollout model for worker `index` on `plant`, and
+    /// whether it is a function of its inputs.
+    fn rollout_model(
+        &self,
+        spec: &ExperimentSpec,
+        plant: &dyn Plant,
+        shape: &PlantShape,
+        index: usize,
+    ) -> Result<(Box<dyn RolloutModel>, bool), RunnerError> {
+        Ok(match &spec.model {
             ModelSpec::Builtin(name) => {
                 let m = Builtin::from_name(name)?;
                 let names: Vec<String> = m.state_names().iter().map(|n| n.to_string()).collect();
                 check_model_state(
-                    &shape,
+                    shape,
                     &format!("model = {name:?} (built-in)"),
                     m.state_dim(),
                     &names,
                 )?;
-                Box::new(ModelDynamics(m))
+                (Box::new(ModelDynamics(m)), true)
             }
-            ModelSpec::Plant => plant.rollouts().unwrap_or_else(|| {
-                Err(RunnerError::Config(format!(
-                    "model = \"plant\": plant {} serves no rollouts",
-                    shape.label
-                )))
-            })?,
+            ModelSpec::Plant => {
+                let model = plant.rollouts().unwrap_or_else(|| {
+                    Err(RunnerError::Config(format!(
+                        "model = \"plant\": plant {} serves no rollouts",
+                        shape.label
+                    )))
+                })?;
+                (model, true)
+            }
             ModelSpec::Remote { name, .. } => {
-                let link = p.link()?;
+                let link = self.plants.link()?;
                 let (model, model_shape) =
                     lockstep::remote_model(&link.session, &link.cfg, name, index)?;
                 check_model_state(
-                    &shape,
+                    shape,
                     &format!("model = zenoh{{ name = {name:?} }} ({})", model_shape.label),
                     model_shape.state_dim,
                     &model_shape.state_names,
                 )?;
-                deterministic &= model_shape.deterministic;
-                Box::new(model)
+                (Box::new(model), model_shape.deterministic)
             }
+        })
+    }
+}
+
+impl WorkerFactory for MppiWorkers<'_> {
+    fn make(&self, index: usize) -> Result<Box<dyn EpisodeWorker>, RunnerError> {
+        let host = (self.loader)()?;
+        let spec = host.spec();
+        let Opened {
+            plant,
+            shape,
+            model: own_model,
+        } = self.plant(spec, index)?;
+        check_task(spec, &shape)?;
+        // An episode is a function of (x, seed) when the plant and the
+        // rollout model both are (MPPI itself is seeded).
+        let (dynamics, model_deterministic) = match own_model {
+            Some(m) => (m, true),
+            None => self.rollout_model(spec, plant.as_ref(), &shape, index)?,
         };
         let action_dim = dynamics.dynamics().action_dim();
         if action_dim != spec.task.action_dim {
@@ -224,22 +265,18 @@ impl WorkerFactory for MppiWorkers<'_> {
             plant,
             dynamics,
             label: shape.label,
-            deterministic,
+            deterministic: shape.deterministic && model_deterministic,
         }))
     }
 }
 
-/// MPPI(x) on one lockstep plant (built-in or over Zenoh).
+/// MPPI(x) on one plant of any kind.
 pub struct MppiWorker {
     host: Box<dyn TaskHost>,
     plant: Box<dyn Plant>,
     dynamics: Box<dyn RolloutModel>,
     label: String,
     deterministic: bool,
-}
-
-fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
-    EpisodeError::Fatal(e.to_string())
 }
 
 impl EpisodeWorker for MppiWorker {
@@ -252,37 +289,16 @@ impl EpisodeWorker for MppiWorker {
     }
 
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
-        let spec = self.host.spec();
-        let mut mppi = mppi_at(spec, x, seed)?;
-        let steps = spec.steps;
-        let mut state = self.plant.reset(seed)?;
-        let mut g = 0.0;
-        let mut taken = 0;
-        for t in 0..steps {
-            let a = mppi
-                .step(&state, self.dynamics.dynamics(), self.host.cost())
-                .map_err(|e| mppi_failed(e, self.dynamics.as_ref()))?
-                .to_vec();
-            let r = self.plant.step(&a)?;
-            let reward = match r.reward {
-                Some(v) => v,
-                None => self.host.reward(&r.obs, &a, t).map_err(fatal)?,
-            };
-            if !reward.is_finite() {
-                return Err(EpisodeError::Fatal(format!(
-                    "reward {reward} at step {t} is not a finite number"
-                )));
-            }
-            g += reward;
-            taken = t + 1;
-            state = r.state;
-            if r.terminated || (spec.task.has_done && self.host.done(&r.obs).map_err(fatal)?) {
-                break;
-            }
-        }
-        Ok(EpisodeOutcome {
-            ret: g,
-            steps: taken,
-        })
+        let host = self.host.as_ref();
+        let spec = host.spec();
+        let mut controller = Controller::at(spec, x, seed, self.dynamics.as_ref(), host.cost())?;
+        crate::episode::run(
+            &mut controller,
+            self.plant.as_mut(),
+            host,
+            seed,
+            spec.steps,
+            None,
+        )
     }
 }

@@ -3,12 +3,16 @@
 //! cost (a quick way to try λ and σ_ε by hand), or an experiment script's
 //! controller (its task's cost: Rust where the model's equals it, else the
 //! Lua script). The controller is `hetbo-control`'s, the one the controller
-//! FMU runs, so `--actions` gives what the FMU must reproduce.
+//! FMU runs, so `--actions` gives what the FMU must reproduce; the plant and
+//! the episode loop are those of `hetbo run` on a built-in plant.
 
-use anyhow::{bail, Context, Result};
-use hetbo_control::{episode_with, BuiltinTask, Controller, ControllerSpec};
+use anyhow::{anyhow, bail, Context, Result};
+use hetbo_control::{BuiltinTask, Controller, ControllerSpec};
 use hetbo_mppi::Model;
+use hetbo_runner::episode::{EpisodeTask, Trace};
 use hetbo_runner::output::{num, nums};
+use hetbo_runner::plants::local::LocalPlant;
+use hetbo_runner::EpisodeError;
 use hetbo_script::spec::{InitSpec, PlantSpec};
 use std::path::{Path, PathBuf};
 
@@ -138,40 +142,27 @@ pub fn run(a: Args) -> Result<()> {
             if let InitSpec::State(_) = init {
                 bail!("plant = builtin(…, {{ init = {{…}} }}): a fixed initial state is not served by the built-in simulator; use init = \"random\" or \"nominal\"");
             }
-            let n = if *noise > 0.0 { vec![*noise] } else { Vec::new() };
             let e = exp.as_ref().map_or(0, |e| e.spec.seed);
-            (n, random.unwrap_or(*init == InitSpec::Random), e, String::new())
+            (*noise, random.unwrap_or(*init == InitSpec::Random), e, String::new())
         }
         Some(_) => (
-            Vec::new(),
+            0.0,
             random.unwrap_or(false),
             0,
             format!(" (the experiment's plant is not built in: the rollout model `{}` is the plant here; `hetbo evaluate` runs episodes on the experiment's own plant)", model.name()),
         ),
-        None => (Vec::new(), random.unwrap_or(false), 0, String::new()),
+        None => (0.0, random.unwrap_or(false), 0, String::new()),
     };
-    let mut sim = hetbo_link::Simulator::new(model, &noise, sim_seed, randomise)?;
-    let init = sim.reset(Some(seed));
+    let (mut plant, _) = LocalPlant::new(model.name(), noise, randomise, sim_seed, 0)?;
     // The reward: the task's (the experiment's script), or the shipped
     // task's of a built-in model (its Rust cost and Table I's constant).
-    type RewardFn<'a> =
-        Box<dyn FnMut(&[f64], &[f64], usize) -> hetbo_control::Result<(f64, bool)> + 'a>;
-    let (label, mut reward): (String, RewardFn<'_>) = match &exp {
-        Some(e) => {
-            let has_done = e.spec.task.has_done;
-            let task = e.task();
-            (
-                crate::cmd::run::return_label(&e.spec.task.name, steps),
-                Box::new(move |s: &[f64], u: &[f64], t: usize| {
-                    let r = task.reward(s, u, t)?;
-                    let d = has_done && task.done(s)?;
-                    Ok((r, d))
-                }),
-            )
-        }
+    let builtin;
+    let (label, task): (String, &dyn EpisodeTask) = match &exp {
+        Some(e) => (crate::cmd::run::return_label(&e.spec.task.name, steps), e),
         None => {
             let b = BuiltinTask::of(model.name())
                 .with_context(|| format!("model `{}` has no shipped task", model.name()))?;
+            builtin = b;
             (
                 format!(
                     "{} — scripts/tasks/{}.lua's reward, here the Rust cost of `{}` negated{}",
@@ -184,17 +175,17 @@ pub fn run(a: Args) -> Result<()> {
                         String::new()
                     }
                 ),
-                Box::new(move |s: &[f64], u: &[f64], _t: usize| Ok((b.reward(s, u), false))),
+                &builtin,
             )
         }
     };
-    let mut plant = |u: &[f64]| -> hetbo_control::Result<Vec<f64>> {
-        sim.step(u)
-            .map(|(next, _)| next.to_vec())
-            .map_err(|e| hetbo_control::ControlError::Unsupported(format!("plant step: {e}")))
-    };
-    let tr = episode_with(&mut ctrl, &init, steps, &mut plant, reward.as_mut())?;
-    let ret = tr.ret;
+    let mut tr = Trace::default();
+    let out = hetbo_runner::episode::run(&mut ctrl, &mut plant, task, seed, steps, Some(&mut tr))
+        .map_err(|e| match e {
+        EpisodeError::Lost(m) | EpisodeError::Fatal(m) => anyhow!(m),
+    })?;
+    let init = tr.init.clone();
+    let ret = out.ret;
     if let Some(p) = &a.actions {
         let doc = serde_json::json!({
             "controller": serde_json::from_str::<serde_json::Value>(&spec.to_json())?,
@@ -223,11 +214,7 @@ pub fn run(a: Args) -> Result<()> {
         spec.horizon,
         spec.rollouts
     );
-    out!(
-        "return       {}   over {} steps",
-        num(ret),
-        tr.rewards.len()
-    );
+    out!("return       {}   over {} steps", num(ret), out.steps);
     out!("             ({label})");
     out!(
         "step time    mean {:.1} µs, median {:.1} µs (M = {}, T = {})",

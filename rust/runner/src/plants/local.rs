@@ -1,13 +1,12 @@
 //! `plant = builtin(…)`: the built-in model stepped in this process, with
-//! no session and nothing encoded. It steps the same [`Simulator`] that
-//! `hetbo sim` serves, so a run gives the same episodes for the same seeds
-//! as one on a `hetbo sim` plant.
+//! no session and nothing encoded (this file needs no network crate). It
+//! steps the same [`Simulator`] that `hetbo sim` serves, so a run gives the
+//! same episodes for the same seeds as one on a `hetbo sim` plant.
 
-use super::{Observed, Plant};
-use crate::controller::{PlantShape, RolloutModel};
+use super::{Observed, Plant, PlantShape};
 use crate::error::{PlantError, RunnerError};
-use hetbo_link::Simulator;
-use hetbo_mppi::{Builtin, Model, ModelDynamics};
+use hetbo_control::RolloutModel;
+use hetbo_mppi::{Builtin, Model, ModelDynamics, Simulator};
 
 /// A built-in model as one worker's plant.
 #[derive(Debug)]
@@ -34,7 +33,8 @@ impl LocalPlant {
         let label = format!("{}/embedded{index}", m.name());
         let shape = PlantShape {
             label: label.clone(),
-            kind: hetbo_link::Kind::Builtin.to_string(),
+            // The kind a `hetbo sim` plant of this model describes itself as.
+            kind: "builtin".into(),
             obs_dim: m.state_dim(),
             action_dim: m.action_dim(),
             state_dim: m.state_dim(),
@@ -42,11 +42,12 @@ impl LocalPlant {
             // Its noise is drawn from the run's seed and the reset seed.
             deterministic: true,
         };
-        let sim =
-            Simulator::new(m, &noise, seed, randomise).map_err(|source| RunnerError::LinkAt {
+        let sim = Simulator::new(m, &noise, seed, randomise).map_err(|source| {
+            RunnerError::SimOption {
                 what: format!("plant = builtin({model:?})"),
                 source,
-            })?;
+            }
+        })?;
         Ok((Self { sim, label }, shape))
     }
 }
@@ -101,19 +102,5 @@ mod tests {
         let m = p.rollouts().expect("a built-in rolls out").expect("model");
         assert!(!m.link_lost());
         assert_eq!(m.dynamics().state_dim(), 2);
-    }
-
-    #[test]
-    fn only_a_dead_link_loses_an_episode() {
-        let lost = PlantError::Link(hetbo_link::LinkError::NoAnswer {
-            key: "hetbo/sim/pendulum/a/step".into(),
-            timeout: std::time::Duration::from_millis(10),
-        });
-        assert!(matches!(EpisodeError::from(lost), EpisodeError::Lost(_)));
-        let refused = PlantError::Link(hetbo_link::LinkError::NoRollout("pendulum/a".into()));
-        assert!(matches!(
-            EpisodeError::from(refused),
-            EpisodeError::Fatal(_)
-        ));
     }
 }

@@ -2,9 +2,9 @@
 //! reset and step ([`PlantClient`]), found by liveliness; and remote rollout
 //! models (`model = zenoh{…}` or `model = "plant"`), found the same way.
 
-use super::{Observed, Plant};
-use crate::controller::{PlantShape, RolloutModel};
+use super::{Observed, Plant, PlantShape};
 use crate::error::{PlantError, RunnerError};
+use hetbo_control::RolloutModel;
 use hetbo_link::{LinkConfig, LinkError, PlantClient, RemoteModel, Role, Session, SimAddress};
 use hetbo_mppi::{BoxError, Dynamics};
 use hetbo_script::spec::{ExperimentSpec, OptionValue, PlantSpec};
@@ -293,5 +293,25 @@ fn discover_n(
         ))),
         Some(n) => Ok(found.into_iter().take(n).collect()),
         None => Ok(found),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::engine::EpisodeError;
+
+    #[test]
+    fn only_a_dead_link_loses_an_episode() {
+        let lost = PlantError::Link(hetbo_link::LinkError::NoAnswer {
+            key: "hetbo/sim/pendulum/a/step".into(),
+            timeout: std::time::Duration::from_millis(10),
+        });
+        assert!(matches!(EpisodeError::from(lost), EpisodeError::Lost(_)));
+        let refused = PlantError::Link(hetbo_link::LinkError::NoRollout("pendulum/a".into()));
+        assert!(matches!(
+            EpisodeError::from(refused),
+            EpisodeError::Fatal(_)
+        ));
     }
 }

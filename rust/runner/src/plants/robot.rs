@@ -2,21 +2,24 @@
 //! (`plant = robot{…}`), a robot or `scripts/sim/robot_sim.py` reached over
 //! Zenoh with ROS 2 messages ([`hetbo_link::stream`]).
 //!
-//! Each episode starts through the robot's reset query or a wait-for-start
-//! (`[robot] start` in `pubsub.toml`), then MPPI on the experiment's rollout
-//! model (the kinematic unicycle, paper §V-E) computes one action per control
-//! period with [`hetbo_link::stream::run_episode_seeded`]; the return is the sum of
-//! the task's rewards (−cost) over the observed states, as on a lockstep
-//! plant. A robot error (no odometry in time, a controller error, a stalled
-//! controller) has already stopped the robot with a zero cmd_vel when it
-//! reaches the runner; it stops the run, and the journal keeps the finished
-//! episodes for `hetbo resume`.
+//! Each episode runs through [`Plant`] and the one episode loop
+//! ([`crate::episode::run`]): it starts through the robot's reset query or
+//! a wait-for-start (`[robot] start` in `pubsub.toml`), then MPPI on the
+//! experiment's rollout model (the kinematic unicycle, paper §V-E) computes
+//! one action per control period; the return is the sum of the task's
+//! rewards (−cost) over the observed states, as on a lockstep plant. The
+//! robot keeps its own time, so it is driven to the episode's last step
+//! even after the task's `done`, where the return stops. A robot error (no
+//! odometry in time, a controller error, a stalled controller) has already
+//! stopped the robot with a zero cmd_vel when it reaches the runner; it
+//! stops the run, and the journal keeps the finished episodes for
+//! `hetbo resume`.
 
-use super::{Observed, Plant};
-use crate::controller::{mppi_at, TaskHost};
-use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
+use super::{Observed, Plant, PlantShape};
+use crate::engine::EpisodeError;
 use crate::error::{PlantError, RunnerError};
-use hetbo_link::stream::{run_episode_seeded, RobotSpec, StreamError, StreamPlant};
+use hetbo_control::RolloutModel;
+use hetbo_link::stream::{RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
 use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Unicycle};
 use hetbo_script::spec::{ExperimentSpec, ModelSpec, PlantSpec};
@@ -132,7 +135,7 @@ pub fn open(
 /// MPPI's rollout model for a robot: a built-in with the robot's state
 /// `[x, y, yaw, v, ω]` and action `[v, ω]`; the unicycle steps at the
 /// control period.
-fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn Dynamics>, RunnerError> {
+fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn RolloutModel>, RunnerError> {
     let name = match &spec.model {
         ModelSpec::Builtin(n) => n,
         ModelSpec::Plant => {
@@ -159,136 +162,112 @@ fn rollout_model(spec: &ExperimentSpec, period: f64) -> Result<Box<dyn Dynamics>
     Ok(Box::new(d))
 }
 
-/// MPPI(x) on a robot.
-pub struct RobotWorker {
-    host: Box<dyn TaskHost>,
-    plant: RobotPlant,
-    dynamics: Box<dyn Dynamics>,
+/// A streaming robot as a [`Plant`]: reset is the robot's own, told the
+/// episode's seed (a simulated robot may seed its noise with it; a real
+/// one has no use for it), each step waits for the next control tick, and
+/// the robot is stopped at the end of every episode and on every error.
+/// After an error the robot is not driven again: an episode already
+/// queued would otherwise wait for it once more.
+pub struct RobotPlant {
+    stream: StreamPlant,
     target: RobotTarget,
-    /// The robot error that stopped the run: the robot is not driven again
-    /// (an episode already queued would otherwise wait for it once more).
     failed: Option<String>,
 }
 
-impl RobotWorker {
-    /// Subscribes to the robot's odometry on `session` and checks the task
-    /// and the rollout model against the robot's state and action.
-    pub fn new(
-        host: Box<dyn TaskHost>,
-        session: &Session,
-        target: &RobotTarget,
-    ) -> Result<Self, RunnerError> {
-        let spec = host.spec();
-        if spec.task.obs_dim != 5 || spec.task.action_dim != 2 {
-            return Err(RunnerError::Config(format!(
-                "task `{}` ({}) has obs_dim {} and action_dim {}, but a robot's observation is [x, y, yaw, v, omega] (5) and its action [v, omega] (2)",
-                spec.task.name, spec.task.origin, spec.task.obs_dim, spec.task.action_dim
-            )));
-        }
-        let dynamics = rollout_model(spec, target.spec.period)?;
-        let plant = StreamPlant::open(session, target.spec.clone()).map_err(|source| {
-            RunnerError::Robot {
-                what: format!("robot `{}`", target.name),
-                source,
-            }
+/// Subscribes to robot `target`'s odometry on `session` and checks the
+/// experiment's task and rollout model against the robot's state and
+/// action: the plant, its shape, and MPPI's rollout model.
+pub fn connect(
+    spec: &ExperimentSpec,
+    session: &Session,
+    target: &RobotTarget,
+) -> Result<(RobotPlant, PlantShape, Box<dyn RolloutModel>), RunnerError> {
+    if spec.task.obs_dim != 5 || spec.task.action_dim != 2 {
+        return Err(RunnerError::Config(format!(
+            "task `{}` ({}) has obs_dim {} and action_dim {}, but a robot's observation is [x, y, yaw, v, omega] (5) and its action [v, omega] (2)",
+            spec.task.name, spec.task.origin, spec.task.obs_dim, spec.task.action_dim
+        )));
+    }
+    let model = rollout_model(spec, target.spec.period)?;
+    let stream =
+        StreamPlant::open(session, target.spec.clone()).map_err(|source| RunnerError::Robot {
+            what: format!("robot `{}`", target.name),
+            source,
         })?;
-        // Let the odometry subscription and the command publisher reach the
-        // robot before the first reset (Zenoh declarations propagate
-        // asynchronously; a command sent earlier could be lost).
-        std::thread::sleep(std::time::Duration::from_millis(500));
-        Ok(Self {
-            host,
-            plant: RobotPlant(plant),
-            dynamics,
-            target: target.clone(),
-            failed: None,
-        })
-    }
+    // Let the odometry subscription and the command publisher reach the
+    // robot before the first reset (Zenoh declarations propagate
+    // asynchronously; a command sent earlier could be lost).
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let shape = PlantShape {
+        label: target.label(),
+        kind: "robot".into(),
+        obs_dim: 5,
+        action_dim: 2,
+        state_dim: 5,
+        state_names: Vec::new(),
+        // A robot's episodes depend on its clock and its odometry.
+        deterministic: false,
+    };
+    let plant = RobotPlant {
+        stream,
+        target: target.clone(),
+        failed: None,
+    };
+    Ok((plant, shape, model))
+}
 
-    fn fail(target: &RobotTarget, e: StreamError) -> String {
-        let s = &target.spec;
-        format!(
+impl RobotPlant {
+    /// Says which robot failed and how the run goes on, and remembers it.
+    fn failed(&mut self, e: StreamError) -> String {
+        let s = &self.target.spec;
+        let msg = format!(
             "robot `{}` (cmd_vel `{}`, odom `{}`): {e}. The run stops here; its journal keeps the finished episodes — check the robot, then continue with `hetbo resume <run dir>`",
-            target.name, s.cmd_key, s.odom_key
-        )
-    }
-}
-
-impl EpisodeWorker for RobotWorker {
-    fn plant(&self) -> String {
-        self.target.label()
+            self.target.name, s.cmd_key, s.odom_key
+        );
+        self.failed = Some(msg.clone());
+        msg
     }
 
-    fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
-        if let Some(msg) = &self.failed {
-            return Err(EpisodeError::Fatal(msg.clone()));
-        }
-        let spec = self.host.spec();
-        let mut mppi = mppi_at(spec, x, seed)?;
-        let steps = spec.steps;
-        let (dynamics, cost) = (self.dynamics.as_ref(), self.host.cost());
-        // The seed goes to the robot's reset too: robot_sim seeds its
-        // odometry noise with it, so methods meet the same localisation error.
-        let trace = run_episode_seeded(&mut self.plant.0, Some(seed), steps, |s| {
-            Ok(mppi.step(s, dynamics, cost)?.to_vec())
-        });
-        let trace = match trace {
-            Ok(t) => t,
-            Err(e) => {
-                let msg = Self::fail(&self.target, e);
-                self.failed = Some(msg.clone());
-                return Err(EpisodeError::Fatal(msg));
-            }
-        };
-        // The return over the states the robot reached, as on a lockstep
-        // plant: the reward of step t is computed from the state after it.
-        let mut g = 0.0;
-        let mut taken = 0;
-        for (t, (a, obs)) in trace.actions.iter().zip(&trace.obs[1..]).enumerate() {
-            let r = self.host.reward(obs, a, t).map_err(fatal)?;
-            if !r.is_finite() {
-                return Err(EpisodeError::Fatal(format!(
-                    "reward {r} at step {t} is not a finite number (state {obs:?})"
-                )));
-            }
-            g += r;
-            taken = t + 1;
-            // A robot keeps its own time: the episode ran to its end, but the
-            // return stops at the task's `done`, as a lockstep episode would.
-            if spec.task.has_done && self.host.done(obs).map_err(fatal)? {
-                break;
-            }
-        }
-        Ok(EpisodeOutcome {
-            ret: g,
-            steps: taken,
-        })
+    fn stopped(&mut self, e: StreamError) -> PlantError {
+        PlantError::Stopped(self.failed(e))
     }
 }
-
-fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
-    EpisodeError::Fatal(e.to_string())
-}
-
-/// A streaming robot seen as a [`Plant`]: reset is the robot's own, told
-/// the episode's seed (a simulated robot may seed its noise with it; a real
-/// one has no use for it), each step waits for the next control tick. The
-/// robot's episodes go through [`run_episode_seeded`], which also stops the
-/// robot when the controller fails and at the end.
-pub struct RobotPlant(pub StreamPlant);
 
 impl Plant for RobotPlant {
     fn reset(&mut self, seed: u64) -> Result<Vec<f64>, PlantError> {
-        Ok(self.0.reset_seeded(Some(seed))?)
+        if let Some(msg) = &self.failed {
+            return Err(PlantError::Stopped(msg.clone()));
+        }
+        // The seed goes to the robot's reset: robot_sim seeds its odometry
+        // noise with it, so methods meet the same localisation error.
+        self.stream
+            .reset_seeded(Some(seed))
+            .map_err(|e| self.stopped(e))
     }
 
     fn step(&mut self, action: &[f64]) -> Result<Observed, PlantError> {
-        let obs = self.0.step(action)?;
+        let obs = self.stream.step(action).map_err(|e| self.stopped(e))?;
         Ok(Observed {
             state: obs.clone(),
             obs,
             reward: None,
             terminated: false,
         })
+    }
+
+    fn finish(&mut self) -> Result<(), PlantError> {
+        self.stream.finish().map_err(|e| self.stopped(e))
+    }
+
+    fn abort(&mut self, step: usize, error: EpisodeError) -> EpisodeError {
+        let message = match error {
+            EpisodeError::Lost(m) | EpisodeError::Fatal(m) => m,
+        };
+        let e = self.stream.abort(StreamError::Controller { step, message });
+        EpisodeError::Fatal(self.failed(e))
+    }
+
+    fn runs_past_done(&self) -> bool {
+        true
     }
 }

@@ -1,13 +1,25 @@
-//! A built-in model as a plant, without the network: what `hetbo sim` (and
-//! every [`crate::SimServer`]) steps, and what the runner steps in-process
-//! for an experiment's `builtin(…)` plant. One implementation, so the two
-//! give the same episodes for the same seeds.
+//! A [`Model`] stepped as a plant: seeded resets and process noise. What
+//! `hetbo sim` serves over the network (hetbo-link's simulator server) and
+//! what the runner steps in-process for an experiment's `builtin(…)` plant.
+//! One implementation, here beside the models and without any I/O, so the
+//! two give the same episodes for the same seeds.
 
-use crate::error::{LinkError, Result};
-use hetbo_mppi::Model;
+use crate::model::Model;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+
+/// A simulator option that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("simulator option {name}: {message}")]
+pub struct SimOptionError {
+    /// Option name as the user writes it.
+    pub name: &'static str,
+    /// What is wrong.
+    pub message: String,
+}
+
+type Result<T, E = SimOptionError> = std::result::Result<T, E>;
 
 /// Why a step was refused; the plant keeps its state.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -66,7 +78,7 @@ fn noise_dists(noise: &[f64], nx: usize) -> Result<Vec<Normal<f64>>> {
         1 => vec![noise[0]; nx],
         n if n == nx => noise.to_vec(),
         n => {
-            return Err(LinkError::SimOption {
+            return Err(SimOptionError {
                 name: "noise",
                 message: format!("{n} values given; give one, or one per state entry ({nx})"),
             })
@@ -75,12 +87,12 @@ fn noise_dists(noise: &[f64], nx: usize) -> Result<Vec<Normal<f64>>> {
     per.iter()
         .map(|&s| {
             if !(s.is_finite() && s >= 0.0) {
-                return Err(LinkError::SimOption {
+                return Err(SimOptionError {
                     name: "noise",
                     message: format!("{s} is not a finite standard deviation ≥ 0"),
                 });
             }
-            Normal::new(0.0, s).map_err(|e| LinkError::SimOption {
+            Normal::new(0.0, s).map_err(|e| SimOptionError {
                 name: "noise",
                 message: e.to_string(),
             })
