@@ -180,12 +180,12 @@ pub fn run(a: Args) -> Result<()> {
         }
     };
     let mut tr = Trace::default();
-    let out = hetbo_runner::episode::run(&mut ctrl, &mut plant, task, seed, steps, Some(&mut tr))
+    let ep = hetbo_runner::episode::run(&mut ctrl, &mut plant, task, seed, steps, Some(&mut tr))
         .map_err(|e| match e {
-        EpisodeError::Lost(m) | EpisodeError::Fatal(m) => anyhow!(m),
-    })?;
+            EpisodeError::Lost(m) | EpisodeError::Fatal(m) => anyhow!(m),
+        })?;
     let init = tr.init.clone();
-    let ret = out.ret;
+    let ret = ep.ret;
     if let Some(p) = &a.actions {
         let doc = serde_json::json!({
             "controller": serde_json::from_str::<serde_json::Value>(&spec.to_json())?,
@@ -214,7 +214,7 @@ pub fn run(a: Args) -> Result<()> {
         spec.horizon,
         spec.rollouts
     );
-    out!("return       {}   over {} steps", num(ret), out.steps);
+    out!("return       {}   over {} steps", num(ret), ep.steps);
     out!("             ({label})");
     out!(
         "step time    mean {:.1} µs, median {:.1} µs (M = {}, T = {})",
