@@ -394,3 +394,123 @@ fn e2e_builtin_run_needs_no_zenoh_session() {
     );
     assert!(d.path().join("run/journal.jsonl").exists());
 }
+
+#[test]
+fn a_risk_run_journals_its_objective_and_resumes_to_the_same_results() {
+    // The quantile objective and an enforced safety bound change what BO
+    // asks; a run killed mid-way and resumed must replay them exactly.
+    let exp = small_experiment("risk", "");
+    let _cleanup = TempFile(exp.clone());
+    let body = read(&exp)
+        .replace("iterations = 4", "iterations = 7")
+        .replace("episodes = 2", "episodes = 3")
+        .replace("steps = 30", "steps = 100")
+        .replace(
+            "seed = 1,",
+            "seed = 1,\n  objective = quantile(0.2),\n  safety = { min_return = 386000, probability = 0.3 },",
+        );
+    std::fs::write(&exp, body).expect("write experiment");
+    let d = tempfile::tempdir().unwrap();
+    let (full, cut) = (d.path().join("full"), d.path().join("cut"));
+    let args = |out: &std::path::Path| {
+        let mut c = hetbo();
+        c.args([
+            "run",
+            exp.to_str().unwrap(),
+            "--method",
+            "hetero,cmaes",
+            "--seeds",
+            "1",
+            "--reevaluate",
+            "3",
+            "--plain",
+            "--out",
+        ])
+        .arg(out);
+        c
+    };
+    let o = args(&full).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("hetero: models quantile(0.2) through its noise model σ_ν(x), keeps out of predicted failures"),
+        "{err}"
+    );
+    assert!(
+        err.contains(
+            "cmaes: is told each point's empirical quantile(0.2), cannot predict failures"
+        ),
+        "{err}"
+    );
+    let mut child = args(&cut)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        let n = std::fs::read_to_string(cut.join("journal.jsonl"))
+            .map(|s| s.matches("\"episode\"").count())
+            .unwrap_or(0);
+        if n >= 4 || t0.elapsed() > Duration::from_secs(60) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let o = hetbo()
+        .args(["resume", "--plain"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary = read(&full.join("summary.json"));
+    assert_eq!(summary, read(&cut.join("summary.json")));
+    assert_eq!(
+        read(&full.join("observations.csv")),
+        read(&cut.join("observations.csv"))
+    );
+    let s: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(s["objective"], "quantile(0.2)");
+    assert_eq!(s["safety"]["min_return"], 386000.0);
+    assert_eq!(s["risk_handling"]["hetero"]["objective"], "modelled");
+    assert_eq!(s["risk_handling"]["cmaes"]["safety"], "not_applied");
+    // Failures counted per trial from the journal's tuning episodes.
+    let mut failed = 0;
+    let journal = read(&full.join("journal.jsonl"));
+    for m in s["methods"].as_array().unwrap() {
+        let name = m["method"].as_str().unwrap();
+        let want = journal
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|v| v["kind"] == "episode" && v["method"] == name && v.get("reeval").is_none())
+            .filter(|v| v["return"].as_f64().unwrap() < 386000.0)
+            .count();
+        assert_eq!(m["failures"][0].as_u64().unwrap() as usize, want, "{name}");
+        failed += want;
+    }
+    // Returns here span ≈ 3.81e5–4.0e5 over 100 steps: some tuning
+    // episodes fall below the bound, so the count is tested, not just 0 = 0.
+    assert!(failed > 0, "no failure to count");
+    // Each re-evaluated score is the 0.2-quantile of its fresh episodes.
+    let re: Vec<f64> = journal
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["kind"] == "episode" && v["method"] == "hetero" && v["reeval"] == 7)
+        .map(|v| v["return"].as_f64().unwrap())
+        .collect();
+    assert_eq!(re.len(), 3);
+    let mut sorted = re.clone();
+    sorted.sort_by(f64::total_cmp);
+    // Linear between order statistics: h = 0.2·2 = 0.4.
+    let want = sorted[0] + 0.4 * (sorted[1] - sorted[0]);
+    let hetero = &s["methods"][0];
+    let last = hetero["reevaluated"].as_array().unwrap().last().unwrap();
+    assert_eq!(last["checkpoint"], 7);
+    let got = last["per_seed"][0].as_f64().unwrap();
+    assert!(
+        (got - want).abs() < 1e-9 * want.abs().max(1.0),
+        "{got} vs {want}"
+    );
+}

@@ -16,7 +16,8 @@ impl Reader<'_> {
             None => Objective::Mean,
             Some(v) => {
                 // Its keys are checked as the positional constructor's own.
-                let mut a = self.open(v, &OBJECTIVES, "experiment{…}.objective", &o.origin, false)?;
+                let mut a =
+                    self.open(v, &OBJECTIVES, "experiment{…}.objective", &o.origin, false)?;
                 let obj = match a.kind.as_str() {
                     "quantile" => Objective::Quantile { q: a.f64("q")? },
                     "mean_minus_std" => Objective::MeanMinusStd { k: a.f64("k")? },
@@ -40,7 +41,8 @@ impl Reader<'_> {
         let safety = match o.opt("safety")? {
             None => None,
             Some(v) => {
-                let mut s = self.open_raw(v, &["safety"], "experiment{…}.safety", &o.origin, true)?;
+                let mut s =
+                    self.open_raw(v, &["safety"], "experiment{…}.safety", &o.origin, true)?;
                 s.check_keys(&["min_return", "probability"])?;
                 // Without a probability, failures are counted and nothing
                 // is refused.
@@ -48,7 +50,9 @@ impl Reader<'_> {
                     min_return: s.f64("min_return")?,
                     probability: s.opt_f64("probability")?.unwrap_or(1.0),
                 };
-                safety.validate().map_err(|e| o.err("safety", e.to_string()))?;
+                safety
+                    .validate()
+                    .map_err(|e| o.err("safety", e.to_string()))?;
                 Some(safety)
             }
         };
