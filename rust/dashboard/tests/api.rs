@@ -41,6 +41,8 @@ fn spec(name: &str, methods: &[&str], seeds: usize, iterations: usize, episodes:
         grid_points: None,
         reevaluate: 0,
         checkpoints: Vec::new(),
+        risk: Default::default(),
+        risk_handling: Default::default(),
     }
 }
 

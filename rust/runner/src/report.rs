@@ -578,6 +578,7 @@ mod tests {
             sources: Default::default(),
             fit_failures: 0,
             reevaluated: vec![],
+            failures: vec![],
         };
         let p = &comparison_panels("t", 10, 0, &[m])[0];
         let b = &p.bands[0];
