@@ -1,7 +1,12 @@
 #!/usr/bin/env python3
 """Tuning for the bad days: the risk benchmark's report (docs/results.md).
 
-    scripts/bench/risk_report.py TASK=RUN_DIR[,RUN_DIR…][,OUTSIDE.json] … [--q 0.1] [--fail -100]
+    scripts/bench/risk_report.py TASK=RUN_DIR[,RUN_DIR…][,OUTSIDE.json] … [--q 0.1] [--fail -100] [--save DIR]
+    scripts/bench/risk_report.py TASK=PER_SEED.json …
+
+`--save DIR` writes each task's per-seed scores to DIR/TASK.json (what the
+tables are computed from; docs/results/risk/ holds the committed ones), and
+a TASK=PER_SEED.json argument reads them back instead of the runs.
 
 Each RUN_DIR is a `hetbo run … --reevaluate N` of the task's risk
 experiments (scripts/experiments/risk/TASK*.lua: the quantile objective, the
@@ -57,7 +62,6 @@ def journal_methods(run: Path, q: float, fail: float) -> dict[str, dict]:
             key = (e["method"], e["seed"])
             if e.get("reeval") is None:
                 failures[key] += e["return"] < fail
-                failures.setdefault(key, 0)
             else:
                 c = e["reeval"]
                 if c >= last.get(key, -1):
@@ -140,7 +144,7 @@ def task_report(task: str, methods: dict[str, dict]) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-    q, fail = 0.1, -100.0
+    q, fail, save = 0.1, -100.0, None
     args = []
     it = iter(argv)
     for a in it:
@@ -148,6 +152,8 @@ def main(argv: list[str]) -> int:
             q = float(next(it))
         elif a == "--fail":
             fail = float(next(it))
+        elif a == "--save":
+            save = Path(next(it))
         else:
             args.append(a)
     if not args:
@@ -157,13 +163,26 @@ def main(argv: list[str]) -> int:
     for spec in args:
         task, _, paths = spec.partition("=")
         methods: dict[str, dict] = {}
-        for p in paths.split(","):
+        parts = paths.split(",")
+        if len(parts) == 1 and parts[0].endswith(".json") and "methods" not in json.loads(Path(parts[0]).read_text()):
+            saved = json.loads(Path(parts[0]).read_text())
+            methods = {m: {int(k): v for k, v in per.items()} for m, per in saved["per_seed"].items()}
+            q, fail = saved["q"], saved["fail_below"]
+            out += task_report(task, methods)
+            continue
+        for p in parts:
             path = Path(p)
             got = outside_methods(path, q, fail) if path.suffix == ".json" else journal_methods(path, q, fail)
             for m, per in got.items():
                 if m in methods:
                     raise SystemExit(f"{task}: method {m} appears twice")
                 methods[m] = per
+        if save is not None:
+            save.mkdir(parents=True, exist_ok=True)
+            tmp = save / f"{task}.json.tmp"
+            tmp.write_text(json.dumps({"task": task, "q": q, "fail_below": fail, "runs": parts,
+                                       "per_seed": methods}, indent=1) + "\n")
+            tmp.replace(save / f"{task}.json")
         out += task_report(task, methods)
     print("\n".join(out))
     return 0

@@ -30,3 +30,11 @@ def test_the_benchmark_tables_are_the_committed_runs():
     b = RUNS / "bench"
     args = [f"{t}={b / t},{b / f'outside_{t}.json'}" for t in ("pendulum", "cartpole", "acrobot")]
     assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py")
+
+
+def test_the_risk_tables_are_the_committed_per_seed_scores():
+    doc = (ROOT / "docs" / "risk.md").read_text()
+    m = re.search(r"<!-- risk_report.py output:[^>]*-->\n(.*?)\n<!-- end risk_report.py output -->", doc, re.S)
+    assert m, "docs/risk.md has no risk_report.py section"
+    got = run("scripts/bench/risk_report.py", f"cartpole={RUNS / 'risk' / 'cartpole.json'}")
+    assert got == m.group(1).strip()
