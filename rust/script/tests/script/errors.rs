@@ -490,10 +490,11 @@ fn objectives_and_safety_are_read_into_the_risk_setting() {
 #[test]
 fn bad_objectives_and_safety_name_the_line_and_the_setting() {
     let host = crate::common::host();
+    let mut bad = Vec::new();
     for (lines, want) in [
         (
             "  objective = quantile(1.5),",
-            "experiments/risk.lua:8: in experiment{…}.objective: objective quantile(q): q must be strictly between 0 and 1, got 1.5",
+            "experiments/risk.lua:8: in quantile{…}: objective quantile(q): q must be strictly between 0 and 1, got 1.5",
         ),
         (
             "  objective = quantile(),",
@@ -517,8 +518,11 @@ fn bad_objectives_and_safety_name_the_line_and_the_setting() {
             .map(|_| ())
             .unwrap_err()
             .to_string();
-        assert!(e.contains(want), "{lines}\n  got: {e}\n  want: {want}");
+        if !e.contains(want) {
+            bad.push(format!("{lines}\n  got: {e}\n  want: {want}"));
+        }
     }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
     // A spread of one episode is no statistic.
     let src =
         risk_experiment("  objective = quantile(0.1),").replace("episodes = 3", "episodes = 1");
