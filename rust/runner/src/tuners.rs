@@ -227,7 +227,11 @@ mod tests {
         let mut seen = 0;
         for entry in std::fs::read_dir(&dir).expect("scripts/experiments") {
             let path = entry.expect("entry").path();
-            if path.extension().is_none_or(|e| e != "lua") {
+            // `_…` files are other tests' temporary copies, which come and go.
+            let temporary = path
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('_'));
+            if temporary || path.extension().is_none_or(|e| e != "lua") {
                 continue;
             }
             let exp = hetbo_script::load_experiment(&path).expect("shipped experiments load");

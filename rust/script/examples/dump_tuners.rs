@@ -35,7 +35,11 @@ pub fn dump() -> serde_json::Value {
     for d in [root.clone(), root.join("select")] {
         for e in std::fs::read_dir(&d).expect("scripts/experiments") {
             let p = e.expect("an entry").path();
-            if p.extension().is_some_and(|x| x == "lua") {
+            // `_…` files are tests' temporary copies, which come and go.
+            let temporary = p
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('_'));
+            if !temporary && p.extension().is_some_and(|x| x == "lua") {
                 files.push(p);
             }
         }
