@@ -452,7 +452,12 @@ impl BoTuner {
 
     /// The told returns as the GP sees them: warped when a warp is in use.
     fn gp_reps(&self) -> Vec<Vec<f64>> {
-        match &self.warp {
+        self.reps_on(self.warp.as_ref())
+    }
+
+    /// The told returns warped by `warp` (as they are without one).
+    fn reps_on(&self, warp: Option<&Warp>) -> Vec<Vec<f64>> {
+        match warp {
             Some(w) => self
                 .hist
                 .reps
@@ -460,6 +465,17 @@ impl BoTuner {
                 .map(|r| r.iter().map(|&y| w.apply(y)).collect())
                 .collect(),
             None => self.hist.reps.clone(),
+        }
+    }
+
+    /// The warp a fit now uses: refitted on every told return while the
+    /// hyperparameters are learnt, else the one in use.
+    fn fitted_warp(&self) -> Result<Option<Warp>> {
+        if self.opts.warp && !self.frozen {
+            let all: Vec<f64> = self.hist.reps.iter().flatten().copied().collect();
+            Ok(Some(Warp::fit(&all)?))
+        } else {
+            Ok(self.warp)
         }
     }
 
@@ -507,10 +523,7 @@ impl BoTuner {
     /// Fits the GP to the told data, learning hyperparameters unless they
     /// are fixed (prior, or kept after the first fit).
     fn fit_told(&mut self) -> Result<Gp> {
-        if self.opts.warp && !self.frozen {
-            let all: Vec<f64> = self.hist.reps.iter().flatten().copied().collect();
-            self.warp = Some(Warp::fit(&all)?);
-        }
+        self.warp = self.fitted_warp()?;
         let data = self.data(&self.hist.u, &self.gp_reps())?;
         let fixed = if self.frozen {
             self.hyper.clone()
@@ -807,22 +820,8 @@ impl BoTuner {
     /// hyperparameters and warp stay as they are): what a design ask with
     /// safety screens against.
     fn fit_view(&self) -> Result<(Gp, Option<Warp>)> {
-        let warp = if self.opts.warp && !self.frozen {
-            let all: Vec<f64> = self.hist.reps.iter().flatten().copied().collect();
-            Some(Warp::fit(&all)?)
-        } else {
-            self.warp
-        };
-        let reps: Vec<Vec<f64>> = match &warp {
-            Some(w) => self
-                .hist
-                .reps
-                .iter()
-                .map(|r| r.iter().map(|&y| w.apply(y)).collect())
-                .collect(),
-            None => self.hist.reps.clone(),
-        };
-        let data = self.data(&self.hist.u, &reps)?;
+        let warp = self.fitted_warp()?;
+        let data = self.data(&self.hist.u, &self.reps_on(warp.as_ref()))?;
         let fixed = if self.frozen {
             self.hyper.clone()
         } else {

@@ -70,6 +70,7 @@ fn the_quantile_of_a_heteroscedastic_function_is_recovered_by_the_noise_model() 
     // model would be off by up to 1.28·0.3 ≈ 0.38 at the ends. Measured:
     // mean error 0.03, worst 0.11 at x = 0.9; at x = 1, the edge of the
     // data, the shrunk noise features fall short (−0.70 for −0.92).
+    eprintln!("predicted 0.1-quantile on [0, 0.9]: mean error {err:.3}, worst {worst:.3}");
     assert!(err < 0.05, "mean error of the predicted 0.1-quantile {err}");
     assert!(worst < 0.12, "worst error {worst}");
 }
