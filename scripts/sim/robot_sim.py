@@ -60,7 +60,7 @@ Vec3 = Sequence[float]
 
 # ---------------------------------------------------------------------------
 # ROS 2 CDR (plain CDR, little-endian, 4-byte encapsulation header). Same
-# rules as rust/link/src/ros2.rs; both are checked against the rosbags fixtures
+# rules as rust/robot/src/ros2.rs; both are checked against the rosbags fixtures
 # in tests/ros2/.
 
 CDR_LE = b"\x00\x01\x00\x00"

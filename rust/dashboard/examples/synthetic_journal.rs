@@ -2,7 +2,7 @@
 //! the size of a long comparison: by default 5 methods × 30 seeds × 32
 //! iterations × 3 episodes, and 10 re-evaluation episodes at each of 4
 //! checkpoints (20 400 episodes), over a 2-D space, in the
-//! journal's own format (hetbo-runner's `Entry`, one JSON line each).
+//! journal's own format (hetbo-report's `Entry`, one JSON line each).
 //!
 //! ```sh
 //! cargo run -p hetbo-dashboard --example synthetic_journal -- /tmp/big [SEEDS ITERATIONS]
@@ -12,8 +12,8 @@
 //! The returns are a smooth function of x with noise that grows with λ,
 //! from a fixed hash, so every run of this example writes the same file.
 
-use hetbo_runner::journal::{checkpoints_for, Entry, JOURNAL_VERSION};
-use hetbo_runner::{DimSpec, EpisodeRecord, RunKind, RunSpec, Start};
+use hetbo_report::journal::{checkpoints_for, Entry, JOURNAL_VERSION};
+use hetbo_report::{DimSpec, EpisodeRecord, RunKind, RunSpec, Start};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 

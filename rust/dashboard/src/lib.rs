@@ -5,7 +5,7 @@
 //!
 //! The dashboard keeps no state of its own: everything it shows is read
 //! from the run directories (`journal.jsonl` above all, the run's single
-//! source of truth), with hetbo-runner's reader and derivations, so the
+//! source of truth), with hetbo-report's reader and derivations, so the
 //! page says what `summary.json`, `observations.csv` and `hetbo plot` say.
 //! A run being written is followed by looking at its journal every
 //! [`server::POLL`] and reading only the appended lines; each change is

@@ -1,7 +1,7 @@
 //! A run directory as the dashboard sees it: what its journal says now,
 //! kept up to date as the journal grows.
 //!
-//! The journal is read with hetbo-runner's own reader ([`journal::read`])
+//! The journal is read with hetbo-report's own reader ([`journal::read`])
 //! when a run is first seen and whenever the file shrank or was replaced
 //! (`hetbo resume` cuts a torn last line). After that only the appended
 //! bytes are read: each new whole line is decoded as the runner's
@@ -10,8 +10,8 @@
 //! written, or a torn one a killed run left: they are counted, never
 //! decoded, exactly as `journal::read` leaves them.
 
-use hetbo_runner::journal::{self, Entry};
-use hetbo_runner::{EpisodeRecord, RunSpec};
+use hetbo_report::journal::{self, Entry};
+use hetbo_report::{EpisodeRecord, RunSpec};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::os::unix::fs::MetadataExt;

@@ -329,7 +329,7 @@ async fn api_surrogate(
                 ),
             );
         }
-        let mut obs = hetbo_runner::results::observations(&d.spec, &d.episodes);
+        let mut obs = hetbo_report::results::observations(&d.spec, &d.episodes);
         if method != "all" {
             obs.retain(|o| o.method == method);
         }

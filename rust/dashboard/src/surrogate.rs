@@ -3,7 +3,7 @@
 //!
 //! A run's journal holds observations, not models: the tuners' GPs live in
 //! the running process and are never written. So the dashboard refits, and
-//! it fits what `hetbo plot` draws: hetbo-runner's
+//! it fits what `hetbo plot` draws: hetbo-report's
 //! [`report::fit_surrogates`], a homoscedastic and a heteroscedastic GP
 //! (SE kernel, the tuner's default MAP priors, additive polynomial noise
 //! features of the run's `noise_degree`) in the unit cube of the search
@@ -11,9 +11,9 @@
 //! says so in its `model` field.
 
 use hetbo_gp::Gp;
-use hetbo_runner::report::{self, Surrogates};
-use hetbo_runner::results::Observation;
-use hetbo_runner::RunSpec;
+use hetbo_report::report::{self, Surrogates};
+use hetbo_report::results::Observation;
+use hetbo_report::RunSpec;
 use serde_json::{json, Value};
 
 /// Points along each slice.
@@ -24,7 +24,7 @@ const MAX_POINTS: usize = 400;
 const HEAT: usize = 31;
 
 /// Unit-cube coordinate of x: the runner's, so the page's GPs are the figures'.
-pub use hetbo_runner::report::to_unit;
+pub use hetbo_report::report::to_unit;
 
 /// The value of dimension `d` at unit coordinate `u`.
 pub fn from_unit(spec: &RunSpec, d: usize, u: f64) -> f64 {
@@ -38,7 +38,7 @@ pub fn from_unit(spec: &RunSpec, d: usize, u: f64) -> f64 {
 
 fn model_text(spec: &RunSpec, method: &str, points: usize) -> String {
     format!(
-        "refitted from the journal's observations ({method}, {points} evaluated points): hetbo-runner's report::fit_surrogates, as `hetbo plot` draws — SE kernel, the tuner's default MAP priors, noise features of degree {}; not the tuners' own models, which runs do not write",
+        "refitted from the journal's observations ({method}, {points} evaluated points): hetbo-report's report::fit_surrogates, as `hetbo plot` draws — SE kernel, the tuner's default MAP priors, noise features of degree {}; not the tuners' own models, which runs do not write",
         spec.noise_degree
     )
 }
@@ -160,7 +160,7 @@ pub fn surrogate(spec: &RunSpec, method: &str, all: &[Observation]) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hetbo_runner::{DimSpec, RunKind};
+    use hetbo_report::{DimSpec, RunKind};
 
     fn spec() -> RunSpec {
         RunSpec {

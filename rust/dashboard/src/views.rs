@@ -1,12 +1,12 @@
 //! The JSON the page draws, each built from a run's journal with
-//! hetbo-runner's own derivations ([`results::summary`],
+//! hetbo-report's own derivations ([`results::summary`],
 //! [`results::observations`]), so the page shows what `summary.json` and
 //! `observations.csv` say.
 
 use crate::run::{Content, RunData, RunDir, RUNNING_FOR};
-use hetbo_runner::engine::total_episodes;
-use hetbo_runner::results::{self, Observation};
-use hetbo_runner::{EpisodeRecord, RunKind};
+use hetbo_report::journal::total_episodes;
+use hetbo_report::results::{self, Observation};
+use hetbo_report::{EpisodeRecord, RunKind};
 use serde::Serialize;
 use serde_json::{json, Value};
 use std::time::SystemTime;

@@ -3,8 +3,9 @@
 //! `Journal` as a run writes them, and every wait bounded.
 
 use hetbo_dashboard::Server;
-use hetbo_runner::journal::{Entry, Journal};
-use hetbo_runner::{DimSpec, EpisodeRecord, RunKind, RunSpec};
+use hetbo_report::journal::Entry;
+use hetbo_report::{DimSpec, EpisodeRecord, RunKind, RunSpec};
+use hetbo_runner::journal::Journal;
 use serde_json::Value;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
@@ -279,7 +280,7 @@ fn torn_last_line_is_left_out_and_said() {
     assert_eq!(o["pending_bytes"], 31);
     assert!(o["torn"].as_str().unwrap().contains("31 bytes"), "{o}");
     // `hetbo resume` cuts the torn line and appends: read again whole.
-    let d = hetbo_runner::journal::read(&path).unwrap();
+    let d = hetbo_report::journal::read(&path).unwrap();
     let mut j = Journal::open_append(&path, d.valid_len).unwrap();
     j.append(&ep("hetero", 0, 2, 0, 0.2, 7.0, "model")).unwrap();
     let o = until("the resumed episode", || {

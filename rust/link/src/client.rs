@@ -1,6 +1,6 @@
 //! The runtime side: sessions, discovery, lockstep plants, remote rollout models.
 
-use crate::config::{InstanceKeys, LinkConfig, Role};
+use crate::config::{InstanceKeys, LinkConfig, Purpose, Role};
 use crate::error::{LinkError, Result};
 use crate::wire::{self, Description, Options, RejectStats, Reply, Request, ResetReply, StepReply};
 use hetbo_mppi::{BoxError, Dynamics};
@@ -17,26 +17,31 @@ const BACKSTOP: Duration = Duration::from_millis(250);
 
 static SESSIONS_OPENED: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-/// How many Zenoh sessions this process has asked Zenoh to open, through
-/// [`open_session`] or [`crate::stream::open_robot_session`]: a run that
-/// needs no network (built-in plant and model) opens none.
+/// How many Zenoh sessions this process has asked Zenoh to open (through
+/// [`open_session_for`], whatever the purpose): a run that needs no network
+/// (built-in plant and model) opens none.
 pub fn sessions_opened() -> usize {
     SESSIONS_OPENED.load(std::sync::atomic::Ordering::Relaxed)
 }
 
-pub(crate) fn count_session() {
-    SESSIONS_OPENED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+/// Opens the one Zenoh session of a process for lockstep plants, with the
+/// endpoints of `role`: [`open_session_for`] with [`Purpose::Lockstep`].
+pub fn open_session(cfg: &LinkConfig, role: Role) -> Result<Session> {
+    open_session_for(cfg, role, Purpose::Lockstep)
 }
 
-/// Opens the one Zenoh session of a process, with the endpoints of `role`.
+/// Opens a Zenoh session with the endpoints of `role`, for `purpose`: the
+/// one place hetbo opens a session ([`LinkConfig::zenoh_config_for`] says
+/// which settings each purpose takes).
 ///
-/// With `session.cpu_dma_latency_us` set, first holds that CPU wake-up
-/// latency request until the process exits, or fails saying why it cannot.
-pub fn open_session(cfg: &LinkConfig, role: Role) -> Result<Session> {
-    if let Some(us) = cfg.session.cpu_dma_latency_us {
+/// For lockstep plants with `session.cpu_dma_latency_us` set, first holds
+/// that CPU wake-up latency request until the process exits, or fails
+/// saying why it cannot.
+pub fn open_session_for(cfg: &LinkConfig, role: Role, purpose: Purpose) -> Result<Session> {
+    if let (Purpose::Lockstep, Some(us)) = (purpose, cfg.session.cpu_dma_latency_us) {
         crate::latency::hold_for_process(us)?;
     }
-    let zc = cfg.zenoh_config(role)?;
+    let zc = cfg.zenoh_config_for(role, purpose)?;
     let (listen, connect) = match role {
         Role::Runtime => (&cfg.session.runtime.listen, &cfg.session.runtime.connect),
         Role::Simulator => (
@@ -44,10 +49,14 @@ pub fn open_session(cfg: &LinkConfig, role: Role) -> Result<Session> {
             &cfg.session.simulator.connect,
         ),
     };
-    count_session();
+    let what = match purpose {
+        Purpose::Lockstep => "open session",
+        Purpose::Robot => "opening the robot session",
+    };
+    SESSIONS_OPENED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     zenoh::open(zc).wait().map_err(|e| {
         LinkError::zenoh(
-            format!("open session (listen {listen:?}, connect {connect:?})"),
+            format!("{what} (listen {listen:?}, connect {connect:?})"),
             e,
         )
     })

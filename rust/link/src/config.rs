@@ -3,6 +3,10 @@
 //! The file is parsed once into [`LinkConfig`], validated (unknown keys,
 //! malformed key expressions, missing placeholders and zero timeouts are
 //! errors naming the field), and then trusted by the rest of the crate.
+//!
+//! It is the one schema of the file: the `[robot]` table's types are
+//! [`robot`]'s, a submodule of this one, and hetbo-robot checks and drives
+//! what they say.
 
 use crate::error::{LinkError, Result};
 use serde::Deserialize;
@@ -10,8 +14,24 @@ use std::path::Path;
 use std::time::Duration;
 use zenoh::key_expr::KeyExpr;
 
+pub mod robot;
+pub use robot::{
+    AuthConfig, ClockMode, RobotConfig, StartMode, DEFAULT_PERIOD_S, DEFAULT_STATE_TIMEOUT_S,
+};
+
 /// The `pubsub.toml` committed at the repository root; the built-in default.
 pub const DEFAULT_PUBSUB_TOML: &str = include_str!("../../../pubsub.toml");
+
+/// What a session is for: it decides which settings of `pubsub.toml`
+/// beyond `[session]` the session takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Purpose {
+    /// Lockstep plants and their discovery: holds
+    /// `session.cpu_dma_latency_us` when it is set.
+    Lockstep,
+    /// A robot (hetbo-robot): takes `[robot.auth]`.
+    Robot,
+}
 
 /// Which side of the link a process is: it decides the endpoints.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,7 +55,7 @@ pub struct LinkConfig {
     pub timeouts: TimeoutsConfig,
     /// `[robot]`, optional: a robot reached by ROS 2 messages (docs/robot.md).
     #[serde(default)]
-    pub robot: Option<crate::stream::RobotConfig>,
+    pub robot: Option<RobotConfig>,
 }
 
 /// `[session]`.
@@ -343,7 +363,19 @@ impl LinkConfig {
         Ok(())
     }
 
-    /// The Zenoh configuration of a session for `role`.
+    /// The Zenoh configuration of a session for `role` and `purpose`: the
+    /// `[session]` settings, and for a robot its `[robot.auth]` access
+    /// control (docs/cluster.md: lockstep sessions take none).
+    pub fn zenoh_config_for(&self, role: Role, purpose: Purpose) -> Result<zenoh::Config> {
+        let mut c = self.zenoh_config(role)?;
+        if let (Purpose::Robot, Some(robot)) = (purpose, &self.robot) {
+            robot.auth.apply(&mut c)?;
+        }
+        Ok(c)
+    }
+
+    /// The Zenoh configuration of a session for `role`: the `[session]`
+    /// settings alone.
     pub fn zenoh_config(&self, role: Role) -> Result<zenoh::Config> {
         let s = &self.session;
         let ep = match role {

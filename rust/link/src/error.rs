@@ -14,6 +14,9 @@ pub enum LinkError {
         /// What is wrong, naming the field.
         message: String,
     },
+    /// A `[robot]` setting of `pubsub.toml` is invalid.
+    #[error("pubsub.toml [robot]: {0}")]
+    Robot(String),
     /// Reading the config file failed.
     #[error("cannot read link config {path}: {source}")]
     Io {

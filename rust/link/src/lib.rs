@@ -1,8 +1,10 @@
 //! # hetbo-link
 //!
-//! The Zenoh link between hetbo's runtime and its plants: the `pubsub.toml`
-//! configuration, the wire protocol of `docs/protocol.md`, lockstep plants,
-//! remote rollout models and the built-in simulator server.
+//! The lockstep Zenoh link between hetbo's runtime and its plants: the
+//! `pubsub.toml` configuration (the whole schema, `[robot]` included), the
+//! one session opener, the wire protocol of `docs/protocol.md`, lockstep
+//! plants, remote rollout models and the built-in simulator server. A robot
+//! reached with ROS 2 messages is hetbo-robot's, on top of this crate.
 //!
 //! It implements no equation of the paper itself; it carries the rollouts of
 //! MPPI (§III-B, eq. 1–2: M × T predicted states per control step) and the
@@ -24,6 +26,8 @@
 //!
 //! * [`open_session`] — one session per process; [`Role::Runtime`] listens,
 //!   [`Role::Simulator`] connects with retry, so either may start first.
+//!   [`open_session_for`] is the one opener behind it, for a lockstep
+//!   session or a robot's ([`Purpose`]).
 //! * [`discover`], [`wait_for`], [`list`] — liveliness discovery.
 //! * [`PlantClient`] — `describe` (at connect), `reset`, `step`, `rollout`;
 //!   `Clone + Send + Sync`. Every call waits at most its timeout and then
@@ -58,10 +62,10 @@ pub mod server;
 pub mod sim;
 
 pub use client::{
-    discover, list, open_session, sessions_opened, wait_for, Listing, PlantClient, RemoteModel,
-    SimAddress,
+    discover, list, open_session, open_session_for, sessions_opened, wait_for, Listing,
+    PlantClient, RemoteModel, SimAddress,
 };
-pub use config::{InstanceKeys, LinkConfig, Overrides, Role};
+pub use config::{InstanceKeys, LinkConfig, Overrides, Purpose, Role};
 pub use error::{LinkError, Result};
 /// The wire protocol, `hetbo-wire`: re-exported so users of the link name
 /// one crate.
@@ -71,5 +75,3 @@ pub use server::{Channel, SimHandle, SimOptions, SimServer, SimService};
 pub use sim::{SimStepError, Simulator};
 pub use wire::{Description, Kind, Options, RejectStats, ResetReply, StepReply, WireError};
 pub use zenoh::Session;
-pub mod ros2;
-pub mod stream;

@@ -2,12 +2,15 @@
 //! fsynced per episode. It is the single source of truth of a run: the
 //! results files and plots are derived from it, and `hetbo resume` rebuilds
 //! the tuners by replaying it.
+//!
+//! This module is the format (every line is an [`Entry`]) and its reader
+//! ([`read`]); hetbo-runner's `Journal` appends the lines.
 
-use crate::error::{io_err, Result, RunnerError};
+use crate::error::{io_err, ReportError, Result};
 use serde::{Deserialize, Serialize};
-use std::fs::{File, OpenOptions};
-use std::io::{BufRead, BufReader, Seek, SeekFrom, Write};
-use std::path::{Path, PathBuf};
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
 
 /// Journal format version.
 /// 2: episode seeds no longer depend on the method (common random
@@ -97,6 +100,23 @@ pub fn checkpoints_for(iterations: usize) -> Vec<usize> {
     c.sort_unstable();
     c.dedup();
     c
+}
+
+/// Points evaluated at iteration `iter`: the start point alone at
+/// iteration 0 when there is one, else a batch.
+pub fn points_at(spec: &RunSpec, iter: usize) -> usize {
+    if iter == 0 && spec.start.is_some() {
+        1
+    } else {
+        spec.batch
+    }
+}
+
+/// Episodes in the whole run, re-evaluations included.
+pub fn total_episodes(spec: &RunSpec) -> usize {
+    let per_run: usize = (0..spec.iterations).map(|i| points_at(spec, i)).sum();
+    let reeval = spec.checkpoints.len() * spec.reevaluate;
+    spec.methods.len() * spec.seeds * (per_run * spec.episodes + reeval)
 }
 
 fn default_degree() -> usize {
@@ -224,77 +244,6 @@ pub enum Entry {
     },
 }
 
-/// An open journal, appending.
-pub struct Journal {
-    file: File,
-    path: PathBuf,
-}
-
-impl Journal {
-    /// Creates a new journal with its header; fails if one exists.
-    pub fn create(path: &Path, spec: &RunSpec) -> Result<Self> {
-        let file = OpenOptions::new()
-            .create_new(true)
-            .append(true)
-            .open(path)
-            .map_err(io_err("cannot create journal", path))?;
-        let mut j = Self {
-            file,
-            path: path.to_path_buf(),
-        };
-        j.append(&Entry::Header {
-            version: JOURNAL_VERSION,
-            spec: spec.clone(),
-        })?;
-        Ok(j)
-    }
-
-    /// Opens an existing journal for appending, first cutting a torn last
-    /// line (a write the kill interrupted) so that appends start on a fresh line.
-    pub fn open_append(path: &Path, valid_len: u64) -> Result<Self> {
-        let file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .open(path)
-            .map_err(io_err("cannot open journal", path))?;
-        file.set_len(valid_len)
-            .map_err(io_err("cannot truncate torn line of journal", path))?;
-        let mut file = file;
-        file.seek(SeekFrom::End(0))
-            .map_err(io_err("cannot seek journal", path))?;
-        file.sync_all()
-            .map_err(io_err("cannot sync journal", path))?;
-        Ok(Self {
-            file,
-            path: path.to_path_buf(),
-        })
-    }
-
-    /// Appends one entry and fsyncs it.
-    ///
-    /// Refused once hetbo's stdout or stderr was found closed
-    /// ([`crate::output::closed_output`]): that is how a run whose reader
-    /// went away stops, between two whole lines, resumable.
-    pub fn append(&mut self, e: &Entry) -> Result<()> {
-        if let Some(stream) = crate::output::closed_output() {
-            return Err(RunnerError::OutputClosed {
-                stream: stream.name(),
-                journal: self.path.display().to_string(),
-            });
-        }
-        let mut line = serde_json::to_string(e)
-            .map_err(|err| RunnerError::Config(format!("cannot encode journal entry: {err}")))?;
-        line.push('\n');
-        self.file
-            .write_all(line.as_bytes())
-            .map_err(io_err("cannot append to journal", &self.path))?;
-        self.file
-            .sync_data()
-            .map_err(io_err("cannot sync journal", &self.path))?;
-        Ok(())
-    }
-}
-
 /// A journal as read back.
 #[derive(Debug, Clone)]
 pub struct JournalData {
@@ -344,7 +293,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
             torn_bytes = n as u64;
             break;
         }
-        let bad = |reason: String| RunnerError::Journal {
+        let bad = |reason: String| ReportError::Journal {
             path: path.display().to_string(),
             line: line_no,
             reason,
@@ -372,7 +321,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         }
         valid_len += n as u64;
     }
-    let spec = spec.ok_or_else(|| RunnerError::Journal {
+    let spec = spec.ok_or_else(|| ReportError::Journal {
         path: path.display().to_string(),
         line: 1,
         reason: "no header (empty or torn journal)".into(),
@@ -396,102 +345,4 @@ pub fn unix_time() -> f64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
         .unwrap_or(0.0)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    pub(crate) fn spec() -> RunSpec {
-        RunSpec {
-            experiment: "e.lua".into(),
-            experiment_hash: "0".into(),
-            name: "e".into(),
-            task: String::new(),
-            model: String::new(),
-            methods: vec!["random".into()],
-            seeds: 1,
-            first_seed: 0,
-            iterations: 2,
-            episodes: 2,
-            steps: 10,
-            batch: 1,
-            seed: 1,
-            dims: vec![DimSpec {
-                name: "lambda".into(),
-                lo: 0.1,
-                hi: 1.0,
-                log: false,
-            }],
-            start: None,
-            plant: "pendulum".into(),
-            kind: RunKind::Run,
-            noise_degree: 4,
-            grid_points: None,
-            reevaluate: 0,
-            checkpoints: Vec::new(),
-        }
-    }
-
-    fn rec(rep: usize) -> EpisodeRecord {
-        EpisodeRecord {
-            method: "random".into(),
-            seed: 0,
-            iter: 0,
-            point: 0,
-            rep,
-            x: vec![0.5],
-            episode_seed: 7,
-            ret: -1.25,
-            steps: 10,
-            wall_s: 0.1,
-            plant: "pendulum/a".into(),
-            worker: 0,
-            source: "design".into(),
-            reeval: None,
-            replay_of: None,
-        }
-    }
-
-    #[test]
-    fn torn_last_line_is_dropped_and_truncated() {
-        let d = tempfile::tempdir().unwrap();
-        let p = d.path().join("journal.jsonl");
-        let mut j = Journal::create(&p, &spec()).unwrap();
-        j.append(&Entry::Episode(rec(0))).unwrap();
-        drop(j);
-        // Simulate a kill in the middle of the second append.
-        let mut f = OpenOptions::new().append(true).open(&p).unwrap();
-        f.write_all(br#"{"kind":"episode","method":"ran"#).unwrap();
-        drop(f);
-        let data = read(&p).unwrap();
-        assert!(data.torn);
-        assert_eq!(data.torn_bytes, 31);
-        assert_eq!(data.episodes, vec![rec(0)]);
-        let mut j = Journal::open_append(&p, data.valid_len).unwrap();
-        j.append(&Entry::Episode(rec(1))).unwrap();
-        let data = read(&p).unwrap();
-        assert!(!data.torn);
-        assert_eq!(data.episodes, vec![rec(0), rec(1)]);
-        assert_eq!(data.spec, spec());
-    }
-
-    #[test]
-    fn malformed_middle_line_names_the_line() {
-        let d = tempfile::tempdir().unwrap();
-        let p = d.path().join("journal.jsonl");
-        drop(Journal::create(&p, &spec()).unwrap());
-        let mut f = OpenOptions::new().append(true).open(&p).unwrap();
-        f.write_all(b"{not json}\n").unwrap();
-        let err = read(&p).unwrap_err().to_string();
-        assert!(err.contains("line 2"), "{err}");
-    }
-
-    #[test]
-    fn create_refuses_to_overwrite() {
-        let d = tempfile::tempdir().unwrap();
-        let p = d.path().join("journal.jsonl");
-        drop(Journal::create(&p, &spec()).unwrap());
-        assert!(Journal::create(&p, &spec()).is_err());
-    }
 }

@@ -3,7 +3,7 @@
 //! same on a machine without any system font.
 
 pub use crate::error::DrawError;
-use crate::error::{Result, RunnerError};
+use crate::error::{ReportError, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -96,8 +96,8 @@ const COLOURS: [RGBColor; 10] = [
     RGBColor(188, 189, 34),
 ];
 
-fn plot_err(path: &Path) -> impl Fn(DrawError) -> RunnerError + '_ {
-    move |source| RunnerError::Plot {
+fn plot_err(path: &Path) -> impl Fn(DrawError) -> ReportError + '_ {
+    move |source| ReportError::Plot {
         path: path.display().to_string(),
         source,
     }

@@ -1,7 +1,7 @@
 //! Results derived from the journal: `observations.csv`, `summary.json`,
 //! the grid data, and the series the plots draw.
 
-use crate::error::{Result, RunnerError};
+use crate::error::{ReportError, Result};
 use crate::files::write_atomic;
 use crate::journal::{EpisodeRecord, RunKind, RunSpec};
 use serde::{Deserialize, Serialize};
@@ -124,7 +124,7 @@ pub fn reevaluations(spec: &RunSpec, eps: &[EpisodeRecord]) -> Vec<(String, Reev
 /// Episodes spent by one (method, seed) in its first `iters` iterations.
 pub fn episodes_spent(spec: &RunSpec, iters: usize) -> usize {
     (0..iters.min(spec.iterations))
-        .map(|i| crate::engine::points_at(spec, i))
+        .map(|i| crate::journal::points_at(spec, i))
         .sum::<usize>()
         * spec.episodes
 }
@@ -473,7 +473,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         steps_per_episode: spec.steps,
         batch: spec.batch,
         episodes: eps.len(),
-        complete: eps.len() == crate::engine::total_episodes(spec),
+        complete: eps.len() == crate::journal::total_episodes(spec),
         replayed: eps.iter().filter(|e| e.replay_of.is_some()).count(),
         reevaluate: spec.reevaluate,
         methods,
@@ -602,8 +602,7 @@ pub fn write_all(dir: &Path, spec: &RunSpec, eps: &[EpisodeRecord]) -> Result<Su
         )?;
     }
     let sum = summary(spec, eps);
-    let json = serde_json::to_string_pretty(&sum)
-        .map_err(|e| RunnerError::Config(format!("cannot encode summary: {e}")))?;
+    let json = serde_json::to_string_pretty(&sum).map_err(ReportError::Summary)?;
     write_atomic(&dir.join("summary.json"), (json + "\n").as_bytes())?;
     if spec.kind == RunKind::Grid {
         write_atomic(

@@ -3,8 +3,8 @@
 //! peer without credentials, and does from a peer configured through
 //! `[robot.auth]` (`AuthConfig::apply`).
 
-use hetbo_link::ros2::{encode_twist, Twist};
-use hetbo_link::stream::AuthConfig;
+use hetbo_robot::ros2::{encode_twist, Twist};
+use hetbo_robot::AuthConfig;
 use hetbo_testkit::robot::RobotSim;
 use std::time::Duration;
 use zenoh::Wait;

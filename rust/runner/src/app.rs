@@ -6,13 +6,13 @@ use crate::engine::{self, execute};
 use crate::error::{Result, RunnerError};
 use crate::journal::{self, EpisodeRecord, Journal, RunKind, RunSpec, Start};
 use crate::progress::{Mode, Progress};
-use crate::results::{self, Summary};
 use crate::seeds::fnv1a;
 use crate::tuners::{self, SpecTuners};
 use crate::worker::{MppiWorkers, Plants};
 use hetbo_link::LinkConfig;
 use hetbo_mppi::Cost;
 use hetbo_opt::{BoConfig, CmaEsConfig, GridConfig, NoiseConfig, RandomConfig, TunerConfig};
+use hetbo_report::results::{self, Summary};
 use hetbo_script::spec::{ExperimentSpec, Method, ModelSpec};
 use hetbo_script::ScriptError;
 use std::path::{Path, PathBuf};
@@ -569,7 +569,7 @@ fn finish(
     t0: std::time::Instant,
 ) -> Result<RunReport> {
     let summary = results::write_all(dir, spec, &out.episodes)?;
-    let (plots, notes) = crate::report::render(dir, spec, &out.episodes, spec.noise_degree)?;
+    let (plots, notes) = hetbo_report::report::render(dir, spec, &out.episodes, spec.noise_degree)?;
     Ok(RunReport {
         dir: dir.to_path_buf(),
         summary,
@@ -838,7 +838,7 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
         }
         let mut eps = data.episodes;
         eps.sort_by_key(engine::EpisodeKey::of);
-        let sum = crate::results::summary(&data.spec, &eps);
+        let sum = hetbo_report::results::summary(&data.spec, &eps);
         let start_y = sum
             .methods
             .first()
@@ -881,7 +881,7 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
         for m in sum.methods {
             if methods
                 .iter()
-                .any(|o: &crate::results::MethodSummary| o.method == m.method)
+                .any(|o: &hetbo_report::results::MethodSummary| o.method == m.method)
             {
                 return Err(RunnerError::Config(format!(
                     "method `{}` is in two of the runs ({}); a comparison holds each method once",
@@ -897,8 +897,11 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     };
     std::fs::create_dir_all(out).map_err(crate::error::io_err("cannot create", out))?;
     let panels =
-        crate::report::comparison_panels(&spec.name, spec.seeds, spec.reevaluate, &methods);
-    crate::plots::panels(&out.join("comparison"), &panels)
+        hetbo_report::report::comparison_panels(&spec.name, spec.seeds, spec.reevaluate, &methods);
+    Ok(hetbo_report::plots::panels(
+        &out.join("comparison"),
+        &panels,
+    )?)
 }
 
 /// The comparison figure ([`plot_comparison`]'s) of a run summary file: a
@@ -916,7 +919,7 @@ pub fn plot_summary(file: &Path, out: &Path) -> Result<Vec<PathBuf>> {
             v.get("kind").unwrap_or(&serde_json::Value::Null)
         )));
     }
-    let methods: Vec<crate::results::MethodSummary> =
+    let methods: Vec<hetbo_report::results::MethodSummary> =
         serde_json::from_value(v.get("methods").cloned().unwrap_or(serde_json::Value::Null))
             .map_err(|e| bad(format!("`methods`: {e}")))?;
     if methods.is_empty() {
@@ -929,6 +932,9 @@ pub fn plot_summary(file: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let reevaluate = v.get("reevaluate").and_then(|x| x.as_u64()).unwrap_or(0) as usize;
     let seeds = methods.iter().map(|m| m.seeds.len()).max().unwrap_or(0);
     std::fs::create_dir_all(out).map_err(crate::error::io_err("cannot create", out))?;
-    let panels = crate::report::comparison_panels(name, seeds, reevaluate, &methods);
-    crate::plots::panels(&out.join("comparison"), &panels)
+    let panels = hetbo_report::report::comparison_panels(name, seeds, reevaluate, &methods);
+    Ok(hetbo_report::plots::panels(
+        &out.join("comparison"),
+        &panels,
+    )?)
 }

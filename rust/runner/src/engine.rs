@@ -16,6 +16,7 @@ pub use crate::error::EpisodeError;
 use crate::error::{Result, RunnerError, TunerError};
 use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
+pub use hetbo_report::journal::{points_at, total_episodes};
 use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::mpsc;
@@ -245,22 +246,6 @@ impl std::fmt::Display for EpisodeKey {
             ),
         }
     }
-}
-
-/// Number of points evaluated at iteration `iter`.
-pub fn points_at(spec: &RunSpec, iter: usize) -> usize {
-    if iter == 0 && spec.start.is_some() {
-        1
-    } else {
-        spec.batch
-    }
-}
-
-/// Episodes in the whole run, re-evaluations included.
-pub fn total_episodes(spec: &RunSpec) -> usize {
-    let per_run: usize = (0..spec.iterations).map(|i| points_at(spec, i)).sum();
-    let reeval = spec.checkpoints.len() * spec.reevaluate;
-    spec.methods.len() * spec.seeds * (per_run * spec.episodes + reeval)
 }
 
 #[derive(Debug, Clone)]
@@ -1318,7 +1303,7 @@ mod tests {
             replays
         );
         assert_eq!(
-            crate::results::summary(&spec(), &out.episodes).replayed,
+            hetbo_report::results::summary(&spec(), &out.episodes).replayed,
             replays
         );
         // Resuming from part of that journal gives the same run again.
@@ -1447,7 +1432,7 @@ mod tests {
         assert_eq!(j.fit_failures.len(), 4);
         assert!(j.fit_failures.iter().all(|e| matches!(e,
             Entry::FitFailed { iter: 2, reason, .. } if reason.contains("too few points"))));
-        let sum = crate::results::summary(&s, &out.episodes);
+        let sum = hetbo_report::results::summary(&s, &out.episodes);
         for m in &sum.methods {
             assert_eq!(m.fit_failures, 2, "{}", m.method);
             assert_eq!(m.sources.get("fallback"), Some(&2));

@@ -2,12 +2,11 @@
 //! library error that caused it as its source, and [`PlantError`] for what
 //! stops an episode, which says whether another worker could rerun it.
 
-use hetbo_link::stream::StreamError;
 use hetbo_link::{LinkError, SimStepError};
 use hetbo_mppi::MppiError;
 use hetbo_opt::OptError;
+use hetbo_robot::StreamError;
 use hetbo_script::spec::Origin;
-use plotters::drawing::DrawingAreaErrorKind;
 
 /// Everything that can stop a tuning run.
 #[derive(Debug, thiserror::Error)]
@@ -22,16 +21,6 @@ pub enum RunnerError {
         /// The underlying error.
         #[source]
         source: std::io::Error,
-    },
-    /// The journal is malformed (other than a torn last line).
-    #[error("journal `{path}` line {line}: {reason}")]
-    Journal {
-        /// Journal path.
-        path: String,
-        /// 1-based line number.
-        line: usize,
-        /// What is wrong.
-        reason: String,
     },
     /// Replaying the journal gave another point than the one recorded: the
     /// experiment or the tuner changed since the run started.
@@ -136,15 +125,10 @@ pub enum RunnerError {
         #[source]
         source: Box<RunnerError>,
     },
-    /// Drawing a plot failed.
-    #[error("plot `{path}`: {source}")]
-    Plot {
-        /// Output file.
-        path: String,
-        /// Why.
-        #[source]
-        source: DrawError,
-    },
+    /// Reading the journal, or writing the results and figures derived
+    /// from it.
+    #[error(transparent)]
+    Report(#[from] hetbo_report::ReportError),
 }
 
 /// Why a plant could not reset or step.
@@ -233,18 +217,6 @@ pub enum RequestError {
         /// Its upper bound.
         hi: f64,
     },
-}
-
-/// A drawing error of plotters, whichever backend (SVG or bitmap) it came
-/// from.
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct DrawError(#[source] Box<dyn std::error::Error + Send + Sync>);
-
-impl<E: std::error::Error + Send + Sync + 'static> From<DrawingAreaErrorKind<E>> for DrawError {
-    fn from(e: DrawingAreaErrorKind<E>) -> Self {
-        Self(Box::new(e))
-    }
 }
 
 fn run_dir(journal: &str) -> String {

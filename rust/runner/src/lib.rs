@@ -23,32 +23,29 @@
 //!   (simulators over Zenoh, with their discovery), [`plants::robot`]
 //!   (a streaming robot).
 //! * [`evaluate`] — `hetbo evaluate`: episodes on request, one per line.
-//! * [`journal`] — `journal.jsonl`, appended and fsynced per episode.
-//! * [`results`] — `observations.csv`, `summary.json`, grid data.
-//! * [`report`] — which figures a run gets, from its episodes.
-//! * [`plots`] — SVG and PNG figures (text from an embedded font).
+//! * [`journal`] — `journal.jsonl`, appended and fsynced per episode (the
+//!   format and its reader are hetbo-report's).
 //! * [`progress`] — bar, plain lines or JSON lines.
 //! * [`output`] — hetbo's stdout and stderr, and a reader that went away.
-//! * [`stats`] — Q1: is the return's noise heteroscedastic across a grid.
 //! * [`seeds`] — every seed of a run, from its place in the run.
-//! * [`files`] — atomic file writes.
 //! * [`error`] — what stops a run, and what stops an episode.
+//!
+//! What a run leaves behind — results, statistics, reports, plots — is
+//! derived from the journal by hetbo-report, which this crate depends on
+//! (never the other way round): `hetbo plot` and the dashboard read runs
+//! without the engine, the plants or Zenoh.
 
 pub mod app;
 pub mod controller;
 pub mod engine;
 pub mod error;
 pub mod evaluate;
-pub mod files;
+#[path = "journal_writer.rs"]
 pub mod journal;
 pub mod output;
 pub mod plants;
-pub mod plots;
 pub mod progress;
-pub mod report;
-pub mod results;
 pub mod seeds;
-pub mod stats;
 pub mod tuners;
 pub mod worker;
 

@@ -214,7 +214,7 @@ pub fn return_label(task: &str, steps: usize) -> String {
 /// The last lines of a run's report: the point the run hands over (the
 /// one `hetbo export-fmu --run` picks), with its score, and the best
 /// observed point beside it, marked optimistic.
-pub fn headline(s: &hetbo_runner::results::Summary, dims: &[String]) -> Vec<String> {
+pub fn headline(s: &hetbo_report::results::Summary, dims: &[String]) -> Vec<String> {
     let point = |x: &[f64]| -> String {
         dims.iter()
             .zip(x)

@@ -2,7 +2,7 @@
 //! implementation: the `rosbags` serializer and zenoh.ext (generator:
 //! `tests/ros2/gen_fixtures.py`).
 
-use hetbo_link::ros2::*;
+use hetbo_robot::ros2::*;
 use serde_json::Value;
 
 fn fixtures() -> Value {

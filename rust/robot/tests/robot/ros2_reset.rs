@@ -3,7 +3,7 @@
 //! sent before the link is up finds no queryable and is sent again until the
 //! robot answers or `start_timeout` is spent.
 
-use hetbo_link::stream::{ClockMode, RobotConfig, StartMode, StreamError, StreamPlant};
+use hetbo_robot::{ClockMode, RobotConfig, RobotSettings, StartMode, StreamError, StreamPlant};
 use hetbo_testkit::free_port;
 use hetbo_testkit::robot::{session_listening, session_to, RobotSim};
 use std::time::{Duration, Instant};

@@ -9,8 +9,8 @@
 //! M = 50 and λ = 0.01 the MPPI action is noisy and the robot, once on the
 //! circle, mostly jitters along it instead of cruising at v_r.)
 
-use hetbo_link::stream::{run_episode, ClockMode, RobotConfig, StartMode, StreamPlant};
 use hetbo_mppi::{FnCost, ModelDynamics, Mppi, MppiParams, Unicycle};
+use hetbo_robot::{run_episode, ClockMode, RobotConfig, RobotSettings, StartMode, StreamPlant};
 use hetbo_testkit::robot::{session_to, RobotSim};
 
 const V_REF: f64 = 0.2;

@@ -14,8 +14,8 @@
 //! A killed controller process is stopped by the robot's own watchdog:
 //! `rust/testkit/tests/robot_watchdog.rs`.
 
-use hetbo_link::stream::{
-    run_episode, ClockMode, RobotConfig, StartMode, StreamError, StreamPlant,
+use hetbo_robot::{
+    run_episode, ClockMode, RobotConfig, RobotSettings, StartMode, StreamError, StreamPlant,
 };
 use hetbo_testkit::robot::{robot_time, session_to, Cmd, RobotSim};
 use std::time::Duration;

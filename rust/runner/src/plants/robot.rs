@@ -1,11 +1,11 @@
 //! The robot path of a run: Algorithm 2's episodes on a streaming plant
 //! (`plant = robot{…}`), a robot or `scripts/sim/robot_sim.py` reached over
-//! Zenoh with ROS 2 messages ([`hetbo_link::stream`]).
+//! Zenoh with ROS 2 messages ([`hetbo_robot::stream`]).
 //!
 //! Each episode starts through the robot's reset query or a wait-for-start
 //! (`[robot] start` in `pubsub.toml`), then MPPI on the experiment's rollout
 //! model (the kinematic unicycle, paper §V-E) computes one action per control
-//! period with [`hetbo_link::stream::run_episode_seeded`]; the return is the sum of
+//! period with [`hetbo_robot::run_episode_seeded`]; the return is the sum of
 //! the task's rewards (−cost) over the observed states, as on a lockstep
 //! plant. A robot error (no odometry in time, a controller error, a stalled
 //! controller) has already stopped the robot with a zero cmd_vel when it
@@ -16,9 +16,9 @@ use super::{Observed, Plant};
 use crate::controller::{mppi_at, TaskHost};
 use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
 use crate::error::{PlantError, RunnerError};
-use hetbo_link::stream::{run_episode_seeded, RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
 use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Unicycle};
+use hetbo_robot::{run_episode_seeded, RobotSettings, RobotSpec, StreamError, StreamPlant};
 use hetbo_script::spec::{ExperimentSpec, ModelSpec, PlantSpec};
 
 /// A robot plant resolved from the experiment's `robot{…}` and the
@@ -112,13 +112,12 @@ pub fn open(
         None => {}
     }
     cfg.robot = Some(rc);
-    let session =
-        hetbo_link::stream::open_robot_session(&cfg, Role::Runtime).map_err(|source| {
-            RunnerError::Robot {
-                what: what.clone(),
-                source,
-            }
-        })?;
+    let session = hetbo_robot::open_robot_session(&cfg, Role::Runtime).map_err(|source| {
+        RunnerError::Robot {
+            what: what.clone(),
+            source,
+        }
+    })?;
     let targets = specs
         .into_iter()
         .map(|spec| RobotTarget {

@@ -8,7 +8,7 @@
 //!
 //! Run without its arguments it exits with an error.
 
-use hetbo_link::stream::{run_episode, ClockMode, RobotConfig, StartMode, StreamPlant};
+use hetbo_robot::{run_episode, ClockMode, RobotConfig, RobotSettings, StartMode, StreamPlant};
 use std::process::ExitCode;
 
 fn main() -> ExitCode {

@@ -8,8 +8,8 @@
 //! Needs `--features tls` (scripts/test.sh builds with it); without it the
 //! test of the clear error runs instead.
 
-use hetbo_link::stream::open_robot_session;
 use hetbo_link::{LinkConfig, Role};
+use hetbo_robot::open_robot_session;
 
 #[cfg(not(feature = "tls"))]
 #[test]
@@ -30,7 +30,7 @@ fn tls_settings_without_the_feature_are_an_error() {
 #[cfg(feature = "tls")]
 mod tls {
     use super::*;
-    use hetbo_link::ros2::{decode_twist, encode_twist, Twist};
+    use hetbo_robot::ros2::{decode_twist, encode_twist, Twist};
     use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, KeyPair, SanType};
     use std::path::Path;
     use std::sync::{Arc, Mutex};
