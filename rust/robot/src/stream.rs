@@ -1030,4 +1030,19 @@ mod tests {
             .to_string()
             .contains("password_env"));
     }
+
+    #[test]
+    fn a_robot_session_refused_by_its_auth_names_the_setting_once() {
+        let text = format!(
+            "{}\n[robot.auth]\nuser = \"hetbo\"\npassword_env = \"HETBO_TEST_PASSWORD_NEVER_SET_41c9\"\n",
+            hetbo_link::config::DEFAULT_PUBSUB_TOML
+        );
+        let cfg = LinkConfig::from_toml(&text, "pubsub.toml").expect("parses");
+        let e = open_robot_session(&cfg, Role::Runtime).expect_err("no password");
+        assert!(matches!(e, StreamError::Config(_)), "{e:?}");
+        assert_eq!(
+            e.to_string(),
+            "pubsub.toml [robot]: auth.password_env: environment variable `HETBO_TEST_PASSWORD_NEVER_SET_41c9` is not set"
+        );
+    }
 }

@@ -248,3 +248,33 @@ impl AuthConfig {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::{LinkConfig, Purpose, Role};
+
+    /// The committed pubsub.toml with a `[robot.auth]` whose password
+    /// variable is not set.
+    fn with_auth() -> LinkConfig {
+        let text = format!(
+            "{}\n[robot.auth]\nuser = \"hetbo\"\npassword_env = \"HETBO_TEST_PASSWORD_NEVER_SET_7f3a\"\n",
+            crate::config::DEFAULT_PUBSUB_TOML
+        );
+        LinkConfig::from_toml(&text, "pubsub.toml").expect("parses")
+    }
+
+    #[test]
+    fn robot_auth_is_taken_by_robot_sessions_only() {
+        let cfg = with_auth();
+        cfg.zenoh_config_for(Role::Runtime, Purpose::Lockstep)
+            .expect("a lockstep session takes no [robot.auth]");
+        let e = cfg
+            .zenoh_config_for(Role::Runtime, Purpose::Robot)
+            .expect_err("a robot session reads the password variable")
+            .to_string();
+        assert_eq!(
+            e,
+            "pubsub.toml [robot]: auth.password_env: environment variable `HETBO_TEST_PASSWORD_NEVER_SET_7f3a` is not set"
+        );
+    }
+}
