@@ -1038,7 +1038,9 @@ mod tests {
             hetbo_link::config::DEFAULT_PUBSUB_TOML
         );
         let cfg = LinkConfig::from_toml(&text, "pubsub.toml").expect("parses");
-        let e = open_robot_session(&cfg, Role::Runtime).expect_err("no password");
+        let Err(e) = open_robot_session(&cfg, Role::Runtime) else {
+            panic!("no password, yet the session opened");
+        };
         assert!(matches!(e, StreamError::Config(_)), "{e:?}");
         assert_eq!(
             e.to_string(),

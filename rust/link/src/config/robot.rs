@@ -268,10 +268,10 @@ mod tests {
         let cfg = with_auth();
         cfg.zenoh_config_for(Role::Runtime, Purpose::Lockstep)
             .expect("a lockstep session takes no [robot.auth]");
-        let e = cfg
-            .zenoh_config_for(Role::Runtime, Purpose::Robot)
-            .expect_err("a robot session reads the password variable")
-            .to_string();
+        let Err(e) = cfg.zenoh_config_for(Role::Runtime, Purpose::Robot) else {
+            panic!("a robot session reads the password variable");
+        };
+        let e = e.to_string();
         assert_eq!(
             e,
             "pubsub.toml [robot]: auth.password_env: environment variable `HETBO_TEST_PASSWORD_NEVER_SET_7f3a` is not set"
