@@ -1,6 +1,6 @@
 //! The robot path of a run: Algorithm 2's episodes on a streaming plant
 //! (`plant = robot{…}`), a robot or `scripts/sim/robot_sim.py` reached over
-//! Zenoh with ROS 2 messages ([`hetbo_link::stream`]).
+//! Zenoh with ROS 2 messages ([`hetbo_robot::stream`]).
 //!
 //! Each episode runs through [`Plant`] and the one episode loop
 //! ([`crate::episode::run`]): it starts through the robot's reset query or
@@ -19,9 +19,9 @@ use super::{Observed, Plant, PlantShape};
 use crate::engine::EpisodeError;
 use crate::error::{PlantError, RunnerError};
 use hetbo_control::RolloutModel;
-use hetbo_link::stream::{RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
 use hetbo_mppi::{Builtin, Dynamics, ModelDynamics, Unicycle};
+use hetbo_robot::{RobotSettings, RobotSpec, StreamError, StreamPlant};
 use hetbo_script::spec::{ExperimentSpec, ModelSpec, PlantSpec};
 
 /// A robot plant resolved from the experiment's `robot{…}` and the
@@ -115,13 +115,12 @@ pub fn open(
         None => {}
     }
     cfg.robot = Some(rc);
-    let session =
-        hetbo_link::stream::open_robot_session(&cfg, Role::Runtime).map_err(|source| {
-            RunnerError::Robot {
-                what: what.clone(),
-                source,
-            }
-        })?;
+    let session = hetbo_robot::open_robot_session(&cfg, Role::Runtime).map_err(|source| {
+        RunnerError::Robot {
+            what: what.clone(),
+            source,
+        }
+    })?;
     let targets = specs
         .into_iter()
         .map(|spec| RobotTarget {
