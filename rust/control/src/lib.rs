@@ -4,7 +4,7 @@
 //! validated parameters (λ, σ_ε per action dimension, T, M, tail, bounds,
 //! seed), a built-in rollout model ([`hetbo_mppi::Builtin`]) and the task's
 //! cost — either the Rust built-in cost of that model
-//! ([`hetbo_mppi::costs::builtin`]) or the task's Lua script, run by
+//! ([`hetbo_mppi::builtin_costs::builtin`]) or the task's Lua script, run by
 //! `hetbo-script` in its sandbox and batched LuaJIT path.
 //!
 //! `hetbo episode` and the controller FMU (`hetbo export-fmu`, rust/fmu)
@@ -14,7 +14,9 @@
 //! (seed, step count, nominal sequence), so a co-simulation master can roll
 //! the controller back.
 
-use hetbo_mppi::{costs, Builtin, Cost, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail};
+use hetbo_mppi::{
+    builtin_costs as costs, Builtin, Cost, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail,
+};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

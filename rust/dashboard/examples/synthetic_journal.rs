@@ -17,13 +17,9 @@ use hetbo_runner::{DimSpec, EpisodeRecord, RunKind, RunSpec, Start};
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
-/// A uniform number in [0, 1) from a 64-bit key (splitmix64).
-fn unit(mut z: u64) -> f64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
+/// A uniform number in [0, 1) from a 64-bit key (SplitMix64).
+fn unit(z: u64) -> f64 {
+    hetbo_seed::unit_f64(hetbo_seed::splitmix64(z))
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -1,11 +1,11 @@
-//! What the FMI 2.0 ([`crate::ffi`]) and FMI 3.0 ([`crate::ffi3`]) C APIs
+//! What the FMI 2.0 ([`crate::fmi2`]) and FMI 3.0 ([`crate::fmi3`]) C APIs
 //! share: the instance behind a handle, the panic and pointer checks every
 //! exported function runs under, and the FMU-state functions. Each API
 //! supplies only what differs ([`Api`]: status codes, instance magic, the
 //! logger's signature), so both report errors the same way.
 
 use crate::error::{FmuError, Result};
-use crate::unit::{Unit, UnitSnapshot};
+use crate::instance::{FmuInstance, InstanceSnapshot};
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -82,7 +82,7 @@ pub(crate) trait Api: Sized {
     fn run_state(
         c: *mut c_void,
         op: &'static str,
-        f: impl FnOnce(&mut Unit) -> Result<()>,
+        f: impl FnOnce(&mut FmuInstance) -> Result<()>,
     ) -> c_int {
         Self::run(c, op, |comp| {
             comp.inst.check_serialize(op)?;
@@ -108,7 +108,7 @@ pub(crate) trait Api: Sized {
             let name = instance_name(name);
             let made = check().and_then(|()| {
                 let t = owned(token.0).ok_or(FmuError::Null(token.1))?;
-                Unit::instantiate(&t, owned(resources).as_deref(), Self::TOKEN)
+                FmuInstance::instantiate(&t, owned(resources).as_deref(), Self::TOKEN)
             });
             match made {
                 Ok(inst) => Box::into_raw(Box::new(Component::<Self> {
@@ -154,7 +154,7 @@ pub(crate) struct Component<A: Api> {
     /// Whether per-step messages are logged (errors always are).
     pub(crate) logging_on: bool,
     /// The plant or controller.
-    pub(crate) inst: Unit,
+    pub(crate) inst: FmuInstance,
 }
 
 impl<A: Api> Component<A> {
@@ -305,7 +305,7 @@ pub(crate) fn set_each_int<T: Copy + Into<i128>>(
 #[repr(C)]
 pub(crate) struct StateBox {
     magic: u64,
-    snap: UnitSnapshot,
+    snap: InstanceSnapshot,
 }
 
 /// The state box behind an FMU state pointer of this library.
@@ -326,7 +326,7 @@ fn state_ref<'a>(s: *mut c_void) -> Result<&'a mut StateBox> {
 
 /// Puts `snap` into the importer's state variable `*slot`: a new box if it
 /// is null, else the box it points at (`what` names `slot` in errors).
-fn store_state(slot: *mut *mut c_void, what: &'static str, snap: UnitSnapshot) -> Result<()> {
+fn store_state(slot: *mut *mut c_void, what: &'static str, snap: InstanceSnapshot) -> Result<()> {
     if slot.is_null() {
         return Err(FmuError::Null(what));
     }
@@ -344,12 +344,16 @@ fn store_state(slot: *mut *mut c_void, what: &'static str, snap: UnitSnapshot) -
 }
 
 /// fmiXGetFMUState.
-pub(crate) fn get_state(inst: &Unit, slot: *mut *mut c_void, what: &'static str) -> Result<()> {
+pub(crate) fn get_state(
+    inst: &FmuInstance,
+    slot: *mut *mut c_void,
+    what: &'static str,
+) -> Result<()> {
     store_state(slot, what, inst.snapshot()?)
 }
 
 /// fmiXSetFMUState.
-pub(crate) fn set_state(inst: &mut Unit, state: *mut c_void) -> Result<()> {
+pub(crate) fn set_state(inst: &mut FmuInstance, state: *mut c_void) -> Result<()> {
     let snap = state_ref(state)?.snap.clone();
     inst.restore(&snap)
 }
@@ -391,7 +395,7 @@ pub(crate) fn serialize(state: *mut c_void, bytes: *mut u8, size: usize) -> Resu
 
 /// fmiXDeserializeFMUState into `*slot` (`what` names `slot` in errors).
 pub(crate) fn deserialize(
-    inst: &Unit,
+    inst: &FmuInstance,
     bytes: *const u8,
     size: usize,
     slot: *mut *mut c_void,

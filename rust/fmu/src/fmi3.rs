@@ -1,12 +1,12 @@
 //! The FMI 3.0 co-simulation C API (`fmi3Functions.h`), exported unmangled
-//! next to the FMI 2.0 one of [`crate::ffi`] (every name carries the `fmi3`
+//! next to the FMI 2.0 one of [`crate::fmi2`] (every name carries the `fmi3`
 //! prefix, so both live in one library).
 //!
 //! Implemented: instantiation as co-simulation, initialization, Step Mode
 //! (`fmi3DoStep`, entered directly by `fmi3ExitInitializationMode` since
 //! there is no Event Mode), `fmi3GetFloat64` / `fmi3SetFloat64`, reset,
 //! terminate, and get/set/free/serialize/deserialize of the FMU state — all
-//! on the same [`Unit`] (plant or controller) the FMI 2.0 API drives. Every other function of
+//! on the same [`FmuInstance`] (plant or controller) the FMI 2.0 API drives. Every other function of
 //! the standard (Model Exchange, Scheduled Execution, clocks, event mode,
 //! derivatives, dependencies, other variable types) is exported so importers
 //! that bind the whole API at load time (fmpy) can load the library, and
@@ -27,8 +27,8 @@ use crate::boundary::{
     self, empty_accessors, get_each, out, set_each, set_each_int, shared_entries, unsupported, Api,
 };
 use crate::error::{FmuError, Result};
+use crate::instance::FmuInstance;
 use crate::lifecycle::Phase;
-use crate::unit::Unit;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 
 /// `fmi3Instance`.
@@ -138,7 +138,7 @@ fn same_count(refs: usize, values: usize) -> Result<()> {
 
 /// A Float64 reference: one of the variables FMI 2.0 has too, or (None)
 /// `time`, which comes after them.
-fn shared_vr(inst: &Unit, vr: fmi3ValueReference) -> Result<Option<u32>> {
+fn shared_vr(inst: &FmuInstance, vr: fmi3ValueReference) -> Result<Option<u32>> {
     let t = inst.time_vr();
     match vr.cmp(&t) {
         std::cmp::Ordering::Less => Ok(Some(vr)),
@@ -151,7 +151,7 @@ fn shared_vr(inst: &Unit, vr: fmi3ValueReference) -> Result<Option<u32>> {
 }
 
 /// fmi3GetFloat64 of one reference.
-fn get_float64(inst: &Unit, vr: fmi3ValueReference) -> Result<f64> {
+fn get_float64(inst: &FmuInstance, vr: fmi3ValueReference) -> Result<f64> {
     match shared_vr(inst, vr)? {
         Some(vr) => inst.get(vr),
         None => Ok(inst.time()),
@@ -159,7 +159,7 @@ fn get_float64(inst: &Unit, vr: fmi3ValueReference) -> Result<f64> {
 }
 
 /// fmi3SetFloat64 of one reference.
-fn set_float64(inst: &mut Unit, vr: fmi3ValueReference, v: f64) -> Result<()> {
+fn set_float64(inst: &mut FmuInstance, vr: fmi3ValueReference, v: f64) -> Result<()> {
     match shared_vr(inst, vr)? {
         Some(vr) => inst.set(vr, v),
         None => Err(FmuError::NotSettable {
@@ -706,7 +706,7 @@ mod tests {
         // An FMI 2.0 component is not an FMI 3.0 instance.
         // SAFETY: valid C strings, no callbacks.
         let c2 = unsafe {
-            crate::ffi::fmi2Instantiate(
+            crate::fmi2::fmi2Instantiate(
                 c"t2".as_ptr(),
                 1,
                 g.as_ptr(),
@@ -719,7 +719,7 @@ mod tests {
         assert!(!c2.is_null());
         assert_eq!(fmi3Reset(c2), FMI3_ERROR);
         fmi3FreeInstance(c2); // ignored: wrong magic
-        crate::ffi::fmi2FreeInstance(c2);
+        crate::fmi2::fmi2FreeInstance(c2);
     }
 
     fn null() -> *mut fmi3Boolean {

@@ -1,47 +1,47 @@
 //! What an FMI instance of this library runs: a built-in plant model
-//! ([`Instance`]) or the MPPI controller ([`ControllerInstance`]), chosen by
+//! ([`PlantInstance`]) or the MPPI controller ([`ControllerInstance`]), chosen by
 //! the GUID / instantiation token. The FMI 2.0 and 3.0 adapters call only
-//! [`Unit`], so both kinds share every exported function.
+//! [`FmuInstance`], so both kinds share every exported function.
 
 use crate::controller::{ControllerInstance, CtrlSnapshot};
 use crate::error::{FmuError, Result};
-use crate::instance::{Instance, Snapshot};
 use crate::lifecycle::Lifecycle;
+use crate::plant::{PlantInstance, PlantSnapshot};
 use crate::xml::{parse_guid, time_value_reference};
 use std::path::PathBuf;
 
 /// A plant or a controller instance.
 #[derive(Debug)]
-pub enum Unit {
+pub enum FmuInstance {
     /// A built-in model as a plant.
-    Plant(Instance),
+    Plant(PlantInstance),
     /// The MPPI controller.
     Controller(Box<ControllerInstance>),
 }
 
 /// The value behind an FMU state pointer.
 #[derive(Debug, Clone, PartialEq)]
-pub enum UnitSnapshot {
+pub enum InstanceSnapshot {
     /// Of a plant.
-    Plant(Snapshot),
+    Plant(PlantSnapshot),
     /// Of a controller.
     Controller(Box<CtrlSnapshot>),
 }
 
-impl UnitSnapshot {
+impl InstanceSnapshot {
     /// Serialized bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
         match self {
-            UnitSnapshot::Plant(s) => s.to_bytes(),
-            UnitSnapshot::Controller(s) => s.to_bytes(),
+            InstanceSnapshot::Plant(s) => s.to_bytes(),
+            InstanceSnapshot::Controller(s) => s.to_bytes(),
         }
     }
 
     /// Serialized size.
     pub fn serialized_size(&self) -> usize {
         match self {
-            UnitSnapshot::Plant(s) => s.serialized_size(),
-            UnitSnapshot::Controller(s) => s.serialized_size(),
+            InstanceSnapshot::Plant(s) => s.serialized_size(),
+            InstanceSnapshot::Controller(s) => s.serialized_size(),
         }
     }
 }
@@ -77,7 +77,7 @@ pub fn resource_dir(location: &str) -> PathBuf {
     PathBuf::from(String::from_utf8_lossy(&out).into_owned())
 }
 
-impl Unit {
+impl FmuInstance {
     /// The instance a GUID / instantiation token names; a controller reads
     /// its resources from `resources`. `term` is what the caller's FMI
     /// version calls the token ("GUID", "instantiation token").
@@ -89,7 +89,7 @@ impl Unit {
                 )
             })?;
             let dir = resource_dir(loc);
-            return Ok(Unit::Controller(Box::new(ControllerInstance::load(
+            return Ok(FmuInstance::Controller(Box::new(ControllerInstance::load(
                 &dir, token, term,
             )?)));
         }
@@ -97,21 +97,21 @@ impl Unit {
             FmuError::BadGuid { token, .. } => FmuError::BadGuid { term, token },
             e => e,
         })?;
-        Ok(Unit::Plant(Instance::new(model, state_support)))
+        Ok(FmuInstance::Plant(PlantInstance::new(model, state_support)))
     }
 
     /// Phase, time and stop time.
     pub fn life(&self) -> &Lifecycle {
         match self {
-            Unit::Plant(i) => &i.life,
-            Unit::Controller(c) => &c.life,
+            FmuInstance::Plant(i) => &i.life,
+            FmuInstance::Controller(c) => &c.life,
         }
     }
 
     fn life_mut(&mut self) -> &mut Lifecycle {
         match self {
-            Unit::Plant(i) => &mut i.life,
-            Unit::Controller(c) => &mut c.life,
+            FmuInstance::Plant(i) => &mut i.life,
+            FmuInstance::Controller(c) => &mut c.life,
         }
     }
 
@@ -123,40 +123,40 @@ impl Unit {
     /// FMI 3.0's `time` value reference.
     pub fn time_vr(&self) -> u32 {
         match self {
-            Unit::Plant(i) => time_value_reference(&i.model),
-            Unit::Controller(c) => c.time_vr(),
+            FmuInstance::Plant(i) => time_value_reference(&i.model),
+            FmuInstance::Controller(c) => c.time_vr(),
         }
     }
 
     /// Get one real.
     pub fn get(&self, vr: u32) -> Result<f64> {
         match self {
-            Unit::Plant(i) => i.get(vr),
-            Unit::Controller(c) => c.get(vr),
+            FmuInstance::Plant(i) => i.get(vr),
+            FmuInstance::Controller(c) => c.get(vr),
         }
     }
 
     /// Set one real.
     pub fn set(&mut self, vr: u32, v: f64) -> Result<()> {
         match self {
-            Unit::Plant(i) => i.set(vr, v),
-            Unit::Controller(c) => c.set(vr, v),
+            FmuInstance::Plant(i) => i.set(vr, v),
+            FmuInstance::Controller(c) => c.set(vr, v),
         }
     }
 
     /// Get one integer (the controller's horizon, rollouts, seed).
     pub fn get_int(&self, vr: u32) -> Result<u64> {
         match self {
-            Unit::Plant(_) => Err(FmuError::NoSuchType("integer")),
-            Unit::Controller(c) => c.get_int(vr),
+            FmuInstance::Plant(_) => Err(FmuError::NoSuchType("integer")),
+            FmuInstance::Controller(c) => c.get_int(vr),
         }
     }
 
     /// Set one integer.
     pub fn set_int(&mut self, vr: u32, v: i128) -> Result<()> {
         match self {
-            Unit::Plant(_) => Err(FmuError::NoSuchType("integer")),
-            Unit::Controller(c) => c.set_int(vr, v),
+            FmuInstance::Plant(_) => Err(FmuError::NoSuchType("integer")),
+            FmuInstance::Controller(c) => c.set_int(vr, v),
         }
     }
 
@@ -173,8 +173,8 @@ impl Unit {
     /// Exit initialization mode.
     pub fn exit_init(&mut self) -> Result<()> {
         match self {
-            Unit::Plant(i) => i.exit_init(),
-            Unit::Controller(c) => c.exit_init(),
+            FmuInstance::Plant(i) => i.exit_init(),
+            FmuInstance::Controller(c) => c.exit_init(),
         }
     }
 
@@ -186,43 +186,43 @@ impl Unit {
     /// Reset to the instantiated state.
     pub fn reset(&mut self) -> Result<()> {
         match self {
-            Unit::Plant(i) => {
+            FmuInstance::Plant(i) => {
                 i.reset();
                 Ok(())
             }
-            Unit::Controller(c) => c.reset(),
+            FmuInstance::Controller(c) => c.reset(),
         }
     }
 
     /// One communication step.
     pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
         match self {
-            Unit::Plant(i) => i.do_step(current, h),
-            Unit::Controller(c) => c.do_step(current, h),
+            FmuInstance::Plant(i) => i.do_step(current, h),
+            FmuInstance::Controller(c) => c.do_step(current, h),
         }
     }
 
     /// Whether FMU state functions are allowed (controllers always allow them).
     pub fn check_serialize(&self, op: &'static str) -> Result<()> {
         match self {
-            Unit::Plant(i) => i.check_serialize(op),
-            Unit::Controller(_) => Ok(()),
+            FmuInstance::Plant(i) => i.check_serialize(op),
+            FmuInstance::Controller(_) => Ok(()),
         }
     }
 
     /// The FMU state.
-    pub fn snapshot(&self) -> Result<UnitSnapshot> {
+    pub fn snapshot(&self) -> Result<InstanceSnapshot> {
         match self {
-            Unit::Plant(i) => Ok(UnitSnapshot::Plant(i.snapshot()?)),
-            Unit::Controller(c) => Ok(UnitSnapshot::Controller(Box::new(c.snapshot()))),
+            FmuInstance::Plant(i) => Ok(InstanceSnapshot::Plant(i.snapshot()?)),
+            FmuInstance::Controller(c) => Ok(InstanceSnapshot::Controller(Box::new(c.snapshot()))),
         }
     }
 
     /// Restores an FMU state of this instance's kind.
-    pub fn restore(&mut self, s: &UnitSnapshot) -> Result<()> {
+    pub fn restore(&mut self, s: &InstanceSnapshot) -> Result<()> {
         match (self, s) {
-            (Unit::Plant(i), UnitSnapshot::Plant(s)) => i.restore(s),
-            (Unit::Controller(c), UnitSnapshot::Controller(s)) => c.restore(s),
+            (FmuInstance::Plant(i), InstanceSnapshot::Plant(s)) => i.restore(s),
+            (FmuInstance::Controller(c), InstanceSnapshot::Controller(s)) => c.restore(s),
             _ => Err(FmuError::BadSerializedState(
                 "a plant's state given to a controller, or the reverse".into(),
             )),
@@ -230,10 +230,12 @@ impl Unit {
     }
 
     /// Parses serialized bytes of an FMU state of this instance.
-    pub fn snapshot_from_bytes(&self, bytes: &[u8]) -> Result<UnitSnapshot> {
+    pub fn snapshot_from_bytes(&self, bytes: &[u8]) -> Result<InstanceSnapshot> {
         match self {
-            Unit::Plant(i) => Ok(UnitSnapshot::Plant(Snapshot::from_bytes(&i.model, bytes)?)),
-            Unit::Controller(c) => Ok(UnitSnapshot::Controller(Box::new(
+            FmuInstance::Plant(i) => Ok(InstanceSnapshot::Plant(PlantSnapshot::from_bytes(
+                &i.model, bytes,
+            )?)),
+            FmuInstance::Controller(c) => Ok(InstanceSnapshot::Controller(Box::new(
                 c.snapshot_from_bytes(bytes)?,
             ))),
         }

@@ -8,12 +8,12 @@
 //! out, one MPPI step of [`hetbo_control::Controller`] per `doStep`), which
 //! `hetbo export-fmu` packs with [`controller_description`] and
 //! [`pack::zip_stored`]. An instantiation token `hetbo:1:mppi:<hash>` makes
-//! a controller ([`Unit`]), read from the archive's `resources/`; the
+//! a controller ([`FmuInstance`]), read from the archive's `resources/`; the
 //! plant-model details below apply to the other tokens. docs/fmu.md is the
 //! user's side.
 //!
 //! One shared library serves every model and both FMI versions: it exports
-//! the `fmi2*` functions ([`ffi`]) and the `fmi3*` functions ([`ffi3`]); the
+//! the `fmi2*` functions ([`fmi2`]) and the `fmi3*` functions ([`fmi3`]); the
 //! prefixes keep them apart. `scripts/build_fmu.sh` copies it into each
 //! archive next to the `modelDescription.xml` for one version (an archive
 //! declares one `fmiVersion`):
@@ -31,12 +31,12 @@
 //! false; the state functions then return an error).
 //!
 //! The physics is not copied: `fmi2DoStep` and `fmi3DoStep` both drive one
-//! [`Instance`], which calls [`hetbo_mppi::Model::step`] of the same
+//! [`PlantInstance`], which calls [`hetbo_mppi::Model::step`] of the same
 //! `Builtin` value the controller uses, n = h/dt times for a communication
 //! step h (h must be a whole multiple of the model's dt; the discrete-time
 //! model has no meaning between its steps). Both versions therefore give
 //! bit-identical trajectories, and their serialized FMU states are the same
-//! bytes ([`Snapshot::to_bytes`]).
+//! bytes ([`PlantSnapshot::to_bytes`]).
 //!
 //! Variables (value references, shared by both versions): `0..nx` the state
 //! as outputs, `nx..nx+nu` the actions as inputs ([`input_name`]),
@@ -61,19 +61,19 @@
 mod boundary;
 pub mod controller;
 mod error;
-pub mod ffi;
-pub mod ffi3;
+pub mod fmi2;
+pub mod fmi3;
 mod instance;
 mod lifecycle;
 pub mod pack;
-mod unit;
+mod plant;
 mod xml;
 
 pub use controller::{ControllerInstance, CtrlSnapshot, CtrlVar};
 pub use error::{FmuError, Result};
-pub use instance::{Instance, Snapshot, Var};
+pub use instance::{resource_dir, FmuInstance, InstanceSnapshot};
 pub use lifecycle::{Lifecycle, Phase};
-pub use unit::{resource_dir, Unit, UnitSnapshot};
+pub use plant::{PlantInstance, PlantSnapshot, Var};
 pub use xml::{
     controller_description, controller_guid, guid, input_name, model_description,
     model_description3, model_identifier, parse_guid, time_value_reference, Fmi,

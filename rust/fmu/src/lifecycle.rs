@@ -1,5 +1,5 @@
 //! The FMI 2.0 / 3.0 co-simulation state machine both kinds of instance
-//! (plant [`crate::Instance`], controller [`crate::ControllerInstance`])
+//! (plant [`crate::PlantInstance`], controller [`crate::ControllerInstance`])
 //! run: one copy, so the plant and the controller accept and refuse the same
 //! calls in the same phases with the same messages.
 

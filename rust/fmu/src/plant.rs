@@ -1,5 +1,5 @@
 //! One FMU instance: the state machine of FMI 2.0 / 3.0 co-simulation around
-//! a built-in model. Pure Rust; `ffi` (FMI 2.0) and `ffi3` (FMI 3.0) adapt it
+//! a built-in model. Pure Rust; `fmi2` (FMI 2.0) and `fmi3` (FMI 3.0) adapt it
 //! to the two C APIs, so both run the very same instance code.
 
 use crate::error::{FmuError, Result};
@@ -20,7 +20,7 @@ pub enum Var {
 /// A copy of everything that determines the instance's future: the value
 /// behind `fmi2FMUstate` / `fmi3FMUState`.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Snapshot {
+pub struct PlantSnapshot {
     /// Model name, so a snapshot is never applied to another model.
     pub model: &'static str,
     /// Phase at the time of the snapshot.
@@ -37,14 +37,14 @@ pub struct Snapshot {
 
 const SNAP_TAG: &[u8; 8] = b"HBFMUST1";
 
-impl Snapshot {
+impl PlantSnapshot {
     /// Serialized size: tag, phase, nx, nu (u32 each), then f64s
     /// time, state, input, init — all little-endian.
     pub fn serialized_size(&self) -> usize {
         8 + 12 + 8 * (1 + 2 * self.state.len() + self.input.len())
     }
 
-    /// Little-endian bytes, see [`Snapshot::serialized_size`].
+    /// Little-endian bytes, see [`PlantSnapshot::serialized_size`].
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut out = Vec::with_capacity(self.serialized_size());
         out.extend_from_slice(SNAP_TAG);
@@ -61,7 +61,7 @@ impl Snapshot {
         out
     }
 
-    /// Parses bytes made by [`Snapshot::to_bytes`] for `model`.
+    /// Parses bytes made by [`PlantSnapshot::to_bytes`] for `model`.
     pub fn from_bytes(model: &Builtin, bytes: &[u8]) -> Result<Self> {
         let bad = |m: String| FmuError::BadSerializedState(m);
         if bytes.len() < 20 || &bytes[..8] != SNAP_TAG {
@@ -101,7 +101,7 @@ impl Snapshot {
 
 /// One co-simulation instance of a built-in model.
 #[derive(Debug, Clone)]
-pub struct Instance {
+pub struct PlantInstance {
     /// The model (the same type the controller rolls out).
     pub model: Builtin,
     /// Whether FMU state get/set/serialize is exported.
@@ -118,7 +118,7 @@ pub struct Instance {
     next: Vec<f64>,
 }
 
-impl Instance {
+impl PlantInstance {
     /// A freshly instantiated model at its nominal initial state.
     pub fn new(model: Builtin, state_support: bool) -> Self {
         let init = model.initial_state();
@@ -236,9 +236,9 @@ impl Instance {
     }
 
     /// fmi2GetFMUstate.
-    pub fn snapshot(&self) -> Result<Snapshot> {
+    pub fn snapshot(&self) -> Result<PlantSnapshot> {
         self.need_state("getFMUState")?;
-        Ok(Snapshot {
+        Ok(PlantSnapshot {
             model: self.model.name(),
             phase: self.life.phase,
             time: self.life.time,
@@ -249,7 +249,7 @@ impl Instance {
     }
 
     /// fmi2SetFMUstate.
-    pub fn restore(&mut self, s: &Snapshot) -> Result<()> {
+    pub fn restore(&mut self, s: &PlantSnapshot) -> Result<()> {
         self.need_state("setFMUState")?;
         if s.model != self.model.name()
             || s.state.len() != self.state.len()
@@ -279,8 +279,8 @@ impl Instance {
 mod tests {
     use super::*;
 
-    fn stepping(name: &str) -> Instance {
-        let mut i = Instance::new(Builtin::from_name(name).unwrap(), true);
+    fn stepping(name: &str) -> PlantInstance {
+        let mut i = PlantInstance::new(Builtin::from_name(name).unwrap(), true);
         i.life.setup(0.0, None).unwrap();
         i.life.enter_init().unwrap();
         i.exit_init().unwrap();
@@ -340,7 +340,7 @@ mod tests {
         let s = i.snapshot().unwrap();
         let b = s.to_bytes();
         assert_eq!(b.len(), s.serialized_size());
-        let back = Snapshot::from_bytes(&i.model, &b).unwrap();
+        let back = PlantSnapshot::from_bytes(&i.model, &b).unwrap();
         assert_eq!(back, s);
         i.do_step(0.4, 0.2).unwrap();
         let after = i.state.clone();
@@ -348,13 +348,13 @@ mod tests {
         i.do_step(0.4, 0.2).unwrap();
         assert_eq!(i.state, after);
         let other = Builtin::from_name("pendulum").unwrap();
-        assert!(Snapshot::from_bytes(&other, &b).is_err());
-        assert!(Snapshot::from_bytes(&i.model, &b[..b.len() - 1]).is_err());
+        assert!(PlantSnapshot::from_bytes(&other, &b).is_err());
+        assert!(PlantSnapshot::from_bytes(&i.model, &b[..b.len() - 1]).is_err());
     }
 
     #[test]
     fn no_state_support_refuses_snapshots() {
-        let i = Instance::new(Builtin::from_name("pendulum").unwrap(), false);
+        let i = PlantInstance::new(Builtin::from_name("pendulum").unwrap(), false);
         assert!(matches!(i.snapshot(), Err(FmuError::NoStateSupport(_))));
     }
 }

@@ -433,12 +433,10 @@ pub fn model_description3(model: &str, state_support: bool) -> Result<String> {
 /// `controller.json`, so a description and resources from different
 /// exports are caught at instantiation.
 pub fn controller_guid(spec_json: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in spec_json.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("hetbo:1:mppi:{h:016x}")
+    format!(
+        "hetbo:1:mppi:{:016x}",
+        hetbo_seed::fnv1a(spec_json.as_bytes())
+    )
 }
 
 /// modelIdentifier (and .so name) of every controller FMU.

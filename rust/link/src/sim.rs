@@ -53,11 +53,8 @@ pub struct Simulator<M: Model> {
 }
 
 fn mix(a: u64, b: u64) -> u64 {
-    // splitmix64 of the pair, so nearby seeds give unrelated streams.
-    let mut z = a ^ b.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    // SplitMix64 of the pair, so nearby seeds give unrelated streams.
+    hetbo_seed::finalize(a ^ b.wrapping_mul(hetbo_seed::GAMMA))
 }
 
 fn noise_dists(noise: &[f64], nx: usize) -> Result<Vec<Normal<f64>>> {

@@ -7,7 +7,7 @@
 #![allow(missing_docs)]
 
 use criterion::{black_box, criterion_group, criterion_main, BenchmarkId, Criterion};
-use hetbo_mppi::costs;
+use hetbo_mppi::builtin_costs;
 use hetbo_mppi::*;
 use std::time::Instant;
 
@@ -45,7 +45,7 @@ fn run(c: &mut Criterion, group: &str, threads: Option<usize>) {
         let (lo, hi) = model.action_bounds();
         let nu = model.action_dim();
         let dynamics = ModelDynamics(model);
-        let cost = costs::builtin(name).expect("cost");
+        let cost = builtin_costs::builtin(name).expect("cost");
         for (m, t) in sizes {
             let p = MppiParams::new(1.0, vec![1.0; nu], t, m).with_bounds(lo.clone(), hi.clone());
             let mut ctrl = Mppi::new(p.validate(nu).expect("params"), 0);

@@ -22,7 +22,7 @@ fn main() {
     let x0: Vec<f64> = (0..model.state_dim())
         .map(|d| 0.5 - 0.1 * d as f64)
         .collect();
-    let cost = costs::builtin(name).expect("every built-in model has a cost");
+    let cost = builtin_costs::builtin(name).expect("every built-in model has a cost");
     let dynamics = ModelDynamics(model);
     let p = MppiParams::new(1.0, vec![1.0; nu], t, m).with_bounds(lo, hi);
     let mut ctrl = Mppi::new(p.validate(nu).expect("params"), 0);

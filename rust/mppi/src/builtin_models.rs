@@ -1,7 +1,7 @@
 //! The built-in models. Each is defined once, here; `hetbo sim` serves these
 //! same structs over Zenoh and `rust/fmu` exports them as FMUs.
 
-use crate::costs::TaskCost;
+use crate::builtin_costs::TaskCost;
 use crate::error::{MppiError, Result};
 use crate::lane::Lane;
 use crate::model::Model;
@@ -29,7 +29,7 @@ pub trait LaneModel: Model + Sized {
     #[inline(always)]
     fn step_lanes_costed<L: Lane>(&self, s: &[L], a: &[L], next: &mut [L]) -> L {
         self.step_lanes(s, a, next);
-        crate::costs::task_lanes(Self::TASK, s)
+        crate::builtin_costs::task_lanes(Self::TASK, s)
     }
 
     /// The state entry whose sine and cosine the step computes from the
@@ -169,7 +169,7 @@ impl LaneModel for Pendulum {
         // One sin_cos of θ: sin for the step, cos for the cost.
         let (sin, cos) = s[0].sin_cos();
         self.step_sin(s, a, next, sin);
-        crate::costs::pendulum_cos(cos, s[1])
+        crate::builtin_costs::pendulum_cos(cos, s[1])
     }
     const ANGLE: Option<usize> = Some(0);
     #[inline(always)]
@@ -277,7 +277,7 @@ impl LaneModel for CartPole {
         // The step's sin θ serves the cost too.
         let sc = s[2].sin_cos();
         self.step_sin_cos(s, a, next, sc);
-        crate::costs::cartpole_sin(s, sc.0)
+        crate::builtin_costs::cartpole_sin(s, sc.0)
     }
     const ANGLE: Option<usize> = Some(2);
     #[inline(always)]

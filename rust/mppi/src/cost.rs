@@ -66,7 +66,7 @@ pub trait Cost {
 pub enum RowCost<'a> {
     /// A built-in task's cost c(s_t); the model whose task it is shares
     /// its trigonometry with it.
-    Task(crate::costs::TaskCost),
+    Task(crate::builtin_costs::TaskCost),
     /// A program c(s_t, a_t, t) (a traced script cost), evaluated on each
     /// state as it is made.
     Program(&'a crate::expr::Program),

@@ -56,7 +56,7 @@ pub trait Lane:
     fn cos(self) -> Self;
     /// (sin x, cos x) as [`trig::sin_cos`].
     fn sin_cos(self) -> (Self, Self);
-    /// The angle wrapped into [−π, π) as [`crate::models::wrap_angle`].
+    /// The angle wrapped into [−π, π) as [`crate::builtin_models::wrap_angle`].
     fn wrap_angle(self) -> Self;
 }
 
@@ -117,7 +117,7 @@ impl Lane for f64 {
     }
     #[inline(always)]
     fn wrap_angle(self) -> Self {
-        crate::models::wrap_angle(self)
+        crate::builtin_models::wrap_angle(self)
     }
 }
 
@@ -167,7 +167,7 @@ pub(crate) fn nan_to_zero_v<V: Vector>(x: V) -> V {
     V::select(x.eq_v(x), x, V::splat(0.0))
 }
 
-/// [`crate::models::wrap_angle`] per lane.
+/// [`crate::builtin_models::wrap_angle`] per lane.
 #[inline(always)]
 pub(crate) fn wrap_angle_v<V: Vector>(x: V) -> V {
     // (x + π) mod 2π is x + π itself when that lies in [0, 2π), as it does
@@ -179,7 +179,7 @@ pub(crate) fn wrap_angle_v<V: Vector>(x: V) -> V {
     if inside.all() {
         y - PI
     } else {
-        V::from_array(x.to_array().map(crate::models::wrap_angle))
+        V::from_array(x.to_array().map(crate::builtin_models::wrap_angle))
     }
 }
 
@@ -570,7 +570,11 @@ mod tests {
                 ("nan_to_zero", v.nan_to_zero(), |x| x.nan_to_zero()),
                 ("sin", v.sin(), crate::trig::sin),
                 ("cos", v.cos(), crate::trig::cos),
-                ("wrap_angle", v.wrap_angle(), crate::models::wrap_angle),
+                (
+                    "wrap_angle",
+                    v.wrap_angle(),
+                    crate::builtin_models::wrap_angle,
+                ),
                 ("x*2+1/x", v * 2.0 + V::splat(1.0) / v, |x| {
                     x * 2.0 + 1.0 / x
                 }),

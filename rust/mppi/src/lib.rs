@@ -15,7 +15,7 @@
 //!
 //! The crate is pure numerics: [`Dynamics`] and [`Cost`] are the seams
 //! through which Lua costs and remote simulators come in. The built-in
-//! models in [`models`] are the single definition of each model, written
+//! models in [`builtin_models`] are the single definition of each model, written
 //! over a [`Lane`] type: `f64` for the plant, the FMU and `hetbo sim`, and
 //! a four-lane register for rollouts, four per instruction, with the same
 //! bits: one AVX register where the CPU has AVX2 (detected at run time),
@@ -45,25 +45,27 @@
 //!   evaluated in the same lanes, on every thread: inside the rollout
 //!   with a built-in model, else in the block pass.
 
+pub mod builtin_costs;
+pub mod builtin_models;
 pub mod cost;
-pub mod costs;
 pub mod dynamics;
 pub mod error;
 pub mod expr;
 pub mod lane;
 pub mod memory;
 pub mod model;
-pub mod models;
 mod mppi;
 mod noise;
 mod rollout;
 pub mod trig;
 
+pub use builtin_models::{
+    Acrobot, Builtin, CartPole, LaneModel, Pendulum, Unicycle, BUILTIN_NAMES,
+};
 pub use cost::{Cost, CostBatch, FnCost, RowCost};
 pub use dynamics::{BlockRollout, Dynamics};
 pub use error::{BoxError, MppiError, Result};
 pub use lane::Lane;
 pub use memory::{check_memory, memory_needed, MEMORY_CAP};
 pub use model::{check_rollout_dims, Model, ModelDynamics};
-pub use models::{Acrobot, Builtin, CartPole, LaneModel, Pendulum, Unicycle, BUILTIN_NAMES};
 pub use mppi::{Mppi, MppiParams, Tail, ValidParams};

@@ -27,15 +27,7 @@
 use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
 
-const GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
-
-/// The SplitMix64 output function: a bijection of u64 with good avalanche.
-#[inline(always)]
-pub(crate) fn mix(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+use hetbo_seed::{finalize as mix, GAMMA};
 
 /// A seeded source of per-(step, rollout) Gaussian rows.
 #[derive(Debug, Clone)]
@@ -196,7 +188,7 @@ mod lanes {
         _mm256_add_epi64(lo, _mm256_slli_epi64::<32>(cross))
     }
 
-    /// [`super::mix`] per lane.
+    /// [`hetbo_seed::finalize`] per lane.
     #[inline(always)]
     unsafe fn mix4(mut z: __m256i) -> __m256i {
         z = mul64(

@@ -17,11 +17,11 @@
 //! ([`LaneModel::step_lanes_angle`]). Either way a model whose step and
 //! cost share trigonometry computes it once.
 
+use crate::builtin_costs as costs;
+use crate::builtin_models::LaneModel;
 use crate::cost::RowCost;
-use crate::costs;
 use crate::expr::{GroupLanes, Program};
 use crate::lane::f64x4;
-use crate::models::LaneModel;
 
 /// Largest state and action length of a built-in model.
 const MAX_X: usize = 8;
@@ -345,8 +345,8 @@ fn scalar_rows<M: LaneModel, const COST: u8>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::builtin_models::{Acrobot, CartPole, Pendulum, Unicycle};
     use crate::expr::{Binary, Op, Unary};
-    use crate::models::{Acrobot, CartPole, Pendulum, Unicycle};
 
     /// The portable lanes (`f64x4`, the path of a CPU without AVX2) give
     /// what [`rows_costed`] gives on this machine, bit for bit, for the

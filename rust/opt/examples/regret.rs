@@ -150,12 +150,11 @@ impl Problem {
 
 /// SplitMix64 of (seed, i, j): the noise stream of evaluation i, episode j.
 fn stream(seed: u64, i: u64, j: u64) -> u64 {
-    let mut z = seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
-        ^ i.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ j.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    hetbo_seed::finalize(
+        seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
+            ^ i.wrapping_mul(hetbo_seed::GAMMA)
+            ^ j.wrapping_mul(0xC2B2_AE3D_27D4_EB4F),
+    )
 }
 
 /// The n_r episode returns of evaluation `i` at `x` (common random numbers).

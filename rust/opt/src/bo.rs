@@ -252,11 +252,9 @@ const REFIT_FTOL: f64 = 1e-6;
 /// Mixes a seed with counters (SplitMix64 finaliser) so every step has its
 /// own reproducible stream.
 fn mix(seed: u64, a: u64, b: u64) -> u64 {
-    let mut z =
-        seed ^ a.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    hetbo_seed::finalize(
+        seed ^ a.wrapping_mul(hetbo_seed::GAMMA) ^ b.wrapping_mul(0xC2B2_AE3D_27D4_EB4F),
+    )
 }
 
 /// BO-hetero / BO-homo tuner (which one is decided by the noise model).

@@ -13,7 +13,7 @@ use crate::bo::{fit_prior, BoOptions, BoTuner, NoiseLearning};
 use crate::cmaes::{CmaEs, CmaEsOptions};
 use crate::error::{OptError, Result};
 use crate::maximize::MaximizerOptions;
-use crate::simple::{GridSearch, RandomSearch};
+use crate::search::{GridSearch, RandomSearch};
 use crate::space::Space;
 use crate::tuner::Tuner;
 use hetbo_gp::{

@@ -60,7 +60,7 @@ pub mod config;
 pub mod error;
 pub mod maximize;
 pub mod qmc;
-pub mod simple;
+pub mod search;
 pub mod space;
 pub mod tuner;
 pub mod warp;
@@ -75,7 +75,7 @@ pub use config::{
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
-pub use simple::{GridSearch, RandomSearch};
+pub use search::{GridSearch, RandomSearch};
 pub use space::{DimSpec, Scale, Space};
 pub use tuner::{Recommendation, Source, Tuner, TunerEvent};
 pub use warp::Warp;

@@ -4,6 +4,7 @@
 
 pub use crate::error::DrawError;
 use crate::error::{Result, RunnerError};
+use crate::files::write_atomic;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -402,16 +403,15 @@ pub fn panels(stem: &Path, panels: &[Panel]) -> Result<Vec<PathBuf>> {
     let w = 520 * panels.len().max(1) as u32;
     let h = 400;
     let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
-    let tmp_svg = tmp_of(&svg);
-    let tmp_png = tmp_of(&png);
+    let mut svg_text = String::new();
     {
-        let root = SVGBackend::new(&tmp_svg, (w, h)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg_text, (w, h)).into_drawing_area();
         draw_all(&root, panels).map_err(plot_err(&svg))?;
         root.present().map_err(|e| plot_err(&svg)(e.into()))?;
     }
-    write_png(&tmp_png, &png, (w, h), |root| draw_all(root, panels))?;
-    commit(&tmp_svg, &svg)?;
-    commit(&tmp_png, &png)?;
+    let png_bytes = encode_png(&png, (w, h), |root| draw_all(root, panels))?;
+    write_atomic(&svg, svg_text.as_bytes())?;
+    write_atomic(&png, &png_bytes)?;
     Ok(vec![svg, png])
 }
 
@@ -421,15 +421,15 @@ pub fn heatmaps(stem: &Path, heats: &[Heat]) -> Result<Vec<PathBuf>> {
     let w = 560 * heats.len().max(1) as u32;
     let h = 440;
     let (svg, png) = (stem.with_extension("svg"), stem.with_extension("png"));
-    let (tmp_svg, tmp_png) = (tmp_of(&svg), tmp_of(&png));
+    let mut svg_text = String::new();
     {
-        let root = SVGBackend::new(&tmp_svg, (w, h)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg_text, (w, h)).into_drawing_area();
         draw_heats(&root, heats).map_err(plot_err(&svg))?;
         root.present().map_err(|e| plot_err(&svg)(e.into()))?;
     }
-    write_png(&tmp_png, &png, (w, h), |root| draw_heats(root, heats))?;
-    commit(&tmp_svg, &svg)?;
-    commit(&tmp_png, &png)?;
+    let png_bytes = encode_png(&png, (w, h), |root| draw_heats(root, heats))?;
+    write_atomic(&svg, svg_text.as_bytes())?;
+    write_atomic(&png, &png_bytes)?;
     Ok(vec![svg, png])
 }
 
@@ -457,22 +457,10 @@ fn draw_heats<DB: DrawingBackend<ErrorType: 'static>>(
     Ok(())
 }
 
-fn tmp_of(p: &Path) -> PathBuf {
-    let name = p
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let ext = p
-        .extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    p.with_file_name(format!(".{name}.tmp{}.{ext}", std::process::id()))
-}
-
-/// Draws into an RGB buffer and writes it to `tmp` as a PNG, with the png
-/// crate: plotters' own file writer would bring in the image crate, a
+/// Draws into an RGB buffer and encodes it as the PNG file `dst`, with the
+/// png crate: plotters' own file writer would bring in the image crate, a
 /// large part of the first build, for this one format.
-fn write_png<F>(tmp: &Path, dst: &Path, (w, h): (u32, u32), draw: F) -> Result<()>
+fn encode_png<F>(dst: &Path, (w, h): (u32, u32), draw: F) -> Result<Vec<u8>>
 where
     F: FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), DrawError>,
 {
@@ -482,24 +470,19 @@ where
         draw(&root).map_err(plot_err(dst))?;
         root.present().map_err(|e| plot_err(dst)(e.into()))?;
     }
-    let file =
-        std::fs::File::create(tmp).map_err(crate::error::io_err("cannot write plot", tmp))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    let io = |e: png::EncodingError| {
-        crate::error::io_err("cannot write plot", tmp)(std::io::Error::other(e))
-    };
-    let mut out = enc.write_header().map_err(io)?;
-    out.write_image_data(&buf).map_err(io)?;
-    out.finish().map_err(io)
-}
-
-fn commit(tmp: &Path, dst: &Path) -> Result<()> {
-    if let Ok(f) = std::fs::File::open(tmp) {
-        let _ = f.sync_all();
+    let mut bytes = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut bytes, w, h);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let io = |e: png::EncodingError| {
+            crate::error::io_err("cannot encode plot", dst)(std::io::Error::other(e))
+        };
+        let mut out = enc.write_header().map_err(io)?;
+        out.write_image_data(&buf).map_err(io)?;
+        out.finish().map_err(io)?;
     }
-    std::fs::rename(tmp, dst).map_err(crate::error::io_err("cannot rename plot into place", dst))
+    Ok(bytes)
 }
 
 #[cfg(test)]

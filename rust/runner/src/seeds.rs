@@ -1,24 +1,8 @@
 //! Deterministic seeds: every episode's seed is a function of where it sits
 //! in the run, never of which worker ran it or when.
 
-/// SplitMix64 finaliser.
-#[inline]
-pub fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// FNV-1a 64 of a byte string (method names, experiment files).
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
+pub use hetbo_seed::fnv1a;
+use hetbo_seed::splitmix64 as mix;
 
 fn chain(parts: &[u64]) -> u64 {
     parts
@@ -59,6 +43,15 @@ pub fn reeval_seed(exp_seed: u64, seed_idx: usize, rep: usize) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seeds_are_those_of_committed_runs() {
+        // Printed by the seed functions before SplitMix64 moved to
+        // hetbo-seed: a changed value would change every committed run.
+        assert_eq!(episode_seed(1, 2, 3, 4, 5), 0x90fb_7f07_81f5_a7f8);
+        assert_eq!(tuner_seed(7, 3), 0x0eb9_8995_c384_a32d);
+        assert_eq!(reeval_seed(7, 3, 9), 0x1552_63be_0680_4d08);
+    }
 
     #[test]
     fn fnv_matches_reference_vectors() {

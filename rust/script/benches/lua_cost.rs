@@ -57,7 +57,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("mppi_step_pendulum_m1024_t100");
     g.sample_size(30);
     // The built-in task cost: the fused, four-lane path `hetbo episode` uses.
-    let task = hetbo_mppi::costs::TaskCost::Pendulum;
+    let task = hetbo_mppi::builtin_costs::TaskCost::Pendulum;
     let costs: [(&str, &dyn Cost); 4] = [
         ("rust_taskcost", &task),
         ("rust_fncost", &rust),

@@ -36,7 +36,7 @@ fn main() {
         let c = s[0].cos() - 1.0;
         50.0 * c * c + s[1] * s[1] - 4000.0
     });
-    let task = hetbo_mppi::costs::TaskCost::Pendulum;
+    let task = hetbo_mppi::builtin_costs::TaskCost::Pendulum;
     let costs: [(&str, &dyn Cost); 4] = [
         ("rust TaskCost (built-in, fused)", &task),
         ("rust FnCost (per-state closure)", &fncost),

@@ -16,7 +16,7 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(40);
     let traced = common::traced_task("tasks/robot_circle.lua");
-    let task = hetbo_mppi::costs::TaskCost::for_model("unicycle").expect("unicycle cost");
+    let task = hetbo_mppi::builtin_costs::TaskCost::for_model("unicycle").expect("unicycle cost");
     let costs: [(&str, &dyn Cost); 2] = [("rust TaskCost", &task), ("lua traced", &traced)];
     let params =
         MppiParams::new(0.5, vec![0.5, 1.0], 400, 50).with_bounds(vec![-1.0, -2.0], vec![1.0, 2.0]);

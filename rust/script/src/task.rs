@@ -1187,7 +1187,7 @@ fn trace_fn(
 
 /// The prelude's four-number instructions as [`Op`]s (codes in prelude.lua).
 fn decode(words: &[f64]) -> std::result::Result<Vec<Op>, String> {
-    if words.len() % 4 != 0 {
+    if !words.len().is_multiple_of(4) {
         return Err(format!("Lua host: a trace of {} numbers", words.len()));
     }
     let index = |x: f64| -> std::result::Result<usize, String> {

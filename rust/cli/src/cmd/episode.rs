@@ -205,10 +205,7 @@ pub fn run(a: Args) -> Result<()> {
             "return": ret,
             "step_time_s": tr.step_s,
         });
-        let tmp = p.with_extension("json.tmp");
-        std::fs::write(&tmp, serde_json::to_string(&doc)?)
-            .with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, p).with_context(|| format!("cannot write {}", p.display()))?;
+        hetbo_runner::files::write_atomic(p, serde_json::to_string(&doc)?.as_bytes())?;
     }
     let mut times = tr.step_s.clone();
     times.sort_by(f64::total_cmp);

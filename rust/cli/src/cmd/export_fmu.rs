@@ -169,9 +169,7 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     let zip = zip_stored(&entries)?;
-    let tmp = a.out.with_extension("fmu.tmp");
-    std::fs::write(&tmp, zip).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, &a.out).with_context(|| format!("cannot write {}", a.out.display()))?;
+    hetbo_runner::files::write_atomic(&a.out, &zip)?;
     out!("wrote        {} (FMI {})", a.out.display(), fmi.version());
     if let Some(h) = from {
         out!("parameters   from {h}");

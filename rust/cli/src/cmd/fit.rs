@@ -10,7 +10,6 @@ use hetbo_gp::{
     KernelFeatures, KernelKind, NoiseModel, NoiseSpec, PolyBasis, PolyFeatures,
 };
 use hetbo_runner::output::{num, nums};
-use std::io::Write;
 use std::path::PathBuf;
 
 /// The points in first-seen order, each once (bit-equal coordinates).
@@ -257,14 +256,8 @@ pub fn run(a: Args) -> Result<()> {
     }
     match &a.out {
         Some(path) => {
-            // temp file + rename: readers never see a half-written file
-            let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
-            let mut f = std::fs::File::create(&tmp)
-                .with_context(|| format!("creating {}", tmp.display()))?;
-            f.write_all(out.as_bytes())?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)
-                .with_context(|| format!("renaming to {}", path.display()))?;
+            // readers never see a half-written file
+            hetbo_runner::files::write_atomic(path, out.as_bytes())?;
             note!("wrote {} predictions to {}", pts.len(), path.display());
         }
         None => out!("{}", out.trim_end_matches('\n')),

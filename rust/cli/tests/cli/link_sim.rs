@@ -4,7 +4,9 @@
 use crate::support::*;
 
 use hetbo_link::{discover, open_session, wait_for, LinkConfig, LinkError, PlantClient, Role};
-use hetbo_mppi::{models::wrap_angle, FnCost, Model, ModelDynamics, Mppi, MppiParams, Pendulum};
+use hetbo_mppi::{
+    builtin_models::wrap_angle, FnCost, Model, ModelDynamics, Mppi, MppiParams, Pendulum,
+};
 
 use std::process::Command;
 

@@ -28,6 +28,6 @@ pub fn config(timeout_ms: u64) -> (LinkConfig, String) {
 
 /// Pendulum cost of the paper's Table I in the Gymnasium form, as a closure.
 pub fn pendulum_cost(s: &[f64], a: &[f64], _t: usize) -> f64 {
-    let th = hetbo_mppi::models::wrap_angle(s[0]);
+    let th = hetbo_mppi::builtin_models::wrap_angle(s[0]);
     th * th + 0.1 * s[1] * s[1] + 0.001 * a[0] * a[0]
 }

@@ -1,7 +1,7 @@
 //! Behaviour of the MPPI controller on the built-in models.
 
-use hetbo_mppi::costs::{self, StateFnCost};
-use hetbo_mppi::models::wrap_angle;
+use hetbo_mppi::builtin_costs::{self, StateFnCost};
+use hetbo_mppi::builtin_models::wrap_angle;
 use hetbo_mppi::*;
 
 fn pendulum_ctrl(lambda: f64, sigma: f64, t: usize, m: usize, seed: u64) -> Mppi {
@@ -46,7 +46,7 @@ fn pendulum_swings_up_and_holds() {
             Builtin::from_name("pendulum").unwrap(),
             vec![std::f64::consts::PI, 0.0],
             200,
-            &StateFnCost(costs::pendulum),
+            &StateFnCost(builtin_costs::pendulum),
         );
         let last = &states[states.len() - 40..];
         let worst = last
@@ -74,7 +74,7 @@ fn same_seed_same_actions_on_one_and_two_threads() {
                 Builtin::from_name("pendulum").unwrap(),
                 vec![3.0, 0.0],
                 30,
-                &StateFnCost(costs::pendulum),
+                &StateFnCost(builtin_costs::pendulum),
             )
             .1
         })
@@ -94,7 +94,7 @@ fn same_seed_same_actions_on_one_and_two_threads() {
             Builtin::from_name("pendulum").unwrap(),
             vec![3.0, 0.0],
             30,
-            &StateFnCost(costs::pendulum),
+            &StateFnCost(builtin_costs::pendulum),
         )
         .1
     };
@@ -112,7 +112,7 @@ fn weights_sum_to_one_and_concentrate_as_lambda_vanishes() {
     for &lambda in &[10.0, 1.0, 0.1, 1e-3, 1e-6] {
         let p = MppiParams::new(lambda, vec![2.0], 15, 200);
         let mut ctrl = Mppi::new(p.validate(1).unwrap(), 3);
-        ctrl.step(&s, &model, &StateFnCost(costs::cartpole))
+        ctrl.step(&s, &model, &StateFnCost(builtin_costs::cartpole))
             .unwrap();
         let w = ctrl.weights();
         let sum: f64 = w.iter().sum();
@@ -149,7 +149,7 @@ fn weights_sum_to_one_and_concentrate_as_lambda_vanishes() {
 fn lambda_sigma_change_reaches_sampler_and_weights() {
     // Unbounded actions, so the sampled noise is exactly σ·N(0, 1).
     let model = ModelDynamics(Builtin::from_name("pendulum").unwrap());
-    let cost = StateFnCost(costs::pendulum);
+    let cost = StateFnCost(builtin_costs::pendulum);
     let p = MppiParams::new(1.0, vec![0.5], 20, 2000);
     let mut ctrl = Mppi::new(p.validate(1).unwrap(), 11);
     let s = [2.5, 0.3];
@@ -182,7 +182,7 @@ fn lambda_sigma_change_reaches_sampler_and_weights() {
             (0..t)
                 .map(|i| {
                     let k = j * t + i;
-                    costs::pendulum(&obs[2 * k..2 * k + 2], &v[k..k + 1])
+                    builtin_costs::pendulum(&obs[2 * k..2 * k + 2], &v[k..k + 1])
                         + lambda / (sigma * sigma) * a_star[i] * v[k]
                 })
                 .sum()
@@ -210,7 +210,7 @@ fn clamped_noise_is_used() {
     for _ in 0..4 {
         let a_star = ctrl.nominal().to_vec();
         let a = ctrl
-            .step(&[1.0, 0.0], &model, &StateFnCost(costs::pendulum))
+            .step(&[1.0, 0.0], &model, &StateFnCost(builtin_costs::pendulum))
             .unwrap()[0];
         assert!((-0.5..=0.5).contains(&a));
         let v = ctrl.last_controls();
@@ -229,7 +229,7 @@ fn tail_zero_and_repeat_last() {
         let mut p = MppiParams::new(1.0, vec![1.0], 5, 50);
         p.tail = tail;
         let mut ctrl = Mppi::new(p.validate(1).unwrap(), 1);
-        ctrl.step(&[2.0, 0.0], &model, &StateFnCost(costs::pendulum))
+        ctrl.step(&[2.0, 0.0], &model, &StateFnCost(builtin_costs::pendulum))
             .unwrap();
         let a = ctrl.nominal();
         match tail {
@@ -263,7 +263,7 @@ fn invalid_parameters_are_typed_errors() {
         0,
     );
     let model = ModelDynamics(Builtin::from_name("pendulum").unwrap());
-    let cost = StateFnCost(costs::pendulum);
+    let cost = StateFnCost(builtin_costs::pendulum);
     assert!(matches!(
         ctrl.step(&[1.0], &model, &cost),
         Err(MppiError::Dim { .. })
@@ -356,7 +356,7 @@ fn fused_and_whole_batch_paths_agree() {
         let model = Builtin::from_name(name).unwrap();
         let nu = model.action_dim();
         let (lo, hi) = model.action_bounds();
-        let task = costs::builtin(name).unwrap();
+        let task = builtin_costs::builtin(name).unwrap();
         let x0: Vec<f64> = (0..model.state_dim())
             .map(|d| 0.4 - 0.3 * d as f64)
             .collect();
@@ -412,7 +412,7 @@ fn fused_and_whole_batch_paths_agree() {
 #[test]
 fn noise_stream_depends_on_seed_step_and_rollout_only() {
     let model = ModelDynamics(Builtin::from_name("pendulum").unwrap());
-    let cost = StateFnCost(costs::pendulum);
+    let cost = StateFnCost(builtin_costs::pendulum);
     let noise = |m: usize, threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)

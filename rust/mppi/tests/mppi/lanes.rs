@@ -34,7 +34,7 @@ fn check_one<M: LaneModel>(
     actions: &[Vec<f64>],
 ) {
     let nx = m.state_dim();
-    let cost = costs::for_model(m.name()).unwrap();
+    let cost = builtin_costs::for_model(m.name()).unwrap();
     for k in 0..4 {
         // The cost of the state the step starts from, as the task's.
         let c = cost(&states[k], &actions[k]);
@@ -160,8 +160,8 @@ fn rollout_rows_equal_scalar_steps() {
 /// around the lane width, observations longer than the cost reads, and
 /// states that take the trig's slow path.
 fn check_cost(name: &str, states: &[f64], obs_dim: usize) {
-    let cost = costs::TaskCost::for_model(name).unwrap();
-    let scalar = costs::for_model(name).unwrap();
+    let cost = builtin_costs::TaskCost::for_model(name).unwrap();
+    let scalar = builtin_costs::for_model(name).unwrap();
     let n = states.len() / obs_dim;
     let batch = CostBatch {
         obs: states,
@@ -193,7 +193,7 @@ proptest! {
         seed in prop::collection::vec(-30.0f64..30.0, 23 * 7),
     ) {
         for name in BUILTIN_NAMES {
-            let need = costs::TaskCost::for_model(name).unwrap().obs_dim();
+            let need = builtin_costs::TaskCost::for_model(name).unwrap().obs_dim();
             let d = need + extra;
             check_cost(name, &seed[..n * d], d);
         }
@@ -204,7 +204,7 @@ proptest! {
 fn task_costs_in_lanes_take_the_slow_path_alike() {
     let odd = [0.0, -0.0, 1e6, -1e300, f64::NAN, f64::INFINITY, 3.0, -7.5];
     for name in BUILTIN_NAMES {
-        let d = costs::TaskCost::for_model(name).unwrap().obs_dim();
+        let d = builtin_costs::TaskCost::for_model(name).unwrap().obs_dim();
         let states: Vec<f64> = (0..9 * d)
             .map(|k| odd[(k * 5 + k / d) % odd.len()])
             .collect();
@@ -265,8 +265,8 @@ fn rollout_with_its_task_cost_equals_rollout_then_cost() {
     for name in BUILTIN_NAMES {
         let m = Builtin::from_name(name).unwrap();
         let (nx, nu) = (m.state_dim(), m.action_dim());
-        let task = costs::TaskCost::for_model(name).unwrap();
-        let scalar = costs::for_model(name).unwrap();
+        let task = builtin_costs::TaskCost::for_model(name).unwrap();
+        let scalar = builtin_costs::for_model(name).unwrap();
         for &(x0_scale, rows) in COSTED_CASES {
             let t = 19;
             let (plain, _u, sums) = costed_rollout(&m, x0_scale, rows, t, RowCost::Task(task));
@@ -285,7 +285,7 @@ fn rollout_with_its_task_cost_equals_rollout_then_cost() {
         }
         // Another model's task cost: refused, nothing written.
         let other = BUILTIN_NAMES.iter().find(|n| **n != name).unwrap();
-        let other = costs::TaskCost::for_model(other).unwrap();
+        let other = builtin_costs::TaskCost::for_model(other).unwrap();
         let (mut out, mut sums) = (vec![7.0; 4 * nx], vec![7.0; 1]);
         let x0 = vec![0.1; nx];
         assert!(!m.rollout_rows_costed(

@@ -16,16 +16,12 @@
 use hetbo_mppi::CostBatch;
 use hetbo_script::CostPath;
 
-/// splitmix64: the generator's only source of randomness.
-struct Rng(u64);
+/// SplitMix64: the generator's only source of randomness.
+struct Rng(hetbo_seed::SplitMix64);
 
 impl Rng {
     fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     fn below(&mut self, n: usize) -> usize {
         (self.next() % n as u64) as usize
@@ -293,7 +289,7 @@ struct Tally {
 /// Generates the task of `seed` and compares it; a silent difference is
 /// the error, with the source.
 fn one(host: &hetbo_script::Host, seed: u64, tally: &mut Tally) -> Result<(), String> {
-    let mut r = Rng(seed);
+    let mut r = Rng(hetbo_seed::SplitMix64::new(seed));
     let (d, u) = (1 + r.below(3), 1 + r.below(2));
     let g = Gen {
         r: &mut r,
