@@ -340,7 +340,10 @@ pub fn run_recommendation(dir: &Path) -> Result<(Identity, Vec<f64>, String)> {
             &sp,
         ))?;
         let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+            serde_json::from_str(&text).map_err(|source| RunnerError::Json {
+                what: format!("{}: not JSON", sp.display()),
+                source,
+            })?;
         let text_of = |k: &str| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string();
         let experiment = text_of("experiment");
         if experiment.is_empty() {
@@ -908,8 +911,10 @@ pub fn plot_comparison(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
 pub fn plot_summary(file: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     let bad = |what: String| RunnerError::Config(format!("{}: {what}", file.display()));
     let text = std::fs::read_to_string(file).map_err(crate::error::io_err("cannot read", file))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|source| RunnerError::Json {
+        what: format!("{}: not JSON", file.display()),
+        source,
+    })?;
     if v.get("kind").and_then(|k| k.as_str()) != Some("run") {
         return Err(bad(format!(
             "a comparison figure is of a tuning run's summary; `kind` is {}",
@@ -918,7 +923,10 @@ pub fn plot_summary(file: &Path, out: &Path) -> Result<Vec<PathBuf>> {
     }
     let methods: Vec<crate::results::MethodSummary> =
         serde_json::from_value(v.get("methods").cloned().unwrap_or(serde_json::Value::Null))
-            .map_err(|e| bad(format!("`methods`: {e}")))?;
+            .map_err(|source| RunnerError::Json {
+                what: format!("{}: `methods`", file.display()),
+                source,
+            })?;
     if methods.is_empty() {
         return Err(bad("no method to plot".into()));
     }

@@ -2,8 +2,8 @@
 //! ([`TaskHost`]), MPPI at a search-space point ([`mppi_at`]), and the
 //! checks that bind MPPI's rollout model to the plant it controls.
 
-use crate::error::EpisodeError;
 use crate::error::RunnerError;
+use crate::error::{EpisodeError, EpisodeFailure};
 use hetbo_mppi::{Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError};
 use hetbo_script::spec::ExperimentSpec;
 use hetbo_script::ScriptError;
@@ -30,7 +30,10 @@ pub fn mppi_at(spec: &ExperimentSpec, x: &[f64], seed: u64) -> Result<Mppi, Epis
     let params = spec.mppi.params_at(&spec.search_space, x, &spec.task);
     let valid = params
         .validate(spec.task.action_dim)
-        .map_err(|e| EpisodeError::Fatal(format!("MPPI at x = {x:?}: {e}")))?;
+        .map_err(|source| EpisodeFailure::MppiAt {
+            x: x.to_vec(),
+            source,
+        })?;
     Ok(Mppi::new(valid, seed))
 }
 
@@ -56,9 +59,9 @@ impl<M: Model + 'static> RolloutModel for ModelDynamics<M> {
 /// died, else fatal.
 pub fn mppi_failed(e: MppiError, model: &dyn RolloutModel) -> EpisodeError {
     if matches!(e, MppiError::Dynamics(_)) && model.link_lost() {
-        EpisodeError::Lost(e.to_string())
+        EpisodeError::lost(e)
     } else {
-        EpisodeError::Fatal(e.to_string())
+        EpisodeError::fatal(e)
     }
 }
 

@@ -12,10 +12,11 @@
 //! replays the journal: the same asks come out of the rebuilt tuners, and
 //! episodes already in the journal are reused instead of rerun.
 
-pub use crate::error::EpisodeError;
+pub use crate::error::{EpisodeError, EpisodeFailure};
 use crate::error::{Result, RunnerError, TunerError};
 use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
+use hetbo_opt::Source;
 use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::mpsc;
@@ -28,8 +29,8 @@ use std::time::Instant;
 pub struct Proposal {
     /// The point, in the search space's own units.
     pub x: Vec<f64>,
-    /// Its source.
-    pub source: String,
+    /// Where it came from (start, design, model, fallback).
+    pub source: Source,
 }
 
 /// A tuner's recommendation as the runner re-evaluates it.
@@ -462,9 +463,10 @@ fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::
         let t0 = Instant::now();
         let r = catch_unwind(AssertUnwindSafe(|| worker.episode(&job.x, job.seed))).unwrap_or_else(
             |_| {
-                Err(EpisodeError::Fatal(
-                    "the controller panicked (a bug in hetbo)".into(),
-                ))
+                Err(
+                    EpisodeFailure::Panicked("the controller panicked (a bug in hetbo)".into())
+                        .into(),
+                )
             },
         );
         let lost = matches!(r, Err(EpisodeError::Lost(_)));
@@ -556,7 +558,7 @@ fn coordinate(
                     });
                 }
                 let failures = r.tuner.fit_failures();
-                let sources: Vec<String> = props.iter().map(|p| p.source.clone()).collect();
+                let sources: Vec<String> = props.iter().map(|p| p.source.to_string()).collect();
                 let mut b = Batch {
                     iter,
                     slots: vec![vec![None; spec.episodes]; q],
@@ -671,7 +673,8 @@ fn coordinate(
                     replays.ran(&rec, &out);
                     (job, rec)
                 }
-                Err(EpisodeError::Lost(reason)) => {
+                Err(EpisodeError::Lost(cause)) => {
+                    let reason = cause.to_string();
                     lost += 1;
                     alive -= 1;
                     journal.append(&Entry::WorkerLost {
@@ -696,10 +699,10 @@ fn coordinate(
                     queue.push(job);
                     continue;
                 }
-                Err(EpisodeError::Fatal(reason)) => {
+                Err(source @ EpisodeError::Fatal(_)) => {
                     return Err(RunnerError::Episode {
                         job: job.key.to_string(),
-                        reason,
+                        source,
                     });
                 }
             }
@@ -1045,13 +1048,13 @@ mod tests {
             if let Some(s) = self.start.take() {
                 return Ok(vec![Proposal {
                     x: s,
-                    source: "start".into(),
+                    source: Source::Start,
                 }]);
             }
             Ok((0..q)
                 .map(|i| Proposal {
                     x: vec![(self.state + 0.618 * (i as f64 + 1.0)).fract()],
-                    source: "model".into(),
+                    source: Source::Model,
                 })
                 .collect())
         }
@@ -1106,7 +1109,9 @@ mod tests {
         ) -> std::result::Result<EpisodeOutcome, EpisodeError> {
             self.count += 1;
             if self.die && self.count == 2 {
-                return Err(EpisodeError::Lost("simulator vanished".into()));
+                return Err(EpisodeError::lost(std::io::Error::other(
+                    "simulator vanished",
+                )));
             }
             std::thread::sleep(std::time::Duration::from_millis(seed % 3));
             Ok(EpisodeOutcome {
@@ -1379,13 +1384,13 @@ mod tests {
             let source = if self.n == 3 {
                 self.failed
                     .push("GP fit on 2 points failed: too few points".into());
-                "fallback"
+                Source::Fallback
             } else {
-                "model"
+                Source::Model
             };
             Ok(vec![Proposal {
                 x: vec![0.1 * self.n as f64],
-                source: source.into(),
+                source,
             }])
         }
         fn tell(&mut self, _: &[Vec<f64>], _: &[Vec<f64>]) -> std::result::Result<(), TunerError> {

@@ -40,6 +40,15 @@ pub enum RunnerError {
     /// The experiment or its settings are invalid.
     #[error("{0}")]
     Config(String),
+    /// JSON could not be encoded, or a file's JSON could not be read.
+    #[error("{what}: {source}")]
+    Json {
+        /// What was being encoded or read, and where.
+        what: String,
+        /// serde_json's error.
+        #[source]
+        source: serde_json::Error,
+    },
     /// The experiment script did not load, or one of its functions failed.
     #[error(transparent)]
     Script(#[from] hetbo_script::ScriptError),
@@ -84,12 +93,13 @@ pub enum RunnerError {
     WorkerPanicked,
     /// An episode failed in a way rerunning elsewhere cannot fix (a Lua
     /// error in the cost, a bad action dimension, …).
-    #[error("episode {job} failed: {reason}")]
+    #[error("episode {job} failed: {source}")]
     Episode {
         /// Which episode.
         job: String,
-        /// Why.
-        reason: String,
+        /// Why, with the error behind it.
+        #[source]
+        source: EpisodeError,
     },
     /// Every worker died.
     #[error("all {workers} workers were lost; last: {last}")]
@@ -183,20 +193,78 @@ impl PlantError {
 impl From<PlantError> for EpisodeError {
     fn from(e: PlantError) -> Self {
         if e.is_lost() {
-            Self::Lost(e.to_string())
+            Self::lost(e)
         } else {
-            Self::Fatal(e.to_string())
+            Self::fatal(e)
         }
     }
 }
 
-/// Why an episode did not finish.
-#[derive(Debug, Clone, PartialEq)]
+/// The error behind an [`EpisodeError`], shared: an episode's error goes
+/// from its worker's thread to the engine, into the journal and the
+/// progress line, so it is cloned, and most library errors are not `Clone`.
+pub type EpisodeCause = std::sync::Arc<dyn std::error::Error + Send + Sync>;
+
+/// Why an episode did not finish. Its message is its cause's, and
+/// [`std::error::Error::source`] is the cause's source, so the chain from
+/// the plant, MPPI or the script is kept whole.
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum EpisodeError {
     /// The plant or its link died: rerun the episode on another worker.
-    Lost(String),
+    #[error(transparent)]
+    Lost(EpisodeCause),
     /// An error rerunning cannot fix (script error, bad dimensions): stop.
-    Fatal(String),
+    #[error(transparent)]
+    Fatal(EpisodeCause),
+}
+
+impl EpisodeError {
+    /// Lost: the plant or its link died, because of `e`.
+    pub fn lost(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Lost(std::sync::Arc::new(e))
+    }
+
+    /// Fatal: rerunning cannot fix `e`.
+    pub fn fatal(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self::Fatal(std::sync::Arc::new(e))
+    }
+}
+
+/// What ends an episode that no library error says.
+#[derive(Debug, thiserror::Error)]
+pub enum EpisodeFailure {
+    /// The controller or the worker panicked (a bug in hetbo).
+    #[error("{0}")]
+    Panicked(String),
+    /// MPPI refused the parameters of a search-space point.
+    #[error("MPPI at x = {x:?}: {source}")]
+    MppiAt {
+        /// The point.
+        x: Vec<f64>,
+        /// What MPPI refused.
+        #[source]
+        source: MppiError,
+    },
+    /// The task's reward at a step is not a finite number.
+    #[error("reward {reward} at step {step} is not a finite number{state}")]
+    Reward {
+        /// The reward.
+        reward: f64,
+        /// The step index.
+        step: usize,
+        /// ` (state …)`, where the plant's state says why, or empty.
+        state: String,
+    },
+    /// The robot's stream failed earlier and the robot was stopped; every
+    /// later episode on it fails with the same reason.
+    #[error("{0}")]
+    RobotStopped(String),
+}
+
+impl From<EpisodeFailure> for EpisodeError {
+    fn from(e: EpisodeFailure) -> Self {
+        Self::fatal(e)
+    }
 }
 
 /// Why a request line was refused; the reply's `error`.

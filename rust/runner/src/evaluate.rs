@@ -20,7 +20,7 @@
 
 use crate::app::{self, ScriptHost};
 use crate::controller::{HostLoader, TaskHost};
-use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
+use crate::engine::{EpisodeFailure, EpisodeOutcome, EpisodeWorker, WorkerFactory};
 pub use crate::error::RequestError;
 use crate::error::{Result, RunnerError};
 use crate::seeds::{episode_seed, reeval_seed};
@@ -251,15 +251,15 @@ impl Evaluator {
                         .cloned()
                         .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
                         .unwrap_or_else(|| "panic".into());
-                    Err(EpisodeError::Fatal(format!("the worker panicked: {msg}")))
+                    Err(EpisodeFailure::Panicked(format!("the worker panicked: {msg}")).into())
                 },
             );
             match r {
                 Ok(o) => out.push(o),
-                Err(EpisodeError::Lost(reason)) | Err(EpisodeError::Fatal(reason)) => {
+                Err(source) => {
                     return Err(RunnerError::Episode {
                         job: format!("{rep} (seed {seed}) at x = {x:?}"),
-                        reason,
+                        source,
                     })
                 }
             }

@@ -53,8 +53,8 @@ pub mod tuners;
 pub mod worker;
 
 pub use engine::{
-    execute, EngineOutput, EpisodeError, EpisodeOutcome, EpisodeWorker, Event, Observer, Proposer,
-    TunerFactory, WorkerFactory,
+    execute, EngineOutput, EpisodeError, EpisodeFailure, EpisodeOutcome, EpisodeWorker, Event,
+    Observer, Proposer, TunerFactory, WorkerFactory,
 };
 pub use error::{PlantError, Result, RunnerError};
 pub use journal::{DimSpec, EpisodeRecord, Journal, JournalData, RunKind, RunSpec, Start};

@@ -602,8 +602,10 @@ pub fn write_all(dir: &Path, spec: &RunSpec, eps: &[EpisodeRecord]) -> Result<Su
         )?;
     }
     let sum = summary(spec, eps);
-    let json = serde_json::to_string_pretty(&sum)
-        .map_err(|e| RunnerError::Config(format!("cannot encode summary: {e}")))?;
+    let json = serde_json::to_string_pretty(&sum).map_err(|source| RunnerError::Json {
+        what: "cannot encode summary".into(),
+        source,
+    })?;
     write_atomic(&dir.join("summary.json"), (json + "\n").as_bytes())?;
     if spec.kind == RunKind::Grid {
         write_atomic(

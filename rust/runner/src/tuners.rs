@@ -58,7 +58,7 @@ impl Proposer for OptProposer {
                 let x = self.0.ask()?;
                 Ok(Proposal {
                     x,
-                    source: self.0.last_source().as_str().to_string(),
+                    source: self.0.last_source(),
                 })
             })
             .collect()
@@ -230,7 +230,7 @@ mod tests {
                         "model"
                     };
                     assert_eq!(
-                        p.source,
+                        p.source.as_str(),
                         want,
                         "{} method {} iteration {it}",
                         path.display(),

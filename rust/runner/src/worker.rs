@@ -6,7 +6,7 @@ use crate::controller::{
     check_model_state, check_task, mppi_at, mppi_failed, HostLoader, PlantShape, RolloutModel,
     TaskHost,
 };
-use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
+use crate::engine::{EpisodeError, EpisodeFailure, EpisodeOutcome, EpisodeWorker, WorkerFactory};
 use crate::error::RunnerError;
 use crate::plants::local::LocalPlant;
 use crate::plants::robot::{RobotTarget, RobotWorker};
@@ -239,7 +239,7 @@ pub struct MppiWorker {
 }
 
 fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
-    EpisodeError::Fatal(e.to_string())
+    EpisodeError::fatal(e)
 }
 
 impl EpisodeWorker for MppiWorker {
@@ -269,9 +269,12 @@ impl EpisodeWorker for MppiWorker {
                 None => self.host.reward(&r.obs, &a, t).map_err(fatal)?,
             };
             if !reward.is_finite() {
-                return Err(EpisodeError::Fatal(format!(
-                    "reward {reward} at step {t} is not a finite number"
-                )));
+                return Err(EpisodeFailure::Reward {
+                    reward,
+                    step: t,
+                    state: String::new(),
+                }
+                .into());
             }
             g += reward;
             taken = t + 1;

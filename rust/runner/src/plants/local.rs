@@ -92,11 +92,16 @@ mod tests {
         assert_eq!(p.step(&[0.5]).expect("step"), a, "same seed, same noise");
         assert_ne!(p.reset(12).expect("reset"), s0);
         let e = EpisodeError::from(p.step(&[0.5, 1.0]).expect_err("two actions"));
+        assert!(matches!(e, EpisodeError::Fatal(_)), "{e:?}");
         assert_eq!(
-            e,
-            EpisodeError::Fatal(
-                "plant pendulum/embedded3: step: action has shape [2], expected [1]".into()
-            )
+            e.to_string(),
+            "plant pendulum/embedded3: step: action has shape [2], expected [1]"
+        );
+        // The simulator's own error is kept as the source, not flattened.
+        let source = std::error::Error::source(&e).expect("a source");
+        assert!(
+            source.downcast_ref::<hetbo_link::SimStepError>().is_some(),
+            "{source:?}"
         );
         let m = p.rollouts().expect("a built-in rolls out").expect("model");
         assert!(!m.link_lost());

@@ -14,7 +14,7 @@
 
 use super::{Observed, Plant};
 use crate::controller::{mppi_at, TaskHost};
-use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker};
+use crate::engine::{EpisodeError, EpisodeFailure, EpisodeOutcome, EpisodeWorker};
 use crate::error::{PlantError, RunnerError};
 use hetbo_link::stream::{run_episode_seeded, RobotSpec, StreamError, StreamPlant};
 use hetbo_link::{LinkConfig, Role, Session};
@@ -221,7 +221,7 @@ impl EpisodeWorker for RobotWorker {
 
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
         if let Some(msg) = &self.failed {
-            return Err(EpisodeError::Fatal(msg.clone()));
+            return Err(EpisodeFailure::RobotStopped(msg.clone()).into());
         }
         let spec = self.host.spec();
         let mut mppi = mppi_at(spec, x, seed)?;
@@ -237,7 +237,7 @@ impl EpisodeWorker for RobotWorker {
             Err(e) => {
                 let msg = Self::fail(&self.target, e);
                 self.failed = Some(msg.clone());
-                return Err(EpisodeError::Fatal(msg));
+                return Err(EpisodeFailure::RobotStopped(msg).into());
             }
         };
         // The return over the states the robot reached, as on a lockstep
@@ -247,9 +247,12 @@ impl EpisodeWorker for RobotWorker {
         for (t, (a, obs)) in trace.actions.iter().zip(&trace.obs[1..]).enumerate() {
             let r = self.host.reward(obs, a, t).map_err(fatal)?;
             if !r.is_finite() {
-                return Err(EpisodeError::Fatal(format!(
-                    "reward {r} at step {t} is not a finite number (state {obs:?})"
-                )));
+                return Err(EpisodeFailure::Reward {
+                    reward: r,
+                    step: t,
+                    state: format!(" (state {obs:?})"),
+                }
+                .into());
             }
             g += r;
             taken = t + 1;
@@ -267,7 +270,7 @@ impl EpisodeWorker for RobotWorker {
 }
 
 fn fatal(e: hetbo_script::ScriptError) -> EpisodeError {
-    EpisodeError::Fatal(e.to_string())
+    EpisodeError::fatal(e)
 }
 
 /// A streaming robot seen as a [`Plant`]: reset is the robot's own, told
