@@ -40,6 +40,33 @@ pub enum StreamError {
     /// A `[robot]` setting is invalid.
     #[error("pubsub.toml [robot]: {0}")]
     Config(String),
+    /// pubsub.toml is not TOML.
+    #[error("pubsub.toml [robot]: not TOML: {0}")]
+    NotToml(#[source] toml::de::Error),
+    /// The `[robot]` table does not have the schema's keys and types.
+    #[error("pubsub.toml [robot]: {0}")]
+    Table(#[source] toml::de::Error),
+    /// A robot of the fleet has an invalid setting.
+    #[error("pubsub.toml [robot]: fleet robot `{namespace}`: {source}")]
+    Fleet {
+        /// The robot's namespace.
+        namespace: String,
+        /// What is wrong with it.
+        #[source]
+        source: Box<StreamError>,
+    },
+    /// Zenoh refused an access-control setting.
+    #[error("pubsub.toml [robot]: auth: zenoh rejected {key}: {source}")]
+    Auth {
+        /// The Zenoh configuration key.
+        key: String,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
+    /// The session settings of pubsub.toml do not make a Zenoh config.
+    #[error("pubsub.toml [robot]: {0}")]
+    Session(#[source] Box<crate::LinkError>),
     /// Opening the Zenoh session, a publisher or a subscriber failed.
     #[error("zenoh: {what}: {message}")]
     Zenoh {
@@ -307,14 +334,10 @@ impl RobotConfig {
     /// Parses the `[robot]` table of a `pubsub.toml` text; a missing table
     /// gives the defaults, unknown keys are errors.
     pub fn from_pubsub_toml(text: &str) -> Result<Self> {
-        let doc: toml::Table =
-            toml::from_str(text).map_err(|e| StreamError::Config(format!("not TOML: {e}")))?;
+        let doc: toml::Table = toml::from_str(text).map_err(StreamError::NotToml)?;
         match doc.get("robot") {
             None => Ok(Self::default()),
-            Some(v) => v
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| StreamError::Config(e.to_string())),
+            Some(v) => v.clone().try_into().map_err(StreamError::Table),
         }
     }
 
@@ -370,8 +393,10 @@ impl RobotConfig {
                     fleet: Vec::new(),
                     ..self.clone()
                 };
-                one.validate()
-                    .map_err(|e| StreamError::Config(format!("fleet robot `{ns}`: {e}")))
+                one.validate().map_err(|e| StreamError::Fleet {
+                    namespace: ns.clone(),
+                    source: Box::new(e),
+                })
             })
             .collect()
     }
@@ -490,7 +515,10 @@ impl AuthConfig {
         let set = |conf: &mut zenoh::Config, key: &str, val: &str| {
             let json = serde_json::to_string(val).unwrap_or_default();
             conf.insert_json5(key, &json)
-                .map_err(|e| StreamError::Config(format!("auth: zenoh rejected {key}: {e}")))
+                .map_err(|source| StreamError::Auth {
+                    key: key.to_string(),
+                    source,
+                })
         };
         if let (Some(user), Some(var)) = (&self.user, &self.password_env) {
             let pw = std::env::var(var).map_err(|_| {
@@ -532,7 +560,10 @@ impl AuthConfig {
             set(conf, "transport/link/tls/connect_certificate", cert)?;
             set(conf, "transport/link/tls/connect_private_key", key)?;
             conf.insert_json5("transport/link/tls/enable_mtls", "true")
-                .map_err(|e| StreamError::Config(format!("auth: enable_mtls: {e}")))?;
+                .map_err(|source| StreamError::Auth {
+                    key: "transport/link/tls/enable_mtls".into(),
+                    source,
+                })?;
         }
         Ok(())
     }
@@ -543,7 +574,7 @@ impl AuthConfig {
 pub fn robot_zenoh_config(cfg: &crate::LinkConfig, role: crate::Role) -> Result<zenoh::Config> {
     let mut zc = cfg
         .zenoh_config(role)
-        .map_err(|e| StreamError::Config(e.to_string()))?;
+        .map_err(|e| StreamError::Session(Box::new(e)))?;
     if let Some(robot) = &cfg.robot {
         robot.validate()?;
         robot.auth.apply(&mut zc)?;
