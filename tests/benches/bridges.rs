@@ -15,9 +15,10 @@
 //! `BENCH_THREADS` (default 2); `BENCH_PYTHON_STEP=1` makes the pendulum
 //! bridge step in Python (`--python-step`) instead of its native step.
 
-use hetbo_integration::{venv_python, Bridge, Runtime};
 use hetbo_link::{wire, CpuLatencyRequest};
 use hetbo_mppi::Dynamics;
+use hetbo_testkit::bridge::{Bridge, Runtime};
+use hetbo_testkit::python_required;
 use std::process::Command;
 use std::time::{Duration, Instant};
 use zenoh::query::{ConsolidationMode, QueryTarget};
@@ -43,7 +44,7 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return; // `cargo test --benches` probing: nothing to list
     }
-    let Some(py) = venv_python() else { return };
+    let py = python_required();
     let steps = env_usize("BENCH_STEPS", 2000);
     let reps = env_usize("BENCH_REPS", 5);
     let threads = env_usize("BENCH_THREADS", 2);
@@ -202,7 +203,7 @@ fn main() {
             "--reps",
             &reps.to_string(),
         ])
-        .current_dir(hetbo_integration::repo_root())
+        .current_dir(hetbo_testkit::repo())
         .output()
         .unwrap_or_else(|e| fail("rollout-direct", &e));
     let line = String::from_utf8_lossy(&direct.stdout)

@@ -2,10 +2,11 @@
 //! (child processes) over Zenoh on tcp/127.0.0.1, each test on its own free
 //! port. Every wait is bounded by a timeout from pubsub.toml or the harness.
 
-use hetbo_integration::{fmu, venv_python, Runtime};
 use hetbo_link::wire::{self, Reply};
 use hetbo_link::{LinkError, PlantClient};
 use hetbo_mppi::{Builtin, Cost, CostBatch, Dynamics, Model, Mppi, MppiParams};
+use hetbo_testkit::bridge::Runtime;
+use hetbo_testkit::{fmu_required, python_required};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 
@@ -27,10 +28,8 @@ fn torques(n: usize) -> Vec<f64> {
 /// 8 rad/s clip, which MuJoCo does not have (asserted as the premise).
 #[test]
 fn pendulum_builtin_mujoco_fmu_agree() {
-    let Some(py) = venv_python() else { return };
-    let Some(fmu_path) = fmu("pendulum") else {
-        return;
-    };
+    let py = python_required();
+    let fmu_path = fmu_required("pendulum");
     let rt = Runtime::new().expect("runtime session");
     let (_mj, mj) = rt
         .bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"])
@@ -77,10 +76,8 @@ fn pendulum_builtin_mujoco_fmu_agree() {
 /// (fmi3 FMU state get/set) is checked against the built-in model too.
 #[test]
 fn fmi3_pendulum_bridge_matches_builtin() {
-    let Some(py) = venv_python() else { return };
-    let Some(path) = fmu("pendulum_fmi3") else {
-        return;
-    };
+    let py = python_required();
+    let path = fmu_required("pendulum_fmi3");
     let rt = Runtime::new().expect("runtime session");
     let arg = path.display().to_string();
     let (_b, plant) = rt
@@ -154,7 +151,7 @@ impl Cost for CheetahCost {
 /// and moves forward.
 #[test]
 fn mppi_on_half_cheetah_bridge_moves_forward() {
-    let Some(py) = venv_python() else { return };
+    let py = python_required();
     let rt = Runtime::new().expect("runtime session");
     let (_b, plant) = rt
         .bridge(
@@ -200,7 +197,7 @@ fn mppi_on_half_cheetah_bridge_moves_forward() {
 /// "no simulator answered" error within the step timeout, never a hang.
 #[test]
 fn killed_bridge_gives_a_clear_error_within_the_timeout() {
-    let Some(py) = venv_python() else { return };
+    let py = python_required();
     let rt = Runtime::new().expect("runtime session");
     let (mut b, plant) = rt
         .bridge(&py, "mujoco_bridge.py", &["--mjcf", "models/pendulum.xml"])
@@ -238,10 +235,8 @@ fn killed_bridge_gives_a_clear_error_within_the_timeout() {
 /// false) and by the bridge (an `unsupported` error reply).
 #[test]
 fn nostate_fmu_is_a_plant_and_refuses_rollouts() {
-    let Some(py) = venv_python() else { return };
-    let Some(path) = fmu("pendulum_nostate") else {
-        return;
-    };
+    let py = python_required();
+    let path = fmu_required("pendulum_nostate");
     let rt = Runtime::new().expect("runtime session");
     let arg = path.display().to_string();
     let (_b, plant) = rt
@@ -316,8 +311,8 @@ fn frame(header: &str, payload: &[f64]) -> Vec<u8> {
 /// frames, another version — get error replies, and the bridges keep serving.
 #[test]
 fn bad_requests_get_error_replies_and_bridges_keep_serving() {
-    let Some(py) = venv_python() else { return };
-    let Some(path) = fmu("pendulum") else { return };
+    let py = python_required();
+    let path = fmu_required("pendulum");
     let rt = Runtime::new().expect("runtime session");
     let arg = path.display().to_string();
     let (_m, mj) = rt
@@ -448,8 +443,8 @@ fn options(pairs: &[(&str, serde_json::Value)]) -> hetbo_link::Options {
 /// serves, and an option a bridge does not take is refused by name.
 #[test]
 fn options_reach_the_bridges_in_describe_and_reset() {
-    let Some(py) = venv_python() else { return };
-    let Some(path) = fmu("pendulum") else { return };
+    let py = python_required();
+    let path = fmu_required("pendulum");
     let rt = Runtime::new().expect("runtime session");
     let arg = path.display().to_string();
     let (fb, plain) = rt

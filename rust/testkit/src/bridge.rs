@@ -1,19 +1,19 @@
-//! # hetbo-integration
-//!
-//! Harness of the cross-process tests in `tests/tests/`: the hetbo runtime
-//! (this process, `hetbo-link`'s client) against the Python bridges of
-//! `scripts/sim/` started as child processes, over Zenoh on
+//! The cross-process harness of `tests/` (hetbo-integration): the hetbo
+//! runtime (the test's process, `hetbo-link`'s client) against the Python
+//! bridges of `scripts/sim/` started as child processes, over Zenoh on
 //! `tcp/127.0.0.1:<free port>`. It implements no equation of the paper; it
 //! checks that MPPI's rollouts (§III-B, eq. 1–2) and Algorithm 2's episodes
 //! reach MuJoCo and FMU physics intact.
 //!
-//! The bridges need the venv made by `scripts/setup_venv.sh` and the FMUs
-//! made by `scripts/build_fmu.sh`. Without them a test skips with a message —
-//! unless `CI=true`, where a missing venv or FMU is a failure.
+//! The bridges need the venv of `scripts/setup_venv.sh` and the FMUs of
+//! `scripts/build_fmu.sh`: a missing one fails the test with the command
+//! that makes it ([`crate::python_required`], [`crate::fmu_required`]),
+//! as every other test of the workspace does.
 
+use crate::{free_port, repo};
 use hetbo_link::{open_session, wait_for, LinkConfig, PlantClient, Role, SimAddress};
 use std::io::{BufRead, BufReader, Read};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
@@ -35,15 +35,6 @@ pub enum HarnessError {
     /// The link failed.
     #[error(transparent)]
     Link(#[from] hetbo_link::LinkError),
-    /// Local I/O.
-    #[error("{what}: {source}")]
-    Io {
-        /// What was being done.
-        what: String,
-        /// The error.
-        #[source]
-        source: std::io::Error,
-    },
 }
 
 /// Result alias of the harness.
@@ -51,75 +42,6 @@ pub type Result<T, E = HarnessError> = std::result::Result<T, E>;
 
 /// How long a bridge may take to import MuJoCo/fmpy and declare its keys.
 pub const READY_TIMEOUT: Duration = Duration::from_secs(120);
-
-/// The repository root.
-pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default()
-}
-
-fn in_ci() -> bool {
-    std::env::var("CI")
-        .map(|v| v == "true" || v == "1")
-        .unwrap_or(false)
-}
-
-/// The venv's Python, or `None` (with a message) when the test should skip.
-///
-/// Panics under `CI=true` when the venv is missing: CI must never pass by skipping.
-pub fn venv_python() -> Option<PathBuf> {
-    let py = repo_root().join(".venv/bin/python");
-    if py.exists() {
-        return Some(py);
-    }
-    if in_ci() {
-        panic!(
-            "CI=true but {} is missing: run scripts/setup_venv.sh before the tests",
-            py.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: {} is missing — run scripts/setup_venv.sh to run the bridge tests",
-        py.display()
-    );
-    None
-}
-
-/// An FMU of `models/fmu/`, or `None` (with a message) when it is not built.
-/// Panics under `CI=true` when it is missing.
-pub fn fmu(name: &str) -> Option<PathBuf> {
-    let p = repo_root().join("models/fmu").join(format!("{name}.fmu"));
-    if p.exists() {
-        return Some(p);
-    }
-    if in_ci() {
-        panic!(
-            "CI=true but {} is missing: run scripts/build_fmu.sh before the tests",
-            p.display()
-        );
-    }
-    eprintln!(
-        "SKIPPED: {} is missing — run scripts/build_fmu.sh",
-        p.display()
-    );
-    None
-}
-
-/// A free loopback TCP port (bound and released; the race is harmless for tests).
-pub fn free_port() -> Result<u16> {
-    let l = std::net::TcpListener::bind("127.0.0.1:0").map_err(|source| HarnessError::Io {
-        what: "bind 127.0.0.1:0".into(),
-        source,
-    })?;
-    l.local_addr()
-        .map(|a| a.port())
-        .map_err(|source| HarnessError::Io {
-            what: "local_addr".into(),
-            source,
-        })
-}
 
 /// The runtime side: a session listening on its own free loopback port.
 pub struct Runtime {
@@ -134,7 +56,7 @@ pub struct Runtime {
 impl Runtime {
     /// Opens the session on a free port.
     pub fn new() -> Result<Self> {
-        let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
         let cfg = LinkConfig::builtin().with_endpoints(
             Role::Runtime,
             std::slice::from_ref(&endpoint),
@@ -204,7 +126,7 @@ impl Bridge {
     /// Spawns `python <script> <args>` (script relative to the repository
     /// root) and waits (at most [`READY_TIMEOUT`]) for a JSON ready line.
     pub fn spawn_raw(python: &Path, script: &str, args: &[&str]) -> Result<Self> {
-        let root = repo_root();
+        let root = repo();
         let path = root.join(script);
         let cmd_line = format!("{} {} {}", python.display(), path.display(), args.join(" "));
         let mut cmd = Command::new(python);

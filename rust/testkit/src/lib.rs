@@ -2,14 +2,22 @@
 //! tests (a dev-dependency only, never published):
 //!
 //! * [`repo`], [`scripts`], [`python`]: where things are;
+//! * [`python_required`], [`fmu_required`]: the venv and the FMUs a test
+//!   needs. One policy for a missing tool: the test fails, naming the
+//!   command that makes it (`scripts/setup_venv.sh`,
+//!   `scripts/build_fmu.sh`), never a silent skip — CI makes both first;
 //! * [`free_port`], [`loopback`]: loopback endpoints on ports free right now;
 //! * [`Proc`], [`run_within`], [`spawn_ready`]: child processes that are
 //!   killed when a test fails and waited for with a limit;
 //! * [`robot`]: `scripts/sim/robot_sim.py` as a child process, its events in
-//!   robot time, and Zenoh sessions to it.
+//!   robot time, and Zenoh sessions to it;
+//! * [`bridge`]: the MuJoCo and FMU bridges of `scripts/sim/` as child
+//!   processes and a runtime session to drive them (the tests of `tests/`).
 //!
 //! Every wait here takes a timeout; nothing listens beyond 127.0.0.1.
 
+#[cfg(feature = "robot")]
+pub mod bridge;
 #[cfg(feature = "robot")]
 pub mod robot;
 
@@ -42,6 +50,18 @@ pub fn python_required() -> PathBuf {
     assert!(
         p.exists(),
         "this test needs the Python venv with eclipse-zenoh and mujoco: run scripts/setup_venv.sh (or set HETBO_PYTHON); {} is missing",
+        p.display()
+    );
+    p
+}
+
+/// An FMU of `models/fmu/` (`<name>.fmu`), failing the test with what to
+/// do when it is not built.
+pub fn fmu_required(name: &str) -> PathBuf {
+    let p = repo().join("models/fmu").join(format!("{name}.fmu"));
+    assert!(
+        p.exists(),
+        "this test needs the FMUs: run scripts/build_fmu.sh; {} is missing",
         p.display()
     );
     p

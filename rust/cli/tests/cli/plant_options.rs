@@ -47,22 +47,10 @@ fn run(exp: &TempFile, ep: &str, dir: &std::path::Path) -> Finished {
     )
 }
 
-/// fmu_bridge.py on models/fmu/pendulum.fmu connected to `ep`, ready; None
-/// (test skipped, with a message) when the FMU is not built.
-fn fmu_bridge(ep: &str) -> Option<Proc> {
-    let fmu = repo().join("models/fmu/pendulum.fmu");
-    if !fmu.exists() {
-        assert!(
-            std::env::var("CI").as_deref() != Ok("true"),
-            "CI=true but {} is missing",
-            fmu.display()
-        );
-        eprintln!(
-            "SKIPPED: {} is missing — run scripts/build_fmu.sh",
-            fmu.display()
-        );
-        return None;
-    }
+/// fmu_bridge.py on models/fmu/pendulum.fmu connected to `ep`, ready (the
+/// test fails, naming scripts/build_fmu.sh, when the FMU is not built).
+fn fmu_bridge(ep: &str) -> Proc {
+    let fmu = fmu_required("pendulum");
     // The venv of scripts/setup_venv.sh, or HETBO_PYTHON.
     let (p, line) = spawn_ready(
         Command::new(python())
@@ -75,13 +63,13 @@ fn fmu_bridge(ep: &str) -> Option<Proc> {
         Duration::from_secs(60),
     );
     assert!(line.contains("\"instance\""), "not a ready line: {line:?}");
-    Some(p)
+    p
 }
 
 #[test]
 fn options_reach_the_fmu_bridge_and_unknown_ones_are_refused_by_name() {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let Some(_b) = fmu_bridge(&ep) else { return };
+    let _b = fmu_bridge(&ep);
     let d = tempfile::tempdir().unwrap();
     let good = experiment(
         "opt_good",
@@ -108,7 +96,7 @@ fn options_reach_the_fmu_bridge_and_unknown_ones_are_refused_by_name() {
 #[test]
 fn a_plant_state_that_is_not_the_models_is_refused_naming_both_sides() {
     let ep = format!("tcp/127.0.0.1:{}", free_port());
-    let Some(_b) = fmu_bridge(&ep) else { return };
+    let _b = fmu_bridge(&ep);
     let d = tempfile::tempdir().unwrap();
     let exp = experiment(
         "opt_state",

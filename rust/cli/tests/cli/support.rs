@@ -4,8 +4,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// The venv's Python: a missing venv fails the test, naming
+/// scripts/setup_venv.sh (or HETBO_PYTHON), rather than a spawn error.
+pub use hetbo_testkit::python_required as python;
 pub use hetbo_testkit::{
-    free_port, python, read, repo, run_within, spawn_ready, Finished, Proc, TempFile,
+    fmu_required, free_port, read, repo, run_within, spawn_ready, Finished, Proc, TempFile,
 };
 
 /// The `hetbo` binary under test, run from the repository root.
