@@ -6,7 +6,7 @@
 //! bounds, seed), a rollout model ([`RolloutModel`]: a built-in model, a
 //! simulator's rollout service over Zenoh, a robot's kinematic model) and
 //! the task's cost (the Rust built-in cost of a model,
-//! [`hetbo_mppi::costs::builtin`], or the task's Lua script, run by
+//! [`hetbo_mppi::builtin_costs::builtin`], or the task's Lua script, run by
 //! `hetbo-script` in its sandbox and batched LuaJIT path).
 //!
 //! [`Controller::at`] builds it from an experiment and a point x (what every
@@ -19,7 +19,8 @@
 //! master can roll the controller back.
 
 use hetbo_mppi::{
-    costs, Builtin, Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError, MppiParams, Tail,
+    builtin_costs as costs, Builtin, Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError,
+    MppiParams, Tail,
 };
 use hetbo_script::spec::ExperimentSpec;
 use serde::{Deserialize, Serialize};
@@ -71,7 +72,7 @@ pub type Result<T, E = ControlError> = std::result::Result<T, E>;
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CostSource {
-    /// The Rust built-in cost of the rollout model (`hetbo_mppi::costs`).
+    /// The Rust built-in cost of the rollout model (`hetbo_mppi::builtin_costs`).
     Builtin,
     /// The task of a Lua experiment script, at this path relative to the
     /// scripts root (`experiments/pendulum.lua`).

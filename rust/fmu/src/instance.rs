@@ -1,277 +1,244 @@
-//! One FMU instance: the state machine of FMI 2.0 / 3.0 co-simulation around
-//! a built-in model. Pure Rust; `ffi` (FMI 2.0) and `ffi3` (FMI 3.0) adapt it
-//! to the two C APIs, so both run the very same instance code.
+//! What an FMI instance of this library runs: a built-in plant model
+//! ([`PlantInstance`]) or the MPPI controller ([`ControllerInstance`]), chosen by
+//! the GUID / instantiation token. The FMI 2.0 and 3.0 adapters call only
+//! [`FmuInstance`], so both kinds share every exported function.
 
+use crate::controller::{ControllerInstance, CtrlSnapshot};
 use crate::error::{FmuError, Result};
-use crate::lifecycle::{Lifecycle, Phase};
-use hetbo_mppi::{Builtin, Model};
+use crate::lifecycle::Lifecycle;
+use crate::plant::{PlantInstance, PlantSnapshot};
+use crate::xml::{parse_guid, time_value_reference};
+use std::path::PathBuf;
 
-/// What a value reference points at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Var {
-    /// State entry `i` (output).
-    State(usize),
-    /// Action entry `i` (input).
-    Input(usize),
-    /// Initial state entry `i` (fixed parameter).
-    Init(usize),
+/// A plant or a controller instance.
+#[derive(Debug)]
+pub enum FmuInstance {
+    /// A built-in model as a plant.
+    Plant(PlantInstance),
+    /// The MPPI controller.
+    Controller(Box<ControllerInstance>),
 }
 
-/// A copy of everything that determines the instance's future: the value
-/// behind `fmi2FMUstate` / `fmi3FMUState`.
+/// The value behind an FMU state pointer.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Snapshot {
-    /// Model name, so a snapshot is never applied to another model.
-    pub model: &'static str,
-    /// Phase at the time of the snapshot.
-    pub phase: Phase,
-    /// Simulation time.
-    pub time: f64,
-    /// Model state.
-    pub state: Vec<f64>,
-    /// Current inputs.
-    pub input: Vec<f64>,
-    /// Initial-state parameters.
-    pub init: Vec<f64>,
+pub enum InstanceSnapshot {
+    /// Of a plant.
+    Plant(PlantSnapshot),
+    /// Of a controller.
+    Controller(Box<CtrlSnapshot>),
 }
 
-const SNAP_TAG: &[u8; 8] = b"HBFMUST1";
-
-impl Snapshot {
-    /// Serialized size: tag, phase, nx, nu (u32 each), then f64s
-    /// time, state, input, init — all little-endian.
-    pub fn serialized_size(&self) -> usize {
-        8 + 12 + 8 * (1 + 2 * self.state.len() + self.input.len())
-    }
-
-    /// Little-endian bytes, see [`Snapshot::serialized_size`].
+impl InstanceSnapshot {
+    /// Serialized bytes.
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(self.serialized_size());
-        out.extend_from_slice(SNAP_TAG);
-        out.extend_from_slice(&self.phase.code().to_le_bytes());
-        out.extend_from_slice(&(self.state.len() as u32).to_le_bytes());
-        out.extend_from_slice(&(self.input.len() as u32).to_le_bytes());
-        for v in std::iter::once(&self.time)
-            .chain(&self.state)
-            .chain(&self.input)
-            .chain(&self.init)
-        {
-            out.extend_from_slice(&v.to_le_bytes());
+        match self {
+            InstanceSnapshot::Plant(s) => s.to_bytes(),
+            InstanceSnapshot::Controller(s) => s.to_bytes(),
         }
-        out
     }
 
-    /// Parses bytes made by [`Snapshot::to_bytes`] for `model`.
-    pub fn from_bytes(model: &Builtin, bytes: &[u8]) -> Result<Self> {
-        let bad = |m: String| FmuError::BadSerializedState(m);
-        if bytes.len() < 20 || &bytes[..8] != SNAP_TAG {
-            return Err(bad("it does not start with the hetbo FMU state tag".into()));
+    /// Serialized size.
+    pub fn serialized_size(&self) -> usize {
+        match self {
+            InstanceSnapshot::Plant(s) => s.serialized_size(),
+            InstanceSnapshot::Controller(s) => s.serialized_size(),
         }
-        let u32_at =
-            |i: usize| u32::from_le_bytes([bytes[i], bytes[i + 1], bytes[i + 2], bytes[i + 3]]);
-        let phase = Phase::from_code(u32_at(8))
-            .ok_or_else(|| bad(format!("unknown phase {}", u32_at(8))))?;
-        let (nx, nu) = (u32_at(12) as usize, u32_at(16) as usize);
-        if nx != model.state_dim() || nu != model.action_dim() {
-            return Err(bad(format!(
-                "it has {nx} states and {nu} inputs, the {} model has {} and {}",
-                model.name(),
-                model.state_dim(),
-                model.action_dim()
-            )));
-        }
-        let want = 20 + 8 * (1 + 2 * nx + nu);
-        if bytes.len() != want {
-            return Err(bad(format!("it is {} bytes, expected {want}", bytes.len())));
-        }
-        let vals: Vec<f64> = bytes[20..]
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-            .collect();
-        Ok(Self {
-            model: model.name(),
-            phase,
-            time: vals[0],
-            state: vals[1..1 + nx].to_vec(),
-            input: vals[1 + nx..1 + nx + nu].to_vec(),
-            init: vals[1 + nx + nu..].to_vec(),
-        })
     }
 }
 
-/// One co-simulation instance of a built-in model.
-#[derive(Debug, Clone)]
-pub struct Instance {
-    /// The model (the same type the controller rolls out).
-    pub model: Builtin,
-    /// Whether FMU state get/set/serialize is exported.
-    pub state_support: bool,
-    /// Phase, time and stop time.
-    pub life: Lifecycle,
-    /// Model state.
-    pub state: Vec<f64>,
-    /// Inputs (actions).
-    pub input: Vec<f64>,
-    /// Initial-state parameters.
-    pub init: Vec<f64>,
-    /// Scratch for the next state.
-    next: Vec<f64>,
+/// The directory behind an FMI resource location: a `file:` URI (FMI 2.0;
+/// `file:///p`, `file:/p`, `file://localhost/p`, percent-escapes decoded) or
+/// a plain path (FMI 3.0).
+pub fn resource_dir(location: &str) -> PathBuf {
+    let rest = if let Some(r) = location.strip_prefix("file://localhost") {
+        r
+    } else if let Some(r) = location.strip_prefix("file://") {
+        r
+    } else if let Some(r) = location.strip_prefix("file:") {
+        r
+    } else {
+        return PathBuf::from(location);
+    };
+    let b = rest.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    PathBuf::from(String::from_utf8_lossy(&out).into_owned())
 }
 
-impl Instance {
-    /// A freshly instantiated model at its nominal initial state.
-    pub fn new(model: Builtin, state_support: bool) -> Self {
-        let init = model.initial_state();
-        Self {
-            model,
-            state_support,
-            life: Lifecycle::default(),
-            state: init.clone(),
-            input: vec![0.0; model.action_dim()],
-            next: vec![0.0; model.state_dim()],
-            init,
+impl FmuInstance {
+    /// The instance a GUID / instantiation token names; a controller reads
+    /// its resources from `resources`. `term` is what the caller's FMI
+    /// version calls the token ("GUID", "instantiation token").
+    pub fn instantiate(token: &str, resources: Option<&str>, term: &'static str) -> Result<Self> {
+        if token.starts_with("hetbo:1:mppi:") {
+            let loc = resources.filter(|r| !r.is_empty()).ok_or_else(|| {
+                FmuError::Resource(
+                    "no resource location was given; the controller's controller.json and scripts are in the FMU's resources/".into(),
+                )
+            })?;
+            let dir = resource_dir(loc);
+            return Ok(FmuInstance::Controller(Box::new(ControllerInstance::load(
+                &dir, token, term,
+            )?)));
         }
-    }
-
-    /// Number of real variables (2·nx + nu).
-    pub fn var_count(&self) -> usize {
-        2 * self.model.state_dim() + self.model.action_dim()
-    }
-
-    /// Resolves a value reference.
-    pub fn var(&self, vr: u32) -> Result<Var> {
-        let (nx, nu) = (self.model.state_dim(), self.model.action_dim());
-        let i = vr as usize;
-        if i < nx {
-            Ok(Var::State(i))
-        } else if i < nx + nu {
-            Ok(Var::Input(i - nx))
-        } else if i < 2 * nx + nu {
-            Ok(Var::Init(i - nx - nu))
-        } else {
-            Err(FmuError::BadValueReference {
-                vr,
-                count: self.var_count(),
-            })
-        }
-    }
-
-    /// The name of a variable, as in modelDescription.xml.
-    pub fn var_name(&self, v: Var) -> String {
-        match v {
-            Var::State(i) => self.model.state_names()[i].to_string(),
-            Var::Input(i) => crate::xml::input_name(&self.model, i),
-            Var::Init(i) => format!("{}_init", self.model.state_names()[i]),
-        }
-    }
-
-    /// fmi2GetReal for one reference.
-    pub fn get(&self, vr: u32) -> Result<f64> {
-        Ok(match self.var(vr)? {
-            Var::State(i) => self.state[i],
-            Var::Input(i) => self.input[i],
-            Var::Init(i) => self.init[i],
-        })
-    }
-
-    /// fmi2SetReal for one reference.
-    pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
-        let v = self.var(vr)?;
-        FmuError::check_finite(value, || self.var_name(v))?;
-        match v {
-            Var::State(_) => return Err(FmuError::output(self.var_name(v))),
-            Var::Input(i) => self.input[i] = value,
-            Var::Init(i) => {
-                self.life.check_fixed(|| self.var_name(v))?;
-                self.init[i] = value;
-                // Outputs are "calculated" from the initial state until the first step.
-                self.state[i] = value;
-            }
-        }
-        Ok(())
-    }
-
-    /// fmi2ExitInitializationMode.
-    pub fn exit_init(&mut self) -> Result<()> {
-        let (state, init) = (&mut self.state, &self.init);
-        self.life.exit_init(|| {
-            state.copy_from_slice(init);
-            Ok(())
-        })
-    }
-
-    /// fmi2Reset: back to the state after fmi2Instantiate.
-    pub fn reset(&mut self) {
-        *self = Self::new(self.model, self.state_support);
-    }
-
-    /// fmi2DoStep: h/dt model steps with the current inputs held.
-    pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
-        let dt = self.model.dt();
-        let n = self.life.check_step(current, h, || {
-            let n = (h / dt).round();
-            if !h.is_finite() || n < 1.0 || (n * dt - h).abs() > 1e-9 * h.max(dt) || n > 1e9 {
-                return Err(FmuError::StepSize { h, dt });
-            }
-            Ok(n as u64)
+        let (model, state_support) = parse_guid(token).map_err(|e| match e {
+            FmuError::BadGuid { token, .. } => FmuError::BadGuid { term, token },
+            e => e,
         })?;
-        for _ in 0..n {
-            self.model.step(&self.state, &self.input, &mut self.next);
-            std::mem::swap(&mut self.state, &mut self.next);
-        }
-        self.life.time = current + h;
-        if !self.state.iter().all(|x| x.is_finite()) {
-            self.life.phase = Phase::Error;
-            return Err(FmuError::Diverged { t: self.life.time });
-        }
-        Ok(())
+        Ok(FmuInstance::Plant(PlantInstance::new(model, state_support)))
     }
 
-    fn need_state(&self, op: &'static str) -> Result<()> {
-        if self.state_support {
-            Ok(())
-        } else {
-            Err(FmuError::NoStateSupport(op))
+    /// Phase, time and stop time.
+    pub fn life(&self) -> &Lifecycle {
+        match self {
+            FmuInstance::Plant(i) => &i.life,
+            FmuInstance::Controller(c) => &c.life,
         }
     }
 
-    /// fmi2GetFMUstate.
-    pub fn snapshot(&self) -> Result<Snapshot> {
-        self.need_state("getFMUState")?;
-        Ok(Snapshot {
-            model: self.model.name(),
-            phase: self.life.phase,
-            time: self.life.time,
-            state: self.state.clone(),
-            input: self.input.clone(),
-            init: self.init.clone(),
-        })
-    }
-
-    /// fmi2SetFMUstate.
-    pub fn restore(&mut self, s: &Snapshot) -> Result<()> {
-        self.need_state("setFMUState")?;
-        if s.model != self.model.name()
-            || s.state.len() != self.state.len()
-            || s.input.len() != self.input.len()
-        {
-            return Err(FmuError::BadSerializedState(format!(
-                "the state belongs to model {}, this instance runs {}",
-                s.model,
-                self.model.name()
-            )));
+    fn life_mut(&mut self) -> &mut Lifecycle {
+        match self {
+            FmuInstance::Plant(i) => &mut i.life,
+            FmuInstance::Controller(c) => &mut c.life,
         }
-        self.life.phase = s.phase;
-        self.life.time = s.time;
-        self.state.copy_from_slice(&s.state);
-        self.input.copy_from_slice(&s.input);
-        self.init.copy_from_slice(&s.init);
-        Ok(())
     }
 
-    /// Checks serialization is allowed (the same flag as get/set state).
+    /// Simulation time.
+    pub fn time(&self) -> f64 {
+        self.life().time
+    }
+
+    /// FMI 3.0's `time` value reference.
+    pub fn time_vr(&self) -> u32 {
+        match self {
+            FmuInstance::Plant(i) => time_value_reference(&i.model),
+            FmuInstance::Controller(c) => c.time_vr(),
+        }
+    }
+
+    /// Get one real.
+    pub fn get(&self, vr: u32) -> Result<f64> {
+        match self {
+            FmuInstance::Plant(i) => i.get(vr),
+            FmuInstance::Controller(c) => c.get(vr),
+        }
+    }
+
+    /// Set one real.
+    pub fn set(&mut self, vr: u32, v: f64) -> Result<()> {
+        match self {
+            FmuInstance::Plant(i) => i.set(vr, v),
+            FmuInstance::Controller(c) => c.set(vr, v),
+        }
+    }
+
+    /// Get one integer (the controller's horizon, rollouts, seed).
+    pub fn get_int(&self, vr: u32) -> Result<u64> {
+        match self {
+            FmuInstance::Plant(_) => Err(FmuError::NoSuchType("integer")),
+            FmuInstance::Controller(c) => c.get_int(vr),
+        }
+    }
+
+    /// Set one integer.
+    pub fn set_int(&mut self, vr: u32, v: i128) -> Result<()> {
+        match self {
+            FmuInstance::Plant(_) => Err(FmuError::NoSuchType("integer")),
+            FmuInstance::Controller(c) => c.set_int(vr, v),
+        }
+    }
+
+    /// Setup experiment.
+    pub fn setup(&mut self, start: f64, stop: Option<f64>) -> Result<()> {
+        self.life_mut().setup(start, stop)
+    }
+
+    /// Enter initialization mode.
+    pub fn enter_init(&mut self) -> Result<()> {
+        self.life_mut().enter_init()
+    }
+
+    /// Exit initialization mode.
+    pub fn exit_init(&mut self) -> Result<()> {
+        match self {
+            FmuInstance::Plant(i) => i.exit_init(),
+            FmuInstance::Controller(c) => c.exit_init(),
+        }
+    }
+
+    /// Terminate.
+    pub fn terminate(&mut self) -> Result<()> {
+        self.life_mut().terminate()
+    }
+
+    /// Reset to the instantiated state.
+    pub fn reset(&mut self) -> Result<()> {
+        match self {
+            FmuInstance::Plant(i) => {
+                i.reset();
+                Ok(())
+            }
+            FmuInstance::Controller(c) => c.reset(),
+        }
+    }
+
+    /// One communication step.
+    pub fn do_step(&mut self, current: f64, h: f64) -> Result<()> {
+        match self {
+            FmuInstance::Plant(i) => i.do_step(current, h),
+            FmuInstance::Controller(c) => c.do_step(current, h),
+        }
+    }
+
+    /// Whether FMU state functions are allowed (controllers always allow them).
     pub fn check_serialize(&self, op: &'static str) -> Result<()> {
-        self.need_state(op)
+        match self {
+            FmuInstance::Plant(i) => i.check_serialize(op),
+            FmuInstance::Controller(_) => Ok(()),
+        }
+    }
+
+    /// The FMU state.
+    pub fn snapshot(&self) -> Result<InstanceSnapshot> {
+        match self {
+            FmuInstance::Plant(i) => Ok(InstanceSnapshot::Plant(i.snapshot()?)),
+            FmuInstance::Controller(c) => Ok(InstanceSnapshot::Controller(Box::new(c.snapshot()))),
+        }
+    }
+
+    /// Restores an FMU state of this instance's kind.
+    pub fn restore(&mut self, s: &InstanceSnapshot) -> Result<()> {
+        match (self, s) {
+            (FmuInstance::Plant(i), InstanceSnapshot::Plant(s)) => i.restore(s),
+            (FmuInstance::Controller(c), InstanceSnapshot::Controller(s)) => c.restore(s),
+            _ => Err(FmuError::BadSerializedState(
+                "a plant's state given to a controller, or the reverse".into(),
+            )),
+        }
+    }
+
+    /// Parses serialized bytes of an FMU state of this instance.
+    pub fn snapshot_from_bytes(&self, bytes: &[u8]) -> Result<InstanceSnapshot> {
+        match self {
+            FmuInstance::Plant(i) => Ok(InstanceSnapshot::Plant(PlantSnapshot::from_bytes(
+                &i.model, bytes,
+            )?)),
+            FmuInstance::Controller(c) => Ok(InstanceSnapshot::Controller(Box::new(
+                c.snapshot_from_bytes(bytes)?,
+            ))),
+        }
     }
 }
 
@@ -279,82 +246,18 @@ impl Instance {
 mod tests {
     use super::*;
 
-    fn stepping(name: &str) -> Instance {
-        let mut i = Instance::new(Builtin::from_name(name).unwrap(), true);
-        i.life.setup(0.0, None).unwrap();
-        i.life.enter_init().unwrap();
-        i.exit_init().unwrap();
-        i
-    }
-
     #[test]
-    fn do_step_is_n_model_steps() {
-        let mut i = stepping("pendulum");
-        i.set(2, 1.5).unwrap();
-        i.do_step(0.0, 0.15).unwrap();
-        // Reference: three steps of the same model by hand.
-        let m = Builtin::from_name("pendulum").unwrap();
-        let mut s = m.initial_state();
-        let mut n = vec![0.0; 2];
-        for _ in 0..3 {
-            m.step(&s, &[1.5], &mut n);
-            s.copy_from_slice(&n);
-        }
-        assert_eq!(i.state, s);
-        assert!((i.life.time - 0.15).abs() < 1e-15);
-    }
-
-    #[test]
-    fn bad_step_sizes_and_times_are_errors() {
-        let mut i = stepping("pendulum");
-        assert!(matches!(
-            i.do_step(0.0, 0.07),
-            Err(FmuError::StepSize { .. })
-        ));
-        assert!(matches!(
-            i.do_step(0.0, 0.0),
-            Err(FmuError::StepSize { .. })
-        ));
-        assert!(matches!(
-            i.do_step(0.0, f64::NAN),
-            Err(FmuError::StepSize { .. })
-        ));
-        assert!(matches!(
-            i.do_step(1.0, 0.05),
-            Err(FmuError::TimeMismatch { .. })
-        ));
-        assert!(matches!(i.set(0, 1.0), Err(FmuError::NotSettable { .. })));
-        assert!(matches!(
-            i.set(2, f64::NAN),
-            Err(FmuError::NonFinite { .. })
-        ));
-        assert!(matches!(i.set(3, 1.0), Err(FmuError::NotSettable { .. })));
-        assert!(matches!(i.get(5), Err(FmuError::BadValueReference { .. })));
-    }
-
-    #[test]
-    fn snapshot_round_trips_through_bytes() {
-        let mut i = stepping("acrobot");
-        i.set(4, 0.3).unwrap();
-        i.do_step(0.0, 0.4).unwrap();
-        let s = i.snapshot().unwrap();
-        let b = s.to_bytes();
-        assert_eq!(b.len(), s.serialized_size());
-        let back = Snapshot::from_bytes(&i.model, &b).unwrap();
-        assert_eq!(back, s);
-        i.do_step(0.4, 0.2).unwrap();
-        let after = i.state.clone();
-        i.restore(&back).unwrap();
-        i.do_step(0.4, 0.2).unwrap();
-        assert_eq!(i.state, after);
-        let other = Builtin::from_name("pendulum").unwrap();
-        assert!(Snapshot::from_bytes(&other, &b).is_err());
-        assert!(Snapshot::from_bytes(&i.model, &b[..b.len() - 1]).is_err());
-    }
-
-    #[test]
-    fn no_state_support_refuses_snapshots() {
-        let i = Instance::new(Builtin::from_name("pendulum").unwrap(), false);
-        assert!(matches!(i.snapshot(), Err(FmuError::NoStateSupport(_))));
+    fn resource_locations_become_paths() {
+        assert_eq!(
+            resource_dir("file:///tmp/a%20b/res/"),
+            PathBuf::from("/tmp/a b/res/")
+        );
+        assert_eq!(resource_dir("file:/tmp/x"), PathBuf::from("/tmp/x"));
+        assert_eq!(
+            resource_dir("file://localhost/tmp/x"),
+            PathBuf::from("/tmp/x")
+        );
+        assert_eq!(resource_dir("/tmp/y/"), PathBuf::from("/tmp/y/"));
+        assert_eq!(resource_dir("file:///tmp/100%"), PathBuf::from("/tmp/100%"));
     }
 }

@@ -43,6 +43,19 @@ pub enum StreamError {
     /// A `[robot]` setting is invalid.
     #[error("pubsub.toml [robot]: {0}")]
     Config(String),
+    /// A robot of the fleet has an invalid setting.
+    #[error("pubsub.toml [robot]: fleet robot `{namespace}`: {source}")]
+    Fleet {
+        /// The robot's namespace.
+        namespace: String,
+        /// What is wrong with it.
+        #[source]
+        source: Box<StreamError>,
+    },
+    /// The link refused the robot's session settings (pubsub.toml's
+    /// session keys or `[robot.auth]`).
+    #[error(transparent)]
+    Link(Box<LinkError>),
     /// Opening the Zenoh session, a publisher or a subscriber failed.
     #[error("zenoh: {what}: {message}")]
     Zenoh {
@@ -121,13 +134,14 @@ pub type Result<T, E = StreamError> = std::result::Result<T, E>;
 /// A link error on the robot's path (its session, its `[robot]` table) as
 /// the robot says it: a `[robot]` setting or a refused session config is
 /// [`StreamError::Config`], a session Zenoh did not open
-/// [`StreamError::Zenoh`].
+/// [`StreamError::Zenoh`], any other refusal keeps the link's error
+/// ([`StreamError::Link`]).
 impl From<LinkError> for StreamError {
     fn from(e: LinkError) -> Self {
         match e {
             LinkError::Robot(m) => Self::Config(m),
             LinkError::Zenoh { what, message } => Self::Zenoh { what, message },
-            other => Self::Config(other.to_string()),
+            other => Self::Link(Box::new(other)),
         }
     }
 }
@@ -215,8 +229,10 @@ impl RobotSettings for RobotConfig {
                     fleet: Vec::new(),
                     ..self.clone()
                 };
-                one.validate()
-                    .map_err(|e| StreamError::Config(format!("fleet robot `{ns}`: {e}")))
+                one.validate().map_err(|e| StreamError::Fleet {
+                    namespace: ns.clone(),
+                    source: Box::new(e),
+                })
             })
             .collect()
     }

@@ -12,10 +12,11 @@
 //! replays the journal: the same asks come out of the rebuilt tuners, and
 //! episodes already in the journal are reused instead of rerun.
 
-pub use crate::error::EpisodeError;
+pub use crate::error::{EpisodeError, EpisodeFailure};
 use crate::error::{Result, RunnerError, TunerError};
 use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
+use hetbo_opt::Source;
 pub use hetbo_report::journal::{points_at, total_episodes};
 use std::collections::{HashMap, VecDeque};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -29,8 +30,8 @@ use std::time::Instant;
 pub struct Proposal {
     /// The point, in the search space's own units.
     pub x: Vec<f64>,
-    /// Its source.
-    pub source: String,
+    /// Where it came from (start, design, model, fallback).
+    pub source: Source,
 }
 
 /// A tuner's recommendation as the runner re-evaluates it.
@@ -455,9 +456,10 @@ fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::
         let t0 = Instant::now();
         let r = catch_unwind(AssertUnwindSafe(|| worker.episode(&job.x, job.seed))).unwrap_or_else(
             |_| {
-                Err(EpisodeError::Fatal(
-                    "the controller panicked (a bug in hetbo)".into(),
-                ))
+                Err(
+                    EpisodeFailure::Panicked("the controller panicked (a bug in hetbo)".into())
+                        .into(),
+                )
             },
         );
         let lost = matches!(r, Err(EpisodeError::Lost(_)));
@@ -633,7 +635,7 @@ impl<'a> Coordinator<'a> {
             return Err(tuner_err(r, e));
         }
         let failures = r.tuner.fit_failures();
-        let sources: Vec<String> = props.iter().map(|p| p.source.clone()).collect();
+        let sources: Vec<String> = props.iter().map(|p| p.source.to_string()).collect();
         let mut b = Batch {
             iter,
             slots: vec![vec![None; spec.episodes]; q],
@@ -738,13 +740,13 @@ impl<'a> Coordinator<'a> {
                 self.replays.ran(&rec, &out);
                 Ok(Some((job, rec)))
             }
-            Err(EpisodeError::Lost(reason)) => {
-                self.worker_lost(w, job, reason)?;
+            Err(EpisodeError::Lost(cause)) => {
+                self.worker_lost(w, job, cause.to_string())?;
                 Ok(None)
             }
-            Err(EpisodeError::Fatal(reason)) => Err(RunnerError::Episode {
+            Err(source @ EpisodeError::Fatal(_)) => Err(RunnerError::Episode {
                 job: job.key.to_string(),
-                reason,
+                source,
             }),
         }
     }
@@ -1088,13 +1090,13 @@ mod tests {
             if let Some(s) = self.start.take() {
                 return Ok(vec![Proposal {
                     x: s,
-                    source: "start".into(),
+                    source: Source::Start,
                 }]);
             }
             Ok((0..q)
                 .map(|i| Proposal {
                     x: vec![(self.state + 0.618 * (i as f64 + 1.0)).fract()],
-                    source: "model".into(),
+                    source: Source::Model,
                 })
                 .collect())
         }
@@ -1149,7 +1151,9 @@ mod tests {
         ) -> std::result::Result<EpisodeOutcome, EpisodeError> {
             self.count += 1;
             if self.die && self.count == 2 {
-                return Err(EpisodeError::Lost("simulator vanished".into()));
+                return Err(EpisodeError::lost(std::io::Error::other(
+                    "simulator vanished",
+                )));
             }
             std::thread::sleep(std::time::Duration::from_millis(seed % 3));
             Ok(EpisodeOutcome {
@@ -1423,13 +1427,13 @@ mod tests {
             let source = if self.n == 3 {
                 self.failed
                     .push("GP fit on 2 points failed: too few points".into());
-                "fallback"
+                Source::Fallback
             } else {
-                "model"
+                Source::Model
             };
             Ok(vec![Proposal {
                 x: vec![0.1 * self.n as f64],
-                source: source.into(),
+                source,
             }])
         }
         fn tell(&mut self, _: &[Vec<f64>], _: &[Vec<f64>]) -> std::result::Result<(), TunerError> {

@@ -9,7 +9,7 @@
 //! stopping after the first step whose observation the task's `done`
 //! accepts or that the plant ends.
 
-use crate::engine::{EpisodeError, EpisodeOutcome};
+use crate::engine::{EpisodeError, EpisodeFailure, EpisodeOutcome};
 use crate::plants::Plant;
 use crate::task::TaskHost;
 use hetbo_control::{ControlError, Controller, CostRef, RolloutModel};
@@ -81,14 +81,14 @@ impl From<ControlError> for EpisodeError {
     /// reruns it); anything else the controller refuses ends the run.
     fn from(e: ControlError) -> Self {
         match e {
-            ControlError::ModelLost(_) => Self::Lost(e.to_string()),
-            _ => Self::Fatal(e.to_string()),
+            ControlError::ModelLost(_) => Self::lost(e),
+            _ => Self::fatal(e),
         }
     }
 }
 
 fn fatal(e: ScriptError) -> EpisodeError {
-    EpisodeError::Fatal(e.to_string())
+    EpisodeError::fatal(e)
 }
 
 /// Runs one episode of at most `steps` steps: `plant.reset(seed)`, then
@@ -134,9 +134,12 @@ where
             let reward = match reward {
                 Ok(v) if v.is_finite() => v,
                 Ok(v) => {
-                    let e = EpisodeError::Fatal(format!(
-                        "reward {v} at step {t} is not a finite number"
-                    ));
+                    let e = EpisodeFailure::Reward {
+                        reward: v,
+                        step: t,
+                        state: String::new(),
+                    }
+                    .into();
                     return Err(plant.abort(t, e));
                 }
                 Err(e) => return Err(plant.abort(t, e)),
@@ -175,7 +178,7 @@ mod tests {
     use super::*;
     use crate::error::PlantError;
     use crate::plants::Observed;
-    use hetbo_mppi::costs::StateFnCost;
+    use hetbo_mppi::builtin_costs::StateFnCost;
     use hetbo_mppi::{Builtin, Cost, Model, ModelDynamics, MppiParams};
 
     /// A pendulum stepped exactly, that counts what the loop asked of it.
@@ -299,7 +302,7 @@ mod tests {
         let mut p = Counting::new(true);
         let e = run(&mut controller(), &mut p, &task(100, 2), 1, 10, None).expect_err("fails");
         assert!(
-            matches!(&e, EpisodeError::Fatal(m) if m.contains("reward failed")),
+            matches!(&e, EpisodeError::Fatal(m) if m.to_string().contains("reward failed")),
             "{e:?}"
         );
         assert_eq!((p.aborted, p.finished, p.steps), (Some(2), 0, 3));

@@ -16,7 +16,7 @@
 //! `hetbo resume`.
 
 use super::{Observed, Plant, PlantShape};
-use crate::engine::EpisodeError;
+use crate::engine::{EpisodeError, EpisodeFailure};
 use crate::error::{PlantError, RunnerError};
 use hetbo_control::RolloutModel;
 use hetbo_link::{LinkConfig, Role, Session};
@@ -260,10 +260,10 @@ impl Plant for RobotPlant {
 
     fn abort(&mut self, step: usize, error: EpisodeError) -> EpisodeError {
         let message = match error {
-            EpisodeError::Lost(m) | EpisodeError::Fatal(m) => m,
+            EpisodeError::Lost(m) | EpisodeError::Fatal(m) => m.to_string(),
         };
         let e = self.stream.abort(StreamError::Controller { step, message });
-        EpisodeError::Fatal(self.failed(e))
+        EpisodeFailure::RobotStopped(self.failed(e)).into()
     }
 
     fn runs_past_done(&self) -> bool {
