@@ -47,18 +47,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         batch: 1,
         seed: 1,
         dims: vec![
-            DimSpec {
-                name: "lambda".into(),
-                lo: 1e-3,
-                hi: 1.2,
-                log: true,
-            },
-            DimSpec {
-                name: "sigma".into(),
-                lo: 0.05,
-                hi: 3.0,
-                log: false,
-            },
+            DimSpec::log("lambda", 1e-3, 1.2),
+            DimSpec::linear("sigma", 0.05, 3.0),
         ],
         start: Some(vec![0.05, 0.1]),
         plant: "pendulum".into(),

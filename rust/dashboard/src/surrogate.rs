@@ -29,7 +29,7 @@ pub use hetbo_report::report::to_unit;
 /// The value of dimension `d` at unit coordinate `u`.
 pub fn from_unit(spec: &RunSpec, d: usize, u: f64) -> f64 {
     let s = &spec.dims[d];
-    if s.log && s.lo > 0.0 {
+    if s.is_log() && s.lo > 0.0 {
         (s.lo.ln() + u * (s.hi.ln() - s.lo.ln())).exp()
     } else {
         s.lo + u * (s.hi - s.lo)
@@ -105,7 +105,8 @@ pub fn surrogate(spec: &RunSpec, method: &str, all: &[Observation]) -> Value {
         let xs: Vec<f64> = (0..SLICE)
             .map(|i| from_unit(spec, d, i as f64 / (SLICE - 1) as f64))
             .collect();
-        let mut sl = json!({"dim": d, "name": spec.dims[d].name, "log": spec.dims[d].log, "x": xs});
+        let mut sl =
+            json!({"dim": d, "name": spec.dims[d].name, "log": spec.dims[d].is_log(), "x": xs});
         for (name, gp) in gps {
             if let Some(gp) = gp {
                 sl[name] = slice_of(gp, &grid).unwrap_or(Value::Null);
@@ -178,18 +179,8 @@ mod tests {
             batch: 1,
             seed: 0,
             dims: vec![
-                DimSpec {
-                    name: "lambda".into(),
-                    lo: 0.01,
-                    hi: 100.0,
-                    log: true,
-                },
-                DimSpec {
-                    name: "sigma".into(),
-                    lo: 1.0,
-                    hi: 3.0,
-                    log: false,
-                },
+                DimSpec::log("lambda", 0.01, 100.0),
+                DimSpec::linear("sigma", 1.0, 3.0),
             ],
             start: None,
             plant: "p".into(),

@@ -29,12 +29,7 @@ fn spec(name: &str, methods: &[&str], seeds: usize, iterations: usize, episodes:
         steps: 10,
         batch: 1,
         seed: 1,
-        dims: vec![DimSpec {
-            name: "lambda".into(),
-            lo: 0.0,
-            hi: 1.0,
-            log: false,
-        }],
+        dims: vec![DimSpec::linear("lambda", 0.0, 1.0)],
         start: None,
         plant: "pendulum".into(),
         kind: RunKind::Run,

@@ -57,6 +57,10 @@ impl DimSpec {
         self.integer = true;
         self
     }
+    /// On a log scale.
+    pub fn is_log(&self) -> bool {
+        self.scale == Scale::Log
+    }
 
     fn validate(&self) -> Result<()> {
         let err = |reason: String| OptError::InvalidDim {

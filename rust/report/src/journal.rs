@@ -18,17 +18,55 @@ use std::path::Path;
 /// numbers), proposals carry their source, re-evaluation episodes.
 pub const JOURNAL_VERSION: u32 = 2;
 
-/// One dimension of the search space, as recorded in the header.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct DimSpec {
-    /// Name (`lambda`, `sigma`, …).
-    pub name: String,
-    /// Lower bound.
-    pub lo: f64,
-    /// Upper bound.
-    pub hi: f64,
-    /// Log scale.
-    pub log: bool,
+/// One dimension of the search space: hetbo-opt's [`DimSpec`], the type
+/// the script, the tuners and the journal share. The header writes it as
+/// `{name, lo, hi, log}` (plus `integer: true` where it is), the format
+/// journals have always had, so older journals still read and resume.
+pub use hetbo_opt::DimSpec;
+
+/// The header's form of the search space ([`DimSpec`] as `{name, lo, hi,
+/// log, integer?}`).
+mod dims_format {
+    use hetbo_opt::{DimSpec, Scale};
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Dim {
+        name: String,
+        lo: f64,
+        hi: f64,
+        log: bool,
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        integer: bool,
+    }
+
+    pub fn serialize<S: Serializer>(dims: &[DimSpec], s: S) -> Result<S::Ok, S::Error> {
+        let v: Vec<Dim> = dims
+            .iter()
+            .map(|d| Dim {
+                name: d.name.clone(),
+                lo: d.lo,
+                hi: d.hi,
+                log: d.is_log(),
+                integer: d.integer,
+            })
+            .collect();
+        v.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<DimSpec>, D::Error> {
+        let v = Vec::<Dim>::deserialize(d)?;
+        Ok(v.into_iter()
+            .map(|d| DimSpec {
+                name: d.name,
+                lo: d.lo,
+                hi: d.hi,
+                scale: if d.log { Scale::Log } else { Scale::Linear },
+                integer: d.integer,
+            })
+            .collect())
+    }
 }
 
 /// Everything that determines a run's results; written as the journal's
@@ -69,6 +107,7 @@ pub struct RunSpec {
     /// The experiment's seed.
     pub seed: u64,
     /// The search space.
+    #[serde(with = "dims_format")]
     pub dims: Vec<DimSpec>,
     /// The start point every method evaluates first, if any.
     pub start: Option<Vec<f64>>,
@@ -354,4 +393,39 @@ pub fn unix_time() -> f64 {
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs_f64())
         .unwrap_or(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[derive(Debug, PartialEq, Serialize, Deserialize)]
+    struct Dims(#[serde(with = "dims_format")] Vec<DimSpec>);
+
+    #[test]
+    fn dims_keep_the_headers_format_and_read_older_headers() {
+        let dims = Dims(vec![
+            DimSpec::log("lambda", 1e-3, 10.0),
+            DimSpec::linear("sigma", 0.1, 3.0),
+            DimSpec::linear("horizon", 5.0, 40.0).integer(),
+        ]);
+        // The bytes a header has always had, `integer` only where it holds.
+        assert_eq!(
+            serde_json::to_value(&dims).unwrap(),
+            json!([
+                {"name": "lambda", "lo": 1e-3, "hi": 10.0, "log": true},
+                {"name": "sigma", "lo": 0.1, "hi": 3.0, "log": false},
+                {"name": "horizon", "lo": 5.0, "hi": 40.0, "log": false, "integer": true},
+            ])
+        );
+        let back: Dims = serde_json::from_value(serde_json::to_value(&dims).unwrap()).unwrap();
+        assert_eq!(back, dims);
+        // A header written before dimensions knew `integer`.
+        let old: Dims =
+            serde_json::from_str(r#"[{"name":"lambda","lo":0.5,"hi":2.0,"log":false}]"#).unwrap();
+        assert_eq!(old, Dims(vec![DimSpec::linear("lambda", 0.5, 2.0)]));
+        let bad = serde_json::from_str::<Dims>(r#"[{"name":"l","lo":0,"hi":1,"scale":"log"}]"#);
+        assert!(bad.is_err(), "{bad:?}");
+    }
 }

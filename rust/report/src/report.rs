@@ -35,7 +35,7 @@ pub fn to_unit(spec: &RunSpec, x: &[f64]) -> Vec<f64> {
         .iter()
         .zip(x)
         .map(|(d, &v)| {
-            if d.log && d.lo > 0.0 && v > 0.0 {
+            if d.is_log() && d.lo > 0.0 && v > 0.0 {
                 (v.ln() - d.lo.ln()) / (d.hi.ln() - d.lo.ln())
             } else {
                 (v - d.lo) / (d.hi - d.lo)
@@ -49,7 +49,7 @@ fn from_unit(spec: &RunSpec, u: &[f64]) -> Vec<f64> {
         .iter()
         .zip(u)
         .map(|(d, &v)| {
-            if d.log && d.lo > 0.0 {
+            if d.is_log() && d.lo > 0.0 {
                 (d.lo.ln() + v * (d.hi.ln() - d.lo.ln())).exp()
             } else {
                 d.lo + v * (d.hi - d.lo)
@@ -60,7 +60,7 @@ fn from_unit(spec: &RunSpec, u: &[f64]) -> Vec<f64> {
 
 /// Displayed coordinate of dimension `d` (log10 for log dimensions).
 fn disp(spec: &RunSpec, d: usize, v: f64) -> f64 {
-    if spec.dims[d].log && v > 0.0 {
+    if spec.dims[d].is_log() && v > 0.0 {
         v.log10()
     } else {
         v
@@ -73,7 +73,7 @@ fn label(spec: &RunSpec, d: usize) -> String {
         "sigma" => "σ_ε".to_string(),
         other => other.to_string(),
     };
-    if spec.dims[d].log {
+    if spec.dims[d].is_log() {
         format!("log10 {n}")
     } else {
         n

@@ -688,12 +688,7 @@ mod tests {
             steps: 1,
             batch: 1,
             seed: 0,
-            dims: vec![DimSpec {
-                name: "lambda".into(),
-                lo: 0.0,
-                hi: 1.0,
-                log: false,
-            }],
+            dims: vec![DimSpec::linear("lambda", 0.0, 1.0)],
             start: None,
             plant: "p".into(),
             kind: RunKind::Run,

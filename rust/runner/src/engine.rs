@@ -1194,12 +1194,7 @@ mod tests {
             steps: 5,
             batch: 2,
             seed: 9,
-            dims: vec![DimSpec {
-                name: "lambda".into(),
-                lo: 0.0,
-                hi: 1.0,
-                log: false,
-            }],
+            dims: vec![DimSpec::linear("lambda", 0.0, 1.0)],
             start: Some(vec![0.9]),
             plant: "toy".into(),
             kind: crate::journal::RunKind::Run,

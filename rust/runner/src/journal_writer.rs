@@ -100,12 +100,7 @@ mod tests {
             steps: 10,
             batch: 1,
             seed: 1,
-            dims: vec![DimSpec {
-                name: "lambda".into(),
-                lo: 0.1,
-                hi: 1.0,
-                log: false,
-            }],
+            dims: vec![DimSpec::linear("lambda", 0.1, 1.0)],
             start: None,
             plant: "pendulum".into(),
             kind: RunKind::Run,

@@ -6,45 +6,20 @@
 use crate::engine::{Proposal, Proposer, Recommended, TunerFactory};
 pub use crate::error::TunerBuildError;
 use crate::error::TunerError;
-use crate::journal::DimSpec as JDim;
 use hetbo_gp::FeatureMap;
+use hetbo_opt::DimSpec;
 use hetbo_opt::RiskHandling;
 use hetbo_opt::Tuner;
-use hetbo_script::spec::{ExperimentSpec, Method, Scale};
+use hetbo_script::spec::{ExperimentSpec, Method};
 
-/// The run's search space as journal dimensions.
-pub fn dims_of(spec: &ExperimentSpec) -> Vec<JDim> {
-    spec.search_space
-        .dims
-        .iter()
-        .map(|d| JDim {
-            name: d.name.clone(),
-            lo: d.lo,
-            hi: d.hi,
-            log: d.scale == Scale::Log,
-        })
-        .collect()
+/// The run's search space as the journal records it.
+pub fn dims_of(spec: &ExperimentSpec) -> Vec<DimSpec> {
+    spec.search_space.dim_specs()
 }
 
 /// The search space as `hetbo-opt` sees it.
 pub fn opt_space(spec: &ExperimentSpec) -> Result<hetbo_opt::Space, TunerBuildError> {
-    let dims = spec
-        .search_space
-        .dims
-        .iter()
-        .map(|d| {
-            let s = match d.scale {
-                Scale::Log => hetbo_opt::DimSpec::log(d.name.clone(), d.lo, d.hi),
-                Scale::Linear => hetbo_opt::DimSpec::linear(d.name.clone(), d.lo, d.hi),
-            };
-            if d.integer {
-                s.integer()
-            } else {
-                s
-            }
-        })
-        .collect();
-    hetbo_opt::Space::new(dims).map_err(TunerBuildError::Space)
+    hetbo_opt::Space::new(spec.search_space.dim_specs()).map_err(TunerBuildError::Space)
 }
 
 /// Wraps a `hetbo-opt` tuner.

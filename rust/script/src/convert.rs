@@ -798,12 +798,14 @@ impl<'h> Reader<'h> {
             ));
         }
         Ok(Dimension {
-            name: name.to_string(),
+            dim: DimSpec {
+                name: name.to_string(),
+                lo,
+                hi,
+                scale,
+                integer: int,
+            },
             param,
-            lo,
-            hi,
-            scale,
-            integer: int,
         })
     }
 

@@ -77,7 +77,7 @@ pub struct TaskSpec {
 
 /// How a search-space dimension is explored: hetbo-opt's, so the script
 /// and the tuner cannot disagree.
-pub use hetbo_opt::Scale;
+pub use hetbo_opt::{DimSpec, Scale};
 
 /// The MPPI parameter a search-space dimension sets.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -94,22 +94,26 @@ pub enum MppiParam {
     Rollouts,
 }
 
-/// One dimension of the search space.
+/// One dimension of the search space: hetbo-opt's [`DimSpec`] (its name,
+/// bounds, scale, integer values), the one search-space type from the
+/// script to the tuner and the journal, and the MPPI setting it sets. Its
+/// fields read through to the [`DimSpec`] (`d.name`, `d.lo`, …).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Dimension {
     /// Name as written and as used by `start = {…}` and reports:
-    /// `lambda`, `sigma`, `sigma1`, `sigma2`, … (1-based), `horizon`, `rollouts`.
-    pub name: String,
+    /// `lambda`, `sigma`, `sigma1`, `sigma2`, … (1-based), `horizon`,
+    /// `rollouts`; bounds, scale and integer values (always integer for
+    /// horizon and rollouts).
+    pub dim: DimSpec,
     /// What the value sets.
     pub param: MppiParam,
-    /// Lower bound (inclusive).
-    pub lo: f64,
-    /// Upper bound (inclusive), > `lo`.
-    pub hi: f64,
-    /// Linear or log.
-    pub scale: Scale,
-    /// Values are rounded to integers (always true for horizon and rollouts).
-    pub integer: bool,
+}
+
+impl std::ops::Deref for Dimension {
+    type Target = DimSpec;
+    fn deref(&self) -> &DimSpec {
+        &self.dim
+    }
 }
 
 /// `search_space{ lambda = {lo, hi, scale = "log"}, sigma = {…}, horizon = {…}, rollouts = {…} }`.
@@ -129,6 +133,11 @@ impl SearchSpaceSpec {
     /// Index of the dimension called `name`.
     pub fn index_of(&self, name: &str) -> Option<usize> {
         self.dims.iter().position(|d| d.name == name)
+    }
+
+    /// The dimensions as hetbo-opt and the journal take them, in order.
+    pub fn dim_specs(&self) -> Vec<DimSpec> {
+        self.dims.iter().map(|d| d.dim.clone()).collect()
     }
 }
 
