@@ -17,6 +17,25 @@ pub enum LinkError {
     /// A `[robot]` setting of `pubsub.toml` is invalid.
     #[error("pubsub.toml [robot]: {0}")]
     Robot(String),
+    /// `pubsub.toml` is not TOML, or its `[robot]` table does not have the
+    /// schema's keys and types.
+    #[error("pubsub.toml [robot]: {what}: {source}")]
+    RobotToml {
+        /// `not TOML` or `bad table`.
+        what: &'static str,
+        /// TOML's error, naming the key and line.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// Zenoh refused a `[robot.auth]` setting.
+    #[error("pubsub.toml [robot]: auth: zenoh rejected {key}: {source}")]
+    RobotAuth {
+        /// The Zenoh configuration key.
+        key: String,
+        /// Zenoh's error.
+        #[source]
+        source: zenoh::Error,
+    },
     /// Reading the config file failed.
     #[error("cannot read link config {path}: {source}")]
     Io {

@@ -68,8 +68,10 @@ impl Journal {
                 journal: self.path.display().to_string(),
             });
         }
-        let mut line = serde_json::to_string(e)
-            .map_err(|err| RunnerError::Config(format!("cannot encode journal entry: {err}")))?;
+        let mut line = serde_json::to_string(e).map_err(|source| RunnerError::Json {
+            what: "cannot encode journal entry".into(),
+            source,
+        })?;
         line.push('\n');
         self.file
             .write_all(line.as_bytes())

@@ -171,14 +171,16 @@ impl RobotConfig {
     /// Parses the `[robot]` table of a `pubsub.toml` text; a missing table
     /// gives the defaults, unknown keys are errors.
     pub fn from_pubsub_toml(text: &str) -> Result<Self, LinkError> {
-        let doc: toml::Table =
-            toml::from_str(text).map_err(|e| LinkError::Robot(format!("not TOML: {e}")))?;
+        let doc: toml::Table = toml::from_str(text).map_err(|source| LinkError::RobotToml {
+            what: "not TOML",
+            source,
+        })?;
         match doc.get("robot") {
             None => Ok(Self::default()),
-            Some(v) => v
-                .clone()
-                .try_into()
-                .map_err(|e: toml::de::Error| LinkError::Robot(e.to_string())),
+            Some(v) => v.clone().try_into().map_err(|source| LinkError::RobotToml {
+                what: "the table",
+                source,
+            }),
         }
     }
 
@@ -201,7 +203,10 @@ impl AuthConfig {
         let set = |conf: &mut zenoh::Config, key: &str, val: &str| {
             let json = serde_json::to_string(val).unwrap_or_default();
             conf.insert_json5(key, &json)
-                .map_err(|e| LinkError::Robot(format!("auth: zenoh rejected {key}: {e}")))
+                .map_err(|source| LinkError::RobotAuth {
+                    key: key.to_string(),
+                    source,
+                })
         };
         if let (Some(user), Some(var)) = (&self.user, &self.password_env) {
             let pw = std::env::var(var).map_err(|_| {
@@ -243,7 +248,10 @@ impl AuthConfig {
             set(conf, "transport/link/tls/connect_certificate", cert)?;
             set(conf, "transport/link/tls/connect_private_key", key)?;
             conf.insert_json5("transport/link/tls/enable_mtls", "true")
-                .map_err(|e| LinkError::Robot(format!("auth: enable_mtls: {e}")))?;
+                .map_err(|source| LinkError::RobotAuth {
+                    key: "transport/link/tls/enable_mtls".into(),
+                    source,
+                })?;
         }
         Ok(())
     }
