@@ -4,8 +4,8 @@
 
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
 const REDRAW_MS = 5000;
-const SOURCES = ["start", "design", "model", "fallback"];
-const SOURCE_COLORS = { start: "#000000", design: "#7f7f7f", model: "#1f77b4", fallback: "#d62728" };
+const SOURCES = ["start", "design", "model", "fallback", "safe"];
+const SOURCE_COLORS = { start: "#000000", design: "#7f7f7f", model: "#1f77b4", fallback: "#d62728", safe: "#ff7f0e" };
 
 const st = {
   runs: [],          // /api/runs

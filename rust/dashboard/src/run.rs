@@ -285,7 +285,8 @@ fn refresh(dir: &Path, c: &mut Content) -> bool {
                     Entry::WorkerLost { .. } => d.workers_lost.extend(worker_lost(e)),
                     Entry::CostSwitched { reason } => d.cost_switches.push(reason),
                     Entry::Done { .. } => d.done = true,
-                    Entry::Session { .. } => {}
+                    // Shown as the `safe` points by source.
+                    Entry::Session { .. } | Entry::NoSafePoint { .. } => {}
                     Entry::Header { .. } => {
                         *c = Content::Broken(format!(
                             "journal `{}`: a second header after byte {}",

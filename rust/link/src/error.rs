@@ -23,9 +23,9 @@ pub enum LinkError {
     RobotToml {
         /// `not TOML` or `bad table`.
         what: &'static str,
-        /// TOML's error, naming the key and line.
+        /// TOML's error, naming the key and line (boxed: it is large).
         #[source]
-        source: toml::de::Error,
+        source: Box<toml::de::Error>,
     },
     /// Zenoh refused a `[robot.auth]` setting.
     #[error("pubsub.toml [robot]: auth: zenoh rejected {key}: {source}")]

@@ -664,12 +664,16 @@ impl BoTuner {
         if self.objective_c == 0.0 {
             return self.hist.best_observed();
         }
+        // Only points with the episodes the statistic needs are ranked: a
+        // point told one return has no quantile, and its mean is another
+        // yardstick. None has them: no recommendation yet.
         let obj = self.risk.objective;
-        let score = |i: usize| obj.empirical(&self.hist.reps[i]).unwrap_or(self.hist.y[i]);
-        let bi = (0..self.hist.len()).max_by(|&a, &b| score(a).total_cmp(&score(b)))?;
+        let (bi, value) = (0..self.hist.len())
+            .filter_map(|i| obj.empirical(&self.hist.reps[i]).ok().map(|v| (i, v)))
+            .max_by(|a, b| a.1.total_cmp(&b.1))?;
         Some(Recommendation {
             x: self.hist.x[bi].clone(),
-            value: score(bi),
+            value,
             by_model: false,
         })
     }
@@ -1011,6 +1015,10 @@ fn is_fit_failure(e: &OptError) -> bool {
     )
 }
 
+fn no_safe_point(e: &TunerEvent) -> bool {
+    matches!(e, TunerEvent::NoSafePoint { .. })
+}
+
 impl Tuner for BoTuner {
     fn ask(&mut self) -> Result<Vec<f64>> {
         if let Some(x) = self.start.take() {
@@ -1022,9 +1030,19 @@ impl Tuner for BoTuner {
         // Told data that was never asked (prior data) counts towards the design.
         let (u, source) =
             if self.handed_out.max(self.hist.len()) < self.opts.n_init || self.hist.len() == 0 {
-                (self.next_design()?, Source::Design)
+                let warned = self.events.len();
+                let u = self.next_design()?;
+                if self.events[warned..].iter().any(no_safe_point) {
+                    (u, Source::Safe)
+                } else {
+                    (u, Source::Design)
+                }
             } else {
+                let warned = self.events.len();
                 match self.bo_point() {
+                    // The model vouched for no candidate: the ask stayed
+                    // near a point seen safe.
+                    Ok(u) if self.events[warned..].iter().any(no_safe_point) => (u, Source::Safe),
                     Ok(u) => (u, Source::Model),
                     Err(e) if is_fit_failure(&e) => {
                         self.events.push(TunerEvent::FitFailed {

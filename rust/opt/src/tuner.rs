@@ -31,6 +31,9 @@ pub enum Source {
     Model,
     /// A design point handed out because the model fit failed.
     Fallback,
+    /// With safety, the model predicted no candidate safe, so the ask
+    /// stayed near a point seen safe ([`TunerEvent::NoSafePoint`]).
+    Safe,
 }
 
 impl Source {
@@ -41,6 +44,7 @@ impl Source {
             Source::Design => "design",
             Source::Model => "model",
             Source::Fallback => "fallback",
+            Source::Safe => "safe",
         }
     }
 }
@@ -64,7 +68,8 @@ pub enum TunerEvent {
     },
     /// With safety, no point could be shown safe by the model; the ask
     /// stayed near a point seen safe (or, with none seen safe, went where
-    /// the predicted failure probability is lowest).
+    /// the predicted failure probability is lowest), and its source is
+    /// [`Source::Safe`].
     NoSafePoint {
         /// Observations told when it happened.
         n_told: usize,

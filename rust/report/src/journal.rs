@@ -270,6 +270,19 @@ pub enum Entry {
         /// The fit's error.
         reason: String,
     },
+    /// With safety, the tuner's model predicted no candidate safe, so the
+    /// ask (source `safe`) stayed near a point seen safe.
+    NoSafePoint {
+        /// Method.
+        method: String,
+        /// Seed index.
+        seed: usize,
+        /// Iteration whose ask it was.
+        iter: usize,
+        /// The asked point's predicted failure probability; absent where
+        /// no model could be fitted yet.
+        probability: Option<f64>,
+    },
     /// A traced task cost gave another value than LuaJIT in a check and is
     /// evaluated per state from then on.
     CostSwitched {
@@ -303,6 +316,8 @@ pub struct JournalData {
     pub lost: Vec<Entry>,
     /// Fit failures.
     pub fit_failures: Vec<Entry>,
+    /// Asks the safety rule kept near a point seen safe.
+    pub no_safe_points: Vec<Entry>,
     /// Why a traced cost was switched to the per-state path, in journal order.
     pub cost_switches: Vec<String>,
     /// Whether the run completed.
@@ -323,6 +338,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
     let mut spec = None;
     let (mut episodes, mut lost, mut done) = (Vec::new(), Vec::new(), false);
     let mut fit_failures = Vec::new();
+    let mut no_safe_points = Vec::new();
     let mut cost_switches = Vec::new();
     let (mut valid_len, mut torn, mut torn_bytes) = (0u64, false, 0u64);
     let mut buf = String::new();
@@ -363,6 +379,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
             Entry::Episode(rec) => episodes.push(rec),
             l @ Entry::WorkerLost { .. } => lost.push(l),
             f @ Entry::FitFailed { .. } => fit_failures.push(f),
+            n @ Entry::NoSafePoint { .. } => no_safe_points.push(n),
             Entry::CostSwitched { reason } => cost_switches.push(reason),
             Entry::Session { .. } => {}
             Entry::Done { .. } => done = true,
@@ -379,6 +396,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         episodes,
         lost,
         fit_failures,
+        no_safe_points,
         cost_switches,
         done,
         valid_len,

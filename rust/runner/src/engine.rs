@@ -54,15 +54,31 @@ pub trait Proposer {
         xs: &[Vec<f64>],
         returns: &[Vec<f64>],
     ) -> std::result::Result<(), TunerError>;
-    /// Why the model could not be fitted, for each fit that failed since
-    /// the last call (each made a `fallback` ask).
-    fn fit_failures(&mut self) -> Vec<String> {
+    /// What the tuner had to say about its asks since the last call: each
+    /// fit that failed (it made a `fallback` ask), each ask the safety rule
+    /// kept near a point seen safe (a `safe` ask).
+    fn notices(&mut self) -> Vec<Notice> {
         Vec::new()
     }
     /// The point the tuner would deploy now, `None` before the first tell.
     fn recommend(&self) -> Option<Recommended> {
         None
     }
+}
+
+/// What a tuner reports about an ask besides the point.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Notice {
+    /// The model could not be fitted (the error); the ask was a design
+    /// point, source `fallback`.
+    FitFailed(String),
+    /// With safety, the model predicted no candidate safe; the ask stayed
+    /// near a point seen safe, source `safe`.
+    NoSafePoint {
+        /// The asked point's predicted probability of a failed episode
+        /// (NaN where no model could be fitted).
+        probability: f64,
+    },
 }
 
 /// Builds the tuner of one (method, seed). Called on the coordinating
@@ -154,6 +170,18 @@ pub enum Event<'a> {
         iter: usize,
         /// The fit's error.
         reason: &'a str,
+    },
+    /// With safety, no candidate was predicted safe; the ask stayed near a
+    /// point seen safe.
+    NoSafePoint {
+        /// Method.
+        method: &'a str,
+        /// Seed index.
+        seed: usize,
+        /// Iteration of the ask.
+        iter: usize,
+        /// The asked point's predicted failure probability (NaN without a model).
+        probability: f64,
     },
     /// A recommendation's re-evaluation finished.
     Reevaluated {
@@ -634,7 +662,7 @@ impl<'a> Coordinator<'a> {
             };
             return Err(tuner_err(r, e));
         }
-        let failures = r.tuner.fit_failures();
+        let notices = r.tuner.notices();
         let sources: Vec<String> = props.iter().map(|p| p.source.to_string()).collect();
         let mut b = Batch {
             iter,
@@ -680,22 +708,38 @@ impl<'a> Coordinator<'a> {
                 }
             }
         }
-        for reason in &failures {
-            // Journalled once: a resumed run replays the same failure
-            // for a batch whose episodes are all known.
+        for notice in &notices {
+            // Journalled once: a resumed run replays the same notice for a
+            // batch whose episodes are all known.
             if b.missing > 0 {
-                self.journal.append(&Entry::FitFailed {
-                    method: r.method.clone(),
-                    seed: r.seed,
-                    iter,
-                    reason: reason.clone(),
+                self.journal.append(&match notice {
+                    Notice::FitFailed(reason) => Entry::FitFailed {
+                        method: r.method.clone(),
+                        seed: r.seed,
+                        iter,
+                        reason: reason.clone(),
+                    },
+                    Notice::NoSafePoint { probability } => Entry::NoSafePoint {
+                        method: r.method.clone(),
+                        seed: r.seed,
+                        iter,
+                        probability: probability.is_finite().then_some(*probability),
+                    },
                 })?;
             }
-            self.obs.event(&Event::FitFailed {
-                method: &r.method,
-                seed: r.seed,
-                iter,
-                reason,
+            self.obs.event(&match notice {
+                Notice::FitFailed(reason) => Event::FitFailed {
+                    method: &r.method,
+                    seed: r.seed,
+                    iter,
+                    reason,
+                },
+                Notice::NoSafePoint { probability } => Event::NoSafePoint {
+                    method: &r.method,
+                    seed: r.seed,
+                    iter,
+                    probability: *probability,
+                },
             });
         }
         let complete = b.missing == 0;
@@ -1411,18 +1455,23 @@ mod tests {
         assert!(err.contains("rebuilt tuner proposes"), "{err}");
     }
 
-    /// Asks one fallback point at iteration 2 and says why.
+    /// Asks one fallback point at iteration 2 and says why, and one point
+    /// kept near a safe one at iteration 3.
     struct Flaky {
         n: usize,
-        failed: Vec<String>,
+        failed: Vec<Notice>,
     }
     impl Proposer for Flaky {
         fn ask(&mut self, _q: usize) -> std::result::Result<Vec<Proposal>, TunerError> {
             self.n += 1;
             let source = if self.n == 3 {
-                self.failed
-                    .push("GP fit on 2 points failed: too few points".into());
+                self.failed.push(Notice::FitFailed(
+                    "GP fit on 2 points failed: too few points".into(),
+                ));
                 Source::Fallback
+            } else if self.n == 4 {
+                self.failed.push(Notice::NoSafePoint { probability: 0.25 });
+                Source::Safe
             } else {
                 Source::Model
             };
@@ -1434,7 +1483,7 @@ mod tests {
         fn tell(&mut self, _: &[Vec<f64>], _: &[Vec<f64>]) -> std::result::Result<(), TunerError> {
             Ok(())
         }
-        fn fit_failures(&mut self) -> Vec<String> {
+        fn notices(&mut self) -> Vec<Notice> {
             std::mem::take(&mut self.failed)
         }
         fn recommend(&self) -> Option<Recommended> {
@@ -1455,7 +1504,7 @@ mod tests {
     }
 
     #[test]
-    fn fit_failures_are_journalled_once_and_counted() {
+    fn fit_failures_and_safe_asks_are_journalled_once_and_counted() {
         let mut s = spec();
         s.batch = 1;
         s.start = None;
@@ -1487,11 +1536,15 @@ mod tests {
         assert_eq!(j.fit_failures.len(), 4);
         assert!(j.fit_failures.iter().all(|e| matches!(e,
             Entry::FitFailed { iter: 2, reason, .. } if reason.contains("too few points"))));
+        assert_eq!(j.no_safe_points.len(), 4);
+        assert!(j.no_safe_points.iter().all(|e| matches!(e,
+            Entry::NoSafePoint { iter: 3, probability: Some(p), .. } if *p == 0.25)));
         let sum = hetbo_report::results::summary(&s, &out.episodes);
         for m in &sum.methods {
             assert_eq!(m.fit_failures, 2, "{}", m.method);
             assert_eq!(m.sources.get("fallback"), Some(&2));
-            assert_eq!(m.sources.get("model"), Some(&6));
+            assert_eq!(m.sources.get("safe"), Some(&2));
+            assert_eq!(m.sources.get("model"), Some(&4));
             // The re-evaluations say the recommendation was not the model's.
             assert!(m
                 .reevaluated
@@ -1507,7 +1560,8 @@ mod tests {
         )
         .unwrap();
         assert_eq!(again.ran, 0);
-        assert_eq!(journal::read(&p).unwrap().fit_failures.len(), 4);
+        let j = journal::read(&p).unwrap();
+        assert_eq!((j.fit_failures.len(), j.no_safe_points.len()), (4, 4));
     }
 
     #[test]

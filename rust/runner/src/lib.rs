@@ -54,7 +54,7 @@ pub mod worker;
 
 pub use engine::{
     execute, EngineOutput, EpisodeError, EpisodeFailure, EpisodeOutcome, EpisodeWorker, Event,
-    Observer, Proposer, TunerFactory, WorkerFactory,
+    Notice, Observer, Proposer, TunerFactory, WorkerFactory,
 };
 pub use error::{PlantError, Result, RunnerError};
 pub use journal::{DimSpec, EpisodeRecord, Journal, JournalData, RunKind, RunSpec, Start};

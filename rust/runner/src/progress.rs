@@ -220,6 +220,27 @@ impl Observer for Progress {
                     _ => self.line(&msg),
                 }
             }
+            Event::NoSafePoint {
+                method,
+                seed,
+                iter,
+                probability,
+            } => {
+                let p = if probability.is_finite() {
+                    format!("predicted failure probability {probability:.3}")
+                } else {
+                    "no model yet".to_string()
+                };
+                let msg = format!(
+                    "warning: {method} seed {seed} iteration {}: safety: no candidate was predicted safe; this ask stays near a point seen safe ({p}; source `safe`)",
+                    iter + 1
+                );
+                match self.mode {
+                    Mode::Json => self.json(serde_json::json!({"event": "no_safe_point", "method": method, "seed": seed, "iter": iter, "probability": probability.is_finite().then_some(*probability)})),
+                    Mode::Quiet => {}
+                    _ => self.line(&msg),
+                }
+            }
             Event::Reevaluated {
                 method,
                 seed,

@@ -3,7 +3,7 @@
 //! trial (with the script's Lua noise feature map where it has one), and
 //! the wrapper through which the engine drives a hetbo-opt tuner.
 
-use crate::engine::{Proposal, Proposer, Recommended, TunerFactory};
+use crate::engine::{Notice, Proposal, Proposer, Recommended, TunerFactory};
 pub use crate::error::TunerBuildError;
 use crate::error::TunerError;
 use hetbo_gp::FeatureMap;
@@ -45,21 +45,17 @@ impl Proposer for OptProposer {
         }
         Ok(())
     }
-    fn fit_failures(&mut self) -> Vec<String> {
+    fn notices(&mut self) -> Vec<Notice> {
         self.0
             .take_events()
             .into_iter()
             .map(|e| match e {
                 hetbo_opt::TunerEvent::FitFailed { n_told, reason } => {
-                    format!("GP fit on {n_told} points failed: {reason}")
+                    Notice::FitFailed(format!("GP fit on {n_told} points failed: {reason}"))
                 }
-                hetbo_opt::TunerEvent::NoSafePoint {
-                    n_told,
-                    probability,
-                } => format!(
-                    "safety: after {n_told} points no candidate was predicted safe; \
-                     asked near a point seen safe (predicted failure probability {probability:.3})"
-                ),
+                hetbo_opt::TunerEvent::NoSafePoint { probability, .. } => {
+                    Notice::NoSafePoint { probability }
+                }
             })
             .collect()
     }
@@ -244,7 +240,7 @@ mod tests {
                         path.display(),
                         m.name
                     );
-                    assert!(t.fit_failures().is_empty());
+                    assert!(t.notices().is_empty());
                     let reps: Vec<f64> = (0..exp.spec.episodes.max(1))
                         .map(|_| synthetic(&space, &p.x, &mut rng))
                         .collect();

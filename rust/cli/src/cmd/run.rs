@@ -194,6 +194,12 @@ fn write_report(r: &RunReport, json: bool) {
                 "", m.fit_failures
             );
         }
+        if let Some(&n) = m.sources.get("safe") {
+            out!(
+                "  {:<12} safety: {n} ask(s) stayed near a point seen safe because the model predicted no candidate safe (see journal.jsonl)",
+                ""
+            );
+        }
         for c in &m.reevaluated {
             out!(
                 "  {:<12} after {:>3} iterations ({} episodes): re-evaluated {} ± {} (s.e., {} trial(s) × {} episodes; {} by the model's posterior mean)",

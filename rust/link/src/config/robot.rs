@@ -173,14 +173,18 @@ impl RobotConfig {
     pub fn from_pubsub_toml(text: &str) -> Result<Self, LinkError> {
         let doc: toml::Table = toml::from_str(text).map_err(|source| LinkError::RobotToml {
             what: "not TOML",
-            source,
+            source: Box::new(source),
         })?;
         match doc.get("robot") {
             None => Ok(Self::default()),
-            Some(v) => v.clone().try_into().map_err(|source| LinkError::RobotToml {
-                what: "the table",
-                source,
-            }),
+            Some(v) => {
+                v.clone()
+                    .try_into()
+                    .map_err(|source: toml::de::Error| LinkError::RobotToml {
+                        what: "the table",
+                        source: Box::new(source),
+                    })
+            }
         }
     }
 

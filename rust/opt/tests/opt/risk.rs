@@ -2,12 +2,13 @@
 //! synthetic functions whose quantile and failure region are known.
 
 use hetbo_opt::{
-    aim, BoConfig, BoTuner, DimSpec, Handling, NoiseConfig, Objective, Risk, Safety, Space, Tuner,
-    TunerConfig,
+    aim, BoConfig, BoTuner, DimSpec, Handling, NoiseConfig, Objective, Risk, Safety, Source, Space,
+    Tuner, TunerConfig, TunerEvent,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 fn line() -> Space {
     Space::new(vec![DimSpec::linear("x", 0.0, 1.0)]).unwrap()
@@ -191,6 +192,9 @@ fn cliff(x: &[f64]) -> (f64, f64) {
     }
 }
 
+/// Asks kept near a point seen safe, over every `safe_runs` call.
+static SAFE_ASKS: AtomicUsize = AtomicUsize::new(0);
+
 /// Over `seeds` runs on `task` (mean and sd of an episode): the share of
 /// proposals after the start whose true failure probability exceeds
 /// `safety`'s, the share where it exceeds twice that, and the share of
@@ -223,6 +227,14 @@ fn safe_runs(
         let mut rng = ChaCha8Rng::seed_from_u64(1000 + seed);
         for i in 0..20 {
             let x = t.ask().unwrap();
+            // An ask the safety rule kept near a point seen safe says so in
+            // its source, and only such an ask.
+            let kept = t
+                .take_events()
+                .iter()
+                .any(|e| matches!(e, TunerEvent::NoSafePoint { .. }));
+            assert_eq!(kept, t.last_source() == Source::Safe, "seed {seed} ask {i}");
+            SAFE_ASKS.fetch_add(usize::from(kept), Ordering::Relaxed);
             let (m, sd) = task(&x);
             if i > 0 {
                 asked += 1;
@@ -258,7 +270,10 @@ fn safe_exploration_keeps_out_of_settings_predicted_to_fail() {
     };
     let free = safe_runs(spread, safety, false, 8);
     let safe = safe_runs(spread, safety, true, 8);
-    eprintln!("without safety {free:?}, with {safe:?}");
+    eprintln!(
+        "without safety {free:?}, with {safe:?}; asks kept near a safe point: {}",
+        SAFE_ASKS.load(Ordering::Relaxed)
+    );
     // Without safety BO climbs into the loud corner. With it, it climbs to
     // the edge of what the model predicts safe: proposals just past the
     // true edge (failure probability 0.1–0.2, where the model's σ_ν is a
@@ -306,4 +321,20 @@ fn safe_exploration_probes_a_cliff_less_often() {
         safe.2,
         free.2
     );
+}
+
+#[test]
+fn a_quantile_recommends_only_points_with_the_episodes_it_needs() {
+    let risk = Risk {
+        objective: Objective::Quantile { q: 0.1 },
+        safety: None,
+    };
+    let mut t = bo_tuner(&hetero(3));
+    t.set_risk(&risk).unwrap();
+    // One return has no 10 % quantile: nothing to recommend by it.
+    t.tell(&[0.5], 10.0).unwrap();
+    assert!(t.best().is_none(), "{:?}", t.best());
+    // With a second point a GP can be fitted, and the model ranks them.
+    t.tell_replicates(&[0.2], &[1.0, 2.0, 3.0]).unwrap();
+    assert!(t.best().is_some_and(|b| b.by_model));
 }
