@@ -216,6 +216,55 @@ fn shipped_experiments_keep_their_tuner_configs() {
     }
     assert!(want.len() >= 16, "{} experiments", want.len());
     for (file, w) in want {
-        assert_eq!(&got[file], w, "{file}");
+        if let Err(at) = holds(w, &got[file], file.clone()) {
+            panic!(
+                "{at}: the golden file has {w}, the reader gives {}",
+                got[file]
+            );
+        }
     }
+}
+
+/// Every key and value of `want` is in `got`, recursively. A tuner option
+/// added since the golden file was written adds a key (its default) and
+/// leaves every recorded one as it was, so it needs no new golden file.
+fn holds(want: &serde_json::Value, got: &serde_json::Value, at: String) -> Result<(), String> {
+    use serde_json::Value::{Array, Object};
+    match (want, got) {
+        (Object(w), Object(g)) => w.iter().try_for_each(|(k, v)| match g.get(k) {
+            Some(gv) => holds(v, gv, format!("{at}.{k}")),
+            None => Err(format!("{at}.{k} is missing")),
+        }),
+        (Array(w), Array(g)) if w.len() == g.len() => w
+            .iter()
+            .zip(g)
+            .enumerate()
+            .try_for_each(|(i, (a, b))| holds(a, b, format!("{at}[{i}]"))),
+        (w, g) if w == g => Ok(()),
+        _ => Err(at),
+    }
+}
+
+#[test]
+fn the_golden_comparison_ignores_new_keys_only() {
+    let w = serde_json::json!({"a": 1, "b": [{"c": 2}]});
+    assert!(holds(
+        &w,
+        &serde_json::json!({"a": 1, "b": [{"c": 2, "new": 0}], "d": 3}),
+        "x".into()
+    )
+    .is_ok());
+    assert_eq!(
+        holds(
+            &w,
+            &serde_json::json!({"a": 1, "b": [{"c": 3}]}),
+            "x".into()
+        ),
+        Err("x.b[0].c".into())
+    );
+    assert_eq!(
+        holds(&w, &serde_json::json!({"b": [{"c": 2}]}), "x".into()),
+        Err("x.a is missing".into())
+    );
+    assert!(holds(&w, &serde_json::json!({"a": 1, "b": []}), "x".into()).is_err());
 }
