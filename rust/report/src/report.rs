@@ -272,6 +272,37 @@ pub fn comparison_panels(
     panels
 }
 
+/// The run's risk setting drawn over a GP slice: the objective of one
+/// episode's return where it is not the mean (f + c·σ_ν with c = Φ⁻¹(q) or
+/// −k, taken as normal on the return's own scale; only a GP with a noise
+/// model can draw it) and the safety bound, as lines.
+fn risk_lines(spec: &RunSpec, xs: &[f64], mean: &[f64], nz: &[f64], hetero: bool) -> Vec<Band> {
+    let mut out = Vec::new();
+    let obj = spec.risk.objective;
+    if !obj.is_mean() && hetero {
+        let c = obj.noise_coefficient();
+        let line: Vec<f64> = mean.iter().zip(nz).map(|(m, s)| m + c * s).collect();
+        out.push(Band {
+            label: format!("{} of one episode (normal)", obj.label()),
+            x: xs.to_vec(),
+            lo: line.clone(),
+            hi: line.clone(),
+            mean: line,
+        });
+    }
+    if let Some(sf) = spec.risk.safety {
+        let r = vec![sf.min_return; xs.len()];
+        out.push(Band {
+            label: format!("failure bound {}", sf.min_return),
+            x: xs.to_vec(),
+            lo: r.clone(),
+            hi: r.clone(),
+            mean: r,
+        });
+    }
+    out
+}
+
 /// Draws every figure into `dir`; returns the files written and notes on
 /// what could not be drawn.
 pub fn render(
@@ -285,7 +316,18 @@ pub fn render(
     let sum = crate::results::summary(spec, eps);
     // Best so far.
     if spec.kind == RunKind::Run {
-        let panels = comparison_panels(&spec.name, spec.seeds, spec.reevaluate, &sum.methods);
+        let mut panels = comparison_panels(&spec.name, spec.seeds, spec.reevaluate, &sum.methods);
+        // Every y of the summary is the objective's statistic.
+        if !spec.risk.objective.is_mean() {
+            let of = format!(" ({} of one episode's return)", spec.risk.objective.label());
+            for p in &mut panels {
+                if p.ylabel == "mean return" {
+                    p.ylabel = format!("re-evaluated {}", spec.risk.objective.label());
+                } else {
+                    p.ylabel.push_str(&of);
+                }
+            }
+        }
         files.extend(plots::panels(&dir.join("best_so_far"), &panels)?);
     }
     let s = fit_surrogates(spec, &obs, noise_degree);
@@ -331,17 +373,20 @@ pub fn render(
                 .iter()
                 .map(|p| (p.latent_var + p.noise_var).max(0.0).sqrt())
                 .collect();
+            let nz: Vec<f64> = preds.iter().map(|p| p.noise_var.max(0.0).sqrt()).collect();
+            let mut bands = vec![Band {
+                label: "mean ± 2σ".into(),
+                x: xs.clone(),
+                lo: mean.iter().zip(&sd).map(|(m, s)| m - 2.0 * s).collect(),
+                hi: mean.iter().zip(&sd).map(|(m, s)| m + 2.0 * s).collect(),
+                mean: mean.clone(),
+            }];
+            bands.extend(risk_lines(spec, &xs, &mean, &nz, name == "heteroscedastic"));
             panels.push(Panel {
                 title: format!("{name} GP{other}"),
                 xlabel: label(spec, d),
                 ylabel: "expected return".into(),
-                bands: vec![Band {
-                    label: "mean ± 2σ".into(),
-                    x: xs.clone(),
-                    lo: mean.iter().zip(&sd).map(|(m, s)| m - 2.0 * s).collect(),
-                    hi: mean.iter().zip(&sd).map(|(m, s)| m + 2.0 * s).collect(),
-                    mean,
-                }],
+                bands,
                 points: pts.clone(),
                 hline: Some(best.y),
                 // The data's range: a band that widens far from the data
@@ -349,7 +394,6 @@ pub fn render(
                 y_range: data_range(&pts),
                 integer_x: false,
             });
-            let nz: Vec<f64> = preds.iter().map(|p| p.noise_var.max(0.0).sqrt()).collect();
             noise_bands.push(Band {
                 label: format!("σ_ν ({name})"),
                 x: xs.clone(),
@@ -602,5 +646,31 @@ mod tests {
         let w: Vec<f64> = (0..10).map(|i| i as f64).collect();
         assert_eq!(best_so_far_zoom(&[band(&w)]), None);
         assert_eq!(best_so_far_zoom(&[band(&[1.0])]), None);
+    }
+
+    #[test]
+    fn slices_draw_the_objective_and_the_failure_bound() {
+        let mut spec = crate::results::tests::spec();
+        let (xs, mean, nz) = (vec![0.0, 1.0], vec![10.0, 20.0], vec![1.0, 4.0]);
+        // The mean without safety: nothing over the GP's band.
+        assert!(risk_lines(&spec, &xs, &mean, &nz, true).is_empty());
+        spec.risk.objective = hetbo_opt::Objective::Quantile { q: 0.1 };
+        spec.risk.safety = Some(hetbo_opt::Safety {
+            min_return: 5.0,
+            probability: 0.1,
+        });
+        let lines = risk_lines(&spec, &xs, &mean, &nz, true);
+        assert_eq!(lines.len(), 2);
+        // Φ⁻¹(0.1) = −1.2815515655446004 (SciPy's norm.ppf).
+        let z = -1.2815515655446004;
+        for (got, want) in lines[0].mean.iter().zip([10.0 + z, 20.0 + 4.0 * z]) {
+            assert!((got - want).abs() < 1e-9, "{got} vs {want}");
+        }
+        assert_eq!(lines[0].label, "quantile(0.1) of one episode (normal)");
+        assert_eq!(lines[1].mean, vec![5.0, 5.0]);
+        // A GP without a noise model has no quantile to draw.
+        let homo = risk_lines(&spec, &xs, &mean, &nz, false);
+        assert_eq!(homo.len(), 1);
+        assert_eq!(homo[0].label, "failure bound 5");
     }
 }

@@ -669,11 +669,12 @@ pub fn write_all(dir: &Path, spec: &RunSpec, eps: &[EpisodeRecord]) -> Result<Su
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::journal::DimSpec;
 
-    fn spec() -> RunSpec {
+    /// A small run's header, for the tests of this crate.
+    pub(crate) fn spec() -> RunSpec {
         RunSpec {
             experiment: "e.lua".into(),
             experiment_hash: "0".into(),
