@@ -65,6 +65,8 @@ RUNS = ROOT / "docs" / "results" / "runs"
 DOC = ROOT / "docs" / "results.md"
 SUMMARY = ROOT / "docs" / "results" / "summary.json"
 OTHER = ROOT / "docs" / "results" / "other.md"
+# Per-seed scores of the risk benchmark (scripts/bench/risk_report.py --save).
+RISK = ROOT / "docs" / "results" / "risk"
 
 # Task module names in the paper's order, with Table II's grid optimum.
 TASKS = {
@@ -675,9 +677,32 @@ def render(data: dict[str, dict]) -> str:
                 "is given beside them; the verdict above reads only the Holm-adjusted ones.*\n"
             )
             L.append(reading.read_text().strip() + "\n")
+    L += risk_section()
     if OTHER.is_file():
         L.append(OTHER.read_text().strip() + "\n")
     return "\n".join(L)
+
+
+def risk_section() -> list[str]:
+    """The risk benchmark's tables, from the per-seed scores it saved; its
+    protocol, commands and reading are docs/risk.md's."""
+    saved = sorted(RISK.glob("*.json"))
+    if not saved:
+        return []
+    sys.path.insert(0, str(ROOT / "scripts" / "bench"))
+    import risk_report  # noqa: E402
+
+    L = ["## Tuning for the bad days: a quantile objective and safety\n",
+         "Every method aims at the 10th percentile of one episode's return (`objective = quantile(0.1)`); the `_safe` "
+         "methods also keep out of settings predicted to fall below the failure bound. Scores: each seed's final "
+         "recommendation re-evaluated on fresh episodes; failures: tuning episodes below the bound. The protocol, "
+         "fixed before the runs, the commands and the reading are in [risk.md](risk.md).\n"]
+    for f in saved:
+        d = json.loads(f.read_text())
+        methods = {m: {int(k): v for k, v in per.items()} for m, per in d["per_seed"].items()}
+        rows = risk_report.task_report(d["task"], methods)
+        L += rows
+    return L
 
 
 def summary_json(data: dict[str, dict]) -> str:
