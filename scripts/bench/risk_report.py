@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Tuning for the bad days: the risk benchmark's report (docs/results.md).
 
-    scripts/bench/risk_report.py TASK=RUN_DIR[,RUN_DIR…][,OUTSIDE.json] … [--q 0.1] [--fail -100] [--save DIR]
+    scripts/bench/risk_report.py TASK=RUN_DIR[,RUN_DIR…][,OUTSIDE.json] … [--q 0.1] [--fail R] [--save DIR]
     scripts/bench/risk_report.py TASK=PER_SEED.json …
 
 `--save DIR` writes each task's per-seed scores to DIR/TASK.json (what the
@@ -41,6 +41,14 @@ import stats  # noqa: E402
 
 PRIMARY = "bo_hetero"
 SAFE = "bo_hetero_safe"
+
+
+def bound_of(run: Path) -> float | None:
+    """The failure bound a run's header records (`safety.min_return`)."""
+    with (run / "journal.jsonl").open() as f:
+        spec = json.loads(f.readline()).get("spec", {})
+    sf = (spec.get("risk") or {}).get("safety")
+    return None if sf is None else float(sf["min_return"])
 
 
 def journal_methods(run: Path, q: float, fail: float) -> dict[str, dict]:
@@ -144,14 +152,15 @@ def task_report(task: str, methods: dict[str, dict]) -> list[str]:
 
 
 def main(argv: list[str]) -> int:
-    q, fail, save = 0.1, -100.0, None
+    # The failure bound: --fail, else each task's run headers (all equal).
+    q, fail_arg, save = 0.1, None, None
     args = []
     it = iter(argv)
     for a in it:
         if a == "--q":
             q = float(next(it))
         elif a == "--fail":
-            fail = float(next(it))
+            fail_arg = float(next(it))
         elif a == "--save":
             save = Path(next(it))
         else:
@@ -170,6 +179,12 @@ def main(argv: list[str]) -> int:
             q, fail = saved["q"], saved["fail_below"]
             out += task_report(task, methods)
             continue
+        fail = fail_arg
+        if fail is None:
+            bounds = {bound_of(Path(p)) for p in parts if not p.endswith(".json")}
+            if len(bounds) != 1 or None in bounds:
+                raise SystemExit(f"{task}: the runs record failure bounds {bounds}; give one with --fail")
+            fail = bounds.pop()
         for p in parts:
             path = Path(p)
             got = outside_methods(path, q, fail) if path.suffix == ".json" else journal_methods(path, q, fail)

@@ -36,5 +36,5 @@ def test_the_risk_tables_are_the_committed_per_seed_scores():
     doc = (ROOT / "docs" / "risk.md").read_text()
     m = re.search(r"<!-- risk_report.py output:[^>]*-->\n(.*?)\n<!-- end risk_report.py output -->", doc, re.S)
     assert m, "docs/risk.md has no risk_report.py section"
-    got = run("scripts/bench/risk_report.py", f"cartpole={RUNS / 'risk' / 'cartpole.json'}")
+    got = run("scripts/bench/risk_report.py", *(f"{t}={RUNS / 'risk' / f'{t}.json'}" for t in ("cartpole", "pendulum_hanging")))
     assert got == m.group(1).strip()
