@@ -34,8 +34,8 @@ mod task;
 pub use error::{Result, ScriptError};
 pub use host::{Host, Limits};
 pub use task::{
-    cost_switches, take_cost_switches, CostCheck, CostPath, LuaFeatureMap, Task, CHECK_EVERY,
-    CHECK_ROWS,
+    check_period, cost_switches, take_cost_switches, CostCheck, CostPath, LuaFeatureMap, Task,
+    CHECK_EVERY_MAX, CHECK_ROWS, CHECK_SHARE,
 };
 
 use mlua::Value;

@@ -80,6 +80,10 @@ function P.meta(t)
   return nil
 end
 
+-- While a cost is traced, a table made by the prelude for the user (a
+-- positional constructor's) is watched like the user's own new tables.
+local made_while_tracing = nil
+
 local function tagged(kind, t, level)
   if type(t) ~= "table" then
     error(string.format("%s{…} expects a table of settings, got %s", kind, type(t)), level + 1)
@@ -112,6 +116,7 @@ local function positional(kind, names)
     end
     local t = { __args = n }
     for i = 1, n do t[names[i]] = (select(i, ...)) end
+    if made_while_tracing then made_while_tracing(t) end
     local r = tagged(kind, t, 2) -- not a tail call: `caller` counts frames
     return r
   end
@@ -202,6 +207,7 @@ local function fail(msg, level)
   failure = failure or full
   error(full, 0)
 end
+local KEY_REFUSED = "uses a state value as a table key: a traced cost cannot look values up by the state"
 
 -- The instruction of an operand; `level` 1 is the caller of the function
 -- calling operand (the user's code for a metamethod or a wrapper). A
@@ -398,6 +404,8 @@ local eq_checked = first_eq(function(x, y) if x == y then return 1 end return 2 
 local function index_error(letter, what, n)
   return {
     __index = function(_, k)
+      -- s[t] is an entry of s for some t: the trace cannot say which.
+      if prog and is_sym(k) then fail(KEY_REFUSED, 1) end
       local key
       if is_sym(k) then key = "a state value"
       elseif type(k) == "string" then key = string.format("%q", k)
@@ -419,38 +427,63 @@ local function index_mt(letter, n)
 end
 P.index_mt = index_mt
 
+-- The trace's own s and a: a state value written as a key (`s[t] = x`) is
+-- refused, since LuaJIT writes one of the entries there.
+local trace_mts = {}
+local function trace_index_mt(letter, n)
+  local k = letter .. n
+  local mt = trace_mts[k]
+  if not mt then
+    mt = {
+      __index = index_mt(letter, n).__index,
+      __newindex = function(t, key, v)
+        if is_sym(key) then fail(KEY_REFUSED, 1) end
+        rawset(t, key, v)
+      end,
+    }
+    trace_mts[k] = mt
+  end
+  return mt
+end
+
 -- What a cost can reach before it is called: the tables and Lua functions
--- behind its upvalues and globals (not the sandbox's libraries, nor the
--- prelude's own). During the trace each table gets a guard that refuses a
--- state value as a key and a write to a new key; before and after, their
--- contents and the functions' upvalues are compared, so that a cost that
--- writes anything that outlives the call (a counter, a cache, a global)
--- falls back, and what the trace wrote is put back.
+-- behind its upvalues and globals, the sandbox's libraries and what a
+-- script hung on them (`math.W = {…}`), not the prelude's own. During the
+-- trace each table gets a guard that refuses a state value as a key and a
+-- write to a new key; before and after, their contents and the functions'
+-- upvalues are compared, so that a cost that writes anything that outlives
+-- the call (a counter, a cache, a global) falls back, and what the trace
+-- wrote is put back.
 local skip_reach = { [base] = true, [P] = true, [Sym] = true, [meta] = true }
-for _, v in pairs(base) do
-  if type(v) == "table" then skip_reach[v] = true end
+local libs = {}
+for k, v in pairs(base) do
+  if type(v) == "table" then libs[k] = v end
 end
 local rawnext = next
 local function reach_from(fn, skip)
   local r = { tables = {}, funcs = {}, names = {}, envs = {}, snap = {}, ups = {}, mts = {} }
   local seen = {}
-  local function walk(v, name)
+  local walk
+  local function add(v, name)
+    seen[v] = true
+    r.tables[#r.tables + 1] = v
+    r.names[v] = name
+    local copy = {}
+    for k, x in rawnext, v do
+      copy[k] = x
+      local kn = type(k) == "string" and (name .. "." .. k) or (name .. "[" .. tostring(k) .. "]")
+      walk(k, name .. " (a key)")
+      walk(x, kn)
+    end
+    r.snap[v] = copy
+    local mt = debug.getmetatable(v)
+    if mt then walk(mt, "the metatable of " .. name) end
+  end
+  walk = function(v, name)
     local tv = type(v)
     if tv == "table" then
       if seen[v] or skip_reach[v] or skip[v] or debug.getmetatable(v) == Sym then return end
-      seen[v] = true
-      r.tables[#r.tables + 1] = v
-      r.names[v] = name
-      local copy = {}
-      for k, x in rawnext, v do
-        copy[k] = x
-        local kn = type(k) == "string" and (name .. "." .. k) or (name .. "[" .. tostring(k) .. "]")
-        walk(k, name .. " (a key)")
-        walk(x, kn)
-      end
-      r.snap[v] = copy
-      local mt = debug.getmetatable(v)
-      if mt then walk(mt, "the metatable of " .. name) end
+      add(v, name)
     elseif tv == "function" then
       if seen[v] then return end
       seen[v] = true
@@ -474,6 +507,9 @@ local function reach_from(fn, skip)
     end
   end
   walk(fn, "the cost")
+  for k, lib in pairs(libs) do
+    if not seen[lib] then add(lib, "`" .. k .. "`") end
+  end
   return r
 end
 local function same(x, y)
@@ -492,17 +528,13 @@ local function guard(r)
     if old then for k, v in rawnext, old do mt[k] = v end end
     local oi = old and old.__index
     mt.__index = function(tt, k)
-      if is_sym(k) then
-        fail("uses a state value as a table key: a traced cost cannot look values up by the state", 1)
-      end
+      if is_sym(k) then fail(KEY_REFUSED, 1) end
       if oi == nil then return nil end
       if type(oi) == "function" then return oi(tt, k) end
       return oi[k]
     end
     mt.__newindex = function(_, k)
-      if is_sym(k) then
-        fail("uses a state value as a table key: a traced cost cannot look values up by the state", 1)
-      end
+      if is_sym(k) then fail(KEY_REFUSED, 1) end
       fail(string.format("writes %s, which outlives the call: a traced cost must be a function"
         .. " of (s, a, t) alone", slot(r, t, k)), 1)
     end
@@ -564,39 +596,215 @@ local function changes(r)
     .. " must be a function of (s, a, t) alone", what)
 end
 
+-- Tables made during the call (`local W = {}; W[19] = 100`, `{ [3] = true }`,
+-- a helper's `return { … }`) do not exist when the guards above are set,
+-- and a state value as a key of one is a plain lookup that gives nil: the
+-- trace would record only the "absent" branch. So while a function that
+-- makes tables runs, a count hook looks, before every instruction, at the
+-- registers its table-making instructions (TNEW, TDUP) write: a table
+-- there that the trace has not seen gets a guard that refuses a state value
+-- as a key and is otherwise invisible (new keys are written, a metatable
+-- the script sets is kept and used, `getmetatable` gives the script's).
+-- The instruction after TNEW/TDUP is in the same frame, so every new table
+-- is guarded before the script can use it; guarding a table twice or one
+-- that was not new changes nothing. The opcodes are LuaJIT 2.1's, checked
+-- on functions compiled for the purpose.
+local TNEW, TDUP, rshift = 52, 53, require("bit").rshift
+local function ops_of(f)
+  local set, pc = {}, 0
+  while true do
+    local ins = funcbc(f, pc)
+    if not ins then return set end
+    set[band(ins, 0xff)] = true
+    pc = pc + 1
+  end
+end
+local tables_checked = ops_of(function() return {} end)[TNEW]
+  and ops_of(function() return { 1, 2 } end)[TDUP]
+  and not ops_of(function(x) return x end)[TNEW]
+-- For each Lua function of the user's: the registers (as 1-based slots)
+-- that its TNEW and TDUP write, or false.
+local makers = setmetatable({}, { __mode = "k" })
+local function maker_slots(f)
+  local m = makers[f]
+  if m ~= nil then return m end
+  m = false
+  local info = debug.getinfo(f, "S")
+  if info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" then
+    local pc, seen = 0, {}
+    while true do
+      local ins = funcbc(f, pc)
+      if not ins then break end
+      local op = band(ins, 0xff)
+      if op == TNEW or op == TDUP then
+        local slot = band(rshift(ins, 8), 0xff) + 1
+        if not seen[slot] then
+          seen[slot] = true
+          m = m or {}
+          m[#m + 1] = slot
+        end
+      end
+      pc = pc + 1
+    end
+  end
+  makers[f] = m
+  return m
+end
+-- The tables guarded as new during this trace, with the metatable each
+-- had or the script gave it since (false: none); `known` the tables that
+-- are not to be guarded so (the reachable ones have their own guards).
+local fresh, fresh_list, known, reach_now = {}, {}, {}, nil
+local function fresh_index(t, k)
+  if is_sym(k) then fail(KEY_REFUSED, 1) end
+  local m, oi = fresh[t], nil
+  if m then oi = rawget(m, "__index") end
+  if oi == nil then return nil end
+  if type(oi) == "function" then return oi(t, k) end
+  return oi[k]
+end
+local function fresh_newindex(t, k, v)
+  if is_sym(k) then fail(KEY_REFUSED, 1) end
+  local m, on = fresh[t], nil
+  if m then on = rawget(m, "__newindex") end
+  if on == nil then
+    rawset(t, k, v)
+  elseif type(on) == "function" then
+    on(t, k, v)
+  else
+    on[k] = v
+  end
+end
+local plain_guard = { __index = fresh_index, __newindex = fresh_newindex }
+local function fresh_guard(m)
+  if not m then return plain_guard end
+  local g = {}
+  for k, v in rawnext, m do g[k] = v end
+  g.__index, g.__newindex = fresh_index, fresh_newindex
+  return g
+end
+local function adopt(t)
+  if known[t] or fresh[t] ~= nil or debug.getmetatable(t) == Sym then return end
+  local m = debug.getmetatable(t)
+  fresh[t] = m or false
+  fresh_list[#fresh_list + 1] = t
+  debug.setmetatable(t, fresh_guard(m))
+end
+local function unadopt()
+  for i = #fresh_list, 1, -1 do
+    local t = fresh_list[i]
+    debug.setmetatable(t, fresh[t] or nil)
+    fresh[t] = nil
+    fresh_list[i] = nil
+  end
+end
+-- The sandbox's getmetatable and setmetatable see through the guards.
+do
+  local getmetatable_, setmetatable_ = getmetatable, setmetatable
+  local function own(t)
+    local m = fresh[t]
+    if m == nil and reach_now then m = reach_now.mts[t] end
+    return m
+  end
+  base.getmetatable = function(x)
+    if not prog or type(x) ~= "table" then return getmetatable_(x) end
+    local m = own(x)
+    if m == nil then
+      m = getmetatable_(x)
+      -- A prelude table the script can now index (the metatable of s).
+      if type(m) == "table" then adopt(m) end
+      return m
+    end
+    if not m then return nil end
+    local p = rawget(m, "__metatable")
+    if p ~= nil then return p end
+    return m
+  end
+  base.setmetatable = function(t, m)
+    if prog and type(t) == "table" then
+      if m ~= nil and type(m) ~= "table" then
+        error("bad argument #2 to 'setmetatable' (nil or table expected)", 2)
+      end
+      if fresh[t] ~= nil then
+        local cur = fresh[t]
+        if cur and rawget(cur, "__metatable") ~= nil then
+          error("cannot change a protected metatable", 2)
+        end
+        fresh[t] = m or false
+        debug.setmetatable(t, fresh_guard(m))
+        return t
+      end
+      if reach_now and reach_now.snap[t] then
+        fail(string.format("sets the metatable of %s, which outlives the call: a traced cost"
+          .. " must be a function of (s, a, t) alone", reach_now.names[t] or "a table"), 1)
+      end
+    end
+    return setmetatable_(t, m)
+  end
+end
+made_while_tracing = function(t)
+  if prog then adopt(t) end
+end
+
 -- Runs `fn` on symbolic s (nobs entries), a (nact entries, none for a
 -- terminal cost) and t; returns the instructions (the last one the value,
 -- times `sign`), or nil and why the function cannot be traced.
 function P.trace(fn, nobs, nact, sign, terminal)
-  if not eq_checked then
+  if not eq_checked or not tables_checked then
     return nil, "this LuaJIT's bytecode is not the one hetbo checks branches in"
   end
   prog = {}
   failure = nil
-  local s, a = setmetatable({}, index_mt("s", nobs)), setmetatable({}, index_mt("a", nact))
+  local s = setmetatable({}, trace_index_mt("s", nobs))
+  local a = setmetatable({}, trace_index_mt("a", nact))
   for i = 1, nobs do s[i] = emit(K_OBS, i - 1) end
   for i = 1, nact do a[i] = emit(K_ACT, i - 1) end
   local t = (not terminal) and emit(K_TIME, 0) or nil
   local reach = reach_from(fn, { [s] = true, [a] = true })
+  known = { [s] = true, [a] = true, [Sym] = true }
+  for _, tb in ipairs(reach.tables) do known[tb] = true end
   local ran = {}
-  local function hook()
-    local info = debug.getinfo(2, "f")
-    if info then ran[info.func] = true end
+  local getinfo, getlocal, sethook = debug.getinfo, debug.getlocal, debug.sethook
+  local counting = false
+  local function hook(event)
+    if event == "count" then
+      -- Before each instruction: guard what the function's TNEW/TDUP made.
+      local info = getinfo(2, "f")
+      local slots = info and makers[info.func]
+      if slots then
+        for i = 1, #slots do
+          local _, v = getlocal(2, slots[i])
+          if type(v) == "table" then adopt(v) end
+        end
+      end
+      return
+    end
+    local info = getinfo(2, "f")
+    if info then
+      ran[info.func] = true
+      if maker_slots(info.func) and not counting then
+        counting = true
+        sethook(hook, "c", 1)
+      end
+    end
   end
   -- The hook runs in the interpreter only: no compiled code while tracing.
   jit.flush()
   jit.off()
   guard(reach)
+  reach_now = reach
   local limit = ctr[1]
   ctr[1] = math.min(limit, TRACE_BUDGET)
   tracing_budget = true
-  debug.sethook(hook, "c")
+  sethook(hook, "c")
   ctr[0] = 0
   local ok, r
   if terminal then ok, r = pcall(fn, s) else ok, r = pcall(fn, s, a, t) end
-  debug.sethook()
+  sethook()
   tracing_budget = false
   ctr[1] = limit
+  unadopt()
+  reach_now = nil
+  known = {}
   unguard(reach)
   jit.on()
   local changed = changes(reach)

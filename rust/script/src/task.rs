@@ -195,10 +195,13 @@ pub struct CostCheck {
     /// giving another value than LuaJIT: from then on it is evaluated per
     /// state in LuaJIT.
     pub switched: Option<String>,
+    /// Steps between two sampled checks ([`check_period`] of the first
+    /// batch's shape); 0 before the first batch.
+    pub every: usize,
 }
 
 /// The state of the checks: the first batch is checked whole, then a few
-/// rollouts every [`CHECK_EVERY`] batches.
+/// rollouts every [`check_period`] batches.
 #[derive(Debug, Default, Clone)]
 struct Check {
     report: CostCheck,
@@ -209,13 +212,64 @@ struct Check {
     terminal_due: bool,
 }
 
-/// Batches between two sampled checks of a traced cost against LuaJIT.
-/// A checked batch is costed outside MPPI's fused pass, whole, which
-/// costs about one more step: every 64th step keeps that under 2 %.
-pub const CHECK_EVERY: usize = 64;
-
 /// Rollouts (each at every step of the horizon) compared in a sampled check.
 pub const CHECK_ROWS: usize = 2;
+
+/// The largest share of MPPI's work that the sampled checks may add.
+pub const CHECK_SHARE: f64 = 0.02;
+
+/// A traced cost is checked at least every this many steps, however small
+/// its batches (where a check would cost more than [`CHECK_SHARE`]).
+pub const CHECK_EVERY_MAX: usize = 256;
+
+/// What a checked step costs beyond a fused one, per state of the batch,
+/// in states of a step: the batch is costed again outside MPPI's fused pass
+/// (the model's rollout no longer adds the program up as it goes). At most
+/// one step's worth; counted as one.
+const CHECK_UNFUSED: f64 = 1.0;
+
+/// One state through LuaJIT's per-state loop, in states of a traced step.
+/// On the pendulum at (1024, 100) a traced step is 7.4 ns a state and the
+/// per-state loop adds 11 ns a state (docs/scripting.md); a sampled row is
+/// its own short call, so this counts 4 with the margin.
+const CHECK_LUA_STATE: f64 = 4.0;
+
+/// One call into LuaJIT for a row or the terminal states (about 2 µs), in
+/// states of a traced step.
+const CHECK_LUA_CALL: f64 = 300.0;
+
+/// Steps between two sampled checks of a traced cost with batches of
+/// `rollouts × horizon` states (and a terminal cost per rollout): the
+/// fewest that keep the checks' share of the steps at or under
+/// [`CHECK_SHARE`], at most [`CHECK_EVERY_MAX`].
+///
+/// A count, not a timing: a check's cost is counted in state evaluations
+/// (the batch costed again outside the fused pass, [`CHECK_ROWS`] rows at
+/// every step and every terminal state per state in LuaJIT, one call into
+/// LuaJIT per row) against the states of a step, with the measured
+/// relative costs above as weights. A check never changes what the cost
+/// returns while the program agrees with LuaJIT, but when they differ the
+/// step at which the difference is found decides from which step on MPPI
+/// sees LuaJIT's values, and so the actions: with a period from the clock
+/// two runs of the same seed could act differently. This rule depends on
+/// the batch's shape alone, so the same run checks the same steps.
+pub fn check_period(rollouts: usize, horizon: usize, terminal: bool) -> usize {
+    let (m, h) = (rollouts.max(1) as f64, horizon.max(1) as f64);
+    let rows = CHECK_ROWS.min(rollouts.max(1)) as f64;
+    let (last, calls) = if terminal {
+        (m, rows + 1.0)
+    } else {
+        (0.0, rows)
+    };
+    let step = m * h + last;
+    let check = CHECK_UNFUSED * step + CHECK_LUA_STATE * (rows * h + last) + CHECK_LUA_CALL * calls;
+    let every = (check / (CHECK_SHARE * step)).ceil();
+    if every >= CHECK_EVERY_MAX as f64 {
+        CHECK_EVERY_MAX
+    } else {
+        (every as usize).max(1)
+    }
+}
 
 /// Every switch of a cost from its traced program to the per-state path
 /// in this process, and how many of them [`take_cost_switches`] has
@@ -928,6 +982,10 @@ impl Cost for Task {
             let mut c = self.check.borrow_mut();
             c.running_checked = true;
             c.running_due = false;
+            if first {
+                let terminal = t.terminal.is_some();
+                c.report.every = check_period(batch.rollouts, batch.horizon, terminal);
+            }
         }
         self.checked_running(t, batch, out, first)
     }
@@ -952,7 +1010,7 @@ impl Cost for Task {
     }
 
     /// The traced program, except for the batches that are checked
-    /// against LuaJIT (the first, then one in [`CHECK_EVERY`]): MPPI gives
+    /// against LuaJIT (the first, then one in [`check_period`]): MPPI gives
     /// those whole to [`Cost::running`] on this thread, where LuaJIT is.
     fn as_sync(&self) -> Option<&(dyn Cost + Sync)> {
         let t = self.active()?;
@@ -965,7 +1023,7 @@ impl Cost for Task {
             return None;
         }
         c.since += 1;
-        if c.since >= CHECK_EVERY {
+        if c.since >= c.report.every.max(1) {
             c.since = 0;
             c.running_due = true;
             c.terminal_due = terminal;

@@ -4,8 +4,11 @@
 //! The generator below writes cost functions from what the tracer records
 //! (arithmetic, the math library, closures, numeric strings, clamps) and
 //! from what it must refuse (branches on the state, lookups keyed by t or
-//! by a state cell, `rawequal`, `next`, comparisons inside `pcall`, costs
-//! that write a counter or a global), with calls that give NaN (square
+//! by a state cell, in tables the cost can reach or in tables it makes
+//! during the call (locally, in a constructor keyed by t, or in a helper),
+//! `rawequal`, `next`, comparisons inside `pcall`, costs that write a
+//! counter or a global), tables made during the call and read with
+//! constant keys or plain numbers (which stay traced), with calls that give NaN (square
 //! roots and logarithms of negatives, `%` and `fmod` by zero, powers of
 //! negatives) in either operand of `min` and `max`. Each traced program is
 //! evaluated on random states at every step of a horizon and compared
@@ -173,7 +176,7 @@ impl Gen<'_> {
     /// A lookup the trace must refuse: keyed by t or by a state cell.
     fn lookup(&mut self) -> String {
         let i = 1 + self.r.below(self.d);
-        match self.r.below(10) {
+        match self.r.below(14) {
             0 => "(W[t] or 0)".into(),
             1 => "(W[t + 1] or 0.5)".into(),
             2 => "(W[t] ~= nil and 3 or 0)".into(),
@@ -183,13 +186,17 @@ impl Gen<'_> {
             6 => "(select(2, next(W, t)) or 0)".into(),
             7 => "(rawequal(t, 2) and 5 or 0)".into(),
             8 => "(G.w[t] or 1)".into(),
+            // Tables made during the call, with keys no probe reaches.
+            10 => format!("(({{ [{}] = 3 }})[t] or 0)", H - 1),
+            11 => "(mk()[t + 1] or 0.5)".into(),
+            12 => format!("(({{ [5] = 2, [-6] = 1 }})[cell(s[{i}])] or 0)"),
             _ => format!("(BLOCKED[math.floor(s[{i}])] and 1000 or 0)"),
         }
     }
 
     fn statement(&mut self, depth: usize) -> String {
         let i = 1 + self.r.below(self.d);
-        match self.r.below(26) {
+        match self.r.below(36) {
             0 => format!("    if W[t] then v = v + {} end\n", self.expr(depth)),
             1 => format!("    if s[{i}] > 0.5 then v = v + {} end\n", self.expr(depth)),
             2 => format!("    if t == {} then v = v + 100 end\n", H - 1),
@@ -205,6 +212,22 @@ impl Gen<'_> {
             8 => format!("    v = v + (s[{i}] ~= s[{i}] and 1 or 0)\n"),
             9 => format!("    local ok2, r2 = pcall(function() return {} end)\n    if ok2 then v = v + r2 end\n", self.expr(depth)),
             10 => format!("    last[1] = {}\n", self.expr(depth)),
+            // A table made during the call: sparse keys, read by t or by a
+            // state cell (refused), or by constants and loop counters (traced).
+            11 => format!(
+                "    local L = {{}}\n    L[{}] = {}\n    if L[t] then v = v + L[t] end\n",
+                H - 1,
+                self.expr(depth)
+            ),
+            13 => format!("    local Bl = {{ [5] = true, [-6] = true }}\n    if Bl[cell(s[{i}])] then v = v + 1000 end\n"),
+            14 => format!("    local Tl = {{ [t] = {} }}\n    v = v + (Tl[{}] or 0)\n", self.expr(depth), H - 1),
+            15 => format!(
+                "    local Ml = setmetatable({{}}, {{ __index = function() return 0.5 end }})\n    Ml[{}] = 4\n    v = v + Ml[t]\n",
+                H - 1
+            ),
+            16 => format!("    local Cl = {{ 1, 2, 3 }}\n    for j = 1, 3 do v = v + Cl[j] * {} end\n", self.expr(depth)),
+            17 => format!("    local Pl = {{ {}, {} }}\n    v = v + Pl[1] * Pl[#Pl]\n", self.expr(depth), self.expr(depth)),
+            18 => "    local Nl = { w = mk() }\n    v = v + (Nl.w[t] or 0) + (Nl.w[3] or 1)\n".into(),
             _ => format!("    v = v + {}\n", self.expr(depth)),
         }
     }
@@ -217,6 +240,10 @@ impl Gen<'_> {
         src.push_str("local BLOCKED = { [3] = true, [-2] = true, [12] = true }\n");
         src.push_str("G = { w = { [3] = 2 } }\n");
         src.push_str("local function cell(x) return math.floor(x * 2) end\n");
+        src.push_str(&format!(
+            "local function mk() return {{ [{}] = 2.5, [3] = 1 }} end\n",
+            H
+        ));
         self.closures = self.r.below(3);
         for c in 0..self.closures {
             // A closure of x, maybe over an upvalue.

@@ -275,6 +275,138 @@ fn what_cannot_be_traced_stays_per_state_and_says_why_where() {
 }
 
 #[test]
+fn a_table_made_during_the_call_and_keyed_by_the_state_stays_per_state() {
+    // Tables the cost (or a function it calls) makes while it runs are not
+    // there when the trace guards what the cost can reach; keyed by t or a
+    // state cell they would read nil in the trace, for every state. The
+    // keys are where no probe state or step goes (t = 6; cells 5 and 25).
+    let header = "local function weights() return { [6] = 2 } end\nmath.W = { [6] = 3 }\nlocal Mt = { __index = function() return 0 end }\n";
+    let cases = [
+        "    local W = {}\n    W[6] = 100\n    if W[t] then return s[1] + W[t] end\n    return s[1]",
+        "    local BLOCKED = { [25] = true }\n    if BLOCKED[math.floor(s[1] * 10)] then return 1000 end\n    return s[1]",
+        "    return s[1] * ((function() return { [6] = 5 } end)()[t] or 1)",
+        "    return s[1] * (weights()[t] or 1)",
+        "    local D = setmetatable({}, Mt)\n    D[6] = 3\n    return s[1] + D[t]",
+        "    local D = setmetatable({}, { __index = { [5] = 1 } })\n    return s[1] + (D[math.floor(s[2] * 2)] or 0)",
+        "    local N = { w = { [6] = 2 } }\n    return s[1] * (N.w[t] or 1)",
+        "    local T = { [t] = 1 }\n    return s[1] + (T[6] or 0)",
+        "    local T = {}\n    T[t + 1] = 1\n    return s[1] + #T",
+        "    return s[1] + (math.W[t] or 0)",
+        "    s[t] = 7\n    return s[1]",
+        "    return s[1] + (getmetatable(s)[t] or 0)",
+    ];
+    for cost in cases {
+        let src = source(cost).replacen("local params", &format!("{header}local params"), 1);
+        let t = crate::common::host()
+            .load_task_source(&src, "tasks/t.lua")
+            .unwrap();
+        let r = reason(&t);
+        // The line of the lookup: the cost starts at line 7.
+        let line = 7 + cost
+            .lines()
+            .position(|l| l.contains("[t") || l.contains("[math") || l.contains("#T"))
+            .unwrap();
+        let want = format!("tasks/t.lua:{line}: uses a state value as a table key");
+        assert!(r.contains(&want), "{cost}: {r}, want {want}");
+        let said = t.describe_cost_path();
+        assert!(
+            said.contains("per state in LuaJIT") && said.contains(&want),
+            "{said}"
+        );
+        // The per-state path gives the function's values, and the guards
+        // are gone: `getmetatable` and new keys are the script's again.
+        batch_equals_luajit(&t, 2, 7);
+    }
+    // A table made during the call and read with constant keys, or with
+    // plain numbers, stays traced.
+    let traced = [
+        "    local w = { 1, 2 }\n    local v = 0\n    for i = 1, 2 do v = v + w[i] * s[i] end\n    return v",
+        "    local p = { s[1], s[2] }\n    return p[1] * p[2] + #p",
+        "    local D = setmetatable({}, Mt)\n    D.x = 2\n    return s[1] * D.x + D.y + (rawequal(getmetatable(D), Mt) and 1 or 100)",
+        "    local q = { k = s[1] }\n    q.k = q.k * 2\n    return q.k + weights()[6]",
+    ];
+    for cost in traced {
+        let src = source(cost).replacen("local params", &format!("{header}local params"), 1);
+        let t = crate::common::host()
+            .load_task_source(&src, "tasks/t.lua")
+            .unwrap();
+        assert!(
+            matches!(t.cost_path(), CostPath::Traced { .. }),
+            "{cost}: {:?}",
+            t.cost_path()
+        );
+        batch_equals_luajit(&t, 3, 7);
+        assert!(t.cost_check().switched.is_none(), "{cost}");
+    }
+}
+
+#[test]
+fn every_task_in_scripts_tasks_is_traced() {
+    // Whatever is added there: the shipped costs keep the fast path.
+    let dir = crate::common::scripts().join("tasks");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let temporary = p
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with('_'));
+        if temporary || p.extension().is_none_or(|x| x != "lua") {
+            continue;
+        }
+        let t = crate::common::host().load_task(&p).unwrap();
+        assert!(
+            matches!(t.cost_path(), CostPath::Traced { .. }),
+            "{}: {}",
+            p.display(),
+            t.describe_cost_path()
+        );
+        batch_equals_luajit(&t, 5, 7);
+        n += 1;
+    }
+    assert!(n >= 6, "{n} tasks in {}", dir.display());
+}
+
+#[test]
+fn the_check_period_keeps_the_checks_share_at_two_percent() {
+    use hetbo_script::{check_period, CHECK_EVERY_MAX, CHECK_ROWS, CHECK_SHARE};
+    // The share as check_period's doc counts it, written out again.
+    let share = |m: usize, h: usize, terminal: bool, every: usize| {
+        let (mf, hf) = (m as f64, h as f64);
+        let rows = CHECK_ROWS.min(m) as f64;
+        let last = if terminal { mf } else { 0.0 };
+        let calls = rows + if terminal { 1.0 } else { 0.0 };
+        let step = mf * hf + last;
+        (step + 4.0 * (rows * hf + last) + 300.0 * calls) / (every as f64 * step)
+    };
+    for m in [1, 2, 7, 32, 64, 256, 1024, 4096, 100_000] {
+        for h in [1, 5, 20, 100, 1000] {
+            for terminal in [false, true] {
+                let k = check_period(m, h, terminal);
+                assert!(
+                    (1..=CHECK_EVERY_MAX).contains(&k),
+                    "{m} {h} {terminal}: {k}"
+                );
+                if k < CHECK_EVERY_MAX {
+                    assert!(
+                        share(m, h, terminal, k) <= CHECK_SHARE,
+                        "{m} {h} {terminal}: {k}"
+                    );
+                }
+                // The fewest steps that do: one fewer is over the share.
+                assert!(
+                    share(m, h, terminal, k - 1) > CHECK_SHARE || k == 1,
+                    "{m} {h} {terminal}: {k}"
+                );
+            }
+        }
+    }
+    // The pendulum of the benchmarks: 1024 rollouts of 100 steps.
+    assert_eq!(check_period(1024, 100, false), 51);
+    // A tiny batch is still checked every CHECK_EVERY_MAX steps.
+    assert_eq!(check_period(1, 1, true), CHECK_EVERY_MAX);
+}
+
+#[test]
 fn a_traced_cost_reports_a_bad_value_as_the_per_state_path_does() {
     let t = load("    return math.log(s[1] + 3)");
     assert!(
@@ -423,17 +555,28 @@ fn batch(m: usize, h: usize, obs: Vec<f64>) -> (Vec<f64>, Vec<f64>, usize, usize
     (obs, act, m, h)
 }
 
+/// A cost that reads an upvalue which the task's `done` changes: the trace
+/// records the value it had, and only the run-time check can see that
+/// LuaJIT's function now computes something else (costs must be pure; this
+/// one depends on a call of another function).
+fn drifting(cost: &str, trace: bool) -> Task {
+    let src = format!(
+        "local scale = 1\nreturn task{{ name = \"t\", obs_dim = 2, action_dim = 1, action_bounds = {{-2, 2}}, trace = {trace},\n  cost = function(s, a, t)\n{cost}\n  end,\n  done = function(s) scale = 2 return false end }}\n"
+    );
+    crate::common::host()
+        .load_task_source(&src, "tasks/t.lua")
+        .unwrap()
+}
+
 #[test]
 fn a_difference_found_on_the_first_batch_switches_to_the_per_state_path() {
-    // A table built during the call is not one the trace can guard: keyed
-    // by t it reads nil there, so the program has only the `or` branch.
-    // The probes' steps (0, 1, 4, 9, …) miss t = 6; the first batch has it.
-    let t = load("    local w = { [7] = 5 }\n    return s[1] * (w[t + 1] or 1)");
+    let t = drifting("    return s[1] * scale", true);
     assert!(
         matches!(t.cost_path(), CostPath::Traced { .. }),
         "{:?}",
         t.cost_path()
     );
+    assert!(!t.done(&[0.0, 0.0]).unwrap());
     let _ = hetbo_script::take_cost_switches();
     let (m, h) = (4, 7);
     let (obs, act, ..) = batch(m, h, crate::common::pseudo(m * h * 2, 3));
@@ -452,12 +595,13 @@ fn a_difference_found_on_the_first_batch_switches_to_the_per_state_path() {
             .cost(&obs[2 * k..2 * k + 2], &act[k..k + 1], k % h)
             .unwrap();
         assert_eq!(out[k].to_bits(), want.to_bits(), "element {k}");
+        assert_eq!(want, 2.0 * obs[2 * k]);
     }
     let r = reason(&t);
     assert!(
         r.contains("its traced program gave")
             && r.contains("where LuaJIT gives")
-            && r.contains("t = 6"),
+            && r.contains("t = 0"),
         "{r}"
     );
     let check = t.cost_check();
@@ -474,35 +618,26 @@ fn a_difference_found_on_the_first_batch_switches_to_the_per_state_path() {
 
 #[test]
 fn mppi_with_a_switched_cost_acts_as_with_the_per_state_copy() {
-    let cost = "    local w = { [7] = 5 }\n    return (s[1] - 3) ^ 2 * (w[t + 1] or 1) + 0.1 * a[1] * a[1]";
-    let t = load(cost);
+    let cost = "    return (s[1] - 3) ^ 2 * scale + 0.1 * a[1] * a[1]";
+    let t = drifting(cost, true);
     assert!(matches!(t.cost_path(), CostPath::Traced { .. }));
-    let src = source(cost).replace(
-        "action_bounds = {-2, 2},",
-        "action_bounds = {-2, 2}, trace = false,",
-    );
-    let per_state = crate::common::host()
-        .load_task_source(&src, "tasks/t.lua")
-        .unwrap();
+    let per_state = drifting(cost, false);
+    for x in [&t, &per_state] {
+        x.done(&[0.0, 0.0]).unwrap();
+    }
     same_pendulum_actions(&t, &per_state, (64, 7), 11, 4);
     assert!(t.cost_check().switched.is_some());
 }
 
 #[test]
 fn a_difference_found_by_a_later_sampled_check_switches() {
-    // Keyed by a state cell that the first batch does not reach.
-    let t = load(
-        "    local blocked = { [25] = true }\n    if blocked[math.floor(s[1] * 10)] then return 1000 + s[1] end\n    return s[1]",
-    );
+    let t = drifting("    return s[1] * scale", true);
     assert!(matches!(t.cost_path(), CostPath::Traced { .. }));
     let (m, h) = (8, 5);
-    let calm: Vec<f64> = crate::common::pseudo(m * h * 2, 4)
-        .iter()
-        .map(|x| x / 4.0)
-        .collect();
+    let obs: Vec<f64> = crate::common::pseudo(m * h * 2, 4);
     let act = vec![0.0; m * h];
     let b = CostBatch {
-        obs: &calm,
+        obs: &obs,
         actions: &act,
         rollouts: m,
         horizon: h,
@@ -514,18 +649,27 @@ fn a_difference_found_by_a_later_sampled_check_switches() {
     t.running(&b, &mut out).unwrap();
     assert_eq!(t.cost_check().checks, 1);
     assert_eq!(t.cost_check().states, (m * h) as u64);
+    // The period is the one for the batch's shape.
+    let every = t.cost_check().every;
+    assert_eq!(every, hetbo_script::check_period(m, h, false));
+    assert!(every > 1, "{every}");
+    // The function changes after the first check.
+    t.done(&[0.0, 0.0]).unwrap();
     // MPPI's steps: the program on every thread, then one checked batch.
-    for _ in 1..hetbo_script::CHECK_EVERY {
+    for _ in 1..every {
         assert!(t.as_sync().is_some());
     }
     assert!(t.as_sync().is_none());
-    let hot: Vec<f64> = calm.iter().map(|_| 2.55).collect();
-    let b = CostBatch { obs: &hot, ..b };
     t.running(&b, &mut out).unwrap();
-    assert!(out.iter().all(|&c| c == 1002.55), "{out:?}");
+    for k in 0..m * h {
+        assert_eq!(out[k], 2.0 * obs[2 * k], "element {k}");
+    }
     let r = reason(&t);
     assert!(
-        r.contains("its traced program gave 2.55 where LuaJIT gives 1002.55"),
+        r.contains("its traced program gave")
+            && r.contains("where LuaJIT gives")
+            && r.contains("t = 0")
+            && r.contains("(check 1 of the run)"),
         "{r}"
     );
     assert_eq!(t.cost_check().checks, 1);
