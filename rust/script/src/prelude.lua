@@ -454,12 +454,22 @@ end
 -- upvalues are compared, so that a cost that writes anything that outlives
 -- the call (a counter, a cache, a global) falls back, and what the trace
 -- wrote is put back.
-local skip_reach = { [base] = true, [P] = true, [Sym] = true, [meta] = true }
+-- The real globals are the prelude's and LuaJIT's (its library functions
+-- written in Lua, such as table.remove, have them as environment).
+local skip_reach = { [base] = true, [P] = true, [Sym] = true, [meta] = true, [_G] = true }
 local libs = {}
 for k, v in pairs(base) do
   if type(v) == "table" then libs[k] = v end
 end
 local rawnext = next
+-- Functions the walk need not enter: what the libraries hold when the
+-- prelude starts (LuaJIT's, some written in Lua) and the prelude's own.
+local plain_fn = setmetatable({}, { __mode = "k" })
+for _, lib in pairs(libs) do
+  for _, v in pairs(lib) do
+    if type(v) == "function" then plain_fn[v] = true end
+  end
+end
 local function reach_from(fn, skip)
   local r = { tables = {}, funcs = {}, names = {}, envs = {}, snap = {}, ups = {}, mts = {} }
   local seen = {}
@@ -485,10 +495,13 @@ local function reach_from(fn, skip)
       if seen[v] or skip_reach[v] or skip[v] or debug.getmetatable(v) == Sym then return end
       add(v, name)
     elseif tv == "function" then
-      if seen[v] then return end
+      if seen[v] or plain_fn[v] then return end
       seen[v] = true
       local info = debug.getinfo(v, "S")
-      if info.what ~= "Lua" or info.source:sub(1, 6) == "=hetbo" then return end
+      if info.what ~= "Lua" or info.source:sub(1, 6) == "=hetbo" then
+        plain_fn[v] = true
+        return
+      end
       r.funcs[#r.funcs + 1] = v
       local ups, i = {}, 1
       while true do
@@ -630,7 +643,7 @@ local function maker_slots(f)
   if m ~= nil then return m end
   m = false
   local info = debug.getinfo(f, "S")
-  if info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" then
+  if info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" and not plain_fn[f] then
     local pc, seen = 0, {}
     while true do
       local ins = funcbc(f, pc)
@@ -828,7 +841,8 @@ function P.trace(fn, nobs, nact, sign, terminal)
   end
   for f in pairs(ran) do
     local info = debug.getinfo(f, "S")
-    local pc = info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" and first_eq(f)
+    local pc = info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" and not plain_fn[f]
+      and first_eq(f)
     if pc then
       local src = info.source
       if src:sub(1, 1) == "@" then src = src:sub(2) end
