@@ -633,7 +633,7 @@ fn mppi_with_a_switched_cost_acts_as_with_the_per_state_copy() {
 fn a_difference_found_by_a_later_sampled_check_switches() {
     let t = drifting("    return s[1] * scale", true);
     assert!(matches!(t.cost_path(), CostPath::Traced { .. }));
-    let (m, h) = (8, 5);
+    let (m, h) = (64, 20);
     let obs: Vec<f64> = crate::common::pseudo(m * h * 2, 4);
     let act = vec![0.0; m * h];
     let b = CostBatch {
@@ -652,7 +652,10 @@ fn a_difference_found_by_a_later_sampled_check_switches() {
     // The period is the one for the batch's shape.
     let every = t.cost_check().every;
     assert_eq!(every, hetbo_script::check_period(m, h, false));
-    assert!(every > 1, "{every}");
+    assert!(
+        every > 1 && every < hetbo_script::CHECK_EVERY_MAX,
+        "{every}"
+    );
     // The function changes after the first check.
     t.done(&[0.0, 0.0]).unwrap();
     // MPPI's steps: the program on every thread, then one checked batch.
