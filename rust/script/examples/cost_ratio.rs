@@ -8,7 +8,7 @@
 
 mod common;
 
-use hetbo_mppi::{Builtin, Cost, FnCost, ModelDynamics, Mppi, MppiParams};
+use hetbo_mppi::{Builtin, Cost, Dynamics, FnCost, ModelDynamics, Mppi, MppiParams};
 
 fn main() {
     let rounds: usize = std::env::args()
@@ -58,4 +58,39 @@ fn main() {
         rayon::current_num_threads()
     );
     common::report(&costs, &stats);
+    check_share(&traced, &params, &dynamics, &state);
+}
+
+/// The run-time check's share of the traced steps, measured: every step
+/// timed alone for a few check periods, the checked ones (the check count
+/// moves) against the median of the others.
+fn check_share(
+    traced: &hetbo_script::Task,
+    params: &MppiParams,
+    dynamics: &dyn Dynamics,
+    state: &[f64],
+) {
+    let every = traced.cost_check().every;
+    let mut ctl = Mppi::new(params.validate(1).expect("params"), 9);
+    let (mut plain, mut checked) = (Vec::new(), Vec::new());
+    for _ in 0..4 * every {
+        let before = traced.cost_check().checks;
+        let t0 = std::time::Instant::now();
+        ctl.step(state, dynamics, traced).expect("step");
+        let us = t0.elapsed().as_secs_f64() * 1e6;
+        if traced.cost_check().checks > before {
+            checked.push(us);
+        } else {
+            plain.push(us);
+        }
+    }
+    plain.sort_by(f64::total_cmp);
+    let median = plain[plain.len() / 2];
+    let mean = checked.iter().sum::<f64>() / checked.len().max(1) as f64;
+    let share = (mean - median) / (every as f64 * median);
+    println!(
+        "  run-time check: one step in {every} (check_period), {} checked steps of {mean:.0} µs against a median step of {median:.0} µs: {:.2} % of the traced steps",
+        checked.len(),
+        100.0 * share
+    );
 }

@@ -57,7 +57,7 @@ pub fn interleaved(
         .map(|t| {
             t.sort_by(f64::total_cmp);
             // The mean counts the rare slow steps too (a traced cost's
-            // checked batches, one step in 64).
+            // checked batches, one step in `check_period`).
             let mean = t.iter().sum::<f64>() / t.len() as f64;
             (t[0], t[t.len() / 2], mean)
         })

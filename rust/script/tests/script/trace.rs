@@ -402,6 +402,7 @@ fn the_check_period_keeps_the_checks_share_at_two_percent() {
     }
     // The pendulum of the benchmarks: 1024 rollouts of 100 steps.
     assert_eq!(check_period(1024, 100, false), 51);
+    assert_eq!(check_period(64, 20, false), 80);
     // A tiny batch is still checked every CHECK_EVERY_MAX steps.
     assert_eq!(check_period(1, 1, true), CHECK_EVERY_MAX);
 }
