@@ -224,9 +224,11 @@ pub const CHECK_EVERY_MAX: usize = 256;
 
 /// What a checked step costs beyond a fused one, per state of the batch,
 /// in states of a step: the batch is costed again outside MPPI's fused pass
-/// (the model's rollout no longer adds the program up as it goes). At most
-/// one step's worth; counted as one.
-const CHECK_UNFUSED: f64 = 1.0;
+/// (the model's rollout no longer adds the program up as it goes, and the
+/// program takes its own sines), and scanned for values to compare. The
+/// `cost_ratio` example measured 1.13 steps' worth in a debug build, where
+/// the scans are not optimised; counted as 1.25.
+const CHECK_UNFUSED: f64 = 1.25;
 
 /// One state through LuaJIT's per-state loop, in states of a traced step.
 /// On the pendulum at (1024, 100) a traced step is 7.4 ns a state and the
