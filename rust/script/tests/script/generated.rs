@@ -386,8 +386,10 @@ fn one(host: &hetbo_script::Host, seed: u64, tally: &mut Tally) -> Result<(), St
     Ok(())
 }
 
-/// Seeds that once gave a silent difference, kept as regressions.
-const REGRESSIONS: &[u64] = &[];
+/// Seeds that once gave a silent difference, kept as regressions: tables
+/// made during the call and keyed by t or a state cell, before the trace
+/// guarded them.
+const REGRESSIONS: &[u64] = &[22, 24, 54, 57, 82];
 
 #[test]
 fn generated_costs_are_luajits_or_stay_per_state() {
