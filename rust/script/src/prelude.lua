@@ -498,7 +498,7 @@ local function reach_from(fn, skip)
       if seen[v] or plain_fn[v] then return end
       seen[v] = true
       local info = debug.getinfo(v, "S")
-      if info.what ~= "Lua" or info.source:sub(1, 6) == "=hetbo" then
+      if info.what == "C" or info.source:sub(1, 6) == "=hetbo" then
         plain_fn[v] = true
         return
       end
@@ -635,15 +635,16 @@ end
 local tables_checked = ops_of(function() return {} end)[TNEW]
   and ops_of(function() return { 1, 2 } end)[TDUP]
   and not ops_of(function(x) return x end)[TNEW]
--- For each Lua function of the user's: the registers (as 1-based slots)
--- that its TNEW and TDUP write, or false.
+-- For each Lua function of the user's (a chunk from `load` included, whose
+-- `what` is "main"): the registers (as 1-based slots) that its TNEW and
+-- TDUP write, or false.
 local makers = setmetatable({}, { __mode = "k" })
 local function maker_slots(f)
   local m = makers[f]
   if m ~= nil then return m end
   m = false
   local info = debug.getinfo(f, "S")
-  if info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" and not plain_fn[f] then
+  if info.what ~= "C" and info.source:sub(1, 6) ~= "=hetbo" and not plain_fn[f] then
     local pc, seen = 0, {}
     while true do
       local ins = funcbc(f, pc)
@@ -777,6 +778,7 @@ function P.trace(fn, nobs, nact, sign, terminal)
   for _, tb in ipairs(reach.tables) do known[tb] = true end
   local ran = {}
   local getinfo, getlocal, sethook = debug.getinfo, debug.getlocal, debug.sethook
+  local require_ = rawget(base, "require")
   local counting = false
   local function hook(event)
     if event == "count" then
@@ -793,6 +795,11 @@ function P.trace(fn, nobs, nact, sign, terminal)
     end
     local info = getinfo(2, "f")
     if info then
+      if info.func == require_ and not failure then
+        -- A module's tables were not reachable before the call.
+        failure = where(3) .. ": calls require during the call: a traced cost reaches its"
+          .. " modules through upvalues (`local m = require(…)` outside the function)"
+      end
       ran[info.func] = true
       if maker_slots(info.func) and not counting then
         counting = true
@@ -823,13 +830,14 @@ function P.trace(fn, nobs, nact, sign, terminal)
   local changed = changes(reach)
   local out = prog
   prog = nil
+  -- The first thing the trace could not see, if it saw one before an error.
+  if failure then return nil, failure end
   if not ok then
     -- LuaJIT compares a number with a table without asking the metatable.
     local why = tostring(r):gsub("attempt to compare %a+ with %a+",
       "compares a state value with <, <=, > or >=: a traced cost cannot branch on the state")
     return nil, why
   end
-  if failure then return nil, failure end
   if changed then return nil, changed end
   if getmetatable(r) ~= Sym then
     if type(r) ~= "number" then
@@ -841,7 +849,7 @@ function P.trace(fn, nobs, nact, sign, terminal)
   end
   for f in pairs(ran) do
     local info = debug.getinfo(f, "S")
-    local pc = info.what == "Lua" and info.source:sub(1, 6) ~= "=hetbo" and not plain_fn[f]
+    local pc = info.what ~= "C" and info.source:sub(1, 6) ~= "=hetbo" and not plain_fn[f]
       and first_eq(f)
     if pc then
       local src = info.source

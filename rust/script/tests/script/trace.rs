@@ -317,6 +317,37 @@ fn a_table_made_during_the_call_and_keyed_by_the_state_stays_per_state() {
         // are gone: `getmetatable` and new keys are the script's again.
         batch_equals_luajit(&t, 2, 7);
     }
+    // Where the table is made and where it is read apart, with the line of
+    // the read.
+    let apart = [
+        ("    local v = 0\n    for i = 1, 3 do\n      local w = { [i * 2] = i }\n      v = v + (w[t] or 0)\n    end\n    return v + s[1]", 10),
+        ("    local function get(T, k) return T[k] end\n    return get({ [6] = 1 }, t) or s[1]", 7),
+        ("    return (load(\"return { [6] = 1 }\")())[t] or s[1]", 7),
+        ("    local function pack(...) return { ... } end\n    return pack(1, 2, 3, 4, 5, 6)[t] or s[1]", 8),
+        ("    local T = setmetatable({}, { __index = function(tt, k) return rawget(tt, k) end })\n    return (T[t] or 0) + s[1]", 8),
+        // A module required during the call is no table the trace reached
+        // (required once before, so that the call gets the cached table).
+        ("    return s[1] + (require(\"tasks.pendulum\")[t] or 0)", 8),
+    ];
+    for (cost, line) in apart {
+        let (what, before) = if cost.contains("require") {
+            (
+                "calls require during the call",
+                "local warm = require(\"tasks.pendulum\")\n",
+            )
+        } else {
+            ("uses a state value as a table key", "")
+        };
+        let src =
+            source(cost).replacen("local params", &format!("{before}{header}local params"), 1);
+        let t = crate::common::host()
+            .load_task_source(&src, "tasks/t.lua")
+            .unwrap();
+        let r = reason(&t);
+        let want = format!("tasks/t.lua:{line}: {what}");
+        assert!(r.contains(&want), "{cost}: {r}, want {want}");
+        batch_equals_luajit(&t, 2, 7);
+    }
     // A table made during the call and read with constant keys, or with
     // plain numbers, stays traced.
     let traced = [
@@ -324,6 +355,7 @@ fn a_table_made_during_the_call_and_keyed_by_the_state_stays_per_state() {
         "    local p = { s[1], s[2] }\n    return p[1] * p[2] + #p",
         "    local D = setmetatable({}, Mt)\n    D.x = 2\n    return s[1] * D.x + D.y + (rawequal(getmetatable(D), Mt) and 1 or 100)",
         "    local q = { k = s[1] }\n    q.k = q.k * 2\n    return q.k + weights()[6]",
+        "    local P = setmetatable({}, { __metatable = \"locked\" })\n    return s[1] + (getmetatable(P) == \"locked\" and 1 or 100)",
     ];
     for cost in traced {
         let src = source(cost).replacen("local params", &format!("{header}local params"), 1);
