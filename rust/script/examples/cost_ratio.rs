@@ -73,7 +73,7 @@ fn check_share(
     let every = traced.cost_check().every;
     let mut ctl = Mppi::new(params.validate(1).expect("params"), 9);
     let (mut plain, mut checked) = (Vec::new(), Vec::new());
-    for _ in 0..4 * every {
+    for _ in 0..6 * every {
         let before = traced.cost_check().checks;
         let t0 = std::time::Instant::now();
         ctl.step(state, dynamics, traced).expect("step");

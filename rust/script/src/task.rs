@@ -226,11 +226,11 @@ pub const CHECK_EVERY_MAX: usize = 256;
 /// in states of a step: the batch is costed again outside MPPI's fused pass
 /// (the model's rollout no longer adds the program up as it goes, and the
 /// program takes its own sines), and scanned for values to compare. The
-/// `cost_ratio` example measured 0.49 steps' worth in a release build on
-/// the pendulum at (1024, 100) (checked steps of 1826 µs against a median
-/// step of 1226 µs, 2 cores), and 1.13 in a debug build, where the scans
-/// are not optimised; counted as 0.75.
-const CHECK_UNFUSED: f64 = 0.75;
+/// `cost_ratio` example measured 1.55 steps' worth in a release build on
+/// the pendulum at (1024, 100) on a quiet machine (checked steps of
+/// 2891 µs against a median step of 1132 µs, 2 cores: about a step with
+/// a per-state Rust cost), 0.49 on a loaded one; counted as 2.
+const CHECK_UNFUSED: f64 = 2.0;
 
 /// One state through LuaJIT's per-state loop, in states of a traced step.
 /// On the pendulum at (1024, 100) a traced step is 7.4 ns a state and the

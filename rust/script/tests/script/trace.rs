@@ -408,7 +408,7 @@ fn the_check_period_keeps_the_checks_share_at_two_percent() {
         let last = if terminal { mf } else { 0.0 };
         let calls = rows + if terminal { 1.0 } else { 0.0 };
         let step = mf * hf + last;
-        (0.75 * step + 4.0 * (rows * hf + last) + 300.0 * calls) / (every as f64 * step)
+        (2.0 * step + 4.0 * (rows * hf + last) + 300.0 * calls) / (every as f64 * step)
     };
     for m in [1, 2, 7, 32, 64, 256, 1024, 4096, 100_000] {
         for h in [1, 5, 20, 100, 1000] {
@@ -433,8 +433,8 @@ fn the_check_period_keeps_the_checks_share_at_two_percent() {
         }
     }
     // The pendulum of the benchmarks: 1024 rollouts of 100 steps.
-    assert_eq!(check_period(1024, 100, false), 39);
-    assert_eq!(check_period(64, 20, false), 68);
+    assert_eq!(check_period(1024, 100, false), 101);
+    assert_eq!(check_period(64, 20, false), 130);
     // A tiny batch is still checked every CHECK_EVERY_MAX steps.
     assert_eq!(check_period(1, 1, true), CHECK_EVERY_MAX);
 }
