@@ -747,9 +747,11 @@ do
         debug.setmetatable(t, fresh_guard(m))
         return t
       end
-      if reach_now and reach_now.snap[t] then
+      if known[t] then
+        -- A table it can reach, or s or a (which the per-state loop reuses).
+        local name = reach_now and reach_now.names[t] or "`s` or `a`"
         fail(string.format("sets the metatable of %s, which outlives the call: a traced cost"
-          .. " must be a function of (s, a, t) alone", reach_now.names[t] or "a table"), 1)
+          .. " must be a function of (s, a, t) alone", name), 1)
       end
     end
     return setmetatable_(t, m)

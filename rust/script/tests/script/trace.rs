@@ -250,6 +250,8 @@ fn what_cannot_be_traced_stays_per_state_and_says_why_where() {
         ("    counter = (counter or 0) + 1\n    return s[1]", "tasks/t.lua:4: writes the global `counter`"),
         ("    W[1] = s[1]\n    return s[1]", "tasks/t.lua:4: writes `1` of `W`"),
         ("    W[6] = W[6] + 1\n    return s[1]", "changes `6` of `W` during a call"),
+        ("    setmetatable(W, nil)\n    return s[1]", "tasks/t.lua:4: sets the metatable of `W`, which outlives the call"),
+        ("    setmetatable(s, nil)\n    return s[1]", "tasks/t.lua:4: sets the metatable of `s` or `a`, which outlives the call"),
     ];
     for (cost, want) in seen {
         let src = source(cost).replacen("local params", &format!("{header}local params"), 1);
