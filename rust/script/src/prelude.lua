@@ -610,7 +610,7 @@ local function changes(r)
 end
 
 -- Tables made during the call (`local W = {}; W[19] = 100`, `{ [3] = true }`,
--- a helper's `return { … }`) do not exist when the guards above are set,
+-- another function's `return { … }`) do not exist when the guards above are set,
 -- and a state value as a key of one is a plain lookup that gives nil: the
 -- trace would record only the "absent" branch. So while a function that
 -- makes tables runs, a count hook looks, before every instruction, at the

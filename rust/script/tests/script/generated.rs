@@ -2,13 +2,13 @@
 //! function's values, or not be traced at all.
 //!
 //! The generator below writes cost functions from what the tracer records
-//! (arithmetic, the math library, closures, numeric strings, clamps) and
-//! from what it must refuse (branches on the state, lookups keyed by t or
+//! (arithmetic, the math library, closures, numeric strings, clamps, tables
+//! made during the call and read with constant keys or loop counters) and
+//! from what it must refuse (branches on the state; lookups keyed by t or
 //! by a state cell, in tables the cost can reach or in tables it makes
-//! during the call (locally, in a constructor keyed by t, or in a helper),
-//! `rawequal`, `next`, comparisons inside `pcall`, costs that write a
-//! counter or a global), tables made during the call and read with
-//! constant keys or plain numbers (which stay traced), with calls that give NaN (square
+//! during the call, locally, in a constructor keyed by t or in a function
+//! it calls; `rawequal`, `next`, comparisons inside `pcall`, costs that
+//! write a counter or a global), with calls that give NaN (square
 //! roots and logarithms of negatives, `%` and `fmod` by zero, powers of
 //! negatives) in either operand of `min` and `max`. Each traced program is
 //! evaluated on random states at every step of a horizon and compared
