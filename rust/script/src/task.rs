@@ -225,11 +225,11 @@ pub const CHECK_EVERY_MAX: usize = 256;
 /// What a checked step costs beyond a fused one, per state of the batch,
 /// in states of a step: the batch is costed again outside MPPI's fused pass
 /// (the model's rollout no longer adds the program up as it goes, and the
-/// program takes its own sines), and scanned for values to compare. The
-/// `cost_ratio` example measured 1.55 steps' worth in a release build on
-/// the pendulum at (1024, 100) on a quiet machine (checked steps of
-/// 2891 µs against a median step of 1132 µs, 2 cores: about a step with
-/// a per-state Rust cost), 0.49 on a loaded one; counted as 2.
+/// program takes its own cosines), and scanned for values to compare. The
+/// `cost_ratio` example measured 1.47 and 1.55 steps' worth in two release
+/// runs on the pendulum at (1024, 100) (checked steps of 2.9 ms against a
+/// median step of 1.1–1.2 ms, 2 cores: about a step with a per-state Rust
+/// cost), 0.49 in a noisier one; counted as 2.
 const CHECK_UNFUSED: f64 = 2.0;
 
 /// One state through LuaJIT's per-state loop, in states of a traced step.
