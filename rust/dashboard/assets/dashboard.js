@@ -20,6 +20,11 @@ const st = {
   lastFetch: {},
 };
 
+// What a run's y is: "y" for the mean objective, else the objective's
+// label (quantile(0.1), mean_minus_std(1)); every best-so-far and
+// re-evaluated value of such a run is of it.
+const objLabel = (o) => (o && o.risk && !o.risk.mean ? o.risk.objective : "y");
+
 const $ = (sel, el = document) => el.querySelector(sel);
 const esc = (s) => String(s).replace(/[&<>"]/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[c]));
 function fmt(v, p = 4) {
@@ -174,6 +179,11 @@ function renderStatus(o) {
     <p><span class="bar"><span style="width:${pct}%"></span></span> <span id="progress">${o.episodes} / ${o.total} episodes (${pct} %)</span>
     · ETA <span id="eta">${o.state === "done" ? "done" : fmtTime(o.eta_s)}</span> <span class="note">(${esc(o.eta_basis)})</span></p>
     <p class="note">search space: ${s.dims.map((d) => `${esc(d.name)} ∈ [${fmt(d.lo)}, ${fmt(d.hi)}]${d.log ? " log" : ""}`).join(", ")} · files: ${o.files.map(esc).join(", ") || "journal only"} · ${esc(o.dir)}</p>`;
+  if (o.risk) {
+    const r = o.risk;
+    if (!r.mean) h += `<p id="objective">objective: <b>${esc(r.objective_text)}</b> (<code>${esc(r.objective)}</code>): every best-so-far and re-evaluated value below is of it, and the points chart shows it beside each point's mean</p>`;
+    if (r.safety) h += `<p id="safety">safety: an episode with return below <b>${fmt(r.safety.min_return)}</b> is a failure; ${r.safety.enforced ? `proposals predicted to fail with probability above ${fmt(r.safety.probability)} are refused` : "failures are counted, nothing is refused (probability 1)"}</p>`;
+  }
   if (o.torn) h += `<p class="warn" id="torn">${esc(o.torn)}</p>`;
   if (o.cost_switches && o.cost_switches.length) h += `<p class="warn" id="cost-switch">the traced cost was switched to the per-state path: ${o.cost_switches.map(esc).join("; ")}</p>`;
   if (o.workers_lost.length) h += `<p class="warn">${o.workers_lost.length} worker(s) lost: ${o.workers_lost.map((w) => esc(`${w.plant}: ${w.reason}`)).join("; ")}</p>`;
@@ -184,15 +194,21 @@ function renderStatus(o) {
 function renderMethods(o) {
   const sum = o.summary;
   const per = Object.fromEntries(o.per_method.map((m) => [m.method, m]));
+  const obj = objLabel(o);
+  const safety = o.risk && o.risk.safety;
+  const fails = Object.fromEntries(((o.risk && o.risk.failures) || []).map((f) => [f.method, f]));
   const rows = sum.methods.map((m) => {
     const re = m.reevaluated.length ? m.reevaluated[m.reevaluated.length - 1] : null;
     const src = SOURCES.map((s) => `${s} ${m.sources[s] || 0}`).join(", ");
+    const f = fails[m.method];
+    const failCell = !safety ? "" : `<td class="failures" data-total="${f ? f.total : 0}">${f ? `${f.total} (per seed: ${f.per_seed.join(", ") || "–"})` : "0"}</td>`;
     return `<tr><td class="l">${esc(m.method)}</td><td>${per[m.method].episodes} / ${per[m.method].total}</td><td>${m.seeds.length}</td>
       <td>${fmt(m.mean_best_y)} ± ${fmt(m.std_best_y, 2)}</td>
       <td>${re ? `${fmt(re.mean)} ± ${fmt(1.96 * re.se, 2)} (after ${re.checkpoint}, ${re.seeds} seeds)` : "–"}</td>
-      <td class="l">${src}</td><td>${m.fit_failures}</td></tr>`;
+      <td class="l">${src}</td><td>${m.fit_failures}</td>${failCell}</tr>`;
   }).join("");
-  let h = `<table id="methods-table"><thead><tr><th class="l">method</th><th>episodes</th><th>seeds</th><th>best y (mean ± std over seeds)</th><th>re-evaluated (±1.96 s.e.)</th><th class="l">points by source</th><th>fit failures</th></tr></thead><tbody>${rows}</tbody></table>`;
+  const failHead = safety ? `<th>failed tuning episodes (return &lt; ${fmt(safety.min_return)}; total, per seed)</th>` : "";
+  let h = `<table id="methods-table"><thead><tr><th class="l">method</th><th>episodes</th><th>seeds</th><th>best ${esc(obj)} (mean ± std over seeds)</th><th>re-evaluated ${obj === "y" ? "" : esc(obj) + " "}(±1.96 s.e.)</th><th class="l">points by source</th><th>fit failures</th>${failHead}</tr></thead><tbody>${rows}</tbody></table>`;
   if (sum.best) h += `<p class="note">best observation: ${esc(sum.best.method)} seed ${sum.best.seed}, x = (${sum.best.x.map((v) => fmt(v)).join(", ")}), y = ${fmt(sum.best.y)} (spread ${fmt(sum.best.std, 3)}): observed y rises with the noise, the re-evaluated score does not.</p>`;
   $("#methods").innerHTML = h;
 }
@@ -205,11 +221,12 @@ function renderBest(o) {
   if (n === 0) { el.innerHTML = `<p class="note">no iteration complete yet</p>`; el.dataset.points = "0"; return; }
   const xs = Array.from({ length: n }, (_, i) => i + 1);
   const series = [{ label: "iteration" }], data = [xs], bands = [];
+  const obj = objLabel(o);
   ms.forEach((m, k) => {
     const c = COLORS[k % COLORS.length];
     const at = (arr) => xs.map((_, i) => (i < arr.length ? arr[i] : null));
     const mean = at(m.curve_mean), sd = at(m.curve_std);
-    series.push(line(`${m.method} best y`, c));
+    series.push(line(`${m.method} best ${obj}`, c));
     data.push(mean);
     series.push(band(`${m.method} +2 std`, c)); data.push(mean.map((v, i) => (v === null ? null : v + 2 * sd[i])));
     series.push(band(`${m.method} −2 std`, c)); data.push(mean.map((v, i) => (v === null ? null : v - 2 * sd[i])));
@@ -217,10 +234,10 @@ function renderBest(o) {
     if (m.reevaluated.length) {
       const re = xs.map(() => null);
       for (const cp of m.reevaluated) re[cp.checkpoint - 1] = cp.mean;
-      series.push(dots(`${m.method} re-evaluated`, c, 9)); data.push(re);
+      series.push(dots(obj === "y" ? `${m.method} re-evaluated` : `${m.method} re-evaluated ${obj}`, c, 9)); data.push(re);
     }
   });
-  plot(el, { series, bands, axes: axes("iteration", "best y") }, data);
+  plot(el, { series, bands, axes: axes("iteration", `best ${obj}`) }, data);
 }
 
 function renderPoints(p, o) {
@@ -235,6 +252,16 @@ function renderPoints(p, o) {
       series.push(dots(s, SOURCE_COLORS[s], 5));
       data.push(pts.map((q) => (q.source === s ? q.y : null)));
     }
+    // A risk objective: each point's statistic of its episodes, the
+    // bad-day value the tuner aims at, beside its mean; the safety bound.
+    if (p.objective && p.objective !== "mean") {
+      series.push(dots(`${p.objective} of the episodes`, "#9467bd", 7));
+      data.push(pts.map((q) => q.score));
+    }
+    if (p.min_return !== null && p.min_return !== undefined) {
+      series.push(line(`min_return ${fmt(p.min_return)}`, "#d62728", { dash: [6, 4], width: 1.2 }));
+      data.push(pts.map(() => p.min_return));
+    }
     const whiskers = (u) => {
       const ctx = u.ctx; ctx.save(); ctx.strokeStyle = "rgba(0,0,0,0.3)"; ctx.lineWidth = 1;
       pts.forEach((q, i) => {
@@ -244,12 +271,13 @@ function renderPoints(p, o) {
       });
       ctx.restore();
     };
-    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (method, seed, iteration order; whisker ±1 std of ${p.episodes_per_point} episodes)`, "y = mean return") }, data);
+    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (method, seed, iteration order; whisker ±1 std of ${p.episodes_per_point} episodes)`, p.objective && p.objective !== "mean" ? `mean return (by source) and ${p.objective}` : "y = mean return") }, data);
   }
   const dims = p.dims.map((d) => d.name);
-  $("#points-table thead").innerHTML = `<tr><th class="l">method</th><th>seed</th><th>iter</th>${dims.map((d) => `<th>${esc(d)}</th>`).join("")}<th>y</th><th>std</th><th>n</th><th>min</th><th>max</th><th class="l">source</th></tr>`;
+  const risky = p.objective && p.objective !== "mean";
+  $("#points-table thead").innerHTML = `<tr><th class="l">method</th><th>seed</th><th>iter</th>${dims.map((d) => `<th>${esc(d)}</th>`).join("")}<th>${risky ? "mean" : "y"}</th>${risky ? `<th>${esc(p.objective)}</th>` : ""}<th>std</th><th>n</th><th>min</th><th>max</th><th class="l">source</th></tr>`;
   const newest = pts.slice(-100).reverse();
-  $("#points-table tbody").innerHTML = newest.map((q) => `<tr><td class="l">${esc(q.method)}</td><td>${q.seed}</td><td>${q.iter}</td>${q.x.map((v) => `<td>${fmt(v)}</td>`).join("")}<td>${fmt(q.y)}</td><td>${fmt(q.std, 3)}</td><td>${q.n}</td><td>${fmt(q.min)}</td><td>${fmt(q.max)}</td><td class="l">${esc(q.source)}</td></tr>`).join("");
+  $("#points-table tbody").innerHTML = newest.map((q) => `<tr><td class="l">${esc(q.method)}</td><td>${q.seed}</td><td>${q.iter}</td>${q.x.map((v) => `<td>${fmt(v)}</td>`).join("")}<td>${fmt(q.y)}</td>${risky ? `<td>${fmt(q.score)}</td>` : ""}<td>${fmt(q.std, 3)}</td><td>${q.n}</td><td>${fmt(q.min)}</td><td>${fmt(q.max)}</td><td class="l">${esc(q.source)}</td></tr>`).join("");
 }
 
 function renderGrid(o, p) {
@@ -346,7 +374,13 @@ function renderFits(o) {
   $("#fit-failures").innerHTML = f.length
     ? `<table id="fits-table"><thead><tr><th class="l">method</th><th>seed</th><th>iter</th><th class="l">reason (the ask was a fallback point)</th></tr></thead><tbody>${f.map((x) => `<tr><td class="l">${esc(x.method)}</td><td>${x.seed}</td><td>${x.iter}</td><td class="l">${esc(x.reason)}</td></tr>`).join("")}</tbody></table>`
     : `<p class="note" id="fits-none">none: every model-based ask had its model.</p>`;
-  $("#cost-path").textContent = o.cost_path;
+  const cp = $("#cost-path");
+  const kind = o.cost_path_traced === true ? "traced: the Lua cost compiled into a program evaluated in Rust"
+    : o.cost_path_traced === false ? "per state in LuaJIT" : null;
+  let h = kind ? `<p id="cost-path-kind"><b>${esc(kind)}</b></p>` : "";
+  h += `<p id="cost-path-text">${esc(o.cost_path)}</p>`;
+  if (o.cost_switches && o.cost_switches.length) h += `<p class="warn">switched to the per-state path during the run: ${o.cost_switches.map(esc).join("; ")}</p>`;
+  cp.innerHTML = h;
 }
 
 function methodPicker(o) {

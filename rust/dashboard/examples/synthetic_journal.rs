@@ -75,6 +75,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         how: Start::Run,
         workers: 2,
         unix_time: 1.7e9,
+        cost_path: None,
     })?;
     let mut n = 0u64;
     let mut episode =

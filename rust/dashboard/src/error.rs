@@ -20,10 +20,12 @@ pub enum DashboardError {
     #[error("--listen `{0}`: not an address (give an IP address such as 127.0.0.1 or 0.0.0.0)")]
     Address(String),
     /// The socket could not be bound.
-    #[error("cannot listen on {addr}: {source}")]
+    #[error("cannot listen on {addr}: {source}{hint}")]
     Bind {
         /// The address.
         addr: String,
+        /// What to do about it, for the usual causes (empty otherwise).
+        hint: &'static str,
         /// Why.
         #[source]
         source: std::io::Error,

@@ -10,7 +10,7 @@
 //! written, or a torn one a killed run left: they are counted, never
 //! decoded, exactly as `journal::read` leaves them.
 
-use hetbo_report::journal::{self, Entry};
+use hetbo_report::journal::{self, CostPathNote, Entry};
 use hetbo_report::{EpisodeRecord, RunSpec};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -58,6 +58,8 @@ pub struct RunData {
     pub workers_lost: Vec<WorkerLost>,
     /// Why a traced cost was switched to the per-state path.
     pub cost_switches: Vec<String>,
+    /// How the latest session evaluates the task cost, as journalled.
+    pub cost_path: Option<CostPathNote>,
     /// The run wrote its `done` line.
     pub done: bool,
     /// Bytes of whole lines read.
@@ -189,6 +191,7 @@ fn load(dir: &Path) -> Content {
                 fit_failures,
                 workers_lost,
                 cost_switches: d.cost_switches,
+                cost_path: d.cost_path,
                 done: d.done,
                 valid_len: d.valid_len,
                 pending_bytes: d.torn_bytes,
@@ -285,8 +288,11 @@ fn refresh(dir: &Path, c: &mut Content) -> bool {
                     Entry::WorkerLost { .. } => d.workers_lost.extend(worker_lost(e)),
                     Entry::CostSwitched { reason } => d.cost_switches.push(reason),
                     Entry::Done { .. } => d.done = true,
+                    Entry::Session { cost_path, .. } => {
+                        d.cost_path = cost_path.or(d.cost_path.take());
+                    }
                     // Shown as the `safe` points by source.
-                    Entry::Session { .. } | Entry::NoSafePoint { .. } => {}
+                    Entry::NoSafePoint { .. } => {}
                     Entry::Header { .. } => {
                         *c = Content::Broken(format!(
                             "journal `{}`: a second header after byte {}",

@@ -79,6 +79,7 @@ impl Server {
         let listener =
             std::net::TcpListener::bind(addr).map_err(|source| DashboardError::Bind {
                 addr: addr.to_string(),
+                hint: bind_hint(source.kind()),
                 source,
             })?;
         listener
@@ -132,6 +133,21 @@ impl Server {
         self.stop.store(true, Ordering::Relaxed);
         let _ = watcher.join();
         r
+    }
+}
+
+/// What to do when the address cannot be bound, for the usual causes.
+fn bind_hint(kind: std::io::ErrorKind) -> &'static str {
+    use std::io::ErrorKind;
+    match kind {
+        ErrorKind::AddrInUse => {
+            " (another program, perhaps another hetbo dashboard, holds that port: give another --port, or --port 0 for any free one)"
+        }
+        ErrorKind::AddrNotAvailable => {
+            " (no interface of this machine has that address: --listen takes one of its own addresses, or 0.0.0.0 for all)"
+        }
+        ErrorKind::PermissionDenied => " (ports below 1024 need privileges: give --port 1024 or above)",
+        _ => "",
     }
 }
 

@@ -4,6 +4,7 @@
 //! `observations.csv` say.
 
 use crate::run::{Content, RunData, RunDir, RUNNING_FOR};
+use hetbo_opt::Objective;
 use hetbo_report::journal::total_episodes;
 use hetbo_report::results::{self, Observation};
 use hetbo_report::{EpisodeRecord, RunKind};
@@ -172,11 +173,73 @@ pub fn overview(r: &RunDir) -> Value {
     v["workers_lost"] = json!(d.workers_lost);
     v["cost_switches"] = json!(d.cost_switches);
     v["files"] = json!(files);
-    v["cost_path"] = json!(
-        "not in the run directory: `hetbo check` on the experiment, or the run's first progress line, names the cost path"
-    );
+    match &d.cost_path {
+        Some(c) => {
+            v["cost_path"] = json!(c.text);
+            v["cost_path_traced"] = json!(c.traced);
+        }
+        None => {
+            v["cost_path"] = json!(
+                "not in this journal (written before hetbo journalled it, or by `hetbo grid` of a run without a scripted cost): `hetbo check` on the experiment names the cost path"
+            );
+            v["cost_path_traced"] = Value::Null;
+        }
+    }
+    v["risk"] = risk(d);
     v["recent"] = json!(recent(d, 0, 20));
     v
+}
+
+/// A non-mean objective in words: "10 % quantile of one episode's
+/// return", "mean − 1.5·std of one episode's return".
+pub fn objective_text(o: &Objective) -> String {
+    // Shortest decimal of the level in per cent, without float noise.
+    let short = |v: f64| format!("{}", (v * 1e9).round() / 1e9);
+    match *o {
+        Objective::Mean => "mean of one episode's return".into(),
+        Objective::Quantile { q } => {
+            format!("{} % quantile of one episode's return", short(100.0 * q))
+        }
+        Objective::MeanMinusStd { k } => {
+            format!("mean − {}·std of one episode's return", short(k))
+        }
+    }
+}
+
+/// The run's objective and safety bound with each method's failed tuning
+/// episodes (`null` for the mean without safety: the page is as for any
+/// run). The failures are summary.json's, per seed index.
+fn risk(d: &RunData) -> Value {
+    let r = &d.spec.risk;
+    if r.is_neutral() {
+        return Value::Null;
+    }
+    let failures: Vec<Value> = match &r.safety {
+        None => Vec::new(),
+        Some(_) => results::summary(&d.spec, &d.episodes)
+            .methods
+            .iter()
+            .map(|m| {
+                json!({
+                    "method": m.method,
+                    "total": m.failures.iter().sum::<usize>(),
+                    "per_seed": m.failures,
+                })
+            })
+            .collect(),
+    };
+    json!({
+        "objective": r.objective.label(),
+        "objective_text": objective_text(&r.objective),
+        "mean": r.objective.is_mean(),
+        "safety": r.safety.map(|s| json!({
+            "min_return": s.min_return,
+            "probability": s.probability,
+            "enforced": s.enforced(),
+        })),
+        "handling": d.spec.risk_handling,
+        "failures": failures,
+    })
 }
 
 fn run_entry_locked(r: &RunDir, c: &Content) -> Value {
@@ -213,6 +276,8 @@ struct Point<'a> {
     min: f64,
     max: f64,
     source: &'a str,
+    /// The run's objective of the point's episodes (y for the mean).
+    score: f64,
 }
 
 fn point(o: &Observation) -> Point<'_> {
@@ -228,6 +293,7 @@ fn point(o: &Observation) -> Point<'_> {
         min: o.returns.iter().copied().fold(f64::INFINITY, f64::min),
         max: o.returns.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         source: &o.source,
+        score: o.score,
     }
 }
 
@@ -241,13 +307,16 @@ pub fn points(r: &RunDir) -> Value {
     let obs = results::observations(&d.spec, &d.episodes);
     let re: Vec<Value> = results::reevaluations(&d.spec, &d.episodes)
         .into_iter()
-        .map(|(m, r)| json!({"method": m, "seed": r.seed, "checkpoint": r.checkpoint, "x": r.x, "how": r.how, "mean": r.mean, "n": r.n}))
+        .map(|(m, r)| json!({"method": m, "seed": r.seed, "checkpoint": r.checkpoint, "x": r.x, "how": r.how, "mean": r.mean, "std": r.std, "score": r.score, "n": r.n}))
         .collect();
     json!({
         "name": r.name,
         "version": r.version(),
         "dims": d.spec.dims,
         "episodes_per_point": d.spec.episodes,
+        // What each point's `score` is, and the safety bound's return.
+        "objective": d.spec.risk.objective.label(),
+        "min_return": d.spec.risk.safety.map(|s| s.min_return),
         "points": obs.iter().map(point).collect::<Vec<_>>(),
         "reevaluations": re,
     })

@@ -226,6 +226,124 @@ fn overview_and_points_by_hand() {
     );
     assert!((q["std"].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12);
     assert_eq!(q["source"], "model");
+    // The mean without safety: no risk block, each score its mean, no bound.
+    assert_eq!(o["risk"], Value::Null);
+    assert_eq!(q["score"], -3.0);
+    assert_eq!(
+        (p["objective"].as_str(), p["min_return"].as_f64()),
+        (Some("mean"), None)
+    );
+    // A journal without the cost path says where to find it.
+    assert_eq!(o["cost_path_traced"], Value::Null);
+    let cp = o["cost_path"].as_str().unwrap();
+    assert!(
+        cp.contains("not in this journal") && cp.contains("hetbo check"),
+        "{cp}"
+    );
+}
+
+fn session(cost_path: Option<(bool, &str)>) -> Entry {
+    Entry::Session {
+        how: hetbo_report::Start::Run,
+        workers: 1,
+        unix_time: 1.0,
+        cost_path: cost_path.map(|(traced, text)| hetbo_report::journal::CostPathNote {
+            traced,
+            text: text.into(),
+        }),
+    }
+}
+
+#[test]
+fn risk_objective_failures_and_cost_path() {
+    use hetbo_opt::{Objective, Risk, Safety};
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("risky");
+    let mut s = spec("risky", &["hetero", "cmaes"], 1, 4, 2);
+    s.risk = Risk {
+        objective: Objective::Quantile { q: 0.1 },
+        safety: Some(Safety {
+            min_return: -2.5,
+            probability: 0.2,
+        }),
+    };
+    // Returns (−it, −it − 2) at iterations 0..4, both methods.
+    let mut j = write_run(&a, &s, 4, false);
+    j.append(&session(Some((
+        true,
+        "task `pendulum`: `cost` traced into 9 instructions",
+    ))))
+    .unwrap();
+    let addr = start(&[&a]);
+    let o = get_json(addr, "/api/runs/risky");
+    let r = &o["risk"];
+    assert_eq!(r["objective"], "quantile(0.1)");
+    assert_eq!(r["objective_text"], "10 % quantile of one episode's return");
+    assert_eq!(r["safety"]["min_return"], -2.5);
+    assert_eq!(r["safety"]["enforced"], true);
+    // Below −2.5: none at it 0, −3 at it 1, −4 at it 2, −3 and −5 at it 3.
+    for m in ["hetero", "cmaes"] {
+        let f = r["failures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| f["method"] == m)
+            .unwrap();
+        assert_eq!(
+            (f["total"].as_u64(), &f["per_seed"]),
+            (Some(4), &serde_json::json!([4])),
+            "{m}"
+        );
+    }
+    // Each point's score is its episodes' 10 % quantile, NumPy's linear
+    // one: numpy.quantile([-it, -it - 2], 0.1) = -it - 1.8; best so far is of it.
+    let p = get_json(addr, "/api/runs/risky/points");
+    assert_eq!(
+        (p["objective"].as_str(), p["min_return"].as_f64()),
+        (Some("quantile(0.1)"), Some(-2.5))
+    );
+    let pts = p["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 8);
+    for q in pts {
+        let it = q["iter"].as_f64().unwrap();
+        assert!(
+            (q["score"].as_f64().unwrap() - (-it - 1.8)).abs() < 1e-12,
+            "{q}"
+        );
+        assert_eq!(q["y"].as_f64().unwrap(), -it - 1.0);
+    }
+    let m = &o["summary"]["methods"][0];
+    assert!(
+        (m["mean_best_y"].as_f64().unwrap() + 1.8).abs() < 1e-12,
+        "{m}"
+    );
+    // The journalled cost path, and a later session's (a resume) once appended.
+    assert_eq!(o["cost_path_traced"], true);
+    assert_eq!(
+        o["cost_path"],
+        "task `pendulum`: `cost` traced into 9 instructions"
+    );
+    j.append(&session(Some((
+        false,
+        "task `pendulum`: `cost` is evaluated per state in LuaJIT",
+    ))))
+    .unwrap();
+    let o = until("the resumed session's cost path", || {
+        let o = get_json(addr, "/api/runs/risky");
+        (o["cost_path_traced"] == false).then_some(o)
+    });
+    assert!(o["cost_path"]
+        .as_str()
+        .unwrap()
+        .contains("per state in LuaJIT"));
+    // A session without one (an older hetbo) keeps the last one said.
+    j.append(&session(None)).unwrap();
+    j.append(&Entry::Done { unix_time: 2.0 }).unwrap();
+    let o = until("done", || {
+        let o = get_json(addr, "/api/runs/risky");
+        (o["state"] == "done").then_some(o)
+    });
+    assert_eq!(o["cost_path_traced"], false);
 }
 
 #[test]

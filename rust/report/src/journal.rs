@@ -297,12 +297,28 @@ pub enum Entry {
         workers: usize,
         /// Unix time.
         unix_time: f64,
+        /// How this session evaluates the task cost; absent in journals
+        /// written before it was recorded.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cost_path: Option<CostPathNote>,
     },
     /// The run completed.
     Done {
         /// Unix time.
         unix_time: f64,
     },
+}
+
+/// How a session evaluates the task cost, as `hetbo check` and the run's
+/// first progress line say it: traced (the Lua cost compiled into a
+/// program evaluated in Rust) or per state in LuaJIT, and why. Kept per
+/// session because a resume may run another hetbo whose tracer differs.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CostPathNote {
+    /// The cost was traced (else it is evaluated per state in LuaJIT).
+    pub traced: bool,
+    /// The sentence naming the task, the function and the reason.
+    pub text: String,
 }
 
 /// A journal as read back.
@@ -320,6 +336,8 @@ pub struct JournalData {
     pub no_safe_points: Vec<Entry>,
     /// Why a traced cost was switched to the per-state path, in journal order.
     pub cost_switches: Vec<String>,
+    /// The cost path of the latest session that recorded one.
+    pub cost_path: Option<CostPathNote>,
     /// Whether the run completed.
     pub done: bool,
     /// Byte length of the well-formed prefix (a torn last line excluded).
@@ -340,6 +358,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
     let mut fit_failures = Vec::new();
     let mut no_safe_points = Vec::new();
     let mut cost_switches = Vec::new();
+    let mut cost_path = None;
     let (mut valid_len, mut torn, mut torn_bytes) = (0u64, false, 0u64);
     let mut buf = String::new();
     let mut line_no = 0;
@@ -381,7 +400,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
             f @ Entry::FitFailed { .. } => fit_failures.push(f),
             n @ Entry::NoSafePoint { .. } => no_safe_points.push(n),
             Entry::CostSwitched { reason } => cost_switches.push(reason),
-            Entry::Session { .. } => {}
+            Entry::Session { cost_path: c, .. } => cost_path = c.or(cost_path),
             Entry::Done { .. } => done = true,
         }
         valid_len += n as u64;
@@ -398,6 +417,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         fit_failures,
         no_safe_points,
         cost_switches,
+        cost_path,
         done,
         valid_len,
         torn,

@@ -643,6 +643,10 @@ fn drive(
         n_workers: prep.plants.workers,
         how,
         replay: !o.no_replay,
+        cost_path: Some(journal::CostPathNote {
+            traced,
+            text: task.describe_cost_path(),
+        }),
     };
     let r = execute(&ex, known, &mut open, &mut progress);
     // A cost switched to the per-state path was said as it happened

@@ -14,7 +14,7 @@
 
 pub use crate::error::{EpisodeError, EpisodeFailure};
 use crate::error::{Result, RunnerError, TunerError};
-use crate::journal::{unix_time, Entry, EpisodeRecord, Journal, RunSpec, Start};
+use crate::journal::{unix_time, CostPathNote, Entry, EpisodeRecord, Journal, RunSpec, Start};
 use crate::seeds::{episode_seed, reeval_seed, tuner_seed};
 use hetbo_opt::Source;
 pub use hetbo_report::journal::{points_at, total_episodes};
@@ -385,6 +385,9 @@ pub struct Execution<'a> {
     /// Replay identical episodes on deterministic plants instead of
     /// running them again.
     pub replay: bool,
+    /// How the task cost is evaluated, journalled with the session (None:
+    /// a run without a scripted task cost, such as the engine's tests).
+    pub cost_path: Option<CostPathNote>,
 }
 
 /// Runs (or resumes) a whole tuning run.
@@ -580,6 +583,7 @@ impl<'a> Coordinator<'a> {
             how: ex.how,
             workers: pool.workers,
             unix_time: unix_time(),
+            cost_path: ex.cost_path.clone(),
         })?;
         let spec = ex.spec;
         let total = total_episodes(spec);
@@ -1302,6 +1306,7 @@ mod tests {
             n_workers: workers,
             how: Start::Run,
             replay,
+            cost_path: None,
         };
         execute(&ex, known, &mut open, &mut Quiet)
     }
@@ -1529,6 +1534,7 @@ mod tests {
             n_workers,
             how,
             replay: true,
+            cost_path: None,
         };
         let out = execute(&ex(2, Start::Run), vec![], &mut open, &mut Quiet).unwrap();
         let j = journal::read(&p).unwrap();
@@ -1583,11 +1589,88 @@ mod tests {
             n_workers: 2,
             how: Start::Run,
             replay: true,
+            cost_path: None,
         };
         let err = execute(&ex, vec![], &mut open, &mut Quiet)
             .unwrap_err()
             .to_string();
         assert!(err.contains("no simulator answered"), "{err}");
         assert!(!p.exists());
+    }
+
+    #[test]
+    fn each_session_journals_its_cost_path() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("journal.jsonl");
+        let s = spec();
+        let mut open = || {
+            if p.exists() {
+                Journal::open_append(&p, journal::read(&p)?.valid_len)
+            } else {
+                Journal::create(&p, &s)
+            }
+        };
+        let workers = ToyWorkers {
+            die: None,
+            made: AtomicUsize::new(0),
+            det: Vec::new(),
+        };
+        let note = |traced: bool, text: &str| CostPathNote {
+            traced,
+            text: text.into(),
+        };
+        let ex = |how, cost_path| Execution {
+            spec: &s,
+            tuners: &ToyTuners,
+            workers: &workers,
+            n_workers: 1,
+            how,
+            replay: false,
+            cost_path: Some(cost_path),
+        };
+        let traced = note(true, "task `t`: `cost` traced into 12 instructions");
+        let out = execute(
+            &ex(Start::Run, traced.clone()),
+            vec![],
+            &mut open,
+            &mut Quiet,
+        )
+        .unwrap();
+        assert_eq!(journal::read(&p).unwrap().cost_path.as_ref(), Some(&traced));
+        // A resume under another hetbo may take the other path: the latest wins.
+        let per_state = note(false, "task `t`: `cost` is evaluated per state in LuaJIT");
+        execute(
+            &ex(Start::Resume, per_state.clone()),
+            out.episodes,
+            &mut open,
+            &mut Quiet,
+        )
+        .unwrap();
+        assert_eq!(journal::read(&p).unwrap().cost_path, Some(per_state));
+        // On the session lines themselves, as the journal's readers see them.
+        let text = std::fs::read_to_string(&p).unwrap();
+        let sessions: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|v| v["kind"] == "session")
+            .collect();
+        assert_eq!(sessions.len(), 2);
+        assert_eq!(
+            sessions[0]["cost_path"],
+            serde_json::json!({"traced": true, "text": "task `t`: `cost` traced into 12 instructions"})
+        );
+        assert_eq!(sessions[1]["how"], "resume");
+        assert_eq!(sessions[1]["cost_path"]["traced"], false);
+        // A session line of a journal written before the cost path was recorded.
+        let old: Entry =
+            serde_json::from_str(r#"{"kind":"session","how":"run","workers":1,"unix_time":1.0}"#)
+                .unwrap();
+        assert!(matches!(
+            old,
+            Entry::Session {
+                cost_path: None,
+                ..
+            }
+        ));
     }
 }
