@@ -4,6 +4,7 @@
 
 mod support;
 
+mod dashboard_flags;
 mod e2e_run;
 mod e2e_workers;
 mod evaluate;
