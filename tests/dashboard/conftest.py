@@ -41,6 +41,32 @@ def finished_run(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def risk_run(tmp_path_factory) -> Path:
+    """A real cart-pole run under `objective = quantile(0.1)` with a safety
+    bound, small: experiments/risk/cartpole-safe.lua with tiny budgets and a
+    bound of -5 that some tuning episodes fall below."""
+    base = tmp_path_factory.mktemp("risk")
+    scripts = base / "scripts"
+    scripts.mkdir()
+    # `require` resolves under the nearest scripts/ directory.
+    (scripts / "tasks").symlink_to(ROOT / "scripts" / "tasks")
+    src = (ROOT / "scripts" / "experiments" / "risk" / "cartpole-safe.lua").read_text()
+    for a, b in [("iterations = 20", "iterations = 5"), ("episodes = 5", "episodes = 3"),
+                 ("steps = 200", "steps = 60"), ("rollouts = 100", "rollouts = 30"),
+                 ("min_return = -100, probability = 0.1", "min_return = -5, probability = 0.3")]:
+        assert a in src, f"cartpole-safe.lua changed: no `{a}`"
+        src = src.replace(a, b)
+    exp = scripts / "cartpole-safe-tiny.lua"
+    exp.write_text(src)
+    out = base / "safe"
+    cmd = [str(hetbo_bin()), "run", str(exp), "--seeds", "2", "--reevaluate", "3",
+           "--out", str(out), "--plain"]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f"{' '.join(cmd)}:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+    return out
+
+
+@pytest.fixture(scope="session")
 def browser():
     if not CHROMIUM or not CHROMEDRIVER:
         pytest.skip("the browser tests need Debian's chromium and chromium-driver "

@@ -179,3 +179,65 @@ def test_two_runs_compared(browser, finished_run, tmp_path):
         buttons[1].click()
         wait(browser, "the second run's page", lambda d: d.find_element(By.ID, "run-title").text == "again")
         charts_render(browser)
+
+
+def linear_quantile(ys, q):
+    """NumPy's default (linear) quantile, written out."""
+    s = sorted(ys)
+    h = q * (len(s) - 1)
+    i = int(h)
+    j = min(i + 1, len(s) - 1)
+    return s[i] + (h - i) * (s[j] - s[i])
+
+
+def test_risk_run_shows_objective_failures_and_cost_path(browser, risk_run):
+    eps = [json.loads(l) for l in journal_lines(risk_run) if b'"kind":"episode"' in l]
+    header = json.loads(journal_lines(risk_run)[0])["spec"]
+    methods = header["methods"]
+    # Failed tuning episodes per (method, seed), counted here from the journal.
+    want = {m: [sum(1 for e in eps if e["method"] == m and e["seed"] == s
+                    and e.get("reeval") is None and e["return"] < -5)
+                for s in range(header["seeds"])] for m in methods}
+    assert sum(map(sum, want.values())) > 0, "the bound should catch some episodes"
+    with dashboard(risk_run) as url:
+        browser.get(url)
+        charts_render(browser)
+        objective = browser.find_element(By.ID, "objective").text
+        assert "10 % quantile of one episode's return" in objective, objective
+        assert "below -5" in browser.find_element(By.ID, "safety").text
+        head = browser.find_element(By.CSS_SELECTOR, "#methods-table thead").text
+        assert "best quantile(0.1)" in head and "failed tuning episodes" in head, head
+        rows = browser.find_elements(By.CSS_SELECTOR, "#methods-table tbody tr")
+        assert [r.text.split()[0] for r in rows] == methods
+        for r, m in zip(rows, methods):
+            cell = r.find_element(By.CSS_SELECTOR, "td.failures")
+            assert cell.get_attribute("data-total") == str(sum(want[m])), (m, cell.text)
+            assert f"per seed: {', '.join(map(str, want[m]))}" in cell.text, (m, cell.text)
+        # The points chart: each point's mean by source, its 10 % quantile
+        # and the bound, one value per point each.
+        p = api(url, "/api/runs/safe/points")
+        n = len(p["points"])
+        series = browser.find_element(By.ID, "chart-points").get_attribute("data-series").split("|")
+        assert "quantile(0.1) of the episodes" in series and "min_return -5" in series, series
+        assert points_of(browser, "#chart-points") == 3 * n
+        for q in p["points"]:
+            rets = [e["return"] for e in eps if e.get("reeval") is None and (e["method"], e["seed"], e["iter"], e["point"]) == (q["method"], q["seed"], q["iter"], q["point"])]
+            assert abs(q["score"] - linear_quantile(rets, 0.1)) < 1e-9, q
+        best = browser.find_element(By.ID, "chart-best").get_attribute("data-series").split("|")
+        assert f"{methods[0]} best quantile(0.1)" in best and f"{methods[0]} re-evaluated quantile(0.1)" in best, best
+        # The cost path as the run's session line has it.
+        assert browser.find_element(By.ID, "cost-path-kind").text.startswith("traced")
+        text = browser.find_element(By.ID, "cost-path-text").text
+        assert "task `cartpole`" in text and "traced into" in text, text
+
+
+def test_mean_run_has_no_risk_parts(browser, finished_run):
+    with dashboard(finished_run) as url:
+        browser.get(url)
+        charts_render(browser)
+        assert not browser.find_elements(By.ID, "objective")
+        assert not browser.find_elements(By.ID, "safety")
+        assert not browser.find_elements(By.CSS_SELECTOR, "#methods-table td.failures")
+        series = browser.find_element(By.ID, "chart-points").get_attribute("data-series").split("|")
+        assert all(s in ["start", "design", "model", "fallback", "safe"] for s in series), series
+        assert "best y" in browser.find_element(By.CSS_SELECTOR, "#methods-table thead").text

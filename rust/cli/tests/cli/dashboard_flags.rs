@@ -136,7 +136,11 @@ fn dashboard_binds_loopback_unless_listen_says_otherwise() {
     assert_eq!(d.addr.ip().to_string(), "127.0.0.1");
     serves(d.addr);
     refused(at("127.0.0.2", d.addr.port()));
-    assert!(!d.stderr().contains("beyond this machine"), "{}", d.stderr());
+    assert!(
+        !d.stderr().contains("beyond this machine"),
+        "{}",
+        d.stderr()
+    );
     // --listen 127.0.0.2: there, and no longer on 127.0.0.1.
     let d = dashboard(&dir, &["--listen", "127.0.0.2"], &[]);
     assert_eq!(d.addr.ip().to_string(), "127.0.0.2");
@@ -256,10 +260,16 @@ fn bad_address_and_port_in_use_are_clear() {
     );
     assert!(!f.status.success());
     assert!(
-        f.stderr.contains(&format!("cannot listen on 127.0.0.1:{port}"))
-            && f.stderr.contains("holds that port: give another --port, or --port 0"),
+        f.stderr
+            .contains(&format!("cannot listen on 127.0.0.1:{port}"))
+            && f.stderr
+                .contains("holds that port: give another --port, or --port 0"),
         "{}",
         f.stderr
     );
-    assert!(!f.stdout.contains("hetbo dashboard: http://"), "{}", f.stdout);
+    assert!(
+        !f.stdout.contains("hetbo dashboard: http://"),
+        "{}",
+        f.stdout
+    );
 }
