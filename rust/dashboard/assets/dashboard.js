@@ -271,7 +271,7 @@ function renderPoints(p, o) {
       });
       ctx.restore();
     };
-    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (method, seed, iteration order; whisker ±1 std of ${p.episodes_per_point} episodes)`, p.objective && p.objective !== "mean" ? `mean return (by source) and ${p.objective}` : "y = mean return") }, data);
+    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (method, seed, iteration order; whisker ±1 std of ${p.episodes_per_point} episodes)`, p.objective && p.objective !== "mean" ? `return: mean, ${p.objective}` : "y = mean return") }, data);
   }
   const dims = p.dims.map((d) => d.name);
   const risky = p.objective && p.objective !== "mean";
