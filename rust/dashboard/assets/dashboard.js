@@ -199,7 +199,8 @@ function renderMethods(o) {
   const fails = Object.fromEntries(((o.risk && o.risk.failures) || []).map((f) => [f.method, f]));
   const rows = sum.methods.map((m) => {
     const re = m.reevaluated.length ? m.reevaluated[m.reevaluated.length - 1] : null;
-    const src = SOURCES.map((s) => `${s} ${m.sources[s] || 0}`).join(", ");
+    // `safe` asks exist only with safety: listed where there are some.
+    const src = SOURCES.filter((s) => s !== "safe" || m.sources[s]).map((s) => `${s} ${m.sources[s] || 0}`).join(", ");
     const f = fails[m.method];
     const failCell = !safety ? "" : `<td class="failures" data-total="${f ? f.total : 0}">${f ? `${f.total} (per seed: ${f.per_seed.join(", ") || "–"})` : "0"}</td>`;
     return `<tr><td class="l">${esc(m.method)}</td><td>${per[m.method].episodes} / ${per[m.method].total}</td><td>${m.seeds.length}</td>
