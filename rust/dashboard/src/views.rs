@@ -168,7 +168,7 @@ pub fn overview(r: &RunDir) -> Value {
         ));
     }
     v["per_method"] = json!(per_method(d));
-    v["summary"] = json!(results::summary(&d.spec, &d.episodes));
+    let summary = results::summary(&d.spec, &d.episodes);
     v["fit_failures"] = json!(d.fit_failures);
     v["workers_lost"] = json!(d.workers_lost);
     v["cost_switches"] = json!(d.cost_switches);
@@ -185,7 +185,8 @@ pub fn overview(r: &RunDir) -> Value {
             v["cost_path_traced"] = Value::Null;
         }
     }
-    v["risk"] = risk(d);
+    v["risk"] = risk(d, &summary);
+    v["summary"] = json!(summary);
     v["recent"] = json!(recent(d, 0, 20));
     v
 }
@@ -209,14 +210,14 @@ pub fn objective_text(o: &Objective) -> String {
 /// The run's objective and safety bound with each method's failed tuning
 /// episodes (`null` for the mean without safety: the page is as for any
 /// run). The failures are summary.json's, per seed index.
-fn risk(d: &RunData) -> Value {
+fn risk(d: &RunData, summary: &results::Summary) -> Value {
     let r = &d.spec.risk;
     if r.is_neutral() {
         return Value::Null;
     }
     let failures: Vec<Value> = match &r.safety {
         None => Vec::new(),
-        Some(_) => results::summary(&d.spec, &d.episodes)
+        Some(_) => summary
             .methods
             .iter()
             .map(|m| {

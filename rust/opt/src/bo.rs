@@ -1015,10 +1015,6 @@ fn is_fit_failure(e: &OptError) -> bool {
     )
 }
 
-fn no_safe_point(e: &TunerEvent) -> bool {
-    matches!(e, TunerEvent::NoSafePoint { .. })
-}
-
 impl Tuner for BoTuner {
     fn ask(&mut self) -> Result<Vec<f64>> {
         if let Some(x) = self.start.take() {
@@ -1028,21 +1024,12 @@ impl Tuner for BoTuner {
             return Ok(x);
         }
         // Told data that was never asked (prior data) counts towards the design.
+        let warned = self.events.len();
         let (u, source) =
             if self.handed_out.max(self.hist.len()) < self.opts.n_init || self.hist.len() == 0 {
-                let warned = self.events.len();
-                let u = self.next_design()?;
-                if self.events[warned..].iter().any(no_safe_point) {
-                    (u, Source::Safe)
-                } else {
-                    (u, Source::Design)
-                }
+                (self.next_design()?, Source::Design)
             } else {
-                let warned = self.events.len();
                 match self.bo_point() {
-                    // The model vouched for no candidate: the ask stayed
-                    // near a point seen safe.
-                    Ok(u) if self.events[warned..].iter().any(no_safe_point) => (u, Source::Safe),
                     Ok(u) => (u, Source::Model),
                     Err(e) if is_fit_failure(&e) => {
                         self.events.push(TunerEvent::FitFailed {
@@ -1054,6 +1041,16 @@ impl Tuner for BoTuner {
                     Err(e) => return Err(e),
                 }
             };
+        // A design or model ask the safety rule kept near a point seen safe
+        // says so; a fallback stays one (it counts the failed fits).
+        let kept = self.events[warned..]
+            .iter()
+            .any(|e| matches!(e, TunerEvent::NoSafePoint { .. }));
+        let source = if kept && source != Source::Fallback {
+            Source::Safe
+        } else {
+            source
+        };
         self.source = source;
         self.pending.push(u.clone());
         Ok(self.space.from_unit(&u))

@@ -1464,18 +1464,18 @@ mod tests {
     /// kept near a safe one at iteration 3.
     struct Flaky {
         n: usize,
-        failed: Vec<Notice>,
+        notices: Vec<Notice>,
     }
     impl Proposer for Flaky {
         fn ask(&mut self, _q: usize) -> std::result::Result<Vec<Proposal>, TunerError> {
             self.n += 1;
             let source = if self.n == 3 {
-                self.failed.push(Notice::FitFailed(
+                self.notices.push(Notice::FitFailed(
                     "GP fit on 2 points failed: too few points".into(),
                 ));
                 Source::Fallback
             } else if self.n == 4 {
-                self.failed.push(Notice::NoSafePoint { probability: 0.25 });
+                self.notices.push(Notice::NoSafePoint { probability: 0.25 });
                 Source::Safe
             } else {
                 Source::Model
@@ -1489,7 +1489,7 @@ mod tests {
             Ok(())
         }
         fn notices(&mut self) -> Vec<Notice> {
-            std::mem::take(&mut self.failed)
+            std::mem::take(&mut self.notices)
         }
         fn recommend(&self) -> Option<Recommended> {
             Some(Recommended {
@@ -1503,7 +1503,7 @@ mod tests {
         fn make(&self, _m: &str, _seed: u64) -> std::result::Result<Box<dyn Proposer>, TunerError> {
             Ok(Box::new(Flaky {
                 n: 0,
-                failed: Vec::new(),
+                notices: Vec::new(),
             }))
         }
     }

@@ -162,7 +162,7 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut child = hetbo()
+    let child = hetbo()
         .args([
             "run",
             exp.to_str().unwrap(),
@@ -181,18 +181,7 @@ fn e2e_sigkill_then_resume_matches_uninterrupted() {
         .spawn()
         .unwrap();
     // Kill once a few episodes are in the journal.
-    let t0 = Instant::now();
-    loop {
-        let n = std::fs::read_to_string(cut.join("journal.jsonl"))
-            .map(|s| s.matches("\"episode\"").count())
-            .unwrap_or(0);
-        if n >= 2 || t0.elapsed() > Duration::from_secs(60) {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let _ = child.kill(); // SIGKILL on Unix
-    let _ = child.wait();
+    kill_after_episodes(child, &cut, 2);
     let before = read(&cut.join("journal.jsonl"))
         .matches("\"episode\"")
         .count();
@@ -442,23 +431,12 @@ fn a_risk_run_journals_its_objective_and_resumes_to_the_same_results() {
         ),
         "{err}"
     );
-    let mut child = args(&cut)
+    let child = args(&cut)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    loop {
-        let n = std::fs::read_to_string(cut.join("journal.jsonl"))
-            .map(|s| s.matches("\"episode\"").count())
-            .unwrap_or(0);
-        if n >= 4 || t0.elapsed() > Duration::from_secs(60) {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
+    kill_after_episodes(child, &cut, 4);
     let o = hetbo()
         .args(["resume", "--plain"])
         .arg(&cut)
@@ -513,4 +491,21 @@ fn a_risk_run_journals_its_objective_and_resumes_to_the_same_results() {
         (got - want).abs() < 1e-9 * want.abs().max(1.0),
         "{got} vs {want}"
     );
+}
+
+/// SIGKILLs `child` once `run`'s journal holds `n` episodes (or after 60 s,
+/// so a run that never writes cannot hang the test).
+fn kill_after_episodes(mut child: std::process::Child, run: &std::path::Path, n: usize) {
+    let t0 = Instant::now();
+    loop {
+        let got = std::fs::read_to_string(run.join("journal.jsonl"))
+            .map(|s| s.matches("\"episode\"").count())
+            .unwrap_or(0);
+        if got >= n || t0.elapsed() > Duration::from_secs(60) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = child.kill(); // SIGKILL on Unix
+    let _ = child.wait();
 }
