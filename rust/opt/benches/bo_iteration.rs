@@ -11,8 +11,10 @@
 //! features (6), MAP with the default priors, σ_ν learnt from the
 //! replicates' spread, the default restarts and maximiser; each timed ask
 //! is checked to come from the model. `bo_hetero_risk` is the same aiming
-//! at the 0.1-quantile, alone and with a safety bound. `cargo bench -p hetbo-opt --bench
-//! bo_iteration`.
+//! at the 0.1-quantile, alone and with a safety bound. `bo_hetero_d6` is
+//! the default `bo{}` in six dimensions (λ, two σ and three cost weights,
+//! as a tuned cost has them): ARD, additive noise features (18), 100 × 3.
+//! `cargo bench -p hetbo-opt --bench bo_iteration`.
 // criterion_main! defines `main` without a doc comment.
 #![allow(missing_docs)]
 
@@ -81,6 +83,63 @@ fn tuner_reps_risk(n: usize, cfg: &BoConfig, init: Option<Hyper>, risk: Option<R
     t
 }
 
+/// The 2-D toy extended to `d` dimensions: the mean peaks off-centre, the
+/// noise grows along the first input, and the last inputs matter less
+/// (a lengthscale per dimension has something to learn).
+fn toy_d(x: &[f64], rng: &mut ChaCha8Rng) -> f64 {
+    let r2: f64 = x
+        .iter()
+        .enumerate()
+        .map(|(i, v)| (v - 0.3 - 0.1 * i as f64).powi(2) / (0.08 * (1 + i) as f64))
+        .sum();
+    let z: f64 = StandardNormal.sample(rng);
+    50.0 * (-r2).exp() + (1.0 + 15.0 * x[0] * x[0]) * z
+}
+
+/// A `d`-dimensional tuner with n points of 3 replicates each.
+fn tuner_reps_d(n: usize, d: usize, cfg: &BoConfig, init: Option<Hyper>) -> BoTuner {
+    let space = Space::new(
+        (0..d)
+            .map(|i| DimSpec::linear(format!("x{i}"), 0.0, 1.0))
+            .collect(),
+    )
+    .unwrap();
+    let mut opts = cfg.options(&space).unwrap();
+    opts.init = init;
+    let mut t = BoTuner::new(space, opts).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(n as u64);
+    for _ in 0..n {
+        let x: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
+        let ys: Vec<f64> = (0..3).map(|_| toy_d(&x, &mut rng)).collect();
+        t.tell_replicates(&x, &ys).unwrap();
+    }
+    t
+}
+
+/// The default `bo{}` at d = 6 (target: ≤ 60 ms an iteration at n = 100 × 3).
+fn bench_d6(c: &mut Criterion) {
+    let mut g = c.benchmark_group("bo_hetero_d6");
+    g.sample_size(20);
+    let (n, d) = (100, 6);
+    let cfg = BoConfig::default();
+    let mut prev = tuner_reps_d(n - 1, d, &cfg, None);
+    prev.ask().unwrap();
+    assert_eq!(prev.last_source(), Source::Model);
+    let init = prev.hyper().cloned();
+    g.bench_function(format!("default n={n}x3"), |b| {
+        b.iter_batched(
+            || tuner_reps_d(n, d, &cfg, init.clone()),
+            |mut t| {
+                let x = t.ask().unwrap();
+                assert_eq!(t.last_source(), Source::Model);
+                x
+            },
+            BatchSize::LargeInput,
+        )
+    });
+    g.finish();
+}
+
 fn bench_replicates(c: &mut Criterion) {
     let mut g = c.benchmark_group("bo_hetero_replicates");
     g.sample_size(20);
@@ -94,7 +153,7 @@ fn bench_replicates(c: &mut Criterion) {
                 total: false,
             },
             acquisition: acq,
-            n_init: 2,
+            n_init: Some(2),
             ..BoConfig::default()
         };
         let n = 100;
@@ -128,7 +187,7 @@ fn bench_risk(c: &mut Criterion) {
             degree: 3,
             total: false,
         },
-        n_init: 2,
+        n_init: Some(2),
         ..BoConfig::default()
     };
     let quantile = Objective::Quantile { q: 0.1 };
@@ -180,7 +239,7 @@ fn bench(c: &mut Criterion) {
                 degree: 2,
                 total: false,
             },
-            n_init: 2,
+            n_init: Some(2),
             refit: true,
             gp_restarts: 1,
             max_fit_points: 150,
@@ -211,7 +270,7 @@ fn bench(c: &mut Criterion) {
                 degree: 2,
                 total: false,
             },
-            n_init: 2,
+            n_init: Some(2),
             refit: false,
             raw_samples: 512,
             acq_restarts: 5,
@@ -242,5 +301,5 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_replicates, bench_risk, bench);
+criterion_group!(benches, bench_replicates, bench_risk, bench_d6, bench);
 criterion_main!(benches);

@@ -320,7 +320,7 @@ impl Method {
             _ => return None,
         };
         Some(BoConfig {
-            n_init: 5,
+            n_init: Some(5),
             acquisition,
             noise,
             fit,
@@ -342,16 +342,18 @@ impl Method {
                 .and_then(|o| BoTuner::new(space.clone(), o))
                 .is_ok()
         };
+        let mut n = cfg.design_size(space.dim());
         while !accepts(&cfg) {
-            cfg.n_init += 1;
+            n += 1;
+            cfg.n_init = Some(n);
             assert!(
-                cfg.n_init < p.budget,
+                n < p.budget,
                 "{}: no initial design below the budget of {} is accepted",
                 self.label(),
                 p.budget
             );
         }
-        cfg.n_init
+        n
     }
 
     fn build(self, p: &Problem, seed: u64, n_init: usize) -> Box<dyn Tuner> {
@@ -361,7 +363,7 @@ impl Method {
             let cfg = BoConfig {
                 seed,
                 start: Some(start),
-                n_init,
+                n_init: Some(n_init),
                 ..cfg
             };
             let mut opts = cfg.options(&space).expect("valid BO options");

@@ -72,6 +72,15 @@ pub const NAMED: [(&str, &str); 7] = [
 ];
 
 impl TunerConfig {
+    /// The configuration as it runs in a `d`-dimensional space: BO's
+    /// design size and kernel made concrete ([`BoConfig::resolved`]).
+    pub fn resolved(&self, d: usize) -> TunerConfig {
+        match self {
+            TunerConfig::Bo(b) => TunerConfig::Bo(b.resolved(d)),
+            other => other.clone(),
+        }
+    }
+
     /// A named configuration (see [`NAMED`]): what `hetbo run --method
     /// homo` runs when the experiment has no such method, and what a
     /// script's `preset = "paper"` starts from before its own keys.
@@ -185,7 +194,9 @@ impl Settings for BoConfig {
         "bo"
     }
     fn check(&self) -> Result<()> {
-        at_least("bo", "n_init", self.n_init, 1)?;
+        if let Some(n) = self.n_init {
+            at_least("bo", "n_init", n, 1)?;
+        }
         at_least("bo", "acq_restarts", self.acq_restarts, 1)
     }
     fn build(&self, space: Space, custom: Option<Box<dyn FeatureMap>>) -> Result<Box<dyn Tuner>> {
@@ -414,13 +425,36 @@ impl Default for GridConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum KernelChoice {
-    /// Squared exponential, one lengthscale (the paper's).
+    /// The default: [`KernelChoice::Se`] up to two dimensions (the paper's
+    /// λ and σ_ε, where one lengthscale on the unit cube does as well),
+    /// [`KernelChoice::SeArd`] beyond, where a cost weight and λ rarely
+    /// vary on the same scale ([`KernelChoice::resolve`]).
     #[default]
+    Auto,
+    /// Squared exponential, one lengthscale (the paper's).
     Se,
     /// Squared exponential, one lengthscale per dimension.
     SeArd,
     /// Rational quadratic.
     Rq,
+}
+
+impl KernelChoice {
+    /// The kernel that runs in `d` dimensions: `Auto` made concrete.
+    pub fn resolve(self, d: usize) -> KernelChoice {
+        match self {
+            KernelChoice::Auto if d > 2 => KernelChoice::SeArd,
+            KernelChoice::Auto => KernelChoice::Se,
+            k => k,
+        }
+    }
+}
+
+/// The default initial design in `d` dimensions, start point included:
+/// max(5, 2d), so a model in more dimensions sees at least two points per
+/// lengthscale before it proposes (5 for the paper's d = 2).
+pub fn default_design_size(d: usize) -> usize {
+    5.max(2 * d)
 }
 
 /// Noise model of BO. Feature maps act on the unit cube of the space.
@@ -815,14 +849,14 @@ pub struct BoConfig {
     /// First point (natural units).
     #[serde(default)]
     pub start: Option<Vec<f64>>,
-    /// Initial design size, start point included (default 5); `init` in
-    /// a script.
-    #[serde(default = "default_n_init", alias = "init")]
-    pub n_init: usize,
+    /// Initial design size, start point included (default
+    /// [`default_design_size`]: max(5, 2d)); `init` in a script.
+    #[serde(default, alias = "init")]
+    pub n_init: Option<usize>,
     /// Acquisition (default UCB κ = 1.2).
     #[serde(default)]
     pub acquisition: Acquisition,
-    /// Kernel (default SE).
+    /// Kernel (default [`KernelChoice::Auto`]: SE up to d = 2, SE-ARD beyond).
     #[serde(default)]
     pub kernel: KernelChoice,
     /// Noise model (default [`NoiseConfig::default_hetero`]).
@@ -857,9 +891,6 @@ pub struct BoConfig {
     pub warp: WarpConfig,
 }
 
-fn default_n_init() -> usize {
-    5
-}
 fn default_gp_restarts() -> usize {
     4
 }
@@ -875,7 +906,7 @@ impl Default for BoConfig {
         Self {
             seed: 0,
             start: None,
-            n_init: default_n_init(),
+            n_init: None,
             acquisition: Acquisition::default(),
             kernel: KernelChoice::default(),
             noise: NoiseConfig::default(),
@@ -908,15 +939,31 @@ impl BoConfig {
         }
     }
 
+    /// The initial design that runs in `d` dimensions (start included).
+    pub fn design_size(&self, d: usize) -> usize {
+        self.n_init.unwrap_or_else(|| default_design_size(d))
+    }
+
+    /// This configuration with every dimension-dependent default made
+    /// concrete for a `d`-dimensional space: what runs, as a journal or a
+    /// summary should name it.
+    pub fn resolved(&self, d: usize) -> BoConfig {
+        BoConfig {
+            n_init: Some(self.design_size(d)),
+            kernel: self.kernel.resolve(d),
+            ..self.clone()
+        }
+    }
+
     /// Validated options for `space` (set [`BoOptions::prior`] afterwards
     /// for a noise model learnt beforehand).
     pub fn options(&self, space: &Space) -> Result<BoOptions> {
         let mut o = BoOptions::new(self.noise.spec(space.dim())?, self.seed);
         o.start = self.start.clone();
-        o.n_init = self.n_init;
+        o.n_init = self.design_size(space.dim());
         o.acquisition = self.acquisition;
-        o.kernel = match self.kernel {
-            KernelChoice::Se => KernelKind::SeIso,
+        o.kernel = match self.kernel.resolve(space.dim()) {
+            KernelChoice::Se | KernelChoice::Auto => KernelKind::SeIso,
             KernelChoice::SeArd => KernelKind::SeArd,
             KernelChoice::Rq => KernelKind::RationalQuadratic,
         };

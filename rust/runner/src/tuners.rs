@@ -219,7 +219,7 @@ mod tests {
                     .expect("tuner");
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
                 let bo = m.tuner.bo();
-                let init = bo.map_or(1, |b| b.n_init);
+                let init = bo.map_or(1, |b| b.design_size(exp.spec.search_space.dims.len()));
                 // Random search only ever asks its design.
                 let design_only = m.tuner.same_kind(&random);
                 for it in 0..exp.spec.iterations {

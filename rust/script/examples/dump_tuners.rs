@@ -57,7 +57,12 @@ pub fn dump() -> serde_json::Value {
                 .spec
                 .methods
                 .iter()
-                .map(|m| serde_json::json!({"name": m.name, "tuner": m.tuner}))
+                // As each runs in the experiment's space: defaults that grow
+                // with the dimension (BO's design and kernel) made concrete.
+                .map(|m| {
+                    let d = e.spec.search_space.dims.len();
+                    serde_json::json!({"name": m.name, "tuner": m.tuner.resolved(d)})
+                })
                 .collect::<Vec<_>>()),
             Err(e) => serde_json::json!({ "error": e.to_string() }),
         };

@@ -282,6 +282,26 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
         .map(|d| format!("{} ∈ [{}, {}]", d.name, d.lo, d.hi))
         .collect();
     let methods: Vec<&str> = sp.methods.iter().map(|m| m.name.as_str()).collect();
+    // Defaults that grow with the dimension, as they will run.
+    let d = sp.search_space.dims.len();
+    let bo: Vec<String> = sp
+        .methods
+        .iter()
+        .filter_map(|m| {
+            let r = m.tuner.bo()?.resolved(d);
+            let kernel = serde_json::to_value(r.kernel).ok()?;
+            Some(format!(
+                "{} (design {} points, kernel {})",
+                m.name,
+                r.design_size(d),
+                kernel.as_str().unwrap_or("?")
+            ))
+        })
+        .collect();
+    let mut summary = Vec::new();
+    if !bo.is_empty() {
+        summary.push(format!("BO at d = {d}: {}", bo.join(", ")));
+    }
     Ok(CheckReport {
         kind: "experiment",
         name: sp.name.clone(),
@@ -302,7 +322,10 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
             ),
             format!("cost at s = {s:?}, a = 0: {cost}"),
             format!("cost for MPPI: {}", exp.task().describe_cost_path()),
-        ],
+        ]
+        .into_iter()
+        .chain(summary)
+        .collect(),
     })
 }
 

@@ -22,7 +22,7 @@ fn bo(noise: NoiseConfig, seed: u64) -> BoConfig {
     BoConfig {
         seed,
         noise,
-        n_init: 5,
+        n_init: Some(5),
         raw_samples: 256,
         gp_restarts: 2,
         start: Some(vec![0.05, 0.1]),
@@ -99,7 +99,7 @@ fn a_failed_fit_is_an_event_and_a_fallback_ask() {
         3,
     );
     c.fit = FitConfig::Ml;
-    c.n_init = 11;
+    c.n_init = Some(11);
     c.start = None;
     let mut t = TunerConfig::Bo(c).build(space(), None).unwrap();
     let xs: Vec<Vec<f64>> = (0..11).map(|_| t.ask().unwrap()).collect();
@@ -162,7 +162,7 @@ fn a_model_that_cannot_fit_on_the_design_is_refused_at_build() {
         1,
     );
     c.fit = FitConfig::Ml;
-    c.n_init = 25;
+    c.n_init = Some(25);
     assert!(TunerConfig::Bo(c).build(space(), None).is_ok());
 }
 

@@ -24,7 +24,7 @@ fn small_bo(noise: NoiseConfig, seed: u64) -> TunerConfig {
     TunerConfig::Bo(BoConfig {
         seed,
         noise,
-        n_init: 4,
+        n_init: Some(4),
         raw_samples: 256,
         gp_restarts: 2,
         start: Some(vec![0.1, 0.05]),
@@ -125,7 +125,7 @@ fn asks_respect_bounds_and_integer_dims() {
     };
     let mut cfgs = vec![
         TunerConfig::Bo(BoConfig {
-            n_init: 4,
+            n_init: Some(4),
             raw_samples: 256,
             gp_restarts: 1,
             ..BoConfig::default()
@@ -374,7 +374,7 @@ fn invalid_configs_and_inputs_are_errors() {
             .err()
             .map(|e| e.to_string())
     };
-    assert!(bad_bo(|c| c.n_init = 0).unwrap().contains("n_init"));
+    assert!(bad_bo(|c| c.n_init = Some(0)).unwrap().contains("n_init"));
     assert!(
         bad_bo(|c| c.acquisition = hetbo_opt::Acquisition::Ucb { kappa: -1.0 })
             .unwrap()
@@ -457,7 +457,7 @@ fn hyperparameters_fixed_after_first_fit_or_refit_or_prior() {
     let run = |refit: bool, prior: Option<hetbo_gp::Hyper>| {
         let cfg = BoConfig {
             seed: 1,
-            n_init: 4,
+            n_init: Some(4),
             raw_samples: 128,
             refit,
             noise: NoiseConfig::Poly {
@@ -514,7 +514,8 @@ fn configs_deserialise_and_reject_unknown_keys() {
             total: false
         }
     );
-    assert_eq!(b.n_init, 5);
+    assert_eq!(b.n_init, None);
+    assert_eq!(b.design_size(2), 5);
     // Refit every iteration, by MAP, learning from replicates.
     assert!(b.refit);
     assert_eq!(b.fit, hetbo_opt::FitConfig::default());
@@ -607,7 +608,7 @@ fn bo_bad_observations_are_errors_or_handled() {
             degree: 4,
             total: false,
         },
-        n_init: 2,
+        n_init: Some(2),
         raw_samples: 64,
         ..BoConfig::default()
     });
@@ -618,4 +619,46 @@ fn bo_bad_observations_are_errors_or_handled() {
     }
     let a = t.ask().unwrap();
     assert!(space2().to_unit(&a).is_ok());
+}
+
+/// Beyond the paper's two dimensions the default grows: a design of
+/// max(5, 2d) points and a lengthscale per dimension, so a cost weight and
+/// λ need not share one scale. d = 2 keeps the paper's 5 points and SE.
+#[test]
+fn bo_defaults_grow_with_the_dimension() {
+    use hetbo_gp::KernelKind;
+    use hetbo_opt::KernelChoice;
+    let b = BoConfig::default();
+    let space = |d: usize| {
+        Space::new(
+            (0..d)
+                .map(|i| DimSpec::linear(format!("x{i}"), 0.0, 1.0))
+                .collect(),
+        )
+        .unwrap()
+    };
+    for (d, n, kernel) in [
+        (1, 5, KernelKind::SeIso),
+        (2, 5, KernelKind::SeIso),
+        (3, 6, KernelKind::SeArd),
+        (4, 8, KernelKind::SeArd),
+        (6, 12, KernelKind::SeArd),
+    ] {
+        let o = b.options(&space(d)).unwrap();
+        assert_eq!((o.n_init, o.kernel), (n, kernel), "d = {d}");
+        assert_eq!(hetbo_opt::default_design_size(d), n);
+        let r = b.resolved(d);
+        assert_eq!(r.n_init, Some(n));
+        assert_ne!(r.kernel, KernelChoice::Auto);
+    }
+    // What a user sets wins in any dimension.
+    let set = BoConfig {
+        n_init: Some(7),
+        kernel: KernelChoice::Se,
+        ..BoConfig::default()
+    };
+    let o = set.options(&space(6)).unwrap();
+    assert_eq!((o.n_init, o.kernel), (7, KernelKind::SeIso));
+    // The paper's preset names its kernel, so it stays SE in any dimension.
+    assert_eq!(BoConfig::paper().kernel.resolve(6), KernelChoice::Se);
 }

@@ -318,7 +318,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ kernel = \"matern52\" }",
             ),
-            "bo{…}.kernel: unknown variant `matern52`, expected one of `se`, `se_ard`, `rq`",
+            "bo{…}.kernel: unknown variant `matern52`, expected one of `auto`, `se`, `se_ard`, `rq`",
         ),
         (
             base(

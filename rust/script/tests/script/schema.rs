@@ -42,7 +42,7 @@ fn lua_tables_and_their_json_are_one_config() {
         ),
         (
             "bo{ preset = \"paper\", init = 3 }",
-            r#"{"kind": "bo", "warp": "none", "n_init": 3}"#,
+            r#"{"kind": "bo", "warp": "none", "kernel": "se", "n_init": 3}"#,
         ),
         (
             "cmaes{ sigma0 = 0.2, popsize = 2 }",
@@ -111,7 +111,7 @@ fn bad_tuner_values_name_their_key_and_line() {
         (
             "bo{ refit = true,\n  kernel = \"matern\" }",
             "bo{…}.kernel",
-            "unknown variant `matern`, expected one of `se`, `se_ard`, `rq`",
+            "unknown variant `matern`, expected one of `auto`, `se`, `se_ard`, `rq`",
         ),
         (
             "bo{ refit = true,\n  init = \"five\" }",

@@ -60,3 +60,42 @@ fn bo_defaults_are_hetbo_opts() {
         })
     );
 }
+
+/// `hetbo check` names what BO runs where its defaults grow with the
+/// dimension: the design of max(5, 2d) points and the kernel.
+#[test]
+fn check_names_the_design_and_kernel_that_grow_with_d() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir_all(dir.path().join("experiments/tasks")).unwrap();
+    std::fs::copy(
+        crate::common::scripts().join("tasks/pendulum.lua"),
+        dir.path().join("experiments/tasks/pendulum.lua"),
+    )
+    .unwrap();
+    let exp = |space: &str| {
+        let p = dir.path().join("experiments/e.lua");
+        std::fs::write(
+            &p,
+            format!(
+                "return experiment{{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{{ horizon = 5, rollouts = 5 }},\n search_space = {{ {space} }},\n methods = {{ bo{{ name = \"a\" }}, bo{{ name = \"b\", init = 7, kernel = \"se\" }}, random{{}} }},\n iterations = 2, episodes = 1, steps = 10 }}\n"
+            ),
+        )
+        .unwrap();
+        hetbo_script::check_script(&p)
+            .unwrap_or_else(|e| panic!("{space}: {e}"))
+            .summary
+            .join("\n")
+    };
+    let two = exp("lambda = {0.1, 1}, sigma = {0.1, 1}");
+    assert!(
+        two.contains("BO at d = 2: a (design 5 points, kernel se), b (design 7 points, kernel se)"),
+        "{two}"
+    );
+    let three = exp("lambda = {0.1, 1}, sigma = {0.1, 1}, horizon = {3, 9}");
+    assert!(
+        three.contains(
+            "BO at d = 3: a (design 6 points, kernel se_ard), b (design 7 points, kernel se)"
+        ),
+        "{three}"
+    );
+}
