@@ -428,12 +428,12 @@ def task_data(task: str) -> dict | None:
             "episodes": run.get("episodes"),
             "replayed": run.get("replayed", 0),
             "methods": methods,
-            "verdict": verdict(methods, last),
+            "verdict": verdict(methods, last, set(grid_methods(methods)), out.get("q1", {}).get("episodes") or 0),
         }
     return out
 
 
-def verdict(methods: dict, last: int | None) -> str:
+def verdict(methods: dict, last: int | None, grid: set | None = None, extra: int = 0) -> str:
     """The paper's Q2 claim, BO-hetero ahead of BO-homo and CMA-ES, at the
     last checkpoint, for each BO-hetero variant: the paired test's direction
     with Holm-adjusted p < 0.05 (the task's family) is a win or a loss, p ≥ 0.05 is level, and a direction the
@@ -489,9 +489,15 @@ def verdict(methods: dict, last: int | None) -> str:
             head = "no difference resolved"
         parts.append(f"{ref}: {head} — " + ", ".join(words))
     reach = {n: m["episodes_to_target"] for n, m in methods.items()}
-    order = ", ".join(
-        f"{n} {'never' if e is None else e}" for n, e in sorted(reach.items(), key=lambda kv: (kv[1] is None, kv[1] or 0))
-    )
+    grid = grid or set()
+
+    def reached(n, e):
+        if e is None:
+            return f"{n} never"
+        # The grid prior's episodes are a cost too: its second budget.
+        return f"{n} {e} ({e + extra} with the grid)" if n in grid else f"{n} {e}"
+
+    order = ", ".join(reached(n, e) for n, e in sorted(reach.items(), key=lambda kv: (kv[1] is None, kv[1] or 0)))
     return "at the full budget, " + "; ".join(parts) + f". Episodes to target: {order}"
 
 
@@ -536,8 +542,9 @@ def render(data: dict[str, dict]) -> str:
         "random numbers) and starts from the same point; BO-hetero learns its noise "
         "model online from the replicates (`bo_hetero`) or, as in the paper, fits it "
         "once on the grid's episodes and keeps it fixed (`bo_hetero_grid`: those "
-        "grid episodes are **not** counted in its budget, and are stated beside "
-        "each table); a `_warp` variant (cart-pole, reacher) fits the same model to "
+        "grid episodes are not in the checkpoint budgets, which are the paper's, but "
+        "are added to its episodes to target in a second column, \"grid counted\", and "
+        "are stated beside each table); a `_warp` variant (cart-pole, reacher) fits the same model to "
         "Yeo–Johnson-warped returns (`warp = \"yeo_johnson\"`, docs/scripting.md). Methods "
         "added to a task later (`TASK-paper-extra.lua`) run on the same episodes and are "
         "merged into its table only once their start point's returns equal the main run's; "
@@ -636,7 +643,7 @@ def render(data: dict[str, dict]) -> str:
                    "had its own, so compare methods within a column, not a curve across checkpoints)"
                    if d["commits"].get("run") in PER_CHECKPOINT_REEVAL else "")
                 + (f"; {' and '.join(f'`{m}`' for m in q2['grid_methods'])} also had the grid's "
-                   f"{q2['grid_episodes_not_counted']} episodes, not counted below" if q2.get("grid_episodes_not_counted") else "")
+                   f"{q2['grid_episodes_not_counted']} episodes, not counted in the budget columns but in the last episodes-to-target column" if q2.get("grid_episodes_not_counted") else "")
                 + (f"; {q2['replayed']} of its {q2['episodes']} episodes were replays of an identical earlier one "
                    "(same x, same seed, a deterministic simulator), run once, so the wall time above paid for "
                    f"{q2['episodes'] - q2['replayed']}; every method is still charged for each" if q2.get("replayed") else "")
@@ -646,7 +653,7 @@ def render(data: dict[str, dict]) -> str:
             head = ["method", "seeds"] + [f"@ {c} it. ({spent.get(c, '?')} ep.)" for c in cks]
             at = " · ".join(str(c) for c in cks)
             refs = hetero_refs(q2["methods"])
-            head += ["best observed (last)"] + [f"p vs {r} @ {at}" for r in refs] + [f"Holm p vs {r} @ {cks[-1]}" for r in refs] + ["episodes to target", "points (source)", "fit failures"]
+            head += ["best observed (last)"] + [f"p vs {r} @ {at}" for r in refs] + [f"Holm p vs {r} @ {cks[-1]}" for r in refs] + ["episodes to target", "episodes to target, grid counted", "points (source)", "fit failures"]
             L.append("| " + " | ".join(head) + " |")
             L.append("|" + "---|" * len(head))
             for name, m in q2["methods"].items():
@@ -659,7 +666,11 @@ def render(data: dict[str, dict]) -> str:
                     row.append(" · ".join(fmtp(p) for p in ps) if any(p is not None for p in ps) else "—")
                 for r in refs:
                     row.append(fmtp(m.get("p_holm_vs", {}).get(r)))
-                row.append("not reached" if m["episodes_to_target"] is None else str(m["episodes_to_target"]))
+                e = m["episodes_to_target"]
+                row.append("not reached" if e is None else str(e))
+                # The second budget column: the grid prior's episodes charged to it.
+                g = q2.get("grid_episodes_not_counted") or 0
+                row.append("not reached" if e is None else str(e + g if name in (q2.get("grid_methods") or []) else e))
                 row.append(", ".join(f"{n} {k}" for k, n in sorted(m["sources"].items())) or "—")
                 row.append(str(m["fit_failures"]))
                 L.append("| " + " | ".join(row) + " |")

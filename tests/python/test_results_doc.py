@@ -275,3 +275,28 @@ def test_runs_of_seed_ranges_add_up_to_the_whole_run(tmp_path):
         results_doc.merge_seeds(first, {**rest, "steps_per_episode": 200}, "x")
     with pytest.raises(SystemExit, match="methods"):
         results_doc.merge_seeds(first, {**rest, "methods": rest["methods"][:1]}, "x")
+
+
+def test_the_grid_priors_episodes_are_counted_in_a_second_budget_column():
+    """A grid-prior variant's episodes to target, with the grid's episodes
+    (stated in the task's Q1) added; every other method's are its own."""
+    summary = json.loads((ROOT / "docs" / "results" / "summary.json").read_text())
+    page = (ROOT / "docs" / "results.md").read_text()
+    seen = 0
+    for task, entry in summary.items():
+        q2 = entry.get("q2")
+        if not q2 or not q2.get("grid_methods"):
+            continue
+        grid = json.loads((RUNS / task / "grid_summary.json").read_text())["episodes"]
+        assert q2["grid_episodes_not_counted"] == grid, task
+        section = page.split(f"(`{task}`)", 1)[1].split("\n## ", 1)[0]
+        rows = {line.split(" | ")[0].lstrip("| "): line for line in section.splitlines() if line.startswith("| ")}
+        for name, m in q2["methods"].items():
+            cells = [c.strip() for c in rows[name].strip("|").split("|")]
+            e = m["episodes_to_target"]
+            want = "not reached" if e is None else str(e + grid if name in q2["grid_methods"] else e)
+            # The last four columns: to target, grid counted, sources, fit failures.
+            assert cells[-3] == want, (task, name, cells[-4:])
+            assert cells[-4] == ("not reached" if e is None else str(e)), (task, name)
+        seen += 1
+    assert seen >= 5, seen
