@@ -71,7 +71,15 @@ def outside_methods(path: Path) -> dict[str, dict]:
 def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
     s, methods = hetbo_methods(run)
     for o in outside:
-        methods.update(outside_methods(o))
+        for name, m in outside_methods(o).items():
+            if name not in methods:
+                methods[name] = m
+                continue
+            # A method run in parts of seeds (`--first-seed`): the parts join.
+            both = set(methods[name]["per_seed"]) & set(m["per_seed"])
+            if both:
+                raise SystemExit(f"{o}: {name} has seeds {sorted(both)} twice")
+            methods[name]["per_seed"].update(m["per_seed"])
     starts = start_returns(run)
     default = next((n for n in (DEFAULT, "hetero") if n in methods), None)
     if default is None:
@@ -90,12 +98,12 @@ def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
     L = [
         f"### {task}",
         "",
-        f"{len(ref)} seeds, {s['iterations']} iterations × {s['episodes_per_point']} episodes of "
+        f"{len(ref)} seeds of the default, {s['iterations']} iterations × {s['episodes_per_point']} episodes of "
         f"{s['steps_per_episode']} steps, each recommendation re-evaluated on {s['reevaluate']} fresh episodes; "
         f"the default `{default}` against each other method, Holm over {len([p for p in ps if p is not None])} tests.",
         "",
-        "| method | mean ± se | median | 5th pct | worst | seeds below start | median diff (default − this) | p | Holm p | verdict | points (source) | fit failures |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| method | seeds | mean ± se | median | 5th pct | worst | seeds below start | median diff (default − this) | p | Holm p | verdict | points (source) | fit failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, m in methods.items():
         v = [m["per_seed"][k] for k in sorted(m["per_seed"])]
@@ -103,6 +111,8 @@ def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
         se = statistics.stdev(v) / len(v) ** 0.5 if len(v) > 1 else 0.0
         row = [
             f"`{n}`" + (" (default)" if n == default else ""),
+            # A method with fewer seeds is paired with the default on those.
+            str(len(v)),
             f"{fmt(statistics.fmean(v))} ± {fmt(se)}",
             fmt(statistics.median(v)),
             fmt(stats.quantile(v, 0.05)),

@@ -1,8 +1,26 @@
 #!/usr/bin/env python3
-"""Outside baselines: Optuna's TPE and random samplers tuning hetbo's MPPI.
+"""Outside baselines: the tuners a user would pick instead of hetbo, tuning hetbo's MPPI.
 
     scripts/bench/setup_bench_venv.sh
     .venv-bench/bin/python scripts/bench/outside_baselines.py --tasks pendulum --seeds 20
+    scripts/bench/setup_gp_venv.sh        # PyTorch, BoTorch, Optuna: optuna-gp, botorch-logei
+    .venv-gp/bin/python scripts/bench/outside_baselines.py --methods botorch-logei,optuna-gp
+    scripts/bench/setup_hebo_venv.sh      # HEBO pins numpy < 1.25 and pymoo 0.6.0: its own venv
+    .venv-hebo/bin/python scripts/bench/outside_baselines.py --methods hebo
+
+Methods and their recommendation rules (the point re-evaluated at a checkpoint):
+- optuna-tpe, optuna-random, optuna-gp: Optuna's TPESampler, RandomSampler and
+  GPSampler at their defaults, seeded with the seed index; the best trial
+  (Optuna's `best_trial`: the best observed objective).
+- botorch-logei: BoTorch's SingleTaskGP (its default priors, outputs
+  standardised, inputs mapped to the unit cube, log dimensions in log space)
+  with LogExpectedImprovement, optimize_acqf with 10 restarts from 512 raw
+  samples; the first trials are the start point and a scrambled Sobol design
+  of `--design` points (hetbo's own design size, 4). The recommendation is the
+  evaluated point of best posterior mean (hetbo's BO's rule), from the model
+  fitted on the first k trials.
+- hebo: HEBO (Huawei's NeurIPS 2020 black-box winner) at its defaults, seeded;
+  the best observed objective.
 
 For each task (scripts/experiments/<task>.lua) and seed index s, one Optuna
 study per sampler (TPESampler(seed=s), RandomSampler(seed=s)) tunes the
@@ -33,6 +51,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shlex
 import statistics
 import subprocess
@@ -44,7 +63,8 @@ import optuna
 from optuna.distributions import FloatDistribution, IntDistribution
 
 ROOT = Path(__file__).resolve().parents[2]
-METHODS = ("optuna-tpe", "optuna-random")
+METHODS = ("optuna-tpe", "optuna-random", "optuna-gp", "botorch-logei", "hebo")
+OPTUNA = {"optuna-tpe": "TPESampler", "optuna-random": "RandomSampler", "optuna-gp": "GPSampler"}
 
 
 class Evaluate:
@@ -105,6 +125,8 @@ def sampler_of(method: str, seed: int, tpe_startup: int | None):
         return optuna.samplers.TPESampler(seed=seed, **kw)
     if method == "optuna-random":
         return optuna.samplers.RandomSampler(seed=seed)
+    if method == "optuna-gp":
+        return optuna.samplers.GPSampler(seed=seed)
     raise ValueError(method)
 
 
@@ -140,26 +162,196 @@ def first_best(trials: list[dict], k: int) -> int:
     return max(range(k), key=lambda j: trials[j]["y"])
 
 
+class Unit:
+    """The search box as the unit cube: log dimensions in log space, integers rounded."""
+
+    def __init__(self, dims: list[dict]) -> None:
+        self.dims = dims
+
+    def to_x(self, u: list[float]) -> list[float]:
+        x = []
+        for d, v in zip(self.dims, u):
+            v = min(1.0, max(0.0, float(v)))
+            if d["log"]:
+                y = math.exp(math.log(d["lo"]) + v * (math.log(d["hi"]) - math.log(d["lo"])))
+            else:
+                y = d["lo"] + v * (d["hi"] - d["lo"])
+            if d["integer"]:
+                y = float(min(math.floor(d["hi"]), max(math.ceil(d["lo"]), round(y))))
+            x.append(min(d["hi"], max(d["lo"], y)))
+        return x
+
+    def to_u(self, x: list[float]) -> list[float]:
+        u = []
+        for d, v in zip(self.dims, x):
+            if d["log"]:
+                u.append((math.log(v) - math.log(d["lo"])) / (math.log(d["hi"]) - math.log(d["lo"])))
+            else:
+                u.append((v - d["lo"]) / (d["hi"] - d["lo"]))
+        return u
+
+
+class OptunaTuner:
+    """An Optuna study asked and told by hand; recommends the best observed trial."""
+
+    def __init__(self, method: str, desc: dict, s: int, a) -> None:
+        self.names = [d["name"] for d in desc["dims"]]
+        self.dists = {d["name"]: distribution(d) for d in desc["dims"]}
+        self.study = optuna.create_study(direction="maximize", sampler=sampler_of(method, s, a.tpe_startup))
+        if desc.get("start") is not None:
+            self.study.enqueue_trial(dict(zip(self.names, desc["start"])))
+        self.trial = None
+
+    def ask(self) -> list[float]:
+        self.trial = self.study.ask(self.dists)
+        return [float(self.trial.params[n]) for n in self.names]
+
+    def tell(self, x: list[float], y: float) -> None:
+        self.study.tell(self.trial, y)
+
+    def recommend(self, trials: list[dict], k: int) -> int:
+        return first_best(trials, k)
+
+    def finish(self, trials: list[dict], method: str, s: int) -> None:
+        if self.study.best_value != trials[first_best(trials, len(trials))]["y"]:
+            raise RuntimeError(f"{method} seed {s}: Optuna's best trial is not the best objective")
+
+
+class BoTorchTuner:
+    """SingleTaskGP + LogEI, as BoTorch's tutorials set it up, on the unit cube."""
+
+    def __init__(self, method: str, desc: dict, s: int, a) -> None:
+        import torch
+        from torch.quasirandom import SobolEngine
+
+        torch.set_num_threads(1)
+        torch.manual_seed(s)
+        self.torch = torch
+        self.unit = Unit(desc["dims"])
+        d = len(desc["dims"])
+        first = [] if desc.get("start") is None else [self.unit.to_u(desc["start"])]
+        sobol = SobolEngine(d, scramble=True, seed=s).draw(a.design).tolist()
+        self.design = first + sobol
+        self.us: list[list[float]] = []
+        self.ys: list[float] = []
+        self.best_mean_at: dict[int, int] = {}
+
+    def fit(self):
+        from botorch.fit import fit_gpytorch_mll
+        from botorch.models import SingleTaskGP
+        from botorch.models.transforms import Standardize
+        from gpytorch.mlls import ExactMarginalLogLikelihood
+
+        t = self.torch
+        X = t.tensor(self.us, dtype=t.double)
+        Y = t.tensor([[y] for y in self.ys], dtype=t.double)
+        model = SingleTaskGP(X, Y, outcome_transform=Standardize(m=1))
+        fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
+        with t.no_grad():
+            mean = model.posterior(X).mean.squeeze(-1)
+        # The evaluated point of best posterior mean after len(us) trials.
+        self.best_mean_at[len(self.us)] = int(t.argmax(mean))
+        return model, Y
+
+    def ask(self) -> list[float]:
+        if len(self.us) < len(self.design):
+            u = self.design[len(self.us)]
+        else:
+            from botorch.acquisition.analytic import LogExpectedImprovement
+            from botorch.optim import optimize_acqf
+
+            t = self.torch
+            model, Y = self.fit()
+            acq = LogExpectedImprovement(model, best_f=Y.max())
+            d = len(self.unit.dims)
+            bounds = t.stack([t.zeros(d, dtype=t.double), t.ones(d, dtype=t.double)])
+            cand, _ = optimize_acqf(acq, bounds=bounds, q=1, num_restarts=10, raw_samples=512)
+            u = cand.squeeze(0).tolist()
+        return self.unit.to_x(u)
+
+    def tell(self, x: list[float], y: float) -> None:
+        self.us.append(self.unit.to_u(x))
+        self.ys.append(y)
+
+    def recommend(self, trials: list[dict], k: int) -> int:
+        if k not in self.best_mean_at:
+            saved = (self.us, self.ys)
+            self.us, self.ys = self.us[:k], self.ys[:k]
+            try:
+                self.fit()
+            finally:
+                self.us, self.ys = saved
+        return self.best_mean_at[k]
+
+    def finish(self, trials: list[dict], method: str, s: int) -> None:
+        pass
+
+
+class HeboTuner:
+    """HEBO at its defaults (it minimises, so it is told −y); recommends the best observed trial."""
+
+    def __init__(self, method: str, desc: dict, s: int, a) -> None:
+        import numpy as np
+        import torch
+        from hebo.design_space.design_space import DesignSpace
+        from hebo.optimizers.hebo import HEBO
+
+        torch.set_num_threads(1)
+        np.random.seed(s)
+        torch.manual_seed(s)
+        self.np = np
+        self.unit = Unit(desc["dims"])
+        self.names = [f"u{i}" for i in range(len(desc["dims"]))]
+        space = DesignSpace().parse([{"name": n, "type": "num", "lb": 0.0, "ub": 1.0} for n in self.names])
+        self.opt = HEBO(space, scramble_seed=s)
+        self.start = desc.get("start")
+        self.rec = None
+
+    def ask(self) -> list[float]:
+        if self.start is not None:
+            x, self.start = self.start, None
+            self.rec = None
+            return [float(v) for v in x]
+        self.rec = self.opt.suggest(n_suggestions=1)
+        return self.unit.to_x([float(self.rec[n].iloc[0]) for n in self.names])
+
+    def tell(self, x: list[float], y: float) -> None:
+        import pandas as pd
+
+        rec = pd.DataFrame([dict(zip(self.names, self.unit.to_u(x)))]) if self.rec is None else self.rec
+        self.opt.observe(rec, self.np.array([[-y]]))
+
+    def recommend(self, trials: list[dict], k: int) -> int:
+        return first_best(trials, k)
+
+    def finish(self, trials: list[dict], method: str, s: int) -> None:
+        pass
+
+
+def tuner_of(method: str, desc: dict, s: int, a):
+    if method in OPTUNA:
+        return OptunaTuner(method, desc, s, a)
+    if method == "botorch-logei":
+        return BoTorchTuner(method, desc, s, a)
+    if method == "hebo":
+        return HeboTuner(method, desc, s, a)
+    raise ValueError(method)
+
+
 def run_seed(ev: Evaluate, desc: dict, method: str, s: int, a, reevals: dict) -> dict:
-    names = [d["name"] for d in desc["dims"]]
-    dists = {d["name"]: distribution(d) for d in desc["dims"]}
-    study = optuna.create_study(direction="maximize", sampler=sampler_of(method, s, a.tpe_startup))
-    if desc.get("start") is not None:
-        study.enqueue_trial(dict(zip(names, desc["start"])))
+    tuner = tuner_of(method, desc, s, a)
     trials = []
+    t0 = time.monotonic()
     for i in range(a.iterations):
-        t = study.ask(dists)
-        x = [float(t.params[n]) for n in names]
+        x = tuner.ask()
         r = ev.ask({"x": x, "seed_index": s, "iter": i, "episodes": a.episodes})
         y = a.score(r["returns"])
-        study.tell(t, y)
+        tuner.tell(x, y)
         trials.append({"x": x, "returns": r["returns"], "steps": r["steps"], "y": y})
-    # The recommendation after all trials is Optuna's own best trial.
-    if study.best_value != trials[first_best(trials, a.iterations)]["y"]:
-        raise RuntimeError(f"{method} seed {s}: Optuna's best trial is not the best objective")
+    tuner.finish(trials, method, s)
     cps = {}
     for c in checkpoints_for(a.iterations):
-        j = first_best(trials, c)
+        j = tuner.recommend(trials, c)
         x = trials[j]["x"]
         # Re-evaluation episodes are the same at every checkpoint of a seed.
         key = (s, tuple(x))
@@ -175,7 +367,8 @@ def run_seed(ev: Evaluate, desc: dict, method: str, s: int, a, reevals: dict) ->
             "trial": j,
             "best_y": trials[j]["y"],
         }
-    return {"seed_index": s, "sampler_seed": s, "checkpoints": cps, "trials": trials}
+    return {"seed_index": s, "sampler_seed": s, "checkpoints": cps, "trials": trials,
+            "tuner_s": time.monotonic() - t0}
 
 
 def fmt(v: float) -> str:
@@ -211,6 +404,29 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def write_json(path: Path, data: dict) -> None:
+    """Written whole or not at all: a temporary file, fsynced, renamed."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with tmp.open("w") as f:
+        f.write(json.dumps(data, indent=1) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    tmp.replace(path)
+
+
+def versions(methods: list[str]) -> dict:
+    """The versions of the packages the methods ran with."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for pkg in ("optuna", "torch", "botorch", "gpytorch", "HEBO", "numpy", "scipy"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
 def experiment_of(task: str) -> Path:
     p = Path(task)
     if p.suffix == ".lua":
@@ -243,7 +459,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="the hetbo binary (default target/release/hetbo)")
     ap.add_argument("--tasks", default="pendulum,cartpole,acrobot",
                     help="comma-separated experiments: names under scripts/experiments or .lua paths")
-    ap.add_argument("--seeds", type=int, default=20, help="seed indices 0..S-1 per method (default 20)")
+    ap.add_argument("--seeds", type=int, default=20, help="seed indices K..K+S-1 per method (default 20)")
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="the first seed index K (default 0): a long benchmark runs in parts of seeds, "
+                         "each seed exactly as in a run of all seeds; benchmark_report.py joins the parts")
     ap.add_argument("--reeval", type=int, default=30,
                     help="fresh episodes per re-evaluation of a recommendation (default 30)")
     ap.add_argument("--iterations", type=int, default=None,
@@ -257,6 +476,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--objective", default=None,
                     help="what each trial maximises: mean, quantile(q) or mean_minus_std(k) "
                          "(default: the experiment's objective)")
+    ap.add_argument("--design", type=int, default=4,
+                    help="botorch-logei's Sobol design after the start point (default 4, hetbo's)")
     ap.add_argument("--tpe-startup", type=int, default=None,
                     help="TPE's random startup trials (default: Optuna's, 10)")
     a = ap.parse_args(argv)
@@ -268,6 +489,8 @@ def main(argv: list[str] | None = None) -> int:
     out_tpl = str(ROOT / "results" / "bench" / "outside_{task}.json") if a.out is None else a.out
     if len(tasks) > 1 and "{task}" not in out_tpl:
         ap.error("--out must contain {task} when several tasks are given")
+    if a.first_seed < 0:
+        ap.error("--first-seed must be ≥ 0")
     for flag, v in (("--seeds", a.seeds), ("--reeval", a.reeval), ("--iterations", a.iterations),
                     ("--episodes", a.episodes)):
         if v is not None and v < 1:
@@ -302,6 +525,7 @@ def main(argv: list[str] | None = None) -> int:
             "describe": desc,
             "settings": {
                 "seeds": a.seeds,
+                "first_seed": a.first_seed,
                 "iterations": ta.iterations,
                 "episodes": ta.episodes,
                 "reeval": a.reeval,
@@ -312,27 +536,30 @@ def main(argv: list[str] | None = None) -> int:
                 "tpe_startup": a.tpe_startup,
                 "objective": ta.objective,
                 "optuna": optuna.__version__,
+                "versions": versions(methods),
+                "design": a.design,
             },
             "methods": {},
         }
+        out = Path(out_tpl.replace("{task}", res["task"])).absolute()
+        out.parent.mkdir(parents=True, exist_ok=True)
+        partial = out.with_name(out.stem + ".partial" + out.suffix)
+        res["command"] = command
         for m in methods:
             seeds = []
-            for s in range(a.seeds):
+            res["methods"][m] = {"sampler": OPTUNA.get(m, m), "seeds": seeds}
+            for s in range(a.first_seed, a.first_seed + a.seeds):
                 seeds.append(run_seed(ev, desc, m, s, ta, reevals))
                 print(f"{res['task']} {m} seed {s}: re-evaluated "
                       + ", ".join(f"@{c} {fmt(v['reeval_mean'])}" for c, v in seeds[-1]["checkpoints"].items()),
                       file=sys.stderr, flush=True)
-            res["methods"][m] = {"sampler": {"optuna-tpe": "TPESampler", "optuna-random": "RandomSampler"}[m],
-                                 "seeds": seeds}
+                # The seeds so far, so that a run that dies keeps them.
+                write_json(partial, {**res, "complete": False})
         ev.close()
         res["episodes_run"] = ev.episodes
         res["wall_s"] = time.monotonic() - t0
-        res["command"] = command
-        out = Path(out_tpl.replace("{task}", res["task"])).absolute()
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(out.suffix + ".tmp")
-        tmp.write_text(json.dumps(res, indent=1) + "\n")
-        tmp.replace(out)
+        write_json(out, res)
+        partial.unlink(missing_ok=True)
         print(table(res))
         print()
         print(f"{ev.episodes} episodes in {res['wall_s']:.1f} s; written to {out}")

@@ -28,7 +28,9 @@ def test_the_default_is_the_one_the_rule_chose():
 
 def test_the_benchmark_tables_are_the_committed_runs():
     b = RUNS / "bench"
-    args = [f"{t}={b / t},{b / f'outside_{t}.json'}" for t in ("pendulum", "cartpole", "acrobot")]
+    # Every outside method's file of the task: Optuna's TPE, the GP peers,
+    # HEBO (in parts of seeds), as docs/benchmark.md's command lists them.
+    args = [f"{t}={b / t}," + ",".join(str(f) for f in sorted(b.glob(f"outside*{t}*.json"))) for t in ("pendulum", "cartpole", "acrobot")]
     assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py")
 
 
