@@ -21,6 +21,7 @@ use crate::cost::CostBatch;
 use crate::error::{MppiError, Result};
 use crate::lane::Vector;
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicU64, Ordering};
 use wide::f64x4;
 
 /// A function of one value.
@@ -117,6 +118,10 @@ pub enum Op {
     Time,
     /// A constant.
     Const(f64),
+    /// Parameter `i` of the task (`p.name`): a constant of each batch,
+    /// set between episodes ([`Program::set_params`]), so one program
+    /// serves every value a tuner gives it.
+    Param(usize),
     /// A function of one earlier value.
     Unary(Unary, usize),
     /// A function of two earlier values.
@@ -138,10 +143,47 @@ pub struct Program {
     ops: Vec<Op>,
     obs_dim: usize,
     action_dim: usize,
+    /// The task parameters' current values, read once per batch.
+    params: ParamValues,
     /// (instruction, entry) of each observation and action read, filled in
     /// one pass over each chunk's rows.
     obs_leaves: Vec<(usize, usize)>,
     act_leaves: Vec<(usize, usize)>,
+}
+
+/// The values of a program's [`Op::Param`]s: bits in atomics, so that a
+/// program shared by the threads of one batch reads them without a lock
+/// and its owner sets them between episodes through `&self`. A clone
+/// copies the values: it does not share them.
+#[derive(Debug, Default)]
+struct ParamValues(Box<[AtomicU64]>);
+
+impl ParamValues {
+    fn new(values: &[f64]) -> Self {
+        Self(values.iter().map(|v| AtomicU64::new(v.to_bits())).collect())
+    }
+    fn get(&self, i: usize) -> f64 {
+        f64::from_bits(self.0[i].load(Ordering::Relaxed))
+    }
+    fn values(&self) -> Vec<f64> {
+        (0..self.0.len()).map(|i| self.get(i)).collect()
+    }
+}
+
+impl Clone for ParamValues {
+    fn clone(&self) -> Self {
+        Self::new(&self.values())
+    }
+}
+
+impl PartialEq for ParamValues {
+    fn eq(&self, other: &Self) -> bool {
+        self.values()
+            .iter()
+            .zip(other.values())
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+            && self.0.len() == other.0.len()
+    }
 }
 
 fn invalid(at: usize, reason: String) -> MppiError {
@@ -153,6 +195,17 @@ impl Program {
     /// `action_dim` entries (0 for a terminal cost, which has none), and
     /// drops the instructions the last one does not depend on.
     pub fn new(ops: Vec<Op>, obs_dim: usize, action_dim: usize) -> Result<Self> {
+        Self::with_params(ops, obs_dim, action_dim, &[])
+    }
+
+    /// [`Program::new`] for a task with parameters whose current values
+    /// are `params` ([`Op::Param`] `i` reads `params[i]`).
+    pub fn with_params(
+        ops: Vec<Op>,
+        obs_dim: usize,
+        action_dim: usize,
+        params: &[f64],
+    ) -> Result<Self> {
         if ops.is_empty() {
             return Err(invalid(0, "the program is empty".into()));
         }
@@ -173,6 +226,12 @@ impl Program {
                 }
                 Op::Act(d) if d >= action_dim => {
                     return Err(invalid(i, format!("action entry {d} of {action_dim}")))
+                }
+                Op::Param(d) if d >= params.len() => {
+                    return Err(invalid(
+                        i,
+                        format!("task parameter {d} of {}", params.len()),
+                    ))
                 }
                 Op::Unary(_, a) => operand(a)?,
                 Op::Binary(_, a, b) => {
@@ -248,9 +307,36 @@ impl Program {
             ops: kept,
             obs_dim,
             action_dim,
+            params: ParamValues::new(params),
             obs_leaves,
             act_leaves,
         })
+    }
+
+    /// Sets the task parameters' values for the batches that follow (the
+    /// point a tuner asked for). The count must be the program's.
+    pub fn set_params(&self, values: &[f64]) -> Result<()> {
+        if values.len() != self.params.0.len() {
+            return Err(MppiError::Dim {
+                what: "task parameters of a cost program",
+                expected: self.params.0.len(),
+                got: values.len(),
+            });
+        }
+        for (a, v) in self.params.0.iter().zip(values) {
+            a.store(v.to_bits(), Ordering::Relaxed);
+        }
+        Ok(())
+    }
+
+    /// The task parameters' current values.
+    pub fn params(&self) -> Vec<f64> {
+        self.params.values()
+    }
+
+    /// Whether any instruction reads a task parameter.
+    pub fn reads_params(&self) -> bool {
+        self.ops.iter().any(|op| matches!(op, Op::Param(_)))
     }
 
     /// The instructions, after validation.
@@ -274,6 +360,7 @@ impl Program {
             .iter()
             .map(|op| match *op {
                 Op::Const(c) => [V::splat(c); G],
+                Op::Param(i) => [V::splat(self.params.get(i)); G],
                 _ => [V::splat(0.0); G],
             })
             .collect()
@@ -317,7 +404,7 @@ impl Program {
                 Op::Obs(d) => *dst = std::array::from_fn(|g| obs[g][d]),
                 Op::Act(d) => *dst = std::array::from_fn(|g| act[g][d]),
                 Op::Time => *dst = [V::splat(t as f64); G],
-                Op::Const(_) => {}
+                Op::Const(_) | Op::Param(_) => {}
                 Op::Unary(u, a) => unary_group(u, &done[a], dst),
                 Op::Binary(f, a, b) => binary_group(f, &done[a], &done[b], dst),
             }
@@ -336,6 +423,7 @@ impl Program {
                 Op::Act(d) => action[d],
                 Op::Time => t as f64,
                 Op::Const(c) => c,
+                Op::Param(i) => self.params.get(i),
                 Op::Unary(u, a) => unary_scalar(u, r[a]),
                 Op::Binary(f, a, b) => binary_scalar(f, r[a], r[b]),
             };
@@ -445,8 +533,10 @@ unsafe fn eval_avx2(p: &Program, src: &Src<'_>, out: &mut [f64], regs: &mut [f64
 fn eval_chunks<V: Vector>(p: &Program, src: &Src<'_>, out: &mut [f64], regs: &mut [f64]) {
     let ops = &p.ops;
     for (i, op) in ops.iter().enumerate() {
-        if let Op::Const(c) = *op {
-            regs[i * CHUNK..(i + 1) * CHUNK].fill(c);
+        match *op {
+            Op::Const(c) => regs[i * CHUNK..(i + 1) * CHUNK].fill(c),
+            Op::Param(j) => regs[i * CHUNK..(i + 1) * CHUNK].fill(p.params.get(j)),
+            _ => {}
         }
     }
     let last = (ops.len() - 1) * CHUNK;
@@ -476,7 +566,7 @@ fn eval_chunks<V: Vector>(p: &Program, src: &Src<'_>, out: &mut [f64], regs: &mu
                         *x = ((k0 + e) % src.horizon) as f64;
                     }
                 }
-                Op::Obs(_) | Op::Act(_) | Op::Const(_) => {}
+                Op::Obs(_) | Op::Act(_) | Op::Const(_) | Op::Param(_) => {}
                 Op::Unary(u, a) => unary_lanes::<V>(u, reg(a), dst),
                 Op::Binary(f, a, b) => binary_lanes::<V>(f, reg(a), reg(b), dst),
             }

@@ -38,6 +38,14 @@ impl TaskHost for ScriptHost {
     fn done(&self, obs: &[f64]) -> std::result::Result<bool, ScriptError> {
         self.0.task().done(obs)
     }
+    fn set_point(&self, x: &[f64]) -> std::result::Result<(), ScriptError> {
+        let sp = &self.0.spec;
+        if sp.task.params.is_empty() {
+            return Ok(());
+        }
+        let p = hetbo_script::spec::task_params_at(&sp.task, &sp.search_space, x);
+        self.0.task().set_params(&p)
+    }
 }
 
 /// Loads an experiment script (on the calling thread).

@@ -16,6 +16,13 @@ pub trait TaskHost {
     fn reward(&self, obs: &[f64], action: &[f64], t: usize) -> Result<f64, ScriptError>;
     /// Whether the episode ends at this observation.
     fn done(&self, obs: &[f64]) -> Result<bool, ScriptError>;
+    /// Sets what the point `x` of the search space sets on the task (its
+    /// tuned parameters, `p`) before an episode there. A host whose task
+    /// has no parameters has nothing to set.
+    fn set_point(&self, x: &[f64]) -> Result<(), ScriptError> {
+        let _ = x;
+        Ok(())
+    }
 }
 
 /// Loads the experiment on the calling thread.

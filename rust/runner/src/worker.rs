@@ -291,6 +291,8 @@ impl EpisodeWorker for MppiWorker {
     fn episode(&mut self, x: &[f64], seed: u64) -> Result<EpisodeOutcome, EpisodeError> {
         let host = self.host.as_ref();
         let spec = host.spec();
+        // The tuned task parameters of x, before MPPI costs anything there.
+        host.set_point(x).map_err(EpisodeError::fatal)?;
         let mut controller = Controller::at(spec, x, seed, self.dynamics.as_ref(), host.cost())?;
         crate::episode::run(
             &mut controller,

@@ -470,10 +470,11 @@ fn other_keys(kind: &str) -> &'static [&'static str] {
             "done",
             "obs_names",
             "params",
+            "score",
             "description",
             "trace",
         ],
-        "search_space" => &["lambda", "sigma", "horizon", "rollouts"],
+        "search_space" => &["lambda", "sigma", "horizon", "rollouts", "params"],
         "mppi" => &["lambda", "sigma", "horizon", "rollouts", "tail"],
         "experiment" => &[
             "name",
@@ -676,8 +677,53 @@ impl<'h> Reader<'h> {
                 ));
             }
         }
-        // Free-form parameters of the task module, for its own functions.
-        let _ = o.opt("params")?;
+        // The task's parameters: `p` of its functions, and what a search
+        // space may tune (`search_space{ params = { name = {lo, hi} } }`).
+        let mut params = Vec::new();
+        if let Some(v) = o.opt("params")? {
+            let Value::Table(t) = &v else {
+                return Err(o.err(
+                    "params",
+                    format!(
+                        "expected {{ name = default, … }} (numbers), got {}",
+                        type_of(&v)
+                    ),
+                ));
+            };
+            for pair in t.pairs::<Value, Value>() {
+                let (k, val) = pair.map_err(ScriptError::Lua)?;
+                let name = match &k {
+                    Value::String(s) => s.to_string_lossy(),
+                    other => return Err(o.err(
+                        "params",
+                        format!(
+                            "keys are parameter names (params = {{ w_angle = 1.0 }}), got a {} key",
+                            type_of(other)
+                        ),
+                    )),
+                };
+                if !is_identifier(&name) {
+                    return Err(o.err(
+                        "params",
+                        format!("`{name}` is not a name a cost can read as p.{name}"),
+                    ));
+                }
+                match num(&val) {
+                    Some(x) if x.is_finite() => params.push((name, x)),
+                    _ => {
+                        return Err(o.err(
+                            "params",
+                            format!(
+                                "params.{name}: the default must be a finite number, got {}",
+                                type_of(&val)
+                            ),
+                        ))
+                    }
+                }
+            }
+            params.sort_by(|a, b| a.0.cmp(&b.0));
+        }
+        let score = o.opt_fn("score")?;
         let _ = o.opt("description")?;
         let spec = TaskSpec {
             name,
@@ -689,16 +735,21 @@ impl<'h> Reader<'h> {
             has_terminal: terminal.is_some(),
             has_done: done.is_some(),
             obs_names,
+            params,
+            has_score: score.is_some(),
             origin: o.origin.clone(),
         };
         let objective_fn = UserFn::new(self.host, f, fname)?;
+        let score = score
+            .map(|f| UserFn::new(self.host, f, "score"))
+            .transpose()?;
         let terminal = terminal
             .map(|f| UserFn::new(self.host, f, "terminal"))
             .transpose()?;
         let done = done
             .map(|f| UserFn::new(self.host, f, "done"))
             .transpose()?;
-        Task::new(self.host, spec, objective_fn, terminal, done, trace)
+        Task::new(self.host, spec, objective_fn, terminal, done, score, trace)
     }
 
     fn dim_bounds(
@@ -810,12 +861,8 @@ impl<'h> Reader<'h> {
     }
 
     /// `search_space{…}`.
-    fn search_space(
-        &self,
-        v: Value,
-        parent: &Origin,
-        action_dim: usize,
-    ) -> Result<SearchSpaceSpec> {
+    fn search_space(&self, v: Value, parent: &Origin, task: &TaskSpec) -> Result<SearchSpaceSpec> {
+        let action_dim = task.action_dim;
         let mut o = self.open(v, &["search_space"], "search_space", parent, true)?;
         let mut dims = Vec::new();
         if let Some(v) = o.opt("lambda")? {
@@ -860,10 +907,89 @@ impl<'h> Reader<'h> {
                 true,
             )?);
         }
+        if let Some(v) = o.opt("params")? {
+            let Value::Table(t) = &v else {
+                return Err(o.err(
+                    "params",
+                    format!("expected {{ name = {{lo, hi}}, … }}, got {}", type_of(&v)),
+                ));
+            };
+            let mut tuned = Vec::new();
+            for pair in t.pairs::<Value, Value>() {
+                let (k, b) = pair.map_err(ScriptError::Lua)?;
+                let Value::String(k) = &k else {
+                    return Err(o.err(
+                        "params",
+                        format!(
+                            "keys are the task's parameter names, got a {} key",
+                            type_of(&k)
+                        ),
+                    ));
+                };
+                tuned.push((k.to_string_lossy(), b));
+            }
+            tuned.sort_by(|a, b| a.0.cmp(&b.0));
+            let declared: Vec<&str> = task.params.iter().map(|(n, _)| n.as_str()).collect();
+            for (name, b) in tuned {
+                let Some(i) = task.param_index(&name) else {
+                    let hint = declared
+                        .iter()
+                        .map(|k| (lev(k, &name), *k))
+                        .filter(|(d, _)| *d <= 2)
+                        .min()
+                        .map(|(_, n)| format!(" (did you mean `{n}`?)"))
+                        .unwrap_or_default();
+                    return Err(o.err(
+                        "params",
+                        format!(
+                            "task `{}` has no parameter `{name}`{hint}; its params are {}",
+                            task.name,
+                            if declared.is_empty() {
+                                "none: declare them in task{ params = { name = default } }"
+                                    .to_string()
+                            } else {
+                                declared.join(", ")
+                            }
+                        ),
+                    ));
+                };
+                if !task.has_score {
+                    return Err(o.err(
+                        "params",
+                        format!(
+                            "tuning `{name}` changes task `{}`'s {}, which is also the episode's return \
+                             without a `score`: every point would be measured by its own yardstick. \
+                             Give the task score = function(s, a, t) … end, what the return adds up",
+                            task.name,
+                            match task.objective {
+                                crate::spec::Objective::Cost => "cost",
+                                crate::spec::Objective::Reward => "reward",
+                            }
+                        ),
+                    ));
+                }
+                let d = self
+                    .dim_bounds(&o, "params", &name, &b, MppiParam::Task(i), false)
+                    .map_err(|e| match e {
+                        // Which of the parameters the bounds are wrong for.
+                        ScriptError::Config {
+                            location,
+                            context,
+                            message,
+                        } => ScriptError::Config {
+                            location,
+                            context,
+                            message: format!("params.{name}: {message}"),
+                        },
+                        other => other,
+                    })?;
+                dims.push(d);
+            }
+        }
         if dims.is_empty() {
             return Err(o.err(
                 "",
-                "the search space needs at least one of lambda, sigma, horizon, rollouts",
+                "the search space needs at least one of lambda, sigma, horizon, rollouts, params",
             ));
         }
         Ok(SearchSpaceSpec {
@@ -1659,7 +1785,7 @@ impl<'h> Reader<'h> {
         let task = self.task(tv, &origin)?;
         let ts = task.spec().clone();
         let sv = o.req("search_space")?;
-        let space = self.search_space(sv, &origin, ts.action_dim)?;
+        let space = self.search_space(sv, &origin, &ts)?;
         let mv = o.req("mppi")?;
         let mppi = self.mppi(mv, &origin, ts.action_dim, &space)?;
         let pv = o.req("plant")?;
@@ -1798,4 +1924,12 @@ impl<'h> Reader<'h> {
             host: self.host.clone(),
         })
     }
+}
+
+/// A Lua name: what `p.name` can read.
+fn is_identifier(s: &str) -> bool {
+    let mut c = s.chars();
+    c.next()
+        .is_some_and(|f| f.is_ascii_alphabetic() || f == '_')
+        && c.all(|x| x.is_ascii_alphanumeric() || x == '_')
 }

@@ -79,6 +79,16 @@ pub enum ScriptError {
         #[source]
         source: SharedError,
     },
+    /// A task parameter set to a value that is not a finite number.
+    #[error("task `{task}`: parameter `{name}` = {value} is not a finite number")]
+    BadParam {
+        /// The task.
+        task: String,
+        /// The parameter.
+        name: String,
+        /// The value given.
+        value: f64,
+    },
     /// A task's batched cost failed in the check of `hetbo check`.
     #[error("Lua host: {0}")]
     Cost(#[source] SharedError),

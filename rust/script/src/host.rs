@@ -185,6 +185,11 @@ fn clone_error(e: &ScriptError) -> ScriptError {
             function: function.clone(),
             message: message.clone(),
         },
+        ScriptError::BadParam { task, name, value } => ScriptError::BadParam {
+            task: task.clone(),
+            name: name.clone(),
+            value: *value,
+        },
         ScriptError::Require {
             location,
             module,

@@ -163,7 +163,7 @@ for k, v in pairs(ctors) do base[k] = v end
 -- Instructions are four numbers each: kind, then its operands (indices of
 -- earlier instructions, from 0) or its value; the codes below are the
 -- orders of hetbo_mppi::expr::Unary::ALL and Binary::ALL, from 1.
-local K_OBS, K_ACT, K_TIME, K_CONST, K_UN, K_BIN = 1, 2, 3, 4, 5, 6
+local K_OBS, K_ACT, K_TIME, K_CONST, K_UN, K_BIN, K_PARAM = 1, 2, 3, 4, 5, 6, 7
 local UN = { neg = 1, abs = 2, sqrt = 3, exp = 4, log = 5, log10 = 6, sin = 7, cos = 8,
   tan = 9, asin = 10, acos = 11, atan = 12, sinh = 13, cosh = 14, tanh = 15, floor = 16,
   ceil = 17 }
@@ -761,12 +761,55 @@ made_while_tracing = function(t)
   if prog then adopt(t) end
 end
 
+-- A task's parameters as its functions see them (`p.w_angle`): read-only,
+-- and a name the task did not declare is an error naming the ones it did,
+-- on both paths. `vals` holds the values by name.
+local function params_proxy(vals, names, on_write)
+  return setmetatable({}, {
+    __index = function(_, k)
+      local v = vals[k]
+      if v == nil then
+        error(string.format("p.%s does not exist: the task's params are %s", tostring(k),
+          #names > 0 and table.concat(names, ", ") or "none (params = { name = default, … } in task{…})"), 2)
+      end
+      return v
+    end,
+    __newindex = on_write or function(_, k)
+      error(string.format("writes p.%s: a task's parameters are read-only", tostring(k)), 2)
+    end,
+  })
+end
+
+-- The table `p` of a task with parameters `names` (defaults `values`) and
+-- the table of its values, which `P.set_params` changes between episodes.
+function P.new_params(names, values)
+  local vals = {}
+  for i = 1, #names do vals[names[i]] = values[i] end
+  return params_proxy(vals, names), vals
+end
+function P.set_params(vals, names, values)
+  for i = 1, #names do vals[names[i]] = values[i] end
+end
+-- `fn` called with the task's parameters `p` after its own arguments.
+function P.with_params(fn, p, terminal)
+  if terminal then return function(s) return fn(s, p) end end
+  return function(s, a, t) return fn(s, a, t, p) end
+end
+
 -- Runs `fn` on symbolic s (nobs entries), a (nact entries, none for a
--- terminal cost) and t; returns the instructions (the last one the value,
--- times `sign`), or nil and why the function cannot be traced.
-function P.trace(fn, nobs, nact, sign, terminal)
+-- terminal cost), t and, with `names`, the task's parameters p; returns the
+-- instructions (the last one the value, times `sign`), or nil and why the
+-- function cannot be traced. A parameter is an input of the program, not a
+-- constant, so one trace serves every value a tuner gives it.
+function P.trace(fn, nobs, nact, sign, terminal, names)
   if not eq_checked or not tables_checked then
     return nil, "this LuaJIT's bytecode is not the one hetbo checks branches in"
+  end
+  local pvals, psym = {}, nil
+  if names then
+    psym = params_proxy(pvals, names, function(_, k)
+      fail(string.format("writes p.%s: a task's parameters are read-only", tostring(k)), 1)
+    end)
   end
   prog = {}
   failure = nil
@@ -775,8 +818,12 @@ function P.trace(fn, nobs, nact, sign, terminal)
   for i = 1, nobs do s[i] = emit(K_OBS, i - 1) end
   for i = 1, nact do a[i] = emit(K_ACT, i - 1) end
   local t = (not terminal) and emit(K_TIME, 0) or nil
-  local reach = reach_from(fn, { [s] = true, [a] = true })
+  if names then
+    for i = 1, #names do pvals[names[i]] = emit(K_PARAM, i - 1) end
+  end
+  local reach = reach_from(fn, { [s] = true, [a] = true, [psym or s] = true })
   known = { [s] = true, [a] = true, [Sym] = true }
+  if psym then known[psym] = true end
   for _, tb in ipairs(reach.tables) do known[tb] = true end
   local ran = {}
   local getinfo, getlocal, sethook = debug.getinfo, debug.getlocal, debug.sethook
@@ -820,7 +867,7 @@ function P.trace(fn, nobs, nact, sign, terminal)
   sethook(hook, "c")
   ctr[0] = 0
   local ok, r
-  if terminal then ok, r = pcall(fn, s) else ok, r = pcall(fn, s, a, t) end
+  if terminal then ok, r = pcall(fn, s, psym) else ok, r = pcall(fn, s, a, t, psym) end
   sethook()
   tracing_budget = false
   ctr[1] = limit

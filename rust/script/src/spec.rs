@@ -71,8 +71,23 @@ pub struct TaskSpec {
     pub has_done: bool,
     /// Optional names of the observation entries (`obs_names = {…}`).
     pub obs_names: Vec<String>,
+    /// The task's parameters (`params = { w_angle = 1.0, … }`) with their
+    /// defaults, sorted by name: the 4th argument `p` of `cost`/`reward`
+    /// (the 2nd of `terminal`), and what a search space may tune.
+    pub params: Vec<(String, f64)>,
+    /// A `score(s, a, t)` was given: the episode's return adds it up
+    /// instead of the reward (−cost), so tuning a parameter of the cost
+    /// leaves the yardstick fixed.
+    pub has_score: bool,
     /// Where `task{…}` was called.
     pub origin: Origin,
+}
+
+impl TaskSpec {
+    /// Index of the parameter `name` in [`TaskSpec::params`].
+    pub fn param_index(&self, name: &str) -> Option<usize> {
+        self.params.iter().position(|(n, _)| n == name)
+    }
 }
 
 /// How a search-space dimension is explored: hetbo-opt's, so the script
@@ -92,6 +107,9 @@ pub enum MppiParam {
     Horizon,
     /// Rollouts M (integer).
     Rollouts,
+    /// The task's parameter of this index in [`TaskSpec::params`]: not
+    /// MPPI's, the cost's (`p.name`).
+    Task(usize),
 }
 
 /// One dimension of the search space: hetbo-opt's [`DimSpec`] (its name,
@@ -189,10 +207,26 @@ impl MppiSpec {
                 }
                 MppiParam::Horizon => p.horizon = v.round().max(1.0) as usize,
                 MppiParam::Rollouts => p.rollouts = v.round().max(1.0) as usize,
+                // The cost's, set on the task ([`task_params_at`]).
+                MppiParam::Task(_) => {}
             }
         }
         p
     }
+}
+
+/// The task's parameters at a point `x` of `space`: the defaults, with
+/// the tuned ones set from `x`.
+pub fn task_params_at(task: &TaskSpec, space: &SearchSpaceSpec, x: &[f64]) -> Vec<f64> {
+    let mut p: Vec<f64> = task.params.iter().map(|(_, v)| *v).collect();
+    for (d, &v) in space.dims.iter().zip(x) {
+        if let MppiParam::Task(i) = d.param {
+            if let Some(slot) = p.get_mut(i) {
+                *slot = v;
+            }
+        }
+    }
+    p
 }
 
 /// How a built-in plant's episodes start (`init = "random" | "nominal" | {…}`).

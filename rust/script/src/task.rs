@@ -71,7 +71,11 @@ const PARALLEL_MIN: usize = 8192;
 /// A user function with its name and definition site, for messages.
 #[derive(Clone)]
 pub(crate) struct UserFn {
+    /// What is called: the function as written, or for a task with
+    /// parameters that function with `p` after its own arguments.
     pub(crate) f: Function,
+    /// The function as written: what the trace runs.
+    pub(crate) user: Function,
     pub(crate) name: &'static str,
     pub(crate) defined: String,
 }
@@ -81,6 +85,7 @@ impl UserFn {
         let defined: Function = host.prelude().get("defined").map_err(ScriptError::Lua)?;
         let (file, line): (String, i64) = defined.call(f.clone()).map_err(ScriptError::Lua)?;
         Ok(Self {
+            user: f.clone(),
             f,
             name,
             defined: format!("{file}:{line}"),
@@ -163,6 +168,13 @@ pub struct Task {
     spec: TaskSpec,
     host: Host,
     objective: UserFn,
+    /// `score(s, a, t)`: what the episode's return adds up, if given.
+    score: Option<UserFn>,
+    /// The Lua table of the parameters' values that `p` reads, with their
+    /// names, for a task with parameters.
+    params: Option<(mlua::Table, Vec<String>)>,
+    /// The parameters' values in force ([`Task::set_params`]).
+    param_values: RefCell<Vec<f64>>,
     running: Function,
     terminal: Option<(UserFn, Function)>,
     done: Option<UserFn>,
@@ -311,13 +323,32 @@ impl Task {
     pub(crate) fn new(
         host: &Host,
         spec: TaskSpec,
-        objective: UserFn,
-        terminal: Option<UserFn>,
+        mut objective: UserFn,
+        mut terminal: Option<UserFn>,
         done: Option<UserFn>,
+        score: Option<UserFn>,
         trace: bool,
     ) -> Result<Self> {
         let p = host.prelude();
         let h = ScriptError::Lua;
+        let values: Vec<f64> = spec.params.iter().map(|(_, v)| *v).collect();
+        let params = if spec.params.is_empty() {
+            None
+        } else {
+            // `p` for the functions that take it; its values change per point.
+            let names: Vec<String> = spec.params.iter().map(|(n, _)| n.clone()).collect();
+            let make: Function = p.get("new_params").map_err(h)?;
+            let (proxy, vals): (mlua::Table, mlua::Table) =
+                make.call((names.clone(), values.clone())).map_err(h)?;
+            let with: Function = p.get("with_params").map_err(h)?;
+            objective.f = with
+                .call((objective.user.clone(), proxy.clone(), false))
+                .map_err(h)?;
+            if let Some(t) = terminal.as_mut() {
+                t.f = with.call((t.user.clone(), proxy, true)).map_err(h)?;
+            }
+            Some((vals, names))
+        };
         let sign = match spec.objective {
             Objective::Cost => 1.0,
             Objective::Reward => -1.0,
@@ -358,6 +389,9 @@ impl Task {
             spec,
             host: host.clone(),
             objective,
+            score,
+            params,
+            param_values: RefCell::new(values),
             running,
             terminal,
             done,
@@ -458,10 +492,21 @@ impl Task {
             Objective::Cost => 1.0,
             Objective::Reward => -1.0,
         };
-        let running = trace_fn(&self.host, &self.objective, sign, no, nu, false)?;
+        let names = self.params.as_ref().map(|(_, n)| n.as_slice());
+        let values = self.param_values.borrow().clone();
+        let running = trace_fn(
+            &self.host,
+            &self.objective,
+            sign,
+            no,
+            nu,
+            false,
+            names,
+            &values,
+        )?;
         let terminal = match &self.terminal {
             Some((f, _)) => Some(
-                trace_fn(&self.host, f, sign, no, 0, true)
+                trace_fn(&self.host, f, sign, no, 0, true, names, &values)
                     .map_err(|e| format!("terminal cost `{}`: {e}", f.name))?,
             ),
             None => None,
@@ -576,6 +621,9 @@ impl Task {
         let threads = rayon::current_num_threads().max(1);
         let rows = b.rollouts.div_ceil(threads).max(1);
         let (h, no, nu) = (b.horizon, b.obs_dim, b.action_dim);
+        // Each replica takes this task's parameters before its part.
+        let params = self.params();
+        let params = params.as_slice();
         out.par_chunks_mut(rows * h)
             .enumerate()
             .try_for_each(|(ci, o)| {
@@ -595,6 +643,7 @@ impl Task {
                         std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
                         std::collections::hash_map::Entry::Vacant(e) => e.insert(recipe.load()?),
                     };
+                    t.set_params(params)?;
                     t.running_serial(&sub, o)
                 })
             })
@@ -661,7 +710,52 @@ impl Task {
     /// Reward r(s, a, t) of one transition on the plant (−cost if the task gives a cost).
     /// `t` is the 0-based step index in the episode.
     pub fn reward(&self, obs: &[f64], action: &[f64], t: usize) -> Result<f64> {
+        if let Some(f) = &self.score {
+            // The fixed yardstick: the score, not the (tuned) cost.
+            self.check_len("observation length", self.spec.obs_dim, obs.len())?;
+            self.check_len("action length", self.spec.action_dim, action.len())?;
+            let (s, a) = (self.seq(obs)?, self.seq(action)?);
+            return self.call_number(f, (s, a, t as f64), || {
+                format!("at s = {}, a = {}, t = {t}", fmt_vec(obs), fmt_vec(action))
+            });
+        }
         Ok(-self.cost(obs, action, t)?)
+    }
+
+    /// The task's parameters in force, in [`TaskSpec::params`]' order.
+    pub fn params(&self) -> Vec<f64> {
+        self.param_values.borrow().clone()
+    }
+
+    /// Sets the task's parameters (`p`) for the episodes that follow: one
+    /// value per [`TaskSpec::params`] entry, each finite. The traced
+    /// program reads them as inputs, so nothing is traced again.
+    pub fn set_params(&self, values: &[f64]) -> Result<()> {
+        self.check_len("task parameters", self.spec.params.len(), values.len())?;
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(ScriptError::BadParam {
+                task: self.spec.name.clone(),
+                name: self.spec.params[i].0.clone(),
+                value: values[i],
+            });
+        }
+        if *self.param_values.borrow() == values {
+            return Ok(());
+        }
+        if let Some((vals, names)) = &self.params {
+            let set: Function = self
+                .host
+                .prelude()
+                .get("set_params")
+                .map_err(ScriptError::Lua)?;
+            set.call::<()>((vals.clone(), names.clone(), values.to_vec()))
+                .map_err(ScriptError::Lua)?;
+        }
+        if let Some((_, Some(t))) = self.traced.get() {
+            t.set_params(values)?;
+        }
+        *self.param_values.borrow_mut() = values.to_vec();
+        Ok(())
     }
 
     /// Terminal cost φ(s) (−terminal reward for a reward task); 0 without `terminal`.
@@ -1101,6 +1195,16 @@ struct Traced {
 }
 
 impl Traced {
+    /// The task parameters' values for both programs.
+    fn set_params(&self, values: &[f64]) -> Result<()> {
+        let bad = |e: hetbo_mppi::MppiError| ScriptError::Cost(Arc::new(e));
+        self.running.set_params(values).map_err(bad)?;
+        if let Some(t) = &self.terminal {
+            t.set_params(values).map_err(bad)?;
+        }
+        Ok(())
+    }
+
     /// A non-finite value of a program, named as the per-state path names
     /// it, and saying it came from the traced program (and whether LuaJIT
     /// was asked and gives the same there).
@@ -1216,6 +1320,7 @@ impl Cost for Traced {
 }
 
 /// Runs the prelude's tracer on `f` and decodes its instructions.
+#[allow(clippy::too_many_arguments)] // the trace's inputs, one each
 fn trace_fn(
     host: &Host,
     f: &UserFn,
@@ -1223,13 +1328,17 @@ fn trace_fn(
     no: usize,
     nu: usize,
     terminal: bool,
+    names: Option<&[String]>,
+    values: &[f64],
 ) -> std::result::Result<Program, String> {
     let trace: Function = host
         .prelude()
         .get("trace")
         .map_err(|e| format!("Lua host: {e}"))?;
+    // The function as written, with the parameters as inputs (`p`).
+    let names = names.map(|n| n.to_vec());
     let (prog, why): (Option<mlua::Table>, Option<String>) = trace
-        .call((f.f.clone(), no, nu, sign, terminal))
+        .call((f.user.clone(), no, nu, sign, terminal, names))
         .map_err(|e| format!("Lua host: {e}"))?;
     let Some(prog) = prog else {
         return Err(why.unwrap_or_else(|| "the tracer gave no reason".into()));
@@ -1239,7 +1348,7 @@ fn trace_fn(
         .collect::<std::result::Result<_, _>>()
         .map_err(|e| format!("Lua host: trace: {e}"))?;
     let ops = decode(&words)?;
-    Program::new(ops, no, nu).map_err(|e| e.to_string())
+    Program::with_params(ops, no, nu, values).map_err(|e| e.to_string())
 }
 
 /// The prelude's four-number instructions as [`Op`]s (codes in prelude.lua).
@@ -1276,6 +1385,7 @@ fn decode(words: &[f64]) -> std::result::Result<Vec<Op>, String> {
                     index(w[2])?,
                     index(w[3])?,
                 ),
+                7 => Op::Param(index(w[1])?),
                 k => return Err(format!("Lua host: trace instruction kind {k}")),
             })
         })

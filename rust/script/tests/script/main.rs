@@ -4,6 +4,7 @@ mod common;
 mod doc_examples;
 mod errors;
 mod generated;
+mod params;
 mod sandbox;
 mod schema;
 mod scripts;

@@ -25,7 +25,7 @@ fn reason(t: &Task) -> String {
 
 /// The batch through the task's Cost against each state through LuaJIT
 /// (`Task::cost`, the per-state call), to 10⁻¹²: the independent reference.
-fn batch_equals_luajit(t: &Task, m: usize, h: usize) {
+pub(crate) fn batch_equals_luajit(t: &Task, m: usize, h: usize) {
     let (no, nu) = (t.spec().obs_dim, t.spec().action_dim);
     let obs = crate::common::pseudo(m * h * no, 5);
     let act = crate::common::pseudo(m * h * nu, 6);
