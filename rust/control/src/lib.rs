@@ -221,6 +221,25 @@ impl ControllerSpec {
                 m.action_dim()
             )));
         }
+        // A controller carries MPPI's settings, not the cost's: a point that
+        // tunes task parameters cannot be exported without them.
+        if let Some(x) = x {
+            let tuned: Vec<String> = sp
+                .search_space
+                .dims
+                .iter()
+                .zip(x)
+                .filter(|(d, _)| matches!(d.param, hetbo_script::spec::MppiParam::Task(_)))
+                .map(|(d, v)| format!("{} = {v}", d.name))
+                .collect();
+            if !tuned.is_empty() {
+                return Err(ControlError::Unsupported(format!(
+                    "experiment `{}` tunes task parameters ({}): the controller FMU does not carry them yet, so it would run the task's defaults instead",
+                    sp.name,
+                    tuned.join(", ")
+                )));
+            }
+        }
         let p = params_at(sp, x);
         let v = p.validate(sp.task.action_dim)?;
         let (cost, why) = choose_cost(exp.task(), &m, choice)?;

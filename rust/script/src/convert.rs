@@ -694,13 +694,15 @@ impl<'h> Reader<'h> {
                 let (k, val) = pair.map_err(ScriptError::Lua)?;
                 let name = match &k {
                     Value::String(s) => s.to_string_lossy(),
-                    other => return Err(o.err(
-                        "params",
-                        format!(
+                    other => {
+                        return Err(o.err(
+                            "params",
+                            format!(
                             "keys are parameter names (params = {{ w_angle = 1.0 }}), got a {} key",
                             type_of(other)
                         ),
-                    )),
+                        ))
+                    }
                 };
                 if !is_identifier(&name) {
                     return Err(o.err(

@@ -240,3 +240,48 @@ fn evaluate_fails_cleanly_on_a_broken_experiment() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("_eval_broken"), "names the file: {err}");
 }
+
+/// Tuned task parameters reach MPPI's cost and leave the return alone:
+/// `cartpole_weights.lua` at its default weights runs `cartpole.lua`'s
+/// episodes bit for bit, and at w_angle = 100 those of a task whose reward
+/// weighs the angle by 100 and whose score is the paper's reward.
+#[test]
+fn tuned_task_parameters_reach_the_cost_and_the_score_is_the_return() {
+    let ask = |exp: &std::path::Path, x: Value| {
+        let mut s = Server::start(exp);
+        let r = s.ask(&json!({"x": x, "seed_index": 3, "iter": 7, "episodes": 3}));
+        assert!(s.finish().success(), "{}", exp.display());
+        assert!(r.get("error").is_none(), "{}: {r}", exp.display());
+        r["returns"].clone()
+    };
+    let exps = repo().join("scripts/experiments");
+    let plain = ask(&exps.join("cartpole.lua"), json!([0.3, 1.5]));
+    let weights = exps.join("cartpole_weights.lua");
+    assert_eq!(ask(&weights, json!([0.3, 1.5, 500.0, 1.0])), plain);
+
+    // The same task written with the weight 100 in the reward.
+    let id = std::process::id();
+    let task = std::fs::read_to_string(repo().join("scripts/tasks/cartpole_weights.lua"))
+        .expect("task")
+        .replace("params = { w_pos = 1, w_angle = 500, w_vel = 1, w_omega = 1 },\n", "")
+        .replace(
+            "-(p.w_pos * s[1] * s[1] + p.w_angle * st * st + p.w_vel * s[2] * s[2] + p.w_omega * s[4] * s[4])",
+            "-(s[1] * s[1] + 100 * st * st + s[2] * s[2] + s[4] * s[4])",
+        )
+        .replace("reward = function(s, a, t, p)", "reward = function(s, a, t)");
+    let task_file = TempFile(repo().join(format!("scripts/tasks/_w100_{id}.lua")));
+    std::fs::write(&task_file.0, task).expect("write task");
+    let exp = std::fs::read_to_string(exps.join("cartpole.lua"))
+        .expect("experiment")
+        .replace(
+            "require(\"tasks.cartpole\")",
+            &format!("require(\"tasks._w100_{id}\")"),
+        );
+    let exp_file = TempFile(exps.join(format!("_w100_{id}.lua")));
+    std::fs::write(&exp_file.0, exp).expect("write experiment");
+    let fixed = ask(&exp_file.0, json!([0.3, 1.5]));
+    let tuned = ask(&weights, json!([0.3, 1.5, 100.0, 1.0]));
+    assert_eq!(tuned, fixed);
+    // and the weight changed the episodes.
+    assert_ne!(tuned, plain);
+}

@@ -107,3 +107,41 @@ fn refusals_say_why() {
         assert!(!out.exists());
     }
 }
+
+/// A run that tuned task parameters is not exported with the task's
+/// defaults in their place: the export refuses, naming them.
+#[test]
+fn a_point_with_tuned_task_parameters_is_refused() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let lib = dir.path().join("libhetbo_fmu.so");
+    std::fs::write(&lib, b"not really a library").expect("write");
+    let run = dir.path().join("run");
+    std::fs::create_dir(&run).expect("mkdir");
+    std::fs::write(
+        run.join("summary.json"),
+        r#"{"experiment": "cartpole_weights", "task": "cartpole_weights", "model": "cartpole",
+            "dims": ["lambda", "sigma", "w_angle", "w_pos"],
+            "best": {"method": "bo_hetero", "seed": 0, "x": [0.3, 1.25, 120.0, 2.0], "y": -10.0, "std": 1.0}}"#,
+    )
+    .expect("write summary");
+    let out = dir.path().join("p.fmu");
+    let f = run_within(
+        hetbo()
+            .args(["export-fmu", "scripts/experiments/cartpole_weights.lua"])
+            .arg("--run")
+            .arg(&run)
+            .arg("--library")
+            .arg(&lib)
+            .arg("--out")
+            .arg(&out),
+        Duration::from_secs(60),
+    );
+    assert!(!f.status.success());
+    assert!(
+        f.stderr
+            .contains("tunes task parameters (w_angle = 120, w_pos = 2)"),
+        "{}",
+        f.stderr
+    );
+    assert!(!out.exists());
+}
