@@ -56,6 +56,21 @@ return task{
   end,
 }
 """
+WEIGHTED_TASK = """\
+return task{
+  name = "pendulum_weighted",
+  obs_dim = 2, action_dim = 1, action_bounds = {-2, 2},
+  params = { w_effort = 0.05 },
+  cost = function(s, a, t, p)
+    local c = math.cos(s[1]) - 1
+    return 50 * c * c + s[2] * s[2] + p.w_effort * a[1] * a[1]
+  end,
+  score = function(s, a, t)
+    local c = math.cos(s[1]) - 1
+    return -(50 * c * c + s[2] * s[2])
+  end,
+}
+"""
 BAD_TASK = """\
 return task{
   name = "pendulum_bad",
@@ -108,7 +123,8 @@ def scripts(tmp_path_factory):
     root = tmp_path_factory.mktemp("lua") / "scripts"
     (root / "tasks").mkdir(parents=True)
     (root / "experiments").mkdir()
-    for name, src in [("pendulum_effort", EFFORT_TASK), ("pendulum_bad", BAD_TASK)]:
+    for name, src in [("pendulum_effort", EFFORT_TASK), ("pendulum_bad", BAD_TASK),
+                      ("pendulum_weighted", WEIGHTED_TASK)]:
         (root / "tasks" / f"{name}.lua").write_text(src)
         (root / "experiments" / f"{name}.lua").write_text(EXPERIMENT_OF.format(task=name))
     return root
@@ -349,3 +365,26 @@ def test_missing_resource_fails_instantiation_with_a_message(ctrl, fmi, tmp_path
     with pytest.raises(Exception):
         master.Block(path, "c", logger=log.fmi3 if fmi == 3 else log.fmi2)
     assert "tasks.pendulum_effort" in log.text() or "pendulum_effort.lua" in log.text(), log.text()
+
+
+def test_a_tuned_task_parameter_travels_in_the_fmu(built, scripts, tmp_path):
+    """A task parameter set at export (`--param`, as a run's point sets it)
+    is in controller.json and in the FMU's cost: its closed loop is `hetbo
+    episode --param` bit for bit, and another value gives other actions."""
+    exp = scripts / "experiments" / "pendulum_weighted.lua"
+    fmu = tmp_path / "weighted.fmu"
+    r = hetbo("export-fmu", exp, "--param", "w_effort=2.5", "--seed", SEED, "--out", fmu)
+    assert "the task's Lua cost" in r.stdout, r.stdout
+    spec = json.loads(zipfile.ZipFile(fmu).read("resources/controller.json"))
+    assert spec["task_params"] == [["w_effort", 2.5]]
+    tr = run_loop(fmu, PLANT3)
+    ref = episode_actions(exp, "--param", "w_effort=2.5", "--init", "nominal", tmp=tmp_path)
+    assert ref["controller"]["task_params"] == [["w_effort", 2.5]]
+    assert tr["actions"] == ref["actions"]
+    default = episode_actions(exp, "--init", "nominal", tmp=tmp_path)
+    assert default["actions"] != ref["actions"]
+    # The return is the score, whatever the weight.
+    assert ref["return"] == sum(ref["rewards"])
+    bad = hetbo("export-fmu", exp, "--param", "w_torque=1", "--out", tmp_path / "bad.fmu", check=False)
+    assert bad.returncode != 0
+    assert "task `pendulum_weighted` has no parameter `w_torque`; its params are w_effort" in bad.stderr

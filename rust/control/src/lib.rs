@@ -125,6 +125,11 @@ pub struct ControllerSpec {
     pub seed: u64,
     /// The cost.
     pub cost: CostSource,
+    /// The task's parameters (`p` of a script cost), by name: every one
+    /// the task declares, at the point exported. Empty for a task without
+    /// parameters (and in specs written before they existed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub task_params: Vec<(String, f64)>,
 }
 
 /// MPPI's parameters at search-space point `x` of an experiment (`None`:
@@ -189,17 +194,22 @@ impl ControllerSpec {
             action_hi: hi,
             seed,
             cost: CostSource::Builtin,
+            task_params: Vec::new(),
         })
     }
 
     /// The controller of a loaded experiment at its search-space point `x`
-    /// (`None`: the experiment's fixed `mppi{…}` settings). `experiment` is
-    /// the script's path relative to the scripts root. Returns the spec and
+    /// (`None`: the experiment's fixed `mppi{…}` settings), with the task
+    /// parameters `x` tunes, then those `params` names set (`hetbo episode
+    /// --param`). `experiment` is the script's path relative to the scripts
+    /// root. The experiment's task takes those parameters too, so that the
+    /// return summed with it is the one at that point. Returns the spec and
     /// a sentence saying which cost was chosen and why.
     pub fn from_experiment(
         exp: &hetbo_script::Experiment,
         experiment: &str,
         x: Option<&[f64]>,
+        params: &[(String, f64)],
         seed: u64,
         choice: CostChoice,
     ) -> Result<(Self, String)> {
@@ -221,28 +231,54 @@ impl ControllerSpec {
                 m.action_dim()
             )));
         }
-        // A controller carries MPPI's settings, not the cost's: a point that
-        // tunes task parameters cannot be exported without them.
-        if let Some(x) = x {
-            let tuned: Vec<String> = sp
-                .search_space
-                .dims
-                .iter()
-                .zip(x)
-                .filter(|(d, _)| matches!(d.param, hetbo_script::spec::MppiParam::Task(_)))
-                .map(|(d, v)| format!("{} = {v}", d.name))
-                .collect();
-            if !tuned.is_empty() {
+        // The task's parameters at x, then as named; the task takes them
+        // before the costs are compared, so `auto` compares them at these.
+        let mut values = match x {
+            Some(x) => hetbo_script::spec::task_params_at(&sp.task, &sp.search_space, x),
+            None => sp.task.params.iter().map(|(_, v)| *v).collect(),
+        };
+        for (name, v) in params {
+            let Some(i) = sp.task.param_index(name) else {
+                let names: Vec<&str> = sp.task.params.iter().map(|(n, _)| n.as_str()).collect();
                 return Err(ControlError::Unsupported(format!(
-                    "experiment `{}` tunes task parameters ({}): the controller FMU does not carry them yet, so it would run the task's defaults instead",
-                    sp.name,
-                    tuned.join(", ")
+                    "task `{}` has no parameter `{name}`; its params are {}",
+                    sp.task.name,
+                    if names.is_empty() {
+                        "none".to_string()
+                    } else {
+                        names.join(", ")
+                    }
                 )));
-            }
+            };
+            values[i] = *v;
         }
+        if !values.is_empty() {
+            exp.task().set_params(&values)?;
+        }
+        let task_params: Vec<(String, f64)> = sp
+            .task
+            .params
+            .iter()
+            .zip(&values)
+            .map(|((n, _), v)| (n.clone(), *v))
+            .collect();
         let p = params_at(sp, x);
         let v = p.validate(sp.task.action_dim)?;
         let (cost, why) = choose_cost(exp.task(), &m, choice)?;
+        let moved: Vec<String> = sp
+            .task
+            .params
+            .iter()
+            .zip(&values)
+            .filter(|((_, d), v)| d.to_bits() != v.to_bits())
+            .map(|((n, _), v)| format!("{n} = {v}"))
+            .collect();
+        if cost == CostSource::Builtin && choice == CostChoice::Builtin && !moved.is_empty() {
+            return Err(ControlError::Unsupported(format!(
+                "--cost builtin: the Rust cost of `{model}` has no task parameters, and this point sets {}",
+                moved.join(", ")
+            )));
+        }
         let (cost, why) = match cost {
             CostSource::Builtin => (CostSource::Builtin, why),
             CostSource::Script { .. } => (
@@ -272,6 +308,7 @@ impl ControllerSpec {
                 action_hi: p.action_hi.clone().unwrap_or_default(),
                 seed,
                 cost,
+                task_params,
             },
             why,
         ))
@@ -635,6 +672,21 @@ impl Controller {
                         model.name()
                     )));
                 }
+                if !spec.task_params.is_empty() {
+                    // By name, so a spec and its script must declare the same.
+                    let mut values: Vec<f64> = t.params.iter().map(|(_, v)| *v).collect();
+                    for (name, v) in &spec.task_params {
+                        let i = t.param_index(name).ok_or_else(|| {
+                            ControlError::Unsupported(format!(
+                                "{}: task `{}` has no parameter `{name}`, which the controller spec sets",
+                                path.display(),
+                                t.name
+                            ))
+                        })?;
+                        values[i] = *v;
+                    }
+                    exp.task().set_params(&values)?;
+                }
                 Box::new(exp.task().clone())
             }
         };
@@ -761,6 +813,7 @@ mod tests {
             &exp,
             "experiments/pendulum.lua",
             None,
+            &[],
             1,
             CostChoice::Auto,
         )
@@ -771,6 +824,7 @@ mod tests {
             &exp,
             "experiments/pendulum.lua",
             Some(&[0.4, 1.5]),
+            &[],
             1,
             CostChoice::Script,
         )
@@ -799,7 +853,8 @@ mod tests {
         let x = [0.4, 1.5];
         let rel = "experiments/pendulum.lua";
         let (s, _) =
-            ControllerSpec::from_experiment(&exp, rel, Some(&x), 9, CostChoice::Script).unwrap();
+            ControllerSpec::from_experiment(&exp, rel, Some(&x), &[], 9, CostChoice::Script)
+                .unwrap();
         let mut by_spec = Controller::new(&s, Some(&scripts())).unwrap();
         let m = *by_spec.model();
         let (want, states) = actions(&mut by_spec, &m.initial_state(), 6);

@@ -37,6 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         experiment_hash: "0".into(),
         name: "synthetic".into(),
         task: "pendulum".into(),
+        task_score: false,
         model: "pendulum".into(),
         methods: methods.iter().map(|m| m.to_string()).collect(),
         seeds,

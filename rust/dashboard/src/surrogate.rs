@@ -169,6 +169,7 @@ mod tests {
             experiment_hash: "0".into(),
             name: "e".into(),
             task: "pendulum".into(),
+            task_score: false,
             model: "pendulum".into(),
             methods: vec!["a".into()],
             seeds: 1,

@@ -20,6 +20,7 @@ fn spec(name: &str, methods: &[&str], seeds: usize, iterations: usize, episodes:
         experiment_hash: "0".into(),
         name: name.into(),
         task: "pendulum".into(),
+        task_score: false,
         model: "pendulum".into(),
         methods: methods.iter().map(|m| m.to_string()).collect(),
         seeds,

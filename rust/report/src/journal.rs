@@ -83,6 +83,10 @@ pub struct RunSpec {
     /// before it was recorded.
     #[serde(default)]
     pub task: String,
+    /// Whether the task has a `score(s, a, t)`: the return adds it up, not
+    /// the reward. Absent (false) in journals written before it existed.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub task_score: bool,
     /// MPPI's rollout model: a built-in model's name, `plant` or
     /// `zenoh:<name>`; empty in journals written before it was recorded.
     #[serde(default)]

@@ -265,6 +265,9 @@ pub struct Summary {
     pub experiment: String,
     /// Task name (empty for a journal that did not record it).
     pub task: String,
+    /// The task's return adds up its `score`, not its reward.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub task_score: bool,
     /// MPPI's rollout model (see [`RunSpec::model`]).
     pub model: String,
     /// `run` or `grid`.
@@ -512,6 +515,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
     Summary {
         experiment: spec.name.clone(),
         task: spec.task.clone(),
+        task_score: spec.task_score,
         model: spec.model.clone(),
         recommended: recommendation(spec, eps),
         objective: (!spec.risk.objective.is_mean()).then(|| spec.risk.objective.label()),
@@ -680,6 +684,7 @@ pub(crate) mod tests {
             experiment_hash: "0".into(),
             name: "e".into(),
             task: String::new(),
+            task_score: false,
             model: String::new(),
             methods: vec!["a".into(), "b".into()],
             seeds: 2,

@@ -496,6 +496,7 @@ fn run_spec(
         experiment_hash: format!("{:016x}", fnv1a(bytes)),
         name: exp.name.clone(),
         task: exp.task.name.clone(),
+        task_score: exp.task.has_score,
         model: model_label(&exp.model),
         methods: methods.iter().map(|m| m.name.clone()).collect(),
         seeds,

@@ -1233,6 +1233,7 @@ mod tests {
             experiment_hash: "0".into(),
             name: "toy".into(),
             task: String::new(),
+            task_score: false,
             model: String::new(),
             methods: vec!["a".into(), "b".into()],
             seeds: 2,

@@ -93,6 +93,7 @@ mod tests {
             experiment_hash: "0".into(),
             name: "e".into(),
             task: String::new(),
+            task_score: false,
             model: String::new(),
             methods: vec!["random".into()],
             seeds: 1,

@@ -57,6 +57,25 @@ pub struct Args {
     /// Write the actions, states and step times as JSON to this file.
     #[arg(long)]
     pub actions: Option<PathBuf>,
+    /// With an experiment: a task parameter, `NAME=VALUE` (the task's `p.NAME`;
+    /// repeat for several) [default: the task's defaults]
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = parse_param)]
+    pub params: Vec<(String, f64)>,
+}
+
+/// Parses `--param NAME=VALUE`.
+pub fn parse_param(s: &str) -> std::result::Result<(String, f64), String> {
+    let (name, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected NAME=VALUE, e.g. w_angle=3"))?;
+    let x: f64 = v
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: {v:?} is not a number"))?;
+    if !x.is_finite() {
+        return Err(format!("`{s}`: the value must be finite"));
+    }
+    Ok((name.trim().to_string(), x))
 }
 
 /// Parses `--cost`.
@@ -100,8 +119,14 @@ pub fn run(a: Args) -> Result<()> {
     let (spec, root, why) = match &exp {
         Some(exp) => {
             let (root, rel) = relative_to_root(Path::new(&a.model))?;
-            let (mut spec, why) =
-                ControllerSpec::from_experiment(exp, &rel, None, seed, cost_choice(&a.cost)?)?;
+            let (mut spec, why) = ControllerSpec::from_experiment(
+                exp,
+                &rel,
+                None,
+                &a.params,
+                seed,
+                cost_choice(&a.cost)?,
+            )?;
             if let Some(l) = a.lambda {
                 spec.lambda = l;
             }
@@ -117,6 +142,9 @@ pub fn run(a: Args) -> Result<()> {
             (spec, Some(root), why)
         }
         None => {
+            if !a.params.is_empty() {
+                bail!("--param needs an experiment script whose task declares parameters; `{}` is a built-in model", a.model);
+            }
             let spec = ControllerSpec::builtin(
                 &a.model,
                 a.lambda.unwrap_or(1.0),
@@ -158,7 +186,10 @@ pub fn run(a: Args) -> Result<()> {
     // task's of a built-in model (its Rust cost and Table I's constant).
     let builtin;
     let (label, task): (String, &dyn EpisodeTask) = match &exp {
-        Some(e) => (crate::cmd::run::return_label(&e.spec.task.name, steps), e),
+        Some(e) => (
+            crate::cmd::run::return_label(&e.spec.task.name, steps, e.spec.task.has_score),
+            e,
+        ),
         None => {
             let b = BuiltinTask::of(model.name())
                 .with_context(|| format!("model `{}` has no shipped task", model.name()))?;
@@ -166,7 +197,7 @@ pub fn run(a: Args) -> Result<()> {
             (
                 format!(
                     "{} — scripts/tasks/{}.lua's reward, here the Rust cost of `{}` negated{}",
-                    crate::cmd::run::return_label(b.task, steps),
+                    crate::cmd::run::return_label(b.task, steps, false),
                     b.task,
                     model.name(),
                     if b.constant != 0.0 {

@@ -43,6 +43,10 @@ pub struct Args {
     /// FMI version: 3 or 2.
     #[arg(long, default_value_t = 3)]
     pub fmi: u8,
+    /// A task parameter, `NAME=VALUE` (overrides the run's; repeat for
+    /// several) [default: the run's, else the task's defaults]
+    #[arg(long = "param", value_name = "NAME=VALUE", value_parser = crate::cmd::episode::parse_param)]
+    pub params: Vec<(String, f64)>,
     /// The FMU archive to write.
     #[arg(long)]
     pub out: PathBuf,
@@ -112,8 +116,14 @@ pub fn run(a: Args) -> Result<()> {
         None => (None, None),
     };
     let seed = a.seed.unwrap_or(exp.spec.seed);
-    let (mut spec, why) =
-        ControllerSpec::from_experiment(&exp, &rel, x.as_deref(), seed, cost_choice(&a.cost)?)?;
+    let (mut spec, why) = ControllerSpec::from_experiment(
+        &exp,
+        &rel,
+        x.as_deref(),
+        &a.params,
+        seed,
+        cost_choice(&a.cost)?,
+    )?;
     if let Some(l) = a.lambda {
         spec.lambda = l;
     }

@@ -158,7 +158,10 @@ fn write_report(r: &RunReport, json: bool) {
         }
     );
     if !s.task.is_empty() {
-        out!("  return: {}", return_label(&s.task, s.steps_per_episode));
+        out!(
+            "  return: {}",
+            return_label(&s.task, s.steps_per_episode, s.task_score)
+        );
     }
     if let Some(o) = &s.objective {
         out!("  objective: {o} of one episode's return; every y and score below is of it");
@@ -226,7 +229,10 @@ fn write_report(r: &RunReport, json: bool) {
 /// What a return is, for people: the sum of the task's reward over the
 /// steps of an episode, as `hetbo run`, `hetbo evaluate`, `hetbo episode`
 /// and the controller FMU's users sum it.
-pub fn return_label(task: &str, steps: usize) -> String {
+pub fn return_label(task: &str, steps: usize, score: bool) -> String {
+    if score {
+        return format!("the sum over an episode's {steps} steps (fewer if `done`) of task `{task}`'s score(s, a, t), constants included: the fixed yardstick, whatever the task parameters MPPI's cost is given");
+    }
     format!("the sum over an episode's {steps} steps (fewer if `done`) of task `{task}`'s reward r(s, a, t), constants included (−cost for a task that gives a cost)")
 }
 

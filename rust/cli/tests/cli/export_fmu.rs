@@ -108,10 +108,11 @@ fn refusals_say_why() {
     }
 }
 
-/// A run that tuned task parameters is not exported with the task's
-/// defaults in their place: the export refuses, naming them.
+/// A run that tuned task parameters hands them to the controller: the
+/// export carries every parameter of the task at the run's point (the
+/// untuned at their defaults), which the FMU's controller then sets.
 #[test]
-fn a_point_with_tuned_task_parameters_is_refused() {
+fn a_point_with_tuned_task_parameters_carries_them() {
     let dir = tempfile::tempdir().expect("tempdir");
     let lib = dir.path().join("libhetbo_fmu.so");
     std::fs::write(&lib, b"not really a library").expect("write");
@@ -136,12 +137,47 @@ fn a_point_with_tuned_task_parameters_is_refused() {
             .arg(&out),
         Duration::from_secs(60),
     );
+    assert!(f.status.success(), "{}", f.stderr);
+    let zip = std::fs::read(&out).expect("the archive");
+    let spec: serde_json::Value =
+        serde_json::from_slice(&entry(&zip, "resources/controller.json").expect("controller.json"))
+            .expect("json");
+    assert_eq!(
+        spec["task_params"],
+        serde_json::json!([
+            ["w_angle", 120.0],
+            ["w_omega", 1.0],
+            ["w_pos", 2.0],
+            ["w_vel", 1.0]
+        ])
+    );
+    // Away from the defaults the Rust cost of `cartpole` is not the task's.
+    assert_eq!(
+        spec["cost"],
+        serde_json::json!({"script": {"experiment": "experiments/cartpole_weights.lua"}})
+    );
+    // and asking for it is refused rather than dropping the weights.
+    let f = run_within(
+        hetbo()
+            .args([
+                "export-fmu",
+                "scripts/experiments/cartpole_weights.lua",
+                "--cost",
+                "builtin",
+            ])
+            .arg("--run")
+            .arg(&run)
+            .arg("--library")
+            .arg(&lib)
+            .arg("--out")
+            .arg(dir.path().join("q.fmu")),
+        Duration::from_secs(60),
+    );
     assert!(!f.status.success());
     assert!(
         f.stderr
-            .contains("tunes task parameters (w_angle = 120, w_pos = 2)"),
+            .contains("has no task parameters, and this point sets w_angle = 120, w_pos = 2"),
         "{}",
         f.stderr
     );
-    assert!(!out.exists());
 }
