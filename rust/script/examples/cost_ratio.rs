@@ -32,15 +32,44 @@ fn main() {
         .expect("host")
         .load_task(&file)
         .expect("per-state pendulum task");
+    // The same cost with its weights as task parameters (`p`), traced with
+    // them as inputs and set to other values than the defaults: what a
+    // run tuning them evaluates.
+    let weighted = dir.join("tasks/pendulum_weighted.lua");
+    let wsrc = src
+        .replace(
+            "reward = function(s, a, t)",
+            "params = { w_angle = 50, w_vel = 1 },\n  reward = function(s, a, t, p)",
+        )
+        .replace(
+            "-(50 * c * c + s[2] * s[2])",
+            "-(p.w_angle * c * c + p.w_vel * s[2] * s[2])",
+        );
+    assert!(wsrc.contains("p.w_angle"), "tasks/pendulum.lua changed");
+    std::fs::write(&weighted, wsrc).expect("weighted task");
+    let with_params = hetbo_script::Host::new(&dir)
+        .expect("host")
+        .load_task(&weighted)
+        .expect("weighted pendulum task");
+    with_params.set_params(&[60.0, 1.5]).expect("params");
+    assert!(
+        matches!(
+            with_params.cost_path(),
+            hetbo_script::CostPath::Traced { .. }
+        ),
+        "{}",
+        with_params.describe_cost_path()
+    );
     let fncost = FnCost(|s: &[f64], _a: &[f64], _t: usize| {
         let c = s[0].cos() - 1.0;
         50.0 * c * c + s[1] * s[1] - 4000.0
     });
     let task = hetbo_mppi::builtin_costs::TaskCost::Pendulum;
-    let costs: [(&str, &dyn Cost); 4] = [
+    let costs: [(&str, &dyn Cost); 5] = [
         ("rust TaskCost (built-in, fused)", &task),
         ("rust FnCost (per-state closure)", &fncost),
         ("lua traced", &traced),
+        ("lua traced, weights as params", &with_params),
         ("lua per state (trace = false)", &per_state),
     ];
     let params = MppiParams::new(0.7, vec![1.5], 100, 1024).with_bounds(vec![-2.0], vec![2.0]);
