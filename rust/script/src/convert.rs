@@ -130,12 +130,8 @@ impl Obj {
             if name == "__args" || known.contains(&name.as_str()) {
                 continue;
             }
-            let hint = known
-                .iter()
-                .map(|k| (lev(k, &name), *k))
-                .filter(|(d, _)| *d <= 2)
-                .min()
-                .map(|(_, k)| format!("; did you mean `{k}`?"))
+            let hint = nearest(known, &name)
+                .map(|k| format!("; did you mean `{k}`?"))
                 .unwrap_or_default();
             return Err(ScriptError::Config {
                 location: self.location(&name),
@@ -934,12 +930,8 @@ impl<'h> Reader<'h> {
             let declared: Vec<&str> = task.params.iter().map(|(n, _)| n.as_str()).collect();
             for (name, b) in tuned {
                 let Some(i) = task.param_index(&name) else {
-                    let hint = declared
-                        .iter()
-                        .map(|k| (lev(k, &name), *k))
-                        .filter(|(d, _)| *d <= 2)
-                        .min()
-                        .map(|(_, n)| format!(" (did you mean `{n}`?)"))
+                    let hint = nearest(&declared, &name)
+                        .map(|n| format!(" (did you mean `{n}`?)"))
                         .unwrap_or_default();
                     return Err(o.err(
                         "params",
@@ -1926,6 +1918,16 @@ impl<'h> Reader<'h> {
             host: self.host.clone(),
         })
     }
+}
+
+/// The name of `known` nearest to `name`, if a typo away (at most two edits).
+fn nearest<'a>(known: &[&'a str], name: &str) -> Option<&'a str> {
+    known
+        .iter()
+        .map(|k| (lev(k, name), *k))
+        .filter(|(d, _)| *d <= 2)
+        .min()
+        .map(|(_, k)| k)
 }
 
 /// A Lua name: what `p.name` can read.

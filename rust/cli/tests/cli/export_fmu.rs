@@ -24,19 +24,24 @@ fn entry(zip: &[u8], name: &str) -> Option<Vec<u8>> {
     None
 }
 
-#[test]
-fn exports_the_runs_recommendation_with_its_scripts() {
+/// A directory with a stand-in FMU library and a run directory whose
+/// summary is `summary`: what export-fmu reads of a run.
+fn fake_run(summary: &str) -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
     let dir = tempfile::tempdir().expect("tempdir");
     let lib = dir.path().join("libhetbo_fmu.so");
     std::fs::write(&lib, b"not really a library").expect("write");
     let run = dir.path().join("run");
     std::fs::create_dir(&run).expect("mkdir");
-    std::fs::write(
-        run.join("summary.json"),
+    std::fs::write(run.join("summary.json"), summary).expect("write summary");
+    (dir, lib, run)
+}
+
+#[test]
+fn exports_the_runs_recommendation_with_its_scripts() {
+    let (dir, lib, run) = fake_run(
         r#"{"experiment": "pendulum", "task": "pendulum", "model": "pendulum", "dims": ["lambda", "sigma"],
             "best": {"method": "hetero", "seed": 0, "x": [0.3, 1.25], "y": -10.0, "std": 1.0}}"#,
-    )
-    .expect("write summary");
+    );
     let out = dir.path().join("p.fmu");
     let f = run_within(
         hetbo()
@@ -113,18 +118,11 @@ fn refusals_say_why() {
 /// untuned at their defaults), which the FMU's controller then sets.
 #[test]
 fn a_point_with_tuned_task_parameters_carries_them() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let lib = dir.path().join("libhetbo_fmu.so");
-    std::fs::write(&lib, b"not really a library").expect("write");
-    let run = dir.path().join("run");
-    std::fs::create_dir(&run).expect("mkdir");
-    std::fs::write(
-        run.join("summary.json"),
+    let (dir, lib, run) = fake_run(
         r#"{"experiment": "cartpole_weights", "task": "cartpole_weights", "model": "cartpole",
             "dims": ["lambda", "sigma", "w_angle", "w_pos"],
             "best": {"method": "bo_hetero", "seed": 0, "x": [0.3, 1.25, 120.0, 2.0], "y": -10.0, "std": 1.0}}"#,
-    )
-    .expect("write summary");
+    );
     let out = dir.path().join("p.fmu");
     let f = run_within(
         hetbo()
