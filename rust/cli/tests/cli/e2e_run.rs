@@ -509,3 +509,61 @@ fn kill_after_episodes(mut child: std::process::Child, run: &std::path::Path, n:
     let _ = child.kill(); // SIGKILL on Unix
     let _ = child.wait();
 }
+
+/// A run that tunes task parameters names them as dimensions in the
+/// journal, observations.csv and the summary, and journals that its return
+/// is the task's score.
+#[test]
+fn tuned_task_parameters_are_dimensions_of_the_run() {
+    let exp = experiment_copy(
+        "cartpole_weights",
+        "cw_run",
+        &[
+            ("iterations = 40", "iterations = 3"),
+            ("steps = 200", "steps = 20"),
+            ("episodes = 3", "episodes = 1"),
+        ],
+    );
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    let o = hetbo()
+        .arg("run")
+        .arg(&exp.0)
+        .args(["--method", "random", "--plain", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("task `cartpole_weights`'s score(s, a, t)"),
+        "{stdout}"
+    );
+    let obs = read(&out.join("observations.csv"));
+    let mut lines = obs.lines();
+    assert_eq!(
+        lines.next(),
+        Some("method,seed,iter,point,lambda,sigma,w_angle,w_pos,y,std,n,source")
+    );
+    // The start point sets the default weights.
+    assert!(
+        lines
+            .next()
+            .unwrap()
+            .starts_with("random,0,0,0,0.05,0.1,500.0,1.0,"),
+        "{obs}"
+    );
+    let header: serde_json::Value =
+        serde_json::from_str(read(&out.join("journal.jsonl")).lines().next().unwrap()).unwrap();
+    assert_eq!(header["spec"]["task_score"], true, "{header}");
+    let names: Vec<&str> = header["spec"]["dims"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|d| d["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["lambda", "sigma", "w_angle", "w_pos"]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+    assert_eq!(summary["task_score"], true);
+}
