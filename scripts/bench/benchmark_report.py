@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Stage 2 of docs/benchmark.md: the default `bo{}` against the other tuners.
 
-    scripts/bench/benchmark_report.py TASK=RUN_DIR[,OUTSIDE.json …] …
+    scripts/bench/benchmark_report.py TASK=RUN_DIR[,OUTSIDE.json|OTHER_RUN_DIR …] …
 
 RUN_DIR is `hetbo run scripts/experiments/TASK.lua --seeds 50 --reevaluate 30`
 (the default `bo_hetero`, `bo_homo`, CMA-ES, random); OUTSIDE.json the file
@@ -71,7 +71,12 @@ def outside_methods(path: Path) -> dict[str, dict]:
 def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
     s, methods = hetbo_methods(run)
     for o in outside:
-        for name, m in outside_methods(o).items():
+        # Another hetbo run of the same seeds (a baseline experiment): its
+        # methods are named after its directory.
+        extra = (
+            {f"{n}@{o.name}": m for n, m in hetbo_methods(o)[1].items()} if o.is_dir() else outside_methods(o)
+        )
+        for name, m in extra.items():
             if name not in methods:
                 methods[name] = m
                 continue
