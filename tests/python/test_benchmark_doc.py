@@ -34,6 +34,13 @@ def test_the_benchmark_tables_are_the_committed_runs():
     assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py")
 
 
+def test_the_weights_table_is_the_committed_runs():
+    w = RUNS / "weights"
+    arg = (f"cartpole_weights={w / 'cartpole_weights'},{w / 'outside_cartpole_weights.json'},"
+           f"{w / 'outside_gp_cartpole_weights.json'},{w / 'cartpole-fixed'}")
+    assert run("scripts/bench/benchmark_report.py", arg) == section("benchmark_report.py (stage 3)")
+
+
 def test_the_risk_tables_are_the_committed_per_seed_scores():
     doc = (ROOT / "docs" / "risk.md").read_text()
     m = re.search(r"<!-- risk_report.py output:[^>]*-->\n(.*?)\n<!-- end risk_report.py output -->", doc, re.S)
