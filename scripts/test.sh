@@ -53,10 +53,11 @@ else
 fi
 
 if [[ $quick == 0 ]]; then
-    step "hetbo check scripts/experiments/*.lua"
+    step "hetbo check scripts/experiments/*.lua scripts/experiments/*/*.lua"
     # The binary the tests just built: `cargo run -p hetbo` would resolve
     # features for hetbo alone and build zenoh and the rest a second time.
-    "$TARGET_DIR/debug/hetbo" check scripts/experiments/*.lua
+    # The benchmarks' experiments (risk/, select/, weights/) too.
+    "$TARGET_DIR/debug/hetbo" check scripts/experiments/*.lua scripts/experiments/*/*.lua
     step "Python tests of the bridges and FMUs (pytest)"
     # The controller-FMU tests export with the hetbo just built and the
     # release libhetbo_fmu.so scripts/build_fmu.sh made above.
