@@ -233,25 +233,22 @@ impl ControllerSpec {
         }
         // The task's parameters at x, then as named; the task takes them
         // before the costs are compared, so `auto` compares them at these.
-        let mut values = match x {
+        let at = match x {
             Some(x) => hetbo_script::spec::task_params_at(&sp.task, &sp.search_space, x),
             None => sp.task.params.iter().map(|(_, v)| *v).collect(),
         };
-        for (name, v) in params {
-            let Some(i) = sp.task.param_index(name) else {
-                let names: Vec<&str> = sp.task.params.iter().map(|(n, _)| n.as_str()).collect();
-                return Err(ControlError::Unsupported(format!(
-                    "task `{}` has no parameter `{name}`; its params are {}",
-                    sp.task.name,
-                    if names.is_empty() {
-                        "none".to_string()
-                    } else {
-                        names.join(", ")
-                    }
-                )));
-            };
-            values[i] = *v;
-        }
+        let values = sp.task.with_named(at, params).map_err(|name| {
+            let names: Vec<&str> = sp.task.params.iter().map(|(n, _)| n.as_str()).collect();
+            ControlError::Unsupported(format!(
+                "task `{}` has no parameter `{name}`; its params are {}",
+                sp.task.name,
+                if names.is_empty() {
+                    "none".to_string()
+                } else {
+                    names.join(", ")
+                }
+            ))
+        })?;
         if !values.is_empty() {
             exp.task().set_params(&values)?;
         }
@@ -674,17 +671,14 @@ impl Controller {
                 }
                 if !spec.task_params.is_empty() {
                     // By name, so a spec and its script must declare the same.
-                    let mut values: Vec<f64> = t.params.iter().map(|(_, v)| *v).collect();
-                    for (name, v) in &spec.task_params {
-                        let i = t.param_index(name).ok_or_else(|| {
-                            ControlError::Unsupported(format!(
-                                "{}: task `{}` has no parameter `{name}`, which the controller spec sets",
-                                path.display(),
-                                t.name
-                            ))
-                        })?;
-                        values[i] = *v;
-                    }
+                    let defaults = t.params.iter().map(|(_, v)| *v).collect();
+                    let values = t.with_named(defaults, &spec.task_params).map_err(|name| {
+                        ControlError::Unsupported(format!(
+                            "{}: task `{}` has no parameter `{name}`, which the controller spec sets",
+                            path.display(),
+                            t.name
+                        ))
+                    })?;
                     exp.task().set_params(&values)?;
                 }
                 Box::new(exp.task().clone())

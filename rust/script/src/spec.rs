@@ -88,6 +88,21 @@ impl TaskSpec {
     pub fn param_index(&self, name: &str) -> Option<usize> {
         self.params.iter().position(|(n, _)| n == name)
     }
+
+    /// `values` (one per parameter, in [`TaskSpec::params`]' order) with
+    /// each of `named` set by name; the first name the task does not
+    /// declare is the error.
+    pub fn with_named(
+        &self,
+        mut values: Vec<f64>,
+        named: &[(String, f64)],
+    ) -> std::result::Result<Vec<f64>, String> {
+        for (name, v) in named {
+            let i = self.param_index(name).ok_or_else(|| name.clone())?;
+            values[i] = *v;
+        }
+        Ok(values)
+    }
 }
 
 /// How a search-space dimension is explored: hetbo-opt's, so the script
