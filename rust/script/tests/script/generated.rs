@@ -15,6 +15,12 @@
 //! with LuaJIT's per-state values: bit for bit, except where the program
 //! takes a sine or a cosine (hetbo's, within a few units in the last place
 //! of the platform's), to the tolerance of the run-time check.
+//!
+//! Every cost also takes the task's parameters `p` (declared `params`),
+//! read as values, in branches and as table keys. A parameter is an input
+//! of the one traced program, so each traced cost is compared again after
+//! the parameters move to other values, some of which hit the keys a
+//! lookup by `p` would find: a trace that baked a parameter in shows there.
 
 use hetbo_mppi::CostBatch;
 use hetbo_script::CostPath;
@@ -90,10 +96,11 @@ impl Gen<'_> {
                 self.constant()
             };
         }
-        match self.r.below(6) {
+        match self.r.below(7) {
             0 | 1 => format!("s[{}]", 1 + self.r.below(self.d)),
             2 => format!("a[{}]", 1 + self.r.below(self.u)),
             3 => "t".into(),
+            4 => self.r.pick(&["p.pa", "p.pb", "p[\"pa\"]"]).to_string(),
             _ => self.constant(),
         }
     }
@@ -190,6 +197,9 @@ impl Gen<'_> {
             10 => format!("(({{ [{}] = 3 }})[t] or 0)", H - 1),
             11 => "(mk()[t + 1] or 0.5)".into(),
             12 => format!("(({{ [5] = 2, [-6] = 1 }})[cell(s[{i}])] or 0)"),
+            // Keyed by a parameter: W has a value at p.pa's second value.
+            9 => "(W[p.pa] or 0.25)".into(),
+            13 => "(W[math.floor(p.pb)] or 0)".into(),
             _ => format!("(BLOCKED[math.floor(s[{i}])] and 1000 or 0)"),
         }
     }
@@ -228,6 +238,9 @@ impl Gen<'_> {
             16 => format!("    local Cl = {{ 1, 2, 3 }}\n    for j = 1, 3 do v = v + Cl[j] * {} end\n", self.expr(depth)),
             17 => format!("    local Pl = {{ {}, {} }}\n    v = v + Pl[1] * Pl[#Pl]\n", self.expr(depth), self.expr(depth)),
             18 => "    local Nl = { w = mk() }\n    v = v + (Nl.w[t] or 0) + (Nl.w[3] or 1)\n".into(),
+            // A branch on a parameter, which the second values flip.
+            19 => format!("    if p.pa > 1.75 then v = v + {} end\n", self.expr(depth)),
+            20 => format!("    v = v + (p.pb < 0 and {} or 2)\n", self.expr(depth)),
             _ => format!("    v = v + {}\n", self.expr(depth)),
         }
     }
@@ -270,7 +283,7 @@ impl Gen<'_> {
         }
         body.push_str("    return v\n");
         src.push_str(&format!(
-            "return task{{ name = \"g\", obs_dim = {}, action_dim = {}, action_bounds = {{-2, 2}},\n  cost = function(s, a, t)\n{body}  end }}\n",
+            "return task{{ name = \"g\", obs_dim = {}, action_dim = {}, action_bounds = {{-2, 2}},\n  params = {{ pa = 1.5, pb = -0.75 }},\n  score = function(s, a, t) return 0 end,\n  cost = function(s, a, t, p)\n{body}  end }}\n",
             self.d, self.u
         ));
         Generated { src }
@@ -309,6 +322,8 @@ fn agree(traced: f64, lua: f64, trig: bool) -> bool {
 #[derive(Default, Debug)]
 struct Tally {
     traced: usize,
+    /// Traced programs that read a parameter.
+    reads_params: usize,
     per_state: usize,
     lua_errors: usize,
 }
@@ -338,6 +353,7 @@ fn one(host: &hetbo_script::Host, seed: u64, tally: &mut Tally) -> Result<(), St
     let Some(p) = task.traced_program() else {
         return Err(format!("seed {seed}: traced without a program"));
     };
+    tally.reads_params += p.reads_params() as usize;
     let trig = p.ops().iter().any(|op| {
         matches!(
             op,
@@ -358,29 +374,35 @@ fn one(host: &hetbo_script::Host, seed: u64, tally: &mut Tally) -> Result<(), St
         obs_dim: d,
         action_dim: u,
     };
-    let mut lua = vec![0.0; m * H];
-    if let Err(e) = task.lua_running_costs(&b, &mut lua) {
-        // The function raises an error somewhere: a program that gives a
-        // number there would be a silent difference.
-        tally.lua_errors += 1;
-        return Err(format!(
-            "seed {seed}: traced, but LuaJIT raises an error on a state: {e}\n{}",
-            g.src
-        ));
-    }
-    let mut out = vec![0.0; m * H];
-    p.running(&b, &mut out).map_err(|e| e.to_string())?;
-    for k in 0..m * H {
-        if !agree(out[k], lua[k], trig) {
+    // The declared values (pa, pb sorted by name), then values that flip
+    // the branches on p and hit W's keys, traced once for both.
+    for values in [[1.5, -0.75], [2.0, 2.5]] {
+        task.set_params(&values)
+            .map_err(|e| format!("seed {seed}: set_params: {e}"))?;
+        let mut lua = vec![0.0; m * H];
+        if let Err(e) = task.lua_running_costs(&b, &mut lua) {
+            // The function raises an error somewhere: a program that gives a
+            // number there would be a silent difference.
+            tally.lua_errors += 1;
             return Err(format!(
-                "seed {seed}: the traced program gives {} where LuaJIT gives {} at s = {:?}, a = {:?}, t = {}\n{}",
-                out[k],
-                lua[k],
-                &obs[k * d..(k + 1) * d],
-                &act[k * u..(k + 1) * u],
-                k % H,
+                "seed {seed}: traced, but LuaJIT raises an error on a state at p = {values:?}: {e}\n{}",
                 g.src
             ));
+        }
+        let mut out = vec![0.0; m * H];
+        p.running(&b, &mut out).map_err(|e| e.to_string())?;
+        for k in 0..m * H {
+            if !agree(out[k], lua[k], trig) {
+                return Err(format!(
+                    "seed {seed}: the traced program gives {} where LuaJIT gives {} at s = {:?}, a = {:?}, t = {}, p = {values:?}\n{}",
+                    out[k],
+                    lua[k],
+                    &obs[k * d..(k + 1) * d],
+                    &act[k * u..(k + 1) * u],
+                    k % H,
+                    g.src
+                ));
+            }
         }
     }
     Ok(())
@@ -420,5 +442,7 @@ fn generated_costs_are_luajits_or_stay_per_state() {
         tally.traced * 5 >= total && tally.per_state * 5 >= total,
         "{tally:?}"
     );
+    // And traced programs that take the parameters as inputs.
+    assert!(tally.reads_params * 5 >= tally.traced, "{tally:?}");
     eprintln!("{tally:?}");
 }
