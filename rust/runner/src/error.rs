@@ -148,6 +148,9 @@ pub enum RunnerError {
     /// from it.
     #[error(transparent)]
     Report(#[from] hetbo_report::ReportError),
+    /// A plant failed while it was being started (before any episode).
+    #[error(transparent)]
+    Plant(#[from] PlantError),
 }
 
 /// Why a plant could not reset or step.
@@ -172,6 +175,19 @@ pub enum PlantError {
     /// is not driven again after an error).
     #[error("{0}")]
     Stopped(String),
+    /// A plant of a registered kind (`plant("KIND", …)`) failed.
+    #[error("plant {plant}: {source}")]
+    Kind {
+        /// The plant instance.
+        plant: String,
+        /// The plant died (its process exited, it stopped answering), so
+        /// the episode can be rerun on another worker; otherwise the
+        /// episode itself was refused.
+        lost: bool,
+        /// Why.
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 impl PlantError {
@@ -182,7 +198,7 @@ impl PlantError {
             self,
             Self::Link(
                 LinkError::NoAnswer { .. } | LinkError::Zenoh { .. } | LinkError::NotFound { .. }
-            )
+            ) | Self::Kind { lost: true, .. }
         )
     }
 }

@@ -7,7 +7,10 @@ use crate::engine::{EpisodeError, EpisodeOutcome, EpisodeWorker, WorkerFactory};
 use crate::error::RunnerError;
 use crate::plants::local::LocalPlant;
 use crate::plants::robot::RobotTarget;
-use crate::plants::{check_model_state, check_task, lockstep, robot, Plant, PlantShape};
+use crate::plants::{
+    check_model_state, check_task, find_kind, lockstep, robot, KindOptions, Plant, PlantPool,
+    PlantShape,
+};
 use crate::task::{HostLoader, TaskHost};
 use hetbo_control::{Controller, RolloutModel};
 use hetbo_link::{LinkConfig, Role, Session, SimAddress};
@@ -30,6 +33,8 @@ pub enum PlantMode {
     Lockstep(Vec<SimAddress>, hetbo_link::Options),
     /// Streaming robots, one per worker, see [`crate::plants::robot`].
     Robot(Vec<RobotTarget>),
+    /// A registered kind's plants (`plant("KIND", …)`), see [`crate::plants`].
+    Kind(Box<dyn PlantPool>),
 }
 
 /// The runtime's Zenoh session and its configuration.
@@ -96,6 +101,28 @@ impl Plants {
                     }),
                 })
             }
+            PlantSpec::Kind {
+                kind,
+                options,
+                origin,
+            } => {
+                let k = find_kind(kind, origin)?;
+                let pool = (k.open)(&KindOptions::new(k.name, options, origin), workers)?;
+                // A remote rollout model is the only use of a session here.
+                let link = match spec.model {
+                    ModelSpec::Remote { .. } => {
+                        let cfg = cfg.with_endpoints(Role::Runtime, &[], &[])?;
+                        let session = hetbo_link::open_session(&cfg, Role::Runtime)?;
+                        Some(Link { session, cfg })
+                    }
+                    ModelSpec::Builtin(_) | ModelSpec::Plant => None,
+                };
+                Ok(Self {
+                    link,
+                    workers: pool.workers(),
+                    mode: PlantMode::Kind(pool),
+                })
+            }
             PlantSpec::Robot { .. } => {
                 let (session, cfg, targets) = crate::plants::robot::open(spec, cfg, workers)?;
                 Ok(Self {
@@ -112,6 +139,7 @@ impl Plants {
         match &self.mode {
             PlantMode::Local { model, .. } => format!("{model} (embedded)"),
             PlantMode::Lockstep(a, _) => a.first().map(|a| a.name.clone()).unwrap_or_default(),
+            PlantMode::Kind(pool) => pool.label(),
             PlantMode::Robot(t) => match t.as_slice() {
                 [one] => one.label(),
                 all => format!(
@@ -174,6 +202,10 @@ impl MppiWorkers<'_> {
                 let (plant, shape) =
                     LocalPlant::new(model, *noise, *randomise, self.sim_seed, index)?;
                 (Box::new(plant), shape, None)
+            }
+            PlantMode::Kind(pool) => {
+                let (plant, shape) = pool.plant(index, self.sim_seed)?;
+                (plant, shape, None)
             }
             PlantMode::Lockstep(v, o) => {
                 let addr = v.get(index).ok_or_else(|| {

@@ -1082,10 +1082,26 @@ impl<'h> Reader<'h> {
         Ok(m)
     }
 
-    /// `builtin(…)`, `zenoh{…}` or `robot{…}`.
+    /// `builtin(…)`, `zenoh{…}`, `robot{…}` or `plant("kind", {…})`.
     fn plant(&self, v: Value, parent: &Origin, task: &TaskSpec) -> Result<PlantSpec> {
-        let mut o = self.open(v, &["builtin", "zenoh", "robot"], "plant", parent, false)?;
+        let mut o = self.open(
+            v,
+            &["builtin", "zenoh", "robot", "plant"],
+            "plant",
+            parent,
+            false,
+        )?;
         match o.kind.as_str() {
+            "plant" => {
+                // The runner's kinds check their own options when they open.
+                let kind = o.string("kind")?;
+                let options = o.string_map("options")?;
+                Ok(PlantSpec::Kind {
+                    kind,
+                    options,
+                    origin: o.origin.to_string(),
+                })
+            }
             "builtin" => {
                 let model = o.string("model")?;
                 let m = self.check_builtin(&o, "model", &model, task)?;
@@ -1193,7 +1209,7 @@ impl<'h> Reader<'h> {
         match v {
             None => match plant {
                 PlantSpec::Builtin { model, .. } => Ok(ModelSpec::Builtin(model.clone())),
-                PlantSpec::Zenoh { .. } => Ok(ModelSpec::Plant),
+                PlantSpec::Zenoh { .. } | PlantSpec::Kind { .. } => Ok(ModelSpec::Plant),
                 PlantSpec::Robot { .. } => Err(err("a robot plant has no rollout service: give model = \"unicycle\" (a built-in) or zenoh{…}".into())),
             },
             Some(Value::String(s)) => {
@@ -1921,7 +1937,7 @@ impl<'h> Reader<'h> {
 }
 
 /// The name of `known` nearest to `name`, if a typo away (at most two edits).
-fn nearest<'a>(known: &[&'a str], name: &str) -> Option<&'a str> {
+pub(crate) fn nearest<'a>(known: &[&'a str], name: &str) -> Option<&'a str> {
     known
         .iter()
         .map(|k| (lev(k, name), *k))

@@ -240,13 +240,14 @@ pub(crate) const TABLE_CTORS: [&str; 11] = [
 
 /// The prelude's positional constructors, `name(a, b)`, with the keys
 /// their arguments become (and the only keys they take).
-pub(crate) const POSITIONAL_CTORS: [(&str, &[&str]); 12] = [
+pub(crate) const POSITIONAL_CTORS: [(&str, &[&str]); 13] = [
     ("ucb", &["kappa"]),
     ("ei", &["xi"]),
     ("aei", &[]),
     ("homo", &[]),
     ("poly", &["degree", "basis"]),
     ("builtin", &["model", "options"]),
+    ("plant", &["kind", "options"]),
     ("prior", &["path", "options"]),
     ("lognormal", &["mu", "sigma"]),
     ("normal", &["mu", "sigma"]),

@@ -74,6 +74,13 @@ impl Experiment {
     }
 }
 
+/// The name of `known` nearest to `name`, if a typo away (at most two
+/// edits): the "did you mean" of every unknown-key error, for crates that
+/// check options the scripts cannot (a plant kind's).
+pub fn nearest_name<'a>(known: &[&'a str], name: &str) -> Option<&'a str> {
+    convert::nearest(known, name)
+}
+
 /// The `scripts/` directory a script belongs to: the nearest ancestor
 /// directory called `scripts`, else the script's own directory.
 pub fn scripts_root(path: &Path) -> PathBuf {

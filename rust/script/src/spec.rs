@@ -307,6 +307,18 @@ pub enum PlantSpec {
         /// Free-form options.
         options: BTreeMap<String, OptionValue>,
     },
+    /// `plant("stdio", { command = "…", timeout = 10 })`: a plant of a kind
+    /// the runner registers (one file under `rust/runner/src/plants/`),
+    /// whose options that kind checks when it opens the plant.
+    Kind {
+        /// The kind's name, as the runner registers it.
+        kind: String,
+        /// Its options (string → number/string/bool), unchecked here.
+        options: BTreeMap<String, OptionValue>,
+        /// Where the script wrote `plant(…)` (file:line), for the kind's
+        /// errors about its options.
+        origin: String,
+    },
 }
 
 /// What `zenoh{…}` holds when the script gives no `timeout` (unused then).

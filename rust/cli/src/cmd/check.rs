@@ -76,6 +76,15 @@ pub fn run(a: Args) -> Result<()> {
                 let (line, space_line) = if report.kind == "experiment" {
                     let exp = hetbo_runner::app::load(path)?;
                     hetbo_runner::tuners::check_tuners(&exp)?;
+                    // A registered plant kind's options, which the script cannot check.
+                    if let hetbo_script::spec::PlantSpec::Kind {
+                        kind,
+                        options,
+                        origin,
+                    } = &exp.spec.plant
+                    {
+                        hetbo_runner::plants::check_kind(kind, options, origin)?;
+                    }
                     let s = sample_state(&exp.spec);
                     (evaluated(exp.task(), &s)?, Some(space(&exp.spec)))
                 } else {

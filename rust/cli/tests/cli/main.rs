@@ -23,3 +23,4 @@ mod robot_run;
 mod robot_start;
 mod run_output;
 mod seed_ranges;
+mod stdio_plant;

@@ -1,19 +1,179 @@
 //! The plants a worker drives, one file per kind, each with what finds or
 //! opens it: [`local`] (a built-in model stepped in this process, no
 //! network), [`lockstep`] (a simulator over Zenoh, one request per step,
-//! found by liveliness) and [`robot`] (a streaming robot). Every kind runs
-//! through [`Plant`] and the one episode loop, [`crate::episode::run`]:
-//! a new kind is one file implementing [`Plant`] (reset and step; the
-//! hooks have defaults) and its arm in [`crate::worker::Plants`].
+//! found by liveliness), [`robot`] (a streaming robot) and the registered
+//! kinds, such as [`stdio`] (a simulator process spoken to over its
+//! standard input and output). Every kind runs through [`Plant`] and the
+//! one episode loop, [`crate::episode::run`].
+//!
+//! **A new kind is one file.** Put `src/plants/NAME.rs` here with a
+//! `pub const KIND: PlantKind` (its name and the function that opens it),
+//! a [`PlantPool`] and a [`Plant`]; the build script finds every file that
+//! declares `KIND` and lists it in [`KINDS`], and an experiment names it
+//! with `plant = plant("NAME", { … })`. The scripts cannot check a kind's
+//! options (hetbo-script sits below the runner), so [`KindOptions`] does
+//! when the kind opens, and `hetbo check` opens nothing but checks them
+//! too ([`check_kind`]); its errors name the script's line. The three
+//! kinds above have their own constructors (`builtin`, `zenoh`, `robot`),
+//! checked as the script loads.
 
 pub mod local;
 pub mod lockstep;
 pub mod robot;
 
+// The registered kinds: `pub mod NAME;` for each file declaring `KIND`,
+// and `KINDS`, written by build.rs.
+include!(concat!(env!("OUT_DIR"), "/plant_kinds.rs"));
+
 use crate::engine::EpisodeError;
 use crate::error::{PlantError, RunnerError};
 use hetbo_control::RolloutModel;
-use hetbo_script::spec::ExperimentSpec;
+use hetbo_script::spec::{ExperimentSpec, OptionValue};
+use std::collections::BTreeMap;
+
+/// A kind of plant an experiment names with `plant("NAME", { … })`: what
+/// a file under `src/plants/` declares as `pub const KIND`.
+pub struct PlantKind {
+    /// The name in `plant("NAME", …)`.
+    pub name: &'static str,
+    /// The option keys it takes (for "did you mean" and `hetbo check`).
+    pub options: &'static [&'static str],
+    /// Checks the options and prepares the run's plants, `workers` of them
+    /// when the run asks for a number (`--workers`), else as many as the
+    /// kind finds or makes. Nothing is started for [`check_kind`].
+    pub open: OpenKind,
+}
+
+/// What opens a registered kind's plants: its options, and the number of
+/// workers the run asks for.
+pub type OpenKind = fn(&KindOptions<'_>, Option<usize>) -> Result<Box<dyn PlantPool>, RunnerError>;
+
+/// The plants of one run of a registered kind: one per worker.
+pub trait PlantPool: Send + Sync {
+    /// Starts or connects worker `index`'s plant (`index < workers()`);
+    /// `sim_seed` is the run's simulator seed, for a plant that mixes it
+    /// with each reset's.
+    fn plant(
+        &self,
+        index: usize,
+        sim_seed: u64,
+    ) -> Result<(Box<dyn Plant>, PlantShape), RunnerError>;
+    /// How many workers it serves.
+    fn workers(&self) -> usize {
+        1
+    }
+    /// The journal's name for the run's plant.
+    fn label(&self) -> String {
+        String::new()
+    }
+}
+
+/// The registered kind named `name`, or an error listing the kinds, with
+/// the nearest name, at the script's line `origin`.
+pub fn find_kind(name: &str, origin: &str) -> Result<&'static PlantKind, RunnerError> {
+    if let Some(k) = KINDS.iter().find(|k| k.name == name) {
+        return Ok(k);
+    }
+    let names: Vec<&str> = KINDS.iter().map(|k| k.name).collect();
+    let hint = hetbo_script::nearest_name(&names, name)
+        .map(|n| format!("; did you mean `{n}`?"))
+        .unwrap_or_default();
+    Err(RunnerError::Config(format!(
+        "{origin}: plant(\"{name}\", …): no plant kind `{name}`{hint} The registered kinds are {}; the others have their own constructors: builtin(…), zenoh{{…}}, robot{{…}}",
+        names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+    )))
+}
+
+/// Checks `plant("NAME", { … })`'s name and options without starting any
+/// plant, for `hetbo check`.
+pub fn check_kind(
+    name: &str,
+    options: &BTreeMap<String, OptionValue>,
+    origin: &str,
+) -> Result<(), RunnerError> {
+    let kind = find_kind(name, origin)?;
+    let o = KindOptions {
+        kind: kind.name,
+        options,
+        origin,
+        check_only: true,
+    };
+    (kind.open)(&o, None).map(|_| ())
+}
+
+/// A registered kind's options, read once and checked: each getter names
+/// the option and the script's line in its error, and [`KindOptions::finish`]
+/// refuses a key the kind does not take.
+pub struct KindOptions<'a> {
+    kind: &'static str,
+    options: &'a BTreeMap<String, OptionValue>,
+    origin: &'a str,
+    check_only: bool,
+}
+
+impl<'a> KindOptions<'a> {
+    /// The options of `plant(kind, options)` written at `origin`.
+    pub fn new(
+        kind: &'static str,
+        options: &'a BTreeMap<String, OptionValue>,
+        origin: &'a str,
+    ) -> Self {
+        Self {
+            kind,
+            options,
+            origin,
+            check_only: false,
+        }
+    }
+
+    /// Only checking (`hetbo check`): the kind returns after
+    /// [`KindOptions::finish`] without starting anything.
+    pub fn check_only(&self) -> bool {
+        self.check_only
+    }
+
+    /// An error about option `key`, at the script's line.
+    pub fn error(&self, key: &str, message: impl std::fmt::Display) -> RunnerError {
+        RunnerError::Config(format!(
+            "{}: plant(\"{}\", {{ {key} = … }}): {message}",
+            self.origin, self.kind
+        ))
+    }
+
+    /// A required string option.
+    pub fn string(&self, key: &str) -> Result<String, RunnerError> {
+        match self.options.get(key) {
+            Some(OptionValue::Str(s)) => Ok(s.clone()),
+            Some(other) => Err(self.error(key, format!("expected a string, got {other:?}"))),
+            None => Err(self.error(key, "missing (a string)")),
+        }
+    }
+
+    /// An optional number, > 0 and finite.
+    pub fn positive(&self, key: &str) -> Result<Option<f64>, RunnerError> {
+        match self.options.get(key) {
+            Some(OptionValue::Number(x)) if x.is_finite() && *x > 0.0 => Ok(Some(*x)),
+            Some(other) => Err(self.error(key, format!("expected a number > 0, got {other:?}"))),
+            None => Ok(None),
+        }
+    }
+
+    /// Refuses any key but `known`, naming the nearest one.
+    pub fn finish(&self, known: &[&str]) -> Result<(), RunnerError> {
+        for k in self.options.keys() {
+            if !known.contains(&k.as_str()) {
+                let hint = hetbo_script::nearest_name(known, k)
+                    .map(|n| format!("; did you mean `{n}`?"))
+                    .unwrap_or_default();
+                return Err(self.error(
+                    k,
+                    format!("unknown option{hint} (it takes {})", known.join(", ")),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
 
 /// What a plant reports after a step.
 #[derive(Debug, Clone, PartialEq)]
