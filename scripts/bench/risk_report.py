@@ -2,11 +2,12 @@
 """Tuning for the bad days: the risk benchmark's report (docs/results.md).
 
     scripts/bench/risk_report.py TASK=RUN_DIR[,RUN_DIR…][,OUTSIDE.json] … [--q 0.1] [--fail R] [--save DIR]
-    scripts/bench/risk_report.py TASK=PER_SEED.json …
+    scripts/bench/risk_report.py TASK=PER_SEED.json[,OUTSIDE.json…] …
 
 `--save DIR` writes each task's per-seed scores to DIR/TASK.json (what the
 tables are computed from; docs/results/risk/ holds the committed ones), and
-a TASK=PER_SEED.json argument reads them back instead of the runs.
+a TASK=PER_SEED.json argument reads them back instead of the runs, adding
+the methods of any outside files after it (a peer run later).
 
 Each RUN_DIR is a `hetbo run … --reevaluate N` of the task's risk
 experiments (scripts/experiments/risk/TASK*.lua: the quantile objective, the
@@ -128,10 +129,18 @@ def task_report(task: str, methods: dict[str, dict]) -> list[str]:
         lines.append(f"| {m} | {len(qs)} | {fmt(statistics.fmean(qs))} ± {fmt(se)} | {fmt(statistics.median(qs))} | "
                      f"{fmt(min(qs))} | {fmt(statistics.median(ms))} | {sum(fs)}, {statistics.median(fs):g} |")
     lines.append("")
+    # A method with fewer seeds than the default's is shown, not tested.
+    full = len(methods.get(PRIMARY, {}))
+    partial = [m for m, per in methods.items() if len(per) < full]
+    if partial:
+        lines.append("Not yet run on all seeds, so shown above and left out of the tests: "
+                     + ", ".join(f"{m} ({len(methods[m])} of {full})" for m in partial) + ".")
+        lines.append("")
     for lead, field, what in ((PRIMARY, "q", "re-evaluated q₀.₁"), (SAFE, "failures", "failed tuning episodes")):
         if lead not in methods:
             continue
-        others = [m for m in methods if m != lead and not (lead == PRIMARY and m == SAFE)]
+        others = [m for m in methods
+                  if m != lead and not (lead == PRIMARY and m == SAFE) and m not in partial]
         ps, rows = [], []
         for m in others:
             d, wins, losses = paired(methods[lead], methods[m], field)
@@ -173,14 +182,17 @@ def main(argv: list[str]) -> int:
         task, _, paths = spec.partition("=")
         methods: dict[str, dict] = {}
         parts = paths.split(",")
-        if len(parts) == 1 and parts[0].endswith(".json") and "methods" not in json.loads(Path(parts[0]).read_text()):
-            saved = json.loads(Path(parts[0]).read_text())
+        fail = fail_arg
+        runs = list(parts)
+        first = Path(parts[0])
+        if first.suffix == ".json" and "per_seed" in json.loads(first.read_text()):
+            # Saved per-seed scores, and maybe outside files to add to them.
+            saved = json.loads(first.read_text())
             methods = {m: {int(k): v for k, v in per.items()} for m, per in saved["per_seed"].items()}
             q, fail = saved["q"], saved["fail_below"]
-            out += task_report(task, methods)
-            continue
-        fail = fail_arg
-        if fail is None:
+            runs = saved["runs"] + parts[1:]
+            parts = parts[1:]
+        elif fail is None:
             bounds = {bound_of(Path(p)) for p in parts if not p.endswith(".json")}
             if len(bounds) != 1 or None in bounds:
                 raise SystemExit(f"{task}: the runs record failure bounds {bounds}; give one with --fail")
@@ -195,7 +207,7 @@ def main(argv: list[str]) -> int:
         if save is not None:
             save.mkdir(parents=True, exist_ok=True)
             tmp = save / f"{task}.json.tmp"
-            tmp.write_text(json.dumps({"task": task, "q": q, "fail_below": fail, "runs": parts,
+            tmp.write_text(json.dumps({"task": task, "q": q, "fail_below": fail, "runs": runs,
                                        "per_seed": methods}, indent=1) + "\n")
             tmp.replace(save / f"{task}.json")
         out += task_report(task, methods)
