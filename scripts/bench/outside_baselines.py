@@ -7,6 +7,7 @@
     .venv-gp/bin/python scripts/bench/outside_baselines.py --methods botorch-logei,optuna-gp
     scripts/bench/setup_hebo_venv.sh      # HEBO pins numpy < 1.25 and pymoo 0.6.0: its own venv
     .venv-hebo/bin/python scripts/bench/outside_baselines.py --methods hebo
+    … --resume        # the same command again after it died: keeps its finished seeds
 
 Methods and their recommendation rules (the point re-evaluated at a checkpoint):
 - optuna-tpe, optuna-random, optuna-gp: Optuna's TPESampler, RandomSampler and
@@ -404,6 +405,21 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+def resumed(partial: Path, res: dict) -> dict[str, list]:
+    """The finished seeds of each method in `partial`, an earlier run's file,
+    which must have been made with the same experiment and settings
+    (package versions included): each seed is a function of its index, so
+    the seeds kept are the ones this run would compute."""
+    if not partial.is_file():
+        return {}
+    old = json.loads(partial.read_text())
+    for key in ("experiment", "describe", "settings"):
+        if old.get(key) != res[key]:
+            raise SystemExit(f"--resume: {partial} was made with another {key}: "
+                             f"{json.dumps(old.get(key))[:300]} against {json.dumps(res[key])[:300]}")
+    return {m: v["seeds"] for m, v in old.get("methods", {}).items()}
+
+
 def write_json(path: Path, data: dict) -> None:
     """Written whole or not at all: a temporary file, fsynced, renamed."""
     tmp = path.with_suffix(path.suffix + ".tmp")
@@ -460,6 +476,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", default="pendulum,cartpole,acrobot",
                     help="comma-separated experiments: names under scripts/experiments or .lua paths")
     ap.add_argument("--seeds", type=int, default=20, help="seed indices K..K+S-1 per method (default 20)")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the seeds of an earlier run's .partial file (the same command) and run the rest")
     ap.add_argument("--first-seed", type=int, default=0,
                     help="the first seed index K (default 0): a long benchmark runs in parts of seeds, "
                          "each seed exactly as in a run of all seeds; benchmark_report.py joins the parts")
@@ -545,11 +563,17 @@ def main(argv: list[str] | None = None) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         partial = out.with_name(out.stem + ".partial" + out.suffix)
         res["command"] = command
+        done = resumed(partial, res) if a.resume else {}
         for m in methods:
-            seeds = []
+            seeds = [sd for sd in done.get(m, []) if a.first_seed <= sd["seed_index"] < a.first_seed + a.seeds]
             res["methods"][m] = {"sampler": OPTUNA.get(m, m), "seeds": seeds}
+            if seeds:
+                print(f"{res['task']} {m}: {len(seeds)} seed(s) kept from {partial}", file=sys.stderr, flush=True)
             for s in range(a.first_seed, a.first_seed + a.seeds):
+                if any(sd["seed_index"] == s for sd in seeds):
+                    continue
                 seeds.append(run_seed(ev, desc, m, s, ta, reevals))
+                seeds.sort(key=lambda sd: sd["seed_index"])
                 print(f"{res['task']} {m} seed {s}: re-evaluated "
                       + ", ".join(f"@{c} {fmt(v['reeval_mean'])}" for c, v in seeds[-1]["checkpoints"].items()),
                       file=sys.stderr, flush=True)
