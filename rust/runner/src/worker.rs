@@ -71,15 +71,8 @@ impl Plants {
                     return Err(RunnerError::Config("plant = builtin(…, { init = {…} }): a fixed initial state is not served by the built-in simulator; use init = \"random\" or \"nominal\"".into()));
                 }
                 // The built-in plant needs no network; only a remote
-                // rollout model does, found without listening or connecting.
-                let link = match spec.model {
-                    ModelSpec::Remote { .. } => {
-                        let cfg = cfg.with_endpoints(Role::Runtime, &[], &[])?;
-                        let session = hetbo_link::open_session(&cfg, Role::Runtime)?;
-                        Some(Link { session, cfg })
-                    }
-                    ModelSpec::Builtin(_) | ModelSpec::Plant => None,
-                };
+                // rollout model does.
+                let link = Link::for_model(spec, cfg)?;
                 Ok(Self {
                     link,
                     mode: PlantMode::Local {
@@ -109,14 +102,7 @@ impl Plants {
                 let k = find_kind(kind, origin)?;
                 let pool = (k.open)(&KindOptions::new(k.name, options, origin), workers)?;
                 // A remote rollout model is the only use of a session here.
-                let link = match spec.model {
-                    ModelSpec::Remote { .. } => {
-                        let cfg = cfg.with_endpoints(Role::Runtime, &[], &[])?;
-                        let session = hetbo_link::open_session(&cfg, Role::Runtime)?;
-                        Some(Link { session, cfg })
-                    }
-                    ModelSpec::Builtin(_) | ModelSpec::Plant => None,
-                };
+                let link = Link::for_model(spec, cfg)?;
                 Ok(Self {
                     link,
                     workers: pool.workers(),
@@ -159,6 +145,21 @@ impl Plants {
         self.link
             .as_ref()
             .ok_or_else(|| RunnerError::Config("this plant has no Zenoh session".into()))
+    }
+}
+
+impl Link {
+    /// The session a plant without a network of its own needs: one only
+    /// for a remote rollout model, found without listening or connecting.
+    fn for_model(spec: &ExperimentSpec, cfg: LinkConfig) -> Result<Option<Self>, RunnerError> {
+        Ok(match spec.model {
+            ModelSpec::Remote { .. } => {
+                let cfg = cfg.with_endpoints(Role::Runtime, &[], &[])?;
+                let session = hetbo_link::open_session(&cfg, Role::Runtime)?;
+                Some(Link { session, cfg })
+            }
+            ModelSpec::Builtin(_) | ModelSpec::Plant => None,
+        })
     }
 }
 

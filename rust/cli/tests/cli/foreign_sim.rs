@@ -9,20 +9,7 @@ use std::process::Command;
 use std::time::Duration;
 
 fn experiment(tag: &str, plant: &str) -> TempFile {
-    experiment_copy(
-        "pendulum",
-        tag,
-        &[
-            (
-                "plant = builtin(\"pendulum\", { init = \"random\" })",
-                plant,
-            ),
-            ("iterations = 20", "iterations = 2"),
-            ("steps = 200", "steps = 20"),
-            ("episodes = 3", "episodes = 1"),
-            ("init = 5", "init = 2"),
-        ],
-    )
+    small_pendulum(tag, plant, 2, 1, 20)
 }
 
 fn run(exp: &TempFile, dir: &std::path::Path, edits: &[(&str, &str)]) -> Finished {

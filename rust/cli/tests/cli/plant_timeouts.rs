@@ -9,20 +9,7 @@ use std::time::Duration;
 /// The pendulum experiment on an external plant (MPPI rolls out the
 /// built-in model), a few short episodes.
 fn experiment(tag: &str, plant: &str) -> TempFile {
-    experiment_copy(
-        "pendulum",
-        tag,
-        &[
-            (
-                "plant = builtin(\"pendulum\", { init = \"random\" })",
-                plant,
-            ),
-            ("iterations = 20", "iterations = 2"),
-            ("steps = 200", "steps = 3"),
-            ("episodes = 3", "episodes = 1"),
-            ("init = 5", "init = 2"),
-        ],
-    )
+    small_pendulum(tag, plant, 2, 1, 3)
 }
 
 /// Runs the experiment against a `hetbo sim pendulum` whose every step takes

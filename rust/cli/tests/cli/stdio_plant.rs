@@ -9,22 +9,9 @@ use crate::support::*;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-/// The pendulum experiment from hanging still on `plant`, with `edits` more.
+/// The pendulum experiment on `plant`: 3 points of 2 episodes of 40 steps.
 fn experiment(tag: &str, plant: &str) -> TempFile {
-    experiment_copy(
-        "pendulum",
-        tag,
-        &[
-            (
-                "plant = builtin(\"pendulum\", { init = \"random\" })",
-                plant,
-            ),
-            ("iterations = 20", "iterations = 3"),
-            ("steps = 200", "steps = 40"),
-            ("episodes = 3", "episodes = 2"),
-            ("init = 5", "init = 2"),
-        ],
-    )
+    small_pendulum(tag, plant, 3, 2, 40)
 }
 
 fn run(exp: &TempFile, out: &Path) -> Finished {

@@ -35,6 +35,32 @@ pub fn experiment_copy(name: &str, tag: &str, edits: &[(&str, &str)]) -> TempFil
     TempFile(p)
 }
 
+/// The pendulum experiment on `plant` (MPPI rolls out the built-in model),
+/// shrunk to `iterations` points of `episodes` episodes of `steps` steps
+/// and a design of 2.
+pub fn small_pendulum(
+    tag: &str,
+    plant: &str,
+    iterations: usize,
+    episodes: usize,
+    steps: usize,
+) -> TempFile {
+    experiment_copy(
+        "pendulum",
+        tag,
+        &[
+            (
+                "plant = builtin(\"pendulum\", { init = \"random\" })",
+                plant,
+            ),
+            ("iterations = 20", &format!("iterations = {iterations}")),
+            ("steps = 200", &format!("steps = {steps}")),
+            ("episodes = 3", &format!("episodes = {episodes}")),
+            ("init = 5", "init = 2"),
+        ],
+    )
+}
+
 /// The committed pubsub.toml with each `(from, to)` replacement made (every
 /// `from` must occur), written to `dir`.
 pub fn pubsub_copy(dir: &Path, edits: &[(&str, &str)]) -> PathBuf {
