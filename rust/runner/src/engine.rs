@@ -493,11 +493,13 @@ fn worker_main(w: usize, factory: &dyn WorkerFactory, queue: &Queue, tx: &mpsc::
                 )
             },
         );
-        let lost = matches!(r, Err(EpisodeError::Lost(_)));
+        // A lost plant is gone; after a fatal error the run stops, so
+        // this worker starts nothing more.
+        let failed = r.is_err();
         if tx
             .send(Msg::Done(w, job, r, t0.elapsed().as_secs_f64()))
             .is_err()
-            || lost
+            || failed
         {
             return;
         }
@@ -792,11 +794,35 @@ impl<'a> Coordinator<'a> {
                 self.worker_lost(w, job, cause.to_string())?;
                 Ok(None)
             }
-            Err(source @ EpisodeError::Fatal(_)) => Err(RunnerError::Episode {
-                job: job.key.to_string(),
-                source,
-            }),
+            Err(source @ EpisodeError::Fatal(_)) => {
+                let err = RunnerError::Episode {
+                    job: job.key.to_string(),
+                    source,
+                };
+                self.drain()?;
+                Err(err)
+            }
         }
+    }
+
+    /// The run stops: no episode starts any more, and the ones other
+    /// workers are running are awaited and journalled, so that a resume
+    /// does not run them again (a robot ends its episode as usual).
+    fn drain(&mut self) -> Result<()> {
+        self.pool.queue.close();
+        // Every worker ends after its current episode; then the channel closes.
+        while let Ok(msg) = self.pool.rx.recv() {
+            if let Msg::Done(w, job, Ok(out), wall) = msg {
+                self.ran += 1;
+                let rec = record(&job, &out, wall, self.plants[w].clone(), w, None);
+                self.journal.append(&Entry::Episode(rec.clone()))?;
+                self.obs.event(&Event::Episode {
+                    rec: &rec,
+                    reused: false,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Worker `w` died running `job`: journal it, and queue the job again
@@ -1448,6 +1474,75 @@ mod tests {
         let j = journal::read(&b.path().join("journal.jsonl")).unwrap();
         assert_eq!(j.lost.len(), 1);
         assert!(j.episodes.iter().all(|e| e.worker != 1 || e.steps == 5));
+    }
+
+    /// Worker 0 refuses its first episode (a fatal error); worker 1 takes
+    /// 300 ms an episode. Counts each worker's episodes.
+    struct FatalWorker {
+        index: usize,
+        started: Arc<[AtomicUsize; 2]>,
+    }
+    impl EpisodeWorker for FatalWorker {
+        fn plant(&self) -> String {
+            format!("toy/{}", self.index)
+        }
+        fn deterministic(&self) -> bool {
+            false
+        }
+        fn episode(
+            &mut self,
+            x: &[f64],
+            _seed: u64,
+        ) -> std::result::Result<EpisodeOutcome, EpisodeError> {
+            self.started[self.index].fetch_add(1, Ordering::SeqCst);
+            if self.index == 0 {
+                return Err(EpisodeError::fatal(std::io::Error::other("bad action")));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(300));
+            Ok(EpisodeOutcome {
+                ret: x[0],
+                steps: 5,
+            })
+        }
+    }
+    struct FatalWorkers(Arc<[AtomicUsize; 2]>);
+    impl WorkerFactory for FatalWorkers {
+        fn make(&self, i: usize) -> std::result::Result<Box<dyn EpisodeWorker>, RunnerError> {
+            Ok(Box::new(FatalWorker {
+                index: i,
+                started: self.0.clone(),
+            }))
+        }
+    }
+
+    #[test]
+    fn after_a_fatal_episode_nothing_starts_and_what_ran_is_journalled() {
+        let d = tempfile::tempdir().unwrap();
+        let s = spec();
+        let p = d.path().join("journal.jsonl");
+        let mut open = || Journal::create(&p, &s);
+        let started = Arc::new([AtomicUsize::new(0), AtomicUsize::new(0)]);
+        let workers = FatalWorkers(started.clone());
+        let ex = Execution {
+            spec: &s,
+            tuners: &ToyTuners,
+            workers: &workers,
+            n_workers: 2,
+            how: Start::Run,
+            replay: false,
+            cost_path: None,
+        };
+        let e = execute(&ex, vec![], &mut open, &mut Quiet).unwrap_err();
+        assert!(e.to_string().contains("bad action"), "{e}");
+        // The failing worker took no second episode.
+        assert_eq!(started[0].load(Ordering::SeqCst), 1);
+        // Every episode the other worker started finished and is journalled,
+        // and it started at most the one it held when the error came.
+        let j = journal::read(&p).unwrap();
+        let ran = started[1].load(Ordering::SeqCst);
+        assert!(ran <= 2, "{ran} episodes after the fatal error");
+        assert_eq!(j.episodes.len(), ran, "{:?}", j.episodes);
+        assert!(j.episodes.iter().all(|e| e.worker == 1));
     }
 
     #[test]

@@ -93,8 +93,6 @@ fn script(dir: &Path, name: &str, body: &str) -> PathBuf {
     p
 }
 
-// After a refused episode the worker may already be waiting on its next
-// reset, which these never answer: `timeout = 1` keeps that wait short.
 const DESCRIBE: &str = "read l; echo '{\"obs_dim\":2,\"action_dim\":1,\"state_dim\":2}'";
 
 #[test]
@@ -118,7 +116,7 @@ fn a_process_that_exits_says_nonsense_or_stays_silent_stops_the_run_naming_it() 
                 "nonsense.sh",
                 &format!("{DESCRIBE}; read l; echo 'state: 1 2'; sleep 30"),
             ),
-            ", timeout = 1",
+            "",
             vec!["reset: the reply is not JSON", "state: 1 2"],
         ),
         (
@@ -128,7 +126,7 @@ fn a_process_that_exits_says_nonsense_or_stays_silent_stops_the_run_naming_it() 
                 "short.sh",
                 &format!("{DESCRIBE}; read l; echo '{{\"state\":[1]}}'; sleep 30"),
             ),
-            ", timeout = 1",
+            "",
             vec!["reset: `state` must be 2 finite numbers, got [1]"],
         ),
         (
@@ -140,7 +138,7 @@ fn a_process_that_exits_says_nonsense_or_stays_silent_stops_the_run_naming_it() 
                     "{DESCRIBE}; read l; echo '{{\"error\":\"seed out of range\"}}'; sleep 30"
                 ),
             ),
-            ", timeout = 1",
+            "",
             vec!["reset: the plant answered with an error: seed out of range"],
         ),
         (
@@ -160,6 +158,9 @@ fn a_process_that_exits_says_nonsense_or_stays_silent_stops_the_run_naming_it() 
         );
         let r = run(&exp, &d.path().join(tag));
         assert!(!r.status.success(), "{tag}: the run succeeded");
+        // A refused episode stops the run at once: no worker waits out the
+        // 10 s timeout on a next reset the process never answers.
+        assert!(r.took < Duration::from_secs(8), "{tag}: took {:?}", r.took);
         for w in want {
             assert!(r.stderr.contains(w), "{tag}: no {w:?} in:\n{}", r.stderr);
         }
