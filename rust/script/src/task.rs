@@ -494,19 +494,18 @@ impl Task {
         };
         let names = self.params.as_ref().map(|(_, n)| n.as_slice());
         let values = self.param_values.borrow().clone();
-        let running = trace_fn(
-            &self.host,
-            &self.objective,
+        let inputs = TraceInputs {
+            host: &self.host,
             sign,
-            no,
-            nu,
-            false,
+            obs_dim: no,
+            action_dim: nu,
             names,
-            &values,
-        )?;
+            values: &values,
+        };
+        let running = trace_fn(&inputs, &self.objective, false)?;
         let terminal = match &self.terminal {
             Some((f, _)) => Some(
-                trace_fn(&self.host, f, sign, no, 0, true, names, &values)
+                trace_fn(&inputs, f, true)
                     .map_err(|e| format!("terminal cost `{}`: {e}", f.name))?,
             ),
             None => None,
@@ -1319,18 +1318,34 @@ impl Cost for Traced {
     }
 }
 
-/// Runs the prelude's tracer on `f` and decodes its instructions.
-#[allow(clippy::too_many_arguments)] // the trace's inputs, one each
-fn trace_fn(
-    host: &Host,
-    f: &UserFn,
+/// What a task's functions are traced with: its shapes, the sign that
+/// makes a reward a cost, and its parameters (names and values), the same
+/// for the running and the terminal cost.
+struct TraceInputs<'a> {
+    host: &'a Host,
     sign: f64,
-    no: usize,
-    nu: usize,
+    obs_dim: usize,
+    action_dim: usize,
+    names: Option<&'a [String]>,
+    values: &'a [f64],
+}
+
+/// Runs the prelude's tracer on `f` (the terminal cost when `terminal`:
+/// no action, no t) and decodes its instructions.
+fn trace_fn(
+    inputs: &TraceInputs<'_>,
+    f: &UserFn,
     terminal: bool,
-    names: Option<&[String]>,
-    values: &[f64],
 ) -> std::result::Result<Program, String> {
+    let TraceInputs {
+        host,
+        sign,
+        obs_dim: no,
+        action_dim,
+        names,
+        values,
+    } = *inputs;
+    let nu = if terminal { 0 } else { action_dim };
     let trace: Function = host
         .prelude()
         .get("trace")
