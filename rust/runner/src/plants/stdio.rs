@@ -130,7 +130,8 @@ impl StdioPlant {
         index: usize,
     ) -> Result<(Self, PlantShape), RunnerError> {
         let program = argv.first().map(String::as_str).unwrap_or_default();
-        let label = format!("stdio:{program}/{index}");
+        // The whole command: what ran is what the journal records.
+        let label = format!("stdio:{}/{index}", argv.join(" "));
         let mut child = Command::new(program)
             .args(&argv[1..])
             .stdin(Stdio::piped())
