@@ -80,7 +80,11 @@ pub fn find_kind(name: &str, origin: &str) -> Result<&'static PlantKind, RunnerE
         .unwrap_or_default();
     Err(RunnerError::Config(format!(
         "{origin}: plant(\"{name}\", …): no plant kind `{name}`{hint} The registered kinds are {}; the others have their own constructors: builtin(…), zenoh{{…}}, robot{{…}}",
-        names.iter().map(|n| format!("`{n}`")).collect::<Vec<_>>().join(", ")
+        KINDS
+            .iter()
+            .map(|k| format!("`{}` ({})", k.name, k.options.join(", ")))
+            .collect::<Vec<_>>()
+            .join(", ")
     )))
 }
 
