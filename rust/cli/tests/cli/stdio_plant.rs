@@ -185,7 +185,7 @@ fn check_names_an_unknown_kind_and_option_at_the_scripts_line() {
         ),
         (
             "plant = plant(\"stdio\", { command = \"./no/such/simulator\" })",
-            "`./no/such/simulator` is not a file here nor a program on PATH",
+            "`./no/such/simulator` is not a file here (",
         ),
         (
             "plant = plant(\"stdio\", { command = \"sh\", timeout = -1 })",

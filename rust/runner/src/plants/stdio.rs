@@ -55,9 +55,15 @@ fn open(o: &KindOptions<'_>, workers: Option<usize>) -> Result<Box<dyn PlantPool
     }
     let timeout = o.positive("timeout")?.unwrap_or(DEFAULT_TIMEOUT_S);
     if which(&argv[0]).is_none() {
+        let here = std::env::current_dir()
+            .map(|d| d.display().to_string())
+            .unwrap_or_else(|_| "?".into());
         return Err(o.error(
             "command",
-            format!("`{}` is not a file here nor a program on PATH", argv[0]),
+            format!(
+                "`{}` is not a file here ({here}, where hetbo runs and starts it) nor a program on PATH",
+                argv[0]
+            ),
         ));
     }
     Ok(Box::new(Pool {
