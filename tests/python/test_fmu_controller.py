@@ -388,3 +388,102 @@ def test_a_tuned_task_parameter_travels_in_the_fmu(built, scripts, tmp_path):
     bad = hetbo("export-fmu", exp, "--param", "w_torque=1", "--out", tmp_path / "bad.fmu", check=False)
     assert bad.returncode != 0
     assert "task `pendulum_weighted` has no parameter `w_torque`; its params are w_effort" in bad.stderr
+
+
+# The shipped cart-pole with its cost weights as task parameters (sorted by
+# name: w_angle, w_omega, w_pos, w_vel); --cost script, since at the
+# default weights the Rust cost equals the task's and auto would pick it.
+WEIGHTS_EXP = ROOT / "scripts" / "experiments" / "cartpole_weights.lua"
+WEIGHTS = ["--lambda", "1", "--sigma", "2", "--horizon", "10", "--rollouts", "100", "--cost", "script"]
+CARTPOLE = {3: ROOT / "models" / "fmu" / "cartpole_fmi3.fmu", 2: ROOT / "models" / "fmu" / "cartpole.fmu"}
+CP_STEPS = 100
+
+
+def cartpole_loop(controller, fmi, start=None, change=None):
+    """CP_STEPS closed-loop steps with the cart-pole plant FMU; `start` is
+    set before initialisation, `change = (k, {name: value})` before step k."""
+    c = master.Block(controller, "controller")
+    p = master.Block(CARTPOLE[fmi], "plant")
+    h = c.md.defaultExperiment.stepSize
+    c.init(start)
+    p.init()
+    try:
+        if change is None:
+            return master.closed_loop(c, p, CP_STEPS, float(h))["actions"]
+        k, values = change
+        first = master.closed_loop(c, p, k, float(h))["actions"]
+        c.set(list(values), list(values.values()))
+        rest = master.closed_loop(c, p, CP_STEPS - k, float(h), t0=k * float(h))["actions"]
+        return first + rest
+    finally:
+        c.close()
+        p.close()
+
+
+@pytest.mark.parametrize("fmi", [3, 2])
+def test_a_task_parameter_set_in_the_fmu_is_the_export_at_that_value(built, fmi, tmp_path):
+    """task.w_angle of an FMU exported at the default (500), set to 50
+    before initialisation, gives the actions of the FMU exported with
+    `--param w_angle=50` and of `hetbo episode --param w_angle=50`; set
+    between steps, it changes the actions from that step on."""
+    default = tmp_path / "default.fmu"
+    r = hetbo("export-fmu", WEIGHTS_EXP, *WEIGHTS, "--seed", SEED, "--fmi", fmi, "--out", default)
+    assert "the task's Lua cost" in r.stdout, r.stdout
+    md = read_model_description(str(default))
+    by_name = {v.name: v for v in md.modelVariables}
+    # The variables every FMU of the model has keep their references.
+    for name, vr in [("force", 0), ("x", 1), ("theta_dot", 4), ("lambda", 5), ("sigma", 6), ("seed", 9)]:
+        assert by_name[name].valueReference == vr, name
+    if fmi == 3:
+        assert by_name["time"].valueReference == 10
+    task = [(v.name, v.valueReference, float(v.start), v.causality, v.variability)
+            for v in md.modelVariables if v.name.startswith("task.")]
+    assert task == [(f"task.{n}", vr, start, "parameter", "tunable") for n, vr, start in
+                    [("w_angle", 11, 500.0), ("w_omega", 12, 1.0), ("w_pos", 13, 1.0), ("w_vel", 14, 1.0)]]
+    assert "p.w_angle" in by_name["task.w_angle"].description
+
+    at50 = tmp_path / "at50.fmu"
+    hetbo("export-fmu", WEIGHTS_EXP, *WEIGHTS, "--param", "w_angle=50", "--seed", SEED, "--fmi", fmi,
+          "--out", at50)
+    assert float({v.name: v for v in read_model_description(str(at50)).modelVariables}["task.w_angle"].start) == 50.0
+    want = cartpole_loop(at50, fmi)
+    base = cartpole_loop(default, fmi)
+    assert base != want
+    assert cartpole_loop(default, fmi, start={"task.w_angle": 50.0}) == want
+    # hetbo episode, with its own plant, at the same value.
+    path = tmp_path / "episode.json"
+    hetbo("episode", WEIGHTS_EXP, *WEIGHTS, "--param", "w_angle=50", "--init", "nominal", "--seed", SEED,
+          "--steps", CP_STEPS, "--actions", path)
+    assert json.loads(path.read_text())["actions"] == want
+
+    # Between steps: the same actions up to the change, others from it on.
+    k = 40
+    mixed = cartpole_loop(default, fmi, change=(k, {"task.w_angle": 50.0}))
+    assert mixed[:k] == base[:k]
+    assert mixed[k] != base[k]
+    assert sum(a != b for a, b in zip(mixed[k:], base[k:])) > (CP_STEPS - k) // 2
+
+
+def test_task_parameter_errors_name_the_variable(built, tmp_path):
+    """A non-finite task parameter is refused with its name in the log; the
+    instance keeps its value. The Rust cost has no task parameters."""
+    path = tmp_path / "weights.fmu"
+    hetbo("export-fmu", WEIGHTS_EXP, *WEIGHTS, "--out", path)
+    log = Log()
+    c = master.Block(path, "c", logger=log.fmi3)
+    for bad in (float("nan"), float("inf")):
+        with pytest.raises(Exception):
+            c.set(["task.w_angle"], [bad])
+    assert "task.w_angle is not finite" in log.text(), log.text()
+    assert c.get(["task.w_angle"]) == [500.0]
+    c.init()
+    c.set(["task.w_pos"], [3.0])
+    assert c.get(["task.w_pos"]) == [3.0]
+    with pytest.raises(Exception):
+        c.fmu.setFloat64([15], [1.0])
+    assert "value reference 15" in log.text(), log.text()
+    c.close()
+    rust = tmp_path / "rust.fmu"
+    r = hetbo("export-fmu", WEIGHTS_EXP, "--out", rust)
+    assert "the Rust cost of `cartpole`" in r.stdout, r.stdout
+    assert not [v for v in read_model_description(str(rust)).modelVariables if v.name.startswith("task.")]

@@ -534,6 +534,9 @@ pub struct Controller<R = ModelDynamics<Builtin>, C = Box<dyn Cost>> {
     model: R,
     cost: C,
     mppi: Mppi,
+    /// The names of the task parameters the cost reads, in the task's
+    /// order (a script cost of [`Controller::new`]; else empty).
+    task_params: Vec<String>,
 }
 
 impl<R, C> std::fmt::Debug for Controller<R, C> {
@@ -560,6 +563,7 @@ impl<R: RolloutModel, C: CostRef> Controller<R, C> {
             model,
             cost,
             mppi: Mppi::new(valid, seed),
+            task_params: Vec::new(),
         })
     }
 
@@ -570,6 +574,7 @@ impl<R: RolloutModel, C: CostRef> Controller<R, C> {
             model,
             cost,
             mppi: Mppi::new(params, seed),
+            task_params: Vec::new(),
         }
     }
 
@@ -598,6 +603,26 @@ impl<R: RolloutModel, C: CostRef> Controller<R, C> {
     /// Changes λ and σ_ε (one σ for all action dimensions, or one each).
     pub fn set_lambda_sigma(&mut self, lambda: f64, sigma: &[f64]) -> Result<()> {
         Ok(self.mppi.set_lambda_sigma(lambda, sigma)?)
+    }
+
+    /// The names of the task parameters [`Controller::set_task_params`]
+    /// takes, in the task's order: those a script cost's task declares
+    /// (built by [`Controller::new`]); empty for a built-in cost.
+    pub fn task_param_names(&self) -> &[String] {
+        &self.task_params
+    }
+
+    /// Sets the cost's task parameters (`p`), one value per
+    /// [`Controller::task_param_names`] entry, each finite: the next
+    /// [`Controller::step`] optimises the cost at these values. A value the
+    /// task refuses is an error naming the parameter; nothing is changed.
+    pub fn set_task_params(&mut self, values: &[f64]) -> Result<()> {
+        self.cost.cost().set_params(values).map_err(|e| {
+            match e.downcast::<hetbo_script::ScriptError>() {
+                Ok(s) => ControlError::Script(*s),
+                Err(e) => ControlError::Mppi(MppiError::Cost(e)),
+            }
+        })
     }
 
     /// A new episode with this seed: zero nominal sequence.
@@ -636,6 +661,7 @@ impl Controller {
         let model = model_of(&spec.model)?;
         let valid = spec.params().validate(model.action_dim())?;
         spec.check_memory()?;
+        let mut task_params = Vec::new();
         let cost: Box<dyn Cost> = match &spec.cost {
             CostSource::Builtin => match costs::builtin(model.name()) {
                 Some(c) => c,
@@ -681,6 +707,7 @@ impl Controller {
                     })?;
                     exp.task().set_params(&values)?;
                 }
+                task_params = t.params.iter().map(|(n, _)| n.clone()).collect();
                 Box::new(exp.task().clone())
             }
         };
@@ -688,6 +715,7 @@ impl Controller {
             model: ModelDynamics(model),
             cost,
             mppi: Mppi::new(valid, spec.seed),
+            task_params,
         })
     }
 
@@ -893,6 +921,66 @@ mod tests {
                 );
             }
         }
+    }
+
+    fn weights_spec(w_angle: f64) -> ControllerSpec {
+        let mut s = ControllerSpec::builtin("cartpole", 1.0, vec![2.0], 10, 64, 5).unwrap();
+        s.cost = CostSource::Script {
+            experiment: "experiments/cartpole_weights.lua".into(),
+        };
+        s.task_params = [
+            ("w_angle", w_angle),
+            ("w_omega", 1.0),
+            ("w_pos", 1.0),
+            ("w_vel", 1.0),
+        ]
+        .map(|(n, v)| (n.to_string(), v))
+        .to_vec();
+        s
+    }
+
+    /// set_task_params on a controller built at w_angle = 500 gives the
+    /// actions of one built at 50; bad values are refused by name and
+    /// leave the cost as it was.
+    #[test]
+    fn set_task_params_is_the_controller_built_at_those_values() {
+        let mut want = Controller::new(&weights_spec(50.0), Some(&scripts())).unwrap();
+        let mut c = Controller::new(&weights_spec(500.0), Some(&scripts())).unwrap();
+        assert_eq!(
+            c.task_param_names(),
+            ["w_angle", "w_omega", "w_pos", "w_vel"]
+        );
+        let init = c.model().initial_state();
+        let (at500, _) = actions(
+            &mut Controller::new(&weights_spec(500.0), Some(&scripts())).unwrap(),
+            &init,
+            10,
+        );
+        c.set_task_params(&[50.0, 1.0, 1.0, 1.0]).unwrap();
+        let (a, _) = actions(&mut c, &init, 10);
+        assert_eq!(a, actions(&mut want, &init, 10).0);
+        assert_ne!(a, at500);
+        let e = c
+            .set_task_params(&[f64::NAN, 1.0, 1.0, 1.0])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("w_angle"), "{e}");
+        let e = c.set_task_params(&[1.0, 1.0, 1.0]).unwrap_err().to_string();
+        assert!(e.contains("task parameters"), "{e}");
+        // Unchanged by the refusals: still the w_angle = 50 cost.
+        c.reset(5);
+        want.reset(5);
+        assert_eq!(actions(&mut c, &init, 5).0, actions(&mut want, &init, 5).0);
+        // A built-in cost takes no parameters.
+        let mut b = Controller::new(
+            &ControllerSpec::builtin("cartpole", 1.0, vec![2.0], 10, 64, 5).unwrap(),
+            None,
+        )
+        .unwrap();
+        assert!(b.task_param_names().is_empty());
+        b.set_task_params(&[]).unwrap();
+        let e = b.set_task_params(&[1.0]).unwrap_err().to_string();
+        assert!(e.contains("no task parameters"), "{e}");
     }
 
     #[test]

@@ -6,7 +6,11 @@
 //! `nu..nu+no` the observation (inputs), then `lambda` and one σ_ε per
 //! action dimension (tunable parameters), then `horizon`, `rollouts` and
 //! `seed` (fixed integer parameters: FMI 3.0 UInt64, FMI 2.0 Integer); FMI
-//! 3.0 adds `time` after them ([`ControllerInstance::time_vr`]).
+//! 3.0 adds `time` after them ([`ControllerInstance::time_vr`]). With a
+//! script cost, the task's parameters (`p`) follow, one tunable real each
+//! named `task.<name>`, from `time`'s reference + 1 on in both versions
+//! (FMI 2.0 has no variable at `time`'s reference), so every reference
+//! before them is that of an FMU of a task without parameters.
 //!
 //! Every value is checked where it is set: a size of 0, a seed from 2^53 on,
 //! a horizon or rollout count past [`SIZE_MAX`], or a T × M whose buffers
@@ -38,7 +42,32 @@ pub fn parameter_names(spec: &ControllerSpec) -> Vec<String> {
     let mut v = vec!["lambda".to_string()];
     v.extend(sigma_names(spec));
     v.extend(["horizon", "rollouts", "seed"].map(String::from));
+    v.extend(task_param_names(spec));
     v
+}
+
+/// The FMU variables of the task's parameters, `task.<name>` in the task's
+/// order: the cost's `p.<name>`, kept apart from λ, σ and the sizes by the
+/// prefix. Empty for a built-in cost, which has none.
+pub fn task_param_names(spec: &ControllerSpec) -> Vec<String> {
+    match spec.cost {
+        hetbo_control::CostSource::Builtin => Vec::new(),
+        hetbo_control::CostSource::Script { .. } => spec
+            .task_params
+            .iter()
+            .map(|(n, _)| format!("task.{n}"))
+            .collect(),
+    }
+}
+
+/// The exported values of [`task_param_names`]' variables.
+fn task_param_starts(spec: &ControllerSpec) -> Vec<f64> {
+    match spec.cost {
+        hetbo_control::CostSource::Builtin => Vec::new(),
+        hetbo_control::CostSource::Script { .. } => {
+            spec.task_params.iter().map(|(_, v)| *v).collect()
+        }
+    }
 }
 
 /// `sigma` for one action dimension, else `sigma_<action name>`.
@@ -70,6 +99,8 @@ pub enum CtrlVar {
     Rollouts,
     /// Seed (fixed parameter).
     Seed,
+    /// Task parameter `i` of a script cost (tunable parameter).
+    TaskParam(usize),
 }
 
 impl CtrlVar {
@@ -93,9 +124,10 @@ pub struct CtrlSnapshot {
     state: Option<ControllerState>,
     lambda: f64,
     sigma: Vec<f64>,
+    task_params: Vec<f64>,
 }
 
-const CTRL_TAG: &[u8; 8] = b"HBMPPIS2";
+const CTRL_TAG: &[u8; 8] = b"HBMPPIS3";
 /// The tag's first bytes, shared by every version of the format.
 const CTRL_TAG_FAMILY: &[u8; 7] = b"HBMPPIS";
 /// Longest fingerprint a serialized state may carry.
@@ -104,8 +136,8 @@ const FINGERPRINT_MAX: usize = 4096;
 impl CtrlSnapshot {
     /// Little-endian bytes: tag, the fingerprint's length (u32) and UTF-8
     /// bytes, phase, nu, no, horizon (u32 each); time,
-    /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); then a
-    /// byte saying whether a controller state follows, and if so its seed,
+    /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); the
+    /// task parameters' count (u32) and values (f64); then a byte saying whether a controller state follows, and if so its seed,
     /// step count (u64), λ, σ_ε and nominal sequence (f64).
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::new();
@@ -128,6 +160,8 @@ impl CtrlSnapshot {
         self.sigma.iter().for_each(|v| f(&mut b, v));
         b.extend_from_slice(&self.rollouts.to_le_bytes());
         b.extend_from_slice(&self.seed.to_le_bytes());
+        b.extend_from_slice(&(self.task_params.len() as u32).to_le_bytes());
+        self.task_params.iter().for_each(|v| f(&mut b, v));
         match &self.state {
             None => b.push(0),
             Some(s) => {
@@ -192,6 +226,8 @@ pub struct ControllerInstance {
     action: Vec<f64>,
     lambda: f64,
     sigma: Vec<f64>,
+    /// The task parameters' values, in [`task_param_names`]' order.
+    task_params: Vec<f64>,
     horizon: u64,
     rollouts: u64,
     seed: u64,
@@ -268,8 +304,24 @@ impl ControllerInstance {
                 ctrl.model().action_dim()
             )));
         }
+        // The variables are the spec's; the cost must read exactly those.
+        let names: Vec<&str> = match spec.cost {
+            hetbo_control::CostSource::Builtin => Vec::new(),
+            hetbo_control::CostSource::Script { .. } => {
+                spec.task_params.iter().map(|(n, _)| n.as_str()).collect()
+            }
+        };
+        if names != ctrl.task_param_names() {
+            return Err(FmuError::Resource(format!(
+                "controller.json lists the task parameters [{}], the task of `{}` declares [{}] (export it again)",
+                names.join(", "),
+                spec.name,
+                ctrl.task_param_names().join(", ")
+            )));
+        }
         let dt = ctrl.model().dt();
         Ok(Self {
+            task_params: task_param_starts(&spec),
             fingerprint: fingerprint(&crate::xml::controller_guid(&spec.to_json()), &spec),
             obs: vec![0.0; no],
             action: vec![0.0; nu],
@@ -305,15 +357,28 @@ impl ControllerInstance {
         s.check_memory().map(|_| ()).map_err(ctrl_err)
     }
 
-    /// Number of variables shared by both FMI versions.
+    /// Number of variables before `time`'s reference, shared by both FMI
+    /// versions (the task parameters come after `time`).
     pub fn var_count(&self) -> usize {
         let (nu, no) = (self.action.len(), self.obs.len());
         nu + no + 1 + nu + 3
     }
 
-    /// FMI 3.0's `time`: the reference after all others.
+    /// FMI 3.0's `time`: the reference after the variables of
+    /// [`ControllerInstance::var_count`], before the task parameters.
     pub fn time_vr(&self) -> u32 {
         self.var_count() as u32
+    }
+
+    /// One past the last value reference: after `time` and the task
+    /// parameters.
+    pub fn vr_end(&self) -> u32 {
+        (self.var_count() + 1 + self.task_params.len()) as u32
+    }
+
+    /// Number of task-parameter variables (0 for a built-in cost).
+    pub fn task_param_count(&self) -> usize {
+        self.task_params.len()
     }
 
     /// Resolves a value reference.
@@ -334,10 +399,12 @@ impl ControllerInstance {
             CtrlVar::Rollouts
         } else if i == 2 * nu + no + 3 {
             CtrlVar::Seed
+        } else if i > self.var_count() && i < self.vr_end() as usize {
+            CtrlVar::TaskParam(i - self.var_count() - 1)
         } else {
             return Err(FmuError::BadValueReference {
                 vr,
-                count: self.var_count(),
+                count: self.var_count() + self.task_params.len(),
             });
         })
     }
@@ -351,6 +418,7 @@ impl ControllerInstance {
             CtrlVar::Horizon => "horizon".into(),
             CtrlVar::Rollouts => "rollouts".into(),
             CtrlVar::Seed => "seed".into(),
+            CtrlVar::TaskParam(i) => task_param_names(&self.spec)[i].clone(),
         }
     }
 
@@ -385,6 +453,7 @@ impl ControllerInstance {
             CtrlVar::Obs(i) => self.obs[i],
             CtrlVar::Lambda => self.lambda,
             CtrlVar::Sigma(i) => self.sigma[i],
+            CtrlVar::TaskParam(i) => self.task_params[i],
             CtrlVar::Horizon | CtrlVar::Rollouts | CtrlVar::Seed => {
                 unreachable!("real_var refuses integers")
             }
@@ -433,8 +502,9 @@ impl ControllerInstance {
         Ok(())
     }
 
-    /// Sets one real variable: observations any time, λ and σ_ε any time
-    /// (they reach the sampler and the weights at the next step).
+    /// Sets one real variable: observations any time, λ, σ_ε and the task
+    /// parameters any time (they reach the sampler, the weights and the
+    /// cost at the next step).
     pub fn set(&mut self, vr: u32, value: f64) -> Result<()> {
         let v = self.real_var(vr)?;
         FmuError::check_finite(value, || self.name(v))?;
@@ -451,6 +521,12 @@ impl ControllerInstance {
                 // Checked now, so a bad value is refused at the call that set it.
                 self.ctrl.set_lambda_sigma(l, &s).map_err(ctrl_err)?;
                 (self.lambda, self.sigma) = (l, s);
+            }
+            CtrlVar::TaskParam(i) => {
+                let mut p = self.task_params.clone();
+                p[i] = value;
+                self.ctrl.set_task_params(&p).map_err(ctrl_err)?;
+                self.task_params = p;
             }
             CtrlVar::Horizon | CtrlVar::Rollouts | CtrlVar::Seed => {
                 unreachable!("real_var refuses integers")
@@ -469,11 +545,21 @@ impl ControllerInstance {
             spec.horizon = self.horizon as usize;
             spec.rollouts = self.rollouts as usize;
             spec.seed = self.seed;
+            for ((_, v), x) in spec.task_params.iter_mut().zip(&self.task_params) {
+                *v = *x;
+            }
             // Checked again here: the sizes may have come from a restored state.
             spec.check_memory().map_err(ctrl_err)?;
             if spec != self.spec {
                 self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
             }
+            // The values in force, also when a restored state set them.
+            self.ctrl
+                .set_lambda_sigma(self.lambda, &self.sigma)
+                .map_err(ctrl_err)?;
+            self.ctrl
+                .set_task_params(&self.task_params)
+                .map_err(ctrl_err)?;
             self.ctrl.reset(self.seed);
             Ok(())
         })
@@ -527,19 +613,25 @@ impl ControllerInstance {
             .then(|| self.ctrl.state()),
             lambda: self.lambda,
             sigma: self.sigma.clone(),
+            task_params: self.task_params.clone(),
         }
     }
 
     /// Returns to a snapshot of this controller.
     pub fn restore(&mut self, s: &CtrlSnapshot) -> Result<()> {
         self.check_fingerprint(&s.fingerprint)?;
-        if s.obs.len() != self.obs.len() || s.action.len() != self.action.len() {
+        if s.obs.len() != self.obs.len()
+            || s.action.len() != self.action.len()
+            || s.task_params.len() != self.task_params.len()
+        {
             return Err(FmuError::BadSerializedState(format!(
-                "it has {} observations and {} actions, this controller {} and {}",
+                "it has {} observations, {} actions and {} task parameters, this controller {}, {} and {}",
                 s.obs.len(),
                 s.action.len(),
+                s.task_params.len(),
                 self.obs.len(),
-                self.action.len()
+                self.action.len(),
+                self.task_params.len()
             )));
         }
         if let Some(st) = &s.state {
@@ -557,6 +649,9 @@ impl ControllerInstance {
                 .restore(st)
                 .map_err(|e| FmuError::BadSerializedState(e.to_string()))?;
         }
+        self.ctrl
+            .set_task_params(&s.task_params)
+            .map_err(|e| FmuError::BadSerializedState(e.to_string()))?;
         self.life.phase = s.phase;
         self.life.time = s.time;
         self.obs.clone_from(&s.obs);
@@ -566,6 +661,7 @@ impl ControllerInstance {
         self.seed = s.seed;
         self.lambda = s.lambda;
         self.sigma.clone_from(&s.sigma);
+        self.task_params.clone_from(&s.task_params);
         Ok(())
     }
 
@@ -620,6 +716,14 @@ impl ControllerInstance {
         if rollouts == 0 || rollouts > SIZE_MAX || seed > SEED_MAX {
             return Err(bad("its rollouts or seed are out of range"));
         }
+        let np = r.u32()? as usize;
+        if np != self.task_params.len() {
+            return Err(bad("it belongs to a controller of other task parameters"));
+        }
+        let task_params = r.f64s(np)?;
+        if task_params.iter().any(|v| !v.is_finite()) {
+            return Err(bad("a task parameter in it is not finite"));
+        }
         let state = match r.take::<1>()?[0] {
             0 => None,
             1 => {
@@ -654,6 +758,7 @@ impl ControllerInstance {
             state,
             lambda,
             sigma,
+            task_params,
         })
     }
 }
@@ -829,6 +934,211 @@ mod tests {
         old[7] = b'1';
         let e = a.snapshot_from_bytes(&old).unwrap_err().to_string();
         assert!(e.contains("another state format"), "{e}");
+    }
+
+    fn scripts() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts")
+    }
+
+    /// The shipped cart-pole with its weights as task parameters, sorted
+    /// by name (w_angle, w_omega, w_pos, w_vel), w_angle as given.
+    fn weights_spec(w_angle: f64) -> ControllerSpec {
+        let mut s = ControllerSpec::builtin("cartpole", 1.0, vec![2.0], 10, 64, 5).unwrap();
+        s.cost = hetbo_control::CostSource::Script {
+            experiment: "experiments/cartpole_weights.lua".into(),
+        };
+        s.task_params = [
+            ("w_angle", w_angle),
+            ("w_omega", 1.0),
+            ("w_pos", 1.0),
+            ("w_vel", 1.0),
+        ]
+        .map(|(n, v)| (n.to_string(), v))
+        .to_vec();
+        s
+    }
+
+    // cart-pole: nu = 1, no = 4; λ 5, σ 6, T 7, M 8, seed 9, FMI 3.0 time 10.
+    const W_ANGLE: u32 = 11;
+
+    fn weights(w_angle: f64) -> ControllerInstance {
+        ControllerInstance::new(weights_spec(w_angle), Some(scripts())).unwrap()
+    }
+
+    fn init(c: &mut ControllerInstance) {
+        c.life.setup(0.0, None).unwrap();
+        c.life.enter_init().unwrap();
+        c.exit_init().unwrap();
+    }
+
+    /// Observations to feed a cart-pole controller, one per step.
+    fn obs(k: usize) -> [f64; 4] {
+        let t = k as f64 * 0.1;
+        [0.2 * t.sin(), 0.1, 0.4 - 0.05 * t, -0.2 * t.cos()]
+    }
+
+    fn step_on(c: &mut ControllerInstance, k: usize) -> f64 {
+        for (i, v) in obs(k).into_iter().enumerate() {
+            c.set(1 + i as u32, v).unwrap();
+        }
+        c.do_step(k as f64 * c.dt, c.dt).unwrap();
+        c.get(0).unwrap()
+    }
+
+    /// Every reference of the same model with the built-in cost is where it
+    /// was; `time`'s stays free; the task parameters come after it.
+    #[test]
+    fn task_parameters_come_after_time_and_keep_the_old_references() {
+        let rust = ControllerSpec::builtin("cartpole", 1.0, vec![2.0], 10, 64, 5).unwrap();
+        let old = ControllerInstance::new(rust.clone(), None).unwrap();
+        let new = weights(500.0);
+        assert_eq!((old.var_count(), new.var_count()), (10, 10));
+        assert_eq!((old.time_vr(), new.time_vr()), (10, 10));
+        for vr in 0..10 {
+            assert_eq!(old.var(vr).unwrap(), new.var(vr).unwrap(), "vr {vr}");
+        }
+        assert!(matches!(
+            new.var(10),
+            Err(FmuError::BadValueReference { .. })
+        ));
+        for (i, vr) in (11..15).enumerate() {
+            assert_eq!(new.var(vr).unwrap(), CtrlVar::TaskParam(i));
+        }
+        let e = new.var(15).unwrap_err().to_string();
+        assert!(e.contains("value reference 15"), "{e}");
+        assert_eq!((old.vr_end(), new.vr_end()), (11, 15));
+        assert_eq!(
+            &parameter_names(&new.spec)[..5],
+            &parameter_names(&rust)[..]
+        );
+        assert_eq!(
+            &parameter_names(&new.spec)[5..],
+            ["task.w_angle", "task.w_omega", "task.w_pos", "task.w_vel"]
+        );
+        assert_eq!(new.get(W_ANGLE).unwrap(), 500.0);
+        assert_eq!(new.get(13).unwrap(), 1.0);
+        // A built-in cost has no parameters, whatever the spec carries.
+        let mut b = weights_spec(50.0);
+        b.cost = hetbo_control::CostSource::Builtin;
+        let b = ControllerInstance::new(b, None).unwrap();
+        assert_eq!((b.vr_end(), b.task_param_count()), (11, 0));
+        assert!(b.get(W_ANGLE).is_err());
+    }
+
+    /// w_angle set on an instance exported at 500, before initialisation,
+    /// gives the actions of an instance exported at 50.
+    #[test]
+    fn a_task_parameter_set_before_init_is_the_export_at_that_value() {
+        let mut want = weights(50.0);
+        init(&mut want);
+        let mut got = weights(500.0);
+        got.set(W_ANGLE, 50.0).unwrap();
+        init(&mut got);
+        let mut other = weights(500.0);
+        init(&mut other);
+        let mut differ = 0;
+        for k in 0..15 {
+            let a = step_on(&mut got, k);
+            assert_eq!(a, step_on(&mut want, k), "step {k}");
+            differ += usize::from(a != step_on(&mut other, k));
+        }
+        assert!(
+            differ > 10,
+            "w_angle 50 and 500 give other actions at only {differ} steps"
+        );
+        assert_eq!(got.get(W_ANGLE).unwrap(), 50.0);
+        // Reset returns to the exported value.
+        got.reset().unwrap();
+        assert_eq!(got.get(W_ANGLE).unwrap(), 500.0);
+    }
+
+    /// Set between steps, w_angle changes the actions from that step on:
+    /// they are those of a controller built at the new value (not through
+    /// the setter) from the state the instance had.
+    #[test]
+    fn a_task_parameter_set_between_steps_changes_the_next_steps() {
+        let mut c = weights(500.0);
+        init(&mut c);
+        let mut same = weights(500.0);
+        init(&mut same);
+        for k in 0..5 {
+            assert_eq!(step_on(&mut c, k), step_on(&mut same, k));
+        }
+        let mut reference = Controller::new(&weights_spec(50.0), Some(&scripts())).unwrap();
+        reference.restore(&c.ctrl.state()).unwrap();
+        c.set(W_ANGLE, 50.0).unwrap();
+        let mut differ = 0;
+        for k in 5..15 {
+            let a = step_on(&mut c, k);
+            assert_eq!(a, reference.step(&obs(k)).unwrap()[0], "step {k}");
+            differ += usize::from(a != step_on(&mut same, k));
+        }
+        assert!(differ > 5, "the change moved only {differ} actions");
+    }
+
+    #[test]
+    fn bad_task_parameter_values_and_types_are_refused_by_name() {
+        let mut c = weights(500.0);
+        for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let e = c.set(W_ANGLE, v).unwrap_err();
+            assert!(matches!(e, FmuError::NonFinite { .. }), "{e}");
+            assert!(e.to_string().contains("task.w_angle"), "{e}");
+        }
+        assert_eq!(c.get(W_ANGLE).unwrap(), 500.0);
+        let e = c.set_int(W_ANGLE, 3).unwrap_err();
+        assert!(matches!(e, FmuError::WrongType { .. }) && e.to_string().contains("task.w_angle"));
+        assert!(matches!(c.get_int(14), Err(FmuError::WrongType { .. })));
+        assert!(matches!(
+            c.set(15, 1.0),
+            Err(FmuError::BadValueReference { .. })
+        ));
+        init(&mut c);
+        let e = c.set(12, f64::NAN).unwrap_err().to_string();
+        assert!(e.contains("task.w_omega"), "{e}");
+        // Tunable: settable in step mode.
+        c.set(12, 2.0).unwrap();
+        assert_eq!(c.get(12).unwrap(), 2.0);
+    }
+
+    /// A serialized state carries the task parameters: restored, the value
+    /// and the actions after it are those at the save.
+    #[test]
+    fn a_state_carries_the_task_parameters() {
+        let mut c = weights(500.0);
+        init(&mut c);
+        c.set(W_ANGLE, 80.0).unwrap();
+        for k in 0..3 {
+            step_on(&mut c, k);
+        }
+        let bytes = c.snapshot().to_bytes();
+        let want: Vec<f64> = (3..6).map(|k| step_on(&mut c, k)).collect();
+        c.set(W_ANGLE, 9000.0).unwrap();
+        let back = c.snapshot_from_bytes(&bytes).unwrap();
+        c.restore(&back).unwrap();
+        assert_eq!(c.get(W_ANGLE).unwrap(), 80.0);
+        let got: Vec<f64> = (3..6).map(|k| step_on(&mut c, k)).collect();
+        assert_eq!(got, want);
+        // A fresh instance, from the bytes alone.
+        let mut d = weights(500.0);
+        d.restore(&d.snapshot_from_bytes(&bytes).unwrap()).unwrap();
+        assert_eq!(d.get(W_ANGLE).unwrap(), 80.0);
+        let got: Vec<f64> = (3..6).map(|k| step_on(&mut d, k)).collect();
+        assert_eq!(got, want);
+    }
+
+    /// A controller.json whose task parameters are not the task's is
+    /// refused at load, naming both lists.
+    #[test]
+    fn a_spec_without_every_task_parameter_is_refused() {
+        let mut s = weights_spec(500.0);
+        s.task_params.remove(1);
+        let e = ControllerInstance::new(s, Some(scripts()))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("[w_angle, w_pos, w_vel]") && e.contains("[w_angle, w_omega, w_pos, w_vel]"),
+            "{e}"
+        );
     }
 
     #[test]

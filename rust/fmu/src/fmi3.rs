@@ -136,17 +136,20 @@ fn same_count(refs: usize, values: usize) -> Result<()> {
     }
 }
 
-/// A Float64 reference: one of the variables FMI 2.0 has too, or (None)
-/// `time`, which comes after them.
+/// A Float64 reference: one of the variables FMI 2.0 has too (those
+/// before `time` and a controller's task parameters after it), or (None)
+/// `time`.
 fn shared_vr(inst: &FmuInstance, vr: fmi3ValueReference) -> Result<Option<u32>> {
-    let t = inst.time_vr();
-    match vr.cmp(&t) {
-        std::cmp::Ordering::Less => Ok(Some(vr)),
-        std::cmp::Ordering::Equal => Ok(None),
-        std::cmp::Ordering::Greater => Err(FmuError::BadValueReference {
+    let (t, end) = (inst.time_vr(), inst.vr_end());
+    if vr == t {
+        Ok(None)
+    } else if vr < end {
+        Ok(Some(vr))
+    } else {
+        Err(FmuError::BadValueReference {
             vr,
-            count: t as usize + 1,
-        }),
+            count: end as usize,
+        })
     }
 }
 

@@ -128,6 +128,15 @@ impl FmuInstance {
         }
     }
 
+    /// One past FMI 3.0's last value reference: `time`'s + 1, and after it
+    /// the controller's task parameters.
+    pub fn vr_end(&self) -> u32 {
+        match self {
+            FmuInstance::Plant(_) => self.time_vr() + 1,
+            FmuInstance::Controller(c) => c.vr_end(),
+        }
+    }
+
     /// Get one real.
     pub fn get(&self, vr: u32) -> Result<f64> {
         match self {

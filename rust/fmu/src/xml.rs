@@ -474,6 +474,33 @@ struct CtrlVarDesc {
     desc: String,
 }
 
+/// The task parameters' variables of a script cost (none for a built-in
+/// one): tunable reals after `time`'s reference, without a unit (a weight's
+/// unit is the task's business).
+fn task_param_vars(spec: &hetbo_control::ControllerSpec) -> Vec<CtrlVarDesc> {
+    let hetbo_control::CostSource::Script { experiment } = &spec.cost else {
+        return Vec::new();
+    };
+    crate::controller::task_param_names(spec)
+        .into_iter()
+        .zip(&spec.task_params)
+        .map(|(name, (p, v))| CtrlVarDesc {
+            name,
+            causality: "parameter",
+            variability: "tunable",
+            value: Value::Real {
+                start: Some(*v),
+                min: None,
+                max: None,
+                unit: "",
+            },
+            desc: format!(
+                "task parameter p.{p} of the Lua cost of resources/scripts/{experiment}; the next doStep optimises the cost at it"
+            ),
+        })
+        .collect()
+}
+
 fn controller_vars(spec: &hetbo_control::ControllerSpec, fmi: Fmi) -> Result<Vec<CtrlVarDesc>> {
     use crate::controller::{SEED_MAX, SIZE_MAX};
     let m = Builtin::from_name(&spec.model)?;
@@ -589,7 +616,9 @@ fn real_attrs(start: Option<f64>, min: Option<f64>, max: Option<f64>, unit: &str
     if let Some(x) = max {
         let _ = write!(s, " max=\"{x:?}\"");
     }
-    let _ = write!(s, " unit=\"{unit}\"");
+    if !unit.is_empty() {
+        let _ = write!(s, " unit=\"{unit}\"");
+    }
     s
 }
 
@@ -605,6 +634,7 @@ pub fn controller_description(
 ) -> Result<String> {
     let token = controller_guid(spec_json);
     let vars = controller_vars(spec, fmi)?;
+    let task_vars = task_param_vars(spec);
     let cost = match &spec.cost {
         hetbo_control::CostSource::Builtin => format!("the Rust cost of {}", spec.model),
         hetbo_control::CostSource::Script { experiment } => {
@@ -652,7 +682,9 @@ pub fn controller_description(
     let mut units = vec!["s"];
     for d in &vars {
         if let Value::Real { unit, .. } = d.value {
-            units.push(unit);
+            if !unit.is_empty() {
+                units.push(unit);
+            }
         }
     }
     unit_definitions(&mut x, &units);
@@ -667,7 +699,16 @@ pub fn controller_description(
             vars.len()
         );
     }
-    for (vr, d) in vars.iter().enumerate() {
+    // `time` (FMI 3.0) has the reference after `vars`, the task
+    // parameters those after it, in both versions.
+    let time_vr = vars.len();
+    let numbered = vars.iter().enumerate().chain(
+        task_vars
+            .iter()
+            .enumerate()
+            .map(|(i, d)| (time_vr + 1 + i, d)),
+    );
+    for (vr, d) in numbered {
         let initial = if d.causality == "parameter" {
             " initial=\"exact\""
         } else {
@@ -855,6 +896,87 @@ mod tests {
         let e = controller_description(&big, &json, 0.05, 5.0, Fmi::V2).unwrap_err();
         assert!(e.to_string().contains("[0, 2147483647]"), "{e}");
         controller_description(&big, &json, 0.05, 5.0, Fmi::V3).unwrap();
+    }
+
+    /// With a script cost, each task parameter is a tunable real after
+    /// `time`'s reference, named `task.<name>`, starting at the spec's
+    /// value; every other variable keeps the reference it has with the
+    /// built-in cost; a built-in cost declares none.
+    #[test]
+    fn controller_declares_task_parameters_after_the_old_references() {
+        let rust =
+            hetbo_control::ControllerSpec::builtin("cartpole", 1.0, vec![2.0], 10, 64, 5).unwrap();
+        let mut spec = rust.clone();
+        spec.cost = hetbo_control::CostSource::Script {
+            experiment: "experiments/cartpole_weights.lua".into(),
+        };
+        spec.task_params = [
+            ("w_angle", 50.0),
+            ("w_omega", 1.0),
+            ("w_pos", 0.25),
+            ("w_vel", 1.0),
+        ]
+        .map(|(n, v)| (n.to_string(), v))
+        .to_vec();
+        let json = spec.to_json();
+        for fmi in [Fmi::V2, Fmi::V3] {
+            let old = controller_description(&rust, &rust.to_json(), 0.02, 4.0, fmi).unwrap();
+            let new = controller_description(&spec, &json, 0.02, 4.0, fmi).unwrap();
+            let names = [
+                "force",
+                "x",
+                "x_dot",
+                "theta",
+                "theta_dot",
+                "lambda",
+                "sigma",
+            ];
+            let names = names.iter().chain(&["horizon", "rollouts", "seed"]);
+            for (vr, n) in names.enumerate() {
+                let tag = format!("name=\"{n}\" valueReference=\"{vr}\" ");
+                assert!(old.contains(&tag) && new.contains(&tag), "{tag}");
+            }
+            assert!(!old.contains("task."), "{old}");
+            let head = |p: &str, vr: u32| {
+                format!(
+                    "name=\"task.{p}\" valueReference=\"{vr}\" causality=\"parameter\" variability=\"tunable\" initial=\"exact\""
+                )
+            };
+            for (p, vr, start) in [
+                ("w_angle", 11, "50.0"),
+                ("w_omega", 12, "1.0"),
+                ("w_pos", 13, "0.25"),
+                ("w_vel", 14, "1.0"),
+            ] {
+                let desc = format!("description=\"task parameter p.{p} of the Lua cost of resources/scripts/experiments/cartpole_weights.lua");
+                match fmi {
+                    Fmi::V3 => {
+                        let want = format!("<Float64 {} start=\"{start}\" {desc}", head(p, vr));
+                        assert!(new.contains(&want), "{want}\n{new}");
+                    }
+                    Fmi::V2 => {
+                        let want = format!("<ScalarVariable {} {desc}", head(p, vr));
+                        assert!(new.contains(&want), "{want}\n{new}");
+                        let at = new.find(&want).unwrap();
+                        let next = &new[at..][..new[at..].find("</ScalarVariable>").unwrap()];
+                        assert!(
+                            next.contains(&format!("<Real start=\"{start}\"/>")),
+                            "{next}"
+                        );
+                    }
+                }
+            }
+            assert_eq!(new.matches("name=\"task.").count(), 4);
+            assert_eq!(new.contains("valueReference=\"10\""), fmi == Fmi::V3);
+            if fmi == Fmi::V3 {
+                assert!(new.contains("name=\"time\" valueReference=\"10\""));
+            }
+        }
+        // A built-in cost: no task variables, whatever the spec carries.
+        let mut b = spec.clone();
+        b.cost = hetbo_control::CostSource::Builtin;
+        let x = controller_description(&b, &b.to_json(), 0.02, 4.0, Fmi::V3).unwrap();
+        assert!(!x.contains("task."), "{x}");
     }
 
     #[test]

@@ -57,6 +57,21 @@ pub trait Cost {
     fn row_cost(&self) -> Option<RowCost<'_>> {
         None
     }
+
+    /// Sets the task parameters (`p`) the cost reads, one value per
+    /// parameter in the task's order, for the steps that follow. A cost
+    /// without parameters (a built-in one) takes none.
+    fn set_params(&self, values: &[f64]) -> Result<(), BoxError> {
+        if values.is_empty() {
+            Ok(())
+        } else {
+            Err(format!(
+                "this cost has no task parameters, and {} values were given",
+                values.len()
+            )
+            .into())
+        }
+    }
 }
 
 /// A running cost that a built-in model adds up in its own lanes as it

@@ -1065,6 +1065,10 @@ fn box_err(e: ScriptError) -> BoxError {
 }
 
 impl Cost for Task {
+    fn set_params(&self, values: &[f64]) -> Result<(), BoxError> {
+        Task::set_params(self, values).map_err(box_err)
+    }
+
     fn running(&self, batch: &CostBatch<'_>, out: &mut [f64]) -> Result<(), BoxError> {
         let Some(t) = self.active() else {
             return self.running_batch(batch, out).map_err(box_err);
