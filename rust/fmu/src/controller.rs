@@ -136,9 +136,10 @@ const FINGERPRINT_MAX: usize = 4096;
 impl CtrlSnapshot {
     /// Little-endian bytes: tag, the fingerprint's length (u32) and UTF-8
     /// bytes, phase, nu, no, horizon (u32 each); time,
-    /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); the
-    /// task parameters' count (u32) and values (f64); then a byte saying whether a controller state follows, and if so its seed,
-    /// step count (u64), λ, σ_ε and nominal sequence (f64).
+    /// observation, action, λ, σ_ε (f64); rollouts, seed (u64); the task
+    /// parameters' count (u32) and values (f64); then a byte saying whether
+    /// a controller state follows, and if so its seed, step count (u64), λ,
+    /// σ_ε and nominal sequence (f64).
     pub fn to_bytes(&self) -> Vec<u8> {
         let mut b = Vec::new();
         b.extend_from_slice(CTRL_TAG);
@@ -545,15 +546,13 @@ impl ControllerInstance {
             spec.horizon = self.horizon as usize;
             spec.rollouts = self.rollouts as usize;
             spec.seed = self.seed;
-            for ((_, v), x) in spec.task_params.iter_mut().zip(&self.task_params) {
-                *v = *x;
-            }
             // Checked again here: the sizes may have come from a restored state.
             spec.check_memory().map_err(ctrl_err)?;
             if spec != self.spec {
                 self.ctrl = Controller::new(&spec, self.scripts.as_deref()).map_err(ctrl_err)?;
             }
-            // The values in force, also when a restored state set them.
+            // The values in force (set before, or by a restored state): the
+            // task parameters through the cost's hook, without a rebuild.
             self.ctrl
                 .set_lambda_sigma(self.lambda, &self.sigma)
                 .map_err(ctrl_err)?;
