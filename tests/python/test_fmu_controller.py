@@ -429,6 +429,8 @@ def test_a_task_parameter_set_in_the_fmu_is_the_export_at_that_value(built, fmi,
     default = tmp_path / "default.fmu"
     r = hetbo("export-fmu", WEIGHTS_EXP, *WEIGHTS, "--seed", SEED, "--fmi", fmi, "--out", default)
     assert "the task's Lua cost" in r.stdout, r.stdout
+    assert "task.w_angle = 500, task.w_omega = 1, task.w_pos = 1, task.w_vel = 1 (tunable)" in r.stdout, r.stdout
+    assert validate_fmu(str(default)) == []
     md = read_model_description(str(default))
     by_name = {v.name: v for v in md.modelVariables}
     # The variables every FMU of the model has keep their references.
@@ -486,4 +488,5 @@ def test_task_parameter_errors_name_the_variable(built, tmp_path):
     rust = tmp_path / "rust.fmu"
     r = hetbo("export-fmu", WEIGHTS_EXP, "--out", rust)
     assert "the Rust cost of `cartpole`" in r.stdout, r.stdout
+    assert "--cost script makes w_angle, w_omega, w_pos, w_vel tunable" in r.stdout, r.stdout
     assert not [v for v in read_model_description(str(rust)).modelVariables if v.name.startswith("task.")]

@@ -1,6 +1,7 @@
 //! `hetbo export-fmu`: an experiment's MPPI controller as an FMI 3.0 (or
-//! 2.0) co-simulation FMU — observation in, action out, λ and σ_ε as tunable
-//! parameters, T, M and the seed as fixed ones. The archive holds the
+//! 2.0) co-simulation FMU — observation in, action out, λ, σ_ε and (with a
+//! Lua cost) the task's parameters as tunable parameters, T, M and the seed
+//! as fixed ones. The archive holds the
 //! library rust/fmu builds (the same `hetbo-control` controller `hetbo
 //! episode` steps), `resources/controller.json`, and for a Lua cost the
 //! experiment and every module it requires under `resources/scripts/`.
@@ -44,7 +45,8 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     pub fmi: u8,
     /// A task parameter, `NAME=VALUE` (overrides the run's; repeat for
-    /// several) [default: the run's, else the task's defaults]
+    /// several): with a Lua cost, the start value of the FMU's tunable
+    /// `task.NAME` [default: the run's, else the task's defaults]
     #[arg(long = "param", value_name = "NAME=VALUE", value_parser = crate::cmd::episode::parse_param)]
     pub params: Vec<(String, f64)>,
     /// The FMU archive to write.
@@ -196,6 +198,22 @@ pub fn run(a: Args) -> Result<()> {
         spec.seed
     );
     out!("cost         {why}");
+    let tunable = hetbo_fmu::controller::task_param_names(&spec);
+    if !tunable.is_empty() {
+        let at: Vec<String> = tunable
+            .iter()
+            .zip(&spec.task_params)
+            .map(|(n, (_, v))| format!("{n} = {v}"))
+            .collect();
+        out!("task params  {} (tunable)", at.join(", "));
+    } else if !spec.task_params.is_empty() {
+        // Said, so that nobody looks for them in the FMU.
+        let names: Vec<&str> = spec.task_params.iter().map(|(n, _)| n.as_str()).collect();
+        out!(
+            "task params  none in the FMU: the Rust cost has none (--cost script makes {} tunable)",
+            names.join(", ")
+        );
+    }
     if !carried.is_empty() {
         out!("resources    scripts/{}", carried.join(", scripts/"));
     }
