@@ -16,7 +16,10 @@
 //! FMU (`hetbo export-fmu`, rust/fmu) step, so for one spec and seed their
 //! actions are the same bits. [`ControllerState`] is what determines every
 //! later action (seed, step count, nominal sequence), so a co-simulation
-//! master can roll the controller back.
+//! master can roll the controller back. λ, σ_ε and a script cost's task
+//! parameters ([`Controller::set_task_params`], through the cost's
+//! [`Cost::set_params`] hook, so the traced program is not traced again)
+//! may change between steps: the FMU's tunable parameters.
 
 use hetbo_mppi::{
     builtin_costs as costs, Builtin, Cost, Dynamics, Model, ModelDynamics, Mppi, MppiError,
