@@ -154,6 +154,26 @@ fn a_point_with_tuned_task_parameters_carries_them() {
         spec["cost"],
         serde_json::json!({"script": {"experiment": "experiments/cartpole_weights.lua"}})
     );
+    // The FMU (FMI 3.0 by default) declares them as tunable parameters
+    // starting at the run's values.
+    let md = String::from_utf8(entry(&zip, "modelDescription.xml").expect("modelDescription.xml"))
+        .expect("utf-8");
+    for (name, start) in [
+        ("w_angle", "120.0"),
+        ("w_omega", "1.0"),
+        ("w_pos", "2.0"),
+        ("w_vel", "1.0"),
+    ] {
+        let var = md
+            .lines()
+            .find(|l| l.contains(&format!("<Float64 name=\"task.{name}\"")))
+            .unwrap_or_else(|| panic!("no task.{name} in:\n{md}"));
+        assert!(
+            var.contains("causality=\"parameter\"") && var.contains("variability=\"tunable\""),
+            "{var}"
+        );
+        assert!(var.contains(&format!("start=\"{start}\"")), "{var}");
+    }
     // and asking for it is refused rather than dropping the weights.
     let f = run_within(
         hetbo()
