@@ -7,8 +7,9 @@
                      `cargo run -p hetbo-dashboard --example synthetic_journal -- DIR`.
   overhead           a pendulum tuning run alone and with the dashboard
                      following it (page open in headless Chromium),
-                     alternated; prints each wall time, the throughput ratio
-                     and the CPU seconds the dashboard server used.
+                     alternated; prints each wall time, the throughput ratio,
+                     the CPU seconds the dashboard server used and the share
+                     of the time the page says its jobs kept it busy.
 
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py page /tmp/big
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3 [--no-browser]
@@ -64,6 +65,27 @@ def cpu_seconds(pid: int) -> float:
     return (int(f[11]) + int(f[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def tree_cpu_seconds(root: int) -> float:
+    """CPU seconds of `root` and every process below it (the browser's
+    processes under chromedriver), those still alive."""
+    kids: dict[int, list[int]] = {}
+    for st in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            f = st.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        kids.setdefault(int(f[1]), []).append(int(st.parent.name))
+    total, todo = 0.0, [root]
+    while todo:
+        pid = todo.pop()
+        try:
+            total += cpu_seconds(pid)
+        except OSError:
+            pass
+        todo.extend(kids.get(pid, []))
+    return total
+
+
 def ready_ms(d, timeout=60.0):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -109,20 +131,26 @@ def one_run(out: Path, args, watch: bool):
         # The browser settled on the page (a run directory not there yet)
         # before the run starts: what is measured is the following.
         time.sleep(3)
+        if d is not None:
+            browser_cpu0 = tree_cpu_seconds(d.service.process.pid)
     cmd = [BIN, "run", "scripts/experiments/pendulum.lua", "--method", "hetero", "--seeds", str(args.seeds),
            "--out", str(out), "--plain"]
     t = time.perf_counter()
     subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t
-    cpu = None
+    cpu = page_busy = browser_cpu = None
     if watch:
         cpu = cpu_seconds(dash.pid)
         if d is not None:
+            # The page's own measure of its jobs (dashboard.js, SHARE).
+            b = d.execute_script("return [document.body.dataset.busy || null, document.body.dataset.jobs || '']")
+            page_busy = (float(b[0]) if b[0] else None, b[1])
+            browser_cpu = tree_cpu_seconds(d.service.process.pid) - browser_cpu0
             d.quit()
         dash.terminate()
         dash.wait()
     eps = sum(1 for l in open(out / "journal.jsonl") if '"kind":"episode"' in l)
-    return wall, eps, cpu
+    return wall, eps, cpu, page_busy, browser_cpu
 
 
 def overhead(args):
@@ -131,12 +159,14 @@ def overhead(args):
         for i in range(args.pairs):
             for watch in ([False, True] if i % 2 == 0 else [True, False]):
                 out = Path(tmp) / f"r{i}{int(watch)}"
-                wall, eps, cpu = one_run(out, args, watch)
+                wall, eps, cpu, busy, bcpu = one_run(out, args, watch)
                 (watched if watch else alone).append(eps / wall)
                 if cpu is not None:
                     cpus.append((cpu, wall))
                 print(f"{'with dashboard' if watch else 'alone         '}: {eps} episodes in {wall:.2f} s ({eps / wall:.1f}/s)"
-                      + (f", dashboard server {cpu:.2f} CPU s" if cpu is not None else ""))
+                      + (f", dashboard server {cpu:.2f} CPU s" if cpu is not None else "")
+                      + (f", browser {100 * bcpu / wall:.1f} % of one core" if bcpu is not None else "")
+                      + (f", page busy {100 * busy[0]:.2f} % (job:runs:ms:gap {busy[1]})" if busy and busy[0] is not None else ""))
     a, w = sum(alone) / len(alone), sum(watched) / len(watched)
     print(f"throughput alone {a:.2f}/s, with the dashboard {w:.2f}/s: {100 * (a - w) / a:+.1f} % slower")
     print("dashboard server CPU: " + ", ".join(f"{100 * c / t:.2f} % of one core" for c, t in cpus))

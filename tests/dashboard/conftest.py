@@ -41,6 +41,19 @@ def finished_run(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def long_run(tmp_path_factory) -> Path:
+    """A real pendulum run of 240 episodes (one method, two seeds, 40
+    iterations): more lines than one event carries and than the page's
+    line table keeps."""
+    out = tmp_path_factory.mktemp("runs") / "long"
+    cmd = [str(hetbo_bin()), "run", "scripts/experiments/pendulum.lua", "--method", "hetero",
+           "--seeds", "2", "--iterations", "40", "--out", str(out), "--plain"]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f"{' '.join(cmd)}:\n{r.stdout[-2000:]}\n{r.stderr[-2000:]}"
+    return out
+
+
+@pytest.fixture(scope="session")
 def risk_run(tmp_path_factory) -> Path:
     """A real cart-pole run under `objective = quantile(0.1)` with a safety
     bound, small: experiments/risk/cartpole-safe.lua with tiny budgets and a

@@ -99,6 +99,73 @@ def test_live_run_updates_within_two_seconds(browser, finished_run, tmp_path):
         wait(browser, "the progress line", lambda d: d.find_element(By.ID, "progress").text.startswith(f"{done} / {total}"))
 
 
+def table_rows(driver):
+    """The line table's rows as (n, method, seed, iter), top to bottom."""
+    return driver.execute_script(
+        "return [...document.querySelectorAll('#lines tbody tr')].map(r => "
+        "[+r.dataset.n, r.cells[1].textContent, +r.cells[2].textContent, +r.cells[3].textContent])")
+
+
+def test_many_lines_appended_at_once_show_complete_and_in_order(browser, long_run, tmp_path):
+    lines = journal_lines(long_run)
+    eps = episode_lines(lines)
+    recs = [json.loads(lines[i]) for i in eps]
+    cut = eps[9] + 1
+    live = tmp_path / "fast"
+    live.mkdir()
+    j = live / "journal.jsonl"
+    j.write_bytes(b"".join(lines[:cut]))
+    with dashboard(live) as url:
+        browser.get(url)
+        charts_render(browser)
+        assert points_of(browser, "#chart-points") == len(api(url, "/api/runs/fast/points")["points"])
+        # All but the last episode in one write: more lines than an event
+        # carries (50) and than the table keeps (200); the last line torn.
+        last = eps[-1]
+        with open(j, "ab") as f:
+            f.write(b"".join(lines[cut:last]) + lines[last][:30])
+            f.flush()
+            os.fsync(f.fileno())
+        t0 = time.monotonic()
+        n = len(eps) - 1
+
+        def complete(want):
+            def f(d):
+                rows = table_rows(d)
+                return rows if rows and rows[0][0] == want else None
+            return f
+        rows = wait(browser, f"episode {n} on top of the line table", complete(n), timeout=5)
+        delay = time.monotonic() - t0
+        # The newest 200, none missing, newest first, each the journal's.
+        assert [r[0] for r in rows] == list(range(n, n - 200, -1)), [r[0] for r in rows]
+        for k, m, seed, it in rows:
+            e = recs[k - 1]
+            assert (m, seed, it) == (e["method"], e["seed"], e["iter"]), (k, m, seed, it, e)
+        # The points follow, by the incremental path only: no whole-run reload.
+        want = len(api(url, "/api/runs/fast/points")["points"])
+        wait(browser, "every point in the chart", lambda d: points_of(d, "#chart-points") == want)
+        urls = browser.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
+        assert not [u for u in urls if u.endswith("/api/runs/fast/points")], urls
+        assert [u for u in urls if "/points/since?episodes=" in u and "episodes=0" not in u], urls
+        assert browser.find_element(By.ID, "progress").text.startswith(f"{n} / ")
+        # The torn line finished: on the page within 2 s, in its place.
+        with open(j, "ab") as f:
+            f.write(lines[last][30:])
+            f.flush()
+            os.fsync(f.fileno())
+        t1 = time.monotonic()
+        rows = wait(browser, f"episode {n + 1}", complete(n + 1), timeout=5)
+        delay2 = time.monotonic() - t1
+        assert [r[0] for r in rows[:3]] == [n + 1, n, n - 1]
+        assert rows[0][1:] == [recs[-1]["method"], recs[-1]["seed"], recs[-1]["iter"]], rows[0]
+        want = len(api(url, "/api/runs/fast/points")["points"])
+        wait(browser, "the last point in the chart", lambda d: points_of(d, "#chart-points") == want)
+        busy = browser.execute_script("return document.body.dataset.busy")
+        print(f"{n - 10} lines at once to page: {delay * 1000:.0f} ms; the torn one finished: "
+              f"{delay2 * 1000:.0f} ms; page busy {float(busy) * 100:.2f} % of the time")
+        assert delay < 2.0 and delay2 < 2.0, (delay, delay2)
+
+
 def test_finished_run_shows_everything(browser, finished_run):
     with dashboard(finished_run) as url:
         browser.get(url)

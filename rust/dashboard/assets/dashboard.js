@@ -1,9 +1,31 @@
 // hetbo dashboard page: draws the JSON under /api/ with uPlot, follows
 // /api/events (server-sent events) for runs being written.
+//
+// A run being written is followed without reloading it: the events carry
+// the new journal lines, /api/runs/NAME/points/since gives only the
+// points with new episodes, and the charts are given their data again
+// (uPlot's setData), not rebuilt. Each kind of work is a job whose cost
+// is measured and which is spaced so as to keep the page light (see
+// SHARE); nothing runs while the tab is hidden.
 "use strict";
 
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
-const REDRAW_MS = 5000;
+// The budget. Each job below is timed from its start to the page being
+// laid out after it (its fetch's round trip, that is the server's work,
+// plus the script, uPlot's drawing and the layout), and runs again no
+// sooner than its cost / SHARE after the last run: each job keeps the page
+// busy at most SHARE of the time, the four periodic ones under 1 %
+// together. `min` is a floor (no point redrawing faster), `max` a bound on
+// staleness that wins over the share: the line table's 1 s keeps a new
+// journal line on the page within 2 s, whatever it costs.
+const SHARE = 0.0025;
+const JOBS = {
+  live: { min: 250, max: 1000 },       // the line table, progress, run list
+  overview: { min: 2000, max: 60000 }, // status, methods, best so far, fit failures
+  points: { min: 2000, max: 60000 },   // the points' chart and table (only new points fetched)
+  surrogate: { min: 15000, max: 120000 }, // the GP, when new observations arrived
+  compare: { min: 3000, max: 60000 },
+};
 const SOURCES = ["start", "design", "model", "fallback", "safe"];
 const SOURCE_COLORS = { start: "#000000", design: "#7f7f7f", model: "#1f77b4", fallback: "#d62728", safe: "#ff7f0e" };
 
@@ -15,9 +37,15 @@ const st = {
   surrogate: null,
   method: "all",
   lastLine: 0,       // episode number of the newest line shown
+  pending: new Map(),// lines not shown yet, by episode number
+  cursor: 0,         // episodes the points were fetched at
+  epoch: null,       // the journal reading the cursor holds in
+  sgInput: null,     // the observations of the surrogate shown
   charts: [],
-  timers: {},
-  lastFetch: {},
+  events: null,      // the EventSource, closed while the tab is hidden
+  jobs: {},
+  busyMs: 0,         // all jobs' time since t0
+  t0: performance.now(),
 };
 
 // What a run's y is: "y" for the mean objective, else the objective's
@@ -55,10 +83,19 @@ function chartWidth() {
 
 // A chart whose DOM says what it holds: data-points counts the non-null
 // values of its data series, data-series names them.
+// A chart with the same series and axes as the one drawn is given the new
+// data (setData) instead of being rebuilt.
 function plot(el, opts, data) {
+  const count = data.slice(1).reduce((n, s) => n + s.filter((v) => v !== null && v !== undefined && !Number.isNaN(v)).length, 0);
+  const sig = JSON.stringify([opts.series.map((s) => s.label), (opts.axes || []).map((a) => a.label), opts.scales || null]);
+  if (el._uplot && el._sig === sig && el.isConnected && el.contains(el._uplot.root)) {
+    el._uplot.setData(data);
+    el.dataset.points = String(count);
+    return el._uplot;
+  }
   if (el._uplot) { el._uplot.destroy(); st.charts = st.charts.filter((c) => c !== el._uplot); }
   el.innerHTML = "";
-  const count = data.slice(1).reduce((n, s) => n + s.filter((v) => v !== null && v !== undefined && !Number.isNaN(v)).length, 0);
+  el._sig = sig;
   el.dataset.points = String(count);
   el.dataset.series = opts.series.slice(1).map((s) => s.label).join("|");
   const o = Object.assign({ width: chartWidth(), height: 260, legend: { live: false } }, opts);
@@ -137,6 +174,17 @@ function heatmap(el, title, xs, ys, values, pts, opts) {
 
 function renderNav() {
   const nav = $("#runs");
+  const bs = nav.querySelectorAll("button");
+  // The same runs: only their state and count change.
+  if (bs.length === st.runs.length && st.runs.every((r, i) => bs[i].dataset.run === r.name)) {
+    st.runs.forEach((r, i) => {
+      bs[i].classList.toggle("sel", r.name === st.selected);
+      const b = bs[i].querySelector(".badge"), e = bs[i].querySelector(".eps");
+      if (b.textContent !== r.state) { b.textContent = r.state; b.className = `badge ${r.state}`; }
+      if (e.textContent !== String(r.episodes)) e.textContent = String(r.episodes);
+    });
+    return;
+  }
   nav.innerHTML = st.runs.map((r) =>
     `<button data-run="${esc(r.name)}" class="${r.name === st.selected ? "sel" : ""}">${esc(r.name)} <span class="badge ${r.state}">${esc(r.state)}</span> <span class="eps">${r.episodes}</span></button>`).join("");
   for (const b of nav.querySelectorAll("button")) b.onclick = () => { location.hash = "run=" + encodeURIComponent(b.dataset.run); };
@@ -241,38 +289,51 @@ function renderBest(o) {
   plot(el, { series, bands, axes: axes("iteration", `best ${obj}`) }, data);
 }
 
-function renderPoints(p, o) {
+// The points chart's columns, kept between redraws: the points that
+// changed (new ones, or older ones with another replicate) are written at
+// their index, the rest stays.
+function pointColumns(p, changed) {
+  const pts = p.points;
+  const srcs = SOURCES.filter((s) => pts.some((q) => q.source === s));
+  const cols = [(q, i) => i + 1, ...srcs.map((s) => (q) => (q.source === s ? q.y : null))];
+  if (p.objective && p.objective !== "mean") cols.push((q) => q.score);
+  if (p.min_return !== null && p.min_return !== undefined) cols.push(() => p.min_return);
+  const key = srcs.join("|") + "/" + cols.length;
+  let c = st.pointCols;
+  if (!c || c.key !== key || !changed) {
+    c = st.pointCols = { key, srcs, data: cols.map(() => []) };
+    changed = pts.map((_, i) => i);
+  }
+  for (const i of changed) cols.forEach((f, k) => { c.data[k][i] = f(pts[i], i); });
+  return c;
+}
+
+function renderPoints(p, o, changed) {
   const el = $("#chart-points");
   const pts = p.points;
-  if (!pts.length) { el.innerHTML = `<p class="note">no evaluated point yet</p>`; el.dataset.points = "0"; }
+  if (!pts.length) {
+    if (el._uplot) { el._uplot.destroy(); st.charts = st.charts.filter((c) => c !== el._uplot); el._uplot = null; }
+    el.innerHTML = `<p class="note">no evaluated point yet</p>`; el.dataset.points = "0";
+  }
   else {
-    const xs = pts.map((_, i) => i + 1);
-    const series = [{ label: "point" }], data = [xs];
-    for (const s of SOURCES) {
-      if (!pts.some((q) => q.source === s)) continue;
-      series.push(dots(s, SOURCE_COLORS[s], 5));
-      data.push(pts.map((q) => (q.source === s ? q.y : null)));
-    }
+    const c = pointColumns(p, changed);
+    const series = [{ label: "point" }], data = c.data;
+    for (const s of c.srcs) series.push(dots(s, SOURCE_COLORS[s], 5));
     // A risk objective: each point's statistic of its episodes, the
     // bad-day value the tuner aims at, beside its mean; the safety bound.
-    if (p.objective && p.objective !== "mean") {
-      series.push(dots(`${p.objective} of the episodes`, "#9467bd", 7));
-      data.push(pts.map((q) => q.score));
-    }
-    if (p.min_return !== null && p.min_return !== undefined) {
-      series.push(line(`min_return ${fmt(p.min_return)}`, "#d62728", { dash: [6, 4], width: 1.2 }));
-      data.push(pts.map(() => p.min_return));
-    }
+    if (p.objective && p.objective !== "mean") series.push(dots(`${p.objective} of the episodes`, "#9467bd", 7));
+    if (p.min_return !== null && p.min_return !== undefined) series.push(line(`min_return ${fmt(p.min_return)}`, "#d62728", { dash: [6, 4], width: 1.2 }));
+    // The points as they are when drawn (the array grows in place).
     const whiskers = (u) => {
       const ctx = u.ctx; ctx.save(); ctx.strokeStyle = "rgba(0,0,0,0.3)"; ctx.lineWidth = 1;
-      pts.forEach((q, i) => {
+      (st.points ? st.points.points : pts).forEach((q, i) => {
         if (q.n < 2) return;
         const x = u.valToPos(i + 1, "x", true);
         ctx.beginPath(); ctx.moveTo(x, u.valToPos(q.y - q.std, "y", true)); ctx.lineTo(x, u.valToPos(q.y + q.std, "y", true)); ctx.stroke();
       });
       ctx.restore();
     };
-    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (method, seed, iteration order; whisker ±1 std of ${p.episodes_per_point} episodes)`, p.objective && p.objective !== "mean" ? `return: mean, ${p.objective}` : "y = mean return") }, data);
+    plot(el, { series, hooks: { draw: [whiskers] }, axes: axes(`evaluated point (journal order; whisker ±1 std of ${p.episodes_per_point} episodes)`, p.objective && p.objective !== "mean" ? `return: mean, ${p.objective}` : "y = mean return") }, data);
   }
   const dims = p.dims.map((d) => d.name);
   const risky = p.objective && p.objective !== "mean";
@@ -390,55 +451,211 @@ function methodPicker(o) {
   if (sel.options.length !== opts.length) {
     sel.innerHTML = opts.map((m) => `<option value="${esc(m)}">${esc(m === "all" ? "all methods' points" : m)}</option>`).join("");
     sel.value = st.method;
-    sel.onchange = () => { st.method = sel.value; loadSurrogate(true); };
+    sel.onchange = () => { st.method = sel.value; st.sgInput = null; runNow("surrogate"); };
   }
 }
 
-async function loadRun(full) {
+// ---------- jobs under the budget ----------
+
+// Resolves after the microtasks (uPlot draws in one) and a layout.
+function settled() {
+  return new Promise((res) => {
+    const ch = new MessageChannel();
+    ch.port1.onmessage = () => { void document.body.offsetHeight; res(); };
+    ch.port2.postMessage(0);
+  });
+}
+
+const hidden = () => document.visibilityState === "hidden";
+
+function job(name) {
+  if (!st.jobs[name]) st.jobs[name] = { due: false, timer: null, running: false, last: -Infinity, cost: 0, runs: 0, busy: 0 };
+  return st.jobs[name];
+}
+
+// The spacing rule: cost / SHARE, within the job's floor and bound.
+function gap(name) {
+  const j = job(name), b = JOBS[name];
+  return Math.min(b.max, Math.max(b.min, j.cost / SHARE));
+}
+
+// Something new for `name`: it runs once its gap since the last run is over.
+function want(name) {
+  const j = job(name);
+  j.due = true;
+  schedule(name);
+}
+
+function schedule(name) {
+  const j = job(name);
+  if (j.timer || j.running || !j.due || hidden()) return;
+  const wait = Math.max(0, j.last + gap(name) - performance.now());
+  j.timer = setTimeout(() => { j.timer = null; runJob(name); }, wait);
+}
+
+// Runs `name` now, whatever its gap (a page being opened, a method picked).
+function runNow(name) {
+  const j = job(name);
+  if (j.timer) { clearTimeout(j.timer); j.timer = null; }
+  j.due = true;
+  return runJob(name);
+}
+
+const JOB_FN = {};
+
+async function runJob(name) {
+  const j = job(name);
+  if (j.running || hidden()) return;
+  j.due = false; j.running = true;
+  const t0 = performance.now();
+  try { await JOB_FN[name](); } catch (e) { showError(e); }
+  await settled();
+  const t1 = performance.now(), dt = t1 - t0;
+  // A moving mean: one slow run (a GC, a cold cache) does not stall a job.
+  j.cost = j.runs ? 0.7 * j.cost + 0.3 * dt : dt;
+  j.runs += 1; j.busy += dt; j.last = t1; j.running = false;
+  st.busyMs += dt;
+  // What the page costs, for the tests and the overhead bench.
+  const b = document.body.dataset;
+  b.busy = (st.busyMs / Math.max(1, t1 - st.t0)).toFixed(5);
+  b.jobs = Object.entries(st.jobs).map(([k, v]) => `${k}:${v.runs}:${v.busy.toFixed(1)}:${Math.round(gap(k))}`).join(" ");
+  schedule(name);
+}
+
+// Pause while hidden: no job runs and the event stream is closed; on
+// showing again, everything due catches up once.
+document.addEventListener("visibilitychange", () => {
+  if (hidden()) { if (st.events) { st.events.close(); st.events = null; } return; }
+  if (!st.events && st.started) connect();
+  for (const name of Object.keys(JOBS)) if (job(name).due) schedule(name);
+});
+
+// ---------- one run, followed ----------
+
+const runUrl = (name, tail = "") => `/api/runs/${encodeURIComponent(name)}${tail}`;
+
+JOB_FN.overview = async () => {
   const name = st.selected;
   if (!name) return;
-  st.lastFetch.run = Date.now();
-  // Both at once: the points are not needed to draw the status and tables.
-  const pointsReq = getJSON(`/api/runs/${encodeURIComponent(name)}/points`);
-  pointsReq.catch(() => {});
-  const o = await getJSON(`/api/runs/${encodeURIComponent(name)}`);
+  const o = await getJSON(runUrl(name));
   if (name !== st.selected) return;
   st.overview = o;
-  if (!renderStatus(o)) { document.body.dataset.ready = "1"; return; }
+  if (!renderStatus(o)) return;
   renderMethods(o);
   renderFits(o);
   methodPicker(o);
-  addLines(o.recent, !full);
   renderBest(o);
-  const p = await pointsReq;
+  mergeLines(o.recent);
+  if (st.points) renderGrid(o, st.points);
+  want("live");
+};
+
+JOB_FN.points = async () => {
+  const name = st.selected;
+  if (!name) return;
+  const epoch = st.epoch === null ? "" : `&epoch=${st.epoch}`;
+  const d = await getJSON(runUrl(name, `/points/since?episodes=${st.cursor}${epoch}`));
   if (name !== st.selected) return;
-  st.points = p;
-  renderPoints(p, o);
-  renderGrid(o, p);
-  if (!document.body.dataset.ready) document.body.dataset.readyMs = String(performance.now());
-  document.body.dataset.ready = "1";
-  if (full || !st.surrogate) loadSurrogate(full);
-  else if (st.surrogate) renderSurrogate(st.surrogate, p, o);
+  if (d.state === "not_a_run" || d.state === "broken") { st.points = null; return; }
+  if (d.reset || !st.points) {
+    st.points = Object.assign({}, d, { points: [] });
+    st.pointCols = null;
+  }
+  const pts = st.points.points, changed = [];
+  for (const q of d.points) { pts[q.i] = q; changed.push(q.i); }
+  st.cursor = d.episodes; st.epoch = d.epoch;
+  // Every point numbered, none missing: else the cursor is not to be
+  // trusted, and the next run fetches them all.
+  if (pts.length !== d.count || changed.length !== new Set(changed).size || pts.some((q) => !q)) {
+    st.cursor = 0; st.epoch = null; st.points = null;
+    want("points");
+    return;
+  }
+  if (!changed.length && st.pointsDrawn) return;
+  st.pointsDrawn = true;
+  renderPoints(st.points, st.overview, d.reset ? null : changed);
+  if (st.overview && st.overview.spec) renderGrid(st.overview, st.points);
+  if (surrogateInput() !== st.sgInput) want("surrogate");
+};
+
+// The observations a surrogate of the picked method is fitted on, as
+// the server counts them: points and their episodes.
+function surrogateInput() {
+  if (!st.points) return null;
+  let n = 0, r = 0;
+  for (const q of st.points.points) if (st.method === "all" || q.method === st.method) { n += 1; r += q.n; }
+  return `${st.method}/${n}/${r}`;
 }
 
-async function loadSurrogate(now) {
+JOB_FN.surrogate = async () => {
   const name = st.selected;
-  if (!name || !st.overview || !st.overview.spec) return;
-  if (!now && Date.now() - (st.lastFetch.surrogate || 0) < 15000) return;
-  st.lastFetch.surrogate = Date.now();
+  if (!name || !st.overview || !st.overview.spec || !st.points) return;
+  const want_ = surrogateInput();
+  if (want_ === st.sgInput && st.surrogate) return;
   try {
-    const sg = await getJSON(`/api/runs/${encodeURIComponent(name)}/surrogate?method=${encodeURIComponent(st.method)}`);
+    const sg = await getJSON(runUrl(name, `/surrogate?method=${encodeURIComponent(st.method)}`));
     if (name !== st.selected) return;
     st.surrogate = sg;
+    // A fit the server held back (fewer points, younger than its refit
+    // period) is shown, and asked for again after the gap.
+    st.sgInput = sg.points === undefined || sg.method !== st.method ? null : want_;
+    if (sg.points !== undefined) {
+      const mine = st.points.points.filter((q) => st.method === "all" || q.method === st.method).length;
+      if (sg.points !== mine) { st.sgInput = null; job("surrogate").due = true; }
+    }
     renderSurrogate(sg, st.points, st.overview);
   } catch (e) { $("#surrogate").innerHTML = `<p class="error">${esc(e.message)}</p>`; }
+};
+
+// New journal lines, by episode number; the newest 400 are enough for a
+// table of 200.
+function mergeLines(lines) {
+  for (const e of lines || []) if (e.n > st.lastLine) st.pending.set(e.n, e);
+  if (st.pending.size > 400) {
+    const ns = [...st.pending.keys()].sort((a, b) => a - b);
+    for (const n of ns.slice(0, ns.length - 400)) st.pending.delete(n);
+  }
 }
+
+JOB_FN.live = async () => {
+  renderNav();
+  const name = st.selected;
+  const r = st.runs.find((x) => x.name === name);
+  if (!r || !st.overview || !st.overview.spec) return;
+  let top = r.episodes;
+  for (const n of st.pending.keys()) top = Math.max(top, n);
+  // The table shows the newest 200 lines, all of them: an event carries
+  // at most 50, and a hidden tab none; the rest is fetched.
+  const from = Math.max(st.lastLine, top - 200);
+  let missing = false;
+  for (let n = from + 1; n <= top && !missing; n++) missing = !st.pending.has(n);
+  if (missing) {
+    const g = await getJSON(runUrl(name, `/episodes?from=${from}`));
+    if (name !== st.selected) return;
+    if (st.epoch !== null && g.epoch !== st.epoch) { reload(); return; }
+    mergeLines(g.lines);
+  }
+  const add = [...st.pending.values()].filter((e) => e.n > from).sort((a, b) => a.n - b.n);
+  st.pending.clear();
+  addLines(add, true);
+  const p = $("#progress"), o = st.overview;
+  const n = Math.max(r.episodes, st.lastLine);
+  if (p && o.total && !p.textContent.startsWith(`${n} / `)) p.textContent = `${n} / ${o.total} episodes (${Math.round(1000 * n / o.total) / 10} %)`;
+};
+
+JOB_FN.compare = () => loadCompare();
+
+// The journal was read again whole (replaced, cut by a resume): the page
+// starts over on it.
+function reload() {
+  select().catch(showError);
+}
+
 
 // ---------- comparison ----------
 
 async function loadCompare() {
   if (st.runs.length < 2) { $("#compare").hidden = true; return; }
-  st.lastFetch.compare = Date.now();
   const c = await getJSON("/api/compare");
   $("#compare").hidden = false;
   const el = $("#chart-compare");
@@ -465,36 +682,29 @@ async function loadCompare() {
 
 // ---------- live updates ----------
 
-// At most one refetch per period and kind; the last request wins.
-function throttle(kind, period, f) {
-  if (st.timers[kind]) return;
-  const wait = Math.max(0, period - (Date.now() - (st.lastFetch[kind] || 0)));
-  st.timers[kind] = setTimeout(() => { st.timers[kind] = null; f().catch(showError); }, wait);
-}
-
 function onRunEvent(ev) {
   const e = JSON.parse(ev.data);
   const r = st.runs.find((x) => x.name === e.name);
   if (!r) return;
   const changed = r.state !== e.state || r.episodes !== e.episodes;
   r.state = e.state; r.episodes = e.episodes;
-  renderNav();
   if (e.name === st.selected) {
-    addLines(e.lines, true);
+    if (st.epoch !== null && e.epoch !== undefined && e.epoch !== st.epoch) { reload(); return; }
+    mergeLines(e.lines);
     if (changed) {
-      const p = $("#progress");
-      if (p && st.overview && st.overview.total) p.textContent = `${e.episodes} / ${st.overview.total} episodes (${Math.round(1000 * e.episodes / st.overview.total) / 10} %)`;
-      // The new lines are on the page already; the charts follow every
-      // few seconds, which keeps the page light beside the run.
-      throttle("run", REDRAW_MS, () => loadRun(false));
-      throttle("surrogate-timer", 15000, () => loadSurrogate(false));
+      // The new lines and the progress within a second; the views
+      // follow at their own budgeted pace, on what is new.
+      want("live");
+      want("overview");
+      want("points");
     }
-  }
-  if (changed) throttle("compare", 3000, loadCompare);
+  } else if (changed) want("live");
+  if (changed && st.runs.length > 1) want("compare");
 }
 
 function connect() {
   const es = new EventSource("/api/events");
+  st.events = es;
   const live = $("#live");
   es.onopen = () => { live.textContent = "live"; live.className = "on"; };
   es.onerror = () => { live.textContent = "disconnected (retrying)"; live.className = "off"; };
@@ -506,24 +716,38 @@ function showError(e) {
   el.insertAdjacentHTML("afterbegin", `<p class="error">${esc(e.message || e)}</p>`);
 }
 
-function select() {
+async function select() {
   const m = /run=([^&]+)/.exec(location.hash);
-  const want = m ? decodeURIComponent(m[1]) : null;
-  st.selected = st.runs.some((r) => r.name === want) ? want : (st.runs[0] || {}).name;
-  st.overview = st.points = st.surrogate = null; st.lastLine = 0; st.method = "all";
+  const want_ = m ? decodeURIComponent(m[1]) : null;
+  st.selected = st.runs.some((r) => r.name === want_) ? want_ : (st.runs[0] || {}).name;
+  st.overview = st.points = st.surrogate = st.pointCols = null;
+  st.lastLine = 0; st.method = "all"; st.cursor = 0; st.epoch = null; st.sgInput = null;
+  st.pointsDrawn = false;
+  st.pending.clear();
   for (const u of st.charts) u.destroy();
   st.charts = [];
   renderNav();
   runSkeleton(st.selected);
-  return loadRun(true);
+  const name = st.selected;
+  // Both at once: the points are not needed to draw the status and tables.
+  const pts = runNow("points");
+  await runNow("overview");
+  await pts;
+  if (name !== st.selected) return;
+  if (st.overview && st.points) renderGrid(st.overview, st.points);
+  if (!document.body.dataset.ready) document.body.dataset.readyMs = String(performance.now());
+  document.body.dataset.ready = "1";
+  await runNow("surrogate");
 }
 
 async function main() {
   st.runs = await getJSON("/api/runs");
   window.addEventListener("hashchange", () => select().catch(showError));
-  connect();
+  st.started = true;
+  if (!hidden()) connect();
   await select();
-  await loadCompare();
+  if (st.runs.length > 1) await runNow("compare");
+  else $("#compare").hidden = true;
 }
 
 main().catch(showError);

@@ -16,6 +16,7 @@ use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant, SystemTime};
 
@@ -93,6 +94,9 @@ pub struct RunDir {
     pub dir: PathBuf,
     content: Mutex<Content>,
     version: tokio::sync::watch::Sender<u64>,
+    // Bumped when the journal is read again whole (replaced, or cut by a
+    // resume): a page's cursor into the old episodes means nothing then.
+    epoch: AtomicU64,
 }
 
 /// How long after its last write a journal that is not done still counts
@@ -108,6 +112,7 @@ impl RunDir {
             dir,
             content: Mutex::new(content),
             version: tokio::sync::watch::channel(0).0,
+            epoch: AtomicU64::new(0),
         })
     }
 
@@ -126,6 +131,12 @@ impl RunDir {
         *self.version.borrow()
     }
 
+    /// How many times the journal was read again whole since the server
+    /// started: an episode cursor holds only within one epoch.
+    pub fn epoch(&self) -> u64 {
+        self.epoch.load(Ordering::Relaxed)
+    }
+
     /// Notified on every change.
     pub fn subscribe(&self) -> tokio::sync::watch::Receiver<u64> {
         self.version.subscribe()
@@ -135,7 +146,11 @@ impl RunDir {
     pub fn refresh(&self) -> bool {
         let changed = {
             let mut c = self.content();
-            refresh(&self.dir, &mut c)
+            let r = refresh(&self.dir, &mut c);
+            if r == Refresh::Reloaded {
+                self.epoch.fetch_add(1, Ordering::Relaxed);
+            }
+            r != Refresh::Same
         };
         if changed {
             self.version.send_modify(|v| *v += 1);
@@ -248,8 +263,18 @@ fn worker_lost(e: Entry) -> Option<WorkerLost> {
     }
 }
 
-/// Brings `c` up to date with the directory; returns whether it changed.
-fn refresh(dir: &Path, c: &mut Content) -> bool {
+/// What a look at the directory found.
+#[derive(Debug, PartialEq, Eq)]
+enum Refresh {
+    Same,
+    /// Lines appended (or the state changed without a new reading).
+    Grew,
+    /// Read again from scratch: the episodes may not extend the old ones.
+    Reloaded,
+}
+
+/// Brings `c` up to date with the directory.
+fn refresh(dir: &Path, c: &mut Content) -> Refresh {
     let path = journal_path(dir);
     let meta = std::fs::metadata(&path).ok();
     let Content::Run(d) = c else {
@@ -260,23 +285,24 @@ fn refresh(dir: &Path, c: &mut Content) -> bool {
             (Content::Broken(a), Content::Broken(b)) => a == b,
             _ => false,
         };
-        if !same {
-            *c = fresh;
+        if same {
+            return Refresh::Same;
         }
-        return !same;
+        *c = fresh;
+        return Refresh::Reloaded;
     };
     let Some(meta) = meta else {
         *c = not_a_run(dir);
-        return true;
+        return Refresh::Reloaded;
     };
     let len = meta.len();
     if meta.ino() != d.inode || len < d.valid_len {
         // Replaced, or cut (a resume dropped a torn line): read it whole.
         *c = load(dir);
-        return true;
+        return Refresh::Reloaded;
     }
     if len == d.valid_len + d.pending_bytes {
-        return false;
+        return Refresh::Same;
     }
     match read_tail(&path, d.valid_len) {
         Ok((entries, whole, pending)) => {
@@ -299,7 +325,7 @@ fn refresh(dir: &Path, c: &mut Content) -> bool {
                             path.display(),
                             d.valid_len
                         ));
-                        return true;
+                        return Refresh::Reloaded;
                     }
                 }
             }
@@ -315,11 +341,11 @@ fn refresh(dir: &Path, c: &mut Content) -> bool {
                     d.growth.drain(..keep.saturating_sub(1));
                 }
             }
-            true
+            Refresh::Grew
         }
         Err(msg) => {
             *c = Content::Broken(msg);
-            true
+            Refresh::Reloaded
         }
     }
 }

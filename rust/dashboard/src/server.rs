@@ -25,7 +25,8 @@ use std::time::{Duration, Instant};
 pub const POLL: Duration = Duration::from_millis(150);
 
 /// A surrogate is refitted at most this often per (run, method), however
-/// many pages ask: the fit is the one costly thing the dashboard does.
+/// many pages ask: the fit is the one costly thing the dashboard does. An
+/// ask for the observations of the last fit is answered from the cache.
 pub const REFIT_EVERY: Duration = Duration::from_secs(15);
 
 /// Most new episodes one event carries; the page fetches the rest.
@@ -40,11 +41,26 @@ const UPLOT_LICENSE: &str = include_str!("../assets/uplot/LICENSE");
 
 type Cache = Mutex<HashMap<(String, String), (u64, Instant, Arc<String>)>>;
 
+/// What a surrogate was fitted on.
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct FitInput {
+    epoch: u64,
+    points: usize,
+    returns: usize,
+}
+
+/// A surrogate fitted for a (run, method).
+struct Fit {
+    input: FitInput,
+    at: Instant,
+    body: Arc<String>,
+}
+
 struct App {
     runs: Vec<Arc<RunDir>>,
     changed: tokio::sync::watch::Sender<u64>,
     views: Cache,
-    fits: Cache,
+    fits: Mutex<HashMap<(String, String), Fit>>,
     // One fit at a time; waited for here, not on the blocking pool, so
     // pages asking for a fit never hold the threads other views need.
     fitting: tokio::sync::Mutex<()>,
@@ -192,6 +208,7 @@ fn router(app: Arc<App>) -> Router {
         .route("/api/runs", get(api_runs))
         .route("/api/runs/{name}", get(api_overview))
         .route("/api/runs/{name}/points", get(api_points))
+        .route("/api/runs/{name}/points/since", get(api_points_since))
         .route("/api/runs/{name}/episodes", get(api_episodes))
         .route("/api/runs/{name}/surrogate", get(api_surrogate))
         .route("/api/compare", get(api_compare))
@@ -199,7 +216,7 @@ fn router(app: Arc<App>) -> Router {
         .fallback(|| async {
             json_error(
                 StatusCode::NOT_FOUND,
-                "no such page: the dashboard serves /, /api/runs, /api/runs/NAME[/points|/episodes|/surrogate], /api/compare and /api/events".into(),
+                "no such page: the dashboard serves /, /api/runs, /api/runs/NAME[/points|/points/since|/episodes|/surrogate], /api/compare and /api/events".into(),
             )
         })
         .with_state(app)
@@ -291,6 +308,35 @@ async fn api_points(State(app): State<Arc<App>>, UrlPath(name): UrlPath<String>)
 }
 
 #[derive(serde::Deserialize)]
+struct SinceQuery {
+    episodes: Option<usize>,
+    epoch: Option<u64>,
+}
+
+/// The points a page lacks (see [`views::points_since`]): built per ask,
+/// from the run in memory; only the touched points are serialised.
+async fn api_points_since(
+    State(app): State<Arc<App>>,
+    UrlPath(name): UrlPath<String>,
+    Query(q): Query<SinceQuery>,
+) -> Response {
+    let Some(r) = app.run(&name) else {
+        return no_run(&name, &app);
+    };
+    let body = tokio::task::spawn_blocking(move || {
+        views::points_since(&r, q.episodes.unwrap_or(0), q.epoch).to_string()
+    })
+    .await;
+    match body {
+        Ok(s) => json_body(Arc::new(s)),
+        Err(e) => json_error(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            format!("the new points of `{name}`: {e}"),
+        ),
+    }
+}
+
+#[derive(serde::Deserialize)]
 struct FromQuery {
     from: Option<usize>,
 }
@@ -307,9 +353,10 @@ async fn api_episodes(
     let v = match &*c {
         Content::Run(d) => json!({
             "episodes": d.episodes.len(),
+            "epoch": r.epoch(),
             "lines": views::recent(d, q.from.unwrap_or(0), 1000),
         }),
-        _ => json!({"episodes": 0, "lines": []}),
+        _ => json!({"episodes": 0, "epoch": r.epoch(), "lines": []}),
     };
     json_body(Arc::new(v.to_string()))
 }
@@ -351,24 +398,40 @@ async fn api_surrogate(
         }
         (d.spec.clone(), obs, d.episodes.len() as u64)
     };
+    // The fit's input, exactly: the journal only grows within an epoch, so
+    // the same points with the same replicates are the same observations.
+    let input = FitInput {
+        epoch: r.epoch(),
+        points: obs.len(),
+        returns: obs.iter().map(|o| o.returns.len()).sum(),
+    };
     let key = (name.clone(), method.clone());
     let fresh = |app: &App| {
         let c = app.fits.lock().ok()?;
-        let (cn, at, s) = c.get(&key)?;
-        (*cn == n || at.elapsed() < REFIT_EVERY).then(|| s.clone())
+        let f = c.get(&key)?;
+        if f.input == input {
+            Some((f.body.clone(), "same-input"))
+        } else if f.at.elapsed() < REFIT_EVERY {
+            Some((f.body.clone(), "rate-limited"))
+        } else {
+            None
+        }
     };
-    if let Some(s) = fresh(&app) {
-        return json_body(s);
+    if let Some((s, why)) = fresh(&app) {
+        return fit_body(s, why);
     }
     let _one = app.fitting.lock().await;
     // Another page's request may have fitted it meanwhile.
-    if let Some(s) = fresh(&app) {
-        return json_body(s);
+    if let Some((s, why)) = fresh(&app) {
+        return fit_body(s, why);
     }
     let m2 = method.clone();
     let body = tokio::task::spawn_blocking(move || {
+        let t0 = Instant::now();
         let mut v = surrogate::surrogate(&spec, &m2, &obs);
         v["episodes"] = json!(n);
+        v["points"] = json!(input.points);
+        v["fit_ms"] = json!(t0.elapsed().as_secs_f64() * 1e3);
         v.to_string()
     })
     .await;
@@ -376,15 +439,33 @@ async fn api_surrogate(
         Ok(s) => {
             let s = Arc::new(s);
             if let Ok(mut c) = app.fits.lock() {
-                c.insert(key, (n, Instant::now(), s.clone()));
+                c.insert(
+                    key,
+                    Fit {
+                        input,
+                        at: Instant::now(),
+                        body: s.clone(),
+                    },
+                );
             }
-            json_body(s)
+            fit_body(s, "fitted")
         }
         Err(e) => json_error(
             StatusCode::INTERNAL_SERVER_ERROR,
             format!("fitting the surrogate of `{name}` ({method}): {e}"),
         ),
     }
+}
+
+/// A surrogate answer, saying in `x-hetbo-fit` whether it was fitted for
+/// this ask, is the cached fit of the same observations (`same-input`), or
+/// the last fit of fewer observations, younger than [`REFIT_EVERY`]
+/// (`rate-limited`).
+fn fit_body(s: Arc<String>, how: &'static str) -> Response {
+    let mut r = json_body(s);
+    r.headers_mut()
+        .insert("x-hetbo-fit", header::HeaderValue::from_static(how));
+    r
 }
 
 #[derive(serde::Deserialize)]
@@ -446,6 +527,7 @@ impl Events {
             let data = json!({
                 "name": r.name,
                 "version": v,
+                "epoch": r.epoch(),
                 "state": views::state(&c),
                 "episodes": n,
                 "lines": lines,

@@ -355,3 +355,86 @@ pub fn compare(runs: &[&RunDir]) -> Value {
     }
     json!({"series": series, "skipped": skipped})
 }
+
+/// The key of an evaluated point: its episodes share it.
+type PointKey<'a> = (&'a str, usize, usize, usize);
+
+fn key_of(e: &EpisodeRecord) -> PointKey<'_> {
+    (e.method.as_str(), e.seed, e.iter, e.point)
+}
+
+/// `/api/runs/{name}/points/since?episodes=E&epoch=K`: the evaluated points
+/// a page holding the first `E` episodes lacks, for a page that follows a
+/// run without reloading it.
+///
+/// The points are numbered in journal order (`i`: by their first
+/// episode), so a new point always gets the next number; the answer holds
+/// every point with an episode after the first `E` (new ones, and older
+/// ones that got another replicate), each with its number, for the page
+/// to append or replace. `reset` is true (and every point is in it) when
+/// the cursor does not hold: another epoch (the journal was read again
+/// whole: replaced, or cut by `hetbo resume`) or more episodes than the
+/// journal has.
+pub fn points_since(r: &RunDir, since: usize, epoch: Option<u64>) -> Value {
+    let c = r.content();
+    let Content::Run(d) = &*c else {
+        let mut v = run_entry_locked(r, &c);
+        v["points"] = json!([]);
+        v["count"] = json!(0);
+        v["reset"] = json!(true);
+        return v;
+    };
+    let now = r.epoch();
+    let n = d.episodes.len();
+    let reset = since > n || epoch.is_some_and(|k| k != now);
+    let since = if reset { 0 } else { since };
+    // Journal order of the points, and which ones the new episodes touch.
+    let tuning = |e: &&EpisodeRecord| e.reeval.is_none();
+    let mut order: std::collections::HashMap<PointKey, usize> = Default::default();
+    for e in d.episodes.iter().filter(tuning) {
+        let k = order.len();
+        order.entry(key_of(e)).or_insert(k);
+    }
+    let touched: std::collections::HashSet<PointKey> = d.episodes[since..]
+        .iter()
+        .filter(tuning)
+        .map(key_of)
+        .collect();
+    // Their observations, by hetbo-report's own grouping, of their episodes.
+    let mine: Vec<EpisodeRecord> = d
+        .episodes
+        .iter()
+        .filter(tuning)
+        .filter(|e| touched.contains(&key_of(e)))
+        .cloned()
+        .collect();
+    let obs = results::observations(&d.spec, &mine);
+    let mut pts: Vec<(usize, Value)> = obs
+        .iter()
+        .map(|o| {
+            let i = order
+                .get(&(o.method.as_str(), o.seed, o.iter, o.point))
+                .copied()
+                .unwrap_or(usize::MAX);
+            let mut v = json!(point(o));
+            v["i"] = json!(i);
+            (i, v)
+        })
+        .collect();
+    pts.sort_by_key(|p| p.0);
+    json!({
+        "name": r.name,
+        "version": r.version(),
+        "epoch": now,
+        "state": state(&c),
+        "since": since,
+        "episodes": n,
+        "reset": reset,
+        "count": order.len(),
+        "dims": d.spec.dims,
+        "episodes_per_point": d.spec.episodes,
+        "objective": d.spec.risk.objective.label(),
+        "min_return": d.spec.risk.safety.map(|s| s.min_return),
+        "points": pts.into_iter().map(|p| p.1).collect::<Vec<_>>(),
+    })
+}

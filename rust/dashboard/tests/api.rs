@@ -113,13 +113,19 @@ fn request(addr: SocketAddr, path: &str) -> TcpStream {
 
 /// Status and body of a GET.
 fn get(addr: SocketAddr, path: &str) -> (u16, String) {
+    let (status, _, body) = get_with_head(addr, path);
+    (status, body)
+}
+
+/// Status, head (lower-cased) and body of a GET.
+fn get_with_head(addr: SocketAddr, path: &str) -> (u16, String, String) {
     let mut s = request(addr, path);
     let mut raw = Vec::new();
     s.read_to_end(&mut raw).unwrap();
     let text = String::from_utf8(raw).unwrap();
     let (head, body) = text.split_once("\r\n\r\n").expect("an HTTP response");
     let status = head.split(' ').nth(1).unwrap().parse().unwrap();
-    (status, body.to_string())
+    (status, head.to_ascii_lowercase(), body.to_string())
 }
 
 fn get_json(addr: SocketAddr, path: &str) -> Value {
@@ -373,6 +379,7 @@ fn appended_line_is_pushed_as_an_event() {
     let dt = t0.elapsed();
     assert!(seen.contains("event: run"), "{seen}");
     assert!(seen.contains("\"episodes\":3"), "{seen}");
+    assert!(seen.contains("\"epoch\":0"), "{seen}");
     eprintln!("event {} ms after the append", dt.as_millis());
 }
 
@@ -568,4 +575,165 @@ fn grid_run_has_its_spread_test() {
     assert_eq!(h["verdict"], "heteroscedastic");
     let c = get_json(addr, "/api/compare");
     assert_eq!(c["skipped"][0]["state"], "grid (no best-so-far curve)");
+}
+
+fn point_key(q: &Value) -> (String, u64, u64, u64) {
+    (
+        q["method"].as_str().unwrap().to_string(),
+        q["seed"].as_u64().unwrap(),
+        q["iter"].as_u64().unwrap(),
+        q["point"].as_u64().unwrap(),
+    )
+}
+
+#[test]
+fn points_since_a_cursor_are_the_new_and_the_grown_ones_in_journal_order() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("inc");
+    // a/0, a/1, b/0, b/1 in that journal order, two replicates each.
+    let mut j = write_run(&a, &spec("p", &["a", "b"], 1, 5, 2), 2, false);
+    let addr = start(&[&a]);
+    let all = get_json(addr, "/api/runs/inc/points/since?episodes=0");
+    assert_eq!(
+        (all["episodes"].as_u64(), all["count"].as_u64()),
+        (Some(8), Some(4))
+    );
+    assert_eq!(
+        (all["reset"].as_bool(), all["epoch"].as_u64()),
+        (Some(false), Some(0))
+    );
+    // Every point, each as /points has it, numbered in journal order.
+    let full = get_json(addr, "/api/runs/inc/points");
+    let pts = all["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 4);
+    let keys: Vec<_> = pts.iter().map(point_key).collect();
+    let want = [("a", 0), ("a", 1), ("b", 0), ("b", 1)];
+    for (i, (q, (m, it))) in pts.iter().zip(want).enumerate() {
+        assert_eq!(q["i"], i);
+        assert_eq!(keys[i], (m.to_string(), 0, it, 0));
+        let same = full["points"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|f| point_key(f) == keys[i])
+            .unwrap();
+        for f in ["x", "y", "std", "n", "min", "max", "source", "score"] {
+            assert_eq!(q[f], same[f], "{f} of {:?}", keys[i]);
+        }
+    }
+    // Two new points, interleaved across methods: numbered as they came,
+    // where /points sorts them by method.
+    j.append(&ep("b", 0, 2, 0, 0.2, -10.0, "model")).unwrap();
+    j.append(&ep("a", 0, 2, 0, 0.2, -20.0, "model")).unwrap();
+    let d = until("the two new episodes", || {
+        let d = get_json(addr, "/api/runs/inc/points/since?episodes=8&epoch=0");
+        (d["episodes"] == 10).then_some(d)
+    });
+    assert_eq!(
+        (d["count"].as_u64(), d["reset"].as_bool()),
+        (Some(6), Some(false))
+    );
+    let pts = d["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 2, "{d}");
+    assert_eq!(
+        (pts[0]["i"].as_u64(), pts[0]["method"].as_str()),
+        (Some(4), Some("b"))
+    );
+    assert_eq!(
+        (pts[1]["i"].as_u64(), pts[1]["method"].as_str()),
+        (Some(5), Some("a"))
+    );
+    assert_eq!(
+        (pts[0]["y"].as_f64(), pts[0]["n"].as_u64()),
+        (Some(-10.0), Some(1))
+    );
+    assert_eq!(
+        (pts[1]["y"].as_f64(), pts[1]["n"].as_u64()),
+        (Some(-20.0), Some(1))
+    );
+    // A replicate of an older point: that point again, grown.
+    j.append(&ep("b", 0, 2, 1, 0.2, -12.0, "model")).unwrap();
+    let d = until("the replicate", || {
+        let d = get_json(addr, "/api/runs/inc/points/since?episodes=10&epoch=0");
+        (d["episodes"] == 11).then_some(d)
+    });
+    let pts = d["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 1, "{d}");
+    assert_eq!(
+        (pts[0]["i"].as_u64(), pts[0]["n"].as_u64()),
+        (Some(4), Some(2))
+    );
+    assert_eq!(pts[0]["y"], -11.0);
+    assert!((pts[0]["std"].as_f64().unwrap() - 2f64.sqrt()).abs() < 1e-12);
+    // Nothing new: no point.
+    let d = get_json(addr, "/api/runs/inc/points/since?episodes=11&epoch=0");
+    assert_eq!(d["points"].as_array().unwrap().len(), 0);
+    assert_eq!(d["reset"], false);
+    // A cursor that does not hold: everything again, and said.
+    for bad in ["episodes=99&epoch=0", "episodes=5&epoch=7"] {
+        let d = get_json(addr, &format!("/api/runs/inc/points/since?{bad}"));
+        assert_eq!(d["reset"], true, "{bad}");
+        assert_eq!(d["points"].as_array().unwrap().len(), 6, "{bad}");
+    }
+    // The journal replaced (another inode): read again whole, a new epoch.
+    drop(j);
+    let other = t.path().join("other");
+    drop(write_run(
+        &other,
+        &spec("p", &["a", "b"], 1, 5, 2),
+        1,
+        false,
+    ));
+    std::fs::rename(other.join("journal.jsonl"), a.join("journal.jsonl")).unwrap();
+    let d = until("the new epoch", || {
+        let d = get_json(addr, "/api/runs/inc/points/since?episodes=4&epoch=0");
+        (d["epoch"] == 1).then_some(d)
+    });
+    assert_eq!(
+        (d["reset"].as_bool(), d["count"].as_u64()),
+        (Some(true), Some(2))
+    );
+    assert_eq!(d["points"].as_array().unwrap().len(), 2);
+    let e = get_json(addr, "/api/runs/inc/episodes?from=0");
+    assert_eq!(e["epoch"], 1);
+    let (status, body) = get(addr, "/api/runs/nope/points/since?episodes=0");
+    assert_eq!(status, 404);
+    assert!(body.contains("the runs are: inc"), "{body}");
+}
+
+#[test]
+fn a_surrogate_is_fitted_once_per_input_and_at_a_bounded_rate() {
+    let t = tempfile::tempdir().unwrap();
+    let a = t.path().join("fit");
+    let mut j = write_run(&a, &spec("p", &["hetero"], 1, 8, 2), 6, false);
+    let addr = start(&[&a]);
+    let ask = |what: &str| {
+        let (status, head, body) = get_with_head(addr, "/api/runs/fit/surrogate?method=hetero");
+        assert_eq!(status, 200, "{body}");
+        let how = head
+            .lines()
+            .find_map(|l| l.strip_prefix("x-hetbo-fit: "))
+            .unwrap_or_else(|| panic!("{what}: no x-hetbo-fit in {head}"))
+            .to_string();
+        (how, serde_json::from_str::<Value>(&body).unwrap())
+    };
+    let (how, first) = ask("the first ask");
+    assert_eq!(how, "fitted");
+    assert_eq!(
+        (first["points"].as_u64(), first["episodes"].as_u64()),
+        (Some(6), Some(12))
+    );
+    // The same observations: the same answer, not fitted again.
+    let (how, again) = ask("the same points");
+    assert_eq!(how, "same-input");
+    assert_eq!(again, first);
+    // A new point within the refit period: the last fit, said so.
+    j.append(&ep("hetero", 0, 6, 0, 0.6, -6.0, "model"))
+        .unwrap();
+    until("the new episode", || {
+        (get_json(addr, "/api/runs/fit")["episodes"] == 13).then_some(())
+    });
+    let (how, held) = ask("a new point");
+    assert_eq!(how, "rate-limited");
+    assert_eq!(held["points"], 6);
 }
