@@ -469,7 +469,7 @@ function settled() {
 const hidden = () => document.visibilityState === "hidden";
 
 function job(name) {
-  if (!st.jobs[name]) st.jobs[name] = { due: false, timer: null, running: false, last: -Infinity, cost: 0, runs: 0, busy: 0 };
+  if (!st.jobs[name]) st.jobs[name] = { due: false, urgent: false, waiters: [], timer: null, running: false, last: -Infinity, cost: 0, runs: 0, busy: 0 };
   return st.jobs[name];
 }
 
@@ -489,16 +489,19 @@ function want(name) {
 function schedule(name) {
   const j = job(name);
   if (j.timer || j.running || !j.due || hidden()) return;
-  const wait = Math.max(0, j.last + gap(name) - performance.now());
+  const wait = j.urgent ? 0 : Math.max(0, j.last + gap(name) - performance.now());
   j.timer = setTimeout(() => { j.timer = null; runJob(name); }, wait);
 }
 
-// Runs `name` now, whatever its gap (a page being opened, a method picked).
+// Runs `name` now, whatever its gap (a page being opened, a method
+// picked), or right after the run under way; resolves once it has run.
 function runNow(name) {
   const j = job(name);
   if (j.timer) { clearTimeout(j.timer); j.timer = null; }
-  j.due = true;
-  return runJob(name);
+  j.due = true; j.urgent = true;
+  const done = new Promise((res) => j.waiters.push(res));
+  if (!j.running) runJob(name);
+  return done;
 }
 
 const JOB_FN = {};
@@ -506,7 +509,8 @@ const JOB_FN = {};
 async function runJob(name) {
   const j = job(name);
   if (j.running || hidden()) return;
-  j.due = false; j.running = true;
+  const waiters = j.waiters;
+  j.due = false; j.urgent = false; j.waiters = []; j.running = true;
   const t0 = performance.now();
   try { await JOB_FN[name](); } catch (e) { showError(e); }
   await settled();
@@ -515,6 +519,7 @@ async function runJob(name) {
   j.cost = j.runs ? 0.7 * j.cost + 0.3 * dt : dt;
   j.runs += 1; j.busy += dt; j.last = t1; j.running = false;
   st.busyMs += dt;
+  for (const w of waiters) w();
   // What the page costs, for the tests and the overhead bench.
   const b = document.body.dataset;
   b.busy = (st.busyMs / Math.max(1, t1 - st.t0)).toFixed(5);
@@ -566,7 +571,9 @@ JOB_FN.points = async () => {
   st.cursor = d.episodes; st.epoch = d.epoch;
   // Every point numbered, none missing: else the cursor is not to be
   // trusted, and the next run fetches them all.
-  if (pts.length !== d.count || changed.length !== new Set(changed).size || pts.some((q) => !q)) {
+  let whole = pts.length === d.count && changed.length === new Set(changed).size;
+  for (let i = 0; whole && i < pts.length; i++) whole = !!pts[i]; // `some` would skip holes
+  if (!whole) {
     st.cursor = 0; st.epoch = null; st.points = null;
     want("points");
     return;
