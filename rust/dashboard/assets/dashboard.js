@@ -11,20 +11,21 @@
 
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
 // The budget. Each job below is timed from its start to the page being
-// laid out after it (its fetch's round trip, that is the server's work,
-// plus the script, uPlot's drawing and the layout), and runs again no
-// sooner than its cost / SHARE after the last run: each job keeps the page
-// busy at most SHARE of the time, the four periodic ones under 1 %
-// together. `min` is a floor (no point redrawing faster), `max` a bound on
+// laid out after it, less the time it waited on the network: the script,
+// uPlot's drawing and the layout, that is the page's main thread; a
+// surrogate the server fitted for the ask adds the fit's time. It runs
+// again no sooner than its cost / SHARE after the last run: each job keeps
+// the page busy at most SHARE of the time, the four periodic ones under
+// 1 % together. `min` is a floor (no point redrawing faster), `max` a bound on
 // staleness that wins over the share: the line table's 1 s keeps a new
 // journal line on the page within 2 s, whatever it costs.
 const SHARE = 0.0025;
 const JOBS = {
   live: { min: 250, max: 1000 },       // the line table, progress, run list
-  overview: { min: 2000, max: 60000 }, // status, methods, best so far, fit failures
-  points: { min: 2000, max: 60000 },   // the points' chart and table (only new points fetched)
-  surrogate: { min: 15000, max: 120000 }, // the GP, when new observations arrived
-  compare: { min: 3000, max: 60000 },
+  overview: { min: 2000, max: 15000 }, // status, methods, best so far, fit failures
+  points: { min: 2000, max: 15000 },   // the points' chart and table (only new points fetched)
+  surrogate: { min: 15000, max: 60000 }, // the GP, when new observations arrived
+  compare: { min: 3000, max: 15000 },
 };
 const SOURCES = ["start", "design", "model", "fallback", "safe"];
 const SOURCE_COLORS = { start: "#000000", design: "#7f7f7f", model: "#1f77b4", fallback: "#d62728", safe: "#ff7f0e" };
@@ -67,9 +68,19 @@ function fmtTime(s) {
   if (s < 5400) return `${Math.round(s / 60)} min`;
   return `${(s / 3600).toFixed(1)} h`;
 }
-async function getJSON(url) {
+// `ctx`, a job's: the time spent waiting on the network is added to
+// ctx.net (it is not the page's work), and a surrogate the server fitted
+// for this ask adds its fit's time to ctx.server.
+async function getJSON(url, ctx) {
+  const t0 = performance.now();
   const r = await fetch(url, { cache: "no-store" });
-  const body = await r.json();
+  const text = await r.text();
+  if (ctx) ctx.net += performance.now() - t0;
+  // Parsed here, on the page's time.
+  const body = JSON.parse(text);
+  if (ctx) {
+    if (r.headers.get("x-hetbo-fit") === "fitted" && typeof body.fit_ms === "number") ctx.server += body.fit_ms;
+  }
   if (!r.ok) throw new Error(body.error || `${url}: HTTP ${r.status}`);
   return body;
 }
@@ -511,12 +522,14 @@ async function runJob(name) {
   if (j.running || hidden()) return;
   const waiters = j.waiters;
   j.due = false; j.urgent = false; j.waiters = []; j.running = true;
-  const t0 = performance.now();
-  try { await JOB_FN[name](); } catch (e) { showError(e); }
+  const t0 = performance.now(), ctx = { net: 0, server: 0 };
+  try { await JOB_FN[name](ctx); } catch (e) { showError(e); }
   await settled();
-  const t1 = performance.now(), dt = t1 - t0;
-  // A moving mean: one slow run (a GC, a cold cache) does not stall a job.
-  j.cost = j.runs ? 0.7 * j.cost + 0.3 * dt : dt;
+  const t1 = performance.now(), dt = Math.max(0, t1 - t0 - ctx.net) + ctx.server;
+  // A moving mean: one slow run (a GC) does not stall a job. The first
+  // run, the page's first drawing (script compiled, whole page laid out),
+  // says little of the next ones: it does not count.
+  j.cost = j.runs > 1 ? 0.6 * j.cost + 0.4 * dt : j.runs === 1 ? dt : 0;
   j.runs += 1; j.busy += dt; j.last = t1; j.running = false;
   st.busyMs += dt;
   for (const w of waiters) w();
@@ -539,10 +552,10 @@ document.addEventListener("visibilitychange", () => {
 
 const runUrl = (name, tail = "") => `/api/runs/${encodeURIComponent(name)}${tail}`;
 
-JOB_FN.overview = async () => {
+JOB_FN.overview = async (ctx) => {
   const name = st.selected;
   if (!name) return;
-  const o = await getJSON(runUrl(name));
+  const o = await getJSON(runUrl(name), ctx);
   if (name !== st.selected) return;
   st.overview = o;
   if (!renderStatus(o)) return;
@@ -555,11 +568,11 @@ JOB_FN.overview = async () => {
   want("live");
 };
 
-JOB_FN.points = async () => {
+JOB_FN.points = async (ctx) => {
   const name = st.selected;
   if (!name) return;
   const epoch = st.epoch === null ? "" : `&epoch=${st.epoch}`;
-  const d = await getJSON(runUrl(name, `/points/since?episodes=${st.cursor}${epoch}`));
+  const d = await getJSON(runUrl(name, `/points/since?episodes=${st.cursor}${epoch}`), ctx);
   if (name !== st.selected) return;
   if (d.state === "not_a_run" || d.state === "broken") { st.points = null; return; }
   if (d.reset || !st.points) {
@@ -594,13 +607,13 @@ function surrogateInput() {
   return `${st.method}/${n}/${r}`;
 }
 
-JOB_FN.surrogate = async () => {
+JOB_FN.surrogate = async (ctx) => {
   const name = st.selected;
   if (!name || !st.overview || !st.overview.spec || !st.points) return;
   const want_ = surrogateInput();
   if (want_ === st.sgInput && st.surrogate) return;
   try {
-    const sg = await getJSON(runUrl(name, `/surrogate?method=${encodeURIComponent(st.method)}`));
+    const sg = await getJSON(runUrl(name, `/surrogate?method=${encodeURIComponent(st.method)}`), ctx);
     if (name !== st.selected) return;
     st.surrogate = sg;
     // A fit the server held back (fewer points, younger than its refit
@@ -624,7 +637,7 @@ function mergeLines(lines) {
   }
 }
 
-JOB_FN.live = async () => {
+JOB_FN.live = async (ctx) => {
   renderNav();
   const name = st.selected;
   const r = st.runs.find((x) => x.name === name);
@@ -637,7 +650,7 @@ JOB_FN.live = async () => {
   let missing = false;
   for (let n = from + 1; n <= top && !missing; n++) missing = !st.pending.has(n);
   if (missing) {
-    const g = await getJSON(runUrl(name, `/episodes?from=${from}`));
+    const g = await getJSON(runUrl(name, `/episodes?from=${from}`), ctx);
     if (name !== st.selected) return;
     if (st.epoch !== null && g.epoch !== st.epoch) { reload(); return; }
     mergeLines(g.lines);
@@ -650,7 +663,7 @@ JOB_FN.live = async () => {
   if (p && o.total && !p.textContent.startsWith(`${n} / `)) p.textContent = `${n} / ${o.total} episodes (${Math.round(1000 * n / o.total) / 10} %)`;
 };
 
-JOB_FN.compare = () => loadCompare();
+JOB_FN.compare = (ctx) => loadCompare(ctx);
 
 // The journal was read again whole (replaced, cut by a resume): the page
 // starts over on it.
@@ -661,9 +674,9 @@ function reload() {
 
 // ---------- comparison ----------
 
-async function loadCompare() {
+async function loadCompare(ctx) {
   if (st.runs.length < 2) { $("#compare").hidden = true; return; }
-  const c = await getJSON("/api/compare");
+  const c = await getJSON("/api/compare", ctx);
   $("#compare").hidden = false;
   const el = $("#chart-compare");
   const n = Math.max(0, ...c.series.map((s) => s.curve_mean.length));

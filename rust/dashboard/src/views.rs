@@ -382,6 +382,7 @@ pub fn points_since(r: &RunDir, since: usize, epoch: Option<u64>) -> Value {
         v["points"] = json!([]);
         v["count"] = json!(0);
         v["reset"] = json!(true);
+        v["epoch"] = json!(r.epoch());
         return v;
     };
     let now = r.epoch();
