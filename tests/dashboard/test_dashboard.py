@@ -70,6 +70,8 @@ def test_live_run_updates_within_two_seconds(browser, finished_run, tmp_path):
         # Every evaluated point is in the chart's data (one y per point).
         assert points_of(browser, "#chart-points") == want
         assert browser.find_element(By.ID, "state").text == "running"
+        # The line table is drawn while on screen.
+        show_lines(browser)
         delays = []
         f = open(j, "ab")
         try:
@@ -99,6 +101,15 @@ def test_live_run_updates_within_two_seconds(browser, finished_run, tmp_path):
         wait(browser, "the progress line", lambda d: d.find_element(By.ID, "progress").text.startswith(f"{done} / {total}"))
 
 
+def show_lines(driver):
+    driver.execute_script("document.querySelector('#lines').scrollIntoView()")
+
+
+def lines_on_screen(driver):
+    return driver.execute_script("const r = document.querySelector('#lines').getBoundingClientRect();"
+                                 "return r.top < innerHeight && r.bottom > 0")
+
+
 def table_rows(driver):
     """The line table's rows as (n, method, seed, iter), top to bottom."""
     return driver.execute_script(
@@ -122,12 +133,20 @@ def test_many_lines_appended_at_once_show_complete_and_in_order(browser, long_ru
         # All but the last episode in one write: more lines than an event
         # carries (50) and than the table keeps (200); the last line torn.
         last = eps[-1]
+        n = len(eps) - 1
+        # Scrolled away, the table is left as it is; the progress follows.
+        browser.execute_script("window.scrollTo(0, 0)")
+        assert not lines_on_screen(browser), "the line table should be below the fold at 1400 x 1000"
+        before = table_rows(browser)
         with open(j, "ab") as f:
             f.write(b"".join(lines[cut:last]) + lines[last][:30])
             f.flush()
             os.fsync(f.fileno())
+        wait(browser, "the progress line", lambda d: d.find_element(By.ID, "progress").text.startswith(f"{n} / "))
+        time.sleep(1.5)
+        assert table_rows(browser) == before
+        show_lines(browser)
         t0 = time.monotonic()
-        n = len(eps) - 1
 
         def complete(want):
             def f(d):
@@ -161,7 +180,7 @@ def test_many_lines_appended_at_once_show_complete_and_in_order(browser, long_ru
         want = len(api(url, "/api/runs/fast/points")["points"])
         wait(browser, "the last point in the chart", lambda d: points_of(d, "#chart-points") == want)
         busy = browser.execute_script("return document.body.dataset.busy")
-        print(f"{n - 10} lines at once to page: {delay * 1000:.0f} ms; the torn one finished: "
+        print(f"{n - 10} lines at once, table scrolled to: {delay * 1000:.0f} ms; the torn one finished: "
               f"{delay2 * 1000:.0f} ms; page busy {float(busy) * 100:.2f} % of the time")
         assert delay < 2.0 and delay2 < 2.0, (delay, delay2)
 

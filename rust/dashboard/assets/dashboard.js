@@ -222,6 +222,16 @@ function runSkeleton(name) {
   <div class="scroll"><table id="points-table"><thead></thead><tbody></tbody></table></div>
   <h3>Fit failures</h3><div id="fit-failures"></div>
   <h3>Cost path</h3><div id="cost-path" class="note"></div>`;
+  // The line table is redrawn only while some of it is on screen: on a
+  // fast run it is the page's costliest redraw, and nobody reads it
+  // scrolled away. Scrolled to, it is brought up to date at once.
+  if (st.linesSeen) st.linesSeen.disconnect();
+  st.linesInView = false;
+  st.linesSeen = new IntersectionObserver((es) => {
+    st.linesInView = es.some((e) => e.isIntersecting);
+    if (st.linesInView) want("live");
+  });
+  st.linesSeen.observe($("#lines"));
 }
 
 function renderStatus(o) {
@@ -436,9 +446,12 @@ function addLines(lines, fresh) {
   if (!tb) return;
   const add = lines.filter((e) => e.n > st.lastLine);
   if (!add.length) return;
-  for (const r of tb.querySelectorAll("tr.fresh")) r.classList.remove("fresh");
-  tb.insertAdjacentHTML("afterbegin", add.slice().reverse().map((e) => lineRow(e, fresh)).join(""));
+  const html = add.slice(-200).reverse().map((e) => lineRow(e, fresh)).join("");
   st.lastLine = add[add.length - 1].n;
+  // A table's worth at once (a fast run): replaced, not shifted row by row.
+  if (add.length >= 200) { tb.innerHTML = html; return; }
+  for (const r of tb.querySelectorAll("tr.fresh")) r.classList.remove("fresh");
+  tb.insertAdjacentHTML("afterbegin", html);
   while (tb.rows.length > 200) tb.deleteRow(tb.rows.length - 1);
 }
 
@@ -644,6 +657,10 @@ JOB_FN.live = async (ctx) => {
   if (!r || !st.overview || !st.overview.spec) return;
   let top = r.episodes;
   for (const n of st.pending.keys()) top = Math.max(top, n);
+  const p = $("#progress"), o = st.overview;
+  const n = Math.max(r.episodes, st.lastLine);
+  if (p && o.total && !p.textContent.startsWith(`${n} / `)) p.textContent = `${n} / ${o.total} episodes (${Math.round(1000 * n / o.total) / 10} %)`;
+  if (!st.linesInView) return;
   // The table shows the newest 200 lines, all of them: an event carries
   // at most 50, and a hidden tab none; the rest is fetched.
   const from = Math.max(st.lastLine, top - 200);
@@ -658,9 +675,6 @@ JOB_FN.live = async (ctx) => {
   const add = [...st.pending.values()].filter((e) => e.n > from).sort((a, b) => a.n - b.n);
   st.pending.clear();
   addLines(add, true);
-  const p = $("#progress"), o = st.overview;
-  const n = Math.max(r.episodes, st.lastLine);
-  if (p && o.total && !p.textContent.startsWith(`${n} / `)) p.textContent = `${n} / ${o.total} episodes (${Math.round(1000 * n / o.total) / 10} %)`;
 };
 
 JOB_FN.compare = (ctx) => loadCompare(ctx);
