@@ -11,6 +11,13 @@
 //! [`server::POLL`] and reading only the appended lines; each change is
 //! pushed to the page as a server-sent event.
 //!
+//! The page follows a run without reloading it: the events carry the new
+//! journal lines, [`views::points_since`] gives only the points with new
+//! episodes (numbered in journal order, so they append), and a surrogate is
+//! fitted once per (run, method, observations) and at most every
+//! [`server::REFIT_EVERY`]. The page spaces its own redraws by their
+//! measured cost (docs/dashboard.md).
+//!
 //! * [`run`] — a run directory, read and kept up to date.
 //! * [`views`] — the JSON under `/api/…`.
 //! * [`surrogate`] — the GP mean and σ_ν over the search space, refitted.
