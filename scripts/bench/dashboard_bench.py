@@ -12,7 +12,7 @@
                      of the time the page says its jobs kept it busy.
 
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py page /tmp/big
-  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3 [--no-browser]
+  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3 [--no-browser | --open-after 2]
 
 Needs the venv's selenium and Debian's chromium and chromium-driver.
 """
@@ -127,7 +127,7 @@ def one_run(out: Path, args, watch: bool):
         dash, url = start_dashboard(out)
         if not args.no_browser:
             d = browser()
-            d.get(url)
+            d.get(url if args.open_after is None else "about:blank")
         # The browser settled on the page (a run directory not there yet)
         # before the run starts: what is measured is the following.
         time.sleep(3)
@@ -136,7 +136,14 @@ def one_run(out: Path, args, watch: bool):
     cmd = [BIN, "run", "scripts/experiments/pendulum.lua", "--method", "hetero", "--seeds", str(args.seeds),
            "--out", str(out), "--plain"]
     t = time.perf_counter()
-    subprocess.run(cmd, cwd=ROOT, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    run = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if d is not None and args.open_after is not None:
+        # The page opened on a run under way, as a user does: drawn whole,
+        # its line table below the fold.
+        time.sleep(args.open_after)
+        d.get(url)
+    if run.wait() != 0:
+        sys.exit(f"{' '.join(cmd)} failed")
     wall = time.perf_counter() - t
     cpu = page_busy = browser_cpu = None
     if watch:
@@ -182,6 +189,8 @@ def main():
     o.add_argument("--pairs", type=int, default=3)
     o.add_argument("--seeds", type=int, default=10)
     o.add_argument("--no-browser", action="store_true", help="the server alone, no page open")
+    o.add_argument("--open-after", type=float, default=None, metavar="S",
+                   help="open the page S seconds after the run starts (default: before it, on the empty directory)")
     a = ap.parse_args()
     page(a) if a.what == "page" else overhead(a)
 
