@@ -40,7 +40,8 @@ pub struct PlantKind {
     pub options: &'static [&'static str],
     /// Checks the options and prepares the run's plants, `workers` of them
     /// when the run asks for a number (`--workers`), else as many as the
-    /// kind finds or makes. Nothing is started for [`check_kind`].
+    /// kind finds or makes. It starts nothing (plants start in
+    /// [`PlantPool::plant`]), so [`check_kind`] can call it.
     pub open: OpenKind,
 }
 
@@ -96,13 +97,7 @@ pub fn check_kind(
     origin: &str,
 ) -> Result<(), RunnerError> {
     let kind = find_kind(name, origin)?;
-    let o = KindOptions {
-        kind: kind.name,
-        options,
-        origin,
-        check_only: true,
-    };
-    (kind.open)(&o, None).map(|_| ())
+    (kind.open)(&KindOptions::new(kind.name, options, origin), None).map(|_| ())
 }
 
 /// A registered kind's options, read once and checked: each getter names
@@ -112,7 +107,6 @@ pub struct KindOptions<'a> {
     kind: &'static str,
     options: &'a BTreeMap<String, OptionValue>,
     origin: &'a str,
-    check_only: bool,
 }
 
 impl<'a> KindOptions<'a> {
@@ -126,14 +120,7 @@ impl<'a> KindOptions<'a> {
             kind,
             options,
             origin,
-            check_only: false,
         }
-    }
-
-    /// Only checking (`hetbo check`): the kind returns after
-    /// [`KindOptions::finish`] without starting anything.
-    pub fn check_only(&self) -> bool {
-        self.check_only
     }
 
     /// An error about option `key`, at the script's line.
