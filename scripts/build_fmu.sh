@@ -17,7 +17,9 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 target="${CARGO_TARGET_DIR:-$root/target}"
 out="$root/models/fmu"
 python="${PYTHON:-python3}"
-if [[ -x "$root/.venv/bin/python" ]]; then python="$root/.venv/bin/python"; fi
+# The venv's python unless PYTHON names one (scripts/test.sh packs while the
+# venv is being made).
+if [[ -z "${PYTHON:-}" && -x "$root/.venv/bin/python" ]]; then python="$root/.venv/bin/python"; fi
 
 # native_master: the compiled FMI master the tests and the benchmark also run.
 cargo build --release --quiet -p hetbo-fmu --lib --bins --example native_master --manifest-path "$root/Cargo.toml"

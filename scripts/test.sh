@@ -27,10 +27,23 @@ TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
 FEATURES=(--features hetbo-link/tls)
 
 if [[ $quick == 0 ]]; then
-    step "Python venv (.venv) from scripts/requirements.txt"
-    scripts/setup_venv.sh
-    step "FMUs from rust/fmu into models/fmu/"
-    scripts/build_fmu.sh
+    # The venv's install waits on the package index and the FMU build on
+    # the CPU, so they run side by side (the FMUs pack with the system
+    # python3's zipfile, which needs nothing from the venv).
+    step "Python venv (.venv) from scripts/requirements.txt, beside the FMUs from rust/fmu into models/fmu/"
+    mkdir -p "$TARGET_DIR"
+    PYTHON=python3 scripts/build_fmu.sh > "$TARGET_DIR/build_fmu.log" 2>&1 &
+    fmu=$!
+    if ! scripts/setup_venv.sh; then
+        kill "$fmu" 2>/dev/null || true
+        exit 1
+    fi
+    if ! wait "$fmu"; then
+        cat "$TARGET_DIR/build_fmu.log"
+        echo "scripts/build_fmu.sh failed (its output is above)" >&2
+        exit 1
+    fi
+    cat "$TARGET_DIR/build_fmu.log"
     step "The bridges' native step (rust/pystep) into the venv"
     scripts/build_pystep.sh
     step "cargo fmt --check"

@@ -388,9 +388,9 @@ mod tests {
             let mut got = (vec![0.0; n * t * nx], vec![0.0; n]);
             let sums: &mut [f64] = if cost == NONE { &mut [] } else { &mut got.1 };
             match cost {
-                NONE => rows_any::<M, NONE, f64x4>(m, &x0, &u, t, &mut got.0, sums, None),
-                TASK => rows_any::<M, TASK, f64x4>(m, &x0, &u, t, &mut got.0, sums, None),
-                _ => rows_any::<M, PROGRAM, f64x4>(m, &x0, &u, t, &mut got.0, sums, Some(&p)),
+                NONE => portable::<M, NONE>(m, &x0, &u, t, &mut got.0, sums, None),
+                TASK => portable::<M, TASK>(m, &x0, &u, t, &mut got.0, sums, None),
+                _ => portable::<M, PROGRAM>(m, &x0, &u, t, &mut got.0, sums, Some(&p)),
             }
             assert_eq!(
                 bits(&got.0),
@@ -405,6 +405,22 @@ mod tests {
                 m.name()
             );
         }
+    }
+
+    /// The portable path of one mode as a function of its own: inlined
+    /// into the test above, its three modes made one function that took
+    /// LLVM four minutes to optimise.
+    #[inline(never)]
+    fn portable<M: LaneModel, const COST: u8>(
+        m: &M,
+        state: &[f64],
+        controls: &[f64],
+        horizon: usize,
+        out: &mut [f64],
+        sums: &mut [f64],
+        prog: Option<&Program>,
+    ) {
+        rows_any::<M, COST, f64x4>(m, state, controls, horizon, out, sums, prog)
     }
 
     #[test]
