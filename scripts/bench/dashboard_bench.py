@@ -5,6 +5,9 @@
                      drawn page (status, tables, best-so-far and points
                      charts) of a run; make a large one with
                      `cargo run -p hetbo-dashboard --example synthetic_journal -- DIR`.
+  table  RUN_DIR     one redraw of the line table (200 new lines, to the
+                     next frame), as the page lays it out and as an HTML
+                     table, alternated in one page.
   overhead           a pendulum tuning run alone and with the dashboard
                      following it (page open in headless Chromium),
                      alternated; prints each wall time, the throughput ratio,
@@ -13,6 +16,7 @@
 
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py page /tmp/big
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3 [--no-browser | --open-after 2]
+  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py table RUN_DIR [--reps 20]
 
 Needs the venv's selenium and Debian's chromium and chromium-driver.
 """
@@ -121,6 +125,61 @@ def page(args):
         p.terminate()
 
 
+# The line table as it was laid out before it became fixed-width grids (an
+# HTML table, columns sized from every row), to compare the two in one page.
+AS_TABLE = ("#lines{display:table!important}#lines thead{display:table-header-group!important}"
+            "#lines tbody{display:table-row-group!important}"
+            "#lines tr{display:table-row!important;content-visibility:visible!important}"
+            "#lines th,#lines td{white-space:normal!important}")
+
+# 200 new lines into the table (the page's own addLines), then the time to
+# the next frame drawn after them: script, style, layout and paint.
+REDRAW = """
+const [base, done] = [arguments[0], arguments[arguments.length - 1]];
+const lines = [];
+for (let k = 1; k <= 200; k++) lines.push({n: base + k, method: k % 2 ? "hetero" : "cmaes", seed: k % 20,
+  iter: k % 30, point: 0, rep: k % 3, x: [0.001 * k, 0.5 + 0.01 * k], return: -8.5 - 0.01 * k,
+  source: "model", reeval: null, replay: false, wall_s: 0.012});
+const t0 = performance.now();
+addLines(lines, true);
+requestAnimationFrame(() => requestAnimationFrame(() => done(performance.now() - t0)));
+"""
+
+
+def table(args):
+    """The cost of one redraw of the line table with 200 new lines, as
+    fixed-width grids (the page's CSS) and as an HTML table, alternated in
+    one page. Run directory: any run (the page's own updates are idle on a
+    finished one)."""
+    p, url = start_dashboard(Path(args.run))
+    d = browser()
+    try:
+        d.get(url)
+        ready_ms(d)
+        d.execute_script("document.querySelector('#lines').scrollIntoView()")
+        d.set_script_timeout(30)
+        times = {"grid": [], "table": []}
+        base = 10_000_000
+        for i in range(args.reps):
+            for kind in (["grid", "table"] if i % 2 == 0 else ["table", "grid"]):
+                d.execute_script(
+                    "let s = document.getElementById('as-table');"
+                    "if (arguments[0]) { if (!s) { s = document.createElement('style'); s.id = 'as-table';"
+                    " document.head.appendChild(s); } s.textContent = arguments[1]; } else if (s) s.remove();",
+                    kind == "table", AS_TABLE)
+                # One redraw to settle the layout change, then the timed one.
+                d.execute_async_script(REDRAW, base)
+                base += 200
+                times[kind].append(d.execute_async_script(REDRAW, base))
+                base += 200
+        for kind, t in times.items():
+            t.sort()
+            print(f"{kind:5}: 200-line redraw median {t[len(t) // 2]:.1f} ms (min {t[0]:.1f}, max {t[-1]:.1f}) over {len(t)}")
+    finally:
+        d.quit()
+        p.terminate()
+
+
 def one_run(out: Path, args, watch: bool):
     dash = d = None
     if watch:
@@ -191,8 +250,11 @@ def main():
     o.add_argument("--no-browser", action="store_true", help="the server alone, no page open")
     o.add_argument("--open-after", type=float, default=None, metavar="S",
                    help="open the page S seconds after the run starts (default: before it, on the empty directory)")
+    t = sub.add_parser("table")
+    t.add_argument("run")
+    t.add_argument("--reps", type=int, default=20)
     a = ap.parse_args()
-    page(a) if a.what == "page" else overhead(a)
+    {"page": page, "overhead": overhead, "table": table}[a.what](a)
 
 
 if __name__ == "__main__":

@@ -437,22 +437,47 @@ function renderSurrogate(sg, p, o) {
   } else $("#chart-noise-measured", div).innerHTML = `<p class="note">needs points with replicates and a fitted GP</p>`;
 }
 
+// The cells of a journal line in the line table, and the row's tooltip
+// for x (the table shows it rounded).
+function lineCells(e) {
+  const src = `${e.source}${e.reeval !== null && e.reeval !== undefined ? " (re-evaluation)" : ""}${e.replay ? " (replay)" : ""}`;
+  return [String(e.n), e.method, String(e.seed), String(e.iter), String(e.point), String(e.rep), `(${e.x.map((v) => fmt(v)).join(", ")})`, fmt(e.return), src, fmt(e.wall_s, 3)];
+}
+const LINE_LEFT = new Set([1, 6, 8]);
+
 function lineRow(e, fresh) {
-  return `<tr data-n="${e.n}" class="${fresh ? "fresh" : ""}"><td>${e.n}</td><td class="l">${esc(e.method)}</td><td>${e.seed}</td><td>${e.iter}</td><td>${e.point}</td><td>${e.rep}</td><td class="l">(${e.x.map((v) => fmt(v)).join(", ")})</td><td>${fmt(e.return)}</td><td class="l">${esc(e.source)}${e.reeval !== null && e.reeval !== undefined ? " (re-evaluation)" : ""}${e.replay ? " (replay)" : ""}</td><td>${fmt(e.wall_s, 3)}</td></tr>`;
+  const c = lineCells(e);
+  return `<tr data-n="${e.n}" class="${fresh ? "fresh" : ""}">${c.map((v, i) => `<td${LINE_LEFT.has(i) ? ' class="l"' : ""}${i === 6 ? ` title="${esc(e.x.join(", "))}"` : ""}>${esc(v)}</td>`).join("")}</tr>`;
 }
 
+// The newest 200 lines, newest first. A few new lines (a slow run) are
+// inserted on top and as many dropped below. Many (a fast run brings more
+// than the table in a second) are written into the rows already there,
+// cell by cell: replacing the 200 rows' HTML took about four times as long
+// to the next frame drawn (scripts/bench/dashboard_bench.py table).
 function addLines(lines, fresh) {
   const tb = $("#lines tbody");
   if (!tb) return;
   const add = lines.filter((e) => e.n > st.lastLine);
   if (!add.length) return;
-  const html = add.slice(-200).reverse().map((e) => lineRow(e, fresh)).join("");
   st.lastLine = add[add.length - 1].n;
-  // A table's worth at once (a fast run): replaced, not shifted row by row.
-  if (add.length >= 200) { tb.innerHTML = html; return; }
   for (const r of tb.querySelectorAll("tr.fresh")) r.classList.remove("fresh");
-  tb.insertAdjacentHTML("afterbegin", html);
-  while (tb.rows.length > 200) tb.deleteRow(tb.rows.length - 1);
+  if (add.length < 50) {
+    tb.insertAdjacentHTML("afterbegin", add.slice().reverse().map((e) => lineRow(e, fresh)).join(""));
+    while (tb.rows.length > 200) tb.deleteRow(tb.rows.length - 1);
+    return;
+  }
+  // The rows kept from before (below the new ones), then the new, newest first.
+  const keep = [...tb.rows].slice(0, Math.max(0, 200 - add.length)).map((r) => ({ n: +r.dataset.n, cells: [...r.cells].map((c) => c.textContent), title: r.cells[6] ? r.cells[6].title : "", fresh: false }));
+  const rows = add.slice(-200).reverse().map((e) => ({ n: e.n, cells: lineCells(e), title: e.x.join(", "), fresh })).concat(keep).slice(0, 200);
+  while (tb.rows.length < rows.length) tb.insertAdjacentHTML("beforeend", `<tr>${Array.from({ length: 10 }, (_, i) => `<td${LINE_LEFT.has(i) ? ' class="l"' : ""}></td>`).join("")}</tr>`);
+  rows.forEach((w, i) => {
+    const r = tb.rows[i];
+    r.dataset.n = w.n;
+    r.className = w.fresh ? "fresh" : "";
+    w.cells.forEach((v, k) => { if (r.cells[k].textContent !== v) r.cells[k].textContent = v; });
+    if (r.cells[6].title !== w.title) r.cells[6].title = w.title;
+  });
 }
 
 function renderFits(o) {
