@@ -32,8 +32,9 @@ own methods see at that iteration of that seed (common random numbers); the
 objective is their mean return (maximised), or the experiment's `objective`
 (`hetbo evaluate` describes it; `--objective` overrides) as the empirical
 statistic of the trial's episodes: quantile(q) linear between order
-statistics, mean_minus_std(k) with the n − 1 standard deviation, as hetbo's
-own model-free tuners are told. When the experiment has a
+statistics, mean_minus_std(k) with the n − 1 standard deviation, cvar(alpha)
+the mean of the worst alpha·n (at least the worst one), as hetbo's own
+model-free tuners are told. When the experiment has a
 `start` point, trial 0 evaluates it (enqueued), as hetbo's methods do.
 
 Scoring is hetbo's: after 5, 10, 20 and all trials, the recommendation (the
@@ -132,21 +133,33 @@ def sampler_of(method: str, seed: int, tpe_startup: int | None):
 
 
 def objective_fn(spec: str):
-    """The statistic `spec` (`mean`, `quantile(0.1)`, `mean_minus_std(1)`) of a list of returns."""
+    """The statistic `spec` (`mean`, `quantile(0.1)`, `mean_minus_std(1)`, `cvar(0.1)`) of a list of returns."""
     spec = spec.replace(" ", "")
     if spec == "mean":
         return statistics.fmean
-    for name in ("quantile", "mean_minus_std"):
+    for name in ("quantile", "mean_minus_std", "cvar"):
         if spec.startswith(name + "(") and spec.endswith(")"):
             v = float(spec[len(name) + 1:-1])
-            if name == "quantile":
+            if name in ("quantile", "cvar"):
                 if not 0.0 < v < 1.0:
-                    raise ValueError(f"quantile(q) needs 0 < q < 1, got {v}")
+                    raise ValueError(f"{name}({'q' if name == 'quantile' else 'alpha'}) needs 0 < it < 1, got {v}")
+                if name == "cvar":
+                    return lambda r: cvar_tail(r, v)
                 return lambda r: quantile_linear(r, v)
             if v < 0:
                 raise ValueError(f"mean_minus_std(k) needs k >= 0, got {v}")
             return lambda r: statistics.fmean(r) - v * statistics.stdev(r)
-    raise ValueError(f"unknown objective {spec!r}: use mean, quantile(q) or mean_minus_std(k)")
+    raise ValueError(f"unknown objective {spec!r}: use mean, quantile(q), mean_minus_std(k) or cvar(alpha)")
+
+
+def cvar_tail(v: list[float], alpha: float) -> float:
+    """The mean of the lowest alpha·n returns, the last one weighed by its
+    fraction (at least the lowest one): hetbo's empirical CVaR."""
+    s = sorted(v)
+    m = max(alpha * len(s), 1.0)
+    whole = math.floor(m)
+    part = m - whole
+    return (sum(s[:whole]) + (part * s[whole] if part > 0 else 0.0)) / m
 
 
 def quantile_linear(v: list[float], q: float) -> float:
@@ -492,7 +505,7 @@ def main(argv: list[str] | None = None) -> int:
                          "(default <repo>/results/bench/outside_{task}.json)")
     ap.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated subset of {', '.join(METHODS)}")
     ap.add_argument("--objective", default=None,
-                    help="what each trial maximises: mean, quantile(q) or mean_minus_std(k) "
+                    help="what each trial maximises: mean, quantile(q), mean_minus_std(k) or cvar(alpha) "
                          "(default: the experiment's objective)")
     ap.add_argument("--design", type=int, default=4,
                     help="botorch-logei's Sobol design after the start point (default 4, hetbo's)")

@@ -204,6 +204,12 @@ pub fn objective_text(o: &Objective) -> String {
         Objective::MeanMinusStd { k } => {
             format!("mean − {}·std of one episode's return", short(k))
         }
+        Objective::Cvar { alpha } => {
+            format!(
+                "mean of the worst {} % of episodes (CVaR)",
+                short(100.0 * alpha)
+            )
+        }
     }
 }
 

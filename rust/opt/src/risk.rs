@@ -12,11 +12,21 @@
 //! output warp, when there is one) one episode's return at x is normal,
 //! y ~ N(f(x), σ_ν(x)²). Every objective is then f(x) + c·σ_ν(x) with a
 //! constant c ([`Objective::noise_coefficient`]): Φ⁻¹(q) for the
-//! q-quantile, −k for mean − k·std. The warp is monotone, so a quantile on
-//! the warped scale *is* the warped quantile of the return: the quantile
-//! objective is exact under the assumption whatever the warp. Mean − k·std
-//! is taken on the GP's scale (with a warp, a risk-averse score of the same
-//! kind, not the natural-unit mean − k·std).
+//! q-quantile, −k for mean − k·std, −φ(Φ⁻¹(α))/α for the CVaR at level α
+//! (the mean of the worst α of episodes; −1.755 at α = 0.1). The warp is
+//! monotone, so a quantile on the warped scale *is* the warped quantile of
+//! the return: the quantile objective is exact under the assumption
+//! whatever the warp. Mean − k·std and the CVaR are taken on the GP's
+//! scale (with a warp, risk-averse scores of the same kind, not the
+//! natural-unit statistics).
+//!
+//! **The CVaR's empirical estimate** needs many episodes: of n episodes
+//! it averages the worst αn (the minimum alone while αn ≤ 1), and the
+//! minimum of 5 normal episodes lies 1.16 σ below their mean on average,
+//! not the CVaR's 1.755 σ at α = 0.1. A model-free tuner told it at
+//! n_r = 5 optimises a milder statistic than the one re-evaluated over 50
+//! episodes; BO-hetero's σ_ν pools every point's episodes and is not held
+//! to n_r (tests/opt/risk.rs measures both).
 //!
 //! How each tuner handles an objective ([`aim`]):
 //! * BO with a heteroscedastic noise model models it: its acquisition and
@@ -66,6 +76,13 @@ pub enum Objective {
         /// Weight k of the standard deviation.
         k: f64,
     },
+    /// The conditional value at risk at level α, 0 < α < 1: the expected
+    /// return of the worst α of episodes (α = 0.1: the mean of the worst
+    /// tenth), the lower-tail expectation E[y | y ≤ q_α].
+    Cvar {
+        /// Level α.
+        alpha: f64,
+    },
 }
 
 impl Objective {
@@ -82,6 +99,11 @@ impl Objective {
             Objective::MeanMinusStd { k } => Err(OptError::InvalidRisk {
                 what: "objective mean_minus_std(k)",
                 reason: format!("k must be finite and >= 0, got {k}"),
+            }),
+            Objective::Cvar { alpha } if alpha.is_finite() && alpha > 0.0 && alpha < 1.0 => Ok(()),
+            Objective::Cvar { alpha } => Err(OptError::InvalidRisk {
+                what: "objective cvar(alpha)",
+                reason: format!("alpha must be strictly between 0 and 1, got {alpha}"),
             }),
         }
     }
@@ -102,18 +124,22 @@ impl Objective {
 
     /// c in f(x) + c·σ_ν(x), the objective of a normal episode return with
     /// mean f and standard deviation σ_ν: Φ⁻¹(q) for a quantile, −k for
-    /// mean − k·std, 0 for the mean.
+    /// mean − k·std, −φ(Φ⁻¹(α))/α for the CVaR, 0 for the mean.
     pub fn noise_coefficient(&self) -> f64 {
         match *self {
             Objective::Mean => 0.0,
             Objective::Quantile { q } => norm_quantile(q),
             Objective::MeanMinusStd { k } => -k,
+            Objective::Cvar { alpha } => -norm_pdf(norm_quantile(alpha)) / alpha,
         }
     }
 
     /// The statistic of observed episode returns `ys`: their mean, their
-    /// q-quantile (linear between order statistics, NumPy's default), or
-    /// mean − k·(sample std, n − 1 in the denominator).
+    /// q-quantile (linear between order statistics, NumPy's default),
+    /// mean − k·(sample std, n − 1 in the denominator), or the CVaR: the
+    /// mean of the lowest αn returns, the last of them weighed by the
+    /// fraction of it inside αn (Acerbi and Tasche's estimator; the
+    /// minimum while αn ≤ 1).
     pub fn empirical(&self, ys: &[f64]) -> Result<f64> {
         if ys.len() < self.min_episodes() {
             return Err(OptError::InvalidRisk {
@@ -145,6 +171,17 @@ impl Objective {
                 let var = ys.iter().map(|y| (y - mean).powi(2)).sum::<f64>() / (n - 1.0);
                 mean - k * var.sqrt()
             }
+            Objective::Cvar { alpha } => {
+                let mut s = ys.to_vec();
+                s.sort_by(f64::total_cmp);
+                // The tail's size in episodes; at least the worst one.
+                let m = (alpha * n).max(1.0);
+                let whole = m.floor() as usize;
+                let part = m - whole as f64;
+                let sum: f64 =
+                    s[..whole].iter().sum::<f64>() + if part > 0.0 { part * s[whole] } else { 0.0 };
+                sum / m
+            }
         })
     }
 
@@ -155,6 +192,7 @@ impl Objective {
             Objective::Mean => "mean".into(),
             Objective::Quantile { q } => format!("quantile({q})"),
             Objective::MeanMinusStd { k } => format!("mean_minus_std({k})"),
+            Objective::Cvar { alpha } => format!("cvar({alpha})"),
         }
     }
 }
@@ -427,6 +465,57 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("at least 2 episodes"), "{e}");
+    }
+
+    #[test]
+    fn the_cvar_is_the_mean_of_the_worst_alpha_of_episodes() {
+        let ys = [3.0, -1.0, 7.5, 0.25, 2.0];
+        // Sorted −1, 0.25, 2, 3, 7.5. α = 0.5: the worst 2.5 of 5,
+        // (−1 + 0.25 + 0.5·2) / 2.5; α = 0.4: the worst two; α = 0.1:
+        // 0.5 of an episode, so the worst one alone.
+        let cvar = |alpha| Objective::Cvar { alpha }.empirical(&ys).unwrap();
+        assert!((cvar(0.5) - 0.1).abs() < 1e-12, "{}", cvar(0.5));
+        assert!((cvar(0.4) - -0.375).abs() < 1e-12, "{}", cvar(0.4));
+        assert_eq!(cvar(0.1), -1.0);
+        // Python: -NormalDist().pdf(NormalDist().inv_cdf(a)) / a
+        for (alpha, want) in [
+            (0.1, -1.7549833193248672),
+            (0.05, -2.062712807507426),
+            (0.25, -1.271106290736428),
+        ] {
+            let c = Objective::Cvar { alpha }.noise_coefficient();
+            assert!(
+                (c - want).abs() < 1e-12,
+                "CVaR({alpha}) of N(0, 1) = {c}, want {want}"
+            );
+        }
+        // Many normal episodes: the estimate tends to the normal's CVaR.
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((state >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let big: Vec<f64> = (0..200_000)
+            .map(|_| 2.0 + 3.0 * norm_quantile(uniform()))
+            .collect();
+        let got = Objective::Cvar { alpha: 0.1 }.empirical(&big).unwrap();
+        assert!(
+            (got - (2.0 - 3.0 * 1.7549833193248672)).abs() < 0.03,
+            "{got}"
+        );
+        for bad in [0.0, 1.0, -0.2, f64::NAN] {
+            let e = Objective::Cvar { alpha: bad }
+                .validate()
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("cvar(alpha)") && e.contains("between 0 and 1"),
+                "{e}"
+            );
+        }
+        assert_eq!(Objective::Cvar { alpha: 0.1 }.label(), "cvar(0.1)");
     }
 
     #[test]

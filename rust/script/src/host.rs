@@ -240,7 +240,7 @@ pub(crate) const TABLE_CTORS: [&str; 11] = [
 
 /// The prelude's positional constructors, `name(a, b)`, with the keys
 /// their arguments become (and the only keys they take).
-pub(crate) const POSITIONAL_CTORS: [(&str, &[&str]); 13] = [
+pub(crate) const POSITIONAL_CTORS: [(&str, &[&str]); 14] = [
     ("ucb", &["kappa"]),
     ("ei", &["xi"]),
     ("aei", &[]),
@@ -254,6 +254,7 @@ pub(crate) const POSITIONAL_CTORS: [(&str, &[&str]); 13] = [
     ("mean", &[]),
     ("quantile", &["q"]),
     ("mean_minus_std", &["k"]),
+    ("cvar", &["alpha"]),
 ];
 
 /// The argument names of a positional constructor.

@@ -76,6 +76,56 @@ fn the_quantile_of_a_heteroscedastic_function_is_recovered_by_the_noise_model() 
     assert!(worst < 0.12, "worst error {worst}");
 }
 
+fn true_cvar(x: f64) -> f64 {
+    // The normal's CVaR at 0.1: f − φ(Φ⁻¹(0.1))/0.1 · s.
+    -(x - 0.7).powi(2) - 1.7549833193248672 * (0.05 + 0.6 * x)
+}
+
+#[test]
+fn the_cvar_is_recovered_by_the_noise_model_better_than_by_the_episodes() {
+    let c = Risk {
+        objective: Objective::Cvar { alpha: 0.1 },
+        safety: None,
+    };
+    let mut t = bo_tuner(&hetero(1));
+    assert!(
+        t.set_risk(&c).unwrap().objective,
+        "BO-hetero models the CVaR"
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    // Each point's own estimate from its n_r episodes, as a model-free
+    // tuner sees it (the first 5 of the 8 told to the model: the risk
+    // benchmark's n_r).
+    let (mut own5, mut own8) = (0.0, 0.0);
+    for i in 0..16 {
+        let x = i as f64 / 15.0;
+        let ys: Vec<f64> = (0..8).map(|_| episode(x, &mut rng)).collect();
+        own5 += (c.objective.empirical(&ys[..5]).unwrap() - true_cvar(x)).abs() / 16.0;
+        own8 += (c.objective.empirical(&ys).unwrap() - true_cvar(x)).abs() / 16.0;
+        t.tell_replicates(&[x], &ys).unwrap();
+    }
+    let mut model = 0.0;
+    let mut at_points = 0.0;
+    for i in 0..=36 {
+        let x = i as f64 / 40.0;
+        model += (t.predict_objective(&[x]).unwrap() - true_cvar(x)).abs() / 37.0;
+    }
+    for i in 0..16 {
+        let x = i as f64 / 15.0;
+        at_points += (t.predict_objective(&[x]).unwrap() - true_cvar(x)).abs() / 16.0;
+    }
+    eprintln!(
+        "CVaR(0.1) mean error: model {model:.3} on [0, 0.9], {at_points:.3} at the 16 points; \
+         each point's own episodes {own5:.3} (5), {own8:.3} (8)"
+    );
+    assert!(model < 0.06, "mean error of the predicted CVaR {model}");
+    assert!(
+        at_points < own5 / 2.0 && at_points < own8,
+        "the model's CVaR at the points ({at_points}) should beat their own episodes' \
+         ({own5} of 5, {own8} of 8)"
+    );
+}
+
 /// Runs `budget` points of `n_r` episodes; returns the recommendation.
 fn run(tuner: &mut dyn Tuner, budget: usize, n_r: usize, seed: u64) -> f64 {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);

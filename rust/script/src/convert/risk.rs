@@ -6,7 +6,7 @@ use super::{Obj, Reader};
 use crate::error::Result;
 use hetbo_opt::{Objective, Risk, Safety};
 
-const OBJECTIVES: [&str; 3] = ["mean", "quantile", "mean_minus_std"];
+const OBJECTIVES: [&str; 4] = ["mean", "quantile", "mean_minus_std", "cvar"];
 
 impl Reader<'_> {
     /// Reads the experiment's objective (the mean without one) and safety
@@ -21,6 +21,9 @@ impl Reader<'_> {
                 let obj = match a.kind.as_str() {
                     "quantile" => Objective::Quantile { q: a.f64("q")? },
                     "mean_minus_std" => Objective::MeanMinusStd { k: a.f64("k")? },
+                    "cvar" => Objective::Cvar {
+                        alpha: a.f64("alpha")?,
+                    },
                     _ => Objective::Mean,
                 };
                 obj.validate().map_err(|e| a.err("", e.to_string()))?;

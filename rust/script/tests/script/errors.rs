@@ -482,6 +482,16 @@ fn objectives_and_safety_are_read_into_the_risk_setting() {
     let s = e.spec.risk.safety.unwrap();
     assert!(!s.enforced(), "no probability: failures counted only");
     let e = host
+        .load_experiment_source(
+            &risk_experiment("  objective = cvar(0.1),"),
+            "experiments/risk.lua",
+        )
+        .unwrap();
+    assert_eq!(
+        e.spec.risk.objective,
+        hetbo_opt::Objective::Cvar { alpha: 0.1 }
+    );
+    let e = host
         .load_experiment_source(&risk_experiment(""), "experiments/risk.lua")
         .unwrap();
     assert!(e.spec.risk.is_neutral());
@@ -497,12 +507,16 @@ fn bad_objectives_and_safety_name_the_line_and_the_setting() {
             "experiments/risk.lua:8: in quantile{…}: objective quantile(q): q must be strictly between 0 and 1, got 1.5",
         ),
         (
+            "  objective = cvar(0),",
+            "experiments/risk.lua:8: in cvar{…}: objective cvar(alpha): alpha must be strictly between 0 and 1, got 0",
+        ),
+        (
             "  objective = quantile(),",
             "experiments/risk.lua:8: in quantile{…}.q: is required",
         ),
         (
             "  objective = \"quantile\",",
-            "experiments/risk.lua:2: in experiment{…}.objective: expected mean{…} or quantile{…} or mean_minus_std{…}, got the string \"quantile\"",
+            "experiments/risk.lua:2: in experiment{…}.objective: expected mean{…} or quantile{…} or mean_minus_std{…} or cvar{…}, got the string \"quantile\"",
         ),
         (
             "  safety = { min_return = -5, probability = 0 },",
