@@ -279,7 +279,7 @@ function renderMethods(o) {
   }).join("");
   const failHead = safety ? `<th>failed tuning episodes (return &lt; ${fmt(safety.min_return)}; total, per seed)</th>` : "";
   let h = `<table id="methods-table"><thead><tr><th class="l">method</th><th>episodes</th><th>seeds</th><th>best ${esc(obj)} (mean ± std over seeds)</th><th>re-evaluated ${obj === "y" ? "" : esc(obj) + " "}(±1.96 s.e.)</th><th class="l">points by source</th><th>fit failures</th>${failHead}</tr></thead><tbody>${rows}</tbody></table>`;
-  if (sum.best) h += `<p class="note">best observation: ${esc(sum.best.method)} seed ${sum.best.seed}, x = (${sum.best.x.map((v) => fmt(v)).join(", ")}), y = ${fmt(sum.best.y)} (spread ${fmt(sum.best.std, 3)}): observed y rises with the noise, the re-evaluated score does not.</p>`;
+  if (sum.best) h += `<p class="note">best observation: ${esc(sum.best.method)} seed ${sum.best.seed}, x = (${sum.best.x.map((v) => fmt(v)).join(", ")}), ${sum.best.score !== undefined && sum.best.score !== null ? `${esc(obj)} = ${fmt(sum.best.score)} (mean ${fmt(sum.best.y)}, spread ${fmt(sum.best.std, 3)})` : `y = ${fmt(sum.best.y)} (spread ${fmt(sum.best.std, 3)})`}: observed y rises with the noise, the re-evaluated score does not.</p>`;
   $("#methods").innerHTML = h;
 }
 

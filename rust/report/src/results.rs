@@ -329,6 +329,10 @@ pub struct BestOverall {
     pub y: f64,
     /// Return spread (sample std) at that point.
     pub std: f64,
+    /// The objective's statistic of its episodes, by which it is the best,
+    /// when the objective is not the mean (y is then their mean).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub score: Option<f64>,
 }
 
 /// The point a run hands over (to `hetbo export-fmu --run`, and as the
@@ -418,6 +422,7 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         x: b.x.clone(),
         y: b.y,
         std: b.std,
+        score: (!spec.risk.objective.is_mean()).then_some(b.score),
     });
     for m in &spec.methods {
         let mut seeds = Vec::new();

@@ -250,15 +250,38 @@ pub fn headline(s: &hetbo_report::results::Summary, dims: &[String]) -> Vec<Stri
     let mut lines = Vec::new();
     let reeval = s.recommended.as_ref().filter(|r| r.reevaluated);
     if let Some(b) = &s.best {
+        // With a risk objective the point is the best by its statistic,
+        // which is said first; y is then the episodes' mean.
+        let value = match (b.score, s.objective.as_deref()) {
+            (Some(score), Some(obj)) => {
+                format!(
+                    "{obj} = {} (mean {}, episode std {})",
+                    num(score),
+                    num(b.y),
+                    num(b.std)
+                )
+            }
+            _ => format!("y = {} (episode std {})", num(b.y), num(b.std)),
+        };
         lines.push(format!(
-            "{}: {} ({} trial {}), y = {} (episode std {}); optimistic: the highest of {} noisy means{}",
-            if reeval.is_some() { "best observed" } else { "recommended (best observed)" },
+            "{}: {} ({} trial {}), {value}; optimistic: the highest of {} noisy {}{}",
+            if reeval.is_some() {
+                "best observed"
+            } else {
+                "recommended (best observed)"
+            },
             point(&b.x),
             b.method,
             b.seed,
-            num(b.y),
-            num(b.std),
-            s.methods.iter().map(|m| m.sources.values().sum::<usize>()).sum::<usize>(),
+            s.methods
+                .iter()
+                .map(|m| m.sources.values().sum::<usize>())
+                .sum::<usize>(),
+            if b.score.is_some() {
+                "estimates"
+            } else {
+                "means"
+            },
             if reeval.is_some() {
                 ""
             } else {

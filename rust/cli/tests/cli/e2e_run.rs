@@ -420,6 +420,7 @@ fn a_risk_run_journals_its_objective_and_resumes_to_the_same_results() {
     };
     let o = args(&full).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let full_out = String::from_utf8_lossy(&o.stdout).to_string();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("hetero: models quantile(0.2) through its noise model σ_ν(x), keeps out of predicted failures"),
@@ -490,6 +491,37 @@ fn a_risk_run_journals_its_objective_and_resumes_to_the_same_results() {
     assert!(
         (got - want).abs() < 1e-9 * want.abs().max(1.0),
         "{got} vs {want}"
+    );
+    // The best observation is the best by the objective: its score is the
+    // 0.2-quantile of its tuning episodes, y their mean, and the headline
+    // says the objective first.
+    let best = &s["best"];
+    let x = best["x"].clone();
+    let mut ys: Vec<f64> = journal
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["kind"] == "episode" && v.get("reeval").is_none())
+        .filter(|v| v["method"] == best["method"] && v["seed"] == best["seed"] && v["x"] == x)
+        .map(|v| v["return"].as_f64().unwrap())
+        .collect();
+    assert_eq!(ys.len(), 3, "{best}");
+    let mean = ys.iter().sum::<f64>() / 3.0;
+    ys.sort_by(f64::total_cmp);
+    let q = ys[0] + 0.4 * (ys[1] - ys[0]);
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9 * b.abs().max(1.0);
+    assert!(
+        close(best["score"].as_f64().unwrap(), q),
+        "{best} vs quantile {q}"
+    );
+    assert!(
+        close(best["y"].as_f64().unwrap(), mean),
+        "{best} vs mean {mean}"
+    );
+    assert!(
+        full_out.contains("best observed: ")
+            && full_out.contains("), quantile(0.2) = ")
+            && full_out.contains("noisy estimates"),
+        "{full_out}"
     );
 }
 
