@@ -41,6 +41,7 @@ fn bench(c: &mut Criterion) {
     for &n in &[100usize, 500] {
         let data = toy(n, 1);
         let hyper = Hyper {
+            input_warp: None,
             kernel: Kernel::SeArd {
                 variance: 300.0,
                 lengthscales: vec![0.3, 0.4],

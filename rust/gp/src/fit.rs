@@ -8,6 +8,7 @@
 use crate::chol;
 use crate::error::{Error, Result};
 use crate::features::{Features, KernelFeatures};
+use crate::input_warp::InputWarp;
 use crate::kernel::Kernel;
 use crate::noise::NoiseModel;
 
@@ -223,6 +224,9 @@ pub(crate) struct Problem<'a> {
     pub noise: NoiseKind,
     pub nk: usize,
     pub nn: usize,
+    /// Input-warp parameters (2d, after the noise's; 0 without a warp):
+    /// the kernel then sees w(x), the noise features x itself.
+    pub nw: usize,
     pub prior: Option<PriorVec>,
 }
 
@@ -239,6 +243,11 @@ pub(crate) struct Workspace {
     pub phi: Vec<f64>,
     pub dphi: Vec<f64>,
     pub kg: Vec<f64>,
+    /// Warped inputs (n × d) and ∂w/∂ln a, ∂w/∂ln b of each entry.
+    pub xw: Vec<f64>,
+    pub dwa: Vec<f64>,
+    pub dwb: Vec<f64>,
+    pub gx: Vec<f64>,
     /// Relative jitter of the last factorisation.
     pub jitter: f64,
 }
@@ -335,7 +344,7 @@ impl<'a> Problem<'a> {
 
     /// Total number of parameters.
     pub fn n_params(&self) -> usize {
-        self.nk + self.nn
+        self.nk + self.nn + self.nw
     }
 
     /// σ_i per point and, if `grad`, ∂σ_i/∂θ_noise (row-major n × nn) in ws.dsig.
@@ -422,13 +431,32 @@ impl<'a> Problem<'a> {
         let mut kern = self.kernel.clone();
         kern.set_log_params(&theta[..self.nk])?;
         let want = grad.is_some();
-        self.noise_sigma(&theta[self.nk..], ws, want);
+        let (nk, nn, nw) = (self.nk, self.nn, self.nw);
+        self.noise_sigma(&theta[nk..nk + nn], ws, want);
+        // The kernel's inputs: x, or w(x) with an input warp.
+        let mut xw = std::mem::take(&mut ws.xw);
+        if nw > 0 {
+            let warp = InputWarp::from_log_params(&theta[nk + nn..nk + nn + nw]);
+            xw.resize(n * d, 0.0);
+            ws.dwa.resize(n * d, 0.0);
+            ws.dwb.resize(n * d, 0.0);
+            for i in 0..n {
+                let r = i * d..(i + 1) * d;
+                warp.apply_with_param_grad(
+                    &self.x[r.clone()],
+                    &mut xw[r.clone()],
+                    &mut ws.dwa[r.clone()],
+                    &mut ws.dwb[r],
+                );
+            }
+        }
+        let xs: &[f64] = if nw > 0 { &xw } else { self.x };
         // K + Σ, lower triangle, column-major.
         ws.k.resize(n * n, 0.0);
         for j in 0..n {
-            let xj = &self.x[j * d..(j + 1) * d];
+            let xj = &xs[j * d..(j + 1) * d];
             for i in j..n {
-                let xi = &self.x[i * d..(i + 1) * d];
+                let xi = &xs[i * d..(i + 1) * d];
                 ws.k[j * n + i] = kern.eval(xi, xj);
             }
             ws.k[j * n + j] += ws.sig[j] * ws.sig[j] * self.inv_counts[j];
@@ -436,7 +464,13 @@ impl<'a> Problem<'a> {
         let mut l = std::mem::take(&mut ws.l);
         let r = factor_with_jitter(&ws.k, n, &mut l);
         ws.l = l;
-        ws.jitter = r?;
+        ws.jitter = match r {
+            Ok(j) => j,
+            Err(e) => {
+                ws.xw = xw;
+                return Err(e);
+            }
+        };
         ws.alpha.clear();
         ws.alpha.extend_from_slice(&self.y);
         chol::solve_l(&ws.l, n, &mut ws.alpha);
@@ -447,15 +481,17 @@ impl<'a> Problem<'a> {
         if let Some(g) = grad {
             g.iter_mut().for_each(|v| *v = 0.0);
             chol::inverse_lower(&ws.l, n, &mut ws.linv, &mut ws.kinv);
-            let nk = self.nk;
             ws.kg.resize(nk, 0.0);
+            ws.gx.resize(d, 0.0);
             let mut kg = std::mem::take(&mut ws.kg);
+            let mut gx = std::mem::take(&mut ws.gx);
             let kv = kern.variance();
+            let wbase = nk + nn;
             for j in 0..n {
-                let xj = &self.x[j * d..(j + 1) * d];
+                let xj = &xs[j * d..(j + 1) * d];
                 let aj = ws.alpha[j];
                 for i in j..n {
-                    let xi = &self.x[i * d..(i + 1) * d];
+                    let xi = &xs[i * d..(i + 1) * d];
                     let w = ws.alpha[i] * aj - ws.kinv[j * n + i];
                     // off-diagonal pairs count twice in the trace; ½ cancels it
                     let wt = if i == j { 0.5 * w } else { w };
@@ -466,10 +502,20 @@ impl<'a> Problem<'a> {
                     for q in 0..nk {
                         g[q] += wt * kg[q];
                     }
+                    if nw > 0 && i != j {
+                        // Stationary k: ∂k/∂w_j = −∂k/∂w_i, so
+                        // ∂K_ij/∂θ = ∂k/∂w_i · (∂w_i/∂θ − ∂w_j/∂θ).
+                        kern.eval_grad_x(xi, xj, &mut gx);
+                        for q in 0..d {
+                            let c = wt * gx[q];
+                            g[wbase + q] += c * (ws.dwa[i * d + q] - ws.dwa[j * d + q]);
+                            g[wbase + d + q] += c * (ws.dwb[i * d + q] - ws.dwb[j * d + q]);
+                        }
+                    }
                 }
             }
             ws.kg = kg;
-            let nn = self.nn;
+            ws.gx = gx;
             for i in 0..n {
                 let w = ws.alpha[i] * ws.alpha[i] - ws.kinv[i * n + i];
                 // ∂Σ_ii = 2 σ_i ∂σ_i / c_i
@@ -479,7 +525,7 @@ impl<'a> Problem<'a> {
                     g[nk + q] += c * row[q];
                 }
             }
-            lml += self.within_term(ws, Some(&mut g[self.nk..]));
+            lml += self.within_term(ws, Some(&mut g[nk..nk + nn]));
             if let Some(p) = &self.prior {
                 lml += p.log_density(theta, Some(g));
             }
@@ -489,6 +535,7 @@ impl<'a> Problem<'a> {
                 lml += p.log_density(theta, None);
             }
         }
+        ws.xw = xw;
         Ok(lml)
     }
 

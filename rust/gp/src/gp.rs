@@ -11,6 +11,7 @@ use crate::data::Data;
 use crate::error::{Error, Result};
 use crate::features::{Features, InputBox, PolyFeatures};
 use crate::fit::{self, NoiseKind, PriorVec, Problem, Workspace};
+use crate::input_warp::{self, InputWarp};
 use crate::kernel::{Kernel, KernelKind};
 use crate::lbfgs::{self, LbfgsOptions, Stop};
 use crate::noise::{NoiseModel, NoiseSpec};
@@ -23,6 +24,9 @@ pub struct Hyper {
     pub kernel: Kernel,
     /// Observation-noise model.
     pub noise: NoiseModel,
+    /// Warp of the kernel's inputs ([`GpConfig::input_warp`]); the noise
+    /// features see the inputs unwarped.
+    pub input_warp: Option<InputWarp>,
 }
 
 /// Priors of [`FitMethod::Map`]: ln θ ~ N(ln θ₀, log_sd²) for positive
@@ -78,7 +82,8 @@ impl Default for Shrinkage {
 ///
 /// Names: `variance` (signal variance σ_f²), `lengthscale` (every ℓ of
 /// the kernel), `alpha` (RQ), `sigma_n` (homoscedastic noise), `z`, `beta`
-/// (every β_k), `zeta`.
+/// (every β_k), `zeta`, `warp_a`, `warp_b` (the input warp's
+/// concentrations, default ln a, ln b ~ N(0, 0.75)).
 #[derive(Clone, Debug, PartialEq)]
 pub struct ParamPrior {
     /// Parameter name, as above.
@@ -168,6 +173,9 @@ pub struct GpConfig {
     pub max_fit_points: usize,
     /// Run restarts in parallel (rayon).
     pub parallel: bool,
+    /// Learn a Kumaraswamy warp of each input ([`InputWarp`]) with the
+    /// other hyperparameters; the inputs must lie in the unit cube.
+    pub input_warp: bool,
 }
 
 impl GpConfig {
@@ -188,12 +196,14 @@ impl GpConfig {
             standardize: true,
             max_fit_points: 200,
             parallel: true,
+            input_warp: false,
         }
     }
 
     /// Conditions on data with fixed hyperparameters `hyper`.
     pub fn fixed(hyper: Hyper) -> GpConfig {
         let mut c = GpConfig::new(hyper.kernel.kind(), hyper.noise.spec());
+        c.input_warp = hyper.input_warp.is_some();
         c.method = FitMethod::Fixed;
         c.init = Some(hyper);
         c
@@ -255,6 +265,7 @@ pub struct LatentGrad {
 pub struct Gp {
     n: usize,
     d: usize,
+    /// The kernel's view of the training inputs: w(x) with an input warp.
     x: Vec<f64>,
     y_mean: f64,
     y_scale: f64,
@@ -273,7 +284,7 @@ struct Layout {
     hi: Vec<f64>,
 }
 
-fn defaults_std(kind: KernelKind, spec: &NoiseSpec, ranges: &[f64]) -> Hyper {
+fn defaults_std(kind: KernelKind, spec: &NoiseSpec, ranges: &[f64], warp: bool) -> Hyper {
     let mean_range = ranges.iter().sum::<f64>() / ranges.len() as f64;
     let kernel = match kind {
         KernelKind::SeIso => Kernel::SeIso {
@@ -299,12 +310,42 @@ fn defaults_std(kind: KernelKind, spec: &NoiseSpec, ranges: &[f64]) -> Hyper {
             features: f.clone(),
         },
     };
-    Hyper { kernel, noise }
+    Hyper {
+        kernel,
+        noise,
+        input_warp: warp.then(|| InputWarp::identity(ranges.len())),
+    }
 }
 
-fn check_hyper_matches(h: &Hyper, kind: KernelKind, spec: &NoiseSpec, d: usize) -> Result<()> {
+fn check_hyper_matches(
+    h: &Hyper,
+    kind: KernelKind,
+    spec: &NoiseSpec,
+    warp: bool,
+    d: usize,
+) -> Result<()> {
     h.kernel.validate(d)?;
     h.noise.validate()?;
+    match &h.input_warp {
+        Some(w) => w.validate(d)?,
+        None if warp => {
+            return Err(Error::InvalidParameter {
+                name: "init input_warp".into(),
+                value: f64::NAN,
+                why: "the configuration learns an input warp and the given hyperparameters have none"
+                    .into(),
+            })
+        }
+        None => {}
+    }
+    if h.input_warp.is_some() && !warp {
+        return Err(Error::InvalidParameter {
+            name: "init input_warp".into(),
+            value: f64::NAN,
+            why: "the given hyperparameters have an input warp and the configuration has none"
+                .into(),
+        });
+    }
     if h.kernel.kind() != kind {
         return Err(Error::InvalidParameter {
             name: "init kernel".into(),
@@ -338,6 +379,7 @@ fn to_std(h: &Hyper, s: f64) -> Hyper {
     Hyper {
         kernel: h.kernel.with_variance_scaled(1.0 / (s * s)),
         noise: h.noise.scaled(1.0 / s),
+        input_warp: h.input_warp.clone(),
     }
 }
 
@@ -345,12 +387,17 @@ fn from_std(h: &Hyper, s: f64) -> Hyper {
     Hyper {
         kernel: h.kernel.with_variance_scaled(s * s),
         noise: h.noise.scaled(s),
+        input_warp: h.input_warp.clone(),
     }
 }
 
+/// `[kernel…, noise…, (ln a…, ln b…)]`.
 fn theta_of(h: &Hyper) -> Vec<f64> {
     let mut t = h.kernel.log_params();
     t.extend(fit::noise_params(&h.noise));
+    if let Some(w) = &h.input_warp {
+        t.extend(w.log_params());
+    }
     t
 }
 
@@ -358,8 +405,17 @@ fn hyper_of(template: &Hyper, theta: &[f64]) -> Result<Hyper> {
     let mut kernel = template.kernel.clone();
     let nk = kernel.n_params();
     kernel.set_log_params(&theta[..nk])?;
-    let noise = fit::noise_from_params(&template.noise, &theta[nk..])?;
-    Ok(Hyper { kernel, noise })
+    let nn = fit::noise_params(&template.noise).len();
+    let noise = fit::noise_from_params(&template.noise, &theta[nk..nk + nn])?;
+    let input_warp = template
+        .input_warp
+        .as_ref()
+        .map(|_| InputWarp::from_log_params(&theta[nk + nn..]));
+    Ok(Hyper {
+        kernel,
+        noise,
+        input_warp,
+    })
 }
 
 /// Bounds of θ in standardised units.
@@ -407,6 +463,13 @@ fn bounds(h: &Hyper, ranges: &[f64]) -> Layout {
             }
         }
     }
+    if let Some(w) = &h.input_warp {
+        let (a, c) = input_warp::CONCENTRATION_BOUNDS;
+        for _ in 0..2 * w.dim() {
+            lo.push(a.ln());
+            hi.push(c.ln());
+        }
+    }
     Layout { lo, hi }
 }
 
@@ -443,6 +506,14 @@ fn random_start(base: &[f64], b: &Layout, nk: usize, h: &Hyper, rng: &mut ChaCha
                 let e: f64 = StandardNormal.sample(rng);
                 t[nk + 2 + m + q] = (base[nk + 2 + m + q] + 0.1 * e).clamp(-2.0, 2.0);
             }
+        }
+    }
+    if let Some(w) = &h.input_warp {
+        // Near the identity: ln a, ln b ~ N(0, 0.5²), within the bounds.
+        let start = t.len() - 2 * w.dim();
+        for q in start..t.len() {
+            let e: f64 = StandardNormal.sample(rng);
+            t[q] = (0.5 * e).clamp(b.lo[q], b.hi[q]);
         }
     }
     t
@@ -489,7 +560,7 @@ impl Gp {
         };
         let init_std = match &cfg.init {
             Some(h) => {
-                check_hyper_matches(h, cfg.kernel, &cfg.noise, d)?;
+                check_hyper_matches(h, cfg.kernel, &cfg.noise, cfg.input_warp, d)?;
                 to_std(h, y_scale)
             }
             None => {
@@ -500,7 +571,7 @@ impl Gp {
                         why: "FitMethod::Fixed needs GpConfig::init".into(),
                     });
                 }
-                let h = defaults_std(cfg.kernel, &cfg.noise, &ranges);
+                let h = defaults_std(cfg.kernel, &cfg.noise, &ranges, cfg.input_warp);
                 h.kernel.validate(d)?;
                 h
             }
@@ -570,10 +641,20 @@ impl Gp {
                 .map_or(0.0, |w| w.iter().map(|p| p.0).sum());
         let lml = lml_std - n_obs * y_scale.ln();
         let hyper = from_std(&hyper_std, y_scale);
+        let x = match &hyper_std.input_warp {
+            Some(w) => {
+                let mut x = data.x.clone();
+                for i in 0..n {
+                    w.apply(data.x(i), &mut x[i * d..(i + 1) * d], None);
+                }
+                x
+            }
+            None => data.x.clone(),
+        };
         Ok(Gp {
             n,
             d,
-            x: data.x.clone(),
+            x,
             y_mean,
             y_scale,
             hyper_std,
@@ -633,7 +714,28 @@ impl Gp {
                 x[k]
             )));
         }
+        if self.hyper_std.input_warp.is_some() {
+            input_warp::check_unit(x, self.d, "prediction point")?;
+        }
         Ok(())
+    }
+
+    /// The kernel's view of a checked point `x` (w(x) with an input warp),
+    /// and w'(x) when `dx`.
+    fn kernel_input(&self, x: &[f64], dx: Option<&mut [f64]>) -> Vec<f64> {
+        match &self.hyper_std.input_warp {
+            Some(w) => {
+                let mut out = vec![0.0; x.len()];
+                w.apply(x, &mut out, dx);
+                out
+            }
+            None => {
+                if let Some(g) = dx {
+                    g.iter_mut().for_each(|v| *v = 1.0);
+                }
+                x.to_vec()
+            }
+        }
     }
 
     /// Latent mean μ(x) and variance σ²(x) (eq. (posteriors)).
@@ -641,6 +743,7 @@ impl Gp {
         self.check_x(x)?;
         let (n, d) = (self.n, self.d);
         let k = &self.hyper_std.kernel;
+        let x = &self.kernel_input(x, None)[..];
         let mut v: Vec<f64> = (0..n)
             .map(|j| k.eval(x, &self.x[j * d..(j + 1) * d]))
             .collect();
@@ -678,6 +781,7 @@ impl Gp {
         let mut ks = vec![0.0; n * m];
         for (p, x) in xs.iter().enumerate() {
             let col = &mut ks[p * n..(p + 1) * n];
+            let x = &self.kernel_input(x, None)[..];
             for j in 0..n {
                 col[j] = k.eval(x, &self.x[j * d..(j + 1) * d]);
             }
@@ -704,6 +808,9 @@ impl Gp {
         self.check_x(x)?;
         let (n, d) = (self.n, self.d);
         let k = &self.hyper_std.kernel;
+        // Chain rule through the warp: ∇ₓ = w'(x) ⊙ ∇_w.
+        let mut wd = vec![1.0; d];
+        let x = &self.kernel_input(x, Some(&mut wd))[..];
         let mut kv = vec![0.0; n];
         let mut dk = vec![0.0; n * d];
         for j in 0..n {
@@ -736,8 +843,8 @@ impl Gp {
         Ok(LatentGrad {
             mean: self.y_mean + s * mean,
             std: s * std,
-            d_mean: d_mean.iter().map(|v| s * v).collect(),
-            d_std: d_std.iter().map(|v| s * v).collect(),
+            d_mean: d_mean.iter().zip(&wd).map(|(v, w)| s * v * w).collect(),
+            d_std: d_std.iter().zip(&wd).map(|(v, w)| s * v * w).collect(),
         })
     }
 
@@ -890,6 +997,14 @@ fn problem<'a>(
         },
     };
     let nn = fit::n_noise_params(&noise);
+    let nw = match &h.input_warp {
+        Some(w) => {
+            w.validate(d)?;
+            input_warp::check_unit(&data.x, d, "training input")?;
+            2 * d
+        }
+        None => 0,
+    };
     Ok(Problem {
         n,
         d,
@@ -906,6 +1021,7 @@ fn problem<'a>(
         kernel: h.kernel.clone(),
         noise,
         nn,
+        nw,
         prior,
     })
 }
@@ -1060,21 +1176,25 @@ fn learn(
             let prior = if let FitMethod::Map(p) = method {
                 let med = match &p.median {
                     Some(h) => {
-                        check_hyper_matches(h, cfg.kernel, &cfg.noise, data.dim())?;
+                        check_hyper_matches(h, cfg.kernel, &cfg.noise, cfg.input_warp, data.dim())?;
                         to_std(h, y_scale)
                     }
-                    None => defaults_std(cfg.kernel, &cfg.noise, ranges),
+                    None => defaults_std(cfg.kernel, &cfg.noise, ranges, cfg.input_warp),
                 };
                 let mean = theta_of(&med);
                 let mut sd = vec![p.log_sd; mean.len()];
+                let nn = fit::noise_params(&med.noise).len();
                 if let NoiseModel::Parametric { beta, .. } = &med.noise {
                     let m = beta.len();
                     for s in &mut sd[nk + 1..nk + 1 + m] {
                         *s = p.beta_sd;
                     }
-                    for s in &mut sd[nk + 2 + m..] {
+                    for s in &mut sd[nk + 2 + m..nk + nn] {
                         *s = p.centre_sd;
                     }
+                }
+                for s in &mut sd[nk + nn..] {
+                    *s = input_warp::PRIOR_LOG_SD;
                 }
                 for (name, v) in [
                     ("log_sd", p.log_sd),
@@ -1180,14 +1300,16 @@ fn learn(
             let prob = problem(data, &h, y_mean, y_scale, None)?;
             let base = theta_of(&h);
             let p = prob.n_params();
+            let nn = prob.nn;
             too_few(n, format!("kernel ML fit of {nk} parameters"), nk + 1)?;
             let mut starts = vec![base.clone()];
             for _ in 0..cfg.restarts {
                 let mut t = random_start(&base, &b, nk, &h, &mut rng);
-                t[nk..].copy_from_slice(&base[nk..]);
+                t[nk..nk + nn].copy_from_slice(&base[nk..nk + nn]);
                 starts.push(t);
             }
-            let free: Vec<bool> = (0..p).map(|i| i < nk).collect();
+            // The kernel and the input warp; the noise stays as stage 2 left it.
+            let free: Vec<bool> = (0..p).map(|i| i < nk || i >= nk + nn).collect();
             let (theta, _) = optimise(&prob, starts, &free, &b, cfg, report)?;
             hyper_of(&h, &theta)
         }
@@ -1250,15 +1372,15 @@ fn two_stage_noise(
             }
         }
         NoiseModel::Parametric { .. } => {
-            let lo = &b.lo[nk..];
-            let hi = &b.hi[nk..];
+            let lo = &b.lo[nk..nk + nn];
+            let hi = &b.hi[nk..nk + nn];
             let mut ws = Workspace::default();
             let mut best: Option<(Vec<f64>, f64)> = None;
             // Start from the constant fit: z + ζ ≈ rms residual.
             let rms = (resid.iter().map(|r| r * r).sum::<f64>() / n as f64)
                 .sqrt()
                 .max(1e-3);
-            let mut s0 = base[nk..].to_vec();
+            let mut s0 = base[nk..nk + nn].to_vec();
             s0[0] = (0.8 * rms).ln();
             let m = match &init.noise {
                 NoiseModel::Parametric { beta, .. } => beta.len(),
@@ -1268,7 +1390,7 @@ fn two_stage_noise(
                 *v = 0.0;
             }
             s0[1 + m] = (0.2 * rms).ln();
-            for s in [s0, base[nk..].to_vec()] {
+            for s in [s0, base[nk..nk + nn].to_vec()] {
                 let r = lbfgs::minimize(
                     |x, g| {
                         let v = prob.residual_loglik(&resid, x, Some(g), &mut ws);
@@ -1300,12 +1422,14 @@ fn two_stage_noise(
     Ok(Hyper {
         kernel: init.kernel.clone(),
         noise: noise_hyper,
+        input_warp: init.input_warp.clone(),
     })
 }
 
 /// The hyperparameter vector θ used by the optimiser, in data units:
-/// `[ln σ_f², ln ℓ…, (ln α), noise…]` with noise `[ln σ_n]` or
-/// `[ln z, β_1…β_m, ln ζ, (centres, scaled units, row-major m × d)]`.
+/// `[ln σ_f², ln ℓ…, (ln α), noise…, (ln a…, ln b…)]` with noise `[ln σ_n]` or
+/// `[ln z, β_1…β_m, ln ζ, (centres, scaled units, row-major m × d)]`, and
+/// the input warp's concentrations last when there is one.
 pub fn hyper_to_params(h: &Hyper) -> Vec<f64> {
     theta_of(h)
 }
@@ -1349,6 +1473,10 @@ pub fn param_names(h: &Hyper) -> Vec<String> {
             }
         }
     }
+    if let Some(w) = &h.input_warp {
+        v.extend((0..w.dim()).map(|q| format!("ln warp_a[{q}]")));
+        v.extend((0..w.dim()).map(|q| format!("ln warp_b[{q}]")));
+    }
     v
 }
 
@@ -1362,6 +1490,9 @@ pub fn log_marginal_likelihood(
 ) -> Result<(f64, Vec<f64>)> {
     hyper.kernel.validate(data.dim())?;
     hyper.noise.validate()?;
+    if let Some(w) = &hyper.input_warp {
+        w.validate(data.dim())?;
+    }
     if let NoiseModel::Parametric { features, .. } = &hyper.noise {
         check_features(features, data, data.dim())?;
     }

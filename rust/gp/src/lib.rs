@@ -93,6 +93,7 @@ pub mod error;
 pub mod features;
 mod fit;
 mod gp;
+pub mod input_warp;
 pub mod kernel;
 pub mod lbfgs;
 pub mod noise;
@@ -104,6 +105,7 @@ pub use gp::{
     hyper_from_params, hyper_to_params, log_marginal_likelihood, param_names, FitMethod, FitReport,
     Gp, GpConfig, Hyper, LatentGrad, ParamPrior, Prediction, Priors, Shrinkage, StartReport,
 };
+pub use input_warp::InputWarp;
 pub use kernel::{Kernel, KernelKind};
 pub use noise::{NoiseModel, NoiseSpec};
 

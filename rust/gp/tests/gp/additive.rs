@@ -279,6 +279,7 @@ fn additive_noise_model_matches_a_custom_closed_form_map() {
         lengthscales: vec![0.3, 0.8],
     };
     let hyper = |features| Hyper {
+        input_warp: None,
         kernel: kernel.clone(),
         noise: NoiseModel::Parametric {
             z: 0.2,

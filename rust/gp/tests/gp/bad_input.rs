@@ -81,6 +81,7 @@ fn duplicate_x_with_tiny_noise_gets_bounded_jitter() {
     let y: Vec<f64> = (0..12).map(|i| i as f64 * 0.01).collect();
     let data = Data::new(x, y).unwrap();
     let h = Hyper {
+        input_warp: None,
         kernel: Kernel::SeIso {
             variance: 1.0,
             lengthscale: 0.3,
@@ -102,6 +103,7 @@ fn ill_conditioned_kernel_is_jittered_or_rejected() {
     let (x, y) = line(60);
     let data = Data::new(x, y).unwrap();
     let h = Hyper {
+        input_warp: None,
         kernel: Kernel::SeIso {
             variance: 1.0,
             lengthscale: 1e4,
@@ -186,6 +188,7 @@ fn bad_parameters_and_prediction_points() {
         Error::InvalidParameter { .. }
     ));
     let h = Hyper {
+        input_warp: None,
         kernel: Kernel::SeIso {
             variance: -1.0,
             lengthscale: 0.3,

@@ -3,6 +3,7 @@
 mod additive;
 mod bad_input;
 mod gradients;
+mod input_warp;
 mod map_priors;
 mod recovery;
 mod replicates;

@@ -93,6 +93,7 @@ fn hypers(d: usize, rng: &mut ChaCha8Rng) -> Vec<(&'static str, Hyper)> {
         (
             "homoscedastic",
             Hyper {
+                input_warp: None,
                 kernel: Kernel::RationalQuadratic {
                     variance: rng.random_range(0.3..2.0),
                     lengthscale: rng.random_range(0.2..0.8),
@@ -106,6 +107,7 @@ fn hypers(d: usize, rng: &mut ChaCha8Rng) -> Vec<(&'static str, Hyper)> {
         (
             "polynomial",
             Hyper {
+                input_warp: None,
                 kernel: kernel.clone(),
                 noise: NoiseModel::Parametric {
                     z: rng.random_range(0.05..0.4),
@@ -118,6 +120,7 @@ fn hypers(d: usize, rng: &mut ChaCha8Rng) -> Vec<(&'static str, Hyper)> {
         (
             "rq learnt centres",
             Hyper {
+                input_warp: None,
                 kernel,
                 noise: NoiseModel::Parametric {
                     z: rng.random_range(0.05..0.4),

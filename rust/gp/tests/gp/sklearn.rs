@@ -93,7 +93,7 @@ fn check(name: &str) {
             sigma: f["noise"]["sigma"].as_f64().unwrap(),
         }
     };
-    let hyper = Hyper { kernel, noise };
+    let hyper = Hyper { kernel, noise, input_warp: None };
     // The noise model reproduces sklearn's per-sample alpha.
     let alpha = vec1(&f["alpha"]);
     for (i, xi) in x.iter().enumerate() {
