@@ -90,6 +90,11 @@ pub struct BoOptions {
     /// The warp of the data `prior` was learnt on: with a prior, the GP
     /// sees returns warped by it (its noise model is on that scale).
     pub prior_warp: Option<Warp>,
+    /// Learn a Kumaraswamy warp of each unit-cube coordinate with the
+    /// hyperparameters ([`hetbo_gp::InputWarp`]): the kernel is then
+    /// stationary in w(u), not in u, and can hold a narrow ridge beside a
+    /// bound. The noise features see u unwarped.
+    pub input_warp: bool,
 }
 
 impl BoOptions {
@@ -114,6 +119,7 @@ impl BoOptions {
             maximizer: MaximizerOptions::default(),
             warp: false,
             prior_warp: None,
+            input_warp: false,
         }
     }
 
@@ -501,6 +507,7 @@ impl BoTuner {
             None => {
                 let mut c = GpConfig::new(self.opts.kernel, self.opts.noise.clone());
                 c.method = self.opts.fit.clone();
+                c.input_warp = self.opts.input_warp;
                 // Warm start a refit from the previous hyperparameters. The
                 // next refit continues from this one, so a coarser stopping
                 // tolerance loses nothing over the run.

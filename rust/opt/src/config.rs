@@ -204,6 +204,7 @@ impl Settings for BoConfig {
         if let NoiseConfig::Prior { source, x, y, .. } = &self.noise {
             let mut g = GpConfig::new(opts.kernel, opts.noise.clone());
             g.method = opts.fit.clone();
+            g.input_warp = opts.input_warp;
             g.seed = self.seed;
             g.max_fit_points = 400;
             let (h, w) = fit_prior(&space, x, y, &g, opts.warp).map_err(|e| OptError::Prior {
@@ -839,6 +840,18 @@ pub enum WarpConfig {
     YeoJohnson,
 }
 
+/// A warp of the search space's coordinates that the GP learns with its
+/// hyperparameters (see [`hetbo_gp::InputWarp`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum InputWarpConfig {
+    /// The unit cube as it is (the paper's).
+    #[default]
+    None,
+    /// A Kumaraswamy CDF per coordinate, learnt by MAP/ML.
+    Kumaraswamy,
+}
+
 /// Settings of BO as written in a script.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -889,6 +902,9 @@ pub struct BoConfig {
     /// Output warp (default Yeo–Johnson, see [`WarpConfig`]).
     #[serde(default)]
     pub warp: WarpConfig,
+    /// Input warp (see [`InputWarpConfig`]).
+    #[serde(default)]
+    pub input_warp: InputWarpConfig,
 }
 
 fn default_gp_restarts() -> usize {
@@ -918,6 +934,7 @@ impl Default for BoConfig {
             raw_samples: default_raw_samples(),
             acq_restarts: default_acq_restarts(),
             warp: WarpConfig::default(),
+            input_warp: InputWarpConfig::default(),
         }
     }
 }
@@ -935,6 +952,7 @@ impl BoConfig {
             kernel: KernelChoice::Se,
             noise: NoiseConfig::default_hetero(),
             warp: WarpConfig::None,
+            input_warp: InputWarpConfig::None,
             ..BoConfig::default()
         }
     }
@@ -1009,6 +1027,7 @@ impl BoConfig {
         };
         o.refit = self.refit;
         o.warp = self.warp == WarpConfig::YeoJohnson;
+        o.input_warp = self.input_warp == InputWarpConfig::Kumaraswamy;
         o.noise_learning = match self.noise_learning {
             NoiseLearningConfig::Replicates => NoiseLearning::Replicates,
             NoiseLearningConfig::Means => NoiseLearning::Means,

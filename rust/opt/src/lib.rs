@@ -83,7 +83,7 @@ pub use cmaes::{CmaEs, CmaEsOptions};
 pub use config::{
     default_design_size, default_lengthscale_prior, default_map_priors, default_population,
     BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice, NoiseConfig, NoiseLearningConfig,
-    RandomConfig, TunerConfig, WarpConfig, NAMED,
+    InputWarpConfig, RandomConfig, TunerConfig, WarpConfig, NAMED,
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};
