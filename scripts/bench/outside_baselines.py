@@ -72,8 +72,10 @@ OPTUNA = {"optuna-tpe": "TPESampler", "optuna-random": "RandomSampler", "optuna-
 class Evaluate:
     """A running `hetbo evaluate EXPERIMENT`: one JSON request line in, one reply line out."""
 
-    def __init__(self, hetbo: Path, experiment: Path) -> None:
+    def __init__(self, hetbo: Path, experiment: Path, listen: list[str] | None = None) -> None:
         self.cmd = [str(hetbo), "evaluate", str(experiment)]
+        for ep in listen or []:
+            self.cmd += ["--listen", ep]
         self.proc = subprocess.Popen(
             self.cmd,
             stdin=subprocess.PIPE,
@@ -489,6 +491,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", default="pendulum,cartpole,acrobot",
                     help="comma-separated experiments: names under scripts/experiments or .lua paths")
     ap.add_argument("--seeds", type=int, default=20, help="seed indices K..K+S-1 per method (default 20)")
+    ap.add_argument("--listen", action="append", default=None, metavar="EP",
+                    help="`hetbo evaluate --listen EP`: its own port beside another running hetbo "
+                         "(its simulators then connect there)")
     ap.add_argument("--resume", action="store_true",
                     help="keep the seeds of an earlier run's .partial file (the same command) and run the rest")
     ap.add_argument("--first-seed", type=int, default=0,
@@ -538,7 +543,7 @@ def main(argv: list[str] | None = None) -> int:
     for task in tasks:
         t0 = time.monotonic()
         exp = experiment_of(task)
-        ev = Evaluate(hetbo, exp)
+        ev = Evaluate(hetbo, exp, a.listen)
         desc = ev.ask({"describe": True})
         # Defaults from the experiment, resolved per task.
         ta = argparse.Namespace(**vars(a))

@@ -332,8 +332,9 @@ fn check_hyper_matches(
             return Err(Error::InvalidParameter {
                 name: "init input_warp".into(),
                 value: f64::NAN,
-                why: "the configuration learns an input warp and the given hyperparameters have none"
-                    .into(),
+                why:
+                    "the configuration learns an input warp and the given hyperparameters have none"
+                        .into(),
             })
         }
         None => {}

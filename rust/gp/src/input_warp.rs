@@ -128,10 +128,7 @@ impl InputWarp {
 /// Checks that `x` (row-major, `d` columns) lies in the unit cube, within
 /// [`SLACK`]; names the first entry that does not.
 pub(crate) fn check_unit(x: &[f64], d: usize, what: &str) -> Result<()> {
-    if let Some(k) = x
-        .iter()
-        .position(|v| !(*v >= -SLACK && *v <= 1.0 + SLACK))
-    {
+    if let Some(k) = x.iter().position(|v| !(*v >= -SLACK && *v <= 1.0 + SLACK)) {
         return Err(Error::InvalidData(format!(
             "{what} row {} column {} = {}: input warping needs inputs in [0, 1] \
              (scale them to the unit cube first)",
@@ -229,7 +226,9 @@ mod tests {
         assert!(e.contains("input warp a[1]") && e.contains("-2"), "{e}");
         let e = InputWarp::identity(1).validate(2).unwrap_err().to_string();
         assert!(e.contains("expected 2, got 1"), "{e}");
-        let e = check_unit(&[0.5, 0.2, 0.1, 1.5], 2, "data").unwrap_err().to_string();
+        let e = check_unit(&[0.5, 0.2, 0.1, 1.5], 2, "data")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("row 1 column 1 = 1.5"), "{e}");
         assert!(check_unit(&[0.0, 1.0 + 1e-12], 2, "data").is_ok());
     }

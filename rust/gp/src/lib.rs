@@ -29,6 +29,11 @@
 //!   so that 5–30 points can fit a model with more β's than points; or
 //!   fixed parameters (the paper fits once, then
 //!   keeps θ: pass `GpConfig::fixed(gp.hyper().clone())` on later data).
+//! * Input warping ([`InputWarp`], `GpConfig::input_warp`): the kernel
+//!   sees w(u), a Kumaraswamy CDF of each unit-cube coordinate learnt with
+//!   the other hyperparameters (MAP prior ln a, ln b ~ N(0, 0.75)), so a
+//!   stationary kernel can follow a narrow ridge beside a bound; the noise
+//!   features see u. Gradients in a, b and through w in x are analytic.
 //! * Output scaling: with `standardize` (default) y is centred and scaled
 //!   by its standard deviation internally; the paper's [0, 100] scaling of
 //!   returns is then unnecessary. Everything reported — hyperparameters,

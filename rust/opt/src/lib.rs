@@ -82,8 +82,8 @@ pub use bo::{fit_prior, BoOptions, BoTuner, NoiseLearning};
 pub use cmaes::{CmaEs, CmaEsOptions};
 pub use config::{
     default_design_size, default_lengthscale_prior, default_map_priors, default_population,
-    BoConfig, CmaEsConfig, FitConfig, GridConfig, KernelChoice, NoiseConfig, NoiseLearningConfig,
-    InputWarpConfig, RandomConfig, TunerConfig, WarpConfig, NAMED,
+    BoConfig, CmaEsConfig, FitConfig, GridConfig, InputWarpConfig, KernelChoice, NoiseConfig,
+    NoiseLearningConfig, RandomConfig, TunerConfig, WarpConfig, NAMED,
 };
 pub use error::{OptError, Result};
 pub use maximize::{maximize, MaximizerOptions};

@@ -7,8 +7,8 @@
 
 use hetbo_gp::{
     hyper_from_params, hyper_to_params, log_marginal_likelihood, param_names, BoxError, Data,
-    FeatureKernel, FeatureMap, Features, Gp, GpConfig, Hyper, InputBox, Kernel, KernelFeatures,
-    InputWarp, NoiseModel, PolyFeatures,
+    FeatureKernel, FeatureMap, Features, Gp, GpConfig, Hyper, InputBox, InputWarp, Kernel,
+    KernelFeatures, NoiseModel, PolyFeatures,
 };
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};

@@ -60,7 +60,10 @@ fn warp_is_learnt_and_predicts_better() {
             // The squeeze is against u₀ = 0: a₀ well below 1, b₀ near 1.
             // (u₁ enters linearly, which does not pin its warp down.)
             // (The fits give a₀ = 0.29–0.46, b₀ = 0.97–1.21.)
-            assert!((w.a[0] / 0.3).ln().abs() < 0.5, "{method:?} seed {seed}: {w:?}");
+            assert!(
+                (w.a[0] / 0.3).ln().abs() < 0.5,
+                "{method:?} seed {seed}: {w:?}"
+            );
             assert!((w.b[0]).ln().abs() < 0.3, "{method:?} seed {seed}: {w:?}");
             assert!(warped.lml() > plain.lml(), "{method:?} seed {seed}");
             plain_err += rmse(&plain);
@@ -87,12 +90,20 @@ fn two_stage_learns_the_warp_with_the_kernel() {
 #[test]
 fn misuse_is_a_named_error() {
     // Inputs outside the unit cube.
-    let x = vec![vec![0.2, 0.1], vec![0.5, 1.7], vec![0.9, 0.3], vec![0.1, 0.4]];
+    let x = vec![
+        vec![0.2, 0.1],
+        vec![0.5, 1.7],
+        vec![0.9, 0.3],
+        vec![0.1, 0.4],
+    ];
     let d = Data::new(x, vec![1.0, 2.0, 0.5, 0.1]).unwrap();
     let e = Gp::fit(&d, &config(true, FitMethod::MaxLikelihood))
         .unwrap_err()
         .to_string();
-    assert!(e.contains("row 1 column 1 = 1.7") && e.contains("[0, 1]"), "{e}");
+    assert!(
+        e.contains("row 1 column 1 = 1.7") && e.contains("[0, 1]"),
+        "{e}"
+    );
     // A prediction outside it.
     let gp = Gp::fit(&data(0, 20), &config(true, FitMethod::MaxLikelihood)).unwrap();
     let e = gp.predict_latent(&[0.5, -0.2]).unwrap_err().to_string();
@@ -115,6 +126,8 @@ fn misuse_is_a_named_error() {
     };
     let mut h = gp.hyper().clone();
     h.input_warp = Some(bad);
-    let e = Gp::fit(&data(0, 20), &GpConfig::fixed(h)).unwrap_err().to_string();
+    let e = Gp::fit(&data(0, 20), &GpConfig::fixed(h))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("input warp a[1]"), "{e}");
 }

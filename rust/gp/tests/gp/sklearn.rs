@@ -93,7 +93,11 @@ fn check(name: &str) {
             sigma: f["noise"]["sigma"].as_f64().unwrap(),
         }
     };
-    let hyper = Hyper { kernel, noise, input_warp: None };
+    let hyper = Hyper {
+        kernel,
+        noise,
+        input_warp: None,
+    };
     // The noise model reproduces sklearn's per-sample alpha.
     let alpha = vec1(&f["alpha"]);
     for (i, xi) in x.iter().enumerate() {

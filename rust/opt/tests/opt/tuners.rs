@@ -42,6 +42,13 @@ fn configs() -> Vec<TunerConfig> {
             },
             4,
         ),
+        TunerConfig::Bo(BoConfig {
+            input_warp: hetbo_opt::InputWarpConfig::Kumaraswamy,
+            ..match small_bo(NoiseConfig::Homo, 7) {
+                TunerConfig::Bo(b) => b,
+                _ => unreachable!(),
+            }
+        }),
         TunerConfig::Cmaes(CmaEsConfig {
             seed: 5,
             start: Some(vec![0.1, 0.05]),
@@ -334,6 +341,40 @@ fn bo_finds_the_optimum_of_smooth_functions() {
             (best[0] - 0.7).abs() < 0.05 && (b - 0.3).abs() < 0.05,
             "{acq:?}: {best:?}"
         );
+    }
+}
+
+/// A narrow ridge squeezed against the lower bound (as MPPI's good σ_ε
+/// beside σ_ε = 0): with `input_warp`, the GP learns a warp that stretches
+/// that end (a < 1) and BO finds the ridge.
+#[test]
+fn bo_with_an_input_warp_finds_a_ridge_beside_the_bound() {
+    let space = Space::new(vec![DimSpec::linear("x", 0.0, 1.0)]).unwrap();
+    // Peak at x = 0.45⁴ ≈ 0.041, half a unit down at x ≈ 0.022 and 0.066.
+    let f = |x: &[f64]| 2.0 * (-(x[0].powf(0.25) - 0.45).powi(2) / 0.005).exp() - x[0];
+    for seed in 0..3 {
+        let cfg = BoConfig {
+            seed,
+            noise: NoiseConfig::Homo,
+            input_warp: hetbo_opt::InputWarpConfig::Kumaraswamy,
+            start: Some(vec![0.5]),
+            ..BoConfig::default()
+        };
+        let mut t = hetbo_opt::BoTuner::new(space.clone(), cfg.options(&space).unwrap()).unwrap();
+        for _ in 0..20 {
+            let x = t.ask().unwrap();
+            t.tell(&x, f(&x)).unwrap();
+        }
+        let best = t.best().unwrap().x;
+        assert!(
+            (best[0].powf(0.25) - 0.45).abs() < 0.05,
+            "seed {seed}: {best:?}"
+        );
+        let w = t
+            .hyper()
+            .and_then(|h| h.input_warp.clone())
+            .expect("a learnt warp");
+        assert!(w.a[0] < 1.0, "seed {seed}: {w:?}");
     }
 }
 

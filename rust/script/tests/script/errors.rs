@@ -332,6 +332,14 @@ fn wrong_types_and_ranges_are_named() {
             base(
                 "mppi{ horizon = 10, rollouts = 10 }",
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
+                "bo{ input_warp = \"beta\" }",
+            ),
+            "bo{…}.input_warp: unknown variant `beta`, expected `none` or `kumaraswamy`",
+        ),
+        (
+            base(
+                "mppi{ horizon = 10, rollouts = 10 }",
+                "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ preset = \"papper\" }",
             ),
             "bo{…}.preset: `papper` is not a named bo{…} configuration (named: default, hetero, homo, paper)",

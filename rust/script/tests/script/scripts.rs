@@ -59,6 +59,13 @@ fn bo_defaults_are_hetbo_opts() {
             ..BoConfig::default()
         })
     );
+    assert_eq!(
+        tuner("bo{ input_warp = \"kumaraswamy\" }"),
+        TunerConfig::Bo(BoConfig {
+            input_warp: hetbo_opt::InputWarpConfig::Kumaraswamy,
+            ..BoConfig::default()
+        })
+    );
 }
 
 /// `hetbo check` names what BO runs where its defaults grow with the
