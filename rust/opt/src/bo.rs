@@ -90,11 +90,12 @@ pub struct BoOptions {
     /// The warp of the data `prior` was learnt on: with a prior, the GP
     /// sees returns warped by it (its noise model is on that scale).
     pub prior_warp: Option<Warp>,
-    /// Learn a Kumaraswamy warp of each unit-cube coordinate with the
-    /// hyperparameters ([`hetbo_gp::InputWarp`]): the kernel is then
-    /// stationary in w(u), not in u, and can hold a narrow ridge beside a
-    /// bound. The noise features see u unwarped.
-    pub input_warp: bool,
+    /// Whether the GP learns a Kumaraswamy warp of each unit-cube
+    /// coordinate with the hyperparameters ([`hetbo_gp::InputWarp`]): the
+    /// kernel is then stationary in w(u), not in u, and can hold a narrow
+    /// ridge beside a bound. The noise features see u unwarped. `Auto`
+    /// decides by the risk setting ([`crate::InputWarpConfig::on`]).
+    pub input_warp: crate::config::InputWarpConfig,
 }
 
 impl BoOptions {
@@ -119,7 +120,7 @@ impl BoOptions {
             maximizer: MaximizerOptions::default(),
             warp: false,
             prior_warp: None,
-            input_warp: false,
+            input_warp: crate::config::InputWarpConfig::None,
         }
     }
 
@@ -501,13 +502,20 @@ impl BoTuner {
         })
     }
 
+    /// Whether fits learn an input warp, for this run's risk setting.
+    pub fn input_warp_on(&self) -> bool {
+        self.opts
+            .input_warp
+            .on(self.risk.objective.is_mean(), self.risk.safety.is_some())
+    }
+
     fn gp_config(&self, fixed: Option<&Hyper>, seed: u64) -> GpConfig {
         let mut cfg = match fixed {
             Some(h) => GpConfig::fixed(h.clone()),
             None => {
                 let mut c = GpConfig::new(self.opts.kernel, self.opts.noise.clone());
                 c.method = self.opts.fit.clone();
-                c.input_warp = self.opts.input_warp;
+                c.input_warp = self.input_warp_on();
                 // Warm start a refit from the previous hyperparameters. The
                 // next refit continues from this one, so a coarser stopping
                 // tolerance loses nothing over the run.

@@ -204,7 +204,9 @@ impl Settings for BoConfig {
         if let NoiseConfig::Prior { source, x, y, .. } = &self.noise {
             let mut g = GpConfig::new(opts.kernel, opts.noise.clone());
             g.method = opts.fit.clone();
-            g.input_warp = opts.input_warp;
+            // The prior is learnt before any risk setting is known: the
+            // mean objective's choice.
+            g.input_warp = opts.input_warp.on(true, false);
             g.seed = self.seed;
             g.max_fit_points = 400;
             let (h, w) = fit_prior(&space, x, y, &g, opts.warp).map_err(|e| OptError::Prior {
@@ -845,11 +847,30 @@ pub enum WarpConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum InputWarpConfig {
-    /// The unit cube as it is (the paper's).
+    /// The default: `kumaraswamy` when the objective is the mean and no
+    /// safety bound is enforced, `none` otherwise. Chosen by measurement
+    /// (docs/benchmark.md, stage 1c): the warp kept the reacher's
+    /// recommendations off σ_ε ≈ 0 and was level elsewhere; with a quantile
+    /// objective or a safety bound it made the model too sure of itself on
+    /// few points (hetbo-opt's risk tests), so it is left out there.
     #[default]
+    Auto,
+    /// The unit cube as it is (the paper's).
     None,
     /// A Kumaraswamy CDF per coordinate, learnt by MAP/ML.
     Kumaraswamy,
+}
+
+impl InputWarpConfig {
+    /// Whether the warp is on for a run whose objective is the mean
+    /// (`mean`) and whose safety bound is enforced (`safety`).
+    pub fn on(self, mean: bool, safety: bool) -> bool {
+        match self {
+            InputWarpConfig::Auto => mean && !safety,
+            InputWarpConfig::None => false,
+            InputWarpConfig::Kumaraswamy => true,
+        }
+    }
 }
 
 /// Settings of BO as written in a script.
@@ -902,7 +923,7 @@ pub struct BoConfig {
     /// Output warp (default Yeo–Johnson, see [`WarpConfig`]).
     #[serde(default)]
     pub warp: WarpConfig,
-    /// Input warp (see [`InputWarpConfig`]).
+    /// Input warp (default `auto`, see [`InputWarpConfig`]).
     #[serde(default)]
     pub input_warp: InputWarpConfig,
 }
@@ -1027,7 +1048,7 @@ impl BoConfig {
         };
         o.refit = self.refit;
         o.warp = self.warp == WarpConfig::YeoJohnson;
-        o.input_warp = self.input_warp == InputWarpConfig::Kumaraswamy;
+        o.input_warp = self.input_warp;
         o.noise_learning = match self.noise_learning {
             NoiseLearningConfig::Replicates => NoiseLearning::Replicates,
             NoiseLearningConfig::Means => NoiseLearning::Means,

@@ -118,7 +118,8 @@ fn a_failed_fit_is_an_event_and_a_fallback_ask() {
         panic!("not a fit failure: {:?}", ev[0])
     };
     assert_eq!(*n_told, 2);
-    assert!(reason.contains("ML fit of 10 parameters"), "{reason}");
+    // 10 of kernel and noise, 4 of the default input warp (2 per dimension).
+    assert!(reason.contains("ML fit of 14 parameters"), "{reason}");
     assert!(t.take_events().is_empty(), "events are handed out once");
     // Without a fit, the recommendation says it is the best observed y.
     assert!(!t.best().unwrap().by_model);

@@ -378,6 +378,44 @@ fn bo_with_an_input_warp_finds_a_ridge_beside_the_bound() {
     }
 }
 
+/// The default input warp (`auto`) is on for the mean objective and off
+/// for a quantile objective or an enforced safety bound; the explicit
+/// settings hold whatever the risk.
+#[test]
+fn the_default_input_warp_follows_the_objective() {
+    use hetbo_opt::{InputWarpConfig, Objective, Risk, Safety};
+    let space = space2();
+    let tuner = |w: InputWarpConfig, risk: Option<Risk>| {
+        let cfg = BoConfig {
+            input_warp: w,
+            start: Some(vec![0.1, 0.05]),
+            ..BoConfig::default()
+        };
+        let mut t = hetbo_opt::BoTuner::new(space.clone(), cfg.options(&space).unwrap()).unwrap();
+        if let Some(r) = risk {
+            t.set_risk(&r).unwrap();
+        }
+        t.input_warp_on()
+    };
+    let quantile = Risk {
+        objective: Objective::Quantile { q: 0.1 },
+        safety: None,
+    };
+    let safe = Risk {
+        objective: Objective::Mean,
+        safety: Some(Safety {
+            min_return: 0.0,
+            probability: 0.1,
+        }),
+    };
+    assert_eq!(BoConfig::default().input_warp, InputWarpConfig::Auto);
+    assert!(tuner(InputWarpConfig::Auto, None));
+    assert!(!tuner(InputWarpConfig::Auto, Some(quantile)));
+    assert!(!tuner(InputWarpConfig::Auto, Some(safe)));
+    assert!(tuner(InputWarpConfig::Kumaraswamy, Some(quantile)));
+    assert!(!tuner(InputWarpConfig::None, None));
+}
+
 #[test]
 fn bo_batch_asks_are_distinct_and_in_bounds() {
     let space = space2();

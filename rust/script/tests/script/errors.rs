@@ -334,7 +334,7 @@ fn wrong_types_and_ranges_are_named() {
                 "{ lambda = {0.1, 1}, sigma = {0.1, 1} }",
                 "bo{ input_warp = \"beta\" }",
             ),
-            "bo{…}.input_warp: unknown variant `beta`, expected `none` or `kumaraswamy`",
+            "bo{…}.input_warp: unknown variant `beta`, expected one of `auto`, `none`, `kumaraswamy`",
         ),
         (
             base(

@@ -42,7 +42,7 @@ fn lua_tables_and_their_json_are_one_config() {
         ),
         (
             "bo{ preset = \"paper\", init = 3 }",
-            r#"{"kind": "bo", "warp": "none", "kernel": "se", "n_init": 3}"#,
+            r#"{"kind": "bo", "warp": "none", "input_warp": "none", "kernel": "se", "n_init": 3}"#,
         ),
         (
             "cmaes{ sigma0 = 0.2, popsize = 2 }",

@@ -79,12 +79,12 @@ fn check_names_the_design_and_kernel_that_grow_with_d() {
         dir.path().join("experiments/tasks/pendulum.lua"),
     )
     .unwrap();
-    let exp = |space: &str| {
+    let exp_with = |space: &str, extra: &str| {
         let p = dir.path().join("experiments/e.lua");
         std::fs::write(
             &p,
             format!(
-                "return experiment{{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{{ horizon = 5, rollouts = 5 }},\n search_space = {{ {space} }},\n methods = {{ bo{{ name = \"a\" }}, bo{{ name = \"b\", init = 7, kernel = \"se\" }}, random{{}} }},\n iterations = 2, episodes = 1, steps = 10 }}\n"
+                "return experiment{{ task = require(\"tasks.pendulum\"), plant = builtin(\"pendulum\"),\n mppi = mppi{{ horizon = 5, rollouts = 5 }},\n search_space = {{ {space} }},\n methods = {{ bo{{ name = \"a\" }}, bo{{ name = \"b\", init = 7, kernel = \"se\", input_warp = \"none\" }}, random{{}} }},\n iterations = 2, steps = 10{extra} }}\n"
             ),
         )
         .unwrap();
@@ -93,15 +93,25 @@ fn check_names_the_design_and_kernel_that_grow_with_d() {
             .summary
             .join("\n")
     };
+    let exp = |space: &str| exp_with(space, ", episodes = 1");
     let two = exp("lambda = {0.1, 1}, sigma = {0.1, 1}");
     assert!(
-        two.contains("BO at d = 2: a (design 5 points, kernel se), b (design 7 points, kernel se)"),
+        two.contains("BO at d = 2: a (design 5 points, kernel se, input warp kumaraswamy), b (design 7 points, kernel se, input warp none)"),
         "{two}"
+    );
+    // The default input warp is off for a risk objective (InputWarpConfig::Auto).
+    let risky = exp_with(
+        "lambda = {0.1, 1}, sigma = {0.1, 1}",
+        ", objective = quantile(0.1), episodes = 3",
+    );
+    assert!(
+        risky.contains("a (design 5 points, kernel se, input warp none)"),
+        "{risky}"
     );
     let three = exp("lambda = {0.1, 1}, sigma = {0.1, 1}, horizon = {3, 9}");
     assert!(
         three.contains(
-            "BO at d = 3: a (design 6 points, kernel se_ard), b (design 7 points, kernel se)"
+            "BO at d = 3: a (design 6 points, kernel se_ard, input warp kumaraswamy), b (design 7 points, kernel se, input warp none)"
         ),
         "{three}"
     );
