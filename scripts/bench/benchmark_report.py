@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
 """Stage 2 of docs/benchmark.md: the default `bo{}` against the other tuners.
 
-    scripts/bench/benchmark_report.py TASK=RUN_DIR[,OUTSIDE.json|OTHER_RUN_DIR …] …
+    scripts/bench/benchmark_report.py TASK=RUN_DIR[,OUTSIDE.json|OTHER_RUN_DIR|RUN_DIR::A+B …] …
 
 RUN_DIR is `hetbo run scripts/experiments/TASK.lua --seeds 50 --reevaluate 30`
 (the default `bo_hetero`, `bo_homo`, CMA-ES, random); OUTSIDE.json the file
 of scripts/bench/outside_baselines.py for the same task and seeds (Optuna's
-samplers through `hetbo evaluate`, on the same episodes). Per task, at the
+samplers through `hetbo evaluate`, on the same episodes); RUN_DIR::A+B
+takes methods A and B of an earlier run of the same experiment and seeds
+(the peers, when the default alone is re-run). Per task, at the
 full budget: each method's re-evaluated return over seeds (mean ± standard
 error, median, 5th percentile, worst), the seeds whose recommendation
 re-evaluated below the start point's mean return on that seed's episodes,
@@ -71,11 +73,21 @@ def outside_methods(path: Path) -> dict[str, dict]:
 def task_table(task: str, run: Path, outside: list[Path]) -> list[str]:
     s, methods = hetbo_methods(run)
     for o in outside:
+        # `DIR::a+b`: methods a and b of another run of the same experiment
+        # and seeds (the peers of a re-run default), under their own names.
+        if "::" in str(o):
+            d, names = str(o).split("::", 1)
+            theirs = hetbo_methods(Path(d))[1]
+            missing = [n for n in names.split("+") if n not in theirs]
+            if missing:
+                raise SystemExit(f"{d}: no method {', '.join(missing)} (it has {', '.join(theirs)})")
+            extra = {n: theirs[n] for n in names.split("+")}
         # Another hetbo run of the same seeds (a baseline experiment): its
         # methods are named after its directory.
-        extra = (
-            {f"{n}@{o.name}": m for n, m in hetbo_methods(o)[1].items()} if o.is_dir() else outside_methods(o)
-        )
+        elif o.is_dir():
+            extra = {f"{n}@{o.name}": m for n, m in hetbo_methods(o)[1].items()}
+        else:
+            extra = outside_methods(o)
         for name, m in extra.items():
             if name not in methods:
                 methods[name] = m
