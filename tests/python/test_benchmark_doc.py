@@ -34,6 +34,13 @@ def test_the_benchmark_tables_are_the_committed_runs():
     assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py")
 
 
+def test_the_new_defaults_tables_are_the_committed_runs():
+    b = RUNS / "bench"
+    args = [f"{t}={RUNS / 'bench_iw' / t},{b / t}::cmaes+random," + ",".join(str(f) for f in sorted(b.glob(f"outside*{t}*.json")))
+            for t in ("pendulum", "cartpole", "acrobot")]
+    assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py (new default)")
+
+
 def test_the_weights_table_is_the_committed_runs():
     w = RUNS / "weights"
     arg = (f"cartpole_weights={w / 'cartpole_weights'},{w / 'outside_cartpole_weights.json'},"
