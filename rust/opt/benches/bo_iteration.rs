@@ -9,7 +9,8 @@
 //! The `bo_hetero_replicates` group is what a shipped experiment runs: 100
 //! points × 3 episodes told as replicates, additive degree-3 noise
 //! features (6), MAP with the default priors, σ_ν learnt from the
-//! replicates' spread, the default restarts and maximiser; each timed ask
+//! replicates' spread, the default restarts and maximiser and the default
+//! input warp (and, to compare, without it); each timed ask
 //! is checked to come from the model. `bo_hetero_risk` is the same aiming
 //! at the 0.1-quantile, alone and with a safety bound. `bo_hetero_d6` is
 //! the default `bo{}` in six dimensions (λ, two σ and three cost weights,
@@ -21,8 +22,8 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use hetbo_gp::Hyper;
 use hetbo_opt::{
-    Acquisition, BoConfig, BoTuner, DimSpec, NoiseConfig, Objective, Risk, Safety, Source, Space,
-    Tuner,
+    Acquisition, BoConfig, BoTuner, DimSpec, InputWarpConfig, NoiseConfig, Objective, Risk, Safety,
+    Source, Space, Tuner,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -143,9 +144,20 @@ fn bench_d6(c: &mut Criterion) {
 fn bench_replicates(c: &mut Criterion) {
     let mut g = c.benchmark_group("bo_hetero_replicates");
     g.sample_size(20);
-    for (name, acq) in [
-        ("ucb", Acquisition::Ucb { kappa: 1.2 }),
-        ("aei", Acquisition::AugmentedEi),
+    // `ucb` is the default (its input warp on); `ucb_no_input_warp` the
+    // same without it, to show what the warp costs.
+    for (name, acq, input_warp) in [
+        (
+            "ucb",
+            Acquisition::Ucb { kappa: 1.2 },
+            InputWarpConfig::Auto,
+        ),
+        ("aei", Acquisition::AugmentedEi, InputWarpConfig::Auto),
+        (
+            "ucb_no_input_warp",
+            Acquisition::Ucb { kappa: 1.2 },
+            InputWarpConfig::None,
+        ),
     ] {
         let cfg = BoConfig {
             noise: NoiseConfig::Poly {
@@ -154,6 +166,7 @@ fn bench_replicates(c: &mut Criterion) {
             },
             acquisition: acq,
             n_init: Some(2),
+            input_warp,
             ..BoConfig::default()
         };
         let n = 100;
