@@ -60,6 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         checkpoints: checkpoints_for(iterations),
         risk: Default::default(),
         risk_handling: Default::default(),
+        tuners: Default::default(),
     };
     std::fs::create_dir_all(&dir)?;
     let path = dir.join("journal.jsonl");
@@ -70,13 +71,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     line(&Entry::Header {
         version: JOURNAL_VERSION,
-        spec: spec.clone(),
+        spec: Box::new(spec.clone()),
     })?;
     line(&Entry::Session {
         how: Start::Run,
         workers: 2,
         unix_time: 1.7e9,
         cost_path: None,
+        tuner_notes: Vec::new(),
     })?;
     let mut n = 0u64;
     let mut episode =

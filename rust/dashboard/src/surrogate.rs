@@ -192,6 +192,7 @@ mod tests {
             checkpoints: Vec::new(),
             risk: Default::default(),
             risk_handling: Default::default(),
+            tuners: Default::default(),
         }
     }
 

@@ -40,6 +40,7 @@ fn spec(name: &str, methods: &[&str], seeds: usize, iterations: usize, episodes:
         checkpoints: Vec::new(),
         risk: Default::default(),
         risk_handling: Default::default(),
+        tuners: Default::default(),
     }
 }
 
@@ -258,6 +259,7 @@ fn session(cost_path: Option<(bool, &str)>) -> Entry {
             traced,
             text: text.into(),
         }),
+        tuner_notes: Vec::new(),
     }
 }
 

@@ -141,6 +141,13 @@ pub struct RunSpec {
     /// statistic, safety not applied); empty without a risk setting.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub risk_handling: BTreeMap<String, hetbo_opt::RiskHandling>,
+    /// Each method's tuner as the run resolved it: the experiment's table
+    /// or `--method` preset with every default filled in, as hetbo-opt's
+    /// serde form. `hetbo resume` goes on with these, not with the resuming
+    /// hetbo's defaults, which may have changed since; empty in journals
+    /// written before it was recorded.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub tuners: BTreeMap<String, serde_json::Value>,
 }
 
 /// The checkpoints of a run of `iterations`: 5, 10, 20 and the last.
@@ -247,8 +254,9 @@ pub enum Entry {
     Header {
         /// Format version.
         version: u32,
-        /// The run.
-        spec: RunSpec,
+        /// The run (boxed: entries are kept in lists, and the header is
+        /// by far the largest).
+        spec: Box<RunSpec>,
     },
     /// A finished episode.
     Episode(EpisodeRecord),
@@ -305,6 +313,11 @@ pub enum Entry {
         /// written before it was recorded.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cost_path: Option<CostPathNote>,
+        /// What a resume found about the tuners' configurations against
+        /// the header's [`RunSpec::tuners`] (kept, or replaced with
+        /// `--accept-tuner-change`); empty when nothing differed.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        tuner_notes: Vec<String>,
     },
     /// The run completed.
     Done {
@@ -342,6 +355,9 @@ pub struct JournalData {
     pub cost_switches: Vec<String>,
     /// The cost path of the latest session that recorded one.
     pub cost_path: Option<CostPathNote>,
+    /// What each resume found about the tuners' configurations, in
+    /// journal order ([`Entry::Session`]'s `tuner_notes`).
+    pub tuner_notes: Vec<String>,
     /// Whether the run completed.
     pub done: bool,
     /// Byte length of the well-formed prefix (a torn last line excluded).
@@ -363,6 +379,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
     let mut no_safe_points = Vec::new();
     let mut cost_switches = Vec::new();
     let mut cost_path = None;
+    let mut tuner_notes = Vec::new();
     let (mut valid_len, mut torn, mut torn_bytes) = (0u64, false, 0u64);
     let mut buf = String::new();
     let mut line_no = 0;
@@ -396,7 +413,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
                         "journal version {version}, this hetbo reads {JOURNAL_VERSION}"
                     )));
                 }
-                spec = Some(s);
+                spec = Some(*s);
             }
             _ if spec.is_none() => return Err(bad("the first line must be the header".into())),
             Entry::Episode(rec) => episodes.push(rec),
@@ -404,7 +421,14 @@ pub fn read(path: &Path) -> Result<JournalData> {
             f @ Entry::FitFailed { .. } => fit_failures.push(f),
             n @ Entry::NoSafePoint { .. } => no_safe_points.push(n),
             Entry::CostSwitched { reason } => cost_switches.push(reason),
-            Entry::Session { cost_path: c, .. } => cost_path = c.or(cost_path),
+            Entry::Session {
+                cost_path: c,
+                tuner_notes: t,
+                ..
+            } => {
+                cost_path = c.or(cost_path);
+                tuner_notes.extend(t);
+            }
             Entry::Done { .. } => done = true,
         }
         valid_len += n as u64;
@@ -422,6 +446,7 @@ pub fn read(path: &Path) -> Result<JournalData> {
         no_safe_points,
         cost_switches,
         cost_path,
+        tuner_notes,
         done,
         valid_len,
         torn,

@@ -709,6 +709,7 @@ pub(crate) mod tests {
             checkpoints: Vec::new(),
             risk: Default::default(),
             risk_handling: Default::default(),
+            tuners: Default::default(),
         }
     }
 

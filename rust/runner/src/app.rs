@@ -91,6 +91,10 @@ pub struct RunOptions {
     /// Run every episode, even one identical (same x, same seed) to an
     /// episode already run on deterministic plants (`--no-replay`).
     pub no_replay: bool,
+    /// `hetbo resume --accept-tuner-change`: go on with this hetbo's tuner
+    /// configuration where the journal cannot say the run's
+    /// ([`crate::tuner_record::reconcile`]).
+    pub accept_tuner_change: bool,
 }
 
 /// What a finished run reports.
@@ -528,6 +532,7 @@ fn run_spec(
         },
         risk: exp.risk,
         risk_handling: BTreeMap::new(),
+        tuners: crate::tuner_record::record(methods),
     })
 }
 
@@ -611,6 +616,7 @@ fn drive(
     known: Vec<EpisodeRecord>,
     dir: &Path,
     how: Start,
+    tuner_notes: Vec<String>,
 ) -> Result<engine::EngineOutput> {
     let path = o.experiment.clone();
     let loader: &HostLoader =
@@ -656,6 +662,7 @@ fn drive(
             traced,
             text: task.describe_cost_path(),
         }),
+        tuner_notes,
     };
     let r = execute(&ex, known, &mut open, &mut progress);
     // A cost switched to the per-state path was said as it happened
@@ -763,7 +770,8 @@ pub fn run(o: &RunOptions, kind: RunKind) -> Result<RunReport> {
             dir.display()
         )));
     }
-    let out = drive(o, &spec, &prep, Vec::new(), &dir, Start::Run).map_err(|e| stopped(&dir, e))?;
+    let out = drive(o, &spec, &prep, Vec::new(), &dir, Start::Run, Vec::new())
+        .map_err(|e| stopped(&dir, e))?;
     finish(&dir, &spec, out, t0).map(|r| cost_note(r, &prep))
 }
 
@@ -834,16 +842,36 @@ pub fn resume(dir: &Path, o: &RunOptions) -> Result<RunReport> {
             spec.experiment, spec.experiment_hash
         )));
     }
-    let (prep, _, _) = prepare(&o, &spec.methods)?;
+    let (mut prep, _, _) = prepare(&o, &spec.methods)?;
     check_run_is_of(
         dir,
         &Identity::of_run(&spec),
         &o.experiment,
         &Identity::of_experiment(&prep.exp.spec),
     )?;
-    let out =
-        drive(&o, &spec, &prep, data.episodes, dir, Start::Resume).map_err(|e| stopped(dir, e))?;
-    finish(dir, &spec, out, t0).map(|r| cost_note(r, &prep))
+    let tuner_notes = crate::tuner_record::reconcile(
+        dir,
+        &spec,
+        &mut prep.tuner_spec.methods,
+        o.accept_tuner_change,
+    )?;
+    for n in &tuner_notes {
+        crate::progress::say(crate::progress::Stream::Stderr, n);
+    }
+    let out = drive(
+        &o,
+        &spec,
+        &prep,
+        data.episodes,
+        dir,
+        Start::Resume,
+        tuner_notes.clone(),
+    )
+    .map_err(|e| stopped(dir, e))?;
+    finish(dir, &spec, out, t0).map(|mut r| {
+        r.notes.extend(tuner_notes);
+        cost_note(r, &prep)
+    })
 }
 
 /// `hetbo plot <run-dir>`: redraws the results and figures from the journal.

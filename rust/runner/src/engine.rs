@@ -388,6 +388,9 @@ pub struct Execution<'a> {
     /// How the task cost is evaluated, journalled with the session (None:
     /// a run without a scripted task cost, such as the engine's tests).
     pub cost_path: Option<CostPathNote>,
+    /// What a resume found about the tuners' configurations
+    /// ([`crate::tuner_record::reconcile`]), journalled with the session.
+    pub tuner_notes: Vec<String>,
 }
 
 /// Runs (or resumes) a whole tuning run.
@@ -586,6 +589,7 @@ impl<'a> Coordinator<'a> {
             workers: pool.workers,
             unix_time: unix_time(),
             cost_path: ex.cost_path.clone(),
+            tuner_notes: ex.tuner_notes.clone(),
         })?;
         let spec = ex.spec;
         let total = total_episodes(spec);
@@ -1279,6 +1283,7 @@ mod tests {
             checkpoints: vec![2, 4],
             risk: Default::default(),
             risk_handling: Default::default(),
+            tuners: Default::default(),
         }
     }
 
@@ -1334,6 +1339,7 @@ mod tests {
             how: Start::Run,
             replay,
             cost_path: None,
+            tuner_notes: Vec::new(),
         };
         execute(&ex, known, &mut open, &mut Quiet)
     }
@@ -1531,6 +1537,7 @@ mod tests {
             how: Start::Run,
             replay: false,
             cost_path: None,
+            tuner_notes: Vec::new(),
         };
         let e = execute(&ex, vec![], &mut open, &mut Quiet).unwrap_err();
         assert!(e.to_string().contains("bad action"), "{e}");
@@ -1631,6 +1638,7 @@ mod tests {
             how,
             replay: true,
             cost_path: None,
+            tuner_notes: Vec::new(),
         };
         let out = execute(&ex(2, Start::Run), vec![], &mut open, &mut Quiet).unwrap();
         let j = journal::read(&p).unwrap();
@@ -1686,6 +1694,7 @@ mod tests {
             how: Start::Run,
             replay: true,
             cost_path: None,
+            tuner_notes: Vec::new(),
         };
         let err = execute(&ex, vec![], &mut open, &mut Quiet)
             .unwrap_err()
@@ -1723,6 +1732,7 @@ mod tests {
             how,
             replay: false,
             cost_path: Some(cost_path),
+            tuner_notes: Vec::new(),
         };
         let traced = note(true, "task `t`: `cost` traced into 12 instructions");
         let out = execute(

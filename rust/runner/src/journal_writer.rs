@@ -30,7 +30,7 @@ impl Journal {
         };
         j.append(&Entry::Header {
             version: JOURNAL_VERSION,
-            spec: spec.clone(),
+            spec: Box::new(spec.clone()),
         })?;
         Ok(j)
     }
@@ -113,6 +113,7 @@ mod tests {
             checkpoints: Vec::new(),
             risk: Default::default(),
             risk_handling: Default::default(),
+            tuners: Default::default(),
         }
     }
 

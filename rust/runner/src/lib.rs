@@ -49,6 +49,7 @@ pub mod plants;
 pub mod progress;
 pub mod seeds;
 pub mod task;
+pub mod tuner_record;
 pub mod tuners;
 pub mod worker;
 

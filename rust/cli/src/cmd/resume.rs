@@ -30,6 +30,11 @@ pub struct Args {
     /// Run every episode (see `hetbo run --no-replay`).
     #[arg(long)]
     pub no_replay: bool,
+    /// Finish the run with this hetbo's tuner configuration where the
+    /// journal cannot say what the run started with (a setting added
+    /// since, or one this hetbo cannot read); the journal records it.
+    #[arg(long)]
+    pub accept_tuner_change: bool,
 }
 
 /// Runs the subcommand.
@@ -41,6 +46,7 @@ pub fn run(a: Args) -> Result<()> {
         listen: a.listen.clone(),
         batch: 1,
         no_replay: a.no_replay,
+        accept_tuner_change: a.accept_tuner_change,
         ..Default::default()
     };
     let r = app::resume(&a.dir, &o)?;

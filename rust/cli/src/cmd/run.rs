@@ -93,6 +93,7 @@ impl Args {
             grid_points: None,
             reevaluate: self.reevaluate,
             no_replay: self.no_replay,
+            accept_tuner_change: false,
         }
     }
 }

@@ -19,6 +19,7 @@ mod plant_options;
 mod plant_timeouts;
 mod plot_with;
 mod pubsub_flags;
+mod resume_tuners;
 mod robot_run;
 mod robot_start;
 mod run_output;
