@@ -37,7 +37,7 @@ def test_the_benchmark_tables_are_the_committed_runs():
 def test_the_new_defaults_tables_are_the_committed_runs():
     b = RUNS / "bench"
     args = [f"{t}={RUNS / 'bench_iw' / t},{b / t}::cmaes+random," + ",".join(str(f) for f in sorted(b.glob(f"outside*{t}*.json")))
-            for t in ("pendulum", "cartpole", "acrobot")]
+            for t in ("pendulum", "cartpole", "acrobot", "reacher")]
     assert run("scripts/bench/benchmark_report.py", *args) == section("benchmark_report.py (new default)")
 
 
