@@ -5,6 +5,10 @@
                      drawn page (status, tables, best-so-far and points
                      charts) of a run; make a large one with
                      `cargo run -p hetbo-dashboard --example synthetic_journal -- DIR`.
+  windows            one long pendulum run followed by the dashboard, its page
+                     shown and hidden in alternate windows (ABBA pairs);
+                     prints the paired difference of the episode rate with
+                     its standard error, and the browser's and server's CPU.
   table  RUN_DIR     one redraw of the line table (200 new lines, to the
                      next frame), as the page lays it out and as an HTML
                      table, alternated in one page.
@@ -17,6 +21,7 @@
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py page /tmp/big
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py overhead --pairs 3 [--no-browser | --open-after 2]
   HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py table RUN_DIR [--reps 20]
+  HETBO_BIN=target/release/hetbo .venv/bin/python scripts/bench/dashboard_bench.py windows [--pairs 20 --window 10]
 
 Needs the venv's selenium and Debian's chromium and chromium-driver.
 """
@@ -238,6 +243,77 @@ def overhead(args):
     print("dashboard server CPU: " + ", ".join(f"{100 * c / t:.2f} % of one core" for c, t in cpus))
 
 
+def windows(args):
+    """One long tuning run followed by `hetbo dashboard` throughout, the
+    page in headless Chromium shown (the run's page) and hidden
+    (about:blank) in alternate windows of `--window` seconds. Adjacent
+    windows of one run share its state and the machine's, so their
+    episode rates pair far more tightly than whole runs do; the cost of
+    the page is the mean paired difference, with its standard error."""
+    with tempfile.TemporaryDirectory() as tmp:
+        exp = ROOT / "scripts" / "experiments" / f"_dashboard_windows_{os.getpid()}.lua"
+        src = (ROOT / "scripts" / "experiments" / "pendulum.lua").read_text()
+        assert "steps = 200" in src, "pendulum.lua changed"
+        exp.write_text(src.replace("steps = 200", f"steps = {args.steps}"))
+        out = Path(tmp) / "run"
+        try:
+            dash, url = start_dashboard(out)
+            d = browser()
+            d.get("about:blank")
+            time.sleep(3)
+            cmd = [BIN, "run", str(exp), "--method", "hetero", "--seeds", str(args.seeds), "--out", str(out), "--plain"]
+            run = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            jpath = out / "journal.jsonl"
+            while not jpath.exists():
+                time.sleep(0.05)
+            time.sleep(args.window)  # the run's start, not measured
+
+            def episodes():
+                with open(jpath, "rb") as f:
+                    return f.read().count(b'"kind":"episode"')
+
+            rates = {True: [], False: []}
+            pairs = []
+            b0, s0 = tree_cpu_seconds(d.service.process.pid), cpu_seconds(dash.pid)
+            cpu = {True: [0.0, 0.0], False: [0.0, 0.0]}  # browser, server CPU s per state
+            for i in range(2 * args.pairs):
+                # Pairs alternate which state comes first (ABBA), so a
+                # trend in the run's rate cancels.
+                shown = (i % 2 == 0) == ((i // 2) % 2 == 0)
+                d.get(url if shown else "about:blank")
+                n0, t0 = episodes(), time.perf_counter()
+                bc0, sc0 = tree_cpu_seconds(d.service.process.pid), cpu_seconds(dash.pid)
+                time.sleep(args.window)
+                n1, t1 = episodes(), time.perf_counter()
+                cpu[shown][0] += tree_cpu_seconds(d.service.process.pid) - bc0
+                cpu[shown][1] += cpu_seconds(dash.pid) - sc0
+                r = (n1 - n0) / (t1 - t0)
+                rates[shown].append(r)
+                if i % 2 == 1:
+                    a, w = (rates[False][-1], rates[True][-1])
+                    pairs.append((w - a) / a)
+                    print(f"pair {i // 2 + 1}: hidden {a:.1f}/s, shown {w:.1f}/s ({100 * pairs[-1]:+.1f} %)", flush=True)
+            if run.poll() is not None:
+                sys.exit("the tuning run ended before the windows did: raise --seeds or shorten the windows")
+            run.terminate()
+            run.wait()
+            eps = episodes()
+            d.quit()
+            dash.terminate()
+            dash.wait()
+        finally:
+            exp.unlink(missing_ok=True)
+    n = len(pairs)
+    m = sum(pairs) / n
+    se = (sum((p - m) ** 2 for p in pairs) / (n - 1) / n) ** 0.5
+    span = args.window * n
+    print(f"{n} pairs of {args.window:.0f} s windows, {eps} episodes in the run: page shown − hidden "
+          f"{100 * m:+.2f} % ± {100 * se:.2f} % (s.e.), 95 % interval {100 * (m - 1.96 * se):+.2f} … {100 * (m + 1.96 * se):+.2f} %")
+    for shown in (True, False):
+        print(f"page {'shown ' if shown else 'hidden'}: browser {100 * cpu[shown][0] / span:.2f} %, "
+              f"server {100 * cpu[shown][1] / span:.2f} % of one core")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="what", required=True)
@@ -250,11 +326,16 @@ def main():
     o.add_argument("--no-browser", action="store_true", help="the server alone, no page open")
     o.add_argument("--open-after", type=float, default=None, metavar="S",
                    help="open the page S seconds after the run starts (default: before it, on the empty directory)")
+    w = sub.add_parser("windows")
+    w.add_argument("--pairs", type=int, default=20)
+    w.add_argument("--window", type=float, default=10.0, metavar="S")
+    w.add_argument("--steps", type=int, default=200, help="steps per episode of the pendulum run")
+    w.add_argument("--seeds", type=int, default=3000, help="seeds of the run: enough to outlast the windows")
     t = sub.add_parser("table")
     t.add_argument("run")
     t.add_argument("--reps", type=int, default=20)
     a = ap.parse_args()
-    {"page": page, "overhead": overhead, "table": table}[a.what](a)
+    {"page": page, "overhead": overhead, "table": table, "windows": windows}[a.what](a)
 
 
 if __name__ == "__main__":

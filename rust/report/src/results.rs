@@ -5,7 +5,7 @@ use crate::error::{ReportError, Result};
 use crate::files::write_atomic;
 use crate::journal::{EpisodeRecord, RunKind, RunSpec};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -189,8 +189,17 @@ pub fn mean_std(v: &[f64]) -> (f64, f64) {
 /// Best y so far after each iteration of one (method, seed); iterations
 /// not (yet) complete are left out.
 pub fn best_so_far(spec: &RunSpec, obs: &[Observation], method: &str, seed: usize) -> Vec<f64> {
+    let mine: Vec<&Observation> = obs
+        .iter()
+        .filter(|o| o.method == method && o.seed == seed)
+        .collect();
+    best_so_far_of(spec, &mine)
+}
+
+/// [`best_so_far`] of one (method, seed)'s observations.
+fn best_so_far_of(spec: &RunSpec, mine: &[&Observation]) -> Vec<f64> {
     let mut per_iter: BTreeMap<usize, Vec<&Observation>> = BTreeMap::new();
-    for o in obs.iter().filter(|o| o.method == method && o.seed == seed) {
+    for &o in mine {
         per_iter.entry(o.iter).or_default().push(o);
     }
     let mut best = f64::NEG_INFINITY;
@@ -424,24 +433,33 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         std: b.std,
         score: (!spec.risk.objective.is_mean()).then_some(b.score),
     });
+    // Each (method, seed)'s observations, found once: a scan per seed made
+    // a summary quadratic in the run's size (the dashboard asks for one as
+    // a long run grows).
+    let mut by_run: HashMap<(&str, usize), Vec<&Observation>> = HashMap::new();
+    for o in &obs {
+        by_run
+            .entry((o.method.as_str(), o.seed))
+            .or_default()
+            .push(o);
+    }
+    let none: Vec<&Observation> = Vec::new();
     for m in &spec.methods {
         let mut seeds = Vec::new();
         let mut curves = Vec::new();
         for s in spec.first_seed..spec.first_seed + spec.seeds {
-            let mine: Vec<&Observation> = obs
-                .iter()
-                .filter(|o| o.method == *m && o.seed == s)
-                .collect();
+            let mine = by_run.get(&(m.as_str(), s)).unwrap_or(&none);
+            let curve = best_so_far_of(spec, mine);
             if let Some(b) = mine.iter().max_by(|a, b| a.score.total_cmp(&b.score)) {
                 seeds.push(SeedBest {
                     seed: s,
                     best_y: b.score,
                     best_x: b.x.clone(),
                     iter: b.iter,
-                    iterations: best_so_far(spec, &obs, m, s).len(),
+                    iterations: curve.len(),
                 });
             }
-            curves.push(best_so_far(spec, &obs, m, s));
+            curves.push(curve);
         }
         let finals: Vec<f64> = seeds.iter().map(|s| s.best_y).collect();
         let (mean_best_y, std_best_y) = mean_std(&finals);
@@ -494,8 +512,10 @@ pub fn summary(spec: &RunSpec, eps: &[EpisodeRecord]) -> Summary {
         let failures = match &spec.risk.safety {
             Some(sf) => (spec.first_seed..spec.first_seed + spec.seeds)
                 .map(|s| {
-                    obs.iter()
-                        .filter(|o| o.method == *m && o.seed == s)
+                    by_run
+                        .get(&(m.as_str(), s))
+                        .unwrap_or(&none)
+                        .iter()
                         .map(|o| sf.failures(&o.returns))
                         .sum()
                 })
