@@ -265,6 +265,8 @@ def windows(args):
             run = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             jpath = out / "journal.jsonl"
             while not jpath.exists():
+                if run.poll() is not None:
+                    sys.exit(f"{' '.join(cmd)} failed before its first journal line")
                 time.sleep(0.05)
             time.sleep(args.window)  # the run's start, not measured
 
@@ -285,6 +287,9 @@ def windows(args):
                 bc0, sc0 = tree_cpu_seconds(d.service.process.pid), cpu_seconds(dash.pid)
                 time.sleep(args.window)
                 n1, t1 = episodes(), time.perf_counter()
+                if run.poll() is not None or n1 == n0:
+                    print("the tuning run ended: the window in progress is left out (raise --seeds for more pairs)")
+                    break
                 cpu[shown][0] += tree_cpu_seconds(d.service.process.pid) - bc0
                 cpu[shown][1] += cpu_seconds(dash.pid) - sc0
                 r = (n1 - n0) / (t1 - t0)
@@ -292,9 +297,7 @@ def windows(args):
                 if i % 2 == 1:
                     a, w = (rates[False][-1], rates[True][-1])
                     pairs.append((w - a) / a)
-                    print(f"pair {i // 2 + 1}: hidden {a:.1f}/s, shown {w:.1f}/s ({100 * pairs[-1]:+.1f} %)", flush=True)
-            if run.poll() is not None:
-                sys.exit("the tuning run ended before the windows did: raise --seeds or shorten the windows")
+                    print(f"pair {i // 2 + 1} (at {n1} episodes): hidden {a:.1f}/s, shown {w:.1f}/s ({100 * pairs[-1]:+.1f} %)", flush=True)
             run.terminate()
             run.wait()
             eps = episodes()
@@ -304,6 +307,8 @@ def windows(args):
         finally:
             exp.unlink(missing_ok=True)
     n = len(pairs)
+    if n < 2:
+        sys.exit("fewer than two pairs: raise --seeds")
     m = sum(pairs) / n
     se = (sum((p - m) ** 2 for p in pairs) / (n - 1) / n) ** 0.5
     span = args.window * n
