@@ -274,6 +274,10 @@ def windows(args):
                 with open(jpath, "rb") as f:
                     return f.read().count(b'"kind":"episode"')
 
+            def done():
+                with open(jpath, "rb") as f:
+                    return b'"kind":"done"' in f.read()
+
             rates = {True: [], False: []}
             pairs = []
             b0, s0 = tree_cpu_seconds(d.service.process.pid), cpu_seconds(dash.pid)
@@ -287,7 +291,9 @@ def windows(args):
                 bc0, sc0 = tree_cpu_seconds(d.service.process.pid), cpu_seconds(dash.pid)
                 time.sleep(args.window)
                 n1, t1 = episodes(), time.perf_counter()
-                if run.poll() is not None or n1 == n0:
+                # A window in which the run ended is left out: its rate
+                # counts the run's finishing, not its tuning.
+                if run.poll() is not None or done():
                     print("the tuning run ended: the window in progress is left out (raise --seeds for more pairs)")
                     break
                 cpu[shown][0] += tree_cpu_seconds(d.service.process.pid) - bc0
