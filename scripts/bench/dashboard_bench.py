@@ -270,13 +270,11 @@ def windows(args):
                 time.sleep(0.05)
             time.sleep(args.window)  # the run's start, not measured
 
-            def episodes():
+            def journal():
+                """Episodes journalled so far, and whether the run is done."""
                 with open(jpath, "rb") as f:
-                    return f.read().count(b'"kind":"episode"')
-
-            def done():
-                with open(jpath, "rb") as f:
-                    return b'"kind":"done"' in f.read()
+                    b = f.read()
+                return b.count(b'"kind":"episode"'), b'"kind":"done"' in b
 
             rates = {True: [], False: []}
             pairs = []
@@ -287,13 +285,13 @@ def windows(args):
                 # trend in the run's rate cancels.
                 shown = (i % 2 == 0) == ((i // 2) % 2 == 0)
                 d.get(url if shown else "about:blank")
-                n0, t0 = episodes(), time.perf_counter()
+                n0, t0 = journal()[0], time.perf_counter()
                 bc0, sc0 = tree_cpu_seconds(d.service.process.pid), cpu_seconds(dash.pid)
                 time.sleep(args.window)
-                n1, t1 = episodes(), time.perf_counter()
+                (n1, done), t1 = journal(), time.perf_counter()
                 # A window in which the run ended is left out: its rate
                 # counts the run's finishing, not its tuning.
-                if run.poll() is not None or done():
+                if run.poll() is not None or done:
                     print("the tuning run ended: the window in progress is left out (raise --seeds for more pairs)")
                     break
                 cpu[shown][0] += tree_cpu_seconds(d.service.process.pid) - bc0
@@ -306,7 +304,7 @@ def windows(args):
                     print(f"pair {i // 2 + 1} (at {n1} episodes): hidden {a:.1f}/s, shown {w:.1f}/s ({100 * pairs[-1]:+.1f} %)", flush=True)
             run.terminate()
             run.wait()
-            eps = episodes()
+            eps = journal()[0]
             d.quit()
             dash.terminate()
             dash.wait()

@@ -5,6 +5,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
+use std::borrow::Cow;
 
 use crate::chol;
 use crate::data::Data;
@@ -326,25 +327,24 @@ fn check_hyper_matches(
 ) -> Result<()> {
     h.kernel.validate(d)?;
     h.noise.validate()?;
-    match &h.input_warp {
-        Some(w) => w.validate(d)?,
-        None if warp => {
-            return Err(Error::InvalidParameter {
-                name: "init input_warp".into(),
-                value: f64::NAN,
-                why:
-                    "the configuration learns an input warp and the given hyperparameters have none"
-                        .into(),
-            })
+    let mismatch = match (&h.input_warp, warp) {
+        (Some(w), true) => {
+            w.validate(d)?;
+            None
         }
-        None => {}
-    }
-    if h.input_warp.is_some() && !warp {
+        (None, false) => None,
+        (None, true) => {
+            Some("the configuration learns an input warp and the given hyperparameters have none")
+        }
+        (Some(_), false) => {
+            Some("the given hyperparameters have an input warp and the configuration has none")
+        }
+    };
+    if let Some(why) = mismatch {
         return Err(Error::InvalidParameter {
             name: "init input_warp".into(),
             value: f64::NAN,
-            why: "the given hyperparameters have an input warp and the configuration has none"
-                .into(),
+            why: why.into(),
         });
     }
     if h.kernel.kind() != kind {
@@ -721,20 +721,20 @@ impl Gp {
         Ok(())
     }
 
-    /// The kernel's view of a checked point `x` (w(x) with an input warp),
-    /// and w'(x) when `dx`.
-    fn kernel_input(&self, x: &[f64], dx: Option<&mut [f64]>) -> Vec<f64> {
+    /// The kernel's view of a checked point `x` (w(x) with an input warp,
+    /// `x` itself without one), and w'(x) when `dx`.
+    fn kernel_input<'x>(&self, x: &'x [f64], dx: Option<&mut [f64]>) -> Cow<'x, [f64]> {
         match &self.hyper_std.input_warp {
             Some(w) => {
                 let mut out = vec![0.0; x.len()];
                 w.apply(x, &mut out, dx);
-                out
+                Cow::Owned(out)
             }
             None => {
                 if let Some(g) = dx {
                     g.iter_mut().for_each(|v| *v = 1.0);
                 }
-                x.to_vec()
+                Cow::Borrowed(x)
             }
         }
     }

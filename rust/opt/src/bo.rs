@@ -504,9 +504,7 @@ impl BoTuner {
 
     /// Whether fits learn an input warp, for this run's risk setting.
     pub fn input_warp_on(&self) -> bool {
-        self.opts
-            .input_warp
-            .on(self.risk.objective.is_mean(), self.risk.safety.is_some())
+        self.opts.input_warp.on_for(&self.risk)
     }
 
     fn gp_config(&self, fixed: Option<&Hyper>, seed: u64) -> GpConfig {

@@ -871,6 +871,15 @@ impl InputWarpConfig {
             InputWarpConfig::Kumaraswamy => true,
         }
     }
+
+    /// [`InputWarpConfig::on`] for a run's risk setting: a safety bound
+    /// that only counts failures (probability 1) is not enforced.
+    pub fn on_for(self, risk: &crate::risk::Risk) -> bool {
+        self.on(
+            risk.objective.is_mean(),
+            risk.safety.is_some_and(|s| s.enforced()),
+        )
+    }
 }
 
 /// Settings of BO as written in a script.

@@ -297,8 +297,7 @@ pub fn check_script(path: &Path) -> Result<CheckReport> {
         .filter_map(|m| {
             let r = m.tuner.bo()?.resolved(d);
             let kernel = serde_json::to_value(r.kernel).ok()?;
-            let safety = sp.risk.safety.is_some_and(|s| s.enforced());
-            let warp = if r.input_warp.on(sp.risk.objective.is_mean(), safety) {
+            let warp = if r.input_warp.on_for(&sp.risk) {
                 "kumaraswamy"
             } else {
                 "none"
